@@ -1,0 +1,138 @@
+//! What the data determine at the solution: scaled singular values, rank, null directions and
+//! the covariance `σ̂² (JᵀJ)⁻¹` in the tangent space.
+
+use crate::LinearSolver;
+use crate::linear::LinearModel;
+use faer::{Mat, Side};
+
+/// Singular values of the column-scaled Jacobian at the solution and what follows from them.
+///
+/// Columns are scaled to unit norm first, so units do not matter: a small singular value means
+/// a combination of unknowns the data hardly constrain, whatever their units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Conditioning {
+    /// Singular values of `J S⁻¹` (S = column norms), largest first.
+    pub singular_values: Vec<f64>,
+    /// Numerical rank: singular values above `rank_tolerance · σ_max`.
+    pub rank: usize,
+    /// The relative tolerance used for the rank.
+    pub rank_tolerance: f64,
+    /// `σ_max / σ_min` of the scaled Jacobian (∞ when rank-deficient).
+    pub condition_number: f64,
+    /// Unit tangent directions (unscaled coordinates) the data do not determine, one per missing
+    /// rank, weakest first.
+    pub null_directions: Vec<Vec<f64>>,
+    /// Right singular vectors in unscaled tangent coordinates (unit length), weakest first.
+    pub weakest_directions: Vec<Vec<f64>>,
+}
+
+impl Conditioning {
+    /// True when every unknown is determined by the data.
+    pub fn is_full_rank(&self) -> bool {
+        self.rank == self.singular_values.len()
+    }
+}
+
+/// The covariance of the estimate in the tangent space, `σ̂² (JᵀJ)⁻¹` with
+/// `σ̂² = 2·cost / (m − n)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Covariance {
+    /// n × n, row-major.
+    pub matrix: Vec<f64>,
+    /// Size n.
+    pub size: usize,
+    /// The residual variance estimate σ̂².
+    pub sigma2: f64,
+    /// Degrees of freedom m − n.
+    pub dof: usize,
+}
+
+impl Covariance {
+    /// Entry (i, j).
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.matrix[i * self.size + j]
+    }
+
+    /// Standard errors: square roots of the diagonal.
+    pub fn std_errors(&self) -> Vec<f64> {
+        (0..self.size).map(|i| self.get(i, i).max(0.0).sqrt()).collect()
+    }
+}
+
+/// Conditioning and (when full rank and m > n) covariance from the linear model at the solution.
+pub(crate) fn analyze(model: &LinearModel, n: usize, m: usize, cost: f64) -> (Conditioning, Option<Covariance>) {
+    // S = column norms of J; zero columns keep scale 1 (they show up as zero singular values).
+    let s: Vec<f64> = (0..n)
+        .map(|i| {
+            let v = model.h[i * n + i].max(0.0).sqrt();
+            if v > 0.0 && v.is_finite() { v } else { 1.0 }
+        })
+        .collect();
+    // (σ descending, V with columns in scaled coordinates).
+    let (sigma, v, tol) = if model.kind == LinearSolver::DenseQr {
+        let a = Mat::from_fn(n, n, |i, j| if i <= j { model.r[j * n + i] / s[j] } else { 0.0 });
+        match a.svd() {
+            Ok(svd) => {
+                let sv: Vec<f64> = (0..n).map(|i| svd.S()[i]).collect();
+                (sv, svd.V().to_owned(), 1e-10)
+            }
+            Err(_) => return (failed(n), None),
+        }
+    } else {
+        let hs = Mat::from_fn(n, n, |i, j| model.h[i * n + j] / (s[i] * s[j]));
+        match hs.self_adjoint_eigen(Side::Lower) {
+            Ok(evd) => {
+                // Ascending eigenvalues → descending singular values.
+                let sv: Vec<f64> = (0..n).rev().map(|i| evd.S()[i].max(0.0).sqrt()).collect();
+                let u = evd.U();
+                let v = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
+                // Forming JᵀJ squares the condition number: half the digits are gone.
+                (sv, v, 1e-7)
+            }
+            Err(_) => return (failed(n), None),
+        }
+    };
+    let smax = sigma.first().copied().unwrap_or(0.0);
+    let rank = sigma.iter().filter(|&&x| x > tol * smax).count();
+    let direction = |j: usize| {
+        let mut d: Vec<f64> = (0..n).map(|i| v[(i, j)] / s[i]).collect();
+        let norm = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+        d.iter_mut().for_each(|x| *x /= norm);
+        d
+    };
+    let null_directions: Vec<Vec<f64>> = (rank..n).rev().map(direction).collect();
+    let weakest_directions: Vec<Vec<f64>> = (0..n).rev().map(direction).collect();
+    let condition_number = if rank < n { f64::INFINITY } else { smax / sigma[n - 1] };
+    let cond = Conditioning {
+        singular_values: sigma.clone(),
+        rank,
+        rank_tolerance: tol,
+        condition_number,
+        null_directions,
+        weakest_directions,
+    };
+    if rank < n || m <= n || !cost.is_finite() {
+        return (cond, None);
+    }
+    let sigma2 = 2.0 * cost / (m - n) as f64;
+    // (JᵀJ)⁻¹ = S⁻¹ V Σ⁻² Vᵀ S⁻¹.
+    let mut matrix = vec![0.0; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            let acc: f64 = (0..n).map(|k| v[(i, k)] * v[(j, k)] / (sigma[k] * sigma[k])).sum();
+            matrix[i * n + j] = sigma2 * acc / (s[i] * s[j]);
+        }
+    }
+    (cond, Some(Covariance { matrix, size: n, sigma2, dof: m - n }))
+}
+
+fn failed(n: usize) -> Conditioning {
+    Conditioning {
+        singular_values: vec![f64::NAN; n],
+        rank: 0,
+        rank_tolerance: 0.0,
+        condition_number: f64::NAN,
+        null_directions: Vec::new(),
+        weakest_directions: Vec::new(),
+    }
+}

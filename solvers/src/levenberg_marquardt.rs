@@ -1,0 +1,228 @@
+//! Levenberg-Marquardt, MINPACK/Ceres grade.
+//!
+//! - Damping `μ D` with `D` = running maximum of `diag(JᵀJ)` clamped to [1e-6, 1e32] (Marquardt
+//!   scaling; the running maximum, as MINPACK, keeps the scaling from collapsing on plateaus).
+//! - Gain ratio ρ = actual / predicted decrease; a step is taken when ρ > 1e-3; μ is updated by
+//!   Nielsen's rule (`μ·max(1/3, 1 − (2ρ − 1)³)` on success, `μ·ν, ν ← 2ν` on failure).
+//! - A step whose trial point cannot be evaluated (NaN, out of domain) is rejected like a bad one.
+//! - Geodesic acceleration (Transtrum & Sethna 2012): the second-order correction
+//!   `a = −(JᵀJ + μD)⁻¹ Jᵀ r_vv`, with `r_vv` the second directional derivative of the residual
+//!   along the step `v` by finite differences, is added as `v + a/2` when `2‖a‖/‖v‖ ≤ 0.75`. It
+//!   bends the step along the curved valley and keeps the iterate from running off onto
+//!   plateaus where plain LM stalls (NIST BoxBOD from start 1). Used on the QR path with the
+//!   trivial loss.
+//! - The last accepted step is kept (Ceres returns the iterate before it).
+
+use crate::solver::{Context, run};
+use crate::{Control, Error, Observer, Options, Problem, Solution, Solver, Termination};
+
+/// Damping beyond which no step can make progress: the iterate is a minimum to working precision.
+const MAX_DAMPING: f64 = 1e32;
+/// Smallest gain ratio of an accepted step.
+const MIN_GAIN_RATIO: f64 = 1e-3;
+/// Finite-difference step (relative to the step `v`) for the second directional derivative.
+const GEODESIC_H: f64 = 0.1;
+/// Largest accepted ratio `2‖a‖/‖v‖` of acceleration to velocity.
+const GEODESIC_ALPHA: f64 = 0.75;
+
+/// The Levenberg-Marquardt solver.
+///
+/// ```
+/// use nlls_solvers::{Euclidean, EvalError, LevenbergMarquardt, Problem, Scalar, Solver};
+/// // Rosenbrock as least squares: r = (10 (x1 − x0²), 1 − x0).
+/// struct Rosenbrock(Euclidean);
+/// impl Problem for Rosenbrock {
+///     type Manifold = Euclidean;
+///     fn manifold(&self) -> &Euclidean { &self.0 }
+///     fn num_blocks(&self) -> usize { 1 }
+///     fn block_size(&self) -> usize { 2 }
+///     fn residual<D: Scalar>(&self, x: &[D], _: usize, r: &mut [D]) -> Result<(), EvalError> {
+///         r[0] = (x[1] - x[0] * x[0]) * 10.0;
+///         r[1] = -x[0] + 1.0;
+///         Ok(())
+///     }
+/// }
+/// let sol = LevenbergMarquardt::default().solve(&Rosenbrock(Euclidean::new(2)), &[-1.2, 1.0]).unwrap();
+/// assert!(sol.report.is_usable());
+/// assert!((sol.params[0] - 1.0).abs() < 1e-8 && (sol.params[1] - 1.0).abs() < 1e-8);
+/// ```
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LevenbergMarquardt {
+    /// Options of every solve.
+    pub options: Options,
+}
+
+impl LevenbergMarquardt {
+    /// A solver with `options`.
+    pub fn new(options: Options) -> Self {
+        Self { options }
+    }
+}
+
+impl Solver for LevenbergMarquardt {
+    fn solve_with_observer<P: Problem>(
+        &self,
+        problem: &P,
+        x0: &[f64],
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        run(problem, x0, &self.options, observer, "levenberg-marquardt", iterate)
+    }
+}
+
+fn update_scaling(ctx: &Context<'_>, diag: &mut [f64], d: &mut [f64]) {
+    ctx.model.diagonal(diag);
+    for (di, &hi) in d.iter_mut().zip(diag.iter()) {
+        *di = di.max(hi.clamp(1e-6, 1e32));
+    }
+}
+
+fn iterate(ctx: &mut Context<'_>) -> Termination {
+    let (n, m) = (ctx.n, ctx.m);
+    let o = ctx.options;
+    let mut d = vec![0.0; n];
+    let mut diag = vec![0.0; n];
+    let mut step = vec![0.0; n];
+    let geodesic = ctx.model.has_jacobian();
+    let (mut r0, mut rh, mut jv, mut accel, mut rhs) = if geodesic {
+        (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; n], vec![0.0; n])
+    } else {
+        Default::default()
+    };
+    let mut have_r0 = false;
+    update_scaling(ctx, &mut diag, &mut d);
+    let mut mu = o.initial_damping;
+    let mut nu = 2.0;
+    loop {
+        if ctx.cost == 0.0 {
+            return Termination::ZeroCost;
+        }
+        let gnorm = ctx.gradient_max_norm();
+        if gnorm <= o.gradient_tolerance {
+            return Termination::GradientTolerance;
+        }
+        if ctx.iterations() >= o.max_iterations {
+            return Termination::MaxIterations;
+        }
+        if ctx.solve_step(mu, &d, &mut step).is_err() {
+            mu *= nu;
+            nu *= 2.0;
+            let control = ctx.record(0.0, gnorm, 0.0, mu, 0.0, false);
+            if mu > MAX_DAMPING {
+                return Termination::DampingLimit;
+            }
+            if control == Control::Stop {
+                return Termination::ObserverStopped;
+            }
+            continue;
+        }
+        if geodesic {
+            if !have_r0 {
+                have_r0 = ctx.residuals(&mut r0);
+            }
+            if have_r0 && add_geodesic_acceleration(ctx, mu, &d, &mut step, &r0, &mut rh, &mut jv, &mut rhs, &mut accel) {
+                // step now holds v + a/2
+            }
+        }
+        let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let small_step = step_norm <= o.parameter_tolerance * (ctx.x_norm() + o.parameter_tolerance);
+        let old_cost = ctx.cost;
+        let trial = ctx.trial_cost(&step);
+        let predicted = ctx.model.predicted_reduction(&step);
+        let (change, ratio) = match trial {
+            Some(c) => {
+                let change = old_cost - c;
+                (change, if predicted > 0.0 { change / predicted } else { -1.0 })
+            }
+            None => (f64::NEG_INFINITY, -1.0),
+        };
+        if change > 0.0 && ratio > MIN_GAIN_RATIO {
+            ctx.accept(old_cost - change);
+            if ctx.linearize().is_err() {
+                // The Jacobian cannot be evaluated at the new point: treat the step as bad.
+                ctx.revert(old_cost);
+                let _ = ctx.linearize();
+                mu *= nu;
+                nu *= 2.0;
+                let control = ctx.record(change, gnorm, step_norm, mu, ratio, false);
+                if mu > MAX_DAMPING {
+                    return Termination::DampingLimit;
+                }
+                if control == Control::Stop {
+                    return Termination::ObserverStopped;
+                }
+                continue;
+            }
+            have_r0 = false;
+            update_scaling(ctx, &mut diag, &mut d);
+            mu *= (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0);
+            nu = 2.0;
+            let control = ctx.record(change, gnorm, step_norm, mu, ratio, true);
+            if change <= o.function_tolerance * old_cost {
+                return Termination::FunctionTolerance;
+            }
+            if small_step {
+                return Termination::ParameterTolerance;
+            }
+            if control == Control::Stop {
+                return Termination::ObserverStopped;
+            }
+        } else {
+            mu *= nu;
+            nu *= 2.0;
+            let control = ctx.record(change, gnorm, step_norm, mu, ratio, false);
+            // A rejected step that changes the cost by rounding only: we are at the minimum.
+            if change.is_finite() && change.abs() <= o.function_tolerance * old_cost {
+                return Termination::FunctionTolerance;
+            }
+            if small_step {
+                return Termination::ParameterTolerance;
+            }
+            if mu > MAX_DAMPING {
+                return Termination::DampingLimit;
+            }
+            if control == Control::Stop {
+                return Termination::ObserverStopped;
+            }
+        }
+    }
+}
+
+/// Replaces the step `v` by `v + a/2` when the geodesic acceleration `a` is small enough.
+#[allow(clippy::too_many_arguments)]
+fn add_geodesic_acceleration(
+    ctx: &mut Context<'_>,
+    mu: f64,
+    d: &[f64],
+    v: &mut [f64],
+    r0: &[f64],
+    rh: &mut [f64],
+    jv: &mut [f64],
+    rhs: &mut [f64],
+    accel: &mut [f64],
+) -> bool {
+    let h = GEODESIC_H;
+    let hv: Vec<f64> = v.iter().map(|x| x * h).collect();
+    if !ctx.trial_residuals(&hv, rh) || !ctx.model.jacobian_times(v, jv) {
+        return false;
+    }
+    // r_vv ≈ (2/h) ((r(x + h v) − r(x)) / h − J v), written into rh.
+    for ((a, &b), &c) in rh.iter_mut().zip(r0).zip(jv.iter()) {
+        *a = 2.0 / h * ((*a - b) / h - c);
+    }
+    if !ctx.model.jacobian_transpose_times(rh, rhs) {
+        return false;
+    }
+    if ctx.model.solve_normal(mu, d, rhs, accel).is_err() {
+        return false;
+    }
+    let vn = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let an = accel.iter().map(|x| x * x).sum::<f64>().sqrt();
+    if !(2.0 * an <= GEODESIC_ALPHA * vn) {
+        return false;
+    }
+    for (vi, ai) in v.iter_mut().zip(accel.iter()) {
+        *vi += 0.5 * ai;
+    }
+    true
+}

@@ -1,0 +1,71 @@
+//! # nlls-solvers
+//!
+//! The core of nlls: a [`Problem`] trait of residual blocks over a [`Manifold`], three
+//! Jacobian sources behind it ([`JacobianSource`]: the problem's analytic Jacobian, num-dual
+//! dual numbers from one generic residual, central differences), and two interchangeable
+//! solvers on faer, [`GaussNewton`] and [`LevenbergMarquardt`], sharing [`Options`] and
+//! [`Report`].
+//!
+//! A solver visits the residual blocks one at a time and either accumulates `JᵀJ`, `Jᵀr`
+//! (Cholesky, for millions of rows) or stacks `[J | r]` for a QR factorization (accurate, for
+//! small and ill-conditioned problems), as Ceres' `DENSE_NORMAL_CHOLESKY` and `DENSE_QR`.
+//!
+//! ```
+//! use nlls_solvers::{Euclidean, EvalError, LevenbergMarquardt, Problem, Scalar, Solver};
+//!
+//! /// Misra1a: y = b1 (1 − exp(−b2 x)).
+//! struct Misra1a { x: Vec<f64>, y: Vec<f64>, space: Euclidean }
+//!
+//! impl Problem for Misra1a {
+//!     type Manifold = Euclidean;
+//!     fn manifold(&self) -> &Euclidean { &self.space }
+//!     fn num_blocks(&self) -> usize { self.x.len() }
+//!     fn block_size(&self) -> usize { 1 }
+//!     fn residual<D: Scalar>(&self, b: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+//!         r[0] = D::from(self.y[i]) - b[0] * (-(b[1] * self.x[i]).exp() + 1.0);
+//!         Ok(())
+//!     }
+//! }
+//!
+//! let x: Vec<f64> = (1..=10).map(|i| 50.0 * i as f64).collect();
+//! let y: Vec<f64> = x.iter().map(|x| 240.0 * (1.0 - (-5.5e-4 * x).exp())).collect();
+//! let problem = Misra1a { x, y, space: Euclidean::new(2) };
+//! let solution = LevenbergMarquardt::default().solve(&problem, &[500.0, 1e-4]).unwrap();
+//! assert!((solution.params[0] - 240.0).abs() < 1e-6);
+//! println!("{}", solution.report);
+//! ```
+
+mod analysis;
+mod checker;
+mod error;
+mod gauss_newton;
+mod jacobian;
+mod levenberg_marquardt;
+mod linear;
+mod loss;
+mod manifold;
+mod observer;
+mod options;
+mod pass;
+mod problem;
+mod report;
+mod scalar;
+mod solver;
+
+pub use analysis::{Conditioning, Covariance};
+pub use checker::{JacobianCheck, check_jacobians};
+pub use error::{Error, EvalError};
+pub use gauss_newton::GaussNewton;
+pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT};
+pub use levenberg_marquardt::LevenbergMarquardt;
+pub use loss::Loss;
+pub use manifold::{Euclidean, Manifold};
+pub use observer::{Control, Observer};
+pub use options::{LinearSolver, Options};
+pub use problem::Problem;
+pub use report::{IterationRecord, Report, Termination, Timings};
+pub use scalar::{DualNum, Scalar};
+pub use solver::{AnySolver, Method, Solution, Solver};
+
+/// The num-dual crate, for writing residuals with its types.
+pub use num_dual;

@@ -1,0 +1,238 @@
+//! The linearized model at the current point and its (damped) step, on faer.
+//!
+//! Two ways to the same model `½‖J δ + r‖²`:
+//! - QR: factor the stacked `[J | r] = Q [R  Qᵀr; 0  ρ]` once per linearization; a damped step
+//!   solves `min ‖[R; √μ D^½] δ + [Qᵀr; 0]‖` with a second, `2n × (n+1)` QR (MINPACK's way), so
+//!   the conditioning of `J` is never squared.
+//! - Cholesky: `JᵀJ` and `Jᵀr` accumulated block by block; `(JᵀJ + μ D) δ = −Jᵀr`.
+//!
+//! Buffers are allocated once per solve; nothing is allocated per iteration. `JᵀJ` is never
+//! inverted to solve.
+
+use crate::pass::Pass;
+use crate::{EvalError, LinearSolver};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt;
+use faer::linalg::qr::no_pivoting::factor as qr;
+use faer::{MatMut, MatRef, Par};
+
+/// The step could not be solved: the damped system is singular to working precision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Singular;
+
+pub(crate) struct LinearModel {
+    pub(crate) kind: LinearSolver,
+    m: usize,
+    n: usize,
+    /// `JᵀJ`, row-major, full.
+    pub(crate) h: Vec<f64>,
+    /// `Jᵀr`.
+    pub(crate) g: Vec<f64>,
+    /// QR path: `[J | r]` column-major, factored in place.
+    jr: Vec<f64>,
+    /// QR path: a copy of `J` (column-major) for `J v`, kept only for geodesic acceleration.
+    j_copy: Option<Vec<f64>>,
+    /// QR path: `R` (n×n, column-major, upper) and `Qᵀr`.
+    pub(crate) r: Vec<f64>,
+    pub(crate) qtr: Vec<f64>,
+    q_coeff: Vec<f64>,
+    work: Vec<f64>,
+    work_q: Vec<f64>,
+    chol: Vec<f64>,
+    mem: MemBuffer,
+}
+
+impl LinearModel {
+    pub(crate) fn new(kind: LinearSolver, m: usize, n: usize, keep_jacobian: bool) -> Self {
+        let (jr, q_coeff, bs) = if kind == LinearSolver::DenseQr {
+            let bs = qr::recommended_block_size::<f64>(m, n + 1);
+            (vec![0.0; m * (n + 1)], vec![0.0; bs * m.min(n + 1)], bs)
+        } else {
+            (Vec::new(), Vec::new(), 1)
+        };
+        let bs2 = qr::recommended_block_size::<f64>(2 * n, n + 1);
+        let req = StackReq::any_of(&[
+            qr::qr_in_place_scratch::<f64>(m, n + 1, bs, Par::Seq, Default::default()),
+            qr::qr_in_place_scratch::<f64>(2 * n, n + 1, bs2, Par::Seq, Default::default()),
+            llt::factor::cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default()),
+            llt::solve::solve_in_place_scratch::<f64>(n, 1, Par::Seq),
+        ]);
+        Self {
+            kind,
+            m,
+            n,
+            h: vec![0.0; n * n],
+            g: vec![0.0; n],
+            jr,
+            j_copy: (keep_jacobian && kind == LinearSolver::DenseQr).then(|| vec![0.0; m * n]),
+            r: vec![0.0; n * n],
+            qtr: vec![0.0; n],
+            q_coeff,
+            work: vec![0.0; 2 * n * (n + 1)],
+            work_q: vec![0.0; bs2 * (2 * n).min(n + 1)],
+            chol: vec![0.0; n * n],
+            mem: MemBuffer::new(req),
+        }
+    }
+
+    /// Linearizes at `x`: fills `JᵀJ`, `Jᵀr` (and the QR factors); returns the cost.
+    pub(crate) fn linearize(&mut self, pass: &mut dyn Pass, x: &[f64]) -> Result<f64, EvalError> {
+        let (m, n) = (self.m, self.n);
+        match self.kind {
+            LinearSolver::DenseQr => {
+                let cost = pass.stacked(x, &mut self.jr)?;
+                if let Some(copy) = &mut self.j_copy {
+                    copy.copy_from_slice(&self.jr[..m * n]);
+                }
+                let bs = self.q_coeff.len() / m.min(n + 1);
+                let a = MatMut::from_column_major_slice_mut(&mut self.jr, m, n + 1);
+                let q = MatMut::from_column_major_slice_mut(&mut self.q_coeff, bs, m.min(n + 1));
+                qr::qr_in_place(a, q, Par::Seq, MemStack::new(&mut self.mem), Default::default());
+                // R is the top n×n of the factored matrix, Qᵀr the top of its last column.
+                for c in 0..n {
+                    for row in 0..n {
+                        self.r[c * n + row] = if row <= c && row < m { self.jr[c * m + row] } else { 0.0 };
+                    }
+                    self.qtr[c] = if c < m { self.jr[n * m + c] } else { 0.0 };
+                }
+                // JᵀJ = RᵀR, Jᵀr = RᵀQᵀr.
+                for a in 0..n {
+                    for b in 0..n {
+                        let k = a.min(b);
+                        self.h[a * n + b] =
+                            (0..=k).map(|i| self.r[a * n + i] * self.r[b * n + i]).sum();
+                    }
+                    self.g[a] = (0..=a).map(|i| self.r[a * n + i] * self.qtr[i]).sum();
+                }
+                Ok(cost)
+            }
+            _ => pass.normal_equations(x, &mut self.h, &mut self.g),
+        }
+    }
+
+    /// `diag(JᵀJ)`.
+    pub(crate) fn diagonal(&self, out: &mut [f64]) {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.h[i * self.n + i];
+        }
+    }
+
+    /// Solves `(JᵀJ + μ diag(d)) δ = −Jᵀr` (least-squares form on the QR path).
+    pub(crate) fn solve(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
+        let n = self.n;
+        match self.kind {
+            LinearSolver::DenseQr => {
+                if mu == 0.0 {
+                    for (s, q) in step.iter_mut().zip(&self.qtr) {
+                        *s = -q;
+                    }
+                    back_substitute(&self.r, n, n, step)?;
+                } else {
+                    // [R  Qᵀr; √(μ d) 0], 2n × (n+1) column-major.
+                    let rows = 2 * n;
+                    self.work.fill(0.0);
+                    for c in 0..n {
+                        for row in 0..=c {
+                            self.work[c * rows + row] = self.r[c * n + row];
+                        }
+                        self.work[c * rows + n + c] = (mu * d[c]).sqrt();
+                        self.work[n * rows + c] = self.qtr[c];
+                    }
+                    let bs = self.work_q.len() / rows.min(n + 1);
+                    let a = MatMut::from_column_major_slice_mut(&mut self.work, rows, n + 1);
+                    let q = MatMut::from_column_major_slice_mut(&mut self.work_q, bs, rows.min(n + 1));
+                    qr::qr_in_place(a, q, Par::Seq, MemStack::new(&mut self.mem), Default::default());
+                    for (i, s) in step.iter_mut().enumerate() {
+                        *s = -self.work[n * rows + i];
+                    }
+                    back_substitute(&self.work, rows, n, step)?;
+                }
+            }
+            _ => {
+                let g = std::mem::take(&mut self.g);
+                let r = self.solve_normal(mu, d, &g, step);
+                self.g = g;
+                r?;
+            }
+        }
+        if step.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(Singular) }
+    }
+
+    /// Solves `(JᵀJ + μ diag(d)) out = −rhs` by Cholesky of the normal equations.
+    pub(crate) fn solve_normal(&mut self, mu: f64, d: &[f64], rhs: &[f64], out: &mut [f64]) -> Result<(), Singular> {
+        let n = self.n;
+        for a in 0..n {
+            for b in 0..n {
+                self.chol[b * n + a] = self.h[a * n + b];
+            }
+            self.chol[a * n + a] += mu * d[a];
+        }
+        let l = MatMut::from_column_major_slice_mut(&mut self.chol, n, n);
+        llt::factor::cholesky_in_place(l, Default::default(), Par::Seq, MemStack::new(&mut self.mem), Default::default())
+            .map_err(|_| Singular)?;
+        for (o, g) in out.iter_mut().zip(rhs) {
+            *o = -g;
+        }
+        let l = MatRef::from_column_major_slice(&self.chol, n, n);
+        let x = MatMut::from_column_major_slice_mut(out, n, 1);
+        llt::solve::solve_in_place(l, x, Par::Seq, MemStack::new(&mut self.mem));
+        if out.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(Singular) }
+    }
+
+    /// Decrease of the model cost for step δ: `−gᵀδ − ½ δᵀJᵀJδ`.
+    pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
+        let n = self.n;
+        let mut quad = 0.0;
+        for a in 0..n {
+            let row: f64 = (0..n).map(|b| self.h[a * n + b] * step[b]).sum();
+            quad += step[a] * row;
+        }
+        let lin: f64 = self.g.iter().zip(step).map(|(g, s)| g * s).sum();
+        -lin - 0.5 * quad
+    }
+
+    /// `J v` into `out` (QR path with a kept Jacobian only).
+    pub(crate) fn jacobian_times(&self, v: &[f64], out: &mut [f64]) -> bool {
+        let Some(j) = &self.j_copy else { return false };
+        out.fill(0.0);
+        for (c, vc) in v.iter().enumerate() {
+            for (o, jc) in out.iter_mut().zip(&j[c * self.m..(c + 1) * self.m]) {
+                *o += jc * vc;
+            }
+        }
+        true
+    }
+
+    /// `Jᵀ w` into `out` (QR path with a kept Jacobian only).
+    pub(crate) fn jacobian_transpose_times(&self, w: &[f64], out: &mut [f64]) -> bool {
+        let Some(j) = &self.j_copy else { return false };
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = j[c * self.m..(c + 1) * self.m].iter().zip(w).map(|(a, b)| a * b).sum();
+        }
+        true
+    }
+
+    /// Whether `J v` products are available.
+    pub(crate) fn has_jacobian(&self) -> bool {
+        self.j_copy.is_some()
+    }
+}
+
+/// Solves `U x = b` in place for the upper-triangular top n×n of a column-major matrix with
+/// leading dimension `ld`; a zero or negligible pivot is [`Singular`].
+fn back_substitute(u: &[f64], ld: usize, n: usize, x: &mut [f64]) -> Result<(), Singular> {
+    let max_pivot = (0..n).map(|i| u[i * ld + i].abs()).fold(0.0, f64::max);
+    let tiny = max_pivot * f64::EPSILON * n as f64;
+    for i in (0..n).rev() {
+        let pivot = u[i * ld + i];
+        if !(pivot.abs() > tiny) {
+            return Err(Singular);
+        }
+        let mut s = x[i];
+        for c in i + 1..n {
+            s -= u[c * ld + i] * x[c];
+        }
+        x[i] = s / pivot;
+    }
+    Ok(())
+}

@@ -1,0 +1,135 @@
+//! Parameter spaces: where the unknowns live and how a small update moves them.
+//!
+//! A [`Manifold`] stores a point as an *ambient* vector (for a pose: translation and rotation
+//! matrix) and moves it by a *tangent* update `x ⊞ δ` (for a pose: the lecture's
+//! `T(k+1) = T(k) · T(q)`). Jacobians are taken with respect to `δ` at `δ = 0`, so the solver
+//! works with as many unknowns as the space has degrees of freedom.
+
+use crate::Scalar;
+
+/// A parameter space with a retraction `x ⊞ δ`.
+pub trait Manifold {
+    /// Length of the stored (ambient) vector.
+    fn ambient_size(&self) -> usize;
+    /// Degrees of freedom: length of the tangent update `δ`.
+    fn tangent_size(&self) -> usize;
+    /// `out = x ⊞ δ`, generic so that dual numbers seeded in `δ` give exact derivatives at `δ = 0`.
+    ///
+    /// Must be exact to first order at `δ = 0` for every scalar type: avoid formulas whose
+    /// derivative is undefined there (such as `sqrt(δ·δ)`).
+    fn plus<D: Scalar>(&self, x: &[f64], delta: &[D], out: &mut [D]);
+    /// `out = x ⊞ δ` for an accepted step; may also re-normalize (re-orthogonalize a rotation).
+    fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
+        self.plus(x, delta, out)
+    }
+    /// Typical size of each tangent coordinate at `x`, used to choose finite-difference steps.
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
+        let _ = x;
+        out.fill(1.0);
+    }
+}
+
+/// The plain vector space `R^n`: `x ⊞ δ = x + δ`.
+///
+/// ```
+/// use nlls_solvers::{Euclidean, Manifold};
+/// let m = Euclidean::new(2);
+/// let mut out = [0.0; 2];
+/// m.plus(&[1.0, 2.0], &[0.5, -1.0], &mut out);
+/// assert_eq!(out, [1.5, 1.0]);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Euclidean {
+    n: usize,
+}
+
+impl Euclidean {
+    /// `R^n`.
+    pub fn new(n: usize) -> Self {
+        Self { n }
+    }
+}
+
+impl Manifold for Euclidean {
+    fn ambient_size(&self) -> usize {
+        self.n
+    }
+    fn tangent_size(&self) -> usize {
+        self.n
+    }
+    fn plus<D: Scalar>(&self, x: &[f64], delta: &[D], out: &mut [D]) {
+        for ((o, &xi), &di) in out.iter_mut().zip(x).zip(delta) {
+            *o = di + xi;
+        }
+    }
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
+        for (o, &xi) in out.iter_mut().zip(x) {
+            // Relative steps for parameters of any magnitude; unit steps at zero.
+            *o = if xi.abs() > 1e-8 { xi.abs() } else { 1.0 };
+        }
+    }
+}
+
+macro_rules! product_manifold {
+    ($($name:ident $idx:tt),+) => {
+        /// The product of manifolds: blocks stored one after another, updated independently.
+        impl<$($name: Manifold),+> Manifold for ($($name,)+) {
+            fn ambient_size(&self) -> usize {
+                0 $(+ self.$idx.ambient_size())+
+            }
+            fn tangent_size(&self) -> usize {
+                0 $(+ self.$idx.tangent_size())+
+            }
+            fn plus<D: Scalar>(&self, x: &[f64], delta: &[D], out: &mut [D]) {
+                let (mut a, mut t) = (0, 0);
+                $(
+                    let (na, nt) = (self.$idx.ambient_size(), self.$idx.tangent_size());
+                    self.$idx.plus(&x[a..a + na], &delta[t..t + nt], &mut out[a..a + na]);
+                    a += na;
+                    t += nt;
+                )+
+                let _ = (a, t);
+            }
+            fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
+                let (mut a, mut t) = (0, 0);
+                $(
+                    let (na, nt) = (self.$idx.ambient_size(), self.$idx.tangent_size());
+                    self.$idx.retract(&x[a..a + na], &delta[t..t + nt], &mut out[a..a + na]);
+                    a += na;
+                    t += nt;
+                )+
+                let _ = (a, t);
+            }
+            fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
+                let (mut a, mut t) = (0, 0);
+                $(
+                    let (na, nt) = (self.$idx.ambient_size(), self.$idx.tangent_size());
+                    self.$idx.tangent_scale(&x[a..a + na], &mut out[t..t + nt]);
+                    a += na;
+                    t += nt;
+                )+
+                let _ = (a, t);
+            }
+        }
+    };
+}
+
+product_manifold!(A 0, B 1);
+product_manifold!(A 0, B 1, C 2);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn product_splits_blocks() {
+        let m = (Euclidean::new(1), Euclidean::new(2));
+        assert_eq!((m.ambient_size(), m.tangent_size()), (3, 3));
+        let mut out = [0.0; 3];
+        m.plus(&[1.0, 2.0, 3.0], &[0.1, 0.2, 0.3], &mut out);
+        assert_eq!(out, [1.1, 2.2, 3.3]);
+        let mut s = [0.0; 3];
+        m.tangent_scale(&[0.0, -4.0, 2.0], &mut s);
+        assert_eq!(s, [1.0, 4.0, 2.0]);
+    }
+}

@@ -1,0 +1,127 @@
+//! Options shared by every solver.
+
+use crate::{Error, JacobianSource, Loss};
+
+/// How the linearized step is solved (Ceres' `DENSE_QR` / `DENSE_NORMAL_CHOLESKY`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LinearSolver {
+    /// QR for up to [`LinearSolver::AUTO_QR_MAX_RESIDUALS`] residuals, Cholesky beyond.
+    #[default]
+    Auto,
+    /// Householder QR of the stacked Jacobian `[J | r]`: accurate to the conditioning of `J`;
+    /// stores the `m × (n+1)` matrix.
+    DenseQr,
+    /// Cholesky of the normal equations `JᵀJ`, accumulated block by block: fast, memory
+    /// independent of the number of rows; squares the condition number.
+    DenseNormalCholesky,
+}
+
+impl LinearSolver {
+    /// Problems with at most this many residuals use QR under `Auto`.
+    pub const AUTO_QR_MAX_RESIDUALS: usize = 4096;
+
+    /// The concrete solver for `m` residuals (never `Auto`).
+    pub fn resolve(self, m: usize) -> LinearSolver {
+        match self {
+            LinearSolver::Auto if m <= Self::AUTO_QR_MAX_RESIDUALS => LinearSolver::DenseQr,
+            LinearSolver::Auto => LinearSolver::DenseNormalCholesky,
+            other => other,
+        }
+    }
+
+    /// `auto`, `qr` or `cholesky`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            LinearSolver::Auto => "auto",
+            LinearSolver::DenseQr => "qr",
+            LinearSolver::DenseNormalCholesky => "cholesky",
+        }
+    }
+}
+
+/// Options of a solve; the same for Gauss-Newton and Levenberg-Marquardt.
+///
+/// Tolerances follow Ceres' definitions:
+/// - function: stop when `|Δcost| / cost ≤ function_tolerance` after an accepted step;
+/// - gradient: stop when `‖Jᵀr‖∞ ≤ gradient_tolerance`;
+/// - parameter: stop when `‖δ‖ ≤ parameter_tolerance · (‖x‖ + parameter_tolerance)`.
+///
+/// ```
+/// use nlls_solvers::Options;
+/// let o = Options { max_iterations: 500, ..Options::default() };
+/// assert!(o.validate().is_ok());
+/// assert!(Options { function_tolerance: -1.0, ..o }.validate().is_err());
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    /// Maximum number of iterations (accepted and rejected steps). Default 100.
+    pub max_iterations: usize,
+    /// Relative cost-change tolerance. Default 1e-10.
+    pub function_tolerance: f64,
+    /// Gradient max-norm tolerance. Default 1e-12.
+    pub gradient_tolerance: f64,
+    /// Relative step-size tolerance. Default 1e-10.
+    pub parameter_tolerance: f64,
+    /// Jacobian source. Default [`JacobianSource::Auto`].
+    pub jacobian: JacobianSource,
+    /// Linear solver. Default [`LinearSolver::Auto`].
+    pub linear_solver: LinearSolver,
+    /// Robust loss per residual block. Default [`Loss::Trivial`].
+    pub loss: Loss,
+    /// Levenberg-Marquardt: initial damping μ relative to the scaled `diag(JᵀJ)`. Default 1e-3.
+    pub initial_damping: f64,
+    /// Levenberg-Marquardt: geodesic acceleration (Transtrum & Sethna) — a second-order
+    /// correction along the step that keeps the iterate off plateaus (BoxBOD). Costs one extra
+    /// residual pass per step. Default on.
+    pub geodesic_acceleration: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            function_tolerance: 1e-10,
+            gradient_tolerance: 1e-12,
+            parameter_tolerance: 1e-10,
+            jacobian: JacobianSource::Auto,
+            linear_solver: LinearSolver::Auto,
+            loss: Loss::Trivial,
+            initial_damping: 1e-3,
+            geodesic_acceleration: true,
+        }
+    }
+}
+
+impl Options {
+    /// Tight tolerances for reference-quality answers (NIST StRD): 1e-15 and 1000 iterations.
+    pub fn tight() -> Self {
+        Self {
+            max_iterations: 1000,
+            function_tolerance: 1e-15,
+            gradient_tolerance: 1e-15,
+            parameter_tolerance: 1e-15,
+            ..Self::default()
+        }
+    }
+
+    /// Checks every field; the solvers call it before starting.
+    pub fn validate(&self) -> Result<(), Error> {
+        let non_negative = |name: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::InvalidOptions(format!("{name} must be finite and ≥ 0, got {v}")))
+            }
+        };
+        non_negative("function_tolerance", self.function_tolerance)?;
+        non_negative("gradient_tolerance", self.gradient_tolerance)?;
+        non_negative("parameter_tolerance", self.parameter_tolerance)?;
+        if !(self.initial_damping.is_finite() && self.initial_damping > 0.0) {
+            return Err(Error::InvalidOptions(format!(
+                "initial_damping must be finite and > 0, got {}",
+                self.initial_damping
+            )));
+        }
+        self.loss.validate()
+    }
+}

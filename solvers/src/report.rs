@@ -1,0 +1,218 @@
+//! What a solve reports: why it stopped, the cost history, counts and timings.
+
+use std::fmt;
+use std::time::Duration;
+
+/// Why a solve stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Termination {
+    /// `|Δcost| / cost` fell below the function tolerance.
+    FunctionTolerance,
+    /// `‖Jᵀr‖∞` fell below the gradient tolerance.
+    GradientTolerance,
+    /// The step fell below the parameter tolerance.
+    ParameterTolerance,
+    /// The cost is exactly zero: nothing left to fit.
+    ZeroCost,
+    /// Levenberg-Marquardt: no step decreased the cost even with maximal damping; the iterate
+    /// is a minimum to working precision.
+    DampingLimit,
+    /// Gauss-Newton: no fraction of the Gauss-Newton step decreased the cost.
+    LineSearchFailed,
+    /// Gauss-Newton: `JᵀJ` is singular, the step is undetermined.
+    RankDeficient,
+    /// The iteration limit was reached before convergence.
+    MaxIterations,
+    /// The observer stopped the solve.
+    ObserverStopped,
+}
+
+impl Termination {
+    /// True for the reasons that mean a converged solution.
+    pub fn is_converged(&self) -> bool {
+        matches!(
+            self,
+            Termination::FunctionTolerance
+                | Termination::GradientTolerance
+                | Termination::ParameterTolerance
+                | Termination::ZeroCost
+                | Termination::DampingLimit
+        )
+    }
+
+    /// Snake-case name, as in the JSON output.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Termination::FunctionTolerance => "function_tolerance",
+            Termination::GradientTolerance => "gradient_tolerance",
+            Termination::ParameterTolerance => "parameter_tolerance",
+            Termination::ZeroCost => "zero_cost",
+            Termination::DampingLimit => "damping_limit",
+            Termination::LineSearchFailed => "line_search_failed",
+            Termination::RankDeficient => "rank_deficient",
+            Termination::MaxIterations => "max_iterations",
+            Termination::ObserverStopped => "observer_stopped",
+        }
+    }
+}
+
+impl fmt::Display for Termination {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One iteration: a trial step, accepted or rejected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IterationRecord {
+    /// Iteration number, from 1 (0 is the start).
+    pub iteration: usize,
+    /// Cost ½Σρ(‖r‖²) after the iteration (at the accepted point).
+    pub cost: f64,
+    /// Cost decrease of the trial step (negative when it was rejected for increasing the cost).
+    pub cost_change: f64,
+    /// `‖Jᵀr‖∞` at the point the step started from.
+    pub gradient_max_norm: f64,
+    /// Euclidean norm of the tangent step.
+    pub step_norm: f64,
+    /// Damping μ (0 for Gauss-Newton).
+    pub damping: f64,
+    /// Actual over predicted cost decrease (Gauss-Newton: the line-search step fraction).
+    pub gain_ratio: f64,
+    /// Whether the step was taken.
+    pub accepted: bool,
+    /// Wall time of this iteration.
+    pub iteration_time: Duration,
+    /// Wall time since the solve started.
+    pub total_time: Duration,
+}
+
+/// Wall time spent per activity.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Timings {
+    /// Residual-only passes (trial costs).
+    pub residual: Duration,
+    /// Linearization passes (residual, Jacobian and their accumulation).
+    pub jacobian: Duration,
+    /// Factorizations and step solves.
+    pub linear_solve: Duration,
+    /// The whole solve, final analysis included.
+    pub total: Duration,
+}
+
+/// The report of a solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Report {
+    /// `gauss-newton` or `levenberg-marquardt`.
+    pub solver: &'static str,
+    /// The Jacobian source used (resolved).
+    pub jacobian: &'static str,
+    /// The linear solver used (resolved).
+    pub linear_solver: &'static str,
+    /// Why it stopped.
+    pub termination: Termination,
+    /// Cost at the start, ½Σρ(‖r‖²).
+    pub initial_cost: f64,
+    /// Cost at the returned parameters.
+    pub final_cost: f64,
+    /// One record per iteration.
+    pub iterations: Vec<IterationRecord>,
+    /// Number of residual-only passes over the data.
+    pub residual_evaluations: usize,
+    /// Number of linearization passes over the data.
+    pub jacobian_evaluations: usize,
+    /// Number of residuals `m`.
+    pub num_residuals: usize,
+    /// Number of unknowns `n` (tangent dimension).
+    pub num_parameters: usize,
+    /// Where the time went.
+    pub timings: Timings,
+}
+
+impl Report {
+    /// Number of iterations (accepted and rejected steps).
+    pub fn num_iterations(&self) -> usize {
+        self.iterations.len()
+    }
+
+    /// Number of accepted steps.
+    pub fn num_accepted(&self) -> usize {
+        self.iterations.iter().filter(|r| r.accepted).count()
+    }
+
+    /// True when the parameters can be used: converged, stopped by the iteration limit or by the
+    /// observer (as Ceres' `IsSolutionUsable`), with a finite cost.
+    pub fn is_usable(&self) -> bool {
+        self.final_cost.is_finite()
+            && (self.termination.is_converged()
+                || matches!(self.termination, Termination::MaxIterations | Termination::ObserverStopped))
+    }
+
+    /// The Ceres-style header line of the iteration log.
+    pub fn header() -> &'static str {
+        "iter      cost      cost_change  |gradient|   |step|    gain_ratio  damping   accepted  iter_time  total_time"
+    }
+
+    /// One Ceres-style line of the iteration log.
+    pub fn format_record(r: &IterationRecord) -> String {
+        format!(
+            "{:4} {:13.6e} {:11.2e} {:11.2e} {:11.2e} {:11.2e} {:10.2e} {:>6} {:11.2e} {:11.2e}",
+            r.iteration,
+            r.cost,
+            r.cost_change,
+            r.gradient_max_norm,
+            r.step_norm,
+            r.gain_ratio,
+            r.damping,
+            if r.accepted { "yes" } else { "no" },
+            r.iteration_time.as_secs_f64(),
+            r.total_time.as_secs_f64()
+        )
+    }
+}
+
+impl fmt::Display for Report {
+    /// The iteration log followed by a summary, as Ceres' `FullReport`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "{}", Self::header())?;
+        writeln!(
+            f,
+            "{:4} {:13.6e} {:11.2e} {:11.2e} {:11.2e} {:11.2e} {:10.2e} {:>6} {:11.2e} {:11.2e}",
+            0, self.initial_cost, 0.0, f64::NAN, 0.0, 0.0, 0.0, "-", 0.0, 0.0
+        )?;
+        for r in &self.iterations {
+            writeln!(f, "{}", Self::format_record(r))?;
+        }
+        writeln!(f)?;
+        writeln!(f, "Solver summary ({}, {} Jacobian, {} linear solver)", self.solver, self.jacobian, self.linear_solver)?;
+        writeln!(f, "  residuals / parameters   {} / {}", self.num_residuals, self.num_parameters)?;
+        writeln!(f, "  initial cost             {:.12e}", self.initial_cost)?;
+        writeln!(f, "  final cost               {:.12e}", self.final_cost)?;
+        writeln!(f, "  change                   {:.6e}", self.initial_cost - self.final_cost)?;
+        writeln!(
+            f,
+            "  iterations               {} ({} accepted)",
+            self.num_iterations(),
+            self.num_accepted()
+        )?;
+        writeln!(
+            f,
+            "  evaluations              {} residual, {} Jacobian",
+            self.residual_evaluations, self.jacobian_evaluations
+        )?;
+        writeln!(
+            f,
+            "  time (s)                 residual {:.6}, Jacobian {:.6}, linear {:.6}, total {:.6}",
+            self.timings.residual.as_secs_f64(),
+            self.timings.jacobian.as_secs_f64(),
+            self.timings.linear_solve.as_secs_f64(),
+            self.timings.total.as_secs_f64()
+        )?;
+        write!(
+            f,
+            "  termination              {}{}",
+            self.termination,
+            if self.is_usable() { "" } else { " (not usable)" }
+        )
+    }
+}

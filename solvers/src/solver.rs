@@ -1,0 +1,298 @@
+//! The `Solver` trait, the solution it returns, and the machinery both solvers share.
+
+use crate::analysis::{Conditioning, Covariance, analyze};
+use crate::linear::{LinearModel, Singular};
+use crate::observer::Silent;
+use crate::pass::{Pass, make_pass};
+use crate::{
+    Control, Error, EvalError, GaussNewton, IterationRecord, LevenbergMarquardt, Manifold, Observer, Options,
+    Problem, Report, Termination, Timings,
+};
+use std::time::Instant;
+
+/// The result of a solve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// The estimate (ambient coordinates).
+    pub params: Vec<f64>,
+    /// How the solve went.
+    pub report: Report,
+    /// Rank and conditioning of the column-scaled Jacobian at the estimate.
+    pub conditioning: Conditioning,
+    /// `σ̂² (JᵀJ)⁻¹` in the tangent space; `None` when rank-deficient or without redundancy.
+    pub covariance: Option<Covariance>,
+    /// Raw residual norm ‖r_i‖ of every block at the estimate.
+    pub block_norms: Vec<f64>,
+}
+
+/// A nonlinear least-squares solver. [`GaussNewton`] and [`LevenbergMarquardt`] implement it
+/// with the same [`Options`] and [`Report`]; [`Method`] picks one at run time.
+pub trait Solver {
+    /// Solves `problem` from `x0` (ambient coordinates).
+    fn solve<P: Problem>(&self, problem: &P, x0: &[f64]) -> Result<Solution, Error> {
+        self.solve_with_observer(problem, x0, &mut Silent)
+    }
+
+    /// Solves, calling `observer` after every iteration; it may stop the solve.
+    fn solve_with_observer<P: Problem>(
+        &self,
+        problem: &P,
+        x0: &[f64],
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error>;
+}
+
+/// Either solver, chosen at run time.
+///
+/// ```
+/// use nlls_solvers::{Method, Options, Solver};
+/// let solver = Method::LevenbergMarquardt.with_options(Options::default());
+/// # let _ = solver;
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// The lecture's Gauss-Newton (with step halving as a safeguard).
+    GaussNewton,
+    /// Levenberg-Marquardt.
+    #[default]
+    LevenbergMarquardt,
+}
+
+impl Method {
+    /// A solver of this kind with `options`.
+    pub fn with_options(self, options: Options) -> AnySolver {
+        AnySolver { method: self, options }
+    }
+
+    /// `gn` or `lm`.
+    pub fn short_name(&self) -> &'static str {
+        match self {
+            Method::GaussNewton => "gn",
+            Method::LevenbergMarquardt => "lm",
+        }
+    }
+}
+
+/// A solver whose kind is chosen at run time (see [`Method`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnySolver {
+    /// Which solver.
+    pub method: Method,
+    /// Its options.
+    pub options: Options,
+}
+
+impl Solver for AnySolver {
+    fn solve_with_observer<P: Problem>(
+        &self,
+        problem: &P,
+        x0: &[f64],
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        match self.method {
+            Method::GaussNewton => GaussNewton::new(self.options.clone()).solve_with_observer(problem, x0, observer),
+            Method::LevenbergMarquardt => {
+                LevenbergMarquardt::new(self.options.clone()).solve_with_observer(problem, x0, observer)
+            }
+        }
+    }
+}
+
+/// State of a running solve, shared by the iteration loops.
+pub(crate) struct Context<'a> {
+    pub(crate) pass: Box<dyn Pass + 'a>,
+    pub(crate) model: LinearModel,
+    pub(crate) options: &'a Options,
+    observer: &'a mut dyn Observer,
+    pub(crate) x: Vec<f64>,
+    pub(crate) x_trial: Vec<f64>,
+    pub(crate) cost: f64,
+    pub(crate) n: usize,
+    pub(crate) m: usize,
+    records: Vec<IterationRecord>,
+    start: Instant,
+    last: Instant,
+    timings: Timings,
+    residual_evaluations: usize,
+    jacobian_evaluations: usize,
+    linearized_at_x: bool,
+}
+
+impl Context<'_> {
+    /// Relinearizes at the current `x`; returns the cost there.
+    pub(crate) fn linearize(&mut self) -> Result<f64, EvalError> {
+        let t = Instant::now();
+        let r = self.model.linearize(self.pass.as_mut(), &self.x);
+        self.timings.jacobian += t.elapsed();
+        self.jacobian_evaluations += 1;
+        self.linearized_at_x = r.is_ok();
+        r
+    }
+
+    /// Cost at `x ⊞ step` (kept in `x_trial`); `None` if the residual cannot be evaluated there.
+    pub(crate) fn trial_cost(&mut self, step: &[f64]) -> Option<f64> {
+        let t = Instant::now();
+        self.pass.retract(&self.x, step, &mut self.x_trial);
+        let c = self.pass.cost(&self.x_trial).ok();
+        self.timings.residual += t.elapsed();
+        self.residual_evaluations += 1;
+        c.filter(|c| c.is_finite())
+    }
+
+    /// Raw residual vector at `x ⊞ step` into `out`.
+    pub(crate) fn trial_residuals(&mut self, step: &[f64], out: &mut [f64]) -> bool {
+        let t = Instant::now();
+        self.pass.retract(&self.x, step, &mut self.x_trial);
+        let ok = self.pass.residuals(&self.x_trial, out).is_ok();
+        self.timings.residual += t.elapsed();
+        self.residual_evaluations += 1;
+        ok
+    }
+
+    /// Raw residual vector at `x` into `out`.
+    pub(crate) fn residuals(&mut self, out: &mut [f64]) -> bool {
+        let t = Instant::now();
+        let ok = self.pass.residuals(&self.x, out).is_ok();
+        self.timings.residual += t.elapsed();
+        self.residual_evaluations += 1;
+        ok
+    }
+
+    /// Makes `x_trial` (with its `cost`) the current point.
+    pub(crate) fn accept(&mut self, cost: f64) {
+        std::mem::swap(&mut self.x, &mut self.x_trial);
+        self.cost = cost;
+        self.linearized_at_x = false;
+    }
+
+    /// Undoes the last [`Context::accept`].
+    pub(crate) fn revert(&mut self, cost: f64) {
+        std::mem::swap(&mut self.x, &mut self.x_trial);
+        self.cost = cost;
+        self.linearized_at_x = false;
+    }
+
+    /// Solves the damped step.
+    pub(crate) fn solve_step(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
+        let t = Instant::now();
+        let r = self.model.solve(mu, d, step);
+        self.timings.linear_solve += t.elapsed();
+        r
+    }
+
+    pub(crate) fn gradient_max_norm(&self) -> f64 {
+        self.model.g.iter().fold(0.0, |a, g| a.max(g.abs()))
+    }
+
+    pub(crate) fn x_norm(&self) -> f64 {
+        self.x.iter().map(|v| v * v).sum::<f64>().sqrt()
+    }
+
+    pub(crate) fn iterations(&self) -> usize {
+        self.records.len()
+    }
+
+    /// Records one iteration and asks the observer.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn record(
+        &mut self,
+        cost_change: f64,
+        gradient_max_norm: f64,
+        step_norm: f64,
+        damping: f64,
+        gain_ratio: f64,
+        accepted: bool,
+    ) -> Control {
+        let now = Instant::now();
+        let rec = IterationRecord {
+            iteration: self.records.len() + 1,
+            cost: self.cost,
+            cost_change,
+            gradient_max_norm,
+            step_norm,
+            damping,
+            gain_ratio,
+            accepted,
+            iteration_time: now - self.last,
+            total_time: now - self.start,
+        };
+        self.last = now;
+        let control = self.observer.observe(&rec, &self.x);
+        self.records.push(rec);
+        control
+    }
+}
+
+/// Validates, builds the pass, runs `iterate`, then analyses the solution.
+pub(crate) fn run<P: Problem>(
+    problem: &P,
+    x0: &[f64],
+    options: &Options,
+    observer: &mut dyn Observer,
+    solver: &'static str,
+    iterate: impl FnOnce(&mut Context<'_>) -> Termination,
+) -> Result<Solution, Error> {
+    let start = Instant::now();
+    options.validate()?;
+    let manifold = problem.manifold();
+    let (a, n) = (manifold.ambient_size(), manifold.tangent_size());
+    if x0.len() != a {
+        return Err(Error::DimensionMismatch { what: "starting point", expected: a, found: x0.len() });
+    }
+    if x0.iter().any(|v| !v.is_finite()) {
+        return Err(Error::NonFiniteStart);
+    }
+    let m = problem.num_residuals();
+    if m < n || n == 0 {
+        return Err(Error::NotEnoughData { residuals: m, unknowns: n });
+    }
+    let source = options.jacobian.resolve(problem)?;
+    let kind = options.linear_solver.resolve(m);
+    let geodesic = options.geodesic_acceleration && options.loss == crate::Loss::Trivial;
+    let mut ctx = Context {
+        pass: make_pass(problem, source, options.loss),
+        model: LinearModel::new(kind, m, n, geodesic),
+        options,
+        observer,
+        x: x0.to_vec(),
+        x_trial: x0.to_vec(),
+        cost: 0.0,
+        n,
+        m,
+        records: Vec::new(),
+        start,
+        last: start,
+        timings: Timings::default(),
+        residual_evaluations: 0,
+        jacobian_evaluations: 0,
+        linearized_at_x: false,
+    };
+    ctx.cost = ctx.linearize().map_err(Error::InitialEvaluation)?;
+    let initial_cost = ctx.cost;
+    let termination = iterate(&mut ctx);
+    // Analyse at the returned point: relinearize if the last accepted step moved it.
+    if !ctx.linearized_at_x {
+        ctx.linearize().map_err(|e| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}")))?;
+    }
+    let (conditioning, covariance) = analyze(&ctx.model, n, m, ctx.cost);
+    let mut block_norms = vec![0.0; problem.num_blocks()];
+    ctx.pass
+        .block_norms(&ctx.x, &mut block_norms)
+        .map_err(|e| Error::LinearAlgebra(format!("cannot evaluate at the solution: {e}")))?;
+    ctx.timings.total = start.elapsed();
+    let report = Report {
+        solver,
+        jacobian: source.name(),
+        linear_solver: kind.name(),
+        termination,
+        initial_cost,
+        final_cost: ctx.cost,
+        iterations: ctx.records,
+        residual_evaluations: ctx.residual_evaluations,
+        jacobian_evaluations: ctx.jacobian_evaluations,
+        num_residuals: m,
+        num_parameters: n,
+        timings: ctx.timings,
+    };
+    Ok(Solution { params: ctx.x, report, conditioning, covariance, block_norms })
+}

@@ -1,0 +1,20 @@
+//! # nlls
+//!
+//! Nonlinear least squares for calibration, in Rust. This facade re-exports the two crates of
+//! the workspace:
+//!
+//! - [`solvers`] (`nlls-solvers`): the [`Problem`] trait, manifolds, Jacobians (analytic,
+//!   dual-number, numeric), [`GaussNewton`] and [`LevenbergMarquardt`] on faer;
+//! - [`problems`] (`nlls-problems`): calibration problem modules.
+//!
+//! and holds the NIST StRD suite ([`nist`]) behind the `nlls nist` command.
+
+pub use nlls_problems as problems;
+pub use nlls_solvers as solvers;
+pub use nlls_solvers::{
+    AnySolver, Control, Error, EvalError, Euclidean, GaussNewton, JacobianSource, LevenbergMarquardt,
+    LinearSolver, Loss, Manifold, Method, Observer, Options, Problem, Report, Scalar, Solution, Solver,
+    Termination,
+};
+
+pub mod nist;
