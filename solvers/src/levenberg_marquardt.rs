@@ -1,16 +1,21 @@
 //! Levenberg-Marquardt, MINPACK/Ceres grade.
 //!
-//! - Damping `μ D` with `D` = running maximum of `diag(JᵀJ)` clamped to [1e-6, 1e32] (Marquardt
-//!   scaling; the running maximum, as MINPACK, keeps the scaling from collapsing on plateaus).
+//! - Damping `μ D`, `D = diag(JᵀJ)` clamped to [1e-6, 1e32] after Jacobi scaling of the columns
+//!   by `1/(1 + ‖J_k‖)` at the start, exactly as Ceres (so a vanishing column is not damped into
+//!   immobility); initial μ = [`Options::initial_damping`].
 //! - Gain ratio ρ = actual / predicted decrease; a step is taken when ρ > 1e-3; μ is updated by
 //!   Nielsen's rule (`μ·max(1/3, 1 − (2ρ − 1)³)` on success, `μ·ν, ν ← 2ν` on failure).
 //! - A step whose trial point cannot be evaluated (NaN, out of domain) is rejected like a bad one.
-//! - Geodesic acceleration (Transtrum & Sethna 2012): the second-order correction
+//! - Parameter evaporation: when a run converges to a point where the cost no longer depends on
+//!   some parameter (`‖J_k‖·|x_k|` negligible) — the signature of a parameter that ran off to a plateau, as
+//!   NIST BoxBOD from start 1, where Ceres, MINPACK and GSL stall — it is retried once from the
+//!   start with geodesic acceleration (Transtrum & Sethna 2012): the second-order correction
 //!   `a = −(JᵀJ + μD)⁻¹ Jᵀ r_vv`, with `r_vv` the second directional derivative of the residual
-//!   along the step `v` by finite differences, is added as `v + a/2` when `2‖a‖/‖v‖ ≤ 0.75`. It
-//!   bends the step along the curved valley and keeps the iterate from running off onto
-//!   plateaus where plain LM stalls (NIST BoxBOD from start 1). Used on the QR path with the
-//!   trivial loss.
+//!   along the step `v` by finite differences, is added as `v + a/2` when `2‖a‖/‖v‖ ≤ 0.75`, and
+//!   a step with a larger ratio is rejected, which keeps the iterate on the curved valley floor.
+//!   The lower of the two costs is returned. (QR path with the trivial loss; the retry is not
+//!   used by default for large problems, where plateaus come from degenerate data and are
+//!   reported as such.)
 //! - The last accepted step is kept (Ceres returns the iterate before it).
 
 use crate::solver::{Context, run};
@@ -70,27 +75,49 @@ impl Solver for LevenbergMarquardt {
     }
 }
 
-fn update_scaling(ctx: &Context<'_>, diag: &mut [f64], d: &mut [f64]) {
+/// `D = clamp(diag(JᵀJ) c², 1e-6, 1e32) / c²`, with the Jacobi scaling `c` fixed at the start.
+fn update_scaling(ctx: &Context<'_>, diag: &mut [f64], d: &mut [f64], c: &[f64]) {
     ctx.model.diagonal(diag);
-    for (di, &hi) in d.iter_mut().zip(diag.iter()) {
-        *di = di.max(hi.clamp(1e-6, 1e32));
+    for ((di, &hi), ci) in d.iter_mut().zip(diag.iter()).zip(c) {
+        *di = (hi * ci * ci).clamp(1e-6, 1e32) / (ci * ci);
     }
 }
 
 fn iterate(ctx: &mut Context<'_>) -> Termination {
+    let start = ctx.x.clone();
+    let start_cost = ctx.cost;
+    let plain = lm_loop(ctx, false);
+    let retry = ctx.model.has_jacobian() && plain.is_converged() && ctx.has_evaporated_parameter();
+    if !retry {
+        return plain;
+    }
+    let (x_plain, cost_plain) = (ctx.x.clone(), ctx.cost);
+    ctx.reset(&start, start_cost);
+    let geodesic = lm_loop(ctx, true);
+    if ctx.cost < cost_plain {
+        geodesic
+    } else {
+        ctx.reset(&x_plain, cost_plain);
+        plain
+    }
+}
+
+fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
     let (n, m) = (ctx.n, ctx.m);
     let o = ctx.options;
     let mut d = vec![0.0; n];
     let mut diag = vec![0.0; n];
     let mut step = vec![0.0; n];
-    let geodesic = ctx.model.has_jacobian();
+    let first_iteration = ctx.iterations();
     let (mut r0, mut rh, mut jv, mut accel, mut rhs) = if geodesic {
         (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; n], vec![0.0; n])
     } else {
         Default::default()
     };
     let mut have_r0 = false;
-    update_scaling(ctx, &mut diag, &mut d);
+    ctx.model.diagonal(&mut diag);
+    let jacobi: Vec<f64> = diag.iter().map(|h| 1.0 / (1.0 + h.sqrt())).collect();
+    update_scaling(ctx, &mut diag, &mut d, &jacobi);
     let mut mu = o.initial_damping;
     let mut nu = 2.0;
     loop {
@@ -101,7 +128,7 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
         if gnorm <= o.gradient_tolerance {
             return Termination::GradientTolerance;
         }
-        if ctx.iterations() >= o.max_iterations {
+        if ctx.iterations() - first_iteration >= o.max_iterations {
             return Termination::MaxIterations;
         }
         if ctx.solve_step(mu, &d, &mut step).is_err() {
@@ -120,8 +147,22 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
             if !have_r0 {
                 have_r0 = ctx.residuals(&mut r0);
             }
-            if have_r0 && add_geodesic_acceleration(ctx, mu, &d, &mut step, &r0, &mut rh, &mut jv, &mut rhs, &mut accel) {
-                // step now holds v + a/2
+            if have_r0
+                && add_geodesic_acceleration(ctx, mu, &d, &mut step, &r0, &mut rh, &mut jv, &mut rhs, &mut accel)
+                    == Acceleration::TooLarge
+            {
+                // The step leaves the region where the quadratic model holds: damp more.
+                mu *= nu;
+                nu *= 2.0;
+                let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
+                let control = ctx.record(0.0, gnorm, step_norm, mu, 0.0, false);
+                if mu > MAX_DAMPING {
+                    return Termination::DampingLimit;
+                }
+                if control == Control::Stop {
+                    return Termination::ObserverStopped;
+                }
+                continue;
             }
         }
         let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -154,7 +195,7 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
                 continue;
             }
             have_r0 = false;
-            update_scaling(ctx, &mut diag, &mut d);
+            update_scaling(ctx, &mut diag, &mut d, &jacobi);
             mu *= (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0);
             nu = 2.0;
             let control = ctx.record(change, gnorm, step_norm, mu, ratio, true);
@@ -188,6 +229,17 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
     }
 }
 
+/// Outcome of the geodesic correction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Acceleration {
+    /// The step is now `v + a/2`.
+    Applied,
+    /// `2‖a‖/‖v‖ > α`: the step is too long for the model; reject it.
+    TooLarge,
+    /// Could not be computed (residual not finite along the step): plain step.
+    Unavailable,
+}
+
 /// Replaces the step `v` by `v + a/2` when the geodesic acceleration `a` is small enough.
 #[allow(clippy::too_many_arguments)]
 fn add_geodesic_acceleration(
@@ -200,29 +252,26 @@ fn add_geodesic_acceleration(
     jv: &mut [f64],
     rhs: &mut [f64],
     accel: &mut [f64],
-) -> bool {
+) -> Acceleration {
     let h = GEODESIC_H;
     let hv: Vec<f64> = v.iter().map(|x| x * h).collect();
     if !ctx.trial_residuals(&hv, rh) || !ctx.model.jacobian_times(v, jv) {
-        return false;
+        return Acceleration::Unavailable;
     }
     // r_vv ≈ (2/h) ((r(x + h v) − r(x)) / h − J v), written into rh.
     for ((a, &b), &c) in rh.iter_mut().zip(r0).zip(jv.iter()) {
         *a = 2.0 / h * ((*a - b) / h - c);
     }
-    if !ctx.model.jacobian_transpose_times(rh, rhs) {
-        return false;
-    }
-    if ctx.model.solve_normal(mu, d, rhs, accel).is_err() {
-        return false;
+    if !ctx.model.jacobian_transpose_times(rh, rhs) || ctx.model.solve_normal(mu, d, rhs, accel).is_err() {
+        return Acceleration::Unavailable;
     }
     let vn = v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let an = accel.iter().map(|x| x * x).sum::<f64>().sqrt();
     if !(2.0 * an <= GEODESIC_ALPHA * vn) {
-        return false;
+        return Acceleration::TooLarge;
     }
     for (vi, ai) in v.iter_mut().zip(accel.iter()) {
         *vi += 0.5 * ai;
     }
-    true
+    Acceleration::Applied
 }

@@ -68,11 +68,11 @@ pub struct Options {
     pub linear_solver: LinearSolver,
     /// Robust loss per residual block. Default [`Loss::Trivial`].
     pub loss: Loss,
-    /// Levenberg-Marquardt: initial damping μ relative to the scaled `diag(JᵀJ)`. Default 1e-3.
+    /// Levenberg-Marquardt: initial damping μ relative to the scaled `diag(JᵀJ)` (Ceres: 1 / initial trust-region radius). Default 1e-4.
     pub initial_damping: f64,
-    /// Levenberg-Marquardt: geodesic acceleration (Transtrum & Sethna) — a second-order
-    /// correction along the step that keeps the iterate off plateaus (BoxBOD). Costs one extra
-    /// residual pass per step. Default on.
+    /// Levenberg-Marquardt: when a run converges where the cost no longer depends on some
+    /// parameter (it ran off onto a plateau), retry once from the start with geodesic acceleration and keep the lower
+    /// cost. Applies with the QR linear solver and the trivial loss. Default on.
     pub geodesic_acceleration: bool,
 }
 
@@ -86,7 +86,7 @@ impl Default for Options {
             jacobian: JacobianSource::Auto,
             linear_solver: LinearSolver::Auto,
             loss: Loss::Trivial,
-            initial_damping: 1e-3,
+            initial_damping: 1e-4,
             geodesic_acceleration: true,
         }
     }

@@ -9,6 +9,7 @@ use crate::{EvalError, JacobianSource, Loss, Manifold, Problem};
 /// One problem with one Jacobian source and loss, as the solvers see it.
 pub(crate) trait Pass {
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]);
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]);
     /// ½Σρ(‖r_i‖²).
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError>;
     /// Full symmetric `JᵀJ` (row-major n×n) and `Jᵀr` of the corrected blocks; returns the cost.
@@ -74,6 +75,9 @@ impl<P: Problem, E: BlockJacobian> BlockPass<'_, P, E> {
 impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
         self.problem.manifold().retract(x, delta, out)
+    }
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
+        self.problem.manifold().tangent_scale(x, out)
     }
 
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError> {

@@ -180,6 +180,30 @@ impl Context<'_> {
         r
     }
 
+    /// Returns to `x` with cost `cost` and relinearizes there (for a restart).
+    pub(crate) fn reset(&mut self, x: &[f64], cost: f64) {
+        self.x.copy_from_slice(x);
+        self.cost = cost;
+        if self.linearize().is_err() {
+            self.linearized_at_x = false;
+        }
+    }
+
+    /// Whether some unknown has stopped mattering at the current point: the cost's sensitivity
+    /// to a relative change of it, `‖J_k‖ · scale_k`, is below 1e-10 of the largest. The
+    /// signature of a parameter that ran off to a plateau (`exp(−b x)` with `b → ∞`).
+    pub(crate) fn has_evaporated_parameter(&mut self) -> bool {
+        if !self.linearized_at_x && self.linearize().is_err() {
+            return false;
+        }
+        let mut scale = vec![0.0; self.n];
+        self.pass.tangent_scale(&self.x, &mut scale);
+        let sens: Vec<f64> =
+            (0..self.n).map(|k| self.model.h[k * self.n + k].max(0.0).sqrt() * scale[k]).collect();
+        let max = sens.iter().copied().fold(0.0, f64::max);
+        sens.iter().any(|&s| s <= 1e-10 * max)
+    }
+
     pub(crate) fn gradient_max_norm(&self) -> f64 {
         self.model.g.iter().fold(0.0, |a, g| a.max(g.abs()))
     }
