@@ -12,9 +12,9 @@
 pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
-    AnySolver, Control, Error, EvalError, Euclidean, GaussNewton, JacobianSource, LevenbergMarquardt,
-    LinearSolver, Loss, Manifold, Method, Observer, Options, Problem, Report, Scalar, Solution, Solver,
-    Termination,
+    AnySolver, Control, Error, Euclidean, EvalError, GaussNewton, JacobianSource,
+    LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Observer, Options, Problem, Report,
+    Scalar, Solution, Solver, Termination,
 };
 
 pub mod nist;

@@ -1,13 +1,17 @@
 //! The `nlls` command line.
 
 use clap::{Parser, Subcommand, ValueEnum};
-use nlls::nist;
 use nlls::Method;
+use nlls::nist;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "nlls", version, about = "Nonlinear least squares for calibration")]
+#[command(
+    name = "nlls",
+    version,
+    about = "Nonlinear least squares for calibration"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -30,6 +34,8 @@ impl From<SolverArg> for Method {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run every module on bundled data and compare with the references (the default).
+    Demo,
     /// Solve every NIST StRD problem in DIR from both starts and score the answers (LRE).
     Nist {
         /// Folder with the NIST `.dat` files.
@@ -47,10 +53,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Nist { dir, json, solver }) => run_nist(&dir, json, solver.into()),
-        None => {
-            eprintln!("nlls: give a command; see `nlls --help`");
-            ExitCode::from(2)
-        }
+        Some(Command::Demo) | None => demo(),
     }
 }
 
@@ -78,4 +81,14 @@ fn run_nist(dir: &std::path::Path, json: bool, method: Method) -> ExitCode {
         print!("{}", nist::table(&cases));
     }
     ExitCode::SUCCESS
+}
+
+/// The bundled data, relative to the crate (the repository root).
+fn bundled(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+fn demo() -> ExitCode {
+    println!("nlls demo: the NIST StRD nonlinear regression suite (bundled in data/nist), Levenberg-Marquardt\n");
+    run_nist(&bundled("data/nist"), false, Method::LevenbergMarquardt)
 }

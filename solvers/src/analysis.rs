@@ -55,12 +55,19 @@ impl Covariance {
 
     /// Standard errors: square roots of the diagonal.
     pub fn std_errors(&self) -> Vec<f64> {
-        (0..self.size).map(|i| self.get(i, i).max(0.0).sqrt()).collect()
+        (0..self.size)
+            .map(|i| self.get(i, i).max(0.0).sqrt())
+            .collect()
     }
 }
 
 /// Conditioning and (when full rank and m > n) covariance from the linear model at the solution.
-pub(crate) fn analyze(model: &LinearModel, n: usize, m: usize, cost: f64) -> (Conditioning, Option<Covariance>) {
+pub(crate) fn analyze(
+    model: &LinearModel,
+    n: usize,
+    m: usize,
+    cost: f64,
+) -> (Conditioning, Option<Covariance>) {
     // S = column norms of J; zero columns keep scale 1 (they show up as zero singular values).
     let s: Vec<f64> = (0..n)
         .map(|i| {
@@ -70,7 +77,13 @@ pub(crate) fn analyze(model: &LinearModel, n: usize, m: usize, cost: f64) -> (Co
         .collect();
     // (σ descending, V with columns in scaled coordinates).
     let (sigma, v, tol) = if model.kind == LinearSolver::DenseQr {
-        let a = Mat::from_fn(n, n, |i, j| if i <= j { model.r[j * n + i] / s[j] } else { 0.0 });
+        let a = Mat::from_fn(n, n, |i, j| {
+            if i <= j {
+                model.r[j * n + i] / s[j]
+            } else {
+                0.0
+            }
+        });
         match a.svd() {
             Ok(svd) => {
                 let sv: Vec<f64> = (0..n).map(|i| svd.S()[i]).collect();
@@ -102,7 +115,11 @@ pub(crate) fn analyze(model: &LinearModel, n: usize, m: usize, cost: f64) -> (Co
     };
     let null_directions: Vec<Vec<f64>> = (rank..n).rev().map(direction).collect();
     let weakest_directions: Vec<Vec<f64>> = (0..n).rev().map(direction).collect();
-    let condition_number = if rank < n { f64::INFINITY } else { smax / sigma[n - 1] };
+    let condition_number = if rank < n {
+        f64::INFINITY
+    } else {
+        smax / sigma[n - 1]
+    };
     let cond = Conditioning {
         singular_values: sigma.clone(),
         rank,
@@ -119,11 +136,21 @@ pub(crate) fn analyze(model: &LinearModel, n: usize, m: usize, cost: f64) -> (Co
     let mut matrix = vec![0.0; n * n];
     for i in 0..n {
         for j in 0..n {
-            let acc: f64 = (0..n).map(|k| v[(i, k)] * v[(j, k)] / (sigma[k] * sigma[k])).sum();
+            let acc: f64 = (0..n)
+                .map(|k| v[(i, k)] * v[(j, k)] / (sigma[k] * sigma[k]))
+                .sum();
             matrix[i * n + j] = sigma2 * acc / (s[i] * s[j]);
         }
     }
-    (cond, Some(Covariance { matrix, size: n, sigma2, dof: m - n }))
+    (
+        cond,
+        Some(Covariance {
+            matrix,
+            size: n,
+            sigma2,
+            dof: m - n,
+        }),
+    )
 }
 
 fn failed(n: usize) -> Conditioning {

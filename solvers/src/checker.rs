@@ -49,7 +49,11 @@ pub fn check_jacobians<P: Problem>(
 ) -> Result<JacobianCheck, Error> {
     let a_size = problem.manifold().ambient_size();
     if x.len() != a_size {
-        return Err(Error::DimensionMismatch { what: "point", expected: a_size, found: x.len() });
+        return Err(Error::DimensionMismatch {
+            what: "point",
+            expected: a_size,
+            found: x.len(),
+        });
     }
     let n = problem.manifold().tangent_size();
     let bs = problem.block_size();
@@ -64,8 +68,10 @@ pub fn check_jacobians<P: Problem>(
     let mut max_residual_difference: f64 = 0.0;
     for i in 0..nb {
         let block = i * bs * n..(i + 1) * bs * n;
-        la.linearize(x, i, &mut ra, &mut ja[block.clone()]).map_err(Error::InitialEvaluation)?;
-        lb.linearize(x, i, &mut rb, &mut jb[block]).map_err(Error::InitialEvaluation)?;
+        la.linearize(x, i, &mut ra, &mut ja[block.clone()])
+            .map_err(Error::InitialEvaluation)?;
+        lb.linearize(x, i, &mut rb, &mut jb[block])
+            .map_err(Error::InitialEvaluation)?;
         for (p, q) in ra.iter().zip(&rb) {
             max_residual_difference = max_residual_difference.max((p - q).abs());
         }
@@ -84,7 +90,11 @@ pub fn check_jacobians<P: Problem>(
     for (k, (&p, &q)) in ja.iter().zip(&jb).enumerate() {
         let abs = (p - q).abs();
         let col = k % n;
-        let rel = if scale[col] > 0.0 { abs / scale[col] } else { 0.0 };
+        let rel = if scale[col] > 0.0 {
+            abs / scale[col]
+        } else {
+            0.0
+        };
         check.max_absolute_error = check.max_absolute_error.max(abs);
         if rel > check.max_relative_error || !rel.is_finite() {
             check.max_relative_error = if rel.is_finite() { rel } else { f64::INFINITY };

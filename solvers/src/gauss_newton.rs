@@ -49,7 +49,14 @@ impl Solver for GaussNewton {
         x0: &[f64],
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
-        run(problem, x0, &self.options, observer, "gauss-newton", iterate)
+        run(
+            problem,
+            x0,
+            &self.options,
+            observer,
+            "gauss-newton",
+            iterate,
+        )
     }
 }
 
@@ -74,7 +81,8 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
             return Termination::RankDeficient;
         }
         let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let small_step = step_norm <= o.parameter_tolerance * (ctx.x_norm() + o.parameter_tolerance);
+        let small_step =
+            step_norm <= o.parameter_tolerance * (ctx.x_norm() + o.parameter_tolerance);
         let old_cost = ctx.cost;
         let predicted = ctx.model.predicted_reduction(&step);
         let mut t = 1.0;
@@ -111,7 +119,11 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
             ctx.record(change, gnorm, step_norm, 0.0, t, false);
             return Termination::LineSearchFailed;
         }
-        let ratio = if predicted > 0.0 { change / (t * predicted) } else { t };
+        let ratio = if predicted > 0.0 {
+            change / (t * predicted)
+        } else {
+            t
+        };
         let control = ctx.record(change, gnorm, t * step_norm, 0.0, ratio, true);
         if change <= o.function_tolerance * old_cost {
             return Termination::FunctionTolerance;

@@ -72,7 +72,13 @@ pub(crate) struct AnalyticJacobian<'p, P>(pub(crate) &'p P);
 impl<P: Problem> BlockJacobian for AnalyticJacobian<'_, P> {
     fn prepare(&mut self, _x: &[f64]) {}
     #[inline]
-    fn linearize(&mut self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+    fn linearize(
+        &mut self,
+        x: &[f64],
+        i: usize,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
         self.0.jacobian(x, i, r, j)
     }
 }
@@ -97,12 +103,19 @@ impl<'p, P: Problem, const N: usize> AutoDiffFixed<'p, P, N> {
 
 impl<P: Problem, const N: usize> BlockJacobian for AutoDiffFixed<'_, P, N> {
     fn prepare(&mut self, x: &[f64]) {
-        let delta: Vec<DualSVec64<N>> =
-            (0..N).map(|k| DualSVec64::<N>::from_re(0.0).derivative(k)).collect();
+        let delta: Vec<DualSVec64<N>> = (0..N)
+            .map(|k| DualSVec64::<N>::from_re(0.0).derivative(k))
+            .collect();
         self.problem.manifold().plus(x, &delta, &mut self.params);
     }
     #[inline]
-    fn linearize(&mut self, _x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+    fn linearize(
+        &mut self,
+        _x: &[f64],
+        i: usize,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
         self.problem.residual(&self.params, i, &mut self.res)?;
         for (k, d) in self.res.iter().enumerate() {
             r[k] = d.re;
@@ -142,7 +155,13 @@ impl<P: Problem> BlockJacobian for AutoDiffColumns<'_, P> {
             delta[c] = Dual64::from(0.0);
         }
     }
-    fn linearize(&mut self, _x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+    fn linearize(
+        &mut self,
+        _x: &[f64],
+        i: usize,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
         let n = self.params.len();
         for c in 0..n {
             self.problem.residual(&self.params[c], i, &mut self.res)?;
@@ -198,7 +217,13 @@ impl<P: Problem> BlockJacobian for NumericJacobian<'_, P> {
             delta[c] = 0.0;
         }
     }
-    fn linearize(&mut self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+    fn linearize(
+        &mut self,
+        x: &[f64],
+        i: usize,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
         let n = self.step.len();
         self.problem.residual(x, i, r)?;
         for c in 0..n {
@@ -280,7 +305,10 @@ impl<'p> Linearizer<'p> {
             }
         }
         let source = source.resolve(problem)?;
-        Ok(Self { inner: with_block_jacobian(problem, source, Boxed), source })
+        Ok(Self {
+            inner: with_block_jacobian(problem, source, Boxed),
+            source,
+        })
     }
 
     /// The resolved source.

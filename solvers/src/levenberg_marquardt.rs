@@ -71,7 +71,14 @@ impl Solver for LevenbergMarquardt {
         x0: &[f64],
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
-        run(problem, x0, &self.options, observer, "levenberg-marquardt", iterate)
+        run(
+            problem,
+            x0,
+            &self.options,
+            observer,
+            "levenberg-marquardt",
+            iterate,
+        )
     }
 }
 
@@ -110,7 +117,13 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
     let mut step = vec![0.0; n];
     let first_iteration = ctx.iterations();
     let (mut r0, mut rh, mut jv, mut accel, mut rhs) = if geodesic {
-        (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; n], vec![0.0; n])
+        (
+            vec![0.0; m],
+            vec![0.0; m],
+            vec![0.0; m],
+            vec![0.0; n],
+            vec![0.0; n],
+        )
     } else {
         Default::default()
     };
@@ -148,8 +161,9 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
                 have_r0 = ctx.residuals(&mut r0);
             }
             if have_r0
-                && add_geodesic_acceleration(ctx, mu, &d, &mut step, &r0, &mut rh, &mut jv, &mut rhs, &mut accel)
-                    == Acceleration::TooLarge
+                && add_geodesic_acceleration(
+                    ctx, mu, &d, &mut step, &r0, &mut rh, &mut jv, &mut rhs, &mut accel,
+                ) == Acceleration::TooLarge
             {
                 // The step leaves the region where the quadratic model holds: damp more.
                 mu *= nu;
@@ -166,14 +180,22 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
             }
         }
         let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let small_step = step_norm <= o.parameter_tolerance * (ctx.x_norm() + o.parameter_tolerance);
+        let small_step =
+            step_norm <= o.parameter_tolerance * (ctx.x_norm() + o.parameter_tolerance);
         let old_cost = ctx.cost;
         let trial = ctx.trial_cost(&step);
         let predicted = ctx.model.predicted_reduction(&step);
         let (change, ratio) = match trial {
             Some(c) => {
                 let change = old_cost - c;
-                (change, if predicted > 0.0 { change / predicted } else { -1.0 })
+                (
+                    change,
+                    if predicted > 0.0 {
+                        change / predicted
+                    } else {
+                        -1.0
+                    },
+                )
             }
             None => (f64::NEG_INFINITY, -1.0),
         };
@@ -262,7 +284,9 @@ fn add_geodesic_acceleration(
     for ((a, &b), &c) in rh.iter_mut().zip(r0).zip(jv.iter()) {
         *a = 2.0 / h * ((*a - b) / h - c);
     }
-    if !ctx.model.jacobian_transpose_times(rh, rhs) || ctx.model.solve_normal(mu, d, rhs, accel).is_err() {
+    if !ctx.model.jacobian_transpose_times(rh, rhs)
+        || ctx.model.solve_normal(mu, d, rhs, accel).is_err()
+    {
         return Acceleration::Unavailable;
     }
     let vn = v.iter().map(|x| x * x).sum::<f64>().sqrt();

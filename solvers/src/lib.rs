@@ -22,7 +22,7 @@
 //!     fn num_blocks(&self) -> usize { self.x.len() }
 //!     fn block_size(&self) -> usize { 1 }
 //!     fn residual<D: Scalar>(&self, b: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
-//!         r[0] = D::from(self.y[i]) - b[0] * (-(b[1] * self.x[i]).exp() + 1.0);
+//!         r[0] = D::from(self.y[i]) - b[0] * (-(-(b[1] * self.x[i])).exp() + 1.0);
 //!         Ok(())
 //!     }
 //! }
@@ -34,6 +34,11 @@
 //! assert!((solution.params[0] - 240.0).abs() < 1e-6);
 //! println!("{}", solution.report);
 //! ```
+
+// `!(a > b)` is written on purpose: it is also true when a or b is NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Index loops mirror the matrix formulas they implement.
+#![allow(clippy::needless_range_loop)]
 
 mod analysis;
 mod checker;

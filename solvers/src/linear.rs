@@ -87,11 +87,21 @@ impl LinearModel {
                 let bs = self.q_coeff.len() / m.min(n + 1);
                 let a = MatMut::from_column_major_slice_mut(&mut self.jr, m, n + 1);
                 let q = MatMut::from_column_major_slice_mut(&mut self.q_coeff, bs, m.min(n + 1));
-                qr::qr_in_place(a, q, Par::Seq, MemStack::new(&mut self.mem), Default::default());
+                qr::qr_in_place(
+                    a,
+                    q,
+                    Par::Seq,
+                    MemStack::new(&mut self.mem),
+                    Default::default(),
+                );
                 // R is the top n×n of the factored matrix, Qᵀr the top of its last column.
                 for c in 0..n {
                     for row in 0..n {
-                        self.r[c * n + row] = if row <= c && row < m { self.jr[c * m + row] } else { 0.0 };
+                        self.r[c * n + row] = if row <= c && row < m {
+                            self.jr[c * m + row]
+                        } else {
+                            0.0
+                        };
                     }
                     self.qtr[c] = if c < m { self.jr[n * m + c] } else { 0.0 };
                 }
@@ -140,8 +150,15 @@ impl LinearModel {
                     }
                     let bs = self.work_q.len() / rows.min(n + 1);
                     let a = MatMut::from_column_major_slice_mut(&mut self.work, rows, n + 1);
-                    let q = MatMut::from_column_major_slice_mut(&mut self.work_q, bs, rows.min(n + 1));
-                    qr::qr_in_place(a, q, Par::Seq, MemStack::new(&mut self.mem), Default::default());
+                    let q =
+                        MatMut::from_column_major_slice_mut(&mut self.work_q, bs, rows.min(n + 1));
+                    qr::qr_in_place(
+                        a,
+                        q,
+                        Par::Seq,
+                        MemStack::new(&mut self.mem),
+                        Default::default(),
+                    );
                     for (i, s) in step.iter_mut().enumerate() {
                         *s = -self.work[n * rows + i];
                     }
@@ -155,11 +172,21 @@ impl LinearModel {
                 r?;
             }
         }
-        if step.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(Singular) }
+        if step.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(Singular)
+        }
     }
 
     /// Solves `(JᵀJ + μ diag(d)) out = −rhs` by Cholesky of the normal equations.
-    pub(crate) fn solve_normal(&mut self, mu: f64, d: &[f64], rhs: &[f64], out: &mut [f64]) -> Result<(), Singular> {
+    pub(crate) fn solve_normal(
+        &mut self,
+        mu: f64,
+        d: &[f64],
+        rhs: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), Singular> {
         let n = self.n;
         for a in 0..n {
             for b in 0..n {
@@ -168,15 +195,34 @@ impl LinearModel {
             self.chol[a * n + a] += mu * d[a];
         }
         let l = MatMut::from_column_major_slice_mut(&mut self.chol, n, n);
-        llt::factor::cholesky_in_place(l, Default::default(), Par::Seq, MemStack::new(&mut self.mem), Default::default())
-            .map_err(|_| Singular)?;
+        llt::factor::cholesky_in_place(
+            l,
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut self.mem),
+            Default::default(),
+        )
+        .map_err(|_| Singular)?;
+        // A pivot L_ii² that is rounding noise next to the diagonal A_ii it came from means a
+        // singular matrix that happened to factor: the step would be noise.
+        for a in 0..n {
+            let diag = self.h[a * n + a] + mu * d[a];
+            let pivot = self.chol[a * n + a] * self.chol[a * n + a];
+            if !(pivot > 16.0 * n as f64 * f64::EPSILON * diag) {
+                return Err(Singular);
+            }
+        }
         for (o, g) in out.iter_mut().zip(rhs) {
             *o = -g;
         }
         let l = MatRef::from_column_major_slice(&self.chol, n, n);
         let x = MatMut::from_column_major_slice_mut(out, n, 1);
         llt::solve::solve_in_place(l, x, Par::Seq, MemStack::new(&mut self.mem));
-        if out.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(Singular) }
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(Singular)
+        }
     }
 
     /// Decrease of the model cost for step δ: `−gᵀδ − ½ δᵀJᵀJδ`.
@@ -207,7 +253,11 @@ impl LinearModel {
     pub(crate) fn jacobian_transpose_times(&self, w: &[f64], out: &mut [f64]) -> bool {
         let Some(j) = &self.j_copy else { return false };
         for (c, o) in out.iter_mut().enumerate() {
-            *o = j[c * self.m..(c + 1) * self.m].iter().zip(w).map(|(a, b)| a * b).sum();
+            *o = j[c * self.m..(c + 1) * self.m]
+                .iter()
+                .zip(w)
+                .map(|(a, b)| a * b)
+                .sum();
         }
         true
     }

@@ -141,16 +141,27 @@ mod tests {
                 let fd1 = (p - m) / (2.0 * h);
                 let fd2 = (q - n) / (2.0 * h);
                 assert!((d1 - fd1).abs() < 1e-6, "{loss:?} s={s}: {d1} vs {fd1}");
-                assert!((d2 - fd2).abs() < 1e-4 * (1.0 + fd2.abs()), "{loss:?} s={s}: {d2} vs {fd2}");
+                assert!(
+                    (d2 - fd2).abs() < 1e-4 * (1.0 + fd2.abs()),
+                    "{loss:?} s={s}: {d2} vs {fd2}"
+                );
             }
         }
     }
 
     #[test]
     fn small_residuals_are_plain_least_squares() {
-        for loss in [Loss::Huber(1.0), Loss::Cauchy(1.0), Loss::SoftL1(1.0), Loss::Tukey(1.0)] {
+        for loss in [
+            Loss::Huber(1.0),
+            Loss::Cauchy(1.0),
+            Loss::SoftL1(1.0),
+            Loss::Tukey(1.0),
+        ] {
             let [rho, d1, _] = loss.evaluate(1e-8);
-            assert!((rho - 1e-8).abs() < 1e-15 && (d1 - 1.0).abs() < 1e-7, "{loss:?}");
+            assert!(
+                (rho - 1e-8).abs() < 1e-15 && (d1 - 1.0).abs() < 1e-7,
+                "{loss:?}"
+            );
         }
     }
 

@@ -110,7 +110,9 @@ impl Options {
             if v.is_finite() && v >= 0.0 {
                 Ok(())
             } else {
-                Err(Error::InvalidOptions(format!("{name} must be finite and ≥ 0, got {v}")))
+                Err(Error::InvalidOptions(format!(
+                    "{name} must be finite and ≥ 0, got {v}"
+                )))
             }
         };
         non_negative("function_tolerance", self.function_tolerance)?;

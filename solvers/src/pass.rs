@@ -13,7 +13,12 @@ pub(crate) trait Pass {
     /// ½Σρ(‖r_i‖²).
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError>;
     /// Full symmetric `JᵀJ` (row-major n×n) and `Jᵀr` of the corrected blocks; returns the cost.
-    fn normal_equations(&mut self, x: &[f64], h: &mut [f64], g: &mut [f64]) -> Result<f64, EvalError>;
+    fn normal_equations(
+        &mut self,
+        x: &[f64],
+        h: &mut [f64],
+        g: &mut [f64],
+    ) -> Result<f64, EvalError>;
     /// Column-major `m × (n+1)` matrix `[J | r]` of the corrected blocks; returns the cost.
     fn stacked(&mut self, x: &[f64], jr: &mut [f64]) -> Result<f64, EvalError>;
     /// The raw residual vector (no loss), for geodesic acceleration.
@@ -88,10 +93,19 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
             cost += self.loss.correct(&mut self.r, None, n);
         }
         // NaN and ∞ propagate into the sum: one test per pass, not per block.
-        if cost.is_finite() { Ok(cost) } else { Err(self.first_bad_block(x)) }
+        if cost.is_finite() {
+            Ok(cost)
+        } else {
+            Err(self.first_bad_block(x))
+        }
     }
 
-    fn normal_equations(&mut self, x: &[f64], h: &mut [f64], g: &mut [f64]) -> Result<f64, EvalError> {
+    fn normal_equations(
+        &mut self,
+        x: &[f64],
+        h: &mut [f64],
+        g: &mut [f64],
+    ) -> Result<f64, EvalError> {
         let b = self.r.len();
         let n = g.len();
         h.fill(0.0);
@@ -113,7 +127,11 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
             }
         }
         let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
-        if finite { Ok(cost) } else { Err(self.first_bad_block(x)) }
+        if finite {
+            Ok(cost)
+        } else {
+            Err(self.first_bad_block(x))
+        }
     }
 
     fn stacked(&mut self, x: &[f64], jr: &mut [f64]) -> Result<f64, EvalError> {
@@ -134,7 +152,11 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
             }
         }
         let finite = cost.is_finite() && jr.iter().all(|v| v.is_finite());
-        if finite { Ok(cost) } else { Err(self.first_bad_block(x)) }
+        if finite {
+            Ok(cost)
+        } else {
+            Err(self.first_bad_block(x))
+        }
     }
 
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
@@ -142,7 +164,11 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         for i in 0..self.problem.num_blocks() {
             self.problem.residual(x, i, &mut out[i * b..(i + 1) * b])?;
         }
-        if out.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(self.first_bad_block(x)) }
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.first_bad_block(x))
+        }
     }
 
     fn block_norms(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
@@ -150,6 +176,10 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
             self.problem.residual(x, i, &mut self.r)?;
             *o = self.r.iter().map(|v| v * v).sum::<f64>().sqrt();
         }
-        if out.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(self.first_bad_block(x)) }
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.first_bad_block(x))
+        }
     }
 }

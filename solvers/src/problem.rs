@@ -47,8 +47,12 @@ pub trait Problem {
     ///
     /// Return [`EvalError::OutOfDomain`] where the model is undefined; non-finite values are
     /// caught by the caller.
-    fn residual<D: Scalar>(&self, params: &[D], block: usize, out: &mut [D])
-    -> Result<(), EvalError>;
+    fn residual<D: Scalar>(
+        &self,
+        params: &[D],
+        block: usize,
+        out: &mut [D],
+    ) -> Result<(), EvalError>;
 
     /// Whether [`Problem::jacobian`] is implemented.
     fn has_analytic_jacobian(&self) -> bool {

@@ -145,7 +145,10 @@ impl Report {
     pub fn is_usable(&self) -> bool {
         self.final_cost.is_finite()
             && (self.termination.is_converged()
-                || matches!(self.termination, Termination::MaxIterations | Termination::ObserverStopped))
+                || matches!(
+                    self.termination,
+                    Termination::MaxIterations | Termination::ObserverStopped
+                ))
     }
 
     /// The Ceres-style header line of the iteration log.
@@ -178,17 +181,38 @@ impl fmt::Display for Report {
         writeln!(
             f,
             "{:4} {:13.6e} {:11.2e} {:11.2e} {:11.2e} {:11.2e} {:10.2e} {:>6} {:11.2e} {:11.2e}",
-            0, self.initial_cost, 0.0, f64::NAN, 0.0, 0.0, 0.0, "-", 0.0, 0.0
+            0,
+            self.initial_cost,
+            0.0,
+            f64::NAN,
+            0.0,
+            0.0,
+            0.0,
+            "-",
+            0.0,
+            0.0
         )?;
         for r in &self.iterations {
             writeln!(f, "{}", Self::format_record(r))?;
         }
         writeln!(f)?;
-        writeln!(f, "Solver summary ({}, {} Jacobian, {} linear solver)", self.solver, self.jacobian, self.linear_solver)?;
-        writeln!(f, "  residuals / parameters   {} / {}", self.num_residuals, self.num_parameters)?;
+        writeln!(
+            f,
+            "Solver summary ({}, {} Jacobian, {} linear solver)",
+            self.solver, self.jacobian, self.linear_solver
+        )?;
+        writeln!(
+            f,
+            "  residuals / parameters   {} / {}",
+            self.num_residuals, self.num_parameters
+        )?;
         writeln!(f, "  initial cost             {:.12e}", self.initial_cost)?;
         writeln!(f, "  final cost               {:.12e}", self.final_cost)?;
-        writeln!(f, "  change                   {:.6e}", self.initial_cost - self.final_cost)?;
+        writeln!(
+            f,
+            "  change                   {:.6e}",
+            self.initial_cost - self.final_cost
+        )?;
         writeln!(
             f,
             "  iterations               {} ({} accepted)",
@@ -212,7 +236,11 @@ impl fmt::Display for Report {
             f,
             "  termination              {}{}",
             self.termination,
-            if self.is_usable() { "" } else { " (not usable)" }
+            if self.is_usable() {
+                ""
+            } else {
+                " (not usable)"
+            }
         )
     }
 }

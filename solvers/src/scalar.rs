@@ -11,7 +11,7 @@ pub use num_dual::DualNum;
 /// ```
 /// use nlls_solvers::Scalar;
 /// fn model<D: Scalar>(b: &[D], x: f64) -> D {
-///     b[0] * (-(b[1] * x).exp() + 1.0)
+///     b[0] * (-(-(b[1] * x)).exp() + 1.0)
 /// }
 /// assert!((model(&[2.0, 0.5], 1.0) - 2.0 * (1.0 - (-0.5f64).exp())).abs() < 1e-15);
 /// ```

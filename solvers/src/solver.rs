@@ -5,8 +5,8 @@ use crate::linear::{LinearModel, Singular};
 use crate::observer::Silent;
 use crate::pass::{Pass, make_pass};
 use crate::{
-    Control, Error, EvalError, GaussNewton, IterationRecord, LevenbergMarquardt, Manifold, Observer, Options,
-    Problem, Report, Termination, Timings,
+    Control, Error, EvalError, GaussNewton, IterationRecord, LevenbergMarquardt, Manifold,
+    Observer, Options, Problem, Report, Termination, Timings,
 };
 use std::time::Instant;
 
@@ -61,7 +61,10 @@ pub enum Method {
 impl Method {
     /// A solver of this kind with `options`.
     pub fn with_options(self, options: Options) -> AnySolver {
-        AnySolver { method: self, options }
+        AnySolver {
+            method: self,
+            options,
+        }
     }
 
     /// `gn` or `lm`.
@@ -90,10 +93,11 @@ impl Solver for AnySolver {
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
         match self.method {
-            Method::GaussNewton => GaussNewton::new(self.options.clone()).solve_with_observer(problem, x0, observer),
-            Method::LevenbergMarquardt => {
-                LevenbergMarquardt::new(self.options.clone()).solve_with_observer(problem, x0, observer)
+            Method::GaussNewton => {
+                GaussNewton::new(self.options.clone()).solve_with_observer(problem, x0, observer)
             }
+            Method::LevenbergMarquardt => LevenbergMarquardt::new(self.options.clone())
+                .solve_with_observer(problem, x0, observer),
         }
     }
 }
@@ -173,7 +177,12 @@ impl Context<'_> {
     }
 
     /// Solves the damped step.
-    pub(crate) fn solve_step(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
+    pub(crate) fn solve_step(
+        &mut self,
+        mu: f64,
+        d: &[f64],
+        step: &mut [f64],
+    ) -> Result<(), Singular> {
         let t = Instant::now();
         let r = self.model.solve(mu, d, step);
         self.timings.linear_solve += t.elapsed();
@@ -198,8 +207,9 @@ impl Context<'_> {
         }
         let mut scale = vec![0.0; self.n];
         self.pass.tangent_scale(&self.x, &mut scale);
-        let sens: Vec<f64> =
-            (0..self.n).map(|k| self.model.h[k * self.n + k].max(0.0).sqrt() * scale[k]).collect();
+        let sens: Vec<f64> = (0..self.n)
+            .map(|k| self.model.h[k * self.n + k].max(0.0).sqrt() * scale[k])
+            .collect();
         let max = sens.iter().copied().fold(0.0, f64::max);
         sens.iter().any(|&s| s <= 1e-10 * max)
     }
@@ -261,14 +271,21 @@ pub(crate) fn run<P: Problem>(
     let manifold = problem.manifold();
     let (a, n) = (manifold.ambient_size(), manifold.tangent_size());
     if x0.len() != a {
-        return Err(Error::DimensionMismatch { what: "starting point", expected: a, found: x0.len() });
+        return Err(Error::DimensionMismatch {
+            what: "starting point",
+            expected: a,
+            found: x0.len(),
+        });
     }
     if x0.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFiniteStart);
     }
     let m = problem.num_residuals();
     if m < n || n == 0 {
-        return Err(Error::NotEnoughData { residuals: m, unknowns: n });
+        return Err(Error::NotEnoughData {
+            residuals: m,
+            unknowns: n,
+        });
     }
     let source = options.jacobian.resolve(problem)?;
     let kind = options.linear_solver.resolve(m);
@@ -296,7 +313,8 @@ pub(crate) fn run<P: Problem>(
     let termination = iterate(&mut ctx);
     // Analyse at the returned point: relinearize if the last accepted step moved it.
     if !ctx.linearized_at_x {
-        ctx.linearize().map_err(|e| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}")))?;
+        ctx.linearize()
+            .map_err(|e| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}")))?;
     }
     let (conditioning, covariance) = analyze(&ctx.model, n, m, ctx.cost);
     let mut block_norms = vec![0.0; problem.num_blocks()];
@@ -318,5 +336,11 @@ pub(crate) fn run<P: Problem>(
         num_parameters: n,
         timings: ctx.timings,
     };
-    Ok(Solution { params: ctx.x, report, conditioning, covariance, block_norms })
+    Ok(Solution {
+        params: ctx.x,
+        report,
+        conditioning,
+        covariance,
+        block_norms,
+    })
 }

@@ -60,7 +60,11 @@ impl Dataset {
 
     /// Parses the text of a `.dat` file; `file` names it in errors.
     pub fn from_text(text: &str, file: &str) -> Result<Self, DatasetError> {
-        let err = |line: Option<usize>, message: String| DatasetError { file: file.to_string(), line, message };
+        let err = |line: Option<usize>, message: String| DatasetError {
+            file: file.to_string(),
+            line,
+            message,
+        };
         let lines: Vec<&str> = text.lines().map(|l| l.trim_end_matches('\r')).collect();
         let name = lines
             .iter()
@@ -72,7 +76,8 @@ impl Dataset {
             .iter()
             .find_map(|l| {
                 let t = l.trim();
-                t.strip_suffix("Level of Difficulty").map(|d| d.trim().to_string())
+                t.strip_suffix("Level of Difficulty")
+                    .map(|d| d.trim().to_string())
             })
             .ok_or_else(|| err(None, "no 'Level of Difficulty' line".into()))?;
         let (data_first, data_last) = lines
@@ -87,9 +92,15 @@ impl Dataset {
                     _ => None,
                 }
             })
-            .ok_or_else(|| err(None, "no 'Data (lines A to B)' in the file format block".into()))?;
+            .ok_or_else(|| {
+                err(
+                    None,
+                    "no 'Data (lines A to B)' in the file format block".into(),
+                )
+            })?;
         let number = |s: &str, line: usize| {
-            s.parse::<f64>().map_err(|_| err(Some(line), format!("not a number: {s:?}")))
+            s.parse::<f64>()
+                .map_err(|_| err(Some(line), format!("not a number: {s:?}")))
         };
         let (mut s1, mut s2, mut cert, mut sd) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut certified_rss = None;
@@ -100,7 +111,10 @@ impl Dataset {
                     if idx.trim().parse::<usize>().is_ok() {
                         let v: Vec<&str> = vals.split_whitespace().collect();
                         if v.len() != 4 {
-                            return Err(err(Some(i + 1), format!("parameter line needs 4 numbers, has {}", v.len())));
+                            return Err(err(
+                                Some(i + 1),
+                                format!("parameter line needs 4 numbers, has {}", v.len()),
+                            ));
                         }
                         s1.push(number(v[0], i + 1)?);
                         s2.push(number(v[1], i + 1)?);
@@ -116,20 +130,41 @@ impl Dataset {
         if cert.is_empty() {
             return Err(err(None, "no parameter lines 'bK = ...'".into()));
         }
-        let certified_rss = certified_rss.ok_or_else(|| err(None, "no 'Residual Sum of Squares:'".into()))?;
+        let certified_rss =
+            certified_rss.ok_or_else(|| err(None, "no 'Residual Sum of Squares:'".into()))?;
         if data_first == 0 || data_last < data_first || data_last > lines.len() {
-            return Err(err(None, format!("data lines {data_first} to {data_last} are not in the file")));
+            return Err(err(
+                None,
+                format!("data lines {data_first} to {data_last} are not in the file"),
+            ));
         }
         let (mut y, mut x) = (Vec::new(), Vec::new());
         for line in data_first..=data_last {
             let v: Vec<&str> = lines[line - 1].split_whitespace().collect();
             if v.len() < 2 {
-                return Err(err(Some(line), "a data row needs y and at least one x".into()));
+                return Err(err(
+                    Some(line),
+                    "a data row needs y and at least one x".into(),
+                ));
             }
             y.push(number(v[0], line)?);
-            x.push(v[1..].iter().map(|s| number(s, line)).collect::<Result<Vec<_>, _>>()?);
+            x.push(
+                v[1..]
+                    .iter()
+                    .map(|s| number(s, line))
+                    .collect::<Result<Vec<_>, _>>()?,
+            );
         }
-        Ok(Self { name, difficulty, starts: [s1, s2], certified: cert, certified_std: sd, certified_rss, y, x })
+        Ok(Self {
+            name,
+            difficulty,
+            starts: [s1, s2],
+            certified: cert,
+            certified_std: sd,
+            certified_rss,
+            y,
+            x,
+        })
     }
 }
 

@@ -13,9 +13,10 @@ use std::path::Path;
 
 /// NIST's own order: lower, average, then higher difficulty.
 pub const ORDER: [&str; 27] = [
-    "Misra1a", "Chwirut2", "Chwirut1", "Lanczos3", "Gauss1", "Gauss2", "DanWood", "Misra1b", "Kirby2", "Hahn1",
-    "Nelson", "MGH17", "Lanczos1", "Lanczos2", "Gauss3", "Misra1c", "Misra1d", "Roszman1", "ENSO", "MGH09",
-    "Thurber", "BoxBOD", "Rat42", "MGH10", "Eckerle4", "Rat43", "Bennett5",
+    "Misra1a", "Chwirut2", "Chwirut1", "Lanczos3", "Gauss1", "Gauss2", "DanWood", "Misra1b",
+    "Kirby2", "Hahn1", "Nelson", "MGH17", "Lanczos1", "Lanczos2", "Gauss3", "Misra1c", "Misra1d",
+    "Roszman1", "ENSO", "MGH09", "Thurber", "BoxBOD", "Rat42", "MGH10", "Eckerle4", "Rat43",
+    "Bennett5",
 ];
 
 /// One problem solved from one start.
@@ -67,7 +68,11 @@ impl Summary {
         Self {
             lre4: cases.iter().filter(|c| c.lre >= 4.0).count(),
             lre6: cases.iter().filter(|c| c.lre >= 6.0).count(),
-            mean_lre: if n == 0 { 0.0 } else { cases.iter().map(|c| c.lre).sum::<f64>() / n as f64 },
+            mean_lre: if n == 0 {
+                0.0
+            } else {
+                cases.iter().map(|c| c.lre).sum::<f64>() / n as f64
+            },
             cases: n,
         }
     }
@@ -88,7 +93,12 @@ pub fn load_dir(dir: &Path) -> Result<Vec<Dataset>, DatasetError> {
         }
     }
     sets.retain(|d| Model::from_name(&d.name).is_some());
-    sets.sort_by_key(|d| ORDER.iter().position(|n| *n == d.name).unwrap_or(usize::MAX));
+    sets.sort_by_key(|d| {
+        ORDER
+            .iter()
+            .position(|n| *n == d.name)
+            .unwrap_or(usize::MAX)
+    });
     Ok(sets)
 }
 
@@ -117,7 +127,10 @@ pub fn solve_case(d: &Dataset, start: usize, method: Method, options: &Options) 
         case.termination = format!("unknown dataset {}", d.name);
         return case;
     };
-    match method.with_options(options.clone()).solve(&problem, &d.starts[start - 1]) {
+    match method
+        .with_options(options.clone())
+        .solve(&problem, &d.starts[start - 1])
+    {
         Ok(sol) => {
             case.lre = lre(&sol.params, &d.certified);
             case.iterations = sol.report.num_iterations();
@@ -134,7 +147,9 @@ pub fn solve_case(d: &Dataset, start: usize, method: Method, options: &Options) 
 
 /// Solves every dataset from both starts.
 pub fn solve_all(sets: &[Dataset], method: Method, options: &Options) -> Vec<Case> {
-    sets.iter().flat_map(|d| (1..=2).map(move |s| solve_case(d, s, method, options))).collect()
+    sets.iter()
+        .flat_map(|d| (1..=2).map(move |s| solve_case(d, s, method, options)))
+        .collect()
 }
 
 /// The human-readable table of `cases` and their summary.
@@ -146,7 +161,14 @@ pub fn table(cases: &[Case]) -> String {
     for c in cases {
         out += &format!(
             "{:<10} {:<8} {:>5} {:>6.2} {:>6} {:>17.10e} {:>17.10e}  {}\n",
-            c.problem, c.difficulty, c.start, c.lre, c.iterations, c.rss, c.certified_rss, c.termination
+            c.problem,
+            c.difficulty,
+            c.start,
+            c.lre,
+            c.iterations,
+            c.rss,
+            c.certified_rss,
+            c.termination
         );
     }
     let s = Summary::of(cases);

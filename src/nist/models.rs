@@ -82,7 +82,12 @@ impl Model {
     pub fn num_params(&self) -> usize {
         match self {
             Model::Misra1a | Model::DanWood | Model::Misra1b | Model::Misra1c | Model::Misra1d => 2,
-            Model::Chwirut | Model::Nelson | Model::Rat42 | Model::Mgh10 | Model::Eckerle4 | Model::Bennett5 => 3,
+            Model::Chwirut
+            | Model::Nelson
+            | Model::Rat42
+            | Model::Mgh10
+            | Model::Eckerle4
+            | Model::Bennett5 => 3,
             Model::Roszman1 | Model::Mgh09 | Model::Rat43 => 4,
             Model::Kirby2 | Model::Mgh17 => 5,
             Model::Lanczos => 6,
@@ -94,7 +99,10 @@ impl Model {
 
     /// Whether [`Model::jacobian`] has a closed form for this model.
     pub fn has_analytic(&self) -> bool {
-        matches!(self, Model::Misra1a | Model::Chwirut | Model::Rat42 | Model::Eckerle4)
+        matches!(
+            self,
+            Model::Misra1a | Model::Chwirut | Model::Rat42 | Model::Eckerle4
+        )
     }
 
     /// The model value f(x; b) (for Nelson: of log y).
@@ -105,7 +113,9 @@ impl Model {
             Model::Misra1a => b[0] * (one - (-(b[1] * x0)).exp()),
             Model::Chwirut => (-(b[0] * x0)).exp() / (b[1] + b[2] * x0),
             Model::Lanczos => {
-                b[0] * (-(b[1] * x0)).exp() + b[2] * (-(b[3] * x0)).exp() + b[4] * (-(b[5] * x0)).exp()
+                b[0] * (-(b[1] * x0)).exp()
+                    + b[2] * (-(b[3] * x0)).exp()
+                    + b[4] * (-(b[5] * x0)).exp()
             }
             Model::Gauss => {
                 let g1 = (-b[1] * x0).exp() * b[0];
@@ -128,7 +138,8 @@ impl Model {
             }
             Model::Rational33 => {
                 let (x2, x3) = (x0 * x0, x0 * x0 * x0);
-                (b[0] + b[1] * x0 + b[2] * x2 + b[3] * x3) / (one + b[4] * x0 + b[5] * x2 + b[6] * x3)
+                (b[0] + b[1] * x0 + b[2] * x2 + b[3] * x3)
+                    / (one + b[4] * x0 + b[5] * x2 + b[6] * x3)
             }
             Model::Nelson => b[0] - b[1] * x0 * (-(b[2] * x[1])).exp(),
             Model::Mgh17 => b[0] + b[1] * (-(b[3] * x0)).exp() + b[2] * (-(b[4] * x0)).exp(),
@@ -229,8 +240,17 @@ impl NistProblem {
             return None;
         }
         // Nelson fits log y.
-        let y = if model == Model::Nelson { d.y.iter().map(|v| v.ln()).collect() } else { d.y.clone() };
-        Some(Self { model, y, x: d.x.clone(), space: Euclidean::new(model.num_params()) })
+        let y = if model == Model::Nelson {
+            d.y.iter().map(|v| v.ln()).collect()
+        } else {
+            d.y.clone()
+        };
+        Some(Self {
+            model,
+            y,
+            x: d.x.clone(),
+            space: Euclidean::new(model.num_params()),
+        })
     }
 }
 
@@ -257,7 +277,10 @@ impl Problem for NistProblem {
         self.model.has_analytic()
     }
     fn jacobian(&self, b: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
-        r[0] = self.model.jacobian(b, &self.x[i], self.y[i], j).ok_or(EvalError::NotProvided)?;
+        r[0] = self
+            .model
+            .jacobian(b, &self.x[i], self.y[i], j)
+            .ok_or(EvalError::NotProvided)?;
         Ok(())
     }
 }

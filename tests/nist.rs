@@ -1,0 +1,143 @@
+//! NIST StRD: every problem from both starts, LM to LRE ≥ 6; GN ends cleanly; analytic
+//! Jacobians agree with dual numbers and central differences; certified standard deviations.
+
+use nlls::nist::{self, Dataset, NistProblem};
+use nlls::solvers::check_jacobians;
+use nlls::{JacobianSource, Method};
+use std::path::PathBuf;
+
+fn nist_dir() -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/nist");
+    if dir.join("Misra1a.dat").exists() {
+        Some(dir)
+    } else {
+        println!("skipped: {} is absent", dir.display());
+        None
+    }
+}
+
+fn datasets() -> Option<Vec<Dataset>> {
+    let sets = nist::load_dir(&nist_dir()?).expect("NIST files parse");
+    assert_eq!(sets.len(), 27, "all 27 datasets");
+    Some(sets)
+}
+
+#[test]
+fn levenberg_marquardt_reaches_lre_6_on_all_54_cases() {
+    let Some(sets) = datasets() else { return };
+    let cases = nist::solve_all(&sets, Method::LevenbergMarquardt, &nist::suite_options());
+    print!("{}", nist::table(&cases));
+    let bad: Vec<String> = cases
+        .iter()
+        .filter(|c| c.lre < 6.0 || !c.usable)
+        .map(|c| {
+            format!(
+                "{}/{}: LRE {:.2} ({})",
+                c.problem, c.start, c.lre, c.termination
+            )
+        })
+        .collect();
+    assert!(bad.is_empty(), "cases below LRE 6: {bad:?}");
+    assert_eq!(cases.len(), 54);
+}
+
+#[test]
+fn gauss_newton_ends_with_a_reason_never_nan() {
+    let Some(sets) = datasets() else { return };
+    let cases = nist::solve_all(&sets, Method::GaussNewton, &nist::suite_options());
+    print!("{}", nist::table(&cases));
+    for c in &cases {
+        assert!(
+            !c.termination.starts_with("error"),
+            "{}/{}: {}",
+            c.problem,
+            c.start,
+            c.termination
+        );
+        assert!(
+            c.rss.is_finite(),
+            "{}/{}: RSS {}",
+            c.problem,
+            c.start,
+            c.rss
+        );
+        assert!(
+            c.params.iter().all(|p| p.is_finite()),
+            "{}/{}",
+            c.problem,
+            c.start
+        );
+    }
+    // GN is the lecture's method: it must still solve most of the suite.
+    let solved = cases.iter().filter(|c| c.lre >= 6.0).count();
+    assert!(solved >= 40, "GN solved only {solved}/54");
+}
+
+#[test]
+fn analytic_jacobians_match_autodiff_and_numeric() {
+    let Some(sets) = datasets() else { return };
+    let mut checked = 0;
+    for d in &sets {
+        let p = NistProblem::from_dataset(d).unwrap();
+        if !p.model.has_analytic() {
+            continue;
+        }
+        for x in [&d.starts[0], &d.starts[1], &d.certified] {
+            let ad =
+                check_jacobians(&p, x, JacobianSource::Analytic, JacobianSource::AutoDiff).unwrap();
+            assert!(
+                ad.max_relative_error < 1e-12,
+                "{} analytic vs autodiff: {ad:?}",
+                d.name
+            );
+            let nd =
+                check_jacobians(&p, x, JacobianSource::Analytic, JacobianSource::Numeric).unwrap();
+            assert!(
+                nd.max_relative_error < 1e-6,
+                "{} analytic vs numeric: {nd:?}",
+                d.name
+            );
+        }
+        checked += 1;
+    }
+    assert!(
+        checked >= 3,
+        "at least three models have analytic Jacobians, found {checked}"
+    );
+}
+
+#[test]
+fn autodiff_matches_numeric_on_every_model() {
+    let Some(sets) = datasets() else { return };
+    for d in &sets {
+        let p = NistProblem::from_dataset(d).unwrap();
+        let c = check_jacobians(
+            &p,
+            &d.certified,
+            JacobianSource::AutoDiff,
+            JacobianSource::Numeric,
+        )
+        .unwrap();
+        assert!(c.max_relative_error < 1e-5, "{}: {c:?}", d.name);
+    }
+}
+
+#[test]
+fn certified_standard_deviations_to_three_digits() {
+    let Some(sets) = datasets() else { return };
+    for d in &sets {
+        let c = nist::solve_case(d, 2, Method::LevenbergMarquardt, &nist::suite_options());
+        let se = c
+            .std_errors
+            .unwrap_or_else(|| panic!("{}: no covariance", d.name));
+        for (k, (s, cert)) in se.iter().zip(&d.certified_std).enumerate() {
+            let rel = (s - cert).abs() / cert;
+            assert!(
+                rel < 5e-4,
+                "{} b{}: {s} vs certified {cert} (rel {rel:.1e})",
+                d.name,
+                k + 1
+            );
+        }
+    }
+}

@@ -1,0 +1,511 @@
+//! The solver core on problems with known answers: minima, rank deficiency, non-finite
+//! residuals, options, observers, robust losses; properties over random problems.
+
+use nlls::solvers::{IterationRecord, check_jacobians};
+use nlls::{
+    Control, Error, Euclidean, EvalError, GaussNewton, JacobianSource, LevenbergMarquardt,
+    LinearSolver, Loss, Method, Options, Problem, Scalar, Solver, Termination,
+};
+use proptest::prelude::*;
+
+/// r_i = Σ_k a_ik x_k − b_i: linear least squares.
+struct Linear {
+    a: Vec<Vec<f64>>,
+    b: Vec<f64>,
+    space: Euclidean,
+}
+
+impl Problem for Linear {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.b.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let mut s = D::from(-self.b[i]);
+        for (a, &xk) in self.a[i].iter().zip(x) {
+            s += xk * *a;
+        }
+        r[0] = s;
+        Ok(())
+    }
+}
+
+/// y = b0 exp(b1 t), with an analytic Jacobian that can be made wrong on purpose.
+struct ExpFit {
+    t: Vec<f64>,
+    y: Vec<f64>,
+    space: Euclidean,
+    wrong: bool,
+}
+
+impl Problem for ExpFit {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.t.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, b: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = b[0] * (b[1] * self.t[i]).exp() - self.y[i];
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&self, b: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let e = (b[1] * self.t[i]).exp();
+        r[0] = b[0] * e - self.y[i];
+        j[0] = e;
+        j[1] = b[0] * self.t[i] * e * if self.wrong { 1.01 } else { 1.0 };
+        Ok(())
+    }
+}
+
+fn exp_fit(b: [f64; 2], n: usize, noise: f64) -> ExpFit {
+    let t: Vec<f64> = (0..n).map(|i| i as f64 / n as f64).collect();
+    // Deterministic "noise": alternating signs, so the minimum is not the truth but close.
+    let y = t
+        .iter()
+        .enumerate()
+        .map(|(i, t)| b[0] * (b[1] * t).exp() + noise * if i % 2 == 0 { 1.0 } else { -1.0 })
+        .collect();
+    ExpFit {
+        t,
+        y,
+        space: Euclidean::new(2),
+        wrong: false,
+    }
+}
+
+fn rosenbrock_like() -> Linear {
+    Linear {
+        a: vec![vec![1.0, 0.0], vec![0.0, 1.0], vec![1.0, 1.0]],
+        b: vec![1.0, 2.0, 3.0],
+        space: Euclidean::new(2),
+    }
+}
+
+#[test]
+fn both_solvers_both_linear_solvers_recover_an_exponential() {
+    let p = exp_fit([2.0, -1.5], 50, 0.0);
+    for method in [Method::GaussNewton, Method::LevenbergMarquardt] {
+        for ls in [LinearSolver::DenseQr, LinearSolver::DenseNormalCholesky] {
+            for jac in [
+                JacobianSource::Analytic,
+                JacobianSource::AutoDiff,
+                JacobianSource::Numeric,
+            ] {
+                let o = Options {
+                    linear_solver: ls,
+                    jacobian: jac,
+                    ..Options::default()
+                };
+                let s = method.with_options(o).solve(&p, &[1.0, 0.0]).unwrap();
+                assert!(
+                    s.report.termination.is_converged(),
+                    "{method:?} {ls:?} {jac:?}: {}",
+                    s.report
+                );
+                assert!(
+                    (s.params[0] - 2.0).abs() < 1e-8 && (s.params[1] + 1.5).abs() < 1e-8,
+                    "{:?}",
+                    s.params
+                );
+                assert!(s.report.final_cost < 1e-18);
+            }
+        }
+    }
+}
+
+#[test]
+fn report_is_ceres_like_and_consistent() {
+    let p = exp_fit([2.0, -1.5], 50, 1e-3);
+    let s = LevenbergMarquardt::default()
+        .solve(&p, &[1.0, 0.0])
+        .unwrap();
+    let r = &s.report;
+    assert!(r.is_usable());
+    assert!(r.final_cost < r.initial_cost);
+    assert_eq!(r.num_residuals, 50);
+    assert_eq!(r.num_parameters, 2);
+    assert!(r.jacobian_evaluations >= r.num_accepted());
+    assert_eq!(r.jacobian, "analytic");
+    assert_eq!(r.linear_solver, "qr");
+    // The recorded costs never increase on accepted steps and end at the final cost.
+    let accepted: Vec<&IterationRecord> = r.iterations.iter().filter(|i| i.accepted).collect();
+    assert!(accepted.windows(2).all(|w| w[1].cost <= w[0].cost));
+    assert_eq!(r.iterations.last().unwrap().cost, r.final_cost);
+    let text = r.to_string();
+    assert!(
+        text.contains("iter") && text.contains("termination") && text.contains("final cost"),
+        "{text}"
+    );
+    // The covariance exists and σ̂² = 2·cost/(m − n).
+    let cov = s.covariance.as_ref().unwrap();
+    assert!((cov.sigma2 - 2.0 * r.final_cost / 48.0).abs() < 1e-18);
+}
+
+#[test]
+fn last_accepted_step_is_kept() {
+    let p = exp_fit([2.0, -1.5], 30, 1e-3);
+    let s = LevenbergMarquardt::default()
+        .solve(&p, &[1.0, 0.0])
+        .unwrap();
+    let mut r = [0.0];
+    let cost: f64 = (0..30)
+        .map(|i| {
+            p.residual(&s.params, i, &mut r).unwrap();
+            0.5 * r[0] * r[0]
+        })
+        .sum();
+    assert_eq!(cost, s.report.final_cost);
+}
+
+/// r = (b0 + b1) t − y: only the sum is determined.
+struct SumOnly {
+    t: Vec<f64>,
+    space: Euclidean,
+}
+
+impl Problem for SumOnly {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.t.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, b: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = (b[0] + b[1]) * self.t[i] - 3.0 * self.t[i] * self.t[i];
+        Ok(())
+    }
+}
+
+#[test]
+fn rank_deficiency_is_reported_never_nan() {
+    let p = SumOnly {
+        t: vec![1.0, 2.0, 3.0, 4.0],
+        space: Euclidean::new(2),
+    };
+    for ls in [LinearSolver::DenseQr, LinearSolver::DenseNormalCholesky] {
+        let o = Options {
+            linear_solver: ls,
+            ..Options::default()
+        };
+        let gn = GaussNewton::new(o.clone()).solve(&p, &[0.0, 0.0]).unwrap();
+        assert_eq!(gn.report.termination, Termination::RankDeficient, "{ls:?}");
+        assert!(!gn.report.is_usable());
+        assert!(gn.params.iter().all(|v| v.is_finite()));
+        let lm = LevenbergMarquardt::new(o).solve(&p, &[0.0, 0.0]).unwrap();
+        assert!(
+            lm.params.iter().all(|v| v.is_finite()),
+            "{ls:?}: {:?}",
+            lm.params
+        );
+        assert_eq!(lm.conditioning.rank, 1, "{ls:?}");
+        assert!(lm.covariance.is_none());
+        // The null direction is (1, −1)/√2: b0 and b1 trade off.
+        let d = &lm.conditioning.null_directions[0];
+        assert!(
+            (d[0] + d[1]).abs() < 1e-6 && (d[0].abs() - 0.5f64.sqrt()).abs() < 1e-6,
+            "{d:?}"
+        );
+    }
+}
+
+/// r = sqrt(b) − 1 per block, undefined for b < 0, plus a pull towards negative values.
+struct SqrtDomain {
+    space: Euclidean,
+}
+
+impl Problem for SqrtDomain {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        2
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, b: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        if i == 0 {
+            if b[0].re() < 0.0 {
+                return Err(EvalError::OutOfDomain {
+                    block: i,
+                    reason: "b < 0".into(),
+                });
+            }
+            r[0] = b[0].sqrt() - 1.0;
+        } else {
+            r[0] = (b[0] + 0.5) * 0.1;
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn steps_into_undefined_regions_are_rejected_not_fatal() {
+    let p = SqrtDomain {
+        space: Euclidean::new(1),
+    };
+    for method in [Method::GaussNewton, Method::LevenbergMarquardt] {
+        let s = method
+            .with_options(Options::default())
+            .solve(&p, &[0.01])
+            .unwrap();
+        assert!(
+            s.params[0] >= 0.0 && s.params[0].is_finite(),
+            "{method:?}: {:?}",
+            s.params
+        );
+        assert!(s.report.final_cost <= s.report.initial_cost);
+    }
+}
+
+#[test]
+fn bad_inputs_are_typed_errors() {
+    let p = exp_fit([2.0, -1.5], 10, 0.0);
+    let lm = LevenbergMarquardt::default();
+    assert!(matches!(
+        lm.solve(&p, &[1.0]),
+        Err(Error::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        lm.solve(&p, &[f64::NAN, 0.0]),
+        Err(Error::NonFiniteStart)
+    ));
+    // exp overflows at the start: the residual is not finite there.
+    assert!(matches!(
+        lm.solve(&p, &[1.0, 1e308]),
+        Err(Error::InitialEvaluation(_))
+    ));
+    let few = exp_fit([2.0, -1.5], 1, 0.0);
+    assert!(matches!(
+        lm.solve(&few, &[1.0, 0.0]),
+        Err(Error::NotEnoughData {
+            residuals: 1,
+            unknowns: 2
+        })
+    ));
+    let bad = Options {
+        gradient_tolerance: f64::NAN,
+        ..Options::default()
+    };
+    assert!(matches!(
+        LevenbergMarquardt::new(bad).solve(&p, &[1.0, 0.0]),
+        Err(Error::InvalidOptions(_))
+    ));
+    let bad = Options {
+        loss: Loss::Cauchy(-1.0),
+        ..Options::default()
+    };
+    assert!(matches!(
+        GaussNewton::new(bad).solve(&p, &[1.0, 0.0]),
+        Err(Error::InvalidOptions(_))
+    ));
+    let no_analytic = Options {
+        jacobian: JacobianSource::Analytic,
+        ..Options::default()
+    };
+    assert!(matches!(
+        LevenbergMarquardt::new(no_analytic).solve(&rosenbrock_like(), &[0.0, 0.0]),
+        Err(Error::NoAnalyticJacobian)
+    ));
+}
+
+#[test]
+fn observer_sees_every_iteration_and_can_stop() {
+    let p = exp_fit([2.0, -1.5], 40, 1e-3);
+    let mut seen = 0;
+    let mut obs = |r: &IterationRecord, x: &[f64]| {
+        seen += 1;
+        assert_eq!(r.iteration, seen);
+        assert_eq!(x.len(), 2);
+        if r.iteration == 2 {
+            Control::Stop
+        } else {
+            Control::Continue
+        }
+    };
+    let s = LevenbergMarquardt::default()
+        .solve_with_observer(&p, &[1.0, 0.0], &mut obs)
+        .unwrap();
+    assert_eq!(s.report.termination, Termination::ObserverStopped);
+    assert_eq!(s.report.num_iterations(), 2);
+    assert!(s.report.is_usable());
+}
+
+#[test]
+fn max_iterations_is_reported() {
+    let p = exp_fit([2.0, -1.5], 40, 1e-3);
+    let o = Options {
+        max_iterations: 1,
+        ..Options::default()
+    };
+    let s = LevenbergMarquardt::new(o).solve(&p, &[1.0, 0.0]).unwrap();
+    assert_eq!(s.report.termination, Termination::MaxIterations);
+    assert_eq!(s.report.num_iterations(), 1);
+}
+
+#[test]
+fn checker_catches_a_wrong_analytic_jacobian() {
+    let mut p = exp_fit([2.0, -1.5], 20, 0.0);
+    let ok = check_jacobians(
+        &p,
+        &[1.3, 0.4],
+        JacobianSource::Analytic,
+        JacobianSource::AutoDiff,
+    )
+    .unwrap();
+    assert!(ok.max_relative_error < 1e-14, "{ok:?}");
+    p.wrong = true;
+    let bad = check_jacobians(
+        &p,
+        &[1.3, 0.4],
+        JacobianSource::Analytic,
+        JacobianSource::Numeric,
+    )
+    .unwrap();
+    assert!(bad.max_relative_error > 5e-3, "{bad:?}");
+    assert_eq!(bad.worst.2, 1, "the wrong column is found");
+}
+
+#[test]
+fn cauchy_loss_resists_gross_outliers() {
+    // A line y = 1 + 2t with every fifth point moved far off.
+    let t: Vec<f64> = (0..50).map(|i| i as f64 / 10.0).collect();
+    let b: Vec<f64> = t
+        .iter()
+        .enumerate()
+        .map(|(i, t)| 1.0 + 2.0 * t + if i % 5 == 0 { 30.0 } else { 0.0 })
+        .collect();
+    let p = Linear {
+        a: t.iter().map(|t| vec![1.0, *t]).collect(),
+        b,
+        space: Euclidean::new(2),
+    };
+    let plain = LevenbergMarquardt::default()
+        .solve(&p, &[0.0, 0.0])
+        .unwrap();
+    assert!(
+        (plain.params[0] - 1.0).abs() > 1.0,
+        "least squares is pulled off: {:?}",
+        plain.params
+    );
+    for loss in [
+        Loss::Cauchy(0.5),
+        Loss::Huber(0.5),
+        Loss::SoftL1(0.5),
+        Loss::Tukey(3.0),
+    ] {
+        for method in [Method::GaussNewton, Method::LevenbergMarquardt] {
+            let o = Options {
+                loss,
+                ..Options::default()
+            };
+            // Start from the least-squares answer, as a user would; Tukey is not convex and
+            // needs a start inside its scale (the Cauchy answer).
+            let start = if matches!(loss, Loss::Tukey(_)) {
+                vec![1.05, 1.98]
+            } else {
+                plain.params.clone()
+            };
+            let s = method.with_options(o).solve(&p, &start).unwrap();
+            // Redescending Tukey ignores the outliers; Cauchy still feels a pull ~ a²/30 each;
+            // Huber and soft-L1 a bounded one, ~ a each.
+            let tol = match loss {
+                Loss::Tukey(_) => 1e-6,
+                Loss::Cauchy(_) => 1e-2,
+                _ => 0.5,
+            };
+            assert!(
+                (s.params[0] - 1.0).abs() < tol && (s.params[1] - 2.0).abs() < tol / 5.0,
+                "{loss:?} {method:?}: {:?}",
+                s.params
+            );
+        }
+    }
+}
+
+fn solve_normal_equations(a: &[Vec<f64>], b: &[f64]) -> Vec<f64> {
+    // Tiny dense solve by Gaussian elimination with partial pivoting, independent of nlls.
+    let n = a[0].len();
+    let mut m = vec![vec![0.0; n + 1]; n];
+    for (row, bi) in a.iter().zip(b) {
+        for i in 0..n {
+            for j in 0..n {
+                m[i][j] += row[i] * row[j];
+            }
+            m[i][n] += row[i] * bi;
+        }
+    }
+    for c in 0..n {
+        let p = (c..n)
+            .max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))
+            .unwrap();
+        m.swap(c, p);
+        for r in 0..n {
+            if r != c {
+                let f = m[r][c] / m[c][c];
+                let pivot_row = m[c].clone();
+                for (x, p) in m[r][c..].iter_mut().zip(&pivot_row[c..]) {
+                    *x -= f * p;
+                }
+            }
+        }
+    }
+    (0..n).map(|i| m[i][n] / m[i][i]).collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Linear problems: one Gauss-Newton step lands on the least-squares solution; LM agrees.
+    #[test]
+    fn linear_problems_are_solved_exactly(
+        n in 1usize..6,
+        extra in 0usize..10,
+        seed in proptest::collection::vec(-1.0f64..1.0, 200),
+    ) {
+        let m = n + extra + 1;
+        let a: Vec<Vec<f64>> = (0..m).map(|i| (0..n).map(|k| seed[(i * n + k) % 200] + if i % n == k { 2.0 } else { 0.0 }).collect()).collect();
+        let b: Vec<f64> = (0..m).map(|i| seed[(i * 7 + 3) % 200] * 3.0).collect();
+        let expected = solve_normal_equations(&a, &b);
+        let p = Linear { a, b, space: Euclidean::new(n) };
+        for method in [Method::GaussNewton, Method::LevenbergMarquardt] {
+            for ls in [LinearSolver::DenseQr, LinearSolver::DenseNormalCholesky] {
+                let o = Options { linear_solver: ls, ..Options::default() };
+                let s = method.with_options(o).solve(&p, &vec![0.0; n]).unwrap();
+                prop_assert!(s.report.is_usable());
+                for (x, e) in s.params.iter().zip(&expected) {
+                    prop_assert!((x - e).abs() < 1e-7 * (1.0 + e.abs()), "{:?} {:?}: {:?} vs {:?}", method, ls, s.params, expected);
+                }
+            }
+        }
+    }
+
+    /// Noise-free exponentials are recovered from a distant start; all Jacobian sources agree.
+    #[test]
+    fn exponentials_are_recovered(b0 in 0.5f64..5.0, b1 in -3.0f64..1.0) {
+        let p = exp_fit([b0, b1], 25, 0.0);
+        let s = LevenbergMarquardt::default().solve(&p, &[1.0, 0.0]).unwrap();
+        prop_assert!((s.params[0] - b0).abs() < 1e-7 * b0 && (s.params[1] - b1).abs() < 1e-7, "{:?} vs {:?}", s.params, (b0, b1));
+        let c = check_jacobians(&p, &[b0 * 0.7, b1 + 0.3], JacobianSource::AutoDiff, JacobianSource::Numeric).unwrap();
+        prop_assert!(c.max_relative_error < 1e-7);
+    }
+}
