@@ -18,3 +18,8 @@ pub use nlls_solvers::{
 };
 
 pub mod nist;
+
+/// The README's examples, compiled and run as doctests.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

@@ -89,6 +89,8 @@ fn bundled(path: &str) -> PathBuf {
 }
 
 fn demo() -> ExitCode {
-    println!("nlls demo: the NIST StRD nonlinear regression suite (bundled in data/nist), Levenberg-Marquardt\n");
+    println!(
+        "nlls demo: the NIST StRD nonlinear regression suite (bundled in data/nist), Levenberg-Marquardt\n"
+    );
     run_nist(&bundled("data/nist"), false, Method::LevenbergMarquardt)
 }

@@ -1,1 +1,47 @@
-//! placeholder
+//! # nlls-problems
+//!
+//! The lecture's calibration problems as nlls problem modules, one file each, all of the same
+//! shape: a data type with constructors and a CSV loader, a generic residual (for dual numbers)
+//! and the lecture's analytic Jacobian, a closed-form or linear start, and a `fit` entry point
+//! taking any [`Solver`](nlls_solvers::Solver).
+//!
+//! - [`geometry`]: SE(3) with the lecture's update `T(k+1) = T(k) · T(q)` (and the exponential
+//!   map), the unit sphere S².
+//! - [`registration`]: `a_p = aTb · b_p`.
+//! - [`hand_eye`]: `c_p = cTarm · armTh · h_p`, ver.1 (h_p known) and ver.2 (unknown).
+//! - [`plane`]: `n · p = d`.
+//!
+//! To add a module: write the data type, implement [`Problem`](nlls_solvers::Problem) with the
+//! residual generic over [`Scalar`](nlls_solvers::Scalar) (and `jacobian` if you have a closed
+//! form), and a `fit` that builds the start and calls the solver.
+
+pub mod error;
+pub mod geometry;
+pub mod hand_eye;
+pub mod io;
+pub mod plane;
+pub mod registration;
+
+pub use error::FitError;
+
+use nlls_solvers::Solution;
+
+/// The result of a module's `fit`: the estimate in the module's own types, the start it came
+/// from, and the solver's full solution (report, covariance, residual norms).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit<E> {
+    /// The estimate.
+    pub estimate: E,
+    /// The starting point used.
+    pub start: E,
+    /// The solver's solution (parameters in stored form).
+    pub solution: Solution,
+}
+
+impl<E> Fit<E> {
+    /// Root mean square of the residual-block norms, √(Σ‖r_i‖²/n).
+    pub fn rms_residual(&self) -> f64 {
+        let n = self.solution.block_norms.len().max(1) as f64;
+        (self.solution.block_norms.iter().map(|v| v * v).sum::<f64>() / n).sqrt()
+    }
+}

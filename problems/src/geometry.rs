@@ -1,0 +1,310 @@
+//! SE(3) and the unit sphere as nlls manifolds, with the lecture's small update.
+//!
+//! A pose `aTb` maps b-coordinates to a: `a_p = aRb · b_p + a_t_b`. Its parameters are stored
+//! as 12 numbers, `[t (3), R row-major (9)]`, so residuals apply it without conversions.
+//!
+//! The lecture's update: `T(k+1) = T(k) · T(q)` with
+//! `T(q) = Txyz(x, y, z) · Tα(α) · Tβ(β) · Tγ(γ)` (rotations about x, y, z). At `q = 0` its
+//! derivative is `∂T/∂x = [0 e_x; 0 0]`, …, `∂T/∂α = [[e_x]× 0; 0 0]`, …, so for
+//! `f(q) = aTb · T(q) · p` the columns are `aRb·e_x, aRb·e_y, aRb·e_z` and `aRb·(e_i × p)`.
+//! The exponential-map update `T · exp(ξ)` has the same derivative at `ξ = 0`.
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nlls_solvers::{Manifold, Scalar};
+
+/// How a small tangent step `q = (x, y, z, α, β, γ)` moves a pose (applied on the right).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Se3Update {
+    /// The lecture's `T(q) = Txyz(x,y,z) · Rx(α) · Ry(β) · Rz(γ)`.
+    #[default]
+    Lecture,
+    /// The exponential map `exp([v, ω])` of SE(3).
+    Exponential,
+}
+
+/// SE(3) as a manifold: 12 stored numbers, 6 degrees of freedom.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Se3 {
+    /// The update rule.
+    pub update: Se3Update,
+}
+
+impl Se3 {
+    /// SE(3) with the given update.
+    pub fn new(update: Se3Update) -> Self {
+        Self { update }
+    }
+}
+
+/// The 12 stored numbers of a pose: `[t, R row-major]`.
+pub fn pose_to_params(pose: &Isometry3<f64>) -> [f64; 12] {
+    let r = pose.rotation.to_rotation_matrix();
+    let m = r.matrix();
+    let t = pose.translation.vector;
+    [
+        t.x,
+        t.y,
+        t.z,
+        m[(0, 0)],
+        m[(0, 1)],
+        m[(0, 2)],
+        m[(1, 0)],
+        m[(1, 1)],
+        m[(1, 2)],
+        m[(2, 0)],
+        m[(2, 1)],
+        m[(2, 2)],
+    ]
+}
+
+/// The pose of 12 stored numbers (the rotation re-orthonormalized).
+pub fn params_to_pose(p: &[f64]) -> Isometry3<f64> {
+    let m = Matrix3::new(p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11]);
+    Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), nearest_rotation(&m))
+}
+
+/// The rotation nearest to `m` in the Frobenius norm (SVD; reflections flipped).
+pub fn nearest_rotation(m: &Matrix3<f64>) -> UnitQuaternion<f64> {
+    let svd = m.svd(true, true);
+    let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+    let mut d = Matrix3::identity();
+    if (u * vt).determinant() < 0.0 {
+        d[(2, 2)] = -1.0;
+    }
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(u * d * vt))
+}
+
+/// `R · p` for a row-major rotation of any scalar type and a plain point.
+#[inline]
+pub fn rotate<D: Scalar>(r: &[D], p: &[f64; 3]) -> [D; 3] {
+    [
+        r[0] * p[0] + r[1] * p[1] + r[2] * p[2],
+        r[3] * p[0] + r[4] * p[1] + r[5] * p[2],
+        r[6] * p[0] + r[7] * p[1] + r[8] * p[2],
+    ]
+}
+
+/// `R · v` for a row-major rotation and a vector of the same scalar type.
+#[inline]
+pub fn rotate_d<D: Scalar>(r: &[D], v: &[D; 3]) -> [D; 3] {
+    [
+        r[0] * v[0] + r[1] * v[1] + r[2] * v[2],
+        r[3] * v[0] + r[4] * v[1] + r[5] * v[2],
+        r[6] * v[0] + r[7] * v[1] + r[8] * v[2],
+    ]
+}
+
+/// The incremental rotation (row-major) and translation of a tangent step.
+fn increment<D: Scalar>(update: Se3Update, q: &[D]) -> ([D; 9], [D; 3]) {
+    let one = D::from(1.0);
+    let zero = D::from(0.0);
+    match update {
+        Se3Update::Lecture => {
+            // Rx(α) Ry(β) Rz(γ), sin/cos of duals: exact derivatives at 0.
+            let (sa, ca) = q[3].sin_cos();
+            let (sb, cb) = q[4].sin_cos();
+            let (sg, cg) = q[5].sin_cos();
+            let r = [
+                cb * cg,
+                -(cb * sg),
+                sb,
+                ca * sg + sa * sb * cg,
+                ca * cg - sa * sb * sg,
+                -(sa * cb),
+                sa * sg - ca * sb * cg,
+                sa * cg + ca * sb * sg,
+                ca * cb,
+            ];
+            (r, [q[0], q[1], q[2]])
+        }
+        Se3Update::Exponential => {
+            let w = [q[3], q[4], q[5]];
+            let th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+            // a = sin θ/θ, b = (1 − cos θ)/θ², c = (θ − sin θ)/θ³ as functions of θ², by series
+            // near 0 so that dual numbers never meet 0/0 or sqrt(0).
+            let (a, b, c) = if th2.re() < 1e-6 {
+                (
+                    one - th2 / 6.0 + th2 * th2 / 120.0,
+                    D::from(0.5) - th2 / 24.0 + th2 * th2 / 720.0,
+                    D::from(1.0 / 6.0) - th2 / 120.0 + th2 * th2 / 5040.0,
+                )
+            } else {
+                let th = th2.sqrt();
+                let (s, co) = th.sin_cos();
+                (s / th, (one - co) / th2, (th - s) / (th2 * th))
+            };
+            // K = [w]×; R = I + a K + b K², V = I + b K + c K².
+            let k = [zero, -w[2], w[1], w[2], zero, -w[0], -w[1], w[0], zero];
+            let mut k2 = [zero; 9];
+            for i in 0..3 {
+                for j in 0..3 {
+                    k2[i * 3 + j] =
+                        k[i * 3] * k[j] + k[i * 3 + 1] * k[3 + j] + k[i * 3 + 2] * k[6 + j];
+                }
+            }
+            let mut r = [zero; 9];
+            let mut v = [zero; 9];
+            for i in 0..9 {
+                let id = if i % 4 == 0 { one } else { zero };
+                r[i] = id + a * k[i] + b * k2[i];
+                v[i] = id + b * k[i] + c * k2[i];
+            }
+            let t = rotate_d(&v, &[q[0], q[1], q[2]]);
+            (r, t)
+        }
+    }
+}
+
+impl Manifold for Se3 {
+    fn ambient_size(&self) -> usize {
+        12
+    }
+    fn tangent_size(&self) -> usize {
+        6
+    }
+    fn plus<D: Scalar>(&self, x: &[f64], q: &[D], out: &mut [D]) {
+        let (dr, dt) = increment(self.update, q);
+        // T · T(q): t' = t + R dt, R' = R dR.
+        for i in 0..3 {
+            let row = &x[3 + 3 * i..6 + 3 * i];
+            out[i] = dt[0] * row[0] + dt[1] * row[1] + dt[2] * row[2] + x[i];
+            for j in 0..3 {
+                out[3 + 3 * i + j] = dr[j] * row[0] + dr[3 + j] * row[1] + dr[6 + j] * row[2];
+            }
+        }
+    }
+    fn retract(&self, x: &[f64], q: &[f64], out: &mut [f64]) {
+        self.plus(x, q, out);
+        // Keep R exactly orthonormal over many steps.
+        out.copy_from_slice(&pose_to_params(&params_to_pose(out)));
+    }
+}
+
+/// The unit sphere S² (plane normals): 3 stored numbers, 2 degrees of freedom.
+///
+/// `n ⊞ u = (n + u₁ b₁ + u₂ b₂) / ‖·‖` with `b₁, b₂` an orthonormal basis of the tangent plane
+/// at `n`: a retraction that is smooth at `u = 0` for dual numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct UnitSphere;
+
+/// An orthonormal basis of the plane orthogonal to the unit vector `n`.
+pub fn tangent_basis(n: &[f64]) -> ([f64; 3], [f64; 3]) {
+    let n = Vector3::new(n[0], n[1], n[2]);
+    // The axis least aligned with n gives a well-conditioned cross product.
+    let a = if n.x.abs() < 0.6 {
+        Vector3::x()
+    } else if n.y.abs() < 0.6 {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    };
+    let b1 = n.cross(&a).normalize();
+    let b2 = n.cross(&b1);
+    ([b1.x, b1.y, b1.z], [b2.x, b2.y, b2.z])
+}
+
+impl Manifold for UnitSphere {
+    fn ambient_size(&self) -> usize {
+        3
+    }
+    fn tangent_size(&self) -> usize {
+        2
+    }
+    fn plus<D: Scalar>(&self, x: &[f64], u: &[D], out: &mut [D]) {
+        let (b1, b2) = tangent_basis(x);
+        let v: [D; 3] = std::array::from_fn(|i| u[0] * b1[i] + u[1] * b2[i] + x[i]);
+        let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        for i in 0..3 {
+            out[i] = v[i] / norm;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nlls_solvers::num_dual::DualSVec64;
+
+    fn pose() -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Translation3::new(0.3, -0.2, 1.1),
+            UnitQuaternion::from_euler_angles(0.4, -1.1, 2.5),
+        )
+    }
+
+    #[test]
+    fn params_round_trip() {
+        let p = pose();
+        let q = params_to_pose(&pose_to_params(&p));
+        assert!((p.translation.vector - q.translation.vector).norm() < 1e-15);
+        assert!(p.rotation.angle_to(&q.rotation) < 1e-14);
+    }
+
+    #[test]
+    fn zero_step_is_identity_and_derivative_is_exact_at_zero() {
+        for update in [Se3Update::Lecture, Se3Update::Exponential] {
+            let m = Se3::new(update);
+            let x = pose_to_params(&pose());
+            let q: Vec<DualSVec64<6>> = (0..6)
+                .map(|k| DualSVec64::<6>::from_re(0.0).derivative(k))
+                .collect();
+            let mut out = vec![DualSVec64::<6>::from_re(0.0); 12];
+            m.plus(&x, &q, &mut out);
+            let r = pose().rotation.to_rotation_matrix();
+            for k in 0..12 {
+                assert!((out[k].re - x[k]).abs() < 1e-15);
+            }
+            // ∂t/∂(x,y,z) = R, ∂R/∂α = R [e_x]×, ...
+            for k in 0..3 {
+                let d = out[k]
+                    .eps
+                    .unwrap_generic(nalgebra::Const::<6>, nalgebra::U1);
+                for c in 0..3 {
+                    assert!((d[c] - r[(k, c)]).abs() < 1e-15, "{update:?}");
+                }
+                for c in 3..6 {
+                    assert_eq!(d[c], 0.0);
+                }
+            }
+            for axis in 0..3 {
+                let e = Vector3::ith(axis, 1.0);
+                let expected = r.matrix() * e.cross_matrix();
+                for i in 0..3 {
+                    for j in 0..3 {
+                        let d = out[3 + 3 * i + j]
+                            .eps
+                            .unwrap_generic(nalgebra::Const::<6>, nalgebra::U1);
+                        assert!((d[3 + axis] - expected[(i, j)]).abs() < 1e-14, "{update:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn exponential_update_matches_nalgebra() {
+        let m = Se3::new(Se3Update::Exponential);
+        let x = pose_to_params(&pose());
+        let q = [0.1, -0.3, 0.2, 0.5, -0.2, 0.7];
+        let mut out = [0.0; 12];
+        m.plus(&x, &q, &mut out);
+        let w = Vector3::new(q[3], q[4], q[5]);
+        let dr = Rotation3::new(w);
+        let expected = pose().rotation.to_rotation_matrix() * dr;
+        let got = Matrix3::new(
+            out[3], out[4], out[5], out[6], out[7], out[8], out[9], out[10], out[11],
+        );
+        assert!((got - expected.matrix()).norm() < 1e-14);
+    }
+
+    #[test]
+    fn sphere_stays_on_the_sphere() {
+        let n = Vector3::new(0.3, -0.5, 0.8).normalize();
+        let mut out = [0.0; 3];
+        UnitSphere.plus(&[n.x, n.y, n.z], &[0.2, -0.7], &mut out);
+        assert!(((out[0] * out[0] + out[1] * out[1] + out[2] * out[2]) - 1.0).abs() < 1e-15);
+        let (b1, b2) = tangent_basis(&[n.x, n.y, n.z]);
+        let dot = |a: &[f64; 3], b: &[f64]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        assert!(dot(&b1, &[n.x, n.y, n.z]).abs() < 1e-15 && dot(&b2, &b1).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,394 @@
+//! Hand-eye calibration, camera fixed, marker on the hand: `c_p = cTarm · armTh · h_p`.
+//!
+//! Per arm pose the arm's kinematics give `armTh` and the camera measures the marker `c_p`.
+//!
+//! - **ver.1** (`h_p` known): `arm_p = armTh · h_p` is known, so it is a registration
+//!   `c_p = cTarm · arm_p`: the lecture's linear start (12 unknowns, rotation projected), then
+//!   Newton with `f(q) = cTarm · T(q) · armTh · h_p − c_p`, columns `cRarm e_x, cRarm e_y,
+//!   cRarm e_z, cRarm (e_i × arm_p)`.
+//! - **ver.2** (`h_p` unknown, 9 unknowns): the same iteration with 3 more columns
+//!   `∂f/∂h_p = cRarm · armRh`. The start needs no guess: `cRarm · armRh · h_p =
+//!   (h_pᵀ ⊗ cRarm) vec(armRh)`, so with `M = h_pᵀ ⊗ cRarm` (27 unknowns), `cRarm` (9) and `d`
+//!   (3) the model `c_p = M vec(armRh) + cRarm · arm_t_h + d` is linear in 39 unknowns; solve
+//!   by least squares, project cRarm to a rotation, recover `h_p` from M, then refine.
+//!
+//! ```
+//! use nalgebra::{Isometry3, Point3, Vector3};
+//! use nlls_problems::hand_eye::HandEye;
+//! use nlls_solvers::LevenbergMarquardt;
+//! let c_t_arm = Isometry3::new(Vector3::new(0.5, -0.1, 1.2), Vector3::new(2.0, 0.3, -0.4));
+//! let h_p = Vector3::new(0.02, -0.03, 0.12);
+//! let arm_t_h: Vec<Isometry3<f64>> = (0..30)
+//!     .map(|i| { let t = i as f64; Isometry3::new(Vector3::new(0.4 + 0.01 * t, 0.1 * t.sin(), 0.3 + 0.05 * t.cos()), Vector3::new(3.0 + 0.3 * t.sin(), 0.4 * t.cos(), 0.2 * t)) })
+//!     .collect();
+//! let c_p: Vec<[f64; 3]> = arm_t_h.iter().map(|a| { let p = c_t_arm * a * Point3::from(h_p); [p.x, p.y, p.z] }).collect();
+//! let data = HandEye::new(arm_t_h, c_p).unwrap();
+//! let fit = data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
+//! assert!((fit.estimate.h_p - h_p).norm() < 1e-9);
+//! ```
+
+use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
+use crate::io::{DataError, read_rows};
+use crate::registration::{Registration, write_pose_columns};
+use crate::{Fit, FitError};
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3,
+};
+use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use std::path::Path;
+
+/// Arm poses `armTh` with the marker measured by the camera `c_p`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HandEye {
+    /// Per pose: `armRh` row-major (9) and `arm_t_h` (3).
+    arm: Vec<([f64; 9], [f64; 3])>,
+    c_p: Vec<[f64; 3]>,
+}
+
+/// The ver.2 unknowns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandEyeEstimate {
+    /// The camera pose of the arm base frame.
+    pub c_t_arm: Isometry3<f64>,
+    /// The marker in the hand frame.
+    pub h_p: Vector3<f64>,
+}
+
+impl HandEye {
+    /// The CSV columns: `tx,ty,tz,qw,qx,qy,qz,cx,cy,cz` (armTh as translation and quaternion,
+    /// scalar first; then c_p).
+    pub const COLUMNS: [&'static str; 10] =
+        ["tx", "ty", "tz", "qw", "qx", "qy", "qz", "cx", "cy", "cz"];
+
+    /// Poses and measurements; the same number of each, at least one, all finite.
+    pub fn new(arm_t_h: Vec<Isometry3<f64>>, c_p: Vec<[f64; 3]>) -> Result<Self, DataError> {
+        if arm_t_h.len() != c_p.len() {
+            return Err(DataError::new(format!(
+                "{} arm poses but {} camera points",
+                arm_t_h.len(),
+                c_p.len()
+            )));
+        }
+        if c_p.is_empty() {
+            return Err(DataError::new("no arm poses"));
+        }
+        let arm: Vec<([f64; 9], [f64; 3])> = arm_t_h
+            .iter()
+            .map(|p| {
+                let x = pose_to_params(p);
+                (x[3..12].try_into().unwrap(), [x[0], x[1], x[2]])
+            })
+            .collect();
+        if let Some(i) = (0..c_p.len()).find(|&i| {
+            c_p[i]
+                .iter()
+                .chain(&arm[i].0)
+                .chain(&arm[i].1)
+                .any(|v| !v.is_finite())
+        }) {
+            return Err(DataError::new(format!("pose {i} is not finite")));
+        }
+        Ok(Self { arm, c_p })
+    }
+
+    /// Reads the CSV format; quaternions are normalized, a zero or far-from-unit one is an error.
+    pub fn from_csv(path: &Path) -> Result<Self, DataError> {
+        let name = path.display().to_string();
+        let rows = read_rows(path, Self::COLUMNS)?;
+        let mut poses = Vec::with_capacity(rows.len());
+        let mut c_p = Vec::with_capacity(rows.len());
+        for (i, r) in rows.iter().enumerate() {
+            let q = Quaternion::new(r[3], r[4], r[5], r[6]);
+            let norm = q.norm();
+            if (norm - 1.0).abs() > 1e-3 {
+                return Err(DataError {
+                    file: Some(name),
+                    line: Some(i + 2),
+                    message: format!(
+                        "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
+                        r[3], r[4], r[5], r[6]
+                    ),
+                });
+            }
+            poses.push(Isometry3::from_parts(
+                Translation3::new(r[0], r[1], r[2]),
+                UnitQuaternion::from_quaternion(q),
+            ));
+            c_p.push([r[7], r[8], r[9]]);
+        }
+        Self::new(poses, c_p)
+    }
+
+    /// Number of arm poses.
+    pub fn len(&self) -> usize {
+        self.c_p.len()
+    }
+
+    /// Always false: there is at least one pose.
+    pub fn is_empty(&self) -> bool {
+        self.c_p.is_empty()
+    }
+
+    /// `arm_p = armTh · h_p` for every pose.
+    pub fn arm_points(&self, h_p: &Vector3<f64>) -> Vec<[f64; 3]> {
+        self.arm
+            .iter()
+            .map(|(r, t)| {
+                let p = rotate(r, &[h_p.x, h_p.y, h_p.z]);
+                [p[0] + t[0], p[1] + t[1], p[2] + t[2]]
+            })
+            .collect()
+    }
+
+    /// ver.1: `cTarm` with the marker offset `h_p` known; from `init` or the lecture's linear
+    /// start.
+    pub fn fit_v1<S: Solver>(
+        &self,
+        h_p: Vector3<f64>,
+        solver: &S,
+        init: Option<Isometry3<f64>>,
+    ) -> Result<Fit<Isometry3<f64>>, FitError> {
+        let reg = Registration::new(self.c_p.clone(), self.arm_points(&h_p))?;
+        let start = match init {
+            Some(p) => p,
+            None => reg.linear()?,
+        };
+        let problem = HandEyeV1Problem {
+            data: self,
+            arm_p: reg.b().to_vec(),
+            manifold: Se3::new(Se3Update::Lecture),
+        };
+        let solution = solver.solve(&problem, &pose_to_params(&start))?;
+        Ok(Fit {
+            estimate: params_to_pose(&solution.params),
+            start,
+            solution,
+        })
+    }
+
+    /// ver.1 problem (for benches and custom solves).
+    pub fn problem_v1(&self, h_p: Vector3<f64>, update: Se3Update) -> HandEyeV1Problem<'_> {
+        HandEyeV1Problem {
+            data: self,
+            arm_p: self.arm_points(&h_p),
+            manifold: Se3::new(update),
+        }
+    }
+
+    /// ver.2 problem (for benches and custom solves).
+    pub fn problem_v2(&self, update: Se3Update) -> HandEyeV2Problem<'_> {
+        HandEyeV2Problem {
+            data: self,
+            manifold: (Se3::new(update), Euclidean::new(3)),
+        }
+    }
+
+    /// ver.2: `cTarm` and `h_p`, from `init` or the 39-unknown linear start.
+    pub fn fit_v2<S: Solver>(
+        &self,
+        solver: &S,
+        init: Option<HandEyeEstimate>,
+    ) -> Result<Fit<HandEyeEstimate>, FitError> {
+        let start = match init {
+            Some(e) => e,
+            None => self.linear_v2()?,
+        };
+        let problem = self.problem_v2(Se3Update::Lecture);
+        let solution = solver.solve(&problem, &estimate_to_params(&start))?;
+        Ok(Fit {
+            estimate: params_to_estimate(&solution.params),
+            start,
+            solution,
+        })
+    }
+
+    /// The ver.2 linear start: 39 unknowns `(vec M, cRarm, d)` by least squares.
+    pub fn linear_v2(&self) -> Result<HandEyeEstimate, FitError> {
+        const U: usize = 39;
+        if self.len() < 13 {
+            return Err(FitError::Degenerate(format!(
+                "{} arm poses; the ver.2 linear start needs at least 13 (39 unknowns, 3 equations each)",
+                self.len()
+            )));
+        }
+        // Unknown layout: M (3×9, row-major: M[k][3j + l] multiplies armRh[l][j]), cRarm
+        // (3×3 row-major), d (3). Row k of c_p: Σ_{j,l} M[k][3j+l] armR[l][j] + Σ_l cR[k][l] t_l + d_k.
+        let mut ata = DMatrix::<f64>::zeros(U, U);
+        let mut atb = DVector::<f64>::zeros(U);
+        let mut row = [0.0; U];
+        for ((r, t), c) in self.arm.iter().zip(&self.c_p) {
+            for k in 0..3 {
+                row.fill(0.0);
+                for j in 0..3 {
+                    for l in 0..3 {
+                        row[k * 9 + 3 * j + l] = r[3 * l + j];
+                    }
+                }
+                for l in 0..3 {
+                    row[27 + 3 * k + l] = t[l];
+                }
+                row[36 + k] = 1.0;
+                for a in 0..U {
+                    if row[a] != 0.0 {
+                        for b in 0..U {
+                            ata[(a, b)] += row[a] * row[b];
+                        }
+                        atb[a] += row[a] * c[k];
+                    }
+                }
+            }
+        }
+        let svd = ata.svd(true, true);
+        let smax = svd.singular_values.max();
+        if svd.singular_values.min() <= 1e-12 * smax {
+            return Err(FitError::Degenerate(
+                "the arm poses do not vary enough for the ver.2 linear start (rotate the hand about at least two axes)".into(),
+            ));
+        }
+        let z = svd
+            .solve(&atb, 1e-14 * smax)
+            .map_err(|e| FitError::Degenerate(e.to_string()))?;
+        let c_r = nearest_rotation(&Matrix3::from_fn(|k, l| z[27 + 3 * k + l]));
+        let rm = c_r.to_rotation_matrix();
+        // M_j = h_p,j · cRarm (3×3 block j): h_p,j = tr(cRarmᵀ M_j) / 3.
+        let h_p = Vector3::from_fn(|j, _| {
+            let mj = Matrix3::from_fn(|k, l| z[k * 9 + 3 * j + l]);
+            (rm.matrix().transpose() * mj).trace() / 3.0
+        });
+        // Translation for the projected rotation and h_p.
+        let arm_p = self.arm_points(&h_p);
+        let mut t = Vector3::zeros();
+        for (a, c) in arm_p.iter().zip(&self.c_p) {
+            t += Vector3::from(*c) - c_r * Vector3::from(*a);
+        }
+        t /= self.len() as f64;
+        Ok(HandEyeEstimate {
+            c_t_arm: Isometry3::from_parts(Translation3::from(t), c_r),
+            h_p,
+        })
+    }
+
+    /// Residual norms ‖cTarm · armTh · h_p − c_p‖ of every pose for an estimate.
+    pub fn residual_norms(&self, e: &HandEyeEstimate) -> Vec<f64> {
+        self.arm_points(&e.h_p)
+            .iter()
+            .zip(&self.c_p)
+            .map(|(a, c)| (e.c_t_arm * Point3::from(*a) - Point3::from(*c)).norm())
+            .collect()
+    }
+}
+
+/// The 15 stored numbers of a ver.2 estimate: the pose's 12, then `h_p`.
+pub fn estimate_to_params(e: &HandEyeEstimate) -> Vec<f64> {
+    let mut x = pose_to_params(&e.c_t_arm).to_vec();
+    x.extend_from_slice(e.h_p.as_slice());
+    x
+}
+
+/// The ver.2 estimate of 15 stored numbers.
+pub fn params_to_estimate(x: &[f64]) -> HandEyeEstimate {
+    HandEyeEstimate {
+        c_t_arm: params_to_pose(&x[..12]),
+        h_p: Vector3::new(x[12], x[13], x[14]),
+    }
+}
+
+/// ver.1 as an nlls problem: `r = cTarm · arm_p − c_p`, one 3-residual block per pose.
+#[derive(Debug, Clone)]
+pub struct HandEyeV1Problem<'a> {
+    data: &'a HandEye,
+    arm_p: Vec<[f64; 3]>,
+    manifold: Se3,
+}
+
+impl Problem for HandEyeV1Problem<'_> {
+    type Manifold = Se3;
+    fn manifold(&self) -> &Se3 {
+        &self.manifold
+    }
+    fn num_blocks(&self) -> usize {
+        self.data.len()
+    }
+    fn block_size(&self) -> usize {
+        3
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let p = rotate(&x[3..12], &self.arm_p[i]);
+        for k in 0..3 {
+            r[k] = p[k] + x[k] - self.data.c_p[i][k];
+        }
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    #[inline]
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let rm = &x[3..12];
+        let p = rotate(rm, &self.arm_p[i]);
+        for k in 0..3 {
+            r[k] = p[k] + x[k] - self.data.c_p[i][k];
+        }
+        write_pose_columns(rm, &self.arm_p[i], j, 6);
+        Ok(())
+    }
+}
+
+/// ver.2 as an nlls problem: `r = cTarm · (armRh h_p + arm_t_h) − c_p`; unknowns cTarm (6) and
+/// h_p (3).
+#[derive(Debug, Clone)]
+pub struct HandEyeV2Problem<'a> {
+    data: &'a HandEye,
+    manifold: (Se3, Euclidean),
+}
+
+impl Problem for HandEyeV2Problem<'_> {
+    type Manifold = (Se3, Euclidean);
+    fn manifold(&self) -> &(Se3, Euclidean) {
+        &self.manifold
+    }
+    fn num_blocks(&self) -> usize {
+        self.data.len()
+    }
+    fn block_size(&self) -> usize {
+        3
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let (ar, at) = &self.data.arm[i];
+        let h = [x[12], x[13], x[14]];
+        let arm_p: [D; 3] = std::array::from_fn(|k| {
+            h[0] * ar[3 * k] + h[1] * ar[3 * k + 1] + h[2] * ar[3 * k + 2] + at[k]
+        });
+        let rm = &x[3..12];
+        for k in 0..3 {
+            r[k] =
+                rm[3 * k] * arm_p[0] + rm[3 * k + 1] * arm_p[1] + rm[3 * k + 2] * arm_p[2] + x[k]
+                    - self.data.c_p[i][k];
+        }
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    #[inline]
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let (ar, at) = &self.data.arm[i];
+        let rm = &x[3..12];
+        let h = [x[12], x[13], x[14]];
+        let hp = rotate(ar, &h);
+        let arm_p = [hp[0] + at[0], hp[1] + at[1], hp[2] + at[2]];
+        let p = rotate(rm, &arm_p);
+        for k in 0..3 {
+            r[k] = p[k] + x[k] - self.data.c_p[i][k];
+        }
+        write_pose_columns(rm, &arm_p, j, 9);
+        // ∂r/∂h_p = cRarm · armRh.
+        for k in 0..3 {
+            for c in 0..3 {
+                j[k * 9 + 6 + c] =
+                    rm[3 * k] * ar[c] + rm[3 * k + 1] * ar[3 + c] + rm[3 * k + 2] * ar[6 + c];
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,180 @@
+//! Plane fitting: `n · p = d` with a unit normal `n`.
+//!
+//! In the lecture's style the plane gets a coordinate frame whose z axis is `n`; a point lies
+//! on the plane when its z coordinate in that frame is zero, so the residual is
+//! `r = n · p − d` (the signed distance). The in-plane motion of the frame does not change any
+//! residual (a gauge), so only `n` on the unit sphere (2) and `d` (1) are unknowns: 3 degrees of
+//! freedom. Closed-form start: the centroid and the eigenvector of the smallest eigenvalue of
+//! the centred scatter matrix.
+//!
+//! ```
+//! use nlls_problems::plane::Plane;
+//! use nlls_solvers::LevenbergMarquardt;
+//! let pts: Vec<[f64; 3]> = (0..50).map(|i| { let (u, v) = ((i % 7) as f64, (i / 7) as f64); [u, v, 0.5 * u - 0.25 * v + 2.0] }).collect();
+//! let fit = Plane::new(pts).unwrap().fit(&LevenbergMarquardt::default(), None).unwrap();
+//! let n = fit.estimate.normal;
+//! assert!((n.x / n.z + 0.5).abs() < 1e-9 && (n.y / n.z - 0.25).abs() < 1e-9);
+//! ```
+
+use crate::geometry::{UnitSphere, tangent_basis};
+use crate::io::{DataError, read_rows};
+use crate::{Fit, FitError};
+use nalgebra::{Matrix3, Vector3};
+use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use std::path::Path;
+
+/// Measured points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plane {
+    points: Vec<[f64; 3]>,
+}
+
+/// A plane `n · p = d`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlaneEstimate {
+    /// Unit normal.
+    pub normal: Vector3<f64>,
+    /// Offset d (the signed distance of the origin's projection).
+    pub offset: f64,
+}
+
+impl Plane {
+    /// The CSV columns: `x,y,z`.
+    pub const COLUMNS: [&'static str; 3] = ["x", "y", "z"];
+
+    /// Points, at least one, all finite.
+    pub fn new(points: Vec<[f64; 3]>) -> Result<Self, DataError> {
+        if points.is_empty() {
+            return Err(DataError::new("no points"));
+        }
+        if let Some(i) = points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
+            return Err(DataError::new(format!("point {i} is not finite")));
+        }
+        Ok(Self { points })
+    }
+
+    /// Reads `x,y,z` rows.
+    pub fn from_csv(path: &Path) -> Result<Self, DataError> {
+        Self::new(read_rows(path, Self::COLUMNS)?)
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Always false: there is at least one point.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The closed form: centroid and smallest-eigenvalue eigenvector of the scatter.
+    pub fn closed_form(&self) -> Result<PlaneEstimate, FitError> {
+        let n = self.len() as f64;
+        let c = self
+            .points
+            .iter()
+            .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
+            / n;
+        let mut s = Matrix3::zeros();
+        for p in &self.points {
+            let d = Vector3::from(*p) - c;
+            s += d * d.transpose();
+        }
+        let eig = s.symmetric_eigen();
+        let mut idx = [0, 1, 2];
+        idx.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+        let (l1, l2) = (eig.eigenvalues[idx[1]], eig.eigenvalues[idx[2]]);
+        // The second eigenvalue measures the spread across a line: ~0 means collinear points.
+        let spans_plane = l1 > 1e-12 * l2.max(f64::MIN_POSITIVE);
+        if self.len() < 3 || !spans_plane {
+            return Err(FitError::Degenerate(
+                "the points do not span a plane: a plane needs at least 3 points not on one line"
+                    .into(),
+            ));
+        }
+        let normal: Vector3<f64> = eig.eigenvectors.column(idx[0]).into_owned().normalize();
+        Ok(PlaneEstimate {
+            normal,
+            offset: normal.dot(&c),
+        })
+    }
+
+    /// The NLLS problem.
+    pub fn problem(&self) -> PlaneProblem<'_> {
+        PlaneProblem {
+            data: self,
+            manifold: (UnitSphere, Euclidean::new(1)),
+        }
+    }
+
+    /// Fits the plane: from `init` or the closed form, refined by `solver`.
+    pub fn fit<S: Solver>(
+        &self,
+        solver: &S,
+        init: Option<PlaneEstimate>,
+    ) -> Result<Fit<PlaneEstimate>, FitError> {
+        let start = match init {
+            Some(mut e) => {
+                let norm = e.normal.norm();
+                if !(norm > 0.0 && norm.is_finite()) {
+                    return Err(FitError::Data(DataError::new(
+                        "the initial normal is zero or not finite",
+                    )));
+                }
+                e.normal /= norm;
+                e
+            }
+            None => self.closed_form()?,
+        };
+        let x0 = [start.normal.x, start.normal.y, start.normal.z, start.offset];
+        let solution = solver.solve(&self.problem(), &x0)?;
+        let p = &solution.params;
+        Ok(Fit {
+            estimate: PlaneEstimate {
+                normal: Vector3::new(p[0], p[1], p[2]),
+                offset: p[3],
+            },
+            start,
+            solution,
+        })
+    }
+}
+
+/// [`Plane`] as an nlls problem: one residual `n · p − d` per point.
+#[derive(Debug, Clone)]
+pub struct PlaneProblem<'a> {
+    data: &'a Plane,
+    manifold: (UnitSphere, Euclidean),
+}
+
+impl Problem for PlaneProblem<'_> {
+    type Manifold = (UnitSphere, Euclidean);
+    fn manifold(&self) -> &(UnitSphere, Euclidean) {
+        &self.manifold
+    }
+    fn num_blocks(&self) -> usize {
+        self.data.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let p = &self.data.points[i];
+        r[0] = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let p = &self.data.points[i];
+        r[0] = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
+        // d(n ⊞ u)/du_k at 0 is b_k (n ⊥ b_k), so ∂r/∂u_k = b_k · p.
+        let (b1, b2) = tangent_basis(&x[..3]);
+        j[0] = b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2];
+        j[1] = b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2];
+        j[2] = -1.0;
+        Ok(())
+    }
+}

@@ -1,0 +1,244 @@
+//! Point registration: the pose `aTb` from points measured in two frames, `a_p = aTb · b_p`.
+//!
+//! - Closed form (Kabsch/Umeyama without scale): centre both sets, SVD of the cross-covariance
+//!   `Σ (b_p − b̄)(a_p − ā)ᵀ = U S Vᵀ`, `aRb = V diag(1, 1, det(V Uᵀ)) Uᵀ` (the last sign fixes a
+//!   reflection), `a_t_b = ā − aRb b̄`: the exact least-squares minimum.
+//! - The lecture's linear solution: with `a_p = aRb b_p + d` the 12 unknowns (rows `e_x, e_y,
+//!   e_z` of aRb and `d`) enter linearly; solve by least squares, then project aRb onto the
+//!   nearest rotation.
+//! - NLLS refinement with the lecture's update `aTb ← aTb · T(q)`: residual
+//!   `r = aTb · b_p − a_p`, Jacobian columns `aRb e_x, aRb e_y, aRb e_z, aRb (e_i × b_p)`. Needed
+//!   with weights or robust losses.
+//!
+//! ```
+//! use nalgebra::{Isometry3, Point3, Vector3};
+//! use nlls_problems::registration::Registration;
+//! use nlls_solvers::LevenbergMarquardt;
+//! let truth = Isometry3::new(Vector3::new(0.1, -0.2, 0.3), Vector3::new(0.2, 0.4, -0.1));
+//! let b: Vec<[f64; 3]> = (0..20).map(|i| { let t = i as f64; [t.sin(), (2.0 * t).cos(), 0.1 * t] }).collect();
+//! let a: Vec<[f64; 3]> = b.iter().map(|p| { let q = truth * Point3::from(*p); [q.x, q.y, q.z] }).collect();
+//! let reg = Registration::new(a, b).unwrap();
+//! let fit = reg.fit(&LevenbergMarquardt::default(), None).unwrap();
+//! assert!((fit.estimate.translation.vector - truth.translation.vector).norm() < 1e-9);
+//! ```
+
+use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
+use crate::io::{DataError, read_rows};
+use crate::{Fit, FitError};
+use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
+use nlls_solvers::{EvalError, Problem, Scalar, Solver};
+use std::path::Path;
+
+/// Point pairs `(a_p, b_p)` of one physical point measured in frames a and b.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Registration {
+    a: Vec<[f64; 3]>,
+    b: Vec<[f64; 3]>,
+}
+
+impl Registration {
+    /// The CSV columns: `ax,ay,az,bx,by,bz`.
+    pub const COLUMNS: [&'static str; 6] = ["ax", "ay", "az", "bx", "by", "bz"];
+
+    /// Point pairs; both lists the same length, every value finite.
+    pub fn new(a: Vec<[f64; 3]>, b: Vec<[f64; 3]>) -> Result<Self, DataError> {
+        if a.len() != b.len() {
+            return Err(DataError::new(format!(
+                "{} points in a but {} in b",
+                a.len(),
+                b.len()
+            )));
+        }
+        if a.is_empty() {
+            return Err(DataError::new("no points"));
+        }
+        if let Some(i) = a
+            .iter()
+            .chain(&b)
+            .position(|p| p.iter().any(|v| !v.is_finite()))
+        {
+            return Err(DataError::new(format!(
+                "point {} is not finite",
+                i % a.len()
+            )));
+        }
+        Ok(Self { a, b })
+    }
+
+    /// Reads `ax,ay,az,bx,by,bz` rows.
+    pub fn from_csv(path: &Path) -> Result<Self, DataError> {
+        let rows = read_rows(path, Self::COLUMNS)?;
+        let (a, b) = rows
+            .iter()
+            .map(|r| ([r[0], r[1], r[2]], [r[3], r[4], r[5]]))
+            .unzip();
+        Self::new(a, b)
+    }
+
+    /// Number of point pairs.
+    pub fn len(&self) -> usize {
+        self.a.len()
+    }
+
+    /// Always false: a registration has at least one point.
+    pub fn is_empty(&self) -> bool {
+        self.a.is_empty()
+    }
+
+    /// Points in frame a.
+    pub fn a(&self) -> &[[f64; 3]] {
+        &self.a
+    }
+
+    /// Points in frame b.
+    pub fn b(&self) -> &[[f64; 3]] {
+        &self.b
+    }
+
+    /// The closed-form least-squares `aTb` (Kabsch/Umeyama, reflection handled).
+    pub fn kabsch(&self) -> Result<Isometry3<f64>, FitError> {
+        self.check_geometry()?;
+        let n = self.len() as f64;
+        let mean = |ps: &[[f64; 3]]| {
+            ps.iter()
+                .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
+                / n
+        };
+        let (ca, cb) = (mean(&self.a), mean(&self.b));
+        let mut h = Matrix3::zeros();
+        for (a, b) in self.a.iter().zip(&self.b) {
+            h += (Vector3::from(*b) - cb) * (Vector3::from(*a) - ca).transpose();
+        }
+        // aRb = nearest rotation to Hᵀ.
+        let r = nearest_rotation(&h.transpose());
+        Ok(Isometry3::from_parts(Translation3::from(ca - r * cb), r))
+    }
+
+    /// The lecture's linear solution (12 unknowns by least squares), rotation projected to SO(3).
+    pub fn linear(&self) -> Result<Isometry3<f64>, FitError> {
+        self.check_geometry()?;
+        // Each row i of aRb with d_i: a_i = [b_pᵀ 1] (e_i, d_i): one 4×4 normal matrix, 3 rhs.
+        let mut m = Matrix4::zeros();
+        let mut rhs = [Vector4::zeros(); 3];
+        for (a, b) in self.a.iter().zip(&self.b) {
+            let v = Vector4::new(b[0], b[1], b[2], 1.0);
+            m += v * v.transpose();
+            for i in 0..3 {
+                rhs[i] += v * a[i];
+            }
+        }
+        let chol = m.cholesky().ok_or_else(|| {
+            FitError::Degenerate(
+                "the points in b are coplanar: the linear solution needs 4 points not in one plane"
+                    .into(),
+            )
+        })?;
+        let sol: Vec<Vector4<f64>> = rhs.iter().map(|r| chol.solve(r)).collect();
+        let r = Matrix3::from_fn(|i, j| sol[i][j]);
+        let rot = nearest_rotation(&r);
+        // The linear d belongs to the unprojected aRb: re-fit the translation for the rotation.
+        let n = self.len() as f64;
+        let mut t = Vector3::zeros();
+        for (a, b) in self.a.iter().zip(&self.b) {
+            t += Vector3::from(*a) - rot * Vector3::from(*b);
+        }
+        Ok(Isometry3::from_parts(Translation3::from(t / n), rot))
+    }
+
+    /// The NLLS problem with the given pose update.
+    pub fn problem(&self, update: Se3Update) -> RegistrationProblem<'_> {
+        RegistrationProblem {
+            data: self,
+            manifold: Se3::new(update),
+        }
+    }
+
+    /// Fits `aTb`: from `init`, or the closed form without one, refined by `solver`.
+    pub fn fit<S: Solver>(
+        &self,
+        solver: &S,
+        init: Option<Isometry3<f64>>,
+    ) -> Result<Fit<Isometry3<f64>>, FitError> {
+        let start = match init {
+            Some(p) => p,
+            None => self.kabsch()?,
+        };
+        let problem = self.problem(Se3Update::Lecture);
+        let solution = solver.solve(&problem, &pose_to_params(&start))?;
+        Ok(Fit {
+            estimate: params_to_pose(&solution.params),
+            start,
+            solution,
+        })
+    }
+
+    /// Rejects data that cannot determine a rigid transform.
+    fn check_geometry(&self) -> Result<(), FitError> {
+        if self.len() < 3 {
+            return Err(FitError::Degenerate(format!(
+                "{} point pairs; a rigid transform needs at least 3 not on one line",
+                self.len()
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// [`Registration`] as an nlls problem: one 3-residual block per point pair.
+#[derive(Debug, Clone)]
+pub struct RegistrationProblem<'a> {
+    data: &'a Registration,
+    manifold: Se3,
+}
+
+impl Problem for RegistrationProblem<'_> {
+    type Manifold = Se3;
+    fn manifold(&self) -> &Se3 {
+        &self.manifold
+    }
+    fn num_blocks(&self) -> usize {
+        self.data.len()
+    }
+    fn block_size(&self) -> usize {
+        3
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let (a, b) = (&self.data.a[i], &self.data.b[i]);
+        let rb = rotate(&x[3..12], b);
+        for k in 0..3 {
+            r[k] = rb[k] + x[k] - a[k];
+        }
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    #[inline]
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let (a, b) = (&self.data.a[i], &self.data.b[i]);
+        let rm = &x[3..12];
+        let rb = rotate(rm, b);
+        for k in 0..3 {
+            r[k] = rb[k] + x[k] - a[k];
+        }
+        write_pose_columns(rm, b, j, 6);
+        Ok(())
+    }
+}
+
+/// The lecture's columns for `f = T · T(q) · p`: `R e_x, R e_y, R e_z, R (e_i × p)`, written
+/// into the first six columns of a row-major 3 × `width` block.
+#[inline]
+pub(crate) fn write_pose_columns(rm: &[f64], p: &[f64; 3], j: &mut [f64], width: usize) {
+    for k in 0..3 {
+        let row = &rm[3 * k..3 * k + 3];
+        let o = k * width;
+        j[o] = row[0];
+        j[o + 1] = row[1];
+        j[o + 2] = row[2];
+        // R (e_x × p) = R (0, −p_z, p_y), R (e_y × p) = R (p_z, 0, −p_x), R (e_z × p) = R (−p_y, p_x, 0).
+        j[o + 3] = -row[1] * p[2] + row[2] * p[1];
+        j[o + 4] = row[0] * p[2] - row[2] * p[0];
+        j[o + 5] = -row[0] * p[1] + row[1] * p[0];
+    }
+}
