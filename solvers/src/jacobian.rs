@@ -86,6 +86,7 @@ impl<P: Problem> BlockJacobian for AnalyticJacobian<'_, P> {
 /// Static-size dual vectors: one residual evaluation gives the whole Jacobian row block.
 pub(crate) struct AutoDiffFixed<'p, P, const N: usize> {
     problem: &'p P,
+    seeds: Vec<DualSVec64<N>>,
     params: Vec<DualSVec64<N>>,
     res: Vec<DualSVec64<N>>,
 }
@@ -95,6 +96,9 @@ impl<'p, P: Problem, const N: usize> AutoDiffFixed<'p, P, N> {
         let zero = DualSVec64::<N>::from_re(0.0);
         Self {
             problem,
+            seeds: (0..N)
+                .map(|k| DualSVec64::<N>::from_re(0.0).derivative(k))
+                .collect(),
             params: vec![zero; problem.manifold().ambient_size()],
             res: vec![zero; problem.block_size()],
         }
@@ -103,10 +107,9 @@ impl<'p, P: Problem, const N: usize> AutoDiffFixed<'p, P, N> {
 
 impl<P: Problem, const N: usize> BlockJacobian for AutoDiffFixed<'_, P, N> {
     fn prepare(&mut self, x: &[f64]) {
-        let delta: Vec<DualSVec64<N>> = (0..N)
-            .map(|k| DualSVec64::<N>::from_re(0.0).derivative(k))
-            .collect();
-        self.problem.manifold().plus(x, &delta, &mut self.params);
+        self.problem
+            .manifold()
+            .plus(x, &self.seeds, &mut self.params);
     }
     #[inline]
     fn linearize(
@@ -129,6 +132,7 @@ impl<P: Problem, const N: usize> BlockJacobian for AutoDiffFixed<'_, P, N> {
 /// One `Dual64` pass per tangent column, for any number of unknowns.
 pub(crate) struct AutoDiffColumns<'p, P> {
     problem: &'p P,
+    delta: Vec<Dual64>,
     params: Vec<Vec<Dual64>>,
     res: Vec<Dual64>,
 }
@@ -139,6 +143,7 @@ impl<'p, P: Problem> AutoDiffColumns<'p, P> {
         let a = problem.manifold().ambient_size();
         Self {
             problem,
+            delta: vec![Dual64::from(0.0); n],
             params: vec![vec![Dual64::from(0.0); a]; n],
             res: vec![Dual64::from(0.0); problem.block_size()],
         }
@@ -147,12 +152,12 @@ impl<'p, P: Problem> AutoDiffColumns<'p, P> {
 
 impl<P: Problem> BlockJacobian for AutoDiffColumns<'_, P> {
     fn prepare(&mut self, x: &[f64]) {
-        let n = self.params.len();
-        let mut delta = vec![Dual64::from(0.0); n];
-        for c in 0..n {
-            delta[c] = Dual64::new(0.0, 1.0);
-            self.problem.manifold().plus(x, &delta, &mut self.params[c]);
-            delta[c] = Dual64::from(0.0);
+        for c in 0..self.params.len() {
+            self.delta[c] = Dual64::new(0.0, 1.0);
+            self.problem
+                .manifold()
+                .plus(x, &self.delta, &mut self.params[c]);
+            self.delta[c] = Dual64::from(0.0);
         }
     }
     fn linearize(
@@ -180,6 +185,7 @@ pub(crate) struct NumericJacobian<'p, P> {
     plus: Vec<Vec<f64>>,
     minus: Vec<Vec<f64>>,
     step: Vec<f64>,
+    delta: Vec<f64>,
     rp: Vec<f64>,
     rm: Vec<f64>,
 }
@@ -194,6 +200,7 @@ impl<'p, P: Problem> NumericJacobian<'p, P> {
             plus: vec![vec![0.0; a]; n],
             minus: vec![vec![0.0; a]; n],
             step: vec![0.0; n],
+            delta: vec![0.0; n],
             rp: vec![0.0; b],
             rm: vec![0.0; b],
         }
@@ -205,16 +212,15 @@ impl<P: Problem> BlockJacobian for NumericJacobian<'_, P> {
         let m = self.problem.manifold();
         let n = self.step.len();
         m.tangent_scale(x, &mut self.step);
-        let mut delta = vec![0.0; n];
         for c in 0..n {
             // ∛ε balances truncation (h²) against rounding (ε/h) for central differences.
             let h = f64::EPSILON.cbrt() * self.step[c];
             self.step[c] = h;
-            delta[c] = h;
-            m.plus(x, &delta, &mut self.plus[c]);
-            delta[c] = -h;
-            m.plus(x, &delta, &mut self.minus[c]);
-            delta[c] = 0.0;
+            self.delta[c] = h;
+            m.plus(x, &self.delta, &mut self.plus[c]);
+            self.delta[c] = -h;
+            m.plus(x, &self.delta, &mut self.minus[c]);
+            self.delta[c] = 0.0;
         }
     }
     fn linearize(

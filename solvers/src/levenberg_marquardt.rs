@@ -276,8 +276,9 @@ fn add_geodesic_acceleration(
     accel: &mut [f64],
 ) -> Acceleration {
     let h = GEODESIC_H;
-    let hv: Vec<f64> = v.iter().map(|x| x * h).collect();
-    if !ctx.trial_residuals(&hv, rh) || !ctx.model.jacobian_times(v, jv) {
+    // h·v goes through `accel` (overwritten below) to avoid an allocation.
+    accel.iter_mut().zip(v.iter()).for_each(|(a, x)| *a = x * h);
+    if !ctx.trial_residuals(accel, rh) || !ctx.model.jacobian_times(v, jv) {
         return Acceleration::Unavailable;
     }
     // r_vv ≈ (2/h) ((r(x + h v) − r(x)) / h − J v), written into rh.
