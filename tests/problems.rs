@@ -155,7 +155,8 @@ fn jacobians_agree_for_every_module_and_update() {
             pose_to_params(&g.pose()).to_vec(),
         ] {
             assert_jacobians(&reg.problem(update), &x, "registration");
-            assert_jacobians(&he.problem_v1(est.h_p, update), &x, "hand-eye v1");
+            let v1 = he.registration_v1(est.h_p).unwrap();
+            assert_jacobians(&v1.problem(update), &x, "hand-eye v1");
         }
         for e in [
             est,

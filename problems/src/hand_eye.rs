@@ -140,39 +140,25 @@ impl HandEye {
             .collect()
     }
 
+    /// ver.1 as the registration it is: `c_p = cTarm · arm_p` with `arm_p = armTh · h_p` known.
+    pub fn registration_v1(&self, h_p: Vector3<f64>) -> Result<Registration, DataError> {
+        Registration::new(self.c_p.clone(), self.arm_points(&h_p))
+    }
+
     /// ver.1: `cTarm` with the marker offset `h_p` known; from `init` or the lecture's linear
-    /// start.
+    /// start, refined by Newton on the registration `c_p = cTarm · arm_p`.
     pub fn fit_v1<S: Solver>(
         &self,
         h_p: Vector3<f64>,
         solver: &S,
         init: Option<Isometry3<f64>>,
     ) -> Result<Fit<Isometry3<f64>>, FitError> {
-        let reg = Registration::new(self.c_p.clone(), self.arm_points(&h_p))?;
+        let reg = self.registration_v1(h_p)?;
         let start = match init {
             Some(p) => p,
             None => reg.linear()?,
         };
-        let problem = HandEyeV1Problem {
-            data: self,
-            arm_p: reg.b().to_vec(),
-            manifold: Se3::new(Se3Update::Lecture),
-        };
-        let solution = solver.solve(&problem, &pose_to_params(&start))?;
-        Ok(Fit {
-            estimate: params_to_pose(&solution.params),
-            start,
-            solution,
-        })
-    }
-
-    /// ver.1 problem (for benches and custom solves).
-    pub fn problem_v1(&self, h_p: Vector3<f64>, update: Se3Update) -> HandEyeV1Problem<'_> {
-        HandEyeV1Problem {
-            data: self,
-            arm_p: self.arm_points(&h_p),
-            manifold: Se3::new(update),
-        }
+        reg.fit(solver, Some(start))
     }
 
     /// ver.2 problem (for benches and custom solves).
@@ -290,47 +276,6 @@ pub fn params_to_estimate(x: &[f64]) -> HandEyeEstimate {
     HandEyeEstimate {
         c_t_arm: params_to_pose(&x[..12]),
         h_p: Vector3::new(x[12], x[13], x[14]),
-    }
-}
-
-/// ver.1 as an nlls problem: `r = cTarm · arm_p − c_p`, one 3-residual block per pose.
-#[derive(Debug, Clone)]
-pub struct HandEyeV1Problem<'a> {
-    data: &'a HandEye,
-    arm_p: Vec<[f64; 3]>,
-    manifold: Se3,
-}
-
-impl Problem for HandEyeV1Problem<'_> {
-    type Manifold = Se3;
-    fn manifold(&self) -> &Se3 {
-        &self.manifold
-    }
-    fn num_blocks(&self) -> usize {
-        self.data.len()
-    }
-    fn block_size(&self) -> usize {
-        3
-    }
-    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
-        let p = rotate(&x[3..12], &self.arm_p[i]);
-        for k in 0..3 {
-            r[k] = p[k] + x[k] - self.data.c_p[i][k];
-        }
-        Ok(())
-    }
-    fn has_analytic_jacobian(&self) -> bool {
-        true
-    }
-    #[inline]
-    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
-        let rm = &x[3..12];
-        let p = rotate(rm, &self.arm_p[i]);
-        for k in 0..3 {
-            r[k] = p[k] + x[k] - self.data.c_p[i][k];
-        }
-        write_pose_columns(rm, &self.arm_p[i], j, 6);
-        Ok(())
     }
 }
 

@@ -87,10 +87,9 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
 
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError> {
         let mut cost = 0.0;
-        let n = self.j.len() / self.r.len().max(1);
         for i in 0..self.problem.num_blocks() {
             self.problem.residual(x, i, &mut self.r)?;
-            cost += self.loss.correct(&mut self.r, None, n);
+            cost += self.loss.correct(&mut self.r, None, 0);
         }
         // NaN and ∞ propagate into the sum: one test per pass, not per block.
         if cost.is_finite() {

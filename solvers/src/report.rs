@@ -115,6 +115,8 @@ pub struct Report {
     pub initial_cost: f64,
     /// Cost at the returned parameters.
     pub final_cost: f64,
+    /// `‖Jᵀr‖∞` at the start.
+    pub initial_gradient_max_norm: f64,
     /// One record per iteration.
     pub iterations: Vec<IterationRecord>,
     /// Number of residual-only passes over the data.
@@ -178,20 +180,19 @@ impl fmt::Display for Report {
     /// The iteration log followed by a summary, as Ceres' `FullReport`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "{}", Self::header())?;
-        writeln!(
-            f,
-            "{:4} {:13.6e} {:11.2e} {:11.2e} {:11.2e} {:11.2e} {:10.2e} {:>6} {:11.2e} {:11.2e}",
-            0,
-            self.initial_cost,
-            0.0,
-            f64::NAN,
-            0.0,
-            0.0,
-            0.0,
-            "-",
-            0.0,
-            0.0
-        )?;
+        let start = IterationRecord {
+            iteration: 0,
+            cost: self.initial_cost,
+            cost_change: 0.0,
+            gradient_max_norm: self.initial_gradient_max_norm,
+            step_norm: 0.0,
+            damping: 0.0,
+            gain_ratio: 0.0,
+            accepted: true,
+            iteration_time: Duration::ZERO,
+            total_time: Duration::ZERO,
+        };
+        writeln!(f, "{}", Self::format_record(&start))?;
         for r in &self.iterations {
             writeln!(f, "{}", Self::format_record(r))?;
         }

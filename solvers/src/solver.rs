@@ -310,6 +310,7 @@ pub(crate) fn run<P: Problem>(
     };
     ctx.cost = ctx.linearize().map_err(Error::InitialEvaluation)?;
     let initial_cost = ctx.cost;
+    let initial_gradient_max_norm = ctx.gradient_max_norm();
     let termination = iterate(&mut ctx);
     // Analyse at the returned point: relinearize if the last accepted step moved it.
     if !ctx.linearized_at_x {
@@ -329,6 +330,7 @@ pub(crate) fn run<P: Problem>(
         termination,
         initial_cost,
         final_cost: ctx.cost,
+        initial_gradient_max_norm,
         iterations: ctx.records,
         residual_evaluations: ctx.residual_evaluations,
         jacobian_evaluations: ctx.jacobian_evaluations,
