@@ -1,11 +1,12 @@
 //! The calibration modules: Jacobians (analytic = autodiff = numeric), truth recovered from
 //! each module's own start, solvers agree, the real MoveIt eye-to-hand data.
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use nlls::problems::geometry::{Se3Update, pose_to_params};
 use nlls::problems::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
 use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
+use nlls::problems::synth::{self, Rng, Spec};
 use nlls::solvers::check_jacobians;
 use nlls::{JacobianSource, LevenbergMarquardt, Method, Options, Problem};
 use proptest::prelude::*;
@@ -15,118 +16,23 @@ fn bundled(p: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(p)
 }
 
-/// A small deterministic generator (SplitMix64) for test data.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn uniform(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.next()
-    }
-    fn gauss(&mut self) -> f64 {
-        (-2.0 * self.next().max(1e-300).ln()).sqrt() * (std::f64::consts::TAU * self.next()).cos()
-    }
-    fn rotation(&mut self) -> UnitQuaternion<f64> {
-        let q = nalgebra::Quaternion::new(self.gauss(), self.gauss(), self.gauss(), self.gauss());
-        UnitQuaternion::from_quaternion(q)
-    }
-    fn pose(&mut self) -> Isometry3<f64> {
-        let t = Translation3::new(
-            self.uniform(-1.0, 1.0),
-            self.uniform(-1.0, 1.0),
-            self.uniform(-1.0, 1.0),
-        );
-        Isometry3::from_parts(t, self.rotation())
-    }
-}
-
 fn hand_eye_data(seed: u64, n: usize, tilt_deg: f64, sigma: f64) -> (HandEye, HandEyeEstimate) {
-    let mut g = Rng(seed);
-    let c_t_arm = g.pose();
-    let h_p = Vector3::new(
-        g.uniform(-0.3, 0.3),
-        g.uniform(-0.3, 0.3),
-        g.uniform(-0.3, 0.3),
-    );
-    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-    let mut poses = Vec::new();
-    let mut c_p = Vec::new();
-    for _ in 0..n {
-        let axis = nalgebra::Unit::new_normalize(Vector3::new(g.gauss(), g.gauss(), g.gauss()));
-        let tilt = UnitQuaternion::from_axis_angle(&axis, g.uniform(0.0, tilt_deg).to_radians());
-        let a = Isometry3::from_parts(
-            Translation3::new(
-                g.uniform(0.3, 0.7),
-                g.uniform(-0.3, 0.3),
-                g.uniform(0.2, 0.6),
-            ),
-            down * tilt,
-        );
-        let p = c_t_arm * a * Point3::from(h_p);
-        c_p.push([
-            p.x + sigma * g.gauss(),
-            p.y + sigma * g.gauss(),
-            p.z + sigma * g.gauss(),
-        ]);
-        poses.push(a);
-    }
-    (
-        HandEye::new(poses, c_p).unwrap(),
-        HandEyeEstimate { c_t_arm, h_p },
-    )
+    let spec = Spec::new(n)
+        .with_sigma(sigma)
+        .with_max_tilt_deg(tilt_deg)
+        .with_max_marker_offset(0.3);
+    let s = synth::hand_eye(seed, spec);
+    (s.data, s.truth)
 }
 
 fn registration_data(seed: u64, n: usize, sigma: f64) -> (Registration, Isometry3<f64>) {
-    let mut g = Rng(seed);
-    let truth = g.pose();
-    let b: Vec<[f64; 3]> = (0..n)
-        .map(|_| {
-            [
-                g.uniform(-0.5, 0.5),
-                g.uniform(-0.5, 0.5),
-                g.uniform(-0.5, 0.5),
-            ]
-        })
-        .collect();
-    let a = b
-        .iter()
-        .map(|p| {
-            let q = truth * Point3::from(*p);
-            [
-                q.x + sigma * g.gauss(),
-                q.y + sigma * g.gauss(),
-                q.z + sigma * g.gauss(),
-            ]
-        })
-        .collect();
-    (Registration::new(a, b).unwrap(), truth)
+    let s = synth::registration(seed, Spec::new(n).with_sigma(sigma));
+    (s.data, s.truth)
 }
 
 fn plane_data(seed: u64, n: usize, sigma: f64) -> (Plane, Vector3<f64>, f64) {
-    let mut g = Rng(seed);
-    let frame = g.pose();
-    let pts = (0..n)
-        .map(|_| {
-            let p = frame
-                * Point3::new(
-                    g.uniform(-0.5, 0.5),
-                    g.uniform(-0.5, 0.5),
-                    sigma * g.gauss(),
-                );
-            [p.x, p.y, p.z]
-        })
-        .collect();
-    let normal = frame.rotation * Vector3::z();
-    (
-        Plane::new(pts).unwrap(),
-        normal,
-        normal.dot(&frame.translation.vector),
-    )
+    let s = synth::plane(seed, Spec::new(n).with_sigma(sigma));
+    (s.data, s.truth.normal, s.truth.offset)
 }
 
 fn assert_jacobians<P: Problem>(p: &P, x: &[f64], what: &str) {
@@ -148,7 +54,7 @@ fn jacobians_agree_for_every_module_and_update() {
     let (reg, truth) = registration_data(1, 20, 0.0);
     let (he, est) = hand_eye_data(2, 20, 60.0, 0.0);
     let (pl, n, d) = plane_data(3, 20, 0.0);
-    let mut g = Rng(9);
+    let mut g = Rng::new(9);
     for update in [Se3Update::Lecture, Se3Update::Exponential] {
         for x in [
             pose_to_params(&truth).to_vec(),
@@ -226,6 +132,159 @@ fn moveit_eye_to_hand_ver2_without_a_guess() {
     assert!((camera - reference).norm() < 3e-3, "camera {camera:?}");
 }
 
+fn registration_cost(reg: &Registration, t: &Isometry3<f64>) -> f64 {
+    reg.a()
+        .iter()
+        .zip(reg.b())
+        .map(|(a, b)| 0.5 * (t * Point3::from(*b) - Point3::from(*a)).norm_squared())
+        .sum()
+}
+
+fn plane_cost(pl: &Plane, n: &Vector3<f64>, d: f64) -> f64 {
+    pl.points()
+        .iter()
+        .map(|p| 0.5 * (n.dot(&Vector3::from(*p)) - d).powi(2))
+        .sum()
+}
+
+fn hand_eye_cost(he: &HandEye, e: &HandEyeEstimate) -> f64 {
+    he.residual_norms(e).iter().map(|r| 0.5 * r * r).sum()
+}
+
+#[test]
+fn kabsch_returns_a_rotation_for_mirrored_data() {
+    // a is b mirrored in z: the unconstrained orthogonal fit is a reflection (det −1).
+    let mut g = Rng::new(11);
+    let b: Vec<[f64; 3]> = (0..40)
+        .map(|_| {
+            [
+                g.uniform(-1.0, 1.0),
+                g.uniform(-1.0, 1.0),
+                g.uniform(-0.5, 0.5),
+            ]
+        })
+        .collect();
+    let a: Vec<[f64; 3]> = b.iter().map(|p| [p[0], p[1], -p[2]]).collect();
+    let reg = Registration::new(a, b).unwrap();
+    let k = reg.kabsch().unwrap();
+    let r: Matrix3<f64> = *k.rotation.to_rotation_matrix().matrix();
+    assert!((r.determinant() - 1.0).abs() < 1e-12);
+    // It is the constrained minimum: no solve from random starts finds a lower cost.
+    let best = registration_cost(&reg, &k);
+    let lm = LevenbergMarquardt::default();
+    for _ in 0..20 {
+        let f = reg.fit(&lm, Some(g.pose())).unwrap();
+        assert!(
+            f.solution.report.final_cost >= best * (1.0 - 1e-10),
+            "{} < {best}",
+            f.solution.report.final_cost
+        );
+    }
+    let f = reg.fit(&lm, None).unwrap();
+    assert!((f.solution.report.final_cost - best).abs() <= 1e-10 * best);
+}
+
+#[test]
+fn ver2_needs_no_guess_when_arm_translations_lie_in_one_plane() {
+    let s = synth::hand_eye(
+        21,
+        Spec::new(60).with_sigma(0.0).with_max_marker_offset(0.3),
+    );
+    // The same rotations, every translation at z = 0.4: cRarm·arm_t and d are confounded in
+    // the linear model's cRarm unknowns; M still carries cRarm.
+    let mut g = Rng::new(5);
+    let poses: Vec<Isometry3<f64>> = (0..60)
+        .map(|_| {
+            let axis = g.axis();
+            let rot = nalgebra::UnitQuaternion::from_axis_angle(&axis, g.uniform(0.2, 1.2));
+            Isometry3::from_parts(
+                nalgebra::Translation3::new(g.uniform(0.3, 0.7), g.uniform(-0.3, 0.3), 0.4),
+                rot,
+            )
+        })
+        .collect();
+    let c_p = poses
+        .iter()
+        .map(|a| {
+            let p = s.truth.c_t_arm * a * Point3::from(s.truth.h_p);
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    let he = HandEye::new(poses, c_p).unwrap();
+    let f = he.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
+    assert!(
+        (f.estimate.h_p - s.truth.h_p).norm() < 1e-9,
+        "{:?} vs {:?}",
+        f.estimate.h_p,
+        s.truth.h_p
+    );
+    assert!(
+        f.estimate
+            .c_t_arm
+            .rotation
+            .angle_to(&s.truth.c_t_arm.rotation)
+            < 1e-9
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// Noisy data: each module reaches the global minimum (the closed form where there is one,
+    /// else the best of a multi-start), and its errors against the truth are consistent with
+    /// the covariance it reports.
+    #[test]
+    fn noisy_data_reaches_the_global_minimum(seed in 0u64..1_000_000, tilt in 10.0f64..90.0) {
+        let sigma = 1e-3;
+        let lm = LevenbergMarquardt::default();
+        let (reg, truth) = registration_data(seed, 100, sigma);
+        let f = reg.fit(&lm, None).unwrap();
+        let c = registration_cost(&reg, &reg.kabsch().unwrap());
+        prop_assert!((f.solution.report.final_cost - c).abs() <= 1e-10 * c);
+        let se = f.solution.covariance.as_ref().unwrap().std_errors();
+        let t_rms = (se[0] * se[0] + se[1] * se[1] + se[2] * se[2]).sqrt();
+        let r_rms = (se[3] * se[3] + se[4] * se[4] + se[5] * se[5]).sqrt();
+        prop_assert!((f.estimate.translation.vector - truth.translation.vector).norm() < 6.0 * t_rms);
+        prop_assert!(f.estimate.rotation.angle_to(&truth.rotation) < 6.0 * r_rms);
+
+        let (he, est) = hand_eye_data(seed, 100, tilt, sigma);
+        let f1 = he.fit_v1(est.h_p, &lm, None).unwrap();
+        let reg1 = he.registration_v1(est.h_p).unwrap();
+        let c1 = registration_cost(&reg1, &reg1.kabsch().unwrap());
+        prop_assert!((f1.solution.report.final_cost - c1).abs() <= 1e-10 * c1);
+
+        let f2 = he.fit_v2(&lm, None).unwrap();
+        let mut g = Rng::new(seed);
+        let mut best = f64::INFINITY;
+        for k in 0..5 {
+            let mut start = est;
+            if k > 0 {
+                let d = nalgebra::UnitQuaternion::from_axis_angle(&g.axis(), 0.3);
+                start.c_t_arm = Isometry3::from_parts(
+                    (start.c_t_arm.translation.vector + g.gauss3(0.1)).into(),
+                    start.c_t_arm.rotation * d,
+                );
+                start.h_p += g.gauss3(0.05);
+            }
+            best = best.min(he.fit_v2(&lm, Some(start)).unwrap().solution.report.final_cost);
+        }
+        prop_assert!(f2.solution.report.final_cost <= best * (1.0 + 1e-10), "{} vs {best}", f2.solution.report.final_cost);
+        prop_assert!((hand_eye_cost(&he, &f2.estimate) - f2.solution.report.final_cost).abs() <= 1e-12 * best.max(1e-30));
+        let se = f2.solution.covariance.as_ref().unwrap().std_errors();
+        let hp_rms = (se[6] * se[6] + se[7] * se[7] + se[8] * se[8]).sqrt();
+        prop_assert!((f2.estimate.h_p - est.h_p).norm() < 6.0 * hp_rms, "h_p error {} vs {hp_rms}", (f2.estimate.h_p - est.h_p).norm());
+
+        let (pl, n, _) = plane_data(seed, 100, sigma);
+        let fp = pl.fit(&lm, None).unwrap();
+        let cf = pl.closed_form().unwrap();
+        let cc = plane_cost(&pl, &cf.normal, cf.offset);
+        prop_assert!((fp.solution.report.final_cost - cc).abs() <= 1e-10 * cc);
+        let se = fp.solution.covariance.as_ref().unwrap().std_errors();
+        let angle = fp.estimate.normal.dot(&n).abs().min(1.0).acos();
+        prop_assert!(angle < 6.0 * (se[0] * se[0] + se[1] * se[1]).sqrt());
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
 
@@ -250,4 +309,39 @@ proptest! {
         let s = fp.estimate.normal.dot(&n).signum();
         prop_assert!((fp.estimate.normal * s - n).norm() < 1e-9 && (fp.estimate.offset * s - d).abs() < 1e-9);
     }
+}
+
+#[test]
+fn csv_loaders_read_the_exchange_format() {
+    let dir = std::env::temp_dir().join(format!("nlls-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let reg = synth::registration(3, Spec::new(10));
+    let mut text = String::from("ax,ay,az,bx,by,bz\n");
+    for (a, b) in reg.data.a().iter().zip(reg.data.b()) {
+        text += &format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            a[0], a[1], a[2], b[0], b[1], b[2]
+        );
+    }
+    std::fs::write(dir.join("r.csv"), text).unwrap();
+    assert_eq!(
+        Registration::from_csv(&dir.join("r.csv")).unwrap(),
+        reg.data
+    );
+    let pl = synth::plane(3, Spec::new(10));
+    let mut text = String::from("x,y,z\n");
+    for p in pl.data.points() {
+        text += &format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]);
+    }
+    std::fs::write(dir.join("p.csv"), text).unwrap();
+    assert_eq!(Plane::from_csv(&dir.join("p.csv")).unwrap(), pl.data);
+    // A quaternion far from unit norm is refused, with its line.
+    std::fs::write(
+        dir.join("h.csv"),
+        "tx,ty,tz,qw,qx,qy,qz,cx,cy,cz\n0,0,0,1,0,0,0,1,2,3\n0,0,0,0,0,0,0,1,2,3\n",
+    )
+    .unwrap();
+    let e = HandEye::from_csv(&dir.join("h.csv")).unwrap_err();
+    assert_eq!(e.line, Some(3), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
 }

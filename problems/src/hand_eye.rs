@@ -191,9 +191,9 @@ impl HandEye {
     /// The ver.2 linear start: 39 unknowns `(vec M, cRarm, d)` by least squares.
     pub fn linear_v2(&self) -> Result<HandEyeEstimate, FitError> {
         const U: usize = 39;
-        if self.len() < 13 {
+        if self.len() < 3 {
             return Err(FitError::Degenerate(format!(
-                "{} arm poses; the ver.2 linear start needs at least 13 (39 unknowns, 3 equations each)",
+                "{} arm poses; ver.2 has 9 unknowns and needs at least 3 poses",
                 self.len()
             )));
         }
@@ -224,34 +224,69 @@ impl HandEye {
                 }
             }
         }
+        // Truncated pseudo-inverse: directions the data leave free (e.g. arm translations in
+        // one plane confound cRarm·arm_t with d) get no component instead of an error.
         let svd = ata.svd(true, true);
         let smax = svd.singular_values.max();
-        if svd.singular_values.min() <= 1e-12 * smax {
+        if !(smax > 0.0 && smax.is_finite()) {
             return Err(FitError::Degenerate(
-                "the arm poses do not vary enough for the ver.2 linear start (rotate the hand about at least two axes)".into(),
+                "the arm poses and measurements carry no information".into(),
             ));
         }
         let z = svd
-            .solve(&atb, 1e-14 * smax)
+            .solve(&atb, 1e-12 * smax)
             .map_err(|e| FitError::Degenerate(e.to_string()))?;
-        let c_r = nearest_rotation(&Matrix3::from_fn(|k, l| z[27 + 3 * k + l]));
-        let rm = c_r.to_rotation_matrix();
-        // M_j = h_p,j · cRarm (3×3 block j): h_p,j = tr(cRarmᵀ M_j) / 3.
-        let h_p = Vector3::from_fn(|j, _| {
-            let mj = Matrix3::from_fn(|k, l| z[k * 9 + 3 * j + l]);
-            (rm.matrix().transpose() * mj).trace() / 3.0
-        });
-        // Translation for the projected rotation and h_p.
+        // Candidate 1: cRarm from its own 9 unknowns, h_p,j = tr(cRarmᵀ M_j) / 3.
+        let c_r1 = nearest_rotation(&Matrix3::from_fn(|k, l| z[27 + 3 * k + l]));
+        let r1 = c_r1.to_rotation_matrix();
+        let h1 = Vector3::from_fn(|j, _| (r1.matrix().transpose() * m_block(&z, j)).trace() / 3.0);
+        let mut best = self.with_translation(c_r1, h1);
+        // Candidate 2: [vec M_0, vec M_1, vec M_2] = vec(cRarm) h_pᵀ is rank one; its leading
+        // singular pair gives both, whatever the translations do.
+        let big = nalgebra::SMatrix::<f64, 9, 3>::from_fn(|r, j| z[(r / 3) * 9 + 3 * j + r % 3]);
+        let f = big.svd(true, true);
+        if let (Some(u), Some(vt)) = (f.u, f.v_t) {
+            let i = f.singular_values.imax();
+            let mut c = Matrix3::from_fn(|k, l| u[(3 * k + l, i)]);
+            let mut v = Vector3::new(vt[(i, 0)], vt[(i, 1)], vt[(i, 2)]);
+            if c.determinant() < 0.0 {
+                c = -c;
+                v = -v;
+            }
+            // ‖vec(cRarm)‖ = √3, so σ u vᵀ = (√3 u) h_pᵀ.
+            let h2 = v * f.singular_values[i] / 3f64.sqrt();
+            let cand = self.with_translation(nearest_rotation(&c), h2);
+            if cand.1 < best.1 {
+                best = cand;
+            }
+        }
+        if !best.1.is_finite() {
+            return Err(FitError::Degenerate(
+                "the ver.2 linear start is not finite".into(),
+            ));
+        }
+        Ok(best.0)
+    }
+
+    /// The estimate with rotation `c_r` and marker `h_p` and the best translation for them,
+    /// with its sum of squared residuals.
+    fn with_translation(
+        &self,
+        c_r: UnitQuaternion<f64>,
+        h_p: Vector3<f64>,
+    ) -> (HandEyeEstimate, f64) {
         let arm_p = self.arm_points(&h_p);
         let mut t = Vector3::zeros();
         for (a, c) in arm_p.iter().zip(&self.c_p) {
             t += Vector3::from(*c) - c_r * Vector3::from(*a);
         }
         t /= self.len() as f64;
-        Ok(HandEyeEstimate {
+        let e = HandEyeEstimate {
             c_t_arm: Isometry3::from_parts(Translation3::from(t), c_r),
             h_p,
-        })
+        };
+        let cost = self.residual_norms(&e).iter().map(|r| r * r).sum();
+        (e, cost)
     }
 
     /// Residual norms ‖cTarm · armTh · h_p − c_p‖ of every pose for an estimate.
@@ -262,6 +297,11 @@ impl HandEye {
             .map(|(a, c)| (e.c_t_arm * Point3::from(*a) - Point3::from(*c)).norm())
             .collect()
     }
+}
+
+/// Block `M_j` (3×3) of the linear start's unknowns.
+fn m_block(z: &DVector<f64>, j: usize) -> Matrix3<f64> {
+    Matrix3::from_fn(|k, l| z[k * 9 + 3 * j + l])
 }
 
 /// The 15 stored numbers of a ver.2 estimate: the pose's 12, then `h_p`.

@@ -21,6 +21,7 @@ pub mod hand_eye;
 pub mod io;
 pub mod plane;
 pub mod registration;
+pub mod synth;
 
 pub use error::FitError;
 

@@ -63,6 +63,11 @@ impl Plane {
         self.points.len()
     }
 
+    /// The points.
+    pub fn points(&self) -> &[[f64; 3]] {
+        &self.points
+    }
+
     /// Always false: there is at least one point.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()

@@ -1,0 +1,223 @@
+//! Seeded synthetic data with ground truth, for tests, benches and the demo.
+//!
+//! The same seed always gives the same data (SplitMix64, Box-Muller), on every machine.
+//! Distributions follow `shared/bench/make_datasets.py`: registration points in a 1 m cube,
+//! hand-eye arm poses with the hand pointing down and tilted about a random axis, plane points
+//! on a disc; gross outliers replace a chosen fraction of the rows.
+
+use crate::hand_eye::{HandEye, HandEyeEstimate};
+use crate::plane::{Plane, PlaneEstimate};
+use crate::registration::Registration;
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+
+/// A deterministic random generator (SplitMix64).
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// The generator of `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self(seed ^ 0x5DEE_CE66_D1CE_4E5B)
+    }
+    /// Uniform in [0, 1).
+    pub fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in [a, b).
+    pub fn uniform(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next_f64()
+    }
+    /// Standard normal.
+    pub fn gauss(&mut self) -> f64 {
+        let u = self.next_f64().max(1e-300);
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * self.next_f64()).cos()
+    }
+    /// A normal 3-vector with standard deviation `sigma` per axis.
+    pub fn gauss3(&mut self, sigma: f64) -> Vector3<f64> {
+        Vector3::new(self.gauss(), self.gauss(), self.gauss()) * sigma
+    }
+    /// A uniformly distributed rotation.
+    pub fn rotation(&mut self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            self.gauss(),
+            self.gauss(),
+            self.gauss(),
+            self.gauss(),
+        ))
+    }
+    /// A random unit axis.
+    pub fn axis(&mut self) -> Unit<Vector3<f64>> {
+        Unit::new_normalize(self.gauss3(1.0))
+    }
+    /// A pose with a uniform rotation and translation in [−1, 1]³.
+    pub fn pose(&mut self) -> Isometry3<f64> {
+        let t = Translation3::new(
+            self.uniform(-1.0, 1.0),
+            self.uniform(-1.0, 1.0),
+            self.uniform(-1.0, 1.0),
+        );
+        Isometry3::from_parts(t, self.rotation())
+    }
+    /// Whether a row becomes an outlier, with probability `p`.
+    fn chance(&mut self, p: f64) -> bool {
+        p > 0.0 && self.next_f64() < p
+    }
+}
+
+/// Synthetic data with the truth it was made from.
+#[derive(Debug, Clone)]
+pub struct Synthetic<D, T> {
+    /// The measurements.
+    pub data: D,
+    /// The ground truth.
+    pub truth: T,
+    /// Rows made gross outliers (0-based).
+    pub outlier_rows: Vec<usize>,
+}
+
+/// What to generate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spec {
+    /// Rows.
+    pub n: usize,
+    /// Measurement noise (metres, per axis).
+    pub sigma: f64,
+    /// Fraction of rows made gross outliers.
+    pub outliers: f64,
+    /// Hand-eye: largest tilt of the hand from pointing down (degrees).
+    pub max_tilt_deg: f64,
+    /// Hand-eye: largest marker offset per axis (metres).
+    pub max_marker_offset: f64,
+}
+
+impl Spec {
+    /// `n` rows with 1 mm noise, no outliers, tilts up to 60°, marker offsets up to 0.15 m.
+    pub fn new(n: usize) -> Self {
+        Self {
+            n,
+            sigma: 1e-3,
+            outliers: 0.0,
+            max_tilt_deg: 60.0,
+            max_marker_offset: 0.15,
+        }
+    }
+    /// The same with noise `sigma`.
+    pub fn with_sigma(self, sigma: f64) -> Self {
+        Self { sigma, ..self }
+    }
+    /// The same with an outlier fraction.
+    pub fn with_outliers(self, outliers: f64) -> Self {
+        Self { outliers, ..self }
+    }
+    /// The same with a tilt limit.
+    pub fn with_max_tilt_deg(self, max_tilt_deg: f64) -> Self {
+        Self {
+            max_tilt_deg,
+            ..self
+        }
+    }
+    /// The same with a marker-offset limit.
+    pub fn with_max_marker_offset(self, max_marker_offset: f64) -> Self {
+        Self {
+            max_marker_offset,
+            ..self
+        }
+    }
+}
+
+/// Point pairs `a_p = aTb · b_p + noise`; outliers get a random `a_p` in a 4 m cube.
+pub fn registration(seed: u64, spec: Spec) -> Synthetic<Registration, Isometry3<f64>> {
+    let mut g = Rng::new(seed);
+    let truth = g.pose();
+    let (mut a, mut b, mut bad) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..spec.n {
+        let bp = Point3::new(
+            g.uniform(-0.5, 0.5),
+            g.uniform(-0.5, 0.5),
+            g.uniform(-0.5, 0.5),
+        );
+        let mut ap = truth * bp + g.gauss3(spec.sigma);
+        if g.chance(spec.outliers) {
+            ap = Point3::new(
+                g.uniform(-2.0, 2.0),
+                g.uniform(-2.0, 2.0),
+                g.uniform(-2.0, 2.0),
+            );
+            bad.push(i);
+        }
+        a.push([ap.x, ap.y, ap.z]);
+        b.push([bp.x, bp.y, bp.z]);
+    }
+    Synthetic {
+        data: Registration::new(a, b).expect("finite"),
+        truth,
+        outlier_rows: bad,
+    }
+}
+
+/// Arm poses in a 0.4 × 0.6 × 0.4 m box, hand down, tilted up to `max_tilt_deg`; a random
+/// camera pose and marker offset; outliers move `c_p` by ~10 cm.
+pub fn hand_eye(seed: u64, spec: Spec) -> Synthetic<HandEye, HandEyeEstimate> {
+    let mut g = Rng::new(seed);
+    let c_t_arm = g.pose();
+    let m = spec.max_marker_offset;
+    let h_p = Vector3::new(g.uniform(-m, m), g.uniform(-m, m), g.uniform(-m, m));
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let (mut poses, mut c_p, mut bad) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..spec.n {
+        let axis = g.axis();
+        let tilt =
+            UnitQuaternion::from_axis_angle(&axis, g.uniform(0.0, spec.max_tilt_deg).to_radians());
+        let t = Translation3::new(
+            g.uniform(0.3, 0.7),
+            g.uniform(-0.3, 0.3),
+            g.uniform(0.2, 0.6),
+        );
+        let arm_t_h = Isometry3::from_parts(t, down * tilt);
+        let mut p = c_t_arm * arm_t_h * Point3::from(h_p) + g.gauss3(spec.sigma);
+        if g.chance(spec.outliers) {
+            p += g.gauss3(0.1);
+            bad.push(i);
+        }
+        poses.push(arm_t_h);
+        c_p.push([p.x, p.y, p.z]);
+    }
+    Synthetic {
+        data: HandEye::new(poses, c_p).expect("finite"),
+        truth: HandEyeEstimate { c_t_arm, h_p },
+        outlier_rows: bad,
+    }
+}
+
+/// Points on a disc of radius 0.5 m in a random plane; outliers move 5–30 cm along the normal.
+pub fn plane(seed: u64, spec: Spec) -> Synthetic<Plane, PlaneEstimate> {
+    let mut g = Rng::new(seed);
+    let frame = g.pose();
+    let normal = frame.rotation * Vector3::z();
+    let (mut pts, mut bad) = (Vec::new(), Vec::new());
+    for i in 0..spec.n {
+        let (r, th) = (
+            0.5 * g.next_f64().sqrt(),
+            g.uniform(0.0, std::f64::consts::TAU),
+        );
+        let mut p = frame * Point3::new(r * th.cos(), r * th.sin(), 0.0) + g.gauss3(spec.sigma);
+        if g.chance(spec.outliers) {
+            p += normal * g.uniform(0.05, 0.3);
+            bad.push(i);
+        }
+        pts.push([p.x, p.y, p.z]);
+    }
+    let truth = PlaneEstimate {
+        normal,
+        offset: normal.dot(&frame.translation.vector),
+    };
+    Synthetic {
+        data: Plane::new(pts).expect("finite"),
+        truth,
+        outlier_rows: bad,
+    }
+}
