@@ -1,10 +1,14 @@
 //! The `nlls` command line.
 
-use clap::{Parser, Subcommand, ValueEnum};
-use nlls::Method;
+mod cli;
+
+use clap::{Parser, Subcommand};
+use cli::CliError;
+use cli::fit::{FitArgs, SolverArg};
 use nlls::nist;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
 
 #[derive(Parser)]
 #[command(
@@ -17,25 +21,12 @@ struct Cli {
     command: Option<Command>,
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum SolverArg {
-    Lm,
-    Gn,
-}
-
-impl From<SolverArg> for Method {
-    fn from(s: SolverArg) -> Self {
-        match s {
-            SolverArg::Lm => Method::LevenbergMarquardt,
-            SolverArg::Gn => Method::GaussNewton,
-        }
-    }
-}
-
 #[derive(Subcommand)]
 enum Command {
     /// Run every module on bundled data and compare with the references (the default).
     Demo,
+    /// Fit a measurement file: the transform, how sure it is, which rows are bad.
+    Fit(FitArgs),
     /// Solve every NIST StRD problem in DIR from both starts and score the answers (LRE).
     Nist {
         /// Folder with the NIST `.dat` files.
@@ -50,26 +41,54 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    let start = Instant::now();
     let cli = Cli::parse();
-    match cli.command {
-        Some(Command::Nist { dir, json, solver }) => run_nist(&dir, json, solver.into()),
-        Some(Command::Demo) | None => demo(),
+    let result = match cli.command {
+        Some(Command::Demo) | None => {
+            print!("{}", cli::demo::run());
+            Ok(())
+        }
+        Some(Command::Fit(args)) => fit(&args, start),
+        Some(Command::Nist { dir, json, solver }) => run_nist(&dir, json, solver),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("nlls: {e}");
+            e.exit_code()
+        }
     }
 }
 
-fn run_nist(dir: &std::path::Path, json: bool, method: Method) -> ExitCode {
-    let sets = match nist::load_dir(dir) {
-        Ok(s) if !s.is_empty() => s,
-        Ok(_) => {
-            eprintln!("nlls: {}: no NIST StRD .dat files", dir.display());
-            return ExitCode::from(2);
-        }
-        Err(e) => {
-            eprintln!("nlls: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    let cases = nist::solve_all(&sets, method, &nist::suite_options());
+fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
+    let outcome = cli::fit::run(args)?;
+    let total = start.elapsed().as_secs_f64();
+    if let Some(dir) = &args.report {
+        cli::plots::write(dir, &outcome, total)?;
+    }
+    if args.json {
+        println!("{}", cli::output::json(&outcome, total));
+    } else {
+        print!("{}", cli::output::human(&outcome, total));
+    }
+    if !outcome.solution.report.is_usable() {
+        return Err(CliError::Failed(format!(
+            "{} (the estimate above is not usable)",
+            outcome.solution.report.termination
+        )));
+    }
+    Ok(())
+}
+
+fn run_nist(dir: &std::path::Path, json: bool, solver: SolverArg) -> Result<(), CliError> {
+    let sets = nist::load_dir(dir).map_err(|e| CliError::BadInput(e.to_string()))?;
+    if sets.is_empty() {
+        return Err(CliError::BadInput(format!(
+            "{}: no NIST StRD .dat files",
+            dir.display()
+        )));
+    }
+    let cases = nist::solve_all(&sets, solver.into(), &nist::suite_options());
     if json {
         let summary = nist::Summary::of(&cases);
         let v = serde_json::json!({
@@ -80,17 +99,5 @@ fn run_nist(dir: &std::path::Path, json: bool, method: Method) -> ExitCode {
     } else {
         print!("{}", nist::table(&cases));
     }
-    ExitCode::SUCCESS
-}
-
-/// The bundled data, relative to the crate (the repository root).
-fn bundled(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(path)
-}
-
-fn demo() -> ExitCode {
-    println!(
-        "nlls demo: the NIST StRD nonlinear regression suite (bundled in data/nist), Levenberg-Marquardt\n"
-    );
-    run_nist(&bundled("data/nist"), false, Method::LevenbergMarquardt)
+    Ok(())
 }

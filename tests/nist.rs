@@ -6,19 +6,24 @@ use nlls::solvers::check_jacobians;
 use nlls::{JacobianSource, Method};
 use std::path::PathBuf;
 
-fn nist_dir() -> Option<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/nist");
-    if dir.join("Misra1a.dat").exists() {
-        Some(dir)
-    } else {
-        println!("skipped: {} is absent", dir.display());
-        None
-    }
-}
-
+/// The bundled copies (`data/nist/`); the NIST files in `../shared/data/nist` when present must
+/// be the same bytes.
 fn datasets() -> Option<Vec<Dataset>> {
-    let sets = nist::load_dir(&nist_dir()?).expect("NIST files parse");
+    let sets = nist::bundled();
     assert_eq!(sets.len(), 27, "all 27 datasets");
+    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/nist");
+    if shared.join("Misra1a.dat").exists() {
+        let from_dir = nist::load_dir(&shared).expect("NIST files parse");
+        assert_eq!(
+            from_dir, sets,
+            "the bundled copies match ../shared/data/nist"
+        );
+    } else {
+        println!(
+            "note: {} is absent; using the bundled copies only",
+            shared.display()
+        );
+    }
     Some(sets)
 }
 

@@ -28,7 +28,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, read_rows};
+use crate::io::{DataError, read_rows, read_rows_from};
 use crate::registration::{Registration, write_pose_columns};
 use crate::{Fit, FitError};
 use nalgebra::{
@@ -93,8 +93,15 @@ impl HandEye {
 
     /// Reads the CSV format; quaternions are normalized, a zero or far-from-unit one is an error.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
-        let name = path.display().to_string();
-        let rows = read_rows(path, Self::COLUMNS)?;
+        Self::from_rows(read_rows(path, Self::COLUMNS)?, &path.display().to_string())
+    }
+
+    /// Reads the CSV format from any reader; `name` names it in errors.
+    pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::from_rows(read_rows_from(reader, name, Self::COLUMNS)?, name)
+    }
+
+    fn from_rows(rows: Vec<[f64; 10]>, name: &str) -> Result<Self, DataError> {
         let mut poses = Vec::with_capacity(rows.len());
         let mut c_p = Vec::with_capacity(rows.len());
         for (i, r) in rows.iter().enumerate() {
@@ -102,7 +109,7 @@ impl HandEye {
             let norm = q.norm();
             if (norm - 1.0).abs() > 1e-3 {
                 return Err(DataError {
-                    file: Some(name),
+                    file: Some(name.to_string()),
                     line: Some(i + 2),
                     message: format!(
                         "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
@@ -127,6 +134,24 @@ impl HandEye {
     /// Always false: there is at least one pose.
     pub fn is_empty(&self) -> bool {
         self.c_p.is_empty()
+    }
+
+    /// The arm poses `armTh`.
+    pub fn arm_poses(&self) -> Vec<Isometry3<f64>> {
+        self.arm
+            .iter()
+            .map(|(r, t)| {
+                let mut x = [0.0; 12];
+                x[..3].copy_from_slice(t);
+                x[3..].copy_from_slice(r);
+                params_to_pose(&x)
+            })
+            .collect()
+    }
+
+    /// The measured marker positions `c_p`.
+    pub fn camera_points(&self) -> &[[f64; 3]] {
+        &self.c_p
     }
 
     /// `arm_p = armTh · h_p` for every pose.

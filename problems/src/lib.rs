@@ -42,7 +42,6 @@ pub struct Fit<E> {
 impl<E> Fit<E> {
     /// Root mean square of the residual-block norms, √(Σ‖r_i‖²/n).
     pub fn rms_residual(&self) -> f64 {
-        let n = self.solution.block_norms.len().max(1) as f64;
-        (self.solution.block_norms.iter().map(|v| v * v).sum::<f64>() / n).sqrt()
+        self.solution.rms_block_norm()
     }
 }

@@ -17,7 +17,7 @@
 //! ```
 
 use crate::geometry::{UnitSphere, tangent_basis};
-use crate::io::{DataError, read_rows};
+use crate::io::{DataError, read_rows, read_rows_from};
 use crate::{Fit, FitError};
 use nalgebra::{Matrix3, Vector3};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -56,6 +56,11 @@ impl Plane {
     /// Reads `x,y,z` rows.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
         Self::new(read_rows(path, Self::COLUMNS)?)
+    }
+
+    /// Reads `x,y,z` rows from any reader; `name` names it in errors.
+    pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::new(read_rows_from(reader, name, Self::COLUMNS)?)
     }
 
     /// Number of points.

@@ -23,7 +23,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, read_rows};
+use crate::io::{DataError, read_rows, read_rows_from};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
 use nlls_solvers::{EvalError, Problem, Scalar, Solver};
@@ -67,7 +67,15 @@ impl Registration {
 
     /// Reads `ax,ay,az,bx,by,bz` rows.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
-        let rows = read_rows(path, Self::COLUMNS)?;
+        Self::from_rows(read_rows(path, Self::COLUMNS)?)
+    }
+
+    /// Reads `ax,ay,az,bx,by,bz` rows from any reader; `name` names it in errors.
+    pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::from_rows(read_rows_from(reader, name, Self::COLUMNS)?)
+    }
+
+    fn from_rows(rows: Vec<[f64; 6]>) -> Result<Self, DataError> {
         let (a, b) = rows
             .iter()
             .map(|r| ([r[0], r[1], r[2]], [r[3], r[4], r[5]]))

@@ -25,6 +25,20 @@ pub struct Solution {
     pub block_norms: Vec<f64>,
 }
 
+impl Solution {
+    /// Rows (blocks) whose residual norm is beyond [`OUTLIER_SIGMAS`](crate::OUTLIER_SIGMAS)
+    /// robust standard deviations from the median, largest first.
+    pub fn outlier_rows(&self) -> Vec<usize> {
+        crate::outlier_rows(&self.block_norms, crate::OUTLIER_SIGMAS)
+    }
+
+    /// √(Σ‖r_i‖²/n) over the blocks.
+    pub fn rms_block_norm(&self) -> f64 {
+        let n = self.block_norms.len().max(1) as f64;
+        (self.block_norms.iter().map(|v| v * v).sum::<f64>() / n).sqrt()
+    }
+}
+
 /// A nonlinear least-squares solver. [`GaussNewton`] and [`LevenbergMarquardt`] implement it
 /// with the same [`Options`] and [`Report`]; [`Method`] picks one at run time.
 pub trait Solver {

@@ -102,6 +102,45 @@ pub fn load_dir(dir: &Path) -> Result<Vec<Dataset>, DatasetError> {
     Ok(sets)
 }
 
+/// The 27 files as bundled in the binary (byte copies of the NIST files in `data/nist/`).
+const BUNDLED: [(&str, &str); 27] = [
+    ("Misra1a.dat", include_str!("../../data/nist/Misra1a.dat")),
+    ("Chwirut2.dat", include_str!("../../data/nist/Chwirut2.dat")),
+    ("Chwirut1.dat", include_str!("../../data/nist/Chwirut1.dat")),
+    ("Lanczos3.dat", include_str!("../../data/nist/Lanczos3.dat")),
+    ("Gauss1.dat", include_str!("../../data/nist/Gauss1.dat")),
+    ("Gauss2.dat", include_str!("../../data/nist/Gauss2.dat")),
+    ("DanWood.dat", include_str!("../../data/nist/DanWood.dat")),
+    ("Misra1b.dat", include_str!("../../data/nist/Misra1b.dat")),
+    ("Kirby2.dat", include_str!("../../data/nist/Kirby2.dat")),
+    ("Hahn1.dat", include_str!("../../data/nist/Hahn1.dat")),
+    ("Nelson.dat", include_str!("../../data/nist/Nelson.dat")),
+    ("MGH17.dat", include_str!("../../data/nist/MGH17.dat")),
+    ("Lanczos1.dat", include_str!("../../data/nist/Lanczos1.dat")),
+    ("Lanczos2.dat", include_str!("../../data/nist/Lanczos2.dat")),
+    ("Gauss3.dat", include_str!("../../data/nist/Gauss3.dat")),
+    ("Misra1c.dat", include_str!("../../data/nist/Misra1c.dat")),
+    ("Misra1d.dat", include_str!("../../data/nist/Misra1d.dat")),
+    ("Roszman1.dat", include_str!("../../data/nist/Roszman1.dat")),
+    ("ENSO.dat", include_str!("../../data/nist/ENSO.dat")),
+    ("MGH09.dat", include_str!("../../data/nist/MGH09.dat")),
+    ("Thurber.dat", include_str!("../../data/nist/Thurber.dat")),
+    ("BoxBOD.dat", include_str!("../../data/nist/BoxBOD.dat")),
+    ("Rat42.dat", include_str!("../../data/nist/Rat42.dat")),
+    ("MGH10.dat", include_str!("../../data/nist/MGH10.dat")),
+    ("Eckerle4.dat", include_str!("../../data/nist/Eckerle4.dat")),
+    ("Rat43.dat", include_str!("../../data/nist/Rat43.dat")),
+    ("Bennett5.dat", include_str!("../../data/nist/Bennett5.dat")),
+];
+
+/// The 27 datasets bundled in the binary, in NIST's order.
+pub fn bundled() -> Vec<Dataset> {
+    BUNDLED
+        .iter()
+        .map(|(file, text)| Dataset::from_text(text, file).expect("the bundled NIST files parse"))
+        .collect()
+}
+
 /// The options the suite is solved with: tight tolerances, 1000 iterations.
 pub fn suite_options() -> Options {
     Options::tight()

@@ -1,0 +1,135 @@
+//! `nlls demo` (and `cargo run --release` with no arguments): every module on bundled data,
+//! each estimate against its reference.
+
+use nalgebra::Vector3;
+use nlls::problems::hand_eye::HandEye;
+use nlls::problems::synth::{self, Spec};
+use nlls::{LevenbergMarquardt, Method, nist};
+use std::time::Instant;
+
+/// MoveIt Calibration's eye-to-hand test samples (BSD-3-Clause, data/real/LICENSE.moveit_calibration).
+const MOVEIT_CSV: &str = include_str!("../../data/real/moveit_eye_to_hand.csv");
+/// The camera position in the arm base frame that MoveIt's test expects (metres).
+const MOVEIT_CAMERA: [f64; 3] = [0.659, -0.249, 0.830];
+
+fn line(name: &str, what: String, secs: f64) -> String {
+    format!("{name:<28} {what}  ({:.2} ms)\n", secs * 1e3)
+}
+
+/// Runs the demo and returns its text.
+pub fn run() -> String {
+    let lm = LevenbergMarquardt::default();
+    let mut out = String::from(
+        "nlls demo: every problem module on bundled data, Levenberg-Marquardt, analytic Jacobians\n\n",
+    );
+
+    let t = Instant::now();
+    let data = HandEye::from_reader(MOVEIT_CSV.as_bytes(), "data/real/moveit_eye_to_hand.csv")
+        .expect("bundled data");
+    match data.fit_v2(&lm, None) {
+        Ok(fit) => {
+            let cam = fit.estimate.c_t_arm.inverse().translation.vector;
+            let d = (cam - Vector3::from(MOVEIT_CAMERA)).norm();
+            out += &line(
+                "hand-eye ver.2, MoveIt real",
+                format!(
+                    "{} poses, no guess: camera in base [{:.4}, {:.4}, {:.4}] m vs MoveIt [{:.3}, {:.3}, {:.3}]: {:.2} mm apart; RMS {:.3} mm",
+                    data.len(),
+                    cam.x,
+                    cam.y,
+                    cam.z,
+                    MOVEIT_CAMERA[0],
+                    MOVEIT_CAMERA[1],
+                    MOVEIT_CAMERA[2],
+                    d * 1e3,
+                    fit.rms_residual() * 1e3
+                ),
+                t.elapsed().as_secs_f64(),
+            );
+        }
+        Err(e) => out += &format!("hand-eye ver.2, MoveIt real: failed: {e}\n"),
+    }
+
+    let spec = Spec::new(1000);
+    let t = Instant::now();
+    let s = synth::registration(1, spec);
+    if let Ok(fit) = s.data.fit(&lm, None) {
+        out += &line(
+            "registration, synthetic",
+            format!(
+                "1000 points, 1 mm noise: rotation error {:.4} deg, translation error {:.4} mm",
+                fit.estimate
+                    .rotation
+                    .angle_to(&s.truth.rotation)
+                    .to_degrees(),
+                (fit.estimate.translation.vector - s.truth.translation.vector).norm() * 1e3
+            ),
+            t.elapsed().as_secs_f64(),
+        );
+    }
+
+    let t = Instant::now();
+    let s = synth::hand_eye(1, spec);
+    if let Ok(fit) = s.data.fit_v1(s.truth.h_p, &lm, None) {
+        out += &line(
+            "hand-eye ver.1, synthetic",
+            format!(
+                "1000 poses, h_p known: rotation error {:.4} deg, translation error {:.4} mm",
+                fit.estimate
+                    .rotation
+                    .angle_to(&s.truth.c_t_arm.rotation)
+                    .to_degrees(),
+                (fit.estimate.translation.vector - s.truth.c_t_arm.translation.vector).norm() * 1e3
+            ),
+            t.elapsed().as_secs_f64(),
+        );
+    }
+    let t = Instant::now();
+    if let Ok(fit) = s.data.fit_v2(&lm, None) {
+        out += &line(
+            "hand-eye ver.2, synthetic",
+            format!(
+                "1000 poses, no guess: rotation error {:.4} deg, h_p error {:.4} mm",
+                fit.estimate
+                    .c_t_arm
+                    .rotation
+                    .angle_to(&s.truth.c_t_arm.rotation)
+                    .to_degrees(),
+                (fit.estimate.h_p - s.truth.h_p).norm() * 1e3
+            ),
+            t.elapsed().as_secs_f64(),
+        );
+    }
+
+    let t = Instant::now();
+    let s = synth::plane(1, spec);
+    if let Ok(fit) = s.data.fit(&lm, None) {
+        let cos = fit.estimate.normal.dot(&s.truth.normal);
+        out += &line(
+            "plane, synthetic",
+            format!(
+                "1000 points, 1 mm noise: normal error {:.4} deg, offset error {:.4} mm",
+                cos.abs().min(1.0).acos().to_degrees(),
+                (fit.estimate.offset * cos.signum() - s.truth.offset).abs() * 1e3
+            ),
+            t.elapsed().as_secs_f64(),
+        );
+    }
+
+    let t = Instant::now();
+    let cases = nist::solve_all(
+        &nist::bundled(),
+        Method::LevenbergMarquardt,
+        &nist::suite_options(),
+    );
+    let sum = nist::Summary::of(&cases);
+    out += &line(
+        "NIST StRD (27 x 2 starts)",
+        format!(
+            "LRE >= 6 on {}/{} cases, mean LRE {:.2} (nlls nist data/nist for the table)",
+            sum.lre6, sum.cases, sum.mean_lre
+        ),
+        t.elapsed().as_secs_f64(),
+    );
+    out
+}

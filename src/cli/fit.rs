@@ -1,0 +1,419 @@
+//! `nlls fit registration|hand-eye|plane FILE.csv`: read, start, solve, analyse.
+
+use super::CliError;
+use super::init::InitFile;
+use clap::{Args, ValueEnum};
+use nalgebra::{Isometry3, Vector3};
+use nlls::problems::hand_eye::{HandEye, HandEyeEstimate};
+use nlls::problems::plane::{Plane, PlaneEstimate};
+use nlls::problems::registration::Registration;
+use nlls::problems::{Fit, FitError};
+use nlls::solvers::IterationRecord;
+use nlls::{
+    Error, JacobianSource, LinearSolver, Loss, Method, Observer, Options, Problem, Report,
+    Solution, Solver,
+};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Which module.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Kind {
+    /// `a_p = aTb · b_p` (columns ax,ay,az,bx,by,bz).
+    Registration,
+    /// `c_p = cTarm · armTh · h_p` (columns tx,ty,tz,qw,qx,qy,qz,cx,cy,cz); ver.1 with --marker.
+    HandEye,
+    /// `n · p = d` (columns x,y,z).
+    Plane,
+}
+
+/// Solver choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SolverArg {
+    /// Levenberg-Marquardt.
+    Lm,
+    /// Gauss-Newton.
+    Gn,
+}
+
+impl From<SolverArg> for Method {
+    fn from(s: SolverArg) -> Self {
+        match s {
+            SolverArg::Lm => Method::LevenbergMarquardt,
+            SolverArg::Gn => Method::GaussNewton,
+        }
+    }
+}
+
+/// Jacobian choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum JacobianArg {
+    /// The module's closed form.
+    Analytic,
+    /// Dual numbers.
+    Autodiff,
+    /// Central differences.
+    Numeric,
+}
+
+/// Linear solver choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LinearArg {
+    /// QR for small problems, Cholesky beyond.
+    Auto,
+    /// QR of the stacked Jacobian.
+    Qr,
+    /// Cholesky of the normal equations.
+    Cholesky,
+}
+
+/// `none`, `huber:S`, `cauchy:S`, `soft-l1:S` or `tukey:S` (S in metres).
+pub fn parse_loss(s: &str) -> Result<Loss, String> {
+    if s == "none" {
+        return Ok(Loss::Trivial);
+    }
+    let (name, scale) = s
+        .split_once(':')
+        .ok_or_else(|| format!("expected none or NAME:SCALE, got {s:?}"))?;
+    let a: f64 = scale
+        .parse()
+        .map_err(|_| format!("the scale {scale:?} is not a number"))?;
+    if !(a.is_finite() && a > 0.0) {
+        return Err(format!("the scale must be positive, got {a}"));
+    }
+    Ok(match name {
+        "huber" => Loss::Huber(a),
+        "cauchy" => Loss::Cauchy(a),
+        "soft-l1" => Loss::SoftL1(a),
+        "tukey" => Loss::Tukey(a),
+        _ => {
+            return Err(format!(
+                "unknown loss {name:?}: none, huber, cauchy, soft-l1 or tukey"
+            ));
+        }
+    })
+}
+
+/// `x,y,z` in metres.
+pub fn parse_vector(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("expected x,y,z, got {s:?}"))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
+        _ => Err(format!("expected three finite numbers x,y,z, got {s:?}")),
+    }
+}
+
+/// The options of `nlls fit`.
+#[derive(Debug, Clone, Args)]
+pub struct FitArgs {
+    /// The problem module.
+    #[arg(value_enum)]
+    pub kind: Kind,
+    /// The measurement file (shared/bench/FORMAT.md).
+    pub file: PathBuf,
+    /// hand-eye: the known marker offset h_p in metres (ver.1); without it h_p is estimated (ver.2).
+    #[arg(long, value_parser = parse_vector, allow_hyphen_values = true)]
+    pub marker: Option<[f64; 3]>,
+    /// Starting guess: a JSON file with the format's keys; without it the module's own start.
+    #[arg(long)]
+    pub init: Option<PathBuf>,
+    /// Solver.
+    #[arg(long, value_enum, default_value = "lm")]
+    pub solver: SolverArg,
+    /// Jacobian source.
+    #[arg(long, value_enum, default_value = "analytic")]
+    pub jacobian: JacobianArg,
+    /// Linear solver.
+    #[arg(long = "linear-solver", value_enum, default_value = "auto")]
+    pub linear_solver: LinearArg,
+    /// Robust loss per row: none, huber:S, cauchy:S, soft-l1:S, tukey:S (S in metres).
+    #[arg(long, value_parser = parse_loss, default_value = "none")]
+    pub loss: Loss,
+    /// Relative cost-change tolerance.
+    #[arg(long, default_value_t = Options::default().function_tolerance)]
+    pub function_tolerance: f64,
+    /// Gradient max-norm tolerance.
+    #[arg(long, default_value_t = Options::default().gradient_tolerance)]
+    pub gradient_tolerance: f64,
+    /// Relative step tolerance.
+    #[arg(long, default_value_t = Options::default().parameter_tolerance)]
+    pub parameter_tolerance: f64,
+    /// Iteration limit.
+    #[arg(long, default_value_t = Options::default().max_iterations)]
+    pub max_iterations: usize,
+    /// Print exactly one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Write report.json, SVG plots and report.html into this folder.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// No iteration log on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The estimate in the module's terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Estimate {
+    /// A pose (`a_T_b` or `c_T_arm`), with `h_p` for hand-eye.
+    Pose {
+        /// The format's key of the pose.
+        key: &'static str,
+        /// The pose.
+        pose: Isometry3<f64>,
+        /// The marker offset (hand-eye).
+        h_p: Option<Vector3<f64>>,
+        /// Whether h_p was estimated (ver.2) rather than given (ver.1).
+        h_p_estimated: bool,
+    },
+    /// A plane.
+    Plane(PlaneEstimate),
+}
+
+/// A finished fit, ready to print.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// `registration`, `hand-eye-v1`, `hand-eye-v2` or `plane`.
+    pub problem: &'static str,
+    /// Rows.
+    pub n: usize,
+    /// The estimate.
+    pub estimate: Estimate,
+    /// The solver's solution.
+    pub solution: Solution,
+    /// Seconds for the start and the solve (parsing excluded).
+    pub solve_seconds: f64,
+    /// Human-readable warnings.
+    pub warnings: Vec<String>,
+}
+
+/// Prints the Ceres-style iteration log to stderr as the solve runs.
+struct LoggingSolver<'a>(&'a nlls::AnySolver);
+
+impl Solver for LoggingSolver<'_> {
+    fn solve_with_observer<P: Problem>(
+        &self,
+        problem: &P,
+        x0: &[f64],
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        eprintln!("{}", Report::header());
+        let mut log = |r: &IterationRecord, x: &[f64]| {
+            eprintln!("{}", Report::format_record(r));
+            observer.observe(r, x)
+        };
+        let s = self.0.solve_with_observer(problem, x0, &mut log)?;
+        eprintln!(
+            "{}",
+            s.report
+                .to_string()
+                .lines()
+                .skip_while(|l| !l.starts_with("Solver summary"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+        Ok(s)
+    }
+}
+
+fn map_fit_error(e: FitError) -> CliError {
+    match e {
+        FitError::Data(d) => CliError::BadInput(d.to_string()),
+        FitError::Degenerate(m) => CliError::Failed(m),
+        FitError::Solve(Error::InvalidOptions(m)) => {
+            CliError::BadInput(format!("invalid options: {m}"))
+        }
+        FitError::Solve(Error::NonFiniteStart) => {
+            CliError::BadInput("the starting guess is not finite".into())
+        }
+        FitError::Solve(e) => CliError::Failed(e.to_string()),
+    }
+}
+
+/// Runs one fit.
+pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
+    let options = Options {
+        max_iterations: args.max_iterations,
+        function_tolerance: args.function_tolerance,
+        gradient_tolerance: args.gradient_tolerance,
+        parameter_tolerance: args.parameter_tolerance,
+        jacobian: match args.jacobian {
+            JacobianArg::Analytic => JacobianSource::Analytic,
+            JacobianArg::Autodiff => JacobianSource::AutoDiff,
+            JacobianArg::Numeric => JacobianSource::Numeric,
+        },
+        linear_solver: match args.linear_solver {
+            LinearArg::Auto => LinearSolver::Auto,
+            LinearArg::Qr => LinearSolver::DenseQr,
+            LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
+        },
+        loss: args.loss,
+        ..Options::default()
+    };
+    options
+        .validate()
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    if args.marker.is_some() && args.kind != Kind::HandEye {
+        return Err(CliError::BadInput(
+            "--marker applies to hand-eye only".into(),
+        ));
+    }
+    let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
+    let method: Method = args.solver.into();
+    let plain = method.with_options(options);
+    let logging = LoggingSolver(&plain);
+    let quiet = args.quiet || args.json;
+    let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
+    let missing = |key: &str| {
+        CliError::BadInput(format!(
+            "{}: no {key:?} key",
+            args.init.as_ref().unwrap().display()
+        ))
+    };
+
+    macro_rules! solve {
+        ($fit:expr) => {{
+            let t = Instant::now();
+            let fit = if quiet { $fit(&plain) } else { $fit(&logging) }.map_err(map_fit_error)?;
+            (fit, t.elapsed().as_secs_f64())
+        }};
+    }
+    match args.kind {
+        Kind::Registration => {
+            let data = Registration::from_csv(&args.file).map_err(data_err)?;
+            let start = init
+                .as_ref()
+                .map(|i| i.a_t_b.ok_or_else(|| missing("a_T_b"))?.to_pose("a_T_b"))
+                .transpose()?;
+            let (fit, secs): (Fit<Isometry3<f64>>, f64) = solve!(|s| data.fit(s, start));
+            let estimate = Estimate::Pose {
+                key: "a_T_b",
+                pose: fit.estimate,
+                h_p: None,
+                h_p_estimated: false,
+            };
+            Ok(outcome(
+                "registration",
+                data.len(),
+                estimate,
+                fit.solution,
+                secs,
+            ))
+        }
+        Kind::HandEye => {
+            let data = HandEye::from_csv(&args.file).map_err(data_err)?;
+            let start = init
+                .as_ref()
+                .map(|i| {
+                    i.c_t_arm
+                        .ok_or_else(|| missing("c_T_arm"))?
+                        .to_pose("c_T_arm")
+                })
+                .transpose()?;
+            if let Some(m) = args.marker {
+                let h_p = Vector3::from(m);
+                let (fit, secs): (Fit<Isometry3<f64>>, f64) =
+                    solve!(|s| data.fit_v1(h_p, s, start));
+                let estimate = Estimate::Pose {
+                    key: "c_T_arm",
+                    pose: fit.estimate,
+                    h_p: Some(h_p),
+                    h_p_estimated: false,
+                };
+                Ok(outcome(
+                    "hand-eye-v1",
+                    data.len(),
+                    estimate,
+                    fit.solution,
+                    secs,
+                ))
+            } else {
+                let start = match (start, init.as_ref()) {
+                    (Some(c_t_arm), Some(i)) => {
+                        let h_p = Vector3::from(i.h_p.unwrap_or([0.0; 3]));
+                        Some(HandEyeEstimate { c_t_arm, h_p })
+                    }
+                    _ => None,
+                };
+                let (fit, secs): (Fit<HandEyeEstimate>, f64) = solve!(|s| data.fit_v2(s, start));
+                let estimate = Estimate::Pose {
+                    key: "c_T_arm",
+                    pose: fit.estimate.c_t_arm,
+                    h_p: Some(fit.estimate.h_p),
+                    h_p_estimated: true,
+                };
+                Ok(outcome(
+                    "hand-eye-v2",
+                    data.len(),
+                    estimate,
+                    fit.solution,
+                    secs,
+                ))
+            }
+        }
+        Kind::Plane => {
+            let data = Plane::from_csv(&args.file).map_err(data_err)?;
+            let start = match init.as_ref() {
+                Some(i) => Some(PlaneEstimate {
+                    normal: Vector3::from(i.normal.ok_or_else(|| missing("normal"))?),
+                    offset: i.offset.ok_or_else(|| missing("offset"))?,
+                }),
+                None => None,
+            };
+            let (fit, secs): (Fit<PlaneEstimate>, f64) = solve!(|s| data.fit(s, start));
+            Ok(outcome(
+                "plane",
+                data.len(),
+                Estimate::Plane(fit.estimate),
+                fit.solution,
+                secs,
+            ))
+        }
+    }
+}
+
+fn outcome(
+    problem: &'static str,
+    n: usize,
+    estimate: Estimate,
+    solution: Solution,
+    solve_seconds: f64,
+) -> Outcome {
+    let mut warnings = Vec::new();
+    if !solution.report.is_usable() {
+        warnings.push(format!(
+            "the solve did not converge ({})",
+            solution.report.termination
+        ));
+    } else if !solution.report.termination.is_converged() {
+        warnings.push(format!(
+            "stopped before converging ({})",
+            solution.report.termination
+        ));
+    }
+    let c = &solution.conditioning;
+    if !c.is_full_rank() {
+        warnings.push(format!(
+            "the data determine only {} of {} unknowns: the estimate is not unique",
+            c.rank,
+            c.singular_values.len()
+        ));
+    } else if c.condition_number > 1e6 {
+        warnings.push(format!(
+            "some unknowns are weakly determined (scaled condition number {:.1e})",
+            c.condition_number
+        ));
+    }
+    Outcome {
+        problem,
+        n,
+        estimate,
+        solution,
+        solve_seconds,
+        warnings,
+    }
+}

@@ -1,0 +1,80 @@
+//! The init/truth JSON files of the exchange format:
+//! `{"a_T_b"|"c_T_arm": {"t": [x,y,z], "q_wxyz": [w,x,y,z]}, "h_p": [..], "normal": [..], "offset": d}`.
+
+use super::CliError;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+use serde_json::{Value, json};
+use std::path::Path;
+
+/// A pose as stored in JSON.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseJson {
+    /// Translation, metres.
+    pub t: [f64; 3],
+    /// Unit quaternion, scalar first.
+    pub q_wxyz: [f64; 4],
+}
+
+/// The keys of an init (or truth) file; unknown keys such as `noise_sigma` are ignored.
+#[derive(Debug, Clone, Default, Deserialize)]
+pub struct InitFile {
+    /// Registration pose.
+    #[serde(rename = "a_T_b")]
+    pub a_t_b: Option<PoseJson>,
+    /// Hand-eye camera pose.
+    #[serde(rename = "c_T_arm")]
+    pub c_t_arm: Option<PoseJson>,
+    /// Marker offset.
+    pub h_p: Option<[f64; 3]>,
+    /// Plane normal.
+    pub normal: Option<[f64; 3]>,
+    /// Plane offset.
+    pub offset: Option<f64>,
+}
+
+impl InitFile {
+    /// Reads and parses `path`; errors name the file.
+    pub fn from_file(path: &Path) -> Result<Self, CliError> {
+        let name = path.display();
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CliError::BadInput(format!("{name}: cannot read: {e}")))?;
+        serde_json::from_str(&text)
+            .map_err(|e| CliError::BadInput(format!("{name}:{}: {e}", e.line())))
+    }
+}
+
+impl PoseJson {
+    /// The pose; the quaternion must be within 1e-3 of unit norm (then normalized).
+    pub fn to_pose(self, what: &str) -> Result<Isometry3<f64>, CliError> {
+        let [w, x, y, z] = self.q_wxyz;
+        let q = Quaternion::new(w, x, y, z);
+        let norm = q.norm();
+        let unit = (norm - 1.0).abs() <= 1e-3;
+        if !unit || self.t.iter().any(|v| !v.is_finite()) {
+            return Err(CliError::BadInput(format!(
+                "{what}: the quaternion norm is {norm}, not 1"
+            )));
+        }
+        Ok(Isometry3::from_parts(
+            Translation3::new(self.t[0], self.t[1], self.t[2]),
+            UnitQuaternion::from_quaternion(q),
+        ))
+    }
+}
+
+/// `{"t": [..], "q_wxyz": [..]}` of a pose (scalar part made non-negative).
+pub fn pose_json(p: &Isometry3<f64>) -> Value {
+    let mut q = *p.rotation.quaternion();
+    if q.w < 0.0 {
+        q = -q;
+    }
+    let t = p.translation.vector;
+    json!({"t": [t.x, t.y, t.z], "q_wxyz": [q.w, q.i, q.j, q.k]})
+}
+
+/// A 3-vector as a JSON array.
+pub fn vec_json(v: &Vector3<f64>) -> Value {
+    json!([v.x, v.y, v.z])
+}

@@ -1,0 +1,265 @@
+//! What `nlls fit` prints: the human summary and the JSON object.
+
+use super::fit::{Estimate, Outcome};
+use super::init::{pose_json, vec_json};
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use serde_json::{Value, json};
+
+/// Standard errors in the problem's units.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StdErrors {
+    /// Pose: translation (m, in the target frame), rotation (degrees about the frame's own axes),
+    /// and h_p (m) when estimated.
+    Pose {
+        /// Translation, metres.
+        translation_m: [f64; 3],
+        /// Rotation about the frame's x, y, z axes, degrees.
+        rotation_deg: [f64; 3],
+        /// Marker offset, metres.
+        h_p_m: Option<[f64; 3]>,
+    },
+    /// Plane: the normal's tilt about two tangent axes (degrees) and the offset (m).
+    Plane {
+        /// Normal tilt, degrees.
+        normal_deg: [f64; 2],
+        /// Offset, metres.
+        offset_m: f64,
+    },
+}
+
+/// The standard errors of an outcome, if its covariance exists.
+pub fn std_errors(o: &Outcome) -> Option<StdErrors> {
+    let cov = o.solution.covariance.as_ref()?;
+    let se = cov.std_errors();
+    Some(match o.estimate {
+        Estimate::Pose {
+            pose,
+            h_p_estimated,
+            ..
+        } => {
+            // The tangent translation is in the pose's own frame (t' = t + R δt): rotate it.
+            let r = pose.rotation.to_rotation_matrix();
+            let c = Matrix3::from_fn(|i, j| cov.get(i, j));
+            let world = r.matrix() * c * r.matrix().transpose();
+            StdErrors::Pose {
+                translation_m: [0, 1, 2].map(|i| world[(i, i)].max(0.0).sqrt()),
+                rotation_deg: [3, 4, 5].map(|i| se[i].to_degrees()),
+                h_p_m: h_p_estimated.then(|| [se[6], se[7], se[8]]),
+            }
+        }
+        Estimate::Plane(_) => StdErrors::Plane {
+            normal_deg: [se[0].to_degrees(), se[1].to_degrees()],
+            offset_m: se[2],
+        },
+    })
+}
+
+fn std_errors_json(s: &Option<StdErrors>) -> Value {
+    match s {
+        None => Value::Null,
+        Some(StdErrors::Pose {
+            translation_m,
+            rotation_deg,
+            h_p_m,
+        }) => {
+            let mut v = json!({"translation_m": translation_m, "rotation_deg": rotation_deg});
+            if let Some(h) = h_p_m {
+                v["h_p_m"] = json!(h);
+            }
+            v
+        }
+        Some(StdErrors::Plane {
+            normal_deg,
+            offset_m,
+        }) => json!({"normal_deg": normal_deg, "offset_m": offset_m}),
+    }
+}
+
+/// The estimate with the format's truth-file keys (so it can be fed back with `--init`).
+pub fn estimate_json(e: &Estimate) -> Value {
+    match e {
+        Estimate::Pose { key, pose, h_p, .. } => {
+            let mut v = json!({});
+            v[*key] = pose_json(pose);
+            if let Some(h) = h_p {
+                v["h_p"] = vec_json(h);
+            }
+            v
+        }
+        Estimate::Plane(p) => json!({"normal": vec_json(&p.normal), "offset": p.offset}),
+    }
+}
+
+/// The `--json` object.
+pub fn json(o: &Outcome, total_seconds: f64) -> Value {
+    let r = &o.solution.report;
+    json!({
+        "problem": o.problem,
+        "n": o.n,
+        "solver": r.solver,
+        "jacobian": r.jacobian,
+        "linear_solver": r.linear_solver,
+        "termination": r.termination.name(),
+        "usable": r.is_usable(),
+        "iterations": r.num_iterations(),
+        "initial_cost": r.initial_cost,
+        "final_cost": r.final_cost,
+        "rms_residual": o.solution.rms_block_norm(),
+        "max_residual": o.solution.block_norms.iter().copied().fold(0.0, f64::max),
+        "solve_seconds": o.solve_seconds,
+        "total_seconds": total_seconds,
+        "estimate": estimate_json(&o.estimate),
+        "std_errors": std_errors_json(&std_errors(o)),
+        "outlier_rows": o.solution.outlier_rows(),
+        "warnings": o.warnings,
+    })
+}
+
+fn mm(v: &Vector3<f64>) -> String {
+    format!("[{:.4}, {:.4}, {:.4}] mm", v.x * 1e3, v.y * 1e3, v.z * 1e3)
+}
+
+fn pose_lines(key: &str, p: &Isometry3<f64>, out: &mut String) {
+    let mut q = *p.rotation.quaternion();
+    if q.w < 0.0 {
+        q = -q;
+    }
+    let (roll, pitch, yaw) = p.rotation.euler_angles();
+    out.push_str(&format!("{key}\n"));
+    out.push_str(&format!(
+        "  translation        {}\n",
+        mm(&p.translation.vector)
+    ));
+    out.push_str(&format!(
+        "  quaternion (wxyz)  [{:.9}, {:.9}, {:.9}, {:.9}]\n",
+        q.w, q.i, q.j, q.k
+    ));
+    out.push_str(&format!(
+        "  roll, pitch, yaw   [{:.6}, {:.6}, {:.6}] deg\n",
+        roll.to_degrees(),
+        pitch.to_degrees(),
+        yaw.to_degrees()
+    ));
+    match p.rotation.axis_angle() {
+        Some((axis, angle)) => out.push_str(&format!(
+            "  axis, angle        [{:.6}, {:.6}, {:.6}], {:.6} deg\n",
+            axis.x,
+            axis.y,
+            axis.z,
+            angle.to_degrees()
+        )),
+        None => out.push_str("  axis, angle        (identity)\n"),
+    }
+}
+
+/// The human-readable summary (stdout).
+pub fn human(o: &Outcome, total_seconds: f64) -> String {
+    let r = &o.solution.report;
+    let mut out = format!(
+        "{}: {} rows, {}, {} Jacobian, {} linear solver\n\n",
+        o.problem, o.n, r.solver, r.jacobian, r.linear_solver
+    );
+    let se = std_errors(o);
+    match &o.estimate {
+        Estimate::Pose {
+            key,
+            pose,
+            h_p,
+            h_p_estimated,
+        } => {
+            pose_lines(key, pose, &mut out);
+            if let Some(h) = h_p {
+                out.push_str(&format!(
+                    "h_p{}  {}\n",
+                    if *h_p_estimated { "" } else { " (given)" },
+                    mm(h)
+                ));
+            }
+            if let Some(StdErrors::Pose {
+                translation_m,
+                rotation_deg,
+                h_p_m,
+            }) = &se
+            {
+                out.push_str(&format!(
+                    "\nstandard errors\n  translation        {}\n",
+                    mm(&Vector3::from(*translation_m))
+                ));
+                out.push_str(&format!(
+                    "  rotation           [{:.6}, {:.6}, {:.6}] deg about the frame's x, y, z\n",
+                    rotation_deg[0], rotation_deg[1], rotation_deg[2]
+                ));
+                if let Some(h) = h_p_m {
+                    out.push_str(&format!(
+                        "  h_p                {}\n",
+                        mm(&Vector3::from(*h))
+                    ));
+                }
+            }
+        }
+        Estimate::Plane(p) => {
+            out.push_str(&format!(
+                "plane n · p = d\n  normal             [{:.9}, {:.9}, {:.9}]\n  offset             {:.4} mm\n",
+                p.normal.x,
+                p.normal.y,
+                p.normal.z,
+                p.offset * 1e3
+            ));
+            if let Some(StdErrors::Plane {
+                normal_deg,
+                offset_m,
+            }) = &se
+            {
+                out.push_str(&format!(
+                    "\nstandard errors\n  normal             [{:.6}, {:.6}] deg (tilt about two in-plane axes)\n  offset             {:.4} mm\n",
+                    normal_deg[0],
+                    normal_deg[1],
+                    offset_m * 1e3
+                ));
+            }
+        }
+    }
+    if se.is_none() {
+        out.push_str(
+            "\nstandard errors    unavailable (the data do not determine every unknown)\n",
+        );
+    }
+    let norms = &o.solution.block_norms;
+    let (imax, max) = norms
+        .iter()
+        .enumerate()
+        .fold((0, 0.0), |a, (i, &v)| if v > a.1 { (i, v) } else { a });
+    out.push_str(&format!(
+        "\nrow residual       RMS {:.4} mm, max {:.4} mm (row {imax})\n",
+        o.solution.rms_block_norm() * 1e3,
+        max * 1e3
+    ));
+    let outliers = o.solution.outlier_rows();
+    let shown: Vec<String> = outliers.iter().take(20).map(|i| i.to_string()).collect();
+    out.push_str(&format!(
+        "outlier rows       {}{}{}\n",
+        outliers.len(),
+        if outliers.is_empty() { "" } else { ": " },
+        shown.join(", ") + if outliers.len() > 20 { ", ..." } else { "" }
+    ));
+    out.push_str(&format!(
+        "termination        {} ({}), {} iterations, cost {:.6e} -> {:.6e}\n",
+        r.termination,
+        if r.is_usable() {
+            "usable"
+        } else {
+            "not usable"
+        },
+        r.num_iterations(),
+        r.initial_cost,
+        r.final_cost
+    ));
+    out.push_str(&format!(
+        "time               solve {:.6} s, total {:.6} s\n",
+        o.solve_seconds, total_seconds
+    ));
+    for w in &o.warnings {
+        out.push_str(&format!("warning: {w}\n"));
+    }
+    out
+}

@@ -1,0 +1,300 @@
+//! The `nlls` binary on files: exit codes, the JSON object, `--init` round trips, reports
+//! whose SVGs parse as XML, one-line errors for bad files.
+
+use nlls::problems::synth::{self, Spec};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn nlls(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nlls"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("nlls-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn write_hand_eye(
+    path: &Path,
+    seed: u64,
+    n: usize,
+) -> synth::Synthetic<nlls::problems::hand_eye::HandEye, nlls::problems::hand_eye::HandEyeEstimate>
+{
+    // The generator's poses and points, written in the exchange format.
+    let s = synth::hand_eye(seed, Spec::new(n));
+    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,cx,cy,cz\n");
+    for (a, c) in s.data.arm_poses().iter().zip(s.data.camera_points()) {
+        let q = a.rotation.quaternion();
+        let t = a.translation.vector;
+        text += &format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            t.x, t.y, t.z, q.w, q.i, q.j, q.k, c[0], c[1], c[2]
+        );
+    }
+    std::fs::write(path, text).unwrap();
+    s
+}
+
+fn json_of(out: &Output) -> Value {
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout.clone()).unwrap();
+    assert_eq!(
+        text.trim().lines().count(),
+        1,
+        "exactly one JSON line: {text}"
+    );
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn hand_eye_v2_json_has_every_key_and_round_trips_through_init() {
+    let dir = temp_dir("he");
+    let csv = dir.join("he.csv");
+    let s = write_hand_eye(&csv, 7, 300);
+    let v = json_of(&nlls(&["fit", "hand-eye", csv.to_str().unwrap(), "--json"]));
+    for key in [
+        "problem",
+        "n",
+        "solver",
+        "jacobian",
+        "termination",
+        "usable",
+        "iterations",
+        "initial_cost",
+        "final_cost",
+        "rms_residual",
+        "solve_seconds",
+        "total_seconds",
+        "estimate",
+        "std_errors",
+        "outlier_rows",
+        "warnings",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    assert_eq!(v["problem"], "hand-eye-v2");
+    assert_eq!(v["n"], 300);
+    assert_eq!(v["usable"], true);
+    let hp: Vec<f64> = serde_json::from_value(v["estimate"]["h_p"].clone()).unwrap();
+    for k in 0..3 {
+        assert!(
+            (hp[k] - s.truth.h_p[k]).abs() < 1e-3,
+            "{hp:?} vs {:?}",
+            s.truth.h_p
+        );
+    }
+    assert_eq!(
+        v["estimate"]["c_T_arm"]["q_wxyz"].as_array().unwrap().len(),
+        4
+    );
+    assert_eq!(v["std_errors"]["h_p_m"].as_array().unwrap().len(), 3);
+    // Feeding the estimate back as --init starts at the minimum.
+    let init = dir.join("init.json");
+    std::fs::write(&init, v["estimate"].to_string()).unwrap();
+    let w = json_of(&nlls(&[
+        "fit",
+        "hand-eye",
+        csv.to_str().unwrap(),
+        "--json",
+        "--init",
+        init.to_str().unwrap(),
+    ]));
+    let (a, b) = (
+        v["final_cost"].as_f64().unwrap(),
+        w["final_cost"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() <= 1e-9 * a, "{a} vs {b}");
+    assert!((w["initial_cost"].as_f64().unwrap() - a).abs() <= 1e-9 * a);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn every_module_and_option_runs() {
+    let dir = temp_dir("all");
+    let he = dir.join("he.csv");
+    let s = write_hand_eye(&he, 8, 200);
+    let hp = format!("{},{},{}", s.truth.h_p.x, s.truth.h_p.y, s.truth.h_p.z);
+    let v = json_of(&nlls(&[
+        "fit",
+        "hand-eye",
+        he.to_str().unwrap(),
+        "--marker",
+        &hp,
+        "--json",
+        "--solver",
+        "gn",
+        "--jacobian",
+        "autodiff",
+        "--linear-solver",
+        "cholesky",
+    ]));
+    assert_eq!(v["problem"], "hand-eye-v1");
+    assert_eq!(v["solver"], "gauss-newton");
+    assert_eq!(v["jacobian"], "autodiff");
+    assert_eq!(v["linear_solver"], "cholesky");
+    let reg = synth::registration(3, Spec::new(100));
+    let mut text = String::from("ax,ay,az,bx,by,bz\n");
+    for (a, b) in reg.data.a().iter().zip(reg.data.b()) {
+        text += &format!("{},{},{},{},{},{}\n", a[0], a[1], a[2], b[0], b[1], b[2]);
+    }
+    let rc = dir.join("reg.csv");
+    std::fs::write(&rc, text).unwrap();
+    let v = json_of(&nlls(&[
+        "fit",
+        "registration",
+        rc.to_str().unwrap(),
+        "--json",
+        "--loss",
+        "huber:0.01",
+        "--jacobian",
+        "numeric",
+    ]));
+    assert_eq!(v["problem"], "registration");
+    assert!(v["estimate"]["a_T_b"]["t"].is_array());
+    let pl = synth::plane(4, Spec::new(100).with_outliers(0.1));
+    let mut text = String::from("x,y,z\n");
+    for p in pl.data.points() {
+        text += &format!("{},{},{}\n", p[0], p[1], p[2]);
+    }
+    let pc = dir.join("plane.csv");
+    std::fs::write(&pc, text).unwrap();
+    let report = dir.join("report");
+    let out = nlls(&[
+        "fit",
+        "plane",
+        pc.to_str().unwrap(),
+        "--loss",
+        "cauchy:0.002",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let human = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        human.contains("normal") && human.contains("outlier rows") && human.contains("termination"),
+        "{human}"
+    );
+    // Human output on stdout, the iteration log on stderr.
+    assert!(String::from_utf8_lossy(&out.stderr).contains("iter"));
+    for svg in ["cost.svg", "residual_histogram.svg", "residuals_by_row.svg"] {
+        let text = std::fs::read_to_string(report.join(svg)).unwrap();
+        roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{svg} is not XML: {e}"));
+    }
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("report.json")).unwrap())
+            .unwrap();
+    assert_eq!(doc["row_residuals"].as_array().unwrap().len(), 100);
+    assert!(!doc["iteration_records"].as_array().unwrap().is_empty());
+    let html = std::fs::read_to_string(report.join("report.html")).unwrap();
+    assert!(html.contains("cost.svg") && html.contains("</html>"));
+    // The flagged rows are the generator's outliers.
+    let flagged: Vec<usize> = serde_json::from_value(doc["outlier_rows"].clone()).unwrap();
+    for r in &pl.outlier_rows {
+        assert!(flagged.contains(r), "outlier {r} not flagged: {flagged:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_files_get_one_line_errors_and_exit_2() {
+    let dir = temp_dir("bad");
+    let cases: [(&str, &[u8], &str); 10] = [
+        ("empty.csv", b"", "empty"),
+        ("header.csv", b"x,y,z\n", "no data rows"),
+        ("cols.csv", b"x,y\n1,2\n", ":1: missing column"),
+        ("extra.csv", b"x,y,z,w\n1,2,3,4\n", ":1: unexpected column"),
+        ("short.csv", b"x,y,z\n1,2,3\n1,2\n", ":3:"),
+        (
+            "text.csv",
+            b"x,y,z\n1,2,3\n1,abc,3\n",
+            ":3: column y: not a number",
+        ),
+        (
+            "nan.csv",
+            b"x,y,z\n1,2,3\nNaN,2,3\n",
+            ":3: column x: not finite",
+        ),
+        (
+            "inf.csv",
+            b"x,y,z\n1,2,3\n1,inf,3\n",
+            ":3: column y: not finite",
+        ),
+        (
+            "garbage.csv",
+            b"\x00\xff\xfe\x01\x02\n\x89PNG\r\n",
+            "missing column",
+        ),
+        ("quote.csv", b"x,y,z\n\"1,2,3\n", ":2:"),
+    ];
+    for (name, bytes, expect) in cases {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        let out = nlls(&["fit", "plane", p.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(out.stdout.is_empty(), "{name}: stdout not empty");
+        assert_eq!(err.trim().lines().count(), 1, "{name}: {err}");
+        assert!(err.contains(name) && err.contains(expect), "{name}: {err}");
+    }
+    let out = nlls(&["fit", "plane", dir.join("missing.csv").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let q = dir.join("q.csv");
+    std::fs::write(
+        &q,
+        "tx,ty,tz,qw,qx,qy,qz,cx,cy,cz\n0,0,0,1,0,0,0,1,2,3\n0,0,0,0.5,0,0,0,1,2,3\n",
+    )
+    .unwrap();
+    let out = nlls(&["fit", "hand-eye", q.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("q.csv:3: quaternion"));
+    // A file that parses but cannot determine a plane: solve failure, exit 1.
+    let c = dir.join("collinear.csv");
+    std::fs::write(&c, "x,y,z\n1,2,3\n2,4,6\n3,6,9\n").unwrap();
+    let out = nlls(&["fit", "plane", c.to_str().unwrap()]);
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.stdout.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn demo_runs_every_module() {
+    let out = nlls(&[]);
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    for m in [
+        "MoveIt",
+        "registration",
+        "hand-eye ver.1",
+        "hand-eye ver.2",
+        "plane",
+        "NIST",
+    ] {
+        assert!(text.contains(m), "{m} missing from the demo:\n{text}");
+    }
+}
+
+#[test]
+fn nist_json_has_the_documented_shape() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/nist");
+    let v = json_of(&nlls(&["nist", dir.to_str().unwrap(), "--json"]));
+    assert_eq!(v["cases"].as_array().unwrap().len(), 54);
+    assert_eq!(v["summary"]["lre6"], 54);
+    let c = &v["cases"][0];
+    for key in ["problem", "start", "params", "lre", "iterations", "rss"] {
+        assert!(c.get(key).is_some(), "{key}");
+    }
+}
