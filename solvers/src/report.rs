@@ -161,18 +161,33 @@ impl Report {
     /// One Ceres-style line of the iteration log.
     pub fn format_record(r: &IterationRecord) -> String {
         format!(
-            "{:4} {:13.6e} {:11.2e} {:11.2e} {:11.2e} {:11.2e} {:10.2e} {:>6} {:11.2e} {:11.2e}",
+            "{:4} {:>13} {:>11} {:>11} {:>11} {:>11} {:>10} {:>6} {:>11} {:>11}",
             r.iteration,
-            r.cost,
-            r.cost_change,
-            r.gradient_max_norm,
-            r.step_norm,
-            r.gain_ratio,
-            r.damping,
+            sci(r.cost, 6),
+            sci(r.cost_change, 2),
+            sci(r.gradient_max_norm, 2),
+            sci(r.step_norm, 2),
+            sci(r.gain_ratio, 2),
+            sci(r.damping, 2),
             if r.accepted { "yes" } else { "no" },
-            r.iteration_time.as_secs_f64(),
-            r.total_time.as_secs_f64()
+            sci(r.iteration_time.as_secs_f64(), 2),
+            sci(r.total_time.as_secs_f64(), 2)
         )
+    }
+}
+
+/// `1.234560e+01`: C's `%e`, as Ceres prints, with a signed two-digit exponent.
+fn sci(v: f64, precision: usize) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    let s = format!("{v:.precision$e}");
+    match s.split_once('e') {
+        Some((m, e)) => {
+            let e: i32 = e.parse().unwrap_or(0);
+            format!("{m}e{}{:02}", if e < 0 { '-' } else { '+' }, e.abs())
+        }
+        None => s,
     }
 }
 
@@ -207,12 +222,16 @@ impl fmt::Display for Report {
             "  residuals / parameters   {} / {}",
             self.num_residuals, self.num_parameters
         )?;
-        writeln!(f, "  initial cost             {:.12e}", self.initial_cost)?;
-        writeln!(f, "  final cost               {:.12e}", self.final_cost)?;
         writeln!(
             f,
-            "  change                   {:.6e}",
-            self.initial_cost - self.final_cost
+            "  initial cost             {}",
+            sci(self.initial_cost, 12)
+        )?;
+        writeln!(f, "  final cost               {}", sci(self.final_cost, 12))?;
+        writeln!(
+            f,
+            "  change                   {}",
+            sci(self.initial_cost - self.final_cost, 6)
         )?;
         writeln!(
             f,
@@ -243,5 +262,18 @@ impl fmt::Display for Report {
                 " (not usable)"
             }
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sci;
+
+    #[test]
+    fn exponents_are_printed_as_ceres_does() {
+        assert_eq!(sci(10.6, 2), "1.06e+01");
+        assert_eq!(sci(0.000123, 2), "1.23e-04");
+        assert_eq!(sci(0.0, 2), "0.00e+00");
+        assert_eq!(sci(-2.5e120, 1), "-2.5e+120");
     }
 }
