@@ -63,34 +63,30 @@ pub fn read_rows<const N: usize>(
     read_rows_from(std::io::BufReader::new(file), &name, columns)
 }
 
+/// Bytes per chunk; two chunks are parsed at a time, one per core.
+const CHUNK: usize = 8 << 20;
+
 /// [`read_rows`] from any reader; `name` names the source in errors.
+///
+/// The rows are read in chunks of about 8 MB cut at line ends and parsed two at a time on
+/// separate threads, so a 10⁶-row file streams through bounded memory at the speed of both
+/// cores. (A quoted field spanning lines is not numeric anyway and is reported as an error.)
 pub fn read_rows_from<R: std::io::Read, const N: usize>(
     reader: R,
     name: &str,
     columns: [&str; N],
 ) -> Result<Vec<[f64; N]>, DataError> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(reader);
-    let mut record = csv::ByteRecord::new();
-    let read = |rdr: &mut csv::Reader<R>, record: &mut csv::ByteRecord, line: usize| {
-        rdr.read_byte_record(record)
-            .map_err(|e| DataError::at(name, Some(line), format!("unreadable: {e}")))
-    };
-    if !read(&mut rdr, &mut record, 1)? {
-        return Err(DataError::at(name, None, "the file is empty"));
+    use std::io::BufRead;
+    let mut reader = std::io::BufReader::with_capacity(1 << 16, reader);
+    let io_err = |e: std::io::Error| DataError::at(name, None, format!("unreadable: {e}"));
+    let mut header_line = Vec::new();
+    reader.read_until(b'\n', &mut header_line).map_err(io_err)?;
+    if header_line.iter().all(|b| b.is_ascii_whitespace()) && header_line.len() < 2 {
+        if header_line.is_empty() {
+            return Err(DataError::at(name, None, "the file is empty"));
+        }
     }
-    let header: Vec<String> = record
-        .iter()
-        .map(|f| {
-            String::from_utf8_lossy(f)
-                .trim_start_matches('\u{feff}')
-                .trim()
-                .to_string()
-        })
-        .collect();
+    let header = parse_header(&header_line, name)?;
     let mut order = [0usize; N];
     for (k, col) in columns.iter().enumerate() {
         order[k] = header.iter().position(|h| h == col).ok_or_else(|| {
@@ -114,49 +110,167 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
             ),
         ));
     }
+    let layout = Layout {
+        name,
+        columns: &columns,
+        order,
+        fields: header.len(),
+    };
     let mut rows = Vec::new();
-    let mut line = 1;
+    let mut next_line = 2;
     loop {
-        line += 1;
-        if !read(&mut rdr, &mut record, line)? {
+        let a = read_chunk(&mut reader, next_line).map_err(io_err)?;
+        let Some(a) = a else { break };
+        next_line = a.end_line;
+        let b = read_chunk(&mut reader, next_line).map_err(io_err)?;
+        if let Some(b) = &b {
+            next_line = b.end_line;
+        }
+        let (ra, rb) = std::thread::scope(|s| {
+            let other = b.as_ref().map(|b| s.spawn(|| parse_chunk(b, &layout)));
+            let ra = parse_chunk(&a, &layout);
+            (
+                ra,
+                other.map(|h| h.join().expect("the parser thread does not panic")),
+            )
+        });
+        rows.extend(ra?);
+        match rb {
+            Some(rb) => rows.extend(rb?),
+            None => break,
+        }
+    }
+    if rows.is_empty() {
+        return Err(DataError::at(name, None, "no data rows after the header"));
+    }
+    Ok(rows)
+}
+
+/// What a chunk parser needs to know about the columns.
+struct Layout<'a, const N: usize> {
+    name: &'a str,
+    columns: &'a [&'a str; N],
+    order: [usize; N],
+    fields: usize,
+}
+
+/// A run of whole lines, starting at 1-based line `first_line`.
+struct Chunk {
+    bytes: Vec<u8>,
+    first_line: usize,
+    end_line: usize,
+}
+
+fn read_chunk<R: std::io::BufRead>(
+    reader: &mut R,
+    first_line: usize,
+) -> std::io::Result<Option<Chunk>> {
+    let mut bytes = Vec::with_capacity(CHUNK + 4096);
+    while bytes.len() < CHUNK {
+        let buf = reader.fill_buf()?;
+        if buf.is_empty() {
             break;
         }
-        if record.len() == 1 && record[0].is_empty() {
+        let take = buf.len().min(CHUNK - bytes.len());
+        bytes.extend_from_slice(&buf[..take]);
+        reader.consume(take);
+    }
+    if bytes.is_empty() {
+        return Ok(None);
+    }
+    // Complete the last line.
+    if bytes.last() != Some(&b'\n') {
+        reader.read_until(b'\n', &mut bytes)?;
+    }
+    let lines =
+        memchr::memchr_iter(b'\n', &bytes).count() + usize::from(bytes.last() != Some(&b'\n'));
+    Ok(Some(Chunk {
+        bytes,
+        first_line,
+        end_line: first_line + lines,
+    }))
+}
+
+fn parse_header(line: &[u8], name: &str) -> Result<Vec<String>, DataError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(line);
+    let mut record = csv::ByteRecord::new();
+    let got = rdr
+        .read_byte_record(&mut record)
+        .map_err(|e| DataError::at(name, Some(1), format!("unreadable: {e}")))?;
+    if !got || (record.len() == 1 && record[0].is_empty()) {
+        return Err(DataError::at(name, None, "the file is empty"));
+    }
+    Ok(record
+        .iter()
+        .map(|f| {
+            String::from_utf8_lossy(f)
+                .trim_start_matches('\u{feff}')
+                .trim()
+                .to_string()
+        })
+        .collect())
+}
+
+fn parse_chunk<const N: usize>(
+    chunk: &Chunk,
+    l: &Layout<'_, N>,
+) -> Result<Vec<[f64; N]>, DataError> {
+    // Fields are trimmed as slices below: csv's own trimming rewrites every record.
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .from_reader(chunk.bytes.as_slice());
+    let mut record = csv::ByteRecord::new();
+    let mut rows = Vec::with_capacity(chunk.bytes.len() / (12 * N).max(1));
+    loop {
+        let line = chunk.first_line + rdr.position().line() as usize - 1;
+        let got = rdr
+            .read_byte_record(&mut record)
+            .map_err(|e| DataError::at(l.name, Some(line), format!("unreadable: {e}")))?;
+        if !got {
+            break;
+        }
+        if record.len() == 1 && record[0].trim_ascii().is_empty() {
             continue; // a blank line
         }
-        if record.len() != header.len() {
+        if record.len() != l.fields {
             return Err(DataError::at(
-                name,
+                l.name,
                 Some(line),
-                format!("{} fields, expected {}", record.len(), header.len()),
+                format!("{} fields, expected {}", record.len(), l.fields),
             ));
         }
         let mut row = [0.0; N];
-        for (k, &i) in order.iter().enumerate() {
-            let field = &record[i];
-            let text = std::str::from_utf8(field).map_err(|_| {
-                DataError::at(name, Some(line), format!("column {}: not text", columns[k]))
-            })?;
-            let v: f64 = text.parse().map_err(|_| {
+        for (k, &i) in l.order.iter().enumerate() {
+            let field = record[i].trim_ascii();
+            let bad = |what: &str| {
                 DataError::at(
-                    name,
+                    l.name,
                     Some(line),
-                    format!("column {}: not a number: {text:?}", columns[k]),
+                    format!(
+                        "column {}: {what}: {:?}",
+                        l.columns[k],
+                        String::from_utf8_lossy(field)
+                    ),
                 )
-            })?;
+            };
+            // Numbers are ASCII: parse the bytes without a separate UTF-8 pass.
+            let text = std::str::from_utf8(field).map_err(|_| bad("not a number"))?;
+            let v: f64 = text.parse().map_err(|_| bad("not a number"))?;
             if !v.is_finite() {
                 return Err(DataError::at(
-                    name,
+                    l.name,
                     Some(line),
-                    format!("column {}: not finite: {text}", columns[k]),
+                    format!("column {}: not finite: {text}", l.columns[k]),
                 ));
             }
             row[k] = v;
         }
         rows.push(row);
-    }
-    if rows.is_empty() {
-        return Err(DataError::at(name, None, "no data rows after the header"));
     }
     Ok(rows)
 }
