@@ -81,11 +81,6 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
     let io_err = |e: std::io::Error| DataError::at(name, None, format!("unreadable: {e}"));
     let mut header_line = Vec::new();
     reader.read_until(b'\n', &mut header_line).map_err(io_err)?;
-    if header_line.iter().all(|b| b.is_ascii_whitespace()) && header_line.len() < 2 {
-        if header_line.is_empty() {
-            return Err(DataError::at(name, None, "the file is empty"));
-        }
-    }
     let header = parse_header(&header_line, name)?;
     let mut order = [0usize; N];
     for (k, col) in columns.iter().enumerate() {
