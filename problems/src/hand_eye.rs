@@ -29,6 +29,7 @@
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, read_rows, read_rows_from};
+use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{Registration, write_pose_columns};
 use crate::{Fit, FitError};
 use nalgebra::{
@@ -200,17 +201,59 @@ impl HandEye {
         solver: &S,
         init: Option<HandEyeEstimate>,
     ) -> Result<Fit<HandEyeEstimate>, FitError> {
+        self.check_orientations()?;
         let start = match init {
             Some(e) => e,
             None => self.linear_v2()?,
         };
         let problem = self.problem_v2(Se3Update::Lecture);
         let solution = solver.solve(&problem, &estimate_to_params(&start))?;
+        let warnings = check_solution(&solution, &HAND_EYE_V2_NAMES)?;
         Ok(Fit {
             estimate: params_to_estimate(&solution.params),
             start,
             solution,
+            warnings,
         })
+    }
+
+    /// ver.2 needs the hand to rotate about at least two axes: `c_p` depends on h_p through
+    /// `armRh · h_p`, so a direction `a` with `armRh_i a` the same for every pose (all
+    /// rotations about `a`) moves the marker exactly as the camera translation does.
+    fn check_orientations(&self) -> Result<(), FitError> {
+        if self.len() < 3 {
+            return Err(FitError::Degenerate(format!(
+                "{} arm poses for 9 unknowns: ver.2 needs at least 3 poses with the hand rotated about two axes",
+                self.len()
+            )));
+        }
+        let n = self.len() as f64;
+        let mean = self
+            .arm
+            .iter()
+            .fold(Matrix3::zeros(), |s, (r, _)| s + Matrix3::from_row_slice(r))
+            / n;
+        let mut spread = Matrix3::zeros();
+        for (r, _) in &self.arm {
+            let d = Matrix3::from_row_slice(r) - mean;
+            spread += d.transpose() * d;
+        }
+        let e = spread.symmetric_eigen();
+        let tol = 1e-12 * n;
+        let free: Vec<Vector3<f64>> = (0..3)
+            .filter(|&i| e.eigenvalues[i] <= tol)
+            .map(|i| e.eigenvectors.column(i).into_owned())
+            .collect();
+        match free.len() {
+            0 => Ok(()),
+            3 => Err(FitError::Degenerate(
+                "every pose has the same hand orientation: h_p and the camera translation cannot be separated".into(),
+            )),
+            _ => Err(FitError::Degenerate(format!(
+                "the hand rotates only about one axis ({} in the hand frame): h_p along that axis cannot be determined",
+                fmt_axis(&free[0])
+            ))),
+        }
     }
 
     /// The ver.2 linear start: 39 unknowns `(vec M, cRarm, d)` by least squares.

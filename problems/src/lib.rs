@@ -19,6 +19,7 @@ pub mod error;
 pub mod geometry;
 pub mod hand_eye;
 pub mod io;
+pub mod observability;
 pub mod plane;
 pub mod registration;
 pub mod synth;
@@ -37,6 +38,8 @@ pub struct Fit<E> {
     pub start: E,
     /// The solver's solution (parameters in stored form).
     pub solution: Solution,
+    /// Weakly determined directions, in the problem's terms.
+    pub warnings: Vec<String>,
 }
 
 impl<E> Fit<E> {

@@ -18,8 +18,9 @@
 
 use crate::geometry::{UnitSphere, tangent_basis};
 use crate::io::{DataError, read_rows, read_rows_from};
+use crate::observability::{PLANE_NAMES, check_solution, fmt_axis, spread_rank};
 use crate::{Fit, FitError};
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
@@ -80,34 +81,29 @@ impl Plane {
 
     /// The closed form: centroid and smallest-eigenvalue eigenvector of the scatter.
     pub fn closed_form(&self) -> Result<PlaneEstimate, FitError> {
-        let n = self.len() as f64;
-        let c = self
-            .points
-            .iter()
-            .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
-            / n;
-        let mut s = Matrix3::zeros();
-        for p in &self.points {
-            let d = Vector3::from(*p) - c;
-            s += d * d.transpose();
+        if self.len() < 3 {
+            return Err(FitError::Degenerate(format!(
+                "{} points: a plane needs at least 3 points not on one line",
+                self.len()
+            )));
         }
-        let eig = s.symmetric_eigen();
-        let mut idx = [0, 1, 2];
-        idx.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-        let (l1, l2) = (eig.eigenvalues[idx[1]], eig.eigenvalues[idx[2]]);
-        // The second eigenvalue measures the spread across a line: ~0 means collinear points.
-        let spans_plane = l1 > 1e-12 * l2.max(f64::MIN_POSITIVE);
-        if self.len() < 3 || !spans_plane {
-            return Err(FitError::Degenerate(
-                "the points do not span a plane: a plane needs at least 3 points not on one line"
-                    .into(),
-            ));
+        let (rank, _, v) = spread_rank(&self.points);
+        match rank {
+            0 => Err(FitError::Degenerate(
+                "all points coincide (identical rows): a plane needs at least 3 points not on one line".into(),
+            )),
+            1 => Err(FitError::Degenerate(format!(
+                "the points lie on one line (direction {}): the plane's rotation about that line cannot be determined",
+                fmt_axis(&v[2])
+            ))),
+            _ => {
+                let n = self.len() as f64;
+                let c = self.points.iter().fold(Vector3::zeros(), |s, p| s + Vector3::from(*p)) / n;
+                // The normal: the eigenvector of the smallest eigenvalue of the scatter.
+                let normal = v[0].normalize();
+                Ok(PlaneEstimate { normal, offset: normal.dot(&c) })
+            }
         }
-        let normal: Vector3<f64> = eig.eigenvectors.column(idx[0]).into_owned().normalize();
-        Ok(PlaneEstimate {
-            normal,
-            offset: normal.dot(&c),
-        })
     }
 
     /// The NLLS problem.
@@ -137,16 +133,22 @@ impl Plane {
             }
             None => self.closed_form()?,
         };
+        if init.is_some() {
+            self.closed_form()?; // the same data checks
+        }
         let x0 = [start.normal.x, start.normal.y, start.normal.z, start.offset];
         let solution = solver.solve(&self.problem(), &x0)?;
+        let warnings = check_solution(&solution, &PLANE_NAMES)?;
         let p = &solution.params;
+        let estimate = PlaneEstimate {
+            normal: Vector3::new(p[0], p[1], p[2]),
+            offset: p[3],
+        };
         Ok(Fit {
-            estimate: PlaneEstimate {
-                normal: Vector3::new(p[0], p[1], p[2]),
-                offset: p[3],
-            },
+            estimate,
             start,
             solution,
+            warnings,
         })
     }
 }

@@ -24,6 +24,7 @@
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, read_rows, read_rows_from};
+use crate::observability::{POSE_NAMES, check_solution, fmt_axis, spread_rank};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
 use nlls_solvers::{EvalError, Problem, Scalar, Solver};
@@ -171,24 +172,37 @@ impl Registration {
             Some(p) => p,
             None => self.kabsch()?,
         };
+        self.check_geometry()?;
         let problem = self.problem(Se3Update::Lecture);
         let solution = solver.solve(&problem, &pose_to_params(&start))?;
+        let warnings = check_solution(&solution, &POSE_NAMES)?;
         Ok(Fit {
             estimate: params_to_pose(&solution.params),
             start,
             solution,
+            warnings,
         })
     }
 
-    /// Rejects data that cannot determine a rigid transform.
+    /// Rejects data that cannot determine a rigid transform: fewer than 3 points, coincident
+    /// points, points on one line (the rotation about the line is free).
     fn check_geometry(&self) -> Result<(), FitError> {
         if self.len() < 3 {
             return Err(FitError::Degenerate(format!(
-                "{} point pairs; a rigid transform needs at least 3 not on one line",
+                "{} point pairs for 6 unknowns: a rigid transform needs at least 3 points not on one line",
                 self.len()
             )));
         }
-        Ok(())
+        match spread_rank(&self.b) {
+            (0, _, _) => Err(FitError::Degenerate(
+                "all points coincide (identical rows): the rotation cannot be determined".into(),
+            )),
+            (1, _, v) => Err(FitError::Degenerate(format!(
+                "the points lie on one line (direction {} in frame b): the rotation about that line cannot be determined",
+                fmt_axis(&v[2])
+            ))),
+            _ => Ok(()),
+        }
     }
 }
 

@@ -301,6 +301,7 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
                 data.len(),
                 estimate,
                 fit.solution,
+                fit.warnings,
                 secs,
             ))
         }
@@ -329,6 +330,7 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
                     data.len(),
                     estimate,
                     fit.solution,
+                    fit.warnings,
                     secs,
                 ))
             } else {
@@ -351,6 +353,7 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
                     data.len(),
                     estimate,
                     fit.solution,
+                    fit.warnings,
                     secs,
                 ))
             }
@@ -370,6 +373,7 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
                 data.len(),
                 Estimate::Plane(fit.estimate),
                 fit.solution,
+                fit.warnings,
                 secs,
             ))
         }
@@ -381,9 +385,10 @@ fn outcome(
     n: usize,
     estimate: Estimate,
     solution: Solution,
+    fit_warnings: Vec<String>,
     solve_seconds: f64,
 ) -> Outcome {
-    let mut warnings = Vec::new();
+    let mut warnings = fit_warnings;
     if !solution.report.is_usable() {
         warnings.push(format!(
             "the solve did not converge ({})",
@@ -393,19 +398,6 @@ fn outcome(
         warnings.push(format!(
             "stopped before converging ({})",
             solution.report.termination
-        ));
-    }
-    let c = &solution.conditioning;
-    if !c.is_full_rank() {
-        warnings.push(format!(
-            "the data determine only {} of {} unknowns: the estimate is not unique",
-            c.rank,
-            c.singular_values.len()
-        ));
-    } else if c.condition_number > 1e6 {
-        warnings.push(format!(
-            "some unknowns are weakly determined (scaled condition number {:.1e})",
-            c.condition_number
         ));
     }
     Outcome {

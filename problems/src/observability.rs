@@ -1,0 +1,168 @@
+//! Whether the data can determine the unknowns, said in the problem's terms.
+//!
+//! Two layers: cheap checks of the data before solving (each module's own: collinear points,
+//! one hand orientation, rotations about one axis), and the scaled Jacobian's singular values
+//! at the solution for everything else — its null directions, named by the tangent
+//! coordinates they move, are the combinations the data leave free.
+
+use crate::FitError;
+use nalgebra::{Matrix3, Vector3};
+use nlls_solvers::Solution;
+
+/// Scaled condition numbers above this give a warning that names the weakest direction: that
+/// direction is determined 100 times worse than the best one, in unit-free terms. (Measured:
+/// well-posed registration, plane and ver.2 data give 1 to 15; ver.2 with hand tilts of at most
+/// 3° gives ~120, where h_p's standard error is three times the measurement noise.)
+pub const WEAK_CONDITION: f64 = 100.0;
+
+/// Tangent coordinates of a pose (the lecture's `q = (x, y, z, α, β, γ)`).
+pub const POSE_NAMES: [&str; 6] = [
+    "translation x",
+    "translation y",
+    "translation z",
+    "rotation about x",
+    "rotation about y",
+    "rotation about z",
+];
+
+/// Tangent coordinates of a hand-eye ver.2 problem.
+pub const HAND_EYE_V2_NAMES: [&str; 9] = [
+    "camera translation x",
+    "camera translation y",
+    "camera translation z",
+    "camera rotation about x",
+    "camera rotation about y",
+    "camera rotation about z",
+    "h_p x",
+    "h_p y",
+    "h_p z",
+];
+
+/// Tangent coordinates of a plane.
+pub const PLANE_NAMES: [&str; 3] = ["normal tilt 1", "normal tilt 2", "offset"];
+
+/// A unit tangent direction as a combination of named coordinates, largest first:
+/// `"h_p z (0.98) + camera translation z (−0.20)"`.
+pub fn describe(direction: &[f64], names: &[&str]) -> String {
+    let mut idx: Vec<usize> = (0..direction.len())
+        .filter(|&i| direction[i].abs() >= 0.1)
+        .collect();
+    idx.sort_by(|&a, &b| direction[b].abs().total_cmp(&direction[a].abs()));
+    // Sign convention: the largest component positive.
+    let sign = idx.first().map(|&i| direction[i].signum()).unwrap_or(1.0);
+    idx.iter()
+        .map(|&i| format!("{} ({:.2})", names[i], sign * direction[i]))
+        .collect::<Vec<_>>()
+        .join(" + ")
+}
+
+/// After a solve: an error naming the free directions if the scaled Jacobian is rank-deficient,
+/// else warnings for weakly determined directions.
+pub fn check_solution(solution: &Solution, names: &[&str]) -> Result<Vec<String>, FitError> {
+    let c = &solution.conditioning;
+    if !c.is_full_rank() {
+        let free: Vec<String> = c
+            .null_directions
+            .iter()
+            .map(|d| describe(d, names))
+            .collect();
+        return Err(FitError::Degenerate(format!(
+            "the data determine only {} of {} unknowns; free: {}",
+            c.rank,
+            names.len(),
+            free.join("; ")
+        )));
+    }
+    let mut warnings = Vec::new();
+    if c.condition_number > WEAK_CONDITION {
+        if let Some(d) = c.weakest_directions.first() {
+            warnings.push(format!(
+                "weakly determined (scaled condition number {:.1e}): {}",
+                c.condition_number,
+                describe(d, names)
+            ));
+        }
+    }
+    Ok(warnings)
+}
+
+/// Eigen-decomposition of the scatter of points about their centroid: eigenvalues ascending
+/// with their unit eigenvectors.
+pub(crate) fn scatter(points: &[[f64; 3]]) -> ([f64; 3], [Vector3<f64>; 3]) {
+    let n = points.len().max(1) as f64;
+    let c = points
+        .iter()
+        .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
+        / n;
+    let mut s = Matrix3::zeros();
+    for p in points {
+        let d = Vector3::from(*p) - c;
+        s += d * d.transpose();
+    }
+    let e = s.symmetric_eigen();
+    let mut idx = [0, 1, 2];
+    idx.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
+    (
+        idx.map(|i| e.eigenvalues[i]),
+        idx.map(|i| e.eigenvectors.column(i).into_owned()),
+    )
+}
+
+/// How many independent directions points span beyond their centroid (0: all coincide, 1: on
+/// a line, 2: in a plane, 3), with the eigen-decomposition of their scatter.
+pub(crate) fn spread_rank(points: &[[f64; 3]]) -> (usize, [f64; 3], [Vector3<f64>; 3]) {
+    let (l, v) = scatter(points);
+    // Relative to the squared size of the set (its largest coordinate magnitude), so that a
+    // set far from the origin is judged by its own extent.
+    let size: f64 = points
+        .iter()
+        .flat_map(|p| p.iter())
+        .fold(0.0f64, |a, x| a.max(x.abs()));
+    let tol = (1e-10 * size).powi(2) * points.len() as f64 + f64::MIN_POSITIVE;
+    let rank = l.iter().filter(|&&x| x > tol).count();
+    (rank, l, v)
+}
+
+/// Formats a vector compactly.
+pub(crate) fn fmt_axis(v: &Vector3<f64>) -> String {
+    let v = if v
+        .iter()
+        .copied()
+        .fold(0.0, |a: f64, x| if x.abs() > a.abs() { x } else { a })
+        < 0.0
+    {
+        -v
+    } else {
+        *v
+    };
+    // Rounding noise prints as 0.000, not −0.000.
+    let c = |x: f64| if x.abs() < 5e-4 { 0.0 } else { x };
+    format!("[{:.3}, {:.3}, {:.3}]", c(v.x), c(v.y), c(v.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn describes_the_largest_components() {
+        let d = [0.0, 0.0, -0.2, 0.0, 0.0, 0.0, 0.0, 0.0, -0.98];
+        assert_eq!(
+            describe(&d, &HAND_EYE_V2_NAMES),
+            "h_p z (0.98) + camera translation z (0.20)"
+        );
+    }
+
+    #[test]
+    fn spread_rank_sees_lines_and_points() {
+        assert_eq!(spread_rank(&[[1.0, 2.0, 3.0]; 4]).0, 0);
+        assert_eq!(
+            spread_rank(&[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0]]).0,
+            1
+        );
+        assert_eq!(
+            spread_rank(&[[0.0, 0.0, 5.0], [1.0, 0.0, 5.0], [0.0, 1.0, 5.0]]).0,
+            2
+        );
+    }
+}

@@ -1,0 +1,348 @@
+//! How sure a result is, which rows are bad, and whether the data determine the unknowns:
+//! covariance against Monte Carlo, robust fits with outliers, degenerate data as typed errors.
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use nlls::problems::FitError;
+use nlls::problems::hand_eye::HandEye;
+use nlls::problems::observability::{HAND_EYE_V2_NAMES, check_solution};
+use nlls::problems::plane::Plane;
+use nlls::problems::registration::Registration;
+use nlls::problems::synth::{self, Rng, Spec};
+use nlls::{LevenbergMarquardt, Loss, Options, Solver};
+use std::path::{Path, PathBuf};
+
+fn degenerate(r: Result<impl std::fmt::Debug, FitError>) -> String {
+    match r {
+        Err(FitError::Degenerate(m)) => m,
+        other => panic!("expected a Degenerate error, got {other:?}"),
+    }
+}
+
+/// Poses whose hand rotations are `rot(i)`, at varied positions; c_p noise-free.
+fn hand_eye_with(rot: impl Fn(usize, &mut Rng) -> UnitQuaternion<f64>, n: usize) -> HandEye {
+    let mut g = Rng::new(3);
+    let c_t_arm = g.pose();
+    let h_p = Vector3::new(0.02, -0.03, 0.1);
+    let poses: Vec<Isometry3<f64>> = (0..n)
+        .map(|i| {
+            let r = rot(i, &mut g);
+            Isometry3::from_parts(
+                Translation3::new(
+                    g.uniform(0.3, 0.7),
+                    g.uniform(-0.3, 0.3),
+                    g.uniform(0.2, 0.6),
+                ),
+                r,
+            )
+        })
+        .collect();
+    let c_p = poses
+        .iter()
+        .map(|a| {
+            let p = c_t_arm * a * Point3::from(h_p) + g.gauss3(1e-3);
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    HandEye::new(poses, c_p).unwrap()
+}
+
+#[test]
+fn ver2_with_one_hand_orientation_is_refused() {
+    let he = hand_eye_with(|_, _| UnitQuaternion::from_euler_angles(3.0, 0.1, 0.2), 30);
+    let m = degenerate(he.fit_v2(&LevenbergMarquardt::default(), None));
+    assert_eq!(
+        m,
+        "every pose has the same hand orientation: h_p and the camera translation cannot be separated"
+    );
+}
+
+#[test]
+fn ver2_with_rotations_about_one_axis_names_the_axis() {
+    let axis = Unit::new_normalize(Vector3::new(0.0, 0.0, 1.0));
+    let base = UnitQuaternion::from_euler_angles(3.0, 0.0, 0.0);
+    let he = hand_eye_with(
+        |i, _| base * UnitQuaternion::from_axis_angle(&axis, 0.1 * i as f64),
+        30,
+    );
+    let m = degenerate(he.fit_v2(&LevenbergMarquardt::default(), None));
+    assert_eq!(
+        m,
+        "the hand rotates only about one axis ([0.000, 0.000, 1.000] in the hand frame): h_p along that axis cannot be determined"
+    );
+    // The same degeneracy seen from the solution: the scaled Jacobian's null direction.
+    let sol = LevenbergMarquardt::default()
+        .solve(
+            &he.problem_v2(Default::default()),
+            &[
+                0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0,
+            ],
+        )
+        .unwrap();
+    let m = degenerate(check_solution(&sol, &HAND_EYE_V2_NAMES));
+    assert!(
+        m.starts_with("the data determine only 8 of 9 unknowns; free: "),
+        "{m}"
+    );
+    assert!(
+        m.contains("h_p z") && m.contains("camera translation"),
+        "{m}"
+    );
+}
+
+#[test]
+fn registration_with_collinear_or_identical_points_is_refused() {
+    let b: Vec<[f64; 3]> = (0..10)
+        .map(|i| [0.1 * i as f64, 0.2 * i as f64, 0.0])
+        .collect();
+    let a = b.iter().map(|p| [p[0] + 1.0, p[1], p[2]]).collect();
+    let reg = Registration::new(a, b).unwrap();
+    let m = degenerate(reg.fit(&LevenbergMarquardt::default(), None));
+    assert_eq!(
+        m,
+        "the points lie on one line (direction [0.447, 0.894, 0.000] in frame b): the rotation about that line cannot be determined"
+    );
+    let same = Registration::new(vec![[1.0, 2.0, 3.0]; 5], vec![[0.0, 1.0, 0.0]; 5]).unwrap();
+    assert_eq!(
+        degenerate(same.fit(&LevenbergMarquardt::default(), None)),
+        "all points coincide (identical rows): the rotation cannot be determined"
+    );
+    let two = Registration::new(
+        vec![[1.0, 2.0, 3.0], [0.0, 0.0, 1.0]],
+        vec![[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]],
+    )
+    .unwrap();
+    assert_eq!(
+        degenerate(two.fit(&LevenbergMarquardt::default(), None)),
+        "2 point pairs for 6 unknowns: a rigid transform needs at least 3 points not on one line"
+    );
+}
+
+#[test]
+fn too_few_rows_for_ver2_and_degenerate_planes_are_refused() {
+    let he = hand_eye_with(|_, g| g.rotation(), 2);
+    assert_eq!(
+        degenerate(he.fit_v2(&LevenbergMarquardt::default(), None)),
+        "2 arm poses for 9 unknowns: ver.2 needs at least 3 poses with the hand rotated about two axes"
+    );
+    let lm = LevenbergMarquardt::default();
+    let two = Plane::new(vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]).unwrap();
+    assert_eq!(
+        degenerate(two.fit(&lm, None)),
+        "2 points: a plane needs at least 3 points not on one line"
+    );
+    let line = Plane::new((0..5).map(|i| [i as f64, 2.0 * i as f64, 1.0]).collect()).unwrap();
+    assert!(degenerate(line.fit(&lm, None)).starts_with("the points lie on one line"));
+    let same = Plane::new(vec![[1.0, 1.0, 1.0]; 6]).unwrap();
+    assert!(degenerate(same.fit(&lm, None)).starts_with("all points coincide (identical rows)"));
+}
+
+#[test]
+fn a_weakly_determined_marker_gives_a_warning_naming_it() {
+    // Tilts of at most 0.05°: h_p is barely separable from the camera translation.
+    let s = synth::hand_eye(4, Spec::new(200).with_sigma(1e-4).with_max_tilt_deg(0.05));
+    let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
+    assert_eq!(fit.warnings.len(), 1, "{:?}", fit.warnings);
+    assert!(
+        fit.warnings[0].starts_with("weakly determined") && fit.warnings[0].contains("h_p"),
+        "{:?}",
+        fit.warnings
+    );
+    let ok = synth::hand_eye(4, Spec::new(200))
+        .data
+        .fit_v2(&LevenbergMarquardt::default(), None)
+        .unwrap();
+    assert!(ok.warnings.is_empty(), "{:?}", ok.warnings);
+}
+
+/// 300 noisy realizations of one ver.2 set: the spread of the estimates matches the predicted
+/// standard errors within 15 % in every tangent direction.
+#[test]
+fn monte_carlo_spread_matches_the_covariance() {
+    let base = synth::hand_eye(5, Spec::new(60).with_sigma(0.0).with_max_marker_offset(0.3));
+    let poses = base.data.arm_poses();
+    let truth = base.truth;
+    let lm = LevenbergMarquardt::default();
+    let runs = 300;
+    let mut g = Rng::new(77);
+    let mut errors: Vec<[f64; 9]> = Vec::new();
+    let mut predicted = [0.0; 9];
+    for _ in 0..runs {
+        let c_p = base
+            .data
+            .camera_points()
+            .iter()
+            .map(|p| {
+                [
+                    p[0] + 1e-3 * g.gauss(),
+                    p[1] + 1e-3 * g.gauss(),
+                    p[2] + 1e-3 * g.gauss(),
+                ]
+            })
+            .collect();
+        let he = HandEye::new(poses.clone(), c_p).unwrap();
+        let fit = he.fit_v2(&lm, Some(truth)).unwrap();
+        let e = fit.estimate;
+        // The error in the estimate's tangent coordinates: truth = estimate ⊞ δ.
+        let r = e.c_t_arm.rotation;
+        let dt = r.inverse() * (truth.c_t_arm.translation.vector - e.c_t_arm.translation.vector);
+        let dr = (r.inverse() * truth.c_t_arm.rotation).scaled_axis();
+        let dh = truth.h_p - e.h_p;
+        errors.push([dt.x, dt.y, dt.z, dr.x, dr.y, dr.z, dh.x, dh.y, dh.z]);
+        let se = fit.solution.covariance.as_ref().unwrap().std_errors();
+        for k in 0..9 {
+            predicted[k] += se[k] / runs as f64;
+        }
+    }
+    for k in 0..9 {
+        let mean = errors.iter().map(|e| e[k]).sum::<f64>() / runs as f64;
+        let sd =
+            (errors.iter().map(|e| (e[k] - mean).powi(2)).sum::<f64>() / (runs - 1) as f64).sqrt();
+        let ratio = sd / predicted[k];
+        assert!(
+            (ratio - 1.0).abs() < 0.15,
+            "{}: empirical {sd:.3e} vs predicted {:.3e}",
+            HAND_EYE_V2_NAMES[k],
+            predicted[k]
+        );
+    }
+}
+
+fn precision_recall(flagged: &[usize], truth: &[usize]) -> (f64, f64) {
+    let hits = flagged.iter().filter(|r| truth.contains(r)).count() as f64;
+    (
+        hits / flagged.len().max(1) as f64,
+        hits / truth.len().max(1) as f64,
+    )
+}
+
+fn cauchy() -> LevenbergMarquardt {
+    LevenbergMarquardt::new(Options {
+        loss: Loss::Cauchy(3e-3),
+        ..Options::default()
+    })
+}
+
+#[test]
+fn cauchy_with_20_percent_outliers_on_synthetic_data() {
+    for seed in 1..4 {
+        let clean = synth::hand_eye(seed, Spec::new(1000));
+        let dirty = synth::hand_eye(seed, Spec::new(1000).with_outliers(0.2));
+        let e_clean = clean.data.fit_v2(&cauchy(), None).unwrap().estimate;
+        let fit = dirty.data.fit_v2(&cauchy(), None).unwrap();
+        let hp_clean = (e_clean.h_p - clean.truth.h_p).norm();
+        let hp_dirty = (fit.estimate.h_p - dirty.truth.h_p).norm();
+        // Twice the clean error, with a floor at the clean run's own standard error.
+        assert!(
+            hp_dirty < 2.0 * hp_clean.max(1e-4),
+            "seed {seed}: {hp_dirty} vs {hp_clean}"
+        );
+        let (p, r) = precision_recall(&fit.solution.outlier_rows(), &dirty.outlier_rows);
+        assert!(
+            p >= 0.95 && r >= 0.95,
+            "seed {seed}: precision {p}, recall {r}"
+        );
+
+        let clean = synth::plane(seed, Spec::new(1000));
+        let dirty = synth::plane(seed, Spec::new(1000).with_outliers(0.2));
+        let n_clean = clean.data.fit(&cauchy(), None).unwrap().estimate.normal;
+        let fit = dirty.data.fit(&cauchy(), None).unwrap();
+        let angle = |a: Vector3<f64>, b: Vector3<f64>| a.dot(&b).abs().min(1.0).acos();
+        let (ec, ed) = (
+            angle(n_clean, clean.truth.normal),
+            angle(fit.estimate.normal, dirty.truth.normal),
+        );
+        assert!(ed < 2.0 * ec.max(1e-4), "seed {seed}: plane {ed} vs {ec}");
+        let (p, r) = precision_recall(&fit.solution.outlier_rows(), &dirty.outlier_rows);
+        assert!(
+            p >= 0.95 && r >= 0.95,
+            "seed {seed}: plane precision {p}, recall {r}"
+        );
+    }
+}
+
+fn shared_generator() -> Option<PathBuf> {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/bench/make_datasets.py");
+    let python = std::process::Command::new("python3")
+        .arg("--version")
+        .output()
+        .is_ok();
+    if script.exists() && python {
+        Some(script)
+    } else {
+        println!("skipped: {} or python3 is absent", script.display());
+        None
+    }
+}
+
+fn truth_rows(path: &Path) -> (serde_json::Value, Vec<usize>) {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let rows = serde_json::from_value(v["outlier_rows"].clone()).unwrap();
+    (v, rows)
+}
+
+/// The acceptance data: `make_datasets.py --outliers 0.2`, hand-eye ver.2 and plane.
+#[test]
+fn cauchy_with_20_percent_outliers_on_the_shared_generator() {
+    let Some(script) = shared_generator() else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("nlls-outliers-{}", std::process::id()));
+    for extra in [&[][..], &["--outliers", "0.2"][..]] {
+        let ok = std::process::Command::new("python3")
+            .arg(&script)
+            .args(["--kind", "all", "--n", "1000", "--seed", "3", "--out"])
+            .arg(&dir)
+            .args(extra)
+            .output()
+            .unwrap()
+            .status
+            .success();
+        assert!(ok, "make_datasets.py runs");
+    }
+    let vec3 = |v: &serde_json::Value| {
+        Vector3::new(
+            v[0].as_f64().unwrap(),
+            v[1].as_f64().unwrap(),
+            v[2].as_f64().unwrap(),
+        )
+    };
+    let he_err = |stem: &str| {
+        let he = HandEye::from_csv(&dir.join(format!("{stem}.csv"))).unwrap();
+        let (truth, rows) = truth_rows(&dir.join(format!("{stem}.truth.json")));
+        let fit = he.fit_v2(&cauchy(), None).unwrap();
+        (
+            (fit.estimate.h_p - vec3(&truth["h_p"])).norm(),
+            fit.solution.outlier_rows(),
+            rows,
+        )
+    };
+    let (clean, _, _) = he_err("hand_eye_n1000_s3");
+    let (dirty, flagged, rows) = he_err("hand_eye_n1000_s3_o0.2");
+    println!("hand-eye ver.2 h_p error: clean {clean:.2e} m, 20 % outliers {dirty:.2e} m");
+    assert!(dirty < 2.0 * clean.max(1e-4));
+    let (p, r) = precision_recall(&flagged, &rows);
+    assert!(p >= 0.95 && r >= 0.95, "hand-eye precision {p}, recall {r}");
+    let pl_err = |stem: &str| {
+        let pl = Plane::from_csv(&dir.join(format!("{stem}.csv"))).unwrap();
+        let (truth, rows) = truth_rows(&dir.join(format!("{stem}.truth.json")));
+        let fit = pl.fit(&cauchy(), None).unwrap();
+        (
+            fit.estimate
+                .normal
+                .dot(&vec3(&truth["normal"]))
+                .abs()
+                .min(1.0)
+                .acos(),
+            fit.solution.outlier_rows(),
+            rows,
+        )
+    };
+    let (clean, _, _) = pl_err("plane_n1000_s3");
+    let (dirty, flagged, rows) = pl_err("plane_n1000_s3_o0.2");
+    println!("plane normal error: clean {clean:.2e} rad, 20 % outliers {dirty:.2e} rad");
+    assert!(dirty < 2.0 * clean.max(1e-4));
+    let (p, r) = precision_recall(&flagged, &rows);
+    assert!(p >= 0.95 && r >= 0.95, "plane precision {p}, recall {r}");
+    std::fs::remove_dir_all(&dir).ok();
+}
