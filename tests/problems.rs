@@ -345,3 +345,73 @@ fn csv_loaders_read_the_exchange_format() {
     assert_eq!(e.line, Some(3), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Σ JᵢᵀJᵢ, Σ Jᵢᵀrᵢ and ½Σ‖rᵢ‖² block by block from the analytic Jacobian.
+fn blockwise<P: Problem>(p: &P, x: &[f64]) -> (Vec<f64>, Vec<f64>, f64) {
+    use nlls::Manifold;
+    let n = p.manifold().tangent_size();
+    let b = p.block_size();
+    let (mut h, mut g, mut cost) = (vec![0.0; n * n], vec![0.0; n], 0.0);
+    let (mut r, mut j) = (vec![0.0; b], vec![0.0; b * n]);
+    for i in 0..p.num_blocks() {
+        p.jacobian(x, i, &mut r, &mut j).unwrap();
+        for k in 0..b {
+            cost += 0.5 * r[k] * r[k];
+            for a in 0..n {
+                g[a] += j[k * n + a] * r[k];
+                for c in 0..n {
+                    h[a * n + c] += j[k * n + a] * j[k * n + c];
+                }
+            }
+        }
+    }
+    (h, g, cost)
+}
+
+fn assert_fused_matches<P: Problem>(p: &P, x: &[f64], what: &str) {
+    let (h0, g0, c0) = blockwise(p, x);
+    let (mut h, mut g) = (vec![0.0; h0.len()], vec![0.0; g0.len()]);
+    let c = p
+        .normal_equations(x, &mut h, &mut g)
+        .expect("a fused path")
+        .unwrap();
+    let scale = h0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for (a, b) in h.iter().zip(&h0) {
+        assert!((a - b).abs() <= 1e-12 * scale, "{what} JᵀJ: {a} vs {b}");
+    }
+    let gs = g0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    for (a, b) in g.iter().zip(&g0) {
+        assert!((a - b).abs() <= 1e-10 * gs, "{what} Jᵀr: {a} vs {b}");
+    }
+    assert!((c - c0).abs() <= 1e-12 * c0, "{what} cost: {c} vs {c0}");
+}
+
+#[test]
+fn fused_normal_equations_equal_the_block_by_block_sums() {
+    let mut g = Rng::new(31);
+    let (reg, _) = registration_data(7, 50, 1e-3);
+    let (he, _) = hand_eye_data(8, 50, 60.0, 1e-3);
+    let (pl, _, _) = plane_data(9, 50, 1e-3);
+    for _ in 0..5 {
+        assert_fused_matches(
+            &reg.problem(Se3Update::Lecture),
+            &pose_to_params(&g.pose()),
+            "registration",
+        );
+        let e = HandEyeEstimate {
+            c_t_arm: g.pose(),
+            h_p: g.gauss3(0.2),
+        };
+        assert_fused_matches(
+            &he.problem_v2(Se3Update::Lecture),
+            &estimate_to_params(&e),
+            "hand-eye v2",
+        );
+        let n = g.gauss3(1.0).normalize();
+        assert_fused_matches(
+            &pl.problem(),
+            &[n.x, n.y, n.z, g.uniform(-1.0, 1.0)],
+            "plane",
+        );
+    }
+}

@@ -30,7 +30,10 @@
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, read_rows, read_rows_from};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
-use crate::registration::{Registration, write_pose_columns};
+use crate::registration::{
+    Registration, accumulate_pose_moments, rotate_transposed, write_pose_columns,
+    write_pose_normal_equations,
+};
 use crate::{Fit, FitError};
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3,
@@ -443,5 +446,63 @@ impl Problem for HandEyeV2Problem<'_> {
             }
         }
         Ok(())
+    }
+    /// With `J_i = cRarm [I, −[p]×, A]` (`A = armRh`, `p = arm_p`) and `cRarmᵀcRarm = I = AᵀA`,
+    /// `JᵀJ = Σ [[I, −[p]×, A], [[p]×, |p|²I − ppᵀ, [p]×A], [Aᵀ, −Aᵀ[p]×, I]]` and
+    /// `Jᵀr = Σ [u; p × u; Aᵀu]` with `u = cRarmᵀ r`: about 90 flops a row instead of 330.
+    fn normal_equations(
+        &self,
+        x: &[f64],
+        h: &mut [f64],
+        g: &mut [f64],
+    ) -> Option<Result<f64, EvalError>> {
+        let rm = &x[3..12];
+        let hp = [x[12], x[13], x[14]];
+        let (mut cost, mut sp, mut spp) = (0.0, [0.0; 3], [0.0; 6]);
+        let (mut su, mut spu, mut sau) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+        let (mut sa, mut spa) = ([0.0; 9], [0.0; 9]);
+        for ((ar, at), c) in self.data.arm.iter().zip(&self.data.c_p) {
+            let q = rotate(ar, &hp);
+            let p = [q[0] + at[0], q[1] + at[1], q[2] + at[2]];
+            let cp = rotate(rm, &p);
+            let r = [
+                cp[0] + x[0] - c[0],
+                cp[1] + x[1] - c[1],
+                cp[2] + x[2] - c[2],
+            ];
+            cost += r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            let u = rotate_transposed(rm, &r);
+            accumulate_pose_moments(&p, &u, &mut sp, &mut spp, &mut su, &mut spu);
+            let au = rotate_transposed(ar, &u);
+            for k in 0..3 {
+                sau[k] += au[k];
+            }
+            for k in 0..9 {
+                sa[k] += ar[k];
+            }
+            // [p]× A, row-major: column j is p × (column j of A).
+            for j in 0..3 {
+                let (a0, a1, a2) = (ar[j], ar[3 + j], ar[6 + j]); // column j of A
+                spa[j] += p[1] * a2 - p[2] * a1;
+                spa[3 + j] += p[2] * a0 - p[0] * a2;
+                spa[6 + j] += p[0] * a1 - p[1] * a0;
+            }
+        }
+        let n = self.data.len() as f64;
+        write_pose_normal_equations(n, &sp, &spp, h, 9);
+        for i in 0..3 {
+            for j in 0..3 {
+                // (t, h) = ΣA, (r, h) = Σ[p]×A, (h, h) = nI.
+                h[i * 9 + 6 + j] = sa[3 * i + j];
+                h[(6 + j) * 9 + i] = sa[3 * i + j];
+                h[(3 + i) * 9 + 6 + j] = spa[3 * i + j];
+                h[(6 + j) * 9 + 3 + i] = spa[3 * i + j];
+                h[(6 + i) * 9 + 6 + j] = if i == j { n } else { 0.0 };
+            }
+        }
+        g[..3].copy_from_slice(&su);
+        g[3..6].copy_from_slice(&spu);
+        g[6..9].copy_from_slice(&sau);
+        Some(Ok(0.5 * cost))
     }
 }

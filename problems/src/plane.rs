@@ -189,4 +189,32 @@ impl Problem for PlaneProblem<'_> {
         j[2] = -1.0;
         Ok(())
     }
+    /// The tangent basis is computed once per pass instead of once per point.
+    fn normal_equations(
+        &self,
+        x: &[f64],
+        h: &mut [f64],
+        g: &mut [f64],
+    ) -> Option<Result<f64, EvalError>> {
+        let (b1, b2) = tangent_basis(&x[..3]);
+        let (mut cost, mut s) = (0.0, [0.0; 9]); // q1², q1q2, q2², q1, q2, r q1, r q2, r
+        for p in &self.data.points {
+            let r = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
+            let q1 = b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2];
+            let q2 = b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2];
+            cost += r * r;
+            s[0] += q1 * q1;
+            s[1] += q1 * q2;
+            s[2] += q2 * q2;
+            s[3] += q1;
+            s[4] += q2;
+            s[5] += r * q1;
+            s[6] += r * q2;
+            s[7] += r;
+        }
+        let n = self.data.len() as f64;
+        h.copy_from_slice(&[s[0], s[1], -s[3], s[1], s[2], -s[4], -s[3], -s[4], n]);
+        g.copy_from_slice(&[s[5], s[6], -s[7]]);
+        Some(Ok(0.5 * cost))
+    }
 }

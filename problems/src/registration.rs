@@ -246,6 +246,109 @@ impl Problem for RegistrationProblem<'_> {
         write_pose_columns(rm, b, j, 6);
         Ok(())
     }
+    /// With `J_i = R [I, −[b_i]×]` and `RᵀR = I`, `JᵀJ = Σ [[I, −[b]×], [[b]×, |b|²I − bbᵀ]]`
+    /// needs only `Σb` and `Σbbᵀ`, and `Jᵀr = Σ [u; b × u]` with `u = Rᵀr`.
+    fn normal_equations(
+        &self,
+        x: &[f64],
+        h: &mut [f64],
+        g: &mut [f64],
+    ) -> Option<Result<f64, EvalError>> {
+        let rm = &x[3..12];
+        let (mut cost, mut sb, mut sbb) = (0.0, [0.0; 3], [0.0; 6]);
+        let (mut su, mut sbu) = ([0.0; 3], [0.0; 3]);
+        for (a, b) in self.data.a.iter().zip(&self.data.b) {
+            let rb = rotate(rm, b);
+            let r = [
+                rb[0] + x[0] - a[0],
+                rb[1] + x[1] - a[1],
+                rb[2] + x[2] - a[2],
+            ];
+            cost += r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            let u = rotate_transposed(rm, &r);
+            accumulate_pose_moments(b, &u, &mut sb, &mut sbb, &mut su, &mut sbu);
+        }
+        write_pose_normal_equations(self.data.len() as f64, &sb, &sbb, h, 6);
+        g[..3].copy_from_slice(&su);
+        g[3..6].copy_from_slice(&sbu);
+        Some(Ok(0.5 * cost))
+    }
+}
+
+/// `Rᵀ v` for a row-major rotation.
+#[inline]
+pub(crate) fn rotate_transposed(r: &[f64], v: &[f64; 3]) -> [f64; 3] {
+    [
+        r[0] * v[0] + r[3] * v[1] + r[6] * v[2],
+        r[1] * v[0] + r[4] * v[1] + r[7] * v[2],
+        r[2] * v[0] + r[5] * v[1] + r[8] * v[2],
+    ]
+}
+
+/// Adds one row's `b`, `bbᵀ` (upper, xx xy xz yy yz zz), `u` and `b × u`.
+#[inline]
+pub(crate) fn accumulate_pose_moments(
+    b: &[f64; 3],
+    u: &[f64; 3],
+    sb: &mut [f64; 3],
+    sbb: &mut [f64; 6],
+    su: &mut [f64; 3],
+    sbu: &mut [f64; 3],
+) {
+    for k in 0..3 {
+        sb[k] += b[k];
+        su[k] += u[k];
+    }
+    sbb[0] += b[0] * b[0];
+    sbb[1] += b[0] * b[1];
+    sbb[2] += b[0] * b[2];
+    sbb[3] += b[1] * b[1];
+    sbb[4] += b[1] * b[2];
+    sbb[5] += b[2] * b[2];
+    sbu[0] += b[1] * u[2] - b[2] * u[1];
+    sbu[1] += b[2] * u[0] - b[0] * u[2];
+    sbu[2] += b[0] * u[1] - b[1] * u[0];
+}
+
+/// The 6×6 pose block of `JᵀJ` from `n`, `Σb` and `Σbbᵀ` into a row-major matrix of width `w`.
+pub(crate) fn write_pose_normal_equations(
+    n: f64,
+    sb: &[f64; 3],
+    sbb: &[f64; 6],
+    h: &mut [f64],
+    w: usize,
+) {
+    let mut set = |i: usize, j: usize, v: f64| {
+        h[i * w + j] = v;
+        h[j * w + i] = v;
+    };
+    for k in 0..3 {
+        set(k, k, n);
+    }
+    // −[Σb]× (rows: translation, columns: rotation).
+    let c = skew(sb);
+    for i in 0..3 {
+        for j in 0..3 {
+            set(i, 3 + j, -c[i][j]);
+        }
+    }
+    // Σ(|b|²I − bbᵀ).
+    let full = [
+        [sbb[0], sbb[1], sbb[2]],
+        [sbb[1], sbb[3], sbb[4]],
+        [sbb[2], sbb[4], sbb[5]],
+    ];
+    let trace = sbb[0] + sbb[3] + sbb[5];
+    for i in 0..3 {
+        for j in 0..3 {
+            set(3 + i, 3 + j, if i == j { trace } else { 0.0 } - full[i][j]);
+        }
+    }
+}
+
+/// `[v]×`.
+pub(crate) fn skew(v: &[f64; 3]) -> [[f64; 3]; 3] {
+    [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]
 }
 
 /// The lecture's columns for `f = T · T(q) · p`: `R e_x, R e_y, R e_z, R (e_i × p)`, written

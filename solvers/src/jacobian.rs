@@ -56,6 +56,10 @@ impl JacobianSource {
 pub trait BlockJacobian {
     /// Called once per pass at `x`, before any [`BlockJacobian::linearize`] at `x`.
     fn prepare(&mut self, x: &[f64]);
+    /// Whether this is the problem's own analytic Jacobian (which may have a fused pass).
+    fn is_analytic(&self) -> bool {
+        false
+    }
     /// Residual and Jacobian of one block at the `x` given to `prepare`.
     fn linearize(
         &mut self,
@@ -71,6 +75,9 @@ pub(crate) struct AnalyticJacobian<'p, P>(pub(crate) &'p P);
 
 impl<P: Problem> BlockJacobian for AnalyticJacobian<'_, P> {
     fn prepare(&mut self, _x: &[f64]) {}
+    fn is_analytic(&self) -> bool {
+        true
+    }
     #[inline]
     fn linearize(
         &mut self,

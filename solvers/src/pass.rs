@@ -105,6 +105,19 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         h: &mut [f64],
         g: &mut [f64],
     ) -> Result<f64, EvalError> {
+        if self.eval.is_analytic() && self.loss == Loss::Trivial {
+            h.fill(0.0);
+            g.fill(0.0);
+            if let Some(result) = self.problem.normal_equations(x, h, g) {
+                let cost = result?;
+                let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
+                return if finite {
+                    Ok(cost)
+                } else {
+                    Err(self.first_bad_block(x))
+                };
+            }
+        }
         let b = self.r.len();
         let n = g.len();
         h.fill(0.0);

@@ -72,6 +72,22 @@ pub trait Problem {
         Err(EvalError::NotProvided)
     }
 
+    /// Optional fused fast path for the analytic Jacobian: accumulate the full `JᵀJ` (n × n,
+    /// row-major, into `h`) and `Jᵀr` (into `g`) over all blocks at `x` and return the cost
+    /// `½Σ‖r_i‖²`, exploiting the model's structure (for a pose, `JᵀJ` does not depend on the
+    /// rotation). `None` (the default) means: accumulate block by block from
+    /// [`Problem::jacobian`]. Used only with [`JacobianSource::Analytic`](crate::JacobianSource)
+    /// and the trivial loss; must equal the block-by-block result to rounding.
+    fn normal_equations(
+        &self,
+        x: &[f64],
+        h: &mut [f64],
+        g: &mut [f64],
+    ) -> Option<Result<f64, EvalError>> {
+        let _ = (x, h, g);
+        None
+    }
+
     /// Total number of residuals.
     fn num_residuals(&self) -> usize {
         self.num_blocks() * self.block_size()
