@@ -415,3 +415,24 @@ fn fused_normal_equations_equal_the_block_by_block_sums() {
         );
     }
 }
+
+#[test]
+fn the_lectures_linear_start_reaches_the_closed_form_minimum() {
+    for seed in 0..5 {
+        let (he, est) = hand_eye_data(seed, 200, 60.0, 1e-3);
+        let reg = he.registration_v1(est.h_p).unwrap();
+        let linear = reg.linear().unwrap();
+        let lm = LevenbergMarquardt::default();
+        let from_linear = reg
+            .fit(&lm, Some(linear))
+            .unwrap()
+            .solution
+            .report
+            .final_cost;
+        let closed = registration_cost(&reg, &reg.kabsch().unwrap());
+        assert!(
+            (from_linear - closed).abs() <= 1e-10 * closed,
+            "{from_linear} vs {closed}"
+        );
+    }
+}

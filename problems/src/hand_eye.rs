@@ -3,8 +3,8 @@
 //! Per arm pose the arm's kinematics give `armTh` and the camera measures the marker `c_p`.
 //!
 //! - **ver.1** (`h_p` known): `arm_p = armTh · h_p` is known, so it is a registration
-//!   `c_p = cTarm · arm_p`: the lecture's linear start (12 unknowns, rotation projected), then
-//!   Newton with `f(q) = cTarm · T(q) · armTh · h_p − c_p`, columns `cRarm e_x, cRarm e_y,
+//!   `c_p = cTarm · arm_p`: the closed-form start (or the lecture's linear one, 12 unknowns,
+//!   rotation projected, via [`HandEye::registration_v1`]), then Newton with `f(q) = cTarm · T(q) · armTh · h_p − c_p`, columns `cRarm e_x, cRarm e_y,
 //!   cRarm e_z, cRarm (e_i × arm_p)`.
 //! - **ver.2** (`h_p` unknown, 9 unknowns): the same iteration with 3 more columns
 //!   `∂f/∂h_p = cRarm · armRh`. The start needs no guess: `cRarm · armRh · h_p =
@@ -174,20 +174,17 @@ impl HandEye {
         Registration::new(self.c_p.clone(), self.arm_points(&h_p))
     }
 
-    /// ver.1: `cTarm` with the marker offset `h_p` known; from `init` or the lecture's linear
-    /// start, refined by Newton on the registration `c_p = cTarm · arm_p`.
+    /// ver.1: `cTarm` with the marker offset `h_p` known; from `init` or the closed-form
+    /// registration start, refined by Newton on `c_p = cTarm · arm_p`.
     pub fn fit_v1<S: Solver>(
         &self,
         h_p: Vector3<f64>,
         solver: &S,
         init: Option<Isometry3<f64>>,
     ) -> Result<Fit<Isometry3<f64>>, FitError> {
-        let reg = self.registration_v1(h_p)?;
-        let start = match init {
-            Some(p) => p,
-            None => reg.linear()?,
-        };
-        reg.fit(solver, Some(start))
+        // Without a guess the registration's closed form (Kabsch) starts at the minimum; the
+        // lecture's linear solution is `self.registration_v1(h_p)?.linear()`.
+        self.registration_v1(h_p)?.fit(solver, init)
     }
 
     /// ver.2 problem (for benches and custom solves).
@@ -450,6 +447,9 @@ impl Problem for HandEyeV2Problem<'_> {
     /// With `J_i = cRarm [I, −[p]×, A]` (`A = armRh`, `p = arm_p`) and `cRarmᵀcRarm = I = AᵀA`,
     /// `JᵀJ = Σ [[I, −[p]×, A], [[p]×, |p|²I − ppᵀ, [p]×A], [Aᵀ, −Aᵀ[p]×, I]]` and
     /// `Jᵀr = Σ [u; p × u; Aᵀu]` with `u = cRarmᵀ r`: about 90 flops a row instead of 330.
+    fn has_normal_equations(&self) -> bool {
+        true
+    }
     fn normal_equations(
         &self,
         x: &[f64],

@@ -15,6 +15,9 @@
 //! residual generic over [`Scalar`](nlls_solvers::Scalar) (and `jacobian` if you have a closed
 //! form), and a `fit` that builds the start and calls the solver.
 
+// Index loops mirror the matrix formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod error;
 pub mod geometry;
 pub mod hand_eye;

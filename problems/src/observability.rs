@@ -86,41 +86,38 @@ pub fn check_solution(solution: &Solution, names: &[&str]) -> Result<Vec<String>
     Ok(warnings)
 }
 
-/// Eigen-decomposition of the scatter of points about their centroid: eigenvalues ascending
-/// with their unit eigenvectors.
-pub(crate) fn scatter(points: &[[f64; 3]]) -> ([f64; 3], [Vector3<f64>; 3]) {
-    let n = points.len().max(1) as f64;
-    let c = points
-        .iter()
-        .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
-        / n;
-    let mut s = Matrix3::zeros();
+/// Centroid and scatter `Σ (p − p̄)(p − p̄)ᵀ` of points in one pass (sums taken relative to the
+/// first point, so that sets far from the origin keep their digits), with the largest
+/// coordinate magnitude.
+pub(crate) fn centroid_scatter(points: &[[f64; 3]]) -> (Vector3<f64>, Matrix3<f64>, f64) {
+    let p0 = Vector3::from(points[0]);
+    let (mut s1, mut s2, mut size) = (Vector3::zeros(), Matrix3::zeros(), 0.0f64);
     for p in points {
-        let d = Vector3::from(*p) - c;
-        s += d * d.transpose();
+        let d = Vector3::from(*p) - p0;
+        s1 += d;
+        s2 += d * d.transpose();
+        size = size.max(p[0].abs()).max(p[1].abs()).max(p[2].abs());
     }
+    let n = points.len() as f64;
+    let m = s1 / n;
+    (p0 + m, s2 - m * m.transpose() * n, size)
+}
+
+/// How many independent directions a scatter spans (0: all points coincide, 1: on a line,
+/// 2: in a plane, 3), with its eigenvalues ascending and their unit eigenvectors. `size` is
+/// the largest coordinate magnitude of the `n` points: the scale for "zero".
+pub(crate) fn scatter_rank(
+    s: &Matrix3<f64>,
+    size: f64,
+    n: usize,
+) -> (usize, [f64; 3], [Vector3<f64>; 3]) {
     let e = s.symmetric_eigen();
     let mut idx = [0, 1, 2];
     idx.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
-    (
-        idx.map(|i| e.eigenvalues[i]),
-        idx.map(|i| e.eigenvectors.column(i).into_owned()),
-    )
-}
-
-/// How many independent directions points span beyond their centroid (0: all coincide, 1: on
-/// a line, 2: in a plane, 3), with the eigen-decomposition of their scatter.
-pub(crate) fn spread_rank(points: &[[f64; 3]]) -> (usize, [f64; 3], [Vector3<f64>; 3]) {
-    let (l, v) = scatter(points);
-    // Relative to the squared size of the set (its largest coordinate magnitude), so that a
-    // set far from the origin is judged by its own extent.
-    let size: f64 = points
-        .iter()
-        .flat_map(|p| p.iter())
-        .fold(0.0f64, |a, x| a.max(x.abs()));
-    let tol = (1e-10 * size).powi(2) * points.len() as f64 + f64::MIN_POSITIVE;
-    let rank = l.iter().filter(|&&x| x > tol).count();
-    (rank, l, v)
+    let l = idx.map(|i| e.eigenvalues[i]);
+    let v = idx.map(|i| e.eigenvectors.column(i).into_owned());
+    let tol = (1e-10 * size).powi(2) * n as f64 + f64::MIN_POSITIVE;
+    (l.iter().filter(|&&x| x > tol).count(), l, v)
 }
 
 /// Formats a vector compactly.
@@ -153,15 +150,20 @@ mod tests {
         );
     }
 
+    fn spread_rank(points: &[[f64; 3]]) -> usize {
+        let (_, s, size) = centroid_scatter(points);
+        scatter_rank(&s, size, points.len()).0
+    }
+
     #[test]
     fn spread_rank_sees_lines_and_points() {
-        assert_eq!(spread_rank(&[[1.0, 2.0, 3.0]; 4]).0, 0);
+        assert_eq!(spread_rank(&[[1.0, 2.0, 3.0]; 4]), 0);
         assert_eq!(
-            spread_rank(&[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0]]).0,
+            spread_rank(&[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0]]),
             1
         );
         assert_eq!(
-            spread_rank(&[[0.0, 0.0, 5.0], [1.0, 0.0, 5.0], [0.0, 1.0, 5.0]]).0,
+            spread_rank(&[[0.0, 0.0, 5.0], [1.0, 0.0, 5.0], [0.0, 1.0, 5.0]]),
             2
         );
     }

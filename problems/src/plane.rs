@@ -18,7 +18,7 @@
 
 use crate::geometry::{UnitSphere, tangent_basis};
 use crate::io::{DataError, read_rows, read_rows_from};
-use crate::observability::{PLANE_NAMES, check_solution, fmt_axis, spread_rank};
+use crate::observability::{PLANE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
 use crate::{Fit, FitError};
 use nalgebra::Vector3;
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -87,7 +87,9 @@ impl Plane {
                 self.len()
             )));
         }
-        let (rank, _, v) = spread_rank(&self.points);
+        // One pass: centroid and scatter; the normal is the scatter's weakest direction.
+        let (c, scatter, size) = centroid_scatter(&self.points);
+        let (rank, _, v) = scatter_rank(&scatter, size, self.len());
         match rank {
             0 => Err(FitError::Degenerate(
                 "all points coincide (identical rows): a plane needs at least 3 points not on one line".into(),
@@ -97,9 +99,6 @@ impl Plane {
                 fmt_axis(&v[2])
             ))),
             _ => {
-                let n = self.len() as f64;
-                let c = self.points.iter().fold(Vector3::zeros(), |s, p| s + Vector3::from(*p)) / n;
-                // The normal: the eigenvector of the smallest eigenvalue of the scatter.
                 let normal = v[0].normalize();
                 Ok(PlaneEstimate { normal, offset: normal.dot(&c) })
             }
@@ -190,6 +189,9 @@ impl Problem for PlaneProblem<'_> {
         Ok(())
     }
     /// The tangent basis is computed once per pass instead of once per point.
+    fn has_normal_equations(&self) -> bool {
+        true
+    }
     fn normal_equations(
         &self,
         x: &[f64],

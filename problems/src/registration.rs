@@ -24,7 +24,7 @@
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, read_rows, read_rows_from};
-use crate::observability::{POSE_NAMES, check_solution, fmt_axis, spread_rank};
+use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
 use nlls_solvers::{EvalError, Problem, Scalar, Solver};
@@ -106,21 +106,37 @@ impl Registration {
 
     /// The closed-form least-squares `aTb` (Kabsch/Umeyama, reflection handled).
     pub fn kabsch(&self) -> Result<Isometry3<f64>, FitError> {
-        self.check_geometry()?;
-        let n = self.len() as f64;
-        let mean = |ps: &[[f64; 3]]| {
-            ps.iter()
-                .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
-                / n
-        };
-        let (ca, cb) = (mean(&self.a), mean(&self.b));
-        let mut h = Matrix3::zeros();
+        let m = self.moments();
+        m.check()?;
+        Ok(m.kabsch())
+    }
+
+    /// One pass over the pairs: centroids, the scatter of b and the cross-covariance.
+    fn moments(&self) -> Moments {
+        let (a0, b0) = (Vector3::from(self.a[0]), Vector3::from(self.b[0]));
+        let (mut sa, mut sb) = (Vector3::zeros(), Vector3::zeros());
+        let (mut sbb, mut sba) = (Matrix3::zeros(), Matrix3::zeros());
+        let mut size = 0.0f64;
         for (a, b) in self.a.iter().zip(&self.b) {
-            h += (Vector3::from(*b) - cb) * (Vector3::from(*a) - ca).transpose();
+            // Relative to the first pair, so that far-away sets keep their digits.
+            let da = Vector3::from(*a) - a0;
+            let db = Vector3::from(*b) - b0;
+            sa += da;
+            sb += db;
+            sbb += db * db.transpose();
+            sba += db * da.transpose();
+            size = size.max(b[0].abs()).max(b[1].abs()).max(b[2].abs());
         }
-        // aRb = nearest rotation to Hᵀ.
-        let r = nearest_rotation(&h.transpose());
-        Ok(Isometry3::from_parts(Translation3::from(ca - r * cb), r))
+        let n = self.len() as f64;
+        let (ma, mb) = (sa / n, sb / n);
+        Moments {
+            n: self.len(),
+            ca: a0 + ma,
+            cb: b0 + mb,
+            sbb: sbb - mb * mb.transpose() * n,
+            sba: sba - mb * ma.transpose() * n,
+            size,
+        }
     }
 
     /// The lecture's linear solution (12 unknowns by least squares), rotation projected to SO(3).
@@ -168,11 +184,9 @@ impl Registration {
         solver: &S,
         init: Option<Isometry3<f64>>,
     ) -> Result<Fit<Isometry3<f64>>, FitError> {
-        let start = match init {
-            Some(p) => p,
-            None => self.kabsch()?,
-        };
-        self.check_geometry()?;
+        let m = self.moments();
+        m.check()?;
+        let start = init.unwrap_or_else(|| m.kabsch());
         let problem = self.problem(Se3Update::Lecture);
         let solution = solver.solve(&problem, &pose_to_params(&start))?;
         let warnings = check_solution(&solution, &POSE_NAMES)?;
@@ -187,13 +201,29 @@ impl Registration {
     /// Rejects data that cannot determine a rigid transform: fewer than 3 points, coincident
     /// points, points on one line (the rotation about the line is free).
     fn check_geometry(&self) -> Result<(), FitError> {
-        if self.len() < 3 {
+        self.moments().check()
+    }
+}
+
+/// Centroids, the scatter of b and the cross-covariance `Σ (b − b̄)(a − ā)ᵀ`.
+struct Moments {
+    n: usize,
+    ca: Vector3<f64>,
+    cb: Vector3<f64>,
+    sbb: Matrix3<f64>,
+    sba: Matrix3<f64>,
+    size: f64,
+}
+
+impl Moments {
+    fn check(&self) -> Result<(), FitError> {
+        if self.n < 3 {
             return Err(FitError::Degenerate(format!(
                 "{} point pairs for 6 unknowns: a rigid transform needs at least 3 points not on one line",
-                self.len()
+                self.n
             )));
         }
-        match spread_rank(&self.b) {
+        match scatter_rank(&self.sbb, self.size, self.n) {
             (0, _, _) => Err(FitError::Degenerate(
                 "all points coincide (identical rows): the rotation cannot be determined".into(),
             )),
@@ -203,6 +233,12 @@ impl Registration {
             ))),
             _ => Ok(()),
         }
+    }
+
+    /// aRb = the rotation nearest to the transposed cross-covariance; a_t_b = ā − aRb b̄.
+    fn kabsch(&self) -> Isometry3<f64> {
+        let r = nearest_rotation(&self.sba.transpose());
+        Isometry3::from_parts(Translation3::from(self.ca - r * self.cb), r)
     }
 }
 
@@ -248,6 +284,9 @@ impl Problem for RegistrationProblem<'_> {
     }
     /// With `J_i = R [I, −[b_i]×]` and `RᵀR = I`, `JᵀJ = Σ [[I, −[b]×], [[b]×, |b|²I − bbᵀ]]`
     /// needs only `Σb` and `Σbbᵀ`, and `Jᵀr = Σ [u; b × u]` with `u = Rᵀr`.
+    fn has_normal_equations(&self) -> bool {
+        true
+    }
     fn normal_equations(
         &self,
         x: &[f64],

@@ -182,6 +182,11 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
         let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
         let small_step =
             step_norm <= o.parameter_tolerance * (ctx.x_norm() + o.parameter_tolerance);
+        if small_step {
+            // As Ceres: a step this small changes nothing; do not spend a pass on it.
+            ctx.record(0.0, gnorm, step_norm, mu, 0.0, false);
+            return Termination::ParameterTolerance;
+        }
         let old_cost = ctx.cost;
         let trial = ctx.trial_cost(&step);
         let predicted = ctx.model.predicted_reduction(&step);
@@ -224,9 +229,6 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
             if change <= o.function_tolerance * old_cost {
                 return Termination::FunctionTolerance;
             }
-            if small_step {
-                return Termination::ParameterTolerance;
-            }
             if control == Control::Stop {
                 return Termination::ObserverStopped;
             }
@@ -237,9 +239,6 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
             // A rejected step that changes the cost by rounding only: we are at the minimum.
             if change.is_finite() && change.abs() <= o.function_tolerance * old_cost {
                 return Termination::FunctionTolerance;
-            }
-            if small_step {
-                return Termination::ParameterTolerance;
             }
             if mu > MAX_DAMPING {
                 return Termination::DampingLimit;

@@ -5,7 +5,9 @@ use crate::{Error, JacobianSource, Loss};
 /// How the linearized step is solved (Ceres' `DENSE_QR` / `DENSE_NORMAL_CHOLESKY`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LinearSolver {
-    /// QR for up to [`LinearSolver::AUTO_QR_MAX_RESIDUALS`] residuals, Cholesky beyond.
+    /// Cholesky when the problem has a fused normal-equation path (and the analytic Jacobian
+    /// and trivial loss are in use); otherwise QR for up to
+    /// [`LinearSolver::AUTO_QR_MAX_RESIDUALS`] residuals, Cholesky beyond.
     #[default]
     Auto,
     /// Householder QR of the stacked Jacobian `[J | r]`: accurate to the conditioning of `J`;
@@ -20,9 +22,11 @@ impl LinearSolver {
     /// Problems with at most this many residuals use QR under `Auto`.
     pub const AUTO_QR_MAX_RESIDUALS: usize = 4096;
 
-    /// The concrete solver for `m` residuals (never `Auto`).
-    pub fn resolve(self, m: usize) -> LinearSolver {
+    /// The concrete solver for `m` residuals (never `Auto`); `fused` says that the problem's
+    /// fused normal equations will be used.
+    pub fn resolve(self, m: usize, fused: bool) -> LinearSolver {
         match self {
+            LinearSolver::Auto if fused => LinearSolver::DenseNormalCholesky,
             LinearSolver::Auto if m <= Self::AUTO_QR_MAX_RESIDUALS => LinearSolver::DenseQr,
             LinearSolver::Auto => LinearSolver::DenseNormalCholesky,
             other => other,

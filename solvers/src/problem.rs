@@ -72,6 +72,13 @@ pub trait Problem {
         Err(EvalError::NotProvided)
     }
 
+    /// Whether [`Problem::normal_equations`] is implemented. Under
+    /// [`LinearSolver::Auto`](crate::LinearSolver) such a problem is solved by Cholesky of its
+    /// fused normal equations at every size.
+    fn has_normal_equations(&self) -> bool {
+        false
+    }
+
     /// Optional fused fast path for the analytic Jacobian: accumulate the full `JᵀJ` (n × n,
     /// row-major, into `h`) and `Jᵀr` (into `g`) over all blocks at `x` and return the cost
     /// `½Σ‖r_i‖²`, exploiting the model's structure (for a pose, `JᵀJ` does not depend on the

@@ -302,7 +302,10 @@ pub(crate) fn run<P: Problem>(
         });
     }
     let source = options.jacobian.resolve(problem)?;
-    let kind = options.linear_solver.resolve(m);
+    let fused = source == crate::JacobianSource::Analytic
+        && options.loss == crate::Loss::Trivial
+        && problem.has_normal_equations();
+    let kind = options.linear_solver.resolve(m, fused);
     let geodesic = options.geodesic_acceleration && options.loss == crate::Loss::Trivial;
     let mut ctx = Context {
         pass: make_pass(problem, source, options.loss),

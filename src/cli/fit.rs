@@ -154,6 +154,10 @@ pub struct FitArgs {
     /// No iteration log on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Benchmarking: run the fit K times (after one untimed warm-up) and report the median
+    /// solve time, as the reference solvers in shared/anchors do.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    pub repeat: u32,
 }
 
 /// The estimate in the module's terms.
@@ -234,8 +238,27 @@ fn map_fit_error(e: FitError) -> CliError {
     }
 }
 
-/// Runs one fit.
+/// Runs the fit (`--repeat` times, median solve time).
 pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
+    if args.repeat <= 1 {
+        return run_once(args, args.quiet);
+    }
+    run_once(args, true)?; // warm-up
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..args.repeat {
+        let o = run_once(args, true)?;
+        times.push(o.solve_seconds);
+        last = Some(o);
+    }
+    times.sort_by(f64::total_cmp);
+    let mut o = last.expect("repeat ≥ 1");
+    o.solve_seconds = times[times.len() / 2];
+    Ok(o)
+}
+
+/// Runs one fit.
+fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     let options = Options {
         max_iterations: args.max_iterations,
         function_tolerance: args.function_tolerance,
@@ -266,7 +289,7 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
     let method: Method = args.solver.into();
     let plain = method.with_options(options);
     let logging = LoggingSolver(&plain);
-    let quiet = args.quiet || args.json;
+    let quiet = quiet || args.json;
     let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
     let missing = |key: &str| {
         CliError::BadInput(format!(
