@@ -28,7 +28,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, read_rows, read_rows_from};
+use crate::io::{DataError, for_each_row};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{
     Registration, accumulate_pose_moments, rotate_transposed, write_pose_columns,
@@ -96,38 +96,49 @@ impl HandEye {
     }
 
     /// Reads the CSV format; quaternions are normalized, a zero or far-from-unit one is an error.
+    /// Streams: the rows go straight into the stored form.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
-        Self::from_rows(read_rows(path, Self::COLUMNS)?, &path.display().to_string())
+        let name = path.display().to_string();
+        let file = std::fs::File::open(path).map_err(|e| DataError {
+            file: Some(name.clone()),
+            line: None,
+            message: format!("cannot open: {e}"),
+        })?;
+        Self::from_reader(file, &name)
     }
 
     /// Reads the CSV format from any reader; `name` names it in errors.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
-        Self::from_rows(read_rows_from(reader, name, Self::COLUMNS)?, name)
-    }
-
-    fn from_rows(rows: Vec<[f64; 10]>, name: &str) -> Result<Self, DataError> {
-        let mut poses = Vec::with_capacity(rows.len());
-        let mut c_p = Vec::with_capacity(rows.len());
-        for (i, r) in rows.iter().enumerate() {
+        let (mut arm, mut c_p) = (Vec::new(), Vec::new());
+        for_each_row(reader, name, Self::COLUMNS, |_, r| {
             let q = Quaternion::new(r[3], r[4], r[5], r[6]);
             let norm = q.norm();
             if (norm - 1.0).abs() > 1e-3 {
-                return Err(DataError {
-                    file: Some(name.to_string()),
-                    line: Some(i + 2),
-                    message: format!(
-                        "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
-                        r[3], r[4], r[5], r[6]
-                    ),
-                });
+                return Err(format!(
+                    "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
+                    r[3], r[4], r[5], r[6]
+                ));
             }
-            poses.push(Isometry3::from_parts(
-                Translation3::new(r[0], r[1], r[2]),
-                UnitQuaternion::from_quaternion(q),
+            let m = UnitQuaternion::from_quaternion(q).to_rotation_matrix();
+            let m = m.matrix();
+            arm.push((
+                [
+                    m[(0, 0)],
+                    m[(0, 1)],
+                    m[(0, 2)],
+                    m[(1, 0)],
+                    m[(1, 1)],
+                    m[(1, 2)],
+                    m[(2, 0)],
+                    m[(2, 1)],
+                    m[(2, 2)],
+                ],
+                [r[0], r[1], r[2]],
             ));
             c_p.push([r[7], r[8], r[9]]);
-        }
-        Self::new(poses, c_p)
+            Ok(())
+        })?;
+        Ok(Self { arm, c_p })
     }
 
     /// Number of arm poses.

@@ -76,6 +76,23 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
     name: &str,
     columns: [&str; N],
 ) -> Result<Vec<[f64; N]>, DataError> {
+    let mut rows = Vec::new();
+    for_each_row(reader, name, columns, |_, row| {
+        rows.push(row);
+        Ok(())
+    })?;
+    Ok(rows)
+}
+
+/// Streams the rows of a CSV source to `consumer` (with their 1-based line) without collecting
+/// them: memory stays at two chunks whatever the file's size. An `Err(message)` from the
+/// consumer becomes a [`DataError`] at that line.
+pub fn for_each_row<R: std::io::Read, const N: usize>(
+    reader: R,
+    name: &str,
+    columns: [&str; N],
+    mut consumer: impl FnMut(usize, [f64; N]) -> Result<(), String>,
+) -> Result<(), DataError> {
     use std::io::BufRead;
     let mut reader = std::io::BufReader::with_capacity(1 << 16, reader);
     let io_err = |e: std::io::Error| DataError::at(name, None, format!("unreadable: {e}"));
@@ -111,7 +128,14 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
         order,
         fields: header.len(),
     };
-    let mut rows = Vec::new();
+    let mut count = 0usize;
+    let mut feed = |rows: Vec<(usize, [f64; N])>| -> Result<(), DataError> {
+        count += rows.len();
+        for (line, row) in rows {
+            consumer(line, row).map_err(|m| DataError::at(name, Some(line), m))?;
+        }
+        Ok(())
+    };
     let mut next_line = 2;
     loop {
         let a = read_chunk(&mut reader, next_line).map_err(io_err)?;
@@ -129,16 +153,16 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
                 other.map(|h| h.join().expect("the parser thread does not panic")),
             )
         });
-        rows.extend(ra?);
+        feed(ra?)?;
         match rb {
-            Some(rb) => rows.extend(rb?),
+            Some(rb) => feed(rb?)?,
             None => break,
         }
     }
-    if rows.is_empty() {
+    if count == 0 {
         return Err(DataError::at(name, None, "no data rows after the header"));
     }
-    Ok(rows)
+    Ok(())
 }
 
 /// What a chunk parser needs to know about the columns.
@@ -213,7 +237,7 @@ fn parse_header(line: &[u8], name: &str) -> Result<Vec<String>, DataError> {
 fn parse_chunk<const N: usize>(
     chunk: &Chunk,
     l: &Layout<'_, N>,
-) -> Result<Vec<[f64; N]>, DataError> {
+) -> Result<Vec<(usize, [f64; N])>, DataError> {
     // Fields are trimmed as slices below: csv's own trimming rewrites every record.
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(false)
@@ -265,7 +289,7 @@ fn parse_chunk<const N: usize>(
             }
             row[k] = v;
         }
-        rows.push(row);
+        rows.push((line, row));
     }
     Ok(rows)
 }
