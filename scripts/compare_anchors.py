@@ -60,6 +60,7 @@ def main():
     ap.add_argument("--data", default="/tmp/nlls-compare")
     ap.add_argument("--scipy", action="store_true", help="also run the SciPy anchors")
     ap.add_argument("--json", help="write every result line to this file")
+    ap.add_argument("--no-rust", action="store_true", help="skip the Rust-crate anchors (slow at 10^6)")
     args = ap.parse_args()
 
     binary = os.path.join(ROOT, "target", "release", "nlls")
@@ -83,7 +84,7 @@ def main():
                        ONLY="ceres eigen scipy" if args.scipy else "ceres eigen")
             _, out, _ = run(["bash", run_sh, csv], env=env)
             anchors = json_lines(out)
-            if os.path.exists(rust_anchor):
+            if os.path.exists(rust_anchor) and not args.no_rust:
                 problems = {"registration": ["registration"], "hand-eye": ["hand-eye-v1", "hand-eye-v2"],
                             "plane": ["plane"]}[kind]
                 for crate in ("levenberg-marquardt", "tiny-solver", "factrs", "apex-solver"):
