@@ -127,15 +127,17 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         for i in 0..self.problem.num_blocks() {
             self.eval.linearize(x, i, &mut self.r, &mut self.j)?;
             cost += self.loss.correct(&mut self.r, Some(&mut self.j), n);
-            for k in 0..b {
-                let row = &self.j[k * n..(k + 1) * n];
-                let rk = self.r[k];
-                for (a, &ja) in row.iter().enumerate() {
-                    g[a] += ja * rk;
-                    for (hc, &jc) in h[a * n..(a + 1) * n].iter_mut().zip(row) {
-                        *hc += ja * jc;
-                    }
-                }
+            match b {
+                1 => accumulate::<1>(&self.r, &self.j, n, h, g),
+                2 => accumulate::<2>(&self.r, &self.j, n, h, g),
+                3 => accumulate::<3>(&self.r, &self.j, n, h, g),
+                _ => accumulate_any(&self.r, &self.j, b, n, h, g),
+            }
+        }
+        // Only the upper triangle was summed: mirror it.
+        for a in 0..n {
+            for c in 0..a {
+                h[a * n + c] = h[c * n + a];
             }
         }
         let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
@@ -192,6 +194,37 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
             Ok(())
         } else {
             Err(self.first_bad_block(x))
+        }
+    }
+}
+
+/// Adds one block's `JᵀJ` (upper triangle) and `Jᵀr`, the block's `B` rows fused so that each
+/// entry of `JᵀJ` is loaded and stored once per block.
+#[inline(always)]
+fn accumulate<const B: usize>(r: &[f64], j: &[f64], n: usize, h: &mut [f64], g: &mut [f64]) {
+    for a in 0..n {
+        let ja: [f64; B] = std::array::from_fn(|k| j[k * n + a]);
+        g[a] += (0..B).map(|k| ja[k] * r[k]).sum::<f64>();
+        let row = &mut h[a * n..(a + 1) * n];
+        for c in a..n {
+            let mut s = 0.0;
+            for k in 0..B {
+                s += ja[k] * j[k * n + c];
+            }
+            row[c] += s;
+        }
+    }
+}
+
+/// [`accumulate`] for any block size.
+fn accumulate_any(r: &[f64], j: &[f64], b: usize, n: usize, h: &mut [f64], g: &mut [f64]) {
+    for a in 0..n {
+        for k in 0..b {
+            g[a] += j[k * n + a] * r[k];
+        }
+        for c in a..n {
+            let s: f64 = (0..b).map(|k| j[k * n + a] * j[k * n + c]).sum();
+            h[a * n + c] += s;
         }
     }
 }
