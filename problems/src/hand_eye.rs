@@ -31,7 +31,7 @@ use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_
 use crate::io::{DataError, for_each_row};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{
-    Registration, accumulate_pose_moments, rotate_transposed, write_pose_columns,
+    Registration, accumulate_pose_moments, fit_pairs, rotate_transposed, write_pose_columns,
     write_pose_normal_equations,
 };
 use crate::{Fit, FitError};
@@ -194,8 +194,14 @@ impl HandEye {
         init: Option<Isometry3<f64>>,
     ) -> Result<Fit<Isometry3<f64>>, FitError> {
         // Without a guess the registration's closed form (Kabsch) starts at the minimum; the
-        // lecture's linear solution is `self.registration_v1(h_p)?.linear()`.
-        self.registration_v1(h_p)?.fit(solver, init)
+        // lecture's linear solution is `self.registration_v1(h_p)?.linear()`. The measured
+        // points are used in place, not copied.
+        if !(h_p.iter().all(|v| v.is_finite())) {
+            return Err(FitError::Data(DataError::new(
+                "the marker offset h_p is not finite",
+            )));
+        }
+        fit_pairs(&self.c_p, &self.arm_points(&h_p), solver, init)
     }
 
     /// ver.2 problem (for benches and custom solves).

@@ -113,30 +113,21 @@ impl Registration {
 
     /// One pass over the pairs: centroids, the scatter of b and the cross-covariance.
     fn moments(&self) -> Moments {
-        let (a0, b0) = (Vector3::from(self.a[0]), Vector3::from(self.b[0]));
-        let (mut sa, mut sb) = (Vector3::zeros(), Vector3::zeros());
-        let (mut sbb, mut sba) = (Matrix3::zeros(), Matrix3::zeros());
-        let mut size = 0.0f64;
-        for (a, b) in self.a.iter().zip(&self.b) {
-            // Relative to the first pair, so that far-away sets keep their digits.
-            let da = Vector3::from(*a) - a0;
-            let db = Vector3::from(*b) - b0;
-            sa += da;
-            sb += db;
-            sbb += db * db.transpose();
-            sba += db * da.transpose();
-            size = size.max(b[0].abs()).max(b[1].abs()).max(b[2].abs());
-        }
-        let n = self.len() as f64;
-        let (ma, mb) = (sa / n, sb / n);
-        Moments {
-            n: self.len(),
-            ca: a0 + ma,
-            cb: b0 + mb,
-            sbb: sbb - mb * mb.transpose() * n,
-            sba: sba - mb * ma.transpose() * n,
-            size,
-        }
+        Moments::of(&self.a, &self.b)
+    }
+
+    /// The NLLS problem with the given pose update.
+    pub fn problem(&self, update: Se3Update) -> RegistrationProblem<'_> {
+        RegistrationProblem::of(&self.a, &self.b, update)
+    }
+
+    /// Fits `aTb`: from `init`, or the closed form without one, refined by `solver`.
+    pub fn fit<S: Solver>(
+        &self,
+        solver: &S,
+        init: Option<Isometry3<f64>>,
+    ) -> Result<Fit<Isometry3<f64>>, FitError> {
+        fit_pairs(&self.a, &self.b, solver, init)
     }
 
     /// The lecture's linear solution (12 unknowns by least squares), rotation projected to SO(3).
@@ -170,34 +161,6 @@ impl Registration {
         Ok(Isometry3::from_parts(Translation3::from(t / n), rot))
     }
 
-    /// The NLLS problem with the given pose update.
-    pub fn problem(&self, update: Se3Update) -> RegistrationProblem<'_> {
-        RegistrationProblem {
-            data: self,
-            manifold: Se3::new(update),
-        }
-    }
-
-    /// Fits `aTb`: from `init`, or the closed form without one, refined by `solver`.
-    pub fn fit<S: Solver>(
-        &self,
-        solver: &S,
-        init: Option<Isometry3<f64>>,
-    ) -> Result<Fit<Isometry3<f64>>, FitError> {
-        let m = self.moments();
-        m.check()?;
-        let start = init.unwrap_or_else(|| m.kabsch());
-        let problem = self.problem(Se3Update::Lecture);
-        let solution = solver.solve(&problem, &pose_to_params(&start))?;
-        let warnings = check_solution(&solution, &POSE_NAMES)?;
-        Ok(Fit {
-            estimate: params_to_pose(&solution.params),
-            start,
-            solution,
-            warnings,
-        })
-    }
-
     /// Rejects data that cannot determine a rigid transform: fewer than 3 points, coincident
     /// points, points on one line (the rotation about the line is free).
     fn check_geometry(&self) -> Result<(), FitError> {
@@ -216,6 +179,48 @@ struct Moments {
 }
 
 impl Moments {
+    /// One pass over the pairs `(a_i, b_i)`.
+    fn of(a: &[[f64; 3]], b: &[[f64; 3]]) -> Self {
+        let (a0, b0) = (a[0], b[0]);
+        // Plain arrays: the 3×3 outer products as 6 + 9 scalar sums per pair.
+        let (mut sa, mut sb) = ([0.0; 3], [0.0; 3]);
+        let (mut sbb, mut sba) = ([0.0; 6], [0.0; 9]);
+        let mut size = 0.0f64;
+        for (a, b) in a.iter().zip(b) {
+            // Relative to the first pair, so that far-away sets keep their digits.
+            let da = [a[0] - a0[0], a[1] - a0[1], a[2] - a0[2]];
+            let db = [b[0] - b0[0], b[1] - b0[1], b[2] - b0[2]];
+            for k in 0..3 {
+                sa[k] += da[k];
+                sb[k] += db[k];
+                for l in 0..3 {
+                    sba[3 * k + l] += db[k] * da[l];
+                }
+            }
+            sbb[0] += db[0] * db[0];
+            sbb[1] += db[0] * db[1];
+            sbb[2] += db[0] * db[2];
+            sbb[3] += db[1] * db[1];
+            sbb[4] += db[1] * db[2];
+            sbb[5] += db[2] * db[2];
+            size = size.max(b[0].abs()).max(b[1].abs()).max(b[2].abs());
+        }
+        let n = a.len() as f64;
+        let (ma, mb) = (Vector3::from(sa) / n, Vector3::from(sb) / n);
+        let sbb = Matrix3::new(
+            sbb[0], sbb[1], sbb[2], sbb[1], sbb[3], sbb[4], sbb[2], sbb[4], sbb[5],
+        );
+        let sba = Matrix3::from_row_slice(&sba);
+        Moments {
+            n: a.len(),
+            ca: Vector3::from(a0) + ma,
+            cb: Vector3::from(b0) + mb,
+            sbb: sbb - mb * mb.transpose() * n,
+            sba: sba - mb * ma.transpose() * n,
+            size,
+        }
+    }
+
     fn check(&self) -> Result<(), FitError> {
         if self.n < 3 {
             return Err(FitError::Degenerate(format!(
@@ -245,8 +250,43 @@ impl Moments {
 /// [`Registration`] as an nlls problem: one 3-residual block per point pair.
 #[derive(Debug, Clone)]
 pub struct RegistrationProblem<'a> {
-    data: &'a Registration,
+    a: &'a [[f64; 3]],
+    b: &'a [[f64; 3]],
     manifold: Se3,
+}
+
+impl<'a> RegistrationProblem<'a> {
+    /// The problem over point pairs `(a_i, b_i)` (equal lengths).
+    pub(crate) fn of(a: &'a [[f64; 3]], b: &'a [[f64; 3]], update: Se3Update) -> Self {
+        debug_assert_eq!(a.len(), b.len());
+        Self {
+            a,
+            b,
+            manifold: Se3::new(update),
+        }
+    }
+}
+
+/// The registration fit on point pairs: data checks and the closed-form start from one moments
+/// pass, then the solver. Shared by [`Registration::fit`] and hand-eye ver.1.
+pub(crate) fn fit_pairs<S: Solver>(
+    a: &[[f64; 3]],
+    b: &[[f64; 3]],
+    solver: &S,
+    init: Option<Isometry3<f64>>,
+) -> Result<Fit<Isometry3<f64>>, FitError> {
+    let m = Moments::of(a, b);
+    m.check()?;
+    let start = init.unwrap_or_else(|| m.kabsch());
+    let problem = RegistrationProblem::of(a, b, Se3Update::Lecture);
+    let solution = solver.solve(&problem, &pose_to_params(&start))?;
+    let warnings = check_solution(&solution, &POSE_NAMES)?;
+    Ok(Fit {
+        estimate: params_to_pose(&solution.params),
+        start,
+        solution,
+        warnings,
+    })
 }
 
 impl Problem for RegistrationProblem<'_> {
@@ -255,13 +295,13 @@ impl Problem for RegistrationProblem<'_> {
         &self.manifold
     }
     fn num_blocks(&self) -> usize {
-        self.data.len()
+        self.a.len()
     }
     fn block_size(&self) -> usize {
         3
     }
     fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
-        let (a, b) = (&self.data.a[i], &self.data.b[i]);
+        let (a, b) = (&self.a[i], &self.b[i]);
         let rb = rotate(&x[3..12], b);
         for k in 0..3 {
             r[k] = rb[k] + x[k] - a[k];
@@ -273,7 +313,7 @@ impl Problem for RegistrationProblem<'_> {
     }
     #[inline]
     fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
-        let (a, b) = (&self.data.a[i], &self.data.b[i]);
+        let (a, b) = (&self.a[i], &self.b[i]);
         let rm = &x[3..12];
         let rb = rotate(rm, b);
         for k in 0..3 {
@@ -296,7 +336,7 @@ impl Problem for RegistrationProblem<'_> {
         let rm = &x[3..12];
         let (mut cost, mut sb, mut sbb) = (0.0, [0.0; 3], [0.0; 6]);
         let (mut su, mut sbu) = ([0.0; 3], [0.0; 3]);
-        for (a, b) in self.data.a.iter().zip(&self.data.b) {
+        for (a, b) in self.a.iter().zip(self.b) {
             let rb = rotate(rm, b);
             let r = [
                 rb[0] + x[0] - a[0],
@@ -307,7 +347,7 @@ impl Problem for RegistrationProblem<'_> {
             let u = rotate_transposed(rm, &r);
             accumulate_pose_moments(b, &u, &mut sb, &mut sbb, &mut su, &mut sbu);
         }
-        write_pose_normal_equations(self.data.len() as f64, &sb, &sbb, h, 6);
+        write_pose_normal_equations(self.a.len() as f64, &sb, &sbb, h, 6);
         g[..3].copy_from_slice(&su);
         g[3..6].copy_from_slice(&sbu);
         Some(Ok(0.5 * cost))
