@@ -76,13 +76,7 @@ impl HandEye {
         if c_p.is_empty() {
             return Err(DataError::new("no arm poses"));
         }
-        let arm: Vec<([f64; 9], [f64; 3])> = arm_t_h
-            .iter()
-            .map(|p| {
-                let x = pose_to_params(p);
-                (x[3..12].try_into().unwrap(), [x[0], x[1], x[2]])
-            })
-            .collect();
+        let arm: Vec<([f64; 9], [f64; 3])> = arm_t_h.iter().map(stored).collect();
         if let Some(i) = (0..c_p.len()).find(|&i| {
             c_p[i]
                 .iter()
@@ -119,22 +113,11 @@ impl HandEye {
                     r[3], r[4], r[5], r[6]
                 ));
             }
-            let m = UnitQuaternion::from_quaternion(q).to_rotation_matrix();
-            let m = m.matrix();
-            arm.push((
-                [
-                    m[(0, 0)],
-                    m[(0, 1)],
-                    m[(0, 2)],
-                    m[(1, 0)],
-                    m[(1, 1)],
-                    m[(1, 2)],
-                    m[(2, 0)],
-                    m[(2, 1)],
-                    m[(2, 2)],
-                ],
-                [r[0], r[1], r[2]],
-            ));
+            let pose = Isometry3::from_parts(
+                Translation3::new(r[0], r[1], r[2]),
+                UnitQuaternion::from_quaternion(q),
+            );
+            arm.push(stored(&pose));
             c_p.push([r[7], r[8], r[9]]);
             Ok(())
         })?;
@@ -382,6 +365,12 @@ impl HandEye {
             .map(|(a, c)| (e.c_t_arm * Point3::from(*a) - Point3::from(*c)).norm())
             .collect()
     }
+}
+
+/// A pose in the stored form: `armRh` row-major and `arm_t_h`.
+fn stored(p: &Isometry3<f64>) -> ([f64; 9], [f64; 3]) {
+    let x = pose_to_params(p);
+    (x[3..12].try_into().expect("9 entries"), [x[0], x[1], x[2]])
 }
 
 /// Block `M_j` (3×3) of the linear start's unknowns.
