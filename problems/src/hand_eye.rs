@@ -267,43 +267,50 @@ impl HandEye {
         }
         // Unknown layout: M (3×9, row-major: M[k][3j + l] multiplies armRh[l][j]), cRarm
         // (3×3 row-major), d (3). Row k of c_p: Σ_{j,l} M[k][3j+l] armR[l][j] + Σ_l cR[k][l] t_l + d_k.
-        let mut ata = DMatrix::<f64>::zeros(U, U);
-        let mut atb = DVector::<f64>::zeros(U);
-        let mut row = [0.0; U];
+        // Every row k has the same 13 coefficients a = (armRhᵀ, arm_t_h, 1) on its own 13
+        // unknowns z_k = (M[k], cRarm[k], d_k), so the 39×39 normal matrix is I₃ ⊗ G with
+        // G = Σ a aᵀ: one 13×13 Gram matrix and three right-hand sides, 12× fewer products per
+        // pose than the stacked system, and the same solution.
+        const A: usize = 13;
+        let mut g = [[0.0; A]; A];
+        let mut rhs = [[0.0; 3]; A];
         for ((r, t), c) in self.arm.iter().zip(&self.c_p) {
-            for k in 0..3 {
-                row.fill(0.0);
-                for j in 0..3 {
-                    for l in 0..3 {
-                        row[k * 9 + 3 * j + l] = r[3 * l + j];
-                    }
+            let a = [
+                r[0], r[3], r[6], r[1], r[4], r[7], r[2], r[5], r[8], t[0], t[1], t[2], 1.0,
+            ];
+            for i in 0..A {
+                for j in i..A {
+                    g[i][j] += a[i] * a[j];
                 }
-                for l in 0..3 {
-                    row[27 + 3 * k + l] = t[l];
-                }
-                row[36 + k] = 1.0;
-                for a in 0..U {
-                    if row[a] != 0.0 {
-                        for b in 0..U {
-                            ata[(a, b)] += row[a] * row[b];
-                        }
-                        atb[a] += row[a] * c[k];
-                    }
+                for k in 0..3 {
+                    rhs[i][k] += a[i] * c[k];
                 }
             }
         }
+        let g = DMatrix::<f64>::from_fn(A, A, |i, j| g[i.min(j)][i.max(j)]);
+        let rhs = DMatrix::<f64>::from_fn(A, 3, |i, k| rhs[i][k]);
         // Truncated pseudo-inverse: directions the data leave free (e.g. arm translations in
         // one plane confound cRarm·arm_t with d) get no component instead of an error.
-        let svd = ata.svd(true, true);
+        let svd = g.svd(true, true);
         let smax = svd.singular_values.max();
         if !(smax > 0.0 && smax.is_finite()) {
             return Err(FitError::Degenerate(
                 "the arm poses and measurements carry no information".into(),
             ));
         }
-        let z = svd
-            .solve(&atb, 1e-12 * smax)
+        let zk = svd
+            .solve(&rhs, 1e-12 * smax)
             .map_err(|e| FitError::Degenerate(e.to_string()))?;
+        let mut z = DVector::<f64>::zeros(U);
+        for k in 0..3 {
+            for i in 0..9 {
+                z[9 * k + i] = zk[(i, k)];
+            }
+            for l in 0..3 {
+                z[27 + 3 * k + l] = zk[(9 + l, k)];
+            }
+            z[36 + k] = zk[(12, k)];
+        }
         // Candidate 1: cRarm from its own 9 unknowns, h_p,j = tr(cRarmᵀ M_j) / 3.
         let c_r1 = nearest_rotation(&Matrix3::from_fn(|k, l| z[27 + 3 * k + l]));
         let r1 = c_r1.to_rotation_matrix();
@@ -343,17 +350,26 @@ impl HandEye {
         c_r: UnitQuaternion<f64>,
         h_p: Vector3<f64>,
     ) -> (HandEyeEstimate, f64) {
-        let arm_p = self.arm_points(&h_p);
+        // One pass for the mean of c_p − cRarm·arm_p and one for the cost, without buffers.
+        let arm_p = |(r, t): &([f64; 9], [f64; 3])| {
+            let p = rotate(r, &[h_p.x, h_p.y, h_p.z]);
+            Vector3::new(p[0] + t[0], p[1] + t[1], p[2] + t[2])
+        };
         let mut t = Vector3::zeros();
-        for (a, c) in arm_p.iter().zip(&self.c_p) {
-            t += Vector3::from(*c) - c_r * Vector3::from(*a);
+        for (a, c) in self.arm.iter().zip(&self.c_p) {
+            t += Vector3::from(*c) - c_r * arm_p(a);
         }
         t /= self.len() as f64;
+        let cost = self
+            .arm
+            .iter()
+            .zip(&self.c_p)
+            .map(|(a, c)| (c_r * arm_p(a) + t - Vector3::from(*c)).norm_squared())
+            .sum();
         let e = HandEyeEstimate {
             c_t_arm: Isometry3::from_parts(Translation3::from(t), c_r),
             h_p,
         };
-        let cost = self.residual_norms(&e).iter().map(|r| r * r).sum();
         (e, cost)
     }
 
