@@ -28,7 +28,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, for_each_row};
+use crate::io::{DataError, for_each_part};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{
     Registration, accumulate_pose_moments, fit_pairs, rotate_transposed, write_pose_columns,
@@ -104,7 +104,7 @@ impl HandEye {
     /// Reads the CSV format from any reader; `name` names it in errors.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
         let (mut arm, mut c_p) = (Vec::new(), Vec::new());
-        for_each_row(reader, name, Self::COLUMNS, |_, r| {
+        let convert = |r: [f64; 10]| {
             let q = Quaternion::new(r[3], r[4], r[5], r[6]);
             let norm = q.norm();
             if (norm - 1.0).abs() > 1e-3 {
@@ -117,9 +117,15 @@ impl HandEye {
                 Translation3::new(r[0], r[1], r[2]),
                 UnitQuaternion::from_quaternion(q),
             );
-            arm.push(stored(&pose));
-            c_p.push([r[7], r[8], r[9]]);
-            Ok(())
+            Ok((stored(&pose), [r[7], r[8], r[9]]))
+        };
+        for_each_part(reader, name, Self::COLUMNS, convert, |part| {
+            arm.reserve(part.len());
+            c_p.reserve(part.len());
+            for (a, c) in part {
+                arm.push(a);
+                c_p.push(c);
+            }
         })?;
         Ok(Self { arm, c_p })
     }

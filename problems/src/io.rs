@@ -63,36 +63,56 @@ pub fn read_rows<const N: usize>(
     read_rows_from(std::io::BufReader::new(file), &name, columns)
 }
 
-/// Bytes per chunk; two chunks are parsed at a time, one per core.
-const CHUNK: usize = 8 << 20;
+/// Bytes per chunk of lines handed to a parser thread.
+const CHUNK: usize = 4 << 20;
 
 /// [`read_rows`] from any reader; `name` names the source in errors.
-///
-/// The rows are read in chunks of about 8 MB cut at line ends and parsed two at a time on
-/// separate threads, so a 10⁶-row file streams through bounded memory at the speed of both
-/// cores. (A quoted field spanning lines is not numeric anyway and is reported as an error.)
 pub fn read_rows_from<R: std::io::Read, const N: usize>(
     reader: R,
     name: &str,
     columns: [&str; N],
 ) -> Result<Vec<[f64; N]>, DataError> {
-    let mut rows = Vec::new();
-    for_each_row(reader, name, columns, |_, row| {
-        rows.push(row);
-        Ok(())
-    })?;
-    Ok(rows)
+    map_rows(reader, name, columns, Ok)
 }
 
-/// Streams the rows of a CSV source to `consumer` (with their 1-based line) without collecting
-/// them: memory stays at two chunks whatever the file's size. An `Err(message)` from the
-/// consumer becomes a [`DataError`] at that line.
-pub fn for_each_row<R: std::io::Read, const N: usize>(
+/// Reads the rows of a CSV source and converts each with `convert`, returning the results in
+/// file order. An `Err(message)` from `convert` becomes a [`DataError`] at that row's line.
+pub fn map_rows<R, T, F, const N: usize>(
     reader: R,
     name: &str,
     columns: [&str; N],
-    mut consumer: impl FnMut(usize, [f64; N]) -> Result<(), String>,
-) -> Result<(), DataError> {
+    convert: F,
+) -> Result<Vec<T>, DataError>
+where
+    R: std::io::Read,
+    T: Send,
+    F: Fn([f64; N]) -> Result<T, String> + Sync,
+{
+    let mut rows = Vec::new();
+    for_each_part(reader, name, columns, convert, |part| rows.extend(part))?;
+    Ok(rows)
+}
+
+/// Like [`map_rows`], but hands the converted rows to `sink` a run at a time, in file order,
+/// as soon as they are ready, so the caller can store them as it likes without a second copy.
+///
+/// The source is read in chunks of about 4 MB cut at line ends, which parser threads (one
+/// per core) parse and convert while this thread reads on: a 10⁶-row file is never held as
+/// text, and memory is the result plus a few chunks. The first error in file order is
+/// reported, and reading stops soon after it.
+pub fn for_each_part<R, T, F, S, const N: usize>(
+    reader: R,
+    name: &str,
+    columns: [&str; N],
+    convert: F,
+    mut sink: S,
+) -> Result<(), DataError>
+where
+    R: std::io::Read,
+    T: Send,
+    F: Fn([f64; N]) -> Result<T, String> + Sync,
+    S: FnMut(Vec<T>),
+{
     use std::io::BufRead;
     let mut reader = std::io::BufReader::with_capacity(1 << 16, reader);
     let io_err = |e: std::io::Error| DataError::at(name, None, format!("unreadable: {e}"));
@@ -127,37 +147,23 @@ pub fn for_each_row<R: std::io::Read, const N: usize>(
         columns: &columns,
         order,
         fields: header.len(),
+        convert,
     };
-    let mut count = 0usize;
-    let mut feed = |rows: Vec<(usize, [f64; N])>| -> Result<(), DataError> {
-        count += rows.len();
-        for (line, row) in rows {
-            consumer(line, row).map_err(|m| DataError::at(name, Some(line), m))?;
-        }
-        Ok(())
+    let mut count = 0;
+    let mut counted_sink = |part: Vec<T>| {
+        count += part.len();
+        sink(part)
     };
-    let mut next_line = 2;
-    loop {
-        let a = read_chunk(&mut reader, next_line).map_err(io_err)?;
-        let Some(a) = a else { break };
-        next_line = a.end_line;
-        let b = read_chunk(&mut reader, next_line).map_err(io_err)?;
-        if let Some(b) = &b {
-            next_line = b.end_line;
-        }
-        let (ra, rb) = std::thread::scope(|s| {
-            let other = b.as_ref().map(|b| s.spawn(|| parse_chunk(b, &layout)));
-            let ra = parse_chunk(&a, &layout);
-            (
-                ra,
-                other.map(|h| h.join().expect("the parser thread does not panic")),
-            )
-        });
-        feed(ra?)?;
-        match rb {
-            Some(rb) => feed(rb?)?,
-            None => break,
-        }
+    match read_chunk(&mut reader, 2, Vec::new()).map_err(io_err)? {
+        None => {}
+        // A small file: no threads.
+        Some(chunk) if chunk.last => counted_sink(parse_chunk(&chunk, &layout)?),
+        Some(chunk) => parse_in_parallel(chunk, &mut reader, &layout, &mut counted_sink).map_err(
+            |e| match e {
+                Failure::Io(e) => io_err(e),
+                Failure::Data(e) => e,
+            },
+        )?,
     }
     if count == 0 {
         return Err(DataError::at(name, None, "no data rows after the header"));
@@ -165,12 +171,104 @@ pub fn for_each_row<R: std::io::Read, const N: usize>(
     Ok(())
 }
 
-/// What a chunk parser needs to know about the columns.
-struct Layout<'a, const N: usize> {
+enum Failure {
+    Io(std::io::Error),
+    Data(DataError),
+}
+
+/// Parses `first` and the rest of `reader` on one thread per core while this thread reads,
+/// handing the parsed runs to `sink` in file order. Chunk buffers go back to the reader for
+/// reuse, which saves faulting in fresh pages for every chunk.
+fn parse_in_parallel<R, T, F, const N: usize>(
+    first: Chunk,
+    reader: &mut R,
+    layout: &Layout<'_, N, F>,
+    sink: &mut dyn FnMut(Vec<T>),
+) -> Result<(), Failure>
+where
+    R: std::io::BufRead,
+    T: Send,
+    F: Fn([f64; N]) -> Result<T, String> + Sync,
+{
+    use std::collections::BTreeMap;
+    use std::sync::{Mutex, mpsc};
+    let workers = std::thread::available_parallelism().map_or(2, |n| n.get().clamp(1, 8));
+    let (work_tx, work_rx) = mpsc::sync_channel::<(usize, Chunk)>(workers);
+    let (done_tx, done_rx) = mpsc::channel::<(usize, Result<Vec<T>, DataError>)>();
+    let (free_tx, free_rx) = mpsc::channel::<Vec<u8>>();
+    let work_rx = Mutex::new(work_rx);
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            let (done_tx, free_tx, work_rx) = (done_tx.clone(), free_tx.clone(), &work_rx);
+            s.spawn(move || {
+                loop {
+                    // The lock is held only while waiting for the next chunk.
+                    let next = work_rx.lock().map(|rx| rx.recv());
+                    let Ok(Ok((index, chunk))) = next else { break };
+                    let rows = parse_chunk(&chunk, layout);
+                    let _ = free_tx.send(chunk.bytes);
+                    if done_tx.send((index, rows)).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop((done_tx, free_tx));
+        // Runs that arrived out of order wait in `pending` until their turn.
+        let mut pending = BTreeMap::new();
+        let mut next_out = 0;
+        let mut error = None;
+        let mut flush = |pending: &mut BTreeMap<usize, Result<Vec<T>, DataError>>,
+                         error: &mut Option<DataError>| {
+            while let Some(r) = pending.remove(&next_out) {
+                next_out += 1;
+                match r {
+                    Ok(rows) if error.is_none() => sink(rows),
+                    Ok(_) => {}
+                    Err(e) => {
+                        error.get_or_insert(e);
+                    }
+                }
+            }
+        };
+        let mut sent = 0;
+        let mut chunk = Some(first);
+        let mut read_error = None;
+        while let Some(c) = chunk.take() {
+            let (next_line, last) = (c.end_line, c.last);
+            if work_tx.send((sent, c)).is_err() {
+                break;
+            }
+            sent += 1;
+            pending.extend(done_rx.try_iter());
+            flush(&mut pending, &mut error);
+            if last || error.is_some() {
+                break;
+            }
+            let buffer = free_rx.try_recv().unwrap_or_default();
+            match read_chunk(reader, next_line, buffer) {
+                Ok(c) => chunk = c,
+                Err(e) => read_error = Some(e),
+            }
+        }
+        drop(work_tx);
+        pending.extend(done_rx.iter());
+        flush(&mut pending, &mut error);
+        match (error, read_error) {
+            (Some(e), _) => Err(Failure::Data(e)),
+            (None, Some(e)) => Err(Failure::Io(e)),
+            (None, None) => Ok(()),
+        }
+    })
+}
+
+/// What a chunk parser needs to know about the columns, and the row conversion.
+struct Layout<'a, const N: usize, F> {
     name: &'a str,
     columns: &'a [&'a str; N],
     order: [usize; N],
     fields: usize,
+    convert: F,
 }
 
 /// A field as `f64`, accepting exactly what `f64::from_str` accepts, with the same bits.
@@ -191,13 +289,18 @@ struct Chunk {
     bytes: Vec<u8>,
     first_line: usize,
     end_line: usize,
+    /// The source ends with this chunk.
+    last: bool,
 }
 
+/// Reads the next chunk into `bytes` (a recycled buffer or a new one).
 fn read_chunk<R: std::io::BufRead>(
     reader: &mut R,
     first_line: usize,
+    mut bytes: Vec<u8>,
 ) -> std::io::Result<Option<Chunk>> {
-    let mut bytes = Vec::with_capacity(CHUNK + 4096);
+    bytes.clear();
+    bytes.reserve(CHUNK + 4096);
     while bytes.len() < CHUNK {
         let buf = reader.fill_buf()?;
         if buf.is_empty() {
@@ -216,10 +319,12 @@ fn read_chunk<R: std::io::BufRead>(
     }
     let lines =
         memchr::memchr_iter(b'\n', &bytes).count() + usize::from(bytes.last() != Some(&b'\n'));
+    let last = reader.fill_buf()?.is_empty();
     Ok(Some(Chunk {
         bytes,
         first_line,
         end_line: first_line + lines,
+        last,
     }))
 }
 
@@ -250,10 +355,13 @@ fn parse_header(line: &[u8], name: &str) -> Result<Vec<String>, DataError> {
 /// Parses a chunk's rows. A line without quotes or stray carriage returns (every line of the
 /// format) is split at its commas directly, which is 4× faster than csv's state machine and
 /// gives the same fields; any other line goes through the csv reader, which handles quoting.
-fn parse_chunk<const N: usize>(
+fn parse_chunk<T, F, const N: usize>(
     chunk: &Chunk,
-    l: &Layout<'_, N>,
-) -> Result<Vec<(usize, [f64; N])>, DataError> {
+    l: &Layout<'_, N, F>,
+) -> Result<Vec<T>, DataError>
+where
+    F: Fn([f64; N]) -> Result<T, String>,
+{
     let bytes = chunk.bytes.as_slice();
     let mut rows = Vec::with_capacity(bytes.len() / (12 * N).max(1));
     let mut fields: Vec<&[u8]> = Vec::with_capacity(l.fields + 1);
@@ -277,7 +385,7 @@ fn parse_chunk<const N: usize>(
             }
             fields.push(&text[from..]);
             if !is_blank(&fields) {
-                rows.push((line, parse_fields(&fields, l, line)?));
+                rows.push(parse_fields(&fields, l, line)?);
             }
         } else {
             let unreadable =
@@ -297,7 +405,7 @@ fn parse_chunk<const N: usize>(
                 }
                 let quoted: Vec<&[u8]> = record.iter().collect();
                 if !is_blank(&quoted) {
-                    rows.push((line, parse_fields(&quoted, l, line)?));
+                    rows.push(parse_fields(&quoted, l, line)?);
                 }
             }
         }
@@ -308,11 +416,14 @@ fn parse_chunk<const N: usize>(
 }
 
 /// One row's fields as numbers in the order of the layout's columns.
-fn parse_fields<const N: usize>(
+fn parse_fields<T, F, const N: usize>(
     fields: &[&[u8]],
-    l: &Layout<'_, N>,
+    l: &Layout<'_, N, F>,
     line: usize,
-) -> Result<[f64; N], DataError> {
+) -> Result<T, DataError>
+where
+    F: Fn([f64; N]) -> Result<T, String>,
+{
     if fields.len() != l.fields {
         return Err(DataError::at(
             l.name,
@@ -340,7 +451,7 @@ fn parse_fields<const N: usize>(
         }
         row[k] = v;
     }
-    Ok(row)
+    (l.convert)(row).map_err(|m| DataError::at(l.name, Some(line), m))
 }
 
 #[cfg(test)]
@@ -447,6 +558,43 @@ mod tests {
         assert_eq!(
             parse("x,y\n1,\"2,3\"\n").unwrap_err().to_string(),
             "t.csv:2: column y: not a number: \"2,3\""
+        );
+    }
+
+    /// A source of several chunks is parsed in parallel: rows come back in file order, and the
+    /// first bad line in file order is the one reported.
+    #[test]
+    fn many_chunks_keep_their_order_and_lines() {
+        let rows = 3 * CHUNK / 10;
+        let mut text = String::from("x,y\n");
+        for i in 0..rows {
+            text.push_str(&format!("{i},{}.25\n", i % 7));
+        }
+        assert!(text.len() > 2 * CHUNK);
+        let parsed = parse(&text).unwrap();
+        assert_eq!(parsed.len(), rows);
+        assert!(
+            parsed
+                .iter()
+                .enumerate()
+                .all(|(i, r)| *r == [i as f64, (i % 7) as f64 + 0.25])
+        );
+        // Line of row i is i + 2; spoil one row in the last chunk, then one in the first too.
+        let spoil =
+            |text: &str, row: usize| text.replacen(&format!("\n{row},"), &format!("\n{row}x,"), 1);
+        let late = spoil(&text, rows - 10);
+        assert_eq!(
+            parse(&late).unwrap_err().to_string(),
+            format!(
+                "t.csv:{}: column x: not a number: \"{}x\"",
+                rows - 8,
+                rows - 10
+            )
+        );
+        let both = spoil(&late, 5);
+        assert_eq!(
+            parse(&both).unwrap_err().to_string(),
+            "t.csv:7: column x: not a number: \"5x\""
         );
     }
 
