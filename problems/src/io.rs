@@ -60,7 +60,7 @@ pub fn read_rows<const N: usize>(
     let name = path.display().to_string();
     let file = std::fs::File::open(path)
         .map_err(|e| DataError::at(&name, None, format!("cannot open: {e}")))?;
-    read_rows_from(std::io::BufReader::new(file), &name, columns)
+    read_rows_from(file, &name, columns)
 }
 
 /// Bytes per chunk of lines handed to a parser thread.

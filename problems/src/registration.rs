@@ -23,7 +23,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, read_rows, read_rows_from};
+use crate::io::{DataError, for_each_part};
 use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
@@ -68,19 +68,27 @@ impl Registration {
 
     /// Reads `ax,ay,az,bx,by,bz` rows.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
-        Self::from_rows(read_rows(path, Self::COLUMNS)?)
+        let name = path.display().to_string();
+        let file = std::fs::File::open(path).map_err(|e| DataError {
+            file: Some(name.clone()),
+            line: None,
+            message: format!("cannot open: {e}"),
+        })?;
+        Self::from_reader(file, &name)
     }
 
-    /// Reads `ax,ay,az,bx,by,bz` rows from any reader; `name` names it in errors.
+    /// Reads `ax,ay,az,bx,by,bz` rows from any reader; `name` names it in errors. Streams:
+    /// the rows go straight into the two point lists.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
-        Self::from_rows(read_rows_from(reader, name, Self::COLUMNS)?)
-    }
-
-    fn from_rows(rows: Vec<[f64; 6]>) -> Result<Self, DataError> {
-        let (a, b) = rows
-            .iter()
-            .map(|r| ([r[0], r[1], r[2]], [r[3], r[4], r[5]]))
-            .unzip();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for_each_part(reader, name, Self::COLUMNS, Ok, |part: Vec<[f64; 6]>| {
+            a.reserve(part.len());
+            b.reserve(part.len());
+            for r in part {
+                a.push([r[0], r[1], r[2]]);
+                b.push([r[3], r[4], r[5]]);
+            }
+        })?;
         Self::new(a, b)
     }
 
