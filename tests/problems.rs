@@ -347,14 +347,17 @@ fn csv_loaders_read_the_exchange_format() {
 }
 
 /// Σ JᵢᵀJᵢ, Σ Jᵢᵀrᵢ and ½Σ‖rᵢ‖² block by block from the analytic Jacobian.
-fn blockwise<P: Problem>(p: &P, x: &[f64]) -> (Vec<f64>, Vec<f64>, f64) {
+/// `JᵀJ`, `Jᵀr`, the cost and the squared block norms, block by block.
+fn blockwise<P: Problem>(p: &P, x: &[f64]) -> (Vec<f64>, Vec<f64>, f64, Vec<f64>) {
     use nlls::Manifold;
     let n = p.manifold().tangent_size();
     let b = p.block_size();
     let (mut h, mut g, mut cost) = (vec![0.0; n * n], vec![0.0; n], 0.0);
+    let mut norms = vec![0.0; p.num_blocks()];
     let (mut r, mut j) = (vec![0.0; b], vec![0.0; b * n]);
-    for i in 0..p.num_blocks() {
+    for (i, norm) in norms.iter_mut().enumerate() {
         p.jacobian(x, i, &mut r, &mut j).unwrap();
+        *norm = r.iter().map(|v| v * v).sum();
         for k in 0..b {
             cost += 0.5 * r[k] * r[k];
             for a in 0..n {
@@ -365,14 +368,15 @@ fn blockwise<P: Problem>(p: &P, x: &[f64]) -> (Vec<f64>, Vec<f64>, f64) {
             }
         }
     }
-    (h, g, cost)
+    (h, g, cost, norms)
 }
 
 fn assert_fused_matches<P: Problem>(p: &P, x: &[f64], what: &str) {
-    let (h0, g0, c0) = blockwise(p, x);
+    let (h0, g0, c0, n0) = blockwise(p, x);
     let (mut h, mut g) = (vec![0.0; h0.len()], vec![0.0; g0.len()]);
+    let mut norms = vec![f64::NAN; n0.len()];
     let c = p
-        .normal_equations(x, &mut h, &mut g)
+        .normal_equations(x, &mut h, &mut g, &mut norms)
         .expect("a fused path")
         .unwrap();
     let scale = h0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -384,6 +388,12 @@ fn assert_fused_matches<P: Problem>(p: &P, x: &[f64], what: &str) {
         assert!((a - b).abs() <= 1e-10 * gs, "{what} Jᵀr: {a} vs {b}");
     }
     assert!((c - c0).abs() <= 1e-12 * c0, "{what} cost: {c} vs {c0}");
+    for (i, (a, b)) in norms.iter().zip(&n0).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-12 * b.max(1e-300),
+            "{what} block {i} ‖r‖²: {a} vs {b}"
+        );
+    }
 }
 
 #[test]

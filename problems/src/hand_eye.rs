@@ -31,8 +31,8 @@ use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_
 use crate::io::{DataError, for_each_part};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{
-    Registration, accumulate_pose_moments, fit_pairs, rotate_transposed, write_pose_columns,
-    write_pose_normal_equations,
+    Moments, Registration, accumulate_pose_moments, fit_pairs, rotate_transposed,
+    write_pose_columns, write_pose_normal_equations,
 };
 use crate::{Fit, FitError};
 use nalgebra::{
@@ -190,7 +190,17 @@ impl HandEye {
                 "the marker offset h_p is not finite",
             )));
         }
-        fit_pairs(&self.c_p, &self.arm_points(&h_p), solver, init)
+        // arm_p = armTh · h_p is made in the moments pass, not in a pass of its own.
+        let mut arm_p = Vec::with_capacity(self.len());
+        let hp = [h_p.x, h_p.y, h_p.z];
+        let pairs = self.c_p.iter().zip(&self.arm).map(|(c, (r, t))| {
+            let q = rotate(r, &hp);
+            let p = [q[0] + t[0], q[1] + t[1], q[2] + t[2]];
+            arm_p.push(p);
+            (*c, p)
+        });
+        let moments = Moments::of_pairs(pairs);
+        fit_pairs(&self.c_p, &arm_p, moments, solver, init)
     }
 
     /// ver.2 problem (for benches and custom solves).
@@ -483,13 +493,15 @@ impl Problem for HandEyeV2Problem<'_> {
         x: &[f64],
         h: &mut [f64],
         g: &mut [f64],
+        squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
         let rm = &x[3..12];
         let hp = [x[12], x[13], x[14]];
         let (mut cost, mut sp, mut spp) = (0.0, [0.0; 3], [0.0; 6]);
         let (mut su, mut spu, mut sau) = ([0.0; 3], [0.0; 3], [0.0; 3]);
         let (mut sa, mut spa) = ([0.0; 9], [0.0; 9]);
-        for ((ar, at), c) in self.data.arm.iter().zip(&self.data.c_p) {
+        let rows = self.data.arm.iter().zip(&self.data.c_p).zip(squared_norms);
+        for (((ar, at), c), norm) in rows {
             let q = rotate(ar, &hp);
             let p = [q[0] + at[0], q[1] + at[1], q[2] + at[2]];
             let cp = rotate(rm, &p);
@@ -498,7 +510,8 @@ impl Problem for HandEyeV2Problem<'_> {
                 cp[1] + x[1] - c[1],
                 cp[2] + x[2] - c[2],
             ];
-            cost += r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            *norm = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            cost += *norm;
             let u = rotate_transposed(rm, &r);
             accumulate_pose_moments(&p, &u, &mut sp, &mut spp, &mut su, &mut spu);
             let au = rotate_transposed(ar, &u);

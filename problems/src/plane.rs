@@ -197,11 +197,13 @@ impl Problem for PlaneProblem<'_> {
         x: &[f64],
         h: &mut [f64],
         g: &mut [f64],
+        squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
         let (b1, b2) = tangent_basis(&x[..3]);
         let (mut cost, mut s) = (0.0, [0.0; 9]); // q1², q1q2, q2², q1, q2, r q1, r q2, r
-        for p in &self.data.points {
+        for (p, norm) in self.data.points.iter().zip(squared_norms) {
             let r = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
+            *norm = r * r;
             let q1 = b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2];
             let q2 = b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2];
             cost += r * r;

@@ -135,7 +135,7 @@ impl Registration {
         solver: &S,
         init: Option<Isometry3<f64>>,
     ) -> Result<Fit<Isometry3<f64>>, FitError> {
-        fit_pairs(&self.a, &self.b, solver, init)
+        fit_pairs(&self.a, &self.b, self.moments(), solver, init)
     }
 
     /// The lecture's linear solution (12 unknowns by least squares), rotation projected to SO(3).
@@ -177,7 +177,7 @@ impl Registration {
 }
 
 /// Centroids, the scatter of b and the cross-covariance `Σ (b − b̄)(a − ā)ᵀ`.
-struct Moments {
+pub(crate) struct Moments {
     n: usize,
     ca: Vector3<f64>,
     cb: Vector3<f64>,
@@ -189,12 +189,28 @@ struct Moments {
 impl Moments {
     /// One pass over the pairs `(a_i, b_i)`.
     fn of(a: &[[f64; 3]], b: &[[f64; 3]]) -> Self {
-        let (a0, b0) = (a[0], b[0]);
-        // Plain arrays: the 3×3 outer products as 6 + 9 scalar sums per pair.
+        Self::of_pairs(a.iter().copied().zip(b.iter().copied()))
+    }
+
+    /// One pass over pairs made on the fly (ver.1 makes `arm_p` in the same pass).
+    pub(crate) fn of_pairs(mut pairs: impl Iterator<Item = ([f64; 3], [f64; 3])>) -> Self {
+        let Some((a0, b0)) = pairs.next() else {
+            return Moments {
+                n: 0,
+                ca: Vector3::zeros(),
+                cb: Vector3::zeros(),
+                sbb: Matrix3::zeros(),
+                sba: Matrix3::zeros(),
+                size: 0.0,
+            };
+        };
+        // Plain arrays: the 3×3 outer products as 6 + 9 scalar sums per pair. The first pair
+        // adds zeros.
         let (mut sa, mut sb) = ([0.0; 3], [0.0; 3]);
         let (mut sbb, mut sba) = ([0.0; 6], [0.0; 9]);
-        let mut size = 0.0f64;
-        for (a, b) in a.iter().zip(b) {
+        let mut count = 1usize;
+        for (a, b) in pairs {
+            count += 1;
             // Relative to the first pair, so that far-away sets keep their digits.
             let da = [a[0] - a0[0], a[1] - a0[1], a[2] - a0[2]];
             let db = [b[0] - b0[0], b[1] - b0[1], b[2] - b0[2]];
@@ -211,16 +227,18 @@ impl Moments {
             sbb[3] += db[1] * db[1];
             sbb[4] += db[1] * db[2];
             sbb[5] += db[2] * db[2];
-            size = size.max(b[0].abs()).max(b[1].abs()).max(b[2].abs());
         }
-        let n = a.len() as f64;
+        let n = count as f64;
+        // The scale of b for the rank tolerance: |b₀| plus the RMS distance from b₀ (no
+        // per-row maximum in the loop, which costs as much as the sums).
+        let size = Vector3::from(b0).amax() + ((sbb[0] + sbb[3] + sbb[5]) / n).sqrt();
         let (ma, mb) = (Vector3::from(sa) / n, Vector3::from(sb) / n);
         let sbb = Matrix3::new(
             sbb[0], sbb[1], sbb[2], sbb[1], sbb[3], sbb[4], sbb[2], sbb[4], sbb[5],
         );
         let sba = Matrix3::from_row_slice(&sba);
         Moments {
-            n: a.len(),
+            n: count,
             ca: Vector3::from(a0) + ma,
             cb: Vector3::from(b0) + mb,
             sbb: sbb - mb * mb.transpose() * n,
@@ -275,15 +293,15 @@ impl<'a> RegistrationProblem<'a> {
     }
 }
 
-/// The registration fit on point pairs: data checks and the closed-form start from one moments
-/// pass, then the solver. Shared by [`Registration::fit`] and hand-eye ver.1.
+/// The registration fit on point pairs: data checks and the closed-form start from the pairs'
+/// moments `m`, then the solver. Shared by [`Registration::fit`] and hand-eye ver.1.
 pub(crate) fn fit_pairs<S: Solver>(
     a: &[[f64; 3]],
     b: &[[f64; 3]],
+    m: Moments,
     solver: &S,
     init: Option<Isometry3<f64>>,
 ) -> Result<Fit<Isometry3<f64>>, FitError> {
-    let m = Moments::of(a, b);
     m.check()?;
     let start = init.unwrap_or_else(|| m.kabsch());
     let problem = RegistrationProblem::of(a, b, Se3Update::Lecture);
@@ -340,18 +358,20 @@ impl Problem for RegistrationProblem<'_> {
         x: &[f64],
         h: &mut [f64],
         g: &mut [f64],
+        squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
         let rm = &x[3..12];
         let (mut cost, mut sb, mut sbb) = (0.0, [0.0; 3], [0.0; 6]);
         let (mut su, mut sbu) = ([0.0; 3], [0.0; 3]);
-        for (a, b) in self.a.iter().zip(self.b) {
+        for ((a, b), norm) in self.a.iter().zip(self.b).zip(squared_norms) {
             let rb = rotate(rm, b);
             let r = [
                 rb[0] + x[0] - a[0],
                 rb[1] + x[1] - a[1],
                 rb[2] + x[2] - a[2],
             ];
-            cost += r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            *norm = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            cost += *norm;
             let u = rotate_transposed(rm, &r);
             accumulate_pose_moments(b, &u, &mut sb, &mut sbb, &mut su, &mut sbu);
         }

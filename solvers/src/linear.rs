@@ -75,12 +75,18 @@ impl LinearModel {
         }
     }
 
-    /// Linearizes at `x`: fills `JᵀJ`, `Jᵀr` (and the QR factors); returns the cost.
-    pub(crate) fn linearize(&mut self, pass: &mut dyn Pass, x: &[f64]) -> Result<f64, EvalError> {
+    /// Linearizes at `x`: fills `JᵀJ`, `Jᵀr` (and the QR factors) and every block's raw
+    /// `‖r_i‖²`; returns the cost.
+    pub(crate) fn linearize(
+        &mut self,
+        pass: &mut dyn Pass,
+        x: &[f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
         let (m, n) = (self.m, self.n);
         match self.kind {
             LinearSolver::DenseQr => {
-                let cost = pass.stacked(x, &mut self.jr)?;
+                let cost = pass.stacked(x, &mut self.jr, squared_norms)?;
                 if let Some(copy) = &mut self.j_copy {
                     copy.copy_from_slice(&self.jr[..m * n]);
                 }
@@ -116,7 +122,7 @@ impl LinearModel {
                 }
                 Ok(cost)
             }
-            _ => pass.normal_equations(x, &mut self.h, &mut self.g),
+            _ => pass.normal_equations(x, &mut self.h, &mut self.g, squared_norms),
         }
     }
 

@@ -12,19 +12,25 @@ pub(crate) trait Pass {
     fn tangent_scale(&self, x: &[f64], out: &mut [f64]);
     /// ½Σρ(‖r_i‖²).
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError>;
-    /// Full symmetric `JᵀJ` (row-major n×n) and `Jᵀr` of the corrected blocks; returns the cost.
+    /// Full symmetric `JᵀJ` (row-major n×n) and `Jᵀr` of the corrected blocks, and the raw
+    /// `‖r_i‖²` of every block into `squared_norms`; returns the cost.
     fn normal_equations(
         &mut self,
         x: &[f64],
         h: &mut [f64],
         g: &mut [f64],
+        squared_norms: &mut [f64],
     ) -> Result<f64, EvalError>;
-    /// Column-major `m × (n+1)` matrix `[J | r]` of the corrected blocks; returns the cost.
-    fn stacked(&mut self, x: &[f64], jr: &mut [f64]) -> Result<f64, EvalError>;
+    /// Column-major `m × (n+1)` matrix `[J | r]` of the corrected blocks, and the raw `‖r_i‖²`
+    /// of every block into `squared_norms`; returns the cost.
+    fn stacked(
+        &mut self,
+        x: &[f64],
+        jr: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError>;
     /// The raw residual vector (no loss), for geodesic acceleration.
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError>;
-    /// The raw residual norm ‖r_i‖ of every block.
-    fn block_norms(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError>;
 }
 
 pub(crate) struct BlockPass<'p, P, E> {
@@ -104,11 +110,12 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         x: &[f64],
         h: &mut [f64],
         g: &mut [f64],
+        squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
         if self.eval.is_analytic() && self.loss == Loss::Trivial {
             h.fill(0.0);
             g.fill(0.0);
-            if let Some(result) = self.problem.normal_equations(x, h, g) {
+            if let Some(result) = self.problem.normal_equations(x, h, g, squared_norms) {
                 let cost = result?;
                 let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
                 return if finite {
@@ -124,8 +131,9 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         g.fill(0.0);
         self.eval.prepare(x);
         let mut cost = 0.0;
-        for i in 0..self.problem.num_blocks() {
+        for (i, norm) in squared_norms.iter_mut().enumerate() {
             self.eval.linearize(x, i, &mut self.r, &mut self.j)?;
+            *norm = self.r.iter().map(|v| v * v).sum();
             cost += self.loss.correct(&mut self.r, Some(&mut self.j), n);
             match b {
                 1 => accumulate::<1>(&self.r, &self.j, n, h, g),
@@ -148,14 +156,20 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         }
     }
 
-    fn stacked(&mut self, x: &[f64], jr: &mut [f64]) -> Result<f64, EvalError> {
+    fn stacked(
+        &mut self,
+        x: &[f64],
+        jr: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
         let b = self.r.len();
         let n = self.j.len() / b.max(1);
         let m = self.problem.num_blocks() * b;
         self.eval.prepare(x);
         let mut cost = 0.0;
-        for i in 0..self.problem.num_blocks() {
+        for (i, norm) in squared_norms.iter_mut().enumerate() {
             self.eval.linearize(x, i, &mut self.r, &mut self.j)?;
+            *norm = self.r.iter().map(|v| v * v).sum();
             cost += self.loss.correct(&mut self.r, Some(&mut self.j), n);
             for k in 0..b {
                 let row = i * b + k;
@@ -177,18 +191,6 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         let b = self.r.len();
         for i in 0..self.problem.num_blocks() {
             self.problem.residual(x, i, &mut out[i * b..(i + 1) * b])?;
-        }
-        if out.iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(self.first_bad_block(x))
-        }
-    }
-
-    fn block_norms(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
-        for (i, o) in out.iter_mut().enumerate() {
-            self.problem.residual(x, i, &mut self.r)?;
-            *o = self.r.iter().map(|v| v * v).sum::<f64>().sqrt();
         }
         if out.iter().all(|v| v.is_finite()) {
             Ok(())

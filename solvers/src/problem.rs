@@ -80,9 +80,11 @@ pub trait Problem {
     }
 
     /// Optional fused fast path for the analytic Jacobian: accumulate the full `JᵀJ` (n × n,
-    /// row-major, into `h`) and `Jᵀr` (into `g`) over all blocks at `x` and return the cost
-    /// `½Σ‖r_i‖²`, exploiting the model's structure (for a pose, `JᵀJ` does not depend on the
-    /// rotation). `None` (the default) means: accumulate block by block from
+    /// row-major, into `h`) and `Jᵀr` (into `g`) over all blocks at `x`, write every block's
+    /// squared residual norm `‖r_i‖²` into `squared_norms` (one per block: the solver reports
+    /// the row residuals from the last linearization instead of another pass), and return the
+    /// cost `½Σ‖r_i‖²`, exploiting the model's structure (for a pose, `JᵀJ` does not depend on
+    /// the rotation). `None` (the default) means: accumulate block by block from
     /// [`Problem::jacobian`]. Used only with [`JacobianSource::Analytic`](crate::JacobianSource)
     /// and the trivial loss; must equal the block-by-block result to rounding.
     fn normal_equations(
@@ -90,8 +92,9 @@ pub trait Problem {
         x: &[f64],
         h: &mut [f64],
         g: &mut [f64],
+        squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
-        let _ = (x, h, g);
+        let _ = (x, h, g, squared_norms);
         None
     }
 

@@ -134,13 +134,17 @@ pub(crate) struct Context<'a> {
     residual_evaluations: usize,
     jacobian_evaluations: usize,
     linearized_at_x: bool,
+    /// Raw `‖r_i‖²` of every block at the last linearization.
+    block_norms: Vec<f64>,
 }
 
 impl Context<'_> {
     /// Relinearizes at the current `x`; returns the cost there.
     pub(crate) fn linearize(&mut self) -> Result<f64, EvalError> {
         let t = Instant::now();
-        let r = self.model.linearize(self.pass.as_mut(), &self.x);
+        let r = self
+            .model
+            .linearize(self.pass.as_mut(), &self.x, &mut self.block_norms);
         self.timings.jacobian += t.elapsed();
         self.jacobian_evaluations += 1;
         self.linearized_at_x = r.is_ok();
@@ -324,6 +328,7 @@ pub(crate) fn run<P: Problem>(
         residual_evaluations: 0,
         jacobian_evaluations: 0,
         linearized_at_x: false,
+        block_norms: vec![0.0; problem.num_blocks()],
     };
     ctx.cost = ctx.linearize().map_err(Error::InitialEvaluation)?;
     let initial_cost = ctx.cost;
@@ -335,10 +340,11 @@ pub(crate) fn run<P: Problem>(
             .map_err(|e| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}")))?;
     }
     let (conditioning, covariance) = analyze(&ctx.model, n, m, ctx.cost);
-    let mut block_norms = vec![0.0; problem.num_blocks()];
-    ctx.pass
-        .block_norms(&ctx.x, &mut block_norms)
-        .map_err(|e| Error::LinearAlgebra(format!("cannot evaluate at the solution: {e}")))?;
+    // The last linearization was at x: its squared block norms are the row residuals.
+    let mut block_norms = std::mem::take(&mut ctx.block_norms);
+    for v in &mut block_norms {
+        *v = v.sqrt();
+    }
     ctx.timings.total = start.elapsed();
     let report = Report {
         solver,
