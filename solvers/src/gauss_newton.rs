@@ -113,7 +113,7 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
         };
         let change = old_cost - new_cost;
         ctx.accept(new_cost);
-        if ctx.linearize().is_err() {
+        if ctx.ensure_linearized().is_err() {
             ctx.revert(old_cost);
             let _ = ctx.linearize();
             ctx.record(change, gnorm, step_norm, 0.0, t, false);

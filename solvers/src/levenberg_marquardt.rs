@@ -206,7 +206,7 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
         };
         if change > 0.0 && ratio > MIN_GAIN_RATIO {
             ctx.accept(old_cost - change);
-            if ctx.linearize().is_err() {
+            if ctx.ensure_linearized().is_err() {
                 // The Jacobian cannot be evaluated at the new point: treat the step as bad.
                 ctx.revert(old_cost);
                 let _ = ctx.linearize();

@@ -136,6 +136,20 @@ pub(crate) struct Context<'a> {
     linearized_at_x: bool,
     /// Raw `‖r_i‖²` of every block at the last linearization.
     block_norms: Vec<f64>,
+    /// Fused normal equations only: trial points are linearized, not just costed, into these
+    /// spare buffers, so an accepted step needs no second pass over the data. The fused pass
+    /// costs about what a cost pass does (both stream the data once), so this halves the
+    /// passes of a large solve; a rejected step leaves the model at `x` untouched.
+    spare: Option<Spare>,
+}
+
+/// The normal equations at `x_trial` (see [`Context::spare`]).
+pub(crate) struct Spare {
+    h: Vec<f64>,
+    g: Vec<f64>,
+    block_norms: Vec<f64>,
+    /// The buffers hold the linearization at the current `x_trial`.
+    ready: bool,
 }
 
 impl Context<'_> {
@@ -151,18 +165,51 @@ impl Context<'_> {
         r
     }
 
+    /// Linearizes at `x` unless that is done already (an accepted speculative trial).
+    pub(crate) fn ensure_linearized(&mut self) -> Result<f64, EvalError> {
+        if self.linearized_at_x {
+            Ok(self.cost)
+        } else {
+            self.linearize()
+        }
+    }
+
     /// Cost at `x ⊞ step` (kept in `x_trial`); `None` if the residual cannot be evaluated there.
+    /// With [`Context::spare`] buffers the trial point is linearized as well.
     pub(crate) fn trial_cost(&mut self, step: &[f64]) -> Option<f64> {
         let t = Instant::now();
         self.pass.retract(&self.x, step, &mut self.x_trial);
-        let c = self.pass.cost(&self.x_trial).ok();
-        self.timings.residual += t.elapsed();
-        self.residual_evaluations += 1;
+        let c = match &mut self.spare {
+            Some(s) => {
+                let c = self
+                    .pass
+                    .normal_equations(&self.x_trial, &mut s.h, &mut s.g, &mut s.block_norms)
+                    .ok();
+                s.ready = c.is_some();
+                self.timings.jacobian += t.elapsed();
+                self.jacobian_evaluations += 1;
+                c
+            }
+            None => {
+                let c = self.pass.cost(&self.x_trial).ok();
+                self.timings.residual += t.elapsed();
+                self.residual_evaluations += 1;
+                c
+            }
+        };
         c.filter(|c| c.is_finite())
+    }
+
+    /// Forgets a speculative linearization (`x_trial` is about to change).
+    fn drop_spare(&mut self) {
+        if let Some(s) = &mut self.spare {
+            s.ready = false;
+        }
     }
 
     /// Raw residual vector at `x ⊞ step` into `out`.
     pub(crate) fn trial_residuals(&mut self, step: &[f64], out: &mut [f64]) -> bool {
+        self.drop_spare();
         let t = Instant::now();
         self.pass.retract(&self.x, step, &mut self.x_trial);
         let ok = self.pass.residuals(&self.x_trial, out).is_ok();
@@ -185,6 +232,13 @@ impl Context<'_> {
         std::mem::swap(&mut self.x, &mut self.x_trial);
         self.cost = cost;
         self.linearized_at_x = false;
+        if let Some(s) = self.spare.as_mut().filter(|s| s.ready) {
+            std::mem::swap(&mut self.model.h, &mut s.h);
+            std::mem::swap(&mut self.model.g, &mut s.g);
+            std::mem::swap(&mut self.block_norms, &mut s.block_norms);
+            s.ready = false;
+            self.linearized_at_x = true;
+        }
     }
 
     /// Undoes the last [`Context::accept`].
@@ -192,6 +246,7 @@ impl Context<'_> {
         std::mem::swap(&mut self.x, &mut self.x_trial);
         self.cost = cost;
         self.linearized_at_x = false;
+        self.drop_spare();
     }
 
     /// Solves the damped step.
@@ -209,6 +264,7 @@ impl Context<'_> {
 
     /// Returns to `x` with cost `cost` and relinearizes there (for a restart).
     pub(crate) fn reset(&mut self, x: &[f64], cost: f64) {
+        self.drop_spare();
         self.x.copy_from_slice(x);
         self.cost = cost;
         if self.linearize().is_err() {
@@ -329,6 +385,12 @@ pub(crate) fn run<P: Problem>(
         jacobian_evaluations: 0,
         linearized_at_x: false,
         block_norms: vec![0.0; problem.num_blocks()],
+        spare: (fused && kind != crate::LinearSolver::DenseQr).then(|| Spare {
+            h: vec![0.0; n * n],
+            g: vec![0.0; n],
+            block_norms: vec![0.0; problem.num_blocks()],
+            ready: false,
+        }),
     };
     ctx.cost = ctx.linearize().map_err(Error::InitialEvaluation)?;
     let initial_cost = ctx.cost;
