@@ -376,7 +376,7 @@ fn assert_fused_matches<P: Problem>(p: &P, x: &[f64], what: &str) {
     let (mut h, mut g) = (vec![0.0; h0.len()], vec![0.0; g0.len()]);
     let mut norms = vec![f64::NAN; n0.len()];
     let c = p
-        .normal_equations(x, &mut h, &mut g, &mut norms)
+        .normal_equations(x, 0..n0.len(), &mut h, &mut g, &mut norms)
         .expect("a fused path")
         .unwrap();
     let scale = h0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -445,4 +445,57 @@ fn the_lectures_linear_start_reaches_the_closed_form_minimum() {
             "{from_linear} vs {closed}"
         );
     }
+}
+
+/// `Options::threads` splits the fused passes into ranges: the same solve to rounding, with
+/// the row residuals of every row.
+#[test]
+fn threaded_fused_passes_give_the_single_thread_solution() {
+    let (he, _) = hand_eye_data(41, 30_000, 60.0, 1e-3);
+    let (reg, _) = registration_data(42, 30_000, 1e-3);
+    let (pl, _, _) = plane_data(43, 30_000, 1e-3);
+    let solve = |threads: usize| {
+        let lm = Method::LevenbergMarquardt.with_options(Options {
+            threads,
+            ..Options::default()
+        });
+        (
+            he.fit_v2(&lm, None).unwrap().solution,
+            reg.fit(&lm, None).unwrap().solution,
+            pl.fit(&lm, None).unwrap().solution,
+        )
+    };
+    let one = solve(1);
+    for threads in [2, 3] {
+        let many = solve(threads);
+        for (a, b) in [(&one.0, &many.0), (&one.1, &many.1), (&one.2, &many.2)] {
+            assert!(
+                (a.report.final_cost - b.report.final_cost).abs() <= 1e-12 * a.report.final_cost,
+                "{threads} threads: cost {} vs {}",
+                a.report.final_cost,
+                b.report.final_cost
+            );
+            for (p, q) in a.params.iter().zip(&b.params) {
+                assert!(
+                    (p - q).abs() <= 1e-9 * (1.0 + p.abs()),
+                    "{threads} threads: {p} vs {q}"
+                );
+            }
+            assert_eq!(a.block_norms.len(), b.block_norms.len());
+            for (p, q) in a.block_norms.iter().zip(&b.block_norms) {
+                assert!(
+                    (p - q).abs() <= 1e-9 * (1e-6 + p.abs()),
+                    "{threads} threads: row residual {p} vs {q}"
+                );
+            }
+        }
+    }
+    assert!(
+        Options {
+            threads: 0,
+            ..Options::default()
+        }
+        .validate()
+        .is_err()
+    );
 }

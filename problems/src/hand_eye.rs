@@ -244,16 +244,15 @@ impl HandEye {
             )));
         }
         let n = self.len() as f64;
-        let mean = self
-            .arm
-            .iter()
-            .fold(Matrix3::zeros(), |s, (r, _)| s + Matrix3::from_row_slice(r))
-            / n;
-        let mut spread = Matrix3::zeros();
+        let mut sum = [0.0; 9];
         for (r, _) in &self.arm {
-            let d = Matrix3::from_row_slice(r) - mean;
-            spread += d.transpose() * d;
+            for (s, v) in sum.iter_mut().zip(r) {
+                *s += v;
+            }
         }
+        let mean = Matrix3::from_row_slice(&sum) / n;
+        // Σ (R_i − M)ᵀ(R_i − M) = Σ R_iᵀR_i − n MᵀM = n (I − MᵀM) for rotations: one pass.
+        let spread = (Matrix3::identity() - mean.transpose() * mean) * n;
         let e = spread.symmetric_eigen();
         let tol = 1e-12 * n;
         let free: Vec<Vector3<f64>> = (0..3)
@@ -491,6 +490,7 @@ impl Problem for HandEyeV2Problem<'_> {
     fn normal_equations(
         &self,
         x: &[f64],
+        blocks: std::ops::Range<usize>,
         h: &mut [f64],
         g: &mut [f64],
         squared_norms: &mut [f64],
@@ -500,7 +500,9 @@ impl Problem for HandEyeV2Problem<'_> {
         let (mut cost, mut sp, mut spp) = (0.0, [0.0; 3], [0.0; 6]);
         let (mut su, mut spu, mut sau) = ([0.0; 3], [0.0; 3], [0.0; 3]);
         let (mut sa, mut spa) = ([0.0; 9], [0.0; 9]);
-        let rows = self.data.arm.iter().zip(&self.data.c_p).zip(squared_norms);
+        let n = blocks.len() as f64;
+        let (arm, c_p) = (&self.data.arm[blocks.clone()], &self.data.c_p[blocks]);
+        let rows = arm.iter().zip(c_p).zip(squared_norms);
         for (((ar, at), c), norm) in rows {
             let q = rotate(ar, &hp);
             let p = [q[0] + at[0], q[1] + at[1], q[2] + at[2]];
@@ -529,7 +531,6 @@ impl Problem for HandEyeV2Problem<'_> {
                 spa[6 + j] += p[0] * a1 - p[1] * a0;
             }
         }
-        let n = self.data.len() as f64;
         write_pose_normal_equations(n, &sp, &spp, h, 9);
         for i in 0..3 {
             for j in 0..3 {

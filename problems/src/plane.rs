@@ -195,13 +195,15 @@ impl Problem for PlaneProblem<'_> {
     fn normal_equations(
         &self,
         x: &[f64],
+        blocks: std::ops::Range<usize>,
         h: &mut [f64],
         g: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
         let (b1, b2) = tangent_basis(&x[..3]);
         let (mut cost, mut s) = (0.0, [0.0; 9]); // q1², q1q2, q2², q1, q2, r q1, r q2, r
-        for (p, norm) in self.data.points.iter().zip(squared_norms) {
+        let n = blocks.len() as f64;
+        for (p, norm) in self.data.points[blocks].iter().zip(squared_norms) {
             let r = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
             *norm = r * r;
             let q1 = b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2];
@@ -216,7 +218,6 @@ impl Problem for PlaneProblem<'_> {
             s[6] += r * q2;
             s[7] += r;
         }
-        let n = self.data.len() as f64;
         h.copy_from_slice(&[s[0], s[1], -s[3], s[1], s[2], -s[4], -s[3], -s[4], n]);
         g.copy_from_slice(&[s[5], s[6], -s[7]]);
         Some(Ok(0.5 * cost))

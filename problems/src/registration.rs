@@ -356,6 +356,7 @@ impl Problem for RegistrationProblem<'_> {
     fn normal_equations(
         &self,
         x: &[f64],
+        blocks: std::ops::Range<usize>,
         h: &mut [f64],
         g: &mut [f64],
         squared_norms: &mut [f64],
@@ -363,7 +364,9 @@ impl Problem for RegistrationProblem<'_> {
         let rm = &x[3..12];
         let (mut cost, mut sb, mut sbb) = (0.0, [0.0; 3], [0.0; 6]);
         let (mut su, mut sbu) = ([0.0; 3], [0.0; 3]);
-        for ((a, b), norm) in self.a.iter().zip(self.b).zip(squared_norms) {
+        let count = blocks.len() as f64;
+        let (a, b) = (&self.a[blocks.clone()], &self.b[blocks]);
+        for ((a, b), norm) in a.iter().zip(b).zip(squared_norms) {
             let rb = rotate(rm, b);
             let r = [
                 rb[0] + x[0] - a[0],
@@ -375,7 +378,7 @@ impl Problem for RegistrationProblem<'_> {
             let u = rotate_transposed(rm, &r);
             accumulate_pose_moments(b, &u, &mut sb, &mut sbb, &mut su, &mut sbu);
         }
-        write_pose_normal_equations(self.a.len() as f64, &sb, &sbb, h, 6);
+        write_pose_normal_equations(count, &sb, &sbb, h, 6);
         g[..3].copy_from_slice(&su);
         g[3..6].copy_from_slice(&sbu);
         Some(Ok(0.5 * cost))

@@ -78,6 +78,12 @@ pub struct Options {
     /// parameter (it ran off onto a plateau), retry once from the start with geodesic acceleration and keep the lower
     /// cost. Applies with the QR linear solver and the trivial loss. Default on.
     pub geodesic_acceleration: bool,
+    /// Threads for the problem's fused normal-equation passes ([`Problem::normal_equations`](crate::Problem::normal_equations)):
+    /// the blocks are split into contiguous ranges, one per thread, and the partial sums added
+    /// in order, so a given thread count always gives the same bits. Other passes run on
+    /// the calling thread. Ranges are at least 8192 blocks, so small problems stay on one
+    /// thread. Default 1.
+    pub threads: usize,
 }
 
 impl Default for Options {
@@ -92,6 +98,7 @@ impl Default for Options {
             loss: Loss::Trivial,
             initial_damping: 1e-4,
             geodesic_acceleration: true,
+            threads: 1,
         }
     }
 }
@@ -127,6 +134,9 @@ impl Options {
                 "initial_damping must be finite and > 0, got {}",
                 self.initial_damping
             )));
+        }
+        if self.threads == 0 {
+            return Err(Error::InvalidOptions("threads must be at least 1".into()));
         }
         self.loss.validate()
     }

@@ -37,6 +37,7 @@ pub(crate) struct BlockPass<'p, P, E> {
     problem: &'p P,
     eval: E,
     loss: Loss,
+    threads: usize,
     r: Vec<f64>,
     j: Vec<f64>,
 }
@@ -46,10 +47,12 @@ pub(crate) fn make_pass<'p, P: Problem>(
     problem: &'p P,
     source: JacobianSource,
     loss: Loss,
+    threads: usize,
 ) -> Box<dyn Pass + 'p> {
     struct Make<'p, P> {
         problem: &'p P,
         loss: Loss,
+        threads: usize,
     }
     impl<'p, P: Problem> WithBlockJacobian<'p> for Make<'p, P> {
         type Output = Box<dyn Pass + 'p>;
@@ -60,12 +63,21 @@ pub(crate) fn make_pass<'p, P: Problem>(
                 problem: self.problem,
                 eval,
                 loss: self.loss,
+                threads: self.threads,
                 r: vec![0.0; b],
                 j: vec![0.0; b * n],
             })
         }
     }
-    with_block_jacobian(problem, source, Make { problem, loss })
+    with_block_jacobian(
+        problem,
+        source,
+        Make {
+            problem,
+            loss,
+            threads,
+        },
+    )
 }
 
 impl<P: Problem, E: BlockJacobian> BlockPass<'_, P, E> {
@@ -115,7 +127,9 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         if self.eval.is_analytic() && self.loss == Loss::Trivial {
             h.fill(0.0);
             g.fill(0.0);
-            if let Some(result) = self.problem.normal_equations(x, h, g, squared_norms) {
+            if let Some(result) =
+                fused_normal_equations(self.problem, x, self.threads, h, g, squared_norms)
+            {
                 let cost = result?;
                 let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
                 return if finite {
@@ -198,6 +212,62 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
             Err(self.first_bad_block(x))
         }
     }
+}
+
+/// Fewest blocks a thread of a fused pass takes: below this, spawning costs more than it saves.
+const MIN_BLOCKS_PER_THREAD: usize = 8192;
+
+/// The problem's fused normal equations over all blocks on up to `threads` threads: each takes
+/// a contiguous range of blocks into its own `h` and `g` (the calling thread the first), and
+/// the partial sums are added in range order.
+fn fused_normal_equations<P: Problem>(
+    problem: &P,
+    x: &[f64],
+    threads: usize,
+    h: &mut [f64],
+    g: &mut [f64],
+    squared_norms: &mut [f64],
+) -> Option<Result<f64, EvalError>> {
+    let blocks = problem.num_blocks();
+    let threads = threads.min(blocks / MIN_BLOCKS_PER_THREAD).max(1);
+    if threads == 1 {
+        return problem.normal_equations(x, 0..blocks, h, g, squared_norms);
+    }
+    let per = blocks.div_ceil(threads);
+    let (first, rest) = squared_norms.split_at_mut(per);
+    let (hn, gn) = (h.len(), g.len());
+    std::thread::scope(|s| {
+        let others: Vec<_> = rest
+            .chunks_mut(per)
+            .enumerate()
+            .map(|(k, norms)| {
+                let start = (k + 1) * per;
+                s.spawn(move || {
+                    let (mut hk, mut gk) = (vec![0.0; hn], vec![0.0; gn]);
+                    let range = start..start + norms.len();
+                    problem
+                        .normal_equations(x, range, &mut hk, &mut gk, norms)
+                        .map(|r| r.map(|c| (c, hk, gk)))
+                })
+            })
+            .collect();
+        let mut result = problem.normal_equations(x, 0..per, h, g, first);
+        for other in others {
+            let part = other
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            result = match (result, part) {
+                (Some(Ok(cost)), Some(Ok((c, hk, gk)))) => {
+                    h.iter_mut().zip(&hk).for_each(|(a, b)| *a += b);
+                    g.iter_mut().zip(&gk).for_each(|(a, b)| *a += b);
+                    Some(Ok(cost + c))
+                }
+                (Some(Err(e)), _) | (_, Some(Err(e))) => Some(Err(e)),
+                _ => None,
+            };
+        }
+        result
+    })
 }
 
 /// Adds one block's `JᵀJ` (upper triangle) and `Jᵀr`, the block's `B` rows fused so that each

@@ -4,6 +4,9 @@ use crate::{EvalError, Manifold, Scalar};
 
 /// A nonlinear least-squares problem: minimize `½ Σ_i ρ(‖r_i(x)‖²)` over `x` on a manifold.
 ///
+/// A problem is `Sync` (its data is only read during a solve), so that passes over the blocks
+/// can run on several threads.
+///
 /// The residual is split into `num_blocks()` blocks of `block_size()` residuals each (one block
 /// per measurement row: 1 for a curve fit, 3 for a point). Solvers visit blocks one at a time and
 /// accumulate `JᵀJ` and `Jᵀr`, so a million rows never need a dense Jacobian.
@@ -29,7 +32,7 @@ use crate::{EvalError, Manifold, Scalar};
 ///     }
 /// }
 /// ```
-pub trait Problem {
+pub trait Problem: Sync {
     /// The parameter space.
     type Manifold: Manifold;
 
@@ -79,22 +82,27 @@ pub trait Problem {
         false
     }
 
-    /// Optional fused fast path for the analytic Jacobian: accumulate the full `JᵀJ` (n × n,
-    /// row-major, into `h`) and `Jᵀr` (into `g`) over all blocks at `x`, write every block's
-    /// squared residual norm `‖r_i‖²` into `squared_norms` (one per block: the solver reports
-    /// the row residuals from the last linearization instead of another pass), and return the
-    /// cost `½Σ‖r_i‖²`, exploiting the model's structure (for a pose, `JᵀJ` does not depend on
-    /// the rotation). `None` (the default) means: accumulate block by block from
-    /// [`Problem::jacobian`]. Used only with [`JacobianSource::Analytic`](crate::JacobianSource)
-    /// and the trivial loss; must equal the block-by-block result to rounding.
+    /// Optional fused fast path for the analytic Jacobian: accumulate `JᵀJ` (n × n, row-major,
+    /// full, into `h`) and `Jᵀr` (into `g`) over the blocks in `blocks` at `x`, write each of
+    /// those blocks' squared residual norm `‖r_i‖²` into `squared_norms` (one per block of the
+    /// range, in order: the solver reports the row residuals from the last linearization
+    /// instead of another pass), and return their cost `½Σ‖r_i‖²`, exploiting the model's
+    /// structure (for a pose, `JᵀJ` does not depend on the rotation). `h` and `g` arrive
+    /// zeroed. The solver may call it on several ranges at once from different threads
+    /// ([`Options::threads`](crate::Options)) and add the results.
+    ///
+    /// `None` (the default) means: accumulate block by block from [`Problem::jacobian`]. Used
+    /// only with [`JacobianSource::Analytic`](crate::JacobianSource) and the trivial loss; must
+    /// equal the block-by-block result to rounding.
     fn normal_equations(
         &self,
         x: &[f64],
+        blocks: std::ops::Range<usize>,
         h: &mut [f64],
         g: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
-        let _ = (x, h, g, squared_norms);
+        let _ = (x, blocks, h, g, squared_norms);
         None
     }
 

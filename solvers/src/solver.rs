@@ -368,7 +368,7 @@ pub(crate) fn run<P: Problem>(
     let kind = options.linear_solver.resolve(m, fused);
     let geodesic = options.geodesic_acceleration && options.loss == crate::Loss::Trivial;
     let mut ctx = Context {
-        pass: make_pass(problem, source, options.loss),
+        pass: make_pass(problem, source, options.loss, options.threads),
         model: LinearModel::new(kind, m, n, geodesic),
         options,
         observer,

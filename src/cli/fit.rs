@@ -145,6 +145,10 @@ pub struct FitArgs {
     /// Iteration limit.
     #[arg(long, default_value_t = Options::default().max_iterations)]
     pub max_iterations: usize,
+    /// Threads for the solve's passes over the rows (the modules' fused normal equations;
+    /// ranges of at least 8192 rows). Reading the file always uses every core.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=256))]
+    pub threads: u64,
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
@@ -275,6 +279,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
             LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
         },
         loss: args.loss,
+        threads: args.threads as usize,
         ..Options::default()
     };
     options
