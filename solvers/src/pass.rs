@@ -145,17 +145,39 @@ impl<P: Problem, E: BlockJacobian> Pass for BlockPass<'_, P, E> {
         g.fill(0.0);
         self.eval.prepare(x);
         let mut cost = 0.0;
-        for (i, norm) in squared_norms.iter_mut().enumerate() {
-            self.eval.linearize(x, i, &mut self.r, &mut self.j)?;
-            *norm = self.r.iter().map(|v| v * v).sum();
-            cost += self.loss.correct(&mut self.r, Some(&mut self.j), n);
-            match b {
-                1 => accumulate::<1>(&self.r, &self.j, n, h, g),
-                2 => accumulate::<2>(&self.r, &self.j, n, h, g),
-                3 => accumulate::<3>(&self.r, &self.j, n, h, g),
-                _ => accumulate_any(&self.r, &self.j, b, n, h, g),
-            }
+        let trivial = self.loss == Loss::Trivial;
+        // One loop per (block size, tangent size) pair up to 3 × 12, so that the accumulation's
+        // loops have constant bounds and unroll: it is a third of an autodiff pass otherwise.
+        macro_rules! blocks {
+            ($accumulate:expr) => {
+                for (i, norm) in squared_norms.iter_mut().enumerate() {
+                    self.eval.linearize(x, i, &mut self.r, &mut self.j)?;
+                    *norm = self.r.iter().map(|v| v * v).sum();
+                    cost += if trivial {
+                        0.5 * *norm
+                    } else {
+                        self.loss.correct(&mut self.r, Some(&mut self.j), n)
+                    };
+                    $accumulate(&self.r, &self.j, h, g);
+                }
+            };
         }
+        macro_rules! sizes {
+            ($($nn:literal)+) => {
+                match (b, n) {
+                    $(
+                        (1, $nn) => blocks!(accumulate_fixed::<1, $nn>),
+                        (2, $nn) => blocks!(accumulate_fixed::<2, $nn>),
+                        (3, $nn) => blocks!(accumulate_fixed::<3, $nn>),
+                    )+
+                    (1, _) => blocks!(|r, j, h, g| accumulate::<1>(r, j, n, h, g)),
+                    (2, _) => blocks!(|r, j, h, g| accumulate::<2>(r, j, n, h, g)),
+                    (3, _) => blocks!(|r, j, h, g| accumulate::<3>(r, j, n, h, g)),
+                    _ => blocks!(|r, j, h, g| accumulate_any(r, j, b, n, h, g)),
+                }
+            };
+        }
+        sizes!(1 2 3 4 5 6 7 8 9 10 11 12);
         // Only the upper triangle was summed: mirror it.
         for a in 0..n {
             for c in 0..a {
@@ -284,6 +306,28 @@ fn accumulate<const B: usize>(r: &[f64], j: &[f64], n: usize, h: &mut [f64], g: 
                 s += ja[k] * j[k * n + c];
             }
             row[c] += s;
+        }
+    }
+}
+
+/// [`accumulate`] with the tangent size `N` known at compile time.
+#[inline(always)]
+fn accumulate_fixed<const B: usize, const N: usize>(
+    r: &[f64],
+    j: &[f64],
+    h: &mut [f64],
+    g: &mut [f64],
+) {
+    let (r, j, h, g) = (&r[..B], &j[..B * N], &mut h[..N * N], &mut g[..N]);
+    for a in 0..N {
+        let ja: [f64; B] = std::array::from_fn(|k| j[k * N + a]);
+        g[a] += (0..B).map(|k| ja[k] * r[k]).sum::<f64>();
+        for c in a..N {
+            let mut s = 0.0;
+            for k in 0..B {
+                s += ja[k] * j[k * N + c];
+            }
+            h[a * N + c] += s;
         }
     }
 }
