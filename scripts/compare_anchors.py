@@ -12,7 +12,8 @@ Rust anchors if built, runs `nlls fit ... --json --repeat K` on the same files w
 start, and prints one table row per problem and size: median solve times, nlls / reference
 ratios and the final-cost difference against the best reference cost.
 
-Targets (issue 6): hand-eye ver.2 from the shared start <= 0.1 x Ceres' fastest; registration
+Targets (issue 6): hand-eye ver.2 from the shared start <= 0.1 x Ceres' fastest (<= 0.5 x with the
+dual-number Jacobian, the row "hand_eye_v2 autodiff"); registration
 and ver.1 without a guess <= 2 x Eigen::umeyama; plane <= 2 x the eigenvector closed form.
 """
 import argparse
@@ -95,10 +96,13 @@ def main():
             truth = json.load(open(stem + ".truth.json"))
             if kind == "hand-eye":
                 problems = [("hand_eye_v1", ["--marker", ",".join(repr(v) for v in truth["h_p"])]),
-                            ("hand_eye_v2", ["--init", stem + ".init.json"])]
+                            ("hand_eye_v2", ["--init", stem + ".init.json"]),
+                            # Ceres differentiates with jets: dual numbers against dual numbers.
+                            ("hand_eye_v2", ["--init", stem + ".init.json", "--jacobian", "autodiff"])]
             else:
                 problems = [(kind, [])]
             for problem, extra in problems:
+                label = problem + (" autodiff" if "autodiff" in extra else "")
                 res = nlls_fit(binary, kind, csv, extra, args.repeat)
                 same = [a for a in anchors if a.get("problem", "").replace("-", "_") == problem and "solve_s" in a]
                 ceres = [a for a in same if a["anchor"].startswith("ceres")]
@@ -110,7 +114,7 @@ def main():
                 fastest_rust = min(rust, key=lambda a: a["solve_s"]) if rust else None
                 t = res.get("solve_seconds", float("nan"))
                 row = {
-                    "problem": problem, "n": n, "nlls_ms": t * 1e3,
+                    "problem": label, "n": n, "nlls_ms": t * 1e3,
                     "ceres_ms": fastest["solve_s"] * 1e3 if fastest else None,
                     "ceres_config": f"{fastest.get('linear_solver', '')}" if fastest else "",
                     "closed_ms": closed[0]["solve_s"] * 1e3 if closed else None,

@@ -45,7 +45,14 @@ pub(crate) struct LinearModel {
 impl LinearModel {
     pub(crate) fn new(kind: LinearSolver, m: usize, n: usize, keep_jacobian: bool) -> Self {
         let (jr, q_coeff, bs) = if kind == LinearSolver::DenseQr {
-            let bs = qr::recommended_block_size::<f64>(m, n + 1);
+            // Unblocked Householder: for the tall, narrow `[J | r]` of a calibration problem
+            // (thousands of rows, ≤ 20 columns) it is 1.5× faster than faer's recommended
+            // block size (3000 × 10: 0.43 against 0.63 ms).
+            let bs = if n + 1 <= 32 {
+                1
+            } else {
+                qr::recommended_block_size::<f64>(m, n + 1)
+            };
             (vec![0.0; m * (n + 1)], vec![0.0; bs * m.min(n + 1)], bs)
         } else {
             (Vec::new(), Vec::new(), 1)

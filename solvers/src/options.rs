@@ -19,8 +19,11 @@ pub enum LinearSolver {
 }
 
 impl LinearSolver {
-    /// Problems with at most this many residuals use QR under `Auto`.
-    pub const AUTO_QR_MAX_RESIDUALS: usize = 4096;
+    /// Problems with at most this many residuals use QR under `Auto`. Enough for every NIST
+    /// StRD problem (≤ 250 residuals), where QR's accuracy on ill-conditioned Jacobians
+    /// matters; beyond it faer's Householder QR of the stacked `[J | r]` dominates the solve
+    /// (hand-eye ver.2, 1000 poses with dual numbers: 4.2 ms with QR, 0.84 ms with Cholesky).
+    pub const AUTO_QR_MAX_RESIDUALS: usize = 1024;
 
     /// The concrete solver for `m` residuals (never `Auto`); `fused` says that the problem's
     /// fused normal equations will be used.
