@@ -48,7 +48,7 @@ impl LinearModel {
             // Unblocked Householder: for the tall, narrow `[J | r]` of a calibration problem
             // (thousands of rows, ≤ 20 columns) it is 1.5× faster than faer's recommended
             // block size (3000 × 10: 0.43 against 0.63 ms).
-            let bs = if n + 1 <= 32 {
+            let bs = if n < 32 {
                 1
             } else {
                 qr::recommended_block_size::<f64>(m, n + 1)
