@@ -28,7 +28,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, for_each_part};
+use crate::io::{DataError, for_each_part, open};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{
     Moments, Registration, accumulate_pose_moments, fit_pairs, rotate_transposed,
@@ -92,12 +92,7 @@ impl HandEye {
     /// Reads the CSV format; quaternions are normalized, a zero or far-from-unit one is an error.
     /// Streams: the rows go straight into the stored form.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
-        let name = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(|e| DataError {
-            file: Some(name.clone()),
-            line: None,
-            message: format!("cannot open: {e}"),
-        })?;
+        let (file, name) = open(path)?;
         Self::from_reader(file, &name)
     }
 

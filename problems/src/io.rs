@@ -57,10 +57,17 @@ pub fn read_rows<const N: usize>(
     path: &Path,
     columns: [&str; N],
 ) -> Result<Vec<[f64; N]>, DataError> {
-    let name = path.display().to_string();
-    let file = std::fs::File::open(path)
-        .map_err(|e| DataError::at(&name, None, format!("cannot open: {e}")))?;
+    let (file, name) = open(path)?;
     read_rows_from(file, &name, columns)
+}
+
+/// Opens a measurement file; returns it with the name its errors use.
+pub fn open(path: &Path) -> Result<(std::fs::File, String), DataError> {
+    let name = path.display().to_string();
+    match std::fs::File::open(path) {
+        Ok(file) => Ok((file, name)),
+        Err(e) => Err(DataError::at(&name, None, format!("cannot open: {e}"))),
+    }
 }
 
 /// Bytes per chunk of lines handed to a parser thread.

@@ -23,7 +23,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, for_each_part};
+use crate::io::{DataError, for_each_part, open};
 use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
@@ -68,12 +68,7 @@ impl Registration {
 
     /// Reads `ax,ay,az,bx,by,bz` rows.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
-        let name = path.display().to_string();
-        let file = std::fs::File::open(path).map_err(|e| DataError {
-            file: Some(name.clone()),
-            line: None,
-            message: format!("cannot open: {e}"),
-        })?;
+        let (file, name) = open(path)?;
         Self::from_reader(file, &name)
     }
 
