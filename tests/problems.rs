@@ -447,10 +447,10 @@ fn the_lectures_linear_start_reaches_the_closed_form_minimum() {
     }
 }
 
-/// `Options::threads` splits the fused passes into ranges: the same solve to rounding, with
-/// the row residuals of every row.
+/// `Options::threads` splits the passes into ranges of blocks: the same solve to rounding, with
+/// the row residuals of every row, on the fused and on the block-by-block path.
 #[test]
-fn threaded_fused_passes_give_the_single_thread_solution() {
+fn threaded_passes_give_the_single_thread_solution() {
     let (he, _) = hand_eye_data(41, 30_000, 60.0, 1e-3);
     let (reg, _) = registration_data(42, 30_000, 1e-3);
     let (pl, _, _) = plane_data(43, 30_000, 1e-3);
@@ -459,16 +459,24 @@ fn threaded_fused_passes_give_the_single_thread_solution() {
             threads,
             ..Options::default()
         });
-        (
+        // The block-by-block passes too: dual numbers, and a robust loss.
+        let dual = Method::LevenbergMarquardt.with_options(Options {
+            threads,
+            jacobian: JacobianSource::AutoDiff,
+            loss: nlls::Loss::Huber(0.002),
+            ..Options::default()
+        });
+        [
             he.fit_v2(&lm, None).unwrap().solution,
             reg.fit(&lm, None).unwrap().solution,
             pl.fit(&lm, None).unwrap().solution,
-        )
+            he.fit_v2(&dual, None).unwrap().solution,
+        ]
     };
     let one = solve(1);
     for threads in [2, 3] {
         let many = solve(threads);
-        for (a, b) in [(&one.0, &many.0), (&one.1, &many.1), (&one.2, &many.2)] {
+        for (a, b) in one.iter().zip(&many) {
             assert!(
                 (a.report.final_cost - b.report.final_cost).abs() <= 1e-12 * a.report.final_cost,
                 "{threads} threads: cost {} vs {}",

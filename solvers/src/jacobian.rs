@@ -73,6 +73,49 @@ pub trait BlockJacobian {
 /// The problem's own closed-form Jacobian.
 pub(crate) struct AnalyticJacobian<'p, P>(pub(crate) &'p P);
 
+// By hand: `derive(Clone)` would ask `P: Clone`, but only `&P` is held.
+impl<P> Clone for AnalyticJacobian<'_, P> {
+    fn clone(&self) -> Self {
+        Self(self.0)
+    }
+}
+
+impl<P, const N: usize> Clone for AutoDiffFixed<'_, P, N> {
+    fn clone(&self) -> Self {
+        Self {
+            problem: self.problem,
+            seeds: self.seeds.clone(),
+            params: self.params.clone(),
+            res: self.res.clone(),
+        }
+    }
+}
+
+impl<P> Clone for AutoDiffColumns<'_, P> {
+    fn clone(&self) -> Self {
+        Self {
+            problem: self.problem,
+            delta: self.delta.clone(),
+            params: self.params.clone(),
+            res: self.res.clone(),
+        }
+    }
+}
+
+impl<P> Clone for NumericJacobian<'_, P> {
+    fn clone(&self) -> Self {
+        Self {
+            problem: self.problem,
+            plus: self.plus.clone(),
+            minus: self.minus.clone(),
+            step: self.step.clone(),
+            delta: self.delta.clone(),
+            rp: self.rp.clone(),
+            rm: self.rm.clone(),
+        }
+    }
+}
+
 impl<P: Problem> BlockJacobian for AnalyticJacobian<'_, P> {
     fn prepare(&mut self, _x: &[f64]) {}
     fn is_analytic(&self) -> bool {
@@ -254,7 +297,8 @@ impl<P: Problem> BlockJacobian for NumericJacobian<'_, P> {
 /// Receives the block evaluator chosen for a source; lets callers stay generic over it.
 pub(crate) trait WithBlockJacobian<'p> {
     type Output;
-    fn call<E: BlockJacobian + 'p>(self, evaluator: E) -> Self::Output;
+    /// `evaluator` can be cloned, one per thread of a pass.
+    fn call<E: BlockJacobian + Clone + Send + 'p>(self, evaluator: E) -> Self::Output;
 }
 
 /// Builds the evaluator for a resolved `source` and hands it to `f`.
@@ -313,7 +357,7 @@ impl<'p> Linearizer<'p> {
         struct Boxed;
         impl<'p> WithBlockJacobian<'p> for Boxed {
             type Output = Box<dyn BlockJacobian + 'p>;
-            fn call<E: BlockJacobian + 'p>(self, e: E) -> Self::Output {
+            fn call<E: BlockJacobian + Clone + Send + 'p>(self, e: E) -> Self::Output {
                 Box::new(e)
             }
         }

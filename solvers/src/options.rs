@@ -81,11 +81,11 @@ pub struct Options {
     /// parameter (it ran off onto a plateau), retry once from the start with geodesic acceleration and keep the lower
     /// cost. Applies with the QR linear solver and the trivial loss. Default on.
     pub geodesic_acceleration: bool,
-    /// Threads for the problem's fused normal-equation passes ([`Problem::normal_equations`](crate::Problem::normal_equations)):
-    /// the blocks are split into contiguous ranges, one per thread, and the partial sums added
-    /// in order, so a given thread count always gives the same bits. Other passes run on
-    /// the calling thread. Ranges are at least 8192 blocks, so small problems stay on one
-    /// thread. Default 1.
+    /// Threads for the passes over the blocks (the linearizations, fused or block by block,
+    /// and the cost): the blocks are split into contiguous ranges, one per thread, and the
+    /// partial sums added in order, so a given thread count always gives the same bits. Ranges
+    /// are at least 8192 blocks, so small problems stay on one thread. The stacked QR path
+    /// runs on the calling thread. Default 1.
     pub threads: usize,
 }
 

@@ -145,8 +145,8 @@ pub struct FitArgs {
     /// Iteration limit.
     #[arg(long, default_value_t = Options::default().max_iterations)]
     pub max_iterations: usize,
-    /// Threads for the solve's passes over the rows (the modules' fused normal equations;
-    /// ranges of at least 8192 rows). Reading the file always uses every core.
+    /// Threads for the solve's passes over the rows (ranges of at least 8192 rows). Reading
+    /// the file always uses every core.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=256))]
     pub threads: u64,
     /// Print exactly one JSON object on stdout.
