@@ -372,6 +372,7 @@ where
     let bytes = chunk.bytes.as_slice();
     let mut rows = Vec::with_capacity(bytes.len() / (12 * N).max(1));
     let mut fields: Vec<&[u8]> = Vec::with_capacity(l.fields + 1);
+    let mut values = vec![0.0; l.fields];
     let mut record = csv::ByteRecord::new();
     let mut start = 0;
     let mut line = chunk.first_line;
@@ -383,7 +384,10 @@ where
         }
         let is_blank =
             |f: &[&[u8]]| f.len() <= 1 && f.first().is_none_or(|f| f.trim_ascii().is_empty());
-        if memchr::memchr2(b'"', b'\r', text).is_none() {
+        if parse_plain_line(text, &mut values) {
+            let row = std::array::from_fn(|k| values[l.order[k]]);
+            rows.push((l.convert)(row).map_err(|m| DataError::at(l.name, Some(line), m))?);
+        } else if memchr::memchr2(b'"', b'\r', text).is_none() {
             fields.clear();
             let mut from = 0;
             for comma in memchr::memchr_iter(b',', text) {
@@ -420,6 +424,33 @@ where
         line += 1;
     }
     Ok(rows)
+}
+
+/// The common case, in one sweep: `values.len()` finite numbers separated by single commas and
+/// nothing else (no spaces, quotes or empty fields). lexical-core parses each number from where
+/// the last one ended and must stop exactly at a comma or the line's end, so the fields need
+/// not be found first. Anything else returns false and takes the general path, which gives the
+/// same values (tested) and the error messages.
+fn parse_plain_line(text: &[u8], values: &mut [f64]) -> bool {
+    let mut pos = 0;
+    let last = values.len().wrapping_sub(1);
+    for (k, v) in values.iter_mut().enumerate() {
+        let Ok((x, used)) = lexical_core::parse_partial::<f64>(&text[pos..]) else {
+            return false;
+        };
+        let end = pos + used;
+        let delimited = if k == last {
+            end == text.len()
+        } else {
+            text.get(end) == Some(&b',')
+        };
+        if used == 0 || !delimited || !x.is_finite() {
+            return false;
+        }
+        *v = x;
+        pos = end + 1;
+    }
+    !values.is_empty()
 }
 
 /// One row's fields as numbers in the order of the layout's columns.
@@ -548,6 +579,28 @@ mod tests {
         ) {
             let std: Option<f64> = text.parse().ok();
             proptest::prop_assert_eq!(std.map(f64::to_bits), parse_number(text.as_bytes()).map(f64::to_bits));
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(20_000))]
+        /// A line the one-sweep path accepts holds exactly the fields `f64::from_str` reads,
+        /// with the same bits; lines it refuses go the general way.
+        #[test]
+        fn plain_lines_parse_as_their_fields(
+            fields in proptest::collection::vec("[0-9.eE+\\-inf ]{0,8}|[+-]?[0-9]{1,19}(\\.[0-9]{0,19})?([eE][+-]?[0-9]{1,3})?", 1..4)
+        ) {
+            let line = fields.join(",");
+            let mut values = vec![0.0; fields.len()];
+            if parse_plain_line(line.as_bytes(), &mut values) {
+                for (f, v) in fields.iter().zip(&values) {
+                    let std: f64 = f.parse().expect("accepted fields are numbers");
+                    proptest::prop_assert_eq!(std.to_bits(), v.to_bits(), "{:?}", f);
+                }
+            } else {
+                let all_plain = fields.iter().all(|f| f.parse::<f64>().is_ok_and(f64::is_finite) && f.trim() == f);
+                proptest::prop_assert!(!all_plain || fields.iter().any(|f| f.is_empty()), "refused {:?}", line);
+            }
         }
     }
 
