@@ -35,20 +35,19 @@ pub(crate) trait Pass {
 
 pub(crate) struct BlockPass<'p, P, E> {
     problem: &'p P,
-    eval: E,
     loss: Loss,
-    threads: usize,
-    r: Vec<f64>,
-    j: Vec<f64>,
-    /// Evaluators with their buffers for the other threads of a pass (`threads − 1`).
-    helpers: Vec<Helper<E>>,
+    /// One evaluator with its buffers per thread of a pass; the first is the calling thread's.
+    workers: Vec<Worker<E>>,
 }
 
-/// One more thread's evaluator and buffers.
-struct Helper<E> {
+/// A thread's evaluator, block buffers and partial sums of `JᵀJ` and `Jᵀr`, allocated once per
+/// solve.
+struct Worker<E> {
     eval: E,
     r: Vec<f64>,
     j: Vec<f64>,
+    h: Vec<f64>,
+    g: Vec<f64>,
 }
 
 /// Builds the pass for `problem` with a resolved `source`.
@@ -68,22 +67,25 @@ pub(crate) fn make_pass<'p, P: Problem>(
         fn call<E: BlockJacobian + Clone + Send + 'p>(self, eval: E) -> Self::Output {
             let b = self.problem.block_size();
             let n = self.problem.manifold().tangent_size();
-            let threads = split_threads(self.threads, self.problem.num_blocks());
-            let helpers = (1..threads)
-                .map(|_| Helper {
+            // Ranges of at least this many blocks: below it, spawning costs more than it saves.
+            const MIN_BLOCKS_PER_THREAD: usize = 8192;
+            let threads = self
+                .threads
+                .min(self.problem.num_blocks() / MIN_BLOCKS_PER_THREAD)
+                .max(1);
+            let workers = (0..threads)
+                .map(|_| Worker {
                     eval: eval.clone(),
                     r: vec![0.0; b],
                     j: vec![0.0; b * n],
+                    h: vec![0.0; n * n],
+                    g: vec![0.0; n],
                 })
                 .collect();
             Box::new(BlockPass {
                 problem: self.problem,
-                eval,
                 loss: self.loss,
-                threads,
-                r: vec![0.0; b],
-                j: vec![0.0; b * n],
-                helpers,
+                workers,
             })
         }
     }
@@ -98,22 +100,67 @@ pub(crate) fn make_pass<'p, P: Problem>(
     )
 }
 
-/// Fewest blocks a thread of a pass takes: below this, spawning costs more than it saves.
-const MIN_BLOCKS_PER_THREAD: usize = 8192;
+/// Runs `work` on each worker's contiguous range of the `blocks` blocks, with that range's
+/// part of `squared_norms` (empty if `squared_norms` is), worker 0 on the calling thread and
+/// the others on scoped threads; hands the results to `combine` in range order.
+fn on_ranges<E: Send, T: Send>(
+    workers: &mut [Worker<E>],
+    blocks: usize,
+    squared_norms: &mut [f64],
+    work: impl Fn(&mut Worker<E>, std::ops::Range<usize>, &mut [f64]) -> T + Sync,
+    mut combine: impl FnMut(T),
+) {
+    let count = workers.len();
+    let per = blocks.div_ceil(count);
+    let with_norms = !squared_norms.is_empty();
+    let mut rest = squared_norms;
+    let mut parts = workers.iter_mut().enumerate().map(|(k, w)| {
+        let range = (k * per).min(blocks)..((k + 1) * per).min(blocks);
+        let take = if with_norms { range.len() } else { 0 };
+        let (norms, tail) = std::mem::take(&mut rest).split_at_mut(take);
+        rest = tail;
+        (w, range, norms)
+    });
+    let (w0, range0, norms0) = parts.next().expect("a pass has at least one worker");
+    if count == 1 {
+        combine(work(w0, range0, norms0));
+        return;
+    }
+    let work = &work;
+    std::thread::scope(|s| {
+        let others: Vec<_> = parts
+            .map(|(w, range, norms)| s.spawn(move || work(w, range, norms)))
+            .collect();
+        combine(work(w0, range0, norms0));
+        for other in others {
+            combine(
+                other
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+            );
+        }
+    });
+}
 
-/// How many threads a pass over `blocks` blocks uses when `threads` are allowed.
-fn split_threads(threads: usize, blocks: usize) -> usize {
-    threads.min(blocks / MIN_BLOCKS_PER_THREAD).max(1)
+/// Adds a part's cost to the running total; the first error in range order wins.
+fn add_cost(total: &mut Result<f64, EvalError>, part: Result<f64, EvalError>) {
+    if let Ok(t) = total {
+        match part {
+            Ok(c) => *t += c,
+            Err(e) => *total = Err(e),
+        }
+    }
 }
 
 impl<P: Problem, E: BlockJacobian> BlockPass<'_, P, E> {
     /// The first block whose residual is not finite at `x` (for the error message).
     fn first_bad_block(&mut self, x: &[f64]) -> EvalError {
+        let r = &mut self.workers[0].r;
         for i in 0..self.problem.num_blocks() {
-            if let Err(e) = self.problem.residual(x, i, &mut self.r) {
+            if let Err(e) = self.problem.residual(x, i, r) {
                 return e;
             }
-            if self.r.iter().any(|v| !v.is_finite()) {
+            if r.iter().any(|v| !v.is_finite()) {
                 return EvalError::NonFinite { block: i };
             }
         }
@@ -131,31 +178,22 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
 
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError> {
         let (problem, loss, blocks) = (self.problem, self.loss, self.problem.num_blocks());
-        let cost = if self.helpers.is_empty() {
-            cost_of_blocks(problem, loss, x, 0..blocks, &mut self.r)?
-        } else {
-            let per = blocks.div_ceil(self.threads);
-            let r = &mut self.r;
-            std::thread::scope(|s| {
-                let others: Vec<_> = self
-                    .helpers
-                    .iter_mut()
-                    .enumerate()
-                    .map(|(k, w)| {
-                        let range = ((k + 1) * per).min(blocks)..((k + 2) * per).min(blocks);
-                        s.spawn(move || cost_of_blocks(problem, loss, x, range, &mut w.r))
-                    })
-                    .collect();
-                let mut result = cost_of_blocks(problem, loss, x, 0..per, r);
-                for other in others {
-                    let part = other
-                        .join()
-                        .unwrap_or_else(|p| std::panic::resume_unwind(p));
-                    result = result.and_then(|c| Ok(c + part?));
+        let mut cost = Ok(0.0);
+        on_ranges(
+            &mut self.workers,
+            blocks,
+            &mut [],
+            |w, range, _| {
+                let mut c = 0.0;
+                for i in range {
+                    problem.residual(x, i, &mut w.r)?;
+                    c += loss.correct(&mut w.r, None, 0);
                 }
-                result
-            })?
-        };
+                Ok(c)
+            },
+            |part| add_cost(&mut cost, part),
+        );
+        let cost = cost?;
         // NaN and ∞ propagate into the sum: one test per pass, not per block.
         if cost.is_finite() {
             Ok(cost)
@@ -171,87 +209,56 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
         g: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
-        if self.eval.is_analytic() && self.loss == Loss::Trivial {
-            h.fill(0.0);
-            g.fill(0.0);
-            if let Some(result) =
-                fused_normal_equations(self.problem, x, self.threads, h, g, squared_norms)
-            {
-                let cost = result?;
-                let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
-                return if finite {
-                    Ok(cost)
-                } else {
-                    Err(self.first_bad_block(x))
-                };
-            }
+        let (problem, loss, blocks) = (self.problem, self.loss, self.problem.num_blocks());
+        let mut cost = Ok(0.0);
+        // The problem's fused path, where it has one (it returns `None` otherwise).
+        let mut fused = self.workers[0].eval.is_analytic() && loss == Loss::Trivial;
+        if fused {
+            on_ranges(
+                &mut self.workers,
+                blocks,
+                squared_norms,
+                |w, range, norms| {
+                    w.h.fill(0.0);
+                    w.g.fill(0.0);
+                    problem.normal_equations(x, range, &mut w.h, &mut w.g, norms)
+                },
+                |part| match part {
+                    Some(c) => add_cost(&mut cost, c),
+                    None => fused = false,
+                },
+            );
         }
-        let n = g.len();
+        if !fused {
+            cost = Ok(0.0);
+            on_ranges(
+                &mut self.workers,
+                blocks,
+                squared_norms,
+                |w, range, norms| {
+                    w.h.fill(0.0);
+                    w.g.fill(0.0);
+                    w.eval.prepare(x);
+                    accumulate_blocks(problem, loss, x, w, range.start, norms)
+                },
+                |part| add_cost(&mut cost, part),
+            );
+        }
+        let cost = cost?;
+        // The parts' sums, in range order.
         h.fill(0.0);
         g.fill(0.0);
-        let (problem, loss, blocks) = (self.problem, self.loss, self.problem.num_blocks());
-        let cost = if self.helpers.is_empty() {
-            self.eval.prepare(x);
-            let (r, j) = (&mut self.r, &mut self.j);
-            accumulate_blocks(
-                problem,
-                &mut self.eval,
-                loss,
-                x,
-                0,
-                r,
-                j,
-                h,
-                g,
-                squared_norms,
-            )?
-        } else {
-            // Contiguous ranges, one per thread, each into its own sums; added in range order.
-            let per = blocks.div_ceil(self.threads);
-            let (first, rest) = squared_norms.split_at_mut(per);
-            let (hn, gn) = (h.len(), g.len());
-            let (eval, r, j) = (&mut self.eval, &mut self.r, &mut self.j);
-            std::thread::scope(|s| {
-                let others: Vec<_> = self
-                    .helpers
-                    .iter_mut()
-                    .zip(rest.chunks_mut(per))
-                    .enumerate()
-                    .map(|(k, (w, norms))| {
-                        s.spawn(move || {
-                            let (mut hk, mut gk) = (vec![0.0; hn], vec![0.0; gn]);
-                            w.eval.prepare(x);
-                            let (e, r, j) = (&mut w.eval, &mut w.r, &mut w.j);
-                            let start = (k + 1) * per;
-                            accumulate_blocks(
-                                problem, e, loss, x, start, r, j, &mut hk, &mut gk, norms,
-                            )
-                            .map(|c| (c, hk, gk))
-                        })
-                    })
-                    .collect();
-                eval.prepare(x);
-                let mut result = accumulate_blocks(problem, eval, loss, x, 0, r, j, h, g, first);
-                for other in others {
-                    let part = other
-                        .join()
-                        .unwrap_or_else(|p| std::panic::resume_unwind(p));
-                    result = match (result, part) {
-                        (Ok(cost), Ok((c, hk, gk))) => {
-                            h.iter_mut().zip(&hk).for_each(|(a, b)| *a += b);
-                            g.iter_mut().zip(&gk).for_each(|(a, b)| *a += b);
-                            Ok(cost + c)
-                        }
-                        (Err(e), _) | (_, Err(e)) => Err(e),
-                    };
+        for w in &self.workers {
+            h.iter_mut().zip(&w.h).for_each(|(a, b)| *a += b);
+            g.iter_mut().zip(&w.g).for_each(|(a, b)| *a += b);
+        }
+        if !fused {
+            // Only the upper triangle was summed: mirror it.
+            let n = g.len();
+            for a in 0..n {
+                for c in 0..a {
+                    h[a * n + c] = h[c * n + a];
                 }
-                result
-            })?
-        };
-        // Only the upper triangle was summed: mirror it.
-        for a in 0..n {
-            for c in 0..a {
-                h[a * n + c] = h[c * n + a];
             }
         }
         let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
@@ -268,21 +275,22 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
         jr: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
-        let b = self.r.len();
-        let n = self.j.len() / b.max(1);
+        let Worker { eval, r, j, .. } = &mut self.workers[0];
+        let b = r.len();
+        let n = j.len() / b.max(1);
         let m = self.problem.num_blocks() * b;
-        self.eval.prepare(x);
+        eval.prepare(x);
         let mut cost = 0.0;
         for (i, norm) in squared_norms.iter_mut().enumerate() {
-            self.eval.linearize(x, i, &mut self.r, &mut self.j)?;
-            *norm = self.r.iter().map(|v| v * v).sum();
-            cost += self.loss.correct(&mut self.r, Some(&mut self.j), n);
+            eval.linearize(x, i, r, j)?;
+            *norm = r.iter().map(|v| v * v).sum();
+            cost += self.loss.correct(r, Some(j), n);
             for k in 0..b {
                 let row = i * b + k;
                 for c in 0..n {
-                    jr[c * m + row] = self.j[k * n + c];
+                    jr[c * m + row] = j[k * n + c];
                 }
-                jr[n * m + row] = self.r[k];
+                jr[n * m + row] = r[k];
             }
         }
         let finite = cost.is_finite() && jr.iter().all(|v| v.is_finite());
@@ -294,7 +302,7 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
     }
 
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
-        let b = self.r.len();
+        let b = self.problem.block_size();
         for i in 0..self.problem.num_blocks() {
             self.problem.residual(x, i, &mut out[i * b..(i + 1) * b])?;
         }
@@ -306,37 +314,18 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
     }
 }
 
-/// ½Σρ(‖r_i‖²) over the blocks in `range`.
-fn cost_of_blocks<P: Problem>(
-    problem: &P,
-    loss: Loss,
-    x: &[f64],
-    range: std::ops::Range<usize>,
-    r: &mut [f64],
-) -> Result<f64, EvalError> {
-    let mut cost = 0.0;
-    for i in range {
-        problem.residual(x, i, r)?;
-        cost += loss.correct(r, None, 0);
-    }
-    Ok(cost)
-}
-
 /// Adds the upper triangle of `JᵀJ` and `Jᵀr` of the corrected blocks `first ..` (one per entry
-/// of `squared_norms`, which receives their raw `‖r_i‖²`) into `h` and `g`; returns their cost.
-#[allow(clippy::too_many_arguments)]
+/// of `squared_norms`, which receives their raw `‖r_i‖²`) into the worker's sums; returns their
+/// cost.
 fn accumulate_blocks<P: Problem, E: BlockJacobian>(
     problem: &P,
-    eval: &mut E,
     loss: Loss,
     x: &[f64],
+    w: &mut Worker<E>,
     first: usize,
-    r: &mut [f64],
-    j: &mut [f64],
-    h: &mut [f64],
-    g: &mut [f64],
     squared_norms: &mut [f64],
 ) -> Result<f64, EvalError> {
+    let Worker { eval, r, j, h, g } = w;
     let (b, n) = (problem.block_size(), g.len());
     let trivial = loss == Loss::Trivial;
     let mut cost = 0.0;
@@ -350,7 +339,7 @@ fn accumulate_blocks<P: Problem, E: BlockJacobian>(
                 cost += if trivial {
                     0.5 * *norm
                 } else {
-                    loss.correct(r, Some(&mut *j), n)
+                    loss.correct(r, Some(j), n)
                 };
                 $accumulate(&*r, &*j, &mut *h, &mut *g);
             }
@@ -373,59 +362,6 @@ fn accumulate_blocks<P: Problem, E: BlockJacobian>(
     }
     sizes!(1 2 3 4 5 6 7 8 9 10 11 12);
     Ok(cost)
-}
-
-/// The problem's fused normal equations over all blocks on up to `threads` threads: each takes
-/// a contiguous range of blocks into its own `h` and `g` (the calling thread the first), and
-/// the partial sums are added in range order.
-fn fused_normal_equations<P: Problem>(
-    problem: &P,
-    x: &[f64],
-    threads: usize,
-    h: &mut [f64],
-    g: &mut [f64],
-    squared_norms: &mut [f64],
-) -> Option<Result<f64, EvalError>> {
-    let blocks = problem.num_blocks();
-    let threads = split_threads(threads, blocks);
-    if threads == 1 {
-        return problem.normal_equations(x, 0..blocks, h, g, squared_norms);
-    }
-    let per = blocks.div_ceil(threads);
-    let (first, rest) = squared_norms.split_at_mut(per);
-    let (hn, gn) = (h.len(), g.len());
-    std::thread::scope(|s| {
-        let others: Vec<_> = rest
-            .chunks_mut(per)
-            .enumerate()
-            .map(|(k, norms)| {
-                let start = (k + 1) * per;
-                s.spawn(move || {
-                    let (mut hk, mut gk) = (vec![0.0; hn], vec![0.0; gn]);
-                    let range = start..start + norms.len();
-                    problem
-                        .normal_equations(x, range, &mut hk, &mut gk, norms)
-                        .map(|r| r.map(|c| (c, hk, gk)))
-                })
-            })
-            .collect();
-        let mut result = problem.normal_equations(x, 0..per, h, g, first);
-        for other in others {
-            let part = other
-                .join()
-                .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
-            result = match (result, part) {
-                (Some(Ok(cost)), Some(Ok((c, hk, gk)))) => {
-                    h.iter_mut().zip(&hk).for_each(|(a, b)| *a += b);
-                    g.iter_mut().zip(&gk).for_each(|(a, b)| *a += b);
-                    Some(Ok(cost + c))
-                }
-                (Some(Err(e)), _) | (_, Some(Err(e))) => Some(Err(e)),
-                _ => None,
-            };
-        }
-        result
-    })
 }
 
 /// Adds one block's `JᵀJ` (upper triangle) and `Jᵀr`, the block's `B` rows fused so that each
