@@ -45,9 +45,9 @@ pub(crate) struct LinearModel {
 impl LinearModel {
     pub(crate) fn new(kind: LinearSolver, m: usize, n: usize, keep_jacobian: bool) -> Self {
         let (jr, q_coeff, bs) = if kind == LinearSolver::DenseQr {
-            // Unblocked Householder: for the tall, narrow `[J | r]` of a calibration problem
-            // (thousands of rows, ≤ 20 columns) it is 1.5× faster than faer's recommended
-            // block size (3000 × 10: 0.43 against 0.63 ms).
+            // Unblocked Householder for the tall, narrow `[J | r]` of a calibration problem:
+            // faster than faer's recommended block size there (ver.2 with dual numbers, 1000
+            // poses, `--linear-solver qr`: 4.6 → 4.2 ms for the whole solve).
             let bs = if n < 32 {
                 1
             } else {
