@@ -79,29 +79,15 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
     name: &str,
     columns: [&str; N],
 ) -> Result<Vec<[f64; N]>, DataError> {
-    map_rows(reader, name, columns, Ok)
-}
-
-/// Reads the rows of a CSV source and converts each with `convert`, returning the results in
-/// file order. An `Err(message)` from `convert` becomes a [`DataError`] at that row's line.
-pub fn map_rows<R, T, F, const N: usize>(
-    reader: R,
-    name: &str,
-    columns: [&str; N],
-    convert: F,
-) -> Result<Vec<T>, DataError>
-where
-    R: std::io::Read,
-    T: Send,
-    F: Fn([f64; N]) -> Result<T, String> + Sync,
-{
     let mut rows = Vec::new();
-    for_each_part(reader, name, columns, convert, |part| rows.extend(part))?;
+    for_each_part(reader, name, columns, Ok, |part| rows.extend(part))?;
     Ok(rows)
 }
 
-/// Like [`map_rows`], but hands the converted rows to `sink` a run at a time, in file order,
-/// as soon as they are ready, so the caller can store them as it likes without a second copy.
+/// Reads the rows of a CSV source, converts each with `convert` and hands the results to `sink`
+/// a run at a time, in file order, as soon as they are ready, so the caller can store them as
+/// it likes without a second copy. An `Err(message)` from `convert` becomes a [`DataError`] at
+/// that row's line.
 ///
 /// The source is read in chunks of about 4 MB cut at line ends, which parser threads (one
 /// per core) parse and convert while this thread reads on: a 10⁶-row file is never held as
