@@ -73,6 +73,7 @@ fn hand_eye_v2_json_has_every_key_and_round_trips_through_init() {
         "final_cost",
         "rms_residual",
         "solve_seconds",
+        "load_seconds",
         "total_seconds",
         "estimate",
         "std_errors",

@@ -644,6 +644,46 @@ mod tests {
         );
     }
 
+    /// A source that hands out a few bytes per read, as a pipe may: chunks still end at line
+    /// ends, and a line longer than a chunk grows the buffer.
+    #[test]
+    fn short_reads_and_long_lines_keep_the_rows() {
+        struct Trickle<'a>(&'a [u8], usize);
+        impl std::io::Read for Trickle<'_> {
+            fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+                self.1 = self.1 % 7 + 1;
+                let n = self.1.min(buf.len()).min(self.0.len());
+                buf[..n].copy_from_slice(&self.0[..n]);
+                self.0 = &self.0[n..];
+                Ok(n)
+            }
+        }
+        let rows = CHUNK / 5;
+        let mut text = String::from("x,y\n");
+        for i in 0..rows {
+            text.push_str(&format!("{i},-{i}\n"));
+        }
+        // One line of more than a chunk: leading blanks, which the fields are trimmed of.
+        text.push_str(&" ".repeat(CHUNK + 10));
+        text.push_str("7,8");
+        let parsed = read_rows_from(Trickle(text.as_bytes(), 0), "t.csv", ["x", "y"]).unwrap();
+        assert_eq!(parsed.len(), rows + 1);
+        assert!(
+            parsed[..rows]
+                .iter()
+                .enumerate()
+                .all(|(i, r)| *r == [i as f64, -(i as f64)])
+        );
+        assert_eq!(parsed[rows], [7.0, 8.0]);
+        let bad = text.replace("7,8", "7,8,9");
+        assert_eq!(
+            read_rows_from(Trickle(bad.as_bytes(), 0), "t.csv", ["x", "y"])
+                .unwrap_err()
+                .to_string(),
+            format!("t.csv:{}: 3 fields, expected 2", rows + 2)
+        );
+    }
+
     #[test]
     fn reads_columns_in_any_order() {
         assert_eq!(

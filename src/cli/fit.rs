@@ -195,6 +195,8 @@ pub struct Outcome {
     pub solution: Solution,
     /// Seconds for the start and the solve (parsing excluded).
     pub solve_seconds: f64,
+    /// Seconds for reading, parsing and checking the file.
+    pub load_seconds: f64,
     /// Human-readable warnings.
     pub warnings: Vec<String>,
 }
@@ -248,16 +250,21 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
         return run_once(args, args.quiet);
     }
     run_once(args, true)?; // warm-up
-    let mut times = Vec::new();
+    let (mut solves, mut loads) = (Vec::new(), Vec::new());
     let mut last = None;
     for _ in 0..args.repeat {
         let o = run_once(args, true)?;
-        times.push(o.solve_seconds);
+        solves.push(o.solve_seconds);
+        loads.push(o.load_seconds);
         last = Some(o);
     }
-    times.sort_by(f64::total_cmp);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
     let mut o = last.expect("repeat ≥ 1");
-    o.solve_seconds = times[times.len() / 2];
+    o.solve_seconds = median(solves);
+    o.load_seconds = median(loads);
     Ok(o)
 }
 
@@ -303,6 +310,13 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
         ))
     };
 
+    macro_rules! load {
+        ($module:ty) => {{
+            let t = Instant::now();
+            let data = <$module>::from_csv(&args.file).map_err(data_err)?;
+            (data, t.elapsed().as_secs_f64())
+        }};
+    }
     macro_rules! solve {
         ($fit:expr) => {{
             let t = Instant::now();
@@ -312,7 +326,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     }
     match args.kind {
         Kind::Registration => {
-            let data = Registration::from_csv(&args.file).map_err(data_err)?;
+            let (data, load_seconds) = load!(Registration);
             let start = init
                 .as_ref()
                 .map(|i| i.a_t_b.ok_or_else(|| missing("a_T_b"))?.to_pose("a_T_b"))
@@ -330,11 +344,11 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 estimate,
                 fit.solution,
                 fit.warnings,
-                secs,
+                (load_seconds, secs),
             ))
         }
         Kind::HandEye => {
-            let data = HandEye::from_csv(&args.file).map_err(data_err)?;
+            let (data, load_seconds) = load!(HandEye);
             let start = init
                 .as_ref()
                 .map(|i| {
@@ -359,7 +373,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                     estimate,
                     fit.solution,
                     fit.warnings,
-                    secs,
+                    (load_seconds, secs),
                 ))
             } else {
                 let start = match (start, init.as_ref()) {
@@ -382,12 +396,12 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                     estimate,
                     fit.solution,
                     fit.warnings,
-                    secs,
+                    (load_seconds, secs),
                 ))
             }
         }
         Kind::Plane => {
-            let data = Plane::from_csv(&args.file).map_err(data_err)?;
+            let (data, load_seconds) = load!(Plane);
             let start = match init.as_ref() {
                 Some(i) => Some(PlaneEstimate {
                     normal: Vector3::from(i.normal.ok_or_else(|| missing("normal"))?),
@@ -402,7 +416,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 Estimate::Plane(fit.estimate),
                 fit.solution,
                 fit.warnings,
-                secs,
+                (load_seconds, secs),
             ))
         }
     }
@@ -414,7 +428,7 @@ fn outcome(
     estimate: Estimate,
     solution: Solution,
     fit_warnings: Vec<String>,
-    solve_seconds: f64,
+    (load_seconds, solve_seconds): (f64, f64),
 ) -> Outcome {
     let mut warnings = fit_warnings;
     if !solution.report.is_usable() {
@@ -434,6 +448,7 @@ fn outcome(
         estimate,
         solution,
         solve_seconds,
+        load_seconds,
         warnings,
     }
 }

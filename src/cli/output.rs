@@ -107,6 +107,7 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         "rms_residual": o.solution.rms_block_norm(),
         "max_residual": o.solution.block_norms.iter().copied().fold(0.0, f64::max),
         "solve_seconds": o.solve_seconds,
+        "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
         "estimate": estimate_json(&o.estimate),
         "std_errors": std_errors_json(&std_errors(o)),
@@ -255,8 +256,8 @@ pub fn human(o: &Outcome, total_seconds: f64) -> String {
         r.final_cost
     ));
     out.push_str(&format!(
-        "time               solve {:.6} s, total {:.6} s\n",
-        o.solve_seconds, total_seconds
+        "time               load {:.6} s, solve {:.6} s, total {:.6} s\n",
+        o.load_seconds, o.solve_seconds, total_seconds
     ));
     for w in &o.warnings {
         out.push_str(&format!("warning: {w}\n"));
