@@ -208,7 +208,7 @@ fn every_module_and_option_runs() {
 #[test]
 fn bad_files_get_one_line_errors_and_exit_2() {
     let dir = temp_dir("bad");
-    let cases: [(&str, &[u8], &str); 10] = [
+    let cases: [(&str, &[u8], &str); 11] = [
         ("empty.csv", b"", "empty"),
         ("header.csv", b"x,y,z\n", "no data rows"),
         ("cols.csv", b"x,y\n1,2\n", ":1: missing column"),
@@ -228,6 +228,11 @@ fn bad_files_get_one_line_errors_and_exit_2() {
             "inf.csv",
             b"x,y,z\n1,2,3\n1,inf,3\n",
             ":3: column y: not finite",
+        ),
+        (
+            "huge.csv",
+            b"x,y,z\n1,2,3\n1,2,-1e300\n",
+            ":3: column z: -1e300 is too large",
         ),
         (
             "garbage.csv",
@@ -268,6 +273,54 @@ fn bad_files_get_one_line_errors_and_exit_2() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(out.stdout.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// One row a hundred metres off among a thousand with millimetre noise: plain least squares
+/// follows it, and the output says so; a robust loss at the suggested scale does not.
+#[test]
+fn a_dominating_outlier_is_warned_about() {
+    let dir = temp_dir("outlier");
+    let p = dir.join("he.csv");
+    let s = write_hand_eye(&p, 9, 1000);
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut fields: Vec<String> = lines[6].split(',').map(String::from).collect();
+    fields[8] = "100".into();
+    lines[6] = fields.join(",");
+    std::fs::write(&p, lines.join("\n")).unwrap();
+    let file = p.to_str().unwrap();
+    let plain = json_of(&nlls(&["fit", "hand-eye", file, "--json"]));
+    let warnings = plain["warnings"].as_array().unwrap();
+    let warning = warnings
+        .iter()
+        .filter_map(Value::as_str)
+        .find(|w| w.contains("of the squared residuals and pull"))
+        .unwrap_or_else(|| panic!("no outlier warning: {warnings:?}"));
+    assert_eq!(plain["outlier_rows"][0], 5);
+    let scale = warning
+        .split("--loss ")
+        .nth(1)
+        .and_then(|w| w.split(',').next())
+        .unwrap();
+    let robust = json_of(&nlls(&["fit", "hand-eye", file, "--json", "--loss", scale]));
+    assert!(robust["warnings"].as_array().unwrap().is_empty());
+    let t = |v: &Value| -> Vec<f64> {
+        v["estimate"]["c_T_arm"]["t"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let truth = s.truth.c_t_arm.translation.vector;
+    let error = |v: &Value| {
+        let e = t(v);
+        ((e[0] - truth.x).powi(2) + (e[1] - truth.y).powi(2) + (e[2] - truth.z).powi(2)).sqrt()
+    };
+    // The plain fit is off by far more than the noise; the robust one within a few mm.
+    assert!(error(&plain) > 0.01, "plain error {}", error(&plain));
+    assert!(error(&robust) < 0.003, "robust error {}", error(&robust));
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -28,7 +28,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, for_each_part, open};
+use crate::io::{DataError, MAX_MAGNITUDE, for_each_part, is_usable, open};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{
     Moments, Registration, accumulate_pose_moments, fit_pairs, rotate_transposed,
@@ -64,7 +64,8 @@ impl HandEye {
     pub const COLUMNS: [&'static str; 10] =
         ["tx", "ty", "tz", "qw", "qx", "qy", "qz", "cx", "cy", "cz"];
 
-    /// Poses and measurements; the same number of each, at least one, all finite.
+    /// Poses and measurements; the same number of each, at least one, all finite and within
+    /// ±[`MAX_MAGNITUDE`].
     pub fn new(arm_t_h: Vec<Isometry3<f64>>, c_p: Vec<[f64; 3]>) -> Result<Self, DataError> {
         if arm_t_h.len() != c_p.len() {
             return Err(DataError::new(format!(
@@ -82,9 +83,11 @@ impl HandEye {
                 .iter()
                 .chain(&arm[i].0)
                 .chain(&arm[i].1)
-                .any(|v| !v.is_finite())
+                .any(|&v| !is_usable(v))
         }) {
-            return Err(DataError::new(format!("pose {i} is not finite")));
+            return Err(DataError::new(format!(
+                "pose {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
+            )));
         }
         Ok(Self { arm, c_p })
     }

@@ -70,6 +70,17 @@ pub fn open(path: &Path) -> Result<(std::fs::File, String), DataError> {
     }
 }
 
+/// The largest magnitude a measurement may have. Least squares squares the residuals, and
+/// beyond about 1.3e154 a square overflows `f64`: such a value can only be a broken record
+/// (no calibration measures 10¹⁵⁰ metres), so it is refused where it is read, with its line,
+/// rather than surfacing as a non-finite start or cost.
+pub const MAX_MAGNITUDE: f64 = 1e150;
+
+/// Finite and within [`MAX_MAGNITUDE`].
+pub(crate) fn is_usable(v: f64) -> bool {
+    v.is_finite() && v.abs() <= MAX_MAGNITUDE
+}
+
 /// Bytes per chunk of lines handed to a parser thread.
 const CHUNK: usize = 4 << 20;
 
@@ -430,7 +441,7 @@ fn parse_plain_line(text: &[u8], values: &mut [f64]) -> bool {
         } else {
             text.get(end) == Some(&b',')
         };
-        if used == 0 || !delimited || !x.is_finite() {
+        if used == 0 || !delimited || !is_usable(x) {
             return false;
         }
         *v = x;
@@ -471,6 +482,17 @@ where
                 l.name,
                 Some(line),
                 format!("column {}: not finite: {}", l.columns[k], text()),
+            ));
+        }
+        if !is_usable(v) {
+            return Err(DataError::at(
+                l.name,
+                Some(line),
+                format!(
+                    "column {}: {} is too large (beyond ±{MAX_MAGNITUDE:e} its square overflows)",
+                    l.columns[k],
+                    text()
+                ),
             ));
         }
         row[k] = v;
@@ -584,7 +606,7 @@ mod tests {
                     proptest::prop_assert_eq!(std.to_bits(), v.to_bits(), "{:?}", f);
                 }
             } else {
-                let all_plain = fields.iter().all(|f| f.parse::<f64>().is_ok_and(f64::is_finite) && f.trim() == f);
+                let all_plain = fields.iter().all(|f| f.parse::<f64>().is_ok_and(is_usable) && f.trim() == f);
                 proptest::prop_assert!(!all_plain || fields.iter().any(|f| f.is_empty()), "refused {:?}", line);
             }
         }
@@ -707,6 +729,11 @@ mod tests {
         );
         assert_eq!(e("x,y\n1,NaN\n"), "t.csv:2: column y: not finite: NaN");
         assert_eq!(e("x,y\n1,inf\n"), "t.csv:2: column y: not finite: inf");
+        assert_eq!(
+            e("x,y\n1,2\n-1e151,2\n"),
+            "t.csv:3: column x: -1e151 is too large (beyond ±1e150 its square overflows)"
+        );
+        assert_eq!(parse("x,y\n1e150,-1e150\n").unwrap(), vec![[1e150, -1e150]]);
         assert!(parse("x,y\n\u{0}\u{1}\u{2},\u{ff}\n").is_err());
     }
 }

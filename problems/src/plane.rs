@@ -17,7 +17,7 @@
 //! ```
 
 use crate::geometry::{UnitSphere, tangent_basis};
-use crate::io::{DataError, read_rows, read_rows_from};
+use crate::io::{DataError, MAX_MAGNITUDE, is_usable, read_rows, read_rows_from};
 use crate::observability::{PLANE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
 use crate::{Fit, FitError};
 use nalgebra::Vector3;
@@ -43,13 +43,15 @@ impl Plane {
     /// The CSV columns: `x,y,z`.
     pub const COLUMNS: [&'static str; 3] = ["x", "y", "z"];
 
-    /// Points, at least one, all finite.
+    /// Points, at least one, all finite and within ±[`MAX_MAGNITUDE`].
     pub fn new(points: Vec<[f64; 3]>) -> Result<Self, DataError> {
         if points.is_empty() {
             return Err(DataError::new("no points"));
         }
-        if let Some(i) = points.iter().position(|p| p.iter().any(|v| !v.is_finite())) {
-            return Err(DataError::new(format!("point {i} is not finite")));
+        if let Some(i) = points.iter().position(|p| p.iter().any(|&v| !is_usable(v))) {
+            return Err(DataError::new(format!(
+                "point {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
+            )));
         }
         Ok(Self { points })
     }

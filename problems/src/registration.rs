@@ -23,7 +23,7 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, for_each_part, open};
+use crate::io::{DataError, MAX_MAGNITUDE, for_each_part, is_usable, open};
 use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
@@ -41,7 +41,7 @@ impl Registration {
     /// The CSV columns: `ax,ay,az,bx,by,bz`.
     pub const COLUMNS: [&'static str; 6] = ["ax", "ay", "az", "bx", "by", "bz"];
 
-    /// Point pairs; both lists the same length, every value finite.
+    /// Point pairs; both lists the same length, every value finite and within ±[`MAX_MAGNITUDE`].
     pub fn new(a: Vec<[f64; 3]>, b: Vec<[f64; 3]>) -> Result<Self, DataError> {
         if a.len() != b.len() {
             return Err(DataError::new(format!(
@@ -56,10 +56,10 @@ impl Registration {
         if let Some(i) = a
             .iter()
             .chain(&b)
-            .position(|p| p.iter().any(|v| !v.is_finite()))
+            .position(|p| p.iter().any(|&v| !is_usable(v)))
         {
             return Err(DataError::new(format!(
-                "point {} is not finite",
+                "point {} is not finite or beyond ±{MAX_MAGNITUDE:e}",
                 i % a.len()
             )));
         }
