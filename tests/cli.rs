@@ -262,6 +262,36 @@ fn bad_files_get_one_line_errors_and_exit_2() {
     let out = nlls(&["fit", "hand-eye", q.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("q.csv:3: quaternion"));
+    // Bad starting guesses are bad input too, and their errors name the init file.
+    let he = dir.join("he.csv");
+    write_hand_eye(&he, 4, 50);
+    for (init, expect) in [
+        (
+            r#"{"c_T_arm": {"t": [1e300, 0, 0], "q_wxyz": [1, 0, 0, 0]}}"#,
+            "init.json: c_T_arm: 1e300 is beyond",
+        ),
+        (
+            r#"{"c_T_arm": {"t": [0, 0, 0], "q_wxyz": [0, 0, 0, 0]}}"#,
+            "init.json: c_T_arm: the quaternion norm is 0",
+        ),
+        (r#"{"c_T_arm": 3}"#, "init.json:1: invalid type"),
+    ] {
+        let i = dir.join("init.json");
+        std::fs::write(&i, init).unwrap();
+        let out = nlls(&[
+            "fit",
+            "hand-eye",
+            he.to_str().unwrap(),
+            "--init",
+            i.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{init}: {err}");
+        assert!(
+            out.stdout.is_empty() && err.contains(expect),
+            "{init}: {err}"
+        );
+    }
     // A file that parses but cannot determine a plane: solve failure, exit 1.
     let c = dir.join("collinear.csv");
     std::fs::write(&c, "x,y,z\n1,2,3\n2,4,6\n3,6,9\n").unwrap();

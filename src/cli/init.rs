@@ -3,6 +3,7 @@
 
 use super::CliError;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nlls::problems::io::MAX_MAGNITUDE;
 use serde::Deserialize;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -40,8 +41,28 @@ impl InitFile {
         let name = path.display();
         let text = std::fs::read_to_string(path)
             .map_err(|e| CliError::BadInput(format!("{name}: cannot read: {e}")))?;
-        serde_json::from_str(&text)
-            .map_err(|e| CliError::BadInput(format!("{name}:{}: {e}", e.line())))
+        let init: Self = serde_json::from_str(&text)
+            .map_err(|e| CliError::BadInput(format!("{name}:{}: {e}", e.line())))?;
+        init.check()
+            .map_err(|e| CliError::BadInput(format!("{name}: {e}")))?;
+        Ok(init)
+    }
+
+    /// Every value within ±[`MAX_MAGNITUDE`], as for the data, and every quaternion near unit.
+    fn check(&self) -> Result<(), String> {
+        let values = |key: &str, v: &[f64]| match v.iter().find(|v| v.abs() > MAX_MAGNITUDE) {
+            Some(v) => Err(format!("{key}: {v:e} is beyond ±{MAX_MAGNITUDE:e}")),
+            None => Ok(()),
+        };
+        for (key, pose) in [("a_T_b", &self.a_t_b), ("c_T_arm", &self.c_t_arm)] {
+            if let Some(p) = pose {
+                values(key, &p.t)?;
+                p.to_pose(key).map_err(|e| e.to_string())?;
+            }
+        }
+        values("h_p", self.h_p.as_ref().map_or(&[], |v| &v[..]))?;
+        values("normal", self.normal.as_ref().map_or(&[], |v| &v[..]))?;
+        values("offset", self.offset.as_slice())
     }
 }
 
