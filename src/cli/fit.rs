@@ -452,7 +452,7 @@ fn dominating_outliers(solution: &Solution) -> Option<String> {
         k => (format!("{k} outlier rows"), "hold", "pull"),
     };
     Some(format!(
-        "{rows} {hold} {:.0} % of the squared residuals and {pull} the estimate: remove them \
+        "{rows} {hold} {:.1} % of the squared residuals and {pull} the estimate: remove them \
          or use a robust loss (e.g. --loss huber:{:.2e}, twice the median row residual)",
         100.0 * share,
         2.0 * median
