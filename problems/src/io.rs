@@ -81,8 +81,11 @@ pub(crate) fn is_usable(v: f64) -> bool {
     v.is_finite() && v.abs() <= MAX_MAGNITUDE
 }
 
-/// Bytes per chunk of lines handed to a parser thread.
-const CHUNK: usize = 4 << 20;
+/// Bytes per chunk of lines handed to a parser thread. 1 MB rather than 4, so that files from
+/// 10⁴ rows (2 MB of hand-eye data) on are parsed on every core: best of 100 loads of such a
+/// file, 5.6–6.0 ms with 4 MB chunks, 4.3–4.6 ms with 1 MB; no difference beyond the noise at
+/// 10⁵ and 10⁶ rows.
+const CHUNK: usize = 1 << 20;
 
 /// [`read_rows`] from any reader; `name` names the source in errors.
 pub fn read_rows_from<R: std::io::Read, const N: usize>(
@@ -100,7 +103,7 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
 /// it likes without a second copy. An `Err(message)` from `convert` becomes a [`DataError`] at
 /// that row's line.
 ///
-/// The source is read in chunks of about 4 MB cut at line ends, which parser threads (one
+/// The source is read in chunks of about 1 MB cut at line ends, which parser threads (one
 /// per core) parse and convert while this thread reads on: a 10⁶-row file is never held as
 /// text, and memory is the result plus a few chunks. The first error in file order is
 /// reported, and reading stops soon after it.
