@@ -14,7 +14,7 @@ pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
     AnySolver, Control, Error, Euclidean, EvalError, GaussNewton, JacobianSource,
     LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Observer, Options, Problem, Report,
-    Scalar, Solution, Solver, Termination,
+    Scalar, Solution, Solver, Subset, Termination,
 };
 
 pub mod nist;

@@ -509,3 +509,104 @@ proptest! {
         prop_assert!(c.max_relative_error < 1e-7);
     }
 }
+
+/// `a_p = aTb · b_p` with some of the pose's tangent coordinates held: a custom model on
+/// `Subset<Se3>`, differentiated by dual numbers through the subset's `plus`.
+struct HeldPose {
+    a: Vec<[f64; 3]>,
+    b: Vec<[f64; 3]>,
+    space: nlls::Subset<nlls::problems::geometry::Se3>,
+}
+
+impl Problem for HeldPose {
+    type Manifold = nlls::Subset<nlls::problems::geometry::Se3>;
+    fn manifold(&self) -> &Self::Manifold {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.a.len()
+    }
+    fn block_size(&self) -> usize {
+        3
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let p = nlls::problems::geometry::rotate(&x[3..12], &self.b[i]);
+        for k in 0..3 {
+            r[k] = p[k] + x[k] - self.a[i][k];
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn held_coordinates_stay_and_the_free_ones_are_solved() {
+    use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+    use nlls::problems::geometry::{Se3, params_to_pose, pose_to_params};
+    let truth = Isometry3::from_parts(
+        Translation3::new(0.3, -0.2, 1.1),
+        UnitQuaternion::from_euler_angles(0.4, -0.3, 1.2),
+    );
+    let b: Vec<[f64; 3]> = (0..40)
+        .map(|i| {
+            let f = i as f64;
+            [(0.7 * f).sin(), (1.3 * f).cos(), 0.05 * f - 1.0]
+        })
+        .collect();
+    let a = b
+        .iter()
+        .map(|p| {
+            (truth * nalgebra::Point3::from(Vector3::from(*p)))
+                .coords
+                .into()
+        })
+        .collect();
+    let autodiff = Options {
+        jacobian: JacobianSource::AutoDiff,
+        ..Options::default()
+    };
+    // Rotation held at the truth, translation started 0.5 m off: the translation is found.
+    let start = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.0), truth.rotation);
+    let p = HeldPose {
+        a,
+        b,
+        space: nlls::Subset::new(Se3::default(), &[3, 4, 5]).unwrap(),
+    };
+    let s = LevenbergMarquardt::new(autodiff.clone())
+        .solve(&p, &pose_to_params(&start))
+        .unwrap();
+    let got = params_to_pose(&s.params);
+    assert!((got.translation.vector - truth.translation.vector).norm() < 1e-9);
+    assert!(got.rotation.angle_to(&truth.rotation) < 1e-12);
+    assert_eq!(s.covariance.as_ref().unwrap().matrix.len(), 9);
+    let c = check_jacobians(
+        &p,
+        &s.params,
+        JacobianSource::AutoDiff,
+        JacobianSource::Numeric,
+    )
+    .unwrap();
+    assert!(c.max_relative_error < 1e-6, "{c:?}");
+    // Translation held at a wrong value: it stays, bit for bit, and the rotation moves.
+    let wrong = Isometry3::from_parts(
+        Translation3::new(0.3, -0.2, 1.0),
+        UnitQuaternion::identity(),
+    );
+    let p = HeldPose {
+        space: nlls::Subset::new(Se3::default(), &[0, 1, 2]).unwrap(),
+        ..p
+    };
+    let s = LevenbergMarquardt::new(autodiff.clone())
+        .solve(&p, &pose_to_params(&wrong))
+        .unwrap();
+    assert_eq!(&s.params[..3], &[0.3, -0.2, 1.0]);
+    assert!(params_to_pose(&s.params).rotation.angle_to(&truth.rotation) < 0.1);
+    // Everything held: a typed error, not a solve.
+    let p = HeldPose {
+        space: nlls::Subset::new(Se3::default(), &[0, 1, 2, 3, 4, 5]).unwrap(),
+        ..p
+    };
+    assert_eq!(
+        LevenbergMarquardt::new(autodiff).solve(&p, &pose_to_params(&wrong)),
+        Err(Error::NoUnknowns)
+    );
+}

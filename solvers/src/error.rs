@@ -51,6 +51,10 @@ pub enum Error {
         /// Number of unknowns (tangent dimension).
         unknowns: usize,
     },
+    /// The parameter space has no free coordinates (a [`Subset`](crate::Subset) that holds
+    /// them all): there is nothing to solve for.
+    #[error("nothing to solve for: the parameter space has no free coordinates")]
+    NoUnknowns,
     /// The starting point contains NaN or infinite values.
     #[error("the starting point is not finite")]
     NonFiniteStart,

@@ -57,6 +57,7 @@ mod problem;
 mod report;
 mod scalar;
 mod solver;
+mod subset;
 
 pub use analysis::{Conditioning, Covariance};
 pub use checker::{JacobianCheck, check_jacobians};
@@ -73,6 +74,7 @@ pub use problem::Problem;
 pub use report::{IterationRecord, Report, Termination, Timings};
 pub use scalar::{DualNum, Scalar};
 pub use solver::{AnySolver, Method, Solution, Solver};
+pub use subset::Subset;
 
 /// The num-dual crate, for writing residuals with its types.
 pub use num_dual;

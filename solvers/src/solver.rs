@@ -355,7 +355,10 @@ pub(crate) fn run<P: Problem>(
         return Err(Error::NonFiniteStart);
     }
     let m = problem.num_residuals();
-    if m < n || n == 0 {
+    if n == 0 {
+        return Err(Error::NoUnknowns);
+    }
+    if m < n {
         return Err(Error::NotEnoughData {
             residuals: m,
             unknowns: n,
