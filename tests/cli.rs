@@ -382,3 +382,67 @@ fn nist_json_has_the_documented_shape() {
         assert!(c.get(key).is_some(), "{key}");
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+    /// Any damage to a good file (bytes overwritten, inserted or cut, the end lost) gives
+    /// either a fit (exit 0, one JSON line) or one error line on stderr with exit 1 or 2 and
+    /// nothing on stdout: never a panic.
+    #[test]
+    fn damaged_files_never_panic(
+        kind in 0usize..3,
+        edits in proptest::collection::vec((0.0f64..1.0, proptest::prelude::any::<u8>(), 0usize..3), 1..6),
+        keep in 0.2f64..1.0,
+    ) {
+        let dir = temp_dir(&format!("damage-{kind}"));
+        let good = dir.join("good.csv");
+        let kind = ["hand-eye", "registration", "plane"][kind];
+        match kind {
+            "hand-eye" => {
+                write_hand_eye(&good, 2, 40);
+            }
+            "registration" => {
+                let s = synth::registration(2, Spec::new(40));
+                let mut t = String::from("ax,ay,az,bx,by,bz\n");
+                for (a, b) in s.data.a().iter().zip(s.data.b()) {
+                    t += &format!("{:?},{:?},{:?},{:?},{:?},{:?}\n", a[0], a[1], a[2], b[0], b[1], b[2]);
+                }
+                std::fs::write(&good, t).unwrap();
+            }
+            _ => {
+                let s = synth::plane(2, Spec::new(40));
+                let mut t = String::from("x,y,z\n");
+                for p in s.data.points() {
+                    t += &format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]);
+                }
+                std::fs::write(&good, t).unwrap();
+            }
+        }
+        let mut bytes = std::fs::read(&good).unwrap();
+        for (at, byte, how) in edits {
+            let i = ((at * bytes.len() as f64) as usize).min(bytes.len() - 1);
+            match how {
+                0 => bytes[i] = byte,
+                1 => bytes.insert(i, byte),
+                _ => {
+                    bytes.remove(i);
+                }
+            }
+        }
+        bytes.truncate((keep * bytes.len() as f64) as usize + 1);
+        let bad = dir.join("bad.csv");
+        std::fs::write(&bad, &bytes).unwrap();
+        let out = nlls(&["fit", kind, bad.to_str().unwrap(), "--json"]);
+        std::fs::remove_dir_all(&dir).ok();
+        let err = String::from_utf8_lossy(&out.stderr);
+        proptest::prop_assert!(!err.contains("panicked"), "{}", err);
+        match out.status.code() {
+            Some(0) => proptest::prop_assert_eq!(String::from_utf8_lossy(&out.stdout).trim().lines().count(), 1),
+            Some(1 | 2) => {
+                proptest::prop_assert!(out.stdout.is_empty());
+                proptest::prop_assert_eq!(err.trim().lines().count(), 1, "{}", err);
+            }
+            code => proptest::prop_assert!(false, "exit {:?}: {}", code, err),
+        }
+    }
+}
