@@ -9,6 +9,9 @@
 //!
 //! and holds the NIST StRD suite ([`nist`]) behind the `nlls nist` command.
 
+// Every public item carries rustdoc; CI denies warnings.
+#![warn(missing_docs)]
+
 pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{

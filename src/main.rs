@@ -1,5 +1,8 @@
 //! The `nlls` command line.
 
+// Every public item carries rustdoc; CI denies warnings.
+#![warn(missing_docs)]
+
 mod cli;
 
 use clap::{Parser, Subcommand};

@@ -15,6 +15,8 @@
 //! residual generic over [`Scalar`](nlls_solvers::Scalar) (and `jacobian` if you have a closed
 //! form), and a `fit` that builds the start and calls the solver.
 
+// Every public item carries rustdoc; CI denies warnings.
+#![warn(missing_docs)]
 // Index loops mirror the matrix formulas they implement.
 #![allow(clippy::needless_range_loop)]
 

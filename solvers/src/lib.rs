@@ -35,6 +35,8 @@
 //! println!("{}", solution.report);
 //! ```
 
+// Every public item carries rustdoc; CI denies warnings.
+#![warn(missing_docs)]
 // `!(a > b)` is written on purpose: it is also true when a or b is NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 // Index loops mirror the matrix formulas they implement.
