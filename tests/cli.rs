@@ -331,7 +331,7 @@ fn a_dominating_outlier_is_warned_about() {
     let scale = warning
         .split("--loss ")
         .nth(1)
-        .and_then(|w| w.split(',').next())
+        .and_then(|w| w.split(')').next())
         .unwrap();
     let robust = json_of(&nlls(&["fit", "hand-eye", file, "--json", "--loss", scale]));
     assert!(robust["warnings"].as_array().unwrap().is_empty());

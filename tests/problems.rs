@@ -507,3 +507,34 @@ fn threaded_passes_give_the_single_thread_solution() {
         .is_err()
     );
 }
+
+/// A library fit by plain least squares says when a few rows set its estimate, and a fit with
+/// a robust loss does not (it is not pulled by them).
+#[test]
+fn dominating_outliers_are_warned_about_in_plain_fits_only() {
+    let (reg, truth) = registration_data(11, 500, 1e-3);
+    let (mut a, b) = (reg.a().to_vec(), reg.b().to_vec());
+    a[7][1] += 50.0;
+    let reg = Registration::new(a, b).unwrap();
+    let plain = reg.fit(&LevenbergMarquardt::default(), None).unwrap();
+    assert!(
+        plain.warnings.iter().any(|w| w.starts_with("1 outlier row holds")
+            && w.contains("--loss huber:")),
+        "{:?}",
+        plain.warnings
+    );
+    assert_eq!(plain.solution.outlier_rows()[0], 7);
+    assert!(plain.solution.outlier_share() > 0.99);
+    let huber = LevenbergMarquardt::new(Options {
+        loss: nlls::Loss::Huber(5e-3),
+        ..Options::default()
+    });
+    let robust = reg.fit(&huber, None).unwrap();
+    assert!(robust.warnings.is_empty(), "{:?}", robust.warnings);
+    let error = (robust.estimate.translation.vector - truth.translation.vector).norm();
+    assert!(error < 1e-3, "robust translation error {error}");
+    // Gaussian noise alone: no warning.
+    let (clean, _) = registration_data(11, 500, 1e-3);
+    let fit = clean.fit(&LevenbergMarquardt::default(), None).unwrap();
+    assert!(fit.solution.outlier_share() < 0.25 && fit.warnings.is_empty());
+}

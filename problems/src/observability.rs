@@ -7,7 +7,7 @@
 
 use crate::FitError;
 use nalgebra::{Matrix3, Vector3};
-use nlls_solvers::Solution;
+use nlls_solvers::{Loss, Solution};
 
 /// Scaled condition numbers above this give a warning that names the weakest direction: that
 /// direction is determined 100 times worse than the best one, in unit-free terms. (Measured:
@@ -74,6 +74,9 @@ pub fn check_solution(solution: &Solution, names: &[&str]) -> Result<Vec<String>
         )));
     }
     let mut warnings = Vec::new();
+    if solution.report.loss == Loss::Trivial {
+        warnings.extend(dominating_outliers(solution));
+    }
     if c.condition_number > WEAK_CONDITION {
         if let Some(d) = c.weakest_directions.first() {
             warnings.push(format!(
@@ -84,6 +87,33 @@ pub fn check_solution(solution: &Solution, names: &[&str]) -> Result<Vec<String>
         }
     }
     Ok(warnings)
+}
+
+/// Share of `Σ‖r_i‖²` in the outlier rows beyond which a plain least-squares fit is warned
+/// about.
+pub const DOMINANT_OUTLIER_SHARE: f64 = 0.25;
+
+/// A warning when the outlier rows hold so much of the squared residual that they, not the
+/// other rows, set the estimate (one row a metre off among a thousand of a millimetre turns
+/// the rotation by degrees). It suggests a Huber loss at twice the median row residual.
+fn dominating_outliers(solution: &Solution) -> Option<String> {
+    let share = solution.outlier_share();
+    if share.is_nan() || share <= DOMINANT_OUTLIER_SHARE {
+        return None;
+    }
+    let mut norms = solution.block_norms.clone();
+    let mid = norms.len() / 2;
+    let scale = 2.0 * *norms.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let (rows, hold, pull) = match solution.outlier_rows().len() {
+        1 => ("1 outlier row".to_string(), "holds", "pulls"),
+        k => (format!("{k} outlier rows"), "hold", "pull"),
+    };
+    Some(format!(
+        "{rows} {hold} {:.1} % of the squared residuals and {pull} the estimate: remove them \
+         or use a robust loss, e.g. Huber at {scale:.2e} (twice the median row residual; \
+         --loss huber:{scale:.2e})",
+        100.0 * share
+    ))
 }
 
 /// Centroid and scatter `Σ (p − p̄)(p − p̄)ᵀ` of points in one pass (sums taken relative to the

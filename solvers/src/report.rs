@@ -109,6 +109,8 @@ pub struct Report {
     pub jacobian: &'static str,
     /// The linear solver used (resolved).
     pub linear_solver: &'static str,
+    /// The robust loss ρ of the cost.
+    pub loss: crate::Loss,
     /// Why it stopped.
     pub termination: Termination,
     /// Cost at the start, ½Σρ(‖r‖²).

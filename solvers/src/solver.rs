@@ -32,6 +32,20 @@ impl Solution {
         crate::outlier_rows(&self.block_norms, crate::OUTLIER_SIGMAS)
     }
 
+    /// The share of `Σ‖r_i‖²` held by the [`outlier_rows`](Self::outlier_rows), in [0, 1]
+    /// (0 without outliers or residuals). With plain least squares, a large share means those
+    /// rows, not the others, set the estimate; in data with Gaussian noise alone it is a few
+    /// percent.
+    pub fn outlier_share(&self) -> f64 {
+        let total: f64 = self.block_norms.iter().map(|v| v * v).sum();
+        let held: f64 = self
+            .outlier_rows()
+            .iter()
+            .map(|&i| self.block_norms[i].powi(2))
+            .sum();
+        if total > 0.0 { held / total } else { 0.0 }
+    }
+
     /// √(Σ‖r_i‖²/n) over the blocks.
     pub fn rms_block_norm(&self) -> f64 {
         let n = self.block_norms.len().max(1) as f64;
@@ -415,6 +429,7 @@ pub(crate) fn run<P: Problem>(
         solver,
         jacobian: source.name(),
         linear_solver: kind.name(),
+        loss: options.loss,
         termination,
         initial_cost,
         final_cost: ctx.cost,

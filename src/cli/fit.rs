@@ -327,7 +327,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
             (fit, t.elapsed().as_secs_f64())
         }};
     }
-    let mut o = match args.kind {
+    match args.kind {
         Kind::Registration => {
             let (data, load_seconds) = load!(Registration);
             let start = init
@@ -422,41 +422,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 (load_seconds, secs),
             ))
         }
-    }?;
-    if args.loss == Loss::Trivial {
-        o.warnings.extend(dominating_outliers(&o.solution));
     }
-    Ok(o)
-}
-
-/// Share of `Σ‖r_i‖²` in the outlier rows beyond which plain least squares is warned about.
-const DOMINANT_SHARE: f64 = 0.25;
-
-/// A warning when the outlier rows hold so much of the squared residual that they, not the
-/// other rows, set the estimate (one wrong row of a metre among a thousand of a millimetre
-/// turns the rotation by degrees). In data with only Gaussian noise the rows beyond three
-/// robust deviations hold a few percent of it.
-fn dominating_outliers(solution: &Solution) -> Option<String> {
-    let rows = solution.outlier_rows();
-    let square = |i: &usize| solution.block_norms[*i].powi(2);
-    let total: f64 = solution.block_norms.iter().map(|v| v * v).sum();
-    let share = rows.iter().map(square).sum::<f64>() / total;
-    if rows.is_empty() || share.is_nan() || share <= DOMINANT_SHARE {
-        return None;
-    }
-    let mut norms = solution.block_norms.clone();
-    let mid = norms.len() / 2;
-    let median = *norms.select_nth_unstable_by(mid, f64::total_cmp).1;
-    let (rows, hold, pull) = match rows.len() {
-        1 => ("1 outlier row".to_string(), "holds", "pulls"),
-        k => (format!("{k} outlier rows"), "hold", "pull"),
-    };
-    Some(format!(
-        "{rows} {hold} {:.1} % of the squared residuals and {pull} the estimate: remove them \
-         or use a robust loss (e.g. --loss huber:{:.2e}, twice the median row residual)",
-        100.0 * share,
-        2.0 * median
-    ))
 }
 
 fn outcome(
