@@ -16,8 +16,8 @@ pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
     AnySolver, Control, Error, Euclidean, EvalError, GaussNewton, JacobianSource,
-    LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Observer, Options, Problem, Report,
-    Scalar, Solution, Solver, Subset, Termination,
+    LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Observer, Options, Problem, Repeat,
+    Report, Scalar, Solution, Solver, Subset, Termination,
 };
 
 pub mod nist;

@@ -518,8 +518,10 @@ fn dominating_outliers_are_warned_about_in_plain_fits_only() {
     let reg = Registration::new(a, b).unwrap();
     let plain = reg.fit(&LevenbergMarquardt::default(), None).unwrap();
     assert!(
-        plain.warnings.iter().any(|w| w.starts_with("1 outlier row holds")
-            && w.contains("--loss huber:")),
+        plain
+            .warnings
+            .iter()
+            .any(|w| w.starts_with("1 outlier row holds") && w.contains("--loss huber:")),
         "{:?}",
         plain.warnings
     );

@@ -610,3 +610,99 @@ fn held_coordinates_stay_and_the_free_ones_are_solved() {
         Err(Error::NoUnknowns)
     );
 }
+
+/// Several rigid views of one point set with an unknown common scale:
+/// `a_kj = T_k · (s · b_j)`, unknowns `(s, T_1 … T_K)` on `(Euclidean, Repeat<Se3>)`.
+struct ScaledViews {
+    b: Vec<[f64; 3]>,
+    /// `a[k][j]`, the points seen in view k.
+    a: Vec<Vec<[f64; 3]>>,
+    space: (Euclidean, nlls::Repeat<nlls::problems::geometry::Se3>),
+}
+
+impl Problem for ScaledViews {
+    type Manifold = (Euclidean, nlls::Repeat<nlls::problems::geometry::Se3>);
+    fn manifold(&self) -> &Self::Manifold {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.a.len() * self.b.len()
+    }
+    fn block_size(&self) -> usize {
+        3
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let (k, j) = (i / self.b.len(), i % self.b.len());
+        let pose = &x[1 + 12 * k..1 + 12 * (k + 1)];
+        let p = nlls::problems::geometry::rotate(&pose[3..12], &self.b[j]);
+        for c in 0..3 {
+            r[c] = p[c] * x[0] + pose[c] - self.a[k][j][c];
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn repeated_pose_blocks_and_a_shared_unknown_are_solved_together() {
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+    use nlls::problems::geometry::{Se3, params_to_pose, pose_to_params};
+    let scale = 1.25;
+    let views: Vec<Isometry3<f64>> = (0..4)
+        .map(|k| {
+            let f = k as f64;
+            Isometry3::from_parts(
+                Translation3::new(0.2 * f, -0.1 * f, 1.0 + 0.05 * f),
+                UnitQuaternion::from_euler_angles(0.3 * f, -0.2, 0.5 * f - 0.4),
+            )
+        })
+        .collect();
+    let b: Vec<[f64; 3]> = (0..30)
+        .map(|j| {
+            let f = j as f64;
+            [(0.9 * f).sin(), (0.4 * f).cos(), 0.03 * f]
+        })
+        .collect();
+    let a = views
+        .iter()
+        .map(|t| {
+            b.iter()
+                .map(|p| (t * Point3::from(Vector3::from(*p) * scale)).coords.into())
+                .collect()
+        })
+        .collect();
+    let p = ScaledViews {
+        b,
+        a,
+        space: (Euclidean::new(1), nlls::Repeat::new(Se3::default(), 4)),
+    };
+    // Start: scale 1, every view turned by 0.2 rad and moved by 10 cm.
+    let mut x0 = vec![1.0];
+    for t in &views {
+        let off = Isometry3::from_parts(
+            Translation3::new(0.1, 0.0, 0.0),
+            UnitQuaternion::from_euler_angles(0.2, 0.0, 0.0),
+        );
+        x0.extend(pose_to_params(&(t * off)));
+    }
+    for source in [JacobianSource::AutoDiff, JacobianSource::Numeric] {
+        let options = Options {
+            jacobian: source,
+            ..Options::default()
+        };
+        let s = LevenbergMarquardt::new(options).solve(&p, &x0).unwrap();
+        assert!(s.report.is_usable(), "{source:?}: {}", s.report);
+        assert!(
+            (s.params[0] - scale).abs() < 1e-8,
+            "{source:?}: {}",
+            s.params[0]
+        );
+        for (k, t) in views.iter().enumerate() {
+            let got = params_to_pose(&s.params[1 + 12 * k..13 + 12 * k]);
+            assert!((got.translation.vector - t.translation.vector).norm() < 1e-8);
+            assert!(got.rotation.angle_to(&t.rotation) < 1e-8);
+        }
+        assert_eq!(s.report.num_parameters, 25);
+    }
+    let c = check_jacobians(&p, &x0, JacobianSource::AutoDiff, JacobianSource::Numeric).unwrap();
+    assert!(c.max_relative_error < 1e-6, "{c:?}");
+}

@@ -68,7 +68,7 @@ pub use gauss_newton::GaussNewton;
 pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT};
 pub use levenberg_marquardt::LevenbergMarquardt;
 pub use loss::Loss;
-pub use manifold::{Euclidean, Manifold};
+pub use manifold::{Euclidean, Manifold, Repeat};
 pub use observer::{Control, Observer};
 pub use options::{LinearSolver, Options};
 pub use outliers::{OUTLIER_SIGMAS, outlier_rows};

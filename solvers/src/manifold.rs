@@ -117,6 +117,80 @@ macro_rules! product_manifold {
 product_manifold!(A 0, B 1);
 product_manifold!(A 0, B 1, C 2);
 
+/// `count` copies of one manifold stored one after another, updated independently: the
+/// parameter blocks of many views, poses or sensors (Ceres' many parameter blocks of one
+/// kind). Combine with a tuple for the shared unknowns, as `(Euclidean, Repeat<Se3>)`.
+///
+/// ```
+/// use nlls_solvers::{Euclidean, Manifold, Repeat};
+/// let m = Repeat::new(Euclidean::new(2), 3);
+/// assert_eq!((m.ambient_size(), m.tangent_size()), (6, 6));
+/// let mut out = [0.0; 6];
+/// m.plus(&[0.0; 6], &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], &mut out);
+/// assert_eq!(out, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Repeat<M> {
+    one: M,
+    count: usize,
+}
+
+impl<M: Manifold> Repeat<M> {
+    /// `count` copies of `one`.
+    pub fn new(one: M, count: usize) -> Self {
+        Self { one, count }
+    }
+
+    /// The repeated manifold.
+    pub fn one(&self) -> &M {
+        &self.one
+    }
+
+    /// How many copies.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    /// Ambient coordinates of copy `k` within a point of the repetition.
+    pub fn ambient_range(&self, k: usize) -> std::ops::Range<usize> {
+        let a = self.one.ambient_size();
+        k * a..(k + 1) * a
+    }
+
+    /// Tangent coordinates of copy `k` within an update of the repetition.
+    pub fn tangent_range(&self, k: usize) -> std::ops::Range<usize> {
+        let t = self.one.tangent_size();
+        k * t..(k + 1) * t
+    }
+}
+
+impl<M: Manifold> Manifold for Repeat<M> {
+    fn ambient_size(&self) -> usize {
+        self.count * self.one.ambient_size()
+    }
+    fn tangent_size(&self) -> usize {
+        self.count * self.one.tangent_size()
+    }
+    fn plus<D: Scalar>(&self, x: &[f64], delta: &[D], out: &mut [D]) {
+        for k in 0..self.count {
+            let (a, t) = (self.ambient_range(k), self.tangent_range(k));
+            self.one.plus(&x[a.clone()], &delta[t], &mut out[a]);
+        }
+    }
+    fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
+        for k in 0..self.count {
+            let (a, t) = (self.ambient_range(k), self.tangent_range(k));
+            self.one.retract(&x[a.clone()], &delta[t], &mut out[a]);
+        }
+    }
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
+        for k in 0..self.count {
+            let (a, t) = (self.ambient_range(k), self.tangent_range(k));
+            self.one.tangent_scale(&x[a], &mut out[t]);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -131,5 +205,19 @@ mod tests {
         let mut s = [0.0; 3];
         m.tangent_scale(&[0.0, -4.0, 2.0], &mut s);
         assert_eq!(s, [1.0, 4.0, 2.0]);
+    }
+
+    #[test]
+    fn repeat_updates_each_copy_in_its_own_range() {
+        let m = Repeat::new((Euclidean::new(1), Euclidean::new(2)), 2);
+        assert_eq!((m.ambient_size(), m.tangent_size(), m.count()), (6, 6, 2));
+        assert_eq!((m.ambient_range(1), m.tangent_range(1)), (3..6, 3..6));
+        let mut out = [0.0; 6];
+        m.retract(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], &[0.5; 6], &mut out);
+        assert_eq!(out, [1.5, 2.5, 3.5, 4.5, 5.5, 6.5]);
+        let mut s = [0.0; 6];
+        m.tangent_scale(&[0.0, -4.0, 2.0, 3.0, 0.0, -1.0], &mut s);
+        assert_eq!(s, [1.0, 4.0, 2.0, 3.0, 1.0, 1.0]);
+        assert_eq!(Repeat::new(Euclidean::new(3), 0).tangent_size(), 0);
     }
 }
