@@ -335,6 +335,9 @@ fn a_dominating_outlier_is_warned_about() {
         .unwrap();
     let robust = json_of(&nlls(&["fit", "hand-eye", file, "--json", "--loss", scale]));
     assert!(robust["warnings"].as_array().unwrap().is_empty());
+    assert_eq!(plain["loss"], "none");
+    let a: f64 = scale.strip_prefix("huber:").unwrap().parse().unwrap();
+    assert_eq!(robust["loss"], format!("huber:{a}"));
     let t = |v: &Value| -> Vec<f64> {
         v["estimate"]["c_T_arm"]["t"]
             .as_array()

@@ -29,6 +29,19 @@ pub enum Loss {
     Tukey(f64),
 }
 
+/// `none`, `huber:A`, `cauchy:A`, `soft-l1:A` or `tukey:A`: the command line's spelling.
+impl std::fmt::Display for Loss {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Loss::Trivial => f.write_str("none"),
+            Loss::Huber(a) => write!(f, "huber:{a}"),
+            Loss::Cauchy(a) => write!(f, "cauchy:{a}"),
+            Loss::SoftL1(a) => write!(f, "soft-l1:{a}"),
+            Loss::Tukey(a) => write!(f, "tukey:{a}"),
+        }
+    }
+}
+
 impl Loss {
     /// The scale `a`, if the loss has one.
     pub fn scale(&self) -> Option<f64> {
@@ -123,6 +136,30 @@ impl Loss {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn losses_print_as_the_command_line_spells_them() {
+        let printed: Vec<String> = [
+            Loss::Trivial,
+            Loss::Huber(0.01),
+            Loss::Cauchy(2.5e-3),
+            Loss::SoftL1(1.0),
+            Loss::Tukey(0.3),
+        ]
+        .iter()
+        .map(Loss::to_string)
+        .collect();
+        assert_eq!(
+            printed,
+            [
+                "none",
+                "huber:0.01",
+                "cauchy:0.0025",
+                "soft-l1:1",
+                "tukey:0.3"
+            ]
+        );
+    }
 
     /// ρ' and ρ'' against central differences of ρ, inside and beyond the scale.
     #[test]

@@ -216,8 +216,8 @@ impl fmt::Display for Report {
         writeln!(f)?;
         writeln!(
             f,
-            "Solver summary ({}, {} Jacobian, {} linear solver)",
-            self.solver, self.jacobian, self.linear_solver
+            "Solver summary ({}, {} Jacobian, {} linear solver, loss {})",
+            self.solver, self.jacobian, self.linear_solver, self.loss
         )?;
         writeln!(
             f,

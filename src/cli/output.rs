@@ -99,6 +99,7 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         "solver": r.solver,
         "jacobian": r.jacobian,
         "linear_solver": r.linear_solver,
+        "loss": r.loss.to_string(),
         "termination": r.termination.name(),
         "usable": r.is_usable(),
         "iterations": r.num_iterations(),
@@ -157,8 +158,16 @@ fn pose_lines(key: &str, p: &Isometry3<f64>, out: &mut String) {
 pub fn human(o: &Outcome, total_seconds: f64) -> String {
     let r = &o.solution.report;
     let mut out = format!(
-        "{}: {} rows, {}, {} Jacobian, {} linear solver\n\n",
-        o.problem, o.n, r.solver, r.jacobian, r.linear_solver
+        "{}: {} rows, {}, {} Jacobian, {} linear solver{}\n\n",
+        o.problem,
+        o.n,
+        r.solver,
+        r.jacobian,
+        r.linear_solver,
+        match r.loss {
+            nlls::Loss::Trivial => String::new(),
+            loss => format!(", loss {loss}"),
+        }
     );
     let se = std_errors(o);
     match &o.estimate {
