@@ -449,3 +449,41 @@ proptest::proptest! {
         }
     }
 }
+
+/// `-` reads the measurements from standard input; errors name it `<stdin>`.
+#[test]
+fn standard_input_is_read_for_a_dash() {
+    use std::io::Write;
+    let run = |text: &str, extra: &[&str]| {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_nlls"))
+            .args(["fit", "plane", "-", "--json"])
+            .args(extra)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // A refused run may exit before reading: a broken pipe is fine then.
+        let _ = child.stdin.take().unwrap().write_all(text.as_bytes());
+        child.wait_with_output().unwrap()
+    };
+    let mut text = String::from("x,y,z\n");
+    for i in 0..50 {
+        let (u, v) = ((i % 7) as f64, (i / 7) as f64);
+        text += &format!("{u},{v},{}\n", 0.5 * u - 0.25 * v + 2.0);
+    }
+    let v = json_of(&run(&text, &[]));
+    assert_eq!(v["n"], 50);
+    let n: Vec<f64> = (0..3)
+        .map(|k| v["estimate"]["normal"][k].as_f64().unwrap())
+        .collect();
+    // The plane z = 0.5 x − 0.25 y + 2: normal ∝ (0.5, −0.25, −1), exactly.
+    let len = (0.5f64 * 0.5 + 0.25 * 0.25 + 1.0).sqrt();
+    let dot = (0.5 * n[0] - 0.25 * n[1] - n[2]) / len;
+    assert!((dot.abs() - 1.0).abs() < 1e-12, "{n:?}");
+    let bad = run("x,y,z\n1,2\n", &[]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("<stdin>:2: 2 fields"));
+    let repeat = run(&text, &["--repeat", "3"]);
+    assert_eq!(repeat.status.code(), Some(2));
+}

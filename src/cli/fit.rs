@@ -113,7 +113,7 @@ pub struct FitArgs {
     /// The problem module.
     #[arg(value_enum)]
     pub kind: Kind,
-    /// The measurement file (shared/bench/FORMAT.md).
+    /// The measurement file (shared/bench/FORMAT.md); `-` reads standard input.
     pub file: PathBuf,
     /// hand-eye: the known marker offset h_p in metres (ver.1); without it h_p is estimated (ver.2).
     #[arg(long, value_parser = parse_vector, allow_hyphen_values = true)]
@@ -201,6 +201,13 @@ pub struct Outcome {
     pub warnings: Vec<String>,
 }
 
+impl FitArgs {
+    /// Whether the measurements come from standard input (`-`).
+    fn reads_stdin(&self) -> bool {
+        self.file.as_os_str() == "-"
+    }
+}
+
 /// Prints the Ceres-style iteration log to stderr as the solve runs.
 struct LoggingSolver<'a>(&'a nlls::AnySolver);
 
@@ -248,6 +255,11 @@ fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
 
 /// Runs the fit (`--repeat` times, median solve time).
 pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
+    if args.repeat > 1 && args.reads_stdin() {
+        return Err(CliError::BadInput(
+            "--repeat needs a file: standard input can be read once".into(),
+        ));
+    }
     if args.repeat <= 1 {
         return run_once(args, args.quiet);
     }
@@ -315,7 +327,12 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     macro_rules! load {
         ($module:ty) => {{
             let t = Instant::now();
-            let data = <$module>::from_csv(&args.file).map_err(data_err)?;
+            let data = if args.reads_stdin() {
+                <$module>::from_reader(std::io::stdin().lock(), "<stdin>")
+            } else {
+                <$module>::from_csv(&args.file)
+            }
+            .map_err(data_err)?;
             (data, t.elapsed().as_secs_f64())
         }};
     }
