@@ -7,7 +7,7 @@
 
 use crate::FitError;
 use nalgebra::{Matrix3, Vector3};
-use nlls_solvers::{Loss, Solution};
+use nlls_solvers::{Loss, OUTLIER_SIGMAS, Solution, outlier_threshold};
 
 /// Scaled condition numbers above this give a warning that names the weakest direction: that
 /// direction is determined 100 times worse than the best one, in unit-free terms. (Measured:
@@ -97,6 +97,9 @@ pub const DOMINANT_OUTLIER_SHARE: f64 = 0.25;
 /// other rows, set the estimate (one row a metre off among a thousand of a millimetre turns
 /// the rotation by degrees). It suggests a Huber loss at twice the median row residual.
 fn dominating_outliers(solution: &Solution) -> Option<String> {
+    if !may_be_dominated(&solution.block_norms) {
+        return None;
+    }
     let share = solution.outlier_share();
     if share.is_nan() || share <= DOMINANT_OUTLIER_SHARE {
         return None;
@@ -115,6 +118,40 @@ fn dominating_outliers(solution: &Solution) -> Option<String> {
         100.0 * share
     ))
 }
+
+/// A cheap screen before the exact [`Solution::outlier_share`], which selects medians in a copy
+/// of all the row norms (at 10⁶ rows it took a plane fit from 20 to 33–40 ms): the outlier threshold of a
+/// fixed pseudo-random sample of 4096 rows, then one pass for the share of `Σ‖r_i‖²` beyond
+/// it. Only a share above [`SCREEN_SHARE`] goes on to the exact test; the sample's threshold
+/// is within a few percent of σ of the exact one, far less than the gap between the two
+/// shares needs. A single gross row is always seen: the pass covers every row.
+fn may_be_dominated(norms: &[f64]) -> bool {
+    const SAMPLE: usize = 4096;
+    if norms.len() <= 8 * SAMPLE {
+        return true;
+    }
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let sample: Vec<f64> = (0..SAMPLE)
+        .map(|_| {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            norms[((state >> 32) as usize) % norms.len()]
+        })
+        .collect();
+    let threshold = outlier_threshold(&sample, OUTLIER_SIGMAS);
+    let (total, beyond) = norms.iter().fold((0.0, 0.0), |(total, beyond), &v| {
+        let s = v * v;
+        (total + s, if v > threshold { beyond + s } else { beyond })
+    });
+    // NaN sums (a NaN row) go on to the exact test.
+    beyond.is_nan() || total.is_nan() || beyond > SCREEN_SHARE * total
+}
+
+/// The share the screen passes on to the exact test: well below [`DOMINANT_OUTLIER_SHARE`],
+/// and above what Gaussian noise alone gives (the rows beyond the threshold hold about 11 % of
+/// `Σ‖r_i‖²` with one residual per row, less with three).
+const SCREEN_SHARE: f64 = 0.15;
 
 /// Centroid and scatter `Σ (p − p̄)(p − p̄)ᵀ` of points in one pass (sums taken relative to the
 /// first point, so that sets far from the origin keep their digits), with the largest
@@ -196,5 +233,29 @@ mod tests {
             spread_rank(&[[0.0, 0.0, 5.0], [1.0, 0.0, 5.0], [0.0, 1.0, 5.0]]),
             2
         );
+    }
+
+    /// The screen lets Gaussian noise through as "not dominated" and passes on a single gross
+    /// row and periodic outliers, which the pseudo-random sample cannot line up with.
+    #[test]
+    fn the_outlier_screen_sees_gross_rows_and_not_noise() {
+        let mut rng = crate::synth::Rng::new(5);
+        for dims in [1usize, 3] {
+            let noise: Vec<f64> = (0..100_000)
+                .map(|_| (0..dims).map(|_| rng.gauss().powi(2)).sum::<f64>().sqrt())
+                .collect();
+            assert!(
+                !may_be_dominated(&noise),
+                "Gaussian noise in {dims} dimensions"
+            );
+            let mut one = noise.clone();
+            one[4321] = 1000.0;
+            assert!(may_be_dominated(&one));
+            let mut periodic = noise.clone();
+            for v in periodic.iter_mut().step_by(100) {
+                *v = 30.0;
+            }
+            assert!(may_be_dominated(&periodic));
+        }
     }
 }

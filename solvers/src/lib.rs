@@ -71,7 +71,7 @@ pub use loss::Loss;
 pub use manifold::{Euclidean, Manifold, Repeat};
 pub use observer::{Control, Observer};
 pub use options::{LinearSolver, Options};
-pub use outliers::{OUTLIER_SIGMAS, outlier_rows};
+pub use outliers::{OUTLIER_SIGMAS, outlier_rows, outlier_threshold};
 pub use problem::Problem;
 pub use report::{IterationRecord, Report, Termination, Timings};
 pub use scalar::{DualNum, Scalar};

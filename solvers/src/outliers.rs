@@ -3,9 +3,8 @@
 /// Robust standard deviations beyond the median that make a row an outlier.
 pub const OUTLIER_SIGMAS: f64 = 3.0;
 
-/// The rows whose residual norm exceeds `median + k · σ_r`, largest norm first, where
-/// `σ_r = 1.4826 · MAD` is the standard deviation estimated from the median absolute deviation
-/// (robust: the outliers themselves do not inflate it).
+/// The rows whose residual norm exceeds [`outlier_threshold`], largest norm first (and rows
+/// whose norm is NaN).
 ///
 /// ```
 /// use nlls_solvers::outlier_rows;
@@ -17,6 +16,27 @@ pub const OUTLIER_SIGMAS: f64 = 3.0;
 pub fn outlier_rows(norms: &[f64], k: f64) -> Vec<usize> {
     if norms.len() < 3 {
         return Vec::new();
+    }
+    let threshold = outlier_threshold(norms, k);
+    let mut rows: Vec<usize> = (0..norms.len())
+        .filter(|&i| norms[i] > threshold || norms[i].is_nan())
+        .collect();
+    rows.sort_by(|&a, &b| norms[b].total_cmp(&norms[a]));
+    rows
+}
+
+/// `median + k · σ_r` of the residual norms, where `σ_r = 1.4826 · MAD` is the standard
+/// deviation estimated from the median absolute deviation (robust: the outliers themselves do
+/// not inflate it). Beyond it a row is an outlier.
+///
+/// ```
+/// use nlls_solvers::outlier_threshold;
+/// let t = outlier_threshold(&[1.0, 2.0, 3.0, 4.0, 100.0], 3.0);
+/// assert!((t - (3.0 + 3.0 * 1.4826)).abs() < 1e-12);
+/// ```
+pub fn outlier_threshold(norms: &[f64], k: f64) -> f64 {
+    if norms.is_empty() {
+        return f64::INFINITY;
     }
     let median = |v: &mut Vec<f64>| {
         let mid = v.len() / 2;
@@ -31,12 +51,7 @@ pub fn outlier_rows(norms: &[f64], k: f64) -> Vec<usize> {
     let largest = norms.iter().copied().fold(0.0, f64::max);
     // Noise-free inliers have MAD = 0: keep the threshold above rounding noise.
     let sigma = 1.4826 * mad.max(1e-9 * largest);
-    let threshold = med + k * sigma;
-    let mut rows: Vec<usize> = (0..norms.len())
-        .filter(|&i| norms[i] > threshold || norms[i].is_nan())
-        .collect();
-    rows.sort_by(|&a, &b| norms[b].total_cmp(&norms[a]));
-    rows
+    med + k * sigma
 }
 
 #[cfg(test)]
