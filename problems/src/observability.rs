@@ -97,7 +97,7 @@ pub const DOMINANT_OUTLIER_SHARE: f64 = 0.25;
 /// other rows, set the estimate (one row a metre off among a thousand of a millimetre turns
 /// the rotation by degrees). It suggests a Huber loss at twice the median row residual.
 fn dominating_outliers(solution: &Solution) -> Option<String> {
-    if !may_be_dominated(&solution.block_norms) {
+    if !may_be_dominated(&solution.block_norms, 2.0 * solution.report.final_cost) {
         return None;
     }
     let share = solution.outlier_share();
@@ -125,7 +125,9 @@ fn dominating_outliers(solution: &Solution) -> Option<String> {
 /// it. Only a share above [`SCREEN_SHARE`] goes on to the exact test; the sample's threshold
 /// is within a few percent of σ of the exact one, far less than the gap between the two
 /// shares needs. A single gross row is always seen: the pass covers every row.
-fn may_be_dominated(norms: &[f64]) -> bool {
+///
+/// `total` is `Σ‖r_i‖²` (twice the final cost of a plain least-squares fit).
+fn may_be_dominated(norms: &[f64], total: f64) -> bool {
     const SAMPLE: usize = 4096;
     if norms.len() <= 8 * SAMPLE {
         return true;
@@ -140,12 +142,14 @@ fn may_be_dominated(norms: &[f64]) -> bool {
         })
         .collect();
     let threshold = outlier_threshold(&sample, OUTLIER_SIGMAS);
-    let (total, beyond) = norms.iter().fold((0.0, 0.0), |(total, beyond), &v| {
-        let s = v * v;
-        (total + s, if v > threshold { beyond + s } else { beyond })
-    });
-    // NaN sums (a NaN row) go on to the exact test.
-    beyond.is_nan() || total.is_nan() || beyond > SCREEN_SHARE * total
+    // Rows beyond the threshold are few: the sum runs for them only, and the comparisons of
+    // the others do not wait on it.
+    let beyond: f64 = norms
+        .iter()
+        .filter(|&&v| v > threshold)
+        .map(|v| v * v)
+        .sum();
+    total.is_nan() || total <= 0.0 || beyond > SCREEN_SHARE * total
 }
 
 /// The share the screen passes on to the exact test: well below [`DOMINANT_OUTLIER_SHARE`],
@@ -240,22 +244,23 @@ mod tests {
     #[test]
     fn the_outlier_screen_sees_gross_rows_and_not_noise() {
         let mut rng = crate::synth::Rng::new(5);
+        let total = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
         for dims in [1usize, 3] {
             let noise: Vec<f64> = (0..100_000)
                 .map(|_| (0..dims).map(|_| rng.gauss().powi(2)).sum::<f64>().sqrt())
                 .collect();
             assert!(
-                !may_be_dominated(&noise),
+                !may_be_dominated(&noise, total(&noise)),
                 "Gaussian noise in {dims} dimensions"
             );
             let mut one = noise.clone();
             one[4321] = 1000.0;
-            assert!(may_be_dominated(&one));
+            assert!(may_be_dominated(&one, total(&one)));
             let mut periodic = noise.clone();
             for v in periodic.iter_mut().step_by(100) {
                 *v = 30.0;
             }
-            assert!(may_be_dominated(&periodic));
+            assert!(may_be_dominated(&periodic, total(&periodic)));
         }
     }
 }
