@@ -1,20 +1,19 @@
-//! Reading measurement files: `HandEye::from_csv` on a 10⁵-row hand-eye file in the format of
-//! `shared/bench/FORMAT.md` (20 MB, 10⁶ numbers with 17 significant digits, as the generator
-//! writes them), written once into the system's temporary folder.
+//! Reading measurement files: `HandEye::from_csv` on 10⁴- and 10⁵-row hand-eye files in the
+//! format of `shared/bench/FORMAT.md` (2 and 20 MB, ten numbers a row with up to 17 significant
+//! digits, as the generator writes them), written once into the system's temporary folder.
 //!
-//! `cargo bench --bench load`. Criterion reports the time per file; divide by 10⁶ for the time
-//! per number.
+//! `cargo bench --bench load`. Criterion reports the time per file; divide by ten times the
+//! rows for the time per number.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nlls::problems::hand_eye::HandEye;
 use nlls::problems::synth::{self, Spec};
 use std::io::Write;
 
-const ROWS: usize = 100_000;
-
-fn write_file() -> std::path::PathBuf {
-    let path = std::env::temp_dir().join(format!("nlls-bench-load-{}.csv", std::process::id()));
-    let data = synth::hand_eye(1, Spec::new(ROWS)).data;
+fn write_file(rows: usize) -> std::path::PathBuf {
+    let path =
+        std::env::temp_dir().join(format!("nlls-bench-load-{rows}-{}.csv", std::process::id()));
+    let data = synth::hand_eye(1, Spec::new(rows)).data;
     let mut out = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
     writeln!(out, "tx,ty,tz,qw,qx,qy,qz,cx,cy,cz").unwrap();
     for (pose, c) in data.arm_poses().iter().zip(data.camera_points()) {
@@ -31,14 +30,16 @@ fn write_file() -> std::path::PathBuf {
 }
 
 fn load(c: &mut Criterion) {
-    let path = write_file();
     let mut g = c.benchmark_group("load");
     g.sample_size(20);
-    g.bench_function("hand_eye_csv/100000", |b| {
-        b.iter(|| HandEye::from_csv(&path).unwrap().len())
-    });
+    for rows in [10_000, 100_000] {
+        let path = write_file(rows);
+        g.bench_function(format!("hand_eye_csv/{rows}"), |b| {
+            b.iter(|| HandEye::from_csv(&path).unwrap().len())
+        });
+        let _ = std::fs::remove_file(&path);
+    }
     g.finish();
-    let _ = std::fs::remove_file(&path);
 }
 
 criterion_group!(benches, load);

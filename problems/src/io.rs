@@ -81,10 +81,9 @@ pub(crate) fn is_usable(v: f64) -> bool {
     v.is_finite() && v.abs() <= MAX_MAGNITUDE
 }
 
-/// Bytes per chunk of lines handed to a parser thread. 1 MB rather than 4, so that files from
-/// 10⁴ rows (2 MB of hand-eye data) on are parsed on every core: best of 100 loads of such a
-/// file, 5.6–6.0 ms with 4 MB chunks, 4.3–4.6 ms with 1 MB; no difference beyond the noise at
-/// 10⁵ and 10⁶ rows.
+/// Bytes per chunk of lines handed to a parser thread. 1 MB rather than 4 (`cargo bench --bench
+/// load`, back to back at 16:08 UTC): 10⁵ hand-eye rows 50.7 → 40.1 ms; 10⁴ rows (2 MB, now two
+/// chunks on two threads instead of one on this one) 4.8 → 7.0 ms, a few ms either way.
 const CHUNK: usize = 1 << 20;
 
 /// [`read_rows`] from any reader; `name` names the source in errors.

@@ -120,9 +120,9 @@ fn dominating_outliers(solution: &Solution) -> Option<String> {
 }
 
 /// A cheap screen before the exact [`Solution::outlier_share`], which selects medians in a copy
-/// of all the row norms (at 10⁶ rows it took a plane fit from 20 to 33–40 ms): the outlier threshold of a
-/// fixed pseudo-random sample of 4096 rows, then one pass for the share of `Σ‖r_i‖²` beyond
-/// it. Only a share above [`SCREEN_SHARE`] goes on to the exact test; the sample's threshold
+/// of all the row norms (`nlls fit plane plane_n1000000_s1.csv --json`, solve_seconds: 33–40 ms
+/// at commit ed3362b, without the screen, 20 ms with it): the outlier threshold of a fixed
+/// pseudo-random sample of 4096 rows, then one pass for the share of `Σ‖r_i‖²` beyond it. Only a share above [`SCREEN_SHARE`] goes on to the exact test; the sample's threshold
 /// is within a few percent of σ of the exact one, far less than the gap between the two
 /// shares needs. A single gross row is always seen: the pass covers every row.
 ///
