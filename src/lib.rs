@@ -15,9 +15,11 @@
 pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
-    AnySolver, Control, Error, Euclidean, EvalError, GaussNewton, JacobianSource,
-    LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Observer, Options, Problem, Repeat,
-    Report, Scalar, Solution, Solver, Subset, Termination,
+    AnySolver, AutoDiff, BlockCovariance, BlockProblem, BuildError, Control, Cost, Error,
+    Euclidean, EvalError, GaussNewton, JacobianSource, LevenbergMarquardt, LinearSolver, Loss,
+    Manifold, Method, Numeric, Observer, Options, ParameterBlockId, PlusJacobians, Problem,
+    Repeat, Report, Residual, ResidualBlockId, Scalar, Solution, Solver, Subset, Termination,
+    Weight,
 };
 
 pub mod nist;

@@ -215,10 +215,10 @@ fn rank_deficiency_is_reported_never_nan() {
             "{ls:?}: {:?}",
             lm.params
         );
-        assert_eq!(lm.conditioning.rank, 1, "{ls:?}");
+        assert_eq!(lm.conditioning.as_ref().unwrap().rank, 1, "{ls:?}");
         assert!(lm.covariance.is_none());
         // The null direction is (1, −1)/√2: b0 and b1 trade off.
-        let d = &lm.conditioning.null_directions[0];
+        let d = &lm.conditioning.as_ref().unwrap().null_directions[0];
         assert!(
             (d[0] + d[1]).abs() < 1e-6 && (d[0].abs() - 0.5f64.sqrt()).abs() < 1e-6,
             "{d:?}"

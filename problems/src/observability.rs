@@ -59,7 +59,9 @@ pub fn describe(direction: &[f64], names: &[&str]) -> String {
 /// After a solve: an error naming the free directions if the scaled Jacobian is rank-deficient,
 /// else warnings for weakly determined directions.
 pub fn check_solution(solution: &Solution, names: &[&str]) -> Result<Vec<String>, FitError> {
-    let c = &solution.conditioning;
+    let Some(c) = &solution.conditioning else {
+        return Ok(Vec::new());
+    };
     if !c.is_full_rank() {
         let free: Vec<String> = c
             .null_directions

@@ -68,43 +68,68 @@ pub(crate) fn analyze(
     m: usize,
     cost: f64,
 ) -> (Conditioning, Option<Covariance>) {
-    // S = column norms of J; zero columns keep scale 1 (they show up as zero singular values).
-    let s: Vec<f64> = (0..n)
+    if model.kind != LinearSolver::DenseQr {
+        return analyze_normal(&model.h, n, m, cost);
+    }
+    let s = column_scale(&model.h, n);
+    let a = Mat::from_fn(n, n, |i, j| {
+        if i <= j {
+            model.r[j * n + i] / s[j]
+        } else {
+            0.0
+        }
+    });
+    match a.svd() {
+        Ok(svd) => {
+            let sv: Vec<f64> = (0..n).map(|i| svd.S()[i]).collect();
+            finish(sv, svd.V().to_owned(), 1e-10, &s, n, m, cost)
+        }
+        Err(_) => (failed(n), None),
+    }
+}
+
+/// S = column norms of J; zero columns keep scale 1 (they show up as zero singular values).
+fn column_scale(h: &[f64], n: usize) -> Vec<f64> {
+    (0..n)
         .map(|i| {
-            let v = model.h[i * n + i].max(0.0).sqrt();
+            let v = h[i * n + i].max(0.0).sqrt();
             if v > 0.0 && v.is_finite() { v } else { 1.0 }
         })
-        .collect();
-    // (σ descending, V with columns in scaled coordinates).
-    let (sigma, v, tol) = if model.kind == LinearSolver::DenseQr {
-        let a = Mat::from_fn(n, n, |i, j| {
-            if i <= j {
-                model.r[j * n + i] / s[j]
-            } else {
-                0.0
-            }
-        });
-        match a.svd() {
-            Ok(svd) => {
-                let sv: Vec<f64> = (0..n).map(|i| svd.S()[i]).collect();
-                (sv, svd.V().to_owned(), 1e-10)
-            }
-            Err(_) => return (failed(n), None),
+        .collect()
+}
+
+/// [`analyze`] from `JᵀJ` (n × n, row-major) alone.
+pub(crate) fn analyze_normal(
+    h: &[f64],
+    n: usize,
+    m: usize,
+    cost: f64,
+) -> (Conditioning, Option<Covariance>) {
+    let s = column_scale(h, n);
+    let hs = Mat::from_fn(n, n, |i, j| h[i * n + j] / (s[i] * s[j]));
+    match hs.self_adjoint_eigen(Side::Lower) {
+        Ok(evd) => {
+            // Ascending eigenvalues → descending singular values.
+            let sv: Vec<f64> = (0..n).rev().map(|i| evd.S()[i].max(0.0).sqrt()).collect();
+            let u = evd.U();
+            let v = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
+            // Forming JᵀJ squares the condition number: half the digits are gone.
+            finish(sv, v, 1e-7, &s, n, m, cost)
         }
-    } else {
-        let hs = Mat::from_fn(n, n, |i, j| model.h[i * n + j] / (s[i] * s[j]));
-        match hs.self_adjoint_eigen(Side::Lower) {
-            Ok(evd) => {
-                // Ascending eigenvalues → descending singular values.
-                let sv: Vec<f64> = (0..n).rev().map(|i| evd.S()[i].max(0.0).sqrt()).collect();
-                let u = evd.U();
-                let v = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
-                // Forming JᵀJ squares the condition number: half the digits are gone.
-                (sv, v, 1e-7)
-            }
-            Err(_) => return (failed(n), None),
-        }
-    };
+        Err(_) => (failed(n), None),
+    }
+}
+
+/// Rank, directions and covariance from the scaled singular values and vectors.
+fn finish(
+    sigma: Vec<f64>,
+    v: Mat<f64>,
+    tol: f64,
+    s: &[f64],
+    n: usize,
+    m: usize,
+    cost: f64,
+) -> (Conditioning, Option<Covariance>) {
     let smax = sigma.first().copied().unwrap_or(0.0);
     let rank = sigma.iter().filter(|&&x| x > tol * smax).count();
     let direction = |j: usize| {

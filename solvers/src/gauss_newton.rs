@@ -5,7 +5,9 @@
 //! `JᵀJ` ends the solve with [`Termination::RankDeficient`] instead of a NaN step.
 
 use crate::solver::{Context, run};
-use crate::{Control, Error, Observer, Options, Problem, Solution, Solver, Termination};
+use crate::{
+    BlockProblem, Control, Error, Observer, Options, Problem, Solution, Solver, Termination,
+};
 
 const MAX_HALVINGS: usize = 30;
 
@@ -57,6 +59,14 @@ impl Solver for GaussNewton {
             "gauss-newton",
             iterate,
         )
+    }
+
+    fn solve_blocks_with_observer(
+        &self,
+        problem: &mut BlockProblem,
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        crate::blocks::solve(problem, &self.options, observer, "gauss-newton", iterate)
     }
 }
 

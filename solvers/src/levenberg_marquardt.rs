@@ -19,7 +19,9 @@
 //! - The last accepted step is kept (Ceres returns the iterate before it).
 
 use crate::solver::{Context, run};
-use crate::{Control, Error, Observer, Options, Problem, Solution, Solver, Termination};
+use crate::{
+    BlockProblem, Control, Error, Observer, Options, Problem, Solution, Solver, Termination,
+};
 
 /// Damping beyond which no step can make progress: the iterate is a minimum to working precision.
 const MAX_DAMPING: f64 = 1e32;
@@ -79,6 +81,14 @@ impl Solver for LevenbergMarquardt {
             "levenberg-marquardt",
             iterate,
         )
+    }
+
+    fn solve_blocks_with_observer(
+        &self,
+        problem: &mut BlockProblem,
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        crate::blocks::solve(problem, &self.options, observer, "levenberg-marquardt", iterate)
     }
 }
 

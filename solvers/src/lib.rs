@@ -43,6 +43,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod analysis;
+pub mod blocks;
 mod checker;
 mod error;
 mod gauss_newton;
@@ -51,6 +52,7 @@ mod levenberg_marquardt;
 mod linear;
 mod loss;
 mod manifold;
+mod model;
 mod observer;
 mod options;
 mod outliers;
@@ -62,8 +64,12 @@ mod solver;
 mod subset;
 
 pub use analysis::{Conditioning, Covariance};
+pub use blocks::{
+    AutoDiff, BlockCovariance, BlockProblem, Cost, DENSE_ANALYSIS_MAX, Numeric, ParameterBlockId,
+    PlusJacobians, Residual, ResidualBlockId, Weight,
+};
 pub use checker::{JacobianCheck, check_jacobians};
-pub use error::{Error, EvalError};
+pub use error::{BuildError, Error, EvalError};
 pub use gauss_newton::GaussNewton;
 pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT};
 pub use levenberg_marquardt::LevenbergMarquardt;

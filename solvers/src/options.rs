@@ -16,6 +16,15 @@ pub enum LinearSolver {
     /// Cholesky of the normal equations `JᵀJ`, accumulated block by block: fast, memory
     /// independent of the number of rows; squares the condition number.
     DenseNormalCholesky,
+    /// [`BlockProblem`](crate::BlockProblem) only: sparse Cholesky of `JᵀJ` on its block
+    /// pattern (faer's supernodal or simplicial LLᵀ, AMD ordering, the symbolic factorization
+    /// computed once per solve).
+    SparseNormalCholesky,
+    /// [`BlockProblem`](crate::BlockProblem) only: eliminate an independent set of parameter
+    /// blocks (points, view poses) by the Schur complement; the reduced system is dense.
+    DenseSchur,
+    /// As [`LinearSolver::DenseSchur`] with the reduced system in sparse Cholesky.
+    SparseSchur,
 }
 
 impl LinearSolver {
@@ -24,6 +33,14 @@ impl LinearSolver {
     /// matters; beyond it faer's Householder QR of the stacked `[J | r]` dominates the solve
     /// (hand-eye ver.2, 1000 poses with dual numbers: 4.2 ms with QR, 0.84 ms with Cholesky).
     pub const AUTO_QR_MAX_RESIDUALS: usize = 1024;
+
+    /// Whether the solver needs a [`BlockProblem`](crate::BlockProblem).
+    pub fn needs_blocks(&self) -> bool {
+        matches!(
+            self,
+            LinearSolver::SparseNormalCholesky | LinearSolver::DenseSchur | LinearSolver::SparseSchur
+        )
+    }
 
     /// The concrete solver for `m` residuals (never `Auto`); `fused` says that the problem's
     /// fused normal equations will be used.
@@ -36,12 +53,15 @@ impl LinearSolver {
         }
     }
 
-    /// `auto`, `qr` or `cholesky`.
+    /// `auto`, `qr`, `cholesky`, `sparse-cholesky`, `dense-schur` or `sparse-schur`.
     pub fn name(&self) -> &'static str {
         match self {
             LinearSolver::Auto => "auto",
             LinearSolver::DenseQr => "qr",
             LinearSolver::DenseNormalCholesky => "cholesky",
+            LinearSolver::SparseNormalCholesky => "sparse-cholesky",
+            LinearSolver::DenseSchur => "dense-schur",
+            LinearSolver::SparseSchur => "sparse-schur",
         }
     }
 }

@@ -9,6 +9,21 @@ use crate::{EvalError, JacobianSource, Loss, Manifold, Problem};
 /// One problem with one Jacobian source and loss, as the solvers see it.
 pub(crate) trait Pass {
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]);
+    /// Shortens `step` so that `x ⊞ step` stays within the problem's bounds (none by default).
+    fn project_step(&self, x: &[f64], step: &mut [f64]) {
+        let _ = (x, step);
+    }
+    /// Residuals and block Jacobians of a block problem (weighted, loss-corrected) into `out`,
+    /// raw `‖r_i‖²` into `squared_norms`; returns the cost. Only block problems have it.
+    fn linearize_blocks(
+        &mut self,
+        x: &[f64],
+        out: &mut crate::blocks::Linearization,
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        let _ = (x, out, squared_norms);
+        Err(EvalError::NotProvided)
+    }
     fn tangent_scale(&self, x: &[f64], out: &mut [f64]);
     /// ½Σρ(‖r_i‖²).
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError>;

@@ -1,7 +1,9 @@
 //! The `Solver` trait, the solution it returns, and the machinery both solvers share.
 
 use crate::analysis::{Conditioning, Covariance, analyze};
+use crate::blocks::BlockProblem;
 use crate::linear::{LinearModel, Singular};
+use crate::model::Model;
 use crate::observer::Silent;
 use crate::pass::{Pass, make_pass};
 use crate::{
@@ -17,8 +19,10 @@ pub struct Solution {
     pub params: Vec<f64>,
     /// How the solve went.
     pub report: Report,
-    /// Rank and conditioning of the column-scaled Jacobian at the estimate.
-    pub conditioning: Conditioning,
+    /// Rank and conditioning of the column-scaled Jacobian at the estimate; `None` for a
+    /// [`BlockProblem`] of more than [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX)
+    /// unknowns (ask [`BlockProblem::covariance`] for the blocks of interest).
+    pub conditioning: Option<Conditioning>,
     /// `σ̂² (JᵀJ)⁻¹` in the tangent space; `None` when rank-deficient or without redundancy.
     pub covariance: Option<Covariance>,
     /// Raw residual norm ‖r_i‖ of every block at the estimate.
@@ -66,6 +70,20 @@ pub trait Solver {
         &self,
         problem: &P,
         x0: &[f64],
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error>;
+
+    /// Solves a [`BlockProblem`] from the values its parameter blocks hold, and writes the
+    /// estimate back into them. The solution's `params` are every block's ambient values in
+    /// the order of addition, its `block_norms` one per residual block.
+    fn solve_blocks(&self, problem: &mut BlockProblem) -> Result<Solution, Error> {
+        self.solve_blocks_with_observer(problem, &mut Silent)
+    }
+
+    /// [`Solver::solve_blocks`], calling `observer` after every iteration.
+    fn solve_blocks_with_observer(
+        &self,
+        problem: &mut BlockProblem,
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error>;
 }
@@ -128,12 +146,25 @@ impl Solver for AnySolver {
                 .solve_with_observer(problem, x0, observer),
         }
     }
+
+    fn solve_blocks_with_observer(
+        &self,
+        problem: &mut BlockProblem,
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        match self.method {
+            Method::GaussNewton => GaussNewton::new(self.options.clone())
+                .solve_blocks_with_observer(problem, observer),
+            Method::LevenbergMarquardt => LevenbergMarquardt::new(self.options.clone())
+                .solve_blocks_with_observer(problem, observer),
+        }
+    }
 }
 
 /// State of a running solve, shared by the iteration loops.
 pub(crate) struct Context<'a> {
     pub(crate) pass: Box<dyn Pass + 'a>,
-    pub(crate) model: LinearModel,
+    pub(crate) model: Model,
     pub(crate) options: &'a Options,
     observer: &'a mut dyn Observer,
     pub(crate) x: Vec<f64>,
@@ -246,9 +277,11 @@ impl Context<'_> {
         std::mem::swap(&mut self.x, &mut self.x_trial);
         self.cost = cost;
         self.linearized_at_x = false;
-        if let Some(s) = self.spare.as_mut().filter(|s| s.ready) {
-            std::mem::swap(&mut self.model.h, &mut s.h);
-            std::mem::swap(&mut self.model.g, &mut s.g);
+        if let (Some(s), Model::Dense(model)) =
+            (self.spare.as_mut().filter(|s| s.ready), &mut self.model)
+        {
+            std::mem::swap(&mut model.h, &mut s.h);
+            std::mem::swap(&mut model.g, &mut s.g);
             std::mem::swap(&mut self.block_norms, &mut s.block_norms);
             s.ready = false;
             self.linearized_at_x = true;
@@ -272,6 +305,9 @@ impl Context<'_> {
     ) -> Result<(), Singular> {
         let t = Instant::now();
         let r = self.model.solve(mu, d, step);
+        if r.is_ok() {
+            self.pass.project_step(&self.x, step);
+        }
         self.timings.linear_solve += t.elapsed();
         r
     }
@@ -295,15 +331,17 @@ impl Context<'_> {
         }
         let mut scale = vec![0.0; self.n];
         self.pass.tangent_scale(&self.x, &mut scale);
+        let mut diag = vec![0.0; self.n];
+        self.model.diagonal(&mut diag);
         let sens: Vec<f64> = (0..self.n)
-            .map(|k| self.model.h[k * self.n + k].max(0.0).sqrt() * scale[k])
+            .map(|k| diag[k].max(0.0).sqrt() * scale[k])
             .collect();
         let max = sens.iter().copied().fold(0.0, f64::max);
         sens.iter().any(|&s| s <= 1e-10 * max)
     }
 
     pub(crate) fn gradient_max_norm(&self) -> f64 {
-        self.model.g.iter().fold(0.0, |a, g| a.max(g.abs()))
+        self.model.gradient().iter().fold(0.0, |a, g| a.max(g.abs()))
     }
 
     pub(crate) fn x_norm(&self) -> f64 {
@@ -356,6 +394,9 @@ pub(crate) fn run<P: Problem>(
 ) -> Result<Solution, Error> {
     let start = Instant::now();
     options.validate()?;
+    if options.linear_solver.needs_blocks() {
+        return Err(Error::NeedsBlockProblem(options.linear_solver.name()));
+    }
     let manifold = problem.manifold();
     let (a, n) = (manifold.ambient_size(), manifold.tangent_size());
     if x0.len() != a {
@@ -384,9 +425,9 @@ pub(crate) fn run<P: Problem>(
         && problem.has_normal_equations();
     let kind = options.linear_solver.resolve(m, fused);
     let geodesic = options.geodesic_acceleration && options.loss == crate::Loss::Trivial;
-    let mut ctx = Context {
+    let ctx = Context {
         pass: make_pass(problem, source, options.loss, options.threads),
-        model: LinearModel::new(kind, m, n, geodesic),
+        model: Model::Dense(LinearModel::new(kind, m, n, geodesic)),
         options,
         observer,
         x: x0.to_vec(),
@@ -409,6 +450,54 @@ pub(crate) fn run<P: Problem>(
             ready: false,
         }),
     };
+    drive(ctx, solver, source.name(), kind.name(), options.loss, iterate)
+}
+
+/// Builds the context of a block problem's solve (see [`crate::blocks`]).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn block_context<'a>(
+    pass: Box<dyn Pass + 'a>,
+    model: Model,
+    options: &'a Options,
+    observer: &'a mut dyn Observer,
+    x0: Vec<f64>,
+    n: usize,
+    m: usize,
+    blocks: usize,
+    start: Instant,
+) -> Context<'a> {
+    Context {
+        pass,
+        model,
+        options,
+        observer,
+        x_trial: x0.clone(),
+        x: x0,
+        cost: 0.0,
+        n,
+        m,
+        records: Vec::new(),
+        start,
+        last: start,
+        timings: Timings::default(),
+        residual_evaluations: 0,
+        jacobian_evaluations: 0,
+        linearized_at_x: false,
+        block_norms: vec![0.0; blocks],
+        spare: None,
+    }
+}
+
+/// Runs `iterate` from the context's start and analyses the solution.
+pub(crate) fn drive(
+    mut ctx: Context<'_>,
+    solver: &'static str,
+    jacobian: &'static str,
+    linear_solver: &'static str,
+    loss: crate::Loss,
+    iterate: impl FnOnce(&mut Context<'_>) -> Termination,
+) -> Result<Solution, Error> {
+    let (n, m, start) = (ctx.n, ctx.m, ctx.start);
     ctx.cost = ctx.linearize().map_err(Error::InitialEvaluation)?;
     let initial_cost = ctx.cost;
     let initial_gradient_max_norm = ctx.gradient_max_norm();
@@ -418,7 +507,17 @@ pub(crate) fn run<P: Problem>(
         ctx.linearize()
             .map_err(|e| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}")))?;
     }
-    let (conditioning, covariance) = analyze(&ctx.model, n, m, ctx.cost);
+    let (conditioning, covariance) = match &ctx.model {
+        Model::Dense(model) => {
+            let (c, v) = analyze(model, n, m, ctx.cost);
+            (Some(c), v)
+        }
+        Model::Blocks(model) if n <= crate::DENSE_ANALYSIS_MAX => {
+            let (c, v) = crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, ctx.cost);
+            (Some(c), v)
+        }
+        Model::Blocks(_) => (None, None),
+    };
     // The last linearization was at x: its squared block norms are the row residuals.
     let mut block_norms = std::mem::take(&mut ctx.block_norms);
     for v in &mut block_norms {
@@ -427,9 +526,9 @@ pub(crate) fn run<P: Problem>(
     ctx.timings.total = start.elapsed();
     let report = Report {
         solver,
-        jacobian: source.name(),
-        linear_solver: kind.name(),
-        loss: options.loss,
+        jacobian,
+        linear_solver,
+        loss,
         termination,
         initial_cost,
         final_cost: ctx.cost,

@@ -211,19 +211,18 @@ impl FitArgs {
 /// Prints the Ceres-style iteration log to stderr as the solve runs.
 struct LoggingSolver<'a>(&'a nlls::AnySolver);
 
-impl Solver for LoggingSolver<'_> {
-    fn solve_with_observer<P: Problem>(
-        &self,
-        problem: &P,
-        x0: &[f64],
+impl LoggingSolver<'_> {
+    /// Runs `solve` with an observer that prints each iteration, then the summary.
+    fn logged(
         observer: &mut dyn Observer,
+        solve: impl FnOnce(&mut dyn Observer) -> Result<Solution, Error>,
     ) -> Result<Solution, Error> {
         eprintln!("{}", Report::header());
         let mut log = |r: &IterationRecord, x: &[f64]| {
             eprintln!("{}", Report::format_record(r));
             observer.observe(r, x)
         };
-        let s = self.0.solve_with_observer(problem, x0, &mut log)?;
+        let s = solve(&mut log)?;
         eprintln!(
             "{}",
             s.report
@@ -234,6 +233,25 @@ impl Solver for LoggingSolver<'_> {
                 .join("\n")
         );
         Ok(s)
+    }
+}
+
+impl Solver for LoggingSolver<'_> {
+    fn solve_with_observer<P: Problem>(
+        &self,
+        problem: &P,
+        x0: &[f64],
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        Self::logged(observer, |log| self.0.solve_with_observer(problem, x0, log))
+    }
+
+    fn solve_blocks_with_observer(
+        &self,
+        problem: &mut nlls::BlockProblem,
+        observer: &mut dyn Observer,
+    ) -> Result<Solution, Error> {
+        Self::logged(observer, |log| self.0.solve_blocks_with_observer(problem, log))
     }
 }
 

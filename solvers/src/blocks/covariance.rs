@@ -1,0 +1,152 @@
+//! Covariance of chosen parameter blocks (Ceres' `Covariance`): blocks of `σ̂² (JᵀJ)⁻¹` at the
+//! current values, from a sparse factorization, so that it works at any size.
+
+use super::evaluate::{BlockPass, Layout};
+use super::problem::{BlockProblem, ParameterBlockId};
+use super::schur::SchurModel;
+use crate::{Error, Loss};
+use std::ops::Range;
+use std::sync::Arc;
+
+/// `σ̂² (JᵀJ)⁻¹` restricted to chosen parameter blocks, in their tangent coordinates, with
+/// `σ̂² = 2·cost / (m − n)` (the residuals' variance estimated from the fit; with weights
+/// `1/σ` that are right, it is near 1).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlockCovariance {
+    /// The blocks, in the order asked for.
+    pub blocks: Vec<ParameterBlockId>,
+    /// Each block's coordinates in `matrix`.
+    pub ranges: Vec<Range<usize>>,
+    /// `size × size`, row-major.
+    pub matrix: Vec<f64>,
+    /// Sum of the blocks' tangent sizes.
+    pub size: usize,
+    /// The residual variance estimate σ̂².
+    pub sigma2: f64,
+    /// Degrees of freedom m − n.
+    pub dof: usize,
+}
+
+impl BlockCovariance {
+    /// Entry (i, j) of `matrix`.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.matrix[i * self.size + j]
+    }
+
+    /// Standard errors of one of the chosen blocks (its tangent coordinates).
+    pub fn std_errors(&self, block: ParameterBlockId) -> Option<Vec<f64>> {
+        let k = self.blocks.iter().position(|b| *b == block)?;
+        Some(
+            self.ranges[k]
+                .clone()
+                .map(|i| self.get(i, i).max(0.0).sqrt())
+                .collect(),
+        )
+    }
+
+    /// The cross-covariance of blocks `a` and `b` (rows: `a`'s coordinates), row-major.
+    pub fn between(&self, a: ParameterBlockId, b: ParameterBlockId) -> Option<Vec<f64>> {
+        let ka = self.blocks.iter().position(|x| *x == a)?;
+        let kb = self.blocks.iter().position(|x| *x == b)?;
+        let (ra, rb) = (self.ranges[ka].clone(), self.ranges[kb].clone());
+        Some(
+            ra.flat_map(|i| rb.clone().map(move |j| (i, j)))
+                .map(|(i, j)| self.get(i, j))
+                .collect(),
+        )
+    }
+}
+
+impl BlockProblem {
+    /// The covariance of the chosen (free) parameter blocks at their current values, usually
+    /// right after [`Solver::solve_blocks`](crate::Solver::solve_blocks).
+    ///
+    /// # Errors
+    /// A block held constant or of another problem; no redundancy (m ≤ n); a residual that
+    /// cannot be evaluated; `JᵀJ` singular (the data leave a direction free: a gauge, a block
+    /// no residual touches), named by block and coordinate where it can be found.
+    pub fn covariance(&self, blocks: &[ParameterBlockId]) -> Result<BlockCovariance, Error> {
+        let layout = Arc::new(Layout::new(self));
+        let (n, m) = (layout.n, layout.m);
+        let mut columns = Vec::new();
+        let mut ranges = Vec::new();
+        for &b in blocks {
+            let i = self.parameter_index(b)?;
+            let t = layout.tangent[i].clone().ok_or_else(|| {
+                Error::InvalidOptions(format!(
+                    "parameter block {i} is held constant: it has no covariance"
+                ))
+            })?;
+            ranges.push(columns.len()..columns.len() + t.len());
+            columns.extend(t);
+        }
+        if m <= n {
+            return Err(Error::NotEnoughData {
+                residuals: m,
+                unknowns: n,
+            });
+        }
+        let mut model =
+            SchurModel::new(layout.clone(), &[], true, 1).map_err(Error::LinearAlgebra)?;
+        let mut pass = BlockPass::new(self, layout.clone(), 1);
+        let mut x = Vec::with_capacity(layout.ambient_size());
+        for p in &self.parameters {
+            x.extend_from_slice(&p.values);
+        }
+        let mut norms = vec![0.0; self.residuals.len()];
+        let cost = model
+            .linearize(&mut pass, &x, &mut norms)
+            .map_err(Error::InitialEvaluation)?;
+        let sigma2 = 2.0 * cost / (m - n) as f64;
+        let inverse = model.normal_inverse_columns(&columns).map_err(|()| {
+            Error::LinearAlgebra(singular_message(self, &layout, &model, n, m, cost))
+        })?;
+        let k = columns.len();
+        let mut matrix = vec![0.0; k * k];
+        for (a, col) in inverse.iter().enumerate() {
+            for (b, &c) in columns.iter().enumerate() {
+                matrix[b * k + a] = sigma2 * col[c];
+            }
+        }
+        let _ = Loss::Trivial;
+        Ok(BlockCovariance {
+            blocks: blocks.to_vec(),
+            ranges,
+            matrix,
+            size: k,
+            sigma2,
+            dof: m - n,
+        })
+    }
+}
+
+/// What the data leave free, by block and coordinate (dense analysis where it is affordable).
+fn singular_message(
+    problem: &BlockProblem,
+    layout: &Layout,
+    model: &SchurModel,
+    n: usize,
+    m: usize,
+    cost: f64,
+) -> String {
+    let mut msg = String::from("JᵀJ is singular: the data do not determine every unknown");
+    if n <= super::DENSE_ANALYSIS_MAX {
+        let (c, _) = crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, cost);
+        for d in &c.null_directions {
+            let (k, _) = d
+                .iter()
+                .enumerate()
+                .fold((0, 0.0), |best, (i, v)| if v.abs() > best.1 { (i, v.abs()) } else { best });
+            if let Some(p) = (0..problem.parameters.len())
+                .find(|&p| layout.tangent[p].as_ref().is_some_and(|t| t.contains(&k)))
+            {
+                let t = layout.tangent[p].as_ref().map_or(0, |t| t.start);
+                msg.push_str(&format!(
+                    "; a free direction led by parameter block {p}, coordinate {}",
+                    k - t
+                ));
+            }
+        }
+    }
+    msg
+}

@@ -1,0 +1,582 @@
+//! Evaluation of a block problem: where each block sits in the state and the Jacobian, and the
+//! pass that fills residuals and block Jacobians, on several threads with the same bits.
+
+use super::cost::PlusJacobians;
+use super::problem::BlockProblem;
+use crate::pass::Pass;
+use crate::{EvalError, Loss};
+use std::ops::Range;
+use std::sync::Arc;
+
+/// Residual blocks whose costs are summed together before the sums are added in order: the
+/// unit of work that makes a total independent of the thread count.
+pub(crate) const COST_CHUNK: usize = 64;
+/// Below this many residual blocks a thread is not worth starting.
+const MIN_BLOCKS_PER_THREAD: usize = 2048;
+
+/// Where every block sits, fixed for a solve.
+pub(crate) struct Layout {
+    /// Per parameter block: its ambient values in the state `x`.
+    pub(crate) ambient: Vec<Range<usize>>,
+    /// Per parameter block: its tangent size.
+    pub(crate) tangent_size: Vec<usize>,
+    /// Per parameter block: its tangent coordinates in the step, `None` when held constant.
+    pub(crate) tangent: Vec<Option<Range<usize>>>,
+    /// Per parameter block: its plus-Jacobian in the plus buffer.
+    pub(crate) plus: Vec<Range<usize>>,
+    /// Number of unknowns.
+    pub(crate) n: usize,
+    /// Per residual block: its residuals in the residual vector.
+    pub(crate) rows: Vec<Range<usize>>,
+    /// Per residual block: its Jacobian (rows × `columns`, row-major) in the Jacobian store.
+    pub(crate) jacobian: Vec<Range<usize>>,
+    /// Per residual block: its Jacobian's columns (the tangent sizes of its blocks summed).
+    pub(crate) columns: Vec<usize>,
+    /// Per residual block: its parameter blocks and their first column in its Jacobian.
+    pub(crate) blocks: Vec<Vec<(usize, usize)>>,
+    /// Number of residuals.
+    pub(crate) m: usize,
+    /// Per residual block, the first element in the Jacobian store and the residual vector
+    /// (one past the last at the end), for splitting the stores over threads.
+    pub(crate) jacobian_offsets: Vec<usize>,
+    pub(crate) row_offsets: Vec<usize>,
+}
+
+impl Layout {
+    pub(crate) fn new(problem: &BlockProblem) -> Self {
+        let mut ambient = Vec::new();
+        let mut tangent_size = Vec::new();
+        let mut tangent = Vec::new();
+        let mut plus = Vec::new();
+        let (mut a, mut t, mut pl) = (0, 0, 0);
+        for p in &problem.parameters {
+            let (na, nt) = (p.manifold.ambient_size(), p.manifold.tangent_size());
+            ambient.push(a..a + na);
+            tangent_size.push(nt);
+            tangent.push((!p.constant).then(|| t..t + nt));
+            plus.push(pl..pl + na * nt);
+            a += na;
+            pl += na * nt;
+            if !p.constant {
+                t += nt;
+            }
+        }
+        let mut rows = Vec::new();
+        let mut jacobian = Vec::new();
+        let mut columns = Vec::new();
+        let mut blocks = Vec::new();
+        let mut jacobian_offsets = vec![0];
+        let mut row_offsets = vec![0];
+        let (mut m, mut j) = (0, 0);
+        for r in &problem.residuals {
+            let nr = r.cost.num_residuals();
+            let mut c = 0;
+            let list: Vec<(usize, usize)> = r
+                .params
+                .iter()
+                .map(|&p| {
+                    let first = c;
+                    c += tangent_size[p];
+                    (p, first)
+                })
+                .collect();
+            rows.push(m..m + nr);
+            jacobian.push(j..j + nr * c);
+            columns.push(c);
+            blocks.push(list);
+            m += nr;
+            j += nr * c;
+            jacobian_offsets.push(j);
+            row_offsets.push(m);
+        }
+        Self {
+            ambient,
+            tangent_size,
+            tangent,
+            plus,
+            n: t,
+            rows,
+            jacobian,
+            columns,
+            blocks,
+            m,
+            jacobian_offsets,
+            row_offsets,
+        }
+    }
+
+    /// Total ambient size of the state.
+    pub(crate) fn ambient_size(&self) -> usize {
+        self.ambient.last().map_or(0, |r| r.end)
+    }
+}
+
+/// The residuals and block Jacobians at one point, after weights and losses.
+pub(crate) struct Linearization {
+    pub(crate) residuals: Vec<f64>,
+    pub(crate) jacobian: Vec<f64>,
+}
+
+impl Linearization {
+    pub(crate) fn new(layout: &Layout) -> Self {
+        Self {
+            residuals: vec![0.0; layout.m],
+            jacobian: vec![0.0; *layout.jacobian_offsets.last().unwrap_or(&0)],
+        }
+    }
+}
+
+/// The block problem as the solvers see it.
+pub(crate) struct BlockPass<'p> {
+    problem: &'p BlockProblem,
+    pub(crate) layout: Arc<Layout>,
+    /// Plus-Jacobians of every parameter block at the last linearized point, and whether each
+    /// is the identity.
+    plus: Vec<f64>,
+    identity: Vec<bool>,
+    threads: usize,
+    /// Dense paths only: the linearization the dense sums are made from.
+    dense: Option<Linearization>,
+}
+
+impl<'p> BlockPass<'p> {
+    pub(crate) fn new(problem: &'p BlockProblem, layout: Arc<Layout>, threads: usize) -> Self {
+        let plus = vec![0.0; layout.plus.last().map_or(0, |r| r.end)];
+        let identity = problem.parameters.iter().map(|p| p.euclidean).collect();
+        Self {
+            problem,
+            layout,
+            plus,
+            identity,
+            threads,
+            dense: None,
+        }
+    }
+
+    fn ranges(&self) -> Vec<Range<usize>> {
+        // Ranges of whole cost chunks, so that the chunk sums do not depend on the split.
+        let chunks = self.problem.residuals.len().div_ceil(COST_CHUNK);
+        super::parallel::split(chunks, self.threads, MIN_BLOCKS_PER_THREAD / COST_CHUNK)
+            .into_iter()
+            .map(|r| {
+                let total = self.problem.residuals.len();
+                (r.start * COST_CHUNK).min(total)..(r.end * COST_CHUNK).min(total)
+            })
+            .collect()
+    }
+
+    fn update_plus_jacobians(&mut self, x: &[f64]) {
+        let l = &self.layout;
+        for (i, p) in self.problem.parameters.iter().enumerate() {
+            if !p.euclidean {
+                let out = &mut self.plus[l.plus[i].clone()];
+                self.identity[i] = !p.manifold.plus_jacobian(&x[l.ambient[i].clone()], out);
+            }
+        }
+    }
+
+    /// Residuals (weighted, loss-corrected) and Jacobians of every block into `out`, raw
+    /// squared norms `‖W r_i‖²` into `squared_norms`; returns the cost.
+    pub(crate) fn linearize_into(
+        &mut self,
+        x: &[f64],
+        out: &mut Linearization,
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        self.update_plus_jacobians(x);
+        let ranges = self.ranges();
+        let (problem, layout, plus, identity) =
+            (self.problem, &*self.layout, &self.plus[..], &self.identity[..]);
+        let work = |range: Range<usize>, r: &mut [f64], j: &mut [f64], norms: &mut [f64]| {
+            let (r0, j0) = (layout.row_offsets[range.start], layout.jacobian_offsets[range.start]);
+            let mut sums = Vec::with_capacity(range.len().div_ceil(COST_CHUNK));
+            let mut chunk = 0.0;
+            for (k, b) in range.clone().enumerate() {
+                let rows = layout.rows[b].start - r0..layout.rows[b].end - r0;
+                let jac = layout.jacobian[b].start - j0..layout.jacobian[b].end - j0;
+                let (res, jb) = (&mut r[rows], &mut j[jac]);
+                norms[k] = linearize_block(problem, layout, plus, identity, x, b, res, jb)?;
+                chunk += correct(&problem.residuals[b].loss, norms[k], res, jb, layout.columns[b]);
+                if (k + 1) % COST_CHUNK == 0 || b + 1 == range.end {
+                    sums.push(chunk);
+                    chunk = 0.0;
+                }
+            }
+            Ok::<_, EvalError>(sums)
+        };
+        let parts = split_run(ranges, layout, &mut out.residuals, &mut out.jacobian, squared_norms, work);
+        let mut cost = 0.0;
+        for p in parts {
+            for c in p? {
+                cost += c;
+            }
+        }
+        if cost.is_finite() {
+            Ok(cost)
+        } else {
+            Err(EvalError::NonFinite { block: 0 })
+        }
+    }
+}
+
+/// Runs `work` on each range with its parts of the residual, Jacobian and norm stores.
+fn split_run<T: Send>(
+    ranges: Vec<Range<usize>>,
+    layout: &Layout,
+    residuals: &mut [f64],
+    jacobian: &mut [f64],
+    norms: &mut [f64],
+    work: impl Fn(Range<usize>, &mut [f64], &mut [f64], &mut [f64]) -> T + Sync,
+) -> Vec<T> {
+    let mut parts = Vec::with_capacity(ranges.len());
+    let (mut r, mut j, mut n) = (residuals, jacobian, norms);
+    let (mut r_at, mut j_at) = (0, 0);
+    for range in ranges {
+        let (r_end, j_end) = (layout.row_offsets[range.end], layout.jacobian_offsets[range.end]);
+        let (rp, rt) = std::mem::take(&mut r).split_at_mut(r_end - r_at);
+        let (jp, jt) = std::mem::take(&mut j).split_at_mut(j_end - j_at);
+        let (np, nt) = std::mem::take(&mut n).split_at_mut(range.len());
+        (r, j, n) = (rt, jt, nt);
+        (r_at, j_at) = (r_end, j_end);
+        parts.push((range, rp, jp, np));
+    }
+    if parts.len() == 1 {
+        let (range, rp, jp, np) = parts.pop().expect("one range");
+        return vec![work(range, rp, jp, np)];
+    }
+    let work = &work;
+    std::thread::scope(|s| {
+        let mut parts = parts.into_iter();
+        let (range, rp, jp, np) = parts.next().expect("a range");
+        let others: Vec<_> = parts
+            .map(|(range, rp, jp, np)| s.spawn(move || work(range, rp, jp, np)))
+            .collect();
+        let mut out = vec![work(range, rp, jp, np)];
+        for o in others {
+            out.push(o.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        }
+        out
+    })
+}
+
+/// The loss's correction of one block (residual and Jacobian in place); returns `½ρ(s)`.
+#[inline]
+fn correct(loss: &Loss, s: f64, r: &mut [f64], j: &mut [f64], columns: usize) -> f64 {
+    if *loss == Loss::Trivial {
+        0.5 * s
+    } else {
+        loss.correct(r, Some(j), columns)
+    }
+}
+
+/// Calls `f` with the parameter slices of residual block `b` at `x`.
+#[inline(always)]
+fn with_params<R>(
+    layout: &Layout,
+    x: &[f64],
+    b: usize,
+    f: impl FnOnce(&[&[f64]]) -> R,
+) -> R {
+    let list = &layout.blocks[b];
+    const STACK: usize = 8;
+    if list.len() <= STACK {
+        let mut slices: [&[f64]; STACK] = [&[]; STACK];
+        for (s, &(p, _)) in slices.iter_mut().zip(list) {
+            *s = &x[layout.ambient[p].clone()];
+        }
+        f(&slices[..list.len()])
+    } else {
+        let slices: Vec<&[f64]> = list.iter().map(|&(p, _)| &x[layout.ambient[p].clone()]).collect();
+        f(&slices)
+    }
+}
+
+/// Residuals and Jacobian of block `b`, weighted; returns `‖W r‖²`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn linearize_block(
+    problem: &BlockProblem,
+    layout: &Layout,
+    plus: &[f64],
+    identity: &[bool],
+    x: &[f64],
+    b: usize,
+    r: &mut [f64],
+    j: &mut [f64],
+) -> Result<f64, EvalError> {
+    let block = &problem.residuals[b];
+    let list = &layout.blocks[b];
+    const STACK: usize = 8;
+    fn fill<'a>(
+        list: &[(usize, usize)],
+        layout: &Layout,
+        plus: &'a [f64],
+        identity: &[bool],
+        ambient: &mut [usize],
+        tangent: &mut [usize],
+        mats: &mut [Option<&'a [f64]>],
+    ) {
+        for (k, &(p, _)) in list.iter().enumerate() {
+            ambient[k] = layout.ambient[p].len();
+            tangent[k] = layout.tangent_size[p];
+            mats[k] = (!identity[p]).then(|| &plus[layout.plus[p].clone()]);
+        }
+    }
+    let result = if list.len() <= STACK {
+        let (mut a, mut t, mut m) = ([0; STACK], [0; STACK], [None; STACK]);
+        fill(list, layout, plus, identity, &mut a, &mut t, &mut m);
+        let k = list.len();
+        let pj = PlusJacobians {
+            ambient: &a[..k],
+            tangent: &t[..k],
+            matrices: &m[..k],
+        };
+        with_params(layout, x, b, |params| block.cost.linearize(params, &pj, r, j))
+    } else {
+        let k = list.len();
+        let (mut a, mut t, mut m) = (vec![0; k], vec![0; k], vec![None; k]);
+        fill(list, layout, plus, identity, &mut a, &mut t, &mut m);
+        let pj = PlusJacobians {
+            ambient: &a,
+            tangent: &t,
+            matrices: &m,
+        };
+        with_params(layout, x, b, |params| block.cost.linearize(params, &pj, r, j))
+    };
+    result.map_err(|e| with_block(e, b))?;
+    if let Some(w) = &block.weight {
+        apply_weight(w, r, j, layout.columns[b]);
+    }
+    let s: f64 = r.iter().map(|v| v * v).sum();
+    let jsum: f64 = j.iter().sum();
+    if !(s.is_finite() && jsum.is_finite()) {
+        return Err(EvalError::NonFinite { block: b });
+    }
+    Ok(s)
+}
+
+/// `r ← W r`, `J ← W J` for a row-major `R × R` weight.
+fn apply_weight(w: &[f64], r: &mut [f64], j: &mut [f64], columns: usize) {
+    let rows = r.len();
+    let r0 = r.to_vec();
+    let j0 = j.to_vec();
+    for a in 0..rows {
+        r[a] = (0..rows).map(|b| w[a * rows + b] * r0[b]).sum();
+        for c in 0..columns {
+            j[a * columns + c] = (0..rows).map(|b| w[a * rows + b] * j0[b * columns + c]).sum();
+        }
+    }
+}
+
+/// The error with the residual block's index filled in.
+fn with_block(e: EvalError, b: usize) -> EvalError {
+    match e {
+        EvalError::OutOfDomain { reason, .. } => EvalError::OutOfDomain { block: b, reason },
+        EvalError::NonFinite { .. } => EvalError::NonFinite { block: b },
+        other => other,
+    }
+}
+
+/// Weighted residuals of block `b` at `x` (no Jacobian).
+fn evaluate_block(
+    problem: &BlockProblem,
+    layout: &Layout,
+    x: &[f64],
+    b: usize,
+    r: &mut [f64],
+) -> Result<f64, EvalError> {
+    let block = &problem.residuals[b];
+    with_params(layout, x, b, |params| block.cost.evaluate(params, r)).map_err(|e| with_block(e, b))?;
+    if let Some(w) = &block.weight {
+        let rows = r.len();
+        let r0 = r.to_vec();
+        for a in 0..rows {
+            r[a] = (0..rows).map(|c| w[a * rows + c] * r0[c]).sum();
+        }
+    }
+    let s: f64 = r.iter().map(|v| v * v).sum();
+    if !s.is_finite() {
+        return Err(EvalError::NonFinite { block: b });
+    }
+    Ok(s)
+}
+
+impl Pass for BlockPass<'_> {
+    fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
+        let l = &self.layout;
+        for (i, p) in self.problem.parameters.iter().enumerate() {
+            let a = l.ambient[i].clone();
+            match &l.tangent[i] {
+                Some(t) => p.manifold.retract(&x[a.clone()], &delta[t.clone()], &mut out[a]),
+                None => out[a.clone()].copy_from_slice(&x[a]),
+            }
+        }
+    }
+
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
+        let l = &self.layout;
+        for (i, p) in self.problem.parameters.iter().enumerate() {
+            if let Some(t) = &l.tangent[i] {
+                p.manifold.tangent_scale(&x[l.ambient[i].clone()], &mut out[t.clone()]);
+            }
+        }
+    }
+
+    fn project_step(&self, x: &[f64], step: &mut [f64]) {
+        let l = &self.layout;
+        for (i, p) in self.problem.parameters.iter().enumerate() {
+            if let (true, Some(t)) = (p.euclidean, &l.tangent[i]) {
+                let a = l.ambient[i].start;
+                for k in 0..t.len() {
+                    let v = x[a + k];
+                    let s = &mut step[t.start + k];
+                    *s = (v + *s).clamp(p.lower[k], p.upper[k]) - v;
+                }
+            }
+        }
+    }
+
+    fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError> {
+        let ranges = self.ranges();
+        let (problem, layout) = (self.problem, &*self.layout);
+        let max_rows = problem
+            .residuals
+            .iter()
+            .map(|r| r.cost.num_residuals())
+            .max()
+            .unwrap_or(0);
+        let work = |range: Range<usize>| {
+            let mut r = vec![0.0; max_rows];
+            let mut sums = Vec::with_capacity(range.len().div_ceil(COST_CHUNK));
+            let mut chunk = 0.0;
+            for (k, b) in range.clone().enumerate() {
+                let res = &mut r[..layout.rows[b].len()];
+                let s = evaluate_block(problem, layout, x, b, res)?;
+                chunk += problem.residuals[b].loss.evaluate(s)[0] * 0.5;
+                if (k + 1) % COST_CHUNK == 0 || b + 1 == range.end {
+                    sums.push(chunk);
+                    chunk = 0.0;
+                }
+            }
+            Ok::<_, EvalError>(sums)
+        };
+        let parts: Vec<Result<Vec<f64>, EvalError>> = if ranges.len() == 1 {
+            vec![work(ranges[0].clone())]
+        } else {
+            let work = &work;
+            std::thread::scope(|s| {
+                let handles: Vec<_> = ranges[1..]
+                    .iter()
+                    .map(|r| {
+                        let r = r.clone();
+                        s.spawn(move || work(r))
+                    })
+                    .collect();
+                let mut out = vec![work(ranges[0].clone())];
+                for h in handles {
+                    out.push(h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+                }
+                out
+            })
+        };
+        let mut cost = 0.0;
+        for p in parts {
+            for c in p? {
+                cost += c;
+            }
+        }
+        Ok(cost)
+    }
+
+    fn normal_equations(
+        &mut self,
+        x: &[f64],
+        h: &mut [f64],
+        g: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        let mut lin = self
+            .dense
+            .take()
+            .unwrap_or_else(|| Linearization::new(&self.layout));
+        let result = self.linearize_into(x, &mut lin, squared_norms);
+        if result.is_ok() {
+            let l = &*self.layout;
+            let n = l.n;
+            h.fill(0.0);
+            g.fill(0.0);
+            for b in 0..l.rows.len() {
+                let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+                let r = &lin.residuals[l.rows[b].clone()];
+                let j = &lin.jacobian[l.jacobian[b].clone()];
+                for &(p, cp) in &l.blocks[b] {
+                    let Some(tp) = &l.tangent[p] else { continue };
+                    for a in 0..tp.len() {
+                        let ga: f64 = (0..rows).map(|k| j[k * cols + cp + a] * r[k]).sum();
+                        g[tp.start + a] += ga;
+                        for &(q, cq) in &l.blocks[b] {
+                            let Some(tq) = &l.tangent[q] else { continue };
+                            for c in 0..tq.len() {
+                                let v: f64 =
+                                    (0..rows).map(|k| j[k * cols + cp + a] * j[k * cols + cq + c]).sum();
+                                h[(tp.start + a) * n + tq.start + c] += v;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        self.dense = Some(lin);
+        result
+    }
+
+    fn stacked(
+        &mut self,
+        x: &[f64],
+        jr: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        let mut lin = self
+            .dense
+            .take()
+            .unwrap_or_else(|| Linearization::new(&self.layout));
+        let result = self.linearize_into(x, &mut lin, squared_norms);
+        if result.is_ok() {
+            let l = &*self.layout;
+            let (m, n) = (l.m, l.n);
+            jr.fill(0.0);
+            for b in 0..l.rows.len() {
+                let cols = l.columns[b];
+                let j = &lin.jacobian[l.jacobian[b].clone()];
+                for (k, row) in l.rows[b].clone().enumerate() {
+                    for &(p, cp) in &l.blocks[b] {
+                        let Some(tp) = &l.tangent[p] else { continue };
+                        for a in 0..tp.len() {
+                            jr[(tp.start + a) * m + row] = j[k * cols + cp + a];
+                        }
+                    }
+                    jr[n * m + row] = lin.residuals[row];
+                }
+            }
+        }
+        self.dense = Some(lin);
+        result
+    }
+
+    fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        let l = &*self.layout;
+        for b in 0..l.rows.len() {
+            evaluate_block(self.problem, l, x, b, &mut out[l.rows[b].clone()])?;
+        }
+        Ok(())
+    }
+
+    fn linearize_blocks(
+        &mut self,
+        x: &[f64],
+        out: &mut Linearization,
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        self.linearize_into(x, out, squared_norms)
+    }
+}

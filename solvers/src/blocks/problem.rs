@@ -1,0 +1,448 @@
+//! The block problem: parameter blocks, residual blocks over subsets of them, and what the
+//! user can set on each (Ceres' `Problem`).
+
+use super::cost::Cost;
+use super::dyn_manifold::{Boxed, DynManifold};
+use crate::{BuildError, Loss, Manifold};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Handle of a parameter block, returned by [`BlockProblem::add_parameter_block`]; read the
+/// block back with [`BlockProblem::values`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ParameterBlockId {
+    problem: u64,
+    index: usize,
+}
+
+impl ParameterBlockId {
+    /// The block's position in the order of addition (0-based).
+    pub fn index(&self) -> usize {
+        self.index
+    }
+}
+
+/// Handle of a residual block, returned by [`BlockProblem::add_residual_block`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ResidualBlockId {
+    problem: u64,
+    index: usize,
+}
+
+impl ResidualBlockId {
+    /// The block's position in the order of addition (0-based).
+    pub fn index(&self) -> usize {
+        self.index
+    }
+}
+
+/// How a residual block's residuals are weighted before the loss: `r ← W r`, `J ← W J`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum Weight {
+    /// `W = I`.
+    #[default]
+    Unit,
+    /// `W = I / σ`: every residual has standard deviation σ.
+    Sigma(f64),
+    /// `W` given row-major (`R × R`): the square root of the information matrix, `WᵀW = Σ⁻¹`
+    /// (for a 6-D pose prior with correlated rotation and translation).
+    SqrtInformation(Vec<f64>),
+}
+
+pub(crate) struct ParameterBlock {
+    pub(crate) values: Vec<f64>,
+    pub(crate) manifold: Box<dyn DynManifold>,
+    pub(crate) constant: bool,
+    /// Whether `x ⊞ δ = x + δ` (bounds allowed).
+    pub(crate) euclidean: bool,
+    pub(crate) lower: Vec<f64>,
+    pub(crate) upper: Vec<f64>,
+}
+
+pub(crate) struct ResidualBlock {
+    pub(crate) cost: Box<dyn Cost>,
+    pub(crate) params: Vec<usize>,
+    pub(crate) loss: Loss,
+    /// Row-major `R × R`, or none for the identity.
+    pub(crate) weight: Option<Vec<f64>>,
+}
+
+/// A least-squares problem of many parameter blocks, each residual block a cost over an
+/// ordered few of them (Ceres' `Problem`): a camera's intrinsics and one of many view poses, a
+/// bundle adjustment's cameras and points.
+///
+/// Parameter blocks live on any [`Manifold`] (a plain vector, a pose, a unit vector, a
+/// [`Subset`](crate::Subset)); residual blocks mix sizes and costs, each with its own
+/// [`Loss`] and [`Weight`]. Solve with [`Solver::solve_blocks`](crate::Solver::solve_blocks):
+/// the solution is written back into the blocks.
+///
+/// ```
+/// use nlls_solvers::{AutoDiff, BlockProblem, Euclidean, EvalError, LevenbergMarquardt, Residual, Scalar, Solver};
+///
+/// /// y = a · exp(b · t): the shared (a, b) block and one offset block per series.
+/// struct Sample { t: f64, y: f64 }
+/// impl Residual for Sample {
+///     fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+///         r[0] = p[0][0] * (p[0][1] * self.t).exp() + p[1][0] - self.y;
+///         Ok(())
+///     }
+/// }
+/// let mut problem = BlockProblem::new();
+/// let shape = problem.add_parameter_block(&[1.0, -0.5], Euclidean::new(2)).unwrap();
+/// for series in 0..3 {
+///     let offset = problem.add_parameter_block(&[0.0], Euclidean::new(1)).unwrap();
+///     for i in 0..20 {
+///         let t = i as f64 * 0.1;
+///         let y = 2.0 * (-1.5 * t).exp() + series as f64;
+///         problem.add_residual_block(AutoDiff::<_, 1, 3>::new(Sample { t, y }), &[shape, offset]).unwrap();
+///     }
+/// }
+/// let solution = LevenbergMarquardt::default().solve_blocks(&mut problem).unwrap();
+/// assert!(solution.report.is_usable());
+/// let ab = problem.values(shape).unwrap();
+/// assert!((ab[0] - 2.0).abs() < 1e-8 && (ab[1] + 1.5).abs() < 1e-8);
+/// ```
+pub struct BlockProblem {
+    id: u64,
+    pub(crate) parameters: Vec<ParameterBlock>,
+    pub(crate) residuals: Vec<ResidualBlock>,
+    /// The user's Schur elimination group, if any.
+    pub(crate) elimination: Option<Vec<usize>>,
+}
+
+impl Default for BlockProblem {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl std::fmt::Debug for BlockProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BlockProblem")
+            .field("parameter_blocks", &self.parameters.len())
+            .field("residual_blocks", &self.residuals.len())
+            .field("unknowns", &self.num_unknowns())
+            .finish()
+    }
+}
+
+impl BlockProblem {
+    /// An empty problem.
+    pub fn new() -> Self {
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        Self {
+            id: NEXT.fetch_add(1, Ordering::Relaxed),
+            parameters: Vec::new(),
+            residuals: Vec::new(),
+            elimination: None,
+        }
+    }
+
+    /// Adds a parameter block with its starting (ambient) values on `manifold`.
+    ///
+    /// # Errors
+    /// [`BuildError::WrongSize`] when `values` is not the manifold's ambient size,
+    /// [`BuildError::NonFinite`] for NaN or infinite values.
+    pub fn add_parameter_block<M: Manifold + Send + Sync + 'static>(
+        &mut self,
+        values: &[f64],
+        manifold: M,
+    ) -> Result<ParameterBlockId, BuildError> {
+        if values.len() != manifold.ambient_size() {
+            return Err(BuildError::WrongSize {
+                what: "parameter block values",
+                expected: manifold.ambient_size(),
+                found: values.len(),
+            });
+        }
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(BuildError::NonFinite("a parameter block's value"));
+        }
+        let manifold: Box<dyn DynManifold> = Box::new(Boxed(manifold));
+        let (a, t) = (manifold.ambient_size(), manifold.tangent_size());
+        let mut p = vec![0.0; a * t];
+        let euclidean = !manifold.plus_jacobian(values, &mut p);
+        self.parameters.push(ParameterBlock {
+            values: values.to_vec(),
+            manifold,
+            constant: false,
+            euclidean,
+            lower: vec![f64::NEG_INFINITY; if euclidean { a } else { 0 }],
+            upper: vec![f64::INFINITY; if euclidean { a } else { 0 }],
+        });
+        Ok(ParameterBlockId {
+            problem: self.id,
+            index: self.parameters.len() - 1,
+        })
+    }
+
+    /// Adds a residual block: `cost` over the parameter blocks `params`, in that order, with
+    /// the trivial loss and unit weight (change them with [`BlockProblem::set_loss`] and
+    /// [`BlockProblem::set_weight`]).
+    ///
+    /// # Errors
+    /// A handle of another problem, an empty or repeated block list, or a cost built for
+    /// another tangent size ([`BuildError::CostSize`]).
+    pub fn add_residual_block<C: Cost + 'static>(
+        &mut self,
+        cost: C,
+        params: &[ParameterBlockId],
+    ) -> Result<ResidualBlockId, BuildError> {
+        if params.is_empty() {
+            return Err(BuildError::ParameterList("the list is empty"));
+        }
+        let mut indices = Vec::with_capacity(params.len());
+        for p in params {
+            let i = self.parameter_index(*p)?;
+            if indices.contains(&i) {
+                return Err(BuildError::ParameterList("a block appears twice"));
+            }
+            indices.push(i);
+        }
+        let found: usize = indices
+            .iter()
+            .map(|&i| self.parameters[i].manifold.tangent_size())
+            .sum();
+        if let Some(expected) = cost.tangent_size() {
+            if expected != found {
+                return Err(BuildError::CostSize { expected, found });
+            }
+        }
+        self.residuals.push(ResidualBlock {
+            cost: Box::new(cost),
+            params: indices,
+            loss: Loss::Trivial,
+            weight: None,
+        });
+        Ok(ResidualBlockId {
+            problem: self.id,
+            index: self.residuals.len() - 1,
+        })
+    }
+
+    /// The robust loss of one residual block.
+    pub fn set_loss(&mut self, block: ResidualBlockId, loss: Loss) -> Result<(), BuildError> {
+        loss.validate()
+            .map_err(|e| BuildError::Weight(format!("loss: {e}")))?;
+        let i = self.residual_index(block)?;
+        self.residuals[i].loss = loss;
+        Ok(())
+    }
+
+    /// The weight of one residual block.
+    ///
+    /// # Errors
+    /// σ not positive and finite, a square-root information matrix of the wrong size, not
+    /// finite or singular.
+    pub fn set_weight(&mut self, block: ResidualBlockId, weight: Weight) -> Result<(), BuildError> {
+        let i = self.residual_index(block)?;
+        let r = self.residuals[i].cost.num_residuals();
+        self.residuals[i].weight = match weight {
+            Weight::Unit => None,
+            Weight::Sigma(s) => {
+                if !(s.is_finite() && s > 0.0) {
+                    return Err(BuildError::Weight(format!(
+                        "σ must be positive and finite, got {s}"
+                    )));
+                }
+                let mut w = vec![0.0; r * r];
+                (0..r).for_each(|k| w[k * r + k] = 1.0 / s);
+                Some(w)
+            }
+            Weight::SqrtInformation(w) => {
+                if w.len() != r * r {
+                    return Err(BuildError::WrongSize {
+                        what: "square-root information matrix",
+                        expected: r * r,
+                        found: w.len(),
+                    });
+                }
+                if w.iter().any(|v| !v.is_finite()) {
+                    return Err(BuildError::NonFinite("the square-root information matrix"));
+                }
+                let m = nalgebra::DMatrix::from_row_slice(r, r, &w);
+                let sv = m.singular_values();
+                let (max, min) = (sv.max(), sv.min());
+                if !(min > 1e-12 * max) {
+                    return Err(BuildError::Weight(
+                        "the square-root information matrix is singular".into(),
+                    ));
+                }
+                Some(w)
+            }
+        };
+        Ok(())
+    }
+
+    /// Holds a parameter block at its current values.
+    pub fn set_constant(&mut self, block: ParameterBlockId) -> Result<(), BuildError> {
+        let i = self.parameter_index(block)?;
+        self.parameters[i].constant = true;
+        Ok(())
+    }
+
+    /// Releases a block held by [`BlockProblem::set_constant`].
+    pub fn set_variable(&mut self, block: ParameterBlockId) -> Result<(), BuildError> {
+        let i = self.parameter_index(block)?;
+        self.parameters[i].constant = false;
+        Ok(())
+    }
+
+    /// Whether the block is held constant.
+    pub fn is_constant(&self, block: ParameterBlockId) -> Result<bool, BuildError> {
+        Ok(self.parameters[self.parameter_index(block)?].constant)
+    }
+
+    /// Bounds `lower ≤ x[coordinate] ≤ upper` on a plain-vector block (±∞ for none), honoured
+    /// by projecting every step onto the box, as Ceres does.
+    ///
+    /// # Errors
+    /// A block on a manifold ([`BuildError::BoundOnManifold`]), a coordinate out of range,
+    /// `lower > upper`, NaN, or a current value outside the bounds.
+    pub fn set_bounds(
+        &mut self,
+        block: ParameterBlockId,
+        coordinate: usize,
+        lower: f64,
+        upper: f64,
+    ) -> Result<(), BuildError> {
+        let i = self.parameter_index(block)?;
+        let p = &mut self.parameters[i];
+        if !p.euclidean {
+            return Err(BuildError::BoundOnManifold(i));
+        }
+        let bad = |reason: String| BuildError::Bound {
+            block: i,
+            coordinate,
+            reason,
+        };
+        if coordinate >= p.values.len() {
+            return Err(bad(format!(
+                "the block has {} coordinates",
+                p.values.len()
+            )));
+        }
+        if lower.is_nan() || upper.is_nan() || lower > upper {
+            return Err(bad(format!("bounds [{lower}, {upper}] are not an interval")));
+        }
+        let v = p.values[coordinate];
+        if !(lower <= v && v <= upper) {
+            return Err(bad(format!(
+                "the value {v} is outside the bounds [{lower}, {upper}]"
+            )));
+        }
+        p.lower[coordinate] = lower;
+        p.upper[coordinate] = upper;
+        Ok(())
+    }
+
+    /// The current values of a parameter block (the solution after a solve).
+    pub fn values(&self, block: ParameterBlockId) -> Result<&[f64], BuildError> {
+        Ok(&self.parameters[self.parameter_index(block)?].values)
+    }
+
+    /// Sets a parameter block's values (a new start).
+    pub fn set_values(&mut self, block: ParameterBlockId, values: &[f64]) -> Result<(), BuildError> {
+        let i = self.parameter_index(block)?;
+        let p = &mut self.parameters[i];
+        if values.len() != p.values.len() {
+            return Err(BuildError::WrongSize {
+                what: "parameter block values",
+                expected: p.values.len(),
+                found: values.len(),
+            });
+        }
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(BuildError::NonFinite("a parameter block's value"));
+        }
+        p.values.copy_from_slice(values);
+        Ok(())
+    }
+
+    /// The parameter blocks to eliminate by the Schur complement (Ceres' first elimination
+    /// group: points, landmarks, view poses); `None` lets the solver find an independent set.
+    ///
+    /// # Errors
+    /// [`BuildError::NotIndependent`] when two of the blocks share a residual block.
+    pub fn set_elimination_group(
+        &mut self,
+        group: Option<&[ParameterBlockId]>,
+    ) -> Result<(), BuildError> {
+        let Some(group) = group else {
+            self.elimination = None;
+            return Ok(());
+        };
+        let mut member = vec![false; self.parameters.len()];
+        let mut indices = Vec::with_capacity(group.len());
+        for p in group {
+            let i = self.parameter_index(*p)?;
+            member[i] = true;
+            indices.push(i);
+        }
+        for r in &self.residuals {
+            let mut first = None;
+            for &p in &r.params {
+                if member[p] {
+                    if let Some(q) = first {
+                        return Err(BuildError::NotIndependent(q, p));
+                    }
+                    first = Some(p);
+                }
+            }
+        }
+        self.elimination = Some(indices);
+        Ok(())
+    }
+
+    /// Number of parameter blocks.
+    pub fn num_parameter_blocks(&self) -> usize {
+        self.parameters.len()
+    }
+
+    /// Number of residual blocks.
+    pub fn num_residual_blocks(&self) -> usize {
+        self.residuals.len()
+    }
+
+    /// Number of residuals (all blocks).
+    pub fn num_residuals(&self) -> usize {
+        self.residuals.iter().map(|r| r.cost.num_residuals()).sum()
+    }
+
+    /// Number of unknowns: the tangent sizes of the blocks not held constant.
+    pub fn num_unknowns(&self) -> usize {
+        self.parameters
+            .iter()
+            .filter(|p| !p.constant)
+            .map(|p| p.manifold.tangent_size())
+            .sum()
+    }
+
+    /// Tangent size of a parameter block.
+    pub fn tangent_size(&self, block: ParameterBlockId) -> Result<usize, BuildError> {
+        Ok(self.parameters[self.parameter_index(block)?]
+            .manifold
+            .tangent_size())
+    }
+
+    /// The handle of the `index`-th parameter block.
+    pub fn parameter_block(&self, index: usize) -> Option<ParameterBlockId> {
+        (index < self.parameters.len()).then_some(ParameterBlockId {
+            problem: self.id,
+            index,
+        })
+    }
+
+    pub(crate) fn parameter_index(&self, p: ParameterBlockId) -> Result<usize, BuildError> {
+        if p.problem != self.id || p.index >= self.parameters.len() {
+            return Err(BuildError::UnknownParameterBlock(p.index));
+        }
+        Ok(p.index)
+    }
+
+    fn residual_index(&self, r: ResidualBlockId) -> Result<usize, BuildError> {
+        if r.problem != self.id || r.index >= self.residuals.len() {
+            return Err(BuildError::UnknownResidualBlock(r.index));
+        }
+        Ok(r.index)
+    }
+}

@@ -1,0 +1,780 @@
+//! The step of a block problem by Schur complement (Ceres' `DENSE_SCHUR`, `SPARSE_SCHUR`)
+//! or, with nothing eliminated, by Cholesky of the whole `JᵀJ` (`SPARSE_NORMAL_CHOLESKY`).
+//!
+//! Split the unknowns into an eliminated group `e` (an independent set: no residual block
+//! touches two of its blocks, so `EᵀE` is block diagonal) and the rest `f`. The damped normal
+//! equations `[A W; Wᵀ H] [δe; δf] = −[g_e; g_f]`, `A = EᵀE + μD_e`, reduce to
+//!
+//! `S δf = −(g_f − Wᵀ A⁻¹ g_e)`, `S = H + μD_f − Wᵀ A⁻¹ W`, then `δe = −A⁻¹ (g_e + W δf)`,
+//!
+//! with `A⁻¹` one small inverse per eliminated block. `S` is assembled block by block from the
+//! pairs of `f` blocks that share a residual or an eliminated block, each `S` block summed by
+//! one thread in a fixed order, so the step has the same bits on any number of threads.
+
+use super::evaluate::{Layout, Linearization};
+use super::parallel::{on_items, split};
+use super::sparse_llt::SparseLlt;
+use crate::EvalError;
+use crate::linear::Singular;
+use crate::pass::Pass;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt;
+use faer::{MatMut, MatRef, Par};
+use std::collections::HashMap;
+use std::ops::Range;
+use std::sync::Arc;
+
+/// How the reduced system `S δf = −rhs` is solved.
+pub(crate) enum Reduced {
+    /// Dense LLᵀ of `S` (column-major, lower).
+    Dense { matrix: Vec<f64>, mem: MemBuffer },
+    /// Sparse LLᵀ of `S` on its block pattern.
+    Sparse {
+        llt: SparseLlt,
+        values: Vec<f64>,
+        /// Per S block and column of it: where the column's entries start in `values`.
+        positions: Vec<usize>,
+        /// Per S block: its first entry in `positions`.
+        position_start: Vec<usize>,
+    },
+}
+
+/// One block of `S` (row ≥ column in f order), and the terms it sums.
+struct SBlock {
+    row: usize,
+    col: usize,
+    /// Its values (rows × cols, row-major) in `s_values` / `h_values`.
+    values: Range<usize>,
+    /// Terms `F_{b,row}ᵀ F_{b,col}`: (residual block, first column of each in its Jacobian).
+    f_terms: Range<usize>,
+    /// Terms `−W_{e,row}ᵀ A_e⁻¹ W_{e,col}`: (eliminated block, W slot of each).
+    e_terms: Range<usize>,
+}
+
+/// One eliminated block.
+struct EBlock {
+    /// Its coordinates in the step.
+    tangent: Range<usize>,
+    /// Its residual blocks and its first column in each one's Jacobian.
+    residuals: Range<usize>,
+    /// Its `W` slots: (f block, values in `w_values`).
+    slots: Range<usize>,
+    /// `A` and `A⁻¹` values (t × t).
+    square: Range<usize>,
+    /// Its `W` values, all slots.
+    w: Range<usize>,
+}
+
+/// The linear model of a block problem with its Schur complement (possibly of nothing).
+pub(crate) struct SchurModel {
+    layout: Arc<Layout>,
+    pub(crate) lin: Linearization,
+    pub(crate) g: Vec<f64>,
+    diag: Vec<f64>,
+    threads: usize,
+    // Eliminated blocks.
+    e_blocks: Vec<EBlock>,
+    e_residuals: Vec<(usize, usize)>,
+    /// (f block, W values, and per residual of the chunk: which residual terms add in).
+    slots: Vec<(usize, Range<usize>)>,
+    /// Per (eliminated block, residual, f block of it): (slot, residual block, first column
+    /// of the f block, first column of the eliminated block).
+    slot_terms: Vec<(usize, usize, usize, usize)>,
+    slot_term_start: Vec<usize>,
+    a_values: Vec<f64>,
+    a_inverse: Vec<f64>,
+    w_values: Vec<f64>,
+    // The reduced system.
+    f_tangent: Vec<Range<usize>>,
+    /// Per f block: its coordinates in the reduced system.
+    f_offset: Vec<usize>,
+    nf: usize,
+    s_blocks: Vec<SBlock>,
+    s_block_offsets: Vec<usize>,
+    f_terms: Vec<(usize, usize, usize)>,
+    e_terms: Vec<(usize, usize, usize)>,
+    h_values: Vec<f64>,
+    s_values: Vec<f64>,
+    rhs: Vec<f64>,
+    reduced: Reduced,
+}
+
+impl SchurModel {
+    /// The structure for `layout` with `eliminated` (parameter blocks, an independent set of
+    /// free blocks; may be empty) and a dense or sparse reduced system.
+    pub(crate) fn new(
+        layout: Arc<Layout>,
+        eliminated: &[usize],
+        sparse: bool,
+        threads: usize,
+    ) -> Result<Self, String> {
+        let l = &*layout;
+        let np = l.tangent.len();
+        let mut e_index = vec![usize::MAX; np];
+        for (k, &p) in eliminated.iter().enumerate() {
+            e_index[p] = k;
+        }
+        // f blocks: free, not eliminated, in tangent order.
+        let mut f_index = vec![usize::MAX; np];
+        let mut f_tangent = Vec::new();
+        let mut f_offset = Vec::new();
+        let mut nf = 0;
+        for p in 0..np {
+            if let (Some(t), usize::MAX) = (&l.tangent[p], e_index[p]) {
+                f_index[p] = f_tangent.len();
+                f_tangent.push(t.clone());
+                f_offset.push(nf);
+                nf += t.len();
+            }
+        }
+        let nfb = f_tangent.len();
+        // Residuals of each eliminated block.
+        let mut chunks: Vec<Vec<(usize, usize)>> = vec![Vec::new(); eliminated.len()];
+        for (b, list) in l.blocks.iter().enumerate() {
+            for &(p, c) in list {
+                if e_index[p] != usize::MAX {
+                    chunks[e_index[p]].push((b, c));
+                }
+            }
+        }
+        let mut e_blocks = Vec::with_capacity(eliminated.len());
+        let mut e_residuals = Vec::new();
+        let mut slots: Vec<(usize, Range<usize>)> = Vec::new();
+        let mut slot_terms = Vec::new();
+        let mut slot_term_start = vec![0];
+        let (mut w_len, mut sq_len) = (0, 0);
+        let mut pairs: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
+        let mut e_pair_terms: HashMap<(usize, usize), Vec<(usize, usize, usize)>> = HashMap::new();
+        for (k, &p) in eliminated.iter().enumerate() {
+            let te = l.tangent_size[p];
+            let tangent = l.tangent[p].clone().ok_or("an eliminated block is held constant")?;
+            let r0 = e_residuals.len();
+            e_residuals.extend_from_slice(&chunks[k]);
+            let s0 = slots.len();
+            let w0 = w_len;
+            for &(b, ce) in &chunks[k] {
+                for &(q, cq) in &l.blocks[b] {
+                    let f = f_index[q];
+                    if f == usize::MAX {
+                        continue;
+                    }
+                    let slot = match slots[s0..].iter().position(|(ff, _)| *ff == f) {
+                        Some(i) => s0 + i,
+                        None => {
+                            let len = te * f_tangent[f].len();
+                            slots.push((f, w_len..w_len + len));
+                            w_len += len;
+                            slots.len() - 1
+                        }
+                    };
+                    slot_terms.push((slot, b, cq, ce));
+                }
+            }
+            slot_term_start.push(slot_terms.len());
+            // Pairs of this block's f neighbours: terms of S.
+            for i in s0..slots.len() {
+                for j in s0..slots.len() {
+                    let (fi, fj) = (slots[i].0, slots[j].0);
+                    if fi >= fj {
+                        e_pair_terms.entry((fi, fj)).or_default().push((k, i, j));
+                    }
+                }
+            }
+            e_blocks.push(EBlock {
+                tangent,
+                residuals: r0..e_residuals.len(),
+                slots: s0..slots.len(),
+                square: sq_len..sq_len + te * te,
+                w: w0..w_len,
+            });
+            sq_len += te * te;
+        }
+        // Residual terms of S: pairs of f blocks in one residual block.
+        for (b, list) in l.blocks.iter().enumerate() {
+            for &(p, _) in list {
+                for &(q, _) in list {
+                    let (fp, fq) = (f_index[p], f_index[q]);
+                    if fp != usize::MAX && fq != usize::MAX && fp >= fq {
+                        pairs.entry((fp, fq)).or_default().push(b);
+                    }
+                }
+            }
+        }
+        let mut keys: Vec<(usize, usize)> = pairs
+            .keys()
+            .chain(e_pair_terms.keys())
+            .copied()
+            .chain((0..nfb).map(|f| (f, f)))
+            .collect();
+        // Column-major order of the lower block triangle: column, then row.
+        keys.sort_unstable_by_key(|&(r, c)| (c, r));
+        keys.dedup();
+        let mut s_blocks = Vec::with_capacity(keys.len());
+        let mut f_terms = Vec::new();
+        let mut e_terms = Vec::new();
+        let mut s_block_offsets = vec![0];
+        let mut v = 0;
+        for &(r, c) in &keys {
+            let (tr, tc) = (f_tangent[r].len(), f_tangent[c].len());
+            let f0 = f_terms.len();
+            for &b in pairs.get(&(r, c)).map(|v| v.as_slice()).unwrap_or(&[]) {
+                let col_of = |f: usize| {
+                    l.blocks[b]
+                        .iter()
+                        .find(|&&(p, _)| f_index[p] == f)
+                        .map(|&(_, cp)| cp)
+                        .expect("the block is in the residual")
+                };
+                f_terms.push((b, col_of(r), col_of(c)));
+            }
+            let e0 = e_terms.len();
+            e_terms.extend_from_slice(e_pair_terms.get(&(r, c)).map(|v| v.as_slice()).unwrap_or(&[]));
+            s_blocks.push(SBlock {
+                row: r,
+                col: c,
+                values: v..v + tr * tc,
+                f_terms: f0..f_terms.len(),
+                e_terms: e0..e_terms.len(),
+            });
+            v += tr * tc;
+            s_block_offsets.push(v);
+        }
+        let reduced = if sparse {
+            // CSC of the lower triangle: per scalar column, the rows of its blocks in order.
+            let mut col_ptr = vec![0usize; nf + 1];
+            let mut row_idx = Vec::new();
+            let mut positions = vec![0usize; 0];
+            let mut position_start = vec![0usize; s_blocks.len()];
+            let mut by_col: Vec<Vec<usize>> = vec![Vec::new(); nfb];
+            for (i, s) in s_blocks.iter().enumerate() {
+                by_col[s.col].push(i);
+            }
+            // First pass: the rows of every scalar column.
+            let mut block_col_pos: Vec<Vec<usize>> = vec![Vec::new(); s_blocks.len()];
+            for (c, blocks) in by_col.iter().enumerate() {
+                for k in 0..f_tangent[c].len() {
+                    let col = f_offset[c] + k;
+                    for &i in blocks {
+                        let s = &s_blocks[i];
+                        let first_row = if s.row == c { k } else { 0 };
+                        block_col_pos[i].push(row_idx.len());
+                        for rr in first_row..f_tangent[s.row].len() {
+                            row_idx.push(f_offset[s.row] + rr);
+                        }
+                    }
+                    col_ptr[col + 1] = row_idx.len();
+                }
+            }
+            for (i, p) in block_col_pos.into_iter().enumerate() {
+                position_start[i] = positions.len();
+                positions.extend(p);
+            }
+            let values = vec![0.0; row_idx.len()];
+            Reduced::Sparse {
+                llt: SparseLlt::new(nf, col_ptr, row_idx)?,
+                values,
+                positions,
+                position_start,
+            }
+        } else {
+            let req = StackReq::any_of(&[
+                llt::factor::cholesky_in_place_scratch::<f64>(nf, Par::Seq, Default::default()),
+                llt::solve::solve_in_place_scratch::<f64>(nf, 1, Par::Seq),
+            ]);
+            Reduced::Dense {
+                matrix: vec![0.0; nf * nf],
+                mem: MemBuffer::new(req),
+            }
+        };
+        let lin = Linearization::new(l);
+        let n = l.n;
+        Ok(Self {
+            lin,
+            g: vec![0.0; n],
+            diag: vec![0.0; n],
+            threads,
+            e_blocks,
+            e_residuals,
+            slots,
+            slot_terms,
+            slot_term_start,
+            a_values: vec![0.0; sq_len],
+            a_inverse: vec![0.0; sq_len],
+            w_values: vec![0.0; w_len],
+            f_tangent,
+            f_offset,
+            nf,
+            h_values: vec![0.0; v],
+            s_values: vec![0.0; v],
+            s_blocks,
+            s_block_offsets,
+            f_terms,
+            e_terms,
+            rhs: vec![0.0; nf],
+            reduced,
+            layout,
+        })
+    }
+
+    /// Linearizes at `x`: residuals and block Jacobians, then `g = Jᵀr`, `diag(JᵀJ)`, the
+    /// eliminated blocks' `EᵀE` and `W`, and the `f` blocks' `FᵀF`.
+    pub(crate) fn linearize(
+        &mut self,
+        pass: &mut dyn Pass,
+        x: &[f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
+        let l = &*self.layout;
+        self.g.fill(0.0);
+        self.diag.fill(0.0);
+        for b in 0..l.rows.len() {
+            let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+            let r = &self.lin.residuals[l.rows[b].clone()];
+            let j = &self.lin.jacobian[l.jacobian[b].clone()];
+            for &(p, cp) in &l.blocks[b] {
+                let Some(tp) = &l.tangent[p] else { continue };
+                for a in 0..tp.len() {
+                    let (mut ga, mut da) = (0.0, 0.0);
+                    for k in 0..rows {
+                        let v = j[k * cols + cp + a];
+                        ga += v * r[k];
+                        da += v * v;
+                    }
+                    self.g[tp.start + a] += ga;
+                    self.diag[tp.start + a] += da;
+                }
+            }
+        }
+        // EᵀE and W per eliminated block, each on its own.
+        let e_ranges = split(self.e_blocks.len(), self.threads, 256);
+        {
+            let (lin, e_blocks, e_residuals, slots, slot_terms, starts) = (
+                &self.lin,
+                &self.e_blocks,
+                &self.e_residuals,
+                &self.slots,
+                &self.slot_terms,
+                &self.slot_term_start,
+            );
+            let sq_offsets: Vec<usize> = std::iter::once(0)
+                .chain(e_blocks.iter().map(|e| e.square.end))
+                .collect();
+            let w_offsets: Vec<usize> = std::iter::once(0)
+                .chain(e_blocks.iter().map(|e| e.w.end))
+                .collect();
+            let mut w_values = std::mem::take(&mut self.w_values);
+            let mut a_values = std::mem::take(&mut self.a_values);
+            let ranges_w = e_ranges.clone();
+            // A blocks.
+            on_items(&e_ranges, &sq_offsets, &mut a_values, |range, out| {
+                let base = sq_offsets[range.start];
+                for k in range {
+                    let e = &e_blocks[k];
+                    let te = e.tangent.len();
+                    let a = &mut out[e.square.start - base..e.square.end - base];
+                    a.fill(0.0);
+                    for &(b, c) in &e_residuals[e.residuals.clone()] {
+                        let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+                        let j = &lin.jacobian[l.jacobian[b].clone()];
+                        for kk in 0..rows {
+                            let row = &j[kk * cols + c..kk * cols + c + te];
+                            for p in 0..te {
+                                for q in 0..te {
+                                    a[p * te + q] += row[p] * row[q];
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+            // W slots.
+            on_items(&ranges_w, &w_offsets, &mut w_values, |range, out| {
+                let base = w_offsets[range.start];
+                for k in range {
+                    let e = &e_blocks[k];
+                    let te = e.tangent.len();
+                    for (_, w) in &slots[e.slots.clone()] {
+                        out[w.start - base..w.end - base].fill(0.0);
+                    }
+                    // The column of the eliminated block in each of its residuals.
+                    for &(slot, b, cf, ce) in &slot_terms[starts[k]..starts[k + 1]] {
+                        let w = &slots[slot].1;
+                        let tf = (w.end - w.start) / te;
+                        let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+                        let j = &lin.jacobian[l.jacobian[b].clone()];
+                        let out = &mut out[w.start - base..w.end - base];
+                        for kk in 0..rows {
+                            let je = &j[kk * cols + ce..kk * cols + ce + te];
+                            let jf = &j[kk * cols + cf..kk * cols + cf + tf];
+                            for p in 0..te {
+                                for q in 0..tf {
+                                    out[p * tf + q] += je[p] * jf[q];
+                                }
+                            }
+                        }
+                    }
+                }
+            });
+            self.w_values = w_values;
+            self.a_values = a_values;
+        }
+        // FᵀF of the S blocks.
+        let s_ranges = split(self.s_blocks.len(), self.threads, 256);
+        let (lin, s_blocks, f_terms, f_tangent) =
+            (&self.lin, &self.s_blocks, &self.f_terms, &self.f_tangent);
+        let offsets = &self.s_block_offsets;
+        on_items(&s_ranges, offsets, &mut self.h_values, |range, out| {
+            let base = offsets[range.start];
+            for s in &s_blocks[range] {
+                let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                let h = &mut out[s.values.start - base..s.values.end - base];
+                h.fill(0.0);
+                for &(b, cr, cc) in &f_terms[s.f_terms.clone()] {
+                    let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+                    let j = &lin.jacobian[l.jacobian[b].clone()];
+                    for kk in 0..rows {
+                        let jr = &j[kk * cols + cr..kk * cols + cr + tr];
+                        let jc = &j[kk * cols + cc..kk * cols + cc + tc];
+                        for p in 0..tr {
+                            for q in 0..tc {
+                                h[p * tc + q] += jr[p] * jc[q];
+                            }
+                        }
+                    }
+                }
+            }
+        });
+        Ok(cost)
+    }
+
+    /// `diag(JᵀJ)`.
+    pub(crate) fn diagonal(&self, out: &mut [f64]) {
+        out.copy_from_slice(&self.diag);
+    }
+
+    /// Solves `(JᵀJ + μ diag(d)) δ = −Jᵀr`.
+    pub(crate) fn solve(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
+        // A⁻¹ per eliminated block.
+        for e in &self.e_blocks {
+            let te = e.tangent.len();
+            let a = &mut self.a_inverse[e.square.clone()];
+            a.copy_from_slice(&self.a_values[e.square.clone()]);
+            for k in 0..te {
+                a[k * te + k] += mu * d[e.tangent.start + k];
+            }
+            if !invert_spd(a, te) {
+                return Err(Singular);
+            }
+        }
+        // S = H + μD_f − Σ Wᵀ A⁻¹ W, block by block.
+        let s_ranges = split(self.s_blocks.len(), self.threads, 256);
+        let (s_blocks, e_terms, f_tangent, e_blocks, slots) = (
+            &self.s_blocks,
+            &self.e_terms,
+            &self.f_tangent,
+            &self.e_blocks,
+            &self.slots,
+        );
+        let (h_values, a_inverse, w_values) = (&self.h_values, &self.a_inverse, &self.w_values);
+        let offsets = &self.s_block_offsets;
+        on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
+            let base = offsets[range.start];
+            let mut y = Vec::new();
+            for s in &s_blocks[range] {
+                let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                let v = &mut out[s.values.start - base..s.values.end - base];
+                v.copy_from_slice(&h_values[s.values.clone()]);
+                if s.row == s.col {
+                    let t0 = f_tangent[s.row].start;
+                    for k in 0..tr {
+                        v[k * tc + k] += mu * d[t0 + k];
+                    }
+                }
+                for &(e, si, sj) in &e_terms[s.e_terms.clone()] {
+                    let te = e_blocks[e].tangent.len();
+                    let ainv = &a_inverse[e_blocks[e].square.clone()];
+                    let wi = &w_values[slots[si].1.clone()];
+                    let wj = &w_values[slots[sj].1.clone()];
+                    // y = A⁻¹ W_j (te × tc), then v −= W_iᵀ y.
+                    y.clear();
+                    y.resize(te * tc, 0.0);
+                    for p in 0..te {
+                        for q in 0..te {
+                            let a = ainv[p * te + q];
+                            for c in 0..tc {
+                                y[p * tc + c] += a * wj[q * tc + c];
+                            }
+                        }
+                    }
+                    for p in 0..te {
+                        for r in 0..tr {
+                            let w = wi[p * tr + r];
+                            for c in 0..tc {
+                                v[r * tc + c] -= w * y[p * tc + c];
+                            }
+                        }
+                    }
+                }
+            }
+        });
+        // rhs = g_f − Wᵀ A⁻¹ g_e.
+        for (f, t) in self.f_tangent.iter().enumerate() {
+            let o = self.f_offset[f];
+            self.rhs[o..o + t.len()].copy_from_slice(&self.g[t.clone()]);
+        }
+        let mut ag = Vec::new();
+        for e in &self.e_blocks {
+            let te = e.tangent.len();
+            let ainv = &self.a_inverse[e.square.clone()];
+            let ge = &self.g[e.tangent.clone()];
+            ag.clear();
+            ag.extend((0..te).map(|p| (0..te).map(|q| ainv[p * te + q] * ge[q]).sum::<f64>()));
+            for (f, w) in &self.slots[e.slots.clone()] {
+                let tf = self.f_tangent[*f].len();
+                let o = self.f_offset[*f];
+                let w = &self.w_values[w.clone()];
+                for c in 0..tf {
+                    self.rhs[o + c] -= (0..te).map(|p| w[p * tf + c] * ag[p]).sum::<f64>();
+                }
+            }
+        }
+        // S δf = −rhs.
+        for v in &mut self.rhs {
+            *v = -*v;
+        }
+        self.solve_reduced()?;
+        for (f, t) in self.f_tangent.iter().enumerate() {
+            let o = self.f_offset[f];
+            step[t.clone()].copy_from_slice(&self.rhs[o..o + t.len()]);
+        }
+        // δe = −A⁻¹ (g_e + W δf).
+        let mut u = Vec::new();
+        for e in &self.e_blocks {
+            let te = e.tangent.len();
+            u.clear();
+            u.extend_from_slice(&self.g[e.tangent.clone()]);
+            for (f, w) in &self.slots[e.slots.clone()] {
+                let tf = self.f_tangent[*f].len();
+                let o = self.f_offset[*f];
+                let w = &self.w_values[w.clone()];
+                for p in 0..te {
+                    u[p] += (0..tf).map(|c| w[p * tf + c] * self.rhs[o + c]).sum::<f64>();
+                }
+            }
+            let ainv = &self.a_inverse[e.square.clone()];
+            for p in 0..te {
+                step[e.tangent.start + p] = -(0..te).map(|q| ainv[p * te + q] * u[q]).sum::<f64>();
+            }
+        }
+        if step.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(Singular)
+        }
+    }
+
+    /// Solves `S x = rhs` in place.
+    fn solve_reduced(&mut self) -> Result<(), Singular> {
+        let nf = self.nf;
+        if nf == 0 {
+            return Ok(());
+        }
+        match &mut self.reduced {
+            Reduced::Dense { matrix, mem } => {
+                matrix.fill(0.0);
+                for s in &self.s_blocks {
+                    let (r0, c0) = (self.f_offset[s.row], self.f_offset[s.col]);
+                    let (tr, tc) = (self.f_tangent[s.row].len(), self.f_tangent[s.col].len());
+                    let v = &self.s_values[s.values.clone()];
+                    for r in 0..tr {
+                        for c in 0..tc {
+                            // Lower triangle, column-major.
+                            if r0 + r >= c0 + c {
+                                matrix[(c0 + c) * nf + r0 + r] = v[r * tc + c];
+                            }
+                        }
+                    }
+                }
+                let diag: Vec<f64> = (0..nf).map(|i| matrix[i * nf + i]).collect();
+                let a = MatMut::from_column_major_slice_mut(matrix, nf, nf);
+                llt::factor::cholesky_in_place(
+                    a,
+                    Default::default(),
+                    Par::Seq,
+                    MemStack::new(mem),
+                    Default::default(),
+                )
+                .map_err(|_| Singular)?;
+                for (i, d) in diag.iter().enumerate() {
+                    let pivot = matrix[i * nf + i] * matrix[i * nf + i];
+                    if !(pivot > 16.0 * nf as f64 * f64::EPSILON * d) {
+                        return Err(Singular);
+                    }
+                }
+                let l = MatRef::from_column_major_slice(matrix, nf, nf);
+                let x = MatMut::from_column_major_slice_mut(&mut self.rhs, nf, 1);
+                llt::solve::solve_in_place(l, x, Par::Seq, MemStack::new(mem));
+            }
+            Reduced::Sparse {
+                llt,
+                values,
+                positions,
+                position_start,
+            } => {
+                for (i, s) in self.s_blocks.iter().enumerate() {
+                    let (tr, tc) = (self.f_tangent[s.row].len(), self.f_tangent[s.col].len());
+                    let v = &self.s_values[s.values.clone()];
+                    for c in 0..tc {
+                        let start = positions[position_start[i] + c];
+                        let first = if s.row == s.col { c } else { 0 };
+                        for r in first..tr {
+                            values[start + r - first] = v[r * tc + c];
+                        }
+                    }
+                }
+                if !llt.factor(values) {
+                    return Err(Singular);
+                }
+                llt.solve(&mut self.rhs);
+            }
+        }
+        Ok(())
+    }
+
+    /// Decrease of the model cost for `step`: `−gᵀδ − ½‖Jδ‖²` from the block Jacobians.
+    pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
+        let l = &*self.layout;
+        let lin: f64 = self.g.iter().zip(step).map(|(g, s)| g * s).sum();
+        let mut quad = 0.0;
+        for b in 0..l.rows.len() {
+            let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+            let j = &self.lin.jacobian[l.jacobian[b].clone()];
+            for k in 0..rows {
+                let mut v = 0.0;
+                for &(p, cp) in &l.blocks[b] {
+                    if let Some(tp) = &l.tangent[p] {
+                        for a in 0..tp.len() {
+                            v += j[k * cols + cp + a] * step[tp.start + a];
+                        }
+                    }
+                }
+                quad += v * v;
+            }
+        }
+        -lin - 0.5 * quad
+    }
+}
+
+/// Inverts a small symmetric positive definite matrix (row-major t × t) in place by LLᵀ;
+/// `false` when a pivot is not safely positive.
+pub(crate) fn invert_spd(a: &mut [f64], t: usize) -> bool {
+    let mut l = [0.0; 144];
+    let mut heap = Vec::new();
+    let l: &mut [f64] = if t <= 12 {
+        &mut l[..t * t]
+    } else {
+        heap.resize(t * t, 0.0);
+        &mut heap
+    };
+    for j in 0..t {
+        let mut d = a[j * t + j];
+        for k in 0..j {
+            d -= l[j * t + k] * l[j * t + k];
+        }
+        if !(d > 16.0 * t as f64 * f64::EPSILON * a[j * t + j].abs()) || !(d > 0.0) {
+            return false;
+        }
+        let d = d.sqrt();
+        l[j * t + j] = d;
+        for i in j + 1..t {
+            let mut s = a[i * t + j];
+            for k in 0..j {
+                s -= l[i * t + k] * l[j * t + k];
+            }
+            l[i * t + j] = s / d;
+        }
+    }
+    // A⁻¹ = L⁻ᵀ L⁻¹: columns of L⁻¹ by forward substitution, then the product.
+    let mut inv_l = vec![0.0; t * t];
+    for c in 0..t {
+        for i in c..t {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for k in c..i {
+                s -= l[i * t + k] * inv_l[k * t + c];
+            }
+            inv_l[i * t + c] = s / l[i * t + i];
+        }
+    }
+    for i in 0..t {
+        for j in 0..=i {
+            let v: f64 = (i..t).map(|k| inv_l[k * t + i] * inv_l[k * t + j]).sum();
+            a[i * t + j] = v;
+            a[j * t + i] = v;
+        }
+    }
+    true
+}
+
+impl SchurModel {
+    /// `JᵀJ` (n × n, row-major, full) from the block Jacobians of the last linearization.
+    pub(crate) fn dense_normal_matrix(&self) -> Vec<f64> {
+        let l = &*self.layout;
+        let n = l.n;
+        let mut h = vec![0.0; n * n];
+        for b in 0..l.rows.len() {
+            let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+            let j = &self.lin.jacobian[l.jacobian[b].clone()];
+            for &(p, cp) in &l.blocks[b] {
+                let Some(tp) = &l.tangent[p] else { continue };
+                for &(q, cq) in &l.blocks[b] {
+                    let Some(tq) = &l.tangent[q] else { continue };
+                    for a in 0..tp.len() {
+                        for c in 0..tq.len() {
+                            let v: f64 = (0..rows)
+                                .map(|k| j[k * cols + cp + a] * j[k * cols + cq + c])
+                                .sum();
+                            h[(tp.start + a) * n + tq.start + c] += v;
+                        }
+                    }
+                }
+            }
+        }
+        h
+    }
+
+    /// Columns `cols` of `(JᵀJ)⁻¹` (nothing eliminated); `Err` when `JᵀJ` is singular.
+    pub(crate) fn normal_inverse_columns(&mut self, cols: &[usize]) -> Result<Vec<Vec<f64>>, ()> {
+        debug_assert!(self.e_blocks.is_empty());
+        self.s_values.copy_from_slice(&self.h_values);
+        let n = self.nf;
+        let mut out = Vec::with_capacity(cols.len());
+        for (k, &c) in cols.iter().enumerate() {
+            self.rhs.fill(0.0);
+            self.rhs[c] = 1.0;
+            if k == 0 {
+                self.solve_reduced().map_err(|_| ())?;
+            } else {
+                self.solve_factored();
+            }
+            if self.rhs.iter().any(|v| !v.is_finite()) {
+                return Err(());
+            }
+            out.push(self.rhs[..n].to_vec());
+        }
+        Ok(out)
+    }
+
+    /// Solves `S x = rhs` in place with the factorization of the last `solve_reduced`.
+    fn solve_factored(&mut self) {
+        let nf = self.nf;
+        match &mut self.reduced {
+            Reduced::Dense { matrix, mem } => {
+                let l = MatRef::from_column_major_slice(matrix, nf, nf);
+                let x = MatMut::from_column_major_slice_mut(&mut self.rhs, nf, 1);
+                llt::solve::solve_in_place(l, x, Par::Seq, MemStack::new(mem));
+            }
+            Reduced::Sparse { llt, .. } => llt.solve(&mut self.rhs),
+        }
+    }
+}

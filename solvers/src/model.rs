@@ -1,0 +1,95 @@
+//! The linearized model a solver iterates on: the dense one of a [`Problem`](crate::Problem)
+//! (QR or normal Cholesky) or a block problem's Schur or sparse one. The solver loops see only
+//! this, so Gauss-Newton and Levenberg-Marquardt are written once for both.
+
+use crate::EvalError;
+use crate::blocks::SchurModel;
+use crate::linear::{LinearModel, Singular};
+use crate::pass::Pass;
+
+pub(crate) enum Model {
+    Dense(LinearModel),
+    Blocks(Box<SchurModel>),
+}
+
+impl Model {
+    /// Linearizes at `x`; returns the cost.
+    pub(crate) fn linearize(
+        &mut self,
+        pass: &mut dyn Pass,
+        x: &[f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        match self {
+            Model::Dense(m) => m.linearize(pass, x, squared_norms),
+            Model::Blocks(m) => m.linearize(pass, x, squared_norms),
+        }
+    }
+
+    /// `Jᵀr`.
+    pub(crate) fn gradient(&self) -> &[f64] {
+        match self {
+            Model::Dense(m) => &m.g,
+            Model::Blocks(m) => &m.g,
+        }
+    }
+
+    /// `diag(JᵀJ)`.
+    pub(crate) fn diagonal(&self, out: &mut [f64]) {
+        match self {
+            Model::Dense(m) => m.diagonal(out),
+            Model::Blocks(m) => m.diagonal(out),
+        }
+    }
+
+    /// Solves `(JᵀJ + μ diag(d)) δ = −Jᵀr`.
+    pub(crate) fn solve(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
+        match self {
+            Model::Dense(m) => m.solve(mu, d, step),
+            Model::Blocks(m) => m.solve(mu, d, step),
+        }
+    }
+
+    /// Decrease of the model cost for `step`.
+    pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
+        match self {
+            Model::Dense(m) => m.predicted_reduction(step),
+            Model::Blocks(m) => m.predicted_reduction(step),
+        }
+    }
+
+    /// Whether `J v` products are available (for the restart with acceleration).
+    pub(crate) fn has_jacobian(&self) -> bool {
+        match self {
+            Model::Dense(m) => m.has_jacobian(),
+            Model::Blocks(_) => false,
+        }
+    }
+
+    pub(crate) fn jacobian_times(&self, v: &[f64], out: &mut [f64]) -> bool {
+        match self {
+            Model::Dense(m) => m.jacobian_times(v, out),
+            Model::Blocks(_) => false,
+        }
+    }
+
+    pub(crate) fn jacobian_transpose_times(&self, w: &[f64], out: &mut [f64]) -> bool {
+        match self {
+            Model::Dense(m) => m.jacobian_transpose_times(w, out),
+            Model::Blocks(_) => false,
+        }
+    }
+
+    pub(crate) fn solve_normal(
+        &mut self,
+        mu: f64,
+        d: &[f64],
+        rhs: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), Singular> {
+        match self {
+            Model::Dense(m) => m.solve_normal(mu, d, rhs, out),
+            Model::Blocks(_) => Err(Singular),
+        }
+    }
+}
