@@ -17,9 +17,8 @@ pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
     AnySolver, AutoDiff, BlockCovariance, BlockProblem, BuildError, Control, Cost, Error,
     Euclidean, EvalError, GaussNewton, JacobianSource, LevenbergMarquardt, LinearSolver, Loss,
-    Manifold, Method, Numeric, Observer, Options, ParameterBlockId, PlusJacobians, Problem,
-    Repeat, Report, Residual, ResidualBlockId, Scalar, Solution, Solver, Subset, Termination,
-    Weight,
+    Manifold, Method, Numeric, Observer, Options, ParameterBlockId, PlusJacobians, Problem, Repeat,
+    Report, Residual, ResidualBlockId, Scalar, Solution, Solver, Subset, Termination, Weight,
 };
 
 pub mod nist;

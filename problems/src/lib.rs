@@ -25,6 +25,7 @@ pub mod geometry;
 pub mod hand_eye;
 pub mod io;
 pub mod observability;
+pub mod pinhole;
 pub mod plane;
 pub mod registration;
 pub mod synth;

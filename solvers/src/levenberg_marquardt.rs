@@ -88,7 +88,13 @@ impl Solver for LevenbergMarquardt {
         problem: &mut BlockProblem,
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
-        crate::blocks::solve(problem, &self.options, observer, "levenberg-marquardt", iterate)
+        crate::blocks::solve(
+            problem,
+            &self.options,
+            observer,
+            "levenberg-marquardt",
+            iterate,
+        )
     }
 }
 

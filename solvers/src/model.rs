@@ -7,6 +7,8 @@ use crate::blocks::SchurModel;
 use crate::linear::{LinearModel, Singular};
 use crate::pass::Pass;
 
+// The dense model is the common case and lives inline; the block model is boxed.
+#[allow(clippy::large_enum_variant)]
 pub(crate) enum Model {
     Dense(LinearModel),
     Blocks(Box<SchurModel>),

@@ -38,7 +38,9 @@ impl LinearSolver {
     pub fn needs_blocks(&self) -> bool {
         matches!(
             self,
-            LinearSolver::SparseNormalCholesky | LinearSolver::DenseSchur | LinearSolver::SparseSchur
+            LinearSolver::SparseNormalCholesky
+                | LinearSolver::DenseSchur
+                | LinearSolver::SparseSchur
         )
     }
 

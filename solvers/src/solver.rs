@@ -153,8 +153,9 @@ impl Solver for AnySolver {
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
         match self.method {
-            Method::GaussNewton => GaussNewton::new(self.options.clone())
-                .solve_blocks_with_observer(problem, observer),
+            Method::GaussNewton => {
+                GaussNewton::new(self.options.clone()).solve_blocks_with_observer(problem, observer)
+            }
             Method::LevenbergMarquardt => LevenbergMarquardt::new(self.options.clone())
                 .solve_blocks_with_observer(problem, observer),
         }
@@ -341,7 +342,10 @@ impl Context<'_> {
     }
 
     pub(crate) fn gradient_max_norm(&self) -> f64 {
-        self.model.gradient().iter().fold(0.0, |a, g| a.max(g.abs()))
+        self.model
+            .gradient()
+            .iter()
+            .fold(0.0, |a, g| a.max(g.abs()))
     }
 
     pub(crate) fn x_norm(&self) -> f64 {
@@ -450,7 +454,14 @@ pub(crate) fn run<P: Problem>(
             ready: false,
         }),
     };
-    drive(ctx, solver, source.name(), kind.name(), options.loss, iterate)
+    drive(
+        ctx,
+        solver,
+        source.name(),
+        kind.name(),
+        options.loss,
+        iterate,
+    )
 }
 
 /// Builds the context of a block problem's solve (see [`crate::blocks`]).
@@ -513,7 +524,8 @@ pub(crate) fn drive(
             (Some(c), v)
         }
         Model::Blocks(model) if n <= crate::DENSE_ANALYSIS_MAX => {
-            let (c, v) = crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, ctx.cost);
+            let (c, v) =
+                crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, ctx.cost);
             (Some(c), v)
         }
         Model::Blocks(_) => (None, None),

@@ -251,7 +251,9 @@ impl Solver for LoggingSolver<'_> {
         problem: &mut nlls::BlockProblem,
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
-        Self::logged(observer, |log| self.0.solve_blocks_with_observer(problem, log))
+        Self::logged(observer, |log| {
+            self.0.solve_blocks_with_observer(problem, log)
+        })
     }
 }
 

@@ -133,10 +133,9 @@ fn singular_message(
     if n <= super::DENSE_ANALYSIS_MAX {
         let (c, _) = crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, cost);
         for d in &c.null_directions {
-            let (k, _) = d
-                .iter()
-                .enumerate()
-                .fold((0, 0.0), |best, (i, v)| if v.abs() > best.1 { (i, v.abs()) } else { best });
+            let (k, _) = d.iter().enumerate().fold((0, 0.0), |best, (i, v)| {
+                if v.abs() > best.1 { (i, v.abs()) } else { best }
+            });
             if let Some(p) = (0..problem.parameters.len())
                 .find(|&p| layout.tangent[p].as_ref().is_some_and(|t| t.contains(&k)))
             {

@@ -185,10 +185,17 @@ impl<'p> BlockPass<'p> {
     ) -> Result<f64, EvalError> {
         self.update_plus_jacobians(x);
         let ranges = self.ranges();
-        let (problem, layout, plus, identity) =
-            (self.problem, &*self.layout, &self.plus[..], &self.identity[..]);
+        let (problem, layout, plus, identity) = (
+            self.problem,
+            &*self.layout,
+            &self.plus[..],
+            &self.identity[..],
+        );
         let work = |range: Range<usize>, r: &mut [f64], j: &mut [f64], norms: &mut [f64]| {
-            let (r0, j0) = (layout.row_offsets[range.start], layout.jacobian_offsets[range.start]);
+            let (r0, j0) = (
+                layout.row_offsets[range.start],
+                layout.jacobian_offsets[range.start],
+            );
             let mut sums = Vec::with_capacity(range.len().div_ceil(COST_CHUNK));
             let mut chunk = 0.0;
             for (k, b) in range.clone().enumerate() {
@@ -196,7 +203,13 @@ impl<'p> BlockPass<'p> {
                 let jac = layout.jacobian[b].start - j0..layout.jacobian[b].end - j0;
                 let (res, jb) = (&mut r[rows], &mut j[jac]);
                 norms[k] = linearize_block(problem, layout, plus, identity, x, b, res, jb)?;
-                chunk += correct(&problem.residuals[b].loss, norms[k], res, jb, layout.columns[b]);
+                chunk += correct(
+                    &problem.residuals[b].loss,
+                    norms[k],
+                    res,
+                    jb,
+                    layout.columns[b],
+                );
                 if (k + 1) % COST_CHUNK == 0 || b + 1 == range.end {
                     sums.push(chunk);
                     chunk = 0.0;
@@ -204,7 +217,14 @@ impl<'p> BlockPass<'p> {
             }
             Ok::<_, EvalError>(sums)
         };
-        let parts = split_run(ranges, layout, &mut out.residuals, &mut out.jacobian, squared_norms, work);
+        let parts = split_run(
+            ranges,
+            layout,
+            &mut out.residuals,
+            &mut out.jacobian,
+            squared_norms,
+            work,
+        );
         let mut cost = 0.0;
         for p in parts {
             for c in p? {
@@ -232,7 +252,10 @@ fn split_run<T: Send>(
     let (mut r, mut j, mut n) = (residuals, jacobian, norms);
     let (mut r_at, mut j_at) = (0, 0);
     for range in ranges {
-        let (r_end, j_end) = (layout.row_offsets[range.end], layout.jacobian_offsets[range.end]);
+        let (r_end, j_end) = (
+            layout.row_offsets[range.end],
+            layout.jacobian_offsets[range.end],
+        );
         let (rp, rt) = std::mem::take(&mut r).split_at_mut(r_end - r_at);
         let (jp, jt) = std::mem::take(&mut j).split_at_mut(j_end - j_at);
         let (np, nt) = std::mem::take(&mut n).split_at_mut(range.len());
@@ -271,12 +294,7 @@ fn correct(loss: &Loss, s: f64, r: &mut [f64], j: &mut [f64], columns: usize) ->
 
 /// Calls `f` with the parameter slices of residual block `b` at `x`.
 #[inline(always)]
-fn with_params<R>(
-    layout: &Layout,
-    x: &[f64],
-    b: usize,
-    f: impl FnOnce(&[&[f64]]) -> R,
-) -> R {
+fn with_params<R>(layout: &Layout, x: &[f64], b: usize, f: impl FnOnce(&[&[f64]]) -> R) -> R {
     let list = &layout.blocks[b];
     const STACK: usize = 8;
     if list.len() <= STACK {
@@ -286,7 +304,10 @@ fn with_params<R>(
         }
         f(&slices[..list.len()])
     } else {
-        let slices: Vec<&[f64]> = list.iter().map(|&(p, _)| &x[layout.ambient[p].clone()]).collect();
+        let slices: Vec<&[f64]> = list
+            .iter()
+            .map(|&(p, _)| &x[layout.ambient[p].clone()])
+            .collect();
         f(&slices)
     }
 }
@@ -331,7 +352,9 @@ fn linearize_block(
             tangent: &t[..k],
             matrices: &m[..k],
         };
-        with_params(layout, x, b, |params| block.cost.linearize(params, &pj, r, j))
+        with_params(layout, x, b, |params| {
+            block.cost.linearize(params, &pj, r, j)
+        })
     } else {
         let k = list.len();
         let (mut a, mut t, mut m) = (vec![0; k], vec![0; k], vec![None; k]);
@@ -341,7 +364,9 @@ fn linearize_block(
             tangent: &t,
             matrices: &m,
         };
-        with_params(layout, x, b, |params| block.cost.linearize(params, &pj, r, j))
+        with_params(layout, x, b, |params| {
+            block.cost.linearize(params, &pj, r, j)
+        })
     };
     result.map_err(|e| with_block(e, b))?;
     if let Some(w) = &block.weight {
@@ -363,7 +388,9 @@ fn apply_weight(w: &[f64], r: &mut [f64], j: &mut [f64], columns: usize) {
     for a in 0..rows {
         r[a] = (0..rows).map(|b| w[a * rows + b] * r0[b]).sum();
         for c in 0..columns {
-            j[a * columns + c] = (0..rows).map(|b| w[a * rows + b] * j0[b * columns + c]).sum();
+            j[a * columns + c] = (0..rows)
+                .map(|b| w[a * rows + b] * j0[b * columns + c])
+                .sum();
         }
     }
 }
@@ -386,7 +413,8 @@ fn evaluate_block(
     r: &mut [f64],
 ) -> Result<f64, EvalError> {
     let block = &problem.residuals[b];
-    with_params(layout, x, b, |params| block.cost.evaluate(params, r)).map_err(|e| with_block(e, b))?;
+    with_params(layout, x, b, |params| block.cost.evaluate(params, r))
+        .map_err(|e| with_block(e, b))?;
     if let Some(w) = &block.weight {
         let rows = r.len();
         let r0 = r.to_vec();
@@ -407,7 +435,9 @@ impl Pass for BlockPass<'_> {
         for (i, p) in self.problem.parameters.iter().enumerate() {
             let a = l.ambient[i].clone();
             match &l.tangent[i] {
-                Some(t) => p.manifold.retract(&x[a.clone()], &delta[t.clone()], &mut out[a]),
+                Some(t) => p
+                    .manifold
+                    .retract(&x[a.clone()], &delta[t.clone()], &mut out[a]),
                 None => out[a.clone()].copy_from_slice(&x[a]),
             }
         }
@@ -417,7 +447,8 @@ impl Pass for BlockPass<'_> {
         let l = &self.layout;
         for (i, p) in self.problem.parameters.iter().enumerate() {
             if let Some(t) = &l.tangent[i] {
-                p.manifold.tangent_scale(&x[l.ambient[i].clone()], &mut out[t.clone()]);
+                p.manifold
+                    .tangent_scale(&x[l.ambient[i].clone()], &mut out[t.clone()]);
             }
         }
     }
@@ -517,8 +548,9 @@ impl Pass for BlockPass<'_> {
                         for &(q, cq) in &l.blocks[b] {
                             let Some(tq) = &l.tangent[q] else { continue };
                             for c in 0..tq.len() {
-                                let v: f64 =
-                                    (0..rows).map(|k| j[k * cols + cp + a] * j[k * cols + cq + c]).sum();
+                                let v: f64 = (0..rows)
+                                    .map(|k| j[k * cols + cp + a] * j[k * cols + cq + c])
+                                    .sum();
                                 h[(tp.start + a) * n + tq.start + c] += v;
                             }
                         }
@@ -578,5 +610,39 @@ impl Pass for BlockPass<'_> {
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
         self.linearize_into(x, out, squared_norms)
+    }
+}
+
+impl BlockProblem {
+    /// One residual block at the current values, weighted (no loss): its residuals and its
+    /// Jacobian with respect to the tangent updates of its parameter blocks (`rows × Σ tangent
+    /// sizes`, row-major, constant blocks included), from the block's own cost. For checking a
+    /// hand-derived Jacobian against [`AutoDiff`](crate::AutoDiff) on the same residual.
+    pub fn linearize_residual_block(
+        &self,
+        block: super::ResidualBlockId,
+    ) -> Result<(Vec<f64>, Vec<f64>), crate::Error> {
+        let b = self.residual_index(block)?;
+        let layout = Arc::new(Layout::new(self));
+        let mut pass = BlockPass::new(self, layout.clone(), 1);
+        let mut x = Vec::with_capacity(layout.ambient_size());
+        for p in &self.parameters {
+            x.extend_from_slice(&p.values);
+        }
+        pass.update_plus_jacobians(&x);
+        let mut r = vec![0.0; layout.rows[b].len()];
+        let mut j = vec![0.0; layout.jacobian[b].len()];
+        linearize_block(
+            self,
+            &layout,
+            &pass.plus,
+            &pass.identity,
+            &x,
+            b,
+            &mut r,
+            &mut j,
+        )
+        .map_err(crate::Error::InitialEvaluation)?;
+        Ok((r, j))
     }
 }

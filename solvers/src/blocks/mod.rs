@@ -199,7 +199,14 @@ pub(crate) fn solve(
     let solution = {
         let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
         let ctx = block_context(pass, model, options, observer, x0, n, m, blocks, start);
-        drive(ctx, solver, jacobian, kind.name(), crate::Loss::Trivial, iterate)?
+        drive(
+            ctx,
+            solver,
+            jacobian,
+            kind.name(),
+            crate::Loss::Trivial,
+            iterate,
+        )?
     };
     for (p, range) in problem.parameters.iter_mut().zip(&layout.ambient) {
         p.values.copy_from_slice(&solution.params[range.clone()]);

@@ -316,13 +316,12 @@ impl BlockProblem {
             reason,
         };
         if coordinate >= p.values.len() {
-            return Err(bad(format!(
-                "the block has {} coordinates",
-                p.values.len()
-            )));
+            return Err(bad(format!("the block has {} coordinates", p.values.len())));
         }
         if lower.is_nan() || upper.is_nan() || lower > upper {
-            return Err(bad(format!("bounds [{lower}, {upper}] are not an interval")));
+            return Err(bad(format!(
+                "bounds [{lower}, {upper}] are not an interval"
+            )));
         }
         let v = p.values[coordinate];
         if !(lower <= v && v <= upper) {
@@ -341,7 +340,11 @@ impl BlockProblem {
     }
 
     /// Sets a parameter block's values (a new start).
-    pub fn set_values(&mut self, block: ParameterBlockId, values: &[f64]) -> Result<(), BuildError> {
+    pub fn set_values(
+        &mut self,
+        block: ParameterBlockId,
+        values: &[f64],
+    ) -> Result<(), BuildError> {
         let i = self.parameter_index(block)?;
         let p = &mut self.parameters[i];
         if values.len() != p.values.len() {
@@ -432,6 +435,14 @@ impl BlockProblem {
         })
     }
 
+    /// The handle of the `index`-th residual block.
+    pub fn residual_block(&self, index: usize) -> Option<ResidualBlockId> {
+        (index < self.residuals.len()).then_some(ResidualBlockId {
+            problem: self.id,
+            index,
+        })
+    }
+
     pub(crate) fn parameter_index(&self, p: ParameterBlockId) -> Result<usize, BuildError> {
         if p.problem != self.id || p.index >= self.parameters.len() {
             return Err(BuildError::UnknownParameterBlock(p.index));
@@ -439,7 +450,7 @@ impl BlockProblem {
         Ok(p.index)
     }
 
-    fn residual_index(&self, r: ResidualBlockId) -> Result<usize, BuildError> {
+    pub(crate) fn residual_index(&self, r: ResidualBlockId) -> Result<usize, BuildError> {
         if r.problem != self.id || r.index >= self.residuals.len() {
             return Err(BuildError::UnknownResidualBlock(r.index));
         }

@@ -30,7 +30,7 @@ pub(crate) enum Reduced {
     Dense { matrix: Vec<f64>, mem: MemBuffer },
     /// Sparse LLᵀ of `S` on its block pattern.
     Sparse {
-        llt: SparseLlt,
+        llt: Box<SparseLlt>,
         values: Vec<f64>,
         /// Per S block and column of it: where the column's entries start in `values`.
         positions: Vec<usize>,
@@ -144,10 +144,14 @@ impl SchurModel {
         let mut slot_term_start = vec![0];
         let (mut w_len, mut sq_len) = (0, 0);
         let mut pairs: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
-        let mut e_pair_terms: HashMap<(usize, usize), Vec<(usize, usize, usize)>> = HashMap::new();
+        // (row f block, column f block) → its terms (eliminated block, W slot, W slot).
+        type Terms = HashMap<(usize, usize), Vec<(usize, usize, usize)>>;
+        let mut e_pair_terms: Terms = HashMap::new();
         for (k, &p) in eliminated.iter().enumerate() {
             let te = l.tangent_size[p];
-            let tangent = l.tangent[p].clone().ok_or("an eliminated block is held constant")?;
+            let tangent = l.tangent[p]
+                .clone()
+                .ok_or("an eliminated block is held constant")?;
             let r0 = e_residuals.len();
             e_residuals.extend_from_slice(&chunks[k]);
             let s0 = slots.len();
@@ -228,7 +232,12 @@ impl SchurModel {
                 f_terms.push((b, col_of(r), col_of(c)));
             }
             let e0 = e_terms.len();
-            e_terms.extend_from_slice(e_pair_terms.get(&(r, c)).map(|v| v.as_slice()).unwrap_or(&[]));
+            e_terms.extend_from_slice(
+                e_pair_terms
+                    .get(&(r, c))
+                    .map(|v| v.as_slice())
+                    .unwrap_or(&[]),
+            );
             s_blocks.push(SBlock {
                 row: r,
                 col: c,
@@ -271,7 +280,7 @@ impl SchurModel {
             }
             let values = vec![0.0; row_idx.len()];
             Reduced::Sparse {
-                llt: SparseLlt::new(nf, col_ptr, row_idx)?,
+                llt: Box::new(SparseLlt::new(nf, col_ptr, row_idx)?),
                 values,
                 positions,
                 position_start,
@@ -559,7 +568,9 @@ impl SchurModel {
                 let o = self.f_offset[*f];
                 let w = &self.w_values[w.clone()];
                 for p in 0..te {
-                    u[p] += (0..tf).map(|c| w[p * tf + c] * self.rhs[o + c]).sum::<f64>();
+                    u[p] += (0..tf)
+                        .map(|c| w[p * tf + c] * self.rhs[o + c])
+                        .sum::<f64>();
                 }
             }
             let ainv = &self.a_inverse[e.square.clone()];

@@ -1,0 +1,726 @@
+//! The parameter-block core: truth recovered on a multi-view model by every linear solver,
+//! the sparse, Schur and dense paths giving the same iterates, the Schur step equal to the
+//! sparse Cholesky step on random structures, threads giving the same bits, bounds, constant
+//! blocks, weights, covariance of chosen blocks, and typed errors for bad input.
+
+use nlls::problems::geometry::{Se3, params_to_pose, pose_to_params};
+use nlls::problems::pinhole::{Reprojection, Views, pose_error};
+use nlls::{
+    AutoDiff, BlockProblem, BuildError, Control, Error, Euclidean, EvalError, GaussNewton,
+    LevenbergMarquardt, LinearSolver, Loss, Numeric, Options, Residual, Scalar, Solver,
+    Termination, Weight,
+};
+use proptest::prelude::*;
+
+const SOLVERS: [LinearSolver; 5] = [
+    LinearSolver::DenseQr,
+    LinearSolver::DenseNormalCholesky,
+    LinearSolver::SparseNormalCholesky,
+    LinearSolver::DenseSchur,
+    LinearSolver::SparseSchur,
+];
+
+fn with(solver: LinearSolver) -> Options {
+    Options {
+        linear_solver: solver,
+        ..Options::default()
+    }
+}
+
+/// Every iterate of a solve.
+fn iterates(problem: &mut BlockProblem, options: Options) -> (Vec<Vec<f64>>, nlls::Solution) {
+    let mut xs = Vec::new();
+    let mut record = |_: &nlls::solvers::IterationRecord, x: &[f64]| {
+        xs.push(x.to_vec());
+        Control::Continue
+    };
+    let s = LevenbergMarquardt::new(options)
+        .solve_blocks_with_observer(problem, &mut record)
+        .unwrap();
+    (xs, s)
+}
+
+fn relative_gap(a: &[f64], b: &[f64]) -> f64 {
+    let d: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let n: f64 = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+    d / n.max(1e-300)
+}
+
+#[test]
+fn multi_view_truth_is_recovered_by_every_linear_solver() {
+    let views = Views::synthetic(12, 100, 0.2, 7);
+    let start = views.perturbed_start(8);
+    let mut answers = Vec::new();
+    for solver in SOLVERS.into_iter().chain([LinearSolver::Auto]) {
+        let (mut problem, k, poses) = views.block_problem(&start, true).unwrap();
+        let s = LevenbergMarquardt::new(with(solver))
+            .solve_blocks(&mut problem)
+            .unwrap();
+        assert!(s.report.is_usable(), "{solver:?}: {}", s.report);
+        if solver == LinearSolver::Auto {
+            // 64 unknowns eliminated (the view poses), 4 left: a dense Schur complement.
+            assert_eq!(s.report.linear_solver, "dense-schur");
+        } else {
+            assert_eq!(s.report.linear_solver, solver.name());
+        }
+        let est = problem.values(k).unwrap().to_vec();
+        let mut chosen = vec![k];
+        chosen.extend(&poses);
+        let cov = problem.covariance(&chosen).unwrap();
+        let se = cov.std_errors(k).unwrap();
+        for i in 0..4 {
+            let z = (est[i] - views.intrinsics[i]) / se[i];
+            assert!(
+                z.abs() < 5.0,
+                "{solver:?} intrinsic {i}: {} vs {} (σ {})",
+                est[i],
+                views.intrinsics[i],
+                se[i]
+            );
+        }
+        for (p, truth) in poses.iter().zip(&views.poses) {
+            let (rot, trans) = pose_error(&params_to_pose(problem.values(*p).unwrap()), truth);
+            let se = cov.std_errors(*p).unwrap();
+            let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            assert!(
+                rot < 5.0 * norm(&se[3..]) && trans < 5.0 * norm(&se[..3]),
+                "{solver:?}: pose off by {rot} rad, {trans} m; σ {se:?}"
+            );
+        }
+        answers.push(s.params);
+    }
+    for a in &answers[1..] {
+        assert!(relative_gap(a, &answers[0]) < 1e-9);
+    }
+}
+
+#[test]
+fn sparse_schur_and_dense_paths_take_the_same_iterates() {
+    let views = Views::synthetic(6, 20, 0.5, 3);
+    let start = views.perturbed_start(4);
+    let runs: Vec<Vec<Vec<f64>>> = SOLVERS
+        .iter()
+        .map(|&solver| {
+            let (mut problem, _, _) = views.block_problem(&start, false).unwrap();
+            iterates(&mut problem, with(solver)).0
+        })
+        .collect();
+    assert!(runs[0].len() >= 3, "the test needs several iterations");
+    for (run, solver) in runs.iter().zip(SOLVERS).skip(1) {
+        assert_eq!(run.len(), runs[0].len(), "{solver:?}");
+        for (a, b) in run.iter().zip(&runs[0]) {
+            let gap = relative_gap(a, b);
+            assert!(gap < 1e-10, "{solver:?}: iterates differ by {gap:e}");
+        }
+    }
+}
+
+#[test]
+fn analytic_autodiff_and_numeric_jacobians_agree_per_block() {
+    let views = Views::synthetic(3, 10, 0.2, 11);
+    let start = views.perturbed_start(12);
+    let (analytic, k, poses) = views.block_problem(&start, true).unwrap();
+    let (dual, _, _) = views.block_problem(&start, false).unwrap();
+    let mut numeric = BlockProblem::new();
+    let kn = numeric
+        .add_parameter_block(analytic.values(k).unwrap(), Euclidean::new(4))
+        .unwrap();
+    let pn: Vec<_> = poses
+        .iter()
+        .map(|p| {
+            numeric
+                .add_parameter_block(analytic.values(*p).unwrap(), Se3::default())
+                .unwrap()
+        })
+        .collect();
+    for o in &views.observations {
+        numeric
+            .add_residual_block(
+                Numeric::<_, 2>::new(Reprojection {
+                    t_p: o.t_p,
+                    uv: o.uv,
+                }),
+                &[kn, pn[o.view]],
+            )
+            .unwrap();
+    }
+    for i in 0..views.observations.len() {
+        let id = |p: &BlockProblem| p.residual_block(i).unwrap();
+        let (ra, ja) = analytic.linearize_residual_block(id(&analytic)).unwrap();
+        let (rd, jd) = dual.linearize_residual_block(id(&dual)).unwrap();
+        let (rn, jn) = numeric.linearize_residual_block(id(&numeric)).unwrap();
+        assert_eq!(ra, rd);
+        assert_eq!(ra, rn);
+        for c in 0..20 {
+            assert!(
+                (ja[c] - jd[c]).abs() <= 1e-9 * (1.0 + jd[c].abs()),
+                "block {i} entry {c}: {} vs {}",
+                ja[c],
+                jd[c]
+            );
+            assert!(
+                (jn[c] - jd[c]).abs() <= 1e-5 * (1.0 + jd[c].abs()),
+                "block {i} entry {c}: {} vs {}",
+                jn[c],
+                jd[c]
+            );
+        }
+    }
+}
+
+/// r = A_e x_e + A_f x_f + 0.1 sin(x_e0) − b over one eliminated and up to two other blocks.
+struct RandomLinear {
+    a: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Residual for RandomLinear {
+    fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let x: Vec<D> = p.iter().flat_map(|s| s.iter().copied()).collect();
+        for (k, out) in r.iter_mut().enumerate() {
+            let mut v = D::from(-self.b[k]) + x[0].sin() * 0.1;
+            for (c, xc) in x.iter().enumerate() {
+                v += *xc * self.a[k * x.len() + c];
+            }
+            *out = v;
+        }
+        Ok(())
+    }
+}
+
+/// A random block structure: `f` shared blocks, `e` blocks each seen by a few residuals.
+fn random_problem(
+    f_sizes: &[usize],
+    e_sizes: &[usize],
+    links: &[(usize, usize, usize)],
+    seed: u64,
+) -> BlockProblem {
+    let mut rng = nlls::problems::synth::Rng::new(seed);
+    let mut problem = BlockProblem::new();
+    let fs: Vec<_> = f_sizes
+        .iter()
+        .map(|&t| {
+            problem
+                .add_parameter_block(&vec![0.1; t], Euclidean::new(t))
+                .unwrap()
+        })
+        .collect();
+    let es: Vec<_> = e_sizes
+        .iter()
+        .map(|&t| {
+            problem
+                .add_parameter_block(&vec![-0.2; t], Euclidean::new(t))
+                .unwrap()
+        })
+        .collect();
+    let mut add = |e: usize, f1: Option<usize>, f2: Option<usize>| {
+        let mut blocks = vec![es[e]];
+        blocks.extend(f1.map(|f| fs[f]));
+        blocks.extend(f2.filter(|&f| Some(f) != f1).map(|f| fs[f]));
+        let n: usize = blocks
+            .iter()
+            .map(|b| problem.tangent_size(*b).unwrap())
+            .sum();
+        let a = (0..3 * n).map(|_| rng.gauss()).collect();
+        let b = (0..3).map(|_| rng.gauss()).collect();
+        macro_rules! add_n {
+            ($($n:literal)+) => {
+                match n {
+                    $($n => problem.add_residual_block(AutoDiff::<_, 3, $n>::new(RandomLinear { a, b }), &blocks).unwrap(),)+
+                    _ => unreachable!(),
+                }
+            };
+        }
+        add_n!(1 2 3 4 5 6 7 8 9 10 11);
+    };
+    for e in 0..e_sizes.len() {
+        // Every eliminated block is seen twice, so that its normal block is well posed.
+        add(e, None, None);
+        add(e, Some(e % f_sizes.len()), None);
+    }
+    for &(e, f1, f2) in links {
+        add(
+            e % e_sizes.len(),
+            Some(f1 % f_sizes.len()),
+            Some(f2 % f_sizes.len()),
+        );
+    }
+    problem
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// The damped step through the Schur complement, dense or sparse, equals the sparse and
+    /// dense Cholesky steps of the whole system.
+    #[test]
+    fn schur_step_equals_the_sparse_cholesky_step(
+        f_sizes in prop::collection::vec(1usize..4, 1..4),
+        e_sizes in prop::collection::vec(1usize..4, 2..8),
+        links in prop::collection::vec((0usize..8, 0usize..4, 0usize..4), 0..10),
+        seed in 0u64..1000,
+    ) {
+        let mut first = Vec::new();
+        for solver in [LinearSolver::SparseNormalCholesky, LinearSolver::DenseSchur, LinearSolver::SparseSchur, LinearSolver::DenseNormalCholesky] {
+            let mut problem = random_problem(&f_sizes, &e_sizes, &links, seed);
+            let e: Vec<_> = (f_sizes.len()..f_sizes.len() + e_sizes.len()).map(|i| problem.parameter_block(i).unwrap()).collect();
+            problem.set_elimination_group(Some(&e)).unwrap();
+            let options = Options { max_iterations: 1, ..with(solver) };
+            let (xs, _) = iterates(&mut problem, options);
+            if first.is_empty() {
+                first = xs;
+            } else {
+                prop_assert_eq!(xs.len(), first.len());
+                for (a, b) in xs.iter().zip(&first) {
+                    prop_assert!(relative_gap(a, b) < 1e-10, "{:?}: {:e}", solver, relative_gap(a, b));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_result_has_the_same_bits_on_one_and_two_threads() {
+    // 5000 residual blocks: enough for the passes to split over two threads.
+    let views = Views::synthetic(100, 50, 0.3, 21);
+    let start = views.perturbed_start(22);
+    for solver in [
+        LinearSolver::SparseNormalCholesky,
+        LinearSolver::DenseSchur,
+        LinearSolver::SparseSchur,
+    ] {
+        let solve = |threads| {
+            let (mut problem, _, _) = views.block_problem(&start, false).unwrap();
+            let options = Options {
+                threads,
+                max_iterations: 5,
+                ..with(solver)
+            };
+            LevenbergMarquardt::new(options)
+                .solve_blocks(&mut problem)
+                .unwrap()
+        };
+        let (one, two) = (solve(1), solve(2));
+        assert_eq!(
+            one.report.final_cost.to_bits(),
+            two.report.final_cost.to_bits(),
+            "{solver:?}"
+        );
+        assert!(
+            one.params
+                .iter()
+                .zip(&two.params)
+                .all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{solver:?}"
+        );
+        assert_eq!(one.report.iterations.len(), two.report.iterations.len());
+    }
+}
+
+/// y = a · exp(b t) with (a, b) one block.
+struct Decay {
+    t: f64,
+    y: f64,
+}
+
+impl Residual for Decay {
+    fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = p[0][0] * (p[0][1] * self.t).exp() - self.y;
+        Ok(())
+    }
+}
+
+fn decay(a: f64, b: f64, start: [f64; 2]) -> (BlockProblem, nlls::ParameterBlockId) {
+    let mut problem = BlockProblem::new();
+    let p = problem
+        .add_parameter_block(&start, Euclidean::new(2))
+        .unwrap();
+    for i in 0..30 {
+        let t = i as f64 * 0.1;
+        problem
+            .add_residual_block(
+                AutoDiff::<_, 1, 2>::new(Decay {
+                    t,
+                    y: a * (b * t).exp(),
+                }),
+                &[p],
+            )
+            .unwrap();
+    }
+    (problem, p)
+}
+
+#[test]
+fn bounds_keep_every_step_inside_and_the_solution_on_the_bound() {
+    for solver in [LinearSolver::DenseQr, LinearSolver::SparseNormalCholesky] {
+        let (mut problem, p) = decay(3.0, -1.0, [1.0, -0.5]);
+        problem.set_bounds(p, 0, 0.5, 2.0).unwrap();
+        let mut inside = true;
+        let mut check = |_: &nlls::solvers::IterationRecord, x: &[f64]| {
+            inside &= (0.5..=2.0).contains(&x[0]);
+            Control::Continue
+        };
+        let s = LevenbergMarquardt::new(with(solver))
+            .solve_blocks_with_observer(&mut problem, &mut check)
+            .unwrap();
+        assert!(inside, "{solver:?}: an iterate left the bounds");
+        let v = problem.values(p).unwrap();
+        assert_eq!(v[0], 2.0, "{solver:?}: {}", s.report);
+        // Given a = 2, the best b fits 2 e^{bt} to 3 e^{−t}: less negative than −1.
+        assert!(v[1] > -1.0 && v[1] < -0.5, "{solver:?}: b = {}", v[1]);
+    }
+}
+
+#[test]
+fn a_constant_block_keeps_its_bits_and_is_released_again() {
+    let views = Views::synthetic(4, 100, 0.2, 5);
+    let start = views.perturbed_start(6);
+    let (mut problem, k, poses) = views.block_problem(&start, false).unwrap();
+    problem.set_constant(k).unwrap();
+    let before = problem.values(k).unwrap().to_vec();
+    let s = LevenbergMarquardt::default()
+        .solve_blocks(&mut problem)
+        .unwrap();
+    assert_eq!(s.report.num_parameters, 24);
+    assert_eq!(problem.values(k).unwrap(), &before[..]);
+    let held = s.report.final_cost;
+    problem.set_variable(k).unwrap();
+    let s = LevenbergMarquardt::default()
+        .solve_blocks(&mut problem)
+        .unwrap();
+    assert_eq!(s.report.num_parameters, 28);
+    assert!(s.report.final_cost < held);
+    let se = problem.covariance(&[k]).unwrap().std_errors(k).unwrap();
+    let v = problem.values(k).unwrap();
+    for i in 0..4 {
+        assert!(
+            ((v[i] - views.intrinsics[i]) / se[i]).abs() < 4.0,
+            "intrinsic {i}: {} ± {}",
+            v[i],
+            se[i]
+        );
+    }
+    assert!(problem.values(poses[0]).is_ok());
+}
+
+/// A 6-D prior on a pose: r = (t − t₀, small rotation angles of R₀ᵀR) — a second block size
+/// beside the 2-D reprojections.
+struct PosePrior {
+    prior: [f64; 12],
+}
+
+impl Residual for PosePrior {
+    fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let (x, x0) = (p[0], &self.prior);
+        for i in 0..3 {
+            r[i] = x[i] - x0[i];
+        }
+        // R₀ᵀR − I is skew to first order: its (2,1), (0,2), (1,0) entries are the angles.
+        let m = |a: usize, b: usize| {
+            (0..3)
+                .map(|k| x[3 + 3 * k + b] * x0[3 + 3 * k + a])
+                .fold(D::from(0.0), |s, v| s + v)
+        };
+        r[3] = m(2, 1);
+        r[4] = m(0, 2);
+        r[5] = m(1, 0);
+        Ok(())
+    }
+}
+
+#[test]
+fn weighted_pose_priors_mix_with_reprojections() {
+    let views = Views::synthetic(5, 20, 0.2, 31);
+    let start = views.perturbed_start(32);
+    let (mut problem, _, poses) = views.block_problem(&start, false).unwrap();
+    // A tight prior (1 µm, 1 µrad) on view 0 at a pose 5 mm off the truth: the solution sits
+    // at the prior, not at the pixels.
+    let mut target = views.poses[0];
+    target.translation.vector.x += 0.005;
+    let prior = pose_to_params(&target);
+    let id = problem
+        .add_residual_block(AutoDiff::<_, 6, 6>::new(PosePrior { prior }), &[poses[0]])
+        .unwrap();
+    let w: Vec<f64> = (0..36)
+        .map(|i| if i % 7 == 0 { 1e6 } else { 0.0 })
+        .collect();
+    problem.set_weight(id, Weight::SqrtInformation(w)).unwrap();
+    LevenbergMarquardt::default()
+        .solve_blocks(&mut problem)
+        .unwrap();
+    let got = params_to_pose(problem.values(poses[0]).unwrap());
+    let (rot, trans) = pose_error(&got, &target);
+    assert!(
+        trans < 1e-5 && rot < 1e-5,
+        "{trans} m, {rot} rad from the prior"
+    );
+    // σ weights scale the cost by 1/σ².
+    let (mut a, _) = decay(2.0, -0.3, [1.0, 0.0]);
+    let (mut b, _) = decay(2.0, -0.3, [1.0, 0.0]);
+    for i in 0..b.num_residual_blocks() {
+        b.set_weight(b.residual_block(i).unwrap(), Weight::Sigma(0.5))
+            .unwrap();
+    }
+    let o = Options {
+        max_iterations: 0,
+        ..Options::default()
+    };
+    let ca = LevenbergMarquardt::new(o.clone())
+        .solve_blocks(&mut a)
+        .unwrap()
+        .report
+        .initial_cost;
+    let cb = LevenbergMarquardt::new(o)
+        .solve_blocks(&mut b)
+        .unwrap()
+        .report
+        .initial_cost;
+    assert!((cb / ca - 4.0).abs() < 1e-12);
+}
+
+#[test]
+fn the_covariance_of_chosen_blocks_is_the_dense_covariance_restricted() {
+    let views = Views::synthetic(5, 20, 0.3, 41);
+    let start = views.perturbed_start(42);
+    let (mut problem, k, poses) = views.block_problem(&start, true).unwrap();
+    let s = LevenbergMarquardt::default()
+        .solve_blocks(&mut problem)
+        .unwrap();
+    let dense = s
+        .covariance
+        .as_ref()
+        .expect("34 unknowns: the dense analysis runs");
+    let cov = problem.covariance(&[poses[2], k]).unwrap();
+    // k is tangent 0..4, poses[0] 4..10, poses[1] 10..16, poses[2] 16..22.
+    let index: Vec<usize> = (16..22).chain(0..4).collect();
+    for (a, &i) in index.iter().enumerate() {
+        for (b, &j) in index.iter().enumerate() {
+            let (x, y) = (cov.get(a, b), dense.get(i, j));
+            assert!(
+                (x - y).abs() <= 1e-7 * (dense.get(i, i) * dense.get(j, j)).sqrt(),
+                "({i},{j}): {x} vs {y}"
+            );
+        }
+    }
+    assert_eq!(cov.std_errors(k).unwrap().len(), 4);
+    assert_eq!(cov.between(k, poses[2]).unwrap().len(), 24);
+}
+
+#[test]
+fn robust_losses_per_block_resist_gross_outliers() {
+    let mut views = Views::synthetic(8, 40, 0.2, 51);
+    // Every 25th pixel 40 px off.
+    for o in views.observations.iter_mut().step_by(25) {
+        o.uv[0] += 40.0;
+    }
+    let start = views.perturbed_start(52);
+    let (mut plain, k, _) = views.block_problem(&start, false).unwrap();
+    LevenbergMarquardt::default()
+        .solve_blocks(&mut plain)
+        .unwrap();
+    // The robust fit starts where the plain one ended, as in practice.
+    let (mut robust, kr, _) = views.block_problem(&start, false).unwrap();
+    for i in 0..plain.num_parameter_blocks() {
+        let (from, to) = (
+            plain.parameter_block(i).unwrap(),
+            robust.parameter_block(i).unwrap(),
+        );
+        robust.set_values(to, plain.values(from).unwrap()).unwrap();
+    }
+    for i in 0..robust.num_residual_blocks() {
+        robust
+            .set_loss(robust.residual_block(i).unwrap(), Loss::Cauchy(1.0))
+            .unwrap();
+    }
+    LevenbergMarquardt::default()
+        .solve_blocks(&mut robust)
+        .unwrap();
+    let err = |p: &BlockProblem, k| {
+        let v = p.values(k).unwrap();
+        (0..4)
+            .map(|i| (v[i] - views.intrinsics[i]).abs())
+            .fold(0.0, f64::max)
+    };
+    let se = robust.covariance(&[kr]).unwrap().std_errors(kr).unwrap();
+    let v = robust.values(kr).unwrap();
+    for i in 0..4 {
+        let z = (v[i] - views.intrinsics[i]) / se[i];
+        assert!(z.abs() < 4.0, "robust intrinsic {i} off by {z:.1} σ");
+    }
+    assert!(
+        err(&plain, k) > 10.0 * err(&robust, kr),
+        "plain {} robust {}",
+        err(&plain, k),
+        err(&robust, kr)
+    );
+}
+
+#[test]
+fn an_unused_block_is_damped_by_lm_refused_by_gn_and_named_in_the_covariance() {
+    let (mut problem, _) = decay(2.0, -0.3, [1.0, 0.0]);
+    let unused = problem
+        .add_parameter_block(&[5.0], Euclidean::new(1))
+        .unwrap();
+    let lm = LevenbergMarquardt::default()
+        .solve_blocks(&mut problem)
+        .unwrap();
+    assert!((problem.values(unused).unwrap()[0] - 5.0).abs() < 1e-9);
+    let c = lm.conditioning.as_ref().unwrap();
+    assert_eq!(c.rank, 2);
+    assert!(
+        c.null_directions[0][2].abs() > 0.99,
+        "{:?}",
+        c.null_directions
+    );
+    let (mut fresh, _) = decay(2.0, -0.3, [1.0, 0.0]);
+    fresh
+        .add_parameter_block(&[5.0], Euclidean::new(1))
+        .unwrap();
+    let gn = GaussNewton::default().solve_blocks(&mut fresh).unwrap();
+    assert_eq!(gn.report.termination, Termination::RankDeficient);
+    let e = problem.covariance(&[unused]).unwrap_err().to_string();
+    assert!(e.contains("parameter block 1, coordinate 0"), "{e}");
+}
+
+#[test]
+fn bad_input_is_refused_with_a_typed_error_where_it_is_made() {
+    let mut problem = BlockProblem::new();
+    let mut other = BlockProblem::new();
+    let foreign = other
+        .add_parameter_block(&[1.0], Euclidean::new(1))
+        .unwrap();
+    let a = problem
+        .add_parameter_block(&[1.0, 2.0], Euclidean::new(2))
+        .unwrap();
+    let pose = problem
+        .add_parameter_block(&pose_to_params(&Default::default()), Se3::default())
+        .unwrap();
+    let d = || AutoDiff::<_, 1, 2>::new(Decay { t: 0.0, y: 0.0 });
+    assert!(matches!(
+        problem.add_parameter_block(&[1.0], Euclidean::new(2)),
+        Err(BuildError::WrongSize { .. })
+    ));
+    assert!(matches!(
+        problem.add_parameter_block(&[f64::NAN], Euclidean::new(1)),
+        Err(BuildError::NonFinite(_))
+    ));
+    assert!(matches!(
+        problem.add_residual_block(d(), &[foreign]),
+        Err(BuildError::UnknownParameterBlock(_))
+    ));
+    assert!(matches!(
+        problem.add_residual_block(d(), &[a, a]),
+        Err(BuildError::ParameterList(_))
+    ));
+    assert!(matches!(
+        problem.add_residual_block(d(), &[]),
+        Err(BuildError::ParameterList(_))
+    ));
+    assert!(matches!(
+        problem.add_residual_block(d(), &[pose]),
+        Err(BuildError::CostSize {
+            expected: 2,
+            found: 6
+        })
+    ));
+    assert!(matches!(
+        problem.set_bounds(pose, 0, 0.0, 1.0),
+        Err(BuildError::BoundOnManifold(1))
+    ));
+    assert!(matches!(
+        problem.set_bounds(a, 0, 1.5, 3.0),
+        Err(BuildError::Bound { .. })
+    ));
+    assert!(matches!(
+        problem.set_bounds(a, 5, 0.0, 3.0),
+        Err(BuildError::Bound { .. })
+    ));
+    assert!(matches!(
+        problem.set_bounds(a, 0, 2.0, 0.0),
+        Err(BuildError::Bound { .. })
+    ));
+    let r = problem.add_residual_block(d(), &[a]).unwrap();
+    assert!(matches!(
+        problem.set_weight(r, Weight::Sigma(0.0)),
+        Err(BuildError::Weight(_))
+    ));
+    assert!(matches!(
+        problem.set_weight(r, Weight::SqrtInformation(vec![1.0; 4])),
+        Err(BuildError::WrongSize { .. })
+    ));
+    assert!(matches!(
+        problem.set_weight(r, Weight::SqrtInformation(vec![0.0])),
+        Err(BuildError::Weight(_))
+    ));
+    assert!(matches!(
+        problem.set_values(a, &[1.0]),
+        Err(BuildError::WrongSize { .. })
+    ));
+    let b = problem
+        .add_parameter_block(&[1.0, 2.0], Euclidean::new(2))
+        .unwrap();
+    problem
+        .add_residual_block(AutoDiff::<_, 1, 4>::new(Sum), &[a, b])
+        .unwrap();
+    assert!(matches!(
+        problem.set_elimination_group(Some(&[a, b])),
+        Err(BuildError::NotIndependent(0, 2))
+    ));
+    // Solve-time refusals name their cause.
+    let o = Options {
+        linear_solver: LinearSolver::SparseSchur,
+        ..Options::default()
+    };
+    assert!(matches!(
+        LevenbergMarquardt::new(o).solve(
+            &nlls::problems::pinhole::Views::synthetic(1, 4, 0.0, 1)
+                .dense_problem(&Views::synthetic(1, 4, 0.0, 1).perturbed_start(1))
+                .0,
+            &[0.0; 16]
+        ),
+        Err(Error::NeedsBlockProblem("sparse-schur"))
+    ));
+    let mut empty = BlockProblem::new();
+    let c = empty
+        .add_parameter_block(&[1.0], Euclidean::new(1))
+        .unwrap();
+    empty.set_constant(c).unwrap();
+    assert!(matches!(
+        LevenbergMarquardt::default().solve_blocks(&mut empty),
+        Err(Error::NoUnknowns)
+    ));
+}
+
+/// r = Σ x over two blocks.
+struct Sum;
+
+impl Residual for Sum {
+    fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = p
+            .iter()
+            .flat_map(|s| s.iter().copied())
+            .fold(D::from(0.0), |a, b| a + b);
+        Ok(())
+    }
+}
+
+#[test]
+fn a_point_behind_the_camera_is_an_out_of_domain_error_naming_the_block() {
+    let views = Views::synthetic(2, 10, 0.2, 61);
+    let mut start = views.perturbed_start(62);
+    // Put view 1 behind the camera.
+    start.1[1].translation.vector.z = -0.5;
+    let (mut problem, _, _) = views.block_problem(&start, false).unwrap();
+    match LevenbergMarquardt::default().solve_blocks(&mut problem) {
+        Err(Error::InitialEvaluation(EvalError::OutOfDomain { block, reason })) => {
+            assert_eq!(block, 10, "the first residual block of view 1");
+            assert!(reason.contains("behind the camera"));
+        }
+        other => panic!("{other:?}"),
+    }
+}
