@@ -1,10 +1,10 @@
 //! The parameter-block core on the multi-view model (4 intrinsics + one pose per view, 100
-//! points a view, each 2-residual block touching 10 unknowns): whole solves of 3 iterations,
+//! points a view, each 2-residual block touching 10 unknowns): whole solves of 10 iterations,
 //! analytic and dual-number costs, from 10 to 1000 views, and the same model on the one-block
 //! `Problem` trait at 20 views for comparison.
 //!
 //! `cargo bench --bench blocks`. Per residual block and iteration: divide a line's time by
-//! (views × 100 × 3). The problem is built outside the timed closure.
+//! (views × 100 × 10). The problem is built outside the timed closure.
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use nlls::problems::pinhole::Views;
@@ -12,7 +12,7 @@ use nlls::{LevenbergMarquardt, Options, Solver};
 use std::hint::black_box;
 
 const POINTS: usize = 100;
-const ITERATIONS: usize = 3;
+const ITERATIONS: usize = 10;
 
 fn options(threads: usize) -> Options {
     Options {

@@ -157,14 +157,13 @@ fn finish(
         return (cond, None);
     }
     let sigma2 = 2.0 * cost / (m - n) as f64;
-    // (JᵀJ)⁻¹ = S⁻¹ V Σ⁻² Vᵀ S⁻¹.
+    // (JᵀJ)⁻¹ = S⁻¹ V Σ⁻² Vᵀ S⁻¹ = W Wᵀ with W = S⁻¹ V Σ⁻¹ (one matrix product).
+    let w = Mat::from_fn(n, n, |i, k| v[(i, k)] / (sigma[k] * s[i]));
+    let product = &w * w.transpose();
     let mut matrix = vec![0.0; n * n];
     for i in 0..n {
         for j in 0..n {
-            let acc: f64 = (0..n)
-                .map(|k| v[(i, k)] * v[(j, k)] / (sigma[k] * sigma[k]))
-                .sum();
-            matrix[i * n + j] = sigma2 * acc / (s[i] * s[j]);
+            matrix[i * n + j] = sigma2 * product[(i, j)];
         }
     }
     (

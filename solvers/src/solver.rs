@@ -460,6 +460,7 @@ pub(crate) fn run<P: Problem>(
         source.name(),
         kind.name(),
         options.loss,
+        usize::MAX,
         iterate,
     )
 }
@@ -506,6 +507,7 @@ pub(crate) fn drive(
     jacobian: &'static str,
     linear_solver: &'static str,
     loss: crate::Loss,
+    analysis_max: usize,
     iterate: impl FnOnce(&mut Context<'_>) -> Termination,
 ) -> Result<Solution, Error> {
     let (n, m, start) = (ctx.n, ctx.m, ctx.start);
@@ -519,6 +521,7 @@ pub(crate) fn drive(
             .map_err(|e| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}")))?;
     }
     let (conditioning, covariance) = match &ctx.model {
+        _ if n > analysis_max => (None, None),
         Model::Dense(model) => {
             let (c, v) = analyze(model, n, m, ctx.cost);
             (Some(c), v)

@@ -5,6 +5,7 @@
 use crate::{EvalError, JacobianSource, Scalar};
 use nalgebra::{Const, SVector, U1};
 use num_dual::{Derivative, DualSVec64};
+use std::mem::MaybeUninit;
 
 /// A residual written once, generic over [`Scalar`]: `params` holds one slice of ambient values
 /// per parameter block of the residual block, in the order the block was added with.
@@ -237,12 +238,13 @@ impl<F: Residual, const R: usize, const N: usize> Cost for AutoDiff<F, R, N> {
     ) -> Result<(), EvalError> {
         let total: usize = params.iter().map(|p| p.len()).sum();
         let zero = DualSVec64::<N>::from_re(0.0);
-        let mut stack = [zero; STACK_AMBIENT];
+        // Uninitialized stack room: zeroing all of it would cost more than the residual.
+        let mut stack = [const { MaybeUninit::<DualSVec64<N>>::uninit() }; STACK_AMBIENT];
         let mut heap = Vec::new();
-        let duals: &mut [DualSVec64<N>] = if total <= STACK_AMBIENT {
+        let room: &mut [MaybeUninit<DualSVec64<N>>] = if total <= STACK_AMBIENT {
             &mut stack[..total]
         } else {
-            heap.resize(total, zero);
+            heap.resize(total, MaybeUninit::new(zero));
             &mut heap
         };
         // x ⊞ δ to first order, x + P δ: all a Jacobian at δ = 0 needs, and no trigonometry
@@ -254,17 +256,18 @@ impl<F: Residual, const R: usize, const N: usize> Cost for AutoDiff<F, R, N> {
                 let mut eps = SVector::<f64, N>::zeros();
                 match plus.matrix(k) {
                     None => eps[column + i] = 1.0,
-                    Some(m) => {
-                        for c in 0..t {
-                            eps[column + c] = m[i * t + c];
-                        }
-                    }
+                    Some(m) => eps.as_mut_slice()[column..column + t]
+                        .copy_from_slice(&m[i * t..(i + 1) * t]),
                 }
-                duals[at + i] = DualSVec64::new(v, Derivative::some(eps));
+                room[at + i] = MaybeUninit::new(DualSVec64::new(v, Derivative::some(eps)));
             }
             at += p.len();
             column += t;
         }
+        // SAFETY: the loop above wrote every one of the `total` entries of `room`, and
+        // `MaybeUninit<T>` has the layout of `T`.
+        let duals: &[DualSVec64<N>] =
+            unsafe { std::slice::from_raw_parts(room.as_ptr().cast(), total) };
         let mut out = [zero; R];
         with_slices(duals, params.iter().map(|p| p.len()), |slices| {
             self.residual.residual(slices, &mut out)

@@ -74,9 +74,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// Up to this many unknowns a solution's conditioning and covariance are computed densely
-/// (an eigendecomposition of `JᵀJ`); beyond, [`BlockProblem::covariance`] gives the blocks
-/// asked for from a sparse factorization.
-pub const DENSE_ANALYSIS_MAX: usize = 1000;
+/// (an eigendecomposition of `JᵀJ`, cubic in the unknowns: beyond this size it would cost
+/// more than the solve); beyond, [`BlockProblem::covariance`] gives the blocks asked for from
+/// a sparse factorization.
+pub const DENSE_ANALYSIS_MAX: usize = 200;
 
 /// Under `Auto`, problems up to this many unknowns and 1024 residuals use dense QR.
 const AUTO_QR_MAX_UNKNOWNS: usize = 64;
@@ -205,6 +206,7 @@ pub(crate) fn solve(
             jacobian,
             kind.name(),
             crate::Loss::Trivial,
+            DENSE_ANALYSIS_MAX,
             iterate,
         )?
     };

@@ -336,22 +336,18 @@ impl SchurModel {
         let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
         let l = &*self.layout;
         self.g.fill(0.0);
-        self.diag.fill(0.0);
         for b in 0..l.rows.len() {
             let (rows, cols) = (l.rows[b].len(), l.columns[b]);
             let r = &self.lin.residuals[l.rows[b].clone()];
             let j = &self.lin.jacobian[l.jacobian[b].clone()];
             for &(p, cp) in &l.blocks[b] {
                 let Some(tp) = &l.tangent[p] else { continue };
-                for a in 0..tp.len() {
-                    let (mut ga, mut da) = (0.0, 0.0);
-                    for k in 0..rows {
-                        let v = j[k * cols + cp + a];
-                        ga += v * r[k];
-                        da += v * v;
+                let g = &mut self.g[tp.clone()];
+                for k in 0..rows {
+                    let row = &j[k * cols + cp..k * cols + cp + g.len()];
+                    for (ga, v) in g.iter_mut().zip(row) {
+                        *ga += v * r[k];
                     }
-                    self.g[tp.start + a] += ga;
-                    self.diag[tp.start + a] += da;
                 }
             }
         }
@@ -386,14 +382,7 @@ impl SchurModel {
                     for &(b, c) in &e_residuals[e.residuals.clone()] {
                         let (rows, cols) = (l.rows[b].len(), l.columns[b]);
                         let j = &lin.jacobian[l.jacobian[b].clone()];
-                        for kk in 0..rows {
-                            let row = &j[kk * cols + c..kk * cols + c + te];
-                            for p in 0..te {
-                                for q in 0..te {
-                                    a[p * te + q] += row[p] * row[q];
-                                }
-                            }
-                        }
+                        add_outer(j, rows, cols, (c, te), (c, te), a);
                     }
                 }
             });
@@ -413,15 +402,7 @@ impl SchurModel {
                         let (rows, cols) = (l.rows[b].len(), l.columns[b]);
                         let j = &lin.jacobian[l.jacobian[b].clone()];
                         let out = &mut out[w.start - base..w.end - base];
-                        for kk in 0..rows {
-                            let je = &j[kk * cols + ce..kk * cols + ce + te];
-                            let jf = &j[kk * cols + cf..kk * cols + cf + tf];
-                            for p in 0..te {
-                                for q in 0..tf {
-                                    out[p * tf + q] += je[p] * jf[q];
-                                }
-                            }
-                        }
+                        add_outer(j, rows, cols, (ce, te), (cf, tf), out);
                     }
                 }
             });
@@ -442,18 +423,25 @@ impl SchurModel {
                 for &(b, cr, cc) in &f_terms[s.f_terms.clone()] {
                     let (rows, cols) = (l.rows[b].len(), l.columns[b]);
                     let j = &lin.jacobian[l.jacobian[b].clone()];
-                    for kk in 0..rows {
-                        let jr = &j[kk * cols + cr..kk * cols + cr + tr];
-                        let jc = &j[kk * cols + cc..kk * cols + cc + tc];
-                        for p in 0..tr {
-                            for q in 0..tc {
-                                h[p * tc + q] += jr[p] * jc[q];
-                            }
-                        }
-                    }
+                    add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
                 }
             }
         });
+        // diag(JᵀJ) from the diagonal blocks.
+        for e in &self.e_blocks {
+            let t = e.tangent.len();
+            let a = &self.a_values[e.square.clone()];
+            for k in 0..t {
+                self.diag[e.tangent.start + k] = a[k * t + k];
+            }
+        }
+        for s in self.s_blocks.iter().filter(|s| s.row == s.col) {
+            let t = &self.f_tangent[s.row];
+            let h = &self.h_values[s.values.clone()];
+            for k in 0..t.len() {
+                self.diag[t.start + k] = h[k * t.len() + k];
+            }
+        }
         Ok(cost)
     }
 
@@ -653,28 +641,84 @@ impl SchurModel {
         Ok(())
     }
 
-    /// Decrease of the model cost for `step`: `−gᵀδ − ½‖Jδ‖²` from the block Jacobians.
+    /// Decrease of the model cost for `step`: `−gᵀδ − ½ δᵀJᵀJδ`, with `JᵀJ` from its
+    /// pieces (`EᵀE`, `W`, `FᵀF`): no pass over the Jacobian.
     pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
-        let l = &*self.layout;
         let lin: f64 = self.g.iter().zip(step).map(|(g, s)| g * s).sum();
+        // uᵀ M v for a row-major block M.
+        let form = |m: &[f64], u: &[f64], v: &[f64]| -> f64 {
+            u.iter()
+                .enumerate()
+                .map(|(i, ui)| ui * v.iter().enumerate().map(|(j, vj)| m[i * v.len() + j] * vj).sum::<f64>())
+                .sum()
+        };
         let mut quad = 0.0;
-        for b in 0..l.rows.len() {
-            let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-            let j = &self.lin.jacobian[l.jacobian[b].clone()];
-            for k in 0..rows {
-                let mut v = 0.0;
-                for &(p, cp) in &l.blocks[b] {
-                    if let Some(tp) = &l.tangent[p] {
-                        for a in 0..tp.len() {
-                            v += j[k * cols + cp + a] * step[tp.start + a];
-                        }
-                    }
-                }
-                quad += v * v;
+        for e in &self.e_blocks {
+            let de = &step[e.tangent.clone()];
+            quad += form(&self.a_values[e.square.clone()], de, de);
+            for (f, w) in &self.slots[e.slots.clone()] {
+                quad += 2.0 * form(&self.w_values[w.clone()], de, &step[self.f_tangent[*f].clone()]);
             }
+        }
+        for s in &self.s_blocks {
+            let (dr, dc) = (&step[self.f_tangent[s.row].clone()], &step[self.f_tangent[s.col].clone()]);
+            let v = form(&self.h_values[s.values.clone()], dr, dc);
+            quad += if s.row == s.col { v } else { 2.0 * v };
         }
         -lin - 0.5 * quad
     }
+}
+
+/// `out += J₁ᵀ J₂` over the rows of one block Jacobian (row-major, `cols` wide), `J₁` the
+/// `t₁` columns from `c₁`, `J₂` the `t₂` from `c₂`; `out` is `t₁ × t₂`, row-major. The common
+/// sizes (2 rows; 3, 4, 6 or 9 columns: points, intrinsics, poses, BAL cameras) have loops of
+/// constant bounds that unroll.
+#[inline]
+fn add_outer(
+    j: &[f64],
+    rows: usize,
+    cols: usize,
+    (c1, t1): (usize, usize),
+    (c2, t2): (usize, usize),
+    out: &mut [f64],
+) {
+    #[inline(always)]
+    fn fixed<const R: usize, const T1: usize, const T2: usize>(
+        j: &[f64],
+        cols: usize,
+        c1: usize,
+        c2: usize,
+        out: &mut [f64],
+    ) {
+        let out = &mut out[..T1 * T2];
+        for k in 0..R {
+            let a: [f64; T1] = std::array::from_fn(|p| j[k * cols + c1 + p]);
+            let b: [f64; T2] = std::array::from_fn(|q| j[k * cols + c2 + q]);
+            for p in 0..T1 {
+                for q in 0..T2 {
+                    out[p * T2 + q] += a[p] * b[q];
+                }
+            }
+        }
+    }
+    macro_rules! sizes {
+        ($(($t1:literal, $t2:literal))+) => {
+            match (rows, t1, t2) {
+                $((2, $t1, $t2) => fixed::<2, $t1, $t2>(j, cols, c1, c2, out),)+
+                _ => {
+                    for k in 0..rows {
+                        for p in 0..t1 {
+                            let a = j[k * cols + c1 + p];
+                            for q in 0..t2 {
+                                out[p * t2 + q] += a * j[k * cols + c2 + q];
+                            }
+                        }
+                    }
+                }
+            }
+        };
+    }
+    sizes!((3, 3) (3, 4) (3, 6) (3, 9) (4, 4) (4, 6) (6, 4) (6, 6) (6, 9) (9, 3) (9, 9) (4, 3) (6, 3));
 }
 
 /// Inverts a small symmetric positive definite matrix (row-major t × t) in place by LLᵀ;
@@ -728,28 +772,30 @@ pub(crate) fn invert_spd(a: &mut [f64], t: usize) -> bool {
 }
 
 impl SchurModel {
-    /// `JᵀJ` (n × n, row-major, full) from the block Jacobians of the last linearization.
+    /// `JᵀJ` (n × n, row-major, full) of the last linearization, from its pieces: the
+    /// eliminated blocks' `EᵀE`, their `W = EᵀF` and the `FᵀF` blocks.
     pub(crate) fn dense_normal_matrix(&self) -> Vec<f64> {
-        let l = &*self.layout;
-        let n = l.n;
+        let n = self.layout.n;
         let mut h = vec![0.0; n * n];
-        for b in 0..l.rows.len() {
-            let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-            let j = &self.lin.jacobian[l.jacobian[b].clone()];
-            for &(p, cp) in &l.blocks[b] {
-                let Some(tp) = &l.tangent[p] else { continue };
-                for &(q, cq) in &l.blocks[b] {
-                    let Some(tq) = &l.tangent[q] else { continue };
-                    for a in 0..tp.len() {
-                        for c in 0..tq.len() {
-                            let v: f64 = (0..rows)
-                                .map(|k| j[k * cols + cp + a] * j[k * cols + cq + c])
-                                .sum();
-                            h[(tp.start + a) * n + tq.start + c] += v;
-                        }
-                    }
+        let mut put = |r0: usize, c0: usize, rows: usize, cols: usize, v: &[f64]| {
+            for r in 0..rows {
+                for c in 0..cols {
+                    h[(r0 + r) * n + c0 + c] = v[r * cols + c];
+                    h[(c0 + c) * n + r0 + r] = v[r * cols + c];
                 }
             }
+        };
+        for e in &self.e_blocks {
+            let t = e.tangent.len();
+            put(e.tangent.start, e.tangent.start, t, t, &self.a_values[e.square.clone()]);
+            for (f, w) in &self.slots[e.slots.clone()] {
+                let tf = &self.f_tangent[*f];
+                put(e.tangent.start, tf.start, t, tf.len(), &self.w_values[w.clone()]);
+            }
+        }
+        for s in &self.s_blocks {
+            let (tr, tc) = (&self.f_tangent[s.row], &self.f_tangent[s.col]);
+            put(tr.start, tc.start, tr.len(), tc.len(), &self.h_values[s.values.clone()]);
         }
         h
     }
