@@ -59,6 +59,7 @@ mod outliers;
 mod pass;
 mod problem;
 mod report;
+pub mod rotation;
 mod scalar;
 mod solver;
 mod subset;

@@ -431,16 +431,24 @@ fn evaluate_block(
 
 impl Pass for BlockPass<'_> {
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
-        let l = &self.layout;
-        for (i, p) in self.problem.parameters.iter().enumerate() {
-            let a = l.ambient[i].clone();
-            match &l.tangent[i] {
-                Some(t) => p
-                    .manifold
-                    .retract(&x[a.clone()], &delta[t.clone()], &mut out[a]),
-                None => out[a.clone()].copy_from_slice(&x[a]),
+        let l = &*self.layout;
+        let params = &self.problem.parameters;
+        // Retractions re-orthonormalize poses (an SVD each): worth threads for many blocks.
+        let ranges = super::parallel::split(params.len(), self.threads, 256);
+        let offsets: Vec<usize> = std::iter::once(0)
+            .chain(l.ambient.iter().map(|a| a.end))
+            .collect();
+        super::parallel::on_items(&ranges, &offsets, out, |range, out| {
+            let base = offsets[range.start];
+            for i in range {
+                let a = l.ambient[i].clone();
+                let o = &mut out[a.start - base..a.end - base];
+                match &l.tangent[i] {
+                    Some(t) => params[i].manifold.retract(&x[a], &delta[t.clone()], o),
+                    None => o.copy_from_slice(&x[a]),
+                }
             }
-        }
+        });
     }
 
     fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {

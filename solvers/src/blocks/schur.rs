@@ -39,6 +39,9 @@ pub(crate) enum Reduced {
     },
 }
 
+/// The most `FᵀF` terms one work item sums.
+const TERMS_PER_ITEM: usize = 512;
+
 /// One block of `S` (row ≥ column in f order), and the terms it sums.
 struct SBlock {
     row: usize,
@@ -94,6 +97,15 @@ pub(crate) struct SchurModel {
     f_terms: Vec<(usize, usize, usize)>,
     e_terms: Vec<(usize, usize, usize)>,
     h_values: Vec<f64>,
+    /// `FᵀF` is summed in work items of at most [`TERMS_PER_ITEM`] terms of one S block (a
+    /// block shared by every residual, as shared intrinsics, is then summed on every thread):
+    /// (S block, its terms), and each item's partial sums (with `Fᵀr` on diagonal blocks).
+    h_items: Vec<(usize, Range<usize>)>,
+    h_item_offsets: Vec<usize>,
+    h_partials: Vec<f64>,
+    /// `Eᵀr` per eliminated block, and where each block's starts.
+    e_gradient: Vec<f64>,
+    e_gradient_offsets: Vec<usize>,
     s_values: Vec<f64>,
     rhs: Vec<f64>,
     reduced: Reduced,
@@ -248,6 +260,32 @@ impl SchurModel {
             v += tr * tc;
             s_block_offsets.push(v);
         }
+        let mut h_items = Vec::new();
+        let mut h_item_offsets = vec![0];
+        for (i, sb) in s_blocks.iter().enumerate() {
+            let size = sb.values.len()
+                + if sb.row == sb.col {
+                    f_tangent[sb.row].len()
+                } else {
+                    0
+                };
+            let mut start = sb.f_terms.start;
+            loop {
+                let end = (start + TERMS_PER_ITEM).min(sb.f_terms.end);
+                h_items.push((i, start..end));
+                h_item_offsets.push(h_item_offsets.last().copied().unwrap_or(0) + size);
+                start = end;
+                if start >= sb.f_terms.end {
+                    break;
+                }
+            }
+        }
+        let e_gradient_offsets: Vec<usize> = std::iter::once(0)
+            .chain(e_blocks.iter().scan(0, |acc, e| {
+                *acc += e.tangent.len();
+                Some(*acc)
+            }))
+            .collect();
         let reduced = if sparse {
             // CSC of the lower triangle: per scalar column, the rows of its blocks in order.
             let mut col_ptr = vec![0usize; nf + 1];
@@ -314,6 +352,11 @@ impl SchurModel {
             f_offset,
             nf,
             h_values: vec![0.0; v],
+            h_partials: vec![0.0; *h_item_offsets.last().unwrap_or(&0)],
+            h_items,
+            h_item_offsets,
+            e_gradient: vec![0.0; *e_gradient_offsets.last().unwrap_or(&0)],
+            e_gradient_offsets,
             s_values: vec![0.0; v],
             s_blocks,
             s_block_offsets,
@@ -335,22 +378,6 @@ impl SchurModel {
     ) -> Result<f64, EvalError> {
         let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
         let l = &*self.layout;
-        self.g.fill(0.0);
-        for b in 0..l.rows.len() {
-            let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-            let r = &self.lin.residuals[l.rows[b].clone()];
-            let j = &self.lin.jacobian[l.jacobian[b].clone()];
-            for &(p, cp) in &l.blocks[b] {
-                let Some(tp) = &l.tangent[p] else { continue };
-                let g = &mut self.g[tp.clone()];
-                for k in 0..rows {
-                    let row = &j[k * cols + cp..k * cols + cp + g.len()];
-                    for (ga, v) in g.iter_mut().zip(row) {
-                        *ga += v * r[k];
-                    }
-                }
-            }
-        }
         // EᵀE and W per eliminated block, each on its own.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
         {
@@ -409,24 +436,67 @@ impl SchurModel {
             self.w_values = w_values;
             self.a_values = a_values;
         }
-        // FᵀF of the S blocks.
-        let s_ranges = split(self.s_blocks.len(), self.threads, 256);
-        let (lin, s_blocks, f_terms, f_tangent) =
-            (&self.lin, &self.s_blocks, &self.f_terms, &self.f_tangent);
-        let offsets = &self.s_block_offsets;
-        on_items(&s_ranges, offsets, &mut self.h_values, |range, out| {
+        // Eᵀr per eliminated block.
+        let e_ranges = split(self.e_blocks.len(), self.threads, 256);
+        let (lin, e_blocks, e_residuals) = (&self.lin, &self.e_blocks, &self.e_residuals);
+        let offsets = &self.e_gradient_offsets;
+        on_items(&e_ranges, offsets, &mut self.e_gradient, |range, out| {
             let base = offsets[range.start];
-            for s in &s_blocks[range] {
-                let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                let h = &mut out[s.values.start - base..s.values.end - base];
-                h.fill(0.0);
-                for &(b, cr, cc) in &f_terms[s.f_terms.clone()] {
-                    let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-                    let j = &lin.jacobian[l.jacobian[b].clone()];
-                    add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
+            for k in range {
+                let e = &e_blocks[k];
+                let g = &mut out[offsets[k] - base..offsets[k + 1] - base];
+                g.fill(0.0);
+                for &(b, c) in &e_residuals[e.residuals.clone()] {
+                    add_gradient(lin, l, b, c, g);
                 }
             }
         });
+        // FᵀF (and Fᵀr) in work items, summed per S block in item order.
+        let item_ranges = split(self.h_items.len(), self.threads, 16);
+        let (s_blocks, f_terms, f_tangent, items) = (
+            &self.s_blocks,
+            &self.f_terms,
+            &self.f_tangent,
+            &self.h_items,
+        );
+        let offsets = &self.h_item_offsets;
+        on_items(&item_ranges, offsets, &mut self.h_partials, |range, out| {
+            let base = offsets[range.start];
+            for i in range {
+                let (sb, terms) = &items[i];
+                let s = &s_blocks[*sb];
+                let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                let part = &mut out[offsets[i] - base..offsets[i + 1] - base];
+                part.fill(0.0);
+                let (h, g) = part.split_at_mut(tr * tc);
+                for &(b, cr, cc) in &f_terms[terms.clone()] {
+                    let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+                    let j = &lin.jacobian[l.jacobian[b].clone()];
+                    add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
+                    if !g.is_empty() {
+                        add_gradient(lin, l, b, cr, g);
+                    }
+                }
+            }
+        });
+        self.h_values.fill(0.0);
+        self.g.fill(0.0);
+        for (i, (sb, _)) in self.h_items.iter().enumerate() {
+            let s = &self.s_blocks[*sb];
+            let part = &self.h_partials[self.h_item_offsets[i]..self.h_item_offsets[i + 1]];
+            let (h, g) = part.split_at(s.values.len());
+            for (a, b) in self.h_values[s.values.clone()].iter_mut().zip(h) {
+                *a += b;
+            }
+            for (a, b) in self.g[self.f_tangent[s.row].clone()].iter_mut().zip(g) {
+                *a += b;
+            }
+        }
+        for (k, e) in self.e_blocks.iter().enumerate() {
+            self.g[e.tangent.clone()].copy_from_slice(
+                &self.e_gradient[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]],
+            );
+        }
         // diag(JᵀJ) from the diagonal blocks.
         for e in &self.e_blocks {
             let t = e.tangent.len();
@@ -453,16 +523,31 @@ impl SchurModel {
     /// Solves `(JᵀJ + μ diag(d)) δ = −Jᵀr`.
     pub(crate) fn solve(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
         // A⁻¹ per eliminated block.
-        for e in &self.e_blocks {
-            let te = e.tangent.len();
-            let a = &mut self.a_inverse[e.square.clone()];
-            a.copy_from_slice(&self.a_values[e.square.clone()]);
-            for k in 0..te {
-                a[k * te + k] += mu * d[e.tangent.start + k];
-            }
-            if !invert_spd(a, te) {
-                return Err(Singular);
-            }
+        let e_ranges = split(self.e_blocks.len(), self.threads, 256);
+        let square_offsets: Vec<usize> = std::iter::once(0)
+            .chain(self.e_blocks.iter().map(|e| e.square.end))
+            .collect();
+        let (e_blocks, a_values) = (&self.e_blocks, &self.a_values);
+        let inverted = on_items(
+            &e_ranges,
+            &square_offsets,
+            &mut self.a_inverse,
+            |range, out| {
+                let base = square_offsets[range.start];
+                range.into_iter().all(|k| {
+                    let e = &e_blocks[k];
+                    let te = e.tangent.len();
+                    let a = &mut out[e.square.start - base..e.square.end - base];
+                    a.copy_from_slice(&a_values[e.square.clone()]);
+                    for i in 0..te {
+                        a[i * te + i] += mu * d[e.tangent.start + i];
+                    }
+                    invert_spd(a, te)
+                })
+            },
+        );
+        if !inverted.into_iter().all(|ok| ok) {
+            return Err(Singular);
         }
         // S = H + μD_f − Σ Wᵀ A⁻¹ W, block by block.
         let s_ranges = split(self.s_blocks.len(), self.threads, 256);
@@ -649,7 +734,13 @@ impl SchurModel {
         let form = |m: &[f64], u: &[f64], v: &[f64]| -> f64 {
             u.iter()
                 .enumerate()
-                .map(|(i, ui)| ui * v.iter().enumerate().map(|(j, vj)| m[i * v.len() + j] * vj).sum::<f64>())
+                .map(|(i, ui)| {
+                    ui * v
+                        .iter()
+                        .enumerate()
+                        .map(|(j, vj)| m[i * v.len() + j] * vj)
+                        .sum::<f64>()
+                })
                 .sum()
         };
         let mut quad = 0.0;
@@ -657,11 +748,19 @@ impl SchurModel {
             let de = &step[e.tangent.clone()];
             quad += form(&self.a_values[e.square.clone()], de, de);
             for (f, w) in &self.slots[e.slots.clone()] {
-                quad += 2.0 * form(&self.w_values[w.clone()], de, &step[self.f_tangent[*f].clone()]);
+                quad += 2.0
+                    * form(
+                        &self.w_values[w.clone()],
+                        de,
+                        &step[self.f_tangent[*f].clone()],
+                    );
             }
         }
         for s in &self.s_blocks {
-            let (dr, dc) = (&step[self.f_tangent[s.row].clone()], &step[self.f_tangent[s.col].clone()]);
+            let (dr, dc) = (
+                &step[self.f_tangent[s.row].clone()],
+                &step[self.f_tangent[s.col].clone()],
+            );
             let v = form(&self.h_values[s.values.clone()], dr, dc);
             quad += if s.row == s.col { v } else { 2.0 * v };
         }
@@ -718,7 +817,21 @@ fn add_outer(
             }
         };
     }
-    sizes!((3, 3) (3, 4) (3, 6) (3, 9) (4, 4) (4, 6) (6, 4) (6, 6) (6, 9) (9, 3) (9, 9) (4, 3) (6, 3));
+    sizes!((3, 3)(3, 4)(3, 6)(3, 9)(4, 4)(4, 6)(6, 4)(6, 6)(6, 9)(9, 3)(9, 9)(4, 3)(6, 3));
+}
+
+/// `g += J_bᵀ r_b` over the columns of `g` from `c` in residual block `b`.
+#[inline]
+fn add_gradient(lin: &Linearization, l: &Layout, b: usize, c: usize, g: &mut [f64]) {
+    let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+    let r = &lin.residuals[l.rows[b].clone()];
+    let j = &lin.jacobian[l.jacobian[b].clone()];
+    for (k, rk) in r.iter().enumerate().take(rows) {
+        let row = &j[k * cols + c..k * cols + c + g.len()];
+        for (ga, v) in g.iter_mut().zip(row) {
+            *ga += v * rk;
+        }
+    }
 }
 
 /// Inverts a small symmetric positive definite matrix (row-major t × t) in place by LLᵀ;
@@ -787,15 +900,33 @@ impl SchurModel {
         };
         for e in &self.e_blocks {
             let t = e.tangent.len();
-            put(e.tangent.start, e.tangent.start, t, t, &self.a_values[e.square.clone()]);
+            put(
+                e.tangent.start,
+                e.tangent.start,
+                t,
+                t,
+                &self.a_values[e.square.clone()],
+            );
             for (f, w) in &self.slots[e.slots.clone()] {
                 let tf = &self.f_tangent[*f];
-                put(e.tangent.start, tf.start, t, tf.len(), &self.w_values[w.clone()]);
+                put(
+                    e.tangent.start,
+                    tf.start,
+                    t,
+                    tf.len(),
+                    &self.w_values[w.clone()],
+                );
             }
         }
         for s in &self.s_blocks {
             let (tr, tc) = (&self.f_tangent[s.row], &self.f_tangent[s.col]);
-            put(tr.start, tc.start, tr.len(), tc.len(), &self.h_values[s.values.clone()]);
+            put(
+                tr.start,
+                tc.start,
+                tr.len(),
+                tc.len(),
+                &self.h_values[s.values.clone()],
+            );
         }
         h
     }
