@@ -724,3 +724,67 @@ fn a_point_behind_the_camera_is_an_out_of_domain_error_naming_the_block() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A residual written with nalgebra types: r = R(ω) p + t − q over an angle-axis block ω and
+/// a translation block t.
+struct RigidPoint {
+    p: [f64; 3],
+    q: [f64; 3],
+    nalgebra_rotation: bool,
+}
+
+impl Residual for RigidPoint {
+    fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        use nalgebra::{Rotation3, Vector3};
+        let w = Vector3::new(b[0][0], b[0][1], b[0][2]);
+        let p = Vector3::new(D::from(self.p[0]), D::from(self.p[1]), D::from(self.p[2]));
+        let rp = if self.nalgebra_rotation {
+            Rotation3::new(w) * p
+        } else {
+            let v = nlls::solvers::rotation::angle_axis_rotate(&[w.x, w.y, w.z], &[p.x, p.y, p.z]);
+            Vector3::new(v[0], v[1], v[2])
+        };
+        let t = Vector3::new(b[1][0], b[1][1], b[1][2]);
+        let e = rp + t - Vector3::new(D::from(self.q[0]), D::from(self.q[1]), D::from(self.q[2]));
+        r.copy_from_slice(e.as_slice());
+        Ok(())
+    }
+}
+
+#[test]
+fn nalgebra_residuals_work_and_its_rotation_constructor_loses_the_derivative_at_zero() {
+    let jacobian = |nalgebra_rotation: bool| {
+        let mut problem = BlockProblem::new();
+        let w = problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)).unwrap();
+        let t = problem.add_parameter_block(&[0.1, 0.2, 0.3], Euclidean::new(3)).unwrap();
+        let cost = AutoDiff::<_, 3, 6>::new(RigidPoint { p: [1.0, 2.0, 3.0], q: [0.0; 3], nalgebra_rotation });
+        let id = problem.add_residual_block(cost, &[w, t]).unwrap();
+        problem.linearize_residual_block(id).unwrap().1
+    };
+    // ∂(R(ω) p)/∂ω at ω = 0 is −[p]×.
+    let expected = [[0.0, 3.0, -2.0], [-3.0, 0.0, 1.0], [2.0, -1.0, 0.0]];
+    let ours = jacobian(false);
+    let theirs = jacobian(true);
+    for row in 0..3 {
+        for col in 0..3 {
+            assert_eq!(ours[row * 6 + col], expected[row][col]);
+            // The trap this crate's rotation module avoids: nalgebra gives the identity's zeros.
+            assert_eq!(theirs[row * 6 + col], 0.0);
+        }
+        assert_eq!(ours[row * 6 + 3 + row], 1.0);
+    }
+    // And a solve through nalgebra types converges.
+    let mut problem = BlockProblem::new();
+    let w = problem.add_parameter_block(&[0.1, -0.1, 0.05], Euclidean::new(3)).unwrap();
+    let t = problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)).unwrap();
+    let truth = nalgebra::Rotation3::new(nalgebra::Vector3::new(0.3, -0.2, 0.5));
+    for k in 0..10 {
+        let p = [k as f64, (k * k) as f64 * 0.1, 1.0 - k as f64 * 0.3];
+        let q = truth * nalgebra::Vector3::new(p[0], p[1], p[2]) + nalgebra::Vector3::new(1.0, 2.0, 3.0);
+        let cost = AutoDiff::<_, 3, 6>::new(RigidPoint { p, q: [q.x, q.y, q.z], nalgebra_rotation: false });
+        problem.add_residual_block(cost, &[w, t]).unwrap();
+    }
+    LevenbergMarquardt::default().solve_blocks(&mut problem).unwrap();
+    let got = problem.values(w).unwrap();
+    assert!((got[0] - 0.3).abs() < 1e-9 && (got[1] + 0.2).abs() < 1e-9 && (got[2] - 0.5).abs() < 1e-9);
+}

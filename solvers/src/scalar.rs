@@ -6,7 +6,10 @@ pub use num_dual::DualNum;
 ///
 /// Write a residual once, generic over `D: Scalar`, and nlls evaluates it with `f64` for the
 /// cost and with dual numbers for an exact Jacobian. Constants enter with `D::from(c)`, the value
-/// of a dual is `x.re()`.
+/// of a dual is `x.re()`. A `Scalar` is also nalgebra's `RealField`, so residuals may use
+/// `Vector3<D>`, `Matrix3<D>` and their products; but build rotations with
+/// [`rotation`](crate::rotation), not with nalgebra's `Rotation3::new` or
+/// `UnitQuaternion::from_scaled_axis`, which drop the derivative at the zero rotation.
 ///
 /// ```
 /// use nlls_solvers::Scalar;
@@ -15,6 +18,6 @@ pub use num_dual::DualNum;
 /// }
 /// assert!((model(&[2.0, 0.5], 1.0) - 2.0 * (1.0 - (-0.5f64).exp())).abs() < 1e-15);
 /// ```
-pub trait Scalar: DualNum<f64> + Copy {}
+pub trait Scalar: DualNum<f64> + nalgebra::RealField + Copy {}
 
-impl<T: DualNum<f64> + Copy> Scalar for T {}
+impl<T: DualNum<f64> + nalgebra::RealField + Copy> Scalar for T {}

@@ -1,0 +1,89 @@
+#!/usr/bin/env python3
+"""Regenerates the generated sections of BENCHMARKS.md.
+
+    python3 scripts/benchmarks.py            # runs `cargo bench --bench blocks`, then writes
+    python3 scripts/benchmarks.py --no-run   # writes from the last criterion results
+
+Each generated section is replaced between its `<!-- generated:NAME -->` and
+`<!-- end:NAME -->` markers and carries the date, the commit and the command.
+"""
+import argparse
+import json
+import os
+import re
+import subprocess
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+POINTS, ITERATIONS = 100, 10  # as in benches/blocks.rs
+
+
+def median_ns(name):
+    path = os.path.join(ROOT, "target", "criterion", "multiview", name, "new", "estimates.json")
+    with open(path) as f:
+        return json.load(f)["median"]["point_estimate"]
+
+
+def blocks_section():
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                            capture_output=True, text=True).stdout.strip()
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    views = [10, 20, 100, 1000]
+    out = [
+        f"Measured {when} at commit {commit} with `cargo bench --bench blocks` (criterion medians).",
+        "",
+        "4 intrinsics + one pose per view, 100 points a view, each 2-residual block touching 10",
+        "unknowns; whole Levenberg-Marquardt solves of 10 iterations (problem built outside the",
+        "timed closure), one thread unless said. Per block: the solve's time / (blocks × 10).",
+        "",
+        "| views | unknowns | analytic ms | ns per block | autodiff ms | ns per block | autodiff / analytic |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    per = {}
+    for v in views:
+        a, d = median_ns(f"blocks_analytic_{v}"), median_ns(f"blocks_autodiff_{v}")
+        blocks = v * POINTS * ITERATIONS
+        per[v] = (a / blocks, d / blocks)
+        out.append(f"| {v} | {4 + 6 * v} | {a / 1e6:.2f} | {a / blocks:.0f} | {d / 1e6:.2f} | "
+                   f"{d / blocks:.0f} | {d / a:.2f} |")
+    spread_a = max(p[0] for p in per.values()) / min(p[0] for p in per.values())
+    spread_d = max(p[1] for p in per.values()) / min(p[1] for p in per.values())
+    dense = median_ns("dense-trait_autodiff_20")
+    two = median_ns("blocks_autodiff-2-threads_1000")
+    one = median_ns("blocks_autodiff_1000")
+    out += [
+        "",
+        f"- Cost per block, largest / smallest over 10–1000 views: {spread_a:.2f} analytic, "
+        f"{spread_d:.2f} autodiff.",
+        f"- The same model on the one-block `Problem` trait at 20 views (n = 124, dual numbers "
+        f"column by column): {dense / 1e6:.1f} ms, {dense / median_ns('blocks_autodiff_20'):.1f}× "
+        f"the block problem's autodiff solve.",
+        f"- 1000 views with dual numbers on 2 threads: {two / 1e6:.0f} ms against "
+        f"{one / 1e6:.0f} ms on one, {one / two:.2f}×.",
+    ]
+    return "\n".join(out)
+
+
+def replace(text, name, body):
+    pattern = re.compile(rf"(<!-- generated:{name} -->\n).*?(<!-- end:{name} -->)", re.S)
+    return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--no-run", action="store_true", help="use the last criterion results")
+    args = ap.parse_args()
+    if not args.no_run:
+        subprocess.run(["cargo", "bench", "--bench", "blocks"], cwd=ROOT, check=True)
+    path = os.path.join(ROOT, "BENCHMARKS.md")
+    with open(path) as f:
+        text = f.read()
+    text = replace(text, "blocks", blocks_section())
+    with open(path, "w") as f:
+        f.write(text)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
