@@ -7,11 +7,18 @@
 //!   dual-number, numeric), [`GaussNewton`] and [`LevenbergMarquardt`] on faer;
 //! - [`problems`] (`nlls-problems`): calibration problem modules.
 //!
-//! and holds the NIST StRD suite ([`nist`]) behind the `nlls nist` command.
+//! and holds the NIST StRD suite ([`nist`]) behind the `nlls nist` command. nalgebra, whose
+//! types the API takes (`Isometry3`), is re-exported as [`nalgebra`], so a client need not
+//! pin its version.
+//!
+//! The `nlls` binary and its dependencies (clap, serde, plotters) sit behind the default
+//! feature `cli`; a library user builds none of them with
+//! `nlls = { version = "0.1", default-features = false }`.
 
 // Every public item carries rustdoc; CI denies warnings.
 #![warn(missing_docs)]
 
+pub use nalgebra;
 pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{

@@ -755,9 +755,17 @@ impl Residual for RigidPoint {
 fn nalgebra_residuals_work_and_its_rotation_constructor_loses_the_derivative_at_zero() {
     let jacobian = |nalgebra_rotation: bool| {
         let mut problem = BlockProblem::new();
-        let w = problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)).unwrap();
-        let t = problem.add_parameter_block(&[0.1, 0.2, 0.3], Euclidean::new(3)).unwrap();
-        let cost = AutoDiff::<_, 3, 6>::new(RigidPoint { p: [1.0, 2.0, 3.0], q: [0.0; 3], nalgebra_rotation });
+        let w = problem
+            .add_parameter_block(&[0.0; 3], Euclidean::new(3))
+            .unwrap();
+        let t = problem
+            .add_parameter_block(&[0.1, 0.2, 0.3], Euclidean::new(3))
+            .unwrap();
+        let cost = AutoDiff::<_, 3, 6>::new(RigidPoint {
+            p: [1.0, 2.0, 3.0],
+            q: [0.0; 3],
+            nalgebra_rotation,
+        });
         let id = problem.add_residual_block(cost, &[w, t]).unwrap();
         problem.linearize_residual_block(id).unwrap().1
     };
@@ -775,16 +783,29 @@ fn nalgebra_residuals_work_and_its_rotation_constructor_loses_the_derivative_at_
     }
     // And a solve through nalgebra types converges.
     let mut problem = BlockProblem::new();
-    let w = problem.add_parameter_block(&[0.1, -0.1, 0.05], Euclidean::new(3)).unwrap();
-    let t = problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)).unwrap();
+    let w = problem
+        .add_parameter_block(&[0.1, -0.1, 0.05], Euclidean::new(3))
+        .unwrap();
+    let t = problem
+        .add_parameter_block(&[0.0; 3], Euclidean::new(3))
+        .unwrap();
     let truth = nalgebra::Rotation3::new(nalgebra::Vector3::new(0.3, -0.2, 0.5));
     for k in 0..10 {
         let p = [k as f64, (k * k) as f64 * 0.1, 1.0 - k as f64 * 0.3];
-        let q = truth * nalgebra::Vector3::new(p[0], p[1], p[2]) + nalgebra::Vector3::new(1.0, 2.0, 3.0);
-        let cost = AutoDiff::<_, 3, 6>::new(RigidPoint { p, q: [q.x, q.y, q.z], nalgebra_rotation: false });
+        let q = truth * nalgebra::Vector3::new(p[0], p[1], p[2])
+            + nalgebra::Vector3::new(1.0, 2.0, 3.0);
+        let cost = AutoDiff::<_, 3, 6>::new(RigidPoint {
+            p,
+            q: [q.x, q.y, q.z],
+            nalgebra_rotation: false,
+        });
         problem.add_residual_block(cost, &[w, t]).unwrap();
     }
-    LevenbergMarquardt::default().solve_blocks(&mut problem).unwrap();
+    LevenbergMarquardt::default()
+        .solve_blocks(&mut problem)
+        .unwrap();
     let got = problem.values(w).unwrap();
-    assert!((got[0] - 0.3).abs() < 1e-9 && (got[1] + 0.2).abs() < 1e-9 && (got[2] - 0.5).abs() < 1e-9);
+    assert!(
+        (got[0] - 0.3).abs() < 1e-9 && (got[1] + 0.2).abs() < 1e-9 && (got[2] - 0.5).abs() < 1e-9
+    );
 }

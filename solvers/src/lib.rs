@@ -45,6 +45,7 @@
 mod analysis;
 pub mod blocks;
 mod checker;
+mod chi2;
 mod error;
 mod gauss_newton;
 mod jacobian;
@@ -70,6 +71,7 @@ pub use blocks::{
     PlusJacobians, Residual, ResidualBlockId, Weight,
 };
 pub use checker::{JacobianCheck, check_jacobians};
+pub use chi2::{chi2_quantile, chi2_tail};
 pub use error::{BuildError, Error, EvalError};
 pub use gauss_newton::GaussNewton;
 pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT};
@@ -78,9 +80,13 @@ pub use loss::Loss;
 pub use manifold::{Euclidean, Manifold, Repeat};
 pub use observer::{Control, Observer};
 pub use options::{LinearSolver, Options};
-pub use outliers::{OUTLIER_SIGMAS, outlier_rows, outlier_threshold};
+pub use outliers::{
+    BlockSizes, OUTLIER_FAMILY_RATE, OUTLIER_SIGMAS, OutlierTest, outlier_test, outlier_threshold,
+};
 pub use problem::Problem;
-pub use report::{IterationRecord, Report, Termination, Timings};
+pub use report::{
+    IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, Termination, Timings,
+};
 pub use scalar::{DualNum, Scalar};
 pub use solver::{AnySolver, Method, Solution, Solver};
 pub use subset::Subset;

@@ -100,6 +100,11 @@ pub struct Timings {
     pub total: Duration,
 }
 
+/// A solve stopped by the iteration limit is usable only if the gradient has fallen by this
+/// factor from the start: otherwise it stopped on the way, not at a minimum (SciPy reports the
+/// same stop as `success = False`).
+pub const MAX_ITERATIONS_GRADIENT_REDUCTION: f64 = 1e-6;
+
 /// The report of a solve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Report {
@@ -119,6 +124,8 @@ pub struct Report {
     pub final_cost: f64,
     /// `‖Jᵀr‖∞` at the start.
     pub initial_gradient_max_norm: f64,
+    /// `‖Jᵀr‖∞` at the returned parameters.
+    pub final_gradient_max_norm: f64,
     /// One record per iteration.
     pub iterations: Vec<IterationRecord>,
     /// Number of residual-only passes over the data.
@@ -144,15 +151,17 @@ impl Report {
         self.iterations.iter().filter(|r| r.accepted).count()
     }
 
-    /// True when the parameters can be used: converged, stopped by the iteration limit or by the
-    /// observer (as Ceres' `IsSolutionUsable`), with a finite cost.
+    /// True when the parameters can be used: converged, stopped by the observer, or stopped by
+    /// the iteration limit near a minimum (the gradient down by
+    /// [`MAX_ITERATIONS_GRADIENT_REDUCTION`]; Ceres' `IsSolutionUsable` accepts any such stop),
+    /// with a finite cost.
     pub fn is_usable(&self) -> bool {
+        let near_a_minimum = self.final_gradient_max_norm
+            <= MAX_ITERATIONS_GRADIENT_REDUCTION * self.initial_gradient_max_norm;
         self.final_cost.is_finite()
             && (self.termination.is_converged()
-                || matches!(
-                    self.termination,
-                    Termination::MaxIterations | Termination::ObserverStopped
-                ))
+                || self.termination == Termination::ObserverStopped
+                || (self.termination == Termination::MaxIterations && near_a_minimum))
     }
 
     /// The Ceres-style header line of the iteration log.

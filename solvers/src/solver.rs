@@ -27,13 +27,24 @@ pub struct Solution {
     pub covariance: Option<Covariance>,
     /// Raw residual norm ‖r_i‖ of every block at the estimate.
     pub block_norms: Vec<f64>,
+    /// Residuals per block (the degrees of freedom of the outlier test).
+    pub block_sizes: crate::BlockSizes,
 }
 
 impl Solution {
-    /// Rows (blocks) whose residual norm is beyond [`OUTLIER_SIGMAS`](crate::OUTLIER_SIGMAS)
-    /// robust standard deviations from the median, largest first.
+    /// The outlier test of the rows (blocks) at the family-wise false-positive rate
+    /// [`OUTLIER_FAMILY_RATE`](crate::OUTLIER_FAMILY_RATE): see [`outlier_test`](crate::outlier_test).
+    pub fn outlier_test(&self) -> crate::OutlierTest {
+        crate::outlier_test(
+            &self.block_norms,
+            &self.block_sizes,
+            crate::OUTLIER_FAMILY_RATE,
+        )
+    }
+
+    /// The rows the [`outlier_test`](Self::outlier_test) flags, largest first.
     pub fn outlier_rows(&self) -> Vec<usize> {
-        crate::outlier_rows(&self.block_norms, crate::OUTLIER_SIGMAS)
+        self.outlier_test().rows
     }
 
     /// The share of `Σ‖r_i‖²` held by the [`outlier_rows`](Self::outlier_rows), in [0, 1]
@@ -454,15 +465,15 @@ pub(crate) fn run<P: Problem>(
             ready: false,
         }),
     };
-    drive(
-        ctx,
+    let info = RunInfo {
         solver,
-        source.name(),
-        kind.name(),
-        options.loss,
-        usize::MAX,
-        iterate,
-    )
+        jacobian: source.name(),
+        linear_solver: kind.name(),
+        loss: options.loss,
+        analysis_max: usize::MAX,
+        block_sizes: crate::BlockSizes::Uniform(problem.block_size()),
+    };
+    drive(ctx, info, iterate)
 }
 
 /// Builds the context of a block problem's solve (see [`crate::blocks`]).
@@ -500,16 +511,31 @@ pub(crate) fn block_context<'a>(
     }
 }
 
+/// What a solve reports about itself, and how far its analysis goes.
+pub(crate) struct RunInfo {
+    pub(crate) solver: &'static str,
+    pub(crate) jacobian: &'static str,
+    pub(crate) linear_solver: &'static str,
+    pub(crate) loss: crate::Loss,
+    /// Beyond this many unknowns no dense analysis is made.
+    pub(crate) analysis_max: usize,
+    pub(crate) block_sizes: crate::BlockSizes,
+}
+
 /// Runs `iterate` from the context's start and analyses the solution.
 pub(crate) fn drive(
     mut ctx: Context<'_>,
-    solver: &'static str,
-    jacobian: &'static str,
-    linear_solver: &'static str,
-    loss: crate::Loss,
-    analysis_max: usize,
+    info: RunInfo,
     iterate: impl FnOnce(&mut Context<'_>) -> Termination,
 ) -> Result<Solution, Error> {
+    let RunInfo {
+        solver,
+        jacobian,
+        linear_solver,
+        loss,
+        analysis_max,
+        block_sizes,
+    } = info;
     let (n, m, start) = (ctx.n, ctx.m, ctx.start);
     ctx.cost = ctx.linearize().map_err(Error::InitialEvaluation)?;
     let initial_cost = ctx.cost;
@@ -548,6 +574,7 @@ pub(crate) fn drive(
         initial_cost,
         final_cost: ctx.cost,
         initial_gradient_max_norm,
+        final_gradient_max_norm: ctx.gradient_max_norm(),
         iterations: ctx.records,
         residual_evaluations: ctx.residual_evaluations,
         jacobian_evaluations: ctx.jacobian_evaluations,
@@ -561,5 +588,6 @@ pub(crate) fn drive(
         conditioning,
         covariance,
         block_norms,
+        block_sizes,
     })
 }

@@ -113,6 +113,10 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         "estimate": estimate_json(&o.estimate),
         "std_errors": std_errors_json(&std_errors(o)),
         "outlier_rows": o.solution.outlier_rows(),
+        "outlier_test": {
+            "family_rate": nlls::solvers::OUTLIER_FAMILY_RATE,
+            "sigma": o.solution.outlier_test().sigma,
+        },
         "warnings": o.warnings,
     })
 }
@@ -244,13 +248,20 @@ pub fn human(o: &Outcome, total_seconds: f64) -> String {
         o.solution.rms_block_norm() * 1e3,
         max * 1e3
     ));
-    let outliers = o.solution.outlier_rows();
-    let shown: Vec<String> = outliers.iter().take(20).map(|i| i.to_string()).collect();
+    let test = o.solution.outlier_test();
+    let shown: Vec<String> = test
+        .rows
+        .iter()
+        .zip(&test.sigmas)
+        .take(20)
+        .map(|(i, z)| format!("{i} ({z:.1}σ)"))
+        .collect();
     out.push_str(&format!(
-        "outlier rows       {}{}{}\n",
-        outliers.len(),
-        if outliers.is_empty() { "" } else { ": " },
-        shown.join(", ") + if outliers.len() > 20 { ", ..." } else { "" }
+        "outlier rows       {}{}{} (χ² test, {} % false alarms per file)\n",
+        test.rows.len(),
+        if test.rows.is_empty() { "" } else { ": " },
+        shown.join(", ") + if test.rows.len() > 20 { ", ..." } else { "" },
+        100.0 * test.family_rate
     ));
     out.push_str(&format!(
         "termination        {} ({}), {} iterations, cost {:.6e} -> {:.6e}\n",

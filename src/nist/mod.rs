@@ -8,7 +8,6 @@ pub use dataset::{Dataset, DatasetError, lre};
 pub use models::{Model, NistProblem};
 
 use nlls_solvers::{Method, Options, Solver};
-use serde::Serialize;
 use std::path::Path;
 
 /// NIST's own order: lower, average, then higher difficulty.
@@ -20,7 +19,8 @@ pub const ORDER: [&str; 27] = [
 ];
 
 /// One problem solved from one start.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(serde::Serialize))]
 pub struct Case {
     /// Dataset name.
     pub problem: String,
@@ -49,7 +49,8 @@ pub struct Case {
 }
 
 /// Counts over a set of cases.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone)]
+#[cfg_attr(feature = "cli", derive(serde::Serialize))]
 pub struct Summary {
     /// Cases with LRE ≥ 4.
     pub lre4: usize,

@@ -67,7 +67,7 @@ pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
 
 use crate::model::Model;
-use crate::solver::{Context, block_context, drive};
+use crate::solver::{Context, RunInfo, block_context, drive};
 use crate::{Error, JacobianSource, LinearSolver, Observer, Options, Solution, Termination};
 use evaluate::{BlockPass, Layout};
 use std::sync::Arc;
@@ -196,19 +196,24 @@ pub(crate) fn solve(
         LinearSolver::Auto => unreachable!("resolved above"),
     };
     let jacobian = jacobian_name(problem);
+    let rows: Vec<usize> = layout.rows.iter().map(|r| r.len()).collect();
+    let sizes = match rows.first() {
+        Some(&b) if rows.iter().all(|&r| r == b) => crate::BlockSizes::Uniform(b),
+        _ => crate::BlockSizes::Each(rows),
+    };
     let blocks = problem.residuals.len();
     let solution = {
         let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
         let ctx = block_context(pass, model, options, observer, x0, n, m, blocks, start);
-        drive(
-            ctx,
+        let info = RunInfo {
             solver,
             jacobian,
-            kind.name(),
-            crate::Loss::Trivial,
-            DENSE_ANALYSIS_MAX,
-            iterate,
-        )?
+            linear_solver: kind.name(),
+            loss: crate::Loss::Trivial,
+            analysis_max: DENSE_ANALYSIS_MAX,
+            block_sizes: sizes,
+        };
+        drive(ctx, info, iterate)?
     };
     for (p, range) in problem.parameters.iter_mut().zip(&layout.ambient) {
         p.values.copy_from_slice(&solution.params[range.clone()]);
