@@ -809,3 +809,77 @@ fn nalgebra_residuals_work_and_its_rotation_constructor_loses_the_derivative_at_
         (got[0] - 0.3).abs() < 1e-9 && (got[1] + 0.2).abs() < 1e-9 && (got[2] - 0.5).abs() < 1e-9
     );
 }
+
+/// r = q p q* + t − target over a unit-quaternion block and a translation block.
+struct QuaternionPoint {
+    p: [f64; 3],
+    target: [f64; 3],
+}
+
+impl Residual for QuaternionPoint {
+    fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let q = [b[0][0], b[0][1], b[0][2], b[0][3]];
+        let v = nlls::solvers::rotation::quaternion_rotate(&q, &self.p.map(D::from));
+        for i in 0..3 {
+            r[i] = v[i] + b[1][i] - self.target[i];
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn a_unit_quaternion_block_is_solved_and_differentiated_like_the_others() {
+    let truth = nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.4, -0.3, 1.2));
+    let t = nalgebra::Vector3::new(0.5, -1.0, 2.0);
+    let build = |numeric: bool| {
+        let mut problem = BlockProblem::new();
+        let q = problem
+            .add_parameter_block(&[1.0, 0.0, 0.0, 0.0], nlls::solvers::UnitQuaternion)
+            .unwrap();
+        let tb = problem
+            .add_parameter_block(&[0.0; 3], Euclidean::new(3))
+            .unwrap();
+        for k in 0..12 {
+            let p = [(k as f64).sin(), (2.0 * k as f64).cos(), 0.1 * k as f64];
+            let v = truth * nalgebra::Vector3::new(p[0], p[1], p[2]) + t;
+            let r = QuaternionPoint {
+                p,
+                target: [v.x, v.y, v.z],
+            };
+            if numeric {
+                problem
+                    .add_residual_block(Numeric::<_, 3>::new(r), &[q, tb])
+                    .unwrap();
+            } else {
+                problem
+                    .add_residual_block(AutoDiff::<_, 3, 6>::new(r), &[q, tb])
+                    .unwrap();
+            }
+        }
+        (problem, q)
+    };
+    let (dual, _) = build(false);
+    let (numeric, _) = build(true);
+    for i in 0..12 {
+        let (_, jd) = dual
+            .linearize_residual_block(dual.residual_block(i).unwrap())
+            .unwrap();
+        let (_, jn) = numeric
+            .linearize_residual_block(numeric.residual_block(i).unwrap())
+            .unwrap();
+        for (a, b) in jd.iter().zip(&jn) {
+            assert!((a - b).abs() < 1e-6, "block {i}: {jd:?} vs {jn:?}");
+        }
+    }
+    let (mut problem, q) = build(false);
+    let s = LevenbergMarquardt::default()
+        .solve_blocks(&mut problem)
+        .unwrap();
+    assert!(s.report.is_usable());
+    let v = problem.values(q).unwrap();
+    let got = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        v[0], v[1], v[2], v[3],
+    ));
+    assert!(got.angle_to(&truth) < 1e-10, "{}", got.angle_to(&truth));
+    assert!((v.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-14);
+}

@@ -59,6 +59,7 @@ mod options;
 mod outliers;
 mod pass;
 mod problem;
+mod quaternion;
 mod report;
 pub mod rotation;
 mod scalar;
@@ -84,6 +85,7 @@ pub use outliers::{
     BlockSizes, OUTLIER_FAMILY_RATE, OUTLIER_SIGMAS, OutlierTest, outlier_test, outlier_threshold,
 };
 pub use problem::Problem;
+pub use quaternion::UnitQuaternion;
 pub use report::{
     IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, Termination, Timings,
 };

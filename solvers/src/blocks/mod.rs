@@ -7,7 +7,7 @@
 //! Gauss-Newton and Levenberg-Marquardt loops that solve a [`Problem`](crate::Problem). The
 //! linear solver is chosen with [`Options::linear_solver`](crate::Options):
 //!
-//! | [`LinearSolver`](crate::LinearSolver) | for |
+//! | [`LinearSolver`] | for |
 //! |---|---|
 //! | `DenseQr`, `DenseNormalCholesky` | a few hundred unknowns |
 //! | `SparseNormalCholesky` | many blocks, each residual touching few (a pose graph) |
