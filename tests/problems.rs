@@ -540,3 +540,26 @@ fn dominating_outliers_are_warned_about_in_plain_fits_only() {
     let fit = clean.fit(&LevenbergMarquardt::default(), None).unwrap();
     assert!(fit.solution.outlier_share() < 0.25 && fit.warnings.is_empty());
 }
+
+#[test]
+fn a_loss_that_zeroes_every_weight_is_blamed_not_the_data() {
+    let (plane, normal, offset) = plane_data(5, 200, 1e-3);
+    // Tukey at 1 mm from a start 1 m off: every row is beyond the scale, every weight zero.
+    let start = nlls::problems::plane::PlaneEstimate {
+        normal,
+        offset: offset + 1.0,
+    };
+    let options = Options {
+        loss: nlls::Loss::Tukey(1e-3),
+        ..Options::default()
+    };
+    let err = plane
+        .fit(&LevenbergMarquardt::new(options), Some(start))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("the loss tukey:0.001 gives zero weight to 200 of 200 rows"),
+        "{err}"
+    );
+    assert!(err.contains("not at fault"), "{err}");
+}

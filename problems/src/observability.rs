@@ -63,6 +63,9 @@ pub fn check_solution(solution: &Solution, names: &[&str]) -> Result<Vec<String>
         return Ok(Vec::new());
     };
     if !c.is_full_rank() {
+        if let Some(m) = zeroed_by_the_loss(solution, names.len()) {
+            return Err(FitError::Degenerate(m));
+        }
         let free: Vec<String> = c
             .null_directions
             .iter()
@@ -118,6 +121,33 @@ fn dominating_outliers(solution: &Solution) -> Option<String> {
          or use a robust loss, e.g. Huber at {scale:.2e} (twice the median row residual; \
          --loss huber:{scale:.2e})",
         100.0 * share
+    ))
+}
+
+/// When a robust loss gives zero weight (ρ' = 0: Tukey beyond its scale) to so many rows that
+/// the others cannot determine the unknowns, the loss's fault, said so with the scale to try,
+/// instead of blaming the data.
+fn zeroed_by_the_loss(solution: &Solution, unknowns: usize) -> Option<String> {
+    let loss = solution.report.loss;
+    let scale = loss.scale()?;
+    let rows = solution.block_norms.len();
+    let zero = solution
+        .block_norms
+        .iter()
+        .filter(|n| !(loss.evaluate(*n * *n)[1] > 1e-12))
+        .count();
+    let per_row = (solution.report.num_residuals / rows.max(1)).max(1);
+    if zero == 0 || (rows - zero) * per_row >= unknowns {
+        return None;
+    }
+    let mut norms = solution.block_norms.clone();
+    let mid = norms.len() / 2;
+    let median = *norms.select_nth_unstable_by(mid, f64::total_cmp).1;
+    Some(format!(
+        "the loss {loss} gives zero weight to {zero} of {rows} rows (their residuals exceed its \
+         scale {scale:e}), too many for the rest to determine the {unknowns} unknowns: the data \
+         are not at fault; use a larger scale (the median row residual is {median:.3e}) or \
+         start closer"
     ))
 }
 
