@@ -134,7 +134,7 @@ fn zeroed_by_the_loss(solution: &Solution, unknowns: usize) -> Option<String> {
     let zero = solution
         .block_norms
         .iter()
-        .filter(|n| !(loss.evaluate(*n * *n)[1] > 1e-12))
+        .filter(|n| loss.evaluate(*n * *n)[1] <= 1e-12 || n.is_nan())
         .count();
     let per_row = (solution.report.num_residuals / rows.max(1)).max(1);
     if zero == 0 || (rows - zero) * per_row >= unknowns {
