@@ -408,7 +408,7 @@ fn a_constant_block_keeps_its_bits_and_is_released_again() {
     assert!(problem.values(poses[0]).is_ok());
 }
 
-/// A 6-D prior on a pose: r = (t − t₀, small rotation angles of R₀ᵀR) — a second block size
+/// A 6-D prior on a pose, r = y ⊟ y₀ (`Manifold::minus`, generic in y): a second block size
 /// beside the 2-D reprojections.
 struct PosePrior {
     prior: [f64; 12],
@@ -416,19 +416,8 @@ struct PosePrior {
 
 impl Residual for PosePrior {
     fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
-        let (x, x0) = (p[0], &self.prior);
-        for i in 0..3 {
-            r[i] = x[i] - x0[i];
-        }
-        // R₀ᵀR − I is skew to first order: its (2,1), (0,2), (1,0) entries are the angles.
-        let m = |a: usize, b: usize| {
-            (0..3)
-                .map(|k| x[3 + 3 * k + b] * x0[3 + 3 * k + a])
-                .fold(D::from(0.0), |s, v| s + v)
-        };
-        r[3] = m(2, 1);
-        r[4] = m(0, 2);
-        r[5] = m(1, 0);
+        use nlls::Manifold;
+        Se3::default().minus(p[0], &self.prior, r);
         Ok(())
     }
 }

@@ -173,6 +173,68 @@ impl Manifold for Se3 {
             }
         }
     }
+    fn minus<D: Scalar>(&self, y: &[D], x: &[f64], q: &mut [D]) {
+        // T_x⁻¹ T_y: dt = R_xᵀ (t_y − t_x), dR = R_xᵀ R_y.
+        let rx = &x[3..12];
+        let dt: [D; 3] = std::array::from_fn(|j| {
+            (0..3).fold(D::from(0.0), |s, i| s + (y[i] - x[i]) * rx[3 * i + j])
+        });
+        let dr: [D; 9] = std::array::from_fn(|ab| {
+            let (a, b) = (ab / 3, ab % 3);
+            (0..3).fold(D::from(0.0), |s, i| s + y[3 + 3 * i + b] * rx[3 * i + a])
+        });
+        match self.update {
+            Se3Update::Lecture => {
+                // dR = Rx(α) Ry(β) Rz(γ): dR₀₂ = sin β, dR₁₂ = −sin α cos β, dR₂₂ = cos α cos β,
+                // dR₀₁ = −cos β sin γ, dR₀₀ = cos β cos γ.
+                q[..3].copy_from_slice(&dt);
+                q[3] = (-dr[5]).atan2(dr[8]);
+                q[4] = dr[2].atan2((dr[5] * dr[5] + dr[8] * dr[8]).sqrt());
+                q[5] = (-dr[1]).atan2(dr[0]);
+            }
+            Se3Update::Exponential => {
+                // ω = log dR from sin θ · axis = vee(dR − dRᵀ)/2 and cos θ = (tr dR − 1)/2,
+                // by the series of asin(s)/s near zero.
+                let v = [
+                    (dr[7] - dr[5]) * 0.5,
+                    (dr[2] - dr[6]) * 0.5,
+                    (dr[3] - dr[1]) * 0.5,
+                ];
+                let s2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                let c = (dr[0] + dr[4] + dr[8] - 1.0) * 0.5;
+                let f = if s2.re() < 1e-6 && c.re() > 0.0 {
+                    s2 / 6.0 + s2 * s2 * (3.0 / 40.0) + 1.0
+                } else {
+                    let s = s2.sqrt();
+                    s.atan2(c) / s
+                };
+                let w = v.map(|vi| vi * f);
+                // V⁻¹ = I − ½K + e K², e = (1 − θ sin θ / (2(1 − cos θ))) / θ².
+                let th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+                let e = if th2.re() < 1e-6 {
+                    th2 / 720.0 + 1.0 / 12.0
+                } else {
+                    let th = th2.sqrt();
+                    let (sn, cs) = th.sin_cos();
+                    (-(th * sn) / ((-cs + 1.0) * 2.0) + 1.0) / th2
+                };
+                let kt = [
+                    w[1] * dt[2] - w[2] * dt[1],
+                    w[2] * dt[0] - w[0] * dt[2],
+                    w[0] * dt[1] - w[1] * dt[0],
+                ];
+                let kkt = [
+                    w[1] * kt[2] - w[2] * kt[1],
+                    w[2] * kt[0] - w[0] * kt[2],
+                    w[0] * kt[1] - w[1] * kt[0],
+                ];
+                for i in 0..3 {
+                    q[i] = dt[i] - kt[i] * 0.5 + kkt[i] * e;
+                    q[3 + i] = w[i];
+                }
+            }
+        }
+    }
     fn retract(&self, x: &[f64], q: &[f64], out: &mut [f64]) {
         self.plus(x, q, out);
         // Keep R exactly orthonormal over many steps.
@@ -209,6 +271,13 @@ impl Manifold for UnitSphere {
     }
     fn tangent_size(&self) -> usize {
         2
+    }
+    fn minus<D: Scalar>(&self, y: &[D], x: &[f64], out: &mut [D]) {
+        // y = (x + u₁b₁ + u₂b₂)/‖·‖ with b ⊥ x, so u_i = (b_i · y)/(x · y).
+        let (b1, b2) = tangent_basis(x);
+        let xy = y[0] * x[0] + y[1] * x[1] + y[2] * x[2];
+        out[0] = (y[0] * b1[0] + y[1] * b1[1] + y[2] * b1[2]) / xy;
+        out[1] = (y[0] * b2[0] + y[1] * b2[1] + y[2] * b2[2]) / xy;
     }
     fn plus<D: Scalar>(&self, x: &[f64], u: &[D], out: &mut [D]) {
         let (b1, b2) = tangent_basis(x);

@@ -18,6 +18,11 @@ pub trait Manifold {
     /// Must be exact to first order at `δ = 0` for every scalar type: avoid formulas whose
     /// derivative is undefined there (such as `sqrt(δ·δ)`).
     fn plus<D: Scalar>(&self, x: &[f64], delta: &[D], out: &mut [D]);
+    /// `y ⊟ x`: the tangent update `δ` with `x ⊞ δ = y`, for `y` near `x` (the inverse of
+    /// [`Manifold::plus`]). Generic in `y`, so that a residual differentiates through it: a
+    /// prior `r = W (y ⊟ y₀)` on a block is written once for every manifold. Must be exact to
+    /// first order at `y = x` for dual numbers, like `plus`.
+    fn minus<D: Scalar>(&self, y: &[D], x: &[f64], out: &mut [D]);
     /// `out = x ⊞ δ` for an accepted step; may also re-normalize (re-orthogonalize a rotation).
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
         self.plus(x, delta, out)
@@ -62,6 +67,11 @@ impl Manifold for Euclidean {
             *o = di + xi;
         }
     }
+    fn minus<D: Scalar>(&self, y: &[D], x: &[f64], out: &mut [D]) {
+        for ((o, &xi), &yi) in out.iter_mut().zip(x).zip(y) {
+            *o = yi - xi;
+        }
+    }
     fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
         for (o, &xi) in out.iter_mut().zip(x) {
             // Relative steps for parameters of any magnitude; unit steps at zero.
@@ -85,6 +95,16 @@ macro_rules! product_manifold {
                 $(
                     let (na, nt) = (self.$idx.ambient_size(), self.$idx.tangent_size());
                     self.$idx.plus(&x[a..a + na], &delta[t..t + nt], &mut out[a..a + na]);
+                    a += na;
+                    t += nt;
+                )+
+                let _ = (a, t);
+            }
+            fn minus<D: Scalar>(&self, y: &[D], x: &[f64], out: &mut [D]) {
+                let (mut a, mut t) = (0, 0);
+                $(
+                    let (na, nt) = (self.$idx.ambient_size(), self.$idx.tangent_size());
+                    self.$idx.minus(&y[a..a + na], &x[a..a + na], &mut out[t..t + nt]);
                     a += na;
                     t += nt;
                 )+
@@ -175,6 +195,12 @@ impl<M: Manifold> Manifold for Repeat<M> {
         for k in 0..self.count {
             let (a, t) = (self.ambient_range(k), self.tangent_range(k));
             self.one.plus(&x[a.clone()], &delta[t], &mut out[a]);
+        }
+    }
+    fn minus<D: Scalar>(&self, y: &[D], x: &[f64], out: &mut [D]) {
+        for k in 0..self.count {
+            let (a, t) = (self.ambient_range(k), self.tangent_range(k));
+            self.one.minus(&y[a.clone()], &x[a], &mut out[t]);
         }
     }
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {

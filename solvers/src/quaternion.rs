@@ -34,6 +34,31 @@ impl Manifold for UnitQuaternion {
         out[2] = e[2] * x[0] - e[3] * x[1] + e[0] * x[2] + e[1] * x[3];
         out[3] = e[3] * x[0] + e[2] * x[1] - e[1] * x[2] + e[0] * x[3];
     }
+    fn minus<D: Scalar>(&self, y: &[D], x: &[f64], out: &mut [D]) {
+        // e = x* ⊗ y, the shorter of ±e.
+        let (w0, v0) = (x[0], [-x[1], -x[2], -x[3]]);
+        let mut e = [
+            y[0] * w0 - y[1] * v0[0] - y[2] * v0[1] - y[3] * v0[2],
+            y[1] * w0 + y[0] * v0[0] + y[3] * v0[1] - y[2] * v0[2],
+            y[2] * w0 - y[3] * v0[0] + y[0] * v0[1] + y[1] * v0[2],
+            y[3] * w0 + y[2] * v0[0] - y[1] * v0[1] + y[0] * v0[2],
+        ];
+        if e[0].re() < 0.0 {
+            e = e.map(|v| -v);
+        }
+        // δ = 2 atan2(|v|, w) v / |v|, by its series in |v|²/w² near zero (no sqrt at 0).
+        let s2 = e[1] * e[1] + e[2] * e[2] + e[3] * e[3];
+        let f = if s2.re() < 1e-6 * e[0].re() * e[0].re() {
+            let t = s2 / (e[0] * e[0]);
+            (-t / 3.0 + t * t / 5.0 + 1.0) * 2.0 / e[0]
+        } else {
+            let s = s2.sqrt();
+            s.atan2(e[0]) * 2.0 / s
+        };
+        for i in 0..3 {
+            out[i] = e[i + 1] * f;
+        }
+    }
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
         self.plus(x, delta, out);
         let n = out.iter().map(|v| v * v).sum::<f64>().sqrt();

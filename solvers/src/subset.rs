@@ -109,6 +109,13 @@ impl<M: Manifold> Manifold for Subset<M> {
     fn plus<D: Scalar>(&self, x: &[f64], delta: &[D], out: &mut [D]) {
         self.inner.plus(x, &self.expand(delta), out)
     }
+    fn minus<D: Scalar>(&self, y: &[D], x: &[f64], out: &mut [D]) {
+        let mut full = vec![D::from(0.0); self.inner.tangent_size()];
+        self.inner.minus(y, x, &mut full);
+        for (o, &i) in out.iter_mut().zip(&self.free) {
+            *o = full[i];
+        }
+    }
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
         self.inner.retract(x, &self.expand(delta), out)
     }
