@@ -706,3 +706,63 @@ fn repeated_pose_blocks_and_a_shared_unknown_are_solved_together() {
     let c = check_jacobians(&p, &x0, JacobianSource::AutoDiff, JacobianSource::Numeric).unwrap();
     assert!(c.max_relative_error < 1e-6, "{c:?}");
 }
+
+/// y = (a + b) t + (c + d) e^{0.1 t}: a trades with b and c with d, two independent
+/// redundancies.
+struct TwoRedundancies {
+    t: Vec<f64>,
+    y: Vec<f64>,
+    space: Euclidean,
+}
+
+impl Problem for TwoRedundancies {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.t.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, p: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let t = self.t[i];
+        r[0] = (p[0] + p[1]) * t + (p[2] + p[3]) * (0.1 * t).exp() - self.y[i];
+        Ok(())
+    }
+}
+
+#[test]
+fn free_directions_are_named_by_the_pairs_that_trade() {
+    let t: Vec<f64> = (0..40).map(|i| i as f64 * 0.25).collect();
+    let y = t.iter().map(|t| 3.0 * t + 2.0 * (0.1 * t).exp()).collect();
+    let p = TwoRedundancies {
+        t,
+        y,
+        space: Euclidean::new(4),
+    };
+    for ls in [LinearSolver::DenseQr, LinearSolver::DenseNormalCholesky] {
+        let options = Options {
+            linear_solver: ls,
+            ..Options::default()
+        };
+        let s = LevenbergMarquardt::new(options)
+            .solve(&p, &[1.0, 0.5, 0.3, 0.2])
+            .unwrap();
+        let c = s.conditioning.as_ref().unwrap();
+        assert_eq!(c.rank, 2, "{ls:?}");
+        let support = |d: &Vec<f64>| (0..4).filter(|&i| d[i].abs() > 1e-8).collect::<Vec<_>>();
+        let pairs: Vec<Vec<usize>> = c.null_directions.iter().map(support).collect();
+        assert_eq!(
+            pairs,
+            vec![vec![0, 1], vec![2, 3]],
+            "{ls:?}: {:?}",
+            c.null_directions
+        );
+        for d in &c.null_directions {
+            let (i, j) = (support(d)[0], support(d)[1]);
+            assert!((d[i] + d[j]).abs() < 1e-8, "{ls:?}: {d:?}");
+        }
+    }
+}

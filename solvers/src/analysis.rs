@@ -20,7 +20,8 @@ pub struct Conditioning {
     /// `σ_max / σ_min` of the scaled Jacobian (∞ when rank-deficient).
     pub condition_number: f64,
     /// Unit tangent directions (unscaled coordinates) the data do not determine, one per missing
-    /// rank, weakest first.
+    /// rank, as a reduced basis: each led by one coordinate that the others do not contain,
+    /// ordered by it.
     pub null_directions: Vec<Vec<f64>>,
     /// Right singular vectors in unscaled tangent coordinates (unit length), weakest first.
     pub weakest_directions: Vec<Vec<f64>>,
@@ -138,7 +139,7 @@ fn finish(
         d.iter_mut().for_each(|x| *x /= norm);
         d
     };
-    let null_directions: Vec<Vec<f64>> = (rank..n).rev().map(direction).collect();
+    let null_directions = reduced_null_basis(&v, rank, n, s);
     let weakest_directions: Vec<Vec<f64>> = (0..n).rev().map(direction).collect();
     let condition_number = if rank < n {
         f64::INFINITY
@@ -175,6 +176,62 @@ fn finish(
             dof: m - n,
         }),
     )
+}
+
+/// The null space spanned by the columns `rank..n` of `V` (scaled coordinates) as a reduced
+/// basis: Gauss-Jordan elimination with full pivoting, so that each direction is led by one
+/// coordinate that no other direction contains, and trades only with the coordinates it
+/// really trades with (an arbitrary orthonormal basis mixes independent redundancies). Then
+/// unscaled (`S⁻¹`), normalized, ordered by leading coordinate.
+fn reduced_null_basis(v: &Mat<f64>, rank: usize, n: usize, s: &[f64]) -> Vec<Vec<f64>> {
+    let k = n - rank;
+    let mut rows: Vec<Vec<f64>> = (rank..n)
+        .map(|j| (0..n).map(|i| v[(i, j)]).collect())
+        .collect();
+    let mut used = vec![false; n];
+    let mut lead = vec![0; k];
+    for r in 0..k {
+        let (mut br, mut bc, mut best) = (r, 0, -1.0);
+        for (rr, row) in rows.iter().enumerate().skip(r) {
+            for c in (0..n).filter(|&c| !used[c]) {
+                if row[c].abs() > best {
+                    (br, bc, best) = (rr, c, row[c].abs());
+                }
+            }
+        }
+        rows.swap(r, br);
+        used[bc] = true;
+        lead[r] = bc;
+        let p = rows[r][bc];
+        rows[r].iter_mut().for_each(|x| *x /= p);
+        let pivot_row = rows[r].clone();
+        for (rr, row) in rows.iter_mut().enumerate() {
+            let f = row[bc];
+            if rr != r && f != 0.0 {
+                for (x, p) in row.iter_mut().zip(&pivot_row) {
+                    *x -= f * p;
+                }
+            }
+        }
+    }
+    let mut out: Vec<(usize, Vec<f64>)> = rows
+        .into_iter()
+        .zip(lead)
+        .map(|(row, l)| {
+            let mut d: Vec<f64> = row.iter().zip(s).map(|(x, si)| x / si).collect();
+            let norm = d.iter().map(|x| x * x).sum::<f64>().sqrt();
+            d.iter_mut().for_each(|x| {
+                *x /= norm;
+                // Elimination leaves rounding where a coordinate does not take part.
+                if x.abs() < 1e-12 {
+                    *x = 0.0;
+                }
+            });
+            (l, d)
+        })
+        .collect();
+    out.sort_by_key(|(l, _)| *l);
+    out.into_iter().map(|(_, d)| d).collect()
 }
 
 fn failed(n: usize) -> Conditioning {
