@@ -872,3 +872,67 @@ fn a_unit_quaternion_block_is_solved_and_differentiated_like_the_others() {
     assert!(got.angle_to(&truth) < 1e-10, "{}", got.angle_to(&truth));
     assert!((v.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-14);
 }
+
+/// y = a + b t with the row's σ known.
+struct LineRow {
+    t: f64,
+    y: f64,
+}
+
+impl Residual for LineRow {
+    fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = p[0][0] + p[0][1] * self.t - self.y;
+        Ok(())
+    }
+}
+
+#[test]
+fn known_sigma_covariance_matches_the_spread_and_ignores_the_residual_scale() {
+    // Monte-Carlo: 400 fits of 50 rows whose σ grows along t, weighted by 1/σ_i. The noise
+    // drawn is `factor` times the σ the weights claim.
+    let spread = |factor: f64, known: bool| {
+        let mut rng = nlls::problems::synth::Rng::new(99);
+        let (mut est, mut reported) = (Vec::new(), Vec::new());
+        for _ in 0..400 {
+            let mut problem = BlockProblem::new();
+            let p = problem
+                .add_parameter_block(&[0.0, 0.0], Euclidean::new(2))
+                .unwrap();
+            for i in 0..50 {
+                let t = i as f64 * 0.1;
+                let sigma = 0.01 * (1.0 + t);
+                let y = 1.0 + 2.0 * t + factor * sigma * rng.gauss();
+                let id = problem
+                    .add_residual_block(AutoDiff::<_, 1, 2>::new(LineRow { t, y }), &[p])
+                    .unwrap();
+                problem.set_weight(id, Weight::Sigma(sigma)).unwrap();
+            }
+            LevenbergMarquardt::default()
+                .solve_blocks(&mut problem)
+                .unwrap();
+            let c = problem.covariance(&[p]).unwrap();
+            let c = if known { c.with_known_sigma() } else { c };
+            est.push(problem.values(p).unwrap()[1]);
+            reported.push(c.std_errors(p).unwrap()[1]);
+        }
+        let mean = est.iter().sum::<f64>() / est.len() as f64;
+        let sd =
+            (est.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / (est.len() - 1) as f64).sqrt();
+        let rep = reported.iter().sum::<f64>() / reported.len() as f64;
+        (sd, rep)
+    };
+    // Weights right: both estimates match the empirical spread within 15 %.
+    for known in [true, false] {
+        let (sd, rep) = spread(1.0, known);
+        assert!(
+            (rep / sd - 1.0).abs() < 0.15,
+            "known {known}: reported {rep}, empirical {sd}"
+        );
+    }
+    // Noise three times what the weights claim: the known-σ errors stay where the weights put
+    // them (a third of the spread), the estimated-σ errors follow the data.
+    let (sd, known) = spread(3.0, true);
+    assert!((known / sd - 1.0 / 3.0).abs() < 0.05, "{known} vs {sd}");
+    let (sd, estimated) = spread(3.0, false);
+    assert!((estimated / sd - 1.0).abs() < 0.15, "{estimated} vs {sd}");
+}

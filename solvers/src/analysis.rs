@@ -54,6 +54,19 @@ impl Covariance {
         self.matrix[i * self.size + j]
     }
 
+    /// The covariance with the residuals' weights taken as their true `1/σ` (SciPy's
+    /// `curve_fit(absolute_sigma=True)`): `(JᵀJ)⁻¹` itself, not scaled by the σ̂² the fit
+    /// estimated. Right when the measurement noise is known; the default is right when it is
+    /// known only up to a common factor.
+    pub fn with_known_sigma(mut self) -> Self {
+        if self.sigma2 > 0.0 {
+            let k = 1.0 / self.sigma2;
+            self.matrix.iter_mut().for_each(|v| *v *= k);
+            self.sigma2 = 1.0;
+        }
+        self
+    }
+
     /// Standard errors: square roots of the diagonal.
     pub fn std_errors(&self) -> Vec<f64> {
         (0..self.size)

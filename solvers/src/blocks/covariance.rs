@@ -4,7 +4,7 @@
 use super::evaluate::{BlockPass, Layout};
 use super::problem::{BlockProblem, ParameterBlockId};
 use super::schur::SchurModel;
-use crate::{Error, Loss};
+use crate::Error;
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -31,6 +31,17 @@ impl BlockCovariance {
     /// Entry (i, j) of `matrix`.
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.matrix[i * self.size + j]
+    }
+
+    /// The covariance with the residual blocks' weights taken as their true `1/σ` (SciPy's
+    /// `curve_fit(absolute_sigma=True)`): `(JᵀJ)⁻¹` restricted, not scaled by σ̂².
+    pub fn with_known_sigma(mut self) -> Self {
+        if self.sigma2 > 0.0 {
+            let k = 1.0 / self.sigma2;
+            self.matrix.iter_mut().for_each(|v| *v *= k);
+            self.sigma2 = 1.0;
+        }
+        self
     }
 
     /// Standard errors of one of the chosen blocks (its tangent coordinates).
@@ -108,7 +119,6 @@ impl BlockProblem {
                 matrix[b * k + a] = sigma2 * col[c];
             }
         }
-        let _ = Loss::Trivial;
         Ok(BlockCovariance {
             blocks: blocks.to_vec(),
             ranges,
