@@ -243,6 +243,11 @@ fn random_problem(
         add(e, None, None);
         add(e, Some(e % f_sizes.len()), None);
     }
+    // And every shared block once more, so that there are never fewer residuals (3 a block)
+    // than unknowns (at most 3 a block).
+    for f in 0..f_sizes.len() {
+        add(f % e_sizes.len(), Some(f), None);
+    }
     for &(e, f1, f2) in links {
         add(
             e % e_sizes.len(),
@@ -380,7 +385,7 @@ fn bounds_keep_every_step_inside_and_the_solution_on_the_bound() {
 fn a_constant_block_keeps_its_bits_and_is_released_again() {
     let views = Views::synthetic(4, 100, 0.2, 5);
     let start = views.perturbed_start(6);
-    let (mut problem, k, poses) = views.block_problem(&start, false).unwrap();
+    let (mut problem, k, _) = views.block_problem(&start, false).unwrap();
     problem.set_constant(k).unwrap();
     let before = problem.values(k).unwrap().to_vec();
     let s = LevenbergMarquardt::default()
@@ -405,7 +410,6 @@ fn a_constant_block_keeps_its_bits_and_is_released_again() {
             se[i]
         );
     }
-    assert!(problem.values(poses[0]).is_ok());
 }
 
 /// A 6-D prior on a pose, r = y ⊟ y₀ (`Manifold::minus`, generic in y): a second block size

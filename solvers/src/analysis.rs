@@ -59,11 +59,7 @@ impl Covariance {
     /// estimated. Right when the measurement noise is known; the default is right when it is
     /// known only up to a common factor.
     pub fn with_known_sigma(mut self) -> Self {
-        if self.sigma2 > 0.0 {
-            let k = 1.0 / self.sigma2;
-            self.matrix.iter_mut().for_each(|v| *v *= k);
-            self.sigma2 = 1.0;
-        }
+        to_known_sigma(&mut self.matrix, &mut self.sigma2);
         self
     }
 
@@ -72,6 +68,15 @@ impl Covariance {
         (0..self.size)
             .map(|i| self.get(i, i).max(0.0).sqrt())
             .collect()
+    }
+}
+
+/// `σ̂² (JᵀJ)⁻¹ → (JᵀJ)⁻¹`, σ̂² → 1: the weights taken as the true `1/σ`.
+pub(crate) fn to_known_sigma(matrix: &mut [f64], sigma2: &mut f64) {
+    if *sigma2 > 0.0 {
+        let k = 1.0 / *sigma2;
+        matrix.iter_mut().for_each(|v| *v *= k);
+        *sigma2 = 1.0;
     }
 }
 

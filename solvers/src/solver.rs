@@ -425,46 +425,30 @@ pub(crate) fn run<P: Problem>(
         return Err(Error::NonFiniteStart);
     }
     let m = problem.num_residuals();
-    if n == 0 {
-        return Err(Error::NoUnknowns);
-    }
-    if m < n {
-        return Err(Error::NotEnoughData {
-            residuals: m,
-            unknowns: n,
-        });
-    }
+    check_sizes(n, m)?;
     let source = options.jacobian.resolve(problem)?;
     let fused = source == crate::JacobianSource::Analytic
         && options.loss == crate::Loss::Trivial
         && problem.has_normal_equations();
     let kind = options.linear_solver.resolve(m, fused);
     let geodesic = options.geodesic_acceleration && options.loss == crate::Loss::Trivial;
-    let ctx = Context {
-        pass: make_pass(problem, source, options.loss, options.threads),
-        model: Model::Dense(LinearModel::new(kind, m, n, geodesic)),
+    let mut ctx = new_context(
+        make_pass(problem, source, options.loss, options.threads),
+        Model::Dense(LinearModel::new(kind, m, n, geodesic)),
         options,
         observer,
-        x: x0.to_vec(),
-        x_trial: x0.to_vec(),
-        cost: 0.0,
+        x0.to_vec(),
         n,
         m,
-        records: Vec::new(),
+        problem.num_blocks(),
         start,
-        last: start,
-        timings: Timings::default(),
-        residual_evaluations: 0,
-        jacobian_evaluations: 0,
-        linearized_at_x: false,
+    );
+    ctx.spare = (fused && kind != crate::LinearSolver::DenseQr).then(|| Spare {
+        h: vec![0.0; n * n],
+        g: vec![0.0; n],
         block_norms: vec![0.0; problem.num_blocks()],
-        spare: (fused && kind != crate::LinearSolver::DenseQr).then(|| Spare {
-            h: vec![0.0; n * n],
-            g: vec![0.0; n],
-            block_norms: vec![0.0; problem.num_blocks()],
-            ready: false,
-        }),
-    };
+        ready: false,
+    });
     let info = RunInfo {
         solver,
         jacobian: source.name(),
@@ -476,9 +460,23 @@ pub(crate) fn run<P: Problem>(
     drive(ctx, info, iterate)
 }
 
-/// Builds the context of a block problem's solve (see [`crate::blocks`]).
+/// Something to solve for, and at least as many residuals as unknowns.
+pub(crate) fn check_sizes(n: usize, m: usize) -> Result<(), Error> {
+    if n == 0 {
+        return Err(Error::NoUnknowns);
+    }
+    if m < n {
+        return Err(Error::NotEnoughData {
+            residuals: m,
+            unknowns: n,
+        });
+    }
+    Ok(())
+}
+
+/// A solve's context at its start, without spare buffers.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn block_context<'a>(
+pub(crate) fn new_context<'a>(
     pass: Box<dyn Pass + 'a>,
     model: Model,
     options: &'a Options,

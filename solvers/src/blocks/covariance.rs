@@ -36,11 +36,7 @@ impl BlockCovariance {
     /// The covariance with the residual blocks' weights taken as their true `1/σ` (SciPy's
     /// `curve_fit(absolute_sigma=True)`): `(JᵀJ)⁻¹` restricted, not scaled by σ̂².
     pub fn with_known_sigma(mut self) -> Self {
-        if self.sigma2 > 0.0 {
-            let k = 1.0 / self.sigma2;
-            self.matrix.iter_mut().for_each(|v| *v *= k);
-            self.sigma2 = 1.0;
-        }
+        crate::analysis::to_known_sigma(&mut self.matrix, &mut self.sigma2);
         self
     }
 

@@ -24,6 +24,9 @@ pub(crate) struct Layout {
     pub(crate) tangent: Vec<Option<Range<usize>>>,
     /// Per parameter block: its plus-Jacobian in the plus buffer.
     pub(crate) plus: Vec<Range<usize>>,
+    /// Per parameter block, the first ambient value (one past the last at the end), for
+    /// splitting the state over threads.
+    pub(crate) ambient_offsets: Vec<usize>,
     /// Number of unknowns.
     pub(crate) n: usize,
     /// Per residual block: its residuals in the residual vector.
@@ -89,8 +92,12 @@ impl Layout {
             jacobian_offsets.push(j);
             row_offsets.push(m);
         }
+        let ambient_offsets = std::iter::once(0)
+            .chain(ambient.iter().map(|a| a.end))
+            .collect();
         Self {
             ambient,
+            ambient_offsets,
             tangent_size,
             tangent,
             plus,
@@ -163,6 +170,26 @@ impl<'p> BlockPass<'p> {
                 (r.start * COST_CHUNK).min(total)..(r.end * COST_CHUNK).min(total)
             })
             .collect()
+    }
+
+    /// The dense paths: linearizes into the pass's own store, then lets `fill` make the dense
+    /// sums from it when that succeeded.
+    fn dense_linearization(
+        &mut self,
+        x: &[f64],
+        squared_norms: &mut [f64],
+        fill: impl FnOnce(&Layout, &Linearization),
+    ) -> Result<f64, EvalError> {
+        let mut lin = self
+            .dense
+            .take()
+            .unwrap_or_else(|| Linearization::new(&self.layout));
+        let result = self.linearize_into(x, &mut lin, squared_norms);
+        if result.is_ok() {
+            fill(&self.layout, &lin);
+        }
+        self.dense = Some(lin);
+        result
     }
 
     fn update_plus_jacobians(&mut self, x: &[f64]) {
@@ -380,17 +407,35 @@ fn linearize_block(
     Ok(s)
 }
 
-/// `r ← W r`, `J ← W J` for a row-major `R × R` weight.
+/// `v ← W v` for one column of `rows` values `stride` apart, `W` row-major `rows × rows`;
+/// `tmp` holds `rows` values.
+#[inline]
+fn weigh_column(w: &[f64], v: &mut [f64], stride: usize, tmp: &mut [f64]) {
+    let rows = tmp.len();
+    for a in 0..rows {
+        tmp[a] = (0..rows).map(|b| w[a * rows + b] * v[b * stride]).sum();
+    }
+    for a in 0..rows {
+        v[a * stride] = tmp[a];
+    }
+}
+
+/// `r ← W r`, `J ← W J` for a row-major `R × R` weight (`j` empty: the residuals only),
+/// without allocating for blocks of up to 16 residuals.
 fn apply_weight(w: &[f64], r: &mut [f64], j: &mut [f64], columns: usize) {
     let rows = r.len();
-    let r0 = r.to_vec();
-    let j0 = j.to_vec();
-    for a in 0..rows {
-        r[a] = (0..rows).map(|b| w[a * rows + b] * r0[b]).sum();
+    let mut stack = [0.0; 16];
+    let mut heap = Vec::new();
+    let tmp: &mut [f64] = if rows <= 16 {
+        &mut stack[..rows]
+    } else {
+        heap.resize(rows, 0.0);
+        &mut heap
+    };
+    weigh_column(w, r, 1, tmp);
+    if !j.is_empty() {
         for c in 0..columns {
-            j[a * columns + c] = (0..rows)
-                .map(|b| w[a * rows + b] * j0[b * columns + c])
-                .sum();
+            weigh_column(w, &mut j[c..], columns, tmp);
         }
     }
 }
@@ -416,11 +461,7 @@ fn evaluate_block(
     with_params(layout, x, b, |params| block.cost.evaluate(params, r))
         .map_err(|e| with_block(e, b))?;
     if let Some(w) = &block.weight {
-        let rows = r.len();
-        let r0 = r.to_vec();
-        for a in 0..rows {
-            r[a] = (0..rows).map(|c| w[a * rows + c] * r0[c]).sum();
-        }
+        apply_weight(w, r, &mut [], 0);
     }
     let s: f64 = r.iter().map(|v| v * v).sum();
     if !s.is_finite() {
@@ -435,10 +476,8 @@ impl Pass for BlockPass<'_> {
         let params = &self.problem.parameters;
         // Retractions re-orthonormalize poses (an SVD each): worth threads for many blocks.
         let ranges = super::parallel::split(params.len(), self.threads, 256);
-        let offsets: Vec<usize> = std::iter::once(0)
-            .chain(l.ambient.iter().map(|a| a.end))
-            .collect();
-        super::parallel::on_items(&ranges, &offsets, out, |range, out| {
+        let offsets = &l.ambient_offsets;
+        super::parallel::on_items(&ranges, offsets, out, |range, out| {
             let base = offsets[range.start];
             for i in range {
                 let a = l.ambient[i].clone();
@@ -534,13 +573,7 @@ impl Pass for BlockPass<'_> {
         g: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
-        let mut lin = self
-            .dense
-            .take()
-            .unwrap_or_else(|| Linearization::new(&self.layout));
-        let result = self.linearize_into(x, &mut lin, squared_norms);
-        if result.is_ok() {
-            let l = &*self.layout;
+        self.dense_linearization(x, squared_norms, |l, lin| {
             let n = l.n;
             h.fill(0.0);
             g.fill(0.0);
@@ -565,9 +598,7 @@ impl Pass for BlockPass<'_> {
                     }
                 }
             }
-        }
-        self.dense = Some(lin);
-        result
+        })
     }
 
     fn stacked(
@@ -576,13 +607,7 @@ impl Pass for BlockPass<'_> {
         jr: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
-        let mut lin = self
-            .dense
-            .take()
-            .unwrap_or_else(|| Linearization::new(&self.layout));
-        let result = self.linearize_into(x, &mut lin, squared_norms);
-        if result.is_ok() {
-            let l = &*self.layout;
+        self.dense_linearization(x, squared_norms, |l, lin| {
             let (m, n) = (l.m, l.n);
             jr.fill(0.0);
             for b in 0..l.rows.len() {
@@ -598,9 +623,7 @@ impl Pass for BlockPass<'_> {
                     jr[n * m + row] = lin.residuals[row];
                 }
             }
-        }
-        self.dense = Some(lin);
-        result
+        })
     }
 
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {

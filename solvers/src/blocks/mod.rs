@@ -67,7 +67,7 @@ pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
 
 use crate::model::Model;
-use crate::solver::{Context, RunInfo, block_context, drive};
+use crate::solver::{Context, RunInfo, drive, new_context};
 use crate::{Error, JacobianSource, LinearSolver, Observer, Options, Solution, Termination};
 use evaluate::{BlockPass, Layout};
 use std::sync::Arc;
@@ -161,15 +161,7 @@ pub(crate) fn solve(
     }
     let layout = Arc::new(Layout::new(problem));
     let (n, m) = (layout.n, layout.m);
-    if n == 0 {
-        return Err(Error::NoUnknowns);
-    }
-    if m < n {
-        return Err(Error::NotEnoughData {
-            residuals: m,
-            unknowns: n,
-        });
-    }
+    crate::solver::check_sizes(n, m)?;
     let (kind, eliminated) = choose(problem, &layout, options.linear_solver);
     let mut x0 = Vec::with_capacity(layout.ambient_size());
     for p in &problem.parameters {
@@ -204,7 +196,7 @@ pub(crate) fn solve(
     let blocks = problem.residuals.len();
     let solution = {
         let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
-        let ctx = block_context(pass, model, options, observer, x0, n, m, blocks, start);
+        let ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
         let info = RunInfo {
             solver,
             jacobian,
