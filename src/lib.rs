@@ -26,6 +26,7 @@ pub use nlls_solvers::{
     Euclidean, EvalError, GaussNewton, JacobianSource, LevenbergMarquardt, LinearSolver, Loss,
     Manifold, Method, Numeric, Observer, Options, ParameterBlockId, PlusJacobians, Problem, Repeat,
     Report, Residual, ResidualBlockId, Scalar, Solution, Solver, Subset, Termination, Weight,
+    check_block_jacobians, check_jacobians,
 };
 
 pub mod nist;

@@ -10,6 +10,9 @@
 //! - [`registration`]: `a_p = aTb · b_p`.
 //! - [`hand_eye`]: `c_p = cTarm · armTh · h_p`, ver.1 (h_p known) and ver.2 (unknown).
 //! - [`plane`]: `n · p = d`.
+//! - [`pinhole`]: a pinhole camera seen through many views, on parameter blocks.
+//! - [`bundle_adjustment`]: cameras and points of BAL files, on parameter blocks with a
+//!   Schur complement.
 //!
 //! To add a module: write the data type, implement [`Problem`](nlls_solvers::Problem) with the
 //! residual generic over [`Scalar`](nlls_solvers::Scalar) (and `jacobian` if you have a closed
@@ -20,6 +23,7 @@
 // Index loops mirror the matrix formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bundle_adjustment;
 pub mod error;
 pub mod geometry;
 pub mod hand_eye;

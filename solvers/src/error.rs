@@ -27,6 +27,18 @@ pub enum EvalError {
     NotProvided,
 }
 
+impl EvalError {
+    /// The error with the residual block's index set to `block` (a cost reports 0; the caller
+    /// knows which block it evaluated).
+    pub fn with_block(self, block: usize) -> Self {
+        match self {
+            EvalError::OutOfDomain { reason, .. } => EvalError::OutOfDomain { block, reason },
+            EvalError::NonFinite { .. } => EvalError::NonFinite { block },
+            other => other,
+        }
+    }
+}
+
 /// Why a solve could not run or could not give an answer.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum Error {

@@ -114,7 +114,8 @@ pub struct Report {
     pub jacobian: &'static str,
     /// The linear solver used (resolved).
     pub linear_solver: &'static str,
-    /// The robust loss ρ of the cost.
+    /// The robust loss ρ of the cost (for a [`BlockProblem`](crate::BlockProblem), the loss all
+    /// its residual blocks share; [`Loss::Trivial`](crate::Loss::Trivial) when they differ).
     pub loss: crate::Loss,
     /// Why it stopped.
     pub termination: Termination,

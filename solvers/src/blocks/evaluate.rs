@@ -395,7 +395,7 @@ fn linearize_block(
             block.cost.linearize(params, &pj, r, j)
         })
     };
-    result.map_err(|e| with_block(e, b))?;
+    result.map_err(|e| e.with_block(b))?;
     if let Some(w) = &block.weight {
         apply_weight(w, r, j, layout.columns[b]);
     }
@@ -440,15 +440,6 @@ fn apply_weight(w: &[f64], r: &mut [f64], j: &mut [f64], columns: usize) {
     }
 }
 
-/// The error with the residual block's index filled in.
-fn with_block(e: EvalError, b: usize) -> EvalError {
-    match e {
-        EvalError::OutOfDomain { reason, .. } => EvalError::OutOfDomain { block: b, reason },
-        EvalError::NonFinite { .. } => EvalError::NonFinite { block: b },
-        other => other,
-    }
-}
-
 /// Weighted residuals of block `b` at `x` (no Jacobian).
 fn evaluate_block(
     problem: &BlockProblem,
@@ -459,7 +450,7 @@ fn evaluate_block(
 ) -> Result<f64, EvalError> {
     let block = &problem.residuals[b];
     with_params(layout, x, b, |params| block.cost.evaluate(params, r))
-        .map_err(|e| with_block(e, b))?;
+        .map_err(|e| e.with_block(b))?;
     if let Some(w) = &block.weight {
         apply_weight(w, r, &mut [], 0);
     }
@@ -644,36 +635,53 @@ impl Pass for BlockPass<'_> {
     }
 }
 
+/// Residual blocks one at a time at a problem's current values, for checks and tools: one
+/// layout and one set of plus-Jacobians for every block asked for.
+pub(crate) struct BlockEvaluator<'p> {
+    pass: BlockPass<'p>,
+    x: Vec<f64>,
+}
+
+impl<'p> BlockEvaluator<'p> {
+    pub(crate) fn new(problem: &'p BlockProblem) -> Self {
+        let layout = Arc::new(Layout::new(problem));
+        let mut pass = BlockPass::new(problem, layout.clone(), 1);
+        let mut x = Vec::with_capacity(layout.ambient_size());
+        for p in &problem.parameters {
+            x.extend_from_slice(&p.values);
+        }
+        pass.update_plus_jacobians(&x);
+        Self { pass, x }
+    }
+
+    pub(crate) fn layout(&self) -> &Layout {
+        &self.pass.layout
+    }
+
+    /// Residuals and Jacobian of residual block `b`, weighted, no loss; returns `‖W r‖²`.
+    pub(crate) fn linearize(&self, b: usize, r: &mut [f64], j: &mut [f64]) -> Result<f64, EvalError> {
+        let p = &self.pass;
+        linearize_block(p.problem, &p.layout, &p.plus, &p.identity, &self.x, b, r, j)
+    }
+}
+
 impl BlockProblem {
     /// One residual block at the current values, weighted (no loss): its residuals and its
     /// Jacobian with respect to the tangent updates of its parameter blocks (`rows × Σ tangent
     /// sizes`, row-major, constant blocks included), from the block's own cost. For checking a
-    /// hand-derived Jacobian against [`AutoDiff`](crate::AutoDiff) on the same residual.
+    /// hand-derived Jacobian against [`AutoDiff`](crate::AutoDiff) on the same residual; to
+    /// check every block, [`check_block_jacobians`](crate::check_block_jacobians).
     pub fn linearize_residual_block(
         &self,
         block: super::ResidualBlockId,
     ) -> Result<(Vec<f64>, Vec<f64>), crate::Error> {
         let b = self.residual_index(block)?;
-        let layout = Arc::new(Layout::new(self));
-        let mut pass = BlockPass::new(self, layout.clone(), 1);
-        let mut x = Vec::with_capacity(layout.ambient_size());
-        for p in &self.parameters {
-            x.extend_from_slice(&p.values);
-        }
-        pass.update_plus_jacobians(&x);
+        let eval = BlockEvaluator::new(self);
+        let layout = eval.layout();
         let mut r = vec![0.0; layout.rows[b].len()];
         let mut j = vec![0.0; layout.jacobian[b].len()];
-        linearize_block(
-            self,
-            &layout,
-            &pass.plus,
-            &pass.identity,
-            &x,
-            b,
-            &mut r,
-            &mut j,
-        )
-        .map_err(crate::Error::InitialEvaluation)?;
+        eval.linearize(b, &mut r, &mut j)
+            .map_err(crate::Error::InitialEvaluation)?;
         Ok((r, j))
     }
 }

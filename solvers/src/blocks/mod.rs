@@ -50,6 +50,7 @@
 //! }
 //! ```
 
+mod check;
 mod cost;
 mod covariance;
 mod dyn_manifold;
@@ -60,6 +61,7 @@ mod problem;
 mod schur;
 mod sparse_llt;
 
+pub use check::check_block_jacobians;
 pub use cost::{AutoDiff, Cost, Numeric, PlusJacobians, Residual};
 pub use covariance::BlockCovariance;
 pub(crate) use evaluate::Linearization;
@@ -92,6 +94,17 @@ fn jacobian_name(problem: &BlockProblem) -> &'static str {
         first.name()
     } else {
         "mixed"
+    }
+}
+
+/// The loss every residual block has, or the trivial loss when they differ.
+fn common_loss(problem: &BlockProblem) -> crate::Loss {
+    let mut losses = problem.residuals.iter().map(|r| r.loss);
+    let first = losses.next().unwrap_or(crate::Loss::Trivial);
+    if losses.all(|l| l == first) {
+        first
+    } else {
+        crate::Loss::Trivial
     }
 }
 
@@ -201,7 +214,7 @@ pub(crate) fn solve(
             solver,
             jacobian,
             linear_solver: kind.name(),
-            loss: crate::Loss::Trivial,
+            loss: common_loss(problem),
             analysis_max: DENSE_ANALYSIS_MAX,
             block_sizes: sizes,
         };
