@@ -64,6 +64,9 @@ fn main() -> ExitCode {
 }
 
 fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
+    if args.kind == cli::fit::Kind::Bal {
+        return fit_bal(args, start);
+    }
     let outcome = cli::fit::run(args)?;
     let total = start.elapsed().as_secs_f64();
     if let Some(dir) = &args.report {
@@ -78,6 +81,27 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
         return Err(CliError::Failed(format!(
             "{} (the estimate above is not usable)",
             outcome.solution.report.termination
+        )));
+    }
+    Ok(())
+}
+
+fn fit_bal(args: &FitArgs, start: Instant) -> Result<(), CliError> {
+    let outcome = cli::bal::run(args)?;
+    let total = start.elapsed().as_secs_f64();
+    if let Some(dir) = &args.report {
+        cli::bal::write_report(dir, &outcome, total)?;
+    }
+    if args.json {
+        println!("{}", cli::bal::json(&outcome, total));
+    } else {
+        print!("{}", cli::bal::human(&outcome, total));
+    }
+    let report = &outcome.fit.solution.report;
+    if !report.is_usable() {
+        return Err(CliError::Failed(format!(
+            "{} (the estimate above is not usable)",
+            report.termination
         )));
     }
     Ok(())

@@ -25,6 +25,8 @@ pub enum Kind {
     HandEye,
     /// `n · p = d` (columns x,y,z).
     Plane,
+    /// Bundle adjustment of a BAL file (shared/bench/BAL.md): cameras and points.
+    Bal,
 }
 
 /// Solver choice.
@@ -65,6 +67,12 @@ pub enum LinearArg {
     Qr,
     /// Cholesky of the normal equations.
     Cholesky,
+    /// bal: Schur complement onto the cameras, factored densely.
+    DenseSchur,
+    /// bal: Schur complement onto the cameras, factored sparse.
+    SparseSchur,
+    /// bal: sparse Cholesky of the whole normal equations.
+    SparseCholesky,
 }
 
 /// `none`, `huber:S`, `cauchy:S`, `soft-l1:S` or `tukey:S` (S in metres).
@@ -133,18 +141,18 @@ pub struct FitArgs {
     /// Robust loss per row: none, huber:S, cauchy:S, soft-l1:S, tukey:S (S in metres).
     #[arg(long, value_parser = parse_loss, default_value = "none")]
     pub loss: Loss,
-    /// Relative cost-change tolerance.
-    #[arg(long, default_value_t = Options::default().function_tolerance)]
-    pub function_tolerance: f64,
-    /// Gradient max-norm tolerance.
-    #[arg(long, default_value_t = Options::default().gradient_tolerance)]
-    pub gradient_tolerance: f64,
-    /// Relative step tolerance.
-    #[arg(long, default_value_t = Options::default().parameter_tolerance)]
-    pub parameter_tolerance: f64,
-    /// Iteration limit.
-    #[arg(long, default_value_t = Options::default().max_iterations)]
-    pub max_iterations: usize,
+    /// Relative cost-change tolerance [default: 1e-10; bal: 1e-6, as Ceres].
+    #[arg(long)]
+    pub function_tolerance: Option<f64>,
+    /// Gradient max-norm tolerance [default: 1e-12; bal: 1e-10, as Ceres].
+    #[arg(long)]
+    pub gradient_tolerance: Option<f64>,
+    /// Relative step tolerance [default: 1e-10; bal: 1e-8, as Ceres].
+    #[arg(long)]
+    pub parameter_tolerance: Option<f64>,
+    /// Iteration limit [default: 100; bal: 50, as Ceres].
+    #[arg(long)]
+    pub max_iterations: Option<usize>,
     /// Threads for the solve's passes over the rows (ranges of at least 8192 rows). Reading
     /// the file always uses every core.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=256))]
@@ -162,6 +170,9 @@ pub struct FitArgs {
     /// solve time, as the reference solvers in shared/anchors do.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
     pub repeat: u32,
+    /// bal: write the solved cameras and points to this file, in BAL format.
+    #[arg(long)]
+    pub write_bal: Option<std::path::PathBuf>,
 }
 
 /// The estimate in the module's terms.
@@ -209,7 +220,7 @@ impl FitArgs {
 }
 
 /// Prints the Ceres-style iteration log to stderr as the solve runs.
-struct LoggingSolver<'a>(&'a nlls::AnySolver);
+pub struct LoggingSolver<'a>(pub &'a nlls::AnySolver);
 
 impl LoggingSolver<'_> {
     /// Runs `solve` with an observer that prints each iteration, then the summary.
@@ -258,7 +269,7 @@ impl Solver for LoggingSolver<'_> {
 }
 
 /// The CLI's error for a failed fit; `init` names the guess's file when one was given.
-fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
+pub fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
     match e {
         FitError::Data(d) => CliError::BadInput(d.to_string()),
         FitError::Degenerate(m) => CliError::Failed(m),
@@ -304,11 +315,12 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
 
 /// Runs one fit.
 fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
+    let defaults = Options::default();
     let options = Options {
-        max_iterations: args.max_iterations,
-        function_tolerance: args.function_tolerance,
-        gradient_tolerance: args.gradient_tolerance,
-        parameter_tolerance: args.parameter_tolerance,
+        max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
+        function_tolerance: args.function_tolerance.unwrap_or(defaults.function_tolerance),
+        gradient_tolerance: args.gradient_tolerance.unwrap_or(defaults.gradient_tolerance),
+        parameter_tolerance: args.parameter_tolerance.unwrap_or(defaults.parameter_tolerance),
         jacobian: match args.jacobian {
             JacobianArg::Analytic => JacobianSource::Analytic,
             JacobianArg::Autodiff => JacobianSource::AutoDiff,
@@ -318,6 +330,13 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
             LinearArg::Auto => LinearSolver::Auto,
             LinearArg::Qr => LinearSolver::DenseQr,
             LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
+            LinearArg::DenseSchur | LinearArg::SparseSchur | LinearArg::SparseCholesky => {
+                return Err(CliError::BadInput(
+                    "--linear-solver dense-schur, sparse-schur and sparse-cholesky apply to bal \
+                     only (these fits have a handful of unknowns: auto, qr or cholesky)"
+                        .into(),
+                ));
+            }
         },
         loss: args.loss,
         threads: args.threads as usize,
@@ -326,6 +345,9 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     options
         .validate()
         .map_err(|e| CliError::BadInput(e.to_string()))?;
+    if args.write_bal.is_some() {
+        return Err(CliError::BadInput("--write-bal applies to bal only".into()));
+    }
     if args.marker.is_some() && args.kind != Kind::HandEye {
         return Err(CliError::BadInput(
             "--marker applies to hand-eye only".into(),
@@ -459,6 +481,9 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 (load_seconds, secs),
             ))
         }
+        Kind::Bal => Err(CliError::BadInput(
+            "bal is solved by cli::bal::run, not as a CSV fit".into(),
+        )),
     }
 }
 

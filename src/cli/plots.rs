@@ -4,6 +4,7 @@ use super::CliError;
 use super::fit::Outcome;
 use super::output;
 use plotters::prelude::*;
+use nlls::Report;
 use serde_json::json;
 use std::path::Path;
 
@@ -20,17 +21,7 @@ pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError
         .map_err(|e| CliError::BadInput(format!("{}: cannot create: {e}", dir.display())))?;
     let mut doc = output::json(o, total_seconds);
     doc["row_residuals"] = json!(o.solution.block_norms);
-    doc["iteration_records"] = json!(o
-        .solution
-        .report
-        .iterations
-        .iter()
-        .map(|r| json!({
-            "iteration": r.iteration, "cost": r.cost, "cost_change": r.cost_change,
-            "gradient_max_norm": r.gradient_max_norm, "step_norm": r.step_norm, "damping": r.damping,
-            "gain_ratio": r.gain_ratio, "accepted": r.accepted, "iteration_seconds": r.iteration_time.as_secs_f64(),
-        }))
-        .collect::<Vec<_>>());
+    doc["iteration_records"] = iterations_json(&o.solution.report);
     let write_file = |name: &str, text: &str| {
         std::fs::write(dir.join(name), text).map_err(|e| {
             CliError::Failed(format!("{}: cannot write: {e}", dir.join(name).display()))
@@ -41,7 +32,7 @@ pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError
         &serde_json::to_string_pretty(&doc).expect("JSON"),
     )?;
     let outliers = o.solution.outlier_rows();
-    write_file("cost.svg", &cost_plot(o)?)?;
+    write_file("cost.svg", &cost_plot(&o.solution.report)?)?;
     write_file(
         "residual_histogram.svg",
         &histogram(&o.solution.block_norms)?,
@@ -54,8 +45,21 @@ pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError
     Ok(())
 }
 
-fn cost_plot(o: &Outcome) -> Result<String, CliError> {
-    let r = &o.solution.report;
+/// The iteration log as JSON records.
+pub fn iterations_json(report: &Report) -> serde_json::Value {
+    json!(report
+        .iterations
+        .iter()
+        .map(|r| json!({
+            "iteration": r.iteration, "cost": r.cost, "cost_change": r.cost_change,
+            "gradient_max_norm": r.gradient_max_norm, "step_norm": r.step_norm, "damping": r.damping,
+            "gain_ratio": r.gain_ratio, "accepted": r.accepted, "iteration_seconds": r.iteration_time.as_secs_f64(),
+        }))
+        .collect::<Vec<_>>())
+}
+
+/// The cost per iteration, log scale.
+pub fn cost_plot(r: &Report) -> Result<String, CliError> {
     let mut costs = vec![r.initial_cost];
     costs.extend(r.iterations.iter().map(|i| i.cost));
     let floor = costs
@@ -101,7 +105,8 @@ fn cost_plot(o: &Outcome) -> Result<String, CliError> {
     Ok(svg)
 }
 
-fn histogram(norms: &[f64]) -> Result<String, CliError> {
+/// The histogram of the residual-block norms.
+pub fn histogram(norms: &[f64]) -> Result<String, CliError> {
     let bins = 40;
     let max = norms.iter().copied().fold(0.0, f64::max).max(1e-300);
     let mut counts = vec![0usize; bins];

@@ -50,8 +50,6 @@ struct SBlock {
     values: Range<usize>,
     /// Terms `F_{b,row}ᵀ F_{b,col}`: (residual block, first column of each in its Jacobian).
     f_terms: Range<usize>,
-    /// Terms `−W_{e,row}ᵀ A_e⁻¹ W_{e,col}`: (eliminated block, W slot of each).
-    e_terms: Range<usize>,
 }
 
 /// One eliminated block.
@@ -64,6 +62,8 @@ struct EBlock {
     slots: Range<usize>,
     /// `A` and `A⁻¹` values (t × t).
     square: Range<usize>,
+    /// Its terms of `S` in `e_pairs`.
+    pairs: Range<usize>,
     /// Its `W` values, all slots.
     w: Range<usize>,
 }
@@ -87,6 +87,8 @@ pub(crate) struct SchurModel {
     a_values: Vec<f64>,
     a_inverse: Vec<f64>,
     w_values: Vec<f64>,
+    /// `Y = A⁻¹ W` per slot at the last damping (the layout of `w_values`).
+    y_values: Vec<f64>,
     // The reduced system.
     f_tangent: Vec<Range<usize>>,
     /// Per f block: its coordinates in the reduced system.
@@ -94,13 +96,17 @@ pub(crate) struct SchurModel {
     nf: usize,
     s_blocks: Vec<SBlock>,
     s_block_offsets: Vec<usize>,
-    f_terms: Vec<(usize, usize, usize)>,
-    e_terms: Vec<(usize, usize, usize)>,
+    /// Terms `F_{b,row}ᵀ F_{b,col}` in residual-block order (so the Jacobian is read front to
+    /// back): (residual block, its work item, first column of each f block in its Jacobian).
+    f_terms: Vec<(u32, u32, u16, u16)>,
+    /// Terms `−W_iᵀ A⁻¹ W_j` of `S`, eliminated block by eliminated block (so that its `W` and
+    /// `Y` stay in cache while they are used): (slot i, slot j, S block).
+    e_pairs: Vec<[u32; 3]>,
     h_values: Vec<f64>,
     /// `FᵀF` is summed in work items of at most [`TERMS_PER_ITEM`] terms of one S block (a
     /// block shared by every residual, as shared intrinsics, is then summed on every thread):
     /// (S block, its terms), and each item's partial sums (with `Fᵀr` on diagonal blocks).
-    h_items: Vec<(usize, Range<usize>)>,
+    h_items: Vec<usize>,
     h_item_offsets: Vec<usize>,
     h_partials: Vec<f64>,
     /// `Eᵀr` per eliminated block, and where each block's starts.
@@ -156,9 +162,8 @@ impl SchurModel {
         let mut slot_term_start = vec![0];
         let (mut w_len, mut sq_len) = (0, 0);
         let mut pairs: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
-        // (row f block, column f block) → its terms (eliminated block, W slot, W slot).
-        type Terms = HashMap<(usize, usize), Vec<(usize, usize, usize)>>;
-        let mut e_pair_terms: Terms = HashMap::new();
+        // The S blocks that eliminated blocks couple: (row f block, column f block).
+        let mut e_keys: std::collections::HashSet<(usize, usize)> = Default::default();
         for (k, &p) in eliminated.iter().enumerate() {
             let te = l.tangent_size[p];
             let tangent = l.tangent[p]
@@ -192,7 +197,7 @@ impl SchurModel {
                 for j in s0..slots.len() {
                     let (fi, fj) = (slots[i].0, slots[j].0);
                     if fi >= fj {
-                        e_pair_terms.entry((fi, fj)).or_default().push((k, i, j));
+                        e_keys.insert((fi, fj));
                     }
                 }
             }
@@ -201,6 +206,7 @@ impl SchurModel {
                 residuals: r0..e_residuals.len(),
                 slots: s0..slots.len(),
                 square: sq_len..sq_len + te * te,
+                pairs: 0..0,
                 w: w0..w_len,
             });
             sq_len += te * te;
@@ -218,16 +224,16 @@ impl SchurModel {
         }
         let mut keys: Vec<(usize, usize)> = pairs
             .keys()
-            .chain(e_pair_terms.keys())
+            .chain(e_keys.iter())
             .copied()
             .chain((0..nfb).map(|f| (f, f)))
             .collect();
         // Column-major order of the lower block triangle: column, then row.
         keys.sort_unstable_by_key(|&(r, c)| (c, r));
         keys.dedup();
+        let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² Schur terms");
         let mut s_blocks = Vec::with_capacity(keys.len());
         let mut f_terms = Vec::new();
-        let mut e_terms = Vec::new();
         let mut s_block_offsets = vec![0];
         let mut v = 0;
         for &(r, c) in &keys {
@@ -241,25 +247,38 @@ impl SchurModel {
                         .map(|&(_, cp)| cp)
                         .expect("the block is in the residual")
                 };
-                f_terms.push((b, col_of(r), col_of(c)));
+                let col = |f| u16::try_from(col_of(f)).map_err(|_| "a residual block of 2¹⁶ columns");
+                f_terms.push((narrow(b)?, 0, col(r)?, col(c)?));
             }
-            let e0 = e_terms.len();
-            e_terms.extend_from_slice(
-                e_pair_terms
-                    .get(&(r, c))
-                    .map(|v| v.as_slice())
-                    .unwrap_or(&[]),
-            );
             s_blocks.push(SBlock {
                 row: r,
                 col: c,
                 values: v..v + tr * tc,
                 f_terms: f0..f_terms.len(),
-                e_terms: e0..e_terms.len(),
             });
             v += tr * tc;
             s_block_offsets.push(v);
         }
+        drop(e_keys);
+        let index: HashMap<(usize, usize), usize> = keys
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| (k, i))
+            .collect();
+        let mut e_pairs = Vec::new();
+        for e in &mut e_blocks {
+            let p0 = e_pairs.len();
+            for i in e.slots.clone() {
+                for j in e.slots.clone() {
+                    let (fi, fj) = (slots[i].0, slots[j].0);
+                    if fi >= fj {
+                        e_pairs.push([narrow(i)?, narrow(j)?, narrow(index[&(fi, fj)])?]);
+                    }
+                }
+            }
+            e.pairs = p0..e_pairs.len();
+        }
+        drop(index);
         let mut h_items = Vec::new();
         let mut h_item_offsets = vec![0];
         for (i, sb) in s_blocks.iter().enumerate() {
@@ -272,7 +291,11 @@ impl SchurModel {
             let mut start = sb.f_terms.start;
             loop {
                 let end = (start + TERMS_PER_ITEM).min(sb.f_terms.end);
-                h_items.push((i, start..end));
+                let item = narrow(h_items.len())?;
+                for t in &mut f_terms[start..end] {
+                    t.1 = item;
+                }
+                h_items.push(i);
                 h_item_offsets.push(h_item_offsets.last().copied().unwrap_or(0) + size);
                 start = end;
                 if start >= sb.f_terms.end {
@@ -280,6 +303,8 @@ impl SchurModel {
                 }
             }
         }
+        // Residual order; a stable sort keeps each item's terms in their order.
+        f_terms.sort_by_key(|t| t.0);
         let e_gradient_offsets: Vec<usize> = std::iter::once(0)
             .chain(e_blocks.iter().scan(0, |acc, e| {
                 *acc += e.tangent.len();
@@ -348,6 +373,7 @@ impl SchurModel {
             a_values: vec![0.0; sq_len],
             a_inverse: vec![0.0; sq_len],
             w_values: vec![0.0; w_len],
+            y_values: vec![0.0; w_len],
             f_tangent,
             f_offset,
             nf,
@@ -361,7 +387,7 @@ impl SchurModel {
             s_blocks,
             s_block_offsets,
             f_terms,
-            e_terms,
+            e_pairs,
             rhs: vec![0.0; nf],
             reduced,
             layout,
@@ -462,26 +488,28 @@ impl SchurModel {
         let offsets = &self.h_item_offsets;
         on_items(&item_ranges, offsets, &mut self.h_partials, |range, out| {
             let base = offsets[range.start];
-            for i in range {
-                let (sb, terms) = &items[i];
-                let s = &s_blocks[*sb];
+            out.fill(0.0);
+            // Each thread owns a range of items and reads the Jacobian front to back.
+            for &(b, item, cr, cc) in f_terms {
+                let (b, i, cr, cc) = (b as usize, item as usize, cr as usize, cc as usize);
+                if !range.contains(&i) {
+                    continue;
+                }
+                let s = &s_blocks[items[i]];
                 let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
                 let part = &mut out[offsets[i] - base..offsets[i + 1] - base];
-                part.fill(0.0);
                 let (h, g) = part.split_at_mut(tr * tc);
-                for &(b, cr, cc) in &f_terms[terms.clone()] {
-                    let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-                    let j = &lin.jacobian[l.jacobian[b].clone()];
-                    add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
-                    if !g.is_empty() {
-                        add_gradient(lin, l, b, cr, g);
-                    }
+                let (rows, cols) = (l.rows[b].len(), l.columns[b]);
+                let j = &lin.jacobian[l.jacobian[b].clone()];
+                add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
+                if !g.is_empty() {
+                    add_gradient(lin, l, b, cr, g);
                 }
             }
         });
         self.h_values.fill(0.0);
         self.g.fill(0.0);
-        for (i, (sb, _)) in self.h_items.iter().enumerate() {
+        for (i, sb) in self.h_items.iter().enumerate() {
             let s = &self.s_blocks[*sb];
             let part = &self.h_partials[self.h_item_offsets[i]..self.h_item_offsets[i + 1]];
             let (h, g) = part.split_at(s.values.len());
@@ -549,75 +577,90 @@ impl SchurModel {
         if !inverted.into_iter().all(|ok| ok) {
             return Err(Singular);
         }
-        // S = H + μD_f − Σ Wᵀ A⁻¹ W, block by block.
-        let s_ranges = split(self.s_blocks.len(), self.threads, 256);
-        let (s_blocks, e_terms, f_tangent, e_blocks, slots) = (
-            &self.s_blocks,
-            &self.e_terms,
-            &self.f_tangent,
-            &self.e_blocks,
-            &self.slots,
-        );
-        let (h_values, a_inverse, w_values) = (&self.h_values, &self.a_inverse, &self.w_values);
-        let offsets = &self.s_block_offsets;
-        on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
-            let base = offsets[range.start];
-            let mut y = Vec::new();
-            for s in &s_blocks[range] {
-                let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                let v = &mut out[s.values.start - base..s.values.end - base];
-                v.copy_from_slice(&h_values[s.values.clone()]);
-                if s.row == s.col {
-                    let t0 = f_tangent[s.row].start;
-                    for k in 0..tr {
-                        v[k * tc + k] += mu * d[t0 + k];
-                    }
-                }
-                for &(e, si, sj) in &e_terms[s.e_terms.clone()] {
-                    let te = e_blocks[e].tangent.len();
-                    let ainv = &a_inverse[e_blocks[e].square.clone()];
-                    let wi = &w_values[slots[si].1.clone()];
-                    let wj = &w_values[slots[sj].1.clone()];
-                    // y = A⁻¹ W_j (te × tc), then v −= W_iᵀ y.
-                    y.clear();
-                    y.resize(te * tc, 0.0);
+        // Y = A⁻¹ W per slot, once per eliminated block (not once per pair of its f blocks).
+        let w_offsets: Vec<usize> = std::iter::once(0)
+            .chain(self.e_blocks.iter().map(|e| e.w.end))
+            .collect();
+        let (e_blocks, slots, a_inverse, w_values) =
+            (&self.e_blocks, &self.slots, &self.a_inverse, &self.w_values);
+        on_items(&e_ranges, &w_offsets, &mut self.y_values, |range, out| {
+            let base = w_offsets[range.start];
+            for k in range {
+                let e = &e_blocks[k];
+                let te = e.tangent.len();
+                let ainv = &a_inverse[e.square.clone()];
+                for (_, w) in &slots[e.slots.clone()] {
+                    let tf = (w.end - w.start) / te;
+                    let (wv, y) = (&w_values[w.clone()], &mut out[w.start - base..w.end - base]);
                     for p in 0..te {
+                        let row = &mut y[p * tf..(p + 1) * tf];
+                        row.fill(0.0);
                         for q in 0..te {
                             let a = ainv[p * te + q];
-                            for c in 0..tc {
-                                y[p * tc + c] += a * wj[q * tc + c];
-                            }
-                        }
-                    }
-                    for p in 0..te {
-                        for r in 0..tr {
-                            let w = wi[p * tr + r];
-                            for c in 0..tc {
-                                v[r * tc + c] -= w * y[p * tc + c];
+                            for (yc, wc) in row.iter_mut().zip(&wv[q * tf..(q + 1) * tf]) {
+                                *yc += a * wc;
                             }
                         }
                     }
                 }
             }
         });
-        // rhs = g_f − Wᵀ A⁻¹ g_e.
+        // S = H + μD_f − Σ W_iᵀ Y_j. Each thread owns a range of S blocks and walks the
+        // eliminated blocks in order, so every S block sums its terms in the same order
+        // whatever the number of threads.
+        let s_ranges = split(self.s_blocks.len(), self.threads, 256);
+        let (s_blocks, e_pairs, f_tangent, e_blocks, slots) = (
+            &self.s_blocks,
+            &self.e_pairs,
+            &self.f_tangent,
+            &self.e_blocks,
+            &self.slots,
+        );
+        let (h_values, w_values, y_values) = (&self.h_values, &self.w_values, &self.y_values);
+        let offsets = &self.s_block_offsets;
+        on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
+            let base = offsets[range.start];
+            for s in &s_blocks[range.clone()] {
+                let tr = f_tangent[s.row].len();
+                let v = &mut out[s.values.start - base..s.values.end - base];
+                v.copy_from_slice(&h_values[s.values.clone()]);
+                if s.row == s.col {
+                    let t0 = f_tangent[s.row].start;
+                    for k in 0..tr {
+                        v[k * tr + k] += mu * d[t0 + k];
+                    }
+                }
+            }
+            for e in e_blocks {
+                let te = e.tangent.len();
+                for &[si, sj, sb] in &e_pairs[e.pairs.clone()] {
+                    let sb = sb as usize;
+                    if !range.contains(&sb) {
+                        continue;
+                    }
+                    let s = &s_blocks[sb];
+                    let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                    let wi = &w_values[slots[si as usize].1.clone()];
+                    let yj = &y_values[slots[sj as usize].1.clone()];
+                    let v = &mut out[s.values.start - base..s.values.end - base];
+                    sub_wt_y(wi, yj, (te, tr, tc), v);
+                }
+            }
+        });
+        // rhs = g_f − Wᵀ A⁻¹ g_e = g_f − Yᵀ g_e.
         for (f, t) in self.f_tangent.iter().enumerate() {
             let o = self.f_offset[f];
             self.rhs[o..o + t.len()].copy_from_slice(&self.g[t.clone()]);
         }
-        let mut ag = Vec::new();
         for e in &self.e_blocks {
             let te = e.tangent.len();
-            let ainv = &self.a_inverse[e.square.clone()];
             let ge = &self.g[e.tangent.clone()];
-            ag.clear();
-            ag.extend((0..te).map(|p| (0..te).map(|q| ainv[p * te + q] * ge[q]).sum::<f64>()));
-            for (f, w) in &self.slots[e.slots.clone()] {
+            for (f, y) in &self.slots[e.slots.clone()] {
                 let tf = self.f_tangent[*f].len();
                 let o = self.f_offset[*f];
-                let w = &self.w_values[w.clone()];
+                let y = &self.y_values[y.clone()];
                 for c in 0..tf {
-                    self.rhs[o + c] -= (0..te).map(|p| w[p * tf + c] * ag[p]).sum::<f64>();
+                    self.rhs[o + c] -= (0..te).map(|p| y[p * tf + c] * ge[p]).sum::<f64>();
                 }
             }
         }
@@ -818,6 +861,47 @@ fn add_outer(
         };
     }
     sizes!((3, 3)(3, 4)(3, 6)(3, 9)(4, 4)(4, 6)(6, 4)(6, 6)(6, 9)(9, 3)(9, 9)(4, 3)(6, 3));
+}
+
+/// `v −= W_iᵀ Y_j` for one pair of slots of an eliminated block: `W_i` is `te × tr`, `Y_j`
+/// `te × tc`, `v` `tr × tc`, all row-major. The common sizes have loops of constant bounds.
+#[inline]
+fn sub_wt_y(wi: &[f64], yj: &[f64], (te, tr, tc): (usize, usize, usize), v: &mut [f64]) {
+    #[inline(always)]
+    fn fixed<const TE: usize, const TR: usize, const TC: usize>(
+        wi: &[f64],
+        yj: &[f64],
+        v: &mut [f64],
+    ) {
+        let (wi, yj, v) = (&wi[..TE * TR], &yj[..TE * TC], &mut v[..TR * TC]);
+        for p in 0..TE {
+            let y: [f64; TC] = std::array::from_fn(|c| yj[p * TC + c]);
+            for r in 0..TR {
+                let w = wi[p * TR + r];
+                for c in 0..TC {
+                    v[r * TC + c] -= w * y[c];
+                }
+            }
+        }
+    }
+    macro_rules! sizes {
+        ($(($te:literal, $tr:literal, $tc:literal))+) => {
+            match (te, tr, tc) {
+                $(($te, $tr, $tc) => fixed::<$te, $tr, $tc>(wi, yj, v),)+
+                _ => {
+                    for p in 0..te {
+                        for r in 0..tr {
+                            let w = wi[p * tr + r];
+                            for c in 0..tc {
+                                v[r * tc + c] -= w * yj[p * tc + c];
+                            }
+                        }
+                    }
+                }
+            }
+        };
+    }
+    sizes!((3, 9, 9)(3, 6, 6)(3, 4, 4)(3, 4, 6)(3, 6, 4)(6, 4, 4)(6, 6, 6)(3, 3, 3));
 }
 
 /// `g += J_bᵀ r_b` over the columns of `g` from `c` in residual block `b`.

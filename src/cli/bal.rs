@@ -1,0 +1,275 @@
+//! `nlls fit bal FILE.txt`: bundle adjustment of a BAL file, with the conventions of the other
+//! kinds (JSON on stdout with `--json`, the iteration log on stderr, `--report DIR`), and
+//! `--write-bal OUT.txt` for the solved parameters.
+
+use super::CliError;
+use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error};
+use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleFit, BundleSettings};
+use nlls::{LinearSolver, Method, Options};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::time::Instant;
+
+/// Ceres' defaults, which `nlls fit bal` takes where the command line is silent: a BAL cost
+/// is a sum over 10⁴–10⁶ observations whose own statistical spread is √(2/dof), 10⁻³–10⁻²
+/// of it, so a relative decrease below 10⁻⁶ changes nothing a user can see.
+pub const BAL_FUNCTION_TOLERANCE: f64 = 1e-6;
+/// Ceres' default gradient tolerance.
+pub const BAL_GRADIENT_TOLERANCE: f64 = 1e-10;
+/// Ceres' default parameter tolerance.
+pub const BAL_PARAMETER_TOLERANCE: f64 = 1e-8;
+/// Ceres' default iteration limit.
+pub const BAL_MAX_ITERATIONS: usize = 50;
+
+/// A finished bundle adjustment.
+#[derive(Debug, Clone)]
+pub struct BalOutcome {
+    /// The file read.
+    pub file: String,
+    /// The problem at the solution.
+    pub bal: BalProblem,
+    /// The fit.
+    pub fit: BundleFit,
+    /// Seconds for reading the file.
+    pub load_seconds: f64,
+    /// Seconds for building the block problem and solving it (median with `--repeat`).
+    pub solve_seconds: f64,
+    /// Threads used.
+    pub threads: usize,
+}
+
+/// Solves the BAL file of `args` (`--repeat` times after a warm-up, median solve time).
+pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
+    if args.marker.is_some() || args.init.is_some() {
+        return Err(CliError::BadInput(
+            "--marker and --init do not apply to bal: the file holds the start".into(),
+        ));
+    }
+    if args.file.as_os_str() == "-" {
+        return Err(CliError::BadInput(
+            "bal reads a file, not standard input".into(),
+        ));
+    }
+    let options = Options {
+        max_iterations: args.max_iterations.unwrap_or(BAL_MAX_ITERATIONS),
+        function_tolerance: args.function_tolerance.unwrap_or(BAL_FUNCTION_TOLERANCE),
+        gradient_tolerance: args.gradient_tolerance.unwrap_or(BAL_GRADIENT_TOLERANCE),
+        parameter_tolerance: args.parameter_tolerance.unwrap_or(BAL_PARAMETER_TOLERANCE),
+        linear_solver: match args.linear_solver {
+            LinearArg::Auto => LinearSolver::Auto,
+            LinearArg::DenseSchur => LinearSolver::DenseSchur,
+            LinearArg::SparseSchur => LinearSolver::SparseSchur,
+            LinearArg::SparseCholesky => LinearSolver::SparseNormalCholesky,
+            LinearArg::Qr | LinearArg::Cholesky => {
+                return Err(CliError::BadInput(
+                    "bal: --linear-solver must be auto, dense-schur, sparse-schur or \
+                     sparse-cholesky (a dense factorization of every camera and point would \
+                     not fit in memory)"
+                        .into(),
+                ));
+            }
+        },
+        threads: args.threads as usize,
+        ..Options::default()
+    };
+    options
+        .validate()
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let settings = BundleSettings {
+        jacobian: match args.jacobian {
+            JacobianArg::Analytic => BalJacobian::Analytic,
+            JacobianArg::Autodiff => BalJacobian::AutoDiff,
+            JacobianArg::Numeric => {
+                return Err(CliError::BadInput(
+                    "bal: --jacobian must be analytic or autodiff".into(),
+                ));
+            }
+        },
+        loss: args.loss,
+    };
+    let t = Instant::now();
+    let start = BalProblem::read(&args.file).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let load_seconds = t.elapsed().as_secs_f64();
+    let method: Method = args.solver.into();
+    let plain = method.with_options(options);
+    let logging = LoggingSolver(&plain);
+    let solve = |quiet: bool| -> Result<(BalProblem, BundleFit, f64), CliError> {
+        let mut bal = start.clone();
+        let t = Instant::now();
+        let fit = if quiet {
+            bal.bundle_adjust(&plain, &settings)
+        } else {
+            bal.bundle_adjust(&logging, &settings)
+        }
+        .map_err(|e| map_fit_error(e, None))?;
+        Ok((bal, fit, t.elapsed().as_secs_f64()))
+    };
+    let quiet = args.quiet || args.json;
+    let (bal, fit, solve_seconds) = if args.repeat <= 1 {
+        solve(quiet)?
+    } else {
+        solve(true)?; // warm-up
+        let mut runs = Vec::new();
+        for _ in 0..args.repeat {
+            runs.push(solve(true)?);
+        }
+        runs.sort_by(|a, b| a.2.total_cmp(&b.2));
+        runs.swap_remove(runs.len() / 2)
+    };
+    if let Some(out) = &args.write_bal {
+        bal.write(out)
+            .map_err(|e| CliError::Failed(format!("{}: cannot write: {e}", out.display())))?;
+    }
+    Ok(BalOutcome {
+        file: args.file.display().to_string(),
+        bal,
+        fit,
+        load_seconds,
+        solve_seconds,
+        threads: args.threads as usize,
+    })
+}
+
+/// The JSON object of `--json`.
+pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
+    let r = &o.fit.solution.report;
+    let t = &r.timings;
+    let (jacobian, linear, residual) = (
+        t.jacobian.as_secs_f64(),
+        t.linear_solve.as_secs_f64(),
+        t.residual.as_secs_f64(),
+    );
+    let outliers = o.fit.solution.outlier_test();
+    json!({
+        "problem": "bal",
+        "file": o.file,
+        "cameras": o.bal.cameras.len(),
+        "points": o.bal.points.len(),
+        "observations": o.bal.observations.len(),
+        "solver": r.solver,
+        "jacobian": r.jacobian,
+        "linear_solver": r.linear_solver,
+        "loss": r.loss.to_string(),
+        "threads": o.threads,
+        "termination": r.termination.name(),
+        "usable": r.is_usable(),
+        "iterations": r.num_iterations(),
+        "accepted_iterations": r.num_accepted(),
+        "initial_cost": o.fit.initial_cost,
+        "final_cost": o.fit.final_cost,
+        "initial_rms_px": o.fit.initial_rms_px,
+        "rms_px": o.fit.rms_px,
+        "timings": {
+            "jacobian_s": jacobian,
+            "linear_solver_s": linear,
+            "residual_s": residual,
+            "other_s": (o.solve_seconds - jacobian - linear - residual).max(0.0),
+        },
+        "solve_seconds": o.solve_seconds,
+        "load_seconds": o.load_seconds,
+        "total_seconds": total_seconds,
+        "outlier_observations": outliers.rows,
+        "outlier_test": {
+            "family_rate": nlls::solvers::OUTLIER_FAMILY_RATE,
+            "sigma_px": outliers.sigma,
+        },
+        "warnings": warnings(o),
+    })
+}
+
+fn warnings(o: &BalOutcome) -> Vec<String> {
+    let mut w = o.fit.warnings.clone();
+    let r = &o.fit.solution.report;
+    if !r.is_usable() {
+        w.push(format!("the solve did not converge ({})", r.termination));
+    } else if !r.termination.is_converged() {
+        w.push(format!("stopped before converging ({})", r.termination));
+    }
+    w
+}
+
+/// The human summary.
+pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
+    let r = &o.fit.solution.report;
+    let t = &r.timings;
+    let outliers = o.fit.solution.outlier_test();
+    let mut s = format!(
+        "bundle adjustment of {}: {} cameras, {} points, {} observations\n\
+         solver {} / {} Jacobian / {} / loss {} / {} thread(s)\n\
+         {} ({} iterations, {} accepted)\n\
+         cost ½Σ‖r‖²: {:.6e} → {:.6e} px²\n\
+         RMS reprojection error: {:.4} px → {:.4} px\n\
+         time: solve {:.3} s (Jacobian {:.3} s, linear solver {:.3} s, cost {:.3} s), \
+         reading {:.3} s, total {:.3} s\n",
+        o.file,
+        o.bal.cameras.len(),
+        o.bal.points.len(),
+        o.bal.observations.len(),
+        r.solver,
+        r.jacobian,
+        r.linear_solver,
+        r.loss,
+        o.threads,
+        r.termination,
+        r.num_iterations(),
+        r.num_accepted(),
+        o.fit.initial_cost,
+        o.fit.final_cost,
+        o.fit.initial_rms_px,
+        o.fit.rms_px,
+        o.solve_seconds,
+        t.jacobian.as_secs_f64(),
+        t.linear_solve.as_secs_f64(),
+        t.residual.as_secs_f64(),
+        o.load_seconds,
+        total_seconds,
+    );
+    let worst: Vec<String> = outliers
+        .rows
+        .iter()
+        .take(5)
+        .map(|&k| {
+            let ob = &o.bal.observations[k];
+            format!(
+                "{k} (camera {}, point {}: {:.2} px)",
+                ob.camera, ob.point, o.fit.solution.block_norms[k]
+            )
+        })
+        .collect();
+    s += &format!(
+        "outlier observations: {} (pixel noise σ̂ {:.3} px){}{}\n",
+        outliers.rows.len(),
+        outliers.sigma,
+        if worst.is_empty() { "" } else { ": " },
+        worst.join(", ")
+    );
+    for w in warnings(o) {
+        s += &format!("warning: {w}\n");
+    }
+    s
+}
+
+/// `--report DIR`: report.json (the JSON plus per-observation residuals and the iterations),
+/// cost.svg and residual_histogram.svg.
+pub fn write_report(dir: &Path, o: &BalOutcome, total_seconds: f64) -> Result<(), CliError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CliError::BadInput(format!("{}: cannot create: {e}", dir.display())))?;
+    let mut doc = json(o, total_seconds);
+    doc["observation_residuals_px"] = json!(o.fit.solution.block_norms);
+    doc["iteration_records"] = super::plots::iterations_json(&o.fit.solution.report);
+    let write_file = |name: &str, text: &str| {
+        std::fs::write(dir.join(name), text).map_err(|e| {
+            CliError::Failed(format!("{}: cannot write: {e}", dir.join(name).display()))
+        })
+    };
+    write_file(
+        "report.json",
+        &serde_json::to_string_pretty(&doc).expect("JSON"),
+    )?;
+    write_file("cost.svg", &super::plots::cost_plot(&o.fit.solution.report)?)?;
+    write_file(
+        "residual_histogram.svg",
+        &super::plots::histogram(&o.fit.solution.block_norms)?,
+    )?;
+    Ok(())
+}
