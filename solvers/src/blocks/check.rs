@@ -50,7 +50,7 @@ pub fn check_block_jacobians(a: &BlockProblem, b: &BlockProblem) -> Result<Jacob
         total += t;
     }
     let slot = |block: usize, col: usize| {
-        let list = &layout.blocks[block];
+        let list = layout.blocks(block);
         let k = list.iter().rposition(|&(_, c)| c <= col).unwrap_or(0);
         let (p, c0) = list[k];
         first[p] + col - c0
@@ -67,8 +67,8 @@ pub fn check_block_jacobians(a: &BlockProblem, b: &BlockProblem) -> Result<Jacob
     // Two passes, so that the Jacobians are never all held at once: the column scales, then
     // the errors.
     for pass in 0..2 {
-        for block in 0..layout.rows.len() {
-            let (rows, cols) = (layout.rows[block].len(), layout.columns[block]);
+        for block in 0..layout.num_residual_blocks() {
+            let (rows, cols) = (layout.rows(block).len(), layout.columns(block));
             for v in [&mut ra, &mut rb] {
                 v.clear();
                 v.resize(rows, 0.0);

@@ -29,14 +29,14 @@ pub(crate) struct Layout {
     pub(crate) ambient_offsets: Vec<usize>,
     /// Number of unknowns.
     pub(crate) n: usize,
-    /// Per residual block: its residuals in the residual vector.
-    pub(crate) rows: Vec<Range<usize>>,
-    /// Per residual block: its Jacobian (rows × `columns`, row-major) in the Jacobian store.
-    pub(crate) jacobian: Vec<Range<usize>>,
     /// Per residual block: its Jacobian's columns (the tangent sizes of its blocks summed).
-    pub(crate) columns: Vec<usize>,
-    /// Per residual block: its parameter blocks and their first column in its Jacobian.
-    pub(crate) blocks: Vec<Vec<(usize, usize)>>,
+    columns: Vec<u32>,
+    /// The parameter blocks of every residual block and their first column in its Jacobian,
+    /// one after the other (one list for all: no allocation per residual block).
+    block_list: Vec<(usize, usize)>,
+    /// Per residual block, where its parameter blocks start in `block_list` (one past the
+    /// last at the end).
+    block_start: Vec<usize>,
     /// Number of residuals.
     pub(crate) m: usize,
     /// Per residual block, the first element in the Jacobian store and the residual vector
@@ -64,29 +64,25 @@ impl Layout {
                 t += nt;
             }
         }
-        let mut rows = Vec::new();
-        let mut jacobian = Vec::new();
-        let mut columns = Vec::new();
-        let mut blocks = Vec::new();
-        let mut jacobian_offsets = vec![0];
-        let mut row_offsets = vec![0];
+        let count = problem.residuals.len();
+        let mut columns = Vec::with_capacity(count);
+        let mut block_list = Vec::with_capacity(2 * count);
+        let mut block_start = Vec::with_capacity(count + 1);
+        block_start.push(0);
+        let mut jacobian_offsets = Vec::with_capacity(count + 1);
+        let mut row_offsets = Vec::with_capacity(count + 1);
+        jacobian_offsets.push(0);
+        row_offsets.push(0);
         let (mut m, mut j) = (0, 0);
         for r in &problem.residuals {
             let nr = r.cost.num_residuals();
             let mut c = 0;
-            let list: Vec<(usize, usize)> = r
-                .params
-                .iter()
-                .map(|&p| {
-                    let first = c;
-                    c += tangent_size[p];
-                    (p, first)
-                })
-                .collect();
-            rows.push(m..m + nr);
-            jacobian.push(j..j + nr * c);
-            columns.push(c);
-            blocks.push(list);
+            for &p in &r.params {
+                block_list.push((p, c));
+                c += tangent_size[p];
+            }
+            block_start.push(block_list.len());
+            columns.push(u32::try_from(c).expect("a residual block of fewer than 2³² columns"));
             m += nr;
             j += nr * c;
             jacobian_offsets.push(j);
@@ -102,10 +98,9 @@ impl Layout {
             tangent,
             plus,
             n: t,
-            rows,
-            jacobian,
             columns,
-            blocks,
+            block_list,
+            block_start,
             m,
             jacobian_offsets,
             row_offsets,
@@ -115,6 +110,35 @@ impl Layout {
     /// Total ambient size of the state.
     pub(crate) fn ambient_size(&self) -> usize {
         self.ambient.last().map_or(0, |r| r.end)
+    }
+
+    /// Number of residual blocks.
+    pub(crate) fn num_residual_blocks(&self) -> usize {
+        self.columns.len()
+    }
+
+    /// Residual block `b`'s residuals in the residual vector.
+    #[inline]
+    pub(crate) fn rows(&self, b: usize) -> Range<usize> {
+        self.row_offsets[b]..self.row_offsets[b + 1]
+    }
+
+    /// Residual block `b`'s Jacobian (rows × columns, row-major) in the Jacobian store.
+    #[inline]
+    pub(crate) fn jacobian(&self, b: usize) -> Range<usize> {
+        self.jacobian_offsets[b]..self.jacobian_offsets[b + 1]
+    }
+
+    /// Residual block `b`'s Jacobian columns (the tangent sizes of its blocks summed).
+    #[inline]
+    pub(crate) fn columns(&self, b: usize) -> usize {
+        self.columns[b] as usize
+    }
+
+    /// Residual block `b`'s parameter blocks and their first column in its Jacobian.
+    #[inline]
+    pub(crate) fn blocks(&self, b: usize) -> &[(usize, usize)] {
+        &self.block_list[self.block_start[b]..self.block_start[b + 1]]
     }
 }
 
@@ -226,8 +250,8 @@ impl<'p> BlockPass<'p> {
             let mut sums = Vec::with_capacity(range.len().div_ceil(COST_CHUNK));
             let mut chunk = 0.0;
             for (k, b) in range.clone().enumerate() {
-                let rows = layout.rows[b].start - r0..layout.rows[b].end - r0;
-                let jac = layout.jacobian[b].start - j0..layout.jacobian[b].end - j0;
+                let rows = layout.rows(b).start - r0..layout.rows(b).end - r0;
+                let jac = layout.jacobian(b).start - j0..layout.jacobian(b).end - j0;
                 let (res, jb) = (&mut r[rows], &mut j[jac]);
                 norms[k] = linearize_block(problem, layout, plus, identity, x, b, res, jb)?;
                 chunk += correct(
@@ -235,7 +259,7 @@ impl<'p> BlockPass<'p> {
                     norms[k],
                     res,
                     jb,
-                    layout.columns[b],
+                    layout.columns(b),
                 );
                 if (k + 1) % COST_CHUNK == 0 || b + 1 == range.end {
                     sums.push(chunk);
@@ -322,7 +346,7 @@ fn correct(loss: &Loss, s: f64, r: &mut [f64], j: &mut [f64], columns: usize) ->
 /// Calls `f` with the parameter slices of residual block `b` at `x`.
 #[inline(always)]
 fn with_params<R>(layout: &Layout, x: &[f64], b: usize, f: impl FnOnce(&[&[f64]]) -> R) -> R {
-    let list = &layout.blocks[b];
+    let list = layout.blocks(b);
     const STACK: usize = 8;
     if list.len() <= STACK {
         let mut slices: [&[f64]; STACK] = [&[]; STACK];
@@ -353,7 +377,7 @@ fn linearize_block(
     j: &mut [f64],
 ) -> Result<f64, EvalError> {
     let block = &problem.residuals[b];
-    let list = &layout.blocks[b];
+    let list = layout.blocks(b);
     const STACK: usize = 8;
     fn fill<'a>(
         list: &[(usize, usize)],
@@ -397,7 +421,7 @@ fn linearize_block(
     };
     result.map_err(|e| e.with_block(b))?;
     if let Some(w) = &block.weight {
-        apply_weight(w, r, j, layout.columns[b]);
+        apply_weight(w, r, j, layout.columns(b));
     }
     let s: f64 = r.iter().map(|v| v * v).sum();
     let jsum: f64 = j.iter().sum();
@@ -519,7 +543,7 @@ impl Pass for BlockPass<'_> {
             let mut sums = Vec::with_capacity(range.len().div_ceil(COST_CHUNK));
             let mut chunk = 0.0;
             for (k, b) in range.clone().enumerate() {
-                let res = &mut r[..layout.rows[b].len()];
+                let res = &mut r[..layout.rows(b).len()];
                 let s = evaluate_block(problem, layout, x, b, res)?;
                 chunk += problem.residuals[b].loss.evaluate(s)[0] * 0.5;
                 if (k + 1) % COST_CHUNK == 0 || b + 1 == range.end {
@@ -568,16 +592,16 @@ impl Pass for BlockPass<'_> {
             let n = l.n;
             h.fill(0.0);
             g.fill(0.0);
-            for b in 0..l.rows.len() {
-                let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-                let r = &lin.residuals[l.rows[b].clone()];
-                let j = &lin.jacobian[l.jacobian[b].clone()];
-                for &(p, cp) in &l.blocks[b] {
+            for b in 0..l.num_residual_blocks() {
+                let (rows, cols) = (l.rows(b).len(), l.columns(b));
+                let r = &lin.residuals[l.rows(b)];
+                let j = &lin.jacobian[l.jacobian(b)];
+                for &(p, cp) in l.blocks(b) {
                     let Some(tp) = &l.tangent[p] else { continue };
                     for a in 0..tp.len() {
                         let ga: f64 = (0..rows).map(|k| j[k * cols + cp + a] * r[k]).sum();
                         g[tp.start + a] += ga;
-                        for &(q, cq) in &l.blocks[b] {
+                        for &(q, cq) in l.blocks(b) {
                             let Some(tq) = &l.tangent[q] else { continue };
                             for c in 0..tq.len() {
                                 let v: f64 = (0..rows)
@@ -601,11 +625,11 @@ impl Pass for BlockPass<'_> {
         self.dense_linearization(x, squared_norms, |l, lin| {
             let (m, n) = (l.m, l.n);
             jr.fill(0.0);
-            for b in 0..l.rows.len() {
-                let cols = l.columns[b];
-                let j = &lin.jacobian[l.jacobian[b].clone()];
-                for (k, row) in l.rows[b].clone().enumerate() {
-                    for &(p, cp) in &l.blocks[b] {
+            for b in 0..l.num_residual_blocks() {
+                let cols = l.columns(b);
+                let j = &lin.jacobian[l.jacobian(b)];
+                for (k, row) in l.rows(b).enumerate() {
+                    for &(p, cp) in l.blocks(b) {
                         let Some(tp) = &l.tangent[p] else { continue };
                         for a in 0..tp.len() {
                             jr[(tp.start + a) * m + row] = j[k * cols + cp + a];
@@ -619,8 +643,8 @@ impl Pass for BlockPass<'_> {
 
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
         let l = &*self.layout;
-        for b in 0..l.rows.len() {
-            evaluate_block(self.problem, l, x, b, &mut out[l.rows[b].clone()])?;
+        for b in 0..l.num_residual_blocks() {
+            evaluate_block(self.problem, l, x, b, &mut out[l.rows(b)])?;
         }
         Ok(())
     }
@@ -678,8 +702,8 @@ impl BlockProblem {
         let b = self.residual_index(block)?;
         let eval = BlockEvaluator::new(self);
         let layout = eval.layout();
-        let mut r = vec![0.0; layout.rows[b].len()];
-        let mut j = vec![0.0; layout.jacobian[b].len()];
+        let mut r = vec![0.0; layout.rows(b).len()];
+        let mut j = vec![0.0; layout.jacobian(b).len()];
         eval.linearize(b, &mut r, &mut j)
             .map_err(crate::Error::InitialEvaluation)?;
         Ok((r, j))

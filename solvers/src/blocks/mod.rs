@@ -55,6 +55,7 @@ mod cost;
 mod covariance;
 mod dyn_manifold;
 pub(crate) mod evaluate;
+mod kernels;
 mod ordering;
 mod parallel;
 mod problem;
@@ -201,7 +202,7 @@ pub(crate) fn solve(
         LinearSolver::Auto => unreachable!("resolved above"),
     };
     let jacobian = jacobian_name(problem);
-    let rows: Vec<usize> = layout.rows.iter().map(|r| r.len()).collect();
+    let rows: Vec<usize> = (0..layout.num_residual_blocks()).map(|b| layout.rows(b).len()).collect();
     let sizes = match rows.first() {
         Some(&b) if rows.iter().all(|&r| r == b) => crate::BlockSizes::Uniform(b),
         _ => crate::BlockSizes::Each(rows),

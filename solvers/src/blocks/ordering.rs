@@ -11,7 +11,8 @@ pub(crate) fn independent_set(layout: &Layout) -> Vec<usize> {
     let free = |p: usize| layout.tangent[p].is_some();
     // Neighbours of every free block (sorted, deduplicated).
     let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); np];
-    for list in &layout.blocks {
+    for b in 0..layout.num_residual_blocks() {
+        let list = layout.blocks(b);
         for &(p, _) in list {
             if !free(p) {
                 continue;

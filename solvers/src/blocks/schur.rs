@@ -12,6 +12,7 @@
 //! one thread in a fixed order, so the step has the same bits on any number of threads.
 
 use super::evaluate::{Layout, Linearization};
+use super::kernels::{add_outer, sub_wt_y};
 use super::parallel::{on_items, split};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
@@ -58,13 +59,14 @@ struct EBlock {
     tangent: Range<usize>,
     /// Its residual blocks and its first column in each one's Jacobian.
     residuals: Range<usize>,
-    /// Its `W` slots: (f block, values in `w_values`).
+    /// Its `W` slots: (f block, where its values sit in the block's `W`, counted from
+    /// `w.start`; `W` is made from the Jacobian where it is used, never stored whole).
     slots: Range<usize>,
     /// `A` and `A⁻¹` values (t × t).
     square: Range<usize>,
     /// Its terms of `S` in `e_pairs`.
     pairs: Range<usize>,
-    /// Its `W` values, all slots.
+    /// Its `W` values, all slots (a numbering of the slots' values; see `slots`).
     w: Range<usize>,
 }
 
@@ -86,9 +88,6 @@ pub(crate) struct SchurModel {
     slot_term_start: Vec<usize>,
     a_values: Vec<f64>,
     a_inverse: Vec<f64>,
-    w_values: Vec<f64>,
-    /// `Y = A⁻¹ W` per slot at the last damping (the layout of `w_values`).
-    y_values: Vec<f64>,
     // The reduced system.
     f_tangent: Vec<Range<usize>>,
     /// Per f block: its coordinates in the reduced system.
@@ -112,6 +111,8 @@ pub(crate) struct SchurModel {
     /// `Eᵀr` per eliminated block, and where each block's starts.
     e_gradient: Vec<f64>,
     e_gradient_offsets: Vec<usize>,
+    /// The eliminated blocks' step, in the layout of `e_gradient`.
+    e_step: Vec<f64>,
     s_values: Vec<f64>,
     rhs: Vec<f64>,
     reduced: Reduced,
@@ -148,7 +149,7 @@ impl SchurModel {
         let nfb = f_tangent.len();
         // Residuals of each eliminated block.
         let mut chunks: Vec<Vec<(usize, usize)>> = vec![Vec::new(); eliminated.len()];
-        for (b, list) in l.blocks.iter().enumerate() {
+        for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
             for &(p, c) in list {
                 if e_index[p] != usize::MAX {
                     chunks[e_index[p]].push((b, c));
@@ -174,7 +175,7 @@ impl SchurModel {
             let s0 = slots.len();
             let w0 = w_len;
             for &(b, ce) in &chunks[k] {
-                for &(q, cq) in &l.blocks[b] {
+                for &(q, cq) in l.blocks(b) {
                     let f = f_index[q];
                     if f == usize::MAX {
                         continue;
@@ -212,7 +213,7 @@ impl SchurModel {
             sq_len += te * te;
         }
         // Residual terms of S: pairs of f blocks in one residual block.
-        for (b, list) in l.blocks.iter().enumerate() {
+        for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
             for &(p, _) in list {
                 for &(q, _) in list {
                     let (fp, fq) = (f_index[p], f_index[q]);
@@ -241,7 +242,7 @@ impl SchurModel {
             let f0 = f_terms.len();
             for &b in pairs.get(&(r, c)).map(|v| v.as_slice()).unwrap_or(&[]) {
                 let col_of = |f: usize| {
-                    l.blocks[b]
+                    l.blocks(b)
                         .iter()
                         .find(|&&(p, _)| f_index[p] == f)
                         .map(|&(_, cp)| cp)
@@ -372,8 +373,6 @@ impl SchurModel {
             slot_term_start,
             a_values: vec![0.0; sq_len],
             a_inverse: vec![0.0; sq_len],
-            w_values: vec![0.0; w_len],
-            y_values: vec![0.0; w_len],
             f_tangent,
             f_offset,
             nf,
@@ -382,6 +381,7 @@ impl SchurModel {
             h_items,
             h_item_offsets,
             e_gradient: vec![0.0; *e_gradient_offsets.last().unwrap_or(&0)],
+            e_step: vec![0.0; *e_gradient_offsets.last().unwrap_or(&0)],
             e_gradient_offsets,
             s_values: vec![0.0; v],
             s_blocks,
@@ -404,26 +404,14 @@ impl SchurModel {
     ) -> Result<f64, EvalError> {
         let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
         let l = &*self.layout;
-        // EᵀE and W per eliminated block, each on its own.
+        // EᵀE per eliminated block, each on its own.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
         {
-            let (lin, e_blocks, e_residuals, slots, slot_terms, starts) = (
-                &self.lin,
-                &self.e_blocks,
-                &self.e_residuals,
-                &self.slots,
-                &self.slot_terms,
-                &self.slot_term_start,
-            );
+            let (lin, e_blocks, e_residuals) = (&self.lin, &self.e_blocks, &self.e_residuals);
             let sq_offsets: Vec<usize> = std::iter::once(0)
                 .chain(e_blocks.iter().map(|e| e.square.end))
                 .collect();
-            let w_offsets: Vec<usize> = std::iter::once(0)
-                .chain(e_blocks.iter().map(|e| e.w.end))
-                .collect();
-            let mut w_values = std::mem::take(&mut self.w_values);
             let mut a_values = std::mem::take(&mut self.a_values);
-            let ranges_w = e_ranges.clone();
             // A blocks.
             on_items(&e_ranges, &sq_offsets, &mut a_values, |range, out| {
                 let base = sq_offsets[range.start];
@@ -433,33 +421,12 @@ impl SchurModel {
                     let a = &mut out[e.square.start - base..e.square.end - base];
                     a.fill(0.0);
                     for &(b, c) in &e_residuals[e.residuals.clone()] {
-                        let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-                        let j = &lin.jacobian[l.jacobian[b].clone()];
+                        let (rows, cols) = (l.rows(b).len(), l.columns(b));
+                        let j = &lin.jacobian[l.jacobian(b)];
                         add_outer(j, rows, cols, (c, te), (c, te), a);
                     }
                 }
             });
-            // W slots.
-            on_items(&ranges_w, &w_offsets, &mut w_values, |range, out| {
-                let base = w_offsets[range.start];
-                for k in range {
-                    let e = &e_blocks[k];
-                    let te = e.tangent.len();
-                    for (_, w) in &slots[e.slots.clone()] {
-                        out[w.start - base..w.end - base].fill(0.0);
-                    }
-                    // The column of the eliminated block in each of its residuals.
-                    for &(slot, b, cf, ce) in &slot_terms[starts[k]..starts[k + 1]] {
-                        let w = &slots[slot].1;
-                        let tf = (w.end - w.start) / te;
-                        let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-                        let j = &lin.jacobian[l.jacobian[b].clone()];
-                        let out = &mut out[w.start - base..w.end - base];
-                        add_outer(j, rows, cols, (ce, te), (cf, tf), out);
-                    }
-                }
-            });
-            self.w_values = w_values;
             self.a_values = a_values;
         }
         // Eᵀr per eliminated block.
@@ -499,8 +466,8 @@ impl SchurModel {
                 let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
                 let part = &mut out[offsets[i] - base..offsets[i + 1] - base];
                 let (h, g) = part.split_at_mut(tr * tc);
-                let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-                let j = &lin.jacobian[l.jacobian[b].clone()];
+                let (rows, cols) = (l.rows(b).len(), l.columns(b));
+                let j = &lin.jacobian[l.jacobian(b)];
                 add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
                 if !g.is_empty() {
                     add_gradient(lin, l, b, cr, g);
@@ -577,48 +544,30 @@ impl SchurModel {
         if !inverted.into_iter().all(|ok| ok) {
             return Err(Singular);
         }
-        // Y = A⁻¹ W per slot, once per eliminated block (not once per pair of its f blocks).
-        let w_offsets: Vec<usize> = std::iter::once(0)
-            .chain(self.e_blocks.iter().map(|e| e.w.end))
-            .collect();
-        let (e_blocks, slots, a_inverse, w_values) =
-            (&self.e_blocks, &self.slots, &self.a_inverse, &self.w_values);
-        on_items(&e_ranges, &w_offsets, &mut self.y_values, |range, out| {
-            let base = w_offsets[range.start];
-            for k in range {
-                let e = &e_blocks[k];
-                let te = e.tangent.len();
-                let ainv = &a_inverse[e.square.clone()];
-                for (_, w) in &slots[e.slots.clone()] {
-                    let tf = (w.end - w.start) / te;
-                    let (wv, y) = (&w_values[w.clone()], &mut out[w.start - base..w.end - base]);
-                    for p in 0..te {
-                        let row = &mut y[p * tf..(p + 1) * tf];
-                        row.fill(0.0);
-                        for q in 0..te {
-                            let a = ainv[p * te + q];
-                            for (yc, wc) in row.iter_mut().zip(&wv[q * tf..(q + 1) * tf]) {
-                                *yc += a * wc;
-                            }
-                        }
-                    }
-                }
-            }
-        });
-        // S = H + μD_f − Σ W_iᵀ Y_j. Each thread owns a range of S blocks and walks the
-        // eliminated blocks in order, so every S block sums its terms in the same order
-        // whatever the number of threads.
+        // S = H + μD_f − Σ W_iᵀ Y_j and rhs = g_f − Σ Y_fᵀ g_e, with W made from the Jacobian
+        // and Y = A⁻¹ W once per eliminated block (not once per pair of its f blocks), used
+        // while in cache. Each thread owns a range of S blocks (and the rhs of the f blocks
+        // whose diagonal block it owns) and walks the eliminated blocks in order, so every sum
+        // has the same order whatever the number of threads.
         let s_ranges = split(self.s_blocks.len(), self.threads, 256);
-        let (s_blocks, e_pairs, f_tangent, e_blocks, slots) = (
+        let (s_blocks, e_pairs, f_tangent, f_offset, e_blocks, slots) = (
             &self.s_blocks,
             &self.e_pairs,
             &self.f_tangent,
+            &self.f_offset,
             &self.e_blocks,
             &self.slots,
         );
-        let (h_values, w_values, y_values) = (&self.h_values, &self.w_values, &self.y_values);
+        let (h_values, a_inverse, g) = (&self.h_values, &self.a_inverse, &self.g);
+        let (l, lin, slot_terms, starts) = (
+            &*self.layout,
+            &self.lin,
+            &self.slot_terms,
+            &self.slot_term_start,
+        );
+        let nf = self.nf;
         let offsets = &self.s_block_offsets;
-        on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
+        let partial_rhs = on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
             let base = offsets[range.start];
             for s in &s_blocks[range.clone()] {
                 let tr = f_tangent[s.row].len();
@@ -631,40 +580,66 @@ impl SchurModel {
                     }
                 }
             }
-            for e in e_blocks {
+            let mut rhs = vec![0.0; nf];
+            let (mut w, mut y) = (Vec::new(), Vec::new());
+            for (k, e) in e_blocks.iter().enumerate() {
+                let pairs = &e_pairs[e.pairs.clone()];
+                if !pairs.iter().any(|p| range.contains(&(p[2] as usize))) {
+                    continue;
+                }
                 let te = e.tangent.len();
-                for &[si, sj, sb] in &e_pairs[e.pairs.clone()] {
+                fill_w(l, lin, e, slots, &slot_terms[starts[k]..starts[k + 1]], &mut w);
+                let ainv = &a_inverse[e.square.clone()];
+                y.clear();
+                y.resize(w.len(), 0.0);
+                for (_, sw) in &slots[e.slots.clone()] {
+                    let tf = sw.len() / te;
+                    let at = sw.start - e.w.start..sw.end - e.w.start;
+                    let (wv, ys) = (&w[at.clone()], &mut y[at]);
+                    for p in 0..te {
+                        let row = &mut ys[p * tf..(p + 1) * tf];
+                        for q in 0..te {
+                            let a = ainv[p * te + q];
+                            for (yc, wc) in row.iter_mut().zip(&wv[q * tf..(q + 1) * tf]) {
+                                *yc += a * wc;
+                            }
+                        }
+                    }
+                }
+                let ge = &g[e.tangent.clone()];
+                for &[si, sj, sb] in pairs {
                     let sb = sb as usize;
                     if !range.contains(&sb) {
                         continue;
                     }
                     let s = &s_blocks[sb];
                     let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                    let wi = &w_values[slots[si as usize].1.clone()];
-                    let yj = &y_values[slots[sj as usize].1.clone()];
+                    let wi = &slots[si as usize].1;
+                    let wi = &w[wi.start - e.w.start..wi.end - e.w.start];
+                    let wj = &slots[sj as usize].1;
+                    let yj = &y[wj.start - e.w.start..wj.end - e.w.start];
                     let v = &mut out[s.values.start - base..s.values.end - base];
                     sub_wt_y(wi, yj, (te, tr, tc), v);
+                    if si == sj {
+                        let o = f_offset[s.row];
+                        for c in 0..tc {
+                            rhs[o + c] += (0..te).map(|p| yj[p * tc + c] * ge[p]).sum::<f64>();
+                        }
+                    }
                 }
             }
+            rhs
         });
-        // rhs = g_f − Wᵀ A⁻¹ g_e = g_f − Yᵀ g_e.
+        // S δf = −rhs, rhs = g_f − Σ Yᵀ g_e (each f block's sum made by one thread).
         for (f, t) in self.f_tangent.iter().enumerate() {
             let o = self.f_offset[f];
             self.rhs[o..o + t.len()].copy_from_slice(&self.g[t.clone()]);
         }
-        for e in &self.e_blocks {
-            let te = e.tangent.len();
-            let ge = &self.g[e.tangent.clone()];
-            for (f, y) in &self.slots[e.slots.clone()] {
-                let tf = self.f_tangent[*f].len();
-                let o = self.f_offset[*f];
-                let y = &self.y_values[y.clone()];
-                for c in 0..tf {
-                    self.rhs[o + c] -= (0..te).map(|p| y[p * tf + c] * ge[p]).sum::<f64>();
-                }
+        for part in &partial_rhs {
+            for (r, p) in self.rhs.iter_mut().zip(part) {
+                *r -= p;
             }
         }
-        // S δf = −rhs.
         for v in &mut self.rhs {
             *v = -*v;
         }
@@ -673,26 +648,49 @@ impl SchurModel {
             let o = self.f_offset[f];
             step[t.clone()].copy_from_slice(&self.rhs[o..o + t.len()]);
         }
-        // δe = −A⁻¹ (g_e + W δf).
-        let mut u = Vec::new();
-        for e in &self.e_blocks {
-            let te = e.tangent.len();
-            u.clear();
-            u.extend_from_slice(&self.g[e.tangent.clone()]);
-            for (f, w) in &self.slots[e.slots.clone()] {
-                let tf = self.f_tangent[*f].len();
-                let o = self.f_offset[*f];
-                let w = &self.w_values[w.clone()];
+        // δe = −A⁻¹ (g_e + W δf), block by block.
+        let (e_blocks, slots, a_inverse, g, rhs) = (
+            &self.e_blocks,
+            &self.slots,
+            &self.a_inverse,
+            &self.g,
+            &self.rhs,
+        );
+        let (f_tangent, f_offset) = (&self.f_tangent, &self.f_offset);
+        let (l, lin, slot_terms, starts) = (
+            &*self.layout,
+            &self.lin,
+            &self.slot_terms,
+            &self.slot_term_start,
+        );
+        let e_offsets = &self.e_gradient_offsets;
+        on_items(&e_ranges, e_offsets, &mut self.e_step, |range, out| {
+            let base = e_offsets[range.start];
+            let (mut w, mut u) = (Vec::new(), Vec::new());
+            for k in range {
+                let e = &e_blocks[k];
+                let te = e.tangent.len();
+                fill_w(l, lin, e, slots, &slot_terms[starts[k]..starts[k + 1]], &mut w);
+                u.clear();
+                u.extend_from_slice(&g[e.tangent.clone()]);
+                for (f, sw) in &slots[e.slots.clone()] {
+                    let tf = f_tangent[*f].len();
+                    let o = f_offset[*f];
+                    let wv = &w[sw.start - e.w.start..sw.end - e.w.start];
+                    for p in 0..te {
+                        u[p] += (0..tf).map(|c| wv[p * tf + c] * rhs[o + c]).sum::<f64>();
+                    }
+                }
+                let ainv = &a_inverse[e.square.clone()];
+                let de = &mut out[e_offsets[k] - base..e_offsets[k + 1] - base];
                 for p in 0..te {
-                    u[p] += (0..tf)
-                        .map(|c| w[p * tf + c] * self.rhs[o + c])
-                        .sum::<f64>();
+                    de[p] = -(0..te).map(|q| ainv[p * te + q] * u[q]).sum::<f64>();
                 }
             }
-            let ainv = &self.a_inverse[e.square.clone()];
-            for p in 0..te {
-                step[e.tangent.start + p] = -(0..te).map(|q| ainv[p * te + q] * u[q]).sum::<f64>();
-            }
+        });
+        for (k, e) in self.e_blocks.iter().enumerate() {
+            step[e.tangent.clone()]
+                .copy_from_slice(&self.e_step[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]]);
         }
         if step.iter().all(|v| v.is_finite()) {
             Ok(())
@@ -769,147 +767,83 @@ impl SchurModel {
         Ok(())
     }
 
-    /// Decrease of the model cost for `step`: `−gᵀδ − ½ δᵀJᵀJδ`, with `JᵀJ` from its
-    /// pieces (`EᵀE`, `W`, `FᵀF`): no pass over the Jacobian.
+    /// Decrease of the model cost for `step`: `−gᵀδ − ½ ‖Jδ‖²`, `Jδ` block by block (the
+    /// step may have been projected onto bounds, so the normal equations cannot stand in for
+    /// it). Summed in chunks of fixed size, so the bits do not depend on the threads.
     pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
+        const CHUNK: usize = 4096;
         let lin: f64 = self.g.iter().zip(step).map(|(g, s)| g * s).sum();
-        // uᵀ M v for a row-major block M.
-        let form = |m: &[f64], u: &[f64], v: &[f64]| -> f64 {
-            u.iter()
-                .enumerate()
-                .map(|(i, ui)| {
-                    ui * v
-                        .iter()
-                        .enumerate()
-                        .map(|(j, vj)| m[i * v.len() + j] * vj)
-                        .sum::<f64>()
-                })
-                .sum()
-        };
-        let mut quad = 0.0;
-        for e in &self.e_blocks {
-            let de = &step[e.tangent.clone()];
-            quad += form(&self.a_values[e.square.clone()], de, de);
-            for (f, w) in &self.slots[e.slots.clone()] {
-                quad += 2.0
-                    * form(
-                        &self.w_values[w.clone()],
-                        de,
-                        &step[self.f_tangent[*f].clone()],
-                    );
-            }
-        }
-        for s in &self.s_blocks {
-            let (dr, dc) = (
-                &step[self.f_tangent[s.row].clone()],
-                &step[self.f_tangent[s.col].clone()],
-            );
-            let v = form(&self.h_values[s.values.clone()], dr, dc);
-            quad += if s.row == s.col { v } else { 2.0 * v };
-        }
-        -lin - 0.5 * quad
+        let l = &*self.layout;
+        let count = l.num_residual_blocks();
+        let chunks = count.div_ceil(CHUNK);
+        let offsets: Vec<usize> = (0..=chunks).collect();
+        let mut sums = vec![0.0; chunks];
+        let jac = &self.lin.jacobian;
+        on_items(
+            &split(chunks, self.threads, 4),
+            &offsets,
+            &mut sums,
+            |range, out| {
+                let first = range.start;
+                let mut jd = Vec::new();
+                for c in range {
+                    let mut sum = 0.0;
+                    for b in c * CHUNK..((c + 1) * CHUNK).min(count) {
+                        let (rows, cols) = (l.rows(b).len(), l.columns(b));
+                        let j = &jac[l.jacobian(b)];
+                        jd.clear();
+                        jd.resize(rows, 0.0);
+                        for &(p, c0) in l.blocks(b) {
+                            let Some(t) = &l.tangent[p] else { continue };
+                            let dp = &step[t.clone()];
+                            for (r, v) in jd.iter_mut().enumerate() {
+                                let row = &j[r * cols + c0..r * cols + c0 + dp.len()];
+                                *v += row.iter().zip(dp).map(|(a, b)| a * b).sum::<f64>();
+                            }
+                        }
+                        sum += jd.iter().map(|v| v * v).sum::<f64>();
+                    }
+                    out[c - first] = sum;
+                }
+            },
+        );
+        -lin - 0.5 * sums.iter().sum::<f64>()
     }
 }
 
-/// `out += J₁ᵀ J₂` over the rows of one block Jacobian (row-major, `cols` wide), `J₁` the
-/// `t₁` columns from `c₁`, `J₂` the `t₂` from `c₂`; `out` is `t₁ × t₂`, row-major. The common
-/// sizes (2 rows; 3, 4, 6 or 9 columns: points, intrinsics, poses, BAL cameras) have loops of
-/// constant bounds that unroll.
+/// `W = EᵀF` of eliminated block `e` from the Jacobian, into `out` (its slots one after the
+/// other, each `te × tf` row-major, at their offsets from `e.w.start`); `terms` are the
+/// block's slot terms (slot, residual block, first column of the f block, of `e`).
 #[inline]
-fn add_outer(
-    j: &[f64],
-    rows: usize,
-    cols: usize,
-    (c1, t1): (usize, usize),
-    (c2, t2): (usize, usize),
-    out: &mut [f64],
+fn fill_w(
+    l: &Layout,
+    lin: &Linearization,
+    e: &EBlock,
+    slots: &[(usize, Range<usize>)],
+    terms: &[(usize, usize, usize, usize)],
+    out: &mut Vec<f64>,
 ) {
-    #[inline(always)]
-    fn fixed<const R: usize, const T1: usize, const T2: usize>(
-        j: &[f64],
-        cols: usize,
-        c1: usize,
-        c2: usize,
-        out: &mut [f64],
-    ) {
-        let out = &mut out[..T1 * T2];
-        for k in 0..R {
-            let a: [f64; T1] = std::array::from_fn(|p| j[k * cols + c1 + p]);
-            let b: [f64; T2] = std::array::from_fn(|q| j[k * cols + c2 + q]);
-            for p in 0..T1 {
-                for q in 0..T2 {
-                    out[p * T2 + q] += a[p] * b[q];
-                }
-            }
-        }
+    let te = e.tangent.len();
+    out.clear();
+    out.resize(e.w.len(), 0.0);
+    for &(slot, b, cf, ce) in terms {
+        let w = &slots[slot].1;
+        let tf = w.len() / te;
+        let (rows, cols) = (l.rows(b).len(), l.columns(b));
+        let j = &lin.jacobian[l.jacobian(b)];
+        let at = w.start - e.w.start..w.end - e.w.start;
+        add_outer(j, rows, cols, (ce, te), (cf, tf), &mut out[at]);
     }
-    macro_rules! sizes {
-        ($(($t1:literal, $t2:literal))+) => {
-            match (rows, t1, t2) {
-                $((2, $t1, $t2) => fixed::<2, $t1, $t2>(j, cols, c1, c2, out),)+
-                _ => {
-                    for k in 0..rows {
-                        for p in 0..t1 {
-                            let a = j[k * cols + c1 + p];
-                            for q in 0..t2 {
-                                out[p * t2 + q] += a * j[k * cols + c2 + q];
-                            }
-                        }
-                    }
-                }
-            }
-        };
-    }
-    sizes!((3, 3)(3, 4)(3, 6)(3, 9)(4, 4)(4, 6)(6, 4)(6, 6)(6, 9)(9, 3)(9, 9)(4, 3)(6, 3));
 }
 
-/// `v −= W_iᵀ Y_j` for one pair of slots of an eliminated block: `W_i` is `te × tr`, `Y_j`
-/// `te × tc`, `v` `tr × tc`, all row-major. The common sizes have loops of constant bounds.
-#[inline]
-fn sub_wt_y(wi: &[f64], yj: &[f64], (te, tr, tc): (usize, usize, usize), v: &mut [f64]) {
-    #[inline(always)]
-    fn fixed<const TE: usize, const TR: usize, const TC: usize>(
-        wi: &[f64],
-        yj: &[f64],
-        v: &mut [f64],
-    ) {
-        let (wi, yj, v) = (&wi[..TE * TR], &yj[..TE * TC], &mut v[..TR * TC]);
-        for p in 0..TE {
-            let y: [f64; TC] = std::array::from_fn(|c| yj[p * TC + c]);
-            for r in 0..TR {
-                let w = wi[p * TR + r];
-                for c in 0..TC {
-                    v[r * TC + c] -= w * y[c];
-                }
-            }
-        }
-    }
-    macro_rules! sizes {
-        ($(($te:literal, $tr:literal, $tc:literal))+) => {
-            match (te, tr, tc) {
-                $(($te, $tr, $tc) => fixed::<$te, $tr, $tc>(wi, yj, v),)+
-                _ => {
-                    for p in 0..te {
-                        for r in 0..tr {
-                            let w = wi[p * tr + r];
-                            for c in 0..tc {
-                                v[r * tc + c] -= w * yj[p * tc + c];
-                            }
-                        }
-                    }
-                }
-            }
-        };
-    }
-    sizes!((3, 9, 9)(3, 6, 6)(3, 4, 4)(3, 4, 6)(3, 6, 4)(6, 4, 4)(6, 6, 6)(3, 3, 3));
-}
+
 
 /// `g += J_bᵀ r_b` over the columns of `g` from `c` in residual block `b`.
 #[inline]
 fn add_gradient(lin: &Linearization, l: &Layout, b: usize, c: usize, g: &mut [f64]) {
-    let (rows, cols) = (l.rows[b].len(), l.columns[b]);
-    let r = &lin.residuals[l.rows[b].clone()];
-    let j = &lin.jacobian[l.jacobian[b].clone()];
+    let (rows, cols) = (l.rows(b).len(), l.columns(b));
+    let r = &lin.residuals[l.rows(b)];
+    let j = &lin.jacobian[l.jacobian(b)];
     for (k, rk) in r.iter().enumerate().take(rows) {
         let row = &j[k * cols + c..k * cols + c + g.len()];
         for (ga, v) in g.iter_mut().zip(row) {
@@ -982,7 +916,8 @@ impl SchurModel {
                 }
             }
         };
-        for e in &self.e_blocks {
+        let mut w = Vec::new();
+        for (k, e) in self.e_blocks.iter().enumerate() {
             let t = e.tangent.len();
             put(
                 e.tangent.start,
@@ -991,14 +926,16 @@ impl SchurModel {
                 t,
                 &self.a_values[e.square.clone()],
             );
-            for (f, w) in &self.slots[e.slots.clone()] {
+            let terms = &self.slot_terms[self.slot_term_start[k]..self.slot_term_start[k + 1]];
+            fill_w(&self.layout, &self.lin, e, &self.slots, terms, &mut w);
+            for (f, sw) in &self.slots[e.slots.clone()] {
                 let tf = &self.f_tangent[*f];
                 put(
                     e.tangent.start,
                     tf.start,
                     t,
                     tf.len(),
-                    &self.w_values[w.clone()],
+                    &w[sw.start - e.w.start..sw.end - e.w.start],
                 );
             }
         }
