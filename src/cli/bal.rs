@@ -34,6 +34,8 @@ pub struct BalOutcome {
     pub load_seconds: f64,
     /// Seconds for building the block problem and solving it (median with `--repeat`).
     pub solve_seconds: f64,
+    /// Seconds of the solver call alone, in the same run.
+    pub solver_seconds: f64,
     /// Threads used.
     pub threads: usize,
 }
@@ -120,7 +122,9 @@ pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
         bal.write(out)
             .map_err(|e| CliError::Failed(format!("{}: cannot write: {e}", out.display())))?;
     }
+    let solver_seconds = fit.solution.report.timings.total.as_secs_f64();
     Ok(BalOutcome {
+        solver_seconds,
         file: args.file.display().to_string(),
         bal,
         fit,
@@ -163,8 +167,10 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
             "jacobian_s": jacobian,
             "linear_solver_s": linear,
             "residual_s": residual,
-            "other_s": (o.solve_seconds - jacobian - linear - residual).max(0.0),
+            "other_s": (o.solver_seconds - jacobian - linear - residual).max(0.0),
+            "build_s": o.fit.build_seconds,
         },
+        "solver_seconds": o.solver_seconds,
         "solve_seconds": o.solve_seconds,
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
@@ -199,8 +205,8 @@ pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
          {} ({} iterations, {} accepted)\n\
          cost ½Σ‖r‖²: {:.6e} → {:.6e} px²\n\
          RMS reprojection error: {:.4} px → {:.4} px\n\
-         time: solve {:.3} s (Jacobian {:.3} s, linear solver {:.3} s, cost {:.3} s), \
-         reading {:.3} s, total {:.3} s\n",
+         time: solve {:.3} s (Jacobian {:.3} s, linear solver {:.3} s, cost {:.3} s; \
+         building the problem {:.3} s), reading {:.3} s, total {:.3} s\n",
         o.file,
         o.bal.cameras.len(),
         o.bal.points.len(),
@@ -217,10 +223,11 @@ pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
         o.fit.final_cost,
         o.fit.initial_rms_px,
         o.fit.rms_px,
-        o.solve_seconds,
+        o.solver_seconds,
         t.jacobian.as_secs_f64(),
         t.linear_solve.as_secs_f64(),
         t.residual.as_secs_f64(),
+        o.fit.build_seconds,
         o.load_seconds,
         total_seconds,
     );

@@ -105,6 +105,9 @@ pub struct BundleFit {
     pub rms_px: f64,
     /// What the data leave weak, in the problem's terms.
     pub warnings: Vec<String>,
+    /// Seconds spent building the [`BlockProblem`] (the solve itself is in the report's
+    /// timings).
+    pub build_seconds: f64,
 }
 
 impl BalProblem {
@@ -271,7 +274,9 @@ impl BalProblem {
         let initial_cost = self
             .cost()
             .map_err(|e| FitError::Data(self.domain_error(&e)))?;
+        let built = std::time::Instant::now();
         let mut blocks = self.block_problem(settings).map_err(nlls_solvers::Error::Build)?;
+        let build_seconds = built.elapsed().as_secs_f64();
         let solution = solver.solve_blocks(&mut blocks.problem)?;
         for (c, id) in self.cameras.iter_mut().zip(&blocks.cameras) {
             c.copy_from_slice(blocks.problem.values(*id).map_err(nlls_solvers::Error::Build)?);
@@ -290,6 +295,7 @@ impl BalProblem {
             initial_rms_px: (2.0 * initial_cost / m).sqrt(),
             rms_px: (2.0 * final_cost / m).sqrt(),
             warnings: self.warnings(),
+            build_seconds,
         })
     }
 

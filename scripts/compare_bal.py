@@ -1,0 +1,167 @@
+#!/usr/bin/env python3
+"""nlls against Ceres' bundle adjuster on the same BAL files, interleaved, with ratios.
+
+Needs the Ceres anchor (`shared/anchors/build.sh` builds /tmp/nlls-anchors/cpp/bal_anchor) and a
+release build of nlls (`cargo build --release`). Then
+
+    python3 scripts/compare_bal.py [--sizes small,medium,large] [--rounds 3] [--threads 1,2]
+                                   [--data /tmp/nlls-bal] [--update BENCHMARKS.md]
+
+generates the standard sizes of shared/bench/BAL.md with make_bal.py (seed 1) where they are
+missing, then for each size and thread count runs, in alternation for `--rounds` rounds, Ceres
+with each of its Schur solvers (DENSE_SCHUR only up to 250 cameras) and `nlls fit bal --json`
+(its own choice of linear solver), each in a fresh process under /usr/bin/time for the peak
+memory. It prints one row per size and thread count: median solve times (the solver call:
+`solve_s` of Ceres, `solver_seconds` of nlls; building the problem is reported apart), the ratio
+to Ceres' fastest, iterations, final costs and their relative difference, peak memory, and nlls'
+time per observation per iteration. `--update FILE` writes the table into the file between the
+`<!-- generated:bal -->` markers.
+
+Targets (issue 12): final cost <= Ceres' (+1e-6 relative) everywhere; solve time <= 0.5x Ceres'
+fastest on small and medium, <= 0.7x on large; 2 threads >= 1.6x one thread on large; peak
+memory <= Ceres' on large; time per observation per iteration flat within 1.5x across sizes.
+"""
+import argparse
+import datetime
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+SHARED = os.path.normpath(os.path.join(ROOT, "..", "shared"))
+SIZES = {
+    "small": (49, 7776, 4),
+    "medium": (250, 50000, 5),
+    "large": (1000, 150000, 4.67),
+}
+
+
+def timed(cmd):
+    """Runs cmd under /usr/bin/time; returns (stdout, peak resident MB)."""
+    p = subprocess.run(["/usr/bin/time", "-f", "%M"] + cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    peak_kb = int(p.stderr.strip().splitlines()[-1])
+    return p.stdout, peak_kb / 1024.0
+
+
+def last_json(text):
+    lines = [l for l in text.splitlines() if l.strip().startswith("{")]
+    return json.loads(lines[-1])
+
+
+def ensure(size, data):
+    cams, pts, obs = SIZES[size]
+    path = os.path.join(data, f"bal_c{cams}_p{pts}_s1.txt")
+    if not os.path.exists(path):
+        os.makedirs(data, exist_ok=True)
+        subprocess.run(
+            [sys.executable, os.path.join(SHARED, "bench", "make_bal.py"), "--cameras", str(cams),
+             "--points", str(pts), "--obs-per-point", str(obs), "--seed", "1", "--out", data],
+            check=True, capture_output=True)
+    return path
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="small,medium,large")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--threads", default="1,2")
+    ap.add_argument("--data", default="/tmp/nlls-bal")
+    ap.add_argument("--ceres", default="/tmp/nlls-anchors/cpp/bal_anchor")
+    ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
+    ap.add_argument("--update", help="write the table into this file's generated:bal section")
+    args = ap.parse_args()
+    for tool in (args.ceres, args.nlls):
+        if not os.path.exists(tool):
+            sys.exit(f"{tool} is missing (shared/anchors/build.sh; cargo build --release)")
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                            text=True).stdout.strip()
+    rows = []
+    per_obs_iter = {}
+    for size in args.sizes.split(","):
+        path = ensure(size, args.data)
+        cams = SIZES[size][0]
+        ceres_solvers = ["DENSE_SCHUR", "SPARSE_SCHUR"] if cams <= 250 else ["SPARSE_SCHUR"]
+        for threads in [int(t) for t in args.threads.split(",")]:
+            runs = {name: [] for name in ceres_solvers + ["nlls"]}
+            for _ in range(args.rounds):
+                for ls in ceres_solvers:
+                    out, mb = timed([args.ceres, "--bal", path, "--linear_solver", ls,
+                                     "--threads", str(threads)])
+                    j = last_json(out)
+                    runs[ls].append((j["solve_s"], j["iterations"], j["final_cost"], mb, j))
+                out, mb = timed([args.nlls, "fit", "bal", path, "--json", "--threads", str(threads)])
+                j = json.loads(out)
+                runs["nlls"].append((j["solver_seconds"], j["iterations"], j["final_cost"], mb, j))
+            med = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
+            fastest = min(ceres_solvers, key=lambda k: med[k])
+            c = runs[fastest][0]
+            n = runs["nlls"][0]
+            observations = n[4]["observations"]
+            poi = med["nlls"] / (n[1] * observations) * 1e9
+            if threads == 1:
+                per_obs_iter[size] = poi
+            rows.append({
+                "size": size, "threads": threads, "cameras": cams, "observations": observations,
+                "ceres": fastest, "ceres_s": med[fastest],
+                "ceres_all": {k: med[k] for k in ceres_solvers},
+                "nlls_s": med["nlls"], "ratio": med["nlls"] / med[fastest],
+                "nlls_linear_solver": n[4]["linear_solver"],
+                "ceres_iterations": c[1], "nlls_iterations": n[1],
+                "ceres_cost": c[2], "nlls_cost": n[2], "cost_rel": (n[2] - c[2]) / c[2],
+                "ceres_mb": statistics.median(r[3] for r in runs[fastest]),
+                "nlls_mb": statistics.median(r[3] for r in runs["nlls"]),
+                "nlls_build_s": statistics.median(r[4]["timings"]["build_s"] for r in runs["nlls"]),
+                "nlls_ns_per_obs_iter": poi,
+                "nlls_timings": n[4]["timings"],
+            })
+            print(json.dumps(rows[-1]), flush=True)
+    lines = [
+        f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC at commit "
+        f"{commit} with `python3 scripts/compare_bal.py --sizes {args.sizes} --rounds {args.rounds} "
+        f"--threads {args.threads}` (medians of {args.rounds} interleaved runs, each a fresh process).",
+        "",
+        "| size | threads | Ceres fastest | Ceres s | nlls s | nlls / Ceres | iterations Ceres / nlls "
+        "| final cost Ceres | nlls − Ceres (relative) | peak MB Ceres / nlls | nlls ns per obs per iteration |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['size']} ({r['cameras']} cameras, {r['observations']} obs) | {r['threads']} | "
+            f"{r['ceres']} | {r['ceres_s']:.3f} | {r['nlls_s']:.3f} | {r['ratio']:.2f} | "
+            f"{r['ceres_iterations']} / {r['nlls_iterations']} | {r['ceres_cost']:.6f} | "
+            f"{r['cost_rel']:.1e} | {r['ceres_mb']:.0f} / {r['nlls_mb']:.0f} | "
+            f"{r['nlls_ns_per_obs_iter']:.0f} |")
+    speedups = [(r["size"], r["nlls_s"]) for r in rows]
+    by = {}
+    for size, s in speedups:
+        by.setdefault(size, []).append(s)
+    notes = []
+    for size, times in by.items():
+        if len(times) == 2:
+            notes.append(f"{size}: 2 threads {times[0] / times[1]:.2f}× one thread")
+    if per_obs_iter:
+        spread = max(per_obs_iter.values()) / min(per_obs_iter.values())
+        notes.append(f"time per observation per iteration, largest / smallest over the sizes: {spread:.2f}")
+    lines += ["", "- " + "; ".join(notes) + "." if notes else ""]
+    table = "\n".join(lines)
+    print(table)
+    if args.update:
+        with open(args.update) as f:
+            text = f.read()
+        pattern = re.compile(r"(<!-- generated:bal -->\n).*?(<!-- end:bal -->)", re.S)
+        if not pattern.search(text):
+            sys.exit(f"{args.update} has no generated:bal section")
+        text = pattern.sub(lambda m: m.group(1) + table + "\n" + m.group(2), text)
+        with open(args.update, "w") as f:
+            f.write(text)
+        print(f"wrote {args.update}")
+
+
+if __name__ == "__main__":
+    main()
