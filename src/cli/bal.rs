@@ -95,8 +95,7 @@ pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
     let method: Method = args.solver.into();
     let plain = method.with_options(options);
     let logging = LoggingSolver(&plain);
-    let solve = |quiet: bool| -> Result<(BalProblem, BundleFit, f64), CliError> {
-        let mut bal = start.clone();
+    let solve = |mut bal: BalProblem, quiet: bool| -> Result<(BalProblem, BundleFit, f64), CliError> {
         let t = Instant::now();
         let fit = if quiet {
             bal.bundle_adjust(&plain, &settings)
@@ -107,13 +106,14 @@ pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
         Ok((bal, fit, t.elapsed().as_secs_f64()))
     };
     let quiet = args.quiet || args.json;
+    // One run solves the file's problem in place: a copy would double its memory.
     let (bal, fit, solve_seconds) = if args.repeat <= 1 {
-        solve(quiet)?
+        solve(start, quiet)?
     } else {
-        solve(true)?; // warm-up
+        solve(start.clone(), true)?; // warm-up
         let mut runs = Vec::new();
         for _ in 0..args.repeat {
-            runs.push(solve(true)?);
+            runs.push(solve(start.clone(), true)?);
         }
         runs.sort_by(|a, b| a.2.total_cmp(&b.2));
         runs.swap_remove(runs.len() / 2)

@@ -126,7 +126,7 @@ fn same_structure(a: &BlockProblem, b: &BlockProblem) -> Result<(), Error> {
         return differ("the numbers of residual blocks");
     }
     for (r, s) in a.residuals.iter().zip(&b.residuals) {
-        if r.params != s.params || r.cost.num_residuals() != s.cost.num_residuals() {
+        if a.params_of(r) != b.params_of(s) || r.cost.num_residuals() != s.cost.num_residuals() {
             return differ("residual blocks (parameter lists or sizes)");
         }
     }

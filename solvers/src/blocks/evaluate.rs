@@ -77,7 +77,7 @@ impl Layout {
         for r in &problem.residuals {
             let nr = r.cost.num_residuals();
             let mut c = 0;
-            for &p in &r.params {
+            for &p in problem.params_of(r) {
                 block_list.push((p, c));
                 c += tangent_size[p];
             }

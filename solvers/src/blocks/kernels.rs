@@ -158,3 +158,52 @@ pub(crate) fn sub_wt_y(wi: &[f64], yj: &[f64], (te, tr, tc): (usize, usize, usiz
     }
     sizes!((3, 9, 9)(3, 6, 6)(3, 4, 4)(3, 4, 6)(3, 6, 4)(6, 4, 4)(6, 6, 6)(3, 3, 3));
 }
+
+#[inline(always)]
+fn left_fixed<const F: bool, const TE: usize, const TF: usize>(a: &[f64], w: &[f64], y: &mut [f64]) {
+    let (a, w, y) = (&a[..TE * TE], &w[..TE * TF], &mut y[..TE * TF]);
+    for p in 0..TE {
+        let mut acc = [0.0; TF];
+        for q in 0..TE {
+            let apq = a[p * TE + q];
+            for c in 0..TF {
+                acc[c] = madd::<F>(acc[c], apq, w[q * TF + c]);
+            }
+        }
+        y[p * TF..(p + 1) * TF].copy_from_slice(&acc);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn left_fused<const TE: usize, const TF: usize>(a: &[f64], w: &[f64], y: &mut [f64]) {
+    left_fixed::<true, TE, TF>(a, w, y)
+}
+
+/// `Y = A W` for a `te × te` matrix `A` and a `te × tf` matrix `W` (row-major; `Y` is
+/// overwritten).
+#[inline]
+pub(crate) fn left_multiply(a: &[f64], w: &[f64], (te, tf): (usize, usize), y: &mut [f64]) {
+    macro_rules! sizes {
+        ($(($te:literal, $tf:literal))+) => {
+            match (te, tf) {
+                $(($te, $tf) => {
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { left_fused::<$te, $tf>(a, w, y) };
+                    }
+                    left_fixed::<false, $te, $tf>(a, w, y)
+                })+
+                _ => {
+                    for p in 0..te {
+                        for c in 0..tf {
+                            y[p * tf + c] = (0..te).map(|q| a[p * te + q] * w[q * tf + c]).sum();
+                        }
+                    }
+                }
+            }
+        };
+    }
+    sizes!((3, 9)(3, 6)(3, 4)(6, 4)(6, 6)(3, 3));
+}

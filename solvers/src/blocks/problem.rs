@@ -60,10 +60,11 @@ pub(crate) struct ParameterBlock {
 
 pub(crate) struct ResidualBlock {
     pub(crate) cost: Box<dyn Cost>,
-    pub(crate) params: Vec<usize>,
+    /// Its parameter blocks in the problem's `block_lists`.
+    pub(crate) params: std::ops::Range<u32>,
     pub(crate) loss: Loss,
     /// Row-major `R × R`, or none for the identity.
-    pub(crate) weight: Option<Vec<f64>>,
+    pub(crate) weight: Option<Box<[f64]>>,
 }
 
 /// A least-squares problem of many parameter blocks, each residual block a cost over an
@@ -105,6 +106,9 @@ pub struct BlockProblem {
     id: u64,
     pub(crate) parameters: Vec<ParameterBlock>,
     pub(crate) residuals: Vec<ResidualBlock>,
+    /// The parameter blocks of every residual block, one list after the other (no allocation
+    /// per residual block).
+    pub(crate) block_lists: Vec<usize>,
     /// The user's Schur elimination group, if any.
     pub(crate) elimination: Option<Vec<usize>>,
 }
@@ -133,6 +137,7 @@ impl BlockProblem {
             id: NEXT.fetch_add(1, Ordering::Relaxed),
             parameters: Vec::new(),
             residuals: Vec::new(),
+            block_lists: Vec::new(),
             elimination: None,
         }
     }
@@ -207,9 +212,15 @@ impl BlockProblem {
                 return Err(BuildError::CostSize { expected, found });
             }
         }
+        let start = self.block_lists.len();
+        self.block_lists.extend_from_slice(&indices);
+        let range = u32::try_from(start)
+            .ok()
+            .zip(u32::try_from(self.block_lists.len()).ok())
+            .ok_or(BuildError::ParameterList("more than 2³² parameter references in all"))?;
         self.residuals.push(ResidualBlock {
             cost: Box::new(cost),
-            params: indices,
+            params: range.0..range.1,
             loss: Loss::Trivial,
             weight: None,
         });
@@ -246,7 +257,7 @@ impl BlockProblem {
                 }
                 let mut w = vec![0.0; r * r];
                 (0..r).for_each(|k| w[k * r + k] = 1.0 / s);
-                Some(w)
+                Some(w.into_boxed_slice())
             }
             Weight::SqrtInformation(w) => {
                 if w.len() != r * r {
@@ -267,7 +278,7 @@ impl BlockProblem {
                         "the square-root information matrix is singular".into(),
                     ));
                 }
-                Some(w)
+                Some(w.into_boxed_slice())
             }
         };
         Ok(())
@@ -383,7 +394,7 @@ impl BlockProblem {
         }
         for r in &self.residuals {
             let mut first = None;
-            for &p in &r.params {
+            for &p in self.params_of(r) {
                 if member[p] {
                     if let Some(q) = first {
                         return Err(BuildError::NotIndependent(q, p));
@@ -441,6 +452,11 @@ impl BlockProblem {
             problem: self.id,
             index,
         })
+    }
+
+    /// The parameter blocks of residual block `r`.
+    pub(crate) fn params_of(&self, r: &ResidualBlock) -> &[usize] {
+        &self.block_lists[r.params.start as usize..r.params.end as usize]
     }
 
     pub(crate) fn parameter_index(&self, p: ParameterBlockId) -> Result<usize, BuildError> {

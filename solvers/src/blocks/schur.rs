@@ -12,7 +12,7 @@
 //! one thread in a fixed order, so the step has the same bits on any number of threads.
 
 use super::evaluate::{Layout, Linearization};
-use super::kernels::{add_outer, sub_wt_y};
+use super::kernels::{add_outer, left_multiply, sub_wt_y};
 use super::parallel::{on_items, split};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
@@ -79,12 +79,12 @@ pub(crate) struct SchurModel {
     threads: usize,
     // Eliminated blocks.
     e_blocks: Vec<EBlock>,
-    e_residuals: Vec<(usize, usize)>,
+    e_residuals: Vec<(u32, u32)>,
     /// (f block, W values, and per residual of the chunk: which residual terms add in).
     slots: Vec<(usize, Range<usize>)>,
     /// Per (eliminated block, residual, f block of it): (slot, residual block, first column
     /// of the f block, first column of the eliminated block).
-    slot_terms: Vec<(usize, usize, usize, usize)>,
+    slot_terms: Vec<(u32, u32, u16, u16)>,
     slot_term_start: Vec<usize>,
     a_values: Vec<f64>,
     a_inverse: Vec<f64>,
@@ -157,6 +157,8 @@ impl SchurModel {
             }
         }
         let mut e_blocks = Vec::with_capacity(eliminated.len());
+        let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² Schur terms");
+        let column = |v: usize| u16::try_from(v).map_err(|_| "a residual block of 2¹⁶ columns");
         let mut e_residuals = Vec::new();
         let mut slots: Vec<(usize, Range<usize>)> = Vec::new();
         let mut slot_terms = Vec::new();
@@ -171,7 +173,9 @@ impl SchurModel {
                 .clone()
                 .ok_or("an eliminated block is held constant")?;
             let r0 = e_residuals.len();
-            e_residuals.extend_from_slice(&chunks[k]);
+            for &(b, c) in &chunks[k] {
+                e_residuals.push((narrow(b)?, narrow(c)?));
+            }
             let s0 = slots.len();
             let w0 = w_len;
             for &(b, ce) in &chunks[k] {
@@ -189,7 +193,7 @@ impl SchurModel {
                             slots.len() - 1
                         }
                     };
-                    slot_terms.push((slot, b, cq, ce));
+                    slot_terms.push((narrow(slot)?, narrow(b)?, column(cq)?, column(ce)?));
                 }
             }
             slot_term_start.push(slot_terms.len());
@@ -232,7 +236,6 @@ impl SchurModel {
         // Column-major order of the lower block triangle: column, then row.
         keys.sort_unstable_by_key(|&(r, c)| (c, r));
         keys.dedup();
-        let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² Schur terms");
         let mut s_blocks = Vec::with_capacity(keys.len());
         let mut f_terms = Vec::new();
         let mut s_block_offsets = vec![0];
@@ -421,6 +424,7 @@ impl SchurModel {
                     let a = &mut out[e.square.start - base..e.square.end - base];
                     a.fill(0.0);
                     for &(b, c) in &e_residuals[e.residuals.clone()] {
+                        let (b, c) = (b as usize, c as usize);
                         let (rows, cols) = (l.rows(b).len(), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
                         add_outer(j, rows, cols, (c, te), (c, te), a);
@@ -440,7 +444,7 @@ impl SchurModel {
                 let g = &mut out[offsets[k] - base..offsets[k + 1] - base];
                 g.fill(0.0);
                 for &(b, c) in &e_residuals[e.residuals.clone()] {
-                    add_gradient(lin, l, b, c, g);
+                    add_gradient(lin, l, b as usize, c as usize, g);
                 }
             }
         });
@@ -595,16 +599,7 @@ impl SchurModel {
                 for (_, sw) in &slots[e.slots.clone()] {
                     let tf = sw.len() / te;
                     let at = sw.start - e.w.start..sw.end - e.w.start;
-                    let (wv, ys) = (&w[at.clone()], &mut y[at]);
-                    for p in 0..te {
-                        let row = &mut ys[p * tf..(p + 1) * tf];
-                        for q in 0..te {
-                            let a = ainv[p * te + q];
-                            for (yc, wc) in row.iter_mut().zip(&wv[q * tf..(q + 1) * tf]) {
-                                *yc += a * wc;
-                            }
-                        }
-                    }
+                    left_multiply(ainv, &w[at.clone()], (te, tf), &mut y[at]);
                 }
                 let ge = &g[e.tangent.clone()];
                 for &[si, sj, sb] in pairs {
@@ -820,13 +815,14 @@ fn fill_w(
     lin: &Linearization,
     e: &EBlock,
     slots: &[(usize, Range<usize>)],
-    terms: &[(usize, usize, usize, usize)],
+    terms: &[(u32, u32, u16, u16)],
     out: &mut Vec<f64>,
 ) {
     let te = e.tangent.len();
     out.clear();
     out.resize(e.w.len(), 0.0);
     for &(slot, b, cf, ce) in terms {
+        let (slot, b, cf, ce) = (slot as usize, b as usize, cf as usize, ce as usize);
         let w = &slots[slot].1;
         let tf = w.len() / te;
         let (rows, cols) = (l.rows(b).len(), l.columns(b));
