@@ -29,7 +29,7 @@ enum Command {
     /// Run every module on bundled data and compare with the references (the default).
     Demo,
     /// Fit a measurement file: the transform, how sure it is, which rows are bad.
-    Fit(FitArgs),
+    Fit(Box<FitArgs>),
     /// Solve every NIST StRD problem in DIR from both starts and score the answers (LRE).
     Nist {
         /// Folder with the NIST `.dat` files.

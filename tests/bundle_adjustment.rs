@@ -2,11 +2,9 @@
 //! solver, the closed-form Jacobian against dual numbers and differences, the file format
 //! and its errors, robust losses.
 
-use nlls::problems::bundle_adjustment::{BalJacobian, BalObservation, BalProblem, BundleSettings};
 use nlls::problems::FitError;
-use nlls::{
-    LevenbergMarquardt, LinearSolver, Loss, Options, check_block_jacobians,
-};
+use nlls::problems::bundle_adjustment::{BalJacobian, BalObservation, BalProblem, BundleSettings};
+use nlls::{LevenbergMarquardt, LinearSolver, Loss, Options, check_block_jacobians};
 use std::path::Path;
 
 fn solver(linear_solver: LinearSolver, threads: usize) -> LevenbergMarquardt {
@@ -20,7 +18,8 @@ fn solver(linear_solver: LinearSolver, threads: usize) -> LevenbergMarquardt {
 /// `2·cost/σ²` at the least-squares minimum is χ² with `2m − 9C − 3P + 7` degrees of freedom
 /// (the 7 of the similarity gauge): within 5 of its standard deviations.
 fn assert_at_the_minimum(bal: &BalProblem, cost: f64, noise: f64) {
-    let dof = (2 * bal.observations.len() + 7 - 9 * bal.cameras.len() - 3 * bal.points.len()) as f64;
+    let dof =
+        (2 * bal.observations.len() + 7 - 9 * bal.cameras.len() - 3 * bal.points.len()) as f64;
     let chi2 = 2.0 * cost / (noise * noise);
     assert!(
         (chi2 - dof).abs() < 5.0 * (2.0 * dof).sqrt(),
@@ -61,7 +60,10 @@ fn autodiff_and_threads_give_the_same_minimum() {
     let (_, start) = BalProblem::synthetic(10, 300, 5, 0.5, 4);
     let mut a = start.clone();
     let fa = a
-        .bundle_adjust(&solver(LinearSolver::SparseSchur, 1), &BundleSettings::default())
+        .bundle_adjust(
+            &solver(LinearSolver::SparseSchur, 1),
+            &BundleSettings::default(),
+        )
         .unwrap();
     let mut b = start.clone();
     let settings = BundleSettings {
@@ -89,7 +91,11 @@ fn analytic_jacobian_matches_autodiff_and_differences() {
     let angles = [0.0, 1e-9, 1e-4, 0.3, 1.5, 3.0];
     for (c, &angle) in bal.cameras.iter_mut().zip(&angles) {
         let w = nalgebra::Vector3::new(c[0], c[1], c[2]);
-        let axis = if w.norm() > 0.0 { w.normalize() } else { nalgebra::Vector3::x() };
+        let axis = if w.norm() > 0.0 {
+            w.normalize()
+        } else {
+            nalgebra::Vector3::x()
+        };
         let r_old = nalgebra::Rotation3::from_scaled_axis(w);
         let r_new = nalgebra::Rotation3::from_scaled_axis(axis * angle);
         // Keep every point in front: move the camera frame with the rotation.
@@ -126,17 +132,28 @@ fn analytic_jacobian_matches_autodiff_and_differences() {
     let cams: Vec<_> = bal
         .cameras
         .iter()
-        .map(|c| numeric.add_parameter_block(c, nlls::Euclidean::new(9)).unwrap())
+        .map(|c| {
+            numeric
+                .add_parameter_block(c, nlls::Euclidean::new(9))
+                .unwrap()
+        })
         .collect();
     let pts: Vec<_> = bal
         .points
         .iter()
-        .map(|p| numeric.add_parameter_block(p, nlls::Euclidean::new(3)).unwrap())
+        .map(|p| {
+            numeric
+                .add_parameter_block(p, nlls::Euclidean::new(3))
+                .unwrap()
+        })
         .collect();
     for o in &bal.observations {
         let r = nlls::problems::bundle_adjustment::SnavelyReprojection { observed: o.xy };
         numeric
-            .add_residual_block(nlls::Numeric::<_, 2>::new(r), &[cams[o.camera], pts[o.point]])
+            .add_residual_block(
+                nlls::Numeric::<_, 2>::new(r),
+                &[cams[o.camera], pts[o.point]],
+            )
             .unwrap();
     }
     let check = check_block_jacobians(&analytic, &numeric).unwrap();
@@ -177,25 +194,65 @@ fn malformed_files_are_refused_with_the_line() {
         ("1 1\n".to_string(), "f.txt:1: expected the header"),
         ("1 1 x\n".to_string(), "f.txt:1: expected the header"),
         ("0 1 1\n".to_string(), "f.txt:1: expected the header"),
-        (format!("1 1 1\n0 0 1.5\n{camera}{point}"), "f.txt:2: observation 1 of 1: expected `camera point x y`, found 3 fields"),
-        (format!("1 1 1\n1 0 1.5 2\n{camera}{point}"), "f.txt:2: camera index 1 is out of range (the header declares 1)"),
-        (format!("1 1 1\n0 7 1.5 2\n{camera}{point}"), "f.txt:2: point index 7 is out of range"),
-        (format!("1 1 1\n0 0 1.5 abc\n{camera}{point}"), "f.txt:2: y: \"abc\" is not a number"),
-        (format!("1 1 1\n0 0 1.5 inf\n{camera}{point}"), "f.txt:2: y: \"inf\" is not finite"),
-        (format!("1 1 1\n0 0 1 2\n{camera}0\n0\n"), "the file ends after 11 of the 12 parameter values"),
-        (format!("1 1 1\n0 0 1 2\n0\n0\nnan\n"), "f.txt:5: camera 0 parameter 2: \"nan\" is not finite"),
-        (format!("1 1 1\n0 0 1 2\n{camera}{point}7\n"), "f.txt:15: data after the last point"),
+        (
+            format!("1 1 1\n0 0 1.5\n{camera}{point}"),
+            "f.txt:2: observation 1 of 1: expected `camera point x y`, found 3 fields",
+        ),
+        (
+            format!("1 1 1\n1 0 1.5 2\n{camera}{point}"),
+            "f.txt:2: camera index 1 is out of range (the header declares 1)",
+        ),
+        (
+            format!("1 1 1\n0 7 1.5 2\n{camera}{point}"),
+            "f.txt:2: point index 7 is out of range",
+        ),
+        (
+            format!("1 1 1\n0 0 1.5 abc\n{camera}{point}"),
+            "f.txt:2: y: \"abc\" is not a number",
+        ),
+        (
+            format!("1 1 1\n0 0 1.5 inf\n{camera}{point}"),
+            "f.txt:2: y: \"inf\" is not finite",
+        ),
+        (
+            format!("1 1 1\n0 0 1 2\n{camera}0\n0\n"),
+            "the file ends after 11 of the 12 parameter values",
+        ),
+        (
+            "1 1 1\n0 0 1 2\n0\n0\nnan\n".to_string(),
+            "f.txt:5: camera 0 parameter 2: \"nan\" is not finite",
+        ),
+        (
+            format!("1 1 1\n0 0 1 2\n{camera}{point}7\n"),
+            "f.txt:15: data after the last point",
+        ),
         // The header's observation count too high, then too low.
-        (format!("1 1 2\n0 0 1 2\n{camera}{point}"), "f.txt:3: observation 2 of 2: expected `camera point x y`, found 1 field (are there fewer observation lines"),
-        (format!("1 1 1\n0 0 1 2\n0 0 3 4\n{camera}{point}"), "f.txt:3: expected camera parameters, found an observation line"),
-        ("1 1 5\n0 0 1 2\n".to_string(), "f.txt:2: the file ends after 1 of 5 observations"),
+        (
+            format!("1 1 2\n0 0 1 2\n{camera}{point}"),
+            "f.txt:3: observation 2 of 2: expected `camera point x y`, found 1 field (are there fewer observation lines",
+        ),
+        (
+            format!("1 1 1\n0 0 1 2\n0 0 3 4\n{camera}{point}"),
+            "f.txt:3: expected camera parameters, found an observation line",
+        ),
+        (
+            "1 1 5\n0 0 1 2\n".to_string(),
+            "f.txt:2: the file ends after 1 of 5 observations",
+        ),
     ];
     for (text, expected) in cases {
         let message = read(&text);
-        assert!(message.contains(expected), "{message:?} should contain {expected:?}");
+        assert!(
+            message.contains(expected),
+            "{message:?} should contain {expected:?}"
+        );
     }
     let missing = BalProblem::read(Path::new("/nonexistent/problem.txt")).unwrap_err();
-    assert!(missing.to_string().starts_with("/nonexistent/problem.txt: cannot open"));
+    assert!(
+        missing
+            .to_string()
+            .starts_with("/nonexistent/problem.txt: cannot open")
+    );
 }
 
 #[test]
@@ -214,14 +271,23 @@ fn a_point_behind_a_camera_is_refused_not_a_nan() {
     let FitError::Data(e) = err else {
         panic!("expected a data error, got {err:?}")
     };
-    assert!(e.message.contains(&format!("camera {}, point {}", o.camera, o.point)));
+    assert!(
+        e.message
+            .contains(&format!("camera {}, point {}", o.camera, o.point))
+    );
     assert!(e.message.contains("behind the camera"));
-    assert!(BalProblem::try_new(bal.cameras.clone(), bal.points.clone(), vec![BalObservation {
-        camera: 99,
-        point: 0,
-        xy: [0.0, 0.0],
-    }])
-    .is_err());
+    assert!(
+        BalProblem::try_new(
+            bal.cameras.clone(),
+            bal.points.clone(),
+            vec![BalObservation {
+                camera: 99,
+                point: 0,
+                xy: [0.0, 0.0],
+            }]
+        )
+        .is_err()
+    );
 }
 
 #[test]
@@ -241,7 +307,9 @@ fn a_robust_loss_keeps_gross_outliers_from_moving_the_points() {
         };
         let n = bal.points.len();
         let errors: Vec<f64> = (0..n - 1)
-            .map(|j| d(&bal.points[j], &bal.points[j + 1]) / d(&truth.points[j], &truth.points[j + 1]))
+            .map(|j| {
+                d(&bal.points[j], &bal.points[j + 1]) / d(&truth.points[j], &truth.points[j + 1])
+            })
             .collect();
         let mean = errors.iter().sum::<f64>() / errors.len() as f64;
         (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / errors.len() as f64).sqrt()
@@ -309,6 +377,10 @@ fn a_generated_bal_file_reaches_below_the_truth() {
         .unwrap();
     let truth_cost = number("cost_at_truth");
     assert!(fit.solution.report.is_usable());
-    assert!(fit.final_cost < truth_cost, "{} vs {truth_cost}", fit.final_cost);
+    assert!(
+        fit.final_cost < truth_cost,
+        "{} vs {truth_cost}",
+        fit.final_cost
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -487,3 +487,118 @@ fn standard_input_is_read_for_a_dash() {
     let repeat = run(&text, &["--repeat", "3"]);
     assert_eq!(repeat.status.code(), Some(2));
 }
+
+#[test]
+fn bal_fit_writes_json_report_and_a_bal_file_that_reads_back() {
+    use nlls::problems::bundle_adjustment::BalProblem;
+    let dir = temp_dir("bal");
+    let (truth, start) = BalProblem::synthetic(8, 300, 4, 0.5, 11);
+    let file = dir.join("scene.txt");
+    start.write(&file).unwrap();
+    let out_bal = dir.join("solved.txt");
+    let report = dir.join("report");
+    let out = nlls(&[
+        "fit",
+        "bal",
+        file.to_str().unwrap(),
+        "--json",
+        "--write-bal",
+        out_bal.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    let j = json_of(&out);
+    for key in [
+        "cameras",
+        "points",
+        "observations",
+        "iterations",
+        "initial_cost",
+        "final_cost",
+        "rms_px",
+        "timings",
+        "termination",
+        "outlier_observations",
+        "warnings",
+        "linear_solver",
+    ] {
+        assert!(j.get(key).is_some(), "no {key:?} in {j}");
+    }
+    assert_eq!(j["cameras"], 8);
+    assert_eq!(j["observations"], 1200);
+    assert_eq!(j["usable"], true);
+    let final_cost = j["final_cost"].as_f64().unwrap();
+    assert!(final_cost < truth.cost().unwrap());
+    for key in [
+        "jacobian_s",
+        "linear_solver_s",
+        "residual_s",
+        "other_s",
+        "build_s",
+    ] {
+        assert!(j["timings"][key].as_f64().unwrap() >= 0.0);
+    }
+    // The written file holds the solution: its cost is the reported final cost.
+    let solved = BalProblem::read(&out_bal).unwrap();
+    assert!((solved.cost().unwrap() / final_cost - 1.0).abs() < 1e-12);
+    assert_eq!(solved.observations, start.observations);
+    for name in ["report.json", "cost.svg", "residual_histogram.svg"] {
+        assert!(report.join(name).exists(), "{name}");
+    }
+    // The human output names the problem's sizes and the pixel error.
+    let out = nlls(&["fit", "bal", file.to_str().unwrap(), "--quiet"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("8 cameras, 300 points, 1200 observations"),
+        "{text}"
+    );
+    assert!(text.contains("RMS reprojection error"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bal_bad_input_exits_2_with_the_line() {
+    let dir = temp_dir("bal-bad");
+    let file = dir.join("short.txt");
+    std::fs::write(&file, "2 1 2\n0 0 1.0 2.0\n1 0 3.0\n").unwrap();
+    let out = nlls(&["fit", "bal", file.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains(&format!("{}:3: observation 2 of 2", file.display())),
+        "{err}"
+    );
+    // Options that do not apply.
+    let good = dir.join("good.txt");
+    let (_, start) = nlls::problems::bundle_adjustment::BalProblem::synthetic(4, 20, 3, 0.5, 1);
+    start.write(&good).unwrap();
+    for args in [
+        vec!["--linear-solver", "qr"],
+        vec!["--jacobian", "numeric"],
+        vec!["--marker", "0,0,0"],
+    ] {
+        let mut all = vec!["fit", "bal", good.to_str().unwrap()];
+        all.extend(args.iter());
+        let out = nlls(&all);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+    }
+    let csv = dir.join("plane.csv");
+    std::fs::write(&csv, "x,y,z\n0,0,0\n1,0,0\n0,1,0\n1,1,0.001\n").unwrap();
+    let out = nlls(&[
+        "fit",
+        "plane",
+        csv.to_str().unwrap(),
+        "--write-bal",
+        "x.txt",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = nlls(&[
+        "fit",
+        "plane",
+        csv.to_str().unwrap(),
+        "--linear-solver",
+        "sparse-schur",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -95,16 +95,17 @@ pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
     let method: Method = args.solver.into();
     let plain = method.with_options(options);
     let logging = LoggingSolver(&plain);
-    let solve = |mut bal: BalProblem, quiet: bool| -> Result<(BalProblem, BundleFit, f64), CliError> {
-        let t = Instant::now();
-        let fit = if quiet {
-            bal.bundle_adjust(&plain, &settings)
-        } else {
-            bal.bundle_adjust(&logging, &settings)
-        }
-        .map_err(|e| map_fit_error(e, None))?;
-        Ok((bal, fit, t.elapsed().as_secs_f64()))
-    };
+    let solve =
+        |mut bal: BalProblem, quiet: bool| -> Result<(BalProblem, BundleFit, f64), CliError> {
+            let t = Instant::now();
+            let fit = if quiet {
+                bal.bundle_adjust(&plain, &settings)
+            } else {
+                bal.bundle_adjust(&logging, &settings)
+            }
+            .map_err(|e| map_fit_error(e, None))?;
+            Ok((bal, fit, t.elapsed().as_secs_f64()))
+        };
     let quiet = args.quiet || args.json;
     // One run solves the file's problem in place: a copy would double its memory.
     let (bal, fit, solve_seconds) = if args.repeat <= 1 {
@@ -273,7 +274,10 @@ pub fn write_report(dir: &Path, o: &BalOutcome, total_seconds: f64) -> Result<()
         "report.json",
         &serde_json::to_string_pretty(&doc).expect("JSON"),
     )?;
-    write_file("cost.svg", &super::plots::cost_plot(&o.fit.solution.report)?)?;
+    write_file(
+        "cost.svg",
+        &super::plots::cost_plot(&o.fit.solution.report)?,
+    )?;
     write_file(
         "residual_histogram.svg",
         &super::plots::histogram(&o.fit.solution.block_norms)?,

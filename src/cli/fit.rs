@@ -318,9 +318,15 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     let defaults = Options::default();
     let options = Options {
         max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
-        function_tolerance: args.function_tolerance.unwrap_or(defaults.function_tolerance),
-        gradient_tolerance: args.gradient_tolerance.unwrap_or(defaults.gradient_tolerance),
-        parameter_tolerance: args.parameter_tolerance.unwrap_or(defaults.parameter_tolerance),
+        function_tolerance: args
+            .function_tolerance
+            .unwrap_or(defaults.function_tolerance),
+        gradient_tolerance: args
+            .gradient_tolerance
+            .unwrap_or(defaults.gradient_tolerance),
+        parameter_tolerance: args
+            .parameter_tolerance
+            .unwrap_or(defaults.parameter_tolerance),
         jacobian: match args.jacobian {
             JacobianArg::Analytic => JacobianSource::Analytic,
             JacobianArg::Autodiff => JacobianSource::AutoDiff,

@@ -3,8 +3,8 @@
 use super::CliError;
 use super::fit::Outcome;
 use super::output;
-use plotters::prelude::*;
 use nlls::Report;
+use plotters::prelude::*;
 use serde_json::json;
 use std::path::Path;
 

@@ -40,7 +40,11 @@ impl<R: BufRead> Lines<R> {
 
     /// The next line, or `None` at the end of the file.
     fn next(&mut self) -> Result<Option<&str>, DataError> {
-        Ok(if self.advance()? { Some(self.current()) } else { None })
+        Ok(if self.advance()? {
+            Some(self.current())
+        } else {
+            None
+        })
     }
 
     fn error(&self, message: impl Into<String>) -> DataError {
@@ -173,7 +177,11 @@ impl BalProblem {
         let mut read = 0;
         let what = |read: usize| {
             if read < CAMERA_SIZE * cameras {
-                format!("camera {} parameter {}", read / CAMERA_SIZE, read % CAMERA_SIZE)
+                format!(
+                    "camera {} parameter {}",
+                    read / CAMERA_SIZE,
+                    read % CAMERA_SIZE
+                )
             } else {
                 let r = read - CAMERA_SIZE * cameras;
                 format!("point {} coordinate {}", r / POINT_SIZE, r % POINT_SIZE)
@@ -205,8 +213,7 @@ impl BalProblem {
                 values.push(v);
                 read += 1;
                 if read <= CAMERA_SIZE * cameras && values.len() == CAMERA_SIZE {
-                    bal.cameras
-                        .push(std::array::from_fn(|i| values[i]));
+                    bal.cameras.push(std::array::from_fn(|i| values[i]));
                     values.clear();
                 } else if read > CAMERA_SIZE * cameras && values.len() == POINT_SIZE {
                     bal.points.push(std::array::from_fn(|i| values[i]));
@@ -248,7 +255,12 @@ impl BalProblem {
                 exact(o.xy[1])
             )?;
         }
-        for v in self.cameras.iter().flatten().chain(self.points.iter().flatten()) {
+        for v in self
+            .cameras
+            .iter()
+            .flatten()
+            .chain(self.points.iter().flatten())
+        {
             writeln!(out, "{}", exact(*v))?;
         }
         out.flush()

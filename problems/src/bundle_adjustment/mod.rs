@@ -32,8 +32,8 @@ pub use snavely::{AnalyticSnavely, CAMERA_SIZE, POINT_SIZE, SnavelyReprojection}
 use crate::FitError;
 use crate::io::DataError;
 use nlls_solvers::{
-    AutoDiff, BlockProblem, BuildError, Euclidean, Loss, ParameterBlockId, Residual,
-    Solution, Solver,
+    AutoDiff, BlockProblem, BuildError, Euclidean, Loss, ParameterBlockId, Residual, Solution,
+    Solver,
 };
 
 /// One observation: `point` seen by `camera` at pixel `xy` (origin at the image centre, y up).
@@ -127,10 +127,14 @@ impl BalProblem {
         }
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         if let Some(i) = cameras.iter().position(|c| !finite(c)) {
-            return Err(DataError::new(format!("camera {i} has a non-finite parameter")));
+            return Err(DataError::new(format!(
+                "camera {i} has a non-finite parameter"
+            )));
         }
         if let Some(i) = points.iter().position(|p| !finite(p)) {
-            return Err(DataError::new(format!("point {i} has a non-finite coordinate")));
+            return Err(DataError::new(format!(
+                "point {i} has a non-finite coordinate"
+            )));
         }
         for (k, o) in observations.iter().enumerate() {
             if o.camera >= cameras.len() || o.point >= points.len() || !finite(&o.xy) {
@@ -182,10 +186,8 @@ impl BalProblem {
     /// The residual of one observation at the current parameters.
     fn residual(&self, o: &BalObservation) -> Result<[f64; 2], nlls_solvers::EvalError> {
         let mut r = [0.0; 2];
-        SnavelyReprojection { observed: o.xy }.residual(
-            &[&self.cameras[o.camera], &self.points[o.point]],
-            &mut r,
-        )?;
+        SnavelyReprojection { observed: o.xy }
+            .residual(&[&self.cameras[o.camera], &self.points[o.point]], &mut r)?;
         Ok(r)
     }
 
@@ -275,18 +277,30 @@ impl BalProblem {
             .cost()
             .map_err(|e| FitError::Data(self.domain_error(&e)))?;
         let built = std::time::Instant::now();
-        let mut blocks = self.block_problem(settings).map_err(nlls_solvers::Error::Build)?;
+        let mut blocks = self
+            .block_problem(settings)
+            .map_err(nlls_solvers::Error::Build)?;
         let build_seconds = built.elapsed().as_secs_f64();
         let solution = solver.solve_blocks(&mut blocks.problem)?;
         for (c, id) in self.cameras.iter_mut().zip(&blocks.cameras) {
-            c.copy_from_slice(blocks.problem.values(*id).map_err(nlls_solvers::Error::Build)?);
+            c.copy_from_slice(
+                blocks
+                    .problem
+                    .values(*id)
+                    .map_err(nlls_solvers::Error::Build)?,
+            );
         }
         for (p, id) in self.points.iter_mut().zip(&blocks.points) {
-            p.copy_from_slice(blocks.problem.values(*id).map_err(nlls_solvers::Error::Build)?);
+            p.copy_from_slice(
+                blocks
+                    .problem
+                    .values(*id)
+                    .map_err(nlls_solvers::Error::Build)?,
+            );
         }
-        let final_cost = self.cost().map_err(|e| {
-            FitError::Solve(nlls_solvers::Error::InitialEvaluation(e))
-        })?;
+        let final_cost = self
+            .cost()
+            .map_err(|e| FitError::Solve(nlls_solvers::Error::InitialEvaluation(e)))?;
         let m = self.observations.len() as f64;
         Ok(BundleFit {
             solution,

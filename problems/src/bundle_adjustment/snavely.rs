@@ -111,11 +111,12 @@ impl Cost for AnalyticSnavely {
             let (row, col) = (i / 3, i % 3);
             k[3 * row] * k[col] + k[3 * row + 1] * k[3 + col] + k[3 * row + 2] * k[6 + col]
         });
-        let eye = |i: usize| if i % 4 == 0 { 1.0 } else { 0.0 };
+        let eye = |i: usize| if i.is_multiple_of(4) { 1.0 } else { 0.0 };
         let rot: [f64; 9] = std::array::from_fn(|i| eye(i) + a * k[i] + bb * k2[i]);
         let jl: [f64; 9] = std::array::from_fn(|i| eye(i) + bb * k[i] + c * k2[i]);
-        let q: [f64; 3] =
-            std::array::from_fn(|i| rot[3 * i] * x[0] + rot[3 * i + 1] * x[1] + rot[3 * i + 2] * x[2]);
+        let q: [f64; 3] = std::array::from_fn(|i| {
+            rot[3 * i] * x[0] + rot[3 * i + 1] * x[1] + rot[3 * i + 2] * x[2]
+        });
         let p3 = [q[0] + cam[3], q[1] + cam[4], q[2] + cam[5]];
         if p3[2].partial_cmp(&MIN_DEPTH) != Some(std::cmp::Ordering::Less) {
             return Err(behind());

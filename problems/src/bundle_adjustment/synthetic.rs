@@ -58,11 +58,7 @@ impl BalProblem {
                 0.45 * radius * rng.uniform(0.0, 1.0).sqrt(),
                 rng.uniform(0.0, std::f64::consts::TAU),
             );
-            let p = [
-                rho * angle.cos(),
-                rng.uniform(-1.0, 1.0),
-                rho * angle.sin(),
-            ];
+            let p = [rho * angle.cos(), rng.uniform(-1.0, 1.0), rho * angle.sin()];
             let first = (rng.uniform(0.0, cameras as f64) as usize).min(cameras - 1);
             for k in 0..track {
                 let camera = (first + k) % cameras;

@@ -98,7 +98,8 @@ pub fn check_block_jacobians(a: &BlockProblem, b: &BlockProblem) -> Result<Jacob
             }
             if pass == 1 {
                 for (p, q) in ra.iter().zip(&rb) {
-                    check.max_residual_difference = check.max_residual_difference.max((p - q).abs());
+                    check.max_residual_difference =
+                        check.max_residual_difference.max((p - q).abs());
                 }
             }
         }

@@ -683,7 +683,12 @@ impl<'p> BlockEvaluator<'p> {
     }
 
     /// Residuals and Jacobian of residual block `b`, weighted, no loss; returns `‖W r‖²`.
-    pub(crate) fn linearize(&self, b: usize, r: &mut [f64], j: &mut [f64]) -> Result<f64, EvalError> {
+    pub(crate) fn linearize(
+        &self,
+        b: usize,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<f64, EvalError> {
         let p = &self.pass;
         linearize_block(p.problem, &p.layout, &p.plus, &p.identity, &self.x, b, r, j)
     }

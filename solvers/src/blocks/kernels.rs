@@ -156,11 +156,17 @@ pub(crate) fn sub_wt_y(wi: &[f64], yj: &[f64], (te, tr, tc): (usize, usize, usiz
             }
         };
     }
-    sizes!((3, 9, 9)(3, 6, 6)(3, 4, 4)(3, 4, 6)(3, 6, 4)(6, 4, 4)(6, 6, 6)(3, 3, 3));
+    sizes!((3, 9, 9)(3, 6, 6)(3, 4, 4)(3, 4, 6)(3, 6, 4)(6, 4, 4)(
+        6, 6, 6
+    )(3, 3, 3));
 }
 
 #[inline(always)]
-fn left_fixed<const F: bool, const TE: usize, const TF: usize>(a: &[f64], w: &[f64], y: &mut [f64]) {
+fn left_fixed<const F: bool, const TE: usize, const TF: usize>(
+    a: &[f64],
+    w: &[f64],
+    y: &mut [f64],
+) {
     let (a, w, y) = (&a[..TE * TE], &w[..TE * TF], &mut y[..TE * TF]);
     for p in 0..TE {
         let mut acc = [0.0; TF];

@@ -202,7 +202,9 @@ pub(crate) fn solve(
         LinearSolver::Auto => unreachable!("resolved above"),
     };
     let jacobian = jacobian_name(problem);
-    let rows: Vec<usize> = (0..layout.num_residual_blocks()).map(|b| layout.rows(b).len()).collect();
+    let rows: Vec<usize> = (0..layout.num_residual_blocks())
+        .map(|b| layout.rows(b).len())
+        .collect();
     let sizes = match rows.first() {
         Some(&b) if rows.iter().all(|&r| r == b) => crate::BlockSizes::Uniform(b),
         _ => crate::BlockSizes::Each(rows),

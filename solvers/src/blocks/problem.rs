@@ -217,7 +217,9 @@ impl BlockProblem {
         let range = u32::try_from(start)
             .ok()
             .zip(u32::try_from(self.block_lists.len()).ok())
-            .ok_or(BuildError::ParameterList("more than 2³² parameter references in all"))?;
+            .ok_or(BuildError::ParameterList(
+                "more than 2³² parameter references in all",
+            ))?;
         self.residuals.push(ResidualBlock {
             cost: Box::new(cost),
             params: range.0..range.1,

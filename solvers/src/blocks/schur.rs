@@ -114,6 +114,10 @@ pub(crate) struct SchurModel {
     /// The eliminated blocks' step, in the layout of `e_gradient`.
     e_step: Vec<f64>,
     s_values: Vec<f64>,
+    /// The last damped step solved (μ > 0) at the current linearization, and its
+    /// `μ δᵀ diag(d) δ` (none when there is no such step).
+    solved_step: Vec<f64>,
+    solved_damping: Option<f64>,
     rhs: Vec<f64>,
     reduced: Reduced,
 }
@@ -251,7 +255,8 @@ impl SchurModel {
                         .map(|&(_, cp)| cp)
                         .expect("the block is in the residual")
                 };
-                let col = |f| u16::try_from(col_of(f)).map_err(|_| "a residual block of 2¹⁶ columns");
+                let col =
+                    |f| u16::try_from(col_of(f)).map_err(|_| "a residual block of 2¹⁶ columns");
                 f_terms.push((narrow(b)?, 0, col(r)?, col(c)?));
             }
             s_blocks.push(SBlock {
@@ -264,11 +269,8 @@ impl SchurModel {
             s_block_offsets.push(v);
         }
         drop(e_keys);
-        let index: HashMap<(usize, usize), usize> = keys
-            .iter()
-            .enumerate()
-            .map(|(i, &k)| (k, i))
-            .collect();
+        let index: HashMap<(usize, usize), usize> =
+            keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
         let mut e_pairs = Vec::new();
         for e in &mut e_blocks {
             let p0 = e_pairs.len();
@@ -392,6 +394,8 @@ impl SchurModel {
             f_terms,
             e_pairs,
             rhs: vec![0.0; nf],
+            solved_step: Vec::new(),
+            solved_damping: None,
             reduced,
             layout,
         })
@@ -405,6 +409,7 @@ impl SchurModel {
         x: &[f64],
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
+        self.solved_damping = None;
         let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
         let l = &*self.layout;
         // EᵀE per eliminated block, each on its own.
@@ -521,6 +526,7 @@ impl SchurModel {
 
     /// Solves `(JᵀJ + μ diag(d)) δ = −Jᵀr`.
     pub(crate) fn solve(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
+        self.solved_damping = None;
         // A⁻¹ per eliminated block.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
         let square_offsets: Vec<usize> = std::iter::once(0)
@@ -592,7 +598,14 @@ impl SchurModel {
                     continue;
                 }
                 let te = e.tangent.len();
-                fill_w(l, lin, e, slots, &slot_terms[starts[k]..starts[k + 1]], &mut w);
+                fill_w(
+                    l,
+                    lin,
+                    e,
+                    slots,
+                    &slot_terms[starts[k]..starts[k + 1]],
+                    &mut w,
+                );
                 let ainv = &a_inverse[e.square.clone()];
                 y.clear();
                 y.resize(w.len(), 0.0);
@@ -665,7 +678,14 @@ impl SchurModel {
             for k in range {
                 let e = &e_blocks[k];
                 let te = e.tangent.len();
-                fill_w(l, lin, e, slots, &slot_terms[starts[k]..starts[k + 1]], &mut w);
+                fill_w(
+                    l,
+                    lin,
+                    e,
+                    slots,
+                    &slot_terms[starts[k]..starts[k + 1]],
+                    &mut w,
+                );
                 u.clear();
                 u.extend_from_slice(&g[e.tangent.clone()]);
                 for (f, sw) in &slots[e.slots.clone()] {
@@ -684,14 +704,20 @@ impl SchurModel {
             }
         });
         for (k, e) in self.e_blocks.iter().enumerate() {
-            step[e.tangent.clone()]
-                .copy_from_slice(&self.e_step[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]]);
+            step[e.tangent.clone()].copy_from_slice(
+                &self.e_step[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]],
+            );
         }
-        if step.iter().all(|v| v.is_finite()) {
-            Ok(())
-        } else {
-            Err(Singular)
+        if !step.iter().all(|v| v.is_finite()) {
+            return Err(Singular);
         }
+        if mu > 0.0 {
+            self.solved_step.clear();
+            self.solved_step.extend_from_slice(step);
+            self.solved_damping =
+                Some(mu * step.iter().zip(d).map(|(s, d)| d * s * s).sum::<f64>());
+        }
+        Ok(())
     }
 
     /// Solves `S x = rhs` in place.
@@ -762,12 +788,21 @@ impl SchurModel {
         Ok(())
     }
 
-    /// Decrease of the model cost for `step`: `−gᵀδ − ½ ‖Jδ‖²`, `Jδ` block by block (the
-    /// step may have been projected onto bounds, so the normal equations cannot stand in for
-    /// it). Summed in chunks of fixed size, so the bits do not depend on the threads.
+    /// Decrease of the model cost for `step`: `−gᵀδ − ½ ‖Jδ‖²`. For the damped step the last
+    /// solve returned, from the normal equations; for any other (a step projected onto
+    /// bounds, a Gauss-Newton step of a singular system), `Jδ` block by block, summed in
+    /// chunks of fixed size so the bits do not depend on the threads.
     pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
         const CHUNK: usize = 4096;
         let lin: f64 = self.g.iter().zip(step).map(|(g, s)| g * s).sum();
+        // The damped step itself, unchanged: (JᵀJ + μD)δ = −g gives δᵀJᵀJδ = −gᵀδ − μδᵀDδ,
+        // so the decrease is ½(−gᵀδ + μδᵀDδ), a sum of positive terms, without a pass over
+        // the Jacobian.
+        if let Some(damping) = self.solved_damping {
+            if self.solved_step.as_slice() == step {
+                return 0.5 * (-lin + damping);
+            }
+        }
         let l = &*self.layout;
         let count = l.num_residual_blocks();
         let chunks = count.div_ceil(CHUNK);
@@ -831,8 +866,6 @@ fn fill_w(
         add_outer(j, rows, cols, (ce, te), (cf, tf), &mut out[at]);
     }
 }
-
-
 
 /// `g += J_bᵀ r_b` over the columns of `g` from `c` in residual block `b`.
 #[inline]

@@ -1,0 +1,69 @@
+//! Bundle adjustment on seeded BAL scenes (`BalProblem::synthetic`, 4 observations per
+//! point): whole solves of 5 Levenberg-Marquardt iterations with the closed-form and the
+//! dual-number Snavely Jacobian, the dense and the sparse Schur complement, at two sizes.
+//!
+//! `cargo bench --bench bundle_adjustment`. Per observation and iteration: divide a line's
+//! time by (observations × 5); the problem is built outside the timed closure. For the
+//! comparison with Ceres on the standard BAL files, `scripts/compare_bal.py`.
+
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleSettings};
+use nlls::{LevenbergMarquardt, LinearSolver, Options, Solver};
+use std::hint::black_box;
+
+const ITERATIONS: usize = 5;
+
+fn solver(linear_solver: LinearSolver) -> LevenbergMarquardt {
+    LevenbergMarquardt::new(Options {
+        max_iterations: ITERATIONS,
+        // Every solve runs all its iterations.
+        function_tolerance: 0.0,
+        gradient_tolerance: 0.0,
+        parameter_tolerance: 0.0,
+        linear_solver,
+        ..Options::default()
+    })
+}
+
+fn bundle(c: &mut Criterion) {
+    let mut g = c.benchmark_group("bundle_adjustment");
+    g.sample_size(10);
+    for (cameras, points) in [(49, 7776), (200, 30000)] {
+        let (_, start) = BalProblem::synthetic(cameras, points, 4, 0.5, 1);
+        let cases = [
+            (
+                "analytic/sparse-schur",
+                BalJacobian::Analytic,
+                LinearSolver::SparseSchur,
+            ),
+            (
+                "autodiff/sparse-schur",
+                BalJacobian::AutoDiff,
+                LinearSolver::SparseSchur,
+            ),
+            (
+                "analytic/dense-schur",
+                BalJacobian::Analytic,
+                LinearSolver::DenseSchur,
+            ),
+        ];
+        for (name, jacobian, linear) in cases {
+            let settings = BundleSettings {
+                jacobian,
+                ..BundleSettings::default()
+            };
+            let s = solver(linear);
+            g.bench_function(format!("{name}/{cameras}"), |b| {
+                b.iter_batched(
+                    || start.block_problem(&settings).unwrap().problem,
+                    |mut p| black_box(s.solve_blocks(&mut p).unwrap()),
+                    BatchSize::LargeInput,
+                )
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bundle);
+criterion_main!(benches);
