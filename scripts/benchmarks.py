@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Regenerates the generated sections of BENCHMARKS.md.
 
-    python3 scripts/benchmarks.py            # runs `cargo bench --bench blocks`, then writes
+    python3 scripts/benchmarks.py            # runs `cargo bench --bench blocks` and
+                                             # `--bench bundle_adjustment`, then writes
     python3 scripts/benchmarks.py --no-run   # writes from the last criterion results
 
 Each generated section is replaced between its `<!-- generated:NAME -->` and
@@ -19,8 +20,8 @@ ROOT = os.path.dirname(HERE)
 POINTS, ITERATIONS = 100, 10  # as in benches/blocks.rs
 
 
-def median_ns(name):
-    path = os.path.join(ROOT, "target", "criterion", "multiview", name, "new", "estimates.json")
+def median_ns(name, group="multiview"):
+    path = os.path.join(ROOT, "target", "criterion", group, name, "new", "estimates.json")
     with open(path) as f:
         return json.load(f)["median"]["point_estimate"]
 
@@ -65,6 +66,31 @@ def blocks_section():
     return "\n".join(out)
 
 
+def bundle_section():
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                            capture_output=True, text=True).stdout.strip()
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    out = [
+        f"Measured {when} at commit {commit} with `cargo bench --bench bundle_adjustment` "
+        "(criterion medians).",
+        "",
+        "Seeded scenes of `BalProblem::synthetic` (4 observations per point), whole Levenberg-Marquardt",
+        "solves of 5 iterations, one thread, the problem built outside the timed closure.",
+        "",
+        "| cameras / points / observations | analytic, sparse Schur ms | ns per obs per iteration "
+        "| autodiff, sparse Schur ms | autodiff / analytic | analytic, dense Schur ms |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for cams, pts in [(49, 7776), (200, 30000)]:
+        a = median_ns(f"analytic_sparse-schur_{cams}", "bundle_adjustment")
+        d = median_ns(f"autodiff_sparse-schur_{cams}", "bundle_adjustment")
+        dense = median_ns(f"analytic_dense-schur_{cams}", "bundle_adjustment")
+        obs = 4 * pts
+        out.append(f"| {cams} / {pts} / {obs} | {a / 1e6:.1f} | {a / (obs * 5):.0f} | {d / 1e6:.1f} "
+                   f"| {d / a:.2f} | {dense / 1e6:.1f} |")
+    return "\n".join(out)
+
+
 def replace(text, name, body):
     pattern = re.compile(rf"(<!-- generated:{name} -->\n).*?(<!-- end:{name} -->)", re.S)
     return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
@@ -76,10 +102,12 @@ def main():
     args = ap.parse_args()
     if not args.no_run:
         subprocess.run(["cargo", "bench", "--bench", "blocks"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "bench", "--bench", "bundle_adjustment"], cwd=ROOT, check=True)
     path = os.path.join(ROOT, "BENCHMARKS.md")
     with open(path) as f:
         text = f.read()
     text = replace(text, "blocks", blocks_section())
+    text = replace(text, "bal-bench", bundle_section())
     with open(path, "w") as f:
         f.write(text)
     print(f"wrote {path}")

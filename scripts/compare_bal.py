@@ -54,6 +54,14 @@ def last_json(text):
     return json.loads(lines[-1])
 
 
+def apex_run(binary, path):
+    """apex-solver's own log: (seconds, iterations, initial cost, final cost)."""
+    p = subprocess.run([binary, path, "--solver", "explicit"], capture_output=True, text=True)
+    text = p.stdout + p.stderr
+    grab = lambda key: float(re.search(key + r"\s*([0-9.eE+-]+)", text).group(1))
+    return grab("Time:"), int(grab("Iterations:")), grab("Initial cost:"), grab("Final cost:")
+
+
 def ensure(size, data):
     cams, pts, obs = SIZES[size]
     path = os.path.join(data, f"bal_c{cams}_p{pts}_s1.txt")
@@ -74,6 +82,8 @@ def main():
     ap.add_argument("--data", default="/tmp/nlls-bal")
     ap.add_argument("--ceres", default="/tmp/nlls-anchors/cpp/bal_anchor")
     ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
+    ap.add_argument("--apex", help="apex-solver's bundle_adjustment binary (cargo install apex-solver "
+                    "--version 1.5.0 --bin bundle_adjustment): timed beside on the sizes up to 250 cameras, one thread, --solver explicit")
     ap.add_argument("--update", help="write the table into this file's generated:bal section")
     args = ap.parse_args()
     for tool in (args.ceres, args.nlls):
@@ -98,6 +108,8 @@ def main():
                 out, mb = timed([args.nlls, "fit", "bal", path, "--json", "--threads", str(threads)])
                 j = json.loads(out)
                 runs["nlls"].append((j["solver_seconds"], j["iterations"], j["final_cost"], mb, j))
+            if args.apex and threads == 1 and cams <= 250:
+                runs["apex"] = [apex_run(args.apex, path) + (0.0, None) for _ in range(args.rounds)]
             med = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}
             fastest = min(ceres_solvers, key=lambda k: med[k])
             c = runs[fastest][0]
@@ -113,12 +125,15 @@ def main():
                 "nlls_s": med["nlls"], "ratio": med["nlls"] / med[fastest],
                 "nlls_linear_solver": n[4]["linear_solver"],
                 "ceres_iterations": c[1], "nlls_iterations": n[1],
-                "ceres_cost": c[2], "nlls_cost": n[2], "cost_rel": (n[2] - c[2]) / c[2],
+                "ceres_cost": c[2], "nlls_cost": n[2], "nlls_initial_cost": n[4]["initial_cost"], "cost_rel": (n[2] - c[2]) / c[2],
                 "ceres_mb": statistics.median(r[3] for r in runs[fastest]),
                 "nlls_mb": statistics.median(r[3] for r in runs["nlls"]),
                 "nlls_build_s": statistics.median(r[4]["timings"]["build_s"] for r in runs["nlls"]),
                 "nlls_ns_per_obs_iter": poi,
                 "nlls_timings": n[4]["timings"],
+                "apex": None if "apex" not in runs else {
+                    "solve_s": med["apex"], "iterations": runs["apex"][0][1],
+                    "initial_cost": runs["apex"][0][2], "final_cost": runs["apex"][0][3]},
             })
             print(json.dumps(rows[-1]), flush=True)
     lines = [
@@ -149,6 +164,14 @@ def main():
         spread = max(per_obs_iter.values()) / min(per_obs_iter.values())
         notes.append(f"time per observation per iteration, largest / smallest over the sizes: {spread:.2f}")
     lines += ["", "- " + "; ".join(notes) + "." if notes else ""]
+    for r in rows:
+        if r.get("apex"):
+            a = r["apex"]
+            lines.append(
+                f"- apex-solver 1.5.0 (`bundle_adjustment --solver explicit`, its own reading of the "
+                f"file: initial cost {a['initial_cost']:.4g} against {r['nlls_initial_cost']:.4g} in the BAL "
+                f"model, so its costs are not comparable) on {r['size']}: {a['solve_s']:.3f} s, "
+                f"{a['iterations']} iterations, {a['solve_s'] / r['nlls_s']:.1f}× nlls' time.")
     table = "\n".join(lines)
     print(table)
     if args.update:

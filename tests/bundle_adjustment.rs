@@ -384,3 +384,36 @@ fn a_generated_bal_file_reaches_below_the_truth() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The cost is unchanged by a similarity of the world (7 directions): Gauss-Newton's normal
+/// equations are singular and it says so; Levenberg-Marquardt converges; the covariance of a
+/// gauge-free problem is refused, and with the gauge fixed (two cameras held) it is given.
+#[test]
+fn the_gauge_freedom_is_named_not_solved_through() {
+    let (_, start) = BalProblem::synthetic(6, 80, 4, 0.5, 12);
+    let mut gn = start.clone();
+    let fit = gn
+        .bundle_adjust(
+            &nlls::GaussNewton::new(Options::default()),
+            &BundleSettings::default(),
+        )
+        .unwrap();
+    assert_eq!(fit.solution.report.termination, nlls::Termination::RankDeficient);
+    assert!(fit.warnings.iter().any(|w| w.contains("similarity of the world")));
+    let mut lm = start.clone();
+    let fit = lm
+        .bundle_adjust(&solver(LinearSolver::Auto, 1), &BundleSettings::default())
+        .unwrap();
+    assert!(fit.solution.report.is_usable());
+    let mut blocks = lm.block_problem(&BundleSettings::default()).unwrap();
+    let point = blocks.points[3];
+    let err = blocks.problem.covariance(&[point]).unwrap_err();
+    assert!(err.to_string().contains("singular"), "{err}");
+    blocks.problem.set_constant(blocks.cameras[0]).unwrap();
+    blocks.problem.set_constant(blocks.cameras[3]).unwrap();
+    let cov = blocks.problem.covariance(&[point]).unwrap();
+    let se = cov.std_errors(point).unwrap();
+    // Half a pixel at a few hundred pixels of focal length, ~10 units away: millimetres to
+    // centimetres, finite and positive.
+    assert!(se.iter().all(|s| s.is_finite() && *s > 0.0 && *s < 1.0), "{se:?}");
+}

@@ -144,7 +144,8 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
         t.linear_solve.as_secs_f64(),
         t.residual.as_secs_f64(),
     );
-    let outliers = o.fit.solution.outlier_test();
+    // Residuals of a solve that did not converge say nothing about the observations.
+    let tested = r.is_usable().then(|| o.fit.solution.outlier_test());
     json!({
         "problem": "bal",
         "file": o.file,
@@ -175,11 +176,11 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
         "solve_seconds": o.solve_seconds,
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
-        "outlier_observations": outliers.rows,
-        "outlier_test": {
+        "outlier_observations": tested.as_ref().map(|t| t.rows.clone()),
+        "outlier_test": tested.as_ref().map(|t| json!({
             "family_rate": nlls::solvers::OUTLIER_FAMILY_RATE,
-            "sigma_px": outliers.sigma,
-        },
+            "sigma_px": t.sigma,
+        })),
         "warnings": warnings(o),
     })
 }
@@ -199,7 +200,6 @@ fn warnings(o: &BalOutcome) -> Vec<String> {
 pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
     let r = &o.fit.solution.report;
     let t = &r.timings;
-    let outliers = o.fit.solution.outlier_test();
     let mut s = format!(
         "bundle adjustment of {}: {} cameras, {} points, {} observations\n\
          solver {} / {} Jacobian / {} / loss {} / {} thread(s)\n\
@@ -232,25 +232,31 @@ pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
         o.load_seconds,
         total_seconds,
     );
-    let worst: Vec<String> = outliers
-        .rows
-        .iter()
-        .take(5)
-        .map(|&k| {
-            let ob = &o.bal.observations[k];
-            format!(
-                "{k} (camera {}, point {}: {:.2} px)",
-                ob.camera, ob.point, o.fit.solution.block_norms[k]
-            )
-        })
-        .collect();
-    s += &format!(
-        "outlier observations: {} (pixel noise σ̂ {:.3} px){}{}\n",
-        outliers.rows.len(),
-        outliers.sigma,
-        if worst.is_empty() { "" } else { ": " },
-        worst.join(", ")
-    );
+    if r.is_usable() {
+        let outliers = o.fit.solution.outlier_test();
+        let worst: Vec<String> = outliers
+            .rows
+            .iter()
+            .take(5)
+            .map(|&k| {
+                let ob = &o.bal.observations[k];
+                format!(
+                    "{k} (camera {}, point {}: {:.2} px)",
+                    ob.camera, ob.point, o.fit.solution.block_norms[k]
+                )
+            })
+            .collect();
+        s += &format!(
+            "outlier observations: {} (χ² test, 1 % false alarms per file; pixel noise σ̂ {:.3} \
+             px){}{}\n",
+            outliers.rows.len(),
+            outliers.sigma,
+            if worst.is_empty() { "" } else { ": " },
+            worst.join(", ")
+        );
+    } else {
+        s += "outlier observations: not tested (the solve did not converge)\n";
+    }
     for w in warnings(o) {
         s += &format!("warning: {w}\n");
     }

@@ -302,13 +302,23 @@ impl BalProblem {
             .cost()
             .map_err(|e| FitError::Solve(nlls_solvers::Error::InitialEvaluation(e)))?;
         let m = self.observations.len() as f64;
+        let mut warnings = self.warnings();
+        if solution.report.termination == nlls_solvers::Termination::RankDeficient {
+            warnings.push(
+                "the normal equations are singular: the cost of a bundle adjustment does not \
+                 change under a similarity of the world (7 directions: rotation, translation, \
+                 scale), which Levenberg-Marquardt's damping handles and Gauss-Newton cannot; \
+                 use Levenberg-Marquardt, or hold cameras constant to fix the gauge"
+                    .into(),
+            );
+        }
         Ok(BundleFit {
             solution,
             initial_cost,
             final_cost,
             initial_rms_px: (2.0 * initial_cost / m).sqrt(),
             rms_px: (2.0 * final_cost / m).sqrt(),
-            warnings: self.warnings(),
+            warnings,
             build_seconds,
         })
     }
