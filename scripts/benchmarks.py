@@ -99,15 +99,20 @@ def replace(text, name, body):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--no-run", action="store_true", help="use the last criterion results")
+    ap.add_argument("--only", choices=["blocks", "bal-bench"], help="one section (and its bench)")
     args = ap.parse_args()
     if not args.no_run:
-        subprocess.run(["cargo", "bench", "--bench", "blocks"], cwd=ROOT, check=True)
-        subprocess.run(["cargo", "bench", "--bench", "bundle_adjustment"], cwd=ROOT, check=True)
+        if args.only in (None, "blocks"):
+            subprocess.run(["cargo", "bench", "--bench", "blocks"], cwd=ROOT, check=True)
+        if args.only in (None, "bal-bench"):
+            subprocess.run(["cargo", "bench", "--bench", "bundle_adjustment"], cwd=ROOT, check=True)
     path = os.path.join(ROOT, "BENCHMARKS.md")
     with open(path) as f:
         text = f.read()
-    text = replace(text, "blocks", blocks_section())
-    text = replace(text, "bal-bench", bundle_section())
+    if args.only in (None, "blocks"):
+        text = replace(text, "blocks", blocks_section())
+    if args.only in (None, "bal-bench"):
+        text = replace(text, "bal-bench", bundle_section())
     with open(path, "w") as f:
         f.write(text)
     print(f"wrote {path}")

@@ -8,7 +8,7 @@ release build of nlls (`cargo build --release`). Then
                                    [--data /tmp/nlls-bal] [--update BENCHMARKS.md]
 
 generates the standard sizes of shared/bench/BAL.md with make_bal.py (seed 1) where they are
-missing, then for each size and thread count runs, in alternation for `--rounds` rounds, Ceres
+missing, then for each size runs `--rounds` rounds, each round every thread count in turn: Ceres
 with each of its Schur solvers (DENSE_SCHUR only up to 250 cameras) and `nlls fit bal --json`
 (its own choice of linear solver), each in a fresh process under /usr/bin/time for the peak
 memory. It prints one row per size and thread count: median solve times (the solver call:
@@ -97,9 +97,13 @@ def main():
         path = ensure(size, args.data)
         cams = SIZES[size][0]
         ceres_solvers = ["DENSE_SCHUR", "SPARSE_SCHUR"] if cams <= 250 else ["SPARSE_SCHUR"]
-        for threads in [int(t) for t in args.threads.split(",")]:
-            runs = {name: [] for name in ceres_solvers + ["nlls"]}
-            for _ in range(args.rounds):
+        thread_counts = [int(t) for t in args.threads.split(",")]
+        all_runs = {t: {name: [] for name in ceres_solvers + ["nlls"]} for t in thread_counts}
+        # Rounds outermost, thread counts and solvers inside: every ratio compares runs made
+        # minutes apart at most, whatever the machine's load does over the sweep.
+        for _ in range(args.rounds):
+            for threads in thread_counts:
+                runs = all_runs[threads]
                 for ls in ceres_solvers:
                     out, mb = timed([args.ceres, "--bal", path, "--linear_solver", ls,
                                      "--threads", str(threads)])
@@ -108,6 +112,8 @@ def main():
                 out, mb = timed([args.nlls, "fit", "bal", path, "--json", "--threads", str(threads)])
                 j = json.loads(out)
                 runs["nlls"].append((j["solver_seconds"], j["iterations"], j["final_cost"], mb, j))
+        for threads in thread_counts:
+            runs = all_runs[threads]
             if args.apex and threads == 1 and cams <= 250:
                 runs["apex"] = [apex_run(args.apex, path) + (0.0, None) for _ in range(args.rounds)]
             med = {k: statistics.median(r[0] for r in v) for k, v in runs.items()}

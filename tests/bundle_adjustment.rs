@@ -398,8 +398,15 @@ fn the_gauge_freedom_is_named_not_solved_through() {
             &BundleSettings::default(),
         )
         .unwrap();
-    assert_eq!(fit.solution.report.termination, nlls::Termination::RankDeficient);
-    assert!(fit.warnings.iter().any(|w| w.contains("similarity of the world")));
+    assert_eq!(
+        fit.solution.report.termination,
+        nlls::Termination::RankDeficient
+    );
+    assert!(
+        fit.warnings
+            .iter()
+            .any(|w| w.contains("similarity of the world"))
+    );
     let mut lm = start.clone();
     let fit = lm
         .bundle_adjust(&solver(LinearSolver::Auto, 1), &BundleSettings::default())
@@ -415,5 +422,8 @@ fn the_gauge_freedom_is_named_not_solved_through() {
     let se = cov.std_errors(point).unwrap();
     // Half a pixel at a few hundred pixels of focal length, ~10 units away: millimetres to
     // centimetres, finite and positive.
-    assert!(se.iter().all(|s| s.is_finite() && *s > 0.0 && *s < 1.0), "{se:?}");
+    assert!(
+        se.iter().all(|s| s.is_finite() && *s > 0.0 && *s < 1.0),
+        "{se:?}"
+    );
 }

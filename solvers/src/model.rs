@@ -28,6 +28,20 @@ impl Model {
         }
     }
 
+    /// Residual norms and the gradient `Jᵀr` at `x`, for the report at the solution: the
+    /// block model skips the products only a step needs (`EᵀE`, `FᵀF`). Returns the cost.
+    pub(crate) fn linearize_gradient(
+        &mut self,
+        pass: &mut dyn Pass,
+        x: &[f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        match self {
+            Model::Dense(m) => m.linearize(pass, x, squared_norms),
+            Model::Blocks(m) => m.linearize_gradient(pass, x, squared_norms),
+        }
+    }
+
     /// `Jᵀr`.
     pub(crate) fn gradient(&self) -> &[f64] {
         match self {

@@ -222,6 +222,19 @@ impl Context<'_> {
         r
     }
 
+    /// Residual norms and gradient at the current `x`, for the report (no step can be solved
+    /// from it); returns the cost there.
+    pub(crate) fn linearize_gradient(&mut self) -> Result<f64, EvalError> {
+        let t = Instant::now();
+        let r = self
+            .model
+            .linearize_gradient(self.pass.as_mut(), &self.x, &mut self.block_norms);
+        self.timings.jacobian += t.elapsed();
+        self.jacobian_evaluations += 1;
+        self.linearized_at_x = false;
+        r
+    }
+
     /// Linearizes at `x` unless that is done already (an accepted speculative trial).
     pub(crate) fn ensure_linearized(&mut self) -> Result<f64, EvalError> {
         if self.linearized_at_x {
@@ -539,10 +552,16 @@ pub(crate) fn drive(
     let initial_cost = ctx.cost;
     let initial_gradient_max_norm = ctx.gradient_max_norm();
     let termination = iterate(&mut ctx);
-    // Analyse at the returned point: relinearize if the last accepted step moved it.
+    // Analyse at the returned point: relinearize if the last accepted step moved it (beyond
+    // the dense analysis, only the residual norms and the gradient are needed there).
     if !ctx.linearized_at_x {
-        ctx.linearize()
-            .map_err(|e| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}")))?;
+        let at_solution =
+            |e: EvalError| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}"));
+        if n > analysis_max {
+            ctx.linearize_gradient().map_err(at_solution)?;
+        } else {
+            ctx.linearize().map_err(at_solution)?;
+        }
     }
     let (conditioning, covariance) = match &ctx.model {
         _ if n > analysis_max => (None, None),

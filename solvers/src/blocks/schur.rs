@@ -519,6 +519,28 @@ impl SchurModel {
         Ok(cost)
     }
 
+    /// The residuals, Jacobian and gradient `Jᵀr` at `x` without the products of a step (the
+    /// model cannot solve a step until the next [`SchurModel::linearize`]); returns the cost.
+    pub(crate) fn linearize_gradient(
+        &mut self,
+        pass: &mut dyn Pass,
+        x: &[f64],
+        squared_norms: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        self.solved_damping = None;
+        let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
+        let l = &*self.layout;
+        self.g.fill(0.0);
+        for b in 0..l.num_residual_blocks() {
+            for &(p, c) in l.blocks(b) {
+                if let Some(t) = &l.tangent[p] {
+                    add_gradient(&self.lin, l, b, c, &mut self.g[t.clone()]);
+                }
+            }
+        }
+        Ok(cost)
+    }
+
     /// `diag(JᵀJ)`.
     pub(crate) fn diagonal(&self, out: &mut [f64]) {
         out.copy_from_slice(&self.diag);
