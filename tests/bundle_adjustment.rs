@@ -427,3 +427,23 @@ fn the_gauge_freedom_is_named_not_solved_through() {
         "{se:?}"
     );
 }
+
+/// Enough cameras for the Schur complement's S blocks to split over two threads, enough
+/// observations for the passes: the same bits on one and on two threads.
+#[test]
+fn two_threads_give_the_same_bits() {
+    let (_, start) = BalProblem::synthetic(120, 3000, 5, 0.5, 13);
+    let run = |threads| {
+        let mut bal = start.clone();
+        let fit = bal
+            .bundle_adjust(
+                &solver(LinearSolver::SparseSchur, threads),
+                &BundleSettings::default(),
+            )
+            .unwrap();
+        (fit.solution.report.final_cost, bal)
+    };
+    let ((c1, b1), (c2, b2)) = (run(1), run(2));
+    assert_eq!(c1.to_bits(), c2.to_bits());
+    assert_eq!(b1, b2);
+}

@@ -578,88 +578,98 @@ impl SchurModel {
         }
         // S = H + μD_f − Σ W_iᵀ Y_j and rhs = g_f − Σ Y_fᵀ g_e, with W made from the Jacobian
         // and Y = A⁻¹ W once per eliminated block (not once per pair of its f blocks), used
-        // while in cache. Each thread owns a range of S blocks (and the rhs of the f blocks
-        // whose diagonal block it owns) and walks the eliminated blocks in order, so every sum
-        // has the same order whatever the number of threads.
-        let s_ranges = split(self.s_blocks.len(), self.threads, 256);
-        let (s_blocks, e_pairs, f_tangent, f_offset, e_blocks, slots) = (
-            &self.s_blocks,
-            &self.e_pairs,
-            &self.f_tangent,
-            &self.f_offset,
-            &self.e_blocks,
-            &self.slots,
-        );
-        let (h_values, a_inverse, g) = (&self.h_values, &self.a_inverse, &self.g);
-        let (l, lin, slot_terms, starts) = (
-            &*self.layout,
-            &self.lin,
-            &self.slot_terms,
-            &self.slot_term_start,
-        );
+        // while in cache. Every sum has the same order whatever the number of threads.
+        let parts = EliminationParts {
+            s_blocks: &self.s_blocks,
+            e_pairs: &self.e_pairs,
+            f_tangent: &self.f_tangent,
+            f_offset: &self.f_offset,
+            slots: &self.slots,
+            a_inverse: &self.a_inverse,
+            g: &self.g,
+            layout: &self.layout,
+            lin: &self.lin,
+            slot_terms: &self.slot_terms,
+            starts: &self.slot_term_start,
+        };
+        let (e_blocks, h_values, f_tangent) = (&self.e_blocks, &self.h_values, &self.f_tangent);
         let nf = self.nf;
-        let offsets = &self.s_block_offsets;
-        let partial_rhs = on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
-            let base = offsets[range.start];
-            for s in &s_blocks[range.clone()] {
-                let tr = f_tangent[s.row].len();
-                let v = &mut out[s.values.start - base..s.values.end - base];
-                v.copy_from_slice(&h_values[s.values.clone()]);
-                if s.row == s.col {
-                    let t0 = f_tangent[s.row].start;
-                    for k in 0..tr {
-                        v[k * tr + k] += mu * d[t0 + k];
-                    }
+        let s_len = self.s_values.len();
+        let damp = |values: &mut [f64], s: &SBlock| {
+            if s.row == s.col {
+                let (t0, tr) = (f_tangent[s.row].start, f_tangent[s.row].len());
+                for k in 0..tr {
+                    values[k * tr + k] += mu * d[t0 + k];
                 }
             }
-            let mut rhs = vec![0.0; nf];
-            let (mut w, mut y) = (Vec::new(), Vec::new());
-            for (k, e) in e_blocks.iter().enumerate() {
-                let pairs = &e_pairs[e.pairs.clone()];
-                if !pairs.iter().any(|p| range.contains(&(p[2] as usize))) {
-                    continue;
-                }
-                let te = e.tangent.len();
-                fill_w(
-                    l,
-                    lin,
-                    e,
-                    slots,
-                    &slot_terms[starts[k]..starts[k + 1]],
-                    &mut w,
-                );
-                let ainv = &a_inverse[e.square.clone()];
-                y.clear();
-                y.resize(w.len(), 0.0);
-                for (_, sw) in &slots[e.slots.clone()] {
-                    let tf = sw.len() / te;
-                    let at = sw.start - e.w.start..sw.end - e.w.start;
-                    left_multiply(ainv, &w[at.clone()], (te, tf), &mut y[at]);
-                }
-                let ge = &g[e.tangent.clone()];
-                for &[si, sj, sb] in pairs {
-                    let sb = sb as usize;
-                    if !range.contains(&sb) {
-                        continue;
-                    }
-                    let s = &s_blocks[sb];
-                    let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                    let wi = &slots[si as usize].1;
-                    let wi = &w[wi.start - e.w.start..wi.end - e.w.start];
-                    let wj = &slots[sj as usize].1;
-                    let yj = &y[wj.start - e.w.start..wj.end - e.w.start];
-                    let v = &mut out[s.values.start - base..s.values.end - base];
-                    sub_wt_y(wi, yj, (te, tr, tc), v);
-                    if si == sj {
-                        let o = f_offset[s.row];
-                        for c in 0..tc {
-                            rhs[o + c] += (0..te).map(|p| yj[p * tc + c] * ge[p]).sum::<f64>();
+        };
+        let partial_rhs = if s_len + nf <= FEW_S_VALUES {
+            // Few S values (one block of shared intrinsics): fixed chunks of eliminated blocks,
+            // each summing into its own copy of S and rhs, added in chunk order.
+            let chunks = e_blocks.len().div_ceil(E_CHUNK);
+            let size = s_len + nf;
+            let offsets: Vec<usize> = (0..=chunks).map(|c| c * size).collect();
+            let mut partials = vec![0.0; chunks * size];
+            on_items(
+                &split(chunks, self.threads, 1),
+                &offsets,
+                &mut partials,
+                |range, out| {
+                    let base = offsets[range.start];
+                    let (mut w, mut y) = (Vec::new(), Vec::new());
+                    for c in range {
+                        let (sv, rhs) =
+                            out[offsets[c] - base..offsets[c + 1] - base].split_at_mut(s_len);
+                        let ks = c * E_CHUNK..((c + 1) * E_CHUNK).min(e_blocks.len());
+                        for k in ks {
+                            parts.eliminate(k, &e_blocks[k], |_| true, sv, 0, rhs, &mut w, &mut y);
                         }
                     }
+                },
+            );
+            self.s_values.copy_from_slice(h_values);
+            for s in &self.s_blocks {
+                damp(&mut self.s_values[s.values.clone()], s);
+            }
+            let mut rhs = vec![0.0; nf];
+            for part in partials.chunks_exact(size) {
+                let (sv, r) = part.split_at(s_len);
+                for (a, b) in self.s_values.iter_mut().zip(sv) {
+                    *a += b;
+                }
+                for (a, b) in rhs.iter_mut().zip(r) {
+                    *a += b;
                 }
             }
-            rhs
-        });
+            vec![rhs]
+        } else {
+            // Many S blocks: each thread owns a range of them (and the rhs of the f blocks
+            // whose diagonal block it owns) and walks the eliminated blocks in order.
+            let s_ranges = split(self.s_blocks.len(), self.threads, 256);
+            let offsets = &self.s_block_offsets;
+            let s_blocks = &self.s_blocks;
+            on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
+                let base = offsets[range.start];
+                for s in &s_blocks[range.clone()] {
+                    let v = &mut out[s.values.start - base..s.values.end - base];
+                    v.copy_from_slice(&h_values[s.values.clone()]);
+                    damp(v, s);
+                }
+                let mut rhs = vec![0.0; nf];
+                let (mut w, mut y) = (Vec::new(), Vec::new());
+                for (k, e) in e_blocks.iter().enumerate() {
+                    let owns = |sb: usize| range.contains(&sb);
+                    if !parts.e_pairs[e.pairs.clone()]
+                        .iter()
+                        .any(|p| owns(p[2] as usize))
+                    {
+                        continue;
+                    }
+                    parts.eliminate(k, e, owns, out, base, &mut rhs, &mut w, &mut y);
+                }
+                rhs
+            })
+        };
         // S δf = −rhs, rhs = g_f − Σ Yᵀ g_e (each f block's sum made by one thread).
         for (f, t) in self.f_tangent.iter().enumerate() {
             let o = self.f_offset[f];
@@ -860,6 +870,80 @@ impl SchurModel {
             },
         );
         -lin - 0.5 * sums.iter().sum::<f64>()
+    }
+}
+
+/// Below this many values of `S` and `rhs` together, the Schur complement is summed in fixed
+/// chunks of eliminated blocks with a copy of `S` each (so that one shared block still
+/// spreads over threads); above, each thread owns S blocks.
+const FEW_S_VALUES: usize = 4096;
+/// Eliminated blocks per chunk on that path.
+const E_CHUNK: usize = 64;
+
+/// What eliminating one block needs to read.
+struct EliminationParts<'a> {
+    s_blocks: &'a [SBlock],
+    e_pairs: &'a [[u32; 3]],
+    f_tangent: &'a [Range<usize>],
+    f_offset: &'a [usize],
+    slots: &'a [(usize, Range<usize>)],
+    a_inverse: &'a [f64],
+    g: &'a [f64],
+    layout: &'a Layout,
+    lin: &'a Linearization,
+    slot_terms: &'a [(u32, u32, u16, u16)],
+    starts: &'a [usize],
+}
+
+impl EliminationParts<'_> {
+    /// Eliminated block `k`'s terms: `−W_iᵀ Y_j` into the S blocks `owns` accepts (their
+    /// values at `s.values − s_base` in `s_out`), and `Y_fᵀ g_e` into `rhs` for the f blocks
+    /// whose diagonal block it accepts.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn eliminate(
+        &self,
+        k: usize,
+        e: &EBlock,
+        owns: impl Fn(usize) -> bool,
+        s_out: &mut [f64],
+        s_base: usize,
+        rhs: &mut [f64],
+        w: &mut Vec<f64>,
+        y: &mut Vec<f64>,
+    ) {
+        let te = e.tangent.len();
+        let terms = &self.slot_terms[self.starts[k]..self.starts[k + 1]];
+        fill_w(self.layout, self.lin, e, self.slots, terms, w);
+        let ainv = &self.a_inverse[e.square.clone()];
+        y.clear();
+        y.resize(w.len(), 0.0);
+        for (_, sw) in &self.slots[e.slots.clone()] {
+            let tf = sw.len() / te;
+            let at = sw.start - e.w.start..sw.end - e.w.start;
+            left_multiply(ainv, &w[at.clone()], (te, tf), &mut y[at]);
+        }
+        let ge = &self.g[e.tangent.clone()];
+        for &[si, sj, sb] in &self.e_pairs[e.pairs.clone()] {
+            let sb = sb as usize;
+            if !owns(sb) {
+                continue;
+            }
+            let s = &self.s_blocks[sb];
+            let (tr, tc) = (self.f_tangent[s.row].len(), self.f_tangent[s.col].len());
+            let wi = &self.slots[si as usize].1;
+            let wi = &w[wi.start - e.w.start..wi.end - e.w.start];
+            let wj = &self.slots[sj as usize].1;
+            let yj = &y[wj.start - e.w.start..wj.end - e.w.start];
+            let v = &mut s_out[s.values.start - s_base..s.values.end - s_base];
+            sub_wt_y(wi, yj, (te, tr, tc), v);
+            if si == sj {
+                let o = self.f_offset[s.row];
+                for c in 0..tc {
+                    rhs[o + c] += (0..te).map(|p| yj[p * tc + c] * ge[p]).sum::<f64>();
+                }
+            }
+        }
     }
 }
 
