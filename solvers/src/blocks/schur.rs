@@ -21,9 +21,36 @@ use crate::pass::Pass;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
 use faer::{MatMut, MatRef, Par};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 use std::ops::Range;
 use std::sync::Arc;
+
+/// A map keyed by pairs of block indices. The structure is built once per solve from millions
+/// of such keys; a multiply-and-rotate hash of the two integers is enough for them, and
+/// several times cheaper than the default DoS-resistant one.
+type PairMap<V> = HashMap<(usize, usize), V, BuildHasherDefault<PairHasher>>;
+
+/// The hasher of [`PairMap`]: `h = (rotl(h, 5) ^ v) · K` per integer written.
+#[derive(Default)]
+struct PairHasher(u64);
+
+impl Hasher for PairHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+}
 
 /// How the reduced system `S δf = −rhs` is solved.
 pub(crate) enum Reduced {
@@ -168,9 +195,10 @@ impl SchurModel {
         let mut slot_terms = Vec::new();
         let mut slot_term_start = vec![0];
         let (mut w_len, mut sq_len) = (0, 0);
-        let mut pairs: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
+        let mut pairs: PairMap<Vec<usize>> = PairMap::default();
         // The S blocks that eliminated blocks couple: (row f block, column f block).
-        let mut e_keys: std::collections::HashSet<(usize, usize)> = Default::default();
+        let mut e_keys: HashSet<(usize, usize), BuildHasherDefault<PairHasher>> =
+            Default::default();
         for (k, &p) in eliminated.iter().enumerate() {
             let te = l.tangent_size[p];
             let tangent = l.tangent[p]
@@ -269,8 +297,7 @@ impl SchurModel {
             s_block_offsets.push(v);
         }
         drop(e_keys);
-        let index: HashMap<(usize, usize), usize> =
-            keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+        let index: PairMap<usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
         let mut e_pairs = Vec::new();
         for e in &mut e_blocks {
             let p0 = e_pairs.len();
