@@ -266,20 +266,9 @@ pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
 /// `--report DIR`: report.json (the JSON plus per-observation residuals and the iterations),
 /// cost.svg and residual_histogram.svg.
 pub fn write_report(dir: &Path, o: &BalOutcome, total_seconds: f64) -> Result<(), CliError> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| CliError::BadInput(format!("{}: cannot create: {e}", dir.display())))?;
     let mut doc = json(o, total_seconds);
     doc["observation_residuals_px"] = json!(o.fit.solution.block_norms);
-    doc["iteration_records"] = super::plots::iterations_json(&o.fit.solution.report);
-    let write_file = |name: &str, text: &str| {
-        std::fs::write(dir.join(name), text).map_err(|e| {
-            CliError::Failed(format!("{}: cannot write: {e}", dir.join(name).display()))
-        })
-    };
-    write_file(
-        "report.json",
-        &serde_json::to_string_pretty(&doc).expect("JSON"),
-    )?;
+    let write_file = super::plots::start_report(dir, doc, &o.fit.solution.report)?;
     write_file(
         "cost.svg",
         &super::plots::cost_plot(&o.fit.solution.report)?,

@@ -15,14 +15,17 @@ fn plot_error(e: impl std::fmt::Display) -> CliError {
     CliError::Failed(format!("cannot draw the report: {e}"))
 }
 
-/// Writes the report folder.
-pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError> {
+/// Creates the report folder, writes `doc` with the iteration records as report.json, and
+/// returns the writer of the folder's other files.
+pub fn start_report<'a>(
+    dir: &'a Path,
+    mut doc: serde_json::Value,
+    report: &Report,
+) -> Result<impl Fn(&str, &str) -> Result<(), CliError> + 'a, CliError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::BadInput(format!("{}: cannot create: {e}", dir.display())))?;
-    let mut doc = output::json(o, total_seconds);
-    doc["row_residuals"] = json!(o.solution.block_norms);
-    doc["iteration_records"] = iterations_json(&o.solution.report);
-    let write_file = |name: &str, text: &str| {
+    doc["iteration_records"] = iterations_json(report);
+    let write_file = move |name: &str, text: &str| {
         std::fs::write(dir.join(name), text).map_err(|e| {
             CliError::Failed(format!("{}: cannot write: {e}", dir.join(name).display()))
         })
@@ -31,6 +34,14 @@ pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError
         "report.json",
         &serde_json::to_string_pretty(&doc).expect("JSON"),
     )?;
+    Ok(write_file)
+}
+
+/// Writes the report folder.
+pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError> {
+    let mut doc = output::json(o, total_seconds);
+    doc["row_residuals"] = json!(o.solution.block_norms);
+    let write_file = start_report(dir, doc, &o.solution.report)?;
     let outliers = o.solution.outlier_rows();
     write_file("cost.svg", &cost_plot(&o.solution.report)?)?;
     write_file(

@@ -37,19 +37,15 @@ impl BalProblem {
                 z.transpose(),
             ]));
             let r = Rotation3::from_scaled_axis(rng.gauss3(0.035)) * look;
-            let t = -(r * centre);
-            let w = r.scaled_axis();
-            cams.push([
-                w.x,
-                w.y,
-                w.z,
-                t.x,
-                t.y,
-                t.z,
-                rng.uniform(500.0, 1000.0),
-                rng.uniform(-0.08, 0.02),
-                rng.uniform(-0.005, 0.005),
-            ]);
+            cams.push(camera(
+                &r,
+                &centre,
+                [
+                    rng.uniform(500.0, 1000.0),
+                    rng.uniform(-0.08, 0.02),
+                    rng.uniform(-0.005, 0.005),
+                ],
+            ));
         }
         let mut pts = Vec::with_capacity(points);
         let mut observations = Vec::with_capacity(points * track);
@@ -85,19 +81,7 @@ impl BalProblem {
             let t = Vector3::new(c[3], c[4], c[5]);
             let centre = -(r.inverse() * t) + rng.gauss3(0.01 * radius);
             let r = Rotation3::from_scaled_axis(rng.gauss3(1f64.to_radians())) * r;
-            let t = -(r * centre);
-            let w = r.scaled_axis();
-            *c = [
-                w.x,
-                w.y,
-                w.z,
-                t.x,
-                t.y,
-                t.z,
-                c[6] * (1.0 + 0.02 * rng.gauss()),
-                0.0,
-                0.0,
-            ];
+            *c = camera(&r, &centre, [c[6] * (1.0 + 0.02 * rng.gauss()), 0.0, 0.0]);
         }
         for p in &mut start.points {
             let d = rng.gauss3(0.01 * radius);
@@ -105,4 +89,12 @@ impl BalProblem {
         }
         (truth, start)
     }
+}
+
+/// The BAL camera `[ω, t, f, k1, k2]` with world → camera rotation `r`, its centre in the
+/// world and `(f, k1, k2)`: `t = −r · centre`.
+fn camera(r: &Rotation3<f64>, centre: &Vector3<f64>, fk: [f64; 3]) -> [f64; 9] {
+    let t = -(r * centre);
+    let w = r.scaled_axis();
+    [w.x, w.y, w.z, t.x, t.y, t.z, fk[0], fk[1], fk[2]]
 }
