@@ -67,6 +67,9 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
     if args.kind == cli::fit::Kind::Bal {
         return fit_bal(args, start);
     }
+    if args.kind == cli::fit::Kind::Camera {
+        return fit_camera(args, start);
+    }
     let outcome = cli::fit::run(args)?;
     let total = start.elapsed().as_secs_f64();
     if let Some(dir) = &args.report {
@@ -96,6 +99,27 @@ fn fit_bal(args: &FitArgs, start: Instant) -> Result<(), CliError> {
         println!("{}", cli::bal::json(&outcome, total));
     } else {
         print!("{}", cli::bal::human(&outcome, total));
+    }
+    let report = &outcome.fit.solution.report;
+    if !report.is_usable() {
+        return Err(CliError::Failed(format!(
+            "{} (the estimate above is not usable)",
+            report.termination
+        )));
+    }
+    Ok(())
+}
+
+fn fit_camera(args: &FitArgs, start: Instant) -> Result<(), CliError> {
+    let outcome = cli::camera::run(args)?;
+    let total = start.elapsed().as_secs_f64();
+    if let Some(dir) = &args.report {
+        cli::camera::write_report(dir, &outcome, total)?;
+    }
+    if args.json {
+        println!("{}", cli::camera::json(&outcome, total));
+    } else {
+        print!("{}", cli::camera::human(&outcome, total));
     }
     let report = &outcome.fit.solution.report;
     if !report.is_usable() {

@@ -602,3 +602,119 @@ fn bal_bad_input_exits_2_with_the_line() {
     assert_eq!(out.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A generated calibration set in the `camera` format.
+fn write_camera(path: &Path, views: usize, seed: u64) -> nlls::problems::camera::CameraTruth {
+    let (data, truth) =
+        nlls::problems::camera::CameraData::synthetic_with_truth(views, [9, 6], 0.2, seed);
+    let mut text = String::from("view,x,y,z,u,v\n");
+    for c in data.corners() {
+        text += &format!(
+            "{},{:?},{:?},{:?},{:?},{:?}\n",
+            data.view_ids()[c.view],
+            c.t_p[0],
+            c.t_p[1],
+            c.t_p[2],
+            c.uv[0],
+            c.uv[1]
+        );
+    }
+    std::fs::write(path, text).unwrap();
+    truth
+}
+
+#[test]
+fn camera_fit_json_feeds_back_as_init_and_writes_a_report() {
+    let dir = temp_dir("camera");
+    let file = dir.join("camera.csv");
+    let truth = write_camera(&file, 12, 3);
+    let report = dir.join("report");
+    let out = nlls(&[
+        "fit",
+        "camera",
+        file.to_str().unwrap(),
+        "--image-size",
+        "1280x1024",
+        "--fix",
+        "k3",
+        "--json",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let est = &v["estimate"]["camera"];
+    let se = &v["std_errors"]["camera"];
+    for (key, t) in [("fx", truth.intrinsics.fx), ("cy", truth.intrinsics.cy)] {
+        let (e, s) = (est[key].as_f64().unwrap(), se[key].as_f64().unwrap());
+        assert!((e - t).abs() < 4.0 * s, "{key}: {e} vs {t} ± {s}");
+    }
+    assert_eq!(est["k3"].as_f64(), Some(0.0));
+    assert_eq!(v["fixed"], serde_json::json!(["k3"]));
+    assert_eq!(v["estimate"]["c_T_t"].as_array().unwrap().len(), 12);
+    assert_eq!(v["view_rms_px"].as_array().unwrap().len(), 12);
+    for svg in ["cost.svg", "residual_vectors.svg", "view_rms.svg"] {
+        let text = std::fs::read_to_string(report.join(svg)).unwrap();
+        roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{svg}: {e}"));
+    }
+    // The estimate as the next run's start: it is already the minimum.
+    let init = dir.join("init.json");
+    std::fs::write(&init, v["estimate"].to_string()).unwrap();
+    let out = nlls(&[
+        "fit",
+        "camera",
+        file.to_str().unwrap(),
+        "--init",
+        init.to_str().unwrap(),
+        "--fix",
+        "k3",
+        "--json",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let w: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (a, b) = (v["rms_px"].as_f64().unwrap(), w["rms_px"].as_f64().unwrap());
+    assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+    assert_eq!(w["image_size"], serde_json::json!([1280, 1024]));
+}
+
+#[test]
+fn camera_bad_input_exits_2_with_the_line() {
+    let dir = temp_dir("camera-bad");
+    let file = dir.join("bad.csv");
+    std::fs::write(
+        &file,
+        "view,x,y,z,u,v\n0,0,0,0,1,1\n0,1,0,0,2,1\n1.5,0,0,0,1,1\n",
+    )
+    .unwrap();
+    let out = nlls(&["fit", "camera", file.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains(&format!("{}:4:", file.display())), "{err}");
+    let good = dir.join("good.csv");
+    write_camera(&good, 4, 1);
+    for args in [
+        vec!["--fix", "k4"],
+        vec!["--image-size", "1280"],
+        vec!["--jacobian", "numeric"],
+        vec!["--marker", "0,0,0"],
+    ] {
+        let mut all = vec!["fit", "camera", good.to_str().unwrap()];
+        all.extend(args.iter());
+        let out = nlls(&all);
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+    }
+    let csv = dir.join("plane.csv");
+    std::fs::write(&csv, "x,y,z\n0,0,0\n1,0,0\n0,1,0\n1,1,0.001\n").unwrap();
+    let out = nlls(&["fit", "plane", csv.to_str().unwrap(), "--fix", "k3"]);
+    assert_eq!(out.status.code(), Some(2));
+}

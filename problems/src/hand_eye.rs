@@ -102,7 +102,7 @@ impl HandEye {
     /// Reads the CSV format from any reader; `name` names it in errors.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
         let (mut arm, mut c_p) = (Vec::new(), Vec::new());
-        let convert = |r: [f64; 10]| {
+        let convert = |r: [f64; 10], _line: usize| {
             let q = Quaternion::new(r[3], r[4], r[5], r[6]);
             let norm = q.norm();
             if (norm - 1.0).abs() > 1e-3 {

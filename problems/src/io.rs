@@ -93,11 +93,18 @@ pub fn read_rows_from<R: std::io::Read, const N: usize>(
     columns: [&str; N],
 ) -> Result<Vec<[f64; N]>, DataError> {
     let mut rows = Vec::new();
-    for_each_part(reader, name, columns, Ok, |part| rows.extend(part))?;
+    for_each_part(
+        reader,
+        name,
+        columns,
+        |r, _| Ok(r),
+        |part| rows.extend(part),
+    )?;
     Ok(rows)
 }
 
-/// Reads the rows of a CSV source, converts each with `convert` and hands the results to `sink`
+/// Reads the rows of a CSV source, converts each with `convert` (given the row's values in the
+/// order of `columns` and its 1-based line) and hands the results to `sink`
 /// a run at a time, in file order, as soon as they are ready, so the caller can store them as
 /// it likes without a second copy. An `Err(message)` from `convert` becomes a [`DataError`] at
 /// that row's line.
@@ -116,7 +123,7 @@ pub fn for_each_part<R, T, F, S, const N: usize>(
 where
     R: std::io::Read,
     T: Send,
-    F: Fn([f64; N]) -> Result<T, String> + Sync,
+    F: Fn([f64; N], usize) -> Result<T, String> + Sync,
     S: FnMut(Vec<T>),
 {
     use std::io::BufRead;
@@ -194,7 +201,7 @@ fn parse_in_parallel<R, T, F, const N: usize>(
 where
     R: std::io::BufRead,
     T: Send,
-    F: Fn([f64; N]) -> Result<T, String> + Sync,
+    F: Fn([f64; N], usize) -> Result<T, String> + Sync,
 {
     use std::collections::BTreeMap;
     use std::sync::{Mutex, mpsc};
@@ -366,7 +373,7 @@ fn parse_chunk<T, F, const N: usize>(
     l: &Layout<'_, N, F>,
 ) -> Result<Vec<T>, DataError>
 where
-    F: Fn([f64; N]) -> Result<T, String>,
+    F: Fn([f64; N], usize) -> Result<T, String>,
 {
     let bytes = chunk.bytes.as_slice();
     let mut rows = Vec::with_capacity(bytes.len() / (12 * N).max(1));
@@ -385,7 +392,7 @@ where
             |f: &[&[u8]]| f.len() <= 1 && f.first().is_none_or(|f| f.trim_ascii().is_empty());
         if parse_plain_line(text, &mut values) {
             let row = std::array::from_fn(|k| values[l.order[k]]);
-            rows.push((l.convert)(row).map_err(|m| DataError::at(l.name, Some(line), m))?);
+            rows.push((l.convert)(row, line).map_err(|m| DataError::at(l.name, Some(line), m))?);
         } else if memchr::memchr2(b'"', b'\r', text).is_none() {
             fields.clear();
             let mut from = 0;
@@ -459,7 +466,7 @@ fn parse_fields<T, F, const N: usize>(
     line: usize,
 ) -> Result<T, DataError>
 where
-    F: Fn([f64; N]) -> Result<T, String>,
+    F: Fn([f64; N], usize) -> Result<T, String>,
 {
     if fields.len() != l.fields {
         return Err(DataError::at(
@@ -499,7 +506,7 @@ where
         }
         row[k] = v;
     }
-    (l.convert)(row).map_err(|m| DataError::at(l.name, Some(line), m))
+    (l.convert)(row, line).map_err(|m| DataError::at(l.name, Some(line), m))
 }
 
 #[cfg(test)]

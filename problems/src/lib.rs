@@ -10,6 +10,8 @@
 //! - [`registration`]: `a_p = aTb · b_p`.
 //! - [`hand_eye`]: `c_p = cTarm · armTh · h_p`, ver.1 (h_p known) and ver.2 (unknown).
 //! - [`plane`]: `n · p = d`.
+//! - [`camera`]: OpenCV's camera model from a target seen in several views (Zhang's start,
+//!   refinement on parameter blocks).
 //! - [`pinhole`]: a pinhole camera seen through many views, on parameter blocks.
 //! - [`bundle_adjustment`]: cameras and points of BAL files, on parameter blocks with a
 //!   Schur complement.
@@ -22,8 +24,11 @@
 #![warn(missing_docs)]
 // Index loops mirror the matrix formulas they implement.
 #![allow(clippy::needless_range_loop)]
+// `!(a > b)` is written on purpose: it is also true when a or b is NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod bundle_adjustment;
+pub mod camera;
 pub mod error;
 pub mod geometry;
 pub mod hand_eye;

@@ -76,14 +76,20 @@ impl Registration {
     /// the rows go straight into the two point lists.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
         let (mut a, mut b) = (Vec::new(), Vec::new());
-        for_each_part(reader, name, Self::COLUMNS, Ok, |part: Vec<[f64; 6]>| {
-            a.reserve(part.len());
-            b.reserve(part.len());
-            for r in part {
-                a.push([r[0], r[1], r[2]]);
-                b.push([r[3], r[4], r[5]]);
-            }
-        })?;
+        for_each_part(
+            reader,
+            name,
+            Self::COLUMNS,
+            |r, _| Ok(r),
+            |part: Vec<[f64; 6]>| {
+                a.reserve(part.len());
+                b.reserve(part.len());
+                for r in part {
+                    a.push([r[0], r[1], r[2]]);
+                    b.push([r[3], r[4], r[5]]);
+                }
+            },
+        )?;
         Self::new(a, b)
     }
 

@@ -2,6 +2,7 @@
 //! each estimate against its reference.
 
 use nalgebra::Vector3;
+use nlls::problems::camera::{CalibrationSettings, CameraData};
 use nlls::problems::hand_eye::HandEye;
 use nlls::problems::synth::{self, Spec};
 use nlls::{LevenbergMarquardt, Method, nist};
@@ -114,6 +115,26 @@ pub fn run() -> String {
             ),
             t.elapsed().as_secs_f64(),
         );
+    }
+
+    let t = Instant::now();
+    let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, 1);
+    let settings = CalibrationSettings::default().with_image_size(truth.image_size);
+    match data.calibrate(&lm, &settings) {
+        Ok(fit) => {
+            let k = fit.intrinsics;
+            let se = fit.std_errors.unwrap_or([f64::NAN; 9]);
+            out += &line(
+                "camera, synthetic",
+                format!(
+                    "20 views of a 9x6 board, 0.2 px noise, no guess: fx {:.1} ± {:.1} (truth {:.1}), \
+                     k1 {:.4} ± {:.4} (truth {:.4}); RMS {:.3} px",
+                    k.fx, se[0], truth.intrinsics.fx, k.k1, se[4], truth.intrinsics.k1, fit.rms_px
+                ),
+                t.elapsed().as_secs_f64(),
+            );
+        }
+        Err(e) => out += &format!("camera, synthetic: failed: {e}\n"),
     }
 
     let t = Instant::now();

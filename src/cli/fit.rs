@@ -25,6 +25,8 @@ pub enum Kind {
     HandEye,
     /// `n · p = d` (columns x,y,z).
     Plane,
+    /// Camera intrinsics and per-view poses from a planar target (columns view,x,y,z,u,v).
+    Camera,
     /// Bundle adjustment of a BAL file (shared/bench/BAL.md): cameras and points.
     Bal,
 }
@@ -173,6 +175,15 @@ pub struct FitArgs {
     /// bal: write the solved cameras and points to this file, in BAL format.
     #[arg(long)]
     pub write_bal: Option<std::path::PathBuf>,
+    /// camera: the image size WxH in pixels (the start's principal point is its centre).
+    #[arg(long, value_parser = super::camera::parse_image_size)]
+    pub image_size: Option<[u32; 2]>,
+    /// camera: intrinsics held at their start, e.g. k3,p1,p2 (fx,fy,cx,cy,k1,k2,p1,p2,k3).
+    #[arg(long)]
+    pub fix: Option<String>,
+    /// camera: hold fx/fy at its start value.
+    #[arg(long)]
+    pub fix_aspect_ratio: bool,
 }
 
 /// The estimate in the module's terms.
@@ -354,6 +365,11 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     if args.write_bal.is_some() {
         return Err(CliError::BadInput("--write-bal applies to bal only".into()));
     }
+    if args.image_size.is_some() || args.fix.is_some() || args.fix_aspect_ratio {
+        return Err(CliError::BadInput(
+            "--image-size, --fix and --fix-aspect-ratio apply to camera only".into(),
+        ));
+    }
     if args.marker.is_some() && args.kind != Kind::HandEye {
         return Err(CliError::BadInput(
             "--marker applies to hand-eye only".into(),
@@ -487,8 +503,8 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 (load_seconds, secs),
             ))
         }
-        Kind::Bal => Err(CliError::BadInput(
-            "bal is solved by cli::bal::run, not as a CSV fit".into(),
+        Kind::Bal | Kind::Camera => Err(CliError::BadInput(
+            "bal and camera are solved by their own modules, not as a pose fit".into(),
         )),
     }
 }

@@ -3,6 +3,7 @@
 
 use super::CliError;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nlls::problems::camera::Intrinsics;
 use nlls::problems::io::MAX_MAGNITUDE;
 use serde::Deserialize;
 use serde_json::{Value, json};
@@ -33,6 +34,35 @@ pub struct InitFile {
     pub normal: Option<[f64; 3]>,
     /// Plane offset.
     pub offset: Option<f64>,
+    /// Camera intrinsics (`fx` … `k3`).
+    #[serde(default, deserialize_with = "camera_json")]
+    pub camera: Option<Intrinsics>,
+    /// Camera image size `[w, h]`.
+    pub image_size: Option<[u32; 2]>,
+}
+
+/// The intrinsics of `{"fx": …, …, "k3": …}`; the distortion keys default to 0.
+fn camera_json<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Intrinsics>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Camera {
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        #[serde(default)]
+        k1: f64,
+        #[serde(default)]
+        k2: f64,
+        #[serde(default)]
+        p1: f64,
+        #[serde(default)]
+        p2: f64,
+        #[serde(default)]
+        k3: f64,
+    }
+    let c = Option::<Camera>::deserialize(d)?;
+    Ok(c.map(|c| Intrinsics::from_array([c.fx, c.fy, c.cx, c.cy, c.k1, c.k2, c.p1, c.p2, c.k3])))
 }
 
 impl InitFile {
@@ -62,7 +92,17 @@ impl InitFile {
         }
         values("h_p", self.h_p.as_ref().map_or(&[], |v| &v[..]))?;
         values("normal", self.normal.as_ref().map_or(&[], |v| &v[..]))?;
-        values("offset", self.offset.as_slice())
+        values("offset", self.offset.as_slice())?;
+        if let Some(k) = &self.camera {
+            values("camera", &k.to_array())?;
+            if !(k.fx > 0.0 && k.fy > 0.0) {
+                return Err(format!(
+                    "camera: fx and fy must be positive, got {} and {}",
+                    k.fx, k.fy
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

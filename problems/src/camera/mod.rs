@@ -1,0 +1,584 @@
+//! Camera calibration from a known target seen in several views: OpenCV's camera model
+//! (`fx, fy, cx, cy, k1, k2, p1, p2, k3`) and one target pose `cTt` per view — the lecture's
+//! "world = chessboard" object pose measurement, with the camera's own parameters unknown too.
+//!
+//! The equation that holds when the unknowns are right, for target point `t_p` detected at
+//! pixel `(u, v)` in view `k`: `(u, v) = project(intrinsics, cTt_k · t_p)` ([`model`]).
+//!
+//! - [`CameraData`]: the observations (`view,x,y,z,u,v` files of `shared/bench/FORMAT.md`),
+//!   checked: every view has at least 4 points, not collinear, on a plane.
+//! - Start: Zhang's closed form ([`CameraData::closed_form`]: homographies, a division model
+//!   for the distortion), no guess needed.
+//! - [`CameraData::calibrate`]: Levenberg-Marquardt (or any solver) over one intrinsics block
+//!   and one [`Se3`] pose block per view, the poses eliminated by the Schur complement; any
+//!   intrinsic can be held ([`CalibrationSettings::fixed`]), as OpenCV's `CALIB_FIX_*` flags.
+//! - [`CameraFit`]: intrinsics with standard errors, per-view poses and RMS, the flagged
+//!   corners and views, and warnings where the data leave something weak.
+//!
+//! ```
+//! use nlls_problems::camera::{CalibrationSettings, CameraData};
+//! use nlls_solvers::{LevenbergMarquardt, Options};
+//! let (data, truth) = CameraData::synthetic(12, 0.2, 7);
+//! let settings = CalibrationSettings::default().with_image_size([1280, 1024]);
+//! let fit = data.calibrate(&LevenbergMarquardt::new(Options::default()), &settings).unwrap();
+//! let se = fit.std_errors.unwrap();
+//! assert!((fit.intrinsics.fx - truth.fx).abs() < 5.0 * se[0]);
+//! assert!(fit.rms_px < 0.3);
+//! ```
+
+pub mod model;
+mod read;
+mod synthetic;
+pub(crate) mod zhang;
+
+pub use model::{AnalyticReprojection, INTRINSIC_NAMES, Intrinsics, Reprojection};
+pub use synthetic::CameraTruth;
+
+use crate::FitError;
+use crate::geometry::{Se3, params_to_pose, pose_to_params};
+use crate::io::DataError;
+use nalgebra::{Isometry3, Point3, Vector3};
+use nlls_solvers::{
+    AutoDiff, BlockProblem, Cost, Euclidean, Loss, Solution, Solver, Subset, chi2_tail,
+};
+use zhang::{PlanarView, StartError};
+
+/// One detected target point: `t_p` (metres, target frame) seen at pixel `uv` in `view`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Corner {
+    /// The view's index among the data's views (0-based, in the order of their ids).
+    pub view: usize,
+    /// The point in the target frame.
+    pub t_p: [f64; 3],
+    /// The pixel it was detected at (OpenCV's convention: the centre of the top-left pixel
+    /// is (0, 0)).
+    pub uv: [f64; 2],
+}
+
+/// The observations of a calibration: corners of a known target in several views.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraData {
+    corners: Vec<Corner>,
+    /// The view ids of the file (the `view` column), one per view, ascending.
+    view_ids: Vec<u64>,
+    /// For each view, the corners' indices in `corners`.
+    view_corners: Vec<Vec<usize>>,
+}
+
+/// How to calibrate: which intrinsics to hold, the loss, the Jacobian and an optional start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationSettings {
+    /// The image size `[width, height]` in pixels, if known: the start's principal point is
+    /// its centre, and the warnings about coverage use it.
+    pub image_size: Option<[u32; 2]>,
+    /// Intrinsics held at their start value, in [`INTRINSIC_NAMES`] order (distortion starts
+    /// at zero: holding `k3` means `k3 = 0`, as OpenCV's `CALIB_FIX_K3`).
+    pub fixed: [bool; 9],
+    /// Hold `fx / fy` at its start value (OpenCV's `CALIB_FIX_ASPECT_RATIO`).
+    pub fix_aspect_ratio: bool,
+    /// Robust loss on each corner's residual (pixels).
+    pub loss: Loss,
+    /// The closed-form Jacobian ([`AnalyticReprojection`]) or dual numbers ([`Reprojection`]).
+    pub analytic: bool,
+    /// A start for the intrinsics instead of the closed form's (its distortion too); the
+    /// poses then come from the homographies with these intrinsics.
+    pub start: Option<Intrinsics>,
+}
+
+impl Default for CalibrationSettings {
+    fn default() -> Self {
+        Self {
+            image_size: None,
+            fixed: [false; 9],
+            fix_aspect_ratio: false,
+            loss: Loss::Trivial,
+            analytic: true,
+            start: None,
+        }
+    }
+}
+
+impl CalibrationSettings {
+    /// With the image size.
+    pub fn with_image_size(mut self, size: [u32; 2]) -> Self {
+        self.image_size = Some(size);
+        self
+    }
+
+    /// With the named intrinsics held (`"k3,p1,p2"`; `fx`…`k3`, see [`INTRINSIC_NAMES`]).
+    ///
+    /// ```
+    /// use nlls_problems::camera::CalibrationSettings;
+    /// let s = CalibrationSettings::default().try_with_fixed("k3, p1,p2").unwrap();
+    /// assert_eq!(s.fixed, [false, false, false, false, false, false, true, true, true]);
+    /// assert!(CalibrationSettings::default().try_with_fixed("k4").is_err());
+    /// ```
+    pub fn try_with_fixed(mut self, names: &str) -> Result<Self, String> {
+        for name in names.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let i = INTRINSIC_NAMES
+                .iter()
+                .position(|n| *n == name)
+                .ok_or_else(|| {
+                    format!(
+                        "unknown intrinsic {name:?}: one of {}",
+                        INTRINSIC_NAMES.join(", ")
+                    )
+                })?;
+            self.fixed[i] = true;
+        }
+        Ok(self)
+    }
+}
+
+/// The result of a calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraFit {
+    /// The estimate.
+    pub intrinsics: Intrinsics,
+    /// Standard errors of the intrinsics (`σ̂ √diag (JᵀJ)⁻¹`, 0 for held ones), in
+    /// [`INTRINSIC_NAMES`] order; `None` if the data do not determine them all.
+    pub std_errors: Option<[f64; 9]>,
+    /// The closed-form (or given) start.
+    pub start: Intrinsics,
+    /// Each view's target pose in the camera, `cTt`, in view order.
+    pub poses: Vec<Isometry3<f64>>,
+    /// The view ids of the data, in the same order.
+    pub view_ids: Vec<u64>,
+    /// √(Σ‖e_i‖²/N) over the N corners, px (OpenCV's `calibrateCamera` return value).
+    pub rms_px: f64,
+    /// The same per view.
+    pub view_rms_px: Vec<f64>,
+    /// Corners the outlier test flags (data-row indices, worst first) with their error in px.
+    pub flagged_corners: Vec<(usize, f64)>,
+    /// Views whose residuals are too large for the noise of the others (indices into
+    /// [`view_ids`](Self::view_ids), worst first).
+    pub flagged_views: Vec<usize>,
+    /// What the data leave weak, in the problem's terms.
+    pub warnings: Vec<String>,
+    /// The solver's solution.
+    pub solution: Solution,
+}
+
+/// The family-wise false-positive rate of the per-view test (as the corners' test).
+const VIEW_FAMILY_RATE: f64 = nlls_solvers::OUTLIER_FAMILY_RATE;
+
+impl CameraData {
+    /// Checks the corners (every value finite, each view with ≥ 4 points spanning a plane) and
+    /// groups them by view; `view` is an id, views are ordered by it.
+    pub fn try_new(corners: &[(u64, [f64; 3], [f64; 2])]) -> Result<Self, DataError> {
+        read::group(corners.iter().map(|&(v, p, uv)| (v, p, uv, None)), None)
+    }
+
+    /// Number of corners.
+    pub fn len(&self) -> usize {
+        self.corners.len()
+    }
+
+    /// Whether there are no corners (never, for checked data).
+    pub fn is_empty(&self) -> bool {
+        self.corners.is_empty()
+    }
+
+    /// Number of views.
+    pub fn num_views(&self) -> usize {
+        self.view_ids.len()
+    }
+
+    /// The corners, in data order.
+    pub fn corners(&self) -> &[Corner] {
+        &self.corners
+    }
+
+    /// The view ids, ascending.
+    pub fn view_ids(&self) -> &[u64] {
+        &self.view_ids
+    }
+
+    /// Each view as the closed form needs it: the points in their plane's frame.
+    fn planar_views(&self) -> Vec<PlanarView> {
+        self.view_corners
+            .iter()
+            .map(|idx| {
+                let pts: Vec<[f64; 3]> = idx.iter().map(|&i| self.corners[i].t_p).collect();
+                let t_t_p = read::plane_frame(&pts)
+                    .expect("checked when the data were read")
+                    .0;
+                let inv = t_t_p.inverse();
+                PlanarView {
+                    plane: pts
+                        .iter()
+                        .map(|p| {
+                            let q = inv * Point3::from(*p);
+                            [q.x, q.y]
+                        })
+                        .collect(),
+                    uv: idx.iter().map(|&i| self.corners[i].uv).collect(),
+                    t_t_p,
+                }
+            })
+            .collect()
+    }
+
+    /// The start: Zhang's closed form (principal point at the image centre when the size is
+    /// known), or `settings.start` with the poses from the homographies.
+    pub fn closed_form(
+        &self,
+        settings: &CalibrationSettings,
+    ) -> Result<(Intrinsics, Vec<Isometry3<f64>>), FitError> {
+        let views = self.planar_views();
+        let centre = settings
+            .image_size
+            .map(|[w, h]| [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0]);
+        let named = |e: StartError| match e {
+            StartError::Homography(i) => FitError::Degenerate(format!(
+                "view {}: the homography from the target to the image is degenerate (the \
+                 corners do not span the image of a plane)",
+                self.view_ids[i]
+            )),
+            StartError::Intrinsics(m) => FitError::Degenerate(m),
+        };
+        match settings.start {
+            None => zhang::closed_form(&views, centre).map_err(named),
+            Some(k) => {
+                let poses = zhang::poses_for(&k, &views).map_err(named)?;
+                Ok((k, poses))
+            }
+        }
+    }
+
+    /// Calibrates: the closed-form start, then `solver` over the intrinsics and the poses.
+    ///
+    /// # Errors
+    /// A degenerate view or set of views ([`FitError::Degenerate`], naming them), a held
+    /// intrinsic list that leaves nothing to estimate with no redundancy, or a failed solve.
+    pub fn calibrate(
+        &self,
+        solver: &impl Solver,
+        settings: &CalibrationSettings,
+    ) -> Result<CameraFit, FitError> {
+        let (start, poses) = self.closed_form(settings)?;
+        let aspect = settings.fix_aspect_ratio.then(|| start.fx / start.fy);
+        let mut fixed = settings.fixed;
+        if aspect.is_some() {
+            fixed[0] = true;
+        }
+        let mut problem = BlockProblem::new();
+        let free: Vec<usize> = (0..9).filter(|&i| !fixed[i]).collect();
+        let k_block = if free.len() == 9 || free.is_empty() {
+            problem.add_parameter_block(&start.to_array(), Euclidean::new(9))
+        } else {
+            let held: Vec<usize> = (0..9).filter(|&i| fixed[i]).collect();
+            let subset = Subset::new(Euclidean::new(9), &held).map_err(FitError::Solve)?;
+            problem.add_parameter_block(&start.to_array(), subset)
+        }
+        .map_err(build_error)?;
+        if free.is_empty() {
+            problem.set_constant(k_block).map_err(build_error)?;
+        }
+        let pose_blocks = poses
+            .iter()
+            .map(|p| problem.add_parameter_block(&pose_to_params(p), Se3::default()))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(build_error)?;
+        let n_free = free.len();
+        for c in &self.corners {
+            let r = Reprojection {
+                t_p: c.t_p,
+                uv: c.uv,
+                aspect,
+            };
+            let blocks = [k_block, pose_blocks[c.view]];
+            let id = if settings.analytic {
+                problem.add_residual_block(AnalyticReprojection(r), &blocks)
+            } else {
+                add_autodiff(&mut problem, r, n_free, &blocks)
+            }
+            .map_err(build_error)?;
+            if settings.loss != Loss::Trivial {
+                problem.set_loss(id, settings.loss).map_err(build_error)?;
+            }
+        }
+        problem
+            .set_elimination_group(Some(&pose_blocks))
+            .map_err(build_error)?;
+        let solution = solver.solve_blocks(&mut problem)?;
+
+        let mut k = problem.values(k_block).map_err(build_error)?.to_vec();
+        if let Some(a) = aspect {
+            k[0] = a * k[1];
+        }
+        let intrinsics = Intrinsics::from_array(k.try_into().expect("nine intrinsics"));
+        let poses: Vec<Isometry3<f64>> = pose_blocks
+            .iter()
+            .map(|&b| params_to_pose(problem.values(b).expect("a block of this problem")))
+            .collect();
+        let mut warnings = Vec::new();
+        let std_errors = if free.is_empty() {
+            Some([0.0; 9])
+        } else {
+            // The solution's dense covariance when it has one (the intrinsics' free
+            // coordinates come first in the tangent order), else the block's own.
+            let se: Result<Vec<f64>, String> = match &solution.covariance {
+                Some(c) => Ok((0..free.len())
+                    .map(|i| c.get(i, i).max(0.0).sqrt())
+                    .collect()),
+                None => problem
+                    .covariance(&[k_block])
+                    .map(|c| c.std_errors(k_block).expect("the block asked for"))
+                    .map_err(|e| e.to_string()),
+            };
+            match se {
+                Ok(se) => {
+                    let mut out = [0.0; 9];
+                    for (&i, s) in free.iter().zip(se) {
+                        out[i] = s;
+                    }
+                    if let Some(a) = aspect {
+                        out[0] = a * out[1];
+                    }
+                    Some(out)
+                }
+                Err(e) => {
+                    warnings.push(format!(
+                        "no standard errors: the data do not determine every intrinsic ({e})"
+                    ));
+                    None
+                }
+            }
+        };
+        let fit = self.summarize(intrinsics, std_errors, start, poses, solution, warnings);
+        Ok(fit.with_data_warnings(self, settings))
+    }
+
+    /// Per-view RMS, flagged corners and views.
+    fn summarize(
+        &self,
+        intrinsics: Intrinsics,
+        std_errors: Option<[f64; 9]>,
+        start: Intrinsics,
+        poses: Vec<Isometry3<f64>>,
+        solution: Solution,
+        warnings: Vec<String>,
+    ) -> CameraFit {
+        let norms = &solution.block_norms;
+        let total: f64 = norms.iter().map(|v| v * v).sum();
+        let rms_px = (total / norms.len().max(1) as f64).sqrt();
+        let view_ss: Vec<f64> = self
+            .view_corners
+            .iter()
+            .map(|idx| idx.iter().map(|&i| norms[i] * norms[i]).sum())
+            .collect();
+        let view_rms_px = view_ss
+            .iter()
+            .zip(&self.view_corners)
+            .map(|(ss, idx)| (ss / idx.len() as f64).sqrt())
+            .collect();
+        let test = solution.outlier_test();
+        let flagged_corners: Vec<(usize, f64)> = test.rows.iter().map(|&i| (i, norms[i])).collect();
+        // A view is flagged when the sum of squares of its unflagged corners is too large for
+        // σ̂² of all unflagged corners: Σ‖e‖²/σ̂² ~ χ²(2 n_view − 6) (its pose takes 6),
+        // Bonferroni over the views. One bad corner is the corner's flag, not its view's.
+        let mut bad = vec![false; norms.len()];
+        for &(i, _) in &flagged_corners {
+            bad[i] = true;
+        }
+        let clean = |idx: &[usize]| -> (f64, usize) {
+            idx.iter()
+                .filter(|&&i| !bad[i])
+                .fold((0.0, 0), |(s, c), &i| (s + norms[i] * norms[i], c + 1))
+        };
+        let (ss_all, kept) = clean(&(0..norms.len()).collect::<Vec<_>>());
+        let unknowns = solution
+            .covariance
+            .as_ref()
+            .map_or(9 + 6 * self.view_ids.len(), |c| c.size);
+        let dof = (2 * kept).saturating_sub(unknowns);
+        let sigma2 = if dof > 0 { ss_all / dof as f64 } else { 0.0 };
+        let views = self.view_ids.len() as f64;
+        let mut flagged_views: Vec<(usize, f64)> = self
+            .view_corners
+            .iter()
+            .enumerate()
+            .filter_map(|(v, idx)| {
+                let (ss, n) = clean(idx);
+                let df = (2 * n).checked_sub(6).filter(|&d| d > 0)?;
+                let p = views * chi2_tail(df, ss / sigma2);
+                (sigma2 > 0.0 && p < VIEW_FAMILY_RATE).then_some((v, p))
+            })
+            .collect();
+        flagged_views.sort_by(|a, b| a.1.total_cmp(&b.1));
+        CameraFit {
+            intrinsics,
+            std_errors,
+            start,
+            poses,
+            view_ids: self.view_ids.clone(),
+            rms_px,
+            view_rms_px,
+            flagged_corners,
+            flagged_views: flagged_views.into_iter().map(|(v, _)| v).collect(),
+            warnings,
+            solution,
+        }
+    }
+}
+
+impl CameraFit {
+    /// Each corner's reprojection error `uv(estimate) − uv_measured` in px, in data order
+    /// (NaN for a corner behind the camera, which a converged fit does not have).
+    pub fn residuals(&self, data: &CameraData) -> Vec<[f64; 2]> {
+        data.corners
+            .iter()
+            .map(|c| {
+                let p = self.poses[c.view] * Point3::from(c.t_p);
+                match self.intrinsics.project([p.x, p.y, p.z]) {
+                    Some(uv) => [uv[0] - c.uv[0], uv[1] - c.uv[1]],
+                    None => [f64::NAN; 2],
+                }
+            })
+            .collect()
+    }
+
+    /// Warnings from the geometry of the views: too few, all nearly fronto-parallel, corners
+    /// only near the image centre.
+    fn with_data_warnings(mut self, data: &CameraData, settings: &CalibrationSettings) -> Self {
+        let views = data.num_views();
+        if views < 3 {
+            self.warnings.push(format!(
+                "only {views} view(s): the focal lengths and the principal point rest on too \
+                 few homographies (OpenCV's guidance: 10–20 views)"
+            ));
+        }
+        // The tilt of each view: the angle between the target's normal and the optical axis.
+        let tilts: Vec<f64> = self
+            .poses
+            .iter()
+            .zip(&data.view_corners)
+            .map(|(pose, idx)| {
+                let pts: Vec<[f64; 3]> = idx.iter().map(|&i| data.corners[i].t_p).collect();
+                let normal = read::plane_frame(&pts)
+                    .map_or(Vector3::z(), |(f, _)| f.rotation * Vector3::z());
+                let n_c = pose.rotation * normal;
+                n_c.z.abs().min(1.0).acos().to_degrees()
+            })
+            .collect();
+        let max_tilt = tilts.iter().cloned().fold(0.0, f64::max);
+        if max_tilt < FRONTO_PARALLEL_DEG {
+            self.warnings.push(format!(
+                "every view is within {max_tilt:.0}° of fronto-parallel: the focal lengths are \
+                 weakly determined (they trade off against the distance); tilt the target by \
+                 20–45° about different axes"
+            ));
+        }
+        if let Some([w, h]) = settings.image_size {
+            let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+            let corner_r = cx.hypot(cy);
+            let reach = data
+                .corners
+                .iter()
+                .map(|c| (c.uv[0] - cx).hypot(c.uv[1] - cy))
+                .fold(0.0, f64::max);
+            if reach < COVERAGE * corner_r {
+                self.warnings.push(format!(
+                    "the corners reach only {:.0} % of the way from the image centre to its \
+                     corners: the distortion (k1, k2, k3) is weakly determined toward the \
+                     edges; place the target near the image borders too",
+                    100.0 * reach / corner_r
+                ));
+            }
+            let outside = data
+                .corners
+                .iter()
+                .filter(|c| {
+                    !(c.uv[0] >= -0.5
+                        && c.uv[1] >= -0.5
+                        && c.uv[0] <= w as f64 - 0.5
+                        && c.uv[1] <= h as f64 - 0.5)
+                })
+                .count();
+            if outside > 0 {
+                self.warnings.push(format!(
+                    "{outside} corner(s) lie outside the {w}×{h} image: is the image size right?"
+                ));
+            }
+        }
+        if !self.flagged_views.is_empty() {
+            let ids: Vec<String> = self
+                .flagged_views
+                .iter()
+                .map(|&v| format!("{} ({:.2} px)", self.view_ids[v], self.view_rms_px[v]))
+                .collect();
+            self.warnings.push(format!(
+                "view(s) with errors too large for the noise of the others: {}",
+                ids.join(", ")
+            ));
+        }
+        self
+    }
+}
+
+/// Below this largest tilt of the target (degrees) the focal length is weakly determined.
+pub const FRONTO_PARALLEL_DEG: f64 = 10.0;
+/// Corners should reach at least this share of the centre-to-corner distance of the image.
+pub const COVERAGE: f64 = 0.5;
+
+fn build_error(e: nlls_solvers::BuildError) -> FitError {
+    FitError::Solve(nlls_solvers::Error::InvalidOptions(e.to_string()))
+}
+
+/// [`Reprojection`] under dual numbers sized for the free intrinsics plus the pose.
+fn add_autodiff(
+    problem: &mut BlockProblem,
+    r: Reprojection,
+    free: usize,
+    blocks: &[nlls_solvers::ParameterBlockId],
+) -> Result<nlls_solvers::ResidualBlockId, nlls_solvers::BuildError> {
+    // The pose contributes 6; a constant intrinsics block still counts its 9 columns.
+    let n = if free == 0 { 9 } else { free } + 6;
+    fn boxed<const N: usize>(r: Reprojection) -> Box<dyn Cost> {
+        Box::new(AutoDiff::<_, 2, N>::new(r))
+    }
+    let cost: Box<dyn Cost> = match n {
+        7 => boxed::<7>(r),
+        8 => boxed::<8>(r),
+        9 => boxed::<9>(r),
+        10 => boxed::<10>(r),
+        11 => boxed::<11>(r),
+        12 => boxed::<12>(r),
+        13 => boxed::<13>(r),
+        14 => boxed::<14>(r),
+        _ => boxed::<15>(r),
+    };
+    problem.add_residual_block(BoxedCost(cost), blocks)
+}
+
+/// A cost behind a box, so the dual-number size can be picked at run time.
+struct BoxedCost(Box<dyn Cost>);
+
+impl Cost for BoxedCost {
+    fn num_residuals(&self) -> usize {
+        self.0.num_residuals()
+    }
+    fn tangent_size(&self) -> Option<usize> {
+        self.0.tangent_size()
+    }
+    fn evaluate(
+        &self,
+        params: &[&[f64]],
+        residuals: &mut [f64],
+    ) -> Result<(), nlls_solvers::EvalError> {
+        self.0.evaluate(params, residuals)
+    }
+    fn linearize(
+        &self,
+        params: &[&[f64]],
+        plus: &nlls_solvers::PlusJacobians<'_>,
+        residuals: &mut [f64],
+        jacobian: &mut [f64],
+    ) -> Result<(), nlls_solvers::EvalError> {
+        self.0.linearize(params, plus, residuals, jacobian)
+    }
+    fn jacobian_source(&self) -> nlls_solvers::JacobianSource {
+        self.0.jacobian_source()
+    }
+}

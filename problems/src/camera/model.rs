@@ -1,0 +1,277 @@
+//! OpenCV's camera model (pinhole with five distortion terms) and its reprojection residual.
+//!
+//! For a target point `t_p` seen in a view whose target pose in the camera is `cTt`:
+//! `c_p = cTt · t_p`, `x' = c_p.x / c_p.z`, `y' = c_p.y / c_p.z`, `r² = x'² + y'²`,
+//!
+//! `x'' = x' (1 + k1 r² + k2 r⁴ + k3 r⁶) + 2 p1 x' y' + p2 (r² + 2 x'²)`,
+//! `y'' = y' (1 + k1 r² + k2 r⁴ + k3 r⁶) + p1 (r² + 2 y'²) + 2 p2 x' y'`,
+//!
+//! `u = fx x'' + cx`, `v = fy y'' + cy` (`shared/bench/FORMAT.md`, kind `camera`).
+
+use crate::geometry::rotate;
+use nlls_solvers::{Cost, EvalError, PlusJacobians, Residual, Scalar};
+
+/// The names of the nine intrinsics, in their stored order (the truth file's keys).
+pub const INTRINSIC_NAMES: [&str; 9] = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"];
+
+/// A camera's intrinsics: focal lengths and principal point in pixels, OpenCV's radial
+/// (`k1, k2, k3`) and tangential (`p1, p2`) distortion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    /// Focal length along u, px.
+    pub fx: f64,
+    /// Focal length along v, px.
+    pub fy: f64,
+    /// Principal point u, px.
+    pub cx: f64,
+    /// Principal point v, px.
+    pub cy: f64,
+    /// Radial distortion, r² term.
+    pub k1: f64,
+    /// Radial distortion, r⁴ term.
+    pub k2: f64,
+    /// Tangential distortion.
+    pub p1: f64,
+    /// Tangential distortion.
+    pub p2: f64,
+    /// Radial distortion, r⁶ term.
+    pub k3: f64,
+}
+
+impl Intrinsics {
+    /// A distortion-free camera.
+    pub fn pinhole(fx: f64, fy: f64, cx: f64, cy: f64) -> Self {
+        Self::from_array([fx, fy, cx, cy, 0.0, 0.0, 0.0, 0.0, 0.0])
+    }
+
+    /// From the stored order `[fx, fy, cx, cy, k1, k2, p1, p2, k3]`.
+    pub fn from_array(v: [f64; 9]) -> Self {
+        let [fx, fy, cx, cy, k1, k2, p1, p2, k3] = v;
+        Self {
+            fx,
+            fy,
+            cx,
+            cy,
+            k1,
+            k2,
+            p1,
+            p2,
+            k3,
+        }
+    }
+
+    /// The stored order `[fx, fy, cx, cy, k1, k2, p1, p2, k3]`.
+    pub fn to_array(&self) -> [f64; 9] {
+        [
+            self.fx, self.fy, self.cx, self.cy, self.k1, self.k2, self.p1, self.p2, self.k3,
+        ]
+    }
+
+    /// The pixel of a point `c_p` in the camera frame; `None` unless it is in front (z > 0).
+    ///
+    /// ```
+    /// use nlls_problems::camera::Intrinsics;
+    /// let k = Intrinsics::pinhole(1000.0, 1000.0, 640.0, 512.0);
+    /// assert_eq!(k.project([0.1, 0.0, 1.0]), Some([740.0, 512.0]));
+    /// assert_eq!(k.project([0.0, 0.0, -1.0]), None);
+    /// ```
+    pub fn project(&self, c_p: [f64; 3]) -> Option<[f64; 2]> {
+        project(&self.to_array(), None, c_p)
+    }
+
+    /// The normalized, undistorted coordinates `(x', y')` of pixel `uv`: the distortion
+    /// inverted by fixed-point iteration (as OpenCV's `undistortPoints`), `None` where it does
+    /// not converge (far outside the image, where the polynomial folds over).
+    pub fn undistort(&self, uv: [f64; 2]) -> Option<[f64; 2]> {
+        let xd = (uv[0] - self.cx) / self.fx;
+        let yd = (uv[1] - self.cy) / self.fy;
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..50 {
+            let r2 = x * x + y * y;
+            let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+            let dx = 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x);
+            let dy = self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y;
+            let (nx, ny) = ((xd - dx) / radial, (yd - dy) / radial);
+            let step = (nx - x).abs() + (ny - y).abs();
+            (x, y) = (nx, ny);
+            if !(x.is_finite() && y.is_finite()) {
+                return None;
+            }
+            if step < 1e-15 * (1.0 + x.abs() + y.abs()) {
+                break;
+            }
+        }
+        let back = self.distort([x, y]);
+        let err = ((back[0] - xd) * self.fx).hypot((back[1] - yd) * self.fy);
+        (err < 1e-6).then_some([x, y])
+    }
+
+    /// `(x'', y'')` of normalized coordinates `(x', y')`.
+    pub fn distort(&self, xy: [f64; 2]) -> [f64; 2] {
+        distort(&self.to_array()[4..], xy[0], xy[1])
+    }
+}
+
+/// `(x'', y'')` from `(x', y')` with distortion `d = [k1, k2, p1, p2, k3]`.
+#[inline(always)]
+fn distort<D: Scalar>(d: &[D], x: D, y: D) -> [D; 2] {
+    let (k1, k2, p1, p2, k3) = (d[0], d[1], d[2], d[3], d[4]);
+    let r2 = x * x + y * y;
+    let radial = r2 * (r2 * (r2 * k3 + k2) + k1) + 1.0;
+    let xy2 = x * y * 2.0;
+    [
+        x * radial + p1 * xy2 + p2 * (r2 + x * x * 2.0),
+        y * radial + p1 * (r2 + y * y * 2.0) + p2 * xy2,
+    ]
+}
+
+/// The pixel of `c_p` for intrinsics `k` (stored order); with `aspect`, `fx = aspect · fy`
+/// (`k[0]` unused). `None` unless `c_p` is in front of the camera (NaN included).
+#[inline(always)]
+pub(crate) fn project<D: Scalar>(k: &[D], aspect: Option<f64>, c_p: [D; 3]) -> Option<[D; 2]> {
+    if c_p[2].re().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let iz = c_p[2].recip();
+    let [xd, yd] = distort(&k[4..9], c_p[0] * iz, c_p[1] * iz);
+    let fx = match aspect {
+        Some(a) => k[1] * a,
+        None => k[0],
+    };
+    Some([fx * xd + k[2], k[1] * yd + k[3]])
+}
+
+fn behind() -> EvalError {
+    EvalError::OutOfDomain {
+        block: 0,
+        reason: "the target point is behind the camera".into(),
+    }
+}
+
+/// The reprojection residual `uv(intrinsics, cTt, t_p) − uv_measured` (pixels) of one target
+/// point, over the parameter blocks `[intrinsics (9), cTt (Se3, 12 stored)]`, generic for dual
+/// numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reprojection {
+    /// The point in the target frame, metres.
+    pub t_p: [f64; 3],
+    /// The pixel it was detected at.
+    pub uv: [f64; 2],
+    /// With `Some(a)`, `fx = a · fy` (OpenCV's `CALIB_FIX_ASPECT_RATIO`).
+    pub aspect: Option<f64>,
+}
+
+impl Residual for Reprojection {
+    #[inline(always)]
+    fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let pose = b[1];
+        let rp = rotate(&pose[3..12], &self.t_p);
+        let c_p = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
+        let uv = project(b[0], self.aspect, c_p).ok_or_else(behind)?;
+        r[0] = uv[0] - self.uv[0];
+        r[1] = uv[1] - self.uv[1];
+        Ok(())
+    }
+}
+
+/// [`Reprojection`] with its Jacobian in closed form: the intrinsics' columns directly, and
+/// for the pose update `cTt · T(q)` the lecture's columns `∂c_p/∂(x, y, z) = cRt e_i`,
+/// `∂c_p/∂(α, β, γ) = cRt (e_i × t_p)`, chained through `∂uv/∂c_p`. The intrinsics block may be
+/// a [`Subset`](nlls_solvers::Subset) (fixed coordinates): its columns go through the block's
+/// [`PlusJacobians`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AnalyticReprojection(pub Reprojection);
+
+impl Cost for AnalyticReprojection {
+    fn num_residuals(&self) -> usize {
+        2
+    }
+    fn evaluate(&self, params: &[&[f64]], residuals: &mut [f64]) -> Result<(), EvalError> {
+        self.0.residual(params, residuals)
+    }
+    #[inline]
+    fn linearize(
+        &self,
+        b: &[&[f64]],
+        plus: &PlusJacobians<'_>,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let (k, pose, p) = (b[0], b[1], &self.0.t_p);
+        let rot = &pose[3..12];
+        let rp = rotate(rot, p);
+        let c = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
+        if !(c[2] > 0.0) {
+            return Err(behind());
+        }
+        let iz = 1.0 / c[2];
+        let (x, y) = (c[0] * iz, c[1] * iz);
+        let (k1, k2, p1, p2, k3) = (k[4], k[5], k[6], k[7], k[8]);
+        let r2 = x * x + y * y;
+        let r4 = r2 * r2;
+        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
+        let xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
+        let yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+        let fy = k[1];
+        let fx = self.0.aspect.map_or(k[0], |a| a * fy);
+        r[0] = fx * xd + k[2] - self.0.uv[0];
+        r[1] = fy * yd + k[3] - self.0.uv[1];
+
+        // ∂uv/∂intrinsics (ambient, 2 × 9), then through the block's plus Jacobian.
+        let mut ki = [0.0; 18];
+        match self.0.aspect {
+            Some(a) => ki[1] = a * xd,
+            None => ki[0] = xd,
+        }
+        ki[2] = 1.0;
+        ki[4..9].copy_from_slice(&[
+            fx * x * r2,
+            fx * x * r4,
+            fx * 2.0 * x * y,
+            fx * (r2 + 2.0 * x * x),
+            fx * x * r4 * r2,
+        ]);
+        ki[9 + 1] = yd;
+        ki[9 + 3] = 1.0;
+        ki[9 + 4..18].copy_from_slice(&[
+            fy * y * r2,
+            fy * y * r4,
+            fy * (r2 + 2.0 * y * y),
+            fy * 2.0 * x * y,
+            fy * y * r4 * r2,
+        ]);
+        let t0 = plus.tangent_size(0);
+        let stride = t0 + 6;
+        match plus.matrix(0) {
+            None => {
+                j[..9].copy_from_slice(&ki[..9]);
+                j[stride..stride + 9].copy_from_slice(&ki[9..]);
+            }
+            Some(_) => plus.chain(0, &ki, 2, j, stride),
+        }
+
+        // ∂(x'', y'')/∂(x', y'), with d = ∂radial/∂r².
+        let d = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
+        let dxx = radial + 2.0 * x * x * d + 2.0 * p1 * y + 6.0 * p2 * x;
+        let dxy = 2.0 * x * y * d + 2.0 * p1 * x + 2.0 * p2 * y;
+        let dyy = radial + 2.0 * y * y * d + 6.0 * p1 * y + 2.0 * p2 * x;
+        // ∂uv/∂c_p = diag(fx, fy) · ∂(x'', y'')/∂(x', y') · ∂(x', y')/∂c_p.
+        let du = [fx * dxx * iz, fx * dxy * iz, -fx * (dxx * x + dxy * y) * iz];
+        let dv = [fy * dxy * iz, fy * dyy * iz, -fy * (dxy * x + dyy * y) * iz];
+        let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        for i in 0..3 {
+            let col_t = [rot[i], rot[3 + i], rot[6 + i]];
+            // cRt (e_i × t_p) = (cRt e_i) × (cRt t_p).
+            let col_r = [
+                col_t[1] * rp[2] - col_t[2] * rp[1],
+                col_t[2] * rp[0] - col_t[0] * rp[2],
+                col_t[0] * rp[1] - col_t[1] * rp[0],
+            ];
+            j[t0 + i] = dot(&du, &col_t);
+            j[stride + t0 + i] = dot(&dv, &col_t);
+            j[t0 + 3 + i] = dot(&du, &col_r);
+            j[stride + t0 + 3 + i] = dot(&dv, &col_r);
+        }
+        Ok(())
+    }
+}

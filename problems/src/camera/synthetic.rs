@@ -1,0 +1,115 @@
+//! Seeded calibration sets for tests, benches and the demo, drawn as `shared/bench/
+//! make_datasets.py --kind camera` draws them: a 1280 × 1024 camera with OpenCV's distortion
+//! sees a 9 × 6 board (25 mm squares) 0.4–1.0 m away, anywhere in the image, tilted up to 45°
+//! and rolled up to 30°; a view with a corner outside the image (less 5 px) is drawn again.
+
+use super::{CameraData, Intrinsics};
+use crate::synth::Rng;
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+
+/// The true camera and poses of a synthetic set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraTruth {
+    /// The intrinsics.
+    pub intrinsics: Intrinsics,
+    /// `cTt` per view.
+    pub poses: Vec<Isometry3<f64>>,
+    /// `[1280, 1024]`.
+    pub image_size: [u32; 2],
+}
+
+impl CameraData {
+    /// `views` views of a 9 × 6 board with Gaussian pixel noise `noise` (px per axis);
+    /// returns the data and the true intrinsics ([`CameraData::synthetic_with_truth`] for the
+    /// poses too).
+    pub fn synthetic(views: usize, noise: f64, seed: u64) -> (Self, Intrinsics) {
+        let (data, truth) = Self::synthetic_with_truth(views, [9, 6], noise, seed);
+        (data, truth.intrinsics)
+    }
+
+    /// `views` views of a `board` (inner corners, columns × rows, 25 mm squares) with pixel
+    /// noise `noise`, and the truth.
+    pub fn synthetic_with_truth(
+        views: usize,
+        board: [usize; 2],
+        noise: f64,
+        seed: u64,
+    ) -> (Self, CameraTruth) {
+        let mut rng = Rng::new(seed);
+        let (w, h) = (1280.0, 1024.0);
+        let fx = rng.uniform(1000.0, 1200.0);
+        let k = Intrinsics {
+            fx,
+            fy: fx * rng.uniform(0.995, 1.005),
+            cx: (w - 1.0) / 2.0 + rng.uniform(-20.0, 20.0),
+            cy: (h - 1.0) / 2.0 + rng.uniform(-20.0, 20.0),
+            k1: rng.uniform(-0.25, -0.15),
+            k2: rng.uniform(0.05, 0.15),
+            p1: rng.uniform(-0.001, 0.001),
+            p2: rng.uniform(-0.001, 0.001),
+            k3: rng.uniform(-0.02, 0.02),
+        };
+        let s = 0.025;
+        let grid: Vec<[f64; 3]> = (0..board[1])
+            .flat_map(|j| (0..board[0]).map(move |i| [i as f64 * s, j as f64 * s, 0.0]))
+            .collect();
+        let centre = Vector3::new(
+            (board[0] as f64 - 1.0) * s / 2.0,
+            (board[1] as f64 - 1.0) * s / 2.0,
+            0.0,
+        );
+        let lateral = [0.9 * (w / 2.0) / k.fx, 0.9 * (h / 2.0) / k.fy];
+        let margin = 5.0;
+        let mut poses = Vec::with_capacity(views);
+        let mut rows = Vec::with_capacity(views * grid.len());
+        let mut tries = 0;
+        while poses.len() < views && tries < 1000 * views.max(1) {
+            tries += 1;
+            let z = rng.uniform(0.4, 1.0);
+            let at = Vector3::new(
+                rng.uniform(-lateral[0], lateral[0]) * z,
+                rng.uniform(-lateral[1], lateral[1]) * z,
+                z,
+            );
+            let phi = rng.uniform(0.0, std::f64::consts::TAU);
+            let tilt = UnitQuaternion::from_axis_angle(
+                &Unit::new_normalize(Vector3::new(phi.cos(), phi.sin(), 0.0)),
+                rng.uniform(0.0, 45f64.to_radians()),
+            );
+            let roll = UnitQuaternion::from_axis_angle(
+                &Vector3::z_axis(),
+                rng.uniform(-30f64.to_radians(), 30f64.to_radians()),
+            );
+            let q = tilt * roll;
+            let pose = Isometry3::from_parts(Translation3::from(at - q * centre), q);
+            let pixels: Option<Vec<[f64; 2]>> = grid
+                .iter()
+                .map(|p| {
+                    let c = pose * Point3::from(*p);
+                    let r2 = (c.x / c.z).powi(2) + (c.y / c.z).powi(2);
+                    let uv = k.project([c.x, c.y, c.z])?;
+                    let inside = (margin..=w - 1.0 - margin).contains(&uv[0])
+                        && (margin..=h - 1.0 - margin).contains(&uv[1]);
+                    (r2 <= 1.0 && inside).then_some(uv)
+                })
+                .collect();
+            let Some(pixels) = pixels else { continue };
+            let view = poses.len() as u64;
+            for (p, uv) in grid.iter().zip(pixels) {
+                let uv = [uv[0] + noise * rng.gauss(), uv[1] + noise * rng.gauss()];
+                rows.push((view, *p, uv, None));
+            }
+            poses.push(pose);
+        }
+        let data = super::read::group(rows.into_iter(), None)
+            .expect("a synthetic board is planar with 4 or more corners per view");
+        (
+            data,
+            CameraTruth {
+                intrinsics: k,
+                poses,
+                image_size: [1280, 1024],
+            },
+        )
+    }
+}

@@ -1,0 +1,443 @@
+//! The closed-form start of a camera calibration from a planar target (Zhang, "A flexible new
+//! technique for camera calibration", 2000), no guess needed:
+//!
+//! 1. per view, the homography `H ~ K [r1 r2 t]` from the target plane to the image, by the
+//!    normalized DLT;
+//! 2. the intrinsics from `B = K⁻ᵀ K⁻¹`: each view gives `h1ᵀ B h2 = 0` and
+//!    `h1ᵀ B h1 = h2ᵀ B h2`, linear in the entries of `B` (zero skew; with the principal
+//!    point given, `B` has two unknowns up to scale);
+//! 3. each view's pose from `K⁻¹ H`, the rotation projected onto SO(3);
+//! 4. with distortion (OpenCV's `k1 ≈ −0.2` moves corners by tens of pixels and biases the
+//!    focal lengths by ~10 % in steps 1–3), first the one-parameter division model
+//!    `p_u = c + (p_d − c)/(1 + λ r²)` about the principal point (or the corners' centre), which
+//!    is linear together with each homography; `k1, k2` fitted to it; steps 1–3 on the
+//!    corners undistorted with them.
+
+use super::model::Intrinsics;
+use crate::geometry::nearest_rotation;
+use nalgebra::{DMatrix, Isometry3, Matrix3, SMatrix, Translation3, Vector3};
+
+/// One view as the start sees it: target points in the target's plane frame (2-D) and pixels.
+#[derive(Debug, Clone)]
+pub(crate) struct PlanarView {
+    /// `(a, b)` of each point in the plane frame `tTp` (`t_p = tTp · (a, b, 0)`).
+    pub plane: Vec<[f64; 2]>,
+    /// The detected pixels.
+    pub uv: Vec<[f64; 2]>,
+    /// The plane frame in the target frame.
+    pub t_t_p: Isometry3<f64>,
+}
+
+/// Why the closed form fails, in the problem's terms.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum StartError {
+    /// View `index` (0-based among the views) has a degenerate homography.
+    Homography(usize),
+    /// The homographies do not determine the intrinsics.
+    Intrinsics(String),
+}
+
+/// The closed-form intrinsics (`k1, k2` estimated, `p1 = p2 = k3 = 0`) and each view's pose
+/// `cTt`. With `principal_point`, `cx, cy` are held there (OpenCV's start holds them at the
+/// image centre).
+pub(crate) fn closed_form(
+    views: &[PlanarView],
+    principal_point: Option<[f64; 2]>,
+) -> Result<(Intrinsics, Vec<Isometry3<f64>>), StartError> {
+    // The distortion centre of the division model: the principal point if known, else the
+    // centre of the corners.
+    let all = views.iter().flat_map(|v| v.uv.iter());
+    let count = views.iter().map(|v| v.uv.len()).sum::<usize>() as f64;
+    let centre = principal_point.unwrap_or_else(|| {
+        let s = all
+            .clone()
+            .fold([0.0; 2], |s, p| [s[0] + p[0], s[1] + p[1]]);
+        [s[0] / count, s[1] / count]
+    });
+    let scale = all
+        .map(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]))
+        .fold(0.0, f64::max)
+        .max(1.0);
+    // (Re-centring the division model on the principal point found, or leaving the principal
+    // point free, did not move the focal lengths closer to the truth on generated sets.)
+    let ideal = division_undistorted(views, centre, scale);
+    let (mut k, planes) = pinhole_start(views, &ideal, principal_point)?;
+    // k1, k2 of the polynomial model that matches the division model over the corners:
+    // x_d − x_u = x_u (k1 r_u² + k2 r_u⁴) in normalized coordinates.
+    let (mut a, mut b) = (
+        nalgebra::Matrix2::<f64>::zeros(),
+        nalgebra::Vector2::zeros(),
+    );
+    for (v, id) in views.iter().zip(&ideal) {
+        for (d, u) in v.uv.iter().zip(id) {
+            let xu = [(u[0] - k.cx) / k.fx, (u[1] - k.cy) / k.fy];
+            let xd = [(d[0] - k.cx) / k.fx, (d[1] - k.cy) / k.fy];
+            let r2 = xu[0] * xu[0] + xu[1] * xu[1];
+            for c in 0..2 {
+                let row = nalgebra::Vector2::new(xu[c] * r2, xu[c] * r2 * r2);
+                a += row * row.transpose();
+                b += row * (xd[c] - xu[c]);
+            }
+        }
+    }
+    if let Some(d) = a.try_inverse().map(|inv| inv * b) {
+        if d.iter().all(|v| v.is_finite()) {
+            (k.k1, k.k2) = (d[0], d[1]);
+        }
+    }
+    let poses = planes
+        .iter()
+        .zip(views)
+        .map(|(c_t_p, v)| c_t_p * v.t_t_p.inverse())
+        .collect();
+    Ok((k, poses))
+}
+
+/// The corners with the distortion of `k` removed, in pixels of the ideal pinhole.
+fn undistorted(k: &Intrinsics, uv: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    uv.iter()
+        .map(|p| match k.undistort(*p) {
+            Some([x, y]) => [k.fx * x + k.cx, k.fy * y + k.cy],
+            None => *p,
+        })
+        .collect()
+}
+
+/// Homographies of ideal (undistorted) corners, the pinhole intrinsics from them, and each
+/// view's plane pose.
+fn pinhole_start(
+    views: &[PlanarView],
+    ideal: &[Vec<[f64; 2]>],
+    principal_point: Option<[f64; 2]>,
+) -> Result<(Intrinsics, Vec<Isometry3<f64>>), StartError> {
+    let hs = views
+        .iter()
+        .zip(ideal)
+        .enumerate()
+        .map(|(i, (v, uv))| homography(&v.plane, uv).ok_or(StartError::Homography(i)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let [fx, fy, cx, cy] = intrinsics(&hs, principal_point)?;
+    let k = Intrinsics::pinhole(fx, fy, cx, cy);
+    let planes = hs.iter().map(|h| plane_pose(&k, h)).collect();
+    Ok((k, planes))
+}
+
+/// The one-parameter division model `p_u = c + (p_d − c) / (1 + λ r_d²)` (r_d in units of
+/// `scale`) from the homographies it makes exact (Fitzgibbon's model, made linear): per view,
+/// `[u_d; 1 + λ r²] × H X = 0` is linear in `(h, λ h₁, λ h₂)` (`h₁, h₂` the first two rows
+/// of H), solved by the DLT; the views' λ are combined by their median. Zero where no view
+/// has the 8 corners it needs. (A second term λ2 r⁴ trades off against λ per view and made
+/// the start worse on generated sets.)
+fn division_lambdas(views: &[PlanarView], centre: [f64; 2], scale: f64) -> Vec<f64> {
+    let lambdas: Vec<Option<f64>> = views
+        .iter()
+        .map(|v| {
+            if v.plane.len() < 8 {
+                return None;
+            }
+            let tp = normalization(&v.plane);
+            let mut mtm = SMatrix::<f64, 15, 15>::zeros();
+            for (p, q) in v.plane.iter().zip(&v.uv) {
+                let [a, b] = apply(&tp, *p);
+                let x = [a, b, 1.0];
+                let (dx, dy) = ((q[0] - centre[0]) / scale, (q[1] - centre[1]) / scale);
+                let r2 = dx * dx + dy * dy;
+                // Unknowns z = [h1, h2, h3, λ h1, λ h2] (rows of H, 3 each); the three
+                // rows by their non-zero entries:
+                // dy (h3·X) − (1 + λ r²)(h2·X) = 0,
+                let [a, b, c] = x;
+                add_sparse_outer(
+                    &mut mtm,
+                    &[3, 4, 5, 6, 7, 8, 12, 13, 14],
+                    &[
+                        -a,
+                        -b,
+                        -c,
+                        dy * a,
+                        dy * b,
+                        dy * c,
+                        -r2 * a,
+                        -r2 * b,
+                        -r2 * c,
+                    ],
+                );
+                // (1 + λ r²)(h1·X) − dx (h3·X) = 0,
+                add_sparse_outer(
+                    &mut mtm,
+                    &[0, 1, 2, 6, 7, 8, 9, 10, 11],
+                    &[a, b, c, -dx * a, -dx * b, -dx * c, r2 * a, r2 * b, r2 * c],
+                );
+                // dx (h2·X) − dy (h1·X) = 0.
+                add_sparse_outer(
+                    &mut mtm,
+                    &[0, 1, 2, 3, 4, 5],
+                    &[-dy * a, -dy * b, -dy * c, dx * a, dx * b, dx * c],
+                );
+            }
+            let eig = mtm.symmetric_eigen();
+            let (i, _) = eig
+                .eigenvalues
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(b.1))?;
+            let z = eig.eigenvectors.column(i);
+            let hh: f64 = (0..6).map(|j| z[j] * z[j]).sum();
+            let hg: f64 = (0..6).map(|j| z[j] * z[9 + j]).sum();
+            let l = hg / hh;
+            (hh > 0.0 && l.is_finite()).then_some(l)
+        })
+        .collect();
+    let mut known: Vec<f64> = lambdas.iter().flatten().copied().collect();
+    known.sort_by(f64::total_cmp);
+    let median = known.get(known.len() / 2).copied().unwrap_or(0.0);
+    lambdas.iter().map(|l| l.unwrap_or(median)).collect()
+}
+
+/// The corners as an ideal pinhole would see them, under each view's division model about
+/// `centre`.
+fn division_undistorted(views: &[PlanarView], centre: [f64; 2], scale: f64) -> Vec<Vec<[f64; 2]>> {
+    let lambdas = division_lambdas(views, centre, scale);
+    views
+        .iter()
+        .zip(&lambdas)
+        .map(|(v, &lambda)| {
+            v.uv.iter()
+                .map(|p| {
+                    let d = [(p[0] - centre[0]) / scale, (p[1] - centre[1]) / scale];
+                    let r2 = d[0] * d[0] + d[1] * d[1];
+                    let f = 1.0 / (1.0 + lambda * r2);
+                    [centre[0] + scale * d[0] * f, centre[1] + scale * d[1] * f]
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// `m += r rᵀ` for a row `r` given by its non-zero entries `values` at `index`.
+#[inline]
+fn add_sparse_outer<const N: usize>(m: &mut SMatrix<f64, N, N>, index: &[usize], values: &[f64]) {
+    for (&i, &a) in index.iter().zip(values) {
+        for (&j, &b) in index.iter().zip(values) {
+            m[(i, j)] += a * b;
+        }
+    }
+}
+
+/// Hartley's normalization: centroid to the origin, mean distance √2.
+fn normalization(points: &[[f64; 2]]) -> Matrix3<f64> {
+    let n = points.len() as f64;
+    let (mx, my) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + p[0] / n, b + p[1] / n));
+    let mean = points
+        .iter()
+        .map(|p| (p[0] - mx).hypot(p[1] - my))
+        .sum::<f64>()
+        / n;
+    let s = if mean > 0.0 {
+        std::f64::consts::SQRT_2 / mean
+    } else {
+        1.0
+    };
+    Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
+}
+
+fn apply(t: &Matrix3<f64>, p: [f64; 2]) -> [f64; 2] {
+    [t[(0, 0)] * p[0] + t[(0, 2)], t[(1, 1)] * p[1] + t[(1, 2)]]
+}
+
+/// The homography `uv ~ H (a, b, 1)` by the normalized DLT; `None` when the points do not
+/// determine it (fewer than 4, collinear, or all the same pixel).
+pub(crate) fn homography(plane: &[[f64; 2]], uv: &[[f64; 2]]) -> Option<Matrix3<f64>> {
+    if plane.len() < 4 {
+        return None;
+    }
+    let (tp, tu) = (normalization(plane), normalization(uv));
+    // AᵀA of the DLT rows, accumulated (9 × 9 whatever the number of points).
+    let mut ata = SMatrix::<f64, 9, 9>::zeros();
+    for (p, q) in plane.iter().zip(uv) {
+        let [x, y] = apply(&tp, *p);
+        let [u, v] = apply(&tu, *q);
+        // The two DLT rows, by their non-zero entries.
+        add_sparse_outer(
+            &mut ata,
+            &[0, 1, 2, 6, 7, 8],
+            &[x, y, 1.0, -u * x, -u * y, -u],
+        );
+        add_sparse_outer(
+            &mut ata,
+            &[3, 4, 5, 6, 7, 8],
+            &[x, y, 1.0, -v * x, -v * y, -v],
+        );
+    }
+    let eig = ata.symmetric_eigen();
+    let mut order: Vec<usize> = (0..9).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let (min, second, max) = (
+        eig.eigenvalues[order[0]],
+        eig.eigenvalues[order[1]],
+        eig.eigenvalues[order[8]],
+    );
+    // A second (near) null direction: the points do not pin the homography down.
+    if !(second > 1e-10 * max) || !min.is_finite() {
+        return None;
+    }
+    let h = eig.eigenvectors.column(order[0]);
+    let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
+    let full = tu.try_inverse()? * hn * tp;
+    let scale = full[(2, 2)];
+    let h = if scale.abs() > 1e-12 * full.norm() {
+        full / scale
+    } else {
+        full / full.norm()
+    };
+    h.iter().all(|v| v.is_finite()).then_some(h)
+}
+
+/// `(fx, fy, cx, cy)` from the homographies (zero skew).
+fn intrinsics(
+    hs: &[Matrix3<f64>],
+    principal_point: Option<[f64; 2]>,
+) -> Result<[f64; 4], StartError> {
+    // Work in pixels scaled to about 1 around the principal point (or the homographies'
+    // centre): B's entries then have comparable size.
+    let centre = principal_point.unwrap_or_else(|| {
+        let n = hs.len() as f64;
+        hs.iter().fold([0.0; 2], |c, h| {
+            [
+                c[0] + h[(0, 2)] / h[(2, 2)] / n,
+                c[1] + h[(1, 2)] / h[(2, 2)] / n,
+            ]
+        })
+    });
+    let scale = hs
+        .iter()
+        .map(|h| (h[(0, 0)].abs() + h[(1, 1)].abs()) / h[(2, 2)].abs().max(1e-300))
+        .sum::<f64>()
+        / hs.len() as f64;
+    let scale = if scale.is_finite() && scale > 0.0 {
+        1.0 / scale
+    } else {
+        1.0
+    };
+    let n = Matrix3::new(
+        scale,
+        0.0,
+        -scale * centre[0],
+        0.0,
+        scale,
+        -scale * centre[1],
+        0.0,
+        0.0,
+        1.0,
+    );
+    let hs: Vec<Matrix3<f64>> = hs.iter().map(|h| n * h).collect();
+    // v_ij · b = h_iᵀ B h_j for b = [B11, B22, B13, B23, B33] (B12 = 0: zero skew).
+    let v = |h: &Matrix3<f64>, i: usize, j: usize| {
+        let (a, b) = (h.column(i), h.column(j));
+        [
+            a[0] * b[0],
+            a[1] * b[1],
+            a[2] * b[0] + a[0] * b[2],
+            a[2] * b[1] + a[1] * b[2],
+            a[2] * b[2],
+        ]
+    };
+    let unknowns: &[usize] = if principal_point.is_some() {
+        &[0, 1, 4]
+    } else {
+        &[0, 1, 2, 3, 4]
+    };
+    let mut rows = Vec::with_capacity(2 * hs.len());
+    for h in &hs {
+        let (v12, v11, v22) = (v(h, 0, 1), v(h, 0, 0), v(h, 1, 1));
+        rows.push(unknowns.iter().map(|&c| v12[c]).collect::<Vec<_>>());
+        rows.push(unknowns.iter().map(|&c| v11[c] - v22[c]).collect());
+    }
+    if rows.len() < unknowns.len() - 1 {
+        return Err(StartError::Intrinsics(format!(
+            "{} views give {} constraints on the {} intrinsics: add views",
+            hs.len(),
+            rows.len(),
+            unknowns.len() - 1
+        )));
+    }
+    let m = DMatrix::from_fn(rows.len().max(unknowns.len()), unknowns.len(), |r, c| {
+        rows.get(r).map_or(0.0, |row| row[c])
+    });
+    let svd = m.svd(false, true);
+    let vt = svd
+        .v_t
+        .ok_or_else(|| StartError::Intrinsics("SVD failed".into()))?;
+    let mut order: Vec<usize> = (0..unknowns.len()).collect();
+    order.sort_by(|&a, &b| svd.singular_values[a].total_cmp(&svd.singular_values[b]));
+    let (s0, s1) = (svd.singular_values[order[0]], svd.singular_values[order[1]]);
+    if !(s1 > 1e-9 * svd.singular_values.max()) || !s0.is_finite() {
+        return Err(StartError::Intrinsics(
+            "the views' homographies do not determine the focal lengths (views nearly \
+             parallel to each other: tilt the target about different axes)"
+                .into(),
+        ));
+    }
+    let sol = vt.row(order[0]);
+    let mut b = [0.0; 5];
+    for (k, &c) in unknowns.iter().enumerate() {
+        b[c] = sol[k];
+    }
+    let [b11, b22, b13, b23, b33] = b;
+    let (cx, cy) = (-b13 / b11, -b23 / b22);
+    let lambda = b33 + b13 * cx + b23 * cy;
+    let (fx2, fy2) = (lambda / b11, lambda / b22);
+    if !(fx2 > 0.0 && fy2 > 0.0) {
+        return Err(StartError::Intrinsics(
+            "the homographies give no real focal length (views nearly fronto-parallel or \
+             too few views: tilt the target by 20–45 degrees about different axes)"
+                .into(),
+        ));
+    }
+    let (fx, fy) = (fx2.sqrt() / scale, fy2.sqrt() / scale);
+    let (cx, cy) = (cx / scale + centre[0], cy / scale + centre[1]);
+    Ok([fx, fy, cx, cy])
+}
+
+/// The target plane's pose in the camera from `H ~ K [r1 r2 t]`, in front of the camera.
+fn plane_pose(k: &Intrinsics, h: &Matrix3<f64>) -> Isometry3<f64> {
+    let k_inv = Matrix3::new(
+        1.0 / k.fx,
+        0.0,
+        -k.cx / k.fx,
+        0.0,
+        1.0 / k.fy,
+        -k.cy / k.fy,
+        0.0,
+        0.0,
+        1.0,
+    );
+    let a = k_inv * h;
+    let (a1, a2, a3): (Vector3<f64>, Vector3<f64>, Vector3<f64>) =
+        (a.column(0).into(), a.column(1).into(), a.column(2).into());
+    let mut s = 2.0 / (a1.norm() + a2.norm());
+    if a3.z * s < 0.0 {
+        s = -s;
+    }
+    let (r1, r2, t) = (a1 * s, a2 * s, a3 * s);
+    let r = Matrix3::from_columns(&[r1, r2, r1.cross(&r2)]);
+    Isometry3::from_parts(Translation3::from(t), nearest_rotation(&r))
+}
+
+/// Each view's pose `cTt` from its homography, for given intrinsics (the corners undistorted
+/// with them first).
+pub(crate) fn poses_for(
+    k: &Intrinsics,
+    views: &[PlanarView],
+) -> Result<Vec<Isometry3<f64>>, StartError> {
+    views
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let ideal = undistorted(k, &v.uv);
+            let h = homography(&v.plane, &ideal).ok_or(StartError::Homography(i))?;
+            Ok(plane_pose(k, &h) * v.t_t_p.inverse())
+        })
+        .collect()
+}

@@ -1,0 +1,117 @@
+#!/usr/bin/env python3
+"""nlls against OpenCV's calibrateCamera on the same camera files, interleaved, with ratios.
+
+Needs a release build of nlls (`cargo build --release`) and a Python with OpenCV for the anchor
+(`pip install numpy opencv-python-headless==5.1.0.95`; pass its interpreter with --python). Then
+
+    python3 scripts/compare_camera.py [--views 10,20,50,100,200] [--seeds 1,2,3] [--rounds 3]
+                                      [--python /path/to/python] [--update BENCHMARKS.md]
+
+generates `make_datasets.py --kind camera --views V --seed S` (shared/bench) where missing,
+then for each round runs, file by file, OpenCV's anchor (`opencv_anchor.py --repeat 5`, the
+median of the calibrateCamera call) and `nlls fit camera --json --repeat 5` (the median of the
+closed-form start plus the solve, reading excluded) in turn. It prints one row per file: the RMS
+reprojection error of each and their difference, the median times over the rounds and their
+ratio, the worst closed-form start error on fx, fy, and how many intrinsics lie within 3 reported
+standard errors of the truth. `--update FILE` writes the table between the
+`<!-- generated:camera -->` markers.
+
+Targets (issue 13): RMS <= OpenCV's + 1e-4 px; time <= 0.1x OpenCV's from 10 to 200 views;
+the start within 2 % on fx, fy.
+"""
+import argparse
+import datetime
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+SHARED = os.path.normpath(os.path.join(ROOT, "..", "shared"))
+NAMES = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"]
+
+
+def run_json(cmd):
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    lines = [l for l in p.stdout.splitlines() if l.strip().startswith("{")]
+    return json.loads(lines[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--views", default="10,20,50,100,200")
+    ap.add_argument("--seeds", default="1")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--python", default=sys.executable, help="a Python with cv2 for the anchor")
+    ap.add_argument("--data", default="/tmp/nlls-camera")
+    ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
+    ap.add_argument("--update", help="write the table into this file's generated:camera section")
+    args = ap.parse_args()
+    os.makedirs(args.data, exist_ok=True)
+    files = []
+    for v in args.views.split(","):
+        for s in args.seeds.split(","):
+            stem = os.path.join(args.data, f"camera_9x6_v{v}_s{s}")
+            if not os.path.exists(stem + ".csv"):
+                subprocess.run([sys.executable, os.path.join(SHARED, "bench", "make_datasets.py"),
+                                "--kind", "camera", "--views", v, "--seed", s, "--out", args.data],
+                               check=True, capture_output=True)
+            files.append((int(v), int(s), stem))
+    anchor = os.path.join(SHARED, "anchors", "opencv", "opencv_anchor.py")
+    results = {f[2]: {"cv": [], "nlls": []} for f in files}
+    for r in range(args.rounds):
+        for _, _, stem in files:
+            cv = run_json([args.python, anchor, "--problem", "camera", "--csv", stem + ".csv",
+                           "--repeat", "5", "--warmup", "1"])
+            ours = run_json([args.nlls, "fit", "camera", stem + ".csv", "--image-size", "1280x1024",
+                             "--json", "--repeat", "5"])
+            results[stem]["cv"].append(cv)
+            results[stem]["nlls"].append(ours)
+        print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
+    rows = []
+    header = ("| views | seed | RMS nlls (px) | RMS OpenCV (px) | nlls − OpenCV (px) | time nlls (ms) "
+              "| time OpenCV (ms) | ratio | start fx, fy error | within 3σ |")
+    rows.append(header)
+    rows.append("|" + "---|" * 10)
+    worst_ratio, worst_start, worst_diff = 0.0, 0.0, -1.0
+    for v, s, stem in files:
+        cv, ours = results[stem]["cv"], results[stem]["nlls"]
+        t_cv = statistics.median(x["solve_s"] for x in cv)
+        t_ours = statistics.median(x["solve_seconds"] for x in ours)
+        rms_cv, rms_ours = cv[-1]["rms_px"], ours[-1]["rms_px"]
+        truth = json.load(open(stem + ".truth.json"))["camera"]
+        est, se = ours[-1]["estimate"]["camera"], ours[-1]["std_errors"]["camera"]
+        start = ours[-1]["start"]["camera"]
+        start_err = max(abs(start[k] / truth[k] - 1) for k in ("fx", "fy"))
+        within = sum(abs(est[k] - truth[k]) <= 3 * se[k] for k in NAMES)
+        worst_ratio = max(worst_ratio, t_ours / t_cv)
+        worst_start = max(worst_start, start_err)
+        worst_diff = max(worst_diff, rms_ours - rms_cv)
+        rows.append(f"| {v} | {s} | {rms_ours:.8f} | {rms_cv:.8f} | {rms_ours - rms_cv:+.1e} | "
+                    f"{1e3 * t_ours:.2f} | {1e3 * t_cv:.2f} | {t_ours / t_cv:.3f} | "
+                    f"{100 * start_err:.2f} % | {within}/9 |")
+    table = "\n".join(rows)
+    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    cmd = "python3 scripts/compare_camera.py " + " ".join(sys.argv[1:])
+    text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds; medians). "
+            f"Worst: time ratio {worst_ratio:.3f} (target <= 0.1), RMS difference "
+            f"{worst_diff:+.1e} px (target <= 1e-4), start {100 * worst_start:.2f} % (target <= 2 %).\n\n"
+            + table + "\n")
+    print(text)
+    if args.update:
+        doc = open(args.update).read()
+        pattern = re.compile(r"(<!-- generated:camera -->\n).*?(<!-- end:camera -->)", re.S)
+        if not pattern.search(doc):
+            sys.exit(f"{args.update} has no generated:camera section")
+        open(args.update, "w").write(pattern.sub(lambda m: m.group(1) + text + m.group(2), doc))
+
+
+if __name__ == "__main__":
+    main()

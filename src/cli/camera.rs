@@ -1,0 +1,390 @@
+//! `nlls fit camera FILE.csv`: camera calibration from a planar target, with the conventions
+//! of the other kinds (JSON with `--json`, the iteration log on stderr, `--report DIR`); the
+//! JSON `estimate` has the truth file's keys, so it can be fed back with `--init`.
+
+use super::CliError;
+use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error};
+use super::init::{InitFile, pose_json};
+use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, INTRINSIC_NAMES};
+use nlls::{LinearSolver, Method, Options};
+use plotters::prelude::*;
+use serde_json::{Value, json};
+use std::path::Path;
+use std::time::Instant;
+
+/// `WxH` in pixels.
+pub fn parse_image_size(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WxH (e.g. 1280x1024), got {s:?}"))?;
+    let parse = |v: &str| v.trim().parse::<u32>().ok().filter(|&v| v > 0);
+    match (parse(w), parse(h)) {
+        (Some(w), Some(h)) => Ok([w, h]),
+        _ => Err(format!("expected two positive integers WxH, got {s:?}")),
+    }
+}
+
+/// A finished calibration.
+#[derive(Debug, Clone)]
+pub struct CameraOutcome {
+    /// The file read.
+    pub file: String,
+    /// The corners.
+    pub data: CameraData,
+    /// The settings used.
+    pub settings: CalibrationSettings,
+    /// The fit.
+    pub fit: CameraFit,
+    /// Seconds for reading the file.
+    pub load_seconds: f64,
+    /// Seconds for the start and the solve (median with `--repeat`).
+    pub solve_seconds: f64,
+}
+
+/// Calibrates the file of `args`.
+pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
+    if args.marker.is_some() || args.write_bal.is_some() {
+        return Err(CliError::BadInput(
+            "--marker and --write-bal do not apply to camera".into(),
+        ));
+    }
+    let defaults = Options::default();
+    let options = Options {
+        max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
+        function_tolerance: args
+            .function_tolerance
+            .unwrap_or(defaults.function_tolerance),
+        gradient_tolerance: args
+            .gradient_tolerance
+            .unwrap_or(defaults.gradient_tolerance),
+        parameter_tolerance: args
+            .parameter_tolerance
+            .unwrap_or(defaults.parameter_tolerance),
+        linear_solver: match args.linear_solver {
+            LinearArg::Auto => LinearSolver::Auto,
+            LinearArg::DenseSchur => LinearSolver::DenseSchur,
+            LinearArg::SparseSchur => LinearSolver::SparseSchur,
+            LinearArg::SparseCholesky => LinearSolver::SparseNormalCholesky,
+            LinearArg::Qr => LinearSolver::DenseQr,
+            LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
+        },
+        threads: args.threads as usize,
+        ..defaults
+    };
+    options
+        .validate()
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
+    let mut settings = CalibrationSettings {
+        image_size: args.image_size.or(init.as_ref().and_then(|i| i.image_size)),
+        loss: args.loss,
+        fix_aspect_ratio: args.fix_aspect_ratio,
+        analytic: match args.jacobian {
+            JacobianArg::Analytic => true,
+            JacobianArg::Autodiff => false,
+            JacobianArg::Numeric => {
+                return Err(CliError::BadInput(
+                    "camera: --jacobian must be analytic or autodiff".into(),
+                ));
+            }
+        },
+        start: init.as_ref().and_then(|i| i.camera),
+        ..CalibrationSettings::default()
+    };
+    if let Some(fix) = &args.fix {
+        settings = settings
+            .try_with_fixed(fix)
+            .map_err(|e| CliError::BadInput(format!("--fix: {e}")))?;
+    }
+    let t = Instant::now();
+    let data = if args.file.as_os_str() == "-" {
+        CameraData::from_reader(std::io::stdin().lock(), "<stdin>")
+    } else {
+        CameraData::from_csv(&args.file)
+    }
+    .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let load_seconds = t.elapsed().as_secs_f64();
+    let method: Method = args.solver.into();
+    let plain = method.with_options(options);
+    let logging = LoggingSolver(&plain);
+    let solve = |quiet: bool| -> Result<(CameraFit, f64), CliError> {
+        let t = Instant::now();
+        let fit = if quiet {
+            data.calibrate(&plain, &settings)
+        } else {
+            data.calibrate(&logging, &settings)
+        }
+        .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
+        Ok((fit, t.elapsed().as_secs_f64()))
+    };
+    let quiet = args.quiet || args.json;
+    let (fit, solve_seconds) = if args.repeat <= 1 {
+        solve(quiet)?
+    } else {
+        solve(true)?; // warm-up
+        let mut runs = (0..args.repeat)
+            .map(|_| solve(true))
+            .collect::<Result<Vec<_>, _>>()?;
+        runs.sort_by(|a, b| a.1.total_cmp(&b.1));
+        runs.swap_remove(runs.len() / 2)
+    };
+    Ok(CameraOutcome {
+        file: args.file.display().to_string(),
+        data,
+        settings,
+        fit,
+        load_seconds,
+        solve_seconds,
+    })
+}
+
+fn intrinsics_json(v: &[f64; 9]) -> Value {
+    Value::Object(
+        INTRINSIC_NAMES
+            .iter()
+            .zip(v)
+            .map(|(k, v)| (k.to_string(), json!(v)))
+            .collect(),
+    )
+}
+
+fn warnings(o: &CameraOutcome) -> Vec<String> {
+    let mut w = o.fit.warnings.clone();
+    let r = &o.fit.solution.report;
+    if !r.is_usable() {
+        w.push(format!("the solve did not converge ({})", r.termination));
+    } else if !r.termination.is_converged() {
+        w.push(format!("stopped before converging ({})", r.termination));
+    }
+    w
+}
+
+/// The JSON object of `--json`.
+pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
+    let (f, r) = (&o.fit, &o.fit.solution.report);
+    let fixed: Vec<&str> = INTRINSIC_NAMES
+        .iter()
+        .zip(o.settings.fixed)
+        .filter(|(_, f)| *f)
+        .map(|(n, _)| *n)
+        .collect();
+    json!({
+        "problem": "camera",
+        "file": o.file,
+        "n": o.data.len(),
+        "views": o.data.num_views(),
+        "view_ids": f.view_ids,
+        "image_size": o.settings.image_size,
+        "fixed": fixed,
+        "fix_aspect_ratio": o.settings.fix_aspect_ratio,
+        "solver": r.solver,
+        "jacobian": r.jacobian,
+        "linear_solver": r.linear_solver,
+        "loss": r.loss.to_string(),
+        "termination": r.termination.name(),
+        "usable": r.is_usable(),
+        "iterations": r.num_iterations(),
+        "initial_cost": r.initial_cost,
+        "final_cost": r.final_cost,
+        "rms_px": f.rms_px,
+        "view_rms_px": f.view_rms_px,
+        "estimate": {
+            "camera": intrinsics_json(&f.intrinsics.to_array()),
+            "c_T_t": f.poses.iter().map(pose_json).collect::<Vec<_>>(),
+            "image_size": o.settings.image_size,
+        },
+        "std_errors": f.std_errors.as_ref().map(|s| json!({"camera": intrinsics_json(s)})),
+        "start": {"camera": intrinsics_json(&f.start.to_array())},
+        "flagged_corners": f.flagged_corners.iter().map(|c| c.0).collect::<Vec<_>>(),
+        "flagged_corner_errors_px": f.flagged_corners.iter().map(|c| c.1).collect::<Vec<_>>(),
+        "flagged_views": f.flagged_views.iter().map(|&v| f.view_ids[v]).collect::<Vec<_>>(),
+        "solve_seconds": o.solve_seconds,
+        "load_seconds": o.load_seconds,
+        "total_seconds": total_seconds,
+        "warnings": warnings(o),
+    })
+}
+
+/// The human summary.
+pub fn human(o: &CameraOutcome, total_seconds: f64) -> String {
+    let (f, r) = (&o.fit, &o.fit.solution.report);
+    let mut s = format!(
+        "camera calibration of {}: {} corners in {} views{}\n\
+         solver {} / {} Jacobian / loss {}: {} ({} iterations)\n\
+         RMS reprojection error {:.4} px\n",
+        o.file,
+        o.data.len(),
+        o.data.num_views(),
+        o.settings
+            .image_size
+            .map_or(String::new(), |[w, h]| format!(", image {w}×{h}")),
+        r.solver,
+        r.jacobian,
+        r.loss,
+        r.termination,
+        r.num_iterations(),
+        f.rms_px,
+    );
+    let k = f.intrinsics.to_array();
+    for (i, name) in INTRINSIC_NAMES.iter().enumerate() {
+        let held = o.settings.fixed[i] || (i == 0 && o.settings.fix_aspect_ratio);
+        let se = match (&f.std_errors, held) {
+            (_, true) => "held".to_string(),
+            (Some(se), false) => format!("± {:.3e}", se[i]),
+            (None, false) => "± ?".to_string(),
+        };
+        let unit = if i < 4 { " px" } else { "" };
+        s += &format!("  {name:<3} {:>14.6}{unit:<3}  {se}\n", k[i]);
+    }
+    s += "per-view RMS (px):";
+    for (id, rms) in f.view_ids.iter().zip(&f.view_rms_px) {
+        s += &format!(" {id}:{rms:.3}");
+    }
+    s += "\n";
+    let worst: Vec<String> = f
+        .flagged_corners
+        .iter()
+        .take(5)
+        .map(|&(i, e)| {
+            let c = &o.data.corners()[i];
+            format!("row {i} (view {}, {e:.2} px)", f.view_ids[c.view])
+        })
+        .collect();
+    s += &format!(
+        "flagged corners: {}{}{}\n",
+        f.flagged_corners.len(),
+        if worst.is_empty() { "" } else { ": " },
+        worst.join(", ")
+    );
+    for w in warnings(o) {
+        s += &format!("warning: {w}\n");
+    }
+    s += &format!(
+        "time: solve {:.4} s, reading {:.4} s, total {:.4} s\n",
+        o.solve_seconds, o.load_seconds, total_seconds
+    );
+    s
+}
+
+fn plot_error(e: impl std::fmt::Display) -> CliError {
+    CliError::Failed(format!("cannot draw the report: {e}"))
+}
+
+/// The residual vectors over the image, magnified so the largest is 5 % of the width.
+fn residual_plot(o: &CameraOutcome) -> Result<String, CliError> {
+    let residuals = o.fit.residuals(&o.data);
+    let corners = o.data.corners();
+    let [w, h] = o.settings.image_size.unwrap_or_else(|| {
+        let (mu, mv) = corners.iter().fold((1.0f64, 1.0f64), |(a, b), c| {
+            (a.max(c.uv[0] + 1.0), b.max(c.uv[1] + 1.0))
+        });
+        [mu.ceil() as u32, mv.ceil() as u32]
+    });
+    let largest = residuals
+        .iter()
+        .map(|e| e[0].hypot(e[1]))
+        .filter(|v| v.is_finite())
+        .fold(0.0, f64::max)
+        .max(1e-12);
+    let gain = 0.05 * w as f64 / largest;
+    let mut flagged = vec![false; corners.len()];
+    for &(i, _) in &o.fit.flagged_corners {
+        flagged[i] = true;
+    }
+    let mut svg = String::new();
+    {
+        let width = 800u32;
+        let height = (width as f64 * h as f64 / w as f64).round() as u32 + 60;
+        let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!("reprojection errors over the image (×{gain:.0})"),
+                ("sans-serif", 18),
+            )
+            .margin(12)
+            .x_label_area_size(30)
+            .y_label_area_size(50)
+            // v grows downwards, as in the image.
+            .build_cartesian_2d(0.0..w as f64, h as f64..0.0)
+            .map_err(plot_error)?;
+        chart
+            .configure_mesh()
+            .x_desc("u (px)")
+            .y_desc("v (px)")
+            .draw()
+            .map_err(plot_error)?;
+        chart
+            .draw_series(corners.iter().zip(&residuals).zip(&flagged).filter_map(
+                |((c, e), &bad)| {
+                    let colour = if bad { RED } else { BLUE };
+                    e[0].is_finite().then(|| {
+                        PathElement::new(
+                            vec![
+                                (c.uv[0], c.uv[1]),
+                                (c.uv[0] + gain * e[0], c.uv[1] + gain * e[1]),
+                            ],
+                            colour.stroke_width(1),
+                        )
+                    })
+                },
+            ))
+            .map_err(plot_error)?;
+        root.present().map_err(plot_error)?;
+    }
+    Ok(svg)
+}
+
+/// The RMS error of each view.
+fn view_plot(o: &CameraOutcome) -> Result<String, CliError> {
+    let rms = &o.fit.view_rms_px;
+    let top = rms.iter().copied().fold(0.0, f64::max).max(1e-12) * 1.1;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (720, 360)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("RMS reprojection error per view", ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..rms.len() as f64, 0.0..top)
+            .map_err(plot_error)?;
+        chart
+            .configure_mesh()
+            .x_desc("view (in id order)")
+            .y_desc("px")
+            .draw()
+            .map_err(plot_error)?;
+        chart
+            .draw_series(rms.iter().enumerate().map(|(i, &v)| {
+                let colour = if o.fit.flagged_views.contains(&i) {
+                    RED
+                } else {
+                    BLUE
+                };
+                Rectangle::new(
+                    [(i as f64 + 0.1, 0.0), (i as f64 + 0.9, v)],
+                    colour.mix(0.7).filled(),
+                )
+            }))
+            .map_err(plot_error)?;
+        root.present().map_err(plot_error)?;
+    }
+    Ok(svg)
+}
+
+/// `--report DIR`: report.json (the JSON, each corner's error vector and the iterations),
+/// cost.svg, residual_vectors.svg and view_rms.svg.
+pub fn write_report(dir: &Path, o: &CameraOutcome, total_seconds: f64) -> Result<(), CliError> {
+    let mut doc = json(o, total_seconds);
+    doc["corner_residuals_px"] = json!(o.fit.residuals(&o.data));
+    let write_file = super::plots::start_report(dir, doc, &o.fit.solution.report)?;
+    write_file(
+        "cost.svg",
+        &super::plots::cost_plot(&o.fit.solution.report)?,
+    )?;
+    write_file("residual_vectors.svg", &residual_plot(o)?)?;
+    write_file("view_rms.svg", &view_plot(o)?)?;
+    Ok(())
+}
