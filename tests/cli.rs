@@ -662,7 +662,7 @@ fn camera_fit_json_feeds_back_as_init_and_writes_a_report() {
         let text = std::fs::read_to_string(report.join(svg)).unwrap();
         roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{svg}: {e}"));
     }
-    // The estimate as the next run's start: it is already the minimum.
+    // The estimate as the next run's start: it is already at the minimum.
     let init = dir.join("init.json");
     std::fs::write(&init, v["estimate"].to_string()).unwrap();
     let out = nlls(&[
@@ -682,8 +682,9 @@ fn camera_fit_json_feeds_back_as_init_and_writes_a_report() {
         String::from_utf8_lossy(&out.stderr)
     );
     let w: Value = serde_json::from_slice(&out.stdout).unwrap();
+    // Both stop at Ceres' function tolerance (1e-6 relative): the RMS agrees far closer.
     let (a, b) = (v["rms_px"].as_f64().unwrap(), w["rms_px"].as_f64().unwrap());
-    assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+    assert!(b <= a + 1e-7 * a && (a - b).abs() < 1e-5 * a, "{a} vs {b}");
     assert_eq!(w["image_size"], serde_json::json!([1280, 1024]));
 }
 

@@ -3,6 +3,9 @@
 //! JSON `estimate` has the truth file's keys, so it can be fed back with `--init`.
 
 use super::CliError;
+use super::bal::{
+    BAL_FUNCTION_TOLERANCE, BAL_GRADIENT_TOLERANCE, BAL_MAX_ITERATIONS, BAL_PARAMETER_TOLERANCE,
+};
 use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error};
 use super::init::{InitFile, pose_json};
 use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, INTRINSIC_NAMES};
@@ -48,18 +51,14 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
             "--marker and --write-bal do not apply to camera".into(),
         ));
     }
+    // Ceres' tolerances, as for bal: the start is within a few percent, and a relative
+    // decrease below 1e-6 moves the RMS error by less than 1e-6 of itself (10⁻⁷ px).
     let defaults = Options::default();
     let options = Options {
-        max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
-        function_tolerance: args
-            .function_tolerance
-            .unwrap_or(defaults.function_tolerance),
-        gradient_tolerance: args
-            .gradient_tolerance
-            .unwrap_or(defaults.gradient_tolerance),
-        parameter_tolerance: args
-            .parameter_tolerance
-            .unwrap_or(defaults.parameter_tolerance),
+        max_iterations: args.max_iterations.unwrap_or(BAL_MAX_ITERATIONS),
+        function_tolerance: args.function_tolerance.unwrap_or(BAL_FUNCTION_TOLERANCE),
+        gradient_tolerance: args.gradient_tolerance.unwrap_or(BAL_GRADIENT_TOLERANCE),
+        parameter_tolerance: args.parameter_tolerance.unwrap_or(BAL_PARAMETER_TOLERANCE),
         linear_solver: match args.linear_solver {
             LinearArg::Auto => LinearSolver::Auto,
             LinearArg::DenseSchur => LinearSolver::DenseSchur,
@@ -91,6 +90,19 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
         start: init.as_ref().and_then(|i| i.camera),
         ..CalibrationSettings::default()
     };
+    if let Some(poses) = init.as_ref().and_then(|i| i.c_t_t.as_ref()) {
+        if settings.start.is_none() {
+            return Err(CliError::BadInput(
+                "--init: c_T_t needs the camera key too".into(),
+            ));
+        }
+        settings.start_poses = Some(
+            poses
+                .iter()
+                .map(|p| p.to_pose("c_T_t"))
+                .collect::<Result<_, _>>()?,
+        );
+    }
     if let Some(fix) = &args.fix {
         settings = settings
             .try_with_fixed(fix)

@@ -143,16 +143,16 @@ pub struct FitArgs {
     /// Robust loss per row: none, huber:S, cauchy:S, soft-l1:S, tukey:S (S in metres).
     #[arg(long, value_parser = parse_loss, default_value = "none")]
     pub loss: Loss,
-    /// Relative cost-change tolerance [default: 1e-10; bal: 1e-6, as Ceres].
+    /// Relative cost-change tolerance [default: 1e-10; bal, camera: 1e-6, as Ceres].
     #[arg(long)]
     pub function_tolerance: Option<f64>,
-    /// Gradient max-norm tolerance [default: 1e-12; bal: 1e-10, as Ceres].
+    /// Gradient max-norm tolerance [default: 1e-12; bal, camera: 1e-10, as Ceres].
     #[arg(long)]
     pub gradient_tolerance: Option<f64>,
-    /// Relative step tolerance [default: 1e-10; bal: 1e-8, as Ceres].
+    /// Relative step tolerance [default: 1e-10; bal, camera: 1e-8, as Ceres].
     #[arg(long)]
     pub parameter_tolerance: Option<f64>,
-    /// Iteration limit [default: 100; bal: 50, as Ceres].
+    /// Iteration limit [default: 100; bal, camera: 50, as Ceres].
     #[arg(long)]
     pub max_iterations: Option<usize>,
     /// Threads for the solve's passes over the rows (ranges of at least 8192 rows). Reading

@@ -39,6 +39,9 @@ pub struct InitFile {
     pub camera: Option<Intrinsics>,
     /// Camera image size `[w, h]`.
     pub image_size: Option<[u32; 2]>,
+    /// Camera: the target pose in the camera per view.
+    #[serde(rename = "c_T_t")]
+    pub c_t_t: Option<Vec<PoseJson>>,
 }
 
 /// The intrinsics of `{"fx": …, …, "k3": …}`; the distortion keys default to 0.
@@ -93,6 +96,11 @@ impl InitFile {
         values("h_p", self.h_p.as_ref().map_or(&[], |v| &v[..]))?;
         values("normal", self.normal.as_ref().map_or(&[], |v| &v[..]))?;
         values("offset", self.offset.as_slice())?;
+        for (i, p) in self.c_t_t.iter().flatten().enumerate() {
+            values("c_T_t", &p.t)?;
+            p.to_pose(&format!("c_T_t[{i}]"))
+                .map_err(|e| e.to_string())?;
+        }
         if let Some(k) = &self.camera {
             values("camera", &k.to_array())?;
             if !(k.fx > 0.0 && k.fy > 0.0) {

@@ -81,8 +81,11 @@ pub struct CalibrationSettings {
     /// The closed-form Jacobian ([`AnalyticReprojection`]) or dual numbers ([`Reprojection`]).
     pub analytic: bool,
     /// A start for the intrinsics instead of the closed form's (its distortion too); the
-    /// poses then come from the homographies with these intrinsics.
+    /// poses then come from the homographies with these intrinsics, unless given too.
     pub start: Option<Intrinsics>,
+    /// With [`start`](Self::start): each view's `cTt` (in view order), e.g. a previous
+    /// result's.
+    pub start_poses: Option<Vec<Isometry3<f64>>>,
 }
 
 impl Default for CalibrationSettings {
@@ -94,6 +97,7 @@ impl Default for CalibrationSettings {
             loss: Loss::Trivial,
             analytic: true,
             start: None,
+            start_poses: None,
         }
     }
 }
@@ -237,9 +241,15 @@ impl CameraData {
             )),
             StartError::Intrinsics(m) => FitError::Degenerate(m),
         };
-        match settings.start {
-            None => zhang::closed_form(&views, centre).map_err(named),
-            Some(k) => {
+        match (settings.start, &settings.start_poses) {
+            (None, _) => zhang::closed_form(&views, centre).map_err(named),
+            (Some(k), Some(poses)) if poses.len() == views.len() => Ok((k, poses.clone())),
+            (Some(_), Some(poses)) => Err(FitError::Data(DataError::new(format!(
+                "the start has {} view poses for {} views",
+                poses.len(),
+                views.len()
+            )))),
+            (Some(k), None) => {
                 let poses = zhang::poses_for(&k, &views).map_err(named)?;
                 Ok((k, poses))
             }
@@ -301,6 +311,8 @@ impl CameraData {
         problem
             .set_elimination_group(Some(&pose_blocks))
             .map_err(build_error)?;
+        // Only the intrinsics' covariance is reported: from the Schur complement below.
+        problem.set_dense_analysis(false);
         let solution = solver.solve_blocks(&mut problem)?;
 
         let mut k = problem.values(k_block).map_err(build_error)?.to_vec();
@@ -346,34 +358,42 @@ impl CameraData {
                 }
             }
         };
-        let fit = self.summarize(intrinsics, std_errors, start, poses, solution, warnings);
-        Ok(fit.with_data_warnings(self, settings))
+        let fit = CameraFit {
+            intrinsics,
+            std_errors,
+            start,
+            poses,
+            view_ids: self.view_ids.clone(),
+            rms_px: f64::NAN,
+            view_rms_px: Vec::new(),
+            flagged_corners: Vec::new(),
+            flagged_views: Vec::new(),
+            warnings,
+            solution,
+        };
+        Ok(fit
+            .with_statistics(self, n_free)
+            .with_data_warnings(self, settings))
     }
+}
 
-    /// Per-view RMS, flagged corners and views.
-    fn summarize(
-        &self,
-        intrinsics: Intrinsics,
-        std_errors: Option<[f64; 9]>,
-        start: Intrinsics,
-        poses: Vec<Isometry3<f64>>,
-        solution: Solution,
-        warnings: Vec<String>,
-    ) -> CameraFit {
-        let norms = &solution.block_norms;
+impl CameraFit {
+    /// The RMS errors overall and per view, the flagged corners and views.
+    fn with_statistics(mut self, data: &CameraData, free_intrinsics: usize) -> Self {
+        let norms = &self.solution.block_norms;
         let total: f64 = norms.iter().map(|v| v * v).sum();
         let rms_px = (total / norms.len().max(1) as f64).sqrt();
-        let view_ss: Vec<f64> = self
+        let view_ss: Vec<f64> = data
             .view_corners
             .iter()
             .map(|idx| idx.iter().map(|&i| norms[i] * norms[i]).sum())
             .collect();
         let view_rms_px = view_ss
             .iter()
-            .zip(&self.view_corners)
+            .zip(&data.view_corners)
             .map(|(ss, idx)| (ss / idx.len() as f64).sqrt())
             .collect();
-        let test = solution.outlier_test();
+        let test = self.solution.outlier_test();
         let flagged_corners: Vec<(usize, f64)> = test.rows.iter().map(|&i| (i, norms[i])).collect();
         // A view is flagged when the sum of squares of its unflagged corners is too large for
         // σ̂² of all unflagged corners: Σ‖e‖²/σ̂² ~ χ²(2 n_view − 6) (its pose takes 6),
@@ -388,14 +408,11 @@ impl CameraData {
                 .fold((0.0, 0), |(s, c), &i| (s + norms[i] * norms[i], c + 1))
         };
         let (ss_all, kept) = clean(&(0..norms.len()).collect::<Vec<_>>());
-        let unknowns = solution
-            .covariance
-            .as_ref()
-            .map_or(9 + 6 * self.view_ids.len(), |c| c.size);
+        let unknowns = data.view_ids.len() * 6 + free_intrinsics;
         let dof = (2 * kept).saturating_sub(unknowns);
         let sigma2 = if dof > 0 { ss_all / dof as f64 } else { 0.0 };
-        let views = self.view_ids.len() as f64;
-        let mut flagged_views: Vec<(usize, f64)> = self
+        let views = data.view_ids.len() as f64;
+        let mut flagged_views: Vec<(usize, f64)> = data
             .view_corners
             .iter()
             .enumerate()
@@ -407,23 +424,13 @@ impl CameraData {
             })
             .collect();
         flagged_views.sort_by(|a, b| a.1.total_cmp(&b.1));
-        CameraFit {
-            intrinsics,
-            std_errors,
-            start,
-            poses,
-            view_ids: self.view_ids.clone(),
-            rms_px,
-            view_rms_px,
-            flagged_corners,
-            flagged_views: flagged_views.into_iter().map(|(v, _)| v).collect(),
-            warnings,
-            solution,
-        }
+        self.rms_px = rms_px;
+        self.view_rms_px = view_rms_px;
+        self.flagged_corners = flagged_corners;
+        self.flagged_views = flagged_views.into_iter().map(|(v, _)| v).collect();
+        self
     }
-}
 
-impl CameraFit {
     /// Each corner's reprojection error `uv(estimate) − uv_measured` in px, in data order
     /// (NaN for a corner behind the camera, which a converged fit does not have).
     pub fn residuals(&self, data: &CameraData) -> Vec<[f64; 2]> {

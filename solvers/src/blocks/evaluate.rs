@@ -521,9 +521,17 @@ impl Pass for BlockPass<'_> {
             if let (true, Some(t)) = (p.euclidean, &l.tangent[i]) {
                 let a = l.ambient[i].start;
                 for k in 0..t.len() {
-                    let v = x[a + k];
+                    let (v, lo, hi) = (x[a + k], p.lower[k], p.upper[k]);
                     let s = &mut step[t.start + k];
-                    *s = (v + *s).clamp(p.lower[k], p.upper[k]) - v;
+                    // Only a step that leaves the bounds changes: recomputing every step as
+                    // (v + s) − v would round it, and the step would no longer be the solved
+                    // one whose predicted decrease comes free of a pass over the Jacobian.
+                    let y = v + *s;
+                    if y < lo {
+                        *s = lo - v;
+                    } else if y > hi {
+                        *s = hi - v;
+                    }
                 }
             }
         }

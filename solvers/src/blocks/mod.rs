@@ -218,7 +218,11 @@ pub(crate) fn solve(
             jacobian,
             linear_solver: kind.name(),
             loss: common_loss(problem),
-            analysis_max: DENSE_ANALYSIS_MAX,
+            analysis_max: if problem.dense_analysis {
+                DENSE_ANALYSIS_MAX
+            } else {
+                0
+            },
             block_sizes: sizes,
         };
         drive(ctx, info, iterate)?

@@ -111,6 +111,8 @@ pub struct BlockProblem {
     pub(crate) block_lists: Vec<usize>,
     /// The user's Schur elimination group, if any.
     pub(crate) elimination: Option<Vec<usize>>,
+    /// Whether a solve analyses the whole `JᵀJ` densely at the solution (when small enough).
+    pub(crate) dense_analysis: bool,
 }
 
 impl Default for BlockProblem {
@@ -139,7 +141,17 @@ impl BlockProblem {
             residuals: Vec::new(),
             block_lists: Vec::new(),
             elimination: None,
+            dense_analysis: true,
         }
+    }
+
+    /// Whether a solve ends with the dense analysis of the whole `JᵀJ` (rank, conditioning,
+    /// the covariance of every unknown) up to [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX)
+    /// unknowns: on by default. A caller that asks [`BlockProblem::covariance`] for the blocks
+    /// it needs turns it off and saves an eigendecomposition cubic in the unknowns (a third of
+    /// the solve time of a 20-view camera calibration, 129 unknowns).
+    pub fn set_dense_analysis(&mut self, on: bool) {
+        self.dense_analysis = on;
     }
 
     /// Adds a parameter block with its starting (ambient) values on `manifold`.
