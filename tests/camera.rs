@@ -12,7 +12,10 @@ use nlls::solvers::{AutoDiff, Numeric, Subset};
 use nlls::{BlockProblem, Euclidean, LevenbergMarquardt, Options, check_block_jacobians};
 
 fn lm() -> LevenbergMarquardt {
-    LevenbergMarquardt::new(Options::default())
+    LevenbergMarquardt::new(Options {
+        initial_damping: 1e-8,
+        ..Options::default()
+    })
 }
 
 fn settings() -> CalibrationSettings {
@@ -92,40 +95,52 @@ fn undistort_inverts_the_model() {
 
 #[test]
 fn zhangs_start_is_near_the_truth() {
-    // Measured over seeds 1–40 (20 views, 0.2 px): 37 within 2 % on fx and fy, the worst
-    // 2.3 %; the division model's mismatch with OpenCV's k1, k2 sets the floor.
-    let mut within = 0;
-    for seed in 1..=20 {
+    // The division model's mismatch with OpenCV's k1, k2 sets the floor of the start: over
+    // seeds 1–100 (20 views, 0.2 px) most are within 2 % on fx and fy, none beyond 4 %.
+    let (mut within, mut worst) = (0, 0.0f64);
+    for seed in 1..=100 {
         let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, seed);
         let (k, poses) = data.closed_form(&settings()).unwrap();
         let t = truth.intrinsics;
         let e = (k.fx / t.fx - 1.0).abs().max((k.fy / t.fy - 1.0).abs());
-        assert!(
-            e < 0.03,
-            "seed {seed}: fx {} fy {} (truth {t:?})",
-            k.fx,
-            k.fy
-        );
-        within += usize::from(e < 0.02);
+        worst = worst.max(e);
+        within += usize::from(e <= 0.02);
+        // Poses: typically within 1° and 1 cm (the principal point held at the image centre
+        // tilts them); a far, steep view can be 5° and 9 cm off.
+        let mut rots = Vec::new();
         for (p, q) in poses.iter().zip(&truth.poses) {
             let (rot, trans) = nlls::problems::pinhole::pose_error(p, q);
             assert!(
-                rot < 0.1 && trans < 0.05,
+                rot < 0.2 && trans < 0.15,
                 "seed {seed}: pose {rot} rad {trans} m"
             );
+            rots.push(rot);
         }
+        rots.sort_by(f64::total_cmp);
+        assert!(
+            rots[rots.len() / 2] < 0.03,
+            "seed {seed}: median pose error {rots:?}"
+        );
     }
-    assert!(within >= 18, "{within} of 20 seeds within 2 %");
+    println!(
+        "start within 2 % on fx, fy: {within} of 100 seeds; worst {:.2} %",
+        100.0 * worst
+    );
+    assert!(
+        within >= 90 && worst < 0.04,
+        "{within} within 2 %, worst {worst}"
+    );
 }
 
 #[test]
 fn the_truth_is_within_the_reported_standard_errors() {
-    // Monte-Carlo: the intrinsics' errors divided by their standard errors have unit spread.
-    // The view and corner tests run at a family-wise rate of 1 % per fit: over 30 clean fits
-    // a flag or two may come by chance, not more.
-    let (mut sum2, mut count, mut beyond3, mut flagged) = (0.0, 0, 0, 0);
-    for seed in 0..30 {
-        let (data, truth) = CameraData::synthetic_with_truth(12, [9, 6], 0.2, 100 + seed);
+    // Monte-Carlo over 100 seeds (20 views, 0.2 px): the intrinsics' errors divided by their
+    // standard errors have unit spread, and ≥ 99 % lie within 3 (issue 13's figure).
+    // The view and corner tests run at a family-wise rate of 1 % per fit: over 100 clean
+    // fits a few flags may come by chance, not more.
+    let (mut sum2, mut count, mut within3, mut flagged) = (0.0, 0, 0, 0);
+    for seed in 0..100 {
+        let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, 1000 + seed);
         let fit = data.calibrate(&lm(), &settings()).unwrap();
         let se = fit.std_errors.unwrap();
         for ((e, t), s) in fit
@@ -138,20 +153,27 @@ fn the_truth_is_within_the_reported_standard_errors() {
             let z = (e - t) / s;
             sum2 += z * z;
             count += 1;
-            beyond3 += usize::from(z.abs() > 3.0);
+            within3 += usize::from(z.abs() <= 3.0);
         }
         // The RMS of 2-D errors with 0.2 px per axis is 0.28 px, less the fitted share.
         assert!(
-            (0.24..0.31).contains(&fit.rms_px),
+            (0.25..0.31).contains(&fit.rms_px),
             "seed {seed}: {}",
             fit.rms_px
         );
         flagged += usize::from(!fit.warnings.is_empty() || !fit.flagged_corners.is_empty());
     }
-    assert!(flagged <= 2, "{flagged} of 30 clean fits flagged something");
     let spread = (sum2 / count as f64).sqrt();
-    assert!((0.8..1.2).contains(&spread), "z spread {spread}");
-    assert!(beyond3 <= 3, "{beyond3} of {count} beyond 3σ");
+    println!("z spread {spread:.3}; within 3σ {within3} of {count}; {flagged} fits flagged");
+    assert!((0.85..1.15).contains(&spread), "z spread {spread}");
+    assert!(
+        within3 * 100 >= 99 * count,
+        "{within3} of {count} within 3σ"
+    );
+    assert!(
+        flagged <= 5,
+        "{flagged} of 100 clean fits flagged something"
+    );
 }
 
 #[test]

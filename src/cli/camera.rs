@@ -15,6 +15,9 @@ use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
 
+/// The initial Levenberg-Marquardt damping of `nlls fit camera`, relative to diag(JᵀJ).
+pub const CAMERA_INITIAL_DAMPING: f64 = 1e-8;
+
 /// `WxH` in pixels.
 pub fn parse_image_size(s: &str) -> Result<[u32; 2], String> {
     let (w, h) = s
@@ -67,6 +70,11 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
             LinearArg::Qr => LinearSolver::DenseQr,
             LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
         },
+        // The closed-form start is within a few percent: the Gauss-Newton model holds from
+        // the first step, and Ceres' initial damping (1e-4 of diag JᵀJ) only holds back the
+        // correlated distortion terms for 3–4 extra iterations (20 views: 7–8 iterations at
+        // 1e-4, 3–4 at 1e-8, the same minimum). A step that fails still raises the damping.
+        initial_damping: CAMERA_INITIAL_DAMPING,
         threads: args.threads as usize,
         ..defaults
     };

@@ -1,0 +1,47 @@
+//! Camera calibration on seeded sets (`CameraData::synthetic_with_truth`, 9 × 6 board,
+//! 0.2 px): Zhang's closed-form start alone, and whole calibrations (start, Levenberg-Marquardt
+//! with `nlls fit camera`'s options, the intrinsics' covariance) with the closed-form and the
+//! dual-number Jacobian, at 20 and 200 views. The data are made outside the timed closure.
+//!
+//! `cargo bench --bench camera`. For the comparison with OpenCV's `calibrateCamera` on the
+//! same files, `scripts/compare_camera.py`.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nlls::problems::camera::{CalibrationSettings, CameraData};
+use nlls::{LevenbergMarquardt, Options};
+use std::hint::black_box;
+
+fn camera(c: &mut Criterion) {
+    let mut g = c.benchmark_group("camera");
+    g.sample_size(20);
+    let lm = LevenbergMarquardt::new(Options {
+        max_iterations: 50,
+        function_tolerance: 1e-6,
+        gradient_tolerance: 1e-10,
+        parameter_tolerance: 1e-8,
+        // As `nlls fit camera`.
+        initial_damping: 1e-8,
+        ..Options::default()
+    });
+    for views in [20, 200] {
+        let (data, truth) = CameraData::synthetic_with_truth(views, [9, 6], 0.2, 1);
+        let settings = CalibrationSettings::default().with_image_size(truth.image_size);
+        g.bench_function(format!("closed-form/{views}"), |b| {
+            b.iter(|| black_box(data.closed_form(&settings).unwrap()))
+        });
+        g.bench_function(format!("calibrate/analytic/{views}"), |b| {
+            b.iter(|| black_box(data.calibrate(&lm, &settings).unwrap()))
+        });
+        let dual = CalibrationSettings {
+            analytic: false,
+            ..settings.clone()
+        };
+        g.bench_function(format!("calibrate/autodiff/{views}"), |b| {
+            b.iter(|| black_box(data.calibrate(&lm, &dual).unwrap()))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, camera);
+criterion_main!(benches);
