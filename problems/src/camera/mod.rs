@@ -487,7 +487,7 @@ impl CameraFit {
             let reach = data
                 .corners
                 .iter()
-                .map(|c| (c.uv[0] - cx).hypot(c.uv[1] - cy))
+                .map(|c| ((c.uv[0] - cx).powi(2) + (c.uv[1] - cy).powi(2)).sqrt())
                 .fold(0.0, f64::max);
             if reach < COVERAGE * corner_r {
                 self.warnings.push(format!(

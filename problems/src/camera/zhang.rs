@@ -55,7 +55,7 @@ pub(crate) fn closed_form(
         [s[0] / count, s[1] / count]
     });
     let scale = all
-        .map(|p| (p[0] - centre[0]).hypot(p[1] - centre[1]))
+        .map(|p| ((p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2)).sqrt())
         .fold(0.0, f64::max)
         .max(1.0);
     // (Re-centring the division model on the principal point found, or leaving the principal
@@ -174,17 +174,12 @@ fn division_lambdas(views: &[PlanarView], centre: [f64; 2], scale: f64) -> Vec<f
                     &[-dy * a, -dy * b, -dy * c, dx * a, dx * b, dx * c],
                 );
             }
-            let eig = mtm.symmetric_eigen();
-            let (i, _) = eig
-                .eigenvalues
-                .iter()
-                .enumerate()
-                .min_by(|a, b| a.1.total_cmp(b.1))?;
-            let z = eig.eigenvectors.column(i);
+            let z = null_vector(&mtm)?;
             let hh: f64 = (0..6).map(|j| z[j] * z[j]).sum();
             let hg: f64 = (0..6).map(|j| z[j] * z[9 + j]).sum();
             let l = hg / hh;
-            (hh > 0.0 && l.is_finite()).then_some(l)
+            // |λ| ≥ 1 would fold the image over within its corners: a degenerate view.
+            (hh > 0.0 && l.abs() < 1.0).then_some(l)
         })
         .collect();
     let mut known: Vec<f64> = lambdas.iter().flatten().copied().collect();
@@ -213,6 +208,26 @@ fn division_undistorted(views: &[PlanarView], centre: [f64; 2], scale: f64) -> V
         .collect()
 }
 
+/// The unit vector nearest the null space of a symmetric positive semi-definite `m`, by
+/// inverse iteration (a Cholesky factorization and a few solves: a twentieth of a full
+/// eigendecomposition at 15 × 15); `None` if `m` is not positive semi-definite.
+fn null_vector<const N: usize>(m: &SMatrix<f64, N, N>) -> Option<nalgebra::SVector<f64, N>> {
+    // The shift keeps the factorization defined when the null space is exact (noise-free data).
+    let shift = 1e-13 * m.trace() / N as f64;
+    let chol = (m + SMatrix::<f64, N, N>::identity() * shift).cholesky()?;
+    let mut v = nalgebra::SVector::<f64, N>::from_fn(|i, _| 1.0 + 0.1 * i as f64).normalize();
+    // Each solve shrinks the other directions by (λ₁ + shift) / (λᵢ + shift).
+    for _ in 0..6 {
+        v = chol.solve(&v);
+        let norm = v.norm();
+        if !(norm.is_finite() && norm > 0.0) {
+            return None;
+        }
+        v /= norm;
+    }
+    Some(v)
+}
+
 /// `m += r rᵀ` for a row `r` given by its non-zero entries `values` at `index`.
 #[inline]
 fn add_sparse_outer<const N: usize>(m: &mut SMatrix<f64, N, N>, index: &[usize], values: &[f64]) {
@@ -231,7 +246,7 @@ fn normalization(points: &[[f64; 2]]) -> Matrix3<f64> {
         .fold((0.0, 0.0), |(a, b), p| (a + p[0] / n, b + p[1] / n));
     let mean = points
         .iter()
-        .map(|p| (p[0] - mx).hypot(p[1] - my))
+        .map(|p| ((p[0] - mx).powi(2) + (p[1] - my).powi(2)).sqrt())
         .sum::<f64>()
         / n;
     let s = if mean > 0.0 {
