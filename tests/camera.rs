@@ -267,6 +267,51 @@ fn fronto_parallel_views_and_a_small_image_area_are_warned_about() {
 }
 
 #[test]
+fn a_target_that_is_not_planar_is_calibrated_from_its_projections() {
+    // Two boards at a right angle (a calibration corner): the 9 × 6 board and a 9 × 4 one
+    // standing up from its first row toward the camera, seen in the generator's views.
+    let (data, truth) = CameraData::synthetic_with_truth(12, [9, 6], 0.0, 21);
+    let k = truth.intrinsics;
+    let mut rng = 7u64;
+    let mut noise = || {
+        // Uniform with σ = 0.2 px.
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.2 * 12f64.sqrt()
+    };
+    let mut rows = Vec::new();
+    for (v, pose) in truth.poses.iter().enumerate() {
+        let board = data.corners().iter().filter(|c| c.view == v).map(|c| c.t_p);
+        let wall =
+            (0..9).flat_map(|i| (1..5).map(move |j| [0.025 * i as f64, 0.0, -0.025 * j as f64]));
+        for t_p in board.chain(wall) {
+            let c = pose * nlls::nalgebra::Point3::from(t_p);
+            let uv = k.project([c.x, c.y, c.z]).unwrap();
+            rows.push((v as u64, t_p, [uv[0] + noise(), uv[1] + noise()]));
+        }
+    }
+    let data = CameraData::try_new(&rows).unwrap();
+    let (start, _) = data.closed_form(&settings()).unwrap();
+    assert!(
+        (start.fx / k.fx - 1.0).abs() < 0.1,
+        "start {start:?} vs {k:?}"
+    );
+    let fit = data.calibrate(&lm(), &settings()).unwrap();
+    let se = fit.std_errors.unwrap();
+    for (i, (e, t)) in fit
+        .intrinsics
+        .to_array()
+        .iter()
+        .zip(k.to_array())
+        .enumerate()
+    {
+        assert!((e - t).abs() < 4.0 * se[i], "{i}: {e} vs {t} ± {}", se[i]);
+    }
+    assert!(fit.rms_px < 0.3, "{}", fit.rms_px);
+}
+
+#[test]
 fn bad_files_are_refused_with_the_line() {
     let cases = [
         (

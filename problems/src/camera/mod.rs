@@ -6,9 +6,11 @@
 //! pixel `(u, v)` in view `k`: `(u, v) = project(intrinsics, cTt_k · t_p)` ([`model`]).
 //!
 //! - [`CameraData`]: the observations (`view,x,y,z,u,v` files of `shared/bench/FORMAT.md`),
-//!   checked: every view has at least 4 points, not collinear, on a plane.
+//!   checked: every view has at least 4 points, not collinear (6 where they are not on a
+//!   plane).
 //! - Start: Zhang's closed form ([`CameraData::closed_form`]: homographies, a division model
-//!   for the distortion), no guess needed.
+//!   for the distortion; for a target that is not planar, the views' 3 × 4 projections), no
+//!   guess needed.
 //! - [`CameraData::calibrate`]: Levenberg-Marquardt (or any solver) over one intrinsics block
 //!   and one [`Se3`] pose block per view, the poses eliminated by the Schur complement; any
 //!   intrinsic can be held ([`CalibrationSettings::fixed`]), as OpenCV's `CALIB_FIX_*` flags.
@@ -26,6 +28,7 @@
 //! assert!(fit.rms_px < 0.3);
 //! ```
 
+mod dlt;
 pub mod model;
 mod read;
 mod synthetic;
@@ -198,17 +201,16 @@ impl CameraData {
         &self.view_ids
     }
 
-    /// Each view as the closed form needs it: the points in their plane's frame.
-    fn planar_views(&self) -> Vec<PlanarView> {
+    /// Each view as the closed form needs it: the points in their plane's frame, or `None`
+    /// for a view whose points are not on a plane.
+    fn planar_views(&self) -> Vec<Option<PlanarView>> {
         self.view_corners
             .iter()
             .map(|idx| {
                 let pts: Vec<[f64; 3]> = idx.iter().map(|&i| self.corners[i].t_p).collect();
-                let t_t_p = read::plane_frame(&pts)
-                    .expect("checked when the data were read")
-                    .0;
+                let t_t_p = read::plane_frame(&pts).ok()?.0;
                 let inv = t_t_p.inverse();
-                PlanarView {
+                Some(PlanarView {
                     plane: pts
                         .iter()
                         .map(|p| {
@@ -218,39 +220,56 @@ impl CameraData {
                         .collect(),
                     uv: idx.iter().map(|&i| self.corners[i].uv).collect(),
                     t_t_p,
-                }
+                })
+            })
+            .collect()
+    }
+
+    /// The views for the general (non-planar) start.
+    fn general_views<'a>(&self, planar: &'a [Option<PlanarView>]) -> Vec<dlt::View<'a>> {
+        self.view_corners
+            .iter()
+            .zip(planar)
+            .map(|(idx, p)| dlt::View {
+                t_p: idx.iter().map(|&i| self.corners[i].t_p).collect(),
+                uv: idx.iter().map(|&i| self.corners[i].uv).collect(),
+                planar: p.as_ref(),
             })
             .collect()
     }
 
     /// The start: Zhang's closed form (principal point at the image centre when the size is
-    /// known), or `settings.start` with the poses from the homographies.
+    /// known) for a planar target, the projections' DLT where views are not planar, or
+    /// `settings.start` with the poses from the homographies (projections).
     pub fn closed_form(
         &self,
         settings: &CalibrationSettings,
     ) -> Result<(Intrinsics, Vec<Isometry3<f64>>), FitError> {
-        let views = self.planar_views();
+        let planar = self.planar_views();
+        let all_planar: Option<Vec<PlanarView>> = planar.iter().cloned().collect();
+        let general = || self.general_views(&planar);
+        let views = planar.len();
         let centre = settings
             .image_size
             .map(|[w, h]| [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0]);
         let named = |e: StartError| match e {
             StartError::Homography(i) => FitError::Degenerate(format!(
-                "view {}: the homography from the target to the image is degenerate (the \
-                 corners do not span the image of a plane)",
+                "view {}: the homography (or projection) from the target to the image is \
+                 degenerate (the corners do not span the image of the target)",
                 self.view_ids[i]
             )),
             StartError::Intrinsics(m) => FitError::Degenerate(m),
         };
-        match (settings.start, &settings.start_poses) {
-            (None, _) => zhang::closed_form(&views, centre).map_err(named),
-            (Some(k), Some(poses)) if poses.len() == views.len() => Ok((k, poses.clone())),
-            (Some(_), Some(poses)) => Err(FitError::Data(DataError::new(format!(
-                "the start has {} view poses for {} views",
+        match (settings.start, &settings.start_poses, &all_planar) {
+            (None, _, Some(p)) => zhang::closed_form(p, centre).map_err(named),
+            (None, _, None) => dlt::closed_form(&general()).map_err(named),
+            (Some(k), Some(poses), _) if poses.len() == views => Ok((k, poses.clone())),
+            (Some(_), Some(poses), _) => Err(FitError::Data(DataError::new(format!(
+                "the start has {} view poses for {views} views",
                 poses.len(),
-                views.len()
             )))),
-            (Some(k), None) => {
-                let poses = zhang::poses_for(&k, &views).map_err(named)?;
+            (Some(k), None, _) => {
+                let poses = dlt::poses_for(&k, &general()).map_err(named)?;
                 Ok((k, poses))
             }
         }

@@ -101,10 +101,13 @@ pub(super) fn group(
                      determine the view's pose"
                 )));
             }
+            // A non-planar view starts from its 3 × 4 projection: 11 unknowns.
+            Err(PlaneIssue::NotPlanar(_)) if idx.len() >= 6 => {}
             Err(PlaneIssue::NotPlanar(off)) => {
                 return Err(where_(format!(
-                    "view {id}: the target points are not on one plane ({off:.3e} m off the \
-                     best plane): the closed-form start needs a planar target"
+                    "view {id}: the {} target points are not on one plane ({off:.3e} m off \
+                     the best plane) and fewer than the 6 a non-planar view needs",
+                    idx.len()
                 )));
             }
         }

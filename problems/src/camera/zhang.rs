@@ -94,7 +94,7 @@ pub(crate) fn closed_form(
 }
 
 /// The corners with the distortion of `k` removed, in pixels of the ideal pinhole.
-fn undistorted(k: &Intrinsics, uv: &[[f64; 2]]) -> Vec<[f64; 2]> {
+pub(crate) fn undistorted(k: &Intrinsics, uv: &[[f64; 2]]) -> Vec<[f64; 2]> {
     uv.iter()
         .map(|p| match k.undistort(*p) {
             Some([x, y]) => [k.fx * x + k.cx, k.fy * y + k.cy],
@@ -211,7 +211,9 @@ fn division_undistorted(views: &[PlanarView], centre: [f64; 2], scale: f64) -> V
 /// The unit vector nearest the null space of a symmetric positive semi-definite `m`, by
 /// inverse iteration (a Cholesky factorization and a few solves: a twentieth of a full
 /// eigendecomposition at 15 × 15); `None` if `m` is not positive semi-definite.
-fn null_vector<const N: usize>(m: &SMatrix<f64, N, N>) -> Option<nalgebra::SVector<f64, N>> {
+pub(crate) fn null_vector<const N: usize>(
+    m: &SMatrix<f64, N, N>,
+) -> Option<nalgebra::SVector<f64, N>> {
     // The shift keeps the factorization defined when the null space is exact (noise-free data).
     let shift = 1e-13 * m.trace() / N as f64;
     let chol = (m + SMatrix::<f64, N, N>::identity() * shift).cholesky()?;
@@ -416,7 +418,7 @@ fn intrinsics(
 }
 
 /// The target plane's pose in the camera from `H ~ K [r1 r2 t]`, in front of the camera.
-fn plane_pose(k: &Intrinsics, h: &Matrix3<f64>) -> Isometry3<f64> {
+pub(crate) fn plane_pose(k: &Intrinsics, h: &Matrix3<f64>) -> Isometry3<f64> {
     let k_inv = Matrix3::new(
         1.0 / k.fx,
         0.0,
@@ -438,21 +440,4 @@ fn plane_pose(k: &Intrinsics, h: &Matrix3<f64>) -> Isometry3<f64> {
     let (r1, r2, t) = (a1 * s, a2 * s, a3 * s);
     let r = Matrix3::from_columns(&[r1, r2, r1.cross(&r2)]);
     Isometry3::from_parts(Translation3::from(t), nearest_rotation(&r))
-}
-
-/// Each view's pose `cTt` from its homography, for given intrinsics (the corners undistorted
-/// with them first).
-pub(crate) fn poses_for(
-    k: &Intrinsics,
-    views: &[PlanarView],
-) -> Result<Vec<Isometry3<f64>>, StartError> {
-    views
-        .iter()
-        .enumerate()
-        .map(|(i, v)| {
-            let ideal = undistorted(k, &v.uv);
-            let h = homography(&v.plane, &ideal).ok_or(StartError::Homography(i))?;
-            Ok(plane_pose(k, &h) * v.t_t_p.inverse())
-        })
-        .collect()
 }
