@@ -662,6 +662,8 @@ fn camera_fit_json_feeds_back_as_init_and_writes_a_report() {
         let text = std::fs::read_to_string(report.join(svg)).unwrap();
         roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{svg}: {e}"));
     }
+    let page = std::fs::read_to_string(report.join("report.html")).unwrap();
+    assert!(page.contains("residual_vectors.svg") && page.contains("RMS reprojection error"));
     // The estimate as the next run's start: it is already at the minimum.
     let init = dir.join("init.json");
     std::fs::write(&init, v["estimate"].to_string()).unwrap();

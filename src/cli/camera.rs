@@ -394,8 +394,29 @@ fn view_plot(o: &CameraOutcome) -> Result<String, CliError> {
     Ok(svg)
 }
 
+/// The offline page of the report: the summary, the plots, the iteration log.
+fn html(o: &CameraOutcome, total_seconds: f64) -> String {
+    let summary = super::plots::escape(&human(o, total_seconds));
+    let log = super::plots::escape(&o.fit.solution.report.to_string());
+    format!(
+        r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>nlls report: camera</title>
+<style>body{{font-family:sans-serif;max-width:960px;margin:2em auto}} pre{{background:#f5f5f5;padding:1em;overflow-x:auto}} img{{max-width:100%}}</style>
+</head><body>
+<h1>nlls fit: camera</h1>
+<h2>Result</h2><pre>{summary}</pre>
+<h2>Reprojection errors over the image</h2><img src="residual_vectors.svg" alt="error vectors over the image">
+<h2>RMS error per view</h2><img src="view_rms.svg" alt="RMS error per view">
+<h2>Cost per iteration</h2><img src="cost.svg" alt="cost per iteration">
+<h2>Iteration log</h2><pre>{log}</pre>
+<p>All numbers: <a href="report.json">report.json</a>.</p>
+</body></html>
+"#
+    )
+}
+
 /// `--report DIR`: report.json (the JSON, each corner's error vector and the iterations),
-/// cost.svg, residual_vectors.svg and view_rms.svg.
+/// cost.svg, residual_vectors.svg, view_rms.svg and report.html.
 pub fn write_report(dir: &Path, o: &CameraOutcome, total_seconds: f64) -> Result<(), CliError> {
     let mut doc = json(o, total_seconds);
     doc["corner_residuals_px"] = json!(o.fit.residuals(&o.data));
@@ -406,5 +427,6 @@ pub fn write_report(dir: &Path, o: &CameraOutcome, total_seconds: f64) -> Result
     )?;
     write_file("residual_vectors.svg", &residual_plot(o)?)?;
     write_file("view_rms.svg", &view_plot(o)?)?;
+    write_file("report.html", &html(o, total_seconds))?;
     Ok(())
 }

@@ -211,7 +211,8 @@ fn by_row(norms: &[f64], outliers: &[usize]) -> Result<String, CliError> {
     Ok(svg)
 }
 
-fn escape(s: &str) -> String {
+/// `s` with HTML's special characters escaped.
+pub fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
