@@ -6,8 +6,8 @@
 mod cli;
 
 use clap::{Parser, Subcommand};
-use cli::CliError;
 use cli::fit::{FitArgs, SolverArg};
+use cli::{CliError, FitOutput};
 use nlls::nist;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -64,64 +64,26 @@ fn main() -> ExitCode {
 }
 
 fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
-    if args.kind == cli::fit::Kind::Bal {
-        return fit_bal(args, start);
+    match args.kind {
+        cli::fit::Kind::Bal => emit(args, &cli::bal::run(args)?, start),
+        cli::fit::Kind::Camera => emit(args, &cli::camera::run(args)?, start),
+        _ => emit(args, &cli::fit::run(args)?, start),
     }
-    if args.kind == cli::fit::Kind::Camera {
-        return fit_camera(args, start);
-    }
-    let outcome = cli::fit::run(args)?;
-    let total = start.elapsed().as_secs_f64();
-    if let Some(dir) = &args.report {
-        cli::plots::write(dir, &outcome, total)?;
-    }
-    if args.json {
-        println!("{}", cli::output::json(&outcome, total));
-    } else {
-        print!("{}", cli::output::human(&outcome, total));
-    }
-    if !outcome.solution.report.is_usable() {
-        return Err(CliError::Failed(format!(
-            "{} (the estimate above is not usable)",
-            outcome.solution.report.termination
-        )));
-    }
-    Ok(())
 }
 
-fn fit_bal(args: &FitArgs, start: Instant) -> Result<(), CliError> {
-    let outcome = cli::bal::run(args)?;
+/// Writes the report folder, prints the JSON or the summary, and fails (exit 1) when the
+/// estimate is not usable.
+fn emit(args: &FitArgs, outcome: &impl FitOutput, start: Instant) -> Result<(), CliError> {
     let total = start.elapsed().as_secs_f64();
     if let Some(dir) = &args.report {
-        cli::bal::write_report(dir, &outcome, total)?;
+        outcome.write_report(dir, total)?;
     }
     if args.json {
-        println!("{}", cli::bal::json(&outcome, total));
+        println!("{}", outcome.json(total));
     } else {
-        print!("{}", cli::bal::human(&outcome, total));
+        print!("{}", outcome.human(total));
     }
-    let report = &outcome.fit.solution.report;
-    if !report.is_usable() {
-        return Err(CliError::Failed(format!(
-            "{} (the estimate above is not usable)",
-            report.termination
-        )));
-    }
-    Ok(())
-}
-
-fn fit_camera(args: &FitArgs, start: Instant) -> Result<(), CliError> {
-    let outcome = cli::camera::run(args)?;
-    let total = start.elapsed().as_secs_f64();
-    if let Some(dir) = &args.report {
-        cli::camera::write_report(dir, &outcome, total)?;
-    }
-    if args.json {
-        println!("{}", cli::camera::json(&outcome, total));
-    } else {
-        print!("{}", cli::camera::human(&outcome, total));
-    }
-    let report = &outcome.fit.solution.report;
+    let report = outcome.report();
     if !report.is_usable() {
         return Err(CliError::Failed(format!(
             "{} (the estimate above is not usable)",

@@ -239,7 +239,7 @@ fn an_outlier_corner_and_a_bad_view_are_flagged() {
 }
 
 #[test]
-fn fronto_parallel_views_and_a_small_image_area_are_warned_about() {
+fn fronto_parallel_views_are_warned_about() {
     let (data, truth) = CameraData::synthetic_with_truth(8, [9, 6], 0.2, 9);
     // The same board, seen square-on, near the image centre.
     let k = truth.intrinsics;

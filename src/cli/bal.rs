@@ -3,9 +3,9 @@
 //! `--write-bal OUT.txt` for the solved parameters.
 
 use super::CliError;
-use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error};
+use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error, solve_warnings};
 use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleFit, BundleSettings};
-use nlls::{LinearSolver, Method, Options};
+use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -20,6 +20,18 @@ pub const BAL_GRADIENT_TOLERANCE: f64 = 1e-10;
 pub const BAL_PARAMETER_TOLERANCE: f64 = 1e-8;
 /// Ceres' default iteration limit.
 pub const BAL_MAX_ITERATIONS: usize = 50;
+
+/// `options` with the tolerances and iteration limit of `args`, Ceres' defaults where the
+/// command line is silent (`nlls fit bal` and `nlls fit camera`).
+pub fn with_ceres_tolerances(args: &FitArgs, options: Options) -> Options {
+    Options {
+        max_iterations: args.max_iterations.unwrap_or(BAL_MAX_ITERATIONS),
+        function_tolerance: args.function_tolerance.unwrap_or(BAL_FUNCTION_TOLERANCE),
+        gradient_tolerance: args.gradient_tolerance.unwrap_or(BAL_GRADIENT_TOLERANCE),
+        parameter_tolerance: args.parameter_tolerance.unwrap_or(BAL_PARAMETER_TOLERANCE),
+        ..options
+    }
+}
 
 /// A finished bundle adjustment.
 #[derive(Debug, Clone)]
@@ -52,28 +64,21 @@ pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
             "bal reads a file, not standard input".into(),
         ));
     }
-    let options = Options {
-        max_iterations: args.max_iterations.unwrap_or(BAL_MAX_ITERATIONS),
-        function_tolerance: args.function_tolerance.unwrap_or(BAL_FUNCTION_TOLERANCE),
-        gradient_tolerance: args.gradient_tolerance.unwrap_or(BAL_GRADIENT_TOLERANCE),
-        parameter_tolerance: args.parameter_tolerance.unwrap_or(BAL_PARAMETER_TOLERANCE),
-        linear_solver: match args.linear_solver {
-            LinearArg::Auto => LinearSolver::Auto,
-            LinearArg::DenseSchur => LinearSolver::DenseSchur,
-            LinearArg::SparseSchur => LinearSolver::SparseSchur,
-            LinearArg::SparseCholesky => LinearSolver::SparseNormalCholesky,
-            LinearArg::Qr | LinearArg::Cholesky => {
-                return Err(CliError::BadInput(
-                    "bal: --linear-solver must be auto, dense-schur, sparse-schur or \
-                     sparse-cholesky (a dense factorization of every camera and point would \
-                     not fit in memory)"
-                        .into(),
-                ));
-            }
+    if matches!(args.linear_solver, LinearArg::Qr | LinearArg::Cholesky) {
+        return Err(CliError::BadInput(
+            "bal: --linear-solver must be auto, dense-schur, sparse-schur or sparse-cholesky (a \
+             dense factorization of every camera and point would not fit in memory)"
+                .into(),
+        ));
+    }
+    let options = with_ceres_tolerances(
+        args,
+        Options {
+            linear_solver: args.linear_solver.into(),
+            threads: args.threads as usize,
+            ..Options::default()
         },
-        threads: args.threads as usize,
-        ..Options::default()
-    };
+    );
     options
         .validate()
         .map_err(|e| CliError::BadInput(e.to_string()))?;
@@ -186,14 +191,7 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
 }
 
 fn warnings(o: &BalOutcome) -> Vec<String> {
-    let mut w = o.fit.warnings.clone();
-    let r = &o.fit.solution.report;
-    if !r.is_usable() {
-        w.push(format!("the solve did not converge ({})", r.termination));
-    } else if !r.termination.is_converged() {
-        w.push(format!("stopped before converging ({})", r.termination));
-    }
-    w
+    solve_warnings(&o.fit.warnings, &o.fit.solution.report)
 }
 
 /// The human summary.

@@ -3,13 +3,11 @@
 //! JSON `estimate` has the truth file's keys, so it can be fed back with `--init`.
 
 use super::CliError;
-use super::bal::{
-    BAL_FUNCTION_TOLERANCE, BAL_GRADIENT_TOLERANCE, BAL_MAX_ITERATIONS, BAL_PARAMETER_TOLERANCE,
-};
-use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error};
+use super::bal::with_ceres_tolerances;
+use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, solve_warnings};
 use super::init::{InitFile, pose_json};
 use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, INTRINSIC_NAMES};
-use nlls::{LinearSolver, Method, Options};
+use nlls::{Method, Options};
 use plotters::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -56,28 +54,20 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
     }
     // Ceres' tolerances, as for bal: the start is within a few percent, and a relative
     // decrease below 1e-6 moves the RMS error by less than 1e-6 of itself (10⁻⁷ px).
-    let defaults = Options::default();
-    let options = Options {
-        max_iterations: args.max_iterations.unwrap_or(BAL_MAX_ITERATIONS),
-        function_tolerance: args.function_tolerance.unwrap_or(BAL_FUNCTION_TOLERANCE),
-        gradient_tolerance: args.gradient_tolerance.unwrap_or(BAL_GRADIENT_TOLERANCE),
-        parameter_tolerance: args.parameter_tolerance.unwrap_or(BAL_PARAMETER_TOLERANCE),
-        linear_solver: match args.linear_solver {
-            LinearArg::Auto => LinearSolver::Auto,
-            LinearArg::DenseSchur => LinearSolver::DenseSchur,
-            LinearArg::SparseSchur => LinearSolver::SparseSchur,
-            LinearArg::SparseCholesky => LinearSolver::SparseNormalCholesky,
-            LinearArg::Qr => LinearSolver::DenseQr,
-            LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
+    let options = with_ceres_tolerances(
+        args,
+        Options {
+            linear_solver: args.linear_solver.into(),
+            // The closed-form start is within a few percent: the Gauss-Newton model holds
+            // from the first step, and Ceres' initial damping (1e-4 of diag JᵀJ) only holds
+            // back the correlated distortion terms for 3–4 extra iterations (20 views: 7–8
+            // iterations at 1e-4, 3–4 at 1e-8, the same minimum). A step that fails still
+            // raises the damping.
+            initial_damping: CAMERA_INITIAL_DAMPING,
+            threads: args.threads as usize,
+            ..Options::default()
         },
-        // The closed-form start is within a few percent: the Gauss-Newton model holds from
-        // the first step, and Ceres' initial damping (1e-4 of diag JᵀJ) only holds back the
-        // correlated distortion terms for 3–4 extra iterations (20 views: 7–8 iterations at
-        // 1e-4, 3–4 at 1e-8, the same minimum). A step that fails still raises the damping.
-        initial_damping: CAMERA_INITIAL_DAMPING,
-        threads: args.threads as usize,
-        ..defaults
-    };
+    );
     options
         .validate()
         .map_err(|e| CliError::BadInput(e.to_string()))?;
@@ -169,14 +159,7 @@ fn intrinsics_json(v: &[f64; 9]) -> Value {
 }
 
 fn warnings(o: &CameraOutcome) -> Vec<String> {
-    let mut w = o.fit.warnings.clone();
-    let r = &o.fit.solution.report;
-    if !r.is_usable() {
-        w.push(format!("the solve did not converge ({})", r.termination));
-    } else if !r.termination.is_converged() {
-        w.push(format!("stopped before converging ({})", r.termination));
-    }
-    w
+    solve_warnings(&o.fit.warnings, &o.fit.solution.report)
 }
 
 /// The JSON object of `--json`.

@@ -77,6 +77,36 @@ pub enum LinearArg {
     SparseCholesky,
 }
 
+impl From<LinearArg> for LinearSolver {
+    fn from(l: LinearArg) -> Self {
+        match l {
+            LinearArg::Auto => LinearSolver::Auto,
+            LinearArg::Qr => LinearSolver::DenseQr,
+            LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
+            LinearArg::DenseSchur => LinearSolver::DenseSchur,
+            LinearArg::SparseSchur => LinearSolver::SparseSchur,
+            LinearArg::SparseCholesky => LinearSolver::SparseNormalCholesky,
+        }
+    }
+}
+
+/// The fit's own warnings, then what the termination says about the solve.
+pub fn solve_warnings(fit_warnings: &[String], report: &Report) -> Vec<String> {
+    let mut w = fit_warnings.to_vec();
+    if !report.is_usable() {
+        w.push(format!(
+            "the solve did not converge ({})",
+            report.termination
+        ));
+    } else if !report.termination.is_converged() {
+        w.push(format!(
+            "stopped before converging ({})",
+            report.termination
+        ));
+    }
+    w
+}
+
 /// `none`, `huber:S`, `cauchy:S`, `soft-l1:S` or `tukey:S` (S in metres).
 pub fn parse_loss(s: &str) -> Result<Loss, String> {
     if s == "none" {
@@ -344,16 +374,15 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
             JacobianArg::Numeric => JacobianSource::Numeric,
         },
         linear_solver: match args.linear_solver {
-            LinearArg::Auto => LinearSolver::Auto,
-            LinearArg::Qr => LinearSolver::DenseQr,
-            LinearArg::Cholesky => LinearSolver::DenseNormalCholesky,
             LinearArg::DenseSchur | LinearArg::SparseSchur | LinearArg::SparseCholesky => {
                 return Err(CliError::BadInput(
                     "--linear-solver dense-schur, sparse-schur and sparse-cholesky apply to bal \
-                     only (these fits have a handful of unknowns: auto, qr or cholesky)"
+                     and camera only (these fits have a handful of unknowns: auto, qr or \
+                     cholesky)"
                         .into(),
                 ));
             }
+            l => l.into(),
         },
         loss: args.loss,
         threads: args.threads as usize,
@@ -517,18 +546,7 @@ fn outcome(
     fit_warnings: Vec<String>,
     (load_seconds, solve_seconds): (f64, f64),
 ) -> Outcome {
-    let mut warnings = fit_warnings;
-    if !solution.report.is_usable() {
-        warnings.push(format!(
-            "the solve did not converge ({})",
-            solution.report.termination
-        ));
-    } else if !solution.report.termination.is_converged() {
-        warnings.push(format!(
-            "stopped before converging ({})",
-            solution.report.termination
-        ));
-    }
+    let warnings = solve_warnings(&fit_warnings, &solution.report);
     Outcome {
         problem,
         n,

@@ -9,7 +9,65 @@ pub mod output;
 pub mod plots;
 
 use std::fmt;
+use std::path::Path;
 use std::process::ExitCode;
+
+/// A finished `nlls fit` of any kind, as the command prints it.
+pub trait FitOutput {
+    /// The solve's report.
+    fn report(&self) -> &nlls::Report;
+    /// The `--json` object.
+    fn json(&self, total_seconds: f64) -> serde_json::Value;
+    /// The human summary.
+    fn human(&self, total_seconds: f64) -> String;
+    /// Writes the `--report DIR` folder.
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError>;
+}
+
+impl FitOutput for fit::Outcome {
+    fn report(&self) -> &nlls::Report {
+        &self.solution.report
+    }
+    fn json(&self, total_seconds: f64) -> serde_json::Value {
+        output::json(self, total_seconds)
+    }
+    fn human(&self, total_seconds: f64) -> String {
+        output::human(self, total_seconds)
+    }
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
+        plots::write(dir, self, total_seconds)
+    }
+}
+
+impl FitOutput for bal::BalOutcome {
+    fn report(&self) -> &nlls::Report {
+        &self.fit.solution.report
+    }
+    fn json(&self, total_seconds: f64) -> serde_json::Value {
+        bal::json(self, total_seconds)
+    }
+    fn human(&self, total_seconds: f64) -> String {
+        bal::human(self, total_seconds)
+    }
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
+        bal::write_report(dir, self, total_seconds)
+    }
+}
+
+impl FitOutput for camera::CameraOutcome {
+    fn report(&self) -> &nlls::Report {
+        &self.fit.solution.report
+    }
+    fn json(&self, total_seconds: f64) -> serde_json::Value {
+        camera::json(self, total_seconds)
+    }
+    fn human(&self, total_seconds: f64) -> String {
+        camera::human(self, total_seconds)
+    }
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
+        camera::write_report(dir, self, total_seconds)
+    }
+}
 
 /// Why a command failed; decides the exit status.
 #[derive(Debug, Clone, PartialEq)]

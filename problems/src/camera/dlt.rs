@@ -5,7 +5,9 @@
 //! homography where a view sees only a planar part of the target.
 
 use super::model::Intrinsics;
-use super::zhang::{PlanarView, StartError, homography, null_vector, plane_pose, undistorted};
+use super::zhang::{
+    PlanarView, StartError, apply, homography, normalization, null_vector, plane_pose, undistorted,
+};
 use crate::geometry::nearest_rotation;
 use nalgebra::{Isometry3, Matrix3, Matrix4, SMatrix, Translation3, Vector3};
 
@@ -47,25 +49,11 @@ pub(crate) fn projection(t_p: &[[f64; 3]], uv: &[[f64; 2]]) -> Option<SMatrix<f6
         return None;
     }
     let tx = normalization3(t_p);
-    let n = uv.len() as f64;
-    let (mu, mv) = uv
-        .iter()
-        .fold((0.0, 0.0), |(a, b), p| (a + p[0] / n, b + p[1] / n));
-    let mean = uv
-        .iter()
-        .map(|p| ((p[0] - mu).powi(2) + (p[1] - mv).powi(2)).sqrt())
-        .sum::<f64>()
-        / n;
-    let s = if mean > 0.0 {
-        std::f64::consts::SQRT_2 / mean
-    } else {
-        1.0
-    };
-    let tu = Matrix3::new(s, 0.0, -s * mu, 0.0, s, -s * mv, 0.0, 0.0, 1.0);
+    let tu = normalization(uv);
     let mut ata = SMatrix::<f64, 12, 12>::zeros();
     for (p, q) in t_p.iter().zip(uv) {
         let x = tx * nalgebra::Vector4::new(p[0], p[1], p[2], 1.0);
-        let (u, v) = (s * (q[0] - mu), s * (q[1] - mv));
+        let [u, v] = apply(&tu, *q);
         let rows = [
             [
                 x[0],
@@ -132,17 +120,7 @@ fn intrinsics_of(p: &SMatrix<f64, 3, 4>) -> Option<[f64; 4]> {
 
 /// `cTt` from a projection and the intrinsics: `[R | t] ~ K⁻¹ P`, scaled to det R = 1.
 fn pose_from_projection(k: &Intrinsics, p: &SMatrix<f64, 3, 4>) -> Option<Isometry3<f64>> {
-    let k_inv = Matrix3::new(
-        1.0 / k.fx,
-        0.0,
-        -k.cx / k.fx,
-        0.0,
-        1.0 / k.fy,
-        -k.cy / k.fy,
-        0.0,
-        0.0,
-        1.0,
-    );
+    let k_inv = k.pinhole_inverse();
     let a = k_inv * p;
     let m: Matrix3<f64> = a.fixed_view::<3, 3>(0, 0).into();
     let det = m.determinant();

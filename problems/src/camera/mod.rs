@@ -425,22 +425,27 @@ impl CameraFit {
         for &(i, _) in &flagged_corners {
             bad[i] = true;
         }
-        let clean = |idx: &[usize]| -> (f64, usize) {
-            idx.iter()
-                .filter(|&&i| !bad[i])
-                .fold((0.0, 0), |(s, c), &i| (s + norms[i] * norms[i], c + 1))
-        };
-        let (ss_all, kept) = clean(&(0..norms.len()).collect::<Vec<_>>());
+        // Per view: the sum of squares and the count of its unflagged corners.
+        let clean: Vec<(f64, usize)> = data
+            .view_corners
+            .iter()
+            .map(|idx| {
+                idx.iter()
+                    .filter(|&&i| !bad[i])
+                    .fold((0.0, 0), |(s, c), &i| (s + norms[i] * norms[i], c + 1))
+            })
+            .collect();
+        let (ss_all, kept) = clean
+            .iter()
+            .fold((0.0, 0), |(s, c), &(ss, n)| (s + ss, c + n));
         let unknowns = data.view_ids.len() * 6 + free_intrinsics;
         let dof = (2 * kept).saturating_sub(unknowns);
         let sigma2 = if dof > 0 { ss_all / dof as f64 } else { 0.0 };
         let views = data.view_ids.len() as f64;
-        let mut flagged_views: Vec<(usize, f64)> = data
-            .view_corners
+        let mut flagged_views: Vec<(usize, f64)> = clean
             .iter()
             .enumerate()
-            .filter_map(|(v, idx)| {
-                let (ss, n) = clean(idx);
+            .filter_map(|(v, &(ss, n))| {
                 let df = (2 * n).checked_sub(6).filter(|&d| d > 0)?;
                 let p = views * chi2_tail(df, ss / sigma2);
                 (sigma2 > 0.0 && p < VIEW_FAMILY_RATE).then_some((v, p))

@@ -106,6 +106,22 @@ impl Intrinsics {
         (err < 1e-6).then_some([x, y])
     }
 
+    /// `K⁻¹` of the pinhole part (`K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`): pixels to
+    /// normalized coordinates.
+    pub(crate) fn pinhole_inverse(&self) -> nalgebra::Matrix3<f64> {
+        nalgebra::Matrix3::new(
+            1.0 / self.fx,
+            0.0,
+            -self.cx / self.fx,
+            0.0,
+            1.0 / self.fy,
+            -self.cy / self.fy,
+            0.0,
+            0.0,
+            1.0,
+        )
+    }
+
     /// `(x'', y'')` of normalized coordinates `(x', y')`.
     pub fn distort(&self, xy: [f64; 2]) -> [f64; 2] {
         distort(&self.to_array()[4..], xy[0], xy[1])

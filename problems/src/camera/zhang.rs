@@ -240,8 +240,8 @@ fn add_sparse_outer<const N: usize>(m: &mut SMatrix<f64, N, N>, index: &[usize],
     }
 }
 
-/// Hartley's normalization: centroid to the origin, mean distance √2.
-fn normalization(points: &[[f64; 2]]) -> Matrix3<f64> {
+/// Hartley's normalization of 2-D points: centroid to the origin, mean distance √2.
+pub(crate) fn normalization(points: &[[f64; 2]]) -> Matrix3<f64> {
     let n = points.len() as f64;
     let (mx, my) = points
         .iter()
@@ -259,7 +259,7 @@ fn normalization(points: &[[f64; 2]]) -> Matrix3<f64> {
     Matrix3::new(s, 0.0, -s * mx, 0.0, s, -s * my, 0.0, 0.0, 1.0)
 }
 
-fn apply(t: &Matrix3<f64>, p: [f64; 2]) -> [f64; 2] {
+pub(crate) fn apply(t: &Matrix3<f64>, p: [f64; 2]) -> [f64; 2] {
     [t[(0, 0)] * p[0] + t[(0, 2)], t[(1, 1)] * p[1] + t[(1, 2)]]
 }
 
@@ -419,17 +419,7 @@ fn intrinsics(
 
 /// The target plane's pose in the camera from `H ~ K [r1 r2 t]`, in front of the camera.
 pub(crate) fn plane_pose(k: &Intrinsics, h: &Matrix3<f64>) -> Isometry3<f64> {
-    let k_inv = Matrix3::new(
-        1.0 / k.fx,
-        0.0,
-        -k.cx / k.fx,
-        0.0,
-        1.0 / k.fy,
-        -k.cy / k.fy,
-        0.0,
-        0.0,
-        1.0,
-    );
+    let k_inv = k.pinhole_inverse();
     let a = k_inv * h;
     let (a1, a2, a3): (Vector3<f64>, Vector3<f64>, Vector3<f64>) =
         (a.column(0).into(), a.column(1).into(), a.column(2).into());

@@ -138,6 +138,8 @@ pub(crate) struct SchurModel {
     /// `Eᵀr` per eliminated block, and where each block's starts.
     e_gradient: Vec<f64>,
     e_gradient_offsets: Vec<usize>,
+    /// Where each eliminated block's square (`EᵀE`, `A⁻¹`) starts, and the end.
+    e_square_offsets: Vec<usize>,
     /// The eliminated blocks' step, in the layout of `e_gradient`.
     e_step: Vec<f64>,
     s_values: Vec<f64>,
@@ -338,6 +340,9 @@ impl SchurModel {
         }
         // Residual order; a stable sort keeps each item's terms in their order.
         f_terms.sort_by_key(|t| t.0);
+        let e_square_offsets: Vec<usize> = std::iter::once(0)
+            .chain(e_blocks.iter().map(|e| e.square.end))
+            .collect();
         let e_gradient_offsets: Vec<usize> = std::iter::once(0)
             .chain(e_blocks.iter().scan(0, |acc, e| {
                 *acc += e.tangent.len();
@@ -415,6 +420,7 @@ impl SchurModel {
             e_gradient: vec![0.0; *e_gradient_offsets.last().unwrap_or(&0)],
             e_step: vec![0.0; *e_gradient_offsets.last().unwrap_or(&0)],
             e_gradient_offsets,
+            e_square_offsets,
             s_values: vec![0.0; v],
             s_blocks,
             s_block_offsets,
@@ -443,12 +449,10 @@ impl SchurModel {
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
         {
             let (lin, e_blocks, e_residuals) = (&self.lin, &self.e_blocks, &self.e_residuals);
-            let sq_offsets: Vec<usize> = std::iter::once(0)
-                .chain(e_blocks.iter().map(|e| e.square.end))
-                .collect();
+            let sq_offsets = &self.e_square_offsets;
             let mut a_values = std::mem::take(&mut self.a_values);
             // A blocks.
-            on_items(&e_ranges, &sq_offsets, &mut a_values, |range, out| {
+            on_items(&e_ranges, sq_offsets, &mut a_values, |range, out| {
                 let base = sq_offsets[range.start];
                 for k in range {
                     let e = &e_blocks[k];
@@ -578,13 +582,11 @@ impl SchurModel {
         self.solved_damping = None;
         // A⁻¹ per eliminated block.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
-        let square_offsets: Vec<usize> = std::iter::once(0)
-            .chain(self.e_blocks.iter().map(|e| e.square.end))
-            .collect();
+        let square_offsets = &self.e_square_offsets;
         let (e_blocks, a_values) = (&self.e_blocks, &self.a_values);
         let inverted = on_items(
             &e_ranges,
-            &square_offsets,
+            square_offsets,
             &mut self.a_inverse,
             |range, out| {
                 let base = square_offsets[range.start];
