@@ -1,10 +1,12 @@
 //! Camera calibration on seeded sets (`CameraData::synthetic_with_truth`, 9 × 6 board,
 //! 0.2 px): Zhang's closed-form start alone, and whole calibrations (start, Levenberg-Marquardt
 //! with `nlls fit camera`'s options, the intrinsics' covariance) with the closed-form and the
-//! dual-number Jacobian, at 20 and 200 views. The data are made outside the timed closure.
+//! dual-number Jacobian, and with Ceres' initial damping, at 20 and 200 views. The data are
+//! made outside the timed closure.
 //!
-//! `cargo bench --bench camera`. For the comparison with OpenCV's `calibrateCamera` on the
-//! same files, `scripts/compare_camera.py`.
+//! `cargo bench --bench camera`; it also prints the iterations at either initial damping. For
+//! the comparison with OpenCV's `calibrateCamera` on the same files,
+//! `scripts/compare_camera.py`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nlls::problems::camera::{CalibrationSettings, CameraData};
@@ -14,14 +16,19 @@ use std::hint::black_box;
 fn camera(c: &mut Criterion) {
     let mut g = c.benchmark_group("camera");
     g.sample_size(20);
-    let lm = LevenbergMarquardt::new(Options {
+    // As `nlls fit camera`; `ceres` differs in the initial damping alone (Ceres' 1e-4).
+    let options = Options {
         max_iterations: 50,
         function_tolerance: 1e-6,
         gradient_tolerance: 1e-10,
         parameter_tolerance: 1e-8,
-        // As `nlls fit camera`.
         initial_damping: 1e-8,
         ..Options::default()
+    };
+    let lm = LevenbergMarquardt::new(options.clone());
+    let ceres = LevenbergMarquardt::new(Options {
+        initial_damping: 1e-4,
+        ..options
     });
     for views in [20, 200] {
         let (data, truth) = CameraData::synthetic_with_truth(views, [9, 6], 0.2, 1);
@@ -29,8 +36,20 @@ fn camera(c: &mut Criterion) {
         g.bench_function(format!("closed-form/{views}"), |b| {
             b.iter(|| black_box(data.closed_form(&settings).unwrap()))
         });
+        let iterations = |s: &LevenbergMarquardt| {
+            let fit = data.calibrate(s, &settings).unwrap();
+            (fit.solution.report.num_iterations(), fit.rms_px)
+        };
+        eprintln!(
+            "camera {views} views: (iterations, RMS px) with initial damping 1e-8 {:?}, 1e-4 {:?}",
+            iterations(&lm),
+            iterations(&ceres)
+        );
         g.bench_function(format!("calibrate/analytic/{views}"), |b| {
             b.iter(|| black_box(data.calibrate(&lm, &settings).unwrap()))
+        });
+        g.bench_function(format!("calibrate/analytic-damping-1e-4/{views}"), |b| {
+            b.iter(|| black_box(data.calibrate(&ceres, &settings).unwrap()))
         });
         let dual = CalibrationSettings {
             analytic: false,

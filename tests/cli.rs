@@ -389,7 +389,8 @@ fn nist_json_has_the_documented_shape() {
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
     /// Any damage to a good file (bytes overwritten, inserted or cut, the end lost) gives
-    /// either a fit (exit 0, one JSON line) or one error line on stderr with exit 1 or 2 and
+    /// either a fit (exit 0, one JSON line), a fit marked unusable (exit 1, one JSON line with
+    /// `"usable": false`, one error line) or one error line on stderr with exit 1 or 2 and
     /// nothing on stdout: never a panic.
     #[test]
     fn damaged_files_never_panic(
@@ -441,6 +442,15 @@ proptest::proptest! {
         proptest::prop_assert!(!err.contains("panicked"), "{}", err);
         match out.status.code() {
             Some(0) => proptest::prop_assert_eq!(String::from_utf8_lossy(&out.stdout).trim().lines().count(), 1),
+            // A solve that ran but did not converge prints its estimate marked unusable
+            // (`"usable": false`, "the estimate above is not usable" on stderr), exit 1.
+            Some(1) if !out.stdout.is_empty() => {
+                let text = String::from_utf8_lossy(&out.stdout);
+                proptest::prop_assert_eq!(text.trim().lines().count(), 1);
+                let v: Value = serde_json::from_str(text.trim()).unwrap();
+                proptest::prop_assert_eq!(&v["usable"], &Value::Bool(false));
+                proptest::prop_assert_eq!(err.trim().lines().count(), 1, "{}", err);
+            }
             Some(1 | 2) => {
                 proptest::prop_assert!(out.stdout.is_empty());
                 proptest::prop_assert_eq!(err.trim().lines().count(), 1, "{}", err);

@@ -60,9 +60,9 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
             linear_solver: args.linear_solver.into(),
             // The closed-form start is within a few percent: the Gauss-Newton model holds
             // from the first step, and Ceres' initial damping (1e-4 of diag JᵀJ) only holds
-            // back the correlated distortion terms for 3–4 extra iterations (20 views: 7–8
-            // iterations at 1e-4, 3–4 at 1e-8, the same minimum). A step that fails still
-            // raises the damping.
+            // back the correlated distortion terms for 3 extra iterations (`cargo bench
+            // --bench camera` prints them: 4 at 1e-8, 7 at 1e-4, at 20 and 200 views, the
+            // same minimum). A step that fails still raises the damping.
             initial_damping: CAMERA_INITIAL_DAMPING,
             threads: args.threads as usize,
             ..Options::default()

@@ -278,8 +278,8 @@ impl CameraData {
     /// Calibrates: the closed-form start, then `solver` over the intrinsics and the poses.
     ///
     /// From the closed-form start the Gauss-Newton model holds at once: a Levenberg-Marquardt
-    /// solver with `initial_damping: 1e-8` (as `nlls fit camera`) takes about half the
-    /// iterations of the default 1e-4 to the same minimum.
+    /// solver with `initial_damping: 1e-8` (as `nlls fit camera`) takes 4 iterations where the
+    /// default 1e-4 takes 7, to the same minimum (`cargo bench --bench camera` prints both).
     ///
     /// # Errors
     /// A degenerate view or set of views ([`FitError::Degenerate`], naming them), a held
