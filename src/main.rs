@@ -67,6 +67,7 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
     match args.kind {
         cli::fit::Kind::Bal => emit(args, &cli::bal::run(args)?, start),
         cli::fit::Kind::Camera => emit(args, &cli::camera::run(args)?, start),
+        cli::fit::Kind::HandEyePoses => emit(args, &cli::hand_eye_poses::run(args)?, start),
         _ => emit(args, &cli::fit::run(args)?, start),
     }
 }
@@ -83,8 +84,7 @@ fn emit(args: &FitArgs, outcome: &impl FitOutput, start: Instant) -> Result<(), 
     } else {
         print!("{}", outcome.human(total));
     }
-    let report = outcome.report();
-    if !report.is_usable() {
+    if let Some(report) = outcome.report().filter(|r| !r.is_usable()) {
         return Err(CliError::Failed(format!(
             "{} (the estimate above is not usable)",
             report.termination

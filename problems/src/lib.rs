@@ -32,6 +32,7 @@ pub mod camera;
 pub mod error;
 pub mod geometry;
 pub mod hand_eye;
+pub mod hand_eye_poses;
 pub mod io;
 pub mod observability;
 pub mod pinhole;

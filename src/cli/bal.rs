@@ -266,7 +266,7 @@ pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
 pub fn write_report(dir: &Path, o: &BalOutcome, total_seconds: f64) -> Result<(), CliError> {
     let mut doc = json(o, total_seconds);
     doc["observation_residuals_px"] = json!(o.fit.solution.block_norms);
-    let write_file = super::plots::start_report(dir, doc, &o.fit.solution.report)?;
+    let write_file = super::plots::start_report(dir, doc, Some(&o.fit.solution.report))?;
     write_file(
         "cost.svg",
         &super::plots::cost_plot(&o.fit.solution.report)?,

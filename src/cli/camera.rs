@@ -403,7 +403,7 @@ fn html(o: &CameraOutcome, total_seconds: f64) -> String {
 pub fn write_report(dir: &Path, o: &CameraOutcome, total_seconds: f64) -> Result<(), CliError> {
     let mut doc = json(o, total_seconds);
     doc["corner_residuals_px"] = json!(o.fit.residuals(&o.data));
-    let write_file = super::plots::start_report(dir, doc, &o.fit.solution.report)?;
+    let write_file = super::plots::start_report(dir, doc, Some(&o.fit.solution.report))?;
     write_file(
         "cost.svg",
         &super::plots::cost_plot(&o.fit.solution.report)?,

@@ -27,6 +27,9 @@ pub enum Kind {
     Plane,
     /// Camera intrinsics and per-view poses from a planar target (columns view,x,y,z,u,v).
     Camera,
+    /// Hand-eye from measured target poses, eye-to-hand or eye-in-hand (--setup; columns
+    /// tx,ty,tz,qw,qx,qy,qz for armTh, ttx,tty,ttz,tqw,tqx,tqy,tqz for cTt).
+    HandEyePoses,
     /// Bundle adjustment of a BAL file (shared/bench/BAL.md): cameras and points.
     Bal,
 }
@@ -170,7 +173,8 @@ pub struct FitArgs {
     /// Linear solver.
     #[arg(long = "linear-solver", value_enum, default_value = "auto")]
     pub linear_solver: LinearArg,
-    /// Robust loss per row: none, huber:S, cauchy:S, soft-l1:S, tukey:S (S in metres).
+    /// Robust loss per row: none, huber:S, cauchy:S, soft-l1:S, tukey:S (S in metres;
+    /// hand-eye-poses: in σ of the row's whitened 6-vector, e.g. cauchy:3).
     #[arg(long, value_parser = parse_loss, default_value = "none")]
     pub loss: Loss,
     /// Relative cost-change tolerance [default: 1e-10; bal, camera: 1e-6, as Ceres].
@@ -214,6 +218,16 @@ pub struct FitArgs {
     /// camera: hold fx/fy at its start value.
     #[arg(long)]
     pub fix_aspect_ratio: bool,
+    /// hand-eye-poses: which frames the unknowns connect.
+    #[arg(long, value_enum)]
+    pub setup: Option<super::hand_eye_poses::SetupArg>,
+    /// hand-eye-poses: the estimator [default: nonlinear].
+    #[arg(long, value_enum)]
+    pub method: Option<super::hand_eye_poses::MethodArg>,
+    /// hand-eye-poses: the measurement noise of cTt per component, T,R (metres, degrees),
+    /// taken as known; without it the noise is estimated from the data.
+    #[arg(long, value_parser = super::hand_eye_poses::parse_noise)]
+    pub noise: Option<(f64, f64)>,
 }
 
 /// The estimate in the module's terms.
@@ -532,8 +546,9 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 (load_seconds, secs),
             ))
         }
-        Kind::Bal | Kind::Camera => Err(CliError::BadInput(
-            "bal and camera are solved by their own modules, not as a pose fit".into(),
+        Kind::Bal | Kind::Camera | Kind::HandEyePoses => Err(CliError::BadInput(
+            "bal, camera and hand-eye-poses are solved by their own modules, not as a pose fit"
+                .into(),
         )),
     }
 }

@@ -42,6 +42,17 @@ pub struct InitFile {
     /// Camera: the target pose in the camera per view.
     #[serde(rename = "c_T_t")]
     pub c_t_t: Option<Vec<PoseJson>>,
+    /// hand-eye-poses: the target pose in the hand frame (eye-to-hand).
+    #[serde(rename = "h_T_t")]
+    pub h_t_t: Option<PoseJson>,
+    /// hand-eye-poses: the camera pose in the hand frame (eye-in-hand).
+    #[serde(rename = "h_T_c")]
+    pub h_t_c: Option<PoseJson>,
+    /// hand-eye-poses: the target pose in the arm base frame (eye-in-hand).
+    #[serde(rename = "arm_T_t")]
+    pub arm_t_t: Option<PoseJson>,
+    /// hand-eye-poses: `eye-to-hand` or `eye-in-hand` (truth files carry it).
+    pub setup: Option<String>,
 }
 
 /// The intrinsics of `{"fx": …, …, "k3": …}`; the distortion keys default to 0.
@@ -87,7 +98,13 @@ impl InitFile {
             Some(v) => Err(format!("{key}: {v:e} is beyond ±{MAX_MAGNITUDE:e}")),
             None => Ok(()),
         };
-        for (key, pose) in [("a_T_b", &self.a_t_b), ("c_T_arm", &self.c_t_arm)] {
+        for (key, pose) in [
+            ("a_T_b", &self.a_t_b),
+            ("c_T_arm", &self.c_t_arm),
+            ("h_T_t", &self.h_t_t),
+            ("h_T_c", &self.h_t_c),
+            ("arm_T_t", &self.arm_t_t),
+        ] {
             if let Some(p) = pose {
                 values(key, &p.t)?;
                 p.to_pose(key).map_err(|e| e.to_string())?;
@@ -111,6 +128,28 @@ impl InitFile {
             }
         }
         Ok(())
+    }
+}
+
+impl InitFile {
+    /// hand-eye-poses: the two poses of `setup` in its keys' order; both must be present.
+    pub fn poses_start(
+        &self,
+        setup: nlls::problems::hand_eye_poses::Setup,
+    ) -> Result<[Isometry3<f64>; 2], CliError> {
+        use nlls::problems::hand_eye_poses::Setup;
+        let [a, b] = setup.keys();
+        let (pa, pb) = match setup {
+            Setup::EyeToHand => (self.c_t_arm, self.h_t_t),
+            Setup::EyeInHand => (self.h_t_c, self.arm_t_t),
+        };
+        match (pa, pb) {
+            (Some(pa), Some(pb)) => Ok([pa.to_pose(a)?, pb.to_pose(b)?]),
+            _ => Err(CliError::BadInput(format!(
+                "--init: {} needs both {a} and {b}",
+                setup.name()
+            ))),
+        }
     }
 }
 

@@ -4,6 +4,7 @@ pub mod bal;
 pub mod camera;
 pub mod demo;
 pub mod fit;
+pub mod hand_eye_poses;
 pub mod init;
 pub mod output;
 pub mod plots;
@@ -14,8 +15,8 @@ use std::process::ExitCode;
 
 /// A finished `nlls fit` of any kind, as the command prints it.
 pub trait FitOutput {
-    /// The solve's report.
-    fn report(&self) -> &nlls::Report;
+    /// The solve's report (`None` for a closed form alone).
+    fn report(&self) -> Option<&nlls::Report>;
     /// The `--json` object.
     fn json(&self, total_seconds: f64) -> serde_json::Value;
     /// The human summary.
@@ -25,8 +26,8 @@ pub trait FitOutput {
 }
 
 impl FitOutput for fit::Outcome {
-    fn report(&self) -> &nlls::Report {
-        &self.solution.report
+    fn report(&self) -> Option<&nlls::Report> {
+        Some(&self.solution.report)
     }
     fn json(&self, total_seconds: f64) -> serde_json::Value {
         output::json(self, total_seconds)
@@ -40,8 +41,8 @@ impl FitOutput for fit::Outcome {
 }
 
 impl FitOutput for bal::BalOutcome {
-    fn report(&self) -> &nlls::Report {
-        &self.fit.solution.report
+    fn report(&self) -> Option<&nlls::Report> {
+        Some(&self.fit.solution.report)
     }
     fn json(&self, total_seconds: f64) -> serde_json::Value {
         bal::json(self, total_seconds)
@@ -55,8 +56,8 @@ impl FitOutput for bal::BalOutcome {
 }
 
 impl FitOutput for camera::CameraOutcome {
-    fn report(&self) -> &nlls::Report {
-        &self.fit.solution.report
+    fn report(&self) -> Option<&nlls::Report> {
+        Some(&self.fit.solution.report)
     }
     fn json(&self, total_seconds: f64) -> serde_json::Value {
         camera::json(self, total_seconds)
@@ -66,6 +67,21 @@ impl FitOutput for camera::CameraOutcome {
     }
     fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
         camera::write_report(dir, self, total_seconds)
+    }
+}
+
+impl FitOutput for hand_eye_poses::PosesOutcome {
+    fn report(&self) -> Option<&nlls::Report> {
+        self.fit.solution.as_ref().map(|s| &s.report)
+    }
+    fn json(&self, total_seconds: f64) -> serde_json::Value {
+        hand_eye_poses::json(self, total_seconds)
+    }
+    fn human(&self, total_seconds: f64) -> String {
+        hand_eye_poses::human(self, total_seconds)
+    }
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
+        hand_eye_poses::write_report(dir, self, total_seconds)
     }
 }
 

@@ -15,16 +15,16 @@ fn plot_error(e: impl std::fmt::Display) -> CliError {
     CliError::Failed(format!("cannot draw the report: {e}"))
 }
 
-/// Creates the report folder, writes `doc` with the iteration records as report.json, and
-/// returns the writer of the folder's other files.
+/// Creates the report folder, writes `doc` with the iteration records (of `report`, if there
+/// was a solve) as report.json, and returns the writer of the folder's other files.
 pub fn start_report<'a>(
     dir: &'a Path,
     mut doc: serde_json::Value,
-    report: &Report,
+    report: Option<&Report>,
 ) -> Result<impl Fn(&str, &str) -> Result<(), CliError> + 'a, CliError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::BadInput(format!("{}: cannot create: {e}", dir.display())))?;
-    doc["iteration_records"] = iterations_json(report);
+    doc["iteration_records"] = report.map_or(serde_json::json!([]), iterations_json);
     let write_file = move |name: &str, text: &str| {
         std::fs::write(dir.join(name), text).map_err(|e| {
             CliError::Failed(format!("{}: cannot write: {e}", dir.join(name).display()))
@@ -41,7 +41,7 @@ pub fn start_report<'a>(
 pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError> {
     let mut doc = output::json(o, total_seconds);
     doc["row_residuals"] = json!(o.solution.block_norms);
-    let write_file = start_report(dir, doc, &o.solution.report)?;
+    let write_file = start_report(dir, doc, Some(&o.solution.report))?;
     let outliers = o.solution.outlier_rows();
     write_file("cost.svg", &cost_plot(&o.solution.report)?)?;
     write_file(
@@ -156,7 +156,8 @@ pub fn histogram(norms: &[f64]) -> Result<String, CliError> {
     Ok(svg)
 }
 
-fn by_row(norms: &[f64], outliers: &[usize]) -> Result<String, CliError> {
+/// Each row's residual norm in data order, the outlier rows in red.
+pub fn by_row(norms: &[f64], outliers: &[usize]) -> Result<String, CliError> {
     let n = norms.len();
     let bucket = n.div_ceil(MAX_ROW_POINTS).max(1);
     // The largest norm of each bucket: the envelope keeps every spike visible.
