@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Regenerates the generated sections of BENCHMARKS.md.
 
-    python3 scripts/benchmarks.py            # runs `cargo bench --bench blocks` and
-                                             # `--bench bundle_adjustment`, then writes
+    python3 scripts/benchmarks.py            # runs `cargo bench --bench blocks`,
+                                             # `--bench bundle_adjustment` and
+                                             # `--bench hand_eye_poses`, then writes
     python3 scripts/benchmarks.py --no-run   # writes from the last criterion results
 
 Each generated section is replaced between its `<!-- generated:NAME -->` and
@@ -91,6 +92,32 @@ def bundle_section():
     return "\n".join(out)
 
 
+def poses_section():
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                            capture_output=True, text=True).stdout.strip()
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    out = [
+        f"Measured {when} at commit {commit} with `cargo bench --bench hand_eye_poses` "
+        "(criterion medians).",
+        "",
+        "Seeded sets of `HandEyePoses::synthetic` (the generator's default noise), one thread; the",
+        "whole fit as `nlls fit hand-eye-poses` runs it (closed-form start, reweighting solves,",
+        "covariance), and the closed forms alone.",
+        "",
+        "| setup | poses | nonlinear fit | Kronecker (shah) alone | Park–Martin alone |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    fmt = lambda ns: f"{ns / 1e3:.1f} µs" if ns < 1e6 else f"{ns / 1e6:.1f} ms"
+    for setup in ["eye-to-hand", "eye-in-hand"]:
+        for n in [30, 100000]:
+            fit = median_ns(f"nonlinear_{setup}_{n}", "hand_eye_poses")
+            rest = ["–", "–"]
+            if n == 30:
+                rest = [fmt(median_ns(f"{m}_{setup}_{n}", "hand_eye_poses")) for m in ("shah", "park")]
+            out.append(f"| {setup} | {n} | {fmt(fit)} | {rest[0]} | {rest[1]} |")
+    return "\n".join(out)
+
+
 def replace(text, name, body):
     pattern = re.compile(rf"(<!-- generated:{name} -->\n).*?(<!-- end:{name} -->)", re.S)
     return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
@@ -99,13 +126,16 @@ def replace(text, name, body):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--no-run", action="store_true", help="use the last criterion results")
-    ap.add_argument("--only", choices=["blocks", "bal-bench"], help="one section (and its bench)")
+    ap.add_argument("--only", choices=["blocks", "bal-bench", "hand-eye-poses-bench"],
+                    help="one section (and its bench)")
     args = ap.parse_args()
     if not args.no_run:
         if args.only in (None, "blocks"):
             subprocess.run(["cargo", "bench", "--bench", "blocks"], cwd=ROOT, check=True)
         if args.only in (None, "bal-bench"):
             subprocess.run(["cargo", "bench", "--bench", "bundle_adjustment"], cwd=ROOT, check=True)
+        if args.only in (None, "hand-eye-poses-bench"):
+            subprocess.run(["cargo", "bench", "--bench", "hand_eye_poses"], cwd=ROOT, check=True)
     path = os.path.join(ROOT, "BENCHMARKS.md")
     with open(path) as f:
         text = f.read()
@@ -113,6 +143,8 @@ def main():
         text = replace(text, "blocks", blocks_section())
     if args.only in (None, "bal-bench"):
         text = replace(text, "bal-bench", bundle_section())
+    if args.only in (None, "hand-eye-poses-bench"):
+        text = replace(text, "hand-eye-poses-bench", poses_section())
     with open(path, "w") as f:
         f.write(text)
     print(f"wrote {path}")

@@ -394,14 +394,17 @@ proptest::proptest! {
     /// nothing on stdout: never a panic.
     #[test]
     fn damaged_files_never_panic(
-        kind in 0usize..3,
+        kind in 0usize..4,
         edits in proptest::collection::vec((0.0f64..1.0, proptest::prelude::any::<u8>(), 0usize..3), 1..6),
         keep in 0.2f64..1.0,
     ) {
         let dir = temp_dir(&format!("damage-{kind}"));
         let good = dir.join("good.csv");
-        let kind = ["hand-eye", "registration", "plane"][kind];
+        let kind = ["hand-eye", "registration", "plane", "hand-eye-poses"][kind];
         match kind {
+            "hand-eye-poses" => {
+                write_poses(&good, nlls::problems::hand_eye_poses::Setup::EyeInHand, 30, 2);
+            }
             "hand-eye" => {
                 write_hand_eye(&good, 2, 40);
             }
@@ -436,7 +439,8 @@ proptest::proptest! {
         bytes.truncate((keep * bytes.len() as f64) as usize + 1);
         let bad = dir.join("bad.csv");
         std::fs::write(&bad, &bytes).unwrap();
-        let out = nlls(&["fit", kind, bad.to_str().unwrap(), "--json"]);
+        let out = nlls(&["fit", kind, bad.to_str().unwrap(), "--json", "--setup", "eye-in-hand"]
+            [..if kind == "hand-eye-poses" { 6 } else { 4 }]);
         std::fs::remove_dir_all(&dir).ok();
         let err = String::from_utf8_lossy(&out.stderr);
         proptest::prop_assert!(!err.contains("panicked"), "{}", err);
@@ -730,4 +734,169 @@ fn camera_bad_input_exits_2_with_the_line() {
     std::fs::write(&csv, "x,y,z\n0,0,0\n1,0,0\n0,1,0\n1,1,0.001\n").unwrap();
     let out = nlls(&["fit", "plane", csv.to_str().unwrap(), "--fix", "k3"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+fn write_poses(
+    path: &Path,
+    setup: nlls::problems::hand_eye_poses::Setup,
+    n: usize,
+    seed: u64,
+) -> [nalgebra::Isometry3<f64>; 2] {
+    use nlls::problems::hand_eye_poses::HandEyePoses;
+    let (data, truth) = HandEyePoses::synthetic(setup, n, 0.0, seed);
+    let (arm, cam) = data.poses();
+    let mut t = String::from("tx,ty,tz,qw,qx,qy,qz,ttx,tty,ttz,tqw,tqx,tqy,tqz\n");
+    for (a, c) in arm.iter().zip(&cam) {
+        let row = |p: &nalgebra::Isometry3<f64>| {
+            let (v, q) = (p.translation.vector, p.rotation.quaternion());
+            format!(
+                "{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+                v.x, v.y, v.z, q.w, q.i, q.j, q.k
+            )
+        };
+        t += &format!("{},{}\n", row(a), row(c));
+    }
+    std::fs::write(path, t).unwrap();
+    truth
+}
+
+#[test]
+fn hand_eye_poses_json_has_the_truth_keys_feeds_back_as_init_and_writes_a_report() {
+    use nlls::problems::hand_eye_poses::Setup;
+    let dir = temp_dir("poses");
+    for (setup, name, keys) in [
+        (Setup::EyeToHand, "eye-to-hand", ["c_T_arm", "h_T_t"]),
+        (Setup::EyeInHand, "eye-in-hand", ["h_T_c", "arm_T_t"]),
+    ] {
+        let file = dir.join(format!("{name}.csv"));
+        let truth = write_poses(&file, setup, 30, 8);
+        let report = dir.join(format!("report-{name}"));
+        let f = file.to_str().unwrap();
+        let out = nlls(&[
+            "fit",
+            "hand-eye-poses",
+            f,
+            "--setup",
+            name,
+            "--json",
+            "--report",
+            report.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["setup"], name);
+        for (k, key) in keys.iter().enumerate() {
+            let t: Vec<f64> = serde_json::from_value(v["estimate"][key]["t"].clone()).unwrap();
+            let se: Vec<f64> = serde_json::from_value(v["std_errors"][key]["t"].clone()).unwrap();
+            let truth_t = truth[k].translation.vector;
+            for c in 0..3 {
+                assert!(
+                    (t[c] - truth_t[c]).abs() < 5.0 * se[c],
+                    "{name} {key}[{c}]: {} vs {} ± {}",
+                    t[c],
+                    truth_t[c],
+                    se[c]
+                );
+            }
+            assert_eq!(v["std_errors"][key]["rot_deg"].as_array().unwrap().len(), 3);
+        }
+        assert_eq!(v["covariance"].as_array().unwrap().len(), 12);
+        assert_eq!(v["flagged_rows"], serde_json::json!([]));
+        assert!(v["convention"][0].as_str().unwrap().contains("camera"));
+        for file in ["residuals_by_row.svg", "cost.svg"] {
+            let text = std::fs::read_to_string(report.join(file)).unwrap();
+            roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{file}: {e}"));
+        }
+        let page = std::fs::read_to_string(report.join("report.html")).unwrap();
+        assert!(page.contains("hand-eye-poses") && page.contains("residuals_by_row.svg"));
+        // The estimate (it names its setup) as the next start: the same minimum.
+        let init = dir.join(format!("init-{name}.json"));
+        std::fs::write(&init, v["estimate"].to_string()).unwrap();
+        let out = nlls(&[
+            "fit",
+            "hand-eye-poses",
+            f,
+            "--init",
+            init.to_str().unwrap(),
+            "--json",
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let w: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let (a, b) = (
+            v["rms_translation_mm"].as_f64().unwrap(),
+            w["rms_translation_mm"].as_f64().unwrap(),
+        );
+        // The weights converge to 1e-3 of the noise (NOISE_TOLERANCE) from either start:
+        // the minimum moves by far less than its standard error, the RMS by ~1e-5 of itself.
+        assert!((a - b).abs() < 1e-4 * a, "{a} vs {b}");
+        // The human summary says the convention in words; the closed forms run on their own.
+        let out = nlls(&[
+            "fit",
+            "hand-eye-poses",
+            f,
+            "--setup",
+            name,
+            "--method",
+            "park",
+        ]);
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(0));
+        assert!(
+            text.contains("park closed form")
+                && (text.contains("in the robot base frame") || text.contains("in the hand")),
+            "{text}"
+        );
+    }
+}
+
+#[test]
+fn hand_eye_poses_bad_input_exits_2_with_the_reason() {
+    let dir = temp_dir("poses-bad");
+    let file = dir.join("bad.csv");
+    std::fs::write(
+        &file,
+        "tx,ty,tz,qw,qx,qy,qz,ttx,tty,ttz,tqw,tqx,tqy,tqz\n0,0,0,1,0,0,0,0,0,1,1,0,0,0\n0,0,0,2,0,0,0,0,0,1,1,0,0,0\n",
+    )
+    .unwrap();
+    let f = file.to_str().unwrap();
+    let out = nlls(&["fit", "hand-eye-poses", f, "--setup", "eye-in-hand"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(
+        err.contains(&format!("{f}:3:")) && err.contains("quaternion"),
+        "{err}"
+    );
+    let good = dir.join("good.csv");
+    write_poses(
+        &good,
+        nlls::problems::hand_eye_poses::Setup::EyeToHand,
+        10,
+        1,
+    );
+    let g = good.to_str().unwrap();
+    for (args, expect) in [
+        (vec![], "--setup"),
+        (vec!["--setup", "eye-to-hand", "--noise", "0.001"], "T,R"),
+        (
+            vec!["--setup", "eye-to-hand", "--jacobian", "numeric"],
+            "analytic",
+        ),
+    ] {
+        let mut all = vec!["fit", "hand-eye-poses", g];
+        all.extend(args);
+        let out = nlls(&all);
+        assert_eq!(out.status.code(), Some(2), "{all:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(expect), "{all:?}: {err}");
+    }
 }

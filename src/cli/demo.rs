@@ -4,12 +4,15 @@
 use nalgebra::Vector3;
 use nlls::problems::camera::{CalibrationSettings, CameraData};
 use nlls::problems::hand_eye::HandEye;
+use nlls::problems::hand_eye_poses::{HandEyePoses, PosesSettings, Setup};
 use nlls::problems::synth::{self, Spec};
 use nlls::{LevenbergMarquardt, Method, nist};
 use std::time::Instant;
 
 /// MoveIt Calibration's eye-to-hand test samples (BSD-3-Clause, data/real/LICENSE.moveit_calibration).
 const MOVEIT_CSV: &str = include_str!("../../data/real/moveit_eye_to_hand.csv");
+/// The same samples with the board's full pose (kind hand-eye-poses).
+const MOVEIT_POSES_CSV: &str = include_str!("../../data/real/moveit_eye_to_hand_poses.csv");
 /// The camera position in the arm base frame that MoveIt's test expects (metres).
 const MOVEIT_CAMERA: [f64; 3] = [0.659, -0.249, 0.830];
 
@@ -49,6 +52,37 @@ pub fn run() -> String {
             );
         }
         Err(e) => out += &format!("hand-eye ver.2, MoveIt real: failed: {e}\n"),
+    }
+
+    let t = Instant::now();
+    let data = HandEyePoses::from_reader(
+        MOVEIT_POSES_CSV.as_bytes(),
+        "data/real/moveit_eye_to_hand_poses.csv",
+        Setup::EyeToHand,
+    )
+    .expect("bundled data");
+    match data.fit(&lm, &PosesSettings::default()) {
+        Ok(fit) => {
+            let cam = fit.camera_position();
+            let d = (cam - Vector3::from(MOVEIT_CAMERA)).norm();
+            let se = fit.std_errors.unwrap_or([f64::NAN; 12]);
+            out += &line(
+                "hand-eye poses, MoveIt real",
+                format!(
+                    "{} board poses, eye-to-hand, no guess: camera in base [{:.4}, {:.4}, {:.4}] m, {:.2} mm from MoveIt's;                      c_T_arm.t ± {:.2} mm (largest axis); RMS {:.2} mm, {:.3}°",
+                    data.len(),
+                    cam.x,
+                    cam.y,
+                    cam.z,
+                    d * 1e3,
+                    se[..3].iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
+                    fit.rms_translation * 1e3,
+                    fit.rms_rotation.to_degrees()
+                ),
+                t.elapsed().as_secs_f64(),
+            );
+        }
+        Err(e) => out += &format!("hand-eye poses, MoveIt real: failed: {e}\n"),
     }
 
     let spec = Spec::new(1000);

@@ -18,8 +18,8 @@ use nalgebra::{
     Isometry3, Matrix3, Matrix6, SMatrix, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 
-/// Why a closed form could not give an estimate.
-pub(crate) type StartResult = Result<(Isometry3<f64>, Isometry3<f64>), String>;
+/// `(X, Z)` of a closed form, or why it could not give them.
+pub type StartResult = Result<(Isometry3<f64>, Isometry3<f64>), String>;
 
 fn iso(r: &Matrix3<f64>, t: Vector3<f64>) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(t), nearest_rotation(r))
@@ -30,7 +30,7 @@ fn rot(q: &UnitQuaternion<f64>) -> Matrix3<f64> {
 }
 
 /// The AX = ZB linear solution (rotations by the Kronecker form, then translations).
-pub(crate) fn kronecker(rows: &[Row]) -> StartResult {
+pub fn kronecker(rows: &[Row]) -> StartResult {
     // K[(3j + k), (3l + m)] … in column-major vec order: (P ⊗ Q)[3a + c, 3b + d] = P[a,b] Q[c,d].
     let mut k = SMatrix::<f64, 9, 9>::zeros();
     for row in rows {
@@ -106,7 +106,7 @@ fn pairs(n: usize) -> impl Iterator<Item = (usize, usize)> {
 }
 
 /// Park and Martin's AX = XB solution on motion pairs; `Z` averaged over the rows.
-pub(crate) fn park_martin(rows: &[Row]) -> StartResult {
+pub fn park_martin(rows: &[Row]) -> StartResult {
     let mut m = Matrix3::zeros();
     let mut used = 0;
     for (i, j) in pairs(rows.len()) {
@@ -144,7 +144,7 @@ pub(crate) fn park_martin(rows: &[Row]) -> StartResult {
 
 /// `Z` as the mean of `B_i⁻¹ X⁻¹ C_i`: the chordal mean of the rotations, the mean of the
 /// translations.
-pub(crate) fn mean_z(rows: &[Row], x: &Isometry3<f64>) -> Isometry3<f64> {
+pub fn mean_z(rows: &[Row], x: &Isometry3<f64>) -> Isometry3<f64> {
     let xi = x.inverse();
     let (rxi, txi) = (rot(&xi.rotation), xi.translation.vector);
     let mut sr = Matrix3::zeros();

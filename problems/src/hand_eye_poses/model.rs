@@ -351,7 +351,7 @@ impl Problem for PosesProblem<'_> {
         }
         Ok(())
     }
-    /// The sums of [`PosesProblem::normal_parts`]: about 300 flops a row instead of the
+    /// The sums of `normal_parts` (the two kinds of row added): about 300 flops a row instead of the
     /// ~900 of `JᵀJ` from 6 × 12 blocks, and the rotation's `J_l⁻¹` kept exactly.
     fn has_normal_equations(&self) -> bool {
         true
