@@ -346,3 +346,98 @@ fn cauchy_with_20_percent_outliers_on_the_shared_generator() {
     assert!(p >= 0.95 && r >= 0.95, "plane precision {p}, recall {r}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `y = a + b x` at 200 points `x ∈ [−1, 1]`, one residual per row.
+struct Line {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    space: nlls::Euclidean,
+}
+
+impl nlls::Problem for Line {
+    type Manifold = nlls::Euclidean;
+    fn manifold(&self) -> &nlls::Euclidean {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.x.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: nlls::Scalar>(
+        &self,
+        p: &[D],
+        i: usize,
+        r: &mut [D],
+    ) -> Result<(), nlls::EvalError> {
+        r[0] = p[0] + p[1] * self.x[i] - self.y[i];
+        Ok(())
+    }
+}
+
+/// The reported standard errors of a robust fit against the spread of its estimates over
+/// 400 noisy copies: for every loss, on clean data and with 10 % outliers at 20 σ (the issue's
+/// cases), within 15 %. σ̂²(J̃ᵀJ̃)⁻¹ of the reweighted Jacobian was off by 1.27–1.75× on clean
+/// data and 0.5× with outliers; the sandwich is what the solver reports now.
+#[test]
+fn robust_losses_report_standard_errors_that_match_the_spread() {
+    let m = 200;
+    let x: Vec<f64> = (0..m)
+        .map(|i| -1.0 + 2.0 * i as f64 / (m - 1) as f64)
+        .collect();
+    let cases = [
+        (Loss::Huber(0.5), 0.0),
+        (Loss::Cauchy(0.5), 0.0),
+        (Loss::SoftL1(1.0), 0.0),
+        (Loss::Tukey(4.685), 0.0),
+        (Loss::Huber(1.345), 0.1),
+        (Loss::Cauchy(2.385), 0.1),
+        (Loss::Tukey(4.685), 0.1),
+    ];
+    for (loss, share) in cases {
+        let lm = LevenbergMarquardt::new(Options {
+            loss,
+            ..Options::default()
+        });
+        let mut g = Rng::new(11);
+        let runs = 400;
+        let (mut est, mut se) = (Vec::new(), [0.0; 2]);
+        for _ in 0..runs {
+            let y: Vec<f64> = x
+                .iter()
+                .map(|&xi| {
+                    let outlier = g.next_f64() < share;
+                    1.0 + 0.5 * xi
+                        + g.gauss()
+                        + if outlier {
+                            20.0 * g.gauss().signum()
+                        } else {
+                            0.0
+                        }
+                })
+                .collect();
+            let line = Line {
+                x: x.clone(),
+                y,
+                space: nlls::Euclidean::new(2),
+            };
+            let fit = lm.solve(&line, &[1.0, 0.5]).unwrap();
+            let s = fit.covariance.as_ref().expect("covariance").std_errors();
+            se[0] += s[0] / runs as f64;
+            se[1] += s[1] / runs as f64;
+            est.push([fit.params[0], fit.params[1]]);
+        }
+        for k in 0..2 {
+            let mean = est.iter().map(|e| e[k]).sum::<f64>() / runs as f64;
+            let sd =
+                (est.iter().map(|e| (e[k] - mean).powi(2)).sum::<f64>() / (runs - 1) as f64).sqrt();
+            let ratio = sd / se[k];
+            println!("{loss} outliers {share}: coefficient {k}: spread / reported {ratio:.3}");
+            assert!(
+                (ratio - 1.0).abs() < 0.15,
+                "{loss} outliers {share}: coefficient {k}: {ratio}"
+            );
+        }
+    }
+}

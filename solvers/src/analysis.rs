@@ -35,7 +35,10 @@ impl Conditioning {
 }
 
 /// The covariance of the estimate in the tangent space, `σ̂² (JᵀJ)⁻¹` with
-/// `σ̂² = 2·cost / (m − n)`.
+/// `σ̂² = 2·cost / (m − n)`; under a robust loss the sandwich `A⁻¹BA⁻¹ · m/(m − n)` of an
+/// M-estimate (`A` the robust cost's Hessian, `B` the scores' outer products, `m` the
+/// residuals of the blocks the loss does not zero; `sigma2` is then 1: the sandwich takes its
+/// scale from the residuals, and [`Covariance::with_known_sigma`] leaves it).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Covariance {
     /// n × n, row-major.
@@ -194,6 +197,54 @@ fn finish(
             dof: m - n,
         }),
     )
+}
+
+/// The covariance of a robust (M-) estimate: the sandwich `A⁻¹ B A⁻¹ · m/(m − n)` (Huber and
+/// White's; `m` the residuals of the blocks with a nonzero weight, the factor the small-sample
+/// correction of least squares' `m − n`) from [`Pass::robust_moments`](crate::pass::Pass)'s
+/// `A` (the robust cost's Hessian) and `B` (the scores' outer products). Where `A` is not
+/// positive definite (outliers beyond a redescending loss's inflection outweigh the rest), the
+/// reweighted normal matrix `irls` stands in for it. `None` when `m ≤ n` or neither inverts.
+pub(crate) fn sandwich(
+    a: &[f64],
+    b: &[f64],
+    irls: &[f64],
+    n: usize,
+    used: usize,
+) -> Option<Covariance> {
+    if used <= n {
+        return None;
+    }
+    let inverse = |h: &[f64]| -> Option<Mat<f64>> {
+        // Scaled to a unit diagonal, so that the positivity test does not depend on units.
+        let d: Vec<f64> = (0..n).map(|i| h[i * n + i]).collect();
+        if d.iter().any(|v| !(*v > 0.0 && v.is_finite())) {
+            return None;
+        }
+        let s: Vec<f64> = d.iter().map(|v| 1.0 / v.sqrt()).collect();
+        let hs = Mat::from_fn(n, n, |i, j| h[i * n + j] * s[i] * s[j]);
+        let evd = hs.self_adjoint_eigen(Side::Lower).ok()?;
+        let (e, u) = (evd.S(), evd.U());
+        let top = (0..n).map(|i| e[i]).fold(0.0, f64::max);
+        if (0..n).any(|i| !(e[i] > 1e-12 * top)) {
+            return None;
+        }
+        Some(Mat::from_fn(n, n, |i, j| {
+            s[i] * s[j] * (0..n).map(|k| u[(i, k)] * u[(j, k)] / e[k]).sum::<f64>()
+        }))
+    };
+    let ai = inverse(a).or_else(|| inverse(irls))?;
+    let bm = Mat::from_fn(n, n, |i, j| b[i * n + j]);
+    let c = &ai * &bm * &ai;
+    let f = used as f64 / (used - n) as f64;
+    let matrix: Vec<f64> = (0..n * n).map(|k| f * c[(k / n, k % n)]).collect();
+    Some(Covariance {
+        matrix,
+        size: n,
+        // The sandwich takes its scale from the residuals: nothing to rescale.
+        sigma2: 1.0,
+        dof: used - n,
+    })
 }
 
 /// The null space spanned by the columns `rank..n` of `V` (scaled coordinates) as a reduced

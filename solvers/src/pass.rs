@@ -46,6 +46,20 @@ pub(crate) trait Pass {
     ) -> Result<f64, EvalError>;
     /// The raw residual vector (no loss), for geodesic acceleration.
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError>;
+    /// The robust loss's sandwich pieces at `x` from the raw blocks (`r_i`, `J_i`,
+    /// `s_i = ‖r_i‖²`, `g_i = J_iᵀ r_i`): the Hessian of `½Σρ` without the residuals' second
+    /// derivatives, `A = Σ ρ'_i J_iᵀJ_i + 2ρ''_i g_i g_iᵀ` (n × n, row-major, into `a`), and the
+    /// scores' outer products `B = Σ ρ'_i² g_i g_iᵀ` (into `b`). Returns the residuals of the
+    /// blocks with a nonzero weight `ρ'_i`. Only dense problems have it.
+    fn robust_moments(
+        &mut self,
+        x: &[f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) -> Result<usize, EvalError> {
+        let _ = (x, a, b);
+        Err(EvalError::NotProvided)
+    }
 }
 
 pub(crate) struct BlockPass<'p, P, E> {
@@ -311,6 +325,51 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
         let finite = cost.is_finite() && jr.iter().all(|v| v.is_finite());
         if finite {
             Ok(cost)
+        } else {
+            Err(self.first_bad_block(x))
+        }
+    }
+
+    fn robust_moments(
+        &mut self,
+        x: &[f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) -> Result<usize, EvalError> {
+        let Worker { eval, r, j, .. } = &mut self.workers[0];
+        let bs = r.len();
+        let n = j.len() / bs.max(1);
+        let mut g = vec![0.0; n];
+        let mut used = 0;
+        a.fill(0.0);
+        b.fill(0.0);
+        eval.prepare(x);
+        for i in 0..self.problem.num_blocks() {
+            eval.linearize(x, i, r, j)?;
+            let s: f64 = r.iter().map(|v| v * v).sum();
+            let [_, d1, d2] = self.loss.evaluate(s);
+            if d1 > 0.0 {
+                used += bs;
+            }
+            for (c, gc) in g.iter_mut().enumerate() {
+                *gc = (0..bs).map(|k| j[k * n + c] * r[k]).sum();
+            }
+            for p in 0..n {
+                for q in p..n {
+                    let jtj: f64 = (0..bs).map(|k| j[k * n + p] * j[k * n + q]).sum();
+                    a[p * n + q] += d1 * jtj + 2.0 * d2 * g[p] * g[q];
+                    b[p * n + q] += d1 * d1 * g[p] * g[q];
+                }
+            }
+        }
+        for p in 0..n {
+            for q in 0..p {
+                a[p * n + q] = a[q * n + p];
+                b[p * n + q] = b[q * n + p];
+            }
+        }
+        if a.iter().chain(b.iter()).all(|v| v.is_finite()) {
+            Ok(used)
         } else {
             Err(self.first_bad_block(x))
         }

@@ -566,7 +566,17 @@ pub(crate) fn drive(
     let (conditioning, covariance) = match &ctx.model {
         _ if n > analysis_max => (None, None),
         Model::Dense(model) => {
-            let (c, v) = analyze(model, n, m, ctx.cost);
+            let (c, mut v) = analyze(model, n, m, ctx.cost);
+            if loss != crate::Loss::Trivial && v.is_some() {
+                // σ̂²(J̃ᵀJ̃)⁻¹ of the reweighted Jacobian is not the robust estimate's
+                // covariance (too small for clean data, too large with outliers): the
+                // sandwich is, from the raw blocks at the solution.
+                let (mut a, mut b) = (vec![0.0; n * n], vec![0.0; n * n]);
+                v = match ctx.pass.robust_moments(&ctx.x, &mut a, &mut b) {
+                    Ok(used) => crate::analysis::sandwich(&a, &b, &model.h, n, used),
+                    Err(_) => None,
+                };
+            }
             (Some(c), v)
         }
         Model::Blocks(model) if n <= crate::DENSE_ANALYSIS_MAX => {
