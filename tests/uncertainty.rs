@@ -441,3 +441,83 @@ fn robust_losses_report_standard_errors_that_match_the_spread() {
         }
     }
 }
+
+/// One row of the line on parameter blocks: `a` and `b` as two blocks of one value each.
+struct LineRow {
+    x: f64,
+    y: f64,
+}
+
+impl nlls::solvers::Residual for LineRow {
+    fn residual<D: nlls::Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), nlls::EvalError> {
+        r[0] = p[0][0] + p[1][0] * self.x - self.y;
+        Ok(())
+    }
+}
+
+/// The same Monte-Carlo on a `BlockProblem` (its covariance of chosen blocks, from the sparse
+/// factorization): the sandwich under every loss, within 15 % of the spread.
+#[test]
+fn block_problems_under_robust_losses_report_standard_errors_that_match_the_spread() {
+    use nlls::solvers::{AutoDiff, BlockProblem, Euclidean};
+    let m = 200;
+    let x: Vec<f64> = (0..m)
+        .map(|i| -1.0 + 2.0 * i as f64 / (m - 1) as f64)
+        .collect();
+    for (loss, share) in [
+        (Loss::Huber(0.5), 0.0),
+        (Loss::Cauchy(2.385), 0.1),
+        (Loss::Tukey(4.685), 0.1),
+    ] {
+        let lm = LevenbergMarquardt::default();
+        let mut g = Rng::new(12);
+        let runs = 300;
+        let (mut est, mut se) = (Vec::new(), [0.0; 2]);
+        for _ in 0..runs {
+            let mut problem = BlockProblem::new();
+            let a = problem
+                .add_parameter_block(&[1.0], Euclidean::new(1))
+                .unwrap();
+            let b = problem
+                .add_parameter_block(&[0.5], Euclidean::new(1))
+                .unwrap();
+            for &xi in &x {
+                let outlier = g.next_f64() < share;
+                let y = 1.0
+                    + 0.5 * xi
+                    + g.gauss()
+                    + if outlier {
+                        20.0 * g.gauss().signum()
+                    } else {
+                        0.0
+                    };
+                let id = problem
+                    .add_residual_block(AutoDiff::<_, 1, 2>::new(LineRow { x: xi, y }), &[a, b])
+                    .unwrap();
+                problem.set_loss(id, loss).unwrap();
+            }
+            let fit = lm.solve_blocks(&mut problem).unwrap();
+            assert!(
+                fit.covariance.is_none(),
+                "the reweighted σ̂²(J̃ᵀJ̃)⁻¹ is not reported"
+            );
+            let c = problem.covariance(&[a, b]).unwrap();
+            se[0] += c.get(0, 0).sqrt() / runs as f64;
+            se[1] += c.get(1, 1).sqrt() / runs as f64;
+            est.push([problem.values(a).unwrap()[0], problem.values(b).unwrap()[0]]);
+        }
+        for k in 0..2 {
+            let mean = est.iter().map(|e| e[k]).sum::<f64>() / runs as f64;
+            let sd =
+                (est.iter().map(|e| (e[k] - mean).powi(2)).sum::<f64>() / (runs - 1) as f64).sqrt();
+            let ratio = sd / se[k];
+            println!(
+                "blocks, {loss} outliers {share}: coefficient {k}: spread / reported {ratio:.3}"
+            );
+            assert!(
+                (ratio - 1.0).abs() < 0.15,
+                "{loss} outliers {share}: coefficient {k}: {ratio}"
+            );
+        }
+    }
+}

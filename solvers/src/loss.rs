@@ -98,6 +98,37 @@ impl Loss {
         }
     }
 
+    /// Triggs' correction for the covariance: scales `J` (row-major, `n` columns) in place so
+    /// that `J̃ᵀJ̃ = ρ' JᵀJ + 2ρ'' Jᵀr rᵀJ`, the Hessian of `½ρ(‖r‖²)` without the residuals'
+    /// second derivatives, also where `ρ'' < 0` (where the solver's [`Loss::correct`] keeps
+    /// `ρ' JᵀJ`, a positive-definite model); the curvature along `r` is clamped at zero where
+    /// it turns negative (a redescending loss beyond its inflection). `r` becomes `√ρ' r`.
+    /// Returns `½ρ(s)`.
+    pub(crate) fn correct_hessian(&self, r: &mut [f64], j: &mut [f64], n: usize) -> f64 {
+        let s: f64 = r.iter().map(|v| v * v).sum();
+        let [rho, d1, d2] = self.evaluate(s);
+        let sqrt_d1 = d1.max(0.0).sqrt();
+        // J̃ = √ρ' (I − α r rᵀ/s) J with (1 − α)² = 1 + 2sρ''/ρ'.
+        let alpha = if s > 0.0 && d1 > 0.0 {
+            1.0 - (1.0 + 2.0 * s * d2 / d1).max(0.0).sqrt()
+        } else {
+            0.0
+        };
+        for c in 0..n {
+            let rtj: f64 = r.iter().enumerate().map(|(k, rk)| rk * j[k * n + c]).sum();
+            for (k, rk) in r.iter().enumerate() {
+                let shrink = if alpha != 0.0 {
+                    alpha / s * rk * rtj
+                } else {
+                    0.0
+                };
+                j[k * n + c] = sqrt_d1 * (j[k * n + c] - shrink);
+            }
+        }
+        r.iter_mut().for_each(|v| *v *= sqrt_d1);
+        0.5 * rho
+    }
+
     /// Applies Ceres' corrector to one block: scales `r` and `J` (row-major, `n` columns) in
     /// place so that `½‖r‖²` and `JᵀJ`, `Jᵀr` of the corrected block are the robustified cost's
     /// Gauss-Newton model. Returns `½ρ(s)`.

@@ -23,7 +23,10 @@ pub struct Solution {
     /// [`BlockProblem`] of more than [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX)
     /// unknowns (ask [`BlockProblem::covariance`] for the blocks of interest).
     pub conditioning: Option<Conditioning>,
-    /// `σ̂² (JᵀJ)⁻¹` in the tangent space; `None` when rank-deficient or without redundancy.
+    /// `σ̂² (JᵀJ)⁻¹` in the tangent space (under a robust loss the sandwich of the
+    /// M-estimate, see [`Covariance`]); `None` when rank-deficient or without redundancy, and
+    /// for a [`BlockProblem`] with robust losses (its [`BlockProblem::covariance`] gives the
+    /// sandwich).
     pub covariance: Option<Covariance>,
     /// Raw residual norm ‖r_i‖ of every block at the estimate.
     pub block_norms: Vec<f64>,
@@ -467,6 +470,7 @@ pub(crate) fn run<P: Problem>(
         jacobian: source.name(),
         linear_solver: kind.name(),
         loss: options.loss,
+        any_robust: options.loss != crate::Loss::Trivial,
         analysis_max: usize::MAX,
         block_sizes: crate::BlockSizes::Uniform(problem.block_size()),
     };
@@ -528,6 +532,8 @@ pub(crate) struct RunInfo {
     pub(crate) jacobian: &'static str,
     pub(crate) linear_solver: &'static str,
     pub(crate) loss: crate::Loss,
+    /// Whether any residual block has a robust loss (block problems can mix them).
+    pub(crate) any_robust: bool,
     /// Beyond this many unknowns no dense analysis is made.
     pub(crate) analysis_max: usize,
     pub(crate) block_sizes: crate::BlockSizes,
@@ -544,6 +550,7 @@ pub(crate) fn drive(
         jacobian,
         linear_solver,
         loss,
+        any_robust,
         analysis_max,
         block_sizes,
     } = info;
@@ -582,7 +589,10 @@ pub(crate) fn drive(
         Model::Blocks(model) if n <= crate::DENSE_ANALYSIS_MAX => {
             let (c, v) =
                 crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, ctx.cost);
-            (Some(c), v)
+            // Under a robust loss σ̂²(J̃ᵀJ̃)⁻¹ is not the estimate's covariance: the
+            // sandwich is BlockProblem::covariance's, which evaluates the raw blocks.
+            let robust = loss != crate::Loss::Trivial || any_robust;
+            (Some(c), if robust { None } else { v })
         }
         Model::Blocks(_) => (None, None),
     };

@@ -10,7 +10,9 @@ use std::sync::Arc;
 
 /// `σ̂² (JᵀJ)⁻¹` restricted to chosen parameter blocks, in their tangent coordinates, with
 /// `σ̂² = 2·cost / (m − n)` (the residuals' variance estimated from the fit; with weights
-/// `1/σ` that are right, it is near 1).
+/// `1/σ` that are right, it is near 1). Where a residual block has a robust loss: the
+/// sandwich `A⁻¹BA⁻¹ · m/(m − n)` of the M-estimate instead (`sigma2` 1: it takes its scale
+/// from the residuals), as for [`Covariance`](crate::Covariance).
 #[derive(Debug, Clone, PartialEq)]
 pub struct BlockCovariance {
     /// The blocks, in the order asked for.
@@ -104,6 +106,14 @@ impl BlockProblem {
         let cost = model
             .linearize(&mut pass, &x, &mut norms)
             .map_err(Error::InitialEvaluation)?;
+        drop(pass);
+        let robust = self
+            .residuals
+            .iter()
+            .any(|r| r.loss != crate::Loss::Trivial);
+        if robust {
+            return self.sandwich(blocks, ranges, &columns, layout, model, &x, norms);
+        }
         let sigma2 = 2.0 * cost / (m - n) as f64;
         let inverse = model.normal_inverse_columns(&columns).map_err(|()| {
             Error::LinearAlgebra(singular_message(self, &layout, &model, n, m, cost))
@@ -122,6 +132,91 @@ impl BlockProblem {
             size: k,
             sigma2,
             dof: m - n,
+        })
+    }
+
+    /// Under robust losses: the sandwich `(A⁻¹ B A⁻¹)` restricted to `columns`, times
+    /// `m/(m − n)` (`m` the residuals of the blocks with a nonzero weight), as the dense
+    /// problems' ([`Covariance`](crate::Covariance)): `A` the robust cost's Hessian, `B = Σ g_i
+    /// g_iᵀ` with `g_i = ρ'_i J_iᵀ r_i` each residual block's score. `model` holds the solver's
+    /// linearization at `x` (its `J̃ᵀr̃` are the scores); `A⁻¹`'s columns come from a second
+    /// linearization with [`BlockPass::with_exact_hessian`].
+    #[allow(clippy::too_many_arguments)]
+    fn sandwich(
+        &self,
+        blocks: &[ParameterBlockId],
+        ranges: Vec<Range<usize>>,
+        columns: &[usize],
+        layout: Arc<Layout>,
+        mut model: SchurModel,
+        x: &[f64],
+        mut norms: Vec<f64>,
+    ) -> Result<BlockCovariance, Error> {
+        let n = layout.n;
+        // Each residual block's score in its own columns, and the residuals that count.
+        let mut score_at = Vec::with_capacity(self.residuals.len() + 1);
+        let mut scores = Vec::new();
+        let mut used = 0;
+        for (b, res) in self.residuals.iter().enumerate() {
+            score_at.push(scores.len());
+            let (rows, cols) = (layout.rows(b), layout.columns(b));
+            let (r, j) = (
+                &model.lin.residuals[rows.clone()],
+                &model.lin.jacobian[layout.jacobian(b)],
+            );
+            for c in 0..cols {
+                scores.push((0..rows.len()).map(|k| j[k * cols + c] * r[k]).sum::<f64>());
+            }
+            if res.loss.evaluate(norms[b])[1] > 0.0 {
+                used += rows.len();
+            }
+        }
+        score_at.push(scores.len());
+        if used <= n {
+            return Err(Error::NotEnoughData {
+                residuals: used,
+                unknowns: n,
+            });
+        }
+        let mut exact = BlockPass::new(self, layout.clone(), 1).with_exact_hessian();
+        let cost = model
+            .linearize(&mut exact, x, &mut norms)
+            .map_err(Error::InitialEvaluation)?;
+        let inverse = model.normal_inverse_columns(columns).map_err(|()| {
+            Error::LinearAlgebra(singular_message(self, &layout, &model, n, layout.m, cost))
+        })?;
+        // (A⁻¹BA⁻¹)_ac = Σ_i (X_aᵀ g_i)(X_cᵀ g_i), X_a = A⁻¹ e_a.
+        let k = columns.len();
+        let mut matrix = vec![0.0; k * k];
+        let mut proj = vec![0.0; k];
+        for b in 0..self.residuals.len() {
+            let g = &scores[score_at[b]..score_at[b + 1]];
+            for (a, col) in inverse.iter().enumerate() {
+                let mut v = 0.0;
+                for &(p, first) in layout.blocks(b) {
+                    if let Some(t) = &layout.tangent[p] {
+                        for (q, i) in t.clone().enumerate() {
+                            v += col[i] * g[first + q];
+                        }
+                    }
+                }
+                proj[a] = v;
+            }
+            for a in 0..k {
+                for c in 0..k {
+                    matrix[a * k + c] += proj[a] * proj[c];
+                }
+            }
+        }
+        let f = used as f64 / (used - n) as f64;
+        matrix.iter_mut().for_each(|v| *v *= f);
+        Ok(BlockCovariance {
+            blocks: blocks.to_vec(),
+            ranges,
+            matrix,
+            size: k,
+            sigma2: 1.0,
+            dof: used - n,
         })
     }
 }

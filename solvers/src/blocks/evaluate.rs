@@ -168,6 +168,8 @@ pub(crate) struct BlockPass<'p> {
     threads: usize,
     /// Dense paths only: the linearization the dense sums are made from.
     dense: Option<Linearization>,
+    /// Losses corrected so that `J̃ᵀJ̃` is the robust cost's Hessian (for the covariance).
+    exact_hessian: bool,
 }
 
 impl<'p> BlockPass<'p> {
@@ -181,7 +183,16 @@ impl<'p> BlockPass<'p> {
             identity,
             threads,
             dense: None,
+            exact_hessian: false,
         }
+    }
+
+    /// The same pass with every loss corrected so that `J̃ᵀJ̃` is the robust cost's Hessian
+    /// `Σ J_iᵀ(ρ'I + 2ρ'' r_i r_iᵀ)J_i` ([`Loss::correct_hessian`]) instead of the solver's
+    /// reweighted `Σ ρ' J_iᵀJ_i`; its residuals are then not a Gauss-Newton model's.
+    pub(crate) fn with_exact_hessian(mut self) -> Self {
+        self.exact_hessian = true;
+        self
     }
 
     fn ranges(&self) -> Vec<Range<usize>> {
@@ -236,11 +247,12 @@ impl<'p> BlockPass<'p> {
     ) -> Result<f64, EvalError> {
         self.update_plus_jacobians(x);
         let ranges = self.ranges();
-        let (problem, layout, plus, identity) = (
+        let (problem, layout, plus, identity, exact) = (
             self.problem,
             &*self.layout,
             &self.plus[..],
             &self.identity[..],
+            self.exact_hessian,
         );
         let work = |range: Range<usize>, r: &mut [f64], j: &mut [f64], norms: &mut [f64]| {
             let (r0, j0) = (
@@ -254,13 +266,12 @@ impl<'p> BlockPass<'p> {
                 let jac = layout.jacobian(b).start - j0..layout.jacobian(b).end - j0;
                 let (res, jb) = (&mut r[rows], &mut j[jac]);
                 norms[k] = linearize_block(problem, layout, plus, identity, x, b, res, jb)?;
-                chunk += correct(
-                    &problem.residuals[b].loss,
-                    norms[k],
-                    res,
-                    jb,
-                    layout.columns(b),
-                );
+                let loss = &problem.residuals[b].loss;
+                chunk += if exact && *loss != Loss::Trivial {
+                    loss.correct_hessian(res, jb, layout.columns(b))
+                } else {
+                    correct(loss, norms[k], res, jb, layout.columns(b))
+                };
                 if (k + 1) % COST_CHUNK == 0 || b + 1 == range.end {
                     sums.push(chunk);
                     chunk = 0.0;

@@ -218,6 +218,10 @@ pub(crate) fn solve(
             jacobian,
             linear_solver: kind.name(),
             loss: common_loss(problem),
+            any_robust: problem
+                .residuals
+                .iter()
+                .any(|r| r.loss != crate::Loss::Trivial),
             analysis_max: if problem.dense_analysis {
                 DENSE_ANALYSIS_MAX
             } else {
