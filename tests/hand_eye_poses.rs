@@ -363,3 +363,34 @@ fn moveit_samples_put_the_camera_within_2_mm_of_moveits_reference() {
             && (fit.rms_rotation.to_degrees() - 0.089).abs() < 0.002
     );
 }
+
+#[test]
+fn inverted_conventions_are_named() {
+    let lm = LevenbergMarquardt::default();
+    let (data, _) = HandEyePoses::synthetic(Setup::EyeToHand, 30, 0.0, 21);
+    let (arm, cam) = data.poses();
+    let inverted: Vec<Isometry3<f64>> = cam.iter().map(|c| c.inverse()).collect();
+    let wrong = HandEyePoses::new(Setup::EyeToHand, &arm, &inverted).unwrap();
+    let fit = wrong.fit(&lm, &PosesSettings::default()).unwrap();
+    assert!(
+        fit.warnings.iter().any(|w| w.contains("with cTt inverted")),
+        "{:?}",
+        fit.warnings
+    );
+    let swapped = HandEyePoses::new(Setup::EyeInHand, &arm, &cam).unwrap();
+    let fit = swapped.fit(&lm, &PosesSettings::default()).unwrap();
+    assert!(
+        fit.warnings
+            .iter()
+            .any(|w| w.contains("--setup eye-to-hand")),
+        "{:?}",
+        fit.warnings
+    );
+    // Data that fit give no such hint.
+    let fit = data.fit(&lm, &PosesSettings::default()).unwrap();
+    assert!(
+        fit.warnings.iter().all(|w| !w.contains("conventions")),
+        "{:?}",
+        fit.warnings
+    );
+}

@@ -215,6 +215,9 @@ impl PosesFit {
     }
 }
 
+/// Above this RMS rotation error (rad) of the predicted `cTt`, other frame conventions are
+/// tried for a hint: 2°, ten times a poor PnP's error.
+const CONVENTION_CHECK_RAD: f64 = 0.035;
 /// At most this many reweighting solves.
 const MAX_REWEIGHTS: usize = 20;
 /// Noise estimates that change by less than this (relative) have converged.
@@ -480,7 +483,80 @@ impl HandEyePoses {
         if let Some(w) = motion_warning {
             fit.warnings.insert(0, w);
         }
+        if fit.rms_rotation > CONVENTION_CHECK_RAD {
+            fit.warnings.extend(self.convention_hint(&fit));
+        }
         Ok(fit)
+    }
+
+    /// Where the errors are far beyond any PnP's (degrees), the usual cause is a pose given in
+    /// the other direction: the closed form on the data with `cTt` inverted, `armTh` inverted,
+    /// both, or the other setup, and a hint naming the variant whose errors are ten times
+    /// smaller in rotation and in translation (a consistent data set fits one of them).
+    fn convention_hint(&self, fit: &PosesFit) -> Option<String> {
+        let (arm, cam) = self.poses();
+        let inv = |v: &[Isometry3<f64>]| -> Vec<Isometry3<f64>> {
+            v.iter().map(|p| p.inverse()).collect()
+        };
+        let other = match self.setup {
+            Setup::EyeToHand => Setup::EyeInHand,
+            Setup::EyeInHand => Setup::EyeToHand,
+        };
+        // The other setup is the same equation as this one with armTh inverted: named first,
+        // it wins the tie.
+        let variants = [
+            (
+                other,
+                arm.clone(),
+                cam.clone(),
+                format!(
+                    "as {} (--setup {}; the same equation as armTh inverted)",
+                    other.name(),
+                    other.name()
+                ),
+            ),
+            (
+                self.setup,
+                arm.clone(),
+                inv(&cam),
+                "with cTt inverted (is the file's pose tTc, the camera in the target frame?)"
+                    .to_string(),
+            ),
+            (
+                self.setup,
+                inv(&arm),
+                inv(&cam),
+                "with both poses inverted".to_string(),
+            ),
+        ];
+        let mut best: Option<(f64, f64, String)> = None;
+        for (setup, a, c, what) in variants {
+            let Ok(data) = HandEyePoses::new(setup, &a, &c) else {
+                continue;
+            };
+            let Ok((x, z)) = data.closed_form_start() else {
+                continue;
+            };
+            let (t, r) = data.initial_noise(&params(&x, &z));
+            if best.as_ref().is_none_or(|b| t * r < b.0 * b.1) {
+                best = Some((t, r, what));
+            }
+        }
+        let (t, r, what) = best?;
+        let (t0, r0) = (
+            fit.rms_translation / 3f64.sqrt(),
+            fit.rms_rotation / 3f64.sqrt(),
+        );
+        (t < 0.1 * t0 && r < 0.1 * r0).then(|| {
+            format!(
+                "the poses do not fit the {} model (RMS {:.1}°, {:.1} mm); they fit {what} with errors {:.0}× and {:.0}× smaller: check the frame conventions",
+                self.setup.name(),
+                fit.rms_rotation.to_degrees(),
+                fit.rms_translation * 1e3,
+                r0 / r,
+                t0 / t
+            )
+        })
     }
 
     /// The marker-point model (`hand_eye` ver.2) on the target origins.
