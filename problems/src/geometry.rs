@@ -193,22 +193,7 @@ impl Manifold for Se3 {
                 q[5] = (-dr[1]).atan2(dr[0]);
             }
             Se3Update::Exponential => {
-                // ω = log dR from sin θ · axis = vee(dR − dRᵀ)/2 and cos θ = (tr dR − 1)/2,
-                // by the series of asin(s)/s near zero.
-                let v = [
-                    (dr[7] - dr[5]) * 0.5,
-                    (dr[2] - dr[6]) * 0.5,
-                    (dr[3] - dr[1]) * 0.5,
-                ];
-                let s2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-                let c = (dr[0] + dr[4] + dr[8] - 1.0) * 0.5;
-                let f = if s2.re() < 1e-6 && c.re() > 0.0 {
-                    s2 / 6.0 + s2 * s2 * (3.0 / 40.0) + 1.0
-                } else {
-                    let s = s2.sqrt();
-                    s.atan2(c) / s
-                };
-                let w = v.map(|vi| vi * f);
+                let w = log_so3(&dr);
                 // V⁻¹ = I − ½K + e K², e = (1 − θ sin θ / (2(1 − cos θ))) / θ².
                 let th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
                 let e = if th2.re() < 1e-6 {
@@ -240,6 +225,31 @@ impl Manifold for Se3 {
         // Keep R exactly orthonormal over many steps.
         out.copy_from_slice(&pose_to_params(&params_to_pose(out)));
     }
+}
+
+/// `log R` as a rotation vector, for any scalar type (`r` row-major): the angle from
+/// `atan2(sin θ, cos θ)` with `sin θ · axis = vee(R − Rᵀ)/2`, by its series near zero so that
+/// dual numbers never meet 0/0.
+///
+/// Accurate for angles below π − 1e-3; near π the axis is ill-determined in this form (the
+/// small steps of [`Se3`] and the errors of single measurements are far from π).
+pub fn log_so3<D: Scalar>(r: &[D; 9]) -> [D; 3] {
+    let v = [
+        (r[7] - r[5]) * 0.5,
+        (r[2] - r[6]) * 0.5,
+        (r[3] - r[1]) * 0.5,
+    ];
+    let s2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+    let c = (r[0] + r[4] + r[8] - 1.0) * 0.5;
+    let f = if s2.re() < 1e-4 && c.re() > 0.0 {
+        // θ / sin θ = asin(s)/s as a series in s² = sin²θ (the next term, 63 s¹⁰/2816, is
+        // below 1e-21 here): measurement errors are small angles, so this is the common path.
+        s2 * (s2 * (s2 * (s2 * (35.0 / 1152.0) + 5.0 / 112.0) + 3.0 / 40.0) + 1.0 / 6.0) + 1.0
+    } else {
+        let s = s2.sqrt();
+        s.atan2(c) / s
+    };
+    v.map(|x| x * f)
 }
 
 /// The unit sphere S² (plane normals): 3 stored numbers, 2 degrees of freedom.

@@ -4,7 +4,7 @@
 
 use super::CliError;
 use super::bal::with_ceres_tolerances;
-use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, solve_warnings};
+use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json};
 use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, INTRINSIC_NAMES};
 use nlls::{Method, Options};
@@ -127,17 +127,7 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
         .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
         Ok((fit, t.elapsed().as_secs_f64()))
     };
-    let quiet = args.quiet || args.json;
-    let (fit, solve_seconds) = if args.repeat <= 1 {
-        solve(quiet)?
-    } else {
-        solve(true)?; // warm-up
-        let mut runs = (0..args.repeat)
-            .map(|_| solve(true))
-            .collect::<Result<Vec<_>, _>>()?;
-        runs.sort_by(|a, b| a.1.total_cmp(&b.1));
-        runs.swap_remove(runs.len() / 2)
-    };
+    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
     Ok(CameraOutcome {
         file: args.file.display().to_string(),
         data,

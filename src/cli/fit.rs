@@ -110,6 +110,24 @@ pub fn solve_warnings(fit_warnings: &[String], report: &Report) -> Vec<String> {
     w
 }
 
+/// Runs `solve(quiet)` once, or with `--repeat K` (K > 1) once untimed and K times quiet, and
+/// returns the run of median time: `solve` returns its result and its seconds.
+pub fn median_run<T>(
+    repeat: u32,
+    quiet: bool,
+    solve: impl Fn(bool) -> Result<(T, f64), CliError>,
+) -> Result<(T, f64), CliError> {
+    if repeat <= 1 {
+        return solve(quiet);
+    }
+    solve(true)?; // warm-up
+    let mut runs = (0..repeat)
+        .map(|_| solve(true))
+        .collect::<Result<Vec<_>, _>>()?;
+    runs.sort_by(|a, b| a.1.total_cmp(&b.1));
+    Ok(runs.swap_remove(runs.len() / 2))
+}
+
 /// `none`, `huber:S`, `cauchy:S`, `soft-l1:S` or `tukey:S` (S in metres).
 pub fn parse_loss(s: &str) -> Result<Loss, String> {
     if s == "none" {

@@ -4,7 +4,7 @@
 //! keys, so it can be fed back with `--init`.
 
 use super::CliError;
-use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, solve_warnings};
+use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json, vec_json};
 use clap::ValueEnum;
 use nlls::problems::hand_eye_poses::{HandEyePoses, Method, PosesFit, PosesSettings, Setup};
@@ -159,17 +159,7 @@ pub fn run(args: &FitArgs) -> Result<PosesOutcome, CliError> {
         .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
         Ok((fit, t.elapsed().as_secs_f64()))
     };
-    let quiet = args.quiet || args.json;
-    let (fit, solve_seconds) = if args.repeat <= 1 {
-        solve(quiet)?
-    } else {
-        solve(true)?; // warm-up
-        let mut runs = (0..args.repeat)
-            .map(|_| solve(true))
-            .collect::<Result<Vec<_>, _>>()?;
-        runs.sort_by(|a, b| a.1.total_cmp(&b.1));
-        runs.swap_remove(runs.len() / 2)
-    };
+    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
     Ok(PosesOutcome {
         file: args.file.display().to_string(),
         n: data.len(),

@@ -18,7 +18,7 @@
 //!   `log(exp(w) E) = e + J_l⁻¹(e) w + O(w²)` for `E = R_P R_Cᵀ`, `e = log E`, so
 //!   `∂/∂θ_X = J_l⁻¹(e) R_X`, `∂/∂θ_Z = J_l⁻¹(e) R_P` (`J_l` the left Jacobian of SO(3)).
 
-use crate::geometry::Se3;
+use crate::geometry::{Se3, log_so3};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use nlls_solvers::{EvalError, Problem, Scalar};
 
@@ -38,31 +38,6 @@ pub struct Row {
 /// The cross-product matrix `[v]×`.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     v.cross_matrix()
-}
-
-/// `log R` as a rotation vector, for any scalar type (`r` row-major): the angle from
-/// `atan2(sin θ, cos θ)` with `sin θ · axis = vee(R − Rᵀ)/2`, by its series near zero so that
-/// dual numbers never meet 0/0.
-///
-/// Accurate for angles below π − 1e-3; near π the axis is ill-determined in this form (a
-/// residual of the model is the error of one measurement, far from π).
-pub fn log_so3<D: Scalar>(r: &[D; 9]) -> [D; 3] {
-    let v = [
-        (r[7] - r[5]) * 0.5,
-        (r[2] - r[6]) * 0.5,
-        (r[3] - r[1]) * 0.5,
-    ];
-    let s2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-    let c = (r[0] + r[4] + r[8] - 1.0) * 0.5;
-    let f = if s2.re() < 1e-4 && c.re() > 0.0 {
-        // θ / sin θ = asin(s)/s as a series in s² = sin²θ (the next term, 63 s¹⁰/2816, is
-        // below 1e-21 here): measurement errors are small angles, so this is the common path.
-        s2 * (s2 * (s2 * (s2 * (35.0 / 1152.0) + 5.0 / 112.0) + 3.0 / 40.0) + 1.0 / 6.0) + 1.0
-    } else {
-        let s = s2.sqrt();
-        s.atan2(c) / s
-    };
-    v.map(|x| x * f)
 }
 
 /// `log R` of a rotation matrix.
