@@ -9,6 +9,9 @@
 //!   map), the unit sphere S².
 //! - [`registration`]: `a_p = aTb · b_p`.
 //! - [`hand_eye`]: `c_p = cTarm · armTh · h_p`, ver.1 (h_p known) and ver.2 (unknown).
+//! - [`hand_eye_poses`]: hand-eye from measured target poses `cTt`, eye-to-hand
+//!   (`cTt = cTarm · armTh · hTt`) and eye-in-hand (`armTh · hTc · cTt = armTt`): closed forms
+//!   (AX = ZB, AX = XB) and the weighted fit of both poses.
 //! - [`plane`]: `n · p = d`.
 //! - [`camera`]: OpenCV's camera model from a target seen in several views (Zhang's start,
 //!   refinement on parameter blocks).
