@@ -107,30 +107,28 @@ fn pairs(n: usize) -> impl Iterator<Item = (usize, usize)> {
 
 /// Park and Martin's AX = XB solution on motion pairs; `Z` averaged over the rows.
 pub fn park_martin(rows: &[Row]) -> StartResult {
-    let mut m = Matrix3::zeros();
-    let mut used = 0;
-    for (i, j) in pairs(rows.len()) {
-        let (a, b) = (&rows[i], &rows[j]);
-        // Camera motion A = C_i C_j⁻¹, known motion N = B_i B_j⁻¹.
-        let ra = a.rc * b.rc.transpose();
-        let rn = a.rb * b.rb.transpose();
-        let (alpha, beta) = (log_matrix(&ra), log_matrix(&rn));
-        m += alpha * beta.transpose();
-        used += 1;
-    }
-    if used < 2 {
+    // Camera motion A = C_i C_j⁻¹ and known motion N = B_i B_j⁻¹ of each pair, made once
+    // for both passes: (R_A, R_N, t_A = t_Ci − R_A t_Cj, t_N = t_Bi − R_N t_Bj).
+    let motions: Vec<_> = pairs(rows.len())
+        .map(|(i, j)| {
+            let (a, b) = (&rows[i], &rows[j]);
+            let ra = a.rc * b.rc.transpose();
+            let rn = a.rb * b.rb.transpose();
+            (ra, rn, a.tc - ra * b.tc, a.tb - rn * b.tb)
+        })
+        .collect();
+    if motions.len() < 2 {
         return Err("AX = XB needs at least 3 poses".into());
     }
+    let m: Matrix3<f64> = motions
+        .iter()
+        .map(|(ra, rn, _, _)| log_matrix(ra) * log_matrix(rn).transpose())
+        .sum();
     let rx = rot(&nearest_rotation(&m));
-    // (R_A − I) t_X = R_X t_N − t_A, with t_A = t_Ci − R_A t_Cj, t_N = t_Bi − R_N t_Bj.
+    // (R_A − I) t_X = R_X t_N − t_A.
     let mut n = Matrix3::zeros();
     let mut rhs = Vector3::zeros();
-    for (i, j) in pairs(rows.len()) {
-        let (a, b) = (&rows[i], &rows[j]);
-        let ra = a.rc * b.rc.transpose();
-        let rn = a.rb * b.rb.transpose();
-        let ta = a.tc - ra * b.tc;
-        let tn = a.tb - rn * b.tb;
+    for (ra, _, ta, tn) in &motions {
         let c = ra - Matrix3::identity();
         n += c.transpose() * c;
         rhs += c.transpose() * (rx * tn - ta);

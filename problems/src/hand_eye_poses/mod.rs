@@ -372,7 +372,12 @@ impl HandEyePoses {
     /// (rad), both in the camera frame.
     pub fn errors(&self, estimate: &[Isometry3<f64>; 2]) -> Vec<(Vector3<f64>, Vector3<f64>)> {
         let (x, z) = self.to_model(estimate);
-        let (rx, tx, rz, tz) = unpack(&params(&x, &z));
+        self.model_errors(&params(&x, &z))
+    }
+
+    /// Each row's prediction error at the model's stored parameters `x` (`X`, then `Z`).
+    fn model_errors(&self, x: &[f64]) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        let (rx, tx, rz, tz) = unpack(x);
         self.rows
             .iter()
             .map(|row| {
@@ -671,7 +676,7 @@ impl HandEyePoses {
                 if phase_robust {
                     // Leave out what the test flags; refit the rest by least squares.
                     phase_robust = false;
-                    let flagged = test(&norms);
+                    let flagged = flag_outliers(&norms);
                     excluded = flagged.iter().map(|&(i, _)| i).collect();
                     weights.iter_mut().for_each(|w| *w = 1.0);
                     for &i in &excluded {
@@ -741,13 +746,12 @@ impl HandEyePoses {
     /// RMS translation (m) and rotation (rad) error per component at `x`, floored so that
     /// noise-free data still give finite weights.
     fn initial_noise(&self, x: &[f64]) -> (f64, f64) {
-        let (rx, tx, rz, tz) = unpack(x);
-        let (mut st, mut sr) = (0.0, 0.0);
-        for row in &self.rows {
-            let rp = rx * row.rb * rz;
-            st += (rx * (row.rb * tz + row.tb) + tx - row.tc).norm_squared();
-            sr += log_matrix(&(rp * row.rc.transpose())).norm_squared();
-        }
+        let (st, sr) = self
+            .model_errors(x)
+            .iter()
+            .fold((0.0, 0.0), |(a, b), (t, r)| {
+                (a + t.norm_squared(), b + r.norm_squared())
+            });
         let m = 3.0 * self.rows.len() as f64;
         ((st / m).sqrt().max(1e-12), (sr / m).sqrt().max(1e-12))
     }
@@ -828,7 +832,7 @@ impl HandEyePoses {
             .iter()
             .map(|(t, r)| ((t / noise.0).powi(2), (r / noise.1).powi(2)))
             .collect();
-        fit.flagged = test(&norms);
+        fit.flagged = flag_outliers(&norms);
         if !fit.flagged.is_empty() {
             let list: Vec<String> = fit
                 .flagged
@@ -854,7 +858,7 @@ impl HandEyePoses {
 
 /// The outlier test on rows' whitened squared norms `(‖r_t‖², ‖r_r‖²)`: rows flagged, worst
 /// first, with their size in σ.
-fn test(norms: &[(f64, f64)]) -> Vec<(usize, f64)> {
+fn flag_outliers(norms: &[(f64, f64)]) -> Vec<(usize, f64)> {
     let n: Vec<f64> = norms.iter().map(|(t, r)| (t + r).sqrt()).collect();
     let t = outlier_test(&n, &BlockSizes::Uniform(6), OUTLIER_FAMILY_RATE);
     t.rows.iter().map(|&i| (i, n[i] / t.sigma)).collect()
