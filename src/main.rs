@@ -64,6 +64,12 @@ fn main() -> ExitCode {
 }
 
 fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
+    use cli::fit::Kind;
+    if args.known_sigma && matches!(args.kind, Kind::Bal | Kind::Camera | Kind::HandEyePoses) {
+        return Err(CliError::BadInput(
+            "--known-sigma applies to registration, hand-eye and plane (their sigma column)".into(),
+        ));
+    }
     match args.kind {
         cli::fit::Kind::Bal => emit(args, &cli::bal::run(args)?, start),
         cli::fit::Kind::Camera => emit(args, &cli::camera::run(args)?, start),

@@ -900,3 +900,68 @@ fn hand_eye_poses_bad_input_exits_2_with_the_reason() {
         assert!(err.contains(expect), "{all:?}: {err}");
     }
 }
+
+/// A plane file with a `sigma` column: the fit weights the rows (residuals reported in σ),
+/// `--known-sigma` takes the σ as the true noise (standard errors scale by 1/σ̂), and the flag
+/// is refused without the column and for the kinds that have none.
+#[test]
+fn the_sigma_column_weights_rows_and_known_sigma_takes_it_as_the_noise() {
+    let dir = temp_dir("sigma");
+    let s = synth::plane(4, Spec::new(300).with_sigma(1e-3));
+    // Stated σ twice the true noise: σ̂ (the scale of the relative σ) comes out near 0.5.
+    let mut text = String::from("x,y,z,sigma\n");
+    let mut plain = String::from("x,y,z\n");
+    for p in s.data.points() {
+        text += &format!("{:?},{:?},{:?},0.002\n", p[0], p[1], p[2]);
+        plain += &format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]);
+    }
+    let (weighted, unweighted) = (dir.join("w.csv"), dir.join("p.csv"));
+    std::fs::write(&weighted, text).unwrap();
+    std::fs::write(&unweighted, plain).unwrap();
+    let w = json_of(&nlls(&[
+        "fit",
+        "plane",
+        weighted.to_str().unwrap(),
+        "--json",
+    ]));
+    let k = json_of(&nlls(&[
+        "fit",
+        "plane",
+        weighted.to_str().unwrap(),
+        "--json",
+        "--known-sigma",
+    ]));
+    let p = json_of(&nlls(&[
+        "fit",
+        "plane",
+        unweighted.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(w["residual_units"], "sigma");
+    assert_eq!(p["residual_units"], "m");
+    let rms = w["rms_residual"].as_f64().unwrap();
+    assert!((rms - 0.5).abs() < 0.1, "RMS {rms} σ");
+    // One σ for every row: the estimate and its (relative) errors are the unweighted ones.
+    let se = |v: &Value| v["std_errors"]["offset_m"].as_f64().unwrap();
+    assert!((se(&w) - se(&p)).abs() < 1e-9 * se(&p));
+    let ratio = se(&k) / se(&w);
+    assert!((ratio - 2.0).abs() < 0.3, "known / estimated σ: {ratio}");
+
+    let out = nlls(&[
+        "fit",
+        "plane",
+        unweighted.to_str().unwrap(),
+        "--known-sigma",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--known-sigma needs a sigma column"), "{err}");
+    let out = nlls(&[
+        "fit",
+        "camera",
+        unweighted.to_str().unwrap(),
+        "--known-sigma",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -553,13 +553,19 @@ fn a_loss_that_zeroes_every_weight_is_blamed_not_the_data() {
         loss: nlls::Loss::Tukey(1e-3),
         ..Options::default()
     };
-    let err = plane
+    let e = plane
         .fit(&LevenbergMarquardt::new(options), Some(start))
-        .unwrap_err()
-        .to_string();
+        .unwrap_err();
+    let err = e.to_string();
     assert!(
-        err.contains("the loss tukey:0.001 gives zero weight to 200 of 200 rows"),
+        err.starts_with("the loss tukey:0.001 gives zero weight to 200 of 200 rows"),
         "{err}"
     );
     assert!(err.contains("not at fault"), "{err}");
+    // The solve is kept: it ended where it started, every row's weight zero.
+    let nlls::problems::FitError::LossZeroedRows { solution, .. } = e else {
+        panic!("not LossZeroedRows: {e:?}");
+    };
+    assert_eq!(solution.block_norms.len(), 200);
+    assert!((solution.params[3] - (offset + 1.0)).abs() < 1e-9);
 }

@@ -521,3 +521,58 @@ fn block_problems_under_robust_losses_report_standard_errors_that_match_the_spre
         }
     }
 }
+
+/// A line through 200 points in [0, 1] and one far out at x = 20, whose leverage h is 0.96: the
+/// fit passes close to it, so its raw residual is √(1 − h) of its noise and a gross error e
+/// there shrinks to (1 − h)·e. The studentized norms the outlier test takes undo that: on
+/// clean data their mean square at the lever row is the noise variance (the raw one is 1 − h
+/// of it), and a 30 σ error at the lever row, which the raw test misses (its residual is about
+/// 1.5 σ), is flagged (about 6 σ studentized).
+#[test]
+fn the_outlier_test_removes_leverage() {
+    let mut x: Vec<f64> = (0..200).map(|i| i as f64 / 199.0).collect();
+    x.push(20.0);
+    let lever = x.len() - 1;
+    let lm = LevenbergMarquardt::default();
+    let mut g = Rng::new(5);
+    let runs = 400;
+    let (mut raw, mut studentized) = (0.0, 0.0);
+    for _ in 0..runs {
+        let y: Vec<f64> = x.iter().map(|&xi| 1.0 + 0.5 * xi + g.gauss()).collect();
+        let line = Line {
+            x: x.clone(),
+            y,
+            space: nlls::Euclidean::new(2),
+        };
+        let mut fit = lm.solve(&line, &[0.0, 0.0]).unwrap();
+        assert!(fit.studentized_norms.is_none());
+        fit.studentize(&line, &Options::default()).unwrap();
+        let s = fit.studentized_norms.as_ref().expect("studentized norms");
+        raw += fit.block_norms[lever].powi(2) / runs as f64;
+        studentized += s[lever].powi(2) / runs as f64;
+    }
+    println!("lever row: mean square raw {raw:.3}, studentized {studentized:.3} (noise 1)");
+    assert!((studentized - 1.0).abs() < 0.2, "{studentized}");
+    assert!(raw < 0.1, "{raw}");
+
+    let mut y: Vec<f64> = x.iter().map(|&xi| 1.0 + 0.5 * xi + g.gauss()).collect();
+    y[lever] += 30.0;
+    let line = Line {
+        x: x.clone(),
+        y,
+        space: nlls::Euclidean::new(2),
+    };
+    let mut fit = lm.solve(&line, &[0.0, 0.0]).unwrap();
+    assert!(fit.outlier_test().rows.is_empty(), "the raw test misses it");
+    fit.studentize(&line, &Options::default()).unwrap();
+    let test = fit.outlier_test();
+    println!(
+        "30 σ at the lever row: raw {:.2}, studentized {:.2}, flagged {:?} at {:?} σ",
+        fit.block_norms[lever],
+        fit.studentized_norms.as_ref().unwrap()[lever],
+        test.rows,
+        test.sigmas
+    );
+    assert!(fit.block_norms[lever] < 2.5);
+    assert_eq!(test.rows, vec![lever]);
+}

@@ -1,6 +1,7 @@
 //! Errors of the problem modules.
 
 use crate::io::DataError;
+use nlls_solvers::Solution;
 use thiserror::Error;
 
 /// Why a calibration fit could not give an answer.
@@ -15,4 +16,15 @@ pub enum FitError {
     /// The solver failed.
     #[error("solve failed: {0}")]
     Solve(#[from] nlls_solvers::Error),
+    /// A robust loss gave zero weight to so many rows that the others cannot determine the
+    /// unknowns: its scale is at fault, not the data (the message says which scale to try).
+    /// The solver's solution is kept for inspection; its estimate is where the solve
+    /// stopped, with every zeroed row unable to move it, not a fit.
+    #[error("{message}")]
+    LossZeroedRows {
+        /// What happened and what to try.
+        message: String,
+        /// The solve as it ended.
+        solution: Box<Solution>,
+    },
 }

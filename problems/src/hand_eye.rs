@@ -11,6 +11,8 @@
 //!   (h_pᵀ ⊗ cRarm) vec(armRh)`, so with `M = h_pᵀ ⊗ cRarm` (27 unknowns), `cRarm` (9) and `d`
 //!   (3) the model `c_p = M vec(armRh) + cRarm · arm_t_h + d` is linear in 39 unknowns; solve
 //!   by least squares, project cRarm to a rotation, recover `h_p` from M, then refine.
+//! - Per-pose noise σ_i ([`HandEye::with_sigmas`], the CSV column `sigma`) weights both
+//!   versions' residuals by `1/σ_i`; the starts are unweighted.
 //!
 //! ```
 //! use nalgebra::{Isometry3, Point3, Vector3};
@@ -28,12 +30,13 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, MAX_MAGNITUDE, for_each_part, is_usable, open};
+use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
 use crate::registration::{
-    Moments, Registration, accumulate_pose_moments, fit_pairs, rotate_transposed,
+    Moments, Pairs, Registration, accumulate_pose_moments, fit_pairs, rotate_transposed,
     write_pose_columns, write_pose_normal_equations,
 };
+use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
 use crate::{Fit, FitError};
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3,
@@ -47,6 +50,8 @@ pub struct HandEye {
     /// Per pose: `armRh` row-major (9) and `arm_t_h` (3).
     arm: Vec<([f64; 9], [f64; 3])>,
     c_p: Vec<[f64; 3]>,
+    /// `1/σ_i` per pose, when the measurements' noise is known per row.
+    inverse_sigmas: Option<Vec<f64>>,
 }
 
 /// The ver.2 unknowns.
@@ -89,10 +94,26 @@ impl HandEye {
                 "pose {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
             )));
         }
-        Ok(Self { arm, c_p })
+        Ok(Self {
+            arm,
+            c_p,
+            inverse_sigmas: None,
+        })
     }
 
-    /// Reads the CSV format; quaternions are normalized, a zero or far-from-unit one is an error.
+    /// The poses with a noise standard deviation σ_i of each measured `c_p` (metres); the
+    /// residual of pose i becomes `r_i/σ_i`. Every σ_i positive and finite.
+    pub fn with_sigmas(mut self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.inverse_sigmas = Some(inverse_sigmas(&sigmas, self.len())?);
+        Ok(self)
+    }
+
+    /// `1/σ_i` per pose, if the poses carry their own noise.
+    pub fn inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas.as_deref()
+    }
+
+    /// Reads the CSV format (`sigma` optional: see [`Self::with_sigmas`]); quaternions are normalized, a zero or far-from-unit one is an error.
     /// Streams: the rows go straight into the stored form.
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
         let (file, name) = open(path)?;
@@ -101,8 +122,8 @@ impl HandEye {
 
     /// Reads the CSV format from any reader; `name` names it in errors.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
-        let (mut arm, mut c_p) = (Vec::new(), Vec::new());
-        let convert = |r: [f64; 10], _line: usize| {
+        let (mut arm, mut c_p, mut sigmas) = (Vec::new(), Vec::new(), Vec::new());
+        let convert = |r: [f64; 11], _line: usize| {
             let q = Quaternion::new(r[3], r[4], r[5], r[6]);
             let norm = q.norm();
             if (norm - 1.0).abs() > 1e-3 {
@@ -115,17 +136,29 @@ impl HandEye {
                 Translation3::new(r[0], r[1], r[2]),
                 UnitQuaternion::from_quaternion(q),
             );
-            Ok((stored(&pose), [r[7], r[8], r[9]]))
+            Ok((stored(&pose), [r[7], r[8], r[9]], read_sigma(r[10])?))
         };
-        for_each_part(reader, name, Self::COLUMNS, convert, |part| {
+        let mut columns = [SIGMA_COLUMN; 11];
+        columns[..10].copy_from_slice(&Self::COLUMNS);
+        for_each_part_with_optional(reader, name, columns, 10, convert, |part| {
             arm.reserve(part.len());
             c_p.reserve(part.len());
-            for (a, c) in part {
+            for (a, c, sigma) in part {
                 arm.push(a);
                 c_p.push(c);
+                sigmas.extend(sigma);
             }
         })?;
-        Ok(Self { arm, c_p })
+        let data = Self {
+            arm,
+            c_p,
+            inverse_sigmas: None,
+        };
+        if sigmas.is_empty() {
+            Ok(data)
+        } else {
+            data.with_sigmas(sigmas)
+        }
     }
 
     /// Number of arm poses.
@@ -169,7 +202,11 @@ impl HandEye {
 
     /// ver.1 as the registration it is: `c_p = cTarm · arm_p` with `arm_p = armTh · h_p` known.
     pub fn registration_v1(&self, h_p: Vector3<f64>) -> Result<Registration, DataError> {
-        Registration::new(self.c_p.clone(), self.arm_points(&h_p))
+        let reg = Registration::new(self.c_p.clone(), self.arm_points(&h_p))?;
+        match &self.inverse_sigmas {
+            Some(s) => reg.with_sigmas(s.iter().map(|v| 1.0 / v).collect()),
+            None => Ok(reg),
+        }
     }
 
     /// ver.1: `cTarm` with the marker offset `h_p` known; from `init` or the closed-form
@@ -198,7 +235,12 @@ impl HandEye {
             (*c, p)
         });
         let moments = Moments::of_pairs(pairs);
-        fit_pairs(&self.c_p, &arm_p, moments, solver, init)
+        let pairs = Pairs {
+            a: &self.c_p,
+            b: &arm_p,
+            inverse_sigmas: self.inverse_sigmas(),
+        };
+        fit_pairs(pairs, moments, solver, init)
     }
 
     /// ver.2 problem (for benches and custom solves).
@@ -448,10 +490,12 @@ impl Problem for HandEyeV2Problem<'_> {
             h[0] * ar[3 * k] + h[1] * ar[3 * k + 1] + h[2] * ar[3 * k + 2] + at[k]
         });
         let rm = &x[3..12];
+        let s = scale(self.data.inverse_sigmas(), i);
         for k in 0..3 {
             r[k] =
-                rm[3 * k] * arm_p[0] + rm[3 * k + 1] * arm_p[1] + rm[3 * k + 2] * arm_p[2] + x[k]
-                    - self.data.c_p[i][k];
+                (rm[3 * k] * arm_p[0] + rm[3 * k + 1] * arm_p[1] + rm[3 * k + 2] * arm_p[2] + x[k]
+                    - self.data.c_p[i][k])
+                    * s;
         }
         Ok(())
     }
@@ -466,8 +510,9 @@ impl Problem for HandEyeV2Problem<'_> {
         let hp = rotate(ar, &h);
         let arm_p = [hp[0] + at[0], hp[1] + at[1], hp[2] + at[2]];
         let p = rotate(rm, &arm_p);
+        let s = scale(self.data.inverse_sigmas(), i);
         for k in 0..3 {
-            r[k] = p[k] + x[k] - self.data.c_p[i][k];
+            r[k] = (p[k] + x[k] - self.data.c_p[i][k]) * s;
         }
         write_pose_columns(rm, &arm_p, j, 9);
         // ∂r/∂h_p = cRarm · armRh.
@@ -477,11 +522,15 @@ impl Problem for HandEyeV2Problem<'_> {
                     rm[3 * k] * ar[c] + rm[3 * k + 1] * ar[3 + c] + rm[3 * k + 2] * ar[6 + c];
             }
         }
+        if s != 1.0 {
+            j.iter_mut().for_each(|v| *v *= s);
+        }
         Ok(())
     }
     /// With `J_i = cRarm [I, −[p]×, A]` (`A = armRh`, `p = arm_p`) and `cRarmᵀcRarm = I = AᵀA`,
     /// `JᵀJ = Σ [[I, −[p]×, A], [[p]×, |p|²I − ppᵀ, [p]×A], [Aᵀ, −Aᵀ[p]×, I]]` and
-    /// `Jᵀr = Σ [u; p × u; Aᵀu]` with `u = cRarmᵀ r`: about 90 flops a row instead of 330.
+    /// `Jᵀr = Σ [u; p × u; Aᵀu]` with `u = cRarmᵀ r`: about 90 flops a row instead of 330
+    /// (each sum weighted by `1/σ_i²` with per-row σ).
     fn has_normal_equations(&self) -> bool {
         true
     }
@@ -497,11 +546,12 @@ impl Problem for HandEyeV2Problem<'_> {
         let hp = [x[12], x[13], x[14]];
         let (mut cost, mut sp, mut spp) = (0.0, [0.0; 3], [0.0; 6]);
         let (mut su, mut spu, mut sau) = ([0.0; 3], [0.0; 3], [0.0; 3]);
-        let (mut sa, mut spa) = ([0.0; 9], [0.0; 9]);
-        let n = blocks.len() as f64;
+        let (mut sa, mut spa, mut n) = ([0.0; 9], [0.0; 9], 0.0);
+        let first = blocks.start;
         let (arm, c_p) = (&self.data.arm[blocks.clone()], &self.data.c_p[blocks]);
         let rows = arm.iter().zip(c_p).zip(squared_norms);
-        for (((ar, at), c), norm) in rows {
+        for (row, (((ar, at), c), norm)) in rows.enumerate() {
+            let w = weight(self.data.inverse_sigmas(), first + row);
             let q = rotate(ar, &hp);
             let p = [q[0] + at[0], q[1] + at[1], q[2] + at[2]];
             let cp = rotate(rm, &p);
@@ -510,23 +560,25 @@ impl Problem for HandEyeV2Problem<'_> {
                 cp[1] + x[1] - c[1],
                 cp[2] + x[2] - c[2],
             ];
-            *norm = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            *norm = w * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
             cost += *norm;
+            n += w;
             let u = rotate_transposed(rm, &r);
-            accumulate_pose_moments(&p, &u, &mut sp, &mut spp, &mut su, &mut spu);
+            accumulate_pose_moments(&p, &u, w, &mut sp, &mut spp, &mut su, &mut spu);
             let au = rotate_transposed(ar, &u);
             for k in 0..3 {
-                sau[k] += au[k];
+                sau[k] += w * au[k];
             }
             for k in 0..9 {
-                sa[k] += ar[k];
+                sa[k] += w * ar[k];
             }
             // [p]× A, row-major: column j is p × (column j of A).
+            let wp = [w * p[0], w * p[1], w * p[2]];
             for j in 0..3 {
                 let (a0, a1, a2) = (ar[j], ar[3 + j], ar[6 + j]); // column j of A
-                spa[j] += p[1] * a2 - p[2] * a1;
-                spa[3 + j] += p[2] * a0 - p[0] * a2;
-                spa[6 + j] += p[0] * a1 - p[1] * a0;
+                spa[j] += wp[1] * a2 - wp[2] * a1;
+                spa[3 + j] += wp[2] * a0 - wp[0] * a2;
+                spa[6 + j] += wp[0] * a1 - wp[1] * a0;
             }
         }
         write_pose_normal_equations(n, &sp, &spp, h, 9);

@@ -118,6 +118,26 @@ pub fn for_each_part<R, T, F, S, const N: usize>(
     name: &str,
     columns: [&str; N],
     convert: F,
+    sink: S,
+) -> Result<(), DataError>
+where
+    R: std::io::Read,
+    T: Send,
+    F: Fn([f64; N], usize) -> Result<T, String> + Sync,
+    S: FnMut(Vec<T>),
+{
+    for_each_part_with_optional(reader, name, columns, N, convert, sink)
+}
+
+/// [`for_each_part`] where the columns from index `required` on are optional: a file may
+/// leave them out, and `convert` then receives NaN in their place (a value a file cannot
+/// hold: non-finite fields are refused).
+pub fn for_each_part_with_optional<R, T, F, S, const N: usize>(
+    reader: R,
+    name: &str,
+    columns: [&str; N],
+    required: usize,
+    convert: F,
     mut sink: S,
 ) -> Result<(), DataError>
 where
@@ -132,16 +152,27 @@ where
     let mut header_line = Vec::new();
     reader.read_until(b'\n', &mut header_line).map_err(io_err)?;
     let header = parse_header(&header_line, name)?;
-    let mut order = [0usize; N];
+    let expected = if required < N {
+        format!(
+            "{}, optionally {}",
+            columns[..required].join(","),
+            columns[required..].join(",")
+        )
+    } else {
+        columns.join(",")
+    };
+    // An absent optional column reads the NaN kept one past the file's fields.
+    let mut order = [header.len(); N];
     for (k, col) in columns.iter().enumerate() {
-        order[k] = header.iter().position(|h| h == col).ok_or_else(|| {
+        let found = header.iter().position(|h| h == col);
+        if k >= required && found.is_none() {
+            continue;
+        }
+        order[k] = found.ok_or_else(|| {
             DataError::at(
                 name,
                 Some(1),
-                format!(
-                    "missing column {col:?}; expected columns {}",
-                    columns.join(",")
-                ),
+                format!("missing column {col:?}; expected columns {expected}"),
             )
         })?;
     }
@@ -149,10 +180,7 @@ where
         return Err(DataError::at(
             name,
             Some(1),
-            format!(
-                "unexpected column {extra:?}; expected columns {}",
-                columns.join(",")
-            ),
+            format!("unexpected column {extra:?}; expected columns {expected}"),
         ));
     }
     let layout = Layout {
@@ -378,7 +406,7 @@ where
     let bytes = chunk.bytes.as_slice();
     let mut rows = Vec::with_capacity(bytes.len() / (12 * N).max(1));
     let mut fields: Vec<&[u8]> = Vec::with_capacity(l.fields + 1);
-    let mut values = vec![0.0; l.fields];
+    let mut values = vec![f64::NAN; l.fields + 1];
     let mut record = csv::ByteRecord::new();
     let mut start = 0;
     let mut line = chunk.first_line;
@@ -390,7 +418,7 @@ where
         }
         let is_blank =
             |f: &[&[u8]]| f.len() <= 1 && f.first().is_none_or(|f| f.trim_ascii().is_empty());
-        if parse_plain_line(text, &mut values) {
+        if parse_plain_line(text, &mut values[..l.fields]) {
             let row = std::array::from_fn(|k| values[l.order[k]]);
             rows.push((l.convert)(row, line).map_err(|m| DataError::at(l.name, Some(line), m))?);
         } else if memchr::memchr2(b'"', b'\r', text).is_none() {
@@ -475,9 +503,12 @@ where
             format!("{} fields, expected {}", fields.len(), l.fields),
         ));
     }
-    let mut row = [0.0; N];
+    let mut row = [f64::NAN; N];
     for (k, &i) in l.order.iter().enumerate() {
-        let field = fields[i].trim_ascii();
+        let Some(field) = fields.get(i) else {
+            continue; // an optional column the file does not have
+        };
+        let field = field.trim_ascii();
         let text = || String::from_utf8_lossy(field);
         let v = parse_number(field).ok_or_else(|| {
             DataError::at(
@@ -731,6 +762,33 @@ mod tests {
         assert_eq!(e("x,y\n"), "t.csv: no data rows after the header");
         assert!(e("x,z\n1,2\n").starts_with("t.csv:1: missing column \"y\""));
         assert!(e("x,y,z\n1,2,3\n").starts_with("t.csv:1: unexpected column \"z\""));
+        // An optional column: absent it reads NaN, present it is checked like any other.
+        let opt = |t: &str| {
+            let mut rows = Vec::new();
+            for_each_part_with_optional(
+                t.as_bytes(),
+                "t.csv",
+                ["x", "s"],
+                1,
+                |r, _| Ok(r),
+                |p| rows.extend(p),
+            )
+            .map(|()| rows)
+        };
+        let absent = opt("x\n1\n2\n").unwrap();
+        assert_eq!(absent.len(), 2);
+        assert!(absent[1][0] == 2.0 && absent[1][1].is_nan());
+        assert_eq!(opt("s,x\n0.5,1\n").unwrap(), vec![[1.0, 0.5]]);
+        assert_eq!(
+            opt("x,s\n1,\n").unwrap_err().to_string(),
+            "t.csv:2: column s: not a number: \"\""
+        );
+        assert!(
+            opt("x,t\n1,2\n")
+                .unwrap_err()
+                .to_string()
+                .ends_with("unexpected column \"t\"; expected columns x, optionally s")
+        );
         assert_eq!(e("x,y\n1,2\n3\n"), "t.csv:3: 1 fields, expected 2");
         assert_eq!(
             e("x,y\n1,abc\n"),

@@ -18,6 +18,8 @@
 //! - [`pinhole`]: a pinhole camera seen through many views, on parameter blocks.
 //! - [`bundle_adjustment`]: cameras and points of BAL files, on parameter blocks with a
 //!   Schur complement.
+//! - [`row_sigma`]: a known σ per measurement row (the `sigma` column), for registration,
+//!   hand-eye and plane fits.
 //!
 //! To add a module: write the data type, implement [`Problem`](nlls_solvers::Problem) with the
 //! residual generic over [`Scalar`](nlls_solvers::Scalar) (and `jacobian` if you have a closed
@@ -41,6 +43,7 @@ pub mod observability;
 pub mod pinhole;
 pub mod plane;
 pub mod registration;
+pub mod row_sigma;
 pub mod synth;
 
 pub use error::FitError;

@@ -63,8 +63,11 @@ pub fn check_solution(solution: &Solution, names: &[&str]) -> Result<Vec<String>
         return Ok(Vec::new());
     };
     if !c.is_full_rank() {
-        if let Some(m) = zeroed_by_the_loss(solution, names.len()) {
-            return Err(FitError::Degenerate(m));
+        if let Some(message) = zeroed_by_the_loss(solution, names.len()) {
+            return Err(FitError::LossZeroedRows {
+                message,
+                solution: Box::new(solution.clone()),
+            });
         }
         let free: Vec<String> = c
             .null_directions

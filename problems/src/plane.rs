@@ -5,7 +5,8 @@
 //! `r = n · p − d` (the signed distance). The in-plane motion of the frame does not change any
 //! residual (a gauge), so only `n` on the unit sphere (2) and `d` (1) are unknowns: 3 degrees of
 //! freedom. Closed-form start: the centroid and the eigenvector of the smallest eigenvalue of
-//! the centred scatter matrix.
+//! the centred scatter matrix. With a noise σ_i per point ([`Plane::with_sigmas`], the CSV
+//! column `sigma`) the residual is `(n · p − d)/σ_i`; the start stays unweighted.
 //!
 //! ```
 //! use nlls_problems::plane::Plane;
@@ -17,8 +18,9 @@
 //! ```
 
 use crate::geometry::{UnitSphere, tangent_basis};
-use crate::io::{DataError, MAX_MAGNITUDE, is_usable, read_rows, read_rows_from};
+use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{PLANE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
+use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
 use crate::{Fit, FitError};
 use nalgebra::Vector3;
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -28,6 +30,8 @@ use std::path::Path;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plane {
     points: Vec<[f64; 3]>,
+    /// `1/σ_i` per point, when the points' noise is known per row.
+    inverse_sigmas: Option<Vec<f64>>,
 }
 
 /// A plane `n · p = d`.
@@ -53,17 +57,55 @@ impl Plane {
                 "point {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
             )));
         }
-        Ok(Self { points })
+        Ok(Self {
+            points,
+            inverse_sigmas: None,
+        })
     }
 
-    /// Reads `x,y,z` rows.
+    /// The points with a noise standard deviation σ_i each (the points' units, along the
+    /// normal); the residual of point i becomes `(n · p_i − d)/σ_i`. Every σ_i positive and
+    /// finite.
+    pub fn with_sigmas(mut self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.inverse_sigmas = Some(inverse_sigmas(&sigmas, self.len())?);
+        Ok(self)
+    }
+
+    /// `1/σ_i` per point, if the points carry their own noise.
+    pub fn inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas.as_deref()
+    }
+
+    /// Reads `x,y,z[,sigma]` rows (see [`Self::with_sigmas`]).
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
-        Self::new(read_rows(path, Self::COLUMNS)?)
+        let (file, name) = open(path)?;
+        Self::from_reader(file, &name)
     }
 
-    /// Reads `x,y,z` rows from any reader; `name` names it in errors.
+    /// Reads `x,y,z[,sigma]` rows from any reader; `name` names it in errors.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
-        Self::new(read_rows_from(reader, name, Self::COLUMNS)?)
+        let (mut points, mut sigmas) = (Vec::new(), Vec::new());
+        let [x, y, z] = Self::COLUMNS;
+        for_each_part_with_optional(
+            reader,
+            name,
+            [x, y, z, SIGMA_COLUMN],
+            3,
+            |r, _| Ok(([r[0], r[1], r[2]], read_sigma(r[3])?)),
+            |part: Vec<([f64; 3], Option<f64>)>| {
+                points.reserve(part.len());
+                for (p, sigma) in part {
+                    points.push(p);
+                    sigmas.extend(sigma);
+                }
+            },
+        )?;
+        let plane = Self::new(points)?;
+        if sigmas.is_empty() {
+            Ok(plane)
+        } else {
+            plane.with_sigmas(sigmas)
+        }
     }
 
     /// Number of points.
@@ -174,7 +216,8 @@ impl Problem for PlaneProblem<'_> {
     }
     fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
         let p = &self.data.points[i];
-        r[0] = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
+        let s = scale(self.data.inverse_sigmas(), i);
+        r[0] = (x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3]) * s;
         Ok(())
     }
     fn has_analytic_jacobian(&self) -> bool {
@@ -182,12 +225,13 @@ impl Problem for PlaneProblem<'_> {
     }
     fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
         let p = &self.data.points[i];
-        r[0] = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
+        let s = scale(self.data.inverse_sigmas(), i);
+        r[0] = (x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3]) * s;
         // d(n ⊞ u)/du_k at 0 is b_k (n ⊥ b_k), so ∂r/∂u_k = b_k · p.
         let (b1, b2) = tangent_basis(&x[..3]);
-        j[0] = b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2];
-        j[1] = b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2];
-        j[2] = -1.0;
+        j[0] = (b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2]) * s;
+        j[1] = (b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2]) * s;
+        j[2] = -s;
         Ok(())
     }
     /// The tangent basis is computed once per pass instead of once per point.
@@ -203,22 +247,30 @@ impl Problem for PlaneProblem<'_> {
         squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
         let (b1, b2) = tangent_basis(&x[..3]);
-        let (mut cost, mut s) = (0.0, [0.0; 9]); // q1², q1q2, q2², q1, q2, r q1, r q2, r
-        let n = blocks.len() as f64;
-        for (p, norm) in self.data.points[blocks].iter().zip(squared_norms) {
+        // Weighted sums of q1², q1q2, q2², q1, q2, r q1, r q2, r (weights 1/σ_i²).
+        let (mut cost, mut s, mut n) = (0.0, [0.0; 9], 0.0);
+        let first = blocks.start;
+        for (k, (p, norm)) in self.data.points[blocks]
+            .iter()
+            .zip(squared_norms)
+            .enumerate()
+        {
+            let w = weight(self.data.inverse_sigmas(), first + k);
             let r = x[0] * p[0] + x[1] * p[1] + x[2] * p[2] - x[3];
-            *norm = r * r;
+            *norm = w * r * r;
             let q1 = b1[0] * p[0] + b1[1] * p[1] + b1[2] * p[2];
             let q2 = b2[0] * p[0] + b2[1] * p[1] + b2[2] * p[2];
-            cost += r * r;
-            s[0] += q1 * q1;
-            s[1] += q1 * q2;
-            s[2] += q2 * q2;
-            s[3] += q1;
-            s[4] += q2;
-            s[5] += r * q1;
-            s[6] += r * q2;
-            s[7] += r;
+            let (wq1, wq2, wr) = (w * q1, w * q2, w * r);
+            cost += *norm;
+            n += w;
+            s[0] += wq1 * q1;
+            s[1] += wq1 * q2;
+            s[2] += wq2 * q2;
+            s[3] += wq1;
+            s[4] += wq2;
+            s[5] += wr * q1;
+            s[6] += wr * q2;
+            s[7] += wr;
         }
         h.copy_from_slice(&[s[0], s[1], -s[3], s[1], s[2], -s[4], -s[3], -s[4], n]);
         g.copy_from_slice(&[s[5], s[6], -s[7]]);

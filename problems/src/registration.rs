@@ -8,7 +8,8 @@
 //!   nearest rotation.
 //! - NLLS refinement with the lecture's update `aTb ← aTb · T(q)`: residual
 //!   `r = aTb · b_p − a_p`, Jacobian columns `aRb e_x, aRb e_y, aRb e_z, aRb (e_i × b_p)`. Needed
-//!   with weights or robust losses.
+//!   with weights (a σ per pair, [`Registration::with_sigmas`] or the CSV column `sigma`: the
+//!   residual becomes `r/σ_i`) or robust losses.
 //!
 //! ```
 //! use nalgebra::{Isometry3, Point3, Vector3};
@@ -23,8 +24,9 @@
 //! ```
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
-use crate::io::{DataError, MAX_MAGNITUDE, for_each_part, is_usable, open};
+use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
+use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
 use nlls_solvers::{EvalError, Problem, Scalar, Solver};
@@ -35,6 +37,8 @@ use std::path::Path;
 pub struct Registration {
     a: Vec<[f64; 3]>,
     b: Vec<[f64; 3]>,
+    /// `1/σ_i` per pair, when the pairs' noise is known per row.
+    inverse_sigmas: Option<Vec<f64>>,
 }
 
 impl Registration {
@@ -63,34 +67,66 @@ impl Registration {
                 i % a.len()
             )));
         }
-        Ok(Self { a, b })
+        Ok(Self {
+            a,
+            b,
+            inverse_sigmas: None,
+        })
     }
 
-    /// Reads `ax,ay,az,bx,by,bz` rows.
+    /// The pairs with a noise standard deviation σ_i each (the units of the points; the
+    /// residual of pair i becomes `r_i/σ_i`); every σ_i positive and finite.
+    ///
+    /// ```
+    /// # use nlls_problems::registration::Registration;
+    /// let b = vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    /// let reg = Registration::new(b.clone(), b).unwrap();
+    /// assert!(reg.clone().with_sigmas(vec![0.001, 0.001, 0.002, 0.004]).is_ok());
+    /// assert!(reg.with_sigmas(vec![0.001, 0.0, 0.002, 0.004]).is_err());
+    /// ```
+    pub fn with_sigmas(mut self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.inverse_sigmas = Some(inverse_sigmas(&sigmas, self.len())?);
+        Ok(self)
+    }
+
+    /// `1/σ_i` per pair, if the pairs carry their own noise.
+    pub fn inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas.as_deref()
+    }
+
+    /// Reads `ax,ay,az,bx,by,bz` rows (and `sigma`, optional: see [`Self::with_sigmas`]).
     pub fn from_csv(path: &Path) -> Result<Self, DataError> {
         let (file, name) = open(path)?;
         Self::from_reader(file, &name)
     }
 
-    /// Reads `ax,ay,az,bx,by,bz` rows from any reader; `name` names it in errors. Streams:
-    /// the rows go straight into the two point lists.
+    /// Reads `ax,ay,az,bx,by,bz[,sigma]` rows from any reader; `name` names it in errors.
+    /// Streams: the rows go straight into the two point lists.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        for_each_part(
+        let (mut a, mut b, mut sigmas) = (Vec::new(), Vec::new(), Vec::new());
+        let [ax, ay, az, bx, by, bz] = Self::COLUMNS;
+        for_each_part_with_optional(
             reader,
             name,
-            Self::COLUMNS,
-            |r, _| Ok(r),
-            |part: Vec<[f64; 6]>| {
+            [ax, ay, az, bx, by, bz, SIGMA_COLUMN],
+            6,
+            |r, _| Ok((r, read_sigma(r[6])?)),
+            |part: Vec<([f64; 7], Option<f64>)>| {
                 a.reserve(part.len());
                 b.reserve(part.len());
-                for r in part {
+                for (r, sigma) in part {
                     a.push([r[0], r[1], r[2]]);
                     b.push([r[3], r[4], r[5]]);
+                    sigmas.extend(sigma);
                 }
             },
         )?;
-        Self::new(a, b)
+        let reg = Self::new(a, b)?;
+        if sigmas.is_empty() {
+            Ok(reg)
+        } else {
+            reg.with_sigmas(sigmas)
+        }
     }
 
     /// Number of point pairs.
@@ -127,16 +163,22 @@ impl Registration {
 
     /// The NLLS problem with the given pose update.
     pub fn problem(&self, update: Se3Update) -> RegistrationProblem<'_> {
-        RegistrationProblem::of(&self.a, &self.b, update)
+        RegistrationProblem::of(&self.a, &self.b, self.inverse_sigmas(), update)
     }
 
-    /// Fits `aTb`: from `init`, or the closed form without one, refined by `solver`.
+    /// Fits `aTb`: from `init`, or the closed form without one, refined by `solver`. The
+    /// closed form (unweighted) is the minimum itself without per-row σ and a start with it.
     pub fn fit<S: Solver>(
         &self,
         solver: &S,
         init: Option<Isometry3<f64>>,
     ) -> Result<Fit<Isometry3<f64>>, FitError> {
-        fit_pairs(&self.a, &self.b, self.moments(), solver, init)
+        let pairs = Pairs {
+            a: &self.a,
+            b: &self.b,
+            inverse_sigmas: self.inverse_sigmas(),
+        };
+        fit_pairs(pairs, self.moments(), solver, init)
     }
 
     /// The lecture's linear solution (12 unknowns by least squares), rotation projected to SO(3).
@@ -279,33 +321,48 @@ impl Moments {
 pub struct RegistrationProblem<'a> {
     a: &'a [[f64; 3]],
     b: &'a [[f64; 3]],
+    inverse_sigmas: Option<&'a [f64]>,
     manifold: Se3,
 }
 
 impl<'a> RegistrationProblem<'a> {
-    /// The problem over point pairs `(a_i, b_i)` (equal lengths).
-    pub(crate) fn of(a: &'a [[f64; 3]], b: &'a [[f64; 3]], update: Se3Update) -> Self {
+    /// The problem over point pairs `(a_i, b_i)` (equal lengths), weighted by `1/σ_i`.
+    pub(crate) fn of(
+        a: &'a [[f64; 3]],
+        b: &'a [[f64; 3]],
+        inverse_sigmas: Option<&'a [f64]>,
+        update: Se3Update,
+    ) -> Self {
         debug_assert_eq!(a.len(), b.len());
         Self {
             a,
             b,
+            inverse_sigmas,
             manifold: Se3::new(update),
         }
     }
 }
 
+/// Point pairs `(a_i, b_i)` as stored or made on the fly, with their `1/σ_i`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Pairs<'a> {
+    pub(crate) a: &'a [[f64; 3]],
+    pub(crate) b: &'a [[f64; 3]],
+    pub(crate) inverse_sigmas: Option<&'a [f64]>,
+}
+
 /// The registration fit on point pairs: data checks and the closed-form start from the pairs'
 /// moments `m`, then the solver. Shared by [`Registration::fit`] and hand-eye ver.1.
 pub(crate) fn fit_pairs<S: Solver>(
-    a: &[[f64; 3]],
-    b: &[[f64; 3]],
+    pairs: Pairs<'_>,
     m: Moments,
     solver: &S,
     init: Option<Isometry3<f64>>,
 ) -> Result<Fit<Isometry3<f64>>, FitError> {
     m.check()?;
     let start = init.unwrap_or_else(|| m.kabsch());
-    let problem = RegistrationProblem::of(a, b, Se3Update::Lecture);
+    let problem =
+        RegistrationProblem::of(pairs.a, pairs.b, pairs.inverse_sigmas, Se3Update::Lecture);
     let solution = solver.solve(&problem, &pose_to_params(&start))?;
     let warnings = check_solution(&solution, &POSE_NAMES)?;
     Ok(Fit {
@@ -330,8 +387,9 @@ impl Problem for RegistrationProblem<'_> {
     fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
         let (a, b) = (&self.a[i], &self.b[i]);
         let rb = rotate(&x[3..12], b);
+        let s = scale(self.inverse_sigmas, i);
         for k in 0..3 {
-            r[k] = rb[k] + x[k] - a[k];
+            r[k] = (rb[k] + x[k] - a[k]) * s;
         }
         Ok(())
     }
@@ -343,14 +401,19 @@ impl Problem for RegistrationProblem<'_> {
         let (a, b) = (&self.a[i], &self.b[i]);
         let rm = &x[3..12];
         let rb = rotate(rm, b);
+        let s = scale(self.inverse_sigmas, i);
         for k in 0..3 {
-            r[k] = rb[k] + x[k] - a[k];
+            r[k] = (rb[k] + x[k] - a[k]) * s;
         }
         write_pose_columns(rm, b, j, 6);
+        if s != 1.0 {
+            j.iter_mut().for_each(|v| *v *= s);
+        }
         Ok(())
     }
     /// With `J_i = R [I, −[b_i]×]` and `RᵀR = I`, `JᵀJ = Σ [[I, −[b]×], [[b]×, |b|²I − bbᵀ]]`
-    /// needs only `Σb` and `Σbbᵀ`, and `Jᵀr = Σ [u; b × u]` with `u = Rᵀr`.
+    /// needs only `Σb` and `Σbbᵀ`, and `Jᵀr = Σ [u; b × u]` with `u = Rᵀr` (each sum weighted
+    /// by `1/σ_i²` with per-row σ).
     fn has_normal_equations(&self) -> bool {
         true
     }
@@ -364,20 +427,22 @@ impl Problem for RegistrationProblem<'_> {
     ) -> Option<Result<f64, EvalError>> {
         let rm = &x[3..12];
         let (mut cost, mut sb, mut sbb) = (0.0, [0.0; 3], [0.0; 6]);
-        let (mut su, mut sbu) = ([0.0; 3], [0.0; 3]);
-        let count = blocks.len() as f64;
+        let (mut su, mut sbu, mut count) = ([0.0; 3], [0.0; 3], 0.0);
+        let first = blocks.start;
         let (a, b) = (&self.a[blocks.clone()], &self.b[blocks]);
-        for ((a, b), norm) in a.iter().zip(b).zip(squared_norms) {
+        for (k, ((a, b), norm)) in a.iter().zip(b).zip(squared_norms).enumerate() {
+            let w = weight(self.inverse_sigmas, first + k);
             let rb = rotate(rm, b);
             let r = [
                 rb[0] + x[0] - a[0],
                 rb[1] + x[1] - a[1],
                 rb[2] + x[2] - a[2],
             ];
-            *norm = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+            *norm = w * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
             cost += *norm;
+            count += w;
             let u = rotate_transposed(rm, &r);
-            accumulate_pose_moments(b, &u, &mut sb, &mut sbb, &mut su, &mut sbu);
+            accumulate_pose_moments(b, &u, w, &mut sb, &mut sbb, &mut su, &mut sbu);
         }
         write_pose_normal_equations(count, &sb, &sbb, h, 6);
         g[..3].copy_from_slice(&su);
@@ -396,29 +461,32 @@ pub(crate) fn rotate_transposed(r: &[f64], v: &[f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// Adds one row's `b`, `bbᵀ` (upper, xx xy xz yy yz zz), `u` and `b × u`.
+/// Adds one row's `b`, `bbᵀ` (upper, xx xy xz yy yz zz), `u` and `b × u`, each times the
+/// row's weight `w`.
 #[inline]
 pub(crate) fn accumulate_pose_moments(
     b: &[f64; 3],
     u: &[f64; 3],
+    w: f64,
     sb: &mut [f64; 3],
     sbb: &mut [f64; 6],
     su: &mut [f64; 3],
     sbu: &mut [f64; 3],
 ) {
+    let wb = [w * b[0], w * b[1], w * b[2]];
     for k in 0..3 {
-        sb[k] += b[k];
-        su[k] += u[k];
+        sb[k] += wb[k];
+        su[k] += w * u[k];
     }
-    sbb[0] += b[0] * b[0];
-    sbb[1] += b[0] * b[1];
-    sbb[2] += b[0] * b[2];
-    sbb[3] += b[1] * b[1];
-    sbb[4] += b[1] * b[2];
-    sbb[5] += b[2] * b[2];
-    sbu[0] += b[1] * u[2] - b[2] * u[1];
-    sbu[1] += b[2] * u[0] - b[0] * u[2];
-    sbu[2] += b[0] * u[1] - b[1] * u[0];
+    sbb[0] += wb[0] * b[0];
+    sbb[1] += wb[0] * b[1];
+    sbb[2] += wb[0] * b[2];
+    sbb[3] += wb[1] * b[1];
+    sbb[4] += wb[1] * b[2];
+    sbb[5] += wb[2] * b[2];
+    sbu[0] += wb[1] * u[2] - wb[2] * u[1];
+    sbu[1] += wb[2] * u[0] - wb[0] * u[2];
+    sbu[2] += wb[0] * u[1] - wb[1] * u[0];
 }
 
 /// The 6×6 pose block of `JᵀJ` from `n`, `Σb` and `Σbbᵀ` into a row-major matrix of width `w`.

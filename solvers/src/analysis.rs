@@ -215,25 +215,7 @@ pub(crate) fn sandwich(
     if used <= n {
         return None;
     }
-    let inverse = |h: &[f64]| -> Option<Mat<f64>> {
-        // Scaled to a unit diagonal, so that the positivity test does not depend on units.
-        let d: Vec<f64> = (0..n).map(|i| h[i * n + i]).collect();
-        if d.iter().any(|v| !(*v > 0.0 && v.is_finite())) {
-            return None;
-        }
-        let s: Vec<f64> = d.iter().map(|v| 1.0 / v.sqrt()).collect();
-        let hs = Mat::from_fn(n, n, |i, j| h[i * n + j] * s[i] * s[j]);
-        let evd = hs.self_adjoint_eigen(Side::Lower).ok()?;
-        let (e, u) = (evd.S(), evd.U());
-        let top = (0..n).map(|i| e[i]).fold(0.0, f64::max);
-        if (0..n).any(|i| !(e[i] > 1e-12 * top)) {
-            return None;
-        }
-        Some(Mat::from_fn(n, n, |i, j| {
-            s[i] * s[j] * (0..n).map(|k| u[(i, k)] * u[(j, k)] / e[k]).sum::<f64>()
-        }))
-    };
-    let ai = inverse(a).or_else(|| inverse(irls))?;
+    let ai = positive_inverse(a, n).or_else(|| positive_inverse(irls, n))?;
     let bm = Mat::from_fn(n, n, |i, j| b[i * n + j]);
     let c = &ai * &bm * &ai;
     let f = used as f64 / (used - n) as f64;
@@ -312,4 +294,25 @@ fn failed(n: usize) -> Conditioning {
         null_directions: Vec::new(),
         weakest_directions: Vec::new(),
     }
+}
+
+/// The inverse of a symmetric positive definite `h` (n × n, row-major), or `None` where it is
+/// not positive definite to rounding. Scaled to a unit diagonal first, so that the test does
+/// not depend on units.
+pub(crate) fn positive_inverse(h: &[f64], n: usize) -> Option<Mat<f64>> {
+    let d: Vec<f64> = (0..n).map(|i| h[i * n + i]).collect();
+    if d.iter().any(|v| !(*v > 0.0 && v.is_finite())) {
+        return None;
+    }
+    let s: Vec<f64> = d.iter().map(|v| 1.0 / v.sqrt()).collect();
+    let hs = Mat::from_fn(n, n, |i, j| h[i * n + j] * s[i] * s[j]);
+    let evd = hs.self_adjoint_eigen(Side::Lower).ok()?;
+    let (e, u) = (evd.S(), evd.U());
+    let top = (0..n).map(|i| e[i]).fold(0.0, f64::max);
+    if (0..n).any(|i| !(e[i] > 1e-12 * top)) {
+        return None;
+    }
+    Some(Mat::from_fn(n, n, |i, j| {
+        s[i] * s[j] * (0..n).map(|k| u[(i, k)] * u[(j, k)] / e[k]).sum::<f64>()
+    }))
 }

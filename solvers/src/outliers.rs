@@ -5,9 +5,13 @@
 //! variance robustly (`σ̂² = median_i(‖r_i‖² / m_b)`, `m_b` the median of χ²_b, so outliers do
 //! not inflate it), and flags a row when `‖r_i‖² / σ̂²` exceeds the χ²_b quantile at level
 //! `α / m` for `m` rows (Bonferroni): a clean data set of any size flags no row with
-//! probability at least `1 − α`, `α` = [`OUTLIER_FAMILY_RATE`]. Leverage is not taken into
-//! account: fitted rows' residuals are smaller than the noise by `√(1 − h_i)`, which only makes
-//! the test more conservative.
+//! probability at least `1 − α`, `α` = [`OUTLIER_FAMILY_RATE`]. A fitted row's residual is
+//! smaller than its noise by `I − H_ii` (the hat matrix's diagonal block), most at the rows of
+//! high leverage, where a gross error then hides: after
+//! [`Solution::studentize`](crate::Solution::studentize),
+//! [`Solution::outlier_test`](crate::Solution::outlier_test) tests the studentized norms
+//! `r_iᵀ(I − H_ii)⁻¹r_i`, which are χ²_b-distributed again. Given raw norms, the test is
+//! conservative.
 
 use crate::{chi2_quantile, chi2_tail};
 

@@ -60,6 +60,21 @@ pub(crate) trait Pass {
         let _ = (x, a, b);
         Err(EvalError::NotProvided)
     }
+    /// Each block's studentized norm `√(r_iᵀ(I − H_ii)⁻¹r_i)` at `x` into `out`, with the hat
+    /// matrix's diagonal block `H_ii = w_i J_i H⁻¹ J_iᵀ` (`h_inverse` = H⁻¹ of the fit's
+    /// normal matrix, n × n row-major; `w_i = ρ'_i` the loss's weight, 1 without a loss): a
+    /// fitted row's residual is smaller than its noise by `I − H_ii`, and this undoes it. A
+    /// block that the fit reproduces exactly (`H_ii` within rounding of I) keeps its raw norm:
+    /// its residual carries no information. Only dense problems have it.
+    fn studentized_norms(
+        &mut self,
+        x: &[f64],
+        h_inverse: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let _ = (x, h_inverse, out);
+        Err(EvalError::NotProvided)
+    }
 }
 
 pub(crate) struct BlockPass<'p, P, E> {
@@ -375,6 +390,45 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
         }
     }
 
+    fn studentized_norms(
+        &mut self,
+        x: &[f64],
+        h_inverse: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let (loss, blocks) = (self.loss, self.problem.num_blocks());
+        let mut result = Ok(());
+        on_ranges(
+            &mut self.workers,
+            blocks,
+            out,
+            |w, range, out| {
+                let b = w.r.len();
+                let n = w.j.len() / b.max(1);
+                let (mut p, mut m) = (vec![0.0; b * n], vec![0.0; b * b]);
+                w.eval.prepare(x);
+                for (i, o) in range.zip(out) {
+                    w.eval.linearize(x, i, &mut w.r, &mut w.j)?;
+                    let s: f64 = w.r.iter().map(|v| v * v).sum();
+                    let weight = loss.evaluate(s)[1];
+                    *o = studentized(&w.r, &w.j, h_inverse, weight, &mut p, &mut m).sqrt();
+                }
+                Ok(())
+            },
+            |part| {
+                if result.is_ok() {
+                    result = part;
+                }
+            },
+        );
+        result?;
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(self.first_bad_block(x))
+        }
+    }
+
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
         let b = self.problem.block_size();
         for i in 0..self.problem.num_blocks() {
@@ -489,4 +543,75 @@ fn accumulate_any(r: &[f64], j: &[f64], b: usize, n: usize, h: &mut [f64], g: &m
             h[a * n + c] += s;
         }
     }
+}
+
+/// `r_iᵀ(I − w J_i H⁻¹ J_iᵀ)⁻¹ r_i` for one block (`r` of size b, `j` b × n row-major), with
+/// `h_inverse` = H⁻¹ (symmetric, n × n row-major) and scratch `p` (b × n) and `m` (b × b);
+/// `rᵀr` where `I − H_ii` is singular to rounding. The products are independent dot products
+/// over contiguous rows (no substitution chain), which keeps the pass near the cost of a
+/// Jacobian evaluation.
+fn studentized(
+    r: &[f64],
+    j: &[f64],
+    h_inverse: &[f64],
+    w: f64,
+    p: &mut [f64],
+    m: &mut [f64],
+) -> f64 {
+    let b = r.len();
+    let n = j.len() / b.max(1);
+    let raw: f64 = r.iter().map(|v| v * v).sum();
+    if w == 0.0 {
+        return raw;
+    }
+    let dot = |a: &[f64], c: &[f64]| a.iter().zip(c).map(|(x, y)| x * y).sum::<f64>();
+    // Row k of p = H⁻¹ J_kᵀ (H⁻¹ symmetric: row c of H⁻¹ dotted with J_k).
+    for k in 0..b {
+        let jk = &j[k * n..(k + 1) * n];
+        for (c, pc) in p[k * n..(k + 1) * n].iter_mut().enumerate() {
+            *pc = dot(&h_inverse[c * n..(c + 1) * n], jk);
+        }
+    }
+    // I − H_ii has eigenvalues in [0, 1]: a pivot at rounding level means the fit passes
+    // through the row, whose residual then carries no information.
+    const SINGULAR: f64 = 1e-10;
+    if b == 1 {
+        let e = 1.0 - w * dot(&p[..n], &j[..n]);
+        return if e > SINGULAR { raw / e } else { raw };
+    }
+    // m = I − w J p (symmetric), then its Cholesky factor in place (lower).
+    for k in 0..b {
+        for q in 0..=k {
+            let v = dot(&p[k * n..(k + 1) * n], &j[q * n..(q + 1) * n]);
+            m[k * b + q] = f64::from(u8::from(k == q)) - w * v;
+        }
+    }
+    for k in 0..b {
+        for q in 0..=k {
+            let mut v = m[k * b + q];
+            for c in 0..q {
+                v -= m[k * b + c] * m[q * b + c];
+            }
+            if k == q {
+                if !(v > SINGULAR) {
+                    return raw;
+                }
+                m[k * b + k] = v.sqrt();
+            } else {
+                m[k * b + q] = v / m[q * b + q];
+            }
+        }
+    }
+    // ‖L_m⁻¹ r‖² by forward substitution, y kept in p's first entries.
+    let mut total = 0.0;
+    for k in 0..b {
+        let mut v = r[k];
+        for c in 0..k {
+            v -= m[k * b + c] * p[c];
+        }
+        let y = v / m[k * b + k];
+        p[k] = y;
+        total += y * y;
+    }
+    total
 }

@@ -30,6 +30,12 @@ pub struct Solution {
     pub covariance: Option<Covariance>,
     /// Raw residual norm ‖r_i‖ of every block at the estimate.
     pub block_norms: Vec<f64>,
+    /// Every block's norm with the fit's leverage removed, `√(r_iᵀ(I − H_ii)⁻¹r_i)` (`H_ii`
+    /// the hat matrix's diagonal block), once [`studentize`](Self::studentize) has run: what
+    /// the [`outlier_test`](Self::outlier_test) then tests. `None` before, for a
+    /// [`BlockProblem`] and where the fit is rank-deficient; the test takes the raw norms
+    /// then, which errs on the side of flagging fewer rows.
+    pub studentized_norms: Option<Vec<f64>>,
     /// Residuals per block (the degrees of freedom of the outlier test).
     pub block_sizes: crate::BlockSizes,
 }
@@ -39,10 +45,74 @@ impl Solution {
     /// [`OUTLIER_FAMILY_RATE`](crate::OUTLIER_FAMILY_RATE): see [`outlier_test`](crate::outlier_test).
     pub fn outlier_test(&self) -> crate::OutlierTest {
         crate::outlier_test(
-            &self.block_norms,
+            self.studentized_norms
+                .as_deref()
+                .unwrap_or(&self.block_norms),
             &self.block_sizes,
             crate::OUTLIER_FAMILY_RATE,
         )
+    }
+
+    /// Removes the leverage from the outlier test of a dense problem's solution: evaluates
+    /// `problem` at the estimate once more (the normal matrix `H`, then every block's
+    /// Jacobian) and keeps each block's `√(r_iᵀ(I − w_i J_i H⁻¹ J_iᵀ)⁻¹ r_i)` (`w_i` the
+    /// loss's weight) in [`studentized_norms`](Self::studentized_norms).
+    ///
+    /// A fitted row's residual is smaller than its noise by `I − H_ii`, most at a row of
+    /// high leverage (a point far from the others), where a gross error then hides. The pass
+    /// costs about two evaluations of every row's Jacobian, more than a whole solve of a
+    /// problem with fused normal equations, so a solve does not run it; the CLI does, for
+    /// every fit. Leaves the norms raw (and returns `Ok`) where `H` is singular.
+    ///
+    /// ```
+    /// use nlls_solvers::{Euclidean, EvalError, LevenbergMarquardt, Options, Problem, Scalar, Solver};
+    /// /// y = a + b x at x = 0, 0.1, …, 1.9 and one far point at x = 20.
+    /// struct Line(Vec<f64>, Euclidean);
+    /// impl Problem for Line {
+    ///     type Manifold = Euclidean;
+    ///     fn manifold(&self) -> &Euclidean { &self.1 }
+    ///     fn num_blocks(&self) -> usize { self.0.len() }
+    ///     fn block_size(&self) -> usize { 1 }
+    ///     fn residual<D: Scalar>(&self, p: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+    ///         let x = if i == 20 { 20.0 } else { i as f64 * 0.1 };
+    ///         r[0] = p[0] + p[1] * x - self.0[i];
+    ///         Ok(())
+    ///     }
+    /// }
+    /// let y: Vec<f64> = (0..21).map(|i| if i % 2 == 0 { 0.01 } else { -0.01 }).collect();
+    /// let line = Line(y, Euclidean::new(2));
+    /// let mut s = LevenbergMarquardt::default().solve(&line, &[0.0, 0.0]).unwrap();
+    /// s.studentize(&line, &Options::default()).unwrap();
+    /// let z = s.studentized_norms.as_ref().unwrap();
+    /// // The far point's residual is scaled up the most.
+    /// assert!(z[20] / s.block_norms[20] > z[0] / s.block_norms[0]);
+    /// ```
+    pub fn studentize<P: Problem>(&mut self, problem: &P, options: &Options) -> Result<(), Error> {
+        let n = problem.manifold().tangent_size();
+        let blocks = problem.num_blocks();
+        if blocks != self.block_norms.len() {
+            return Err(Error::DimensionMismatch {
+                what: "residual blocks",
+                expected: self.block_norms.len(),
+                found: blocks,
+            });
+        }
+        let source = options.jacobian.resolve(problem)?;
+        let mut pass = make_pass(problem, source, self.report.loss, options.threads);
+        let at_solution =
+            |e: EvalError| Error::LinearAlgebra(format!("cannot linearize at the solution: {e}"));
+        let (mut h, mut g, mut out) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; blocks]);
+        pass.normal_equations(&self.params, &mut h, &mut g, &mut out)
+            .map_err(at_solution)?;
+        let Some(hi) = crate::analysis::positive_inverse(&h, n) else {
+            self.studentized_norms = None;
+            return Ok(());
+        };
+        let hi: Vec<f64> = (0..n * n).map(|k| hi[(k / n, k % n)]).collect();
+        pass.studentized_norms(&self.params, &hi, &mut out)
+            .map_err(at_solution)?;
+        self.studentized_norms = Some(out);
+        Ok(())
     }
 
     /// The rows the [`outlier_test`](Self::outlier_test) flags, largest first.
@@ -625,6 +695,7 @@ pub(crate) fn drive(
         conditioning,
         covariance,
         block_norms,
+        studentized_norms: None,
         block_sizes,
     })
 }

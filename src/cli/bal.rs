@@ -273,7 +273,7 @@ pub fn write_report(dir: &Path, o: &BalOutcome, total_seconds: f64) -> Result<()
     )?;
     write_file(
         "residual_histogram.svg",
-        &super::plots::histogram(&o.fit.solution.block_norms)?,
+        &super::plots::histogram(&o.fit.solution.block_norms, super::plots::Unit::Pixel)?,
     )?;
     Ok(())
 }

@@ -4,6 +4,7 @@ use super::CliError;
 use super::init::InitFile;
 use clap::{Args, ValueEnum};
 use nalgebra::{Isometry3, Vector3};
+use nlls::problems::geometry::Se3Update;
 use nlls::problems::hand_eye::{HandEye, HandEyeEstimate};
 use nlls::problems::plane::{Plane, PlaneEstimate};
 use nlls::problems::registration::Registration;
@@ -19,11 +20,12 @@ use std::time::Instant;
 /// Which module.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Kind {
-    /// `a_p = aTb · b_p` (columns ax,ay,az,bx,by,bz).
+    /// `a_p = aTb · b_p` (columns ax,ay,az,bx,by,bz, optionally sigma).
     Registration,
-    /// `c_p = cTarm · armTh · h_p` (columns tx,ty,tz,qw,qx,qy,qz,cx,cy,cz); ver.1 with --marker.
+    /// `c_p = cTarm · armTh · h_p` (columns tx,ty,tz,qw,qx,qy,qz,cx,cy,cz, optionally sigma);
+    /// ver.1 with --marker.
     HandEye,
-    /// `n · p = d` (columns x,y,z).
+    /// `n · p = d` (columns x,y,z, optionally sigma).
     Plane,
     /// Camera intrinsics and per-view poses from a planar target (columns view,x,y,z,u,v).
     Camera,
@@ -246,6 +248,11 @@ pub struct FitArgs {
     /// taken as known; without it the noise is estimated from the data.
     #[arg(long, value_parser = super::hand_eye_poses::parse_noise)]
     pub noise: Option<(f64, f64)>,
+    /// registration, hand-eye, plane: take the file's `sigma` column as the true noise, so
+    /// the covariance is (JᵀJ)⁻¹ (SciPy's absolute_sigma=True); without it the σ_i are
+    /// relative weights and their common scale is estimated from the residuals.
+    #[arg(long)]
+    pub known_sigma: bool,
 }
 
 /// The estimate in the module's terms.
@@ -283,6 +290,9 @@ pub struct Outcome {
     pub load_seconds: f64,
     /// Human-readable warnings.
     pub warnings: Vec<String>,
+    /// The rows carry their own σ (the `sigma` column): the row residuals are in units of
+    /// it, not metres.
+    pub weighted: bool,
 }
 
 impl FitArgs {
@@ -345,7 +355,9 @@ impl Solver for LoggingSolver<'_> {
 pub fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
     match e {
         FitError::Data(d) => CliError::BadInput(d.to_string()),
-        FitError::Degenerate(m) => CliError::Failed(m),
+        FitError::Degenerate(m) | FitError::LossZeroedRows { message: m, .. } => {
+            CliError::Failed(m)
+        }
         FitError::Solve(Error::InvalidOptions(m)) => {
             CliError::BadInput(format!("invalid options: {m}"))
         }
@@ -354,6 +366,23 @@ pub fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
             None => "the module's start from the data is not finite (values too large?)".into(),
         }),
         FitError::Solve(e) => CliError::Failed(e.to_string()),
+    }
+}
+
+/// Rows up to which the CLI removes each row's leverage before the outlier test
+/// ([`Solution::studentize`]). A row's leverage averages n/m, so beyond 10⁵ rows a single row
+/// rarely has enough to hide a gross error, and the pass would cost more than the solve (10⁶
+/// hand-eye rows: a solve of 0.29 s, the pass 0.55 s); the raw test is conservative there.
+pub const STUDENTIZE_MAX_ROWS: usize = 100_000;
+
+/// A problem whose solution can be studentized, as a trait object (the CLI's four kinds).
+trait StudentizeProblem {
+    fn studentize(&self, solution: &mut Solution, options: &Options) -> Result<(), Error>;
+}
+
+impl<P: Problem> StudentizeProblem for P {
+    fn studentize(&self, solution: &mut Solution, options: &Options) -> Result<(), Error> {
+        solution.studentize(self, options)
     }
 }
 
@@ -438,7 +467,17 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     }
     let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
     let method: Method = args.solver.into();
-    let plain = method.with_options(options);
+    let plain = method.with_options(options.clone());
+    // The outlier test with each row's leverage removed: one more pass, outside the solve's
+    // timing, up to STUDENTIZE_MAX_ROWS rows.
+    let studentize = |solution: &mut Solution, problem: &dyn StudentizeProblem| {
+        if solution.block_norms.len() > STUDENTIZE_MAX_ROWS {
+            return Ok(());
+        }
+        problem
+            .studentize(solution, &options)
+            .map_err(|e| CliError::Failed(e.to_string()))
+    };
     let logging = LoggingSolver(&plain);
     let quiet = quiet || args.json;
     let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
@@ -458,14 +497,24 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 <$module>::from_csv(&args.file)
             }
             .map_err(data_err)?;
+            if args.known_sigma && data.inverse_sigmas().is_none() {
+                return Err(CliError::BadInput(format!(
+                    "--known-sigma needs a sigma column in {}",
+                    args.file.display()
+                )));
+            }
             (data, t.elapsed().as_secs_f64())
         }};
     }
     macro_rules! solve {
         ($fit:expr) => {{
             let t = Instant::now();
-            let fit = if quiet { $fit(&plain) } else { $fit(&logging) }
+            let mut fit = if quiet { $fit(&plain) } else { $fit(&logging) }
                 .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
+            if args.known_sigma {
+                let c = fit.solution.covariance.take();
+                fit.solution.covariance = c.map(|c| c.with_known_sigma());
+            }
             (fit, t.elapsed().as_secs_f64())
         }};
     }
@@ -476,7 +525,8 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 .as_ref()
                 .map(|i| i.a_t_b.ok_or_else(|| missing("a_T_b"))?.to_pose("a_T_b"))
                 .transpose()?;
-            let (fit, secs): (Fit<Isometry3<f64>>, f64) = solve!(|s| data.fit(s, start));
+            let (mut fit, secs): (Fit<Isometry3<f64>>, f64) = solve!(|s| data.fit(s, start));
+            studentize(&mut fit.solution, &data.problem(Se3Update::Lecture))?;
             let estimate = Estimate::Pose {
                 key: "a_T_b",
                 pose: fit.estimate,
@@ -490,6 +540,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 fit.solution,
                 fit.warnings,
                 (load_seconds, secs),
+                data.inverse_sigmas().is_some(),
             ))
         }
         Kind::HandEye => {
@@ -504,8 +555,10 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 .transpose()?;
             if let Some(m) = args.marker {
                 let h_p = Vector3::from(m);
-                let (fit, secs): (Fit<Isometry3<f64>>, f64) =
+                let (mut fit, secs): (Fit<Isometry3<f64>>, f64) =
                     solve!(|s| data.fit_v1(h_p, s, start));
+                let v1 = data.registration_v1(h_p).map_err(data_err)?;
+                studentize(&mut fit.solution, &v1.problem(Se3Update::Lecture))?;
                 let estimate = Estimate::Pose {
                     key: "c_T_arm",
                     pose: fit.estimate,
@@ -519,6 +572,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                     fit.solution,
                     fit.warnings,
                     (load_seconds, secs),
+                    data.inverse_sigmas().is_some(),
                 ))
             } else {
                 let start = match (start, init.as_ref()) {
@@ -528,7 +582,9 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                     }
                     _ => None,
                 };
-                let (fit, secs): (Fit<HandEyeEstimate>, f64) = solve!(|s| data.fit_v2(s, start));
+                let (mut fit, secs): (Fit<HandEyeEstimate>, f64) =
+                    solve!(|s| data.fit_v2(s, start));
+                studentize(&mut fit.solution, &data.problem_v2(Se3Update::Lecture))?;
                 let estimate = Estimate::Pose {
                     key: "c_T_arm",
                     pose: fit.estimate.c_t_arm,
@@ -542,6 +598,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                     fit.solution,
                     fit.warnings,
                     (load_seconds, secs),
+                    data.inverse_sigmas().is_some(),
                 ))
             }
         }
@@ -554,7 +611,8 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 }),
                 None => None,
             };
-            let (fit, secs): (Fit<PlaneEstimate>, f64) = solve!(|s| data.fit(s, start));
+            let (mut fit, secs): (Fit<PlaneEstimate>, f64) = solve!(|s| data.fit(s, start));
+            studentize(&mut fit.solution, &data.problem())?;
             Ok(outcome(
                 "plane",
                 data.len(),
@@ -562,6 +620,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 fit.solution,
                 fit.warnings,
                 (load_seconds, secs),
+                data.inverse_sigmas().is_some(),
             ))
         }
         Kind::Bal | Kind::Camera | Kind::HandEyePoses => Err(CliError::BadInput(
@@ -578,10 +637,12 @@ fn outcome(
     solution: Solution,
     fit_warnings: Vec<String>,
     (load_seconds, solve_seconds): (f64, f64),
+    weighted: bool,
 ) -> Outcome {
     let warnings = solve_warnings(&fit_warnings, &solution.report);
     Outcome {
         problem,
+        weighted,
         n,
         estimate,
         solution,

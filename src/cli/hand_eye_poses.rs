@@ -348,7 +348,7 @@ pub fn write_report(dir: &Path, o: &PosesOutcome, total_seconds: f64) -> Result<
     let flagged: Vec<usize> = f.flagged.iter().map(|r| r.0).collect();
     write_file(
         "residuals_by_row.svg",
-        &super::plots::by_row(&sizes, &flagged)?,
+        &super::plots::by_row(&sizes, &flagged, super::plots::Unit::Sigma)?,
     )?;
     let cost = match report {
         Some(r) => {

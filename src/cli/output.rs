@@ -107,6 +107,7 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         "final_cost": r.final_cost,
         "rms_residual": o.solution.rms_block_norm(),
         "max_residual": o.solution.block_norms.iter().copied().fold(0.0, f64::max),
+        "residual_units": if o.weighted { "sigma" } else { "m" },
         "solve_seconds": o.solve_seconds,
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
@@ -116,6 +117,7 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         "outlier_test": {
             "family_rate": nlls::solvers::OUTLIER_FAMILY_RATE,
             "sigma": o.solution.outlier_test().sigma,
+            "leverage_removed": o.solution.studentized_norms.is_some(),
         },
         "warnings": o.warnings,
     })
@@ -243,11 +245,19 @@ pub fn human(o: &Outcome, total_seconds: f64) -> String {
         .iter()
         .enumerate()
         .fold((0, 0.0), |a, (i, &v)| if v > a.1 { (i, v) } else { a });
-    out.push_str(&format!(
-        "\nrow residual       RMS {:.4} mm, max {:.4} mm (row {imax})\n",
-        o.solution.rms_block_norm() * 1e3,
-        max * 1e3
-    ));
+    out.push_str(&if o.weighted {
+        format!(
+            "\nrow residual       RMS {:.3} σ, max {:.3} σ (row {imax}; each row over its sigma)\n",
+            o.solution.rms_block_norm(),
+            max
+        )
+    } else {
+        format!(
+            "\nrow residual       RMS {:.4} mm, max {:.4} mm (row {imax})\n",
+            o.solution.rms_block_norm() * 1e3,
+            max * 1e3
+        )
+    });
     let test = o.solution.outlier_test();
     let shown: Vec<String> = test
         .rows
@@ -257,10 +267,15 @@ pub fn human(o: &Outcome, total_seconds: f64) -> String {
         .map(|(i, z)| format!("{i} ({z:.1}σ)"))
         .collect();
     out.push_str(&format!(
-        "outlier rows       {}{}{} (χ² test, {} % false alarms per file)\n",
+        "outlier rows       {}{}{} (χ² test{}, {} % false alarms per file)\n",
         test.rows.len(),
         if test.rows.is_empty() { "" } else { ": " },
         shown.join(", ") + if test.rows.len() > 20 { ", ..." } else { "" },
+        if o.solution.studentized_norms.is_some() {
+            " with leverage removed"
+        } else {
+            ""
+        },
         100.0 * test.family_rate
     ));
     out.push_str(&format!(

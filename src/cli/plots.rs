@@ -37,6 +37,33 @@ pub fn start_report<'a>(
     Ok(write_file)
 }
 
+/// The units of residual norms, as plotted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Unit {
+    /// Metres, plotted in mm.
+    Metre,
+    /// Pixels.
+    Pixel,
+    /// Multiples of each row's σ.
+    Sigma,
+}
+
+impl Unit {
+    fn label(self) -> &'static str {
+        match self {
+            Unit::Metre => "mm",
+            Unit::Pixel => "px",
+            Unit::Sigma => "σ",
+        }
+    }
+    fn factor(self) -> f64 {
+        match self {
+            Unit::Metre => 1e3,
+            Unit::Pixel | Unit::Sigma => 1.0,
+        }
+    }
+}
+
 /// Writes the report folder.
 pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError> {
     let mut doc = output::json(o, total_seconds);
@@ -44,13 +71,14 @@ pub fn write(dir: &Path, o: &Outcome, total_seconds: f64) -> Result<(), CliError
     let write_file = start_report(dir, doc, Some(&o.solution.report))?;
     let outliers = o.solution.outlier_rows();
     write_file("cost.svg", &cost_plot(&o.solution.report)?)?;
+    let unit = if o.weighted { Unit::Sigma } else { Unit::Metre };
     write_file(
         "residual_histogram.svg",
-        &histogram(&o.solution.block_norms)?,
+        &histogram(&o.solution.block_norms, unit)?,
     )?;
     write_file(
         "residuals_by_row.svg",
-        &by_row(&o.solution.block_norms, &outliers)?,
+        &by_row(&o.solution.block_norms, &outliers, unit)?,
     )?;
     write_file("report.html", &html(o, total_seconds))?;
     Ok(())
@@ -117,7 +145,8 @@ pub fn cost_plot(r: &Report) -> Result<String, CliError> {
 }
 
 /// The histogram of the residual-block norms.
-pub fn histogram(norms: &[f64]) -> Result<String, CliError> {
+pub fn histogram(norms: &[f64], unit: Unit) -> Result<String, CliError> {
+    let (label, factor) = (unit.label(), unit.factor());
     let bins = 40;
     let max = norms.iter().copied().fold(0.0, f64::max).max(1e-300);
     let mut counts = vec![0usize; bins];
@@ -125,7 +154,7 @@ pub fn histogram(norms: &[f64]) -> Result<String, CliError> {
         counts[((v / max * bins as f64) as usize).min(bins - 1)] += 1;
     }
     let top = *counts.iter().max().unwrap_or(&1) as f64;
-    let width = max * 1e3 / bins as f64;
+    let width = max * factor / bins as f64;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (720, 420)).into_drawing_area();
@@ -135,11 +164,11 @@ pub fn histogram(norms: &[f64]) -> Result<String, CliError> {
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(60)
-            .build_cartesian_2d(0.0..max * 1e3, 0.0..top * 1.05)
+            .build_cartesian_2d(0.0..max * factor, 0.0..top * 1.05)
             .map_err(plot_error)?;
         chart
             .configure_mesh()
-            .x_desc("mm")
+            .x_desc(label)
             .y_desc("rows")
             .draw()
             .map_err(plot_error)?;
@@ -157,7 +186,8 @@ pub fn histogram(norms: &[f64]) -> Result<String, CliError> {
 }
 
 /// Each row's residual norm in data order, the outlier rows in red.
-pub fn by_row(norms: &[f64], outliers: &[usize]) -> Result<String, CliError> {
+pub fn by_row(norms: &[f64], outliers: &[usize], unit: Unit) -> Result<String, CliError> {
+    let (label, factor) = (unit.label(), unit.factor());
     let n = norms.len();
     let bucket = n.div_ceil(MAX_ROW_POINTS).max(1);
     // The largest norm of each bucket: the envelope keeps every spike visible.
@@ -169,15 +199,15 @@ pub fn by_row(norms: &[f64], outliers: &[usize]) -> Result<String, CliError> {
                 .iter()
                 .enumerate()
                 .fold((0, f64::MIN), |a, (j, &v)| if v > a.1 { (j, v) } else { a });
-            ((k * bucket + j) as f64, v * 1e3)
+            ((k * bucket + j) as f64, v * factor)
         })
         .collect();
     let bad: Vec<(f64, f64)> = outliers
         .iter()
         .take(MAX_ROW_POINTS)
-        .map(|&i| (i as f64, norms[i] * 1e3))
+        .map(|&i| (i as f64, norms[i] * factor))
         .collect();
-    let max = norms.iter().copied().fold(0.0, f64::max).max(1e-300) * 1e3;
+    let max = norms.iter().copied().fold(0.0, f64::max).max(1e-300) * factor;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (900, 420)).into_drawing_area();
@@ -195,7 +225,7 @@ pub fn by_row(norms: &[f64], outliers: &[usize]) -> Result<String, CliError> {
         chart
             .configure_mesh()
             .x_desc("row")
-            .y_desc("mm")
+            .y_desc(label)
             .draw()
             .map_err(plot_error)?;
         chart

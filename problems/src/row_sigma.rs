@@ -1,0 +1,83 @@
+//! Per-row noise: a measurement's standard deviation σ_i, known for each row.
+//!
+//! Rows measured with different precision (a laser tracker near and far, two sensors in one
+//! file) are weighted by `1/σ_i`: the residual of row i becomes `r_i/σ_i`, the least-squares
+//! estimate the maximum-likelihood one, and the covariance right. In a CSV file σ_i is the
+//! optional column `sigma` (the residual's units: metres for points); in the library, a
+//! module's `with_sigmas`. By default the covariance scales `(JᵀJ)⁻¹` by the σ̂² the fit
+//! estimates, so the σ_i need be right only up to a common factor (SciPy's `curve_fit`
+//! default); [`Covariance::with_known_sigma`](nlls_solvers::Covariance::with_known_sigma)
+//! takes them as the true noise (`absolute_sigma=True`).
+
+use crate::io::DataError;
+
+/// The name of the optional per-row σ column in a CSV file.
+pub const SIGMA_COLUMN: &str = "sigma";
+
+/// `1/σ_i` of `rows` rows, or the error naming the first σ that is not a positive finite
+/// number (0-based row) or a count that does not match.
+pub(crate) fn inverse_sigmas(sigmas: &[f64], rows: usize) -> Result<Vec<f64>, DataError> {
+    if sigmas.len() != rows {
+        return Err(DataError::new(format!(
+            "{} σ values for {rows} rows",
+            sigmas.len()
+        )));
+    }
+    if let Some(i) = sigmas
+        .iter()
+        .position(|&s| !(s > 0.0 && s.is_finite() && (1.0 / s).is_finite()))
+    {
+        return Err(DataError::new(format!(
+            "row {i}: σ = {} is not a positive finite number",
+            sigmas[i]
+        )));
+    }
+    Ok(sigmas.iter().map(|s| 1.0 / s).collect())
+}
+
+/// A file's σ column value as read (NaN where the file has no `sigma` column): `Ok(None)`
+/// without the column, the value when it is positive, the line's error otherwise.
+pub(crate) fn read_sigma(value: f64) -> Result<Option<f64>, String> {
+    if value.is_nan() {
+        Ok(None)
+    } else if value > 0.0 && (1.0 / value).is_finite() {
+        Ok(Some(value))
+    } else {
+        Err(format!(
+            "column {SIGMA_COLUMN}: {value} is not a positive standard deviation"
+        ))
+    }
+}
+
+/// The weight `1/σ_i²` of row `i` (1 without per-row σ).
+#[inline]
+pub(crate) fn weight(inverse: Option<&[f64]>, i: usize) -> f64 {
+    inverse.map_or(1.0, |s| s[i] * s[i])
+}
+
+/// The factor `1/σ_i` of row `i` (1 without per-row σ).
+#[inline]
+pub(crate) fn scale(inverse: Option<&[f64]>, i: usize) -> f64 {
+    inverse.map_or(1.0, |s| s[i])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sigmas_must_be_positive_finite_and_one_per_row() {
+        assert_eq!(inverse_sigmas(&[0.5, 2.0], 2).unwrap(), vec![2.0, 0.5]);
+        assert_eq!(
+            inverse_sigmas(&[0.5], 2).unwrap_err().to_string(),
+            "1 σ values for 2 rows"
+        );
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-320] {
+            let e = inverse_sigmas(&[1.0, bad], 2).unwrap_err().to_string();
+            assert!(e.starts_with("row 1: σ = "), "{e}");
+        }
+        assert_eq!(read_sigma(f64::NAN), Ok(None));
+        assert_eq!(read_sigma(0.25), Ok(Some(0.25)));
+        assert!(read_sigma(0.0).unwrap_err().contains("column sigma"));
+    }
+}
