@@ -22,7 +22,7 @@ pub use nalgebra;
 pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
-    AnySolver, AutoDiff, BlockCovariance, BlockProblem, BuildError, Control, Cost, Error,
+    AnySolver, AutoDiff, BlockCovariance, BlockProblem, BuildError, Control, Cost, Damping, Error,
     Euclidean, EvalError, GaussNewton, JacobianSource, LevenbergMarquardt, LinearSolver, Loss,
     Manifold, Method, Numeric, Observer, Options, ParameterBlockId, PlusJacobians, Problem, Repeat,
     Report, Residual, ResidualBlockId, Scalar, Solution, Solver, Subset, Termination, Weight,

@@ -2,7 +2,8 @@
 //!
 //! - Damping `μ D`, `D = diag(JᵀJ)` clamped to [1e-6, 1e32] after Jacobi scaling of the columns
 //!   by `1/(1 + ‖J_k‖)` at the start, exactly as Ceres (so a vanishing column is not damped into
-//!   immobility); initial μ = [`Options::initial_damping`].
+//!   immobility), or its running maximum as MINPACK ([`Options::damping`]); initial μ =
+//!   [`Options::initial_damping`].
 //! - Gain ratio ρ = actual / predicted decrease; a step is taken when ρ > 1e-3; μ is updated by
 //!   Nielsen's rule (`μ·max(1/3, 1 − (2ρ − 1)³)` on success, `μ·ν, ν ← 2ν` on failure).
 //! - A step whose trial point cannot be evaluated (NaN, out of domain) is rejected like a bad one.
@@ -20,7 +21,8 @@
 
 use crate::solver::{Context, run};
 use crate::{
-    BlockProblem, Control, Error, Observer, Options, Problem, Solution, Solver, Termination,
+    BlockProblem, Control, Damping, Error, Observer, Options, Problem, Solution, Solver,
+    Termination,
 };
 
 /// Damping beyond which no step can make progress: the iterate is a minimum to working precision.
@@ -98,11 +100,15 @@ impl Solver for LevenbergMarquardt {
     }
 }
 
-/// `D = clamp(diag(JᵀJ) c², 1e-6, 1e32) / c²`, with the Jacobi scaling `c` fixed at the start.
-fn update_scaling(ctx: &Context<'_>, diag: &mut [f64], d: &mut [f64], c: &[f64]) {
+/// `D = clamp(diag(JᵀJ) c², 1e-6, 1e32) / c²`, with the Jacobi scaling `c` fixed at the start;
+/// with [`Damping::RunningMax`] the larger of that and the previous `D` (`first`: there is
+/// none yet).
+fn update_scaling(ctx: &Context<'_>, diag: &mut [f64], d: &mut [f64], c: &[f64], first: bool) {
     ctx.model.diagonal(diag);
+    let running = ctx.options.damping == Damping::RunningMax && !first;
     for ((di, &hi), ci) in d.iter_mut().zip(diag.iter()).zip(c) {
-        *di = (hi * ci * ci).clamp(1e-6, 1e32) / (ci * ci);
+        let v = (hi * ci * ci).clamp(1e-6, 1e32) / (ci * ci);
+        *di = if running { di.max(v) } else { v };
     }
 }
 
@@ -146,7 +152,7 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
     let mut have_r0 = false;
     ctx.model.diagonal(&mut diag);
     let jacobi: Vec<f64> = diag.iter().map(|h| 1.0 / (1.0 + h.sqrt())).collect();
-    update_scaling(ctx, &mut diag, &mut d, &jacobi);
+    update_scaling(ctx, &mut diag, &mut d, &jacobi, true);
     let mut mu = o.initial_damping;
     let mut nu = 2.0;
     loop {
@@ -238,7 +244,7 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
                 continue;
             }
             have_r0 = false;
-            update_scaling(ctx, &mut diag, &mut d, &jacobi);
+            update_scaling(ctx, &mut diag, &mut d, &jacobi, false);
             mu *= (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0);
             nu = 2.0;
             let control = ctx.record(change, gnorm, step_norm, mu, ratio, true);

@@ -80,7 +80,7 @@ pub use levenberg_marquardt::LevenbergMarquardt;
 pub use loss::Loss;
 pub use manifold::{Euclidean, Manifold, Repeat};
 pub use observer::{Control, Observer};
-pub use options::{LinearSolver, Options};
+pub use options::{Damping, LinearSolver, Options};
 pub use outliers::{
     BlockSizes, OUTLIER_FAMILY_RATE, OUTLIER_SIGMAS, OutlierTest, outlier_test, outlier_threshold,
 };

@@ -68,6 +68,25 @@ impl LinearSolver {
     }
 }
 
+/// How Levenberg-Marquardt scales its damping: the step solves `(JᵀJ + μD) δ = −Jᵀr`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Damping {
+    /// `D = diag(JᵀJ)` at the current point, clamped to [1e-6, 1e32] after Jacobi scaling:
+    /// Ceres' choice. Adapts to each point, so a column that shrinks near the minimum is
+    /// damped less there.
+    #[default]
+    Jacobian,
+    /// `D` = the running maximum of `diag(JᵀJ)` over the accepted points: MINPACK's `lmder`
+    /// (mode 1). A direction whose column once was large stays damped, which keeps
+    /// problems such as Moré–Garbow–Hillstrom's Penalty I from creeping along a valley
+    /// whose curvature changes by orders of magnitude. Measured: a known minimum on 66 of the 70
+    /// Moré–Garbow–Hillstrom cases from x0 and 10·x0 (MINPACK 64, [`Damping::Jacobian`] 60;
+    /// `cargo test --release --test mgh -- --nocapture`), but LRE ≥ 6 on 52 of the 54 NIST
+    /// cases where `Jacobian` reaches all 54 (MGH10 and MGH17 from start 1), hence not the
+    /// default.
+    RunningMax,
+}
+
 /// Options of a solve; the same for Gauss-Newton and Levenberg-Marquardt.
 ///
 /// Tolerances follow Ceres' definitions:
@@ -99,6 +118,8 @@ pub struct Options {
     pub loss: Loss,
     /// Levenberg-Marquardt: initial damping μ relative to the scaled `diag(JᵀJ)` (Ceres: 1 / initial trust-region radius). Default 1e-4.
     pub initial_damping: f64,
+    /// Levenberg-Marquardt: how the damping is scaled. Default [`Damping::Jacobian`].
+    pub damping: Damping,
     /// Levenberg-Marquardt: when a run converges where the cost no longer depends on some
     /// parameter (it ran off onto a plateau), retry once from the start with geodesic acceleration and keep the lower
     /// cost. Applies with the QR linear solver and the trivial loss. Default on.
@@ -122,6 +143,7 @@ impl Default for Options {
             linear_solver: LinearSolver::Auto,
             loss: Loss::Trivial,
             initial_damping: 1e-4,
+            damping: Damping::Jacobian,
             geodesic_acceleration: true,
             threads: 1,
         }
