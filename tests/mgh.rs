@@ -561,7 +561,7 @@ fn run(damping: Damping) -> (usize, usize, Vec<String>) {
         damping,
         ..Options::default()
     };
-    let lm = LevenbergMarquardt::new(options);
+    let lm = LevenbergMarquardt::new(options.clone());
     let (mut ok, mut total, mut log) = (0, 0, Vec::new());
     for c in cases() {
         let problem = Mgh {
@@ -573,7 +573,11 @@ fn run(damping: Damping) -> (usize, usize, Vec<String>) {
             let x0: Vec<f64> = c.x0.iter().map(|v| v * scale).collect();
             total += 1;
             let (f, iterations) = match lm.solve(&problem, &x0) {
-                Ok(s) => (2.0 * s.report.final_cost, s.report.num_iterations()),
+                Ok(s) => {
+                    // One iteration budget for the whole solve, retries included.
+                    assert!(s.report.num_iterations() <= options.max_iterations);
+                    (2.0 * s.report.final_cost, s.report.num_iterations())
+                }
                 Err(_) => (f64::NAN, 0),
             };
             let hit = at_a_minimum(f, c.minima);

@@ -44,6 +44,18 @@ fn levenberg_marquardt_reaches_lre_6_on_all_54_cases() {
         .collect();
     assert!(bad.is_empty(), "cases below LRE 6: {bad:?}");
     assert_eq!(cases.len(), 54);
+    // One iteration budget for the whole solve, the plateau retry (BoxBOD from start 1)
+    // included: a retry used to get a budget of its own.
+    let limit = nist::suite_options().max_iterations;
+    for c in &cases {
+        assert!(
+            c.iterations <= limit,
+            "{}/{}: {}",
+            c.problem,
+            c.start,
+            c.iterations
+        );
+    }
 }
 
 #[test]

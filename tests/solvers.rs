@@ -277,6 +277,56 @@ fn steps_into_undefined_regions_are_rejected_not_fatal() {
     }
 }
 
+/// r_i = x − i with an analytic Jacobian that is NaN in block 7 only.
+struct NanJacobian(Euclidean);
+
+impl Problem for NanJacobian {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.0
+    }
+    fn num_blocks(&self) -> usize {
+        10
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = x[0] - i as f64;
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        r[0] = x[0] - i as f64;
+        j[0] = if i == 7 { f64::NAN } else { 1.0 };
+        Ok(())
+    }
+}
+
+/// A Jacobian that is not finite is blamed on its own block, not on block 0.
+#[test]
+fn a_non_finite_jacobian_names_its_block() {
+    for linear_solver in [LinearSolver::DenseQr, LinearSolver::DenseNormalCholesky] {
+        let lm = LevenbergMarquardt::new(Options {
+            linear_solver,
+            jacobian: JacobianSource::Analytic,
+            ..Options::default()
+        });
+        let e = lm
+            .solve(&NanJacobian(Euclidean::new(1)), &[0.0])
+            .unwrap_err();
+        assert!(
+            matches!(
+                e,
+                Error::InitialEvaluation(EvalError::NonFinite { block: 7 })
+            ),
+            "{linear_solver:?}: {e:?}"
+        );
+    }
+}
+
 #[test]
 fn bad_inputs_are_typed_errors() {
     let p = exp_fit([2.0, -1.5], 10, 0.0);

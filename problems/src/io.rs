@@ -382,7 +382,7 @@ fn parse_header(line: &[u8], name: &str) -> Result<Vec<String>, DataError> {
     if !got || (record.len() == 1 && record[0].is_empty()) {
         return Err(DataError::at(name, None, "the file is empty"));
     }
-    Ok(record
+    let names: Vec<String> = record
         .iter()
         .map(|f| {
             String::from_utf8_lossy(f)
@@ -390,7 +390,24 @@ fn parse_header(line: &[u8], name: &str) -> Result<Vec<String>, DataError> {
                 .trim()
                 .to_string()
         })
-        .collect())
+        .collect();
+    // A repeated name would leave one of its columns unread: refuse it.
+    if let Some((k, dup)) = names
+        .iter()
+        .enumerate()
+        .find(|(k, h)| names[..*k].contains(h))
+    {
+        return Err(DataError::at(
+            name,
+            Some(1),
+            format!(
+                "column {dup:?} appears twice (fields {} and {})",
+                names.iter().position(|h| h == dup).unwrap_or(0) + 1,
+                k + 1
+            ),
+        ));
+    }
+    Ok(names)
 }
 
 /// Parses a chunk's rows. A line without quotes or stray carriage returns (every line of the
@@ -762,6 +779,10 @@ mod tests {
         assert_eq!(e("x,y\n"), "t.csv: no data rows after the header");
         assert!(e("x,z\n1,2\n").starts_with("t.csv:1: missing column \"y\""));
         assert!(e("x,y,z\n1,2,3\n").starts_with("t.csv:1: unexpected column \"z\""));
+        assert_eq!(
+            e("x,y,x\n1,2,3\n"),
+            "t.csv:1: column \"x\" appears twice (fields 1 and 3)"
+        );
         // An optional column: absent it reads NaN, present it is checked like any other.
         let opt = |t: &str| {
             let mut rows = Vec::new();

@@ -137,7 +137,6 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
     let mut d = vec![0.0; n];
     let mut diag = vec![0.0; n];
     let mut step = vec![0.0; n];
-    let first_iteration = ctx.iterations();
     let (mut r0, mut rh, mut jv, mut accel, mut rhs) = if geodesic {
         (
             vec![0.0; m],
@@ -163,7 +162,8 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
         if gnorm <= o.gradient_tolerance {
             return Termination::GradientTolerance;
         }
-        if ctx.iterations() - first_iteration >= o.max_iterations {
+        // One budget for the whole solve: a retry spends what the first run left.
+        if ctx.iterations() >= o.max_iterations {
             return Termination::MaxIterations;
         }
         if ctx.solve_step(mu, &d, &mut step).is_err() {

@@ -197,14 +197,25 @@ fn add_cost(total: &mut Result<f64, EvalError>, part: Result<f64, EvalError>) {
 }
 
 impl<P: Problem, E: BlockJacobian> BlockPass<'_, P, E> {
-    /// The first block whose residual is not finite at `x` (for the error message).
+    /// The first block whose residual, or else whose Jacobian, is not finite at `x` (for the
+    /// error message).
     fn first_bad_block(&mut self, x: &[f64]) -> EvalError {
-        let r = &mut self.workers[0].r;
-        for i in 0..self.problem.num_blocks() {
+        let Worker { eval, r, j, .. } = &mut self.workers[0];
+        let blocks = self.problem.num_blocks();
+        for i in 0..blocks {
             if let Err(e) = self.problem.residual(x, i, r) {
                 return e;
             }
             if r.iter().any(|v| !v.is_finite()) {
+                return EvalError::NonFinite { block: i };
+            }
+        }
+        eval.prepare(x);
+        for i in 0..blocks {
+            if let Err(e) = eval.linearize(x, i, r, j) {
+                return e;
+            }
+            if r.iter().chain(j.iter()).any(|v| !v.is_finite()) {
                 return EvalError::NonFinite { block: i };
             }
         }
