@@ -371,8 +371,8 @@ pub fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
 
 /// Rows up to which the CLI removes each row's leverage before the outlier test
 /// ([`Solution::studentize`]). A row's leverage averages n/m, so beyond 10⁵ rows a single row
-/// rarely has enough to hide a gross error, and the pass would cost more than the solve (10⁶
-/// hand-eye rows: a solve of 0.29 s, the pass 0.55 s); the raw test is conservative there.
+/// rarely has enough to hide a gross error, and the pass (about two Jacobian evaluations of
+/// every row) would cost more than a fused solve; the raw test is conservative there.
 pub const STUDENTIZE_MAX_ROWS: usize = 100_000;
 
 /// A problem whose solution can be studentized, as a trait object (the CLI's four kinds).
