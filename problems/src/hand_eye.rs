@@ -31,7 +31,7 @@
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
-use crate::observability::{HAND_EYE_V2_NAMES, check_solution, fmt_axis};
+use crate::observability::{HAND_EYE_V2_NAMES, check_solution, common_axes, fmt_axis};
 use crate::registration::{
     Moments, Pairs, Registration, accumulate_pose_moments, fit_pairs, rotate_transposed,
     write_pose_columns, write_pose_normal_equations,
@@ -124,19 +124,8 @@ impl HandEye {
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
         let (mut arm, mut c_p, mut sigmas) = (Vec::new(), Vec::new(), Vec::new());
         let convert = |r: [f64; 11], _line: usize| {
-            let q = Quaternion::new(r[3], r[4], r[5], r[6]);
-            let norm = q.norm();
-            if (norm - 1.0).abs() > 1e-3 {
-                return Err(format!(
-                    "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
-                    r[3], r[4], r[5], r[6]
-                ));
-            }
-            let pose = Isometry3::from_parts(
-                Translation3::new(r[0], r[1], r[2]),
-                UnitQuaternion::from_quaternion(q),
-            );
-            Ok((stored(&pose), [r[7], r[8], r[9]], read_sigma(r[10])?))
+            let arm = read_arm_pose(&r[..7])?;
+            Ok((arm, [r[7], r[8], r[9]], read_sigma(r[10])?))
         };
         let mut columns = [SIGMA_COLUMN; 11];
         columns[..10].copy_from_slice(&Self::COLUMNS);
@@ -283,22 +272,7 @@ impl HandEye {
                 self.len()
             )));
         }
-        let n = self.len() as f64;
-        let mut sum = [0.0; 9];
-        for (r, _) in &self.arm {
-            for (s, v) in sum.iter_mut().zip(r) {
-                *s += v;
-            }
-        }
-        let mean = Matrix3::from_row_slice(&sum) / n;
-        // Σ (R_i − M)ᵀ(R_i − M) = Σ R_iᵀR_i − n MᵀM = n (I − MᵀM) for rotations: one pass.
-        let spread = (Matrix3::identity() - mean.transpose() * mean) * n;
-        let e = spread.symmetric_eigen();
-        let tol = 1e-12 * n;
-        let free: Vec<Vector3<f64>> = (0..3)
-            .filter(|&i| e.eigenvalues[i] <= tol)
-            .map(|i| e.eigenvectors.column(i).into_owned())
-            .collect();
+        let free = common_axes(self.arm.iter().map(|(r, _)| r));
         match free.len() {
             0 => Ok(()),
             3 => Err(FitError::Degenerate(
@@ -439,7 +413,26 @@ impl HandEye {
 }
 
 /// A pose in the stored form: `armRh` row-major and `arm_t_h`.
-fn stored(p: &Isometry3<f64>) -> ([f64; 9], [f64; 3]) {
+/// An arm pose of a CSV row `tx,ty,tz,qw,qx,qy,qz` in stored form; the quaternion is
+/// normalized, and one whose norm is off 1 by more than 10⁻³ is refused (a typo, not rounding).
+pub(crate) fn read_arm_pose(r: &[f64]) -> Result<([f64; 9], [f64; 3]), String> {
+    let q = Quaternion::new(r[3], r[4], r[5], r[6]);
+    let norm = q.norm();
+    if (norm - 1.0).abs() > 1e-3 {
+        return Err(format!(
+            "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
+            r[3], r[4], r[5], r[6]
+        ));
+    }
+    let pose = Isometry3::from_parts(
+        Translation3::new(r[0], r[1], r[2]),
+        UnitQuaternion::from_quaternion(q),
+    );
+    Ok(stored(&pose))
+}
+
+/// A pose as `(R row-major, t)`.
+pub(crate) fn stored(p: &Isometry3<f64>) -> ([f64; 9], [f64; 3]) {
     let x = pose_to_params(p);
     (x[3..12].try_into().expect("9 entries"), [x[0], x[1], x[2]])
 }

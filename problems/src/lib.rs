@@ -13,6 +13,8 @@
 //!   (`cTt = cTarm · armTh · hTt`) and eye-in-hand (`armTh · hTc · cTt = armTt`): closed forms
 //!   (AX = ZB, AX = XB) and the weighted fit of both poses.
 //! - [`plane`]: `n · p = d`.
+//! - [`sphere`]: `‖p − c‖ = r`, a calibration sphere's centre and radius.
+//! - [`pivot`]: `armTh · h_p = arm_p`, a tool's tip and the point it pivots about.
 //! - [`camera`]: OpenCV's camera model from a target seen in several views (Zhang's start,
 //!   refinement on parameter blocks).
 //! - [`pinhole`]: a pinhole camera seen through many views, on parameter blocks.
@@ -23,7 +25,8 @@
 //!
 //! To add a module: write the data type, implement [`Problem`](nlls_solvers::Problem) with the
 //! residual generic over [`Scalar`](nlls_solvers::Scalar) (and `jacobian` if you have a closed
-//! form), and a `fit` that builds the start and calls the solver.
+//! form), and a `fit` that builds the start and calls the solver; `docs/adding-a-module.md`
+//! walks through every step on [`sphere`].
 
 // Every public item carries rustdoc; CI denies warnings.
 #![warn(missing_docs)]
@@ -41,9 +44,11 @@ pub mod hand_eye_poses;
 pub mod io;
 pub mod observability;
 pub mod pinhole;
+pub mod pivot;
 pub mod plane;
 pub mod registration;
 pub mod row_sigma;
+pub mod sphere;
 pub mod synth;
 
 pub use error::FitError;

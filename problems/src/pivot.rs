@@ -1,0 +1,355 @@
+//! Pivot (tool-centre-point) calibration: `armTh_i · h_p = arm_p`.
+//!
+//! The arm turns a tool about a fixed point, its tip resting in a divot. In every pose the
+//! tip `h_p` (in the hand frame) lands on the same point `arm_p` (in the arm base frame), so
+//! the equation that holds when the unknowns are right is
+//! `armRh_i · h_p + arm_t_h_i − arm_p = 0`: the lecture's hand-eye ver.2 with the camera
+//! replaced by the arm base (cTarm = I) and the measured point replaced by the unknown pivot.
+//!
+//! - It is **linear** in the 6 unknowns `(h_p, arm_p)`, so the closed form is the least-squares
+//!   solution itself: eliminating `arm_p = M h_p + t̄` (M the mean rotation, t̄ the mean
+//!   translation) leaves `(I − MᵀM) h_p = Mᵀ t̄ − (1/n) Σ R_iᵀ t_i`, a 3 × 3 system, in one pass.
+//! - The refinement (the same residual, Jacobian `[armRh_i, −I]`) then only confirms the
+//!   solution and gives its statistics, or reweights the rows under a robust loss.
+//! - **Degenerate data, named**: fewer than 2 poses; every pose with the same orientation (the
+//!   tip and the pivot cannot be separated); rotations about one axis only (a component of
+//!   h_p along that axis moves the tip as `arm_p` does).
+//! - The residual is the tip's position error in metres (arm kinematics and divot play);
+//!   per-pose σ_i ([`Pivot::with_sigmas`], the CSV column `sigma`) weights it by `1/σ_i`.
+//!
+//! ```
+//! use nalgebra::{Isometry3, Point3, Vector3};
+//! use nlls_problems::pivot::Pivot;
+//! use nlls_solvers::LevenbergMarquardt;
+//! let (h_p, arm_p) = (Vector3::new(0.01, -0.02, 0.15), Vector3::new(0.5, 0.1, 0.05));
+//! let poses: Vec<Isometry3<f64>> = (0..12)
+//!     .map(|i| {
+//!         let t = i as f64;
+//!         let rot = Isometry3::rotation(Vector3::new(3.0 + 0.3 * t.sin(), 0.4 * t.cos(), 0.5 * t));
+//!         // Place the hand so that its tip lands on arm_p.
+//!         let tip = rot * Point3::from(h_p);
+//!         Isometry3::from_parts((arm_p - tip.coords).into(), rot.rotation)
+//!     })
+//!     .collect();
+//! let fit = Pivot::new(poses).unwrap().fit(&LevenbergMarquardt::default(), None).unwrap();
+//! assert!((fit.estimate.h_p - h_p).norm() < 1e-9);
+//! assert!((fit.estimate.arm_p - arm_p).norm() < 1e-9);
+//! ```
+
+use crate::hand_eye::{read_arm_pose, stored};
+use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
+use crate::observability::{PIVOT_NAMES, check_solution, common_axes, fmt_axis};
+use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::{Fit, FitError};
+use nalgebra::{Isometry3, Matrix3, Vector3};
+use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use std::path::Path;
+
+/// Arm poses `armTh` of a tool pivoting about a fixed point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pivot {
+    /// Per pose: `armRh` row-major (9) and `arm_t_h` (3).
+    arm: Vec<([f64; 9], [f64; 3])>,
+    /// `1/σ_i` per pose, when the tip's noise is known per row.
+    inverse_sigmas: Option<Vec<f64>>,
+}
+
+/// The tip offset and the pivot point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PivotEstimate {
+    /// The tool tip in the hand frame, metres.
+    pub h_p: Vector3<f64>,
+    /// The pivot point in the arm base frame, metres.
+    pub arm_p: Vector3<f64>,
+}
+
+impl Pivot {
+    /// The CSV columns: `tx,ty,tz,qw,qx,qy,qz` (armTh as translation and quaternion, scalar
+    /// first).
+    pub const COLUMNS: [&'static str; 7] = ["tx", "ty", "tz", "qw", "qx", "qy", "qz"];
+
+    /// Arm poses, at least one, all finite and within ±[`MAX_MAGNITUDE`].
+    pub fn new(arm_t_h: Vec<Isometry3<f64>>) -> Result<Self, DataError> {
+        Self::from_stored(arm_t_h.iter().map(stored).collect())
+    }
+
+    fn from_stored(arm: Vec<([f64; 9], [f64; 3])>) -> Result<Self, DataError> {
+        if arm.is_empty() {
+            return Err(DataError::new("no arm poses"));
+        }
+        if let Some(i) = arm
+            .iter()
+            .position(|(r, t)| r.iter().chain(t).any(|&v| !is_usable(v)))
+        {
+            return Err(DataError::new(format!(
+                "pose {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
+            )));
+        }
+        Ok(Self {
+            arm,
+            inverse_sigmas: None,
+        })
+    }
+
+    /// The poses with a noise standard deviation σ_i of each tip position (metres); the
+    /// residual of pose i becomes `r_i/σ_i`. Every σ_i positive and finite.
+    pub fn with_sigmas(mut self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.inverse_sigmas = Some(inverse_sigmas(&sigmas, self.len())?);
+        Ok(self)
+    }
+
+    /// `1/σ_i` per pose, if the poses carry their own noise.
+    pub fn inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas.as_deref()
+    }
+
+    /// Reads `tx,ty,tz,qw,qx,qy,qz[,sigma]` rows; quaternions are normalized, a zero or
+    /// far-from-unit one is refused with its line.
+    pub fn from_csv(path: &Path) -> Result<Self, DataError> {
+        let (file, name) = open(path)?;
+        Self::from_reader(file, &name)
+    }
+
+    /// Reads the CSV format from any reader; `name` names it in errors.
+    pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        let (mut arm, mut sigmas) = (Vec::new(), Vec::new());
+        let mut columns = [SIGMA_COLUMN; 8];
+        columns[..7].copy_from_slice(&Self::COLUMNS);
+        for_each_part_with_optional(
+            reader,
+            name,
+            columns,
+            7,
+            |r, _| Ok((read_arm_pose(&r[..7])?, read_sigma(r[7])?)),
+            |part: Vec<(([f64; 9], [f64; 3]), Option<f64>)>| {
+                arm.reserve(part.len());
+                for (a, sigma) in part {
+                    arm.push(a);
+                    sigmas.extend(sigma);
+                }
+            },
+        )?;
+        let data = Self::from_stored(arm)?;
+        if sigmas.is_empty() {
+            Ok(data)
+        } else {
+            data.with_sigmas(sigmas)
+        }
+    }
+
+    /// Number of arm poses.
+    pub fn len(&self) -> usize {
+        self.arm.len()
+    }
+
+    /// Always false: there is at least one pose.
+    pub fn is_empty(&self) -> bool {
+        self.arm.is_empty()
+    }
+
+    /// The arm poses `armTh`.
+    pub fn arm_poses(&self) -> Vec<Isometry3<f64>> {
+        self.arm
+            .iter()
+            .map(|(r, t)| {
+                crate::geometry::params_to_pose(
+                    &[t.as_slice(), r.as_slice()].concat(),
+                )
+            })
+            .collect()
+    }
+
+    /// Refuses poses that cannot separate the tip from the pivot, naming why.
+    fn check_orientations(&self) -> Result<(), FitError> {
+        if self.len() < 2 {
+            return Err(FitError::Degenerate(format!(
+                "{} arm pose: a pivot calibration needs poses rotated about at least two axes",
+                self.len()
+            )));
+        }
+        let free = common_axes(self.arm.iter().map(|(r, _)| r));
+        match free.len() {
+            0 => Ok(()),
+            3 => Err(FitError::Degenerate(
+                "every pose has the same orientation: the tip offset h_p and the pivot arm_p cannot be separated; tilt the tool about two axes".into(),
+            )),
+            _ => Err(FitError::Degenerate(format!(
+                "the tool rotates only about one axis ({} in the hand frame): h_p along that axis cannot be told from arm_p; tilt it about a second axis",
+                fmt_axis(&free[0])
+            ))),
+        }
+    }
+
+    /// The least-squares solution in closed form (the problem is linear; see the module docs).
+    pub fn closed_form(&self) -> Result<PivotEstimate, FitError> {
+        self.check_orientations()?;
+        // Translations relative to the first pose's, so that far-off poses keep their digits.
+        let t0 = Vector3::from(self.arm[0].1);
+        let (mut sum_r, mut sum_t, mut sum_rt) = (Matrix3::zeros(), Vector3::zeros(), Vector3::zeros());
+        for (r, t) in &self.arm {
+            let r = Matrix3::from_row_slice(r);
+            let t = Vector3::from(*t) - t0;
+            sum_r += r;
+            sum_t += t;
+            sum_rt += r.tr_mul(&t);
+        }
+        let n = self.len() as f64;
+        let (m, t_mean) = (sum_r / n, sum_t / n);
+        let s = Matrix3::identity() - m.tr_mul(&m);
+        let h_p = s
+            .cholesky()
+            .ok_or_else(|| {
+                FitError::Degenerate(
+                    "the orientations do not separate the tip from the pivot".into(),
+                )
+            })?
+            .solve(&(m.tr_mul(&t_mean) - sum_rt / n));
+        Ok(PivotEstimate {
+            h_p,
+            arm_p: t0 + m * h_p + t_mean,
+        })
+    }
+
+    /// The NLLS problem over `[h_p, arm_p]`.
+    pub fn problem(&self) -> PivotProblem<'_> {
+        PivotProblem {
+            data: self,
+            manifold: Euclidean::new(6),
+        }
+    }
+
+    /// Fits the tip and the pivot: from `init` or the closed form, refined by `solver`.
+    pub fn fit<S: Solver>(
+        &self,
+        solver: &S,
+        init: Option<PivotEstimate>,
+    ) -> Result<Fit<PivotEstimate>, FitError> {
+        let start = match init {
+            Some(e) => {
+                self.check_orientations()?;
+                e
+            }
+            None => self.closed_form()?,
+        };
+        let x0 = [
+            start.h_p.x,
+            start.h_p.y,
+            start.h_p.z,
+            start.arm_p.x,
+            start.arm_p.y,
+            start.arm_p.z,
+        ];
+        let solution = solver.solve(&self.problem(), &x0)?;
+        let warnings = check_solution(&solution, &PIVOT_NAMES)?;
+        let p = &solution.params;
+        Ok(Fit {
+            estimate: PivotEstimate {
+                h_p: Vector3::new(p[0], p[1], p[2]),
+                arm_p: Vector3::new(p[3], p[4], p[5]),
+            },
+            start,
+            solution,
+            warnings,
+        })
+    }
+}
+
+/// [`Pivot`] as an nlls problem: per pose the 3-vector `armRh · h_p + arm_t_h − arm_p`,
+/// parameters `[h_p, arm_p]`.
+#[derive(Debug, Clone)]
+pub struct PivotProblem<'a> {
+    data: &'a Pivot,
+    manifold: Euclidean,
+}
+
+impl Problem for PivotProblem<'_> {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.manifold
+    }
+    fn num_blocks(&self) -> usize {
+        self.data.len()
+    }
+    fn block_size(&self) -> usize {
+        3
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let (rot, t) = &self.data.arm[i];
+        let s = scale(self.data.inverse_sigmas(), i);
+        for k in 0..3 {
+            r[k] = (x[0] * rot[3 * k] + x[1] * rot[3 * k + 1] + x[2] * rot[3 * k + 2] + t[k]
+                - x[3 + k])
+                * s;
+        }
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let (rot, t) = &self.data.arm[i];
+        let s = scale(self.data.inverse_sigmas(), i);
+        for k in 0..3 {
+            let row = &rot[3 * k..3 * k + 3];
+            r[k] = (row[0] * x[0] + row[1] * x[1] + row[2] * x[2] + t[k] - x[3 + k]) * s;
+            // ∂r_k/∂h_p = row k of armRh, ∂r_k/∂arm_p = −e_k.
+            let jk = &mut j[6 * k..6 * k + 6];
+            jk.fill(0.0);
+            jk[..3].copy_from_slice(&[row[0] * s, row[1] * s, row[2] * s]);
+            jk[3 + k] = -s;
+        }
+        Ok(())
+    }
+    /// `JᵀJ` is `[Σw I, −Σw Rᵀ; −Σw R, Σw I]`: one pass summing the rotations.
+    fn has_normal_equations(&self) -> bool {
+        true
+    }
+    fn normal_equations(
+        &self,
+        x: &[f64],
+        blocks: std::ops::Range<usize>,
+        h: &mut [f64],
+        g: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Option<Result<f64, EvalError>> {
+        let (mut cost, mut wsum, mut sum_r, mut g_h, mut g_a) =
+            (0.0, 0.0, [0.0; 9], [0.0; 3], [0.0; 3]);
+        let first = blocks.start;
+        for (k, ((rot, t), norm)) in self.data.arm[blocks]
+            .iter()
+            .zip(squared_norms)
+            .enumerate()
+        {
+            let w = weight(self.data.inverse_sigmas(), first + k);
+            let mut r = [0.0; 3];
+            for a in 0..3 {
+                r[a] = rot[3 * a] * x[0] + rot[3 * a + 1] * x[1] + rot[3 * a + 2] * x[2] + t[a]
+                    - x[3 + a];
+            }
+            *norm = w * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+            cost += *norm;
+            wsum += w;
+            for (s, v) in sum_r.iter_mut().zip(rot) {
+                *s += w * v;
+            }
+            // Jᵀr: armRhᵀ r for h_p, −r for arm_p.
+            for l in 0..3 {
+                g_h[l] += w * (rot[l] * r[0] + rot[3 + l] * r[1] + rot[6 + l] * r[2]);
+                g_a[l] -= w * r[l];
+            }
+        }
+        h.fill(0.0);
+        for a in 0..3 {
+            h[6 * a + a] = wsum;
+            h[6 * (3 + a) + 3 + a] = wsum;
+            for l in 0..3 {
+                // H[h_l][arm_a] = −Σ w R[a][l], and its transpose.
+                h[6 * l + 3 + a] = -sum_r[3 * a + l];
+                h[6 * (3 + a) + l] = -sum_r[3 * a + l];
+            }
+        }
+        g[..3].copy_from_slice(&g_h);
+        g[3..].copy_from_slice(&g_a);
+        Some(Ok(0.5 * cost))
+    }
+}

@@ -1,0 +1,363 @@
+//! Sphere fitting: `‖p − c‖ = r`, the centre `c` and radius `r` of a calibration sphere
+//! measured by a scanner or a probe.
+//!
+//! The equation that holds when the unknowns are right is `‖p_i − c‖ − r = 0` for every
+//! measured point: the residual is that signed distance from the surface, in metres.
+//!
+//! - **Linear start** (the algebraic fit): squaring gives `‖p‖² = 2 c · p + k` with
+//!   `k = r² − ‖c‖²`, linear in `(c, k)`; least squares over the rows (one pass, the points
+//!   taken relative to the first so that a sphere far from the origin keeps its digits), then
+//!   `r = √(k + ‖c‖²)`. It weights the points unevenly (by about `2r`) and is biased on a small
+//!   cap, hence the refinement.
+//! - **Refinement**: Newton on the geometric residual over `(c, r)`, Euclidean, with the
+//!   analytic Jacobian `[−uᵀ, −1]`, `u = (p − c)/‖p − c‖` the outward unit normal.
+//! - **Degenerate data, named**: fewer than 4 points, points on one line, and points in one
+//!   plane (a circle or a flat patch: every sphere through the circle fits, the centre can slide
+//!   along the plane's normal).
+//! - Per-point noise σ_i ([`Sphere::with_sigmas`], the CSV column `sigma`) weights the residuals
+//!   by `1/σ_i`; the start stays unweighted.
+//!
+//! ```
+//! use nlls_problems::sphere::Sphere;
+//! use nlls_solvers::LevenbergMarquardt;
+//! // 40 points on a cap of a sphere of radius 50 mm centred at (0.1, 0.2, 0.3) m.
+//! let points: Vec<[f64; 3]> = (0..40)
+//!     .map(|i| {
+//!         let (polar, azimuth) = (0.5 * (i % 5 + 1) as f64 / 5.0, 0.7 * i as f64);
+//!         let u = [polar.sin() * azimuth.cos(), polar.sin() * azimuth.sin(), polar.cos()];
+//!         [0.1 + 0.05 * u[0], 0.2 + 0.05 * u[1], 0.3 + 0.05 * u[2]]
+//!     })
+//!     .collect();
+//! let fit = Sphere::new(points).unwrap().fit(&LevenbergMarquardt::default(), None).unwrap();
+//! assert!((fit.estimate.radius - 0.05).abs() < 1e-9);
+//! assert!((fit.estimate.center.z - 0.3).abs() < 1e-9);
+//! ```
+
+use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
+use crate::observability::{SPHERE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
+use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::{Fit, FitError};
+use nalgebra::{Matrix4, Vector3, Vector4};
+use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use std::path::Path;
+
+/// Points measured on a sphere's surface.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sphere {
+    points: Vec<[f64; 3]>,
+    /// `1/σ_i` per point, when the points' noise is known per row.
+    inverse_sigmas: Option<Vec<f64>>,
+}
+
+/// A sphere `‖p − c‖ = r`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SphereEstimate {
+    /// The centre `c`, metres.
+    pub center: Vector3<f64>,
+    /// The radius `r`, metres (positive).
+    pub radius: f64,
+}
+
+impl Sphere {
+    /// The CSV columns: `x,y,z`.
+    pub const COLUMNS: [&'static str; 3] = ["x", "y", "z"];
+
+    /// Points, at least one, all finite and within ±[`MAX_MAGNITUDE`].
+    pub fn new(points: Vec<[f64; 3]>) -> Result<Self, DataError> {
+        if points.is_empty() {
+            return Err(DataError::new("no points"));
+        }
+        if let Some(i) = points.iter().position(|p| p.iter().any(|&v| !is_usable(v))) {
+            return Err(DataError::new(format!(
+                "point {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
+            )));
+        }
+        Ok(Self {
+            points,
+            inverse_sigmas: None,
+        })
+    }
+
+    /// The points with a noise standard deviation σ_i each (metres, along the surface normal);
+    /// the residual of point i becomes `(‖p_i − c‖ − r)/σ_i`. Every σ_i positive and finite.
+    pub fn with_sigmas(mut self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.inverse_sigmas = Some(inverse_sigmas(&sigmas, self.len())?);
+        Ok(self)
+    }
+
+    /// `1/σ_i` per point, if the points carry their own noise.
+    pub fn inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas.as_deref()
+    }
+
+    /// Reads `x,y,z[,sigma]` rows (see [`Self::with_sigmas`]).
+    pub fn from_csv(path: &Path) -> Result<Self, DataError> {
+        let (file, name) = open(path)?;
+        Self::from_reader(file, &name)
+    }
+
+    /// Reads `x,y,z[,sigma]` rows from any reader; `name` names it in errors.
+    pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        let (mut points, mut sigmas) = (Vec::new(), Vec::new());
+        let [x, y, z] = Self::COLUMNS;
+        for_each_part_with_optional(
+            reader,
+            name,
+            [x, y, z, SIGMA_COLUMN],
+            3,
+            |r, _| Ok(([r[0], r[1], r[2]], read_sigma(r[3])?)),
+            |part: Vec<([f64; 3], Option<f64>)>| {
+                points.reserve(part.len());
+                for (p, sigma) in part {
+                    points.push(p);
+                    sigmas.extend(sigma);
+                }
+            },
+        )?;
+        let sphere = Self::new(points)?;
+        if sigmas.is_empty() {
+            Ok(sphere)
+        } else {
+            sphere.with_sigmas(sigmas)
+        }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Always false: there is at least one point.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The points.
+    pub fn points(&self) -> &[[f64; 3]] {
+        &self.points
+    }
+
+    /// Refuses data that cannot determine a sphere, naming why: fewer than 4 points, points
+    /// that coincide, lie on one line or in one plane.
+    fn check_spread(&self) -> Result<(), FitError> {
+        if self.len() < 4 {
+            return Err(FitError::Degenerate(format!(
+                "{} points: a sphere needs at least 4 points not in one plane",
+                self.len()
+            )));
+        }
+        let (_, scatter, size) = centroid_scatter(&self.points);
+        let (rank, _, v) = scatter_rank(&scatter, size, self.len());
+        match rank {
+            0 => Err(FitError::Degenerate(
+                "all points coincide: a sphere needs at least 4 points not in one plane".into(),
+            )),
+            1 => Err(FitError::Degenerate(format!(
+                "the points lie on one line (direction {}): a sphere needs at least 4 points not in one plane",
+                fmt_axis(&v[2])
+            ))),
+            2 => Err(FitError::Degenerate(format!(
+                "the points lie in one plane (normal {}), on a circle or a flat patch: every sphere through that circle fits, so the centre along the normal and the radius cannot be determined; measure points off the plane",
+                fmt_axis(&v[0])
+            ))),
+            _ => Ok(()),
+        }
+    }
+
+    /// The algebraic fit: `‖p‖² = 2 c · p + k` by least squares, `r = √(k + ‖c‖²)`.
+    pub fn closed_form(&self) -> Result<SphereEstimate, FitError> {
+        self.check_spread()?;
+        // Relative to the first point q = p − p0; rows a = [2q, 1], right-hand side ‖q‖².
+        let p0 = Vector3::from(self.points[0]);
+        let (mut n, mut b) = (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros());
+        for p in &self.points {
+            let q = Vector3::from(*p) - p0;
+            let a = Vector4::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z, 1.0);
+            n += a * a.transpose();
+            b += a * q.norm_squared();
+        }
+        // Jacobi scaling, so that the tolerance of the factorization is relative.
+        let d = Vector4::from_fn(|i, _| 1.0 / n[(i, i)].sqrt().max(f64::MIN_POSITIVE));
+        let scaled = Matrix4::from_fn(|i, j| n[(i, j)] * d[i] * d[j]);
+        let degenerate = || {
+            FitError::Degenerate(
+                "the points do not determine a sphere (nearly in one plane or on one line)".into(),
+            )
+        };
+        let z = scaled
+            .cholesky()
+            .ok_or_else(degenerate)?
+            .solve(&b.component_mul(&d))
+            .component_mul(&d);
+        let c = Vector3::new(z[0], z[1], z[2]);
+        let r2 = z[3] + c.norm_squared();
+        if !(r2 > 0.0 && r2.is_finite()) {
+            return Err(degenerate());
+        }
+        Ok(SphereEstimate {
+            center: p0 + c,
+            radius: r2.sqrt(),
+        })
+    }
+
+    /// The NLLS problem over `(c, r)`.
+    pub fn problem(&self) -> SphereProblem<'_> {
+        SphereProblem {
+            data: self,
+            manifold: Euclidean::new(4),
+        }
+    }
+
+    /// Fits the sphere: from `init` or the algebraic fit, refined by `solver`.
+    pub fn fit<S: Solver>(
+        &self,
+        solver: &S,
+        init: Option<SphereEstimate>,
+    ) -> Result<Fit<SphereEstimate>, FitError> {
+        let start = match init {
+            Some(e) => {
+                self.check_spread()?;
+                if !(e.radius > 0.0 && e.radius.is_finite()) {
+                    return Err(FitError::Data(DataError::new(format!(
+                        "the initial radius must be positive and finite, got {}",
+                        e.radius
+                    ))));
+                }
+                e
+            }
+            None => self.closed_form()?,
+        };
+        let c = start.center;
+        let solution = solver.solve(&self.problem(), &[c.x, c.y, c.z, start.radius])?;
+        let warnings = check_solution(&solution, &SPHERE_NAMES)?;
+        let p = &solution.params;
+        if !(p[3] > 0.0) {
+            return Err(FitError::Degenerate(format!(
+                "the fit ends at a radius of {} m: the points do not lie on a sphere",
+                p[3]
+            )));
+        }
+        Ok(Fit {
+            estimate: SphereEstimate {
+                center: Vector3::new(p[0], p[1], p[2]),
+                radius: p[3],
+            },
+            start,
+            solution,
+            warnings,
+        })
+    }
+}
+
+/// [`Sphere`] as an nlls problem: one residual `‖p − c‖ − r` per point, parameters
+/// `[cx, cy, cz, r]`.
+#[derive(Debug, Clone)]
+pub struct SphereProblem<'a> {
+    data: &'a Sphere,
+    manifold: Euclidean,
+}
+
+/// The model is undefined at the centre (no surface normal there).
+fn at_center(block: usize) -> EvalError {
+    EvalError::OutOfDomain {
+        block,
+        reason: "the point is at the sphere's centre".into(),
+    }
+}
+
+impl Problem for SphereProblem<'_> {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.manifold
+    }
+    fn num_blocks(&self) -> usize {
+        self.data.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let p = &self.data.points[i];
+        let d = [x[0] - p[0], x[1] - p[1], x[2] - p[2]];
+        let squared = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        if squared.re() == 0.0 {
+            return Err(at_center(i));
+        }
+        r[0] = (squared.sqrt() - x[3]) * scale(self.data.inverse_sigmas(), i);
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let p = &self.data.points[i];
+        let d = Vector3::new(p[0] - x[0], p[1] - x[1], p[2] - x[2]);
+        let rho = d.norm();
+        if rho == 0.0 {
+            return Err(at_center(i));
+        }
+        let s = scale(self.data.inverse_sigmas(), i);
+        r[0] = (rho - x[3]) * s;
+        // ∂‖p − c‖/∂c = −u, ∂/∂r = −1.
+        let u = d * (s / rho);
+        j.copy_from_slice(&[-u.x, -u.y, -u.z, -s]);
+        Ok(())
+    }
+    /// One pass of the rows without a Jacobian buffer per row.
+    fn has_normal_equations(&self) -> bool {
+        true
+    }
+    fn normal_equations(
+        &self,
+        x: &[f64],
+        blocks: std::ops::Range<usize>,
+        h: &mut [f64],
+        g: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Option<Result<f64, EvalError>> {
+        // Sums over the rows (weights w = 1/σ²) of uuᵀ (6), u (3), w, e·u (3), e, with the
+        // Jacobian row −[u, 1]: H = Σ w [uuᵀ, u; uᵀ, 1], g = −Σ w e [u; 1].
+        let (mut cost, mut s, mut wsum) = (0.0, [0.0; 13], 0.0);
+        let first = blocks.start;
+        for (k, (p, norm)) in self.data.points[blocks]
+            .iter()
+            .zip(squared_norms)
+            .enumerate()
+        {
+            let d = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
+            let rho = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if rho == 0.0 {
+                return Some(Err(at_center(first + k)));
+            }
+            let w = weight(self.data.inverse_sigmas(), first + k);
+            let inv = 1.0 / rho;
+            let u = [d[0] * inv, d[1] * inv, d[2] * inv];
+            let e = rho - x[3];
+            let (wu, we) = ([w * u[0], w * u[1], w * u[2]], w * e);
+            *norm = we * e;
+            cost += *norm;
+            wsum += w;
+            s[0] += wu[0] * u[0];
+            s[1] += wu[0] * u[1];
+            s[2] += wu[0] * u[2];
+            s[3] += wu[1] * u[1];
+            s[4] += wu[1] * u[2];
+            s[5] += wu[2] * u[2];
+            s[6] += wu[0];
+            s[7] += wu[1];
+            s[8] += wu[2];
+            s[9] += we * u[0];
+            s[10] += we * u[1];
+            s[11] += we * u[2];
+            s[12] += we;
+        }
+        h.copy_from_slice(&[
+            s[0], s[1], s[2], s[6], //
+            s[1], s[3], s[4], s[7], //
+            s[2], s[4], s[5], s[8], //
+            s[6], s[7], s[8], wsum,
+        ]);
+        g.copy_from_slice(&[-s[9], -s[10], -s[11], -s[12]]);
+        Some(Ok(0.5 * cost))
+    }
+}
