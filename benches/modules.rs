@@ -135,9 +135,32 @@ fn solves(c: &mut Criterion) {
     }
 }
 
+/// The nonlinear fit against its closed form alone (the start it refines), for the two
+/// modules whose closed form is a single pass: `fit/<module>/closed-form/<n>` against
+/// `fit/<module>/lm/<n>`.
+fn closed_forms(c: &mut Criterion) {
+    let lm = Method::LevenbergMarquardt.with_options(Options::default());
+    for n in [1_000, 100_000] {
+        let sphere = synth::sphere(1, Spec::new(n));
+        let pivot = synth::pivot(1, Spec::new(n).with_max_tilt_deg(30.0));
+        c.bench_function(&format!("fit/sphere/closed-form/{n}"), |b| {
+            b.iter(|| sphere.data.closed_form().unwrap())
+        });
+        c.bench_function(&format!("fit/sphere/lm/{n}"), |b| {
+            b.iter(|| sphere.data.fit(&lm, None).unwrap())
+        });
+        c.bench_function(&format!("fit/pivot/closed-form/{n}"), |b| {
+            b.iter(|| pivot.data.closed_form().unwrap())
+        });
+        c.bench_function(&format!("fit/pivot/lm/{n}"), |b| {
+            b.iter(|| pivot.data.fit(&lm, None).unwrap())
+        });
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).warm_up_time(std::time::Duration::from_millis(300)).measurement_time(std::time::Duration::from_secs(1));
-    targets = jacobians, solves
+    targets = jacobians, solves, closed_forms
 }
 criterion_main!(benches);

@@ -67,7 +67,7 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
     use cli::fit::Kind;
     if args.known_sigma && matches!(args.kind, Kind::Bal | Kind::Camera | Kind::HandEyePoses) {
         return Err(CliError::BadInput(
-            "--known-sigma applies to registration, hand-eye and plane (their sigma column)".into(),
+            "--known-sigma applies to registration, hand-eye, plane, sphere and pivot (their sigma column)".into(),
         ));
     }
     match args.kind {

@@ -368,6 +368,8 @@ fn demo_runs_every_module() {
         "hand-eye ver.1",
         "hand-eye ver.2",
         "plane",
+        "sphere",
+        "pivot",
         "NIST",
     ] {
         assert!(text.contains(m), "{m} missing from the demo:\n{text}");
@@ -963,5 +965,104 @@ fn the_sigma_column_weights_rows_and_known_sigma_takes_it_as_the_noise() {
         "--known-sigma",
     ]);
     assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// sphere and pivot: the JSON `estimate` and `std_errors` carry the keys in metres,
+/// the estimate feeds back with `--init`, a report is written, degenerate data exit 1 with the
+/// reason.
+#[test]
+fn sphere_and_pivot_json_has_the_truth_keys_and_feeds_back_as_init() {
+    let dir = temp_dir("sphere-pivot");
+    let s = synth::sphere(2, Spec::new(300));
+    let mut text = String::from("x,y,z\n");
+    for p in s.data.points() {
+        text += &format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]);
+    }
+    let sphere = dir.join("sphere.csv");
+    std::fs::write(&sphere, text).unwrap();
+    let p = synth::pivot(2, Spec::new(40).with_max_tilt_deg(30.0));
+    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz\n");
+    for a in p.data.arm_poses() {
+        let (t, q) = (a.translation.vector, a.rotation.quaternion());
+        text += &format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            t.x, t.y, t.z, q.w, q.i, q.j, q.k
+        );
+    }
+    let pivot = dir.join("pivot.csv");
+    std::fs::write(&pivot, text).unwrap();
+
+    let v = json_of(&nlls(&[
+        "fit",
+        "sphere",
+        sphere.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(v["problem"], "sphere");
+    let c: Vec<f64> = serde_json::from_value(v["estimate"]["center"].clone()).unwrap();
+    let se: Vec<f64> = serde_json::from_value(v["std_errors"]["center"].clone()).unwrap();
+    for k in 0..3 {
+        assert!((c[k] - s.truth.center[k]).abs() <= 4.0 * se[k], "{v}");
+    }
+    let r = v["estimate"]["radius"].as_f64().unwrap();
+    assert!((r - 0.05).abs() <= 4.0 * v["std_errors"]["radius"].as_f64().unwrap());
+    let init = dir.join("sphere.json");
+    std::fs::write(&init, v["estimate"].to_string()).unwrap();
+    let again = json_of(&nlls(&[
+        "fit",
+        "sphere",
+        sphere.to_str().unwrap(),
+        "--json",
+        "--init",
+        init.to_str().unwrap(),
+    ]));
+    assert!((again["estimate"]["radius"].as_f64().unwrap() - r).abs() < 1e-9);
+
+    let report = dir.join("report");
+    let v = json_of(&nlls(&[
+        "fit",
+        "pivot",
+        pivot.to_str().unwrap(),
+        "--json",
+        "--report",
+        report.to_str().unwrap(),
+    ]));
+    assert_eq!(v["problem"], "pivot");
+    assert!(report.join("report.html").exists());
+    for (key, truth) in [("h_p", p.truth.h_p), ("arm_p", p.truth.arm_p)] {
+        let e: Vec<f64> = serde_json::from_value(v["estimate"][key].clone()).unwrap();
+        let se: Vec<f64> = serde_json::from_value(v["std_errors"][key].clone()).unwrap();
+        for k in 0..3 {
+            assert!(
+                (e[k] - truth[k]).abs() <= 4.0 * se[k] && se[k] < 2e-3,
+                "{key}: {v}"
+            );
+        }
+    }
+    let init = dir.join("pivot.json");
+    std::fs::write(&init, v["estimate"].to_string()).unwrap();
+    let again = json_of(&nlls(&[
+        "fit",
+        "pivot",
+        pivot.to_str().unwrap(),
+        "--json",
+        "--init",
+        init.to_str().unwrap(),
+    ]));
+    assert_eq!(again["estimate"]["h_p"], v["estimate"]["h_p"]);
+
+    // Points on a circle: exit 1, the plane named.
+    let circle = dir.join("circle.csv");
+    let mut text = String::from("x,y,z\n");
+    for i in 0..20 {
+        let a = i as f64 * 0.3;
+        text += &format!("{},{},0.2\n", 0.05 * a.cos(), 0.05 * a.sin());
+    }
+    std::fs::write(&circle, text).unwrap();
+    let out = nlls(&["fit", "sphere", circle.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("one plane"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -12,10 +12,16 @@ use nlls::{JacobianSource, LevenbergMarquardt, Loss, Manifold, Method, Options, 
 
 fn assert_jacobians<P: Problem>(p: &P, x: &[f64], what: &str) {
     let ad = check_jacobians(p, x, JacobianSource::Analytic, JacobianSource::AutoDiff).unwrap();
-    assert!(ad.max_relative_error < 1e-12, "{what}: analytic vs autodiff {ad:?}");
+    assert!(
+        ad.max_relative_error < 1e-12,
+        "{what}: analytic vs autodiff {ad:?}"
+    );
     assert!(ad.max_residual_difference < 1e-14, "{what}: {ad:?}");
     let nd = check_jacobians(p, x, JacobianSource::Analytic, JacobianSource::Numeric).unwrap();
-    assert!(nd.max_relative_error < 1e-7, "{what}: analytic vs numeric {nd:?}");
+    assert!(
+        nd.max_relative_error < 1e-7,
+        "{what}: analytic vs numeric {nd:?}"
+    );
 }
 
 /// `JᵀJ`, `Jᵀr` and the cost block by block from the analytic Jacobian, against the fused
@@ -112,7 +118,9 @@ fn coverage(errors: &[Vec<f64>], std_errors: &[Vec<f64>]) -> Coverage {
     let n = errors[0].len();
     let z = |k: usize| errors.iter().zip(std_errors).map(move |(e, s)| e[k] / s[k]);
     Coverage {
-        within: (0..n).map(|k| z(k).filter(|z| z.abs() <= 3.0).count()).collect(),
+        within: (0..n)
+            .map(|k| z(k).filter(|z| z.abs() <= 3.0).count())
+            .collect(),
         rms_z: (0..n)
             .map(|k| (z(k).map(|z| z * z).sum::<f64>() / runs).sqrt())
             .collect(),
@@ -162,7 +170,10 @@ fn pivot_tip_is_within_its_reported_errors() {
     for seed in 0..100 {
         let p = synth::pivot(seed, Spec::new(30).with_max_tilt_deg(30.0));
         let fit = p.data.fit(&lm, None).unwrap();
-        let (h, a) = (fit.estimate.h_p - p.truth.h_p, fit.estimate.arm_p - p.truth.arm_p);
+        let (h, a) = (
+            fit.estimate.h_p - p.truth.h_p,
+            fit.estimate.arm_p - p.truth.arm_p,
+        );
         errors.push(vec![h.x, h.y, h.z, a.x, a.y, a.z]);
         ses.push(fit.solution.covariance.unwrap().std_errors());
     }
@@ -196,8 +207,16 @@ fn outliers_are_flagged_and_a_robust_loss_recovers_the_truth() {
     let s = synth::sphere(3, Spec::new(500).with_outliers(0.05));
     let plain = s.data.fit(&LevenbergMarquardt::default(), None).unwrap();
     let flagged = plain.solution.outlier_rows();
-    let found = s.outlier_rows.iter().filter(|i| flagged.contains(i)).count();
-    assert!(found * 10 >= s.outlier_rows.len() * 8, "{found} of {}", s.outlier_rows.len());
+    let found = s
+        .outlier_rows
+        .iter()
+        .filter(|i| flagged.contains(i))
+        .count();
+    assert!(
+        found * 10 >= s.outlier_rows.len() * 8,
+        "{found} of {}",
+        s.outlier_rows.len()
+    );
     let robust = Method::LevenbergMarquardt.with_options(Options {
         loss: Loss::Cauchy(2e-3),
         ..Options::default()
@@ -206,13 +225,22 @@ fn outliers_are_flagged_and_a_robust_loss_recovers_the_truth() {
     let se = fit.solution.covariance.unwrap().std_errors();
     let err = fit.estimate.center - s.truth.center;
     for k in 0..3 {
-        assert!(err[k].abs() <= 4.0 * se[k], "centre {k}: {} vs σ {}", err[k], se[k]);
+        assert!(
+            err[k].abs() <= 4.0 * se[k],
+            "centre {k}: {} vs σ {}",
+            err[k],
+            se[k]
+        );
     }
 
     let p = synth::pivot(3, Spec::new(100).with_outliers(0.05));
     let plain = p.data.fit(&LevenbergMarquardt::default(), None).unwrap();
     let flagged = plain.solution.outlier_rows();
-    assert!(p.outlier_rows.iter().all(|i| flagged.contains(i)), "{flagged:?} vs {:?}", p.outlier_rows);
+    assert!(
+        p.outlier_rows.iter().all(|i| flagged.contains(i)),
+        "{flagged:?} vs {:?}",
+        p.outlier_rows
+    );
 }
 
 fn message(e: FitError) -> String {
@@ -233,7 +261,10 @@ fn degenerate_spheres_are_named() {
         })
         .collect();
     let m = message(Sphere::new(circle).unwrap().fit(&lm, None).unwrap_err());
-    assert!(m.contains("one plane") && m.contains("[0.000, 0.000, 1.000]"), "{m}");
+    assert!(
+        m.contains("one plane") && m.contains("[0.000, 0.000, 1.000]"),
+        "{m}"
+    );
     let line: Vec<[f64; 3]> = (0..10).map(|i| [i as f64, 2.0 * i as f64, 0.0]).collect();
     let m = message(Sphere::new(line).unwrap().closed_form().unwrap_err());
     assert!(m.contains("one line"), "{m}");
@@ -258,11 +289,19 @@ fn degenerate_pivots_are_named() {
         .map(|i| placed(Vector3::z() * (0.3 * i as f64)))
         .collect();
     let m = message(Pivot::new(one_axis).unwrap().fit(&lm, None).unwrap_err());
-    assert!(m.contains("only about one axis") && m.contains("[0.000, 0.000, 1.000]"), "{m}");
+    assert!(
+        m.contains("only about one axis") && m.contains("[0.000, 0.000, 1.000]"),
+        "{m}"
+    );
     let same = vec![placed(Vector3::x() * 0.2); 5];
     let m = message(Pivot::new(same).unwrap().closed_form().unwrap_err());
     assert!(m.contains("same orientation"), "{m}");
-    let m = message(Pivot::new(vec![placed(Vector3::x())]).unwrap().closed_form().unwrap_err());
+    let m = message(
+        Pivot::new(vec![placed(Vector3::x())])
+            .unwrap()
+            .closed_form()
+            .unwrap_err(),
+    );
     assert!(m.contains("1 arm pose"), "{m}");
 }
 
@@ -271,7 +310,11 @@ fn the_csv_kinds_are_read_and_checked() {
     let dir = std::env::temp_dir().join(format!("nlls-sphere-pivot-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let sphere = dir.join("sphere.csv");
-    std::fs::write(&sphere, "x,y,z\n0.05,0,0\n0,0.05,0\n0,0,0.05\n-0.05,0,0\n0,-0.05,0\n").unwrap();
+    std::fs::write(
+        &sphere,
+        "x,y,z\n0.05,0,0\n0,0.05,0\n0,0,0.05\n-0.05,0,0\n0,-0.05,0\n",
+    )
+    .unwrap();
     let fit = Sphere::from_csv(&sphere)
         .unwrap()
         .fit(&LevenbergMarquardt::default(), None)
@@ -281,7 +324,11 @@ fn the_csv_kinds_are_read_and_checked() {
     let e = Sphere::from_csv(&sphere).unwrap_err();
     assert_eq!(e.line, Some(3), "{e}");
     let pivot = dir.join("pivot.csv");
-    std::fs::write(&pivot, "tx,ty,tz,qw,qx,qy,qz\n0,0,0,1,0,0,0\n0,0,0,0.5,0,0,0\n").unwrap();
+    std::fs::write(
+        &pivot,
+        "tx,ty,tz,qw,qx,qy,qz\n0,0,0,1,0,0,0\n0,0,0,0.5,0,0,0\n",
+    )
+    .unwrap();
     let e = Pivot::from_csv(&pivot).unwrap_err();
     assert_eq!(e.line, Some(3), "{e}");
     assert!(e.to_string().contains("quaternion"), "{e}");

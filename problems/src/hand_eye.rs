@@ -272,7 +272,13 @@ impl HandEye {
                 self.len()
             )));
         }
-        let free = common_axes(self.arm.iter().map(|(r, _)| r));
+        let mut sum = [0.0; 9];
+        for (r, _) in &self.arm {
+            for (s, v) in sum.iter_mut().zip(r) {
+                *s += v;
+            }
+        }
+        let free = common_axes(&Matrix3::from_row_slice(&sum), self.len());
         match free.len() {
             0 => Ok(()),
             3 => Err(FitError::Degenerate(

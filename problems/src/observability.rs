@@ -45,9 +45,7 @@ pub const PLANE_NAMES: [&str; 3] = ["normal tilt 1", "normal tilt 2", "offset"];
 pub const SPHERE_NAMES: [&str; 4] = ["centre x", "centre y", "centre z", "radius"];
 
 /// Coordinates of a pivot calibration.
-pub const PIVOT_NAMES: [&str; 6] = [
-    "h_p x", "h_p y", "h_p z", "arm_p x", "arm_p y", "arm_p z",
-];
+pub const PIVOT_NAMES: [&str; 6] = ["h_p x", "h_p y", "h_p z", "arm_p x", "arm_p y", "arm_p z"];
 
 /// A unit tangent direction as a combination of named coordinates, largest first:
 /// `"h_p z (0.98) + camera translation z (−0.20)"`.
@@ -234,21 +232,14 @@ pub(crate) fn scatter_rank(
     (l.iter().filter(|&&x| x > tol).count(), l, v)
 }
 
-/// The unit axes every rotation of the set leaves alone (rotations row-major): none when
-/// they turn about at least two axes, one when all turn about one axis, three when they are
-/// all the same. Such an axis `a` has `R_i a` the same for every i, so an offset along it in
-/// the rotated frame moves every row as a translation does (hand-eye ver.2's h_p, a pivot's
-/// tip offset).
-pub(crate) fn common_axes<'a>(rotations: impl Iterator<Item = &'a [f64; 9]>) -> Vec<Vector3<f64>> {
-    let (mut sum, mut n) = ([0.0; 9], 0usize);
-    for r in rotations {
-        for (s, v) in sum.iter_mut().zip(r) {
-            *s += v;
-        }
-        n += 1;
-    }
-    let mean = Matrix3::from_row_slice(&sum) / n.max(1) as f64;
-    // Σ (R_i − M)ᵀ(R_i − M) = Σ R_iᵀR_i − n MᵀM = n (I − MᵀM) for rotations: one pass.
+/// The unit axes every rotation of a set leaves alone, from the sum of the `n` rotations:
+/// none when they turn about at least two axes, one when all turn about one axis, three when
+/// they are all the same. Such an axis `a` has `R_i a` the same for every i, so an offset
+/// along it in the rotated frame moves every row as a translation does (hand-eye ver.2's
+/// h_p, a pivot's tip offset).
+pub(crate) fn common_axes(sum: &Matrix3<f64>, n: usize) -> Vec<Vector3<f64>> {
+    let mean = sum / n.max(1) as f64;
+    // Σ (R_i − M)ᵀ(R_i − M) = Σ R_iᵀR_i − n MᵀM = n (I − MᵀM) for rotations.
     let spread = (Matrix3::identity() - mean.transpose() * mean) * n as f64;
     let e = spread.symmetric_eigen();
     let tol = 1e-12 * n as f64;

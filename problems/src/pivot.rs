@@ -45,11 +45,14 @@ use nalgebra::{Isometry3, Matrix3, Vector3};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
+/// A pose as `(armRh row-major, arm_t_h)`.
+type StoredPose = ([f64; 9], [f64; 3]);
+
 /// Arm poses `armTh` of a tool pivoting about a fixed point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pivot {
     /// Per pose: `armRh` row-major (9) and `arm_t_h` (3).
-    arm: Vec<([f64; 9], [f64; 3])>,
+    arm: Vec<StoredPose>,
     /// `1/σ_i` per pose, when the tip's noise is known per row.
     inverse_sigmas: Option<Vec<f64>>,
 }
@@ -73,7 +76,7 @@ impl Pivot {
         Self::from_stored(arm_t_h.iter().map(stored).collect())
     }
 
-    fn from_stored(arm: Vec<([f64; 9], [f64; 3])>) -> Result<Self, DataError> {
+    fn from_stored(arm: Vec<StoredPose>) -> Result<Self, DataError> {
         if arm.is_empty() {
             return Err(DataError::new("no arm poses"));
         }
@@ -121,7 +124,7 @@ impl Pivot {
             columns,
             7,
             |r, _| Ok((read_arm_pose(&r[..7])?, read_sigma(r[7])?)),
-            |part: Vec<(([f64; 9], [f64; 3]), Option<f64>)>| {
+            |part: Vec<(StoredPose, Option<f64>)>| {
                 arm.reserve(part.len());
                 for (a, sigma) in part {
                     arm.push(a);
@@ -151,51 +154,46 @@ impl Pivot {
     pub fn arm_poses(&self) -> Vec<Isometry3<f64>> {
         self.arm
             .iter()
-            .map(|(r, t)| {
-                crate::geometry::params_to_pose(
-                    &[t.as_slice(), r.as_slice()].concat(),
-                )
-            })
+            .map(|(r, t)| crate::geometry::params_to_pose(&[t.as_slice(), r.as_slice()].concat()))
             .collect()
     }
 
     /// Refuses poses that cannot separate the tip from the pivot, naming why.
     fn check_orientations(&self) -> Result<(), FitError> {
-        if self.len() < 2 {
-            return Err(FitError::Degenerate(format!(
-                "{} arm pose: a pivot calibration needs poses rotated about at least two axes",
-                self.len()
-            )));
+        self.moments().check()
+    }
+
+    /// One pass: Σ armRh, Σ (arm_t_h − t0) and Σ armRhᵀ (arm_t_h − t0), with the translations
+    /// taken relative to the first pose's so that far-off poses keep their digits.
+    fn moments(&self) -> Moments {
+        let t0 = Vector3::from(self.arm[0].1);
+        let (mut sum_r, mut sum_t, mut sum_rt) = ([0.0; 9], [0.0; 3], [0.0; 3]);
+        for (r, t) in &self.arm {
+            let t = [t[0] - t0.x, t[1] - t0.y, t[2] - t0.z];
+            for (s, v) in sum_r.iter_mut().zip(r) {
+                *s += v;
+            }
+            for l in 0..3 {
+                sum_t[l] += t[l];
+                sum_rt[l] += r[l] * t[0] + r[3 + l] * t[1] + r[6 + l] * t[2];
+            }
         }
-        let free = common_axes(self.arm.iter().map(|(r, _)| r));
-        match free.len() {
-            0 => Ok(()),
-            3 => Err(FitError::Degenerate(
-                "every pose has the same orientation: the tip offset h_p and the pivot arm_p cannot be separated; tilt the tool about two axes".into(),
-            )),
-            _ => Err(FitError::Degenerate(format!(
-                "the tool rotates only about one axis ({} in the hand frame): h_p along that axis cannot be told from arm_p; tilt it about a second axis",
-                fmt_axis(&free[0])
-            ))),
+        Moments {
+            n: self.len(),
+            t0,
+            sum_r: Matrix3::from_row_slice(&sum_r),
+            sum_t: Vector3::from(sum_t),
+            sum_rt: Vector3::from(sum_rt),
         }
     }
 
     /// The least-squares solution in closed form (the problem is linear; see the module docs).
     pub fn closed_form(&self) -> Result<PivotEstimate, FitError> {
-        self.check_orientations()?;
-        // Translations relative to the first pose's, so that far-off poses keep their digits.
-        let t0 = Vector3::from(self.arm[0].1);
-        let (mut sum_r, mut sum_t, mut sum_rt) = (Matrix3::zeros(), Vector3::zeros(), Vector3::zeros());
-        for (r, t) in &self.arm {
-            let r = Matrix3::from_row_slice(r);
-            let t = Vector3::from(*t) - t0;
-            sum_r += r;
-            sum_t += t;
-            sum_rt += r.tr_mul(&t);
-        }
-        let n = self.len() as f64;
-        let (m, t_mean) = (sum_r / n, sum_t / n);
-        let s = Matrix3::identity() - m.tr_mul(&m);
+        let m = self.moments();
+        m.check()?;
+        let n = m.n as f64;
+        let (mean, t_mean) = (m.sum_r / n, m.sum_t / n);
+        let s = Matrix3::identity() - mean.tr_mul(&mean);
         let h_p = s
             .cholesky()
             .ok_or_else(|| {
@@ -203,10 +201,10 @@ impl Pivot {
                     "the orientations do not separate the tip from the pivot".into(),
                 )
             })?
-            .solve(&(m.tr_mul(&t_mean) - sum_rt / n));
+            .solve(&(mean.tr_mul(&t_mean) - m.sum_rt / n));
         Ok(PivotEstimate {
             h_p,
-            arm_p: t0 + m * h_p + t_mean,
+            arm_p: m.t0 + mean * h_p + t_mean,
         })
     }
 
@@ -251,6 +249,38 @@ impl Pivot {
             solution,
             warnings,
         })
+    }
+}
+
+/// The sums of one pass over the poses.
+struct Moments {
+    n: usize,
+    t0: Vector3<f64>,
+    sum_r: Matrix3<f64>,
+    sum_t: Vector3<f64>,
+    sum_rt: Vector3<f64>,
+}
+
+impl Moments {
+    /// Fewer than 2 poses, one orientation, or rotations about one axis are refused by name.
+    fn check(&self) -> Result<(), FitError> {
+        if self.n < 2 {
+            return Err(FitError::Degenerate(format!(
+                "{} arm pose: a pivot calibration needs poses rotated about at least two axes",
+                self.n
+            )));
+        }
+        let free = common_axes(&self.sum_r, self.n);
+        match free.len() {
+            0 => Ok(()),
+            3 => Err(FitError::Degenerate(
+                "every pose has the same orientation: the tip offset h_p and the pivot arm_p cannot be separated; tilt the tool about two axes".into(),
+            )),
+            _ => Err(FitError::Degenerate(format!(
+                "the tool rotates only about one axis ({} in the hand frame): h_p along that axis cannot be told from arm_p; tilt it about a second axis",
+                fmt_axis(&free[0])
+            ))),
+        }
     }
 }
 
@@ -315,11 +345,7 @@ impl Problem for PivotProblem<'_> {
         let (mut cost, mut wsum, mut sum_r, mut g_h, mut g_a) =
             (0.0, 0.0, [0.0; 9], [0.0; 3], [0.0; 3]);
         let first = blocks.start;
-        for (k, ((rot, t), norm)) in self.data.arm[blocks]
-            .iter()
-            .zip(squared_norms)
-            .enumerate()
-        {
+        for (k, ((rot, t), norm)) in self.data.arm[blocks].iter().zip(squared_norms).enumerate() {
             let w = weight(self.data.inverse_sigmas(), first + k);
             let mut r = [0.0; 3];
             for a in 0..3 {

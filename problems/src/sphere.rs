@@ -34,10 +34,10 @@
 //! ```
 
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
-use crate::observability::{SPHERE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
+use crate::observability::{SPHERE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
 use crate::{Fit, FitError};
-use nalgebra::{Matrix4, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
@@ -140,42 +140,60 @@ impl Sphere {
     /// Refuses data that cannot determine a sphere, naming why: fewer than 4 points, points
     /// that coincide, lie on one line or in one plane.
     fn check_spread(&self) -> Result<(), FitError> {
-        if self.len() < 4 {
-            return Err(FitError::Degenerate(format!(
-                "{} points: a sphere needs at least 4 points not in one plane",
-                self.len()
-            )));
+        self.moments().check()
+    }
+
+    /// One pass over the points for the algebraic fit and the spread check.
+    fn moments(&self) -> Moments {
+        // Relative to the first point, q = p − p0, so that a sphere far from the origin keeps
+        // its digits: Σq, Σqqᵀ (upper triangle), Σ‖q‖²q and Σ‖q‖².
+        let p0 = self.points[0];
+        let (mut s1, mut s2, mut s3, mut s4) = ([0.0; 3], [0.0; 6], [0.0; 3], 0.0);
+        for p in &self.points {
+            let q = [p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]];
+            let qq = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
+            for k in 0..3 {
+                s1[k] += q[k];
+                s3[k] += qq * q[k];
+            }
+            s2[0] += q[0] * q[0];
+            s2[1] += q[0] * q[1];
+            s2[2] += q[0] * q[2];
+            s2[3] += q[1] * q[1];
+            s2[4] += q[1] * q[2];
+            s2[5] += q[2] * q[2];
+            s4 += qq;
         }
-        let (_, scatter, size) = centroid_scatter(&self.points);
-        let (rank, _, v) = scatter_rank(&scatter, size, self.len());
-        match rank {
-            0 => Err(FitError::Degenerate(
-                "all points coincide: a sphere needs at least 4 points not in one plane".into(),
-            )),
-            1 => Err(FitError::Degenerate(format!(
-                "the points lie on one line (direction {}): a sphere needs at least 4 points not in one plane",
-                fmt_axis(&v[2])
-            ))),
-            2 => Err(FitError::Degenerate(format!(
-                "the points lie in one plane (normal {}), on a circle or a flat patch: every sphere through that circle fits, so the centre along the normal and the radius cannot be determined; measure points off the plane",
-                fmt_axis(&v[0])
-            ))),
-            _ => Ok(()),
+        // The scale for "zero spread": the points' distance from the origin plus their RMS
+        // spread (Σ‖q‖² bounds the spread about the centroid).
+        let n = self.len() as f64;
+        let far = p0.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let size = far + (s4 / n).sqrt();
+        Moments {
+            n: self.len(),
+            p0: Vector3::from(p0),
+            s1: Vector3::from(s1),
+            s2: Matrix3::new(
+                s2[0], s2[1], s2[2], s2[1], s2[3], s2[4], s2[2], s2[4], s2[5],
+            ),
+            s3: Vector3::from(s3),
+            s4,
+            size,
         }
     }
 
     /// The algebraic fit: `‖p‖² = 2 c · p + k` by least squares, `r = √(k + ‖c‖²)`.
     pub fn closed_form(&self) -> Result<SphereEstimate, FitError> {
-        self.check_spread()?;
-        // Relative to the first point q = p − p0; rows a = [2q, 1], right-hand side ‖q‖².
-        let p0 = Vector3::from(self.points[0]);
-        let (mut n, mut b) = (Matrix4::<f64>::zeros(), Vector4::<f64>::zeros());
-        for p in &self.points {
-            let q = Vector3::from(*p) - p0;
-            let a = Vector4::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z, 1.0);
-            n += a * a.transpose();
-            b += a * q.norm_squared();
-        }
+        let m = self.moments();
+        m.check()?;
+        // Rows a = [2q, 1], right-hand side ‖q‖²: N = Σ aaᵀ, b = Σ a‖q‖².
+        let mut n = Matrix4::<f64>::zeros();
+        n.fixed_view_mut::<3, 3>(0, 0).copy_from(&(m.s2 * 4.0));
+        n.fixed_view_mut::<3, 1>(0, 3).copy_from(&(m.s1 * 2.0));
+        n.fixed_view_mut::<1, 3>(3, 0)
+            .copy_from(&(m.s1 * 2.0).transpose());
+        n[(3, 3)] = m.n as f64;
+        let b = Vector4::new(2.0 * m.s3.x, 2.0 * m.s3.y, 2.0 * m.s3.z, m.s4);
         // Jacobi scaling, so that the tolerance of the factorization is relative.
         let d = Vector4::from_fn(|i, _| 1.0 / n[(i, i)].sqrt().max(f64::MIN_POSITIVE));
         let scaled = Matrix4::from_fn(|i, j| n[(i, j)] * d[i] * d[j]);
@@ -195,7 +213,7 @@ impl Sphere {
             return Err(degenerate());
         }
         Ok(SphereEstimate {
-            center: p0 + c,
+            center: m.p0 + c,
             radius: r2.sqrt(),
         })
     }
@@ -246,6 +264,46 @@ impl Sphere {
             solution,
             warnings,
         })
+    }
+}
+
+/// The sums of one pass over the points, relative to the first point `p0`.
+struct Moments {
+    n: usize,
+    p0: Vector3<f64>,
+    s1: Vector3<f64>,
+    s2: Matrix3<f64>,
+    s3: Vector3<f64>,
+    s4: f64,
+    size: f64,
+}
+
+impl Moments {
+    /// Fewer than 4 points, or points that coincide, lie on one line or in one plane, are
+    /// refused by name.
+    fn check(&self) -> Result<(), FitError> {
+        if self.n < 4 {
+            return Err(FitError::Degenerate(format!(
+                "{} points: a sphere needs at least 4 points not in one plane",
+                self.n
+            )));
+        }
+        let scatter = self.s2 - self.s1 * self.s1.transpose() / self.n as f64;
+        let (rank, _, v) = scatter_rank(&scatter, self.size, self.n);
+        match rank {
+            0 => Err(FitError::Degenerate(
+                "all points coincide: a sphere needs at least 4 points not in one plane".into(),
+            )),
+            1 => Err(FitError::Degenerate(format!(
+                "the points lie on one line (direction {}): a sphere needs at least 4 points not in one plane",
+                fmt_axis(&v[2])
+            ))),
+            2 => Err(FitError::Degenerate(format!(
+                "the points lie in one plane (normal {}), on a circle or a flat patch: every sphere through that circle fits, so the centre along the normal and the radius cannot be determined; measure points off the plane",
+                fmt_axis(&v[0])
+            ))),
+            _ => Ok(()),
+        }
     }
 }
 

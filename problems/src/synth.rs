@@ -10,8 +10,8 @@
 use crate::hand_eye::{HandEye, HandEyeEstimate};
 use crate::pivot::{Pivot, PivotEstimate};
 use crate::plane::{Plane, PlaneEstimate};
-use crate::sphere::{Sphere, SphereEstimate};
 use crate::registration::Registration;
+use crate::sphere::{Sphere, SphereEstimate};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// A deterministic random generator (SplitMix64).
@@ -294,8 +294,12 @@ pub fn pivot(seed: u64, spec: Spec) -> Synthetic<Pivot, PivotEstimate> {
     for i in 0..spec.n {
         let phi = g.uniform(0.0, std::f64::consts::TAU);
         let axis = Unit::new_normalize(Vector3::new(phi.cos(), phi.sin(), 0.0));
-        let tilt = UnitQuaternion::from_axis_angle(&axis, g.uniform(0.0, spec.max_tilt_deg.to_radians()));
-        let spin = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), g.uniform(-1.0, 1.0) * std::f64::consts::FRAC_PI_2);
+        let tilt =
+            UnitQuaternion::from_axis_angle(&axis, g.uniform(0.0, spec.max_tilt_deg.to_radians()));
+        let spin = UnitQuaternion::from_axis_angle(
+            &Vector3::z_axis(),
+            g.uniform(-1.0, 1.0) * std::f64::consts::FRAC_PI_2,
+        );
         let rotation = tilt * down * spin;
         let mut tip = arm_p + g.gauss3(spec.sigma);
         if g.chance(spec.outliers) {

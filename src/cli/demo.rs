@@ -152,6 +152,55 @@ pub fn run() -> String {
     }
 
     let t = Instant::now();
+    let s = synth::sphere(1, spec);
+    match s.data.fit(&lm, None) {
+        Ok(fit) => {
+            let se = fit
+                .solution
+                .covariance
+                .map(|c| c.std_errors())
+                .unwrap_or(vec![f64::NAN; 4]);
+            out += &line(
+                "sphere, synthetic",
+                format!(
+                    "1000 points on a 60° cap of a 50 mm sphere, 1 mm noise: centre error {:.3} mm (σ {:.3}, {:.3}, {:.3} mm), radius {:.3} ± {:.3} mm",
+                    (fit.estimate.center - s.truth.center).norm() * 1e3,
+                    se[0] * 1e3,
+                    se[1] * 1e3,
+                    se[2] * 1e3,
+                    fit.estimate.radius * 1e3,
+                    se[3] * 1e3
+                ),
+                t.elapsed().as_secs_f64(),
+            );
+        }
+        Err(e) => out += &format!("sphere, synthetic: failed: {e}\n"),
+    }
+
+    let t = Instant::now();
+    let s = synth::pivot(1, Spec::new(30).with_max_tilt_deg(30.0));
+    match s.data.fit(&lm, None) {
+        Ok(fit) => {
+            let se = fit
+                .solution
+                .covariance
+                .map(|c| c.std_errors())
+                .unwrap_or(vec![f64::NAN; 6]);
+            out += &line(
+                "pivot, synthetic",
+                format!(
+                    "30 poses tilted up to 30°, 1 mm noise: tip h_p error {:.3} mm (σ up to {:.3} mm), pivot arm_p error {:.3} mm",
+                    (fit.estimate.h_p - s.truth.h_p).norm() * 1e3,
+                    se[..3].iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
+                    (fit.estimate.arm_p - s.truth.arm_p).norm() * 1e3
+                ),
+                t.elapsed().as_secs_f64(),
+            );
+        }
+        Err(e) => out += &format!("pivot, synthetic: failed: {e}\n"),
+    }
+
+    let t = Instant::now();
     let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, 1);
     let settings = CalibrationSettings::default().with_image_size(truth.image_size);
     match data.calibrate(&lm, &settings) {

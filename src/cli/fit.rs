@@ -1,4 +1,4 @@
-//! `nlls fit registration|hand-eye|plane FILE.csv`: read, start, solve, analyse.
+//! `nlls fit registration|hand-eye|plane|sphere|pivot FILE.csv`: read, start, solve, analyse.
 
 use super::CliError;
 use super::init::InitFile;
@@ -6,8 +6,10 @@ use clap::{Args, ValueEnum};
 use nalgebra::{Isometry3, Vector3};
 use nlls::problems::geometry::Se3Update;
 use nlls::problems::hand_eye::{HandEye, HandEyeEstimate};
+use nlls::problems::pivot::{Pivot, PivotEstimate};
 use nlls::problems::plane::{Plane, PlaneEstimate};
 use nlls::problems::registration::Registration;
+use nlls::problems::sphere::{Sphere, SphereEstimate};
 use nlls::problems::{Fit, FitError};
 use nlls::solvers::IterationRecord;
 use nlls::{
@@ -27,6 +29,11 @@ pub enum Kind {
     HandEye,
     /// `n · p = d` (columns x,y,z, optionally sigma).
     Plane,
+    /// `‖p − c‖ = r`, a sphere's centre and radius (columns x,y,z, optionally sigma).
+    Sphere,
+    /// `armTh · h_p = arm_p`, a tool's tip and its pivot point (columns
+    /// tx,ty,tz,qw,qx,qy,qz, optionally sigma).
+    Pivot,
     /// Camera intrinsics and per-view poses from a planar target (columns view,x,y,z,u,v).
     Camera,
     /// Hand-eye from measured target poses, eye-to-hand or eye-in-hand (--setup; columns
@@ -248,7 +255,7 @@ pub struct FitArgs {
     /// taken as known; without it the noise is estimated from the data.
     #[arg(long, value_parser = super::hand_eye_poses::parse_noise)]
     pub noise: Option<(f64, f64)>,
-    /// registration, hand-eye, plane: take the file's `sigma` column as the true noise, so
+    /// registration, hand-eye, plane, sphere, pivot: take the file's `sigma` column as the true noise, so
     /// the covariance is (JᵀJ)⁻¹ (SciPy's absolute_sigma=True); without it the σ_i are
     /// relative weights and their common scale is estimated from the residuals.
     #[arg(long)]
@@ -271,12 +278,16 @@ pub enum Estimate {
     },
     /// A plane.
     Plane(PlaneEstimate),
+    /// A sphere.
+    Sphere(SphereEstimate),
+    /// A tool tip and its pivot point.
+    Pivot(PivotEstimate),
 }
 
 /// A finished fit, ready to print.
 #[derive(Debug, Clone)]
 pub struct Outcome {
-    /// `registration`, `hand-eye-v1`, `hand-eye-v2` or `plane`.
+    /// `registration`, `hand-eye-v1`, `hand-eye-v2`, `plane`, `sphere` or `pivot`.
     pub problem: &'static str,
     /// Rows.
     pub n: usize,
@@ -617,6 +628,48 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 "plane",
                 data.len(),
                 Estimate::Plane(fit.estimate),
+                fit.solution,
+                fit.warnings,
+                (load_seconds, secs),
+                data.inverse_sigmas().is_some(),
+            ))
+        }
+        Kind::Sphere => {
+            let (data, load_seconds) = load!(Sphere);
+            let start = match init.as_ref() {
+                Some(i) => Some(SphereEstimate {
+                    center: Vector3::from(i.center.ok_or_else(|| missing("center"))?),
+                    radius: i.radius.ok_or_else(|| missing("radius"))?,
+                }),
+                None => None,
+            };
+            let (mut fit, secs): (Fit<SphereEstimate>, f64) = solve!(|s| data.fit(s, start));
+            studentize(&mut fit.solution, &data.problem())?;
+            Ok(outcome(
+                "sphere",
+                data.len(),
+                Estimate::Sphere(fit.estimate),
+                fit.solution,
+                fit.warnings,
+                (load_seconds, secs),
+                data.inverse_sigmas().is_some(),
+            ))
+        }
+        Kind::Pivot => {
+            let (data, load_seconds) = load!(Pivot);
+            let start = match init.as_ref() {
+                Some(i) => Some(PivotEstimate {
+                    h_p: Vector3::from(i.h_p.ok_or_else(|| missing("h_p"))?),
+                    arm_p: Vector3::from(i.arm_p.ok_or_else(|| missing("arm_p"))?),
+                }),
+                None => None,
+            };
+            let (mut fit, secs): (Fit<PivotEstimate>, f64) = solve!(|s| data.fit(s, start));
+            studentize(&mut fit.solution, &data.problem())?;
+            Ok(outcome(
+                "pivot",
+                data.len(),
+                Estimate::Pivot(fit.estimate),
                 fit.solution,
                 fit.warnings,
                 (load_seconds, secs),

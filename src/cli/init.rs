@@ -1,5 +1,6 @@
 //! The init/truth JSON files of the exchange format:
-//! `{"a_T_b"|"c_T_arm": {"t": [x,y,z], "q_wxyz": [w,x,y,z]}, "h_p": [..], "normal": [..], "offset": d}`.
+//! `{"a_T_b"|"c_T_arm": {"t": [x,y,z], "q_wxyz": [w,x,y,z]}, "h_p": [..], "normal": [..], "offset": d}`,
+//! a sphere's `{"center": [..], "radius": r}`, a pivot's `{"h_p": [..], "arm_p": [..]}`.
 
 use super::CliError;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
@@ -34,6 +35,12 @@ pub struct InitFile {
     pub normal: Option<[f64; 3]>,
     /// Plane offset.
     pub offset: Option<f64>,
+    /// Sphere centre.
+    pub center: Option<[f64; 3]>,
+    /// Sphere radius.
+    pub radius: Option<f64>,
+    /// Pivot point in the arm base frame.
+    pub arm_p: Option<[f64; 3]>,
     /// Camera intrinsics (`fx` … `k3`).
     #[serde(default, deserialize_with = "camera_json")]
     pub camera: Option<Intrinsics>,

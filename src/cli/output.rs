@@ -25,6 +25,20 @@ pub enum StdErrors {
         /// Offset, metres.
         offset_m: f64,
     },
+    /// Sphere: the centre's coordinates and the radius (m).
+    Sphere {
+        /// Centre, metres.
+        center: [f64; 3],
+        /// Radius, metres.
+        radius: f64,
+    },
+    /// Pivot: the tip offset and the pivot point (m).
+    Pivot {
+        /// Tip in the hand frame, metres.
+        h_p: [f64; 3],
+        /// Pivot in the arm base frame, metres.
+        arm_p: [f64; 3],
+    },
 }
 
 /// The standard errors of an outcome, if its covariance exists.
@@ -51,6 +65,14 @@ pub fn std_errors(o: &Outcome) -> Option<StdErrors> {
             normal_deg: [se[0].to_degrees(), se[1].to_degrees()],
             offset_m: se[2],
         },
+        Estimate::Sphere(_) => StdErrors::Sphere {
+            center: [se[0], se[1], se[2]],
+            radius: se[3],
+        },
+        Estimate::Pivot(_) => StdErrors::Pivot {
+            h_p: [se[0], se[1], se[2]],
+            arm_p: [se[3], se[4], se[5]],
+        },
     })
 }
 
@@ -72,6 +94,8 @@ fn std_errors_json(s: &Option<StdErrors>) -> Value {
             normal_deg,
             offset_m,
         }) => json!({"normal_deg": normal_deg, "offset_m": offset_m}),
+        Some(StdErrors::Sphere { center, radius }) => json!({"center": center, "radius": radius}),
+        Some(StdErrors::Pivot { h_p, arm_p }) => json!({"h_p": h_p, "arm_p": arm_p}),
     }
 }
 
@@ -87,6 +111,8 @@ pub fn estimate_json(e: &Estimate) -> Value {
             v
         }
         Estimate::Plane(p) => json!({"normal": vec_json(&p.normal), "offset": p.offset}),
+        Estimate::Sphere(e) => json!({"center": vec_json(&e.center), "radius": e.radius}),
+        Estimate::Pivot(e) => json!({"h_p": vec_json(&e.h_p), "arm_p": vec_json(&e.arm_p)}),
     }
 }
 
@@ -231,6 +257,34 @@ pub fn human(o: &Outcome, total_seconds: f64) -> String {
                     normal_deg[0],
                     normal_deg[1],
                     offset_m * 1e3
+                ));
+            }
+        }
+        Estimate::Sphere(e) => {
+            out.push_str(&format!(
+                "sphere ‖p − c‖ = r\n  centre             {}\n  radius             {:.4} mm\n",
+                mm(&e.center),
+                e.radius * 1e3
+            ));
+            if let Some(StdErrors::Sphere { center, radius }) = &se {
+                out.push_str(&format!(
+                    "\nstandard errors\n  centre             {}\n  radius             {:.4} mm\n",
+                    mm(&Vector3::from(*center)),
+                    radius * 1e3
+                ));
+            }
+        }
+        Estimate::Pivot(e) => {
+            out.push_str(&format!(
+                "pivot armTh · h_p = arm_p\n  h_p (tip, hand)    {}\n  arm_p (pivot)      {}\n",
+                mm(&e.h_p),
+                mm(&e.arm_p)
+            ));
+            if let Some(StdErrors::Pivot { h_p, arm_p }) = &se {
+                out.push_str(&format!(
+                    "\nstandard errors\n  h_p                {}\n  arm_p              {}\n",
+                    mm(&Vector3::from(*h_p)),
+                    mm(&Vector3::from(*arm_p))
                 ));
             }
         }
