@@ -13,17 +13,17 @@ use nlls::{GaussNewton, JacobianSource, LevenbergMarquardt, Problem, Solver};
 use std::hint::black_box;
 use std::path::PathBuf;
 
-fn all_blocks<P: Problem>(
-    p: &P,
-    source: JacobianSource,
+/// One pass over every block, the `Linearizer` built outside (evaluation only).
+fn all_blocks(
+    lin: &mut Linearizer<'_>,
+    blocks: usize,
     x: &[f64],
     r: &mut [f64],
     j: &mut [f64],
 ) -> f64 {
-    let mut lin = Linearizer::new(p, source).unwrap();
     lin.prepare(x);
     let mut s = 0.0;
-    for i in 0..p.num_blocks() {
+    for i in 0..blocks {
         lin.linearize(x, i, r, j).unwrap();
         s += j[0];
     }
@@ -40,11 +40,12 @@ fn bench(c: &mut Criterion) {
         JacobianSource::AutoDiff,
         JacobianSource::Numeric,
     ] {
+        let mut lin = Linearizer::new(&p, source).unwrap();
         c.bench_function(&format!("jacobian/Misra1a/{}", source.name()), |b| {
             b.iter(|| {
                 all_blocks(
-                    &p,
-                    source,
+                    &mut lin,
+                    p.num_blocks(),
                     black_box(&misra.certified),
                     &mut r[..1],
                     &mut j[..2],
@@ -75,9 +76,10 @@ fn bench(c: &mut Criterion) {
         JacobianSource::AutoDiff,
         JacobianSource::Numeric,
     ] {
+        let mut lin = Linearizer::new(&rp, source).unwrap();
         c.bench_function(
             &format!("jacobian/pose-block-x1000/{}", source.name()),
-            |b| b.iter(|| all_blocks(&rp, source, black_box(&x), &mut r, &mut j)),
+            |b| b.iter(|| all_blocks(&mut lin, rp.num_blocks(), black_box(&x), &mut r, &mut j)),
         );
     }
 

@@ -1,5 +1,6 @@
 //! Per calibration module: Jacobian analytic vs dual numbers vs central differences (one
-//! linearization pass), and the whole solve GN vs LM, QR vs Cholesky, for n = 10² … 10⁵.
+//! linearization pass, evaluation only), the whole solve GN vs LM, QR vs Cholesky, for
+//! n = 10² … 10⁵, and the sphere and pivot fits against their closed forms.
 //!
 //! `cargo bench --bench modules` (add `-- jacobian/hand_eye_v2` to pick a group). Criterion
 //! prints each time; the autodiff / analytic ratio per module is the ratio of the two
@@ -10,7 +11,7 @@ use nlls::problems::geometry::{Se3Update, pose_to_params};
 use nlls::problems::hand_eye::estimate_to_params;
 use nlls::problems::synth::{self, Spec};
 use nlls::solvers::Linearizer;
-use nlls::{JacobianSource, LinearSolver, Method, Options, Problem};
+use nlls::{JacobianSource, LinearSolver, Manifold, Method, Options, Problem};
 use std::hint::black_box;
 
 const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];
@@ -20,17 +21,32 @@ const SOURCES: [JacobianSource; 3] = [
     JacobianSource::Numeric,
 ];
 
-/// One pass of residual + Jacobian over every block.
-fn pass<P: Problem>(p: &P, source: JacobianSource, x: &[f64]) -> f64 {
-    let mut lin = Linearizer::new(p, source).unwrap();
-    let (mut r, mut j) = (vec![0.0; p.block_size()], vec![0.0; p.block_size() * 9]);
-    lin.prepare(x);
-    let mut s = 0.0;
-    for i in 0..p.num_blocks() {
-        lin.linearize(x, i, &mut r, &mut j).unwrap();
-        s += r[0] + j[0];
+/// Evaluation alone: one pass of residual + Jacobian over every block of `p` at `x`, per
+/// available source, the `Linearizer` built outside the timed closure (as
+/// `nlls bench jacobians` times it): `jacobian/<module>/<source>/<n>`.
+fn bench_sources<P: Problem>(c: &mut Criterion, module: &str, p: &P, x: &[f64]) {
+    let (bs, n) = (p.block_size(), p.manifold().tangent_size());
+    for source in SOURCES {
+        let Ok(mut lin) = Linearizer::new(p, source) else {
+            continue; // no analytic Jacobian
+        };
+        let (mut r, mut j) = (vec![0.0; bs], vec![0.0; bs * n]);
+        let blocks = p.num_blocks();
+        c.bench_function(
+            &format!("jacobian/{module}/{}/{blocks}", source.name()),
+            |b| {
+                b.iter(|| {
+                    lin.prepare(black_box(x));
+                    let mut s = 0.0;
+                    for i in 0..blocks {
+                        lin.linearize(x, i, &mut r, &mut j).unwrap();
+                        s += r[0] + j[0];
+                    }
+                    black_box(s)
+                })
+            },
+        );
     }
-    s
 }
 
 fn jacobians(c: &mut Criterion) {
@@ -38,56 +54,47 @@ fn jacobians(c: &mut Criterion) {
         let reg = synth::registration(1, Spec::new(n));
         let he = synth::hand_eye(1, Spec::new(n));
         let pl = synth::plane(1, Spec::new(n));
-        let x_reg = pose_to_params(&reg.truth);
-        let x_v2 = estimate_to_params(&he.truth);
-        let x_pl = [
+        let sp = synth::sphere(1, Spec::new(n));
+        let pv = synth::pivot(1, Spec::new(n).with_max_tilt_deg(30.0));
+        let v1 = he.data.registration_v1(he.truth.h_p).unwrap();
+        let pl_x = [
             pl.truth.normal.x,
             pl.truth.normal.y,
             pl.truth.normal.z,
             pl.truth.offset,
         ];
-        let v1 = he.data.registration_v1(he.truth.h_p).unwrap();
-        for source in SOURCES {
-            c.bench_function(
-                &format!("jacobian/registration/{}/{n}", source.name()),
-                |b| {
-                    b.iter(|| {
-                        pass(
-                            &reg.data.problem(Se3Update::Lecture),
-                            source,
-                            black_box(&x_reg),
-                        )
-                    })
-                },
-            );
-            c.bench_function(
-                &format!("jacobian/hand_eye_v1/{}/{n}", source.name()),
-                |b| {
-                    b.iter(|| {
-                        pass(
-                            &v1.problem(Se3Update::Lecture),
-                            source,
-                            black_box(&pose_to_params(&he.truth.c_t_arm)),
-                        )
-                    })
-                },
-            );
-            c.bench_function(
-                &format!("jacobian/hand_eye_v2/{}/{n}", source.name()),
-                |b| {
-                    b.iter(|| {
-                        pass(
-                            &he.data.problem_v2(Se3Update::Lecture),
-                            source,
-                            black_box(&x_v2),
-                        )
-                    })
-                },
-            );
-            c.bench_function(&format!("jacobian/plane/{}/{n}", source.name()), |b| {
-                b.iter(|| pass(&pl.data.problem(), source, black_box(&x_pl)))
-            });
-        }
+        let (c_s, h, a) = (sp.truth.center, pv.truth.h_p, pv.truth.arm_p);
+        bench_sources(
+            c,
+            "registration",
+            &reg.data.problem(Se3Update::Lecture),
+            &pose_to_params(&reg.truth),
+        );
+        bench_sources(
+            c,
+            "hand_eye_v1",
+            &v1.problem(Se3Update::Lecture),
+            &pose_to_params(&he.truth.c_t_arm),
+        );
+        bench_sources(
+            c,
+            "hand_eye_v2",
+            &he.data.problem_v2(Se3Update::Lecture),
+            &estimate_to_params(&he.truth),
+        );
+        bench_sources(c, "plane", &pl.data.problem(), &pl_x);
+        bench_sources(
+            c,
+            "sphere",
+            &sp.data.problem(),
+            &[c_s.x, c_s.y, c_s.z, sp.truth.radius],
+        );
+        bench_sources(
+            c,
+            "pivot",
+            &pv.data.problem(),
+            &[h.x, h.y, h.z, a.x, a.y, a.z],
+        );
     }
 }
 

@@ -2,8 +2,11 @@
 """Regenerates the generated sections of BENCHMARKS.md.
 
     python3 scripts/benchmarks.py            # runs `cargo bench --bench blocks`,
-                                             # `--bench bundle_adjustment` and
-                                             # `--bench hand_eye_poses`, then writes
+                                             # `--bench bundle_adjustment`,
+                                             # `--bench hand_eye_poses` and the
+                                             # Jacobian and fit groups of `--bench modules`
+                                             # (with `nlls bench jacobians` on the same
+                                             # kinds of files), then writes
     python3 scripts/benchmarks.py --no-run   # writes from the last criterion results
 
 Each generated section is replaced between its `<!-- generated:NAME -->` and
@@ -118,6 +121,83 @@ def poses_section():
     return "\n".join(out)
 
 
+JACOBIAN_MODULES = ["registration", "hand-eye", "plane", "sphere", "pivot"]
+
+
+def median_of(name):
+    """A criterion median by the bench_function id (slashes become underscores)."""
+    return median_ns(name.replace("/", "_"), "")
+
+
+def tool_jacobians(n=100000):
+    """`nlls bench jacobians --json` on generated files of n rows, per module."""
+    import tempfile
+    out = {}
+    binary = os.path.join(ROOT, "target", "release", "nlls")
+    subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    shared = os.path.join(ROOT, "..", "shared", "bench", "make_datasets.py")
+    with tempfile.TemporaryDirectory() as d:
+        for kind in JACOBIAN_MODULES:
+            stem = kind.replace("-", "_")
+            if kind in ("sphere", "pivot"):
+                cmd = ["python3", os.path.join(HERE, "make_sphere_pivot.py"), "--kind", kind]
+            elif os.path.exists(shared):
+                cmd = ["python3", shared, "--kind", kind]
+            else:
+                continue
+            subprocess.run(cmd + ["--n", str(n), "--seed", "1", "--out", d], check=True,
+                           capture_output=True)
+            r = subprocess.run([binary, "bench", "jacobians", kind,
+                                os.path.join(d, f"{stem}_n{n}_s1.csv"), "--json"],
+                               check=True, capture_output=True, text=True)
+            out[kind] = json.loads(r.stdout)
+    return out
+
+
+def jacobians_section(run_tool=True):
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                            capture_output=True, text=True).stdout.strip()
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    tool = tool_jacobians() if run_tool else {}
+    out = [
+        f"Measured {when} at commit {commit} with `cargo bench --bench modules -- "
+        "'jacobian/.*/100000|fit/'` (criterion medians) and `nlls bench jacobians KIND FILE "
+        "--json` on generated files of 10⁵ rows (`scripts/make_sphere_pivot.py`, "
+        "`shared/bench/make_datasets.py`).",
+        "",
+        "Evaluation only: one residual block's residual and Jacobian, the evaluator built outside",
+        "the timed loop. hand-eye is ver.2.",
+        "",
+        "| module | analytic ns/block | autodiff ns/block | numeric ns/block | autodiff / analytic "
+        "| `nlls bench jacobians` / criterion (analytic, autodiff, numeric) |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for kind in JACOBIAN_MODULES:
+        mod = "hand_eye_v2" if kind == "hand-eye" else kind
+        ns = {s: median_of(f"jacobian/{mod}/{s}/100000") / 1e5
+              for s in ("analytic", "autodiff", "numeric")}
+        ratios = "–"
+        if kind in tool:
+            got = {s["source"]: s["ns_per_block"] for s in tool[kind]["sources"]}
+            ratios = ", ".join(f"{got[s] / ns[s]:.2f}" for s in ("analytic", "autodiff", "numeric"))
+        out.append(f"| {mod} | {ns['analytic']:.1f} | {ns['autodiff']:.1f} | {ns['numeric']:.1f} "
+                   f"| {ns['autodiff'] / ns['analytic']:.2f} | {ratios} |")
+    out += [
+        "",
+        "The sphere and pivot fits (Levenberg-Marquardt from the closed form, with the",
+        "covariance and the outlier test) against their closed forms alone:",
+        "",
+        "| module | rows | closed form | fit | fit / closed form |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    fmt = lambda ns: f"{ns / 1e3:.1f} µs" if ns < 1e6 else f"{ns / 1e6:.2f} ms"
+    for kind in ("sphere", "pivot"):
+        for n in (1000, 100000):
+            c, f = median_of(f"fit/{kind}/closed-form/{n}"), median_of(f"fit/{kind}/lm/{n}")
+            out.append(f"| {kind} | {n} | {fmt(c)} | {fmt(f)} | {f / c:.1f} |")
+    return "\n".join(out)
+
+
 def replace(text, name, body):
     pattern = re.compile(rf"(<!-- generated:{name} -->\n).*?(<!-- end:{name} -->)", re.S)
     return pattern.sub(lambda m: m.group(1) + body + "\n" + m.group(2), text)
@@ -126,7 +206,7 @@ def replace(text, name, body):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--no-run", action="store_true", help="use the last criterion results")
-    ap.add_argument("--only", choices=["blocks", "bal-bench", "hand-eye-poses-bench"],
+    ap.add_argument("--only", choices=["blocks", "bal-bench", "hand-eye-poses-bench", "jacobians"],
                     help="one section (and its bench)")
     args = ap.parse_args()
     if not args.no_run:
@@ -136,6 +216,9 @@ def main():
             subprocess.run(["cargo", "bench", "--bench", "bundle_adjustment"], cwd=ROOT, check=True)
         if args.only in (None, "hand-eye-poses-bench"):
             subprocess.run(["cargo", "bench", "--bench", "hand_eye_poses"], cwd=ROOT, check=True)
+        if args.only in (None, "jacobians"):
+            subprocess.run(["cargo", "bench", "--bench", "modules", "--",
+                            "jacobian/.*/100000|fit/"], cwd=ROOT, check=True)
     path = os.path.join(ROOT, "BENCHMARKS.md")
     with open(path) as f:
         text = f.read()
@@ -145,6 +228,8 @@ def main():
         text = replace(text, "bal-bench", bundle_section())
     if args.only in (None, "hand-eye-poses-bench"):
         text = replace(text, "hand-eye-poses-bench", poses_section())
+    if args.only in (None, "jacobians"):
+        text = replace(text, "jacobians", jacobians_section())
     with open(path, "w") as f:
         f.write(text)
     print(f"wrote {path}")

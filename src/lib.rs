@@ -28,6 +28,10 @@ pub use nlls_solvers::{
     Report, Residual, ResidualBlockId, Scalar, Solution, Solver, Subset, Termination, Weight,
     check_block_jacobians, check_jacobians,
 };
+pub use nlls_solvers::{
+    DISAGREEMENT_TOLERANCE, JacobianComparison, SourceComparison, Unknown, compare_block_jacobians,
+    compare_jacobians,
+};
 
 pub mod nist;
 

@@ -30,6 +30,10 @@ enum Command {
     Demo,
     /// Fit a measurement file: the transform, how sure it is, which rows are bad.
     Fit(Box<FitArgs>),
+    /// Measure: `nlls bench jacobians KIND FILE` times every Jacobian source of a module on a
+    /// file and checks each against dual numbers.
+    #[command(subcommand)]
+    Bench(BenchCommand),
     /// Solve every NIST StRD problem in DIR from both starts and score the answers (LRE).
     Nist {
         /// Folder with the NIST `.dat` files.
@@ -43,6 +47,13 @@ enum Command {
     },
 }
 
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Every Jacobian source (analytic, autodiff, numeric) of a module's problem at its start:
+    /// time per residual block and the largest difference from autodiff, per unknown.
+    Jacobians(cli::bench::JacobianArgs),
+}
+
 fn main() -> ExitCode {
     let start = Instant::now();
     let cli = Cli::parse();
@@ -52,6 +63,13 @@ fn main() -> ExitCode {
             Ok(())
         }
         Some(Command::Fit(args)) => fit(&args, start),
+        Some(Command::Bench(BenchCommand::Jacobians(args))) => cli::bench::run(&args).map(|o| {
+            if args.json {
+                println!("{}", o.json());
+            } else {
+                print!("{}", o.human());
+            }
+        }),
         Some(Command::Nist { dir, json, solver }) => run_nist(&dir, json, solver),
     };
     match result {

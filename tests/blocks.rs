@@ -940,3 +940,77 @@ fn known_sigma_covariance_matches_the_spread_and_ignores_the_residual_scale() {
     let (sd, estimated) = spread(3.0, false);
     assert!((estimated / sd - 1.0).abs() < 0.15, "{estimated} vs {sd}");
 }
+
+/// `compare_block_jacobians` names the parameter block and coordinate of a deliberately wrong
+/// analytic column, and passes a right one.
+#[test]
+fn the_comparison_names_a_wrong_column_of_a_block_cost() {
+    use nlls::{AutoDiff, BlockProblem, Cost, EvalError, PlusJacobians, Residual, Scalar};
+    /// r = a0 · sin(b0) + a1 − y, over blocks a (2) and b (1).
+    struct Model(f64);
+    impl Residual for Model {
+        fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+            r[0] = p[0][0] * p[1][0].sin() + p[0][1] - self.0;
+            Ok(())
+        }
+    }
+    /// The closed form, with ∂r/∂b0 wrong when `wrong` (sin instead of cos).
+    struct Analytic(f64, bool);
+    impl Cost for Analytic {
+        fn num_residuals(&self) -> usize {
+            1
+        }
+        fn evaluate(&self, p: &[&[f64]], r: &mut [f64]) -> Result<(), EvalError> {
+            r[0] = p[0][0] * p[1][0].sin() + p[0][1] - self.0;
+            Ok(())
+        }
+        fn linearize(
+            &self,
+            p: &[&[f64]],
+            _: &PlusJacobians<'_>,
+            r: &mut [f64],
+            j: &mut [f64],
+        ) -> Result<(), EvalError> {
+            self.evaluate(p, r)?;
+            let b = p[1][0];
+            j[0] = b.sin();
+            j[1] = 1.0;
+            j[2] = p[0][0] * if self.1 { b.sin() } else { b.cos() };
+            Ok(())
+        }
+    }
+    fn build<C: Cost + 'static>(cost: impl Fn(f64) -> C) -> BlockProblem {
+        let mut p = BlockProblem::new();
+        let a = p
+            .add_parameter_block(&[2.0, 0.5], Euclidean::new(2))
+            .unwrap();
+        for i in 0..20 {
+            let b = p
+                .add_parameter_block(&[0.1 * i as f64], Euclidean::new(1))
+                .unwrap();
+            p.add_residual_block(cost(i as f64 * 0.05), &[a, b])
+                .unwrap();
+        }
+        p
+    }
+    let ad = build(|y| AutoDiff::<_, 1, 3>::new(Model(y)));
+    let right = build(|y| Analytic(y, false));
+    let wrong = build(|y| Analytic(y, true));
+    let c = nlls::compare_block_jacobians(&[
+        ("autodiff", &ad),
+        ("analytic", &right),
+        ("wrong", &wrong),
+    ])
+    .unwrap();
+    assert!(c.source("analytic").unwrap().disagreeing.is_empty(), "{c}");
+    let w = c.source("wrong").unwrap();
+    // Every b block's only coordinate is wrong; a is right.
+    assert!(!w.disagreeing.is_empty(), "{c}");
+    assert!(
+        w.disagreeing
+            .iter()
+            .all(|(u, _)| u.block >= 1 && u.coordinate == 0),
+        "{c}"
+    );
+    assert!(c.sources.iter().all(|s| s.ns_per_block > 0.0));
+}

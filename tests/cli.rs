@@ -1066,3 +1066,51 @@ fn sphere_and_pivot_json_has_the_truth_keys_and_feeds_back_as_init() {
     assert!(err.contains("one plane"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `nlls bench jacobians`: every source timed and compared with autodiff, the unknowns named
+/// by the module's coordinates; ver.1 with --marker; camera refused with the covered kinds.
+#[test]
+fn bench_jacobians_compares_every_source_of_a_module() {
+    let dir = temp_dir("bench-jacobians");
+    let file = dir.join("hand_eye.csv");
+    let s = write_hand_eye(&file, 4, 300);
+    let v = json_of(&nlls(&[
+        "bench",
+        "jacobians",
+        "hand-eye",
+        file.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(v["problem"], "hand-eye-v2");
+    assert_eq!(v["residual_blocks"], 300);
+    assert_eq!(v["all_agree"], true, "{v}");
+    let names: Vec<&str> = v["sources"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["source"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["autodiff", "analytic", "numeric"]);
+    for src in v["sources"].as_array().unwrap() {
+        assert!(src["ns_per_block"].as_f64().unwrap() > 0.0, "{v}");
+        assert!(src["max_relative_error"].as_f64().unwrap() < 1e-6, "{v}");
+    }
+    let h_p = s.truth.h_p;
+    let marker = format!("{},{},{}", h_p.x, h_p.y, h_p.z);
+    let v = json_of(&nlls(&[
+        "bench",
+        "jacobians",
+        "hand-eye",
+        file.to_str().unwrap(),
+        "--marker",
+        &marker,
+        "--json",
+    ]));
+    assert_eq!(v["problem"], "hand-eye-v1");
+    let out = nlls(&["bench", "jacobians", "hand-eye", file.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("analytic: agrees with autodiff"), "{text}");
+    let out = nlls(&["bench", "jacobians", "camera", file.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}

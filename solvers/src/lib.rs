@@ -46,6 +46,7 @@ mod analysis;
 pub mod blocks;
 mod checker;
 mod chi2;
+mod compare;
 mod error;
 mod gauss_newton;
 mod jacobian;
@@ -73,6 +74,10 @@ pub use blocks::{
 };
 pub use checker::{JacobianCheck, check_jacobians};
 pub use chi2::{chi2_quantile, chi2_tail};
+pub use compare::{
+    DISAGREEMENT_TOLERANCE, JacobianComparison, MAX_COMPARED_BLOCKS, MAX_TIMED_BLOCKS,
+    SourceComparison, Unknown, compare_block_jacobians, compare_jacobians,
+};
 pub use error::{BuildError, Error, EvalError};
 pub use gauss_newton::GaussNewton;
 pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT};

@@ -1,6 +1,7 @@
 //! The `nlls` command line: argument types, fits of measurement files, output, reports, demo.
 
 pub mod bal;
+pub mod bench;
 pub mod camera;
 pub mod demo;
 pub mod fit;

@@ -109,7 +109,7 @@ pub fn check_block_jacobians(a: &BlockProblem, b: &BlockProblem) -> Result<Jacob
 
 /// The two problems have the same parameter blocks (sizes and values) and the same residual
 /// blocks over them.
-fn same_structure(a: &BlockProblem, b: &BlockProblem) -> Result<(), Error> {
+pub(crate) fn same_structure(a: &BlockProblem, b: &BlockProblem) -> Result<(), Error> {
     let differ = |what: &str| {
         Err(Error::InvalidOptions(format!(
             "check_block_jacobians compares two problems of the same structure: {what} differ"

@@ -50,7 +50,7 @@
 //! }
 //! ```
 
-mod check;
+pub(crate) mod check;
 mod cost;
 mod covariance;
 mod dyn_manifold;

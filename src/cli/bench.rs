@@ -1,0 +1,253 @@
+//! `nlls bench jacobians KIND FILE`: every Jacobian source of a module's problem on a file,
+//! timed per residual block and checked against dual numbers ([`nlls::compare_jacobians`]).
+
+use super::CliError;
+use super::fit::{Kind, parse_vector};
+use clap::Args;
+use nalgebra::Vector3;
+use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleSettings};
+use nlls::problems::geometry::{Se3Update, pose_to_params};
+use nlls::problems::hand_eye::{HandEye, estimate_to_params};
+use nlls::problems::observability::{
+    HAND_EYE_V2_NAMES, PIVOT_NAMES, PLANE_NAMES, POSE_NAMES, SPHERE_NAMES,
+};
+use nlls::problems::pivot::Pivot;
+use nlls::problems::plane::Plane;
+use nlls::problems::registration::Registration;
+use nlls::problems::sphere::Sphere;
+use nlls::problems::{FitError, io::DataError};
+use nlls::{JacobianComparison, compare_block_jacobians, compare_jacobians};
+use serde_json::{Value, json};
+use std::path::PathBuf;
+
+/// The options of `nlls bench jacobians`.
+#[derive(Debug, Clone, Args)]
+pub struct JacobianArgs {
+    /// The problem module (registration, hand-eye, plane, sphere, pivot, bal).
+    #[arg(value_enum)]
+    pub kind: Kind,
+    /// The measurement file.
+    pub file: PathBuf,
+    /// hand-eye: the known marker offset h_p (ver.1); without it ver.2.
+    #[arg(long, value_parser = parse_vector, allow_hyphen_values = true)]
+    pub marker: Option<[f64; 3]>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A comparison with the names of the unknowns (for the one-block problems).
+pub struct JacobianOutcome {
+    /// `registration`, `hand-eye-v1`, …
+    pub problem: &'static str,
+    /// The comparison.
+    pub comparison: JacobianComparison,
+    /// Tangent coordinate names, when the problem has one parameter block.
+    pub names: Option<&'static [&'static str]>,
+    /// Where the Jacobians were taken.
+    pub point: &'static str,
+}
+
+fn data_err(e: DataError) -> CliError {
+    CliError::BadInput(e.to_string())
+}
+
+fn fit_err(e: FitError) -> CliError {
+    super::fit::map_fit_error(e, None)
+}
+
+fn solve_err(e: nlls::Error) -> CliError {
+    CliError::Failed(e.to_string())
+}
+
+/// Reads the file, builds the module's start and compares the Jacobian sources there.
+pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
+    if args.marker.is_some() && args.kind != Kind::HandEye {
+        return Err(CliError::BadInput(
+            "--marker applies to hand-eye only".into(),
+        ));
+    }
+    let start = "the module's closed-form start";
+    let (problem, comparison, names): (_, _, &'static [&'static str]) = match args.kind {
+        Kind::Registration => {
+            let data = Registration::from_csv(&args.file).map_err(data_err)?;
+            let x = pose_to_params(&data.kabsch().map_err(fit_err)?);
+            let c = compare_jacobians(&data.problem(Se3Update::Lecture), &x).map_err(solve_err)?;
+            ("registration", c, &POSE_NAMES)
+        }
+        Kind::HandEye => {
+            let data = HandEye::from_csv(&args.file).map_err(data_err)?;
+            match args.marker {
+                Some(m) => {
+                    let v1 = data.registration_v1(Vector3::from(m)).map_err(data_err)?;
+                    let x = pose_to_params(&v1.kabsch().map_err(fit_err)?);
+                    let c = compare_jacobians(&v1.problem(Se3Update::Lecture), &x)
+                        .map_err(solve_err)?;
+                    ("hand-eye-v1", c, &POSE_NAMES)
+                }
+                None => {
+                    let x = estimate_to_params(&data.linear_v2().map_err(fit_err)?);
+                    let c = compare_jacobians(&data.problem_v2(Se3Update::Lecture), &x)
+                        .map_err(solve_err)?;
+                    ("hand-eye-v2", c, &HAND_EYE_V2_NAMES)
+                }
+            }
+        }
+        Kind::Plane => {
+            let data = Plane::from_csv(&args.file).map_err(data_err)?;
+            let e = data.closed_form().map_err(fit_err)?;
+            let x = [e.normal.x, e.normal.y, e.normal.z, e.offset];
+            let c = compare_jacobians(&data.problem(), &x).map_err(solve_err)?;
+            ("plane", c, &PLANE_NAMES)
+        }
+        Kind::Sphere => {
+            let data = Sphere::from_csv(&args.file).map_err(data_err)?;
+            let e = data.closed_form().map_err(fit_err)?;
+            let x = [e.center.x, e.center.y, e.center.z, e.radius];
+            let c = compare_jacobians(&data.problem(), &x).map_err(solve_err)?;
+            ("sphere", c, &SPHERE_NAMES)
+        }
+        Kind::Pivot => {
+            let data = Pivot::from_csv(&args.file).map_err(data_err)?;
+            let e = data.closed_form().map_err(fit_err)?;
+            let x = [e.h_p.x, e.h_p.y, e.h_p.z, e.arm_p.x, e.arm_p.y, e.arm_p.z];
+            let c = compare_jacobians(&data.problem(), &x).map_err(solve_err)?;
+            ("pivot", c, &PIVOT_NAMES)
+        }
+        Kind::Bal => {
+            let data = BalProblem::read(&args.file).map_err(data_err)?;
+            let build = |jacobian| {
+                data.block_problem(&BundleSettings {
+                    jacobian,
+                    ..BundleSettings::default()
+                })
+                .map_err(|e| CliError::BadInput(e.to_string()))
+            };
+            let (ad, an) = (build(BalJacobian::AutoDiff)?, build(BalJacobian::Analytic)?);
+            let c =
+                compare_block_jacobians(&[("autodiff", &ad.problem), ("analytic", &an.problem)])
+                    .map_err(solve_err)?;
+            return Ok(JacobianOutcome {
+                problem: "bal",
+                comparison: c,
+                names: None,
+                point: "the file's cameras and points",
+            });
+        }
+        Kind::Camera | Kind::HandEyePoses => {
+            return Err(CliError::BadInput(
+                "bench jacobians covers registration, hand-eye, plane, sphere, pivot and bal"
+                    .into(),
+            ));
+        }
+    };
+    Ok(JacobianOutcome {
+        problem,
+        comparison,
+        names: Some(names),
+        point: start,
+    })
+}
+
+impl JacobianOutcome {
+    /// The unknown's name: the module's coordinate name, or `block.coordinate`.
+    fn name(&self, u: &nlls::Unknown) -> String {
+        match self.names {
+            Some(n) if u.block == 0 && u.coordinate < n.len() => n[u.coordinate].to_string(),
+            _ => format!("block {} coordinate {}", u.block, u.coordinate),
+        }
+    }
+
+    /// The `--json` object.
+    pub fn json(&self) -> Value {
+        let c = &self.comparison;
+        let sources: Vec<Value> = c
+            .sources
+            .iter()
+            .map(|s| {
+                json!({
+                    "source": s.name,
+                    "ns_per_block": s.ns_per_block,
+                    "ratio_to_reference": s.ns_per_block / c.sources[0].ns_per_block,
+                    "timing_spread": s.timing_spread,
+                    "max_absolute_error": s.max_absolute_error,
+                    "max_relative_error": s.max_relative_error,
+                    "worst": s.worst.map(|(b, r, u)| json!({
+                        "residual_block": b, "row": r, "unknown": self.name(&u)
+                    })),
+                    "disagreeing": s.disagreeing.iter().map(|(u, e)| json!({
+                        "unknown": self.name(u), "parameter_block": u.block,
+                        "coordinate": u.coordinate, "relative_error": e
+                    })).collect::<Vec<_>>(),
+                    "compared_blocks": s.compared_blocks,
+                })
+            })
+            .collect();
+        json!({
+            "problem": self.problem,
+            "residual_blocks": c.blocks,
+            "reference": c.reference,
+            "point": self.point,
+            "disagreement_tolerance": nlls::DISAGREEMENT_TOLERANCE,
+            "all_agree": c.all_agree(),
+            "sources": sources,
+        })
+    }
+
+    /// The human table.
+    pub fn human(&self) -> String {
+        let c = &self.comparison;
+        let mut out = format!(
+            "{}: {} residual blocks, Jacobians at {}; reference {}\n\n{:<10} {:>11} {:>8} {:>12} {:>12}\n",
+            self.problem,
+            c.blocks,
+            self.point,
+            c.reference,
+            "source",
+            "ns/block",
+            "vs ref",
+            "max abs err",
+            "max rel err"
+        );
+        for s in &c.sources {
+            out += &format!(
+                "{:<10} {:>11.1} {:>7.2}x {:>12.2e} {:>12.2e}\n",
+                s.name,
+                s.ns_per_block,
+                s.ns_per_block / c.sources[0].ns_per_block,
+                s.max_absolute_error,
+                s.max_relative_error
+            );
+        }
+        out += "\n";
+        for s in &c.sources[1..] {
+            if s.disagreeing.is_empty() {
+                out += &format!(
+                    "{}: agrees with {} (every column within {:e})\n",
+                    s.name,
+                    c.reference,
+                    nlls::DISAGREEMENT_TOLERANCE
+                );
+            } else {
+                let list: Vec<String> = s
+                    .disagreeing
+                    .iter()
+                    .map(|(u, e)| format!("{} ({e:.1e})", self.name(u)))
+                    .collect();
+                out += &format!(
+                    "{}: DISAGREES with {} on {}\n",
+                    s.name,
+                    c.reference,
+                    list.join(", ")
+                );
+                if let Some((b, r, u)) = s.worst {
+                    out += &format!(
+                        "  worst at residual block {b}, row {r}, {}\n",
+                        self.name(&u)
+                    );
+                }
+            }
+        }
+        out
+    }
+}
