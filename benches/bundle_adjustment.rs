@@ -65,5 +65,35 @@ fn bundle(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bundle);
+/// Evaluation alone: every observation's residual and Jacobian once, through the block
+/// problem's evaluator built outside the timed closure (as `nlls bench jacobians bal` times
+/// it): `jacobian/bal/<source>/<observations>`.
+fn evaluation(c: &mut Criterion) {
+    let (_, start) = BalProblem::synthetic(49, 7776, 4, 0.5, 1);
+    for (name, jacobian) in [
+        ("analytic", BalJacobian::Analytic),
+        ("autodiff", BalJacobian::AutoDiff),
+    ] {
+        let blocks = start
+            .block_problem(&BundleSettings {
+                jacobian,
+                ..BundleSettings::default()
+            })
+            .unwrap();
+        let eval = blocks.problem.evaluator();
+        let n = eval.num_residual_blocks();
+        let (mut r, mut j) = ([0.0; 2], [0.0; 2 * 12]);
+        c.bench_function(&format!("jacobian/bal/{name}/{n}"), |b| {
+            b.iter(|| {
+                let mut s = 0.0;
+                for i in 0..n {
+                    s += eval.linearize(i, &mut r, &mut j).unwrap();
+                }
+                black_box(s)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bundle, evaluation);
 criterion_main!(benches);

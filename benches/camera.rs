@@ -62,5 +62,31 @@ fn camera(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, camera);
+/// Evaluation alone: every corner's residual and Jacobian once at Zhang's start, through the
+/// block problem's evaluator built outside the timed closure (as `nlls bench jacobians
+/// camera` times it): `jacobian/camera/<source>/<corners>`.
+fn evaluation(c: &mut Criterion) {
+    let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, 1);
+    for (name, analytic) in [("analytic", true), ("autodiff", false)] {
+        let settings = CalibrationSettings {
+            analytic,
+            ..CalibrationSettings::default().with_image_size(truth.image_size)
+        };
+        let blocks = data.block_problem(&settings).unwrap();
+        let eval = blocks.problem.evaluator();
+        let n = eval.num_residual_blocks();
+        let (mut r, mut j) = ([0.0; 2], [0.0; 2 * 15]);
+        c.bench_function(&format!("jacobian/camera/{name}/{n}"), |b| {
+            b.iter(|| {
+                let mut s = 0.0;
+                for i in 0..n {
+                    s += eval.linearize(i, &mut r, &mut j).unwrap();
+                }
+                black_box(s)
+            })
+        });
+    }
+}
+
+criterion_group!(benches, camera, evaluation);
 criterion_main!(benches);

@@ -70,7 +70,8 @@ mod subset;
 pub use analysis::{Conditioning, Covariance};
 pub use blocks::{
     AutoDiff, BlockCovariance, BlockProblem, Cost, DENSE_ANALYSIS_MAX, Numeric, ParameterBlockId,
-    PlusJacobians, Residual, ResidualBlockId, Weight, check_block_jacobians,
+    PlusJacobians, Residual, ResidualBlockEvaluator, ResidualBlockId, Weight,
+    check_block_jacobians,
 };
 pub use checker::{JacobianCheck, check_jacobians};
 pub use chi2::{chi2_quantile, chi2_tail};

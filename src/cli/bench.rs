@@ -6,6 +6,7 @@ use super::fit::{Kind, parse_vector};
 use clap::Args;
 use nalgebra::Vector3;
 use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleSettings};
+use nlls::problems::camera::{CalibrationSettings, CameraData};
 use nlls::problems::geometry::{Se3Update, pose_to_params};
 use nlls::problems::hand_eye::{HandEye, estimate_to_params};
 use nlls::problems::observability::{
@@ -23,7 +24,7 @@ use std::path::PathBuf;
 /// The options of `nlls bench jacobians`.
 #[derive(Debug, Clone, Args)]
 pub struct JacobianArgs {
-    /// The problem module (registration, hand-eye, plane, sphere, pivot, bal).
+    /// The problem module (registration, hand-eye, plane, sphere, pivot, camera, bal).
     #[arg(value_enum)]
     pub kind: Kind,
     /// The measurement file.
@@ -31,6 +32,9 @@ pub struct JacobianArgs {
     /// hand-eye: the known marker offset h_p (ver.1); without it ver.2.
     #[arg(long, value_parser = parse_vector, allow_hyphen_values = true)]
     pub marker: Option<[f64; 3]>,
+    /// camera: the image size WxH in pixels (the start's principal point is its centre).
+    #[arg(long, value_parser = super::camera::parse_image_size)]
+    pub image_size: Option<[u32; 2]>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -42,7 +46,9 @@ pub struct JacobianOutcome {
     pub problem: &'static str,
     /// The comparison.
     pub comparison: JacobianComparison,
-    /// Tangent coordinate names, when the problem has one parameter block.
+    /// Tangent coordinate names, when the problem has one parameter block (block problems
+    /// name an unknown by its parameter block and coordinate: for camera block 0 is the
+    /// intrinsics, then one pose per view; for bal the cameras, then the points).
     pub names: Option<&'static [&'static str]>,
     /// Where the Jacobians were taken.
     pub point: &'static str,
@@ -134,10 +140,32 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
                 point: "the file's cameras and points",
             });
         }
-        Kind::Camera | Kind::HandEyePoses => {
+        Kind::Camera => {
+            let data = CameraData::from_csv(&args.file).map_err(data_err)?;
+            let build = |analytic| {
+                data.block_problem(&CalibrationSettings {
+                    image_size: args.image_size,
+                    analytic,
+                    ..CalibrationSettings::default()
+                })
+                .map_err(fit_err)
+            };
+            let (ad, an) = (build(false)?, build(true)?);
+            let c =
+                compare_block_jacobians(&[("autodiff", &ad.problem), ("analytic", &an.problem)])
+                    .map_err(solve_err)?;
+            return Ok(JacobianOutcome {
+                problem: "camera",
+                comparison: c,
+                names: None,
+                point: "Zhang's closed-form start",
+            });
+        }
+        Kind::HandEyePoses => {
             return Err(CliError::BadInput(
-                "bench jacobians covers registration, hand-eye, plane, sphere, pivot and bal"
-                    .into(),
+                "bench jacobians covers registration, hand-eye, plane, sphere, pivot, camera and \
+                 bal"
+                .into(),
             ));
         }
     };

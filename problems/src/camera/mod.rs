@@ -42,7 +42,8 @@ use crate::geometry::{Se3, params_to_pose, pose_to_params};
 use crate::io::DataError;
 use nalgebra::{Isometry3, Point3, Vector3};
 use nlls_solvers::{
-    AutoDiff, BlockProblem, Cost, Euclidean, Loss, Solution, Solver, Subset, chi2_tail,
+    AutoDiff, BlockProblem, Cost, Euclidean, Loss, ParameterBlockId, Solution, Solver, Subset,
+    chi2_tail,
 };
 use zhang::{PlanarView, StartError};
 
@@ -135,6 +136,22 @@ impl CalibrationSettings {
         }
         Ok(self)
     }
+}
+
+/// A calibration as a block problem ([`CameraData::block_problem`]).
+pub struct CameraBlocks {
+    /// The problem at its start.
+    pub problem: BlockProblem,
+    /// The intrinsics block (`fx, fy, cx, cy, k1, k2, p1, p2, k3`).
+    pub intrinsics: ParameterBlockId,
+    /// One `cTt` block per view, in view order.
+    pub poses: Vec<ParameterBlockId>,
+    /// The start's intrinsics.
+    pub start: Intrinsics,
+    /// `fx / fy` held at this value (`fx` then follows `fy`), when the aspect ratio is fixed.
+    pub aspect: Option<f64>,
+    /// The intrinsics estimated, by index in [`INTRINSIC_NAMES`] order.
+    pub free: Vec<usize>,
 }
 
 /// The result of a calibration.
@@ -275,20 +292,15 @@ impl CameraData {
         }
     }
 
-    /// Calibrates: the closed-form start, then `solver` over the intrinsics and the poses.
-    ///
-    /// From the closed-form start the Gauss-Newton model holds at once: a Levenberg-Marquardt
-    /// solver with `initial_damping: 1e-8` (as `nlls fit camera`) takes 4 iterations where the
-    /// default 1e-4 takes 7, to the same minimum (`cargo bench --bench camera` prints both).
+    /// The calibration as a [`BlockProblem`] at the closed-form start (or the settings'
+    /// start): the intrinsics block (a [`Subset`] when some are held) and one SE(3) pose block
+    /// per view, one residual block per corner with the settings' Jacobian and loss, the poses
+    /// in the Schur elimination group. [`CameraData::calibrate`] solves it; a tool can also
+    /// evaluate it, e.g. `compare_block_jacobians` of the analytic and the dual-number costs.
     ///
     /// # Errors
-    /// A degenerate view or set of views ([`FitError::Degenerate`], naming them), a held
-    /// intrinsic list that leaves nothing to estimate with no redundancy, or a failed solve.
-    pub fn calibrate(
-        &self,
-        solver: &impl Solver,
-        settings: &CalibrationSettings,
-    ) -> Result<CameraFit, FitError> {
+    /// As [`CameraData::calibrate`], before the solve.
+    pub fn block_problem(&self, settings: &CalibrationSettings) -> Result<CameraBlocks, FitError> {
         let (start, poses) = self.closed_form(settings)?;
         let aspect = settings.fix_aspect_ratio.then(|| start.fx / start.fy);
         let mut fixed = settings.fixed;
@@ -334,6 +346,39 @@ impl CameraData {
         problem
             .set_elimination_group(Some(&pose_blocks))
             .map_err(build_error)?;
+        Ok(CameraBlocks {
+            problem,
+            intrinsics: k_block,
+            poses: pose_blocks,
+            start,
+            aspect,
+            free,
+        })
+    }
+
+    /// Calibrates: the closed-form start, then `solver` over the intrinsics and the poses.
+    ///
+    /// From the closed-form start the Gauss-Newton model holds at once: a Levenberg-Marquardt
+    /// solver with `initial_damping: 1e-8` (as `nlls fit camera`) takes 4 iterations where the
+    /// default 1e-4 takes 7, to the same minimum (`cargo bench --bench camera` prints both).
+    ///
+    /// # Errors
+    /// A degenerate view or set of views ([`FitError::Degenerate`], naming them), a held
+    /// intrinsic list that leaves nothing to estimate with no redundancy, or a failed solve.
+    pub fn calibrate(
+        &self,
+        solver: &impl Solver,
+        settings: &CalibrationSettings,
+    ) -> Result<CameraFit, FitError> {
+        let CameraBlocks {
+            mut problem,
+            intrinsics: k_block,
+            poses: pose_blocks,
+            start,
+            aspect,
+            free,
+        } = self.block_problem(settings)?;
+        let n_free = free.len();
         // Only the intrinsics' covariance is reported: from the Schur complement below.
         problem.set_dense_analysis(false);
         let solution = solver.solve_blocks(&mut problem)?;

@@ -713,7 +713,67 @@ impl<'p> BlockEvaluator<'p> {
     }
 }
 
+/// Residual blocks of a [`BlockProblem`] evaluated one at a time at its current values, for
+/// tools and custom loops (Jacobian benchmarks): set up once (the layout, the manifolds'
+/// plus-Jacobians), then each [`linearize`](Self::linearize) is what a solver's pass pays per
+/// block. From [`BlockProblem::evaluator`].
+///
+/// ```
+/// use nlls_solvers::{AutoDiff, BlockProblem, Euclidean, EvalError, Residual, Scalar};
+/// struct Offset(f64);
+/// impl Residual for Offset {
+///     fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+///         r[0] = b[0][0] * b[0][0] - self.0;
+///         Ok(())
+///     }
+/// }
+/// let mut p = BlockProblem::new();
+/// let x = p.add_parameter_block(&[3.0], Euclidean::new(1)).unwrap();
+/// p.add_residual_block(AutoDiff::<_, 1, 1>::new(Offset(1.0)), &[x]).unwrap();
+/// let eval = p.evaluator();
+/// let (mut r, mut j) = ([0.0], [0.0]);
+/// eval.linearize(0, &mut r, &mut j).unwrap();
+/// assert_eq!((r[0], j[0]), (8.0, 6.0));
+/// ```
+pub struct ResidualBlockEvaluator<'p>(BlockEvaluator<'p>);
+
+impl ResidualBlockEvaluator<'_> {
+    /// Number of residual blocks.
+    pub fn num_residual_blocks(&self) -> usize {
+        self.0.layout().num_residual_blocks()
+    }
+
+    /// Residuals of residual block `index` (its position in the order of addition).
+    pub fn num_residuals(&self, index: usize) -> usize {
+        self.0.layout().rows(index).len()
+    }
+
+    /// Jacobian columns of residual block `index`: its parameter blocks' tangent sizes summed.
+    pub fn num_columns(&self, index: usize) -> usize {
+        self.0.layout().columns(index)
+    }
+
+    /// Residuals and Jacobian (row-major, `num_residuals × num_columns`) of residual block
+    /// `index`, weighted, no loss; returns the squared norm of the weighted residual.
+    ///
+    /// # Panics
+    /// If `index` is out of range or the buffers are shorter than the block's sizes.
+    pub fn linearize(
+        &self,
+        index: usize,
+        residuals: &mut [f64],
+        jacobian: &mut [f64],
+    ) -> Result<f64, EvalError> {
+        self.0.linearize(index, residuals, jacobian)
+    }
+}
+
 impl BlockProblem {
+    /// An evaluator of the residual blocks at the current values.
+    pub fn evaluator(&self) -> ResidualBlockEvaluator<'_> {
+        ResidualBlockEvaluator(BlockEvaluator::new(self))
+    }
+
     /// One residual block at the current values, weighted (no loss): its residuals and its
     /// Jacobian with respect to the tangent updates of its parameter blocks (`rows × Σ tangent
     /// sizes`, row-major, constant blocks included), from the block's own cost. For checking a

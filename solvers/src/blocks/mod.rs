@@ -66,6 +66,7 @@ pub use check::check_block_jacobians;
 pub use cost::{AutoDiff, Cost, Numeric, PlusJacobians, Residual};
 pub use covariance::BlockCovariance;
 pub(crate) use evaluate::Linearization;
+pub use evaluate::ResidualBlockEvaluator;
 pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
 
