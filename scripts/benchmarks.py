@@ -121,7 +121,27 @@ def poses_section():
     return "\n".join(out)
 
 
-JACOBIAN_MODULES = ["registration", "hand-eye", "plane", "sphere", "pivot"]
+JACOBIAN_MODULES = ["registration", "hand-eye", "plane", "sphere", "pivot", "camera", "bal"]
+# Per module: the criterion id's module and size, the generator command (after the script),
+# and the file it writes. The block problems' benches use seeded scenes of the same size.
+SHARED = os.path.join(ROOT, "..", "shared", "bench")
+N = 100000
+JACOBIAN_FILES = {
+    "registration": ("registration", N, [os.path.join(SHARED, "make_datasets.py"), "--kind",
+                     "registration", "--n", str(N)], f"registration_n{N}_s1.csv"),
+    "hand-eye": ("hand_eye_v2", N, [os.path.join(SHARED, "make_datasets.py"), "--kind",
+                 "hand-eye", "--n", str(N)], f"hand_eye_n{N}_s1.csv"),
+    "plane": ("plane", N, [os.path.join(SHARED, "make_datasets.py"), "--kind", "plane", "--n",
+              str(N)], f"plane_n{N}_s1.csv"),
+    "sphere": ("sphere", N, [os.path.join(HERE, "make_sphere_pivot.py"), "--kind", "sphere",
+               "--n", str(N)], f"sphere_n{N}_s1.csv"),
+    "pivot": ("pivot", N, [os.path.join(HERE, "make_sphere_pivot.py"), "--kind", "pivot", "--n",
+              str(N)], f"pivot_n{N}_s1.csv"),
+    "camera": ("camera", 1080, [os.path.join(SHARED, "make_datasets.py"), "--kind", "camera",
+               "--views", "20", "--board", "9x6"], "camera_9x6_v20_s1.csv"),
+    "bal": ("bal", 31104, [os.path.join(SHARED, "make_bal.py"), "--cameras", "49", "--points",
+            "7776"], "bal_c49_p7776_s1.txt"),
+}
 
 
 def median_of(name):
@@ -129,27 +149,22 @@ def median_of(name):
     return median_ns(name.replace("/", "_"), "")
 
 
-def tool_jacobians(n=100000):
-    """`nlls bench jacobians --json` on generated files of n rows, per module."""
+def tool_jacobians():
+    """`nlls bench jacobians --json` on generated files, per module (those whose generator
+    is here)."""
     import tempfile
     out = {}
     binary = os.path.join(ROOT, "target", "release", "nlls")
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
-    shared = os.path.join(ROOT, "..", "shared", "bench", "make_datasets.py")
     with tempfile.TemporaryDirectory() as d:
         for kind in JACOBIAN_MODULES:
-            stem = kind.replace("-", "_")
-            if kind in ("sphere", "pivot"):
-                cmd = ["python3", os.path.join(HERE, "make_sphere_pivot.py"), "--kind", kind]
-            elif os.path.exists(shared):
-                cmd = ["python3", shared, "--kind", kind]
-            else:
+            _, _, cmd, name = JACOBIAN_FILES[kind]
+            if not os.path.exists(cmd[0]):
                 continue
-            subprocess.run(cmd + ["--n", str(n), "--seed", "1", "--out", d], check=True,
+            subprocess.run(["python3"] + cmd + ["--seed", "1", "--out", d], check=True,
                            capture_output=True)
-            r = subprocess.run([binary, "bench", "jacobians", kind,
-                                os.path.join(d, f"{stem}_n{n}_s1.csv"), "--json"],
-                               check=True, capture_output=True, text=True)
+            r = subprocess.run([binary, "bench", "jacobians", kind, os.path.join(d, name),
+                                "--json"], check=True, capture_output=True, text=True)
             out[kind] = json.loads(r.stdout)
     return out
 
@@ -161,26 +176,31 @@ def jacobians_section(run_tool=True):
     tool = tool_jacobians() if run_tool else {}
     out = [
         f"Measured {when} at commit {commit} with `cargo bench --bench modules -- "
-        "'jacobian/.*/100000|fit/'` (criterion medians) and `nlls bench jacobians KIND FILE "
-        "--json` on generated files of 10⁵ rows (`scripts/make_sphere_pivot.py`, "
-        "`shared/bench/make_datasets.py`).",
+        "'jacobian/.*/100000|fit/'`, `--bench camera -- jacobian/` and `--bench "
+        "bundle_adjustment -- jacobian/` (criterion medians), and `nlls bench jacobians KIND FILE "
+        "--json` on generated files of the same sizes (`scripts/make_sphere_pivot.py`, "
+        "`shared/bench/make_datasets.py`, `make_bal.py`).",
         "",
         "Evaluation only: one residual block's residual and Jacobian, the evaluator built outside",
-        "the timed loop. hand-eye is ver.2.",
+        "the timed loop. hand-eye is ver.2; camera is 20 views of a 9 × 6 board at Zhang's start;",
+        "bal is 49 cameras, 7 776 points. Numeric differences are not offered for block costs",
+        "built as analytic or dual-number ones.",
         "",
-        "| module | analytic ns/block | autodiff ns/block | numeric ns/block | autodiff / analytic "
-        "| `nlls bench jacobians` / criterion (analytic, autodiff, numeric) |",
-        "|---|---:|---:|---:|---:|---|",
+        "| module | blocks | analytic ns/block | autodiff ns/block | numeric ns/block | "
+        "autodiff / analytic | `nlls bench jacobians` / criterion (analytic, autodiff, numeric) |",
+        "|---|---:|---:|---:|---:|---:|---|",
     ]
     for kind in JACOBIAN_MODULES:
-        mod = "hand_eye_v2" if kind == "hand-eye" else kind
-        ns = {s: median_of(f"jacobian/{mod}/{s}/100000") / 1e5
-              for s in ("analytic", "autodiff", "numeric")}
+        mod, n, _, _ = JACOBIAN_FILES[kind]
+        sources = ("analytic", "autodiff") if kind in ("camera", "bal") else (
+            "analytic", "autodiff", "numeric")
+        ns = {s: median_of(f"jacobian/{mod}/{s}/{n}") / n for s in sources}
         ratios = "–"
         if kind in tool:
             got = {s["source"]: s["ns_per_block"] for s in tool[kind]["sources"]}
-            ratios = ", ".join(f"{got[s] / ns[s]:.2f}" for s in ("analytic", "autodiff", "numeric"))
-        out.append(f"| {mod} | {ns['analytic']:.1f} | {ns['autodiff']:.1f} | {ns['numeric']:.1f} "
+            ratios = ", ".join(f"{got[s] / ns[s]:.2f}" for s in sources)
+        numeric = f"{ns['numeric']:.1f}" if "numeric" in ns else "–"
+        out.append(f"| {mod} | {n} | {ns['analytic']:.1f} | {ns['autodiff']:.1f} | {numeric} "
                    f"| {ns['autodiff'] / ns['analytic']:.2f} | {ratios} |")
     out += [
         "",
@@ -219,6 +239,9 @@ def main():
         if args.only in (None, "jacobians"):
             subprocess.run(["cargo", "bench", "--bench", "modules", "--",
                             "jacobian/.*/100000|fit/"], cwd=ROOT, check=True)
+            for bench in ("camera", "bundle_adjustment"):
+                subprocess.run(["cargo", "bench", "--bench", bench, "--", "jacobian/"], cwd=ROOT,
+                               check=True)
     path = os.path.join(ROOT, "BENCHMARKS.md")
     with open(path) as f:
         text = f.read()
