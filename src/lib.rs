@@ -35,6 +35,48 @@ pub use nlls_solvers::{
 
 pub mod nist;
 
+/// One import for a custom model: `use nlls::prelude::*;` brings the problem traits, the
+/// manifolds (the lecture's `Se3`, `UnitSphere`, `UnitQuaternion`, tuples, `Subset`), both
+/// solvers and their options, the Jacobian checks and comparison, the statistics
+/// (`Covariance`, `Conditioning`, the outlier test) and the observability helpers that name
+/// weak directions in a model's own terms.
+///
+/// ```
+/// use nlls::prelude::*;
+/// struct Line(Euclidean);
+/// impl Problem for Line {
+///     type Manifold = Euclidean;
+///     fn manifold(&self) -> &Euclidean { &self.0 }
+///     fn num_blocks(&self) -> usize { 10 }
+///     fn block_size(&self) -> usize { 1 }
+///     fn residual<D: Scalar>(&self, b: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+///         r[0] = b[0] * i as f64 + b[1] - (2.0 * i as f64 + 1.0);
+///         Ok(())
+///     }
+/// }
+/// let problem = Line(Euclidean::new(2));
+/// let s = LevenbergMarquardt::default().solve(&problem, &[0.0, 0.0]).unwrap();
+/// assert!((s.params[0] - 2.0).abs() < 1e-9);
+/// let c = compare_jacobians(&problem, &s.params).unwrap();
+/// assert!(c.all_agree());
+/// let names = describe(&[0.0, 1.0], &["slope", "intercept"]);
+/// assert_eq!(names, "intercept (1.00)");
+/// ```
+pub mod prelude {
+    pub use crate::nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+    pub use crate::problems::geometry::{Se3, Se3Update, UnitSphere};
+    pub use crate::problems::observability::{WEAK_CONDITION, check_solution, describe};
+    pub use crate::problems::{Fit, FitError};
+    pub use crate::solvers::{
+        AutoDiff, BlockProblem, Conditioning, Control, Cost, Covariance, Damping, Error, Euclidean,
+        EvalError, GaussNewton, JacobianComparison, JacobianSource, LevenbergMarquardt,
+        LinearSolver, Loss, Manifold, Method, Numeric, Observer, Options, ParameterBlockId,
+        Problem, Repeat, Residual, ResidualBlockId, Scalar, Solution, Solver, Subset,
+        UnitQuaternion, Weight, check_block_jacobians, check_jacobians, compare_block_jacobians,
+        compare_jacobians,
+    };
+}
+
 /// The README's examples, compiled and run as doctests.
 #[doc = include_str!("../README.md")]
 #[cfg(doctest)]
