@@ -33,7 +33,7 @@ fn every_line_the_guide_links_holds_what_it_names() {
             .map(|k| k + 1);
         if !lines.get(n - 1).is_some_and(|l| l.contains(snippet)) {
             wrong.push(format!(
-                "{path}:{n} does not hold `{snippet}` (first found at line {found:?})"
+                "{path}:{n} does not hold `{snippet}` (first found at line {found:?}; python3 scripts/guide_links.py moves the links)"
             ));
         }
         checked += 1;

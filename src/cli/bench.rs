@@ -73,6 +73,11 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
             "--marker applies to hand-eye only".into(),
         ));
     }
+    if args.image_size.is_some() && args.kind != Kind::Camera {
+        return Err(CliError::BadInput(
+            "--image-size applies to camera only".into(),
+        ));
+    }
     let start = "the module's closed-form start";
     let (problem, comparison, names): (_, _, &'static [&'static str]) = match args.kind {
         Kind::Registration => {

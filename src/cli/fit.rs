@@ -386,15 +386,19 @@ pub fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
 /// every row) would cost more than a fused solve; the raw test is conservative there.
 pub const STUDENTIZE_MAX_ROWS: usize = 100_000;
 
-/// A problem whose solution can be studentized, as a trait object (the CLI's four kinds).
-trait StudentizeProblem {
-    fn studentize(&self, solution: &mut Solution, options: &Options) -> Result<(), Error>;
-}
-
-impl<P: Problem> StudentizeProblem for P {
-    fn studentize(&self, solution: &mut Solution, options: &Options) -> Result<(), Error> {
-        solution.studentize(self, options)
+/// The outlier test with each row's leverage removed ([`Solution::studentize`]): one more
+/// pass, outside the solve's timing, up to [`STUDENTIZE_MAX_ROWS`] rows.
+fn studentize<P: Problem>(
+    solution: &mut Solution,
+    problem: &P,
+    options: &Options,
+) -> Result<(), CliError> {
+    if solution.block_norms.len() > STUDENTIZE_MAX_ROWS {
+        return Ok(());
     }
+    solution
+        .studentize(problem, options)
+        .map_err(|e| CliError::Failed(e.to_string()))
 }
 
 /// Runs the fit (`--repeat` times, median solve time).
@@ -479,16 +483,6 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
     let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
     let method: Method = args.solver.into();
     let plain = method.with_options(options.clone());
-    // The outlier test with each row's leverage removed: one more pass, outside the solve's
-    // timing, up to STUDENTIZE_MAX_ROWS rows.
-    let studentize = |solution: &mut Solution, problem: &dyn StudentizeProblem| {
-        if solution.block_norms.len() > STUDENTIZE_MAX_ROWS {
-            return Ok(());
-        }
-        problem
-            .studentize(solution, &options)
-            .map_err(|e| CliError::Failed(e.to_string()))
-    };
     let logging = LoggingSolver(&plain);
     let quiet = quiet || args.json;
     let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
@@ -537,7 +531,11 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 .map(|i| i.a_t_b.ok_or_else(|| missing("a_T_b"))?.to_pose("a_T_b"))
                 .transpose()?;
             let (mut fit, secs): (Fit<Isometry3<f64>>, f64) = solve!(|s| data.fit(s, start));
-            studentize(&mut fit.solution, &data.problem(Se3Update::Lecture))?;
+            studentize(
+                &mut fit.solution,
+                &data.problem(Se3Update::Lecture),
+                &options,
+            )?;
             let estimate = Estimate::Pose {
                 key: "a_T_b",
                 pose: fit.estimate,
@@ -569,7 +567,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 let (mut fit, secs): (Fit<Isometry3<f64>>, f64) =
                     solve!(|s| data.fit_v1(h_p, s, start));
                 let v1 = data.registration_v1(h_p).map_err(data_err)?;
-                studentize(&mut fit.solution, &v1.problem(Se3Update::Lecture))?;
+                studentize(&mut fit.solution, &v1.problem(Se3Update::Lecture), &options)?;
                 let estimate = Estimate::Pose {
                     key: "c_T_arm",
                     pose: fit.estimate,
@@ -595,7 +593,11 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 };
                 let (mut fit, secs): (Fit<HandEyeEstimate>, f64) =
                     solve!(|s| data.fit_v2(s, start));
-                studentize(&mut fit.solution, &data.problem_v2(Se3Update::Lecture))?;
+                studentize(
+                    &mut fit.solution,
+                    &data.problem_v2(Se3Update::Lecture),
+                    &options,
+                )?;
                 let estimate = Estimate::Pose {
                     key: "c_T_arm",
                     pose: fit.estimate.c_t_arm,
@@ -623,7 +625,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 None => None,
             };
             let (mut fit, secs): (Fit<PlaneEstimate>, f64) = solve!(|s| data.fit(s, start));
-            studentize(&mut fit.solution, &data.problem())?;
+            studentize(&mut fit.solution, &data.problem(), &options)?;
             Ok(outcome(
                 "plane",
                 data.len(),
@@ -644,7 +646,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 None => None,
             };
             let (mut fit, secs): (Fit<SphereEstimate>, f64) = solve!(|s| data.fit(s, start));
-            studentize(&mut fit.solution, &data.problem())?;
+            studentize(&mut fit.solution, &data.problem(), &options)?;
             Ok(outcome(
                 "sphere",
                 data.len(),
@@ -665,7 +667,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 None => None,
             };
             let (mut fit, secs): (Fit<PivotEstimate>, f64) = solve!(|s| data.fit(s, start));
-            studentize(&mut fit.solution, &data.problem())?;
+            studentize(&mut fit.solution, &data.problem(), &options)?;
             Ok(outcome(
                 "pivot",
                 data.len(),
