@@ -557,6 +557,44 @@ where
     (l.convert)(row, line).map_err(|m| DataError::at(l.name, Some(line), m))
 }
 
+/// Measured points, at least one, all finite and within ±[`MAX_MAGNITUDE`] (the check of
+/// every point-set module's constructor).
+pub(crate) fn check_points(points: &[[f64; 3]]) -> Result<(), DataError> {
+    if points.is_empty() {
+        return Err(DataError::new("no points"));
+    }
+    if let Some(i) = points.iter().position(|p| p.iter().any(|&v| !is_usable(v))) {
+        return Err(DataError::new(format!(
+            "point {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
+        )));
+    }
+    Ok(())
+}
+
+/// Reads `x,y,z[,sigma]` rows: the points, and their σ (empty when the file has no `sigma`
+/// column; a bad σ is refused with its line).
+pub(crate) fn read_points<R: std::io::Read>(
+    reader: R,
+    name: &str,
+) -> Result<(Vec<[f64; 3]>, Vec<f64>), DataError> {
+    let (mut points, mut sigmas) = (Vec::new(), Vec::new());
+    for_each_part_with_optional(
+        reader,
+        name,
+        ["x", "y", "z", crate::row_sigma::SIGMA_COLUMN],
+        3,
+        |r, _| Ok(([r[0], r[1], r[2]], crate::row_sigma::read_sigma(r[3])?)),
+        |part: Vec<([f64; 3], Option<f64>)>| {
+            points.reserve(part.len());
+            for (p, sigma) in part {
+                points.push(p);
+                sigmas.extend(sigma);
+            }
+        },
+    )?;
+    Ok((points, sigmas))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

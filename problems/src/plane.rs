@@ -18,9 +18,9 @@
 //! ```
 
 use crate::geometry::{UnitSphere, tangent_basis};
-use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
+use crate::io::{DataError, check_points, open, read_points};
 use crate::observability::{PLANE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
-use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::row_sigma::{inverse_sigmas, scale, weight};
 use crate::{Fit, FitError};
 use nalgebra::Vector3;
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -47,16 +47,9 @@ impl Plane {
     /// The CSV columns: `x,y,z`.
     pub const COLUMNS: [&'static str; 3] = ["x", "y", "z"];
 
-    /// Points, at least one, all finite and within ±[`MAX_MAGNITUDE`].
+    /// Points, at least one, all finite and within ±[`MAX_MAGNITUDE`](crate::io::MAX_MAGNITUDE).
     pub fn new(points: Vec<[f64; 3]>) -> Result<Self, DataError> {
-        if points.is_empty() {
-            return Err(DataError::new("no points"));
-        }
-        if let Some(i) = points.iter().position(|p| p.iter().any(|&v| !is_usable(v))) {
-            return Err(DataError::new(format!(
-                "point {i} is not finite or beyond ±{MAX_MAGNITUDE:e}"
-            )));
-        }
+        check_points(&points)?;
         Ok(Self {
             points,
             inverse_sigmas: None,
@@ -84,22 +77,7 @@ impl Plane {
 
     /// Reads `x,y,z[,sigma]` rows from any reader; `name` names it in errors.
     pub fn from_reader<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
-        let (mut points, mut sigmas) = (Vec::new(), Vec::new());
-        let [x, y, z] = Self::COLUMNS;
-        for_each_part_with_optional(
-            reader,
-            name,
-            [x, y, z, SIGMA_COLUMN],
-            3,
-            |r, _| Ok(([r[0], r[1], r[2]], read_sigma(r[3])?)),
-            |part: Vec<([f64; 3], Option<f64>)>| {
-                points.reserve(part.len());
-                for (p, sigma) in part {
-                    points.push(p);
-                    sigmas.extend(sigma);
-                }
-            },
-        )?;
+        let (points, sigmas) = read_points(reader, name)?;
         let plane = Self::new(points)?;
         if sigmas.is_empty() {
             Ok(plane)
