@@ -1068,7 +1068,8 @@ fn sphere_and_pivot_json_has_the_truth_keys_and_feeds_back_as_init() {
 }
 
 /// `nlls bench jacobians`: every source timed and compared with autodiff, the unknowns named
-/// by the module's coordinates; ver.1 with --marker; camera refused with the covered kinds.
+/// by the module's coordinates; ver.1 with --marker; hand-eye-poses on the real MoveIt poses;
+/// a wrong file kind and a missing --setup refused.
 #[test]
 fn bench_jacobians_compares_every_source_of_a_module() {
     let dir = temp_dir("bench-jacobians");
@@ -1110,7 +1111,29 @@ fn bench_jacobians_compares_every_source_of_a_module() {
     let out = nlls(&["bench", "jacobians", "hand-eye", file.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("analytic: agrees with autodiff"), "{text}");
+    // The real MoveIt poses: the 12 coordinates of both poses, analytic = autodiff.
+    let real =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/real/moveit_eye_to_hand_poses.csv");
+    let v = json_of(&nlls(&[
+        "bench",
+        "jacobians",
+        "hand-eye-poses",
+        real.to_str().unwrap(),
+        "--setup",
+        "eye-to-hand",
+        "--json",
+    ]));
+    assert_eq!(v["problem"], "hand-eye-poses");
+    assert_eq!(v["all_agree"], true, "{v}");
+    // A hand-eye file is not a camera file: refused with its line, exit 2.
     let out = nlls(&["bench", "jacobians", "camera", file.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
+    let out = nlls(&[
+        "bench",
+        "jacobians",
+        "hand-eye-poses",
+        real.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "no --setup");
     std::fs::remove_dir_all(&dir).ok();
 }

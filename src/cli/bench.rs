@@ -9,6 +9,7 @@ use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleSettings}
 use nlls::problems::camera::{CalibrationSettings, CameraData};
 use nlls::problems::geometry::{Se3Update, pose_to_params};
 use nlls::problems::hand_eye::{HandEye, estimate_to_params};
+use nlls::problems::hand_eye_poses::{HandEyePoses, Method as PosesMethod, PosesSettings, Setup};
 use nlls::problems::observability::{
     HAND_EYE_V2_NAMES, PIVOT_NAMES, PLANE_NAMES, POSE_NAMES, SPHERE_NAMES,
 };
@@ -17,14 +18,15 @@ use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
 use nlls::problems::sphere::Sphere;
 use nlls::problems::{FitError, io::DataError};
-use nlls::{JacobianComparison, compare_block_jacobians, compare_jacobians};
+use nlls::{JacobianComparison, LevenbergMarquardt, compare_block_jacobians, compare_jacobians};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
 /// The options of `nlls bench jacobians`.
 #[derive(Debug, Clone, Args)]
 pub struct JacobianArgs {
-    /// The problem module (registration, hand-eye, plane, sphere, pivot, camera, bal).
+    /// The problem module (registration, hand-eye, plane, sphere, pivot, camera,
+    /// hand-eye-poses, bal).
     #[arg(value_enum)]
     pub kind: Kind,
     /// The measurement file.
@@ -32,6 +34,9 @@ pub struct JacobianArgs {
     /// hand-eye: the known marker offset h_p (ver.1); without it ver.2.
     #[arg(long, value_parser = parse_vector, allow_hyphen_values = true)]
     pub marker: Option<[f64; 3]>,
+    /// hand-eye-poses: which frames the unknowns connect.
+    #[arg(long, value_enum)]
+    pub setup: Option<super::hand_eye_poses::SetupArg>,
     /// camera: the image size WxH in pixels (the start's principal point is its centre).
     #[arg(long, value_parser = super::camera::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
@@ -39,6 +44,23 @@ pub struct JacobianArgs {
     #[arg(long)]
     pub json: bool,
 }
+
+/// The tangent coordinates of hand-eye-poses: the first pose of `Setup::keys` (X), then the
+/// second (Z), each as the lecture's `q = (x, y, z, α, β, γ)`.
+const POSES_NAMES: [&str; 12] = [
+    "X translation x",
+    "X translation y",
+    "X translation z",
+    "X rotation about x",
+    "X rotation about y",
+    "X rotation about z",
+    "Z translation x",
+    "Z translation y",
+    "Z translation z",
+    "Z rotation about x",
+    "Z rotation about y",
+    "Z rotation about z",
+];
 
 /// A comparison with the names of the unknowns (for the one-block problems).
 pub struct JacobianOutcome {
@@ -71,6 +93,11 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
     if args.marker.is_some() && args.kind != Kind::HandEye {
         return Err(CliError::BadInput(
             "--marker applies to hand-eye only".into(),
+        ));
+    }
+    if args.setup.is_some() && args.kind != Kind::HandEyePoses {
+        return Err(CliError::BadInput(
+            "--setup applies to hand-eye-poses only".into(),
         ));
     }
     if args.image_size.is_some() && args.kind != Kind::Camera {
@@ -167,11 +194,29 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
             });
         }
         Kind::HandEyePoses => {
-            return Err(CliError::BadInput(
-                "bench jacobians covers registration, hand-eye, plane, sphere, pivot, camera and \
-                 bal"
-                .into(),
-            ));
+            let setup: Setup = args
+                .setup
+                .ok_or_else(|| {
+                    CliError::BadInput(
+                        "hand-eye-poses needs --setup eye-to-hand or eye-in-hand".into(),
+                    )
+                })?
+                .into();
+            let data = HandEyePoses::from_csv(&args.file, setup).map_err(data_err)?;
+            let settings = PosesSettings {
+                method: PosesMethod::Park,
+                ..PosesSettings::default()
+            };
+            let fit = data
+                .fit(&LevenbergMarquardt::default(), &settings)
+                .map_err(fit_err)?;
+            // The whitening noise only scales the rows; noise-free data estimate none.
+            let positive =
+                |v: f64, default: f64| if v > 0.0 && v.is_finite() { v } else { default };
+            let (t, r) = (positive(fit.noise.0, 1e-3), positive(fit.noise.1, 1e-3));
+            let x = data.to_params(&fit.estimate);
+            let c = compare_jacobians(&data.problem(t, r), &x).map_err(solve_err)?;
+            ("hand-eye-poses", c, &POSES_NAMES)
         }
     };
     Ok(JacobianOutcome {
