@@ -162,15 +162,7 @@ impl HandEye {
 
     /// The arm poses `armTh`.
     pub fn arm_poses(&self) -> Vec<Isometry3<f64>> {
-        self.arm
-            .iter()
-            .map(|(r, t)| {
-                let mut x = [0.0; 12];
-                x[..3].copy_from_slice(t);
-                x[3..].copy_from_slice(r);
-                params_to_pose(&x)
-            })
-            .collect()
+        self.arm.iter().map(|(r, t)| stored_to_pose(r, t)).collect()
     }
 
     /// The measured marker positions `c_p`.
@@ -435,6 +427,14 @@ pub(crate) fn read_arm_pose(r: &[f64]) -> Result<([f64; 9], [f64; 3]), String> {
         UnitQuaternion::from_quaternion(q),
     );
     Ok(stored(&pose))
+}
+
+/// The pose of [`stored`] form.
+pub(crate) fn stored_to_pose(r: &[f64; 9], t: &[f64; 3]) -> Isometry3<f64> {
+    let mut x = [0.0; 12];
+    x[..3].copy_from_slice(t);
+    x[3..].copy_from_slice(r);
+    params_to_pose(&x)
 }
 
 /// A pose as `(R row-major, t)`.

@@ -36,7 +36,7 @@
 //! assert!((fit.estimate.arm_p - arm_p).norm() < 1e-9);
 //! ```
 
-use crate::hand_eye::{read_arm_pose, stored};
+use crate::hand_eye::{read_arm_pose, stored, stored_to_pose};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{PIVOT_NAMES, check_solution, common_axes, fmt_axis};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
@@ -152,10 +152,7 @@ impl Pivot {
 
     /// The arm poses `armTh`.
     pub fn arm_poses(&self) -> Vec<Isometry3<f64>> {
-        self.arm
-            .iter()
-            .map(|(r, t)| crate::geometry::params_to_pose(&[t.as_slice(), r.as_slice()].concat()))
-            .collect()
+        self.arm.iter().map(|(r, t)| stored_to_pose(r, t)).collect()
     }
 
     /// Refuses poses that cannot separate the tip from the pivot, naming why.

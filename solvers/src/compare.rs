@@ -4,7 +4,6 @@
 
 use crate::blocks::BlockProblem;
 use crate::blocks::evaluate::BlockEvaluator;
-use crate::jacobian::BlockJacobian;
 use crate::{Error, JacobianSource, Manifold, Problem};
 use std::fmt;
 use std::hint::black_box;
@@ -202,12 +201,18 @@ pub fn compare_jacobians<P: Problem>(problem: &P, x: &[f64]) -> Result<JacobianC
             }
             t
         };
-        let mut reference = Evaluator::new(problem, JacobianSource::AutoDiff, x)?;
-        let mut this = Evaluator::new(problem, source, x)?;
+        let mut reference = crate::Linearizer::new(problem, JacobianSource::AutoDiff)?;
+        let mut this = crate::Linearizer::new(problem, source)?;
+        reference.prepare(x);
+        this.prepare(x);
         let errors = compare_values(
             &shape,
-            &mut |b, r, j| reference.eval(b, r, j),
-            &mut |b, r, j| this.eval(b, r, j),
+            &mut |b, r, j| {
+                reference
+                    .linearize(x, b, r, j)
+                    .map_err(Error::InitialEvaluation)
+            },
+            &mut |b, r, j| this.linearize(x, b, r, j).map_err(Error::InitialEvaluation),
         )?;
         out.push(SourceComparison {
             name: source.name().to_string(),
@@ -244,29 +249,18 @@ pub fn compare_block_jacobians(
     let reference_eval = BlockEvaluator::new(reference);
     let layout = reference_eval.layout();
     let blocks = layout.num_residual_blocks();
-    let mut first = Vec::with_capacity(layout.tangent_size.len());
-    let mut total = 0;
-    for &t in &layout.tangent_size {
-        first.push(total);
-        total += t;
-    }
-    let owner = |b: usize, col: usize| {
-        let list = layout.blocks(b);
-        let k = list.iter().rposition(|&(_, c)| c <= col).unwrap_or(0);
-        let (p, c0) = list[k];
-        (p, col - c0)
-    };
+    let (first, total) = layout.tangent_starts();
     let shape = Shape {
         blocks,
         rows: &|b| layout.rows(b).len(),
         columns: &|b| layout.columns(b),
         unknown: &|b, c| {
-            let (block, coordinate) = owner(b, c);
+            let (block, coordinate) = layout.column_owner(b, c);
             Unknown { block, coordinate }
         },
         slots: total,
         slot: &|b, c| {
-            let (p, k) = owner(b, c);
+            let (p, k) = layout.column_owner(b, c);
             first[p] + k
         },
     };
@@ -393,29 +387,6 @@ fn compare_values(
     disagreeing.sort_by(|a, b| b.1.total_cmp(&a.1));
     result.disagreeing = disagreeing;
     Ok(result)
-}
-
-/// One source's block evaluator, prepared at `x`.
-struct Evaluator<'p> {
-    inner: Box<dyn BlockJacobian + 'p>,
-    x: Vec<f64>,
-}
-
-impl<'p> Evaluator<'p> {
-    fn new<P: Problem>(problem: &'p P, source: JacobianSource, x: &[f64]) -> Result<Self, Error> {
-        let mut inner = crate::Linearizer::new(problem, source)?.into_inner();
-        inner.prepare(x);
-        Ok(Self {
-            inner,
-            x: x.to_vec(),
-        })
-    }
-
-    fn eval(&mut self, b: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), Error> {
-        self.inner
-            .linearize(&self.x, b, r, j)
-            .map_err(Error::InitialEvaluation)
-    }
 }
 
 /// Median nanoseconds per block of `pass` over the first [`MAX_TIMED_BLOCKS`] blocks, and the

@@ -368,11 +368,6 @@ impl<'p> Linearizer<'p> {
         })
     }
 
-    /// The evaluator itself.
-    pub(crate) fn into_inner(self) -> Box<dyn BlockJacobian + 'p> {
-        self.inner
-    }
-
     /// The resolved source.
     pub fn source(&self) -> JacobianSource {
         self.source

@@ -43,17 +43,10 @@ pub fn check_block_jacobians(a: &BlockProblem, b: &BlockProblem) -> Result<Jacob
     let (ea, eb) = (BlockEvaluator::new(a), BlockEvaluator::new(b));
     let layout = ea.layout();
     // The first scale slot of every parameter block, constant ones included.
-    let mut first = Vec::with_capacity(layout.tangent_size.len());
-    let mut total = 0;
-    for &t in &layout.tangent_size {
-        first.push(total);
-        total += t;
-    }
+    let (first, total) = layout.tangent_starts();
     let slot = |block: usize, col: usize| {
-        let list = layout.blocks(block);
-        let k = list.iter().rposition(|&(_, c)| c <= col).unwrap_or(0);
-        let (p, c0) = list[k];
-        first[p] + col - c0
+        let (p, k) = layout.column_owner(block, col);
+        first[p] + k
     };
     let (mut ra, mut rb, mut ja, mut jb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut scale = vec![0.0f64; total];

@@ -135,6 +135,28 @@ impl Layout {
         self.columns[b] as usize
     }
 
+    /// Where each parameter block's tangent coordinates start when every block is counted,
+    /// constant ones included, and their total: one slot per unknown for checks that compare
+    /// Jacobians column by column.
+    pub(crate) fn tangent_starts(&self) -> (Vec<usize>, usize) {
+        let mut first = Vec::with_capacity(self.tangent_size.len());
+        let mut total = 0;
+        for &t in &self.tangent_size {
+            first.push(total);
+            total += t;
+        }
+        (first, total)
+    }
+
+    /// The parameter block owning column `col` of residual block `b`'s Jacobian, and the
+    /// coordinate in that block's tangent space.
+    pub(crate) fn column_owner(&self, b: usize, col: usize) -> (usize, usize) {
+        let list = self.blocks(b);
+        let k = list.iter().rposition(|&(_, c)| c <= col).unwrap_or(0);
+        let (p, c0) = list[k];
+        (p, col - c0)
+    }
+
     /// Residual block `b`'s parameter blocks and their first column in its Jacobian.
     #[inline]
     pub(crate) fn blocks(&self, b: usize) -> &[(usize, usize)] {
