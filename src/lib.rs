@@ -35,6 +35,14 @@ pub use nlls_solvers::{
 
 pub mod nist;
 
+// The command line's fits and their output, for the `nlls` binary and the Python package
+// (which print the same JSON and summaries); `cli` is the only feature that builds it.
+#[cfg(feature = "cli")]
+pub mod cli;
+
+// The `cli` module names the facade `nlls::…`, as a client would.
+extern crate self as nlls;
+
 /// One import for a custom model: `use nlls::prelude::*;` brings the problem traits, the
 /// manifolds (the lecture's `Se3`, `UnitSphere`, `UnitQuaternion`, tuples, `Subset`), both
 /// solvers and their options, the Jacobian checks and comparison, the statistics

@@ -3,11 +3,10 @@
 // Every public item carries rustdoc; CI denies warnings.
 #![warn(missing_docs)]
 
-mod cli;
-
 use clap::{Parser, Subcommand};
-use cli::fit::{FitArgs, SolverArg};
-use cli::{CliError, FitOutput};
+use nlls::cli;
+use nlls::cli::fit::{FitArgs, SolverArg};
+use nlls::cli::{CliError, FitOutput};
 use nlls::nist;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -70,19 +70,23 @@ impl HandEye {
         ["tx", "ty", "tz", "qw", "qx", "qy", "qz", "cx", "cy", "cz"];
 
     /// Poses and measurements; the same number of each, at least one, all finite and within
-    /// ±[`MAX_MAGNITUDE`].
-    pub fn new(arm_t_h: Vec<Isometry3<f64>>, c_p: Vec<[f64; 3]>) -> Result<Self, DataError> {
-        if arm_t_h.len() != c_p.len() {
+    /// ±[`MAX_MAGNITUDE`]. Any iterator of poses will do: they are converted as they come, so
+    /// a caller with its own copy (a NumPy array) need not make another.
+    pub fn new(
+        arm_t_h: impl IntoIterator<Item = Isometry3<f64>>,
+        c_p: Vec<[f64; 3]>,
+    ) -> Result<Self, DataError> {
+        let arm: Vec<([f64; 9], [f64; 3])> = arm_t_h.into_iter().map(|p| stored(&p)).collect();
+        if arm.len() != c_p.len() {
             return Err(DataError::new(format!(
                 "{} arm poses but {} camera points",
-                arm_t_h.len(),
+                arm.len(),
                 c_p.len()
             )));
         }
         if c_p.is_empty() {
             return Err(DataError::new("no arm poses"));
         }
-        let arm: Vec<([f64; 9], [f64; 3])> = arm_t_h.iter().map(stored).collect();
         if let Some(i) = (0..c_p.len()).find(|&i| {
             c_p[i]
                 .iter()

@@ -228,7 +228,10 @@ pub(crate) fn scatter_rank(
     idx.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
     let l = idx.map(|i| e.eigenvalues[i]);
     let v = idx.map(|i| e.eigenvectors.column(i).into_owned());
-    let tol = (1e-10 * size).powi(2) * n as f64 + f64::MIN_POSITIVE;
+    // A spread of 1e-10 of the data's size per point, or the rounding of the eigenvalues
+    // themselves (ε‖S‖): exactly collinear points leave rounding-level eigenvalues behind.
+    let tol = ((1e-10 * size).powi(2) * n as f64).max(64.0 * f64::EPSILON * l[2].abs())
+        + f64::MIN_POSITIVE;
     (l.iter().filter(|&&x| x > tol).count(), l, v)
 }
 

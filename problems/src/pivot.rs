@@ -71,9 +71,11 @@ impl Pivot {
     /// first).
     pub const COLUMNS: [&'static str; 7] = ["tx", "ty", "tz", "qw", "qx", "qy", "qz"];
 
-    /// Arm poses, at least one, all finite and within ±[`MAX_MAGNITUDE`].
-    pub fn new(arm_t_h: Vec<Isometry3<f64>>) -> Result<Self, DataError> {
-        Self::from_stored(arm_t_h.iter().map(stored).collect())
+    /// Arm poses, at least one, all finite and within ±[`MAX_MAGNITUDE`]. Any iterator will
+    /// do: the poses are converted as they come, so a caller with its own copy (a NumPy array)
+    /// need not make another.
+    pub fn new(arm_t_h: impl IntoIterator<Item = Isometry3<f64>>) -> Result<Self, DataError> {
+        Self::from_stored(arm_t_h.into_iter().map(|p| stored(&p)).collect())
     }
 
     fn from_stored(arm: Vec<StoredPose>) -> Result<Self, DataError> {

@@ -430,8 +430,22 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
     Ok(o)
 }
 
-/// Runs one fit.
+/// Runs one fit of the file (the options are checked before the file is read).
 fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
+    options(args)?;
+    if args.marker.is_some() && args.kind != Kind::HandEye {
+        return Err(CliError::BadInput(
+            "--marker applies to hand-eye only".into(),
+        ));
+    }
+    let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
+    let (data, load_seconds) = Measurements::load(args)?;
+    fit_measurements(args, &data, init.as_ref(), load_seconds, quiet)
+}
+
+/// The solver options of `args`, checked, with the options that do not apply to these kinds
+/// refused.
+fn options(args: &FitArgs) -> Result<Options, CliError> {
     let defaults = Options::default();
     let options = Options {
         max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
@@ -475,42 +489,111 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
             "--image-size, --fix and --fix-aspect-ratio apply to camera only".into(),
         ));
     }
-    if args.marker.is_some() && args.kind != Kind::HandEye {
+    Ok(options)
+}
+
+/// The measurements of a pose, plane, sphere or pivot fit, loaded (from a file, or built by
+/// the Python package from arrays).
+#[derive(Debug, Clone)]
+pub enum Measurements {
+    /// Point pairs.
+    Registration(Registration),
+    /// Arm poses and camera points.
+    HandEye(HandEye),
+    /// Points on a plane.
+    Plane(Plane),
+    /// Points on a sphere.
+    Sphere(Sphere),
+    /// Arm poses about a pivot.
+    Pivot(Pivot),
+}
+
+impl Measurements {
+    /// Reads `args.file` (or standard input) as `args.kind`; returns the seconds it took.
+    pub fn load(args: &FitArgs) -> Result<(Self, f64), CliError> {
+        let t = Instant::now();
+        let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
+        macro_rules! read {
+            ($module:ty) => {
+                if args.reads_stdin() {
+                    <$module>::from_reader(std::io::stdin().lock(), "<stdin>")
+                } else {
+                    <$module>::from_csv(&args.file)
+                }
+                .map_err(data_err)?
+            };
+        }
+        let data = match args.kind {
+            Kind::Registration => Self::Registration(read!(Registration)),
+            Kind::HandEye => Self::HandEye(read!(HandEye)),
+            Kind::Plane => Self::Plane(read!(Plane)),
+            Kind::Sphere => Self::Sphere(read!(Sphere)),
+            Kind::Pivot => Self::Pivot(read!(Pivot)),
+            Kind::Bal | Kind::Camera | Kind::HandEyePoses => {
+                return Err(CliError::BadInput(
+                    "bal, camera and hand-eye-poses are solved by their own modules, not as a pose fit"
+                        .into(),
+                ));
+            }
+        };
+        Ok((data, t.elapsed().as_secs_f64()))
+    }
+
+    /// The kind of fit these measurements are for.
+    pub fn kind(&self) -> Kind {
+        match self {
+            Self::Registration(_) => Kind::Registration,
+            Self::HandEye(_) => Kind::HandEye,
+            Self::Plane(_) => Kind::Plane,
+            Self::Sphere(_) => Kind::Sphere,
+            Self::Pivot(_) => Kind::Pivot,
+        }
+    }
+
+    /// `1/σ_i` per row, if the rows carry their own noise.
+    pub fn inverse_sigmas(&self) -> Option<&[f64]> {
+        match self {
+            Self::Registration(d) => d.inverse_sigmas(),
+            Self::HandEye(d) => d.inverse_sigmas(),
+            Self::Plane(d) => d.inverse_sigmas(),
+            Self::Sphere(d) => d.inverse_sigmas(),
+            Self::Pivot(d) => d.inverse_sigmas(),
+        }
+    }
+}
+
+/// Fits loaded measurements with the options of `args` (its `kind`, `file` and `init` are
+/// not read: `init` is the parsed guess), as `nlls fit` does after reading the file.
+pub fn fit_measurements(
+    args: &FitArgs,
+    data: &Measurements,
+    init: Option<&InitFile>,
+    load_seconds: f64,
+    quiet: bool,
+) -> Result<Outcome, CliError> {
+    let options = options(args)?;
+    if args.marker.is_some() && data.kind() != Kind::HandEye {
         return Err(CliError::BadInput(
             "--marker applies to hand-eye only".into(),
         ));
     }
-    let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
+    if args.known_sigma && data.inverse_sigmas().is_none() {
+        return Err(CliError::BadInput(format!(
+            "--known-sigma needs a sigma column in {}",
+            args.file.display()
+        )));
+    }
     let method: Method = args.solver.into();
     let plain = method.with_options(options.clone());
     let logging = LoggingSolver(&plain);
     let quiet = quiet || args.json;
     let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
-    let missing = |key: &str| {
-        CliError::BadInput(format!(
-            "{}: no {key:?} key",
-            args.init.as_ref().unwrap().display()
-        ))
+    let guess = match &args.init {
+        Some(path) => path.display().to_string(),
+        None => "the starting guess".into(),
     };
+    let missing = |key: &str| CliError::BadInput(format!("{guess}: no {key:?} key"));
 
-    macro_rules! load {
-        ($module:ty) => {{
-            let t = Instant::now();
-            let data = if args.reads_stdin() {
-                <$module>::from_reader(std::io::stdin().lock(), "<stdin>")
-            } else {
-                <$module>::from_csv(&args.file)
-            }
-            .map_err(data_err)?;
-            if args.known_sigma && data.inverse_sigmas().is_none() {
-                return Err(CliError::BadInput(format!(
-                    "--known-sigma needs a sigma column in {}",
-                    args.file.display()
-                )));
-            }
-            (data, t.elapsed().as_secs_f64())
-        }};
-    }
     macro_rules! solve {
         ($fit:expr) => {{
             let t = Instant::now();
@@ -523,11 +606,9 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
             (fit, t.elapsed().as_secs_f64())
         }};
     }
-    match args.kind {
-        Kind::Registration => {
-            let (data, load_seconds) = load!(Registration);
+    match data {
+        Measurements::Registration(data) => {
             let start = init
-                .as_ref()
                 .map(|i| i.a_t_b.ok_or_else(|| missing("a_T_b"))?.to_pose("a_T_b"))
                 .transpose()?;
             let (mut fit, secs): (Fit<Isometry3<f64>>, f64) = solve!(|s| data.fit(s, start));
@@ -552,10 +633,8 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 data.inverse_sigmas().is_some(),
             ))
         }
-        Kind::HandEye => {
-            let (data, load_seconds) = load!(HandEye);
+        Measurements::HandEye(data) => {
             let start = init
-                .as_ref()
                 .map(|i| {
                     i.c_t_arm
                         .ok_or_else(|| missing("c_T_arm"))?
@@ -584,7 +663,7 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                     data.inverse_sigmas().is_some(),
                 ))
             } else {
-                let start = match (start, init.as_ref()) {
+                let start = match (start, init) {
                     (Some(c_t_arm), Some(i)) => {
                         let h_p = Vector3::from(i.h_p.unwrap_or([0.0; 3]));
                         Some(HandEyeEstimate { c_t_arm, h_p })
@@ -615,9 +694,8 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 ))
             }
         }
-        Kind::Plane => {
-            let (data, load_seconds) = load!(Plane);
-            let start = match init.as_ref() {
+        Measurements::Plane(data) => {
+            let start = match init {
                 Some(i) => Some(PlaneEstimate {
                     normal: Vector3::from(i.normal.ok_or_else(|| missing("normal"))?),
                     offset: i.offset.ok_or_else(|| missing("offset"))?,
@@ -636,9 +714,8 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 data.inverse_sigmas().is_some(),
             ))
         }
-        Kind::Sphere => {
-            let (data, load_seconds) = load!(Sphere);
-            let start = match init.as_ref() {
+        Measurements::Sphere(data) => {
+            let start = match init {
                 Some(i) => Some(SphereEstimate {
                     center: Vector3::from(i.center.ok_or_else(|| missing("center"))?),
                     radius: i.radius.ok_or_else(|| missing("radius"))?,
@@ -657,9 +734,8 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 data.inverse_sigmas().is_some(),
             ))
         }
-        Kind::Pivot => {
-            let (data, load_seconds) = load!(Pivot);
-            let start = match init.as_ref() {
+        Measurements::Pivot(data) => {
+            let start = match init {
                 Some(i) => Some(PivotEstimate {
                     h_p: Vector3::from(i.h_p.ok_or_else(|| missing("h_p"))?),
                     arm_p: Vector3::from(i.arm_p.ok_or_else(|| missing("arm_p"))?),
@@ -678,10 +754,6 @@ fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
                 data.inverse_sigmas().is_some(),
             ))
         }
-        Kind::Bal | Kind::Camera | Kind::HandEyePoses => Err(CliError::BadInput(
-            "bal, camera and hand-eye-poses are solved by their own modules, not as a pose fit"
-                .into(),
-        )),
     }
 }
 
@@ -705,4 +777,28 @@ fn outcome(
         load_seconds,
         warnings,
     }
+}
+
+/// `nlls fit`'s options as a parser of their own.
+#[derive(clap::Parser)]
+#[command(name = "nlls fit")]
+struct FitCommand {
+    #[command(flatten)]
+    args: FitArgs,
+}
+
+/// The options of `nlls fit` from the words that follow it (`["hand-eye", "-", "--loss",
+/// "huber:0.003"]`): the Python package passes its keyword arguments this way, so that both
+/// accept, refuse and explain the same options.
+pub fn parse_fit_args<I, S>(words: I) -> Result<FitArgs, CliError>
+where
+    I: IntoIterator<Item = S>,
+    S: Into<std::ffi::OsString> + Clone,
+{
+    use clap::Parser;
+    let argv = std::iter::once(std::ffi::OsString::from("nlls fit"))
+        .chain(words.into_iter().map(Into::into));
+    FitCommand::try_parse_from(argv)
+        .map(|c| c.args)
+        .map_err(|e| CliError::BadInput(e.render().to_string().trim_end().to_string()))
 }

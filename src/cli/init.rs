@@ -89,10 +89,15 @@ fn camera_json<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Intrinsi
 impl InitFile {
     /// Reads and parses `path`; errors name the file.
     pub fn from_file(path: &Path) -> Result<Self, CliError> {
-        let name = path.display();
+        let name = path.display().to_string();
         let text = std::fs::read_to_string(path)
             .map_err(|e| CliError::BadInput(format!("{name}: cannot read: {e}")))?;
-        let init: Self = serde_json::from_str(&text)
+        Self::from_json(&text, &name)
+    }
+
+    /// Parses and checks a guess given as JSON text; `name` names it in errors.
+    pub fn from_json(text: &str, name: &str) -> Result<Self, CliError> {
+        let init: Self = serde_json::from_str(text)
             .map_err(|e| CliError::BadInput(format!("{name}:{}: {e}", e.line())))?;
         init.check()
             .map_err(|e| CliError::BadInput(format!("{name}: {e}")))?;

@@ -1,0 +1,35 @@
+"""nlls: nonlinear least squares for calibration, from NumPy.
+
+- The problem modules: :func:`fit_registration`, :func:`fit_hand_eye` (ver.1 with a known
+  marker, ver.2 without), :func:`fit_plane`, :func:`fit_sphere`, :func:`fit_pivot`. Each takes
+  arrays and ``nlls fit``'s options as keyword arguments and returns a :class:`FitResult`.
+- :func:`least_squares`: ``scipy.optimize.least_squares``'s calling convention, solved by
+  nlls' Levenberg–Marquardt, with standard errors and rank warnings.
+
+Bad input raises ``ValueError``; a solve that cannot answer raises :class:`SolveError`.
+"""
+
+from ._nlls import SolveError
+from ._pose import Pose
+from .fits import (
+    FitResult,
+    fit_hand_eye,
+    fit_pivot,
+    fit_plane,
+    fit_registration,
+    fit_sphere,
+)
+from .least_squares import OptimizeResult, least_squares
+
+__all__ = [
+    "FitResult",
+    "OptimizeResult",
+    "Pose",
+    "SolveError",
+    "fit_hand_eye",
+    "fit_pivot",
+    "fit_plane",
+    "fit_registration",
+    "fit_sphere",
+    "least_squares",
+]

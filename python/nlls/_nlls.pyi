@@ -1,0 +1,57 @@
+"""Type stubs of the compiled module ``nlls._nlls`` (the wrappers in ``nlls`` are typed in place)."""
+
+from typing import Callable, Optional
+
+import numpy as np
+import numpy.typing as npt
+
+class SolveError(Exception):
+    """The input was fine but the solve could not give an answer."""
+
+FitReturn = tuple[str, str, Optional[npt.NDArray[np.float64]]]
+
+def fit_registration(
+    a: npt.NDArray[np.float64],
+    b: npt.NDArray[np.float64],
+    sigma: Optional[npt.NDArray[np.float64]] = None,
+    words: list[str] = ...,
+    init: Optional[str] = None,
+) -> FitReturn: ...
+def fit_hand_eye(
+    arm_t_h: npt.NDArray[np.float64],
+    c_p: npt.NDArray[np.float64],
+    sigma: Optional[npt.NDArray[np.float64]] = None,
+    words: list[str] = ...,
+    init: Optional[str] = None,
+) -> FitReturn: ...
+def fit_plane(
+    points_: npt.NDArray[np.float64],
+    sigma: Optional[npt.NDArray[np.float64]] = None,
+    words: list[str] = ...,
+    init: Optional[str] = None,
+) -> FitReturn: ...
+def fit_sphere(
+    points_: npt.NDArray[np.float64],
+    sigma: Optional[npt.NDArray[np.float64]] = None,
+    words: list[str] = ...,
+    init: Optional[str] = None,
+) -> FitReturn: ...
+def fit_pivot(
+    arm_t_h: npt.NDArray[np.float64],
+    sigma: Optional[npt.NDArray[np.float64]] = None,
+    words: list[str] = ...,
+    init: Optional[str] = None,
+) -> FitReturn: ...
+def least_squares(
+    fun: Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]],
+    x0: list[float],
+    f0: npt.NDArray[np.float64],
+    jac: Optional[Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]]] = None,
+    method: str = "lm",
+    loss: str = "none",
+    ftol: float = 1e-8,
+    xtol: float = 1e-8,
+    gtol: float = 1e-12,
+    max_nfev: Optional[int] = None,
+    max_iterations: Optional[int] = None,
+) -> dict: ...

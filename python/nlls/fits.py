@@ -1,0 +1,256 @@
+"""The problem modules from NumPy arrays: the fits of ``nlls fit``, with its options."""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Optional
+
+import numpy as np
+
+from . import _nlls
+from ._pose import Pose
+
+#: The estimate keys that hold a pose.
+POSE_KEYS = ("a_T_b", "c_T_arm")
+
+
+class FitResult:
+    """The outcome of a fit, as ``nlls fit --json`` prints it, with NumPy arrays.
+
+    Attributes:
+        problem: ``"registration"``, ``"hand-eye-v1"``, ``"hand-eye-v2"``, ``"plane"``,
+            ``"sphere"`` or ``"pivot"``.
+        estimate: the unknowns under the format's keys: a :class:`Pose` for ``a_T_b`` and
+            ``c_T_arm`` (``.matrix``, ``.t``, ``.q_wxyz``), arrays for ``h_p``, ``normal``,
+            ``center``, ``arm_p``, floats for ``offset`` and ``radius``.
+        std_errors: standard errors under the CLI's keys (a pose: ``translation_m`` in the
+            target frame, ``rotation_deg`` about the frame's own axes; ``h_p_m``; a plane:
+            ``normal_deg``, ``offset_m``; a sphere: ``center``, ``radius``; a pivot: ``h_p``,
+            ``arm_p``), or ``None`` when the data do not determine them.
+        covariance: the covariance of the solver's tangent coordinates (n × n), or ``None``.
+        outlier_rows: the rows the χ² test flags, largest first.
+        warnings: what the data determine weakly, in the problem's terms.
+        rms_residual: RMS of the row residuals (metres, or σ with per-row sigma).
+        iterations, termination, usable: how the solve ended.
+        report: the CLI's human summary.
+    """
+
+    def __init__(self, json_text: str, summary: str, covariance: Optional[np.ndarray]):
+        self._json = json_text
+        d = json.loads(json_text)
+        self.problem: str = d["problem"]
+        self.n: int = d["n"]
+        self.estimate: dict = _estimate(d["estimate"])
+        se = d["std_errors"]
+        self.std_errors: Optional[dict] = (
+            None if se is None else {k: _array(v) for k, v in se.items()}
+        )
+        self.covariance: Optional[np.ndarray] = covariance
+        self.outlier_rows: list = d["outlier_rows"]
+        self.warnings: list = d["warnings"]
+        self.rms_residual: float = d["rms_residual"]
+        self.max_residual: float = d["max_residual"]
+        self.iterations: int = d["iterations"]
+        self.termination: str = d["termination"]
+        self.usable: bool = d["usable"]
+        self.initial_cost: float = d["initial_cost"]
+        self.final_cost: float = d["final_cost"]
+        self.solve_seconds: float = d["solve_seconds"]
+        self.report: str = summary
+
+    def to_json(self) -> str:
+        """The CLI's ``--json`` object, as text."""
+        return self._json
+
+    def __repr__(self) -> str:
+        parts = []
+        for k, v in self.estimate.items():
+            if isinstance(v, Pose):
+                parts.append(f"{k}={v!r}")
+            elif isinstance(v, np.ndarray):
+                parts.append(f"{k}=[{', '.join(f'{x:.6g}' for x in v)}]")
+            else:
+                parts.append(f"{k}={v:.6g}")
+        return (
+            f"FitResult({self.problem}, {self.n} rows, {', '.join(parts)}, "
+            f"rms_residual={self.rms_residual:.4g}, outliers={len(self.outlier_rows)}, "
+            f"termination={self.termination!r}, warnings={len(self.warnings)})"
+        )
+
+
+def _array(v: Any):
+    return np.asarray(v, dtype=float) if isinstance(v, list) else v
+
+
+def _estimate(e: dict) -> dict:
+    return {
+        k: Pose(v["t"], v["q_wxyz"]) if k in POSE_KEYS else _array(v) for k, v in e.items()
+    }
+
+
+def _loss_word(loss: Optional[str], f_scale: Optional[float]) -> str:
+    """SciPy's ``loss="huber", f_scale=0.003`` or the CLI's ``"huber:0.003"``, as the CLI's."""
+    if loss is None or loss in ("linear", "none"):
+        if f_scale is not None:
+            raise ValueError("f_scale needs a robust loss (huber, cauchy, soft_l1, tukey)")
+        return "none"
+    if ":" in loss:
+        if f_scale is not None:
+            raise ValueError(f"loss={loss!r} has its scale already; drop f_scale")
+        return loss
+    if f_scale is None:
+        raise ValueError(
+            f"loss={loss!r} needs its scale: f_scale=S or loss='{loss}:S' (S in the residuals' "
+            "units, metres)"
+        )
+    return f"{loss.replace('_', '-')}:{float(f_scale)!r}"
+
+
+def _words(
+    solver="lm",
+    jacobian="analytic",
+    linear_solver="auto",
+    loss=None,
+    f_scale=None,
+    function_tolerance=None,
+    gradient_tolerance=None,
+    parameter_tolerance=None,
+    max_iterations=None,
+    threads=1,
+    known_sigma=False,
+    verbose=False,
+    marker=None,
+) -> list:
+    """The keyword arguments as ``nlls fit``'s options (which the extension parses and checks)."""
+    w = ["--solver", str(solver), "--jacobian", str(jacobian)]
+    w += ["--linear-solver", str(linear_solver), "--loss", _loss_word(loss, f_scale)]
+    w += ["--threads", str(threads)]
+    for flag, v in (
+        ("--function-tolerance", function_tolerance),
+        ("--gradient-tolerance", gradient_tolerance),
+        ("--parameter-tolerance", parameter_tolerance),
+        ("--max-iterations", max_iterations),
+    ):
+        if v is not None:
+            w += [flag, repr(v) if isinstance(v, float) else str(v)]
+    if marker is not None:
+        m = np.asarray(marker, dtype=float).reshape(-1)
+        if m.shape != (3,):
+            raise ValueError(f"marker must have 3 coordinates (metres), got {m.shape[0]}")
+        w += ["--marker", ",".join(repr(float(x)) for x in m)]
+    if known_sigma:
+        w.append("--known-sigma")
+    if not verbose:
+        w.append("--quiet")
+    return w
+
+
+def _init(init: Optional[dict]) -> Optional[str]:
+    """A starting guess (the format's keys; poses as :class:`Pose`, 4 × 4 or t/q dicts) as JSON."""
+    if init is None:
+        return None
+    out = {}
+    for k, v in init.items():
+        if k in POSE_KEYS:
+            if isinstance(v, Pose):
+                v = v.to_json()
+            elif isinstance(v, dict):
+                v = {"t": list(map(float, v["t"])), "q_wxyz": list(map(float, v["q_wxyz"]))}
+            else:
+                v = Pose.from_matrix(v).to_json()
+        elif isinstance(v, (np.ndarray, list, tuple)):
+            v = np.asarray(v, dtype=float).tolist()
+        else:
+            v = float(v)
+        out[k] = v
+    return json.dumps(out)
+
+
+def _points(name: str, a) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3), got {a.shape}")
+    return a
+
+
+def _sigma(sigma, known_sigma: bool) -> Optional[np.ndarray]:
+    if sigma is None:
+        if known_sigma:
+            raise ValueError("known_sigma=True needs sigma (each row's noise σ)")
+        return None
+    return np.ascontiguousarray(np.asarray(sigma, dtype=float).reshape(-1))
+
+
+def fit_registration(a, b, sigma=None, *, init=None, **options) -> FitResult:
+    """Point registration ``a_i ≈ aTb · b_i``: ``a``, ``b`` of shape ``(n, 3)`` in metres.
+
+    Options are ``nlls fit``'s: ``solver`` ("lm", "gn"), ``jacobian`` ("analytic", "autodiff",
+    "numeric"), ``linear_solver``, ``loss`` ("huber:0.003", or ``loss="huber", f_scale=0.003``),
+    ``function_tolerance``, ``gradient_tolerance``, ``parameter_tolerance``,
+    ``max_iterations``, ``threads``, ``known_sigma`` (``sigma`` is the true noise), ``verbose``
+    (the iteration log on stderr). ``init`` is a guess, ``{"a_T_b": Pose or 4 × 4}``.
+    """
+    known = options.get("known_sigma", False)
+    return FitResult(
+        *_nlls.fit_registration(
+            _points("a", a),
+            _points("b", b),
+            _sigma(sigma, known),
+            _words(**options),
+            _init(init),
+        )
+    )
+
+
+def fit_hand_eye(arm_T_h, c_p, sigma=None, *, marker=None, init=None, **options) -> FitResult:
+    """Hand-eye calibration from the marker seen by the camera: ``c_p = cTarm · armTh · h_p``.
+
+    ``arm_T_h``: the arm poses, ``(n, 4, 4)`` matrices or ``(n, 7)`` rows ``t, q_wxyz``;
+    ``c_p``: the marker in the camera, ``(n, 3)``, metres. With ``marker`` (``h_p``, known) it
+    is ver.1 (the camera pose only); without, ver.2 estimates ``h_p`` too. ``init``:
+    ``{"c_T_arm": ..., "h_p": [...]}``. Options as :func:`fit_registration`.
+    """
+    known = options.get("known_sigma", False)
+    return FitResult(
+        *_nlls.fit_hand_eye(
+            np.asarray(arm_T_h, dtype=float),
+            _points("c_p", c_p),
+            _sigma(sigma, known),
+            _words(marker=marker, **options),
+            _init(init),
+        )
+    )
+
+
+def fit_plane(points, sigma=None, *, init=None, **options) -> FitResult:
+    """A plane ``n · p = d`` through points ``(n, 3)``; ``init``: ``{"normal", "offset"}``."""
+    known = options.get("known_sigma", False)
+    return FitResult(
+        *_nlls.fit_plane(
+            _points("points", points), _sigma(sigma, known), _words(**options), _init(init)
+        )
+    )
+
+
+def fit_sphere(points, sigma=None, *, init=None, **options) -> FitResult:
+    """A sphere ``‖p − c‖ = r`` through points ``(n, 3)``; ``init``: ``{"center", "radius"}``."""
+    known = options.get("known_sigma", False)
+    return FitResult(
+        *_nlls.fit_sphere(
+            _points("points", points), _sigma(sigma, known), _words(**options), _init(init)
+        )
+    )
+
+
+def fit_pivot(arm_T_h, sigma=None, *, init=None, **options) -> FitResult:
+    """Pivot (tool-centre-point) calibration ``armTh · h_p = arm_p`` from arm poses.
+
+    ``arm_T_h``: ``(n, 4, 4)`` or ``(n, 7)``; the estimate holds the tip ``h_p`` (hand frame)
+    and the pivot ``arm_p`` (arm base frame), metres. ``init``: ``{"h_p", "arm_p"}``.
+    """
+    known = options.get("known_sigma", False)
+    return FitResult(
+        *_nlls.fit_pivot(
+            np.asarray(arm_T_h, dtype=float), _sigma(sigma, known), _words(**options), _init(init)
+        )
+    )

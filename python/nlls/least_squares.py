@@ -1,0 +1,115 @@
+"""``least_squares`` with SciPy's calling convention, solved by nlls."""
+
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import numpy as np
+
+from . import _nlls
+
+_LOSSES = {"linear": None, "huber": "huber", "soft_l1": "soft-l1", "cauchy": "cauchy", "tukey": "tukey"}
+
+
+class OptimizeResult(dict):
+    """SciPy's result type: a dict whose keys are also attributes.
+
+    The keys of ``scipy.optimize.least_squares``: ``x``, ``cost`` (½ Σ ρ(f²)), ``fun``,
+    ``jac``, ``grad``, ``optimality``, ``active_mask``, ``nfev``, ``njev``, ``status``,
+    ``message``, ``success``; and nlls' statistics: ``std_errors`` and ``covariance``
+    (σ̂² (JᵀJ)⁻¹, σ̂² = 2·cost/(m − n); ``None`` where the Jacobian is rank-deficient),
+    ``warnings`` (rank deficiency or weak directions, named by ``x[k]``), ``termination``,
+    ``iterations`` and ``report`` (the solver summary).
+    """
+
+    def __getattr__(self, name):
+        try:
+            return self[name]
+        except KeyError as e:
+            raise AttributeError(name) from e
+
+    def __repr__(self) -> str:
+        keys = ("message", "success", "status", "x", "cost", "nfev", "njev", "std_errors")
+        return "\n".join(f"{k:>12}: {self[k]!r}" for k in keys if k in self)
+
+
+def least_squares(
+    fun: Callable,
+    x0,
+    jac: Optional[Callable] = None,
+    bounds=(-np.inf, np.inf),
+    method: str = "lm",
+    ftol: float = 1e-8,
+    xtol: float = 1e-8,
+    gtol: float = 1e-12,
+    loss: str = "linear",
+    f_scale: float = 1.0,
+    max_nfev: Optional[int] = None,
+    args=(),
+    kwargs=None,
+    max_iterations: Optional[int] = None,
+    damping: str = "running-max",
+) -> OptimizeResult:
+    """Minimizes ``½ Σ ρ(f_i(x)²)``, as ``scipy.optimize.least_squares`` does.
+
+    ``fun(x, *args, **kwargs)`` returns the m residuals; ``jac`` (same arguments) the m × n
+    Jacobian, or ``None`` for forward differences (as SciPy's "lm"). ``method``: "lm"
+    (Levenberg–Marquardt) or "gn" (Gauss–Newton). ``loss``: "linear", "huber", "soft_l1",
+    "cauchy" or "tukey", with ``f_scale``. ``ftol`` and ``xtol`` mean what they mean in SciPy;
+    ``gtol`` bounds ``max |Jᵀ f|`` (SciPy's "lm" bounds a cosine instead). ``max_nfev``
+    defaults as in SciPy. Bounds are not supported (SciPy's "lm" has none either).
+
+    A callback that raises stops the solve; its exception propagates. Non-finite residuals at
+    ``x0`` raise ``ValueError``; a solve that cannot proceed raises ``nlls.SolveError``.
+
+    >>> import numpy as np
+    >>> t = np.linspace(0, 1, 20)
+    >>> res = least_squares(lambda x: x[0] * np.exp(x[1] * t) - 2 * np.exp(-t), [1.0, 0.0])
+    >>> [round(v, 6) for v in res.x]
+    [2.0, -1.0]
+    """
+    kwargs = {} if kwargs is None else dict(kwargs)
+    lb, ub = bounds
+    if np.any(np.asarray(lb) != -np.inf) or np.any(np.asarray(ub) != np.inf):
+        raise ValueError("bounds are not supported by least_squares (method 'lm' or 'gn')")
+    if method not in ("lm", "gn"):
+        raise ValueError(f"method must be 'lm' or 'gn', got {method!r}")
+    if loss not in _LOSSES:
+        raise ValueError(f"loss must be one of {sorted(_LOSSES)}, got {loss!r}")
+    if not (np.isfinite(f_scale) and f_scale > 0):
+        raise ValueError(f"f_scale must be positive, got {f_scale}")
+    x0 = np.array(x0, dtype=float).reshape(-1)
+    if x0.size == 0 or not np.all(np.isfinite(x0)):
+        raise ValueError("x0 must be a non-empty vector of finite numbers")
+
+    def f(x):
+        return np.ascontiguousarray(np.asarray(fun(x, *args, **kwargs), dtype=float).reshape(-1))
+
+    def j(x):
+        return np.ascontiguousarray(np.atleast_2d(np.asarray(jac(x, *args, **kwargs), dtype=float)))
+
+    f0 = f(x0.copy())
+    if not np.all(np.isfinite(f0)):
+        raise ValueError("Residuals are not finite in the initial point.")
+    if f0.size < x0.size:
+        raise ValueError(
+            f"Method 'lm' doesn't work when the number of residuals ({f0.size}) is less than "
+            f"the number of variables ({x0.size})."
+        )
+    name = _LOSSES[loss]
+    loss_word = "none" if name is None else f"{name}:{float(f_scale)!r}"
+    d = _nlls.least_squares(
+        f,
+        x0.tolist(),
+        f0,
+        None if jac is None else j,
+        method=method,
+        loss=loss_word,
+        ftol=ftol,
+        xtol=xtol,
+        gtol=gtol,
+        max_nfev=max_nfev,
+        max_iterations=max_iterations,
+        damping=damping,
+    )
+    return OptimizeResult(d)

@@ -1,0 +1,115 @@
+//! NumPy arrays to the modules' measurements: shapes checked and named, poses checked for a
+//! rotation, no copy beyond the module's own.
+
+use nlls::nalgebra::{
+    Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3,
+};
+use numpy::ndarray::Axis;
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+/// How far `RᵀR` may be from `I` (entry-wise) in a pose given as a 4 × 4 matrix: a rotation
+/// stored in single precision or printed to 7 digits passes, a scaled or sheared one does not.
+pub const ROTATION_TOLERANCE: f64 = 1e-5;
+
+/// How far a quaternion's norm may be from 1, as the CSV readers allow (it is normalized).
+pub const QUATERNION_TOLERANCE: f64 = 1e-3;
+
+/// An `(n, 3)` array of points as rows.
+pub fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
+    let shape = a.shape();
+    if shape[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape (n, 3), got {shape:?}"
+        )));
+    }
+    Ok(a.as_array()
+        .rows()
+        .into_iter()
+        .map(|r| [r[0], r[1], r[2]])
+        .collect())
+}
+
+/// An optional `(n,)` array of per-row σ.
+pub fn sigmas(a: Option<&PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
+    a.map(|a| a.as_array().to_vec())
+}
+
+/// Poses as `(n, 4, 4)` homogeneous matrices or `(n, 7)` rows `tx, ty, tz, qw, qx, qy, qz`,
+/// each checked (finite; a rotation matrix with the row `0 0 0 1`, or a quaternion of unit
+/// norm, which is then normalized); returns them as an iterator over the array, so that the
+/// module that takes them holds the only copy.
+pub fn poses<'a>(
+    name: &str,
+    a: &'a PyReadonlyArrayDyn<'_, f64>,
+) -> PyResult<Box<dyn Iterator<Item = Isometry3<f64>> + 'a>> {
+    let view = a.as_array();
+    let shape = view.shape().to_vec();
+    let check = a.as_array();
+    let bad = |i: usize, why: String| PyValueError::new_err(format!("{name}[{i}]: {why}"));
+    match shape.as_slice() {
+        [_, 4, 4] => {
+            for (i, m) in check.outer_iter().enumerate() {
+                if m.iter().any(|v| !v.is_finite()) {
+                    return Err(bad(i, "not finite".into()));
+                }
+                let last = [m[[3, 0]], m[[3, 1]], m[[3, 2]], m[[3, 3]]];
+                if last != [0.0, 0.0, 0.0, 1.0] {
+                    return Err(bad(
+                        i,
+                        format!("the last row is {last:?}, not [0, 0, 0, 1]"),
+                    ));
+                }
+                let r = Matrix3::from_fn(|k, l| m[[k, l]]);
+                let off = (r.transpose() * r - Matrix3::identity()).abs().max();
+                if off > ROTATION_TOLERANCE || r.determinant() < 0.0 {
+                    return Err(bad(
+                        i,
+                        format!(
+                            "the upper-left 3 × 3 block is not a rotation (|RᵀR − I| = {off:.1e}, det = {:.6})",
+                            r.determinant()
+                        ),
+                    ));
+                }
+            }
+            Ok(Box::new((0..shape[0]).map(move |i| {
+                let m = view.index_axis(Axis(0), i);
+                let r = Matrix3::from_fn(|k, l| m[[k, l]]);
+                Isometry3::from_parts(
+                    Translation3::new(m[[0, 3]], m[[1, 3]], m[[2, 3]]),
+                    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+                )
+            })))
+        }
+        [_, 7] => {
+            for (i, row) in check.outer_iter().enumerate() {
+                if row.iter().any(|v| !v.is_finite()) {
+                    return Err(bad(i, "not finite".into()));
+                }
+                let norm = Quaternion::new(row[3], row[4], row[5], row[6]).norm();
+                if (norm - 1.0).abs() > QUATERNION_TOLERANCE {
+                    return Err(bad(
+                        i,
+                        format!(
+                            "quaternion norm {norm} is not 1 (q_wxyz = {}, {}, {}, {})",
+                            row[3], row[4], row[5], row[6]
+                        ),
+                    ));
+                }
+            }
+            Ok(Box::new((0..shape[0]).map(move |i| {
+                let row = view.index_axis(Axis(0), i);
+                Isometry3::from_parts(
+                    Translation3::from(Vector3::new(row[0], row[1], row[2])),
+                    UnitQuaternion::from_quaternion(Quaternion::new(
+                        row[3], row[4], row[5], row[6],
+                    )),
+                )
+            })))
+        }
+        _ => Err(PyValueError::new_err(format!(
+            "{name} must have shape (n, 4, 4) (homogeneous matrices) or (n, 7) (tx, ty, tz, qw, qx, qy, qz), got {shape:?}"
+        ))),
+    }
+}

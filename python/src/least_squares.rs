@@ -1,0 +1,423 @@
+//! `nlls.least_squares`: SciPy's calling convention over nlls' solvers. The residual function
+//! and the Jacobian are Python callables (the wrapper in python/nlls makes them return float64
+//! arrays). Each residual is a residual block of its own, so that a robust loss applies to each
+//! residual as in SciPy; the blocks read one evaluation of all `m` residuals (and of the
+//! Jacobian) at the pass's point, so each evaluation is one Python call.
+//!
+//! Without `jac`, the Jacobian is by forward differences, MINPACK's `lmdif` choice
+//! (`h_k = √ε·|x_k|`, or `√ε` at zero): `n` calls per Jacobian, as SciPy's `method="lm"`
+//! spends. The residual at the current point is reused, never evaluated twice.
+
+use crate::SolveError;
+use nlls::problems::FitError;
+use nlls::problems::observability::check_solution;
+use nlls::solvers::IterationRecord;
+use nlls::{
+    Control, Damping, Euclidean, EvalError, JacobianSource, Method, Options, Problem, Scalar,
+    Solution, Solver, Termination,
+};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::sync::Mutex;
+
+/// What the callbacks have done so far.
+struct State {
+    /// Calls of `fun`.
+    nfev: usize,
+    /// Calls of `jac`.
+    njev: usize,
+    /// The first exception a callback raised (or a wrong shape it returned): the solve stops
+    /// and it is raised again.
+    error: Option<PyErr>,
+    /// The last point the residuals were wanted at, and the residuals there.
+    r_x: Vec<f64>,
+    r: Vec<f64>,
+    /// The last point the Jacobian was wanted at, and the Jacobian there (m × n, row-major).
+    j_x: Vec<f64>,
+    j: Vec<f64>,
+}
+
+/// A problem whose residuals and Jacobian are Python callables.
+struct Callbacks {
+    fun: Py<PyAny>,
+    jac: Option<Py<PyAny>>,
+    m: usize,
+    manifold: Euclidean,
+    state: Mutex<State>,
+}
+
+/// The stand-in error of a block whose callback raised; the exception itself is kept.
+fn raised() -> EvalError {
+    EvalError::OutOfDomain {
+        block: 0,
+        reason: "a Python callback raised".into(),
+    }
+}
+
+impl Callbacks {
+    fn state(&self) -> std::sync::MutexGuard<'_, State> {
+        // No Python code runs under the lock, so no panic can poison it.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Keeps the first exception; every later evaluation fails at once.
+    fn fail(&self, e: PyErr) -> EvalError {
+        self.state().error.get_or_insert(e);
+        raised()
+    }
+
+    /// One call of `fun` at `x` into `out`.
+    fn call_fun(&self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
+        if self.state().error.is_some() {
+            return Err(raised());
+        }
+        let m = self.m;
+        let result = Python::attach(|py| -> PyResult<()> {
+            let r = self.fun.call1(py, (PyArray1::from_slice(py, x),))?;
+            let r: PyReadonlyArray1<'_, f64> = r.extract(py)?;
+            if r.len() != m {
+                return Err(PyValueError::new_err(format!(
+                    "fun returned {} residuals at one point and {m} at the start",
+                    r.len()
+                )));
+            }
+            out.copy_from_slice(r.as_slice()?);
+            Ok(())
+        });
+        self.state().nfev += 1;
+        result.map_err(|e| self.fail(e))
+    }
+
+    /// The residuals at `x`, evaluated unless they are the last ones; runs `read` on them.
+    fn with_residuals<T>(&self, x: &[f64], read: impl FnOnce(&[f64]) -> T) -> Result<T, EvalError> {
+        {
+            let s = self.state();
+            if s.error.is_some() {
+                return Err(raised());
+            }
+            if s.r_x == x {
+                return Ok(read(&s.r));
+            }
+        }
+        let mut r = vec![0.0; self.m];
+        self.call_fun(x, &mut r)?;
+        let mut s = self.state();
+        s.r_x = x.to_vec();
+        s.r = r;
+        Ok(read(&s.r))
+    }
+
+    /// The Jacobian at `x`, evaluated unless it is the last one; runs `read` on it.
+    fn with_jacobian<T>(&self, x: &[f64], read: impl FnOnce(&[f64]) -> T) -> Result<T, EvalError> {
+        {
+            let s = self.state();
+            if s.j_x == x && !s.j.is_empty() {
+                return Ok(read(&s.j));
+            }
+        }
+        let mut j = vec![0.0; self.m * x.len()];
+        match &self.jac {
+            Some(jac) => self.analytic(jac, x, &mut j)?,
+            None => {
+                let r = self.with_residuals(x, <[f64]>::to_vec)?;
+                self.forward(x, &r, &mut j)?;
+            }
+        }
+        let mut s = self.state();
+        s.j_x = x.to_vec();
+        s.j = j;
+        Ok(read(&s.j))
+    }
+
+    /// `jac(x)` (m × n) into `j`, row-major.
+    fn analytic(&self, jac: &Py<PyAny>, x: &[f64], j: &mut [f64]) -> Result<(), EvalError> {
+        if self.state().error.is_some() {
+            return Err(raised());
+        }
+        let (m, n) = (self.m, x.len());
+        let result = Python::attach(|py| -> PyResult<()> {
+            let a = jac.call1(py, (PyArray1::from_slice(py, x),))?;
+            let a: PyReadonlyArray2<'_, f64> = a.extract(py)?;
+            if a.shape() != [m, n] {
+                return Err(PyValueError::new_err(format!(
+                    "jac returned shape {:?}, expected ({m}, {n})",
+                    a.shape()
+                )));
+            }
+            for (row, v) in j.chunks_mut(n).zip(a.as_array().rows()) {
+                for (o, &e) in row.iter_mut().zip(v.iter()) {
+                    *o = e;
+                }
+            }
+            Ok(())
+        });
+        self.state().njev += 1;
+        result.map_err(|e| self.fail(e))
+    }
+
+    /// Forward differences, column by column, from the residuals `r` at `x`.
+    fn forward(&self, x: &[f64], r: &[f64], j: &mut [f64]) -> Result<(), EvalError> {
+        let n = x.len();
+        let (mut xh, mut rh) = (x.to_vec(), vec![0.0; self.m]);
+        for k in 0..n {
+            let h = match f64::EPSILON.sqrt() * x[k].abs() {
+                0.0 => f64::EPSILON.sqrt(),
+                h => h,
+            };
+            xh[k] = x[k] + h;
+            // The step actually taken, after rounding of x + h.
+            let h = xh[k] - x[k];
+            self.call_fun(&xh, &mut rh)?;
+            xh[k] = x[k];
+            for i in 0..self.m {
+                j[i * n + k] = (rh[i] - r[i]) / h;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Problem for Callbacks {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.manifold
+    }
+    fn num_blocks(&self) -> usize {
+        self.m
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    /// Only ever called with `f64` (the solve's Jacobian source is `Analytic`: the callbacks
+    /// or forward differences); dual parts would come out zero.
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let xs: Vec<f64> = x.iter().map(|v| v.re()).collect();
+        r[0] = D::from(self.with_residuals(&xs, |all| all[i])?);
+        Ok(())
+    }
+    fn has_analytic_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&self, x: &[f64], i: usize, r: &mut [f64], j: &mut [f64]) -> Result<(), EvalError> {
+        r[0] = self.with_residuals(x, |all| all[i])?;
+        let n = x.len();
+        self.with_jacobian(x, |all| j.copy_from_slice(&all[i * n..(i + 1) * n]))
+    }
+}
+
+/// SciPy's `status` for a termination: 1 gradient, 2 cost change, 3 step size, 0 an
+/// evaluation or iteration limit, -2 for the stops SciPy has no code for.
+fn status(t: Termination) -> i32 {
+    match t {
+        Termination::GradientTolerance | Termination::ZeroCost => 1,
+        Termination::FunctionTolerance => 2,
+        Termination::ParameterTolerance => 3,
+        Termination::MaxIterations | Termination::ObserverStopped => 0,
+        _ => -2,
+    }
+}
+
+/// Minimizes `½ Σ ρ(fun(x)_i²)` from `x0`; `f0 = fun(x0)` (already evaluated by the wrapper,
+/// counted in `nfev`). Returns the fields of SciPy's `OptimizeResult` and nlls' statistics.
+#[pyfunction]
+#[pyo3(signature = (fun, x0, f0, jac=None, method="lm", loss="none", ftol=1e-8, xtol=1e-8, gtol=1e-12, max_nfev=None, max_iterations=None, damping="running-max"))]
+#[allow(clippy::too_many_arguments)]
+pub fn least_squares<'py>(
+    py: Python<'py>,
+    fun: Py<PyAny>,
+    x0: Vec<f64>,
+    f0: PyReadonlyArray1<'py, f64>,
+    jac: Option<Py<PyAny>>,
+    method: &str,
+    loss: &str,
+    ftol: f64,
+    xtol: f64,
+    gtol: f64,
+    max_nfev: Option<usize>,
+    max_iterations: Option<usize>,
+    damping: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (n, m) = (x0.len(), f0.len());
+    let method = match method {
+        "lm" => Method::LevenbergMarquardt,
+        "gn" => Method::GaussNewton,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "method must be \"lm\" or \"gn\", got {other:?}"
+            )));
+        }
+    };
+    let damping = match damping {
+        "running-max" => Damping::RunningMax,
+        "jacobian" => Damping::Jacobian,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "damping must be \"running-max\" (MINPACK's) or \"jacobian\" (Ceres'), got {other:?}"
+            )));
+        }
+    };
+    let loss = nlls::cli::fit::parse_loss(loss).map_err(PyValueError::new_err)?;
+    // SciPy's default budget for "lm": 100 n evaluations with `jac`, 100 n (n + 1) without
+    // (the differences count).
+    let max_nfev = max_nfev.unwrap_or(if jac.is_some() {
+        100 * n
+    } else {
+        100 * n * (n + 1)
+    });
+    let options = Options {
+        function_tolerance: ftol,
+        parameter_tolerance: xtol,
+        gradient_tolerance: gtol,
+        max_iterations: max_iterations.unwrap_or(max_nfev),
+        jacobian: JacobianSource::Analytic,
+        loss,
+        damping,
+        ..Options::default()
+    };
+    options
+        .validate()
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let problem = Callbacks {
+        fun,
+        jac,
+        m,
+        manifold: Euclidean::new(n),
+        state: Mutex::new(State {
+            nfev: 1,
+            njev: 0,
+            error: None,
+            r_x: x0.clone(),
+            r: f0.as_slice()?.to_vec(),
+            j_x: Vec::new(),
+            j: Vec::new(),
+        }),
+    };
+    let solver = method.with_options(options);
+    let solved = py.detach(|| {
+        // Stop at once when a callback raised, and at the evaluation budget.
+        let mut observer = |_: &IterationRecord, _: &[f64]| {
+            let s = problem.state();
+            if s.error.is_some() || s.nfev >= max_nfev {
+                Control::Stop
+            } else {
+                Control::Continue
+            }
+        };
+        solver.solve_with_observer(&problem, &x0, &mut observer)
+    });
+    let mut state = problem.state();
+    if let Some(e) = state.error.take() {
+        return Err(e);
+    }
+    let solution = solved.map_err(|e| SolveError::new_err(e.to_string()))?;
+    drop(state);
+    // The residuals and the Jacobian at the solution (evaluated there by the final analysis).
+    let x = &solution.params;
+    let at_solution =
+        |e: EvalError| SolveError::new_err(format!("cannot evaluate at the solution: {e}"));
+    let r = problem
+        .with_residuals(x, <[f64]>::to_vec)
+        .map_err(at_solution)?;
+    let j = problem
+        .with_jacobian(x, <[f64]>::to_vec)
+        .map_err(at_solution)?;
+    let state = problem.state();
+    if let Some(e) = &state.error {
+        return Err(e.clone_ref(py));
+    }
+    result(
+        py,
+        &solution,
+        &r,
+        &j,
+        state.nfev,
+        state.njev,
+        problem.jac.is_some(),
+    )
+}
+
+/// The result dictionary.
+fn result<'py>(
+    py: Python<'py>,
+    solution: &Solution,
+    r: &[f64],
+    j: &[f64],
+    nfev: usize,
+    njev: usize,
+    analytic: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (m, n) = (r.len(), solution.params.len());
+    let report = &solution.report;
+    let d = PyDict::new(py);
+    let grad: Vec<f64> = (0..n)
+        .map(|k| (0..m).map(|i| j[i * n + k] * r[i]).sum())
+        .collect();
+    let rows: Vec<Vec<f64>> = j.chunks(n).map(<[f64]>::to_vec).collect();
+    d.set_item("x", PyArray1::from_slice(py, &solution.params))?;
+    d.set_item("cost", report.final_cost)?;
+    d.set_item("fun", PyArray1::from_slice(py, r))?;
+    d.set_item(
+        "jac",
+        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))?,
+    )?;
+    d.set_item(
+        "optimality",
+        grad.iter().fold(0.0f64, |a, g| a.max(g.abs())),
+    )?;
+    d.set_item("grad", PyArray1::from_vec(py, grad))?;
+    d.set_item("active_mask", PyArray1::from_vec(py, vec![0i64; n]))?;
+    d.set_item("nfev", nfev)?;
+    // SciPy's "lm" reports no Jacobian evaluations when it differences.
+    d.set_item("njev", analytic.then_some(njev))?;
+    let status = status(report.termination);
+    d.set_item("status", status)?;
+    d.set_item("message", termination_message(report.termination))?;
+    d.set_item("success", report.is_usable() && status > 0)?;
+    d.set_item("termination", report.termination.name())?;
+    d.set_item("iterations", report.num_iterations())?;
+    d.set_item("report", report.to_string())?;
+    let names: Vec<String> = (0..n).map(|k| format!("x[{k}]")).collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    let warnings: Vec<String> = match check_solution(solution, &names) {
+        Ok(w) => w,
+        Err(FitError::Degenerate(m)) => vec![m],
+        Err(FitError::LossZeroedRows { message, .. }) => vec![message],
+        Err(e) => vec![e.to_string()],
+    };
+    d.set_item("warnings", warnings)?;
+    match &solution.covariance {
+        Some(c) => {
+            let cov: Vec<Vec<f64>> = c.matrix.chunks(c.size).map(<[f64]>::to_vec).collect();
+            d.set_item("std_errors", PyArray1::from_vec(py, c.std_errors()))?;
+            d.set_item(
+                "covariance",
+                PyArray2::from_vec2(py, &cov).map_err(|e| PyValueError::new_err(e.to_string()))?,
+            )?;
+        }
+        None => {
+            d.set_item("std_errors", py.None())?;
+            d.set_item("covariance", py.None())?;
+        }
+    }
+    Ok(d)
+}
+
+/// What a termination means, in SciPy's words where SciPy has them.
+fn termination_message(t: Termination) -> &'static str {
+    match t {
+        Termination::GradientTolerance => "`gtol` termination condition is satisfied.",
+        Termination::FunctionTolerance => "`ftol` termination condition is satisfied.",
+        Termination::ParameterTolerance => "`xtol` termination condition is satisfied.",
+        Termination::ZeroCost => "The residuals are zero.",
+        Termination::MaxIterations | Termination::ObserverStopped => {
+            "The maximum number of function evaluations is exceeded."
+        }
+        Termination::DampingLimit => {
+            "The damping grew without bound: no step reduces the cost (at a minimum to rounding, or the Jacobian is wrong)."
+        }
+        Termination::LineSearchFailed => "The line search found no decrease.",
+        Termination::RankDeficient => "The Jacobian is rank-deficient.",
+    }
+}

@@ -1,0 +1,49 @@
+//! `nlls._nlls`, the compiled half of the Python package `nlls` (python/nlls wraps it).
+//!
+//! - [`fits`]: the problem modules from NumPy arrays, with `nlls fit`'s options, JSON and
+//!   summary;
+//! - [`least_squares`]: a SciPy-style solver over Python callbacks;
+//! - [`arrays`]: NumPy arrays to the modules' measurements, shapes and values checked.
+//!
+//! Bad input raises `ValueError`; a solve that cannot give an answer raises
+//! `nlls.SolveError`, with the CLI's messages. The solves release the GIL.
+
+// Every public item carries rustdoc; CI denies warnings.
+#![warn(missing_docs)]
+
+pub mod arrays;
+pub mod fits;
+pub mod least_squares;
+
+use nlls::cli::CliError;
+use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::prelude::*;
+
+pyo3::create_exception!(
+    _nlls,
+    SolveError,
+    PyException,
+    "The input was fine but the solve could not give an answer (degenerate data, no convergence)."
+);
+
+/// The CLI's error as the Python exception of its kind: bad input is a `ValueError`, a failed
+/// solve a [`SolveError`].
+pub fn to_py_err(e: CliError) -> PyErr {
+    match e {
+        CliError::BadInput(m) => PyValueError::new_err(m),
+        CliError::Failed(m) => SolveError::new_err(m),
+    }
+}
+
+/// The extension module.
+#[pymodule]
+fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("SolveError", m.py().get_type::<SolveError>())?;
+    m.add_function(wrap_pyfunction!(fits::fit_registration, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_hand_eye, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_plane, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_sphere, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_pivot, m)?)?;
+    m.add_function(wrap_pyfunction!(least_squares::least_squares, m)?)?;
+    Ok(())
+}
