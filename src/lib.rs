@@ -11,8 +11,9 @@
 //! types the API takes (`Isometry3`), is re-exported as [`nalgebra`], so a client need not
 //! pin its version.
 //!
-//! The `nlls` binary and its dependencies (clap, serde, plotters) sit behind the default
-//! feature `cli`; a library user builds none of them with
+//! The `nlls` binary, its fits and output ([`cli`], which the Python package shares) and their
+//! dependencies (clap, serde, plotters) sit behind the default feature `cli`; a library user
+//! builds none of them with
 //! `nlls = { version = "0.1", default-features = false }`.
 
 // Every public item carries rustdoc; CI denies warnings.

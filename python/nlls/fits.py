@@ -213,7 +213,7 @@ def fit_hand_eye(arm_T_h, c_p, sigma=None, *, marker=None, init=None, **options)
     known = options.get("known_sigma", False)
     return FitResult(
         *_nlls.fit_hand_eye(
-            np.asarray(arm_T_h, dtype=float),
+            np.ascontiguousarray(arm_T_h, dtype=float),
             _points("c_p", c_p),
             _sigma(sigma, known),
             _words(marker=marker, **options),
@@ -251,6 +251,6 @@ def fit_pivot(arm_T_h, sigma=None, *, init=None, **options) -> FitResult:
     known = options.get("known_sigma", False)
     return FitResult(
         *_nlls.fit_pivot(
-            np.asarray(arm_T_h, dtype=float), _sigma(sigma, known), _words(**options), _init(init)
+            np.ascontiguousarray(arm_T_h, dtype=float), _sigma(sigma, known), _words(**options), _init(init)
         )
     )

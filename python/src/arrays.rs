@@ -4,7 +4,6 @@
 use nlls::nalgebra::{
     Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3,
 };
-use numpy::ndarray::Axis;
 use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -39,29 +38,30 @@ pub fn sigmas(a: Option<&PyReadonlyArray1<'_, f64>>) -> Option<Vec<f64>> {
 /// Poses as `(n, 4, 4)` homogeneous matrices or `(n, 7)` rows `tx, ty, tz, qw, qx, qy, qz`,
 /// each checked (finite; a rotation matrix with the row `0 0 0 1`, or a quaternion of unit
 /// norm, which is then normalized); returns them as an iterator over the array, so that the
-/// module that takes them holds the only copy.
+/// module that takes them holds the only copy. The array must be C-contiguous (the Python
+/// wrapper makes it so).
 pub fn poses<'a>(
     name: &str,
     a: &'a PyReadonlyArrayDyn<'_, f64>,
 ) -> PyResult<Box<dyn Iterator<Item = Isometry3<f64>> + 'a>> {
-    let view = a.as_array();
-    let shape = view.shape().to_vec();
-    let check = a.as_array();
+    let shape = a.shape().to_vec();
+    let values = a
+        .as_slice()
+        .map_err(|e| PyValueError::new_err(format!("{name}: {e}")))?;
     let bad = |i: usize, why: String| PyValueError::new_err(format!("{name}[{i}]: {why}"));
     match shape.as_slice() {
         [_, 4, 4] => {
-            for (i, m) in check.outer_iter().enumerate() {
+            for (i, m) in values.chunks_exact(16).enumerate() {
                 if m.iter().any(|v| !v.is_finite()) {
                     return Err(bad(i, "not finite".into()));
                 }
-                let last = [m[[3, 0]], m[[3, 1]], m[[3, 2]], m[[3, 3]]];
-                if last != [0.0, 0.0, 0.0, 1.0] {
+                if m[12..] != [0.0, 0.0, 0.0, 1.0] {
                     return Err(bad(
                         i,
-                        format!("the last row is {last:?}, not [0, 0, 0, 1]"),
+                        format!("the last row is {:?}, not [0, 0, 0, 1]", &m[12..]),
                     ));
                 }
-                let r = Matrix3::from_fn(|k, l| m[[k, l]]);
+                let r = rotation(m);
                 let off = (r.transpose() * r - Matrix3::identity()).abs().max();
                 if off > ROTATION_TOLERANCE || r.determinant() < 0.0 {
                     return Err(bad(
@@ -73,17 +73,17 @@ pub fn poses<'a>(
                     ));
                 }
             }
-            Ok(Box::new((0..shape[0]).map(move |i| {
-                let m = view.index_axis(Axis(0), i);
-                let r = Matrix3::from_fn(|k, l| m[[k, l]]);
+            Ok(Box::new(values.chunks_exact(16).map(|m| {
                 Isometry3::from_parts(
-                    Translation3::new(m[[0, 3]], m[[1, 3]], m[[2, 3]]),
-                    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
+                    Translation3::new(m[3], m[7], m[11]),
+                    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+                        rotation(m),
+                    )),
                 )
             })))
         }
         [_, 7] => {
-            for (i, row) in check.outer_iter().enumerate() {
+            for (i, row) in values.chunks_exact(7).enumerate() {
                 if row.iter().any(|v| !v.is_finite()) {
                     return Err(bad(i, "not finite".into()));
                 }
@@ -98,8 +98,7 @@ pub fn poses<'a>(
                     ));
                 }
             }
-            Ok(Box::new((0..shape[0]).map(move |i| {
-                let row = view.index_axis(Axis(0), i);
+            Ok(Box::new(values.chunks_exact(7).map(|row| {
                 Isometry3::from_parts(
                     Translation3::from(Vector3::new(row[0], row[1], row[2])),
                     UnitQuaternion::from_quaternion(Quaternion::new(
@@ -112,4 +111,9 @@ pub fn poses<'a>(
             "{name} must have shape (n, 4, 4) (homogeneous matrices) or (n, 7) (tx, ty, tz, qw, qx, qy, qz), got {shape:?}"
         ))),
     }
+}
+
+/// The upper-left 3 × 3 block of a row-major 4 × 4 matrix.
+fn rotation(m: &[f64]) -> Matrix3<f64> {
+    Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10])
 }

@@ -183,3 +183,34 @@ def test_degenerate_data_raise_solve_error():
     same[:, :3] += np.random.default_rng(2).normal(scale=1e-3, size=(10, 3))
     with pytest.raises(nlls.SolveError):
         nlls.fit_pivot(same)
+
+
+def test_the_solve_releases_the_gil():
+    """While a long fit runs in a thread, this thread keeps running: the longest pause it sees
+    is far shorter than the solve (with the GIL held it would last the whole solve)."""
+    import threading
+    import time
+
+    rng = np.random.default_rng(11)
+    u = rng.normal(size=(200_000, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    points = 0.05 * u + rng.normal(scale=1e-3, size=u.shape)
+    out = {}
+    # From far away: 16 iterations of numeric differences, long against the conversions that
+    # hold the GIL.
+    far = {"center": [0.3, -0.2, 0.4], "radius": 0.01}
+
+    def fit():
+        out["fit"] = nlls.fit_sphere(points, jacobian="numeric", init=far)
+
+    worker = threading.Thread(target=fit)
+    worker.start()
+    longest, last = 0.0, time.perf_counter()
+    while worker.is_alive():
+        now = time.perf_counter()
+        longest, last = max(longest, now - last), now
+    worker.join()
+    solve = out["fit"].solve_seconds
+    assert solve > 0.05, solve
+    assert out["fit"].iterations > 5
+    assert longest < 0.5 * solve, (longest, solve)
