@@ -11,6 +11,9 @@ Bad input raises ``ValueError``; a solve that cannot answer raises :class:`Solve
 
 from ._nlls import SolveError
 from ._pose import Pose
+from .bundle import BundleResult, bundle_adjust, read_bal
+from .camera import CameraResult, calibrate_camera
+from .hand_eye_poses import PosesResult, fit_hand_eye_poses
 from .fits import (
     FitResult,
     fit_hand_eye,
@@ -22,11 +25,18 @@ from .fits import (
 from .least_squares import OptimizeResult, least_squares
 
 __all__ = [
+    "BundleResult",
+    "bundle_adjust",
+    "read_bal",
+    "CameraResult",
+    "calibrate_camera",
     "FitResult",
     "OptimizeResult",
     "Pose",
     "SolveError",
     "fit_hand_eye",
+    "fit_hand_eye_poses",
+    "PosesResult",
     "fit_pivot",
     "fit_plane",
     "fit_registration",

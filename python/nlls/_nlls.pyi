@@ -55,3 +55,24 @@ def least_squares(
     max_nfev: Optional[int] = None,
     max_iterations: Optional[int] = None,
 ) -> dict: ...
+def calibrate_camera(
+    views: npt.NDArray[np.int64],
+    target_points: npt.NDArray[np.float64],
+    pixels: npt.NDArray[np.float64],
+    words: list[str] = ...,
+    init: Optional[str] = None,
+) -> FitReturn: ...
+def fit_hand_eye_poses(
+    arm_t_h: npt.NDArray[np.float64],
+    c_t_t: npt.NDArray[np.float64],
+    words: list[str] = ...,
+    init: Optional[str] = None,
+) -> FitReturn: ...
+def bundle_adjust(
+    cameras: npt.NDArray[np.float64],
+    points_: npt.NDArray[np.float64],
+    camera_index: npt.NDArray[np.int64],
+    point_index: npt.NDArray[np.int64],
+    pixels: npt.NDArray[np.float64],
+    words: list[str] = ...,
+) -> tuple[str, str, npt.NDArray[np.float64], npt.NDArray[np.float64]]: ...

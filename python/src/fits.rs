@@ -5,16 +5,22 @@
 use crate::arrays::{points, poses, sigmas};
 use crate::to_py_err;
 use nlls::cli::CliError;
-use nlls::cli::fit::{Measurements, fit_measurements, parse_fit_args};
+use nlls::cli::fit::{FitArgs, Measurements, fit_measurements, parse_fit_args};
 use nlls::cli::init::InitFile;
 use nlls::cli::output;
+use nlls::cli::{bal, camera, hand_eye_poses};
+use nlls::problems::bundle_adjustment::{BalObservation, BalProblem, CAMERA_SIZE};
+use nlls::problems::camera::CameraData;
 use nlls::problems::hand_eye::HandEye;
+use nlls::problems::hand_eye_poses::HandEyePoses;
 use nlls::problems::io::DataError;
 use nlls::problems::pivot::Pivot;
 use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
 use nlls::problems::sphere::Sphere;
-use numpy::{PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn};
+use numpy::{
+    PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::time::Instant;
@@ -128,6 +134,178 @@ pub fn fit_pivot<'py>(
     run(py, "pivot", data.map(Measurements::Pivot), t, words, init)
 }
 
+/// Camera calibration from a known target: each corner's view id (`(n,)`, non-negative
+/// integers), its point in the target frame (`(n, 3)`, metres) and its pixel (`(n, 2)`).
+#[pyfunction]
+#[pyo3(signature = (views, target_points, pixels, words=Vec::new(), init=None))]
+pub fn calibrate_camera<'py>(
+    py: Python<'py>,
+    views: PyReadonlyArray1<'py, i64>,
+    target_points: PyReadonlyArray2<'py, f64>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    words: Vec<String>,
+    init: Option<String>,
+) -> PyResult<FitReturn<'py>> {
+    let start = Instant::now();
+    let t_p = points("target_points", &target_points)?;
+    let shape = pixels.shape();
+    if shape[1] != 2 || shape[0] != t_p.len() || views.len() != t_p.len() {
+        return Err(PyValueError::new_err(format!(
+            "views {:?}, target_points {:?} and pixels {shape:?}: expected (n,), (n, 3) and (n, 2)",
+            views.shape(),
+            target_points.shape()
+        )));
+    }
+    let mut corners = Vec::with_capacity(t_p.len());
+    for ((i, &v), (p, uv)) in views
+        .as_array()
+        .iter()
+        .enumerate()
+        .zip(t_p.into_iter().zip(pixels.as_array().rows()))
+    {
+        let view = u64::try_from(v).map_err(|_| {
+            PyValueError::new_err(format!("views[{i}] is {v}: view ids are non-negative"))
+        })?;
+        corners.push((view, p, [uv[0], uv[1]]));
+    }
+    let data = CameraData::try_new(&corners).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    drop(corners);
+    let load_seconds = start.elapsed().as_secs_f64();
+    let args = args("camera", words)?;
+    let init = guess(init)?;
+    let outcome = py
+        .detach(|| camera::calibrate(&args, data, init.as_ref(), load_seconds))
+        .map_err(to_py_err)?;
+    let total = start.elapsed().as_secs_f64();
+    Ok((
+        camera::json(&outcome, total).to_string(),
+        camera::human(&outcome, total),
+        None,
+    ))
+}
+
+/// Hand-eye calibration from full poses: the arm poses `armTh` and the target poses seen by
+/// the camera `cTt` (each `(n, 4, 4)` or `(n, 7)`); `--setup` in `words` (or the guess's
+/// `setup`) says which frames the unknowns connect.
+#[pyfunction]
+#[pyo3(signature = (arm_t_h, c_t_t, words=Vec::new(), init=None))]
+pub fn fit_hand_eye_poses<'py>(
+    py: Python<'py>,
+    arm_t_h: PyReadonlyArrayDyn<'py, f64>,
+    c_t_t: PyReadonlyArrayDyn<'py, f64>,
+    words: Vec<String>,
+    init: Option<String>,
+) -> PyResult<FitReturn<'py>> {
+    let start = Instant::now();
+    let args = args("hand-eye-poses", words)?;
+    let init = guess(init)?;
+    let setup = hand_eye_poses::setup(&args, init.as_ref()).map_err(to_py_err)?;
+    let arm: Vec<_> = poses("arm_T_h", &arm_t_h)?.collect();
+    let seen: Vec<_> = poses("c_T_t", &c_t_t)?.collect();
+    let data =
+        HandEyePoses::new(setup, &arm, &seen).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    drop((arm, seen));
+    let load_seconds = start.elapsed().as_secs_f64();
+    let outcome = py
+        .detach(|| hand_eye_poses::fit(&args, &data, init.as_ref(), load_seconds))
+        .map_err(to_py_err)?;
+    let total = start.elapsed().as_secs_f64();
+    Ok((
+        hand_eye_poses::json(&outcome, total).to_string(),
+        hand_eye_poses::human(&outcome, total),
+        None,
+    ))
+}
+
+/// What `bundle_adjust` returns: the JSON and summary, and the solved cameras `(n, 9)` and
+/// points `(n, 3)`.
+pub type BundleReturn<'py> = (
+    String,
+    String,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<f64>>,
+);
+
+/// Bundle adjustment in the BAL layout: cameras `(n_c, 9)` (angle-axis, t, f, k1, k2), points
+/// `(n_p, 3)`, and per observation its camera and point index and its pixel `(n_o, 2)`.
+#[pyfunction]
+#[pyo3(signature = (cameras, points_, camera_index, point_index, pixels, words=Vec::new()))]
+pub fn bundle_adjust<'py>(
+    py: Python<'py>,
+    cameras: PyReadonlyArray2<'py, f64>,
+    points_: PyReadonlyArray2<'py, f64>,
+    camera_index: PyReadonlyArray1<'py, i64>,
+    point_index: PyReadonlyArray1<'py, i64>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    words: Vec<String>,
+) -> PyResult<BundleReturn<'py>> {
+    let start = Instant::now();
+    let args = args("bal", words)?;
+    let (nc, no) = (cameras.shape(), pixels.shape());
+    if nc[1] != CAMERA_SIZE
+        || no[1] != 2
+        || camera_index.len() != no[0]
+        || point_index.len() != no[0]
+    {
+        return Err(PyValueError::new_err(format!(
+            "cameras {nc:?}, camera_index {:?}, point_index {:?}, pixels {no:?}: expected (n_c, 9), (n_o,), (n_o,) and (n_o, 2)",
+            camera_index.shape(),
+            point_index.shape()
+        )));
+    }
+    let cams: Vec<[f64; CAMERA_SIZE]> = cameras
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| std::array::from_fn(|k| r[k]))
+        .collect();
+    let index = |name: &str, i: usize, v: i64| {
+        usize::try_from(v).map_err(|_| {
+            PyValueError::new_err(format!("{name}[{i}] is {v}: indices are non-negative"))
+        })
+    };
+    let mut observations = Vec::with_capacity(no[0]);
+    let (ci, pi) = (camera_index.as_array(), point_index.as_array());
+    for (i, uv) in pixels.as_array().rows().into_iter().enumerate() {
+        observations.push(BalObservation {
+            camera: index("camera_index", i, ci[i])?,
+            point: index("point_index", i, pi[i])?,
+            xy: [uv[0], uv[1]],
+        });
+    }
+    let bal = BalProblem::try_new(cams, points("points", &points_)?, observations)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let load_seconds = start.elapsed().as_secs_f64();
+    let outcome = py
+        .detach(|| bal::adjust(&args, bal, load_seconds))
+        .map_err(to_py_err)?;
+    let total = start.elapsed().as_secs_f64();
+    let rows = |v: &[[f64; CAMERA_SIZE]]| v.iter().map(|c| c.to_vec()).collect::<Vec<_>>();
+    let to_array = |rows: Vec<Vec<f64>>| {
+        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))
+    };
+    Ok((
+        bal::json(&outcome, total).to_string(),
+        bal::human(&outcome, total),
+        to_array(rows(&outcome.bal.cameras))?,
+        to_array(outcome.bal.points.iter().map(|p| p.to_vec()).collect())?,
+    ))
+}
+
+/// `nlls fit KIND <arrays> WORDS…`'s options.
+fn args(kind: &str, words: Vec<String>) -> PyResult<FitArgs> {
+    let mut argv = vec![kind.to_string(), "<arrays>".to_string()];
+    argv.extend(words);
+    parse_fit_args(argv).map_err(to_py_err)
+}
+
+/// The starting guess from its JSON text.
+fn guess(init: Option<String>) -> PyResult<Option<InitFile>> {
+    init.map(|text| InitFile::from_json(&text, "init"))
+        .transpose()
+        .map_err(to_py_err)
+}
+
 /// Parses the options, fits without the GIL, and renders the outcome as the CLI does.
 fn run<'py>(
     py: Python<'py>,
@@ -139,13 +317,8 @@ fn run<'py>(
 ) -> PyResult<FitReturn<'py>> {
     let data = data.map_err(|e| PyValueError::new_err(e.to_string()))?;
     let load_seconds = start.elapsed().as_secs_f64();
-    let mut argv = vec![kind.to_string(), "<arrays>".to_string()];
-    argv.extend(words);
-    let args = parse_fit_args(argv).map_err(to_py_err)?;
-    let init = init
-        .map(|text| InitFile::from_json(&text, "init"))
-        .transpose()
-        .map_err(to_py_err)?;
+    let args = args(kind, words)?;
+    let init = guess(init)?;
     let quiet = args.quiet;
     let outcome = py
         .detach(|| fit_measurements(&args, &data, init.as_ref(), load_seconds, quiet))

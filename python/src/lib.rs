@@ -44,6 +44,9 @@ fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fits::fit_plane, m)?)?;
     m.add_function(wrap_pyfunction!(fits::fit_sphere, m)?)?;
     m.add_function(wrap_pyfunction!(fits::fit_pivot, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::calibrate_camera, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_hand_eye_poses, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::bundle_adjust, m)?)?;
     m.add_function(wrap_pyfunction!(least_squares::least_squares, m)?)?;
     Ok(())
 }

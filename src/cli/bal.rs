@@ -54,49 +54,26 @@ pub struct BalOutcome {
 
 /// Solves the BAL file of `args` (`--repeat` times after a warm-up, median solve time).
 pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
-    if args.marker.is_some() || args.init.is_some() {
-        return Err(CliError::BadInput(
-            "--marker and --init do not apply to bal: the file holds the start".into(),
-        ));
-    }
     if args.file.as_os_str() == "-" {
         return Err(CliError::BadInput(
             "bal reads a file, not standard input".into(),
         ));
     }
-    if matches!(args.linear_solver, LinearArg::Qr | LinearArg::Cholesky) {
-        return Err(CliError::BadInput(
-            "bal: --linear-solver must be auto, dense-schur, sparse-schur or sparse-cholesky (a \
-             dense factorization of every camera and point would not fit in memory)"
-                .into(),
-        ));
-    }
-    let options = with_ceres_tolerances(
-        args,
-        Options {
-            linear_solver: args.linear_solver.into(),
-            threads: args.threads as usize,
-            ..Options::default()
-        },
-    );
-    options
-        .validate()
-        .map_err(|e| CliError::BadInput(e.to_string()))?;
-    let settings = BundleSettings {
-        jacobian: match args.jacobian {
-            JacobianArg::Analytic => BalJacobian::Analytic,
-            JacobianArg::Autodiff => BalJacobian::AutoDiff,
-            JacobianArg::Numeric => {
-                return Err(CliError::BadInput(
-                    "bal: --jacobian must be analytic or autodiff".into(),
-                ));
-            }
-        },
-        loss: args.loss,
-    };
+    // The options are checked before the file is read.
+    prepare(args)?;
     let t = Instant::now();
     let start = BalProblem::read(&args.file).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let load_seconds = t.elapsed().as_secs_f64();
+    adjust(args, start, t.elapsed().as_secs_f64())
+}
+
+/// Bundle-adjusts a loaded problem with the options of `args` (its `file` is not read), as
+/// `nlls fit bal` does after reading the file; `--write-bal` writes the solution.
+pub fn adjust(
+    args: &FitArgs,
+    start: BalProblem,
+    load_seconds: f64,
+) -> Result<BalOutcome, CliError> {
+    let (options, settings) = prepare(args)?;
     let method: Method = args.solver.into();
     let plain = method.with_options(options);
     let logging = LoggingSolver(&plain);
@@ -138,6 +115,46 @@ pub fn run(args: &FitArgs) -> Result<BalOutcome, CliError> {
         solve_seconds,
         threads: args.threads as usize,
     })
+}
+
+/// The solver options and bundle settings of `args`, checked.
+fn prepare(args: &FitArgs) -> Result<(Options, BundleSettings), CliError> {
+    if args.marker.is_some() || args.init.is_some() {
+        return Err(CliError::BadInput(
+            "--marker and --init do not apply to bal: the file holds the start".into(),
+        ));
+    }
+    if matches!(args.linear_solver, LinearArg::Qr | LinearArg::Cholesky) {
+        return Err(CliError::BadInput(
+            "bal: --linear-solver must be auto, dense-schur, sparse-schur or sparse-cholesky (a \
+             dense factorization of every camera and point would not fit in memory)"
+                .into(),
+        ));
+    }
+    let options = with_ceres_tolerances(
+        args,
+        Options {
+            linear_solver: args.linear_solver.into(),
+            threads: args.threads as usize,
+            ..Options::default()
+        },
+    );
+    options
+        .validate()
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let settings = BundleSettings {
+        jacobian: match args.jacobian {
+            JacobianArg::Analytic => BalJacobian::Analytic,
+            JacobianArg::Autodiff => BalJacobian::AutoDiff,
+            JacobianArg::Numeric => {
+                return Err(CliError::BadInput(
+                    "bal: --jacobian must be analytic or autodiff".into(),
+                ));
+            }
+        },
+        loss: args.loss,
+    };
+    Ok((options, settings))
 }
 
 /// The JSON object of `--json`.

@@ -47,6 +47,57 @@ pub struct CameraOutcome {
 
 /// Calibrates the file of `args`.
 pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
+    let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
+    // The options are checked before the file is read.
+    setup(args, init.as_ref())?;
+    let t = Instant::now();
+    let data = if args.file.as_os_str() == "-" {
+        CameraData::from_reader(std::io::stdin().lock(), "<stdin>")
+    } else {
+        CameraData::from_csv(&args.file)
+    }
+    .map_err(|e| CliError::BadInput(e.to_string()))?;
+    calibrate(args, data, init.as_ref(), t.elapsed().as_secs_f64())
+}
+
+/// Calibrates loaded corners with the options of `args` (its `file` and `init` are not read:
+/// `init` is the parsed guess), as `nlls fit camera` does after reading the file.
+pub fn calibrate(
+    args: &FitArgs,
+    data: CameraData,
+    init: Option<&InitFile>,
+    load_seconds: f64,
+) -> Result<CameraOutcome, CliError> {
+    let (options, settings) = setup(args, init)?;
+    let method: Method = args.solver.into();
+    let plain = method.with_options(options);
+    let logging = LoggingSolver(&plain);
+    let solve = |quiet: bool| -> Result<(CameraFit, f64), CliError> {
+        let t = Instant::now();
+        let fit = if quiet {
+            data.calibrate(&plain, &settings)
+        } else {
+            data.calibrate(&logging, &settings)
+        }
+        .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
+        Ok((fit, t.elapsed().as_secs_f64()))
+    };
+    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    Ok(CameraOutcome {
+        file: args.file.display().to_string(),
+        data,
+        settings,
+        fit,
+        load_seconds,
+        solve_seconds,
+    })
+}
+
+/// The solver options and calibration settings of `args` and the guess, checked.
+fn setup(
+    args: &FitArgs,
+    init: Option<&InitFile>,
+) -> Result<(Options, CalibrationSettings), CliError> {
     if args.marker.is_some() || args.write_bal.is_some() {
         return Err(CliError::BadInput(
             "--marker and --write-bal do not apply to camera".into(),
@@ -71,9 +122,8 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
     options
         .validate()
         .map_err(|e| CliError::BadInput(e.to_string()))?;
-    let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
     let mut settings = CalibrationSettings {
-        image_size: args.image_size.or(init.as_ref().and_then(|i| i.image_size)),
+        image_size: args.image_size.or(init.and_then(|i| i.image_size)),
         loss: args.loss,
         fix_aspect_ratio: args.fix_aspect_ratio,
         analytic: match args.jacobian {
@@ -85,10 +135,10 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
                 ));
             }
         },
-        start: init.as_ref().and_then(|i| i.camera),
+        start: init.and_then(|i| i.camera),
         ..CalibrationSettings::default()
     };
-    if let Some(poses) = init.as_ref().and_then(|i| i.c_t_t.as_ref()) {
+    if let Some(poses) = init.and_then(|i| i.c_t_t.as_ref()) {
         if settings.start.is_none() {
             return Err(CliError::BadInput(
                 "--init: c_T_t needs the camera key too".into(),
@@ -106,36 +156,7 @@ pub fn run(args: &FitArgs) -> Result<CameraOutcome, CliError> {
             .try_with_fixed(fix)
             .map_err(|e| CliError::BadInput(format!("--fix: {e}")))?;
     }
-    let t = Instant::now();
-    let data = if args.file.as_os_str() == "-" {
-        CameraData::from_reader(std::io::stdin().lock(), "<stdin>")
-    } else {
-        CameraData::from_csv(&args.file)
-    }
-    .map_err(|e| CliError::BadInput(e.to_string()))?;
-    let load_seconds = t.elapsed().as_secs_f64();
-    let method: Method = args.solver.into();
-    let plain = method.with_options(options);
-    let logging = LoggingSolver(&plain);
-    let solve = |quiet: bool| -> Result<(CameraFit, f64), CliError> {
-        let t = Instant::now();
-        let fit = if quiet {
-            data.calibrate(&plain, &settings)
-        } else {
-            data.calibrate(&logging, &settings)
-        }
-        .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
-        Ok((fit, t.elapsed().as_secs_f64()))
-    };
-    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
-    Ok(CameraOutcome {
-        file: args.file.display().to_string(),
-        data,
-        settings,
-        fit,
-        load_seconds,
-        solve_seconds,
-    })
+    Ok((options, settings))
 }
 
 fn intrinsics_json(v: &[f64; 9]) -> Value {

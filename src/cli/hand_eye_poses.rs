@@ -91,53 +91,9 @@ pub struct PosesOutcome {
 
 /// Fits the file of `args`.
 pub fn run(args: &FitArgs) -> Result<PosesOutcome, CliError> {
-    if args.marker.is_some() || args.write_bal.is_some() || args.image_size.is_some() {
-        return Err(CliError::BadInput(
-            "--marker, --write-bal and --image-size do not apply to hand-eye-poses".into(),
-        ));
-    }
-    if args.jacobian != JacobianArg::Analytic {
-        return Err(CliError::BadInput(
-            "hand-eye-poses: the fit uses its analytic Jacobian (checked against dual numbers \
-             in the tests); --jacobian must be analytic"
-                .into(),
-        ));
-    }
     let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
-    let setup: Setup = match (args.setup, init.as_ref().and_then(|i| i.setup.as_deref())) {
-        (Some(s), _) => s.into(),
-        (None, Some(name)) => Setup::from_name(name)
-            .ok_or_else(|| CliError::BadInput(format!("--init: unknown setup {name:?}")))?,
-        (None, None) => {
-            return Err(CliError::BadInput(
-                "hand-eye-poses needs --setup eye-to-hand (camera fixed, target on the hand) \
-                 or --setup eye-in-hand (camera on the hand, target fixed)"
-                    .into(),
-            ));
-        }
-    };
-    let start = match &init {
-        None => None,
-        Some(i) => Some(i.poses_start(setup)?),
-    };
-    let options = Options {
-        linear_solver: args.linear_solver.into(),
-        threads: args.threads as usize,
-        max_iterations: args.max_iterations.unwrap_or(100),
-        function_tolerance: args.function_tolerance.unwrap_or(1e-10),
-        gradient_tolerance: args.gradient_tolerance.unwrap_or(1e-12),
-        parameter_tolerance: args.parameter_tolerance.unwrap_or(1e-10),
-        ..Options::default()
-    };
-    options
-        .validate()
-        .map_err(|e| CliError::BadInput(e.to_string()))?;
-    let settings = PosesSettings {
-        method: args.method.map_or(Method::Nonlinear, Method::from),
-        loss: args.loss,
-        noise: args.noise,
-        start,
-    };
+    // The options are checked before the file is read.
+    let (setup, _, _) = prepare(args, init.as_ref())?;
     let t = Instant::now();
     let data = if args.file.as_os_str() == "-" {
         HandEyePoses::from_reader(std::io::stdin().lock(), "<stdin>", setup)
@@ -145,7 +101,19 @@ pub fn run(args: &FitArgs) -> Result<PosesOutcome, CliError> {
         HandEyePoses::from_csv(&args.file, setup)
     }
     .map_err(|e| CliError::BadInput(e.to_string()))?;
-    let load_seconds = t.elapsed().as_secs_f64();
+    fit(args, &data, init.as_ref(), t.elapsed().as_secs_f64())
+}
+
+/// Fits loaded pose pairs with the options of `args` (its `file` and `init` are not read:
+/// `init` is the parsed guess), as `nlls fit hand-eye-poses` does after reading the file.
+/// `data` must have been built for `args`' setup ([`setup`]).
+pub fn fit(
+    args: &FitArgs,
+    data: &HandEyePoses,
+    init: Option<&InitFile>,
+    load_seconds: f64,
+) -> Result<PosesOutcome, CliError> {
+    let (_, options, settings) = prepare(args, init)?;
     let method: SolverMethod = args.solver.into();
     let plain = method.with_options(options);
     let logging = LoggingSolver(&plain);
@@ -168,6 +136,65 @@ pub fn run(args: &FitArgs) -> Result<PosesOutcome, CliError> {
         load_seconds,
         solve_seconds,
     })
+}
+
+/// Which frames the unknowns connect, from `--setup` or the guess's `setup` key.
+pub fn setup(args: &FitArgs, init: Option<&InitFile>) -> Result<Setup, CliError> {
+    prepare(args, init).map(|(setup, _, _)| setup)
+}
+
+/// The setup, solver options and fit settings of `args` and the guess, checked.
+fn prepare(
+    args: &FitArgs,
+    init: Option<&InitFile>,
+) -> Result<(Setup, Options, PosesSettings), CliError> {
+    if args.marker.is_some() || args.write_bal.is_some() || args.image_size.is_some() {
+        return Err(CliError::BadInput(
+            "--marker, --write-bal and --image-size do not apply to hand-eye-poses".into(),
+        ));
+    }
+    if args.jacobian != JacobianArg::Analytic {
+        return Err(CliError::BadInput(
+            "hand-eye-poses: the fit uses its analytic Jacobian (checked against dual numbers \
+             in the tests); --jacobian must be analytic"
+                .into(),
+        ));
+    }
+    let setup: Setup = match (args.setup, init.and_then(|i| i.setup.as_deref())) {
+        (Some(s), _) => s.into(),
+        (None, Some(name)) => Setup::from_name(name)
+            .ok_or_else(|| CliError::BadInput(format!("--init: unknown setup {name:?}")))?,
+        (None, None) => {
+            return Err(CliError::BadInput(
+                "hand-eye-poses needs --setup eye-to-hand (camera fixed, target on the hand) \
+                 or --setup eye-in-hand (camera on the hand, target fixed)"
+                    .into(),
+            ));
+        }
+    };
+    let start = match init {
+        None => None,
+        Some(i) => Some(i.poses_start(setup)?),
+    };
+    let options = Options {
+        linear_solver: args.linear_solver.into(),
+        threads: args.threads as usize,
+        max_iterations: args.max_iterations.unwrap_or(100),
+        function_tolerance: args.function_tolerance.unwrap_or(1e-10),
+        gradient_tolerance: args.gradient_tolerance.unwrap_or(1e-12),
+        parameter_tolerance: args.parameter_tolerance.unwrap_or(1e-10),
+        ..Options::default()
+    };
+    options
+        .validate()
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let settings = PosesSettings {
+        method: args.method.map_or(Method::Nonlinear, Method::from),
+        loss: args.loss,
+        noise: args.noise,
+        start,
+    };
+    Ok((setup, options, settings))
 }
 
 fn warnings(o: &PosesOutcome) -> Vec<String> {

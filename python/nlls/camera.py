@@ -1,0 +1,119 @@
+"""Camera calibration from a known target (``nlls fit camera``): OpenCV's pinhole model with
+its distortion (fx, fy, cx, cy, k1, k2, p1, p2, k3), Zhang's closed-form start, refinement."""
+
+from __future__ import annotations
+
+import json
+from typing import Optional
+
+import numpy as np
+
+from . import _nlls
+from ._pose import Pose
+from .fits import _words
+
+#: The intrinsics in the CLI's order.
+INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+
+
+class CameraResult:
+    """The outcome of a calibration, as ``nlls fit camera --json`` prints it.
+
+    Attributes:
+        estimate: ``{"camera": {fx, …, k3}, "c_T_t": [Pose per view], "image_size": …}``.
+        camera_matrix: OpenCV's 3 × 3 ``K``; ``dist_coeffs``: ``(k1, k2, p1, p2, k3)``.
+        std_errors: ``{"camera": {fx, …}}`` (held intrinsics have 0), or ``None``.
+        rms_px, view_rms_px, view_ids: reprojection RMS overall and per view (pixels).
+        flagged_corners, flagged_views: what the outlier test flags (corner rows, view ids).
+        warnings, iterations, termination, usable, report: as for :class:`nlls.FitResult`.
+    """
+
+    def __init__(self, json_text: str, summary: str, _covariance=None):
+        self._json = json_text
+        d = json.loads(json_text)
+        e = d["estimate"]
+        self.estimate = {
+            "camera": dict(e["camera"]),
+            "c_T_t": [Pose(p["t"], p["q_wxyz"]) for p in e["c_T_t"]],
+            "image_size": e["image_size"],
+        }
+        self.std_errors: Optional[dict] = d["std_errors"]
+        c = e["camera"]
+        self.camera_matrix = np.array([[c["fx"], 0.0, c["cx"]], [0.0, c["fy"], c["cy"]], [0.0, 0.0, 1.0]])
+        self.dist_coeffs = np.array([c["k1"], c["k2"], c["p1"], c["p2"], c["k3"]])
+        self.rms_px: float = d["rms_px"]
+        self.view_rms_px = np.asarray(d["view_rms_px"], dtype=float)
+        self.view_ids: list = d["view_ids"]
+        self.flagged_corners: list = d["flagged_corners"]
+        self.flagged_views: list = d["flagged_views"]
+        self.warnings: list = d["warnings"]
+        self.iterations: int = d["iterations"]
+        self.termination: str = d["termination"]
+        self.usable: bool = d["usable"]
+        self.solve_seconds: float = d["solve_seconds"]
+        self.report: str = summary
+
+    def to_json(self) -> str:
+        """The CLI's ``--json`` object, as text."""
+        return self._json
+
+    def __repr__(self) -> str:
+        c = self.estimate["camera"]
+        intr = ", ".join(f"{k}={c[k]:.6g}" for k in INTRINSICS)
+        return (
+            f"CameraResult({len(self.view_ids)} views, {intr}, rms_px={self.rms_px:.4g}, "
+            f"termination={self.termination!r}, warnings={len(self.warnings)})"
+        )
+
+
+def calibrate_camera(
+    views,
+    target_points,
+    pixels,
+    *,
+    image_size=None,
+    fix=None,
+    fix_aspect_ratio: bool = False,
+    init: Optional[dict] = None,
+    **options,
+) -> CameraResult:
+    """Calibrates a camera from the corners of a known target seen in several views.
+
+    ``views``: each corner's view id, ``(n,)`` non-negative integers; ``target_points``: the
+    corner in the target frame, ``(n, 3)`` metres (planar targets have z = 0);
+    ``pixels``: where it was detected, ``(n, 2)`` (OpenCV's pixel convention).
+    ``image_size=(w, h)`` centres the start's principal point and enables the coverage
+    warnings; ``fix="k3,p1,p2"`` (or a list) holds intrinsics as OpenCV's flags do;
+    ``fix_aspect_ratio`` holds fx/fy. ``init``: ``{"camera": {...}, "c_T_t": [...]}``.
+    Other options as :func:`nlls.fit_registration` (``loss``, ``jacobian`` "analytic" or
+    "autodiff", tolerances, ``threads``).
+    """
+    views = np.asarray(views)
+    if views.ndim != 1 or not np.issubdtype(views.dtype, np.integer):
+        if views.ndim == 1 and np.all(np.mod(views, 1) == 0):
+            views = views.astype(np.int64)
+        else:
+            raise ValueError("views must be a 1-D array of integer view ids")
+    words = _words(**options)
+    if image_size is not None:
+        w, h = (int(v) for v in image_size)
+        words += ["--image-size", f"{w}x{h}"]
+    if fix:
+        words += ["--fix", fix if isinstance(fix, str) else ",".join(fix)]
+    if fix_aspect_ratio:
+        words.append("--fix-aspect-ratio")
+    guess = None
+    if init is not None:
+        guess = dict(init)
+        if "c_T_t" in guess:
+            guess["c_T_t"] = [p.to_json() if isinstance(p, Pose) else p for p in guess["c_T_t"]]
+        guess = json.dumps(guess)
+    return CameraResult(
+        *_nlls.calibrate_camera(
+            np.ascontiguousarray(views, dtype=np.int64),
+            np.ascontiguousarray(target_points, dtype=float),
+            np.ascontiguousarray(pixels, dtype=float),
+            words,
+            guess,
+        )
+    )

@@ -1,0 +1,75 @@
+"""calibrate_camera from NumPy: the truth within the reported σ, the CLI's answer on the same
+file, OpenCV's K and distortion, and bad input refused."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import nlls
+sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+from conftest import SHARED  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def camera_file(tmp_path_factory):
+    script = SHARED / "bench" / "make_datasets.py"
+    if not script.exists():
+        pytest.skip(f"{script} is absent (the generator lives in ../shared)")
+    out = tmp_path_factory.mktemp("camera")
+    subprocess.run([sys.executable, str(script), "--kind", "camera", "--views", "20",
+                    "--board", "9x6", "--seed", "3", "--out", str(out)], check=True,
+                   capture_output=True)
+    csv = out / "camera_9x6_v20_s3.csv"
+    rows = np.loadtxt(csv, delimiter=",", skiprows=1)
+    truth = json.loads((out / "camera_9x6_v20_s3.truth.json").read_text())
+    return csv, rows, truth
+
+
+def test_truth_cli_and_opencv_layout(camera_file, cli):
+    csv, rows, truth = camera_file
+    r = nlls.calibrate_camera(rows[:, 0].astype(int), rows[:, 1:4], rows[:, 4:6],
+                              image_size=truth["image_size"])
+    se = r.std_errors["camera"]
+    for k in ("fx", "fy", "cx", "cy", "k1", "k2"):
+        assert abs(r.estimate["camera"][k] - truth["camera"][k]) < 5 * se[k], k
+    # The RMS of each corner's 2-D error: √2 σ per coordinate, less the fit's share.
+    assert r.rms_px == pytest.approx(np.sqrt(2) * truth["noise_sigma"], rel=0.1)
+    assert r.camera_matrix[0, 0] == r.estimate["camera"]["fx"]
+    assert r.camera_matrix[1, 2] == r.estimate["camera"]["cy"]
+    np.testing.assert_array_equal(r.dist_coeffs, [r.estimate["camera"][k] for k in ("k1", "k2", "p1", "p2", "k3")])
+    assert len(r.estimate["c_T_t"]) == 20 and len(r.view_rms_px) == 20
+    w, h = truth["image_size"]
+    cli_json = cli("camera", csv, "--image-size", f"{w}x{h}")
+    py = json.loads(r.to_json())
+    for k in ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"):
+        assert py["estimate"]["camera"][k] == pytest.approx(cli_json["estimate"]["camera"][k], rel=1e-9, abs=1e-12)
+    assert py["iterations"] == cli_json["iterations"]
+    assert "CameraResult(20 views" in repr(r)
+
+
+def test_fix_and_init(camera_file):
+    csv, rows, truth = camera_file
+    args = (rows[:, 0], rows[:, 1:4], rows[:, 4:6])
+    r = nlls.calibrate_camera(*args, fix=["k3", "p1", "p2"])
+    assert r.estimate["camera"]["k3"] == 0 and r.estimate["camera"]["p1"] == 0
+    again = nlls.calibrate_camera(*args, fix="k3,p1,p2", init=r.estimate)
+    assert again.estimate["camera"]["fx"] == pytest.approx(r.estimate["camera"]["fx"], rel=1e-8)
+    with pytest.raises(ValueError, match="--jacobian must be analytic or autodiff"):
+        nlls.calibrate_camera(*args, jacobian="numeric")
+
+
+def test_bad_camera_input():
+    views = np.repeat(np.arange(3), 3)
+    pts = np.random.default_rng(0).normal(size=(9, 3))
+    px = np.random.default_rng(1).normal(size=(9, 2))
+    with pytest.raises(ValueError, match="at least 4"):
+        nlls.calibrate_camera(views, pts, px)
+    with pytest.raises(ValueError, match="expected"):
+        nlls.calibrate_camera(views, pts, px[:, :1])
+    with pytest.raises(ValueError, match="non-negative"):
+        nlls.calibrate_camera(views - 5, pts, px)
+    with pytest.raises(ValueError, match="integer view ids"):
+        nlls.calibrate_camera(views + 0.5, pts, px)
