@@ -3,15 +3,14 @@ R, t, f, k1, k2 per camera), a 3-D point per track, reprojection residuals in pi
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 
 from . import _nlls
+from ._result import Result
 from .fits import _words
 
 
-class BundleResult:
+class BundleResult(Result):
     """The outcome, as ``nlls fit bal --json`` prints it, with the solved parameters.
 
     Attributes:
@@ -22,23 +21,13 @@ class BundleResult:
     """
 
     def __init__(self, json_text: str, summary: str, cameras: np.ndarray, points: np.ndarray):
-        self._json = json_text
-        d = json.loads(json_text)
+        super().__init__(json_text, summary)
+        d = self._fields
         self.json: dict = d
         self.cameras = cameras
         self.points = points
         self.initial_rms_px: float = d["initial_rms_px"]
         self.rms_px: float = d["rms_px"]
-        self.iterations: int = d["iterations"]
-        self.termination: str = d["termination"]
-        self.usable: bool = d["usable"]
-        self.warnings: list = d.get("warnings", [])
-        self.solve_seconds: float = d["solve_seconds"]
-        self.report: str = summary
-
-    def to_json(self) -> str:
-        """The CLI's ``--json`` object, as text."""
-        return self._json
 
     def __repr__(self) -> str:
         return (

@@ -10,13 +10,14 @@ import numpy as np
 
 from . import _nlls
 from ._pose import Pose
+from ._result import Result
 from .fits import _words
 
 #: The intrinsics in the CLI's order.
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
 
-class CameraResult:
+class CameraResult(Result):
     """The outcome of a calibration, as ``nlls fit camera --json`` prints it.
 
     Attributes:
@@ -29,8 +30,8 @@ class CameraResult:
     """
 
     def __init__(self, json_text: str, summary: str, _covariance=None):
-        self._json = json_text
-        d = json.loads(json_text)
+        super().__init__(json_text, summary)
+        d = self._fields
         e = d["estimate"]
         self.estimate = {
             "camera": dict(e["camera"]),
@@ -46,16 +47,6 @@ class CameraResult:
         self.view_ids: list = d["view_ids"]
         self.flagged_corners: list = d["flagged_corners"]
         self.flagged_views: list = d["flagged_views"]
-        self.warnings: list = d["warnings"]
-        self.iterations: int = d["iterations"]
-        self.termination: str = d["termination"]
-        self.usable: bool = d["usable"]
-        self.solve_seconds: float = d["solve_seconds"]
-        self.report: str = summary
-
-    def to_json(self) -> str:
-        """The CLI's ``--json`` object, as text."""
-        return self._json
 
     def __repr__(self) -> str:
         c = self.estimate["camera"]

@@ -9,12 +9,13 @@ import numpy as np
 
 from . import _nlls
 from ._pose import Pose
+from ._result import Result
 
 #: The estimate keys that hold a pose.
 POSE_KEYS = ("a_T_b", "c_T_arm")
 
 
-class FitResult:
+class FitResult(Result):
     """The outcome of a fit, as ``nlls fit --json`` prints it, with NumPy arrays.
 
     Attributes:
@@ -36,8 +37,8 @@ class FitResult:
     """
 
     def __init__(self, json_text: str, summary: str, covariance: Optional[np.ndarray]):
-        self._json = json_text
-        d = json.loads(json_text)
+        super().__init__(json_text, summary)
+        d = self._fields
         self.problem: str = d["problem"]
         self.n: int = d["n"]
         self.estimate: dict = _estimate(d["estimate"])
@@ -47,20 +48,10 @@ class FitResult:
         )
         self.covariance: Optional[np.ndarray] = covariance
         self.outlier_rows: list = d["outlier_rows"]
-        self.warnings: list = d["warnings"]
         self.rms_residual: float = d["rms_residual"]
         self.max_residual: float = d["max_residual"]
-        self.iterations: int = d["iterations"]
-        self.termination: str = d["termination"]
-        self.usable: bool = d["usable"]
         self.initial_cost: float = d["initial_cost"]
         self.final_cost: float = d["final_cost"]
-        self.solve_seconds: float = d["solve_seconds"]
-        self.report: str = summary
-
-    def to_json(self) -> str:
-        """The CLI's ``--json`` object, as text."""
-        return self._json
 
     def __repr__(self) -> str:
         parts = []

@@ -11,13 +11,14 @@ import numpy as np
 
 from . import _nlls
 from ._pose import Pose
+from ._result import Result
 from .fits import _words
 
 #: The estimate's pose keys per setup (the truth files' keys).
 SETUP_KEYS = {"eye-to-hand": ("c_T_arm", "h_T_t"), "eye-in-hand": ("h_T_c", "arm_T_t")}
 
 
-class PosesResult:
+class PosesResult(Result):
     """The outcome, as ``nlls fit hand-eye-poses --json`` prints it.
 
     Attributes:
@@ -32,8 +33,8 @@ class PosesResult:
     """
 
     def __init__(self, json_text: str, summary: str, _covariance=None):
-        self._json = json_text
-        d = json.loads(json_text)
+        super().__init__(json_text, summary)
+        d = self._fields
         self.setup: str = d["setup"]
         self.method: str = d["method"]
         self.n: int = d["n"]
@@ -48,16 +49,6 @@ class PosesResult:
         self.rms_rotation_deg: float = d["rms_rotation_deg"]
         self.flagged_rows: list = d["flagged_rows"]
         self.excluded_rows: list = d["excluded_rows"]
-        self.warnings: list = d["warnings"]
-        self.iterations: int = d["iterations"]
-        self.termination: str = d["termination"]
-        self.usable: bool = d["usable"]
-        self.solve_seconds: float = d["solve_seconds"]
-        self.report: str = summary
-
-    def to_json(self) -> str:
-        """The CLI's ``--json`` object, as text."""
-        return self._json
 
     def __repr__(self) -> str:
         poses = ", ".join(f"{k}={v!r}" for k, v in self.estimate.items())
