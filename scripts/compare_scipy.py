@@ -36,7 +36,7 @@ def timed(run, repeat):
     return out, best
 
 
-def compare(repeat):
+def compare(repeat, damping):
     rows = []
     for name, fun, x0, minima in CASES:
         for scale in (1, 10):
@@ -44,7 +44,7 @@ def compare(repeat):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 try:
-                    ours, t_ours = timed(lambda: nlls.least_squares(fun, start), repeat)
+                    ours, t_ours = timed(lambda: nlls.least_squares(fun, start, damping=damping), repeat)
                     f_ours, nfev_ours = 2 * ours.cost, ours.nfev
                 except Exception as e:  # a failed solve is a row of the table
                     f_ours, nfev_ours, t_ours = float("nan"), 0, float("nan")
@@ -99,8 +99,10 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--write", action="store_true", help="write the table into BENCHMARKS.md")
+    ap.add_argument("--damping", default="running-max", choices=["running-max", "jacobian"],
+                    help="nlls' LM damping scaling (MINPACK's, the default, or Ceres')")
     args = ap.parse_args()
-    body = table(compare(args.repeat), args.repeat)
+    body = table(compare(args.repeat, args.damping), args.repeat)
     print(body)
     if args.write:
         path = os.path.join(ROOT, "BENCHMARKS.md")
