@@ -6,8 +6,12 @@
 
 Runs in an environment with the package installed (`pip install ./python`) and SciPy. Every
 Moré–Garbow–Hillstrom problem (python/tests/mgh.py, the set of tests/mgh.rs) from x0 and
-10·x0, both with forward differences (SciPy "lm"'s default, MINPACK's lmdif) and both with
-their default tolerances; wall time is the best of --repeat interleaved runs of each.
+10·x0, and every NIST StRD problem (python/tests/nist.py on ../shared/data/nist, when it is
+there) from both starts; both solvers with forward differences (SciPy "lm"'s default,
+MINPACK's lmdif) and their default tolerances. Evaluations are the calls of the residual
+function, counted by a wrapper (SciPy's `nfev` for "lm" leaves out the calls of its
+differences); wall time is the best of --repeat interleaved runs of each. A NIST run is at
+the minimum when its residual sum of squares agrees with the certified one to 6 digits.
 """
 import argparse
 import os
@@ -25,6 +29,37 @@ import nlls
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "python", "tests"))
 from mgh import CASES, at_a_minimum  # noqa: E402
+from nist import MODELS, load, lre  # noqa: E402
+
+NIST = os.path.join(ROOT, os.pardir, "shared", "data", "nist")
+
+
+def problems():
+    """(name, start label, fun, start, is_minimum) for every run."""
+    for name, fun, x0, minima in CASES:
+        for scale in (1, 10):
+            yield (name, f"{scale}·x0", fun, np.asarray(x0, dtype=float) * scale,
+                   lambda f, minima=minima: at_a_minimum(f, minima))
+    if os.path.isdir(NIST):
+        for path in sorted(os.listdir(NIST)):
+            if not path.endswith(".dat"):
+                continue
+            name, x, y, starts, _, rss = load(os.path.join(NIST, path))
+            model = MODELS[name]
+            fun = lambda b, x=x, y=y, model=model: y - model(b, x)
+            for k, start in enumerate(starts):
+                yield (f"NIST {name}", f"start {k + 1}", fun, start,
+                       lambda f, rss=rss: lre(f, rss) >= 6)
+
+
+def counted(fun):
+    calls = [0]
+
+    def f(x):
+        calls[0] += 1
+        return fun(x)
+
+    return f, calls
 
 
 def timed(run, repeat):
@@ -38,26 +73,26 @@ def timed(run, repeat):
 
 def compare(repeat, damping):
     rows = []
-    for name, fun, x0, minima in CASES:
-        for scale in (1, 10):
-            start = np.asarray(x0, dtype=float) * scale
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    ours, t_ours = timed(lambda: nlls.least_squares(fun, start, damping=damping), repeat)
-                    f_ours, nfev_ours = 2 * ours.cost, ours.nfev
-                except Exception as e:  # a failed solve is a row of the table
-                    f_ours, nfev_ours, t_ours = float("nan"), 0, float("nan")
-                    print(f"nlls {name} {scale}x0: {e}", file=sys.stderr)
-                try:
-                    ref, t_ref = timed(lambda: scipy.optimize.least_squares(fun, start, method="lm"), repeat)
-                    f_ref, nfev_ref = 2 * ref.cost, ref.nfev
-                except Exception as e:
-                    f_ref, nfev_ref, t_ref = float("nan"), 0, float("nan")
-                    print(f"scipy {name} {scale}x0: {e}", file=sys.stderr)
-            rows.append(dict(name=name, start=f"{scale}·x0", f_ours=f_ours, f_ref=f_ref,
-                             ok_ours=at_a_minimum(f_ours, minima), ok_ref=at_a_minimum(f_ref, minima),
-                             nfev_ours=nfev_ours, nfev_ref=nfev_ref, t_ours=t_ours, t_ref=t_ref))
+    for name, label, fun, start, is_minimum in problems():
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            f, calls = counted(fun)
+            try:
+                ours, t_ours = timed(lambda: nlls.least_squares(f, start, damping=damping), repeat)
+                f_ours, nfev_ours = 2 * ours.cost, calls[0] // repeat
+            except Exception as e:  # a failed solve is a row of the table
+                f_ours, nfev_ours, t_ours = float("nan"), 0, float("nan")
+                print(f"nlls {name} {label}: {e}", file=sys.stderr)
+            f, calls = counted(fun)
+            try:
+                ref, t_ref = timed(lambda: scipy.optimize.least_squares(f, start, method="lm"), repeat)
+                f_ref, nfev_ref = 2 * ref.cost, calls[0] // repeat
+            except Exception as e:
+                f_ref, nfev_ref, t_ref = float("nan"), 0, float("nan")
+                print(f"scipy {name} {label}: {e}", file=sys.stderr)
+        rows.append(dict(name=name, start=label, f_ours=f_ours, f_ref=f_ref,
+                         ok_ours=is_minimum(f_ours), ok_ref=is_minimum(f_ref),
+                         nfev_ours=nfev_ours, nfev_ref=nfev_ref, t_ours=t_ours, t_ref=t_ref))
     return rows
 
 
@@ -73,14 +108,14 @@ def table(rows, repeat):
         f"Measured {when} at commit {commit} with `python3 scripts/compare_scipy.py --repeat {repeat}` "
         f"(SciPy {scipy.__version__}, NumPy {np.__version__}).",
         "",
-        f"- SciPy's \"lm\" reaches a known minimum on {len(both)} of {len(rows)} runs; nlls reaches "
+        f"- SciPy's \"lm\" reaches a known minimum (MGH; the certified one for NIST) on {len(both)} of {len(rows)} runs; nlls reaches "
         f"one on {same} of those ({sum(r['ok_ours'] for r in rows)} of {len(rows)} in all).",
-        f"- Function evaluations no more than SciPy's on {fewer} of the {len(both)} "
+        f"- Calls of the residual function no more than SciPy's on {fewer} of the {len(both)} "
         f"({100 * fewer / max(len(both), 1):.0f} %).",
         f"- Wall time nlls / SciPy: median {np.median(ratios):.2f}, "
         f"geometric mean {np.exp(np.mean(np.log(ratios))):.2f} over the {len(ratios)} runs both solve.",
         "",
-        "| problem | start | f nlls | f SciPy | nfev nlls | nfev SciPy | time nlls / SciPy |",
+        "| problem | start | f nlls | f SciPy | calls nlls | calls SciPy | time nlls / SciPy |",
         "|---|---|---:|---:|---:|---:|---:|",
     ]
     mark = lambda ok: "" if ok else " ✗"

@@ -208,3 +208,29 @@ def test_mgh_minima_against_scipy():
     assert both >= 60
     # 57 of 64 when this was written; the misses are issue 18's (Brown–Dennis, Watson, …).
     assert ours >= both - 8, (ours, both)
+
+
+def test_nist_certified_values():
+    """The NIST StRD problems from both starts through Python callbacks: the certified
+    residual sum of squares to 6 digits on nearly every run (50 of 54 when this was written;
+    SciPy's "lm" reaches it on 47; scripts/compare_scipy.py prints both)."""
+    from conftest import SHARED
+    from nist import MODELS, load, lre
+
+    folder = SHARED / "data" / "nist"
+    if not folder.exists():
+        pytest.skip(f"{folder} is absent (the NIST data live in ../shared)")
+    runs = ok = 0
+    for path in sorted(folder.glob("*.dat")):
+        name, x, y, starts, certified, rss = load(path)
+        model = MODELS[name]
+        for start in starts:
+            runs += 1
+            with np.errstate(all="ignore"):
+                try:
+                    res = nlls.least_squares(lambda b: y - model(b, x), start)
+                except nlls.SolveError:
+                    continue
+            ok += lre(2 * res.cost, rss) >= 6
+    assert runs == 54
+    assert ok >= 48, ok
