@@ -16,7 +16,8 @@ class OptimizeResult(dict):
 
     The keys of ``scipy.optimize.least_squares``: ``x``, ``cost`` (½ Σ ρ(f²)), ``fun``,
     ``jac``, ``grad``, ``optimality``, ``active_mask``, ``nfev``, ``njev``, ``status``,
-    ``message``, ``success``; and nlls' statistics: ``std_errors`` and ``covariance``
+    ``message``, ``success`` (``nfev`` counts every call of ``fun``, the forward differences'
+    too; SciPy's "lm" leaves those out); and nlls' statistics: ``std_errors`` and ``covariance``
     (σ̂² (JᵀJ)⁻¹, σ̂² = 2·cost/(m − n); ``None`` where the Jacobian is rank-deficient),
     ``warnings`` (rank deficiency or weak directions, named by ``x[k]``), ``termination``,
     ``iterations`` and ``report`` (the solver summary).
