@@ -114,6 +114,14 @@ def table(rows, repeat):
         f"({100 * fewer / max(len(both), 1):.0f} %).",
         f"- Wall time nlls / SciPy: median {np.median(ratios):.2f}, "
         f"geometric mean {np.exp(np.mean(np.log(ratios))):.2f} over the {len(ratios)} runs both solve.",
+    ]
+    for suite, of_suite in (("MGH", lambda r: not r["name"].startswith("NIST")),
+                            ("NIST", lambda r: r["name"].startswith("NIST"))):
+        part = [r for r in rows if of_suite(r)]
+        if part:
+            out.append(f"- {suite}: at the minimum nlls {sum(r['ok_ours'] for r in part)}, SciPy "
+                       f"{sum(r['ok_ref'] for r in part)} of {len(part)} runs.")
+    out += [
         "",
         "| problem | start | f nlls | f SciPy | calls nlls | calls SciPy | time nlls / SciPy |",
         "|---|---|---:|---:|---:|---:|---:|",

@@ -3,7 +3,6 @@ its distortion (fx, fy, cx, cy, k1, k2, p1, p2, k3), Zhang's closed-form start, 
 
 from __future__ import annotations
 
-import json
 from typing import Optional
 
 import numpy as np
@@ -11,7 +10,7 @@ import numpy as np
 from . import _nlls
 from ._pose import Pose
 from ._result import Result
-from .fits import _words
+from .fits import _init, _words
 
 #: The intrinsics in the CLI's order.
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
@@ -93,18 +92,12 @@ def calibrate_camera(
         words += ["--fix", fix if isinstance(fix, str) else ",".join(fix)]
     if fix_aspect_ratio:
         words.append("--fix-aspect-ratio")
-    guess = None
-    if init is not None:
-        guess = dict(init)
-        if "c_T_t" in guess:
-            guess["c_T_t"] = [p.to_json() if isinstance(p, Pose) else p for p in guess["c_T_t"]]
-        guess = json.dumps(guess)
     return CameraResult(
         *_nlls.calibrate_camera(
             np.ascontiguousarray(views, dtype=np.int64),
             np.ascontiguousarray(target_points, dtype=float),
             np.ascontiguousarray(pixels, dtype=float),
             words,
-            guess,
+            _init(init),
         )
     )

@@ -11,8 +11,8 @@ from . import _nlls
 from ._pose import Pose
 from ._result import Result
 
-#: The estimate keys that hold a pose.
-POSE_KEYS = ("a_T_b", "c_T_arm")
+#: The keys of an estimate or a guess that hold a pose, over every module (the truth files').
+POSE_KEYS = ("a_T_b", "c_T_arm", "h_T_t", "h_T_c", "arm_T_t")
 
 
 class FitResult(Result):
@@ -136,25 +136,34 @@ def _words(
     return w
 
 
+def _pose_json(v) -> dict:
+    """A pose given as a :class:`Pose`, a ``{"t", "q_wxyz"}`` dict or a 4 × 4 matrix."""
+    if isinstance(v, Pose):
+        return v.to_json()
+    if isinstance(v, dict):
+        return {"t": [float(x) for x in v["t"]], "q_wxyz": [float(x) for x in v["q_wxyz"]]}
+    return Pose.from_matrix(v).to_json()
+
+
 def _init(init: Optional[dict]) -> Optional[str]:
-    """A starting guess (the format's keys; poses as :class:`Pose`, 4 × 4 or t/q dicts) as JSON."""
+    """A starting guess under the format's keys (a previous result's ``estimate`` will do) as
+    the JSON of an ``--init`` file: poses as :class:`Pose`, t/q dicts or 4 × 4 matrices,
+    ``c_T_t`` a list of them, arrays as lists."""
     if init is None:
         return None
-    out = {}
-    for k, v in init.items():
-        if k in POSE_KEYS:
-            if isinstance(v, Pose):
-                v = v.to_json()
-            elif isinstance(v, dict):
-                v = {"t": list(map(float, v["t"])), "q_wxyz": list(map(float, v["q_wxyz"]))}
-            else:
-                v = Pose.from_matrix(v).to_json()
-        elif isinstance(v, (np.ndarray, list, tuple)):
-            v = np.asarray(v, dtype=float).tolist()
-        else:
-            v = float(v)
-        out[k] = v
-    return json.dumps(out)
+
+    def value(key, v):
+        if key in POSE_KEYS:
+            return _pose_json(v)
+        if key == "c_T_t":
+            return [_pose_json(p) for p in v]
+        if isinstance(v, dict):
+            return {k: value(k, x) for k, x in v.items()}
+        if isinstance(v, (np.ndarray, list, tuple)):
+            return np.asarray(v).tolist()
+        return v.item() if isinstance(v, np.generic) else v
+
+    return json.dumps({k: value(k, v) for k, v in init.items()})
 
 
 def _points(name: str, a) -> np.ndarray:

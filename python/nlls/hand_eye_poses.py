@@ -4,7 +4,6 @@ target poses a camera measured, eye-to-hand or eye-in-hand, as OpenCV's
 
 from __future__ import annotations
 
-import json
 from typing import Optional
 
 import numpy as np
@@ -12,7 +11,7 @@ import numpy as np
 from . import _nlls
 from ._pose import Pose
 from ._result import Result
-from .fits import _words
+from .fits import _init, _words
 
 #: The estimate's pose keys per setup (the truth files' keys).
 SETUP_KEYS = {"eye-to-hand": ("c_T_arm", "h_T_t"), "eye-in-hand": ("h_T_c", "arm_T_t")}
@@ -87,22 +86,11 @@ def fit_hand_eye_poses(
     if noise is not None:
         t, r = noise
         words += ["--noise", f"{float(t)!r},{float(r)!r}"]
-    guess = None
-    if init is not None:
-        guess = {"setup": setup}
-        for k, v in init.items():
-            if isinstance(v, Pose):
-                guess[k] = v.to_json()
-            elif isinstance(v, dict) or isinstance(v, str):
-                guess[k] = v
-            else:
-                guess[k] = Pose.from_matrix(v).to_json()
-        guess = json.dumps(guess)
     return PosesResult(
         *_nlls.fit_hand_eye_poses(
             np.ascontiguousarray(arm_T_h, dtype=float),
             np.ascontiguousarray(c_T_t, dtype=float),
             words,
-            guess,
+            None if init is None else _init({"setup": setup, **init}),
         )
     )

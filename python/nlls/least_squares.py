@@ -7,8 +7,10 @@ from typing import Callable, Optional
 import numpy as np
 
 from . import _nlls
+from .fits import _loss_word
 
-_LOSSES = {"linear": None, "huber": "huber", "soft_l1": "soft-l1", "cauchy": "cauchy", "tukey": "tukey"}
+#: SciPy's loss names nlls has (and Tukey's biweight, which SciPy has not).
+_LOSSES = ("linear", "huber", "soft_l1", "cauchy", "tukey")
 
 
 class OptimizeResult(dict):
@@ -73,8 +75,6 @@ def least_squares(
     lb, ub = bounds
     if np.any(np.asarray(lb) != -np.inf) or np.any(np.asarray(ub) != np.inf):
         raise ValueError("bounds are not supported by least_squares (method 'lm' or 'gn')")
-    if method not in ("lm", "gn"):
-        raise ValueError(f"method must be 'lm' or 'gn', got {method!r}")
     if loss not in _LOSSES:
         raise ValueError(f"loss must be one of {sorted(_LOSSES)}, got {loss!r}")
     if not (np.isfinite(f_scale) and f_scale > 0):
@@ -97,8 +97,7 @@ def least_squares(
             f"Method 'lm' doesn't work when the number of residuals ({f0.size}) is less than "
             f"the number of variables ({x0.size})."
         )
-    name = _LOSSES[loss]
-    loss_word = "none" if name is None else f"{name}:{float(f_scale)!r}"
+    loss_word = _loss_word(None, None) if loss == "linear" else _loss_word(loss, f_scale)
     d = _nlls.least_squares(
         f,
         x0.tolist(),

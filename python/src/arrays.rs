@@ -4,7 +4,10 @@
 use nlls::nalgebra::{
     Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3,
 };
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -28,6 +31,12 @@ pub fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3
         .into_iter()
         .map(|r| [r[0], r[1], r[2]])
         .collect())
+}
+
+/// A row-major matrix with `cols` columns as a NumPy array, without copying it again.
+pub fn matrix(py: Python<'_>, values: Vec<f64>, cols: usize) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    let rows = values.len() / cols.max(1);
+    PyArray1::from_vec(py, values).reshape([rows, cols])
 }
 
 /// An optional `(n,)` array of per-row σ.

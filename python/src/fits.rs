@@ -2,9 +2,8 @@
 //! the arrays (their only copy), parses `nlls fit`'s options from `words`, fits with the GIL
 //! released, and returns the CLI's JSON, its summary and the covariance.
 
-use crate::arrays::{points, poses, sigmas};
+use crate::arrays::{matrix, points, poses, sigmas};
 use crate::to_py_err;
-use nlls::cli::CliError;
 use nlls::cli::fit::{FitArgs, Measurements, fit_measurements, parse_fit_args};
 use nlls::cli::init::InitFile;
 use nlls::cli::output;
@@ -280,15 +279,14 @@ pub fn bundle_adjust<'py>(
         .detach(|| bal::adjust(&args, bal, load_seconds))
         .map_err(to_py_err)?;
     let total = start.elapsed().as_secs_f64();
-    let rows = |v: &[[f64; CAMERA_SIZE]]| v.iter().map(|c| c.to_vec()).collect::<Vec<_>>();
-    let to_array = |rows: Vec<Vec<f64>>| {
-        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))
-    };
+    let json = bal::json(&outcome, total).to_string();
+    let summary = bal::human(&outcome, total);
+    let (cameras, points) = (outcome.bal.cameras, outcome.bal.points);
     Ok((
-        bal::json(&outcome, total).to_string(),
-        bal::human(&outcome, total),
-        to_array(rows(&outcome.bal.cameras))?,
-        to_array(outcome.bal.points.iter().map(|p| p.to_vec()).collect())?,
+        json,
+        summary,
+        matrix(py, cameras.into_iter().flatten().collect(), CAMERA_SIZE)?,
+        matrix(py, points.into_iter().flatten().collect(), 3)?,
     ))
 }
 
@@ -326,14 +324,8 @@ fn run<'py>(
     let total = start.elapsed().as_secs_f64();
     let json = output::json(&outcome, total).to_string();
     let summary = output::human(&outcome, total);
-    let covariance = match &outcome.solution.covariance {
-        Some(c) => {
-            let rows: Vec<Vec<f64>> = c.matrix.chunks(c.size).map(<[f64]>::to_vec).collect();
-            Some(
-                PyArray2::from_vec2(py, &rows)
-                    .map_err(|e| to_py_err(CliError::Failed(e.to_string())))?,
-            )
-        }
+    let covariance = match outcome.solution.covariance {
+        Some(c) => Some(matrix(py, c.matrix, c.size)?),
         None => None,
     };
     Ok((json, summary, covariance))

@@ -9,6 +9,7 @@
 //! spends. The residual at the current point is reused, never evaluated twice.
 
 use crate::SolveError;
+use crate::arrays::matrix;
 use nlls::problems::FitError;
 use nlls::problems::observability::check_solution;
 use nlls::solvers::IterationRecord;
@@ -16,7 +17,7 @@ use nlls::{
     Control, Damping, Euclidean, EvalError, JacobianSource, Method, Options, Problem, Scalar,
     Solution, Solver, Termination,
 };
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -101,10 +102,17 @@ impl Callbacks {
                 return Ok(read(&s.r));
             }
         }
-        let mut r = vec![0.0; self.m];
+        // A new point, once per pass: the last point's buffer is reused, and the cache stays
+        // empty unless the call succeeds.
+        let mut r = {
+            let mut s = self.state();
+            s.r_x.clear();
+            std::mem::take(&mut s.r)
+        };
+        r.resize(self.m, 0.0);
         self.call_fun(x, &mut r)?;
         let mut s = self.state();
-        s.r_x = x.to_vec();
+        s.r_x.extend_from_slice(x);
         s.r = r;
         Ok(read(&s.r))
     }
@@ -113,11 +121,16 @@ impl Callbacks {
     fn with_jacobian<T>(&self, x: &[f64], read: impl FnOnce(&[f64]) -> T) -> Result<T, EvalError> {
         {
             let s = self.state();
-            if s.j_x == x && !s.j.is_empty() {
+            if s.j_x == x {
                 return Ok(read(&s.j));
             }
         }
-        let mut j = vec![0.0; self.m * x.len()];
+        let mut j = {
+            let mut s = self.state();
+            s.j_x.clear();
+            std::mem::take(&mut s.j)
+        };
+        j.resize(self.m * x.len(), 0.0);
         match &self.jac {
             Some(jac) => self.analytic(jac, x, &mut j)?,
             None => {
@@ -126,7 +139,7 @@ impl Callbacks {
             }
         }
         let mut s = self.state();
-        s.j_x = x.to_vec();
+        s.j_x.extend_from_slice(x);
         s.j = j;
         Ok(read(&s.j))
     }
@@ -193,6 +206,15 @@ impl Problem for Callbacks {
     /// Only ever called with `f64` (the solve's Jacobian source is `Analytic`: the callbacks
     /// or forward differences); dual parts would come out zero.
     fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        {
+            // Every block of a pass after the first reads the evaluation at the same point.
+            let s = self.state();
+            let same = s.r_x.len() == x.len() && s.r_x.iter().zip(x).all(|(a, b)| *a == b.re());
+            if same && s.error.is_none() {
+                r[0] = D::from(s.r[i]);
+                return Ok(());
+            }
+        }
         let xs: Vec<f64> = x.iter().map(|v| v.re()).collect();
         r[0] = D::from(self.with_residuals(&xs, |all| all[i])?);
         Ok(())
@@ -354,14 +376,10 @@ fn result<'py>(
     let grad: Vec<f64> = (0..n)
         .map(|k| (0..m).map(|i| j[i * n + k] * r[i]).sum())
         .collect();
-    let rows: Vec<Vec<f64>> = j.chunks(n).map(<[f64]>::to_vec).collect();
     d.set_item("x", PyArray1::from_slice(py, &solution.params))?;
     d.set_item("cost", report.final_cost)?;
     d.set_item("fun", PyArray1::from_slice(py, r))?;
-    d.set_item(
-        "jac",
-        PyArray2::from_vec2(py, &rows).map_err(|e| PyValueError::new_err(e.to_string()))?,
-    )?;
+    d.set_item("jac", matrix(py, j.to_vec(), n)?)?;
     d.set_item(
         "optimality",
         grad.iter().fold(0.0f64, |a, g| a.max(g.abs())),
@@ -389,12 +407,8 @@ fn result<'py>(
     d.set_item("warnings", warnings)?;
     match &solution.covariance {
         Some(c) => {
-            let cov: Vec<Vec<f64>> = c.matrix.chunks(c.size).map(<[f64]>::to_vec).collect();
             d.set_item("std_errors", PyArray1::from_vec(py, c.std_errors()))?;
-            d.set_item(
-                "covariance",
-                PyArray2::from_vec2(py, &cov).map_err(|e| PyValueError::new_err(e.to_string()))?,
-            )?;
+            d.set_item("covariance", matrix(py, c.matrix.clone(), c.size)?)?;
         }
         None => {
             d.set_item("std_errors", py.None())?;

@@ -432,20 +432,15 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
 
 /// Runs one fit of the file (the options are checked before the file is read).
 fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
-    options(args)?;
-    if args.marker.is_some() && args.kind != Kind::HandEye {
-        return Err(CliError::BadInput(
-            "--marker applies to hand-eye only".into(),
-        ));
-    }
+    options(args, args.kind)?;
     let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
     let (data, load_seconds) = Measurements::load(args)?;
     fit_measurements(args, &data, init.as_ref(), load_seconds, quiet)
 }
 
-/// The solver options of `args`, checked, with the options that do not apply to these kinds
-/// refused.
-fn options(args: &FitArgs) -> Result<Options, CliError> {
+/// The solver options of `args` for a fit of `kind`, checked, with the options that do not
+/// apply to it refused.
+fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
     let defaults = Options::default();
     let options = Options {
         max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
@@ -487,6 +482,11 @@ fn options(args: &FitArgs) -> Result<Options, CliError> {
     if args.image_size.is_some() || args.fix.is_some() || args.fix_aspect_ratio {
         return Err(CliError::BadInput(
             "--image-size, --fix and --fix-aspect-ratio apply to camera only".into(),
+        ));
+    }
+    if args.marker.is_some() && kind != Kind::HandEye {
+        return Err(CliError::BadInput(
+            "--marker applies to hand-eye only".into(),
         ));
     }
     Ok(options)
@@ -571,12 +571,7 @@ pub fn fit_measurements(
     load_seconds: f64,
     quiet: bool,
 ) -> Result<Outcome, CliError> {
-    let options = options(args)?;
-    if args.marker.is_some() && data.kind() != Kind::HandEye {
-        return Err(CliError::BadInput(
-            "--marker applies to hand-eye only".into(),
-        ));
-    }
+    let options = options(args, data.kind())?;
     if args.known_sigma && data.inverse_sigmas().is_none() {
         return Err(CliError::BadInput(format!(
             "--known-sigma needs a sigma column in {}",
