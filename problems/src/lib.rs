@@ -20,6 +20,7 @@
 //! - [`pinhole`]: a pinhole camera seen through many views, on parameter blocks.
 //! - [`bundle_adjustment`]: cameras and points of BAL files, on parameter blocks with a
 //!   Schur complement.
+//! - [`plan`]: which measurements to make next (candidates ranked by the information they add).
 //! - [`row_sigma`]: a known σ per measurement row (the `sigma` column), for registration,
 //!   hand-eye and plane fits.
 //!
@@ -45,6 +46,7 @@ pub mod io;
 pub mod observability;
 pub mod pinhole;
 pub mod pivot;
+pub mod plan;
 pub mod plane;
 pub mod registration;
 pub mod row_sigma;

@@ -47,6 +47,7 @@ pub mod blocks;
 mod checker;
 mod chi2;
 mod compare;
+pub mod design;
 mod error;
 mod gauss_newton;
 mod jacobian;

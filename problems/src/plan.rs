@@ -1,0 +1,348 @@
+//! Which measurements to make next, for the pose and plane modules: the information of the data
+//! so far and the Jacobians of candidate measurements, both at the current estimate, ready for
+//! the greedy planner of [`nlls_solvers::design`].
+//!
+//! A candidate is what the user can choose before measuring: an arm pose `armTh` (hand-eye), a
+//! point `b_p` (registration), a point on the plane. Its Jacobian at the estimate does not need
+//! the measured value: the candidate problem is built with the values the estimate predicts
+//! (`c_p = cTarm · armTh · h_p`, `a_p = aTb · b_p`, the point projected onto the plane), so its
+//! residuals are zero and its Jacobian is the one a real measurement would have.
+//!
+//! ```
+//! use nlls_problems::plan;
+//! use nlls_problems::synth::{self, Spec};
+//! use nlls_solvers::LevenbergMarquardt;
+//! use nlls_solvers::design::{self, Criterion};
+//!
+//! let s = synth::hand_eye(1, Spec::new(8).with_sigma(1e-3));
+//! let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
+//! let more = synth::hand_eye(2, Spec::new(50)); // arm poses the robot could go to
+//! let d = plan::hand_eye_v2(&s.data, &fit.estimate, &more.data.arm_poses(), None).unwrap();
+//! let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 3).unwrap();
+//! assert_eq!(p.chosen.len(), 3);
+//! // σ(h_p x) predicted after the three, in the fit's units: σ̂² (Λ + ΣRᵀR)⁻¹.
+//! let sigma2 = fit.solution.covariance.unwrap().sigma2;
+//! let after = p.after[2].as_ref().unwrap();
+//! assert!((sigma2 * after[6 * 9 + 6]).sqrt() < 1e-2);
+//! ```
+
+use crate::FitError;
+use crate::geometry::Se3Update;
+use crate::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
+use crate::io::DataError;
+use crate::plane::{Plane, PlaneEstimate};
+use crate::registration::Registration;
+use crate::synth::Rng;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nlls_solvers::design::{Candidates, information};
+use nlls_solvers::{JacobianSource, Problem};
+
+/// The data's information and the candidates' Jacobians at one estimate, in the tangent
+/// coordinates of the module's fit (the order of its `std_errors`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Design {
+    /// `Σ JᵀJ` of the data so far (n × n, row-major, whitened by the rows' σ).
+    pub information: Vec<f64>,
+    /// One candidate per proposed measurement, in the order given.
+    pub candidates: Candidates,
+}
+
+fn design<P: Problem>(data: &P, candidates: &P, x: &[f64]) -> Result<Design, FitError> {
+    Ok(Design {
+        information: information(data, x, JacobianSource::Analytic)?,
+        candidates: Candidates::from_problem(candidates, x, JacobianSource::Analytic)?,
+    })
+}
+
+/// Hand-eye ver.2: candidate arm poses `armTh`. `sigmas`: each candidate's σ of `c_p` when the
+/// data carry their own (the `sigma` column); without, the candidates weigh as the data's rows.
+pub fn hand_eye_v2(
+    data: &HandEye,
+    estimate: &HandEyeEstimate,
+    arm_t_h: &[Isometry3<f64>],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let predicted = arm_t_h
+        .iter()
+        .map(|a| {
+            let p = estimate.c_t_arm * a * Point3::from(estimate.h_p);
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    let candidates = with_sigmas(
+        HandEye::new(arm_t_h.iter().copied(), predicted),
+        sigmas,
+        HandEye::with_sigmas,
+    )?;
+    let x = estimate_to_params(estimate);
+    design(
+        &data.problem_v2(Se3Update::Lecture),
+        &candidates.problem_v2(Se3Update::Lecture),
+        &x,
+    )
+}
+
+/// A ver.2 estimate to plan from where the data do not determine one (every pose with the same
+/// hand orientation, or rotations about one axis, which [`HandEye::fit_v2`] refuses): the
+/// registration of `c_p` to the hand positions (`h_p = 0`), refined by Levenberg-Marquardt,
+/// whose damping leaves the undetermined directions where they started. The information at it
+/// is singular along those directions, which the plan names.
+pub fn hand_eye_v2_degenerate_start(data: &HandEye) -> Result<HandEyeEstimate, FitError> {
+    let t: Vec<[f64; 3]> = data
+        .arm_poses()
+        .iter()
+        .map(|p| p.translation.vector.into())
+        .collect();
+    let start = HandEyeEstimate {
+        c_t_arm: Registration::new(data.camera_points().to_vec(), t)?.kabsch()?,
+        h_p: Vector3::zeros(),
+    };
+    let solver = nlls_solvers::LevenbergMarquardt::default();
+    let x0 = estimate_to_params(&start);
+    Ok(
+        match nlls_solvers::Solver::solve(&solver, &data.problem_v2(Se3Update::Lecture), &x0) {
+            Ok(s) if s.report.is_usable() => crate::hand_eye::params_to_estimate(&s.params),
+            _ => start,
+        },
+    )
+}
+
+/// Hand-eye ver.1 (`h_p` known): candidate arm poses; the unknowns are `cTarm`'s six.
+pub fn hand_eye_v1(
+    data: &HandEye,
+    c_t_arm: &Isometry3<f64>,
+    h_p: &Vector3<f64>,
+    arm_t_h: &[Isometry3<f64>],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let v1 = data.registration_v1(*h_p)?;
+    let arm_p: Vec<[f64; 3]> = arm_t_h
+        .iter()
+        .map(|a| {
+            let p = a * Point3::from(*h_p);
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    let candidates = registration_candidates(c_t_arm, arm_p, sigmas)?;
+    let x = crate::geometry::pose_to_params(c_t_arm);
+    design(
+        &v1.problem(Se3Update::Lecture),
+        &candidates.problem(Se3Update::Lecture),
+        &x,
+    )
+}
+
+/// Registration `a_p = aTb · b_p`: candidate points `b_p` (where the next pair would be taken
+/// in frame b).
+pub fn registration(
+    data: &Registration,
+    a_t_b: &Isometry3<f64>,
+    b: &[[f64; 3]],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let candidates = registration_candidates(a_t_b, b.to_vec(), sigmas)?;
+    let x = crate::geometry::pose_to_params(a_t_b);
+    design(
+        &data.problem(Se3Update::Lecture),
+        &candidates.problem(Se3Update::Lecture),
+        &x,
+    )
+}
+
+fn registration_candidates(
+    a_t_b: &Isometry3<f64>,
+    b: Vec<[f64; 3]>,
+    sigmas: Option<Vec<f64>>,
+) -> Result<Registration, FitError> {
+    let a = b
+        .iter()
+        .map(|p| {
+            let q = a_t_b * Point3::from(*p);
+            [q.x, q.y, q.z]
+        })
+        .collect();
+    with_sigmas(Registration::new(a, b), sigmas, Registration::with_sigmas)
+}
+
+/// Plane `n · p = d`: candidate points, each projected onto the estimated plane (where the
+/// probe would touch it).
+pub fn plane(
+    data: &Plane,
+    estimate: &PlaneEstimate,
+    points: &[[f64; 3]],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let n = estimate.normal;
+    let on_plane = points
+        .iter()
+        .map(|p| {
+            let v = Vector3::from(*p);
+            let q = v - n * (n.dot(&v) - estimate.offset);
+            [q.x, q.y, q.z]
+        })
+        .collect();
+    let candidates = with_sigmas(Plane::new(on_plane), sigmas, Plane::with_sigmas)?;
+    let x = [n.x, n.y, n.z, estimate.offset];
+    design(&data.problem(), &candidates.problem(), &x)
+}
+
+fn with_sigmas<T>(
+    data: Result<T, DataError>,
+    sigmas: Option<Vec<f64>>,
+    set: impl FnOnce(T, Vec<f64>) -> Result<T, DataError>,
+) -> Result<T, FitError> {
+    let named = |e: DataError| {
+        FitError::Data(DataError {
+            message: format!("candidates: {}", e.message),
+            ..e
+        })
+    };
+    let data = data.map_err(named)?;
+    match sigmas {
+        Some(s) => set(data, s).map_err(named),
+        None => Ok(data),
+    }
+}
+
+/// `n` poses drawn from the range `poses` span, widened by `margin` (a fraction): positions
+/// uniform in their bounding box grown by `margin` of its extent on each side; orientations
+/// on the arc between two of the given ones (chosen at random, the arc extended by `margin` at
+/// both ends), then tilted about a random axis by up to `margin · 90°`, so that data with a
+/// single orientation still yields new ones. Seeded: the same seed gives the same poses.
+pub fn sample_poses(
+    poses: &[Isometry3<f64>],
+    n: usize,
+    margin: f64,
+    seed: u64,
+) -> Result<Vec<Isometry3<f64>>, FitError> {
+    check_sampling(poses.len(), margin)?;
+    let t: Vec<[f64; 3]> = poses.iter().map(|p| p.translation.vector.into()).collect();
+    let (lo, hi) = widened_box(&t, margin);
+    let mut g = Rng::new(seed);
+    Ok((0..n)
+        .map(|_| {
+            let pos = Translation3::new(
+                g.uniform(lo[0], hi[0]),
+                g.uniform(lo[1], hi[1]),
+                g.uniform(lo[2], hi[2]),
+            );
+            let a = poses[(g.next_f64() * poses.len() as f64) as usize % poses.len()].rotation;
+            let b = poses[(g.next_f64() * poses.len() as f64) as usize % poses.len()].rotation;
+            let s = g.uniform(-margin, 1.0 + margin);
+            // slerp outside [0, 1] extrapolates along the same great circle.
+            let arc = a * UnitQuaternion::from_scaled_axis((a.inverse() * b).scaled_axis() * s);
+            let tilt = UnitQuaternion::from_axis_angle(
+                &g.axis(),
+                g.uniform(0.0, margin * std::f64::consts::FRAC_PI_2),
+            );
+            Isometry3::from_parts(pos, arc * tilt)
+        })
+        .collect())
+}
+
+/// `n` points uniform in the bounding box of `points` grown by `margin` of its extent on each
+/// side (a flat box, as for points on a plane, stays flat but for the margin of the largest
+/// extent, so that candidates can leave a line). Seeded.
+pub fn sample_points(
+    points: &[[f64; 3]],
+    n: usize,
+    margin: f64,
+    seed: u64,
+) -> Result<Vec<[f64; 3]>, FitError> {
+    check_sampling(points.len(), margin)?;
+    let (lo, hi) = widened_box(points, margin);
+    let mut g = Rng::new(seed);
+    Ok((0..n)
+        .map(|_| std::array::from_fn(|k| g.uniform(lo[k], hi[k])))
+        .collect())
+}
+
+fn check_sampling(len: usize, margin: f64) -> Result<(), FitError> {
+    if len == 0 {
+        return Err(FitError::Data(DataError::new(
+            "no measurements to sample candidates around",
+        )));
+    }
+    if !(margin.is_finite() && margin >= 0.0) {
+        return Err(FitError::Data(DataError::new(format!(
+            "the sampling margin must be a finite fraction ≥ 0, got {margin}"
+        ))));
+    }
+    Ok(())
+}
+
+/// The bounding box grown by `margin` of each extent, and every axis by at least `margin` of
+/// the largest extent (so a degenerate box, all points on a line, still has width).
+fn widened_box(points: &[[f64; 3]], margin: f64) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+    for k in 0..3 {
+        let grow = (margin * (hi[k] - lo[k])).max(margin * largest);
+        lo[k] -= grow;
+        hi[k] += grow;
+    }
+    (lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{self, Spec};
+    use nlls_solvers::LevenbergMarquardt;
+    use nlls_solvers::design::{self, Criterion};
+
+    #[test]
+    fn the_current_prediction_is_the_fits_covariance() {
+        let s = synth::hand_eye(3, Spec::new(12).with_sigma(1e-3));
+        let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
+        let cov = fit.solution.covariance.as_ref().unwrap();
+        let d = hand_eye_v2(&s.data, &fit.estimate, &s.data.arm_poses(), None).unwrap();
+        let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 0).unwrap();
+        let current = p.current.unwrap();
+        for (a, b) in current.iter().zip(&cov.matrix) {
+            assert!(
+                (cov.sigma2 * a - b).abs() < 1e-8 * b.abs().max(1e-12),
+                "{a} {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn re_adding_the_data_halves_the_variance() {
+        // The candidates are the data's own poses: adding all of them doubles Λ.
+        let s = synth::registration(4, Spec::new(10).with_sigma(1e-3));
+        let fit = s.data.fit(&LevenbergMarquardt::default(), None).unwrap();
+        let d = registration(&s.data, &fit.estimate, s.data.b(), None).unwrap();
+        let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 10).unwrap();
+        let (before, after) = (p.current.unwrap(), p.after[9].clone().unwrap());
+        for (a, b) in before.iter().zip(&after) {
+            assert!((a - 2.0 * b).abs() < 1e-9 * a.abs().max(1e-12));
+        }
+    }
+
+    #[test]
+    fn samples_stay_in_the_widened_range() {
+        let s = synth::hand_eye(5, Spec::new(10));
+        let poses = s.data.arm_poses();
+        let c = sample_poses(&poses, 200, 0.1, 7).unwrap();
+        assert_eq!(c, sample_poses(&poses, 200, 0.1, 7).unwrap());
+        for p in &c {
+            assert!(p.translation.vector.iter().all(|v| v.abs() < 1.0));
+        }
+        let pts = sample_points(&[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], 100, 0.2, 1).unwrap();
+        assert!(pts.iter().any(|p| p[1].abs() > 0.05));
+        assert!(
+            pts.iter()
+                .all(|p| (-0.2..=1.2).contains(&p[0]) && p[1].abs() <= 0.2)
+        );
+        assert!(sample_points(&[], 1, 0.1, 1).is_err());
+        assert!(sample_poses(&poses, 1, f64::NAN, 1).is_err());
+    }
+}

@@ -1,0 +1,467 @@
+//! Which measurements to make next: greedy optimal design from the information matrix.
+//!
+//! At a solution `x̂` the data's information about the tangent update is `Λ = Σ_i J_iᵀ J_i`
+//! (whitened Jacobians: the residuals already divided by their σ), and the covariance is
+//! `σ̂² Λ⁻¹`. A candidate measurement that has not been made yet has a Jacobian `R` at `x̂` that
+//! does not need its measured value, so its effect on the covariance is known in advance:
+//! `Λ → Λ + RᵀR`. The planner adds candidates one at a time, each time the one that improves the
+//! criterion most:
+//!
+//! - **D-optimal**: the largest `log det(Λ + RᵀR) − log det Λ = log det(I + R Λ⁻¹ Rᵀ)` (the
+//!   volume of the confidence ellipsoid shrinks most; invariant to the units of the unknowns);
+//! - **A-optimal** on chosen coordinates `T`: the largest decrease of `trace((Λ + RᵀR)⁻¹)_TT`
+//!   (the summed variances of, say, the camera translation).
+//!
+//! Both need only `m × m` algebra per candidate (`m` its residuals), so thousands of
+//! candidates are ranked in milliseconds. Where the current data leave a direction undetermined
+//! (`Λ` singular), `Λ` is regularized by `10⁻¹⁰` of each coordinate's scale: a candidate that
+//! fixes the direction then gains `≈ log 10¹⁰` and is chosen first.
+//!
+//! ```
+//! use nlls_solvers::design::{Candidates, Criterion, plan};
+//!
+//! // A line y = a + b t measured at t = 0 and t = 0.1: which t of 0.05, 1, −1 next?
+//! let rows = |t: f64| vec![1.0, t];
+//! let information = [2.0, 0.1, 0.1, 0.01]; // Σ [1 t]ᵀ[1 t]
+//! let mut candidates = Candidates::new(2);
+//! for t in [0.05, 1.0, -1.0] {
+//!     candidates.push(&rows(t)).unwrap();
+//! }
+//! let p = plan(&information, &candidates, &Criterion::DOptimal, 2).unwrap();
+//! assert_eq!(p.chosen, vec![2, 1]); // the farthest from the data, then the other side
+//! ```
+
+use crate::{Error, JacobianSource, Linearizer, Problem};
+use nalgebra::{DMatrix, DVector};
+
+/// The candidate measurements: each a whitened Jacobian block `R_c` (`m_c × n`, row-major) at
+/// the current estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidates {
+    n: usize,
+    rows: Vec<f64>,
+    starts: Vec<usize>,
+}
+
+impl Candidates {
+    /// An empty set over `n` tangent coordinates.
+    pub fn new(n: usize) -> Self {
+        Self {
+            n,
+            rows: Vec::new(),
+            starts: vec![0],
+        }
+    }
+
+    /// Adds a candidate with Jacobian rows `rows` (`m × n` row-major, `m ≥ 0`: a candidate
+    /// that would measure nothing, such as a target out of view, has no rows).
+    pub fn push(&mut self, rows: &[f64]) -> Result<(), Error> {
+        if rows.len() % self.n.max(1) != 0 {
+            return Err(Error::DimensionMismatch {
+                what: "candidate Jacobian rows (a multiple of the tangent size)",
+                expected: rows.len().div_ceil(self.n.max(1)) * self.n,
+                found: rows.len(),
+            });
+        }
+        if rows.iter().any(|v| !v.is_finite()) {
+            return Err(Error::InvalidOptions(format!(
+                "candidate {} has a non-finite Jacobian",
+                self.len()
+            )));
+        }
+        self.rows.extend_from_slice(rows);
+        self.starts.push(self.rows.len());
+        Ok(())
+    }
+
+    /// One candidate per residual block of `problem`, its Jacobian at `x` (the blocks' measured
+    /// values do not matter for a model whose Jacobian does not depend on them, as for every
+    /// model `measured − predicted`).
+    pub fn from_problem<P: Problem>(
+        problem: &P,
+        x: &[f64],
+        source: JacobianSource,
+    ) -> Result<Self, Error> {
+        let n = crate::Manifold::tangent_size(problem.manifold());
+        let mut set = Self::new(n);
+        each_block_jacobian(problem, x, source, |_, j| set.push(j))?;
+        Ok(set)
+    }
+
+    /// Tangent size.
+    pub fn tangent_size(&self) -> usize {
+        self.n
+    }
+
+    /// Number of candidates.
+    pub fn len(&self) -> usize {
+        self.starts.len() - 1
+    }
+
+    /// True when there are none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Candidate `c`'s Jacobian rows.
+    pub fn rows(&self, c: usize) -> &[f64] {
+        &self.rows[self.starts[c]..self.starts[c + 1]]
+    }
+
+    /// The information `RᵀR` of candidate `c`, added to `information` (n × n, row-major).
+    pub fn add_information(&self, c: usize, information: &mut [f64]) {
+        add_gram(self.rows(c), self.n, information);
+    }
+}
+
+/// `Σ_i J_iᵀ J_i` over the blocks of `problem` at `x` (n × n, row-major): the information
+/// matrix of its data, whose inverse times σ̂² is the covariance.
+pub fn information<P: Problem>(
+    problem: &P,
+    x: &[f64],
+    source: JacobianSource,
+) -> Result<Vec<f64>, Error> {
+    let n = crate::Manifold::tangent_size(problem.manifold());
+    let mut h = vec![0.0; n * n];
+    each_block_jacobian(problem, x, source, |_, j| {
+        add_gram(j, n, &mut h);
+        Ok(())
+    })?;
+    Ok(h)
+}
+
+/// Calls `f(block, J_block)` for every block at `x`.
+fn each_block_jacobian<P: Problem>(
+    problem: &P,
+    x: &[f64],
+    source: JacobianSource,
+    mut f: impl FnMut(usize, &[f64]) -> Result<(), Error>,
+) -> Result<(), Error> {
+    let n = crate::Manifold::tangent_size(problem.manifold());
+    let m = problem.block_size();
+    let mut lin = Linearizer::new(problem, source)?;
+    lin.prepare(x);
+    let (mut r, mut j) = (vec![0.0; m], vec![0.0; m * n]);
+    for b in 0..problem.num_blocks() {
+        lin.linearize(x, b, &mut r, &mut j)
+            .map_err(|e| Error::InitialEvaluation(e.with_block(b)))?;
+        if j.iter().any(|v| !v.is_finite()) {
+            return Err(Error::InitialEvaluation(crate::EvalError::NonFinite {
+                block: b,
+            }));
+        }
+        f(b, &j)?;
+    }
+    Ok(())
+}
+
+/// `h += RᵀR` for `R` with `n` columns.
+fn add_gram(rows: &[f64], n: usize, h: &mut [f64]) {
+    for row in rows.chunks_exact(n) {
+        for (i, &a) in row.iter().enumerate() {
+            if a != 0.0 {
+                for (hij, &b) in h[i * n..(i + 1) * n].iter_mut().zip(row) {
+                    *hij += a * b;
+                }
+            }
+        }
+    }
+}
+
+/// What the planner maximizes.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Criterion {
+    /// The increase of `log det Λ`: every unknown at once, whatever their units.
+    DOptimal,
+    /// The decrease of the summed variances of these tangent coordinates.
+    AOptimal(Vec<usize>),
+}
+
+/// A greedy plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    /// The chosen candidates, in the order chosen.
+    pub chosen: Vec<usize>,
+    /// `Λ⁻¹` (n × n, row-major; multiply by σ̂² for the covariance) of the current data, `None`
+    /// where they leave a direction undetermined.
+    pub current: Option<Vec<f64>>,
+    /// `Λ⁻¹` after each addition (`None` while a direction is still undetermined).
+    pub after: Vec<Option<Vec<f64>>>,
+    /// Unit tangent directions the current data leave undetermined (empty when `Λ` is full
+    /// rank).
+    pub undetermined: Vec<Vec<f64>>,
+    /// After how many of the chosen candidates every direction is determined (`Some(0)` when
+    /// the current data already determine all; `None` when the plan does not reach it).
+    pub determined_after: Option<usize>,
+}
+
+/// Relative eigenvalue (of the unit-diagonal-scaled Λ) below which a direction counts as
+/// undetermined: the scaled Jacobian's singular value below `10⁻⁷` of the largest, as the
+/// solvers' rank test on the normal equations.
+const RANK_TOLERANCE: f64 = 1e-14;
+
+/// Regularization of a singular Λ, relative to each coordinate's scale.
+const REGULARIZATION: f64 = 1e-10;
+
+/// Chooses `add` candidates greedily by `criterion` (never one twice). `information` is the
+/// current data's `Λ` (n × n, row-major), all zeros when there are none.
+pub fn plan(
+    information: &[f64],
+    candidates: &Candidates,
+    criterion: &Criterion,
+    add: usize,
+) -> Result<Plan, Error> {
+    plan_until(information, candidates, criterion, add, |_| false)
+}
+
+/// As [`plan`], stopping early once `done(Λ⁻¹)` holds after an addition (at most `max_add`).
+pub fn plan_until(
+    information: &[f64],
+    candidates: &Candidates,
+    criterion: &Criterion,
+    max_add: usize,
+    mut done: impl FnMut(&[f64]) -> bool,
+) -> Result<Plan, Error> {
+    let n = candidates.n;
+    if information.len() != n * n {
+        return Err(Error::DimensionMismatch {
+            what: "information matrix (n × n)",
+            expected: n * n,
+            found: information.len(),
+        });
+    }
+    if information.iter().any(|v| !v.is_finite()) {
+        return Err(Error::InvalidOptions(
+            "the information matrix is not finite".into(),
+        ));
+    }
+    if let Criterion::AOptimal(t) = criterion {
+        if t.is_empty() || t.iter().any(|&i| i >= n) {
+            return Err(Error::InvalidOptions(format!(
+                "A-optimal coordinates must be a non-empty subset of 0..{n}, got {t:?}"
+            )));
+        }
+    }
+    if max_add > candidates.len() {
+        return Err(Error::InvalidOptions(format!(
+            "{max_add} additions asked of {} candidates",
+            candidates.len()
+        )));
+    }
+    // Each coordinate's scale: its information now, or what the candidates would give it.
+    let mut scale = vec![0.0; n];
+    for c in 0..candidates.len() {
+        for row in candidates.rows(c).chunks_exact(n) {
+            for (s, v) in scale.iter_mut().zip(row) {
+                *s += v * v;
+            }
+        }
+    }
+    for (i, s) in scale.iter_mut().enumerate() {
+        *s = (information[i * n + i]).max(*s / candidates.len().max(1) as f64);
+        if !(*s > 0.0) {
+            *s = 1.0;
+        }
+    }
+    let mut lambda = DMatrix::from_row_slice(n, n, information);
+    let undetermined = null_directions(&lambda, &scale);
+    let mut plan = Plan {
+        chosen: Vec::with_capacity(max_add),
+        current: undetermined.is_empty().then(|| inverse(&lambda)).flatten(),
+        after: Vec::with_capacity(max_add),
+        determined_after: undetermined.is_empty().then_some(0),
+        undetermined,
+    };
+    let mut used = vec![false; candidates.len()];
+    for k in 0..max_add {
+        let mut reg = lambda.clone();
+        for i in 0..n {
+            reg[(i, i)] += REGULARIZATION * scale[i];
+        }
+        let sigma = inverse(&reg).map(|v| DMatrix::from_row_slice(n, n, &v));
+        let Some(sigma) = sigma else {
+            return Err(Error::LinearAlgebra(
+                "the regularized information matrix is not positive definite".into(),
+            ));
+        };
+        let mut best: Option<(usize, f64)> = None;
+        for c in 0..candidates.len() {
+            if used[c] {
+                continue;
+            }
+            let gain = gain(candidates.rows(c), n, &sigma, criterion);
+            if best.is_none_or(|(_, g)| gain > g) {
+                best = Some((c, gain));
+            }
+        }
+        let Some((c, _)) = best else { break };
+        used[c] = true;
+        plan.chosen.push(c);
+        let mut h: Vec<f64> = lambda.transpose().as_slice().to_vec(); // row-major
+        candidates.add_information(c, &mut h);
+        lambda = DMatrix::from_row_slice(n, n, &h);
+        let determined = null_directions(&lambda, &scale).is_empty();
+        let inv = determined.then(|| inverse(&lambda)).flatten();
+        if determined && plan.determined_after.is_none() {
+            plan.determined_after = Some(k + 1);
+        }
+        let stop = inv.as_deref().is_some_and(&mut done);
+        plan.after.push(inv);
+        if stop {
+            break;
+        }
+    }
+    Ok(plan)
+}
+
+/// The criterion's improvement from adding rows `R` to a Λ whose (regularized) inverse is
+/// `sigma`: `log det(I + RΣRᵀ)` or `trace((ΣRᵀ (I + RΣRᵀ)⁻¹ RΣ)_TT)`.
+fn gain(rows: &[f64], n: usize, sigma: &DMatrix<f64>, criterion: &Criterion) -> f64 {
+    let m = rows.len() / n;
+    if m == 0 {
+        return 0.0;
+    }
+    let r = DMatrix::from_row_slice(m, n, rows);
+    let u = &r * sigma; // m × n
+    let mut s = &u * r.transpose();
+    for i in 0..m {
+        s[(i, i)] += 1.0;
+    }
+    let Some(chol) = s.cholesky() else {
+        return f64::NEG_INFINITY;
+    };
+    match criterion {
+        Criterion::DOptimal => 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>(),
+        Criterion::AOptimal(t) => {
+            let mut total = 0.0;
+            for &j in t {
+                let col = DVector::from_fn(m, |i, _| u[(i, j)]);
+                total += col.dot(&chol.solve(&col));
+            }
+            total
+        }
+    }
+}
+
+/// `Λ⁻¹` row-major, `None` when Λ is not positive definite.
+fn inverse(lambda: &DMatrix<f64>) -> Option<Vec<f64>> {
+    let inv = lambda.clone().cholesky()?.inverse();
+    let v: Vec<f64> = inv.transpose().as_slice().to_vec();
+    v.iter().all(|x| x.is_finite()).then_some(v)
+}
+
+/// Unit directions (unscaled coordinates) where the unit-diagonal-scaled Λ has an eigenvalue
+/// below [`RANK_TOLERANCE`] of its largest.
+fn null_directions(lambda: &DMatrix<f64>, scale: &[f64]) -> Vec<Vec<f64>> {
+    let n = lambda.nrows();
+    let d: Vec<f64> = (0..n)
+        .map(|i| {
+            let v = lambda[(i, i)];
+            if v > 0.0 { v.sqrt() } else { scale[i].sqrt() }
+        })
+        .collect();
+    let scaled = DMatrix::from_fn(n, n, |i, j| lambda[(i, j)] / (d[i] * d[j]));
+    let eig = scaled.symmetric_eigen();
+    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    (0..n)
+        .filter(|&k| !(eig.eigenvalues[k] > RANK_TOLERANCE * max))
+        .map(|k| {
+            let v: Vec<f64> = (0..n).map(|i| eig.eigenvectors[(i, k)] / d[i]).collect();
+            let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            v.iter().map(|x| x / norm).collect()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(ts: &[f64]) -> Candidates {
+        let mut c = Candidates::new(2);
+        for &t in ts {
+            c.push(&[1.0, t]).unwrap();
+        }
+        c
+    }
+
+    #[test]
+    fn d_optimal_first_pick_is_the_brute_force_best() {
+        // Λ from t = 0, 0.1; log det(Λ + r rᵀ) by direct determinant for each candidate.
+        let lambda = [2.0, 0.1, 0.1, 0.01];
+        let ts = [0.3, -0.2, 0.05, 0.7, -0.9, 0.0];
+        let p = plan(&lambda, &line(&ts), &Criterion::DOptimal, 1).unwrap();
+        let det = |t: f64| (2.0 + 1.0) * (0.01 + t * t) - (0.1 + t) * (0.1 + t);
+        let best = (0..ts.len())
+            .max_by(|&a, &b| det(ts[a]).total_cmp(&det(ts[b])))
+            .unwrap();
+        assert_eq!(p.chosen, vec![best]);
+        // The inverse after the addition is Λ'⁻¹.
+        let t = ts[best];
+        let h = [3.0, 0.1 + t, 0.1 + t, 0.01 + t * t];
+        let inv = p.after[0].as_ref().unwrap();
+        let d = det(t);
+        let expect = [h[3] / d, -h[1] / d, -h[2] / d, h[0] / d];
+        for (a, b) in inv.iter().zip(expect) {
+            assert!((a - b).abs() < 1e-9 * b.abs().max(1.0), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn a_optimal_on_the_intercept_picks_near_zero() {
+        // Data at t = 0, 2. The intercept's variance (4 + t²) / (8 + 2t² − 4t) after a point at
+        // t: 0.83 at t = 4 and t = 1, 0.34 at t = −1.5; the determinant 8 + 2t² − 4t is largest
+        // at t = 4 (24, against 18.5).
+        let lambda = [2.0, 2.0, 2.0, 4.0];
+        let ts = [4.0, 1.0, -1.5];
+        let p = plan(&lambda, &line(&ts), &Criterion::AOptimal(vec![0]), 1).unwrap();
+        assert_eq!(p.chosen, vec![2]);
+        let var = p.after[0].as_ref().unwrap()[0];
+        assert!((var - 6.25 / 18.5).abs() < 1e-12, "{var}");
+        let d = plan(&lambda, &line(&ts), &Criterion::DOptimal, 1).unwrap();
+        assert_eq!(d.chosen, vec![0]);
+    }
+
+    #[test]
+    fn undetermined_directions_are_named_and_fixed_first() {
+        // One point at t = 1: the line is undetermined along (1, −1)/√2.
+        let lambda = [1.0, 1.0, 1.0, 1.0];
+        let p = plan(
+            &lambda,
+            &line(&[1.0, 1.0, 3.0, 1.0]),
+            &Criterion::DOptimal,
+            2,
+        )
+        .unwrap();
+        assert_eq!(p.undetermined.len(), 1);
+        let u = &p.undetermined[0];
+        assert!((u[0] + u[1]).abs() < 1e-6, "{u:?}");
+        assert_eq!(p.chosen[0], 2);
+        assert_eq!(p.determined_after, Some(1));
+        assert!(p.current.is_none() && p.after[0].is_some());
+    }
+
+    #[test]
+    fn plan_until_stops_when_done() {
+        let lambda = [2.0, 0.1, 0.1, 0.01];
+        let c = line(&[1.0, -1.0, 2.0, -2.0, 3.0]);
+        let p = plan_until(&lambda, &c, &Criterion::DOptimal, 5, |inv| inv[3] < 0.3).unwrap();
+        assert!(p.chosen.len() < 5);
+        let slope_var: Vec<f64> = p.after.iter().map(|a| a.as_ref().unwrap()[3]).collect();
+        // Stopped at the first addition that reached it.
+        assert!(slope_var.last().unwrap() < &0.3);
+        assert!(slope_var[..slope_var.len() - 1].iter().all(|v| *v >= 0.3));
+        assert!(p.current.unwrap()[3] >= 0.3);
+    }
+
+    #[test]
+    fn bad_inputs_are_refused() {
+        let c = line(&[1.0]);
+        assert!(plan(&[1.0; 3], &c, &Criterion::DOptimal, 1).is_err());
+        assert!(plan(&[f64::NAN; 4], &c, &Criterion::DOptimal, 1).is_err());
+        assert!(plan(&[1.0; 4], &c, &Criterion::DOptimal, 2).is_err());
+        assert!(plan(&[1.0; 4], &c, &Criterion::AOptimal(vec![2]), 1).is_err());
+        assert!(Candidates::new(2).push(&[1.0, 2.0, 3.0]).is_err());
+        assert!(Candidates::new(2).push(&[1.0, f64::INFINITY]).is_err());
+    }
+}
