@@ -29,6 +29,9 @@ enum Command {
     Demo,
     /// Fit a measurement file: the transform, how sure it is, which rows are bad.
     Fit(Box<FitArgs>),
+    /// Which measurements to make next: rank candidate poses or points by how much they
+    /// shrink the fit's uncertainty and choose the best few.
+    Plan(Box<cli::plan::PlanArgs>),
     /// Measure: `nlls bench jacobians KIND FILE` times every Jacobian source of a module on a
     /// file and checks each against dual numbers.
     #[command(subcommand)]
@@ -62,6 +65,13 @@ fn main() -> ExitCode {
             Ok(())
         }
         Some(Command::Fit(args)) => fit(&args, start),
+        Some(Command::Plan(args)) => cli::plan::run(&args).map(|o| {
+            if args.json {
+                println!("{}", o.json());
+            } else {
+                print!("{}", o.human());
+            }
+        }),
         Some(Command::Bench(BenchCommand::Jacobians(args))) => cli::bench::run(&args).map(|o| {
             if args.json {
                 println!("{}", o.json());

@@ -1137,3 +1137,192 @@ fn bench_jacobians_compares_every_source_of_a_module() {
     assert_eq!(out.status.code(), Some(2), "no --setup");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Arm poses (the hand-eye format without `c_p`) as a candidate file.
+fn write_pose_candidates(path: &Path, poses: &[nalgebra::Isometry3<f64>]) {
+    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz\n");
+    for a in poses {
+        let (q, t) = (a.rotation.quaternion(), a.translation.vector);
+        text += &format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            t.x, t.y, t.z, q.w, q.i, q.j, q.k
+        );
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+fn max_of(v: &Value) -> f64 {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn plan_chooses_candidates_and_predicts_from_the_fits_covariance() {
+    let dir = temp_dir("plan");
+    let csv = dir.join("he.csv");
+    write_hand_eye(&csv, 7, 8);
+    let cand = dir.join("cand.csv");
+    write_pose_candidates(&cand, &synth::hand_eye(8, Spec::new(200)).data.arm_poses());
+    let (file, cands) = (csv.to_str().unwrap(), cand.to_str().unwrap());
+    let fit = json_of(&nlls(&["fit", "hand-eye", file, "--json"]));
+    let v = json_of(&nlls(&[
+        "plan",
+        "hand-eye",
+        file,
+        "--candidates",
+        cands,
+        "--add",
+        "3",
+        "--json",
+    ]));
+    assert_eq!(v["criterion"], "D-optimal");
+    assert_eq!(v["candidates"], 200);
+    let chosen: Vec<u64> = v["chosen"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_u64().unwrap())
+        .collect();
+    assert_eq!(chosen.len(), 3);
+    assert!(chosen.iter().all(|&c| c < 200));
+    assert!(chosen[0] != chosen[1] && chosen[1] != chosen[2] && chosen[0] != chosen[2]);
+    // The current prediction is the fit's own standard errors.
+    for key in ["translation_m", "rotation_deg", "h_p_m"] {
+        for (a, b) in v["current_std_errors"][key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(fit["std_errors"][key].as_array().unwrap())
+        {
+            let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+            assert!((a - b).abs() < 1e-6 * b, "{key}: {a} vs {b}");
+        }
+    }
+    // Information only grows: no standard error rises from one addition to the next.
+    let steps = v["predicted_std_errors"].as_array().unwrap();
+    assert_eq!(steps.len(), 3);
+    let mut previous = v["current_std_errors"].clone();
+    for s in steps {
+        for key in ["translation_m", "rotation_deg", "h_p_m"] {
+            for (a, b) in s[key]
+                .as_array()
+                .unwrap()
+                .iter()
+                .zip(previous[key].as_array().unwrap())
+            {
+                assert!(a.as_f64().unwrap() <= b.as_f64().unwrap() * (1.0 + 1e-12));
+            }
+        }
+        previous = s.clone();
+    }
+    // --until stops at the first addition that reaches the target.
+    let v = json_of(&nlls(&[
+        "plan",
+        "hand-eye",
+        file,
+        "--candidates",
+        cands,
+        "--until",
+        "c_T_arm.t=0.8mm",
+        "--json",
+    ]));
+    assert_eq!(v["until"]["reached"], true);
+    let steps = v["predicted_std_errors"].as_array().unwrap();
+    assert!(max_of(&steps.last().unwrap()["translation_m"]) <= 0.8e-3);
+    let before = match steps.len() {
+        1 => &v["current_std_errors"],
+        k => &steps[k - 2],
+    };
+    assert!(max_of(&before["translation_m"]) > 0.8e-3);
+    // --sample prints the chosen poses themselves, A-optimal on named unknowns.
+    let v = json_of(&nlls(&[
+        "plan", "hand-eye", file, "--sample", "100", "--seed", "3", "--target", "h_p", "--json",
+    ]));
+    assert_eq!(v["criterion"], "A-optimal on h_p");
+    let chosen = v["chosen"].as_array().unwrap();
+    assert_eq!(chosen.len(), 5);
+    for c in chosen {
+        let q: f64 = ["qw", "qx", "qy", "qz"]
+            .iter()
+            .map(|k| c[*k].as_f64().unwrap().powi(2))
+            .sum();
+        assert!((q - 1.0).abs() < 1e-9 && c["tx"].is_number());
+    }
+}
+
+#[test]
+fn plan_names_what_one_hand_orientation_leaves_undetermined_and_fixes_it() {
+    let dir = temp_dir("plan-degenerate");
+    let s = synth::hand_eye(9, Spec::new(8));
+    let r = s.data.arm_poses()[0].rotation;
+    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,cx,cy,cz\n");
+    let mut g = synth::Rng::new(2);
+    for a in s.data.arm_poses() {
+        let a = nalgebra::Isometry3::from_parts(a.translation, r);
+        let c = s.truth.c_t_arm * a * nalgebra::Point3::from(s.truth.h_p) + g.gauss3(1e-3);
+        let (q, t) = (a.rotation.quaternion(), a.translation.vector);
+        text += &format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            t.x, t.y, t.z, q.w, q.i, q.j, q.k, c.x, c.y, c.z
+        );
+    }
+    let csv = dir.join("same.csv");
+    std::fs::write(&csv, text).unwrap();
+    let file = csv.to_str().unwrap();
+    assert_eq!(nlls(&["fit", "hand-eye", file]).status.code(), Some(1));
+    let v = json_of(&nlls(&[
+        "plan", "hand-eye", file, "--sample", "50", "--json",
+    ]));
+    assert_eq!(v["undetermined"].as_array().unwrap().len(), 3);
+    assert!(v["undetermined"][0].as_str().unwrap().contains("h_p"));
+    assert!(v["fix"].as_str().unwrap().contains("rotated"));
+    assert!(
+        v["undetermined_because"]
+            .as_str()
+            .unwrap()
+            .contains("same hand orientation")
+    );
+    assert!(v["current_std_errors"].is_null());
+    let k = v["determined_after"].as_u64().unwrap() as usize;
+    assert!((2..=5).contains(&k), "{k}");
+    assert!(v["predicted_std_errors"][k - 2].is_null());
+    assert!(v["predicted_std_errors"][k - 1]["h_p_m"].is_array());
+}
+
+#[test]
+fn plan_refuses_bad_input_with_exit_2() {
+    let dir = temp_dir("plan-bad");
+    let csv = dir.join("he.csv");
+    write_hand_eye(&csv, 7, 8);
+    let file = csv.to_str().unwrap();
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "tx,ty,tz,qw,qx,qy,qz\n0,0,0,1,0,0,0\n0,0,0,2,0,0,0\n").unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["--candidates", bad.to_str().unwrap()], "bad.csv:3"),
+        (vec![], "--candidates FILE or --sample N"),
+        (
+            vec!["--sample", "10", "--target", "foo"],
+            "no unknown named",
+        ),
+        (vec!["--sample", "10", "--until", "h_p=1deg"], "a length"),
+        (vec!["--sample", "10", "--until", "h_p"], "NAME=VALUE"),
+        (
+            vec!["--sample", "10", "--add", "11"],
+            "more than the 10 candidates",
+        ),
+        (vec!["--sample", "10", "--margin", "-1"], "margin"),
+    ];
+    for (extra, expect) in cases {
+        let mut args = vec!["plan", "hand-eye", file];
+        args.extend(extra.iter());
+        let out = nlls(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(expect), "{args:?}: {err}");
+    }
+    let out = nlls(&["plan", "camera", file, "--sample", "3"]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -1,4 +1,4 @@
-//! Which measurements to make next, for the pose and plane modules: the information of the data
+//! Which measurements to make next, for the pose, plane, sphere and pivot modules: the information of the data
 //! so far and the Jacobians of candidate measurements, both at the current estimate, ready for
 //! the greedy planner of [`nlls_solvers::design`].
 //!
@@ -29,13 +29,18 @@
 use crate::FitError;
 use crate::geometry::Se3Update;
 use crate::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
-use crate::io::DataError;
+use crate::hand_eye::{read_arm_pose, stored_to_pose};
+use crate::io::{DataError, for_each_part_with_optional};
+use crate::pivot::{Pivot, PivotEstimate};
 use crate::plane::{Plane, PlaneEstimate};
 use crate::registration::Registration;
+use crate::row_sigma::{SIGMA_COLUMN, read_sigma};
+use crate::sphere::{Sphere, SphereEstimate};
 use crate::synth::Rng;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use nlls_solvers::design::{Candidates, information};
 use nlls_solvers::{JacobianSource, Problem};
+use std::path::Path;
 
 /// The data's information and the candidates' Jacobians at one estimate, in the tangent
 /// coordinates of the module's fit (the order of its `std_errors`).
@@ -173,16 +178,68 @@ pub fn plane(
     sigmas: Option<Vec<f64>>,
 ) -> Result<Design, FitError> {
     let n = estimate.normal;
-    let on_plane = points
+    let on_plane = onto_plane(estimate, points);
+    let candidates = with_sigmas(Plane::new(on_plane), sigmas, Plane::with_sigmas)?;
+    let x = [n.x, n.y, n.z, estimate.offset];
+    design(&data.problem(), &candidates.problem(), &x)
+}
+
+/// The points moved along the normal onto the plane.
+pub fn onto_plane(estimate: &PlaneEstimate, points: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let n = estimate.normal;
+    points
         .iter()
         .map(|p| {
             let v = Vector3::from(*p);
             let q = v - n * (n.dot(&v) - estimate.offset);
             [q.x, q.y, q.z]
         })
-        .collect();
-    let candidates = with_sigmas(Plane::new(on_plane), sigmas, Plane::with_sigmas)?;
-    let x = [n.x, n.y, n.z, estimate.offset];
+        .collect()
+}
+
+/// The points moved radially onto the sphere (one at the centre goes to its top).
+pub fn onto_sphere(estimate: &SphereEstimate, points: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let c = estimate.center;
+    points
+        .iter()
+        .map(|p| {
+            let v = Vector3::from(*p) - c;
+            let norm = v.norm();
+            let u = if norm > 0.0 { v / norm } else { Vector3::z() };
+            let q = c + u * estimate.radius;
+            [q.x, q.y, q.z]
+        })
+        .collect()
+}
+
+/// Sphere `‖p − c‖ = r`: candidate points, each moved radially onto the estimated sphere.
+pub fn sphere(
+    data: &Sphere,
+    estimate: &SphereEstimate,
+    points: &[[f64; 3]],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let c = estimate.center;
+    let on_sphere = onto_sphere(estimate, points);
+    let candidates = with_sigmas(Sphere::new(on_sphere), sigmas, Sphere::with_sigmas)?;
+    let x = [c.x, c.y, c.z, estimate.radius];
+    design(&data.problem(), &candidates.problem(), &x)
+}
+
+/// Pivot `armTh · h_p = arm_p`: candidate arm poses (the residual has no measured value).
+pub fn pivot(
+    data: &Pivot,
+    estimate: &PivotEstimate,
+    arm_t_h: &[Isometry3<f64>],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let candidates = with_sigmas(
+        Pivot::new(arm_t_h.iter().copied()),
+        sigmas,
+        Pivot::with_sigmas,
+    )?;
+    let (h, a) = (estimate.h_p, estimate.arm_p);
+    let x = [h.x, h.y, h.z, a.x, a.y, a.z];
     design(&data.problem(), &candidates.problem(), &x)
 }
 
@@ -202,6 +259,47 @@ fn with_sigmas<T>(
         Some(s) => set(data, s).map_err(named),
         None => Ok(data),
     }
+}
+
+/// Candidate arm poses from a CSV file of columns `tx,ty,tz,qw,qx,qy,qz` (the hand-eye format
+/// without the measured `c_p`), optionally `sigma`; errors name the file and line.
+pub fn read_pose_candidates(
+    path: &Path,
+) -> Result<(Vec<Isometry3<f64>>, Option<Vec<f64>>), DataError> {
+    let (file, name) = crate::io::open(path)?;
+    let mut columns = [SIGMA_COLUMN; 8];
+    columns[..7].copy_from_slice(&HandEye::COLUMNS[..7]);
+    let (mut poses, mut sigmas) = (Vec::new(), Vec::new());
+    let convert = |r: [f64; 8], _line: usize| {
+        let (rm, t) = read_arm_pose(&r[..7])?;
+        Ok((stored_to_pose(&rm, &t), read_sigma(r[7])?))
+    };
+    for_each_part_with_optional(file, &name, columns, 7, convert, |part| {
+        for (p, s) in part {
+            poses.push(p);
+            sigmas.extend(s);
+        }
+    })?;
+    Ok((poses, (!sigmas.is_empty()).then_some(sigmas)))
+}
+
+/// Candidate points from a CSV file of the three `columns` (`x,y,z` for a plane, `bx,by,bz`
+/// for registration), optionally `sigma`.
+pub fn read_point_candidates(
+    path: &Path,
+    columns: [&str; 3],
+) -> Result<(Vec<[f64; 3]>, Option<Vec<f64>>), DataError> {
+    let (file, name) = crate::io::open(path)?;
+    let all = [columns[0], columns[1], columns[2], SIGMA_COLUMN];
+    let (mut points, mut sigmas) = (Vec::new(), Vec::new());
+    let convert = |r: [f64; 4], _line: usize| Ok(([r[0], r[1], r[2]], read_sigma(r[3])?));
+    for_each_part_with_optional(file, &name, all, 3, convert, |part| {
+        for (p, s) in part {
+            points.push(p);
+            sigmas.extend(s);
+        }
+    })?;
+    Ok((points, (!sigmas.is_empty()).then_some(sigmas)))
 }
 
 /// `n` poses drawn from the range `poses` span, widened by `margin` (a fraction): positions
@@ -236,6 +334,37 @@ pub fn sample_poses(
                 g.uniform(0.0, margin * std::f64::consts::FRAC_PI_2),
             );
             Isometry3::from_parts(pos, arc * tilt)
+        })
+        .collect())
+}
+
+/// `n` points on the estimated plane, uniform in the in-plane bounding box of `points` (their
+/// coordinates along two in-plane axes) grown by `margin` of its extent on each side.
+pub fn sample_plane_points(
+    points: &[[f64; 3]],
+    estimate: &PlaneEstimate,
+    n: usize,
+    margin: f64,
+    seed: u64,
+) -> Result<Vec<[f64; 3]>, FitError> {
+    check_sampling(points.len(), margin)?;
+    let normal = estimate.normal;
+    let (u, v) = crate::geometry::tangent_basis(normal.as_slice());
+    let (u, v) = (Vector3::from(u), Vector3::from(v));
+    let origin = normal * estimate.offset;
+    let flat: Vec<[f64; 3]> = points
+        .iter()
+        .map(|p| {
+            let d = Vector3::from(*p) - origin;
+            [d.dot(&u), d.dot(&v), 0.0]
+        })
+        .collect();
+    let (lo, hi) = widened_box(&flat, margin);
+    let mut g = Rng::new(seed);
+    Ok((0..n)
+        .map(|_| {
+            let q = origin + u * g.uniform(lo[0], hi[0]) + v * g.uniform(lo[1], hi[1]);
+            [q.x, q.y, q.z]
         })
         .collect())
 }

@@ -8,6 +8,7 @@ pub mod fit;
 pub mod hand_eye_poses;
 pub mod init;
 pub mod output;
+pub mod plan;
 pub mod plots;
 
 use std::fmt;

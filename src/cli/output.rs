@@ -43,9 +43,14 @@ pub enum StdErrors {
 
 /// The standard errors of an outcome, if its covariance exists.
 pub fn std_errors(o: &Outcome) -> Option<StdErrors> {
-    let cov = o.solution.covariance.as_ref()?;
+    Some(std_errors_of(&o.estimate, o.solution.covariance.as_ref()?))
+}
+
+/// The standard errors in the problem's units of a tangent covariance at `estimate` (the
+/// fit's, or one predicted by `nlls plan`).
+pub fn std_errors_of(estimate: &Estimate, cov: &nlls::solvers::Covariance) -> StdErrors {
     let se = cov.std_errors();
-    Some(match o.estimate {
+    match *estimate {
         Estimate::Pose {
             pose,
             h_p_estimated,
@@ -73,10 +78,11 @@ pub fn std_errors(o: &Outcome) -> Option<StdErrors> {
             h_p: [se[0], se[1], se[2]],
             arm_p: [se[3], se[4], se[5]],
         },
-    })
+    }
 }
 
-fn std_errors_json(s: &Option<StdErrors>) -> Value {
+/// The `std_errors` object of the JSON (null without a covariance).
+pub fn std_errors_json(s: &Option<StdErrors>) -> Value {
     match s {
         None => Value::Null,
         Some(StdErrors::Pose {
