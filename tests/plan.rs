@@ -155,3 +155,127 @@ fn one_hand_orientation_is_named_and_fixed_by_the_first_planned_pose() {
     assert!(p.determined_after.is_none());
     let _ = Vector3::<f64>::zeros();
 }
+
+/// A calibration set of `poses` seen by `truth` (a 9 × 6 board, 25 mm squares), corners outside
+/// the 1280 × 1024 image dropped, pixel noise `noise`.
+fn camera_views(
+    truth: &nlls::problems::camera::Intrinsics,
+    poses: &[Isometry3<f64>],
+    noise: f64,
+    g: &mut Rng,
+) -> nlls::problems::camera::CameraData {
+    let mut corners = Vec::new();
+    for (v, pose) in poses.iter().enumerate() {
+        for j in 0..6 {
+            for i in 0..9 {
+                let t_p = [i as f64 * 0.025, j as f64 * 0.025, 0.0];
+                let c = pose * Point3::from(t_p);
+                if let Some(uv) = truth.project([c.x, c.y, c.z]) {
+                    if (0.0..=1279.0).contains(&uv[0]) && (0.0..=1023.0).contains(&uv[1]) {
+                        let uv = [uv[0] + noise * g.gauss(), uv[1] + noise * g.gauss()];
+                        corners.push((v as u64, t_p, uv));
+                    }
+                }
+            }
+        }
+    }
+    nlls::problems::camera::CameraData::try_new(&corners).unwrap()
+}
+
+#[test]
+fn five_planned_board_poses_beat_ten_random_ones() {
+    use nlls::problems::camera::{CalibrationSettings, CameraData};
+    let (noise, draws) = (0.2, 100);
+    let settings = CalibrationSettings::default().with_image_size([1280, 1024]);
+    let solver = LevenbergMarquardt::default();
+    let (mut planned_mse, mut random_mse) = ([0.0; 2], [0.0; 2]);
+    for seed in 1..=3 {
+        let (data, truth) = CameraData::synthetic_with_truth(10, [9, 6], noise, seed);
+        let k = truth.intrinsics;
+        let candidates = CameraData::synthetic_with_truth(500, [9, 6], 0.0, seed + 1000)
+            .1
+            .poses;
+        let fit = data.calibrate(&solver, &settings).unwrap();
+        let d = plan::camera(&data, &fit, &settings, &candidates, [1280, 1024]).unwrap();
+        // The current prediction is the fit's own standard errors.
+        let p = design::plan(
+            &d.design.information,
+            &d.design.candidates,
+            &Criterion::DOptimal,
+            5,
+        )
+        .unwrap();
+        let current = p.current.as_ref().unwrap();
+        let fit_se = fit.std_errors.unwrap();
+        for (c, &i) in d.free.iter().enumerate() {
+            let s = (d.sigma2 * current[c * 9 + c]).sqrt();
+            assert!(
+                (s / fit_se[i] - 1.0).abs() < 1e-6,
+                "{i}: {s} vs {}",
+                fit_se[i]
+            );
+        }
+        let truth_poses = &truth.poses;
+        let mut g = Rng::new(seed + 2000);
+        let (mut sq_planned, mut sq_random) = ([0.0; 4], [0.0; 4]);
+        let errors = |poses: &[Isometry3<f64>], g: &mut Rng| {
+            let data = camera_views(&k, poses, noise, g);
+            let f = data.calibrate(&solver, &settings).unwrap().intrinsics;
+            [f.fx - k.fx, f.fy - k.fy, f.cx - k.cx, f.cy - k.cy]
+        };
+        for _ in 0..draws {
+            let planned: Vec<Isometry3<f64>> = truth_poses
+                .iter()
+                .copied()
+                .chain(p.chosen.iter().map(|&c| candidates[c]))
+                .collect();
+            for (s, e) in sq_planned.iter_mut().zip(errors(&planned, &mut g)) {
+                *s += e * e;
+            }
+            let mut random = truth_poses.clone();
+            let mut taken = vec![false; candidates.len()];
+            while random.len() < truth_poses.len() + 10 {
+                let c = (g.next_f64() * candidates.len() as f64) as usize;
+                if !std::mem::replace(&mut taken[c], true) {
+                    random.push(candidates[c]);
+                }
+            }
+            for (s, e) in sq_random.iter_mut().zip(errors(&random, &mut g)) {
+                *s += e * e;
+            }
+        }
+        // Predicted σ (true noise, Λ⁻¹ at the first fit) against the realized spread.
+        let after = p.after[4].as_ref().unwrap();
+        let mut ratios = [0.0; 4];
+        for (i, r) in ratios.iter_mut().enumerate() {
+            let c = d.free.iter().position(|&f| f == i).unwrap();
+            let predicted = noise * after[c * 9 + c].sqrt();
+            *r = (sq_planned[i] / draws as f64).sqrt() / predicted;
+        }
+        eprintln!(
+            "seed {seed}: MSE planned 5 (f, c) {:.3} {:.3} px², random 10 {:.3} {:.3}; realized/predicted σ (fx fy cx cy) {ratios:.2?}",
+            (sq_planned[0] + sq_planned[1]) / draws as f64,
+            (sq_planned[2] + sq_planned[3]) / draws as f64,
+            (sq_random[0] + sq_random[1]) / draws as f64,
+            (sq_random[2] + sq_random[3]) / draws as f64,
+        );
+        for (i, r) in ratios.iter().enumerate() {
+            assert!(
+                (0.8..=1.2).contains(r),
+                "seed {seed}, intrinsic {i}: {r:.3}"
+            );
+        }
+        planned_mse[0] += sq_planned[0] + sq_planned[1];
+        planned_mse[1] += sq_planned[2] + sq_planned[3];
+        random_mse[0] += sq_random[0] + sq_random[1];
+        random_mse[1] += sq_random[2] + sq_random[3];
+    }
+    assert!(
+        planned_mse[0] <= random_mse[0],
+        "focal lengths: {planned_mse:?} vs {random_mse:?}"
+    );
+    assert!(
+        planned_mse[1] <= random_mse[1],
+        "principal point: {planned_mse:?} vs {random_mse:?}"
+    );
+}

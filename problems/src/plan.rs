@@ -27,7 +27,11 @@
 //! ```
 
 use crate::FitError;
+use crate::camera::{
+    AnalyticReprojection, CalibrationSettings, CameraData, CameraFit, Reprojection,
+};
 use crate::geometry::Se3Update;
+use crate::geometry::{Se3, pose_to_params};
 use crate::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
 use crate::hand_eye::{read_arm_pose, stored_to_pose};
 use crate::io::{DataError, for_each_part_with_optional};
@@ -37,9 +41,10 @@ use crate::registration::Registration;
 use crate::row_sigma::{SIGMA_COLUMN, read_sigma};
 use crate::sphere::{Sphere, SphereEstimate};
 use crate::synth::Rng;
+use nalgebra::DMatrix;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use nlls_solvers::design::{Candidates, information};
-use nlls_solvers::{JacobianSource, Problem};
+use nlls_solvers::{BlockProblem, Euclidean, JacobianSource, Problem, Subset};
 use std::path::Path;
 
 /// The data's information and the candidates' Jacobians at one estimate, in the tangent
@@ -129,7 +134,7 @@ pub fn hand_eye_v1(
         })
         .collect();
     let candidates = registration_candidates(c_t_arm, arm_p, sigmas)?;
-    let x = crate::geometry::pose_to_params(c_t_arm);
+    let x = pose_to_params(c_t_arm);
     design(
         &v1.problem(Se3Update::Lecture),
         &candidates.problem(Se3Update::Lecture),
@@ -146,7 +151,7 @@ pub fn registration(
     sigmas: Option<Vec<f64>>,
 ) -> Result<Design, FitError> {
     let candidates = registration_candidates(a_t_b, b.to_vec(), sigmas)?;
-    let x = crate::geometry::pose_to_params(a_t_b);
+    let x = pose_to_params(a_t_b);
     design(
         &data.problem(Se3Update::Lecture),
         &candidates.problem(Se3Update::Lecture),
@@ -243,6 +248,186 @@ pub fn pivot(
     design(&data.problem(), &candidates.problem(), &x)
 }
 
+/// A camera calibration's design: the information of the intrinsics (each view's pose
+/// marginalized out, as the fit's covariance of the intrinsics does) and one candidate per
+/// board pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraDesign {
+    /// Information and candidates over the free intrinsics.
+    pub design: Design,
+    /// The free intrinsics, as indices into [`INTRINSIC_NAMES`](crate::camera::INTRINSIC_NAMES):
+    /// the tangent coordinates of [`Design`], in order.
+    pub free: Vec<usize>,
+    /// σ̂² of the fit (px²): the covariance is `σ̂² Λ⁻¹`.
+    pub sigma2: f64,
+    /// Corners of the target each candidate would show inside the image.
+    pub visible_corners: Vec<usize>,
+}
+
+/// Camera calibration: candidate board poses `cTt`. Each candidate view shows the target's
+/// points (those of the data's fullest view) that project inside the `image_size`; its
+/// information about the intrinsics is what remains after its own pose is estimated from it
+/// (the Schur complement `A − B C⁻¹ Bᵀ` of the view's normal equations), so a view that adds
+/// a pose as well as corners is ranked by what it teaches about the camera.
+pub fn camera(
+    data: &CameraData,
+    fit: &CameraFit,
+    settings: &CalibrationSettings,
+    c_t_t: &[Isometry3<f64>],
+    image_size: [u32; 2],
+) -> Result<CameraDesign, FitError> {
+    let k = fit.intrinsics;
+    let aspect = settings.fix_aspect_ratio.then(|| k.fx / k.fy);
+    let mut fixed = settings.fixed;
+    if aspect.is_some() {
+        fixed[0] = true;
+    }
+    let free: Vec<usize> = (0..9).filter(|&i| !fixed[i]).collect();
+    if free.is_empty() {
+        return Err(FitError::Degenerate(
+            "every intrinsic is held: there is nothing to plan for".into(),
+        ));
+    }
+    let t = free.len();
+    let build = |e: nlls_solvers::BuildError| FitError::Solve(e.into());
+    let mut problem = BlockProblem::new();
+    let k_block = if t == 9 {
+        problem.add_parameter_block(&k.to_array(), Euclidean::new(9))
+    } else {
+        let held: Vec<usize> = (0..9).filter(|&i| fixed[i]).collect();
+        problem.add_parameter_block(&k.to_array(), Subset::new(Euclidean::new(9), &held)?)
+    }
+    .map_err(build)?;
+    // The views in order: the data's, then the candidates'; `view_of[b]` per residual block.
+    let mut view_of = Vec::new();
+    let mut add_view = |problem: &mut BlockProblem,
+                        pose: &Isometry3<f64>,
+                        corners: &mut dyn Iterator<Item = ([f64; 3], [f64; 2])>|
+     -> Result<usize, FitError> {
+        let v = problem
+            .add_parameter_block(&pose_to_params(pose), Se3::default())
+            .map_err(build)?;
+        let view = view_of.last().map_or(0, |&(w, _): &(usize, usize)| w + 1);
+        let mut count = 0;
+        for (t_p, uv) in corners {
+            let r = Reprojection { t_p, uv, aspect };
+            problem
+                .add_residual_block(AnalyticReprojection(r), &[k_block, v])
+                .map_err(build)?;
+            count += 1;
+        }
+        view_of.push((view, count));
+        Ok(count)
+    };
+    for (v, pose) in fit.poses.iter().enumerate() {
+        let mut corners = data
+            .corners()
+            .iter()
+            .filter(|c| c.view == v)
+            .map(|c| (c.t_p, c.uv));
+        add_view(&mut problem, pose, &mut corners)?;
+    }
+    let board: Vec<[f64; 3]> = {
+        let fullest = (0..fit.poses.len())
+            .max_by_key(|&v| data.corners().iter().filter(|c| c.view == v).count())
+            .unwrap_or(0);
+        data.corners()
+            .iter()
+            .filter(|c| c.view == fullest)
+            .map(|c| c.t_p)
+            .collect()
+    };
+    let [w, h] = image_size.map(|s| s as f64 - 1.0);
+    let mut visible_corners = Vec::with_capacity(c_t_t.len());
+    for pose in c_t_t {
+        let mut corners = board.iter().filter_map(|p| {
+            let c = pose * Point3::from(*p);
+            let uv = k.project([c.x, c.y, c.z])?;
+            ((0.0..=w).contains(&uv[0]) && (0.0..=h).contains(&uv[1])).then_some((*p, uv))
+        });
+        visible_corners.push(add_view(&mut problem, pose, &mut corners)?);
+    }
+    // Per view: A = Σ J_kᵀJ_k, B = Σ J_kᵀJ_p, C = Σ J_pᵀJ_p, and S = A − B C⁻¹ Bᵀ.
+    let eval = problem.evaluator();
+    let (mut r, mut j) = ([0.0; 2], vec![0.0; 2 * (t + 6)]);
+    let mut block = 0;
+    let mut information = DMatrix::zeros(t, t);
+    let mut candidates = Candidates::new(t);
+    let data_views = fit.poses.len();
+    for &(view, count) in &view_of {
+        let mut jk = DMatrix::zeros(2 * count, t);
+        let mut jp = DMatrix::zeros(2 * count, 6);
+        for c in 0..count {
+            eval.linearize(block, &mut r, &mut j)
+                .map_err(|e| FitError::Solve(nlls_solvers::Error::InitialEvaluation(e)))?;
+            for row in 0..2 {
+                for col in 0..t {
+                    jk[(2 * c + row, col)] = j[row * (t + 6) + col];
+                }
+                for col in 0..6 {
+                    jp[(2 * c + row, col)] = j[row * (t + 6) + t + col];
+                }
+            }
+            block += 1;
+        }
+        let s = marginal(&jk, &jp);
+        if view < data_views {
+            information += s;
+        } else {
+            candidates.push(&rows_of(&s))?;
+        }
+    }
+    let norms = &fit.solution.block_norms;
+    let dof = (2 * norms.len()).saturating_sub(t + 6 * data_views);
+    if dof == 0 {
+        return Err(FitError::Degenerate(
+            "no redundancy: as many residuals as unknowns, the noise level is unknown".into(),
+        ));
+    }
+    let sigma2 = norms.iter().map(|v| v * v).sum::<f64>() / dof as f64;
+    Ok(CameraDesign {
+        design: Design {
+            information: information.transpose().as_slice().to_vec(),
+            candidates,
+        },
+        free,
+        sigma2,
+        visible_corners,
+    })
+}
+
+/// `JkᵀJk − JkᵀJp (JpᵀJp)⁻¹ JpᵀJk`: the information about the intrinsics once the view's pose
+/// is estimated too; zero when the view's corners cannot determine its pose.
+fn marginal(jk: &DMatrix<f64>, jp: &DMatrix<f64>) -> DMatrix<f64> {
+    let t = jk.ncols();
+    if jk.nrows() < 8 {
+        return DMatrix::zeros(t, t);
+    }
+    let a = jk.transpose() * jk;
+    let b = jk.transpose() * jp;
+    match (jp.transpose() * jp).cholesky() {
+        Some(c) => {
+            let s = &a - &b * c.solve(&b.transpose());
+            (&s + s.transpose()) * 0.5
+        }
+        None => DMatrix::zeros(t, t),
+    }
+}
+
+/// Rows `R` with `RᵀR = S` for a symmetric positive semi-definite `S` (its eigenvectors scaled
+/// by √λ, the negligible ones dropped).
+fn rows_of(s: &DMatrix<f64>) -> Vec<f64> {
+    let eig = s.clone().symmetric_eigen();
+    let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let mut rows = Vec::new();
+    for (i, &l) in eig.eigenvalues.iter().enumerate() {
+        if l > 1e-14 * max {
+            rows.extend(eig.eigenvectors.column(i).iter().map(|v| v * l.sqrt()));
+        }
+    }
+    rows
+}
+
 fn with_sigmas<T>(
     data: Result<T, DataError>,
     sigmas: Option<Vec<f64>>,
@@ -261,11 +446,12 @@ fn with_sigmas<T>(
     }
 }
 
+/// Candidates as read, with their `sigma` column when the file has one.
+pub type WithSigmas<T> = (Vec<T>, Option<Vec<f64>>);
+
 /// Candidate arm poses from a CSV file of columns `tx,ty,tz,qw,qx,qy,qz` (the hand-eye format
 /// without the measured `c_p`), optionally `sigma`; errors name the file and line.
-pub fn read_pose_candidates(
-    path: &Path,
-) -> Result<(Vec<Isometry3<f64>>, Option<Vec<f64>>), DataError> {
+pub fn read_pose_candidates(path: &Path) -> Result<WithSigmas<Isometry3<f64>>, DataError> {
     let (file, name) = crate::io::open(path)?;
     let mut columns = [SIGMA_COLUMN; 8];
     columns[..7].copy_from_slice(&HandEye::COLUMNS[..7]);
@@ -288,7 +474,7 @@ pub fn read_pose_candidates(
 pub fn read_point_candidates(
     path: &Path,
     columns: [&str; 3],
-) -> Result<(Vec<[f64; 3]>, Option<Vec<f64>>), DataError> {
+) -> Result<WithSigmas<[f64; 3]>, DataError> {
     let (file, name) = crate::io::open(path)?;
     let all = [columns[0], columns[1], columns[2], SIGMA_COLUMN];
     let (mut points, mut sigmas) = (Vec::new(), Vec::new());

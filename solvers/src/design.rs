@@ -56,7 +56,7 @@ impl Candidates {
     /// Adds a candidate with Jacobian rows `rows` (`m × n` row-major, `m ≥ 0`: a candidate
     /// that would measure nothing, such as a target out of view, has no rows).
     pub fn push(&mut self, rows: &[f64]) -> Result<(), Error> {
-        if rows.len() % self.n.max(1) != 0 {
+        if !rows.len().is_multiple_of(self.n.max(1)) {
             return Err(Error::DimensionMismatch {
                 what: "candidate Jacobian rows (a multiple of the tangent size)",
                 expected: rows.len().div_ceil(self.n.max(1)) * self.n,

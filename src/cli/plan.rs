@@ -430,7 +430,7 @@ fn start(
             } else {
                 norms.iter().map(|r| r * r).sum::<f64>() / dof as f64
             };
-            if !(sigma2 > 0.0) {
+            if sigma2.is_nan() || sigma2 <= 0.0 {
                 return Err(CliError::Failed(format!(
                     "{why}; and the residuals are zero, so the noise level is unknown: give the \
                      sigma column with --known-sigma"
