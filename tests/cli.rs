@@ -1323,6 +1323,71 @@ fn plan_refuses_bad_input_with_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(expect), "{args:?}: {err}");
     }
-    let out = nlls(&["plan", "camera", file, "--sample", "3"]);
+    let out = nlls(&["plan", "hand-eye-poses", file, "--sample", "3"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn plan_camera_predicts_the_fits_standard_errors_and_needs_the_image_size() {
+    let dir = temp_dir("plan-camera");
+    let file = dir.join("camera.csv");
+    write_camera(&file, 8, 3);
+    let f = file.to_str().unwrap();
+    let fit = json_of(&nlls(&[
+        "fit",
+        "camera",
+        f,
+        "--image-size",
+        "1280x1024",
+        "--json",
+    ]));
+    let v = json_of(&nlls(&[
+        "plan",
+        "camera",
+        f,
+        "--image-size",
+        "1280x1024",
+        "--sample",
+        "200",
+        "--add",
+        "2",
+        "--target",
+        "fx,fy",
+        "--json",
+    ]));
+    assert_eq!(v["problem"], "camera");
+    for name in ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"] {
+        let a = v["current_std_errors"]["camera"][name].as_f64().unwrap();
+        let b = fit["std_errors"]["camera"][name].as_f64().unwrap();
+        assert!((a - b).abs() < 1e-6 * b, "{name}: {a} vs {b}");
+        let after = v["predicted_std_errors"][1]["camera"][name]
+            .as_f64()
+            .unwrap();
+        assert!(after <= a, "{name}: {after} > {a}");
+    }
+    assert_eq!(v["chosen"].as_array().unwrap().len(), 2);
+    let fx = |s: &Value| s["camera"]["fx"].as_f64().unwrap();
+    let v = json_of(&nlls(&[
+        "plan",
+        "camera",
+        f,
+        "--image-size",
+        "1280x1024",
+        "--sample",
+        "200",
+        "--until",
+        "fx=1.5px",
+        "--json",
+    ]));
+    let steps = v["predicted_std_errors"].as_array().unwrap();
+    if v["until"]["reached"] == true {
+        assert!(fx(steps.last().unwrap()) <= 1.5);
+    } else {
+        assert_eq!(steps.len(), 200);
+    }
+    let out = nlls(&["plan", "camera", f, "--sample", "5"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--image-size"));
+    let out = nlls(&["plan", "plane", f, "--sample", "5", "--fix", "k3"]);
     assert_eq!(out.status.code(), Some(2));
 }

@@ -10,6 +10,7 @@ use super::fit::{self, Estimate, Kind, Outcome, parse_fit_args};
 use super::output::{StdErrors, std_errors_json, std_errors_of};
 use clap::Args;
 use nalgebra::Isometry3;
+use nlls::problems::camera::INTRINSIC_NAMES;
 use nlls::problems::hand_eye::HandEyeEstimate;
 use nlls::problems::observability::{
     HAND_EYE_V2_NAMES, PIVOT_NAMES, PLANE_NAMES, POSE_NAMES, SPHERE_NAMES, describe,
@@ -58,6 +59,15 @@ pub struct PlanArgs {
     /// hand-eye: the known marker offset h_p (ver.1), as for `nlls fit`.
     #[arg(long, allow_hyphen_values = true)]
     pub marker: Option<String>,
+    /// camera: the image size WxH in pixels (which corners a candidate view shows).
+    #[arg(long, value_parser = super::camera::parse_image_size)]
+    pub image_size: Option<[u32; 2]>,
+    /// camera: intrinsics held, as for `nlls fit camera`.
+    #[arg(long)]
+    pub fix: Option<String>,
+    /// camera: hold fx/fy, as for `nlls fit camera`.
+    #[arg(long)]
+    pub fix_aspect_ratio: bool,
     /// The file's sigma column is the true noise (as for `nlls fit`).
     #[arg(long)]
     pub known_sigma: bool,
@@ -77,6 +87,8 @@ struct Group {
 enum Unit {
     Metre,
     Degree,
+    Pixel,
+    Unitless,
 }
 
 /// A finished plan, ready to print.
@@ -88,8 +100,8 @@ pub struct PlanOutcome {
     /// The sampled candidates (`--sample`), printed in the file's columns.
     sampled: Option<Sampled>,
     plan: Plan,
-    current: Option<StdErrors>,
-    after: Vec<Option<StdErrors>>,
+    current: Option<Predicted>,
+    after: Vec<Option<Predicted>>,
     sigma: f64,
     sigma_units: &'static str,
     undetermined: Vec<String>,
@@ -135,34 +147,65 @@ fn groups(e: &Estimate) -> Vec<Group> {
     }
 }
 
-/// The standard errors of group `name`, in its unit.
-fn group_std_errors(se: &StdErrors, name: &str) -> Vec<f64> {
-    let suffix = name.rsplit('.').next().unwrap_or(name);
-    match se {
-        StdErrors::Pose {
-            translation_m,
-            rotation_deg,
-            h_p_m,
-        } => match suffix {
-            "t" => translation_m.to_vec(),
-            "r" => rotation_deg.to_vec(),
-            _ => h_p_m.map(|h| h.to_vec()).unwrap_or_default(),
-        },
-        StdErrors::Plane {
-            normal_deg,
-            offset_m,
-        } => match name {
-            "normal" => normal_deg.to_vec(),
-            _ => vec![*offset_m],
-        },
-        StdErrors::Sphere { center, radius } => match name {
-            "center" => center.to_vec(),
-            _ => vec![*radius],
-        },
-        StdErrors::Pivot { h_p, arm_p } => match name {
-            "h_p" => h_p.to_vec(),
-            _ => arm_p.to_vec(),
-        },
+/// Predicted standard errors in the fit's units: a pose, plane, sphere or pivot fit's, or a
+/// camera's intrinsics (`fx` … `k3`, 0 for held ones, as `nlls fit camera`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Predicted {
+    /// As `nlls fit`'s `std_errors`.
+    Fit(StdErrors),
+    /// As `nlls fit camera`'s `std_errors.camera`.
+    Camera([f64; 9]),
+}
+
+impl Predicted {
+    /// The standard errors of group `name`, in its unit.
+    fn group(&self, name: &str) -> Vec<f64> {
+        let suffix = name.rsplit('.').next().unwrap_or(name);
+        match self {
+            Predicted::Camera(se) => INTRINSIC_NAMES
+                .iter()
+                .position(|n| *n == name)
+                .map(|i| vec![se[i]])
+                .unwrap_or_default(),
+            Predicted::Fit(StdErrors::Pose {
+                translation_m,
+                rotation_deg,
+                h_p_m,
+            }) => match suffix {
+                "t" => translation_m.to_vec(),
+                "r" => rotation_deg.to_vec(),
+                _ => h_p_m.map(|h| h.to_vec()).unwrap_or_default(),
+            },
+            Predicted::Fit(StdErrors::Plane {
+                normal_deg,
+                offset_m,
+            }) => match name {
+                "normal" => normal_deg.to_vec(),
+                _ => vec![*offset_m],
+            },
+            Predicted::Fit(StdErrors::Sphere { center, radius }) => match name {
+                "center" => center.to_vec(),
+                _ => vec![*radius],
+            },
+            Predicted::Fit(StdErrors::Pivot { h_p, arm_p }) => match name {
+                "h_p" => h_p.to_vec(),
+                _ => arm_p.to_vec(),
+            },
+        }
+    }
+
+    fn json(p: &Option<Predicted>) -> Value {
+        match p {
+            None => Value::Null,
+            Some(Predicted::Fit(s)) => std_errors_json(&Some(s.clone())),
+            Some(Predicted::Camera(se)) => {
+                let mut v = json!({});
+                for (name, s) in INTRINSIC_NAMES.iter().zip(se) {
+                    v[*name] = json!(s);
+                }
+                json!({ "camera": v })
+            }
+        }
     }
 }
 
@@ -193,8 +236,12 @@ fn parse_until(s: &str, groups: &[Group]) -> Result<(String, f64, Unit), CliErro
         (v, Unit::Metre, 1e-3)
     } else if let Some(v) = value.strip_suffix("deg") {
         (v, Unit::Degree, 1.0)
+    } else if let Some(v) = value.strip_suffix("px") {
+        (v, Unit::Pixel, 1.0)
     } else if let Some(v) = value.strip_suffix('m') {
         (v, Unit::Metre, 1.0)
+    } else if group.unit == Unit::Unitless {
+        (value, Unit::Unitless, 1.0)
     } else {
         return Err(bad());
     };
@@ -219,6 +266,8 @@ fn unit_word(u: Unit) -> &'static str {
     match u {
         Unit::Metre => "a length (m or mm)",
         Unit::Degree => "an angle (deg)",
+        Unit::Pixel => "in pixels (px)",
+        Unit::Unitless => "a pure number (no unit)",
     }
 }
 
@@ -229,7 +278,7 @@ fn fit_args(args: &PlanArgs) -> Result<fit::FitArgs, CliError> {
         Kind::Registration | Kind::HandEye | Kind::Plane | Kind::Sphere | Kind::Pivot
     ) {
         return Err(CliError::BadInput(
-            "nlls plan covers registration, hand-eye, plane, sphere and pivot; camera, \
+            "nlls plan covers registration, hand-eye, plane, sphere, pivot and camera; \
              hand-eye-poses and bal are not planned yet"
                 .into(),
         ));
@@ -238,6 +287,11 @@ fn fit_args(args: &PlanArgs) -> Result<fit::FitArgs, CliError> {
         .expect("every kind has a name")
         .get_name()
         .to_string();
+    if args.image_size.is_some() || args.fix.is_some() || args.fix_aspect_ratio {
+        return Err(CliError::BadInput(
+            "--image-size, --fix and --fix-aspect-ratio apply to camera only".into(),
+        ));
+    }
     let mut words = vec![kind, args.file.display().to_string(), "--quiet".into()];
     if let Some(m) = &args.marker {
         words.extend(["--marker".into(), m.clone()]);
@@ -248,9 +302,25 @@ fn fit_args(args: &PlanArgs) -> Result<fit::FitArgs, CliError> {
     parse_fit_args(words)
 }
 
+/// What the plan needs from a fit: the design at its estimate and how to print it.
+struct Prepared {
+    problem: &'static str,
+    rows: usize,
+    design: Design,
+    groups: Vec<Group>,
+    /// Names of the design's tangent coordinates (for undetermined directions).
+    names: Vec<&'static str>,
+    sigma2: f64,
+    sigma_units: &'static str,
+    fix: &'static str,
+    why_undetermined: Option<String>,
+    sampled: Option<Sampled>,
+    /// `Λ⁻¹` → the standard errors in the fit's units.
+    std_errors: Box<dyn Fn(&[f64]) -> Predicted>,
+}
+
 /// Runs `nlls plan`.
 pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
-    let fit_args = fit_args(args)?;
     if args.candidates.is_none() && args.sample.is_none() {
         return Err(CliError::BadInput(
             "nlls plan needs --candidates FILE or --sample N".into(),
@@ -259,6 +329,15 @@ pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
     if args.add == Some(0) {
         return Err(CliError::BadInput("--add must be at least 1".into()));
     }
+    let prepared = match args.kind {
+        Kind::Camera => prepare_camera(args)?,
+        _ => prepare_fit(args)?,
+    };
+    finish(args, prepared)
+}
+
+fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
+    let fit_args = fit_args(args)?;
     let (data, _) = fit::Measurements::load(&fit_args)?;
     let fitted = fit::fit_measurements(&fit_args, &data, None, 0.0, true);
     let (outcome, why_undetermined) = match fitted {
@@ -267,7 +346,151 @@ pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
         Err(e) => return Err(e),
     };
     let planning = start(&data, outcome.as_ref(), args, why_undetermined.as_deref())?;
-    let groups = groups(&planning.estimate);
+    let (candidates, sampled) = candidate_set(&data, args, &planning.estimate)?;
+    let design = planning.design(&data, &candidates)?;
+    let n = design.candidates.tangent_size();
+    let (estimate, sigma2) = (planning.estimate, planning.sigma2);
+    Ok(Prepared {
+        problem: planning.problem,
+        rows: planning.rows,
+        groups: groups(&planning.estimate),
+        names: planning.names.to_vec(),
+        design,
+        sigma2,
+        sigma_units: planning.sigma_units,
+        fix: planning.fix,
+        why_undetermined,
+        sampled,
+        std_errors: Box::new(move |inv: &[f64]| {
+            let covariance = Covariance {
+                matrix: inv.iter().map(|v| v * sigma2).collect(),
+                size: n,
+                sigma2,
+                dof: 0,
+            };
+            Predicted::Fit(std_errors_of(&estimate, &covariance))
+        }),
+    })
+}
+
+fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
+    let mut words = vec![
+        "camera".to_string(),
+        args.file.display().to_string(),
+        "--quiet".into(),
+    ];
+    if let Some([w, h]) = args.image_size {
+        words.extend(["--image-size".into(), format!("{w}x{h}")]);
+    }
+    if let Some(f) = &args.fix {
+        words.extend(["--fix".into(), f.clone()]);
+    }
+    if args.fix_aspect_ratio {
+        words.push("--fix-aspect-ratio".into());
+    }
+    if args.marker.is_some() || args.known_sigma {
+        return Err(CliError::BadInput(
+            "--marker and --known-sigma do not apply to camera".into(),
+        ));
+    }
+    let fit_args = parse_fit_args(words)?;
+    let outcome = super::camera::run(&fit_args)?;
+    let image_size = outcome.settings.image_size.ok_or_else(|| {
+        CliError::BadInput(
+            "camera planning needs --image-size WxH: which corners a candidate view shows".into(),
+        )
+    })?;
+    let bad = |e: DataError| CliError::BadInput(e.to_string());
+    let (poses, sampled) = match (&args.candidates, args.sample) {
+        (Some(path), _) => {
+            let (p, sigmas) = plan::read_pose_candidates(path).map_err(bad)?;
+            if sigmas.is_some() {
+                return Err(CliError::BadInput(format!(
+                    "{}: camera candidates are board poses cTt (tx,ty,tz,qw,qx,qy,qz), without sigma",
+                    path.display()
+                )));
+            }
+            (p, None)
+        }
+        (None, Some(n)) => {
+            if n == 0 {
+                return Err(CliError::BadInput("--sample must be at least 1".into()));
+            }
+            let p = plan::sample_poses(&outcome.fit.poses, n, args.margin, args.seed)
+                .map_err(|e| CliError::BadInput(e.to_string()))?;
+            (p.clone(), Some(Sampled::Poses(p)))
+        }
+        (None, None) => unreachable!("checked in run"),
+    };
+    let d = plan::camera(
+        &outcome.data,
+        &outcome.fit,
+        &outcome.settings,
+        &poses,
+        image_size,
+    )
+    .map_err(|e| CliError::Failed(e.to_string()))?;
+    let free = d.free.clone();
+    let names: Vec<&'static str> = free.iter().map(|&i| INTRINSIC_NAMES[i]).collect();
+    let groups = names
+        .iter()
+        .enumerate()
+        .map(|(c, name)| Group {
+            name: name.to_string(),
+            coordinates: vec![c],
+            unit: if c < 4 && free[c] < 4 {
+                Unit::Pixel
+            } else {
+                Unit::Unitless
+            },
+        })
+        .collect();
+    let (sigma2, aspect) = (
+        d.sigma2,
+        outcome
+            .settings
+            .fix_aspect_ratio
+            .then(|| outcome.fit.intrinsics.fx / outcome.fit.intrinsics.fy),
+    );
+    let t = free.len();
+    Ok(Prepared {
+        problem: "camera",
+        rows: outcome.data.len(),
+        design: d.design,
+        groups,
+        names,
+        sigma2,
+        sigma_units: "px",
+        fix: "views that tilt the target more and fill the image's corners",
+        why_undetermined: None,
+        sampled,
+        std_errors: Box::new(move |inv: &[f64]| {
+            let mut se = [0.0; 9];
+            for (c, &i) in free.iter().enumerate() {
+                se[i] = (sigma2 * inv[c * t + c]).max(0.0).sqrt();
+            }
+            if let Some(a) = aspect {
+                se[0] = a * se[1];
+            }
+            Predicted::Camera(se)
+        }),
+    })
+}
+
+fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> {
+    let Prepared {
+        problem,
+        rows,
+        design: d,
+        groups,
+        names,
+        sigma2,
+        sigma_units,
+        fix,
+        why_undetermined,
+        sampled,
+        std_errors: se,
+    } = prepared;
     let criterion = match &args.target {
         None => Criterion::DOptimal,
         Some(t) => {
@@ -283,9 +506,6 @@ pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
         .as_deref()
         .map(|u| parse_until(u, &groups))
         .transpose()?;
-    let (candidates, sampled) = candidate_set(&data, args, &planning.estimate)?;
-    let d = planning.design(&data, &candidates)?;
-    let n = d.candidates.tangent_size();
     let max_add = match (&until, args.add) {
         (_, Some(k)) => k,
         (Some(_), None) => d.candidates.len(),
@@ -297,22 +517,13 @@ pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
             d.candidates.len()
         )));
     }
-    let covariance = |inv: &[f64]| Covariance {
-        matrix: inv.iter().map(|v| v * planning.sigma2).collect(),
-        size: n,
-        sigma2: planning.sigma2,
-        dof: 0,
-    };
-    let se = |inv: &[f64]| std_errors_of(&planning.estimate, &covariance(inv));
     let reached = |inv: &[f64]| match &until {
-        Some((name, value, _)) => group_std_errors(&se(inv), name).iter().all(|s| s <= value),
+        Some((name, value, _)) => se(inv).group(name).iter().all(|s| s <= value),
         None => false,
     };
     let p = design::plan_until(&d.information, &d.candidates, &criterion, max_add, reached)
         .map_err(|e| CliError::Failed(e.to_string()))?;
-    let names = planning.names;
-    let undetermined: Vec<String> = p.undetermined.iter().map(|v| describe(v, names)).collect();
-    let current = p.current.as_deref().map(se);
+    let undetermined: Vec<String> = p.undetermined.iter().map(|v| describe(v, &names)).collect();
     let until_reached = until.clone().map(|(name, value, unit)| {
         let ok = p
             .after
@@ -323,19 +534,19 @@ pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
         (name, value, unit, ok)
     });
     Ok(PlanOutcome {
-        problem: planning.problem,
-        rows: planning.rows,
+        problem,
+        rows,
         criterion: match &args.target {
             None => "D-optimal".into(),
             Some(t) => format!("A-optimal on {t}"),
         },
         candidates: d.candidates.len(),
         sampled,
-        after: p.after.iter().map(|a| a.as_deref().map(se)).collect(),
-        current,
-        sigma: planning.sigma2.sqrt(),
-        sigma_units: planning.sigma_units,
-        fix: (!undetermined.is_empty()).then_some(planning.fix),
+        after: p.after.iter().map(|a| a.as_deref().map(&se)).collect(),
+        current: p.current.as_deref().map(&se),
+        sigma: sigma2.sqrt(),
+        sigma_units,
+        fix: (!undetermined.is_empty()).then_some(fix),
         undetermined,
         why_undetermined,
         until: until_reached,
@@ -656,8 +867,8 @@ impl PlanOutcome {
             "sigma": self.sigma,
             "sigma_units": self.sigma_units,
             "chosen": self.chosen_json(),
-            "current_std_errors": std_errors_json(&self.current),
-            "predicted_std_errors": self.after.iter().map(std_errors_json).collect::<Vec<_>>(),
+            "current_std_errors": Predicted::json(&self.current),
+            "predicted_std_errors": self.after.iter().map(Predicted::json).collect::<Vec<_>>(),
             "undetermined": self.undetermined,
             "undetermined_because": self.why_undetermined,
             "fix": self.fix,
@@ -665,7 +876,12 @@ impl PlanOutcome {
             "until": self.until.as_ref().map(|(name, value, unit, reached)| json!({
                 "target": name,
                 "value": value,
-                "unit": if *unit == Unit::Metre { "m" } else { "deg" },
+                "unit": match unit {
+                    Unit::Metre => "m",
+                    Unit::Degree => "deg",
+                    Unit::Pixel => "px",
+                    Unit::Unitless => "",
+                },
                 "reached": reached,
                 "additions": self.plan.chosen.len(),
             })),
@@ -680,10 +896,10 @@ impl PlanOutcome {
             self.rows,
             self.candidates,
             self.criterion,
-            if self.sigma_units == "m" {
-                format!("{:.4} mm", self.sigma * 1e3)
-            } else {
-                format!("{:.4} × the rows' sigma", self.sigma)
+            match self.sigma_units {
+                "m" => format!("{:.4} mm", self.sigma * 1e3),
+                "px" => format!("{:.4} px", self.sigma),
+                _ => format!("{:.4} × the rows' sigma", self.sigma),
             }
         );
         if !self.undetermined.is_empty() {
@@ -704,7 +920,11 @@ impl PlanOutcome {
                 ),
             }
         }
-        out.push_str("\n            standard errors (lengths mm, angles deg)\n");
+        out.push_str(if self.problem == "camera" {
+            "\n            standard errors (fx fy cx cy px; k1 k2 p1 p2 k3)\n"
+        } else {
+            "\n            standard errors (lengths mm, angles deg)\n"
+        });
         out.push_str(&format!("now         {}\n", se_line(&self.current)));
         let label = |k: usize| match &self.sampled {
             None => format!("candidate {}", self.plan.chosen[k]),
@@ -734,6 +954,8 @@ impl PlanOutcome {
             let v = match unit {
                 Unit::Metre => format!("{:.4} mm", value * 1e3),
                 Unit::Degree => format!("{value} deg"),
+                Unit::Pixel => format!("{value} px"),
+                Unit::Unitless => format!("{value}"),
             };
             out.push_str(&format!(
                 "\n{name} ≤ {v}: {}\n",
@@ -754,7 +976,7 @@ impl PlanOutcome {
     }
 }
 
-fn se_line(se: &Option<StdErrors>) -> String {
+fn se_line(se: &Option<Predicted>) -> String {
     let mm = |v: &[f64]| {
         v.iter()
             .map(|x| format!("{:.4}", x * 1e3))
@@ -767,27 +989,44 @@ fn se_line(se: &Option<StdErrors>) -> String {
             .collect::<Vec<_>>()
             .join(" ")
     };
+    let se = match se {
+        None => return "undetermined".into(),
+        Some(Predicted::Camera(k)) => {
+            return format!(
+                "f {:.3} {:.3} | c {:.3} {:.3} | k {}",
+                k[0],
+                k[1],
+                k[2],
+                k[3],
+                k[4..]
+                    .iter()
+                    .map(|x| format!("{x:.2e}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
+        }
+        Some(Predicted::Fit(s)) => s,
+    };
     match se {
-        None => "undetermined".into(),
-        Some(StdErrors::Pose {
+        StdErrors::Pose {
             translation_m,
             rotation_deg,
             h_p_m,
-        }) => {
+        } => {
             let mut s = format!("t {} | r {}", mm(translation_m), deg(rotation_deg));
             if let Some(h) = h_p_m {
                 s.push_str(&format!(" | h_p {}", mm(h)));
             }
             s
         }
-        Some(StdErrors::Plane {
+        StdErrors::Plane {
             normal_deg,
             offset_m,
-        }) => format!("normal {} | offset {}", deg(normal_deg), mm(&[*offset_m])),
-        Some(StdErrors::Sphere { center, radius }) => {
+        } => format!("normal {} | offset {}", deg(normal_deg), mm(&[*offset_m])),
+        StdErrors::Sphere { center, radius } => {
             format!("center {} | radius {}", mm(center), mm(&[*radius]))
         }
-        Some(StdErrors::Pivot { h_p, arm_p }) => {
+        StdErrors::Pivot { h_p, arm_p } => {
             format!("h_p {} | arm_p {}", mm(h_p), mm(arm_p))
         }
     }
