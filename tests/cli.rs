@@ -1180,6 +1180,17 @@ fn plan_chooses_candidates_and_predicts_from_the_fits_covariance() {
     ]));
     assert_eq!(v["criterion"], "D-optimal");
     assert_eq!(v["candidates"], 200);
+    // σ̂ from 8 poses: 24 residuals less 9 unknowns, and its 90 % interval around it.
+    assert_eq!(v["sigma_dof"], 15);
+    let (lo, hi, sigma) = (
+        v["sigma_interval_90"][0].as_f64().unwrap(),
+        v["sigma_interval_90"][1].as_f64().unwrap(),
+        v["sigma"].as_f64().unwrap(),
+    );
+    assert!(
+        lo < sigma && sigma < hi && hi < 2.0 * lo,
+        "{lo} {sigma} {hi}"
+    );
     let chosen: Vec<u64> = v["chosen"]
         .as_array()
         .unwrap()

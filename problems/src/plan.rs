@@ -260,6 +260,8 @@ pub struct CameraDesign {
     pub free: Vec<usize>,
     /// σ̂² of the fit (px²): the covariance is `σ̂² Λ⁻¹`.
     pub sigma2: f64,
+    /// The degrees of freedom of σ̂²: residuals less unknowns.
+    pub dof: usize,
     /// Corners of the target each candidate would show inside the image.
     pub visible_corners: Vec<usize>,
 }
@@ -392,6 +394,7 @@ pub fn camera(
         },
         free,
         sigma2,
+        dof,
         visible_corners,
     })
 }

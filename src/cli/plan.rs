@@ -17,8 +17,8 @@ use nlls::problems::observability::{
 };
 use nlls::problems::plan::{self, Design};
 use nlls::problems::{FitError, io::DataError};
-use nlls::solvers::Covariance;
 use nlls::solvers::design::{self, Criterion, Plan};
+use nlls::solvers::{Covariance, chi2_quantile};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -103,6 +103,8 @@ pub struct PlanOutcome {
     current: Option<Predicted>,
     after: Vec<Option<Predicted>>,
     sigma: f64,
+    /// The 90 % interval of the noise σ and the degrees of freedom σ̂ comes from.
+    sigma_interval: Option<(f64, f64, usize)>,
     sigma_units: &'static str,
     undetermined: Vec<String>,
     fix: Option<&'static str>,
@@ -311,6 +313,7 @@ struct Prepared {
     /// Names of the design's tangent coordinates (for undetermined directions).
     names: Vec<&'static str>,
     sigma2: f64,
+    sigma_dof: Option<usize>,
     sigma_units: &'static str,
     fix: &'static str,
     why_undetermined: Option<String>,
@@ -357,6 +360,7 @@ fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
         names: planning.names.to_vec(),
         design,
         sigma2,
+        sigma_dof: planning.sigma_dof,
         sigma_units: planning.sigma_units,
         fix: planning.fix,
         why_undetermined,
@@ -445,8 +449,9 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
             },
         })
         .collect();
-    let (sigma2, aspect) = (
+    let (sigma2, dof, aspect) = (
         d.sigma2,
+        d.dof,
         outcome
             .settings
             .fix_aspect_ratio
@@ -460,6 +465,7 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
         groups,
         names,
         sigma2,
+        sigma_dof: Some(dof),
         sigma_units: "px",
         fix: "views that tilt the target more and fill the image's corners",
         why_undetermined: None,
@@ -485,6 +491,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         groups,
         names,
         sigma2,
+        sigma_dof,
         sigma_units,
         fix,
         why_undetermined,
@@ -545,6 +552,13 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         after: p.after.iter().map(|a| a.as_deref().map(&se)).collect(),
         current: p.current.as_deref().map(&se),
         sigma: sigma2.sqrt(),
+        sigma_interval: sigma_dof.filter(|&k| k > 0).map(|k| {
+            // σ̂²·k/σ² ~ χ²(k): the 90 % interval of σ, which every prediction scales with.
+            let s = sigma2.sqrt();
+            let lo = s * (k as f64 / chi2_quantile(k, 0.05)).sqrt();
+            let hi = s * (k as f64 / chi2_quantile(k, 0.95)).sqrt();
+            (lo, hi, k)
+        }),
         sigma_units,
         fix: (!undetermined.is_empty()).then_some(fix),
         undetermined,
@@ -562,6 +576,8 @@ struct Planning {
     estimate: Estimate,
     /// σ̂² the prediction scales `Λ⁻¹` by (1 with --known-sigma).
     sigma2: f64,
+    /// The degrees of freedom σ̂² comes from (`None` with --known-sigma).
+    sigma_dof: Option<usize>,
     sigma_units: &'static str,
     /// The data's σ per row when they carry one, for candidates without their own.
     median_sigma: Option<f64>,
@@ -607,8 +623,8 @@ fn start(
         ),
     };
     if let Some(o) = outcome {
-        let sigma2 = match &o.solution.covariance {
-            Some(c) => c.sigma2,
+        let (sigma2, dof) = match &o.solution.covariance {
+            Some(c) => (c.sigma2, c.dof),
             None => {
                 return Err(CliError::Failed(
                     "the fit has no covariance (as many residuals as unknowns): measure more \
@@ -622,6 +638,7 @@ fn start(
             rows: o.n,
             estimate: o.estimate,
             sigma2,
+            sigma_dof: (!args.known_sigma).then_some(dof),
             sigma_units,
             median_sigma,
             names,
@@ -652,6 +669,7 @@ fn start(
                 rows: d.len(),
                 estimate: pose_estimate(&e),
                 sigma2,
+                sigma_dof: (!args.known_sigma).then_some(dof),
                 sigma_units,
                 median_sigma,
                 names,
@@ -866,6 +884,8 @@ impl PlanOutcome {
             "criterion": self.criterion,
             "sigma": self.sigma,
             "sigma_units": self.sigma_units,
+            "sigma_interval_90": self.sigma_interval.map(|(lo, hi, _)| [lo, hi]),
+            "sigma_dof": self.sigma_interval.map(|(_, _, k)| k),
             "chosen": self.chosen_json(),
             "current_std_errors": Predicted::json(&self.current),
             "predicted_std_errors": self.after.iter().map(Predicted::json).collect::<Vec<_>>(),
@@ -890,18 +910,27 @@ impl PlanOutcome {
 
     /// The human summary.
     pub fn human(&self) -> String {
+        let unit = |v: f64| match self.sigma_units {
+            "m" => format!("{:.4} mm", v * 1e3),
+            "px" => format!("{v:.4} px"),
+            _ => format!("{v:.4} × the rows' sigma"),
+        };
         let mut out = format!(
             "{}: {} rows, {} candidates, {}; noise σ̂ = {}\n",
             self.problem,
             self.rows,
             self.candidates,
             self.criterion,
-            match self.sigma_units {
-                "m" => format!("{:.4} mm", self.sigma * 1e3),
-                "px" => format!("{:.4} px", self.sigma),
-                _ => format!("{:.4} × the rows' sigma", self.sigma),
-            }
+            unit(self.sigma)
         );
+        if let Some((lo, hi, k)) = self.sigma_interval {
+            out.push_str(&format!(
+                "  (90 % interval {} to {}, from {k} degrees of freedom: every predicted standard \
+                 error below scales with σ)\n",
+                unit(lo),
+                unit(hi)
+            ));
+        }
         if !self.undetermined.is_empty() {
             out.push_str(&format!(
                 "\nthe data so far do not determine: {}\n",

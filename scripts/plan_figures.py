@@ -1,0 +1,184 @@
+#!/usr/bin/env python3
+"""`nlls plan` by Monte Carlo on the shared generator's files: planned poses against random ones.
+
+Needs a release build (`cargo build --release`) and numpy. Then
+
+    python3 scripts/plan_figures.py [--seeds 1,...,10] [--draws 200] [--update BENCHMARKS.md]
+
+for each seed, and for D-optimal and A-optimal planning (on --target), generates `make_datasets.py --kind hand-eye --n 8 --seed S` (the data so far) and
+`--n 500 --seed 1000+S` (its arm poses are the candidates, the measured columns dropped), runs
+`nlls plan hand-eye DATA --candidates CANDIDATES --add 5 --json`, and then, over `--draws`
+noise draws of the truth file's cTarm and h_p (σ = 1 mm, as the files), fits 8 + the 5 planned
+poses and 8 + 10 random candidates (a new random 10 each draw) with `nlls fit hand-eye - --json`.
+It prints per seed the mean squared error of the camera translation and of h_p for both, and
+the realized spread of each coordinate against the plan's prediction: as printed (σ̂ from the
+8 poses, itself uncertain by ~18 % at 15 degrees of freedom) and rescaled to the true σ. Last,
+the time of `nlls plan` with 10⁴ candidates (median of 5, including reading and the fit).
+`--update FILE` writes the table between the `<!-- generated:plan -->` markers.
+
+Targets (issue 17): the planned 5 no worse than the random 10 on both MSEs; predicted standard
+errors within 20 % of the realized spread; 10⁴ candidates planned in under a second.
+"""
+import argparse
+import datetime
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+SHARED = os.path.normpath(os.path.join(ROOT, "..", "shared"))
+SIGMA = 1e-3
+
+
+def make(kind_args, out):
+    subprocess.run([sys.executable, os.path.join(SHARED, "bench", "make_datasets.py")] + kind_args
+                   + ["--out", out], check=True, capture_output=True)
+
+
+def rot(q):
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def read_poses(path):
+    rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return rows[:, :7]
+
+
+def run_json(cmd, stdin=None):
+    p = subprocess.run(cmd, input=stdin, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
+    return json.loads(p.stdout)
+
+
+def fit_errors(nlls, poses, truth, rng):
+    """Measures `poses` (n × 7: t, q_wxyz) with fresh noise, fits, returns (Δt, Δh_p)."""
+    c_r, c_t = rot(np.array(truth["c_T_arm"]["q_wxyz"])), np.array(truth["c_T_arm"]["t"])
+    h_p = np.array(truth["h_p"])
+    lines = ["tx,ty,tz,qw,qx,qy,qz,cx,cy,cz"]
+    for p in poses:
+        arm_p = rot(p[3:7]) @ h_p + p[:3]
+        c_p = c_r @ arm_p + c_t + rng.normal(0.0, SIGMA, 3)
+        lines.append(",".join(repr(float(v)) for v in list(p) + list(c_p)))
+    out = run_json([nlls, "fit", "hand-eye", "-", "--json"], "\n".join(lines) + "\n")
+    est = out["estimate"]
+    return (np.array(est["c_T_arm"]["t"]) - c_t, np.array(est["h_p"]) - h_p)
+
+
+def predicted(step):
+    return np.array(step["translation_m"] + step["h_p_m"])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seeds", default="1,2,3,4,5,6,7,8,9,10")
+    ap.add_argument("--draws", type=int, default=200)
+    ap.add_argument("--target", help="the A-optimal run's unknowns [default: c_T_arm.t,h_p]")
+    ap.add_argument("--data", default="/tmp/nlls-plan")
+    ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
+    ap.add_argument("--update", help="write the table into this file's generated:plan section")
+    args = ap.parse_args()
+    os.makedirs(args.data, exist_ok=True)
+    criteria = [None, args.target or "c_T_arm.t,h_p"]
+    rows = ["| seed | criterion | MSE t planned 5 (mm²) | random 10 | MSE h_p planned 5 (mm²) | random 10 "
+            "| realized / predicted σ, as printed | rescaled to the true σ |",
+            "|" + "---|" * 8]
+    sums = {c: np.zeros(4) for c in criteria}
+    wins = {c: [0, 0] for c in criteria}
+    worst_ratio = [1.0, 1.0]
+    seeds = [int(x) for x in args.seeds.split(",")]
+    for s in seeds:
+        data = os.path.join(args.data, f"hand_eye_n8_s{s}.csv")
+        if not os.path.exists(data):
+            make(["--kind", "hand-eye", "--n", "8", "--seed", str(s)], args.data)
+        pool = os.path.join(args.data, f"hand_eye_n500_s{1000 + s}.csv")
+        if not os.path.exists(pool):
+            make(["--kind", "hand-eye", "--n", "500", "--seed", str(1000 + s)], args.data)
+        cand_poses = read_poses(pool)
+        cand = os.path.join(args.data, f"candidates_s{s}.csv")
+        np.savetxt(cand, cand_poses, delimiter=",", header="tx,ty,tz,qw,qx,qy,qz", comments="")
+        truth = json.load(open(data.replace(".csv", ".truth.json")))
+        base = read_poses(data)
+        rng = np.random.default_rng(s)
+        # A new random 10 every draw: the expectation over the choice as well as the noise.
+        sq_random = np.zeros(6)
+        for _ in range(args.draws):
+            pick = rng.choice(len(cand_poses), 10, replace=False)
+            dt, dh = fit_errors(args.nlls, np.vstack([base, cand_poses[pick]]), truth, rng)
+            sq_random += np.concatenate([dt, dh]) ** 2
+        mse_random = sq_random / args.draws
+        for c in criteria:
+            target = ["--target", c] if c else []
+            plan = run_json([args.nlls, "plan", "hand-eye", data, "--candidates", cand, "--add", "5",
+                             "--json"] + target)
+            planned = np.vstack([base, cand_poses[plan["chosen"]]])
+            sq = np.zeros(6)
+            for _ in range(args.draws):
+                dt, dh = fit_errors(args.nlls, planned, truth, rng)
+                sq += np.concatenate([dt, dh]) ** 2
+            mse = sq / args.draws
+            realized = np.sqrt(mse)
+            pred = predicted(plan["predicted_std_errors"][4])
+            as_printed = realized / pred
+            rescaled = realized / (pred * SIGMA / plan["sigma"])
+            worst_ratio = [min(worst_ratio[0], rescaled.min()), max(worst_ratio[1], rescaled.max())]
+            m = np.array([mse[:3].sum(), mse_random[:3].sum(), mse[3:].sum(), mse_random[3:].sum()])
+            sums[c] += m
+            wins[c][0] += m[0] <= m[1]
+            wins[c][1] += m[2] <= m[3]
+            fmt = lambda v: " ".join(f"{x:.2f}" for x in v)
+            name = f"A: {c}" if c else "D"
+            rows.append(f"| {s} | {name} | {1e6 * m[0]:.3f} | {1e6 * m[1]:.3f} | {1e6 * m[2]:.3f} | "
+                        f"{1e6 * m[3]:.3f} | {fmt(as_printed)} | {fmt(rescaled)} |")
+            print(rows[-1], file=sys.stderr)
+    k = len(seeds)
+    for c in criteria:
+        name = f"A: {c}" if c else "D"
+        m = 1e6 * sums[c] / k
+        rows.append(f"| mean | {name} | {m[0]:.3f} | {m[1]:.3f} | {m[2]:.3f} | {m[3]:.3f} | | |")
+    summary = "; ".join(
+        f"{'A-optimal on ' + c if c else 'D-optimal'}: planned ≤ random on translation in "
+        f"{wins[c][0]} of {k} seeds, on h_p in {wins[c][1]}, mean MSE ratio "
+        f"{sums[c][0] / sums[c][1]:.2f} and {sums[c][2] / sums[c][3]:.2f}" for c in criteria)
+    # Planning 10⁴ candidates.
+    big = os.path.join(args.data, "hand_eye_n10000_s2000.csv")
+    if not os.path.exists(big):
+        make(["--kind", "hand-eye", "--n", "10000", "--seed", "2000"], args.data)
+    big_cand = os.path.join(args.data, "candidates_10k.csv")
+    np.savetxt(big_cand, read_poses(big), delimiter=",", header="tx,ty,tz,qw,qx,qy,qz", comments="")
+    data = os.path.join(args.data, "hand_eye_n8_s1.csv")
+    times = []
+    for _ in range(5):
+        t = time.perf_counter()
+        run_json([args.nlls, "plan", "hand-eye", data, "--candidates", big_cand, "--add", "5", "--json"])
+        times.append(time.perf_counter() - t)
+    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    cmd = "python3 scripts/plan_figures.py " + " ".join(sys.argv[1:])
+    text = (f"{when}, commit {commit}, `{cmd}` ({args.draws} noise draws per seed; hand-eye ver.2, "
+            f"8 poses + 5 planned of 500 candidates against + 10 random). {summary}. Realized / predicted σ "
+            f"at the true σ: {worst_ratio[0]:.2f} to {worst_ratio[1]:.2f} (target 0.8 to 1.2). "
+            f"`nlls plan` with 10⁴ candidates (reading, fit and plan): median "
+            f"{1e3 * statistics.median(times):.0f} ms of 5 (target < 1 s).\n\n" + "\n".join(rows) + "\n")
+    print(text)
+    if args.update:
+        doc = open(args.update).read()
+        pattern = re.compile(r"(<!-- generated:plan -->\n).*?(<!-- end:plan -->)", re.S)
+        if not pattern.search(doc):
+            sys.exit(f"{args.update} has no generated:plan section")
+        open(args.update, "w").write(pattern.sub(lambda m: m.group(1) + text + m.group(2), doc))
+
+
+if __name__ == "__main__":
+    main()
