@@ -1334,7 +1334,7 @@ fn plan_refuses_bad_input_with_exit_2() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(expect), "{args:?}: {err}");
     }
-    let out = nlls(&["plan", "hand-eye-poses", file, "--sample", "3"]);
+    let out = nlls(&["plan", "bal", file, "--sample", "3"]);
     assert_eq!(out.status.code(), Some(2));
 }
 
@@ -1401,4 +1401,64 @@ fn plan_camera_predicts_the_fits_standard_errors_and_needs_the_image_size() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--image-size"));
     let out = nlls(&["plan", "plane", f, "--sample", "5", "--fix", "k3"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn plan_hand_eye_poses_predicts_the_fits_standard_errors_in_both_setups() {
+    use nlls::problems::hand_eye_poses::Setup;
+    let dir = temp_dir("plan-poses");
+    for (setup, name, keys) in [
+        (Setup::EyeToHand, "eye-to-hand", ["c_T_arm", "h_T_t"]),
+        (Setup::EyeInHand, "eye-in-hand", ["h_T_c", "arm_T_t"]),
+    ] {
+        let file = dir.join(format!("{name}.csv"));
+        write_poses(&file, setup, 12, 4);
+        let f = file.to_str().unwrap();
+        let fit = json_of(&nlls(&[
+            "fit",
+            "hand-eye-poses",
+            f,
+            "--setup",
+            name,
+            "--json",
+        ]));
+        let target = format!("{}.t", keys[0]);
+        let v = json_of(&nlls(&[
+            "plan",
+            "hand-eye-poses",
+            f,
+            "--setup",
+            name,
+            "--sample",
+            "100",
+            "--add",
+            "3",
+            "--target",
+            &target,
+            "--json",
+        ]));
+        for key in keys {
+            for part in ["t", "rot_deg"] {
+                let now = v["current_std_errors"][key][part].as_array().unwrap();
+                let after = v["predicted_std_errors"][2][key][part].as_array().unwrap();
+                for ((a, b), c) in now
+                    .iter()
+                    .zip(fit["std_errors"][key][part].as_array().unwrap())
+                    .zip(after)
+                {
+                    let (a, b, c) = (
+                        a.as_f64().unwrap(),
+                        b.as_f64().unwrap(),
+                        c.as_f64().unwrap(),
+                    );
+                    assert!((a - b).abs() < 1e-6 * b, "{name} {key}.{part}: {a} vs {b}");
+                    assert!(c <= a * (1.0 + 1e-12));
+                }
+            }
+        }
+        assert!(v["noise"]["t_m"].as_f64().unwrap() > 0.0);
+        let out = nlls(&["plan", "hand-eye-poses", f, "--sample", "5"]);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--setup"));
+    }
 }

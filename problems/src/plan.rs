@@ -34,6 +34,7 @@ use crate::geometry::Se3Update;
 use crate::geometry::{Se3, pose_to_params};
 use crate::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
 use crate::hand_eye::{read_arm_pose, stored_to_pose};
+use crate::hand_eye_poses::{HandEyePoses, PosesFit};
 use crate::io::{DataError, for_each_part_with_optional};
 use crate::pivot::{Pivot, PivotEstimate};
 use crate::plane::{Plane, PlaneEstimate};
@@ -431,6 +432,69 @@ fn rows_of(s: &DMatrix<f64>) -> Vec<f64> {
     rows
 }
 
+/// Hand-eye from target poses (either setup): candidate arm poses `armTh`, each predicting a
+/// `cTt` measured with the fit's noise. The design is over the coordinates of
+/// [`PosesFit::std_errors`] (each pose's translation in its output frame, then its left
+/// rotation), whitened by the fit's noise, so `Λ⁻¹` is the covariance
+/// [`PosesFit::covariance`] itself and A-optimal targets name those coordinates. The rows the
+/// fit left out (flagged under a robust loss) carry no information.
+pub fn hand_eye_poses(
+    data: &HandEyePoses,
+    fit: &PosesFit,
+    arm_t_h: &[Isometry3<f64>],
+) -> Result<Design, FitError> {
+    if fit.covariance.is_none() {
+        return Err(FitError::Degenerate(
+            "the fit has no covariance (a closed-form method, or singular data): plan from the \
+             nonlinear fit"
+                .into(),
+        ));
+    }
+    let (sigma_t, sigma_r) = fit.noise;
+    let x = data.to_params(&fit.estimate);
+    let mut weights = vec![1.0; data.len()];
+    for &i in &fit.excluded {
+        weights[i] = 0.0;
+    }
+    let candidates = HandEyePoses::new(
+        data.setup(),
+        arm_t_h,
+        &data.predicted(&fit.estimate, arm_t_h),
+    )
+    .map_err(|e| {
+        FitError::Data(DataError {
+            message: format!("candidates: {}", e.message),
+            ..e
+        })
+    })?;
+    let tangent = design(
+        &data.problem(sigma_t, sigma_r).with_weights(&weights),
+        &candidates.problem(sigma_t, sigma_r),
+        &x,
+    )?;
+    // Outputs y = G δ: Λ_y = G⁻ᵀ Λ G⁻¹ and each candidate's rows R G⁻¹.
+    let g = DMatrix::from_iterator(
+        12,
+        12,
+        data.output_jacobian_at(&fit.estimate).iter().copied(),
+    );
+    let g_inv = g.try_inverse().ok_or_else(|| {
+        FitError::Degenerate("the output coordinates are singular at the estimate".into())
+    })?;
+    let lambda = DMatrix::from_row_slice(12, 12, &tangent.information);
+    let out = g_inv.transpose() * lambda * &g_inv;
+    let mut candidates = Candidates::new(12);
+    for c in 0..tangent.candidates.len() {
+        let rows = tangent.candidates.rows(c);
+        let r = DMatrix::from_row_slice(rows.len() / 12, 12, rows) * &g_inv;
+        candidates.push(r.transpose().as_slice())?;
+    }
+    Ok(Design {
+        information: out.transpose().as_slice().to_vec(),
+        candidates,
+    })
+}
+
 fn with_sigmas<T>(
     data: Result<T, DataError>,
     sigmas: Option<Vec<f64>>,
@@ -629,6 +693,30 @@ mod tests {
                 (cov.sigma2 * a - b).abs() < 1e-8 * b.abs().max(1e-12),
                 "{a} {b}"
             );
+        }
+    }
+
+    #[test]
+    fn hand_eye_poses_current_prediction_is_the_fits_standard_errors() {
+        use crate::hand_eye_poses::{PosesSettings, Setup};
+        for setup in [Setup::EyeToHand, Setup::EyeInHand] {
+            let (data, _) = HandEyePoses::synthetic(setup, 15, 0.0, 5);
+            let fit = data
+                .fit(&LevenbergMarquardt::default(), &PosesSettings::default())
+                .unwrap();
+            let more = HandEyePoses::synthetic(setup, 40, 0.0, 6).0.poses().0;
+            let d = hand_eye_poses(&data, &fit, &more).unwrap();
+            let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 3).unwrap();
+            // Λ⁻¹ is the fit's covariance, entry by entry.
+            let now = p.current.as_ref().unwrap();
+            for (a, b) in now.iter().zip(fit.covariance.as_ref().unwrap()) {
+                assert!(
+                    (a - b).abs() < 1e-6 * b.abs().max(1e-12),
+                    "{setup:?}: {a} vs {b}"
+                );
+            }
+            let after = p.after[2].as_ref().unwrap();
+            assert!((0..12).all(|i| after[i * 13] <= now[i * 13]));
         }
     }
 

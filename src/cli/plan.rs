@@ -12,6 +12,7 @@ use clap::Args;
 use nalgebra::Isometry3;
 use nlls::problems::camera::INTRINSIC_NAMES;
 use nlls::problems::hand_eye::HandEyeEstimate;
+use nlls::problems::hand_eye_poses::{HandEyePoses, Setup};
 use nlls::problems::observability::{
     HAND_EYE_V2_NAMES, PIVOT_NAMES, PLANE_NAMES, POSE_NAMES, SPHERE_NAMES, describe,
 };
@@ -59,6 +60,9 @@ pub struct PlanArgs {
     /// hand-eye: the known marker offset h_p (ver.1), as for `nlls fit`.
     #[arg(long, allow_hyphen_values = true)]
     pub marker: Option<String>,
+    /// hand-eye-poses: which frames the unknowns connect.
+    #[arg(long, value_enum)]
+    pub setup: Option<super::hand_eye_poses::SetupArg>,
     /// camera: the image size WxH in pixels (which corners a candidate view shows).
     #[arg(long, value_parser = super::camera::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
@@ -106,6 +110,7 @@ pub struct PlanOutcome {
     /// The 90 % interval of the noise σ and the degrees of freedom σ̂ comes from.
     sigma_interval: Option<(f64, f64, usize)>,
     sigma_units: &'static str,
+    noise: Option<(f64, f64)>,
     undetermined: Vec<String>,
     fix: Option<&'static str>,
     why_undetermined: Option<String>,
@@ -157,6 +162,9 @@ pub enum Predicted {
     Fit(StdErrors),
     /// As `nlls fit camera`'s `std_errors.camera`.
     Camera([f64; 9]),
+    /// As `nlls fit hand-eye-poses`' `std_errors`: per key, translation (m) then rotation
+    /// (rad).
+    Poses([&'static str; 2], [f64; 12]),
 }
 
 impl Predicted {
@@ -164,6 +172,14 @@ impl Predicted {
     fn group(&self, name: &str) -> Vec<f64> {
         let suffix = name.rsplit('.').next().unwrap_or(name);
         match self {
+            Predicted::Poses(keys, se) => {
+                let k = usize::from(name.starts_with(keys[1]));
+                let v = &se[6 * k..6 * k + 6];
+                match suffix {
+                    "t" => v[..3].to_vec(),
+                    _ => v[3..].iter().map(|r| r.to_degrees()).collect(),
+                }
+            }
             Predicted::Camera(se) => INTRINSIC_NAMES
                 .iter()
                 .position(|n| *n == name)
@@ -200,6 +216,15 @@ impl Predicted {
         match p {
             None => Value::Null,
             Some(Predicted::Fit(s)) => std_errors_json(&Some(s.clone())),
+            Some(Predicted::Poses(keys, se)) => {
+                let one = |v: &[f64]| {
+                    json!({
+                        "t": [v[0], v[1], v[2]],
+                        "rot_deg": [v[3].to_degrees(), v[4].to_degrees(), v[5].to_degrees()],
+                    })
+                };
+                json!({ keys[0]: one(&se[..6]), keys[1]: one(&se[6..]) })
+            }
             Some(Predicted::Camera(se)) => {
                 let mut v = json!({});
                 for (name, s) in INTRINSIC_NAMES.iter().zip(se) {
@@ -280,8 +305,8 @@ fn fit_args(args: &PlanArgs) -> Result<fit::FitArgs, CliError> {
         Kind::Registration | Kind::HandEye | Kind::Plane | Kind::Sphere | Kind::Pivot
     ) {
         return Err(CliError::BadInput(
-            "nlls plan covers registration, hand-eye, plane, sphere, pivot and camera; \
-             hand-eye-poses and bal are not planned yet"
+            "nlls plan covers registration, hand-eye, plane, sphere, pivot, camera and \
+             hand-eye-poses; bal is not planned"
                 .into(),
         ));
     }
@@ -315,6 +340,8 @@ struct Prepared {
     sigma2: f64,
     sigma_dof: Option<usize>,
     sigma_units: &'static str,
+    /// hand-eye-poses: the fit's noise (σ_t m, σ_r rad) the design is whitened by.
+    noise: Option<(f64, f64)>,
     fix: &'static str,
     why_undetermined: Option<String>,
     sampled: Option<Sampled>,
@@ -334,6 +361,7 @@ pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
     }
     let prepared = match args.kind {
         Kind::Camera => prepare_camera(args)?,
+        Kind::HandEyePoses => prepare_poses(args)?,
         _ => prepare_fit(args)?,
     };
     finish(args, prepared)
@@ -362,6 +390,7 @@ fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
         sigma2,
         sigma_dof: planning.sigma_dof,
         sigma_units: planning.sigma_units,
+        noise: None,
         fix: planning.fix,
         why_undetermined,
         sampled,
@@ -467,6 +496,7 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
         sigma2,
         sigma_dof: Some(dof),
         sigma_units: "px",
+        noise: None,
         fix: "views that tilt the target more and fill the image's corners",
         why_undetermined: None,
         sampled,
@@ -483,6 +513,127 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
     })
 }
 
+fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
+    let Some(setup) = args.setup else {
+        return Err(CliError::BadInput(
+            "hand-eye-poses needs --setup eye-to-hand|eye-in-hand".into(),
+        ));
+    };
+    if args.marker.is_some() || args.known_sigma || args.image_size.is_some() || args.fix.is_some()
+    {
+        return Err(CliError::BadInput(
+            "--marker, --known-sigma, --image-size and --fix do not apply to hand-eye-poses".into(),
+        ));
+    }
+    let name = clap::ValueEnum::to_possible_value(&setup)
+        .expect("every setup has a name")
+        .get_name()
+        .to_string();
+    let words = vec![
+        "hand-eye-poses".to_string(),
+        args.file.display().to_string(),
+        "--quiet".into(),
+        "--setup".into(),
+        name,
+    ];
+    let fit_args = parse_fit_args(words)?;
+    let setup = super::hand_eye_poses::setup(&fit_args, None)?;
+    let data =
+        HandEyePoses::from_csv(&args.file, setup).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let outcome = super::hand_eye_poses::fit(&fit_args, &data, None, 0.0)?;
+    let bad = |e: DataError| CliError::BadInput(e.to_string());
+    let (poses, sampled) = match (&args.candidates, args.sample) {
+        (Some(path), _) => {
+            let (p, sigmas) = plan::read_pose_candidates(path).map_err(bad)?;
+            if sigmas.is_some() {
+                return Err(CliError::BadInput(format!(
+                    "{}: hand-eye-poses candidates are arm poses (tx,ty,tz,qw,qx,qy,qz) measured \
+                     with the fit's noise, without sigma",
+                    path.display()
+                )));
+            }
+            (p, None)
+        }
+        (None, Some(n)) => {
+            if n == 0 {
+                return Err(CliError::BadInput("--sample must be at least 1".into()));
+            }
+            let p = plan::sample_poses(&data.poses().0, n, args.margin, args.seed)
+                .map_err(|e| CliError::BadInput(e.to_string()))?;
+            (p.clone(), Some(Sampled::Poses(p)))
+        }
+        (None, None) => unreachable!("checked in run"),
+    };
+    let design = plan::hand_eye_poses(&data, &outcome.fit, &poses)
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    let keys = setup.keys();
+    let group = |k: usize, part: &str, unit| Group {
+        name: format!("{}.{part}", keys[k]),
+        coordinates: (6 * k + if part == "t" { 0 } else { 3 }..)
+            .take(3)
+            .collect(),
+        unit,
+    };
+    Ok(Prepared {
+        problem: "hand-eye-poses",
+        rows: data.len(),
+        design,
+        groups: vec![
+            group(0, "t", Unit::Metre),
+            group(0, "r", Unit::Degree),
+            group(1, "t", Unit::Metre),
+            group(1, "r", Unit::Degree),
+        ],
+        names: match setup {
+            Setup::EyeToHand => POSES_NAMES[0].to_vec(),
+            Setup::EyeInHand => POSES_NAMES[1].to_vec(),
+        },
+        // Whitened by the fit's noise: Λ⁻¹ is the covariance.
+        sigma2: 1.0,
+        sigma_dof: None,
+        sigma_units: "sigma",
+        noise: Some(outcome.fit.noise),
+        fix: "a pose with the hand rotated about an axis it has not yet rotated about",
+        why_undetermined: None,
+        sampled,
+        std_errors: Box::new(move |inv: &[f64]| {
+            Predicted::Poses(keys, std::array::from_fn(|i| inv[i * 13].max(0.0).sqrt()))
+        }),
+    })
+}
+
+/// The output coordinates of each setup's two poses, for undetermined directions.
+const POSES_NAMES: [[&str; 12]; 2] = [
+    [
+        "c_T_arm t x",
+        "c_T_arm t y",
+        "c_T_arm t z",
+        "c_T_arm rotation x",
+        "c_T_arm rotation y",
+        "c_T_arm rotation z",
+        "h_T_t t x",
+        "h_T_t t y",
+        "h_T_t t z",
+        "h_T_t rotation x",
+        "h_T_t rotation y",
+        "h_T_t rotation z",
+    ],
+    [
+        "h_T_c t x",
+        "h_T_c t y",
+        "h_T_c t z",
+        "h_T_c rotation x",
+        "h_T_c rotation y",
+        "h_T_c rotation z",
+        "arm_T_t t x",
+        "arm_T_t t y",
+        "arm_T_t t z",
+        "arm_T_t rotation x",
+        "arm_T_t rotation y",
+        "arm_T_t rotation z",
+    ],
+];
+
 fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> {
     let Prepared {
         problem,
@@ -493,6 +644,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         sigma2,
         sigma_dof,
         sigma_units,
+        noise,
         fix,
         why_undetermined,
         sampled,
@@ -560,6 +712,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
             (lo, hi, k)
         }),
         sigma_units,
+        noise,
         fix: (!undetermined.is_empty()).then_some(fix),
         undetermined,
         why_undetermined,
@@ -886,6 +1039,7 @@ impl PlanOutcome {
             "sigma_units": self.sigma_units,
             "sigma_interval_90": self.sigma_interval.map(|(lo, hi, _)| [lo, hi]),
             "sigma_dof": self.sigma_interval.map(|(_, _, k)| k),
+            "noise": self.noise.map(|(t, r)| json!({"t_m": t, "rot_deg": r.to_degrees()})),
             "chosen": self.chosen_json(),
             "current_std_errors": Predicted::json(&self.current),
             "predicted_std_errors": self.after.iter().map(Predicted::json).collect::<Vec<_>>(),
@@ -915,13 +1069,17 @@ impl PlanOutcome {
             "px" => format!("{v:.4} px"),
             _ => format!("{v:.4} × the rows' sigma"),
         };
+        let noise = match self.noise {
+            Some((t, r)) => format!(
+                "the fit's noise σ_t = {:.4} mm, σ_r = {:.4} deg",
+                t * 1e3,
+                r.to_degrees()
+            ),
+            None => format!("noise σ̂ = {}", unit(self.sigma)),
+        };
         let mut out = format!(
-            "{}: {} rows, {} candidates, {}; noise σ̂ = {}\n",
-            self.problem,
-            self.rows,
-            self.candidates,
-            self.criterion,
-            unit(self.sigma)
+            "{}: {} rows, {} candidates, {}; {noise}\n",
+            self.problem, self.rows, self.candidates, self.criterion,
         );
         if let Some((lo, hi, k)) = self.sigma_interval {
             out.push_str(&format!(
@@ -1032,6 +1190,17 @@ fn se_line(se: &Option<Predicted>) -> String {
                     .map(|x| format!("{x:.2e}"))
                     .collect::<Vec<_>>()
                     .join(" ")
+            );
+        }
+        Some(Predicted::Poses(keys, v)) => {
+            return format!(
+                "{} t {} r {} | {} t {} r {}",
+                keys[0],
+                mm(&v[0..3]),
+                deg(&v[3..6].iter().map(|r| r.to_degrees()).collect::<Vec<_>>()),
+                keys[1],
+                mm(&v[6..9]),
+                deg(&v[9..12].iter().map(|r| r.to_degrees()).collect::<Vec<_>>()),
             );
         }
         Some(Predicted::Fit(s)) => s,

@@ -352,6 +352,34 @@ impl HandEyePoses {
         params(&x, &z)
     }
 
+    /// The target poses `cTt` that `estimate` (two poses in [`Setup::keys`] order) predicts
+    /// at the arm poses `arm_t_h`: what the camera would measure there without noise.
+    pub fn predicted(
+        &self,
+        estimate: &[Isometry3<f64>; 2],
+        arm_t_h: &[Isometry3<f64>],
+    ) -> Vec<Isometry3<f64>> {
+        let (x, z) = self.to_model(estimate);
+        arm_t_h
+            .iter()
+            .map(|a| {
+                let b = match self.setup {
+                    Setup::EyeToHand => *a,
+                    Setup::EyeInHand => a.inverse(),
+                };
+                x * b * z
+            })
+            .collect()
+    }
+
+    /// `∂(outputs)/∂(tangent)` at `estimate` (12 × 12): maps a covariance of the problem's
+    /// tangent update (as [`HandEyePoses::problem`] defines it) to the coordinates of
+    /// [`PosesFit::std_errors`].
+    pub fn output_jacobian_at(&self, estimate: &[Isometry3<f64>; 2]) -> SMatrix<f64, 12, 12> {
+        let (x, z) = self.to_model(estimate);
+        self.output_jacobian(&x, &z)
+    }
+
     /// The unknowns `(X, Z)` of the model from the two poses in [`Setup::keys`] order.
     fn to_model(&self, e: &[Isometry3<f64>; 2]) -> (Isometry3<f64>, Isometry3<f64>) {
         match self.setup {
