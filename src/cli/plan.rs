@@ -346,8 +346,11 @@ struct Prepared {
     why_undetermined: Option<String>,
     sampled: Option<Sampled>,
     /// `Λ⁻¹` → the standard errors in the fit's units.
-    std_errors: Box<dyn Fn(&[f64]) -> Predicted>,
+    std_errors: ToStdErrors,
 }
+
+/// `Λ⁻¹` → the predicted standard errors.
+type ToStdErrors = Box<dyn Fn(&[f64]) -> Predicted>;
 
 /// Runs `nlls plan`.
 pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
