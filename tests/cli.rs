@@ -1304,6 +1304,45 @@ fn plan_names_what_one_hand_orientation_leaves_undetermined_and_fixes_it() {
 }
 
 #[test]
+fn plan_names_the_rotation_points_on_a_line_leave_free_and_fixes_it() {
+    let dir = temp_dir("plan-line");
+    let mut g = synth::Rng::new(5);
+    let mut text = String::from("ax,ay,az,bx,by,bz\n");
+    for _ in 0..20 {
+        let t = g.uniform(-0.5, 0.5);
+        let b = [t, 2.0 * t, -t];
+        let a = [b[1] + 0.1, -b[0] + 0.2, b[2] + 0.3].map(|v| v + 1e-3 * g.gauss());
+        text += &format!("{},{},{},{},{},{}\n", a[0], a[1], a[2], b[0], b[1], b[2]);
+    }
+    let csv = dir.join("line.csv");
+    std::fs::write(&csv, text).unwrap();
+    let file = csv.to_str().unwrap();
+    assert_eq!(nlls(&["fit", "registration", file]).status.code(), Some(1));
+    let v = json_of(&nlls(&[
+        "plan",
+        "registration",
+        file,
+        "--sample",
+        "50",
+        "--json",
+    ]));
+    assert_eq!(v["undetermined"].as_array().unwrap().len(), 1);
+    assert!(
+        v["undetermined_because"]
+            .as_str()
+            .unwrap()
+            .contains("one line")
+    );
+    assert!(v["fix"].as_str().unwrap().contains("off the line"));
+    assert_eq!(v["determined_after"], 1);
+    // σ̂ from the residuals at the start: 60 residuals less the 5 unknowns they determine.
+    assert_eq!(v["sigma_dof"], 55);
+    let sigma = v["sigma"].as_f64().unwrap();
+    assert!((0.7e-3..1.4e-3).contains(&sigma), "{sigma}");
+    assert!(v["predicted_std_errors"][0]["rotation_deg"].is_array());
+}
+
+#[test]
 fn plan_refuses_bad_input_with_exit_2() {
     let dir = temp_dir("plan-bad");
     let csv = dir.join("he.csv");

@@ -143,7 +143,7 @@ fn one_hand_orientation_is_named_and_fixed_by_the_first_planned_pose() {
         .collect();
     let data = measure(&s.truth, &poses, &mut Rng::new(1));
     assert!(data.fit_v2(&LevenbergMarquardt::default(), None).is_err());
-    let start = plan::hand_eye_v2_degenerate_start(&data).unwrap();
+    let start = plan::hand_eye_v2_degenerate_start(&data).unwrap().estimate;
     let mut candidates: Vec<Isometry3<f64>> = poses.iter().skip(1).copied().collect();
     candidates.push(synth::hand_eye(14, Spec::new(1)).data.arm_poses()[0]);
     let d = plan::hand_eye_v2(&data, &start, &candidates, None).unwrap();

@@ -93,12 +93,57 @@ pub fn hand_eye_v2(
     )
 }
 
-/// A ver.2 estimate to plan from where the data do not determine one (every pose with the same
-/// hand orientation, or rotations about one axis, which [`HandEye::fit_v2`] refuses): the
-/// registration of `c_p` to the hand positions (`h_p = 0`), refined by Levenberg-Marquardt,
-/// whose damping leaves the undetermined directions where they started. The information at it
-/// is singular along those directions, which the plan names.
-pub fn hand_eye_v2_degenerate_start(data: &HandEye) -> Result<HandEyeEstimate, FitError> {
+/// An estimate to plan from where the fit refuses the data as degenerate, with the noise
+/// estimated from the residuals there: `σ̂² = Σ‖r‖² / (m − rank)`, the rank being what the data
+/// do determine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DegenerateStart<E> {
+    /// Where to linearize: a point of the set of equally good fits.
+    pub estimate: E,
+    /// `σ̂²` (the data's units, squared).
+    pub sigma2: f64,
+    /// Its degrees of freedom `m − rank`.
+    pub dof: usize,
+}
+
+fn degenerate_start<P: Problem, E>(
+    problem: &P,
+    x: &[f64],
+    estimate: E,
+) -> Result<DegenerateStart<E>, FitError> {
+    let n = nlls_solvers::Manifold::tangent_size(problem.manifold());
+    let info = information(problem, x, JacobianSource::Analytic)?;
+    let rank = n - nlls_solvers::design::undetermined(&info, n)?.len();
+    let mut r = vec![0.0; problem.block_size()];
+    let mut ss = 0.0;
+    for b in 0..problem.num_blocks() {
+        problem
+            .residual(x, b, &mut r)
+            .map_err(|e| FitError::Solve(nlls_solvers::Error::InitialEvaluation(e)))?;
+        ss += r.iter().map(|v| v * v).sum::<f64>();
+    }
+    let dof = problem.num_residuals().saturating_sub(rank);
+    if dof == 0 || !(ss > 0.0) {
+        return Err(FitError::Degenerate(
+            "and no redundancy to estimate the noise from: give the sigma column with \
+             --known-sigma"
+                .into(),
+        ));
+    }
+    Ok(DegenerateStart {
+        estimate,
+        sigma2: ss / dof as f64,
+        dof,
+    })
+}
+
+/// Hand-eye ver.2 where the fit refuses the data (every pose with the same hand orientation,
+/// or rotations about one axis): the registration of `c_p` to the hand positions (`h_p = 0`),
+/// refined by Levenberg-Marquardt, whose damping leaves the undetermined directions where they
+/// started. The information there is singular along those directions, which the plan names.
+pub fn hand_eye_v2_degenerate_start(
+    data: &HandEye,
+) -> Result<DegenerateStart<HandEyeEstimate>, FitError> {
     let t: Vec<[f64; 3]> = data
         .arm_poses()
         .iter()
@@ -109,12 +154,96 @@ pub fn hand_eye_v2_degenerate_start(data: &HandEye) -> Result<HandEyeEstimate, F
         h_p: Vector3::zeros(),
     };
     let solver = nlls_solvers::LevenbergMarquardt::default();
+    let problem = data.problem_v2(Se3Update::Lecture);
     let x0 = estimate_to_params(&start);
-    Ok(
-        match nlls_solvers::Solver::solve(&solver, &data.problem_v2(Se3Update::Lecture), &x0) {
-            Ok(s) if s.report.is_usable() => crate::hand_eye::params_to_estimate(&s.params),
-            _ => start,
-        },
+    let e = match nlls_solvers::Solver::solve(&solver, &problem, &x0) {
+        Ok(s) if s.report.is_usable() => crate::hand_eye::params_to_estimate(&s.params),
+        _ => start,
+    };
+    degenerate_start(&problem, &estimate_to_params(&e), e)
+}
+
+/// A plane through points on one line (or one point), which the fit refuses: through their
+/// centroid, its normal perpendicular to the line (any such; the rotation about the line is
+/// what the data leave free).
+pub fn plane_degenerate_start(data: &Plane) -> Result<DegenerateStart<PlaneEstimate>, FitError> {
+    let n = data.len() as f64;
+    let c = data
+        .points()
+        .iter()
+        .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
+        / n;
+    let mut scatter = nalgebra::Matrix3::zeros();
+    for p in data.points() {
+        let d = Vector3::from(*p) - c;
+        scatter += d * d.transpose();
+    }
+    let eig = scatter.symmetric_eigen();
+    let i = eig.eigenvalues.imax();
+    let line = eig.eigenvectors.column(i).into_owned();
+    let (u, _) = crate::geometry::tangent_basis(line.as_slice());
+    let normal = Vector3::from(u);
+    let e = PlaneEstimate {
+        normal,
+        offset: normal.dot(&c),
+    };
+    degenerate_start(
+        &data.problem(),
+        &[normal.x, normal.y, normal.z, e.offset],
+        e,
+    )
+}
+
+/// A registration of points on one line, which the fit refuses: the centroids matched and the
+/// lines' directions aligned by the smallest rotation (the rotation about the line is what the
+/// data leave free).
+pub fn registration_degenerate_start(
+    data: &Registration,
+) -> Result<DegenerateStart<Isometry3<f64>>, FitError> {
+    let line = |pts: &[[f64; 3]]| {
+        let n = pts.len() as f64;
+        let c = pts
+            .iter()
+            .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
+            / n;
+        let mut scatter = nalgebra::Matrix3::zeros();
+        for p in pts {
+            let d = Vector3::from(*p) - c;
+            scatter += d * d.transpose();
+        }
+        let eig = scatter.symmetric_eigen();
+        (
+            c,
+            eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned(),
+        )
+    };
+    let (ca, mut da) = line(data.a());
+    let (cb, db) = line(data.b());
+    // Orient a's direction as b's maps: the first and last points' order along the line.
+    let (a0, a1) = (
+        Vector3::from(data.a()[0]),
+        Vector3::from(data.a()[data.len() - 1]),
+    );
+    let (b0, b1) = (
+        Vector3::from(data.b()[0]),
+        Vector3::from(data.b()[data.len() - 1]),
+    );
+    if (a1 - a0).dot(&da) * (b1 - b0).dot(&db) < 0.0 {
+        da = -da;
+    }
+    let r = UnitQuaternion::rotation_between(&db, &da).unwrap_or_else(|| {
+        // Opposite directions: a half turn about any perpendicular axis.
+        let (u, _) = crate::geometry::tangent_basis(db.as_slice());
+        UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::from(u)),
+            std::f64::consts::PI,
+        )
+    });
+    let pose = Isometry3::from_parts(Translation3::from(ca - r * cb), r);
+    degenerate_start(
+        &data.problem(Se3Update::Lecture),
+        &pose_to_params(&pose),
+        pose,
     )
 }
 

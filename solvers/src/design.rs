@@ -203,6 +203,23 @@ const RANK_TOLERANCE: f64 = 1e-14;
 /// Regularization of a singular Λ, relative to each coordinate's scale.
 const REGULARIZATION: f64 = 1e-10;
 
+/// Unit tangent directions (unscaled coordinates) that `information` (n × n, row-major)
+/// leaves undetermined: the unit-diagonal-scaled matrix's eigenvectors of eigenvalue below
+/// `10⁻¹⁴` of the largest (a scaled singular value below `10⁻⁷`).
+pub fn undetermined(information: &[f64], n: usize) -> Result<Vec<Vec<f64>>, Error> {
+    if information.len() != n * n {
+        return Err(Error::DimensionMismatch {
+            what: "information matrix (n × n)",
+            expected: n * n,
+            found: information.len(),
+        });
+    }
+    Ok(null_directions(
+        &DMatrix::from_row_slice(n, n, information),
+        &vec![1.0; n],
+    ))
+}
+
 /// Chooses `add` candidates greedily by `criterion` (never one twice). `information` is the
 /// current data's `Λ` (n × n, row-major), all zeros when there are none.
 pub fn plan(

@@ -804,37 +804,57 @@ fn start(
     // The fit refused the data: plan from a start that the damped solve leaves the undetermined
     // directions at, with σ̂ from its residuals.
     let why = why.unwrap_or("the data do not determine the unknowns");
-    match data {
+    let (problem, estimate, start) = match data {
         fit::Measurements::HandEye(d) if args.marker.is_none() => {
-            let e = plan::hand_eye_v2_degenerate_start(d).map_err(|e| map(e, why))?;
-            let norms = d.residual_norms(&e);
-            let dof = (3 * d.len()).saturating_sub(6).max(1);
-            let sigma2 = if args.known_sigma {
-                1.0
-            } else {
-                norms.iter().map(|r| r * r).sum::<f64>() / dof as f64
-            };
-            if sigma2.is_nan() || sigma2 <= 0.0 {
-                return Err(CliError::Failed(format!(
-                    "{why}; and the residuals are zero, so the noise level is unknown: give the \
-                     sigma column with --known-sigma"
-                )));
-            }
-            Ok(Planning {
-                problem: "hand-eye-v2",
-                rows: d.len(),
-                estimate: pose_estimate(&e),
-                sigma2,
-                sigma_dof: (!args.known_sigma).then_some(dof),
-                sigma_units,
-                median_sigma,
-                names,
-                fix,
-            })
+            let s = plan::hand_eye_v2_degenerate_start(d).map_err(|e| map(e, why))?;
+            ("hand-eye-v2", pose_estimate(&s.estimate), (s.sigma2, s.dof))
         }
-        _ => Err(CliError::Failed(format!(
-            "{why} (planning from data the fit refuses is built for hand-eye ver.2)"
-        ))),
+        fit::Measurements::Plane(d) => {
+            let s = plan::plane_degenerate_start(d).map_err(|e| map(e, why))?;
+            ("plane", Estimate::Plane(s.estimate), (s.sigma2, s.dof))
+        }
+        fit::Measurements::Registration(d) => {
+            let s = plan::registration_degenerate_start(d).map_err(|e| map(e, why))?;
+            let estimate = Estimate::Pose {
+                key: "a_T_b",
+                pose: s.estimate,
+                h_p: None,
+                h_p_estimated: false,
+            };
+            ("registration", estimate, (s.sigma2, s.dof))
+        }
+        _ => {
+            return Err(CliError::Failed(format!(
+                "{why} (planning from data the fit refuses is built for hand-eye ver.2, plane \
+                 and registration)"
+            )));
+        }
+    };
+    let (sigma2, dof) = if args.known_sigma {
+        (1.0, None)
+    } else {
+        (start.0, Some(start.1))
+    };
+    Ok(Planning {
+        problem,
+        rows: data_len(data),
+        estimate,
+        sigma2,
+        sigma_dof: dof,
+        sigma_units,
+        median_sigma,
+        names,
+        fix,
+    })
+}
+
+fn data_len(data: &fit::Measurements) -> usize {
+    match data {
+        fit::Measurements::Registration(d) => d.len(),
+        fit::Measurements::HandEye(d) => d.len(),
+        fit::Measurements::Plane(d) => d.len(),
+        fit::Measurements::Sphere(d) => d.len(),
+        fit::Measurements::Pivot(d) => d.len(),
     }
 }
 
