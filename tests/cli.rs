@@ -1433,7 +1433,7 @@ fn plan_camera_predicts_the_fits_standard_errors_and_needs_the_image_size() {
     if v["until"]["reached"] == true {
         assert!(fx(steps.last().unwrap()) <= 1.5);
     } else {
-        assert_eq!(steps.len(), 200);
+        assert_eq!(steps.len(), 100);
     }
     let out = nlls(&["plan", "camera", f, "--sample", "5"]);
     assert_eq!(out.status.code(), Some(2));

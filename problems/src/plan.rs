@@ -167,20 +167,7 @@ pub fn hand_eye_v2_degenerate_start(
 /// centroid, its normal perpendicular to the line (any such; the rotation about the line is
 /// what the data leave free).
 pub fn plane_degenerate_start(data: &Plane) -> Result<DegenerateStart<PlaneEstimate>, FitError> {
-    let n = data.len() as f64;
-    let c = data
-        .points()
-        .iter()
-        .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
-        / n;
-    let mut scatter = nalgebra::Matrix3::zeros();
-    for p in data.points() {
-        let d = Vector3::from(*p) - c;
-        scatter += d * d.transpose();
-    }
-    let eig = scatter.symmetric_eigen();
-    let i = eig.eigenvalues.imax();
-    let line = eig.eigenvectors.column(i).into_owned();
+    let (c, line) = centroid_and_line(data.points());
     let (u, _) = crate::geometry::tangent_basis(line.as_slice());
     let normal = Vector3::from(u);
     let e = PlaneEstimate {
@@ -191,6 +178,26 @@ pub fn plane_degenerate_start(data: &Plane) -> Result<DegenerateStart<PlaneEstim
         &data.problem(),
         &[normal.x, normal.y, normal.z, e.offset],
         e,
+    )
+}
+
+/// The centroid of `points` and the direction they spread most along (the scatter's largest
+/// eigenvector).
+fn centroid_and_line(points: &[[f64; 3]]) -> (Vector3<f64>, Vector3<f64>) {
+    let n = points.len() as f64;
+    let c = points
+        .iter()
+        .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
+        / n;
+    let mut scatter = nalgebra::Matrix3::zeros();
+    for p in points {
+        let d = Vector3::from(*p) - c;
+        scatter += d * d.transpose();
+    }
+    let eig = scatter.symmetric_eigen();
+    (
+        c,
+        eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned(),
     )
 }
 

@@ -26,14 +26,16 @@ use std::path::PathBuf;
 /// The options of `nlls plan`.
 #[derive(Debug, Clone, Args)]
 pub struct PlanArgs {
-    /// The problem module: registration, hand-eye, plane, sphere or pivot.
+    /// The problem module: registration, hand-eye, plane, sphere, pivot, camera or
+    /// hand-eye-poses (bal is not planned).
     #[arg(value_enum)]
     pub kind: Kind,
     /// The measurements so far (the format of `nlls fit`).
     pub file: PathBuf,
     /// Candidate measurements: the file's format without the measured columns (hand-eye,
-    /// pivot: tx,ty,tz,qw,qx,qy,qz; registration: bx,by,bz; plane, sphere: x,y,z), optionally
-    /// with a sigma column.
+    /// pivot, hand-eye-poses: the arm pose tx,ty,tz,qw,qx,qy,qz; camera: the board pose cTt
+    /// as tx,ty,tz,qw,qx,qy,qz; registration: bx,by,bz; plane, sphere: x,y,z), optionally
+    /// with a sigma column (not for camera and hand-eye-poses).
     #[arg(long, conflicts_with = "sample")]
     pub candidates: Option<PathBuf>,
     /// Draw N candidates from the range the data span, widened by --margin.
@@ -46,15 +48,17 @@ pub struct PlanArgs {
     /// --sample: the random seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// How many to choose [default: 5; with --until: the most to choose, default all].
+    /// How many to choose [default: 5; with --until: the most to choose, default 100].
     #[arg(long)]
     pub add: Option<usize>,
     /// A-optimal on these unknowns (comma-separated: c_T_arm.t, c_T_arm.r, h_p, a_T_b.t,
-    /// a_T_b.r, normal, offset, center, radius, arm_p) instead of D-optimal on all.
+    /// a_T_b.r, normal, offset, center, radius, arm_p; camera: fx, fy, cx, cy, k1 …;
+    /// hand-eye-poses: KEY.t, KEY.r of its two poses) instead of D-optimal on all.
     #[arg(long)]
     pub target: Option<String>,
     /// Add until the largest standard error of an unknown is at most a value, e.g.
-    /// c_T_arm.t=0.5mm or c_T_arm.r=0.05deg (lengths in m or mm, angles in deg).
+    /// c_T_arm.t=0.5mm or c_T_arm.r=0.05deg (lengths in m or mm, angles in deg, camera
+    /// focal lengths and principal point in px: fx=0.5px).
     #[arg(long)]
     pub until: Option<String>,
     /// hand-eye: the known marker offset h_p (ver.1), as for `nlls fit`.
@@ -329,6 +333,11 @@ fn fit_args(args: &PlanArgs) -> Result<fit::FitArgs, CliError> {
     parse_fit_args(words)
 }
 
+/// With --until and no --add, at most this many additions: each costs a pass over every
+/// candidate, and a target that 100 more measurements do not reach is better answered by
+/// another kind of measurement than by more of these.
+const UNTIL_DEFAULT_MAX: usize = 100;
+
 /// What the plan needs from a fit: the design at its estimate and how to print it.
 struct Prepared {
     problem: &'static str,
@@ -436,28 +445,11 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
             "camera planning needs --image-size WxH: which corners a candidate view shows".into(),
         )
     })?;
-    let bad = |e: DataError| CliError::BadInput(e.to_string());
-    let (poses, sampled) = match (&args.candidates, args.sample) {
-        (Some(path), _) => {
-            let (p, sigmas) = plan::read_pose_candidates(path).map_err(bad)?;
-            if sigmas.is_some() {
-                return Err(CliError::BadInput(format!(
-                    "{}: camera candidates are board poses cTt (tx,ty,tz,qw,qx,qy,qz), without sigma",
-                    path.display()
-                )));
-            }
-            (p, None)
-        }
-        (None, Some(n)) => {
-            if n == 0 {
-                return Err(CliError::BadInput("--sample must be at least 1".into()));
-            }
-            let p = plan::sample_poses(&outcome.fit.poses, n, args.margin, args.seed)
-                .map_err(|e| CliError::BadInput(e.to_string()))?;
-            (p.clone(), Some(Sampled::Poses(p)))
-        }
-        (None, None) => unreachable!("checked in run"),
-    };
+    let (poses, sampled) = unweighted_pose_candidates(
+        args,
+        &outcome.fit.poses,
+        "camera candidates are board poses cTt (tx,ty,tz,qw,qx,qy,qz)",
+    )?;
     let d = plan::camera(
         &outcome.data,
         &outcome.fit,
@@ -516,6 +508,35 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
     })
 }
 
+/// Candidate poses from `--candidates` (without a sigma column: `what` says what they are)
+/// or `--sample` around `around`.
+fn unweighted_pose_candidates(
+    args: &PlanArgs,
+    around: &[Isometry3<f64>],
+    what: &str,
+) -> Result<(Vec<Isometry3<f64>>, Option<Sampled>), CliError> {
+    match (&args.candidates, args.sample) {
+        (Some(path), _) => {
+            let (p, sigmas) =
+                plan::read_pose_candidates(path).map_err(|e| CliError::BadInput(e.to_string()))?;
+            if sigmas.is_some() {
+                return Err(CliError::BadInput(format!(
+                    "{}: {what}, without sigma",
+                    path.display()
+                )));
+            }
+            Ok((p, None))
+        }
+        (None, Some(0)) => Err(CliError::BadInput("--sample must be at least 1".into())),
+        (None, Some(n)) => {
+            let p = plan::sample_poses(around, n, args.margin, args.seed)
+                .map_err(|e| CliError::BadInput(e.to_string()))?;
+            Ok((p.clone(), Some(Sampled::Poses(p))))
+        }
+        (None, None) => unreachable!("checked in run"),
+    }
+}
+
 fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
     let Some(setup) = args.setup else {
         return Err(CliError::BadInput(
@@ -544,29 +565,11 @@ fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
     let data =
         HandEyePoses::from_csv(&args.file, setup).map_err(|e| CliError::BadInput(e.to_string()))?;
     let outcome = super::hand_eye_poses::fit(&fit_args, &data, None, 0.0)?;
-    let bad = |e: DataError| CliError::BadInput(e.to_string());
-    let (poses, sampled) = match (&args.candidates, args.sample) {
-        (Some(path), _) => {
-            let (p, sigmas) = plan::read_pose_candidates(path).map_err(bad)?;
-            if sigmas.is_some() {
-                return Err(CliError::BadInput(format!(
-                    "{}: hand-eye-poses candidates are arm poses (tx,ty,tz,qw,qx,qy,qz) measured \
-                     with the fit's noise, without sigma",
-                    path.display()
-                )));
-            }
-            (p, None)
-        }
-        (None, Some(n)) => {
-            if n == 0 {
-                return Err(CliError::BadInput("--sample must be at least 1".into()));
-            }
-            let p = plan::sample_poses(&data.poses().0, n, args.margin, args.seed)
-                .map_err(|e| CliError::BadInput(e.to_string()))?;
-            (p.clone(), Some(Sampled::Poses(p)))
-        }
-        (None, None) => unreachable!("checked in run"),
-    };
+    let (poses, sampled) = unweighted_pose_candidates(
+        args,
+        &data.poses().0,
+        "hand-eye-poses candidates are arm poses (tx,ty,tz,qw,qx,qy,qz) measured with the fit's noise",
+    )?;
     let design = plan::hand_eye_poses(&data, &outcome.fit, &poses)
         .map_err(|e| CliError::Failed(e.to_string()))?;
     let keys = setup.keys();
@@ -670,7 +673,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         .transpose()?;
     let max_add = match (&until, args.add) {
         (_, Some(k)) => k,
-        (Some(_), None) => d.candidates.len(),
+        (Some(_), None) => UNTIL_DEFAULT_MAX.min(d.candidates.len()),
         (None, None) => 5.min(d.candidates.len()),
     };
     if max_add > d.candidates.len() {
@@ -1173,7 +1176,8 @@ impl PlanOutcome {
                     format!("reached after {} additions", self.plan.chosen.len())
                 } else {
                     format!(
-                        "not reached with {} additions from these candidates",
+                        "not reached with {} additions from these candidates (--add raises \
+                         the limit)",
                         self.plan.chosen.len()
                     )
                 }
