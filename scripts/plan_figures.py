@@ -17,7 +17,9 @@ the time of `nlls plan` with 10⁴ candidates (median of 5, including reading an
 `--update FILE` writes the table between the `<!-- generated:plan -->` markers.
 
 Targets (issue 17): the planned 5 no worse than the random 10 on both MSEs; predicted standard
-errors within 20 % of the realized spread; 10⁴ candidates planned in under a second.
+errors within 20 % of the realized spread; 10⁴ candidates planned in under a second. The same
+for camera calibration (`--kind camera --views 10` plus 5 planned of 500 board poses against
+plus 10 random, on fx, fy and cx, cy; `--camera-seeds`, `--camera-draws`).
 """
 import argparse
 import datetime
@@ -75,6 +77,83 @@ def fit_errors(nlls, poses, truth, rng):
     return (np.array(est["c_T_arm"]["t"]) - c_t, np.array(est["h_p"]) - h_p)
 
 
+def project(k, pose, points):
+    """OpenCV's model: pixels of target `points` (n × 3) seen by intrinsics `k` at pose cTt."""
+    c = points @ rot(np.array(pose["q_wxyz"])).T + np.array(pose["t"])
+    x, y = c[:, 0] / c[:, 2], c[:, 1] / c[:, 2]
+    r2 = x * x + y * y
+    radial = 1 + r2 * (k["k1"] + r2 * (k["k2"] + r2 * k["k3"]))
+    xd = x * radial + 2 * k["p1"] * x * y + k["p2"] * (r2 + 2 * x * x)
+    yd = y * radial + k["p1"] * (r2 + 2 * y * y) + 2 * k["p2"] * x * y
+    return np.column_stack([k["fx"] * xd + k["cx"], k["fy"] * yd + k["cy"]]), c[:, 2] > 0
+
+
+def calibrate_errors(nlls, poses, board, truth, noise, rng):
+    """Views of the board at `poses` with fresh pixel noise, calibrated; (Δf, Δc) squared."""
+    k = truth["camera"]
+    w, h = truth["image_size"]
+    lines = ["view,x,y,z,u,v"]
+    for v, pose in enumerate(poses):
+        uv, front = project(k, pose, board)
+        inside = front & (uv[:, 0] >= 0) & (uv[:, 0] <= w - 1) & (uv[:, 1] >= 0) & (uv[:, 1] <= h - 1)
+        uv = uv + rng.normal(0.0, noise, uv.shape)
+        for p, q in zip(board[inside], uv[inside]):
+            lines.append(f"{v}," + ",".join(repr(float(x)) for x in list(p) + list(q)))
+    out = run_json([nlls, "fit", "camera", "-", "--image-size", f"{w}x{h}", "--json"], "\n".join(lines) + "\n")
+    e = out["estimate"]["camera"]
+    return np.array([(e[n] - k[n]) ** 2 for n in ("fx", "fy", "cx", "cy")])
+
+
+def camera_rows(args):
+    """10 views + 5 planned board poses of 500 candidates against + 10 random, per seed."""
+    rows = ["| seed | MSE f planned 5 (px²) | random 10 | MSE c planned 5 (px²) | random 10 "
+            "| realized / predicted σ (fx fy cx cy) at the true noise |", "|" + "---|" * 6]
+    wins, worst = [0, 0], [1.0, 1.0]
+    seeds = [int(x) for x in args.camera_seeds.split(",")]
+    for s in seeds:
+        data = os.path.join(args.data, f"camera_9x6_v10_s{s}.csv")
+        if not os.path.exists(data):
+            make(["--kind", "camera", "--views", "10", "--seed", str(s)], args.data)
+        pool = os.path.join(args.data, f"camera_9x6_v500_s{1000 + s}.csv")
+        if not os.path.exists(pool):
+            make(["--kind", "camera", "--views", "500", "--seed", str(1000 + s)], args.data)
+        truth = json.load(open(data.replace(".csv", ".truth.json")))
+        cands = json.load(open(pool.replace(".csv", ".truth.json")))["c_T_t"]
+        cand = os.path.join(args.data, f"camera_candidates_s{s}.csv")
+        with open(cand, "w") as f:
+            f.write("tx,ty,tz,qw,qx,qy,qz\n")
+            for p in cands:
+                f.write(",".join(repr(v) for v in p["t"] + p["q_wxyz"]) + "\n")
+        w, h = truth["image_size"]
+        plan = run_json([args.nlls, "plan", "camera", data, "--image-size", f"{w}x{h}", "--candidates",
+                         cand, "--add", "5", "--json"])
+        rows_data = np.loadtxt(data, delimiter=",", skiprows=1, ndmin=2)
+        board = rows_data[rows_data[:, 0] == rows_data[0, 0]][:, 1:4]
+        noise = truth["noise_sigma"]
+        rng = np.random.default_rng(s)
+        planned = truth["c_T_t"] + [cands[c] for c in plan["chosen"]]
+        sq_p, sq_r = np.zeros(4), np.zeros(4)
+        for _ in range(args.camera_draws):
+            sq_p += calibrate_errors(args.nlls, planned, board, truth, noise, rng)
+            pick = rng.choice(len(cands), 10, replace=False)
+            sq_r += calibrate_errors(args.nlls, truth["c_T_t"] + [cands[c] for c in pick], board, truth,
+                                     noise, rng)
+        mse_p, mse_r = sq_p / args.camera_draws, sq_r / args.camera_draws
+        pred = np.array([plan["predicted_std_errors"][4]["camera"][n] for n in ("fx", "fy", "cx", "cy")])
+        ratio = np.sqrt(mse_p) / (pred * noise / plan["sigma"])
+        worst = [min(worst[0], ratio.min()), max(worst[1], ratio.max())]
+        m = [mse_p[:2].sum(), mse_r[:2].sum(), mse_p[2:].sum(), mse_r[2:].sum()]
+        wins[0] += m[0] <= m[1]
+        wins[1] += m[2] <= m[3]
+        rows.append(f"| {s} | {m[0]:.2f} | {m[1]:.2f} | {m[2]:.2f} | {m[3]:.2f} | "
+                    + " ".join(f"{r:.2f}" for r in ratio) + " |")
+        print(rows[-1], file=sys.stderr)
+    summary = (f"Camera (`make_datasets.py --kind camera --views 10`, {args.camera_draws} draws, D-optimal): "
+               f"planned ≤ random on the focal lengths in {wins[0]} of {len(seeds)} seeds, on the principal "
+               f"point in {wins[1]}; realized / predicted σ at the true noise {worst[0]:.2f} to {worst[1]:.2f}.")
+    return summary, rows
+
+
 def predicted(step):
     return np.array(step["translation_m"] + step["h_p_m"])
 
@@ -84,6 +163,8 @@ def main():
     ap.add_argument("--seeds", default="1,2,3,4,5,6,7,8,9,10")
     ap.add_argument("--draws", type=int, default=200)
     ap.add_argument("--target", help="the A-optimal run's unknowns [default: c_T_arm.t,h_p]")
+    ap.add_argument("--camera-seeds", default="1,2,3,4,5")
+    ap.add_argument("--camera-draws", type=int, default=100)
     ap.add_argument("--data", default="/tmp/nlls-plan")
     ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
     ap.add_argument("--update", help="write the table into this file's generated:plan section")
@@ -150,6 +231,7 @@ def main():
         f"{'A-optimal on ' + c if c else 'D-optimal'}: planned ≤ random on translation in "
         f"{wins[c][0]} of {k} seeds, on h_p in {wins[c][1]}, mean MSE ratio "
         f"{sums[c][0] / sums[c][1]:.2f} and {sums[c][2] / sums[c][3]:.2f}" for c in criteria)
+    camera_summary, camera_table = camera_rows(args)
     # Planning 10⁴ candidates.
     big = os.path.join(args.data, "hand_eye_n10000_s2000.csv")
     if not os.path.exists(big):
@@ -170,7 +252,8 @@ def main():
             f"8 poses + 5 planned of 500 candidates against + 10 random). {summary}. Realized / predicted σ "
             f"at the true σ: {worst_ratio[0]:.2f} to {worst_ratio[1]:.2f} (target 0.8 to 1.2). "
             f"`nlls plan` with 10⁴ candidates (reading, fit and plan): median "
-            f"{1e3 * statistics.median(times):.0f} ms of 5 (target < 1 s).\n\n" + "\n".join(rows) + "\n")
+            f"{1e3 * statistics.median(times):.0f} ms of 5 (target < 1 s).\n\n" + "\n".join(rows) + "\n\n"
+            + camera_summary + "\n\n" + "\n".join(camera_table) + "\n")
     print(text)
     if args.update:
         doc = open(args.update).read()
