@@ -1,7 +1,7 @@
 //! Planning the next measurements, checked by Monte Carlo: the planned poses give the precision
 //! of twice as many random ones, and the predicted standard errors are the realized spread.
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3};
 use nlls::LevenbergMarquardt;
 use nlls::problems::hand_eye::{HandEye, HandEyeEstimate};
 use nlls::problems::plan;
@@ -153,7 +153,6 @@ fn one_hand_orientation_is_named_and_fixed_by_the_first_planned_pose() {
     // about one axis leaves h_p along it free.
     assert_eq!(p.chosen[0], candidates.len() - 1);
     assert!(p.determined_after.is_none());
-    let _ = Vector3::<f64>::zeros();
 }
 
 /// A calibration set of `poses` seen by `truth` (a 9 × 6 board, 25 mm squares), corners outside
