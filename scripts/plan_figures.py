@@ -44,6 +44,14 @@ def make(kind_args, out):
                    + ["--out", out], check=True, capture_output=True)
 
 
+def ensure(args, name, make_args):
+    """The path of generated file `name` in the data folder, made by make_datasets.py if missing."""
+    path = os.path.join(args.data, name)
+    if not os.path.exists(path):
+        make(make_args, args.data)
+    return path
+
+
 def rot(q):
     w, x, y, z = q / np.linalg.norm(q)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -111,12 +119,9 @@ def camera_rows(args):
     wins, worst = [0, 0], [1.0, 1.0]
     seeds = [int(x) for x in args.camera_seeds.split(",")]
     for s in seeds:
-        data = os.path.join(args.data, f"camera_9x6_v10_s{s}.csv")
-        if not os.path.exists(data):
-            make(["--kind", "camera", "--views", "10", "--seed", str(s)], args.data)
-        pool = os.path.join(args.data, f"camera_9x6_v500_s{1000 + s}.csv")
-        if not os.path.exists(pool):
-            make(["--kind", "camera", "--views", "500", "--seed", str(1000 + s)], args.data)
+        data = ensure(args, f"camera_9x6_v10_s{s}.csv", ["--kind", "camera", "--views", "10", "--seed", str(s)])
+        pool = ensure(args, f"camera_9x6_v500_s{1000 + s}.csv",
+                      ["--kind", "camera", "--views", "500", "--seed", str(1000 + s)])
         truth = json.load(open(data.replace(".csv", ".truth.json")))
         cands = json.load(open(pool.replace(".csv", ".truth.json")))["c_T_t"]
         cand = os.path.join(args.data, f"camera_candidates_s{s}.csv")
@@ -179,12 +184,9 @@ def main():
     worst_ratio = [1.0, 1.0]
     seeds = [int(x) for x in args.seeds.split(",")]
     for s in seeds:
-        data = os.path.join(args.data, f"hand_eye_n8_s{s}.csv")
-        if not os.path.exists(data):
-            make(["--kind", "hand-eye", "--n", "8", "--seed", str(s)], args.data)
-        pool = os.path.join(args.data, f"hand_eye_n500_s{1000 + s}.csv")
-        if not os.path.exists(pool):
-            make(["--kind", "hand-eye", "--n", "500", "--seed", str(1000 + s)], args.data)
+        data = ensure(args, f"hand_eye_n8_s{s}.csv", ["--kind", "hand-eye", "--n", "8", "--seed", str(s)])
+        pool = ensure(args, f"hand_eye_n500_s{1000 + s}.csv",
+                      ["--kind", "hand-eye", "--n", "500", "--seed", str(1000 + s)])
         cand_poses = read_poses(pool)
         cand = os.path.join(args.data, f"candidates_s{s}.csv")
         np.savetxt(cand, cand_poses, delimiter=",", header="tx,ty,tz,qw,qx,qy,qz", comments="")
@@ -233,9 +235,7 @@ def main():
         f"{sums[c][0] / sums[c][1]:.2f} and {sums[c][2] / sums[c][3]:.2f}" for c in criteria)
     camera_summary, camera_table = camera_rows(args)
     # Planning 10⁴ candidates.
-    big = os.path.join(args.data, "hand_eye_n10000_s2000.csv")
-    if not os.path.exists(big):
-        make(["--kind", "hand-eye", "--n", "10000", "--seed", "2000"], args.data)
+    big = ensure(args, "hand_eye_n10000_s2000.csv", ["--kind", "hand-eye", "--n", "10000", "--seed", "2000"])
     big_cand = os.path.join(args.data, "candidates_10k.csv")
     np.savetxt(big_cand, read_poses(big), delimiter=",", header="tx,ty,tz,qw,qx,qy,qz", comments="")
     data = os.path.join(args.data, "hand_eye_n8_s1.csv")

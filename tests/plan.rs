@@ -50,6 +50,24 @@ fn monte_carlo(
     (t2 / d, h2 / d, per.map(|v| (v / d).sqrt()))
 }
 
+/// `poses` and `k` distinct candidates drawn at random.
+fn with_random(
+    poses: &[Isometry3<f64>],
+    candidates: &[Isometry3<f64>],
+    k: usize,
+    g: &mut Rng,
+) -> Vec<Isometry3<f64>> {
+    let mut all = poses.to_vec();
+    let mut taken = vec![false; candidates.len()];
+    while all.len() < poses.len() + k {
+        let c = (g.next_f64() * candidates.len() as f64) as usize;
+        if !std::mem::replace(&mut taken[c], true) {
+            all.push(candidates[c]);
+        }
+    }
+    all
+}
+
 /// Predicted σ of the camera translation (in the arm base frame, as `std_errors`) and of h_p
 /// from `Λ⁻¹` and the true σ.
 fn predicted(inv: &[f64], truth: &HandEyeEstimate) -> [f64; 6] {
@@ -86,15 +104,7 @@ fn planned_against_random(seed: u64, criterion: &Criterion) -> ([f64; 4], [f64; 
     let (pt, ph, realized) = monte_carlo(&truth, draws, seed + 2000, |_| planned.clone());
     // A new random 10 for every draw: the expectation over the choice as well as the noise.
     let (rt, rh, _) = monte_carlo(&truth, draws, seed + 3000, |g| {
-        let mut all = poses.clone();
-        let mut taken = vec![false; candidates.len()];
-        while all.len() < poses.len() + 10 {
-            let c = (g.next_f64() * candidates.len() as f64) as usize;
-            if !std::mem::replace(&mut taken[c], true) {
-                all.push(candidates[c]);
-            }
-        }
-        all
+        with_random(&poses, &candidates, 10, g)
     });
     // The prediction: at the estimate from the first 8, with the true σ.
     let pred = predicted(p.after[4].as_ref().unwrap(), &truth);
@@ -231,14 +241,7 @@ fn five_planned_board_poses_beat_ten_random_ones() {
             for (s, e) in sq_planned.iter_mut().zip(errors(&planned, &mut g)) {
                 *s += e * e;
             }
-            let mut random = truth_poses.clone();
-            let mut taken = vec![false; candidates.len()];
-            while random.len() < truth_poses.len() + 10 {
-                let c = (g.next_f64() * candidates.len() as f64) as usize;
-                if !std::mem::replace(&mut taken[c], true) {
-                    random.push(candidates[c]);
-                }
-            }
+            let random = with_random(truth_poses, &candidates, 10, &mut g);
             for (s, e) in sq_random.iter_mut().zip(errors(&random, &mut g)) {
                 *s += e * e;
             }

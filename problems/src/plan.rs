@@ -36,6 +36,7 @@ use crate::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
 use crate::hand_eye::{read_arm_pose, stored_to_pose};
 use crate::hand_eye_poses::{HandEyePoses, PosesFit};
 use crate::io::{DataError, for_each_part_with_optional};
+use crate::observability::{centroid_scatter, scatter_rank};
 use crate::pivot::{Pivot, PivotEstimate};
 use crate::plane::{Plane, PlaneEstimate};
 use crate::registration::Registration;
@@ -184,21 +185,9 @@ pub fn plane_degenerate_start(data: &Plane) -> Result<DegenerateStart<PlaneEstim
 /// The centroid of `points` and the direction they spread most along (the scatter's largest
 /// eigenvector).
 fn centroid_and_line(points: &[[f64; 3]]) -> (Vector3<f64>, Vector3<f64>) {
-    let n = points.len() as f64;
-    let c = points
-        .iter()
-        .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
-        / n;
-    let mut scatter = nalgebra::Matrix3::zeros();
-    for p in points {
-        let d = Vector3::from(*p) - c;
-        scatter += d * d.transpose();
-    }
-    let eig = scatter.symmetric_eigen();
-    (
-        c,
-        eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned(),
-    )
+    let (c, scatter, size) = centroid_scatter(points);
+    let (_, _, v) = scatter_rank(&scatter, size, points.len());
+    (c, v[2])
 }
 
 /// A registration of points on one line, which the fit refuses: the centroids matched and the
@@ -207,25 +196,8 @@ fn centroid_and_line(points: &[[f64; 3]]) -> (Vector3<f64>, Vector3<f64>) {
 pub fn registration_degenerate_start(
     data: &Registration,
 ) -> Result<DegenerateStart<Isometry3<f64>>, FitError> {
-    let line = |pts: &[[f64; 3]]| {
-        let n = pts.len() as f64;
-        let c = pts
-            .iter()
-            .fold(Vector3::zeros(), |s, p| s + Vector3::from(*p))
-            / n;
-        let mut scatter = nalgebra::Matrix3::zeros();
-        for p in pts {
-            let d = Vector3::from(*p) - c;
-            scatter += d * d.transpose();
-        }
-        let eig = scatter.symmetric_eigen();
-        (
-            c,
-            eig.eigenvectors.column(eig.eigenvalues.imax()).into_owned(),
-        )
-    };
-    let (ca, mut da) = line(data.a());
-    let (cb, db) = line(data.b());
+    let (ca, mut da) = centroid_and_line(data.a());
+    let (cb, db) = centroid_and_line(data.b());
     // Orient a's direction as b's maps: the first and last points' order along the line.
     let (a0, a1) = (
         Vector3::from(data.a()[0]),
