@@ -78,7 +78,8 @@ def compare(repeat, damping):
             warnings.simplefilter("ignore")
             f, calls = counted(fun)
             try:
-                ours, t_ours = timed(lambda: nlls.least_squares(f, start, damping=damping), repeat)
+                kw = {} if damping is None else {"damping": damping}
+                ours, t_ours = timed(lambda: nlls.least_squares(f, start, **kw), repeat)
                 f_ours, nfev_ours = 2 * ours.cost, calls[0] // repeat
             except Exception as e:  # a failed solve is a row of the table
                 f_ours, nfev_ours, t_ours = float("nan"), 0, float("nan")
@@ -142,8 +143,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--write", action="store_true", help="write the table into BENCHMARKS.md")
-    ap.add_argument("--damping", default="running-max", choices=["running-max", "jacobian"],
-                    help="nlls' LM damping scaling (MINPACK's, the default, or Ceres')")
+    ap.add_argument("--damping", default=None, choices=["auto", "running-max", "jacobian"],
+                    help="nlls' LM damping scaling (default: least_squares' own default)")
     args = ap.parse_args()
     body = table(compare(args.repeat, args.damping), args.repeat)
     print(body)

@@ -24,10 +24,11 @@ pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
     AnySolver, AutoDiff, BlockCovariance, BlockProblem, BuildError, Control, Cost, Damping, Error,
-    Euclidean, EvalError, GaussNewton, JacobianSource, LevenbergMarquardt, LinearSolver, Loss,
-    Manifold, Method, Numeric, Observer, Options, ParameterBlockId, PlusJacobians, Problem, Repeat,
-    Report, Residual, ResidualBlockEvaluator, ResidualBlockId, Scalar, Solution, Solver, Subset,
-    Termination, Weight, check_block_jacobians, check_jacobians,
+    Euclidean, EvalError, GaussNewton, IterationRecord, JacobianSource, LevenbergMarquardt,
+    LinearSolver, Loss, Manifold, Method, Numeric, Observer, Options, ParameterBlockId,
+    PlusJacobians, Problem, Repeat, Report, Residual, ResidualBlockEvaluator, ResidualBlockId,
+    Scalar, Solution, Solver, SolverEvent, Subset, Termination, Weight, check_block_jacobians,
+    check_jacobians,
 };
 pub use nlls_solvers::{
     DISAGREEMENT_TOLERANCE, JacobianComparison, SourceComparison, Unknown, compare_block_jacobians,

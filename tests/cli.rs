@@ -158,8 +158,11 @@ fn every_module_and_option_runs() {
         "huber:0.01",
         "--jacobian",
         "numeric",
+        "--damping",
+        "running-max",
     ]));
     assert_eq!(v["problem"], "registration");
+    assert_eq!(v["solver_events"], serde_json::json!([]));
     assert!(v["estimate"]["a_T_b"]["t"].is_array());
     let pl = synth::plane(4, Spec::new(100).with_outliers(0.1));
     let mut text = String::from("x,y,z\n");
@@ -253,6 +256,17 @@ fn bad_files_get_one_line_errors_and_exit_2() {
     }
     let out = nlls(&["fit", "plane", dir.join("missing.csv").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
+    let good = dir.join("good.csv");
+    std::fs::write(&good, "x,y,z\n0,0,0\n1,0,0\n0,1,0\n1,1,0.001\n").unwrap();
+    let out = nlls(&[
+        "fit",
+        "plane",
+        good.to_str().unwrap(),
+        "--damping",
+        "minpack",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("running-max"));
     let q = dir.join("q.csv");
     std::fs::write(
         &q,

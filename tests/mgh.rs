@@ -8,7 +8,10 @@
 // The residuals are written with the papers' indices.
 #![allow(clippy::needless_range_loop)]
 
-use nlls::{Damping, Euclidean, EvalError, LevenbergMarquardt, Options, Problem, Scalar, Solver};
+use nlls::{
+    Damping, Euclidean, EvalError, LevenbergMarquardt, Options, Problem, Scalar, Solver,
+    SolverEvent,
+};
 
 /// One problem of the set.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -545,6 +548,25 @@ impl Problem for Mgh {
     }
 }
 
+/// A short tag for the log: `switched@40`, `restarted@14(f=9.77e3)`, `kept@57(f=1.17e3)`.
+fn event_tag(e: &SolverEvent) -> String {
+    match *e {
+        SolverEvent::DampingSwitched { iteration, .. } => format!("switched@{iteration}"),
+        SolverEvent::Restarted { iteration, cost } => {
+            format!("restarted@{iteration}(f={:.6e})", 2.0 * cost)
+        }
+        SolverEvent::RestartEnded {
+            iteration,
+            cost,
+            kept,
+        } => format!(
+            "{}@{iteration}(f={:.6e})",
+            if kept { "kept" } else { "discarded" },
+            2.0 * cost
+        ),
+    }
+}
+
 /// Whether `f` is one of the minima: within 1e-5 relative (and 1e-10 absolute for the
 /// zero-residual problems, where the last digits are rounding).
 fn at_a_minimum(f: f64, minima: &[f64]) -> bool {
@@ -552,6 +574,7 @@ fn at_a_minimum(f: f64, minima: &[f64]) -> bool {
 }
 
 /// Runs every case from x0 and 10·x0 with `damping`; returns (cases at a minimum, total, log).
+/// Asserts that the damping never falls below its floor.
 fn run(damping: Damping) -> (usize, usize, Vec<String>) {
     let options = Options {
         max_iterations: 10_000,
@@ -572,22 +595,31 @@ fn run(damping: Damping) -> (usize, usize, Vec<String>) {
         for scale in [1.0, 10.0] {
             let x0: Vec<f64> = c.x0.iter().map(|v| v * scale).collect();
             total += 1;
-            let (f, iterations) = match lm.solve(&problem, &x0) {
+            let (f, iterations, events) = match lm.solve(&problem, &x0) {
                 Ok(s) => {
                     // One iteration budget for the whole solve, retries included.
                     assert!(s.report.num_iterations() <= options.max_iterations);
-                    (2.0 * s.report.final_cost, s.report.num_iterations())
+                    // The damping has a floor.
+                    let mut damping = s.report.iterations.iter().map(|r| r.damping);
+                    assert!(damping.all(|mu| mu >= LevenbergMarquardt::MIN_DAMPING));
+                    let events: Vec<String> = s.report.events.iter().map(event_tag).collect();
+                    (
+                        2.0 * s.report.final_cost,
+                        s.report.num_iterations(),
+                        events.join(" "),
+                    )
                 }
-                Err(_) => (f64::NAN, 0),
+                Err(_) => (f64::NAN, 0, String::new()),
             };
             let hit = at_a_minimum(f, c.minima);
             ok += usize::from(hit);
             log.push(format!(
-                "{:<22} n={:<2} m={:<2} x0·{scale:<3} {damping:?}: f = {f:.6e} in {iterations:>5} iterations{}",
+                "{:<22} n={:<2} m={:<2} x0·{scale:<3} {damping:?}: f = {f:.6e} in {iterations:>5} iterations{}{}",
                 format!("{:?}", c.fun),
                 c.n,
                 c.m,
-                if hit { "" } else { "  (not a known minimum)" }
+                if hit { "" } else { "  (not a known minimum)" },
+                if events.is_empty() { String::new() } else { format!("  [{events}]") }
             ));
         }
     }
@@ -599,14 +631,16 @@ fn run(damping: Damping) -> (usize, usize, Vec<String>) {
 /// Jennrich–Sampson, Meyer, Box 3-D and Kowalik–Osborne from 10·x0.
 const MINPACK_CASES: usize = 64;
 
-/// With MINPACK's scaling (the running maximum of the column norms) nlls reaches at least
-/// as many known minima as MINPACK. The default (Ceres' scaling, which reaches LRE 6 on all
-/// 54 NIST cases where the running maximum reaches 52) stalls on Penalty I and II as Ceres
-/// does: it is held to its measured count, so that a regression shows.
+/// The default scaling (`Damping::Auto`: Ceres' until progress is slow, then MINPACK's) and
+/// MINPACK's own (the running maximum of the column norms) reach at least as many known minima
+/// as MINPACK. Ceres' scaling alone (which reaches LRE 6 on all 54 NIST cases where the running
+/// maximum reaches 52) stalls on Penalty I and II as Ceres does: it is held to its measured
+/// count, so that a regression shows; so is the default.
 #[test]
 fn levenberg_marquardt_reaches_the_known_minima() {
+    assert_eq!(Options::default().damping, Damping::Auto);
     let mut counts = Vec::new();
-    for damping in [Damping::Jacobian, Damping::RunningMax] {
+    for damping in [Damping::Jacobian, Damping::RunningMax, Damping::Auto] {
         let (ok, total, log) = run(damping);
         for line in &log {
             println!("{line}");
@@ -615,5 +649,70 @@ fn levenberg_marquardt_reaches_the_known_minima() {
         counts.push((damping, ok, total));
     }
     assert!(counts[1].1 >= MINPACK_CASES, "{counts:?}");
+    assert!(counts[2].1 >= 67, "{counts:?}");
     assert!(counts[0].1 >= 60, "{counts:?}");
+}
+
+/// Collects what the solver tells an observer.
+#[derive(Default)]
+struct Events(Vec<SolverEvent>);
+
+impl nlls::Observer for Events {
+    fn observe(&mut self, _: &nlls::IterationRecord, _: &[f64]) -> nlls::Control {
+        nlls::Control::Continue
+    }
+    fn event(&mut self, event: &SolverEvent) {
+        self.0.push(*event);
+    }
+}
+
+/// Penalty I (n = 4) from x0: Ceres' scaling creeps for the whole budget; the default switches
+/// to the running maximum once, says so in the report, its log and to the observer, and
+/// reaches the minimum.
+#[test]
+fn the_damping_switch_is_recorded_where_it_happens() {
+    let c = cases()
+        .into_iter()
+        .find(|c| c.fun == Fun::PenaltyI && c.n == 4)
+        .unwrap();
+    let problem = Mgh {
+        fun: c.fun,
+        m: c.m,
+        space: Euclidean::new(c.n),
+    };
+    let options = |damping| Options {
+        max_iterations: 2_000,
+        damping,
+        ..Options::default()
+    };
+    let ceres = LevenbergMarquardt::new(options(Damping::Jacobian))
+        .solve(&problem, &c.x0)
+        .unwrap();
+    assert!(ceres.report.events.is_empty());
+    assert!(!at_a_minimum(2.0 * ceres.report.final_cost, c.minima));
+
+    let mut seen = Events::default();
+    let auto = LevenbergMarquardt::new(options(Damping::Auto))
+        .solve_with_observer(&problem, &c.x0, &mut seen)
+        .unwrap();
+    assert!(at_a_minimum(2.0 * auto.report.final_cost, c.minima));
+    let [SolverEvent::DampingSwitched { iteration, cost }] = auto.report.events[..] else {
+        panic!("one switch expected: {:?}", auto.report.events);
+    };
+    assert_eq!(seen.0, auto.report.events);
+    // The switch happened after an accepted step of slow progress, at that step's cost.
+    let at = &auto.report.iterations[iteration - 1];
+    assert!(at.accepted && at.cost == cost && at.damping > 1.0);
+    let log = auto.report.to_string();
+    let line = log
+        .lines()
+        .position(|l| l.contains("running maximum"))
+        .expect("the switch is in the log");
+    assert!(
+        log.lines()
+            .nth(line - 1)
+            .unwrap()
+            .trim_start()
+            .starts_with(&iteration.to_string())
+    );
 }

@@ -158,3 +158,35 @@ fn certified_standard_deviations_to_three_digits() {
         }
     }
 }
+
+/// The restart with geodesic acceleration runs on BoxBOD from start 1 alone, is recorded in its
+/// report, and is what solves it: without it that case fails and the other 53 are unchanged.
+#[test]
+fn the_plateau_restart_runs_where_it_helps_and_is_recorded() {
+    let Some(sets) = datasets() else { return };
+    let with = nist::solve_all(&sets, Method::LevenbergMarquardt, &nist::suite_options());
+    let without_options = nlls::Options {
+        geodesic_acceleration: false,
+        ..nist::suite_options()
+    };
+    let without = nist::solve_all(&sets, Method::LevenbergMarquardt, &without_options);
+    for (a, b) in with.iter().zip(&without) {
+        let boxbod_1 = a.problem == "BoxBOD" && a.start == 1;
+        if boxbod_1 {
+            assert_eq!(a.events.len(), 2, "{:?}", a.events);
+            assert!(a.events[0].contains("restarting from the start"));
+            assert!(a.events[1].contains("keeping it"));
+            assert!(a.lre >= 6.0 && b.lre < 1.0, "{} vs {}", a.lre, b.lre);
+        } else {
+            assert!(
+                a.events.is_empty(),
+                "{}/{}: {:?}",
+                a.problem,
+                a.start,
+                a.events
+            );
+            assert_eq!(a.params, b.params, "{}/{}", a.problem, a.start);
+        }
+        assert!(b.events.is_empty());
+    }
+}

@@ -816,3 +816,46 @@ fn free_directions_are_named_by_the_pairs_that_trade() {
         }
     }
 }
+
+/// r = x²: Gauss-Newton halves x on every step and every step is a good one (gain ratio
+/// 15/16), so Nielsen's rule divides μ by 3 each time; it stops at its floor.
+struct Square(Euclidean);
+
+impl Problem for Square {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.0
+    }
+    fn num_blocks(&self) -> usize {
+        1
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, x: &[D], _: usize, r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = x[0] * x[0];
+        Ok(())
+    }
+}
+
+#[test]
+fn the_damping_has_a_floor() {
+    let options = Options {
+        max_iterations: 200,
+        function_tolerance: 0.0,
+        gradient_tolerance: 0.0,
+        parameter_tolerance: 0.0,
+        ..Options::default()
+    };
+    let s = LevenbergMarquardt::new(options)
+        .solve(&Square(Euclidean::new(1)), &[1.0])
+        .unwrap();
+    let damping: Vec<f64> = s.report.iterations.iter().map(|r| r.damping).collect();
+    // 1e-4 / 3^k passes 1e-30 after 55 steps: without the floor it would go on to 1e-99.
+    assert!(damping.len() > 100, "{:?}", s.report.termination);
+    assert_eq!(
+        damping.iter().copied().fold(f64::INFINITY, f64::min),
+        LevenbergMarquardt::MIN_DAMPING
+    );
+    assert!(s.params[0].abs() < 1e-12, "{}", s.params[0]);
+}

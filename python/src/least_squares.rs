@@ -271,15 +271,11 @@ pub fn least_squares<'py>(
             )));
         }
     };
-    let damping = match damping {
-        "running-max" => Damping::RunningMax,
-        "jacobian" => Damping::Jacobian,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "damping must be \"running-max\" (MINPACK's) or \"jacobian\" (Ceres'), got {other:?}"
-            )));
-        }
-    };
+    let damping = Damping::from_name(damping).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "damping must be \"auto\", \"running-max\" (MINPACK's) or \"jacobian\" (Ceres'), got {damping:?}"
+        ))
+    })?;
     let loss = nlls::cli::fit::parse_loss(loss).map_err(PyValueError::new_err)?;
     // SciPy's default budget for "lm": 100 n evaluations with `jac`, 100 n (n + 1) without
     // (the differences count).

@@ -5,6 +5,14 @@ use crate::LinearSolver;
 use crate::linear::LinearModel;
 use faer::{Mat, Side};
 
+/// The numerical rank counts the scaled singular values above this fraction of the largest,
+/// whichever linear solver ran (Ceres' covariance default, `√1e-14`). The normal equations
+/// resolve singular values down to about `√ε ≈ 1e-8` of the largest (forming `JᵀJ` squares
+/// the condition number), so a finer tolerance on the QR path alone would let the same data be
+/// full rank with QR and degenerate with Cholesky, and `LinearSolver::Auto` switch between
+/// them at 1024 residuals.
+pub const RANK_TOLERANCE: f64 = 1e-7;
+
 /// Singular values of the column-scaled Jacobian at the solution and what follows from them.
 ///
 /// Columns are scaled to unit norm first, so units do not matter: a small singular value means
@@ -104,7 +112,7 @@ pub(crate) fn analyze(
     match a.svd() {
         Ok(svd) => {
             let sv: Vec<f64> = (0..n).map(|i| svd.S()[i]).collect();
-            finish(sv, svd.V().to_owned(), 1e-10, &s, n, m, cost)
+            finish(sv, svd.V().to_owned(), &s, n, m, cost)
         }
         Err(_) => (failed(n), None),
     }
@@ -135,8 +143,7 @@ pub(crate) fn analyze_normal(
             let sv: Vec<f64> = (0..n).rev().map(|i| evd.S()[i].max(0.0).sqrt()).collect();
             let u = evd.U();
             let v = Mat::from_fn(n, n, |i, j| u[(i, n - 1 - j)]);
-            // Forming JᵀJ squares the condition number: half the digits are gone.
-            finish(sv, v, 1e-7, &s, n, m, cost)
+            finish(sv, v, &s, n, m, cost)
         }
         Err(_) => (failed(n), None),
     }
@@ -146,13 +153,13 @@ pub(crate) fn analyze_normal(
 fn finish(
     sigma: Vec<f64>,
     v: Mat<f64>,
-    tol: f64,
     s: &[f64],
     n: usize,
     m: usize,
     cost: f64,
 ) -> (Conditioning, Option<Covariance>) {
     let smax = sigma.first().copied().unwrap_or(0.0);
+    let tol = RANK_TOLERANCE;
     let rank = sigma.iter().filter(|&&x| x > tol * smax).count();
     let direction = |j: usize| {
         let mut d: Vec<f64> = (0..n).map(|i| v[(i, j)] / s[i]).collect();

@@ -196,9 +196,9 @@ pub struct Plan {
 }
 
 /// Relative eigenvalue (of the unit-diagonal-scaled Λ) below which a direction counts as
-/// undetermined: the scaled Jacobian's singular value below `10⁻⁷` of the largest, as the
-/// solvers' rank test on the normal equations.
-const RANK_TOLERANCE: f64 = 1e-14;
+/// undetermined: the scaled Jacobian's singular value below
+/// [`RANK_TOLERANCE`](crate::RANK_TOLERANCE) of the largest, as the solvers' rank test.
+const EIGENVALUE_TOLERANCE: f64 = crate::RANK_TOLERANCE * crate::RANK_TOLERANCE;
 
 /// Regularization of a singular Λ, relative to each coordinate's scale.
 const REGULARIZATION: f64 = 1e-10;
@@ -368,7 +368,7 @@ fn inverse(lambda: &DMatrix<f64>) -> Option<Vec<f64>> {
 }
 
 /// Unit directions (unscaled coordinates) where the unit-diagonal-scaled Λ has an eigenvalue
-/// below [`RANK_TOLERANCE`] of its largest.
+/// below [`EIGENVALUE_TOLERANCE`] of its largest.
 fn null_directions(lambda: &DMatrix<f64>, scale: &[f64]) -> Vec<Vec<f64>> {
     let n = lambda.nrows();
     let d: Vec<f64> = (0..n)
@@ -381,7 +381,7 @@ fn null_directions(lambda: &DMatrix<f64>, scale: &[f64]) -> Vec<Vec<f64>> {
     let eig = scaled.symmetric_eigen();
     let max = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
     (0..n)
-        .filter(|&k| !(eig.eigenvalues[k] > RANK_TOLERANCE * max))
+        .filter(|&k| !(eig.eigenvalues[k] > EIGENVALUE_TOLERANCE * max))
         .map(|k| {
             let v: Vec<f64> = (0..n).map(|i| eig.eigenvectors[(i, k)] / d[i]).collect();
             let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();

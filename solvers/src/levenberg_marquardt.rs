@@ -2,33 +2,45 @@
 //!
 //! - Damping `μ D`, `D = diag(JᵀJ)` clamped to [1e-6, 1e32] after Jacobi scaling of the columns
 //!   by `1/(1 + ‖J_k‖)` at the start, exactly as Ceres (so a vanishing column is not damped into
-//!   immobility), or its running maximum as MINPACK ([`Options::damping`]); initial μ =
-//!   [`Options::initial_damping`].
+//!   immobility), or its running maximum as MINPACK, or (the default, [`Damping::Auto`]) the
+//!   first until progress is slow and the second from there on ([`Options::damping`]); initial
+//!   μ = [`Options::initial_damping`].
 //! - Gain ratio ρ = actual / predicted decrease; a step is taken when ρ > 1e-3; μ is updated by
 //!   Nielsen's rule (`μ·max(1/3, 1 − (2ρ − 1)³)` on success, `μ·ν, ν ← 2ν` on failure).
 //! - A step whose trial point cannot be evaluated (NaN, out of domain) is rejected like a bad one.
 //! - Parameter evaporation: when a run converges to a point where the cost no longer depends on
-//!   some parameter (`‖J_k‖·|x_k|` negligible) — the signature of a parameter that ran off to a plateau, as
-//!   NIST BoxBOD from start 1, where Ceres, MINPACK and GSL stall — it is retried once from the
+//!   some parameter that mattered at the start (`‖J_k‖·|x_k|` negligible now, not then) — the
+//!   signature of a parameter that ran off to a plateau, as NIST BoxBOD from start 1, where
+//!   Ceres, MINPACK and GSL stall — it is retried once from the
 //!   start with geodesic acceleration (Transtrum & Sethna 2012): the second-order correction
 //!   `a = −(JᵀJ + μD)⁻¹ Jᵀ r_vv`, with `r_vv` the second directional derivative of the residual
 //!   along the step `v` by finite differences, is added as `v + a/2` when `2‖a‖/‖v‖ ≤ 0.75`, and
 //!   a step with a larger ratio is rejected, which keeps the iterate on the curved valley floor.
 //!   The lower of the two costs is returned. (QR path with the trivial loss; the retry is not
 //!   used by default for large problems, where plateaus come from degenerate data and are
-//!   reported as such.)
+//!   reported as such.) Without the retry NIST BoxBOD from start 1 fails (LRE ≥ 6 on 53 of 54
+//!   cases, 54 with it); it runs on no other NIST case.
+//! - The damping switch and the retry are [`SolverEvent`]s of the report and the iteration log;
+//!   one iteration budget covers the whole solve.
 //! - The last accepted step is kept (Ceres returns the iterate before it).
 
 use crate::solver::{Context, run};
 use crate::{
     BlockProblem, Control, Damping, Error, Observer, Options, Problem, Solution, Solver,
-    Termination,
+    SolverEvent, Termination,
 };
 
 /// Damping beyond which no step can make progress: the iterate is a minimum to working precision.
 const MAX_DAMPING: f64 = 1e32;
 /// Smallest gain ratio of an accepted step.
 const MIN_GAIN_RATIO: f64 = 1e-3;
+/// [`Damping::Auto`]: the progress is checked every this many iterations…
+const STALL_WINDOW: usize = 20;
+/// …and called slow when the cost has not fallen below this fraction of its value at the
+/// previous check…
+const STALL_REDUCTION: f64 = 0.5;
+/// …while the damping is above this (steps much shorter than Gauss-Newton's).
+const STALL_DAMPING: f64 = 1.0;
 /// Finite-difference step (relative to the step `v`) for the second directional derivative.
 const GEODESIC_H: f64 = 0.1;
 /// Largest accepted ratio `2‖a‖/‖v‖` of acceleration to velocity.
@@ -62,6 +74,15 @@ pub struct LevenbergMarquardt {
 }
 
 impl LevenbergMarquardt {
+    /// The smallest damping μ a successful step leaves (μ is relative to `D`). Without a floor
+    /// μ shrinks by up to 3× per good step, to 1e-237 seen on Powell's singular function, and
+    /// a later bad step then spends about 40 rejections (ν doubling) getting back to a useful
+    /// value; from 1e-30, 14. Below `ε² ≈ 1e-32` of a column's diagonal, `μD` does not change
+    /// `JᵀJ + μD` at all. Measured: no Moré–Garbow–Hillstrom or NIST StRD result changes at
+    /// this floor; at 1e-20 Jennrich–Sampson and Bard from 10·x0 lose their minima (they
+    /// converge through the plateau restart, which needs the undamped steps).
+    pub const MIN_DAMPING: f64 = 1e-30;
+
     /// A solver with `options`.
     pub fn new(options: Options) -> Self {
         Self { options }
@@ -100,30 +121,90 @@ impl Solver for LevenbergMarquardt {
     }
 }
 
-/// `D = clamp(diag(JᵀJ) c², 1e-6, 1e32) / c²`, with the Jacobi scaling `c` fixed at the start;
-/// with [`Damping::RunningMax`] the larger of that and the previous `D` (`first`: there is
-/// none yet).
-fn update_scaling(ctx: &Context<'_>, diag: &mut [f64], d: &mut [f64], c: &[f64], first: bool) {
+/// `D = clamp(diag(JᵀJ) c², 1e-6, 1e32) / c²`, with the Jacobi scaling `c` fixed at the start,
+/// or with `running` its maximum over the points so far (`d_max`, kept either way; `first`:
+/// there is none yet).
+fn update_scaling(
+    ctx: &Context<'_>,
+    diag: &mut [f64],
+    d: &mut [f64],
+    d_max: &mut [f64],
+    c: &[f64],
+    first: bool,
+    running: bool,
+) {
     ctx.model.diagonal(diag);
-    let running = ctx.options.damping == Damping::RunningMax && !first;
-    for ((di, &hi), ci) in d.iter_mut().zip(diag.iter()).zip(c) {
+    for (((di, dm), &hi), ci) in d.iter_mut().zip(d_max.iter_mut()).zip(diag.iter()).zip(c) {
         let v = (hi * ci * ci).clamp(1e-6, 1e32) / (ci * ci);
-        *di = if running { di.max(v) } else { v };
+        *dm = if first { v } else { dm.max(v) };
+        *di = if running { *dm } else { v };
+    }
+}
+
+/// Progress over windows of [`STALL_WINDOW`] iterations, for [`Damping::Auto`].
+struct StallWatch {
+    cost: f64,
+    iteration: usize,
+}
+
+impl StallWatch {
+    fn new(ctx: &Context<'_>) -> Self {
+        Self {
+            cost: ctx.cost,
+            iteration: ctx.iterations(),
+        }
+    }
+
+    /// Called after an accepted step: whether the window that just closed made slow progress
+    /// under heavy damping, the signature of a valley whose curvature changes by orders of
+    /// magnitude (Penalty I), where `diag(JᵀJ)` at the current point shapes the step badly.
+    fn is_slow(&mut self, ctx: &Context<'_>, mu: f64) -> bool {
+        let it = ctx.iterations();
+        if it < self.iteration + STALL_WINDOW {
+            return false;
+        }
+        let slow = ctx.cost > STALL_REDUCTION * self.cost && mu > STALL_DAMPING;
+        self.cost = ctx.cost;
+        self.iteration = it;
+        slow
     }
 }
 
 fn iterate(ctx: &mut Context<'_>) -> Termination {
     let start = ctx.x.clone();
     let start_cost = ctx.cost;
+    // An unknown that never mattered (an identically zero column) has not evaporated.
+    let negligible_at_start = ctx
+        .model
+        .has_jacobian()
+        .then(|| ctx.negligible_parameters())
+        .flatten();
     let plain = lm_loop(ctx, false);
-    let retry = ctx.model.has_jacobian() && plain.is_converged() && ctx.has_evaporated_parameter();
+    let retry = plain.is_converged()
+        && negligible_at_start.is_some_and(|before| {
+            ctx.negligible_parameters().is_some_and(|now| {
+                now.iter()
+                    .zip(&before)
+                    .any(|(&now, &before)| now && !before)
+            })
+        });
     if !retry {
         return plain;
     }
     let (x_plain, cost_plain) = (ctx.x.clone(), ctx.cost);
+    ctx.event(SolverEvent::Restarted {
+        iteration: ctx.iterations(),
+        cost: cost_plain,
+    });
     ctx.reset(&start, start_cost);
     let geodesic = lm_loop(ctx, true);
-    if ctx.cost < cost_plain {
+    let kept = ctx.cost < cost_plain;
+    ctx.event(SolverEvent::RestartEnded {
+        iteration: ctx.iterations(),
+        cost: ctx.cost,
+        kept,
+    });
+    if kept {
         geodesic
     } else {
         ctx.reset(&x_plain, cost_plain);
@@ -135,6 +216,11 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
     let (n, m) = (ctx.n, ctx.m);
     let o = ctx.options;
     let mut d = vec![0.0; n];
+    // The running maximum of the scaled diagonal is kept whatever the damping, so that
+    // `Damping::Auto` switches to what `RunningMax` would have had by then.
+    let mut d_max = vec![0.0; n];
+    let mut running = o.damping == Damping::RunningMax;
+    let mut stall = StallWatch::new(ctx);
     let mut diag = vec![0.0; n];
     let mut step = vec![0.0; n];
     let (mut r0, mut rh, mut jv, mut accel, mut rhs) = if geodesic {
@@ -151,7 +237,7 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
     let mut have_r0 = false;
     ctx.model.diagonal(&mut diag);
     let jacobi: Vec<f64> = diag.iter().map(|h| 1.0 / (1.0 + h.sqrt())).collect();
-    update_scaling(ctx, &mut diag, &mut d, &jacobi, true);
+    update_scaling(ctx, &mut diag, &mut d, &mut d_max, &jacobi, true, running);
     let mut mu = o.initial_damping;
     let mut nu = 2.0;
     loop {
@@ -244,8 +330,9 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
                 continue;
             }
             have_r0 = false;
-            update_scaling(ctx, &mut diag, &mut d, &jacobi, false);
-            mu *= (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0);
+            update_scaling(ctx, &mut diag, &mut d, &mut d_max, &jacobi, false, running);
+            mu = (mu * (1.0 - (2.0 * ratio - 1.0).powi(3)).max(1.0 / 3.0))
+                .max(LevenbergMarquardt::MIN_DAMPING);
             nu = 2.0;
             let control = ctx.record(change, gnorm, step_norm, mu, ratio, true);
             if change <= o.function_tolerance * old_cost {
@@ -253,6 +340,12 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
             }
             if control == Control::Stop {
                 return Termination::ObserverStopped;
+            }
+            if o.damping == Damping::Auto && !running && stall.is_slow(ctx, mu) {
+                running = true;
+                d.copy_from_slice(&d_max);
+                let (iteration, cost) = (ctx.iterations(), ctx.cost);
+                ctx.event(SolverEvent::DampingSwitched { iteration, cost });
             }
         } else {
             mu *= nu;

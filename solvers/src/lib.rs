@@ -68,7 +68,7 @@ mod scalar;
 mod solver;
 mod subset;
 
-pub use analysis::{Conditioning, Covariance};
+pub use analysis::{Conditioning, Covariance, RANK_TOLERANCE};
 pub use blocks::{
     AutoDiff, BlockCovariance, BlockProblem, Cost, DENSE_ANALYSIS_MAX, Numeric, ParameterBlockId,
     PlusJacobians, Residual, ResidualBlockEvaluator, ResidualBlockId, Weight,
@@ -94,7 +94,7 @@ pub use outliers::{
 pub use problem::Problem;
 pub use quaternion::UnitQuaternion;
 pub use report::{
-    IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, Termination, Timings,
+    IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, SolverEvent, Termination, Timings,
 };
 pub use scalar::{DualNum, Scalar};
 pub use solver::{AnySolver, Method, Solution, Solver};

@@ -1,6 +1,6 @@
 //! Per-iteration callbacks.
 
-use crate::IterationRecord;
+use crate::{IterationRecord, SolverEvent};
 
 /// What an observer asks of the solver after an iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -27,6 +27,11 @@ pub enum Control {
 pub trait Observer {
     /// Sees one iteration.
     fn observe(&mut self, record: &IterationRecord, x: &[f64]) -> Control;
+
+    /// Sees a change of strategy (after the iteration it names). Ignored by default.
+    fn event(&mut self, event: &SolverEvent) {
+        let _ = event;
+    }
 }
 
 impl<F: FnMut(&IterationRecord, &[f64]) -> Control> Observer for F {

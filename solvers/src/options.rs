@@ -69,22 +69,56 @@ impl LinearSolver {
 }
 
 /// How Levenberg-Marquardt scales its damping: the step solves `(JᵀJ + μD) δ = −Jᵀr`.
+///
+/// Measured on the 70 Moré–Garbow–Hillstrom cases from x0 and 10·x0 (`cargo test --release
+/// --test mgh -- --nocapture`) and the 54 NIST StRD cases (`--test nist`): a known minimum on
+/// 60 / 66 / 67 MGH cases for `Jacobian` / `RunningMax` / `Auto` (MINPACK's `lmder` 64), and
+/// LRE ≥ 6 on 54 / 52 / 54 NIST cases. `Auto` is the default: it is `Jacobian` wherever that
+/// converges briskly (every NIST case: the same iterations), and `RunningMax` where
+/// `Jacobian` creeps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Damping {
     /// `D = diag(JᵀJ)` at the current point, clamped to [1e-6, 1e32] after Jacobi scaling:
     /// Ceres' choice. Adapts to each point, so a column that shrinks near the minimum is
-    /// damped less there.
-    #[default]
+    /// damped less there; but on problems such as Penalty I and II, whose curvature along the
+    /// valley changes by orders of magnitude, it creeps (Penalty I n = 4: f = 3.95 after
+    /// 10 000 iterations, f* = 2.25e-5), as Ceres does.
     Jacobian,
     /// `D` = the running maximum of `diag(JᵀJ)` over the accepted points: MINPACK's `lmder`
     /// (mode 1). A direction whose column once was large stays damped, which keeps
-    /// problems such as Moré–Garbow–Hillstrom's Penalty I from creeping along a valley
-    /// whose curvature changes by orders of magnitude. Measured: a known minimum on 66 of the 70
-    /// Moré–Garbow–Hillstrom cases from x0 and 10·x0 (MINPACK 64, [`Damping::Jacobian`] 60;
-    /// `cargo test --release --test mgh -- --nocapture`), but LRE ≥ 6 on 52 of the 54 NIST
-    /// cases where `Jacobian` reaches all 54 (MGH10 and MGH17 from start 1), hence not the
-    /// default.
+    /// Penalty I from creeping (30 iterations); but it misses NIST MGH10 and MGH17 from start
+    /// 1, which `Jacobian` solves.
     RunningMax,
+    /// `Jacobian` until the solve makes slow progress — over 20 iterations the cost falls by
+    /// less than half while μ > 1 — then `RunningMax` (with the maximum over the whole solve)
+    /// to the end. The switch is a [`SolverEvent::DampingSwitched`](crate::SolverEvent) in
+    /// the report.
+    #[default]
+    Auto,
+}
+
+impl Damping {
+    /// `jacobian`, `running-max` or `auto`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Damping::Jacobian => "jacobian",
+            Damping::RunningMax => "running-max",
+            Damping::Auto => "auto",
+        }
+    }
+
+    /// The damping named `name` (see [`Damping::name`]).
+    ///
+    /// ```
+    /// use nlls_solvers::Damping;
+    /// assert_eq!(Damping::from_name("running-max"), Some(Damping::RunningMax));
+    /// assert_eq!(Damping::from_name("minpack"), None);
+    /// ```
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Damping::Jacobian, Damping::RunningMax, Damping::Auto]
+            .into_iter()
+            .find(|d| d.name() == name)
+    }
 }
 
 /// Options of a solve; the same for Gauss-Newton and Levenberg-Marquardt.
@@ -118,7 +152,7 @@ pub struct Options {
     pub loss: Loss,
     /// Levenberg-Marquardt: initial damping μ relative to the scaled `diag(JᵀJ)` (Ceres: 1 / initial trust-region radius). Default 1e-4.
     pub initial_damping: f64,
-    /// Levenberg-Marquardt: how the damping is scaled. Default [`Damping::Jacobian`].
+    /// Levenberg-Marquardt: how the damping is scaled. Default [`Damping::Auto`].
     pub damping: Damping,
     /// Levenberg-Marquardt: when a run converges where the cost no longer depends on some
     /// parameter (it ran off onto a plateau), retry once from the start with geodesic acceleration and keep the lower
@@ -143,7 +177,7 @@ impl Default for Options {
             linear_solver: LinearSolver::Auto,
             loss: Loss::Trivial,
             initial_damping: 1e-4,
-            damping: Damping::Jacobian,
+            damping: Damping::Auto,
             geodesic_acceleration: true,
             threads: 1,
         }

@@ -87,6 +87,83 @@ pub struct IterationRecord {
     pub total_time: Duration,
 }
 
+/// A change of strategy during a solve, between iterations: recorded in
+/// [`Report::events`], passed to [`Observer::event`](crate::Observer::event) and printed in the
+/// iteration log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SolverEvent {
+    /// Levenberg-Marquardt with [`Damping::Auto`](crate::Damping::Auto) stopped scaling the
+    /// damping by the current `diag(JᵀJ)` and scales it by the running maximum from here on:
+    /// the cost had fallen by less than half over the last iterations with the damping above 1.
+    DampingSwitched {
+        /// The iteration after which it switched.
+        iteration: usize,
+        /// The cost there.
+        cost: f64,
+    },
+    /// Levenberg-Marquardt converged where the cost no longer depends on some parameter (it
+    /// ran off onto a plateau) and restarts from the start with geodesic acceleration
+    /// ([`Options::geodesic_acceleration`](crate::Options::geodesic_acceleration)).
+    Restarted {
+        /// The iteration after which it restarted.
+        iteration: usize,
+        /// The cost the first run converged to.
+        cost: f64,
+    },
+    /// The restart ended; the lower of the two costs is returned.
+    RestartEnded {
+        /// The last iteration of the restart.
+        iteration: usize,
+        /// The cost the restart reached.
+        cost: f64,
+        /// Whether the restart's point is returned (its cost is lower than the first run's).
+        kept: bool,
+    },
+}
+
+impl SolverEvent {
+    /// The iteration after which it happened.
+    pub fn iteration(&self) -> usize {
+        match *self {
+            SolverEvent::DampingSwitched { iteration, .. }
+            | SolverEvent::Restarted { iteration, .. }
+            | SolverEvent::RestartEnded { iteration, .. } => iteration,
+        }
+    }
+}
+
+impl fmt::Display for SolverEvent {
+    /// One line, as the iteration log prints it.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            SolverEvent::DampingSwitched { iteration, cost } => write!(
+                f,
+                "after iteration {iteration}: slow progress (cost {}), damping now scaled by the running maximum of diag(JᵀJ)",
+                sci(cost, 6)
+            ),
+            SolverEvent::Restarted { iteration, cost } => write!(
+                f,
+                "after iteration {iteration}: converged (cost {}) where the cost no longer depends on a parameter; restarting from the start with geodesic acceleration",
+                sci(cost, 6)
+            ),
+            SolverEvent::RestartEnded {
+                iteration,
+                cost,
+                kept,
+            } => write!(
+                f,
+                "after iteration {iteration}: the restart reached cost {}; {}",
+                sci(cost, 6),
+                if kept {
+                    "keeping it"
+                } else {
+                    "returning the first run's point, whose cost is lower"
+                }
+            ),
+        }
+    }
+}
+
 /// Wall time spent per activity.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Timings {
@@ -129,6 +206,8 @@ pub struct Report {
     pub final_gradient_max_norm: f64,
     /// One record per iteration.
     pub iterations: Vec<IterationRecord>,
+    /// The changes of strategy, in order (empty for most solves).
+    pub events: Vec<SolverEvent>,
     /// Number of residual-only passes over the data.
     pub residual_evaluations: usize,
     /// Number of linearization passes over the data.
@@ -220,8 +299,15 @@ impl fmt::Display for Report {
             total_time: Duration::ZERO,
         };
         writeln!(f, "{}", Self::format_record(&start))?;
+        let mut events = self.events.iter().peekable();
         for r in &self.iterations {
             writeln!(f, "{}", Self::format_record(r))?;
+            while let Some(e) = events.next_if(|e| e.iteration() <= r.iteration) {
+                writeln!(f, "     {e}")?;
+            }
+        }
+        for e in events {
+            writeln!(f, "     {e}")?;
         }
         writeln!(f)?;
         writeln!(

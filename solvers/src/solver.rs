@@ -258,6 +258,7 @@ pub(crate) struct Context<'a> {
     pub(crate) n: usize,
     pub(crate) m: usize,
     records: Vec<IterationRecord>,
+    events: Vec<crate::SolverEvent>,
     start: Instant,
     last: Instant,
     timings: Timings,
@@ -420,12 +421,12 @@ impl Context<'_> {
         }
     }
 
-    /// Whether some unknown has stopped mattering at the current point: the cost's sensitivity
-    /// to a relative change of it, `‖J_k‖ · scale_k`, is below 1e-10 of the largest. The
-    /// signature of a parameter that ran off to a plateau (`exp(−b x)` with `b → ∞`).
-    pub(crate) fn has_evaporated_parameter(&mut self) -> bool {
+    /// The unknowns that do not matter at the current point: the cost's sensitivity to a
+    /// relative change of one, `‖J_k‖ · scale_k`, is below 1e-10 of the largest (`None` when
+    /// the point cannot be linearized).
+    pub(crate) fn negligible_parameters(&mut self) -> Option<Vec<bool>> {
         if !self.linearized_at_x && self.linearize().is_err() {
-            return false;
+            return None;
         }
         let mut scale = vec![0.0; self.n];
         self.pass.tangent_scale(&self.x, &mut scale);
@@ -435,7 +436,7 @@ impl Context<'_> {
             .map(|k| diag[k].max(0.0).sqrt() * scale[k])
             .collect();
         let max = sens.iter().copied().fold(0.0, f64::max);
-        sens.iter().any(|&s| s <= 1e-10 * max)
+        Some(sens.iter().map(|&s| s <= 1e-10 * max).collect())
     }
 
     pub(crate) fn gradient_max_norm(&self) -> f64 {
@@ -451,6 +452,12 @@ impl Context<'_> {
 
     pub(crate) fn iterations(&self) -> usize {
         self.records.len()
+    }
+
+    /// Records a change of strategy and tells the observer.
+    pub(crate) fn event(&mut self, event: crate::SolverEvent) {
+        self.observer.event(&event);
+        self.events.push(event);
     }
 
     /// Records one iteration and asks the observer.
@@ -585,6 +592,7 @@ pub(crate) fn new_context<'a>(
         n,
         m,
         records: Vec::new(),
+        events: Vec::new(),
         start,
         last: start,
         timings: Timings::default(),
@@ -683,6 +691,7 @@ pub(crate) fn drive(
         initial_gradient_max_norm,
         final_gradient_max_norm: ctx.gradient_max_norm(),
         iterations: ctx.records,
+        events: ctx.events,
         residual_evaluations: ctx.residual_evaluations,
         jacobian_evaluations: ctx.jacobian_evaluations,
         num_residuals: m,

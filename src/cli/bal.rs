@@ -21,14 +21,15 @@ pub const BAL_PARAMETER_TOLERANCE: f64 = 1e-8;
 /// Ceres' default iteration limit.
 pub const BAL_MAX_ITERATIONS: usize = 50;
 
-/// `options` with the tolerances and iteration limit of `args`, Ceres' defaults where the
-/// command line is silent (`nlls fit bal` and `nlls fit camera`).
+/// `options` with the tolerances, iteration limit and damping of `args`, Ceres' tolerances
+/// where the command line is silent (`nlls fit bal` and `nlls fit camera`).
 pub fn with_ceres_tolerances(args: &FitArgs, options: Options) -> Options {
     Options {
         max_iterations: args.max_iterations.unwrap_or(BAL_MAX_ITERATIONS),
         function_tolerance: args.function_tolerance.unwrap_or(BAL_FUNCTION_TOLERANCE),
         gradient_tolerance: args.gradient_tolerance.unwrap_or(BAL_GRADIENT_TOLERANCE),
         parameter_tolerance: args.parameter_tolerance.unwrap_or(BAL_PARAMETER_TOLERANCE),
+        damping: args.damping.into(),
         ..options
     }
 }
@@ -182,6 +183,7 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
         "termination": r.termination.name(),
         "usable": r.is_usable(),
         "iterations": r.num_iterations(),
+        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
         "accepted_iterations": r.num_accepted(),
         "initial_cost": o.fit.initial_cost,
         "final_cost": o.fit.final_cost,

@@ -198,6 +198,7 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
         "termination": r.termination.name(),
         "usable": r.is_usable(),
         "iterations": r.num_iterations(),
+        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
         "initial_cost": r.initial_cost,
         "final_cost": r.final_cost,
         "rms_px": f.rms_px,

@@ -43,6 +43,27 @@ pub enum Kind {
     Bal,
 }
 
+/// Levenberg-Marquardt's damping scaling (see [`nlls::Damping`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DampingArg {
+    /// Ceres' diag(JᵀJ) until progress is slow, then MINPACK's running maximum.
+    Auto,
+    /// diag(JᵀJ) at the current point (Ceres).
+    Jacobian,
+    /// The running maximum of diag(JᵀJ) (MINPACK's lmder).
+    RunningMax,
+}
+
+impl From<DampingArg> for nlls::Damping {
+    fn from(d: DampingArg) -> Self {
+        match d {
+            DampingArg::Auto => nlls::Damping::Auto,
+            DampingArg::Jacobian => nlls::Damping::Jacobian,
+            DampingArg::RunningMax => nlls::Damping::RunningMax,
+        }
+    }
+}
+
 /// Solver choice.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SolverArg {
@@ -200,6 +221,9 @@ pub struct FitArgs {
     /// Linear solver.
     #[arg(long = "linear-solver", value_enum, default_value = "auto")]
     pub linear_solver: LinearArg,
+    /// Levenberg-Marquardt's damping scaling.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub damping: DampingArg,
     /// Robust loss per row: none, huber:S, cauchy:S, soft-l1:S, tukey:S (S in metres;
     /// hand-eye-poses: in σ of the row's whitened 6-vector, e.g. cauchy:3).
     #[arg(long, value_parser = parse_loss, default_value = "none")]
@@ -313,6 +337,21 @@ impl FitArgs {
     }
 }
 
+/// Prints each iteration and change of strategy to stderr, then asks the inner observer.
+struct Log<'a>(&'a mut dyn Observer);
+
+impl Observer for Log<'_> {
+    fn observe(&mut self, r: &IterationRecord, x: &[f64]) -> nlls::Control {
+        eprintln!("{}", Report::format_record(r));
+        self.0.observe(r, x)
+    }
+
+    fn event(&mut self, event: &nlls::SolverEvent) {
+        eprintln!("     {event}");
+        self.0.event(event);
+    }
+}
+
 /// Prints the Ceres-style iteration log to stderr as the solve runs.
 pub struct LoggingSolver<'a>(pub &'a nlls::AnySolver);
 
@@ -323,11 +362,7 @@ impl LoggingSolver<'_> {
         solve: impl FnOnce(&mut dyn Observer) -> Result<Solution, Error>,
     ) -> Result<Solution, Error> {
         eprintln!("{}", Report::header());
-        let mut log = |r: &IterationRecord, x: &[f64]| {
-            eprintln!("{}", Report::format_record(r));
-            observer.observe(r, x)
-        };
-        let s = solve(&mut log)?;
+        let s = solve(&mut Log(observer))?;
         eprintln!(
             "{}",
             s.report
@@ -470,6 +505,7 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
             l => l.into(),
         },
         loss: args.loss,
+        damping: args.damping.into(),
         threads: args.threads as usize,
         ..Options::default()
     };

@@ -183,6 +183,7 @@ fn prepare(
         function_tolerance: args.function_tolerance.unwrap_or(1e-10),
         gradient_tolerance: args.gradient_tolerance.unwrap_or(1e-12),
         parameter_tolerance: args.parameter_tolerance.unwrap_or(1e-10),
+        damping: args.damping.into(),
         ..Options::default()
     };
     options
@@ -244,6 +245,7 @@ pub fn json(o: &PosesOutcome, total_seconds: f64) -> Value {
         "termination": report.map_or("closed_form", |r| r.termination.name()),
         "usable": report.is_none_or(|r| r.is_usable()),
         "iterations": f.iterations,
+        "solver_events": report.map_or(Vec::new(), |r| r.events.iter().map(|e| e.to_string()).collect()),
         "solves": f.solves,
         "initial_cost": report.map(|r| r.initial_cost),
         "final_cost": report.map(|r| r.final_cost),

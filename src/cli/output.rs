@@ -135,6 +135,7 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         "termination": r.termination.name(),
         "usable": r.is_usable(),
         "iterations": r.num_iterations(),
+        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
         "initial_cost": r.initial_cost,
         "final_cost": r.final_cost,
         "rms_residual": o.solution.rms_block_norm(),

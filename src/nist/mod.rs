@@ -46,6 +46,8 @@ pub struct Case {
     pub std_errors: Option<Vec<f64>>,
     /// Certified standard deviations.
     pub certified_std: Vec<f64>,
+    /// The solver's changes of strategy (a damping switch, a restart), one line each.
+    pub events: Vec<String>,
 }
 
 /// Counts over a set of cases.
@@ -162,6 +164,7 @@ pub fn solve_case(d: &Dataset, start: usize, method: Method, options: &Options) 
         usable: false,
         std_errors: None,
         certified_std: d.certified_std.clone(),
+        events: Vec::new(),
     };
     let Some(problem) = NistProblem::from_dataset(d) else {
         case.termination = format!("unknown dataset {}", d.name);
@@ -178,6 +181,7 @@ pub fn solve_case(d: &Dataset, start: usize, method: Method, options: &Options) 
             case.termination = sol.report.termination.name().to_string();
             case.usable = sol.report.is_usable();
             case.std_errors = sol.covariance.as_ref().map(|c| c.std_errors());
+            case.events = sol.report.events.iter().map(|e| e.to_string()).collect();
             case.params = sol.params;
         }
         Err(e) => case.termination = format!("error: {e}"),
@@ -210,6 +214,11 @@ pub fn table(cases: &[Case]) -> String {
             c.certified_rss,
             c.termination
         );
+    }
+    for c in cases {
+        for e in &c.events {
+            out += &format!("{}/{}: {e}\n", c.problem, c.start);
+        }
     }
     let s = Summary::of(cases);
     out += &format!(
