@@ -859,3 +859,30 @@ fn the_damping_has_a_floor() {
     );
     assert!(s.params[0].abs() < 1e-12, "{}", s.params[0]);
 }
+
+/// Two nearly parallel columns, `1` and `1 + e·t`: the scaled Jacobian's smallest singular
+/// value is about `e/7` of the largest. Both linear solvers count the rank with one tolerance
+/// (`RANK_TOLERANCE`), so the same data never turn degenerate because `Auto` switched from QR
+/// to Cholesky past 1024 rows.
+#[test]
+fn qr_and_cholesky_agree_on_the_rank() {
+    for (e, rank) in [(1e-4, 2), (1e-8, 1)] {
+        let t: Vec<f64> = (0..50).map(|i| i as f64 / 49.0).collect();
+        let p = Linear {
+            a: t.iter().map(|&t| vec![1.0, 1.0 + e * t]).collect(),
+            b: t.iter().map(|&t| 1.0 + (7.0 * t).sin() * 1e-3).collect(),
+            space: Euclidean::new(2),
+        };
+        for ls in [LinearSolver::DenseQr, LinearSolver::DenseNormalCholesky] {
+            let o = Options {
+                linear_solver: ls,
+                ..Options::default()
+            };
+            let s = LevenbergMarquardt::new(o).solve(&p, &[0.0, 0.0]).unwrap();
+            let c = s.conditioning.unwrap();
+            assert_eq!(c.rank, rank, "e = {e}, {ls:?}: {:?}", c.singular_values);
+            assert_eq!(c.rank_tolerance, nlls::solvers::RANK_TOLERANCE);
+            assert_eq!(s.covariance.is_some(), rank == 2, "e = {e}, {ls:?}");
+        }
+    }
+}

@@ -238,9 +238,21 @@ impl LinearModel {
         }
     }
 
-    /// Decrease of the model cost for step δ: `−gᵀδ − ½ δᵀJᵀJδ`.
+    /// Decrease of the model cost for step δ: `½‖r‖² − ½‖r + Jδ‖²`. On the QR path it is
+    /// `½‖Qᵀr‖² − ½‖Qᵀr + Rδ‖² = −(Rδ)ᵀ(Qᵀr + ½Rδ)`, from the factor itself (as MINPACK
+    /// does), not from `JᵀJ = RᵀR`, whose rounding squares the condition number; otherwise
+    /// `−gᵀδ − ½ δᵀJᵀJδ`.
     pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
         let n = self.n;
+        if self.kind == LinearSolver::DenseQr {
+            // R is column-major upper triangular: (Rδ)_i = Σ_{c ≥ i} R[i, c] δ_c.
+            let mut reduction = 0.0;
+            for i in 0..n {
+                let w: f64 = (i..n).map(|c| self.r[c * n + i] * step[c]).sum();
+                reduction -= w * (self.qtr[i] + 0.5 * w);
+            }
+            return reduction;
+        }
         let mut quad = 0.0;
         for a in 0..n {
             let row: f64 = (0..n).map(|b| self.h[a * n + b] * step[b]).sum();

@@ -72,7 +72,7 @@ impl LinearSolver {
 ///
 /// Measured on the 70 Moré–Garbow–Hillstrom cases from x0 and 10·x0 (`cargo test --release
 /// --test mgh -- --nocapture`) and the 54 NIST StRD cases (`--test nist`): a known minimum on
-/// 60 / 66 / 67 MGH cases for `Jacobian` / `RunningMax` / `Auto` (MINPACK's `lmder` 64), and
+/// 60 / 65 / 67 MGH cases for `Jacobian` / `RunningMax` / `Auto` (MINPACK's `lmder` 64), and
 /// LRE ≥ 6 on 54 / 52 / 54 NIST cases. `Auto` is the default: it is `Jacobian` wherever that
 /// converges briskly (every NIST case: the same iterations), and `RunningMax` where
 /// `Jacobian` creeps.
