@@ -886,3 +886,71 @@ fn qr_and_cholesky_agree_on_the_rank() {
         }
     }
 }
+
+/// y = a0 + a1 t + b0 t² + b1 t³ + b2 t⁴ with b1 held: the covariance read by component, and
+/// the held coordinate mapped back into its block with zero variance.
+struct Poly {
+    t: Vec<f64>,
+    y: Vec<f64>,
+    space: (Euclidean, nlls::Subset<Euclidean>),
+}
+
+impl Problem for Poly {
+    type Manifold = (Euclidean, nlls::Subset<Euclidean>);
+    fn manifold(&self) -> &Self::Manifold {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.t.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let t = self.t[i];
+        r[0] = x[0] + x[1] * t + x[2] * t * t + x[3] * t.powi(3) + x[4] * t.powi(4) - self.y[i];
+        Ok(())
+    }
+}
+
+#[test]
+fn standard_errors_are_read_by_component_and_held_coordinates_map_back() {
+    use nlls::Manifold;
+    let t: Vec<f64> = (0..40).map(|i| i as f64 / 39.0).collect();
+    let y = t
+        .iter()
+        .enumerate()
+        .map(|(i, t)| 1.0 + 2.0 * t + 0.5 * t.powi(3) + if i % 2 == 0 { 1e-3 } else { -1e-3 })
+        .collect();
+    let space = (
+        Euclidean::new(2),
+        nlls::Subset::new(Euclidean::new(3), &[1]).unwrap(),
+    );
+    let problem = Poly { t, y, space };
+    let o = Options {
+        jacobian: JacobianSource::AutoDiff,
+        ..Options::default()
+    };
+    let s = LevenbergMarquardt::new(o)
+        .solve(&problem, &[0.0, 0.0, 0.0, 0.5, 0.0])
+        .unwrap();
+    let cov = s.covariance.unwrap();
+    let all = cov.std_errors();
+    assert_eq!(all.len(), 4);
+    let parts = problem.space.components();
+    assert_eq!(parts[1].ambient, 2..5);
+    assert_eq!(parts[1].tangent, 2..4);
+    let line = cov.block(parts[0].tangent.clone()).unwrap();
+    assert_eq!(line.std_errors(), all[0..2]);
+    let curve = problem
+        .space
+        .1
+        .expand_covariance(&cov.block(parts[1].tangent.clone()).unwrap())
+        .unwrap();
+    assert_eq!(curve.std_errors(), [all[2], 0.0, all[3]]);
+    assert_eq!(curve.get(0, 2), cov.get(2, 3));
+    assert_eq!(s.params[parts[1].ambient.start + 1], 0.5);
+    let named = line.std_errors_named(&["a0", "a1"]).unwrap();
+    assert_eq!(named[1], ("a1", all[1]));
+    assert!(cov.block(3..5).is_none());
+}

@@ -80,6 +80,62 @@ impl Covariance {
             .map(|i| self.get(i, i).max(0.0).sqrt())
             .collect()
     }
+
+    /// The marginal covariance of the tangent coordinates `range` (a
+    /// [`Component`](crate::Component)'s `tangent`), with the same σ̂² and degrees of freedom;
+    /// `None` when the range reaches beyond the matrix.
+    ///
+    /// ```
+    /// use nlls_solvers::{Covariance, Euclidean, Manifold};
+    /// let space = (Euclidean::new(1), Euclidean::new(2));
+    /// let c = Covariance {
+    ///     matrix: vec![1.0, 0.0, 0.0, 0.0, 4.0, 2.0, 0.0, 2.0, 9.0],
+    ///     size: 3, sigma2: 1.0, dof: 10,
+    /// };
+    /// let second = c.block(space.components()[1].tangent.clone()).unwrap();
+    /// assert_eq!(second.std_errors(), [2.0, 3.0]);
+    /// assert_eq!(second.get(0, 1), 2.0);
+    /// ```
+    pub fn block(&self, range: std::ops::Range<usize>) -> Option<Covariance> {
+        if range.start > range.end || range.end > self.size {
+            return None;
+        }
+        let k = range.len();
+        let matrix = (0..k * k)
+            .map(|e| self.get(range.start + e / k, range.start + e % k))
+            .collect();
+        Some(Covariance {
+            matrix,
+            size: k,
+            sigma2: self.sigma2,
+            dof: self.dof,
+        })
+    }
+
+    /// The standard errors paired with the names of the tangent coordinates, in order: the
+    /// way to report them for a custom model. A list of another length than the covariance is
+    /// an [`Error::DimensionMismatch`](crate::Error::DimensionMismatch).
+    ///
+    /// ```
+    /// use nlls_solvers::Covariance;
+    /// let c = Covariance { matrix: vec![4.0, 0.0, 0.0, 0.25], size: 2, sigma2: 1.0, dof: 8 };
+    /// let named = c.std_errors_named(&["fx", "fy"]).unwrap();
+    /// assert_eq!(named, [("fx", 2.0), ("fy", 0.5)]);
+    /// assert!(c.std_errors_named(&["fx"]).is_err());
+    /// ```
+    pub fn std_errors_named<'a>(
+        &self,
+        names: &[&'a str],
+    ) -> Result<Vec<(&'a str, f64)>, crate::Error> {
+        if names.len() != self.size {
+            return Err(crate::Error::DimensionMismatch {
+                what: "names of the covariance's coordinates",
+                expected: self.size,
+                found: names.len(),
+            });
+        }
+        Ok(names.iter().copied().zip(self.std_errors()).collect())
+    }
 }
 
 /// `σ̂² (JᵀJ)⁻¹ → (JᵀJ)⁻¹`, σ̂² → 1: the weights taken as the true `1/σ`.

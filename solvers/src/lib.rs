@@ -85,7 +85,7 @@ pub use gauss_newton::GaussNewton;
 pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT};
 pub use levenberg_marquardt::LevenbergMarquardt;
 pub use loss::Loss;
-pub use manifold::{Euclidean, Manifold, Repeat};
+pub use manifold::{Component, Euclidean, Manifold, Repeat};
 pub use observer::{Control, Observer};
 pub use options::{Damping, LinearSolver, Options};
 pub use outliers::{

@@ -32,6 +32,32 @@ pub trait Manifold {
         let _ = x;
         out.fill(1.0);
     }
+    /// Where each component of a compound space lives: one per element of a tuple, one per
+    /// copy of a [`Repeat`], the whole space otherwise. With it a solution's parameters and
+    /// covariance are read by component (`Covariance::block(c.tangent)`), not by offsets
+    /// counted by hand.
+    ///
+    /// ```
+    /// use nlls_solvers::{Euclidean, Manifold};
+    /// let space = (Euclidean::new(3), Euclidean::new(1));
+    /// let c = space.components();
+    /// assert_eq!((c[1].ambient.clone(), c[1].tangent.clone()), (3..4, 3..4));
+    /// ```
+    fn components(&self) -> Vec<Component> {
+        vec![Component {
+            ambient: 0..self.ambient_size(),
+            tangent: 0..self.tangent_size(),
+        }]
+    }
+}
+
+/// The coordinates of one component of a compound manifold (see [`Manifold::components`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Component {
+    /// Its stored values within a point (`Solution::params`).
+    pub ambient: std::ops::Range<usize>,
+    /// Its update coordinates within a tangent vector (the covariance's rows and columns).
+    pub tangent: std::ops::Range<usize>,
 }
 
 /// The plain vector space `R^n`: `x ⊞ δ = x + δ`.
@@ -130,6 +156,17 @@ macro_rules! product_manifold {
                 )+
                 let _ = (a, t);
             }
+            fn components(&self) -> Vec<Component> {
+                let (mut a, mut t, mut out) = (0, 0, Vec::new());
+                $(
+                    let (na, nt) = (self.$idx.ambient_size(), self.$idx.tangent_size());
+                    out.push(Component { ambient: a..a + na, tangent: t..t + nt });
+                    a += na;
+                    t += nt;
+                )+
+                let _ = (a, t);
+                out
+            }
         }
     };
 }
@@ -215,6 +252,14 @@ impl<M: Manifold> Manifold for Repeat<M> {
             self.one.tangent_scale(&x[a], &mut out[t]);
         }
     }
+    fn components(&self) -> Vec<Component> {
+        (0..self.count)
+            .map(|k| Component {
+                ambient: self.ambient_range(k),
+                tangent: self.tangent_range(k),
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -245,5 +290,24 @@ mod tests {
         m.tangent_scale(&[0.0, -4.0, 2.0, 3.0, 0.0, -1.0], &mut s);
         assert_eq!(s, [1.0, 4.0, 2.0, 3.0, 1.0, 1.0]);
         assert_eq!(Repeat::new(Euclidean::new(3), 0).tangent_size(), 0);
+        let c = m.components();
+        assert_eq!(c.len(), 2);
+        assert_eq!((c[1].ambient.clone(), c[1].tangent.clone()), (3..6, 3..6));
+    }
+
+    #[test]
+    fn components_of_a_product_follow_each_other() {
+        let m = (
+            Euclidean::new(2),
+            Repeat::new(Euclidean::new(1), 3),
+            Euclidean::new(4),
+        );
+        let c = m.components();
+        let ranges: Vec<_> = c
+            .iter()
+            .map(|c| (c.ambient.clone(), c.tangent.clone()))
+            .collect();
+        assert_eq!(ranges, [(0..2, 0..2), (2..5, 2..5), (5..9, 5..9)]);
+        assert_eq!(Euclidean::new(3).components()[0].tangent, 0..3);
     }
 }

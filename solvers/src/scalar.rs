@@ -11,12 +11,22 @@ pub use num_dual::DualNum;
 /// [`rotation`](crate::rotation), not with nalgebra's `Rotation3::new` or
 /// `UnitQuaternion::from_scaled_axis`, which drop the derivative at the zero rotation.
 ///
+/// # Constants in arithmetic
+///
+/// A constant may stand on the right of any operator: `x * 2.0`, `x + 1.0`, `x / 3.0`,
+/// `x.powi(2)`. On the left it cannot in generic code: `2.0 * x` needs `f64: Mul<D>`, which
+/// num-dual implements for each dual type but a generic bound on `D` cannot promise (Rust
+/// does not carry such a bound over from a trait's definition to its users). Write
+/// `x * 2.0`, `-x + 1.0` for `1 − x`, and `D::from(2.0) / x` for `2 / x`:
+///
 /// ```
 /// use nlls_solvers::Scalar;
 /// fn model<D: Scalar>(b: &[D], x: f64) -> D {
-///     b[0] * (-(-(b[1] * x)).exp() + 1.0)
+///     // b0 (1 − exp(−b1 x)) + 2 / b1
+///     b[0] * (-(-(b[1] * x)).exp() + 1.0) + D::from(2.0) / b[1]
 /// }
-/// assert!((model(&[2.0, 0.5], 1.0) - 2.0 * (1.0 - (-0.5f64).exp())).abs() < 1e-15);
+/// let expected = 2.0 * (1.0 - (-0.5f64).exp()) + 4.0;
+/// assert!((model(&[2.0, 0.5], 1.0) - expected).abs() < 1e-15);
 /// ```
 pub trait Scalar: DualNum<f64> + nalgebra::RealField + Copy {}
 
