@@ -1,6 +1,7 @@
 //! The Moré–Garbow–Hillstrom least-squares test problems (ACM TOMS 7, 1981), as MINPACK's
 //! test driver runs them: every problem from its standard start x0 and from 10·x0, by
-//! Levenberg-Marquardt with both damping scalings, against the known minima.
+//! Levenberg-Marquardt with each damping scaling (and the default with numeric differences too),
+//! against the known minima.
 //!
 //! `cargo test --release --test mgh -- --nocapture` prints the table: per problem and
 //! scaling the final ‖F‖² (the papers' f) and the iterations.
@@ -9,8 +10,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use nlls::{
-    Damping, Euclidean, EvalError, LevenbergMarquardt, Options, Problem, Scalar, Solver,
-    SolverEvent,
+    Damping, Euclidean, EvalError, JacobianSource, LevenbergMarquardt, Options, Problem, Scalar,
+    Solver, SolverEvent,
 };
 
 /// One problem of the set.
@@ -575,13 +576,14 @@ fn at_a_minimum(f: f64, minima: &[f64]) -> bool {
 
 /// Runs every case from x0 and 10·x0 with `damping`; returns (cases at a minimum, total, log).
 /// Asserts that the damping never falls below its floor.
-fn run(damping: Damping) -> (usize, usize, Vec<String>) {
+fn run(damping: Damping, jacobian: JacobianSource) -> (usize, usize, Vec<String>) {
     let options = Options {
         max_iterations: 10_000,
         function_tolerance: 1e-15,
         parameter_tolerance: 1e-15,
         gradient_tolerance: 0.0,
         damping,
+        jacobian,
         ..Options::default()
     };
     let lm = LevenbergMarquardt::new(options.clone());
@@ -614,10 +616,11 @@ fn run(damping: Damping) -> (usize, usize, Vec<String>) {
             let hit = at_a_minimum(f, c.minima);
             ok += usize::from(hit);
             log.push(format!(
-                "{:<22} n={:<2} m={:<2} x0·{scale:<3} {damping:?}: f = {f:.6e} in {iterations:>5} iterations{}{}",
+                "{:<22} n={:<2} m={:<2} x0·{scale:<3} {damping:?} {}: f = {f:.6e} in {iterations:>5} iterations{}{}",
                 format!("{:?}", c.fun),
                 c.n,
                 c.m,
+                jacobian.name(),
                 if hit { "" } else { "  (not a known minimum)" },
                 if events.is_empty() { String::new() } else { format!("  [{events}]") }
             ));
@@ -631,7 +634,8 @@ fn run(damping: Damping) -> (usize, usize, Vec<String>) {
 /// Jennrich–Sampson, Meyer, Box 3-D and Kowalik–Osborne from 10·x0.
 const MINPACK_CASES: usize = 64;
 
-/// The default scaling (`Damping::Auto`: Ceres' until progress is slow, then MINPACK's) and
+/// Every case runs with dual-number Jacobians for each scaling, and with numeric differences
+/// for the default (the problems have no analytic Jacobian). The default scaling (`Damping::Auto`: Ceres' until progress is slow, then MINPACK's) and
 /// MINPACK's own (the running maximum of the column norms) reach at least as many known minima
 /// as MINPACK. Ceres' scaling alone (which reaches LRE 6 on all 54 NIST cases where the running
 /// maximum reaches 52) stalls on Penalty I and II as Ceres does: it is held to its measured
@@ -641,16 +645,23 @@ fn levenberg_marquardt_reaches_the_known_minima() {
     assert_eq!(Options::default().damping, Damping::Auto);
     let mut counts = Vec::new();
     for damping in [Damping::Jacobian, Damping::RunningMax, Damping::Auto] {
-        let (ok, total, log) = run(damping);
+        let (ok, total, log) = run(damping, JacobianSource::AutoDiff);
         for line in &log {
             println!("{line}");
         }
         println!("{damping:?}: {ok} of {total} cases at a known minimum");
         counts.push((damping, ok, total));
     }
+    let (numeric, total, log) = run(Damping::Auto, JacobianSource::Numeric);
+    for line in &log {
+        println!("{line}");
+    }
+    println!("Auto, numeric differences: {numeric} of {total} cases at a known minimum");
     assert!(counts[1].1 >= MINPACK_CASES, "{counts:?}");
     assert!(counts[2].1 >= 67, "{counts:?}");
     assert!(counts[0].1 >= 60, "{counts:?}");
+    // Central differences in place of dual numbers (67 measured).
+    assert!(numeric >= MINPACK_CASES, "numeric: {numeric}");
 }
 
 /// Collects what the solver tells an observer.
