@@ -61,6 +61,8 @@ def least_squares(
     "cauchy" or "tukey", with ``f_scale``. ``ftol`` and ``xtol`` mean what they mean in SciPy;
     ``gtol`` bounds ``max |Jᵀ f|`` (SciPy's "lm" bounds a cosine instead). ``max_nfev``
     defaults as in SciPy. Bounds are not supported (SciPy's "lm" has none either).
+    ``damping``: "running-max" (MINPACK's scaling, as SciPy's "lm"; the default), "jacobian"
+    (Ceres') or "auto" (Ceres' until progress is slow, then MINPACK's: the Rust default).
 
     A callback that raises stops the solve; its exception propagates. Non-finite residuals at
     ``x0`` raise ``ValueError``; a solve that cannot proceed raises ``nlls.SolveError``.
