@@ -176,6 +176,18 @@ def test_bad_returns_and_inputs():
         nlls.least_squares(lambda x: x, [1.0], bounds=(0, 2))
     with pytest.raises(ValueError, match="loss"):
         nlls.least_squares(lambda x: x, [1.0], loss="arctan")
+    with pytest.raises(ValueError, match="running-max"):
+        nlls.least_squares(lambda x: x, [1.0], damping="minpack")
+
+
+def test_every_damping_reaches_rosenbrock():
+    def rosenbrock(x):
+        return np.array([10 * (x[1] - x[0] ** 2), 1 - x[0]])
+
+    for damping in ["auto", "running-max", "jacobian"]:
+        res = nlls.least_squares(rosenbrock, [-1.2, 1.0], damping=damping)
+        assert res.success, damping
+        assert np.allclose(res.x, [1.0, 1.0], atol=1e-6), (damping, res.x)
 
 
 def test_max_nfev_stops_the_solve():
