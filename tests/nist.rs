@@ -147,10 +147,16 @@ fn certified_standard_deviations_to_three_digits() {
         let se = c
             .std_errors
             .unwrap_or_else(|| panic!("{}: no covariance", d.name));
+        // σ̂ comes from residuals; each is computed to about ε·|y|, so where they are at the
+        // data's own rounding (Lanczos1: RSS 1.4e-25) σ̂ itself is known only to about
+        // ε·mean|y|·√(m / RSS) relative (1.7e-3 there, below 1e-9 on every other problem).
+        let m = d.y.len() as f64;
+        let mean_y = d.y.iter().map(|v| v.abs()).sum::<f64>() / m;
+        let tolerance = 5e-4 + f64::EPSILON * mean_y * (m / d.certified_rss).sqrt();
         for (k, (s, cert)) in se.iter().zip(&d.certified_std).enumerate() {
             let rel = (s - cert).abs() / cert;
             assert!(
-                rel < 5e-4,
+                rel < tolerance,
                 "{} b{}: {s} vs certified {cert} (rel {rel:.1e})",
                 d.name,
                 k + 1

@@ -954,3 +954,92 @@ fn standard_errors_are_read_by_component_and_held_coordinates_map_back() {
     assert_eq!(named[1], ("a1", all[1]));
     assert!(cov.block(3..5).is_none());
 }
+
+/// r_i = u_i + c u_i² − b_i with u_i = Σ_k a_ik x_k: a mildly nonlinear model that takes
+/// several damped iterations from 0.
+struct Quadratic {
+    a: Vec<Vec<f64>>,
+    b: Vec<f64>,
+    c: f64,
+    space: Euclidean,
+}
+
+impl Problem for Quadratic {
+    type Manifold = Euclidean;
+    fn manifold(&self) -> &Euclidean {
+        &self.space
+    }
+    fn num_blocks(&self) -> usize {
+        self.b.len()
+    }
+    fn block_size(&self) -> usize {
+        1
+    }
+    fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+        let mut u = D::from(0.0);
+        for (a, &xk) in self.a[i].iter().zip(x) {
+            u += xk * *a;
+        }
+        r[0] = u + u * u * self.c - self.b[i];
+        Ok(())
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(32))]
+
+    /// The QR path pivots its columns (the largest norm first) and maps the step, the model's
+    /// predicted reduction and the covariance back to the unknowns' order: with column scales
+    /// rising from 10⁻² to 10² (so the pivoting reverses them), every iteration — cost, step,
+    /// damping, gain ratio — and the standard errors match the Cholesky path's.
+    #[test]
+    fn the_pivoted_qr_path_matches_cholesky_iteration_by_iteration(
+        n in 2usize..7,
+        seed in proptest::collection::vec(-1.0f64..1.0, 40 * 7 + 40),
+        c in 0.05f64..0.3,
+    ) {
+        let m = 40;
+        let scale = |k: usize| 10f64.powf(-2.0 + 4.0 * k as f64 / (n - 1) as f64);
+        let a: Vec<Vec<f64>> = (0..m)
+            .map(|i| (0..n).map(|k| seed[i * 7 + k] * scale(k)).collect())
+            .collect();
+        let b: Vec<f64> = (0..m).map(|i| 0.5 + seed[40 * 7 + i]).collect();
+        let p = Quadratic { a, b, c, space: Euclidean::new(n) };
+        let solve = |ls| {
+            let o = Options { linear_solver: ls, max_iterations: 30, ..Options::default() };
+            LevenbergMarquardt::new(o).solve(&p, &vec![0.0; n]).unwrap()
+        };
+        let qr = solve(LinearSolver::DenseQr);
+        let ch = solve(LinearSolver::DenseNormalCholesky);
+        let close = |x: f64, y: f64, what: &str| {
+            prop_assert!(
+                (x - y).abs() <= 1e-6 * x.abs().max(y.abs()) + 1e-12,
+                "{what}: QR {x} vs Cholesky {y}"
+            );
+            Ok(())
+        };
+        let (rq, rc) = (&qr.report.iterations, &ch.report.iterations);
+        prop_assert!(rq.len() >= 2, "{} iterations", rq.len());
+        for (q, h) in rq.iter().zip(rc).take(6) {
+            prop_assert_eq!(q.accepted, h.accepted);
+            close(q.cost, h.cost, "cost")?;
+            close(q.step_norm, h.step_norm, "step norm")?;
+            close(q.damping, h.damping, "damping")?;
+            // The actual reduction is a difference of costs: compared only where it is not
+            // rounding of the cost itself.
+            if q.cost_change.abs() > 1e-3 * q.cost {
+                close(q.gain_ratio, h.gain_ratio, "gain ratio")?;
+            }
+        }
+        for (x, y) in qr.params.iter().zip(&ch.params) {
+            close(*x, *y, "estimate")?;
+        }
+        let (sq, sc) = (
+            qr.covariance.unwrap().std_errors(),
+            ch.covariance.unwrap().std_errors(),
+        );
+        for (x, y) in sq.iter().zip(&sc) {
+            close(*x, *y, "standard error")?;
+        }
+    }
+}

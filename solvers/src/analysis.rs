@@ -158,13 +158,13 @@ pub(crate) fn analyze(
         return analyze_normal(&model.h, n, m, cost);
     }
     let s = column_scale(&model.h, n);
-    let a = Mat::from_fn(n, n, |i, j| {
-        if i <= j {
-            model.r[j * n + i] / s[j]
-        } else {
-            0.0
+    // R Pᵀ (J = Q R Pᵀ) scaled by column: column `perm[c]` of the unknowns is column c of R.
+    let mut a = Mat::<f64>::zeros(n, n);
+    for (c, &col) in model.perm.iter().enumerate() {
+        for i in 0..=c {
+            a[(i, col)] = model.r[c * n + i] / s[col];
         }
-    });
+    }
     match a.svd() {
         Ok(svd) => {
             let sv: Vec<f64> = (0..n).map(|i| svd.S()[i]).collect();

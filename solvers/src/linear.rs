@@ -1,9 +1,11 @@
 //! The linearized model at the current point and its (damped) step, on faer.
 //!
 //! Two ways to the same model `½‖J δ + r‖²`:
-//! - QR: factor the stacked `[J | r] = Q [R  Qᵀr; 0  ρ]` once per linearization; a damped step
-//!   solves `min ‖[R; √μ D^½] δ + [Qᵀr; 0]‖` with a second, `2n × (n+1)` QR (MINPACK's way), so
-//!   the conditioning of `J` is never squared.
+//! - QR: factor `J P = Q R` with column pivoting once per linearization (P moves the column of
+//!   largest remaining norm forward, so `R`'s diagonal falls and a dependent column lands last,
+//!   as in MINPACK's `qrfac`), then `Qᵀr`; a damped step solves
+//!   `min ‖[R; √μ (PᵀDP)^½] z + [Qᵀr; 0]‖`, `δ = P z`, with a second, `2n × (n+1)` QR
+//!   (MINPACK's way), so the conditioning of `J` is never squared.
 //! - Cholesky: `JᵀJ` and `Jᵀr` accumulated block by block; `(JᵀJ + μ D) δ = −Jᵀr`.
 //!
 //! Buffers are allocated once per solve; nothing is allocated per iteration. `JᵀJ` is never
@@ -13,8 +15,10 @@ use crate::pass::Pass;
 use crate::{EvalError, LinearSolver};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
+use faer::linalg::householder;
+use faer::linalg::qr::col_pivoting::factor as col_piv_qr;
 use faer::linalg::qr::no_pivoting::factor as qr;
-use faer::{MatMut, MatRef, Par};
+use faer::{Conj, MatMut, MatRef, Par};
 
 /// The step could not be solved: the damped system is singular to working precision.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -28,13 +32,19 @@ pub(crate) struct LinearModel {
     pub(crate) h: Vec<f64>,
     /// `Jᵀr`.
     pub(crate) g: Vec<f64>,
-    /// QR path: `[J | r]` column-major, factored in place.
+    /// QR path: `[J | r]` column-major; `J` is factored in place, `r` becomes `Qᵀr`.
     jr: Vec<f64>,
     /// QR path: a copy of `J` (column-major) for `J v`, kept only for geodesic acceleration.
     j_copy: Option<Vec<f64>>,
-    /// QR path: `R` (n×n, column-major, upper) and `Qᵀr`.
+    /// QR path: `R` (n×n, column-major, upper) and `Qᵀr`, in pivoted order: column `a` of
+    /// `R` belongs to the unknown `perm[a]`.
     pub(crate) r: Vec<f64>,
     pub(crate) qtr: Vec<f64>,
+    /// QR path: the column permutation `P` and its inverse.
+    pub(crate) perm: Vec<usize>,
+    perm_inv: Vec<usize>,
+    /// QR path: the step in pivoted order.
+    z: Vec<f64>,
     q_coeff: Vec<f64>,
     work: Vec<f64>,
     work_q: Vec<f64>,
@@ -51,15 +61,18 @@ impl LinearModel {
             let bs = if n < 32 {
                 1
             } else {
-                qr::recommended_block_size::<f64>(m, n + 1)
+                qr::recommended_block_size::<f64>(m, n)
             };
-            (vec![0.0; m * (n + 1)], vec![0.0; bs * m.min(n + 1)], bs)
+            (vec![0.0; m * (n + 1)], vec![0.0; bs * m.min(n).max(1)], bs)
         } else {
             (Vec::new(), Vec::new(), 1)
         };
         let bs2 = qr::recommended_block_size::<f64>(2 * n, n + 1);
         let req = StackReq::any_of(&[
-            qr::qr_in_place_scratch::<f64>(m, n + 1, bs, Par::Seq, Default::default()),
+            col_piv_qr::qr_in_place_scratch::<usize, f64>(m, n, bs, Par::Seq, Default::default()),
+            householder::apply_block_householder_sequence_transpose_on_the_left_in_place_scratch::<
+                f64,
+            >(m, bs, 1),
             qr::qr_in_place_scratch::<f64>(2 * n, n + 1, bs2, Par::Seq, Default::default()),
             llt::factor::cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default()),
             llt::solve::solve_in_place_scratch::<f64>(n, 1, Par::Seq),
@@ -74,6 +87,9 @@ impl LinearModel {
             j_copy: (keep_jacobian && kind == LinearSolver::DenseQr).then(|| vec![0.0; m * n]),
             r: vec![0.0; n * n],
             qtr: vec![0.0; n],
+            perm: (0..n).collect(),
+            perm_inv: (0..n).collect(),
+            z: vec![0.0; n],
             q_coeff,
             work: vec![0.0; 2 * n * (n + 1)],
             work_q: vec![0.0; bs2 * (2 * n).min(n + 1)],
@@ -97,35 +113,51 @@ impl LinearModel {
                 if let Some(copy) = &mut self.j_copy {
                     copy.copy_from_slice(&self.jr[..m * n]);
                 }
-                let bs = self.q_coeff.len() / m.min(n + 1);
-                let a = MatMut::from_column_major_slice_mut(&mut self.jr, m, n + 1);
-                let q = MatMut::from_column_major_slice_mut(&mut self.q_coeff, bs, m.min(n + 1));
-                qr::qr_in_place(
-                    a,
-                    q,
-                    Par::Seq,
-                    MemStack::new(&mut self.mem),
-                    Default::default(),
-                );
-                // R is the top n×n of the factored matrix, Qᵀr the top of its last column.
+                let k = m.min(n);
+                let bs = self.q_coeff.len() / k.max(1);
+                let (j, r) = self.jr.split_at_mut(m * n);
+                if k > 0 {
+                    let a = MatMut::from_column_major_slice_mut(j, m, n);
+                    let q = MatMut::from_column_major_slice_mut(&mut self.q_coeff, bs, k);
+                    col_piv_qr::qr_in_place(
+                        a,
+                        q,
+                        &mut self.perm,
+                        &mut self.perm_inv,
+                        Par::Seq,
+                        MemStack::new(&mut self.mem),
+                        Default::default(),
+                    );
+                    // r ← Qᵀr with the Householder reflectors below R's diagonal.
+                    householder::apply_block_householder_sequence_transpose_on_the_left_in_place_with_conj(
+                        MatRef::from_column_major_slice(j, m, n).subcols(0, k),
+                        MatRef::from_column_major_slice(&self.q_coeff, bs, k),
+                        Conj::No,
+                        MatMut::from_column_major_slice_mut(r, m, 1),
+                        Par::Seq,
+                        MemStack::new(&mut self.mem),
+                    );
+                }
+                // R is the top n×n of the factored J, Qᵀr the top of the transformed r.
                 for c in 0..n {
                     for row in 0..n {
                         self.r[c * n + row] = if row <= c && row < m {
-                            self.jr[c * m + row]
+                            j[c * m + row]
                         } else {
                             0.0
                         };
                     }
-                    self.qtr[c] = if c < m { self.jr[n * m + c] } else { 0.0 };
+                    self.qtr[c] = if c < m { r[c] } else { 0.0 };
                 }
-                // JᵀJ = RᵀR, Jᵀr = RᵀQᵀr.
+                // JᵀJ = P RᵀR Pᵀ, Jᵀr = P RᵀQᵀr, in the unknowns' own order.
+                let p = &self.perm;
                 for a in 0..n {
                     for b in 0..n {
                         let k = a.min(b);
-                        self.h[a * n + b] =
+                        self.h[p[a] * n + p[b]] =
                             (0..=k).map(|i| self.r[a * n + i] * self.r[b * n + i]).sum();
                     }
-                    self.g[a] = (0..=a).map(|i| self.r[a * n + i] * self.qtr[i]).sum();
+                    self.g[p[a]] = (0..=a).map(|i| self.r[a * n + i] * self.qtr[i]).sum();
                 }
                 Ok(cost)
             }
@@ -145,20 +177,21 @@ impl LinearModel {
         let n = self.n;
         match self.kind {
             LinearSolver::DenseQr => {
+                let z = &mut self.z;
                 if mu == 0.0 {
-                    for (s, q) in step.iter_mut().zip(&self.qtr) {
+                    for (s, q) in z.iter_mut().zip(&self.qtr) {
                         *s = -q;
                     }
-                    back_substitute(&self.r, n, n, step)?;
+                    back_substitute(&self.r, n, n, z)?;
                 } else {
-                    // [R  Qᵀr; √(μ d) 0], 2n × (n+1) column-major.
+                    // [R  Qᵀr; √(μ PᵀDP) 0], 2n × (n+1) column-major.
                     let rows = 2 * n;
                     self.work.fill(0.0);
                     for c in 0..n {
                         for row in 0..=c {
                             self.work[c * rows + row] = self.r[c * n + row];
                         }
-                        self.work[c * rows + n + c] = (mu * d[c]).sqrt();
+                        self.work[c * rows + n + c] = (mu * d[self.perm[c]]).sqrt();
                         self.work[n * rows + c] = self.qtr[c];
                     }
                     let bs = self.work_q.len() / rows.min(n + 1);
@@ -172,10 +205,13 @@ impl LinearModel {
                         MemStack::new(&mut self.mem),
                         Default::default(),
                     );
-                    for (i, s) in step.iter_mut().enumerate() {
+                    for (i, s) in z.iter_mut().enumerate() {
                         *s = -self.work[n * rows + i];
                     }
-                    back_substitute(&self.work, rows, n, step)?;
+                    back_substitute(&self.work, rows, n, z)?;
+                }
+                for (a, &za) in z.iter().enumerate() {
+                    step[self.perm[a]] = za;
                 }
             }
             _ => {
@@ -245,10 +281,11 @@ impl LinearModel {
     pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
         let n = self.n;
         if self.kind == LinearSolver::DenseQr {
-            // R is column-major upper triangular: (Rδ)_i = Σ_{c ≥ i} R[i, c] δ_c.
+            // R is column-major upper triangular in pivoted order: z = Pᵀδ, z_c = δ_perm[c],
+            // (Rz)_i = Σ_{c ≥ i} R[i, c] z_c.
             let mut reduction = 0.0;
             for i in 0..n {
-                let w: f64 = (i..n).map(|c| self.r[c * n + i] * step[c]).sum();
+                let w: f64 = (i..n).map(|c| self.r[c * n + i] * step[self.perm[c]]).sum();
                 reduction -= w * (self.qtr[i] + 0.5 * w);
             }
             return reduction;

@@ -10,8 +10,8 @@ pub enum LinearSolver {
     /// [`LinearSolver::AUTO_QR_MAX_RESIDUALS`] residuals, Cholesky beyond.
     #[default]
     Auto,
-    /// Householder QR of the stacked Jacobian `[J | r]`: accurate to the conditioning of `J`;
-    /// stores the `m × (n+1)` matrix.
+    /// Householder QR of the Jacobian with column pivoting (`J P = Q R`, MINPACK's `qrfac`),
+    /// then `Qᵀr`: accurate to the conditioning of `J`; stores the `m × (n+1)` matrix `[J | r]`.
     DenseQr,
     /// Cholesky of the normal equations `JᵀJ`, accumulated block by block: fast, memory
     /// independent of the number of rows; squares the condition number.
