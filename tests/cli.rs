@@ -1357,6 +1357,90 @@ fn plan_names_the_rotation_points_on_a_line_leave_free_and_fixes_it() {
 }
 
 #[test]
+fn plan_names_what_points_on_a_circle_leave_free_in_a_sphere_and_fixes_it() {
+    let dir = temp_dir("plan-circle");
+    let mut g = synth::Rng::new(7);
+    // A 50 mm sphere centred at (0.1, 0.2, 0.3) cut by the plane z = 0.32: a circle of radius
+    // √(50² − 20²) mm, 0.1 mm of radial noise, no noise off the plane.
+    let rc = (0.05f64.powi(2) - 0.02f64.powi(2)).sqrt();
+    let mut text = String::from("x,y,z\n");
+    for _ in 0..40 {
+        let a = g.uniform(0.0, std::f64::consts::TAU);
+        let r = rc + 1e-4 * g.gauss();
+        text += &format!(
+            "{:?},{:?},{:?}\n",
+            0.1 + r * a.cos(),
+            0.2 + r * a.sin(),
+            0.32
+        );
+    }
+    let csv = dir.join("circle.csv");
+    std::fs::write(&csv, text).unwrap();
+    let file = csv.to_str().unwrap();
+    assert_eq!(nlls(&["fit", "sphere", file]).status.code(), Some(1));
+    let v = json_of(&nlls(&[
+        "plan", "sphere", file, "--sample", "200", "--json",
+    ]));
+    let free = v["undetermined"].as_array().unwrap();
+    assert_eq!(free.len(), 1, "{free:?}");
+    assert!(free[0].as_str().unwrap().contains("centre z"), "{free:?}");
+    assert!(
+        v["undetermined_because"]
+            .as_str()
+            .unwrap()
+            .contains("one plane")
+    );
+    assert_eq!(v["determined_after"], 1);
+    // σ̂ from the circle's residuals: 40 less the 3 unknowns they determine.
+    assert_eq!(v["sigma_dof"], 37);
+    let sigma = v["sigma"].as_f64().unwrap();
+    assert!((0.7e-4..1.4e-4).contains(&sigma), "{sigma}");
+    assert!(v["predicted_std_errors"][0]["center"].is_array());
+}
+
+#[test]
+fn plan_names_what_rotations_about_one_axis_leave_free_in_a_pivot_and_fixes_it() {
+    let dir = temp_dir("plan-one-axis");
+    let mut g = synth::Rng::new(8);
+    let (h_p, arm_p) = (
+        nalgebra::Vector3::new(0.01, 0.02, 0.15),
+        nalgebra::Vector3::new(0.5, 0.1, 0.3),
+    );
+    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz\n");
+    for _ in 0..15 {
+        let q = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, g.uniform(-1.0, 1.0));
+        let t = arm_p - q * h_p + g.gauss3(1e-4);
+        let w = q.quaternion();
+        text += &format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            t.x, t.y, t.z, w.w, w.i, w.j, w.k
+        );
+    }
+    let csv = dir.join("one-axis.csv");
+    std::fs::write(&csv, text).unwrap();
+    let file = csv.to_str().unwrap();
+    assert_eq!(nlls(&["fit", "pivot", file]).status.code(), Some(1));
+    let v = json_of(&nlls(&["plan", "pivot", file, "--sample", "200", "--json"]));
+    let free = v["undetermined"].as_array().unwrap();
+    assert_eq!(free.len(), 1, "{free:?}");
+    let d = free[0].as_str().unwrap();
+    assert!(d.contains("h_p z") && d.contains("arm_p z"), "{d}");
+    assert!(
+        v["undetermined_because"]
+            .as_str()
+            .unwrap()
+            .contains("one axis")
+    );
+    assert!(v["fix"].as_str().unwrap().contains("another axis"));
+    assert_eq!(v["determined_after"], 1);
+    // 45 residuals less the 5 unknowns they determine.
+    assert_eq!(v["sigma_dof"], 40);
+    let sigma = v["sigma"].as_f64().unwrap();
+    assert!((0.7e-4..1.4e-4).contains(&sigma), "{sigma}");
+    assert!(v["predicted_std_errors"][0]["h_p"].is_array());
+}
+
+#[test]
 fn plan_refuses_bad_input_with_exit_2() {
     let dir = temp_dir("plan-bad");
     let csv = dir.join("he.csv");

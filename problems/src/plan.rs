@@ -226,6 +226,89 @@ pub fn registration_degenerate_start(
     )
 }
 
+/// A sphere through points in one plane (on a circle or a flat patch), which the fit refuses:
+/// the circle fitted to them in their plane (the algebraic fit in two dimensions), as the sphere
+/// centred on it. Every sphere through that circle fits as well: the centre along the plane's
+/// normal, with the radius following, is what the data leave free. Points on a line or in one
+/// spot are refused (they do not even fix a circle).
+pub fn sphere_degenerate_start(data: &Sphere) -> Result<DegenerateStart<SphereEstimate>, FitError> {
+    let points = data.points();
+    let (c, scatter, size) = centroid_scatter(points);
+    let (rank, _, v) = scatter_rank(&scatter, size, points.len());
+    if rank < 2 {
+        return Err(FitError::Degenerate(
+            "the points lie on one line or in one spot: not even a circle to plan from".into(),
+        ));
+    }
+    // In-plane coordinates q = (u·(p − c), w·(p − c)); ‖q‖² = 2 a·q + k by least squares.
+    let (u, w) = (v[2], v[1]);
+    let mut n = nalgebra::Matrix3::<f64>::zeros();
+    let mut b = Vector3::<f64>::zeros();
+    for p in points {
+        let d = Vector3::from(*p) - c;
+        let q = [d.dot(&u), d.dot(&w)];
+        let row = Vector3::new(2.0 * q[0], 2.0 * q[1], 1.0);
+        n += row * row.transpose();
+        b += row * (q[0] * q[0] + q[1] * q[1]);
+    }
+    let z = n.cholesky().map(|l| l.solve(&b)).ok_or_else(|| {
+        FitError::Degenerate("the points do not determine a circle in their plane".into())
+    })?;
+    let r2 = z[2] + z[0] * z[0] + z[1] * z[1];
+    if !(r2 > 0.0 && r2.is_finite()) {
+        return Err(FitError::Degenerate(
+            "the points do not determine a circle in their plane".into(),
+        ));
+    }
+    let center = c + u * z[0] + w * z[1];
+    let e = SphereEstimate {
+        center,
+        radius: r2.sqrt(),
+    };
+    degenerate_start(
+        &data.problem(),
+        &[center.x, center.y, center.z, e.radius],
+        e,
+    )
+}
+
+/// A pivot calibration from poses that all share one orientation or rotate about one axis,
+/// which the fit refuses: the minimum-norm least-squares solution of the linear equations
+/// `armRh_i · h_p − arm_p = −arm_t_h_i` (SVD), which moves nothing along what the data leave
+/// free (the tip along the rotation axis, with the pivot following).
+pub fn pivot_degenerate_start(data: &Pivot) -> Result<DegenerateStart<PivotEstimate>, FitError> {
+    let poses = data.arm_poses();
+    let Some(first) = poses.first() else {
+        return Err(FitError::Degenerate("no poses to plan from".into()));
+    };
+    // Translations relative to the first pose's, so that far-off poses keep their digits.
+    let t0 = first.translation.vector;
+    let mut a = DMatrix::<f64>::zeros(3 * poses.len(), 6);
+    let mut b = nalgebra::DVector::<f64>::zeros(3 * poses.len());
+    for (i, pose) in poses.iter().enumerate() {
+        let r = pose.rotation.to_rotation_matrix();
+        let t = pose.translation.vector - t0;
+        for row in 0..3 {
+            for col in 0..3 {
+                a[(3 * i + row, col)] = r[(row, col)];
+            }
+            a[(3 * i + row, 3 + row)] = -1.0;
+            b[3 * i + row] = -t[row];
+        }
+    }
+    let svd = a.svd(true, true);
+    let tol = 1e-10 * svd.singular_values.max();
+    let x = svd
+        .solve(&b, tol)
+        .map_err(|e| FitError::Degenerate(format!("the pivot equations cannot be solved: {e}")))?;
+    let e = PivotEstimate {
+        h_p: Vector3::new(x[0], x[1], x[2]),
+        arm_p: Vector3::new(x[3], x[4], x[5]) + t0,
+    };
+    let params = [e.h_p.x, e.h_p.y, e.h_p.z, e.arm_p.x, e.arm_p.y, e.arm_p.z];
+    degenerate_start(&data.problem(), &params, e)
+}
+
 /// Hand-eye ver.1 (`h_p` known): candidate arm poses; the unknowns are `cTarm`'s six.
 pub fn hand_eye_v1(
     data: &HandEye,

@@ -12,6 +12,11 @@
 //! - **A-optimal** on chosen coordinates `T`: the largest decrease of `trace((Λ + RᵀR)⁻¹)_TT`
 //!   (the summed variances of, say, the camera translation).
 //!
+//! [`plan`] then improves the greedy set by exchanges (a chosen candidate swapped for an
+//! unchosen one while that improves the criterion of the whole set: on random small instances
+//! the greedy set of 3 is the best one 153 times in 200, the exchanged set 188 times);
+//! [`plan_until`] keeps the greedy order, whose every prefix is a good plan of its length.
+//!
 //! Both need only `m × m` algebra per candidate (`m` its residuals), so thousands of
 //! candidates are ranked in milliseconds. Where the current data leave a direction undetermined
 //! (`Λ` singular), `Λ` is regularized by `10⁻¹⁰` of each coordinate's scale: a candidate that
@@ -111,6 +116,16 @@ impl Candidates {
     /// The information `RᵀR` of candidate `c`, added to `information` (n × n, row-major).
     pub fn add_information(&self, c: usize, information: &mut [f64]) {
         add_gram(self.rows(c), self.n, information);
+    }
+
+    /// The candidates `which`, in that order.
+    fn subset(&self, which: &[usize]) -> Candidates {
+        let mut s = Candidates::new(self.n);
+        for &c in which {
+            s.rows.extend_from_slice(self.rows(c));
+            s.starts.push(s.rows.len());
+        }
+        s
     }
 }
 
@@ -220,24 +235,98 @@ pub fn undetermined(information: &[f64], n: usize) -> Result<Vec<Vec<f64>>, Erro
     ))
 }
 
-/// Chooses `add` candidates greedily by `criterion` (never one twice). `information` is the
-/// current data's `Λ` (n × n, row-major), all zeros when there are none.
+/// Chooses `add` candidates by `criterion` (never one twice): greedily, then improved by
+/// exchanges (Fedorov's: a chosen candidate swapped for an unchosen one while that improves the
+/// criterion of the whole set), listed in the greedy order within the final set. `information`
+/// is the current data's `Λ` (n × n, row-major), all zeros when there are none.
 pub fn plan(
     information: &[f64],
     candidates: &Candidates,
     criterion: &Criterion,
     add: usize,
 ) -> Result<Plan, Error> {
-    plan_until(information, candidates, criterion, add, |_| false)
+    let first = plan_until(information, candidates, criterion, add, |_| false)?;
+    let mut set = first.chosen.clone();
+    let scale = coordinate_scale(information, candidates);
+    let lambda0 = DMatrix::from_row_slice(candidates.n, candidates.n, information);
+    if !exchange(&lambda0, candidates, criterion, &scale, &mut set)? {
+        return Ok(first);
+    }
+    // The improved set, in the order the greedy rule takes it from the current data.
+    let order = candidates.subset(&set);
+    let mut p = greedy(information, &order, criterion, set.len(), &scale, |_| false)?;
+    p.chosen = p.chosen.iter().map(|&k| set[k]).collect();
+    Ok(p)
 }
 
-/// As [`plan`], stopping early once `done(Λ⁻¹)` holds after an addition (at most `max_add`).
+/// At most this many swaps per chosen candidate: each one strictly improves the criterion, so
+/// the loop ends anyway; the bound keeps the time predictable.
+const MAX_EXCHANGES_PER_CHOICE: usize = 10;
+
+/// Swaps members of `set` for unchosen candidates while the best swap improves the criterion
+/// of `Λ + Σ_set RᵀR` by more than rounding; returns whether `set` changed.
+fn exchange(
+    lambda0: &DMatrix<f64>,
+    candidates: &Candidates,
+    criterion: &Criterion,
+    scale: &[f64],
+    set: &mut [usize],
+) -> Result<bool, Error> {
+    let n = candidates.n;
+    let mut in_set = vec![false; candidates.len()];
+    set.iter().for_each(|&c| in_set[c] = true);
+    let mut changed = false;
+    for _ in 0..MAX_EXCHANGES_PER_CHOICE * set.len() {
+        // The best swap (slot, candidate, gain over keeping the slot's member).
+        let mut best: Option<(usize, usize, f64)> = None;
+        for slot in 0..set.len() {
+            // Λ without this slot's member, regularized as in the greedy rule.
+            let mut h: Vec<f64> = lambda0.transpose().as_slice().to_vec();
+            for (k, &c) in set.iter().enumerate() {
+                if k != slot {
+                    candidates.add_information(c, &mut h);
+                }
+            }
+            let mut reg = DMatrix::from_row_slice(n, n, &h);
+            for i in 0..n {
+                reg[(i, i)] += REGULARIZATION * scale[i];
+            }
+            let Some(sigma) = inverse(&reg).map(|v| DMatrix::from_row_slice(n, n, &v)) else {
+                return Err(Error::LinearAlgebra(
+                    "the regularized information matrix is not positive definite".into(),
+                ));
+            };
+            let keep = gain(candidates.rows(set[slot]), n, &sigma, criterion);
+            for c in 0..candidates.len() {
+                if in_set[c] {
+                    continue;
+                }
+                let better = gain(candidates.rows(c), n, &sigma, criterion) - keep;
+                // Relative to the criterion's size, so that rounding never swaps back and forth.
+                if better > 1e-9 * keep.abs().max(1e-300) && best.is_none_or(|(_, _, b)| better > b)
+                {
+                    best = Some((slot, c, better));
+                }
+            }
+        }
+        let Some((slot, c, _)) = best else { break };
+        in_set[set[slot]] = false;
+        in_set[c] = true;
+        set[slot] = c;
+        changed = true;
+    }
+    Ok(changed)
+}
+
+/// The greedy rule alone, stopping early once `done(Λ⁻¹)` holds after an addition (at most
+/// `max_add`): each addition the best given the ones before it, so every prefix of the plan is
+/// a good plan of its length.
 pub fn plan_until(
     information: &[f64],
     candidates: &Candidates,
     criterion: &Criterion,
     max_add: usize,
-    mut done: impl FnMut(&[f64]) -> bool,
+    done: impl FnMut(&[f64]) -> bool,
 ) -> Result<Plan, Error> {
     let n = candidates.n;
     if information.len() != n * n {
@@ -265,23 +354,22 @@ pub fn plan_until(
             candidates.len()
         )));
     }
-    // Each coordinate's scale: its information now, or what the candidates would give it.
-    let mut scale = vec![0.0; n];
-    for c in 0..candidates.len() {
-        for row in candidates.rows(c).chunks_exact(n) {
-            for (s, v) in scale.iter_mut().zip(row) {
-                *s += v * v;
-            }
-        }
-    }
-    for (i, s) in scale.iter_mut().enumerate() {
-        *s = (information[i * n + i]).max(*s / candidates.len().max(1) as f64);
-        if !(*s > 0.0) {
-            *s = 1.0;
-        }
-    }
+    let scale = coordinate_scale(information, candidates);
+    greedy(information, candidates, criterion, max_add, &scale, done)
+}
+
+/// The greedy rule of [`plan_until`] on checked inputs, with the coordinates' scale given.
+fn greedy(
+    information: &[f64],
+    candidates: &Candidates,
+    criterion: &Criterion,
+    max_add: usize,
+    scale: &[f64],
+    mut done: impl FnMut(&[f64]) -> bool,
+) -> Result<Plan, Error> {
+    let n = candidates.n;
     let mut lambda = DMatrix::from_row_slice(n, n, information);
-    let undetermined = null_directions(&lambda, &scale);
+    let undetermined = null_directions(&lambda, scale);
     let mut plan = Plan {
         chosen: Vec::with_capacity(max_add),
         current: undetermined.is_empty().then(|| inverse(&lambda)).flatten(),
@@ -317,7 +405,7 @@ pub fn plan_until(
         let mut h: Vec<f64> = lambda.transpose().as_slice().to_vec(); // row-major
         candidates.add_information(c, &mut h);
         lambda = DMatrix::from_row_slice(n, n, &h);
-        let determined = null_directions(&lambda, &scale).is_empty();
+        let determined = null_directions(&lambda, scale).is_empty();
         let inv = determined.then(|| inverse(&lambda)).flatten();
         if determined && plan.determined_after.is_none() {
             plan.determined_after = Some(k + 1);
@@ -329,6 +417,27 @@ pub fn plan_until(
         }
     }
     Ok(plan)
+}
+
+/// Each coordinate's scale: its information now, or what the candidates would give it on
+/// average (1 where neither gives any).
+fn coordinate_scale(information: &[f64], candidates: &Candidates) -> Vec<f64> {
+    let n = candidates.n;
+    let mut scale = vec![0.0; n];
+    for c in 0..candidates.len() {
+        for row in candidates.rows(c).chunks_exact(n) {
+            for (s, v) in scale.iter_mut().zip(row) {
+                *s += v * v;
+            }
+        }
+    }
+    for (i, s) in scale.iter_mut().enumerate() {
+        *s = (information[i * n + i]).max(*s / candidates.len().max(1) as f64);
+        if !(*s > 0.0) {
+            *s = 1.0;
+        }
+    }
+    scale
 }
 
 /// The criterion's improvement from adding rows `R` to a Λ whose (regularized) inverse is
@@ -469,6 +578,88 @@ mod tests {
         assert!(slope_var.last().unwrap() < &0.3);
         assert!(slope_var[..slope_var.len() - 1].iter().all(|v| *v >= 0.3));
         assert!(p.current.unwrap()[3] >= 0.3);
+    }
+
+    /// `log det(Λ + Σ_set RᵀR)` by Cholesky.
+    fn log_det(lambda: &[f64], c: &Candidates, set: &[usize]) -> f64 {
+        let n = c.tangent_size();
+        let mut h = lambda.to_vec();
+        set.iter().for_each(|&k| c.add_information(k, &mut h));
+        let l = DMatrix::from_row_slice(n, n, &h).cholesky().unwrap();
+        2.0 * l.l().diagonal().iter().map(|d| d.ln()).sum::<f64>()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// The exchanges never make the greedy choice worse, end where no single swap improves
+        /// the set, and on small instances reach the brute-force best set of 3 in most cases.
+        #[test]
+        fn exchanges_improve_the_greedy_plan_to_a_swap_optimum(
+            rows in proptest::collection::vec(-1.0f64..1.0, 12 * 3),
+        ) {
+            let mut c = Candidates::new(3);
+            for r in rows.chunks_exact(3) {
+                c.push(r).unwrap();
+            }
+            let lambda = [0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.1];
+            let greedy = plan_until(&lambda, &c, &Criterion::DOptimal, 3, |_| false).unwrap();
+            let p = plan(&lambda, &c, &Criterion::DOptimal, 3).unwrap();
+            let value = log_det(&lambda, &c, &p.chosen);
+            proptest::prop_assert!(value >= log_det(&lambda, &c, &greedy.chosen) - 1e-12);
+            for slot in 0..3 {
+                for other in (0..c.len()).filter(|k| !p.chosen.contains(k)) {
+                    let mut swapped = p.chosen.clone();
+                    swapped[slot] = other;
+                    proptest::prop_assert!(log_det(&lambda, &c, &swapped) <= value + 1e-9);
+                }
+            }
+            // The predictions follow the final set.
+            let mut h = lambda.to_vec();
+            p.chosen.iter().for_each(|&k| c.add_information(k, &mut h));
+            let inv = inverse(&DMatrix::from_row_slice(3, 3, &h)).unwrap();
+            for (a, b) in p.after.last().unwrap().as_ref().unwrap().iter().zip(&inv) {
+                proptest::prop_assert!((a - b).abs() < 1e-9 * b.abs().max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn exchanges_find_what_greedy_misses() {
+        // Over 200 seeded instances of 3 of 12 random rows, the greedy set is the brute-force
+        // best less often than the exchanged one, and the exchanged one never worse.
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let lambda = [0.1, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.1];
+        let (mut greedy_best, mut exchanged_best) = (0, 0);
+        for _ in 0..200 {
+            let mut c = Candidates::new(3);
+            for _ in 0..12 {
+                c.push(&[next(), next(), next()]).unwrap();
+            }
+            let mut best = f64::NEG_INFINITY;
+            for a in 0..12 {
+                for b in a + 1..12 {
+                    for d in b + 1..12 {
+                        best = best.max(log_det(&lambda, &c, &[a, b, d]));
+                    }
+                }
+            }
+            let g = plan_until(&lambda, &c, &Criterion::DOptimal, 3, |_| false).unwrap();
+            let p = plan(&lambda, &c, &Criterion::DOptimal, 3).unwrap();
+            greedy_best += usize::from(log_det(&lambda, &c, &g.chosen) >= best - 1e-9);
+            exchanged_best += usize::from(log_det(&lambda, &c, &p.chosen) >= best - 1e-9);
+        }
+        assert!(
+            exchanged_best > greedy_best,
+            "{exchanged_best} vs {greedy_best}"
+        );
+        assert!(exchanged_best >= 180, "{exchanged_best} of 200");
     }
 
     #[test]

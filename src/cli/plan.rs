@@ -686,8 +686,13 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         Some((name, value, _)) => se(inv).group(name).iter().all(|s| s <= value),
         None => false,
     };
-    let p = design::plan_until(&d.information, &d.candidates, &criterion, max_add, reached)
-        .map_err(|e| CliError::Failed(e.to_string()))?;
+    // A fixed number of additions is improved by exchanges; `--until` keeps the greedy order,
+    // whose every prefix is a good plan, and stops at the first that reaches the target.
+    let p = match until {
+        None => design::plan(&d.information, &d.candidates, &criterion, max_add),
+        Some(_) => design::plan_until(&d.information, &d.candidates, &criterion, max_add, reached),
+    }
+    .map_err(|e| CliError::Failed(e.to_string()))?;
     let undetermined: Vec<String> = p.undetermined.iter().map(|v| describe(v, &names)).collect();
     let until_reached = until.clone().map(|(name, value, unit)| {
         let ok = p
@@ -826,10 +831,18 @@ fn start(
             };
             ("registration", estimate, (s.sigma2, s.dof))
         }
+        fit::Measurements::Sphere(d) => {
+            let s = plan::sphere_degenerate_start(d).map_err(|e| map(e, why))?;
+            ("sphere", Estimate::Sphere(s.estimate), (s.sigma2, s.dof))
+        }
+        fit::Measurements::Pivot(d) => {
+            let s = plan::pivot_degenerate_start(d).map_err(|e| map(e, why))?;
+            ("pivot", Estimate::Pivot(s.estimate), (s.sigma2, s.dof))
+        }
         _ => {
             return Err(CliError::Failed(format!(
-                "{why} (planning from data the fit refuses is built for hand-eye ver.2, plane \
-                 and registration)"
+                "{why} (planning from data the fit refuses is built for hand-eye ver.2, plane, \
+                 registration, sphere and pivot)"
             )));
         }
     };
