@@ -5,6 +5,7 @@
   arrays and ``nlls fit``'s options as keyword arguments and returns a :class:`FitResult`.
 - :func:`least_squares`: ``scipy.optimize.least_squares``'s calling convention, solved by
   nlls' Levenberg–Marquardt, with standard errors and rank warnings.
+- :func:`plan`: which measurements to make next (``nlls plan``), from arrays or files.
 
 Bad input raises ``ValueError``; a solve that cannot answer raises :class:`SolveError`.
 """
@@ -23,6 +24,7 @@ from .fits import (
     fit_sphere,
 )
 from .least_squares import OptimizeResult, least_squares
+from .plan import PlanResult, plan
 
 __all__ = [
     "BundleResult",
@@ -42,4 +44,6 @@ __all__ = [
     "fit_registration",
     "fit_sphere",
     "least_squares",
+    "plan",
+    "PlanResult",
 ]

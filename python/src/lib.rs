@@ -3,6 +3,7 @@
 //! - [`fits`]: the problem modules from NumPy arrays, with `nlls fit`'s options, JSON and
 //!   summary;
 //! - [`least_squares`]: a SciPy-style solver over Python callbacks;
+//! - [`plan`]: `nlls plan`, which measurements to make next;
 //! - [`arrays`]: NumPy arrays to the modules' measurements, shapes and values checked.
 //!
 //! Bad input raises `ValueError`; a solve that cannot give an answer raises
@@ -14,6 +15,7 @@
 pub mod arrays;
 pub mod fits;
 pub mod least_squares;
+pub mod plan;
 
 use nlls::cli::CliError;
 use pyo3::exceptions::{PyException, PyValueError};
@@ -48,5 +50,6 @@ fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fits::fit_hand_eye_poses, m)?)?;
     m.add_function(wrap_pyfunction!(fits::bundle_adjust, m)?)?;
     m.add_function(wrap_pyfunction!(least_squares::least_squares, m)?)?;
+    m.add_function(wrap_pyfunction!(plan::plan, m)?)?;
     Ok(())
 }

@@ -84,6 +84,29 @@ pub struct PlanArgs {
     pub json: bool,
 }
 
+/// `nlls plan`'s arguments alone, for [`parse_plan_args`].
+#[derive(clap::Parser)]
+#[command(name = "nlls plan")]
+struct PlanCommand {
+    #[command(flatten)]
+    args: PlanArgs,
+}
+
+/// Parses `nlls plan`'s arguments (without the program and subcommand names) as the command
+/// line does: for callers that are not the binary, such as the Python package.
+pub fn parse_plan_args<I, S>(words: I) -> Result<PlanArgs, CliError>
+where
+    I: IntoIterator<Item = S>,
+    S: Into<std::ffi::OsString> + Clone,
+{
+    use clap::Parser;
+    let argv = std::iter::once(std::ffi::OsString::from("nlls plan"))
+        .chain(words.into_iter().map(Into::into));
+    PlanCommand::try_parse_from(argv)
+        .map(|c| c.args)
+        .map_err(|e| CliError::BadInput(e.render().to_string().trim_end().to_string()))
+}
+
 /// A named group of the fit's unknowns: its tangent coordinates and its unit.
 struct Group {
     name: String,

@@ -1,0 +1,167 @@
+"""Which measurements to make next: ``nlls plan`` from Python."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from typing import Optional, Union
+
+import numpy as np
+
+from . import _nlls
+
+# The measured file's columns and the candidates' columns of each kind (FORMAT.md).
+_POSE = "tx,ty,tz,qw,qx,qy,qz"
+_DATA_COLUMNS = {
+    "registration": "ax,ay,az,bx,by,bz",
+    "hand-eye": _POSE + ",cx,cy,cz",
+    "plane": "x,y,z",
+    "sphere": "x,y,z",
+    "pivot": _POSE,
+    "camera": "view,x,y,z,u,v",
+    "hand-eye-poses": _POSE + ",ttx,tty,ttz,tqw,tqx,tqy,tqz",
+}
+_CANDIDATE_COLUMNS = {
+    "registration": "bx,by,bz",
+    "hand-eye": _POSE,
+    "plane": "x,y,z",
+    "sphere": "x,y,z",
+    "pivot": _POSE,
+    "camera": _POSE,
+    "hand-eye-poses": _POSE,
+}
+
+PathOrArray = Union[str, os.PathLike, np.ndarray]
+
+
+class PlanResult:
+    """A plan: the chosen candidates and the standard errors predicted after each.
+
+    Attributes:
+        chosen: the chosen candidates' 0-based rows of the candidate array or file, in the
+            order chosen; with ``sample``, the chosen measurements themselves (dicts in the
+            file's columns).
+        current_std_errors: the standard errors of the data so far (``None`` where they leave
+            an unknown undetermined), keyed as the fit's ``std_errors``.
+        predicted_std_errors: the same after each addition.
+        criterion: ``"D-optimal"`` or ``"A-optimal on …"``.
+        undetermined: what the data so far leave free, in the problem's terms (empty when
+            they determine everything); ``fix`` says which measurement fixes it and
+            ``determined_after`` after how many of the chosen ones it is fixed.
+        sigma: the noise σ̂ every prediction scales with, ``sigma_interval_90`` its 90 %
+            interval.
+        report: the command's human summary.
+    """
+
+    def __init__(self, json_text: str, summary: str):
+        self._json = json_text
+        d = json.loads(json_text)
+        self.chosen = d["chosen"]
+        self.current_std_errors = d["current_std_errors"]
+        self.predicted_std_errors = d["predicted_std_errors"]
+        self.criterion: str = d["criterion"]
+        self.undetermined: list = d.get("undetermined", [])
+        self.fix = d.get("fix")
+        self.determined_after = d.get("determined_after")
+        self.sigma: float = d["sigma"]
+        self.sigma_interval_90 = d.get("sigma_interval_90")
+        self.report: str = summary
+
+    def to_json(self) -> str:
+        """``nlls plan --json``'s object, as text."""
+        return self._json
+
+    def __repr__(self) -> str:
+        free = f", undetermined={self.undetermined}" if self.undetermined else ""
+        return f"PlanResult(chosen={self.chosen}, criterion={self.criterion!r}{free})"
+
+
+def _as_file(value: PathOrArray, columns: str, name: str, folder: str) -> str:
+    """A path as given, or an array written as a CSV file with the kind's header."""
+    if isinstance(value, (str, os.PathLike)):
+        return os.fspath(value)
+    a = np.asarray(value, dtype=np.float64)
+    width = len(columns.split(","))
+    if a.ndim != 2 or a.shape[1] not in (width, width + 1):
+        raise ValueError(
+            f"{name}: expected shape (n, {width}) with the columns {columns} "
+            f"(or (n, {width + 1}) with a last sigma column), got {a.shape}"
+        )
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: the array holds NaN or infinity")
+    header = columns + (",sigma" if a.shape[1] == width + 1 else "")
+    path = os.path.join(folder, name + ".csv")
+    np.savetxt(path, a, delimiter=",", header=header, comments="", fmt="%.17g")
+    return path
+
+
+def plan(
+    kind: str,
+    data: PathOrArray,
+    candidates: Optional[PathOrArray] = None,
+    sample: Optional[int] = None,
+    add: Optional[int] = None,
+    target: Optional[str] = None,
+    until: Optional[str] = None,
+    margin: float = 0.2,
+    seed: int = 1,
+    marker=None,
+    setup: Optional[str] = None,
+    image_size=None,
+    fix: Optional[str] = None,
+    fix_aspect_ratio: bool = False,
+    known_sigma: bool = False,
+) -> PlanResult:
+    """Which measurements to make next (``nlls plan``): fits ``data`` and chooses ``add`` of
+    the ``candidates`` (or of ``sample`` drawn around the data) that shrink the covariance
+    most — D-optimal, or A-optimal on ``target`` (e.g. ``"c_T_arm.t,h_p"``) — or as many as
+    ``until`` needs (e.g. ``"c_T_arm.t=0.5mm"``).
+
+    ``kind`` is one of registration, hand-eye, plane, sphere, pivot, camera, hand-eye-poses.
+    ``data`` and ``candidates`` are CSV paths in ``nlls fit``'s format, or arrays of its columns
+    in order (poses as ``t`` then ``q_wxyz``; a last column is the sigma when one more is
+    given): hand-eye ``(n, 10)`` arm pose and ``c_p``; registration ``(n, 6)``; plane, sphere
+    ``(n, 3)``; pivot ``(n, 7)``; camera ``(n, 6)`` view, target point, pixel;
+    hand-eye-poses ``(n, 14)``. Candidates are the same without the measured columns: poses
+    ``(k, 7)`` (camera: board poses ``cTt``), points ``(k, 3)``.
+
+    >>> import numpy as np, nlls                                         # doctest: +SKIP
+    >>> p = nlls.plan("sphere", points, sample=500, add=3)               # doctest: +SKIP
+    >>> p.chosen, p.predicted_std_errors[-1]["radius"]                   # doctest: +SKIP
+
+    Bad input raises ``ValueError``; data that cannot be planned from raise ``SolveError``.
+    """
+    if kind not in _DATA_COLUMNS:
+        raise ValueError(f"unknown kind {kind!r}; one of {', '.join(_DATA_COLUMNS)}")
+    with tempfile.TemporaryDirectory(prefix="nlls-plan-") as folder:
+        words = [kind, _as_file(data, _DATA_COLUMNS[kind], "data", folder)]
+        if candidates is not None:
+            words += [
+                "--candidates",
+                _as_file(candidates, _CANDIDATE_COLUMNS[kind], "candidates", folder),
+            ]
+        if sample is not None:
+            words += ["--sample", str(int(sample))]
+        if add is not None:
+            words += ["--add", str(int(add))]
+        if target is not None:
+            words += ["--target", target]
+        if until is not None:
+            words += ["--until", until]
+        words += ["--margin", repr(float(margin)), "--seed", str(int(seed))]
+        if marker is not None:
+            words += ["--marker", ",".join(repr(float(v)) for v in np.ravel(marker))]
+        if setup is not None:
+            words += ["--setup", setup]
+        if image_size is not None:
+            w, h = image_size
+            words += ["--image-size", f"{int(w)}x{int(h)}"]
+        if fix is not None:
+            words += ["--fix", fix]
+        if fix_aspect_ratio:
+            words.append("--fix-aspect-ratio")
+        if known_sigma:
+            words.append("--known-sigma")
+        words.append("--json")
+        return PlanResult(*_nlls.plan(words))
