@@ -1,5 +1,5 @@
 """bundle_adjust from NumPy: the CLI's answer on the same BAL file, the start's error brought
-down to the noise, bad indices refused."""
+down to the noise, the true scene and focal lengths recovered, bad indices refused."""
 
 import json
 import subprocess
@@ -56,3 +56,32 @@ def test_bad_bal_input(bal_file):
         nlls.bundle_adjust(cams[:, :6], pts, ci, pi, px)
     with pytest.raises(ValueError, match="--jacobian must be analytic or autodiff"):
         nlls.bundle_adjust(cams, pts, ci, pi, px, jacobian="numeric")
+
+
+def _aligned_rms(a, b):
+    """RMS distance of points ``a`` from ``b`` after the similarity that maps ``a`` onto ``b``
+    best (Umeyama): bundle adjustment fixes the scene only up to that gauge."""
+    ma, mb = a.mean(0), b.mean(0)
+    u, s, vt = np.linalg.svd((b - mb).T @ (a - ma))
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
+    r = u @ d @ vt
+    scale = np.trace(np.diag(s) @ d) / ((a - ma) ** 2).sum()
+    return float(np.sqrt((((b - mb) - scale * (a - ma) @ r.T) ** 2).sum(1).mean()))
+
+
+def test_the_truth_is_recovered(bal_file):
+    path, meta = bal_file
+    truth = nlls.read_bal(path.with_name(meta["files"]["truth"]))
+    start = nlls.read_bal(path)
+    r = nlls.bundle_adjust(*start)
+    # The minimum is below the truth's cost, near its expectation ½σ²(2m − 9C − 3P + 7).
+    assert r.json["final_cost"] <= meta["cost_at_truth"]
+    assert r.json["final_cost"] == pytest.approx(meta["expected_min_cost"], rel=0.15)
+    # The scene, up to its similarity gauge: within 1 % of its depth and 10× closer than the
+    # start; the focal lengths (gauge-free) within 10 px and 4× closer than the start's.
+    depth = meta["scene"]["depth"]
+    solved, started = _aligned_rms(r.points, truth[1]), _aligned_rms(start[1], truth[1])
+    assert solved < 0.01 * depth and solved < 0.1 * started, (solved, started)
+    f_err = np.abs(r.cameras[:, 6] - truth[0][:, 6]).max()
+    f_start = np.abs(start[0][:, 6] - truth[0][:, 6]).max()
+    assert f_err < 10.0 and f_err < 0.25 * f_start, (f_err, f_start)
