@@ -1594,6 +1594,21 @@ fn plan_hand_eye_poses_predicts_the_fits_standard_errors_in_both_setups() {
             }
         }
         assert!(v["noise"]["t_m"].as_f64().unwrap() > 0.0);
+        // The estimated noise's 90 % intervals: 12 poses, 36 residuals of each kind sharing the
+        // 12 unknowns, the fit's σ inside.
+        let i = &v["noise_interval_90"];
+        let dof: Vec<u64> = i["dof"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| k.as_u64().unwrap())
+            .collect();
+        assert_eq!(dof.iter().sum::<u64>(), 60, "{dof:?}");
+        for (key, s) in [("t_m", "t_m"), ("rot_deg", "rot_deg")] {
+            let (lo, hi) = (i[key][0].as_f64().unwrap(), i[key][1].as_f64().unwrap());
+            let sigma = v["noise"][s].as_f64().unwrap();
+            assert!(lo < sigma && sigma < hi, "{key}: {lo} {sigma} {hi}");
+        }
         let out = nlls(&["plan", "hand-eye-poses", f, "--sample", "5"]);
         assert_eq!(out.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&out.stderr).contains("--setup"));

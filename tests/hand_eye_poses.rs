@@ -145,6 +145,49 @@ fn standard_errors_cover_the_truth_and_clean_poses_are_not_flagged() {
     assert!(flagged_fits <= 8, "{flagged_fits}");
 }
 
+/// The estimated noise's 90 % χ² intervals (from `PosesFit::noise_dof`) cover the true σ_t and
+/// σ_r in about 90 % of fits: the degrees of freedom are right. The arm is noise-free here, so
+/// the camera's noise is the whole of the residuals'.
+#[test]
+fn the_noise_intervals_cover_the_true_noise_nine_times_in_ten() {
+    let noise = PoseNoise {
+        arm_t: 0.0,
+        arm_r: 0.0,
+        ..PoseNoise::default()
+    };
+    let (mut cover_t, mut cover_r, mut fits) = (0, 0, 0);
+    for setup in SETUPS {
+        for seed in 0..100 {
+            let (data, _, _) = HandEyePoses::synthetic_with(setup, 12, noise, 0.0, 3000 + seed);
+            let fit = data
+                .fit(&LevenbergMarquardt::default(), &PosesSettings::default())
+                .unwrap();
+            let (kt, kr) = fit
+                .noise_dof
+                .expect("estimated noise has degrees of freedom");
+            // 12 poses: 36 residuals of each kind share the 12 unknowns.
+            assert!(
+                (kt + kr - 60.0).abs() < 1e-6 && kt > 20.0 && kr > 20.0,
+                "{kt} {kr}"
+            );
+            let covers = |s: f64, k: f64, truth: f64| {
+                let k = k.round() as usize;
+                let lo = s * (k as f64 / nlls::solvers::chi2_quantile(k, 0.05)).sqrt();
+                let hi = s * (k as f64 / nlls::solvers::chi2_quantile(k, 0.95)).sqrt();
+                usize::from(lo <= truth && truth <= hi)
+            };
+            cover_t += covers(fit.noise.0, kt, noise.t);
+            cover_r += covers(fit.noise.1, kr, noise.r);
+            fits += 1;
+        }
+    }
+    println!("90 % intervals cover σ_t in {cover_t}/{fits}, σ_r in {cover_r}/{fits}");
+    // Binomial(200, 0.9): 180 ± 4.2; ±3.5 sd.
+    for c in [cover_t, cover_r] {
+        assert!((165..=195).contains(&c), "{cover_t} {cover_r} of {fits}");
+    }
+}
+
 fn bundled(p: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(p)
 }

@@ -138,6 +138,9 @@ pub struct PlanOutcome {
     sigma_interval: Option<(f64, f64, usize)>,
     sigma_units: &'static str,
     noise: Option<(f64, f64)>,
+    /// hand-eye-poses: the 90 % intervals of σ_t (m) and σ_r (rad) and their degrees of
+    /// freedom, where the fit estimated them.
+    noise_interval: Option<[((f64, f64), usize); 2]>,
     undetermined: Vec<String>,
     fix: Option<&'static str>,
     why_undetermined: Option<String>,
@@ -374,11 +377,22 @@ struct Prepared {
     sigma_units: &'static str,
     /// hand-eye-poses: the fit's noise (σ_t m, σ_r rad) the design is whitened by.
     noise: Option<(f64, f64)>,
+    /// hand-eye-poses: the degrees of freedom of σ_t and σ_r where the fit estimated them.
+    noise_dof: Option<(usize, usize)>,
     fix: &'static str,
     why_undetermined: Option<String>,
     sampled: Option<Sampled>,
     /// `Λ⁻¹` → the standard errors in the fit's units.
     std_errors: ToStdErrors,
+}
+
+/// The 90 % interval of a noise σ estimated as `s` from `k` degrees of freedom
+/// (`s²·k/σ² ~ χ²(k)`), which every prediction scales with.
+fn interval_90(s: f64, k: usize) -> (f64, f64) {
+    (
+        s * (k as f64 / chi2_quantile(k, 0.05)).sqrt(),
+        s * (k as f64 / chi2_quantile(k, 0.95)).sqrt(),
+    )
 }
 
 /// `Λ⁻¹` → the predicted standard errors.
@@ -426,6 +440,7 @@ fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
         sigma_dof: planning.sigma_dof,
         sigma_units: planning.sigma_units,
         noise: None,
+        noise_dof: None,
         fix: planning.fix,
         why_undetermined,
         sampled,
@@ -515,6 +530,7 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
         sigma_dof: Some(dof),
         sigma_units: "px",
         noise: None,
+        noise_dof: None,
         fix: "views that tilt the target more and fill the image's corners",
         why_undetermined: None,
         sampled,
@@ -622,6 +638,10 @@ fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
         sigma_dof: None,
         sigma_units: "sigma",
         noise: Some(outcome.fit.noise),
+        noise_dof: outcome
+            .fit
+            .noise_dof
+            .map(|(t, r)| (t.round() as usize, r.round() as usize)),
         fix: "a pose with the hand rotated about an axis it has not yet rotated about",
         why_undetermined: None,
         sampled,
@@ -674,6 +694,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         sigma_dof,
         sigma_units,
         noise,
+        noise_dof,
         fix,
         why_undetermined,
         sampled,
@@ -739,13 +760,13 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         current: p.current.as_deref().map(&se),
         sigma: sigma2.sqrt(),
         sigma_interval: sigma_dof.filter(|&k| k > 0).map(|k| {
-            // σ̂²·k/σ² ~ χ²(k): the 90 % interval of σ, which every prediction scales with.
-            let s = sigma2.sqrt();
-            let lo = s * (k as f64 / chi2_quantile(k, 0.05)).sqrt();
-            let hi = s * (k as f64 / chi2_quantile(k, 0.95)).sqrt();
+            let (lo, hi) = interval_90(sigma2.sqrt(), k);
             (lo, hi, k)
         }),
         sigma_units,
+        noise_interval: noise
+            .zip(noise_dof)
+            .map(|((t, r), (kt, kr))| [(interval_90(t, kt), kt), (interval_90(r, kr), kr)]),
         noise,
         fix: (!undetermined.is_empty()).then_some(fix),
         undetermined,
@@ -1102,6 +1123,11 @@ impl PlanOutcome {
             "sigma_interval_90": self.sigma_interval.map(|(lo, hi, _)| [lo, hi]),
             "sigma_dof": self.sigma_interval.map(|(_, _, k)| k),
             "noise": self.noise.map(|(t, r)| json!({"t_m": t, "rot_deg": r.to_degrees()})),
+            "noise_interval_90": self.noise_interval.map(|[((tl, th), kt), ((rl, rh), kr)]| json!({
+                "t_m": [tl, th],
+                "rot_deg": [rl.to_degrees(), rh.to_degrees()],
+                "dof": [kt, kr],
+            })),
             "chosen": self.chosen_json(),
             "current_std_errors": Predicted::json(&self.current),
             "predicted_std_errors": self.after.iter().map(Predicted::json).collect::<Vec<_>>(),
@@ -1143,6 +1169,16 @@ impl PlanOutcome {
             "{}: {} rows, {} candidates, {}; {noise}\n",
             self.problem, self.rows, self.candidates, self.criterion,
         );
+        if let Some([((tl, th), kt), ((rl, rh), kr)]) = self.noise_interval {
+            out.push_str(&format!(
+                "  (90 % intervals: σ_t {:.4} to {:.4} mm from {kt} degrees of freedom, σ_r {:.4} \
+                 to {:.4} deg from {kr}: the predicted standard errors below scale with them)\n",
+                tl * 1e3,
+                th * 1e3,
+                rl.to_degrees(),
+                rh.to_degrees()
+            ));
+        }
         if let Some((lo, hi, k)) = self.sigma_interval {
             out.push_str(&format!(
                 "  (90 % interval {} to {}, from {k} degrees of freedom: every predicted standard \

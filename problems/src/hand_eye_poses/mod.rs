@@ -183,6 +183,10 @@ pub struct PosesFit {
     pub noise: (f64, f64),
     /// Whether [`noise`](Self::noise) was estimated from the data.
     pub noise_estimated: bool,
+    /// The degrees of freedom of the estimated `σ_t` and `σ_r`: each kind's weighted residual
+    /// count less the unknowns it fits (its leverage); `None` where the noise was given or a
+    /// closed form estimated it. With them, `σ̂²·k/σ² ~ χ²(k)` gives each σ an interval.
+    pub noise_dof: Option<(f64, f64)>,
     /// Each row's translation error `|t_pred − t_meas|` (m) and rotation error (rad).
     pub row_errors: Vec<(f64, f64)>,
     /// RMS of the translation errors (m).
@@ -647,6 +651,7 @@ impl HandEyePoses {
             Some(s) => s,
             None => self.initial_noise(&x),
         };
+        let mut noise_dof = None;
         let mut weights = vec![1.0; n];
         let (mut solves, mut iterations) = (0, 0);
         let mut excluded = Vec::new();
@@ -680,6 +685,7 @@ impl HandEyePoses {
                 let sw: f64 = weights.iter().sum::<f64>() * 3.0;
                 let new_t = sigma_t * (parts.cost_t / (sw - p_t).max(1.0)).sqrt();
                 let new_r = sigma_r * (parts.cost_r / (sw - p_r).max(1.0)).sqrt();
+                noise_dof = Some(((sw - p_t).max(1.0), (sw - p_r).max(1.0)));
                 let floor = |s: f64, min: f64| if s > min { s } else { min };
                 let (new_t, new_r) = (floor(new_t, 1e-12), floor(new_r, 1e-12));
                 converged = ((new_t - sigma_t) / sigma_t).abs() < NOISE_TOLERANCE
@@ -740,6 +746,7 @@ impl HandEyePoses {
             Some(row_errors),
         );
         fit.iterations = iterations;
+        fit.noise_dof = noise_dof;
         if fit.covariance.is_none() {
             fit.warnings.push(
                 "no standard errors: the normal matrix is singular (the poses do not determine \
@@ -845,6 +852,7 @@ impl HandEyePoses {
             std_errors,
             noise,
             noise_estimated: settings.noise.is_none(),
+            noise_dof: None,
             row_errors,
             rms_translation,
             rms_rotation,
