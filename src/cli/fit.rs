@@ -826,10 +826,5 @@ where
     I: IntoIterator<Item = S>,
     S: Into<std::ffi::OsString> + Clone,
 {
-    use clap::Parser;
-    let argv = std::iter::once(std::ffi::OsString::from("nlls fit"))
-        .chain(words.into_iter().map(Into::into));
-    FitCommand::try_parse_from(argv)
-        .map(|c| c.args)
-        .map_err(|e| CliError::BadInput(e.render().to_string().trim_end().to_string()))
+    super::parse_words::<FitCommand, _, _>("nlls fit", words).map(|c| c.args)
 }

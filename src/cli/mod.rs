@@ -15,6 +15,21 @@ use std::fmt;
 use std::path::Path;
 use std::process::ExitCode;
 
+/// Parses the words that follow `program` (e.g. `"nlls fit"`) as the command line would, for
+/// callers that are not the binary (the Python package), so that both accept, refuse and
+/// explain the same options; a refusal is [`CliError::BadInput`] with clap's message.
+pub(crate) fn parse_words<C, I, S>(program: &str, words: I) -> Result<C, CliError>
+where
+    C: clap::Parser,
+    I: IntoIterator<Item = S>,
+    S: Into<std::ffi::OsString> + Clone,
+{
+    let argv =
+        std::iter::once(std::ffi::OsString::from(program)).chain(words.into_iter().map(Into::into));
+    C::try_parse_from(argv)
+        .map_err(|e| CliError::BadInput(e.render().to_string().trim_end().to_string()))
+}
+
 /// A finished `nlls fit` of any kind, as the command prints it.
 pub trait FitOutput {
     /// The solve's report (`None` for a closed form alone).

@@ -99,12 +99,7 @@ where
     I: IntoIterator<Item = S>,
     S: Into<std::ffi::OsString> + Clone,
 {
-    use clap::Parser;
-    let argv = std::iter::once(std::ffi::OsString::from("nlls plan"))
-        .chain(words.into_iter().map(Into::into));
-    PlanCommand::try_parse_from(argv)
-        .map(|c| c.args)
-        .map_err(|e| CliError::BadInput(e.render().to_string().trim_end().to_string()))
+    super::parse_words::<PlanCommand, _, _>("nlls plan", words).map(|c| c.args)
 }
 
 /// A named group of the fit's unknowns: its tangent coordinates and its unit.
