@@ -248,8 +248,7 @@ pub fn plan(
     let first = plan_until(information, candidates, criterion, add, |_| false)?;
     let mut set = first.chosen.clone();
     let scale = coordinate_scale(information, candidates);
-    let lambda0 = DMatrix::from_row_slice(candidates.n, candidates.n, information);
-    if !exchange(&lambda0, candidates, criterion, &scale, &mut set)? {
+    if !exchange(information, candidates, criterion, &scale, &mut set)? {
         return Ok(first);
     }
     // The improved set, in the order the greedy rule takes it from the current data.
@@ -266,7 +265,7 @@ const MAX_EXCHANGES_PER_CHOICE: usize = 10;
 /// Swaps members of `set` for unchosen candidates while the best swap improves the criterion
 /// of `Λ + Σ_set RᵀR` by more than rounding; returns whether `set` changed.
 fn exchange(
-    lambda0: &DMatrix<f64>,
+    information: &[f64],
     candidates: &Candidates,
     criterion: &Criterion,
     scale: &[f64],
@@ -281,21 +280,13 @@ fn exchange(
         let mut best: Option<(usize, usize, f64)> = None;
         for slot in 0..set.len() {
             // Λ without this slot's member, regularized as in the greedy rule.
-            let mut h: Vec<f64> = lambda0.transpose().as_slice().to_vec();
+            let mut h = information.to_vec();
             for (k, &c) in set.iter().enumerate() {
                 if k != slot {
                     candidates.add_information(c, &mut h);
                 }
             }
-            let mut reg = DMatrix::from_row_slice(n, n, &h);
-            for i in 0..n {
-                reg[(i, i)] += REGULARIZATION * scale[i];
-            }
-            let Some(sigma) = inverse(&reg).map(|v| DMatrix::from_row_slice(n, n, &v)) else {
-                return Err(Error::LinearAlgebra(
-                    "the regularized information matrix is not positive definite".into(),
-                ));
-            };
+            let sigma = regularized_inverse(DMatrix::from_row_slice(n, n, &h), scale)?;
             let keep = gain(candidates.rows(set[slot]), n, &sigma, criterion);
             for c in 0..candidates.len() {
                 if in_set[c] {
@@ -379,16 +370,7 @@ fn greedy(
     };
     let mut used = vec![false; candidates.len()];
     for k in 0..max_add {
-        let mut reg = lambda.clone();
-        for i in 0..n {
-            reg[(i, i)] += REGULARIZATION * scale[i];
-        }
-        let sigma = inverse(&reg).map(|v| DMatrix::from_row_slice(n, n, &v));
-        let Some(sigma) = sigma else {
-            return Err(Error::LinearAlgebra(
-                "the regularized information matrix is not positive definite".into(),
-            ));
-        };
+        let sigma = regularized_inverse(lambda.clone(), scale)?;
         let mut best: Option<(usize, f64)> = None;
         for c in 0..candidates.len() {
             if used[c] {
@@ -467,6 +449,21 @@ fn gain(rows: &[f64], n: usize, sigma: &DMatrix<f64>, criterion: &Criterion) -> 
             total
         }
     }
+}
+
+/// `(Λ + 10⁻¹⁰ diag(scale))⁻¹`, the inverse both the greedy rule and the exchanges rank with.
+fn regularized_inverse(mut lambda: DMatrix<f64>, scale: &[f64]) -> Result<DMatrix<f64>, Error> {
+    let n = lambda.nrows();
+    for i in 0..n {
+        lambda[(i, i)] += REGULARIZATION * scale[i];
+    }
+    inverse(&lambda)
+        .map(|v| DMatrix::from_row_slice(n, n, &v))
+        .ok_or_else(|| {
+            Error::LinearAlgebra(
+                "the regularized information matrix is not positive definite".into(),
+            )
+        })
 }
 
 /// `Λ⁻¹` row-major, `None` when Λ is not positive definite.
