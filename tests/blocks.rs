@@ -505,6 +505,51 @@ fn the_covariance_of_chosen_blocks_is_the_dense_covariance_restricted() {
 }
 
 #[test]
+fn the_covariance_outside_the_elimination_group_is_kept_from_the_solve_and_exact() {
+    // The intrinsics' covariance after a Schur solve comes from the reduced system of the
+    // solve's last linearization; it must equal the dense covariance restricted, as must the
+    // one from a Schur model made afresh and the full path (a pose among the chosen blocks).
+    let views = Views::synthetic(5, 20, 0.3, 41);
+    let start = views.perturbed_start(42);
+    let (mut reference, _, _) = views.block_problem(&start, true).unwrap();
+    let dense = LevenbergMarquardt::default()
+        .solve_blocks(&mut reference)
+        .unwrap()
+        .covariance
+        .expect("34 unknowns: the dense analysis runs");
+    let (mut problem, k, poses) = views.block_problem(&start, true).unwrap();
+    problem.set_elimination_group(Some(&poses)).unwrap();
+    problem.set_dense_analysis(false);
+    let s = LevenbergMarquardt::new(with(LinearSolver::DenseSchur))
+        .solve_blocks(&mut problem)
+        .unwrap();
+    assert!(s.covariance.is_none());
+    let kept = problem.covariance(&[k]).unwrap();
+    let values = problem.values(k).unwrap().to_vec();
+    // Setting the same values drops what the solve kept: the Schur model is made again.
+    problem.set_values(k, &values).unwrap();
+    let fresh = problem.covariance(&[k]).unwrap();
+    let full = problem.covariance(&[k, poses[0]]).unwrap();
+    for (name, c) in [("kept", &kept), ("fresh", &fresh), ("full", &full)] {
+        for a in 0..4 {
+            for b in 0..4 {
+                let (x, y) = (c.get(a, b), dense.get(a, b));
+                assert!(
+                    (x - y).abs() <= 1e-7 * (dense.get(a, a) * dense.get(b, b)).sqrt(),
+                    "{name} ({a},{b}): {x} vs {y}"
+                );
+            }
+        }
+        assert_eq!(c.dof, kept.dof);
+    }
+    // Moved values: the covariance is evaluated where the values now are, not kept.
+    let moved: Vec<f64> = values.iter().map(|v| v * 1.05).collect();
+    problem.set_values(k, &moved).unwrap();
+    let there = problem.covariance(&[k]).unwrap();
+    assert!((there.sigma2 / kept.sigma2 - 1.0).abs() > 1e-3);
+}
+
+#[test]
 fn robust_losses_per_block_resist_gross_outliers() {
     let mut views = Views::synthetic(8, 40, 0.2, 51);
     // Every 25th pixel 40 px off.

@@ -619,10 +619,20 @@ pub(crate) struct RunInfo {
 
 /// Runs `iterate` from the context's start and analyses the solution.
 pub(crate) fn drive(
-    mut ctx: Context<'_>,
+    ctx: Context<'_>,
     info: RunInfo,
     iterate: impl FnOnce(&mut Context<'_>) -> Termination,
 ) -> Result<Solution, Error> {
+    drive_keeping_model(ctx, info, iterate).map(|(solution, _)| solution)
+}
+
+/// As [`drive`], and the linear model when it holds the (undamped) linearization at the
+/// solution, for analyses the solution does not carry.
+pub(crate) fn drive_keeping_model(
+    mut ctx: Context<'_>,
+    info: RunInfo,
+    iterate: impl FnOnce(&mut Context<'_>) -> Termination,
+) -> Result<(Solution, Option<Model>), Error> {
     let RunInfo {
         solver,
         jacobian,
@@ -698,7 +708,8 @@ pub(crate) fn drive(
         num_parameters: n,
         timings: ctx.timings,
     };
-    Ok(Solution {
+    let model = ctx.linearized_at_x.then_some(ctx.model);
+    let solution = Solution {
         params: ctx.x,
         report,
         conditioning,
@@ -706,5 +717,6 @@ pub(crate) fn drive(
         block_norms,
         studentized_norms: None,
         block_sizes,
-    })
+    };
+    Ok((solution, model))
 }

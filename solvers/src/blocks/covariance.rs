@@ -95,6 +95,22 @@ impl BlockProblem {
                 unknowns: n,
             });
         }
+        let robust = self
+            .residuals
+            .iter()
+            .any(|r| r.loss != crate::Loss::Trivial);
+        if !robust {
+            // Blocks outside the Schur elimination group: their marginal covariance is the
+            // inverse of the reduced system alone, kept from the last solve or made here.
+            if let Some(kept) = &self.reduced {
+                if let Some(c) = kept.restrict(blocks, &ranges, &columns) {
+                    return Ok(c);
+                }
+            }
+            if let Some(c) = self.reduced_covariance(&layout, blocks, &ranges, &columns)? {
+                return Ok(c);
+            }
+        }
         let mut model =
             SchurModel::new(layout.clone(), &[], true, 1).map_err(Error::LinearAlgebra)?;
         let mut pass = BlockPass::new(self, layout.clone(), 1);
@@ -107,10 +123,6 @@ impl BlockProblem {
             .linearize(&mut pass, &x, &mut norms)
             .map_err(Error::InitialEvaluation)?;
         drop(pass);
-        let robust = self
-            .residuals
-            .iter()
-            .any(|r| r.loss != crate::Loss::Trivial);
         if robust {
             return self.sandwich(blocks, ranges, &columns, layout, model, &x, norms);
         }
@@ -133,6 +145,66 @@ impl BlockProblem {
             sigma2,
             dof: m - n,
         })
+    }
+
+    /// The covariance of chosen blocks that all lie outside the elimination group, from the
+    /// reduced system of a Schur model linearized here (`Ok(None)`: no group, a chosen block
+    /// in it, or `S` singular — the full path then names what is free).
+    fn reduced_covariance(
+        &self,
+        layout: &Arc<Layout>,
+        blocks: &[ParameterBlockId],
+        ranges: &[Range<usize>],
+        columns: &[usize],
+    ) -> Result<Option<BlockCovariance>, Error> {
+        let Some(group) = &self.elimination else {
+            return Ok(None);
+        };
+        let eliminated: Vec<usize> = group
+            .iter()
+            .copied()
+            .filter(|&p| layout.tangent[p].is_some())
+            .collect();
+        let mut model =
+            SchurModel::new(layout.clone(), &eliminated, false, 1).map_err(Error::LinearAlgebra)?;
+        let Some(reduced) = columns
+            .iter()
+            .map(|&c| model.reduced_coordinate(c))
+            .collect::<Option<Vec<usize>>>()
+        else {
+            return Ok(None);
+        };
+        let mut pass = BlockPass::new(self, layout.clone(), 1);
+        let x: Vec<f64> = self
+            .parameters
+            .iter()
+            .flat_map(|p| p.values.iter().copied())
+            .collect();
+        let mut norms = vec![0.0; self.residuals.len()];
+        let cost = model
+            .linearize(&mut pass, &x, &mut norms)
+            .map_err(Error::InitialEvaluation)?;
+        drop(pass);
+        let Some(inverse) = model.reduced_inverse_columns(&reduced) else {
+            return Ok(None);
+        };
+        let (n, m) = (layout.n, layout.m);
+        let sigma2 = 2.0 * cost / (m - n) as f64;
+        let k = columns.len();
+        let mut matrix = vec![0.0; k * k];
+        for (a, col) in inverse.iter().enumerate() {
+            for (b, &c) in reduced.iter().enumerate() {
+                matrix[b * k + a] = sigma2 * col[c];
+            }
+        }
+        Ok(Some(BlockCovariance {
+            blocks: blocks.to_vec(),
+            ranges: ranges.to_vec(),
+            matrix,
+            size: k,
+            sigma2,
+            dof: m - n,
+        }))
     }
 
     /// Under robust losses: the sandwich `(A⁻¹ B A⁻¹)` restricted to `columns`, times
@@ -249,4 +321,68 @@ fn singular_message(
         }
     }
     msg
+}
+
+/// `σ̂² S⁻¹` of the blocks outside the elimination group, from a solve's final linearization
+/// (`S` the undamped reduced system there), kept by the problem until it changes, so that
+/// [`BlockProblem::covariance`] of those blocks after a solve evaluates nothing again.
+#[derive(Debug, Clone)]
+pub(crate) struct ReducedCovariance {
+    /// The reduced coordinate of every tangent coordinate (`None`: an eliminated block's).
+    index: Vec<Option<usize>>,
+    /// `S⁻¹`, `size × size`, column-major (it is symmetric).
+    inverse: Vec<f64>,
+    size: usize,
+    sigma2: f64,
+    dof: usize,
+}
+
+impl ReducedCovariance {
+    /// From a Schur model linearized at the solution (`cost` there); `None` when the reduced
+    /// system is larger than [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX) (its inverse
+    /// would cost more than the solve), singular, or there is no redundancy.
+    pub(crate) fn from_model(model: &mut SchurModel, n: usize, m: usize, cost: f64) -> Option<Self> {
+        let size = model.reduced_size();
+        if size > super::DENSE_ANALYSIS_MAX || m <= n {
+            return None;
+        }
+        let all: Vec<usize> = (0..size).collect();
+        let inverse = model.reduced_inverse_columns(&all)?.concat();
+        Some(Self {
+            index: (0..n).map(|t| model.reduced_coordinate(t)).collect(),
+            inverse,
+            size,
+            sigma2: 2.0 * cost / (m - n) as f64,
+            dof: m - n,
+        })
+    }
+
+    /// The covariance of `columns` (tangent coordinates of `blocks`, `ranges` theirs in the
+    /// result); `None` when one of them is eliminated.
+    fn restrict(
+        &self,
+        blocks: &[ParameterBlockId],
+        ranges: &[Range<usize>],
+        columns: &[usize],
+    ) -> Option<BlockCovariance> {
+        let reduced = columns
+            .iter()
+            .map(|&c| self.index.get(c).copied().flatten())
+            .collect::<Option<Vec<usize>>>()?;
+        let k = reduced.len();
+        let mut matrix = vec![0.0; k * k];
+        for (a, &i) in reduced.iter().enumerate() {
+            for (b, &j) in reduced.iter().enumerate() {
+                matrix[a * k + b] = self.sigma2 * self.inverse[i * self.size + j];
+            }
+        }
+        Some(BlockCovariance {
+            blocks: blocks.to_vec(),
+            ranges: ranges.to_vec(),
+            matrix,
+            size: k,
+            sigma2: self.sigma2,
+            dof: self.dof,
+        })
+    }
 }

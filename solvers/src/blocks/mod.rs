@@ -71,7 +71,8 @@ pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
 
 use crate::model::Model;
-use crate::solver::{Context, RunInfo, drive, new_context};
+use crate::solver::{Context, RunInfo, drive_keeping_model, new_context};
+use covariance::ReducedCovariance;
 use crate::{Error, JacobianSource, LinearSolver, Observer, Options, Solution, Termination};
 use evaluate::{BlockPass, Layout};
 use std::sync::Arc;
@@ -211,7 +212,7 @@ pub(crate) fn solve(
         _ => crate::BlockSizes::Each(rows),
     };
     let blocks = problem.residuals.len();
-    let solution = {
+    let (solution, final_model) = {
         let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
         let ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
         let info = RunInfo {
@@ -230,10 +231,25 @@ pub(crate) fn solve(
             },
             block_sizes: sizes,
         };
-        drive(ctx, info, iterate)?
+        drive_keeping_model(ctx, info, iterate)?
     };
     for (p, range) in problem.parameters.iter_mut().zip(&layout.ambient) {
         p.values.copy_from_slice(&solution.params[range.clone()]);
     }
+    // Where the solution carries no covariance, keep the marginal one of the blocks outside
+    // the elimination group: the final linearization's reduced system has it at the cost of
+    // one more elimination, where BlockProblem::covariance would evaluate everything again.
+    problem.reduced = match final_model {
+        Some(Model::Blocks(mut model))
+            if solution.covariance.is_none()
+                && problem
+                    .residuals
+                    .iter()
+                    .all(|r| r.loss == crate::Loss::Trivial) =>
+        {
+            ReducedCovariance::from_model(&mut model, n, m, solution.report.final_cost)
+        }
+        _ => None,
+    };
     Ok(solution)
 }

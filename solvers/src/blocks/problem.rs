@@ -113,6 +113,9 @@ pub struct BlockProblem {
     pub(crate) elimination: Option<Vec<usize>>,
     /// Whether a solve analyses the whole `JᵀJ` densely at the solution (when small enough).
     pub(crate) dense_analysis: bool,
+    /// The last solve's covariance of the blocks outside its elimination group; dropped by
+    /// every change to the problem.
+    pub(crate) reduced: Option<super::covariance::ReducedCovariance>,
 }
 
 impl Default for BlockProblem {
@@ -142,6 +145,7 @@ impl BlockProblem {
             block_lists: Vec::new(),
             elimination: None,
             dense_analysis: true,
+            reduced: None,
         }
     }
 
@@ -164,6 +168,7 @@ impl BlockProblem {
         values: &[f64],
         manifold: M,
     ) -> Result<ParameterBlockId, BuildError> {
+        self.reduced = None;
         if values.len() != manifold.ambient_size() {
             return Err(BuildError::WrongSize {
                 what: "parameter block values",
@@ -204,6 +209,7 @@ impl BlockProblem {
         cost: C,
         params: &[ParameterBlockId],
     ) -> Result<ResidualBlockId, BuildError> {
+        self.reduced = None;
         if params.is_empty() {
             return Err(BuildError::ParameterList("the list is empty"));
         }
@@ -246,6 +252,7 @@ impl BlockProblem {
 
     /// The robust loss of one residual block.
     pub fn set_loss(&mut self, block: ResidualBlockId, loss: Loss) -> Result<(), BuildError> {
+        self.reduced = None;
         loss.validate()
             .map_err(|e| BuildError::Weight(format!("loss: {e}")))?;
         let i = self.residual_index(block)?;
@@ -259,6 +266,7 @@ impl BlockProblem {
     /// σ not positive and finite, a square-root information matrix of the wrong size, not
     /// finite or singular.
     pub fn set_weight(&mut self, block: ResidualBlockId, weight: Weight) -> Result<(), BuildError> {
+        self.reduced = None;
         let i = self.residual_index(block)?;
         let r = self.residuals[i].cost.num_residuals();
         self.residuals[i].weight = match weight {
@@ -300,6 +308,7 @@ impl BlockProblem {
 
     /// Holds a parameter block at its current values.
     pub fn set_constant(&mut self, block: ParameterBlockId) -> Result<(), BuildError> {
+        self.reduced = None;
         let i = self.parameter_index(block)?;
         self.parameters[i].constant = true;
         Ok(())
@@ -307,6 +316,7 @@ impl BlockProblem {
 
     /// Releases a block held by [`BlockProblem::set_constant`].
     pub fn set_variable(&mut self, block: ParameterBlockId) -> Result<(), BuildError> {
+        self.reduced = None;
         let i = self.parameter_index(block)?;
         self.parameters[i].constant = false;
         Ok(())
@@ -330,6 +340,7 @@ impl BlockProblem {
         lower: f64,
         upper: f64,
     ) -> Result<(), BuildError> {
+        self.reduced = None;
         let i = self.parameter_index(block)?;
         let p = &mut self.parameters[i];
         if !p.euclidean {
@@ -370,6 +381,7 @@ impl BlockProblem {
         block: ParameterBlockId,
         values: &[f64],
     ) -> Result<(), BuildError> {
+        self.reduced = None;
         let i = self.parameter_index(block)?;
         let p = &mut self.parameters[i];
         if values.len() != p.values.len() {
@@ -395,6 +407,7 @@ impl BlockProblem {
         &mut self,
         group: Option<&[ParameterBlockId]>,
     ) -> Result<(), BuildError> {
+        self.reduced = None;
         let Some(group) = group else {
             self.elimination = None;
             return Ok(());

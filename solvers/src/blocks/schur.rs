@@ -1138,6 +1138,47 @@ impl SchurModel {
         Ok(out)
     }
 
+    /// Columns `cols` (reduced coordinates, [`Self::reduced_coordinate`]) of `S⁻¹`, the
+    /// inverse of the undamped reduced system at the last linearization: the marginal
+    /// `(JᵀJ)⁻¹` of the blocks that are not eliminated. `None` without eliminated blocks, or
+    /// when `S` (or an eliminated block's `A`) is singular or a column is not finite.
+    pub(crate) fn reduced_inverse_columns(&mut self, cols: &[usize]) -> Option<Vec<Vec<f64>>> {
+        if self.e_blocks.is_empty() {
+            return None;
+        }
+        let n = self.layout.n;
+        let (zeros, mut step) = (vec![0.0; n], vec![0.0; n]);
+        self.solve(0.0, &zeros, &mut step).ok()?;
+        let nf = self.nf;
+        let mut out = Vec::with_capacity(cols.len());
+        for &c in cols {
+            self.rhs.fill(0.0);
+            self.rhs[c] = 1.0;
+            self.solve_factored();
+            let column = self.rhs[..nf].to_vec();
+            if column.iter().any(|v| !v.is_finite()) {
+                return None;
+            }
+            out.push(column);
+        }
+        Some(out)
+    }
+
+    /// The reduced-system coordinate of tangent coordinate `t`, `None` when `t` belongs to an
+    /// eliminated block.
+    pub(crate) fn reduced_coordinate(&self, t: usize) -> Option<usize> {
+        self.f_tangent
+            .iter()
+            .zip(&self.f_offset)
+            .find(|(range, _)| range.contains(&t))
+            .map(|(range, o)| o + t - range.start)
+    }
+
+    /// The size of the reduced system.
+    pub(crate) fn reduced_size(&self) -> usize {
+        self.nf
+    }
+
     /// Solves `S x = rhs` in place with the factorization of the last `solve_reduced`.
     fn solve_factored(&mut self) {
         let nf = self.nf;
