@@ -73,6 +73,7 @@ fn evaluation(c: &mut Criterion) {
     for (name, jacobian) in [
         ("analytic", BalJacobian::Analytic),
         ("autodiff", BalJacobian::AutoDiff),
+        ("numeric", BalJacobian::Numeric),
     ] {
         let blocks = start
             .block_problem(&BundleSettings {

@@ -10,7 +10,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nlls::problems::camera::{CalibrationSettings, CameraData};
-use nlls::{LevenbergMarquardt, Options};
+use nlls::{JacobianSource, LevenbergMarquardt, Options};
 use std::hint::black_box;
 
 fn camera(c: &mut Criterion) {
@@ -52,7 +52,7 @@ fn camera(c: &mut Criterion) {
             b.iter(|| black_box(data.calibrate(&ceres, &settings).unwrap()))
         });
         let dual = CalibrationSettings {
-            analytic: false,
+            jacobian: JacobianSource::AutoDiff,
             ..settings.clone()
         };
         g.bench_function(format!("calibrate/autodiff/{views}"), |b| {
@@ -67,9 +67,13 @@ fn camera(c: &mut Criterion) {
 /// camera` times it): `jacobian/camera/<source>/<corners>`.
 fn evaluation(c: &mut Criterion) {
     let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, 1);
-    for (name, analytic) in [("analytic", true), ("autodiff", false)] {
+    for (name, jacobian) in [
+        ("analytic", JacobianSource::Analytic),
+        ("autodiff", JacobianSource::AutoDiff),
+        ("numeric", JacobianSource::Numeric),
+    ] {
         let settings = CalibrationSettings {
-            analytic,
+            jacobian,
             ..CalibrationSettings::default().with_image_size(truth.image_size)
         };
         let blocks = data.block_problem(&settings).unwrap();

@@ -9,9 +9,10 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nlls::problems::geometry::{Se3Update, pose_to_params};
 use nlls::problems::hand_eye::estimate_to_params;
+use nlls::problems::hand_eye_poses::{HandEyePoses, Method as PosesMethod, PosesSettings, Setup};
 use nlls::problems::synth::{self, Spec};
 use nlls::solvers::Linearizer;
-use nlls::{JacobianSource, LinearSolver, Manifold, Method, Options, Problem};
+use nlls::{JacobianSource, LevenbergMarquardt, LinearSolver, Manifold, Method, Options, Problem};
 use std::hint::black_box;
 
 const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];
@@ -96,6 +97,27 @@ fn jacobians(c: &mut Criterion) {
             &[h.x, h.y, h.z, a.x, a.y, a.z],
         );
     }
+    // hand-eye from target poses on the bundled MoveIt poses, at Park–Martin's start with its
+    // noise estimate as the whitening (as `nlls bench jacobians hand-eye-poses` runs it):
+    // `jacobian/hand_eye_poses/<source>/<poses>`.
+    let real = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/data/real/moveit_eye_to_hand_poses.csv"
+    );
+    let poses = HandEyePoses::from_csv(std::path::Path::new(real), Setup::EyeToHand).unwrap();
+    let settings = PosesSettings {
+        method: PosesMethod::Park,
+        ..PosesSettings::default()
+    };
+    let fit = poses
+        .fit(&LevenbergMarquardt::default(), &settings)
+        .unwrap();
+    bench_sources(
+        c,
+        "hand_eye_poses",
+        &poses.problem(fit.noise.0, fit.noise.1),
+        &poses.to_params(&fit.estimate),
+    );
 }
 
 fn solves(c: &mut Criterion) {

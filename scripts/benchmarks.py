@@ -121,7 +121,8 @@ def poses_section():
     return "\n".join(out)
 
 
-JACOBIAN_MODULES = ["registration", "hand-eye", "plane", "sphere", "pivot", "camera", "bal"]
+JACOBIAN_MODULES = ["registration", "hand-eye", "plane", "sphere", "pivot", "hand-eye-poses",
+                    "camera", "bal"]
 # Per module: the criterion id's module and size, the generator command (after the script),
 # and the file it writes. The block problems' benches use seeded scenes of the same size.
 SHARED = os.path.join(ROOT, "..", "shared", "bench")
@@ -137,6 +138,9 @@ JACOBIAN_FILES = {
                "--n", str(N)], f"sphere_n{N}_s1.csv"),
     "pivot": ("pivot", N, [os.path.join(HERE, "make_sphere_pivot.py"), "--kind", "pivot", "--n",
               str(N)], f"pivot_n{N}_s1.csv"),
+    # The bundled MoveIt poses (no generator): the file itself, and the tool's extra arguments.
+    "hand-eye-poses": ("hand_eye_poses", 50, None,
+                       os.path.join(ROOT, "data", "real", "moveit_eye_to_hand_poses.csv")),
     "camera": ("camera", 1080, [os.path.join(SHARED, "make_datasets.py"), "--kind", "camera",
                "--views", "20", "--board", "9x6"], "camera_9x6_v20_s1.csv"),
     "bal": ("bal", 31104, [os.path.join(SHARED, "make_bal.py"), "--cameras", "49", "--points",
@@ -159,12 +163,17 @@ def tool_jacobians():
     with tempfile.TemporaryDirectory() as d:
         for kind in JACOBIAN_MODULES:
             _, _, cmd, name = JACOBIAN_FILES[kind]
-            if not os.path.exists(cmd[0]):
+            extra = []
+            if cmd is None:
+                path, extra = name, ["--setup", "eye-to-hand"]
+            elif not os.path.exists(cmd[0]):
                 continue
-            subprocess.run(["python3"] + cmd + ["--seed", "1", "--out", d], check=True,
-                           capture_output=True)
-            r = subprocess.run([binary, "bench", "jacobians", kind, os.path.join(d, name),
-                                "--json"], check=True, capture_output=True, text=True)
+            else:
+                subprocess.run(["python3"] + cmd + ["--seed", "1", "--out", d], check=True,
+                               capture_output=True)
+                path = os.path.join(d, name)
+            r = subprocess.run([binary, "bench", "jacobians", kind, path, "--json"] + extra,
+                               check=True, capture_output=True, text=True)
             out[kind] = json.loads(r.stdout)
     return out
 
@@ -176,15 +185,15 @@ def jacobians_section(run_tool=True):
     tool = tool_jacobians() if run_tool else {}
     out = [
         f"Measured {when} at commit {commit} with `cargo bench --bench modules -- "
-        "'jacobian/.*/100000|fit/'`, `--bench camera -- jacobian/` and `--bench "
+        "'jacobian/.*/100000|jacobian/hand_eye_poses/|fit/'`, `--bench camera -- jacobian/` and `--bench "
         "bundle_adjustment -- jacobian/` (criterion medians), and `nlls bench jacobians KIND FILE "
         "--json` on generated files of the same sizes (`scripts/make_sphere_pivot.py`, "
         "`shared/bench/make_datasets.py`, `make_bal.py`).",
         "",
         "Evaluation only: one residual block's residual and Jacobian, the evaluator built outside",
-        "the timed loop. hand-eye is ver.2; camera is 20 views of a 9 × 6 board at Zhang's start;",
-        "bal is 49 cameras, 7 776 points. Numeric differences are not offered for block costs",
-        "built as analytic or dual-number ones.",
+        "the timed loop. hand-eye is ver.2; hand-eye-poses the bundled MoveIt poses",
+        "(`data/real/moveit_eye_to_hand_poses.csv`, eye-to-hand) at Park–Martin's start; camera",
+        "is 20 views of a 9 × 6 board at Zhang's start; bal is 49 cameras, 7 776 points.",
         "",
         "| module | blocks | analytic ns/block | autodiff ns/block | numeric ns/block | "
         "autodiff / analytic | `nlls bench jacobians` / criterion (analytic, autodiff, numeric) |",
@@ -192,14 +201,13 @@ def jacobians_section(run_tool=True):
     ]
     for kind in JACOBIAN_MODULES:
         mod, n, _, _ = JACOBIAN_FILES[kind]
-        sources = ("analytic", "autodiff") if kind in ("camera", "bal") else (
-            "analytic", "autodiff", "numeric")
+        sources = ("analytic", "autodiff", "numeric")
         ns = {s: median_of(f"jacobian/{mod}/{s}/{n}") / n for s in sources}
         ratios = "–"
         if kind in tool:
             got = {s["source"]: s["ns_per_block"] for s in tool[kind]["sources"]}
             ratios = ", ".join(f"{got[s] / ns[s]:.2f}" for s in sources)
-        numeric = f"{ns['numeric']:.1f}" if "numeric" in ns else "–"
+        numeric = f"{ns['numeric']:.1f}"
         out.append(f"| {mod} | {n} | {ns['analytic']:.1f} | {ns['autodiff']:.1f} | {numeric} "
                    f"| {ns['autodiff'] / ns['analytic']:.2f} | {ratios} |")
     out += [
@@ -238,7 +246,7 @@ def main():
             subprocess.run(["cargo", "bench", "--bench", "hand_eye_poses"], cwd=ROOT, check=True)
         if args.only in (None, "jacobians"):
             subprocess.run(["cargo", "bench", "--bench", "modules", "--",
-                            "jacobian/.*/100000|fit/"], cwd=ROOT, check=True)
+                            "jacobian/.*/100000|jacobian/hand_eye_poses/|fit/"], cwd=ROOT, check=True)
             for bench in ("camera", "bundle_adjustment"):
                 subprocess.run(["cargo", "bench", "--bench", bench, "--", "jacobian/"], cwd=ROOT,
                                check=True)

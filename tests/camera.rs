@@ -9,7 +9,9 @@ use nlls::problems::camera::{
 };
 use nlls::problems::geometry::{Se3, pose_to_params};
 use nlls::solvers::{AutoDiff, Numeric, Subset};
-use nlls::{BlockProblem, Euclidean, LevenbergMarquardt, Options, check_block_jacobians};
+use nlls::{
+    BlockProblem, Euclidean, JacobianSource, LevenbergMarquardt, Options, check_block_jacobians,
+};
 
 fn lm() -> LevenbergMarquardt {
     LevenbergMarquardt::new(Options {
@@ -177,18 +179,30 @@ fn the_truth_is_within_the_reported_standard_errors() {
 }
 
 #[test]
-fn dual_numbers_reach_the_same_minimum() {
+fn dual_numbers_and_central_differences_reach_the_same_minimum() {
     let (data, _) = CameraData::synthetic_with_truth(10, [9, 6], 0.2, 4);
     let a = data.calibrate(&lm(), &settings()).unwrap();
     let mut s = settings().try_with_fixed("k3").unwrap();
     let b = data.calibrate(&lm(), &s).unwrap();
-    s.analytic = false;
-    let c = data.calibrate(&lm(), &s).unwrap();
     assert_eq!(b.intrinsics.k3, 0.0);
     assert_eq!(b.std_errors.unwrap()[8], 0.0);
     assert!(b.rms_px >= a.rms_px);
-    for (x, y) in b.intrinsics.to_array().iter().zip(c.intrinsics.to_array()) {
-        assert!((x - y).abs() <= 1e-6 * x.abs().max(1e-3), "{x} vs {y}");
+    for source in [JacobianSource::AutoDiff, JacobianSource::Numeric] {
+        s.jacobian = source;
+        let c = data.calibrate(&lm(), &s).unwrap();
+        for (x, y) in b.intrinsics.to_array().iter().zip(c.intrinsics.to_array()) {
+            assert!(
+                (x - y).abs() <= 1e-6 * x.abs().max(1e-3),
+                "{source:?}: {x} vs {y}"
+            );
+        }
+        let (se_b, se_c) = (b.std_errors.unwrap(), c.std_errors.unwrap());
+        for (x, y) in se_b.iter().zip(se_c) {
+            assert!(
+                (x - y).abs() <= 1e-4 * x.abs().max(1e-12),
+                "{source:?}: σ {x} vs {y}"
+            );
+        }
     }
 }
 

@@ -1152,6 +1152,51 @@ fn bench_jacobians_compares_every_source_of_a_module() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The block modules compare all three sources too (central differences per parameter
+/// block), and `nlls fit camera|bal --jacobian numeric` reaches the analytic minimum.
+#[test]
+fn block_modules_compare_and_fit_with_numeric_differences() {
+    use nlls::problems::bundle_adjustment::BalProblem;
+    let dir = temp_dir("bench-blocks");
+    let camera = dir.join("camera.csv");
+    write_camera(&camera, 6, 2);
+    let bal = dir.join("scene.txt");
+    BalProblem::synthetic(6, 200, 4, 0.5, 3)
+        .1
+        .write(&bal)
+        .unwrap();
+    for (kind, file, extra) in [
+        ("camera", &camera, &["--image-size", "1280x1024"][..]),
+        ("bal", &bal, &[][..]),
+    ] {
+        let mut args = vec!["bench", "jacobians", kind, file.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let v = json_of(&nlls(&args));
+        assert_eq!(v["all_agree"], true, "{kind}: {v}");
+        let names: Vec<&str> = v["sources"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["source"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["autodiff", "analytic", "numeric"], "{kind}");
+        let costs: Vec<f64> = ["analytic", "numeric"]
+            .iter()
+            .map(|j| {
+                let mut args = vec!["fit", kind, file.to_str().unwrap(), "--json"];
+                args.extend_from_slice(&["--jacobian", j]);
+                args.extend_from_slice(extra);
+                json_of(&nlls(&args))["final_cost"].as_f64().unwrap()
+            })
+            .collect();
+        assert!(
+            (costs[1] / costs[0] - 1.0).abs() < 1e-8,
+            "{kind}: final costs {costs:?}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Arm poses (the hand-eye format without `c_p`) as a candidate file.
 fn write_pose_candidates(path: &Path, poses: &[nalgebra::Isometry3<f64>]) {
     let mut text = String::from("tx,ty,tz,qw,qx,qy,qz\n");

@@ -75,8 +75,8 @@ def calibrate_camera(
     ``image_size=(w, h)`` centres the start's principal point and enables the coverage
     warnings; ``fix="k3,p1,p2"`` (or a list) holds intrinsics as OpenCV's flags do;
     ``fix_aspect_ratio`` holds fx/fy. ``init``: ``{"camera": {...}, "c_T_t": [...]}``.
-    Other options as :func:`nlls.fit_registration` (``loss``, ``jacobian`` "analytic" or
-    "autodiff", tolerances, ``threads``).
+    Other options as :func:`nlls.fit_registration` (``loss``, ``jacobian`` "analytic",
+    "autodiff" or "numeric", tolerances, ``threads``).
     """
     views = np.asarray(views)
     if views.ndim != 1 or not np.issubdtype(views.dtype, np.integer):

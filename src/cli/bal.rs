@@ -147,11 +147,7 @@ fn prepare(args: &FitArgs) -> Result<(Options, BundleSettings), CliError> {
         jacobian: match args.jacobian {
             JacobianArg::Analytic => BalJacobian::Analytic,
             JacobianArg::Autodiff => BalJacobian::AutoDiff,
-            JacobianArg::Numeric => {
-                return Err(CliError::BadInput(
-                    "bal: --jacobian must be analytic or autodiff".into(),
-                ));
-            }
+            JacobianArg::Numeric => BalJacobian::Numeric,
         },
         loss: args.loss,
     };

@@ -18,7 +18,10 @@ use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
 use nlls::problems::sphere::Sphere;
 use nlls::problems::{FitError, io::DataError};
-use nlls::{JacobianComparison, LevenbergMarquardt, compare_block_jacobians, compare_jacobians};
+use nlls::{
+    JacobianComparison, JacobianSource, LevenbergMarquardt, compare_block_jacobians,
+    compare_jacobians,
+};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 
@@ -161,10 +164,17 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
                 })
                 .map_err(|e| CliError::BadInput(e.to_string()))
             };
-            let (ad, an) = (build(BalJacobian::AutoDiff)?, build(BalJacobian::Analytic)?);
-            let c =
-                compare_block_jacobians(&[("autodiff", &ad.problem), ("analytic", &an.problem)])
-                    .map_err(solve_err)?;
+            let (ad, an, nu) = (
+                build(BalJacobian::AutoDiff)?,
+                build(BalJacobian::Analytic)?,
+                build(BalJacobian::Numeric)?,
+            );
+            let c = compare_block_jacobians(&[
+                ("autodiff", &ad.problem),
+                ("analytic", &an.problem),
+                ("numeric", &nu.problem),
+            ])
+            .map_err(solve_err)?;
             return Ok(JacobianOutcome {
                 problem: "bal",
                 comparison: c,
@@ -174,18 +184,25 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
         }
         Kind::Camera => {
             let data = CameraData::from_csv(&args.file).map_err(data_err)?;
-            let build = |analytic| {
+            let build = |jacobian| {
                 data.block_problem(&CalibrationSettings {
                     image_size: args.image_size,
-                    analytic,
+                    jacobian,
                     ..CalibrationSettings::default()
                 })
                 .map_err(fit_err)
             };
-            let (ad, an) = (build(false)?, build(true)?);
-            let c =
-                compare_block_jacobians(&[("autodiff", &ad.problem), ("analytic", &an.problem)])
-                    .map_err(solve_err)?;
+            let (ad, an, nu) = (
+                build(JacobianSource::AutoDiff)?,
+                build(JacobianSource::Analytic)?,
+                build(JacobianSource::Numeric)?,
+            );
+            let c = compare_block_jacobians(&[
+                ("autodiff", &ad.problem),
+                ("analytic", &an.problem),
+                ("numeric", &nu.problem),
+            ])
+            .map_err(solve_err)?;
             return Ok(JacobianOutcome {
                 problem: "camera",
                 comparison: c,

@@ -7,7 +7,7 @@ use super::bal::with_ceres_tolerances;
 use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json};
 use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, INTRINSIC_NAMES};
-use nlls::{Method, Options};
+use nlls::{JacobianSource, Method, Options};
 use plotters::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -126,14 +126,10 @@ fn setup(
         image_size: args.image_size.or(init.and_then(|i| i.image_size)),
         loss: args.loss,
         fix_aspect_ratio: args.fix_aspect_ratio,
-        analytic: match args.jacobian {
-            JacobianArg::Analytic => true,
-            JacobianArg::Autodiff => false,
-            JacobianArg::Numeric => {
-                return Err(CliError::BadInput(
-                    "camera: --jacobian must be analytic or autodiff".into(),
-                ));
-            }
+        jacobian: match args.jacobian {
+            JacobianArg::Analytic => JacobianSource::Analytic,
+            JacobianArg::Autodiff => JacobianSource::AutoDiff,
+            JacobianArg::Numeric => JacobianSource::Numeric,
         },
         start: init.and_then(|i| i.camera),
         ..CalibrationSettings::default()

@@ -32,8 +32,8 @@ pub use snavely::{AnalyticSnavely, CAMERA_SIZE, POINT_SIZE, SnavelyReprojection}
 use crate::FitError;
 use crate::io::DataError;
 use nlls_solvers::{
-    AutoDiff, BlockProblem, BuildError, Euclidean, Loss, ParameterBlockId, Residual, Solution,
-    Solver,
+    AutoDiff, BlockProblem, BuildError, Euclidean, Loss, Numeric, ParameterBlockId, Residual,
+    Solution, Solver,
 };
 
 /// One observation: `point` seen by `camera` at pixel `xy` (origin at the image centre, y up).
@@ -68,6 +68,8 @@ pub enum BalJacobian {
     Analytic,
     /// Dual numbers over [`SnavelyReprojection`] (12 unknowns per block).
     AutoDiff,
+    /// Central differences of [`SnavelyReprojection`].
+    Numeric,
 }
 
 /// How to set up a bundle adjustment.
@@ -242,6 +244,9 @@ impl BalProblem {
                     AutoDiff::<_, 2, { CAMERA_SIZE + POINT_SIZE }>::new(residual),
                     &blocks,
                 )?,
+                BalJacobian::Numeric => {
+                    problem.add_residual_block(Numeric::<_, 2>::new(residual), &blocks)?
+                }
             };
             if settings.loss != Loss::Trivial {
                 problem.set_loss(id, settings.loss)?;

@@ -42,8 +42,8 @@ use crate::geometry::{Se3, params_to_pose, pose_to_params};
 use crate::io::DataError;
 use nalgebra::{Isometry3, Point3, Vector3};
 use nlls_solvers::{
-    AutoDiff, BlockProblem, Cost, Euclidean, Loss, ParameterBlockId, Solution, Solver, Subset,
-    chi2_tail,
+    AutoDiff, BlockProblem, Cost, Euclidean, JacobianSource, Loss, Numeric, ParameterBlockId,
+    Solution, Solver, Subset, chi2_tail,
 };
 use zhang::{PlanarView, StartError};
 
@@ -82,8 +82,9 @@ pub struct CalibrationSettings {
     pub fix_aspect_ratio: bool,
     /// Robust loss on each corner's residual (pixels).
     pub loss: Loss,
-    /// The closed-form Jacobian ([`AnalyticReprojection`]) or dual numbers ([`Reprojection`]).
-    pub analytic: bool,
+    /// Where the corners' Jacobians come from: the closed form ([`AnalyticReprojection`];
+    /// also for `Auto`), dual numbers or central differences of [`Reprojection`].
+    pub jacobian: JacobianSource,
     /// A start for the intrinsics instead of the closed form's (its distortion too); the
     /// poses then come from the homographies with these intrinsics, unless given too.
     pub start: Option<Intrinsics>,
@@ -99,7 +100,7 @@ impl Default for CalibrationSettings {
             fixed: [false; 9],
             fix_aspect_ratio: false,
             loss: Loss::Trivial,
-            analytic: true,
+            jacobian: JacobianSource::Analytic,
             start: None,
             start_poses: None,
         }
@@ -333,10 +334,14 @@ impl CameraData {
                 aspect,
             };
             let blocks = [k_block, pose_blocks[c.view]];
-            let id = if settings.analytic {
-                problem.add_residual_block(AnalyticReprojection(r), &blocks)
-            } else {
-                add_autodiff(&mut problem, r, n_free, &blocks)
+            let id = match settings.jacobian {
+                JacobianSource::Auto | JacobianSource::Analytic => {
+                    problem.add_residual_block(AnalyticReprojection(r), &blocks)
+                }
+                JacobianSource::AutoDiff => add_autodiff(&mut problem, r, n_free, &blocks),
+                JacobianSource::Numeric => {
+                    problem.add_residual_block(Numeric::<_, 2>::new(r), &blocks)
+                }
             }
             .map_err(build_error)?;
             if settings.loss != Loss::Trivial {

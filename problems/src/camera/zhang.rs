@@ -287,19 +287,18 @@ pub(crate) fn homography(plane: &[[f64; 2]], uv: &[[f64; 2]]) -> Option<Matrix3<
             &[x, y, 1.0, -v * x, -v * y, -v],
         );
     }
-    let eig = ata.symmetric_eigen();
-    let mut order: Vec<usize> = (0..9).collect();
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    let (min, second, max) = (
-        eig.eigenvalues[order[0]],
-        eig.eigenvalues[order[1]],
-        eig.eigenvalues[order[8]],
-    );
-    // A second (near) null direction: the points do not pin the homography down.
-    if !(second > 1e-10 * max) || !min.is_finite() {
+    // The null vector by inverse iteration; then the smallest eigenvalue once its direction
+    // is lifted to the top of the spectrum, which is the second smallest of AᵀA: a second
+    // (near) null direction means the points do not pin the homography down. Two Cholesky
+    // factorizations instead of a 9 × 9 eigendecomposition, in every view of every start.
+    let h = null_vector(&ata)?;
+    let scale = ata.trace();
+    let lifted = ata + h * h.transpose() * scale;
+    let v = null_vector(&lifted)?;
+    let second = v.dot(&(lifted * v));
+    if !(second > 1e-10 * scale) {
         return None;
     }
-    let h = eig.eigenvectors.column(order[0]);
     let hn = Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8]);
     let full = tu.try_inverse()? * hn * tp;
     let scale = full[(2, 2)];

@@ -341,7 +341,12 @@ impl ReducedCovariance {
     /// From a Schur model linearized at the solution (`cost` there); `None` when the reduced
     /// system is larger than [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX) (its inverse
     /// would cost more than the solve), singular, or there is no redundancy.
-    pub(crate) fn from_model(model: &mut SchurModel, n: usize, m: usize, cost: f64) -> Option<Self> {
+    pub(crate) fn from_model(
+        model: &mut SchurModel,
+        n: usize,
+        m: usize,
+        cost: f64,
+    ) -> Option<Self> {
         let size = model.reduced_size();
         if size > super::DENSE_ANALYSIS_MAX || m <= n {
             return None;

@@ -72,8 +72,8 @@ pub(crate) use schur::SchurModel;
 
 use crate::model::Model;
 use crate::solver::{Context, RunInfo, drive_keeping_model, new_context};
-use covariance::ReducedCovariance;
 use crate::{Error, JacobianSource, LinearSolver, Observer, Options, Solution, Termination};
+use covariance::ReducedCovariance;
 use evaluate::{BlockPass, Layout};
 use std::sync::Arc;
 use std::time::Instant;
