@@ -525,6 +525,19 @@ fn the_covariance_outside_the_elimination_group_is_kept_from_the_solve_and_exact
         .unwrap();
     assert!(s.covariance.is_none());
     let kept = problem.covariance(&[k]).unwrap();
+    // The eliminated blocks' covariance and their cross terms are kept as well: poses[2],
+    // k and poses[0] against the dense covariance (k is tangent 0..4, pose i 4 + 6i..).
+    let mixed = problem.covariance(&[poses[2], k, poses[0]]).unwrap();
+    let index: Vec<usize> = (16..22).chain(0..4).chain(4..10).collect();
+    for (a, &i) in index.iter().enumerate() {
+        for (b, &j) in index.iter().enumerate() {
+            let (x, y) = (mixed.get(a, b), dense.get(i, j));
+            assert!(
+                (x - y).abs() <= 1e-7 * (dense.get(i, i) * dense.get(j, j)).sqrt(),
+                "mixed ({i},{j}): {x} vs {y}"
+            );
+        }
+    }
     let values = problem.values(k).unwrap().to_vec();
     // Setting the same values drops what the solve kept: the Schur model is made again.
     problem.set_values(k, &values).unwrap();

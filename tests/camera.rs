@@ -140,10 +140,25 @@ fn the_truth_is_within_the_reported_standard_errors() {
     // standard errors have unit spread, and ≥ 99 % lie within 3 (issue 13's figure).
     // The view and corner tests run at a family-wise rate of 1 % per fit: over 100 clean
     // fits a few flags may come by chance, not more.
+    // The views' poses likewise: the truth's translation (camera frame) and rotation (the
+    // small rotation of est⁻¹·truth, target frame) against the reported pose errors.
     let (mut sum2, mut count, mut within3, mut flagged) = (0.0, 0, 0, 0);
+    let mut pose_z = Vec::new();
     for seed in 0..100 {
         let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, 1000 + seed);
         let fit = data.calibrate(&lm(), &settings()).unwrap();
+        let pose_se = fit
+            .pose_std_errors
+            .as_ref()
+            .expect("clean data: pose errors");
+        for ((est, tru), s) in fit.poses.iter().zip(&truth.poses).zip(pose_se) {
+            let dt = tru.translation.vector - est.translation.vector;
+            let dr = (est.rotation.inverse() * tru.rotation).scaled_axis();
+            for i in 0..3 {
+                pose_z.push(dt[i] / s.translation[i]);
+                pose_z.push(dr[i] / s.rotation[i]);
+            }
+        }
         let se = fit.std_errors.unwrap();
         for ((e, t), s) in fit
             .intrinsics
@@ -167,6 +182,21 @@ fn the_truth_is_within_the_reported_standard_errors() {
     }
     let spread = (sum2 / count as f64).sqrt();
     println!("z spread {spread:.3}; within 3σ {within3} of {count}; {flagged} fits flagged");
+    let pose_spread = (pose_z.iter().map(|z| z * z).sum::<f64>() / pose_z.len() as f64).sqrt();
+    let pose_within = pose_z.iter().filter(|z| z.abs() <= 3.0).count();
+    println!(
+        "poses: z spread {pose_spread:.3}; within 3σ {pose_within} of {}",
+        pose_z.len()
+    );
+    assert!(
+        (0.85..1.15).contains(&pose_spread),
+        "pose z spread {pose_spread}"
+    );
+    assert!(
+        pose_within * 100 >= 99 * pose_z.len(),
+        "poses: {pose_within} of {} within 3σ",
+        pose_z.len()
+    );
     assert!((0.85..1.15).contains(&spread), "z spread {spread}");
     assert!(
         within3 * 100 >= 99 * count,

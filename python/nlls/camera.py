@@ -22,7 +22,10 @@ class CameraResult(Result):
     Attributes:
         estimate: ``{"camera": {fx, …, k3}, "c_T_t": [Pose per view], "image_size": …}``.
         camera_matrix: OpenCV's 3 × 3 ``K``; ``dist_coeffs``: ``(k1, k2, p1, p2, k3)``.
-        std_errors: ``{"camera": {fx, …}}`` (held intrinsics have 0), or ``None``.
+        std_errors: ``{"camera": {fx, …}, "c_T_t": [{"translation_m": [3], "rotation_deg":
+            [3]} per view]}`` (held intrinsics have 0; the translation's along the camera's
+            axes, the rotation's about the target's; no ``c_T_t`` under a robust loss), or
+            ``None``.
         rms_px, view_rms_px, view_ids: reprojection RMS overall and per view (pixels).
         flagged_corners, flagged_views: what the outlier test flags (corner rows, view ids).
         warnings, iterations, termination, usable, report: as for :class:`nlls.FitResult`.

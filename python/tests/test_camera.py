@@ -41,6 +41,12 @@ def test_truth_cli_and_opencv_layout(camera_file, cli):
     assert r.camera_matrix[1, 2] == r.estimate["camera"]["cy"]
     np.testing.assert_array_equal(r.dist_coeffs, [r.estimate["camera"][k] for k in ("k1", "k2", "p1", "p2", "k3")])
     assert len(r.estimate["c_T_t"]) == 20 and len(r.view_rms_px) == 20
+    # Each view's translation (camera frame) within 5σ of the truth's.
+    assert len(r.std_errors["c_T_t"]) == 20
+    for pose, se, t in zip(r.estimate["c_T_t"], r.std_errors["c_T_t"], truth["c_T_t"]):
+        for i in range(3):
+            assert abs(pose.t[i] - t["t"][i]) < 5 * se["translation_m"][i]
+        assert all(0 < v < 1 for v in se["rotation_deg"])
     w, h = truth["image_size"]
     cli_json = cli("camera", csv, "--image-size", f"{w}x{h}")
     py = json.loads(r.to_json())

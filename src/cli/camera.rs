@@ -204,7 +204,19 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
             "c_T_t": f.poses.iter().map(pose_json).collect::<Vec<_>>(),
             "image_size": o.settings.image_size,
         },
-        "std_errors": f.std_errors.as_ref().map(|s| json!({"camera": intrinsics_json(s)})),
+        "std_errors": f.std_errors.as_ref().map(|s| {
+            let mut v = json!({"camera": intrinsics_json(s)});
+            if let Some(p) = &f.pose_std_errors {
+                v["c_T_t"] = p
+                    .iter()
+                    .map(|e| json!({
+                        "translation_m": e.translation,
+                        "rotation_deg": e.rotation.map(f64::to_degrees),
+                    }))
+                    .collect();
+            }
+            v
+        }),
         "start": {"camera": intrinsics_json(&f.start.to_array())},
         "flagged_corners": f.flagged_corners.iter().map(|c| c.0).collect::<Vec<_>>(),
         "flagged_corner_errors_px": f.flagged_corners.iter().map(|c| c.1).collect::<Vec<_>>(),
@@ -246,6 +258,17 @@ pub fn human(o: &CameraOutcome, total_seconds: f64) -> String {
         };
         let unit = if i < 4 { " px" } else { "" };
         s += &format!("  {name:<3} {:>14.6}{unit:<3}  {se}\n", k[i]);
+    }
+    if let Some(p) = &f.pose_std_errors {
+        // The views' pose errors at a glance: the largest of each kind.
+        let worst = |m: fn(&nlls::problems::camera::PoseStdErrors) -> f64| {
+            p.iter().map(m).fold(0.0, f64::max)
+        };
+        s += &format!(
+            "view poses: ± {:.3} mm in translation, ± {:.4}° in rotation at most (per view in --json)\n",
+            1e3 * worst(|e| e.translation.iter().cloned().fold(0.0, f64::max)),
+            worst(|e| e.rotation.iter().cloned().fold(0.0, f64::max)).to_degrees(),
+        );
     }
     s += "per-view RMS (px):";
     for (id, rms) in f.view_ids.iter().zip(&f.view_rms_px) {

@@ -167,6 +167,10 @@ pub struct CameraFit {
     pub start: Intrinsics,
     /// Each view's target pose in the camera, `cTt`, in view order.
     pub poses: Vec<Isometry3<f64>>,
+    /// Standard errors of each view's pose, in view order; `None` under a robust loss (the
+    /// sandwich covariance is computed for the intrinsics only) or where the data do not
+    /// determine every unknown.
+    pub pose_std_errors: Option<Vec<PoseStdErrors>>,
     /// The view ids of the data, in the same order.
     pub view_ids: Vec<u64>,
     /// √(Σ‖e_i‖²/N) over the N corners, px (OpenCV's `calibrateCamera` return value).
@@ -182,6 +186,30 @@ pub struct CameraFit {
     pub warnings: Vec<String>,
     /// The solver's solution.
     pub solution: Solution,
+}
+
+/// Standard errors of one view's pose `cTt`, from its marginal covariance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseStdErrors {
+    /// Of the translation, metres, along the camera's axes.
+    pub translation: [f64; 3],
+    /// Of the rotation, radians: the small rotations about the target's axes of the update
+    /// `cTt · T(q)` (the lecture's α, β, γ).
+    pub rotation: [f64; 3],
+}
+
+impl PoseStdErrors {
+    /// From the 6 × 6 tangent covariance of `pose` (row-major, `[δt, δθ]` in the target
+    /// frame): the translation's rotated into the camera frame, `R C Rᵀ`.
+    fn from_tangent(pose: &Isometry3<f64>, c: &[f64]) -> Self {
+        let r = pose.rotation.to_rotation_matrix();
+        let ctt = nalgebra::Matrix3::from_fn(|i, j| c[i * 6 + j]);
+        let camera = r.matrix() * ctt * r.matrix().transpose();
+        Self {
+            translation: [0, 1, 2].map(|i| camera[(i, i)].max(0.0).sqrt()),
+            rotation: [3, 4, 5].map(|i| c[i * 6 + i].max(0.0).sqrt()),
+        }
+    }
 }
 
 /// The family-wise false-positive rate of the per-view test (as the corners' test).
@@ -431,11 +459,26 @@ impl CameraData {
                 }
             }
         };
+        // Each view's pose from the covariance the solve kept (no evaluation per view); the
+        // sandwich of a robust loss would cost a full evaluation per view.
+        let pose_std_errors = (std_errors.is_some() && settings.loss == Loss::Trivial)
+            .then(|| {
+                pose_blocks
+                    .iter()
+                    .zip(&poses)
+                    .map(|(&b, pose)| {
+                        let c = problem.covariance(&[b]).ok()?;
+                        Some(PoseStdErrors::from_tangent(pose, &c.matrix))
+                    })
+                    .collect::<Option<Vec<_>>>()
+            })
+            .flatten();
         let fit = CameraFit {
             intrinsics,
             std_errors,
             start,
             poses,
+            pose_std_errors,
             view_ids: self.view_ids.clone(),
             rms_px: f64::NAN,
             view_rms_px: Vec::new(),

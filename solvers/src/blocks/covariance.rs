@@ -75,6 +75,19 @@ impl BlockProblem {
     /// cannot be evaluated; `JᵀJ` singular (the data leave a direction free: a gauge, a block
     /// no residual touches), named by block and coordinate where it can be found.
     pub fn covariance(&self, blocks: &[ParameterBlockId]) -> Result<BlockCovariance, Error> {
+        let indices = blocks
+            .iter()
+            .map(|&b| self.parameter_index(b))
+            .collect::<Result<Vec<usize>, _>>()?;
+        // What the last solve kept answers without evaluating anything (it is dropped when
+        // the problem changes; a constant block falls through to its error below).
+        if let Some(c) = self
+            .reduced
+            .as_ref()
+            .and_then(|k| k.restrict(blocks, &indices))
+        {
+            return Ok(c);
+        }
         let layout = Arc::new(Layout::new(self));
         let (n, m) = (layout.n, layout.m);
         let mut columns = Vec::new();
@@ -101,12 +114,7 @@ impl BlockProblem {
             .any(|r| r.loss != crate::Loss::Trivial);
         if !robust {
             // Blocks outside the Schur elimination group: their marginal covariance is the
-            // inverse of the reduced system alone, kept from the last solve or made here.
-            if let Some(kept) = &self.reduced {
-                if let Some(c) = kept.restrict(blocks, &ranges, &columns) {
-                    return Ok(c);
-                }
-            }
+            // inverse of the reduced system alone.
             if let Some(c) = self.reduced_covariance(&layout, blocks, &ranges, &columns)? {
                 return Ok(c);
             }
@@ -323,16 +331,35 @@ fn singular_message(
     msg
 }
 
-/// `σ̂² S⁻¹` of the blocks outside the elimination group, from a solve's final linearization
-/// (`S` the undamped reduced system there), kept by the problem until it changes, so that
-/// [`BlockProblem::covariance`] of those blocks after a solve evaluates nothing again.
+/// The budget of kept values of the eliminated blocks' parts (`Y = A⁻¹W`, `t × nf` each).
+const KEPT_VALUES_MAX: usize = 1 << 22;
+
+/// Where a tangent coordinate sits in a [`ReducedCovariance`].
+#[derive(Debug, Clone, Copy)]
+enum Coordinate {
+    /// In the reduced system, at this index.
+    Reduced(usize),
+    /// In eliminated block `k`, at local coordinate `p`.
+    Eliminated(usize, usize),
+    /// Not kept (an eliminated block beyond the budget).
+    Missing,
+}
+
+/// `σ̂² (JᵀJ)⁻¹` from a solve's final linearization by its Schur complement: `S⁻¹` (`S` the
+/// undamped reduced system there) and, per eliminated block, `A⁻¹` and `Y = A⁻¹W`, so that
+/// every block of the inverse is at hand — `Σ_ff = S⁻¹`, `Σ_ef = −Y S⁻¹`,
+/// `Σ_ee' = δ A⁻¹ + Y S⁻¹ Y'ᵀ`. Kept by the problem until it changes, so that
+/// [`BlockProblem::covariance`] after a solve evaluates nothing again.
 #[derive(Debug, Clone)]
 pub(crate) struct ReducedCovariance {
-    /// The reduced coordinate of every tangent coordinate (`None`: an eliminated block's).
-    index: Vec<Option<usize>>,
-    /// `S⁻¹`, `size × size`, column-major (it is symmetric).
+    /// Each parameter block's tangent coordinates (`None`: held constant).
+    tangent: Vec<Option<Range<usize>>>,
+    index: Vec<Coordinate>,
+    /// `S⁻¹`, `size × size`, row-major (it is symmetric).
     inverse: Vec<f64>,
     size: usize,
+    /// Per eliminated block: `A⁻¹` (`t × t`) and `Y` (`t × size`), row-major.
+    eliminated: Vec<(usize, Vec<f64>, Vec<f64>)>,
     sigma2: f64,
     dof: usize,
 }
@@ -340,50 +367,114 @@ pub(crate) struct ReducedCovariance {
 impl ReducedCovariance {
     /// From a Schur model linearized at the solution (`cost` there); `None` when the reduced
     /// system is larger than [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX) (its inverse
-    /// would cost more than the solve), singular, or there is no redundancy.
-    pub(crate) fn from_model(
-        model: &mut SchurModel,
-        n: usize,
-        m: usize,
-        cost: f64,
-    ) -> Option<Self> {
+    /// would cost more than the solve), singular, or there is no redundancy. The eliminated
+    /// blocks' parts are kept up to a budget of values, so that a pose's covariance after a
+    /// camera calibration costs nothing; beyond it their covariance is evaluated on demand.
+    pub(crate) fn from_model(model: &mut SchurModel, layout: &Layout, cost: f64) -> Option<Self> {
+        let (n, m) = (layout.n, layout.m);
         let size = model.reduced_size();
         if size > super::DENSE_ANALYSIS_MAX || m <= n {
             return None;
         }
         let all: Vec<usize> = (0..size).collect();
         let inverse = model.reduced_inverse_columns(&all)?.concat();
+        let mut index: Vec<Coordinate> = (0..n)
+            .map(|t| {
+                model
+                    .reduced_coordinate(t)
+                    .map_or(Coordinate::Missing, Coordinate::Reduced)
+            })
+            .collect();
+        let mut eliminated = Vec::new();
+        if (n - size) * size <= KEPT_VALUES_MAX {
+            for (k, (t, ainv, y)) in model.eliminated_parts().into_iter().enumerate() {
+                for (p, c) in t.clone().enumerate() {
+                    index[c] = Coordinate::Eliminated(k, p);
+                }
+                eliminated.push((t.len(), ainv, y));
+            }
+        }
+        if !eliminated
+            .iter()
+            .all(|(_, a, y)| a.iter().chain(y).all(|v| v.is_finite()))
+        {
+            return None;
+        }
         Some(Self {
-            index: (0..n).map(|t| model.reduced_coordinate(t)).collect(),
+            tangent: layout.tangent.clone(),
+            index,
             inverse,
             size,
+            eliminated,
             sigma2: 2.0 * cost / (m - n) as f64,
             dof: m - n,
         })
     }
 
-    /// The covariance of `columns` (tangent coordinates of `blocks`, `ranges` theirs in the
-    /// result); `None` when one of them is eliminated.
-    fn restrict(
-        &self,
-        blocks: &[ParameterBlockId],
-        ranges: &[Range<usize>],
-        columns: &[usize],
-    ) -> Option<BlockCovariance> {
-        let reduced = columns
-            .iter()
-            .map(|&c| self.index.get(c).copied().flatten())
-            .collect::<Option<Vec<usize>>>()?;
-        let k = reduced.len();
+    /// The covariance of `blocks` (indices of parameter blocks, in the order of the handles
+    /// `ids`); `None` when a block is held constant or not kept.
+    fn restrict(&self, ids: &[ParameterBlockId], blocks: &[usize]) -> Option<BlockCovariance> {
+        let mut ranges = Vec::with_capacity(blocks.len());
+        let mut coords = Vec::new();
+        for &b in blocks {
+            let t = self.tangent.get(b)?.clone()?;
+            ranges.push(coords.len()..coords.len() + t.len());
+            for c in t {
+                match self.index[c] {
+                    Coordinate::Missing => return None,
+                    other => coords.push(other),
+                }
+            }
+        }
+        let size = self.size;
+        // Z = Y S⁻¹ of the eliminated blocks involved, each made once.
+        let mut z: Vec<Option<Vec<f64>>> = vec![None; self.eliminated.len()];
+        for c in &coords {
+            if let Coordinate::Eliminated(k, _) = *c {
+                if z[k].is_none() {
+                    let (te, _, y) = &self.eliminated[k];
+                    let mut zk = vec![0.0; te * size];
+                    for p in 0..*te {
+                        for q in 0..size {
+                            let v = y[p * size + q];
+                            for j in 0..size {
+                                zk[p * size + j] += v * self.inverse[q * size + j];
+                            }
+                        }
+                    }
+                    z[k] = Some(zk);
+                }
+            }
+        }
+        let entry = |a: Coordinate, b: Coordinate| -> f64 {
+            use Coordinate::{Eliminated, Reduced};
+            match (a, b) {
+                (Reduced(i), Reduced(j)) => self.inverse[i * size + j],
+                (Eliminated(k, p), Reduced(j)) | (Reduced(j), Eliminated(k, p)) => {
+                    -z[k].as_ref().expect("made above")[p * size + j]
+                }
+                (Eliminated(k, p), Eliminated(l, q)) => {
+                    let zk = &z[k].as_ref().expect("made above")[p * size..(p + 1) * size];
+                    let (tl, ainv, yl) = &self.eliminated[l];
+                    let yq = &yl[q * size..(q + 1) * size];
+                    let cross: f64 = zk.iter().zip(yq).map(|(a, b)| a * b).sum();
+                    cross + if k == l { ainv[p * tl + q] } else { 0.0 }
+                }
+                _ => unreachable!("missing coordinates are refused above"),
+            }
+        };
+        let k = coords.len();
         let mut matrix = vec![0.0; k * k];
-        for (a, &i) in reduced.iter().enumerate() {
-            for (b, &j) in reduced.iter().enumerate() {
-                matrix[a * k + b] = self.sigma2 * self.inverse[i * self.size + j];
+        for (a, &ca) in coords.iter().enumerate() {
+            for (b, &cb) in coords.iter().enumerate().skip(a) {
+                let v = self.sigma2 * entry(ca, cb);
+                matrix[a * k + b] = v;
+                matrix[b * k + a] = v;
             }
         }
         Some(BlockCovariance {
-            blocks: blocks.to_vec(),
-            ranges: ranges.to_vec(),
+            blocks: ids.to_vec(),
+            ranges,
             matrix,
             size: k,
             sigma2: self.sigma2,

@@ -247,7 +247,7 @@ pub(crate) fn solve(
                     .iter()
                     .all(|r| r.loss == crate::Loss::Trivial) =>
         {
-            ReducedCovariance::from_model(&mut model, n, m, solution.report.final_cost)
+            ReducedCovariance::from_model(&mut model, &layout, solution.report.final_cost)
         }
         _ => None,
     };

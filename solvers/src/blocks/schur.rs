@@ -1164,6 +1164,51 @@ impl SchurModel {
         Some(out)
     }
 
+    /// For each eliminated block, after [`Self::reduced_inverse_columns`] (which leaves the
+    /// undamped `A⁻¹` in place): its tangent coordinates, `A⁻¹` (`t × t`, row-major) and
+    /// `Y = A⁻¹ W` (`t × nf`, row-major, `W = EᵀF` scattered into the reduced coordinates):
+    /// with `S⁻¹` the whole inverse, `Σ_ef = −Y S⁻¹` and `Σ_ee' = δ A⁻¹ + Y S⁻¹ Y'ᵀ`.
+    pub(crate) fn eliminated_parts(&self) -> Vec<(Range<usize>, Vec<f64>, Vec<f64>)> {
+        let nf = self.nf;
+        let mut w = Vec::new();
+        self.e_blocks
+            .iter()
+            .enumerate()
+            .map(|(k, e)| {
+                let te = e.tangent.len();
+                fill_w(
+                    &self.layout,
+                    &self.lin,
+                    e,
+                    &self.slots,
+                    &self.slot_terms[self.slot_term_start[k]..self.slot_term_start[k + 1]],
+                    &mut w,
+                );
+                let mut scattered = vec![0.0; te * nf];
+                for (f, sw) in &self.slots[e.slots.clone()] {
+                    let (tf, o) = (self.f_tangent[*f].len(), self.f_offset[*f]);
+                    let wv = &w[sw.start - e.w.start..sw.end - e.w.start];
+                    for p in 0..te {
+                        for c in 0..tf {
+                            scattered[p * nf + o + c] += wv[p * tf + c];
+                        }
+                    }
+                }
+                let ainv = self.a_inverse[e.square.clone()].to_vec();
+                let mut y = vec![0.0; te * nf];
+                for p in 0..te {
+                    for q in 0..te {
+                        let a = ainv[p * te + q];
+                        for c in 0..nf {
+                            y[p * nf + c] += a * scattered[q * nf + c];
+                        }
+                    }
+                }
+                (e.tangent.clone(), ainv, y)
+            })
+            .collect()
+    }
+
     /// The reduced-system coordinate of tangent coordinate `t`, `None` when `t` belongs to an
     /// eliminated block.
     pub(crate) fn reduced_coordinate(&self, t: usize) -> Option<usize> {
