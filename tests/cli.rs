@@ -604,7 +604,6 @@ fn bal_bad_input_exits_2_with_the_line() {
     start.write(&good).unwrap();
     for args in [
         vec!["--linear-solver", "qr"],
-        vec!["--jacobian", "numeric"],
         vec!["--marker", "0,0,0"],
     ] {
         let mut all = vec!["fit", "bal", good.to_str().unwrap()];
@@ -738,7 +737,6 @@ fn camera_bad_input_exits_2_with_the_line() {
     for args in [
         vec!["--fix", "k4"],
         vec!["--image-size", "1280"],
-        vec!["--jacobian", "numeric"],
         vec!["--marker", "0,0,0"],
     ] {
         let mut all = vec!["fit", "camera", good.to_str().unwrap()];
