@@ -602,10 +602,7 @@ fn bal_bad_input_exits_2_with_the_line() {
     let good = dir.join("good.txt");
     let (_, start) = nlls::problems::bundle_adjustment::BalProblem::synthetic(4, 20, 3, 0.5, 1);
     start.write(&good).unwrap();
-    for args in [
-        vec!["--linear-solver", "qr"],
-        vec!["--marker", "0,0,0"],
-    ] {
+    for args in [vec!["--linear-solver", "qr"], vec!["--marker", "0,0,0"]] {
         let mut all = vec!["fit", "bal", good.to_str().unwrap()];
         all.extend(args.iter());
         let out = nlls(&all);

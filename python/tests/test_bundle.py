@@ -54,8 +54,8 @@ def test_bad_bal_input(bal_file):
         nlls.bundle_adjust(cams, pts, ci, bad, px)
     with pytest.raises(ValueError, match=r"expected \(n_c, 9\)"):
         nlls.bundle_adjust(cams[:, :6], pts, ci, pi, px)
-    with pytest.raises(ValueError, match="--jacobian must be analytic or autodiff"):
-        nlls.bundle_adjust(cams, pts, ci, pi, px, jacobian="numeric")
+    with pytest.raises(ValueError, match="finite"):
+        nlls.bundle_adjust(cams, pts, ci, pi, px, jacobian="finite")
 
 
 def _aligned_rms(a, b):

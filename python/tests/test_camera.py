@@ -63,8 +63,9 @@ def test_fix_and_init(camera_file):
     assert r.estimate["camera"]["k3"] == 0 and r.estimate["camera"]["p1"] == 0
     again = nlls.calibrate_camera(*args, fix="k3,p1,p2", init=r.estimate)
     assert again.estimate["camera"]["fx"] == pytest.approx(r.estimate["camera"]["fx"], rel=1e-8)
-    with pytest.raises(ValueError, match="--jacobian must be analytic or autodiff"):
-        nlls.calibrate_camera(*args, jacobian="numeric")
+    # Central differences reach the same minimum.
+    num = nlls.calibrate_camera(*args, fix="k3,p1,p2", jacobian="numeric")
+    assert num.estimate["camera"]["fx"] == pytest.approx(r.estimate["camera"]["fx"], rel=1e-8)
 
 
 def test_bad_camera_input():

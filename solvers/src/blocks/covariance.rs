@@ -70,6 +70,17 @@ impl BlockProblem {
     /// The covariance of the chosen (free) parameter blocks at their current values, usually
     /// right after [`Solver::solve_blocks`](crate::Solver::solve_blocks).
     ///
+    /// A Schur solve whose solution carries no covariance (more than
+    /// [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX) unknowns, or
+    /// [`set_dense_analysis(false)`](BlockProblem::set_dense_analysis)) keeps the inverse of its
+    /// last reduced system, when that has at most `DENSE_ANALYSIS_MAX` coordinates and no
+    /// residual block has a robust loss, with each eliminated block's part of the inverse:
+    /// every block's covariance and cross-covariance is then read without evaluating the
+    /// problem again (the intrinsics and each view's pose after a camera calibration). Any
+    /// change to the problem drops it. Otherwise the covariance is evaluated here: from the
+    /// reduced system of the elimination group when no chosen block is in it, else from a
+    /// sparse factorization of the whole `JᵀJ`.
+    ///
     /// # Errors
     /// A block held constant or of another problem; no redundancy (m ≤ n); a residual that
     /// cannot be evaluated; `JᵀJ` singular (the data leave a direction free: a gauge, a block
