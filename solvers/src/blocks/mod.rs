@@ -236,9 +236,9 @@ pub(crate) fn solve(
     for (p, range) in problem.parameters.iter_mut().zip(&layout.ambient) {
         p.values.copy_from_slice(&solution.params[range.clone()]);
     }
-    // Where the solution carries no covariance, keep the marginal one of the blocks outside
-    // the elimination group: the final linearization's reduced system has it at the cost of
-    // one more elimination, where BlockProblem::covariance would evaluate everything again.
+    // Where the solution carries no covariance, keep the inverse by its Schur parts: the
+    // final linearization has it at the cost of one more elimination, where
+    // BlockProblem::covariance would evaluate the whole problem again for every call.
     problem.reduced = match final_model {
         Some(Model::Blocks(mut model))
             if solution.covariance.is_none()
