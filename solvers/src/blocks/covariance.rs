@@ -30,6 +30,33 @@ pub struct BlockCovariance {
 }
 
 impl BlockCovariance {
+    /// `σ̂²` times the columns of an inverse normal matrix, restricted to the coordinates
+    /// `read` (entry `c` of column `a` is row `c`): the chosen blocks' covariance.
+    fn from_inverse_columns(
+        blocks: &[ParameterBlockId],
+        ranges: Vec<Range<usize>>,
+        inverse: &[Vec<f64>],
+        read: &[usize],
+        sigma2: f64,
+        dof: usize,
+    ) -> Self {
+        let k = read.len();
+        let mut matrix = vec![0.0; k * k];
+        for (a, col) in inverse.iter().enumerate() {
+            for (b, &c) in read.iter().enumerate() {
+                matrix[b * k + a] = sigma2 * col[c];
+            }
+        }
+        Self {
+            blocks: blocks.to_vec(),
+            ranges,
+            matrix,
+            size: k,
+            sigma2,
+            dof,
+        }
+    }
+
     /// Entry (i, j) of `matrix`.
     pub fn get(&self, i: usize, j: usize) -> f64 {
         self.matrix[i * self.size + j]
@@ -149,21 +176,14 @@ impl BlockProblem {
         let inverse = model.normal_inverse_columns(&columns).map_err(|()| {
             Error::LinearAlgebra(singular_message(self, &layout, &model, n, m, cost))
         })?;
-        let k = columns.len();
-        let mut matrix = vec![0.0; k * k];
-        for (a, col) in inverse.iter().enumerate() {
-            for (b, &c) in columns.iter().enumerate() {
-                matrix[b * k + a] = sigma2 * col[c];
-            }
-        }
-        Ok(BlockCovariance {
-            blocks: blocks.to_vec(),
+        Ok(BlockCovariance::from_inverse_columns(
+            blocks,
             ranges,
-            matrix,
-            size: k,
+            &inverse,
+            &columns,
             sigma2,
-            dof: m - n,
-        })
+            m - n,
+        ))
     }
 
     /// The covariance of chosen blocks that all lie outside the elimination group, from the
@@ -208,22 +228,14 @@ impl BlockProblem {
             return Ok(None);
         };
         let (n, m) = (layout.n, layout.m);
-        let sigma2 = 2.0 * cost / (m - n) as f64;
-        let k = columns.len();
-        let mut matrix = vec![0.0; k * k];
-        for (a, col) in inverse.iter().enumerate() {
-            for (b, &c) in reduced.iter().enumerate() {
-                matrix[b * k + a] = sigma2 * col[c];
-            }
-        }
-        Ok(Some(BlockCovariance {
-            blocks: blocks.to_vec(),
-            ranges: ranges.to_vec(),
-            matrix,
-            size: k,
-            sigma2,
-            dof: m - n,
-        }))
+        Ok(Some(BlockCovariance::from_inverse_columns(
+            blocks,
+            ranges.to_vec(),
+            &inverse,
+            &reduced,
+            2.0 * cost / (m - n) as f64,
+            m - n,
+        )))
     }
 
     /// Under robust losses: the sandwich `(A⁻¹ B A⁻¹)` restricted to `columns`, times

@@ -113,8 +113,8 @@ pub struct BlockProblem {
     pub(crate) elimination: Option<Vec<usize>>,
     /// Whether a solve analyses the whole `JᵀJ` densely at the solution (when small enough).
     pub(crate) dense_analysis: bool,
-    /// The last solve's covariance of the blocks outside its elimination group; dropped by
-    /// every change to the problem.
+    /// The last solve's inverse normal matrix by its Schur parts (see
+    /// [`BlockProblem::covariance`]); dropped by every change to the problem.
     pub(crate) reduced: Option<super::covariance::ReducedCovariance>,
 }
 
