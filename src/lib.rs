@@ -27,8 +27,8 @@ pub use nlls_solvers::{
     Damping, Error, Euclidean, EvalError, GaussNewton, IterationRecord, JacobianSource,
     LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Numeric, Observer, Options,
     ParameterBlockId, PlusJacobians, Problem, Repeat, Report, Residual, ResidualBlockEvaluator,
-    ResidualBlockId, Scalar, Solution, Solver, SolverEvent, Subset, Termination, Weight,
-    check_block_jacobians, check_jacobians,
+    ResidualBlockId, Scalar, Solution, Solver, SolverEvent, Subset, Termination, TrustRegion,
+    Weight, check_block_jacobians, check_jacobians,
 };
 pub use nlls_solvers::{
     DISAGREEMENT_TOLERANCE, JacobianComparison, SourceComparison, Unknown, compare_block_jacobians,

@@ -11,7 +11,7 @@
 
 use nlls::{
     Damping, Euclidean, EvalError, JacobianSource, LevenbergMarquardt, Options, Problem, Scalar,
-    Solver, SolverEvent,
+    Solver, SolverEvent, TrustRegion,
 };
 
 /// One problem of the set.
@@ -726,4 +726,64 @@ fn the_damping_switch_is_recorded_where_it_happens() {
             .trim_start()
             .starts_with(&iteration.to_string())
     );
+}
+
+/// The cases MINPACK misses (`scripts/mgh_minpack.py`), all from 10·x0.
+const MINPACK_MISSES: [Fun; 6] = [
+    Fun::PowellBadlyScaled,
+    Fun::Beale,
+    Fun::JennrichSampson,
+    Fun::Meyer,
+    Fun::Box3d,
+    Fun::KowalikOsborne,
+];
+
+/// The trust-region solver is MINPACK's algorithm: with the script's tolerances (1e-14) it
+/// reaches a known minimum on every case MINPACK reaches one, and at least as many in all.
+#[test]
+fn the_trust_region_solver_reaches_every_minimum_minpack_reaches() {
+    let solver = TrustRegion::new(Options {
+        max_iterations: 100_000,
+        function_tolerance: 1e-14,
+        parameter_tolerance: 1e-14,
+        gradient_tolerance: 1e-14,
+        jacobian: JacobianSource::AutoDiff,
+        ..Options::default()
+    });
+    let (mut ok, mut missed) = (0, Vec::new());
+    for c in cases() {
+        let problem = Mgh {
+            fun: c.fun,
+            m: c.m,
+            space: Euclidean::new(c.n),
+        };
+        for scale in [1.0, 10.0] {
+            let x0: Vec<f64> = c.x0.iter().map(|v| v * scale).collect();
+            let (f, iterations) = match solver.solve(&problem, &x0) {
+                Ok(s) => (2.0 * s.report.final_cost, s.report.num_iterations()),
+                Err(_) => (f64::NAN, 0),
+            };
+            let hit = at_a_minimum(f, c.minima);
+            println!(
+                "{:<22} n={:<2} m={:<2} x0·{scale:<3} trust region: f = {f:.6e} in {iterations:>5} iterations{}",
+                format!("{:?}", c.fun),
+                c.n,
+                c.m,
+                if hit { "" } else { "  (not a known minimum)" },
+            );
+            if hit {
+                ok += 1;
+            } else {
+                missed.push((c.fun, scale));
+            }
+        }
+    }
+    println!("trust region: {ok} of 70 cases at a known minimum");
+    assert!(ok >= MINPACK_CASES, "{ok}: {missed:?}");
+    for (fun, scale) in &missed {
+        assert!(
+            *scale == 10.0 && MINPACK_MISSES.contains(fun),
+            "MINPACK reaches a minimum of {fun:?} from {scale}·x0: {missed:?}"
+        );
+    }
 }

@@ -58,6 +58,27 @@ fn levenberg_marquardt_reaches_lre_6_on_all_54_cases() {
     }
 }
 
+/// Moré's trust region (MINPACK's algorithm) with the suite's tolerances: the certified
+/// values to 6 digits on every case too (mean LRE 9.0 against Levenberg-Marquardt's 9.3).
+#[test]
+fn the_trust_region_solver_reaches_lre_6_on_all_54_cases() {
+    let Some(sets) = datasets() else { return };
+    let cases = nist::solve_all(&sets, Method::TrustRegion, &nist::suite_options());
+    print!("{}", nist::table(&cases));
+    let bad: Vec<String> = cases
+        .iter()
+        .filter(|c| c.lre < 6.0 || !c.usable)
+        .map(|c| {
+            format!(
+                "{}/{}: LRE {:.2} ({})",
+                c.problem, c.start, c.lre, c.termination
+            )
+        })
+        .collect();
+    assert!(bad.is_empty(), "cases below LRE 6: {bad:?}");
+    assert_eq!(cases.len(), 54);
+}
+
 #[test]
 fn gauss_newton_ends_with_a_reason_never_nan() {
     let Some(sets) = datasets() else { return };

@@ -51,9 +51,10 @@ def least_squares(
     loss: str = "none",
     ftol: float = 1e-8,
     xtol: float = 1e-8,
-    gtol: float = 1e-12,
+    gtol: Optional[float] = None,
     max_nfev: Optional[int] = None,
     max_iterations: Optional[int] = None,
+    damping: str = "running-max",
 ) -> dict: ...
 def calibrate_camera(
     views: npt.NDArray[np.int64],

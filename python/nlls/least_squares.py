@@ -18,8 +18,8 @@ class OptimizeResult(dict):
 
     The keys of ``scipy.optimize.least_squares``: ``x``, ``cost`` (½ Σ ρ(f²)), ``fun``,
     ``jac``, ``grad``, ``optimality``, ``active_mask``, ``nfev``, ``njev``, ``status``,
-    ``message``, ``success`` (``nfev`` counts every call of ``fun``, the forward differences'
-    too; SciPy's "lm" leaves those out); and nlls' statistics: ``std_errors`` and ``covariance``
+    ``message``, ``success`` (as in SciPy, ``nfev`` leaves out the calls of the forward
+    differences and those at the solution after the solve); and nlls' statistics: ``std_errors`` and ``covariance``
     (σ̂² (JᵀJ)⁻¹, σ̂² = 2·cost/(m − n); ``None`` where the Jacobian is rank-deficient),
     ``warnings`` (rank deficiency or weak directions, named by ``x[k]``), ``termination``,
     ``iterations`` and ``report`` (the solver summary).
@@ -44,7 +44,7 @@ def least_squares(
     method: str = "lm",
     ftol: float = 1e-8,
     xtol: float = 1e-8,
-    gtol: float = 1e-12,
+    gtol: Optional[float] = None,
     loss: str = "linear",
     f_scale: float = 1.0,
     max_nfev: Optional[int] = None,
@@ -56,13 +56,21 @@ def least_squares(
     """Minimizes ``½ Σ ρ(f_i(x)²)``, as ``scipy.optimize.least_squares`` does.
 
     ``fun(x, *args, **kwargs)`` returns the m residuals; ``jac`` (same arguments) the m × n
-    Jacobian, or ``None`` for forward differences (as SciPy's "lm"). ``method``: "lm"
-    (Levenberg–Marquardt) or "gn" (Gauss–Newton). ``loss``: "linear", "huber", "soft_l1",
-    "cauchy" or "tukey", with ``f_scale``. ``ftol`` and ``xtol`` mean what they mean in SciPy;
-    ``gtol`` bounds ``max |Jᵀ f|`` (SciPy's "lm" bounds a cosine instead). ``max_nfev``
-    defaults as in SciPy. Bounds are not supported (SciPy's "lm" has none either).
-    ``damping``: "running-max" (MINPACK's scaling, as SciPy's "lm"; the default), "jacobian"
-    (Ceres') or "auto" (Ceres' until progress is slow, then MINPACK's: the Rust default).
+    Jacobian, or ``None`` for forward differences (as SciPy's "lm"). ``method``:
+
+    - ``"lm"``: Moré's trust-region Levenberg–Marquardt, the algorithm of MINPACK's ``lmder``
+      that SciPy's ``method="lm"`` calls: the same steps, evaluations and minima (to rounding),
+      and the tolerances mean the same (``gtol``, default 1e-8, bounds the largest cosine
+      between ``f`` and a column of the Jacobian);
+    - ``"lm-damped"``: nlls' Levenberg–Marquardt, which adapts the damping directly (Nielsen's
+      rule, as Ceres) with the scaling ``damping``: "running-max" (MINPACK's; the default),
+      "jacobian" (Ceres') or "auto" (Ceres' until progress is slow, then MINPACK's: the Rust
+      default); ``gtol`` (default 1e-12) bounds ``max |Jᵀ f|``;
+    - ``"gn"``: Gauss–Newton with step halving; ``gtol`` as for "lm-damped".
+
+    ``loss``: "linear", "huber", "soft_l1", "cauchy" or "tukey", with ``f_scale``. ``ftol`` and
+    ``xtol`` mean what they mean in SciPy. ``max_nfev`` defaults as in SciPy. Bounds are not
+    supported (SciPy's "lm" has none either).
 
     A callback that raises stops the solve; its exception propagates. Non-finite residuals at
     ``x0`` raise ``ValueError``; a solve that cannot proceed raises ``nlls.SolveError``.

@@ -4,9 +4,11 @@
 //! residual as in SciPy; the blocks read one evaluation of all `m` residuals (and of the
 //! Jacobian) at the pass's point, so each evaluation is one Python call.
 //!
-//! Without `jac`, the Jacobian is by forward differences, MINPACK's `lmdif` choice
-//! (`h_k = √ε·|x_k|`, or `√ε` at zero): `n` calls per Jacobian, as SciPy's `method="lm"`
-//! spends. The residual at the current point is reused, never evaluated twice.
+//! Without `jac`, the Jacobian is by forward differences with SciPy's step (`approx_derivative`
+//! "2-point": `h_k = √ε·sign(x_k)·max(1, |x_k|)`, the step actually taken after rounding):
+//! `n` calls per Jacobian, as SciPy's `method="lm"` spends. The residual at the current point
+//! is reused, never evaluated twice. As in SciPy, `nfev` and the `max_nfev` budget leave out
+//! the calls of the differences.
 
 use crate::SolveError;
 use crate::arrays::matrix;
@@ -25,10 +27,15 @@ use std::sync::Mutex;
 
 /// What the callbacks have done so far.
 struct State {
-    /// Calls of `fun`.
+    /// Calls of `fun`, and those of them that were for forward differences.
     nfev: usize,
+    differences: usize,
     /// Calls of `jac`.
     njev: usize,
+    /// `nfev` (without the differences) and `njev` when the solver last reported an
+    /// iteration: what the solve spent, without the evaluations of the analysis at the
+    /// solution (which SciPy does not count either).
+    spent: (usize, usize),
     /// The first exception a callback raised (or a wrong shape it returned): the solve stops
     /// and it is raised again.
     error: Option<PyErr>,
@@ -175,14 +182,12 @@ impl Callbacks {
         let n = x.len();
         let (mut xh, mut rh) = (x.to_vec(), vec![0.0; self.m]);
         for k in 0..n {
-            let h = match f64::EPSILON.sqrt() * x[k].abs() {
-                0.0 => f64::EPSILON.sqrt(),
-                h => h,
-            };
-            xh[k] = x[k] + h;
+            let sign = if x[k] >= 0.0 { 1.0 } else { -1.0 };
+            xh[k] = x[k] + f64::EPSILON.sqrt() * sign * x[k].abs().max(1.0);
             // The step actually taken, after rounding of x + h.
             let h = xh[k] - x[k];
             self.call_fun(&xh, &mut rh)?;
+            self.state().differences += 1;
             xh[k] = x[k];
             for i in 0..self.m {
                 j[i * n + k] = (rh[i] - r[i]) / h;
@@ -244,7 +249,7 @@ fn status(t: Termination) -> i32 {
 /// Minimizes `½ Σ ρ(fun(x)_i²)` from `x0`; `f0 = fun(x0)` (already evaluated by the wrapper,
 /// counted in `nfev`). Returns the fields of SciPy's `OptimizeResult` and nlls' statistics.
 #[pyfunction]
-#[pyo3(signature = (fun, x0, f0, jac=None, method="lm", loss="none", ftol=1e-8, xtol=1e-8, gtol=1e-12, max_nfev=None, max_iterations=None, damping="running-max"))]
+#[pyo3(signature = (fun, x0, f0, jac=None, method="lm", loss="none", ftol=1e-8, xtol=1e-8, gtol=None, max_nfev=None, max_iterations=None, damping="running-max"))]
 #[allow(clippy::too_many_arguments)]
 pub fn least_squares<'py>(
     py: Python<'py>,
@@ -256,34 +261,36 @@ pub fn least_squares<'py>(
     loss: &str,
     ftol: f64,
     xtol: f64,
-    gtol: f64,
+    gtol: Option<f64>,
     max_nfev: Option<usize>,
     max_iterations: Option<usize>,
     damping: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (n, m) = (x0.len(), f0.len());
     let method = match method {
-        "lm" => Method::LevenbergMarquardt,
+        "lm" => Method::TrustRegion,
+        "lm-damped" => Method::LevenbergMarquardt,
         "gn" => Method::GaussNewton,
         other => {
             return Err(PyValueError::new_err(format!(
-                "method must be \"lm\" or \"gn\", got {other:?}"
+                "method must be \"lm\", \"lm-damped\" or \"gn\", got {other:?}"
             )));
         }
     };
+    // "lm" bounds the cosine between f and a column of J, as MINPACK; the others `max |Jᵀf|`.
+    let gtol = gtol.unwrap_or(if method == Method::TrustRegion {
+        1e-8
+    } else {
+        1e-12
+    });
     let damping = Damping::from_name(damping).ok_or_else(|| {
         PyValueError::new_err(format!(
             "damping must be \"auto\", \"running-max\" (MINPACK's) or \"jacobian\" (Ceres'), got {damping:?}"
         ))
     })?;
     let loss = nlls::cli::fit::parse_loss(loss).map_err(PyValueError::new_err)?;
-    // SciPy's default budget for "lm": 100 n evaluations with `jac`, 100 n (n + 1) without
-    // (the differences count).
-    let max_nfev = max_nfev.unwrap_or(if jac.is_some() {
-        100 * n
-    } else {
-        100 * n * (n + 1)
-    });
+    // SciPy's default budget for "lm": 100 n evaluations, the differences not counted.
+    let max_nfev = max_nfev.unwrap_or(100 * n);
     let options = Options {
         function_tolerance: ftol,
         parameter_tolerance: xtol,
@@ -304,7 +311,9 @@ pub fn least_squares<'py>(
         manifold: Euclidean::new(n),
         state: Mutex::new(State {
             nfev: 1,
+            differences: 0,
             njev: 0,
+            spent: (1, 0),
             error: None,
             r_x: x0.clone(),
             r: f0.as_slice()?.to_vec(),
@@ -316,8 +325,9 @@ pub fn least_squares<'py>(
     let solved = py.detach(|| {
         // Stop at once when a callback raised, and at the evaluation budget.
         let mut observer = |_: &IterationRecord, _: &[f64]| {
-            let s = problem.state();
-            if s.error.is_some() || s.nfev >= max_nfev {
+            let mut s = problem.state();
+            s.spent = (s.nfev - s.differences, s.njev);
+            if s.error.is_some() || s.spent.0 >= max_nfev {
                 Control::Stop
             } else {
                 Control::Continue
@@ -345,15 +355,13 @@ pub fn least_squares<'py>(
     if let Some(e) = &state.error {
         return Err(e.clone_ref(py));
     }
-    result(
-        py,
-        &solution,
-        &r,
-        &j,
-        state.nfev,
-        state.njev,
-        problem.jac.is_some(),
-    )
+    // A solve that stopped before its first iteration spent what the analysis did.
+    let (nfev, njev) = if solution.report.num_iterations() == 0 {
+        (state.nfev - state.differences, state.njev)
+    } else {
+        state.spent
+    };
+    result(py, &solution, &r, &j, nfev, njev, problem.jac.is_some())
 }
 
 /// The result dictionary.

@@ -185,7 +185,7 @@ def test_every_damping_reaches_rosenbrock():
         return np.array([10 * (x[1] - x[0] ** 2), 1 - x[0]])
 
     for damping in ["auto", "running-max", "jacobian"]:
-        res = nlls.least_squares(rosenbrock, [-1.2, 1.0], damping=damping)
+        res = nlls.least_squares(rosenbrock, [-1.2, 1.0], method="lm-damped", damping=damping)
         assert res.success, damping
         assert np.allclose(res.x, [1.0, 1.0], atol=1e-6), (damping, res.x)
 
@@ -198,51 +198,77 @@ def test_max_nfev_stops_the_solve():
     assert res.nfev <= 5 + len(x0) + 1
 
 
-def test_mgh_minima_against_scipy():
-    """Every Moré–Garbow–Hillstrom problem from x0 and 10·x0 (python/tests/mgh.py): nlls
-    reaches a known minimum on nearly every run where SciPy's "lm" does (the table and the
-    evaluation counts: scripts/compare_scipy.py)."""
+def counted(fun):
+    """`fun` and a list whose only item counts its calls."""
+    calls = [0]
+
+    def f(x):
+        calls[0] += 1
+        return fun(x)
+
+    return f, calls
+
+
+def test_mgh_minima_and_calls_against_scipy():
+    """Every Moré–Garbow–Hillstrom problem from x0 and 10·x0 (python/tests/mgh.py), both with
+    forward differences: nlls' "lm" (MINPACK's algorithm) reaches a known minimum on every
+    run where SciPy's "lm" does, with no more calls of the residual function on at least 80 %
+    of them (every call counted, the differences' and those after the solve too; 64 of 64 runs
+    and 90 % when this was written; the table: scripts/compare_scipy.py)."""
     from mgh import CASES, at_a_minimum
 
-    both = ours = 0
+    both = ours = no_more = 0
     for name, fun, x0, minima in CASES:
         for scale in (1, 10):
             start = np.asarray(x0, dtype=float) * scale
             with np.errstate(all="ignore"):
-                ref = scipy_optimize.least_squares(fun, start, method="lm")
+                f, ref_calls = counted(fun)
+                ref = scipy_optimize.least_squares(f, start, method="lm")
                 if not at_a_minimum(2 * ref.cost, minima):
                     continue
                 both += 1
+                f, our_calls = counted(fun)
                 try:
-                    ours += at_a_minimum(2 * nlls.least_squares(fun, start).cost, minima)
+                    hit = at_a_minimum(2 * nlls.least_squares(f, start).cost, minima)
                 except nlls.SolveError:
-                    pass
+                    hit = False
+                ours += hit
+                no_more += hit and our_calls[0] <= ref_calls[0]
     assert both >= 60
-    # 57 of 64 when this was written; the misses are issue 18's (Brown–Dennis, Watson, …).
-    assert ours >= both - 8, (ours, both)
+    assert ours == both, (ours, both)
+    assert no_more >= 0.8 * both, (no_more, both)
 
 
 def test_nist_certified_values():
     """The NIST StRD problems from both starts through Python callbacks: the certified
-    residual sum of squares to 6 digits on nearly every run (50 of 54 when this was written;
-    SciPy's "lm" reaches it on 47; scripts/compare_scipy.py prints both)."""
+    residual sum of squares to 6 digits on every run where SciPy's "lm" reaches it (47 of 54;
+    nlls 48 when this was written), with no more calls on at least 80 % of those."""
     from conftest import SHARED
     from nist import MODELS, load, lre
 
     folder = SHARED / "data" / "nist"
     if not folder.exists():
         pytest.skip(f"{folder} is absent (the NIST data live in ../shared)")
-    runs = ok = 0
+    runs = ok = both = both_ok = no_more = 0
     for path in sorted(folder.glob("*.dat")):
         name, x, y, starts, certified, rss = load(path)
         model = MODELS[name]
         for start in starts:
             runs += 1
             with np.errstate(all="ignore"):
+                f, ref_calls = counted(lambda b: y - model(b, x))
+                ref_ok = lre(2 * scipy_optimize.least_squares(f, start, method="lm").cost, rss) >= 6
+                f, our_calls = counted(lambda b: y - model(b, x))
                 try:
-                    res = nlls.least_squares(lambda b: y - model(b, x), start)
+                    hit = lre(2 * nlls.least_squares(f, start).cost, rss) >= 6
                 except nlls.SolveError:
-                    continue
-            ok += lre(2 * res.cost, rss) >= 6
+                    hit = False
+            ok += hit
+            if ref_ok:
+                both += 1
+                both_ok += hit
+                no_more += hit and our_calls[0] <= ref_calls[0]
     assert runs == 54
     assert ok >= 48, ok
+    assert both_ok == both, (both_ok, both)
+    assert no_more >= 0.8 * both, (no_more, both)

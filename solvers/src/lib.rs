@@ -2,8 +2,9 @@
 //!
 //! The core of nlls: a [`Problem`] trait of residual blocks over a [`Manifold`], three
 //! Jacobian sources behind it ([`JacobianSource`]: the problem's analytic Jacobian, num-dual
-//! dual numbers from one generic residual, central differences), and two interchangeable
-//! solvers on faer, [`GaussNewton`] and [`LevenbergMarquardt`], sharing [`Options`] and
+//! dual numbers from one generic residual, central differences), and interchangeable solvers
+//! on faer, [`GaussNewton`], [`LevenbergMarquardt`] (the damping adapted directly, as Ceres)
+//! and [`TrustRegion`] (Moré's trust region, MINPACK's `lmder`), sharing [`Options`] and
 //! [`Report`].
 //!
 //! A solver visits the residual blocks one at a time and either accumulates `JᵀJ`, `Jᵀr`
@@ -67,6 +68,7 @@ pub mod rotation;
 mod scalar;
 mod solver;
 mod subset;
+mod trust_region;
 
 pub use analysis::{Conditioning, Covariance, RANK_TOLERANCE};
 pub use blocks::{
@@ -99,6 +101,7 @@ pub use report::{
 pub use scalar::{DualNum, Scalar};
 pub use solver::{AnySolver, Method, Solution, Solver};
 pub use subset::Subset;
+pub use trust_region::TrustRegion;
 
 /// The num-dual crate, for writing residuals with its types.
 pub use num_dual;

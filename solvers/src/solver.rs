@@ -8,7 +8,7 @@ use crate::observer::Silent;
 use crate::pass::{Pass, make_pass};
 use crate::{
     Control, Error, EvalError, GaussNewton, IterationRecord, LevenbergMarquardt, Manifold,
-    Observer, Options, Problem, Report, Termination, Timings,
+    Observer, Options, Problem, Report, Termination, Timings, TrustRegion,
 };
 use std::time::Instant;
 
@@ -186,6 +186,8 @@ pub enum Method {
     /// Levenberg-Marquardt.
     #[default]
     LevenbergMarquardt,
+    /// Levenberg-Marquardt as a trust region (Moré's, MINPACK's `lmder`); dense problems only.
+    TrustRegion,
 }
 
 impl Method {
@@ -197,11 +199,12 @@ impl Method {
         }
     }
 
-    /// `gn` or `lm`.
+    /// `gn`, `lm` or `tr`.
     pub fn short_name(&self) -> &'static str {
         match self {
             Method::GaussNewton => "gn",
             Method::LevenbergMarquardt => "lm",
+            Method::TrustRegion => "tr",
         }
     }
 }
@@ -228,6 +231,9 @@ impl Solver for AnySolver {
             }
             Method::LevenbergMarquardt => LevenbergMarquardt::new(self.options.clone())
                 .solve_with_observer(problem, x0, observer),
+            Method::TrustRegion => {
+                TrustRegion::new(self.options.clone()).solve_with_observer(problem, x0, observer)
+            }
         }
     }
 
@@ -242,6 +248,9 @@ impl Solver for AnySolver {
             }
             Method::LevenbergMarquardt => LevenbergMarquardt::new(self.options.clone())
                 .solve_blocks_with_observer(problem, observer),
+            Method::TrustRegion => {
+                TrustRegion::new(self.options.clone()).solve_blocks_with_observer(problem, observer)
+            }
         }
     }
 }

@@ -71,6 +71,8 @@ pub enum SolverArg {
     Lm,
     /// Gauss-Newton.
     Gn,
+    /// Levenberg-Marquardt as a trust region (Moré's, MINPACK's `lmder`); dense problems only.
+    Tr,
 }
 
 impl From<SolverArg> for Method {
@@ -78,6 +80,7 @@ impl From<SolverArg> for Method {
         match s {
             SolverArg::Lm => Method::LevenbergMarquardt,
             SolverArg::Gn => Method::GaussNewton,
+            SolverArg::Tr => Method::TrustRegion,
         }
     }
 }
