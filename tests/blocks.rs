@@ -1072,3 +1072,16 @@ fn the_comparison_names_a_wrong_column_of_a_block_cost() {
     );
     assert!(c.sources.iter().all(|s| s.ns_per_block > 0.0));
 }
+
+/// The trust-region solver factors a dense Jacobian: a block problem gets a typed error,
+/// never a panic, and is left as it was.
+#[test]
+fn the_trust_region_solver_refuses_a_block_problem() {
+    let views = Views::synthetic(3, 20, 0.2, 7);
+    let start = views.perturbed_start(8);
+    let (mut problem, k, _) = views.block_problem(&start, true).unwrap();
+    let before = problem.values(k).unwrap().to_vec();
+    let r = nlls::TrustRegion::default().solve_blocks(&mut problem);
+    assert!(matches!(r, Err(nlls::Error::InvalidOptions(_))), "{r:?}");
+    assert_eq!(problem.values(k).unwrap(), &before[..]);
+}

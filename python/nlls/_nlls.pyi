@@ -55,6 +55,8 @@ def least_squares(
     max_nfev: Optional[int] = None,
     max_iterations: Optional[int] = None,
     damping: str = "running-max",
+    x_scale: Optional[list[float]] = None,
+    diff_step: Optional[float] = None,
 ) -> dict: ...
 def calibrate_camera(
     views: npt.NDArray[np.int64],

@@ -52,6 +52,8 @@ def least_squares(
     kwargs=None,
     max_iterations: Optional[int] = None,
     damping: str = "running-max",
+    x_scale="jac",
+    diff_step: Optional[float] = None,
 ) -> OptimizeResult:
     """Minimizes ``½ Σ ρ(f_i(x)²)``, as ``scipy.optimize.least_squares`` does.
 
@@ -67,6 +69,11 @@ def least_squares(
       "jacobian" (Ceres') or "auto" (Ceres' until progress is slow, then MINPACK's: the Rust
       default); ``gtol`` (default 1e-12) bounds ``max |Jᵀ f|``;
     - ``"gn"``: Gauss–Newton with step halving; ``gtol`` as for "lm-damped".
+
+    ``x_scale`` ("lm" only): "jac" (the default: the running maximum of the Jacobian's column
+    norms, as SciPy) or the characteristic size of each unknown (a number or an array of n).
+    ``diff_step``: the relative step of the forward differences (SciPy's meaning; default
+    √ε·max(1, |x|)).
 
     ``loss``: "linear", "huber", "soft_l1", "cauchy" or "tukey", with ``f_scale``. ``ftol`` and
     ``xtol`` mean what they mean in SciPy. ``max_nfev`` defaults as in SciPy. Bounds are not
@@ -107,6 +114,24 @@ def least_squares(
             f"Method 'lm' doesn't work when the number of residuals ({f0.size}) is less than "
             f"the number of variables ({x0.size})."
         )
+    if isinstance(x_scale, str):
+        if x_scale != "jac":
+            raise ValueError(f"x_scale must be 'jac' or array_like with positive numbers, got {x_scale!r}")
+        scale = None
+    else:
+        scale = np.asarray(x_scale, dtype=float)
+        if scale.ndim == 0:
+            scale = np.full(x0.shape, float(scale))
+        if scale.shape != x0.shape:
+            raise ValueError("Inconsistent shapes between `x_scale` and `x0`.")
+        if not (np.all(np.isfinite(scale)) and np.all(scale > 0)):
+            raise ValueError("x_scale must be 'jac' or array_like with positive numbers")
+        scale = scale.tolist()
+    if method not in ("lm", "lm-damped", "gn"):
+        raise ValueError(
+            f"method must be 'lm', 'lm-damped' or 'gn', got {method!r} "
+            "(SciPy's 'trf' and 'dogbox' are not available; 'lm' is SciPy's 'lm')"
+        )
     loss_word = _loss_word(None, None) if loss == "linear" else _loss_word(loss, f_scale)
     d = _nlls.least_squares(
         f,
@@ -121,5 +146,7 @@ def least_squares(
         max_nfev=max_nfev,
         max_iterations=max_iterations,
         damping=damping,
+        x_scale=scale,
+        diff_step=diff_step,
     )
     return OptimizeResult(d)

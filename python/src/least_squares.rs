@@ -17,7 +17,7 @@ use nlls::problems::observability::check_solution;
 use nlls::solvers::IterationRecord;
 use nlls::{
     Control, Damping, Euclidean, EvalError, JacobianSource, Method, Options, Problem, Scalar,
-    Solution, Solver, Termination,
+    Solution, Solver, Termination, TrustRegion,
 };
 use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -51,6 +51,9 @@ struct State {
 struct Callbacks {
     fun: Py<PyAny>,
     jac: Option<Py<PyAny>>,
+    /// SciPy's `diff_step`: the relative step of the forward differences (`None`: √ε with
+    /// SciPy's floor of 1 on `|x_k|`).
+    diff_step: Option<f64>,
     m: usize,
     manifold: Euclidean,
     state: Mutex<State>,
@@ -183,7 +186,15 @@ impl Callbacks {
         let (mut xh, mut rh) = (x.to_vec(), vec![0.0; self.m]);
         for k in 0..n {
             let sign = if x[k] >= 0.0 { 1.0 } else { -1.0 };
-            xh[k] = x[k] + f64::EPSILON.sqrt() * sign * x[k].abs().max(1.0);
+            let default = f64::EPSILON.sqrt() * sign * x[k].abs().max(1.0);
+            xh[k] = match self.diff_step {
+                // A relative step that rounds away (x_k = 0, a tiny step) falls back to the
+                // default, as in SciPy.
+                Some(rel) if x[k] + rel * sign * x[k].abs() != x[k] => {
+                    x[k] + rel * sign * x[k].abs()
+                }
+                _ => x[k] + default,
+            };
             // The step actually taken, after rounding of x + h.
             let h = xh[k] - x[k];
             self.call_fun(&xh, &mut rh)?;
@@ -249,7 +260,7 @@ fn status(t: Termination) -> i32 {
 /// Minimizes `½ Σ ρ(fun(x)_i²)` from `x0`; `f0 = fun(x0)` (already evaluated by the wrapper,
 /// counted in `nfev`). Returns the fields of SciPy's `OptimizeResult` and nlls' statistics.
 #[pyfunction]
-#[pyo3(signature = (fun, x0, f0, jac=None, method="lm", loss="none", ftol=1e-8, xtol=1e-8, gtol=None, max_nfev=None, max_iterations=None, damping="running-max"))]
+#[pyo3(signature = (fun, x0, f0, jac=None, method="lm", loss="none", ftol=1e-8, xtol=1e-8, gtol=None, max_nfev=None, max_iterations=None, damping="running-max", x_scale=None, diff_step=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn least_squares<'py>(
     py: Python<'py>,
@@ -265,6 +276,8 @@ pub fn least_squares<'py>(
     max_nfev: Option<usize>,
     max_iterations: Option<usize>,
     damping: &str,
+    x_scale: Option<Vec<f64>>,
+    diff_step: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (n, m) = (x0.len(), f0.len());
     let method = match method {
@@ -283,6 +296,18 @@ pub fn least_squares<'py>(
     } else {
         1e-12
     });
+    if x_scale.is_some() && method != Method::TrustRegion {
+        return Err(PyValueError::new_err(
+            "x_scale is used by method \"lm\" only (the others scale by the Jacobian)",
+        ));
+    }
+    if let Some(h) = diff_step {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "diff_step must be positive, got {h}"
+            )));
+        }
+    }
     let damping = Damping::from_name(damping).ok_or_else(|| {
         PyValueError::new_err(format!(
             "damping must be \"auto\", \"running-max\" (MINPACK's) or \"jacobian\" (Ceres'), got {damping:?}"
@@ -307,6 +332,7 @@ pub fn least_squares<'py>(
     let problem = Callbacks {
         fun,
         jac,
+        diff_step,
         m,
         manifold: Euclidean::new(n),
         state: Mutex::new(State {
@@ -321,6 +347,13 @@ pub fn least_squares<'py>(
             j: Vec::new(),
         }),
     };
+    let trust_region = (method == Method::TrustRegion).then(|| {
+        let tr = TrustRegion::new(options.clone());
+        match x_scale {
+            Some(scale) => tr.with_scale(scale),
+            None => tr,
+        }
+    });
     let solver = method.with_options(options);
     let solved = py.detach(|| {
         // Stop at once when a callback raised, and at the evaluation budget.
@@ -333,7 +366,10 @@ pub fn least_squares<'py>(
                 Control::Continue
             }
         };
-        solver.solve_with_observer(&problem, &x0, &mut observer)
+        match &trust_region {
+            Some(tr) => tr.solve_with_observer(&problem, &x0, &mut observer),
+            None => solver.solve_with_observer(&problem, &x0, &mut observer),
+        }
     });
     let mut state = problem.state();
     if let Some(e) = state.error.take() {

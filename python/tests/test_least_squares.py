@@ -272,3 +272,35 @@ def test_nist_certified_values():
     assert ok >= 48, ok
     assert both_ok == both, (both_ok, both)
     assert no_more >= 0.8 * both, (no_more, both)
+
+
+def test_x_scale_and_diff_step_as_scipy():
+    """A fixed scale of the unknowns (MINPACK's diag = 1/x_scale) and a relative difference
+    step mean what they mean in SciPy: the same minimum, and the same steps (the calls agree
+    to a couple, rounding apart)."""
+    t = np.linspace(0, 3, 30)
+    y = 2.5 * np.exp(-0.7 * t) + 0.3
+
+    def fun(x):
+        return x[0] * np.exp(-x[1] * t) + x[2] - y
+
+    x0 = [1.0, 0.1, 0.0]
+    for kw in ({"x_scale": [10.0, 0.1, 1.0]}, {"x_scale": 2.0}, {"diff_step": 1e-6},
+               {"x_scale": [1.0, 1.0, 1.0], "diff_step": 1e-4}):
+        ours = nlls.least_squares(fun, x0, **kw)
+        ref = scipy_optimize.least_squares(fun, x0, method="lm", **kw)
+        np.testing.assert_allclose(ours.x, ref.x, rtol=1e-6, atol=1e-9)
+        assert abs(ours.nfev - ref.nfev) <= 2, (kw, ours.nfev, ref.nfev)
+    # A scale changes the path: not the same calls as the Jacobian's scaling.
+    a = nlls.least_squares(fun, x0, x_scale=[1e3, 1e-3, 1.0])
+    b = nlls.least_squares(fun, x0)
+    assert a.nfev != b.nfev
+    for bad in ("col", [1.0, 0.0, 1.0], [1.0, 2.0], [np.inf, 1.0, 1.0]):
+        with pytest.raises(ValueError, match="x_scale"):
+            nlls.least_squares(fun, x0, x_scale=bad)
+    with pytest.raises(ValueError, match="x_scale"):
+        nlls.least_squares(fun, x0, method="gn", x_scale=[1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="diff_step"):
+        nlls.least_squares(fun, x0, diff_step=-1.0)
+    with pytest.raises(ValueError, match="trf"):
+        nlls.least_squares(fun, x0, method="trf")

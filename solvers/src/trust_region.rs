@@ -61,12 +61,28 @@ pub struct TrustRegion {
     /// Options of every solve. The linear solver must be `Auto` or `DenseQr` (it is QR); the
     /// damping options of [`LevenbergMarquardt`](crate::LevenbergMarquardt) do not apply.
     pub options: Options,
+    /// The characteristic size of each unknown (SciPy's `x_scale`), fixing `D = 1/scale`;
+    /// `None` (the default) takes the running maximum of the Jacobian's column norms, which
+    /// makes the solve invariant to a rescaling of the unknowns.
+    pub scale: Option<Vec<f64>>,
 }
 
 impl TrustRegion {
     /// A solver with `options`.
     pub fn new(options: Options) -> Self {
-        Self { options }
+        Self {
+            options,
+            scale: None,
+        }
+    }
+
+    /// The same solver with a fixed characteristic size of each unknown (see
+    /// [`TrustRegion::scale`]).
+    pub fn with_scale(self, scale: Vec<f64>) -> Self {
+        Self {
+            scale: Some(scale),
+            ..self
+        }
     }
 }
 
@@ -90,7 +106,28 @@ impl Solver for TrustRegion {
                 )));
             }
         };
-        run(problem, x0, &options, observer, "trust-region", iterate)
+        let n = crate::Manifold::tangent_size(problem.manifold());
+        if let Some(scale) = &self.scale {
+            if scale.len() != n {
+                return Err(Error::DimensionMismatch {
+                    what: "scale of the unknowns",
+                    expected: n,
+                    found: scale.len(),
+                });
+            }
+            if scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+                return Err(Error::InvalidOptions(
+                    "the scale of every unknown must be positive and finite".into(),
+                ));
+            }
+        }
+        let fixed = self
+            .scale
+            .as_ref()
+            .map(|s| s.iter().map(|v| 1.0 / v).collect());
+        run(problem, x0, &options, observer, "trust-region", |ctx| {
+            iterate(ctx, fixed)
+        })
     }
 
     fn solve_blocks_with_observer(
@@ -136,11 +173,14 @@ fn scaled_x_norm(ctx: &Context<'_>, d: &[f64], scale: &mut [f64]) -> f64 {
         .sqrt()
 }
 
-fn iterate(ctx: &mut Context<'_>) -> Termination {
+/// The iterations; `fixed`: `D` given (MINPACK's `mode = 2`), else the column norms'
+/// running maximum.
+fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
     let n = ctx.n;
     let o = ctx.options;
     let eps = f64::EPSILON;
-    let mut d = vec![0.0; n];
+    let is_fixed = fixed.is_some();
+    let mut d = fixed.unwrap_or_else(|| vec![0.0; n]);
     let mut col_norms = vec![0.0; n];
     let mut scale = vec![0.0; n];
     let mut step = vec![0.0; n];
@@ -173,8 +213,10 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
             *c = c.max(0.0).sqrt();
         }
         if first {
-            for (dk, &c) in d.iter_mut().zip(&col_norms) {
-                *dk = if c == 0.0 { 1.0 } else { c };
+            if !is_fixed {
+                for (dk, &c) in d.iter_mut().zip(&col_norms) {
+                    *dk = if c == 0.0 { 1.0 } else { c };
+                }
             }
             xnorm = scaled_x_norm(ctx, &d, &mut scale);
             radius = INITIAL_RADIUS_FACTOR * xnorm;
@@ -195,8 +237,10 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
         if cosine <= o.gradient_tolerance {
             return Termination::GradientTolerance;
         }
-        for (dk, &c) in d.iter_mut().zip(&col_norms) {
-            *dk = dk.max(c);
+        if !is_fixed {
+            for (dk, &c) in d.iter_mut().zip(&col_norms) {
+                *dk = dk.max(c);
+            }
         }
         loop {
             let gnorm = ctx.gradient_max_norm();
@@ -506,6 +550,57 @@ impl Workspace {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{Euclidean, EvalError, Scalar};
+
+    /// `r = (x0 − 1, 10 (x1 − x0²))`.
+    struct Rosenbrock(Euclidean);
+    impl Problem for Rosenbrock {
+        type Manifold = Euclidean;
+        fn manifold(&self) -> &Euclidean {
+            &self.0
+        }
+        fn num_blocks(&self) -> usize {
+            1
+        }
+        fn block_size(&self) -> usize {
+            2
+        }
+        fn residual<D: Scalar>(&self, x: &[D], _: usize, r: &mut [D]) -> Result<(), EvalError> {
+            r[0] = x[0] - 1.0;
+            r[1] = (x[1] - x[0] * x[0]) * 10.0;
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_fixed_scale_reaches_the_minimum_and_bad_settings_are_refused() {
+        let p = Rosenbrock(Euclidean::new(2));
+        for scale in [vec![1.0, 1.0], vec![1e3, 1e-2]] {
+            let s = TrustRegion::default()
+                .with_scale(scale.clone())
+                .solve(&p, &[-1.2, 1.0])
+                .unwrap();
+            assert!(s.report.is_usable(), "{scale:?}");
+            assert!((s.params[0] - 1.0).abs() < 1e-7 && (s.params[1] - 1.0).abs() < 1e-7);
+        }
+        let wrong = TrustRegion::default()
+            .with_scale(vec![1.0])
+            .solve(&p, &[0.0, 0.0]);
+        assert!(matches!(
+            wrong,
+            Err(Error::DimensionMismatch { expected: 2, .. })
+        ));
+        let zero = TrustRegion::default()
+            .with_scale(vec![1.0, 0.0])
+            .solve(&p, &[0.0, 0.0]);
+        assert!(matches!(zero, Err(Error::InvalidOptions(_))));
+        let cholesky = TrustRegion::new(Options {
+            linear_solver: LinearSolver::DenseNormalCholesky,
+            ..Options::default()
+        })
+        .solve(&p, &[0.0, 0.0]);
+        assert!(matches!(cholesky, Err(Error::InvalidOptions(_))));
+    }
 
     /// `qrsolv` against the normal equations of the stacked system, on a random-looking
     /// triangle with a permutation.
