@@ -579,6 +579,28 @@ impl SchurModel {
 
     /// Solves `(JᵀJ + μ diag(d)) δ = −Jᵀr`.
     pub(crate) fn solve(&mut self, mu: f64, d: &[f64], step: &mut [f64]) -> Result<(), Singular> {
+        self.eliminate(mu, d)?;
+        self.solve_factored();
+        for (f, t) in self.f_tangent.iter().enumerate() {
+            let o = self.f_offset[f];
+            step[t.clone()].copy_from_slice(&self.rhs[o..o + t.len()]);
+        }
+        self.back_substitute(step);
+        if !step.iter().all(|v| v.is_finite()) {
+            return Err(Singular);
+        }
+        if mu > 0.0 {
+            self.solved_step.clear();
+            self.solved_step.extend_from_slice(step);
+            self.solved_damping =
+                Some(mu * step.iter().zip(d).map(|(s, d)| d * s * s).sum::<f64>());
+        }
+        Ok(())
+    }
+
+    /// The elimination of the damped system: `A⁻¹` of every eliminated block, the reduced
+    /// system `S` factored, and its right-hand side `−(g_f − Σ Yᵀ g_e)` in `rhs`.
+    fn eliminate(&mut self, mu: f64, d: &[f64]) -> Result<(), Singular> {
         self.solved_damping = None;
         // A⁻¹ per eliminated block.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
@@ -712,12 +734,12 @@ impl SchurModel {
         for v in &mut self.rhs {
             *v = -*v;
         }
-        self.solve_reduced()?;
-        for (f, t) in self.f_tangent.iter().enumerate() {
-            let o = self.f_offset[f];
-            step[t.clone()].copy_from_slice(&self.rhs[o..o + t.len()]);
-        }
-        // δe = −A⁻¹ (g_e + W δf), block by block.
+        self.factor_reduced()
+    }
+
+    /// `δe = −A⁻¹ (g_e + W δf)`, block by block, from `δf` in `rhs` into `step`.
+    fn back_substitute(&mut self, step: &mut [f64]) {
+        let e_ranges = split(self.e_blocks.len(), self.threads, 256);
         let (e_blocks, slots, a_inverse, g, rhs) = (
             &self.e_blocks,
             &self.slots,
@@ -769,20 +791,10 @@ impl SchurModel {
                 &self.e_step[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]],
             );
         }
-        if !step.iter().all(|v| v.is_finite()) {
-            return Err(Singular);
-        }
-        if mu > 0.0 {
-            self.solved_step.clear();
-            self.solved_step.extend_from_slice(step);
-            self.solved_damping =
-                Some(mu * step.iter().zip(d).map(|(s, d)| d * s * s).sum::<f64>());
-        }
-        Ok(())
     }
 
-    /// Solves `S x = rhs` in place.
-    fn solve_reduced(&mut self) -> Result<(), Singular> {
+    /// Factors `S` (for [`Self::solve_factored`]).
+    fn factor_reduced(&mut self) -> Result<(), Singular> {
         let nf = self.nf;
         if nf == 0 {
             return Ok(());
@@ -819,9 +831,6 @@ impl SchurModel {
                         return Err(Singular);
                     }
                 }
-                let l = MatRef::from_column_major_slice(matrix, nf, nf);
-                let x = MatMut::from_column_major_slice_mut(&mut self.rhs, nf, 1);
-                llt::solve::solve_in_place(l, x, Par::Seq, MemStack::new(mem));
             }
             Reduced::Sparse {
                 llt,
@@ -843,7 +852,6 @@ impl SchurModel {
                 if !llt.factor(values) {
                     return Err(Singular);
                 }
-                llt.solve(&mut self.rhs);
             }
         }
         Ok(())
@@ -1121,15 +1129,12 @@ impl SchurModel {
         debug_assert!(self.e_blocks.is_empty());
         self.s_values.copy_from_slice(&self.h_values);
         let n = self.nf;
+        self.factor_reduced().map_err(|_| ())?;
         let mut out = Vec::with_capacity(cols.len());
-        for (k, &c) in cols.iter().enumerate() {
+        for &c in cols {
             self.rhs.fill(0.0);
             self.rhs[c] = 1.0;
-            if k == 0 {
-                self.solve_reduced().map_err(|_| ())?;
-            } else {
-                self.solve_factored();
-            }
+            self.solve_factored();
             if self.rhs.iter().any(|v| !v.is_finite()) {
                 return Err(());
             }
@@ -1146,9 +1151,8 @@ impl SchurModel {
         if self.e_blocks.is_empty() {
             return None;
         }
-        let n = self.layout.n;
-        let (zeros, mut step) = (vec![0.0; n], vec![0.0; n]);
-        self.solve(0.0, &zeros, &mut step).ok()?;
+        // The undamped elimination; no step is wanted.
+        self.eliminate(0.0, &vec![0.0; self.layout.n]).ok()?;
         let nf = self.nf;
         let mut out = Vec::with_capacity(cols.len());
         for &c in cols {
@@ -1224,9 +1228,12 @@ impl SchurModel {
         self.nf
     }
 
-    /// Solves `S x = rhs` in place with the factorization of the last `solve_reduced`.
+    /// Solves `S x = rhs` in place with the factorization of the last `factor_reduced`.
     fn solve_factored(&mut self) {
         let nf = self.nf;
+        if nf == 0 {
+            return;
+        }
         match &mut self.reduced {
             Reduced::Dense { matrix, mem } => {
                 let l = MatRef::from_column_major_slice(matrix, nf, nf);
