@@ -70,6 +70,12 @@ pub(crate) enum Reduced {
 /// The most `FᵀF` terms one work item sums.
 const TERMS_PER_ITEM: usize = 512;
 
+/// `W = EᵀF` of every eliminated block is kept per linearization when it has at most this
+/// many values (32 MB), so that each damped solve, the back-substitution and the covariance
+/// read it instead of making it again from the Jacobian; beyond (bundle adjustment at scale,
+/// where `W` is as large as the Jacobian) it is made where it is used.
+const KEPT_W_MAX: usize = 1 << 22;
+
 /// One block of `S` (row ≥ column in f order), and the terms it sums.
 struct SBlock {
     row: usize,
@@ -87,7 +93,7 @@ struct EBlock {
     /// Its residual blocks and its first column in each one's Jacobian.
     residuals: Range<usize>,
     /// Its `W` slots: (f block, where its values sit in the block's `W`, counted from
-    /// `w.start`; `W` is made from the Jacobian where it is used, never stored whole).
+    /// `w.start`; `W` is kept whole only up to [`KEPT_W_MAX`] values).
     slots: Range<usize>,
     /// `A` and `A⁻¹` values (t × t).
     square: Range<usize>,
@@ -115,6 +121,11 @@ pub(crate) struct SchurModel {
     slot_term_start: Vec<usize>,
     a_values: Vec<f64>,
     a_inverse: Vec<f64>,
+    /// Every eliminated block's `W` at its `w` range, when it is kept ([`KEPT_W_MAX`]), and
+    /// whether it holds the current linearization's.
+    w_values: Vec<f64>,
+    w_offsets: Vec<usize>,
+    w_ready: bool,
     // The reduced system.
     f_tangent: Vec<Range<usize>>,
     /// Per f block: its coordinates in the reduced system.
@@ -398,6 +409,14 @@ impl SchurModel {
         };
         let lin = Linearization::new(l);
         let n = l.n;
+        let w_offsets: Vec<usize> = std::iter::once(0)
+            .chain(e_blocks.iter().map(|e| e.w.end))
+            .collect();
+        let w_values = if w_len <= KEPT_W_MAX {
+            vec![0.0; w_len]
+        } else {
+            Vec::new()
+        };
         Ok(Self {
             lin,
             g: vec![0.0; n],
@@ -410,6 +429,9 @@ impl SchurModel {
             slot_term_start,
             a_values: vec![0.0; sq_len],
             a_inverse: vec![0.0; sq_len],
+            w_values,
+            w_offsets,
+            w_ready: false,
             f_tangent,
             f_offset,
             nf,
@@ -468,6 +490,20 @@ impl SchurModel {
                 }
             });
             self.a_values = a_values;
+            self.w_ready = false;
+            if !self.w_values.is_empty() {
+                let (slots, terms, starts) = (&self.slots, &self.slot_terms, &self.slot_term_start);
+                let offsets = &self.w_offsets;
+                on_items(&e_ranges, offsets, &mut self.w_values, |range, out| {
+                    let base = offsets[range.start];
+                    for k in range {
+                        let e = &e_blocks[k];
+                        let w = &mut out[e.w.start - base..e.w.end - base];
+                        fill_w_into(l, lin, e, slots, &terms[starts[k]..starts[k + 1]], w);
+                    }
+                });
+                self.w_ready = true;
+            }
         }
         // Eᵀr per eliminated block.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
@@ -559,6 +595,7 @@ impl SchurModel {
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
         self.solved_damping = None;
+        self.w_ready = false;
         let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
         let l = &*self.layout;
         self.g.fill(0.0);
@@ -642,6 +679,7 @@ impl SchurModel {
             lin: &self.lin,
             slot_terms: &self.slot_terms,
             starts: &self.slot_term_start,
+            kept_w: self.w_ready.then_some(&self.w_values[..]),
         };
         let (e_blocks, h_values, f_tangent) = (&self.e_blocks, &self.h_values, &self.f_tangent);
         let nf = self.nf;
@@ -755,20 +793,21 @@ impl SchurModel {
             &self.slot_term_start,
         );
         let e_offsets = &self.e_gradient_offsets;
+        let kept_w = self.w_ready.then_some(&self.w_values[..]);
         on_items(&e_ranges, e_offsets, &mut self.e_step, |range, out| {
             let base = e_offsets[range.start];
-            let (mut w, mut u) = (Vec::new(), Vec::new());
+            let (mut scratch, mut u) = (Vec::new(), Vec::new());
             for k in range {
                 let e = &e_blocks[k];
                 let te = e.tangent.len();
-                fill_w(
-                    l,
-                    lin,
-                    e,
-                    slots,
-                    &slot_terms[starts[k]..starts[k + 1]],
-                    &mut w,
-                );
+                let w: &[f64] = match kept_w {
+                    Some(kept) => &kept[e.w.clone()],
+                    None => {
+                        let terms = &slot_terms[starts[k]..starts[k + 1]];
+                        fill_w(l, lin, e, slots, terms, &mut scratch);
+                        &scratch
+                    }
+                };
                 u.clear();
                 u.extend_from_slice(&g[e.tangent.clone()]);
                 for (f, sw) in &slots[e.slots.clone()] {
@@ -930,6 +969,8 @@ struct EliminationParts<'a> {
     lin: &'a Linearization,
     slot_terms: &'a [(u32, u32, u16, u16)],
     starts: &'a [usize],
+    /// Every block's `W`, when kept.
+    kept_w: Option<&'a [f64]>,
 }
 
 impl EliminationParts<'_> {
@@ -950,8 +991,14 @@ impl EliminationParts<'_> {
         y: &mut Vec<f64>,
     ) {
         let te = e.tangent.len();
-        let terms = &self.slot_terms[self.starts[k]..self.starts[k + 1]];
-        fill_w(self.layout, self.lin, e, self.slots, terms, w);
+        let w: &[f64] = match self.kept_w {
+            Some(kept) => &kept[e.w.clone()],
+            None => {
+                let terms = &self.slot_terms[self.starts[k]..self.starts[k + 1]];
+                fill_w(self.layout, self.lin, e, self.slots, terms, w);
+                w
+            }
+        };
         let ainv = &self.a_inverse[e.square.clone()];
         y.clear();
         y.resize(w.len(), 0.0);
@@ -996,9 +1043,23 @@ fn fill_w(
     terms: &[(u32, u32, u16, u16)],
     out: &mut Vec<f64>,
 ) {
-    let te = e.tangent.len();
     out.clear();
     out.resize(e.w.len(), 0.0);
+    fill_w_into(l, lin, e, slots, terms, out);
+}
+
+/// [`fill_w`] into a slice of `e.w.len()` values.
+#[inline]
+fn fill_w_into(
+    l: &Layout,
+    lin: &Linearization,
+    e: &EBlock,
+    slots: &[(usize, Range<usize>)],
+    terms: &[(u32, u32, u16, u16)],
+    out: &mut [f64],
+) {
+    let te = e.tangent.len();
+    out.fill(0.0);
     for &(slot, b, cf, ce) in terms {
         let (slot, b, cf, ce) = (slot as usize, b as usize, cf as usize, ce as usize);
         let w = &slots[slot].1;
@@ -1174,20 +1235,20 @@ impl SchurModel {
     /// with `S⁻¹` the whole inverse, `Σ_ef = −Y S⁻¹` and `Σ_ee' = δ A⁻¹ + Y S⁻¹ Y'ᵀ`.
     pub(crate) fn eliminated_parts(&self) -> Vec<(Range<usize>, Vec<f64>, Vec<f64>)> {
         let nf = self.nf;
-        let mut w = Vec::new();
+        let mut scratch = Vec::new();
         self.e_blocks
             .iter()
             .enumerate()
             .map(|(k, e)| {
                 let te = e.tangent.len();
-                fill_w(
-                    &self.layout,
-                    &self.lin,
-                    e,
-                    &self.slots,
-                    &self.slot_terms[self.slot_term_start[k]..self.slot_term_start[k + 1]],
-                    &mut w,
-                );
+                let w: &[f64] = if self.w_ready {
+                    &self.w_values[e.w.clone()]
+                } else {
+                    let terms =
+                        &self.slot_terms[self.slot_term_start[k]..self.slot_term_start[k + 1]];
+                    fill_w(&self.layout, &self.lin, e, &self.slots, terms, &mut scratch);
+                    &scratch
+                };
                 let mut scattered = vec![0.0; te * nf];
                 for (f, sw) in &self.slots[e.slots.clone()] {
                     let (tf, o) = (self.f_tangent[*f].len(), self.f_offset[*f]);
