@@ -27,11 +27,8 @@ fn datasets() -> Option<Vec<Dataset>> {
     Some(sets)
 }
 
-#[test]
-fn levenberg_marquardt_reaches_lre_6_on_all_54_cases() {
-    let Some(sets) = datasets() else { return };
-    let cases = nist::solve_all(&sets, Method::LevenbergMarquardt, &nist::suite_options());
-    print!("{}", nist::table(&cases));
+/// Every one of the 54 cases usable and at LRE ≥ 6; the misses named.
+fn assert_lre_6_on_all_54(cases: &[nist::Case]) {
     let bad: Vec<String> = cases
         .iter()
         .filter(|c| c.lre < 6.0 || !c.usable)
@@ -44,6 +41,14 @@ fn levenberg_marquardt_reaches_lre_6_on_all_54_cases() {
         .collect();
     assert!(bad.is_empty(), "cases below LRE 6: {bad:?}");
     assert_eq!(cases.len(), 54);
+}
+
+#[test]
+fn levenberg_marquardt_reaches_lre_6_on_all_54_cases() {
+    let Some(sets) = datasets() else { return };
+    let cases = nist::solve_all(&sets, Method::LevenbergMarquardt, &nist::suite_options());
+    print!("{}", nist::table(&cases));
+    assert_lre_6_on_all_54(&cases);
     // One iteration budget for the whole solve, the plateau retry (BoxBOD from start 1)
     // included: a retry used to get a budget of its own.
     let limit = nist::suite_options().max_iterations;
@@ -65,18 +70,7 @@ fn the_trust_region_solver_reaches_lre_6_on_all_54_cases() {
     let Some(sets) = datasets() else { return };
     let cases = nist::solve_all(&sets, Method::TrustRegion, &nist::suite_options());
     print!("{}", nist::table(&cases));
-    let bad: Vec<String> = cases
-        .iter()
-        .filter(|c| c.lre < 6.0 || !c.usable)
-        .map(|c| {
-            format!(
-                "{}/{}: LRE {:.2} ({})",
-                c.problem, c.start, c.lre, c.termination
-            )
-        })
-        .collect();
-    assert!(bad.is_empty(), "cases below LRE 6: {bad:?}");
-    assert_eq!(cases.len(), 54);
+    assert_lre_6_on_all_54(&cases);
 }
 
 #[test]
