@@ -347,14 +347,6 @@ pub fn least_squares<'py>(
             j: Vec::new(),
         }),
     };
-    let trust_region = (method == Method::TrustRegion).then(|| {
-        let tr = TrustRegion::new(options.clone());
-        match x_scale {
-            Some(scale) => tr.with_scale(scale),
-            None => tr,
-        }
-    });
-    let solver = method.with_options(options);
     let solved = py.detach(|| {
         // Stop at once when a callback raised, and at the evaluation budget.
         let mut observer = |_: &IterationRecord, _: &[f64]| {
@@ -366,9 +358,14 @@ pub fn least_squares<'py>(
                 Control::Continue
             }
         };
-        match &trust_region {
-            Some(tr) => tr.solve_with_observer(&problem, &x0, &mut observer),
-            None => solver.solve_with_observer(&problem, &x0, &mut observer),
+        // A scale is only accepted with "lm" (checked above).
+        match x_scale {
+            Some(scale) => TrustRegion::new(options)
+                .with_scale(scale)
+                .solve_with_observer(&problem, &x0, &mut observer),
+            None => method
+                .with_options(options)
+                .solve_with_observer(&problem, &x0, &mut observer),
         }
     });
     let mut state = problem.state();

@@ -157,6 +157,15 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
+/// `‖D v‖`.
+fn scaled_norm(v: &[f64], d: &[f64]) -> f64 {
+    v.iter()
+        .zip(d)
+        .map(|(v, d)| (v * d) * (v * d))
+        .sum::<f64>()
+        .sqrt()
+}
+
 /// `‖D x‖`, the scale the radius is measured against (on a manifold, `D` times the tangent
 /// scale of its coordinates).
 fn scaled_x_norm(ctx: &Context<'_>, d: &[f64], scale: &mut [f64]) -> f64 {
@@ -165,12 +174,7 @@ fn scaled_x_norm(ctx: &Context<'_>, d: &[f64], scale: &mut [f64]) -> f64 {
     } else {
         ctx.pass.tangent_scale(&ctx.x, scale);
     }
-    scale
-        .iter()
-        .zip(d)
-        .map(|(x, d)| (x * d) * (x * d))
-        .sum::<f64>()
-        .sqrt()
+    scaled_norm(scale, d)
 }
 
 /// The iterations; `fixed`: `D` given (MINPACK's `mode = 2`), else the column norms'
@@ -250,12 +254,7 @@ fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
             for s in &mut step {
                 *s = -*s;
             }
-            let pnorm = step
-                .iter()
-                .zip(&d)
-                .map(|(s, d)| (s * d) * (s * d))
-                .sum::<f64>()
-                .sqrt();
+            let pnorm = scaled_norm(&step, &d);
             if first {
                 radius = radius.min(pnorm);
             }

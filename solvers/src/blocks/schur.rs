@@ -800,14 +800,8 @@ impl SchurModel {
             for k in range {
                 let e = &e_blocks[k];
                 let te = e.tangent.len();
-                let w: &[f64] = match kept_w {
-                    Some(kept) => &kept[e.w.clone()],
-                    None => {
-                        let terms = &slot_terms[starts[k]..starts[k + 1]];
-                        fill_w(l, lin, e, slots, terms, &mut scratch);
-                        &scratch
-                    }
-                };
+                let terms = &slot_terms[starts[k]..starts[k + 1]];
+                let w = w_of(kept_w, l, lin, e, slots, terms, &mut scratch);
                 u.clear();
                 u.extend_from_slice(&g[e.tangent.clone()]);
                 for (f, sw) in &slots[e.slots.clone()] {
@@ -991,14 +985,8 @@ impl EliminationParts<'_> {
         y: &mut Vec<f64>,
     ) {
         let te = e.tangent.len();
-        let w: &[f64] = match self.kept_w {
-            Some(kept) => &kept[e.w.clone()],
-            None => {
-                let terms = &self.slot_terms[self.starts[k]..self.starts[k + 1]];
-                fill_w(self.layout, self.lin, e, self.slots, terms, w);
-                w
-            }
-        };
+        let terms = &self.slot_terms[self.starts[k]..self.starts[k + 1]];
+        let w = w_of(self.kept_w, self.layout, self.lin, e, self.slots, terms, w);
         let ainv = &self.a_inverse[e.square.clone()];
         y.clear();
         y.resize(w.len(), 0.0);
@@ -1043,9 +1031,28 @@ fn fill_w(
     terms: &[(u32, u32, u16, u16)],
     out: &mut Vec<f64>,
 ) {
-    out.clear();
     out.resize(e.w.len(), 0.0);
     fill_w_into(l, lin, e, slots, terms, out);
+}
+
+/// Block `e`'s `W`: its part of the kept values, or made into `scratch` when none are kept.
+#[inline]
+fn w_of<'w>(
+    kept: Option<&'w [f64]>,
+    l: &Layout,
+    lin: &Linearization,
+    e: &EBlock,
+    slots: &[(usize, Range<usize>)],
+    terms: &[(u32, u32, u16, u16)],
+    scratch: &'w mut Vec<f64>,
+) -> &'w [f64] {
+    match kept {
+        Some(kept) => &kept[e.w.clone()],
+        None => {
+            fill_w(l, lin, e, slots, terms, scratch);
+            scratch
+        }
+    }
 }
 
 /// [`fill_w`] into a slice of `e.w.len()` values.
@@ -1236,19 +1243,22 @@ impl SchurModel {
     pub(crate) fn eliminated_parts(&self) -> Vec<(Range<usize>, Vec<f64>, Vec<f64>)> {
         let nf = self.nf;
         let mut scratch = Vec::new();
+        let kept = self.w_ready.then_some(&self.w_values[..]);
         self.e_blocks
             .iter()
             .enumerate()
             .map(|(k, e)| {
                 let te = e.tangent.len();
-                let w: &[f64] = if self.w_ready {
-                    &self.w_values[e.w.clone()]
-                } else {
-                    let terms =
-                        &self.slot_terms[self.slot_term_start[k]..self.slot_term_start[k + 1]];
-                    fill_w(&self.layout, &self.lin, e, &self.slots, terms, &mut scratch);
-                    &scratch
-                };
+                let terms = &self.slot_terms[self.slot_term_start[k]..self.slot_term_start[k + 1]];
+                let w = w_of(
+                    kept,
+                    &self.layout,
+                    &self.lin,
+                    e,
+                    &self.slots,
+                    terms,
+                    &mut scratch,
+                );
                 let mut scattered = vec![0.0; te * nf];
                 for (f, sw) in &self.slots[e.slots.clone()] {
                     let (tf, o) = (self.f_tangent[*f].len(), self.f_offset[*f]);
