@@ -5,7 +5,7 @@ Needs a release build (`cargo build --release`) and numpy. Then
 
     python3 scripts/plan_figures.py [--seeds 1,...,10] [--draws 200] [--update BENCHMARKS.md]
 
-for each seed, and for D-optimal and A-optimal planning (on --target), generates `make_datasets.py --kind hand-eye --n 8 --seed S` (the data so far) and
+for each seed, and for D-optimal and relative A-optimal planning (on --target), generates `make_datasets.py --kind hand-eye --n 8 --seed S` (the data so far) and
 `--n 500 --seed 1000+S` (its arm poses are the candidates, the measured columns dropped), runs
 `nlls plan hand-eye DATA --candidates CANDIDATES --add 5 --json`, and then, over `--draws`
 noise draws of the truth file's cTarm and h_p (σ = 1 mm, as the files), fits 8 + the 5 planned
@@ -19,7 +19,8 @@ the time of `nlls plan` with 10⁴ candidates (median of 5, including reading an
 Targets (issue 17): the planned 5 no worse than the random 10 on both MSEs; predicted standard
 errors within 20 % of the realized spread; 10⁴ candidates planned in under a second. The same
 for camera calibration (`--kind camera --views 10` plus 5 planned of 500 board poses against
-plus 10 random, on fx, fy and cx, cy; `--camera-seeds`, `--camera-draws`).
+plus 10 random, on fx, fy and cx, cy, D-optimal and relative A-optimal on them; `--camera-seeds`,
+`--camera-draws`).
 """
 import argparse
 import datetime
@@ -113,10 +114,12 @@ def calibrate_errors(nlls, poses, board, truth, noise, rng):
 
 
 def camera_rows(args):
-    """10 views + 5 planned board poses of 500 candidates against + 10 random, per seed."""
-    rows = ["| seed | MSE f planned 5 (px²) | random 10 | MSE c planned 5 (px²) | random 10 "
-            "| realized / predicted σ (fx fy cx cy) at the true noise |", "|" + "---|" * 6]
-    wins, worst = [0, 0], [1.0, 1.0]
+    """10 views + 5 planned board poses of 500 candidates against + 10 random, per seed, for
+    D-optimal and relative A-optimal on fx, fy, cx, cy."""
+    rows = ["| seed | criterion | MSE f planned 5 (px²) | random 10 | MSE c planned 5 (px²) | random 10 "
+            "| realized / predicted σ (fx fy cx cy) at the true noise |", "|" + "---|" * 7]
+    criteria = [None, "fx,fy,cx,cy"]
+    wins, worst = {c: [0, 0] for c in criteria}, [1.0, 1.0]
     seeds = [int(x) for x in args.camera_seeds.split(",")]
     for s in seeds:
         data = ensure(args, f"camera_9x6_v10_s{s}.csv", ["--kind", "camera", "--views", "10", "--seed", str(s)])
@@ -130,33 +133,46 @@ def camera_rows(args):
             for p in cands:
                 f.write(",".join(repr(v) for v in p["t"] + p["q_wxyz"]) + "\n")
         w, h = truth["image_size"]
-        plan = run_json([args.nlls, "plan", "camera", data, "--image-size", f"{w}x{h}", "--candidates",
-                         cand, "--add", "5", "--json"])
         rows_data = np.loadtxt(data, delimiter=",", skiprows=1, ndmin=2)
         board = rows_data[rows_data[:, 0] == rows_data[0, 0]][:, 1:4]
         noise = truth["noise_sigma"]
         rng = np.random.default_rng(s)
-        planned = truth["c_T_t"] + [cands[c] for c in plan["chosen"]]
-        sq_p, sq_r = np.zeros(4), np.zeros(4)
+        sq_r = np.zeros(4)
         for _ in range(args.camera_draws):
-            sq_p += calibrate_errors(args.nlls, planned, board, truth, noise, rng)
             pick = rng.choice(len(cands), 10, replace=False)
             sq_r += calibrate_errors(args.nlls, truth["c_T_t"] + [cands[c] for c in pick], board, truth,
                                      noise, rng)
-        mse_p, mse_r = sq_p / args.camera_draws, sq_r / args.camera_draws
-        pred = np.array([plan["predicted_std_errors"][4]["camera"][n] for n in ("fx", "fy", "cx", "cy")])
-        ratio = np.sqrt(mse_p) / (pred * noise / plan["sigma"])
-        worst = [min(worst[0], ratio.min()), max(worst[1], ratio.max())]
-        m = [mse_p[:2].sum(), mse_r[:2].sum(), mse_p[2:].sum(), mse_r[2:].sum()]
-        wins[0] += m[0] <= m[1]
-        wins[1] += m[2] <= m[3]
-        rows.append(f"| {s} | {m[0]:.2f} | {m[1]:.2f} | {m[2]:.2f} | {m[3]:.2f} | "
-                    + " ".join(f"{r:.2f}" for r in ratio) + " |")
-        print(rows[-1], file=sys.stderr)
-    summary = (f"Camera (`make_datasets.py --kind camera --views 10`, {args.camera_draws} draws, D-optimal): "
-               f"planned ≤ random on the focal lengths in {wins[0]} of {len(seeds)} seeds, on the principal "
-               f"point in {wins[1]}; realized / predicted σ at the true noise {worst[0]:.2f} to {worst[1]:.2f}.")
+        mse_r = sq_r / args.camera_draws
+        for c in criteria:
+            target = ["--target", c] if c else []
+            plan = run_json([args.nlls, "plan", "camera", data, "--image-size", f"{w}x{h}", "--candidates",
+                             cand, "--add", "5", "--json"] + target)
+            planned = truth["c_T_t"] + [cands[k] for k in plan["chosen"]]
+            sq_p = np.zeros(4)
+            for _ in range(args.camera_draws):
+                sq_p += calibrate_errors(args.nlls, planned, board, truth, noise, rng)
+            mse_p = sq_p / args.camera_draws
+            pred = np.array([plan["predicted_std_errors"][4]["camera"][n] for n in ("fx", "fy", "cx", "cy")])
+            ratio = np.sqrt(mse_p) / (pred * noise / plan["sigma"])
+            worst = [min(worst[0], ratio.min()), max(worst[1], ratio.max())]
+            m = [mse_p[:2].sum(), mse_r[:2].sum(), mse_p[2:].sum(), mse_r[2:].sum()]
+            wins[c][0] += m[0] <= m[1]
+            wins[c][1] += m[2] <= m[3]
+            rows.append(f"| {s} | {label(c)} | {m[0]:.2f} | {m[1]:.2f} | {m[2]:.2f} | {m[3]:.2f} | "
+                        + " ".join(f"{r:.2f}" for r in ratio) + " |")
+            print(rows[-1], file=sys.stderr)
+    summary = (f"Camera (`make_datasets.py --kind camera --views 10`, {args.camera_draws} draws): "
+               + "; ".join(f"{label(c, True)}: planned ≤ random on the focal lengths in {wins[c][0]} of "
+                           f"{len(seeds)} seeds, on the principal point in {wins[c][1]}" for c in criteria)
+               + f"; realized / predicted σ at the true noise {worst[0]:.2f} to {worst[1]:.2f}.")
     return summary, rows
+
+
+def label(c, long=False):
+    """The criterion's name in the tables (`long`: in the summary)."""
+    if c is None:
+        return "D-optimal" if long else "D"
+    return f"relative A-optimal on {c}" if long else f"relative A: {c}"
 
 
 def predicted(step):
@@ -167,7 +183,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="1,2,3,4,5,6,7,8,9,10")
     ap.add_argument("--draws", type=int, default=200)
-    ap.add_argument("--target", help="the A-optimal run's unknowns [default: c_T_arm.t,h_p]")
+    ap.add_argument("--target", help="the relative A-optimal run's unknowns [default: c_T_arm.t,h_p]")
     ap.add_argument("--camera-seeds", default="1,2,3,4,5")
     ap.add_argument("--camera-draws", type=int, default=100)
     ap.add_argument("--data", default="/tmp/nlls-plan")
@@ -220,17 +236,17 @@ def main():
             wins[c][0] += m[0] <= m[1]
             wins[c][1] += m[2] <= m[3]
             fmt = lambda v: " ".join(f"{x:.2f}" for x in v)
-            name = f"A: {c}" if c else "D"
+            name = label(c)
             rows.append(f"| {s} | {name} | {1e6 * m[0]:.3f} | {1e6 * m[1]:.3f} | {1e6 * m[2]:.3f} | "
                         f"{1e6 * m[3]:.3f} | {fmt(as_printed)} | {fmt(rescaled)} |")
             print(rows[-1], file=sys.stderr)
     k = len(seeds)
     for c in criteria:
-        name = f"A: {c}" if c else "D"
+        name = label(c)
         m = 1e6 * sums[c] / k
         rows.append(f"| mean | {name} | {m[0]:.3f} | {m[1]:.3f} | {m[2]:.3f} | {m[3]:.3f} | | |")
     summary = "; ".join(
-        f"{'A-optimal on ' + c if c else 'D-optimal'}: planned ≤ random on translation in "
+        f"{label(c, True)}: planned ≤ random on translation in "
         f"{wins[c][0]} of {k} seeds, on h_p in {wins[c][1]}, mean MSE ratio "
         f"{sums[c][0] / sums[c][1]:.2f} and {sums[c][2] / sums[c][3]:.2f}" for c in criteria)
     camera_summary, camera_table = camera_rows(args)

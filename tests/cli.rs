@@ -1306,7 +1306,7 @@ fn plan_chooses_candidates_and_predicts_from_the_fits_covariance() {
     let v = json_of(&nlls(&[
         "plan", "hand-eye", file, "--sample", "100", "--seed", "3", "--target", "h_p", "--json",
     ]));
-    assert_eq!(v["criterion"], "A-optimal on h_p");
+    assert_eq!(v["criterion"], "relative A-optimal on h_p");
     let chosen = v["chosen"].as_array().unwrap();
     assert_eq!(chosen.len(), 5);
     for c in chosen {
@@ -1653,4 +1653,127 @@ fn plan_hand_eye_poses_predicts_the_fits_standard_errors_in_both_setups() {
         assert_eq!(out.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&out.stderr).contains("--setup"));
     }
+}
+
+#[test]
+fn plan_names_what_one_rotation_axis_leaves_free_in_hand_eye_poses_and_fixes_it() {
+    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+    use nlls::problems::hand_eye_poses::{HandEyePoses, Setup};
+    let dir = temp_dir("plan-poses-one-axis");
+    let (data, truth) = HandEyePoses::synthetic(Setup::EyeToHand, 12, 0.0, 5);
+    let base = data.poses().0[0];
+    let mut g = synth::Rng::new(9);
+    let pose_row = |p: &Isometry3<f64>| {
+        let (v, q) = (p.translation.vector, p.rotation.quaternion());
+        format!(
+            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+            v.x, v.y, v.z, q.w, q.i, q.j, q.k
+        )
+    };
+    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,ttx,tty,ttz,tqw,tqx,tqy,tqz\n");
+    for _ in 0..12 {
+        // The hand turns about its own z axis only, and moves.
+        let a = base
+            * Isometry3::new(
+                Vector3::new(
+                    0.03 * g.uniform(-1.0, 1.0),
+                    0.03 * g.uniform(-1.0, 1.0),
+                    0.0,
+                ),
+                Vector3::z() * g.uniform(-1.2, 1.2),
+            );
+        let c = truth[0] * a * truth[1];
+        let noisy = Isometry3::from_parts(
+            (c.translation.vector + g.gauss3(5e-4)).into(),
+            UnitQuaternion::from_scaled_axis(g.gauss3(0.1f64.to_radians())) * c.rotation,
+        );
+        text += &format!("{},{}\n", pose_row(&a), pose_row(&noisy));
+    }
+    let csv = dir.join("one-axis.csv");
+    std::fs::write(&csv, text).unwrap();
+    let file = csv.to_str().unwrap();
+    let fit = nlls(&["fit", "hand-eye-poses", file, "--setup", "eye-to-hand"]);
+    assert_eq!(fit.status.code(), Some(1));
+    let v = json_of(&nlls(&[
+        "plan",
+        "hand-eye-poses",
+        file,
+        "--setup",
+        "eye-to-hand",
+        "--sample",
+        "200",
+        "--json",
+    ]));
+    // Rotations about one axis leave one direction free: the target's offset on the hand
+    // against the camera's position, along the axis (the hand's z).
+    let free = v["undetermined"].as_array().unwrap();
+    assert_eq!(free.len(), 1, "{free:?}");
+    let d = free[0].as_str().unwrap();
+    assert!(d.contains("h_T_t t z") && d.contains("c_T_arm t"), "{d}");
+    assert!(
+        v["undetermined_because"]
+            .as_str()
+            .unwrap()
+            .contains("one axis")
+    );
+    assert!(v["fix"].as_str().unwrap().contains("axis it has not yet"));
+    assert_eq!(v["determined_after"], 1);
+    assert!(v["current_std_errors"].is_null());
+    assert!(v["predicted_std_errors"][0]["h_T_t"]["t"].is_array());
+    // The noise from the residuals: 72 of them less the 11 unknowns they determine, each
+    // kind's σ near the generator's (0.5 mm, 0.1°).
+    let dof: Vec<u64> = v["noise_interval_90"]["dof"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k.as_u64().unwrap())
+        .collect();
+    assert_eq!(dof.iter().sum::<u64>(), 61, "{dof:?}");
+    let (t, r) = (
+        v["noise"]["t_m"].as_f64().unwrap(),
+        v["noise"]["rot_deg"].as_f64().unwrap(),
+    );
+    assert!((0.35e-3..0.7e-3).contains(&t), "{t}");
+    assert!((0.07..0.14).contains(&r), "{r}");
+    // Planned from pure translations too: three directions free, all fixed by rotations.
+    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,ttx,tty,ttz,tqw,tqx,tqy,tqz\n");
+    for _ in 0..12 {
+        let a = base
+            * Isometry3::new(
+                Vector3::new(
+                    g.uniform(-0.1, 0.1),
+                    g.uniform(-0.1, 0.1),
+                    g.uniform(-0.1, 0.1),
+                ),
+                Vector3::zeros(),
+            );
+        let c = truth[0] * a * truth[1];
+        let noisy = Isometry3::from_parts(
+            (c.translation.vector + g.gauss3(5e-4)).into(),
+            UnitQuaternion::from_scaled_axis(g.gauss3(0.1f64.to_radians())) * c.rotation,
+        );
+        text += &format!("{},{}\n", pose_row(&a), pose_row(&noisy));
+    }
+    std::fs::write(&csv, text).unwrap();
+    let v = json_of(&nlls(&[
+        "plan",
+        "hand-eye-poses",
+        file,
+        "--setup",
+        "eye-to-hand",
+        "--sample",
+        "200",
+        "--json",
+    ]));
+    assert_eq!(v["undetermined"].as_array().unwrap().len(), 3, "{v}");
+    assert!(
+        v["undetermined_because"]
+            .as_str()
+            .unwrap()
+            .contains("same hand orientation")
+    );
+    assert!(
+        v["determined_after"].as_u64().is_some_and(|k| k <= 2),
+        "{v}"
+    );
 }

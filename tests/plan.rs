@@ -281,3 +281,27 @@ fn five_planned_board_poses_beat_ten_random_ones() {
         "principal point: {planned_mse:?} vs {random_mse:?}"
     );
 }
+
+#[test]
+fn five_poses_planned_for_the_translations_beat_ten_random_ones_on_every_setup() {
+    // Relative A-optimal on the camera translation and h_p (`--target c_T_arm.t,h_p`): each
+    // setup's planned 5 no worse than a random 10 on both, up to the sampling noise of two
+    // MSEs over 200 draws (~9 % on their ratio), and the pooled MSEs below by a margin.
+    let target = Criterion::RelativeAOptimal(vec![0, 1, 2, 6, 7, 8]);
+    let mut pooled = [0.0; 4];
+    for seed in 1..=10 {
+        let (mse, ratios) = planned_against_random(seed, &target);
+        let (t, h) = (mse[0] / mse[2], mse[1] / mse[3]);
+        eprintln!("seed {seed}: MSE planned / random: t {t:.3}, h_p {h:.3}; σ {ratios:.2?}");
+        assert!(t <= 1.1 && h <= 1.1, "seed {seed}: t {t:.3}, h_p {h:.3}");
+        for (p, v) in pooled.iter_mut().zip(mse) {
+            *p += v;
+        }
+    }
+    let [pt, ph, rt, rh] = pooled;
+    assert!(
+        pt <= 0.9 * rt,
+        "translation: planned {pt:.3e} vs random {rt:.3e}"
+    );
+    assert!(ph <= 0.9 * rh, "h_p: planned {ph:.3e} vs random {rh:.3e}");
+}

@@ -641,18 +641,27 @@ pub fn hand_eye_poses(
                 .into(),
         ));
     }
-    let (sigma_t, sigma_r) = fit.noise;
-    let x = data.to_params(&fit.estimate);
+    hand_eye_poses_at(data, &fit.estimate, fit.noise, &fit.excluded, arm_t_h)
+}
+
+/// [`hand_eye_poses`] at any `estimate` (keyed as [`PosesFit::estimate`]) with the noise
+/// `(σ_t, σ_r)`, the rows `excluded` carrying no information: for a
+/// [`HandEyePoses::degenerate_start`](crate::hand_eye_poses::HandEyePoses::degenerate_start),
+/// whose information is singular along what the data leave undetermined.
+pub fn hand_eye_poses_at(
+    data: &HandEyePoses,
+    estimate: &[Isometry3<f64>; 2],
+    (sigma_t, sigma_r): (f64, f64),
+    excluded: &[usize],
+    arm_t_h: &[Isometry3<f64>],
+) -> Result<Design, FitError> {
+    let x = data.to_params(estimate);
     let mut weights = vec![1.0; data.len()];
-    for &i in &fit.excluded {
+    for &i in excluded {
         weights[i] = 0.0;
     }
-    let candidates = HandEyePoses::new(
-        data.setup(),
-        arm_t_h,
-        &data.predicted(&fit.estimate, arm_t_h),
-    )
-    .map_err(|e| {
+    let candidates = HandEyePoses::new(data.setup(), arm_t_h, &data.predicted(estimate, arm_t_h))
+        .map_err(|e| {
         FitError::Data(DataError {
             message: format!("candidates: {}", e.message),
             ..e
@@ -664,11 +673,7 @@ pub fn hand_eye_poses(
         &x,
     )?;
     // Outputs y = G δ: Λ_y = G⁻ᵀ Λ G⁻¹ and each candidate's rows R G⁻¹.
-    let g = DMatrix::from_iterator(
-        12,
-        12,
-        data.output_jacobian_at(&fit.estimate).iter().copied(),
-    );
+    let g = DMatrix::from_iterator(12, 12, data.output_jacobian_at(estimate).iter().copied());
     let g_inv = g.try_inverse().ok_or_else(|| {
         FitError::Degenerate("the output coordinates are singular at the estimate".into())
     })?;

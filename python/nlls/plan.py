@@ -45,7 +45,7 @@ class PlanResult:
         current_std_errors: the standard errors of the data so far (``None`` where they leave
             an unknown undetermined), keyed as the fit's ``std_errors``.
         predicted_std_errors: the same after each addition.
-        criterion: ``"D-optimal"`` or ``"A-optimal on …"``.
+        criterion: ``"D-optimal"`` or ``"relative A-optimal on …"``.
         undetermined: what the data so far leave free, in the problem's terms (empty when
             they determine everything); ``fix`` says which measurement fixes it and
             ``determined_after`` after how many of the chosen ones it is fixed.
@@ -115,7 +115,8 @@ def plan(
 ) -> PlanResult:
     """Which measurements to make next (``nlls plan``): fits ``data`` and chooses ``add`` of
     the ``candidates`` (or of ``sample`` drawn around the data) that shrink the covariance
-    most — D-optimal, or A-optimal on ``target`` (e.g. ``"c_T_arm.t,h_p"``) — or as many as
+    most — D-optimal, or relative A-optimal on ``target`` (e.g. ``"c_T_arm.t,h_p"``: their
+    summed variances, each relative to its value now) — or as many as
     ``until`` needs (e.g. ``"c_T_arm.t=0.5mm"``).
 
     ``kind`` is one of registration, hand-eye, plane, sphere, pivot, camera, hand-eye-poses.

@@ -38,7 +38,7 @@ def test_the_plan_from_arrays_is_the_plan_from_files_and_the_clis(generated, tmp
 def test_a_target_and_until(generated):
     csv, cols, rows, truth = generated("pivot", n=20, seed=5)
     p = nlls.plan("pivot", rows, sample=400, target="h_p", add=2)
-    assert p.criterion == "A-optimal on h_p" and len(p.chosen) == 2
+    assert p.criterion == "relative A-optimal on h_p" and len(p.chosen) == 2
     assert isinstance(p.chosen[0], dict) and "qw" in p.chosen[0]
     goal = 0.5 * max(p.current_std_errors["h_p"])
     u = nlls.plan("pivot", rows, sample=400, until=f"h_p={goal * 1e3}mm")

@@ -10,7 +10,12 @@
 //! - **D-optimal**: the largest `log det(Λ + RᵀR) − log det Λ = log det(I + R Λ⁻¹ Rᵀ)` (the
 //!   volume of the confidence ellipsoid shrinks most; invariant to the units of the unknowns);
 //! - **A-optimal** on chosen coordinates `T`: the largest decrease of `trace((Λ + RᵀR)⁻¹)_TT`
-//!   (the summed variances of, say, the camera translation).
+//!   (the summed variances of, say, the camera translation);
+//! - **relative A-optimal** on `T`: the same sum with each variance divided by its value with
+//!   the current data, so coordinates of different units or sizes count alike.
+//!
+//! Until the current data determine every direction, each criterion ranks D-optimally (the
+//! candidates that fix a direction first), and the exchanges never undo that.
 //!
 //! [`plan`] then improves the greedy set by exchanges (a chosen candidate swapped for an
 //! unchosen one while that improves the criterion of the whole set: on random small instances
@@ -188,8 +193,38 @@ fn add_gram(rows: &[f64], n: usize, h: &mut [f64]) {
 pub enum Criterion {
     /// The increase of `log det Λ`: every unknown at once, whatever their units.
     DOptimal,
-    /// The decrease of the summed variances of these tangent coordinates.
+    /// The decrease of the summed variances of these tangent coordinates (in their units: the
+    /// right sum when they share one, as a translation's three coordinates).
     AOptimal(Vec<usize>),
+    /// The decrease of the summed variances of these tangent coordinates, each relative to its
+    /// variance with the current data (`Σ_jj` after ÷ `Σ_jj` now): unit-free, so a rotation
+    /// and a translation, or a translation and a much smaller offset, count alike, and each
+    /// coordinate's standard error shrinks in proportion rather than the largest one alone.
+    RelativeAOptimal(Vec<usize>),
+}
+
+/// A criterion resolved against the current data: the log-determinant, or a weighted trace
+/// over `(coordinate, weight)` pairs.
+#[derive(Debug, Clone)]
+enum Rule {
+    LogDet,
+    Trace(Vec<(usize, f64)>),
+}
+
+impl Rule {
+    /// `criterion`'s rule, the relative weights `1 / Σ_jj` from the regularized inverse of the
+    /// current `information`.
+    fn new(criterion: &Criterion, information: &[f64], scale: &[f64]) -> Result<Self, Error> {
+        Ok(match criterion {
+            Criterion::DOptimal => Rule::LogDet,
+            Criterion::AOptimal(t) => Rule::Trace(t.iter().map(|&j| (j, 1.0)).collect()),
+            Criterion::RelativeAOptimal(t) => {
+                let n = scale.len();
+                let sigma = regularized_inverse(DMatrix::from_row_slice(n, n, information), scale)?;
+                Rule::Trace(t.iter().map(|&j| (j, 1.0 / sigma[(j, j)])).collect())
+            }
+        })
+    }
 }
 
 /// A greedy plan.
@@ -248,12 +283,13 @@ pub fn plan(
     let first = plan_until(information, candidates, criterion, add, |_| false)?;
     let mut set = first.chosen.clone();
     let scale = coordinate_scale(information, candidates);
-    if !exchange(information, candidates, criterion, &scale, &mut set)? {
+    let rule = Rule::new(criterion, information, &scale)?;
+    if !exchange(information, candidates, &rule, &scale, &mut set)? {
         return Ok(first);
     }
     // The improved set, in the order the greedy rule takes it from the current data.
     let order = candidates.subset(&set);
-    let mut p = greedy(information, &order, criterion, set.len(), &scale, |_| false)?;
+    let mut p = greedy(information, &order, &rule, set.len(), &scale, |_| false)?;
     p.chosen = p.chosen.iter().map(|&k| set[k]).collect();
     Ok(p)
 }
@@ -263,17 +299,25 @@ pub fn plan(
 const MAX_EXCHANGES_PER_CHOICE: usize = 10;
 
 /// Swaps members of `set` for unchosen candidates while the best swap improves the criterion
-/// of `Λ + Σ_set RᵀR` by more than rounding; returns whether `set` changed.
+/// of `Λ + Σ_set RᵀR` by more than rounding; returns whether `set` changed. A set that
+/// determines every direction keeps doing so: a member without which a direction would be
+/// undetermined is not swapped (and a set that does not is ranked D-optimally, as the greedy
+/// rule ranks until it does).
 fn exchange(
     information: &[f64],
     candidates: &Candidates,
-    criterion: &Criterion,
+    rule: &Rule,
     scale: &[f64],
     set: &mut [usize],
 ) -> Result<bool, Error> {
     let n = candidates.n;
     let mut in_set = vec![false; candidates.len()];
     set.iter().for_each(|&c| in_set[c] = true);
+    let mut all = information.to_vec();
+    set.iter()
+        .for_each(|&c| candidates.add_information(c, &mut all));
+    let determined = null_directions(&DMatrix::from_row_slice(n, n, &all), scale).is_empty();
+    let rule = if determined { rule } else { &Rule::LogDet };
     let mut changed = false;
     for _ in 0..MAX_EXCHANGES_PER_CHOICE * set.len() {
         // The best swap (slot, candidate, gain over keeping the slot's member).
@@ -286,13 +330,17 @@ fn exchange(
                     candidates.add_information(c, &mut h);
                 }
             }
-            let sigma = regularized_inverse(DMatrix::from_row_slice(n, n, &h), scale)?;
-            let keep = gain(candidates.rows(set[slot]), n, &sigma, criterion);
+            let h = DMatrix::from_row_slice(n, n, &h);
+            if determined && !null_directions(&h, scale).is_empty() {
+                continue;
+            }
+            let sigma = regularized_inverse(h, scale)?;
+            let keep = gain(candidates.rows(set[slot]), n, &sigma, rule);
             for c in 0..candidates.len() {
                 if in_set[c] {
                     continue;
                 }
-                let better = gain(candidates.rows(c), n, &sigma, criterion) - keep;
+                let better = gain(candidates.rows(c), n, &sigma, rule) - keep;
                 // Relative to the criterion's size, so that rounding never swaps back and forth.
                 if better > 1e-9 * keep.abs().max(1e-300) && best.is_none_or(|(_, _, b)| better > b)
                 {
@@ -332,7 +380,7 @@ pub fn plan_until(
             "the information matrix is not finite".into(),
         ));
     }
-    if let Criterion::AOptimal(t) = criterion {
+    if let Criterion::AOptimal(t) | Criterion::RelativeAOptimal(t) = criterion {
         if t.is_empty() || t.iter().any(|&i| i >= n) {
             return Err(Error::InvalidOptions(format!(
                 "A-optimal coordinates must be a non-empty subset of 0..{n}, got {t:?}"
@@ -346,14 +394,15 @@ pub fn plan_until(
         )));
     }
     let scale = coordinate_scale(information, candidates);
-    greedy(information, candidates, criterion, max_add, &scale, done)
+    let rule = Rule::new(criterion, information, &scale)?;
+    greedy(information, candidates, &rule, max_add, &scale, done)
 }
 
 /// The greedy rule of [`plan_until`] on checked inputs, with the coordinates' scale given.
 fn greedy(
     information: &[f64],
     candidates: &Candidates,
-    criterion: &Criterion,
+    rule: &Rule,
     max_add: usize,
     scale: &[f64],
     mut done: impl FnMut(&[f64]) -> bool,
@@ -371,12 +420,19 @@ fn greedy(
     let mut used = vec![false; candidates.len()];
     for k in 0..max_add {
         let sigma = regularized_inverse(lambda.clone(), scale)?;
+        // Until every direction is determined, the one that fixes a direction first: the
+        // log-determinant gains `≈ log 10¹⁰` by it, where a trace, relative or not, may not.
+        let rule = if plan.determined_after.is_some() {
+            rule
+        } else {
+            &Rule::LogDet
+        };
         let mut best: Option<(usize, f64)> = None;
         for c in 0..candidates.len() {
             if used[c] {
                 continue;
             }
-            let gain = gain(candidates.rows(c), n, &sigma, criterion);
+            let gain = gain(candidates.rows(c), n, &sigma, rule);
             if best.is_none_or(|(_, g)| gain > g) {
                 best = Some((c, gain));
             }
@@ -423,8 +479,8 @@ fn coordinate_scale(information: &[f64], candidates: &Candidates) -> Vec<f64> {
 }
 
 /// The criterion's improvement from adding rows `R` to a Λ whose (regularized) inverse is
-/// `sigma`: `log det(I + RΣRᵀ)` or `trace((ΣRᵀ (I + RΣRᵀ)⁻¹ RΣ)_TT)`.
-fn gain(rows: &[f64], n: usize, sigma: &DMatrix<f64>, criterion: &Criterion) -> f64 {
+/// `sigma`: `log det(I + RΣRᵀ)` or `Σ_j w_j (ΣRᵀ (I + RΣRᵀ)⁻¹ RΣ)_jj`.
+fn gain(rows: &[f64], n: usize, sigma: &DMatrix<f64>, rule: &Rule) -> f64 {
     let m = rows.len() / n;
     if m == 0 {
         return 0.0;
@@ -438,13 +494,13 @@ fn gain(rows: &[f64], n: usize, sigma: &DMatrix<f64>, criterion: &Criterion) -> 
     let Some(chol) = s.cholesky() else {
         return f64::NEG_INFINITY;
     };
-    match criterion {
-        Criterion::DOptimal => 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>(),
-        Criterion::AOptimal(t) => {
+    match rule {
+        Rule::LogDet => 2.0 * chol.l().diagonal().iter().map(|d| d.ln()).sum::<f64>(),
+        Rule::Trace(t) => {
             let mut total = 0.0;
-            for &j in t {
+            for &(j, w) in t {
                 let col = DVector::from_fn(m, |i, _| u[(i, j)]);
-                total += col.dot(&chol.solve(&col));
+                total += w * col.dot(&chol.solve(&col));
             }
             total
         }
@@ -543,6 +599,92 @@ mod tests {
         assert!((var - 6.25 / 18.5).abs() < 1e-12, "{var}");
         let d = plan(&lambda, &line(&ts), &Criterion::DOptimal, 1).unwrap();
         assert_eq!(d.chosen, vec![0]);
+    }
+
+    /// `Σ_j (Λ + Σ_set RᵀR)⁻¹_jj / Λ⁻¹_jj` over `t` by explicit inverses.
+    fn relative_trace(lambda: &[f64], c: &Candidates, set: &[usize], t: &[usize]) -> f64 {
+        let n = c.tangent_size();
+        let now = inverse(&DMatrix::from_row_slice(n, n, lambda)).unwrap();
+        let mut h = lambda.to_vec();
+        set.iter().for_each(|&k| c.add_information(k, &mut h));
+        let after = inverse(&DMatrix::from_row_slice(n, n, &h)).unwrap();
+        t.iter().map(|&j| after[j * n + j] / now[j * n + j]).sum()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// The relative A-optimal first pick is the brute-force best, and the plan does not
+        /// change when a coordinate's unit does (its column scaled by `s`), where the plain
+        /// A-optimal sum weighs the coordinates by their units.
+        #[test]
+        fn relative_a_optimal_is_the_brute_force_best_and_unit_free(
+            rows in proptest::collection::vec(-1.0f64..1.0, 10 * 3),
+            s in 1e-3f64..1e3,
+        ) {
+            let lambda = [1.0, 0.2, 0.0, 0.2, 0.5, 0.1, 0.0, 0.1, 0.3];
+            let t = vec![0, 2];
+            let mut c = Candidates::new(3);
+            for r in rows.chunks_exact(3) {
+                c.push(r).unwrap();
+            }
+            let p = plan_until(&lambda, &c, &Criterion::RelativeAOptimal(t.clone()), 1, |_| false)
+                .unwrap();
+            let value = relative_trace(&lambda, &c, &p.chosen, &t);
+            for k in 0..c.len() {
+                proptest::prop_assert!(relative_trace(&lambda, &c, &[k], &t) >= value - 1e-9);
+            }
+            // Coordinate 2 in other units: x₂ → x₂ / s, so its column of J scales by s.
+            let mut scaled = Candidates::new(3);
+            for r in rows.chunks_exact(3) {
+                scaled.push(&[r[0], r[1], s * r[2]]).unwrap();
+            }
+            let f = [1.0, 1.0, s];
+            let lambda_s: Vec<f64> = (0..9).map(|k| lambda[k] * f[k / 3] * f[k % 3]).collect();
+            let q = plan(&lambda_s, &scaled, &Criterion::RelativeAOptimal(t.clone()), 3).unwrap();
+            let r = plan(&lambda, &c, &Criterion::RelativeAOptimal(t), 3).unwrap();
+            let (mut a, mut b) = (q.chosen.clone(), r.chosen.clone());
+            a.sort_unstable();
+            b.sort_unstable();
+            proptest::prop_assert_eq!(a, b);
+        }
+    }
+
+    #[test]
+    fn relative_a_optimal_counts_a_small_coordinate_that_plain_a_optimal_ignores() {
+        // Two independent coordinates, variances 1 and 10⁻⁴ now. Candidate 0 halves the first's
+        // variance, candidate 1 the second's to a tenth: the plain sum gains 0.5 against
+        // 9·10⁻⁵, the relative one 0.5 against 0.9.
+        let lambda = [1.0, 0.0, 0.0, 1e4];
+        let mut c = Candidates::new(2);
+        c.push(&[1.0, 0.0]).unwrap();
+        c.push(&[0.0, 300.0]).unwrap();
+        let plain = plan(&lambda, &c, &Criterion::AOptimal(vec![0, 1]), 1).unwrap();
+        let relative = plan(&lambda, &c, &Criterion::RelativeAOptimal(vec![0, 1]), 1).unwrap();
+        assert_eq!(plain.chosen, vec![0]);
+        assert_eq!(relative.chosen, vec![1]);
+    }
+
+    #[test]
+    fn every_criterion_fixes_an_undetermined_direction_first_and_keeps_it_fixed() {
+        // One point at t = 1 (the line free along (1, −1)/√2). Candidate 1 fixes it; the others
+        // repeat t = 1 but carry more information each, which a trace over the intercept alone
+        // would prefer once the line is determined.
+        let lambda = [1.0, 1.0, 1.0, 1.0];
+        let mut c = Candidates::new(2);
+        c.push(&[3.0, 3.0]).unwrap();
+        c.push(&[1.0, 1.5]).unwrap();
+        c.push(&[3.0, 3.0]).unwrap();
+        for criterion in [
+            Criterion::DOptimal,
+            Criterion::AOptimal(vec![0]),
+            Criterion::RelativeAOptimal(vec![0]),
+        ] {
+            let p = plan(&lambda, &c, &criterion, 2).unwrap();
+            assert_eq!(p.chosen[0], 1, "{criterion:?}");
+            assert_eq!(p.determined_after, Some(1), "{criterion:?}");
+            assert!(p.after.iter().all(Option::is_some), "{criterion:?}");
+        }
     }
 
     #[test]
@@ -666,6 +808,7 @@ mod tests {
         assert!(plan(&[f64::NAN; 4], &c, &Criterion::DOptimal, 1).is_err());
         assert!(plan(&[1.0; 4], &c, &Criterion::DOptimal, 2).is_err());
         assert!(plan(&[1.0; 4], &c, &Criterion::AOptimal(vec![2]), 1).is_err());
+        assert!(plan(&[1.0; 4], &c, &Criterion::RelativeAOptimal(vec![]), 1).is_err());
         assert!(Candidates::new(2).push(&[1.0, 2.0, 3.0]).is_err());
         assert!(Candidates::new(2).push(&[1.0, f64::INFINITY]).is_err());
     }

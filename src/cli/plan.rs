@@ -51,9 +51,10 @@ pub struct PlanArgs {
     /// How many to choose [default: 5; with --until: the most to choose, default 100].
     #[arg(long)]
     pub add: Option<usize>,
-    /// A-optimal on these unknowns (comma-separated: c_T_arm.t, c_T_arm.r, h_p, a_T_b.t,
-    /// a_T_b.r, normal, offset, center, radius, arm_p; camera: fx, fy, cx, cy, k1 …;
-    /// hand-eye-poses: KEY.t, KEY.r of its two poses) instead of D-optimal on all.
+    /// Relative A-optimal on these unknowns (comma-separated: c_T_arm.t, c_T_arm.r, h_p,
+    /// a_T_b.t, a_T_b.r, normal, offset, center, radius, arm_p; camera: fx, fy, cx, cy, k1 …;
+    /// hand-eye-poses: KEY.t, KEY.r of its two poses): the largest decrease of their summed
+    /// variances, each relative to its variance now, instead of D-optimal on all.
     #[arg(long)]
     pub target: Option<String>,
     /// Add until the largest standard error of an unknown is at most a value, e.g.
@@ -598,14 +599,35 @@ fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
     let setup = super::hand_eye_poses::setup(&fit_args, None)?;
     let data =
         HandEyePoses::from_csv(&args.file, setup).map_err(|e| CliError::BadInput(e.to_string()))?;
-    let outcome = super::hand_eye_poses::fit(&fit_args, &data, None, 0.0)?;
     let (poses, sampled) = unweighted_pose_candidates(
         args,
         &data.poses().0,
         "hand-eye-poses candidates are arm poses (tx,ty,tz,qw,qx,qy,qz) measured with the fit's noise",
     )?;
-    let design = plan::hand_eye_poses(&data, &outcome.fit, &poses)
-        .map_err(|e| CliError::Failed(e.to_string()))?;
+    // Poses the fit refuses (one hand orientation, one rotation axis): plan from the
+    // degenerate start, whose information names what they leave free.
+    let (design, noise, noise_dof, why_undetermined) =
+        match super::hand_eye_poses::fit(&fit_args, &data, None, 0.0) {
+            Ok(outcome) => (
+                plan::hand_eye_poses(&data, &outcome.fit, &poses),
+                outcome.fit.noise,
+                outcome.fit.noise_dof,
+                None,
+            ),
+            Err(CliError::Failed(why)) => {
+                let s = data
+                    .degenerate_start()
+                    .map_err(|e| CliError::Failed(format!("{why}; {e}")))?;
+                (
+                    plan::hand_eye_poses_at(&data, &s.estimate, s.noise, &[], &poses),
+                    s.noise,
+                    Some(s.noise_dof),
+                    Some(why),
+                )
+            }
+            Err(e) => return Err(e),
+        };
+    let design = design.map_err(|e| CliError::Failed(e.to_string()))?;
     let keys = setup.keys();
     let group = |k: usize, part: &str, unit| Group {
         name: format!("{}.{part}", keys[k]),
@@ -632,13 +654,10 @@ fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
         sigma2: 1.0,
         sigma_dof: None,
         sigma_units: "sigma",
-        noise: Some(outcome.fit.noise),
-        noise_dof: outcome
-            .fit
-            .noise_dof
-            .map(|(t, r)| (t.round() as usize, r.round() as usize)),
+        noise: Some(noise),
+        noise_dof: noise_dof.map(|(t, r)| (t.round() as usize, r.round() as usize)),
         fix: "a pose with the hand rotated about an axis it has not yet rotated about",
-        why_undetermined: None,
+        why_undetermined,
         sampled,
         std_errors: Box::new(move |inv: &[f64]| {
             Predicted::Poses(keys, std::array::from_fn(|i| inv[i * 13].max(0.0).sqrt()))
@@ -702,7 +721,10 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
             for name in t.split(',') {
                 coordinates.extend(find_group(&groups, name.trim())?.coordinates.iter());
             }
-            Criterion::AOptimal(coordinates)
+            // Relative, so that the named unknowns count alike whatever their units and sizes
+            // (a translation and a rotation; a camera offset of a metre and a tool offset of
+            // centimetres) and each standard error shrinks in proportion.
+            Criterion::RelativeAOptimal(coordinates)
         }
     };
     let until = args
@@ -747,7 +769,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         rows,
         criterion: match &args.target {
             None => "D-optimal".into(),
-            Some(t) => format!("A-optimal on {t}"),
+            Some(t) => format!("relative A-optimal on {t}"),
         },
         candidates: d.candidates.len(),
         sampled,

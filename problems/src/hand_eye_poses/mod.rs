@@ -219,6 +219,21 @@ impl PosesFit {
     }
 }
 
+/// Where to plan from when the poses leave a direction undetermined (one hand orientation, or
+/// rotations about one axis), which [`HandEyePoses::fit`] refuses: see
+/// [`HandEyePoses::degenerate_start`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PosesDegenerateStart {
+    /// The two poses, keyed as [`PosesFit::estimate`]: the directions the data determine
+    /// fitted, the undetermined ones where the start left them.
+    pub estimate: [Isometry3<f64>; 2],
+    /// `(σ_t, σ_r)` (m, rad) from the residuals there, each over its kind's degrees of freedom.
+    pub noise: (f64, f64),
+    /// Those degrees of freedom: each kind's residual count less its leverage, the rank being
+    /// what the data determine.
+    pub noise_dof: (f64, f64),
+}
+
 /// Above this RMS rotation error (rad) of the predicted `cTt`, other frame conventions are
 /// tried for a hint: 2°, ten times a poor PnP's error.
 const CONVENTION_CHECK_RAD: f64 = 0.035;
@@ -776,6 +791,86 @@ impl HandEyePoses {
                 }
             },
         }
+    }
+
+    /// A start for planning from poses that [`HandEyePoses::check_motion`] refuses (one hand
+    /// orientation, rotations about one axis): the marker-point model's degenerate start on
+    /// the target origins ([`crate::plan::hand_eye_v2_degenerate_start`]: the camera pose,
+    /// the target origin on the hand), the target's rotation the chordal mean, then the
+    /// weighted fit by Levenberg-Marquardt with the noise re-estimated as [`HandEyePoses::fit`]
+    /// does; the damping leaves the undetermined directions where the start put them. The
+    /// information there is singular along them, which the planner names.
+    ///
+    /// # Errors
+    /// [`FitError::Degenerate`] when the poses leave no redundancy to estimate the noise from
+    /// (each kind's residuals no more than the unknowns they fit).
+    pub fn degenerate_start(&self) -> Result<PosesDegenerateStart, FitError> {
+        let b: Vec<Isometry3<f64>> = self.rows.iter().map(|r| iso(&r.rb, r.tb)).collect();
+        let c_p: Vec<[f64; 3]> = self.rows.iter().map(|r| [r.tc.x, r.tc.y, r.tc.z]).collect();
+        let point = crate::plan::hand_eye_v2_degenerate_start(
+            &HandEye::new(b, c_p).map_err(FitError::Data)?,
+        )?
+        .estimate;
+        let x = point.c_t_arm;
+        let rx = *x.rotation.to_rotation_matrix().matrix();
+        let sum: Matrix3<f64> = self
+            .rows
+            .iter()
+            .map(|r| (rx * r.rb).transpose() * r.rc)
+            .sum();
+        let z = Isometry3::from_parts(
+            Translation3::from(point.h_p),
+            crate::geometry::nearest_rotation(&sum),
+        );
+        let mut x = params(&x, &z).to_vec();
+        let (mut sigma_t, mut sigma_r) = self.initial_noise(&x);
+        let m = 3.0 * self.rows.len() as f64;
+        let solver = nlls_solvers::LevenbergMarquardt::default();
+        let mut dof = (0.0, 0.0);
+        for _ in 0..MAX_REWEIGHTS {
+            let problem = PosesProblem::new(&self.rows, sigma_t, sigma_r);
+            if let Ok(s) = solver.solve(&problem, &x) {
+                if s.report.is_usable() {
+                    x = s.params;
+                }
+            }
+            let parts = problem.normal_parts(&x, 0..self.rows.len(), |_, _, _| {});
+            // The leverage of each kind, tr(H⁺ H_kind), by a regularized inverse: H and both
+            // parts share the undetermined directions, which then count for neither.
+            let mut h = parts.translation + parts.rotation;
+            let top = (0..12).map(|i| h[(i, i)]).fold(0.0, f64::max);
+            for i in 0..12 {
+                h[(i, i)] += 1e-10 * h[(i, i)].max(1e-12 * top);
+            }
+            let Some(hi) = h.try_inverse() else { break };
+            let (p_t, p_r) = (
+                (hi * parts.translation).trace(),
+                (hi * parts.rotation).trace(),
+            );
+            dof = (m - p_t, m - p_r);
+            if !(dof.0 >= 0.5 && dof.1 >= 0.5) {
+                break;
+            }
+            let new_t = (sigma_t * (parts.cost_t / dof.0).sqrt()).max(1e-12);
+            let new_r = (sigma_r * (parts.cost_r / dof.1).sqrt()).max(1e-12);
+            let converged = ((new_t - sigma_t) / sigma_t).abs() < NOISE_TOLERANCE
+                && ((new_r - sigma_r) / sigma_r).abs() < NOISE_TOLERANCE;
+            (sigma_t, sigma_r) = (new_t, new_r);
+            if converged {
+                break;
+            }
+        }
+        if !(dof.0 >= 0.5 && dof.1 >= 0.5) {
+            return Err(FitError::Degenerate(format!(
+                "{} poses leave no redundancy to estimate the noise from: measure more poses",
+                self.rows.len()
+            )));
+        }
+        Ok(PosesDegenerateStart {
+            estimate: self.keyed(&pose_of(&x[..12]), &pose_of(&x[12..])),
+            noise: (sigma_t, sigma_r),
+            noise_dof: dof,
+        })
     }
 
     /// RMS translation (m) and rotation (rad) error per component at `x`, floored so that
