@@ -1777,3 +1777,58 @@ fn plan_names_what_one_rotation_axis_leaves_free_in_hand_eye_poses_and_fixes_it(
         "{v}"
     );
 }
+
+#[test]
+fn plan_starts_a_camera_from_fronto_parallel_views_and_asks_for_tilted_ones() {
+    // Four fronto-parallel views of a 9 × 6 board (fx = fy = 1080 px, 0.2 px noise): the focal
+    // length trades with the distance, the calibration cannot converge, and the plan starts
+    // from square pixels at the image centre with the views at their distance.
+    let dir = temp_dir("plan-camera-front");
+    let mut g = synth::Rng::new(3);
+    let mut text = String::from("view,x,y,z,u,v\n");
+    for v in 0..4 {
+        let t = [
+            -0.1 + 0.03 * v as f64,
+            -0.06 + 0.02 * v as f64,
+            0.4 + 0.05 * v as f64,
+        ];
+        for j in 0..6 {
+            for i in 0..9 {
+                let p = [i as f64 * 0.025, j as f64 * 0.025];
+                let (x, y, z) = (p[0] + t[0], p[1] + t[1], t[2]);
+                let u = 1080.0 * x / z + 650.0 + 0.2 * g.gauss();
+                let w = 1080.0 * y / z + 520.0 + 0.2 * g.gauss();
+                text += &format!("{v},{:?},{:?},0.0,{u:?},{w:?}\n", p[0], p[1]);
+            }
+        }
+    }
+    let csv = dir.join("front.csv");
+    std::fs::write(&csv, text).unwrap();
+    let file = csv.to_str().unwrap();
+    let size = ["--image-size", "1280x1024"];
+    let fit = nlls(&["fit", "camera", file, size[0], size[1], "--quiet"]);
+    assert_eq!(fit.status.code(), Some(1));
+    let v = json_of(&nlls(&[
+        "plan", "camera", file, size[0], size[1], "--sample", "200", "--add", "3", "--json",
+    ]));
+    // The fit's reason, and the measurement that helps.
+    assert!(v["undetermined_because"].as_str().is_some(), "{v}");
+    assert!(v["fix"].as_str().unwrap().contains("tilt"), "{v}");
+    // Weakly determined now (σ(f) tens of times f), tilted views planned at the data's
+    // distance, and after them f within a few pixels.
+    let now = v["current_std_errors"]["camera"]["fx"].as_f64().unwrap();
+    assert!(now > 1e4, "{now}");
+    let chosen = v["chosen"].as_array().unwrap();
+    for c in chosen {
+        let tz = c["tz"].as_f64().unwrap();
+        assert!((0.2..1.0).contains(&tz), "{c}");
+        // Tilted: the board's normal (the rotation's third column) off the optical axis.
+        let q = ["qw", "qx", "qy", "qz"].map(|k| c[k].as_f64().unwrap());
+        let r33 = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
+        assert!(r33 < 5f64.to_radians().cos(), "{c}");
+    }
+    let after = v["predicted_std_errors"][2]["camera"]["fx"]
+        .as_f64()
+        .unwrap();
+    assert!(after < 30.0, "{after}");
+}

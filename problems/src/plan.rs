@@ -572,7 +572,10 @@ pub fn camera(
         }
     }
     let norms = &fit.solution.block_norms;
-    let dof = (2 * norms.len()).saturating_sub(t + 6 * data_views);
+    // Residuals less the unknowns the data determine: from a degenerate start
+    // ([`CameraData::degenerate_start`]) the intrinsics' undetermined directions fit nothing.
+    let lost = nlls_solvers::design::undetermined(information.transpose().as_slice(), t)?.len();
+    let dof = (2 * norms.len()).saturating_sub(t - lost + 6 * data_views);
     if dof == 0 {
         return Err(FitError::Degenerate(
             "no redundancy: as many residuals as unknowns, the noise level is unknown".into(),
@@ -592,21 +595,26 @@ pub fn camera(
 }
 
 /// `JkᵀJk − JkᵀJp (JpᵀJp)⁻¹ JpᵀJk`: the information about the intrinsics once the view's pose
-/// is estimated too; zero when the view's corners cannot determine its pose.
+/// is estimated too (`Jk⊥ᵀJk⊥`, `Jk⊥` the part of `Jk` orthogonal to `Jp`'s columns); zero when
+/// the view's corners cannot determine its pose.
 fn marginal(jk: &DMatrix<f64>, jp: &DMatrix<f64>) -> DMatrix<f64> {
     let t = jk.ncols();
     if jk.nrows() < 8 {
         return DMatrix::zeros(t, t);
     }
-    let a = jk.transpose() * jk;
-    let b = jk.transpose() * jp;
-    match (jp.transpose() * jp).cholesky() {
-        Some(c) => {
-            let s = &a - &b * c.solve(&b.transpose());
-            (&s + s.transpose()) * 0.5
-        }
-        None => DMatrix::zeros(t, t),
+    // By orthogonal projection, not `A − B C⁻¹ Bᵀ`: the normal equations' cancellation leaves
+    // ~cond(C)·ε of `A` where the view's pose absorbs a change of the intrinsics exactly (the
+    // focal length against the distance of a fronto-parallel view), and the planner must see
+    // such a direction as free, not as weakly determined.
+    let qr = jp.clone().qr();
+    let r = qr.r();
+    let top = r.diagonal().iter().fold(0.0f64, |m, d| m.max(d.abs()));
+    if r.diagonal().iter().any(|d| !(d.abs() > 1e-12 * top)) {
+        return DMatrix::zeros(t, t);
     }
+    let q = qr.q();
+    let free = jk - &q * (q.transpose() * jk);
+    free.transpose() * free
 }
 
 /// Rows `R` with `RᵀR = S` for a symmetric positive semi-definite `S` (its eigenvectors scaled

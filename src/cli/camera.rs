@@ -94,7 +94,7 @@ pub fn calibrate(
 }
 
 /// The solver options and calibration settings of `args` and the guess, checked.
-fn setup(
+pub(super) fn setup(
     args: &FitArgs,
     init: Option<&InitFile>,
 ) -> Result<(Options, CalibrationSettings), CliError> {

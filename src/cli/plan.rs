@@ -10,7 +10,7 @@ use super::fit::{self, Estimate, Kind, Outcome, parse_fit_args};
 use super::output::{StdErrors, std_errors_json, std_errors_of};
 use clap::Args;
 use nalgebra::Isometry3;
-use nlls::problems::camera::INTRINSIC_NAMES;
+use nlls::problems::camera::{CameraData, INTRINSIC_NAMES};
 use nlls::problems::hand_eye::HandEyeEstimate;
 use nlls::problems::hand_eye_poses::{HandEyePoses, Setup};
 use nlls::problems::observability::{
@@ -473,25 +473,45 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
         ));
     }
     let fit_args = parse_fit_args(words)?;
-    let outcome = super::camera::run(&fit_args)?;
-    let image_size = outcome.settings.image_size.ok_or_else(|| {
+    let image_size = args.image_size.ok_or_else(|| {
         CliError::BadInput(
             "camera planning needs --image-size WxH: which corners a candidate view shows".into(),
         )
     })?;
+    // Views the calibration refuses (one view, parallel or fronto-parallel views): plan from
+    // the degenerate start, whose information names what they leave free.
+    let fitted = super::camera::run(&fit_args).and_then(|o| {
+        let r = &o.fit.solution.report;
+        if r.is_usable() {
+            Ok(o)
+        } else {
+            Err(CliError::Failed(format!(
+                "the calibration does not converge ({}): the views do not determine the \
+                 intrinsics",
+                r.termination
+            )))
+        }
+    });
+    let (data, fit, settings, why_undetermined) = match fitted {
+        Ok(o) => (o.data, o.fit, o.settings, None),
+        Err(CliError::Failed(why)) => {
+            let data =
+                CameraData::from_csv(&args.file).map_err(|e| CliError::BadInput(e.to_string()))?;
+            let (_, settings) = super::camera::setup(&fit_args, None)?;
+            let fit = data
+                .degenerate_start(&settings)
+                .map_err(|e| CliError::Failed(format!("{why}; {e}")))?;
+            (data, fit, settings, Some(why))
+        }
+        Err(e) => return Err(e),
+    };
     let (poses, sampled) = unweighted_pose_candidates(
         args,
-        &outcome.fit.poses,
+        &fit.poses,
         "camera candidates are board poses cTt (tx,ty,tz,qw,qx,qy,qz)",
     )?;
-    let d = plan::camera(
-        &outcome.data,
-        &outcome.fit,
-        &outcome.settings,
-        &poses,
-        image_size,
-    )
-    .map_err(|e| CliError::Failed(e.to_string()))?;
+    let d = plan::camera(&data, &fit, &settings, &poses, image_size)
+        .map_err(|e| CliError::Failed(e.to_string()))?;
     let free = d.free.clone();
     let names: Vec<&'static str> = free.iter().map(|&i| INTRINSIC_NAMES[i]).collect();
     let groups = names
@@ -510,15 +530,14 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
     let (sigma2, dof, aspect) = (
         d.sigma2,
         d.dof,
-        outcome
-            .settings
+        settings
             .fix_aspect_ratio
-            .then(|| outcome.fit.intrinsics.fx / outcome.fit.intrinsics.fy),
+            .then(|| fit.intrinsics.fx / fit.intrinsics.fy),
     );
     let t = free.len();
     Ok(Prepared {
         problem: "camera",
-        rows: outcome.data.len(),
+        rows: data.len(),
         design: d.design,
         groups,
         names,
@@ -528,7 +547,7 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
         noise: None,
         noise_dof: None,
         fix: "views that tilt the target more and fill the image's corners",
-        why_undetermined: None,
+        why_undetermined,
         sampled,
         std_errors: Box::new(move |inv: &[f64]| {
             let mut se = [0.0; 9];
@@ -785,7 +804,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
             .zip(noise_dof)
             .map(|((t, r), (kt, kr))| [(interval_90(t, kt), kt), (interval_90(r, kr), kr)]),
         noise,
-        fix: (!undetermined.is_empty()).then_some(fix),
+        fix: (!undetermined.is_empty() || why_undetermined.is_some()).then_some(fix),
         undetermined,
         why_undetermined,
         until: until_reached,
@@ -1220,6 +1239,16 @@ impl PlanOutcome {
                 None => out.push_str(
                     "  none of the chosen candidates fixes it: add candidates of that kind\n",
                 ),
+            }
+        } else if let Some(w) = &self.why_undetermined {
+            // The fit refused the data, yet no direction is exactly free at the start: weakly
+            // determined, as the standard errors below show.
+            out.push_str(&format!(
+                "\nthe fit refuses the data so far ({w}); planned from a start where they \
+                 determine every unknown only weakly\n"
+            ));
+            if let Some(f) = self.fix {
+                out.push_str(&format!("  measure {f}\n"));
             }
         }
         out.push_str(if self.problem == "camera" {

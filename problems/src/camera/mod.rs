@@ -389,6 +389,49 @@ impl CameraData {
         })
     }
 
+    /// A calibration to plan from where the views do not determine the intrinsics (one
+    /// view, views parallel to each other or fronto-parallel), which [`CameraData::calibrate`]
+    /// refuses or cannot converge on: square pixels and the principal point at the image
+    /// centre, the focal length from the views where they give one
+    /// ([`zhang::square_pixel_focal`]) and the image's larger side where they do not (a 53°
+    /// field of view: only where the plan linearizes, never reported as an estimate), no
+    /// distortion; every intrinsic held there and the views' poses fitted by
+    /// Levenberg-Marquardt. (Left free, the intrinsics drift to wherever the noise puts the
+    /// minimum of a nearly flat valley — a fronto-parallel set's focal length at 50 times the
+    /// truth, its views 20 m away — and the candidates would be planned there.) The planner's
+    /// information at this start is singular, or nearly, along what the views leave free.
+    /// Its `std_errors` are zero (everything held): read the plan's, not these.
+    ///
+    /// # Errors
+    /// No image size in `settings`, a view that is not planar, or a failed solve.
+    pub fn degenerate_start(&self, settings: &CalibrationSettings) -> Result<CameraFit, FitError> {
+        let [w, h] = settings.image_size.ok_or_else(|| {
+            FitError::Data(DataError::new(
+                "the image size is needed to start from views that do not determine the \
+                 intrinsics"
+                    .to_string(),
+            ))
+        })?;
+        let planar: Option<Vec<PlanarView>> = self.planar_views().into_iter().collect();
+        let planar = planar.ok_or_else(|| {
+            FitError::Degenerate(
+                "the views do not determine the intrinsics, and a start for planning needs a \
+                 planar target"
+                    .into(),
+            )
+        })?;
+        let centre = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
+        let f = zhang::square_pixel_focal(&planar, centre).unwrap_or(w.max(h) as f64);
+        let settings = CalibrationSettings {
+            start: Some(Intrinsics::pinhole(f, f, centre[0], centre[1])),
+            start_poses: None,
+            fixed: [true; 9],
+            fix_aspect_ratio: false,
+            ..settings.clone()
+        };
+        self.calibrate(&nlls_solvers::LevenbergMarquardt::default(), &settings)
+    }
+
     /// Calibrates: the closed-form start, then `solver` over the intrinsics and the poses.
     ///
     /// From the closed-form start the Gauss-Newton model holds at once: a Levenberg-Marquardt

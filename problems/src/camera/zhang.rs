@@ -310,6 +310,64 @@ pub(crate) fn homography(plane: &[[f64; 2]], uv: &[[f64; 2]]) -> Option<Matrix3<
     h.iter().all(|v| v.is_finite()).then_some(h)
 }
 
+/// The focal length of square pixels (`fx = fy`, no skew) with the principal point at
+/// `centre`, from the views Zhang's closed form cannot use (one view, or views parallel to each
+/// other): each homography `H ~ K [r1 r2 t]` gives `h1ᵀ B h2 = 0` and `h1ᵀ B h1 = h2ᵀ B h2` with
+/// `B = K⁻ᵀK⁻¹`, linear in `1/f²` once `H` is moved to the principal point. `None` where they
+/// do not determine it (every view fronto-parallel: `f` trades with the distance).
+pub(crate) fn square_pixel_focal(views: &[PlanarView], centre: [f64; 2]) -> Option<f64> {
+    let (mut aa, mut ab, mut scale2) = (0.0, 0.0, 0.0);
+    let mut rows = Vec::new();
+    for v in views {
+        let Some(h) = homography(&v.plane, &v.uv) else {
+            continue;
+        };
+        let shift = Matrix3::new(1.0, 0.0, -centre[0], 0.0, 1.0, -centre[1], 0.0, 0.0, 1.0);
+        let g = shift * h;
+        let g = g / g.norm();
+        let (a, b) = (g.column(0), g.column(1));
+        // a_i u + b_i = 0, u = 1/f²: the image-plane parts scaled by u, the third row not.
+        rows.push((a[0] * b[0] + a[1] * b[1], a[2] * b[2]));
+        rows.push((
+            a[0] * a[0] + a[1] * a[1] - b[0] * b[0] - b[1] * b[1],
+            a[2] * a[2] - b[2] * b[2],
+        ));
+        scale2 += a[0] * a[0] + a[1] * a[1] + b[0] * b[0] + b[1] * b[1];
+    }
+    for (a, b) in &rows {
+        aa += a * a;
+        ab += a * b;
+    }
+    // Fronto-parallel views have a = 0 in both rows (r1, r2 in the image plane): nothing to
+    // solve from.
+    if rows.is_empty() || !(aa > 1e-12 * scale2 * scale2) {
+        return None;
+    }
+    let u = -ab / aa;
+    if !(u > 0.0 && u.is_finite()) {
+        return None;
+    }
+    let f = 1.0 / u.sqrt();
+    // Both rows scale with the square of the views' tilt: below a few degrees the noise sets f
+    // (a fronto-parallel set's at 40 times the truth), so none. The tilt is measured with a
+    // focal length of the image's size, not with `f`: a wrong, long `f` reads the same
+    // perspective as a large tilt.
+    let typical = 2.0 * centre[0].max(centre[1]).max(1.0);
+    let k = Intrinsics::pinhole(typical, typical, centre[0], centre[1]);
+    let tilt = views
+        .iter()
+        .filter_map(|v| homography(&v.plane, &v.uv))
+        .map(|h| {
+            let r = plane_pose(&k, &h).rotation.to_rotation_matrix();
+            r[(2, 0)].hypot(r[(2, 1)])
+        })
+        .fold(0.0, f64::max);
+    (tilt > MIN_FOCAL_TILT.sin()).then_some(f)
+}
+
+/// The least tilt (rad) of some view for [`square_pixel_focal`] to trust the focal length.
+const MIN_FOCAL_TILT: f64 = 5.0 * std::f64::consts::PI / 180.0;
+
 /// `(fx, fy, cx, cy)` from the homographies (zero skew).
 fn intrinsics(
     hs: &[Matrix3<f64>],
@@ -429,4 +487,42 @@ pub(crate) fn plane_pose(k: &Intrinsics, h: &Matrix3<f64>) -> Isometry3<f64> {
     let (r1, r2, t) = (a1 * s, a2 * s, a3 * s);
     let r = Matrix3::from_columns(&[r1, r2, r1.cross(&r2)]);
     Isometry3::from_parts(Translation3::from(t), nearest_rotation(&r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One view of a 9 × 6 board (25 mm) at `pose` through a pinhole of `f` at (640, 512).
+    fn view(f: f64, pose: &Isometry3<f64>) -> PlanarView {
+        let mut plane = Vec::new();
+        let mut uv = Vec::new();
+        for j in 0..6 {
+            for i in 0..9 {
+                let p = [i as f64 * 0.025, j as f64 * 0.025];
+                let c = pose * nalgebra::Point3::new(p[0], p[1], 0.0);
+                plane.push(p);
+                uv.push([f * c.x / c.z + 640.0, f * c.y / c.z + 512.0]);
+            }
+        }
+        PlanarView {
+            plane,
+            uv,
+            t_t_p: Isometry3::identity(),
+        }
+    }
+
+    #[test]
+    fn one_tilted_view_gives_the_focal_length_and_fronto_parallel_views_none() {
+        let centre = [640.0, 512.0];
+        let tilted = Isometry3::new(Vector3::new(-0.1, -0.06, 0.5), Vector3::new(0.5, 0.3, 0.0));
+        let f = square_pixel_focal(&[view(1100.0, &tilted)], centre).unwrap();
+        assert!((f - 1100.0).abs() < 1e-6 * 1100.0, "{f}");
+        // Fronto-parallel, and tilted by less than the threshold: f is not trusted.
+        for angle in [0.0, 0.03] {
+            let pose = Isometry3::new(Vector3::new(-0.1, -0.06, 0.5), Vector3::x() * angle);
+            let views: Vec<PlanarView> = (0..3).map(|_| view(1100.0, &pose)).collect();
+            assert_eq!(square_pixel_focal(&views, centre), None, "{angle}");
+        }
+    }
 }
