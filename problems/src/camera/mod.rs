@@ -392,13 +392,14 @@ impl CameraData {
     /// A calibration to plan from where the views do not determine the intrinsics (one
     /// view, views parallel to each other or fronto-parallel), which [`CameraData::calibrate`]
     /// refuses or cannot converge on: square pixels and the principal point at the image
-    /// centre, the focal length from the views where they give one
-    /// ([`zhang::square_pixel_focal`]) and the image's larger side where they do not (a 53°
-    /// field of view: only where the plan linearizes, never reported as an estimate), no
-    /// distortion; every intrinsic held there and the views' poses fitted by
-    /// Levenberg-Marquardt. (Left free, the intrinsics drift to wherever the noise puts the
-    /// minimum of a nearly flat valley — a fronto-parallel set's focal length at 50 times the
-    /// truth, its views 20 m away — and the candidates would be planned there.) The planner's
+    /// centre, the focal length from the views where they give one (Zhang's two constraints
+    /// per homography, linear in `1/f²` once the principal point is known, where some view
+    /// tilts by 5° or more) and the image's larger side where they do not (a 53° field of
+    /// view: only where the plan linearizes, never reported as an estimate), no distortion;
+    /// every intrinsic held there and the views' poses fitted by Levenberg-Marquardt. (Left
+    /// free, the intrinsics drift to wherever the noise puts the minimum of a nearly flat
+    /// valley — a fronto-parallel set's focal length at about 40 times the truth, its views
+    /// 20 m away — and the candidates would be planned there.) The planner's
     /// information at this start is singular, or nearly, along what the views leave free.
     /// Its `std_errors` are zero (everything held): read the plan's, not these.
     ///
