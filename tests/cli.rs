@@ -1663,32 +1663,39 @@ fn plan_names_what_one_rotation_axis_leaves_free_in_hand_eye_poses_and_fixes_it(
     let (data, truth) = HandEyePoses::synthetic(Setup::EyeToHand, 12, 0.0, 5);
     let base = data.poses().0[0];
     let mut g = synth::Rng::new(9);
-    let pose_row = |p: &Isometry3<f64>| {
-        let (v, q) = (p.translation.vector, p.rotation.quaternion());
-        format!(
-            "{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
-            v.x, v.y, v.z, q.w, q.i, q.j, q.k
-        )
-    };
-    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,ttx,tty,ttz,tqw,tqx,tqy,tqz\n");
-    for _ in 0..12 {
-        // The hand turns about its own z axis only, and moves.
-        let a = base
-            * Isometry3::new(
-                Vector3::new(
-                    0.03 * g.uniform(-1.0, 1.0),
-                    0.03 * g.uniform(-1.0, 1.0),
-                    0.0,
-                ),
-                Vector3::z() * g.uniform(-1.2, 1.2),
+    // A file of the arm poses `arm(g)` with `cTt = c_T_arm · armTh · h_T_t` measured with
+    // 0.5 mm and 0.1° of noise.
+    let file_of = |g: &mut synth::Rng, arm: &dyn Fn(&mut synth::Rng) -> Isometry3<f64>| {
+        let pose_row = |p: &Isometry3<f64>| {
+            let (v, q) = (p.translation.vector, p.rotation.quaternion());
+            format!(
+                "{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+                v.x, v.y, v.z, q.w, q.i, q.j, q.k
+            )
+        };
+        let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,ttx,tty,ttz,tqw,tqx,tqy,tqz\n");
+        for _ in 0..12 {
+            let a = arm(g);
+            let c = truth[0] * a * truth[1];
+            let noisy = Isometry3::from_parts(
+                (c.translation.vector + g.gauss3(5e-4)).into(),
+                UnitQuaternion::from_scaled_axis(g.gauss3(0.1f64.to_radians())) * c.rotation,
             );
-        let c = truth[0] * a * truth[1];
-        let noisy = Isometry3::from_parts(
-            (c.translation.vector + g.gauss3(5e-4)).into(),
-            UnitQuaternion::from_scaled_axis(g.gauss3(0.1f64.to_radians())) * c.rotation,
-        );
-        text += &format!("{},{}\n", pose_row(&a), pose_row(&noisy));
-    }
+            text += &format!("{},{}\n", pose_row(&a), pose_row(&noisy));
+        }
+        text
+    };
+    // The hand turns about its own z axis only, and moves.
+    let text = file_of(&mut g, &|g| {
+        base * Isometry3::new(
+            Vector3::new(
+                0.03 * g.uniform(-1.0, 1.0),
+                0.03 * g.uniform(-1.0, 1.0),
+                0.0,
+            ),
+            Vector3::z() * g.uniform(-1.2, 1.2),
+        )
+    });
     let csv = dir.join("one-axis.csv");
     std::fs::write(&csv, text).unwrap();
     let file = csv.to_str().unwrap();
@@ -1736,24 +1743,16 @@ fn plan_names_what_one_rotation_axis_leaves_free_in_hand_eye_poses_and_fixes_it(
     assert!((0.35e-3..0.7e-3).contains(&t), "{t}");
     assert!((0.07..0.14).contains(&r), "{r}");
     // Planned from pure translations too: three directions free, all fixed by rotations.
-    let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,ttx,tty,ttz,tqw,tqx,tqy,tqz\n");
-    for _ in 0..12 {
-        let a = base
-            * Isometry3::new(
-                Vector3::new(
-                    g.uniform(-0.1, 0.1),
-                    g.uniform(-0.1, 0.1),
-                    g.uniform(-0.1, 0.1),
-                ),
-                Vector3::zeros(),
-            );
-        let c = truth[0] * a * truth[1];
-        let noisy = Isometry3::from_parts(
-            (c.translation.vector + g.gauss3(5e-4)).into(),
-            UnitQuaternion::from_scaled_axis(g.gauss3(0.1f64.to_radians())) * c.rotation,
-        );
-        text += &format!("{},{}\n", pose_row(&a), pose_row(&noisy));
-    }
+    let text = file_of(&mut g, &|g| {
+        base * Isometry3::new(
+            Vector3::new(
+                g.uniform(-0.1, 0.1),
+                g.uniform(-0.1, 0.1),
+                g.uniform(-0.1, 0.1),
+            ),
+            Vector3::zeros(),
+        )
+    });
     std::fs::write(&csv, text).unwrap();
     let v = json_of(&nlls(&[
         "plan",

@@ -611,24 +611,33 @@ impl HandEyePoses {
         })
     }
 
-    /// The marker-point model (`hand_eye` ver.2) on the target origins.
-    fn point(&self, solver: &impl Solver, settings: &PosesSettings) -> Result<PosesFit, FitError> {
+    /// The target origins as the marker points of `hand_eye` ver.2: the arm poses with the
+    /// origins `cTt.t` seen by the camera.
+    fn origins_as_points(&self) -> Result<HandEye, FitError> {
         let b: Vec<Isometry3<f64>> = self.rows.iter().map(|r| iso(&r.rb, r.tb)).collect();
         let c_p: Vec<[f64; 3]> = self.rows.iter().map(|r| [r.tc.x, r.tc.y, r.tc.z]).collect();
-        let data = HandEye::new(b, c_p).map_err(FitError::Data)?;
-        let fit = data.fit_v2(solver, None)?;
-        let x = fit.estimate.c_t_arm;
-        // The target's rotation from the rotations alone: the chordal mean of (R_X R_B)ᵀ R_C.
-        let rx = *x.rotation.to_rotation_matrix().matrix();
+        HandEye::new(b, c_p).map_err(FitError::Data)
+    }
+
+    /// The target pose of a marker-point estimate: its origin `h_p`, its rotation from the
+    /// rotations alone (the chordal mean of `(R_X R_B)ᵀ R_C`).
+    fn target_of(&self, point: &crate::hand_eye::HandEyeEstimate) -> Isometry3<f64> {
+        let rx = *point.c_t_arm.rotation.to_rotation_matrix().matrix();
         let sum: Matrix3<f64> = self
             .rows
             .iter()
             .map(|r| (rx * r.rb).transpose() * r.rc)
             .sum();
-        let z = Isometry3::from_parts(
-            Translation3::from(fit.estimate.h_p),
+        Isometry3::from_parts(
+            Translation3::from(point.h_p),
             crate::geometry::nearest_rotation(&sum),
-        );
+        )
+    }
+
+    /// The marker-point model (`hand_eye` ver.2) on the target origins.
+    fn point(&self, solver: &impl Solver, settings: &PosesSettings) -> Result<PosesFit, FitError> {
+        let fit = self.origins_as_points()?.fit_v2(solver, None)?;
+        let (x, z) = (fit.estimate.c_t_arm, self.target_of(&fit.estimate));
         let start_x = fit.start.c_t_arm;
         let start = self.keyed(&start_x, &z);
         let mut out = self.finish(
@@ -805,23 +814,8 @@ impl HandEyePoses {
     /// [`FitError::Degenerate`] when the poses leave no redundancy to estimate the noise from
     /// (each kind's residuals no more than the unknowns they fit).
     pub fn degenerate_start(&self) -> Result<PosesDegenerateStart, FitError> {
-        let b: Vec<Isometry3<f64>> = self.rows.iter().map(|r| iso(&r.rb, r.tb)).collect();
-        let c_p: Vec<[f64; 3]> = self.rows.iter().map(|r| [r.tc.x, r.tc.y, r.tc.z]).collect();
-        let point = crate::plan::hand_eye_v2_degenerate_start(
-            &HandEye::new(b, c_p).map_err(FitError::Data)?,
-        )?
-        .estimate;
-        let x = point.c_t_arm;
-        let rx = *x.rotation.to_rotation_matrix().matrix();
-        let sum: Matrix3<f64> = self
-            .rows
-            .iter()
-            .map(|r| (rx * r.rb).transpose() * r.rc)
-            .sum();
-        let z = Isometry3::from_parts(
-            Translation3::from(point.h_p),
-            crate::geometry::nearest_rotation(&sum),
-        );
+        let point = crate::plan::hand_eye_v2_degenerate_start(&self.origins_as_points()?)?;
+        let (x, z) = (point.estimate.c_t_arm, self.target_of(&point.estimate));
         let mut x = params(&x, &z).to_vec();
         let (mut sigma_t, mut sigma_r) = self.initial_noise(&x);
         let m = 3.0 * self.rows.len() as f64;
