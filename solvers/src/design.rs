@@ -667,18 +667,19 @@ mod tests {
 
     #[test]
     fn every_criterion_fixes_an_undetermined_direction_first_and_keeps_it_fixed() {
-        // One point at t = 1 (the line free along (1, −1)/√2). Candidate 1 fixes it; the others
-        // repeat t = 1 but carry more information each, which a trace over the intercept alone
-        // would prefer once the line is determined.
-        let lambda = [1.0, 1.0, 1.0, 1.0];
-        let mut c = Candidates::new(2);
-        c.push(&[3.0, 3.0]).unwrap();
-        c.push(&[1.0, 1.5]).unwrap();
-        c.push(&[3.0, 3.0]).unwrap();
+        // Coordinates 0 and 1 measured, 2 free. Candidate 1 alone fixes it; candidates 0 and 2
+        // carry much more about 0 and 1, so a trace over them (plain: candidate 1 gains nothing;
+        // relative over all three: about 1 against 1.98) would take them first, and an
+        // exchange would swap candidate 1 out for the other of them.
+        let lambda = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0];
+        let mut c = Candidates::new(3);
+        c.push(&[10.0, 0.0, 0.0, 0.0, 10.0, 0.0]).unwrap();
+        c.push(&[0.0, 0.0, 1.0]).unwrap();
+        c.push(&[9.0, 0.0, 0.0, 0.0, 9.0, 0.0]).unwrap();
         for criterion in [
             Criterion::DOptimal,
-            Criterion::AOptimal(vec![0]),
-            Criterion::RelativeAOptimal(vec![0]),
+            Criterion::AOptimal(vec![0, 1]),
+            Criterion::RelativeAOptimal(vec![0, 1, 2]),
         ] {
             let p = plan(&lambda, &c, &criterion, 2).unwrap();
             assert_eq!(p.chosen[0], 1, "{criterion:?}");

@@ -316,12 +316,13 @@ pub(crate) fn homography(plane: &[[f64; 2]], uv: &[[f64; 2]]) -> Option<Matrix3<
 /// `B = K⁻ᵀK⁻¹`, linear in `1/f²` once `H` is moved to the principal point. `None` where they
 /// do not determine it (every view fronto-parallel: `f` trades with the distance).
 pub(crate) fn square_pixel_focal(views: &[PlanarView], centre: [f64; 2]) -> Option<f64> {
+    let hs: Vec<Matrix3<f64>> = views
+        .iter()
+        .filter_map(|v| homography(&v.plane, &v.uv))
+        .collect();
     let (mut aa, mut ab, mut scale2) = (0.0, 0.0, 0.0);
     let mut rows = Vec::new();
-    for v in views {
-        let Some(h) = homography(&v.plane, &v.uv) else {
-            continue;
-        };
+    for h in &hs {
         let shift = Matrix3::new(1.0, 0.0, -centre[0], 0.0, 1.0, -centre[1], 0.0, 0.0, 1.0);
         let g = shift * h;
         let g = g / g.norm();
@@ -354,11 +355,10 @@ pub(crate) fn square_pixel_focal(views: &[PlanarView], centre: [f64; 2]) -> Opti
     // perspective as a large tilt.
     let typical = 2.0 * centre[0].max(centre[1]).max(1.0);
     let k = Intrinsics::pinhole(typical, typical, centre[0], centre[1]);
-    let tilt = views
+    let tilt = hs
         .iter()
-        .filter_map(|v| homography(&v.plane, &v.uv))
         .map(|h| {
-            let r = plane_pose(&k, &h).rotation.to_rotation_matrix();
+            let r = plane_pose(&k, h).rotation.to_rotation_matrix();
             r[(2, 0)].hypot(r[(2, 1)])
         })
         .fold(0.0, f64::max);

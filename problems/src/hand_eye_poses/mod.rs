@@ -707,13 +707,10 @@ impl HandEyePoses {
                 };
                 let p_r = 12.0 - p_t;
                 let sw: f64 = weights.iter().sum::<f64>() * 3.0;
-                let new_t = sigma_t * (parts.cost_t / (sw - p_t).max(1.0)).sqrt();
-                let new_r = sigma_r * (parts.cost_r / (sw - p_r).max(1.0)).sqrt();
-                noise_dof = Some(((sw - p_t).max(1.0), (sw - p_r).max(1.0)));
-                let floor = |s: f64, min: f64| if s > min { s } else { min };
-                let (new_t, new_r) = (floor(new_t, 1e-12), floor(new_r, 1e-12));
-                converged = ((new_t - sigma_t) / sigma_t).abs() < NOISE_TOLERANCE
-                    && ((new_r - sigma_r) / sigma_r).abs() < NOISE_TOLERANCE;
+                let dof = ((sw - p_t).max(1.0), (sw - p_r).max(1.0));
+                noise_dof = Some(dof);
+                let ((new_t, new_r), done) = reestimated_noise((sigma_t, sigma_r), &parts, dof);
+                converged = done;
                 // The whitened norms at the new noise.
                 (ft, fr) = ((sigma_t / new_t).powi(2), (sigma_r / new_r).powi(2));
                 for v in &mut norms {
@@ -845,11 +842,8 @@ impl HandEyePoses {
             if !(dof.0 >= 0.5 && dof.1 >= 0.5) {
                 break;
             }
-            let new_t = (sigma_t * (parts.cost_t / dof.0).sqrt()).max(1e-12);
-            let new_r = (sigma_r * (parts.cost_r / dof.1).sqrt()).max(1e-12);
-            let converged = ((new_t - sigma_t) / sigma_t).abs() < NOISE_TOLERANCE
-                && ((new_r - sigma_r) / sigma_r).abs() < NOISE_TOLERANCE;
-            (sigma_t, sigma_r) = (new_t, new_r);
+            let (noise, converged) = reestimated_noise((sigma_t, sigma_r), &parts, dof);
+            (sigma_t, sigma_r) = noise;
             if converged {
                 break;
             }
@@ -1002,6 +996,21 @@ fn row(setup: Setup, arm_t_h: &Isometry3<f64>, c_t_t: &Isometry3<f64>) -> Row {
         rc: m(c_t_t),
         tc: c_t_t.translation.vector,
     }
+}
+
+/// Each kind's noise re-estimated at `parts` (whitened by `sigma`) over its `dof` residuals:
+/// `σ √(Σ‖e‖²_whitened / dof)`, floored at 10⁻¹² so that noise-free data keep finite weights;
+/// and whether both moved by less than [`NOISE_TOLERANCE`].
+fn reestimated_noise(
+    (sigma_t, sigma_r): (f64, f64),
+    parts: &model::NormalParts,
+    dof: (f64, f64),
+) -> ((f64, f64), bool) {
+    let new_t = (sigma_t * (parts.cost_t / dof.0).sqrt()).max(1e-12);
+    let new_r = (sigma_r * (parts.cost_r / dof.1).sqrt()).max(1e-12);
+    let converged = ((new_t - sigma_t) / sigma_t).abs() < NOISE_TOLERANCE
+        && ((new_r - sigma_r) / sigma_r).abs() < NOISE_TOLERANCE;
+    ((new_t, new_r), converged)
 }
 
 fn iso(r: &Matrix3<f64>, t: Vector3<f64>) -> Isometry3<f64> {
