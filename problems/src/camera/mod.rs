@@ -398,8 +398,8 @@ impl CameraData {
     /// view: only where the plan linearizes, never reported as an estimate), no distortion;
     /// every intrinsic held there and the views' poses fitted by Levenberg-Marquardt. (Left
     /// free, the intrinsics drift to wherever the noise puts the minimum of a nearly flat
-    /// valley — a fronto-parallel set's focal length at about 40 times the truth, its views
-    /// 20 m away — and the candidates would be planned there.) The planner's
+    /// valley — a fronto-parallel set's focal length many times the truth, its views metres
+    /// away — and the candidates would be planned there.) The planner's
     /// information at this start is singular, or nearly, along what the views leave free.
     /// Its `std_errors` are zero (everything held): read the plan's, not these.
     ///

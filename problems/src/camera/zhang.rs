@@ -350,7 +350,7 @@ pub(crate) fn square_pixel_focal(views: &[PlanarView], centre: [f64; 2]) -> Opti
     }
     let f = 1.0 / u.sqrt();
     // Both rows scale with the square of the views' tilt: below a few degrees the noise sets f
-    // (a fronto-parallel set's at 40 times the truth), so none. The tilt is measured with a
+    // (a fronto-parallel set's many times the truth), so none. The tilt is measured with a
     // focal length of the image's size, not with `f`: a wrong, long `f` reads the same
     // perspective as a large tilt.
     let typical = 2.0 * centre[0].max(centre[1]).max(1.0);
