@@ -161,6 +161,56 @@ fn sphere_centre_is_within_its_reported_errors() {
     );
 }
 
+/// The sphere's closed form corrects the linear fit's bias on a cap (about 10 mm on the
+/// centre and 20 % on the cost for a 60° cap of a 50 mm sphere with 1 mm noise): its cost is
+/// within 0.1 % of the geometric minimum, and its centre within the minimum's reported
+/// standard error, on caps from 30° to the whole sphere, near and far from the origin.
+#[test]
+fn the_sphere_closed_form_starts_next_to_the_geometric_minimum() {
+    let lm = LevenbergMarquardt::default();
+    for (cap, offset) in [
+        (30.0, 0.0),
+        (60.0, 0.0),
+        (60.0, 1e3),
+        (120.0, 0.0),
+        (360.0, 0.0),
+    ] {
+        for seed in 0..10 {
+            let s = synth::sphere(seed, Spec::new(2000).with_cap_deg(cap));
+            let moved: Vec<[f64; 3]> = s
+                .data
+                .points()
+                .iter()
+                .map(|p| [p[0] + offset, p[1] - offset, p[2] + offset])
+                .collect();
+            let data = Sphere::new(moved).unwrap();
+            let start = data.closed_form().unwrap();
+            let fit = data.fit(&lm, None).unwrap();
+            let report = &fit.solution.report;
+            let excess = report.initial_cost / report.final_cost - 1.0;
+            let se = fit.solution.covariance.unwrap().std_errors();
+            let off = start.center - fit.estimate.center;
+            let what = format!("cap {cap}°, offset {offset} m, seed {seed}");
+            assert!(
+                excess < 1e-3,
+                "{what}: start cost {excess:.2e} above the minimum"
+            );
+            for k in 0..3 {
+                assert!(
+                    off[k].abs() < se[k],
+                    "{what}: centre {k} off by {} (σ {})",
+                    off[k],
+                    se[k]
+                );
+            }
+            assert!(
+                (start.radius - fit.estimate.radius).abs() < se[3],
+                "{what}: radius"
+            );
+        }
+    }
+}
+
 /// 30 poses tilted up to 30°, 1 mm tip noise, 100 seeds: every coordinate of h_p and arm_p
 /// within its reported 3σ in at least 99 seeds, the RMS of error / σ within 20 % of 1.
 #[test]

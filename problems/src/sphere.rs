@@ -8,7 +8,10 @@
 //!   `k = r² − ‖c‖²`, linear in `(c, k)`; least squares over the rows (one pass, the points
 //!   taken relative to the first so that a sphere far from the origin keeps its digits), then
 //!   `r = √(k + ‖c‖²)`. It weights the points unevenly (by about `2r`) and is biased on a small
-//!   cap, hence the refinement.
+//!   cap (a 60° cap of a 50 mm sphere with 1 mm noise: the centre about 10 mm off), so the
+//!   closed form corrects it from the same sums plus `Σ‖q‖⁴`: the hyper-accurate algebraic fit
+//!   (Al-Sharadqah and Chernov), a 5 × 5 generalized eigenproblem without that bias, which
+//!   starts the refinement within a standard error of the geometric minimum.
 //! - **Refinement**: Newton on the geometric residual over `(c, r)`, Euclidean, with the
 //!   analytic Jacobian `[−uᵀ, −1]`, `u = (p − c)/‖p − c‖` the outward unit normal.
 //! - **Degenerate data, named**: fewer than 4 points, points on one line, and points in one
@@ -37,7 +40,7 @@ use crate::io::{DataError, check_points, open, read_points};
 use crate::observability::{SPHERE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{inverse_sigmas, scale, weight};
 use crate::{Fit, FitError};
-use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+use nalgebra::{Matrix3, Matrix4, Matrix5, Vector3, Vector4};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
@@ -126,7 +129,7 @@ impl Sphere {
         // Relative to the first point, q = p − p0, so that a sphere far from the origin keeps
         // its digits: Σq, Σqqᵀ (upper triangle), Σ‖q‖²q and Σ‖q‖².
         let p0 = self.points[0];
-        let (mut s1, mut s2, mut s3, mut s4) = ([0.0; 3], [0.0; 6], [0.0; 3], 0.0);
+        let (mut s1, mut s2, mut s3, mut s4, mut s5) = ([0.0; 3], [0.0; 6], [0.0; 3], 0.0, 0.0);
         for p in &self.points {
             let q = [p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]];
             let qq = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
@@ -141,6 +144,7 @@ impl Sphere {
             s2[4] += q[1] * q[2];
             s2[5] += q[2] * q[2];
             s4 += qq;
+            s5 += qq * qq;
         }
         // The scale for "zero spread": the points' distance from the origin plus their RMS
         // spread (Σ‖q‖² bounds the spread about the centroid).
@@ -156,44 +160,19 @@ impl Sphere {
             ),
             s3: Vector3::from(s3),
             s4,
+            s5,
             size,
         }
     }
 
-    /// The algebraic fit: `‖p‖² = 2 c · p + k` by least squares, `r = √(k + ‖c‖²)`.
+    /// The algebraic fit: `‖p‖² = 2 c · p + k` by least squares (the linear start), then
+    /// corrected for the bias it has on a cap by the hyper-accurate fit of the same sums
+    /// (see [`Sphere`]'s module docs); the linear start where that correction is undefined.
     pub fn closed_form(&self) -> Result<SphereEstimate, FitError> {
         let m = self.moments();
         m.check()?;
-        // Rows a = [2q, 1], right-hand side ‖q‖²: N = Σ aaᵀ, b = Σ a‖q‖².
-        let mut n = Matrix4::<f64>::zeros();
-        n.fixed_view_mut::<3, 3>(0, 0).copy_from(&(m.s2 * 4.0));
-        n.fixed_view_mut::<3, 1>(0, 3).copy_from(&(m.s1 * 2.0));
-        n.fixed_view_mut::<1, 3>(3, 0)
-            .copy_from(&(m.s1 * 2.0).transpose());
-        n[(3, 3)] = m.n as f64;
-        let b = Vector4::new(2.0 * m.s3.x, 2.0 * m.s3.y, 2.0 * m.s3.z, m.s4);
-        // Jacobi scaling, so that the tolerance of the factorization is relative.
-        let d = Vector4::from_fn(|i, _| 1.0 / n[(i, i)].sqrt().max(f64::MIN_POSITIVE));
-        let scaled = Matrix4::from_fn(|i, j| n[(i, j)] * d[i] * d[j]);
-        let degenerate = || {
-            FitError::Degenerate(
-                "the points do not determine a sphere (nearly in one plane or on one line)".into(),
-            )
-        };
-        let z = scaled
-            .cholesky()
-            .ok_or_else(degenerate)?
-            .solve(&b.component_mul(&d))
-            .component_mul(&d);
-        let c = Vector3::new(z[0], z[1], z[2]);
-        let r2 = z[3] + c.norm_squared();
-        if !(r2 > 0.0 && r2.is_finite()) {
-            return Err(degenerate());
-        }
-        Ok(SphereEstimate {
-            center: m.p0 + c,
-            radius: r2.sqrt(),
-        })
+        let linear = m.linear_fit()?;
+        Ok(m.hyper_fit().unwrap_or(linear))
     }
 
     /// The NLLS problem over `(c, r)`.
@@ -253,10 +232,121 @@ struct Moments {
     s2: Matrix3<f64>,
     s3: Vector3<f64>,
     s4: f64,
+    /// Σ‖q‖⁴, for the hyper-accurate fit's moment matrix.
+    s5: f64,
     size: f64,
 }
 
 impl Moments {
+    /// The linear start: rows a = [2q, 1], right-hand side ‖q‖², `N z = b` with
+    /// `N = Σ aaᵀ`, `b = Σ a‖q‖²`, `z = (c − p0, k)`, then `r = √(k + ‖c − p0‖²)`.
+    fn linear_fit(&self) -> Result<SphereEstimate, FitError> {
+        let mut n = Matrix4::<f64>::zeros();
+        n.fixed_view_mut::<3, 3>(0, 0).copy_from(&(self.s2 * 4.0));
+        n.fixed_view_mut::<3, 1>(0, 3).copy_from(&(self.s1 * 2.0));
+        n.fixed_view_mut::<1, 3>(3, 0)
+            .copy_from(&(self.s1 * 2.0).transpose());
+        n[(3, 3)] = self.n as f64;
+        let b = Vector4::new(2.0 * self.s3.x, 2.0 * self.s3.y, 2.0 * self.s3.z, self.s4);
+        // Jacobi scaling, so that the tolerance of the factorization is relative.
+        let d = Vector4::from_fn(|i, _| 1.0 / n[(i, i)].sqrt().max(f64::MIN_POSITIVE));
+        let scaled = Matrix4::from_fn(|i, j| n[(i, j)] * d[i] * d[j]);
+        let degenerate = || {
+            FitError::Degenerate(
+                "the points do not determine a sphere (nearly in one plane or on one line)".into(),
+            )
+        };
+        let z = scaled
+            .cholesky()
+            .ok_or_else(degenerate)?
+            .solve(&b.component_mul(&d))
+            .component_mul(&d);
+        let c = Vector3::new(z[0], z[1], z[2]);
+        let r2 = z[3] + c.norm_squared();
+        if !(r2 > 0.0 && r2.is_finite()) {
+            return Err(degenerate());
+        }
+        Ok(SphereEstimate {
+            center: self.p0 + c,
+            radius: r2.sqrt(),
+        })
+    }
+
+    /// The hyper-accurate algebraic fit (Al-Sharadqah and Chernov, "Error analysis for circle
+    /// fitting algorithms", 2009, in three dimensions): the sphere `A‖q‖² + b·q + d = 0`
+    /// minimizing `AᵀMA` (`M` the mean of `zzᵀ`, `z = [‖q‖², q, 1]`) subject to `AᵀHA = 1`,
+    /// `H = 2T − P` (Taubin's and Pratt's constraints), which cancels the linear fit's
+    /// second-order bias, so that the geometric refinement starts next to its minimum.
+    /// `None` when the generalized eigenproblem has no usable solution.
+    fn hyper_fit(&self) -> Option<SphereEstimate> {
+        let n = self.n as f64;
+        // Coordinates scaled by their RMS distance from p0, so that M's entries are O(1).
+        let s = (self.s4 / n).sqrt();
+        if !(s > 0.0 && s.is_finite()) {
+            return None;
+        }
+        let (z, q) = (self.s4 / (n * s * s), self.s1 / (n * s));
+        let (zq, qq, zz) = (
+            self.s3 / (n * s * s * s),
+            self.s2 / (n * s * s),
+            self.s5 / (n * s * s * s * s),
+        );
+        let mut mm = Matrix5::<f64>::zeros();
+        let mut hh = Matrix5::<f64>::zeros();
+        mm[(0, 0)] = zz;
+        mm[(0, 4)] = z;
+        mm[(4, 4)] = 1.0;
+        hh[(0, 0)] = 8.0 * z;
+        hh[(0, 4)] = 2.0;
+        for k in 0..3 {
+            mm[(0, 1 + k)] = zq[k];
+            mm[(1 + k, 4)] = q[k];
+            for l in 0..3 {
+                mm[(1 + k, 1 + l)] = qq[(k, l)];
+            }
+            hh[(0, 1 + k)] = 4.0 * q[k];
+            hh[(1 + k, 1 + k)] = 1.0;
+        }
+        let mm = Matrix5::from_fn(|i, j| if i <= j { mm[(i, j)] } else { mm[(j, i)] });
+        let hh = Matrix5::from_fn(|i, j| if i <= j { hh[(i, j)] } else { hh[(j, i)] });
+        // M A = η H A for the smallest positive η: with M = Y², w = Y A, the largest
+        // eigenvalue 1/η of Y⁻¹ H Y⁻¹. Points exactly on a sphere make M singular, its null
+        // vector the answer.
+        let eigen = mm.symmetric_eigen();
+        let (lo, hi) = (eigen.eigenvalues.min(), eigen.eigenvalues.max());
+        let a = if lo <= 1e-13 * hi {
+            eigen
+                .eigenvectors
+                .column(eigen.eigenvalues.imin())
+                .into_owned()
+        } else if lo > 0.0 {
+            let v = &eigen.eigenvectors;
+            let y_inv = v
+                * Matrix5::from_diagonal(&eigen.eigenvalues.map(|l| 1.0 / l.sqrt()))
+                * v.transpose();
+            let c = y_inv * hh * y_inv;
+            let c = (c + c.transpose()) * 0.5;
+            let ce = c.symmetric_eigen();
+            let k = ce.eigenvalues.imax();
+            if !(ce.eigenvalues[k] > 0.0) {
+                return None;
+            }
+            y_inv * ce.eigenvectors.column(k)
+        } else {
+            return None;
+        };
+        // A‖q̃‖² + b·q̃ + d = 0: centre −b/(2A), radius² ‖b‖²/(4A²) − d/A (scaled units).
+        let (big_a, b, d) = (a[0], Vector3::new(a[1], a[2], a[3]), a[4]);
+        let c = -b / (2.0 * big_a);
+        let r2 = c.norm_squared() - d / big_a;
+        let estimate = SphereEstimate {
+            center: self.p0 + c * s,
+            radius: r2.sqrt() * s,
+        };
+        let finite = estimate.center.iter().all(|v| v.is_finite()) && estimate.radius.is_finite();
+        (r2 > 0.0 && finite).then_some(estimate)
+    }
+
     /// Fewer than 4 points, or points that coincide, lie on one line or in one plane, are
     /// refused by name.
     fn check(&self) -> Result<(), FitError> {
