@@ -8,8 +8,7 @@
 //!   `k = r² − ‖c‖²`, linear in `(c, k)`; least squares over the rows (one pass, the points
 //!   taken relative to the first so that a sphere far from the origin keeps its digits), then
 //!   `r = √(k + ‖c‖²)`. It weights the points unevenly (by about `2r`) and is biased on a small
-//!   cap (a 60° cap of a 50 mm sphere with 1 mm noise: the centre about 10 mm off), so the
-//!   closed form corrects it from the same sums plus `Σ‖q‖⁴`: the hyper-accurate algebraic fit
+//!   cap, far beyond its standard errors on many rows, so the closed form corrects it from the same sums plus `Σ‖q‖⁴`: the hyper-accurate algebraic fit
 //!   (Al-Sharadqah and Chernov), a 5 × 5 generalized eigenproblem without that bias, which
 //!   starts the refinement within a standard error of the geometric minimum.
 //! - **Refinement**: Newton on the geometric residual over `(c, r)`, Euclidean, with the
@@ -171,6 +170,7 @@ impl Sphere {
     pub fn closed_form(&self) -> Result<SphereEstimate, FitError> {
         let m = self.moments();
         m.check()?;
+        // The linear fit's factorization is also the refusal of a near-plane set.
         let linear = m.linear_fit()?;
         Ok(m.hyper_fit().unwrap_or(linear))
     }
@@ -293,22 +293,19 @@ impl Moments {
         );
         let mut mm = Matrix5::<f64>::zeros();
         let mut hh = Matrix5::<f64>::zeros();
-        mm[(0, 0)] = zz;
-        mm[(0, 4)] = z;
-        mm[(4, 4)] = 1.0;
+        (mm[(0, 0)], mm[(4, 4)]) = (zz, 1.0);
+        (mm[(0, 4)], mm[(4, 0)]) = (z, z);
         hh[(0, 0)] = 8.0 * z;
-        hh[(0, 4)] = 2.0;
+        (hh[(0, 4)], hh[(4, 0)]) = (2.0, 2.0);
         for k in 0..3 {
-            mm[(0, 1 + k)] = zq[k];
-            mm[(1 + k, 4)] = q[k];
+            (mm[(0, 1 + k)], mm[(1 + k, 0)]) = (zq[k], zq[k]);
+            (mm[(1 + k, 4)], mm[(4, 1 + k)]) = (q[k], q[k]);
             for l in 0..3 {
                 mm[(1 + k, 1 + l)] = qq[(k, l)];
             }
-            hh[(0, 1 + k)] = 4.0 * q[k];
+            (hh[(0, 1 + k)], hh[(1 + k, 0)]) = (4.0 * q[k], 4.0 * q[k]);
             hh[(1 + k, 1 + k)] = 1.0;
         }
-        let mm = Matrix5::from_fn(|i, j| if i <= j { mm[(i, j)] } else { mm[(j, i)] });
-        let hh = Matrix5::from_fn(|i, j| if i <= j { hh[(i, j)] } else { hh[(j, i)] });
         // M A = η H A for the smallest positive η: with M = Y², w = Y A, the largest
         // eigenvalue 1/η of Y⁻¹ H Y⁻¹. Points exactly on a sphere make M singular, its null
         // vector the answer.
