@@ -1085,3 +1085,132 @@ fn the_trust_region_solver_refuses_a_block_problem() {
     assert!(matches!(r, Err(nlls::Error::InvalidOptions(_))), "{r:?}");
     assert_eq!(problem.values(k).unwrap(), &before[..]);
 }
+
+/// `r = Σ_k c_k x_k − y` over the blocks it is given (one coordinate each).
+struct LinearSum {
+    coefficients: Vec<f64>,
+    y: f64,
+}
+
+impl Residual for LinearSum {
+    fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let mut sum = D::from_f64(-self.y).unwrap();
+        for (x, &c) in b.iter().zip(&self.coefficients) {
+            sum += x[0] * D::from_f64(c).unwrap();
+        }
+        r[0] = sum;
+        Ok(())
+    }
+}
+
+#[test]
+fn a_schur_solve_with_every_free_block_eliminated_is_the_block_diagonal_solve() {
+    // Independent blocks (a mean each) leave no reduced system: the Schur solvers must solve
+    // them block by block, not fail on an empty S, and agree with dense QR.
+    let build = || {
+        let mut p = BlockProblem::new();
+        let blocks: Vec<_> = (0..3)
+            .map(|k| {
+                p.add_parameter_block(&[k as f64], Euclidean::new(1))
+                    .unwrap()
+            })
+            .collect();
+        for (k, &b) in blocks.iter().enumerate() {
+            for i in 0..4 {
+                let y = 10.0 * k as f64 + [0.1, -0.2, 0.3, 0.05][i];
+                let cost = AutoDiff::<_, 1, 1>::new(LinearSum {
+                    coefficients: vec![1.0],
+                    y,
+                });
+                p.add_residual_block(cost, &[b]).unwrap();
+            }
+        }
+        (p, blocks)
+    };
+    let (mut reference, reference_blocks) = build();
+    let qr = LevenbergMarquardt::new(with(LinearSolver::DenseQr))
+        .solve_blocks(&mut reference)
+        .unwrap();
+    for solver in [LinearSolver::DenseSchur, LinearSolver::SparseSchur] {
+        for group in [false, true] {
+            for gn in [false, true] {
+                let (mut p, blocks) = build();
+                if group {
+                    p.set_elimination_group(Some(&blocks)).unwrap();
+                }
+                let s = if gn {
+                    GaussNewton::new(with(solver)).solve_blocks(&mut p)
+                } else {
+                    LevenbergMarquardt::new(with(solver)).solve_blocks(&mut p)
+                }
+                .unwrap();
+                assert_eq!(s.report.linear_solver, solver.name());
+                for (k, &b) in blocks.iter().enumerate() {
+                    let mean = 10.0 * k as f64 + 0.0625;
+                    assert!((p.values(b).unwrap()[0] - mean).abs() < 1e-12);
+                }
+                assert!((s.report.final_cost - qr.report.final_cost).abs() < 1e-12);
+                let (a, b) = (
+                    p.covariance(&[blocks[1]]).unwrap(),
+                    reference.covariance(&[reference_blocks[1]]).unwrap(),
+                );
+                assert!((a.get(0, 0) - b.get(0, 0)).abs() < 1e-12 * b.get(0, 0));
+            }
+        }
+    }
+}
+
+#[test]
+fn a_direction_the_schur_complement_cancels_is_refused_by_gauss_newton_as_by_the_others() {
+    // Eliminated a_k and kept b_k enter only as a_k + c b_k, and the b_k are chained by
+    // b_k − b_{k+1}: one gauge direction (a_k − c t, b_k + t) that S = H_ff − W A⁻¹ Wᵀ cancels
+    // to rounding level (a tiny positive pivot) rather than to an exact zero. Every linear
+    // solver must name it, on one pair and on a chain of 40 (a sparse S).
+    let build = |n: usize, c: f64| {
+        let mut p = BlockProblem::new();
+        let a: Vec<_> = (0..n)
+            .map(|_| p.add_parameter_block(&[1.0], Euclidean::new(1)).unwrap())
+            .collect();
+        let b: Vec<_> = (0..n)
+            .map(|_| p.add_parameter_block(&[1.0], Euclidean::new(1)).unwrap())
+            .collect();
+        for k in 0..n {
+            for i in 0..5 {
+                let cost = AutoDiff::<_, 1, 2>::new(LinearSum {
+                    coefficients: vec![1.0, c],
+                    y: 3.0 + 0.01 * (k + i) as f64,
+                });
+                p.add_residual_block(cost, &[a[k], b[k]]).unwrap();
+            }
+            if k + 1 < n {
+                let cost = AutoDiff::<_, 1, 2>::new(LinearSum {
+                    coefficients: vec![1.0, -1.0],
+                    y: 0.1 * (k as f64).sin(),
+                });
+                p.add_residual_block(cost, &[b[k], b[k + 1]]).unwrap();
+            }
+        }
+        p.set_elimination_group(Some(&a)).unwrap();
+        (p, b)
+    };
+    for (n, c) in [(1, 1.0), (40, 0.7), (40, 1.3)] {
+        for solver in SOLVERS {
+            let (mut p, b) = build(n, c);
+            let gn = GaussNewton::new(with(solver)).solve_blocks(&mut p).unwrap();
+            assert_eq!(
+                gn.report.termination,
+                Termination::RankDeficient,
+                "{n} pairs, c = {c}, {solver:?}"
+            );
+            let (mut p, _) = build(n, c);
+            let lm = LevenbergMarquardt::new(with(solver))
+                .solve_blocks(&mut p)
+                .unwrap();
+            assert!(lm.report.is_usable(), "{n} pairs, c = {c}, {solver:?}");
+            assert!(
+                p.covariance(&[b[0]]).is_err(),
+                "{n} pairs, c = {c}, {solver:?}"
+            );
+        }
+    }
+}

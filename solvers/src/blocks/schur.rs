@@ -159,6 +159,11 @@ pub(crate) struct SchurModel {
     solved_step: Vec<f64>,
     solved_damping: Option<f64>,
     rhs: Vec<f64>,
+    /// Of an undamped elimination (μ = 0), the diagonal of `H_ff` before the elimination
+    /// subtracts from it: a pivot of `S` at rounding level of it means `S` cancelled to a
+    /// singular matrix. Empty after a damped one, whose `S` is positive definite by its
+    /// damping.
+    reduced_scale: Vec<f64>,
     reduced: Reduced,
 }
 
@@ -449,6 +454,7 @@ impl SchurModel {
             f_terms,
             e_pairs,
             rhs: vec![0.0; nf],
+            reduced_scale: Vec::new(),
             solved_step: Vec::new(),
             solved_damping: None,
             reduced,
@@ -692,7 +698,21 @@ impl SchurModel {
                 }
             }
         };
-        let partial_rhs = if s_len + nf <= FEW_S_VALUES {
+        self.reduced_scale.clear();
+        if mu == 0.0 {
+            self.reduced_scale.resize(nf, 0.0);
+            for s in self.s_blocks.iter().filter(|s| s.row == s.col) {
+                let (o, tr) = (self.f_offset[s.row], f_tangent[s.row].len());
+                for k in 0..tr {
+                    self.reduced_scale[o + k] = h_values[s.values.start + k * tr + k];
+                }
+            }
+        }
+        let partial_rhs = if nf == 0 {
+            // Every free block is eliminated (independent blocks, no reduced system): the
+            // step is the block-diagonal one, δe = −A⁻¹ g_e.
+            Vec::new()
+        } else if s_len + nf <= FEW_S_VALUES {
             // Few S values (one block of shared intrinsics): fixed chunks of eliminated blocks,
             // each summing into its own copy of S and rhs, added in chunk order.
             let chunks = e_blocks.len().div_ceil(E_CHUNK);
@@ -858,9 +878,17 @@ impl SchurModel {
                     Default::default(),
                 )
                 .map_err(|_| Singular)?;
-                for (i, d) in diag.iter().enumerate() {
+                // Undamped, against the diagonal before the elimination: S's own diagonal
+                // cancels with S when the eliminated blocks take up a direction of the f
+                // blocks (a gauge freedom shared between them).
+                let scale = if self.reduced_scale.is_empty() {
+                    &diag
+                } else {
+                    &self.reduced_scale
+                };
+                for (i, d) in scale.iter().enumerate() {
                     let pivot = matrix[i * nf + i] * matrix[i * nf + i];
-                    if !(pivot > 16.0 * nf as f64 * f64::EPSILON * d) {
+                    if !(pivot > SINGULAR_PIVOT * nf as f64 * d) {
                         return Err(Singular);
                     }
                 }
@@ -882,7 +910,11 @@ impl SchurModel {
                         }
                     }
                 }
-                if !llt.factor(values) {
+                let undamped = !self.reduced_scale.is_empty();
+                if !llt.factor(values)
+                    || (undamped
+                        && !llt.pivots_exceed(&self.reduced_scale, SINGULAR_PIVOT * nf as f64))
+                {
                     return Err(Singular);
                 }
             }
@@ -947,8 +979,13 @@ impl SchurModel {
 /// chunks of eliminated blocks with a copy of `S` each (so that one shared block still
 /// spreads over threads); above, each thread owns S blocks.
 const FEW_S_VALUES: usize = 4096;
+
 /// Eliminated blocks per chunk on that path.
 const E_CHUNK: usize = 64;
+
+/// A pivot `L_ii²` of the reduced system at most this × its size × its reference diagonal is
+/// singular to working precision.
+const SINGULAR_PIVOT: f64 = 16.0 * f64::EPSILON;
 
 /// What eliminating one block needs to read.
 struct EliminationParts<'a> {

@@ -5,7 +5,7 @@
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
@@ -61,6 +61,39 @@ impl SparseLlt {
             )
             .is_ok();
         self.factored
+    }
+
+    /// Whether every pivot `L_ii²` of the last factorization exceeds `tol · scale_i`, `scale`
+    /// in the matrix's own (unpermuted) order. The factorization succeeds on any positive
+    /// pivot; a pivot at rounding level of the values the matrix was formed from (a Schur
+    /// complement `H − WᵀA⁻¹W` that cancels) means it is singular to working precision.
+    pub(crate) fn pivots_exceed(&self, scale: &[f64], tol: f64) -> bool {
+        debug_assert!(self.factored);
+        let old = |i: usize| match self.symbolic.perm() {
+            Some(p) => p.arrays().0[i],
+            None => i,
+        };
+        let above = |i: usize, l: f64| l * l > tol * scale[old(i)];
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => {
+                let (col_ptr, row_idx) = (s.col_ptr(), s.row_idx());
+                (0..scale.len()).all(|j| {
+                    let column = col_ptr[j]..col_ptr[j + 1];
+                    row_idx[column.clone()]
+                        .iter()
+                        .position(|&r| r == j)
+                        .is_some_and(|k| above(j, self.l_values[column.start + k]))
+                })
+            }
+            SymbolicCholeskyRaw::Supernodal(s) => (0..s.n_supernodes()).all(|k| {
+                let (begin, end) = (s.supernode_begin()[k], s.supernode_end()[k]);
+                let ncols = end - begin;
+                let below = s.col_ptr_for_row_idx()[k + 1] - s.col_ptr_for_row_idx()[k];
+                let nrows = ncols + below;
+                let values = &self.l_values[s.col_ptr_for_val()[k]..s.col_ptr_for_val()[k + 1]];
+                (0..ncols).all(|j| above(begin + j, values[j * nrows + j]))
+            }),
+        }
     }
 
     /// Solves `A x = b` in place with the last factorization.
