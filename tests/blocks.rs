@@ -55,7 +55,7 @@ fn relative_gap(a: &[f64], b: &[f64]) -> f64 {
 fn multi_view_truth_is_recovered_by_every_linear_solver() {
     let views = Views::synthetic(12, 100, 0.2, 7);
     let start = views.perturbed_start(8);
-    let mut answers = Vec::new();
+    let (mut answers, mut gn_answers) = (Vec::new(), Vec::new());
     for solver in SOLVERS.into_iter().chain([LinearSolver::Auto]) {
         let (mut problem, k, poses) = views.block_problem(&start, true).unwrap();
         let s = LevenbergMarquardt::new(with(solver))
@@ -93,9 +93,21 @@ fn multi_view_truth_is_recovered_by_every_linear_solver() {
             );
         }
         answers.push(s.params);
+        // Gauss-Newton reaches the same minimum: no linear solver takes this well-posed
+        // system for a singular one.
+        let (mut problem, _, _) = views.block_problem(&start, true).unwrap();
+        let gn = GaussNewton::new(with(solver))
+            .solve_blocks(&mut problem)
+            .unwrap();
+        assert!(gn.report.is_usable(), "{solver:?} GN: {}", gn.report);
+        gn_answers.push(gn.params);
     }
     for a in &answers[1..] {
         assert!(relative_gap(a, &answers[0]) < 1e-9);
+    }
+    // Gauss-Newton stops at its own tolerances, a few parts in 10⁹ away.
+    for a in &gn_answers {
+        assert!(relative_gap(a, &answers[0]) < 1e-7);
     }
 }
 
@@ -1166,7 +1178,7 @@ fn a_direction_the_schur_complement_cancels_is_refused_by_gauss_newton_as_by_the
     // b_k − b_{k+1}: one gauge direction (a_k − c t, b_k + t) that S = H_ff − W A⁻¹ Wᵀ cancels
     // to rounding level (a tiny positive pivot) rather than to an exact zero. Every linear
     // solver must name it, on one pair and on a chain of 40 (a sparse S).
-    let build = |n: usize, c: f64| {
+    let build = |n: usize, c: f64, anchored: bool| {
         let mut p = BlockProblem::new();
         let a: Vec<_> = (0..n)
             .map(|_| p.add_parameter_block(&[1.0], Euclidean::new(1)).unwrap())
@@ -1190,19 +1202,28 @@ fn a_direction_the_schur_complement_cancels_is_refused_by_gauss_newton_as_by_the
                 p.add_residual_block(cost, &[b[k], b[k + 1]]).unwrap();
             }
         }
+        if anchored {
+            // a_0 = 0 fixes the gauge.
+            let cost = AutoDiff::<_, 1, 1>::new(LinearSum {
+                coefficients: vec![1.0],
+                y: 0.0,
+            });
+            p.add_residual_block(cost, &[a[0]]).unwrap();
+        }
         p.set_elimination_group(Some(&a)).unwrap();
         (p, b)
     };
     for (n, c) in [(1, 1.0), (40, 0.7), (40, 1.3)] {
+        let mut anchored = Vec::new();
         for solver in SOLVERS {
-            let (mut p, b) = build(n, c);
+            let (mut p, b) = build(n, c, false);
             let gn = GaussNewton::new(with(solver)).solve_blocks(&mut p).unwrap();
             assert_eq!(
                 gn.report.termination,
                 Termination::RankDeficient,
                 "{n} pairs, c = {c}, {solver:?}"
             );
-            let (mut p, _) = build(n, c);
+            let (mut p, _) = build(n, c, false);
             let lm = LevenbergMarquardt::new(with(solver))
                 .solve_blocks(&mut p)
                 .unwrap();
@@ -1211,6 +1232,15 @@ fn a_direction_the_schur_complement_cancels_is_refused_by_gauss_newton_as_by_the
                 p.covariance(&[b[0]]).is_err(),
                 "{n} pairs, c = {c}, {solver:?}"
             );
+            // With the gauge fixed, Gauss-Newton solves it, to the same point whatever the
+            // linear solver.
+            let (mut p, _) = build(n, c, true);
+            let gn = GaussNewton::new(with(solver)).solve_blocks(&mut p).unwrap();
+            assert!(gn.report.is_usable(), "{n} pairs, c = {c}, {solver:?}");
+            anchored.push(gn.params);
+        }
+        for x in &anchored[1..] {
+            assert!(relative_gap(x, &anchored[0]) < 1e-9, "{n} pairs, c = {c}");
         }
     }
 }
