@@ -1106,11 +1106,10 @@ struct LinearSum {
 
 impl Residual for LinearSum {
     fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
-        let mut sum = D::from_f64(-self.y).unwrap();
-        for (x, &c) in b.iter().zip(&self.coefficients) {
-            sum += x[0] * D::from_f64(c).unwrap();
-        }
-        r[0] = sum;
+        r[0] = b
+            .iter()
+            .zip(&self.coefficients)
+            .fold(D::from(-self.y), |sum, (x, &c)| sum + x[0] * c);
         Ok(())
     }
 }

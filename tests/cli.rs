@@ -1027,7 +1027,7 @@ fn sphere_and_pivot_json_has_the_truth_keys_and_feeds_back_as_init() {
         init.to_str().unwrap(),
     ]));
     // Started at its own answer, the fit stays there: within 1 % of the radius' standard
-    // error (the solve stops at the function tolerance, a few nanometres from the minimum).
+    // error (the solve stops at the function tolerance, just short of the minimum).
     let se_r = v["std_errors"]["radius"].as_f64().unwrap();
     assert!((again["estimate"]["radius"].as_f64().unwrap() - r).abs() < 0.01 * se_r);
 

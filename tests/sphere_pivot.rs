@@ -162,8 +162,9 @@ fn sphere_centre_is_within_its_reported_errors() {
 }
 
 /// The sphere's closed form corrects the linear fit's bias on a cap (the linear fit alone
-/// fails this test): its cost is within 0.1 % of the geometric minimum, and its centre within the minimum's reported
-/// standard error, on caps from 30° to the whole sphere, near and far from the origin.
+/// fails this test): its cost is within 0.1 % of the geometric minimum, and its centre within
+/// the minimum's reported standard error, on caps from 30° to the whole sphere, near and far
+/// from the origin.
 #[test]
 fn the_sphere_closed_form_starts_next_to_the_geometric_minimum() {
     let lm = LevenbergMarquardt::default();

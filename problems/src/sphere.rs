@@ -8,7 +8,8 @@
 //!   `k = r² − ‖c‖²`, linear in `(c, k)`; least squares over the rows (one pass, the points
 //!   taken relative to the first so that a sphere far from the origin keeps its digits), then
 //!   `r = √(k + ‖c‖²)`. It weights the points unevenly (by about `2r`) and is biased on a small
-//!   cap, far beyond its standard errors on many rows, so the closed form corrects it from the same sums plus `Σ‖q‖⁴`: the hyper-accurate algebraic fit
+//!   cap, far beyond its standard errors on many rows, so the closed form corrects it from the
+//!   same sums plus `Σ‖q‖⁴`: the hyper-accurate algebraic fit
 //!   (Al-Sharadqah and Chernov), a 5 × 5 generalized eigenproblem without that bias, which
 //!   starts the refinement within a standard error of the geometric minimum.
 //! - **Refinement**: Newton on the geometric residual over `(c, r)`, Euclidean, with the

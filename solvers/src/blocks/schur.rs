@@ -159,11 +159,8 @@ pub(crate) struct SchurModel {
     solved_step: Vec<f64>,
     solved_damping: Option<f64>,
     rhs: Vec<f64>,
-    /// Of an undamped elimination (μ = 0), the diagonal of `H_ff` before the elimination
-    /// subtracts from it: a pivot of `S` at rounding level of it means `S` cancelled to a
-    /// singular matrix. Empty after a damped one, whose `S` is positive definite by its
-    /// damping.
-    reduced_scale: Vec<f64>,
+    /// What each pivot of `S` is tested against (`factor_reduced`), one value per coordinate.
+    pivot_reference: Vec<f64>,
     reduced: Reduced,
 }
 
@@ -454,7 +451,7 @@ impl SchurModel {
             f_terms,
             e_pairs,
             rhs: vec![0.0; nf],
-            reduced_scale: Vec::new(),
+            pivot_reference: vec![0.0; nf],
             solved_step: Vec::new(),
             solved_damping: None,
             reduced,
@@ -698,16 +695,6 @@ impl SchurModel {
                 }
             }
         };
-        self.reduced_scale.clear();
-        if mu == 0.0 {
-            self.reduced_scale.resize(nf, 0.0);
-            for s in self.s_blocks.iter().filter(|s| s.row == s.col) {
-                let (o, tr) = (self.f_offset[s.row], f_tangent[s.row].len());
-                for k in 0..tr {
-                    self.reduced_scale[o + k] = h_values[s.values.start + k * tr + k];
-                }
-            }
-        }
         let partial_rhs = if nf == 0 {
             // Every free block is eliminated (independent blocks, no reduced system): the
             // step is the block-diagonal one, δe = −A⁻¹ g_e.
@@ -792,7 +779,7 @@ impl SchurModel {
         for v in &mut self.rhs {
             *v = -*v;
         }
-        self.factor_reduced()
+        self.factor_reduced(mu == 0.0)
     }
 
     /// `δe = −A⁻¹ (g_e + W δf)`, block by block, from `δf` in `rhs` into `step`.
@@ -847,11 +834,27 @@ impl SchurModel {
     }
 
     /// Factors `S` (for [`Self::solve_factored`]).
-    fn factor_reduced(&mut self) -> Result<(), Singular> {
+    fn factor_reduced(&mut self, undamped: bool) -> Result<(), Singular> {
         let nf = self.nf;
         if nf == 0 {
             return Ok(());
         }
+        // Undamped, each pivot is tested against the diagonal of H_ff before the elimination:
+        // S's own diagonal cancels with S when the eliminated blocks take up a direction of
+        // the f blocks (a gauge freedom shared between them). Damped, S is positive definite
+        // by its damping and the test is against its own diagonal.
+        let source = if undamped {
+            &self.h_values
+        } else {
+            &self.s_values
+        };
+        for s in self.s_blocks.iter().filter(|s| s.row == s.col) {
+            let (o, tr) = (self.f_offset[s.row], self.f_tangent[s.row].len());
+            for k in 0..tr {
+                self.pivot_reference[o + k] = source[s.values.start + k * tr + k];
+            }
+        }
+        let threshold = SINGULAR_PIVOT * nf as f64;
         match &mut self.reduced {
             Reduced::Dense { matrix, mem } => {
                 matrix.fill(0.0);
@@ -868,7 +871,6 @@ impl SchurModel {
                         }
                     }
                 }
-                let diag: Vec<f64> = (0..nf).map(|i| matrix[i * nf + i]).collect();
                 let a = MatMut::from_column_major_slice_mut(matrix, nf, nf);
                 llt::factor::cholesky_in_place(
                     a,
@@ -878,17 +880,9 @@ impl SchurModel {
                     Default::default(),
                 )
                 .map_err(|_| Singular)?;
-                // Undamped, against the diagonal before the elimination: S's own diagonal
-                // cancels with S when the eliminated blocks take up a direction of the f
-                // blocks (a gauge freedom shared between them).
-                let scale = if self.reduced_scale.is_empty() {
-                    &diag
-                } else {
-                    &self.reduced_scale
-                };
-                for (i, d) in scale.iter().enumerate() {
+                for (i, d) in self.pivot_reference.iter().enumerate() {
                     let pivot = matrix[i * nf + i] * matrix[i * nf + i];
-                    if !(pivot > SINGULAR_PIVOT * nf as f64 * d) {
+                    if !(pivot > threshold * d) {
                         return Err(Singular);
                     }
                 }
@@ -910,10 +904,8 @@ impl SchurModel {
                         }
                     }
                 }
-                let undamped = !self.reduced_scale.is_empty();
                 if !llt.factor(values)
-                    || (undamped
-                        && !llt.pivots_exceed(&self.reduced_scale, SINGULAR_PIVOT * nf as f64))
+                    || (undamped && !llt.pivots_exceed(&self.pivot_reference, threshold))
                 {
                     return Err(Singular);
                 }
@@ -1234,7 +1226,7 @@ impl SchurModel {
         debug_assert!(self.e_blocks.is_empty());
         self.s_values.copy_from_slice(&self.h_values);
         let n = self.nf;
-        self.factor_reduced().map_err(|_| ())?;
+        self.factor_reduced(true).map_err(|_| ())?;
         let mut out = Vec::with_capacity(cols.len());
         for &c in cols {
             self.rhs.fill(0.0);
