@@ -1,7 +1,9 @@
 //! Passes over the residual blocks: cost, normal equations, stacked Jacobian.
 //!
-//! The loop over blocks is monomorphized per problem and Jacobian source (the hot path); the
-//! solvers talk to it through the object-safe [`Pass`] trait, one virtual call per pass.
+//! The solvers talk to a pass through the object-safe [`Pass`] trait, one virtual call per
+//! pass; the pass evaluates the blocks through one virtual call per chunk of blocks, so that
+//! only the evaluation of a chunk is compiled per problem and Jacobian source (the loops that
+//! accumulate it are compiled once).
 
 use crate::jacobian::{BlockJacobian, WithBlockJacobian, with_block_jacobian};
 use crate::{EvalError, JacobianSource, Loss, Manifold, Problem};
@@ -77,21 +79,172 @@ pub(crate) trait Pass {
     }
 }
 
-pub(crate) struct BlockPass<'p, P, E> {
-    problem: &'p P,
-    loss: Loss,
-    /// One evaluator with its buffers per thread of a pass; the first is the calling thread's.
-    workers: Vec<Worker<E>>,
+/// What the passes ask of a problem beyond its Jacobian, one virtual call per range of
+/// blocks (every [`Problem`] has it).
+trait Blocks: Sync {
+    fn num_blocks(&self) -> usize;
+    fn block_size(&self) -> usize;
+    fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]);
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]);
+    /// The raw residuals of the blocks `range`, `block_size` each and in order, into `out`.
+    fn residuals(
+        &self,
+        x: &[f64],
+        range: std::ops::Range<usize>,
+        out: &mut [f64],
+    ) -> Result<(), EvalError>;
+    /// [`Problem::normal_equations`].
+    fn fused_normal_equations(
+        &self,
+        x: &[f64],
+        range: std::ops::Range<usize>,
+        h: &mut [f64],
+        g: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Option<Result<f64, EvalError>>;
 }
 
-/// A thread's evaluator, block buffers and partial sums of `JᵀJ` and `Jᵀr`, allocated once per
-/// solve.
-struct Worker<E> {
-    eval: E,
+impl<P: Problem> Blocks for P {
+    fn num_blocks(&self) -> usize {
+        Problem::num_blocks(self)
+    }
+    fn block_size(&self) -> usize {
+        Problem::block_size(self)
+    }
+    fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
+        self.manifold().retract(x, delta, out)
+    }
+    fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
+        self.manifold().tangent_scale(x, out)
+    }
+    fn residuals(
+        &self,
+        x: &[f64],
+        range: std::ops::Range<usize>,
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let b = Problem::block_size(self);
+        for (i, r) in range.zip(out.chunks_exact_mut(b.max(1))) {
+            self.residual(x, i, &mut r[..b])?;
+        }
+        Ok(())
+    }
+    fn fused_normal_equations(
+        &self,
+        x: &[f64],
+        range: std::ops::Range<usize>,
+        h: &mut [f64],
+        g: &mut [f64],
+        squared_norms: &mut [f64],
+    ) -> Option<Result<f64, EvalError>> {
+        self.normal_equations(x, range, h, g, squared_norms)
+    }
+}
+
+/// A [`BlockJacobian`] over a range of blocks, one virtual call per range.
+trait RangeJacobian: Send {
+    fn prepare(&mut self, x: &[f64]);
+    fn is_analytic(&self) -> bool;
+    /// Residuals (`b` each) and Jacobians (`b × n` row-major each) of the blocks `range`, in
+    /// order, into `r` and `j`.
+    fn linearize(
+        &mut self,
+        x: &[f64],
+        range: std::ops::Range<usize>,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError>;
+}
+
+impl<E: BlockJacobian + Send> RangeJacobian for E {
+    fn prepare(&mut self, x: &[f64]) {
+        BlockJacobian::prepare(self, x)
+    }
+    fn is_analytic(&self) -> bool {
+        BlockJacobian::is_analytic(self)
+    }
+    fn linearize(
+        &mut self,
+        x: &[f64],
+        range: std::ops::Range<usize>,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let count = range.len().max(1);
+        let (b, bn) = (r.len() / count, j.len() / count);
+        for (k, i) in range.enumerate() {
+            BlockJacobian::linearize(
+                self,
+                x,
+                i,
+                &mut r[k * b..(k + 1) * b],
+                &mut j[k * bn..(k + 1) * bn],
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// The passes over a [`Problem`]'s blocks. Only the evaluation of a range of blocks
+/// ([`Blocks`], [`RangeJacobian`]) is compiled per problem and Jacobian source; the loops
+/// below are compiled once, so a model costs one residual and its duals to build, not a copy
+/// of every pass per source.
+pub(crate) struct BlockPass<'p> {
+    problem: &'p dyn Blocks,
+    loss: Loss,
+    /// One evaluator with its buffers per thread of a pass; the first is the calling thread's.
+    workers: Vec<Worker<'p>>,
+}
+
+/// Entries of a worker's Jacobian buffer: a range of blocks is evaluated this many Jacobian
+/// entries at a time (at most [`MAX_CHUNK`] blocks), so that the buffer stays in L1.
+const CHUNK_ENTRIES: usize = 2048;
+/// The most blocks evaluated by one virtual call.
+const MAX_CHUNK: usize = 64;
+
+/// A thread's evaluator, its buffers for a chunk of blocks and partial sums of `JᵀJ` and
+/// `Jᵀr`, allocated once per solve.
+struct Worker<'p> {
+    eval: Box<dyn RangeJacobian + 'p>,
+    /// Blocks per chunk.
+    chunk: usize,
+    /// Residuals of a chunk, `b` per block.
     r: Vec<f64>,
+    /// Jacobians of a chunk, `b × n` per block.
     j: Vec<f64>,
     h: Vec<f64>,
     g: Vec<f64>,
+}
+
+impl Worker<'_> {
+    /// Linearizes `range` chunk by chunk, handing each chunk's first block, residuals and
+    /// Jacobians to `f`.
+    fn for_chunks(
+        &mut self,
+        x: &[f64],
+        range: std::ops::Range<usize>,
+        mut f: impl FnMut(usize, &mut [f64], &mut [f64], &mut [f64], &mut [f64]),
+    ) -> Result<(), EvalError> {
+        let Worker {
+            eval,
+            chunk,
+            r,
+            j,
+            h,
+            g,
+        } = self;
+        let (b, bn) = (r.len() / *chunk, j.len() / *chunk);
+        let mut first = range.start;
+        while first < range.end {
+            let end = (first + *chunk).min(range.end);
+            let count = end - first;
+            let (rc, jc) = (&mut r[..count * b], &mut j[..count * bn]);
+            eval.linearize(x, first..end, rc, jc)?;
+            f(first, rc, jc, h.as_mut_slice(), g.as_mut_slice());
+            first = end;
+        }
+        Ok(())
+    }
 }
 
 /// Builds the pass for `problem` with a resolved `source`.
@@ -103,55 +256,51 @@ pub(crate) fn make_pass<'p, P: Problem>(
 ) -> Box<dyn Pass + 'p> {
     struct Make<'p, P> {
         problem: &'p P,
-        loss: Loss,
         threads: usize,
     }
     impl<'p, P: Problem> WithBlockJacobian<'p> for Make<'p, P> {
-        type Output = Box<dyn Pass + 'p>;
+        type Output = Vec<Box<dyn RangeJacobian + 'p>>;
         fn call<E: BlockJacobian + Clone + Send + 'p>(self, eval: E) -> Self::Output {
-            let b = self.problem.block_size();
-            let n = self.problem.manifold().tangent_size();
             // Ranges of at least this many blocks: below it, spawning costs more than it saves.
             const MIN_BLOCKS_PER_THREAD: usize = 8192;
             let threads = self
                 .threads
-                .min(self.problem.num_blocks() / MIN_BLOCKS_PER_THREAD)
+                .min(Problem::num_blocks(self.problem) / MIN_BLOCKS_PER_THREAD)
                 .max(1);
-            let workers = (0..threads)
-                .map(|_| Worker {
-                    eval: eval.clone(),
-                    r: vec![0.0; b],
-                    j: vec![0.0; b * n],
-                    h: vec![0.0; n * n],
-                    g: vec![0.0; n],
-                })
-                .collect();
-            Box::new(BlockPass {
-                problem: self.problem,
-                loss: self.loss,
-                workers,
-            })
+            (0..threads)
+                .map(|_| Box::new(eval.clone()) as Box<dyn RangeJacobian + 'p>)
+                .collect()
         }
     }
-    with_block_jacobian(
+    let evaluators = with_block_jacobian(problem, source, Make { problem, threads });
+    let b = Problem::block_size(problem);
+    let n = problem.manifold().tangent_size();
+    let chunk = (CHUNK_ENTRIES / (b * n).max(1)).clamp(1, MAX_CHUNK);
+    Box::new(BlockPass {
         problem,
-        source,
-        Make {
-            problem,
-            loss,
-            threads,
-        },
-    )
+        loss,
+        workers: evaluators
+            .into_iter()
+            .map(|eval| Worker {
+                eval,
+                chunk,
+                r: vec![0.0; chunk * b],
+                j: vec![0.0; chunk * b * n],
+                h: vec![0.0; n * n],
+                g: vec![0.0; n],
+            })
+            .collect(),
+    })
 }
 
 /// Runs `work` on each worker's contiguous range of the `blocks` blocks, with that range's
 /// part of `squared_norms` (empty if `squared_norms` is), worker 0 on the calling thread and
 /// the others on scoped threads; hands the results to `combine` in range order.
-fn on_ranges<E: Send, T: Send>(
-    workers: &mut [Worker<E>],
+fn on_ranges<'p, T: Send>(
+    workers: &mut [Worker<'p>],
     blocks: usize,
     squared_norms: &mut [f64],
-    work: impl Fn(&mut Worker<E>, std::ops::Range<usize>, &mut [f64]) -> T + Sync,
+    work: impl Fn(&mut Worker<'p>, std::ops::Range<usize>, &mut [f64]) -> T + Sync,
     mut combine: impl FnMut(T),
 ) {
     let count = workers.len();
@@ -196,14 +345,16 @@ fn add_cost(total: &mut Result<f64, EvalError>, part: Result<f64, EvalError>) {
     }
 }
 
-impl<P: Problem, E: BlockJacobian> BlockPass<'_, P, E> {
+impl BlockPass<'_> {
     /// The first block whose residual, or else whose Jacobian, is not finite at `x` (for the
     /// error message).
     fn first_bad_block(&mut self, x: &[f64]) -> EvalError {
-        let Worker { eval, r, j, .. } = &mut self.workers[0];
         let blocks = self.problem.num_blocks();
+        let Worker { eval, r, j, g, .. } = &mut self.workers[0];
+        let b = self.problem.block_size();
+        let (r, j) = (&mut r[..b], &mut j[..b * g.len()]);
         for i in 0..blocks {
-            if let Err(e) = self.problem.residual(x, i, r) {
+            if let Err(e) = self.problem.residuals(x, i..i + 1, r) {
                 return e;
             }
             if r.iter().any(|v| !v.is_finite()) {
@@ -212,7 +363,7 @@ impl<P: Problem, E: BlockJacobian> BlockPass<'_, P, E> {
         }
         eval.prepare(x);
         for i in 0..blocks {
-            if let Err(e) = eval.linearize(x, i, r, j) {
+            if let Err(e) = eval.linearize(x, i..i + 1, r, j) {
                 return e;
             }
             if r.iter().chain(j.iter()).any(|v| !v.is_finite()) {
@@ -223,16 +374,17 @@ impl<P: Problem, E: BlockJacobian> BlockPass<'_, P, E> {
     }
 }
 
-impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
+impl Pass for BlockPass<'_> {
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
-        self.problem.manifold().retract(x, delta, out)
+        self.problem.retract(x, delta, out)
     }
     fn tangent_scale(&self, x: &[f64], out: &mut [f64]) {
-        self.problem.manifold().tangent_scale(x, out)
+        self.problem.tangent_scale(x, out)
     }
 
     fn cost(&mut self, x: &[f64]) -> Result<f64, EvalError> {
         let (problem, loss, blocks) = (self.problem, self.loss, self.problem.num_blocks());
+        let b = problem.block_size();
         let mut cost = Ok(0.0);
         on_ranges(
             &mut self.workers,
@@ -240,9 +392,15 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
             &mut [],
             |w, range, _| {
                 let mut c = 0.0;
-                for i in range {
-                    problem.residual(x, i, &mut w.r)?;
-                    c += loss.correct(&mut w.r, None, 0);
+                let mut first = range.start;
+                while first < range.end {
+                    let end = (first + w.chunk).min(range.end);
+                    let r = &mut w.r[..(end - first) * b];
+                    problem.residuals(x, first..end, r)?;
+                    for block in r.chunks_exact_mut(b.max(1)) {
+                        c += loss.correct(block, None, 0);
+                    }
+                    first = end;
                 }
                 Ok(c)
             },
@@ -276,7 +434,7 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
                 |w, range, norms| {
                     w.h.fill(0.0);
                     w.g.fill(0.0);
-                    problem.normal_equations(x, range, &mut w.h, &mut w.g, norms)
+                    problem.fused_normal_equations(x, range, &mut w.h, &mut w.g, norms)
                 },
                 |part| match part {
                     Some(c) => add_cost(&mut cost, c),
@@ -294,7 +452,7 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
                     w.h.fill(0.0);
                     w.g.fill(0.0);
                     w.eval.prepare(x);
-                    accumulate_blocks(problem, loss, x, w, range.start, norms)
+                    accumulate_blocks(loss, x, w, range, norms)
                 },
                 |part| add_cost(&mut cost, part),
             );
@@ -330,24 +488,31 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
         jr: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
-        let Worker { eval, r, j, .. } = &mut self.workers[0];
-        let b = r.len();
-        let n = j.len() / b.max(1);
-        let m = self.problem.num_blocks() * b;
-        eval.prepare(x);
+        let (loss, blocks) = (self.loss, self.problem.num_blocks());
+        let b = self.problem.block_size();
+        let w = &mut self.workers[0];
+        let n = w.g.len();
+        let m = blocks * b;
+        w.eval.prepare(x);
         let mut cost = 0.0;
-        for (i, norm) in squared_norms.iter_mut().enumerate() {
-            eval.linearize(x, i, r, j)?;
-            *norm = r.iter().map(|v| v * v).sum();
-            cost += self.loss.correct(r, Some(j), n);
-            for k in 0..b {
-                let row = i * b + k;
-                for c in 0..n {
-                    jr[c * m + row] = j[k * n + c];
+        w.for_chunks(x, 0..blocks, |first, r, j, _, _| {
+            for (k, (rk, jk)) in r
+                .chunks_exact_mut(b.max(1))
+                .zip(j.chunks_exact_mut((b * n).max(1)))
+                .enumerate()
+            {
+                let i = first + k;
+                squared_norms[i] = rk.iter().map(|v| v * v).sum();
+                cost += loss.correct(rk, Some(jk), n);
+                for (q, rq) in rk.iter().enumerate() {
+                    let row = i * b + q;
+                    for c in 0..n {
+                        jr[c * m + row] = jk[q * n + c];
+                    }
+                    jr[n * m + row] = *rq;
                 }
-                jr[n * m + row] = r[k];
             }
-        }
+        })?;
         let finite = cost.is_finite() && jr.iter().all(|v| v.is_finite());
         if finite {
             Ok(cost)
@@ -362,32 +527,37 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
         a: &mut [f64],
         b: &mut [f64],
     ) -> Result<usize, EvalError> {
-        let Worker { eval, r, j, .. } = &mut self.workers[0];
-        let bs = r.len();
-        let n = j.len() / bs.max(1);
+        let (loss, blocks) = (self.loss, self.problem.num_blocks());
+        let bs = self.problem.block_size();
+        let w = &mut self.workers[0];
+        let n = w.g.len();
         let mut g = vec![0.0; n];
         let mut used = 0;
         a.fill(0.0);
         b.fill(0.0);
-        eval.prepare(x);
-        for i in 0..self.problem.num_blocks() {
-            eval.linearize(x, i, r, j)?;
-            let s: f64 = r.iter().map(|v| v * v).sum();
-            let [_, d1, d2] = self.loss.evaluate(s);
-            if d1 > 0.0 {
-                used += bs;
-            }
-            for (c, gc) in g.iter_mut().enumerate() {
-                *gc = (0..bs).map(|k| j[k * n + c] * r[k]).sum();
-            }
-            for p in 0..n {
-                for q in p..n {
-                    let jtj: f64 = (0..bs).map(|k| j[k * n + p] * j[k * n + q]).sum();
-                    a[p * n + q] += d1 * jtj + 2.0 * d2 * g[p] * g[q];
-                    b[p * n + q] += d1 * d1 * g[p] * g[q];
+        w.eval.prepare(x);
+        w.for_chunks(x, 0..blocks, |_, r, j, _, _| {
+            for (r, j) in r
+                .chunks_exact(bs.max(1))
+                .zip(j.chunks_exact((bs * n).max(1)))
+            {
+                let s: f64 = r.iter().map(|v| v * v).sum();
+                let [_, d1, d2] = loss.evaluate(s);
+                if d1 > 0.0 {
+                    used += bs;
+                }
+                for (c, gc) in g.iter_mut().enumerate() {
+                    *gc = (0..bs).map(|k| j[k * n + c] * r[k]).sum();
+                }
+                for p in 0..n {
+                    for q in p..n {
+                        let jtj: f64 = (0..bs).map(|k| j[k * n + p] * j[k * n + q]).sum();
+                        a[p * n + q] += d1 * jtj + 2.0 * d2 * g[p] * g[q];
+                        b[p * n + q] += d1 * d1 * g[p] * g[q];
+                    }
                 }
             }
-        }
+        })?;
         for p in 0..n {
             for q in 0..p {
                 a[p * n + q] = a[q * n + p];
@@ -408,23 +578,29 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
         out: &mut [f64],
     ) -> Result<(), EvalError> {
         let (loss, blocks) = (self.loss, self.problem.num_blocks());
+        let b = self.problem.block_size();
         let mut result = Ok(());
         on_ranges(
             &mut self.workers,
             blocks,
             out,
             |w, range, out| {
-                let b = w.r.len();
-                let n = w.j.len() / b.max(1);
+                let n = w.g.len();
                 let (mut p, mut m) = (vec![0.0; b * n], vec![0.0; b * b]);
+                let start = range.start;
                 w.eval.prepare(x);
-                for (i, o) in range.zip(out) {
-                    w.eval.linearize(x, i, &mut w.r, &mut w.j)?;
-                    let s: f64 = w.r.iter().map(|v| v * v).sum();
-                    let weight = loss.evaluate(s)[1];
-                    *o = studentized(&w.r, &w.j, h_inverse, weight, &mut p, &mut m).sqrt();
-                }
-                Ok(())
+                w.for_chunks(x, range, |first, r, j, _, _| {
+                    for (k, (r, j)) in r
+                        .chunks_exact(b.max(1))
+                        .zip(j.chunks_exact((b * n).max(1)))
+                        .enumerate()
+                    {
+                        let s: f64 = r.iter().map(|v| v * v).sum();
+                        let weight = loss.evaluate(s)[1];
+                        out[first - start + k] =
+                            studentized(r, j, h_inverse, weight, &mut p, &mut m).sqrt();
+                    }
+                })
             },
             |part| {
                 if result.is_ok() {
@@ -441,10 +617,8 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
     }
 
     fn residuals(&mut self, x: &[f64], out: &mut [f64]) -> Result<(), EvalError> {
-        let b = self.problem.block_size();
-        for i in 0..self.problem.num_blocks() {
-            self.problem.residual(x, i, &mut out[i * b..(i + 1) * b])?;
-        }
+        let blocks = self.problem.num_blocks();
+        self.problem.residuals(x, 0..blocks, out)?;
         if out.iter().all(|v| v.is_finite()) {
             Ok(())
         } else {
@@ -453,35 +627,40 @@ impl<P: Problem, E: BlockJacobian + Send> Pass for BlockPass<'_, P, E> {
     }
 }
 
-/// Adds the upper triangle of `JᵀJ` and `Jᵀr` of the corrected blocks `first ..` (one per entry
+/// Adds the upper triangle of `JᵀJ` and `Jᵀr` of the corrected blocks `range` (one per entry
 /// of `squared_norms`, which receives their raw `‖r_i‖²`) into the worker's sums; returns their
 /// cost.
-fn accumulate_blocks<P: Problem, E: BlockJacobian>(
-    problem: &P,
+fn accumulate_blocks(
     loss: Loss,
     x: &[f64],
-    w: &mut Worker<E>,
-    first: usize,
+    w: &mut Worker<'_>,
+    range: std::ops::Range<usize>,
     squared_norms: &mut [f64],
 ) -> Result<f64, EvalError> {
-    let Worker { eval, r, j, h, g } = w;
-    let (b, n) = (problem.block_size(), g.len());
+    let (b, n) = (w.r.len() / w.chunk, w.g.len());
     let trivial = loss == Loss::Trivial;
+    let start = range.start;
     let mut cost = 0.0;
     // One loop per (block size, tangent size) pair up to 3 × 12, so that the accumulation's
     // loops have constant bounds and unroll: it is a third of an autodiff pass otherwise.
     macro_rules! blocks {
         ($accumulate:expr) => {
-            for (k, norm) in squared_norms.iter_mut().enumerate() {
-                eval.linearize(x, first + k, r, j)?;
-                *norm = r.iter().map(|v| v * v).sum();
-                cost += if trivial {
-                    0.5 * *norm
-                } else {
-                    loss.correct(r, Some(j), n)
-                };
-                $accumulate(&*r, &*j, &mut *h, &mut *g);
-            }
+            w.for_chunks(x, range, |first, r, j, h, g| {
+                let norms = &mut squared_norms[first - start..];
+                for ((r, j), norm) in r
+                    .chunks_exact_mut(b.max(1))
+                    .zip(j.chunks_exact_mut((b * n).max(1)))
+                    .zip(norms)
+                {
+                    *norm = r.iter().map(|v| v * v).sum();
+                    cost += if trivial {
+                        0.5 * *norm
+                    } else {
+                        loss.correct(r, Some(j), n)
+                    };
+                    $accumulate(&*r, &*j, &mut *h, &mut *g);
+                }
+            })?
         };
     }
     macro_rules! sizes {
