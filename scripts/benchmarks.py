@@ -3,11 +3,13 @@
 
     python3 scripts/benchmarks.py            # runs `cargo bench --bench blocks`,
                                              # `--bench bundle_adjustment`,
-                                             # `--bench hand_eye_poses` and the
-                                             # Jacobian and fit groups of `--bench modules`
-                                             # (with `nlls bench jacobians` on the same
-                                             # kinds of files), then writes
+                                             # `--bench hand_eye_poses`, the fit group of
+                                             # `--bench modules` and, per module, the
+                                             # Jacobian group interleaved with
+                                             # `nlls bench jacobians` on the same kind of
+                                             # file (3 rounds, medians), then writes
     python3 scripts/benchmarks.py --no-run   # writes from the last criterion results
+                                             # (all but the Jacobian section)
 
 Each generated section is replaced between its `<!-- generated:NAME -->` and
 `<!-- end:NAME -->` markers and carries the date, the commit and the command.
@@ -153,42 +155,63 @@ def median_of(name):
     return median_ns(name.replace("/", "_"), "")
 
 
-def tool_jacobians():
-    """`nlls bench jacobians --json` on generated files, per module (those whose generator
-    is here)."""
+# The criterion bench holding each module's `jacobian/` group (the rest are in `modules`).
+JACOBIAN_BENCH = {"camera": "camera", "bal": "bundle_adjustment"}
+SOURCES = ("analytic", "autodiff", "numeric")
+
+
+def interleaved_jacobians(rounds):
+    """Per module, `rounds` rounds of its criterion `jacobian/` bench and then `nlls bench
+    jacobians --json` on a generated file of the same kind and size, back to back, so that the
+    shared machine's drift between the two stays out of their ratio. Returns the medians per
+    module and source: (criterion ns per block, the tool's ns per block or None)."""
+    import statistics
     import tempfile
-    out = {}
     binary = os.path.join(ROOT, "target", "release", "nlls")
     subprocess.run(["cargo", "build", "--release", "--quiet"], cwd=ROOT, check=True)
+    out = {}
     with tempfile.TemporaryDirectory() as d:
         for kind in JACOBIAN_MODULES:
-            _, _, cmd, name = JACOBIAN_FILES[kind]
-            extra = []
+            mod, n, cmd, name = JACOBIAN_FILES[kind]
+            extra, path = [], None
             if cmd is None:
                 path, extra = name, ["--setup", "eye-to-hand"]
-            elif not os.path.exists(cmd[0]):
-                continue
-            else:
+            elif os.path.exists(cmd[0]):
                 subprocess.run(["python3"] + cmd + ["--seed", "1", "--out", d], check=True,
                                capture_output=True)
                 path = os.path.join(d, name)
-            r = subprocess.run([binary, "bench", "jacobians", kind, path, "--json"] + extra,
-                               check=True, capture_output=True, text=True)
-            out[kind] = json.loads(r.stdout)
+            crit = {s: [] for s in SOURCES}
+            tool = {s: [] for s in SOURCES}
+            for _ in range(rounds):
+                subprocess.run(["cargo", "bench", "--bench", JACOBIAN_BENCH.get(mod, "modules"),
+                                "--", f"^jacobian/{mod}/.*/{n}$"], cwd=ROOT, check=True,
+                               capture_output=True)
+                for src in SOURCES:
+                    crit[src].append(median_of(f"jacobian/{mod}/{src}/{n}") / n)
+                if path is None:
+                    continue
+                r = subprocess.run([binary, "bench", "jacobians", kind, path, "--json"] + extra,
+                                   check=True, capture_output=True, text=True)
+                for row in json.loads(r.stdout)["sources"]:
+                    tool[row["source"]].append(row["ns_per_block"])
+            out[kind] = {src: (statistics.median(crit[src]),
+                               statistics.median(tool[src]) if tool[src] else None)
+                         for src in SOURCES}
     return out
 
 
-def jacobians_section(run_tool=True):
+def jacobians_section(rounds=3):
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
                             capture_output=True, text=True).stdout.strip()
     when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    tool = tool_jacobians() if run_tool else {}
+    rows = interleaved_jacobians(rounds)
     out = [
-        f"Measured {when} at commit {commit} with `cargo bench --bench modules -- "
-        "'jacobian/.*/100000|jacobian/hand_eye_poses/|fit/'`, `--bench camera -- jacobian/` and `--bench "
-        "bundle_adjustment -- jacobian/` (criterion medians), and `nlls bench jacobians KIND FILE "
-        "--json` on generated files of the same sizes (`scripts/make_sphere_pivot.py`, "
-        "`shared/bench/make_datasets.py`, `make_bal.py`).",
+        f"Measured {when} at commit {commit} with `python3 scripts/benchmarks.py --only "
+        f"jacobians`: per module, {rounds} rounds of its criterion group (`cargo bench --bench "
+        "modules|camera|bundle_adjustment -- jacobian/<module>/`) each followed by `nlls bench "
+        "jacobians KIND FILE --json` on a generated file of the same size "
+        "(`scripts/make_sphere_pivot.py`, `shared/bench/make_datasets.py`, `make_bal.py`); "
+        "medians. The fits: `cargo bench --bench modules -- fit/`.",
         "",
         "Evaluation only: one residual block's residual and Jacobian, the evaluator built outside",
         "the timed loop. hand-eye is ver.2; hand-eye-poses the bundled MoveIt poses",
@@ -201,15 +224,13 @@ def jacobians_section(run_tool=True):
     ]
     for kind in JACOBIAN_MODULES:
         mod, n, _, _ = JACOBIAN_FILES[kind]
-        sources = ("analytic", "autodiff", "numeric")
-        ns = {s: median_of(f"jacobian/{mod}/{s}/{n}") / n for s in sources}
+        ns = {src: rows[kind][src][0] for src in SOURCES}
+        tool = {src: rows[kind][src][1] for src in SOURCES}
         ratios = "–"
-        if kind in tool:
-            got = {s["source"]: s["ns_per_block"] for s in tool[kind]["sources"]}
-            ratios = ", ".join(f"{got[s] / ns[s]:.2f}" for s in sources)
-        numeric = f"{ns['numeric']:.1f}"
-        out.append(f"| {mod} | {n} | {ns['analytic']:.1f} | {ns['autodiff']:.1f} | {numeric} "
-                   f"| {ns['autodiff'] / ns['analytic']:.2f} | {ratios} |")
+        if all(tool[src] is not None for src in SOURCES):
+            ratios = ", ".join(f"{tool[src] / ns[src]:.2f}" for src in SOURCES)
+        out.append(f"| {mod} | {n} | {ns['analytic']:.1f} | {ns['autodiff']:.1f} | "
+                   f"{ns['numeric']:.1f} | {ns['autodiff'] / ns['analytic']:.2f} | {ratios} |")
     out += [
         "",
         "The sphere and pivot fits (Levenberg-Marquardt from the closed form, with the",
@@ -245,11 +266,9 @@ def main():
         if args.only in (None, "hand-eye-poses-bench"):
             subprocess.run(["cargo", "bench", "--bench", "hand_eye_poses"], cwd=ROOT, check=True)
         if args.only in (None, "jacobians"):
-            subprocess.run(["cargo", "bench", "--bench", "modules", "--",
-                            "jacobian/.*/100000|jacobian/hand_eye_poses/|fit/"], cwd=ROOT, check=True)
-            for bench in ("camera", "bundle_adjustment"):
-                subprocess.run(["cargo", "bench", "--bench", bench, "--", "jacobian/"], cwd=ROOT,
-                               check=True)
+            # The fits here; the Jacobian groups run interleaved with the tool in the section.
+            subprocess.run(["cargo", "bench", "--bench", "modules", "--", "fit/"], cwd=ROOT,
+                           check=True)
     path = os.path.join(ROOT, "BENCHMARKS.md")
     with open(path) as f:
         text = f.read()
@@ -260,7 +279,10 @@ def main():
     if args.only in (None, "hand-eye-poses-bench"):
         text = replace(text, "hand-eye-poses-bench", poses_section())
     if args.only in (None, "jacobians"):
-        text = replace(text, "jacobians", jacobians_section())
+        if args.no_run:
+            print("the jacobians section is measured as it is written: left as it was")
+        else:
+            text = replace(text, "jacobians", jacobians_section())
     with open(path, "w") as f:
         f.write(text)
     print(f"wrote {path}")
