@@ -124,8 +124,8 @@ impl<P: Problem> Blocks for P {
         out: &mut [f64],
     ) -> Result<(), EvalError> {
         let b = Problem::block_size(self);
-        for (i, r) in range.zip(out.chunks_exact_mut(b.max(1))) {
-            self.residual(x, i, &mut r[..b])?;
+        for (k, i) in range.enumerate() {
+            self.residual(x, i, &mut out[k * b..(k + 1) * b])?;
         }
         Ok(())
     }
@@ -217,9 +217,9 @@ struct Worker<'p> {
 }
 
 impl Worker<'_> {
-    /// Linearizes `range` chunk by chunk, handing each chunk's first block, residuals and
-    /// Jacobians to `f`.
-    fn for_chunks(
+    /// Linearizes `range` chunk by chunk, handing each block (its index, residual, Jacobian)
+    /// with the worker's sums `h`, `g` to `f`.
+    fn for_blocks(
         &mut self,
         x: &[f64],
         range: std::ops::Range<usize>,
@@ -238,9 +238,16 @@ impl Worker<'_> {
         while first < range.end {
             let end = (first + *chunk).min(range.end);
             let count = end - first;
-            let (rc, jc) = (&mut r[..count * b], &mut j[..count * bn]);
-            eval.linearize(x, first..end, rc, jc)?;
-            f(first, rc, jc, h.as_mut_slice(), g.as_mut_slice());
+            eval.linearize(x, first..end, &mut r[..count * b], &mut j[..count * bn])?;
+            for k in 0..count {
+                f(
+                    first + k,
+                    &mut r[k * b..(k + 1) * b],
+                    &mut j[k * bn..(k + 1) * bn],
+                    h,
+                    g,
+                );
+            }
             first = end;
         }
         Ok(())
@@ -395,10 +402,9 @@ impl Pass for BlockPass<'_> {
                 let mut first = range.start;
                 while first < range.end {
                     let end = (first + w.chunk).min(range.end);
-                    let r = &mut w.r[..(end - first) * b];
-                    problem.residuals(x, first..end, r)?;
-                    for block in r.chunks_exact_mut(b.max(1)) {
-                        c += loss.correct(block, None, 0);
+                    problem.residuals(x, first..end, &mut w.r[..(end - first) * b])?;
+                    for k in 0..end - first {
+                        c += loss.correct(&mut w.r[k * b..(k + 1) * b], None, 0);
                     }
                     first = end;
                 }
@@ -495,22 +501,15 @@ impl Pass for BlockPass<'_> {
         let m = blocks * b;
         w.eval.prepare(x);
         let mut cost = 0.0;
-        w.for_chunks(x, 0..blocks, |first, r, j, _, _| {
-            for (k, (rk, jk)) in r
-                .chunks_exact_mut(b.max(1))
-                .zip(j.chunks_exact_mut((b * n).max(1)))
-                .enumerate()
-            {
-                let i = first + k;
-                squared_norms[i] = rk.iter().map(|v| v * v).sum();
-                cost += loss.correct(rk, Some(jk), n);
-                for (q, rq) in rk.iter().enumerate() {
-                    let row = i * b + q;
-                    for c in 0..n {
-                        jr[c * m + row] = jk[q * n + c];
-                    }
-                    jr[n * m + row] = *rq;
+        w.for_blocks(x, 0..blocks, |i, r, j, _, _| {
+            squared_norms[i] = r.iter().map(|v| v * v).sum();
+            cost += loss.correct(r, Some(j), n);
+            for (q, rq) in r.iter().enumerate() {
+                let row = i * b + q;
+                for c in 0..n {
+                    jr[c * m + row] = j[q * n + c];
                 }
+                jr[n * m + row] = *rq;
             }
         })?;
         let finite = cost.is_finite() && jr.iter().all(|v| v.is_finite());
@@ -536,25 +535,20 @@ impl Pass for BlockPass<'_> {
         a.fill(0.0);
         b.fill(0.0);
         w.eval.prepare(x);
-        w.for_chunks(x, 0..blocks, |_, r, j, _, _| {
-            for (r, j) in r
-                .chunks_exact(bs.max(1))
-                .zip(j.chunks_exact((bs * n).max(1)))
-            {
-                let s: f64 = r.iter().map(|v| v * v).sum();
-                let [_, d1, d2] = loss.evaluate(s);
-                if d1 > 0.0 {
-                    used += bs;
-                }
-                for (c, gc) in g.iter_mut().enumerate() {
-                    *gc = (0..bs).map(|k| j[k * n + c] * r[k]).sum();
-                }
-                for p in 0..n {
-                    for q in p..n {
-                        let jtj: f64 = (0..bs).map(|k| j[k * n + p] * j[k * n + q]).sum();
-                        a[p * n + q] += d1 * jtj + 2.0 * d2 * g[p] * g[q];
-                        b[p * n + q] += d1 * d1 * g[p] * g[q];
-                    }
+        w.for_blocks(x, 0..blocks, |_, r, j, _, _| {
+            let s: f64 = r.iter().map(|v| v * v).sum();
+            let [_, d1, d2] = loss.evaluate(s);
+            if d1 > 0.0 {
+                used += bs;
+            }
+            for (c, gc) in g.iter_mut().enumerate() {
+                *gc = (0..bs).map(|k| j[k * n + c] * r[k]).sum();
+            }
+            for p in 0..n {
+                for q in p..n {
+                    let jtj: f64 = (0..bs).map(|k| j[k * n + p] * j[k * n + q]).sum();
+                    a[p * n + q] += d1 * jtj + 2.0 * d2 * g[p] * g[q];
+                    b[p * n + q] += d1 * d1 * g[p] * g[q];
                 }
             }
         })?;
@@ -589,17 +583,10 @@ impl Pass for BlockPass<'_> {
                 let (mut p, mut m) = (vec![0.0; b * n], vec![0.0; b * b]);
                 let start = range.start;
                 w.eval.prepare(x);
-                w.for_chunks(x, range, |first, r, j, _, _| {
-                    for (k, (r, j)) in r
-                        .chunks_exact(b.max(1))
-                        .zip(j.chunks_exact((b * n).max(1)))
-                        .enumerate()
-                    {
-                        let s: f64 = r.iter().map(|v| v * v).sum();
-                        let weight = loss.evaluate(s)[1];
-                        out[first - start + k] =
-                            studentized(r, j, h_inverse, weight, &mut p, &mut m).sqrt();
-                    }
+                w.for_blocks(x, range, |i, r, j, _, _| {
+                    let s: f64 = r.iter().map(|v| v * v).sum();
+                    let weight = loss.evaluate(s)[1];
+                    out[i - start] = studentized(r, j, h_inverse, weight, &mut p, &mut m).sqrt();
                 })
             },
             |part| {
@@ -645,21 +632,15 @@ fn accumulate_blocks(
     // loops have constant bounds and unroll: it is a third of an autodiff pass otherwise.
     macro_rules! blocks {
         ($accumulate:expr) => {
-            w.for_chunks(x, range, |first, r, j, h, g| {
-                let norms = &mut squared_norms[first - start..];
-                for ((r, j), norm) in r
-                    .chunks_exact_mut(b.max(1))
-                    .zip(j.chunks_exact_mut((b * n).max(1)))
-                    .zip(norms)
-                {
-                    *norm = r.iter().map(|v| v * v).sum();
-                    cost += if trivial {
-                        0.5 * *norm
-                    } else {
-                        loss.correct(r, Some(j), n)
-                    };
-                    $accumulate(&*r, &*j, &mut *h, &mut *g);
-                }
+            w.for_blocks(x, range, |i, r, j, h, g| {
+                let norm = r.iter().map(|v| v * v).sum();
+                squared_norms[i - start] = norm;
+                cost += if trivial {
+                    0.5 * norm
+                } else {
+                    loss.correct(r, Some(j), n)
+                };
+                $accumulate(&*r, &*j, h, g);
             })?
         };
     }
@@ -804,4 +785,151 @@ fn studentized(
         total += y * y;
     }
     total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Euclidean, Scalar};
+
+    /// Block `i` of `blocks`: `b` residuals `(k + 1)·(x₀ + x₁ tᵢ + x₂ tᵢ²) − yᵢₖ` with
+    /// `tᵢ = i / blocks`, or none (`b = 0`); an error at block `bad`.
+    struct Rows {
+        b: usize,
+        blocks: usize,
+        bad: Option<usize>,
+        space: Euclidean,
+    }
+
+    impl Problem for Rows {
+        type Manifold = Euclidean;
+        fn manifold(&self) -> &Euclidean {
+            &self.space
+        }
+        fn num_blocks(&self) -> usize {
+            self.blocks
+        }
+        fn block_size(&self) -> usize {
+            self.b
+        }
+        fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+            if Some(i) == self.bad {
+                return Err(EvalError::OutOfDomain {
+                    block: i,
+                    reason: "bad".into(),
+                });
+            }
+            let t = i as f64 / self.blocks as f64;
+            for (k, rk) in r.iter_mut().enumerate() {
+                let y = (i * 7 % 5) as f64 - k as f64;
+                *rk = (x[0] + x[1] * t + x[2] * (t * t)) * (k as f64 + 1.0) - y;
+            }
+            Ok(())
+        }
+    }
+
+    fn rows(b: usize, blocks: usize) -> Rows {
+        Rows {
+            b,
+            blocks,
+            bad: None,
+            space: Euclidean::new(3),
+        }
+    }
+
+    /// `JᵀJ`, `Jᵀr`, the cost and the squared norms block by block, by hand.
+    fn by_hand(p: &Rows, x: &[f64]) -> (Vec<f64>, Vec<f64>, f64, Vec<f64>) {
+        let (mut h, mut g, mut cost, mut norms) = (vec![0.0; 9], vec![0.0; 3], 0.0, Vec::new());
+        let mut r = vec![0.0; p.b];
+        for i in 0..p.blocks {
+            p.residual(x, i, &mut r).unwrap();
+            let t = i as f64 / p.blocks as f64;
+            let mut norm = 0.0;
+            for (k, rk) in r.iter().enumerate() {
+                let row = [1.0, t, t * t].map(|v| v * (k as f64 + 1.0));
+                for a in 0..3 {
+                    g[a] += row[a] * rk;
+                    for c in 0..3 {
+                        h[3 * a + c] += row[a] * row[c];
+                    }
+                }
+                norm += rk * rk;
+            }
+            cost += 0.5 * norm;
+            norms.push(norm);
+        }
+        (h, g, cost, norms)
+    }
+
+    #[test]
+    fn a_pass_over_chunks_and_threads_equals_the_block_by_block_sums() {
+        let x = [0.3, -1.2, 0.7];
+        // 150 blocks: two whole chunks of 64 and a part; 20 000: two threads' ranges.
+        for (blocks, threads) in [(150, 1), (20_000, 2)] {
+            for b in [1, 2, 3, 5] {
+                let p = rows(b, blocks);
+                let (h0, g0, c0, n0) = by_hand(&p, &x);
+                for source in [JacobianSource::AutoDiff, JacobianSource::Numeric] {
+                    let mut pass = make_pass(&p, source, Loss::Trivial, threads);
+                    let (mut h, mut g) = (vec![0.0; 9], vec![0.0; 3]);
+                    let mut norms = vec![f64::NAN; blocks];
+                    let cost = pass
+                        .normal_equations(&x, &mut h, &mut g, &mut norms)
+                        .unwrap();
+                    let close = |a: f64, e: f64| (a - e).abs() <= 1e-7 * (1.0 + e.abs());
+                    assert!(
+                        close(cost, c0),
+                        "{blocks} blocks of {b}: cost {cost} vs {c0}"
+                    );
+                    assert!(
+                        h.iter().zip(&h0).all(|(a, e)| close(*a, *e)),
+                        "{h:?} vs {h0:?}"
+                    );
+                    assert!(
+                        g.iter().zip(&g0).all(|(a, e)| close(*a, *e)),
+                        "{g:?} vs {g0:?}"
+                    );
+                    assert!(norms.iter().zip(&n0).all(|(a, e)| close(*a, *e)));
+                    assert!(close(pass.cost(&x).unwrap(), c0));
+                    if blocks <= 150 {
+                        let m = blocks * b;
+                        let mut jr = vec![f64::NAN; m * 4];
+                        let mut norms = vec![f64::NAN; blocks];
+                        let c = pass.stacked(&x, &mut jr, &mut norms).unwrap();
+                        assert!(close(c, c0) && jr.iter().all(|v| v.is_finite()));
+                        // Row k of block i: column 1 is (k + 1) t_i.
+                        let (i, k) = (blocks - 1, b - 1);
+                        let t = i as f64 / blocks as f64;
+                        assert!(close(jr[m + i * b + k], (k as f64 + 1.0) * t));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blocks_without_residuals_have_zero_norms_and_their_errors_are_not_skipped() {
+        let x = [0.3, -1.2, 0.7];
+        let p = rows(0, 100);
+        let mut pass = make_pass(&p, JacobianSource::AutoDiff, Loss::Trivial, 1);
+        let (mut h, mut g, mut norms) = (vec![f64::NAN; 9], vec![f64::NAN; 3], vec![f64::NAN; 100]);
+        assert_eq!(
+            pass.normal_equations(&x, &mut h, &mut g, &mut norms),
+            Ok(0.0)
+        );
+        assert!(norms.iter().chain(&h).chain(&g).all(|v| *v == 0.0));
+        let bad = Rows {
+            bad: Some(70),
+            ..rows(0, 100)
+        };
+        let mut pass = make_pass(&bad, JacobianSource::AutoDiff, Loss::Trivial, 1);
+        assert!(matches!(
+            pass.cost(&x),
+            Err(EvalError::OutOfDomain { block: 70, .. })
+        ));
+        assert!(matches!(
+            pass.normal_equations(&x, &mut h, &mut g, &mut norms),
+            Err(EvalError::OutOfDomain { block: 70, .. })
+        ));
+    }
 }
