@@ -390,8 +390,10 @@ fn compare_values(
 }
 
 /// Median nanoseconds per block of `pass` over the first [`MAX_TIMED_BLOCKS`] blocks, and the
-/// batches' relative spread: one warm-up pass, then batches of at least 5 ms, until 5 batches
-/// agree within 2 % (median absolute deviation) or 1 s has passed.
+/// batches' relative spread: one warm-up pass, then batches of at least 5 ms for at least
+/// 200 ms, until the batches agree within 2 % (median absolute deviation) or 1 s has passed.
+/// The 200 ms are there because a shared machine has slow spells of tens of milliseconds: five
+/// batches could all fall in one, and the median of forty is not moved by it.
 fn time_blocks(blocks: usize, pass: &mut dyn FnMut(std::ops::Range<usize>) -> f64) -> (f64, f64) {
     let timed = blocks.min(MAX_TIMED_BLOCKS);
     if timed == 0 {
@@ -409,7 +411,7 @@ fn time_blocks(blocks: usize, pass: &mut dyn FnMut(std::ops::Range<usize>) -> f6
             black_box(pass(black_box(0..timed)));
         }
         batches.push(t.elapsed().as_secs_f64() * 1e9 / (repeats * timed) as f64);
-        if batches.len() >= 5 {
+        if batches.len() >= 5 && start.elapsed() >= Duration::from_millis(200) {
             let (median, spread) = median_spread(&batches);
             if spread <= 0.02 || start.elapsed() > Duration::from_secs(1) {
                 return (median, spread);
