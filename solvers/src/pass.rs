@@ -234,11 +234,9 @@ impl Worker<'_> {
             g,
         } = self;
         let (b, bn) = (r.len() / *chunk, j.len() / *chunk);
-        let mut first = range.start;
-        while first < range.end {
-            let end = (first + *chunk).min(range.end);
-            let count = end - first;
-            eval.linearize(x, first..end, &mut r[..count * b], &mut j[..count * bn])?;
+        for part in chunks(range, *chunk) {
+            let (first, count) = (part.start, part.len());
+            eval.linearize(x, part, &mut r[..count * b], &mut j[..count * bn])?;
             for k in 0..count {
                 f(
                     first + k,
@@ -248,10 +246,20 @@ impl Worker<'_> {
                     g,
                 );
             }
-            first = end;
         }
         Ok(())
     }
+}
+
+/// `range` cut into consecutive ranges of at most `size` blocks.
+fn chunks(
+    range: std::ops::Range<usize>,
+    size: usize,
+) -> impl Iterator<Item = std::ops::Range<usize>> {
+    let end = range.end;
+    range
+        .step_by(size)
+        .map(move |first| first..(first + size).min(end))
 }
 
 /// Builds the pass for `problem` with a resolved `source`.
@@ -399,14 +407,12 @@ impl Pass for BlockPass<'_> {
             &mut [],
             |w, range, _| {
                 let mut c = 0.0;
-                let mut first = range.start;
-                while first < range.end {
-                    let end = (first + w.chunk).min(range.end);
-                    problem.residuals(x, first..end, &mut w.r[..(end - first) * b])?;
-                    for k in 0..end - first {
+                for part in chunks(range, w.chunk) {
+                    let count = part.len();
+                    problem.residuals(x, part, &mut w.r[..count * b])?;
+                    for k in 0..count {
                         c += loss.correct(&mut w.r[k * b..(k + 1) * b], None, 0);
                     }
-                    first = end;
                 }
                 Ok(c)
             },
