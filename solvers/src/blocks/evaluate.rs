@@ -457,11 +457,22 @@ fn linearize_block(
         apply_weight(w, r, j, layout.columns(b));
     }
     let s: f64 = r.iter().map(|v| v * v).sum();
-    let jsum: f64 = j.iter().sum();
-    if !(s.is_finite() && jsum.is_finite()) {
+    if !(s.is_finite() && all_finite(j)) {
         return Err(EvalError::NonFinite { block: b });
     }
     Ok(s)
+}
+
+/// Whether every value is finite. An integer reduction over the exponent bits, which the
+/// compiler may reorder and vectorize (a floating-point sum is one chain of dependent adds,
+/// 4 cycles each, the longest part of a small block's bookkeeping).
+#[inline]
+fn all_finite(v: &[f64]) -> bool {
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    let bad = v.iter().fold(0u64, |acc, x| {
+        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
+    });
+    bad == 0
 }
 
 /// `v ← W v` for one column of `rows` values `stride` apart, `W` row-major `rows × rows`;
@@ -813,5 +824,32 @@ impl BlockProblem {
         eval.linearize(b, &mut r, &mut j)
             .map_err(crate::Error::InitialEvaluation)?;
         Ok((r, j))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_refuses_infinities_and_nans_anywhere_and_accepts_extreme_finite_values() {
+        let finite = [
+            0.0,
+            -0.0,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            5e-324,
+            1.0,
+        ];
+        assert!(all_finite(&finite));
+        assert!(all_finite(&[]));
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN, -f64::NAN] {
+            for at in 0..finite.len() {
+                let mut v = finite;
+                v[at] = bad;
+                assert!(!all_finite(&v), "{bad} at {at}");
+            }
+        }
     }
 }

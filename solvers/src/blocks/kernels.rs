@@ -35,14 +35,18 @@ fn outer_fixed<const F: bool, const R: usize, const T1: usize, const T2: usize>(
     out: &mut [f64],
 ) {
     let out = &mut out[..T1 * T2];
-    for k in 0..R {
-        let a: [f64; T1] = std::array::from_fn(|p| j[k * cols + c1 + p]);
-        let b: [f64; T2] = std::array::from_fn(|q| j[k * cols + c2 + q]);
-        for p in 0..T1 {
+    let a: [[f64; T1]; R] = std::array::from_fn(|k| std::array::from_fn(|p| j[k * cols + c1 + p]));
+    let b: [[f64; T2]; R] = std::array::from_fn(|k| std::array::from_fn(|q| j[k * cols + c2 + q]));
+    // Each row of `out` is loaded and stored once, the sum over the rows of J in registers.
+    for p in 0..T1 {
+        let row = &mut out[p * T2..(p + 1) * T2];
+        let mut acc: [f64; T2] = std::array::from_fn(|q| row[q]);
+        for k in 0..R {
             for q in 0..T2 {
-                out[p * T2 + q] = madd::<F>(out[p * T2 + q], a[p], b[q]);
+                acc[q] = madd::<F>(acc[q], a[k][p], b[k][q]);
             }
         }
+        row.copy_from_slice(&acc);
     }
 }
 
@@ -94,6 +98,120 @@ pub(crate) fn add_outer(
         };
     }
     sizes!((3, 3)(3, 4)(3, 6)(3, 9)(4, 4)(4, 6)(6, 4)(6, 6)(6, 9)(9, 3)(9, 9)(4, 3)(6, 3));
+}
+
+#[inline(always)]
+fn upper_fixed<const F: bool, const R: usize, const T: usize>(
+    j: &[f64],
+    cols: usize,
+    c: usize,
+    out: &mut [f64],
+) {
+    let out = &mut out[..T * T];
+    let a: [[f64; T]; R] = std::array::from_fn(|k| std::array::from_fn(|p| j[k * cols + c + p]));
+    for p in 0..T {
+        for q in p..T {
+            let mut acc = out[p * T + q];
+            for row in &a {
+                acc = madd::<F>(acc, row[p], row[q]);
+            }
+            out[p * T + q] = acc;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn upper_fused<const R: usize, const T: usize>(j: &[f64], cols: usize, c: usize, out: &mut [f64]) {
+    upper_fixed::<true, R, T>(j, cols, c, out)
+}
+
+/// The upper triangle (row ≤ column) of `out += J₁ᵀ J₁` over the rows of one block Jacobian
+/// (row-major, `cols` wide), `J₁` the `t` columns from `c`; `out` is `t × t`, row-major, and
+/// its lower triangle is not touched ([`mirror_upper`] completes it once every term is in).
+/// Each upper entry is summed exactly as [`add_outer`] sums it.
+#[inline]
+pub(crate) fn add_outer_upper(
+    j: &[f64],
+    rows: usize,
+    cols: usize,
+    (c, t): (usize, usize),
+    out: &mut [f64],
+) {
+    macro_rules! sizes {
+        ($($t:literal)+) => {
+            match (rows, t) {
+                $((2, $t) => {
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { upper_fused::<2, $t>(j, cols, c, out) };
+                    }
+                    upper_fixed::<false, 2, $t>(j, cols, c, out)
+                })+
+                _ => {
+                    for p in 0..t {
+                        for q in p..t {
+                            for k in 0..rows {
+                                out[p * t + q] += j[k * cols + c + p] * j[k * cols + c + q];
+                            }
+                        }
+                    }
+                }
+            }
+        };
+    }
+    sizes!(3 4 6 9);
+}
+
+/// Copies the upper triangle of the row-major `t × t` matrix `m` onto its lower one.
+pub(crate) fn mirror_upper(m: &mut [f64], t: usize) {
+    for p in 1..t {
+        for q in 0..p {
+            m[p * t + q] = m[q * t + p];
+        }
+    }
+}
+
+#[inline(always)]
+fn jtr_fixed<const R: usize, const T: usize>(
+    j: &[f64],
+    cols: usize,
+    c: usize,
+    r: &[f64],
+    g: &mut [f64],
+) {
+    let g = &mut g[..T];
+    let mut acc: [f64; T] = std::array::from_fn(|q| g[q]);
+    for k in 0..R {
+        let row = &j[k * cols + c..k * cols + c + T];
+        for q in 0..T {
+            acc[q] += row[q] * r[k];
+        }
+    }
+    g.copy_from_slice(&acc);
+}
+
+/// `g += Jᵀ r` over the `g.len()` columns from `c` of one block Jacobian (row-major, `cols`
+/// wide) with `r.len()` rows.
+#[inline]
+pub(crate) fn add_transposed_product(j: &[f64], cols: usize, c: usize, r: &[f64], g: &mut [f64]) {
+    macro_rules! sizes {
+        ($($t:literal)+) => {
+            match (r.len(), g.len()) {
+                $((2, $t) => jtr_fixed::<2, $t>(j, cols, c, r, g),)+
+                _ => {
+                    for (k, rk) in r.iter().enumerate() {
+                        let row = &j[k * cols + c..k * cols + c + g.len()];
+                        for (ga, v) in g.iter_mut().zip(row) {
+                            *ga += v * rk;
+                        }
+                    }
+                }
+            }
+        };
+    }
+    sizes!(3 4 6 9);
 }
 
 #[inline(always)]
@@ -212,4 +330,65 @@ pub(crate) fn left_multiply(a: &[f64], w: &[f64], (te, tf): (usize, usize), y: &
         };
     }
     sizes!((3, 9)(3, 6)(3, 4)(6, 4)(6, 6)(3, 3));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A block Jacobian of `rows × cols` with values that round differently in every order.
+    fn jacobian(rows: usize, cols: usize) -> Vec<f64> {
+        (0..rows * cols)
+            .map(|i| ((i * 7919 % 104_729) as f64 / 1000.0 - 50.0) * (1.0 + i as f64).sqrt())
+            .collect()
+    }
+
+    #[test]
+    fn the_upper_triangle_mirrored_equals_the_full_product_bit_for_bit() {
+        for rows in 1..=3 {
+            for t in [1, 3, 4, 5, 6, 9, 12] {
+                let (c, cols) = (2, t + 3);
+                let j = jacobian(rows, cols);
+                let start: Vec<f64> = (0..t * t).map(|i| (i % t * (i / t)) as f64 * 0.1).collect();
+                let (mut full, mut upper) = (start.clone(), start.clone());
+                // The start is symmetric, as the partial sums of a diagonal block are.
+                add_outer(&j, rows, cols, (c, t), (c, t), &mut full);
+                add_outer_upper(&j, rows, cols, (c, t), &mut upper);
+                mirror_upper(&mut upper, t);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&full), bits(&upper), "rows {rows}, t {t}");
+                // And the full product is JᵀJ.
+                for p in 0..t {
+                    for q in 0..t {
+                        let want: f64 = start[p * t + q]
+                            + (0..rows)
+                                .map(|k| j[k * cols + c + p] * j[k * cols + c + q])
+                                .sum::<f64>();
+                        assert!((full[p * t + q] - want).abs() <= 1e-12 * want.abs().max(1.0));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_transposed_product_is_jt_r_for_every_size() {
+        for rows in 1..=3 {
+            for t in [1, 3, 4, 6, 9, 11] {
+                let (c, cols) = (1, t + 2);
+                let j = jacobian(rows, cols);
+                let r: Vec<f64> = (0..rows).map(|k| 0.3 - k as f64).collect();
+                let mut g: Vec<f64> = (0..t).map(|q| q as f64).collect();
+                add_transposed_product(&j, cols, c, &r, &mut g);
+                for (q, gq) in g.iter().enumerate() {
+                    let want =
+                        q as f64 + (0..rows).map(|k| j[k * cols + c + q] * r[k]).sum::<f64>();
+                    assert!(
+                        (gq - want).abs() <= 1e-12 * want.abs().max(1.0),
+                        "{rows} {t} {q}"
+                    );
+                }
+            }
+        }
+    }
 }

@@ -12,8 +12,8 @@
 //! one thread in a fixed order, so the step has the same bits on any number of threads.
 
 use super::evaluate::{Layout, Linearization};
-use super::kernels::{add_outer, left_multiply, sub_wt_y};
-use super::parallel::{on_items, split};
+use super::kernels::{self, add_outer, add_outer_upper, left_multiply, mirror_upper, sub_wt_y};
+use super::parallel::{on_items, on_parts, parts_of, split};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
 use crate::linear::Singular;
@@ -470,60 +470,60 @@ impl SchurModel {
         self.solved_damping = None;
         let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
         let l = &*self.layout;
-        // EᵀE per eliminated block, each on its own.
+        // Per eliminated block, on its own and in one pass over its residual blocks (their
+        // Jacobians read once): A = EᵀE, W = EᵀF (when kept) and Eᵀr.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
         {
             let (lin, e_blocks, e_residuals) = (&self.lin, &self.e_blocks, &self.e_residuals);
-            let sq_offsets = &self.e_square_offsets;
-            let mut a_values = std::mem::take(&mut self.a_values);
-            // A blocks.
-            on_items(&e_ranges, sq_offsets, &mut a_values, |range, out| {
-                let base = sq_offsets[range.start];
+            let (slots, terms, starts) = (&self.slots, &self.slot_terms, &self.slot_term_start);
+            let (sq_offsets, w_offsets, g_offsets) = (
+                &self.e_square_offsets,
+                &self.w_offsets,
+                &self.e_gradient_offsets,
+            );
+            let keep_w = !self.w_values.is_empty();
+            let a_parts = parts_of(&e_ranges, sq_offsets, &mut self.a_values);
+            let g_parts = parts_of(&e_ranges, g_offsets, &mut self.e_gradient);
+            let w_parts: Vec<&mut [f64]> = if keep_w {
+                parts_of(&e_ranges, w_offsets, &mut self.w_values)
+            } else {
+                e_ranges.iter().map(|_| &mut [][..]).collect()
+            };
+            let parts = e_ranges
+                .iter()
+                .cloned()
+                .zip(a_parts)
+                .zip(w_parts)
+                .zip(g_parts)
+                .map(|(((r, a), w), g)| (r, a, w, g))
+                .collect();
+            on_parts(parts, |(range, a_out, w_out, g_out)| {
+                let (a_base, g_base) = (sq_offsets[range.start], g_offsets[range.start]);
+                let w_base = if keep_w { w_offsets[range.start] } else { 0 };
                 for k in range {
                     let e = &e_blocks[k];
                     let te = e.tangent.len();
-                    let a = &mut out[e.square.start - base..e.square.end - base];
+                    let a = &mut a_out[e.square.start - a_base..e.square.end - a_base];
+                    let g = &mut g_out[g_offsets[k] - g_base..g_offsets[k + 1] - g_base];
                     a.fill(0.0);
+                    g.fill(0.0);
                     for &(b, c) in &e_residuals[e.residuals.clone()] {
                         let (b, c) = (b as usize, c as usize);
                         let (rows, cols) = (l.rows(b).len(), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
                         add_outer(j, rows, cols, (c, te), (c, te), a);
+                        add_gradient(lin, l, b, c, g);
+                    }
+                    if keep_w {
+                        let w = &mut w_out[e.w.start - w_base..e.w.end - w_base];
+                        fill_w_into(l, lin, e, slots, &terms[starts[k]..starts[k + 1]], w);
                     }
                 }
             });
-            self.a_values = a_values;
-            self.w_ready = false;
-            if !self.w_values.is_empty() {
-                let (slots, terms, starts) = (&self.slots, &self.slot_terms, &self.slot_term_start);
-                let offsets = &self.w_offsets;
-                on_items(&e_ranges, offsets, &mut self.w_values, |range, out| {
-                    let base = offsets[range.start];
-                    for k in range {
-                        let e = &e_blocks[k];
-                        let w = &mut out[e.w.start - base..e.w.end - base];
-                        fill_w_into(l, lin, e, slots, &terms[starts[k]..starts[k + 1]], w);
-                    }
-                });
-                self.w_ready = true;
-            }
+            self.w_ready = keep_w;
         }
-        // Eᵀr per eliminated block.
-        let e_ranges = split(self.e_blocks.len(), self.threads, 256);
-        let (lin, e_blocks, e_residuals) = (&self.lin, &self.e_blocks, &self.e_residuals);
-        let offsets = &self.e_gradient_offsets;
-        on_items(&e_ranges, offsets, &mut self.e_gradient, |range, out| {
-            let base = offsets[range.start];
-            for k in range {
-                let e = &e_blocks[k];
-                let g = &mut out[offsets[k] - base..offsets[k + 1] - base];
-                g.fill(0.0);
-                for &(b, c) in &e_residuals[e.residuals.clone()] {
-                    add_gradient(lin, l, b as usize, c as usize, g);
-                }
-            }
-        });
         // FᵀF (and Fᵀr) in work items, summed per S block in item order.
+        let lin = &self.lin;
         let item_ranges = split(self.h_items.len(), self.threads, 16);
         let (s_blocks, f_terms, f_tangent, items) = (
             &self.s_blocks,
@@ -547,7 +547,12 @@ impl SchurModel {
                 let (h, g) = part.split_at_mut(tr * tc);
                 let (rows, cols) = (l.rows(b).len(), l.columns(b));
                 let j = &lin.jacobian[l.jacobian(b)];
-                add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
+                if s.row == s.col {
+                    // A diagonal block is symmetric: its upper triangle, mirrored below.
+                    add_outer_upper(j, rows, cols, (cr, tr), h);
+                } else {
+                    add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
+                }
                 if !g.is_empty() {
                     add_gradient(lin, l, b, cr, g);
                 }
@@ -565,6 +570,12 @@ impl SchurModel {
             for (a, b) in self.g[self.f_tangent[s.row].clone()].iter_mut().zip(g) {
                 *a += b;
             }
+        }
+        for s in self.s_blocks.iter().filter(|s| s.row == s.col) {
+            mirror_upper(
+                &mut self.h_values[s.values.clone()],
+                self.f_tangent[s.row].len(),
+            );
         }
         for (k, e) in self.e_blocks.iter().enumerate() {
             self.g[e.tangent.clone()].copy_from_slice(
@@ -1110,15 +1121,10 @@ fn fill_w_into(
 /// `g += J_bᵀ r_b` over the columns of `g` from `c` in residual block `b`.
 #[inline]
 fn add_gradient(lin: &Linearization, l: &Layout, b: usize, c: usize, g: &mut [f64]) {
-    let (rows, cols) = (l.rows(b).len(), l.columns(b));
+    let cols = l.columns(b);
     let r = &lin.residuals[l.rows(b)];
     let j = &lin.jacobian[l.jacobian(b)];
-    for (k, rk) in r.iter().enumerate().take(rows) {
-        let row = &j[k * cols + c..k * cols + c + g.len()];
-        for (ga, v) in g.iter_mut().zip(row) {
-            *ga += v * rk;
-        }
-    }
+    kernels::add_transposed_product(j, cols, c, r, g);
 }
 
 /// Inverts a small symmetric positive definite matrix (row-major t × t) in place by LLᵀ;
