@@ -1243,3 +1243,74 @@ fn a_direction_the_schur_complement_cancels_is_refused_by_gauss_newton_as_by_the
         }
     }
 }
+
+/// Rosenbrock's valley as a block problem: one residual block over two one-coordinate blocks,
+/// `r = (10 (x₂ − x₁²), 1 − x₁)` (the Schur path eliminates one of them).
+struct Valley;
+
+impl Residual for Valley {
+    fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let (x1, x2) = (b[0][0], b[1][0]);
+        r[0] = (x2 - x1 * x1) * D::from(10.0);
+        r[1] = D::from(1.0) - x1;
+        Ok(())
+    }
+}
+
+#[test]
+fn trial_points_linearized_in_advance_take_the_same_iterates_through_rejected_steps() {
+    // Block problems factored by the Schur model linearize a trial point in advance (after an
+    // accepted step) and cost it only (after a rejected one); the dense model costs every
+    // trial. Both must walk the same iterates, rejected steps included.
+    let build = || {
+        let mut p = BlockProblem::new();
+        let x1 = p.add_parameter_block(&[-1.2], Euclidean::new(1)).unwrap();
+        let x2 = p.add_parameter_block(&[1.0], Euclidean::new(1)).unwrap();
+        p.add_residual_block(AutoDiff::<_, 2, 2>::new(Valley), &[x1, x2])
+            .unwrap();
+        p
+    };
+    let options = |solver| Options {
+        linear_solver: solver,
+        initial_damping: 1e-6,
+        ..Options::default()
+    };
+    let records = |solver| {
+        let mut p = build();
+        let mut recs = Vec::new();
+        let mut record = |r: &nlls::solvers::IterationRecord, x: &[f64]| {
+            recs.push((r.accepted, r.cost.to_bits(), x.to_vec()));
+            Control::Continue
+        };
+        let s = LevenbergMarquardt::new(options(solver))
+            .solve_blocks_with_observer(&mut p, &mut record)
+            .unwrap();
+        (recs, s)
+    };
+    let (dense, dense_solution) = records(LinearSolver::DenseNormalCholesky);
+    assert!(
+        dense.iter().any(|r| !r.0) && dense.iter().filter(|r| r.0).count() >= 5,
+        "the test needs rejected and accepted steps: {:?}",
+        dense.iter().map(|r| r.0).collect::<Vec<_>>()
+    );
+    assert!(relative_gap(&dense_solution.params, &[1.0, 1.0]) < 1e-6);
+    for solver in [LinearSolver::SparseNormalCholesky, LinearSolver::DenseSchur] {
+        let (run, s) = records(solver);
+        assert_eq!(run.len(), dense.len(), "{solver:?}");
+        for (k, (a, b)) in run.iter().zip(&dense).enumerate() {
+            assert_eq!(a.0, b.0, "{solver:?}: step {k} accepted differently");
+            let gap = relative_gap(&a.2, &b.2);
+            assert!(gap < 1e-12, "{solver:?}: iterate {k} differs by {gap:e}");
+        }
+        // Speculation showed: fewer residual-only passes than trials, and the rejected
+        // steps' successors costed (some residual passes remain).
+        let trials = run.len();
+        assert!(s.report.residual_evaluations > 0, "{solver:?}");
+        assert!(
+            s.report.residual_evaluations < dense_solution.report.residual_evaluations,
+            "{solver:?}: {} residual passes against {} of {trials} trials",
+            s.report.residual_evaluations,
+            dense_solution.report.residual_evaluations
+        );
+    }
+}

@@ -276,20 +276,53 @@ pub(crate) struct Context<'a> {
     linearized_at_x: bool,
     /// Raw `‖r_i‖²` of every block at the last linearization.
     block_norms: Vec<f64>,
-    /// Fused normal equations only: trial points are linearized, not just costed, into these
-    /// spare buffers, so an accepted step needs no second pass over the data. The fused pass
-    /// costs about what a cost pass does (both stream the data once), so this halves the
-    /// passes of a large solve; a rejected step leaves the model at `x` untouched.
-    spare: Option<Spare>,
+    /// Trial points linearized, not just costed, into spare buffers, so that an accepted step
+    /// needs no second pass over the data; a rejected step leaves the model at `x` untouched.
+    /// Fused normal equations: the fused pass costs about what a cost pass does (both stream
+    /// the data once), so this halves the passes of a large solve. Block problems whose
+    /// Jacobian is small ([`SPECULATIVE_BLOCK_MAX`]): the block Jacobians of the trial point,
+    /// after a step was accepted (a rejected trial then costs a Jacobian instead of residuals,
+    /// and the next trials are costed only until one is accepted).
+    pub(crate) spare: Option<Spare>,
 }
 
-/// The normal equations at `x_trial` (see [`Context::spare`]).
+/// Block problems keep a spare linearization (residuals and block Jacobians) for trial points
+/// up to this many Jacobian values (32 MB): beyond, its memory would count against the
+/// solve's peak (bundle adjustment at scale), and the pass it saves is the cheaper one.
+pub(crate) const SPECULATIVE_BLOCK_MAX: usize = 1 << 22;
+
+/// A linearization at `x_trial` (see [`Context::spare`]).
 pub(crate) struct Spare {
-    h: Vec<f64>,
-    g: Vec<f64>,
+    kind: SpareKind,
     block_norms: Vec<f64>,
     /// The buffers hold the linearization at the current `x_trial`.
     ready: bool,
+}
+
+/// What a [`Spare`] holds.
+pub(crate) enum SpareKind {
+    /// The fused normal equations of a dense model.
+    Normal { h: Vec<f64>, g: Vec<f64> },
+    /// The block Jacobians of a block model (its Schur products are made on acceptance), and
+    /// whether the next trial is linearized (no trial was rejected since the last acceptance).
+    Blocks {
+        lin: crate::blocks::Linearization,
+        speculate: bool,
+    },
+}
+
+impl Spare {
+    /// Spare block Jacobians shaped as `model`'s.
+    pub(crate) fn for_blocks(model: &crate::blocks::SchurModel, blocks: usize) -> Self {
+        Spare {
+            kind: SpareKind::Blocks {
+                lin: model.lin.empty_like(),
+                speculate: true,
+            },
+            block_norms: vec![0.0; blocks],
+            ready: false,
+        }
+    }
 }
 
 impl Context<'_> {
@@ -333,17 +366,38 @@ impl Context<'_> {
         let t = Instant::now();
         self.pass.retract(&self.x, step, &mut self.x_trial);
         let c = match &mut self.spare {
-            Some(s) => {
+            Some(Spare {
+                kind: SpareKind::Normal { h, g },
+                block_norms,
+                ready,
+            }) => {
                 let c = self
                     .pass
-                    .normal_equations(&self.x_trial, &mut s.h, &mut s.g, &mut s.block_norms)
+                    .normal_equations(&self.x_trial, h, g, block_norms)
                     .ok();
-                s.ready = c.is_some();
+                *ready = c.is_some();
                 self.timings.jacobian += t.elapsed();
                 self.jacobian_evaluations += 1;
                 c
             }
-            None => {
+            Some(Spare {
+                kind: SpareKind::Blocks { lin, speculate },
+                block_norms,
+                ready,
+            }) if *speculate && !*ready => {
+                let c = self
+                    .pass
+                    .linearize_blocks(&self.x_trial, lin, block_norms)
+                    .ok();
+                *ready = c.is_some();
+                // Until an acceptance, further trials are costed only.
+                *speculate = false;
+                self.timings.jacobian += t.elapsed();
+                self.jacobian_evaluations += 1;
+                c
+            }
+            _ => {
+                self.drop_spare();
                 let c = self.pass.cost(&self.x_trial).ok();
                 self.timings.residual += t.elapsed();
                 self.residual_evaluations += 1;
@@ -385,14 +439,29 @@ impl Context<'_> {
         std::mem::swap(&mut self.x, &mut self.x_trial);
         self.cost = cost;
         self.linearized_at_x = false;
-        if let (Some(s), Model::Dense(model)) =
-            (self.spare.as_mut().filter(|s| s.ready), &mut self.model)
-        {
-            std::mem::swap(&mut model.h, &mut s.h);
-            std::mem::swap(&mut model.g, &mut s.g);
-            std::mem::swap(&mut self.block_norms, &mut s.block_norms);
-            s.ready = false;
-            self.linearized_at_x = true;
+        let Some(s) = self.spare.as_mut() else {
+            return;
+        };
+        match (&mut s.kind, &mut self.model) {
+            (SpareKind::Normal { h, g }, Model::Dense(model)) if s.ready => {
+                std::mem::swap(&mut model.h, h);
+                std::mem::swap(&mut model.g, g);
+                std::mem::swap(&mut self.block_norms, &mut s.block_norms);
+                self.linearized_at_x = true;
+            }
+            (SpareKind::Blocks { lin, .. }, Model::Blocks(model)) if s.ready => {
+                let t = Instant::now();
+                std::mem::swap(&mut model.lin, lin);
+                std::mem::swap(&mut self.block_norms, &mut s.block_norms);
+                model.accumulate();
+                self.timings.jacobian += t.elapsed();
+                self.linearized_at_x = true;
+            }
+            _ => {}
+        }
+        s.ready = false;
+        if let SpareKind::Blocks { speculate, .. } = &mut s.kind {
+            *speculate = true;
         }
     }
 
@@ -546,8 +615,10 @@ pub(crate) fn run<P: Problem>(
         start,
     );
     ctx.spare = (fused && kind != crate::LinearSolver::DenseQr).then(|| Spare {
-        h: vec![0.0; n * n],
-        g: vec![0.0; n],
+        kind: SpareKind::Normal {
+            h: vec![0.0; n * n],
+            g: vec![0.0; n],
+        },
         block_norms: vec![0.0; problem.num_blocks()],
         ready: false,
     });

@@ -71,7 +71,9 @@ pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
 
 use crate::model::Model;
-use crate::solver::{Context, RunInfo, drive_keeping_model, new_context};
+use crate::solver::{
+    Context, RunInfo, SPECULATIVE_BLOCK_MAX, Spare, drive_keeping_model, new_context,
+};
 use crate::{Error, JacobianSource, LinearSolver, Observer, Options, Solution, Termination};
 use covariance::ReducedCovariance;
 use evaluate::{BlockPass, Layout};
@@ -214,7 +216,12 @@ pub(crate) fn solve(
     let blocks = problem.residuals.len();
     let (solution, final_model) = {
         let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
-        let ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
+        let mut ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
+        if let Model::Blocks(model) = &ctx.model {
+            if model.lin.jacobian.len() <= SPECULATIVE_BLOCK_MAX {
+                ctx.spare = Some(Spare::for_blocks(model, blocks));
+            }
+        }
         let info = RunInfo {
             solver,
             jacobian,

@@ -467,8 +467,15 @@ impl SchurModel {
         x: &[f64],
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
-        self.solved_damping = None;
         let cost = pass.linearize_blocks(x, &mut self.lin, squared_norms)?;
+        self.accumulate();
+        Ok(cost)
+    }
+
+    /// The products of the Schur complement (`A`, `W`, `Eᵀr`, `FᵀF`, `Fᵀr`, the diagonal)
+    /// from the residuals and block Jacobians in `lin`.
+    pub(crate) fn accumulate(&mut self) {
+        self.solved_damping = None;
         let l = &*self.layout;
         // Per eliminated block, on its own and in one pass over its residual blocks (their
         // Jacobians read once): A = EᵀE, W = EᵀF (when kept) and Eᵀr.
@@ -597,7 +604,6 @@ impl SchurModel {
                 self.diag[t.start + k] = h[k * t.len() + k];
             }
         }
-        Ok(cost)
     }
 
     /// The residuals, Jacobian and gradient `Jᵀr` at `x` without the products of a step (the
