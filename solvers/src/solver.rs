@@ -281,8 +281,9 @@ pub(crate) struct Context<'a> {
     /// Fused normal equations: the fused pass costs about what a cost pass does (both stream
     /// the data once), so this halves the passes of a large solve. Block problems whose
     /// Jacobian is small ([`SPECULATIVE_BLOCK_MAX`]): the block Jacobians of the trial point,
-    /// after a step was accepted (a rejected trial then costs a Jacobian instead of residuals,
-    /// and the next trials are costed only until one is accepted).
+    /// after a step was accepted that lowered the cost by more than a rounding-level fraction
+    /// ([`SPECULATION_MIN_DECREASE`]). A rejected trial then costs a Jacobian instead of
+    /// residuals, and the next trials are costed only until one is accepted.
     pub(crate) spare: Option<Spare>,
 }
 
@@ -290,6 +291,10 @@ pub(crate) struct Context<'a> {
 /// up to this many Jacobian values (32 MB): beyond, its memory would count against the
 /// solve's peak (bundle adjustment at scale), and the pass it saves is the cheaper one.
 pub(crate) const SPECULATIVE_BLOCK_MAX: usize = 1 << 22;
+
+/// A block problem's next trial is linearized in advance only after an accepted step that
+/// lowered the cost by more than this fraction of it (see [`Context::spare`]).
+const SPECULATION_MIN_DECREASE: f64 = 1e-8;
 
 /// A linearization at `x_trial` (see [`Context::spare`]).
 pub(crate) struct Spare {
@@ -437,6 +442,10 @@ impl Context<'_> {
     /// Makes `x_trial` (with its `cost`) the current point.
     pub(crate) fn accept(&mut self, cost: f64) {
         std::mem::swap(&mut self.x, &mut self.x_trial);
+        let decrease = self.cost - cost;
+        // A decrease this small means the cost is near its rounding floor, where trials are
+        // rejected as often as not: the next is costed only.
+        let speculate_next = decrease > SPECULATION_MIN_DECREASE * self.cost.abs();
         self.cost = cost;
         self.linearized_at_x = false;
         let Some(s) = self.spare.as_mut() else {
@@ -461,7 +470,7 @@ impl Context<'_> {
         }
         s.ready = false;
         if let SpareKind::Blocks { speculate, .. } = &mut s.kind {
-            *speculate = true;
+            *speculate = speculate_next;
         }
     }
 
