@@ -195,6 +195,9 @@ pub(crate) struct BlockPass<'p> {
     /// is the identity.
     plus: Vec<f64>,
     identity: Vec<bool>,
+    /// The free Euclidean parameter blocks with a finite bound (the only ones a step is
+    /// projected for).
+    bounded: Vec<usize>,
     threads: usize,
     /// Dense paths only: the linearization the dense sums are made from.
     dense: Option<Linearization>,
@@ -206,11 +209,19 @@ impl<'p> BlockPass<'p> {
     pub(crate) fn new(problem: &'p BlockProblem, layout: Arc<Layout>, threads: usize) -> Self {
         let plus = vec![0.0; layout.plus.last().map_or(0, |r| r.end)];
         let identity = problem.parameters.iter().map(|p| p.euclidean).collect();
+        let bounded = (problem.parameters.iter().enumerate())
+            .filter(|(i, p)| {
+                let finite = p.lower.iter().chain(&p.upper).any(|v| v.is_finite());
+                p.euclidean && finite && layout.tangent[*i].is_some()
+            })
+            .map(|(i, _)| i)
+            .collect();
         Self {
             problem,
             layout,
             plus,
             identity,
+            bounded,
             threads,
             dense: None,
             exact_hessian: false,
@@ -569,8 +580,9 @@ impl Pass for BlockPass<'_> {
 
     fn project_step(&self, x: &[f64], step: &mut [f64]) {
         let l = &self.layout;
-        for (i, p) in self.problem.parameters.iter().enumerate() {
-            if let (true, Some(t)) = (p.euclidean, &l.tangent[i]) {
+        for &i in &self.bounded {
+            let p = &self.problem.parameters[i];
+            if let Some(t) = &l.tangent[i] {
                 let a = l.ambient[i].start;
                 for k in 0..t.len() {
                     let (v, lo, hi) = (x[a + k], p.lower[k], p.upper[k]);

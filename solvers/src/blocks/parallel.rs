@@ -13,6 +13,30 @@ pub(crate) fn split(count: usize, threads: usize, min_per_thread: usize) -> Vec<
         .collect()
 }
 
+/// Contiguous ranges of `0..count` of about equal work, one per thread (fewer when there is
+/// little work: at least `min_per_thread` items each), item `i` weighing
+/// `prefix[i + 1] − prefix[i]` (`prefix` has `count + 1` ascending entries).
+pub(crate) fn split_weighted(
+    prefix: &[usize],
+    threads: usize,
+    min_per_thread: usize,
+) -> Vec<Range<usize>> {
+    let count = prefix.len().saturating_sub(1);
+    let threads = threads.min(count / min_per_thread.max(1)).max(1);
+    let (first, total) = (prefix[0], prefix[count]);
+    let mut ranges = Vec::with_capacity(threads);
+    let mut start = 0;
+    for k in 1..threads {
+        // The first item boundary at or past k / threads of the work.
+        let target = first + (total - first) * k / threads;
+        let end = prefix.partition_point(|&p| p < target).clamp(start, count);
+        ranges.push(start..end);
+        start = end;
+    }
+    ranges.push(start..count);
+    ranges
+}
+
 /// `data` cut at the ends of `ranges` (item `i` owns `data[offsets[i]..offsets[i + 1]]`): one
 /// part per range, in order.
 pub(crate) fn parts_of<'a, W>(
@@ -67,4 +91,36 @@ pub(crate) fn on_items<T: Send, W: Send>(
     on_parts(ranges.iter().cloned().zip(parts).collect(), |(r, p)| {
         work(r, p)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weighted_ranges_cover_every_item_once_and_balance_the_work() {
+        // Items of weights 1, 2, …, 100.
+        let prefix: Vec<usize> = (0..=100).map(|i| i * (i + 1) / 2).collect();
+        for threads in 1..=5 {
+            let ranges = split_weighted(&prefix, threads, 1);
+            assert_eq!(ranges.len(), threads);
+            assert_eq!(ranges[0].start, 0);
+            assert_eq!(ranges[threads - 1].end, 100);
+            for w in ranges.windows(2) {
+                assert_eq!(w[0].end, w[1].start);
+            }
+            let total = prefix[100];
+            for r in &ranges {
+                let work = prefix[r.end] - prefix[r.start];
+                // Each range within one item (at most 100) of an equal share.
+                assert!(
+                    work.abs_diff(total / threads) <= 100,
+                    "{threads}: {r:?} {work}"
+                );
+            }
+        }
+        // Few items: one range.
+        assert_eq!(split_weighted(&prefix[..4], 2, 8), vec![0..3]);
+        assert_eq!(split_weighted(&[0], 2, 1), vec![0..0]);
+    }
 }

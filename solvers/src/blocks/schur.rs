@@ -13,7 +13,7 @@
 
 use super::evaluate::{Layout, Linearization};
 use super::kernels::{self, add_outer, add_outer_upper, left_multiply, mirror_upper, sub_wt_y};
-use super::parallel::{on_items, on_parts, parts_of, split};
+use super::parallel::{on_items, on_parts, parts_of, split, split_weighted};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
 use crate::linear::Singular;
@@ -64,6 +64,12 @@ pub(crate) enum Reduced {
         positions: Vec<usize>,
         /// Per S block: its first entry in `positions`.
         position_start: Vec<usize>,
+        /// The S blocks by block column (`col_blocks[col_block_start[c]..col_block_start[c +
+        /// 1]]` lie in block column `c`), and where each block column's values start in
+        /// `values` (the end last): block columns own contiguous values, copied in parallel.
+        col_blocks: Vec<usize>,
+        col_block_start: Vec<usize>,
+        col_value_start: Vec<usize>,
     },
 }
 
@@ -393,11 +399,23 @@ impl SchurModel {
                 positions.extend(p);
             }
             let values = vec![0.0; row_idx.len()];
+            let col_value_start: Vec<usize> = (0..=nfb)
+                .map(|c| col_ptr[f_offset.get(c).copied().unwrap_or(nf)])
+                .collect();
+            let col_block_start: Vec<usize> = std::iter::once(0)
+                .chain(by_col.iter().scan(0, |acc, b| {
+                    *acc += b.len();
+                    Some(*acc)
+                }))
+                .collect();
             Reduced::Sparse {
                 llt: Box::new(SparseLlt::new(nf, col_ptr, row_idx)?),
                 values,
                 positions,
                 position_start,
+                col_blocks: by_col.into_iter().flatten().collect(),
+                col_block_start,
+                col_value_start,
             }
         } else {
             let req = StackReq::any_of(&[
@@ -909,18 +927,35 @@ impl SchurModel {
                 values,
                 positions,
                 position_start,
+                col_blocks,
+                col_block_start,
+                col_value_start,
             } => {
-                for (i, s) in self.s_blocks.iter().enumerate() {
-                    let (tr, tc) = (self.f_tangent[s.row].len(), self.f_tangent[s.col].len());
-                    let v = &self.s_values[s.values.clone()];
-                    for c in 0..tc {
-                        let start = positions[position_start[i] + c];
-                        let first = if s.row == s.col { c } else { 0 };
-                        for r in first..tr {
-                            values[start + r - first] = v[r * tc + c];
+                // S's lower triangle into the CSC values, block column by block column.
+                let ranges = split_weighted(col_value_start, self.threads, 32);
+                let (s_blocks, f_tangent, s_values) =
+                    (&self.s_blocks, &self.f_tangent, &self.s_values);
+                let parts = parts_of(&ranges, col_value_start, values);
+                on_parts(
+                    ranges.iter().cloned().zip(parts).collect(),
+                    |(range, out)| {
+                        let base = col_value_start[range.start];
+                        for &i in
+                            &col_blocks[col_block_start[range.start]..col_block_start[range.end]]
+                        {
+                            let s = &s_blocks[i];
+                            let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                            let v = &s_values[s.values.clone()];
+                            for c in 0..tc {
+                                let start = positions[position_start[i] + c] - base;
+                                let first = if s.row == s.col { c } else { 0 };
+                                for r in first..tr {
+                                    out[start + r - first] = v[r * tc + c];
+                                }
+                            }
                         }
-                    }
-                }
+                    },
+                );
                 if !llt.factor(values)
                     || (undamped && !llt.pivots_exceed(&self.pivot_reference, threshold))
                 {
