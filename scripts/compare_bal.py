@@ -13,7 +13,8 @@ with each of its Schur solvers (DENSE_SCHUR only up to 250 cameras) and `nlls fi
 (its own choice of linear solver), each in a fresh process under /usr/bin/time for the peak
 memory. It prints one row per size and thread count: median solve times (the solver call:
 `solve_s` of Ceres, `solver_seconds` of nlls; building the problem is reported apart), the ratio
-to Ceres' fastest, iterations, final costs and their relative difference, peak memory, and nlls'
+to Ceres' fastest (the median over the rounds of each round's ratio, its runs back to back; the
+thread speed-ups likewise), iterations, final costs and their relative difference, peak memory, and nlls'
 time per observation per iteration. `--update FILE` writes the table into the file between the
 `<!-- generated:bal -->` markers.
 
@@ -128,7 +129,11 @@ def main():
                 "size": size, "threads": threads, "cameras": cams, "observations": observations,
                 "ceres": fastest, "ceres_s": med[fastest],
                 "ceres_all": {k: med[k] for k in ceres_solvers},
-                "nlls_s": med["nlls"], "ratio": med["nlls"] / med[fastest],
+                # Each round's nlls run over its Ceres run (made back to back), then their
+                # median: a slow spell of the shared machine that spans a pair cancels.
+                "nlls_s": med["nlls"],
+                "ratio": statistics.median(a[0] / b[0] for a, b in zip(runs["nlls"], runs[fastest])),
+                "nlls_round_s": [r[0] for r in runs["nlls"]],
                 "nlls_linear_solver": n[4]["linear_solver"],
                 "ceres_iterations": c[1], "nlls_iterations": n[1],
                 "ceres_cost": c[2], "nlls_cost": n[2], "nlls_initial_cost": n[4]["initial_cost"], "cost_rel": (n[2] - c[2]) / c[2],
@@ -145,7 +150,7 @@ def main():
     lines = [
         f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC at commit "
         f"{commit} with `python3 scripts/compare_bal.py --sizes {args.sizes} --rounds {args.rounds} "
-        f"--threads {args.threads}` (medians of {args.rounds} interleaved runs, each a fresh process).",
+        f"--threads {args.threads}` (medians of {args.rounds} interleaved runs, each a fresh process; ratios and speed-ups: medians of the rounds' own).",
         "",
         "| size | threads | Ceres fastest | Ceres s | nlls s | nlls / Ceres | iterations Ceres / nlls "
         "| final cost Ceres | nlls − Ceres (relative) | peak MB Ceres / nlls | nlls ns per obs per iteration |",
@@ -158,14 +163,15 @@ def main():
             f"{r['ceres_iterations']} / {r['nlls_iterations']} | {r['ceres_cost']:.6f} | "
             f"{r['cost_rel']:.1e} | {r['ceres_mb']:.0f} / {r['nlls_mb']:.0f} | "
             f"{r['nlls_ns_per_obs_iter']:.0f} |")
-    speedups = [(r["size"], r["nlls_s"]) for r in rows]
     by = {}
-    for size, s in speedups:
-        by.setdefault(size, []).append(s)
+    for r in rows:
+        by.setdefault(r["size"], []).append(r["nlls_round_s"])
     notes = []
     for size, times in by.items():
         if len(times) == 2:
-            notes.append(f"{size}: 2 threads {times[0] / times[1]:.2f}× one thread")
+            # Per round, one thread over two threads (the same round's runs), then the median.
+            speedup = statistics.median(a / b for a, b in zip(times[0], times[1]))
+            notes.append(f"{size}: 2 threads {speedup:.2f}× one thread")
     if per_obs_iter:
         spread = max(per_obs_iter.values()) / min(per_obs_iter.values())
         notes.append(f"time per observation per iteration, largest / smallest over the sizes: {spread:.2f}")

@@ -10,9 +10,10 @@ Needs a release build of nlls (`cargo build --release`) and a Python with OpenCV
 generates `make_datasets.py --kind camera --views V --seed S` (shared/bench) where missing,
 then for each round runs, file by file, OpenCV's anchor (`opencv_anchor.py --repeat 5`, the
 median of the calibrateCamera call) and `nlls fit camera --json --repeat 5` (the median of the
-closed-form start plus the solve, reading excluded) in turn. It prints one row per file: the RMS
-reprojection error of each and their difference, the median times over the rounds and their
-ratio, the worst closed-form start error on fx, fy, and how many intrinsics lie within 3 reported
+closed-form start plus the solve, reading excluded) back to back, in alternating order. It prints
+one row per file: the RMS reprojection error of each and their difference, the median times over
+the rounds, the median over the rounds of each round's ratio (a slow spell of a shared machine
+that spans a pair cancels in it), the worst closed-form start error on fx, fy, and how many intrinsics lie within 3 reported
 standard errors of the truth. `--update FILE` writes the table between the
 `<!-- generated:camera -->` markers.
 
@@ -66,10 +67,15 @@ def main():
     results = {f[2]: {"cv": [], "nlls": []} for f in files}
     for r in range(args.rounds):
         for _, _, stem in files:
-            cv = run_json([args.python, anchor, "--problem", "camera", "--csv", stem + ".csv",
-                           "--repeat", "5", "--warmup", "1"])
-            ours = run_json([args.nlls, "fit", "camera", stem + ".csv", "--image-size", "1280x1024",
-                             "--json", "--repeat", "5"])
+            run_cv = lambda: run_json([args.python, anchor, "--problem", "camera", "--csv",
+                                       stem + ".csv", "--repeat", "5", "--warmup", "1"])
+            run_ours = lambda: run_json([args.nlls, "fit", "camera", stem + ".csv",
+                                         "--image-size", "1280x1024", "--json", "--repeat", "5"])
+            # Back to back, in alternating order from round to round.
+            if r % 2 == 0:
+                cv, ours = run_cv(), run_ours()
+            else:
+                ours, cv = run_ours(), run_cv()
             results[stem]["cv"].append(cv)
             results[stem]["nlls"].append(ours)
         print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
@@ -83,24 +89,27 @@ def main():
         cv, ours = results[stem]["cv"], results[stem]["nlls"]
         t_cv = statistics.median(x["solve_s"] for x in cv)
         t_ours = statistics.median(x["solve_seconds"] for x in ours)
+        # The ratio of each round's pair, run back to back, then their median: a slow spell
+        # of the shared machine that spans a pair cancels in its ratio.
+        ratio = statistics.median(o["solve_seconds"] / c["solve_s"] for o, c in zip(ours, cv))
         rms_cv, rms_ours = cv[-1]["rms_px"], ours[-1]["rms_px"]
         truth = json.load(open(stem + ".truth.json"))["camera"]
         est, se = ours[-1]["estimate"]["camera"], ours[-1]["std_errors"]["camera"]
         start = ours[-1]["start"]["camera"]
         start_err = max(abs(start[k] / truth[k] - 1) for k in ("fx", "fy"))
         within = sum(abs(est[k] - truth[k]) <= 3 * se[k] for k in NAMES)
-        worst_ratio = max(worst_ratio, t_ours / t_cv)
+        worst_ratio = max(worst_ratio, ratio)
         worst_start = max(worst_start, start_err)
         worst_diff = max(worst_diff, rms_ours - rms_cv)
         rows.append(f"| {v} | {s} | {rms_ours:.8f} | {rms_cv:.8f} | {rms_ours - rms_cv:+.1e} | "
-                    f"{1e3 * t_ours:.2f} | {1e3 * t_cv:.2f} | {t_ours / t_cv:.3f} | "
+                    f"{1e3 * t_ours:.2f} | {1e3 * t_cv:.2f} | {ratio:.3f} | "
                     f"{100 * start_err:.2f} % | {within}/9 |")
     table = "\n".join(rows)
     commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
     when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = "python3 scripts/compare_camera.py " + " ".join(sys.argv[1:])
-    text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds; medians). "
+    text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds; times: medians; ratio: the median of the rounds' ratios, each of two runs back to back). "
             f"Worst: time ratio {worst_ratio:.3f} (target <= 0.1), RMS difference "
             f"{worst_diff:+.1e} px (target <= 1e-4), start {100 * worst_start:.2f} % (target <= 2 %).\n\n"
             + table + "\n")

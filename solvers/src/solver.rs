@@ -309,7 +309,8 @@ pub(crate) enum SpareKind {
     /// The fused normal equations of a dense model.
     Normal { h: Vec<f64>, g: Vec<f64> },
     /// The block Jacobians of a block model (its Schur products are made on acceptance), and
-    /// whether the next trial is linearized (no trial was rejected since the last acceptance).
+    /// whether the next trial is linearized (no trial was rejected since the last acceptance,
+    /// and that one lowered the cost by more than [`SPECULATION_MIN_DECREASE`] of it).
     Blocks {
         lin: crate::blocks::Linearization,
         speculate: bool,
