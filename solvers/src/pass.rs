@@ -479,12 +479,7 @@ impl Pass for BlockPass<'_> {
         }
         if !fused {
             // Only the upper triangle was summed: mirror it.
-            let n = g.len();
-            for a in 0..n {
-                for c in 0..a {
-                    h[a * n + c] = h[c * n + a];
-                }
-            }
+            crate::linear::mirror_upper(h, g.len());
         }
         let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
         if finite {
@@ -558,12 +553,8 @@ impl Pass for BlockPass<'_> {
                 }
             }
         })?;
-        for p in 0..n {
-            for q in 0..p {
-                a[p * n + q] = a[q * n + p];
-                b[p * n + q] = b[q * n + p];
-            }
-        }
+        crate::linear::mirror_upper(a, n);
+        crate::linear::mirror_upper(b, n);
         if a.iter().chain(b.iter()).all(|v| v.is_finite()) {
             Ok(used)
         } else {

@@ -318,11 +318,11 @@ pub(crate) enum SpareKind {
 }
 
 impl Spare {
-    /// Spare block Jacobians shaped as `model`'s.
-    pub(crate) fn for_blocks(model: &crate::blocks::SchurModel, blocks: usize) -> Self {
+    /// Spare block Jacobians `lin` for a problem of `blocks` residual blocks.
+    pub(crate) fn for_blocks(lin: crate::blocks::Linearization, blocks: usize) -> Self {
         Spare {
             kind: SpareKind::Blocks {
-                lin: model.lin.empty_like(),
+                lin,
                 speculate: true,
             },
             block_norms: vec![0.0; blocks],

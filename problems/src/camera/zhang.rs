@@ -174,7 +174,7 @@ fn division_lambdas(views: &[PlanarView], centre: [f64; 2], scale: f64) -> Vec<f
                     &[-dy * a, -dy * b, -dy * c, dx * a, dx * b, dx * c],
                 );
             }
-            mirror_upper(&mut mtm);
+            mtm.fill_lower_triangle_with_upper_triangle();
             let z = null_vector(&mtm)?;
             let hh: f64 = (0..6).map(|j| z[j] * z[j]).sum();
             let hg: f64 = (0..6).map(|j| z[j] * z[9 + j]).sum();
@@ -232,7 +232,8 @@ pub(crate) fn null_vector<const N: usize>(
 }
 
 /// The upper triangle of `m += r rᵀ` for a row `r` given by its non-zero entries `values` at
-/// `index` (ascending); [`mirror_upper`] completes the matrix once every row is in. (Half the
+/// `index` (ascending); `fill_lower_triangle_with_upper_triangle` completes the matrix once
+/// every row is in. (Half the
 /// products of the full update, in every view of every start.)
 #[inline]
 fn add_sparse_outer<const N: usize>(m: &mut SMatrix<f64, N, N>, index: &[usize], values: &[f64]) {
@@ -240,15 +241,6 @@ fn add_sparse_outer<const N: usize>(m: &mut SMatrix<f64, N, N>, index: &[usize],
     for (k, (&i, &a)) in index.iter().zip(values).enumerate() {
         for (&j, &b) in index[k..].iter().zip(&values[k..]) {
             m[(i, j)] += a * b;
-        }
-    }
-}
-
-/// Copies the upper triangle of `m` onto its lower one.
-fn mirror_upper<const N: usize>(m: &mut SMatrix<f64, N, N>) {
-    for j in 0..N {
-        for i in j + 1..N {
-            m[(i, j)] = m[(j, i)];
         }
     }
 }
@@ -304,7 +296,7 @@ pub(crate) fn homography(plane: &[[f64; 2]], uv: &[[f64; 2]]) -> Option<Matrix3<
     // is lifted to the top of the spectrum, which is the second smallest of AᵀA: a second
     // (near) null direction means the points do not pin the homography down. Two Cholesky
     // factorizations instead of a 9 × 9 eigendecomposition, in every view of every start.
-    mirror_upper(&mut ata);
+    ata.fill_lower_triangle_with_upper_triangle();
     let h = null_vector(&ata)?;
     let scale = ata.trace();
     let lifted = ata + h * h.transpose() * scale;

@@ -177,14 +177,6 @@ impl Linearization {
             jacobian: vec![0.0; *layout.jacobian_offsets.last().unwrap_or(&0)],
         }
     }
-
-    /// A linearization of the same shape, zero.
-    pub(crate) fn empty_like(&self) -> Self {
-        Self {
-            residuals: vec![0.0; self.residuals.len()],
-            jacobian: vec![0.0; self.jacobian.len()],
-        }
-    }
 }
 
 /// The block problem as the solvers see it.

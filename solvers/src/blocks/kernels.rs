@@ -128,7 +128,8 @@ fn upper_fused<const R: usize, const T: usize>(j: &[f64], cols: usize, c: usize,
 
 /// The upper triangle (row ≤ column) of `out += J₁ᵀ J₁` over the rows of one block Jacobian
 /// (row-major, `cols` wide), `J₁` the `t` columns from `c`; `out` is `t × t`, row-major, and
-/// its lower triangle is not touched ([`mirror_upper`] completes it once every term is in).
+/// its lower triangle is not touched ([`mirror_upper`](crate::linear::mirror_upper) completes
+/// it once every term is in).
 /// Each upper entry is summed exactly as [`add_outer`] sums it.
 #[inline]
 pub(crate) fn add_outer_upper(
@@ -162,15 +163,6 @@ pub(crate) fn add_outer_upper(
         };
     }
     sizes!(3 4 6 9);
-}
-
-/// Copies the upper triangle of the row-major `t × t` matrix `m` onto its lower one.
-pub(crate) fn mirror_upper(m: &mut [f64], t: usize) {
-    for p in 1..t {
-        for q in 0..p {
-            m[p * t + q] = m[q * t + p];
-        }
-    }
 }
 
 #[inline(always)]
@@ -335,6 +327,7 @@ pub(crate) fn left_multiply(a: &[f64], w: &[f64], (te, tf): (usize, usize), y: &
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::linear::mirror_upper;
 
     /// A block Jacobian of `rows × cols` with values that round differently in every order.
     fn jacobian(rows: usize, cols: usize) -> Vec<f64> {

@@ -12,11 +12,11 @@
 //! one thread in a fixed order, so the step has the same bits on any number of threads.
 
 use super::evaluate::{Layout, Linearization};
-use super::kernels::{self, add_outer, add_outer_upper, left_multiply, mirror_upper, sub_wt_y};
+use super::kernels::{self, add_outer, add_outer_upper, left_multiply, sub_wt_y};
 use super::parallel::{on_items, on_parts, parts_of, split, split_weighted};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
-use crate::linear::Singular;
+use crate::linear::{Singular, mirror_upper};
 use crate::pass::Pass;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
@@ -935,27 +935,22 @@ impl SchurModel {
                 let ranges = split_weighted(col_value_start, self.threads, 32);
                 let (s_blocks, f_tangent, s_values) =
                     (&self.s_blocks, &self.f_tangent, &self.s_values);
-                let parts = parts_of(&ranges, col_value_start, values);
-                on_parts(
-                    ranges.iter().cloned().zip(parts).collect(),
-                    |(range, out)| {
-                        let base = col_value_start[range.start];
-                        for &i in
-                            &col_blocks[col_block_start[range.start]..col_block_start[range.end]]
-                        {
-                            let s = &s_blocks[i];
-                            let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                            let v = &s_values[s.values.clone()];
-                            for c in 0..tc {
-                                let start = positions[position_start[i] + c] - base;
-                                let first = if s.row == s.col { c } else { 0 };
-                                for r in first..tr {
-                                    out[start + r - first] = v[r * tc + c];
-                                }
+                on_items(&ranges, col_value_start, values, |range, out| {
+                    let base = col_value_start[range.start];
+                    for &i in &col_blocks[col_block_start[range.start]..col_block_start[range.end]]
+                    {
+                        let s = &s_blocks[i];
+                        let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                        let v = &s_values[s.values.clone()];
+                        for c in 0..tc {
+                            let start = positions[position_start[i] + c] - base;
+                            let first = if s.row == s.col { c } else { 0 };
+                            for r in first..tr {
+                                out[start + r - first] = v[r * tc + c];
                             }
                         }
-                    },
-                );
+                    }
+                });
                 if !llt.factor(values)
                     || (undamped && !llt.pivots_exceed(&self.pivot_reference, threshold))
                 {
