@@ -64,9 +64,10 @@ fn assert_fused_matches<P: Problem>(p: &P, x: &[f64], what: &str) {
 #[test]
 fn jacobians_and_fused_passes_agree() {
     let mut g = Rng::new(4);
-    let s = synth::sphere(1, Spec::new(40));
-    let p = synth::pivot(2, Spec::new(40));
-    let sigmas: Vec<f64> = (0..40).map(|i| 1e-3 * (1.0 + (i % 3) as f64)).collect();
+    // An odd count: the sphere's pass takes the rows in pairs, and the last one alone.
+    let s = synth::sphere(1, Spec::new(41));
+    let p = synth::pivot(2, Spec::new(41));
+    let sigmas: Vec<f64> = (0..41).map(|i| 1e-3 * (1.0 + (i % 3) as f64)).collect();
     let ws = s.data.clone().with_sigmas(sigmas.clone()).unwrap();
     let wp = p.data.clone().with_sigmas(sigmas).unwrap();
     for _ in 0..5 {
@@ -81,6 +82,38 @@ fn jacobians_and_fused_passes_agree() {
         for (what, pivot) in [("pivot", &p.data), ("weighted pivot", &wp)] {
             assert_jacobians(&pivot.problem(), &xp, what);
             assert_fused_matches(&pivot.problem(), &xp, what);
+        }
+    }
+}
+
+/// A centre on a data point leaves that row without a normal: the fused pass refuses it by
+/// its index, whether the row is first or second of a pair or the odd one out.
+#[test]
+fn a_centre_on_a_point_is_refused_by_its_row() {
+    let s = synth::sphere(3, Spec::new(41));
+    let p = s.data.problem();
+    let (mut h, mut g, mut norms) = ([0.0; 16], [0.0; 4], vec![0.0; 41]);
+    for row in [0, 1, 2, 7, 39, 40] {
+        let q = s.data.points()[row];
+        let x = [q[0], q[1], q[2], 0.05];
+        let e = p
+            .normal_equations(&x, 0..41, &mut h, &mut g, &mut norms)
+            .expect("a fused path")
+            .unwrap_err();
+        assert!(
+            matches!(e, nlls::EvalError::OutOfDomain { block, .. } if block == row),
+            "row {row}: {e:?}"
+        );
+        // And from a range starting at an odd row: the index is the problem's, not the range's.
+        if row >= 1 {
+            let e = p
+                .normal_equations(&x, 1..41, &mut h, &mut g, &mut norms[1..])
+                .expect("a fused path")
+                .unwrap_err();
+            assert!(
+                matches!(e, nlls::EvalError::OutOfDomain { block, .. } if block == row),
+                "row {row} from 1: {e:?}"
+            );
         }
     }
 }

@@ -183,13 +183,15 @@ fn may_be_dominated(norms: &[f64], total: f64) -> bool {
         })
         .collect();
     let threshold = outlier_threshold(&sample, OUTLIER_SIGMAS);
-    // Rows beyond the threshold are few: the sum runs for them only, and the comparisons of
-    // the others do not wait on it.
-    let beyond: f64 = norms
-        .iter()
-        .filter(|&&v| v > threshold)
-        .map(|v| v * v)
-        .sum();
+    // The sum of the rows beyond the threshold in four lanes: one running sum makes every row
+    // wait for the add before it (the filter compiles to a select into it).
+    let mut lanes = [0.0; 4];
+    for chunk in norms.chunks(4) {
+        for (lane, &v) in lanes.iter_mut().zip(chunk) {
+            *lane += if v > threshold { v * v } else { 0.0 };
+        }
+    }
+    let beyond: f64 = lanes.iter().sum();
     total.is_nan() || total <= 0.0 || beyond > SCREEN_SHARE * total
 }
 

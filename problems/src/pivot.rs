@@ -39,7 +39,7 @@
 use crate::hand_eye::{read_arm_pose, stored, stored_to_pose};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{PIVOT_NAMES, check_solution, common_axes, fmt_axis};
-use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -341,28 +341,12 @@ impl Problem for PivotProblem<'_> {
         g: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
-        let (mut cost, mut wsum, mut sum_r, mut g_h, mut g_a) =
-            (0.0, 0.0, [0.0; 9], [0.0; 3], [0.0; 3]);
-        let first = blocks.start;
-        for (k, ((rot, t), norm)) in self.data.arm[blocks].iter().zip(squared_norms).enumerate() {
-            let w = weight(self.data.inverse_sigmas(), first + k);
-            let mut r = [0.0; 3];
-            for a in 0..3 {
-                r[a] = rot[3 * a] * x[0] + rot[3 * a + 1] * x[1] + rot[3 * a + 2] * x[2] + t[a]
-                    - x[3 + a];
-            }
-            *norm = w * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
-            cost += *norm;
-            wsum += w;
-            for (s, v) in sum_r.iter_mut().zip(rot) {
-                *s += w * v;
-            }
-            // Jᵀr: armRhᵀ r for h_p, −r for arm_p.
-            for l in 0..3 {
-                g_h[l] += w * (rot[l] * r[0] + rot[3 + l] * r[1] + rot[6 + l] * r[2]);
-                g_a[l] -= w * r[l];
-            }
-        }
+        let (first, arm) = (blocks.start, &self.data.arm[blocks]);
+        let (s, cost) = match self.data.inverse_sigmas() {
+            None => row_sums(arm, x, squared_norms, |_| 1.0),
+            Some(s) => row_sums(arm, x, squared_norms, |k| s[first + k] * s[first + k]),
+        };
+        let (sum_r, wsum) = (&s[..9], s[15]);
         h.fill(0.0);
         for a in 0..3 {
             h[6 * a + a] = wsum;
@@ -373,8 +357,48 @@ impl Problem for PivotProblem<'_> {
                 h[6 * (3 + a) + l] = -sum_r[3 * a + l];
             }
         }
-        g[..3].copy_from_slice(&g_h);
-        g[3..].copy_from_slice(&g_a);
+        g.copy_from_slice(&s[9..15]);
         Some(Ok(0.5 * cost))
     }
+}
+
+/// The sums of the pivot's normal equations over `arm` (see
+/// [`PivotProblem::normal_equations`]): `Σ w armRh` (9, row-major), `Jᵀr` (6) and `Σ w`, and
+/// the cost `Σ w ‖r‖²`, each row's `w ‖r‖²` written to `squared_norms`. The sums are one array
+/// added to row by row, in row order, so that they stay in vector registers (sixteen scalar
+/// accumulators spill to the stack on every row); `weight` is a closure, so that the
+/// unweighted case compiles without its multiplications.
+#[inline(always)]
+fn row_sums(
+    arm: &[StoredPose],
+    x: &[f64],
+    squared_norms: &mut [f64],
+    weight: impl Fn(usize) -> f64,
+) -> ([f64; 16], f64) {
+    let (h_p, arm_p) = ([x[0], x[1], x[2]], [x[3], x[4], x[5]]);
+    let (mut s, mut cost) = ([0.0; 16], 0.0);
+    for (k, ((rot, t), norm)) in arm.iter().zip(squared_norms).enumerate() {
+        let w = weight(k);
+        let mut r = [0.0; 3];
+        for a in 0..3 {
+            r[a] = rot[3 * a] * h_p[0] + rot[3 * a + 1] * h_p[1] + rot[3 * a + 2] * h_p[2] + t[a]
+                - arm_p[a];
+        }
+        *norm = w * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+        cost += *norm;
+        let mut row = [0.0; 16];
+        for (v, e) in row.iter_mut().zip(rot) {
+            *v = w * e;
+        }
+        for l in 0..3 {
+            // Jᵀr: armRhᵀ r for h_p, −r for arm_p.
+            row[9 + l] = w * (rot[l] * r[0] + rot[3 + l] * r[1] + rot[6 + l] * r[2]);
+            row[12 + l] = -(w * r[l]);
+        }
+        row[15] = w;
+        for (a, v) in s.iter_mut().zip(row) {
+            *a += v;
+        }
+    }
+    (s, cost)
 }

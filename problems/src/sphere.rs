@@ -38,7 +38,7 @@
 
 use crate::io::{DataError, check_points, open, read_points};
 use crate::observability::{SPHERE_NAMES, check_solution, fmt_axis, scatter_rank};
-use crate::row_sigma::{inverse_sigmas, scale, weight};
+use crate::row_sigma::{inverse_sigmas, scale};
 use crate::{Fit, FitError};
 use nalgebra::{Matrix3, Matrix4, Matrix5, Vector3, Vector4};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -439,42 +439,19 @@ impl Problem for SphereProblem<'_> {
         g: &mut [f64],
         squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
-        // Sums over the rows (weights w = 1/σ²) of uuᵀ (6), u (3), w, e·u (3), e, with the
-        // Jacobian row −[u, 1]: H = Σ w [uuᵀ, u; uᵀ, 1], g = −Σ w e [u; 1].
-        let (mut cost, mut s, mut wsum) = (0.0, [0.0; 13], 0.0);
+        // Sums over the rows (weights w = 1/σ²) of uuᵀ (6), u (3), e·u (3), e, w and w·e², with
+        // the Jacobian row −[u, 1]: H = Σ w [uuᵀ, u; uᵀ, 1], g = −Σ w e [u; 1].
         let first = blocks.start;
-        for (k, (p, norm)) in self.data.points[blocks]
-            .iter()
-            .zip(squared_norms)
-            .enumerate()
-        {
-            let d = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
-            let rho = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            if rho == 0.0 {
-                return Some(Err(at_center(first + k)));
-            }
-            let w = weight(self.data.inverse_sigmas(), first + k);
-            let inv = 1.0 / rho;
-            let u = [d[0] * inv, d[1] * inv, d[2] * inv];
-            let e = rho - x[3];
-            let (wu, we) = ([w * u[0], w * u[1], w * u[2]], w * e);
-            *norm = we * e;
-            cost += *norm;
-            wsum += w;
-            s[0] += wu[0] * u[0];
-            s[1] += wu[0] * u[1];
-            s[2] += wu[0] * u[2];
-            s[3] += wu[1] * u[1];
-            s[4] += wu[1] * u[2];
-            s[5] += wu[2] * u[2];
-            s[6] += wu[0];
-            s[7] += wu[1];
-            s[8] += wu[2];
-            s[9] += we * u[0];
-            s[10] += we * u[1];
-            s[11] += we * u[2];
-            s[12] += we;
-        }
+        let points = &self.data.points[blocks];
+        let sums = match self.data.inverse_sigmas() {
+            None => row_sums(points, x, squared_norms, |_| 1.0),
+            Some(s) => row_sums(points, x, squared_norms, |k| s[first + k] * s[first + k]),
+        };
+        let s = match sums {
+            Ok(s) => s,
+            Err(k) => return Some(Err(at_center(first + k))),
+        };
+        let (wsum, cost) = (s[13], s[14]);
         h.copy_from_slice(&[
             s[0], s[1], s[2], s[6], //
             s[1], s[3], s[4], s[7], //
@@ -484,4 +461,78 @@ impl Problem for SphereProblem<'_> {
         g.copy_from_slice(&[-s[9], -s[10], -s[11], -s[12]]);
         Some(Ok(0.5 * cost))
     }
+}
+
+/// The sums of the sphere's normal equations over `points` (see
+/// [`SphereProblem::normal_equations`]), each row's `w e²` written to `squared_norms`; the
+/// index of a point at the centre as the error. Each sum is added to row by row, in row order.
+/// For speed:
+/// - the sums are one array, so that they stay in vector registers (fifteen scalar
+///   accumulators do not fit in the registers and spill to the stack on every row);
+/// - rows go in pairs, so that their square roots and divisions are one vector instruction each
+///   (they are what a row waits on);
+/// - `weight` is a closure, so that the unweighted case compiles without its multiplications.
+#[inline(always)]
+fn row_sums(
+    points: &[[f64; 3]],
+    x: &[f64],
+    squared_norms: &mut [f64],
+    weight: impl Fn(usize) -> f64,
+) -> Result<[f64; 16], usize> {
+    let (c, radius) = ([x[0], x[1], x[2]], x[3]);
+    let mut s = [0.0; 16];
+    let mut add = |d: [f64; 3], rho: f64, inv: f64, w: f64, norm: &mut f64| {
+        let u = [d[0] * inv, d[1] * inv, d[2] * inv];
+        let e = rho - radius;
+        let (wu, we) = ([w * u[0], w * u[1], w * u[2]], w * e);
+        *norm = we * e;
+        let row = [
+            wu[0] * u[0],
+            wu[0] * u[1],
+            wu[0] * u[2],
+            wu[1] * u[1],
+            wu[1] * u[2],
+            wu[2] * u[2],
+            wu[0],
+            wu[1],
+            wu[2],
+            we * u[0],
+            we * u[1],
+            we * u[2],
+            we,
+            w,
+            *norm,
+            0.0,
+        ];
+        for (a, v) in s.iter_mut().zip(row) {
+            *a += v;
+        }
+    };
+    let offset = |p: &[f64; 3]| [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+    let squared = |d: &[f64; 3]| d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let pairs = points
+        .chunks_exact(2)
+        .zip(squared_norms.chunks_exact_mut(2));
+    let mut k = 0;
+    for (p, norm) in pairs {
+        let d = [offset(&p[0]), offset(&p[1])];
+        let rho = [squared(&d[0]).sqrt(), squared(&d[1]).sqrt()];
+        if rho[0] == 0.0 || rho[1] == 0.0 {
+            return Err(k + usize::from(rho[0] != 0.0));
+        }
+        let inv = [1.0 / rho[0], 1.0 / rho[1]];
+        let (first, second) = norm.split_at_mut(1);
+        add(d[0], rho[0], inv[0], weight(k), &mut first[0]);
+        add(d[1], rho[1], inv[1], weight(k + 1), &mut second[0]);
+        k += 2;
+    }
+    if let (Some(p), Some(norm)) = (points.get(k), squared_norms.get_mut(k)) {
+        let d = offset(p);
+        let rho = squared(&d).sqrt();
+        if rho == 0.0 {
+            return Err(k);
+        }
+        add(d, rho, 1.0 / rho, weight(k), norm);
+    }
+    Ok(s)
 }
