@@ -171,10 +171,12 @@ pub(crate) struct Linearization {
 }
 
 impl Linearization {
-    pub(crate) fn new(layout: &Layout) -> Self {
+    /// Zeros of `layout`'s sizes, written on up to `threads` threads.
+    pub(crate) fn new(layout: &Layout, threads: usize) -> Self {
+        let values = *layout.jacobian_offsets.last().unwrap_or(&0);
         Self {
-            residuals: vec![0.0; layout.m],
-            jacobian: vec![0.0; *layout.jacobian_offsets.last().unwrap_or(&0)],
+            residuals: super::parallel::zeros(layout.m, threads),
+            jacobian: super::parallel::zeros(values, threads),
         }
     }
 }
@@ -251,7 +253,7 @@ impl<'p> BlockPass<'p> {
         let mut lin = self
             .dense
             .take()
-            .unwrap_or_else(|| Linearization::new(&self.layout));
+            .unwrap_or_else(|| Linearization::new(&self.layout, self.threads));
         let result = self.linearize_into(x, &mut lin, squared_norms);
         if result.is_ok() {
             fill(&self.layout, &lin);

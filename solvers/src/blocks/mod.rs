@@ -219,7 +219,10 @@ pub(crate) fn solve(
         let mut ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
         if let Model::Blocks(model) = &ctx.model {
             if model.lin.jacobian.len() <= SPECULATIVE_BLOCK_MAX {
-                ctx.spare = Some(Spare::for_blocks(Linearization::new(&layout), blocks));
+                ctx.spare = Some(Spare::for_blocks(
+                    Linearization::new(&layout, threads),
+                    blocks,
+                ));
             }
         }
         let info = RunInfo {

@@ -93,9 +93,51 @@ pub(crate) fn on_items<T: Send, W: Send>(
     })
 }
 
+/// `len` zeros, written by up to `threads` threads (at least [`ZEROS_PER_THREAD`] each). A
+/// solve's large buffers (a bundle adjustment's block Jacobians) are thus zeroed, and their
+/// pages first touched, in parallel: `vec![0.0; len]` does both on the allocating thread
+/// whenever the allocator hands back reused memory (it must clear it), a serial part of every
+/// solve after the first in a process.
+pub(crate) fn zeros(len: usize, threads: usize) -> Vec<f64> {
+    let ranges = split(len, threads, ZEROS_PER_THREAD);
+    if ranges.len() <= 1 {
+        return vec![0.0; len];
+    }
+    let mut v = Vec::with_capacity(len);
+    let mut rest = &mut v.spare_capacity_mut()[..len];
+    let mut parts = Vec::with_capacity(ranges.len());
+    for r in &ranges {
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(r.len());
+        parts.push(part);
+        rest = tail;
+    }
+    on_parts(parts, |part| {
+        for x in part {
+            x.write(0.0);
+        }
+    });
+    // SAFETY: the ranges cover 0..len, and every element of each was written above.
+    unsafe { v.set_len(len) };
+    v
+}
+
+/// Below this many values per thread, [`zeros`] leaves the zeroing to one thread.
+const ZEROS_PER_THREAD: usize = 1 << 16;
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zeros_are_zeros_on_any_thread_count() {
+        for threads in 1..=3 {
+            for len in [0, 1, ZEROS_PER_THREAD - 1, 2 * ZEROS_PER_THREAD + 7] {
+                let v = zeros(len, threads);
+                assert_eq!(v.len(), len);
+                assert!(v.iter().all(|&x| x.to_bits() == 0), "{len} on {threads}");
+            }
+        }
+    }
 
     #[test]
     fn weighted_ranges_cover_every_item_once_and_balance_the_work() {

@@ -427,13 +427,13 @@ impl SchurModel {
                 mem: MemBuffer::new(req),
             }
         };
-        let lin = Linearization::new(l);
+        let lin = Linearization::new(l, threads);
         let n = l.n;
         let w_offsets: Vec<usize> = std::iter::once(0)
             .chain(e_blocks.iter().map(|e| e.w.end))
             .collect();
         let w_values = if w_len <= KEPT_W_MAX {
-            vec![0.0; w_len]
+            super::parallel::zeros(w_len, threads)
         } else {
             Vec::new()
         };
