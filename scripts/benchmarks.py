@@ -164,7 +164,9 @@ def interleaved_jacobians(rounds):
     """Per module, `rounds` rounds of its criterion `jacobian/` bench and then `nlls bench
     jacobians --json` on a generated file of the same kind and size, back to back, so that the
     shared machine's drift between the two stays out of their ratio. Returns the medians per
-    module and source: (criterion ns per block, the tool's ns per block or None)."""
+    module and source: (criterion ns per block, the tool's ns per block or None, the median of
+    the rounds' tool / criterion ratios or None). The ratio pairs each round's two runs, so that
+    a slow spell of the machine during one round moves that round's pair together."""
     import statistics
     import tempfile
     binary = os.path.join(ROOT, "target", "release", "nlls")
@@ -195,7 +197,9 @@ def interleaved_jacobians(rounds):
                 for row in json.loads(r.stdout)["sources"]:
                     tool[row["source"]].append(row["ns_per_block"])
             out[kind] = {src: (statistics.median(crit[src]),
-                               statistics.median(tool[src]) if tool[src] else None)
+                               statistics.median(tool[src]) if tool[src] else None,
+                               statistics.median(t / c for t, c in zip(tool[src], crit[src]))
+                               if tool[src] else None)
                          for src in SOURCES}
     return out
 
@@ -211,7 +215,8 @@ def jacobians_section(rounds=3):
         "modules|camera|bundle_adjustment -- jacobian/<module>/`) each followed by `nlls bench "
         "jacobians KIND FILE --json` on a generated file of the same size "
         "(`scripts/make_sphere_pivot.py`, `shared/bench/make_datasets.py`, `make_bal.py`); "
-        "medians. The fits: `cargo bench --bench modules -- fit/`.",
+        "medians; the tool / criterion ratio is the median of the rounds' ratios (each round's "
+        "two runs back to back). The fits: `cargo bench --bench modules -- fit/`.",
         "",
         "Evaluation only: one residual block's residual and Jacobian, the evaluator built outside",
         "the timed loop. hand-eye is ver.2; hand-eye-poses the bundled MoveIt poses",
@@ -225,10 +230,10 @@ def jacobians_section(rounds=3):
     for kind in JACOBIAN_MODULES:
         mod, n, _, _ = JACOBIAN_FILES[kind]
         ns = {src: rows[kind][src][0] for src in SOURCES}
-        tool = {src: rows[kind][src][1] for src in SOURCES}
+        paired = {src: rows[kind][src][2] for src in SOURCES}
         ratios = "–"
-        if all(tool[src] is not None for src in SOURCES):
-            ratios = ", ".join(f"{tool[src] / ns[src]:.2f}" for src in SOURCES)
+        if all(paired[src] is not None for src in SOURCES):
+            ratios = ", ".join(f"{paired[src]:.2f}" for src in SOURCES)
         out.append(f"| {mod} | {n} | {ns['analytic']:.1f} | {ns['autodiff']:.1f} | "
                    f"{ns['numeric']:.1f} | {ns['autodiff'] / ns['analytic']:.2f} | {ratios} |")
     out += [
