@@ -33,8 +33,8 @@ use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, common_axes, fmt_axis};
 use crate::registration::{
-    Moments, Pairs, Registration, accumulate_pose_moments, fit_pairs, rotate_transposed,
-    write_pose_columns, write_pose_normal_equations,
+    Moments, Pairs, PoseMoments, Registration, add_row, fit_pairs, pose_moments_row,
+    rotate_transposed, write_pose_columns, write_pose_normal_equations,
 };
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
 use crate::{Fit, FitError};
@@ -547,9 +547,9 @@ impl Problem for HandEyeV2Problem<'_> {
     ) -> Option<Result<f64, EvalError>> {
         let rm = &x[3..12];
         let hp = [x[12], x[13], x[14]];
-        let (mut cost, mut sp, mut spp) = (0.0, [0.0; 3], [0.0; 6]);
-        let (mut su, mut spu, mut sau) = ([0.0; 3], [0.0; 3], [0.0; 3]);
-        let (mut sa, mut spa, mut n) = ([0.0; 9], [0.0; 9], 0.0);
+        // One array of sums, added to row by row: the pose moments of p (0..15), Σw Aᵀu
+        // (15..18), Σw A (18..27), Σw [p]×A (27..36) and Σw (36); the cost on its own.
+        let (mut cost, mut s) = (0.0, [0.0; 37]);
         let first = blocks.start;
         let (arm, c_p) = (&self.data.arm[blocks.clone()], &self.data.c_p[blocks]);
         let rows = arm.iter().zip(c_p).zip(squared_norms);
@@ -565,26 +565,31 @@ impl Problem for HandEyeV2Problem<'_> {
             ];
             *norm = w * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
             cost += *norm;
-            n += w;
             let u = rotate_transposed(rm, &r);
-            accumulate_pose_moments(&p, &u, w, &mut sp, &mut spp, &mut su, &mut spu);
+            add_row(&mut s[..15], pose_moments_row(&p, &u, w));
             let au = rotate_transposed(ar, &u);
-            for k in 0..3 {
-                sau[k] += w * au[k];
-            }
-            for k in 0..9 {
-                sa[k] += w * ar[k];
-            }
+            add_row(&mut s[15..18], au.map(|v| w * v));
+            add_row(&mut s[18..27], ar.map(|v| w * v));
             // [p]× A, row-major: column j is p × (column j of A).
             let wp = [w * p[0], w * p[1], w * p[2]];
+            let mut pa = [0.0; 9];
             for j in 0..3 {
                 let (a0, a1, a2) = (ar[j], ar[3 + j], ar[6 + j]); // column j of A
-                spa[j] += wp[1] * a2 - wp[2] * a1;
-                spa[3 + j] += wp[2] * a0 - wp[0] * a2;
-                spa[6 + j] += wp[0] * a1 - wp[1] * a0;
+                pa[j] = wp[1] * a2 - wp[2] * a1;
+                pa[3 + j] = wp[2] * a0 - wp[0] * a2;
+                pa[6 + j] = wp[0] * a1 - wp[1] * a0;
             }
+            add_row(&mut s[27..36], pa);
+            s[36] += w;
         }
-        write_pose_normal_equations(n, &sp, &spp, h, 9);
+        let (m, sau, sa, spa, n) = (
+            PoseMoments(&s[..15]),
+            &s[15..18],
+            &s[18..27],
+            &s[27..36],
+            s[36],
+        );
+        write_pose_normal_equations(n, &m.sb(), &m.sbb(), h, 9);
         for i in 0..3 {
             for j in 0..3 {
                 // (t, h) = ΣA, (r, h) = Σ[p]×A, (h, h) = nI.
@@ -595,9 +600,9 @@ impl Problem for HandEyeV2Problem<'_> {
                 h[(6 + i) * 9 + 6 + j] = if i == j { n } else { 0.0 };
             }
         }
-        g[..3].copy_from_slice(&su);
-        g[3..6].copy_from_slice(&spu);
-        g[6..9].copy_from_slice(&sau);
+        g[..3].copy_from_slice(m.su());
+        g[3..6].copy_from_slice(m.sbu());
+        g[6..9].copy_from_slice(sau);
         Some(Ok(0.5 * cost))
     }
 }

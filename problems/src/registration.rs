@@ -426,8 +426,8 @@ impl Problem for RegistrationProblem<'_> {
         squared_norms: &mut [f64],
     ) -> Option<Result<f64, EvalError>> {
         let rm = &x[3..12];
-        let (mut cost, mut sb, mut sbb) = (0.0, [0.0; 3], [0.0; 6]);
-        let (mut su, mut sbu, mut count) = ([0.0; 3], [0.0; 3], 0.0);
+        // The pose moments (0..15) and Σw (15); the cost on its own.
+        let (mut cost, mut s) = (0.0, [0.0; 16]);
         let first = blocks.start;
         let (a, b) = (&self.a[blocks.clone()], &self.b[blocks]);
         for (k, ((a, b), norm)) in a.iter().zip(b).zip(squared_norms).enumerate() {
@@ -440,13 +440,14 @@ impl Problem for RegistrationProblem<'_> {
             ];
             *norm = w * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
             cost += *norm;
-            count += w;
             let u = rotate_transposed(rm, &r);
-            accumulate_pose_moments(b, &u, w, &mut sb, &mut sbb, &mut su, &mut sbu);
+            add_row(&mut s[..15], pose_moments_row(b, &u, w));
+            s[15] += w;
         }
-        write_pose_normal_equations(count, &sb, &sbb, h, 6);
-        g[..3].copy_from_slice(&su);
-        g[3..6].copy_from_slice(&sbu);
+        let m = PoseMoments(&s);
+        write_pose_normal_equations(s[15], &m.sb(), &m.sbb(), h, 6);
+        g[..3].copy_from_slice(m.su());
+        g[3..6].copy_from_slice(m.sbu());
         Some(Ok(0.5 * cost))
     }
 }
@@ -461,32 +462,56 @@ pub(crate) fn rotate_transposed(r: &[f64], v: &[f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// Adds one row's `b`, `bbᵀ` (upper, xx xy xz yy yz zz), `u` and `b × u`, each times the
-/// row's weight `w`.
+/// One row's `b` (0..3), `bbᵀ` (3..9, upper: xx xy xz yy yz zz), `u` (9..12) and `b × u`
+/// (12..15), each times the row's weight `w`: the terms of [`PoseMoments`].
 #[inline]
-pub(crate) fn accumulate_pose_moments(
-    b: &[f64; 3],
-    u: &[f64; 3],
-    w: f64,
-    sb: &mut [f64; 3],
-    sbb: &mut [f64; 6],
-    su: &mut [f64; 3],
-    sbu: &mut [f64; 3],
-) {
+pub(crate) fn pose_moments_row(b: &[f64; 3], u: &[f64; 3], w: f64) -> [f64; 15] {
     let wb = [w * b[0], w * b[1], w * b[2]];
-    for k in 0..3 {
-        sb[k] += wb[k];
-        su[k] += w * u[k];
+    [
+        wb[0],
+        wb[1],
+        wb[2],
+        wb[0] * b[0],
+        wb[0] * b[1],
+        wb[0] * b[2],
+        wb[1] * b[1],
+        wb[1] * b[2],
+        wb[2] * b[2],
+        w * u[0],
+        w * u[1],
+        w * u[2],
+        wb[1] * u[2] - wb[2] * u[1],
+        wb[2] * u[0] - wb[0] * u[2],
+        wb[0] * u[1] - wb[1] * u[0],
+    ]
+}
+
+/// Adds `row` to the running sums `sums`, element by element. A fused pass keeps its sums in
+/// one array added to row by row, so that they stay in vector registers: a score of scalar
+/// accumulators does not fit in the registers and spills to the stack on every row.
+#[inline]
+pub(crate) fn add_row<const N: usize>(sums: &mut [f64], row: [f64; N]) {
+    for (s, v) in sums.iter_mut().zip(row) {
+        *s += v;
     }
-    sbb[0] += wb[0] * b[0];
-    sbb[1] += wb[0] * b[1];
-    sbb[2] += wb[0] * b[2];
-    sbb[3] += wb[1] * b[1];
-    sbb[4] += wb[1] * b[2];
-    sbb[5] += wb[2] * b[2];
-    sbu[0] += wb[1] * u[2] - wb[2] * u[1];
-    sbu[1] += wb[2] * u[0] - wb[0] * u[2];
-    sbu[2] += wb[0] * u[1] - wb[1] * u[0];
+}
+
+/// The sums of [`pose_moments_row`] over the rows: `Σb`, `Σbbᵀ`, `Σu`, `Σ b × u`.
+pub(crate) struct PoseMoments<'a>(pub(crate) &'a [f64]);
+
+impl PoseMoments<'_> {
+    pub(crate) fn sb(&self) -> [f64; 3] {
+        [self.0[0], self.0[1], self.0[2]]
+    }
+    pub(crate) fn sbb(&self) -> [f64; 6] {
+        std::array::from_fn(|k| self.0[3 + k])
+    }
+    pub(crate) fn su(&self) -> &[f64] {
+        &self.0[9..12]
+    }
+    pub(crate) fn sbu(&self) -> &[f64] {
+        &self.0[12..15]
+    }
 }
 
 /// The 6×6 pose block of `JᵀJ` from `n`, `Σb` and `Σbbᵀ` into a row-major matrix of width `w`.
