@@ -33,10 +33,11 @@ use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{HAND_EYE_V2_NAMES, check_solution, common_axes, fmt_axis};
 use crate::registration::{
-    Moments, Pairs, PoseMoments, Registration, add_row, fit_pairs, pose_moments_row,
-    rotate_transposed, write_pose_columns, write_pose_normal_equations,
+    Moments, Pairs, PoseMoments, Registration, fit_pairs, pose_moments_row, rotate_transposed,
+    write_pose_columns, write_pose_normal_equations,
 };
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::sums::add_row;
 use crate::{Fit, FitError};
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3,

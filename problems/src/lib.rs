@@ -51,6 +51,7 @@ pub mod plane;
 pub mod registration;
 pub mod row_sigma;
 pub mod sphere;
+mod sums;
 pub mod synth;
 
 pub use error::FitError;

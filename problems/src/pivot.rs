@@ -40,6 +40,7 @@ use crate::hand_eye::{read_arm_pose, stored, stored_to_pose};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{PIVOT_NAMES, check_solution, common_axes, fmt_axis};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale};
+use crate::sums::add_row;
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -365,9 +366,8 @@ impl Problem for PivotProblem<'_> {
 /// The sums of the pivot's normal equations over `arm` (see
 /// [`PivotProblem::normal_equations`]): `Σ w armRh` (9, row-major), `Jᵀr` (6) and `Σ w`, and
 /// the cost `Σ w ‖r‖²`, each row's `w ‖r‖²` written to `squared_norms`. The sums are one array
-/// added to row by row, in row order, so that they stay in vector registers (sixteen scalar
-/// accumulators spill to the stack on every row); `weight` is a closure, so that the
-/// unweighted case compiles without its multiplications.
+/// ([`add_row`]); `weight` is a closure, so that the unweighted case compiles without its
+/// multiplications.
 #[inline(always)]
 fn row_sums(
     arm: &[StoredPose],
@@ -396,9 +396,7 @@ fn row_sums(
             row[12 + l] = -(w * r[l]);
         }
         row[15] = w;
-        for (a, v) in s.iter_mut().zip(row) {
-            *a += v;
-        }
+        add_row(&mut s, row);
     }
     (s, cost)
 }

@@ -27,6 +27,7 @@ use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::sums::add_row;
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
 use nlls_solvers::{EvalError, Problem, Scalar, Solver};
@@ -484,16 +485,6 @@ pub(crate) fn pose_moments_row(b: &[f64; 3], u: &[f64; 3], w: f64) -> [f64; 15] 
         wb[2] * u[0] - wb[0] * u[2],
         wb[0] * u[1] - wb[1] * u[0],
     ]
-}
-
-/// Adds `row` to the running sums `sums`, element by element. A fused pass keeps its sums in
-/// one array added to row by row, so that they stay in vector registers: a score of scalar
-/// accumulators does not fit in the registers and spills to the stack on every row.
-#[inline]
-pub(crate) fn add_row<const N: usize>(sums: &mut [f64], row: [f64; N]) {
-    for (s, v) in sums.iter_mut().zip(row) {
-        *s += v;
-    }
 }
 
 /// The sums of [`pose_moments_row`] over the rows: `Σb`, `Σbbᵀ`, `Σu`, `Σ b × u`.

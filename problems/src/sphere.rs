@@ -39,6 +39,7 @@
 use crate::io::{DataError, check_points, open, read_points};
 use crate::observability::{SPHERE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{inverse_sigmas, scale};
+use crate::sums::add_row;
 use crate::{Fit, FitError};
 use nalgebra::{Matrix3, Matrix4, Matrix5, Vector3, Vector4};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -467,8 +468,7 @@ impl Problem for SphereProblem<'_> {
 /// [`SphereProblem::normal_equations`]), each row's `w e²` written to `squared_norms`; the
 /// index of a point at the centre as the error. Each sum is added to row by row, in row order.
 /// For speed:
-/// - the sums are one array, so that they stay in vector registers (fifteen scalar
-///   accumulators do not fit in the registers and spill to the stack on every row);
+/// - the sums are one array ([`add_row`]);
 /// - rows go in pairs, so that their square roots and divisions are one vector instruction each
 ///   (they are what a row waits on);
 /// - `weight` is a closure, so that the unweighted case compiles without its multiplications.
@@ -504,9 +504,7 @@ fn row_sums(
             *norm,
             0.0,
         ];
-        for (a, v) in s.iter_mut().zip(row) {
-            *a += v;
-        }
+        add_row(&mut s, row);
     };
     let offset = |p: &[f64; 3]| [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
     let squared = |d: &[f64; 3]| d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
