@@ -27,7 +27,7 @@ use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
-use crate::sums::add_row;
+use crate::sums::{add_row, upper_outer};
 use crate::{Fit, FitError};
 use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
 use nlls_solvers::{EvalError, Problem, Scalar, Solver};
@@ -468,16 +468,17 @@ pub(crate) fn rotate_transposed(r: &[f64], v: &[f64; 3]) -> [f64; 3] {
 #[inline]
 pub(crate) fn pose_moments_row(b: &[f64; 3], u: &[f64; 3], w: f64) -> [f64; 15] {
     let wb = [w * b[0], w * b[1], w * b[2]];
+    let bb = upper_outer(wb, *b);
     [
         wb[0],
         wb[1],
         wb[2],
-        wb[0] * b[0],
-        wb[0] * b[1],
-        wb[0] * b[2],
-        wb[1] * b[1],
-        wb[1] * b[2],
-        wb[2] * b[2],
+        bb[0],
+        bb[1],
+        bb[2],
+        bb[3],
+        bb[4],
+        bb[5],
         w * u[0],
         w * u[1],
         w * u[2],

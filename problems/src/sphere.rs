@@ -39,7 +39,7 @@
 use crate::io::{DataError, check_points, open, read_points};
 use crate::observability::{SPHERE_NAMES, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{inverse_sigmas, scale};
-use crate::sums::add_row;
+use crate::sums::{add_row, upper_outer};
 use crate::{Fit, FitError};
 use nalgebra::{Matrix3, Matrix4, Matrix5, Vector3, Vector4};
 use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
@@ -486,13 +486,14 @@ fn row_sums(
         let e = rho - radius;
         let (wu, we) = ([w * u[0], w * u[1], w * u[2]], w * e);
         *norm = we * e;
+        let uu = upper_outer(wu, u);
         let row = [
-            wu[0] * u[0],
-            wu[0] * u[1],
-            wu[0] * u[2],
-            wu[1] * u[1],
-            wu[1] * u[2],
-            wu[2] * u[2],
+            uu[0],
+            uu[1],
+            uu[2],
+            uu[3],
+            uu[4],
+            uu[5],
             wu[0],
             wu[1],
             wu[2],

@@ -12,3 +12,17 @@ pub(crate) fn add_row<const N: usize>(sums: &mut [f64], row: [f64; N]) {
         *s += v;
     }
 }
+
+/// The upper triangle of `a bᵀ` for 3-vectors (xx xy xz yy yz zz): a row's weighted outer
+/// product `(w v) vᵀ` in the sums' layout.
+#[inline]
+pub(crate) fn upper_outer(a: [f64; 3], b: [f64; 3]) -> [f64; 6] {
+    [
+        a[0] * b[0],
+        a[0] * b[1],
+        a[0] * b[2],
+        a[1] * b[1],
+        a[1] * b[2],
+        a[2] * b[2],
+    ]
+}

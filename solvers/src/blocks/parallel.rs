@@ -104,19 +104,16 @@ pub(crate) fn zeros(len: usize, threads: usize) -> Vec<f64> {
         return vec![0.0; len];
     }
     let mut v = Vec::with_capacity(len);
-    let mut rest = &mut v.spare_capacity_mut()[..len];
-    let mut parts = Vec::with_capacity(ranges.len());
-    for r in &ranges {
-        let (part, tail) = std::mem::take(&mut rest).split_at_mut(r.len());
-        parts.push(part);
-        rest = tail;
-    }
+    // `split`'s ranges are of one length but the last: chunks of that length are they.
+    let parts = v.spare_capacity_mut()[..len]
+        .chunks_mut(ranges[0].len())
+        .collect();
     on_parts(parts, |part| {
         for x in part {
             x.write(0.0);
         }
     });
-    // SAFETY: the ranges cover 0..len, and every element of each was written above.
+    // SAFETY: the chunks cover 0..len, and every element of each was written above.
     unsafe { v.set_len(len) };
     v
 }
