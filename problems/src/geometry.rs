@@ -225,6 +225,31 @@ impl Manifold for Se3 {
         // Keep R exactly orthonormal over many steps.
         out.copy_from_slice(&pose_to_params(&params_to_pose(out)));
     }
+    /// In closed form, the same for both updates (both are `I + [ω]×` to first order):
+    /// `∂t'/∂(x, y, z) = R`, `∂R'/∂ω_k = R [e_k]×`, and zero across. The dual-number default
+    /// would evaluate `plus` (three sines and cosines) once per tangent column.
+    fn plus_jacobian(&self, x: &[f64], out: &mut [f64]) {
+        let out = &mut out[..72];
+        out.fill(0.0);
+        let r = &x[3..12];
+        for i in 0..3 {
+            for c in 0..3 {
+                out[i * 6 + c] = r[3 * i + c];
+            }
+            let ri = [r[3 * i], r[3 * i + 1], r[3 * i + 2]];
+            // rows[k][j] = (R [e_k]×)_ij.
+            let rows = [
+                [0.0, ri[2], -ri[1]],
+                [-ri[2], 0.0, ri[0]],
+                [ri[1], -ri[0], 0.0],
+            ];
+            for (k, row) in rows.iter().enumerate() {
+                for (j, &v) in row.iter().enumerate() {
+                    out[(3 + 3 * i + j) * 6 + 3 + k] = v;
+                }
+            }
+        }
+    }
 }
 
 /// `log R` as a rotation vector, for any scalar type (`r` row-major): the angle from
@@ -354,6 +379,37 @@ mod tests {
                             .eps
                             .unwrap_generic(nalgebra::Const::<6>, nalgebra::U1);
                         assert!((d[3 + axis] - expected[(i, j)]).abs() < 1e-14, "{update:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn closed_form_plus_jacobian_equals_the_dual_derivatives_of_plus() {
+        let poses = [
+            pose(),
+            Isometry3::identity(),
+            Isometry3::from_parts(
+                Translation3::new(-2.0, 0.5, 0.0),
+                UnitQuaternion::from_euler_angles(3.0, 0.2, -0.7),
+            ),
+        ];
+        for update in [Se3Update::Lecture, Se3Update::Exponential] {
+            let m = Se3::new(update);
+            for p in &poses {
+                let x = pose_to_params(p);
+                let q: Vec<DualSVec64<6>> = (0..6)
+                    .map(|k| DualSVec64::<6>::from_re(0.0).derivative(k))
+                    .collect();
+                let mut y = vec![DualSVec64::<6>::from_re(0.0); 12];
+                m.plus(&x, &q, &mut y);
+                let mut j = [f64::NAN; 72];
+                m.plus_jacobian(&x, &mut j);
+                for (r, v) in y.iter().enumerate() {
+                    let d = v.eps.unwrap_generic(nalgebra::Const::<6>, nalgebra::U1);
+                    for c in 0..6 {
+                        assert_eq!(j[r * 6 + c], d[c], "{update:?} row {r} column {c}");
                     }
                 }
             }

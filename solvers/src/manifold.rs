@@ -32,6 +32,30 @@ pub trait Manifold {
         let _ = x;
         out.fill(1.0);
     }
+    /// `∂(x ⊞ δ)/∂δ` at `δ = 0` into `out` (ambient × tangent, row-major): what chains a
+    /// cost's ambient Jacobian to the tangent, once per parameter block and linearization.
+    /// Provided: [`Manifold::plus`] at dual numbers, one tangent column at a time. A manifold
+    /// may give it in closed form; it must then equal these derivatives.
+    ///
+    /// ```
+    /// use nlls_solvers::{Euclidean, Manifold};
+    /// let mut j = [0.0; 4];
+    /// Euclidean::new(2).plus_jacobian(&[3.0, 4.0], &mut j);
+    /// assert_eq!(j, [1.0, 0.0, 0.0, 1.0]);
+    /// ```
+    fn plus_jacobian(&self, x: &[f64], out: &mut [f64]) {
+        let (a, t) = (self.ambient_size(), self.tangent_size());
+        let mut delta = vec![num_dual::Dual64::from(0.0); t];
+        let mut y = vec![num_dual::Dual64::from(0.0); a];
+        for c in 0..t {
+            delta[c] = num_dual::Dual64::new(0.0, 1.0);
+            self.plus(x, &delta, &mut y);
+            delta[c] = num_dual::Dual64::from(0.0);
+            for (r, v) in y.iter().enumerate() {
+                out[r * t + c] = v.eps;
+            }
+        }
+    }
     /// Where each component of a compound space lives: one per element of a tuple, one per
     /// copy of a [`Repeat`], the whole space otherwise. With it a solution's parameters and
     /// covariance are read by component (`Covariance::block(c.tangent)`), not by offsets

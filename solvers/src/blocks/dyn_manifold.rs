@@ -2,7 +2,6 @@
 //! [`Manifold`].
 
 use crate::Manifold;
-use num_dual::Dual64;
 
 /// A parameter block's manifold behind a pointer: what the block problem needs of it at `f64`.
 pub(crate) trait DynManifold: Send + Sync {
@@ -33,20 +32,13 @@ impl<M: Manifold + Send + Sync> DynManifold for Boxed<M> {
     }
     fn plus_jacobian(&self, x: &[f64], out: &mut [f64]) -> bool {
         let (a, t) = (self.0.ambient_size(), self.0.tangent_size());
-        // One Dual64 evaluation of the retraction per tangent column: once per parameter block
-        // and linearization, not per residual.
-        let mut delta = vec![Dual64::from(0.0); t];
-        let mut y = vec![Dual64::from(0.0); a];
-        let mut identity = a == t;
-        for c in 0..t {
-            delta[c] = Dual64::new(0.0, 1.0);
-            self.0.plus(x, &delta, &mut y);
-            delta[c] = Dual64::from(0.0);
-            for (r, v) in y.iter().enumerate() {
-                out[r * t + c] = v.eps;
-                identity &= v.eps == if r == c { 1.0 } else { 0.0 };
-            }
-        }
+        let out = &mut out[..a * t];
+        self.0.plus_jacobian(x, out);
+        let identity = a == t
+            && out
+                .iter()
+                .enumerate()
+                .all(|(k, &v)| v == if k / t == k % t { 1.0 } else { 0.0 });
         !identity
     }
 }

@@ -476,16 +476,23 @@ fn linearize_block(
     Ok(s)
 }
 
-/// Whether every value is finite. An integer reduction over the exponent bits, which the
-/// compiler may reorder and vectorize (a floating-point sum is one chain of dependent adds,
-/// 4 cycles each, the longest part of a small block's bookkeeping).
+/// Whether every value is finite: `x · 0` is ±0 for a finite `x` and NaN for ±∞ or NaN, and
+/// sums of ±0 stay ±0 (nothing can overflow). Summed in four independent lanes, which the
+/// compiler keeps in vector registers: one chain of dependent adds would be the longest part
+/// of a small block's bookkeeping, and a per-value integer test does not vectorize.
 #[inline]
 fn all_finite(v: &[f64]) -> bool {
-    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
-    let bad = v.iter().fold(0u64, |acc, x| {
-        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
-    });
-    bad == 0
+    let mut lanes = [0.0f64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for (l, x) in lanes.iter_mut().zip(c) {
+            *l += x * 0.0;
+        }
+    }
+    for (l, x) in lanes.iter_mut().zip(chunks.remainder()) {
+        *l += x * 0.0;
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) == 0.0
 }
 
 /// `v ← W v` for one column of `rows` values `stride` apart, `W` row-major `rows × rows`;

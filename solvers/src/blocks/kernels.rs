@@ -166,6 +166,67 @@ pub(crate) fn add_outer_upper(
 }
 
 #[inline(always)]
+fn upper_gradient_fixed<const F: bool, const R: usize, const T: usize>(
+    j: &[f64],
+    cols: usize,
+    c: usize,
+    r: &[f64],
+    out: &mut [f64],
+    g: &mut [f64],
+) {
+    upper_fixed::<F, R, T>(j, cols, c, out);
+    jtr_fixed::<R, T>(j, cols, c, r, g);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn upper_gradient_fused<const R: usize, const T: usize>(
+    j: &[f64],
+    cols: usize,
+    c: usize,
+    r: &[f64],
+    out: &mut [f64],
+    g: &mut [f64],
+) {
+    upper_gradient_fixed::<true, R, T>(j, cols, c, r, out, g)
+}
+
+/// [`add_outer_upper`] and [`add_transposed_product`] of the same columns in one call (a
+/// diagonal block of the normal matrix and its part of the gradient, the Jacobian read once):
+/// `out += J₁ᵀ J₁` (upper triangle), `g += J₁ᵀ r`, `J₁` the `t` columns from `c`, `r` the
+/// block's residuals (one per row). Every entry is summed exactly as those two sum it (the
+/// gradient's products never fused).
+#[inline]
+pub(crate) fn add_outer_upper_and_gradient(
+    j: &[f64],
+    cols: usize,
+    (c, t): (usize, usize),
+    r: &[f64],
+    out: &mut [f64],
+    g: &mut [f64],
+) {
+    macro_rules! sizes {
+        ($($t:literal)+) => {
+            match (r.len(), t) {
+                $((2, $t) => {
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { upper_gradient_fused::<2, $t>(j, cols, c, r, out, g) };
+                    }
+                    upper_gradient_fixed::<false, 2, $t>(j, cols, c, r, out, g)
+                })+
+                _ => {
+                    add_outer_upper(j, r.len(), cols, (c, t), out);
+                    add_transposed_product(j, cols, c, r, &mut g[..t]);
+                }
+            }
+        };
+    }
+    sizes!(3 4 6 9);
+}
+
+#[inline(always)]
 fn jtr_fixed<const R: usize, const T: usize>(
     j: &[f64],
     cols: usize,

@@ -213,31 +213,25 @@ impl BlockProblem {
         if params.is_empty() {
             return Err(BuildError::ParameterList("the list is empty"));
         }
-        let mut indices = Vec::with_capacity(params.len());
-        for p in params {
-            let i = self.parameter_index(*p)?;
-            if indices.contains(&i) {
-                return Err(BuildError::ParameterList("a block appears twice"));
-            }
-            indices.push(i);
-        }
-        let found: usize = indices
-            .iter()
-            .map(|&i| self.parameters[i].manifold.tangent_size())
-            .sum();
-        if let Some(expected) = cost.tangent_size() {
-            if expected != found {
-                return Err(BuildError::CostSize { expected, found });
-            }
-        }
+        // The list is checked in place at the end of `block_lists` (no allocation per
+        // residual block: a bundle adjustment adds millions) and taken back on an error.
         let start = self.block_lists.len();
-        self.block_lists.extend_from_slice(&indices);
-        let range = u32::try_from(start)
-            .ok()
-            .zip(u32::try_from(self.block_lists.len()).ok())
-            .ok_or(BuildError::ParameterList(
-                "more than 2³² parameter references in all",
-            ))?;
+        let checked = self.append_block_list(params, cost.tangent_size());
+        let range = checked.and_then(|()| {
+            u32::try_from(start)
+                .ok()
+                .zip(u32::try_from(self.block_lists.len()).ok())
+                .ok_or(BuildError::ParameterList(
+                    "more than 2³² parameter references in all",
+                ))
+        });
+        let range = match range {
+            Ok(range) => range,
+            Err(e) => {
+                self.block_lists.truncate(start);
+                return Err(e);
+            }
+        };
         self.residuals.push(ResidualBlock {
             cost: Box::new(cost),
             params: range.0..range.1,
@@ -248,6 +242,29 @@ impl BlockProblem {
             problem: self.id,
             index: self.residuals.len() - 1,
         })
+    }
+
+    /// Appends the indices of `params` to `block_lists`, checking that each belongs to this
+    /// problem, appears once, and that their tangent sizes add up to `expected` (if given).
+    fn append_block_list(
+        &mut self,
+        params: &[ParameterBlockId],
+        expected: Option<usize>,
+    ) -> Result<(), BuildError> {
+        let start = self.block_lists.len();
+        let mut found = 0;
+        for p in params {
+            let i = self.parameter_index(*p)?;
+            if self.block_lists[start..].contains(&i) {
+                return Err(BuildError::ParameterList("a block appears twice"));
+            }
+            self.block_lists.push(i);
+            found += self.parameters[i].manifold.tangent_size();
+        }
+        match expected {
+            Some(expected) if expected != found => Err(BuildError::CostSize { expected, found }),
+            _ => Ok(()),
+        }
     }
 
     /// The robust loss of one residual block.
@@ -498,5 +515,48 @@ impl BlockProblem {
             return Err(BuildError::UnknownResidualBlock(r.index));
         }
         Ok(r.index)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{AutoDiff, Euclidean, EvalError, Residual, Scalar};
+
+    struct Sum;
+    impl Residual for Sum {
+        fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+            r[0] = b
+                .iter()
+                .flat_map(|p| p.iter())
+                .fold(D::from(0.0), |s, &v| s + v);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_refused_residual_block_leaves_no_parameter_references_behind() {
+        let mut p = BlockProblem::new();
+        let a = p.add_parameter_block(&[1.0], Euclidean::new(1)).unwrap();
+        let b = p
+            .add_parameter_block(&[2.0, 3.0], Euclidean::new(2))
+            .unwrap();
+        let foreign = BlockProblem::new()
+            .add_parameter_block(&[1.0], Euclidean::new(1))
+            .unwrap();
+        p.add_residual_block(AutoDiff::<_, 1, 3>::new(Sum), &[a, b])
+            .unwrap();
+        // Refused after some of each list was appended: a repeat, a foreign block, a size.
+        for list in [&[b, a, b][..], &[b, foreign], &[a, b, a], &[b]] {
+            assert!(
+                p.add_residual_block(AutoDiff::<_, 1, 3>::new(Sum), list)
+                    .is_err()
+            );
+        }
+        p.add_residual_block(AutoDiff::<_, 1, 3>::new(Sum), &[b, a])
+            .unwrap();
+        assert_eq!(p.block_lists, [0, 1, 1, 0]);
+        assert_eq!(p.residuals.len(), 2);
+        assert_eq!(p.residuals[1].params, 2..4);
     }
 }

@@ -12,7 +12,7 @@
 //! one thread in a fixed order, so the step has the same bits on any number of threads.
 
 use super::evaluate::{Layout, Linearization};
-use super::kernels::{self, add_outer, add_outer_upper, left_multiply, sub_wt_y};
+use super::kernels::{self, add_outer, left_multiply, sub_wt_y};
 use super::parallel::{on_items, on_parts, parts_of, split, split_weighted};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
@@ -532,17 +532,45 @@ impl SchurModel {
                     let g = &mut g_out[g_offsets[k] - g_base..g_offsets[k + 1] - g_base];
                     a.fill(0.0);
                     g.fill(0.0);
+                    // W's terms are in residual order, as `e_residuals`: each residual
+                    // block's Jacobian is read once for A, Eᵀr and its W terms, and every W
+                    // entry is summed in the order `fill_w_into` sums it.
+                    let terms = &terms[starts[k]..starts[k + 1]];
+                    let mut w = keep_w.then(|| {
+                        let w = &mut w_out[e.w.start - w_base..e.w.end - w_base];
+                        w.fill(0.0);
+                        w
+                    });
+                    let mut t = 0;
                     for &(b, c) in &e_residuals[e.residuals.clone()] {
                         let (b, c) = (b as usize, c as usize);
                         let (rows, cols) = (l.rows(b).len(), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
-                        add_outer(j, rows, cols, (c, te), (c, te), a);
-                        add_gradient(lin, l, b, c, g);
+                        // A is symmetric: its upper triangle, mirrored below once summed.
+                        let r = &lin.residuals[l.rows(b)];
+                        kernels::add_outer_upper_and_gradient(j, cols, (c, te), r, a, g);
+                        if let Some(w) = w.as_deref_mut() {
+                            while let Some(&(slot, tb, cf, ce)) = terms.get(t) {
+                                if tb as usize != b {
+                                    break;
+                                }
+                                let at = &slots[slot as usize].1;
+                                let tf = at.len() / te;
+                                let at = at.start - e.w.start..at.end - e.w.start;
+                                add_outer(
+                                    j,
+                                    rows,
+                                    cols,
+                                    (ce as usize, te),
+                                    (cf as usize, tf),
+                                    &mut w[at],
+                                );
+                                t += 1;
+                            }
+                        }
                     }
-                    if keep_w {
-                        let w = &mut w_out[e.w.start - w_base..e.w.end - w_base];
-                        fill_w_into(l, lin, e, slots, &terms[starts[k]..starts[k + 1]], w);
-                    }
+                    mirror_upper(a, te);
+                    debug_assert!(!keep_w || t == terms.len());
                 }
             });
             self.w_ready = keep_w;
@@ -570,16 +598,16 @@ impl SchurModel {
                 let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
                 let part = &mut out[offsets[i] - base..offsets[i + 1] - base];
                 let (h, g) = part.split_at_mut(tr * tc);
-                let (rows, cols) = (l.rows(b).len(), l.columns(b));
+                let (rows, cols) = (l.rows(b), l.columns(b));
                 let j = &lin.jacobian[l.jacobian(b)];
                 if s.row == s.col {
-                    // A diagonal block is symmetric: its upper triangle, mirrored below.
-                    add_outer_upper(j, rows, cols, (cr, tr), h);
+                    // A diagonal block is symmetric: its upper triangle, mirrored below;
+                    // with it, its part of the gradient.
+                    let r = &lin.residuals[rows];
+                    kernels::add_outer_upper_and_gradient(j, cols, (cr, tr), r, h, g);
                 } else {
-                    add_outer(j, rows, cols, (cr, tr), (cc, tc), h);
-                }
-                if !g.is_empty() {
-                    add_gradient(lin, l, b, cr, g);
+                    add_outer(j, rows.len(), cols, (cr, tr), (cc, tc), h);
+                    debug_assert!(g.is_empty(), "off-diagonal items carry no gradient");
                 }
             }
         });
