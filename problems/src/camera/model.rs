@@ -214,6 +214,13 @@ impl Cost for AnalyticReprojection {
         j: &mut [f64],
     ) -> Result<(), EvalError> {
         let (k, pose, p) = (b[0], b[1], &self.0.t_p);
+        // Fixed-size views: every index below is known to be in range at compile time.
+        let (Ok(k), Ok(pose)) = (<&[f64; 9]>::try_from(k), <&[f64; 12]>::try_from(pose)) else {
+            return Err(EvalError::OutOfDomain {
+                block: 0,
+                reason: "the intrinsics take 9 values and the pose 12".into(),
+            });
+        };
         let rot = &pose[3..12];
         let rp = rotate(rot, p);
         let c = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
@@ -256,15 +263,6 @@ impl Cost for AnalyticReprojection {
             fy * 2.0 * x * y,
             fy * y * r4 * r2,
         ]);
-        let t0 = plus.tangent_size(0);
-        let stride = t0 + 6;
-        match plus.matrix(0) {
-            None => {
-                j[..9].copy_from_slice(&ki[..9]);
-                j[stride..stride + 9].copy_from_slice(&ki[9..]);
-            }
-            Some(_) => plus.chain(0, &ki, 2, j, stride),
-        }
 
         // ∂(x'', y'')/∂(x', y'), with d = ∂radial/∂r².
         let d = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
@@ -275,6 +273,9 @@ impl Cost for AnalyticReprojection {
         let du = [fx * dxx * iz, fx * dxy * iz, -fx * (dxx * x + dxy * y) * iz];
         let dv = [fy * dxy * iz, fy * dyy * iz, -fy * (dxy * x + dyy * y) * iz];
         let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        // The pose's columns of both rows: [x, y, z, α, β, γ].
+        let mut pu = [0.0; 6];
+        let mut pv = [0.0; 6];
         for i in 0..3 {
             let col_t = [rot[i], rot[3 + i], rot[6 + i]];
             // cRt (e_i × t_p) = (cRt e_i) × (cRt t_p).
@@ -283,10 +284,32 @@ impl Cost for AnalyticReprojection {
                 col_t[2] * rp[0] - col_t[0] * rp[2],
                 col_t[0] * rp[1] - col_t[1] * rp[0],
             ];
-            j[t0 + i] = dot(&du, &col_t);
-            j[stride + t0 + i] = dot(&dv, &col_t);
-            j[t0 + 3 + i] = dot(&du, &col_r);
-            j[stride + t0 + 3 + i] = dot(&dv, &col_r);
+            pu[i] = dot(&du, &col_t);
+            pv[i] = dot(&dv, &col_t);
+            pu[3 + i] = dot(&du, &col_r);
+            pv[3 + i] = dot(&dv, &col_r);
+        }
+        let t0 = plus.tangent_size(0);
+        let stride = t0 + 6;
+        match (plus.matrix(0), <&mut [f64; 30]>::try_from(&mut j[..]).ok()) {
+            // All nine intrinsics free: the rows are [ki, pose] as they are.
+            (None, Some(j)) => {
+                j[..9].copy_from_slice(&ki[..9]);
+                j[9..15].copy_from_slice(&pu);
+                j[15..24].copy_from_slice(&ki[9..]);
+                j[24..30].copy_from_slice(&pv);
+            }
+            (matrix, _) => {
+                match matrix {
+                    None => {
+                        j[..9].copy_from_slice(&ki[..9]);
+                        j[stride..stride + 9].copy_from_slice(&ki[9..]);
+                    }
+                    Some(_) => plus.chain(0, &ki, 2, j, stride),
+                }
+                j[t0..t0 + 6].copy_from_slice(&pu);
+                j[stride + t0..stride + t0 + 6].copy_from_slice(&pv);
+            }
         }
         Ok(())
     }

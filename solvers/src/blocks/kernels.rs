@@ -20,6 +20,26 @@ fn fused() -> bool {
     }
 }
 
+/// `R` rows of `T` values `stride` apart from `start` (a block Jacobian's columns), by plain
+/// copies: `std::array::from_fn` is not always inlined into the kernels compiled for AVX2,
+/// and a call per row costs more than the row's products.
+#[inline(always)]
+fn rows_of<const R: usize, const T: usize>(v: &[f64], stride: usize, start: usize) -> [[f64; T]; R] {
+    let mut out = [[0.0; T]; R];
+    for (k, row) in out.iter_mut().enumerate() {
+        row.copy_from_slice(&v[k * stride + start..k * stride + start + T]);
+    }
+    out
+}
+
+/// The first `T` values of `v`.
+#[inline(always)]
+fn array_of<const T: usize>(v: &[f64]) -> [f64; T] {
+    let mut out = [0.0; T];
+    out.copy_from_slice(&v[..T]);
+    out
+}
+
 /// `acc + a·b`, fused or not.
 #[inline(always)]
 fn madd<const F: bool>(acc: f64, a: f64, b: f64) -> f64 {
@@ -35,12 +55,12 @@ fn outer_fixed<const F: bool, const R: usize, const T1: usize, const T2: usize>(
     out: &mut [f64],
 ) {
     let out = &mut out[..T1 * T2];
-    let a: [[f64; T1]; R] = std::array::from_fn(|k| std::array::from_fn(|p| j[k * cols + c1 + p]));
-    let b: [[f64; T2]; R] = std::array::from_fn(|k| std::array::from_fn(|q| j[k * cols + c2 + q]));
+    let a: [[f64; T1]; R] = rows_of(j, cols, c1);
+    let b: [[f64; T2]; R] = rows_of(j, cols, c2);
     // Each row of `out` is loaded and stored once, the sum over the rows of J in registers.
     for p in 0..T1 {
         let row = &mut out[p * T2..(p + 1) * T2];
-        let mut acc: [f64; T2] = std::array::from_fn(|q| row[q]);
+        let mut acc: [f64; T2] = array_of(row);
         for k in 0..R {
             for q in 0..T2 {
                 acc[q] = madd::<F>(acc[q], a[k][p], b[k][q]);
@@ -108,7 +128,7 @@ fn upper_fixed<const F: bool, const R: usize, const T: usize>(
     out: &mut [f64],
 ) {
     let out = &mut out[..T * T];
-    let a: [[f64; T]; R] = std::array::from_fn(|k| std::array::from_fn(|p| j[k * cols + c + p]));
+    let a: [[f64; T]; R] = rows_of(j, cols, c);
     for p in 0..T {
         for q in p..T {
             let mut acc = out[p * T + q];
@@ -235,7 +255,7 @@ fn jtr_fixed<const R: usize, const T: usize>(
     g: &mut [f64],
 ) {
     let g = &mut g[..T];
-    let mut acc: [f64; T] = std::array::from_fn(|q| g[q]);
+    let mut acc: [f64; T] = array_of(g);
     for k in 0..R {
         let row = &j[k * cols + c..k * cols + c + T];
         for q in 0..T {
@@ -274,11 +294,11 @@ fn wty_fixed<const F: bool, const TE: usize, const TR: usize, const TC: usize>(
     v: &mut [f64],
 ) {
     let (wi, yj, v) = (&wi[..TE * TR], &yj[..TE * TC], &mut v[..TR * TC]);
-    let y: [[f64; TC]; TE] = std::array::from_fn(|p| std::array::from_fn(|c| yj[p * TC + c]));
+    let y: [[f64; TC]; TE] = rows_of(yj, TC, 0);
     // Each row of v is loaded and stored once, the sum over p kept in registers.
     for r in 0..TR {
         let row = &mut v[r * TC..(r + 1) * TC];
-        let mut acc: [f64; TC] = std::array::from_fn(|c| row[c]);
+        let mut acc: [f64; TC] = array_of(row);
         for p in 0..TE {
             let w = -wi[p * TR + r];
             for c in 0..TC {
