@@ -40,48 +40,67 @@ pub trait Residual: Send + Sync {
 ///
 /// A cost that differentiates with respect to the ambient values (`∂r/∂x_k`) turns that into
 /// the tangent Jacobian the solver needs with [`PlusJacobians::chain`].
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct PlusJacobians<'a> {
-    pub(crate) ambient: &'a [usize],
-    pub(crate) tangent: &'a [usize],
-    pub(crate) matrices: &'a [Option<&'a [f64]>],
+    /// The residual block's parameter blocks (index in the problem, first column).
+    pub(crate) list: &'a [(usize, usize)],
+    /// The problem's layout and plus-Jacobians, read on demand: a cost asks for what it uses,
+    /// and nothing is gathered per residual block.
+    pub(crate) layout: &'a super::evaluate::Layout,
+    pub(crate) identity: &'a [bool],
+    pub(crate) plus: &'a [f64],
+}
+
+impl std::fmt::Debug for PlusJacobians<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let blocks: Vec<_> = (0..self.len())
+            .map(|k| (self.ambient_size(k), self.tangent_size(k), self.matrix(k)))
+            .collect();
+        f.debug_struct("PlusJacobians")
+            .field("blocks (ambient, tangent, matrix)", &blocks)
+            .finish()
+    }
 }
 
 impl<'a> PlusJacobians<'a> {
     /// Number of parameter blocks.
     pub fn len(&self) -> usize {
-        self.ambient.len()
+        self.list.len()
     }
 
     /// Whether the residual block has no parameter blocks (never, in a problem).
     pub fn is_empty(&self) -> bool {
-        self.ambient.is_empty()
+        self.list.is_empty()
     }
 
     /// Tangent size of block `k`.
+    #[inline]
     pub fn tangent_size(&self, k: usize) -> usize {
-        self.tangent[k]
+        self.layout.tangent_size[self.list[k].0]
     }
 
     /// Ambient size of block `k`.
+    #[inline]
     pub fn ambient_size(&self, k: usize) -> usize {
-        self.ambient[k]
+        self.layout.ambient[self.list[k].0].len()
     }
 
     /// `P_k`, or `None` for a plain vector (identity).
+    #[inline]
     pub fn matrix(&self, k: usize) -> Option<&'a [f64]> {
-        self.matrices[k]
+        let p = self.list[k].0;
+        (!self.identity[p]).then(|| &self.plus[self.layout.plus[p].clone()])
     }
 
     /// Tangent columns of block `k` from its ambient columns: `out = ambient · P_k`, with
     /// `ambient` rows × `ambient_size(k)` and `out` rows × `tangent_size(k)` (both row-major,
     /// each row `stride` apart in `out`, starting at `out[0]`).
     pub fn chain(&self, k: usize, ambient: &[f64], rows: usize, out: &mut [f64], stride: usize) {
-        let (a, t) = (self.ambient[k], self.tangent[k]);
+        let (a, t, matrix) = (self.ambient_size(k), self.tangent_size(k), self.matrix(k));
         for row in 0..rows {
             let src = &ambient[row * a..(row + 1) * a];
             let dst = &mut out[row * stride..row * stride + t];
-            match self.matrices[k] {
+            match matrix {
                 None => dst.copy_from_slice(&src[..t]),
                 Some(p) => {
                     for (c, d) in dst.iter_mut().enumerate() {

@@ -423,48 +423,15 @@ fn linearize_block(
     j: &mut [f64],
 ) -> Result<f64, EvalError> {
     let block = &problem.residuals[b];
-    let list = layout.blocks(b);
-    const STACK: usize = 8;
-    fn fill<'a>(
-        list: &[(usize, usize)],
-        layout: &Layout,
-        plus: &'a [f64],
-        identity: &[bool],
-        ambient: &mut [usize],
-        tangent: &mut [usize],
-        mats: &mut [Option<&'a [f64]>],
-    ) {
-        for (k, &(p, _)) in list.iter().enumerate() {
-            ambient[k] = layout.ambient[p].len();
-            tangent[k] = layout.tangent_size[p];
-            mats[k] = (!identity[p]).then(|| &plus[layout.plus[p].clone()]);
-        }
-    }
-    let result = if list.len() <= STACK {
-        let (mut a, mut t, mut m) = ([0; STACK], [0; STACK], [None; STACK]);
-        fill(list, layout, plus, identity, &mut a, &mut t, &mut m);
-        let k = list.len();
-        let pj = PlusJacobians {
-            ambient: &a[..k],
-            tangent: &t[..k],
-            matrices: &m[..k],
-        };
-        with_params(layout, x, b, |params| {
-            block.cost.linearize(params, &pj, r, j)
-        })
-    } else {
-        let k = list.len();
-        let (mut a, mut t, mut m) = (vec![0; k], vec![0; k], vec![None; k]);
-        fill(list, layout, plus, identity, &mut a, &mut t, &mut m);
-        let pj = PlusJacobians {
-            ambient: &a,
-            tangent: &t,
-            matrices: &m,
-        };
-        with_params(layout, x, b, |params| {
-            block.cost.linearize(params, &pj, r, j)
-        })
+    let pj = PlusJacobians {
+        list: layout.blocks(b),
+        layout,
+        identity,
+        plus,
     };
+    let result = with_params(layout, x, b, |params| {
+        block.cost.linearize(params, &pj, r, j)
+    });
     result.map_err(|e| e.with_block(b))?;
     if let Some(w) = &block.weight {
         apply_weight(w, r, j, layout.columns(b));

@@ -24,7 +24,11 @@ fn fused() -> bool {
 /// copies: `std::array::from_fn` is not always inlined into the kernels compiled for AVX2,
 /// and a call per row costs more than the row's products.
 #[inline(always)]
-fn rows_of<const R: usize, const T: usize>(v: &[f64], stride: usize, start: usize) -> [[f64; T]; R] {
+fn rows_of<const R: usize, const T: usize>(
+    v: &[f64],
+    stride: usize,
+    start: usize,
+) -> [[f64; T]; R] {
     let mut out = [[0.0; T]; R];
     for (k, row) in out.iter_mut().enumerate() {
         row.copy_from_slice(&v[k * stride + start..k * stride + start + T]);
