@@ -136,43 +136,55 @@ fn division_lambdas(views: &[PlanarView], centre: [f64; 2], scale: f64) -> Vec<f
                 return None;
             }
             let tp = normalization(&v.plane);
-            let mut mtm = SMatrix::<f64, 15, 15>::zeros();
+            // Unknowns z = [h1, h2, h3, λ h1, λ h2] (rows of H, 3 each). Per point X = p =
+            // (a, b, 1) and three rows, by their coefficients on the five blocks:
+            //   dy (h3·X) − (1 + λ r²)(h2·X) = 0:  [0, −1, dy, 0, −r²],
+            //   (1 + λ r²)(h1·X) − dx (h3·X) = 0:  [1, 0, −dx, r², 0],
+            //   dx (h2·X) − dy (h1·X) = 0:         [−dy, dx, 0, 0, 0].
+            // Block (i, j) of MᵀM is Σ c_ij p pᵀ with c_ij the rows' products summed: nine
+            // distinct coefficients, each times the six products of p pᵀ, per point.
+            let mut sums = [[0.0; 6]; 9];
             for (p, q) in v.plane.iter().zip(&v.uv) {
                 let [a, b] = apply(&tp, *p);
-                let x = [a, b, 1.0];
                 let (dx, dy) = ((q[0] - centre[0]) / scale, (q[1] - centre[1]) / scale);
                 let r2 = dx * dx + dy * dy;
-                // Unknowns z = [h1, h2, h3, λ h1, λ h2] (rows of H, 3 each); the three
-                // rows by their non-zero entries:
-                // dy (h3·X) − (1 + λ r²)(h2·X) = 0,
-                let [a, b, c] = x;
-                add_sparse_outer(
-                    &mut mtm,
-                    &[3, 4, 5, 6, 7, 8, 12, 13, 14],
-                    &[
-                        -a,
-                        -b,
-                        -c,
-                        dy * a,
-                        dy * b,
-                        dy * c,
-                        -r2 * a,
-                        -r2 * b,
-                        -r2 * c,
-                    ],
-                );
-                // (1 + λ r²)(h1·X) − dx (h3·X) = 0,
-                add_sparse_outer(
-                    &mut mtm,
-                    &[0, 1, 2, 6, 7, 8, 9, 10, 11],
-                    &[a, b, c, -dx * a, -dx * b, -dx * c, r2 * a, r2 * b, r2 * c],
-                );
-                // dx (h2·X) − dy (h1·X) = 0.
-                add_sparse_outer(
-                    &mut mtm,
-                    &[0, 1, 2, 3, 4, 5],
-                    &[-dy * a, -dy * b, -dy * c, dx * a, dx * b, dx * c],
-                );
+                let m = [a * a, a * b, a, b * b, b, 1.0];
+                let c = [
+                    1.0 + dy * dy,
+                    -dx * dy,
+                    -dx,
+                    r2,
+                    1.0 + dx * dx,
+                    -dy,
+                    -dx * r2,
+                    -dy * r2,
+                    r2 * r2,
+                ];
+                for (sk, ck) in sums.iter_mut().zip(c) {
+                    for (s, mk) in sk.iter_mut().zip(&m) {
+                        *s += ck * mk;
+                    }
+                }
+            }
+            let mut mtm = SMatrix::<f64, 15, 15>::zeros();
+            // (block row, block column, coefficient) of the upper blocks that are not zero.
+            for (i, j, k) in [
+                (0, 0, 0),
+                (0, 1, 1),
+                (0, 2, 2),
+                (0, 3, 3),
+                (1, 1, 4),
+                (1, 2, 5),
+                (1, 4, 3),
+                (2, 2, 3),
+                (2, 3, 6),
+                (2, 4, 7),
+                (3, 3, 8),
+                (4, 4, 8),
+            ] {
+                let [aa, ab, a, bb, b, one] = sums[k];
+                mtm.fixed_view_mut::<3, 3>(3 * i, 3 * j)
+                    .copy_from(&Matrix3::new(aa, ab, a, ab, bb, b, a, b, one));
             }
             mtm.fill_lower_triangle_with_upper_triangle();
             let z = null_vector(&mtm)?;
@@ -231,20 +243,6 @@ pub(crate) fn null_vector<const N: usize>(
     Some(v)
 }
 
-/// The upper triangle of `m += r rᵀ` for a row `r` given by its non-zero entries `values` at
-/// `index` (ascending); `fill_lower_triangle_with_upper_triangle` completes the matrix once
-/// every row is in. (Half the
-/// products of the full update, in every view of every start.)
-#[inline]
-fn add_sparse_outer<const N: usize>(m: &mut SMatrix<f64, N, N>, index: &[usize], values: &[f64]) {
-    debug_assert!(index.windows(2).all(|w| w[0] < w[1]));
-    for (k, (&i, &a)) in index.iter().zip(values).enumerate() {
-        for (&j, &b) in index[k..].iter().zip(&values[k..]) {
-            m[(i, j)] += a * b;
-        }
-    }
-}
-
 /// Hartley's normalization of 2-D points: centroid to the origin, mean distance √2.
 pub(crate) fn normalization(points: &[[f64; 2]]) -> Matrix3<f64> {
     let n = points.len() as f64;
@@ -275,23 +273,31 @@ pub(crate) fn homography(plane: &[[f64; 2]], uv: &[[f64; 2]]) -> Option<Matrix3<
         return None;
     }
     let (tp, tu) = (normalization(plane), normalization(uv));
-    // AᵀA of the DLT rows, accumulated (9 × 9 whatever the number of points).
-    let mut ata = SMatrix::<f64, 9, 9>::zeros();
+    // AᵀA of the DLT rows [pᵀ, 0, −u pᵀ] and [0, pᵀ, −v pᵀ], p = (x, y, 1): its 3 × 3 blocks
+    // are Σ p pᵀ weighted by 1, −u, −v and u² + v², so per point the six products of p pᵀ
+    // times four weights (9 × 9 whatever the number of points).
+    let mut moments = [[0.0; 6]; 4];
     for (p, q) in plane.iter().zip(uv) {
         let [x, y] = apply(&tp, *p);
         let [u, v] = apply(&tu, *q);
-        // The two DLT rows, by their non-zero entries.
-        add_sparse_outer(
-            &mut ata,
-            &[0, 1, 2, 6, 7, 8],
-            &[x, y, 1.0, -u * x, -u * y, -u],
-        );
-        add_sparse_outer(
-            &mut ata,
-            &[3, 4, 5, 6, 7, 8],
-            &[x, y, 1.0, -v * x, -v * y, -v],
-        );
+        let m = [x * x, x * y, x, y * y, y, 1.0];
+        for (sums, w) in moments.iter_mut().zip([1.0, u, v, u * u + v * v]) {
+            for (s, &mk) in sums.iter_mut().zip(&m) {
+                *s += w * mk;
+            }
+        }
     }
+    let block = |k: usize, sign: f64| {
+        let [xx, xy, x, yy, y, one] = moments[k].map(|v| sign * v);
+        Matrix3::new(xx, xy, x, xy, yy, y, x, y, one)
+    };
+    let mut ata = SMatrix::<f64, 9, 9>::zeros();
+    let (pp, up, vp, ww) = (block(0, 1.0), block(1, -1.0), block(2, -1.0), block(3, 1.0));
+    ata.fixed_view_mut::<3, 3>(0, 0).copy_from(&pp);
+    ata.fixed_view_mut::<3, 3>(3, 3).copy_from(&pp);
+    ata.fixed_view_mut::<3, 3>(0, 6).copy_from(&up);
+    ata.fixed_view_mut::<3, 3>(3, 6).copy_from(&vp);
+    ata.fixed_view_mut::<3, 3>(6, 6).copy_from(&ww);
     // The null vector by inverse iteration; then the smallest eigenvalue once its direction
     // is lifted to the top of the spectrum, which is the second smallest of AᵀA: a second
     // (near) null direction means the points do not pin the homography down. Two Cholesky
