@@ -214,7 +214,7 @@ impl Cost for AnalyticReprojection {
         j: &mut [f64],
     ) -> Result<(), EvalError> {
         let (k, pose, p) = (b[0], b[1], &self.0.t_p);
-        // Fixed-size views: every index below is known to be in range at compile time.
+        // Blocks of other sizes (a misuse of the public cost) are refused, not indexed past.
         let (Ok(k), Ok(pose)) = (<&[f64; 9]>::try_from(k), <&[f64; 12]>::try_from(pose)) else {
             return Err(EvalError::OutOfDomain {
                 block: 0,
@@ -291,26 +291,15 @@ impl Cost for AnalyticReprojection {
         }
         let t0 = plus.tangent_size(0);
         let stride = t0 + 6;
-        match (plus.matrix(0), <&mut [f64; 30]>::try_from(&mut j[..]).ok()) {
-            // All nine intrinsics free: the rows are [ki, pose] as they are.
-            (None, Some(j)) => {
+        match plus.matrix(0) {
+            None => {
                 j[..9].copy_from_slice(&ki[..9]);
-                j[9..15].copy_from_slice(&pu);
-                j[15..24].copy_from_slice(&ki[9..]);
-                j[24..30].copy_from_slice(&pv);
+                j[stride..stride + 9].copy_from_slice(&ki[9..]);
             }
-            (matrix, _) => {
-                match matrix {
-                    None => {
-                        j[..9].copy_from_slice(&ki[..9]);
-                        j[stride..stride + 9].copy_from_slice(&ki[9..]);
-                    }
-                    Some(_) => plus.chain(0, &ki, 2, j, stride),
-                }
-                j[t0..t0 + 6].copy_from_slice(&pu);
-                j[stride + t0..stride + t0 + 6].copy_from_slice(&pv);
-            }
+            Some(_) => plus.chain(0, &ki, 2, j, stride),
         }
+        j[t0..t0 + 6].copy_from_slice(&pu);
+        j[stride + t0..stride + t0 + 6].copy_from_slice(&pv);
         Ok(())
     }
 }

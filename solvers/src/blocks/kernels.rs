@@ -189,19 +189,6 @@ pub(crate) fn add_outer_upper(
     sizes!(3 4 6 9);
 }
 
-#[inline(always)]
-fn upper_gradient_fixed<const F: bool, const R: usize, const T: usize>(
-    j: &[f64],
-    cols: usize,
-    c: usize,
-    r: &[f64],
-    out: &mut [f64],
-    g: &mut [f64],
-) {
-    upper_fixed::<F, R, T>(j, cols, c, out);
-    jtr_fixed::<R, T>(j, cols, c, r, g);
-}
-
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn upper_gradient_fused<const R: usize, const T: usize>(
@@ -212,7 +199,8 @@ fn upper_gradient_fused<const R: usize, const T: usize>(
     out: &mut [f64],
     g: &mut [f64],
 ) {
-    upper_gradient_fixed::<true, R, T>(j, cols, c, r, out, g)
+    upper_fixed::<true, R, T>(j, cols, c, out);
+    jtr_fixed::<R, T>(j, cols, c, r, g);
 }
 
 /// [`add_outer_upper`] and [`add_transposed_product`] of the same columns in one call (a
@@ -238,7 +226,8 @@ pub(crate) fn add_outer_upper_and_gradient(
                         // SAFETY: the processor has AVX2 and FMA (checked just above).
                         return unsafe { upper_gradient_fused::<2, $t>(j, cols, c, r, out, g) };
                     }
-                    upper_gradient_fixed::<false, 2, $t>(j, cols, c, r, out, g)
+                    upper_fixed::<false, 2, $t>(j, cols, c, out);
+                    jtr_fixed::<2, $t>(j, cols, c, r, g);
                 })+
                 _ => {
                     add_outer_upper(j, r.len(), cols, (c, t), out);

@@ -544,27 +544,15 @@ impl SchurModel {
                     let mut t = 0;
                     for &(b, c) in &e_residuals[e.residuals.clone()] {
                         let (b, c) = (b as usize, c as usize);
-                        let (rows, cols) = (l.rows(b).len(), l.columns(b));
+                        let (rows, cols) = (l.rows(b), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
                         // A is symmetric: its upper triangle, mirrored below once summed.
-                        let r = &lin.residuals[l.rows(b)];
+                        let r = &lin.residuals[rows.clone()];
                         kernels::add_outer_upper_and_gradient(j, cols, (c, te), r, a, g);
                         if let Some(w) = w.as_deref_mut() {
-                            while let Some(&(slot, tb, cf, ce)) = terms.get(t) {
-                                if tb as usize != b {
-                                    break;
-                                }
-                                let at = &slots[slot as usize].1;
-                                let tf = at.len() / te;
-                                let at = at.start - e.w.start..at.end - e.w.start;
-                                add_outer(
-                                    j,
-                                    rows,
-                                    cols,
-                                    (ce as usize, te),
-                                    (cf as usize, tf),
-                                    &mut w[at],
-                                );
+                            while let Some(term) = terms.get(t).filter(|term| term.1 as usize == b)
+                            {
+                                add_w_term(j, rows.len(), cols, e, slots, term, w);
                                 t += 1;
                             }
                         }
@@ -1169,17 +1157,44 @@ fn fill_w_into(
     terms: &[(u32, u32, u16, u16)],
     out: &mut [f64],
 ) {
-    let te = e.tangent.len();
     out.fill(0.0);
-    for &(slot, b, cf, ce) in terms {
-        let (slot, b, cf, ce) = (slot as usize, b as usize, cf as usize, ce as usize);
-        let w = &slots[slot].1;
-        let tf = w.len() / te;
-        let (rows, cols) = (l.rows(b).len(), l.columns(b));
-        let j = &lin.jacobian[l.jacobian(b)];
-        let at = w.start - e.w.start..w.end - e.w.start;
-        add_outer(j, rows, cols, (ce, te), (cf, tf), &mut out[at]);
+    for term in terms {
+        let b = term.1 as usize;
+        add_w_term(
+            &lin.jacobian[l.jacobian(b)],
+            l.rows(b).len(),
+            l.columns(b),
+            e,
+            slots,
+            term,
+            out,
+        );
     }
+}
+
+/// `W_slot += EᵀF` of one slot term `(slot, residual block, first column of f, of e)`, from
+/// that residual block's Jacobian `j` (`rows × cols`), into `e`'s `W` values `out`.
+#[inline]
+fn add_w_term(
+    j: &[f64],
+    rows: usize,
+    cols: usize,
+    e: &EBlock,
+    slots: &[(usize, Range<usize>)],
+    &(slot, _, cf, ce): &(u32, u32, u16, u16),
+    out: &mut [f64],
+) {
+    let te = e.tangent.len();
+    let w = &slots[slot as usize].1;
+    let at = w.start - e.w.start..w.end - e.w.start;
+    add_outer(
+        j,
+        rows,
+        cols,
+        (ce as usize, te),
+        (cf as usize, w.len() / te),
+        &mut out[at],
+    );
 }
 
 /// `g += J_bᵀ r_b` over the columns of `g` from `c` in residual block `b`.
