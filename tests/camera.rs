@@ -97,8 +97,9 @@ fn undistort_inverts_the_model() {
 
 #[test]
 fn zhangs_start_is_near_the_truth() {
-    // The division model's mismatch with OpenCV's k1, k2 sets the floor of the start: over
-    // seeds 1–100 (20 views, 0.2 px) most are within 2 % on fx and fy, none beyond 4 %.
+    // Issue 13's figure: the closed-form start alone within 2 % of the truth on fx and fy, on
+    // every seed of 1–100 (20 views, 0.2 px). What is left is the division model's mismatch
+    // with OpenCV's k1, k2, k3, p1, p2 (about 1 % at worst).
     let (mut within, mut worst) = (0, 0.0f64);
     for seed in 1..=100 {
         let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, seed);
@@ -107,20 +108,20 @@ fn zhangs_start_is_near_the_truth() {
         let e = (k.fx / t.fx - 1.0).abs().max((k.fy / t.fy - 1.0).abs());
         worst = worst.max(e);
         within += usize::from(e <= 0.02);
-        // Poses: typically within 1° and 1 cm (the principal point held at the image centre
-        // tilts them); a far, steep view can be 5° and 9 cm off.
+        // Poses: typically within 1° and 1 cm; a far, steep view can be 3.5° and 1.5 cm off
+        // (seeds 1–100).
         let mut rots = Vec::new();
         for (p, q) in poses.iter().zip(&truth.poses) {
             let (rot, trans) = nlls::problems::pinhole::pose_error(p, q);
             assert!(
-                rot < 0.2 && trans < 0.15,
+                rot < 0.1 && trans < 0.03,
                 "seed {seed}: pose {rot} rad {trans} m"
             );
             rots.push(rot);
         }
         rots.sort_by(f64::total_cmp);
         assert!(
-            rots[rots.len() / 2] < 0.03,
+            rots[rots.len() / 2] < 0.02,
             "seed {seed}: median pose error {rots:?}"
         );
     }
@@ -128,10 +129,7 @@ fn zhangs_start_is_near_the_truth() {
         "start within 2 % on fx, fy: {within} of 100 seeds; worst {:.2} %",
         100.0 * worst
     );
-    assert!(
-        within >= 90 && worst < 0.04,
-        "{within} within 2 %, worst {worst}"
-    );
+    assert!(within == 100, "{within} within 2 %, worst {worst}");
 }
 
 #[test]

@@ -28,6 +28,7 @@
 //! assert!(fit.rms_px < 0.3);
 //! ```
 
+mod division;
 mod dlt;
 pub mod model;
 mod read;
@@ -284,9 +285,10 @@ impl CameraData {
             .collect()
     }
 
-    /// The start: Zhang's closed form (principal point at the image centre when the size is
-    /// known) for a planar target, the projections' DLT where views are not planar, or
-    /// `settings.start` with the poses from the homographies (projections).
+    /// The start: Zhang's closed form for a planar target (the distortion by a division model
+    /// common to all views; the principal point from the views where four or more determine
+    /// it, else at the image centre when the size is known), the projections' DLT where views
+    /// are not planar, or `settings.start` with the poses from the homographies (projections).
     pub fn closed_form(
         &self,
         settings: &CalibrationSettings,

@@ -1,18 +1,21 @@
 //! The closed-form start of a camera calibration from a planar target (Zhang, "A flexible new
 //! technique for camera calibration", 2000), no guess needed:
 //!
-//! 1. per view, the homography `H ~ K [r1 r2 t]` from the target plane to the image, by the
-//!    normalized DLT;
+//! 1. the lens distortion, one two-term division model for all views, with each view's
+//!    homography `H ~ K [r1 r2 t]` from the target plane to the undistorted corners
+//!    ([`division`]: Gauss-Newton from no distortion and the normalized DLT). Ignored,
+//!    OpenCV's `k1 ≈ −0.2` moves corners by tens of pixels and biases the focal lengths by
+//!    ~10 %;
 //! 2. the intrinsics from `B = K⁻ᵀ K⁻¹`: each view gives `h1ᵀ B h2 = 0` and
-//!    `h1ᵀ B h1 = h2ᵀ B h2`, linear in the entries of `B` (zero skew; with the principal
-//!    point given, `B` has two unknowns up to scale);
-//! 3. each view's pose from `K⁻¹ H`, the rotation projected onto SO(3);
-//! 4. with distortion (OpenCV's `k1 ≈ −0.2` moves corners by tens of pixels and biases the
-//!    focal lengths by ~10 % in steps 1–3), first the one-parameter division model
-//!    `p_u = c + (p_d − c)/(1 + λ r²)` about the principal point (or the corners' centre), which
-//!    is linear together with each homography; `k1, k2` fitted to it; steps 1–3 on the
-//!    corners undistorted with them.
+//!    `h1ᵀ B h1 = h2ᵀ B h2`, linear in the entries of `B` (zero skew: four unknowns up to
+//!    scale, two with the principal point given);
+//! 3. the principal point from step 2 where four or more views determine it (it lands within
+//!    5 % of the image centre), the distortion re-centred on it and steps 1–2 repeated once;
+//!    else held at the image centre, as OpenCV's start holds it;
+//! 4. each view's pose from `K⁻¹ H`, the rotation projected onto SO(3), and OpenCV's
+//!    `k1, k2` fitted to the division model over the corners.
 
+use super::division;
 use super::model::Intrinsics;
 use crate::geometry::nearest_rotation;
 use nalgebra::{DMatrix, Isometry3, Matrix3, SMatrix, Translation3, Vector3};
@@ -38,52 +41,93 @@ pub(crate) enum StartError {
 }
 
 /// The closed-form intrinsics (`k1, k2` estimated, `p1 = p2 = k3 = 0`) and each view's pose
-/// `cTt`. With `principal_point`, `cx, cy` are held there (OpenCV's start holds them at the
-/// image centre).
+/// `cTt`. `principal_point` is the image centre where the image size is known: the
+/// distortion's centre and the principal point when the views do not pin one down (OpenCV's
+/// start always holds it there).
 pub(crate) fn closed_form(
     views: &[PlanarView],
     principal_point: Option<[f64; 2]>,
 ) -> Result<(Intrinsics, Vec<Isometry3<f64>>), StartError> {
-    // The distortion centre of the division model: the principal point if known, else the
-    // centre of the corners.
-    let all = views.iter().flat_map(|v| v.uv.iter());
     let count = views.iter().map(|v| v.uv.len()).sum::<usize>() as f64;
-    let centre = principal_point.unwrap_or_else(|| {
-        let s = all
-            .clone()
-            .fold([0.0; 2], |s, p| [s[0] + p[0], s[1] + p[1]]);
-        [s[0] / count, s[1] / count]
-    });
-    let scale = all
-        .map(|p| ((p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2)).sqrt())
-        .fold(0.0, f64::max)
-        .max(1.0);
-    // (Re-centring the division model on the principal point found, or leaving the principal
-    // point free, did not move the focal lengths closer to the truth on generated sets.)
-    let ideal = division_undistorted(views, centre, scale);
-    let (mut k, planes) = pinhole_start(views, &ideal, principal_point)?;
+    let centroid = views
+        .iter()
+        .flat_map(|v| v.uv.iter())
+        .fold([0.0; 2], |s, p| [s[0] + p[0] / count, s[1] + p[1] / count]);
+    let first = division::fit(views, principal_point.unwrap_or(centroid))?;
+    // The principal point from the homographies (Zhang's five unknowns of B), and the
+    // distortion re-centred on it: held at the image centre instead, the focal lengths are
+    // off by up to 2 % when the true point is 20 px away. Few views, or a point far from the
+    // centre, mean it is not determined: then the image centre.
+    let acceptable = |f: &[f64; 4]| match principal_point {
+        None => true,
+        Some(c) => {
+            views.len() >= MIN_VIEWS_FREE_PRINCIPAL_POINT
+                && (f[2] - c[0]).abs() <= MAX_PRINCIPAL_OFFSET * (2.0 * c[0] + 1.0)
+                && (f[3] - c[1]).abs() <= MAX_PRINCIPAL_OFFSET * (2.0 * c[1] + 1.0)
+        }
+    };
+    let mut chosen = None;
+    let mut fit = first.clone();
+    for pass in 0..=RECENTRINGS {
+        let Some(f) = intrinsics(&fit.homographies, None)
+            .ok()
+            .filter(|f| acceptable(f))
+        else {
+            break;
+        };
+        let moved = (f[2] - fit.centre[0]).hypot(f[3] - fit.centre[1]);
+        let next = (pass < RECENTRINGS && moved >= 1.0).then(|| fit.recentred(views, [f[2], f[3]]));
+        chosen = Some((f, fit));
+        match next {
+            Some(n) => fit = n,
+            None => break,
+        }
+    }
+    let (fit, [fx, fy, cx, cy]) = match chosen {
+        Some((f, fit)) => (fit, f),
+        None => {
+            let f = intrinsics(&first.homographies, principal_point)?;
+            (first, f)
+        }
+    };
+    let mut k = Intrinsics::pinhole(fx, fy, cx, cy);
     // k1, k2 of the polynomial model that matches the division model over the corners:
     // x_d − x_u = x_u (k1 r_u² + k2 r_u⁴) in normalized coordinates.
     let (mut a, mut b) = (
         nalgebra::Matrix2::<f64>::zeros(),
         nalgebra::Vector2::zeros(),
     );
-    for (v, id) in views.iter().zip(&ideal) {
-        for (d, u) in v.uv.iter().zip(id) {
-            let xu = [(u[0] - k.cx) / k.fx, (u[1] - k.cy) / k.fy];
-            let xd = [(d[0] - k.cx) / k.fx, (d[1] - k.cy) / k.fy];
-            let r2 = xu[0] * xu[0] + xu[1] * xu[1];
-            for c in 0..2 {
-                let row = nalgebra::Vector2::new(xu[c] * r2, xu[c] * r2 * r2);
-                a += row * row.transpose();
-                b += row * (xd[c] - xu[c]);
-            }
+    for d in views.iter().flat_map(|v| v.uv.iter()) {
+        let u = fit.undistort(*d);
+        let xu = [(u[0] - k.cx) / k.fx, (u[1] - k.cy) / k.fy];
+        let xd = [(d[0] - k.cx) / k.fx, (d[1] - k.cy) / k.fy];
+        let r2 = xu[0] * xu[0] + xu[1] * xu[1];
+        for c in 0..2 {
+            let row = nalgebra::Vector2::new(xu[c] * r2, xu[c] * r2 * r2);
+            a += row * row.transpose();
+            b += row * (xd[c] - xu[c]);
         }
     }
     if let Some(d) = a.try_inverse().map(|inv| inv * b) {
         if d.iter().all(|v| v.is_finite()) {
             (k.k1, k.k2) = (d[0], d[1]);
         }
+    }
+    let planes: Vec<Isometry3<f64>> = fit.homographies.iter().map(|h| plane_pose(&k, h)).collect();
+    // Face-on views map the target by affine homographies, which say nothing of the focal
+    // length: from them Zhang's system returns what the noise makes of it (tens of times the
+    // truth, or no real value). The tilts hold whatever that focal length is.
+    let max_tilt = planes
+        .iter()
+        .map(|p| (p.rotation * Vector3::z()).z.abs().min(1.0).acos())
+        .fold(0.0, f64::max);
+    if max_tilt < MIN_FOCAL_TILT {
+        return Err(StartError::Intrinsics(format!(
+            "every view is within {:.0}° of fronto-parallel: the homographies do not determine \
+             the focal length (it trades off against the distance); tilt the target by 20–45 \
+             degrees about different axes",
+            MIN_FOCAL_TILT.to_degrees()
+        )));
     }
     let poses = planes
         .iter()
@@ -93,130 +137,26 @@ pub(crate) fn closed_form(
     Ok((k, poses))
 }
 
+/// Views below which the principal point is held at the image centre: four views give four
+/// redundant constraints on Zhang's four free intrinsics; with three, the free point made the
+/// start worse on generated sets.
+const MIN_VIEWS_FREE_PRINCIPAL_POINT: usize = 4;
+
+/// The largest offset of a free principal point from the image centre, as a fraction of the
+/// image's size per axis, before the start holds it at the centre instead: lenses put it
+/// within a few percent; farther means the views did not determine it.
+const MAX_PRINCIPAL_OFFSET: f64 = 0.05;
+
+/// Times the distortion is re-centred on the principal point found: once brings it within a
+/// pixel or two of where more passes would (from the image centre or the corners' centre).
+const RECENTRINGS: usize = 1;
+
 /// The corners with the distortion of `k` removed, in pixels of the ideal pinhole.
 pub(crate) fn undistorted(k: &Intrinsics, uv: &[[f64; 2]]) -> Vec<[f64; 2]> {
     uv.iter()
         .map(|p| match k.undistort(*p) {
             Some([x, y]) => [k.fx * x + k.cx, k.fy * y + k.cy],
             None => *p,
-        })
-        .collect()
-}
-
-/// Homographies of ideal (undistorted) corners, the pinhole intrinsics from them, and each
-/// view's plane pose.
-fn pinhole_start(
-    views: &[PlanarView],
-    ideal: &[Vec<[f64; 2]>],
-    principal_point: Option<[f64; 2]>,
-) -> Result<(Intrinsics, Vec<Isometry3<f64>>), StartError> {
-    let hs = views
-        .iter()
-        .zip(ideal)
-        .enumerate()
-        .map(|(i, (v, uv))| homography(&v.plane, uv).ok_or(StartError::Homography(i)))
-        .collect::<Result<Vec<_>, _>>()?;
-    let [fx, fy, cx, cy] = intrinsics(&hs, principal_point)?;
-    let k = Intrinsics::pinhole(fx, fy, cx, cy);
-    let planes = hs.iter().map(|h| plane_pose(&k, h)).collect();
-    Ok((k, planes))
-}
-
-/// The one-parameter division model `p_u = c + (p_d − c) / (1 + λ r_d²)` (r_d in units of
-/// `scale`) from the homographies it makes exact (Fitzgibbon's model, made linear): per view,
-/// `[u_d; 1 + λ r²] × H X = 0` is linear in `(h, λ h₁, λ h₂)` (`h₁, h₂` the first two rows
-/// of H), solved by the DLT; the views' λ are combined by their median. Zero where no view
-/// has the 8 corners it needs. (A second term λ2 r⁴ trades off against λ per view and made
-/// the start worse on generated sets.)
-fn division_lambdas(views: &[PlanarView], centre: [f64; 2], scale: f64) -> Vec<f64> {
-    let lambdas: Vec<Option<f64>> = views
-        .iter()
-        .map(|v| {
-            if v.plane.len() < 8 {
-                return None;
-            }
-            let tp = normalization(&v.plane);
-            // Unknowns z = [h1, h2, h3, λ h1, λ h2] (rows of H, 3 each). Per point X = p =
-            // (a, b, 1) and three rows, by their coefficients on the five blocks:
-            //   dy (h3·X) − (1 + λ r²)(h2·X) = 0:  [0, −1, dy, 0, −r²],
-            //   (1 + λ r²)(h1·X) − dx (h3·X) = 0:  [1, 0, −dx, r², 0],
-            //   dx (h2·X) − dy (h1·X) = 0:         [−dy, dx, 0, 0, 0].
-            // Block (i, j) of MᵀM is Σ c_ij p pᵀ with c_ij the rows' products summed: nine
-            // distinct coefficients, each times the six products of p pᵀ, per point.
-            let mut sums = [[0.0; 6]; 9];
-            for (p, q) in v.plane.iter().zip(&v.uv) {
-                let [a, b] = apply(&tp, *p);
-                let (dx, dy) = ((q[0] - centre[0]) / scale, (q[1] - centre[1]) / scale);
-                let r2 = dx * dx + dy * dy;
-                let m = [a * a, a * b, a, b * b, b, 1.0];
-                let c = [
-                    1.0 + dy * dy,
-                    -dx * dy,
-                    -dx,
-                    r2,
-                    1.0 + dx * dx,
-                    -dy,
-                    -dx * r2,
-                    -dy * r2,
-                    r2 * r2,
-                ];
-                for (sk, ck) in sums.iter_mut().zip(c) {
-                    for (s, mk) in sk.iter_mut().zip(&m) {
-                        *s += ck * mk;
-                    }
-                }
-            }
-            let mut mtm = SMatrix::<f64, 15, 15>::zeros();
-            // (block row, block column, coefficient) of the upper blocks that are not zero.
-            for (i, j, k) in [
-                (0, 0, 0),
-                (0, 1, 1),
-                (0, 2, 2),
-                (0, 3, 3),
-                (1, 1, 4),
-                (1, 2, 5),
-                (1, 4, 3),
-                (2, 2, 3),
-                (2, 3, 6),
-                (2, 4, 7),
-                (3, 3, 8),
-                (4, 4, 8),
-            ] {
-                let [aa, ab, a, bb, b, one] = sums[k];
-                mtm.fixed_view_mut::<3, 3>(3 * i, 3 * j)
-                    .copy_from(&Matrix3::new(aa, ab, a, ab, bb, b, a, b, one));
-            }
-            mtm.fill_lower_triangle_with_upper_triangle();
-            let z = null_vector(&mtm)?;
-            let hh: f64 = (0..6).map(|j| z[j] * z[j]).sum();
-            let hg: f64 = (0..6).map(|j| z[j] * z[9 + j]).sum();
-            let l = hg / hh;
-            // |λ| ≥ 1 would fold the image over within its corners: a degenerate view.
-            (hh > 0.0 && l.abs() < 1.0).then_some(l)
-        })
-        .collect();
-    let mut known: Vec<f64> = lambdas.iter().flatten().copied().collect();
-    known.sort_by(f64::total_cmp);
-    let median = known.get(known.len() / 2).copied().unwrap_or(0.0);
-    lambdas.iter().map(|l| l.unwrap_or(median)).collect()
-}
-
-/// The corners as an ideal pinhole would see them, under each view's division model about
-/// `centre`.
-fn division_undistorted(views: &[PlanarView], centre: [f64; 2], scale: f64) -> Vec<Vec<[f64; 2]>> {
-    let lambdas = division_lambdas(views, centre, scale);
-    views
-        .iter()
-        .zip(&lambdas)
-        .map(|(v, &lambda)| {
-            v.uv.iter()
-                .map(|p| {
-                    let d = [(p[0] - centre[0]) / scale, (p[1] - centre[1]) / scale];
-                    let r2 = d[0] * d[0] + d[1] * d[1];
-                    let f = 1.0 / (1.0 + lambda * r2);
-                    [centre[0] + scale * d[0] * f, centre[1] + scale * d[1] * f]
-                })
-                .collect()
         })
         .collect()
 }
@@ -536,5 +476,33 @@ mod tests {
             let views: Vec<PlanarView> = (0..3).map(|_| view(1100.0, &pose)).collect();
             assert_eq!(square_pixel_focal(&views, centre), None, "{angle}");
         }
+    }
+
+    #[test]
+    fn the_principal_point_is_found_where_the_views_determine_it_else_held() {
+        // Noise-free views through f = 1100 at (640, 512).
+        let views: Vec<PlanarView> = [
+            Vector3::new(0.5, 0.3, 0.0),
+            Vector3::new(-0.4, 0.2, 0.3),
+            Vector3::new(0.1, -0.5, -0.2),
+            Vector3::new(-0.2, -0.3, 0.1),
+            Vector3::new(0.3, -0.2, 0.4),
+        ]
+        .iter()
+        .map(|r| view(1100.0, &Isometry3::new(Vector3::new(-0.1, -0.06, 0.5), *r)))
+        .collect();
+        let at = |views: &[PlanarView], centre: [f64; 2]| {
+            let (k, _) = closed_form(views, Some(centre)).unwrap();
+            [k.cx, k.cy, k.fx]
+        };
+        // The image centre 20 px away: the views' own point, and the focal length exact.
+        let [cx, cy, fx] = at(&views, [620.0, 500.0]);
+        assert!(
+            (cx - 640.0).abs() < 1e-6 && (cy - 512.0).abs() < 1e-6 && (fx - 1100.0).abs() < 1e-6,
+            "{cx} {cy} {fx}"
+        );
+        // 100 px away (more than 5 % of the image width), or three views: the image centre.
+        assert_eq!(at(&views, [540.0, 512.0])[..2], [540.0, 512.0]);
+        assert_eq!(at(&views[..3], [620.0, 500.0])[..2], [620.0, 500.0]);
     }
 }
