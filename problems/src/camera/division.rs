@@ -49,6 +49,26 @@ impl DivisionFit {
     fn factor(&self, r2: f64) -> f64 {
         1.0 + r2 * (self.lambda[0] + r2 * self.lambda[1])
     }
+
+    /// The model fitted again about another `centre`, from this one's λ and homographies.
+    pub fn recentred(
+        &self,
+        views: &[PlanarView],
+        centre: [f64; 2],
+    ) -> Result<DivisionFit, StartError> {
+        let data = prepare(views, centre, self.scale);
+        let from_pixels = to_pixels(centre, self.scale).try_inverse();
+        let moved: Option<Vec<Matrix3<f64>>> = data
+            .iter()
+            .zip(&self.homographies)
+            .map(|(v, h)| unit_h33(from_pixels? * h * v.tp.try_inverse()?))
+            .collect();
+        let hs = match moved {
+            Some(hs) => hs,
+            None => dlt_homographies(views, &data)?,
+        };
+        Ok(refine(&data, hs, self.lambda, centre, self.scale))
+    }
 }
 
 /// The least `g` a corner may have: below it the model folds the image over within the corners.
@@ -78,26 +98,6 @@ pub(crate) fn fit(views: &[PlanarView], centre: [f64; 2]) -> Result<DivisionFit,
     let data = prepare(views, centre, scale);
     let hs = dlt_homographies(views, &data)?;
     Ok(refine(&data, hs, [0.0; 2], centre, scale))
-}
-
-impl DivisionFit {
-    /// The model fitted again about another `centre`, from this one's λ and homographies.
-    pub fn recentred(&self, views: &[PlanarView], centre: [f64; 2]) -> DivisionFit {
-        let data = prepare(views, centre, self.scale);
-        let from_pixels = to_pixels(centre, self.scale)
-            .try_inverse()
-            .unwrap_or_else(Matrix3::identity);
-        let hs = data
-            .iter()
-            .zip(&self.homographies)
-            .map(|(v, h)| {
-                v.tp.try_inverse()
-                    .and_then(|tp_inv| unit_h33(from_pixels * h * tp_inv))
-                    .unwrap_or(*h)
-            })
-            .collect();
-        refine(&data, hs, self.lambda, centre, self.scale)
-    }
 }
 
 /// The DLT homography of each view's distorted corners, from its normalized plane (h33 = 1).
@@ -458,7 +458,7 @@ mod tests {
         let off = fit(&views, [CENTRE[0] - 25.0, CENTRE[1] + 15.0]).unwrap();
         // About the wrong centre the model cannot be exact: pixels off.
         assert!(errors(&off, &views, &ideal).0 > 0.1);
-        let back = off.recentred(&views, CENTRE);
+        let back = off.recentred(&views, CENTRE).unwrap();
         let (undistortion, mapping) = errors(&back, &views, &ideal);
         assert!(
             undistortion < 1e-6 && mapping < 1e-6,

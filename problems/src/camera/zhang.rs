@@ -76,7 +76,9 @@ pub(crate) fn closed_form(
             break;
         };
         let moved = (f[2] - fit.centre[0]).hypot(f[3] - fit.centre[1]);
-        let next = (pass < RECENTRINGS && moved >= 1.0).then(|| fit.recentred(views, [f[2], f[3]]));
+        let next = (pass < RECENTRINGS && moved >= 1.0)
+            .then(|| fit.recentred(views, [f[2], f[3]]))
+            .transpose()?;
         chosen = Some((f, fit));
         match next {
             Some(n) => fit = n,
