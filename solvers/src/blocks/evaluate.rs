@@ -11,8 +11,9 @@ use std::sync::Arc;
 /// Residual blocks whose costs are summed together before the sums are added in order: the
 /// unit of work that makes a total independent of the thread count.
 pub(crate) const COST_CHUNK: usize = 64;
-/// Below this many residual blocks a thread is not worth starting.
-const MIN_BLOCKS_PER_THREAD: usize = 2048;
+/// Below this many residual blocks a part of a pass (one thread's turn) is not worth its
+/// hand-over.
+const MIN_BLOCKS_PER_PART: usize = 2048;
 
 /// Where every block sits, fixed for a solve.
 pub(crate) struct Layout {
@@ -233,7 +234,7 @@ impl<'p> BlockPass<'p> {
     fn ranges(&self) -> Vec<Range<usize>> {
         // Ranges of whole cost chunks, so that the chunk sums do not depend on the split.
         let chunks = self.problem.residuals.len().div_ceil(COST_CHUNK);
-        super::parallel::split(chunks, self.threads, MIN_BLOCKS_PER_THREAD / COST_CHUNK)
+        super::parallel::split(chunks, self.threads, MIN_BLOCKS_PER_PART / COST_CHUNK)
             .into_iter()
             .map(|r| {
                 let total = self.problem.residuals.len();
@@ -316,6 +317,7 @@ impl<'p> BlockPass<'p> {
         };
         let parts = split_run(
             ranges,
+            self.threads,
             layout,
             &mut out.residuals,
             &mut out.jacobian,
@@ -339,6 +341,7 @@ impl<'p> BlockPass<'p> {
 /// Runs `work` on each range with its parts of the residual, Jacobian and norm stores.
 fn split_run<T: Send>(
     ranges: Vec<Range<usize>>,
+    threads: usize,
     layout: &Layout,
     residuals: &mut [f64],
     jacobian: &mut [f64],
@@ -360,22 +363,8 @@ fn split_run<T: Send>(
         (r_at, j_at) = (r_end, j_end);
         parts.push((range, rp, jp, np));
     }
-    if parts.len() == 1 {
-        let (range, rp, jp, np) = parts.pop().expect("one range");
-        return vec![work(range, rp, jp, np)];
-    }
-    let work = &work;
-    std::thread::scope(|s| {
-        let mut parts = parts.into_iter();
-        let (range, rp, jp, np) = parts.next().expect("a range");
-        let others: Vec<_> = parts
-            .map(|(range, rp, jp, np)| s.spawn(move || work(range, rp, jp, np)))
-            .collect();
-        let mut out = vec![work(range, rp, jp, np)];
-        for o in others {
-            out.push(o.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
-        }
-        out
+    super::parallel::on_parts(parts, threads, |(range, rp, jp, np)| {
+        work(range, rp, jp, np)
     })
 }
 
@@ -523,7 +512,7 @@ impl Pass for BlockPass<'_> {
         // Retractions re-orthonormalize poses (an SVD each): worth threads for many blocks.
         let ranges = super::parallel::split(params.len(), self.threads, 256);
         let offsets = &l.ambient_offsets;
-        super::parallel::on_items(&ranges, offsets, out, |range, out| {
+        super::parallel::on_items(&ranges, offsets, out, self.threads, |range, out| {
             let base = offsets[range.start];
             for i in range {
                 let a = l.ambient[i].clone();
@@ -593,25 +582,7 @@ impl Pass for BlockPass<'_> {
             }
             Ok::<_, EvalError>(sums)
         };
-        let parts: Vec<Result<Vec<f64>, EvalError>> = if ranges.len() == 1 {
-            vec![work(ranges[0].clone())]
-        } else {
-            let work = &work;
-            std::thread::scope(|s| {
-                let handles: Vec<_> = ranges[1..]
-                    .iter()
-                    .map(|r| {
-                        let r = r.clone();
-                        s.spawn(move || work(r))
-                    })
-                    .collect();
-                let mut out = vec![work(ranges[0].clone())];
-                for h in handles {
-                    out.push(h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
-                }
-                out
-            })
-        };
+        let parts = super::parallel::on_parts(ranges, self.threads, work);
         let mut cost = 0.0;
         for p in parts {
             for c in p? {

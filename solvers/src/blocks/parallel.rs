@@ -3,26 +3,46 @@
 //! item order.
 
 use std::ops::Range;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Contiguous ranges of `0..count`, one per thread (fewer when there is little work).
-pub(crate) fn split(count: usize, threads: usize, min_per_thread: usize) -> Vec<Range<usize>> {
-    let threads = threads.min(count / min_per_thread.max(1)).max(1);
-    let per = count.div_ceil(threads);
-    (0..threads)
+/// Contiguous ranges of `0..count` for `threads` threads to share ([`on_parts`]): one range on
+/// one thread, else up to [`PARTS_PER_THREAD`] per thread of at least `min_per_part` items
+/// each (fewer when there is little work).
+pub(crate) fn split(count: usize, threads: usize, min_per_part: usize) -> Vec<Range<usize>> {
+    let parts = part_count(count, threads, min_per_part);
+    let per = count.div_ceil(parts);
+    (0..parts)
         .map(|k| (k * per).min(count)..((k + 1) * per).min(count))
         .collect()
 }
 
-/// Contiguous ranges of `0..count` of about equal work, one per thread (fewer when there is
-/// little work: at least `min_per_thread` items each), item `i` weighing
-/// `prefix[i + 1] − prefix[i]` (`prefix` has `count + 1` ascending entries).
+/// Parts per thread where there are several threads. Threads take the parts in turn as they
+/// finish the last: a thread slowed by the rest of the machine (a shared host, another
+/// process) then leaves its share to the others, where one part per thread made every pass
+/// wait for the slowest.
+pub(crate) const PARTS_PER_THREAD: usize = 8;
+
+/// How many parts [`split`] and [`split_weighted`] make of `count` items.
+fn part_count(count: usize, threads: usize, min_per_part: usize) -> usize {
+    let wanted = if threads <= 1 {
+        1
+    } else {
+        threads * PARTS_PER_THREAD
+    };
+    wanted.min(count / min_per_part.max(1)).max(1)
+}
+
+/// Contiguous ranges of `0..count` of about equal work, as many as [`split`] makes (at least
+/// `min_per_part` items each), item `i` weighing `prefix[i + 1] − prefix[i]` (`prefix` has
+/// `count + 1` ascending entries).
 pub(crate) fn split_weighted(
     prefix: &[usize],
     threads: usize,
-    min_per_thread: usize,
+    min_per_part: usize,
 ) -> Vec<Range<usize>> {
     let count = prefix.len().saturating_sub(1);
-    let threads = threads.min(count / min_per_thread.max(1)).max(1);
+    let threads = part_count(count, threads, min_per_part);
     let (first, total) = (prefix[0], prefix[count]);
     let mut ranges = Vec::with_capacity(threads);
     let mut start = 0;
@@ -57,40 +77,70 @@ pub(crate) fn parts_of<'a, W>(
     parts
 }
 
-/// Runs `work` on each part, parts after the first on scoped threads; returns the results in
-/// part order.
-pub(crate) fn on_parts<P: Send, T: Send>(parts: Vec<P>, work: impl Fn(P) -> T + Sync) -> Vec<T> {
-    let mut parts = parts.into_iter();
-    let Some(first) = parts.next() else {
-        return Vec::new();
-    };
-    if parts.len() == 0 {
-        return vec![work(first)];
+/// Runs `work` on each part on up to `threads` threads (the caller's and scoped ones), each
+/// taking the next part not yet taken; returns the results in part order, so that what is
+/// made of them does not depend on which thread ran which part.
+pub(crate) fn on_parts<P: Send, T: Send>(
+    parts: Vec<P>,
+    threads: usize,
+    work: impl Fn(P) -> T + Sync,
+) -> Vec<T> {
+    let count = parts.len();
+    let threads = threads.min(count);
+    if threads <= 1 {
+        return parts.into_iter().map(work).collect();
     }
-    let work = &work;
-    std::thread::scope(|s| {
-        let others: Vec<_> = parts.map(|p| s.spawn(move || work(p))).collect();
-        let mut out = vec![work(first)];
-        for o in others {
-            out.push(o.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+    let parts: Vec<Mutex<Option<P>>> = parts.into_iter().map(|p| Mutex::new(Some(p))).collect();
+    let results: Vec<Mutex<Option<T>>> = (0..count).map(|_| Mutex::new(None)).collect();
+    let next = AtomicUsize::new(0);
+    let run = || {
+        loop {
+            let k = next.fetch_add(1, Ordering::Relaxed);
+            let Some(slot) = parts.get(k) else { break };
+            let part = taken(slot).take().expect("each part is taken once");
+            let out = work(part);
+            *taken(&results[k]) = Some(out);
         }
-        out
-    })
+    };
+    std::thread::scope(|s| {
+        let others: Vec<_> = (1..threads).map(|_| s.spawn(run)).collect();
+        run();
+        for o in others {
+            o.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+        }
+    });
+    results
+        .into_iter()
+        .map(|r| {
+            r.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .expect("every part was run")
+        })
+        .collect()
+}
+
+/// The value behind a part's lock. Only the thread that took the part's index touches it, so
+/// the lock is never contended; a panic elsewhere cannot leave it inconsistent.
+fn taken<V>(m: &Mutex<V>) -> std::sync::MutexGuard<'_, V> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Runs `work` on each range of items with that range's part of `data` (item `i` owns
-/// `data[offsets[i]..offsets[i + 1]]`), ranges after the first on scoped threads; returns the
+/// `data[offsets[i]..offsets[i + 1]]`) on up to `threads` threads ([`on_parts`]); returns the
 /// results in range order.
 pub(crate) fn on_items<T: Send, W: Send>(
     ranges: &[Range<usize>],
     offsets: &[usize],
     data: &mut [W],
+    threads: usize,
     work: impl Fn(Range<usize>, &mut [W]) -> T + Sync,
 ) -> Vec<T> {
     let parts = parts_of(ranges, offsets, data);
-    on_parts(ranges.iter().cloned().zip(parts).collect(), |(r, p)| {
-        work(r, p)
-    })
+    on_parts(
+        ranges.iter().cloned().zip(parts).collect(),
+        threads,
+        |(r, p)| work(r, p),
+    )
 }
 
 /// `len` zeros, written by up to `threads` threads (at least [`ZEROS_PER_THREAD`] each). A
@@ -108,7 +158,7 @@ pub(crate) fn zeros(len: usize, threads: usize) -> Vec<f64> {
     let parts = v.spare_capacity_mut()[..len]
         .chunks_mut(ranges[0].len())
         .collect();
-    on_parts(parts, |part| {
+    on_parts(parts, threads, |part| {
         for x in part {
             x.write(0.0);
         }
@@ -124,6 +174,22 @@ const ZEROS_PER_THREAD: usize = 1 << 16;
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parts_are_run_once_each_and_returned_in_order_on_any_thread_count() {
+        for threads in 1..=4 {
+            let ranges = split(1000, threads, 10);
+            let runs = AtomicUsize::new(0);
+            let out = on_parts(ranges.clone(), threads, |r| {
+                runs.fetch_add(1, Ordering::Relaxed);
+                r.start
+            });
+            assert_eq!(runs.into_inner(), ranges.len(), "{threads}");
+            let starts: Vec<usize> = ranges.iter().map(|r| r.start).collect();
+            assert_eq!(out, starts, "{threads}");
+            assert_eq!(ranges.last().map(|r| r.end), Some(1000));
+        }
+    }
 
     #[test]
     fn zeros_are_zeros_on_any_thread_count() {
@@ -142,9 +208,14 @@ mod tests {
         let prefix: Vec<usize> = (0..=100).map(|i| i * (i + 1) / 2).collect();
         for threads in 1..=5 {
             let ranges = split_weighted(&prefix, threads, 1);
-            assert_eq!(ranges.len(), threads);
+            let parts = if threads == 1 {
+                1
+            } else {
+                threads * PARTS_PER_THREAD
+            };
+            assert_eq!(ranges.len(), parts);
             assert_eq!(ranges[0].start, 0);
-            assert_eq!(ranges[threads - 1].end, 100);
+            assert_eq!(ranges[parts - 1].end, 100);
             for w in ranges.windows(2) {
                 assert_eq!(w[0].end, w[1].start);
             }
@@ -153,13 +224,14 @@ mod tests {
                 let work = prefix[r.end] - prefix[r.start];
                 // Each range within one item (at most 100) of an equal share.
                 assert!(
-                    work.abs_diff(total / threads) <= 100,
+                    work.abs_diff(total / parts) <= 100,
                     "{threads}: {r:?} {work}"
                 );
             }
         }
         // Few items: one range.
         assert_eq!(split_weighted(&prefix[..4], 2, 8), vec![0..3]);
+        assert_eq!(split(3, 2, 8), vec![0..3]);
         assert_eq!(split_weighted(&[0], 2, 1), vec![0..0]);
     }
 }

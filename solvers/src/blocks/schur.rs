@@ -522,7 +522,7 @@ impl SchurModel {
                 .zip(g_parts)
                 .map(|(((r, a), w), g)| (r, a, w, g))
                 .collect();
-            on_parts(parts, |(range, a_out, w_out, g_out)| {
+            on_parts(parts, self.threads, |(range, a_out, w_out, g_out)| {
                 let (a_base, g_base) = (sq_offsets[range.start], g_offsets[range.start]);
                 let w_base = if keep_w { w_offsets[range.start] } else { 0 };
                 for k in range {
@@ -573,32 +573,38 @@ impl SchurModel {
             &self.h_items,
         );
         let offsets = &self.h_item_offsets;
-        on_items(&item_ranges, offsets, &mut self.h_partials, |range, out| {
-            let base = offsets[range.start];
-            out.fill(0.0);
-            // Each thread owns a range of items and reads the Jacobian front to back.
-            for &(b, item, cr, cc) in f_terms {
-                let (b, i, cr, cc) = (b as usize, item as usize, cr as usize, cc as usize);
-                if !range.contains(&i) {
-                    continue;
+        on_items(
+            &item_ranges,
+            offsets,
+            &mut self.h_partials,
+            self.threads,
+            |range, out| {
+                let base = offsets[range.start];
+                out.fill(0.0);
+                // Each thread owns a range of items and reads the Jacobian front to back.
+                for &(b, item, cr, cc) in f_terms {
+                    let (b, i, cr, cc) = (b as usize, item as usize, cr as usize, cc as usize);
+                    if !range.contains(&i) {
+                        continue;
+                    }
+                    let s = &s_blocks[items[i]];
+                    let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                    let part = &mut out[offsets[i] - base..offsets[i + 1] - base];
+                    let (h, g) = part.split_at_mut(tr * tc);
+                    let (rows, cols) = (l.rows(b), l.columns(b));
+                    let j = &lin.jacobian[l.jacobian(b)];
+                    if s.row == s.col {
+                        // A diagonal block is symmetric: its upper triangle, mirrored below;
+                        // with it, its part of the gradient.
+                        let r = &lin.residuals[rows];
+                        kernels::add_outer_upper_and_gradient(j, cols, (cr, tr), r, h, g);
+                    } else {
+                        add_outer(j, rows.len(), cols, (cr, tr), (cc, tc), h);
+                        debug_assert!(g.is_empty(), "off-diagonal items carry no gradient");
+                    }
                 }
-                let s = &s_blocks[items[i]];
-                let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                let part = &mut out[offsets[i] - base..offsets[i + 1] - base];
-                let (h, g) = part.split_at_mut(tr * tc);
-                let (rows, cols) = (l.rows(b), l.columns(b));
-                let j = &lin.jacobian[l.jacobian(b)];
-                if s.row == s.col {
-                    // A diagonal block is symmetric: its upper triangle, mirrored below;
-                    // with it, its part of the gradient.
-                    let r = &lin.residuals[rows];
-                    kernels::add_outer_upper_and_gradient(j, cols, (cr, tr), r, h, g);
-                } else {
-                    add_outer(j, rows.len(), cols, (cr, tr), (cc, tc), h);
-                    debug_assert!(g.is_empty(), "off-diagonal items carry no gradient");
-                }
-            }
-        });
+            },
+        );
         self.h_values.fill(0.0);
         self.g.fill(0.0);
         for (i, sb) in self.h_items.iter().enumerate() {
@@ -701,6 +707,7 @@ impl SchurModel {
             &e_ranges,
             square_offsets,
             &mut self.a_inverse,
+            self.threads,
             |range, out| {
                 let base = square_offsets[range.start];
                 range.into_iter().all(|k| {
@@ -761,6 +768,7 @@ impl SchurModel {
                 &split(chunks, self.threads, 1),
                 &offsets,
                 &mut partials,
+                self.threads,
                 |range, out| {
                     let base = offsets[range.start];
                     let (mut w, mut y) = (Vec::new(), Vec::new());
@@ -795,27 +803,33 @@ impl SchurModel {
             let s_ranges = split(self.s_blocks.len(), self.threads, 256);
             let offsets = &self.s_block_offsets;
             let s_blocks = &self.s_blocks;
-            on_items(&s_ranges, offsets, &mut self.s_values, |range, out| {
-                let base = offsets[range.start];
-                for s in &s_blocks[range.clone()] {
-                    let v = &mut out[s.values.start - base..s.values.end - base];
-                    v.copy_from_slice(&h_values[s.values.clone()]);
-                    damp(v, s);
-                }
-                let mut rhs = vec![0.0; nf];
-                let (mut w, mut y) = (Vec::new(), Vec::new());
-                for (k, e) in e_blocks.iter().enumerate() {
-                    let owns = |sb: usize| range.contains(&sb);
-                    if !parts.e_pairs[e.pairs.clone()]
-                        .iter()
-                        .any(|p| owns(p[2] as usize))
-                    {
-                        continue;
+            on_items(
+                &s_ranges,
+                offsets,
+                &mut self.s_values,
+                self.threads,
+                |range, out| {
+                    let base = offsets[range.start];
+                    for s in &s_blocks[range.clone()] {
+                        let v = &mut out[s.values.start - base..s.values.end - base];
+                        v.copy_from_slice(&h_values[s.values.clone()]);
+                        damp(v, s);
                     }
-                    parts.eliminate(k, e, owns, out, base, &mut rhs, &mut w, &mut y);
-                }
-                rhs
-            })
+                    let mut rhs = vec![0.0; nf];
+                    let (mut w, mut y) = (Vec::new(), Vec::new());
+                    for (k, e) in e_blocks.iter().enumerate() {
+                        let owns = |sb: usize| range.contains(&sb);
+                        if !parts.e_pairs[e.pairs.clone()]
+                            .iter()
+                            .any(|p| owns(p[2] as usize))
+                        {
+                            continue;
+                        }
+                        parts.eliminate(k, e, owns, out, base, &mut rhs, &mut w, &mut y);
+                    }
+                    rhs
+                },
+            )
         };
         // S δf = −rhs, rhs = g_f − Σ Yᵀ g_e (each f block's sum made by one thread).
         for (f, t) in self.f_tangent.iter().enumerate() {
@@ -852,31 +866,37 @@ impl SchurModel {
         );
         let e_offsets = &self.e_gradient_offsets;
         let kept_w = self.w_ready.then_some(&self.w_values[..]);
-        on_items(&e_ranges, e_offsets, &mut self.e_step, |range, out| {
-            let base = e_offsets[range.start];
-            let (mut scratch, mut u) = (Vec::new(), Vec::new());
-            for k in range {
-                let e = &e_blocks[k];
-                let te = e.tangent.len();
-                let terms = &slot_terms[starts[k]..starts[k + 1]];
-                let w = w_of(kept_w, l, lin, e, slots, terms, &mut scratch);
-                u.clear();
-                u.extend_from_slice(&g[e.tangent.clone()]);
-                for (f, sw) in &slots[e.slots.clone()] {
-                    let tf = f_tangent[*f].len();
-                    let o = f_offset[*f];
-                    let wv = &w[sw.start - e.w.start..sw.end - e.w.start];
+        on_items(
+            &e_ranges,
+            e_offsets,
+            &mut self.e_step,
+            self.threads,
+            |range, out| {
+                let base = e_offsets[range.start];
+                let (mut scratch, mut u) = (Vec::new(), Vec::new());
+                for k in range {
+                    let e = &e_blocks[k];
+                    let te = e.tangent.len();
+                    let terms = &slot_terms[starts[k]..starts[k + 1]];
+                    let w = w_of(kept_w, l, lin, e, slots, terms, &mut scratch);
+                    u.clear();
+                    u.extend_from_slice(&g[e.tangent.clone()]);
+                    for (f, sw) in &slots[e.slots.clone()] {
+                        let tf = f_tangent[*f].len();
+                        let o = f_offset[*f];
+                        let wv = &w[sw.start - e.w.start..sw.end - e.w.start];
+                        for p in 0..te {
+                            u[p] += (0..tf).map(|c| wv[p * tf + c] * rhs[o + c]).sum::<f64>();
+                        }
+                    }
+                    let ainv = &a_inverse[e.square.clone()];
+                    let de = &mut out[e_offsets[k] - base..e_offsets[k + 1] - base];
                     for p in 0..te {
-                        u[p] += (0..tf).map(|c| wv[p * tf + c] * rhs[o + c]).sum::<f64>();
+                        de[p] = -(0..te).map(|q| ainv[p * te + q] * u[q]).sum::<f64>();
                     }
                 }
-                let ainv = &a_inverse[e.square.clone()];
-                let de = &mut out[e_offsets[k] - base..e_offsets[k + 1] - base];
-                for p in 0..te {
-                    de[p] = -(0..te).map(|q| ainv[p * te + q] * u[q]).sum::<f64>();
-                }
-            }
-        });
+            },
+        );
         for (k, e) in self.e_blocks.iter().enumerate() {
             step[e.tangent.clone()].copy_from_slice(
                 &self.e_step[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]],
@@ -948,10 +968,13 @@ impl SchurModel {
                 col_value_start,
             } => {
                 // S's lower triangle into the CSC values, block column by block column.
-                let ranges = split_weighted(col_value_start, self.threads, 32);
+                let (ranges, threads) = (
+                    split_weighted(col_value_start, self.threads, 32),
+                    self.threads,
+                );
                 let (s_blocks, f_tangent, s_values) =
                     (&self.s_blocks, &self.f_tangent, &self.s_values);
-                on_items(&ranges, col_value_start, values, |range, out| {
+                on_items(&ranges, col_value_start, values, threads, |range, out| {
                     let base = col_value_start[range.start];
                     for &i in &col_blocks[col_block_start[range.start]..col_block_start[range.end]]
                     {
@@ -1002,6 +1025,7 @@ impl SchurModel {
             &split(chunks, self.threads, 4),
             &offsets,
             &mut sums,
+            self.threads,
             |range, out| {
                 let first = range.start;
                 let mut jd = Vec::new();
