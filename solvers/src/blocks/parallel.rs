@@ -143,13 +143,13 @@ pub(crate) fn on_items<T: Send, W: Send>(
     )
 }
 
-/// `len` zeros, written by up to `threads` threads (at least [`ZEROS_PER_THREAD`] each). A
+/// `len` zeros, written by up to `threads` threads (in parts of at least [`ZEROS_PER_PART`]). A
 /// solve's large buffers (a bundle adjustment's block Jacobians) are thus zeroed, and their
 /// pages first touched, in parallel: `vec![0.0; len]` does both on the allocating thread
 /// whenever the allocator hands back reused memory (it must clear it), a serial part of every
 /// solve after the first in a process.
 pub(crate) fn zeros(len: usize, threads: usize) -> Vec<f64> {
-    let ranges = split(len, threads, ZEROS_PER_THREAD);
+    let ranges = split(len, threads, ZEROS_PER_PART);
     if ranges.len() <= 1 {
         return vec![0.0; len];
     }
@@ -168,8 +168,8 @@ pub(crate) fn zeros(len: usize, threads: usize) -> Vec<f64> {
     v
 }
 
-/// Below this many values per thread, [`zeros`] leaves the zeroing to one thread.
-const ZEROS_PER_THREAD: usize = 1 << 16;
+/// Below this many values a part, [`zeros`] leaves the zeroing to one thread.
+const ZEROS_PER_PART: usize = 1 << 16;
 
 #[cfg(test)]
 mod tests {
@@ -194,7 +194,7 @@ mod tests {
     #[test]
     fn zeros_are_zeros_on_any_thread_count() {
         for threads in 1..=3 {
-            for len in [0, 1, ZEROS_PER_THREAD - 1, 2 * ZEROS_PER_THREAD + 7] {
+            for len in [0, 1, ZEROS_PER_PART - 1, 2 * ZEROS_PER_PART + 7] {
                 let v = zeros(len, threads);
                 assert_eq!(v.len(), len);
                 assert!(v.iter().all(|&x| x.to_bits() == 0), "{len} on {threads}");
