@@ -159,10 +159,14 @@ pub struct Options {
     /// cost. Applies with the QR linear solver and the trivial loss. Default on.
     pub geodesic_acceleration: bool,
     /// Threads for the passes over the blocks (the linearizations, fused or block by block,
-    /// and the cost): the blocks are split into contiguous ranges, one per thread, and the
-    /// partial sums added in order, so a given thread count always gives the same bits. Ranges
-    /// are at least 8192 blocks, so small problems stay on one thread. The stacked QR path
-    /// runs on the calling thread. Default 1.
+    /// and the cost). On the one-block [`Problem`](crate::Problem) trait the blocks are split
+    /// into contiguous ranges, one per thread, and the partial sums added in order, so a given
+    /// thread count always gives the same bits; ranges are at least 8192 blocks, so small
+    /// problems stay on one thread, and the stacked QR path runs on the calling thread. On a
+    /// [`BlockProblem`](crate::BlockProblem) each pass (and the Schur complement's) is cut
+    /// into up to 8 parts per thread, which the threads take in turn, and every sum runs over
+    /// items or fixed chunks in order: the bits are the same whatever the thread count.
+    /// Default 1.
     pub threads: usize,
 }
 
