@@ -133,6 +133,37 @@ fn zhangs_start_is_near_the_truth() {
 }
 
 #[test]
+fn zhangs_start_without_the_image_size_finds_the_principal_point() {
+    // No image centre to hold the principal point at: the distortion is centred on the
+    // corners' centroid first, then on the principal point Zhang's free system finds (the
+    // generator draws it within 20 px of the image centre, the views anywhere in the image).
+    let (mut within, mut worst, mut pps) = (0, 0.0f64, Vec::new());
+    for seed in 1..=100 {
+        let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, seed);
+        let (k, _) = data.closed_form(&CalibrationSettings::default()).unwrap();
+        let t = truth.intrinsics;
+        let e = (k.fx / t.fx - 1.0).abs().max((k.fy / t.fy - 1.0).abs());
+        worst = worst.max(e);
+        within += usize::from(e <= 0.02);
+        let pp = (k.cx - t.cx).hypot(k.cy - t.cy);
+        pps.push(pp);
+    }
+    pps.sort_by(f64::total_cmp);
+    println!(
+        "without the image size: {within} of 100 within 2 %, worst {:.2} %; principal point \
+         off by {:.1} px (median), {:.1} px (worst)",
+        100.0 * worst,
+        pps[50],
+        pps[99]
+    );
+    // Seeds 1–100 read 98 within 2 %, worst 2.4 %, the principal point 10 px off (median).
+    assert!(
+        within >= 95 && worst < 0.04 && pps[50] < 15.0,
+        "{within} within 2 %, worst {worst}, principal point {pps:?}"
+    );
+}
+
+#[test]
 fn the_truth_is_within_the_reported_standard_errors() {
     // Monte-Carlo over 100 seeds (20 views, 0.2 px): the intrinsics' errors divided by their
     // standard errors have unit spread, and ≥ 99 % lie within 3 (issue 13's figure).
