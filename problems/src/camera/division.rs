@@ -39,15 +39,11 @@ impl DivisionFit {
             (p[0] - self.centre[0]) / self.scale,
             (p[1] - self.centre[1]) / self.scale,
         ];
-        let g = self.factor(d[0] * d[0] + d[1] * d[1]);
+        let g = factor(self.lambda, d[0] * d[0] + d[1] * d[1]);
         [
             self.centre[0] + self.scale * d[0] / g,
             self.centre[1] + self.scale * d[1] / g,
         ]
-    }
-
-    fn factor(&self, r2: f64) -> f64 {
-        1.0 + r2 * (self.lambda[0] + r2 * self.lambda[1])
     }
 
     /// The model fitted again about another `centre`, from this one's λ and homographies.
@@ -69,6 +65,11 @@ impl DivisionFit {
         };
         Ok(refine(&data, hs, self.lambda, centre, self.scale))
     }
+}
+
+/// `g = 1 + λ1 r² + λ2 r⁴`: the corner's distance from the centre over the undistorted one's.
+fn factor(lambda: [f64; 2], r2: f64) -> f64 {
+    1.0 + r2 * (lambda[0] + r2 * lambda[1])
 }
 
 /// The least `g` a corner may have: below it the model folds the image over within the corners.
@@ -203,7 +204,7 @@ fn refine(
     }
 }
 
-/// Gauss-Newton steps at most (from no distortion it takes 3–5 on generated sets).
+/// Gauss-Newton steps at most (from no distortion a few suffice).
 const MAX_STEPS: usize = 20;
 
 /// The share of a term's effect on the residuals left once the homographies have absorbed
@@ -225,7 +226,7 @@ fn total_cost(data: &[View], hs: &[Matrix3<f64>], lambda: [f64; 2]) -> Option<f6
     let mut sum = 0.0;
     for (v, h) in data.iter().zip(hs) {
         for ((p, d), &r2) in v.plane.iter().zip(&v.d).zip(&v.r2) {
-            let g = 1.0 + r2 * (lambda[0] + r2 * lambda[1]);
+            let g = factor(lambda, r2);
             let (q, w) = image(h, *p);
             if !(g >= MIN_FACTOR && w.abs() > 0.0) {
                 return None;
@@ -257,7 +258,7 @@ fn gauss_newton_step(
         let (mut w0, mut w2) = ([[0.0; 6]; 2], [0.0; 4]);
         let (mut bx, mut by) = ([[0.0; 3]; 2], [0.0; 2]);
         for ((p, d), &r2) in v.plane.iter().zip(&v.d).zip(&v.r2) {
-            let g = 1.0 + r2 * (lambda[0] + r2 * lambda[1]);
+            let g = factor(lambda, r2);
             let (q, hw) = image(h, *p);
             let k = g / hw;
             let x = [k * p[0], k * p[1], k];

@@ -55,7 +55,8 @@ pub(crate) fn closed_form(
         .fold([0.0; 2], |s, p| [s[0] + p[0] / count, s[1] + p[1] / count]);
     let first = division::fit(views, principal_point.unwrap_or(centroid))?;
     // The principal point from the homographies (Zhang's five unknowns of B), and the
-    // distortion re-centred on it: held at the image centre instead, the focal lengths are
+    // distortion re-centred on it once (unless it is within a pixel): held at the image
+    // centre instead, the focal lengths are
     // off by up to 2 % when the true point is 20 px away. Few views, or a point far from the
     // centre, mean it is not determined: then the image centre.
     let acceptable = |f: &[f64; 4]| match principal_point {
@@ -66,30 +67,23 @@ pub(crate) fn closed_form(
                 && (f[3] - c[1]).abs() <= MAX_PRINCIPAL_OFFSET * (2.0 * c[1] + 1.0)
         }
     };
-    let mut chosen = None;
-    let mut fit = first.clone();
-    for pass in 0..=RECENTRINGS {
-        let Some(f) = intrinsics(&fit.homographies, None)
+    let free = |fit: &division::DivisionFit| {
+        intrinsics(&fit.homographies, None)
             .ok()
             .filter(|f| acceptable(f))
-        else {
-            break;
-        };
-        let moved = (f[2] - fit.centre[0]).hypot(f[3] - fit.centre[1]);
-        let next = (pass < RECENTRINGS && moved >= 1.0)
-            .then(|| fit.recentred(views, [f[2], f[3]]))
-            .transpose()?;
-        chosen = Some((f, fit));
-        match next {
-            Some(n) => fit = n,
-            None => break,
-        }
-    }
-    let (fit, [fx, fy, cx, cy]) = match chosen {
-        Some((f, fit)) => (fit, f),
+    };
+    let (fit, [fx, fy, cx, cy]) = match free(&first) {
         None => {
             let f = intrinsics(&first.homographies, principal_point)?;
             (first, f)
+        }
+        Some(f) if (f[2] - first.centre[0]).hypot(f[3] - first.centre[1]) < 1.0 => (first, f),
+        Some(f) => {
+            let again = first.recentred(views, [f[2], f[3]])?;
+            match free(&again) {
+                Some(g) => (again, g),
+                None => (first, f),
+            }
         }
     };
     let mut k = Intrinsics::pinhole(fx, fy, cx, cy);
@@ -148,10 +142,6 @@ const MIN_VIEWS_FREE_PRINCIPAL_POINT: usize = 4;
 /// image's size per axis, before the start holds it at the centre instead: lenses put it
 /// within a few percent; farther means the views did not determine it.
 const MAX_PRINCIPAL_OFFSET: f64 = 0.05;
-
-/// Times the distortion is re-centred on the principal point found: once brings it within a
-/// pixel or two of where more passes would (from the image centre or the corners' centre).
-const RECENTRINGS: usize = 1;
 
 /// The corners with the distortion of `k` removed, in pixels of the ideal pinhole.
 pub(crate) fn undistorted(k: &Intrinsics, uv: &[[f64; 2]]) -> Vec<[f64; 2]> {

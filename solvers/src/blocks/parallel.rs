@@ -4,7 +4,6 @@
 
 use std::ops::Range;
 use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Contiguous ranges of `0..count` for `threads` threads to share ([`on_parts`]): one range on
 /// one thread, else up to [`PARTS_PER_THREAD`] per thread of at least `min_per_part` items
@@ -42,13 +41,13 @@ pub(crate) fn split_weighted(
     min_per_part: usize,
 ) -> Vec<Range<usize>> {
     let count = prefix.len().saturating_sub(1);
-    let threads = part_count(count, threads, min_per_part);
+    let parts = part_count(count, threads, min_per_part);
     let (first, total) = (prefix[0], prefix[count]);
-    let mut ranges = Vec::with_capacity(threads);
+    let mut ranges = Vec::with_capacity(parts);
     let mut start = 0;
-    for k in 1..threads {
-        // The first item boundary at or past k / threads of the work.
-        let target = first + (total - first) * k / threads;
+    for k in 1..parts {
+        // The first item boundary at or past k / parts of the work.
+        let target = first + (total - first) * k / parts;
         let end = prefix.partition_point(|&p| p < target).clamp(start, count);
         ranges.push(start..end);
         start = end;
@@ -90,39 +89,34 @@ pub(crate) fn on_parts<P: Send, T: Send>(
     if threads <= 1 {
         return parts.into_iter().map(work).collect();
     }
-    let parts: Vec<Mutex<Option<P>>> = parts.into_iter().map(|p| Mutex::new(Some(p))).collect();
-    let results: Vec<Mutex<Option<T>>> = (0..count).map(|_| Mutex::new(None)).collect();
-    let next = AtomicUsize::new(0);
+    // The parts in order behind one lock (taken once per part, a few dozen per pass).
+    let queue = Mutex::new(parts.into_iter().enumerate());
     let run = || {
+        let mut done = Vec::new();
         loop {
-            let k = next.fetch_add(1, Ordering::Relaxed);
-            let Some(slot) = parts.get(k) else { break };
-            let part = taken(slot).take().expect("each part is taken once");
-            let out = work(part);
-            *taken(&results[k]) = Some(out);
+            let next = queue.lock().unwrap_or_else(|e| e.into_inner()).next();
+            let Some((k, part)) = next else { break };
+            done.push((k, work(part)));
         }
+        done
     };
+    let mut results: Vec<Option<T>> = (0..count).map(|_| None).collect();
     std::thread::scope(|s| {
         let others: Vec<_> = (1..threads).map(|_| s.spawn(run)).collect();
-        run();
+        let mut place = |done: Vec<(usize, T)>| {
+            for (k, out) in done {
+                results[k] = Some(out);
+            }
+        };
+        place(run());
         for o in others {
-            o.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+            place(o.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
         }
     });
     results
         .into_iter()
-        .map(|r| {
-            r.into_inner()
-                .unwrap_or_else(|e| e.into_inner())
-                .expect("every part was run")
-        })
+        .map(|r| r.expect("every part was run"))
         .collect()
-}
-
-/// The value behind a part's lock. Only the thread that took the part's index touches it, so
-/// the lock is never contended; a panic elsewhere cannot leave it inconsistent.
-fn taken<V>(m: &Mutex<V>) -> std::sync::MutexGuard<'_, V> {
-    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Runs `work` on each range of items with that range's part of `data` (item `i` owns
@@ -174,6 +168,7 @@ const ZEROS_PER_PART: usize = 1 << 16;
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::atomic::{AtomicUsize, Ordering};
 
     #[test]
     fn parts_are_run_once_each_and_returned_in_order_on_any_thread_count() {
