@@ -271,13 +271,19 @@ impl<F: Residual, const R: usize, const N: usize> Cost for AutoDiff<F, R, N> {
         let (mut at, mut column) = (0, 0);
         for (k, p) in params.iter().enumerate() {
             let t = plus.tangent_size(k);
+            let matrix = plus.matrix(k);
             for (i, &v) in p.iter().enumerate() {
-                let mut eps = SVector::<f64, N>::zeros();
-                match plus.matrix(k) {
-                    None => eps[column + i] = 1.0,
-                    Some(m) => eps.as_mut_slice()[column..column + t]
-                        .copy_from_slice(&m[i * t..(i + 1) * t]),
-                }
+                let row = matrix.map(|m| &m[i * t..(i + 1) * t]);
+                // Built in registers: a vector written entry by entry and read back whole
+                // stalls on every seed (the loads cannot be forwarded from the stores).
+                let eps = SVector::<f64, N>::from_fn(|j, _| match row {
+                    None => f64::from(u8::from(j == column + i)),
+                    Some(row) => j
+                        .checked_sub(column)
+                        .and_then(|c| row.get(c))
+                        .copied()
+                        .unwrap_or(0.0),
+                });
                 room[at + i] = MaybeUninit::new(DualSVec64::new(v, Derivative::some(eps)));
             }
             at += p.len();
