@@ -1,7 +1,8 @@
 //! The parameter-block core on the multi-view model (4 intrinsics + one pose per view, 100
 //! points a view, each 2-residual block touching 10 unknowns): whole solves of 10 iterations,
 //! analytic and dual-number costs, from 10 to 1000 views, and the same model on the one-block
-//! `Problem` trait at 20 views for comparison.
+//! `Problem` trait at 20 views for comparison (and, at 20 views, the block problem without
+//! its closing dense analysis, which the one-block trait always runs).
 //!
 //! `cargo bench --bench blocks`. Per residual block and iteration: divide a line's time by
 //! (views × 100 × 10). The problem is built outside the timed closure.
@@ -63,6 +64,26 @@ fn multiview(c: &mut Criterion) {
             });
         }
         if views == 20 {
+            // Without the closing dense analysis (rank, conditioning and covariance from an
+            // eigendecomposition of the whole JᵀJ), as a caller that asks
+            // BlockProblem::covariance for the blocks it needs solves.
+            g.bench_function(format!("blocks/autodiff-without-analysis/{views}"), |b| {
+                b.iter_batched(
+                    || {
+                        let mut p = data.block_problem(&start, false).unwrap().0;
+                        p.set_dense_analysis(false);
+                        p
+                    },
+                    |mut p| {
+                        black_box(
+                            LevenbergMarquardt::new(options(1))
+                                .solve_blocks(&mut p)
+                                .unwrap(),
+                        )
+                    },
+                    BatchSize::LargeInput,
+                )
+            });
             let (dense, x0) = data.dense_problem(&start);
             g.bench_function(format!("dense-trait/autodiff/{views}"), |b| {
                 b.iter(|| {

@@ -59,13 +59,17 @@ def blocks_section():
     dense = median_ns("dense-trait_autodiff_20")
     two = median_ns("blocks_autodiff-2-threads_1000")
     one = median_ns("blocks_autodiff_1000")
+    bare = median_ns("blocks_autodiff-without-analysis_20")
     out += [
         "",
         f"- Cost per block, largest / smallest over 10–1000 views: {spread_a:.2f} analytic, "
         f"{spread_d:.2f} autodiff.",
         f"- The same model on the one-block `Problem` trait at 20 views (n = 124, dual numbers "
         f"column by column): {dense / 1e6:.1f} ms, {dense / median_ns('blocks_autodiff_20'):.1f}× "
-        f"the block problem's autodiff solve.",
+        f"the block problem's autodiff solve. Both end with the dense analysis (rank, "
+        f"conditioning, covariance: an eigendecomposition of the 124 × 124 `JᵀJ`); without it "
+        f"(`BlockProblem::set_dense_analysis(false)`) the block problem's solve takes "
+        f"{bare / 1e6:.2f} ms.",
         f"- 1000 views with dual numbers on 2 threads: {two / 1e6:.0f} ms against "
         f"{one / 1e6:.0f} ms on one, {one / two:.2f}×.",
     ]
