@@ -7,9 +7,10 @@
 //! `cargo bench --bench blocks`. Per residual block and iteration: divide a line's time by
 //! (views × 100 × 10). The problem is built outside the timed closure.
 
-use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
+use criterion::measurement::WallTime;
+use criterion::{BatchSize, BenchmarkGroup, Criterion, criterion_group, criterion_main};
 use nlls::problems::pinhole::Views;
-use nlls::{LevenbergMarquardt, Options, Solver};
+use nlls::{BlockProblem, LevenbergMarquardt, Options, Solver};
 use std::hint::black_box;
 
 const POINTS: usize = 100;
@@ -27,62 +28,53 @@ fn options(threads: usize) -> Options {
     }
 }
 
+/// Times whole solves on `threads` threads of the problems `make` builds (outside the timing).
+fn solves(
+    g: &mut BenchmarkGroup<'_, WallTime>,
+    name: String,
+    threads: usize,
+    make: impl Fn() -> BlockProblem,
+) {
+    g.bench_function(name, |b| {
+        b.iter_batched(
+            &make,
+            |mut p| {
+                black_box(
+                    LevenbergMarquardt::new(options(threads))
+                        .solve_blocks(&mut p)
+                        .unwrap(),
+                )
+            },
+            BatchSize::LargeInput,
+        )
+    });
+}
+
 fn multiview(c: &mut Criterion) {
     let mut g = c.benchmark_group("multiview");
     g.sample_size(10);
     for views in [10, 20, 100, 1000] {
         let data = Views::synthetic(views, POINTS, 0.2, 1);
         let start = data.perturbed_start(2);
+        let problem = |analytic| data.block_problem(&start, analytic).unwrap().0;
         for (name, analytic) in [("analytic", true), ("autodiff", false)] {
-            g.bench_function(format!("blocks/{name}/{views}"), |b| {
-                b.iter_batched(
-                    || data.block_problem(&start, analytic).unwrap().0,
-                    |mut p| {
-                        black_box(
-                            LevenbergMarquardt::new(options(1))
-                                .solve_blocks(&mut p)
-                                .unwrap(),
-                        )
-                    },
-                    BatchSize::LargeInput,
-                )
+            solves(&mut g, format!("blocks/{name}/{views}"), 1, || {
+                problem(analytic)
             });
         }
         if views == 1000 {
-            g.bench_function(format!("blocks/autodiff-2-threads/{views}"), |b| {
-                b.iter_batched(
-                    || data.block_problem(&start, false).unwrap().0,
-                    |mut p| {
-                        black_box(
-                            LevenbergMarquardt::new(options(2))
-                                .solve_blocks(&mut p)
-                                .unwrap(),
-                        )
-                    },
-                    BatchSize::LargeInput,
-                )
-            });
+            let name = format!("blocks/autodiff-2-threads/{views}");
+            solves(&mut g, name, 2, || problem(false));
         }
         if views == 20 {
             // Without the closing dense analysis (rank, conditioning and covariance from an
             // eigendecomposition of the whole JᵀJ), as a caller that asks
             // BlockProblem::covariance for the blocks it needs solves.
-            g.bench_function(format!("blocks/autodiff-without-analysis/{views}"), |b| {
-                b.iter_batched(
-                    || {
-                        let mut p = data.block_problem(&start, false).unwrap().0;
-                        p.set_dense_analysis(false);
-                        p
-                    },
-                    |mut p| {
-                        black_box(
-                            LevenbergMarquardt::new(options(1))
-                                .solve_blocks(&mut p)
-                                .unwrap(),
-                        )
-                    },
-                    BatchSize::LargeInput,
-                )
+            let name = format!("blocks/autodiff-without-analysis/{views}");
+            solves(&mut g, name, 1, || {
+                let mut p = problem(false);
+                p.set_dense_analysis(false);
+                p
             });
             let (dense, x0) = data.dense_problem(&start);
             g.bench_function(format!("dense-trait/autodiff/{views}"), |b| {
