@@ -70,12 +70,14 @@ fn multiview(c: &mut Criterion) {
             // Without the closing dense analysis (rank, conditioning and covariance from an
             // eigendecomposition of the whole JᵀJ), as a caller that asks
             // BlockProblem::covariance for the blocks it needs solves.
-            let name = format!("blocks/autodiff-without-analysis/{views}");
-            solves(&mut g, name, 1, || {
-                let mut p = problem(false);
-                p.set_dense_analysis(false);
-                p
-            });
+            for (name, analytic) in [("analytic", true), ("autodiff", false)] {
+                let name = format!("blocks/{name}-without-analysis/{views}");
+                solves(&mut g, name, 1, || {
+                    let mut p = problem(analytic);
+                    p.set_dense_analysis(false);
+                    p
+                });
+            }
             let (dense, x0) = data.dense_problem(&start);
             g.bench_function(format!("dense-trait/autodiff/{views}"), |b| {
                 b.iter(|| {
