@@ -1,6 +1,7 @@
 //! The parameter-block core: truth recovered on a multi-view model by every linear solver,
 //! the sparse, Schur and dense paths giving the same iterates, the Schur step equal to the
-//! sparse Cholesky step on random structures, threads giving the same bits, bounds, constant
+//! sparse Cholesky step on random structures, dual-number Jacobians against central differences
+//! on every kind of block, threads giving the same bits, bounds, constant
 //! blocks, weights, covariance of chosen blocks, and typed errors for bad input.
 
 use nlls::problems::geometry::{Se3, params_to_pose, pose_to_params};
@@ -182,6 +183,70 @@ fn analytic_autodiff_and_numeric_jacobians_agree_per_block() {
                 jd[c]
             );
         }
+    }
+}
+
+/// r_k = Σ_i sin(w_ki · x_i) over every ambient value of every parameter block.
+struct Waves {
+    w: Vec<f64>,
+}
+
+impl Residual for Waves {
+    fn residual<D: Scalar>(&self, p: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let x: Vec<D> = p.iter().flat_map(|s| s.iter().copied()).collect();
+        for (k, out) in r.iter_mut().enumerate() {
+            *out = D::from(0.0);
+            for (i, xi) in x.iter().enumerate() {
+                *out += (*xi * self.w[k * x.len() + i]).sin();
+            }
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn dual_number_seeds_are_right_for_every_block_kind_position_and_width() {
+    // Plain and manifold blocks alternating, so each kind starts at a nonzero column; 65
+    // ambient values, more than AutoDiff keeps on the stack; 35 tangent columns.
+    let mut rng = nlls::problems::synth::Rng::new(5);
+    let mut dual = BlockProblem::new();
+    let mut numeric = BlockProblem::new();
+    let mut blocks = (Vec::new(), Vec::new());
+    for plain in [2usize, 0, 3, 0, 0, 0, 0] {
+        let values = if plain > 0 {
+            (0..plain).map(|_| rng.uniform(-1.0, 1.0)).collect()
+        } else {
+            pose_to_params(&rng.pose()).to_vec()
+        };
+        let add = |p: &mut BlockProblem| {
+            if plain > 0 {
+                p.add_parameter_block(&values, Euclidean::new(plain))
+            } else {
+                p.add_parameter_block(&values, Se3::default())
+            }
+            .unwrap()
+        };
+        blocks.0.push(add(&mut dual));
+        blocks.1.push(add(&mut numeric));
+    }
+    let ambient = 2 + 3 + 5 * 12;
+    let w: Vec<f64> = (0..3 * ambient).map(|_| rng.uniform(-2.0, 2.0)).collect();
+    dual.add_residual_block(AutoDiff::<_, 3, 35>::new(Waves { w: w.clone() }), &blocks.0)
+        .unwrap();
+    numeric
+        .add_residual_block(Numeric::<_, 3>::new(Waves { w }), &blocks.1)
+        .unwrap();
+    let (rd, jd) = dual
+        .linearize_residual_block(dual.residual_block(0).unwrap())
+        .unwrap();
+    let (rn, jn) = numeric
+        .linearize_residual_block(numeric.residual_block(0).unwrap())
+        .unwrap();
+    assert_eq!(rd, rn);
+    assert_eq!(jd.len(), 3 * 35);
+    let scale = jd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (c, (d, n)) in jd.iter().zip(&jn).enumerate() {
+        assert!((d - n).abs() <= 1e-6 * scale, "entry {c}: {d} vs {n}");
     }
 }
 
