@@ -1,8 +1,8 @@
 //! The parameter-block core: truth recovered on a multi-view model by every linear solver,
 //! the sparse, Schur and dense paths giving the same iterates, the Schur step equal to the
-//! sparse Cholesky step on random structures, dual-number Jacobians against central differences
-//! on every kind of block, threads giving the same bits, bounds, constant
-//! blocks, weights, covariance of chosen blocks, and typed errors for bad input.
+//! sparse Cholesky step on random structures, dual-number Jacobians against central
+//! differences on every kind of block, threads giving the same bits, bounds, constant blocks,
+//! weights, covariance of chosen blocks, and typed errors for bad input.
 
 use nlls::problems::geometry::{Se3, params_to_pose, pose_to_params};
 use nlls::problems::pinhole::{Reprojection, Views, pose_error};
