@@ -59,8 +59,8 @@ def blocks_section():
     dense = median_ns("dense-trait_autodiff_20")
     two = median_ns("blocks_autodiff-2-threads_1000")
     one = median_ns("blocks_autodiff_1000")
-    bare = median_ns("blocks_autodiff-without-analysis_20")
-    bare_a = median_ns("blocks_analytic-without-analysis_20")
+    unanalysed_d = median_ns("blocks_autodiff-without-analysis_20")
+    unanalysed_a = median_ns("blocks_analytic-without-analysis_20")
     out += [
         "",
         f"- Cost per block, largest / smallest over 10–1000 views: {spread_a:.2f} analytic, "
@@ -70,7 +70,7 @@ def blocks_section():
         f"the block problem's autodiff solve. Both end with the dense analysis (rank, "
         f"conditioning, covariance: an eigendecomposition of the 124 × 124 `JᵀJ`); without it "
         f"(`BlockProblem::set_dense_analysis(false)`) the block problem's solve takes "
-        f"{bare / 1e6:.2f} ms ({bare_a / 1e6:.2f} ms analytic).",
+        f"{unanalysed_d / 1e6:.2f} ms ({unanalysed_a / 1e6:.2f} ms analytic).",
         f"- 1000 views with dual numbers on 2 threads: {two / 1e6:.0f} ms against "
         f"{one / 1e6:.0f} ms on one, {one / two:.2f}×.",
     ]
