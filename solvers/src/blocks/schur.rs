@@ -75,6 +75,8 @@ pub(crate) enum Reduced {
 
 /// The most `FᵀF` terms one work item sums.
 const TERMS_PER_ITEM: usize = 512;
+/// Fewest work items in a part of the `FᵀF` pass.
+const MIN_ITEMS_PER_PART: usize = 16;
 
 /// `W = EᵀF` of every eliminated block is kept per linearization when it has at most this
 /// many values (32 MB), so that each damped solve, the back-substitution and the covariance
@@ -139,9 +141,13 @@ pub(crate) struct SchurModel {
     nf: usize,
     s_blocks: Vec<SBlock>,
     s_block_offsets: Vec<usize>,
-    /// Terms `F_{b,row}ᵀ F_{b,col}` in residual-block order (so the Jacobian is read front to
-    /// back): (residual block, its work item, first column of each f block in its Jacobian).
+    /// Terms `F_{b,row}ᵀ F_{b,col}`: (residual block, its work item, first column of each f
+    /// block in its Jacobian), those of each range of `item_ranges` together and each range's
+    /// in residual-block order (so that a thread reads only its own terms, and the Jacobian
+    /// front to back); range `k`'s are `f_part_start[k]..f_part_start[k + 1]`.
     f_terms: Vec<(u32, u32, u16, u16)>,
+    item_ranges: Vec<Range<usize>>,
+    f_part_start: Vec<usize>,
     /// Terms `−W_iᵀ A⁻¹ W_j` of `S`, eliminated block by eliminated block (so that its `W` and
     /// `Y` stay in cache while they are used): (slot i, slot j, S block).
     e_pairs: Vec<[u32; 3]>,
@@ -357,8 +363,22 @@ impl SchurModel {
                 }
             }
         }
-        // Residual order; a stable sort keeps each item's terms in their order.
+        // Residual order, then grouped by the range of items the threads share (fixed for the
+        // solve); stable sorts keep each item's terms in their order.
         f_terms.sort_by_key(|t| t.0);
+        let item_ranges = split(h_items.len(), threads, MIN_ITEMS_PER_PART);
+        let mut part_of = vec![0; h_items.len()];
+        for (k, r) in item_ranges.iter().enumerate() {
+            part_of[r.clone()].fill(k);
+        }
+        f_terms.sort_by_key(|t| part_of[t.1 as usize]);
+        let mut f_part_start = vec![0; item_ranges.len() + 1];
+        for t in &f_terms {
+            f_part_start[part_of[t.1 as usize] + 1] += 1;
+        }
+        for k in 0..item_ranges.len() {
+            f_part_start[k + 1] += f_part_start[k];
+        }
         let e_square_offsets: Vec<usize> = std::iter::once(0)
             .chain(e_blocks.iter().map(|e| e.square.end))
             .collect();
@@ -467,6 +487,8 @@ impl SchurModel {
             s_blocks,
             s_block_offsets,
             f_terms,
+            item_ranges,
+            f_part_start,
             e_pairs,
             rhs: vec![0.0; nf],
             pivot_reference: vec![0.0; nf],
@@ -565,28 +587,23 @@ impl SchurModel {
         }
         // FᵀF (and Fᵀr) in work items, summed per S block in item order.
         let lin = &self.lin;
-        let item_ranges = split(self.h_items.len(), self.threads, 16);
-        let (s_blocks, f_terms, f_tangent, items) = (
-            &self.s_blocks,
-            &self.f_terms,
-            &self.f_tangent,
-            &self.h_items,
-        );
+        let (s_blocks, f_tangent, items) = (&self.s_blocks, &self.f_tangent, &self.h_items);
         let offsets = &self.h_item_offsets;
-        on_items(
-            &item_ranges,
-            offsets,
-            &mut self.h_partials,
+        let outs = parts_of(&self.item_ranges, offsets, &mut self.h_partials);
+        let parts = (self.item_ranges.iter().cloned())
+            .zip(outs)
+            .zip(self.f_part_start.windows(2))
+            .map(|((r, out), w)| (r, out, &self.f_terms[w[0]..w[1]]))
+            .collect();
+        on_parts(
+            parts,
             self.threads,
-            |range, out| {
+            |(range, out, terms): (Range<usize>, &mut [f64], _)| {
                 let base = offsets[range.start];
                 out.fill(0.0);
-                // Each thread owns a range of items and reads the Jacobian front to back.
-                for &(b, item, cr, cc) in f_terms {
+                // Each part sums its own items' terms, reading the Jacobian front to back.
+                for &(b, item, cr, cc) in terms {
                     let (b, i, cr, cc) = (b as usize, item as usize, cr as usize, cc as usize);
-                    if !range.contains(&i) {
-                        continue;
-                    }
                     let s = &s_blocks[items[i]];
                     let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
                     let part = &mut out[offsets[i] - base..offsets[i + 1] - base];
@@ -968,28 +985,32 @@ impl SchurModel {
                 col_value_start,
             } => {
                 // S's lower triangle into the CSC values, block column by block column.
-                let (ranges, threads) = (
-                    split_weighted(col_value_start, self.threads, 32),
-                    self.threads,
-                );
+                let ranges = split_weighted(col_value_start, self.threads, 32);
                 let (s_blocks, f_tangent, s_values) =
                     (&self.s_blocks, &self.f_tangent, &self.s_values);
-                on_items(&ranges, col_value_start, values, threads, |range, out| {
-                    let base = col_value_start[range.start];
-                    for &i in &col_blocks[col_block_start[range.start]..col_block_start[range.end]]
-                    {
-                        let s = &s_blocks[i];
-                        let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                        let v = &s_values[s.values.clone()];
-                        for c in 0..tc {
-                            let start = positions[position_start[i] + c] - base;
-                            let first = if s.row == s.col { c } else { 0 };
-                            for r in first..tr {
-                                out[start + r - first] = v[r * tc + c];
+                on_items(
+                    &ranges,
+                    col_value_start,
+                    values,
+                    self.threads,
+                    |range, out| {
+                        let base = col_value_start[range.start];
+                        for &i in
+                            &col_blocks[col_block_start[range.start]..col_block_start[range.end]]
+                        {
+                            let s = &s_blocks[i];
+                            let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                            let v = &s_values[s.values.clone()];
+                            for c in 0..tc {
+                                let start = positions[position_start[i] + c] - base;
+                                let first = if s.row == s.col { c } else { 0 };
+                                for r in first..tr {
+                                    out[start + r - first] = v[r * tc + c];
+                                }
                             }
                         }
-                    }
-                });
+                    },
+                );
                 if !llt.factor(values)
                     || (undamped && !llt.pivots_exceed(&self.pivot_reference, threshold))
                 {
