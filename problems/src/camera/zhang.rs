@@ -56,9 +56,9 @@ pub(crate) fn closed_form(
     let first = division::fit(views, principal_point.unwrap_or(centroid))?;
     // The principal point from the homographies (Zhang's five unknowns of B), and the
     // distortion re-centred on it once (unless it is within a pixel): held at the image
-    // centre instead, the focal lengths are
-    // off by up to 2 % when the true point is 20 px away. Few views, or a point far from the
-    // centre, mean it is not determined: then the image centre.
+    // centre instead, the focal lengths are off by up to 2 % when the true point is 20 px
+    // away. Few views, or a point far from the centre, mean it is not determined: then the
+    // image centre.
     let acceptable = |f: &[f64; 4]| match principal_point {
         None => true,
         Some(c) => {
@@ -154,8 +154,8 @@ pub(crate) fn undistorted(k: &Intrinsics, uv: &[[f64; 2]]) -> Vec<[f64; 2]> {
 }
 
 /// The unit vector nearest the null space of a symmetric positive semi-definite `m`, by
-/// inverse iteration (a Cholesky factorization and a few solves: a twentieth of a full
-/// eigendecomposition at 15 × 15); `None` if `m` is not positive semi-definite.
+/// inverse iteration (a Cholesky factorization and a few triangular solves, cheaper than an
+/// eigendecomposition); `None` if `m` is not positive semi-definite.
 pub(crate) fn null_vector<const N: usize>(
     m: &SMatrix<f64, N, N>,
 ) -> Option<nalgebra::SVector<f64, N>> {
