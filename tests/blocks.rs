@@ -1379,3 +1379,69 @@ fn trial_points_linearized_in_advance_take_the_same_iterates_through_rejected_st
         );
     }
 }
+
+/// Rosenbrock's valley, whose residuals are NaN (not an error) where `x2 < −2`: the
+/// Gauss-Newton step from (−1.2, 1) lands at x2 = −3.84.
+struct ValleyWithAHole {
+    holes: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl Residual for ValleyWithAHole {
+    fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        let (x1, x2) = (b[0][0], b[1][0]);
+        if x2.re() < -2.0 {
+            self.holes
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            r[0] = D::from(f64::NAN);
+            r[1] = D::from(f64::NAN);
+            return Ok(());
+        }
+        r[0] = (x2 - x1 * x1) * D::from(10.0);
+        r[1] = D::from(1.0) - x1;
+        Ok(())
+    }
+}
+
+#[test]
+fn a_trial_point_with_non_finite_residuals_is_rejected_and_the_solve_goes_on() {
+    for solver in [
+        LinearSolver::DenseNormalCholesky,
+        LinearSolver::SparseNormalCholesky,
+        LinearSolver::DenseSchur,
+        LinearSolver::SparseSchur,
+    ] {
+        let holes = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let mut p = BlockProblem::new();
+        let x1 = p.add_parameter_block(&[-1.2], Euclidean::new(1)).unwrap();
+        let x2 = p.add_parameter_block(&[1.0], Euclidean::new(1)).unwrap();
+        let cost = ValleyWithAHole {
+            holes: holes.clone(),
+        };
+        p.add_residual_block(AutoDiff::<_, 2, 2>::new(cost), &[x1, x2])
+            .unwrap();
+        let options = Options {
+            linear_solver: solver,
+            initial_damping: 1e-8,
+            ..Options::default()
+        };
+        let s = LevenbergMarquardt::new(options)
+            .solve_blocks(&mut p)
+            .unwrap();
+        assert!(
+            holes.load(std::sync::atomic::Ordering::Relaxed) > 0,
+            "{solver:?}: the hole was never hit"
+        );
+        let first = &s.report.iterations[0];
+        assert!(
+            !first.accepted,
+            "{solver:?}: the step into the hole was taken"
+        );
+        assert!(s.report.is_usable(), "{solver:?}: {}", s.report.termination);
+        assert!(
+            relative_gap(&s.params, &[1.0, 1.0]) < 1e-6,
+            "{solver:?}: {:?}",
+            s.params
+        );
+        assert!(s.report.final_cost.is_finite());
+    }
+}

@@ -3,7 +3,9 @@
 //! and its errors, robust losses.
 
 use nlls::problems::FitError;
-use nlls::problems::bundle_adjustment::{BalJacobian, BalObservation, BalProblem, BundleSettings};
+use nlls::problems::bundle_adjustment::{
+    BalJacobian, BalObservation, BalProblem, BundleSettings, Quirks,
+};
 use nlls::{LevenbergMarquardt, LinearSolver, Loss, Options, check_block_jacobians};
 use std::path::Path;
 
@@ -256,26 +258,86 @@ fn malformed_files_are_refused_with_the_line() {
 }
 
 #[test]
-fn a_point_behind_a_camera_is_refused_not_a_nan() {
+fn points_behind_cameras_at_the_start_are_solved_and_counted() {
+    // The published files' quirks: points at infinity triangulated behind their cameras, far
+    // points, two-view points, weakly seen cameras, coordinates in the thousands.
+    let noise = 0.5;
+    let (truth, start) = BalProblem::synthetic(16, 1600, 4, noise, 21);
+    let quirks = Quirks::published(1600);
+    let (truth, start) = BalProblem::with_quirks(&truth, &start, &quirks, noise, 21);
+    let behind = start.behind_cameras();
+    assert!(behind.count >= quirks.behind * 2, "{} behind", behind.count);
+    assert!(behind.worst.iter().all(|w| w.depth > 0.0));
+    assert!(behind.worst.windows(2).all(|w| w[0].depth >= w[1].depth));
+    assert!(truth.behind_cameras().count == 0, "the truth is in front");
+    assert!(start.points.iter().flatten().any(|v| v.abs() > 1000.0));
+    // The flipped points run off along their rays towards infinity behind the cameras, where
+    // the parallax vanishes: the cost creeps down by 1e-6 per iteration and more, so the
+    // solve stops on Ceres' function tolerance, as `nlls fit bal` does.
+    for kind in [LinearSolver::SparseSchur, LinearSolver::DenseSchur] {
+        let mut bal = start.clone();
+        let options = Options {
+            linear_solver: kind,
+            function_tolerance: 1e-6,
+            ..Options::default()
+        };
+        let fit = bal
+            .bundle_adjust(
+                &LevenbergMarquardt::new(options),
+                &BundleSettings::default(),
+            )
+            .unwrap();
+        assert!(
+            fit.solution.report.is_usable(),
+            "{kind:?}: {}",
+            fit.solution.report.termination
+        );
+        assert_eq!(fit.behind_at_start, behind);
+        assert_eq!(fit.behind_at_solution, bal.behind_cameras());
+        // The flipped points at infinity stay on the wrong side (the projection cannot tell),
+        // explaining their pixels to within the parallax; the rest is at the least-squares
+        // minimum, below the truth's cost.
+        assert!(fit.behind_at_solution.count > 0);
+        assert!(
+            fit.warnings
+                .iter()
+                .any(|w| w.contains("behind the camera at the solution"))
+        );
+        assert!(fit.final_cost < truth.cost().unwrap(), "{kind:?}");
+        assert_at_the_minimum(&bal, fit.final_cost, noise);
+    }
+}
+
+#[test]
+fn a_point_on_the_camera_plane_is_refused_naming_it_and_one_behind_is_not() {
     let (_, mut bal) = BalProblem::synthetic(4, 30, 3, 0.5, 8);
     let o = bal.observations[5];
-    // Move the point behind its camera: P = R X + t with P_z > 0.
-    let c = bal.cameras[o.camera];
-    let r = nalgebra::Rotation3::from_scaled_axis(nalgebra::Vector3::new(c[0], c[1], c[2]));
-    let t = nalgebra::Vector3::new(c[3], c[4], c[5]);
-    let behind = r.inverse() * (nalgebra::Vector3::new(0.0, 0.0, 5.0) - t);
-    bal.points[o.point] = [behind.x, behind.y, behind.z];
-    let err = bal
+    // A camera without rotation: P = X + t, so P_z = 0 exactly when X_z = −t_z.
+    bal.cameras[o.camera][..3].copy_from_slice(&[0.0; 3]);
+    let t = bal.cameras[o.camera];
+    let mut on_plane = bal.clone();
+    on_plane.points[o.point] = [1.0 - t[3], 2.0 - t[4], -t[5]];
+    let err = on_plane
         .bundle_adjust(&solver(LinearSolver::Auto, 1), &BundleSettings::default())
         .unwrap_err();
     let FitError::Data(e) = err else {
         panic!("expected a data error, got {err:?}")
     };
     assert!(
+        e.message.contains(&format!(
+            "observation 5 (camera {}, point {})",
+            o.camera, o.point
+        )),
+        "{}",
         e.message
-            .contains(&format!("camera {}, point {}", o.camera, o.point))
     );
-    assert!(e.message.contains("behind the camera"));
+    assert!(e.message.contains("P_z = 0"), "{}", e.message);
+    // Just behind the camera is evaluated, as Ceres evaluates it: P_z = 1e-3 > 0.
+    let mut behind = bal.clone();
+    behind.points[o.point] = [1.0 - t[3], 2.0 - t[4], 1e-3 - t[5]];
+    assert!(behind.cost().unwrap().is_finite());
+    assert_eq!(behind.behind_cameras().count, 1);
+    assert_eq!(behind.behind_cameras().worst[0].observation, 5);
     assert!(
         BalProblem::try_new(
             bal.cameras.clone(),

@@ -4,7 +4,9 @@
 
 use super::CliError;
 use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error, solve_warnings};
-use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleFit, BundleSettings};
+use nlls::problems::bundle_adjustment::{
+    BalJacobian, BalProblem, BehindCameras, BundleFit, BundleSettings,
+};
 use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
@@ -196,12 +198,29 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
         "solve_seconds": o.solve_seconds,
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
+        "behind_camera": {
+            "at_start": behind_json(&o.fit.behind_at_start),
+            "at_solution": behind_json(&o.fit.behind_at_solution),
+        },
         "outlier_observations": tested.as_ref().map(|t| t.rows.clone()),
         "outlier_test": tested.as_ref().map(|t| json!({
             "family_rate": nlls::solvers::OUTLIER_FAMILY_RATE,
             "sigma_px": t.sigma,
         })),
         "warnings": warnings(o),
+    })
+}
+
+/// The count of observations behind their camera and the worst of them.
+fn behind_json(b: &BehindCameras) -> Value {
+    json!({
+        "count": b.count,
+        "worst": b.worst.iter().map(|w| json!({
+            "observation": w.observation,
+            "camera": w.camera,
+            "point": w.point,
+            "depth": w.depth,
+        })).collect::<Vec<_>>(),
     })
 }
 
@@ -245,6 +264,14 @@ pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
         o.load_seconds,
         total_seconds,
     );
+    let (start, end) = (&o.fit.behind_at_start, &o.fit.behind_at_solution);
+    if start.count + end.count > 0 {
+        s += &format!(
+            "observations with the point behind the camera (P_z > 0): {} at the start, {} at \
+             the solution\n",
+            start.count, end.count
+        );
+    }
     if r.is_usable() {
         let outliers = o.fit.solution.outlier_test();
         let worst: Vec<String> = outliers

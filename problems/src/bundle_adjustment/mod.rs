@@ -28,6 +28,7 @@ pub mod snavely;
 mod synthetic;
 
 pub use snavely::{AnalyticSnavely, CAMERA_SIZE, POINT_SIZE, SnavelyReprojection};
+pub use synthetic::Quirks;
 
 use crate::FitError;
 use crate::io::DataError;
@@ -92,6 +93,37 @@ pub struct BalBlocks {
     pub points: Vec<ParameterBlockId>,
 }
 
+/// How many observations have their point behind the camera (`P_z > 0` in camera coordinates:
+/// BAL cameras look down −Z), and the worst of them. The Snavely projection is evaluated there
+/// as anywhere else (it maps `P` and `−P` to the same pixel); published files have such
+/// observations at their start values, and a solution that keeps some usually has points
+/// triangulated on the wrong side.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct BehindCameras {
+    /// Observations with `P_z > 0`.
+    pub count: usize,
+    /// Up to [`BehindCameras::WORST`] of them, farthest behind first.
+    pub worst: Vec<BehindObservation>,
+}
+
+/// One observation whose point is behind its camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BehindObservation {
+    /// The observation's index in the file.
+    pub observation: usize,
+    /// Its camera.
+    pub camera: usize,
+    /// Its point.
+    pub point: usize,
+    /// `P_z` (> 0) in the camera's coordinates, in the file's units.
+    pub depth: f64,
+}
+
+impl BehindCameras {
+    /// How many of the worst are listed.
+    pub const WORST: usize = 10;
+}
+
 /// The outcome of [`BalProblem::bundle_adjust`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct BundleFit {
@@ -105,6 +137,10 @@ pub struct BundleFit {
     pub initial_rms_px: f64,
     /// RMS reprojection error at the end, in px.
     pub rms_px: f64,
+    /// Observations with their point behind the camera at the start values.
+    pub behind_at_start: BehindCameras,
+    /// Observations with their point behind the camera at the solution.
+    pub behind_at_solution: BehindCameras,
     /// What the data leave weak, in the problem's terms.
     pub warnings: Vec<String>,
     /// Seconds spent building the [`BlockProblem`] (the solve itself is in the report's
@@ -157,11 +193,12 @@ impl BalProblem {
         })
     }
 
-    /// ½Σ‖residual‖² over the observations, in px² (Ceres' convention).
+    /// ½Σ‖residual‖² over the observations, in px² (Ceres' convention). Points behind their
+    /// camera are projected as any other (see [`snavely`]).
     ///
     /// # Errors
-    /// [`nlls_solvers::EvalError::OutOfDomain`] when a point is behind a camera, with the
-    /// observation's index in `block`.
+    /// [`nlls_solvers::EvalError::OutOfDomain`] when a point lies on its camera's plane
+    /// (`P_z = 0`), with the observation's index in `block`.
     pub fn cost(&self) -> Result<f64, nlls_solvers::EvalError> {
         let mut total = 0.0;
         for (k, o) in self.observations.iter().enumerate() {
@@ -183,6 +220,44 @@ impl BalProblem {
             "at the start values, observation {k} (camera {}, point {}): {reason}",
             o.camera, o.point
         ))
+    }
+
+    /// The observations whose point is behind the camera (`P_z > 0`) at the current
+    /// parameters, counted, the farthest behind listed first.
+    pub fn behind_cameras(&self) -> BehindCameras {
+        let mut behind: Vec<BehindObservation> = self
+            .observations
+            .iter()
+            .enumerate()
+            .filter_map(|(k, o)| {
+                let depth = self.depth(o);
+                (depth > 0.0).then_some(BehindObservation {
+                    observation: k,
+                    camera: o.camera,
+                    point: o.point,
+                    depth,
+                })
+            })
+            .collect();
+        let count = behind.len();
+        behind.sort_by(|a, b| {
+            b.depth
+                .total_cmp(&a.depth)
+                .then(a.observation.cmp(&b.observation))
+        });
+        behind.truncate(BehindCameras::WORST);
+        BehindCameras {
+            count,
+            worst: behind,
+        }
+    }
+
+    /// `P_z` of an observation's point in its camera's coordinates (< 0 in front).
+    fn depth(&self, o: &BalObservation) -> f64 {
+        let c = &self.cameras[o.camera];
+        let x = &self.points[o.point];
+        let p = nlls_solvers::rotation::angle_axis_rotate(&[c[0], c[1], c[2]], x);
+        p[2] + c[5]
     }
 
     /// The residual of one observation at the current parameters.
@@ -270,9 +345,12 @@ impl BalProblem {
     /// the threads; `Auto` takes a Schur complement onto the cameras) and writes the solution
     /// back into `self`.
     ///
+    /// Observations whose point is behind the camera are solved as any other (Ceres does the
+    /// same) and counted at the start and at the solution ([`BundleFit::behind_at_start`]).
+    ///
     /// # Errors
-    /// [`FitError::Data`] when a point starts behind a camera, [`FitError::Solve`] when the
-    /// solver fails.
+    /// [`FitError::Data`] when a point starts on its camera's plane (`P_z = 0`, where the
+    /// projection is not defined), [`FitError::Solve`] when the solver fails.
     pub fn bundle_adjust<S: Solver>(
         &mut self,
         solver: &S,
@@ -281,6 +359,7 @@ impl BalProblem {
         let initial_cost = self
             .cost()
             .map_err(|e| FitError::Data(self.domain_error(&e)))?;
+        let behind_at_start = self.behind_cameras();
         let built = std::time::Instant::now();
         let mut blocks = self
             .block_problem(settings)
@@ -307,7 +386,17 @@ impl BalProblem {
             .cost()
             .map_err(|e| FitError::Solve(nlls_solvers::Error::InitialEvaluation(e)))?;
         let m = self.observations.len() as f64;
+        let behind_at_solution = self.behind_cameras();
         let mut warnings = self.warnings();
+        if behind_at_solution.count > 0 {
+            warnings.push(format!(
+                "{} observation(s) have their point behind the camera at the solution (P_z > 0; \
+                 the first: observation {}): the projection −P/P_z maps a point and its mirror \
+                 image through the camera to the same pixel, so these points were most likely \
+                 triangulated on the wrong side; their positions are not to be trusted",
+                behind_at_solution.count, behind_at_solution.worst[0].observation
+            ));
+        }
         if solution.report.termination == nlls_solvers::Termination::RankDeficient {
             warnings.push(
                 "the normal equations are singular: the cost of a bundle adjustment does not \
@@ -323,6 +412,8 @@ impl BalProblem {
             final_cost,
             initial_rms_px: (2.0 * initial_cost / m).sqrt(),
             rms_px: (2.0 * final_cost / m).sqrt(),
+            behind_at_start,
+            behind_at_solution,
             warnings,
             build_seconds,
         })

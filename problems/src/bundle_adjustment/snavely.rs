@@ -4,6 +4,11 @@
 //! Camera `[ω (angle-axis, 3), t (3), f, k1, k2]`, point `X` (3): `P = R(ω)·X + t`,
 //! `p = −P / P_z` (the camera looks down its −Z axis, so a point in front has `P_z < 0`),
 //! `r(p) = 1 + k1‖p‖² + k2‖p‖⁴`, predicted pixel `f · r(p) · p`, residual = predicted − observed.
+//!
+//! The projection is defined for every `P_z ≠ 0`, and evaluated as Ceres' bundle adjuster
+//! evaluates it on both sides of the camera: the published BAL files have points behind their
+//! cameras at the start values (31 in the first Ladybug file), and a solve's early iterates
+//! may put more there. Only `P_z = 0` (or a non-finite `P_z`) is outside the model's domain.
 
 use nlls_solvers::rotation::angle_axis_rotate;
 use nlls_solvers::{Cost, EvalError, PlusJacobians, Residual, Scalar};
@@ -13,15 +18,21 @@ pub const CAMERA_SIZE: usize = 9;
 /// Parameters per point.
 pub const POINT_SIZE: usize = 3;
 
-/// `P_z` at or above this (the point at or behind the image plane's side of the camera) is
-/// out of the model's domain: the projection `−P/P_z` would divide by zero or flip the image.
-const MIN_DEPTH: f64 = 0.0;
-
-fn behind() -> EvalError {
+/// The error of a point on the camera's plane `P_z = 0` (or of a non-finite `P_z`), where
+/// the projection `−P/P_z` divides by zero.
+fn on_the_camera_plane() -> EvalError {
     EvalError::OutOfDomain {
         block: 0,
-        reason: "the point is behind the camera (P_z ≥ 0; BAL cameras look down −Z)".into(),
+        reason: "the point lies on the camera's plane (P_z = 0): its projection −P/P_z is not \
+                 defined"
+            .into(),
     }
+}
+
+/// Whether `P_z` can be divided by: nonzero and finite (NaN fails both tests).
+#[inline(always)]
+fn projectable(pz: f64) -> bool {
+    pz != 0.0 && pz.is_finite()
 }
 
 /// The reprojection residual of one observation, generic over [`Scalar`] for dual numbers:
@@ -38,9 +49,8 @@ impl Residual for SnavelyReprojection {
         let (cam, x) = (b[0], b[1]);
         let rx = angle_axis_rotate(&[cam[0], cam[1], cam[2]], &[x[0], x[1], x[2]]);
         let p: [D; 3] = std::array::from_fn(|i| rx[i] + cam[3 + i]);
-        // Written so that NaN is out of the domain too.
-        if p[2].re().partial_cmp(&MIN_DEPTH) != Some(std::cmp::Ordering::Less) {
-            return Err(behind());
+        if !projectable(p[2].re()) {
+            return Err(on_the_camera_plane());
         }
         let iz = -p[2].recip();
         let (u, v) = (p[0] * iz, p[1] * iz);
@@ -118,8 +128,8 @@ impl Cost for AnalyticSnavely {
             rot[3 * i] * x[0] + rot[3 * i + 1] * x[1] + rot[3 * i + 2] * x[2]
         });
         let p3 = [q[0] + cam[3], q[1] + cam[4], q[2] + cam[5]];
-        if p3[2].partial_cmp(&MIN_DEPTH) != Some(std::cmp::Ordering::Less) {
-            return Err(behind());
+        if !projectable(p3[2]) {
+            return Err(on_the_camera_plane());
         }
         let iz = -1.0 / p3[2];
         let (u, v) = (p3[0] * iz, p3[1] * iz);
