@@ -509,3 +509,71 @@ fn two_threads_give_the_same_bits() {
     assert_eq!(c1.to_bits(), c2.to_bits());
     assert_eq!(b1, b2);
 }
+
+#[test]
+fn iterative_schur_reaches_the_sparse_schur_minimum_and_auto_takes_it_for_dense_camera_graphs() {
+    let (_, start) = BalProblem::synthetic(20, 2000, 6, 0.5, 12);
+    let solve = |kind| {
+        let mut bal = start.clone();
+        let fit = bal
+            .bundle_adjust(&solver(kind, 1), &BundleSettings::default())
+            .unwrap();
+        assert!(fit.solution.report.is_usable(), "{kind:?}");
+        fit
+    };
+    let (direct, iterative) = (
+        solve(LinearSolver::SparseSchur),
+        solve(LinearSolver::IterativeSchur),
+    );
+    let gap = (iterative.final_cost / direct.final_cost - 1.0).abs();
+    assert!(gap <= 1e-8, "relative cost gap {gap:e}");
+    let report = &iterative.solution.report;
+    assert_eq!(report.linear_solver, "iterative-schur");
+    assert!(report.linear_iterations() >= report.num_iterations());
+    assert!(report.iterations.iter().all(|r| r.linear_iterations <= 500));
+    assert_eq!(direct.solution.report.linear_iterations(), 0);
+    // The ring's reduced system is sparse: Auto factors it.
+    assert_eq!(
+        solve(LinearSolver::Auto).solution.report.linear_solver,
+        "dense-schur"
+    );
+}
+
+#[test]
+fn a_dense_camera_graph_is_solved_by_conjugate_gradients_to_the_direct_minimum() {
+    // 120 cameras round a plaza, every pair sharing points: the reduced system (1 080
+    // unknowns) is dense, and Auto solves it iteratively. Also with strong distortion and
+    // short tracks (worse conditioning): the inner iterations stay bounded, the minimum is
+    // the one the factorization reaches.
+    for (track, distortion, seed) in [(10..=30, 0.05, 1), (3..=6, 0.3, 2)] {
+        let (truth, start) = BalProblem::synthetic_plaza(120, 1500, track, 0.5, distortion, seed);
+        assert_eq!(truth.behind_cameras().count, 0);
+        let solve = |kind| {
+            let mut bal = start.clone();
+            let fit = bal
+                .bundle_adjust(&solver(kind, 1), &BundleSettings::default())
+                .unwrap();
+            assert!(
+                fit.solution.report.is_usable(),
+                "{kind:?}: {}",
+                fit.solution.report.termination
+            );
+            fit
+        };
+        let (auto, direct) = (solve(LinearSolver::Auto), solve(LinearSolver::SparseSchur));
+        let report = &auto.solution.report;
+        assert_eq!(report.linear_solver, "iterative-schur", "seed {seed}");
+        let per_step = report.linear_iterations() as f64 / report.num_iterations() as f64;
+        assert!(
+            per_step < 100.0,
+            "seed {seed}: {per_step} inner iterations per step"
+        );
+        let gap = (auto.final_cost / direct.final_cost - 1.0).abs();
+        assert!(gap <= 1e-8, "seed {seed}: relative cost gap {gap:e}");
+        assert!(auto.final_cost < truth.cost().unwrap());
+        eprintln!(
+            "seed {seed}: {} steps, {per_step:.1} inner iterations per step",
+            report.num_iterations()
+        );
+    }
+}

@@ -42,7 +42,7 @@ def bundle_adjust(cameras, points, camera_index, point_index, pixels, **options)
     per observation the camera and point index (0-based) and the pixel ``(n_o, 2)``, in the
     BAL convention (``../shared/bench/BAL.md``). Options as ``nlls fit bal``: ``solver``,
     ``jacobian`` ("analytic", "autodiff", "numeric"), ``linear_solver`` ("auto", "dense-schur",
-    "sparse-schur", "sparse-cholesky"), ``loss``, tolerances, ``max_iterations``, ``threads``.
+    "sparse-schur", "sparse-cholesky", "iterative-schur"), ``loss``, tolerances, ``max_iterations``, ``threads``.
     """
     return BundleResult(
         *_nlls.bundle_adjust(

@@ -3,7 +3,7 @@
 //! this, so Gauss-Newton and Levenberg-Marquardt are written once for both.
 
 use crate::EvalError;
-use crate::blocks::SchurModel;
+use crate::blocks::{IterativeSchur, SchurModel};
 use crate::linear::{LinearModel, Singular};
 use crate::pass::Pass;
 
@@ -12,6 +12,7 @@ use crate::pass::Pass;
 pub(crate) enum Model {
     Dense(LinearModel),
     Blocks(Box<SchurModel>),
+    Iterative(Box<IterativeSchur>),
 }
 
 impl Model {
@@ -25,6 +26,7 @@ impl Model {
         match self {
             Model::Dense(m) => m.linearize(pass, x, squared_norms),
             Model::Blocks(m) => m.linearize(pass, x, squared_norms),
+            Model::Iterative(m) => m.linearize(pass, x, squared_norms),
         }
     }
 
@@ -39,6 +41,7 @@ impl Model {
         match self {
             Model::Dense(m) => m.linearize(pass, x, squared_norms),
             Model::Blocks(m) => m.linearize_gradient(pass, x, squared_norms),
+            Model::Iterative(m) => m.linearize_gradient(pass, x, squared_norms),
         }
     }
 
@@ -47,6 +50,7 @@ impl Model {
         match self {
             Model::Dense(m) => &m.g,
             Model::Blocks(m) => &m.g,
+            Model::Iterative(m) => &m.g,
         }
     }
 
@@ -55,6 +59,7 @@ impl Model {
         match self {
             Model::Dense(m) => m.diagonal(out),
             Model::Blocks(m) => m.diagonal(out),
+            Model::Iterative(m) => m.diagonal(out),
         }
     }
 
@@ -63,6 +68,7 @@ impl Model {
         match self {
             Model::Dense(m) => m.solve(mu, d, step),
             Model::Blocks(m) => m.solve(mu, d, step),
+            Model::Iterative(m) => m.solve(mu, d, step),
         }
     }
 
@@ -71,6 +77,15 @@ impl Model {
         match self {
             Model::Dense(m) => m.predicted_reduction(step),
             Model::Blocks(m) => m.predicted_reduction(step),
+            Model::Iterative(m) => m.predicted_reduction(step),
+        }
+    }
+
+    /// Inner iterations of the last solve (conjugate gradients; 0 for a factorization).
+    pub(crate) fn linear_iterations(&self) -> usize {
+        match self {
+            Model::Iterative(m) => m.linear_iterations(),
+            _ => 0,
         }
     }
 
@@ -78,21 +93,21 @@ impl Model {
     pub(crate) fn has_jacobian(&self) -> bool {
         match self {
             Model::Dense(m) => m.has_jacobian(),
-            Model::Blocks(_) => false,
+            Model::Blocks(_) | Model::Iterative(_) => false,
         }
     }
 
     pub(crate) fn jacobian_times(&self, v: &[f64], out: &mut [f64]) -> bool {
         match self {
             Model::Dense(m) => m.jacobian_times(v, out),
-            Model::Blocks(_) => false,
+            Model::Blocks(_) | Model::Iterative(_) => false,
         }
     }
 
     pub(crate) fn jacobian_transpose_times(&self, w: &[f64], out: &mut [f64]) -> bool {
         match self {
             Model::Dense(m) => m.jacobian_transpose_times(w, out),
-            Model::Blocks(_) => false,
+            Model::Blocks(_) | Model::Iterative(_) => false,
         }
     }
 
@@ -105,7 +120,7 @@ impl Model {
     ) -> Result<(), Singular> {
         match self {
             Model::Dense(m) => m.solve_normal(mu, d, rhs, out),
-            Model::Blocks(_) => Err(Singular),
+            Model::Blocks(_) | Model::Iterative(_) => Err(Singular),
         }
     }
 }

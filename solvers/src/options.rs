@@ -25,6 +25,13 @@ pub enum LinearSolver {
     DenseSchur,
     /// As [`LinearSolver::DenseSchur`] with the reduced system in sparse Cholesky.
     SparseSchur,
+    /// [`BlockProblem`](crate::BlockProblem) only: eliminate as the Schur solvers do, then
+    /// solve the reduced system by conjugate gradients with the block-diagonal (Schur–Jacobi)
+    /// preconditioner, applying it through the Jacobian without forming it (Ceres'
+    /// `ITERATIVE_SCHUR`). Memory grows with the residuals only; the step is inexact,
+    /// stopped by [`Options::eta`]. For bundle adjustment with dense camera graphs, where the
+    /// reduced system's factor would not fit.
+    IterativeSchur,
 }
 
 impl LinearSolver {
@@ -41,6 +48,7 @@ impl LinearSolver {
             LinearSolver::SparseNormalCholesky
                 | LinearSolver::DenseSchur
                 | LinearSolver::SparseSchur
+                | LinearSolver::IterativeSchur
         )
     }
 
@@ -55,7 +63,8 @@ impl LinearSolver {
         }
     }
 
-    /// `auto`, `qr`, `cholesky`, `sparse-cholesky`, `dense-schur` or `sparse-schur`.
+    /// `auto`, `qr`, `cholesky`, `sparse-cholesky`, `dense-schur`, `sparse-schur` or
+    /// `iterative-schur`.
     pub fn name(&self) -> &'static str {
         match self {
             LinearSolver::Auto => "auto",
@@ -64,6 +73,7 @@ impl LinearSolver {
             LinearSolver::SparseNormalCholesky => "sparse-cholesky",
             LinearSolver::DenseSchur => "dense-schur",
             LinearSolver::SparseSchur => "sparse-schur",
+            LinearSolver::IterativeSchur => "iterative-schur",
         }
     }
 }
@@ -168,6 +178,14 @@ pub struct Options {
     /// items or fixed chunks in order: the bits are the same whatever the thread count.
     /// Default 1.
     pub threads: usize,
+    /// [`LinearSolver::IterativeSchur`]: the forcing tolerance of the inexact step. Conjugate
+    /// gradients stop when the quadratic model `Q` falls by less than `eta / i` of itself at
+    /// iteration `i` (`i (Q_i − Q_{i−1}) / Q_i < eta`, Nash and Sofer's test; Ceres' `eta`).
+    /// Default 0.1, as Ceres.
+    pub eta: f64,
+    /// [`LinearSolver::IterativeSchur`]: the most conjugate-gradient iterations per step.
+    /// Default 500, as Ceres' `max_linear_solver_iterations`.
+    pub max_linear_iterations: usize,
 }
 
 impl Default for Options {
@@ -184,6 +202,8 @@ impl Default for Options {
             damping: Damping::Auto,
             geodesic_acceleration: true,
             threads: 1,
+            eta: 0.1,
+            max_linear_iterations: 500,
         }
     }
 }
@@ -219,6 +239,17 @@ impl Options {
                 "initial_damping must be finite and > 0, got {}",
                 self.initial_damping
             )));
+        }
+        if !(self.eta.is_finite() && self.eta > 0.0 && self.eta < 1.0) {
+            return Err(Error::InvalidOptions(format!(
+                "eta must be in (0, 1), got {}",
+                self.eta
+            )));
+        }
+        if self.max_linear_iterations == 0 {
+            return Err(Error::InvalidOptions(
+                "max_linear_iterations must be at least 1".into(),
+            ));
         }
         if self.threads == 0 {
             return Err(Error::InvalidOptions("threads must be at least 1".into()));

@@ -81,6 +81,10 @@ pub struct IterationRecord {
     pub gain_ratio: f64,
     /// Whether the step was taken.
     pub accepted: bool,
+    /// Inner iterations of the linear solver for this step (conjugate gradients of
+    /// [`LinearSolver::IterativeSchur`](crate::LinearSolver::IterativeSchur); 0 for a
+    /// factorization).
+    pub linear_iterations: usize,
     /// Wall time of this iteration.
     pub iteration_time: Duration,
     /// Wall time since the solve started.
@@ -226,6 +230,11 @@ impl Report {
         self.iterations.len()
     }
 
+    /// Inner iterations of the linear solver over all steps (0 for a factorization).
+    pub fn linear_iterations(&self) -> usize {
+        self.iterations.iter().map(|r| r.linear_iterations).sum()
+    }
+
     /// Number of accepted steps.
     pub fn num_accepted(&self) -> usize {
         self.iterations.iter().filter(|r| r.accepted).count()
@@ -295,6 +304,7 @@ impl fmt::Display for Report {
             damping: 0.0,
             gain_ratio: 0.0,
             accepted: true,
+            linear_iterations: 0,
             iteration_time: Duration::ZERO,
             total_time: Duration::ZERO,
         };
@@ -342,6 +352,14 @@ impl fmt::Display for Report {
             "  evaluations              {} residual, {} Jacobian",
             self.residual_evaluations, self.jacobian_evaluations
         )?;
+        let inner = self.linear_iterations();
+        if inner > 0 {
+            writeln!(
+                f,
+                "  linear iterations        {inner} (conjugate gradients, {:.1} per step)",
+                inner as f64 / self.num_iterations().max(1) as f64
+            )?;
+        }
         writeln!(
             f,
             "  time (s)                 residual {:.6}, Jacobian {:.6}, linear {:.6}, total {:.6}",

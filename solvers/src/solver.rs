@@ -569,6 +569,7 @@ impl Context<'_> {
             damping,
             gain_ratio,
             accepted,
+            linear_iterations: self.model.linear_iterations(),
             iteration_time: now - self.last,
             total_time: now - self.start,
         };
@@ -772,7 +773,7 @@ pub(crate) fn drive_keeping_model(
             let robust = loss != crate::Loss::Trivial || any_robust;
             (Some(c), if robust { None } else { v })
         }
-        Model::Blocks(_) => (None, None),
+        Model::Blocks(_) | Model::Iterative(_) => (None, None),
     };
     // The last linearization was at x: its squared block norms are the row residuals.
     let mut block_norms = std::mem::take(&mut ctx.block_norms);

@@ -149,7 +149,9 @@ fn factors(model: &Model) -> (&[f64], &[f64], &[usize]) {
     match model {
         Model::Dense(LinearModel { r, qtr, perm, .. }) => (r, qtr, perm),
         // `solve_with_observer` always builds the dense QR model.
-        Model::Blocks(_) => unreachable!("the trust-region solver runs on the dense QR model"),
+        Model::Blocks(_) | Model::Iterative(_) => {
+            unreachable!("the trust-region solver runs on the dense QR model")
+        }
     }
 }
 

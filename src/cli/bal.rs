@@ -183,6 +183,7 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
         "iterations": r.num_iterations(),
         "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
         "accepted_iterations": r.num_accepted(),
+        "linear_solver_iterations": r.linear_iterations(),
         "initial_cost": o.fit.initial_cost,
         "final_cost": o.fit.final_cost,
         "initial_rms_px": o.fit.initial_rms_px,

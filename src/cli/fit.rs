@@ -111,6 +111,8 @@ pub enum LinearArg {
     SparseSchur,
     /// bal: sparse Cholesky of the whole normal equations.
     SparseCholesky,
+    /// bal: conjugate gradients on the Schur complement, never formed (dense camera graphs).
+    IterativeSchur,
 }
 
 impl From<LinearArg> for LinearSolver {
@@ -122,6 +124,7 @@ impl From<LinearArg> for LinearSolver {
             LinearArg::DenseSchur => LinearSolver::DenseSchur,
             LinearArg::SparseSchur => LinearSolver::SparseSchur,
             LinearArg::SparseCholesky => LinearSolver::SparseNormalCholesky,
+            LinearArg::IterativeSchur => LinearSolver::IterativeSchur,
         }
     }
 }
@@ -497,10 +500,13 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
             JacobianArg::Numeric => JacobianSource::Numeric,
         },
         linear_solver: match args.linear_solver {
-            LinearArg::DenseSchur | LinearArg::SparseSchur | LinearArg::SparseCholesky => {
+            LinearArg::DenseSchur
+            | LinearArg::SparseSchur
+            | LinearArg::SparseCholesky
+            | LinearArg::IterativeSchur => {
                 return Err(CliError::BadInput(
-                    "--linear-solver dense-schur, sparse-schur and sparse-cholesky apply to bal \
-                     and camera only (these fits have a handful of unknowns: auto, qr or \
+                    "--linear-solver dense-schur, sparse-schur, sparse-cholesky and \
+                     iterative-schur apply to bal and camera only (these fits have a handful of unknowns: auto, qr or \
                      cholesky)"
                         .into(),
                 ));

@@ -91,6 +91,108 @@ impl BalProblem {
     }
 }
 
+impl BalProblem {
+    /// A dense camera graph as `make_bal.py --graph plaza` makes one (the regime of the
+    /// community-photo sets): `cameras` cameras 9–11 units from the centre of a plaza at
+    /// heights −1..2, each looking at the centre, and `points` points in a cylinder of radius
+    /// 3 and height ±1.5 in the middle, each seen by `track` (k uniform in the range, at least
+    /// 2) of the cameras that have it in view, with Gaussian pixel noise of `noise` px; `k1`
+    /// is drawn from `±distortion`. Every pair of cameras shares points, so the reduced
+    /// camera system is dense. Returns the truth and a start made as [`BalProblem::synthetic`]
+    /// makes one.
+    pub fn synthetic_plaza(
+        cameras: usize,
+        points: usize,
+        track: std::ops::RangeInclusive<usize>,
+        noise: f64,
+        distortion: f64,
+        seed: u64,
+    ) -> (Self, Self) {
+        let mut rng = Rng::new(seed ^ 0x91A2A);
+        let cameras = cameras.max(2);
+        let mut cams = Vec::with_capacity(cameras);
+        for i in 0..cameras {
+            let phi = std::f64::consts::TAU * (i as f64 + rng.uniform(-0.3, 0.3)) / cameras as f64;
+            let r = rng.uniform(9.0, 11.0);
+            let centre = Vector3::new(r * phi.cos(), rng.uniform(-1.0, 2.0), r * phi.sin());
+            let z = Vector3::new(centre.x, 0.0, centre.z).normalize();
+            let x = Vector3::y().cross(&z);
+            let look = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_rows(&[
+                x.transpose(),
+                Vector3::y().transpose(),
+                z.transpose(),
+            ]));
+            let turn = Vector3::new(
+                rng.gauss() * 3f64.to_radians(),
+                rng.gauss() * 5f64.to_radians(),
+                rng.gauss() * 2f64.to_radians(),
+            );
+            let rot = Rotation3::from_scaled_axis(turn) * look;
+            let fk = [
+                rng.uniform(500.0, 1000.0),
+                rng.uniform(-distortion, distortion),
+                rng.uniform(-0.005, 0.005),
+            ];
+            cams.push(camera(&rot, &centre, fk));
+        }
+        let (lo, hi) = (
+            *track.start().max(&2),
+            *track.end().max(track.start()).max(&2),
+        );
+        let mut pts = Vec::with_capacity(points);
+        let mut observations = Vec::new();
+        let mut seeing = Vec::with_capacity(cameras);
+        while pts.len() < points {
+            let (rho, angle) = (
+                3.0 * rng.next_f64().sqrt(),
+                rng.uniform(0.0, std::f64::consts::TAU),
+            );
+            let x = [rho * angle.cos(), rng.uniform(-1.5, 1.5), rho * angle.sin()];
+            seeing.clear();
+            seeing.extend((0..cameras).filter(|&i| visible(&cams[i], &x).is_some()));
+            if seeing.len() < 2 {
+                continue;
+            }
+            let k = (lo + (rng.next_f64() * (hi - lo + 1) as f64) as usize).min(seeing.len());
+            // k of the cameras in view, by a partial shuffle, then in camera order.
+            for a in 0..k {
+                let b =
+                    a + (rng.next_f64() * (seeing.len() - a) as f64) as usize % (seeing.len() - a);
+                seeing.swap(a, b);
+            }
+            let chosen = &mut seeing[..k];
+            chosen.sort_unstable();
+            let j = pts.len();
+            for &i in chosen.iter() {
+                let xy = visible(&cams[i], &x).expect("in view");
+                observations.push(BalObservation {
+                    camera: i,
+                    point: j,
+                    xy: [xy[0] + noise * rng.gauss(), xy[1] + noise * rng.gauss()],
+                });
+            }
+            pts.push(x);
+        }
+        let truth = Self {
+            cameras: cams,
+            points: pts,
+            observations,
+        };
+        let mut start = truth.clone();
+        for c in &mut start.cameras {
+            let r = Rotation3::from_scaled_axis(Vector3::new(c[0], c[1], c[2]));
+            let centre = centre_of(c) + rng.gauss3(0.1);
+            let r = Rotation3::from_scaled_axis(rng.gauss3(1f64.to_radians())) * r;
+            *c = camera(&r, &centre, [c[6] * (1.0 + 0.02 * rng.gauss()), 0.0, 0.0]);
+        }
+        for p in &mut start.points {
+            let d = rng.gauss3(0.1);
+            *p = [p[0] + d.x, p[1] + d.y, p[2] + d.z];
+        }
+        (truth, start)
+    }
+}
+
 /// The BAL camera `[ω, t, f, k1, k2]` with world → camera rotation `r`, its centre in the
 /// world and `(f, k1, k2)`: `t = −r · centre`.
 fn camera(r: &Rotation3<f64>, centre: &Vector3<f64>, fk: [f64; 3]) -> [f64; 9] {

@@ -13,11 +13,13 @@
 //! | `SparseNormalCholesky` | many blocks, each residual touching few (a pose graph) |
 //! | `DenseSchur` | many blocks eliminated, few left (views around shared intrinsics) |
 //! | `SparseSchur` | bundle adjustment: points eliminated, many cameras left |
+//! | `IterativeSchur` | bundle adjustment with dense camera graphs (community photo sets): conjugate gradients on the reduced system, never formed |
 //!
 //! `Auto` picks QR for small problems, a Schur complement when an independent set of blocks
 //! (found as Ceres does, or given with [`BlockProblem::set_elimination_group`]) holds at least
-//! half the unknowns, dense or sparse by the size of what is left, and normal Cholesky
-//! otherwise; the [`Report`](crate::Report) names the choice.
+//! half the unknowns — dense by the size of what is left, iterative when that is large and
+//! nearly dense, sparse otherwise — and normal Cholesky otherwise; the
+//! [`Report`](crate::Report) names the choice.
 //!
 //! ```
 //! use nlls_solvers::{AutoDiff, BlockProblem, Euclidean, EvalError, LevenbergMarquardt, LinearSolver, Options, Residual, Scalar, Solver};
@@ -55,6 +57,7 @@ mod cost;
 mod covariance;
 mod dyn_manifold;
 pub(crate) mod evaluate;
+mod iterative_schur;
 mod kernels;
 mod ordering;
 mod parallel;
@@ -67,6 +70,7 @@ pub use cost::{AutoDiff, Cost, Numeric, PlusJacobians, Residual};
 pub use covariance::BlockCovariance;
 pub(crate) use evaluate::Linearization;
 pub use evaluate::ResidualBlockEvaluator;
+pub(crate) use iterative_schur::IterativeSchur;
 pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
 
@@ -90,6 +94,12 @@ pub const DENSE_ANALYSIS_MAX: usize = 200;
 const AUTO_QR_MAX_UNKNOWNS: usize = 64;
 /// Under `Auto`, a reduced (or whole) system up to this size is factored densely.
 const AUTO_DENSE_MAX: usize = 1000;
+/// Under `Auto`, a reduced system beyond [`AUTO_DENSE_MAX`] with at least this share of its
+/// blocks nonzero is solved by conjugate gradients: its factor would be dense (1000 cameras
+/// round one plaza, 9000 unknowns: 324 MB and 2.4·10¹¹ flops per factorization, where a
+/// product with the implicit system costs one pass over the Jacobian); sparser ones (cameras
+/// along a street, a ring) are factored, where conjugate gradients need hundreds of steps.
+const AUTO_ITERATIVE_DENSITY: f64 = 0.3;
 
 /// The Jacobian source of a problem's costs: one name, or `mixed`.
 fn jacobian_name(problem: &BlockProblem) -> &'static str {
@@ -128,7 +138,9 @@ fn choose(
         None => ordering::independent_set(layout),
     };
     match requested {
-        LinearSolver::DenseSchur | LinearSolver::SparseSchur => (requested, eliminated()),
+        LinearSolver::DenseSchur | LinearSolver::SparseSchur | LinearSolver::IterativeSchur => {
+            (requested, eliminated())
+        }
         LinearSolver::Auto => {
             let (n, m) = (layout.n, layout.m);
             if n <= AUTO_QR_MAX_UNKNOWNS && m <= LinearSolver::AUTO_QR_MAX_RESIDUALS {
@@ -139,6 +151,8 @@ fn choose(
             if 2 * ne >= n {
                 let kind = if n - ne <= AUTO_DENSE_MAX {
                     LinearSolver::DenseSchur
+                } else if ordering::reduced_density(layout, &e) >= AUTO_ITERATIVE_DENSITY {
+                    LinearSolver::IterativeSchur
                 } else {
                     LinearSolver::SparseSchur
                 };
@@ -200,6 +214,16 @@ pub(crate) fn solve(
                 &eliminated,
                 kind == LinearSolver::SparseSchur,
                 threads,
+            )
+            .map_err(Error::LinearAlgebra)?,
+        )),
+        LinearSolver::IterativeSchur => Model::Iterative(Box::new(
+            IterativeSchur::new(
+                layout.clone(),
+                &eliminated,
+                threads,
+                options.eta,
+                options.max_linear_iterations,
             )
             .map_err(Error::LinearAlgebra)?,
         )),

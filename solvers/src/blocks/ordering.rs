@@ -44,3 +44,63 @@ pub(crate) fn independent_set(layout: &Layout) -> Vec<usize> {
     }
     (0..np).filter(|&p| taken[p]).collect()
 }
+
+/// The share of the reduced system's blocks that are nonzero once `eliminated` is eliminated:
+/// the pairs of remaining free blocks coupled through a residual block or an eliminated block,
+/// over all pairs (1 when the reduced system is dense, as in a bundle adjustment whose
+/// cameras all see the same scene). 0 when no block remains.
+pub(crate) fn reduced_density(layout: &Layout, eliminated: &[usize]) -> f64 {
+    let np = layout.tangent.len();
+    let mut is_eliminated = vec![false; np];
+    for &p in eliminated {
+        is_eliminated[p] = true;
+    }
+    let kept = |p: usize| layout.tangent[p].is_some() && !is_eliminated[p];
+    let nk = (0..np).filter(|&p| kept(p)).count();
+    if nk == 0 {
+        return 0.0;
+    }
+    // Groups that couple the blocks they touch: each eliminated block (with every residual
+    // block on it), and each other residual block alone; their kept blocks, deduplicated.
+    let mut group_of_e = vec![usize::MAX; np];
+    for (k, &p) in eliminated.iter().enumerate() {
+        group_of_e[p] = k;
+    }
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); eliminated.len()];
+    for b in 0..layout.num_residual_blocks() {
+        let list = layout.blocks(b);
+        let group = list
+            .iter()
+            .find_map(|&(p, _)| (group_of_e[p] != usize::MAX).then_some(group_of_e[p]));
+        let target = match group {
+            Some(g) => g,
+            None => {
+                members.push(Vec::new());
+                members.len() - 1
+            }
+        };
+        members[target].extend(list.iter().map(|&(p, _)| p).filter(|&p| kept(p)));
+    }
+    let mut of_block: Vec<Vec<usize>> = vec![Vec::new(); np];
+    for (g, m) in members.iter_mut().enumerate() {
+        m.sort_unstable();
+        m.dedup();
+        for &p in m.iter() {
+            of_block[p].push(g);
+        }
+    }
+    // Distinct neighbours of each kept block (itself included), by marking.
+    let mut mark = vec![usize::MAX; np];
+    let mut pairs = 0usize;
+    for p in (0..np).filter(|&p| kept(p)) {
+        for &g in &of_block[p] {
+            for &q in &members[g] {
+                if mark[q] != p {
+                    mark[q] = p;
+                    pairs += 1;
+                }
+            }
+        }
+    }
+    pairs as f64 / (nk * nk) as f64
+}

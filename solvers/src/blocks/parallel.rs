@@ -41,7 +41,14 @@ pub(crate) fn split_weighted(
     min_per_part: usize,
 ) -> Vec<Range<usize>> {
     let count = prefix.len().saturating_sub(1);
-    let parts = part_count(count, threads, min_per_part);
+    weighted_parts(prefix, part_count(count, threads, min_per_part))
+}
+
+/// Contiguous ranges of `0..count` of about equal work as in [`split_weighted`], `parts` of
+/// them (a count that does not depend on the threads).
+pub(crate) fn weighted_parts(prefix: &[usize], parts: usize) -> Vec<Range<usize>> {
+    let count = prefix.len().saturating_sub(1);
+    let parts = parts.max(1);
     let (first, total) = (prefix[0], prefix[count]);
     let mut ranges = Vec::with_capacity(parts);
     let mut start = 0;
