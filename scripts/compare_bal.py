@@ -4,23 +4,29 @@
 Needs the Ceres anchor (`shared/anchors/build.sh` builds /tmp/nlls-anchors/cpp/bal_anchor) and a
 release build of nlls (`cargo build --release`). Then
 
-    python3 scripts/compare_bal.py [--sizes small,medium,large] [--rounds 3] [--threads 1,2]
-                                   [--data /tmp/nlls-bal] [--update BENCHMARKS.md]
+    python3 scripts/compare_bal.py [--sizes small,medium,large,plaza,ring4000] [--rounds 3]
+                                   [--threads 1,2] [--iterative] [--data /tmp/nlls-bal]
+                                   [--update BENCHMARKS.md]
 
-generates the standard sizes of shared/bench/BAL.md with make_bal.py (seed 1) where they are
-missing, then for each size runs `--rounds` rounds, each round every thread count in turn: Ceres
-with each of its Schur solvers (DENSE_SCHUR only up to 250 cameras) and `nlls fit bal --json`
-(its own choice of linear solver), each in a fresh process under /usr/bin/time for the peak
-memory. It prints one row per size and thread count: median solve times (the solver call:
+generates the sizes of shared/bench/BAL.md with make_bal.py (seed 1) where they are missing
+(`plaza`: `--graph plaza --cameras 1000 --points 20000`, the dense camera graph; `ring4000`:
+`--cameras 4000 --points 400000`), then for each size runs `--rounds` rounds, each round every
+thread count in turn: Ceres with its Schur solvers (CERES_SOLVERS below: the ones that finish in
+minutes there; on plaza its direct solvers take 68 and 119 s, on ring4000 ITERATIVE_SCHUR takes
+833 s, so they are left out) and `nlls fit bal --json` (its own choice of linear solver), each in
+a fresh process under /usr/bin/time for the peak memory. `--iterative` adds `nlls fit bal
+--linear-solver iterative-schur` and Ceres' ITERATIVE_SCHUR on every size, one thread, as rows of
+their own. It prints one row per size and thread count: median solve times (the solver call:
 `solve_s` of Ceres, `solver_seconds` of nlls; building the problem is reported apart), the ratio
 to Ceres' fastest (the median over the rounds of each round's ratio, its runs back to back; the
 thread speed-ups likewise), iterations, final costs and their relative difference, peak memory, and nlls'
 time per observation per iteration. `--update FILE` writes the table into the file between the
 `<!-- generated:bal -->` markers.
 
-Targets (issue 12): final cost <= Ceres' (+1e-6 relative) everywhere; solve time <= 0.5x Ceres'
-fastest on small and medium, <= 0.7x on large; 2 threads >= 1.6x one thread on large; peak
-memory <= Ceres' on large; time per observation per iteration flat within 1.5x across sizes.
+Targets (issues 12 and 41): final cost <= Ceres' (+1e-6 relative) everywhere; solve time <= 0.5x
+Ceres' fastest on small, medium, plaza and ring4000, <= 0.7x on large; 2 threads >= 1.6x one thread
+on large; peak memory <= Ceres' on large, plaza and ring4000; time per observation per iteration
+flat within 1.5x across sizes.
 """
 import argparse
 import datetime
@@ -38,6 +44,15 @@ SIZES = {
     "small": (49, 7776, 4),
     "medium": (250, 50000, 5),
     "large": (1000, 150000, 4.67),
+    "plaza": (1000, 20000, None),
+    "ring4000": (4000, 400000, 4),
+}
+CERES_SOLVERS = {
+    "small": ["DENSE_SCHUR", "SPARSE_SCHUR"],
+    "medium": ["DENSE_SCHUR", "SPARSE_SCHUR"],
+    "large": ["SPARSE_SCHUR"],
+    "plaza": ["ITERATIVE_SCHUR"],
+    "ring4000": ["SPARSE_SCHUR"],
 }
 
 
@@ -65,12 +80,14 @@ def apex_run(binary, path):
 
 def ensure(size, data):
     cams, pts, obs = SIZES[size]
-    path = os.path.join(data, f"bal_c{cams}_p{pts}_s1.txt")
+    plaza = obs is None
+    path = os.path.join(data, f"bal_{'plaza_' if plaza else ''}c{cams}_p{pts}_s1.txt")
     if not os.path.exists(path):
         os.makedirs(data, exist_ok=True)
+        shape = ["--graph", "plaza"] if plaza else ["--obs-per-point", str(obs)]
         subprocess.run(
             [sys.executable, os.path.join(SHARED, "bench", "make_bal.py"), "--cameras", str(cams),
-             "--points", str(pts), "--obs-per-point", str(obs), "--seed", "1", "--out", data],
+             "--points", str(pts), "--seed", "1", "--out", data] + shape,
             check=True, capture_output=True)
     return path
 
@@ -85,6 +102,8 @@ def main():
     ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
     ap.add_argument("--apex", help="apex-solver's bundle_adjustment binary (cargo install apex-solver "
                     "--version 1.5.0 --bin bundle_adjustment): timed beside on the sizes up to 250 cameras, one thread, --solver explicit")
+    ap.add_argument("--iterative", action="store_true",
+                    help="add nlls' iterative-schur and Ceres' ITERATIVE_SCHUR, one thread, on every size")
     ap.add_argument("--update", help="write the table into this file's generated:bal section")
     args = ap.parse_args()
     for tool in (args.ceres, args.nlls):
@@ -93,13 +112,15 @@ def main():
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                             text=True).stdout.strip()
     rows = []
+    iterative_rows = []
     per_obs_iter = {}
     for size in args.sizes.split(","):
         path = ensure(size, args.data)
         cams = SIZES[size][0]
-        ceres_solvers = ["DENSE_SCHUR", "SPARSE_SCHUR"] if cams <= 250 else ["SPARSE_SCHUR"]
+        ceres_solvers = CERES_SOLVERS[size]
         thread_counts = [int(t) for t in args.threads.split(",")]
         all_runs = {t: {name: [] for name in ceres_solvers + ["nlls"]} for t in thread_counts}
+        iterative = {"ITERATIVE_SCHUR": [], "nlls": []}
         # Rounds outermost, thread counts and solvers inside: every ratio compares runs made
         # minutes apart at most, whatever the machine's load does over the sweep.
         for _ in range(args.rounds):
@@ -113,6 +134,29 @@ def main():
                 out, mb = timed([args.nlls, "fit", "bal", path, "--json", "--threads", str(threads)])
                 j = json.loads(out)
                 runs["nlls"].append((j["solver_seconds"], j["iterations"], j["final_cost"], mb, j))
+            if args.iterative:
+                out, mb = timed([args.ceres, "--bal", path, "--linear_solver", "ITERATIVE_SCHUR",
+                                 "--threads", "1"])
+                j = last_json(out)
+                iterative["ITERATIVE_SCHUR"].append((j["solve_s"], j["iterations"], j["final_cost"], mb, j))
+                out, mb = timed([args.nlls, "fit", "bal", path, "--json", "--threads", "1",
+                                 "--linear-solver", "iterative-schur"])
+                j = json.loads(out)
+                iterative["nlls"].append((j["solver_seconds"], j["iterations"], j["final_cost"], mb, j))
+        if args.iterative:
+            c, n = iterative["ITERATIVE_SCHUR"], iterative["nlls"]
+            irow = {
+                "size": size, "cameras": cams, "observations": n[0][4]["observations"],
+                "ceres_s": statistics.median(r[0] for r in c), "nlls_s": statistics.median(r[0] for r in n),
+                "ratio": statistics.median(a[0] / b[0] for a, b in zip(n, c)),
+                "ceres_iterations": c[0][1], "nlls_iterations": n[0][1],
+                "ceres_inner": c[0][4].get("linear_solver_iterations"),
+                "nlls_inner": n[0][4].get("linear_solver_iterations"),
+                "ceres_cost": c[0][2], "nlls_cost": n[0][2], "cost_rel": (n[0][2] - c[0][2]) / c[0][2],
+                "ceres_mb": statistics.median(r[3] for r in c), "nlls_mb": statistics.median(r[3] for r in n),
+            }
+            iterative_rows.append(irow)
+            print(json.dumps(irow), flush=True)
         for threads in thread_counts:
             runs = all_runs[threads]
             if args.apex and threads == 1 and cams <= 250:
@@ -150,7 +194,7 @@ def main():
     lines = [
         f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC at commit "
         f"{commit} with `python3 scripts/compare_bal.py --sizes {args.sizes} --rounds {args.rounds} "
-        f"--threads {args.threads}` (medians of {args.rounds} interleaved runs, each a fresh process; ratios and speed-ups: medians of the rounds' own).",
+        f"--threads {args.threads}{' --iterative' if args.iterative else ''}` (medians of {args.rounds} interleaved runs, each a fresh process; ratios and speed-ups: medians of the rounds' own).",
         "",
         "| size | threads | Ceres fastest | Ceres s | nlls s | nlls / Ceres | iterations Ceres / nlls "
         "| final cost Ceres | nlls − Ceres (relative) | peak MB Ceres / nlls | nlls ns per obs per iteration |",
@@ -176,6 +220,22 @@ def main():
         spread = max(per_obs_iter.values()) / min(per_obs_iter.values())
         notes.append(f"time per observation per iteration, largest / smallest over the sizes: {spread:.2f}")
     lines += ["", "- " + "; ".join(notes) + "." if notes else ""]
+    if iterative_rows:
+        lines += [
+            "",
+            "Conjugate gradients on the Schur complement, one thread: `nlls fit bal --linear-solver "
+            "iterative-schur` against Ceres' ITERATIVE_SCHUR (SCHUR_JACOBI), the same rounds.",
+            "",
+            "| size | Ceres s | nlls s | nlls / Ceres | iterations Ceres / nlls | CG steps Ceres / nlls "
+            "| final cost Ceres | nlls − Ceres (relative) | peak MB Ceres / nlls |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        ]
+        for r in iterative_rows:
+            lines.append(
+                f"| {r['size']} ({r['cameras']} cameras, {r['observations']} obs) | {r['ceres_s']:.3f} | "
+                f"{r['nlls_s']:.3f} | {r['ratio']:.2f} | {r['ceres_iterations']} / {r['nlls_iterations']} | "
+                f"{r['ceres_inner']} / {r['nlls_inner']} | {r['ceres_cost']:.6f} | {r['cost_rel']:.1e} | "
+                f"{r['ceres_mb']:.0f} / {r['nlls_mb']:.0f} |")
     for r in rows:
         if r.get("apex"):
             a = r["apex"]
