@@ -5,7 +5,7 @@ Needs the Ceres anchor (`shared/anchors/build.sh` builds /tmp/nlls-anchors/cpp/b
 release build of nlls (`cargo build --release`). Then
 
     python3 scripts/compare_bal.py [--sizes small,medium,large,plaza,ring4000] [--rounds 3]
-                                   [--threads 1,2] [--iterative] [--data /tmp/nlls-bal]
+                                   [--threads 1,2] [--iterative small,medium,plaza] [--data /tmp/nlls-bal]
                                    [--update BENCHMARKS.md]
 
 generates the sizes of shared/bench/BAL.md with make_bal.py (seed 1) where they are missing
@@ -14,9 +14,9 @@ generates the sizes of shared/bench/BAL.md with make_bal.py (seed 1) where they 
 thread count in turn: Ceres with its Schur solvers (CERES_SOLVERS below: the ones that finish in
 minutes there; on plaza its direct solvers take 68 and 119 s, on ring4000 ITERATIVE_SCHUR takes
 833 s, so they are left out) and `nlls fit bal --json` (its own choice of linear solver), each in
-a fresh process under /usr/bin/time for the peak memory. `--iterative` adds `nlls fit bal
---linear-solver iterative-schur` and Ceres' ITERATIVE_SCHUR on every size, one thread, as rows of
-their own. It prints one row per size and thread count: median solve times (the solver call:
+a fresh process under /usr/bin/time for the peak memory. `--iterative SIZES` adds `nlls fit
+bal --linear-solver iterative-schur` and Ceres' ITERATIVE_SCHUR on those sizes, one thread, as
+rows of their own. It prints one row per size and thread count: median solve times (the solver call:
 `solve_s` of Ceres, `solver_seconds` of nlls; building the problem is reported apart), the ratio
 to Ceres' fastest (the median over the rounds of each round's ratio, its runs back to back; the
 thread speed-ups likewise), iterations, final costs and their relative difference, peak memory, and nlls'
@@ -102,9 +102,11 @@ def main():
     ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
     ap.add_argument("--apex", help="apex-solver's bundle_adjustment binary (cargo install apex-solver "
                     "--version 1.5.0 --bin bundle_adjustment): timed beside on the sizes up to 250 cameras, one thread, --solver explicit")
-    ap.add_argument("--iterative", action="store_true",
-                    help="add nlls' iterative-schur and Ceres' ITERATIVE_SCHUR, one thread, on every size")
-    ap.add_argument("--update", help="write the table into this file's generated:bal section")
+    ap.add_argument("--iterative", default="",
+                    help="sizes on which to add nlls' iterative-schur and Ceres' ITERATIVE_SCHUR, one thread "
+                         "(on the rings beyond 250 cameras Ceres' takes many minutes)")
+    ap.add_argument("--update", help="write the table into this file's generated:SECTION section")
+    ap.add_argument("--section", default="bal", help="the section --update writes (default bal)")
     args = ap.parse_args()
     for tool in (args.ceres, args.nlls):
         if not os.path.exists(tool):
@@ -134,7 +136,7 @@ def main():
                 out, mb = timed([args.nlls, "fit", "bal", path, "--json", "--threads", str(threads)])
                 j = json.loads(out)
                 runs["nlls"].append((j["solver_seconds"], j["iterations"], j["final_cost"], mb, j))
-            if args.iterative:
+            if size in args.iterative.split(","):
                 out, mb = timed([args.ceres, "--bal", path, "--linear_solver", "ITERATIVE_SCHUR",
                                  "--threads", "1"])
                 j = last_json(out)
@@ -143,7 +145,7 @@ def main():
                                  "--linear-solver", "iterative-schur"])
                 j = json.loads(out)
                 iterative["nlls"].append((j["solver_seconds"], j["iterations"], j["final_cost"], mb, j))
-        if args.iterative:
+        if size in args.iterative.split(","):
             c, n = iterative["ITERATIVE_SCHUR"], iterative["nlls"]
             irow = {
                 "size": size, "cameras": cams, "observations": n[0][4]["observations"],
@@ -194,7 +196,7 @@ def main():
     lines = [
         f"Measured {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC at commit "
         f"{commit} with `python3 scripts/compare_bal.py --sizes {args.sizes} --rounds {args.rounds} "
-        f"--threads {args.threads}{' --iterative' if args.iterative else ''}` (medians of {args.rounds} interleaved runs, each a fresh process; ratios and speed-ups: medians of the rounds' own).",
+        f"--threads {args.threads}{' --iterative ' + args.iterative if args.iterative else ''}` (medians of {args.rounds} interleaved runs, each a fresh process; ratios and speed-ups: medians of the rounds' own).",
         "",
         "| size | threads | Ceres fastest | Ceres s | nlls s | nlls / Ceres | iterations Ceres / nlls "
         "| final cost Ceres | nlls − Ceres (relative) | peak MB Ceres / nlls | nlls ns per obs per iteration |",
@@ -249,9 +251,9 @@ def main():
     if args.update:
         with open(args.update) as f:
             text = f.read()
-        pattern = re.compile(r"(<!-- generated:bal -->\n).*?(<!-- end:bal -->)", re.S)
+        pattern = re.compile(rf"(<!-- generated:{args.section} -->\n).*?(<!-- end:{args.section} -->)", re.S)
         if not pattern.search(text):
-            sys.exit(f"{args.update} has no generated:bal section")
+            sys.exit(f"{args.update} has no generated:{args.section} section")
         text = pattern.sub(lambda m: m.group(1) + table + "\n" + m.group(2), text)
         with open(args.update, "w") as f:
             f.write(text)

@@ -120,7 +120,7 @@ pub(crate) fn same_structure(a: &BlockProblem, b: &BlockProblem) -> Result<(), E
         return differ("the numbers of residual blocks");
     }
     for (r, s) in a.residuals.iter().zip(&b.residuals) {
-        if a.params_of(r) != b.params_of(s) || r.cost.num_residuals() != s.cost.num_residuals() {
+        if !a.params_of(r).eq(b.params_of(s)) || r.cost.num_residuals() != s.cost.num_residuals() {
             return differ("residual blocks (parameter lists or sizes)");
         }
     }

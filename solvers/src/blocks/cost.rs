@@ -43,7 +43,7 @@ pub trait Residual: Send + Sync {
 #[derive(Clone, Copy)]
 pub struct PlusJacobians<'a> {
     /// The residual block's parameter blocks (index in the problem, first column).
-    pub(crate) list: &'a [(usize, usize)],
+    pub(crate) list: &'a [(u32, u32)],
     /// The problem's layout and plus-Jacobians, read on demand: a cost asks for what it uses,
     /// and nothing is gathered per residual block.
     pub(crate) layout: &'a super::evaluate::Layout,
@@ -76,19 +76,19 @@ impl<'a> PlusJacobians<'a> {
     /// Tangent size of block `k`.
     #[inline]
     pub fn tangent_size(&self, k: usize) -> usize {
-        self.layout.tangent_size[self.list[k].0]
+        self.layout.tangent_size[self.list[k].0 as usize]
     }
 
     /// Ambient size of block `k`.
     #[inline]
     pub fn ambient_size(&self, k: usize) -> usize {
-        self.layout.ambient[self.list[k].0].len()
+        self.layout.ambient[self.list[k].0 as usize].len()
     }
 
     /// `P_k`, or `None` for a plain vector (identity).
     #[inline]
     pub fn matrix(&self, k: usize) -> Option<&'a [f64]> {
-        let p = self.list[k].0;
+        let p = self.list[k].0 as usize;
         (!self.identity[p]).then(|| &self.plus[self.layout.plus[p].clone()])
     }
 

@@ -296,7 +296,7 @@ impl BlockProblem {
             let g = &scores[score_at[b]..score_at[b + 1]];
             for (a, col) in inverse.iter().enumerate() {
                 let mut v = 0.0;
-                for &(p, first) in layout.blocks(b) {
+                for (p, first) in layout.blocks(b) {
                     if let Some(t) = &layout.tangent[p] {
                         for (q, i) in t.clone().enumerate() {
                             v += col[i] * g[first + q];

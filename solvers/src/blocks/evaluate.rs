@@ -23,7 +23,8 @@ pub(crate) struct Layout {
     pub(crate) tangent_size: Vec<usize>,
     /// Per parameter block: its tangent coordinates in the step, `None` when held constant.
     pub(crate) tangent: Vec<Option<Range<usize>>>,
-    /// Per parameter block: its plus-Jacobian in the plus buffer.
+    /// Per parameter block: its plus-Jacobian in the plus buffer (empty for Euclidean blocks,
+    /// whose plus-Jacobian is the identity).
     pub(crate) plus: Vec<Range<usize>>,
     /// Per parameter block, the first ambient value (one past the last at the end), for
     /// splitting the state over threads.
@@ -34,7 +35,8 @@ pub(crate) struct Layout {
     columns: Vec<u32>,
     /// The parameter blocks of every residual block and their first column in its Jacobian,
     /// one after the other (one list for all: no allocation per residual block).
-    block_list: Vec<(usize, usize)>,
+    /// (4-byte indices: a bundle adjustment of 1.6 M observations keeps 3.2 M entries).
+    block_list: Vec<(u32, u32)>,
     /// Per residual block, where its parameter blocks start in `block_list` (one past the
     /// last at the end).
     block_start: Vec<usize>,
@@ -58,9 +60,11 @@ impl Layout {
             ambient.push(a..a + na);
             tangent_size.push(nt);
             tangent.push((!p.constant).then(|| t..t + nt));
-            plus.push(pl..pl + na * nt);
+            // A Euclidean block's plus-Jacobian is the identity, never stored or read.
+            let stored = if p.euclidean { 0 } else { na * nt };
+            plus.push(pl..pl + stored);
             a += na;
-            pl += na * nt;
+            pl += stored;
             if !p.constant {
                 t += nt;
             }
@@ -78,8 +82,11 @@ impl Layout {
         for r in &problem.residuals {
             let nr = r.cost.num_residuals();
             let mut c = 0;
-            for &p in problem.params_of(r) {
-                block_list.push((p, c));
+            for p in problem.params_of(r) {
+                block_list.push((
+                    u32::try_from(p).expect("fewer than 2³² parameter blocks"),
+                    u32::try_from(c).expect("a residual block of fewer than 2³² columns"),
+                ));
                 c += tangent_size[p];
             }
             block_start.push(block_list.len());
@@ -152,18 +159,50 @@ impl Layout {
     /// The parameter block owning column `col` of residual block `b`'s Jacobian, and the
     /// coordinate in that block's tangent space.
     pub(crate) fn column_owner(&self, b: usize, col: usize) -> (usize, usize) {
-        let list = self.blocks(b);
-        let k = list.iter().rposition(|&(_, c)| c <= col).unwrap_or(0);
-        let (p, c0) = list[k];
+        let mut list = self.blocks(b);
+        let first = list.clone().next().unwrap_or((0, 0));
+        let (p, c0) = list.rfind(|&(_, c)| c <= col).unwrap_or(first);
         (p, col - c0)
     }
 
     /// Residual block `b`'s parameter blocks and their first column in its Jacobian.
     #[inline]
-    pub(crate) fn blocks(&self, b: usize) -> &[(usize, usize)] {
+    pub(crate) fn blocks(&self, b: usize) -> BlockColumns<'_> {
+        BlockColumns(self.block_pairs(b).iter())
+    }
+
+    /// [`Layout::blocks`] as stored.
+    #[inline]
+    pub(crate) fn block_pairs(&self, b: usize) -> &[(u32, u32)] {
         &self.block_list[self.block_start[b]..self.block_start[b + 1]]
     }
 }
+
+/// A residual block's parameter blocks and their first columns in its Jacobian, as
+/// `(block, column)`.
+#[derive(Debug, Clone)]
+pub(crate) struct BlockColumns<'a>(std::slice::Iter<'a, (u32, u32)>);
+
+impl Iterator for BlockColumns<'_> {
+    type Item = (usize, usize);
+    #[inline]
+    fn next(&mut self) -> Option<(usize, usize)> {
+        self.0.next().map(|&(p, c)| (p as usize, c as usize))
+    }
+    #[inline]
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        self.0.size_hint()
+    }
+}
+
+impl DoubleEndedIterator for BlockColumns<'_> {
+    #[inline]
+    fn next_back(&mut self) -> Option<(usize, usize)> {
+        self.0.next_back().map(|&(p, c)| (p as usize, c as usize))
+    }
+}
+
+impl ExactSizeIterator for BlockColumns<'_> {}
 
 /// The residuals and block Jacobians at one point, after weights and losses.
 pub(crate) struct Linearization {
@@ -385,15 +424,12 @@ fn with_params<R>(layout: &Layout, x: &[f64], b: usize, f: impl FnOnce(&[&[f64]]
     const STACK: usize = 8;
     if list.len() <= STACK {
         let mut slices: [&[f64]; STACK] = [&[]; STACK];
-        for (s, &(p, _)) in slices.iter_mut().zip(list) {
+        for (s, (p, _)) in slices.iter_mut().zip(list.clone()) {
             *s = &x[layout.ambient[p].clone()];
         }
         f(&slices[..list.len()])
     } else {
-        let slices: Vec<&[f64]> = list
-            .iter()
-            .map(|&(p, _)| &x[layout.ambient[p].clone()])
-            .collect();
+        let slices: Vec<&[f64]> = list.map(|(p, _)| &x[layout.ambient[p].clone()]).collect();
         f(&slices)
     }
 }
@@ -413,7 +449,7 @@ fn linearize_block(
 ) -> Result<f64, EvalError> {
     let block = &problem.residuals[b];
     let pj = PlusJacobians {
-        list: layout.blocks(b),
+        list: layout.block_pairs(b),
         layout,
         identity,
         plus,
@@ -607,12 +643,12 @@ impl Pass for BlockPass<'_> {
                 let (rows, cols) = (l.rows(b).len(), l.columns(b));
                 let r = &lin.residuals[l.rows(b)];
                 let j = &lin.jacobian[l.jacobian(b)];
-                for &(p, cp) in l.blocks(b) {
+                for (p, cp) in l.blocks(b) {
                     let Some(tp) = &l.tangent[p] else { continue };
                     for a in 0..tp.len() {
                         let ga: f64 = (0..rows).map(|k| j[k * cols + cp + a] * r[k]).sum();
                         g[tp.start + a] += ga;
-                        for &(q, cq) in l.blocks(b) {
+                        for (q, cq) in l.blocks(b) {
                             let Some(tq) = &l.tangent[q] else { continue };
                             for c in 0..tq.len() {
                                 let v: f64 = (0..rows)
@@ -640,7 +676,7 @@ impl Pass for BlockPass<'_> {
                 let cols = l.columns(b);
                 let j = &lin.jacobian[l.jacobian(b)];
                 for (k, row) in l.rows(b).enumerate() {
-                    for &(p, cp) in l.blocks(b) {
+                    for (p, cp) in l.blocks(b) {
                         let Some(tp) = &l.tangent[p] else { continue };
                         for a in 0..tp.len() {
                             jr[(tp.start + a) * m + row] = j[k * cols + cp + a];

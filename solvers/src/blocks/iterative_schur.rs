@@ -153,7 +153,7 @@ impl IterativeSchur {
         let mut of_residual = vec![(NONE, 0); count];
         let mut starts = vec![0usize; eliminated.len() + 1];
         for (b, slot) in of_residual.iter_mut().enumerate() {
-            for &(p, c) in l.blocks(b) {
+            for (p, c) in l.blocks(b) {
                 if e_index[p] != NONE {
                     if slot.0 != NONE {
                         return Err("a residual block touches two eliminated blocks".into());
@@ -346,7 +346,7 @@ impl IterativeSchur {
                             let c = t.column as usize;
                             kernels::add_outer_upper_and_gradient(j, cols, (c, *te), r, a, g);
                         }
-                        for &(p, c0) in l.blocks(b) {
+                        for (p, c0) in l.blocks(b) {
                             let red = reduced[p];
                             if red.start == NONE {
                                 continue;
@@ -474,7 +474,7 @@ impl IterativeSchur {
                         let b = t.residual as usize;
                         let (rows, cols) = (l.rows(b).len(), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
-                        for &(p, c0) in l.blocks(b) {
+                        for (p, c0) in l.blocks(b) {
                             if reduced[p].start == NONE {
                                 continue;
                             }
@@ -611,7 +611,7 @@ impl IterativeSchur {
                         let b = t.residual as usize;
                         let (nr, cols) = (l.rows(b).len(), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
-                        for &(p, c0) in l.blocks(b) {
+                        for (p, c0) in l.blocks(b) {
                             let s = reduced[p].start;
                             if s == NONE {
                                 continue;
@@ -789,7 +789,7 @@ impl IterativeSchur {
                         let j = &lin.jacobian[l.jacobian(b)];
                         jd.clear();
                         jd.resize(nr, 0.0);
-                        for &(p, c0) in l.blocks(b) {
+                        for (p, c0) in l.blocks(b) {
                             let Some(tp) = &l.tangent[p] else { continue };
                             let dp = &step[tp.clone()];
                             for (r, v) in jd.iter_mut().enumerate() {
@@ -820,7 +820,7 @@ fn f_times(
 ) {
     let cols = l.columns(b);
     let j = &lin.jacobian[l.jacobian(b)];
-    for &(p, c0) in l.blocks(b) {
+    for (p, c0) in l.blocks(b) {
         let s = reduced[p].start;
         if s == NONE {
             continue;
@@ -898,9 +898,9 @@ mod tests {
             let (rows, cols) = (l.rows(b).len(), l.columns(b));
             let j = &lin.jacobian[l.jacobian(b)];
             let blocks = l.blocks(b);
-            for &(p, cp) in blocks {
+            for (p, cp) in blocks.clone() {
                 let Some(tp) = &l.tangent[p] else { continue };
-                for &(q, cq) in blocks {
+                for (q, cq) in blocks.clone() {
                     let Some(tq) = &l.tangent[q] else { continue };
                     for r in 0..rows {
                         for a in 0..tp.len() {

@@ -13,11 +13,11 @@ pub(crate) fn independent_set(layout: &Layout) -> Vec<usize> {
     let mut neighbours: Vec<Vec<usize>> = vec![Vec::new(); np];
     for b in 0..layout.num_residual_blocks() {
         let list = layout.blocks(b);
-        for &(p, _) in list {
+        for (p, _) in list.clone() {
             if !free(p) {
                 continue;
             }
-            for &(q, _) in list {
+            for (q, _) in list.clone() {
                 if q != p && free(q) {
                     neighbours[p].push(q);
                 }
@@ -70,8 +70,8 @@ pub(crate) fn reduced_density(layout: &Layout, eliminated: &[usize]) -> f64 {
     for b in 0..layout.num_residual_blocks() {
         let list = layout.blocks(b);
         let group = list
-            .iter()
-            .find_map(|&(p, _)| (group_of_e[p] != usize::MAX).then_some(group_of_e[p]));
+            .clone()
+            .find_map(|(p, _)| (group_of_e[p] != usize::MAX).then_some(group_of_e[p]));
         let target = match group {
             Some(g) => g,
             None => {
@@ -79,7 +79,7 @@ pub(crate) fn reduced_density(layout: &Layout, eliminated: &[usize]) -> f64 {
                 members.len() - 1
             }
         };
-        members[target].extend(list.iter().map(|&(p, _)| p).filter(|&p| kept(p)));
+        members[target].extend(list.map(|(p, _)| p).filter(|&p| kept(p)));
     }
     let mut of_block: Vec<Vec<usize>> = vec![Vec::new(); np];
     for (g, m) in members.iter_mut().enumerate() {

@@ -108,7 +108,7 @@ pub struct BlockProblem {
     pub(crate) residuals: Vec<ResidualBlock>,
     /// The parameter blocks of every residual block, one list after the other (no allocation
     /// per residual block).
-    pub(crate) block_lists: Vec<usize>,
+    pub(crate) block_lists: Vec<u32>,
     /// The user's Schur elimination group, if any.
     pub(crate) elimination: Option<Vec<usize>>,
     /// Whether a solve analyses the whole `JᵀJ` densely at the solution (when small enough).
@@ -255,10 +255,12 @@ impl BlockProblem {
         let mut found = 0;
         for p in params {
             let i = self.parameter_index(*p)?;
-            if self.block_lists[start..].contains(&i) {
+            let stored = u32::try_from(i)
+                .map_err(|_| BuildError::ParameterList("more than 2³² parameter blocks"))?;
+            if self.block_lists[start..].contains(&stored) {
                 return Err(BuildError::ParameterList("a block appears twice"));
             }
-            self.block_lists.push(i);
+            self.block_lists.push(stored);
             found += self.parameters[i].manifold.tangent_size();
         }
         match expected {
@@ -438,7 +440,7 @@ impl BlockProblem {
         }
         for r in &self.residuals {
             let mut first = None;
-            for &p in self.params_of(r) {
+            for p in self.params_of(r) {
                 if member[p] {
                     if let Some(q) = first {
                         return Err(BuildError::NotIndependent(q, p));
@@ -499,8 +501,13 @@ impl BlockProblem {
     }
 
     /// The parameter blocks of residual block `r`.
-    pub(crate) fn params_of(&self, r: &ResidualBlock) -> &[usize] {
-        &self.block_lists[r.params.start as usize..r.params.end as usize]
+    pub(crate) fn params_of(
+        &self,
+        r: &ResidualBlock,
+    ) -> impl ExactSizeIterator<Item = usize> + Clone + '_ {
+        self.block_lists[r.params.start as usize..r.params.end as usize]
+            .iter()
+            .map(|&p| p as usize)
     }
 
     pub(crate) fn parameter_index(&self, p: ParameterBlockId) -> Result<usize, BuildError> {

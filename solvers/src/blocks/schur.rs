@@ -94,21 +94,66 @@ struct SBlock {
     f_terms: Range<usize>,
 }
 
+/// A range of indices in 8 bytes: a solve holds six per eliminated block and one per slot
+/// (a bundle adjustment of 400 000 points: 38 MB of ranges at 16 bytes each).
+#[derive(Debug, Clone, Copy, Default)]
+struct Span {
+    start: u32,
+    end: u32,
+}
+
+impl Span {
+    /// The span of `r`; an error beyond 2³² entries.
+    fn new(r: Range<usize>) -> Result<Self, &'static str> {
+        let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² Schur entries");
+        Ok(Self {
+            start: narrow(r.start)?,
+            end: narrow(r.end)?,
+        })
+    }
+
+    /// As a range.
+    #[inline]
+    fn range(self) -> Range<usize> {
+        self.start as usize..self.end as usize
+    }
+
+    #[inline]
+    fn len(self) -> usize {
+        (self.end - self.start) as usize
+    }
+}
+
+/// One eliminated block's `W` slot: an f block it shares residual blocks with, and where its
+/// values sit in the block's `W`, counted from the block's `w.start`.
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    f: u32,
+    w: Span,
+}
+
+impl Slot {
+    /// The f block and the range of its values.
+    fn parts(&self) -> (usize, Range<usize>) {
+        (self.f as usize, self.w.range())
+    }
+}
+
 /// One eliminated block.
 struct EBlock {
     /// Its coordinates in the step.
-    tangent: Range<usize>,
+    tangent: Span,
     /// Its residual blocks and its first column in each one's Jacobian.
-    residuals: Range<usize>,
+    residuals: Span,
     /// Its `W` slots: (f block, where its values sit in the block's `W`, counted from
     /// `w.start`; `W` is kept whole only up to [`KEPT_W_MAX`] values).
-    slots: Range<usize>,
+    slots: Span,
     /// `A` and `A⁻¹` values (t × t).
-    square: Range<usize>,
+    square: Span,
     /// Its terms of `S` in `e_pairs`.
-    pairs: Range<usize>,
+    pairs: Span,
     /// Its `W` values, all slots (a numbering of the slots' values; see `slots`).
-    w: Range<usize>,
+    w: Span,
 }
 
 /// The linear model of a block problem with its Schur complement (possibly of nothing).
@@ -122,7 +167,7 @@ pub(crate) struct SchurModel {
     e_blocks: Vec<EBlock>,
     e_residuals: Vec<(u32, u32)>,
     /// (f block, W values, and per residual of the chunk: which residual terms add in).
-    slots: Vec<(usize, Range<usize>)>,
+    slots: Vec<Slot>,
     /// Per (eliminated block, residual, f block of it): (slot, residual block, first column
     /// of the f block, first column of the eliminated block).
     slot_terms: Vec<(u32, u32, u16, u16)>,
@@ -208,7 +253,7 @@ impl SchurModel {
         // Residuals of each eliminated block.
         let mut chunks: Vec<Vec<(usize, usize)>> = vec![Vec::new(); eliminated.len()];
         for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
-            for &(p, c) in list {
+            for (p, c) in list {
                 if e_index[p] != usize::MAX {
                     chunks[e_index[p]].push((b, c));
                 }
@@ -218,7 +263,7 @@ impl SchurModel {
         let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² Schur terms");
         let column = |v: usize| u16::try_from(v).map_err(|_| "a residual block of 2¹⁶ columns");
         let mut e_residuals = Vec::new();
-        let mut slots: Vec<(usize, Range<usize>)> = Vec::new();
+        let mut slots: Vec<Slot> = Vec::new();
         let mut slot_terms = Vec::new();
         let mut slot_term_start = vec![0];
         let (mut w_len, mut sq_len) = (0, 0);
@@ -238,16 +283,19 @@ impl SchurModel {
             let s0 = slots.len();
             let w0 = w_len;
             for &(b, ce) in &chunks[k] {
-                for &(q, cq) in l.blocks(b) {
+                for (q, cq) in l.blocks(b) {
                     let f = f_index[q];
                     if f == usize::MAX {
                         continue;
                     }
-                    let slot = match slots[s0..].iter().position(|(ff, _)| *ff == f) {
+                    let slot = match slots[s0..].iter().position(|s| s.f as usize == f) {
                         Some(i) => s0 + i,
                         None => {
                             let len = te * f_tangent[f].len();
-                            slots.push((f, w_len..w_len + len));
+                            slots.push(Slot {
+                                f: narrow(f)?,
+                                w: Span::new(w_len..w_len + len)?,
+                            });
                             w_len += len;
                             slots.len() - 1
                         }
@@ -259,26 +307,26 @@ impl SchurModel {
             // Pairs of this block's f neighbours: terms of S.
             for i in s0..slots.len() {
                 for j in s0..slots.len() {
-                    let (fi, fj) = (slots[i].0, slots[j].0);
+                    let (fi, fj) = (slots[i].f as usize, slots[j].f as usize);
                     if fi >= fj {
                         e_keys.insert((fi, fj));
                     }
                 }
             }
             e_blocks.push(EBlock {
-                tangent,
-                residuals: r0..e_residuals.len(),
-                slots: s0..slots.len(),
-                square: sq_len..sq_len + te * te,
-                pairs: 0..0,
-                w: w0..w_len,
+                tangent: Span::new(tangent)?,
+                residuals: Span::new(r0..e_residuals.len())?,
+                slots: Span::new(s0..slots.len())?,
+                square: Span::new(sq_len..sq_len + te * te)?,
+                pairs: Span::default(),
+                w: Span::new(w0..w_len)?,
             });
             sq_len += te * te;
         }
         // Residual terms of S: pairs of f blocks in one residual block.
         for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
-            for &(p, _) in list {
-                for &(q, _) in list {
+            for (p, _) in list.clone() {
+                for (q, _) in list.clone() {
                     let (fp, fq) = (f_index[p], f_index[q]);
                     if fp != usize::MAX && fq != usize::MAX && fp >= fq {
                         pairs.entry((fp, fq)).or_default().push(b);
@@ -305,9 +353,8 @@ impl SchurModel {
             for &b in pairs.get(&(r, c)).map(|v| v.as_slice()).unwrap_or(&[]) {
                 let col_of = |f: usize| {
                     l.blocks(b)
-                        .iter()
-                        .find(|&&(p, _)| f_index[p] == f)
-                        .map(|&(_, cp)| cp)
+                        .find(|&(p, _)| f_index[p] == f)
+                        .map(|(_, cp)| cp)
                         .expect("the block is in the residual")
                 };
                 let col =
@@ -328,15 +375,15 @@ impl SchurModel {
         let mut e_pairs = Vec::new();
         for e in &mut e_blocks {
             let p0 = e_pairs.len();
-            for i in e.slots.clone() {
-                for j in e.slots.clone() {
-                    let (fi, fj) = (slots[i].0, slots[j].0);
+            for i in e.slots.range() {
+                for j in e.slots.range() {
+                    let (fi, fj) = (slots[i].f as usize, slots[j].f as usize);
                     if fi >= fj {
                         e_pairs.push([narrow(i)?, narrow(j)?, narrow(index[&(fi, fj)])?]);
                     }
                 }
             }
-            e.pairs = p0..e_pairs.len();
+            e.pairs = Span::new(p0..e_pairs.len())?;
         }
         drop(index);
         let mut h_items = Vec::new();
@@ -380,7 +427,7 @@ impl SchurModel {
             f_part_start[k + 1] += f_part_start[k];
         }
         let e_square_offsets: Vec<usize> = std::iter::once(0)
-            .chain(e_blocks.iter().map(|e| e.square.end))
+            .chain(e_blocks.iter().map(|e| e.square.end as usize))
             .collect();
         let e_gradient_offsets: Vec<usize> = std::iter::once(0)
             .chain(e_blocks.iter().scan(0, |acc, e| {
@@ -450,7 +497,7 @@ impl SchurModel {
         let lin = Linearization::new(l, threads);
         let n = l.n;
         let w_offsets: Vec<usize> = std::iter::once(0)
-            .chain(e_blocks.iter().map(|e| e.w.end))
+            .chain(e_blocks.iter().map(|e| e.w.end as usize))
             .collect();
         let w_values = if w_len <= KEPT_W_MAX {
             super::parallel::zeros(w_len, threads)
@@ -550,7 +597,8 @@ impl SchurModel {
                 for k in range {
                     let e = &e_blocks[k];
                     let te = e.tangent.len();
-                    let a = &mut a_out[e.square.start - a_base..e.square.end - a_base];
+                    let a = &mut a_out
+                        [(e.square.start as usize) - a_base..(e.square.end as usize) - a_base];
                     let g = &mut g_out[g_offsets[k] - g_base..g_offsets[k + 1] - g_base];
                     a.fill(0.0);
                     g.fill(0.0);
@@ -559,12 +607,13 @@ impl SchurModel {
                     // entry is summed in the order `fill_w_into` sums it.
                     let terms = &terms[starts[k]..starts[k + 1]];
                     let mut w = keep_w.then(|| {
-                        let w = &mut w_out[e.w.start - w_base..e.w.end - w_base];
+                        let w =
+                            &mut w_out[(e.w.start as usize) - w_base..(e.w.end as usize) - w_base];
                         w.fill(0.0);
                         w
                     });
                     let mut t = 0;
-                    for &(b, c) in &e_residuals[e.residuals.clone()] {
+                    for &(b, c) in &e_residuals[e.residuals.range()] {
                         let (b, c) = (b as usize, c as usize);
                         let (rows, cols) = (l.rows(b), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
@@ -642,16 +691,16 @@ impl SchurModel {
             );
         }
         for (k, e) in self.e_blocks.iter().enumerate() {
-            self.g[e.tangent.clone()].copy_from_slice(
+            self.g[e.tangent.range()].copy_from_slice(
                 &self.e_gradient[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]],
             );
         }
         // diag(JᵀJ) from the diagonal blocks.
         for e in &self.e_blocks {
             let t = e.tangent.len();
-            let a = &self.a_values[e.square.clone()];
+            let a = &self.a_values[e.square.range()];
             for k in 0..t {
-                self.diag[e.tangent.start + k] = a[k * t + k];
+                self.diag[(e.tangent.start as usize) + k] = a[k * t + k];
             }
         }
         for s in self.s_blocks.iter().filter(|s| s.row == s.col) {
@@ -677,7 +726,7 @@ impl SchurModel {
         let l = &*self.layout;
         self.g.fill(0.0);
         for b in 0..l.num_residual_blocks() {
-            for &(p, c) in l.blocks(b) {
+            for (p, c) in l.blocks(b) {
                 if let Some(t) = &l.tangent[p] {
                     add_gradient(&self.lin, l, b, c, &mut self.g[t.clone()]);
                 }
@@ -730,10 +779,11 @@ impl SchurModel {
                 range.into_iter().all(|k| {
                     let e = &e_blocks[k];
                     let te = e.tangent.len();
-                    let a = &mut out[e.square.start - base..e.square.end - base];
-                    a.copy_from_slice(&a_values[e.square.clone()]);
+                    let a =
+                        &mut out[(e.square.start as usize) - base..(e.square.end as usize) - base];
+                    a.copy_from_slice(&a_values[e.square.range()]);
                     for i in 0..te {
-                        a[i * te + i] += mu * d[e.tangent.start + i];
+                        a[i * te + i] += mu * d[(e.tangent.start as usize) + i];
                     }
                     invert_spd(a, te)
                 })
@@ -836,7 +886,7 @@ impl SchurModel {
                     let (mut w, mut y) = (Vec::new(), Vec::new());
                     for (k, e) in e_blocks.iter().enumerate() {
                         let owns = |sb: usize| range.contains(&sb);
-                        if !parts.e_pairs[e.pairs.clone()]
+                        if !parts.e_pairs[e.pairs.range()]
                             .iter()
                             .any(|p| owns(p[2] as usize))
                         {
@@ -897,16 +947,16 @@ impl SchurModel {
                     let terms = &slot_terms[starts[k]..starts[k + 1]];
                     let w = w_of(kept_w, l, lin, e, slots, terms, &mut scratch);
                     u.clear();
-                    u.extend_from_slice(&g[e.tangent.clone()]);
-                    for (f, sw) in &slots[e.slots.clone()] {
-                        let tf = f_tangent[*f].len();
-                        let o = f_offset[*f];
-                        let wv = &w[sw.start - e.w.start..sw.end - e.w.start];
+                    u.extend_from_slice(&g[e.tangent.range()]);
+                    for (f, sw) in slots[e.slots.range()].iter().map(Slot::parts) {
+                        let tf = f_tangent[f].len();
+                        let o = f_offset[f];
+                        let wv = &w[sw.start - (e.w.start as usize)..sw.end - (e.w.start as usize)];
                         for p in 0..te {
                             u[p] += (0..tf).map(|c| wv[p * tf + c] * rhs[o + c]).sum::<f64>();
                         }
                     }
-                    let ainv = &a_inverse[e.square.clone()];
+                    let ainv = &a_inverse[e.square.range()];
                     let de = &mut out[e_offsets[k] - base..e_offsets[k + 1] - base];
                     for p in 0..te {
                         de[p] = -(0..te).map(|q| ainv[p * te + q] * u[q]).sum::<f64>();
@@ -915,7 +965,7 @@ impl SchurModel {
             },
         );
         for (k, e) in self.e_blocks.iter().enumerate() {
-            step[e.tangent.clone()].copy_from_slice(
+            step[e.tangent.range()].copy_from_slice(
                 &self.e_step[self.e_gradient_offsets[k]..self.e_gradient_offsets[k + 1]],
             );
         }
@@ -1057,7 +1107,7 @@ impl SchurModel {
                         let j = &jac[l.jacobian(b)];
                         jd.clear();
                         jd.resize(rows, 0.0);
-                        for &(p, c0) in l.blocks(b) {
+                        for (p, c0) in l.blocks(b) {
                             let Some(t) = &l.tangent[p] else { continue };
                             let dp = &step[t.clone()];
                             for (r, v) in jd.iter_mut().enumerate() {
@@ -1093,7 +1143,7 @@ struct EliminationParts<'a> {
     e_pairs: &'a [[u32; 3]],
     f_tangent: &'a [Range<usize>],
     f_offset: &'a [usize],
-    slots: &'a [(usize, Range<usize>)],
+    slots: &'a [Slot],
     a_inverse: &'a [f64],
     g: &'a [f64],
     layout: &'a Layout,
@@ -1124,26 +1174,26 @@ impl EliminationParts<'_> {
         let te = e.tangent.len();
         let terms = &self.slot_terms[self.starts[k]..self.starts[k + 1]];
         let w = w_of(self.kept_w, self.layout, self.lin, e, self.slots, terms, w);
-        let ainv = &self.a_inverse[e.square.clone()];
+        let ainv = &self.a_inverse[e.square.range()];
         y.clear();
         y.resize(w.len(), 0.0);
-        for (_, sw) in &self.slots[e.slots.clone()] {
+        for (_, sw) in self.slots[e.slots.range()].iter().map(Slot::parts) {
             let tf = sw.len() / te;
-            let at = sw.start - e.w.start..sw.end - e.w.start;
+            let at = sw.start - (e.w.start as usize)..sw.end - (e.w.start as usize);
             left_multiply(ainv, &w[at.clone()], (te, tf), &mut y[at]);
         }
-        let ge = &self.g[e.tangent.clone()];
-        for &[si, sj, sb] in &self.e_pairs[e.pairs.clone()] {
+        let ge = &self.g[e.tangent.range()];
+        for &[si, sj, sb] in &self.e_pairs[e.pairs.range()] {
             let sb = sb as usize;
             if !owns(sb) {
                 continue;
             }
             let s = &self.s_blocks[sb];
             let (tr, tc) = (self.f_tangent[s.row].len(), self.f_tangent[s.col].len());
-            let wi = &self.slots[si as usize].1;
-            let wi = &w[wi.start - e.w.start..wi.end - e.w.start];
-            let wj = &self.slots[sj as usize].1;
-            let yj = &y[wj.start - e.w.start..wj.end - e.w.start];
+            let wi = &self.slots[si as usize].w.range();
+            let wi = &w[wi.start - (e.w.start as usize)..wi.end - (e.w.start as usize)];
+            let wj = &self.slots[sj as usize].w.range();
+            let yj = &y[wj.start - (e.w.start as usize)..wj.end - (e.w.start as usize)];
             let v = &mut s_out[s.values.start - s_base..s.values.end - s_base];
             sub_wt_y(wi, yj, (te, tr, tc), v);
             if si == sj {
@@ -1157,14 +1207,14 @@ impl EliminationParts<'_> {
 }
 
 /// `W = EᵀF` of eliminated block `e` from the Jacobian, into `out` (its slots one after the
-/// other, each `te × tf` row-major, at their offsets from `e.w.start`); `terms` are the
+/// other, each `te × tf` row-major, at their offsets from `(e.w.start as usize)`); `terms` are the
 /// block's slot terms (slot, residual block, first column of the f block, of `e`).
 #[inline]
 fn fill_w(
     l: &Layout,
     lin: &Linearization,
     e: &EBlock,
-    slots: &[(usize, Range<usize>)],
+    slots: &[Slot],
     terms: &[(u32, u32, u16, u16)],
     out: &mut Vec<f64>,
 ) {
@@ -1179,12 +1229,12 @@ fn w_of<'w>(
     l: &Layout,
     lin: &Linearization,
     e: &EBlock,
-    slots: &[(usize, Range<usize>)],
+    slots: &[Slot],
     terms: &[(u32, u32, u16, u16)],
     scratch: &'w mut Vec<f64>,
 ) -> &'w [f64] {
     match kept {
-        Some(kept) => &kept[e.w.clone()],
+        Some(kept) => &kept[e.w.range()],
         None => {
             fill_w(l, lin, e, slots, terms, scratch);
             scratch
@@ -1198,7 +1248,7 @@ fn fill_w_into(
     l: &Layout,
     lin: &Linearization,
     e: &EBlock,
-    slots: &[(usize, Range<usize>)],
+    slots: &[Slot],
     terms: &[(u32, u32, u16, u16)],
     out: &mut [f64],
 ) {
@@ -1225,13 +1275,13 @@ fn add_w_term(
     rows: usize,
     cols: usize,
     e: &EBlock,
-    slots: &[(usize, Range<usize>)],
+    slots: &[Slot],
     &(slot, _, cf, ce): &(u32, u32, u16, u16),
     out: &mut [f64],
 ) {
     let te = e.tangent.len();
-    let w = &slots[slot as usize].1;
-    let at = w.start - e.w.start..w.end - e.w.start;
+    let w = &slots[slot as usize].w.range();
+    let at = w.start - (e.w.start as usize)..w.end - (e.w.start as usize);
     add_outer(
         j,
         rows,
@@ -1319,22 +1369,22 @@ impl SchurModel {
         for (k, e) in self.e_blocks.iter().enumerate() {
             let t = e.tangent.len();
             put(
-                e.tangent.start,
-                e.tangent.start,
+                e.tangent.start as usize,
+                e.tangent.start as usize,
                 t,
                 t,
-                &self.a_values[e.square.clone()],
+                &self.a_values[e.square.range()],
             );
             let terms = &self.slot_terms[self.slot_term_start[k]..self.slot_term_start[k + 1]];
             fill_w(&self.layout, &self.lin, e, &self.slots, terms, &mut w);
-            for (f, sw) in &self.slots[e.slots.clone()] {
-                let tf = &self.f_tangent[*f];
+            for (f, sw) in self.slots[e.slots.range()].iter().map(Slot::parts) {
+                let tf = &self.f_tangent[f];
                 put(
-                    e.tangent.start,
+                    e.tangent.start as usize,
                     tf.start,
                     t,
                     tf.len(),
-                    &w[sw.start - e.w.start..sw.end - e.w.start],
+                    &w[sw.start - (e.w.start as usize)..sw.end - (e.w.start as usize)],
                 );
             }
         }
@@ -1419,16 +1469,16 @@ impl SchurModel {
                     &mut scratch,
                 );
                 let mut scattered = vec![0.0; te * nf];
-                for (f, sw) in &self.slots[e.slots.clone()] {
-                    let (tf, o) = (self.f_tangent[*f].len(), self.f_offset[*f]);
-                    let wv = &w[sw.start - e.w.start..sw.end - e.w.start];
+                for (f, sw) in self.slots[e.slots.range()].iter().map(Slot::parts) {
+                    let (tf, o) = (self.f_tangent[f].len(), self.f_offset[f]);
+                    let wv = &w[sw.start - (e.w.start as usize)..sw.end - (e.w.start as usize)];
                     for p in 0..te {
                         for c in 0..tf {
                             scattered[p * nf + o + c] += wv[p * tf + c];
                         }
                     }
                 }
-                let ainv = self.a_inverse[e.square.clone()].to_vec();
+                let ainv = self.a_inverse[e.square.range()].to_vec();
                 let mut y = vec![0.0; te * nf];
                 for p in 0..te {
                     for q in 0..te {
@@ -1438,7 +1488,7 @@ impl SchurModel {
                         }
                     }
                 }
-                (e.tangent.clone(), ainv, y)
+                (e.tangent.range(), ainv, y)
             })
             .collect()
     }
