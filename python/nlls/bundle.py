@@ -16,6 +16,10 @@ class BundleResult(Result):
     Attributes:
         cameras: ``(n_c, 9)`` solved cameras; ``points``: ``(n_p, 3)`` solved points.
         initial_rms_px, rms_px: reprojection RMS at the start and the end (pixels).
+        behind_camera: the observations whose point is behind its camera (``P_z > 0``), at the
+            start and at the solution: ``{"at_start": {"count", "worst"}, "at_solution": …}``,
+            each ``worst`` entry ``{observation, camera, point, depth}``. They are solved as
+            Ceres solves them, not refused.
         iterations, termination, usable, warnings, report, and ``json`` (the whole object,
         with the timings split into Jacobian, linear solver and other).
     """
@@ -28,6 +32,7 @@ class BundleResult(Result):
         self.points = points
         self.initial_rms_px: float = d["initial_rms_px"]
         self.rms_px: float = d["rms_px"]
+        self.behind_camera: dict = d["behind_camera"]
 
     def __repr__(self) -> str:
         return (

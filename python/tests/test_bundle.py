@@ -41,6 +41,29 @@ def test_same_as_the_cli(bal_file, cli):
     assert not np.allclose(r.cameras, arrays[0])
 
 
+def test_a_point_behind_its_camera_is_solved_and_counted(bal_file):
+    path, _ = bal_file
+    cams, pts, ci, pi, px = nlls.read_bal(path)
+    # Observation 0's point moved through its camera, along its ray: P -> -P projects to the
+    # same pixel, so the observation still fits; the point is behind the camera (P_z > 0).
+    c, j = ci[0], pi[0]
+    w, t = cams[c, :3], cams[c, 3:6]
+    theta = np.linalg.norm(w)
+    k = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / theta
+    rot = np.eye(3) + np.sin(theta) * k + (1 - np.cos(theta)) * k @ k
+    p_cam = rot @ pts[j] + t
+    pts = pts.copy()
+    pts[j] = rot.T @ (-p_cam - t)
+    r = nlls.bundle_adjust(cams, pts, ci, pi, px, linear_solver="iterative-schur")
+    start = r.behind_camera["at_start"]
+    assert start["count"] >= 1
+    assert any(w["observation"] == 0 and w["point"] == j for w in start["worst"])
+    assert all(w["depth"] > 0 for w in start["worst"])
+    assert r.usable, r.termination
+    assert r.json["linear_solver"] == "iterative-schur" and r.json["linear_solver_iterations"] > 0
+    assert r.behind_camera["at_solution"]["count"] >= 0
+
+
 def test_bad_bal_input(bal_file):
     path, _ = bal_file
     cams, pts, ci, pi, px = nlls.read_bal(path)
