@@ -78,12 +78,12 @@ pub mod prelude {
     pub use crate::problems::observability::{WEAK_CONDITION, check_solution, describe};
     pub use crate::problems::{Fit, FitError};
     pub use crate::solvers::{
-        AutoDiff, BlockProblem, Component, Conditioning, Control, Cost, Covariance, Damping, Error,
-        Euclidean, EvalError, GaussNewton, JacobianComparison, JacobianSource, LevenbergMarquardt,
-        LinearSolver, Loss, Manifold, Method, Numeric, Observer, Options, ParameterBlockId,
-        Problem, Repeat, Residual, ResidualBlockId, Scalar, Solution, Solver, SolverEvent, Subset,
-        UnitQuaternion, Weight, check_block_jacobians, check_jacobians, compare_block_jacobians,
-        compare_jacobians,
+        AutoDiff, BlockProblem, BuildError, Component, Conditioning, Control, Cost, Covariance,
+        Damping, Error, Euclidean, EvalError, GaussNewton, JacobianComparison, JacobianSource,
+        LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Numeric, Observer, Options,
+        ParameterBlockId, Problem, Repeat, Residual, ResidualBlockId, Scalar, Solution, Solver,
+        SolverEvent, Subset, UnitQuaternion, Weight, check_block_jacobians, check_jacobians,
+        compare_block_jacobians, compare_jacobians,
     };
 }
 

@@ -1445,3 +1445,64 @@ fn a_trial_point_with_non_finite_residuals_is_rejected_and_the_solve_goes_on() {
         assert!(s.report.final_cost.is_finite());
     }
 }
+
+#[test]
+fn an_information_matrix_is_taken_by_its_upper_square_root_and_a_bad_one_is_refused() {
+    // Ω = L Lᵀ with L = [[2, 0, 0], [1, 3, 0], [-1, 0.5, 1.5]] by hand: W must be Lᵀ, so
+    // that WᵀW = L Lᵀ = Ω (W = L would give LᵀL, a different matrix unless Ω is diagonal).
+    let l = [[2.0, 0.0, 0.0], [1.0, 3.0, 0.0], [-1.0, 0.5, 1.5]];
+    let mut omega = vec![0.0; 9];
+    for i in 0..3 {
+        for j in 0..3 {
+            omega[i * 3 + j] = (0..3).map(|k| l[i][k] * l[j][k]).sum();
+        }
+    }
+    struct Plain;
+    impl Residual for Plain {
+        fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+            r[..3].copy_from_slice(&b[0][..3]);
+            Ok(())
+        }
+    }
+    let mut p = BlockProblem::new();
+    let x = p
+        .add_parameter_block(&[0.3, -1.2, 2.0], Euclidean::new(3))
+        .unwrap();
+    let id = p
+        .add_residual_block(AutoDiff::<_, 3, 3>::new(Plain), &[x])
+        .unwrap();
+    p.set_weight(id, Weight::Information(omega.clone()))
+        .unwrap();
+    let (w_r, w_j) = p.linearize_residual_block(id).unwrap();
+    let r = [0.3, -1.2, 2.0];
+    // W r = Lᵀ r, row by row, and the Jacobian is W itself.
+    for i in 0..3 {
+        let want: f64 = (0..3).map(|k| l[k][i] * r[k]).sum();
+        assert!((w_r[i] - want).abs() < 1e-12, "row {i}: {} {want}", w_r[i]);
+        for j in 0..3 {
+            assert!((w_j[i * 3 + j] - l[j][i]).abs() < 1e-12);
+        }
+    }
+    // The same as the square root given by hand.
+    let upper: Vec<f64> = (0..9).map(|k| l[k % 3][k / 3]).collect();
+    p.set_weight(id, Weight::SqrtInformation(upper)).unwrap();
+    assert_eq!(p.linearize_residual_block(id).unwrap().0, w_r);
+    let mut refused = |m: Vec<f64>| match p.set_weight(id, Weight::Information(m)) {
+        Err(BuildError::Weight(msg)) => msg,
+        Err(BuildError::WrongSize { .. }) => "wrong size".into(),
+        other => panic!("{other:?}"),
+    };
+    let mut indefinite = omega.clone();
+    indefinite[0] = -1.0;
+    assert!(refused(indefinite).contains("not positive definite"));
+    let mut asymmetric = omega.clone();
+    asymmetric[1] += 0.5;
+    assert!(refused(asymmetric).contains("not symmetric"));
+    assert!(refused(vec![1.0; 3]).contains("wrong size"));
+    assert!(matches!(
+        p.set_weight(id, Weight::Information(vec![f64::NAN; 9])),
+        Err(BuildError::NonFinite(_))
+    ));
+    // And BuildError is in the prelude.
+    let _: Option<nlls::prelude::BuildError> = None;
+}

@@ -46,6 +46,32 @@ pub enum Weight {
     /// `W` given row-major (`R × R`): the square root of the information matrix, `WᵀW = Σ⁻¹`
     /// (for a 6-D pose prior with correlated rotation and translation).
     SqrtInformation(Vec<f64>),
+    /// The information matrix `Ω = Σ⁻¹` itself, row-major (`R × R`, symmetric positive
+    /// definite), as g2o files and most SLAM front ends give it: `W = Lᵀ` from its Cholesky
+    /// factor `Ω = L Lᵀ`, so that `‖W r‖² = rᵀ Ω r`. (Taking `L` instead of `Lᵀ` weighs the
+    /// residuals by the wrong matrix whenever Ω is not diagonal.) A matrix that is not
+    /// symmetric or not positive definite is refused.
+    ///
+    /// ```
+    /// use nlls_solvers::{AutoDiff, BlockProblem, Euclidean, EvalError, Residual, Scalar, Weight};
+    /// struct Offset;
+    /// impl Residual for Offset {
+    ///     fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+    ///         r[0] = b[0][0];
+    ///         r[1] = b[0][1];
+    ///         Ok(())
+    ///     }
+    /// }
+    /// let mut p = BlockProblem::new();
+    /// let x = p.add_parameter_block(&[1.0, 2.0], Euclidean::new(2)).unwrap();
+    /// let id = p.add_residual_block(AutoDiff::<_, 2, 2>::new(Offset), &[x]).unwrap();
+    /// p.set_weight(id, Weight::Information(vec![4.0, 1.0, 1.0, 2.0])).unwrap();
+    /// // ‖W r‖² = rᵀΩr at r = (1, 2): 4 + 2·2 + 2·4.
+    /// let (w_r, _) = p.linearize_residual_block(id).unwrap();
+    /// assert!((w_r[0] * w_r[0] + w_r[1] * w_r[1] - 16.0).abs() < 1e-12);
+    /// assert!(p.set_weight(id, Weight::Information(vec![1.0, 2.0, 2.0, 1.0])).is_err());
+    /// ```
+    Information(Vec<f64>),
 }
 
 pub(crate) struct ParameterBlock {
@@ -65,6 +91,49 @@ pub(crate) struct ResidualBlock {
     pub(crate) loss: Loss,
     /// Row-major `R × R`, or none for the identity.
     pub(crate) weight: Option<Box<[f64]>>,
+}
+
+/// `W = Lᵀ` (row-major `r × r`) of the information matrix `Ω = L Lᵀ`, so that `WᵀW = Ω`.
+fn information_sqrt(omega: &[f64], r: usize) -> Result<Vec<f64>, BuildError> {
+    if omega.len() != r * r {
+        return Err(BuildError::WrongSize {
+            what: "information matrix",
+            expected: r * r,
+            found: omega.len(),
+        });
+    }
+    if omega.iter().any(|v| !v.is_finite()) {
+        return Err(BuildError::NonFinite("the information matrix"));
+    }
+    let scale = omega.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for i in 0..r {
+        for j in 0..i {
+            let (a, b) = (omega[i * r + j], omega[j * r + i]);
+            if (a - b).abs() > 1e-12 * scale {
+                return Err(BuildError::Weight(format!(
+                    "the information matrix is not symmetric: entry ({i}, {j}) is {a}, ({j}, {i}) is {b}"
+                )));
+            }
+        }
+    }
+    let m = nalgebra::DMatrix::from_row_slice(r, r, omega);
+    let l = m
+        .cholesky()
+        .ok_or_else(|| {
+            BuildError::Weight("the information matrix is not positive definite".into())
+        })?
+        .unpack();
+    let diag = (0..r).map(|i| l[(i, i)]);
+    let (lo, hi) = diag.fold((f64::INFINITY, 0.0f64), |(lo, hi), d| {
+        (lo.min(d), hi.max(d))
+    });
+    if !(lo > 1e-8 * hi) {
+        return Err(BuildError::Weight(
+            "the information matrix is singular to working precision".into(),
+        ));
+    }
+    // Row-major Lᵀ: entry (i, j) is L(j, i).
+    Ok((0..r * r).map(|k| l[(k % r, k / r)]).collect())
 }
 
 /// A least-squares problem of many parameter blocks, each residual block a cost over an
@@ -321,6 +390,7 @@ impl BlockProblem {
                 }
                 Some(w.into_boxed_slice())
             }
+            Weight::Information(omega) => Some(information_sqrt(&omega, r)?.into_boxed_slice()),
         };
         Ok(())
     }
