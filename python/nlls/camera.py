@@ -68,6 +68,7 @@ def calibrate_camera(
     fix=None,
     fix_aspect_ratio: bool = False,
     init: Optional[dict] = None,
+    export=None,
     **options,
 ) -> CameraResult:
     """Calibrates a camera from the corners of a known target seen in several views.
@@ -78,6 +79,9 @@ def calibrate_camera(
     ``image_size=(w, h)`` centres the start's principal point and enables the coverage
     warnings; ``fix="k3,p1,p2"`` (or a list) holds intrinsics as OpenCV's flags do;
     ``fix_aspect_ratio`` holds fx/fy. ``init``: ``{"camera": {...}, "c_T_t": [...]}``.
+    ``export=("opencv" | "ros" | "kalibr", path)`` also writes the calibration where those
+    read it (``cv2.FileStorage`` YAML, ROS ``camera_info`` YAML, Kalibr ``camchain.yaml``;
+    needs ``image_size``).
     Other options as :func:`nlls.fit_registration` (``loss``, ``jacobian`` "analytic",
     "autodiff" or "numeric", tolerances, ``threads``).
     """
@@ -95,6 +99,9 @@ def calibrate_camera(
         words += ["--fix", fix if isinstance(fix, str) else ",".join(fix)]
     if fix_aspect_ratio:
         words.append("--fix-aspect-ratio")
+    if export is not None:
+        fmt, path = export
+        words += ["--export", str(fmt), str(path)]
     return CameraResult(
         *_nlls.calibrate_camera(
             np.ascontiguousarray(views, dtype=np.int64),

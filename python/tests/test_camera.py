@@ -80,3 +80,46 @@ def test_bad_camera_input():
         nlls.calibrate_camera(views - 5, pts, px)
     with pytest.raises(ValueError, match="integer view ids"):
         nlls.calibrate_camera(views + 0.5, pts, px)
+
+
+def test_exports_read_back_by_opencv_ros_and_kalibr_readers(camera_file, tmp_path):
+    """--export: cv2.FileStorage reads K and D back to the last bit; the ROS camera_info YAML
+    has every field with its shape; Kalibr's camchain refuses a k3 it cannot hold."""
+    cv2 = pytest.importorskip("cv2")
+    yaml = pytest.importorskip("yaml")
+    csv, rows, truth = camera_file
+    args = (rows[:, 0].astype(int), rows[:, 1:4], rows[:, 4:6])
+    path = tmp_path / "camera.yaml"
+    r = nlls.calibrate_camera(*args, image_size=truth["image_size"], export=("opencv", path))
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    k, d = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+    assert (k == r.camera_matrix).all()
+    assert d.shape == (1, 5) and (d.ravel() == r.dist_coeffs.ravel()).all()
+    assert int(fs.getNode("image_width").real()) == truth["image_size"][0]
+    fs.release()
+
+    ros = tmp_path / "camera_info.yaml"
+    nlls.calibrate_camera(*args, image_size=truth["image_size"], export=("ros", ros))
+    info = yaml.safe_load(ros.read_text())
+    shapes = {"camera_matrix": (3, 3), "distortion_coefficients": (1, 5),
+              "rectification_matrix": (3, 3), "projection_matrix": (3, 4)}
+    for key, (rows_, cols) in shapes.items():
+        m = info[key]
+        assert (m["rows"], m["cols"]) == (rows_, cols) and len(m["data"]) == rows_ * cols, key
+    assert info["distortion_model"] == "plumb_bob"
+    assert [info["image_width"], info["image_height"]] == list(truth["image_size"])
+    assert np.array(info["camera_matrix"]["data"]).reshape(3, 3).tolist() == r.camera_matrix.tolist()
+    assert info["projection_matrix"]["data"][0] == r.estimate["camera"]["fx"]
+
+    kal = tmp_path / "camchain.yaml"
+    with pytest.raises(ValueError, match="radtan"):
+        nlls.calibrate_camera(*args, image_size=truth["image_size"], export=("kalibr", kal))
+    held = nlls.calibrate_camera(*args, image_size=truth["image_size"], fix="k3",
+                                 export=("kalibr", kal))
+    cam0 = yaml.safe_load(kal.read_text())["cam0"]
+    c = held.estimate["camera"]
+    assert cam0["intrinsics"] == [c["fx"], c["fy"], c["cx"], c["cy"]]
+    assert cam0["distortion_coeffs"] == [c["k1"], c["k2"], c["p1"], c["p2"]]
+    assert cam0["camera_model"] == "pinhole" and cam0["distortion_model"] == "radtan"
+    with pytest.raises(ValueError, match="image-size"):
+        nlls.calibrate_camera(*args, export=("ros", ros))

@@ -122,6 +122,9 @@ pub fn adjust(
 
 /// The solver options and bundle settings of `args`, checked.
 fn prepare(args: &FitArgs) -> Result<(Options, BundleSettings), CliError> {
+    if args.export.is_some() {
+        return Err(CliError::BadInput("--export applies to camera only".into()));
+    }
     if args.marker.is_some() || args.init.is_some() {
         return Err(CliError::BadInput(
             "--marker and --init do not apply to bal: the file holds the start".into(),

@@ -83,6 +83,20 @@ pub fn calibrate(
         Ok((fit, t.elapsed().as_secs_f64()))
     };
     let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    if let Some((format, path)) = super::export::parse(args.export.as_deref())? {
+        if !fit.solution.report.is_usable() {
+            return Err(CliError::Failed(format!(
+                "--export: not written, the solve did not converge ({})",
+                fit.solution.report.termination
+            )));
+        }
+        let size = settings.image_size.ok_or_else(|| {
+            CliError::BadInput("--export needs --image-size (the files record it)".into())
+        })?;
+        let text =
+            super::export::camera_text(format, &fit.intrinsics.to_array(), size, fit.rms_px)?;
+        super::export::write(&path, &text)?;
+    }
     Ok(CameraOutcome {
         file: args.file.display().to_string(),
         data,
@@ -101,6 +115,11 @@ pub(super) fn setup(
     if args.marker.is_some() || args.write_bal.is_some() {
         return Err(CliError::BadInput(
             "--marker and --write-bal do not apply to camera".into(),
+        ));
+    }
+    if super::export::parse(args.export.as_deref())?.is_some() && args.image_size.is_none() {
+        return Err(CliError::BadInput(
+            "--export needs --image-size (the files record it)".into(),
         ));
     }
     // Ceres' tolerances, as for bal: the start is within a few percent, and a relative

@@ -275,6 +275,10 @@ pub struct FitArgs {
     /// camera: hold fx/fy at its start value.
     #[arg(long)]
     pub fix_aspect_ratio: bool,
+    /// camera: also write the calibration as FORMAT (opencv: cv::FileStorage YAML; ros:
+    /// camera_info YAML; kalibr: camchain.yaml) to FILE; needs --image-size.
+    #[arg(long, num_args = 2, value_names = ["FORMAT", "FILE"])]
+    pub export: Option<Vec<String>>,
     /// hand-eye-poses: which frames the unknowns connect.
     #[arg(long, value_enum)]
     pub setup: Option<super::hand_eye_poses::SetupArg>,
@@ -523,6 +527,9 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
         .map_err(|e| CliError::BadInput(e.to_string()))?;
     if args.write_bal.is_some() {
         return Err(CliError::BadInput("--write-bal applies to bal only".into()));
+    }
+    if args.export.is_some() {
+        return Err(CliError::BadInput("--export applies to camera only".into()));
     }
     if args.image_size.is_some() || args.fix.is_some() || args.fix_aspect_ratio {
         return Err(CliError::BadInput(

@@ -148,9 +148,14 @@ fn prepare(
     args: &FitArgs,
     init: Option<&InitFile>,
 ) -> Result<(Setup, Options, PosesSettings), CliError> {
-    if args.marker.is_some() || args.write_bal.is_some() || args.image_size.is_some() {
+    if args.marker.is_some()
+        || args.write_bal.is_some()
+        || args.image_size.is_some()
+        || args.export.is_some()
+    {
         return Err(CliError::BadInput(
-            "--marker, --write-bal and --image-size do not apply to hand-eye-poses".into(),
+            "--marker, --write-bal, --image-size and --export do not apply to hand-eye-poses"
+                .into(),
         ));
     }
     if args.jacobian != JacobianArg::Analytic {

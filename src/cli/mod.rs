@@ -4,6 +4,7 @@ pub mod bal;
 pub mod bench;
 pub mod camera;
 pub mod demo;
+pub mod export;
 pub mod fit;
 pub mod hand_eye_poses;
 pub mod init;

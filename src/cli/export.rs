@@ -1,0 +1,180 @@
+//! `--export FORMAT FILE`: a camera calibration written in the files the user's stack reads, so
+//! that nobody copies numbers by hand.
+//!
+//! - `opencv`: the YAML of `cv::FileStorage` (`camera_matrix`, `distortion_coefficients` as
+//!   `!!opencv-matrix`, `image_width`, `image_height`), as OpenCV's calibration sample writes it;
+//! - `ros`: the `camera_info` YAML that `camera_calibration_parsers` reads (`plumb_bob`, the
+//!   identity rectification, `P = [K | 0]`);
+//! - `kalibr`: one camera of Kalibr's `camchain.yaml` (`pinhole`, `radtan`).
+//!
+//! Every number is written with the shortest decimal that reads back to the same `f64`, so the
+//! file holds the estimate to the last bit.
+
+use super::CliError;
+use nlls::problems::camera::INTRINSIC_NAMES;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// A file format of `--export`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// OpenCV's `cv::FileStorage` YAML.
+    OpenCv,
+    /// ROS `camera_info` YAML.
+    Ros,
+    /// Kalibr's `camchain.yaml`.
+    Kalibr,
+}
+
+impl Format {
+    /// The format named `name` (`opencv`, `ros`, `kalibr`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "opencv" => Some(Self::OpenCv),
+            "ros" => Some(Self::Ros),
+            "kalibr" => Some(Self::Kalibr),
+            _ => None,
+        }
+    }
+}
+
+/// `--export FORMAT FILE`, checked: `None` when absent.
+pub fn parse(export: Option<&[String]>) -> Result<Option<(Format, PathBuf)>, CliError> {
+    let Some(words) = export else {
+        return Ok(None);
+    };
+    match words {
+        [format, file] => match Format::from_name(format) {
+            Some(f) => Ok(Some((f, PathBuf::from(file)))),
+            None => Err(CliError::BadInput(format!(
+                "--export {format}: unknown format (opencv, ros or kalibr)"
+            ))),
+        },
+        _ => Err(CliError::BadInput(
+            "--export takes a format and a file: --export opencv|ros|kalibr FILE".into(),
+        )),
+    }
+}
+
+/// The shortest decimal that reads back to `v` (Rust's `Display` of `f64`), with a decimal
+/// point so that YAML readers take it as a float.
+fn num(v: f64) -> String {
+    let s = format!("{v}");
+    if s.contains(['.', 'e', 'E', 'n', 'i']) {
+        s
+    } else {
+        s + ".0"
+    }
+}
+
+fn list(values: &[f64]) -> String {
+    values
+        .iter()
+        .map(|&v| num(v))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The file text of `format` for intrinsics `k` (in [`INTRINSIC_NAMES`] order) of an image of
+/// `size` pixels, with the RMS reprojection error `rms_px`.
+///
+/// # Errors
+/// A model the format cannot hold: Kalibr's `radtan` has no `k3`, so a calibration with
+/// `k3 ≠ 0` is refused (calibrate with `--fix k3`).
+pub fn camera_text(
+    format: Format,
+    k: &[f64; 9],
+    size: [u32; 2],
+    rms_px: f64,
+) -> Result<String, CliError> {
+    debug_assert_eq!(INTRINSIC_NAMES[8], "k3");
+    let [fx, fy, cx, cy, k1, k2, p1, p2, k3] = *k;
+    let [w, h] = size;
+    let camera_matrix = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0];
+    let mut s = String::new();
+    match format {
+        Format::OpenCv => {
+            let matrix = |name: &str, rows: usize, cols: usize, data: &[f64]| {
+                format!(
+                    "{name}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n   data: [ {} ]\n",
+                    list(data)
+                )
+            };
+            let _ = write!(s, "%YAML:1.0\n---\nimage_width: {w}\nimage_height: {h}\n");
+            s += &matrix("camera_matrix", 3, 3, &camera_matrix);
+            s += &matrix("distortion_coefficients", 1, 5, &[k1, k2, p1, p2, k3]);
+            let _ = writeln!(s, "avg_reprojection_error: {}", num(rms_px));
+        }
+        Format::Ros => {
+            let matrix = |name: &str, rows: usize, cols: usize, data: &[f64]| {
+                format!(
+                    "{name}:\n  rows: {rows}\n  cols: {cols}\n  data: [{}]\n",
+                    list(data)
+                )
+            };
+            let _ = write!(
+                s,
+                "image_width: {w}\nimage_height: {h}\ncamera_name: camera\n"
+            );
+            s += &matrix("camera_matrix", 3, 3, &camera_matrix);
+            s += "distortion_model: plumb_bob\n";
+            s += &matrix("distortion_coefficients", 1, 5, &[k1, k2, p1, p2, k3]);
+            let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+            s += &matrix("rectification_matrix", 3, 3, &identity);
+            let projection = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0];
+            s += &matrix("projection_matrix", 3, 4, &projection);
+        }
+        Format::Kalibr => {
+            if k3 != 0.0 {
+                return Err(CliError::BadInput(format!(
+                    "--export kalibr: Kalibr's radtan distortion has k1, k2, p1, p2 only, and \
+                     this calibration has k3 = {k3}; calibrate with --fix k3 for Kalibr"
+                )));
+            }
+            let _ = write!(
+                s,
+                "cam0:\n  camera_model: pinhole\n  intrinsics: [{}]\n  distortion_model: radtan\n  \
+                 distortion_coeffs: [{}]\n  resolution: [{w}, {h}]\n  rostopic: /cam0/image_raw\n",
+                list(&[fx, fy, cx, cy]),
+                list(&[k1, k2, p1, p2])
+            );
+        }
+    }
+    Ok(s)
+}
+
+/// Writes `text` to `path`.
+pub fn write(path: &Path, text: &str) -> Result<(), CliError> {
+    std::fs::write(path, text)
+        .map_err(|e| CliError::Failed(format!("{}: cannot write: {e}", path.display())))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_read_back_to_the_same_bits_and_look_like_floats() {
+        for v in [
+            800.0,
+            0.1,
+            -1.234_567_890_123_456_7e-7,
+            1e300,
+            639.500_000_000_000_1,
+        ] {
+            let s = num(v);
+            assert_eq!(s.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{s}");
+            assert!(s.contains('.') || s.contains('e'), "{s}");
+        }
+    }
+
+    #[test]
+    fn kalibr_refuses_a_k3_it_cannot_hold() {
+        let mut k = [800.0, 801.0, 640.0, 512.0, -0.1, 0.01, 1e-4, -2e-4, 0.0];
+        assert!(camera_text(Format::Kalibr, &k, [1280, 1024], 0.2).is_ok());
+        k[8] = 1e-3;
+        assert!(camera_text(Format::Kalibr, &k, [1280, 1024], 0.2).is_err());
+        assert!(camera_text(Format::OpenCv, &k, [1280, 1024], 0.2).is_ok());
+        assert!(parse(Some(&["yaml".to_string(), "x".to_string()])).is_err());
+    }
+}
