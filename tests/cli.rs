@@ -1834,3 +1834,137 @@ fn plan_starts_a_camera_from_fronto_parallel_views_and_asks_for_tilted_ones() {
         .unwrap();
     assert!(after < 30.0, "{after}");
 }
+
+#[test]
+fn hand_eye_exports_compose_back_to_the_estimate_and_wrong_formats_are_refused() {
+    use nlls::problems::hand_eye_poses::Setup;
+    let dir = temp_dir("export");
+    for (setup, name, parent) in [
+        (Setup::EyeToHand, "eye-to-hand", "base_link"),
+        (Setup::EyeInHand, "eye-in-hand", "tool0"),
+    ] {
+        let file = dir.join(format!("{name}.csv"));
+        write_poses(&file, setup, 30, 9);
+        let (f, urdf, ros) = (
+            file.to_str().unwrap(),
+            dir.join(format!("{name}.urdf")),
+            dir.join(format!("{name}.txt")),
+        );
+        let run = |format: &str, out: &Path| {
+            let o = nlls(&[
+                "fit",
+                "hand-eye-poses",
+                f,
+                "--setup",
+                name,
+                "--json",
+                "--export",
+                format,
+                out.to_str().unwrap(),
+            ]);
+            assert_eq!(
+                o.status.code(),
+                Some(0),
+                "{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            json_of(&o)
+        };
+        let j = run("urdf", &urdf);
+        run("ros", &ros);
+        // The camera in the frame it is fixed to, from the JSON estimate.
+        let pose = |key: &str| {
+            let e = &j["estimate"][key];
+            let v = |k: &str, i: usize| e[k][i].as_f64().unwrap();
+            nalgebra::Isometry3::from_parts(
+                nalgebra::Translation3::new(v("t", 0), v("t", 1), v("t", 2)),
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    v("q_wxyz", 0),
+                    v("q_wxyz", 1),
+                    v("q_wxyz", 2),
+                    v("q_wxyz", 3),
+                )),
+            )
+        };
+        let want = match setup {
+            Setup::EyeToHand => pose("c_T_arm").inverse(),
+            Setup::EyeInHand => pose("h_T_c"),
+        };
+        // URDF: parse the joint, compose R = Rz(yaw) Ry(pitch) Rx(roll) by hand.
+        let text = std::fs::read_to_string(&urdf).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        let joint = doc.root_element();
+        assert_eq!(joint.attribute("type"), Some("fixed"));
+        let link = |tag: &str| {
+            joint
+                .children()
+                .find(|n| n.has_tag_name(tag))
+                .unwrap()
+                .attribute("link")
+                .unwrap()
+                .to_string()
+        };
+        assert_eq!(
+            (link("parent").as_str(), link("child").as_str()),
+            (parent, "camera_link")
+        );
+        let origin = joint.children().find(|n| n.has_tag_name("origin")).unwrap();
+        let nums = |a: &str| -> Vec<f64> {
+            origin
+                .attribute(a)
+                .unwrap()
+                .split_whitespace()
+                .map(|v| v.parse().unwrap())
+                .collect()
+        };
+        let (xyz, rpy) = (nums("xyz"), nums("rpy"));
+        let (r, p, y) = (rpy[0], rpy[1], rpy[2]);
+        let rx =
+            nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, r.cos(), -r.sin(), 0.0, r.sin(), r.cos());
+        let ry =
+            nalgebra::Matrix3::new(p.cos(), 0.0, p.sin(), 0.0, 1.0, 0.0, -p.sin(), 0.0, p.cos());
+        let rz =
+            nalgebra::Matrix3::new(y.cos(), -y.sin(), 0.0, y.sin(), y.cos(), 0.0, 0.0, 0.0, 1.0);
+        let rot = rz * ry * rx;
+        let gap = (rot - want.rotation.to_rotation_matrix().into_inner())
+            .abs()
+            .max();
+        assert!(gap < 1e-9, "{name}: rotation off by {gap:e}");
+        for (got, t) in xyz.iter().zip(want.translation.vector.iter()) {
+            assert!((got - t).abs() < 1e-12, "{name}");
+        }
+        // ROS: x y z qx qy qz qw frame_id child_frame_id.
+        let line = std::fs::read_to_string(&ros).unwrap();
+        let args: Vec<&str> = line
+            .lines()
+            .find(|l| !l.starts_with('#'))
+            .unwrap()
+            .split_whitespace()
+            .collect();
+        assert_eq!(&args[7..], [parent, "camera_link"]);
+        let v: Vec<f64> = args[..7].iter().map(|a| a.parse().unwrap()).collect();
+        let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
+        assert!(
+            (q.norm() - 1.0).abs() < 1e-12 && q.w >= 0.0,
+            "{name}: {q:?}"
+        );
+        let q = nalgebra::UnitQuaternion::from_quaternion(q);
+        assert!(q.angle_to(&want.rotation) < 1e-12, "{name}");
+        assert!(
+            (nalgebra::Vector3::new(v[0], v[1], v[2]) - want.translation.vector).norm() < 1e-12
+        );
+        // A camera format for a pose, and a pose format for a camera: refused.
+        let bad = nlls(&[
+            "fit",
+            "hand-eye-poses",
+            f,
+            "--setup",
+            name,
+            "--export",
+            "opencv",
+            "x.yaml",
+        ]);
+        assert_eq!(bad.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&bad.stderr).contains("ros or urdf"));
+    }
+}

@@ -66,6 +66,7 @@ def fit_hand_eye_poses(
     method: Optional[str] = None,
     noise=None,
     init: Optional[dict] = None,
+    export=None,
     **options,
 ) -> PosesResult:
     """Hand-eye calibration from the arm poses ``arm_T_h`` and the camera's target poses
@@ -76,7 +77,9 @@ def fit_hand_eye_poses(
     ``arm_T_t``). ``method``: ``"nonlinear"`` (default), ``"shah"``, ``"park"`` or ``"point"``.
     ``noise=(t_m, rot_deg)`` takes the measurement noise as known. ``loss`` is in σ of the
     row's whitened 6-vector (``loss="cauchy:3"``). ``init``: the two poses under the setup's
-    keys (a previous result's ``estimate`` works).
+    keys (a previous result's ``estimate`` works). ``export=("ros" | "urdf", path)`` also
+    writes the camera's pose in the base (eye-to-hand) or hand (eye-in-hand) frame as
+    ``static_transform_publisher`` arguments or a fixed URDF joint.
     """
     if setup not in SETUP_KEYS:
         raise ValueError(f"setup must be one of {sorted(SETUP_KEYS)}, got {setup!r}")
@@ -86,6 +89,9 @@ def fit_hand_eye_poses(
     if noise is not None:
         t, r = noise
         words += ["--noise", f"{float(t)!r},{float(r)!r}"]
+    if export is not None:
+        fmt, path = export
+        words += ["--export", str(fmt), str(path)]
     return PosesResult(
         *_nlls.fit_hand_eye_poses(
             np.ascontiguousarray(arm_T_h, dtype=float),

@@ -52,6 +52,23 @@ def test_both_setups_truth_and_cli(setup, tmp_path, cli):
         # The same minimum, to the solve's tolerance (far below the standard errors).
         np.testing.assert_allclose(again.estimate[key].t, r.estimate[key].t, atol=1e-6)
     assert "PosesResult(" in repr(r)
+    # The URDF joint of the camera composes back to the estimate (XML, rpy about fixed axes).
+    import xml.etree.ElementTree as ET
+    urdf = tmp_path / "camera.urdf"
+    nlls.fit_hand_eye_poses(rows[:, :7], rows[:, 7:14], setup=setup, export=("urdf", urdf))
+    joint = ET.parse(urdf).getroot()
+    origin = joint.find("origin")
+    xyz = np.array([float(v) for v in origin.get("xyz").split()])
+    roll, pitch, yaw = (float(v) for v in origin.get("rpy").split())
+    c, s_ = np.cos, np.sin
+    rx = np.array([[1, 0, 0], [0, c(roll), -s_(roll)], [0, s_(roll), c(roll)]])
+    ry = np.array([[c(pitch), 0, s_(pitch)], [0, 1, 0], [-s_(pitch), 0, c(pitch)]])
+    rz = np.array([[c(yaw), -s_(yaw), 0], [s_(yaw), c(yaw), 0], [0, 0, 1]])
+    camera = (r.estimate["c_T_arm"].matrix if setup == "eye-to-hand" else None)
+    m = np.linalg.inv(camera) if camera is not None else r.estimate["h_T_c"].matrix
+    np.testing.assert_allclose(rz @ ry @ rx, m[:3, :3], atol=1e-9)
+    np.testing.assert_allclose(xyz, m[:3, 3], atol=1e-9)
+    assert joint.find("parent").get("link") == ("base_link" if setup == "eye-to-hand" else "tool0")
 
 
 def test_bad_poses_input():

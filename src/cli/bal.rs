@@ -123,7 +123,9 @@ pub fn adjust(
 /// The solver options and bundle settings of `args`, checked.
 fn prepare(args: &FitArgs) -> Result<(Options, BundleSettings), CliError> {
     if args.export.is_some() {
-        return Err(CliError::BadInput("--export applies to camera only".into()));
+        return Err(CliError::BadInput(
+            "--export applies to camera and hand-eye-poses only".into(),
+        ));
     }
     if args.marker.is_some() || args.init.is_some() {
         return Err(CliError::BadInput(

@@ -1,11 +1,20 @@
-//! `--export FORMAT FILE`: a camera calibration written in the files the user's stack reads, so
-//! that nobody copies numbers by hand.
+//! `--export FORMAT FILE`: a calibration written in the files the user's stack reads, so that
+//! nobody copies numbers by hand.
 //!
+//! Cameras (`nlls fit camera`):
 //! - `opencv`: the YAML of `cv::FileStorage` (`camera_matrix`, `distortion_coefficients` as
 //!   `!!opencv-matrix`, `image_width`, `image_height`), as OpenCV's calibration sample writes it;
 //! - `ros`: the `camera_info` YAML that `camera_calibration_parsers` reads (`plumb_bob`, the
 //!   identity rectification, `P = [K | 0]`);
 //! - `kalibr`: one camera of Kalibr's `camchain.yaml` (`pinhole`, `radtan`).
+//!
+//! Hand-eye (`nlls fit hand-eye-poses`): the camera's pose in the frame it is fixed to — the
+//! robot base (`base_link`) for eye-to-hand, the hand (`tool0`) for eye-in-hand — as ROS
+//! publishes a fixed frame (`camera_link`):
+//! - `ros`: the arguments of `static_transform_publisher`, `x y z qx qy qz qw frame_id
+//!   child_frame_id`;
+//! - `urdf`: a fixed `<joint>` with `<origin xyz rpy>` (URDF's roll, pitch, yaw about the fixed
+//!   axes: `R = Rz(yaw) Ry(pitch) Rx(roll)`).
 //!
 //! Every number is written with the shortest decimal that reads back to the same `f64`, so the
 //! file holds the estimate to the last bit.
@@ -38,21 +47,95 @@ impl Format {
     }
 }
 
-/// `--export FORMAT FILE`, checked: `None` when absent.
+/// `--export FORMAT FILE` of a camera, checked: `None` when absent.
 pub fn parse(export: Option<&[String]>) -> Result<Option<(Format, PathBuf)>, CliError> {
+    parse_with(export, "opencv, ros or kalibr", Format::from_name)
+}
+
+/// A file format of `--export` for a hand-eye pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseFormat {
+    /// `static_transform_publisher` arguments.
+    Ros,
+    /// A fixed URDF joint.
+    Urdf,
+}
+
+impl PoseFormat {
+    /// The format named `name` (`ros`, `urdf`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "ros" => Some(Self::Ros),
+            "urdf" => Some(Self::Urdf),
+            _ => None,
+        }
+    }
+}
+
+/// `--export FORMAT FILE` of a hand-eye pose, checked: `None` when absent.
+pub fn parse_pose(export: Option<&[String]>) -> Result<Option<(PoseFormat, PathBuf)>, CliError> {
+    parse_with(export, "ros or urdf", PoseFormat::from_name)
+}
+
+fn parse_with<F>(
+    export: Option<&[String]>,
+    names: &str,
+    from_name: impl Fn(&str) -> Option<F>,
+) -> Result<Option<(F, PathBuf)>, CliError> {
     let Some(words) = export else {
         return Ok(None);
     };
     match words {
-        [format, file] => match Format::from_name(format) {
+        [format, file] => match from_name(format) {
             Some(f) => Ok(Some((f, PathBuf::from(file)))),
             None => Err(CliError::BadInput(format!(
-                "--export {format}: unknown format (opencv, ros or kalibr)"
+                "--export {format}: unknown format here ({names})"
             ))),
         },
-        _ => Err(CliError::BadInput(
-            "--export takes a format and a file: --export opencv|ros|kalibr FILE".into(),
-        )),
+        _ => Err(CliError::BadInput(format!(
+            "--export takes a format ({names}) and a file"
+        ))),
+    }
+}
+
+/// The file text of `format` for `parent_T_child`, the pose of frame `child` in `parent`.
+pub fn pose_text(
+    format: PoseFormat,
+    parent: &str,
+    child: &str,
+    parent_t_child: &nalgebra::Isometry3<f64>,
+) -> String {
+    let t = parent_t_child.translation.vector;
+    let mut q = *parent_t_child.rotation.quaternion();
+    if q.w < 0.0 {
+        q = -q;
+    }
+    match format {
+        PoseFormat::Ros => format!(
+            "# static_transform_publisher arguments: x y z qx qy qz qw frame_id child_frame_id\n\
+             # (the pose of {child} in {parent}; ROS 2: ros2 run tf2_ros static_transform_publisher …)\n\
+             {} {} {} {} {} {} {} {parent} {child}\n",
+            num(t.x),
+            num(t.y),
+            num(t.z),
+            num(q.i),
+            num(q.j),
+            num(q.k),
+            num(q.w)
+        ),
+        PoseFormat::Urdf => {
+            let (roll, pitch, yaw) = parent_t_child.rotation.euler_angles();
+            format!(
+                "<joint name=\"{child}_joint\" type=\"fixed\">\n  <parent link=\"{parent}\"/>\n  \
+                 <child link=\"{child}\"/>\n  <origin xyz=\"{} {} {}\" rpy=\"{} {} {}\"/>\n</joint>\n",
+                num(t.x),
+                num(t.y),
+                num(t.z),
+                num(roll),
+                num(pitch),
+                num(yaw)
+            )
+        }
     }
 }
 

@@ -276,7 +276,9 @@ pub struct FitArgs {
     #[arg(long)]
     pub fix_aspect_ratio: bool,
     /// camera: also write the calibration as FORMAT (opencv: cv::FileStorage YAML; ros:
-    /// camera_info YAML; kalibr: camchain.yaml) to FILE; needs --image-size.
+    /// camera_info YAML; kalibr: camchain.yaml) to FILE; needs --image-size. hand-eye-poses:
+    /// the camera's pose in the base (eye-to-hand) or hand (eye-in-hand) frame as FORMAT (ros:
+    /// static_transform_publisher arguments; urdf: a fixed joint).
     #[arg(long, num_args = 2, value_names = ["FORMAT", "FILE"])]
     pub export: Option<Vec<String>>,
     /// hand-eye-poses: which frames the unknowns connect.
@@ -529,7 +531,9 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
         return Err(CliError::BadInput("--write-bal applies to bal only".into()));
     }
     if args.export.is_some() {
-        return Err(CliError::BadInput("--export applies to camera only".into()));
+        return Err(CliError::BadInput(
+            "--export applies to camera and hand-eye-poses only".into(),
+        ));
     }
     if args.image_size.is_some() || args.fix.is_some() || args.fix_aspect_ratio {
         return Err(CliError::BadInput(

@@ -128,6 +128,24 @@ pub fn fit(
         Ok((fit, t.elapsed().as_secs_f64()))
     };
     let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
+        // The closed forms have no solve to fail.
+        if let Some(r) = fit.solution.as_ref().map(|s| &s.report) {
+            if !r.is_usable() {
+                return Err(CliError::Failed(format!(
+                    "--export: not written, the solve did not converge ({})",
+                    r.termination
+                )));
+            }
+        }
+        // The camera in the frame it is fixed to: the base (eye-to-hand), the hand.
+        let (parent, pose) = match fit.setup {
+            Setup::EyeToHand => ("base_link", fit.estimate[0].inverse()),
+            Setup::EyeInHand => ("tool0", fit.estimate[0]),
+        };
+        let text = super::export::pose_text(format, parent, "camera_link", &pose);
+        super::export::write(&path, &text)?;
+    }
     Ok(PosesOutcome {
         file: args.file.display().to_string(),
         n: data.len(),
@@ -148,16 +166,12 @@ fn prepare(
     args: &FitArgs,
     init: Option<&InitFile>,
 ) -> Result<(Setup, Options, PosesSettings), CliError> {
-    if args.marker.is_some()
-        || args.write_bal.is_some()
-        || args.image_size.is_some()
-        || args.export.is_some()
-    {
+    if args.marker.is_some() || args.write_bal.is_some() || args.image_size.is_some() {
         return Err(CliError::BadInput(
-            "--marker, --write-bal, --image-size and --export do not apply to hand-eye-poses"
-                .into(),
+            "--marker, --write-bal and --image-size do not apply to hand-eye-poses".into(),
         ));
     }
+    super::export::parse_pose(args.export.as_deref())?;
     if args.jacobian != JacobianArg::Analytic {
         return Err(CliError::BadInput(
             "hand-eye-poses: the fit uses its analytic Jacobian (checked against dual numbers \
