@@ -1968,3 +1968,52 @@ fn hand_eye_exports_compose_back_to_the_estimate_and_wrong_formats_are_refused()
         assert!(String::from_utf8_lossy(&bad.stderr).contains("ros or urdf"));
     }
 }
+
+#[test]
+fn a_hand_eye_fit_exports_the_camera_in_the_base_frame() {
+    let dir = temp_dir("export-he");
+    let file = dir.join("he.csv");
+    write_hand_eye(&file, 4, 200);
+    let ros = dir.join("he.txt");
+    let out = nlls(&[
+        "fit",
+        "hand-eye",
+        file.to_str().unwrap(),
+        "--json",
+        "--export",
+        "ros",
+        ros.to_str().unwrap(),
+    ]);
+    let j = json_of(&out);
+    let e = &j["estimate"]["c_T_arm"];
+    let v = |k: &str, i: usize| e[k][i].as_f64().unwrap();
+    let c_t_arm = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(v("t", 0), v("t", 1), v("t", 2)),
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            v("q_wxyz", 0),
+            v("q_wxyz", 1),
+            v("q_wxyz", 2),
+            v("q_wxyz", 3),
+        )),
+    );
+    let want = c_t_arm.inverse();
+    let text = std::fs::read_to_string(&ros).unwrap();
+    let args: Vec<&str> = text
+        .lines()
+        .find(|l| !l.starts_with('#'))
+        .unwrap()
+        .split_whitespace()
+        .collect();
+    assert_eq!(&args[7..], ["base_link", "camera_link"]);
+    let x: Vec<f64> = args[..7].iter().map(|a| a.parse().unwrap()).collect();
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        x[6], x[3], x[4], x[5],
+    ));
+    assert!(q.angle_to(&want.rotation) < 1e-12);
+    assert!((nalgebra::Vector3::new(x[0], x[1], x[2]) - want.translation.vector).norm() < 1e-12);
+    // Not for the kinds without a camera pose, nor a camera's format.
+    for (kind, format) in [("registration", "ros"), ("hand-eye", "opencv")] {
+        let bad = nlls(&["fit", kind, file.to_str().unwrap(), "--export", format, "x"]);
+        assert_eq!(bad.status.code(), Some(2), "{kind} {format}");
+    }
+}

@@ -202,21 +202,29 @@ def fit_registration(a, b, sigma=None, *, init=None, **options) -> FitResult:
     )
 
 
-def fit_hand_eye(arm_T_h, c_p, sigma=None, *, marker=None, init=None, **options) -> FitResult:
+def fit_hand_eye(
+    arm_T_h, c_p, sigma=None, *, marker=None, init=None, export=None, **options
+) -> FitResult:
     """Hand-eye calibration from the marker seen by the camera: ``c_p = cTarm · armTh · h_p``.
 
     ``arm_T_h``: the arm poses, ``(n, 4, 4)`` matrices or ``(n, 7)`` rows ``t, q_wxyz``;
     ``c_p``: the marker in the camera, ``(n, 3)``, metres. With ``marker`` (``h_p``, known) it
     is ver.1 (the camera pose only); without, ver.2 estimates ``h_p`` too. ``init``:
     ``{"c_T_arm": ..., "h_p": [...]}``. Options as :func:`fit_registration`.
+    ``export=("ros" | "urdf", path)`` also writes the camera's pose in the robot base
+    (``inv(c_T_arm)``) as ``static_transform_publisher`` arguments or a fixed URDF joint.
     """
     known = options.get("known_sigma", False)
+    words = _words(marker=marker, **options)
+    if export is not None:
+        fmt, path = export
+        words += ["--export", str(fmt), str(path)]
     return FitResult(
         *_nlls.fit_hand_eye(
             np.ascontiguousarray(arm_T_h, dtype=float),
             _points("c_p", c_p),
             _sigma(sigma, known),
-            _words(marker=marker, **options),
+            words,
             _init(init),
         )
     )

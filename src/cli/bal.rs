@@ -124,7 +124,7 @@ pub fn adjust(
 fn prepare(args: &FitArgs) -> Result<(Options, BundleSettings), CliError> {
     if args.export.is_some() {
         return Err(CliError::BadInput(
-            "--export applies to camera and hand-eye-poses only".into(),
+            "--export applies to camera, hand-eye and hand-eye-poses only".into(),
         ));
     }
     if args.marker.is_some() || args.init.is_some() {

@@ -8,9 +8,9 @@
 //!   identity rectification, `P = [K | 0]`);
 //! - `kalibr`: one camera of Kalibr's `camchain.yaml` (`pinhole`, `radtan`).
 //!
-//! Hand-eye (`nlls fit hand-eye-poses`): the camera's pose in the frame it is fixed to — the
-//! robot base (`base_link`) for eye-to-hand, the hand (`tool0`) for eye-in-hand — as ROS
-//! publishes a fixed frame (`camera_link`):
+//! Hand-eye (`nlls fit hand-eye`, `nlls fit hand-eye-poses`): the camera's pose in the frame it
+//! is fixed to — the robot base (`base_link`) for `hand-eye` and eye-to-hand, the hand
+//! (`tool0`) for eye-in-hand — as ROS publishes a fixed frame (`camera_link`):
 //! - `ros`: the arguments of `static_transform_publisher`, `x y z qx qy qz qw frame_id
 //!   child_frame_id`;
 //! - `urdf`: a fixed `<joint>` with `<origin xyz rpy>` (URDF's roll, pitch, yaw about the fixed

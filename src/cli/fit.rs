@@ -276,9 +276,10 @@ pub struct FitArgs {
     #[arg(long)]
     pub fix_aspect_ratio: bool,
     /// camera: also write the calibration as FORMAT (opencv: cv::FileStorage YAML; ros:
-    /// camera_info YAML; kalibr: camchain.yaml) to FILE; needs --image-size. hand-eye-poses:
-    /// the camera's pose in the base (eye-to-hand) or hand (eye-in-hand) frame as FORMAT (ros:
-    /// static_transform_publisher arguments; urdf: a fixed joint).
+    /// camera_info YAML; kalibr: camchain.yaml) to FILE; needs --image-size. hand-eye,
+    /// hand-eye-poses: the camera's pose in the base (eye-to-hand, hand-eye) or hand
+    /// (eye-in-hand) frame as FORMAT (ros: static_transform_publisher arguments; urdf: a fixed
+    /// joint).
     #[arg(long, num_args = 2, value_names = ["FORMAT", "FILE"])]
     pub export: Option<Vec<String>>,
     /// hand-eye-poses: which frames the unknowns connect.
@@ -530,11 +531,12 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
     if args.write_bal.is_some() {
         return Err(CliError::BadInput("--write-bal applies to bal only".into()));
     }
-    if args.export.is_some() {
+    if args.export.is_some() && kind != Kind::HandEye {
         return Err(CliError::BadInput(
-            "--export applies to camera and hand-eye-poses only".into(),
+            "--export applies to camera, hand-eye and hand-eye-poses only".into(),
         ));
     }
+    super::export::parse_pose(args.export.as_deref())?;
     if args.image_size.is_some() || args.fix.is_some() || args.fix_aspect_ratio {
         return Err(CliError::BadInput(
             "--image-size, --fix and --fix-aspect-ratio apply to camera only".into(),
@@ -621,6 +623,32 @@ impl Measurements {
 /// Fits loaded measurements with the options of `args` (its `kind`, `file` and `init` are
 /// not read: `init` is the parsed guess), as `nlls fit` does after reading the file.
 pub fn fit_measurements(
+    args: &FitArgs,
+    data: &Measurements,
+    init: Option<&InitFile>,
+    load_seconds: f64,
+    quiet: bool,
+) -> Result<Outcome, CliError> {
+    let outcome = fit_kind(args, data, init, load_seconds, quiet)?;
+    if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
+        let Estimate::Pose { pose, .. } = &outcome.estimate else {
+            unreachable!("--export is refused for the kinds without a camera pose");
+        };
+        if !outcome.solution.report.is_usable() {
+            return Err(CliError::Failed(format!(
+                "--export: not written, the solve did not converge ({})",
+                outcome.solution.report.termination
+            )));
+        }
+        // c_T_arm: the camera's pose in the robot base is its inverse.
+        let text = super::export::pose_text(format, "base_link", "camera_link", &pose.inverse());
+        super::export::write(&path, &text)?;
+    }
+    Ok(outcome)
+}
+
+/// [`fit_measurements`] without the export.
+fn fit_kind(
     args: &FitArgs,
     data: &Measurements,
     init: Option<&InitFile>,
