@@ -80,14 +80,15 @@ pub(crate) struct IterativeSchur {
     groups: Vec<Range<usize>>,
     /// The parts the passes are cut into (ranges of groups, fixed for the problem).
     parts: Vec<Range<usize>>,
-    /// Per eliminated block: its coordinates in the step, and where its `A`, `A⁻¹` (t × t)
-    /// and gradient start in their buffers (the end last).
+    /// Per eliminated block: its coordinates in the step, where its `A⁻¹` (t × t) and its
+    /// step start in their buffers (the end last), and its `A = EᵀE` and `Eᵀr` side by side,
+    /// `[A (t²) | Eᵀr (t)]` from `value_offsets[k]` (one buffer, written by one pass).
     e_tangent: Vec<Range<usize>>,
     square_offsets: Vec<usize>,
     e_offsets: Vec<usize>,
-    a_values: Vec<f64>,
+    value_offsets: Vec<usize>,
+    e_values: Vec<f64>,
     a_inverse: Vec<f64>,
-    e_gradient: Vec<f64>,
     /// Per f block: its coordinates in the step and in the reduced system, and where its
     /// block of `FᵀF` and of the preconditioner start (the ends last).
     f_tangent: Vec<Range<usize>>,
@@ -205,6 +206,9 @@ impl IterativeSchur {
             square_offsets[eliminated.len()],
             e_offsets[eliminated.len()],
         );
+        let value_offsets = (0..=eliminated.len())
+            .map(|k| square_offsets[k] + e_offsets[k])
+            .collect();
         Ok(Self {
             lin: Linearization::new(l, threads),
             g: vec![0.0; l.n],
@@ -220,9 +224,9 @@ impl IterativeSchur {
             e_tangent,
             square_offsets,
             e_offsets,
-            a_values: vec![0.0; nsq],
+            value_offsets,
+            e_values: vec![0.0; nsq + ne_values],
             a_inverse: vec![0.0; nsq],
-            e_gradient: vec![0.0; ne_values],
             f_tangent,
             f_offset,
             h_offsets,
@@ -312,18 +316,17 @@ impl IterativeSchur {
     fn accumulate(&mut self) {
         let l = &*self.layout;
         let (lin, terms, groups, reduced) = (&self.lin, &self.terms, &self.groups, &self.reduced);
-        let (e_tangent, sq) = (&self.e_tangent, &self.square_offsets);
+        let e_tangent = &self.e_tangent;
         let ne = e_tangent.len();
         let (h_len, nf) = (self.h_values.len(), self.nf());
-        // A and Eᵀr side by side per eliminated block: [A (t²) | g (t)].
-        let offsets: Vec<usize> = (0..=ne).map(|k| sq[k] + self.e_offsets[k]).collect();
-        let mut owned = vec![0.0; offsets[ne]];
+        let offsets = &self.value_offsets;
+        let mut owned = std::mem::take(&mut self.e_values);
         let mut sums = vec![0.0; h_len + nf];
         Self::over_parts(
             &self.parts,
             ne,
             self.threads,
-            (&offsets, &mut owned),
+            (offsets, &mut owned),
             &mut self.part_sums,
             h_len + nf,
             &mut sums,
@@ -331,13 +334,14 @@ impl IterativeSchur {
                 let base = offsets[range.start.min(ne)];
                 let (h, gf) = sum.split_at_mut(h_len);
                 for k in range {
-                    let e = (k < ne).then(|| {
+                    // The block's values of the last linearization are overwritten.
+                    let mut e = (k < ne).then(|| {
                         let te = e_tangent[k].len();
-                        let (a, g) =
-                            own[offsets[k] - base..offsets[k + 1] - base].split_at_mut(te * te);
+                        let values = &mut own[offsets[k] - base..offsets[k + 1] - base];
+                        values.fill(0.0);
+                        let (a, g) = values.split_at_mut(te * te);
                         (te, a, g)
                     });
-                    let mut e = e;
                     for t in &terms[groups[k].clone()] {
                         let b = t.residual as usize;
                         let (cols, j) = (l.columns(b), &lin.jacobian[l.jacobian(b)]);
@@ -364,13 +368,13 @@ impl IterativeSchur {
                 true
             },
         );
+        self.e_values = owned;
         let (h, gf) = sums.split_at(h_len);
         self.h_values.copy_from_slice(h);
         for (k, t) in self.e_tangent.iter().enumerate() {
             let te = t.len();
-            let (a, g) = owned[offsets[k]..offsets[k + 1]].split_at(te * te);
-            self.a_values[sq[k]..sq[k + 1]].copy_from_slice(a);
-            self.e_gradient[self.e_offsets[k]..self.e_offsets[k + 1]].copy_from_slice(g);
+            let vo = &self.value_offsets;
+            let (a, g) = self.e_values[vo[k]..vo[k + 1]].split_at(te * te);
             self.g[t.clone()].copy_from_slice(g);
             for i in 0..te {
                 self.diag[t.start + i] = a[i * te + i];
@@ -430,8 +434,9 @@ impl IterativeSchur {
         for (k, t) in self.e_tangent.iter().enumerate() {
             let te = t.len();
             let sq = self.square_offsets[k]..self.square_offsets[k + 1];
-            let a = &mut self.a_inverse[sq.clone()];
-            a.copy_from_slice(&self.a_values[sq]);
+            let a = &mut self.a_inverse[sq];
+            let v0 = self.value_offsets[k];
+            a.copy_from_slice(&self.e_values[v0..v0 + te * te]);
             for i in 0..te {
                 a[i * te + i] += mu * d[t.start + i];
             }
@@ -538,7 +543,7 @@ impl IterativeSchur {
         let l = &*self.layout;
         let (lin, terms, groups, reduced) = (&self.lin, &self.terms, &self.groups, &self.reduced);
         let (e_tangent, a_inverse, sq) = (&self.e_tangent, &self.a_inverse, &self.square_offsets);
-        let (e_gradient, eo) = (&self.e_gradient, &self.e_offsets);
+        let (e_values, vo) = (&self.e_values, &self.value_offsets);
         let ne = e_tangent.len();
         let nf = out.len();
         let zero_offsets = vec![0; ne + 1];
@@ -585,7 +590,7 @@ impl IterativeSchur {
                                 at += nr;
                             }
                         } else {
-                            z.extend_from_slice(&e_gradient[eo[k]..eo[k + 1]]);
+                            z.extend_from_slice(&e_values[vo[k] + te * te..vo[k + 1]]);
                         }
                         let ainv = &a_inverse[sq[k]..sq[k + 1]];
                         v.clear();
@@ -715,7 +720,8 @@ impl IterativeSchur {
         let l = &*self.layout;
         let (lin, terms, groups, reduced) = (&self.lin, &self.terms, &self.groups, &self.reduced);
         let (e_tangent, a_inverse, sq) = (&self.e_tangent, &self.a_inverse, &self.square_offsets);
-        let (e_gradient, eo) = (&self.e_gradient, &self.e_offsets);
+        let (e_values, vo) = (&self.e_values, &self.value_offsets);
+        let eo = &self.e_offsets;
         let ne = e_tangent.len();
         let mut de = vec![0.0; eo[ne]];
         Self::over_parts(
@@ -732,7 +738,7 @@ impl IterativeSchur {
                 for k in range.start..range.end.min(ne) {
                     let te = e_tangent[k].len();
                     z.clear();
-                    z.extend_from_slice(&e_gradient[eo[k]..eo[k + 1]]);
+                    z.extend_from_slice(&e_values[vo[k] + te * te..vo[k + 1]]);
                     for t in &terms[groups[k].clone()] {
                         let b = t.residual as usize;
                         y.clear();
@@ -957,6 +963,14 @@ mod tests {
         for (a, b) in sx.iter().zip(want.iter()) {
             assert!((a - b).abs() < 1e-11 * (1.0 + b.abs()), "{a} {b}");
         }
+        // A second linearization at the same point makes the same sums (none accumulates
+        // onto the last one's).
+        model.linearize(&mut pass, &x, &mut norms).unwrap();
+        model.invert_eliminated(mu, &d).unwrap();
+        let mut again = vec![0.0; f.len()];
+        model.product(mu, &d, &xf, &mut again);
+        assert_eq!(again, sx);
+        model.build_preconditioner(mu, &d).unwrap();
         // The preconditioner: the inverse of each diagonal block of S.
         for (k, t) in model.f_tangent.iter().enumerate() {
             let o = model.f_offset[k];
