@@ -272,10 +272,25 @@ pub fn human(o: &BalOutcome, total_seconds: f64) -> String {
     );
     let (start, end) = (&o.fit.behind_at_start, &o.fit.behind_at_solution);
     if start.count + end.count > 0 {
+        let worst: Vec<String> = (end.worst.iter().take(3))
+            .map(|w| {
+                format!(
+                    "{} (camera {}, point {}, P_z {:.3e})",
+                    w.observation, w.camera, w.point, w.depth
+                )
+            })
+            .collect();
         s += &format!(
             "observations with the point behind the camera (P_z > 0): {} at the start, {} at \
-             the solution\n",
-            start.count, end.count
+             the solution{}{}\n",
+            start.count,
+            end.count,
+            if worst.is_empty() {
+                ""
+            } else {
+                "; farthest behind: "
+            },
+            worst.join(", ")
         );
     }
     if r.is_usable() {
