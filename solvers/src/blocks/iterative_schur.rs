@@ -23,7 +23,7 @@
 use super::evaluate::{Layout, Linearization};
 use super::kernels;
 use super::parallel::{on_parts, parts_of, weighted_parts};
-use super::schur::invert_spd;
+use super::schur::{invert_spd, jacobian_step_norm2};
 use crate::EvalError;
 use crate::linear::{Singular, mirror_upper};
 use crate::pass::Pass;
@@ -54,10 +54,12 @@ struct Term {
     column: u32,
 }
 
-/// Per parameter block: where its coordinates sit in the reduced system and its block of the
-/// preconditioner ([`NONE`] for eliminated and constant blocks).
+/// Per parameter block: its index among the f blocks, where its coordinates sit in the
+/// reduced system and its block of the preconditioner ([`NONE`] for eliminated and constant
+/// blocks).
 #[derive(Debug, Clone, Copy)]
 struct Reduced {
+    f: usize,
     start: usize,
     square: usize,
 }
@@ -89,6 +91,8 @@ pub(crate) struct IterativeSchur {
     value_offsets: Vec<usize>,
     e_values: Vec<f64>,
     a_inverse: Vec<f64>,
+    /// The eliminated blocks' step, at `e_offsets`.
+    e_step: Vec<f64>,
     /// Per f block: its coordinates in the step and in the reduced system, and where its
     /// block of `FᵀF` and of the preconditioner start (the ends last).
     f_tangent: Vec<Range<usize>>,
@@ -132,6 +136,7 @@ impl IterativeSchur {
             e_tangent.push(t);
         }
         let none = Reduced {
+            f: NONE,
             start: NONE,
             square: NONE,
         };
@@ -141,6 +146,7 @@ impl IterativeSchur {
             if let (Some(t), NONE) = (&l.tangent[p], e_index[p]) {
                 let f = f_tangent.len();
                 reduced[p] = Reduced {
+                    f,
                     start: f_offset[f],
                     square: h_offsets[f],
                 };
@@ -227,6 +233,7 @@ impl IterativeSchur {
             value_offsets,
             e_values: vec![0.0; nsq + ne_values],
             a_inverse: vec![0.0; nsq],
+            e_step: vec![0.0; ne_values],
             f_tangent,
             f_offset,
             h_offsets,
@@ -268,14 +275,15 @@ impl IterativeSchur {
 
     /// Runs `work` on every part on the threads: the part's range of groups, its share of
     /// `owned` (the values of its eliminated blocks, cut at `offsets`, counted from its first
-    /// block's) and its zeroed copy of `width` sums. The copies are added in part order into
-    /// `out` (`width` values); `false` when `work` returned `false` for a part.
+    /// block's; empty without `owned`) and its zeroed copy of `width` sums. The copies are
+    /// added in part order into `out` (`width` values); `false` when `work` returned `false`
+    /// for a part.
     #[allow(clippy::too_many_arguments)]
     fn over_parts(
         parts: &[Range<usize>],
         ne: usize,
         threads: usize,
-        (offsets, owned): (&[usize], &mut [f64]),
+        owned: Option<(&[usize], &mut [f64])>,
         sums: &mut [f64],
         width: usize,
         out: &mut [f64],
@@ -285,7 +293,10 @@ impl IterativeSchur {
             .iter()
             .map(|r| r.start.min(ne)..r.end.min(ne))
             .collect();
-        let owned_parts = parts_of(&e_ranges, offsets, owned);
+        let owned_parts = match owned {
+            Some((offsets, owned)) => parts_of(&e_ranges, offsets, owned),
+            None => parts.iter().map(|_| &mut [][..]).collect(),
+        };
         let sum_parts: Vec<&mut [f64]> = if width == 0 {
             parts.iter().map(|_| &mut [][..]).collect()
         } else {
@@ -326,7 +337,7 @@ impl IterativeSchur {
             &self.parts,
             ne,
             self.threads,
-            (offsets, &mut owned),
+            Some((offsets, &mut owned)),
             &mut self.part_sums,
             h_len + nf,
             &mut sums,
@@ -456,20 +467,20 @@ impl IterativeSchur {
         let (e_tangent, a_inverse, sq) = (&self.e_tangent, &self.a_inverse, &self.square_offsets);
         let ne = e_tangent.len();
         let h_len = self.h_values.len();
-        let np = reduced.len();
-        let zero_offsets = vec![0; ne + 1];
+        let nfb = self.f_tangent.len();
         let mut sums = vec![0.0; h_len];
         Self::over_parts(
             &self.parts,
             ne,
             self.threads,
-            (&zero_offsets, &mut []),
+            None,
             &mut self.part_sums,
             h_len,
             &mut sums,
             |range, _, sum| {
-                // The W of each f block an eliminated block shares residual blocks with.
-                let mut slot_of = vec![NONE; np];
+                // The W of each f block an eliminated block shares residual blocks with, by f
+                // block (`slot_of` is cleared after each eliminated block).
+                let mut slot_of = vec![NONE; nfb];
                 let (mut slots, mut w, mut y) = (Vec::new(), Vec::new(), Vec::new());
                 for k in range.start..range.end.min(ne) {
                     let te = e_tangent[k].len();
@@ -483,13 +494,13 @@ impl IterativeSchur {
                             if reduced[p].start == NONE {
                                 continue;
                             }
-                            let tf = l.tangent_size[p];
-                            if slot_of[p] == NONE {
-                                slot_of[p] = w.len();
+                            let (tf, f) = (l.tangent_size[p], reduced[p].f);
+                            if slot_of[f] == NONE {
+                                slot_of[f] = w.len();
                                 slots.push(p);
                                 w.resize(w.len() + te * tf, 0.0);
                             }
-                            let ws = &mut w[slot_of[p]..slot_of[p] + te * tf];
+                            let ws = &mut w[slot_of[f]..slot_of[f] + te * tf];
                             kernels::add_outer(
                                 j,
                                 rows,
@@ -502,14 +513,14 @@ impl IterativeSchur {
                     }
                     let ainv = &a_inverse[sq[k]..sq[k + 1]];
                     for &p in &slots {
-                        let tf = l.tangent_size[p];
-                        let ws = &w[slot_of[p]..slot_of[p] + te * tf];
+                        let (tf, f) = (l.tangent_size[p], reduced[p].f);
+                        let ws = &w[slot_of[f]..slot_of[f] + te * tf];
                         y.clear();
                         y.resize(te * tf, 0.0);
                         kernels::left_multiply(ainv, ws, (te, tf), &mut y);
                         let square = reduced[p].square;
                         kernels::sub_wt_y(ws, &y, (te, tf, tf), &mut sum[square..square + tf * tf]);
-                        slot_of[p] = NONE;
+                        slot_of[f] = NONE;
                     }
                 }
                 true
@@ -546,12 +557,11 @@ impl IterativeSchur {
         let (e_values, vo) = (&self.e_values, &self.value_offsets);
         let ne = e_tangent.len();
         let nf = out.len();
-        let zero_offsets = vec![0; ne + 1];
         Self::over_parts(
             &self.parts,
             ne,
             self.threads,
-            (&zero_offsets, &mut []),
+            None,
             &mut self.part_sums,
             nf,
             out,
@@ -594,9 +604,7 @@ impl IterativeSchur {
                         }
                         let ainv = &a_inverse[sq[k]..sq[k + 1]];
                         v.clear();
-                        v.extend(
-                            (0..te).map(|p| (0..te).map(|q| ainv[p * te + q] * z[q]).sum::<f64>()),
-                        );
+                        v.extend(times(ainv, te, &z));
                         let mut at = 0;
                         for t in own {
                             let b = t.residual as usize;
@@ -655,8 +663,8 @@ impl IterativeSchur {
             let tf = t.len();
             let p = &self.preconditioner[self.h_offsets[f]..self.h_offsets[f + 1]];
             let o = self.f_offset[f];
-            for i in 0..tf {
-                z[o + i] = (0..tf).map(|k| p[i * tf + k] * r[o + k]).sum();
+            for (zi, v) in z[o..o + tf].iter_mut().zip(times(p, tf, &r[o..o + tf])) {
+                *zi = v;
             }
         }
     }
@@ -723,12 +731,12 @@ impl IterativeSchur {
         let (e_values, vo) = (&self.e_values, &self.value_offsets);
         let eo = &self.e_offsets;
         let ne = e_tangent.len();
-        let mut de = vec![0.0; eo[ne]];
+        let mut de = std::mem::take(&mut self.e_step);
         Self::over_parts(
             &self.parts,
             ne,
             self.threads,
-            (eo, &mut de),
+            Some((eo, &mut de)),
             &mut self.part_sums,
             0,
             &mut [],
@@ -754,9 +762,9 @@ impl IterativeSchur {
                         );
                     }
                     let ainv = &a_inverse[sq[k]..sq[k + 1]];
-                    for p in 0..te {
-                        out[eo[k] - base + p] =
-                            -(0..te).map(|q| ainv[p * te + q] * z[q]).sum::<f64>();
+                    let de = &mut out[eo[k] - base..eo[k + 1] - base];
+                    for (d, v) in de.iter_mut().zip(times(ainv, te, &z)) {
+                        *d = -v;
                     }
                 }
                 true
@@ -765,52 +773,22 @@ impl IterativeSchur {
         for (k, t) in e_tangent.iter().enumerate() {
             step[t.clone()].copy_from_slice(&de[eo[k]..eo[k + 1]]);
         }
+        self.e_step = de;
     }
 
     /// Decrease of the model cost for `step`: `−gᵀδ − ½ ‖Jδ‖²`, `Jδ` block by block (an
     /// inexact step does not satisfy the normal equations, so the decrease is not read off
     /// them).
     pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
-        let l = &*self.layout;
-        let (lin, terms, groups) = (&self.lin, &self.terms, &self.groups);
         let lin_term: f64 = self.g.iter().zip(step).map(|(g, s)| g * s).sum();
-        let ne = self.e_tangent.len();
-        let zero_offsets = vec![0; ne + 1];
-        let mut part_sums = vec![0.0; self.parts.len()];
-        let mut total = [0.0];
-        Self::over_parts(
-            &self.parts,
-            ne,
-            self.threads,
-            (&zero_offsets, &mut []),
-            &mut part_sums,
-            1,
-            &mut total,
-            |range, _, sum| {
-                let mut jd = Vec::new();
-                for k in range {
-                    for t in &terms[groups[k].clone()] {
-                        let b = t.residual as usize;
-                        let (nr, cols) = (l.rows(b).len(), l.columns(b));
-                        let j = &lin.jacobian[l.jacobian(b)];
-                        jd.clear();
-                        jd.resize(nr, 0.0);
-                        for (p, c0) in l.blocks(b) {
-                            let Some(tp) = &l.tangent[p] else { continue };
-                            let dp = &step[tp.clone()];
-                            for (r, v) in jd.iter_mut().enumerate() {
-                                let row = &j[r * cols + c0..r * cols + c0 + dp.len()];
-                                *v += row.iter().zip(dp).map(|(a, b)| a * b).sum::<f64>();
-                            }
-                        }
-                        sum[0] += jd.iter().map(|v| v * v).sum::<f64>();
-                    }
-                }
-                true
-            },
-        );
-        -lin_term - 0.5 * total[0]
+        -lin_term - 0.5 * jacobian_step_norm2(&self.layout, &self.lin, step, self.threads)
     }
+}
+
+/// `A x` for a `t × t` matrix `A` (row-major), row by row.
+#[inline]
+fn times<'a>(a: &'a [f64], t: usize, x: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+    (0..t).map(move |p| (0..t).map(|q| a[p * t + q] * x[q]).sum::<f64>())
 }
 
 /// `y += F_b x`: residual block `b`'s Jacobian columns of the blocks in the reduced system

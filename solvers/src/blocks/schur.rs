@@ -1076,7 +1076,6 @@ impl SchurModel {
     /// bounds, a Gauss-Newton step of a singular system), `Jδ` block by block, summed in
     /// chunks of fixed size so the bits do not depend on the threads.
     pub(crate) fn predicted_reduction(&self, step: &[f64]) -> f64 {
-        const CHUNK: usize = 4096;
         let lin: f64 = self.g.iter().zip(step).map(|(g, s)| g * s).sum();
         // The damped step itself, unchanged: (JᵀJ + μD)δ = −g gives δᵀJᵀJδ = −gᵀδ − μδᵀDδ,
         // so the decrease is ½(−gᵀδ + μδᵀDδ), a sum of positive terms, without a pass over
@@ -1086,43 +1085,55 @@ impl SchurModel {
                 return 0.5 * (-lin + damping);
             }
         }
-        let l = &*self.layout;
-        let count = l.num_residual_blocks();
-        let chunks = count.div_ceil(CHUNK);
-        let offsets: Vec<usize> = (0..=chunks).collect();
-        let mut sums = vec![0.0; chunks];
-        let jac = &self.lin.jacobian;
-        on_items(
-            &split(chunks, self.threads, 4),
-            &offsets,
-            &mut sums,
-            self.threads,
-            |range, out| {
-                let first = range.start;
-                let mut jd = Vec::new();
-                for c in range {
-                    let mut sum = 0.0;
-                    for b in c * CHUNK..((c + 1) * CHUNK).min(count) {
-                        let (rows, cols) = (l.rows(b).len(), l.columns(b));
-                        let j = &jac[l.jacobian(b)];
-                        jd.clear();
-                        jd.resize(rows, 0.0);
-                        for (p, c0) in l.blocks(b) {
-                            let Some(t) = &l.tangent[p] else { continue };
-                            let dp = &step[t.clone()];
-                            for (r, v) in jd.iter_mut().enumerate() {
-                                let row = &j[r * cols + c0..r * cols + c0 + dp.len()];
-                                *v += row.iter().zip(dp).map(|(a, b)| a * b).sum::<f64>();
-                            }
-                        }
-                        sum += jd.iter().map(|v| v * v).sum::<f64>();
-                    }
-                    out[c - first] = sum;
-                }
-            },
-        );
-        -lin - 0.5 * sums.iter().sum::<f64>()
+        -lin - 0.5 * jacobian_step_norm2(&self.layout, &self.lin, step, self.threads)
     }
+}
+
+/// `‖J δ‖²` of a linearization, residual block by residual block, summed in chunks of fixed
+/// size (so the bits do not depend on the threads): the model decrease of a step that does not
+/// satisfy the damped normal equations exactly.
+pub(crate) fn jacobian_step_norm2(
+    l: &Layout,
+    lin: &Linearization,
+    step: &[f64],
+    threads: usize,
+) -> f64 {
+    const CHUNK: usize = 4096;
+    let count = l.num_residual_blocks();
+    let chunks = count.div_ceil(CHUNK);
+    let offsets: Vec<usize> = (0..=chunks).collect();
+    let mut sums = vec![0.0; chunks];
+    let jac = &lin.jacobian;
+    on_items(
+        &split(chunks, threads, 4),
+        &offsets,
+        &mut sums,
+        threads,
+        |range, out| {
+            let first = range.start;
+            let mut jd = Vec::new();
+            for c in range {
+                let mut sum = 0.0;
+                for b in c * CHUNK..((c + 1) * CHUNK).min(count) {
+                    let (rows, cols) = (l.rows(b).len(), l.columns(b));
+                    let j = &jac[l.jacobian(b)];
+                    jd.clear();
+                    jd.resize(rows, 0.0);
+                    for (p, c0) in l.blocks(b) {
+                        let Some(t) = &l.tangent[p] else { continue };
+                        let dp = &step[t.clone()];
+                        for (r, v) in jd.iter_mut().enumerate() {
+                            let row = &j[r * cols + c0..r * cols + c0 + dp.len()];
+                            *v += row.iter().zip(dp).map(|(a, b)| a * b).sum::<f64>();
+                        }
+                    }
+                    sum += jd.iter().map(|v| v * v).sum::<f64>();
+                }
+                out[c - first] = sum;
+            }
+        },
+    );
+    sums.iter().sum::<f64>()
 }
 
 /// Below this many values of `S` and `rhs` together, the Schur complement is summed in fixed
