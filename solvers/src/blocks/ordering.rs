@@ -61,40 +61,39 @@ pub(crate) fn reduced_density(layout: &Layout, eliminated: &[usize]) -> f64 {
         return 0.0;
     }
     // Groups that couple the blocks they touch: each eliminated block (with every residual
-    // block on it), and each other residual block alone; their kept blocks, deduplicated.
+    // block on it), and each other residual block alone. (group, kept block) pairs, sorted
+    // and deduplicated, are the groups' members; sorted by block, each block's groups.
     let mut group_of_e = vec![usize::MAX; np];
     for (k, &p) in eliminated.iter().enumerate() {
         group_of_e[p] = k;
     }
-    let mut members: Vec<Vec<usize>> = vec![Vec::new(); eliminated.len()];
+    let mut next_group = eliminated.len();
+    let mut pairs_gp: Vec<(usize, usize)> = Vec::new();
     for b in 0..layout.num_residual_blocks() {
         let list = layout.blocks(b);
         let group = list
             .clone()
-            .find_map(|(p, _)| (group_of_e[p] != usize::MAX).then_some(group_of_e[p]));
-        let target = match group {
-            Some(g) => g,
-            None => {
-                members.push(Vec::new());
-                members.len() - 1
-            }
-        };
-        members[target].extend(list.map(|(p, _)| p).filter(|&p| kept(p)));
+            .find_map(|(p, _)| (group_of_e[p] != usize::MAX).then_some(group_of_e[p]))
+            .unwrap_or_else(|| {
+                next_group += 1;
+                next_group - 1
+            });
+        pairs_gp.extend(
+            list.map(|(p, _)| p)
+                .filter(|&p| kept(p))
+                .map(|p| (group, p)),
+        );
     }
-    let mut of_block: Vec<Vec<usize>> = vec![Vec::new(); np];
-    for (g, m) in members.iter_mut().enumerate() {
-        m.sort_unstable();
-        m.dedup();
-        for &p in m.iter() {
-            of_block[p].push(g);
-        }
-    }
+    pairs_gp.sort_unstable();
+    pairs_gp.dedup();
+    let members = Csr::new(next_group, pairs_gp.iter().copied());
+    let of_block = Csr::new(np, pairs_gp.iter().map(|&(g, p)| (p, g)));
     // Distinct neighbours of each kept block (itself included), by marking.
     let mut mark = vec![usize::MAX; np];
     let mut pairs = 0usize;
     for p in (0..np).filter(|&p| kept(p)) {
-        for &g in &of_block[p] {
-            for &q in &members[g] {
+        for &g in of_block.row(p) {
+            for &q in members.row(g) {
                 if mark[q] != p {
                     mark[q] = p;
                     pairs += 1;
@@ -103,4 +102,34 @@ pub(crate) fn reduced_density(layout: &Layout, eliminated: &[usize]) -> f64 {
         }
     }
     pairs as f64 / (nk * nk) as f64
+}
+
+/// Rows of indices in one list: row `r` is `values[start[r]..start[r + 1]]`.
+struct Csr {
+    start: Vec<usize>,
+    values: Vec<usize>,
+}
+
+impl Csr {
+    /// `rows` rows from `(row, value)` pairs, each row's values in the pairs' order.
+    fn new(rows: usize, pairs: impl Iterator<Item = (usize, usize)> + Clone) -> Self {
+        let mut start = vec![0; rows + 1];
+        for (r, _) in pairs.clone() {
+            start[r + 1] += 1;
+        }
+        for r in 0..rows {
+            start[r + 1] += start[r];
+        }
+        let mut fill = start.clone();
+        let mut values = vec![0; start[rows]];
+        for (r, v) in pairs {
+            values[fill[r]] = v;
+            fill[r] += 1;
+        }
+        Self { start, values }
+    }
+
+    fn row(&self, r: usize) -> &[usize] {
+        &self.values[self.start[r]..self.start[r + 1]]
+    }
 }
