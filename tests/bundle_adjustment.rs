@@ -17,6 +17,20 @@ fn solver(linear_solver: LinearSolver, threads: usize) -> LevenbergMarquardt {
     })
 }
 
+/// A copy of `start` adjusted with `kind` on one thread: the fit, asserted usable.
+fn usable_fit(
+    start: &BalProblem,
+    kind: LinearSolver,
+) -> nlls::problems::bundle_adjustment::BundleFit {
+    let mut bal = start.clone();
+    let fit = bal
+        .bundle_adjust(&solver(kind, 1), &BundleSettings::default())
+        .unwrap();
+    let report = &fit.solution.report;
+    assert!(report.is_usable(), "{kind:?}: {}", report.termination);
+    fit
+}
+
 /// `2·cost/σ²` at the least-squares minimum is χ² with `2m − 9C − 3P + 7` degrees of freedom
 /// (the 7 of the similarity gauge): within 5 of its standard deviations.
 fn assert_at_the_minimum(bal: &BalProblem, cost: f64, noise: f64) {
@@ -513,14 +527,7 @@ fn two_threads_give_the_same_bits() {
 #[test]
 fn iterative_schur_reaches_the_sparse_schur_minimum_and_auto_takes_it_for_dense_camera_graphs() {
     let (_, start) = BalProblem::synthetic(20, 2000, 6, 0.5, 12);
-    let solve = |kind| {
-        let mut bal = start.clone();
-        let fit = bal
-            .bundle_adjust(&solver(kind, 1), &BundleSettings::default())
-            .unwrap();
-        assert!(fit.solution.report.is_usable(), "{kind:?}");
-        fit
-    };
+    let solve = |kind| usable_fit(&start, kind);
     let (direct, iterative) = (
         solve(LinearSolver::SparseSchur),
         solve(LinearSolver::IterativeSchur),
@@ -548,18 +555,7 @@ fn a_dense_camera_graph_is_solved_by_conjugate_gradients_to_the_direct_minimum()
     for (track, distortion, seed) in [(10..=30, 0.05, 1), (3..=6, 0.3, 2)] {
         let (truth, start) = BalProblem::synthetic_plaza(120, 1500, track, 0.5, distortion, seed);
         assert_eq!(truth.behind_cameras().count, 0);
-        let solve = |kind| {
-            let mut bal = start.clone();
-            let fit = bal
-                .bundle_adjust(&solver(kind, 1), &BundleSettings::default())
-                .unwrap();
-            assert!(
-                fit.solution.report.is_usable(),
-                "{kind:?}: {}",
-                fit.solution.report.termination
-            );
-            fit
-        };
+        let solve = |kind| usable_fit(&start, kind);
         let (auto, direct) = (solve(LinearSolver::Auto), solve(LinearSolver::SparseSchur));
         let report = &auto.solution.report;
         assert_eq!(report.linear_solver, "iterative-schur", "seed {seed}");

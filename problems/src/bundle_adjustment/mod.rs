@@ -230,7 +230,7 @@ impl BalProblem {
             .iter()
             .enumerate()
             .filter_map(|(k, o)| {
-                let depth = self.depth(o);
+                let depth = snavely::depth(&self.cameras[o.camera], &self.points[o.point]);
                 (depth > 0.0).then_some(BehindObservation {
                     observation: k,
                     camera: o.camera,
@@ -250,14 +250,6 @@ impl BalProblem {
             count,
             worst: behind,
         }
-    }
-
-    /// `P_z` of an observation's point in its camera's coordinates (< 0 in front).
-    fn depth(&self, o: &BalObservation) -> f64 {
-        let c = &self.cameras[o.camera];
-        let x = &self.points[o.point];
-        let p = nlls_solvers::rotation::angle_axis_rotate(&[c[0], c[1], c[2]], x);
-        p[2] + c[5]
     }
 
     /// The residual of one observation at the current parameters.

@@ -29,6 +29,12 @@ fn on_the_camera_plane() -> EvalError {
     }
 }
 
+/// `P_z` of `point` in the coordinates of `camera` (`P = R(ω)·X + t`; < 0 in front).
+pub(crate) fn depth(camera: &[f64; CAMERA_SIZE], point: &[f64; POINT_SIZE]) -> f64 {
+    let c = camera;
+    angle_axis_rotate(&[c[0], c[1], c[2]], point)[2] + c[5]
+}
+
 /// Whether `P_z` can be divided by: nonzero and finite (NaN fails both tests).
 #[inline(always)]
 fn projectable(pz: f64) -> bool {

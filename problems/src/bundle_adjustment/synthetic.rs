@@ -27,15 +27,7 @@ impl BalProblem {
         for i in 0..cameras {
             let phi = std::f64::consts::TAU * i as f64 / cameras as f64;
             let centre = Vector3::new(radius * phi.cos(), 0.0, radius * phi.sin());
-            // World → camera: the camera's +Z points away from the centre (it looks down −Z).
-            let z = centre.normalize();
-            let y = Vector3::y();
-            let x = y.cross(&z);
-            let look = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_rows(&[
-                x.transpose(),
-                y.transpose(),
-                z.transpose(),
-            ]));
+            let look = facing_away_along(&centre.normalize());
             let r = Rotation3::from_scaled_axis(rng.gauss3(0.035)) * look;
             cams.push(camera(
                 &r,
@@ -115,13 +107,7 @@ impl BalProblem {
             let phi = std::f64::consts::TAU * (i as f64 + rng.uniform(-0.3, 0.3)) / cameras as f64;
             let r = rng.uniform(9.0, 11.0);
             let centre = Vector3::new(r * phi.cos(), rng.uniform(-1.0, 2.0), r * phi.sin());
-            let z = Vector3::new(centre.x, 0.0, centre.z).normalize();
-            let x = Vector3::y().cross(&z);
-            let look = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_rows(&[
-                x.transpose(),
-                Vector3::y().transpose(),
-                z.transpose(),
-            ]));
+            let look = facing_away_along(&Vector3::new(centre.x, 0.0, centre.z).normalize());
             let turn = Vector3::new(
                 rng.gauss() * 3f64.to_radians(),
                 rng.gauss() * 5f64.to_radians(),
@@ -191,6 +177,19 @@ impl BalProblem {
         }
         (truth, start)
     }
+}
+
+/// The world → camera rotation of a camera whose +Z axis is `z` (a unit vector with no
+/// vertical part) and whose +Y is the world's: a BAL camera looks down its −Z, so it faces
+/// against `z` (towards the scene's centre for `z` pointing out of it).
+fn facing_away_along(z: &Vector3<f64>) -> Rotation3<f64> {
+    let y = Vector3::y();
+    let x = y.cross(z);
+    Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_rows(&[
+        x.transpose(),
+        y.transpose(),
+        z.transpose(),
+    ]))
 }
 
 /// The BAL camera `[ω, t, f, k1, k2]` with world → camera rotation `r`, its centre in the
@@ -269,8 +268,7 @@ fn view_of(c: &[f64; 9]) -> Vector3<f64> {
 /// The noise-free pixel of `x` in camera `c`, if it is in front and inside a 1024 × 768
 /// image.
 fn visible(c: &[f64; 9], x: &[f64; 3]) -> Option<[f64; 2]> {
-    let p = nlls_solvers::rotation::angle_axis_rotate(&[c[0], c[1], c[2]], x);
-    if p[2] + c[5] >= 0.0 {
+    if super::snavely::depth(c, x) >= 0.0 {
         return None;
     }
     let mut xy = [0.0; 2];
@@ -426,13 +424,7 @@ impl Scene {
     fn add_weak_camera(&mut self) {
         let phi = self.rng.uniform(0.0, std::f64::consts::TAU);
         let centre = Vector3::new(self.radius * phi.cos(), 0.0, self.radius * phi.sin());
-        let z = centre.normalize();
-        let x = Vector3::y().cross(&z);
-        let look = Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_rows(&[
-            x.transpose(),
-            Vector3::y().transpose(),
-            z.transpose(),
-        ]));
+        let look = facing_away_along(&centre.normalize());
         let f = self.rng.uniform(500.0, 1000.0);
         let cam = camera(&look, &centre, [f, self.rng.uniform(-0.08, 0.02), 0.0]);
         let index = self.truth.cameras.len();
