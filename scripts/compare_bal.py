@@ -70,6 +70,20 @@ def last_json(text):
     return json.loads(lines[-1])
 
 
+def write_section(path, section, table):
+    """Replaces the text between `<!-- generated:SECTION -->` and `<!-- end:SECTION -->` in
+    `path` with `table`."""
+    with open(path) as f:
+        text = f.read()
+    pattern = re.compile(rf"(<!-- generated:{section} -->\n).*?(<!-- end:{section} -->)", re.S)
+    if not pattern.search(text):
+        sys.exit(f"{path} has no generated:{section} section")
+    text = pattern.sub(lambda m: m.group(1) + table + "\n" + m.group(2), text)
+    with open(path, "w") as f:
+        f.write(text)
+    print(f"wrote {path}")
+
+
 def apex_run(binary, path):
     """apex-solver's own log: (seconds, iterations, initial cost, final cost)."""
     p = subprocess.run([binary, path, "--solver", "explicit"], capture_output=True, text=True)
@@ -249,15 +263,7 @@ def main():
     table = "\n".join(lines)
     print(table)
     if args.update:
-        with open(args.update) as f:
-            text = f.read()
-        pattern = re.compile(rf"(<!-- generated:{args.section} -->\n).*?(<!-- end:{args.section} -->)", re.S)
-        if not pattern.search(text):
-            sys.exit(f"{args.update} has no generated:{args.section} section")
-        text = pattern.sub(lambda m: m.group(1) + table + "\n" + m.group(2), text)
-        with open(args.update, "w") as f:
-            f.write(text)
-        print(f"wrote {args.update}")
+        write_section(args.update, args.section, table)
 
 
 if __name__ == "__main__":

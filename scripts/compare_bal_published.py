@@ -25,9 +25,10 @@ import argparse
 import datetime
 import json
 import os
-import re
 import subprocess
 import sys
+
+from compare_bal import write_section
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -123,15 +124,7 @@ def main():
     table = "\n".join(lines)
     print(table)
     if args.update:
-        with open(args.update) as f:
-            text = f.read()
-        pattern = re.compile(r"(<!-- generated:bal-published -->\n).*?(<!-- end:bal-published -->)", re.S)
-        if not pattern.search(text):
-            sys.exit(f"{args.update} has no generated:bal-published section")
-        text = pattern.sub(lambda m: m.group(1) + table + "\n" + m.group(2), text)
-        with open(args.update, "w") as f:
-            f.write(text)
-        print(f"wrote {args.update}")
+        write_section(args.update, "bal-published", table)
 
 
 if __name__ == "__main__":

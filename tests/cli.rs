@@ -1835,6 +1835,40 @@ fn plan_starts_a_camera_from_fronto_parallel_views_and_asks_for_tilted_ones() {
     assert!(after < 30.0, "{after}");
 }
 
+/// The estimate of a fit's JSON, read as `--init` reads it.
+fn estimate_of(j: &Value) -> nlls::cli::init::InitFile {
+    nlls::cli::init::InitFile::from_json(&j["estimate"].to_string(), "estimate").unwrap()
+}
+
+/// A `static_transform_publisher` file: the pose (its quaternion checked to be unit with a
+/// non-negative scalar part) and the two frames.
+fn ros_transform(path: &Path) -> (nalgebra::Isometry3<f64>, Vec<String>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let args: Vec<&str> = text
+        .lines()
+        .find(|l| !l.starts_with('#'))
+        .unwrap()
+        .split_whitespace()
+        .collect();
+    let v: Vec<f64> = args[..7].iter().map(|a| a.parse().unwrap()).collect();
+    let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
+    assert!((q.norm() - 1.0).abs() < 1e-12 && q.w >= 0.0, "{q:?}");
+    let pose = nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(v[0], v[1], v[2]),
+        nalgebra::UnitQuaternion::from_quaternion(q),
+    );
+    (pose, args[7..].iter().map(|s| s.to_string()).collect())
+}
+
+/// `a` and `b` within 1e-12 in rotation (rad) and translation.
+fn assert_same_pose(a: &nalgebra::Isometry3<f64>, b: &nalgebra::Isometry3<f64>, what: &str) {
+    assert!(a.rotation.angle_to(&b.rotation) < 1e-12, "{what}");
+    assert!(
+        (a.translation.vector - b.translation.vector).norm() < 1e-12,
+        "{what}"
+    );
+}
+
 #[test]
 fn hand_eye_exports_compose_back_to_the_estimate_and_wrong_formats_are_refused() {
     use nlls::problems::hand_eye_poses::Setup;
@@ -1851,7 +1885,7 @@ fn hand_eye_exports_compose_back_to_the_estimate_and_wrong_formats_are_refused()
             dir.join(format!("{name}.txt")),
         );
         let run = |format: &str, out: &Path| {
-            let o = nlls(&[
+            json_of(&nlls(&[
                 "fit",
                 "hand-eye-poses",
                 f,
@@ -1861,34 +1895,15 @@ fn hand_eye_exports_compose_back_to_the_estimate_and_wrong_formats_are_refused()
                 "--export",
                 format,
                 out.to_str().unwrap(),
-            ]);
-            assert_eq!(
-                o.status.code(),
-                Some(0),
-                "{}",
-                String::from_utf8_lossy(&o.stderr)
-            );
-            json_of(&o)
+            ]))
         };
         let j = run("urdf", &urdf);
         run("ros", &ros);
         // The camera in the frame it is fixed to, from the JSON estimate.
-        let pose = |key: &str| {
-            let e = &j["estimate"][key];
-            let v = |k: &str, i: usize| e[k][i].as_f64().unwrap();
-            nalgebra::Isometry3::from_parts(
-                nalgebra::Translation3::new(v("t", 0), v("t", 1), v("t", 2)),
-                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-                    v("q_wxyz", 0),
-                    v("q_wxyz", 1),
-                    v("q_wxyz", 2),
-                    v("q_wxyz", 3),
-                )),
-            )
-        };
+        let [first, _] = estimate_of(&j).poses_start(setup).unwrap();
         let want = match setup {
-            Setup::EyeToHand => pose("c_T_arm").inverse(),
-            Setup::EyeInHand => pose("h_T_c"),
+            Setup::EyeToHand => first.inverse(),
+            Setup::EyeInHand => first,
         };
         // URDF: parse the joint, compose R = Rz(yaw) Ry(pitch) Rx(roll) by hand.
         let text = std::fs::read_to_string(&urdf).unwrap();
@@ -1934,26 +1949,10 @@ fn hand_eye_exports_compose_back_to_the_estimate_and_wrong_formats_are_refused()
             assert!((got - t).abs() < 1e-12, "{name}");
         }
         // ROS: x y z qx qy qz qw frame_id child_frame_id.
-        let line = std::fs::read_to_string(&ros).unwrap();
-        let args: Vec<&str> = line
-            .lines()
-            .find(|l| !l.starts_with('#'))
-            .unwrap()
-            .split_whitespace()
-            .collect();
-        assert_eq!(&args[7..], [parent, "camera_link"]);
-        let v: Vec<f64> = args[..7].iter().map(|a| a.parse().unwrap()).collect();
-        let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
-        assert!(
-            (q.norm() - 1.0).abs() < 1e-12 && q.w >= 0.0,
-            "{name}: {q:?}"
-        );
-        let q = nalgebra::UnitQuaternion::from_quaternion(q);
-        assert!(q.angle_to(&want.rotation) < 1e-12, "{name}");
-        assert!(
-            (nalgebra::Vector3::new(v[0], v[1], v[2]) - want.translation.vector).norm() < 1e-12
-        );
-        // A camera format for a pose, and a pose format for a camera: refused.
+        let (pose, frames) = ros_transform(&ros);
+        assert_eq!(frames, [parent, "camera_link"]);
+        assert_same_pose(&pose, &want, name);
+        // A camera's format for a pose: refused.
         let bad = nlls(&[
             "fit",
             "hand-eye-poses",
@@ -1984,36 +1983,28 @@ fn a_hand_eye_fit_exports_the_camera_in_the_base_frame() {
         "ros",
         ros.to_str().unwrap(),
     ]);
-    let j = json_of(&out);
-    let e = &j["estimate"]["c_T_arm"];
-    let v = |k: &str, i: usize| e[k][i].as_f64().unwrap();
-    let c_t_arm = nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::new(v("t", 0), v("t", 1), v("t", 2)),
-        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            v("q_wxyz", 0),
-            v("q_wxyz", 1),
-            v("q_wxyz", 2),
-            v("q_wxyz", 3),
-        )),
-    );
-    let want = c_t_arm.inverse();
-    let text = std::fs::read_to_string(&ros).unwrap();
-    let args: Vec<&str> = text
-        .lines()
-        .find(|l| !l.starts_with('#'))
+    let c_t_arm = estimate_of(&json_of(&out))
+        .c_t_arm
         .unwrap()
-        .split_whitespace()
-        .collect();
-    assert_eq!(&args[7..], ["base_link", "camera_link"]);
-    let x: Vec<f64> = args[..7].iter().map(|a| a.parse().unwrap()).collect();
-    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        x[6], x[3], x[4], x[5],
-    ));
-    assert!(q.angle_to(&want.rotation) < 1e-12);
-    assert!((nalgebra::Vector3::new(x[0], x[1], x[2]) - want.translation.vector).norm() < 1e-12);
+        .to_pose("c_T_arm")
+        .unwrap();
+    let (pose, frames) = ros_transform(&ros);
+    assert_eq!(frames, ["base_link", "camera_link"]);
+    assert_same_pose(&pose, &c_t_arm.inverse(), "hand-eye");
     // Not for the kinds without a camera pose, nor a camera's format.
-    for (kind, format) in [("registration", "ros"), ("hand-eye", "opencv")] {
+    for (kind, format, reason) in [
+        (
+            "registration",
+            "ros",
+            "--export applies to camera, hand-eye and hand-eye-poses",
+        ),
+        ("hand-eye", "opencv", "ros or urdf"),
+    ] {
         let bad = nlls(&["fit", kind, file.to_str().unwrap(), "--export", format, "x"]);
         assert_eq!(bad.status.code(), Some(2), "{kind} {format}");
+        assert!(
+            String::from_utf8_lossy(&bad.stderr).contains(reason),
+            "{kind} {format}"
+        );
     }
 }

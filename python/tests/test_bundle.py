@@ -61,7 +61,10 @@ def test_a_point_behind_its_camera_is_solved_and_counted(bal_file):
     assert all(w["depth"] > 0 for w in start["worst"])
     assert r.usable, r.termination
     assert r.json["linear_solver"] == "iterative-schur" and r.json["linear_solver_iterations"] > 0
-    assert r.behind_camera["at_solution"]["count"] >= 0
+    # At the solution the listing agrees with the count (up to the 10 worst).
+    end = r.behind_camera["at_solution"]
+    assert len(end["worst"]) == min(end["count"], 10)
+    assert all(w["depth"] > 0 for w in end["worst"])
 
 
 def test_bad_bal_input(bal_file):
