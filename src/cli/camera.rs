@@ -84,18 +84,12 @@ pub fn calibrate(
     };
     let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
     if let Some((format, path)) = super::export::parse(args.export.as_deref())? {
-        if !fit.solution.report.is_usable() {
-            return Err(CliError::Failed(format!(
-                "--export: not written, the solve did not converge ({})",
-                fit.solution.report.termination
-            )));
-        }
         let size = settings.image_size.ok_or_else(|| {
             CliError::BadInput("--export needs --image-size (the files record it)".into())
         })?;
         let text =
             super::export::camera_text(format, &fit.intrinsics.to_array(), size, fit.rms_px)?;
-        super::export::write(&path, &text)?;
+        super::export::write(&path, &text, Some(&fit.solution.report))?;
     }
     Ok(CameraOutcome {
         file: args.file.display().to_string(),

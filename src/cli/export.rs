@@ -226,8 +226,15 @@ pub fn camera_text(
     Ok(s)
 }
 
-/// Writes `text` to `path`.
-pub fn write(path: &Path, text: &str) -> Result<(), CliError> {
+/// Writes `text` to `path`, unless the solve behind it (`report`; none for a closed form)
+/// did not converge: an unusable estimate is not exported.
+pub fn write(path: &Path, text: &str, report: Option<&nlls::Report>) -> Result<(), CliError> {
+    if let Some(r) = report.filter(|r| !r.is_usable()) {
+        return Err(CliError::Failed(format!(
+            "--export: not written, the solve did not converge ({})",
+            r.termination
+        )));
+    }
     std::fs::write(path, text)
         .map_err(|e| CliError::Failed(format!("{}: cannot write: {e}", path.display())))
 }

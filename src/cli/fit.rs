@@ -632,17 +632,13 @@ pub fn fit_measurements(
     let outcome = fit_kind(args, data, init, load_seconds, quiet)?;
     if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
         let Estimate::Pose { pose, .. } = &outcome.estimate else {
-            unreachable!("--export is refused for the kinds without a camera pose");
+            return Err(CliError::BadInput(
+                "--export: this fit has no camera pose to export".into(),
+            ));
         };
-        if !outcome.solution.report.is_usable() {
-            return Err(CliError::Failed(format!(
-                "--export: not written, the solve did not converge ({})",
-                outcome.solution.report.termination
-            )));
-        }
         // c_T_arm: the camera's pose in the robot base is its inverse.
         let text = super::export::pose_text(format, "base_link", "camera_link", &pose.inverse());
-        super::export::write(&path, &text)?;
+        super::export::write(&path, &text, Some(&outcome.solution.report))?;
     }
     Ok(outcome)
 }

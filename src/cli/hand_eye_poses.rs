@@ -129,22 +129,15 @@ pub fn fit(
     };
     let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
     if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
-        // The closed forms have no solve to fail.
-        if let Some(r) = fit.solution.as_ref().map(|s| &s.report) {
-            if !r.is_usable() {
-                return Err(CliError::Failed(format!(
-                    "--export: not written, the solve did not converge ({})",
-                    r.termination
-                )));
-            }
-        }
         // The camera in the frame it is fixed to: the base (eye-to-hand), the hand.
         let (parent, pose) = match fit.setup {
             Setup::EyeToHand => ("base_link", fit.estimate[0].inverse()),
             Setup::EyeInHand => ("tool0", fit.estimate[0]),
         };
         let text = super::export::pose_text(format, parent, "camera_link", &pose);
-        super::export::write(&path, &text)?;
+        // The closed forms have no solve to fail.
+        let report = fit.solution.as_ref().map(|s| &s.report);
+        super::export::write(&path, &text, report)?;
     }
     Ok(PosesOutcome {
         file: args.file.display().to_string(),
