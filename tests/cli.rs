@@ -348,7 +348,24 @@ fn a_dominating_outlier_is_warned_about() {
         .and_then(|w| w.split(')').next())
         .unwrap();
     let robust = json_of(&nlls(&["fit", "hand-eye", file, "--json", "--loss", scale]));
-    assert!(robust["warnings"].as_array().unwrap().is_empty());
+    // Huber at that scale still leans on the 100 m row: the only warning left is its pull,
+    // and the redescending loss it suggests has none.
+    let left = robust["warnings"].as_array().unwrap();
+    assert!(
+        left.iter()
+            .all(|w| w.as_str().unwrap().contains("pull the estimate under")),
+        "{left:?}"
+    );
+    let cauchy = scale.replace("huber", "cauchy");
+    let redescending = json_of(&nlls(&[
+        "fit", "hand-eye", file, "--json", "--loss", &cauchy,
+    ]));
+    assert!(
+        redescending["warnings"].as_array().unwrap().is_empty(),
+        "{}",
+        redescending["warnings"]
+    );
+    assert!(redescending["outliers"]["pull"].is_null());
     assert_eq!(plain["loss"], "none");
     let a: f64 = scale.strip_prefix("huber:").unwrap().parse().unwrap();
     assert_eq!(robust["loss"], format!("huber:{a}"));
@@ -816,7 +833,8 @@ fn hand_eye_poses_json_has_the_truth_keys_feeds_back_as_init_and_writes_a_report
             }
             assert_eq!(v["std_errors"][key]["rot_deg"].as_array().unwrap().len(), 3);
         }
-        assert_eq!(v["covariance"].as_array().unwrap().len(), 12);
+        assert_eq!(v["covariance"]["matrix"].as_array().unwrap().len(), 12);
+        assert_eq!(v["covariance"]["order"][6], format!("{}.t.x", keys[1]));
         assert_eq!(v["flagged_rows"], serde_json::json!([]));
         assert!(v["convention"][0].as_str().unwrap().contains("camera"));
         for file in ["residuals_by_row.svg", "cost.svg"] {
@@ -2007,4 +2025,194 @@ fn a_hand_eye_fit_exports_the_camera_in_the_base_frame() {
             "{kind} {format}"
         );
     }
+}
+
+/// Writes `rows` under `header`, each value in full precision.
+fn write_rows(path: &Path, header: &str, rows: impl Iterator<Item = Vec<f64>>) {
+    let mut text = format!("{header}\n");
+    for r in rows {
+        let cells: Vec<String> = r.iter().map(|v| format!("{v:?}")).collect();
+        text += &(cells.join(",") + "\n");
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+fn pose_cells(p: &nalgebra::Isometry3<f64>) -> Vec<f64> {
+    let (t, q) = (p.translation.vector, p.rotation.quaternion());
+    vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]
+}
+
+/// The JSON of every `nlls fit` kind, of `nlls plan` and `nlls bench` follows
+/// docs/result.schema.json, and the shared keys mean the same in each.
+#[test]
+fn every_json_result_follows_the_result_schema() {
+    use nlls::problems::bundle_adjustment::BalProblem;
+    use nlls::problems::hand_eye_poses::Setup;
+    let schema: Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("docs/result.schema.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let validator = jsonschema::validator_for(&schema).expect("the schema compiles");
+    let dir = temp_dir("schema");
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_string();
+
+    let s = write_hand_eye(Path::new(&path("he.csv")), 3, 120);
+    let marker = format!("{},{},{}", s.truth.h_p.x, s.truth.h_p.y, s.truth.h_p.z);
+    let reg = synth::registration(3, Spec::new(100).with_outliers(0.05));
+    write_rows(
+        Path::new(&path("reg.csv")),
+        "ax,ay,az,bx,by,bz",
+        reg.data
+            .a()
+            .iter()
+            .zip(reg.data.b())
+            .map(|(a, b)| vec![a[0], a[1], a[2], b[0], b[1], b[2]]),
+    );
+    let plane = synth::plane(4, Spec::new(100).with_outliers(0.1));
+    write_rows(
+        Path::new(&path("plane.csv")),
+        "x,y,z",
+        plane.data.points().iter().map(|p| vec![p[0], p[1], p[2]]),
+    );
+    let sphere = synth::sphere(2, Spec::new(100));
+    write_rows(
+        Path::new(&path("sphere.csv")),
+        "x,y,z",
+        sphere.data.points().iter().map(|p| vec![p[0], p[1], p[2]]),
+    );
+    let pivot = synth::pivot(2, Spec::new(40).with_max_tilt_deg(30.0));
+    write_rows(
+        Path::new(&path("pivot.csv")),
+        "tx,ty,tz,qw,qx,qy,qz",
+        pivot.data.arm_poses().iter().map(pose_cells),
+    );
+    write_camera(Path::new(&path("camera.csv")), 6, 2);
+    write_poses(Path::new(&path("poses.csv")), Setup::EyeToHand, 30, 5);
+    BalProblem::synthetic(6, 200, 4, 0.5, 3)
+        .1
+        .write(Path::new(&path("scene.txt")))
+        .unwrap();
+
+    let size = ["--image-size", "1280x1024"];
+    let fits: Vec<(&str, Vec<&str>)> = vec![
+        ("hand-eye-v2", vec!["hand-eye", "he.csv"]),
+        (
+            "hand-eye-v1",
+            vec!["hand-eye", "he.csv", "--marker", &marker],
+        ),
+        (
+            "registration",
+            vec!["registration", "reg.csv", "--loss", "huber:0.01"],
+        ),
+        ("plane", vec!["plane", "plane.csv"]),
+        ("sphere", vec!["sphere", "sphere.csv"]),
+        ("pivot", vec!["pivot", "pivot.csv"]),
+        ("camera", vec!["camera", "camera.csv", size[0], size[1]]),
+        (
+            "hand-eye-poses",
+            vec!["hand-eye-poses", "poses.csv", "--setup", "eye-to-hand"],
+        ),
+        ("bal", vec!["bal", "scene.txt"]),
+    ];
+    // Run in the files' folder, so that the words name them.
+    let run = |command: &str, words: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_nlls"))
+            .current_dir(&dir)
+            .arg(command)
+            .args(words)
+            .arg("--json")
+            .output()
+            .expect("the binary runs");
+        json_of(&out)
+    };
+    let check = |what: &str, v: &Value| {
+        if validator.is_valid(v) {
+            return;
+        }
+        // Say why against the part of the schema the object's command names.
+        let mut part = schema.clone();
+        part.as_object_mut().unwrap().remove("oneOf");
+        part["$ref"] = Value::from(format!(
+            "#/$defs/{}",
+            v["command"].as_str().unwrap_or("fit")
+        ));
+        let errors: Vec<String> = jsonschema::validator_for(&part)
+            .unwrap()
+            .iter_errors(v)
+            .map(|e| format!("{e} at {}", e.instance_path()))
+            .collect();
+        panic!("{what}: {errors:#?}");
+    };
+    for (problem, words) in &fits {
+        let v = run("fit", words);
+        check(problem, &v);
+        assert_eq!(v["problem"], *problem);
+        assert_eq!(v["command"], "fit");
+        // The shared keys hold what the deprecated ones held.
+        let rms = v["rms"]["value"].as_f64().unwrap();
+        assert!(rms.is_finite() && rms >= 0.0, "{problem}: rms {rms}");
+        let outliers = &v["outliers"];
+        let rows = outliers["rows"].as_array().unwrap();
+        assert_eq!(rows.len(), outliers["sigmas"].as_array().unwrap().len());
+        let threshold = outliers["threshold_sigmas"].as_f64().unwrap();
+        for s in outliers["sigmas"].as_array().unwrap() {
+            assert!(s.as_f64().unwrap() > threshold, "{problem}: {outliers}");
+        }
+        for old in [
+            "outlier_rows",
+            "flagged_rows",
+            "flagged_corners",
+            "outlier_observations",
+        ] {
+            if !v[old].is_null() {
+                assert_eq!(&v[old], &outliers["rows"], "{problem}: {old}");
+            }
+        }
+        assert_eq!(
+            v["timings"]["solve_seconds"], v["solve_seconds"],
+            "{problem}"
+        );
+        if let Some(c) = v["covariance"].as_object() {
+            let n = c["order"].as_array().unwrap().len();
+            let m = c["matrix"].as_array().unwrap();
+            assert_eq!(m.len(), n, "{problem}");
+            assert!(m.iter().all(|r| r.as_array().unwrap().len() == n));
+            // The diagonal is the squares of the standard errors of the coordinates.
+            for (i, r) in m.iter().enumerate() {
+                assert!(r[i].as_f64().unwrap() >= 0.0, "{problem}: {c:?}");
+            }
+        } else {
+            assert!(problem == &"bal", "{problem} has no covariance");
+        }
+    }
+    // The covariance's diagonal against the standard errors it gives (sphere: the centre's x).
+    let v = run("fit", &["sphere", "sphere.csv"]);
+    let var = v["covariance"]["matrix"][0][0].as_f64().unwrap();
+    let se = v["std_errors"]["center"][0].as_f64().unwrap();
+    assert!((var.sqrt() - se).abs() <= 1e-12 * se, "{var} vs {se}");
+    assert_eq!(v["covariance"]["order"][0], "center.x");
+
+    let plan = run("plan", &["plane", "plane.csv", "--sample", "40"]);
+    check("plan", &plan);
+    let bench = run("bench", &["jacobians", "sphere", "sphere.csv"]);
+    check("bench", &bench);
+    // The sample the README links to follows it too.
+    let sample = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("docs/cli-sample.md"),
+    )
+    .unwrap();
+    let block = sample
+        .split("```json\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .expect("docs/cli-sample.md has a JSON sample");
+    check("docs/cli-sample.md", &serde_json::from_str(block).unwrap());
+    // A fit's object is not a plan's: the schema tells them apart.
+    let mut wrong = run("fit", &["plane", "plane.csv"]);
+    wrong["command"] = serde_json::json!("plan");
+    assert!(!validator.is_valid(&wrong));
+    std::fs::remove_dir_all(&dir).ok();
 }

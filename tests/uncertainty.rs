@@ -576,3 +576,51 @@ fn the_outlier_test_removes_leverage() {
     assert!(fit.block_norms[lever] < 2.5);
     assert_eq!(test.rows, vec![lever]);
 }
+
+/// Under Huber, one-sided gross errors bias the plane's offset by about a standard error; the
+/// pull of the flagged rows (the refit without them) predicts that bias, on average within
+/// 0.5 σ, and on clean files it stays below the CLI's warning level.
+#[test]
+fn the_pull_of_flagged_rows_predicts_the_bias_of_a_bounded_loss() {
+    let huber = LevenbergMarquardt::new(Options {
+        loss: Loss::Huber(0.002),
+        ..Options::default()
+    });
+    let seeds = 40;
+    let (mut predicted, mut realized, mut large) = (0.0, 0.0, 0);
+    for seed in 1..=seeds {
+        let s = synth::plane(100 + seed, Spec::new(1000).with_outliers(0.1));
+        let fit = s.data.fit(&huber, None).unwrap();
+        let rows = fit.solution.outlier_rows();
+        let pull = nlls::solvers::pull(&huber, &s.data.problem(), &fit.solution, &rows).unwrap();
+        assert!(pull.refit_usable && pull.rows == rows);
+        // The offset is the third tangent coordinate, along the estimate's normal.
+        let sign = fit.estimate.normal.dot(&s.truth.normal).signum();
+        let se = fit.solution.covariance.as_ref().unwrap().std_errors()[2];
+        predicted += sign * pull.shift_sigmas[2];
+        realized += (sign * fit.estimate.offset - s.truth.offset) / se;
+        large += (pull.max_sigmas().1 > 0.5) as usize;
+    }
+    let (predicted, realized) = (predicted / seeds as f64, realized / seeds as f64);
+    assert!(realized > 0.5, "the bias the test is about: {realized} σ");
+    assert!(
+        (predicted - realized).abs() < 0.5,
+        "predicted {predicted} σ, realized {realized} σ"
+    );
+    assert!(large as f64 >= 0.9 * seeds as f64, "{large} of {seeds}");
+    let mut clean_large = 0;
+    for seed in 1..=seeds {
+        let s = synth::plane(200 + seed, Spec::new(1000));
+        let fit = s.data.fit(&huber, None).unwrap();
+        let rows = fit.solution.outlier_rows();
+        if rows.is_empty() {
+            continue;
+        }
+        let pull = nlls::solvers::pull(&huber, &s.data.problem(), &fit.solution, &rows).unwrap();
+        clean_large += (pull.max_sigmas().1 > 0.5) as usize;
+    }
+    assert!(
+        clean_large <= 1,
+        "{clean_large} of {seeds} clean fits pulled"
+    );
+}

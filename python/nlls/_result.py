@@ -3,16 +3,31 @@
 from __future__ import annotations
 
 import json
+from typing import Optional
+
+import numpy as np
 
 
 class Result:
-    """Base of the result classes.
+    """Base of the result classes: the keys every result has (``docs/result.schema.json``).
 
     Attributes:
+        schema_version: the result schema's version (1).
+        problem: the problem module (``"plane"``, ``"camera"``, ``"bal"``, …).
+        estimate, std_errors: the unknowns and their standard errors under the truth files'
+            keys (each subclass converts them: poses to :class:`nlls.Pose`, lists to arrays).
+        covariance: the estimate's covariance as an ``n × n`` array over the tangent
+            coordinates ``covariance_order`` (names such as ``"a_T_b.t.x"``, units in the
+            JSON's ``covariance.units``), or ``None``.
+        outliers: the outlier test's ``{unit, rows, sigmas, p_values, threshold_sigmas,
+            test}`` (rows worst first), or ``None`` when it was not run.
+        rms: the fit error ``{value, units, components}``.
         iterations, termination, usable: how the solve ended (``usable`` is False when it
             stopped unconverged; ``warnings`` then says so).
         warnings: what the data determine weakly, in the problem's terms.
-        solve_seconds: the start and the solve, as the CLI's JSON reports them.
+        timings: ``{load_seconds, solve_seconds, total_seconds, …}``.
+        extras: what only this kind has (the JSON's ``extras``).
+        solve_seconds: deprecated, ``timings["solve_seconds"]``.
         report: the CLI's human summary.
     """
 
@@ -20,10 +35,21 @@ class Result:
         self._json = json_text
         self._fields = json.loads(json_text)
         d = self._fields
+        self.schema_version: int = d["schema_version"]
+        self.problem: str = d["problem"]
         self.iterations: int = d["iterations"]
         self.termination: str = d["termination"]
         self.usable: bool = d["usable"]
-        self.warnings: list = d.get("warnings", [])
+        self.warnings: list = d["warnings"]
+        self.rms: dict = d["rms"]
+        self.outliers: Optional[dict] = d["outliers"]
+        self.timings: dict = d["timings"]
+        self.extras: dict = d["extras"]
+        cov = d["covariance"]
+        self.covariance_order: Optional[list] = None if cov is None else cov["order"]
+        self.covariance: Optional[np.ndarray] = (
+            None if cov is None else np.asarray(cov["matrix"], dtype=float)
+        )
         self.solve_seconds: float = d["solve_seconds"]
         self.report: str = summary
 

@@ -15,7 +15,8 @@ class BundleResult(Result):
 
     Attributes:
         cameras: ``(n_c, 9)`` solved cameras; ``points``: ``(n_p, 3)`` solved points.
-        initial_rms_px, rms_px: reprojection RMS at the start and the end (pixels).
+        rms: the reprojection RMS at the end (``units`` px); ``extras["initial_rms_px"]`` at
+            the start. initial_rms_px, rms_px: deprecated names of both.
         behind_camera: the observations whose point is behind its camera (``P_z > 0``), at the
             start and at the solution: ``{"at_start": {"count", "worst"}, "at_solution": …}``,
             each ``worst`` entry ``{observation, camera, point, depth}``. They are solved as

@@ -26,8 +26,11 @@ class CameraResult(Result):
             [3]} per view]}`` (held intrinsics have 0; the translation's along the camera's
             axes, the rotation's about the target's; no ``c_T_t`` under a robust loss), or
             ``None``.
-        rms_px, view_rms_px, view_ids: reprojection RMS overall and per view (pixels).
-        flagged_corners, flagged_views: what the outlier test flags (corner rows, view ids).
+        covariance: the intrinsics' 9 × 9 covariance over ``covariance_order``
+            (``camera.fx`` … ``camera.k3``; zero for held ones), or ``None``.
+        rms: ``{"value": px, "units": "px", …}``; view_rms_px, view_ids: per view (pixels).
+        outliers: the corners the outlier test flags; flagged_views: the views (ids).
+        rms_px, flagged_corners: deprecated, ``rms["value"]`` and ``outliers["rows"]``.
         warnings, iterations, termination, usable, report: as for :class:`nlls.FitResult`.
     """
 

@@ -28,10 +28,13 @@ class FitResult(Result):
             target frame, ``rotation_deg`` about the frame's own axes; ``h_p_m``; a plane:
             ``normal_deg``, ``offset_m``; a sphere: ``center``, ``radius``; a pivot: ``h_p``,
             ``arm_p``), or ``None`` when the data do not determine them.
-        covariance: the covariance of the solver's tangent coordinates (n × n), or ``None``.
-        outlier_rows: the rows the χ² test flags, largest first.
+        covariance: the covariance of the solver's tangent coordinates (n × n) over
+            ``covariance_order``, or ``None``.
+        outliers: the rows the χ² test flags (``outliers["rows"]``, largest first).
         warnings: what the data determine weakly, in the problem's terms.
-        rms_residual: RMS of the row residuals (metres, or σ with per-row sigma).
+        rms: RMS of the row residuals (``rms["units"]``: metres, or σ with per-row sigma).
+        outlier_rows, rms_residual, max_residual: deprecated, ``outliers["rows"]``,
+            ``rms["value"]`` and ``extras["max_residual"]``.
         iterations, termination, usable: how the solve ended.
         report: the CLI's human summary.
     """
@@ -39,7 +42,6 @@ class FitResult(Result):
     def __init__(self, json_text: str, summary: str, covariance: Optional[np.ndarray]):
         super().__init__(json_text, summary)
         d = self._fields
-        self.problem: str = d["problem"]
         self.n: int = d["n"]
         self.estimate: dict = _estimate(d["estimate"])
         se = d["std_errors"]

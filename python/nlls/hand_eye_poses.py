@@ -25,10 +25,14 @@ class PosesResult(Result):
         estimate: the two unknown poses under the setup's keys (:class:`Pose`): eye-to-hand
             ``c_T_arm`` and ``h_T_t``, eye-in-hand ``h_T_c`` and ``arm_T_t``.
         std_errors: per key ``{"t": m, "rot_deg": degrees}``, or ``None``.
-        covariance: 12 × 12 (the first key's t, rotation, then the second's), or ``None``.
+        covariance: 12 × 12 over ``covariance_order`` (the first key's t, rotation, then the
+            second's), or ``None``.
         noise: the measurement noise used (``t`` m, ``rot_deg``) and whether it was estimated.
-        rms_translation_mm, rms_rotation_deg: the rows' residuals.
-        flagged_rows, excluded_rows, warnings, iterations, termination, usable, report.
+        rms: the rows' residuals whitened by the noise (σ), with the translation (m) and the
+            rotation (deg) as its ``components``.
+        outliers, excluded_rows, warnings, iterations, termination, usable, report.
+        rms_translation_mm, rms_rotation_deg, flagged_rows: deprecated, ``rms`` and
+            ``outliers``.
     """
 
     def __init__(self, json_text: str, summary: str, _covariance=None):
@@ -41,8 +45,6 @@ class PosesResult(Result):
             k: Pose(v["t"], v["q_wxyz"]) for k, v in d["estimate"].items() if isinstance(v, dict)
         }
         self.std_errors: Optional[dict] = d["std_errors"]
-        cov = d["covariance"]
-        self.covariance = None if cov is None else np.asarray(cov, dtype=float)
         self.noise: dict = d["noise"]
         self.rms_translation_mm: float = d["rms_translation_mm"]
         self.rms_rotation_deg: float = d["rms_rotation_deg"]

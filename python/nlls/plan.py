@@ -57,6 +57,9 @@ class PlanResult:
     def __init__(self, json_text: str, summary: str):
         self._json = json_text
         d = json.loads(json_text)
+        self.schema_version: int = d["schema_version"]
+        self.problem: str = d["problem"]
+        self.warnings: list = d["warnings"]
         self.chosen = d["chosen"]
         self.current_std_errors = d["current_std_errors"]
         self.predicted_std_errors = d["predicted_std_errors"]

@@ -62,6 +62,7 @@ mod options;
 mod outliers;
 mod pass;
 mod problem;
+mod pull;
 mod quaternion;
 mod report;
 pub mod rotation;
@@ -94,6 +95,7 @@ pub use outliers::{
     BlockSizes, OUTLIER_FAMILY_RATE, OUTLIER_SIGMAS, OutlierTest, outlier_test, outlier_threshold,
 };
 pub use problem::Problem;
+pub use pull::{Pull, WithoutRows, pull};
 pub use quaternion::UnitQuaternion;
 pub use report::{
     IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, SolverEvent, Termination, Timings,

@@ -4,6 +4,7 @@
 
 use super::CliError;
 use super::fit::{FitArgs, JacobianArg, LinearArg, LoggingSolver, map_fit_error, solve_warnings};
+use super::result::{self, FitKeys, Outliers};
 use nlls::problems::bundle_adjustment::{
     BalJacobian, BalProblem, BehindCameras, BundleFit, BundleSettings,
 };
@@ -172,12 +173,58 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
     );
     // Residuals of a solve that did not converge say nothing about the observations.
     let tested = r.is_usable().then(|| o.fit.solution.outlier_test());
-    json!({
+    let other = (o.solver_seconds - jacobian - linear - residual).max(0.0);
+    let keys = FitKeys {
+        covariance: Value::Null,
+        outliers: tested.as_ref().map(|t| Outliers {
+            unit: "observation",
+            rows: t.rows.clone(),
+            sigmas: t.sigmas.clone(),
+            row_size: 2,
+            tested: o.fit.solution.block_norms.len(),
+            sigma: t.sigma,
+            sigma_units: "px",
+            leverage_removed: o.fit.solution.studentized_norms.is_some(),
+            pull: Value::Null,
+        }),
+        rms: result::rms(o.fit.rms_px, "px", &[]),
+        timings: result::timings(
+            o.load_seconds,
+            o.solve_seconds,
+            total_seconds,
+            &[
+                ("solver_seconds", o.solver_seconds),
+                ("jacobian_seconds", jacobian),
+                ("linear_solver_seconds", linear),
+                ("residual_seconds", residual),
+                ("other_seconds", other),
+                ("build_seconds", o.fit.build_seconds),
+                // Deprecated names of the same.
+                ("jacobian_s", jacobian),
+                ("linear_solver_s", linear),
+                ("residual_s", residual),
+                ("other_s", other),
+                ("build_s", o.fit.build_seconds),
+            ],
+        ),
+        extras: &[
+            "cameras",
+            "points",
+            "observations",
+            "threads",
+            "accepted_iterations",
+            "linear_solver_iterations",
+            "initial_rms_px",
+            "behind_camera",
+        ],
+    };
+    let object = json!({
         "problem": "bal",
         "file": o.file,
         "cameras": o.bal.cameras.len(),
         "points": o.bal.points.len(),
         "observations": o.bal.observations.len(),
+        "n": o.bal.observations.len(),
         "solver": r.solver,
         "jacobian": r.jacobian,
         "linear_solver": r.linear_solver,
@@ -193,17 +240,13 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
         "final_cost": o.fit.final_cost,
         "initial_rms_px": o.fit.initial_rms_px,
         "rms_px": o.fit.rms_px,
-        "timings": {
-            "jacobian_s": jacobian,
-            "linear_solver_s": linear,
-            "residual_s": residual,
-            "other_s": (o.solver_seconds - jacobian - linear - residual).max(0.0),
-            "build_s": o.fit.build_seconds,
-        },
         "solver_seconds": o.solver_seconds,
         "solve_seconds": o.solve_seconds,
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
+        // The cameras and points are written by --write-bal, not printed.
+        "estimate": Value::Null,
+        "std_errors": Value::Null,
         "behind_camera": {
             "at_start": behind_json(&o.fit.behind_at_start),
             "at_solution": behind_json(&o.fit.behind_at_solution),
@@ -214,7 +257,8 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
             "sigma_px": t.sigma,
         })),
         "warnings": warnings(o),
-    })
+    });
+    result::fit(object, keys)
 }
 
 /// The count of observations behind their camera and the worst of them.

@@ -278,7 +278,7 @@ impl JacobianOutcome {
                 })
             })
             .collect();
-        json!({
+        let object = json!({
             "problem": self.problem,
             "residual_blocks": c.blocks,
             "reference": c.reference,
@@ -286,7 +286,8 @@ impl JacobianOutcome {
             "disagreement_tolerance": nlls::DISAGREEMENT_TOLERANCE,
             "all_agree": c.all_agree(),
             "sources": sources,
-        })
+        });
+        super::result::tagged(object, "bench")
     }
 
     /// The human table.

@@ -6,6 +6,7 @@ use super::CliError;
 use super::bal::with_ceres_tolerances;
 use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json};
+use super::result::{self, FitKeys, Outliers};
 use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, INTRINSIC_NAMES};
 use nlls::{JacobianSource, Method, Options};
 use plotters::prelude::*;
@@ -191,7 +192,47 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
         .filter(|(_, f)| *f)
         .map(|(n, _)| *n)
         .collect();
-    json!({
+    let test = f.solution.outlier_test();
+    let names: Vec<String> = INTRINSIC_NAMES
+        .iter()
+        .map(|n| format!("camera.{n}"))
+        .collect();
+    let units = ["px", "px", "px", "px", "1", "1", "1", "1", "1"];
+    let keys = FitKeys {
+        covariance: f.covariance.as_ref().map_or(Value::Null, |c| {
+            result::covariance(
+                &names,
+                &units,
+                "the intrinsics themselves (zero for held ones)",
+                c,
+            )
+        }),
+        outliers: Some(Outliers {
+            unit: "corner",
+            rows: test.rows,
+            sigmas: test.sigmas,
+            row_size: 2,
+            tested: f.solution.block_norms.len(),
+            sigma: test.sigma,
+            sigma_units: "px",
+            leverage_removed: f.solution.studentized_norms.is_some(),
+            pull: Value::Null,
+        }),
+        rms: result::rms(f.rms_px, "px", &[]),
+        timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
+        extras: &[
+            "views",
+            "view_ids",
+            "image_size",
+            "fixed",
+            "fix_aspect_ratio",
+            "view_rms_px",
+            "start",
+            "flagged_corner_errors_px",
+            "flagged_views",
+        ],
+    };
+    let object = json!({
         "problem": "camera",
         "file": o.file,
         "n": o.data.len(),
@@ -238,7 +279,8 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
         "warnings": warnings(o),
-    })
+    });
+    result::fit(object, keys)
 }
 
 /// The human summary.

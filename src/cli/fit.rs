@@ -11,7 +11,7 @@ use nlls::problems::plane::{Plane, PlaneEstimate};
 use nlls::problems::registration::Registration;
 use nlls::problems::sphere::{Sphere, SphereEstimate};
 use nlls::problems::{Fit, FitError};
-use nlls::solvers::IterationRecord;
+use nlls::solvers::{IterationRecord, Pull};
 use nlls::{
     Error, JacobianSource, LinearSolver, Loss, Method, Observer, Options, Problem, Report,
     Solution, Solver,
@@ -321,6 +321,60 @@ pub enum Estimate {
     Pivot(PivotEstimate),
 }
 
+impl Estimate {
+    /// The names, units and meaning of the tangent coordinates the solver's covariance of
+    /// the estimate is over (the order of `Solution::covariance`).
+    pub fn tangent_coordinates(&self) -> (Vec<String>, Vec<&'static str>, &'static str) {
+        let named = |names: &[&str], units: &[&'static str]| {
+            (
+                names.iter().map(|n| n.to_string()).collect(),
+                units.to_vec(),
+            )
+        };
+        match self {
+            Self::Pose {
+                key, h_p_estimated, ..
+            } => {
+                let (mut names, mut units) = super::result::pose_coordinates(key);
+                if *h_p_estimated {
+                    names.extend(["h_p.x", "h_p.y", "h_p.z"].map(String::from));
+                    units.extend(["m"; 3]);
+                }
+                (
+                    names,
+                    units,
+                    "the update T·T(q): t along the pose's own axes, rot about them (the lecture's α, β, γ)",
+                )
+            }
+            Self::Plane(_) => {
+                let (n, u) = named(
+                    &["normal.tilt_1", "normal.tilt_2", "offset"],
+                    &["rad", "rad", "m"],
+                );
+                (
+                    n,
+                    u,
+                    "the normal tilted about two axes of the plane, the offset along it",
+                )
+            }
+            Self::Sphere(_) => {
+                let (n, u) = named(
+                    &["center.x", "center.y", "center.z", "radius"],
+                    &["m", "m", "m", "m"],
+                );
+                (n, u, "the coordinates themselves")
+            }
+            Self::Pivot(_) => {
+                let (n, u) = named(
+                    &["h_p.x", "h_p.y", "h_p.z", "arm_p.x", "arm_p.y", "arm_p.z"],
+                    &["m"; 6],
+                );
+                (n, u, "the coordinates themselves")
+            }
+        }
+    }
+}
+
 /// A finished fit, ready to print.
 #[derive(Debug, Clone)]
 pub struct Outcome {
@@ -341,6 +395,9 @@ pub struct Outcome {
     /// The rows carry their own σ (the `sigma` column): the row residuals are in units of
     /// it, not metres.
     pub weighted: bool,
+    /// The pull of the flagged rows under a loss that does not redescend (huber, soft-l1):
+    /// `None` under other losses, without flagged rows, or where the refit failed.
+    pub pull: Option<Pull>,
 }
 
 impl FitArgs {
@@ -434,19 +491,55 @@ pub fn map_fit_error(e: FitError, init: Option<&std::path::Path>) -> CliError {
 /// every row) would cost more than a fused solve; the raw test is conservative there.
 pub const STUDENTIZE_MAX_ROWS: usize = 100_000;
 
+/// A pull of the flagged rows beyond this many standard errors of the full fit, on any
+/// unknown, is warned about: the estimate is then biased by more than half its spread.
+pub const PULL_WARNING_SIGMAS: f64 = 0.5;
+
 /// The outlier test with each row's leverage removed ([`Solution::studentize`]): one more
-/// pass, outside the solve's timing, up to [`STUDENTIZE_MAX_ROWS`] rows.
-fn studentize<P: Problem>(
+/// pass, outside the solve's timing, up to [`STUDENTIZE_MAX_ROWS`] rows. Then, under a loss
+/// that does not redescend (huber, soft-l1), the pull of the flagged rows: the refit without
+/// them ([`nlls::solvers::pull`]), whose shift the sandwich covariance does not show.
+fn test_rows<P: Problem, S: Solver>(
     solution: &mut Solution,
     problem: &P,
     options: &Options,
-) -> Result<(), CliError> {
-    if solution.block_norms.len() > STUDENTIZE_MAX_ROWS {
-        return Ok(());
+    solver: &S,
+) -> Result<Option<Pull>, CliError> {
+    if solution.block_norms.len() <= STUDENTIZE_MAX_ROWS {
+        solution
+            .studentize(problem, options)
+            .map_err(|e| CliError::Failed(e.to_string()))?;
     }
-    solution
-        .studentize(problem, options)
-        .map_err(|e| CliError::Failed(e.to_string()))
+    let bounded = matches!(solution.report.loss, Loss::Huber(_) | Loss::SoftL1(_));
+    if !bounded || !solution.report.is_usable() || solution.covariance.is_none() {
+        return Ok(None);
+    }
+    let rows = solution.outlier_rows();
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    // A refit that fails says nothing about the pull: leave it out rather than fail the fit.
+    Ok(nlls::solvers::pull(solver, problem, solution, &rows)
+        .ok()
+        .filter(|p| p.refit_usable))
+}
+
+/// The warning of a pull beyond [`PULL_WARNING_SIGMAS`], in the unknowns' names.
+fn pull_warning(pull: &Pull, estimate: &Estimate, loss: Loss) -> Option<String> {
+    let (i, max) = pull.max_sigmas();
+    if max.is_nan() || max <= PULL_WARNING_SIGMAS {
+        return None;
+    }
+    let (names, _, _) = estimate.tangent_coordinates();
+    Some(format!(
+        "the {} rows flagged as outliers pull the estimate under --loss {loss}: without them it \
+         moves by {:.2} σ on {} (shift per unknown in outliers.pull); a one-sided share of gross \
+         errors biases a loss that does not redescend: use --loss cauchy:A or tukey:A, or refit \
+         without those rows",
+        pull.rows.len(),
+        max,
+        names.get(i).map_or("an unknown", String::as_str),
+    ))
 }
 
 /// Runs the fit (`--repeat` times, median solve time).
@@ -687,10 +780,11 @@ fn fit_kind(
                 .map(|i| i.a_t_b.ok_or_else(|| missing("a_T_b"))?.to_pose("a_T_b"))
                 .transpose()?;
             let (mut fit, secs): (Fit<Isometry3<f64>>, f64) = solve!(|s| data.fit(s, start));
-            studentize(
+            let pull = test_rows(
                 &mut fit.solution,
                 &data.problem(Se3Update::Lecture),
                 &options,
+                &plain,
             )?;
             let estimate = Estimate::Pose {
                 key: "a_T_b",
@@ -702,7 +796,7 @@ fn fit_kind(
                 "registration",
                 data.len(),
                 estimate,
-                fit.solution,
+                (fit.solution, pull),
                 fit.warnings,
                 (load_seconds, secs),
                 data.inverse_sigmas().is_some(),
@@ -721,7 +815,12 @@ fn fit_kind(
                 let (mut fit, secs): (Fit<Isometry3<f64>>, f64) =
                     solve!(|s| data.fit_v1(h_p, s, start));
                 let v1 = data.registration_v1(h_p).map_err(data_err)?;
-                studentize(&mut fit.solution, &v1.problem(Se3Update::Lecture), &options)?;
+                let pull = test_rows(
+                    &mut fit.solution,
+                    &v1.problem(Se3Update::Lecture),
+                    &options,
+                    &plain,
+                )?;
                 let estimate = Estimate::Pose {
                     key: "c_T_arm",
                     pose: fit.estimate,
@@ -732,7 +831,7 @@ fn fit_kind(
                     "hand-eye-v1",
                     data.len(),
                     estimate,
-                    fit.solution,
+                    (fit.solution, pull),
                     fit.warnings,
                     (load_seconds, secs),
                     data.inverse_sigmas().is_some(),
@@ -747,10 +846,11 @@ fn fit_kind(
                 };
                 let (mut fit, secs): (Fit<HandEyeEstimate>, f64) =
                     solve!(|s| data.fit_v2(s, start));
-                studentize(
+                let pull = test_rows(
                     &mut fit.solution,
                     &data.problem_v2(Se3Update::Lecture),
                     &options,
+                    &plain,
                 )?;
                 let estimate = Estimate::Pose {
                     key: "c_T_arm",
@@ -762,7 +862,7 @@ fn fit_kind(
                     "hand-eye-v2",
                     data.len(),
                     estimate,
-                    fit.solution,
+                    (fit.solution, pull),
                     fit.warnings,
                     (load_seconds, secs),
                     data.inverse_sigmas().is_some(),
@@ -778,12 +878,12 @@ fn fit_kind(
                 None => None,
             };
             let (mut fit, secs): (Fit<PlaneEstimate>, f64) = solve!(|s| data.fit(s, start));
-            studentize(&mut fit.solution, &data.problem(), &options)?;
+            let pull = test_rows(&mut fit.solution, &data.problem(), &options, &plain)?;
             Ok(outcome(
                 "plane",
                 data.len(),
                 Estimate::Plane(fit.estimate),
-                fit.solution,
+                (fit.solution, pull),
                 fit.warnings,
                 (load_seconds, secs),
                 data.inverse_sigmas().is_some(),
@@ -798,12 +898,12 @@ fn fit_kind(
                 None => None,
             };
             let (mut fit, secs): (Fit<SphereEstimate>, f64) = solve!(|s| data.fit(s, start));
-            studentize(&mut fit.solution, &data.problem(), &options)?;
+            let pull = test_rows(&mut fit.solution, &data.problem(), &options, &plain)?;
             Ok(outcome(
                 "sphere",
                 data.len(),
                 Estimate::Sphere(fit.estimate),
-                fit.solution,
+                (fit.solution, pull),
                 fit.warnings,
                 (load_seconds, secs),
                 data.inverse_sigmas().is_some(),
@@ -818,12 +918,12 @@ fn fit_kind(
                 None => None,
             };
             let (mut fit, secs): (Fit<PivotEstimate>, f64) = solve!(|s| data.fit(s, start));
-            studentize(&mut fit.solution, &data.problem(), &options)?;
+            let pull = test_rows(&mut fit.solution, &data.problem(), &options, &plain)?;
             Ok(outcome(
                 "pivot",
                 data.len(),
                 Estimate::Pivot(fit.estimate),
-                fit.solution,
+                (fit.solution, pull),
                 fit.warnings,
                 (load_seconds, secs),
                 data.inverse_sigmas().is_some(),
@@ -836,13 +936,20 @@ fn outcome(
     problem: &'static str,
     n: usize,
     estimate: Estimate,
-    solution: Solution,
+    (solution, pull): (Solution, Option<Pull>),
     fit_warnings: Vec<String>,
     (load_seconds, solve_seconds): (f64, f64),
     weighted: bool,
 ) -> Outcome {
-    let warnings = solve_warnings(&fit_warnings, &solution.report);
+    let mut warnings = solve_warnings(&fit_warnings, &solution.report);
+    if let Some(w) = pull
+        .as_ref()
+        .and_then(|p| pull_warning(p, &estimate, solution.report.loss))
+    {
+        warnings.push(w);
+    }
     Outcome {
+        pull,
         problem,
         weighted,
         n,

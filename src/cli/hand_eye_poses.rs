@@ -6,6 +6,7 @@
 use super::CliError;
 use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json, vec_json};
+use super::result::{self, FitKeys, Outliers};
 use clap::ValueEnum;
 use nlls::problems::hand_eye_poses::{HandEyePoses, Method, PosesFit, PosesSettings, Setup};
 use nlls::{Method as SolverMethod, Options};
@@ -240,11 +241,66 @@ pub fn json(o: &PosesOutcome, total_seconds: f64) -> Value {
     let std_errors = f
         .std_errors
         .map(|se| json!({keys[0]: se_json(&se[..6]), keys[1]: se_json(&se[6..])}));
-    let covariance = f
-        .covariance
-        .as_ref()
-        .map(|c| c.chunks(12).map(|r| r.to_vec()).collect::<Vec<_>>());
-    json!({
+    let (mut order, mut units) = result::pose_coordinates(keys[0]);
+    let (second, more) = result::pose_coordinates(keys[1]);
+    order.extend(second);
+    units.extend(more);
+    let covariance = f.covariance.as_ref().map_or(Value::Null, |c| {
+        result::covariance(
+            &order,
+            &units,
+            "t along the pose's output frame, rot a small rotation exp(ω) applied on the left, ω in the same frame",
+            c,
+        )
+    });
+    // The rows whitened by the noise the weights used, tested as the fit tests them.
+    let (st, sr) = f.noise;
+    let whitened: Vec<f64> = f
+        .row_errors
+        .iter()
+        .map(|(t, r)| ((t / st).powi(2) + (r / sr).powi(2)).sqrt())
+        .collect();
+    let test = nlls::solvers::outlier_test(
+        &whitened,
+        &nlls::solvers::BlockSizes::Uniform(6),
+        nlls::solvers::OUTLIER_FAMILY_RATE,
+    );
+    let rms_sigma =
+        (whitened.iter().map(|v| v * v).sum::<f64>() / whitened.len().max(1) as f64).sqrt();
+    let keys = FitKeys {
+        covariance,
+        outliers: Some(Outliers {
+            unit: "row",
+            rows: test.rows,
+            sigmas: test.sigmas,
+            row_size: 6,
+            tested: whitened.len(),
+            sigma: test.sigma,
+            sigma_units: "sigma",
+            leverage_removed: false,
+            pull: Value::Null,
+        }),
+        rms: result::rms(
+            rms_sigma,
+            "sigma",
+            &[
+                ("translation", f.rms_translation, "m"),
+                ("rotation", f.rms_rotation.to_degrees(), "deg"),
+            ],
+        ),
+        timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
+        extras: &[
+            "setup",
+            "method",
+            "convention",
+            "solves",
+            "noise",
+            "camera_position_m",
+            "start",
+            "excluded_rows",
+        ],
+    };
+    let object = json!({
         "problem": "hand-eye-poses",
         "file": o.file,
         "n": o.n,
@@ -271,7 +327,6 @@ pub fn json(o: &PosesOutcome, total_seconds: f64) -> Value {
         "estimate": Value::Object(estimate),
         "camera_position_m": vec_json(&f.camera_position()),
         "std_errors": std_errors,
-        "covariance": covariance,
         "covariance_order": "first key t (m), rotation (rad, left), then the second key's",
         "start": Value::Object(start),
         "flagged_rows": f.flagged.iter().map(|r| r.0).collect::<Vec<_>>(),
@@ -281,7 +336,8 @@ pub fn json(o: &PosesOutcome, total_seconds: f64) -> Value {
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
         "warnings": warnings(o),
-    })
+    });
+    result::fit(object, keys)
 }
 
 /// The human summary: the convention in words, each pose with its standard errors.

@@ -11,6 +11,7 @@ pub mod init;
 pub mod output;
 pub mod plan;
 pub mod plots;
+pub mod result;
 
 use std::fmt;
 use std::path::Path;

@@ -2,6 +2,7 @@
 
 use super::fit::{Estimate, Outcome};
 use super::init::{pose_json, vec_json};
+use super::result::{self, FitKeys, Outliers};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use serde_json::{Value, json};
 
@@ -122,10 +123,44 @@ pub fn estimate_json(e: &Estimate) -> Value {
     }
 }
 
+/// The `outliers` object's content of a dense fit.
+pub fn outliers(o: &Outcome) -> Outliers {
+    let test = o.solution.outlier_test();
+    Outliers {
+        unit: "row",
+        rows: test.rows,
+        sigmas: test.sigmas,
+        row_size: o.solution.block_sizes.get(0),
+        tested: o.solution.block_norms.len(),
+        sigma: test.sigma,
+        sigma_units: if o.weighted { "sigma" } else { "m" },
+        leverage_removed: o.solution.studentized_norms.is_some(),
+        pull: o.pull.as_ref().map_or(Value::Null, |p| {
+            result::pull(
+                p,
+                &o.estimate.tangent_coordinates().0,
+                super::fit::PULL_WARNING_SIGMAS,
+            )
+        }),
+    }
+}
+
 /// The `--json` object.
 pub fn json(o: &Outcome, total_seconds: f64) -> Value {
     let r = &o.solution.report;
-    json!({
+    let units = if o.weighted { "sigma" } else { "m" };
+    let covariance = o.solution.covariance.as_ref().map_or(Value::Null, |c| {
+        let (order, u, frame) = o.estimate.tangent_coordinates();
+        result::covariance(&order, &u, frame, &c.matrix)
+    });
+    let keys = FitKeys {
+        covariance,
+        outliers: Some(outliers(o)),
+        rms: result::rms(o.solution.rms_block_norm(), units, &[]),
+        timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
+        extras: &["max_residual"],
+    };
+    let object = json!({
         "problem": o.problem,
         "n": o.n,
         "solver": r.solver,
@@ -153,7 +188,8 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
             "leverage_removed": o.solution.studentized_norms.is_some(),
         },
         "warnings": o.warnings,
-    })
+    });
+    result::fit(object, keys)
 }
 
 fn mm(v: &Vector3<f64>) -> String {

@@ -1149,41 +1149,44 @@ impl PlanOutcome {
 
     /// The `--json` object.
     pub fn json(&self) -> Value {
-        json!({
-            "problem": self.problem,
-            "rows": self.rows,
-            "candidates": self.candidates,
-            "criterion": self.criterion,
-            "sigma": self.sigma,
-            "sigma_units": self.sigma_units,
-            "sigma_interval_90": self.sigma_interval.map(|(lo, hi, _)| [lo, hi]),
-            "sigma_dof": self.sigma_interval.map(|(_, _, k)| k),
-            "noise": self.noise.map(|(t, r)| json!({"t_m": t, "rot_deg": r.to_degrees()})),
-            "noise_interval_90": self.noise_interval.map(|[((tl, th), kt), ((rl, rh), kr)]| json!({
-                "t_m": [tl, th],
-                "rot_deg": [rl.to_degrees(), rh.to_degrees()],
-                "dof": [kt, kr],
-            })),
-            "chosen": self.chosen_json(),
-            "current_std_errors": Predicted::json(&self.current),
-            "predicted_std_errors": self.after.iter().map(Predicted::json).collect::<Vec<_>>(),
-            "undetermined": self.undetermined,
-            "undetermined_because": self.why_undetermined,
-            "fix": self.fix,
-            "determined_after": self.plan.determined_after,
-            "until": self.until.as_ref().map(|(name, value, unit, reached)| json!({
-                "target": name,
-                "value": value,
-                "unit": match unit {
-                    Unit::Metre => "m",
-                    Unit::Degree => "deg",
-                    Unit::Pixel => "px",
-                    Unit::Unitless => "",
-                },
-                "reached": reached,
-                "additions": self.plan.chosen.len(),
-            })),
-        })
+        super::result::tagged(
+            json!({
+                "problem": self.problem,
+                "rows": self.rows,
+                "candidates": self.candidates,
+                "criterion": self.criterion,
+                "sigma": self.sigma,
+                "sigma_units": self.sigma_units,
+                "sigma_interval_90": self.sigma_interval.map(|(lo, hi, _)| [lo, hi]),
+                "sigma_dof": self.sigma_interval.map(|(_, _, k)| k),
+                "noise": self.noise.map(|(t, r)| json!({"t_m": t, "rot_deg": r.to_degrees()})),
+                "noise_interval_90": self.noise_interval.map(|[((tl, th), kt), ((rl, rh), kr)]| json!({
+                    "t_m": [tl, th],
+                    "rot_deg": [rl.to_degrees(), rh.to_degrees()],
+                    "dof": [kt, kr],
+                })),
+                "chosen": self.chosen_json(),
+                "current_std_errors": Predicted::json(&self.current),
+                "predicted_std_errors": self.after.iter().map(Predicted::json).collect::<Vec<_>>(),
+                "undetermined": self.undetermined,
+                "undetermined_because": self.why_undetermined,
+                "fix": self.fix,
+                "determined_after": self.plan.determined_after,
+                "until": self.until.as_ref().map(|(name, value, unit, reached)| json!({
+                    "target": name,
+                    "value": value,
+                    "unit": match unit {
+                        Unit::Metre => "m",
+                        Unit::Degree => "deg",
+                        Unit::Pixel => "px",
+                        Unit::Unitless => "",
+                    },
+                    "reached": reached,
+                    "additions": self.plan.chosen.len(),
+                })),
+            }),
+            "plan",
+        )
     }
 
     /// The human summary.

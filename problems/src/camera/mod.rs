@@ -164,6 +164,9 @@ pub struct CameraFit {
     /// Standard errors of the intrinsics (`σ̂ √diag (JᵀJ)⁻¹`, 0 for held ones), in
     /// [`INTRINSIC_NAMES`] order; `None` if the data do not determine them all.
     pub std_errors: Option<[f64; 9]>,
+    /// The intrinsics' covariance, 9 × 9 row-major in [`INTRINSIC_NAMES`] order (zero rows
+    /// and columns for held ones), present when `std_errors` is and something is estimated.
+    pub covariance: Option<Vec<f64>>,
     /// The closed-form (or given) start.
     pub start: Intrinsics,
     /// Each view's target pose in the camera, `cTt`, in view order.
@@ -472,29 +475,47 @@ impl CameraData {
             .map(|&b| params_to_pose(problem.values(b).expect("a block of this problem")))
             .collect();
         let mut warnings = Vec::new();
+        let mut covariance = None;
         let std_errors = if free.is_empty() {
             Some([0.0; 9])
         } else {
             // The solution's dense covariance when it has one (the intrinsics' free
             // coordinates come first in the tangent order), else the block's own.
-            let se: Result<Vec<f64>, String> = match &solution.covariance {
-                Some(c) => Ok((0..free.len())
-                    .map(|i| c.get(i, i).max(0.0).sqrt())
+            let cov: Result<Vec<f64>, String> = match &solution.covariance {
+                Some(c) => Ok((0..n_free * n_free)
+                    .map(|k| c.get(k / n_free, k % n_free))
                     .collect()),
                 None => problem
                     .covariance(&[k_block])
-                    .map(|c| c.std_errors(k_block).expect("the block asked for"))
+                    .map(|c| c.matrix)
                     .map_err(|e| e.to_string()),
             };
-            match se {
-                Ok(se) => {
+            match cov {
+                Ok(cov) => {
+                    // Spread over the nine intrinsics: held ones have zero rows; with the
+                    // aspect fixed, fx = a·fy moves as fy does.
+                    let mut full = vec![0.0; 81];
+                    for (a, &i) in free.iter().enumerate() {
+                        for (b, &j) in free.iter().enumerate() {
+                            full[i * 9 + j] = cov[a * n_free + b];
+                        }
+                    }
+                    if let Some(a) = aspect {
+                        for j in 0..9 {
+                            full[j] = a * full[9 + j];
+                        }
+                        for i in 0..9 {
+                            full[i * 9] = a * full[i * 9 + 1];
+                        }
+                    }
                     let mut out = [0.0; 9];
-                    for (&i, s) in free.iter().zip(se) {
-                        out[i] = s;
+                    for (a, &i) in free.iter().enumerate() {
+                        out[i] = cov[a * n_free + a].max(0.0).sqrt();
                     }
                     if let Some(a) = aspect {
                         out[0] = a * out[1];
                     }
+                    covariance = Some(full);
                     Some(out)
                 }
                 Err(e) => {
@@ -522,6 +543,7 @@ impl CameraData {
         let fit = CameraFit {
             intrinsics,
             std_errors,
+            covariance,
             start,
             poses,
             pose_std_errors,
