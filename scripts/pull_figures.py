@@ -4,7 +4,7 @@ estimate, and how well the pull it reports predicts the estimate's real shift.
 
 Needs a release build (`cargo build --release`). Then
 
-    python3 scripts/pull_figures.py [--seeds 120] [--n 1000] [--update BENCHMARKS.md]
+    python3 scripts/pull_figures.py [--seeds 120] [--n 250,1000] [--update BENCHMARKS.md]
 
 generates plane files with `../shared/bench/make_datasets.py --kind plane` (σ = 1 mm; its
 outliers are one-sided: pushed 5–30 cm along the normal) and fits each with
@@ -12,9 +12,10 @@ outliers are one-sided: pushed 5–30 cm along the normal) and fits each with
 - `--loss huber:0.002` with 10 % outliers: the share of fits that warn, and the offset's
   predicted shift (`outliers.pull`, in σ of the fit) against its realized error
   `(estimate − truth)/σ`, both averaged over the seeds;
+- the same under `--loss soft-l1:0.002`;
 - `--loss huber:0.002` on clean files, and `--loss cauchy:0.002` with 10 % outliers: the share
   of fits that warn (should be small: no bias to warn about).
-`--update FILE` writes the table between the `<!-- generated:pull -->` markers.
+`--update FILE` writes the table between the `<!-- generated:pull -->` and `<!-- end:pull -->` markers.
 
 Targets (issue 45): the warning on ≥ 90 % of the Huber fits with outliers, its predicted shift
 within 0.5 σ of the realized one on average; on ≤ 2 % of the clean and the Cauchy fits.
@@ -67,16 +68,17 @@ def offset_terms(d, truth):
     return predicted, realized
 
 
-def run(args):
+def run(args, n):
     rows = {}
     with tempfile.TemporaryDirectory() as out:
         cases = [("huber:0.002, 10 % one-sided outliers", "huber:0.002", 0.1),
+                 ("soft-l1:0.002, 10 % one-sided outliers", "soft-l1:0.002", 0.1),
                  ("huber:0.002, clean", "huber:0.002", 0.0),
                  ("cauchy:0.002, 10 % one-sided outliers", "cauchy:0.002", 0.1)]
         for name, loss, outliers in cases:
             warned, predicted, realized, gaps = 0, [], [], []
             for seed in range(1, args.seeds + 1):
-                path, truth = plane_file(out, args.n, seed, outliers)
+                path, truth = plane_file(out, n, seed, outliers)
                 d = fit(path, loss)
                 warned += warns(d)
                 p, r = offset_terms(d, truth)
@@ -91,29 +93,32 @@ def run(args):
                 "gap": abs(sum(predicted) / k - sum(realized) / k),
                 "mean_abs_gap": sum(gaps) / k,
             }
-            print(f"{name}: warned on {warned}/{k}; offset shift predicted {rows[name]['predicted']:+.3f} σ, "
+            print(f"n = {n}, {name}: warned on {warned}/{k}; offset shift predicted {rows[name]['predicted']:+.3f} σ, "
                   f"realized {rows[name]['realized']:+.3f} σ on average (mean |difference| "
                   f"{rows[name]['mean_abs_gap']:.3f} σ)", flush=True)
     return rows
 
 
-def table(rows, args):
+def table(by_n, args):
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                             text=True).stdout.strip()
     lines = [f"Measured {datetime.date.today()} at {commit} with `python3 scripts/pull_figures.py "
-             f"--seeds {args.seeds} --n {args.n}`: plane files of {args.n} rows (σ = 1 mm), "
-             f"{args.seeds} seeds each.", "",
-             "| case | fits warned | offset shift predicted (mean) | offset error realized (mean) | mean \\|predicted − realized\\| |",
-             "|---|---:|---:|---:|---:|"]
-    for name, r in rows.items():
-        lines.append(f"| {name} | {100 * r['warned']:.1f} % | {r['predicted']:+.3f} σ | "
-                     f"{r['realized']:+.3f} σ | {r['mean_abs_gap']:.3f} σ |")
+             f"--seeds {args.seeds} --n {args.n}`: plane files (σ = 1 mm), {args.seeds} seeds "
+             "each. The realized error is the estimate's, in its reported σ; the predicted shift "
+             "is the pull the fit reports (0 where it reports none); the pull is warned about "
+             "beyond 0.5 σ.", "",
+             "| rows | case | fits warned | offset shift predicted (mean) | offset error realized (mean) | mean \\|predicted − realized\\| |",
+             "|---:|---|---:|---:|---:|---:|"]
+    for n, rows in by_n.items():
+        for name, r in rows.items():
+            lines.append(f"| {n} | {name} | {100 * r['warned']:.1f} % | {r['predicted']:+.3f} σ | "
+                         f"{r['realized']:+.3f} σ | {r['mean_abs_gap']:.3f} σ |")
     return "\n".join(lines) + "\n"
 
 
 def update(path, text):
     s = open(path).read()
-    start, end = "<!-- generated:pull -->", "<!-- /generated:pull -->"
+    start, end = "<!-- generated:pull -->", "<!-- end:pull -->"
     block = f"{start}\n{text}{end}"
     if start in s:
         a, b = s.index(start), s.index(end) + len(end)
@@ -126,14 +131,14 @@ def update(path, text):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=120)
-    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--n", default="250,1000", help="rows per file, comma-separated")
     ap.add_argument("--update", help="write the table into this Markdown file")
     args = ap.parse_args()
     if not os.path.exists(os.path.join(SHARED, "bench", "make_datasets.py")):
         sys.exit(f"{SHARED}/bench/make_datasets.py is absent")
-    rows = run(args)
+    by_n = {int(n): run(args, int(n)) for n in args.n.split(",")}
     if args.update:
-        update(args.update, table(rows, args))
+        update(args.update, table(by_n, args))
 
 
 if __name__ == "__main__":
