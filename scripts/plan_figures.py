@@ -5,21 +5,23 @@ Needs a release build (`cargo build --release`) and numpy. Then
 
     python3 scripts/plan_figures.py [--seeds 1,...,10] [--draws 200] [--update BENCHMARKS.md]
 
-for each seed, and for D-optimal and relative A-optimal planning (on --target), generates `make_datasets.py --kind hand-eye --n 8 --seed S` (the data so far) and
-`--n 500 --seed 1000+S` (its arm poses are the candidates, the measured columns dropped), runs
-`nlls plan hand-eye DATA --candidates CANDIDATES --add 5 --json`, and then, over `--draws`
-noise draws of the truth file's cTarm and h_p (σ = 1 mm, as the files), fits 8 + the 5 planned
-poses and 8 + 10 random candidates (a new random 10 each draw) with `nlls fit hand-eye - --json`.
-It prints per seed the mean squared error of the camera translation and of h_p for both, and
-the realized spread of each coordinate against the plan's prediction: as printed (σ̂ from the
-8 poses, itself uncertain by ~18 % at 15 degrees of freedom) and rescaled to the true σ. Last,
-the time of `nlls plan` with 10⁴ candidates (median of 5, including reading and the fit).
-`--update FILE` writes the table between the `<!-- generated:plan -->` markers.
+for each seed, and for `nlls plan`'s default criterion (relative A-optimal on every unknown the
+fit reports) and D-optimal (`--criterion d-optimal`), generates `make_datasets.py --kind
+hand-eye --n 8 --seed S` (the data so far) and `--n 500 --seed 1000+S` (its arm poses are the
+candidates, the measured columns dropped), runs `nlls plan hand-eye DATA --candidates
+CANDIDATES --add 5 --json`, and then, over `--draws` noise draws of the truth file's cTarm and
+h_p (σ = 1 mm, as the files), fits 8 + the 5 planned poses and 8 + 10 random candidates (a new
+random 10 each draw) with `nlls fit hand-eye - --json`. It prints per seed the mean squared
+error of the camera translation, its rotation and h_p for both, and the realized spread of each
+coordinate against the plan's prediction: as printed (σ̂ from the 8 poses, itself uncertain by
+~18 % at 15 degrees of freedom) and rescaled to the true σ. Last, the time of `nlls plan` with
+10⁴ candidates (median of 5, including reading and the fit). `--update FILE` writes the table
+between the `<!-- generated:plan -->` markers.
 
-Targets (issue 17): the planned 5 no worse than the random 10 on both MSEs; predicted standard
-errors within 20 % of the realized spread; 10⁴ candidates planned in under a second. The same
-for camera calibration (`--kind camera --views 10` plus 5 planned of 500 board poses against
-plus 10 random, on fx, fy and cx, cy, D-optimal and relative A-optimal on them; `--camera-seeds`,
+Targets (issues 17 and 45): the default's 5 no worse than the random 10 on each group's MSE on
+every seed; predicted standard errors within 20 % of the realized spread; 10⁴ candidates
+planned in under a second. The same for camera calibration (`--kind camera --views 10` plus 5
+planned of 500 board poses against plus 10 random, on fx, fy and on cx, cy; `--camera-seeds`,
 `--camera-draws`).
 """
 import argparse
@@ -72,8 +74,17 @@ def run_json(cmd, stdin=None):
     return json.loads(p.stdout)
 
 
+def log_so3(r):
+    """The rotation vector ω of `r` (exp([ω]×) = r), radians."""
+    c = np.clip((np.trace(r) - 1) / 2, -1.0, 1.0)
+    angle = np.arccos(c)
+    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / 2
+    return w if angle < 1e-12 else w * angle / np.sin(angle)
+
+
 def fit_errors(nlls, poses, truth, rng):
-    """Measures `poses` (n × 7: t, q_wxyz) with fresh noise, fits, returns (Δt, Δh_p)."""
+    """Measures `poses` (n × 7: t, q_wxyz) with fresh noise, fits, returns (Δt m, Δrotation
+    deg about c_T_arm's own axes, Δh_p m) as one 9-vector."""
     c_r, c_t = rot(np.array(truth["c_T_arm"]["q_wxyz"])), np.array(truth["c_T_arm"]["t"])
     h_p = np.array(truth["h_p"])
     lines = ["tx,ty,tz,qw,qx,qy,qz,cx,cy,cz"]
@@ -83,7 +94,8 @@ def fit_errors(nlls, poses, truth, rng):
         lines.append(",".join(repr(float(v)) for v in list(p) + list(c_p)))
     out = run_json([nlls, "fit", "hand-eye", "-", "--json"], "\n".join(lines) + "\n")
     est = out["estimate"]
-    return (np.array(est["c_T_arm"]["t"]) - c_t, np.array(est["h_p"]) - h_p)
+    d_rot = np.degrees(log_so3(c_r.T @ rot(np.array(est["c_T_arm"]["q_wxyz"]))))
+    return np.concatenate([np.array(est["c_T_arm"]["t"]) - c_t, d_rot, np.array(est["h_p"]) - h_p])
 
 
 def project(k, pose, points):
@@ -118,7 +130,7 @@ def camera_rows(args):
     D-optimal and relative A-optimal on fx, fy, cx, cy."""
     rows = ["| seed | criterion | MSE f planned 5 (px²) | random 10 | MSE c planned 5 (px²) | random 10 "
             "| realized / predicted σ (fx fy cx cy) at the true noise |", "|" + "---|" * 7]
-    criteria = [None, "fx,fy,cx,cy"]
+    criteria = CRITERIA
     wins, worst = {c: [0, 0] for c in criteria}, [1.0, 1.0]
     seeds = [int(x) for x in args.camera_seeds.split(",")]
     for s in seeds:
@@ -144,9 +156,8 @@ def camera_rows(args):
                                      noise, rng)
         mse_r = sq_r / args.camera_draws
         for c in criteria:
-            target = ["--target", c] if c else []
             plan = run_json([args.nlls, "plan", "camera", data, "--image-size", f"{w}x{h}", "--candidates",
-                             cand, "--add", "5", "--json"] + target)
+                             cand, "--add", "5", "--json"] + flags(c))
             planned = truth["c_T_t"] + [cands[k] for k in plan["chosen"]]
             sq_p = np.zeros(4)
             for _ in range(args.camera_draws):
@@ -168,22 +179,30 @@ def camera_rows(args):
     return summary, rows
 
 
+#: The criteria compared: `nlls plan`'s default (relative A-optimal on every unknown the fit
+#: reports) and D-optimal.
+CRITERIA = ["default", "d-optimal"]
+
+
+def flags(c):
+    return [] if c == "default" else ["--criterion", c]
+
+
 def label(c, long=False):
     """The criterion's name in the tables (`long`: in the summary)."""
-    if c is None:
-        return "D-optimal" if long else "D"
-    return f"relative A-optimal on {c}" if long else f"relative A: {c}"
+    if c == "default":
+        return "the default (relative A-optimal on every unknown)" if long else "default"
+    return "D-optimal" if long else "D"
 
 
 def predicted(step):
-    return np.array(step["translation_m"] + step["h_p_m"])
+    return np.array(step["translation_m"] + step["rotation_deg"] + step["h_p_m"])
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", default="1,2,3,4,5,6,7,8,9,10")
     ap.add_argument("--draws", type=int, default=200)
-    ap.add_argument("--target", help="the relative A-optimal run's unknowns [default: c_T_arm.t,h_p]")
     ap.add_argument("--camera-seeds", default="1,2,3,4,5")
     ap.add_argument("--camera-draws", type=int, default=100)
     ap.add_argument("--data", default="/tmp/nlls-plan")
@@ -191,12 +210,13 @@ def main():
     ap.add_argument("--update", help="write the table into this file's generated:plan section")
     args = ap.parse_args()
     os.makedirs(args.data, exist_ok=True)
-    criteria = [None, args.target or "c_T_arm.t,h_p"]
-    rows = ["| seed | criterion | MSE t planned 5 (mm²) | random 10 | MSE h_p planned 5 (mm²) | random 10 "
+    criteria = CRITERIA
+    rows = ["| seed | criterion | MSE t planned 5 (mm²) | random 10 | MSE rotation planned 5 (mdeg²) "
+            "| random 10 | MSE h_p planned 5 (mm²) | random 10 "
             "| realized / predicted σ, as printed | rescaled to the true σ |",
-            "|" + "---|" * 8]
-    sums = {c: np.zeros(4) for c in criteria}
-    wins = {c: [0, 0] for c in criteria}
+            "|" + "---|" * 10]
+    sums = {c: np.zeros(6) for c in criteria}
+    wins = {c: [0, 0, 0] for c in criteria}
     worst_ratio = [1.0, 1.0]
     seeds = [int(x) for x in args.seeds.split(",")]
     for s in seeds:
@@ -210,45 +230,46 @@ def main():
         base = read_poses(data)
         rng = np.random.default_rng(s)
         # A new random 10 every draw: the expectation over the choice as well as the noise.
-        sq_random = np.zeros(6)
+        sq_random = np.zeros(9)
         for _ in range(args.draws):
             pick = rng.choice(len(cand_poses), 10, replace=False)
-            dt, dh = fit_errors(args.nlls, np.vstack([base, cand_poses[pick]]), truth, rng)
-            sq_random += np.concatenate([dt, dh]) ** 2
+            sq_random += fit_errors(args.nlls, np.vstack([base, cand_poses[pick]]), truth, rng) ** 2
         mse_random = sq_random / args.draws
         for c in criteria:
-            target = ["--target", c] if c else []
             plan = run_json([args.nlls, "plan", "hand-eye", data, "--candidates", cand, "--add", "5",
-                             "--json"] + target)
+                             "--json"] + flags(c))
             planned = np.vstack([base, cand_poses[plan["chosen"]]])
-            sq = np.zeros(6)
+            sq = np.zeros(9)
             for _ in range(args.draws):
-                dt, dh = fit_errors(args.nlls, planned, truth, rng)
-                sq += np.concatenate([dt, dh]) ** 2
+                sq += fit_errors(args.nlls, planned, truth, rng) ** 2
             mse = sq / args.draws
             realized = np.sqrt(mse)
             pred = predicted(plan["predicted_std_errors"][4])
             as_printed = realized / pred
             rescaled = realized / (pred * SIGMA / plan["sigma"])
             worst_ratio = [min(worst_ratio[0], rescaled.min()), max(worst_ratio[1], rescaled.max())]
-            m = np.array([mse[:3].sum(), mse_random[:3].sum(), mse[3:].sum(), mse_random[3:].sum()])
+            # Per group: planned, random (translation and h_p in mm², rotation in mdeg²).
+            m = np.array([1e6 * mse[:3].sum(), 1e6 * mse_random[:3].sum(),
+                          1e6 * mse[3:6].sum(), 1e6 * mse_random[3:6].sum(),
+                          1e6 * mse[6:].sum(), 1e6 * mse_random[6:].sum()])
             sums[c] += m
-            wins[c][0] += m[0] <= m[1]
-            wins[c][1] += m[2] <= m[3]
+            for g in range(3):
+                wins[c][g] += m[2 * g] <= m[2 * g + 1]
             fmt = lambda v: " ".join(f"{x:.2f}" for x in v)
             name = label(c)
-            rows.append(f"| {s} | {name} | {1e6 * m[0]:.3f} | {1e6 * m[1]:.3f} | {1e6 * m[2]:.3f} | "
-                        f"{1e6 * m[3]:.3f} | {fmt(as_printed)} | {fmt(rescaled)} |")
+            rows.append(f"| {s} | {name} | " + " | ".join(f"{v:.3f}" for v in m)
+                        + f" | {fmt(as_printed)} | {fmt(rescaled)} |")
             print(rows[-1], file=sys.stderr)
     k = len(seeds)
     for c in criteria:
         name = label(c)
-        m = 1e6 * sums[c] / k
-        rows.append(f"| mean | {name} | {m[0]:.3f} | {m[1]:.3f} | {m[2]:.3f} | {m[3]:.3f} | | |")
+        m = sums[c] / k
+        rows.append(f"| mean | {name} | " + " | ".join(f"{v:.3f}" for v in m) + " | | |")
     summary = "; ".join(
-        f"{label(c, True)}: planned ≤ random on translation in "
-        f"{wins[c][0]} of {k} seeds, on h_p in {wins[c][1]}, mean MSE ratio "
-        f"{sums[c][0] / sums[c][1]:.2f} and {sums[c][2] / sums[c][3]:.2f}" for c in criteria)
+        f"{label(c, True)}: planned ≤ random on the translation in "
+        f"{wins[c][0]} of {k} seeds, on the rotation in {wins[c][1]}, on h_p in {wins[c][2]}, "
+        f"mean MSE ratios {sums[c][0] / sums[c][1]:.2f}, {sums[c][2] / sums[c][3]:.2f} and "
+        f"{sums[c][4] / sums[c][5]:.2f}" for c in criteria)
     camera_summary, camera_table = camera_rows(args)
     # Planning 10⁴ candidates.
     big = ensure(args, "hand_eye_n10000_s2000.csv", ["--kind", "hand-eye", "--n", "10000", "--seed", "2000"])

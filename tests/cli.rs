@@ -1253,7 +1253,36 @@ fn plan_chooses_candidates_and_predicts_from_the_fits_covariance() {
         "3",
         "--json",
     ]));
-    assert_eq!(v["criterion"], "D-optimal");
+    assert_eq!(
+        v["criterion"],
+        "relative A-optimal on c_T_arm.t,c_T_arm.r,h_p"
+    );
+    let d = json_of(&nlls(&[
+        "plan",
+        "hand-eye",
+        file,
+        "--candidates",
+        cands,
+        "--add",
+        "3",
+        "--json",
+        "--criterion",
+        "d-optimal",
+    ]));
+    assert_eq!(d["criterion"], "D-optimal");
+    let refused = nlls(&[
+        "plan",
+        "hand-eye",
+        file,
+        "--candidates",
+        cands,
+        "--criterion",
+        "d-optimal",
+        "--target",
+        "h_p",
+    ]);
+    assert_eq!(refused.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--target"));
     assert_eq!(v["candidates"], 200);
     // σ̂ from 8 poses: 24 residuals less 9 unknowns, and its 90 % interval around it.
     assert_eq!(v["sigma_dof"], 15);

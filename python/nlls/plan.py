@@ -45,7 +45,7 @@ class PlanResult:
         current_std_errors: the standard errors of the data so far (``None`` where they leave
             an unknown undetermined), keyed as the fit's ``std_errors``.
         predicted_std_errors: the same after each addition.
-        criterion: ``"D-optimal"`` or ``"relative A-optimal on …"``.
+        criterion: ``"relative A-optimal on …"`` (the unknowns it weighs) or ``"D-optimal"``.
         undetermined: what the data so far leave free, in the problem's terms (empty when
             they determine everything); ``fix`` says which measurement fixes it and
             ``determined_after`` after how many of the chosen ones it is fixed.
@@ -106,6 +106,7 @@ def plan(
     sample: Optional[int] = None,
     add: Optional[int] = None,
     target: Optional[str] = None,
+    criterion: Optional[str] = None,
     until: Optional[str] = None,
     margin: float = 0.2,
     seed: int = 1,
@@ -118,8 +119,9 @@ def plan(
 ) -> PlanResult:
     """Which measurements to make next (``nlls plan``): fits ``data`` and chooses ``add`` of
     the ``candidates`` (or of ``sample`` drawn around the data) that shrink the covariance
-    most — D-optimal, or relative A-optimal on ``target`` (e.g. ``"c_T_arm.t,h_p"``: their
-    summed variances, each relative to its value now) — or as many as
+    most — relative A-optimal (the summed variances, each relative to its value now) on every
+    unknown the fit reports (camera: fx, fy, cx, cy), or on ``target`` only (e.g.
+    ``"c_T_arm.t,h_p"``), or D-optimal with ``criterion="d-optimal"`` — or as many as
     ``until`` needs (e.g. ``"c_T_arm.t=0.5mm"``).
 
     ``kind`` is one of registration, hand-eye, plane, sphere, pivot, camera, hand-eye-poses.
@@ -151,6 +153,8 @@ def plan(
             words += ["--add", str(int(add))]
         if target is not None:
             words += ["--target", target]
+        if criterion is not None:
+            words += ["--criterion", criterion]
         if until is not None:
             words += ["--until", until]
         words += ["--margin", repr(float(margin)), "--seed", str(int(seed))]

@@ -30,7 +30,7 @@ def test_the_plan_from_arrays_is_the_plan_from_files_and_the_clis(generated, tmp
     before = from_arrays.current_std_errors["radius"]
     after = [p["radius"] for p in from_arrays.predicted_std_errors]
     assert after[0] <= before and all(b <= a for a, b in zip(after, after[1:]))
-    assert from_arrays.criterion == "D-optimal"
+    assert from_arrays.criterion == "relative A-optimal on center,radius"
     assert "sphere" in from_arrays.report and "PlanResult(chosen=" in repr(from_arrays)
     assert json.loads(from_arrays.to_json())["chosen"] == from_arrays.chosen
 

@@ -51,12 +51,14 @@ pub struct PlanArgs {
     /// How many to choose [default: 5; with --until: the most to choose, default 100].
     #[arg(long)]
     pub add: Option<usize>,
-    /// Relative A-optimal on these unknowns (comma-separated: c_T_arm.t, c_T_arm.r, h_p,
+    /// Relative A-optimal on these unknowns only (comma-separated: c_T_arm.t, c_T_arm.r, h_p,
     /// a_T_b.t, a_T_b.r, normal, offset, center, radius, arm_p; camera: fx, fy, cx, cy, k1 …;
-    /// hand-eye-poses: KEY.t, KEY.r of its two poses): the largest decrease of their summed
-    /// variances, each relative to its variance now, instead of D-optimal on all.
+    /// hand-eye-poses: KEY.t, KEY.r of its two poses) [default: every unknown the fit reports].
     #[arg(long)]
     pub target: Option<String>,
+    /// What the chosen measurements minimize.
+    #[arg(long, value_enum, default_value = "relative-a")]
+    pub criterion: CriterionArg,
     /// Add until the largest standard error of an unknown is at most a value, e.g.
     /// c_T_arm.t=0.5mm or c_T_arm.r=0.05deg (lengths in m or mm, angles in deg, camera
     /// focal lengths and principal point in px: fx=0.5px).
@@ -83,6 +85,27 @@ pub struct PlanArgs {
     /// Print exactly one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--criterion`.
+///
+/// The default is relative A-optimal on every unknown the fit reports (for the camera: its
+/// focal lengths and principal point): the sum over them of each variance after the
+/// additions divided by its variance now. Unit-free, it weighs a translation, a rotation and
+/// a small offset alike; and since it sums the ratios, a group whose variance stays where it
+/// is keeps its full weight, where D-optimal's determinant, a product, lets halving one
+/// group's variance pay for doubling another's. With 8 measured hand-eye poses and 500
+/// candidates, D-optimal's 5 left the camera translation's MSE 1.09× that of 10 random
+/// candidates; the relative A-optimal 5 are measured against the 10 random on the translation,
+/// the rotation and h_p of every seed in BENCHMARKS.md (`scripts/plan_figures.py`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CriterionArg {
+    /// The summed variances of the unknowns (of `--target`, or all), each relative to its
+    /// variance now.
+    RelativeA,
+    /// The increase of `log det` of the information: every unknown at once (`--target` is
+    /// refused with it).
+    DOptimal,
 }
 
 /// `nlls plan`'s arguments alone, for [`parse_plan_args`].
@@ -366,6 +389,9 @@ struct Prepared {
     rows: usize,
     design: Design,
     groups: Vec<Group>,
+    /// The groups the default criterion weighs (relative A-optimal on them): every group,
+    /// but for the camera the focal lengths and principal point.
+    default_target: Vec<String>,
     /// Names of the design's tangent coordinates (for undetermined directions).
     names: Vec<&'static str>,
     sigma2: f64,
@@ -429,6 +455,10 @@ fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
     Ok(Prepared {
         problem: planning.problem,
         rows: planning.rows,
+        default_target: groups(&planning.estimate)
+            .into_iter()
+            .map(|g| g.name)
+            .collect(),
         groups: groups(&planning.estimate),
         names: planning.names.to_vec(),
         design,
@@ -535,10 +565,24 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
             .then(|| fit.intrinsics.fx / fit.intrinsics.fy),
     );
     let t = free.len();
+    // The projection's focal lengths and principal point: weighing the distortion terms
+    // alike, each relative to its variance now, buys views that chase k3 at the focal
+    // length's expense (four fronto-parallel views: σ(f) 37 px after three additions,
+    // against 11 px weighing fx, fy, cx, cy alone).
+    let default_target: Vec<String> = names
+        .iter()
+        .filter(|n| ["fx", "fy", "cx", "cy"].contains(n))
+        .map(|n| n.to_string())
+        .collect();
     Ok(Prepared {
         problem: "camera",
         rows: data.len(),
         design: d.design,
+        default_target: if default_target.is_empty() {
+            names.iter().map(|n| n.to_string()).collect()
+        } else {
+            default_target
+        },
         groups,
         names,
         sigma2,
@@ -655,16 +699,18 @@ fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
             .collect(),
         unit,
     };
+    let groups = vec![
+        group(0, "t", Unit::Metre),
+        group(0, "r", Unit::Degree),
+        group(1, "t", Unit::Metre),
+        group(1, "r", Unit::Degree),
+    ];
     Ok(Prepared {
         problem: "hand-eye-poses",
         rows: data.len(),
         design,
-        groups: vec![
-            group(0, "t", Unit::Metre),
-            group(0, "r", Unit::Degree),
-            group(1, "t", Unit::Metre),
-            group(1, "r", Unit::Degree),
-        ],
+        default_target: groups.iter().map(|g| g.name.clone()).collect(),
+        groups,
         names: match setup {
             Setup::EyeToHand => POSES_NAMES[0].to_vec(),
             Setup::EyeInHand => POSES_NAMES[1].to_vec(),
@@ -722,6 +768,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         rows,
         design: d,
         groups,
+        default_target,
         names,
         sigma2,
         sigma_dof,
@@ -733,17 +780,30 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         sampled,
         std_errors: se,
     } = prepared;
-    let criterion = match &args.target {
-        None => Criterion::DOptimal,
-        Some(t) => {
+    let (criterion, criterion_name) = match (args.criterion, &args.target) {
+        (CriterionArg::DOptimal, None) => (Criterion::DOptimal, "D-optimal".to_string()),
+        (CriterionArg::DOptimal, Some(_)) => {
+            return Err(CliError::BadInput(
+                "--target names the unknowns of --criterion relative-a; D-optimal weighs them all"
+                    .into(),
+            ));
+        }
+        (CriterionArg::RelativeA, target) => {
+            let names: Vec<&str> = match target {
+                Some(t) => t.split(',').map(str::trim).collect(),
+                None => default_target.iter().map(String::as_str).collect(),
+            };
             let mut coordinates = Vec::new();
-            for name in t.split(',') {
-                coordinates.extend(find_group(&groups, name.trim())?.coordinates.iter());
+            for name in &names {
+                coordinates.extend(find_group(&groups, name)?.coordinates.iter());
             }
             // Relative, so that the named unknowns count alike whatever their units and sizes
             // (a translation and a rotation; a camera offset of a metre and a tool offset of
             // centimetres) and each standard error shrinks in proportion.
-            Criterion::RelativeAOptimal(coordinates)
+            (
+                Criterion::RelativeAOptimal(coordinates),
+                format!("relative A-optimal on {}", names.join(",")),
+            )
         }
     };
     let until = args
@@ -786,10 +846,7 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
     Ok(PlanOutcome {
         problem,
         rows,
-        criterion: match &args.target {
-            None => "D-optimal".into(),
-            Some(t) => format!("relative A-optimal on {t}"),
-        },
+        criterion: criterion_name,
         candidates: d.candidates.len(),
         sampled,
         after: p.after.iter().map(|a| a.as_deref().map(&se)).collect(),
