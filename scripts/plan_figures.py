@@ -191,7 +191,8 @@ def flags(c):
 def label(c, long=False):
     """The criterion's name in the tables (`long`: in the summary)."""
     if c == "default":
-        return "the default (relative A-optimal on every unknown)" if long else "default"
+        return ("the default (relative A-optimal on the unknowns the fit reports; camera: fx, fy, "
+                "cx, cy)") if long else "default"
     return "D-optimal" if long else "D"
 
 
