@@ -56,3 +56,13 @@ class Result:
     def to_json(self) -> str:
         """The CLI's ``--json`` object, as text."""
         return self._json
+
+    def _init_args(self) -> tuple:
+        """What the constructor rebuilds this result from."""
+        return (self._json, self.report)
+
+    def __reduce__(self):
+        # Pickled as the JSON text and the summary it was built from, not as every parsed
+        # field: a fleet's results cross process boundaries (Dask, multiprocessing) at a
+        # fraction of the bytes, and come back equal.
+        return (type(self), self._init_args())

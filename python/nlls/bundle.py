@@ -35,6 +35,9 @@ class BundleResult(Result):
         self.rms_px: float = d["rms_px"]
         self.behind_camera: dict = d["behind_camera"]
 
+    def _init_args(self) -> tuple:
+        return (self._json, self.report, self.cameras, self.points)
+
     def __repr__(self) -> str:
         return (
             f"BundleResult({len(self.cameras)} cameras, {len(self.points)} points, "

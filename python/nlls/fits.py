@@ -55,6 +55,9 @@ class FitResult(Result):
         self.initial_cost: float = d["initial_cost"]
         self.final_cost: float = d["final_cost"]
 
+    def _init_args(self) -> tuple:
+        return (self._json, self.report, self.covariance)
+
     def __repr__(self) -> str:
         parts = []
         for k, v in self.estimate.items():

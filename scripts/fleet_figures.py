@@ -1,0 +1,108 @@
+#!/usr/bin/env python3
+"""Fleets on Dask: python/examples/fleet_dask.py's cluster against a plain loop, by wall time.
+
+Needs the Python package installed (`pip install ./python`) and `dask[distributed]`. Then
+
+    python3 scripts/fleet_figures.py [--rounds 5] [--workers 2] [--data /tmp/nlls-fleet]
+                                     [--update BENCHMARKS.md]
+
+generates with `../shared/bench/make_datasets.py --kind hand-eye` 100 files of 5 000 poses
+and 500 files of 100 poses (seeds 1…; kept in --data), starts a LocalCluster of --workers
+processes (one thread each), and times, alternately for --rounds rounds, `fit_fleet` (the
+example's batching: about four tasks per worker) and the loop `[fit_file(p) for p in files]`
+in this process, each reading its files and building the result objects. It checks that both
+give the same results bit for bit (the timings aside) and prints the medians and their ratio.
+`--update FILE` writes the table between the `<!-- generated:fleet -->` and
+`<!-- end:fleet -->` markers.
+
+Target (issue 45): 100 files of 5 000 poses on 2 workers in ≤ 0.6× the loop's wall time.
+"""
+import argparse
+import datetime
+import glob
+import importlib.util
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+SHARED = os.path.normpath(os.path.join(ROOT, "..", "shared"))
+
+spec = importlib.util.spec_from_file_location(
+    "fleet_dask", os.path.join(ROOT, "python", "examples", "fleet_dask.py"))
+fleet = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(fleet)
+
+
+def files(data, count, n):
+    folder = os.path.join(data, f"n{n}")
+    os.makedirs(folder, exist_ok=True)
+    for seed in range(1, count + 1):
+        if not os.path.exists(os.path.join(folder, f"hand_eye_n{n}_s{seed}.csv")):
+            subprocess.run([sys.executable, os.path.join(SHARED, "bench", "make_datasets.py"),
+                            "--kind", "hand-eye", "--n", str(n), "--seed", str(seed), "--out",
+                            folder], check=True, capture_output=True)
+    return sorted(glob.glob(os.path.join(folder, "hand_eye_*.csv")))[:count]
+
+
+def measure(client, paths, rounds):
+    cluster_s, loop_s = [], []
+    fleet.fit_fleet(client, paths[:4])  # the workers' first fits, outside the clock
+    for _ in range(rounds):
+        t = time.perf_counter()
+        on_cluster = fleet.fit_fleet(client, paths)
+        cluster_s.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        loop = [fleet.fit_file(p) for p in paths]
+        loop_s.append(time.perf_counter() - t)
+        if any(fleet.comparable(a) != fleet.comparable(b) for a, b in zip(on_cluster, loop)):
+            sys.exit("the cluster's results differ from the loop's")
+    return statistics.median(cluster_s), statistics.median(loop_s)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--data", default="/tmp/nlls-fleet")
+    ap.add_argument("--update", help="write the table into this Markdown file")
+    args = ap.parse_args()
+    from dask.distributed import Client, LocalCluster
+
+    sets = [(100, 5000), (500, 100)]
+    paths = {s: files(args.data, *s) for s in sets}
+    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    client = Client(cluster)
+    rows = []
+    for (count, n), p in paths.items():
+        c, loop = measure(client, p, args.rounds)
+        rows.append(f"| {count} | {n} | {loop:.3f} | {c:.3f} | {c / loop:.2f} |")
+        print(rows[-1], flush=True)
+    client.close()
+    cluster.close()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                            text=True).stdout.strip()
+    text = (f"Measured {datetime.date.today()} at {commit} with `python3 scripts/fleet_figures.py "
+            f"--rounds {args.rounds} --workers {args.workers}`: a LocalCluster of {args.workers} "
+            "worker processes on this 2-core machine, the example's batching, medians of the "
+            "alternating rounds; every round's results equal the loop's bit for bit (timings "
+            "aside).\n\n| files | poses each | loop (s) | cluster (s) | cluster / loop |\n"
+            "|---:|---:|---:|---:|---:|\n" + "\n".join(rows) + "\n")
+    print(text)
+    if args.update:
+        s = open(args.update).read()
+        start, end = "<!-- generated:fleet -->", "<!-- end:fleet -->"
+        block = f"{start}\n{text}{end}"
+        if start in s:
+            s = s[:s.index(start)] + block + s[s.index(end) + len(end):]
+        else:
+            s = s.rstrip("\n") + "\n\n## Fleets on Dask (python/examples/fleet_dask.py)\n\n" + block + "\n"
+        open(args.update, "w").write(s)
+
+
+if __name__ == "__main__":
+    main()
