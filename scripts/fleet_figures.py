@@ -9,8 +9,10 @@ Needs the Python package installed (`pip install ./python`) and `dask[distribute
 generates with `../shared/bench/make_datasets.py --kind hand-eye` 100 files of 5 000 poses
 and 500 files of 100 poses (seeds 1…; kept in --data), starts a LocalCluster of --workers
 processes (one thread each), and times, alternately for --rounds rounds, `fit_fleet` (the
-example's batching: about four tasks per worker) and the loop `[fit_file(p) for p in files]`
-in this process, each reading its files and building the result objects. It checks that both
+example's batching: about four tasks per worker), the loop `for p in files: fit_file(p)` in a
+plain Python process (as a script without Dask runs it), each reading its files and building
+the result objects, and the host's ceiling (the files split between --workers plain processes
+run at once). It checks that the cluster and a loop
 give the same results bit for bit (the timings aside) and prints the medians and their ratio.
 `--update FILE` writes the table between the `<!-- generated:fleet -->` and
 `<!-- end:fleet -->` markers.
@@ -48,22 +50,44 @@ def files(data, count, n):
     return sorted(glob.glob(os.path.join(folder, "hand_eye_*.csv")))[:count]
 
 
-def measure(client, paths, rounds):
-    cluster_s, loop_s = [], []
+def at_once(shares):
+    """Plain processes, one per share of the files, run at once: the slowest one's time
+    (measured inside it: the interpreter's start and imports aside)."""
+    procs = [subprocess.Popen([sys.executable, __file__, "--share", *share], stdout=subprocess.PIPE,
+                              text=True) for share in shares]
+    return max(float(p.communicate()[0]) for p in procs)
+
+
+def measure(client, paths, rounds, workers):
+    """Medians over alternating rounds: the cluster, the loop (a plain process fitting every
+    file in turn, as a script without Dask would) and the host's ceiling (`workers` plain
+    processes each fitting its share at once)."""
+    cluster_s, loop_s, ceiling_s = [], [], []
     fleet.fit_fleet(client, paths[:4])  # the workers' first fits, outside the clock
+    loop = [fleet.fit_file(p) for p in paths]
     for _ in range(rounds):
         t = time.perf_counter()
         on_cluster = fleet.fit_fleet(client, paths)
         cluster_s.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        loop = [fleet.fit_file(p) for p in paths]
-        loop_s.append(time.perf_counter() - t)
         if any(fleet.comparable(a) != fleet.comparable(b) for a, b in zip(on_cluster, loop)):
             sys.exit("the cluster's results differ from the loop's")
-    return statistics.median(cluster_s), statistics.median(loop_s)
+        del on_cluster
+        loop_s.append(at_once([paths]))
+        ceiling_s.append(at_once([paths[k::workers] for k in range(workers)]))
+    return [statistics.median(v) for v in (cluster_s, loop_s, ceiling_s)]
+
+
+def share(paths):
+    fleet.fit_file(paths[0])
+    t = time.perf_counter()
+    for p in paths:
+        fleet.fit_file(p)
+    print(time.perf_counter() - t)
 
 
 def main():
+    if len(sys.argv) > 1 and sys.argv[1] == "--share":
+        return share(sys.argv[2:])
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--workers", type=int, default=2)
@@ -79,8 +103,8 @@ def main():
     client = Client(cluster)
     rows = []
     for (count, n), p in paths.items():
-        c, loop = measure(client, p, args.rounds)
-        rows.append(f"| {count} | {n} | {loop:.3f} | {c:.3f} | {c / loop:.2f} |")
+        c, loop, top = measure(client, p, args.rounds, args.workers)
+        rows.append(f"| {count} | {n} | {loop:.3f} | {c:.3f} | {c / loop:.2f} | {top / loop:.2f} |")
         print(rows[-1], flush=True)
     client.close()
     cluster.close()
@@ -90,8 +114,11 @@ def main():
             f"--rounds {args.rounds} --workers {args.workers}`: a LocalCluster of {args.workers} "
             "worker processes on this 2-core machine, the example's batching, medians of the "
             "alternating rounds; every round's results equal the loop's bit for bit (timings "
-            "aside).\n\n| files | poses each | loop (s) | cluster (s) | cluster / loop |\n"
-            "|---:|---:|---:|---:|---:|\n" + "\n".join(rows) + "\n")
+            "aside). The last column is the host's own ceiling: the same files split between "
+            f"{args.workers} plain processes run at once (the slowest one's time over the loop's); "
+            "a cluster cannot beat it, and on a shared host it moves with the neighbours' load."
+            "\n\n| files | poses each | loop (s) | cluster (s) | cluster / loop | "
+            "processes at once / loop |\n|---:|---:|---:|---:|---:|---:|\n" + "\n".join(rows) + "\n")
     print(text)
     if args.update:
         s = open(args.update).read()
