@@ -1,8 +1,8 @@
 //! The result schema: the keys every `--json` object of `nlls fit`, `nlls plan` and
 //! `nlls bench` shares, whatever the kind (`docs/result.schema.json` describes them).
 //!
-//! Each kind's writer builds its object and hands it to [`fit`], [`plan`] or [`bench`], which
-//! add the shared keys. A fit's shared keys:
+//! Each kind's writer builds its object and hands it to [`fit`] (`nlls fit`) or [`tagged`]
+//! (`nlls plan`, `nlls bench`), which add the shared keys. A fit's shared keys:
 //! - `schema_version`, `command` (`"fit"`), `problem`;
 //! - `estimate`, `std_errors` and `covariance` (`{order, units, frame, matrix}` or `null`);
 //! - `outliers`: the rows judged bad (`{unit, rows, sigmas, p_values, threshold_sigmas, test}`,
