@@ -571,30 +571,6 @@ pub(crate) fn check_points(points: &[[f64; 3]]) -> Result<(), DataError> {
     Ok(())
 }
 
-/// Reads `x,y,z[,sigma]` rows: the points, and their σ (empty when the file has no `sigma`
-/// column; a bad σ is refused with its line).
-pub(crate) fn read_points<R: std::io::Read>(
-    reader: R,
-    name: &str,
-) -> Result<(Vec<[f64; 3]>, Vec<f64>), DataError> {
-    let (mut points, mut sigmas) = (Vec::new(), Vec::new());
-    for_each_part_with_optional(
-        reader,
-        name,
-        ["x", "y", "z", crate::row_sigma::SIGMA_COLUMN],
-        3,
-        |r, _| Ok(([r[0], r[1], r[2]], crate::row_sigma::read_sigma(r[3])?)),
-        |part: Vec<([f64; 3], Option<f64>)>| {
-            points.reserve(part.len());
-            for (p, sigma) in part {
-                points.push(p);
-                sigmas.extend(sigma);
-            }
-        },
-    )?;
-    Ok((points, sigmas))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -38,6 +38,7 @@
 
 pub mod bundle_adjustment;
 pub mod camera;
+mod degenerate;
 pub mod error;
 pub mod geometry;
 pub mod hand_eye;

@@ -9,7 +9,7 @@
 //! default); [`Covariance::with_known_sigma`](nlls_solvers::Covariance::with_known_sigma)
 //! takes them as the true noise (`absolute_sigma=True`).
 
-use crate::io::DataError;
+use crate::io::{DataError, for_each_part_with_optional};
 
 /// The name of the optional per-row σ column in a CSV file.
 pub const SIGMA_COLUMN: &str = "sigma";
@@ -59,6 +59,30 @@ pub(crate) fn weight(inverse: Option<&[f64]>, i: usize) -> f64 {
 #[inline]
 pub(crate) fn scale(inverse: Option<&[f64]>, i: usize) -> f64 {
     inverse.map_or(1.0, |s| s[i])
+}
+
+/// Reads `x,y,z[,sigma]` rows: the points, and their σ (empty when the file has no `sigma`
+/// column; a bad σ is refused with its line).
+pub(crate) fn read_points<R: std::io::Read>(
+    reader: R,
+    name: &str,
+) -> Result<(Vec<[f64; 3]>, Vec<f64>), DataError> {
+    let (mut points, mut sigmas) = (Vec::new(), Vec::new());
+    for_each_part_with_optional(
+        reader,
+        name,
+        ["x", "y", "z", SIGMA_COLUMN],
+        3,
+        |r, _| Ok(([r[0], r[1], r[2]], read_sigma(r[3])?)),
+        |part: Vec<([f64; 3], Option<f64>)>| {
+            points.reserve(part.len());
+            for (p, sigma) in part {
+                points.push(p);
+                sigmas.extend(sigma);
+            }
+        },
+    )?;
+    Ok((points, sigmas))
 }
 
 #[cfg(test)]

@@ -39,9 +39,9 @@ pub struct JacobianArgs {
     pub marker: Option<[f64; 3]>,
     /// hand-eye-poses: which frames the unknowns connect.
     #[arg(long, value_enum)]
-    pub setup: Option<super::hand_eye_poses::SetupArg>,
+    pub setup: Option<super::args::SetupArg>,
     /// camera: the image size WxH in pixels (the start's principal point is its centre).
-    #[arg(long, value_parser = super::camera::parse_image_size)]
+    #[arg(long, value_parser = super::args::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
     /// Print one JSON object.
     #[arg(long)]

@@ -17,17 +17,7 @@ use std::time::Instant;
 /// The initial Levenberg-Marquardt damping of `nlls fit camera`, relative to diag(JᵀJ).
 pub const CAMERA_INITIAL_DAMPING: f64 = 1e-8;
 
-/// `WxH` in pixels.
-pub fn parse_image_size(s: &str) -> Result<[u32; 2], String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("expected WxH (e.g. 1280x1024), got {s:?}"))?;
-    let parse = |v: &str| v.trim().parse::<u32>().ok().filter(|&v| v > 0);
-    match (parse(w), parse(h)) {
-        (Some(w), Some(h)) => Ok([w, h]),
-        _ => Err(format!("expected two positive integers WxH, got {s:?}")),
-    }
-}
+pub use super::args::parse_image_size;
 
 /// A finished calibration.
 #[derive(Debug, Clone)]

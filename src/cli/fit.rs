@@ -267,7 +267,7 @@ pub struct FitArgs {
     #[arg(long)]
     pub write_bal: Option<std::path::PathBuf>,
     /// camera: the image size WxH in pixels (the start's principal point is its centre).
-    #[arg(long, value_parser = super::camera::parse_image_size)]
+    #[arg(long, value_parser = super::args::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
     /// camera: intrinsics held at their start, e.g. k3,p1,p2 (fx,fy,cx,cy,k1,k2,p1,p2,k3).
     #[arg(long)]
@@ -284,13 +284,13 @@ pub struct FitArgs {
     pub export: Option<Vec<String>>,
     /// hand-eye-poses: which frames the unknowns connect.
     #[arg(long, value_enum)]
-    pub setup: Option<super::hand_eye_poses::SetupArg>,
+    pub setup: Option<super::args::SetupArg>,
     /// hand-eye-poses: the estimator [default: nonlinear].
     #[arg(long, value_enum)]
-    pub method: Option<super::hand_eye_poses::MethodArg>,
+    pub method: Option<super::args::MethodArg>,
     /// hand-eye-poses: the measurement noise of cTt per component, T,R (metres, degrees),
     /// taken as known; without it the noise is estimated from the data.
-    #[arg(long, value_parser = super::hand_eye_poses::parse_noise)]
+    #[arg(long, value_parser = super::args::parse_noise)]
     pub noise: Option<(f64, f64)>,
     /// registration, hand-eye, plane, sphere, pivot: take the file's `sigma` column as the true noise, so
     /// the covariance is (JᵀJ)⁻¹ (SciPy's absolute_sigma=True); without it the σ_i are

@@ -1,5 +1,6 @@
 //! The `nlls` command line: argument types, fits of measurement files, output, reports, demo.
 
+pub mod args;
 pub mod bal;
 pub mod bench;
 pub mod camera;

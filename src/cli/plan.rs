@@ -69,9 +69,9 @@ pub struct PlanArgs {
     pub marker: Option<String>,
     /// hand-eye-poses: which frames the unknowns connect.
     #[arg(long, value_enum)]
-    pub setup: Option<super::hand_eye_poses::SetupArg>,
+    pub setup: Option<super::args::SetupArg>,
     /// camera: the image size WxH in pixels (which corners a candidate view shows).
-    #[arg(long, value_parser = super::camera::parse_image_size)]
+    #[arg(long, value_parser = super::args::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
     /// camera: intrinsics held, as for `nlls fit camera`.
     #[arg(long)]

@@ -15,7 +15,7 @@
 //! few steps. One model for all views is what makes `λ2` determined: fitted per view, the two
 //! terms trade off against each other and against each homography.
 
-use super::zhang::{PlanarView, StartError, apply, homography, normalization};
+use super::homography::{PlanarView, StartError, apply, homography, normalization};
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2};
 
 /// A fitted division model and each view's homography of the undistorted corners.

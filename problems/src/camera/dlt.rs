@@ -5,9 +5,8 @@
 //! homography where a view sees only a planar part of the target.
 
 use super::model::Intrinsics;
-use super::zhang::{
-    PlanarView, StartError, apply, homography, normalization, null_vector, plane_pose, undistorted,
-};
+use super::homography::{PlanarView, StartError, apply, homography, normalization, null_vector};
+use super::zhang::{plane_pose, undistorted};
 use crate::geometry::nearest_rotation;
 use nalgebra::{Isometry3, Matrix3, Matrix4, SMatrix, Translation3, Vector3};
 

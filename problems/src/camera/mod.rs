@@ -30,6 +30,7 @@
 
 mod division;
 mod dlt;
+mod homography;
 pub mod model;
 mod read;
 mod synthetic;
@@ -46,7 +47,7 @@ use nlls_solvers::{
     AutoDiff, BlockProblem, Cost, Euclidean, JacobianSource, Loss, Numeric, ParameterBlockId,
     Solution, Solver, Subset, chi2_tail,
 };
-use zhang::{PlanarView, StartError};
+use homography::{PlanarView, StartError};
 
 /// One detected target point: `t_p` (metres, target frame) seen at pixel `uv` in `view`.
 #[derive(Debug, Clone, Copy, PartialEq)]

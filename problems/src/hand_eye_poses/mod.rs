@@ -811,7 +811,7 @@ impl HandEyePoses {
     /// [`FitError::Degenerate`] when the poses leave no redundancy to estimate the noise from
     /// (each kind's residuals no more than the unknowns they fit).
     pub fn degenerate_start(&self) -> Result<PosesDegenerateStart, FitError> {
-        let point = crate::plan::hand_eye_v2_degenerate_start(&self.origins_as_points()?)?;
+        let point = crate::degenerate::hand_eye_v2_degenerate_start(&self.origins_as_points()?)?;
         let (x, z) = (point.estimate.c_t_arm, self.target_of(&point.estimate));
         let mut x = params(&x, &z).to_vec();
         let (mut sigma_t, mut sigma_r) = self.initial_noise(&x);
