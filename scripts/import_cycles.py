@@ -2,9 +2,7 @@
 """Import cycles between the files of each crate: which files reach each other through `use`.
 
     python3 scripts/import_cycles.py            # every cycle, with the lines that close it
-    python3 scripts/import_cycles.py --check    # CI: fails on a cycle not in the allow list
-                                                # (scripts/import_cycles.allow), and on an
-                                                # allowed cycle that is gone (prune the list)
+    python3 scripts/import_cycles.py --check    # CI: the same, and exit 1 if there is one
 
 A file depends on another when it names an item defined there: a `use` line, or a path in
 the code (`crate::blocks::Linearization`, `super::fit::Outcome`). Paths through re-exports
@@ -25,7 +23,6 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 CRATES = [("solvers/src", "lib.rs", ()), ("problems/src", "lib.rs", ()),
           ("src", "lib.rs", ("nlls",)), ("python/src", "lib.rs", ())]
-ALLOW = os.path.join(HERE, "import_cycles.allow")
 
 
 def strip(text):
@@ -267,33 +264,21 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--check", action="store_true")
     args = ap.parse_args()
-    allowed = set()
-    if os.path.exists(ALLOW):
-        for line in open(ALLOW):
-            line = line.split("#")[0].strip()
-            if line:
-                allowed.add(frozenset(line.split()))
-    found, new = set(), []
+    found = 0
     for src, root, names in CRATES:
         if not os.path.isdir(os.path.join(ROOT, src)):
             continue
         crate = Crate(src, root, names)
         for files, inside in cycles(crate):
-            found.add(frozenset(files))
-            known = frozenset(files) in allowed
-            if not known:
-                new.append(files)
-            print(f"{'known' if known else 'NEW'} cycle of {len(files)} files: {' '.join(files)}")
+            found += 1
+            print(f"import cycle of {len(files)} files: {' '.join(files)}")
             for (a, b), lines in sorted(inside.items()):
                 for n, text in lines[:3]:
                     print(f"    {crate.files[a]}:{n} -> {crate.files[b]}: {text}")
-    gone = [sorted(c) for c in allowed - found]
-    for files in gone:
-        print(f"gone (remove it from {os.path.relpath(ALLOW, ROOT)}): {' '.join(files)}")
-    if args.check and (new or gone):
-        sys.exit(1)
     if not found:
         print("no import cycles")
+    elif args.check:
+        sys.exit(1)
 
 
 if __name__ == "__main__":

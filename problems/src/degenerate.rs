@@ -4,8 +4,8 @@
 
 use crate::FitError;
 use crate::geometry::{Se3Update, pose_to_params};
-use crate::observability::{centroid_scatter, scatter_rank};
 use crate::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
+use crate::observability::{centroid_scatter, scatter_rank};
 use crate::pivot::{Pivot, PivotEstimate};
 use crate::plane::{Plane, PlaneEstimate};
 use crate::registration::Registration;

@@ -96,8 +96,8 @@ pub fn hand_eye_v2(
 // The starts of degenerate data live in `degenerate.rs` (the hand-eye-poses fit uses one, and
 // this file plans hand-eye-poses); their old paths stay for one release.
 pub use crate::degenerate::{
-    DegenerateStart, hand_eye_v2_degenerate_start, pivot_degenerate_start,
-    plane_degenerate_start, registration_degenerate_start, sphere_degenerate_start,
+    DegenerateStart, hand_eye_v2_degenerate_start, pivot_degenerate_start, plane_degenerate_start,
+    registration_degenerate_start, sphere_degenerate_start,
 };
 
 /// Hand-eye ver.1 (`h_p` known): candidate arm poses; the unknowns are `cTarm`'s six.

@@ -19,8 +19,8 @@
 
 use crate::geometry::{UnitSphere, tangent_basis};
 use crate::io::{DataError, check_points, open};
-use crate::row_sigma::read_points;
 use crate::observability::{PLANE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
+use crate::row_sigma::read_points;
 use crate::row_sigma::{inverse_sigmas, scale, weight};
 use crate::{Fit, FitError};
 use nalgebra::Vector3;

@@ -37,8 +37,8 @@
 //! ```
 
 use crate::io::{DataError, check_points, open};
-use crate::row_sigma::read_points;
 use crate::observability::{SPHERE_NAMES, check_solution, fmt_axis, scatter_rank};
+use crate::row_sigma::read_points;
 use crate::row_sigma::{inverse_sigmas, scale};
 use crate::sums::{add_row, upper_outer};
 use crate::{Fit, FitError};

@@ -13,6 +13,12 @@ use faer::{Mat, Side};
 /// them at 1024 residuals.
 pub const RANK_TOLERANCE: f64 = 1e-7;
 
+/// Up to this many unknowns a solution's conditioning and covariance are computed densely
+/// (an eigendecomposition of `JᵀJ`, cubic in the unknowns: beyond this size it would cost
+/// more than the solve); beyond, [`BlockProblem::covariance`](crate::BlockProblem::covariance)
+/// gives the blocks asked for from a sparse factorization.
+pub const DENSE_ANALYSIS_MAX: usize = 200;
+
 /// Singular values of the column-scaled Jacobian at the solution and what follows from them.
 ///
 /// Columns are scaled to unit norm first, so units do not matter: a small singular value means

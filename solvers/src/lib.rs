@@ -56,6 +56,7 @@ mod levenberg_marquardt;
 mod linear;
 mod loss;
 mod manifold;
+mod method;
 mod model;
 mod observer;
 mod options;
@@ -89,6 +90,7 @@ pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT
 pub use levenberg_marquardt::LevenbergMarquardt;
 pub use loss::Loss;
 pub use manifold::{Component, Euclidean, Manifold, Repeat};
+pub use method::{AnySolver, Method};
 pub use observer::{Control, Observer};
 pub use options::{Damping, LinearSolver, Options};
 pub use outliers::{
@@ -101,7 +103,7 @@ pub use report::{
     IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, SolverEvent, Termination, Timings,
 };
 pub use scalar::{DualNum, Scalar};
-pub use solver::{AnySolver, Method, Solution, Solver};
+pub use solver::{Solution, Solver};
 pub use subset::Subset;
 pub use trust_region::TrustRegion;
 

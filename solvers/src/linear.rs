@@ -330,16 +330,6 @@ impl LinearModel {
     }
 }
 
-/// Copies the upper triangle of the row-major `n × n` matrix `m` onto its lower one (sums
-/// of symmetric products are made on one triangle).
-pub(crate) fn mirror_upper(m: &mut [f64], n: usize) {
-    for p in 1..n {
-        for q in 0..p {
-            m[p * n + q] = m[q * n + p];
-        }
-    }
-}
-
 /// Solves `U x = b` in place for the upper-triangular top n×n of a column-major matrix with
 /// leading dimension `ld`; a zero or negligible pivot is [`Singular`].
 fn back_substitute(u: &[f64], ld: usize, n: usize, x: &mut [f64]) -> Result<(), Singular> {

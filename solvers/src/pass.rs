@@ -20,7 +20,7 @@ pub(crate) trait Pass {
     fn linearize_blocks(
         &mut self,
         x: &[f64],
-        out: &mut crate::blocks::Linearization,
+        out: &mut Linearization,
         squared_norms: &mut [f64],
     ) -> Result<f64, EvalError> {
         let _ = (x, out, squared_norms);
@@ -479,7 +479,7 @@ impl Pass for BlockPass<'_> {
         }
         if !fused {
             // Only the upper triangle was summed: mirror it.
-            crate::linear::mirror_upper(h, g.len());
+            mirror_upper(h, g.len());
         }
         let finite = cost.is_finite() && g.iter().chain(h.iter()).all(|v| v.is_finite());
         if finite {
@@ -553,8 +553,8 @@ impl Pass for BlockPass<'_> {
                 }
             }
         })?;
-        crate::linear::mirror_upper(a, n);
-        crate::linear::mirror_upper(b, n);
+        mirror_upper(a, n);
+        mirror_upper(b, n);
         if a.iter().chain(b.iter()).all(|v| v.is_finite()) {
             Ok(used)
         } else {
@@ -782,6 +782,22 @@ fn studentized(
         total += y * y;
     }
     total
+}
+
+/// The residuals and block Jacobians at one point, after weights and losses.
+pub(crate) struct Linearization {
+    pub(crate) residuals: Vec<f64>,
+    pub(crate) jacobian: Vec<f64>,
+}
+
+/// Copies the upper triangle of the row-major `n × n` matrix `m` onto its lower one (sums
+/// of symmetric products are made on one triangle).
+pub(crate) fn mirror_upper(m: &mut [f64], n: usize) {
+    for p in 1..n {
+        for q in 0..p {
+            m[p * n + q] = m[q * n + p];
+        }
+    }
 }
 
 #[cfg(test)]

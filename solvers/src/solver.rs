@@ -7,8 +7,8 @@ use crate::model::Model;
 use crate::observer::Silent;
 use crate::pass::{Pass, make_pass};
 use crate::{
-    Control, Error, EvalError, GaussNewton, IterationRecord, LevenbergMarquardt, Manifold,
-    Observer, Options, Problem, Report, Termination, Timings, TrustRegion,
+    Control, Error, EvalError, IterationRecord, Manifold, Observer, Options, Problem, Report,
+    Termination, Timings,
 };
 use std::time::Instant;
 
@@ -20,7 +20,7 @@ pub struct Solution {
     /// How the solve went.
     pub report: Report,
     /// Rank and conditioning of the column-scaled Jacobian at the estimate; `None` for a
-    /// [`BlockProblem`] of more than [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX)
+    /// [`BlockProblem`] of more than [`DENSE_ANALYSIS_MAX`](crate::analysis::DENSE_ANALYSIS_MAX)
     /// unknowns (ask [`BlockProblem::covariance`] for the blocks of interest).
     pub conditioning: Option<Conditioning>,
     /// `σ̂² (JᵀJ)⁻¹` in the tangent space (under a robust loss the sandwich of the
@@ -172,89 +172,6 @@ pub trait Solver {
     ) -> Result<Solution, Error>;
 }
 
-/// Either solver, chosen at run time.
-///
-/// ```
-/// use nlls_solvers::{Method, Options, Solver};
-/// let solver = Method::LevenbergMarquardt.with_options(Options::default());
-/// # let _ = solver;
-/// ```
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Method {
-    /// The lecture's Gauss-Newton (with step halving as a safeguard).
-    GaussNewton,
-    /// Levenberg-Marquardt.
-    #[default]
-    LevenbergMarquardt,
-    /// Levenberg-Marquardt as a trust region (Moré's, MINPACK's `lmder`); dense problems only.
-    TrustRegion,
-}
-
-impl Method {
-    /// A solver of this kind with `options`.
-    pub fn with_options(self, options: Options) -> AnySolver {
-        AnySolver {
-            method: self,
-            options,
-        }
-    }
-
-    /// `gn`, `lm` or `tr`.
-    pub fn short_name(&self) -> &'static str {
-        match self {
-            Method::GaussNewton => "gn",
-            Method::LevenbergMarquardt => "lm",
-            Method::TrustRegion => "tr",
-        }
-    }
-}
-
-/// A solver whose kind is chosen at run time (see [`Method`]).
-#[derive(Debug, Clone, PartialEq)]
-pub struct AnySolver {
-    /// Which solver.
-    pub method: Method,
-    /// Its options.
-    pub options: Options,
-}
-
-impl Solver for AnySolver {
-    fn solve_with_observer<P: Problem>(
-        &self,
-        problem: &P,
-        x0: &[f64],
-        observer: &mut dyn Observer,
-    ) -> Result<Solution, Error> {
-        match self.method {
-            Method::GaussNewton => {
-                GaussNewton::new(self.options.clone()).solve_with_observer(problem, x0, observer)
-            }
-            Method::LevenbergMarquardt => LevenbergMarquardt::new(self.options.clone())
-                .solve_with_observer(problem, x0, observer),
-            Method::TrustRegion => {
-                TrustRegion::new(self.options.clone()).solve_with_observer(problem, x0, observer)
-            }
-        }
-    }
-
-    fn solve_blocks_with_observer(
-        &self,
-        problem: &mut BlockProblem,
-        observer: &mut dyn Observer,
-    ) -> Result<Solution, Error> {
-        match self.method {
-            Method::GaussNewton => {
-                GaussNewton::new(self.options.clone()).solve_blocks_with_observer(problem, observer)
-            }
-            Method::LevenbergMarquardt => LevenbergMarquardt::new(self.options.clone())
-                .solve_blocks_with_observer(problem, observer),
-            Method::TrustRegion => {
-                TrustRegion::new(self.options.clone()).solve_blocks_with_observer(problem, observer)
-            }
-        }
-    }
-}
-
 /// State of a running solve, shared by the iteration loops.
 pub(crate) struct Context<'a> {
     pub(crate) pass: Box<dyn Pass + 'a>,
@@ -312,14 +229,14 @@ pub(crate) enum SpareKind {
     /// whether the next trial is linearized (no trial was rejected since the last acceptance,
     /// and that one lowered the cost by more than [`SPECULATION_MIN_DECREASE`] of it).
     Blocks {
-        lin: crate::blocks::Linearization,
+        lin: crate::pass::Linearization,
         speculate: bool,
     },
 }
 
 impl Spare {
     /// Spare block Jacobians `lin` for a problem of `blocks` residual blocks.
-    pub(crate) fn for_blocks(lin: crate::blocks::Linearization, blocks: usize) -> Self {
+    pub(crate) fn for_blocks(lin: crate::pass::Linearization, blocks: usize) -> Self {
         Spare {
             kind: SpareKind::Blocks {
                 lin,
@@ -765,7 +682,7 @@ pub(crate) fn drive_keeping_model(
             }
             (Some(c), v)
         }
-        Model::Blocks(model) if n <= crate::DENSE_ANALYSIS_MAX => {
+        Model::Blocks(model) if n <= crate::analysis::DENSE_ANALYSIS_MAX => {
             let (c, v) =
                 crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, ctx.cost);
             // Under a robust loss σ̂²(J̃ᵀJ̃)⁻¹ is not the estimate's covariance: the

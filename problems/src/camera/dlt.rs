@@ -4,8 +4,8 @@
 //! (zero skew, distortion from zero); each view's pose comes from `K⁻¹ P`, or from its
 //! homography where a view sees only a planar part of the target.
 
-use super::model::Intrinsics;
 use super::homography::{PlanarView, StartError, apply, homography, normalization, null_vector};
+use super::model::Intrinsics;
 use super::zhang::{plane_pose, undistorted};
 use crate::geometry::nearest_rotation;
 use nalgebra::{Isometry3, Matrix3, Matrix4, SMatrix, Translation3, Vector3};

@@ -42,12 +42,12 @@ pub use synthetic::CameraTruth;
 use crate::FitError;
 use crate::geometry::{Se3, params_to_pose, pose_to_params};
 use crate::io::DataError;
+use homography::{PlanarView, StartError};
 use nalgebra::{Isometry3, Point3, Vector3};
 use nlls_solvers::{
     AutoDiff, BlockProblem, Cost, Euclidean, JacobianSource, Loss, Numeric, ParameterBlockId,
     Solution, Solver, Subset, chi2_tail,
 };
-use homography::{PlanarView, StartError};
 
 /// One detected target point: `t_p` (metres, target frame) seen at pixel `uv` in `view`.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -46,7 +46,7 @@ pub struct PlusJacobians<'a> {
     pub(crate) list: &'a [(u32, u32)],
     /// The problem's layout and plus-Jacobians, read on demand: a cost asks for what it uses,
     /// and nothing is gathered per residual block.
-    pub(crate) layout: &'a super::evaluate::Layout,
+    pub(crate) layout: &'a super::layout::Layout,
     pub(crate) identity: &'a [bool],
     pub(crate) plus: &'a [f64],
 }

@@ -1,8 +1,11 @@
 //! Covariance of chosen parameter blocks (Ceres' `Covariance`): blocks of `σ̂² (JᵀJ)⁻¹` at the
 //! current values, from a sparse factorization, so that it works at any size.
 
-use super::evaluate::{BlockPass, Layout};
+use super::evaluate::BlockPass;
+use super::layout::Layout;
 use super::problem::{BlockProblem, ParameterBlockId};
+use super::reduced_covariance::Coordinate;
+pub(crate) use super::reduced_covariance::ReducedCovariance;
 use super::schur::SchurModel;
 use crate::Error;
 use std::ops::Range;
@@ -334,7 +337,7 @@ fn singular_message(
     cost: f64,
 ) -> String {
     let mut msg = String::from("JᵀJ is singular: the data do not determine every unknown");
-    if n <= super::DENSE_ANALYSIS_MAX {
+    if n <= crate::analysis::DENSE_ANALYSIS_MAX {
         let (c, _) = crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, cost);
         for d in &c.null_directions {
             let (k, _) = d.iter().enumerate().fold((0, 0.0), |best, (i, v)| {
@@ -357,36 +360,6 @@ fn singular_message(
 /// The budget of kept values of the eliminated blocks' parts (`Y = A⁻¹W`, `t × nf` each).
 const KEPT_VALUES_MAX: usize = 1 << 22;
 
-/// Where a tangent coordinate sits in a [`ReducedCovariance`].
-#[derive(Debug, Clone, Copy)]
-enum Coordinate {
-    /// In the reduced system, at this index.
-    Reduced(usize),
-    /// In eliminated block `k`, at local coordinate `p`.
-    Eliminated(usize, usize),
-    /// Not kept (an eliminated block beyond the budget).
-    Missing,
-}
-
-/// `σ̂² (JᵀJ)⁻¹` from a solve's final linearization by its Schur complement: `S⁻¹` (`S` the
-/// undamped reduced system there) and, per eliminated block, `A⁻¹` and `Y = A⁻¹W`, so that
-/// every block of the inverse is at hand — `Σ_ff = S⁻¹`, `Σ_ef = −Y S⁻¹`,
-/// `Σ_ee' = δ A⁻¹ + Y S⁻¹ Y'ᵀ`. Kept by the problem until it changes, so that
-/// [`BlockProblem::covariance`] after a solve evaluates nothing again.
-#[derive(Debug, Clone)]
-pub(crate) struct ReducedCovariance {
-    /// Each parameter block's tangent coordinates (`None`: held constant).
-    tangent: Vec<Option<Range<usize>>>,
-    index: Vec<Coordinate>,
-    /// `S⁻¹`, `size × size`, row-major (it is symmetric).
-    inverse: Vec<f64>,
-    size: usize,
-    /// Per eliminated block: `A⁻¹` (`t × t`) and `Y` (`t × size`), row-major.
-    eliminated: Vec<(usize, Vec<f64>, Vec<f64>)>,
-    sigma2: f64,
-    dof: usize,
-}
-
 impl ReducedCovariance {
     /// From a Schur model linearized at the solution (`cost` there); `None` when the reduced
     /// system is larger than [`DENSE_ANALYSIS_MAX`](crate::DENSE_ANALYSIS_MAX) (its inverse
@@ -396,7 +369,7 @@ impl ReducedCovariance {
     pub(crate) fn from_model(model: &mut SchurModel, layout: &Layout, cost: f64) -> Option<Self> {
         let (n, m) = (layout.n, layout.m);
         let size = model.reduced_size();
-        if size > super::DENSE_ANALYSIS_MAX || m <= n {
+        if size > crate::analysis::DENSE_ANALYSIS_MAX || m <= n {
             return None;
         }
         let all: Vec<usize> = (0..size).collect();

@@ -20,13 +20,14 @@
 //! Sofer's test, Ceres' `eta`, [`Options::eta`](crate::Options::eta)), as a truncated Newton
 //! method does; the solver's gain ratio uses the model decrease of the step actually taken.
 
-use super::evaluate::{Layout, Linearization};
 use super::kernels;
+use super::layout::Layout;
 use super::parallel::{on_parts, parts_of, weighted_parts};
 use super::schur::{invert_spd, jacobian_step_norm2};
 use crate::EvalError;
-use crate::linear::{Singular, mirror_upper};
+use crate::linear::Singular;
 use crate::pass::Pass;
+use crate::pass::{Linearization, mirror_upper};
 use std::ops::Range;
 use std::sync::Arc;
 

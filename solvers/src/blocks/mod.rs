@@ -59,36 +59,35 @@ mod dyn_manifold;
 pub(crate) mod evaluate;
 mod iterative_schur;
 mod kernels;
+mod layout;
 mod ordering;
 mod parallel;
 mod problem;
+mod reduced_covariance;
 mod schur;
 mod sparse_llt;
 
 pub use check::check_block_jacobians;
 pub use cost::{AutoDiff, Cost, Numeric, PlusJacobians, Residual};
 pub use covariance::BlockCovariance;
-pub(crate) use evaluate::Linearization;
 pub use evaluate::ResidualBlockEvaluator;
 pub(crate) use iterative_schur::IterativeSchur;
 pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
 
 use crate::model::Model;
+use crate::pass::Linearization;
 use crate::solver::{
     Context, RunInfo, SPECULATIVE_BLOCK_MAX, Spare, drive_keeping_model, new_context,
 };
 use crate::{Error, JacobianSource, LinearSolver, Observer, Options, Solution, Termination};
-use covariance::ReducedCovariance;
-use evaluate::{BlockPass, Layout};
+use evaluate::BlockPass;
+use layout::Layout;
+use reduced_covariance::ReducedCovariance;
 use std::sync::Arc;
 use std::time::Instant;
 
-/// Up to this many unknowns a solution's conditioning and covariance are computed densely
-/// (an eigendecomposition of `JᵀJ`, cubic in the unknowns: beyond this size it would cost
-/// more than the solve); beyond, [`BlockProblem::covariance`] gives the blocks asked for from
-/// a sparse factorization.
-pub const DENSE_ANALYSIS_MAX: usize = 200;
+pub use crate::analysis::DENSE_ANALYSIS_MAX;
 
 /// Under `Auto`, problems up to this many unknowns and 1024 residuals use dense QR.
 const AUTO_QR_MAX_UNKNOWNS: usize = 64;

@@ -184,7 +184,7 @@ pub struct BlockProblem {
     pub(crate) dense_analysis: bool,
     /// The last solve's inverse normal matrix by its Schur parts (see
     /// [`BlockProblem::covariance`]); dropped by every change to the problem.
-    pub(crate) reduced: Option<super::covariance::ReducedCovariance>,
+    pub(crate) reduced: Option<super::reduced_covariance::ReducedCovariance>,
 }
 
 impl Default for BlockProblem {

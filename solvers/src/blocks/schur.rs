@@ -11,13 +11,14 @@
 //! pairs of `f` blocks that share a residual or an eliminated block, each `S` block summed by
 //! one thread in a fixed order, so the step has the same bits on any number of threads.
 
-use super::evaluate::{Layout, Linearization};
 use super::kernels::{self, add_outer, left_multiply, sub_wt_y};
+use super::layout::Layout;
 use super::parallel::{on_items, on_parts, parts_of, split, split_weighted};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
-use crate::linear::{Singular, mirror_upper};
+use crate::linear::Singular;
 use crate::pass::Pass;
+use crate::pass::{Linearization, mirror_upper};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
 use faer::{MatMut, MatRef, Par};
