@@ -4,6 +4,7 @@
 A link is [`PATH:N`](../PATH#LN) followed by a `snippet`; tests/guide.rs fails when line N
 of PATH no longer contains the snippet. This rewrites N to the snippet's first line in PATH
 (run it after moving code, then read the guide's step again: the code may have changed too).
+A snippet found on more than one line is refused: the link would land on the first of them.
 """
 import os
 import re
@@ -18,6 +19,10 @@ def fix(m):
     with open(os.path.join(ROOT, path)) as f:
         lines = f.read().splitlines()
     n = int(m.group(4))
+    holding = sum(snippet in line for line in lines)
+    if holding > 1:
+        raise SystemExit(f"{path}: `{snippet}` is on {holding} lines; name the line by a longer "
+                         "snippet in the guide")
     if n - 1 < len(lines) and snippet in lines[n - 1]:
         return m.group(0)
     found = next((i + 1 for i, l in enumerate(lines) if snippet in l), None)

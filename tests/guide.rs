@@ -1,6 +1,7 @@
 //! `docs/adding-a-module.md` points at the lines of a real module: every link of the form
-//! ``[`path:N`](../path#LN) `snippet` `` must land on a line containing the snippet, so the
-//! guide cannot drift from the code it walks through.
+//! ``[`path:N`](../path#LN) `snippet` `` must land on the one line containing the snippet
+//! (a snippet on several lines is refused as ambiguous), so the guide cannot drift from the
+//! code it walks through.
 
 use std::path::Path;
 
@@ -31,6 +32,13 @@ fn every_line_the_guide_links_holds_what_it_names() {
             .iter()
             .position(|l| l.contains(snippet))
             .map(|k| k + 1);
+        // An anchor must name one line: a snippet on several could be moved to the wrong one.
+        let holding = lines.iter().filter(|l| l.contains(snippet)).count();
+        if holding > 1 {
+            wrong.push(format!(
+                "{path}: `{snippet}` is on {holding} lines; name the line by a longer snippet"
+            ));
+        }
         if !lines.get(n - 1).is_some_and(|l| l.contains(snippet)) {
             wrong.push(format!(
                 "{path}:{n} does not hold `{snippet}` (first found at line {found:?}; python3 scripts/guide_links.py moves the links)"
