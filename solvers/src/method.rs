@@ -7,7 +7,8 @@ use crate::{
     TrustRegion,
 };
 
-/// Either solver, chosen at run time.
+/// Which of the three algorithms (Gauss-Newton, Levenberg-Marquardt, trust region), chosen at
+/// run time.
 ///
 /// ```
 /// use nlls_solvers::{Method, Options, Solver};

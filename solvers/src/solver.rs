@@ -1,4 +1,5 @@
-//! The `Solver` trait, the solution it returns, and the machinery both solvers share.
+//! The `Solver` trait, the solution it returns, and the machinery the three algorithms share
+//! (the `Context` of a running solve: evaluating, accepting steps, stopping).
 
 use crate::analysis::{Conditioning, Covariance, analyze};
 use crate::blocks::BlockProblem;
