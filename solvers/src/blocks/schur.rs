@@ -224,7 +224,9 @@ pub(crate) struct SchurModel {
 
 impl SchurModel {
     /// The structure for `layout` with `eliminated` (parameter blocks, an independent set of
-    /// free blocks; may be empty) and a dense or sparse reduced system.
+    /// free blocks; may be empty) and a dense or sparse reduced system: the f blocks, the
+    /// eliminated blocks with their slots, the blocks of `S` with their terms, the work items
+    /// that sum them, and the reduced system's storage, each by a function of its own.
     pub(crate) fn new(
         layout: Arc<Layout>,
         eliminated: &[usize],
@@ -232,201 +234,33 @@ impl SchurModel {
         threads: usize,
     ) -> Result<Self, String> {
         let l = &*layout;
-        let np = l.tangent.len();
-        let mut e_index = vec![usize::MAX; np];
-        for (k, &p) in eliminated.iter().enumerate() {
-            e_index[p] = k;
-        }
-        // f blocks: free, not eliminated, in tangent order.
-        let mut f_index = vec![usize::MAX; np];
-        let mut f_tangent = Vec::new();
-        let mut f_offset = Vec::new();
-        let mut nf = 0;
-        for p in 0..np {
-            if let (Some(t), usize::MAX) = (&l.tangent[p], e_index[p]) {
-                f_index[p] = f_tangent.len();
-                f_tangent.push(t.clone());
-                f_offset.push(nf);
-                nf += t.len();
-            }
-        }
-        let nfb = f_tangent.len();
-        // Residuals of each eliminated block.
-        let mut chunks: Vec<Vec<(usize, usize)>> = vec![Vec::new(); eliminated.len()];
-        for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
-            for (p, c) in list {
-                if e_index[p] != usize::MAX {
-                    chunks[e_index[p]].push((b, c));
-                }
-            }
-        }
-        let mut e_blocks = Vec::with_capacity(eliminated.len());
-        let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² Schur terms");
-        let column = |v: usize| u16::try_from(v).map_err(|_| "a residual block of 2¹⁶ columns");
-        let mut e_residuals = Vec::new();
-        let mut slots: Vec<Slot> = Vec::new();
-        let mut slot_terms = Vec::new();
-        let mut slot_term_start = vec![0];
-        let (mut w_len, mut sq_len) = (0, 0);
-        let mut pairs: PairMap<Vec<usize>> = PairMap::default();
-        // The S blocks that eliminated blocks couple: (row f block, column f block).
-        let mut e_keys: HashSet<(usize, usize), BuildHasherDefault<PairHasher>> =
-            Default::default();
-        for (k, &p) in eliminated.iter().enumerate() {
-            let te = l.tangent_size[p];
-            let tangent = l.tangent[p]
-                .clone()
-                .ok_or("an eliminated block is held constant")?;
-            let r0 = e_residuals.len();
-            for &(b, c) in &chunks[k] {
-                e_residuals.push((narrow(b)?, narrow(c)?));
-            }
-            let s0 = slots.len();
-            let w0 = w_len;
-            for &(b, ce) in &chunks[k] {
-                for (q, cq) in l.blocks(b) {
-                    let f = f_index[q];
-                    if f == usize::MAX {
-                        continue;
-                    }
-                    let slot = match slots[s0..].iter().position(|s| s.f as usize == f) {
-                        Some(i) => s0 + i,
-                        None => {
-                            let len = te * f_tangent[f].len();
-                            slots.push(Slot {
-                                f: narrow(f)?,
-                                w: Span::new(w_len..w_len + len)?,
-                            });
-                            w_len += len;
-                            slots.len() - 1
-                        }
-                    };
-                    slot_terms.push((narrow(slot)?, narrow(b)?, column(cq)?, column(ce)?));
-                }
-            }
-            slot_term_start.push(slot_terms.len());
-            // Pairs of this block's f neighbours: terms of S.
-            for i in s0..slots.len() {
-                for j in s0..slots.len() {
-                    let (fi, fj) = (slots[i].f as usize, slots[j].f as usize);
-                    if fi >= fj {
-                        e_keys.insert((fi, fj));
-                    }
-                }
-            }
-            e_blocks.push(EBlock {
-                tangent: Span::new(tangent)?,
-                residuals: Span::new(r0..e_residuals.len())?,
-                slots: Span::new(s0..slots.len())?,
-                square: Span::new(sq_len..sq_len + te * te)?,
-                pairs: Span::default(),
-                w: Span::new(w0..w_len)?,
-            });
-            sq_len += te * te;
-        }
-        // Residual terms of S: pairs of f blocks in one residual block.
-        for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
-            for (p, _) in list.clone() {
-                for (q, _) in list.clone() {
-                    let (fp, fq) = (f_index[p], f_index[q]);
-                    if fp != usize::MAX && fq != usize::MAX && fp >= fq {
-                        pairs.entry((fp, fq)).or_default().push(b);
-                    }
-                }
-            }
-        }
-        let mut keys: Vec<(usize, usize)> = pairs
-            .keys()
-            .chain(e_keys.iter())
-            .copied()
-            .chain((0..nfb).map(|f| (f, f)))
-            .collect();
-        // Column-major order of the lower block triangle: column, then row.
-        keys.sort_unstable_by_key(|&(r, c)| (c, r));
-        keys.dedup();
-        let mut s_blocks = Vec::with_capacity(keys.len());
-        let mut f_terms = Vec::new();
-        let mut s_block_offsets = vec![0];
-        let mut v = 0;
-        for &(r, c) in &keys {
-            let (tr, tc) = (f_tangent[r].len(), f_tangent[c].len());
-            let f0 = f_terms.len();
-            for &b in pairs.get(&(r, c)).map(|v| v.as_slice()).unwrap_or(&[]) {
-                let col_of = |f: usize| {
-                    l.blocks(b)
-                        .find(|&(p, _)| f_index[p] == f)
-                        .map(|(_, cp)| cp)
-                        .expect("the block is in the residual")
-                };
-                let col =
-                    |f| u16::try_from(col_of(f)).map_err(|_| "a residual block of 2¹⁶ columns");
-                f_terms.push((narrow(b)?, 0, col(r)?, col(c)?));
-            }
-            s_blocks.push(SBlock {
-                row: r,
-                col: c,
-                values: v..v + tr * tc,
-                f_terms: f0..f_terms.len(),
-            });
-            v += tr * tc;
-            s_block_offsets.push(v);
-        }
-        drop(e_keys);
-        let index: PairMap<usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
-        let mut e_pairs = Vec::new();
-        for e in &mut e_blocks {
-            let p0 = e_pairs.len();
-            for i in e.slots.range() {
-                for j in e.slots.range() {
-                    let (fi, fj) = (slots[i].f as usize, slots[j].f as usize);
-                    if fi >= fj {
-                        e_pairs.push([narrow(i)?, narrow(j)?, narrow(index[&(fi, fj)])?]);
-                    }
-                }
-            }
-            e.pairs = Span::new(p0..e_pairs.len())?;
-        }
+        let f = FBlocks::new(l, eliminated);
+        let mut e = EliminatedStructure::new(l, eliminated, &f)?;
+        let s = SStructure::new(l, &f, &e.coupled)?;
+        // The pair sets are the largest transient structures of a bundle adjustment: freed
+        // as soon as they are used, before the next structure is built.
+        e.coupled = Default::default();
+        let e_pairs = e.pair_terms(&s.index)?;
+        let SStructure {
+            blocks: s_blocks,
+            f_terms,
+            block_offsets: s_block_offsets,
+            values: v,
+            index,
+        } = s;
         drop(index);
-        let mut h_items = Vec::new();
-        let mut h_item_offsets = vec![0];
-        for (i, sb) in s_blocks.iter().enumerate() {
-            let size = sb.values.len()
-                + if sb.row == sb.col {
-                    f_tangent[sb.row].len()
-                } else {
-                    0
-                };
-            let mut start = sb.f_terms.start;
-            loop {
-                let end = (start + TERMS_PER_ITEM).min(sb.f_terms.end);
-                let item = narrow(h_items.len())?;
-                for t in &mut f_terms[start..end] {
-                    t.1 = item;
-                }
-                h_items.push(i);
-                h_item_offsets.push(h_item_offsets.last().copied().unwrap_or(0) + size);
-                start = end;
-                if start >= sb.f_terms.end {
-                    break;
-                }
-            }
-        }
-        // Residual order, then grouped by the range of items the threads share (fixed for the
-        // solve); stable sorts keep each item's terms in their order.
-        f_terms.sort_by_key(|t| t.0);
-        let item_ranges = split(h_items.len(), threads, MIN_ITEMS_PER_PART);
-        let mut part_of = vec![0; h_items.len()];
-        for (k, r) in item_ranges.iter().enumerate() {
-            part_of[r.clone()].fill(k);
-        }
-        f_terms.sort_by_key(|t| part_of[t.1 as usize]);
-        let mut f_part_start = vec![0; item_ranges.len() + 1];
-        for t in &f_terms {
-            f_part_start[part_of[t.1 as usize] + 1] += 1;
-        }
-        for k in 0..item_ranges.len() {
-            f_part_start[k + 1] += f_part_start[k];
-        }
+        let items = WorkItems::new(&s_blocks, f_terms, &f.tangent, threads)?;
+        let reduced = reduced_system(sparse, &s_blocks, &f)?;
+        let EliminatedStructure {
+            blocks: e_blocks,
+            residuals: e_residuals,
+            slots,
+            slot_terms,
+            slot_term_start,
+            w_len,
+            square_len: sq_len,
+            ..
+        } = e;
         let e_square_offsets: Vec<usize> = std::iter::once(0)
             .chain(e_blocks.iter().map(|e| e.square.end as usize))
             .collect();
@@ -436,65 +270,6 @@ impl SchurModel {
                 Some(*acc)
             }))
             .collect();
-        let reduced = if sparse {
-            // CSC of the lower triangle: per scalar column, the rows of its blocks in order.
-            let mut col_ptr = vec![0usize; nf + 1];
-            let mut row_idx = Vec::new();
-            let mut positions = vec![0usize; 0];
-            let mut position_start = vec![0usize; s_blocks.len()];
-            let mut by_col: Vec<Vec<usize>> = vec![Vec::new(); nfb];
-            for (i, s) in s_blocks.iter().enumerate() {
-                by_col[s.col].push(i);
-            }
-            // First pass: the rows of every scalar column.
-            let mut block_col_pos: Vec<Vec<usize>> = vec![Vec::new(); s_blocks.len()];
-            for (c, blocks) in by_col.iter().enumerate() {
-                for k in 0..f_tangent[c].len() {
-                    let col = f_offset[c] + k;
-                    for &i in blocks {
-                        let s = &s_blocks[i];
-                        let first_row = if s.row == c { k } else { 0 };
-                        block_col_pos[i].push(row_idx.len());
-                        for rr in first_row..f_tangent[s.row].len() {
-                            row_idx.push(f_offset[s.row] + rr);
-                        }
-                    }
-                    col_ptr[col + 1] = row_idx.len();
-                }
-            }
-            for (i, p) in block_col_pos.into_iter().enumerate() {
-                position_start[i] = positions.len();
-                positions.extend(p);
-            }
-            let values = vec![0.0; row_idx.len()];
-            let col_value_start: Vec<usize> = (0..=nfb)
-                .map(|c| col_ptr[f_offset.get(c).copied().unwrap_or(nf)])
-                .collect();
-            let col_block_start: Vec<usize> = std::iter::once(0)
-                .chain(by_col.iter().scan(0, |acc, b| {
-                    *acc += b.len();
-                    Some(*acc)
-                }))
-                .collect();
-            Reduced::Sparse {
-                llt: Box::new(SparseLlt::new(nf, col_ptr, row_idx)?),
-                values,
-                positions,
-                position_start,
-                col_blocks: by_col.into_iter().flatten().collect(),
-                col_block_start,
-                col_value_start,
-            }
-        } else {
-            let req = StackReq::any_of(&[
-                llt::factor::cholesky_in_place_scratch::<f64>(nf, Par::Seq, Default::default()),
-                llt::solve::solve_in_place_scratch::<f64>(nf, 1, Par::Seq),
-            ]);
-            Reduced::Dense {
-                matrix: vec![0.0; nf * nf],
-                mem: MemBuffer::new(req),
-            }
-        };
         let lin = Linearization::new(l, threads);
         let n = l.n;
         let w_offsets: Vec<usize> = std::iter::once(0)
@@ -505,6 +280,7 @@ impl SchurModel {
         } else {
             Vec::new()
         };
+        let nf = f.nf;
         Ok(Self {
             lin,
             g: vec![0.0; n],
@@ -520,13 +296,13 @@ impl SchurModel {
             w_values,
             w_offsets,
             w_ready: false,
-            f_tangent,
-            f_offset,
+            f_tangent: f.tangent,
+            f_offset: f.offset,
             nf,
             h_values: vec![0.0; v],
-            h_partials: vec![0.0; *h_item_offsets.last().unwrap_or(&0)],
-            h_items,
-            h_item_offsets,
+            h_partials: vec![0.0; *items.offsets.last().unwrap_or(&0)],
+            h_items: items.s_blocks,
+            h_item_offsets: items.offsets,
             e_gradient: vec![0.0; *e_gradient_offsets.last().unwrap_or(&0)],
             e_step: vec![0.0; *e_gradient_offsets.last().unwrap_or(&0)],
             e_gradient_offsets,
@@ -534,9 +310,9 @@ impl SchurModel {
             s_values: vec![0.0; v],
             s_blocks,
             s_block_offsets,
-            f_terms,
-            item_ranges,
-            f_part_start,
+            f_terms: items.f_terms,
+            item_ranges: items.ranges,
+            f_part_start: items.part_start,
             e_pairs,
             rhs: vec![0.0; nf],
             pivot_reference: vec![0.0; nf],
@@ -1148,6 +924,389 @@ const E_CHUNK: usize = 64;
 /// A pivot `L_ii²` of the reduced system at most this × its size × its reference diagonal is
 /// singular to working precision.
 const SINGULAR_PIVOT: f64 = 16.0 * f64::EPSILON;
+
+/// A structure's index in 4 bytes (a bundle adjustment has millions of terms).
+fn narrow(v: usize) -> Result<u32, &'static str> {
+    u32::try_from(v).map_err(|_| "more than 2³² Schur terms")
+}
+
+/// A column within one residual block's Jacobian in 2 bytes.
+fn column(v: usize) -> Result<u16, &'static str> {
+    u16::try_from(v).map_err(|_| "a residual block of 2¹⁶ columns")
+}
+
+/// The parameter blocks the reduced system keeps (free, not eliminated), in tangent order.
+struct FBlocks {
+    /// Per parameter block: its index among the eliminated ones, or `usize::MAX`.
+    e_index: Vec<usize>,
+    /// Per parameter block: its index among the f blocks, or `usize::MAX`.
+    index: Vec<usize>,
+    /// Per f block: its tangent coordinates in the step.
+    tangent: Vec<Range<usize>>,
+    /// Per f block: its coordinates in the reduced system.
+    offset: Vec<usize>,
+    /// The reduced system's size.
+    nf: usize,
+}
+
+impl FBlocks {
+    fn new(l: &Layout, eliminated: &[usize]) -> Self {
+        let np = l.tangent.len();
+        let mut e_index = vec![usize::MAX; np];
+        for (k, &p) in eliminated.iter().enumerate() {
+            e_index[p] = k;
+        }
+        let mut index = vec![usize::MAX; np];
+        let mut tangent = Vec::new();
+        let mut offset = Vec::new();
+        let mut nf = 0;
+        for p in 0..np {
+            if let (Some(t), usize::MAX) = (&l.tangent[p], e_index[p]) {
+                index[p] = tangent.len();
+                tangent.push(t.clone());
+                offset.push(nf);
+                nf += t.len();
+            }
+        }
+        Self {
+            e_index,
+            index,
+            tangent,
+            offset,
+            nf,
+        }
+    }
+}
+
+/// The eliminated blocks: their residuals, their slots (one per f block they share a residual
+/// with, holding that `W`), the terms that fill each slot, and which blocks of `S` they couple.
+struct EliminatedStructure {
+    blocks: Vec<EBlock>,
+    residuals: Vec<(u32, u32)>,
+    slots: Vec<Slot>,
+    slot_terms: Vec<(u32, u32, u16, u16)>,
+    slot_term_start: Vec<usize>,
+    /// The `W` values of all slots, and the eliminated blocks' squares (`EᵀE`, `A⁻¹`).
+    w_len: usize,
+    square_len: usize,
+    /// The blocks of `S` that eliminated blocks couple: (row f block, column f block).
+    coupled: HashSet<(usize, usize), BuildHasherDefault<PairHasher>>,
+}
+
+impl EliminatedStructure {
+    fn new(l: &Layout, eliminated: &[usize], f: &FBlocks) -> Result<Self, String> {
+        // Residuals of each eliminated block.
+        let mut chunks: Vec<Vec<(usize, usize)>> = vec![Vec::new(); eliminated.len()];
+        for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
+            for (p, c) in list {
+                if f.e_index[p] != usize::MAX {
+                    chunks[f.e_index[p]].push((b, c));
+                }
+            }
+        }
+        let mut e_blocks = Vec::with_capacity(eliminated.len());
+        let mut e_residuals = Vec::new();
+        let mut slots: Vec<Slot> = Vec::new();
+        let mut slot_terms = Vec::new();
+        let mut slot_term_start = vec![0];
+        let (mut w_len, mut sq_len) = (0, 0);
+        let mut e_keys: HashSet<(usize, usize), BuildHasherDefault<PairHasher>> =
+            Default::default();
+        for (k, &p) in eliminated.iter().enumerate() {
+            let te = l.tangent_size[p];
+            let tangent = l.tangent[p]
+                .clone()
+                .ok_or("an eliminated block is held constant")?;
+            let r0 = e_residuals.len();
+            for &(b, c) in &chunks[k] {
+                e_residuals.push((narrow(b)?, narrow(c)?));
+            }
+            let s0 = slots.len();
+            let w0 = w_len;
+            for &(b, ce) in &chunks[k] {
+                for (q, cq) in l.blocks(b) {
+                    let fq = f.index[q];
+                    if fq == usize::MAX {
+                        continue;
+                    }
+                    let slot = match slots[s0..].iter().position(|s| s.f as usize == fq) {
+                        Some(i) => s0 + i,
+                        None => {
+                            let len = te * f.tangent[fq].len();
+                            slots.push(Slot {
+                                f: narrow(fq)?,
+                                w: Span::new(w_len..w_len + len)?,
+                            });
+                            w_len += len;
+                            slots.len() - 1
+                        }
+                    };
+                    slot_terms.push((narrow(slot)?, narrow(b)?, column(cq)?, column(ce)?));
+                }
+            }
+            slot_term_start.push(slot_terms.len());
+            // Pairs of this block's f neighbours: terms of S.
+            for i in s0..slots.len() {
+                for j in s0..slots.len() {
+                    let (fi, fj) = (slots[i].f as usize, slots[j].f as usize);
+                    if fi >= fj {
+                        e_keys.insert((fi, fj));
+                    }
+                }
+            }
+            e_blocks.push(EBlock {
+                tangent: Span::new(tangent)?,
+                residuals: Span::new(r0..e_residuals.len())?,
+                slots: Span::new(s0..slots.len())?,
+                square: Span::new(sq_len..sq_len + te * te)?,
+                pairs: Span::default(),
+                w: Span::new(w0..w_len)?,
+            });
+            sq_len += te * te;
+        }
+        Ok(Self {
+            blocks: e_blocks,
+            residuals: e_residuals,
+            slots,
+            slot_terms,
+            slot_term_start,
+            w_len,
+            square_len: sq_len,
+            coupled: e_keys,
+        })
+    }
+
+    /// The terms `−W_iᵀ A⁻¹ W_j` of `S`, eliminated block by eliminated block (each block's
+    /// `pairs` set to its range): (slot i, slot j, index of the S block in `index`).
+    fn pair_terms(&mut self, index: &PairMap<usize>) -> Result<Vec<[u32; 3]>, String> {
+        let mut e_pairs = Vec::new();
+        for e in &mut self.blocks {
+            let p0 = e_pairs.len();
+            for i in e.slots.range() {
+                for j in e.slots.range() {
+                    let (fi, fj) = (self.slots[i].f as usize, self.slots[j].f as usize);
+                    if fi >= fj {
+                        e_pairs.push([narrow(i)?, narrow(j)?, narrow(index[&(fi, fj)])?]);
+                    }
+                }
+            }
+            e.pairs = Span::new(p0..e_pairs.len())?;
+        }
+        Ok(e_pairs)
+    }
+}
+
+/// The blocks of `S` (the lower block triangle, column-major: column, then row) and the
+/// residual terms `F_{b,row}ᵀ F_{b,col}` each sums.
+struct SStructure {
+    blocks: Vec<SBlock>,
+    f_terms: Vec<(u32, u32, u16, u16)>,
+    block_offsets: Vec<usize>,
+    /// The values of all blocks.
+    values: usize,
+    /// Each block's index by (row, column).
+    index: PairMap<usize>,
+}
+
+impl SStructure {
+    fn new(
+        l: &Layout,
+        f: &FBlocks,
+        coupled: &HashSet<(usize, usize), BuildHasherDefault<PairHasher>>,
+    ) -> Result<Self, String> {
+        let nfb = f.tangent.len();
+        // Residual terms of S: pairs of f blocks in one residual block.
+        let mut pairs: PairMap<Vec<usize>> = PairMap::default();
+        for (b, list) in (0..l.num_residual_blocks()).map(|b| (b, l.blocks(b))) {
+            for (p, _) in list.clone() {
+                for (q, _) in list.clone() {
+                    let (fp, fq) = (f.index[p], f.index[q]);
+                    if fp != usize::MAX && fq != usize::MAX && fp >= fq {
+                        pairs.entry((fp, fq)).or_default().push(b);
+                    }
+                }
+            }
+        }
+        let mut keys: Vec<(usize, usize)> = pairs
+            .keys()
+            .chain(coupled.iter())
+            .copied()
+            .chain((0..nfb).map(|f| (f, f)))
+            .collect();
+        // Column-major order of the lower block triangle: column, then row.
+        keys.sort_unstable_by_key(|&(r, c)| (c, r));
+        keys.dedup();
+        let mut s_blocks = Vec::with_capacity(keys.len());
+        let mut f_terms = Vec::new();
+        let mut s_block_offsets = vec![0];
+        let mut v = 0;
+        for &(r, c) in &keys {
+            let (tr, tc) = (f.tangent[r].len(), f.tangent[c].len());
+            let f0 = f_terms.len();
+            for &b in pairs.get(&(r, c)).map(|v| v.as_slice()).unwrap_or(&[]) {
+                let col_of = |fb: usize| {
+                    l.blocks(b)
+                        .find(|&(p, _)| f.index[p] == fb)
+                        .map(|(_, cp)| cp)
+                        .expect("the block is in the residual")
+                };
+                f_terms.push((narrow(b)?, 0, column(col_of(r))?, column(col_of(c))?));
+            }
+            s_blocks.push(SBlock {
+                row: r,
+                col: c,
+                values: v..v + tr * tc,
+                f_terms: f0..f_terms.len(),
+            });
+            v += tr * tc;
+            s_block_offsets.push(v);
+        }
+        let index: PairMap<usize> = keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+        Ok(Self {
+            blocks: s_blocks,
+            f_terms,
+            block_offsets: s_block_offsets,
+            values: v,
+            index,
+        })
+    }
+}
+
+/// How the `FᵀF` sums are shared out: work items of at most [`TERMS_PER_ITEM`] terms of one
+/// S block, the ranges of items the threads take (fixed for the solve), and the terms
+/// ordered by range, then by residual block.
+struct WorkItems {
+    /// Per item: its S block.
+    s_blocks: Vec<usize>,
+    /// Per item: where its partial sums start (one past the last at the end).
+    offsets: Vec<usize>,
+    /// The terms, each with its item.
+    f_terms: Vec<(u32, u32, u16, u16)>,
+    ranges: Vec<Range<usize>>,
+    /// Range `k`'s terms are `part_start[k]..part_start[k + 1]`.
+    part_start: Vec<usize>,
+}
+
+impl WorkItems {
+    fn new(
+        s_blocks: &[SBlock],
+        mut f_terms: Vec<(u32, u32, u16, u16)>,
+        f_tangent: &[Range<usize>],
+        threads: usize,
+    ) -> Result<Self, String> {
+        let mut h_items = Vec::new();
+        let mut h_item_offsets = vec![0];
+        for (i, sb) in s_blocks.iter().enumerate() {
+            let size = sb.values.len()
+                + if sb.row == sb.col {
+                    f_tangent[sb.row].len()
+                } else {
+                    0
+                };
+            let mut start = sb.f_terms.start;
+            loop {
+                let end = (start + TERMS_PER_ITEM).min(sb.f_terms.end);
+                let item = narrow(h_items.len())?;
+                for t in &mut f_terms[start..end] {
+                    t.1 = item;
+                }
+                h_items.push(i);
+                h_item_offsets.push(h_item_offsets.last().copied().unwrap_or(0) + size);
+                start = end;
+                if start >= sb.f_terms.end {
+                    break;
+                }
+            }
+        }
+        // Residual order, then grouped by the range of items the threads share (fixed for the
+        // solve); stable sorts keep each item's terms in their order.
+        f_terms.sort_by_key(|t| t.0);
+        let item_ranges = split(h_items.len(), threads, MIN_ITEMS_PER_PART);
+        let mut part_of = vec![0; h_items.len()];
+        for (k, r) in item_ranges.iter().enumerate() {
+            part_of[r.clone()].fill(k);
+        }
+        f_terms.sort_by_key(|t| part_of[t.1 as usize]);
+        let mut f_part_start = vec![0; item_ranges.len() + 1];
+        for t in &f_terms {
+            f_part_start[part_of[t.1 as usize] + 1] += 1;
+        }
+        for k in 0..item_ranges.len() {
+            f_part_start[k + 1] += f_part_start[k];
+        }
+        Ok(Self {
+            s_blocks: h_items,
+            offsets: h_item_offsets,
+            f_terms,
+            ranges: item_ranges,
+            part_start: f_part_start,
+        })
+    }
+}
+
+/// The reduced system's storage: a dense matrix and its factorization's scratch, or the
+/// sparse pattern of `S`'s lower triangle (CSC) with where each block's columns sit in it.
+fn reduced_system(sparse: bool, s_blocks: &[SBlock], f: &FBlocks) -> Result<Reduced, String> {
+    let (nf, nfb) = (f.nf, f.tangent.len());
+    if !sparse {
+        let req = StackReq::any_of(&[
+            llt::factor::cholesky_in_place_scratch::<f64>(nf, Par::Seq, Default::default()),
+            llt::solve::solve_in_place_scratch::<f64>(nf, 1, Par::Seq),
+        ]);
+        return Ok(Reduced::Dense {
+            matrix: vec![0.0; nf * nf],
+            mem: MemBuffer::new(req),
+        });
+    }
+    // CSC of the lower triangle: per scalar column, the rows of its blocks in order.
+    let mut col_ptr = vec![0usize; nf + 1];
+    let mut row_idx = Vec::new();
+    let mut positions = vec![0usize; 0];
+    let mut position_start = vec![0usize; s_blocks.len()];
+    let mut by_col: Vec<Vec<usize>> = vec![Vec::new(); nfb];
+    for (i, s) in s_blocks.iter().enumerate() {
+        by_col[s.col].push(i);
+    }
+    // First pass: the rows of every scalar column.
+    let mut block_col_pos: Vec<Vec<usize>> = vec![Vec::new(); s_blocks.len()];
+    for (c, blocks) in by_col.iter().enumerate() {
+        for k in 0..f.tangent[c].len() {
+            let col = f.offset[c] + k;
+            for &i in blocks {
+                let s = &s_blocks[i];
+                let first_row = if s.row == c { k } else { 0 };
+                block_col_pos[i].push(row_idx.len());
+                for rr in first_row..f.tangent[s.row].len() {
+                    row_idx.push(f.offset[s.row] + rr);
+                }
+            }
+            col_ptr[col + 1] = row_idx.len();
+        }
+    }
+    for (i, p) in block_col_pos.into_iter().enumerate() {
+        position_start[i] = positions.len();
+        positions.extend(p);
+    }
+    let values = vec![0.0; row_idx.len()];
+    let col_value_start: Vec<usize> = (0..=nfb)
+        .map(|c| col_ptr[f.offset.get(c).copied().unwrap_or(nf)])
+        .collect();
+    let col_block_start: Vec<usize> = std::iter::once(0)
+        .chain(by_col.iter().scan(0, |acc, b| {
+            *acc += b.len();
+            Some(*acc)
+        }))
+        .collect();
+    Ok(Reduced::Sparse {
+        llt: Box::new(SparseLlt::new(nf, col_ptr, row_idx)?),
+        values,
+        positions,
+        position_start,
+        col_blocks: by_col.into_iter().flatten().collect(),
+        col_block_start,
+        col_value_start,
+    })
+}
 
 /// What eliminating one block needs to read.
 struct EliminationParts<'a> {
