@@ -140,6 +140,26 @@ impl Slot {
     }
 }
 
+/// One term of a slot's `W = EᵀF`: residual block `residual`'s columns of the f block (from
+/// `f_column`) and of the eliminated block (from `e_column`) add into slot `slot`.
+#[derive(Debug, Clone, Copy)]
+struct SlotTerm {
+    slot: u32,
+    residual: u32,
+    f_column: u16,
+    e_column: u16,
+}
+
+/// One term `F_{b,row}ᵀ F_{b,col}` of an S block: residual block `residual`, the work item that
+/// sums it, and the first column of the row and of the column f block in its Jacobian.
+#[derive(Debug, Clone, Copy)]
+struct FTerm {
+    residual: u32,
+    item: u32,
+    row_column: u16,
+    col_column: u16,
+}
+
 /// One eliminated block.
 struct EBlock {
     /// Its coordinates in the step.
@@ -169,9 +189,8 @@ pub(crate) struct SchurModel {
     e_residuals: Vec<(u32, u32)>,
     /// (f block, W values, and per residual of the chunk: which residual terms add in).
     slots: Vec<Slot>,
-    /// Per (eliminated block, residual, f block of it): (slot, residual block, first column
-    /// of the f block, first column of the eliminated block).
-    slot_terms: Vec<(u32, u32, u16, u16)>,
+    /// Per (eliminated block, residual, f block of it): one [`SlotTerm`].
+    slot_terms: Vec<SlotTerm>,
     slot_term_start: Vec<usize>,
     a_values: Vec<f64>,
     a_inverse: Vec<f64>,
@@ -187,11 +206,10 @@ pub(crate) struct SchurModel {
     nf: usize,
     s_blocks: Vec<SBlock>,
     s_block_offsets: Vec<usize>,
-    /// Terms `F_{b,row}ᵀ F_{b,col}`: (residual block, its work item, first column of each f
-    /// block in its Jacobian), those of each range of `item_ranges` together and each range's
+    /// Terms `F_{b,row}ᵀ F_{b,col}` ([`FTerm`]), those of each range of `item_ranges` together and each range's
     /// in residual-block order (so that a thread reads only its own terms, and the Jacobian
     /// front to back); range `k`'s are `f_part_start[k]..f_part_start[k + 1]`.
-    f_terms: Vec<(u32, u32, u16, u16)>,
+    f_terms: Vec<FTerm>,
     item_ranges: Vec<Range<usize>>,
     f_part_start: Vec<usize>,
     /// Terms `−W_iᵀ A⁻¹ W_j` of `S`, eliminated block by eliminated block (so that its `W` and
@@ -398,7 +416,8 @@ impl SchurModel {
                         let r = &lin.residuals[rows.clone()];
                         kernels::add_outer_upper_and_gradient(j, cols, (c, te), r, a, g);
                         if let Some(w) = w.as_deref_mut() {
-                            while let Some(term) = terms.get(t).filter(|term| term.1 as usize == b)
+                            while let Some(term) =
+                                terms.get(t).filter(|term| term.residual as usize == b)
                             {
                                 add_w_term(j, rows.len(), cols, e, slots, term, w);
                                 t += 1;
@@ -428,7 +447,13 @@ impl SchurModel {
                 let base = offsets[range.start];
                 out.fill(0.0);
                 // Each part sums its own items' terms, reading the Jacobian front to back.
-                for &(b, item, cr, cc) in terms {
+                for &FTerm {
+                    residual: b,
+                    item,
+                    row_column: cr,
+                    col_column: cc,
+                } in terms
+                {
                     let (b, i, cr, cc) = (b as usize, item as usize, cr as usize, cc as usize);
                     let s = &s_blocks[items[i]];
                     let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
@@ -984,7 +1009,7 @@ struct EliminatedStructure {
     blocks: Vec<EBlock>,
     residuals: Vec<(u32, u32)>,
     slots: Vec<Slot>,
-    slot_terms: Vec<(u32, u32, u16, u16)>,
+    slot_terms: Vec<SlotTerm>,
     slot_term_start: Vec<usize>,
     /// The `W` values of all slots, and the eliminated blocks' squares (`EᵀE`, `A⁻¹`).
     w_len: usize,
@@ -1041,7 +1066,12 @@ impl EliminatedStructure {
                             slots.len() - 1
                         }
                     };
-                    slot_terms.push((narrow(slot)?, narrow(b)?, column(cq)?, column(ce)?));
+                    slot_terms.push(SlotTerm {
+                        slot: narrow(slot)?,
+                        residual: narrow(b)?,
+                        f_column: column(cq)?,
+                        e_column: column(ce)?,
+                    });
                 }
             }
             slot_term_start.push(slot_terms.len());
@@ -1100,7 +1130,7 @@ impl EliminatedStructure {
 /// residual terms `F_{b,row}ᵀ F_{b,col}` each sums.
 struct SStructure {
     blocks: Vec<SBlock>,
-    f_terms: Vec<(u32, u32, u16, u16)>,
+    f_terms: Vec<FTerm>,
     block_offsets: Vec<usize>,
     /// The values of all blocks.
     values: usize,
@@ -1150,7 +1180,12 @@ impl SStructure {
                         .map(|(_, cp)| cp)
                         .expect("the block is in the residual")
                 };
-                f_terms.push((narrow(b)?, 0, column(col_of(r))?, column(col_of(c))?));
+                f_terms.push(FTerm {
+                    residual: narrow(b)?,
+                    item: 0,
+                    row_column: column(col_of(r))?,
+                    col_column: column(col_of(c))?,
+                });
             }
             s_blocks.push(SBlock {
                 row: r,
@@ -1181,7 +1216,7 @@ struct WorkItems {
     /// Per item: where its partial sums start (one past the last at the end).
     offsets: Vec<usize>,
     /// The terms, each with its item.
-    f_terms: Vec<(u32, u32, u16, u16)>,
+    f_terms: Vec<FTerm>,
     ranges: Vec<Range<usize>>,
     /// Range `k`'s terms are `part_start[k]..part_start[k + 1]`.
     part_start: Vec<usize>,
@@ -1190,7 +1225,7 @@ struct WorkItems {
 impl WorkItems {
     fn new(
         s_blocks: &[SBlock],
-        mut f_terms: Vec<(u32, u32, u16, u16)>,
+        mut f_terms: Vec<FTerm>,
         f_tangent: &[Range<usize>],
         threads: usize,
     ) -> Result<Self, String> {
@@ -1208,7 +1243,7 @@ impl WorkItems {
                 let end = (start + TERMS_PER_ITEM).min(sb.f_terms.end);
                 let item = narrow(h_items.len())?;
                 for t in &mut f_terms[start..end] {
-                    t.1 = item;
+                    t.item = item;
                 }
                 h_items.push(i);
                 h_item_offsets.push(h_item_offsets.last().copied().unwrap_or(0) + size);
@@ -1220,16 +1255,16 @@ impl WorkItems {
         }
         // Residual order, then grouped by the range of items the threads share (fixed for the
         // solve); stable sorts keep each item's terms in their order.
-        f_terms.sort_by_key(|t| t.0);
+        f_terms.sort_by_key(|t| t.residual);
         let item_ranges = split(h_items.len(), threads, MIN_ITEMS_PER_PART);
         let mut part_of = vec![0; h_items.len()];
         for (k, r) in item_ranges.iter().enumerate() {
             part_of[r.clone()].fill(k);
         }
-        f_terms.sort_by_key(|t| part_of[t.1 as usize]);
+        f_terms.sort_by_key(|t| part_of[t.item as usize]);
         let mut f_part_start = vec![0; item_ranges.len() + 1];
         for t in &f_terms {
-            f_part_start[part_of[t.1 as usize] + 1] += 1;
+            f_part_start[part_of[t.item as usize] + 1] += 1;
         }
         for k in 0..item_ranges.len() {
             f_part_start[k + 1] += f_part_start[k];
@@ -1319,7 +1354,7 @@ struct EliminationParts<'a> {
     g: &'a [f64],
     layout: &'a Layout,
     lin: &'a Linearization,
-    slot_terms: &'a [(u32, u32, u16, u16)],
+    slot_terms: &'a [SlotTerm],
     starts: &'a [usize],
     /// Every block's `W`, when kept.
     kept_w: Option<&'a [f64]>,
@@ -1386,7 +1421,7 @@ fn fill_w(
     lin: &Linearization,
     e: &EBlock,
     slots: &[Slot],
-    terms: &[(u32, u32, u16, u16)],
+    terms: &[SlotTerm],
     out: &mut Vec<f64>,
 ) {
     out.resize(e.w.len(), 0.0);
@@ -1401,7 +1436,7 @@ fn w_of<'w>(
     lin: &Linearization,
     e: &EBlock,
     slots: &[Slot],
-    terms: &[(u32, u32, u16, u16)],
+    terms: &[SlotTerm],
     scratch: &'w mut Vec<f64>,
 ) -> &'w [f64] {
     match kept {
@@ -1420,12 +1455,12 @@ fn fill_w_into(
     lin: &Linearization,
     e: &EBlock,
     slots: &[Slot],
-    terms: &[(u32, u32, u16, u16)],
+    terms: &[SlotTerm],
     out: &mut [f64],
 ) {
     out.fill(0.0);
     for term in terms {
-        let b = term.1 as usize;
+        let b = term.residual as usize;
         add_w_term(
             &lin.jacobian[l.jacobian(b)],
             l.rows(b).len(),
@@ -1447,7 +1482,12 @@ fn add_w_term(
     cols: usize,
     e: &EBlock,
     slots: &[Slot],
-    &(slot, _, cf, ce): &(u32, u32, u16, u16),
+    &SlotTerm {
+        slot,
+        f_column: cf,
+        e_column: ce,
+        ..
+    }: &SlotTerm,
     out: &mut [f64],
 ) {
     let te = e.tangent.len();
