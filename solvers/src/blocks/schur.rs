@@ -206,9 +206,10 @@ pub(crate) struct SchurModel {
     nf: usize,
     s_blocks: Vec<SBlock>,
     s_block_offsets: Vec<usize>,
-    /// Terms `F_{b,row}ᵀ F_{b,col}` ([`FTerm`]), those of each range of `item_ranges` together and each range's
-    /// in residual-block order (so that a thread reads only its own terms, and the Jacobian
-    /// front to back); range `k`'s are `f_part_start[k]..f_part_start[k + 1]`.
+    /// Terms `F_{b,row}ᵀ F_{b,col}` ([`FTerm`]), those of each range of `item_ranges`
+    /// together and each range's in residual-block order (so that a thread reads only its own
+    /// terms, and the Jacobian front to back); range `k`'s are
+    /// `f_part_start[k]..f_part_start[k + 1]`.
     f_terms: Vec<FTerm>,
     item_ranges: Vec<Range<usize>>,
     f_part_start: Vec<usize>,
