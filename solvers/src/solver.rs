@@ -142,8 +142,10 @@ impl Solution {
     }
 }
 
-/// A nonlinear least-squares solver. [`GaussNewton`] and [`LevenbergMarquardt`] implement it
-/// with the same [`Options`] and [`Report`]; [`Method`] picks one at run time.
+/// A nonlinear least-squares solver. [`GaussNewton`](crate::GaussNewton),
+/// [`LevenbergMarquardt`](crate::LevenbergMarquardt) and [`TrustRegion`](crate::TrustRegion)
+/// implement it with the same [`Options`] and [`Report`]; [`Method`](crate::Method) picks one
+/// at run time.
 pub trait Solver {
     /// Solves `problem` from `x0` (ambient coordinates).
     fn solve<P: Problem>(&self, problem: &P, x0: &[f64]) -> Result<Solution, Error> {
