@@ -17,11 +17,11 @@ pub const DISAGREEMENT_TOLERANCE: f64 = 1e-6;
 /// Beyond this many residual blocks the values are compared on an even sample of this many
 /// (a wrong column shows on every block that uses it); [`SourceComparison::compared_blocks`]
 /// says how many.
-pub const MAX_COMPARED_BLOCKS: usize = 200_000;
+pub(crate) const MAX_COMPARED_BLOCKS: usize = 200_000;
 
 /// The timing runs over at most this many residual blocks (the first ones), so that a
 /// measurement takes well under a second at any size.
-pub const MAX_TIMED_BLOCKS: usize = 1 << 16;
+pub(crate) const MAX_TIMED_BLOCKS: usize = 1 << 16;
 
 /// One unknown: its parameter block and its coordinate in that block's tangent space (for a
 /// [`Problem`], block 0 and the tangent coordinate).

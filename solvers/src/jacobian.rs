@@ -3,15 +3,12 @@
 //! All three give the Jacobian of a residual block with respect to the tangent update `δ` at
 //! `δ = 0`, row-major `block_size × tangent_size`. The dual-number path evaluates `x ⊞ δ` once
 //! per pass with `δ` seeded, then every block's residual with those dual parameters: static-size
-//! duals (`DualSVec64<N>`) for up to [`MAX_STATIC_TANGENT`] unknowns, one `Dual64` pass per
-//! column beyond.
+//! duals (`DualSVec64<N>`) for up to 12 unknowns (the sizes `with_block_jacobian` lists), one
+//! `Dual64` pass per column beyond.
 
 use crate::{Error, EvalError, Manifold, Problem};
 use nalgebra::{Const, U1};
 use num_dual::{Dual64, DualSVec64};
-
-/// The largest tangent size evaluated with static-size dual vectors.
-pub const MAX_STATIC_TANGENT: usize = 12;
 
 /// How the Jacobian is computed; chosen per solve at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -81,12 +81,12 @@ pub use blocks::{
 pub use checker::{JacobianCheck, check_jacobians};
 pub use chi2::{chi2_quantile, chi2_tail};
 pub use compare::{
-    DISAGREEMENT_TOLERANCE, JacobianComparison, MAX_COMPARED_BLOCKS, MAX_TIMED_BLOCKS,
-    SourceComparison, Unknown, compare_block_jacobians, compare_jacobians,
+    DISAGREEMENT_TOLERANCE, JacobianComparison, SourceComparison, Unknown, compare_block_jacobians,
+    compare_jacobians,
 };
 pub use error::{BuildError, Error, EvalError};
 pub use gauss_newton::GaussNewton;
-pub use jacobian::{BlockJacobian, JacobianSource, Linearizer, MAX_STATIC_TANGENT};
+pub use jacobian::{BlockJacobian, JacobianSource, Linearizer};
 pub use levenberg_marquardt::LevenbergMarquardt;
 pub use loss::Loss;
 pub use manifold::{Component, Euclidean, Manifold, Repeat};
