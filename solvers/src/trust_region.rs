@@ -181,6 +181,12 @@ fn scaled_x_norm(ctx: &Context<'_>, d: &[f64], scale: &mut [f64]) -> f64 {
 
 /// The iterations; `fixed`: `D` given (MINPACK's `mode = 2`), else the column norms'
 /// running maximum.
+///
+/// Over 100 lines on purpose: it is `lmder`'s outer and inner loops in `lmder`'s order (the
+/// scaling, the step for the radius, the ratio, the radius update, the tests), so that it can
+/// be read beside MINPACK line by line and every figure compared to it (the same calls as
+/// SciPy's `method="lm"`) traced; its parts share the loop's state (radius, `par`, `D`,
+/// `xnorm`, the counters) at every step.
 fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
     let n = ctx.n;
     let o = ctx.options;
@@ -371,6 +377,9 @@ impl Workspace {
     /// solution `x` of `min ‖J x − r‖² + λ ‖D x‖²` has `‖D x‖` within 10 % of `radius`, or
     /// λ = 0 when the Gauss-Newton solution is already inside; `x` (the unknowns' order) into
     /// `out`. Returns λ.
+    ///
+    /// Over 100 lines on purpose: `lmpar` in its order (the Gauss-Newton step, the bounds on
+    /// λ, the safeguarded Newton iteration on `‖D x‖ = radius`), to be read beside MINPACK.
     #[allow(clippy::too_many_arguments)]
     fn damping_for_radius(
         &mut self,
