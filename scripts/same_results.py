@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Two `nlls` binaries give the same results bit for bit: every fit kind, one and two threads,
-and `nlls nist`, with the timings left out.
+the three Jacobian sources, and `nlls nist`, with the timings left out.
 
     python3 scripts/same_results.py OLD_BINARY [NEW_BINARY] [--data /tmp/nlls-same]
 
@@ -91,6 +91,11 @@ def main():
             ["fit", "bal", f("bal_c49_p2000_s3.txt")] + t,
             ["fit", "bal", f("bal_c49_p2000_s3.txt"), "--linear-solver", "iterative-schur"] + t,
             ["fit", "bal", f("bal_c49_p2000_s3.txt"), "--linear-solver", "sparse-cholesky"] + t,
+            # The other Jacobian sources, dense and parameter-block.
+            ["fit", "hand-eye", f("hand_eye_n500_s3_o0.05.csv"), "--jacobian", "numeric"] + t,
+            ["fit", "hand-eye", f("hand_eye_n500_s3_o0.05.csv"), "--jacobian", "autodiff"] + t,
+            ["fit", "bal", f("bal_c49_p2000_s3.txt"), "--jacobian", "numeric"] + t,
+            ["fit", "bal", f("bal_c49_p2000_s3.txt"), "--jacobian", "autodiff"] + t,
         ]
     runs.append(["nist", os.path.join(ROOT, "data", "nist")])
     for words in runs:

@@ -260,8 +260,7 @@ impl<P: Problem> BlockJacobian for NumericJacobian<'_, P> {
         let n = self.step.len();
         m.tangent_scale(x, &mut self.step);
         for c in 0..n {
-            // ∛ε balances truncation (h²) against rounding (ε/h) for central differences.
-            let h = f64::EPSILON.cbrt() * self.step[c];
+            let h = central_step(self.step[c]);
             self.step[c] = h;
             self.delta[c] = h;
             m.plus(x, &self.delta, &mut self.plus[c]);
@@ -289,6 +288,13 @@ impl<P: Problem> BlockJacobian for NumericJacobian<'_, P> {
         }
         Ok(())
     }
+}
+
+/// The central-difference step for a coordinate of size `scale`: `∛ε · scale`, which balances
+/// the truncation error (`h²`) against rounding (`ε/h`). Both numeric Jacobians use it, the
+/// dense problem's and a parameter-block cost's.
+pub(crate) fn central_step(scale: f64) -> f64 {
+    f64::EPSILON.cbrt() * scale
 }
 
 /// Receives the block evaluator chosen for a source; lets callers stay generic over it.
