@@ -158,3 +158,62 @@ pub fn pull<P: Problem, S: Solver>(
         refit_usable: refit.report.is_usable(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Euclidean, LevenbergMarquardt};
+
+    /// The mean of the rows: r_i = x − y_i.
+    struct Mean(Vec<f64>, Euclidean);
+
+    impl Problem for Mean {
+        type Manifold = Euclidean;
+        fn manifold(&self) -> &Euclidean {
+            &self.1
+        }
+        fn num_blocks(&self) -> usize {
+            self.0.len()
+        }
+        fn block_size(&self) -> usize {
+            1
+        }
+        fn residual<D: Scalar>(&self, x: &[D], i: usize, r: &mut [D]) -> Result<(), EvalError> {
+            r[0] = x[0] - self.0[i];
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn the_pull_of_a_row_is_its_share_of_the_mean_in_standard_errors() {
+        let y = vec![1.0, 2.0, 3.0, 2.5, 1.5, 100.0];
+        let mean = Mean(y.clone(), Euclidean::new(1));
+        let lm = LevenbergMarquardt::default();
+        let s = lm.solve(&mean, &[0.0]).unwrap();
+        let p = pull(&lm, &mean, &s, &[5]).unwrap();
+        assert!(p.refit_usable);
+        // Without the last row the mean is 2; the full mean is 110/6.
+        let full: f64 = y.iter().sum::<f64>() / 6.0;
+        assert!((p.refit[0] - 2.0).abs() < 1e-6, "{}", p.refit[0]);
+        assert!((p.shift[0] - (full - 2.0)).abs() < 1e-6, "{}", p.shift[0]);
+        let se = s.covariance.as_ref().unwrap().std_errors()[0];
+        assert!((p.shift_sigmas[0] - p.shift[0] / se).abs() < 1e-12);
+        assert_eq!(p.max_sigmas(), (0, p.shift_sigmas[0].abs()));
+    }
+
+    #[test]
+    fn bad_rows_and_a_missing_covariance_are_typed_errors() {
+        let mean = Mean(vec![1.0, 2.0, 3.0], Euclidean::new(1));
+        assert!(matches!(
+            WithoutRows::new(&mean, &[3]),
+            Err(Error::InvalidOptions(_))
+        ));
+        let lm = LevenbergMarquardt::default();
+        let mut s = lm.solve(&mean, &[0.0]).unwrap();
+        s.covariance = None;
+        assert!(matches!(
+            pull(&lm, &mean, &s, &[0]),
+            Err(Error::InvalidOptions(_))
+        ));
+    }
+}
