@@ -140,6 +140,23 @@ impl Slot {
     }
 }
 
+/// One residual block of an eliminated block: its index and the eliminated block's first
+/// column in its Jacobian.
+#[derive(Debug, Clone, Copy)]
+struct EResidual {
+    block: u32,
+    column: u32,
+}
+
+/// One term `−W_iᵀ A⁻¹ W_j` of `S` from an eliminated block: its slots `i` and `j` and the
+/// S block it adds into.
+#[derive(Debug, Clone, Copy)]
+struct EPair {
+    i: u32,
+    j: u32,
+    s_block: u32,
+}
+
 /// One term of a slot's `W = EᵀF`: residual block `residual`'s columns of the f block (from
 /// `f_column`) and of the eliminated block (from `e_column`) add into slot `slot`.
 #[derive(Debug, Clone, Copy)]
@@ -186,7 +203,7 @@ pub(crate) struct SchurModel {
     threads: usize,
     // Eliminated blocks.
     e_blocks: Vec<EBlock>,
-    e_residuals: Vec<(u32, u32)>,
+    e_residuals: Vec<EResidual>,
     /// (f block, W values, and per residual of the chunk: which residual terms add in).
     slots: Vec<Slot>,
     /// Per (eliminated block, residual, f block of it): one [`SlotTerm`].
@@ -215,7 +232,7 @@ pub(crate) struct SchurModel {
     f_part_start: Vec<usize>,
     /// Terms `−W_iᵀ A⁻¹ W_j` of `S`, eliminated block by eliminated block (so that its `W` and
     /// `Y` stay in cache while they are used): (slot i, slot j, S block).
-    e_pairs: Vec<[u32; 3]>,
+    e_pairs: Vec<EPair>,
     h_values: Vec<f64>,
     /// `FᵀF` is summed in work items of at most [`TERMS_PER_ITEM`] terms of one S block (a
     /// block shared by every residual, as shared intrinsics, is then summed on every thread):
@@ -409,7 +426,11 @@ impl SchurModel {
                         w
                     });
                     let mut t = 0;
-                    for &(b, c) in &e_residuals[e.residuals.range()] {
+                    for &EResidual {
+                        block: b,
+                        column: c,
+                    } in &e_residuals[e.residuals.range()]
+                    {
                         let (b, c) = (b as usize, c as usize);
                         let (rows, cols) = (l.rows(b), l.columns(b));
                         let j = &lin.jacobian[l.jacobian(b)];
@@ -691,7 +712,7 @@ impl SchurModel {
                         let owns = |sb: usize| range.contains(&sb);
                         if !parts.e_pairs[e.pairs.range()]
                             .iter()
-                            .any(|p| owns(p[2] as usize))
+                            .any(|p| owns(p.s_block as usize))
                         {
                             continue;
                         }
@@ -1008,7 +1029,7 @@ impl FBlocks {
 /// with, holding that `W`), the terms that fill each slot, and which blocks of `S` they couple.
 struct EliminatedStructure {
     blocks: Vec<EBlock>,
-    residuals: Vec<(u32, u32)>,
+    residuals: Vec<EResidual>,
     slots: Vec<Slot>,
     slot_terms: Vec<SlotTerm>,
     slot_term_start: Vec<usize>,
@@ -1045,7 +1066,10 @@ impl EliminatedStructure {
                 .ok_or("an eliminated block is held constant")?;
             let r0 = e_residuals.len();
             for &(b, c) in &chunks[k] {
-                e_residuals.push((narrow(b)?, narrow(c)?));
+                e_residuals.push(EResidual {
+                    block: narrow(b)?,
+                    column: narrow(c)?,
+                });
             }
             let s0 = slots.len();
             let w0 = w_len;
@@ -1109,7 +1133,7 @@ impl EliminatedStructure {
 
     /// The terms `−W_iᵀ A⁻¹ W_j` of `S`, eliminated block by eliminated block (each block's
     /// `pairs` set to its range): (slot i, slot j, index of the S block in `index`).
-    fn pair_terms(&mut self, index: &PairMap<usize>) -> Result<Vec<[u32; 3]>, String> {
+    fn pair_terms(&mut self, index: &PairMap<usize>) -> Result<Vec<EPair>, String> {
         let mut e_pairs = Vec::new();
         for e in &mut self.blocks {
             let p0 = e_pairs.len();
@@ -1117,7 +1141,11 @@ impl EliminatedStructure {
                 for j in e.slots.range() {
                     let (fi, fj) = (self.slots[i].f as usize, self.slots[j].f as usize);
                     if fi >= fj {
-                        e_pairs.push([narrow(i)?, narrow(j)?, narrow(index[&(fi, fj)])?]);
+                        e_pairs.push(EPair {
+                            i: narrow(i)?,
+                            j: narrow(j)?,
+                            s_block: narrow(index[&(fi, fj)])?,
+                        });
                     }
                 }
             }
@@ -1347,7 +1375,7 @@ fn reduced_system(sparse: bool, s_blocks: &[SBlock], f: &FBlocks) -> Result<Redu
 /// What eliminating one block needs to read.
 struct EliminationParts<'a> {
     s_blocks: &'a [SBlock],
-    e_pairs: &'a [[u32; 3]],
+    e_pairs: &'a [EPair],
     f_tangent: &'a [Range<usize>],
     f_offset: &'a [usize],
     slots: &'a [Slot],
@@ -1390,7 +1418,12 @@ impl EliminationParts<'_> {
             left_multiply(ainv, &w[at.clone()], (te, tf), &mut y[at]);
         }
         let ge = &self.g[e.tangent.range()];
-        for &[si, sj, sb] in &self.e_pairs[e.pairs.range()] {
+        for &EPair {
+            i: si,
+            j: sj,
+            s_block: sb,
+        } in &self.e_pairs[e.pairs.range()]
+        {
             let sb = sb as usize;
             if !owns(sb) {
                 continue;
