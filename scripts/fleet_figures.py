@@ -29,6 +29,8 @@ import subprocess
 import sys
 import time
 
+from compare_bal import write_section
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 SHARED = os.path.normpath(os.path.join(ROOT, "..", "shared"))
@@ -121,15 +123,7 @@ def main():
             "processes at once / loop |\n|---:|---:|---:|---:|---:|---:|\n" + "\n".join(rows) + "\n")
     print(text)
     if args.update:
-        s = open(args.update).read()
-        start, end = "<!-- generated:fleet -->", "<!-- end:fleet -->"
-        block = f"{start}\n{text}{end}"
-        if start in s:
-            s = s[:s.index(start)] + block + s[s.index(end) + len(end):]
-        else:
-            s = s.rstrip("\n") + "\n\n## Fleets on Dask (python/examples/fleet_dask.py)\n\n" + block + "\n"
-        open(args.update, "w").write(s)
-
+        write_section(args.update, "fleet", text.rstrip("\n"))
 
 if __name__ == "__main__":
     main()

@@ -98,15 +98,11 @@ class Crate:
                 if absolute[-1] == "*":
                     out["*"].append(absolute[:-1])
                 else:
-                    name = path[-1] if len(path) < 3 or path[-2] != "as" else path[-1]
-                    out[name] = absolute if path[-2:-1] != ["as"] else absolute
+                    out[path[-1]] = absolute
         return out
 
     def absolute(self, module, path):
         """`path` (segments, as written in `module`) from the crate root; None if external."""
-        path = [p for p in path if p != "as"] if "as" in path else path
-        if "as" in path:
-            path = path[:path.index("as")]
         head = path[0]
         if head == "crate" or head in self.self_names:
             return tuple(path[1:])
@@ -182,17 +178,17 @@ class Crate:
 
 
 def expand(tree):
-    """The paths of a `use` tree: `crate::{a::B, c}` -> [[crate, a, B], [crate, c]]."""
+    """The paths of a `use` tree: `crate::{a::B, c as d}` -> [[crate, a, B], [crate, c]]
+    (a rename names the same item)."""
+    tree = re.sub(r"\s+as\s+\w+", "", tree)
     tree = re.sub(r"\s+", "", tree)
     tree = re.sub(r"^::", "", tree)
 
     def walk(prefix, t):
         if "{" not in t:
             segs = t.split("::") if t else []
-            if segs and segs[-1].startswith("self"):
+            if segs and segs[-1] == "self":
                 segs = segs[:-1]
-            if "as" in "".join(segs) and re.search(r"\w+as\w+", segs[-1] if segs else ""):
-                segs[-1] = segs[-1].split("as")[0]
             return [prefix + segs] if prefix + segs else []
         i = t.index("{")
         head = [s for s in t[:i].split("::") if s]

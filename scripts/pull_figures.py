@@ -28,6 +28,8 @@ import subprocess
 import sys
 import tempfile
 
+from compare_bal import write_section
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 SHARED = os.path.normpath(os.path.join(ROOT, "..", "shared"))
@@ -116,18 +118,6 @@ def table(by_n, args):
     return "\n".join(lines) + "\n"
 
 
-def update(path, text):
-    s = open(path).read()
-    start, end = "<!-- generated:pull -->", "<!-- end:pull -->"
-    block = f"{start}\n{text}{end}"
-    if start in s:
-        a, b = s.index(start), s.index(end) + len(end)
-        s = s[:a] + block + s[b:]
-    else:
-        s = s.rstrip("\n") + "\n\n## The pull of flagged rows (huber, soft-l1)\n\n" + block + "\n"
-    open(path, "w").write(s)
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=120)
@@ -138,7 +128,7 @@ def main():
         sys.exit(f"{SHARED}/bench/make_datasets.py is absent")
     by_n = {int(n): run(args, int(n)) for n in args.n.split(",")}
     if args.update:
-        update(args.update, table(by_n, args))
+        write_section(args.update, "pull", table(by_n, args).rstrip("\n"))
 
 
 if __name__ == "__main__":

@@ -34,7 +34,7 @@ class CameraResult(Result):
         warnings, iterations, termination, usable, report: as for :class:`nlls.FitResult`.
     """
 
-    def __init__(self, json_text: str, summary: str, _covariance=None):
+    def __init__(self, json_text: str, summary: str):
         super().__init__(json_text, summary)
         d = self._fields
         e = d["estimate"]

@@ -39,7 +39,7 @@ class FitResult(Result):
         report: the CLI's human summary.
     """
 
-    def __init__(self, json_text: str, summary: str, covariance: Optional[np.ndarray]):
+    def __init__(self, json_text: str, summary: str):
         super().__init__(json_text, summary)
         d = self._fields
         self.n: int = d["n"]
@@ -48,15 +48,11 @@ class FitResult(Result):
         self.std_errors: Optional[dict] = (
             None if se is None else {k: _array(v) for k, v in se.items()}
         )
-        self.covariance: Optional[np.ndarray] = covariance
         self.outlier_rows: list = d["outlier_rows"]
         self.rms_residual: float = d["rms_residual"]
         self.max_residual: float = d["max_residual"]
         self.initial_cost: float = d["initial_cost"]
         self.final_cost: float = d["final_cost"]
-
-    def _init_args(self) -> tuple:
-        return (self._json, self.report, self.covariance)
 
     def __repr__(self) -> str:
         parts = []

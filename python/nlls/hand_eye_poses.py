@@ -35,7 +35,7 @@ class PosesResult(Result):
             ``outliers``.
     """
 
-    def __init__(self, json_text: str, summary: str, _covariance=None):
+    def __init__(self, json_text: str, summary: str):
         super().__init__(json_text, summary)
         d = self._fields
         self.setup: str = d["setup"]

@@ -1,6 +1,6 @@
 //! The problem modules from NumPy arrays: each function builds the module's measurements from
 //! the arrays (their only copy), parses `nlls fit`'s options from `words`, fits with the GIL
-//! released, and returns the CLI's JSON, its summary and the covariance.
+//! released, and returns the CLI's JSON (the covariance included) and its summary.
 
 use crate::arrays::{matrix, points, poses, sigmas};
 use crate::to_py_err;
@@ -24,9 +24,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use std::time::Instant;
 
-/// What a fit returns to the Python wrapper: the `--json` object as text, the human summary,
-/// and the covariance of the tangent coordinates (n × n) when the data determine it.
-pub type FitReturn<'py> = (String, String, Option<Bound<'py, PyArray2<f64>>>);
+/// What a fit returns to the Python wrapper: the `--json` object as text (its `covariance`
+/// read back exactly: serde_json writes the shortest repr that round-trips) and the human
+/// summary.
+pub type FitReturn = (String, String);
 
 /// Applies the optional per-row σ (`with_sigmas`) to freshly built measurements.
 macro_rules! with_sigmas {
@@ -48,7 +49,7 @@ pub fn fit_registration<'py>(
     sigma: Option<PyReadonlyArray1<'py, f64>>,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let t = Instant::now();
     let data = with_sigmas!(Registration::new(points("a", &a)?, points("b", &b)?), sigma);
     run(
@@ -72,7 +73,7 @@ pub fn fit_hand_eye<'py>(
     sigma: Option<PyReadonlyArray1<'py, f64>>,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let t = Instant::now();
     let data = with_sigmas!(
         HandEye::new(poses("arm_T_h", &arm_t_h)?, points("c_p", &c_p)?),
@@ -97,7 +98,7 @@ pub fn fit_plane<'py>(
     sigma: Option<PyReadonlyArray1<'py, f64>>,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let t = Instant::now();
     let data = with_sigmas!(Plane::new(points("points", &points_)?), sigma);
     run(py, "plane", data.map(Measurements::Plane), t, words, init)
@@ -112,7 +113,7 @@ pub fn fit_sphere<'py>(
     sigma: Option<PyReadonlyArray1<'py, f64>>,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let t = Instant::now();
     let data = with_sigmas!(Sphere::new(points("points", &points_)?), sigma);
     run(py, "sphere", data.map(Measurements::Sphere), t, words, init)
@@ -127,7 +128,7 @@ pub fn fit_pivot<'py>(
     sigma: Option<PyReadonlyArray1<'py, f64>>,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let t = Instant::now();
     let data = with_sigmas!(Pivot::new(poses("arm_T_h", &arm_t_h)?), sigma);
     run(py, "pivot", data.map(Measurements::Pivot), t, words, init)
@@ -144,7 +145,7 @@ pub fn calibrate_camera<'py>(
     pixels: PyReadonlyArray2<'py, f64>,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let start = Instant::now();
     let t_p = points("target_points", &target_points)?;
     let shape = pixels.shape();
@@ -179,7 +180,6 @@ pub fn calibrate_camera<'py>(
     Ok((
         camera::json(&outcome, total).to_string(),
         camera::human(&outcome, total),
-        None,
     ))
 }
 
@@ -194,7 +194,7 @@ pub fn fit_hand_eye_poses<'py>(
     c_t_t: PyReadonlyArrayDyn<'py, f64>,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let start = Instant::now();
     let args = args("hand-eye-poses", words)?;
     let init = guess(init)?;
@@ -212,7 +212,6 @@ pub fn fit_hand_eye_poses<'py>(
     Ok((
         hand_eye_poses::json(&outcome, total).to_string(),
         hand_eye_poses::human(&outcome, total),
-        None,
     ))
 }
 
@@ -312,7 +311,7 @@ fn run<'py>(
     start: Instant,
     words: Vec<String>,
     init: Option<String>,
-) -> PyResult<FitReturn<'py>> {
+) -> PyResult<FitReturn> {
     let data = data.map_err(|e| PyValueError::new_err(e.to_string()))?;
     let load_seconds = start.elapsed().as_secs_f64();
     let args = args(kind, words)?;
@@ -324,9 +323,5 @@ fn run<'py>(
     let total = start.elapsed().as_secs_f64();
     let json = output::json(&outcome, total).to_string();
     let summary = output::human(&outcome, total);
-    let covariance = match outcome.solution.covariance {
-        Some(c) => Some(matrix(py, c.matrix, c.size)?),
-        None => None,
-    };
-    Ok((json, summary, covariance))
+    Ok((json, summary))
 }

@@ -1,6 +1,6 @@
 """The fleet example (python/examples/fleet_dask.py) on a LocalCluster of 2 worker processes:
 every file's result object comes back, equal bit for bit (the timings aside) to a plain loop's,
-and the rows make one table."""
+and each table row holds its result's values."""
 
 import importlib.util
 import json
@@ -47,6 +47,10 @@ def test_the_cluster_returns_the_loops_results(fleet_files):
         # Options reach the workers: a robust loss gives the robust fit.
         robust = fleet.fit_fleet(client, fleet_files[:2], loss="huber", f_scale=0.003)
         assert [json.loads(r.to_json())["loss"] for r in robust] == ["huber:0.003"] * 2
+    # One table: each row read from its file's result through the shared schema's keys.
     rows = [fleet.row(p, r) for p, r in zip(fleet_files, results)]
-    assert len({tuple(r) for r in rows}) == 1, "one table: the same keys for every file"
+    for p, row, r in zip(fleet_files, rows, results):
+        assert row["file"] == Path(p).name and row["n"] == 300
+        assert row["rms"] == r.rms["value"] and row["outliers"] == len(r.outliers["rows"])
+        assert row["h_p"] == json.loads(r.to_json())["estimate"]["h_p"]
     assert all(r["usable"] and r["rms_units"] == "m" for r in rows)

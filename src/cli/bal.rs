@@ -176,16 +176,14 @@ pub fn json(o: &BalOutcome, total_seconds: f64) -> Value {
     let other = (o.solver_seconds - jacobian - linear - residual).max(0.0);
     let keys = FitKeys {
         covariance: Value::Null,
-        outliers: tested.as_ref().map(|t| Outliers {
-            unit: "observation",
-            rows: t.rows.clone(),
-            sigmas: t.sigmas.clone(),
-            row_size: 2,
-            tested: o.fit.solution.block_norms.len(),
-            sigma: t.sigma,
-            sigma_units: "px",
-            leverage_removed: o.fit.solution.studentized_norms.is_some(),
-            pull: Value::Null,
+        outliers: tested.clone().map(|t| {
+            Outliers::from_test(
+                "observation",
+                t,
+                (2, o.fit.solution.block_norms.len()),
+                "px",
+                o.fit.solution.studentized_norms.is_some(),
+            )
         }),
         rms: result::rms(o.fit.rms_px, "px", &[]),
         timings: result::timings(

@@ -182,7 +182,6 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
         .filter(|(_, f)| *f)
         .map(|(n, _)| *n)
         .collect();
-    let test = f.solution.outlier_test();
     let names: Vec<String> = INTRINSIC_NAMES
         .iter()
         .map(|n| format!("camera.{n}"))
@@ -197,17 +196,13 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
                 c,
             )
         }),
-        outliers: Some(Outliers {
-            unit: "corner",
-            rows: test.rows,
-            sigmas: test.sigmas,
-            row_size: 2,
-            tested: f.solution.block_norms.len(),
-            sigma: test.sigma,
-            sigma_units: "px",
-            leverage_removed: f.solution.studentized_norms.is_some(),
-            pull: Value::Null,
-        }),
+        outliers: Some(Outliers::from_test(
+            "corner",
+            f.solution.outlier_test(),
+            (2, f.solution.block_norms.len()),
+            "px",
+            f.solution.studentized_norms.is_some(),
+        )),
         rms: result::rms(f.rms_px, "px", &[]),
         timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
         extras: &[

@@ -196,32 +196,18 @@ pub fn json(o: &PosesOutcome, total_seconds: f64) -> Value {
         )
     });
     // The rows whitened by the noise the weights used, tested as the fit tests them.
-    let (st, sr) = f.noise;
-    let whitened: Vec<f64> = f
-        .row_errors
-        .iter()
-        .map(|(t, r)| ((t / st).powi(2) + (r / sr).powi(2)).sqrt())
-        .collect();
-    let test = nlls::solvers::outlier_test(
-        &whitened,
-        &nlls::solvers::BlockSizes::Uniform(6),
-        nlls::solvers::OUTLIER_FAMILY_RATE,
-    );
+    let whitened = f.whitened_row_norms();
     let rms_sigma =
         (whitened.iter().map(|v| v * v).sum::<f64>() / whitened.len().max(1) as f64).sqrt();
     let keys = FitKeys {
         covariance,
-        outliers: Some(Outliers {
-            unit: "row",
-            rows: test.rows,
-            sigmas: test.sigmas,
-            row_size: 6,
-            tested: whitened.len(),
-            sigma: test.sigma,
-            sigma_units: "sigma",
-            leverage_removed: false,
-            pull: Value::Null,
-        }),
+        outliers: Some(Outliers::from_test(
+            "row",
+            f.outlier_test(),
+            (6, whitened.len()),
+            "sigma",
+            false,
+        )),
         rms: result::rms(
             rms_sigma,
             "sigma",

@@ -125,16 +125,7 @@ pub fn estimate_json(e: &Estimate) -> Value {
 
 /// The `outliers` object's content of a dense fit.
 pub fn outliers(o: &Outcome) -> Outliers {
-    let test = o.solution.outlier_test();
     Outliers {
-        unit: "row",
-        rows: test.rows,
-        sigmas: test.sigmas,
-        row_size: o.solution.block_sizes.get(0),
-        tested: o.solution.block_norms.len(),
-        sigma: test.sigma,
-        sigma_units: if o.weighted { "sigma" } else { "m" },
-        leverage_removed: o.solution.studentized_norms.is_some(),
         pull: o.pull.as_ref().map_or(Value::Null, |p| {
             result::pull(
                 p,
@@ -142,6 +133,13 @@ pub fn outliers(o: &Outcome) -> Outliers {
                 super::fit::PULL_WARNING_SIGMAS,
             )
         }),
+        ..Outliers::from_test(
+            "row",
+            o.solution.outlier_test(),
+            (o.solution.block_sizes.get(0), o.solution.block_norms.len()),
+            if o.weighted { "sigma" } else { "m" },
+            o.solution.studentized_norms.is_some(),
+        )
     }
 }
 

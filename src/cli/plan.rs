@@ -389,9 +389,9 @@ struct Prepared {
     rows: usize,
     design: Design,
     groups: Vec<Group>,
-    /// The groups the default criterion weighs (relative A-optimal on them): every group,
-    /// but for the camera the focal lengths and principal point.
-    default_target: Vec<String>,
+    /// The groups the default criterion weighs (relative A-optimal on them) where not every
+    /// group: for the camera, the focal lengths and principal point.
+    default_target: Option<Vec<&'static str>>,
     /// Names of the design's tangent coordinates (for undetermined directions).
     names: Vec<&'static str>,
     sigma2: f64,
@@ -455,10 +455,7 @@ fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
     Ok(Prepared {
         problem: planning.problem,
         rows: planning.rows,
-        default_target: groups(&planning.estimate)
-            .into_iter()
-            .map(|g| g.name)
-            .collect(),
+        default_target: None,
         groups: groups(&planning.estimate),
         names: planning.names.to_vec(),
         design,
@@ -567,22 +564,17 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
     let t = free.len();
     // The projection's focal lengths and principal point: weighing the distortion terms
     // alike, each relative to its variance now, buys views that chase k3 at the focal
-    // length's expense (four fronto-parallel views: σ(f) 37 px after three additions,
-    // against 11 px weighing fx, fy, cx, cy alone).
-    let default_target: Vec<String> = names
+    // length's expense (compare `--target fx,fy,cx,cy,k1,k2,p1,p2,k3` with the default).
+    let default_target: Vec<&'static str> = names
         .iter()
+        .copied()
         .filter(|n| ["fx", "fy", "cx", "cy"].contains(n))
-        .map(|n| n.to_string())
         .collect();
     Ok(Prepared {
         problem: "camera",
         rows: data.len(),
         design: d.design,
-        default_target: if default_target.is_empty() {
-            names.iter().map(|n| n.to_string()).collect()
-        } else {
-            default_target
-        },
+        default_target: (!default_target.is_empty()).then_some(default_target),
         groups,
         names,
         sigma2,
@@ -709,7 +701,7 @@ fn prepare_poses(args: &PlanArgs) -> Result<Prepared, CliError> {
         problem: "hand-eye-poses",
         rows: data.len(),
         design,
-        default_target: groups.iter().map(|g| g.name.clone()).collect(),
+        default_target: None,
         groups,
         names: match setup {
             Setup::EyeToHand => POSES_NAMES[0].to_vec(),
@@ -791,7 +783,10 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
         (CriterionArg::RelativeA, target) => {
             let names: Vec<&str> = match target {
                 Some(t) => t.split(',').map(str::trim).collect(),
-                None => default_target.iter().map(String::as_str).collect(),
+                None => match &default_target {
+                    Some(t) => t.clone(),
+                    None => groups.iter().map(|g| g.name.as_str()).collect(),
+                },
             };
             let mut coordinates = Vec::new();
             for name in &names {

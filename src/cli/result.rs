@@ -15,7 +15,7 @@
 //! `flagged_corners`, `solve_seconds`, …) stay for one release and are marked deprecated in
 //! the schema.
 
-use nlls::solvers::{OUTLIER_FAMILY_RATE, chi2_quantile, chi2_tail};
+use nlls::solvers::{OUTLIER_FAMILY_RATE, OutlierTest, chi2_quantile};
 use serde_json::{Value, json};
 
 /// The version of the result schema the objects follow (`schema_version`).
@@ -30,6 +30,8 @@ pub struct Outliers {
     pub rows: Vec<usize>,
     /// Each flagged row's `√(‖r_i‖²/σ̂²)`.
     pub sigmas: Vec<f64>,
+    /// Each flagged row's Bonferroni-adjusted p-value.
+    pub p_values: Vec<f64>,
     /// The residuals per row (the test's degrees of freedom per row).
     pub row_size: usize,
     /// The rows tested.
@@ -45,22 +47,40 @@ pub struct Outliers {
 }
 
 impl Outliers {
+    /// The outcome of `test` on `tested` rows of `row_size` residuals (`unit`: what a row
+    /// index counts), σ̂ in `sigma_units`; no pull.
+    pub fn from_test(
+        unit: &'static str,
+        test: OutlierTest,
+        (row_size, tested): (usize, usize),
+        sigma_units: &'static str,
+        leverage_removed: bool,
+    ) -> Self {
+        Self {
+            unit,
+            rows: test.rows,
+            sigmas: test.sigmas,
+            p_values: test.p_values,
+            row_size,
+            tested,
+            sigma: test.sigma,
+            sigma_units,
+            leverage_removed,
+            pull: Value::Null,
+        }
+    }
+
     /// The `outliers` object: rows with their size in σ, Bonferroni p-values and the threshold
     /// in the same σ, and how the test was run.
     pub fn json(&self) -> Value {
         let b = self.row_size.max(1);
         let m = self.tested.max(1) as f64;
-        let p_values: Vec<f64> = self
-            .sigmas
-            .iter()
-            .map(|s| (m * chi2_tail(b, s * s)).min(1.0))
-            .collect();
         let threshold = chi2_quantile(b, OUTLIER_FAMILY_RATE / m).sqrt();
         json!({
             "unit": self.unit,
             "rows": self.rows,
             "sigmas": self.sigmas,
-            "p_values": p_values,
+            "p_values": self.p_values,
             "threshold_sigmas": threshold,
             "pull": self.pull,
             "test": {
@@ -161,9 +181,6 @@ pub fn fit(mut object: Value, keys: FitKeys) -> Value {
     object["rms"] = keys.rms;
     object["timings"] = keys.timings;
     object["extras"] = Value::Object(extras);
-    if object.get("warnings").is_none() {
-        object["warnings"] = json!([]);
-    }
     object
 }
 

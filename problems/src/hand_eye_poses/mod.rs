@@ -38,7 +38,9 @@ use crate::io::{DataError, MAX_MAGNITUDE, for_each_part, is_usable, open};
 use crate::observability::fmt_axis;
 use model::{PosesProblem, Row, log_matrix, skew, unpack};
 use nalgebra::{Isometry3, Matrix3, Quaternion, SMatrix, Translation3, UnitQuaternion, Vector3};
-use nlls_solvers::{BlockSizes, Loss, OUTLIER_FAMILY_RATE, Solution, Solver, outlier_test};
+use nlls_solvers::{
+    BlockSizes, Loss, OUTLIER_FAMILY_RATE, OutlierTest, Solution, Solver, outlier_test,
+};
 use std::path::Path;
 
 /// Which frames the unknowns connect.
@@ -209,6 +211,22 @@ pub struct PosesFit {
 }
 
 impl PosesFit {
+    /// Each row's error whitened by the noise the weights used,
+    /// `√((e_t/σ_t)² + (e_r/σ_r)²)` with `(e_t, e_r)` from [`row_errors`](Self::row_errors).
+    pub fn whitened_row_norms(&self) -> Vec<f64> {
+        let (st, sr) = self.noise;
+        self.row_errors
+            .iter()
+            .map(|(t, r)| ((t / st).powi(2) + (r / sr).powi(2)).sqrt())
+            .collect()
+    }
+
+    /// The outlier test of the rows on their [whitened norms](Self::whitened_row_norms), six
+    /// residuals a row: the test behind [`flagged`](Self::flagged).
+    pub fn outlier_test(&self) -> OutlierTest {
+        row_test(&self.whitened_row_norms())
+    }
+
     /// The camera position: in the robot base frame (eye-to-hand, `inverse(c_T_arm).t`) or
     /// in the hand frame (eye-in-hand, `h_T_c.t`).
     pub fn camera_position(&self) -> Vector3<f64> {
@@ -946,12 +964,8 @@ impl HandEyePoses {
             solution,
             solves,
         };
-        let norms: Vec<(f64, f64)> = fit
-            .row_errors
-            .iter()
-            .map(|(t, r)| ((t / noise.0).powi(2), (r / noise.1).powi(2)))
-            .collect();
-        fit.flagged = flag_outliers(&norms);
+        let n = fit.whitened_row_norms();
+        fit.flagged = flagged_of(&n, &row_test(&n));
         if !fit.flagged.is_empty() {
             let list: Vec<String> = fit
                 .flagged
@@ -979,8 +993,17 @@ impl HandEyePoses {
 /// first, with their size in σ.
 fn flag_outliers(norms: &[(f64, f64)]) -> Vec<(usize, f64)> {
     let n: Vec<f64> = norms.iter().map(|(t, r)| (t + r).sqrt()).collect();
-    let t = outlier_test(&n, &BlockSizes::Uniform(6), OUTLIER_FAMILY_RATE);
-    t.rows.iter().map(|&i| (i, n[i] / t.sigma)).collect()
+    flagged_of(&n, &row_test(&n))
+}
+
+/// The outlier test on rows' whitened norms `n` (six residuals a row).
+fn row_test(n: &[f64]) -> OutlierTest {
+    outlier_test(n, &BlockSizes::Uniform(6), OUTLIER_FAMILY_RATE)
+}
+
+/// The rows `test` flags, worst first, with their size in σ.
+fn flagged_of(n: &[f64], test: &OutlierTest) -> Vec<(usize, f64)> {
+    test.rows.iter().map(|&i| (i, n[i] / test.sigma)).collect()
 }
 
 /// The model's row of an arm pose and a measured target pose.
