@@ -5,7 +5,7 @@
 use nlls::nalgebra::Isometry3;
 use nlls::problems::FitError;
 use nlls::problems::camera::{
-    AnalyticReprojection, CalibrationSettings, CameraData, Intrinsics, Reprojection,
+    AnalyticReprojection, CalibrationSettings, CameraData, CameraModel, Intrinsics, Reprojection,
 };
 use nlls::problems::geometry::{Se3, pose_to_params};
 use nlls::solvers::{AutoDiff, Numeric, Subset};
@@ -47,7 +47,12 @@ fn jacobian_problems(
             .unwrap();
         let tangent = 9 - held.len() + 6;
         for t_p in corners {
-            let r = Reprojection { t_p, uv, aspect };
+            let r = Reprojection {
+                t_p,
+                uv,
+                aspect,
+                model: CameraModel::OpenCv,
+            };
             match (kind, tangent) {
                 (0, _) => p.add_residual_block(AnalyticReprojection(r), &[kb, pb]),
                 (1, 15) => p.add_residual_block(AutoDiff::<_, 2, 15>::new(r), &[kb, pb]),
@@ -104,6 +109,7 @@ fn zhangs_start_is_near_the_truth() {
     for seed in 1..=100 {
         let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, seed);
         let (k, poses) = data.closed_form(&settings()).unwrap();
+        let k = k.to_intrinsics().unwrap();
         let t = truth.intrinsics;
         let e = (k.fx / t.fx - 1.0).abs().max((k.fy / t.fy - 1.0).abs());
         worst = worst.max(e);
@@ -141,6 +147,7 @@ fn zhangs_start_without_the_image_size_finds_the_principal_point() {
     for seed in 1..=100 {
         let (data, truth) = CameraData::synthetic_with_truth(20, [9, 6], 0.2, seed);
         let (k, _) = data.closed_form(&CalibrationSettings::default()).unwrap();
+        let k = k.to_intrinsics().unwrap();
         let t = truth.intrinsics;
         let e = (k.fx / t.fx - 1.0).abs().max((k.fy / t.fy - 1.0).abs());
         worst = worst.max(e);
@@ -188,9 +195,10 @@ fn the_truth_is_within_the_reported_standard_errors() {
                 pose_z.push(dr[i] / s.rotation[i]);
             }
         }
-        let se = fit.std_errors.unwrap();
+        let se = fit.std_errors.clone().unwrap();
         for ((e, t), s) in fit
-            .intrinsics
+            .intrinsics()
+            .unwrap()
             .to_array()
             .iter()
             .zip(truth.intrinsics.to_array())
@@ -243,19 +251,25 @@ fn dual_numbers_and_central_differences_reach_the_same_minimum() {
     let a = data.calibrate(&lm(), &settings()).unwrap();
     let mut s = settings().try_with_fixed("k3").unwrap();
     let b = data.calibrate(&lm(), &s).unwrap();
-    assert_eq!(b.intrinsics.k3, 0.0);
-    assert_eq!(b.std_errors.unwrap()[8], 0.0);
+    assert_eq!(b.intrinsics().unwrap().k3, 0.0);
+    assert_eq!(b.std_errors.clone().unwrap()[8], 0.0);
     assert!(b.rms_px >= a.rms_px);
     for source in [JacobianSource::AutoDiff, JacobianSource::Numeric] {
         s.jacobian = source;
         let c = data.calibrate(&lm(), &s).unwrap();
-        for (x, y) in b.intrinsics.to_array().iter().zip(c.intrinsics.to_array()) {
+        for (x, y) in b
+            .intrinsics()
+            .unwrap()
+            .to_array()
+            .iter()
+            .zip(c.intrinsics().unwrap().to_array())
+        {
             assert!(
                 (x - y).abs() <= 1e-6 * x.abs().max(1e-3),
                 "{source:?}: {x} vs {y}"
             );
         }
-        let (se_b, se_c) = (b.std_errors.unwrap(), c.std_errors.unwrap());
+        let (se_b, se_c) = (b.std_errors.clone().unwrap(), c.std_errors.clone().unwrap());
         for (x, y) in se_b.iter().zip(se_c) {
             assert!(
                 (x - y).abs() <= 1e-4 * x.abs().max(1e-12),
@@ -270,16 +284,16 @@ fn held_intrinsics_and_aspect_ratio_stay() {
     let (data, _) = CameraData::synthetic_with_truth(10, [9, 6], 0.2, 6);
     let mut s = settings().try_with_fixed("p1,p2,k3,cx,cy").unwrap();
     s.fix_aspect_ratio = true;
-    let start = data.closed_form(&s).unwrap().0;
+    let start = data.closed_form(&s).unwrap().0.to_intrinsics().unwrap();
     let fit = data.calibrate(&lm(), &s).unwrap();
-    let k = fit.intrinsics;
+    let k = fit.intrinsics().unwrap();
     assert_eq!(
         (k.p1, k.p2, k.k3, k.cx, k.cy),
         (0.0, 0.0, 0.0, start.cx, start.cy)
     );
     assert!((k.fx / k.fy - start.fx / start.fy).abs() < 1e-12);
     assert_ne!(k.fy, start.fy);
-    let se = fit.std_errors.unwrap();
+    let se = fit.std_errors.clone().unwrap();
     assert!(se[1] > 0.0 && (se[0] / se[1] - k.fx / k.fy).abs() < 1e-12);
 }
 
@@ -366,14 +380,16 @@ fn a_target_that_is_not_planar_is_calibrated_from_its_projections() {
     }
     let data = CameraData::try_new(&rows).unwrap();
     let (start, _) = data.closed_form(&settings()).unwrap();
+    let start = start.to_intrinsics().unwrap();
     assert!(
         (start.fx / k.fx - 1.0).abs() < 0.1,
         "start {start:?} vs {k:?}"
     );
     let fit = data.calibrate(&lm(), &settings()).unwrap();
-    let se = fit.std_errors.unwrap();
+    let se = fit.std_errors.clone().unwrap();
     for (i, (e, t)) in fit
-        .intrinsics
+        .intrinsics()
+        .unwrap()
         .to_array()
         .iter()
         .zip(k.to_array())
@@ -456,10 +472,10 @@ fn the_shared_generator_file_is_calibrated_to_the_truth() {
     )
     .unwrap();
     let fit = data.calibrate(&lm(), &settings()).unwrap();
-    let se = fit.std_errors.unwrap();
+    let se = fit.std_errors.clone().unwrap();
     for (i, name) in nlls::problems::camera::INTRINSIC_NAMES.iter().enumerate() {
         let t = truth["camera"][name].as_f64().unwrap();
-        let e = fit.intrinsics.to_array()[i];
+        let e = fit.intrinsics().unwrap().to_array()[i];
         assert!(
             (e - t).abs() < 4.0 * se[i],
             "{name}: {e} vs {t} ± {}",

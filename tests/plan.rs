@@ -229,7 +229,11 @@ fn five_planned_board_poses_beat_ten_random_ones() {
         let (mut sq_planned, mut sq_random) = ([0.0; 4], [0.0; 4]);
         let errors = |poses: &[Isometry3<f64>], g: &mut Rng| {
             let data = camera_views(&k, poses, noise, g);
-            let f = data.calibrate(&solver, &settings).unwrap().intrinsics;
+            let f = data
+                .calibrate(&solver, &settings)
+                .unwrap()
+                .intrinsics()
+                .unwrap();
             [f.fx - k.fx, f.fy - k.fy, f.cx - k.cx, f.cy - k.cy]
         };
         for _ in 0..draws {

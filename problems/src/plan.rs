@@ -238,7 +238,7 @@ pub fn pivot(
 pub struct CameraDesign {
     /// Information and candidates over the free intrinsics.
     pub design: Design,
-    /// The free intrinsics, as indices into [`INTRINSIC_NAMES`](crate::camera::INTRINSIC_NAMES):
+    /// The free parameters, as indices into the model's [`param_names`](crate::camera::CameraModel::param_names):
     /// the tangent coordinates of [`Design`], in order.
     pub free: Vec<usize>,
     /// σ̂² of the fit (px²): the covariance is `σ̂² Λ⁻¹`.
@@ -261,13 +261,13 @@ pub fn camera(
     c_t_t: &[Isometry3<f64>],
     image_size: [u32; 2],
 ) -> Result<CameraDesign, FitError> {
-    let k = fit.intrinsics;
-    let aspect = settings.fix_aspect_ratio.then(|| k.fx / k.fy);
-    let mut fixed = settings.fixed;
-    if aspect.is_some() {
-        fixed[0] = true;
-    }
-    let free: Vec<usize> = (0..9).filter(|&i| !fixed[i]).collect();
+    let k = &fit.camera;
+    let (model, n) = (k.model, k.model.num_params());
+    let aspect = settings.fix_aspect_ratio.then(|| k.params[0] / k.params[1]);
+    let fixed: Vec<bool> = (0..n)
+        .map(|i| settings.is_fixed(i) || (i == 0 && aspect.is_some()))
+        .collect();
+    let free: Vec<usize> = (0..n).filter(|&i| !fixed[i]).collect();
     if free.is_empty() {
         return Err(FitError::Degenerate(
             "every intrinsic is held: there is nothing to plan for".into(),
@@ -276,11 +276,11 @@ pub fn camera(
     let t = free.len();
     let build = |e: nlls_solvers::BuildError| FitError::Solve(e.into());
     let mut problem = BlockProblem::new();
-    let k_block = if t == 9 {
-        problem.add_parameter_block(&k.to_array(), Euclidean::new(9))
+    let k_block = if t == n {
+        problem.add_parameter_block(&k.params, Euclidean::new(n))
     } else {
-        let held: Vec<usize> = (0..9).filter(|&i| fixed[i]).collect();
-        problem.add_parameter_block(&k.to_array(), Subset::new(Euclidean::new(9), &held)?)
+        let held: Vec<usize> = (0..n).filter(|&i| fixed[i]).collect();
+        problem.add_parameter_block(&k.params, Subset::new(Euclidean::new(n), &held)?)
     }
     .map_err(build)?;
     // The views in order: the data's, then the candidates'; `view_of[b]` per residual block.
@@ -295,7 +295,12 @@ pub fn camera(
         let view = view_of.last().map_or(0, |&(w, _): &(usize, usize)| w + 1);
         let mut count = 0;
         for (t_p, uv) in corners {
-            let r = Reprojection { t_p, uv, aspect };
+            let r = Reprojection {
+                t_p,
+                uv,
+                aspect,
+                model,
+            };
             problem
                 .add_residual_block(AnalyticReprojection(r), &[k_block, v])
                 .map_err(build)?;

@@ -1,5 +1,6 @@
-"""Camera calibration from a known target (``nlls fit camera``): OpenCV's pinhole model with
-its distortion (fx, fy, cx, cy, k1, k2, p1, p2, k3), Zhang's closed-form start, refinement."""
+"""Camera calibration from a known target (``nlls fit camera``): a lens model (OpenCV's pinhole
+model with its distortion fx, fy, cx, cy, k1, k2, p1, p2, k3 by default; ``model=`` one of
+:data:`MODELS`), a closed-form start, refinement."""
 
 from __future__ import annotations
 
@@ -12,16 +13,29 @@ from ._pose import Pose
 from ._result import Result
 from .fits import _init, _words
 
-#: The intrinsics in the CLI's order.
+#: The intrinsics of the default (``opencv``) model in the CLI's order.
 INTRINSICS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+
+#: Each model's distortion parameters after fx, fy, cx, cy, in the CLI's (and OpenCV's) order.
+MODELS = {
+    "opencv": ("k1", "k2", "p1", "p2", "k3"),
+    "rational": ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"),
+    "rational-thin-prism": ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6", "s1", "s2", "s3", "s4"),
+    "fisheye": ("k1", "k2", "k3", "k4"),
+    "double-sphere": ("xi", "alpha"),
+    "eucm": ("alpha", "beta"),
+}
 
 
 class CameraResult(Result):
     """The outcome of a calibration, as ``nlls fit camera --json`` prints it.
 
     Attributes:
-        estimate: ``{"camera": {fx, …, k3}, "c_T_t": [Pose per view], "image_size": …}``.
-        camera_matrix: OpenCV's 3 × 3 ``K``; ``dist_coeffs``: ``(k1, k2, p1, p2, k3)``.
+        estimate: ``{"camera": {"model": …, fx, …}, "c_T_t": [Pose per view], "image_size": …}``.
+        model: the lens model's name (:data:`MODELS`).
+        camera_matrix: OpenCV's 3 × 3 ``K``; ``dist_coeffs``: the model's distortion in its
+            order (``(k1, k2, p1, p2, k3)`` for ``opencv``, as ``cv2.calibrateCamera``; ``(k1, …,
+            k4)`` for ``fisheye``, as ``cv2.fisheye``).
         std_errors: ``{"camera": {fx, …}, "c_T_t": [{"translation_m": [3], "rotation_deg":
             [3]} per view]}`` (held intrinsics have 0; the translation's along the camera's
             axes, the rotation's about the target's; no ``c_T_t`` under a robust loss), or
@@ -46,7 +60,8 @@ class CameraResult(Result):
         self.std_errors: Optional[dict] = d["std_errors"]
         c = e["camera"]
         self.camera_matrix = np.array([[c["fx"], 0.0, c["cx"]], [0.0, c["fy"], c["cy"]], [0.0, 0.0, 1.0]])
-        self.dist_coeffs = np.array([c["k1"], c["k2"], c["p1"], c["p2"], c["k3"]])
+        self.model: str = c.get("model", "opencv")
+        self.dist_coeffs = np.array([c[k] for k in MODELS[self.model]])
         self.rms_px: float = d["rms_px"]
         self.view_rms_px = np.asarray(d["view_rms_px"], dtype=float)
         self.view_ids: list = d["view_ids"]
@@ -55,9 +70,10 @@ class CameraResult(Result):
 
     def __repr__(self) -> str:
         c = self.estimate["camera"]
-        intr = ", ".join(f"{k}={c[k]:.6g}" for k in INTRINSICS)
+        names = ("fx", "fy", "cx", "cy") + MODELS[self.model]
+        intr = ", ".join(f"{k}={c[k]:.6g}" for k in names)
         return (
-            f"CameraResult({len(self.view_ids)} views, {intr}, rms_px={self.rms_px:.4g}, "
+            f"CameraResult({len(self.view_ids)} views, {self.model}, {intr}, rms_px={self.rms_px:.4g}, "
             f"termination={self.termination!r}, warnings={len(self.warnings)})"
         )
 
@@ -68,6 +84,7 @@ def calibrate_camera(
     pixels,
     *,
     image_size=None,
+    model: Optional[str] = None,
     fix=None,
     fix_aspect_ratio: bool = False,
     init: Optional[dict] = None,
@@ -80,7 +97,9 @@ def calibrate_camera(
     corner in the target frame, ``(n, 3)`` metres (planar targets have z = 0);
     ``pixels``: where it was detected, ``(n, 2)`` (OpenCV's pixel convention).
     ``image_size=(w, h)`` centres the start's principal point and enables the coverage
-    warnings; ``fix="k3,p1,p2"`` (or a list) holds intrinsics as OpenCV's flags do;
+    warnings; ``model`` is the lens model (:data:`MODELS`; ``"opencv"`` by default, or the
+    guess's); ``fix="k3,p1,p2"`` (or a list) holds that model's parameters, as OpenCV's flags
+    do;
     ``fix_aspect_ratio`` holds fx/fy. ``init``: ``{"camera": {...}, "c_T_t": [...]}``.
     ``export=("opencv" | "ros" | "kalibr", path)`` also writes the calibration where those
     read it (``cv2.FileStorage`` YAML, ROS ``camera_info`` YAML, Kalibr ``camchain.yaml``;
@@ -98,6 +117,8 @@ def calibrate_camera(
     if image_size is not None:
         w, h = (int(v) for v in image_size)
         words += ["--image-size", f"{w}x{h}"]
+    if model is not None:
+        words += ["--model", str(model)]
     if fix:
         words += ["--fix", fix if isinstance(fix, str) else ",".join(fix)]
     if fix_aspect_ratio:

@@ -7,7 +7,7 @@ use super::bal::with_ceres_tolerances;
 use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json};
 use super::result::{self, FitKeys, Outliers};
-use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, INTRINSIC_NAMES};
+use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, CameraModel};
 use nlls::{JacobianSource, Method, Options};
 use plotters::prelude::*;
 use serde_json::{Value, json};
@@ -78,8 +78,7 @@ pub fn calibrate(
         let size = settings.image_size.ok_or_else(|| {
             CliError::BadInput("--export needs --image-size (the files record it)".into())
         })?;
-        let text =
-            super::export::camera_text(format, &fit.intrinsics.to_array(), size, fit.rms_px)?;
+        let text = super::export::camera_text(format, &fit.camera, size, fit.rms_px)?;
         super::export::write(&path, &text, Some(&fit.solution.report))?;
     }
     Ok(CameraOutcome {
@@ -126,8 +125,22 @@ pub(super) fn setup(
     options
         .validate()
         .map_err(|e| CliError::BadInput(e.to_string()))?;
+    // The model: --model, else the guess's, else opencv; a guess of another model is refused.
+    let start = init.and_then(|i| i.camera.clone());
+    let model = match (args.model, &start) {
+        (Some(m), Some(k)) if k.model != m => {
+            return Err(CliError::BadInput(format!(
+                "--init: the guess is a {} camera and --model is {m}",
+                k.model
+            )));
+        }
+        (Some(m), _) => m,
+        (None, Some(k)) => k.model,
+        (None, None) => CameraModel::OpenCv,
+    };
     let mut settings = CalibrationSettings {
         image_size: args.image_size.or(init.and_then(|i| i.image_size)),
+        model,
         loss: args.loss,
         fix_aspect_ratio: args.fix_aspect_ratio,
         jacobian: match args.jacobian {
@@ -135,7 +148,7 @@ pub(super) fn setup(
             JacobianArg::Autodiff => JacobianSource::AutoDiff,
             JacobianArg::Numeric => JacobianSource::Numeric,
         },
-        start: init.and_then(|i| i.camera),
+        start,
         ..CalibrationSettings::default()
     };
     if let Some(poses) = init.and_then(|i| i.c_t_t.as_ref()) {
@@ -159,14 +172,17 @@ pub(super) fn setup(
     Ok((options, settings))
 }
 
-fn intrinsics_json(v: &[f64; 9]) -> Value {
-    Value::Object(
-        INTRINSIC_NAMES
-            .iter()
-            .zip(v)
-            .map(|(k, v)| (k.to_string(), json!(v)))
-            .collect(),
-    )
+/// `{"model": …, "fx": …, …}`: a camera's values by name (`with_model` names the model
+/// first, as `estimate.camera` does, so it can be fed back with `--init`).
+fn camera_json(model: CameraModel, v: &[f64], with_model: bool) -> Value {
+    let mut map = serde_json::Map::new();
+    if with_model {
+        map.insert("model".into(), json!(model.name()));
+    }
+    for (k, v) in model.param_names().iter().zip(v) {
+        map.insert(k.to_string(), json!(v));
+    }
+    Value::Object(map)
 }
 
 fn warnings(o: &CameraOutcome) -> Vec<String> {
@@ -176,17 +192,18 @@ fn warnings(o: &CameraOutcome) -> Vec<String> {
 /// The JSON object of `--json`.
 pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
     let (f, r) = (&o.fit, &o.fit.solution.report);
-    let fixed: Vec<&str> = INTRINSIC_NAMES
+    let model = f.camera.model;
+    let param_names = model.param_names();
+    let fixed: Vec<&str> = param_names
         .iter()
-        .zip(o.settings.fixed)
-        .filter(|(_, f)| *f)
-        .map(|(n, _)| *n)
+        .enumerate()
+        .filter(|(i, _)| o.settings.is_fixed(*i))
+        .map(|(_, n)| *n)
         .collect();
-    let names: Vec<String> = INTRINSIC_NAMES
-        .iter()
-        .map(|n| format!("camera.{n}"))
+    let names: Vec<String> = param_names.iter().map(|n| format!("camera.{n}")).collect();
+    let units: Vec<&str> = (0..param_names.len())
+        .map(|i| if i < 4 { "px" } else { "1" })
         .collect();
-    let units = ["px", "px", "px", "px", "1", "1", "1", "1", "1"];
     let keys = FitKeys {
         covariance: f.covariance.as_ref().map_or(Value::Null, |c| {
             result::covariance(
@@ -239,12 +256,12 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
         "rms_px": f.rms_px,
         "view_rms_px": f.view_rms_px,
         "estimate": {
-            "camera": intrinsics_json(&f.intrinsics.to_array()),
+            "camera": camera_json(model, &f.camera.params, true),
             "c_T_t": f.poses.iter().map(pose_json).collect::<Vec<_>>(),
             "image_size": o.settings.image_size,
         },
         "std_errors": f.std_errors.as_ref().map(|s| {
-            let mut v = json!({"camera": intrinsics_json(s)});
+            let mut v = json!({"camera": camera_json(model, s, false)});
             if let Some(p) = &f.pose_std_errors {
                 v["c_T_t"] = p
                     .iter()
@@ -256,7 +273,7 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
             }
             v
         }),
-        "start": {"camera": intrinsics_json(&f.start.to_array())},
+        "start": {"camera": camera_json(model, &f.start.params, true)},
         "flagged_corners": f.flagged_corners.iter().map(|c| c.0).collect::<Vec<_>>(),
         "flagged_corner_errors_px": f.flagged_corners.iter().map(|c| c.1).collect::<Vec<_>>(),
         "flagged_views": f.flagged_views.iter().map(|&v| f.view_ids[v]).collect::<Vec<_>>(),
@@ -272,10 +289,11 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
 pub fn human(o: &CameraOutcome, total_seconds: f64) -> String {
     let (f, r) = (&o.fit, &o.fit.solution.report);
     let mut s = format!(
-        "camera calibration of {}: {} corners in {} views{}\n\
+        "camera calibration of {} ({} model): {} corners in {} views{}\n\
          solver {} / {} Jacobian / loss {}: {} ({} iterations)\n\
          RMS reprojection error {:.4} px\n",
         o.file,
+        f.camera.model,
         o.data.len(),
         o.data.num_views(),
         o.settings
@@ -288,16 +306,18 @@ pub fn human(o: &CameraOutcome, total_seconds: f64) -> String {
         r.num_iterations(),
         f.rms_px,
     );
-    let k = f.intrinsics.to_array();
-    for (i, name) in INTRINSIC_NAMES.iter().enumerate() {
-        let held = o.settings.fixed[i] || (i == 0 && o.settings.fix_aspect_ratio);
+    let k = &f.camera.params;
+    let names = f.camera.model.param_names();
+    let width = names.iter().map(|n| n.len()).max().unwrap_or(3);
+    for (i, name) in names.iter().enumerate() {
+        let held = o.settings.is_fixed(i) || (i == 0 && o.settings.fix_aspect_ratio);
         let se = match (&f.std_errors, held) {
             (_, true) => "held".to_string(),
             (Some(se), false) => format!("± {:.3e}", se[i]),
             (None, false) => "± ?".to_string(),
         };
         let unit = if i < 4 { " px" } else { "" };
-        s += &format!("  {name:<3} {:>14.6}{unit:<3}  {se}\n", k[i]);
+        s += &format!("  {name:<width$} {:>14.6}{unit:<3}  {se}\n", k[i]);
     }
     if let Some(p) = &f.pose_std_errors {
         // The views' pose errors at a glance: the largest of each kind.

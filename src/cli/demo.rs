@@ -205,14 +205,14 @@ pub fn run() -> String {
     let settings = CalibrationSettings::default().with_image_size(truth.image_size);
     match data.calibrate(&lm, &settings) {
         Ok(fit) => {
-            let k = fit.intrinsics;
-            let se = fit.std_errors.unwrap_or([f64::NAN; 9]);
+            let k = fit.camera.params.clone();
+            let se = fit.std_errors.clone().unwrap_or(vec![f64::NAN; 9]);
             out += &line(
                 "camera, synthetic",
                 format!(
                     "20 views of a 9x6 board, 0.2 px noise, no guess: fx {:.1} ± {:.1} (truth {:.1}), \
                      k1 {:.4} ± {:.4} (truth {:.4}); RMS {:.3} px",
-                    k.fx, se[0], truth.intrinsics.fx, k.k1, se[4], truth.intrinsics.k1, fit.rms_px
+                    k[0], se[0], truth.intrinsics.fx, k[4], se[4], truth.intrinsics.k1, fit.rms_px
                 ),
                 t.elapsed().as_secs_f64(),
             );

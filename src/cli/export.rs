@@ -20,7 +20,7 @@
 //! file holds the estimate to the last bit.
 
 use super::CliError;
-use nlls::problems::camera::INTRINSIC_NAMES;
+use nlls::problems::camera::{Camera, CameraModel};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -36,6 +36,15 @@ pub enum Format {
 }
 
 impl Format {
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::OpenCv => "opencv",
+            Format::Ros => "ros",
+            Format::Kalibr => "kalibr",
+        }
+    }
+
     /// The format named `name` (`opencv`, `ros`, `kalibr`).
     pub fn from_name(name: &str) -> Option<Self> {
         match name {
@@ -158,25 +167,51 @@ fn list(values: &[f64]) -> String {
         .join(", ")
 }
 
-/// The file text of `format` for intrinsics `k` (in [`INTRINSIC_NAMES`] order) of an image of
-/// `size` pixels, with the RMS reprojection error `rms_px`.
+/// The file text of `format` for `camera` (any model the format has) of an image of `size`
+/// pixels, with the RMS reprojection error `rms_px`.
+///
+/// - OpenCV's YAML: the camera matrix and `distortion_coefficients` in OpenCV's order (5, 8
+///   or 12 of `calibrateCamera`'s models; the fisheye's 4 of `cv::fisheye`, marked
+///   `distortion_model: fisheye`).
+/// - ROS `camera_info`: `plumb_bob`, `rational_polynomial` or `equidistant` (fisheye).
+/// - Kalibr's camchain: `pinhole` with `radtan` or `equidistant`, `ds` and `eucm` (their
+///   parameters first in `intrinsics`, Kalibr's order).
 ///
 /// # Errors
-/// A model the format cannot hold: Kalibr's `radtan` has no `k3`, so a calibration with
-/// `k3 ≠ 0` is refused (calibrate with `--fix k3`).
+/// A model the format cannot hold, naming what it can: Kalibr's `radtan` has no `k3`, so a
+/// calibration with `k3 ≠ 0` is refused (calibrate with `--fix k3`); OpenCV and ROS have no
+/// double-sphere or EUCM model, ROS no thin prism, Kalibr no rational model.
 pub fn camera_text(
     format: Format,
-    k: &[f64; 9],
+    camera: &Camera,
     size: [u32; 2],
     rms_px: f64,
 ) -> Result<String, CliError> {
-    debug_assert_eq!(INTRINSIC_NAMES[8], "k3");
-    let [fx, fy, cx, cy, k1, k2, p1, p2, k3] = *k;
+    let model = camera.model;
+    let k = &camera.params;
+    let (fx, fy, cx, cy) = (k[0], k[1], k[2], k[3]);
+    let d = &k[4..];
     let [w, h] = size;
     let camera_matrix = [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0];
+    let refuse = |what: &str| {
+        CliError::BadInput(format!(
+            "--export {}: {what} has no {model} model; {}",
+            format.name(),
+            match format {
+                Format::OpenCv => "it holds opencv, rational, rational-thin-prism and fisheye",
+                Format::Ros => "it holds opencv (plumb_bob), rational and fisheye (equidistant)",
+                Format::Kalibr =>
+                    "it holds opencv (radtan, with k3 = 0), fisheye (equidistant), \
+                     double-sphere (ds) and eucm",
+            }
+        ))
+    };
     let mut s = String::new();
     match format {
         Format::OpenCv => {
+            if matches!(model, CameraModel::DoubleSphere | CameraModel::Eucm) {
+                return Err(refuse("OpenCV"));
+            }
             let matrix = |name: &str, rows: usize, cols: usize, data: &[f64]| {
                 format!(
                     "{name}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n   data: [ {} ]\n",
@@ -184,11 +219,20 @@ pub fn camera_text(
                 )
             };
             let _ = write!(s, "%YAML:1.0\n---\nimage_width: {w}\nimage_height: {h}\n");
+            if model == CameraModel::Fisheye {
+                s += "distortion_model: fisheye\n";
+            }
             s += &matrix("camera_matrix", 3, 3, &camera_matrix);
-            s += &matrix("distortion_coefficients", 1, 5, &[k1, k2, p1, p2, k3]);
+            s += &matrix("distortion_coefficients", 1, d.len(), d);
             let _ = writeln!(s, "avg_reprojection_error: {}", num(rms_px));
         }
         Format::Ros => {
+            let name = match model {
+                CameraModel::OpenCv => "plumb_bob",
+                CameraModel::Rational => "rational_polynomial",
+                CameraModel::Fisheye => "equidistant",
+                _ => return Err(refuse("ROS camera_info")),
+            };
             let matrix = |name: &str, rows: usize, cols: usize, data: &[f64]| {
                 format!(
                     "{name}:\n  rows: {rows}\n  cols: {cols}\n  data: [{}]\n",
@@ -200,26 +244,48 @@ pub fn camera_text(
                 "image_width: {w}\nimage_height: {h}\ncamera_name: camera\n"
             );
             s += &matrix("camera_matrix", 3, 3, &camera_matrix);
-            s += "distortion_model: plumb_bob\n";
-            s += &matrix("distortion_coefficients", 1, 5, &[k1, k2, p1, p2, k3]);
+            let _ = writeln!(s, "distortion_model: {name}");
+            s += &matrix("distortion_coefficients", 1, d.len(), d);
             let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
             s += &matrix("rectification_matrix", 3, 3, &identity);
             let projection = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0];
             s += &matrix("projection_matrix", 3, 4, &projection);
         }
         Format::Kalibr => {
-            if k3 != 0.0 {
-                return Err(CliError::BadInput(format!(
-                    "--export kalibr: Kalibr's radtan distortion has k1, k2, p1, p2 only, and \
-                     this calibration has k3 = {k3}; calibrate with --fix k3 for Kalibr"
-                )));
-            }
+            let pinhole = [fx, fy, cx, cy];
+            let (camera_model, intrinsics, distortion, coeffs): (&str, Vec<f64>, &str, &[f64]) =
+                match model {
+                    CameraModel::OpenCv => {
+                        if d[4] != 0.0 {
+                            return Err(CliError::BadInput(format!(
+                                "--export kalibr: Kalibr's radtan distortion has k1, k2, p1, p2 \
+                                 only, and this calibration has k3 = {}; calibrate with --fix k3 \
+                                 for Kalibr",
+                                d[4]
+                            )));
+                        }
+                        ("pinhole", pinhole.to_vec(), "radtan", &d[..4])
+                    }
+                    CameraModel::Fisheye => ("pinhole", pinhole.to_vec(), "equidistant", d),
+                    CameraModel::DoubleSphere | CameraModel::Eucm => {
+                        let mut v = d.to_vec();
+                        v.extend(pinhole);
+                        let name = if model == CameraModel::Eucm {
+                            "eucm"
+                        } else {
+                            "ds"
+                        };
+                        (name, v, "none", &[])
+                    }
+                    _ => return Err(refuse("Kalibr")),
+                };
             let _ = write!(
                 s,
-                "cam0:\n  camera_model: pinhole\n  intrinsics: [{}]\n  distortion_model: radtan\n  \
-                 distortion_coeffs: [{}]\n  resolution: [{w}, {h}]\n  rostopic: /cam0/image_raw\n",
-                list(&[fx, fy, cx, cy]),
-                list(&[k1, k2, p1, p2])
+                "cam0:\n  camera_model: {camera_model}\n  intrinsics: [{}]\n  distortion_model: \
+                 {distortion}\n  distortion_coeffs: [{}]\n  resolution: [{w}, {h}]\n  rostopic: \
+                 /cam0/image_raw\n",
+                list(&intrinsics),
+                list(coeffs)
             );
         }
     }
@@ -260,11 +326,41 @@ mod tests {
 
     #[test]
     fn kalibr_refuses_a_k3_it_cannot_hold() {
-        let mut k = [800.0, 801.0, 640.0, 512.0, -0.1, 0.01, 1e-4, -2e-4, 0.0];
-        assert!(camera_text(Format::Kalibr, &k, [1280, 1024], 0.2).is_ok());
+        let mut k = vec![800.0, 801.0, 640.0, 512.0, -0.1, 0.01, 1e-4, -2e-4, 0.0];
+        let cam = |k: &[f64]| Camera::new(CameraModel::OpenCv, k.to_vec()).unwrap();
+        assert!(camera_text(Format::Kalibr, &cam(&k), [1280, 1024], 0.2).is_ok());
         k[8] = 1e-3;
-        assert!(camera_text(Format::Kalibr, &k, [1280, 1024], 0.2).is_err());
-        assert!(camera_text(Format::OpenCv, &k, [1280, 1024], 0.2).is_ok());
+        assert!(camera_text(Format::Kalibr, &cam(&k), [1280, 1024], 0.2).is_err());
+        assert!(camera_text(Format::OpenCv, &cam(&k), [1280, 1024], 0.2).is_ok());
         assert!(parse(Some(&["yaml".to_string(), "x".to_string()])).is_err());
+    }
+
+    #[test]
+    fn each_format_holds_the_models_it_has_and_names_the_others() {
+        let ds = Camera::new(
+            CameraModel::DoubleSphere,
+            vec![300.0, 301.0, 640.0, 512.0, -0.1, 0.6],
+        )
+        .unwrap();
+        let text = camera_text(Format::Kalibr, &ds, [1280, 1024], 0.2).unwrap();
+        assert!(
+            text.contains("camera_model: ds") && text.contains("intrinsics: [-0.1, 0.6, 300.0")
+        );
+        let err = camera_text(Format::Ros, &ds, [1280, 1024], 0.2)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("double-sphere") && err.contains("equidistant"),
+            "{err}"
+        );
+        let fisheye = Camera::new(
+            CameraModel::Fisheye,
+            vec![300.0, 301.0, 640.0, 512.0, 0.01, -0.002, 0.0003, 0.0],
+        )
+        .unwrap();
+        let ros = camera_text(Format::Ros, &fisheye, [1280, 1024], 0.2).unwrap();
+        assert!(ros.contains("distortion_model: equidistant") && ros.contains("cols: 4"));
+        let kalibr = camera_text(Format::Kalibr, &fisheye, [1280, 1024], 0.2).unwrap();
+        assert!(kalibr.contains("distortion_model: equidistant"));
     }
 }

@@ -269,7 +269,13 @@ pub struct FitArgs {
     /// camera: the image size WxH in pixels (the start's principal point is its centre).
     #[arg(long, value_parser = super::args::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
-    /// camera: intrinsics held at their start, e.g. k3,p1,p2 (fx,fy,cx,cy,k1,k2,p1,p2,k3).
+    /// camera: the lens model: opencv (fx,fy,cx,cy,k1,k2,p1,p2,k3), rational (… k4,k5,k6),
+    /// rational-thin-prism (… s1,s2,s3,s4), fisheye (fx,fy,cx,cy,k1,k2,k3,k4), double-sphere
+    /// (fx,fy,cx,cy,xi,alpha) or eucm (fx,fy,cx,cy,alpha,beta).
+    #[arg(long, value_parser = parse_model)]
+    pub model: Option<nlls::problems::camera::CameraModel>,
+    /// camera: the model's parameters held at their start, e.g. k3,p1,p2 (opencv) or k3,k4
+    /// (fisheye).
     #[arg(long)]
     pub fix: Option<String>,
     /// camera: hold fx/fy at its start value.
@@ -630,9 +636,13 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
         ));
     }
     super::export::parse_pose(args.export.as_deref())?;
-    if args.image_size.is_some() || args.fix.is_some() || args.fix_aspect_ratio {
+    if args.image_size.is_some()
+        || args.fix.is_some()
+        || args.fix_aspect_ratio
+        || args.model.is_some()
+    {
         return Err(CliError::BadInput(
-            "--image-size, --fix and --fix-aspect-ratio apply to camera only".into(),
+            "--image-size, --model, --fix and --fix-aspect-ratio apply to camera only".into(),
         ));
     }
     if args.marker.is_some() && kind != Kind::HandEye {
@@ -978,4 +988,9 @@ where
     S: Into<std::ffi::OsString> + Clone,
 {
     super::parse_words::<FitCommand, _, _>("nlls fit", words).map(|c| c.args)
+}
+
+/// `--model NAME`: a camera model by name.
+fn parse_model(name: &str) -> Result<nlls::problems::camera::CameraModel, String> {
+    nlls::problems::camera::CameraModel::from_name(name)
 }

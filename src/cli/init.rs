@@ -4,7 +4,7 @@
 
 use super::CliError;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
-use nlls::problems::camera::Intrinsics;
+use nlls::problems::camera::{Camera, CameraModel};
 use nlls::problems::io::MAX_MAGNITUDE;
 use serde::Deserialize;
 use serde_json::{Value, json};
@@ -41,9 +41,9 @@ pub struct InitFile {
     pub radius: Option<f64>,
     /// Pivot point in the arm base frame.
     pub arm_p: Option<[f64; 3]>,
-    /// Camera intrinsics (`fx` … `k3`).
+    /// Camera: its model and parameters (`model`, `fx` … by name).
     #[serde(default, deserialize_with = "camera_json")]
-    pub camera: Option<Intrinsics>,
+    pub camera: Option<Camera>,
     /// Camera image size `[w, h]`.
     pub image_size: Option<[u32; 2]>,
     /// Camera: the target pose in the camera per view.
@@ -62,28 +62,46 @@ pub struct InitFile {
     pub setup: Option<String>,
 }
 
-/// The intrinsics of `{"fx": …, …, "k3": …}`; the distortion keys default to 0.
-fn camera_json<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Intrinsics>, D::Error> {
-    #[derive(Deserialize)]
-    #[serde(deny_unknown_fields)]
-    struct Camera {
-        fx: f64,
-        fy: f64,
-        cx: f64,
-        cy: f64,
-        #[serde(default)]
-        k1: f64,
-        #[serde(default)]
-        k2: f64,
-        #[serde(default)]
-        p1: f64,
-        #[serde(default)]
-        p2: f64,
-        #[serde(default)]
-        k3: f64,
+/// The camera of `{"model": "fisheye", "fx": …, …}` (`model` defaults to `opencv`, as
+/// `nlls fit camera` writes `estimate.camera`); `fx, fy, cx, cy` are needed, the distortion
+/// keys default to the model's start (zero distortion), other keys are refused.
+fn camera_json<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Camera>, D::Error> {
+    use serde::de::Error;
+    let Some(map) = Option::<serde_json::Map<String, serde_json::Value>>::deserialize(d)? else {
+        return Ok(None);
+    };
+    let model = match map.get("model") {
+        None => CameraModel::OpenCv,
+        Some(serde_json::Value::String(name)) => {
+            CameraModel::from_name(name).map_err(D::Error::custom)?
+        }
+        Some(v) => return Err(D::Error::custom(format!("camera.model: {v} is not a name"))),
+    };
+    let names = model.param_names();
+    if let Some(k) = map
+        .keys()
+        .find(|k| *k != "model" && !names.contains(&k.as_str()))
+    {
+        return Err(D::Error::custom(format!(
+            "camera: the {model} model has no parameter {k:?}: its parameters are {}",
+            names.join(", ")
+        )));
     }
-    let c = Option::<Camera>::deserialize(d)?;
-    Ok(c.map(|c| Intrinsics::from_array([c.fx, c.fy, c.cx, c.cy, c.k1, c.k2, c.p1, c.p2, c.k3])))
+    let mut camera = Camera::pinhole(model, 1.0, 1.0, 0.0, 0.0);
+    for (i, name) in names.iter().enumerate() {
+        match map.get(*name) {
+            Some(v) => {
+                camera.params[i] = v.as_f64().ok_or_else(|| {
+                    D::Error::custom(format!("camera.{name}: {v} is not a number"))
+                })?
+            }
+            None if i < 4 => {
+                return Err(D::Error::custom(format!("camera: missing field `{name}`")));
+            }
+            None => {}
+        }
+    }
+    Ok(Some(camera))
 }
 
 impl InitFile {
@@ -131,11 +149,11 @@ impl InitFile {
                 .map_err(|e| e.to_string())?;
         }
         if let Some(k) = &self.camera {
-            values("camera", &k.to_array())?;
-            if !(k.fx > 0.0 && k.fy > 0.0) {
+            values("camera", &k.params)?;
+            if !(k.params[0] > 0.0 && k.params[1] > 0.0) {
                 return Err(format!(
                     "camera: fx and fy must be positive, got {} and {}",
-                    k.fx, k.fy
+                    k.params[0], k.params[1]
                 ));
             }
         }

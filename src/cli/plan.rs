@@ -537,6 +537,12 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
         &fit.poses,
         "camera candidates are board poses cTt (tx,ty,tz,qw,qx,qy,qz)",
     )?;
+    if fit.camera.model != nlls::problems::camera::CameraModel::OpenCv {
+        return Err(CliError::BadInput(format!(
+            "nlls plan camera plans the opencv model, not {}",
+            fit.camera.model
+        )));
+    }
     let d = plan::camera(&data, &fit, &settings, &poses, image_size)
         .map_err(|e| CliError::Failed(e.to_string()))?;
     let free = d.free.clone();
@@ -559,7 +565,7 @@ fn prepare_camera(args: &PlanArgs) -> Result<Prepared, CliError> {
         d.dof,
         settings
             .fix_aspect_ratio
-            .then(|| fit.intrinsics.fx / fit.intrinsics.fy),
+            .then(|| fit.camera.params[0] / fit.camera.params[1]),
     );
     let t = free.len();
     // The projection's focal lengths and principal point: weighing the distortion terms

@@ -1,16 +1,19 @@
-//! Camera calibration from a known target seen in several views: OpenCV's camera model
-//! (`fx, fy, cx, cy, k1, k2, p1, p2, k3`) and one target pose `cTt` per view — the lecture's
-//! "world = chessboard" object pose measurement, with the camera's own parameters unknown too.
+//! Camera calibration from a known target seen in several views: a lens model ([`lens`]:
+//! OpenCV's `fx, fy, cx, cy, k1, k2, p1, p2, k3` by default, its rational and thin-prism
+//! terms, its fisheye model, the double-sphere and extended unified models) and one target pose
+//! `cTt` per view — the lecture's "world = chessboard" object pose measurement, with the
+//! camera's own parameters unknown too.
 //!
 //! The equation that holds when the unknowns are right, for target point `t_p` detected at
-//! pixel `(u, v)` in view `k`: `(u, v) = project(intrinsics, cTt_k · t_p)` ([`model`]).
+//! pixel `(u, v)` in view `k`: `(u, v) = project(camera, cTt_k · t_p)` ([`model`]).
 //!
 //! - [`CameraData`]: the observations (`view,x,y,z,u,v` files of `shared/bench/FORMAT.md`),
 //!   checked: every view has at least 4 points, not collinear (6 where they are not on a
 //!   plane).
-//! - Start: Zhang's closed form ([`CameraData::closed_form`]: homographies, a division model
-//!   for the distortion; for a target that is not planar, the views' 3 × 4 projections), no
-//!   guess needed.
+//! - Start: Zhang's closed form for the pinhole models ([`CameraData::closed_form`]:
+//!   homographies, a division model for the distortion; for a target that is not planar, the
+//!   views' 3 × 4 projections), Scaramuzza's for the wide-angle ones ([`wide`]); no guess
+//!   needed.
 //! - [`CameraData::calibrate`]: Levenberg-Marquardt (or any solver) over one intrinsics block
 //!   and one [`Se3`] pose block per view, the poses eliminated by the Schur complement; any
 //!   intrinsic can be held ([`CalibrationSettings::fixed`]), as OpenCV's `CALIB_FIX_*` flags.
@@ -24,18 +27,21 @@
 //! let settings = CalibrationSettings::default().with_image_size([1280, 1024]);
 //! let fit = data.calibrate(&LevenbergMarquardt::new(Options::default()), &settings).unwrap();
 //! let se = fit.std_errors.unwrap();
-//! assert!((fit.intrinsics.fx - truth.fx).abs() < 5.0 * se[0]);
+//! assert!((fit.camera.params[0] - truth.fx).abs() < 5.0 * se[0]);
 //! assert!(fit.rms_px < 0.3);
 //! ```
 
 mod division;
 mod dlt;
 mod homography;
+pub mod lens;
 pub mod model;
 mod read;
 mod synthetic;
+pub mod wide;
 pub(crate) mod zhang;
 
+pub use lens::{Camera, CameraModel, Lens, max_angle};
 pub use model::{AnalyticReprojection, INTRINSIC_NAMES, Intrinsics, Reprojection};
 pub use synthetic::CameraTruth;
 
@@ -77,9 +83,12 @@ pub struct CalibrationSettings {
     /// The image size `[width, height]` in pixels, if known: the start's principal point is
     /// its centre, and the warnings about coverage use it.
     pub image_size: Option<[u32; 2]>,
-    /// Intrinsics held at their start value, in [`INTRINSIC_NAMES`] order (distortion starts
-    /// at zero: holding `k3` means `k3 = 0`, as OpenCV's `CALIB_FIX_K3`).
-    pub fixed: [bool; 9],
+    /// The lens model ([`CameraModel::OpenCv`] by default).
+    pub model: CameraModel,
+    /// Parameters held at their start value, in the model's [`CameraModel::param_names`]
+    /// order; empty or shorter means the rest are free (distortion starts at zero: holding
+    /// `k3` means `k3 = 0`, as OpenCV's `CALIB_FIX_K3`).
+    pub fixed: Vec<bool>,
     /// Hold `fx / fy` at its start value (OpenCV's `CALIB_FIX_ASPECT_RATIO`).
     pub fix_aspect_ratio: bool,
     /// Robust loss on each corner's residual (pixels).
@@ -87,9 +96,10 @@ pub struct CalibrationSettings {
     /// Where the corners' Jacobians come from: the closed form ([`AnalyticReprojection`];
     /// also for `Auto`), dual numbers or central differences of [`Reprojection`].
     pub jacobian: JacobianSource,
-    /// A start for the intrinsics instead of the closed form's (its distortion too); the
-    /// poses then come from the homographies with these intrinsics, unless given too.
-    pub start: Option<Intrinsics>,
+    /// A start for the camera instead of the closed form's (its distortion too, of the
+    /// settings' model); the poses then come from the homographies (the rays, for a
+    /// wide-angle model) with this camera, unless given too.
+    pub start: Option<Camera>,
     /// With [`start`](Self::start): each view's `cTt` (in view order), e.g. a previous
     /// result's.
     pub start_poses: Option<Vec<Isometry3<f64>>>,
@@ -99,7 +109,8 @@ impl Default for CalibrationSettings {
     fn default() -> Self {
         Self {
             image_size: None,
-            fixed: [false; 9],
+            model: CameraModel::OpenCv,
+            fixed: Vec::new(),
             fix_aspect_ratio: false,
             loss: Loss::Trivial,
             jacobian: JacobianSource::Analytic,
@@ -116,28 +127,46 @@ impl CalibrationSettings {
         self
     }
 
-    /// With the named intrinsics held (`"k3,p1,p2"`; `fx`…`k3`, see [`INTRINSIC_NAMES`]).
+    /// With the lens model; the held parameters are cleared (they are named in the model's
+    /// terms: set the model first).
+    pub fn with_model(mut self, model: CameraModel) -> Self {
+        if model != self.model {
+            self.fixed.clear();
+        }
+        self.model = model;
+        self
+    }
+
+    /// With the named parameters of the settings' model held (`"k3,p1,p2"`; see
+    /// [`CameraModel::param_names`]).
     ///
     /// ```
-    /// use nlls_problems::camera::CalibrationSettings;
+    /// use nlls_problems::camera::{CalibrationSettings, CameraModel};
     /// let s = CalibrationSettings::default().try_with_fixed("k3, p1,p2").unwrap();
     /// assert_eq!(s.fixed, [false, false, false, false, false, false, true, true, true]);
     /// assert!(CalibrationSettings::default().try_with_fixed("k4").is_err());
+    /// let fisheye = CalibrationSettings::default().with_model(CameraModel::Fisheye);
+    /// assert!(fisheye.clone().try_with_fixed("k3,k4").is_ok());
+    /// assert!(fisheye.try_with_fixed("p1").unwrap_err().contains("fisheye"));
     /// ```
     pub fn try_with_fixed(mut self, names: &str) -> Result<Self, String> {
+        let model = self.model;
+        self.fixed.resize(model.num_params(), false);
         for name in names.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let i = INTRINSIC_NAMES
-                .iter()
-                .position(|n| *n == name)
-                .ok_or_else(|| {
-                    format!(
-                        "unknown intrinsic {name:?}: one of {}",
-                        INTRINSIC_NAMES.join(", ")
-                    )
-                })?;
+            let i = model.param_index(name).ok_or_else(|| {
+                format!(
+                    "the {model} model has no parameter {name:?}: its parameters are {}",
+                    model.param_names().join(", ")
+                )
+            })?;
             self.fixed[i] = true;
         }
         Ok(self)
+    }
+
+    /// Whether parameter `i` (of the model's) is held.
+    pub fn is_fixed(&self, i: usize) -> bool {
+        self.fixed.get(i).copied().unwrap_or(false)
     }
 }
 
@@ -145,31 +174,31 @@ impl CalibrationSettings {
 pub struct CameraBlocks {
     /// The problem at its start.
     pub problem: BlockProblem,
-    /// The intrinsics block (`fx, fy, cx, cy, k1, k2, p1, p2, k3`).
+    /// The camera block (the model's parameters, [`CameraModel::param_names`]).
     pub intrinsics: ParameterBlockId,
     /// One `cTt` block per view, in view order.
     pub poses: Vec<ParameterBlockId>,
-    /// The start's intrinsics.
-    pub start: Intrinsics,
+    /// The start's camera.
+    pub start: Camera,
     /// `fx / fy` held at this value (`fx` then follows `fy`), when the aspect ratio is fixed.
     pub aspect: Option<f64>,
-    /// The intrinsics estimated, by index in [`INTRINSIC_NAMES`] order.
+    /// The parameters estimated, by index in the model's order.
     pub free: Vec<usize>,
 }
 
 /// The result of a calibration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraFit {
-    /// The estimate.
-    pub intrinsics: Intrinsics,
-    /// Standard errors of the intrinsics (`σ̂ √diag (JᵀJ)⁻¹`, 0 for held ones), in
-    /// [`INTRINSIC_NAMES`] order; `None` if the data do not determine them all.
-    pub std_errors: Option<[f64; 9]>,
-    /// The intrinsics' covariance, 9 × 9 row-major in [`INTRINSIC_NAMES`] order (zero rows
-    /// and columns for held ones), present when `std_errors` is and something is estimated.
+    /// The estimate: the model and its parameters.
+    pub camera: Camera,
+    /// Standard errors of the parameters (`σ̂ √diag (JᵀJ)⁻¹`, 0 for held ones), in the model's
+    /// [`CameraModel::param_names`] order; `None` if the data do not determine them all.
+    pub std_errors: Option<Vec<f64>>,
+    /// The parameters' covariance, n × n row-major in the same order (zero rows and columns
+    /// for held ones), present when `std_errors` is and something is estimated.
     pub covariance: Option<Vec<f64>>,
     /// The closed-form (or given) start.
-    pub start: Intrinsics,
+    pub start: Camera,
     /// Each view's target pose in the camera, `cTt`, in view order.
     pub poses: Vec<Isometry3<f64>>,
     /// Standard errors of each view's pose, in view order; `None` under a robust loss (the
@@ -254,7 +283,7 @@ impl CameraData {
 
     /// Each view as the closed form needs it: the points in their plane's frame, or `None`
     /// for a view whose points are not on a plane.
-    fn planar_views(&self) -> Vec<Option<PlanarView>> {
+    pub(crate) fn planar_views(&self) -> Vec<Option<PlanarView>> {
         self.view_corners
             .iter()
             .map(|idx| {
@@ -289,14 +318,19 @@ impl CameraData {
             .collect()
     }
 
-    /// The start: Zhang's closed form for a planar target (the distortion by a division model
-    /// common to all views; the principal point from the views where four or more determine
-    /// it, else at the image centre when the size is known), the projections' DLT where views
-    /// are not planar, or `settings.start` with the poses from the homographies (projections).
+    /// The start: for the pinhole models, Zhang's closed form for a planar target (the
+    /// distortion by a division model common to all views; the principal point from the
+    /// views where four or more determine it, else at the image centre when the size is
+    /// known) or the projections' DLT where views are not planar; for the wide-angle models,
+    /// the closed form of [`wide`] (Scaramuzza's, about the image centre, or the corners'
+    /// bounding box's when the size is unknown; planar targets only); or `settings.start`
+    /// with the poses from the homographies (rays). Then every corner must be in the start's
+    /// field of view.
     pub fn closed_form(
         &self,
         settings: &CalibrationSettings,
-    ) -> Result<(Intrinsics, Vec<Isometry3<f64>>), FitError> {
+    ) -> Result<(Camera, Vec<Isometry3<f64>>), FitError> {
+        let model = settings.model;
         let planar = self.planar_views();
         let all_planar: Option<Vec<PlanarView>> = planar.iter().cloned().collect();
         let general = || self.general_views(&planar);
@@ -312,19 +346,113 @@ impl CameraData {
             )),
             StartError::Intrinsics(m) => FitError::Degenerate(m),
         };
-        match (settings.start, &settings.start_poses, &all_planar) {
-            (None, _, Some(p)) => zhang::closed_form(p, centre).map_err(named),
-            (None, _, None) => dlt::closed_form(&general()).map_err(named),
-            (Some(k), Some(poses), _) if poses.len() == views => Ok((k, poses.clone())),
-            (Some(_), Some(poses), _) => Err(FitError::Data(DataError::new(format!(
-                "the start has {} view poses for {views} views",
-                poses.len(),
-            )))),
-            (Some(k), None, _) => {
-                let poses = dlt::poses_for(&k, &general()).map_err(named)?;
-                Ok((k, poses))
+        let wide_planar = || {
+            all_planar.as_ref().ok_or_else(|| {
+                FitError::Degenerate(format!(
+                    "the {model} model's start needs a planar target in every view"
+                ))
+            })
+        };
+        let (camera, poses) = match (&settings.start, &settings.start_poses) {
+            (Some(k), _) if k.model != model => {
+                return Err(FitError::Data(DataError::new(format!(
+                    "the start is a {} camera and the fit's model is {model}",
+                    k.model
+                ))));
+            }
+            (Some(k), Some(poses)) if poses.len() == views => (k.clone(), poses.clone()),
+            (Some(_), Some(poses)) => {
+                return Err(FitError::Data(DataError::new(format!(
+                    "the start has {} view poses for {views} views",
+                    poses.len(),
+                ))));
+            }
+            (Some(k), None) if model.is_wide_angle() => {
+                let poses = wide::poses_for(k, wide_planar()?).map_err(named)?;
+                (k.clone(), poses)
+            }
+            (Some(k), None) => {
+                let pinhole = k.to_intrinsics().unwrap_or_else(|| {
+                    // The rational terms past the first five only bend the edges: the poses
+                    // of the homographies need the pinhole and the first terms.
+                    Intrinsics::from_array(std::array::from_fn(|i| k.params[i]))
+                });
+                let poses = dlt::poses_for(&pinhole, &general()).map_err(named)?;
+                (k.clone(), poses)
+            }
+            (None, _) if model.is_wide_angle() => {
+                let centre = centre.unwrap_or_else(|| self.corner_box_centre());
+                wide::closed_form(wide_planar()?, centre, model).map_err(named)?
+            }
+            (None, _) => {
+                let (k, poses) = match &all_planar {
+                    Some(p) => zhang::closed_form(p, centre).map_err(named)?,
+                    None => dlt::closed_form(&general()).map_err(named)?,
+                };
+                let mut params = k.to_array().to_vec();
+                params.resize(model.num_params(), 0.0);
+                (Camera { model, params }, poses)
+            }
+        };
+        self.check_field_of_view(&camera, &poses)?;
+        Ok((camera, poses))
+    }
+
+    /// The double sphere's starts on both branches of ξ, when the closed form is asked for and
+    /// gives more than one ([`wide::candidates`]); `None` otherwise.
+    fn branch_starts(&self, settings: &CalibrationSettings) -> Option<Vec<wide::Start>> {
+        if settings.start.is_some() || settings.model != CameraModel::DoubleSphere {
+            return None;
+        }
+        let views: Option<Vec<PlanarView>> = self.planar_views().into_iter().collect();
+        let centre = settings.image_size.map_or_else(
+            || self.corner_box_centre(),
+            |[w, h]| [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0],
+        );
+        let found = wide::candidates(&views?, centre, settings.model).ok()?;
+        (found.len() > 1).then_some(found)
+    }
+
+    /// The centre of the corners' bounding box (pixels).
+    fn corner_box_centre(&self) -> [f64; 2] {
+        let (lo, hi) = self.corners.iter().fold(
+            ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+            |(lo, hi), c| {
+                (
+                    [lo[0].min(c.uv[0]), lo[1].min(c.uv[1])],
+                    [hi[0].max(c.uv[0]), hi[1].max(c.uv[1])],
+                )
+            },
+        );
+        [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0]
+    }
+
+    /// Refuses a start under which a corner is outside the model's field of view, naming the
+    /// corner, its angle from the axis and the model's limit there.
+    fn check_field_of_view(
+        &self,
+        camera: &Camera,
+        poses: &[Isometry3<f64>],
+    ) -> Result<(), FitError> {
+        for (row, c) in self.corners.iter().enumerate() {
+            let p = poses[c.view] * Point3::from(c.t_p);
+            if camera.project([p.x, p.y, p.z]).is_none() {
+                let theta = (p.x.hypot(p.y)).atan2(p.z).to_degrees();
+                return Err(FitError::Data(DataError::new(format!(
+                    "corner {row} (view {}) is {theta:.1}° from the optical axis at the start, \
+                     outside the {} model's field of view ({:.1}° there){}",
+                    self.view_ids[c.view],
+                    camera.model,
+                    max_angle(camera.model, &camera.params[4..]).to_degrees(),
+                    if camera.model.is_wide_angle() {
+                        ""
+                    } else {
+                        ": a lens that sees that far needs --model fisheye, double-sphere or eucm"
+                    }
+                ))));
             }
         }
+        Ok(())
     }
 
     /// The calibration as a [`BlockProblem`] at the closed-form start (or the settings'
@@ -337,19 +465,22 @@ impl CameraData {
     /// As [`CameraData::calibrate`], before the solve.
     pub fn block_problem(&self, settings: &CalibrationSettings) -> Result<CameraBlocks, FitError> {
         let (start, poses) = self.closed_form(settings)?;
-        let aspect = settings.fix_aspect_ratio.then(|| start.fx / start.fy);
-        let mut fixed = settings.fixed;
-        if aspect.is_some() {
-            fixed[0] = true;
-        }
+        let model = settings.model;
+        let n = model.num_params();
+        let aspect = settings
+            .fix_aspect_ratio
+            .then(|| start.params[0] / start.params[1]);
+        let fixed: Vec<bool> = (0..n)
+            .map(|i| settings.is_fixed(i) || (i == 0 && aspect.is_some()))
+            .collect();
         let mut problem = BlockProblem::new();
-        let free: Vec<usize> = (0..9).filter(|&i| !fixed[i]).collect();
-        let k_block = if free.len() == 9 || free.is_empty() {
-            problem.add_parameter_block(&start.to_array(), Euclidean::new(9))
+        let free: Vec<usize> = (0..n).filter(|&i| !fixed[i]).collect();
+        let k_block = if free.len() == n || free.is_empty() {
+            problem.add_parameter_block(&start.params, Euclidean::new(n))
         } else {
-            let held: Vec<usize> = (0..9).filter(|&i| fixed[i]).collect();
-            let subset = Subset::new(Euclidean::new(9), &held).map_err(FitError::Solve)?;
-            problem.add_parameter_block(&start.to_array(), subset)
+            let held: Vec<usize> = (0..n).filter(|&i| fixed[i]).collect();
+            let subset = Subset::new(Euclidean::new(n), &held).map_err(FitError::Solve)?;
+            problem.add_parameter_block(&start.params, subset)
         }
         .map_err(build_error)?;
         if free.is_empty() {
@@ -366,13 +497,14 @@ impl CameraData {
                 t_p: c.t_p,
                 uv: c.uv,
                 aspect,
+                model,
             };
             let blocks = [k_block, pose_blocks[c.view]];
             let id = match settings.jacobian {
                 JacobianSource::Auto | JacobianSource::Analytic => {
                     problem.add_residual_block(AnalyticReprojection(r), &blocks)
                 }
-                JacobianSource::AutoDiff => add_autodiff(&mut problem, r, n_free, &blocks),
+                JacobianSource::AutoDiff => add_autodiff(&mut problem, r, n_free, n, &blocks),
                 JacobianSource::Numeric => {
                     problem.add_residual_block(Numeric::<_, 2>::new(r), &blocks)
                 }
@@ -412,6 +544,13 @@ impl CameraData {
     /// # Errors
     /// No image size in `settings`, a view that is not planar, or a failed solve.
     pub fn degenerate_start(&self, settings: &CalibrationSettings) -> Result<CameraFit, FitError> {
+        if settings.model != CameraModel::OpenCv {
+            return Err(FitError::Data(DataError::new(format!(
+                "planning from views that do not determine the camera is for the opencv model, \
+                 not {}",
+                settings.model
+            ))));
+        }
         let [w, h] = settings.image_size.ok_or_else(|| {
             FitError::Data(DataError::new(
                 "the image size is needed to start from views that do not determine the \
@@ -430,9 +569,15 @@ impl CameraData {
         let centre = [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
         let f = zhang::square_pixel_focal(&planar, centre).unwrap_or(w.max(h) as f64);
         let settings = CalibrationSettings {
-            start: Some(Intrinsics::pinhole(f, f, centre[0], centre[1])),
+            start: Some(Camera::pinhole(
+                CameraModel::OpenCv,
+                f,
+                f,
+                centre[0],
+                centre[1],
+            )),
             start_poses: None,
-            fixed: [true; 9],
+            fixed: vec![true; 9],
             fix_aspect_ratio: false,
             ..settings.clone()
         };
@@ -453,6 +598,54 @@ impl CameraData {
         solver: &impl Solver,
         settings: &CalibrationSettings,
     ) -> Result<CameraFit, FitError> {
+        if let Some(starts) = self.branch_starts(settings) {
+            // One fit per branch, the lowest cost kept (its `start` says which); where the
+            // other is not worse by a likelihood-ratio test (Δχ² = 2 Δcost / σ̂² below the 95 %
+            // point of χ²(1)), the data do not decide between them, and the fit says so.
+            let mut fits = Vec::new();
+            let mut failure = None;
+            for (camera, poses) in starts {
+                let one = CalibrationSettings {
+                    start: Some(camera),
+                    start_poses: Some(poses),
+                    ..settings.clone()
+                };
+                match self.calibrate(solver, &one) {
+                    Ok(fit) => fits.push(fit),
+                    Err(e) => failure = Some(e),
+                }
+            }
+            fits.sort_by(|a, b| {
+                a.solution
+                    .report
+                    .final_cost
+                    .total_cmp(&b.solution.report.final_cost)
+            });
+            let mut fits = fits.into_iter();
+            let Some(mut best) = fits.next() else {
+                return Err(failure.expect("a start was tried"));
+            };
+            if let Some(other) = fits.next() {
+                let dof = (2 * self.len())
+                    .saturating_sub(6 * self.num_views() + 6)
+                    .max(1);
+                let cost = best.solution.report.final_cost;
+                let sigma2 = 2.0 * cost / dof as f64;
+                let delta = 2.0 * (other.solution.report.final_cost - cost) / sigma2;
+                if delta < CHI2_1_95 {
+                    let k = |f: &CameraFit| (f.camera.params[4], f.camera.params[0]);
+                    let ((xi, f), (xi2, f2)) = (k(&best), k(&other));
+                    best.warnings.push(format!(
+                        "the double sphere has two minima the data do not decide between \
+                         (Δχ² = {delta:.2}): xi = {xi:.3}, fx = {f:.1} (reported) and xi = \
+                         {xi2:.3}, fx = {f2:.1}; xi and the focal length trade off over these \
+                         angles (corners nearer the rim, or --model eucm or fisheye, separate \
+                         them)"
+                    ));
+                }
+            }
+            return Ok(best);
+        }
         let CameraBlocks {
             mut problem,
             intrinsics: k_block,
@@ -462,6 +655,7 @@ impl CameraData {
             free,
         } = self.block_problem(settings)?;
         let n_free = free.len();
+        let n = settings.model.num_params();
         // Only the intrinsics' covariance is reported: from the Schur complement below.
         problem.set_dense_analysis(false);
         let solution = solver.solve_blocks(&mut problem)?;
@@ -470,7 +664,10 @@ impl CameraData {
         if let Some(a) = aspect {
             k[0] = a * k[1];
         }
-        let intrinsics = Intrinsics::from_array(k.try_into().expect("nine intrinsics"));
+        let camera = Camera {
+            model: settings.model,
+            params: k,
+        };
         let poses: Vec<Isometry3<f64>> = pose_blocks
             .iter()
             .map(|&b| params_to_pose(problem.values(b).expect("a block of this problem")))
@@ -478,7 +675,7 @@ impl CameraData {
         let mut warnings = Vec::new();
         let mut covariance = None;
         let std_errors = if free.is_empty() {
-            Some([0.0; 9])
+            Some(vec![0.0; n])
         } else {
             // The solution's dense covariance when it has one (the intrinsics' free
             // coordinates come first in the tangent order), else the block's own.
@@ -493,23 +690,23 @@ impl CameraData {
             };
             match cov {
                 Ok(cov) => {
-                    // Spread over the nine intrinsics: held ones have zero rows; with the
+                    // Spread over all n parameters: held ones have zero rows; with the
                     // aspect fixed, fx = a·fy moves as fy does.
-                    let mut full = vec![0.0; 81];
+                    let mut full = vec![0.0; n * n];
                     for (a, &i) in free.iter().enumerate() {
                         for (b, &j) in free.iter().enumerate() {
-                            full[i * 9 + j] = cov[a * n_free + b];
+                            full[i * n + j] = cov[a * n_free + b];
                         }
                     }
                     if let Some(a) = aspect {
-                        for j in 0..9 {
-                            full[j] = a * full[9 + j];
+                        for j in 0..n {
+                            full[j] = a * full[n + j];
                         }
-                        for i in 0..9 {
-                            full[i * 9] = a * full[i * 9 + 1];
+                        for i in 0..n {
+                            full[i * n] = a * full[i * n + 1];
                         }
                     }
-                    let mut out = [0.0; 9];
+                    let mut out = vec![0.0; n];
                     for (a, &i) in free.iter().enumerate() {
                         out[i] = cov[a * n_free + a].max(0.0).sqrt();
                     }
@@ -542,7 +739,7 @@ impl CameraData {
             })
             .flatten();
         let fit = CameraFit {
-            intrinsics,
+            camera,
             std_errors,
             covariance,
             start,
@@ -563,6 +760,12 @@ impl CameraData {
 }
 
 impl CameraFit {
+    /// The estimate as OpenCV-model intrinsics; `None` for the other models (their
+    /// parameters are in [`camera`](Self::camera)).
+    pub fn intrinsics(&self) -> Option<Intrinsics> {
+        self.camera.to_intrinsics()
+    }
+
     /// The RMS errors overall and per view, the flagged corners and views.
     fn with_statistics(mut self, data: &CameraData, free_intrinsics: usize) -> Self {
         let norms = &self.solution.block_norms;
@@ -628,7 +831,7 @@ impl CameraFit {
             .iter()
             .map(|c| {
                 let p = self.poses[c.view] * Point3::from(c.t_p);
-                match self.intrinsics.project([p.x, p.y, p.z]) {
+                match self.camera.project([p.x, p.y, p.z]) {
                     Some(uv) => [uv[0] - c.uv[0], uv[1] - c.uv[1]],
                     None => [f64::NAN; 2],
                 }
@@ -678,9 +881,11 @@ impl CameraFit {
             if reach < COVERAGE * corner_r {
                 self.warnings.push(format!(
                     "the corners reach only {:.0} % of the way from the image centre to its \
-                     corners: the distortion (k1, k2, k3) is weakly determined toward the \
-                     edges; place the target near the image borders too",
-                    100.0 * reach / corner_r
+                     corners: the {} model's outer distortion ({}) is weakly determined \
+                     toward the edges; place the target near the image borders too",
+                    100.0 * reach / corner_r,
+                    self.camera.model,
+                    self.camera.model.distortion_names().join(", ")
                 ));
             }
             let outside = data
@@ -709,10 +914,27 @@ impl CameraFit {
                 "view(s) with errors too large for the noise of the others: {}",
                 ids.join(", ")
             ));
+            // One bad view is a bad view; a quarter of them is the model failing everywhere.
+            if 4 * self.flagged_views.len() >= views {
+                let wider = match self.camera.model {
+                    CameraModel::OpenCv => "--model rational, or fisheye for a lens past 120°",
+                    CameraModel::Rational | CameraModel::RationalThinPrism => "--model fisheye",
+                    _ => "another --model",
+                };
+                self.warnings.push(format!(
+                    "{} of {views} views disagree with the {} model beyond their noise: the \
+                     lens is likely not of this model (a systematic misfit); try {wider}",
+                    self.flagged_views.len(),
+                    self.camera.model
+                ));
+            }
         }
         self
     }
 }
+
+/// The 95 % point of χ²(1).
+const CHI2_1_95: f64 = 3.841_458_820_694_124;
 
 /// Below this largest tilt of the target (degrees) the focal length is weakly determined.
 pub const FRONTO_PARALLEL_DEG: f64 = 10.0;
@@ -723,15 +945,16 @@ fn build_error(e: nlls_solvers::BuildError) -> FitError {
     FitError::Solve(nlls_solvers::Error::InvalidOptions(e.to_string()))
 }
 
-/// [`Reprojection`] under dual numbers sized for the free intrinsics plus the pose.
+/// [`Reprojection`] under dual numbers sized for the free parameters plus the pose.
 fn add_autodiff(
     problem: &mut BlockProblem,
     r: Reprojection,
     free: usize,
+    params: usize,
     blocks: &[nlls_solvers::ParameterBlockId],
 ) -> Result<nlls_solvers::ResidualBlockId, nlls_solvers::BuildError> {
-    // The pose contributes 6; a constant intrinsics block still counts its 9 columns.
-    let n = if free == 0 { 9 } else { free } + 6;
+    // The pose contributes 6; a constant camera block still counts its columns.
+    let n = if free == 0 { params } else { free } + 6;
     fn boxed<const N: usize>(r: Reprojection) -> Box<dyn Cost> {
         Box::new(AutoDiff::<_, 2, N>::new(r))
     }
@@ -744,7 +967,14 @@ fn add_autodiff(
         12 => boxed::<12>(r),
         13 => boxed::<13>(r),
         14 => boxed::<14>(r),
-        _ => boxed::<15>(r),
+        15 => boxed::<15>(r),
+        16 => boxed::<16>(r),
+        17 => boxed::<17>(r),
+        18 => boxed::<18>(r),
+        19 => boxed::<19>(r),
+        20 => boxed::<20>(r),
+        21 => boxed::<21>(r),
+        _ => boxed::<22>(r),
     };
     problem.add_residual_block(BoxedCost(cost), blocks)
 }

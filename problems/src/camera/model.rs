@@ -8,6 +8,7 @@
 //!
 //! `u = fx x'' + cx`, `v = fy y'' + cy` (`shared/bench/FORMAT.md`, kind `camera`).
 
+use super::lens::{Camera, CameraModel, Lens, MAX_DISTORTION, OpenCv, project_px};
 use crate::geometry::rotate;
 use nlls_solvers::{Cost, EvalError, PlusJacobians, Residual, Scalar};
 
@@ -124,49 +125,48 @@ impl Intrinsics {
 
     /// `(x'', y'')` of normalized coordinates `(x', y')`.
     pub fn distort(&self, xy: [f64; 2]) -> [f64; 2] {
-        distort(&self.to_array()[4..], xy[0], xy[1])
+        // z = 1: the map of the point on the normalized plane.
+        OpenCv::map(&self.to_array()[4..], [xy[0], xy[1], 1.0]).unwrap_or([f64::NAN; 2])
     }
 }
 
-/// `(x'', y'')` from `(x', y')` with distortion `d = [k1, k2, p1, p2, k3]`.
-#[inline(always)]
-fn distort<D: Scalar>(d: &[D], x: D, y: D) -> [D; 2] {
-    let (k1, k2, p1, p2, k3) = (d[0], d[1], d[2], d[3], d[4]);
-    let r2 = x * x + y * y;
-    let radial = r2 * (r2 * (r2 * k3 + k2) + k1) + 1.0;
-    let xy2 = x * y * 2.0;
-    [
-        x * radial + p1 * xy2 + p2 * (r2 + x * x * 2.0),
-        y * radial + p1 * (r2 + y * y * 2.0) + p2 * xy2,
-    ]
-}
-
-/// The pixel of `c_p` for intrinsics `k` (stored order); with `aspect`, `fx = aspect · fy`
-/// (`k[0]` unused). `None` unless `c_p` is in front of the camera (NaN included).
-#[inline(always)]
-pub(crate) fn project<D: Scalar>(k: &[D], aspect: Option<f64>, c_p: [D; 3]) -> Option<[D; 2]> {
-    if c_p[2].re().partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-        return None;
+// The conversions live beside `Intrinsics`, so that `lens` does not import this file back.
+impl Camera {
+    /// The OpenCV-model camera of `k`.
+    pub fn from_intrinsics(k: &Intrinsics) -> Self {
+        Self {
+            model: CameraModel::OpenCv,
+            params: k.to_array().to_vec(),
+        }
     }
-    let iz = c_p[2].recip();
-    let [xd, yd] = distort(&k[4..9], c_p[0] * iz, c_p[1] * iz);
-    let fx = match aspect {
-        Some(a) => k[1] * a,
-        None => k[0],
-    };
-    Some([fx * xd + k[2], k[1] * yd + k[3]])
+
+    /// The intrinsics of an OpenCV-model camera; `None` for other models.
+    pub fn to_intrinsics(&self) -> Option<Intrinsics> {
+        if self.model != CameraModel::OpenCv {
+            return None;
+        }
+        let k: [f64; 9] = self.params.clone().try_into().ok()?;
+        Some(Intrinsics::from_array(k))
+    }
 }
 
-fn behind() -> EvalError {
+/// The pixel of `c_p` for OpenCV-model intrinsics `k` (stored order).
+fn project(k: &[f64], aspect: Option<f64>, c_p: [f64; 3]) -> Option<[f64; 2]> {
+    project_px(CameraModel::OpenCv, k, aspect, c_p)
+}
+
+fn outside(model: CameraModel) -> EvalError {
     EvalError::OutOfDomain {
         block: 0,
-        reason: "the target point is behind the camera".into(),
+        reason: format!(
+            "the target point is outside the {model} model's field of view (behind the camera)"
+        ),
     }
 }
 
-/// The reprojection residual `uv(intrinsics, cTt, t_p) − uv_measured` (pixels) of one target
-/// point, over the parameter blocks `[intrinsics (9), cTt (Se3, 12 stored)]`, generic for dual
-/// numbers.
+/// The reprojection residual `uv(camera, cTt, t_p) − uv_measured` (pixels) of one target
+/// point, over the parameter blocks `[camera (the model's parameters), cTt (Se3, 12 stored)]`,
+/// generic for dual numbers.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reprojection {
     /// The point in the target frame, metres.
@@ -175,6 +175,8 @@ pub struct Reprojection {
     pub uv: [f64; 2],
     /// With `Some(a)`, `fx = a · fy` (OpenCV's `CALIB_FIX_ASPECT_RATIO`).
     pub aspect: Option<f64>,
+    /// The lens model of the first block.
+    pub model: CameraModel,
 }
 
 impl Residual for Reprojection {
@@ -183,18 +185,19 @@ impl Residual for Reprojection {
         let pose = b[1];
         let rp = rotate(&pose[3..12], &self.t_p);
         let c_p = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
-        let uv = project(b[0], self.aspect, c_p).ok_or_else(behind)?;
+        let uv =
+            project_px(self.model, b[0], self.aspect, c_p).ok_or_else(|| outside(self.model))?;
         r[0] = uv[0] - self.uv[0];
         r[1] = uv[1] - self.uv[1];
         Ok(())
     }
 }
 
-/// [`Reprojection`] with its Jacobian in closed form: the intrinsics' columns directly, and
-/// for the pose update `cTt · T(q)` the lecture's columns `∂c_p/∂(x, y, z) = cRt e_i`,
-/// `∂c_p/∂(α, β, γ) = cRt (e_i × t_p)`, chained through `∂uv/∂c_p`. The intrinsics block may be
-/// a [`Subset`](nlls_solvers::Subset) (fixed coordinates): its columns go through the block's
-/// [`PlusJacobians`].
+/// [`Reprojection`] with its Jacobian in closed form: the model's own `∂m/∂d` and `∂m/∂c_p`
+/// ([`Lens::map_jacobian`]), the pinhole's columns, and for the pose update `cTt · T(q)` the
+/// lecture's columns `∂c_p/∂(x, y, z) = cRt e_i`, `∂c_p/∂(α, β, γ) = cRt (e_i × t_p)`, chained
+/// through `∂uv/∂c_p`. The camera block may be a [`Subset`](nlls_solvers::Subset) (fixed
+/// coordinates): its columns go through the block's [`PlusJacobians`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AnalyticReprojection(pub Reprojection);
 
@@ -213,65 +216,45 @@ impl Cost for AnalyticReprojection {
         r: &mut [f64],
         j: &mut [f64],
     ) -> Result<(), EvalError> {
+        let model = self.0.model;
+        let n = model.num_params();
+        let nd = n - 4;
         let (k, pose, p) = (b[0], b[1], &self.0.t_p);
         // Blocks of other sizes (a misuse of the public cost) are refused, not indexed past.
-        let (Ok(k), Ok(pose)) = (<&[f64; 9]>::try_from(k), <&[f64; 12]>::try_from(pose)) else {
-            return Err(EvalError::OutOfDomain {
-                block: 0,
-                reason: "the intrinsics take 9 values and the pose 12".into(),
-            });
+        let Ok(pose) = <&[f64; 12]>::try_from(pose) else {
+            return Err(sizes(model));
         };
+        if k.len() != n {
+            return Err(sizes(model));
+        }
         let rot = &pose[3..12];
         let rp = rotate(rot, p);
         let c = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
-        if !(c[2] > 0.0) {
-            return Err(behind());
-        }
-        let iz = 1.0 / c[2];
-        let (x, y) = (c[0] * iz, c[1] * iz);
-        let (k1, k2, p1, p2, k3) = (k[4], k[5], k[6], k[7], k[8]);
-        let r2 = x * x + y * y;
-        let r4 = r2 * r2;
-        let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-        let xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
-        let yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
+        let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
+        let m = model
+            .map_jacobian(&k[4..], c, &mut dd[..2 * nd], &mut dm)
+            .ok_or_else(|| outside(model))?;
         let fy = k[1];
         let fx = self.0.aspect.map_or(k[0], |a| a * fy);
-        r[0] = fx * xd + k[2] - self.0.uv[0];
-        r[1] = fy * yd + k[3] - self.0.uv[1];
+        r[0] = fx * m[0] + k[2] - self.0.uv[0];
+        r[1] = fy * m[1] + k[3] - self.0.uv[1];
 
-        // ∂uv/∂intrinsics (ambient, 2 × 9), then through the block's plus Jacobian.
-        let mut ki = [0.0; 18];
+        // ∂uv/∂camera (ambient, 2 × n), then through the block's plus Jacobian.
+        let mut ki = [0.0; 2 * (4 + MAX_DISTORTION)];
         match self.0.aspect {
-            Some(a) => ki[1] = a * xd,
-            None => ki[0] = xd,
+            Some(a) => ki[1] = a * m[0],
+            None => ki[0] = m[0],
         }
         ki[2] = 1.0;
-        ki[4..9].copy_from_slice(&[
-            fx * x * r2,
-            fx * x * r4,
-            fx * 2.0 * x * y,
-            fx * (r2 + 2.0 * x * x),
-            fx * x * r4 * r2,
-        ]);
-        ki[9 + 1] = yd;
-        ki[9 + 3] = 1.0;
-        ki[9 + 4..18].copy_from_slice(&[
-            fy * y * r2,
-            fy * y * r4,
-            fy * (r2 + 2.0 * y * y),
-            fy * 2.0 * x * y,
-            fy * y * r4 * r2,
-        ]);
-
-        // ∂(x'', y'')/∂(x', y'), with d = ∂radial/∂r².
-        let d = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
-        let dxx = radial + 2.0 * x * x * d + 2.0 * p1 * y + 6.0 * p2 * x;
-        let dxy = 2.0 * x * y * d + 2.0 * p1 * x + 2.0 * p2 * y;
-        let dyy = radial + 2.0 * y * y * d + 6.0 * p1 * y + 2.0 * p2 * x;
-        // ∂uv/∂c_p = diag(fx, fy) · ∂(x'', y'')/∂(x', y') · ∂(x', y')/∂c_p.
-        let du = [fx * dxx * iz, fx * dxy * iz, -fx * (dxx * x + dxy * y) * iz];
-        let dv = [fy * dxy * iz, fy * dyy * iz, -fy * (dxy * x + dyy * y) * iz];
+        ki[n + 1] = m[1];
+        ki[n + 3] = 1.0;
+        for i in 0..nd {
+            ki[4 + i] = fx * dd[i];
+            ki[n + 4 + i] = fy * dd[nd + i];
+        }
+        // ∂uv/∂c_p = diag(fx, fy) · ∂m/∂c_p.
+        let du = [fx * dm[0], fx * dm[1], fx * dm[2]];
+        let dv = [fy * dm[3], fy * dm[4], fy * dm[5]];
         let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // The pose's columns of both rows: [x, y, z, α, β, γ].
         let mut pu = [0.0; 6];
@@ -293,13 +276,23 @@ impl Cost for AnalyticReprojection {
         let stride = t0 + 6;
         match plus.matrix(0) {
             None => {
-                j[..9].copy_from_slice(&ki[..9]);
-                j[stride..stride + 9].copy_from_slice(&ki[9..]);
+                j[..n].copy_from_slice(&ki[..n]);
+                j[stride..stride + n].copy_from_slice(&ki[n..2 * n]);
             }
-            Some(_) => plus.chain(0, &ki, 2, j, stride),
+            Some(_) => plus.chain(0, &ki[..2 * n], 2, j, stride),
         }
         j[t0..t0 + 6].copy_from_slice(&pu);
         j[stride + t0..stride + t0 + 6].copy_from_slice(&pv);
         Ok(())
+    }
+}
+
+fn sizes(model: CameraModel) -> EvalError {
+    EvalError::OutOfDomain {
+        block: 0,
+        reason: format!(
+            "the {model} camera takes {} values and the pose 12",
+            model.num_params()
+        ),
     }
 }

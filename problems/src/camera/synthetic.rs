@@ -3,7 +3,7 @@
 //! sees a 9 × 6 board (25 mm squares) 0.4–1.0 m away, anywhere in the image, tilted up to 45°
 //! and rolled up to 30°; a view with a corner outside the image (less 5 px) is drawn again.
 
-use super::{CameraData, Intrinsics};
+use super::{Camera, CameraData, Intrinsics};
 use crate::synth::Rng;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
@@ -111,5 +111,88 @@ impl CameraData {
                 image_size: [1280, 1024],
             },
         )
+    }
+}
+
+impl CameraData {
+    /// `views` views of a 9 × 6 board (25 mm squares) through `camera` into a 1280 × 1024
+    /// image, with pixel noise `noise`: each board 0.25–0.6 m away in a direction up to
+    /// `max_angle_deg` from the axis (past 90° for the wide-angle models), facing the camera
+    /// within 45° and rolled up to 30°, every corner inside the image (less 5 px) and within
+    /// `max_angle_deg`. Returns the data and each view's `cTt`.
+    ///
+    /// ```
+    /// use nlls_problems::camera::{Camera, CameraData, CameraModel};
+    /// let cam = Camera::new(CameraModel::Eucm, vec![380.0, 381.0, 641.0, 510.0, 0.62, 1.05])
+    ///     .unwrap();
+    /// let (data, poses) = CameraData::synthetic_lens(&cam, 12, 0.3, 95.0, 1);
+    /// assert_eq!((data.num_views(), poses.len()), (12, 12));
+    /// ```
+    pub fn synthetic_lens(
+        camera: &Camera,
+        views: usize,
+        noise: f64,
+        max_angle_deg: f64,
+        seed: u64,
+    ) -> (Self, Vec<Isometry3<f64>>) {
+        let mut rng = Rng::new(seed);
+        let (w, h) = (1280.0, 1024.0);
+        let s = 0.025;
+        let grid: Vec<[f64; 3]> = (0..6)
+            .flat_map(|j| (0..9).map(move |i| [i as f64 * s, j as f64 * s, 0.0]))
+            .collect();
+        let centre = Vector3::new(4.0 * s, 2.5 * s, 0.0);
+        let limit = max_angle_deg.to_radians();
+        let margin = 5.0;
+        let mut poses = Vec::with_capacity(views);
+        let mut rows = Vec::with_capacity(views * grid.len());
+        let mut tries = 0;
+        while poses.len() < views && tries < 10_000 * views.max(1) {
+            tries += 1;
+            // A direction uniform over the cap of the sphere within the limit.
+            let theta = (1.0 - rng.uniform(0.0, 1.0) * (1.0 - limit.cos())).acos();
+            let phi = rng.uniform(0.0, std::f64::consts::TAU);
+            let dir = Vector3::new(
+                theta.sin() * phi.cos(),
+                theta.sin() * phi.sin(),
+                theta.cos(),
+            );
+            let at = dir * rng.uniform(0.25, 0.6);
+            // Facing the camera: the board's z along the direction, then tilted and rolled.
+            let face = UnitQuaternion::rotation_between(&Vector3::z(), &dir)
+                .unwrap_or_else(UnitQuaternion::identity);
+            let psi = rng.uniform(0.0, std::f64::consts::TAU);
+            let tilt = UnitQuaternion::from_axis_angle(
+                &Unit::new_normalize(Vector3::new(psi.cos(), psi.sin(), 0.0)),
+                rng.uniform(0.0, 45f64.to_radians()),
+            );
+            let roll = UnitQuaternion::from_axis_angle(
+                &Vector3::z_axis(),
+                rng.uniform(-30f64.to_radians(), 30f64.to_radians()),
+            );
+            let q = face * tilt * roll;
+            let pose = Isometry3::from_parts(Translation3::from(at - q * centre), q);
+            let pixels: Option<Vec<[f64; 2]>> = grid
+                .iter()
+                .map(|p| {
+                    let c = pose * Point3::from(*p);
+                    let angle = c.x.hypot(c.y).atan2(c.z);
+                    let uv = camera.project([c.x, c.y, c.z])?;
+                    let inside = (margin..=w - 1.0 - margin).contains(&uv[0])
+                        && (margin..=h - 1.0 - margin).contains(&uv[1]);
+                    (angle <= limit && inside).then_some(uv)
+                })
+                .collect();
+            let Some(pixels) = pixels else { continue };
+            let view = poses.len() as u64;
+            for (p, uv) in grid.iter().zip(pixels) {
+                let uv = [uv[0] + noise * rng.gauss(), uv[1] + noise * rng.gauss()];
+                rows.push((view, *p, uv, None));
+            }
+            poses.push(pose);
+        }
+        let data = super::read::group(rows.into_iter(), None)
+            .expect("a synthetic board is planar with 4 or more corners per view");
+        (data, poses)
     }
 }

@@ -1,0 +1,50 @@
+"""calibrate_camera(model=…) on data OpenCV's own fisheye projection made (cv2.fisheye)."""
+
+import numpy as np
+import pytest
+
+import nlls
+
+
+def fisheye_views(cv2, seed, views=20, noise=0.3):
+    """A 9 × 6 board (25 mm) in `views` poses through cv2.fisheye.projectPoints, every corner
+    within 80° of the axis and inside a 1280 × 1024 image."""
+    rng = np.random.default_rng(seed)
+    k = np.array([[330.0, 0.0, 642.0], [0.0, 331.0, 509.0], [0.0, 0.0, 1.0]])
+    d = np.array([0.04, -0.008, 0.002, -0.0005])
+    grid = np.array([[i * 0.025, j * 0.025, 0.0] for j in range(6) for i in range(9)])
+    ids, pts, pix = [], [], []
+    while len(set(ids)) < views:
+        theta = np.arccos(1 - rng.uniform() * (1 - np.cos(np.radians(70))))
+        phi = rng.uniform(0, 2 * np.pi)
+        direction = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+        rvec = rng.normal(0, 0.4, 3)
+        r, _ = cv2.Rodrigues(rvec)
+        t = direction * rng.uniform(0.25, 0.6) - r @ np.array([0.1, 0.0625, 0.0])
+        c = grid @ r.T + t
+        angles = np.degrees(np.arctan2(np.hypot(c[:, 0], c[:, 1]), c[:, 2]))
+        if angles.max() > 80:
+            continue
+        uv, _ = cv2.fisheye.projectPoints(grid.reshape(-1, 1, 3), rvec, t, k, d)
+        uv = uv.reshape(-1, 2)
+        if not ((uv > 5).all() and (uv[:, 0] < 1274).all() and (uv[:, 1] < 1018).all()):
+            continue
+        v = len(set(ids))
+        ids += [v] * len(grid)
+        pts.append(grid)
+        pix.append(uv + rng.normal(0, noise, uv.shape))
+    return np.array(ids), np.vstack(pts), np.vstack(pix), k, d
+
+
+def test_fisheye_recovers_opencv_s_own_projection():
+    cv2 = pytest.importorskip("cv2")
+    ids, pts, pix, k, d = fisheye_views(cv2, seed=4)
+    fit = nlls.calibrate_camera(ids, pts, pix, image_size=(1280, 1024), model="fisheye")
+    assert fit.usable and fit.model == "fisheye"
+    c, se = fit.estimate["camera"], fit.std_errors["camera"]
+    truth = dict(fx=k[0, 0], fy=k[1, 1], cx=k[0, 2], cy=k[1, 2], k1=d[0], k2=d[1], k3=d[2], k4=d[3])
+    for name, value in truth.items():
+        assert abs(c[name] - value) < 5 * se[name], (name, c[name], value, se[name])
+    assert np.allclose(fit.dist_coeffs, [c[n] for n in ("k1", "k2", "k3", "k4")])
+    with pytest.raises(Exception, match="fisheye"):
+        nlls.calibrate_camera(ids, pts, pix, model="fisheye", fix="p1")
