@@ -19,6 +19,20 @@ standard errors of the truth. `--update FILE` writes the table between the
 
 Targets (issue 13): RMS <= OpenCV's + 1e-4 px; time <= 0.1x OpenCV's from 10 to 200 views;
 the start within 2 % on fx, fy.
+
+    python3 scripts/compare_camera.py --model fisheye|rational --python /path/to/python
+                                      [--seeds 1,2,3,4,5] [--angles 60,75,89] [--rounds 3]
+                                      [--update BENCHMARKS.md]
+
+compares another lens model with the OpenCV function that has it, on files OpenCV's own
+projection made (`scripts/make_camera.py --model M --views 20 --max-angle A --seed S`, 0.3 px):
+`cv2.fisheye.calibrate` (CALIB_RECOMPUTE_EXTRINSIC | CALIB_FIX_SKEW) or `cv2.calibrateCamera`
+(CALIB_RATIONAL_MODEL), through `scripts/opencv_models_anchor.py`, against `nlls fit camera
+--model M`. One row per file: the final cost ½Σ|e|² of each (OpenCV's reprojected by its own
+projectPoints) and nlls's relative excess, the median times and the median of the rounds'
+ratios, the start's focal length error against nlls's final one, and OpenCV's refusal where it
+refuses. `--update FILE` writes the `<!-- generated:camera-M -->` section. Targets (issue 42):
+cost <= OpenCV's x (1 + 1e-6), time <= 0.1x, the fisheye's start within 5 %.
 """
 import argparse
 import datetime
@@ -52,7 +66,11 @@ def main():
     ap.add_argument("--data", default="/tmp/nlls-camera")
     ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
     ap.add_argument("--update", help="write the table into this file's generated:camera section")
+    ap.add_argument("--model", default="opencv", choices=["opencv", "fisheye", "rational"])
+    ap.add_argument("--angles", default=None, help="--model: the largest angles from the axis (deg)")
     args = ap.parse_args()
+    if args.model != "opencv":
+        return compare_model(args)
     os.makedirs(args.data, exist_ok=True)
     files = []
     for v in args.views.split(","):
@@ -119,6 +137,75 @@ def main():
         pattern = re.compile(r"(<!-- generated:camera -->\n).*?(<!-- end:camera -->)", re.S)
         if not pattern.search(doc):
             sys.exit(f"{args.update} has no generated:camera section")
+        open(args.update, "w").write(pattern.sub(lambda m: m.group(1) + text + m.group(2), doc))
+
+
+def compare_model(args):
+    """`--model fisheye|rational`: OpenCV's function for the model against nlls's, per file."""
+    model = args.model
+    angles = (args.angles or ("60,75,89" if model == "fisheye" else "45")).split(",")
+    seeds = args.seeds if args.seeds != "1" else "1,2,3,4,5"
+    data = os.path.join(args.data, "models")
+    files = []
+    for a in angles:
+        for s in seeds.split(","):
+            out = subprocess.run([args.python, os.path.join(HERE, "make_camera.py"), "--model", model,
+                                  "--views", "20", "--max-angle", a, "--seed", s, "--out", data],
+                                 check=True, capture_output=True, text=True)
+            files.append((float(a), int(s), out.stdout.strip()))
+    anchor = os.path.join(HERE, "opencv_models_anchor.py")
+    results = {f[2]: {"cv": [], "nlls": []} for f in files}
+    for r in range(args.rounds):
+        for _, _, stem in files:
+            run_cv = lambda: run_json([args.python, anchor, "--model", model, "--csv", stem + ".csv",
+                                       "--repeat", "3" if model == "fisheye" else "5", "--warmup", "1"])
+            run_ours = lambda: run_json([args.nlls, "fit", "camera", stem + ".csv", "--model", model,
+                                         "--image-size", "1280x1024", "--json", "--repeat", "5"])
+            if r % 2 == 0:
+                cv, ours = run_cv(), run_ours()
+            else:
+                ours, cv = run_ours(), run_cv()
+            results[stem]["cv"].append(cv)
+            results[stem]["nlls"].append(ours)
+        print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
+    rows = ["| max angle | seed | cost nlls | cost OpenCV | nlls / OpenCV − 1 | time nlls (ms) | "
+            "time OpenCV (ms) | ratio | start fx error | OpenCV |", "|" + "---|" * 10]
+    worst_ratio, worst_excess, worst_start, refused = 0.0, -1.0, 0.0, 0
+    for a, s, stem in files:
+        cv, ours = results[stem]["cv"], results[stem]["nlls"]
+        last = ours[-1]
+        t_ours = statistics.median(x["solve_seconds"] for x in ours)
+        start = last["start"]["camera"]["fx"] / last["estimate"]["camera"]["fx"] - 1
+        worst_start = max(worst_start, abs(start))
+        if "error" in cv[-1]:
+            refused += 1
+            rows.append(f"| {a:g}° | {s} | {last['final_cost']:.8f} | — | — | {1e3 * t_ours:.2f} | — | — | "
+                        f"{100 * start:+.2f} % | refused: {cv[-1]['error'].strip('> ')} |")
+            continue
+        t_cv = statistics.median(x["solve_s"] for x in cv)
+        ratio = statistics.median(o["solve_seconds"] / c["solve_s"] for o, c in zip(ours, cv))
+        excess = last["final_cost"] / cv[-1]["final_cost"] - 1
+        worst_ratio, worst_excess = max(worst_ratio, ratio), max(worst_excess, excess)
+        rows.append(f"| {a:g}° | {s} | {last['final_cost']:.8f} | {cv[-1]['final_cost']:.8f} | {excess:+.1e} | "
+                    f"{1e3 * t_ours:.2f} | {1e3 * t_cv:.1f} | {ratio:.4f} | {100 * start:+.2f} % | solved |")
+    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    # The interpreter's path is the machine's: named as PY.
+    argv = sys.argv[1:]
+    cmd = "python3 scripts/compare_camera.py " + " ".join(
+        "PY" if i > 0 and argv[i - 1] == "--python" else a for i, a in enumerate(argv))
+    text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds). Worst: cost excess "
+            f"{worst_excess:+.1e} (target <= 1e-6), time ratio {worst_ratio:.4f} (target <= 0.1), start "
+            f"{100 * worst_start:.2f} % (target <= 5 %); OpenCV refused {refused} of {len(files)} files, "
+            f"nlls none.\n\n" + "\n".join(rows) + "\n")
+    print(text)
+    if args.update:
+        doc = open(args.update).read()
+        tag = f"camera-{model}"
+        pattern = re.compile(rf"(<!-- generated:{tag} -->\n).*?(<!-- end:{tag} -->)", re.S)
+        if not pattern.search(doc):
+            sys.exit(f"{args.update} has no generated:{tag} section")
         open(args.update, "w").write(pattern.sub(lambda m: m.group(1) + text + m.group(2), doc))
 
 

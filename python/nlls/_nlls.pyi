@@ -65,6 +65,15 @@ def calibrate_camera(
     words: list[str] = ...,
     init: Optional[str] = None,
 ) -> FitReturn: ...
+def camera_project(
+    model: str, params: list[float], c_p: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]: ...
+def camera_unproject(
+    model: str, params: list[float], uv: npt.NDArray[np.float64]
+) -> npt.NDArray[np.float64]: ...
+def camera_undistort_maps(
+    model: str, params: list[float], size: tuple[int, int], new_k: tuple[float, float, float, float]
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]: ...
 def fit_hand_eye_poses(
     arm_t_h: npt.NDArray[np.float64],
     c_t_t: npt.NDArray[np.float64],

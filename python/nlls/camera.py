@@ -68,6 +68,37 @@ class CameraResult(Result):
         self.flagged_corners: list = d["flagged_corners"]
         self.flagged_views: list = d["flagged_views"]
 
+    def _params(self):
+        c = self.estimate["camera"]
+        return [float(c[k]) for k in ("fx", "fy", "cx", "cy") + MODELS[self.model]]
+
+    def project(self, points):
+        """Pixels ``(n, 2)`` of camera-frame points ``(n, 3)`` under the calibrated lens (NaN
+        outside its field of view)."""
+        p = np.ascontiguousarray(np.atleast_2d(points), dtype=float)
+        return _nlls.camera_project(self.model, self._params(), p)
+
+    def unproject(self, pixels):
+        """Unit rays ``(n, 3)`` in the camera frame of pixels ``(n, 2)`` (NaN where no ray of
+        the model maps there); ``project(unproject(uv)) == uv``."""
+        uv = np.ascontiguousarray(np.atleast_2d(pixels), dtype=float)
+        return _nlls.camera_unproject(self.model, self._params(), uv)
+
+    def undistort_maps(self, size=None, camera_matrix=None):
+        """``(map_x, map_y)`` for ``cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR)``: the
+        undistorted pinhole image of ``size=(w, h)`` (the calibration's image size by default)
+        through ``camera_matrix`` (3 × 3; the calibrated fx, fy, cx, cy by default — a fisheye
+        wants a smaller focal length to keep its rim). NaN where the ray is outside the lens'
+        field of view (``remap`` leaves the border there)."""
+        if size is None:
+            size = self.estimate["image_size"]
+            if size is None:
+                raise ValueError("undistort_maps: pass size=(w, h) (the calibration had no image_size)")
+        k = self.camera_matrix if camera_matrix is None else np.asarray(camera_matrix, dtype=float)
+        w, h = (int(v) for v in size)
+        return _nlls.camera_undistort_maps(self.model, self._params(), (w, h),
+                                           (float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2])))
+
     def __repr__(self) -> str:
         c = self.estimate["camera"]
         names = ("fx", "fy", "cx", "cy") + MODELS[self.model]

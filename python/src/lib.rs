@@ -4,6 +4,7 @@
 //!   summary;
 //! - [`least_squares`]: a SciPy-style solver over Python callbacks;
 //! - [`plan`]: `nlls plan`, which measurements to make next;
+//! - [`lens`]: a calibrated camera's projection, unprojection and undistortion maps.
 //! - [`arrays`]: NumPy arrays to the modules' measurements, shapes and values checked.
 //!
 //! Bad input raises `ValueError`; a solve that cannot give an answer raises
@@ -15,6 +16,7 @@
 pub mod arrays;
 pub mod fits;
 pub mod least_squares;
+pub mod lens;
 pub mod plan;
 
 use nlls::cli::CliError;
@@ -47,6 +49,9 @@ fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fits::fit_sphere, m)?)?;
     m.add_function(wrap_pyfunction!(fits::fit_pivot, m)?)?;
     m.add_function(wrap_pyfunction!(fits::calibrate_camera, m)?)?;
+    m.add_function(wrap_pyfunction!(lens::camera_project, m)?)?;
+    m.add_function(wrap_pyfunction!(lens::camera_unproject, m)?)?;
+    m.add_function(wrap_pyfunction!(lens::camera_undistort_maps, m)?)?;
     m.add_function(wrap_pyfunction!(fits::fit_hand_eye_poses, m)?)?;
     m.add_function(wrap_pyfunction!(fits::bundle_adjust, m)?)?;
     m.add_function(wrap_pyfunction!(least_squares::least_squares, m)?)?;

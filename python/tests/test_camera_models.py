@@ -48,3 +48,30 @@ def test_fisheye_recovers_opencv_s_own_projection():
     assert np.allclose(fit.dist_coeffs, [c[n] for n in ("k1", "k2", "k3", "k4")])
     with pytest.raises(Exception, match="fisheye"):
         nlls.calibrate_camera(ids, pts, pix, model="fisheye", fix="p1")
+
+
+def test_project_unproject_and_remap_maps_agree_with_opencv():
+    cv2 = pytest.importorskip("cv2")
+    ids, pts, pix, k, d = fisheye_views(cv2, seed=5)
+    fit = nlls.calibrate_camera(ids, pts, pix, image_size=(1280, 1024), model="fisheye")
+    # Round trip over the whole field of view, past 90° from the axis too.
+    theta = np.radians(np.linspace(0, 100, 41))
+    phi = np.linspace(0, 2 * np.pi, 41)
+    rays = np.stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)], axis=1)
+    back = fit.unproject(fit.project(rays))
+    assert np.max(np.abs(back - rays)) < 1e-9
+    # Below 90° the projection is OpenCV's own, at the same parameters.
+    c = fit.estimate["camera"]
+    K = np.array([[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1.0]])
+    front = rays[theta < np.radians(85)]
+    cv_uv, _ = cv2.fisheye.projectPoints(front.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, fit.dist_coeffs)
+    assert np.max(np.abs(fit.project(front) - cv_uv.reshape(-1, 2))) < 1e-6
+    # The remap tables agree with OpenCV's own for the fisheye (cv2.fisheye.initUndistortRectifyMap).
+    new_k = K.copy()
+    new_k[0, 0] = new_k[1, 1] = 0.5 * c["fx"]
+    mx, my = fit.undistort_maps(camera_matrix=new_k)
+    cx_, cy_ = cv2.fisheye.initUndistortRectifyMap(K, fit.dist_coeffs, np.eye(3), new_k, (1280, 1024), cv2.CV_32FC1)
+    assert mx.shape == (1024, 1280) and mx.dtype == np.float32
+    inside = np.isfinite(mx) & (cx_ > 0) & (cx_ < 1279) & (cy_ > 0) & (cy_ < 1023)
+    assert inside.mean() > 0.5
+    assert np.max(np.abs(mx[inside] - cx_[inside])) < 1e-2 and np.max(np.abs(my[inside] - cy_[inside])) < 1e-2

@@ -17,6 +17,10 @@ use std::time::Instant;
 /// The initial Levenberg-Marquardt damping of `nlls fit camera`, relative to diag(JᵀJ).
 pub const CAMERA_INITIAL_DAMPING: f64 = 1e-8;
 
+/// The iteration limit of `nlls fit camera --model rational` (and the thin prism) unless
+/// `--max-iterations` says otherwise.
+pub const RATIONAL_MAX_ITERATIONS: usize = 300;
+
 pub use super::args::parse_image_size;
 
 /// A finished calibration.
@@ -108,7 +112,7 @@ pub(super) fn setup(
     }
     // Ceres' tolerances, as for bal: the start is within a few percent, and a relative
     // decrease below 1e-6 moves the RMS error by less than 1e-6 of itself (10⁻⁷ px).
-    let options = with_ceres_tolerances(
+    let mut options = with_ceres_tolerances(
         args,
         Options {
             linear_solver: args.linear_solver.into(),
@@ -122,6 +126,16 @@ pub(super) fn setup(
             ..Options::default()
         },
     );
+    // The rational terms' numerator and denominator share a nearly null direction (a
+    // common factor of both): from the closed form, Levenberg-Marquardt follows that valley
+    // for 20–75 iterations, past Ceres' 50.
+    if matches!(
+        args.model,
+        Some(CameraModel::Rational | CameraModel::RationalThinPrism)
+    ) && args.max_iterations.is_none()
+    {
+        options.max_iterations = RATIONAL_MAX_ITERATIONS;
+    }
     options
         .validate()
         .map_err(|e| CliError::BadInput(e.to_string()))?;

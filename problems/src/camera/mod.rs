@@ -632,7 +632,12 @@ impl CameraData {
                 let cost = best.solution.report.final_cost;
                 let sigma2 = 2.0 * cost / dof as f64;
                 let delta = 2.0 * (other.solution.report.final_cost - cost) / sigma2;
-                if delta < CHI2_1_95 {
+                // The same point reached from both starts is one minimum, not two.
+                let apart = |a: &CameraFit, b: &CameraFit| {
+                    let se = a.std_errors.as_ref().map_or(f64::INFINITY, |s| s[4]);
+                    (a.camera.params[4] - b.camera.params[4]).abs() > 3.0 * se.min(1.0)
+                };
+                if delta < CHI2_1_95 && apart(&best, &other) {
                     let k = |f: &CameraFit| (f.camera.params[4], f.camera.params[0]);
                     let ((xi, f), (xi2, f2)) = (k(&best), k(&other));
                     best.warnings.push(format!(

@@ -329,8 +329,13 @@ fn radial_fit(model: CameraModel, samples: &[(f64, f64)], centre: [f64; 2]) -> V
             // shape parameter is scanned (its branches are separate minima of the fit: a
             // start at ξ = 0 ends at ξ = +0.23 for a lens of ξ = −0.17), the best of the
             // linear fits by their error in ρ kept, per branch (ξ < 0 and ξ ≥ 0).
+            // ξ = 0 itself is left out: there a change of ξ is, to first order, one of f and
+            // α (the branches meet), and a fit started there stalls on that ridge.
             let shapes: Vec<f64> = if model == CameraModel::DoubleSphere {
-                (-60..=90).map(|i| i as f64 * 0.01).collect()
+                (-60..=90)
+                    .filter(|i: &i32| i.abs() >= 5)
+                    .map(|i| i as f64 * 0.01)
+                    .collect()
             } else {
                 (1..=60).map(|i| i as f64 * 0.05).collect()
             };
