@@ -224,5 +224,33 @@ fn the_command_line_fits_a_model_by_name_and_refuses_what_it_cannot_hold() {
         ],
         &["ROS", "double-sphere"],
     );
+    // A start that cannot see every corner is refused, naming the corner, its angle and the
+    // model's limit: EUCM at α = 0 is a pinhole, and the poses fitted above put corners at 95°.
+    let guess = dir.join("pinhole_eucm.json");
+    let start = serde_json::json!({
+        "camera": {"model": "eucm", "fx": 330, "fy": 330, "cx": 640, "cy": 512, "alpha": 0.0, "beta": 1.0},
+        "c_T_t": v["estimate"]["c_T_t"],
+    });
+    std::fs::write(&guess, start.to_string()).unwrap();
+    refused(
+        &["fit", "camera", file, "--init", guess.to_str().unwrap()],
+        &[
+            "outside the eucm model's field of view (90.0° there)",
+            "from the optical axis",
+        ],
+    );
+    // A guess of one model with --model of another.
+    refused(
+        &[
+            "fit",
+            "camera",
+            file,
+            "--init",
+            guess.to_str().unwrap(),
+            "--model",
+            "fisheye",
+        ],
+        &["eucm", "fisheye"],
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
