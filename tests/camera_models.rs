@@ -82,6 +82,9 @@ fn every_model_recovers_its_truth_from_its_closed_form_start() {
         // cost, the noise choosing. The fit must be the lower one, and say when the other is
         // as likely.
         let two_minima = fit.warnings.iter().any(|w| w.contains("two minima"));
+        if two_minima {
+            println!("{model} seed {seed}: two minima");
+        }
         if model == CameraModel::DoubleSphere {
             let mut at_truth = settings.clone();
             at_truth.start = Some(truth.clone());
@@ -94,9 +97,7 @@ fn every_model_recovers_its_truth_from_its_closed_form_start() {
                 ours <= theirs * (1.0 + 1e-9),
                 "seed {seed}: cost {ours} vs {theirs} from the truth"
             );
-            if two_minima {
-                continue;
-            }
+            // Where it does, the standard errors cover both minima (the check below).
         }
         for (i, name) in model.param_names().iter().enumerate() {
             if (rational && name.starts_with('k')) || (prism && i >= 2) {

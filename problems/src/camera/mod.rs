@@ -627,7 +627,7 @@ impl CameraData {
             };
             if let Some(other) = fits.next() {
                 let dof = (2 * self.len())
-                    .saturating_sub(6 * self.num_views() + 6)
+                    .saturating_sub(6 * self.num_views() + settings.model.num_params())
                     .max(1);
                 let cost = best.solution.report.final_cost;
                 let sigma2 = 2.0 * cost / dof as f64;
@@ -637,15 +637,19 @@ impl CameraData {
                     let se = a.std_errors.as_ref().map_or(f64::INFINITY, |s| s[4]);
                     (a.camera.params[4] - b.camera.params[4]).abs() > 3.0 * se.min(1.0)
                 };
-                if delta < CHI2_1_95 && apart(&best, &other) {
+                let distinct = apart(&best, &other);
+                if distinct {
+                    best.mix_in(&other, delta);
+                }
+                if delta < CHI2_1_95 && distinct {
                     let k = |f: &CameraFit| (f.camera.params[4], f.camera.params[0]);
                     let ((xi, f), (xi2, f2)) = (k(&best), k(&other));
                     best.warnings.push(format!(
                         "the double sphere has two minima the data do not decide between \
                          (Δχ² = {delta:.2}): xi = {xi:.3}, fx = {f:.1} (reported) and xi = \
-                         {xi2:.3}, fx = {f2:.1}; xi and the focal length trade off over these \
-                         angles (corners nearer the rim, or --model eucm or fisheye, separate \
-                         them)"
+                         {xi2:.3}, fx = {f2:.1}; the standard errors cover both; xi and the \
+                         focal length trade off over these angles (corners nearer the rim, or \
+                         --model eucm or fisheye, separate them)"
                     ));
                 }
             }
@@ -765,6 +769,28 @@ impl CameraData {
 }
 
 impl CameraFit {
+    /// The covariance of the camera's parameters as the mixture of this minimum and `other`
+    /// (a second minimum `delta` = Δχ² = 2 Δcost / σ̂² above it), each weighted by its
+    /// likelihood `exp(−χ²/2)`: `Σ = w₁Σ₁ + w₂Σ₂ + w₁w₂ ΔθΔθᵀ`, so the standard errors cover
+    /// both where the data cannot choose (equal weights at Δχ² = 0) and stay this minimum's
+    /// where the other is far less likely. The estimate stays this minimum.
+    fn mix_in(&mut self, other: &CameraFit, delta: f64) {
+        let (Some(a), Some(b)) = (&self.covariance, &other.covariance) else {
+            return;
+        };
+        let n = self.camera.params.len();
+        let w2 = 1.0 / (1.0 + (0.5 * delta).exp());
+        let w1 = 1.0 - w2;
+        let d: Vec<f64> = (0..n)
+            .map(|i| self.camera.params[i] - other.camera.params[i])
+            .collect();
+        let mixed: Vec<f64> = (0..n * n)
+            .map(|k| w1 * a[k] + w2 * b[k] + w1 * w2 * d[k / n] * d[k % n])
+            .collect();
+        self.std_errors = Some((0..n).map(|i| mixed[i * n + i].max(0.0).sqrt()).collect());
+        self.covariance = Some(mixed);
+    }
+
     /// The estimate as OpenCV-model intrinsics; `None` for the other models (their
     /// parameters are in [`camera`](Self::camera)).
     pub fn intrinsics(&self) -> Option<Intrinsics> {
