@@ -398,6 +398,70 @@ impl CameraData {
         Ok((camera, poses))
     }
 
+    /// One fit from each of the double sphere's starts, the lowest cost kept (its `start` says
+    /// which); where another minimum is distinct, the covariance mixes both
+    /// ([`CameraFit::mix_in`]), and where it is not worse by a likelihood-ratio test (Δχ² =
+    /// 2 Δcost / σ̂² below the 95 % point of χ²(1)) the fit says the data do not decide.
+    fn calibrate_branches(
+        &self,
+        solver: &impl Solver,
+        settings: &CalibrationSettings,
+        starts: Vec<wide::Start>,
+    ) -> Result<CameraFit, FitError> {
+        let mut fits = Vec::new();
+        let mut failure = None;
+        for (camera, poses) in starts {
+            let one = CalibrationSettings {
+                start: Some(camera),
+                start_poses: Some(poses),
+                ..settings.clone()
+            };
+            match self.calibrate(solver, &one) {
+                Ok(fit) => fits.push(fit),
+                Err(e) => failure = Some(e),
+            }
+        }
+        fits.sort_by(|a, b| {
+            a.solution
+                .report
+                .final_cost
+                .total_cmp(&b.solution.report.final_cost)
+        });
+        let mut fits = fits.into_iter();
+        let Some(mut best) = fits.next() else {
+            return Err(failure.expect("a start was tried"));
+        };
+        if let Some(other) = fits.next() {
+            let dof = (2 * self.len())
+                .saturating_sub(6 * self.num_views() + settings.model.num_params())
+                .max(1);
+            let cost = best.solution.report.final_cost;
+            let sigma2 = 2.0 * cost / dof as f64;
+            let delta = 2.0 * (other.solution.report.final_cost - cost) / sigma2;
+            // The same point reached from both starts is one minimum, not two.
+            let apart = |a: &CameraFit, b: &CameraFit| {
+                let se = a.std_errors.as_ref().map_or(f64::INFINITY, |s| s[4]);
+                (a.camera.params[4] - b.camera.params[4]).abs() > 3.0 * se.min(1.0)
+            };
+            let distinct = apart(&best, &other);
+            if distinct {
+                best.mix_in(&other, delta);
+            }
+            if delta < CHI2_1_95 && distinct {
+                let k = |f: &CameraFit| (f.camera.params[4], f.camera.params[0]);
+                let ((xi, f), (xi2, f2)) = (k(&best), k(&other));
+                best.warnings.push(format!(
+                    "the double sphere has two minima the data do not decide between \
+                     (Δχ² = {delta:.2}): xi = {xi:.3}, fx = {f:.1} (reported) and xi = \
+                     {xi2:.3}, fx = {f2:.1}; the standard errors cover both; xi and the \
+                     focal length trade off over these angles (corners nearer the rim, or \
+                     --model eucm or fisheye, separate them)"
+                ));
+            }
+        }
+        Ok(best)
+    }
+
     /// The double sphere's starts on both branches of ξ, when the closed form is asked for and
     /// gives more than one ([`wide::candidates`]); `None` otherwise.
     fn branch_starts(&self, settings: &CalibrationSettings) -> Option<Vec<wide::Start>> {
@@ -599,61 +663,7 @@ impl CameraData {
         settings: &CalibrationSettings,
     ) -> Result<CameraFit, FitError> {
         if let Some(starts) = self.branch_starts(settings) {
-            // One fit per branch, the lowest cost kept (its `start` says which); where the
-            // other is not worse by a likelihood-ratio test (Δχ² = 2 Δcost / σ̂² below the 95 %
-            // point of χ²(1)), the data do not decide between them, and the fit says so.
-            let mut fits = Vec::new();
-            let mut failure = None;
-            for (camera, poses) in starts {
-                let one = CalibrationSettings {
-                    start: Some(camera),
-                    start_poses: Some(poses),
-                    ..settings.clone()
-                };
-                match self.calibrate(solver, &one) {
-                    Ok(fit) => fits.push(fit),
-                    Err(e) => failure = Some(e),
-                }
-            }
-            fits.sort_by(|a, b| {
-                a.solution
-                    .report
-                    .final_cost
-                    .total_cmp(&b.solution.report.final_cost)
-            });
-            let mut fits = fits.into_iter();
-            let Some(mut best) = fits.next() else {
-                return Err(failure.expect("a start was tried"));
-            };
-            if let Some(other) = fits.next() {
-                let dof = (2 * self.len())
-                    .saturating_sub(6 * self.num_views() + settings.model.num_params())
-                    .max(1);
-                let cost = best.solution.report.final_cost;
-                let sigma2 = 2.0 * cost / dof as f64;
-                let delta = 2.0 * (other.solution.report.final_cost - cost) / sigma2;
-                // The same point reached from both starts is one minimum, not two.
-                let apart = |a: &CameraFit, b: &CameraFit| {
-                    let se = a.std_errors.as_ref().map_or(f64::INFINITY, |s| s[4]);
-                    (a.camera.params[4] - b.camera.params[4]).abs() > 3.0 * se.min(1.0)
-                };
-                let distinct = apart(&best, &other);
-                if distinct {
-                    best.mix_in(&other, delta);
-                }
-                if delta < CHI2_1_95 && distinct {
-                    let k = |f: &CameraFit| (f.camera.params[4], f.camera.params[0]);
-                    let ((xi, f), (xi2, f2)) = (k(&best), k(&other));
-                    best.warnings.push(format!(
-                        "the double sphere has two minima the data do not decide between \
-                         (Δχ² = {delta:.2}): xi = {xi:.3}, fx = {f:.1} (reported) and xi = \
-                         {xi2:.3}, fx = {f2:.1}; the standard errors cover both; xi and the \
-                         focal length trade off over these angles (corners nearer the rim, or \
-                         --model eucm or fisheye, separate them)"
-                    ));
-                }
-            }
-            return Ok(best);
+            return self.calibrate_branches(solver, settings, starts);
         }
         let CameraBlocks {
             mut problem,
