@@ -36,6 +36,31 @@ fn lens(model: CameraModel) -> (Camera, f64) {
     (Camera::new(model, params).unwrap(), fov)
 }
 
+#[test]
+fn held_parameters_of_another_model_are_refused() {
+    let (truth, fov) = lens(CameraModel::Fisheye);
+    let (data, _) = CameraData::synthetic_lens(&truth, 8, 0.3, fov, 1);
+    // `fixed` named for opencv (9 entries), then the model changed behind the builder's back.
+    let mut settings = CalibrationSettings::default().try_with_fixed("k3").unwrap();
+    settings.model = CameraModel::Fisheye;
+    let err = data
+        .calibrate(&solver(), &settings)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("9 entries") && err.contains("fisheye model has 8"),
+        "{err}"
+    );
+    // Through `with_model` they are cleared instead.
+    let settings = CalibrationSettings::default()
+        .try_with_fixed("k3")
+        .unwrap()
+        .with_model(CameraModel::Fisheye)
+        .with_image_size([1280, 1024]);
+    assert!(settings.fixed.is_empty());
+    assert!(data.calibrate(&solver(), &settings).is_ok());
+}
+
 fn solver() -> LevenbergMarquardt {
     LevenbergMarquardt::new(Options {
         initial_damping: 1e-8,

@@ -528,9 +528,19 @@ impl CameraData {
     /// # Errors
     /// As [`CameraData::calibrate`], before the solve.
     pub fn block_problem(&self, settings: &CalibrationSettings) -> Result<CameraBlocks, FitError> {
-        let (start, poses) = self.closed_form(settings)?;
         let model = settings.model;
         let n = model.num_params();
+        // Held parameters named for another model (the model changed after `try_with_fixed`)
+        // would hold the wrong ones.
+        if !settings.fixed.is_empty() && settings.fixed.len() != n {
+            return Err(FitError::Data(DataError::new(format!(
+                "the held parameters list {} entries and the {model} model has {n} ({}): set \
+                 the model before naming what to hold",
+                settings.fixed.len(),
+                model.param_names().join(", ")
+            ))));
+        }
+        let (start, poses) = self.closed_form(settings)?;
         let aspect = settings
             .fix_aspect_ratio
             .then(|| start.params[0] / start.params[1]);
