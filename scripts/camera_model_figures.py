@@ -16,12 +16,13 @@ fisheye model's (target: within 5 %). Needs a release build and a Python with nu
 OpenCV for the generator. `--update FILE` writes the `<!-- generated:camera-models -->` section.
 """
 import argparse
-import datetime
 import json
 import math
 import os
 import subprocess
 import sys
+
+from compare_bal import stamp, write_section
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -92,22 +93,12 @@ def main():
         fish.append(f"| {s} | {base:.5f} | " + " | ".join(cells) + " |")
     summary.append("on fisheye files, the RMS above the fisheye model's by at most " +
                    ", ".join(f"{100 * v:.2f} % ({m})" for m, v in worst.items()) + " (target <= 5 %)")
-    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
-    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    argv = sys.argv[1:]
-    cmd = "python3 scripts/camera_model_figures.py " + " ".join(
-        "PY" if i > 0 and argv[i - 1] == "--python" else a for i, a in enumerate(argv))
+    when, commit, cmd = stamp("camera_model_figures.py")
     text = (f"{when}, commit {commit}, `{cmd}` (boards up to {args.max_angle:g}° from the axis). "
             + "; ".join(summary) + ".\n\n" + "\n".join(rows + fish) + "\n")
     print(text)
     if args.update:
-        doc = open(args.update).read()
-        start, end = "<!-- generated:camera-models -->\n", "<!-- end:camera-models -->"
-        if start not in doc:
-            sys.exit(f"{args.update} has no generated:camera-models section")
-        a, b = doc.index(start) + len(start), doc.index(end)
-        open(args.update, "w").write(doc[:a] + text + doc[b:])
+        write_section(args.update, "camera-models", text.rstrip("\n"))
 
 
 if __name__ == "__main__":

@@ -70,6 +70,18 @@ def last_json(text):
     return json.loads(lines[-1])
 
 
+def stamp(script):
+    """(when, commit, command) of a figure: the UTC minute, this tree's short commit and the
+    command line that made it, `--python`'s interpreter (the machine's path) named PY."""
+    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    argv = sys.argv[1:]
+    cmd = f"python3 scripts/{script} " + " ".join(
+        "PY" if i > 0 and argv[i - 1] == "--python" else a for i, a in enumerate(argv))
+    return when, commit, cmd
+
+
 def write_section(path, section, table):
     """Replaces the text between `<!-- generated:SECTION -->` and `<!-- end:SECTION -->` in
     `path` with `table`."""

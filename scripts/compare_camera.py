@@ -35,13 +35,13 @@ refuses. `--update FILE` writes the `<!-- generated:camera-M -->` section. Targe
 cost <= OpenCV's x (1 + 1e-6), time <= 0.1x, the fisheye's start within 5 %.
 """
 import argparse
-import datetime
 import json
 import os
-import re
 import statistics
 import subprocess
 import sys
+
+from compare_bal import stamp, write_section
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
@@ -55,6 +55,25 @@ def run_json(cmd):
         sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr[-2000:]}")
     lines = [l for l in p.stdout.splitlines() if l.strip().startswith("{")]
     return json.loads(lines[-1])
+
+
+def interleave(files, rounds, anchor_cmd, nlls_cmd):
+    """Each file's anchor and nlls run back to back, in alternating order from round to round
+    (a slow spell of a shared machine that spans a pair cancels in its ratio): per stem, the
+    JSON of each round, `{"cv": [...], "nlls": [...]}`."""
+    results = {f[2]: {"cv": [], "nlls": []} for f in files}
+    for r in range(rounds):
+        for _, _, stem in files:
+            run_cv = lambda: run_json(anchor_cmd(stem))
+            run_ours = lambda: run_json(nlls_cmd(stem))
+            if r % 2 == 0:
+                cv, ours = run_cv(), run_ours()
+            else:
+                ours, cv = run_ours(), run_cv()
+            results[stem]["cv"].append(cv)
+            results[stem]["nlls"].append(ours)
+        print(f"round {r + 1}/{rounds} done", file=sys.stderr)
+    return results
 
 
 def main():
@@ -82,21 +101,12 @@ def main():
                                check=True, capture_output=True)
             files.append((int(v), int(s), stem))
     anchor = os.path.join(SHARED, "anchors", "opencv", "opencv_anchor.py")
-    results = {f[2]: {"cv": [], "nlls": []} for f in files}
-    for r in range(args.rounds):
-        for _, _, stem in files:
-            run_cv = lambda: run_json([args.python, anchor, "--problem", "camera", "--csv",
-                                       stem + ".csv", "--repeat", "5", "--warmup", "1"])
-            run_ours = lambda: run_json([args.nlls, "fit", "camera", stem + ".csv",
-                                         "--image-size", "1280x1024", "--json", "--repeat", "5"])
-            # Back to back, in alternating order from round to round.
-            if r % 2 == 0:
-                cv, ours = run_cv(), run_ours()
-            else:
-                ours, cv = run_ours(), run_cv()
-            results[stem]["cv"].append(cv)
-            results[stem]["nlls"].append(ours)
-        print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
+    results = interleave(
+        files, args.rounds,
+        lambda stem: [args.python, anchor, "--problem", "camera", "--csv", stem + ".csv",
+                      "--repeat", "5", "--warmup", "1"],
+        lambda stem: [args.nlls, "fit", "camera", stem + ".csv", "--image-size", "1280x1024",
+                      "--json", "--repeat", "5"])
     rows = []
     header = ("| views | seed | RMS nlls (px) | RMS OpenCV (px) | nlls − OpenCV (px) | time nlls (ms) "
               "| time OpenCV (ms) | ratio | start fx, fy error | within 3σ |")
@@ -123,21 +133,14 @@ def main():
                     f"{1e3 * t_ours:.2f} | {1e3 * t_cv:.2f} | {ratio:.3f} | "
                     f"{100 * start_err:.2f} % | {within}/9 |")
     table = "\n".join(rows)
-    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
-    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cmd = "python3 scripts/compare_camera.py " + " ".join(sys.argv[1:])
+    when, commit, cmd = stamp("compare_camera.py")
     text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds; times: medians; ratio: the median of the rounds' ratios, each of two runs back to back). "
             f"Worst: time ratio {worst_ratio:.3f} (target <= 0.1), RMS difference "
             f"{worst_diff:+.1e} px (target <= 1e-4), start {100 * worst_start:.2f} % (target <= 2 %).\n\n"
             + table + "\n")
     print(text)
     if args.update:
-        doc = open(args.update).read()
-        pattern = re.compile(r"(<!-- generated:camera -->\n).*?(<!-- end:camera -->)", re.S)
-        if not pattern.search(doc):
-            sys.exit(f"{args.update} has no generated:camera section")
-        open(args.update, "w").write(pattern.sub(lambda m: m.group(1) + text + m.group(2), doc))
+        write_section(args.update, "camera", text.rstrip("\n"))
 
 
 def compare_model(args):
@@ -154,20 +157,12 @@ def compare_model(args):
                                  check=True, capture_output=True, text=True)
             files.append((float(a), int(s), out.stdout.strip()))
     anchor = os.path.join(HERE, "opencv_models_anchor.py")
-    results = {f[2]: {"cv": [], "nlls": []} for f in files}
-    for r in range(args.rounds):
-        for _, _, stem in files:
-            run_cv = lambda: run_json([args.python, anchor, "--model", model, "--csv", stem + ".csv",
-                                       "--repeat", "3" if model == "fisheye" else "5", "--warmup", "1"])
-            run_ours = lambda: run_json([args.nlls, "fit", "camera", stem + ".csv", "--model", model,
-                                         "--image-size", "1280x1024", "--json", "--repeat", "5"])
-            if r % 2 == 0:
-                cv, ours = run_cv(), run_ours()
-            else:
-                ours, cv = run_ours(), run_cv()
-            results[stem]["cv"].append(cv)
-            results[stem]["nlls"].append(ours)
-        print(f"round {r + 1}/{args.rounds} done", file=sys.stderr)
+    results = interleave(
+        files, args.rounds,
+        lambda stem: [args.python, anchor, "--model", model, "--csv", stem + ".csv",
+                      "--repeat", "3" if model == "fisheye" else "5", "--warmup", "1"],
+        lambda stem: [args.nlls, "fit", "camera", stem + ".csv", "--model", model,
+                      "--image-size", "1280x1024", "--json", "--repeat", "5"])
     rows = ["| max angle | seed | cost nlls | cost OpenCV | nlls / OpenCV − 1 | time nlls (ms) | "
             "time OpenCV (ms) | ratio | start fx error | OpenCV |", "|" + "---|" * 10]
     worst_ratio, worst_excess, worst_start, refused = 0.0, -1.0, 0.0, 0
@@ -188,25 +183,14 @@ def compare_model(args):
         worst_ratio, worst_excess = max(worst_ratio, ratio), max(worst_excess, excess)
         rows.append(f"| {a:g}° | {s} | {last['final_cost']:.8f} | {cv[-1]['final_cost']:.8f} | {excess:+.1e} | "
                     f"{1e3 * t_ours:.2f} | {1e3 * t_cv:.1f} | {ratio:.4f} | {100 * start:+.2f} % | solved |")
-    commit = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
-    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    # The interpreter's path is the machine's: named as PY.
-    argv = sys.argv[1:]
-    cmd = "python3 scripts/compare_camera.py " + " ".join(
-        "PY" if i > 0 and argv[i - 1] == "--python" else a for i, a in enumerate(argv))
+    when, commit, cmd = stamp("compare_camera.py")
     text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds). Worst: cost excess "
             f"{worst_excess:+.1e} (target <= 1e-6), time ratio {worst_ratio:.4f} (target <= 0.1), start "
             f"{100 * worst_start:.2f} % (target <= 5 %); OpenCV refused {refused} of {len(files)} files, "
             f"nlls none.\n\n" + "\n".join(rows) + "\n")
     print(text)
     if args.update:
-        doc = open(args.update).read()
-        tag = f"camera-{model}"
-        pattern = re.compile(rf"(<!-- generated:{tag} -->\n).*?(<!-- end:{tag} -->)", re.S)
-        if not pattern.search(doc):
-            sys.exit(f"{args.update} has no generated:{tag} section")
-        open(args.update, "w").write(pattern.sub(lambda m: m.group(1) + text + m.group(2), doc))
+        write_section(args.update, f"camera-{model}", text.rstrip("\n"))
 
 
 if __name__ == "__main__":

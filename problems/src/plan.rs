@@ -263,10 +263,7 @@ pub fn camera(
 ) -> Result<CameraDesign, FitError> {
     let k = &fit.camera;
     let (model, n) = (k.model, k.model.num_params());
-    let aspect = settings.fix_aspect_ratio.then(|| k.params[0] / k.params[1]);
-    let fixed: Vec<bool> = (0..n)
-        .map(|i| settings.is_fixed(i) || (i == 0 && aspect.is_some()))
-        .collect();
+    let (aspect, fixed) = settings.held(k);
     let free: Vec<usize> = (0..n).filter(|&i| !fixed[i]).collect();
     if free.is_empty() {
         return Err(FitError::Degenerate(

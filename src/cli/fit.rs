@@ -272,7 +272,7 @@ pub struct FitArgs {
     /// camera: the lens model: opencv (fx,fy,cx,cy,k1,k2,p1,p2,k3), rational (… k4,k5,k6),
     /// rational-thin-prism (… s1,s2,s3,s4), fisheye (fx,fy,cx,cy,k1,k2,k3,k4), double-sphere
     /// (fx,fy,cx,cy,xi,alpha) or eucm (fx,fy,cx,cy,alpha,beta).
-    #[arg(long, value_parser = parse_model)]
+    #[arg(long, value_parser = nlls::problems::camera::CameraModel::from_name)]
     pub model: Option<nlls::problems::camera::CameraModel>,
     /// camera: the model's parameters held at their start, e.g. k3,p1,p2 (opencv) or k3,k4
     /// (fisheye).
@@ -988,9 +988,4 @@ where
     S: Into<std::ffi::OsString> + Clone,
 {
     super::parse_words::<FitCommand, _, _>("nlls fit", words).map(|c| c.args)
-}
-
-/// `--model NAME`: a camera model by name.
-fn parse_model(name: &str) -> Result<nlls::problems::camera::CameraModel, String> {
-    nlls::problems::camera::CameraModel::from_name(name)
 }

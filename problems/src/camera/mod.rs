@@ -168,6 +168,18 @@ impl CalibrationSettings {
     pub fn is_fixed(&self, i: usize) -> bool {
         self.fixed.get(i).copied().unwrap_or(false)
     }
+
+    /// What a fit from `camera` holds: `fx / fy` at its value there when the aspect ratio is
+    /// fixed (`fx` then follows `fy`), and each of the model's parameters, `fx` included then.
+    pub fn held(&self, camera: &Camera) -> (Option<f64>, Vec<bool>) {
+        let aspect = self
+            .fix_aspect_ratio
+            .then(|| camera.params[0] / camera.params[1]);
+        let fixed = (0..camera.model.num_params())
+            .map(|i| self.is_fixed(i) || (i == 0 && aspect.is_some()))
+            .collect();
+        (aspect, fixed)
+    }
 }
 
 /// A calibration as a block problem ([`CameraData::block_problem`]).
@@ -381,8 +393,8 @@ impl CameraData {
                 (k.clone(), poses)
             }
             (None, _) if model.is_wide_angle() => {
-                let centre = centre.unwrap_or_else(|| self.corner_box_centre());
-                wide::closed_form(wide_planar()?, centre, model).map_err(named)?
+                wide::closed_form(wide_planar()?, self.wide_centre(settings), model)
+                    .map_err(named)?
             }
             (None, _) => {
                 let (k, poses) = match &all_planar {
@@ -469,16 +481,16 @@ impl CameraData {
             return None;
         }
         let views: Option<Vec<PlanarView>> = self.planar_views().into_iter().collect();
-        let centre = settings.image_size.map_or_else(
-            || self.corner_box_centre(),
-            |[w, h]| [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0],
-        );
-        let found = wide::candidates(&views?, centre, settings.model).ok()?;
+        let found = wide::candidates(&views?, self.wide_centre(settings), settings.model).ok()?;
         (found.len() > 1).then_some(found)
     }
 
-    /// The centre of the corners' bounding box (pixels).
-    fn corner_box_centre(&self) -> [f64; 2] {
+    /// The centre the wide-angle start works about (pixels): the image's when its size is
+    /// known, else the corners' bounding box's.
+    fn wide_centre(&self, settings: &CalibrationSettings) -> [f64; 2] {
+        if let Some([w, h]) = settings.image_size {
+            return [(w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0];
+        }
         let (lo, hi) = self.corners.iter().fold(
             ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
             |(lo, hi), c| {
@@ -541,12 +553,7 @@ impl CameraData {
             ))));
         }
         let (start, poses) = self.closed_form(settings)?;
-        let aspect = settings
-            .fix_aspect_ratio
-            .then(|| start.params[0] / start.params[1]);
-        let fixed: Vec<bool> = (0..n)
-            .map(|i| settings.is_fixed(i) || (i == 0 && aspect.is_some()))
-            .collect();
+        let (aspect, fixed) = settings.held(&start);
         let mut problem = BlockProblem::new();
         let free: Vec<usize> = (0..n).filter(|&i| !fixed[i]).collect();
         let k_block = if free.len() == n || free.is_empty() {

@@ -7,7 +7,7 @@
 //! It represents points with `z > −w2 d1`, `w1 = α/(1 − α)` for α ≤ 0.5 and `(1 − α)/α`
 //! otherwise, `w2 = (w1 + ξ)/√(2 w1 ξ + ξ² + 1)` (Basalt's `DoubleSphereCamera`); α ∈ [0, 1].
 
-use super::Lens;
+use super::{Lens, maps_back, over_denominator};
 use nlls_solvers::Scalar;
 
 /// The double-sphere model: `xi alpha`.
@@ -75,34 +75,14 @@ impl Lens for DoubleSphere {
         let k = xi * d1 + z;
         let d2 = (r2 + k * k).sqrt();
         let den = alpha * d2 + (1.0 - alpha) * k;
-        if !(den > 0.0) {
-            return None;
-        }
-        let inv = 1.0 / den;
-        let (mx, my) = (x * inv, y * inv);
-        // ∂den/∂ξ = d1 (α k/d2 + 1 − α), ∂den/∂α = d2 − k; ∂m/∂· = −m ∂den/∂· / den.
-        let den_xi = d1 * (alpha * k / d2 + 1.0 - alpha);
-        let den_alpha = d2 - k;
-        dd[..4].copy_from_slice(&[
-            -mx * den_xi * inv,
-            -mx * den_alpha * inv,
-            -my * den_xi * inv,
-            -my * den_alpha * inv,
-        ]);
+        // ∂den/∂ξ = d1 (α k/d2 + 1 − α), ∂den/∂α = d2 − k.
+        let den_d = [d1 * (alpha * k / d2 + 1.0 - alpha), d2 - k];
         // k's partials: ξ c_p / d1 + e_z; d2's: (x, y, 0)/d2 + k ∂k / d2.
         let k_p = [xi * x / d1, xi * y / d1, xi * z / d1 + 1.0];
         let own = [x, y, 0.0];
         let den_p: [f64; 3] =
             std::array::from_fn(|i| alpha * (own[i] + k * k_p[i]) / d2 + (1.0 - alpha) * k_p[i]);
-        *dp = [
-            inv - mx * den_p[0] * inv,
-            -mx * den_p[1] * inv,
-            -mx * den_p[2] * inv,
-            -my * den_p[0] * inv,
-            inv - my * den_p[1] * inv,
-            -my * den_p[2] * inv,
-        ];
-        Some([mx, my])
+        over_denominator([x, y], den, den_d, den_p, dd, dp)
     }
 
     /// Usenko et al.'s closed-form inverse.
@@ -124,9 +104,7 @@ impl Lens for DoubleSphere {
         let s = (mz * xi + inner.sqrt()) / (mz * mz + r2);
         let ray = [s * m[0], s * m[1], s * mz - xi];
         let norm = (ray[0] * ray[0] + ray[1] * ray[1] + ray[2] * ray[2]).sqrt();
-        let ray = ray.map(|v| v / norm);
         // Only rays the forward map takes back to m (the other root lies outside the view).
-        let back = Self::map(d, ray)?;
-        ((back[0] - m[0]).hypot(back[1] - m[1]) < 1e-9 * (1.0 + r2.sqrt())).then_some(ray)
+        maps_back::<Self>(d, m, ray.map(|v| v / norm))
     }
 }

@@ -7,7 +7,7 @@
 //! otherwise (Basalt's `ExtendedUnifiedCamera`); α ∈ [0, 1], β > 0. With β = 1 it is the
 //! unified model (Mei, Geyer) of `ξ = α/(1 − α)`.
 
-use super::Lens;
+use super::{Lens, maps_back, over_denominator};
 use nlls_solvers::Scalar;
 
 /// The extended unified model: `alpha beta`.
@@ -72,33 +72,14 @@ impl Lens for Eucm {
             return None;
         }
         let den = alpha * rho + (1.0 - alpha) * z;
-        if !(den > 0.0) {
-            return None;
-        }
-        let inv = 1.0 / den;
-        let (mx, my) = (x * inv, y * inv);
-        // ∂den/∂α = ρ − z, ∂den/∂β = α r²/(2ρ); ∂m/∂· = −m ∂den/∂· / den.
-        let (den_a, den_b) = (rho - z, alpha * r2 / (2.0 * rho));
-        dd[..4].copy_from_slice(&[
-            -mx * den_a * inv,
-            -mx * den_b * inv,
-            -my * den_a * inv,
-            -my * den_b * inv,
-        ]);
+        // ∂den/∂α = ρ − z, ∂den/∂β = α r²/(2ρ).
+        let den_d = [rho - z, alpha * r2 / (2.0 * rho)];
         let den_p = [
             alpha * beta * x / rho,
             alpha * beta * y / rho,
             alpha * z / rho + 1.0 - alpha,
         ];
-        *dp = [
-            inv - mx * den_p[0] * inv,
-            -mx * den_p[1] * inv,
-            -mx * den_p[2] * inv,
-            -my * den_p[0] * inv,
-            inv - my * den_p[1] * inv,
-            -my * den_p[2] * inv,
-        ];
-        Some([mx, my])
+        over_denominator([x, y], den, den_d, den_p, dd, dp)
     }
 
     /// Khomutenko et al.'s closed-form inverse.
@@ -114,8 +95,6 @@ impl Lens for Eucm {
         }
         let mz = (1.0 - beta * alpha * alpha * r2) / (alpha * disc.sqrt() + 1.0 - alpha);
         let norm = (r2 + mz * mz).sqrt();
-        let ray = [m[0] / norm, m[1] / norm, mz / norm];
-        let back = Self::map(d, ray)?;
-        ((back[0] - m[0]).hypot(back[1] - m[1]) < 1e-9 * (1.0 + r2.sqrt())).then_some(ray)
+        maps_back::<Self>(d, m, [m[0] / norm, m[1] / norm, mz / norm])
     }
 }

@@ -73,6 +73,49 @@ pub trait Lens {
     fn unmap(d: &[f64], m: [f64; 2]) -> Option<[f64; 3]>;
 }
 
+/// The unified models' last step (double sphere, EUCM): `m = (x, y) / den` with its
+/// Jacobians from the denominator's, `∂m/∂· = −m ∂den/∂· / den` (plus `1/den` on x, y):
+/// `den_d` is `∂den/∂d` (the model's two parameters), `den_p` is `∂den/∂c_p`. `None` unless
+/// `den > 0`.
+#[inline(always)]
+fn over_denominator(
+    [x, y]: [f64; 2],
+    den: f64,
+    den_d: [f64; 2],
+    den_p: [f64; 3],
+    dd: &mut [f64],
+    dp: &mut [f64; 6],
+) -> Option<[f64; 2]> {
+    if !(den > 0.0) {
+        return None;
+    }
+    let inv = 1.0 / den;
+    let (mx, my) = (x * inv, y * inv);
+    dd[..4].copy_from_slice(&[
+        -mx * den_d[0] * inv,
+        -mx * den_d[1] * inv,
+        -my * den_d[0] * inv,
+        -my * den_d[1] * inv,
+    ]);
+    *dp = [
+        inv - mx * den_p[0] * inv,
+        -mx * den_p[1] * inv,
+        -mx * den_p[2] * inv,
+        -my * den_p[0] * inv,
+        inv - my * den_p[1] * inv,
+        -my * den_p[2] * inv,
+    ];
+    Some([mx, my])
+}
+
+/// `ray` if the model maps it back to `m` (to 1e-9 of `1 + |m|`): the closed-form inverses'
+/// check, which also drops the root outside the view.
+fn maps_back<L: Lens>(d: &[f64], m: [f64; 2], ray: [f64; 3]) -> Option<[f64; 3]> {
+    let back = L::map(d, ray)?;
+    let r = (m[0] * m[0] + m[1] * m[1]).sqrt();
+    ((back[0] - m[0]).hypot(back[1] - m[1]) < 1e-9 * (1.0 + r)).then_some(ray)
+}
+
 /// One of the lens models, chosen at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum CameraModel {
