@@ -50,6 +50,7 @@ pub mod pivot;
 pub mod plan;
 pub mod plane;
 pub mod registration;
+pub mod rig;
 pub mod row_sigma;
 pub mod sphere;
 mod sums;

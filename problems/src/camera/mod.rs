@@ -36,8 +36,8 @@ mod dlt;
 mod homography;
 pub mod lens;
 pub mod model;
-mod read;
-mod synthetic;
+pub(crate) mod read;
+pub(crate) mod synthetic;
 pub mod wide;
 pub(crate) mod zhang;
 
@@ -247,7 +247,7 @@ pub struct PoseStdErrors {
 impl PoseStdErrors {
     /// From the 6 × 6 tangent covariance of `pose` (row-major, `[δt, δθ]` in the target
     /// frame): the translation's rotated into the camera frame, `R C Rᵀ`.
-    fn from_tangent(pose: &Isometry3<f64>, c: &[f64]) -> Self {
+    pub(crate) fn from_tangent(pose: &Isometry3<f64>, c: &[f64]) -> Self {
         let r = pose.rotation.to_rotation_matrix();
         let ctt = nalgebra::Matrix3::from_fn(|i, j| c[i * 6 + j]);
         let camera = r.matrix() * ctt * r.matrix().transpose();
@@ -999,7 +999,7 @@ pub const FRONTO_PARALLEL_DEG: f64 = 10.0;
 /// Corners should reach at least this share of the centre-to-corner distance of the image.
 pub const COVERAGE: f64 = 0.5;
 
-fn build_error(e: nlls_solvers::BuildError) -> FitError {
+pub(crate) fn build_error(e: nlls_solvers::BuildError) -> FitError {
     FitError::Solve(nlls_solvers::Error::InvalidOptions(e.to_string()))
 }
 
@@ -1038,7 +1038,7 @@ fn add_autodiff(
 }
 
 /// A cost behind a box, so the dual-number size can be picked at run time.
-struct BoxedCost(Box<dyn Cost>);
+pub(crate) struct BoxedCost(pub(crate) Box<dyn Cost>);
 
 impl Cost for BoxedCost {
     fn num_residuals(&self) -> usize {

@@ -155,7 +155,7 @@ fn project(k: &[f64], aspect: Option<f64>, c_p: [f64; 3]) -> Option<[f64; 2]> {
     project_px(CameraModel::OpenCv, k, aspect, c_p)
 }
 
-fn outside(model: CameraModel) -> EvalError {
+pub(crate) fn outside(model: CameraModel) -> EvalError {
     EvalError::OutOfDomain {
         block: 0,
         reason: format!(
@@ -217,44 +217,16 @@ impl Cost for AnalyticReprojection {
         j: &mut [f64],
     ) -> Result<(), EvalError> {
         let model = self.0.model;
-        let n = model.num_params();
-        let nd = n - 4;
         let (k, pose, p) = (b[0], b[1], &self.0.t_p);
         // Blocks of other sizes (a misuse of the public cost) are refused, not indexed past.
         let Ok(pose) = <&[f64; 12]>::try_from(pose) else {
-            return Err(sizes(model));
+            return Err(sizes(model, 1));
         };
-        if k.len() != n {
-            return Err(sizes(model));
-        }
         let rot = &pose[3..12];
         let rp = rotate(rot, p);
         let c = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
-        let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
-        let m = model
-            .map_jacobian(&k[4..], c, &mut dd[..2 * nd], &mut dm)
-            .ok_or_else(|| outside(model))?;
-        let fy = k[1];
-        let fx = self.0.aspect.map_or(k[0], |a| a * fy);
-        r[0] = fx * m[0] + k[2] - self.0.uv[0];
-        r[1] = fy * m[1] + k[3] - self.0.uv[1];
-
-        // ∂uv/∂camera (ambient, 2 × n), then through the block's plus Jacobian.
-        let mut ki = [0.0; 2 * (4 + MAX_DISTORTION)];
-        match self.0.aspect {
-            Some(a) => ki[1] = a * m[0],
-            None => ki[0] = m[0],
-        }
-        ki[2] = 1.0;
-        ki[n + 1] = m[1];
-        ki[n + 3] = 1.0;
-        for i in 0..nd {
-            ki[4 + i] = fx * dd[i];
-            ki[n + 4 + i] = fy * dd[nd + i];
-        }
-        // ∂uv/∂c_p = diag(fx, fy) · ∂m/∂c_p.
-        let du = [fx * dm[0], fx * dm[1], fx * dm[2]];
-        let dv = [fy * dm[3], fy * dm[4], fy * dm[5]];
+        let px = PixelJacobian::new(model, self.0.aspect, k, c, self.0.uv)?;
+        r.copy_from_slice(&px.r);
         let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // The pose's columns of both rows: [x, y, z, α, β, γ].
         let mut pu = [0.0; 6];
@@ -267,29 +239,102 @@ impl Cost for AnalyticReprojection {
                 col_t[2] * rp[0] - col_t[0] * rp[2],
                 col_t[0] * rp[1] - col_t[1] * rp[0],
             ];
-            pu[i] = dot(&du, &col_t);
-            pv[i] = dot(&dv, &col_t);
-            pu[3 + i] = dot(&du, &col_r);
-            pv[3 + i] = dot(&dv, &col_r);
+            pu[i] = dot(&px.du, &col_t);
+            pv[i] = dot(&px.dv, &col_t);
+            pu[3 + i] = dot(&px.du, &col_r);
+            pv[3 + i] = dot(&px.dv, &col_r);
         }
         let t0 = plus.tangent_size(0);
         let stride = t0 + 6;
-        match plus.matrix(0) {
-            None => {
-                j[..n].copy_from_slice(&ki[..n]);
-                j[stride..stride + n].copy_from_slice(&ki[n..2 * n]);
-            }
-            Some(_) => plus.chain(0, &ki[..2 * n], 2, j, stride),
-        }
+        px.write_camera_columns(plus, j, stride);
         j[t0..t0 + 6].copy_from_slice(&pu);
         j[stride + t0..stride + t0 + 6].copy_from_slice(&pv);
         Ok(())
     }
 }
 
-fn sizes(model: CameraModel) -> EvalError {
+/// A pixel `uv(camera, c_p)` linearized: its residual against the measured pixel, its rows
+/// over the camera's parameters (ambient, 2 × n) and over the camera-frame point
+/// (`∂uv/∂c_p = diag(fx, fy) · ∂m/∂c_p`) — the part every reprojection cost shares, whatever
+/// poses put the point in the camera.
+pub(crate) struct PixelJacobian {
+    /// `uv(camera, c_p) − uv_measured`.
+    pub r: [f64; 2],
+    /// `∂uv/∂camera`, row-major 2 × n (n the model's parameters).
+    camera: [f64; 2 * (4 + MAX_DISTORTION)],
+    n: usize,
+    /// `∂u/∂c_p`.
+    pub du: [f64; 3],
+    /// `∂v/∂c_p`.
+    pub dv: [f64; 3],
+}
+
+impl PixelJacobian {
+    /// At camera parameters `k` (of `model`; `fx = aspect · fy` when held so) and point `c`.
+    ///
+    /// # Errors
+    /// `k` not of the model's size, or `c` outside the model's field of view.
+    #[inline]
+    pub fn new(
+        model: CameraModel,
+        aspect: Option<f64>,
+        k: &[f64],
+        c: [f64; 3],
+        uv: [f64; 2],
+    ) -> Result<Self, EvalError> {
+        let n = model.num_params();
+        let nd = n - 4;
+        if k.len() != n {
+            return Err(sizes(model, 0));
+        }
+        let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
+        let m = model
+            .map_jacobian(&k[4..], c, &mut dd[..2 * nd], &mut dm)
+            .ok_or_else(|| outside(model))?;
+        let fy = k[1];
+        let fx = aspect.map_or(k[0], |a| a * fy);
+        let r = [fx * m[0] + k[2] - uv[0], fy * m[1] + k[3] - uv[1]];
+        // ∂uv/∂camera (ambient, 2 × n).
+        let mut ki = [0.0; 2 * (4 + MAX_DISTORTION)];
+        match aspect {
+            Some(a) => ki[1] = a * m[0],
+            None => ki[0] = m[0],
+        }
+        ki[2] = 1.0;
+        ki[n + 1] = m[1];
+        ki[n + 3] = 1.0;
+        for i in 0..nd {
+            ki[4 + i] = fx * dd[i];
+            ki[n + 4 + i] = fy * dd[nd + i];
+        }
+        Ok(Self {
+            r,
+            camera: ki,
+            n,
+            du: [fx * dm[0], fx * dm[1], fx * dm[2]],
+            dv: [fy * dm[3], fy * dm[4], fy * dm[5]],
+        })
+    }
+
+    /// Writes the camera block's columns (block 0, through its plus Jacobian when it has
+    /// one: a [`Subset`](nlls_solvers::Subset)) into both rows of `j` (row length `stride`).
+    #[inline]
+    pub fn write_camera_columns(&self, plus: &PlusJacobians<'_>, j: &mut [f64], stride: usize) {
+        let n = self.n;
+        match plus.matrix(0) {
+            None => {
+                j[..n].copy_from_slice(&self.camera[..n]);
+                j[stride..stride + n].copy_from_slice(&self.camera[n..2 * n]);
+            }
+            Some(_) => plus.chain(0, &self.camera[..2 * n], 2, j, stride),
+        }
+    }
+}
+
+/// A block of the wrong size for the cost (block 0 the camera's, the others poses).
+pub(crate) fn sizes(model: CameraModel, block: usize) -> EvalError {
     EvalError::OutOfDomain {
-        block: 0,
+        block,
         reason: format!(
             "the {model} camera takes {} values and the pose 12",
             model.num_params()

@@ -48,6 +48,15 @@ pub(super) fn group(
     rows: impl Iterator<Item = (u64, [f64; 3], [f64; 2], Option<usize>)>,
     file: Option<&str>,
 ) -> Result<CameraData, DataError> {
+    group_named(rows, file, &|id| format!("view {id}"))
+}
+
+/// [`group`], the errors naming view `id` as `name(id)` (a rig's "instant 3 of camera 1").
+pub(crate) fn group_named(
+    rows: impl Iterator<Item = (u64, [f64; 3], [f64; 2], Option<usize>)>,
+    file: Option<&str>,
+    name: &dyn Fn(u64) -> String,
+) -> Result<CameraData, DataError> {
     let at = |line: Option<usize>, msg: String| {
         let mut e = DataError::new(msg);
         e.file = file.map(str::to_string);
@@ -87,8 +96,9 @@ pub(super) fn group(
         };
         if idx.len() < 4 {
             return Err(where_(format!(
-                "view {id} has {} point(s): a view needs at least 4 (its homography has 8 \
+                "{} has {} point(s): a view needs at least 4 (its homography has 8 \
                  unknowns)",
+                name(id),
                 idx.len()
             )));
         }
@@ -97,16 +107,18 @@ pub(super) fn group(
             Ok(_) => {}
             Err(PlaneIssue::Collinear) => {
                 return Err(where_(format!(
-                    "view {id}: the target points are collinear (or coincide): they do not \
-                     determine the view's pose"
+                    "{}: the target points are collinear (or coincide): they do not \
+                     determine the view's pose",
+                    name(id)
                 )));
             }
             // A non-planar view starts from its 3 × 4 projection: 11 unknowns.
             Err(PlaneIssue::NotPlanar(_)) if idx.len() >= 6 => {}
             Err(PlaneIssue::NotPlanar(off)) => {
                 return Err(where_(format!(
-                    "view {id}: the {} target points are not on one plane ({off:.3e} m off \
+                    "{}: the {} target points are not on one plane ({off:.3e} m off \
                      the best plane) and fewer than the 6 a non-planar view needs",
+                    name(id),
                     idx.len()
                 )));
             }

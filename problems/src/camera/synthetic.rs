@@ -130,12 +130,12 @@ impl CameraData {
 
 /// The image the synthetic sets are drawn into, and the margin every corner keeps from its
 /// border (px).
-const IMAGE: [f64; 2] = [1280.0, 1024.0];
-const MARGIN: f64 = 5.0;
+pub(crate) const IMAGE: [f64; 2] = [1280.0, 1024.0];
+pub(crate) const MARGIN: f64 = 5.0;
 
 /// A `board` of inner corners (columns × rows, 25 mm squares) in the target frame, and its
 /// centre.
-fn board_grid(board: [usize; 2]) -> (Vec<[f64; 3]>, Vector3<f64>) {
+pub(crate) fn board_grid(board: [usize; 2]) -> (Vec<[f64; 3]>, Vector3<f64>) {
     let s = 0.025;
     let grid = (0..board[1])
         .flat_map(|j| (0..board[0]).map(move |i| [i as f64 * s, j as f64 * s, 0.0]))
@@ -150,7 +150,7 @@ fn board_grid(board: [usize; 2]) -> (Vec<[f64; 3]>, Vector3<f64>) {
 
 /// A tilt of up to 45° about an axis of random direction in the target's plane, after a roll
 /// of up to 30° about its normal.
-fn tilt_and_roll(rng: &mut Rng) -> UnitQuaternion<f64> {
+pub(crate) fn tilt_and_roll(rng: &mut Rng) -> UnitQuaternion<f64> {
     let phi = rng.uniform(0.0, std::f64::consts::TAU);
     let tilt = UnitQuaternion::from_axis_angle(
         &Unit::new_normalize(Vector3::new(phi.cos(), phi.sin(), 0.0)),
