@@ -92,7 +92,12 @@ fn main() -> ExitCode {
 
 fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
     use cli::fit::Kind;
-    if args.known_sigma && matches!(args.kind, Kind::Bal | Kind::Camera | Kind::HandEyePoses) {
+    if args.known_sigma
+        && matches!(
+            args.kind,
+            Kind::Bal | Kind::Camera | Kind::Rig | Kind::HandEyePoses
+        )
+    {
         return Err(CliError::BadInput(
             "--known-sigma applies to registration, hand-eye, plane, sphere and pivot (their sigma column)".into(),
         ));
@@ -100,6 +105,7 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
     match args.kind {
         cli::fit::Kind::Bal => emit(args, &cli::bal::run(args)?, start),
         cli::fit::Kind::Camera => emit(args, &cli::camera::run(args)?, start),
+        cli::fit::Kind::Rig => emit(args, &cli::rig::run(args)?, start),
         cli::fit::Kind::HandEyePoses => emit(args, &cli::hand_eye_poses::run(args)?, start),
         _ => emit(args, &cli::fit::run(args)?, start),
     }

@@ -666,6 +666,106 @@ fn write_camera(path: &Path, views: usize, seed: u64) -> nlls::problems::camera:
     truth
 }
 
+/// A generated stereo rig in the `rig` format (`instant,camera,x,y,z,u,v`); returns camera 1's
+/// true pose in the rig.
+fn write_rig(path: &Path, instants: usize, seed: u64) -> nalgebra::Isometry3<f64> {
+    use nlls::problems::camera::{Camera, CameraModel};
+    let cam = |fx: f64| Camera::pinhole(CameraModel::OpenCv, fx, fx, 640.0, 512.0);
+    let rig = [
+        nalgebra::Isometry3::identity(),
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(0.12, 0.0, 0.004),
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, -0.04, 0.01),
+        ),
+    ];
+    let (data, _) = nlls::problems::rig::RigData::synthetic(
+        &[cam(1000.0), cam(1080.0)],
+        &rig,
+        instants,
+        0.3,
+        seed,
+    );
+    let mut text = String::from("instant,camera,x,y,z,u,v\n");
+    for c in data.corners() {
+        text += &format!(
+            "{},{},{:?},{:?},{:?},{:?},{:?}\n",
+            data.instant_ids()[c.instant],
+            c.camera,
+            c.t_p[0],
+            c.t_p[1],
+            c.t_p[2],
+            c.uv[0],
+            c.uv[1]
+        );
+    }
+    std::fs::write(path, text).unwrap();
+    rig[1]
+}
+
+#[test]
+fn rig_fit_writes_the_rig_and_refuses_a_camera_without_a_model() {
+    let dir = temp_dir("rig");
+    let file = dir.join("rig.csv");
+    let truth = write_rig(&file, 15, 2);
+    let f = file.to_str().unwrap();
+    let out = nlls(&[
+        "fit",
+        "rig",
+        f,
+        "--model",
+        "0=opencv,1=opencv",
+        "--fix",
+        "k3",
+        "--json",
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["problem"], "rig");
+    let cameras = v["estimate"]["cameras"].as_array().unwrap();
+    assert_eq!(cameras.len(), 2);
+    assert_eq!(cameras[1]["model"], "opencv");
+    assert_eq!(cameras[1]["k3"].as_f64(), Some(0.0));
+    let t = &v["estimate"]["rig"][1]["t"];
+    let se = &v["std_errors"]["rig"][1]["translation_m"];
+    for a in 0..3 {
+        let (e, s) = (t[a].as_f64().unwrap(), se[a].as_f64().unwrap());
+        let want = truth.translation.vector[a];
+        assert!((e - want).abs() < 4.0 * s, "axis {a}: {e} vs {want} ± {s}");
+    }
+    assert_eq!(
+        v["estimate"]["rig"][0]["q_wxyz"],
+        serde_json::json!([1.0, 0.0, 0.0, 0.0])
+    );
+    assert_eq!(v["estimate"]["rig_T_t"].as_array().unwrap().len(), 15);
+    assert_eq!(v["rms"]["components"].as_array().unwrap().len(), 2);
+    assert_eq!(v["extras"]["fixed"], serde_json::json!(["k3"]));
+    // Human output names camera 0 as the rig's frame.
+    let out = nlls(&["fit", "rig", f, "--quiet"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("camera 0 is the rig's frame"), "{text}");
+    // A camera index without a model: refused with the file and the camera's first line.
+    let out = nlls(&["fit", "rig", f, "--model", "0=fisheye"]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("camera 1 has no model") && e.contains("rig.csv:"),
+        "{e}"
+    );
+    // A model list with a gap is refused as an option.
+    let out = nlls(&["fit", "rig", f, "--model", "0=opencv,2=fisheye"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("but not 1"));
+    // A camera takes one model.
+    let out = nlls(&["fit", "camera", f, "--model", "0=opencv"]);
+    assert_eq!(out.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn camera_fit_json_feeds_back_as_init_and_writes_a_report() {
     let dir = temp_dir("camera");
@@ -2119,6 +2219,7 @@ fn every_json_result_follows_the_result_schema() {
         pivot.data.arm_poses().iter().map(pose_cells),
     );
     write_camera(Path::new(&path("camera.csv")), 6, 2);
+    write_rig(Path::new(&path("rig.csv")), 8, 1);
     write_poses(Path::new(&path("poses.csv")), Setup::EyeToHand, 30, 5);
     BalProblem::synthetic(6, 200, 4, 0.5, 3)
         .1
@@ -2140,6 +2241,7 @@ fn every_json_result_follows_the_result_schema() {
         ("sphere", vec!["sphere", "sphere.csv"]),
         ("pivot", vec!["pivot", "pivot.csv"]),
         ("camera", vec!["camera", "camera.csv", size[0], size[1]]),
+        ("rig", vec!["rig", "rig.csv"]),
         (
             "hand-eye-poses",
             vec!["hand-eye-poses", "poses.csv", "--setup", "eye-to-hand"],

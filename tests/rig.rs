@@ -68,12 +68,11 @@ fn a_stereo_rig_is_recovered_within_its_standard_errors() {
     assert!(fit.solution.report.is_usable(), "{}", fit.solution.report);
     let cse = fit.camera_std_errors.as_ref().unwrap();
     for (k, cam) in cameras.iter().enumerate() {
-        for i in 0..4 {
+        for (i, se) in cse[k].iter().enumerate().take(4) {
             let err = fit.cameras[k].params[i] - cam.params[i];
             assert!(
-                err.abs() < 4.0 * cse[k][i],
-                "camera {k} parameter {i}: off by {err}, σ {}",
-                cse[k][i]
+                err.abs() < 4.0 * se,
+                "camera {k} parameter {i}: off by {err}, σ {se}"
             );
         }
     }
@@ -207,8 +206,8 @@ fn held_intrinsics_and_rig_stay_where_they_were_given() {
             .unwrap()
     };
     let fit = data.calibrate(&solver(), &settings).unwrap();
-    for k in 0..2 {
-        assert_eq!(fit.cameras[k].params, cameras[k].params);
+    for (k, cam) in cameras.iter().enumerate() {
+        assert_eq!(fit.cameras[k].params, cam.params);
         assert_eq!(fit.camera_std_errors.as_ref().unwrap()[k], vec![0.0; 9]);
     }
     let (rot, trans) = pose_error(&fit.rig[1], &rig[1]);

@@ -3,6 +3,8 @@
 - The problem modules: :func:`fit_registration`, :func:`fit_hand_eye` (ver.1 with a known
   marker, ver.2 without), :func:`fit_plane`, :func:`fit_sphere`, :func:`fit_pivot`. Each takes
   arrays and ``nlls fit``'s options as keyword arguments and returns a :class:`FitResult`.
+- Calibration from a target's corners: :func:`calibrate_camera` (one camera, any lens model) and
+  :func:`calibrate_rig` (cameras fixed to each other, fitted jointly).
 - :func:`least_squares`: ``scipy.optimize.least_squares``'s calling convention, solved by
   nlls' Levenberg–Marquardt, with standard errors and rank warnings.
 - :func:`plan`: which measurements to make next (``nlls plan``), from arrays or files.
@@ -25,6 +27,7 @@ from .fits import (
 )
 from .least_squares import OptimizeResult, least_squares
 from .plan import PlanResult, plan
+from .rig import RigResult, calibrate_rig
 
 __all__ = [
     "BundleResult",
@@ -32,6 +35,8 @@ __all__ = [
     "read_bal",
     "CameraResult",
     "calibrate_camera",
+    "RigResult",
+    "calibrate_rig",
     "FitResult",
     "OptimizeResult",
     "Pose",

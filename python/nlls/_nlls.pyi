@@ -65,6 +65,13 @@ def calibrate_camera(
     words: list[str] = ...,
     init: Optional[str] = None,
 ) -> FitReturn: ...
+def calibrate_rig(
+    instants: npt.NDArray[np.int64],
+    cameras: npt.NDArray[np.int64],
+    target_points: npt.NDArray[np.float64],
+    pixels: npt.NDArray[np.float64],
+    words: list[str] = ...,
+) -> FitReturn: ...
 def camera_project(
     model: str, params: list[float], c_p: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]: ...

@@ -7,7 +7,7 @@ use crate::to_py_err;
 use nlls::cli::fit::{FitArgs, Measurements, fit_measurements, parse_fit_args};
 use nlls::cli::init::InitFile;
 use nlls::cli::output;
-use nlls::cli::{bal, camera, hand_eye_poses};
+use nlls::cli::{bal, camera, hand_eye_poses, rig};
 use nlls::problems::bundle_adjustment::{BalObservation, BalProblem, CAMERA_SIZE};
 use nlls::problems::camera::CameraData;
 use nlls::problems::hand_eye::HandEye;
@@ -16,6 +16,7 @@ use nlls::problems::io::DataError;
 use nlls::problems::pivot::Pivot;
 use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
+use nlls::problems::rig::RigData;
 use nlls::problems::sphere::Sphere;
 use numpy::{
     PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods,
@@ -180,6 +181,66 @@ pub fn calibrate_camera<'py>(
     Ok((
         camera::json(&outcome, total).to_string(),
         camera::human(&outcome, total),
+    ))
+}
+
+/// Rig calibration: each corner's instant id and camera index (`(n,)`, non-negative
+/// integers), its point in the target frame (`(n, 3)`, metres) and its pixel (`(n, 2)`).
+#[pyfunction]
+#[pyo3(signature = (instants, cameras, target_points, pixels, words=Vec::new()))]
+pub fn calibrate_rig<'py>(
+    py: Python<'py>,
+    instants: PyReadonlyArray1<'py, i64>,
+    cameras: PyReadonlyArray1<'py, i64>,
+    target_points: PyReadonlyArray2<'py, f64>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    words: Vec<String>,
+) -> PyResult<FitReturn> {
+    let start = Instant::now();
+    let args = args("rig", words)?;
+    let (options, settings) = rig::setup(&args).map_err(to_py_err)?;
+    let t_p = points("target_points", &target_points)?;
+    let shape = pixels.shape();
+    let n = t_p.len();
+    if shape[1] != 2 || shape[0] != n || instants.len() != n || cameras.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "instants {:?}, cameras {:?}, target_points {:?} and pixels {shape:?}: expected (n,), \
+             (n,), (n, 3) and (n, 2)",
+            instants.shape(),
+            cameras.shape(),
+            target_points.shape()
+        )));
+    }
+    let mut corners = Vec::with_capacity(n);
+    let (instants, cameras, pixels) = (instants.as_array(), cameras.as_array(), pixels.as_array());
+    let rows = instants
+        .iter()
+        .zip(cameras.iter())
+        .zip(t_p.into_iter().zip(pixels.rows()))
+        .enumerate();
+    for (i, ((&j, &c), (p, uv))) in rows {
+        let instant = u64::try_from(j).map_err(|_| {
+            PyValueError::new_err(format!(
+                "instants[{i}] is {j}: instant ids are non-negative"
+            ))
+        })?;
+        let camera = usize::try_from(c).map_err(|_| {
+            PyValueError::new_err(format!(
+                "cameras[{i}] is {c}: camera indices are non-negative"
+            ))
+        })?;
+        corners.push((instant, camera, p, [uv[0], uv[1]]));
+    }
+    let data = RigData::try_new(&corners).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    drop(corners);
+    let load_seconds = start.elapsed().as_secs_f64();
+    let outcome = py
+        .detach(|| rig::calibrate(&args, data, options, settings, load_seconds))
+        .map_err(to_py_err)?;
+    let total = start.elapsed().as_secs_f64();
+    Ok((
+        rig::json(&outcome, total).to_string(),
+        rig::human(&outcome, total),
     ))
 }
 

@@ -49,6 +49,7 @@ fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fits::fit_sphere, m)?)?;
     m.add_function(wrap_pyfunction!(fits::fit_pivot, m)?)?;
     m.add_function(wrap_pyfunction!(fits::calibrate_camera, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::calibrate_rig, m)?)?;
     m.add_function(wrap_pyfunction!(lens::camera_project, m)?)?;
     m.add_function(wrap_pyfunction!(lens::camera_unproject, m)?)?;
     m.add_function(wrap_pyfunction!(lens::camera_undistort_maps, m)?)?;

@@ -3,6 +3,7 @@
 //! options of every kind can name them without importing the modules that run them.
 
 use clap::ValueEnum;
+use nlls::problems::camera::CameraModel;
 use nlls::problems::hand_eye_poses::{Method, Setup};
 
 /// `WxH` in pixels.
@@ -74,4 +75,52 @@ pub fn parse_noise(s: &str) -> Result<(f64, f64), String> {
             "expected two positive numbers T,R (metres, degrees), got {s:?}"
         )),
     }
+}
+
+/// `--model`: one lens model for every camera (`fisheye`), or one per camera index of a rig
+/// (`0=fisheye,1=opencv`, every index from 0 named).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ModelArg {
+    /// The same model for every camera.
+    One(CameraModel),
+    /// Camera `k`'s model at index `k`.
+    PerCamera(Vec<CameraModel>),
+}
+
+/// Parses `--model`.
+pub fn parse_model(s: &str) -> Result<ModelArg, String> {
+    if !s.contains('=') {
+        return CameraModel::from_name(s.trim()).map(ModelArg::One);
+    }
+    let mut given: Vec<Option<CameraModel>> = Vec::new();
+    for item in s.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+        let (k, name) = item
+            .split_once('=')
+            .ok_or_else(|| format!("{item:?}: expected CAMERA=MODEL (e.g. 0=fisheye,1=opencv)"))?;
+        let k: usize = k
+            .trim()
+            .parse()
+            .ok()
+            .filter(|&k| k < nlls::problems::rig::MAX_CAMERAS)
+            .ok_or_else(|| format!("{item:?}: the camera is an index 0, 1, …"))?;
+        let model = CameraModel::from_name(name.trim())?;
+        if given.len() <= k {
+            given.resize(k + 1, None);
+        }
+        if given[k].replace(model).is_some() {
+            return Err(format!("camera {k} is given two models"));
+        }
+    }
+    let missing: Vec<String> = (0..given.len())
+        .filter(|&k| given[k].is_none())
+        .map(|k| k.to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(format!(
+            "--model names cameras up to {} but not {}: name every camera from 0",
+            given.len() - 1,
+            missing.join(", ")
+        ));
+    }
+    Ok(ModelArg::PerCamera(given.into_iter().flatten().collect()))
 }

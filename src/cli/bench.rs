@@ -210,6 +210,47 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
                 point: "Zhang's closed-form start",
             });
         }
+        Kind::Rig => {
+            let data = nlls::problems::rig::RigData::from_csv(&args.file).map_err(data_err)?;
+            let build = |jacobian| {
+                let settings = nlls::problems::rig::RigSettings {
+                    image_size: args.image_size,
+                    jacobian,
+                    ..nlls::problems::rig::RigSettings::default()
+                };
+                data.block_problem(&LevenbergMarquardt::default(), &settings)
+                    .map(|b| b.problem)
+                    .map_err(fit_err)
+            };
+            let an = build(JacobianSource::Analytic)?;
+            // At the analytic problem's values: each camera's own start differs in its last
+            // digits from one Jacobian to the next.
+            let at_same_values = |jacobian| -> Result<nlls::BlockProblem, CliError> {
+                let mut p = build(jacobian)?;
+                for i in 0..p.num_parameter_blocks() {
+                    let (b, a) = (p.parameter_block(i), an.parameter_block(i));
+                    if let (Some(b), Some(a)) = (b, a) {
+                        let v = an.values(a).map_err(|e| CliError::Failed(e.to_string()))?;
+                        p.set_values(b, v)
+                            .map_err(|e| CliError::Failed(e.to_string()))?;
+                    }
+                }
+                Ok(p)
+            };
+            let (ad, nu) = (
+                at_same_values(JacobianSource::AutoDiff)?,
+                at_same_values(JacobianSource::Numeric)?,
+            );
+            let c =
+                compare_block_jacobians(&[("autodiff", &ad), ("analytic", &an), ("numeric", &nu)])
+                    .map_err(solve_err)?;
+            return Ok(JacobianOutcome {
+                problem: "rig",
+                comparison: c,
+                names: None,
+                point: "the start: each camera calibrated alone, the rig from the shared instants",
+            });
+        }
         Kind::HandEyePoses => {
             let setup: Setup = args
                 .setup

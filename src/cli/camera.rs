@@ -3,6 +3,7 @@
 //! JSON `estimate` has the truth file's keys, so it can be fed back with `--init`.
 
 use super::CliError;
+use super::args::ModelArg;
 use super::bal::with_ceres_tolerances;
 use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json};
@@ -129,8 +130,17 @@ pub(super) fn setup(
     // The rational terms' numerator and denominator share a nearly null direction (a
     // common factor of both): from the closed form, Levenberg-Marquardt follows that valley
     // for 20–75 iterations, past Ceres' 50.
+    let model_arg = match &args.model {
+        None => None,
+        Some(ModelArg::One(m)) => Some(*m),
+        Some(ModelArg::PerCamera(_)) => {
+            return Err(CliError::BadInput(
+                "--model CAMERA=MODEL is for a rig (nlls fit rig); a camera takes one model".into(),
+            ));
+        }
+    };
     if matches!(
-        args.model,
+        model_arg,
         Some(CameraModel::Rational | CameraModel::RationalThinPrism)
     ) && args.max_iterations.is_none()
     {
@@ -141,7 +151,7 @@ pub(super) fn setup(
         .map_err(|e| CliError::BadInput(e.to_string()))?;
     // The model: --model, else the guess's, else opencv; a guess of another model is refused.
     let start = init.and_then(|i| i.camera.clone());
-    let model = match (args.model, &start) {
+    let model = match (model_arg, &start) {
         (Some(m), Some(k)) if k.model != m => {
             return Err(CliError::BadInput(format!(
                 "--init: the guess is a {} camera and --model is {m}",

@@ -36,6 +36,9 @@ pub enum Kind {
     Pivot,
     /// Camera intrinsics and per-view poses from a planar target (columns view,x,y,z,u,v).
     Camera,
+    /// A rig of cameras fixed to each other: every camera's intrinsics and pose in the rig,
+    /// the target's pose at each instant (columns instant,camera,x,y,z,u,v).
+    Rig,
     /// Hand-eye from measured target poses, eye-to-hand or eye-in-hand (--setup; columns
     /// tx,ty,tz,qw,qx,qy,qz for armTh, ttx,tty,ttz,tqw,tqx,tqy,tqz for cTt).
     HandEyePoses,
@@ -269,13 +272,16 @@ pub struct FitArgs {
     /// camera: the image size WxH in pixels (the start's principal point is its centre).
     #[arg(long, value_parser = super::args::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
-    /// camera: the lens model: opencv (fx,fy,cx,cy,k1,k2,p1,p2,k3), rational (… k4,k5,k6),
-    /// rational-thin-prism (… s1,s2,s3,s4), fisheye (fx,fy,cx,cy,k1,k2,k3,k4), double-sphere
-    /// (fx,fy,cx,cy,xi,alpha) or eucm (fx,fy,cx,cy,alpha,beta).
-    #[arg(long, value_parser = nlls::problems::camera::CameraModel::from_name)]
-    pub model: Option<nlls::problems::camera::CameraModel>,
+    /// camera, rig: the lens model: opencv (fx,fy,cx,cy,k1,k2,p1,p2,k3), rational (…
+    /// k4,k5,k6), rational-thin-prism (… s1,s2,s3,s4), fisheye (fx,fy,cx,cy,k1,k2,k3,k4),
+    /// double-sphere (fx,fy,cx,cy,xi,alpha) or eucm (fx,fy,cx,cy,alpha,beta); for a rig one
+    /// for all, or one per camera: 0=fisheye,1=opencv.
+    #[arg(long, value_parser = super::args::parse_model)]
+    pub model: Option<super::args::ModelArg>,
     /// camera: the model's parameters held at their start, e.g. k3,p1,p2 (opencv) or k3,k4
-    /// (fisheye).
+    /// (fisheye). rig: the same for every camera whose model has them, CAMERA:NAME for one
+    /// camera, intrinsics (all of them, or 1:intrinsics) and rig (every camera's pose in the
+    /// rig, or 2:rig).
     #[arg(long)]
     pub fix: Option<String>,
     /// camera: hold fx/fy at its start value.
@@ -642,7 +648,8 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
         || args.model.is_some()
     {
         return Err(CliError::BadInput(
-            "--image-size, --model, --fix and --fix-aspect-ratio apply to camera only".into(),
+            "--image-size, --model, --fix and --fix-aspect-ratio apply to camera and rig only"
+                .into(),
         ));
     }
     if args.marker.is_some() && kind != Kind::HandEye {
@@ -690,9 +697,9 @@ impl Measurements {
             Kind::Plane => Self::Plane(read!(Plane)),
             Kind::Sphere => Self::Sphere(read!(Sphere)),
             Kind::Pivot => Self::Pivot(read!(Pivot)),
-            Kind::Bal | Kind::Camera | Kind::HandEyePoses => {
+            Kind::Bal | Kind::Camera | Kind::Rig | Kind::HandEyePoses => {
                 return Err(CliError::BadInput(
-                    "bal, camera and hand-eye-poses are solved by their own modules, not as a pose fit"
+                    "bal, camera, rig and hand-eye-poses are solved by their own modules, not as a pose fit"
                         .into(),
                 ));
             }

@@ -13,6 +13,7 @@ pub mod output;
 pub mod plan;
 pub mod plots;
 pub mod result;
+pub mod rig;
 
 use std::fmt;
 use std::path::Path;
@@ -87,6 +88,21 @@ impl FitOutput for camera::CameraOutcome {
     }
     fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
         camera::write_report(dir, self, total_seconds)
+    }
+}
+
+impl FitOutput for rig::RigOutcome {
+    fn report(&self) -> Option<&nlls::Report> {
+        Some(&self.fit.solution.report)
+    }
+    fn json(&self, total_seconds: f64) -> serde_json::Value {
+        rig::json(self, total_seconds)
+    }
+    fn human(&self, total_seconds: f64) -> String {
+        rig::human(self, total_seconds)
+    }
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
+        rig::write_report(dir, self, total_seconds)
     }
 }
 

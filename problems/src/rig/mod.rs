@@ -114,11 +114,28 @@ pub enum Hold {
     Rig(Option<usize>),
 }
 
+impl std::fmt::Display for Hold {
+    /// As [`RigSettings::try_with_fixed`] reads it: `k3`, `1:k3`, `intrinsics`, `2:rig`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (camera, name) = match self {
+            Hold::Parameter { camera, name } => (camera, name.as_str()),
+            Hold::Intrinsics(c) => (c, "intrinsics"),
+            Hold::Rig(c) => (c, "rig"),
+        };
+        match camera {
+            Some(c) => write!(f, "{c}:{name}"),
+            None => write!(f, "{name}"),
+        }
+    }
+}
+
 /// How to calibrate a rig: each camera's model, what to hold, the loss, the Jacobian, starts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RigSettings {
-    /// The lens models: empty for [`CameraModel::OpenCv`] everywhere, one for every camera,
-    /// or one per camera.
+    /// The lens model of every camera, unless [`models`](Self::models) names one per camera
+    /// ([`CameraModel::OpenCv`] by default).
+    pub model: CameraModel,
+    /// One lens model per camera, in camera order (empty: [`model`](Self::model) for all).
     pub models: Vec<CameraModel>,
     /// What is held ([`Hold`]).
     pub held: Vec<Hold>,
@@ -140,6 +157,7 @@ pub struct RigSettings {
 impl Default for RigSettings {
     fn default() -> Self {
         Self {
+            model: CameraModel::OpenCv,
             models: Vec::new(),
             held: Vec::new(),
             image_size: None,
@@ -154,7 +172,8 @@ impl Default for RigSettings {
 impl RigSettings {
     /// With one lens model for every camera.
     pub fn with_model(mut self, model: CameraModel) -> Self {
-        self.models = vec![model];
+        self.model = model;
+        self.models.clear();
         self
     }
 
@@ -226,6 +245,13 @@ pub struct RigFit {
     /// Standard errors of each rig pose (translation in the rig's axes, rotation about the
     /// camera's; zero for camera 0 and held ones), with `camera_std_errors`.
     pub rig_std_errors: Option<Vec<PoseStdErrors>>,
+    /// The covariance of every free camera parameter and rig pose coordinate, row-major over
+    /// [`covariance_order`](Self::covariance_order), with the standard errors.
+    pub covariance: Option<Vec<f64>>,
+    /// The coordinates of `covariance`: `camera1.fx` for a camera's free parameters, then
+    /// `rig1.t.x … rig1.rot.z` for each free rig pose, perturbed as `rig_T_cam · T(q)` (the
+    /// translation along the camera's axes, metres; the rotation about them, radians).
+    pub covariance_order: Vec<String>,
     /// The target's pose in the rig at each instant, `rig_T_t`, in instant order.
     pub targets: Vec<Isometry3<f64>>,
     /// The instant ids, ascending.
@@ -249,6 +275,9 @@ pub struct RigFit {
     pub warnings: Vec<String>,
     /// The joint solve's solution.
     pub solution: Solution,
+    /// Seconds spent on the start (each camera alone, the rig and target poses), before the
+    /// joint solve.
+    pub start_seconds: f64,
 }
 
 /// A rig calibration as a block problem at its start ([`RigData::block_problem`]).
@@ -356,18 +385,18 @@ impl RigData {
     fn resolve(&self, settings: &RigSettings) -> Result<Resolved, FitError> {
         let n = self.cameras.len();
         let models = &settings.models;
-        if models.len() > 1 && models.len() < n {
+        if !models.is_empty() && models.len() < n {
             return Err(self.camera_error(
                 models.len(),
                 format!(
-                    "camera {} has no model: {} model(s) given for {n} cameras (give one for \
-                     all, or one per camera)",
+                    "camera {} has no model: {} model(s) named for {n} cameras (name one for \
+                     each camera, or one for all)",
                     models.len(),
                     models.len()
                 ),
             ));
         }
-        if models.len() > n.max(1) {
+        if models.len() > n {
             return Err(FitError::Data(DataError::new(format!(
                 "{} models given for {n} camera(s)",
                 models.len()
@@ -379,11 +408,7 @@ impl RigData {
                 settings.starts.len()
             ))));
         }
-        let model_of = |k: usize| match models.len() {
-            0 => CameraModel::OpenCv,
-            1 => models[0],
-            _ => models[k],
-        };
+        let model_of = |k: usize| models.get(k).copied().unwrap_or(settings.model);
         let mut fixed: Vec<Vec<bool>> = (0..n)
             .map(|k| vec![false; model_of(k).num_params()])
             .collect();
@@ -508,24 +533,18 @@ impl RigData {
         solver: &impl Solver,
         settings: &RigSettings,
     ) -> Result<RigFit, FitError> {
-        let RigBlocks {
-            mut problem,
-            intrinsics,
-            rig: rig_blocks,
-            targets: target_blocks,
-            free,
-            models,
-            rig_held,
-            starts,
-            start_rig,
-            mut warnings,
-        } = self.block_problem(solver, settings)?;
+        let clock = std::time::Instant::now();
+        let mut blocks = self.block_problem(solver, settings)?;
+        let start_seconds = clock.elapsed().as_secs_f64();
+        let mut problem = std::mem::take(&mut blocks.problem);
         problem.set_dense_analysis(false);
         let solution = solver.solve_blocks(&mut problem)?;
+        let mut warnings = std::mem::take(&mut blocks.warnings);
         let value = |b: ParameterBlockId| problem.values(b).map_err(build_error);
-        let cameras = intrinsics
+        let cameras = blocks
+            .intrinsics
             .iter()
-            .zip(&models)
+            .zip(&blocks.models)
             .map(|(&b, &model)| {
                 Ok(Camera {
                     model,
@@ -533,35 +552,40 @@ impl RigData {
                 })
             })
             .collect::<Result<Vec<_>, FitError>>()?;
-        let rig = rig_blocks
+        let rig = blocks
+            .rig
             .iter()
             .map(|&b| value(b).map(params_to_pose))
             .collect::<Result<Vec<_>, _>>()?;
-        let targets = target_blocks
+        let targets = blocks
+            .targets
             .iter()
             .map(|&b| value(b).map(params_to_pose))
             .collect::<Result<Vec<_>, _>>()?;
-        let (camera_std_errors, rig_std_errors) =
-            match covariance(&problem, &intrinsics, &rig_blocks, &free, &rig) {
-                Ok((c, r)) => (Some(c), Some(r)),
-                Err(e) => {
-                    warnings.push(format!(
-                        "no standard errors: the data do not determine every unknown ({e})"
-                    ));
-                    (None, None)
-                }
-            };
-        let free_count =
-            free.iter().map(Vec::len).sum::<usize>() + 6 * rig_held.iter().filter(|&&h| !h).count();
+        let uncertainty = covariance(&problem, &blocks, &rig)
+            .map_err(|e| {
+                warnings.push(format!(
+                    "no standard errors: the data do not determine every unknown ({e})"
+                ))
+            })
+            .ok();
+        let free_count = blocks.free.iter().map(Vec::len).sum::<usize>()
+            + 6 * blocks.rig_held.iter().filter(|&&h| !h).count();
+        let (camera_std_errors, rig_std_errors, covariance, covariance_order) = match uncertainty {
+            Some(u) => (Some(u.cameras), Some(u.rig), Some(u.matrix), u.order),
+            None => (None, None, None, Vec::new()),
+        };
         let fit = RigFit {
             cameras,
             camera_std_errors,
             rig,
             rig_std_errors,
+            covariance,
+            covariance_order,
             targets,
             instant_ids: self.instant_ids.clone(),
-            starts,
-            start_rig,
+            starts: blocks.starts,
+            start_rig: blocks.start_rig,
             rms_px: f64::NAN,
             camera_rms_px: Vec::new(),
             instant_rms_px: Vec::new(),
@@ -569,6 +593,7 @@ impl RigData {
             flagged_instants: Vec::new(),
             warnings,
             solution,
+            start_seconds,
         };
         Ok(fit.with_statistics(self, free_count))
     }
@@ -694,22 +719,42 @@ fn autodiff(r: RigReprojection, n: usize) -> Box<dyn Cost> {
     }
 }
 
-/// Standard errors of every camera's parameters (spread over the model's, 0 for held ones)
-/// and of every rig pose (zero where held), from one covariance of the free blocks.
+/// What the covariance of the free blocks gives: each camera's standard errors (spread over
+/// its model's parameters, 0 for held ones), each rig pose's (zero where held), and the joint
+/// matrix with its coordinates' names.
+struct Uncertainty {
+    cameras: Vec<Vec<f64>>,
+    rig: Vec<PoseStdErrors>,
+    matrix: Vec<f64>,
+    order: Vec<String>,
+}
+
+/// [`Uncertainty`] from one covariance of every free camera and rig block.
 fn covariance(
     problem: &BlockProblem,
-    intrinsics: &[ParameterBlockId],
-    rig_blocks: &[ParameterBlockId],
-    free: &[Vec<usize>],
+    blocks: &RigBlocks,
     rig: &[Isometry3<f64>],
-) -> Result<(Vec<Vec<f64>>, Vec<PoseStdErrors>), String> {
+) -> Result<Uncertainty, String> {
     let constant = |b: ParameterBlockId| problem.is_constant(b).unwrap_or(true);
-    let chosen: Vec<ParameterBlockId> = intrinsics
-        .iter()
-        .chain(rig_blocks)
-        .copied()
-        .filter(|&b| !constant(b))
-        .collect();
+    let mut chosen = Vec::new();
+    let mut order = Vec::new();
+    for (k, (&b, free)) in blocks.intrinsics.iter().zip(&blocks.free).enumerate() {
+        if !constant(b) {
+            chosen.push(b);
+            let names = blocks.models[k].param_names();
+            order.extend(free.iter().map(|&i| format!("camera{k}.{}", names[i])));
+        }
+    }
+    for (k, &b) in blocks.rig.iter().enumerate() {
+        if !constant(b) {
+            chosen.push(b);
+            order.extend(
+                ["t.x", "t.y", "t.z", "rot.x", "rot.y", "rot.z"]
+                    .iter()
+                    .map(|c| format!("rig{k}.{c}")),
+            );
+        }
+    }
     let cov = if chosen.is_empty() {
         None
     } else {
@@ -720,9 +765,10 @@ fn covariance(
         let i = cov.blocks.iter().position(|&c| c == b)?;
         Some(cov.ranges[i].clone())
     };
-    let cameras = intrinsics
+    let cameras = blocks
+        .intrinsics
         .iter()
-        .zip(free)
+        .zip(&blocks.free)
         .map(|(&b, f)| {
             let n = problem.values(b).map_or(0, <[f64]>::len);
             let mut se = vec![0.0; n];
@@ -734,7 +780,8 @@ fn covariance(
             se
         })
         .collect();
-    let poses = rig_blocks
+    let poses = blocks
+        .rig
         .iter()
         .zip(rig)
         .map(|(&b, pose)| match (range(b), &cov) {
@@ -750,7 +797,12 @@ fn covariance(
             },
         })
         .collect();
-    Ok((cameras, poses))
+    Ok(Uncertainty {
+        cameras,
+        rig: poses,
+        matrix: cov.map_or_else(Vec::new, |c| c.matrix),
+        order,
+    })
 }
 
 /// The family-wise false-positive rate of the per-instant test (as the corners' test).

@@ -47,9 +47,10 @@ impl Residual for RigReprojection {
     }
 }
 
-/// [`RigReprojection`] with its Jacobian in closed form: the lens' rows
-/// ([`PixelJacobian`]) chained through the lecture's columns of both pose updates,
-/// `rig_T_cam · T(q_c)` and `rig_T_t · T(q_t)`:
+/// [`RigReprojection`] with its Jacobian in closed form: the lens' rows `∂uv/∂camera` and
+/// `∂uv/∂c_p` (shared with [`AnalyticReprojection`](crate::camera::AnalyticReprojection))
+/// chained through the lecture's columns of both pose updates, `rig_T_cam · T(q_c)` and
+/// `rig_T_t · T(q_t)`:
 /// - `∂c_p/∂(x, y, z)_c = −I`, `∂c_p/∂(α, β, γ)_c = [c_p]×` (column i: `c_p × e_i`);
 /// - `∂c_p/∂(x, y, z)_t = cRt e_i`, `∂c_p/∂(α, β, γ)_t = (cRt e_i) × (cRt t_p)`, with
 ///   `cRt = R_rcᵀ R_rt`.

@@ -1,0 +1,76 @@
+"""calibrate_rig: a stereo rig recovered within its standard errors from corners projected in
+NumPy (pinhole cameras without distortion), and bad input refused."""
+
+import numpy as np
+import pytest
+
+import nlls
+
+
+def rotation(axis, angle):
+    """The rotation matrix of `angle` radians about unit `axis` (Rodrigues)."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def stereo(seed, instants=15, noise=0.2):
+    """Two pinhole cameras 12 cm apart (the second turned by 3 degrees) seeing a 9 x 6 board;
+    returns the corners' columns and the truth's rig_T_cam1."""
+    rng = np.random.default_rng(seed)
+    ks = [np.array([[1000.0, 0, 640], [0, 1001.0, 512], [0, 0, 1]]),
+          np.array([[1100.0, 0, 630], [0, 1100.5, 505], [0, 0, 1]])]
+    r1 = rotation(np.array([0.0, 1.0, 0.0]), np.radians(-3))
+    rig = [(np.eye(3), np.zeros(3)), (r1, np.array([0.12, 0.0, 0.005]))]
+    grid = np.array([[i * 0.025, j * 0.025, 0.0] for j in range(6) for i in range(9)])
+    cols = {"instants": [], "cameras": [], "points": [], "pixels": []}
+    kept = 0
+    while kept < instants:
+        axis = rng.normal(size=3)
+        r = rotation(axis / np.linalg.norm(axis), np.radians(rng.uniform(0, 35)))
+        t = np.array([rng.uniform(-0.1, 0.2), rng.uniform(-0.1, 0.1), rng.uniform(0.6, 1.0)])
+        t = t - r @ np.array([0.1, 0.0625, 0.0])
+        seen = []
+        for k, (rc, tc) in zip(ks, rig):
+            c = (grid @ r.T + t - tc) @ rc  # rig_T_cam^-1: R^T (x - t), row vectors
+            uv = c[:, :2] / c[:, 2:3] @ np.diag([k[0, 0], k[1, 1]]) + k[:2, 2]
+            seen.append((c[:, 2] > 0).all() and (uv > 5).all() and (uv[:, 0] < 1274).all() and (uv[:, 1] < 1018).all())
+            seen[-1] = uv if seen[-1] else None
+        if any(s is None for s in seen):
+            continue
+        for cam, uv in enumerate(seen):
+            cols["instants"] += [kept] * len(grid)
+            cols["cameras"] += [cam] * len(grid)
+            cols["points"].append(grid)
+            cols["pixels"].append(uv + rng.normal(0, noise, uv.shape))
+        kept += 1
+    return (np.array(cols["instants"]), np.array(cols["cameras"]), np.vstack(cols["points"]),
+            np.vstack(cols["pixels"])), rig[1]
+
+
+def test_a_stereo_rig_is_recovered_within_its_standard_errors():
+    (instants, cameras, points, pixels), (r1, t1) = stereo(3)
+    res = nlls.calibrate_rig(instants, cameras, points, pixels, image_size=(1280, 1024),
+                             fix="k1,k2,p1,p2,k3")
+    assert res.problem == "rig" and res.usable
+    assert len(res.cameras) == 2 and res.cameras[0][0] == "opencv"
+    se = np.array(res.std_errors["rig"][1]["translation_m"])
+    assert np.all(se > 0) and np.all(se < 2e-3)
+    # The translation's standard errors are along the rig's axes.
+    assert np.all(np.abs(res.estimate["rig"][1].t - t1) < 4 * se), (res.estimate["rig"][1].t, t1, se)
+    assert res.estimate["rig"][0].t.tolist() == [0.0, 0.0, 0.0]
+    fx = res.estimate["cameras"][1]["fx"]
+    assert abs(fx - 1100.0) < 4 * res.std_errors["cameras"][1]["fx"]
+    assert res.covariance.shape == (len(res.covariance_order),) * 2
+    assert res.covariance_order[0] == "camera0.fx" and "rig1.t.x" in res.covariance_order
+    assert res.camera_rms_px.shape == (2,)
+    assert "RigResult(2 cameras" in repr(res)
+
+
+def test_per_camera_models_and_bad_input():
+    (instants, cameras, points, pixels), _ = stereo(4, instants=8)
+    res = nlls.calibrate_rig(instants, cameras, points, pixels, model=["opencv", "opencv"], fix="k3")
+    assert [c[0] for c in res.cameras] == ["opencv", "opencv"]
+    with pytest.raises(ValueError, match="cameras"):
+        nlls.calibrate_rig(instants, -cameras, points, pixels)
+    with pytest.raises(ValueError, match="camera 1 has no model"):
+        nlls.calibrate_rig(instants, cameras, points, pixels, model={0: "opencv"})
