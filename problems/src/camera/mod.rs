@@ -31,6 +31,7 @@
 //! assert!(fit.rms_px < 0.3);
 //! ```
 
+pub mod chain;
 mod division;
 mod dlt;
 mod homography;

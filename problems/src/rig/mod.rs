@@ -4,7 +4,7 @@
 //!
 //! The equation that holds when the unknowns are right, for target point `t_p` detected by
 //! camera `k` at pixel `(u, v)` at instant `j`:
-//! `(u, v) = project(camera_k, rig_T_cam_k⁻¹ · rig_T_t_j · t_p)` ([`RigReprojection`]).
+//! `(u, v) = project(camera_k, rig_T_cam_k⁻¹ · rig_T_t_j · t_p)` ([`RIG_CHAIN`]).
 //! Camera 0 is the rig's frame (`rig_T_cam_0 = I`).
 //!
 //! - [`RigData`]: the corners (`instant,camera,x,y,z,u,v` files), each camera's views checked
@@ -40,14 +40,13 @@
 //! ```
 
 mod read;
-mod reprojection;
 mod start;
 mod synthetic;
 
 pub use read::MAX_CAMERAS;
-pub use reprojection::{AnalyticRigReprojection, RigReprojection};
 
 use crate::FitError;
+use crate::camera::chain::{AnalyticChainReprojection, Chain, ChainReprojection, chain_autodiff};
 use crate::camera::{
     BoxedCost, CalibrationSettings, Camera, CameraData, CameraFit, CameraModel, PoseStdErrors,
     build_error,
@@ -56,9 +55,13 @@ use crate::geometry::{Se3, params_to_pose, pose_to_params};
 use crate::io::DataError;
 use nalgebra::{Isometry3, Point3};
 use nlls_solvers::{
-    AutoDiff, BlockProblem, Cost, Euclidean, JacobianSource, Loss, Numeric, ParameterBlockId,
-    Solution, Solver, Subset, chi2_tail,
+    BlockProblem, Euclidean, JacobianSource, Loss, Numeric, ParameterBlockId, Solution, Solver,
+    Subset, chi2_tail,
 };
+
+/// The rig's pose chain for [`ChainReprojection`]: the blocks `[camera, rig_T_cam, rig_T_t]`,
+/// `c_p = rig_T_cam⁻¹ · rig_T_t · t_p`.
+pub const RIG_CHAIN: Chain = Chain::new(&[true, false]);
 
 /// One detected target point: `t_p` (metres, target frame) seen by `camera` at pixel `uv` at
 /// `instant`.
@@ -144,8 +147,8 @@ pub struct RigSettings {
     pub image_size: Option<[u32; 2]>,
     /// Robust loss on each corner's residual (pixels).
     pub loss: Loss,
-    /// Where the corners' Jacobians come from: the closed form ([`AnalyticRigReprojection`];
-    /// also for `Auto`), dual numbers or central differences of [`RigReprojection`].
+    /// Where the corners' Jacobians come from: the closed form ([`AnalyticChainReprojection`];
+    /// also for `Auto`), dual numbers or central differences of [`ChainReprojection`].
     pub jacobian: JacobianSource,
     /// Per camera, a start instead of its own calibration's closed form (empty: none).
     pub starts: Vec<Option<Camera>>,
@@ -647,22 +650,23 @@ impl RigData {
         for c in &self.corners {
             let k = c.camera;
             let model = resolved.cameras[k].model;
-            let r = RigReprojection {
+            let r = ChainReprojection {
                 t_p: c.t_p,
                 uv: c.uv,
                 model,
+                chain: RIG_CHAIN,
             };
             let blocks = [intrinsics[k], rig[k], target_blocks[c.instant]];
             let id = match settings.jacobian {
                 JacobianSource::Auto | JacobianSource::Analytic => {
-                    problem.add_residual_block(AnalyticRigReprojection(r), &blocks)
+                    problem.add_residual_block(AnalyticChainReprojection(r), &blocks)
                 }
                 JacobianSource::AutoDiff => {
                     let t0 = match free[k].len() {
                         0 => model.num_params(),
                         f => f,
                     };
-                    problem.add_residual_block(BoxedCost(autodiff(r, t0 + 12)), &blocks)
+                    problem.add_residual_block(BoxedCost(chain_autodiff(r, t0 + 12)), &blocks)
                 }
                 JacobianSource::Numeric => {
                     problem.add_residual_block(Numeric::<_, 2>::new(r), &blocks)
@@ -688,34 +692,6 @@ impl RigData {
             start_rig: start_rig.to_vec(),
             warnings,
         })
-    }
-}
-
-/// [`RigReprojection`] under dual numbers of `n` coordinates (the camera's free parameters
-/// and both poses' 12).
-fn autodiff(r: RigReprojection, n: usize) -> Box<dyn Cost> {
-    fn boxed<const N: usize>(r: RigReprojection) -> Box<dyn Cost> {
-        Box::new(AutoDiff::<_, 2, N>::new(r))
-    }
-    match n {
-        ..=13 => boxed::<13>(r),
-        14 => boxed::<14>(r),
-        15 => boxed::<15>(r),
-        16 => boxed::<16>(r),
-        17 => boxed::<17>(r),
-        18 => boxed::<18>(r),
-        19 => boxed::<19>(r),
-        20 => boxed::<20>(r),
-        21 => boxed::<21>(r),
-        22 => boxed::<22>(r),
-        23 => boxed::<23>(r),
-        24 => boxed::<24>(r),
-        25 => boxed::<25>(r),
-        26 => boxed::<26>(r),
-        27 => boxed::<27>(r),
-        28 => boxed::<28>(r),
-        29 => boxed::<29>(r),
-        _ => boxed::<30>(r),
     }
 }
 
