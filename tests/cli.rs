@@ -702,6 +702,109 @@ fn write_rig(path: &Path, instants: usize, seed: u64) -> nalgebra::Isometry3<f64
     rig[1]
 }
 
+/// A generated hand-eye-from-corners set: `STEM.corners.csv` and `STEM.poses.csv`; returns
+/// the truth.
+fn write_hand_eye_corners(
+    stem: &Path,
+    setup: nlls::problems::hand_eye_poses::Setup,
+    seed: u64,
+) -> nlls::problems::hand_eye_corners::CornersTruth {
+    let (data, truth) = nlls::problems::hand_eye_corners::HandEyeCorners::synthetic(
+        setup,
+        20,
+        0.3,
+        (1e-4, 0.02f64.to_radians()),
+        seed,
+    );
+    let mut corners = String::from("view,x,y,z,u,v\n");
+    let c = data.corners();
+    for k in c.corners() {
+        corners += &format!(
+            "{},{:?},{:?},{:?},{:?},{:?}\n",
+            c.view_ids()[k.view],
+            k.t_p[0],
+            k.t_p[1],
+            k.t_p[2],
+            k.uv[0],
+            k.uv[1]
+        );
+    }
+    std::fs::write(stem.with_extension("corners.csv"), corners).unwrap();
+    let mut poses = String::from("instant,tx,ty,tz,qw,qx,qy,qz\n");
+    for (i, a) in data.arm_poses().iter().enumerate() {
+        let (t, q) = (a.translation.vector, a.rotation.quaternion());
+        poses += &format!(
+            "{i},{:?},{:?},{:?},{:?},{:?},{:?},{:?}\n",
+            t.x, t.y, t.z, q.w, q.i, q.j, q.k
+        );
+    }
+    std::fs::write(stem.with_extension("poses.csv"), poses).unwrap();
+    truth
+}
+
+#[test]
+fn hand_eye_corners_fit_names_its_poses_as_hand_eye_poses_does() {
+    use nlls::problems::hand_eye_poses::Setup;
+    let dir = temp_dir("hec");
+    let stem = dir.join("hec");
+    let truth = write_hand_eye_corners(&stem, Setup::EyeInHand, 3);
+    let corners = stem.with_extension("corners.csv");
+    let poses = stem.with_extension("poses.csv");
+    let (c, p) = (corners.to_str().unwrap(), poses.to_str().unwrap());
+    let words = [
+        "fit",
+        "hand-eye-corners",
+        c,
+        "--arm-poses",
+        p,
+        "--setup",
+        "eye-in-hand",
+    ];
+    let out = nlls(&[&words[..], &["--arm-noise", "0.0001,0.02", "--json"]].concat());
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["problem"], "hand-eye-corners");
+    assert_eq!(v["estimate"]["setup"], "eye-in-hand");
+    assert_eq!(v["estimate"]["camera"]["model"], "opencv");
+    let t = &v["estimate"]["h_T_c"]["t"];
+    let se = &v["std_errors"]["h_T_c"]["t"];
+    for a in 0..3 {
+        let (e, s) = (t[a].as_f64().unwrap(), se[a].as_f64().unwrap());
+        let want = truth.estimate[0].translation.vector[a];
+        assert!((e - want).abs() < 4.0 * s, "axis {a}: {e} vs {want} ± {s}");
+    }
+    assert!(
+        v["extras"]["convention"][0]
+            .as_str()
+            .unwrap()
+            .contains("h_T_c")
+    );
+    assert_eq!(v["covariance"]["order"][9], "h_T_c.t.x");
+    // Without --arm-poses, or --setup: refused before reading.
+    let out = nlls(&["fit", "hand-eye-corners", c, "--setup", "eye-in-hand"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--arm-poses"));
+    let out = nlls(&["fit", "hand-eye-corners", c, "--arm-poses", p]);
+    assert_eq!(out.status.code(), Some(2));
+    // An arm pose for an instant the corners do not have: the poses file and its line.
+    let mut text = std::fs::read_to_string(&poses).unwrap();
+    text += "99,0.5,0,0.4,1,0,0,0\n";
+    std::fs::write(&poses, text).unwrap();
+    let out = nlls(&words);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("poses.csv:22") && e.contains("instant 99"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn rig_fit_writes_the_rig_and_refuses_a_camera_without_a_model() {
     let dir = temp_dir("rig");
@@ -2220,6 +2323,11 @@ fn every_json_result_follows_the_result_schema() {
     );
     write_camera(Path::new(&path("camera.csv")), 6, 2);
     write_rig(Path::new(&path("rig.csv")), 8, 1);
+    write_hand_eye_corners(
+        Path::new(&path("hec")),
+        nlls::problems::hand_eye_poses::Setup::EyeToHand,
+        1,
+    );
     write_poses(Path::new(&path("poses.csv")), Setup::EyeToHand, 30, 5);
     BalProblem::synthetic(6, 200, 4, 0.5, 3)
         .1
@@ -2242,6 +2350,19 @@ fn every_json_result_follows_the_result_schema() {
         ("pivot", vec!["pivot", "pivot.csv"]),
         ("camera", vec!["camera", "camera.csv", size[0], size[1]]),
         ("rig", vec!["rig", "rig.csv"]),
+        (
+            "hand-eye-corners",
+            vec![
+                "hand-eye-corners",
+                "hec.corners.csv",
+                "--arm-poses",
+                "hec.poses.csv",
+                "--setup",
+                "eye-to-hand",
+                "--arm-noise",
+                "0.0001,0.02",
+            ],
+        ),
         (
             "hand-eye-poses",
             vec!["hand-eye-poses", "poses.csv", "--setup", "eye-to-hand"],

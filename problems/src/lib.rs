@@ -42,6 +42,7 @@ mod degenerate;
 pub mod error;
 pub mod geometry;
 pub mod hand_eye;
+pub mod hand_eye_corners;
 pub mod hand_eye_poses;
 pub mod io;
 pub mod observability;

@@ -16,6 +16,7 @@ from ._nlls import SolveError
 from ._pose import Pose
 from .bundle import BundleResult, bundle_adjust, read_bal
 from .camera import CameraResult, calibrate_camera
+from .hand_eye_corners import CornersResult, fit_hand_eye_corners
 from .hand_eye_poses import PosesResult, fit_hand_eye_poses
 from .fits import (
     FitResult,
@@ -43,6 +44,8 @@ __all__ = [
     "SolveError",
     "fit_hand_eye",
     "fit_hand_eye_poses",
+    "CornersResult",
+    "fit_hand_eye_corners",
     "PosesResult",
     "fit_pivot",
     "fit_plane",

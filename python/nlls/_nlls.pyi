@@ -72,6 +72,14 @@ def calibrate_rig(
     pixels: npt.NDArray[np.float64],
     words: list[str] = ...,
 ) -> FitReturn: ...
+def fit_hand_eye_corners(
+    instants: npt.NDArray[np.int64],
+    target_points: npt.NDArray[np.float64],
+    pixels: npt.NDArray[np.float64],
+    arm_instants: npt.NDArray[np.int64],
+    arm_t_h: npt.NDArray[np.float64],
+    words: list[str] = ...,
+) -> FitReturn: ...
 def camera_project(
     model: str, params: list[float], c_p: npt.NDArray[np.float64]
 ) -> npt.NDArray[np.float64]: ...

@@ -7,10 +7,11 @@ use crate::to_py_err;
 use nlls::cli::fit::{FitArgs, Measurements, fit_measurements, parse_fit_args};
 use nlls::cli::init::InitFile;
 use nlls::cli::output;
-use nlls::cli::{bal, camera, hand_eye_poses, rig};
+use nlls::cli::{bal, camera, hand_eye_corners, hand_eye_poses, rig};
 use nlls::problems::bundle_adjustment::{BalObservation, BalProblem, CAMERA_SIZE};
 use nlls::problems::camera::CameraData;
 use nlls::problems::hand_eye::HandEye;
+use nlls::problems::hand_eye_corners::HandEyeCorners;
 use nlls::problems::hand_eye_poses::HandEyePoses;
 use nlls::problems::io::DataError;
 use nlls::problems::pivot::Pivot;
@@ -241,6 +242,70 @@ pub fn calibrate_rig<'py>(
     Ok((
         rig::json(&outcome, total).to_string(),
         rig::human(&outcome, total),
+    ))
+}
+
+/// Hand-eye calibration from the corners: each corner's instant id (`(n,)`), its target point
+/// (`(n, 3)`) and pixel (`(n, 2)`), and the arm's measured poses `armTh` (`(m, 4, 4)` or
+/// `(m, 7)`) at the instants `arm_instants` (`(m,)`); `--setup` (and `--arm-noise`) in `words`.
+#[pyfunction]
+#[pyo3(signature = (instants, target_points, pixels, arm_instants, arm_t_h, words=Vec::new()))]
+pub fn fit_hand_eye_corners<'py>(
+    py: Python<'py>,
+    instants: PyReadonlyArray1<'py, i64>,
+    target_points: PyReadonlyArray2<'py, f64>,
+    pixels: PyReadonlyArray2<'py, f64>,
+    arm_instants: PyReadonlyArray1<'py, i64>,
+    arm_t_h: PyReadonlyArrayDyn<'py, f64>,
+    words: Vec<String>,
+) -> PyResult<FitReturn> {
+    let start = Instant::now();
+    let args = args("hand-eye-corners", words)?;
+    let (setup, options, settings) = hand_eye_corners::prepare(&args).map_err(to_py_err)?;
+    let t_p = points("target_points", &target_points)?;
+    let shape = pixels.shape();
+    let n = t_p.len();
+    if shape[1] != 2 || shape[0] != n || instants.len() != n {
+        return Err(PyValueError::new_err(format!(
+            "instants {:?}, target_points {:?} and pixels {shape:?}: expected (n,), (n, 3) and (n, 2)",
+            instants.shape(),
+            target_points.shape()
+        )));
+    }
+    let id = |name: &str, i: usize, v: i64| {
+        u64::try_from(v).map_err(|_| {
+            PyValueError::new_err(format!("{name}[{i}] is {v}: instant ids are non-negative"))
+        })
+    };
+    let (instants, pixels) = (instants.as_array(), pixels.as_array());
+    let mut corners = Vec::with_capacity(n);
+    for (i, ((&j, p), uv)) in instants.iter().zip(t_p).zip(pixels.rows()).enumerate() {
+        corners.push((id("instants", i, j)?, p, [uv[0], uv[1]]));
+    }
+    let data = CameraData::try_new(&corners).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    drop(corners);
+    let arm: Vec<_> = poses("arm_T_h", &arm_t_h)?.collect();
+    if arm.len() != arm_instants.len() {
+        return Err(PyValueError::new_err(format!(
+            "{} arm poses for {} arm_instants",
+            arm.len(),
+            arm_instants.len()
+        )));
+    }
+    let mut tagged = Vec::with_capacity(arm.len());
+    for (i, (&j, pose)) in arm_instants.as_array().iter().zip(arm).enumerate() {
+        tagged.push((id("arm_instants", i, j)?, pose));
+    }
+    let data = HandEyeCorners::new(setup, data, &tagged)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let load_seconds = start.elapsed().as_secs_f64();
+    let outcome = py
+        .detach(|| hand_eye_corners::fit(&args, data, options, settings, load_seconds))
+        .map_err(to_py_err)?;
+    let total = start.elapsed().as_secs_f64();
+    Ok((
+        hand_eye_corners::json(&outcome, total).to_string(),
+        hand_eye_corners::human(&outcome, total),
     ))
 }
 

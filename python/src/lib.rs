@@ -50,6 +50,7 @@ fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fits::fit_pivot, m)?)?;
     m.add_function(wrap_pyfunction!(fits::calibrate_camera, m)?)?;
     m.add_function(wrap_pyfunction!(fits::calibrate_rig, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_hand_eye_corners, m)?)?;
     m.add_function(wrap_pyfunction!(lens::camera_project, m)?)?;
     m.add_function(wrap_pyfunction!(lens::camera_unproject, m)?)?;
     m.add_function(wrap_pyfunction!(lens::camera_undistort_maps, m)?)?;

@@ -74,3 +74,44 @@ def test_per_camera_models_and_bad_input():
         nlls.calibrate_rig(instants, -cameras, points, pixels)
     with pytest.raises(ValueError, match="camera 1 has no model"):
         nlls.calibrate_rig(instants, cameras, points, pixels, model={0: "opencv"})
+
+
+def test_hand_eye_from_corners_eye_in_hand():
+    """The camera on the hand sees a fixed board; the arm poses follow from the truth."""
+    rng = np.random.default_rng(7)
+    k = np.array([[1000.0, 0, 640], [0, 1001.0, 512], [0, 0, 1]])
+    grid = np.array([[i * 0.025, j * 0.025, 0.0] for j in range(6) for i in range(9)])
+    h_T_c = np.eye(4)
+    h_T_c[:3, :3] = rotation(np.array([0.0, 0.0, 1.0]), 0.3)
+    h_T_c[:3, 3] = [0.03, -0.01, 0.05]
+    arm_T_t = np.eye(4)
+    arm_T_t[:3, 3] = [0.6, 0.1, 0.0]
+    cols = {"instants": [], "points": [], "pixels": []}
+    arm = []
+    while len(arm) < 15:
+        axis = rng.normal(size=3)
+        r = rotation(axis / np.linalg.norm(axis), np.radians(rng.uniform(5, 35)))
+        t = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.5, 0.8)])
+        c_T_t = np.eye(4)
+        c_T_t[:3, :3], c_T_t[:3, 3] = r, t - r @ np.array([0.1, 0.0625, 0.0])
+        c = grid @ c_T_t[:3, :3].T + c_T_t[:3, 3]
+        uv = c[:, :2] / c[:, 2:3] @ np.diag([k[0, 0], k[1, 1]]) + k[:2, 2]
+        if not ((uv > 5).all() and (uv[:, 0] < 1274).all() and (uv[:, 1] < 1018).all()):
+            continue
+        # armTh · h_T_c · c_T_t = arm_T_t.
+        arm.append(arm_T_t @ np.linalg.inv(c_T_t) @ np.linalg.inv(h_T_c))
+        cols["instants"] += [len(arm) - 1] * len(grid)
+        cols["points"].append(grid)
+        cols["pixels"].append(uv + rng.normal(0, 0.2, uv.shape))
+    res = nlls.fit_hand_eye_corners(
+        np.array(cols["instants"]), np.vstack(cols["points"]), np.vstack(cols["pixels"]),
+        np.arange(len(arm)), np.array(arm), setup="eye-in-hand", arm_noise=(1e-4, 0.02),
+        fix="k1,k2,p1,p2,k3")
+    assert res.usable and res.setup == "eye-in-hand"
+    se = np.array(res.std_errors["h_T_c"]["t"])
+    assert np.all(np.abs(res.estimate["h_T_c"].t - h_T_c[:3, 3]) < 4 * se + 1e-9), (res.estimate["h_T_c"].t, se)
+    assert "h_T_c" in res.convention[0]
+    with pytest.raises(ValueError, match="no arm pose"):
+        nlls.fit_hand_eye_corners(
+            np.array(cols["instants"]), np.vstack(cols["points"]), np.vstack(cols["pixels"]),
+            np.arange(len(arm) - 1), np.array(arm[:-1]), setup="eye-in-hand")

@@ -251,6 +251,14 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
                 point: "the start: each camera calibrated alone, the rig from the shared instants",
             });
         }
+        Kind::HandEyeCorners => {
+            return Err(CliError::BadInput(
+                "bench jacobians hand-eye-corners: its pose-chain Jacobian is checked against \
+                 dual numbers and differences in tests/hand_eye_corners.rs; bench the rig's \
+                 (the same chain) with `nlls bench jacobians rig`"
+                    .into(),
+            ));
+        }
         Kind::HandEyePoses => {
             let setup: Setup = args
                 .setup

@@ -39,6 +39,10 @@ pub enum Kind {
     /// A rig of cameras fixed to each other: every camera's intrinsics and pose in the rig,
     /// the target's pose at each instant (columns instant,camera,x,y,z,u,v).
     Rig,
+    /// Hand-eye from the corners themselves (--arm-poses POSES.csv, --setup): the camera's
+    /// intrinsics and both hand-eye poses fitted to the pixels (columns view,x,y,z,u,v, the
+    /// views being instants).
+    HandEyeCorners,
     /// Hand-eye from measured target poses, eye-to-hand or eye-in-hand (--setup; columns
     /// tx,ty,tz,qw,qx,qy,qz for armTh, ttx,tty,ttz,tqw,tqx,tqy,tqz for cTt).
     HandEyePoses,
@@ -304,6 +308,14 @@ pub struct FitArgs {
     /// taken as known; without it the noise is estimated from the data.
     #[arg(long, value_parser = super::args::parse_noise)]
     pub noise: Option<(f64, f64)>,
+    /// hand-eye-corners: the arm's measured poses armTh (columns
+    /// instant,tx,ty,tz,qw,qx,qy,qz), one per instant of the corners file.
+    #[arg(long)]
+    pub arm_poses: Option<PathBuf>,
+    /// hand-eye-corners: the arm poses' noise per component, T,R (metres, degrees): each arm
+    /// pose becomes an unknown with this prior; without it they are taken as exact.
+    #[arg(long, value_parser = super::args::parse_noise)]
+    pub arm_noise: Option<(f64, f64)>,
     /// registration, hand-eye, plane, sphere, pivot: take the file's `sigma` column as the true noise, so
     /// the covariance is (JᵀJ)⁻¹ (SciPy's absolute_sigma=True); without it the σ_i are
     /// relative weights and their common scale is estimated from the residuals.
@@ -697,7 +709,7 @@ impl Measurements {
             Kind::Plane => Self::Plane(read!(Plane)),
             Kind::Sphere => Self::Sphere(read!(Sphere)),
             Kind::Pivot => Self::Pivot(read!(Pivot)),
-            Kind::Bal | Kind::Camera | Kind::Rig | Kind::HandEyePoses => {
+            Kind::Bal | Kind::Camera | Kind::Rig | Kind::HandEyeCorners | Kind::HandEyePoses => {
                 return Err(CliError::BadInput(
                     "bal, camera, rig and hand-eye-poses are solved by their own modules, not as a pose fit"
                         .into(),

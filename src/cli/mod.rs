@@ -7,6 +7,7 @@ pub mod camera;
 pub mod demo;
 pub mod export;
 pub mod fit;
+pub mod hand_eye_corners;
 pub mod hand_eye_poses;
 pub mod init;
 pub mod output;
@@ -103,6 +104,21 @@ impl FitOutput for rig::RigOutcome {
     }
     fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
         rig::write_report(dir, self, total_seconds)
+    }
+}
+
+impl FitOutput for hand_eye_corners::CornersOutcome {
+    fn report(&self) -> Option<&nlls::Report> {
+        Some(&self.fit.solution.report)
+    }
+    fn json(&self, total_seconds: f64) -> serde_json::Value {
+        hand_eye_corners::json(self, total_seconds)
+    }
+    fn human(&self, total_seconds: f64) -> String {
+        hand_eye_corners::human(self, total_seconds)
+    }
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
+        hand_eye_corners::write_report(dir, self, total_seconds)
     }
 }
 

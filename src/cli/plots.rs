@@ -269,3 +269,33 @@ fn html(o: &Outcome, total_seconds: f64) -> String {
         problem = o.problem
     )
 }
+
+/// A report folder of a kind with no plots of its own: report.json (`doc`), cost.svg and a
+/// report.html with the summary, the cost plot and the iteration log.
+pub fn write_basic(
+    dir: &Path,
+    kind: &str,
+    doc: serde_json::Value,
+    summary: &str,
+    report: &Report,
+) -> Result<(), CliError> {
+    let write_file = start_report(dir, doc, Some(report))?;
+    write_file("cost.svg", &cost_plot(report)?)?;
+    let (summary, log) = (escape(summary), escape(&report.to_string()));
+    write_file(
+        "report.html",
+        &format!(
+            r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>nlls report: {kind}</title>
+<style>body{{font-family:sans-serif;max-width:960px;margin:2em auto}} pre{{background:#f5f5f5;padding:1em;overflow-x:auto}} img{{max-width:100%}}</style>
+</head><body>
+<h1>nlls fit: {kind}</h1>
+<h2>Result</h2><pre>{summary}</pre>
+<h2>Cost per iteration</h2><img src="cost.svg" alt="cost per iteration">
+<h2>Iteration log</h2><pre>{log}</pre>
+<p>All numbers: <a href="report.json">report.json</a>.</p>
+</body></html>
+"#
+        ),
+    )
+}

@@ -371,28 +371,11 @@ pub fn human(o: &RigOutcome, total_seconds: f64) -> String {
 pub fn write_report(dir: &Path, o: &RigOutcome, total_seconds: f64) -> Result<(), CliError> {
     let mut doc = json(o, total_seconds);
     doc["corner_residuals_px"] = json!(o.fit.residuals(&o.data));
-    let write_file = super::plots::start_report(dir, doc, Some(&o.fit.solution.report))?;
-    write_file(
-        "cost.svg",
-        &super::plots::cost_plot(&o.fit.solution.report)?,
-    )?;
-    let summary = super::plots::escape(&human(o, total_seconds));
-    let log = super::plots::escape(&o.fit.solution.report.to_string());
-    write_file(
-        "report.html",
-        &format!(
-            r#"<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>nlls report: rig</title>
-<style>body{{font-family:sans-serif;max-width:960px;margin:2em auto}} pre{{background:#f5f5f5;padding:1em;overflow-x:auto}} img{{max-width:100%}}</style>
-</head><body>
-<h1>nlls fit: rig</h1>
-<h2>Result</h2><pre>{summary}</pre>
-<h2>Cost per iteration</h2><img src="cost.svg" alt="cost per iteration">
-<h2>Iteration log</h2><pre>{log}</pre>
-<p>All numbers: <a href="report.json">report.json</a>.</p>
-</body></html>
-"#
-        ),
-    )?;
-    Ok(())
+    super::plots::write_basic(
+        dir,
+        "rig",
+        doc,
+        &human(o, total_seconds),
+        &o.fit.solution.report,
+    )
 }

@@ -1,0 +1,374 @@
+//! `nlls fit hand-eye-corners CORNERS.csv --arm-poses POSES.csv --setup S`: hand-eye from the
+//! corners themselves, with the conventions of the other kinds (JSON with `--json`, the
+//! iteration log on stderr, `--report DIR`).
+
+use super::CliError;
+use super::args::ModelArg;
+use super::bal::with_ceres_tolerances;
+use super::camera::CAMERA_INITIAL_DAMPING;
+use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::init::pose_json;
+use super::result::{self, FitKeys, Outliers};
+use nlls::problems::camera::{CalibrationSettings, CameraModel};
+use nlls::problems::hand_eye_corners::{CornersFit, CornersSettings, HandEyeCorners};
+use nlls::problems::hand_eye_poses::Setup;
+use nlls::{JacobianSource, Method, Options};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::time::Instant;
+
+/// A finished fit.
+#[derive(Debug, Clone)]
+pub struct CornersOutcome {
+    /// The corners file read.
+    pub file: String,
+    /// The data.
+    pub data: HandEyeCorners,
+    /// The settings used.
+    pub settings: CornersSettings,
+    /// The fit.
+    pub fit: CornersFit,
+    /// Seconds for reading the files.
+    pub load_seconds: f64,
+    /// Seconds for the start and the joint solve (median with `--repeat`).
+    pub solve_seconds: f64,
+}
+
+/// Fits the files of `args`.
+pub fn run(args: &FitArgs) -> Result<CornersOutcome, CliError> {
+    let (setup, options, settings) = prepare(args)?;
+    let poses = args.arm_poses.as_deref().ok_or_else(|| {
+        CliError::BadInput(
+            "hand-eye-corners needs --arm-poses POSES.csv (armTh per instant)".into(),
+        )
+    })?;
+    let t = Instant::now();
+    let data = HandEyeCorners::from_csv(&args.file, poses, setup)
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    fit(args, data, options, settings, t.elapsed().as_secs_f64())
+}
+
+/// Fits loaded data with the options of `args`.
+pub fn fit(
+    args: &FitArgs,
+    data: HandEyeCorners,
+    options: Options,
+    settings: CornersSettings,
+    load_seconds: f64,
+) -> Result<CornersOutcome, CliError> {
+    let method: Method = args.solver.into();
+    let plain = method.with_options(options);
+    let logging = LoggingSolver(&plain);
+    let solve = |quiet: bool| -> Result<(CornersFit, f64), CliError> {
+        let t = Instant::now();
+        let fit = if quiet {
+            data.fit(&plain, &settings)
+        } else {
+            data.fit(&logging, &settings)
+        }
+        .map_err(|e| map_fit_error(e, None))?;
+        Ok((fit, t.elapsed().as_secs_f64()))
+    };
+    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
+        // The camera in the frame it is fixed to: the hand (eye-in-hand) or the base.
+        let (parent, pose) = match fit.setup {
+            Setup::EyeInHand => ("tool0", fit.estimate[0]),
+            Setup::EyeToHand => ("base_link", fit.estimate[0].inverse()),
+        };
+        let text = super::export::pose_text(format, parent, "camera_link", &pose);
+        super::export::write(&path, &text, Some(&fit.solution.report))?;
+    }
+    Ok(CornersOutcome {
+        file: args.file.display().to_string(),
+        data,
+        settings,
+        fit,
+        load_seconds,
+        solve_seconds,
+    })
+}
+
+/// The setup, solver options and settings of `args`, checked.
+pub fn prepare(args: &FitArgs) -> Result<(Setup, Options, CornersSettings), CliError> {
+    if args.marker.is_some() || args.write_bal.is_some() || args.init.is_some() {
+        return Err(CliError::BadInput(
+            "--marker, --write-bal and --init do not apply to hand-eye-corners".into(),
+        ));
+    }
+    let setup: Setup = args
+        .setup
+        .ok_or_else(|| {
+            CliError::BadInput(
+                "hand-eye-corners needs --setup eye-in-hand (camera on the hand, target fixed) \
+                 or --setup eye-to-hand (camera fixed, target on the hand)"
+                    .into(),
+            )
+        })?
+        .into();
+    let model = match &args.model {
+        None => CameraModel::OpenCv,
+        Some(ModelArg::One(m)) => *m,
+        Some(ModelArg::PerCamera(_)) => {
+            return Err(CliError::BadInput(
+                "--model CAMERA=MODEL is for a rig; hand-eye-corners has one camera".into(),
+            ));
+        }
+    };
+    let mut options = with_ceres_tolerances(
+        args,
+        Options {
+            linear_solver: args.linear_solver.into(),
+            initial_damping: CAMERA_INITIAL_DAMPING,
+            threads: args.threads as usize,
+            ..Options::default()
+        },
+    );
+    if matches!(
+        model,
+        CameraModel::Rational | CameraModel::RationalThinPrism
+    ) && args.max_iterations.is_none()
+    {
+        options.max_iterations = super::camera::RATIONAL_MAX_ITERATIONS;
+    }
+    options
+        .validate()
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let mut camera = CalibrationSettings {
+        image_size: args.image_size,
+        model,
+        loss: args.loss,
+        fix_aspect_ratio: args.fix_aspect_ratio,
+        jacobian: match args.jacobian {
+            JacobianArg::Analytic => JacobianSource::Analytic,
+            JacobianArg::Autodiff => JacobianSource::AutoDiff,
+            JacobianArg::Numeric => JacobianSource::Numeric,
+        },
+        ..CalibrationSettings::default()
+    };
+    if args.fix_aspect_ratio {
+        return Err(CliError::BadInput(
+            "--fix-aspect-ratio does not apply to hand-eye-corners".into(),
+        ));
+    }
+    if let Some(fix) = &args.fix {
+        camera = camera
+            .try_with_fixed(fix)
+            .map_err(|e| CliError::BadInput(format!("--fix: {e}")))?;
+    }
+    Ok((
+        setup,
+        options,
+        CornersSettings {
+            camera,
+            arm_noise: args.arm_noise,
+            fix_camera: false,
+        },
+    ))
+}
+
+fn camera_json(model: CameraModel, v: &[f64], with_model: bool) -> Value {
+    let mut map = serde_json::Map::new();
+    if with_model {
+        map.insert("model".into(), json!(model.name()));
+    }
+    for (k, v) in model.param_names().iter().zip(v) {
+        map.insert(k.to_string(), json!(v));
+    }
+    Value::Object(map)
+}
+
+fn warnings(o: &CornersOutcome) -> Vec<String> {
+    solve_warnings(&o.fit.warnings, &o.fit.solution.report)
+}
+
+/// The JSON object of `--json`.
+pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
+    let (f, r) = (&o.fit, &o.fit.solution.report);
+    let keys = f.setup.keys();
+    let model = f.camera.model;
+    let mut estimate = serde_json::Map::new();
+    estimate.insert("camera".into(), camera_json(model, &f.camera.params, true));
+    let mut start = serde_json::Map::new();
+    start.insert("camera".into(), camera_json(model, &f.start.0.params, true));
+    for (k, key) in keys.iter().enumerate() {
+        estimate.insert(key.to_string(), pose_json(&f.estimate[k]));
+        start.insert(key.to_string(), pose_json(&f.start.1[k]));
+    }
+    estimate.insert("setup".into(), json!(f.setup.name()));
+    estimate.insert("image_size".into(), json!(o.settings.camera.image_size));
+    let std_errors = match (&f.camera_std_errors, &f.std_errors) {
+        (Some(c), Some(p)) => {
+            let se = |s: &[f64]| {
+                json!({
+                    "t": [s[0], s[1], s[2]],
+                    "rot_deg": [s[3].to_degrees(), s[4].to_degrees(), s[5].to_degrees()],
+                })
+            };
+            json!({"camera": camera_json(model, c, false), keys[0]: se(&p[..6]), keys[1]: se(&p[6..])})
+        }
+        _ => Value::Null,
+    };
+    let units: Vec<&str> = f
+        .covariance_order
+        .iter()
+        .map(|n| {
+            let c = n.split_once('.').map_or("", |(_, c)| c);
+            match c {
+                "fx" | "fy" | "cx" | "cy" => "px",
+                c if c.starts_with("t.") => "m",
+                c if c.starts_with("rot.") => "rad",
+                _ => "1",
+            }
+        })
+        .collect();
+    let extras: &'static [&'static str] = &[
+        "setup",
+        "convention",
+        "instants",
+        "instant_ids",
+        "instant_rms_px",
+        "arm_noise",
+        "start",
+    ];
+    let keys_ = FitKeys {
+        covariance: f.covariance.as_ref().map_or(Value::Null, |c| {
+            result::covariance(
+                &f.covariance_order,
+                &units,
+                "the camera's free parameters; each pose's t along its output frame and rot a \
+                 small rotation exp(ω) applied on the left, ω in the same frame (as \
+                 hand-eye-poses)",
+                c,
+            )
+        }),
+        outliers: Some(Outliers::from_test(
+            "corner",
+            nlls::solvers::outlier_test(
+                &f.solution.block_norms[..o.data.corners().len()],
+                &nlls::solvers::BlockSizes::Uniform(2),
+                nlls::solvers::OUTLIER_FAMILY_RATE,
+            ),
+            (2, o.data.corners().len()),
+            "px",
+            false,
+        )),
+        rms: result::rms(f.rms_px, "px", &[]),
+        timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
+        extras,
+    };
+    let object = json!({
+        "problem": "hand-eye-corners",
+        "file": o.file,
+        "n": o.data.corners().len(),
+        "setup": f.setup.name(),
+        "convention": f.setup.meanings(),
+        "instants": f.instant_ids.len(),
+        "instant_ids": f.instant_ids,
+        "instant_rms_px": f.instant_rms_px,
+        "arm_noise": o.settings.arm_noise.map(|(t, r)| json!({"t": t, "rot_deg": r.to_degrees()})),
+        "solver": r.solver,
+        "jacobian": r.jacobian,
+        "linear_solver": r.linear_solver,
+        "loss": r.loss.to_string(),
+        "termination": r.termination.name(),
+        "usable": r.is_usable(),
+        "iterations": r.num_iterations(),
+        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
+        "initial_cost": r.initial_cost,
+        "final_cost": r.final_cost,
+        "estimate": Value::Object(estimate),
+        "std_errors": std_errors,
+        "start": Value::Object(start),
+        "warnings": warnings(o),
+        "solve_seconds": o.solve_seconds,
+        "load_seconds": o.load_seconds,
+        "total_seconds": total_seconds,
+    });
+    let mut v = result::fit(object, keys_);
+    if let Some(map) = v.as_object_mut() {
+        for k in extras {
+            map.remove(*k);
+        }
+    }
+    v
+}
+
+/// The human summary.
+pub fn human(o: &CornersOutcome, total_seconds: f64) -> String {
+    let (f, r) = (&o.fit, &o.fit.solution.report);
+    let mut s = format!(
+        "hand-eye from corners ({}) of {}: {} corners at {} instants, arm poses {}\n\
+         solver {} / {} Jacobian / loss {}: {} ({} iterations)\n\
+         RMS reprojection error {:.4} px\n",
+        f.setup.name(),
+        o.file,
+        o.data.corners().len(),
+        f.instant_ids.len(),
+        o.settings
+            .arm_noise
+            .map_or("exact".to_string(), |(t, r)| format!(
+                "with noise {:.3} mm, {:.4}°",
+                1e3 * t,
+                r.to_degrees()
+            )),
+        r.solver,
+        r.jacobian,
+        r.loss,
+        r.termination,
+        r.num_iterations(),
+        f.rms_px,
+    );
+    let names = f.camera.model.param_names();
+    s += &format!("camera ({} model):", f.camera.model);
+    for (i, n) in names.iter().enumerate() {
+        let se = f
+            .camera_std_errors
+            .as_ref()
+            .map_or(String::new(), |e| format!(" ± {:.2e}", e[i]));
+        s += &format!(" {n} {:.6}{se}", f.camera.params[i]);
+    }
+    s += "\n";
+    let keys = f.setup.keys();
+    for k in 0..2 {
+        let t = f.estimate[k].translation.vector;
+        let (roll, pitch, yaw) = f.estimate[k].rotation.euler_angles();
+        s += &format!("{}\n", f.setup.meanings()[k]);
+        s += &format!(
+            "  {} t = ({:.5}, {:.5}, {:.5}) m, rpy = ({:.4}, {:.4}, {:.4})°",
+            keys[k],
+            t.x,
+            t.y,
+            t.z,
+            roll.to_degrees(),
+            pitch.to_degrees(),
+            yaw.to_degrees()
+        );
+        if let Some(se) = &f.std_errors {
+            let st = se[6 * k..6 * k + 3].iter().cloned().fold(0.0, f64::max);
+            let sr = se[6 * k + 3..6 * k + 6].iter().cloned().fold(0.0, f64::max);
+            s += &format!(" (± {:.3} mm, ± {:.4}°)", 1e3 * st, sr.to_degrees());
+        }
+        s += "\n";
+    }
+    s += &format!("flagged corners: {}\n", f.flagged_corners.len());
+    for w in warnings(o) {
+        s += &format!("warning: {w}\n");
+    }
+    s += &format!(
+        "time: solve {:.4} s, reading {:.4} s, total {:.4} s\n",
+        o.solve_seconds, o.load_seconds, total_seconds
+    );
+    s
+}
+
+/// `--report DIR`: report.json, cost.svg and report.html.
+pub fn write_report(dir: &Path, o: &CornersOutcome, total_seconds: f64) -> Result<(), CliError> {
+    super::plots::write_basic(
+        dir,
+        "hand-eye-corners",
+        json(o, total_seconds),
+        &human(o, total_seconds),
+        &o.fit.solution.report,
+    )
+}

@@ -1,0 +1,239 @@
+//! Hand-eye calibration from the corners (`nlls fit hand-eye-corners`): the truth recovered
+//! within the reported standard errors in both setups, with the arm poses exact or noisy; the
+//! pose-chain Jacobian against dual numbers and differences; bad files refused with file and
+//! line.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nlls::problems::camera::chain::{AnalyticChainReprojection, Chain, ChainReprojection};
+use nlls::problems::camera::{Camera, CameraModel};
+use nlls::problems::geometry::{Se3, pose_to_params};
+use nlls::problems::hand_eye_corners::{CornersSettings, HandEyeCorners};
+use nlls::problems::hand_eye_poses::Setup;
+use nlls::{
+    AutoDiff, BlockProblem, Euclidean, LevenbergMarquardt, Numeric, Options, check_block_jacobians,
+};
+
+fn solver() -> LevenbergMarquardt {
+    LevenbergMarquardt::new(Options {
+        initial_damping: 1e-8,
+        ..Options::default()
+    })
+}
+
+/// The rotation angle (rad) and translation distance (m) between two poses.
+fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
+    (
+        (a.inverse() * b).rotation.angle(),
+        (a.translation.vector - b.translation.vector).norm(),
+    )
+}
+
+#[test]
+fn both_setups_are_recovered_within_their_standard_errors() {
+    let arm_noise = (1e-4, 0.02f64.to_radians());
+    for setup in [Setup::EyeInHand, Setup::EyeToHand] {
+        // Exact arm poses fitted as exact, then noisy ones with their prior.
+        for noisy in [false, true] {
+            let drawn = if noisy { arm_noise } else { (0.0, 0.0) };
+            let (data, truth) = HandEyeCorners::synthetic(setup, 30, 0.3, drawn, 4);
+            let settings = CornersSettings {
+                arm_noise: noisy.then_some(arm_noise),
+                ..CornersSettings::default()
+            };
+            let fit = data.fit(&solver(), &settings).unwrap();
+            assert!(
+                !fit.warnings.iter().any(|w| w.contains("taken as exact")),
+                "{setup:?}: {:?}",
+                fit.warnings
+            );
+            assert!(
+                fit.solution.report.is_usable(),
+                "{setup:?}: {}",
+                fit.solution.report
+            );
+            let se = fit.std_errors.unwrap();
+            for p in 0..2 {
+                let (rot, trans) = pose_error(&fit.estimate[p], &truth.estimate[p]);
+                let st = (se[6 * p..6 * p + 3].iter().map(|s| s * s).sum::<f64>()).sqrt();
+                let sr = (se[6 * p + 3..6 * p + 6].iter().map(|s| s * s).sum::<f64>()).sqrt();
+                // The error's norm over the norm of its σ: within 4 of it.
+                assert!(
+                    trans < 4.0 * st,
+                    "{setup:?} noisy {noisy} pose {p}: {trans} m, σ {st}"
+                );
+                assert!(
+                    rot < 4.0 * sr,
+                    "{setup:?} noisy {noisy} pose {p}: {rot} rad, σ {sr}"
+                );
+                assert!(st < 5e-3 && sr < 0.01, "{setup:?}: σ {st} m, {sr} rad");
+            }
+            let cse = fit.camera_std_errors.as_ref().unwrap();
+            let err = fit.camera.params[0] - truth.camera.params[0];
+            assert!(
+                err.abs() < 4.0 * cse[0],
+                "{setup:?}: fx off by {err}, σ {}",
+                cse[0]
+            );
+            eprintln!(
+                "{setup:?} noisy {noisy}: rms {} px, iterations {}",
+                fit.rms_px,
+                fit.solution.report.num_iterations()
+            );
+            assert!(
+                (fit.rms_px - 0.3 * 2f64.sqrt()).abs() < 0.05,
+                "{}",
+                fit.rms_px
+            );
+            assert!(fit.flagged_corners.is_empty());
+            assert_eq!(fit.covariance_order.len(), 9 + 12);
+        }
+    }
+}
+
+#[test]
+fn noisy_arm_poses_taken_as_exact_are_named() {
+    let arm_noise = (1e-4, 0.02f64.to_radians());
+    for setup in [Setup::EyeInHand, Setup::EyeToHand] {
+        let (data, _) = HandEyeCorners::synthetic(setup, 30, 0.3, arm_noise, 5);
+        let fit = data.fit(&solver(), &CornersSettings::default()).unwrap();
+        assert!(
+            fit.warnings
+                .iter()
+                .any(|w| w.contains("taken as exact") && w.contains("--arm-noise")),
+            "{setup:?}: {:?}",
+            fit.warnings
+        );
+    }
+}
+
+#[test]
+fn the_chain_jacobian_matches_dual_numbers_and_differences() {
+    let camera = Camera::new(
+        CameraModel::Fisheye,
+        vec![520.0, 521.0, 641.0, 512.0, 0.03, -0.006, 0.001, -0.0003],
+    )
+    .unwrap();
+    let pose = |x: f64, y: f64, z: f64, r: [f64; 3]| {
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_euler_angles(r[0], r[1], r[2]),
+        )
+    };
+    // Three poses whose chain puts the target 0.5 m in front of the camera, in each order.
+    let a = pose(0.05, -0.02, 0.1, [0.1, -0.2, 0.3]);
+    let b = pose(0.3, 0.1, -0.2, [-0.3, 0.2, 0.1]);
+    for links in [
+        vec![true, false],
+        vec![true, true, false],
+        vec![false, false, false],
+    ] {
+        let chain = Chain::new(&links);
+        // The last pose makes c_p land in front: c = F_1 … F_{K−1} · X_K · t_p.
+        let mut front = Isometry3::identity();
+        let given = [a, b];
+        for (f, &inv) in links[..links.len() - 1].iter().enumerate() {
+            let x = given[f];
+            front *= if inv { x.inverse() } else { x };
+        }
+        let last = front.inverse() * pose(-0.1, 0.05, 0.5, [0.2, 0.1, -0.4]);
+        let build = |which: u8| {
+            let mut p = BlockProblem::new();
+            let k = p
+                .add_parameter_block(&camera.params, Euclidean::new(8))
+                .unwrap();
+            let mut blocks = vec![k];
+            for (f, x) in given[..links.len() - 1].iter().chain([&last]).enumerate() {
+                let _ = f;
+                blocks.push(
+                    p.add_parameter_block(&pose_to_params(x), Se3::default())
+                        .unwrap(),
+                );
+            }
+            for (i, j) in [(0, 0), (3, 1), (8, 5), (4, 2)] {
+                let r = ChainReprojection {
+                    t_p: [i as f64 * 0.025, j as f64 * 0.025, 0.0],
+                    uv: [600.0, 500.0],
+                    model: CameraModel::Fisheye,
+                    chain,
+                };
+                match (which, links.len()) {
+                    (0, _) => p.add_residual_block(AnalyticChainReprojection(r), &blocks),
+                    (1, 2) => p.add_residual_block(AutoDiff::<_, 2, 20>::new(r), &blocks),
+                    (1, _) => p.add_residual_block(AutoDiff::<_, 2, 26>::new(r), &blocks),
+                    _ => p.add_residual_block(Numeric::<_, 2>::new(r), &blocks),
+                }
+                .unwrap();
+            }
+            p
+        };
+        let analytic = build(0);
+        let dual = check_block_jacobians(&analytic, &build(1)).unwrap();
+        assert!(dual.max_relative_error < 1e-10, "{links:?}: {dual:?}");
+        let fd = check_block_jacobians(&analytic, &build(2)).unwrap();
+        assert!(fd.max_relative_error < 1e-6, "{links:?}: {fd:?}");
+    }
+}
+
+#[test]
+fn bad_files_are_refused_with_file_and_line() {
+    let dir = std::env::temp_dir().join(format!("nlls-hec-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (data, _) = HandEyeCorners::synthetic(Setup::EyeInHand, 6, 0.3, (1e-4, 3e-4), 2);
+    let mut corners = String::from("view,x,y,z,u,v\n");
+    for c in data.corners().corners() {
+        let id = data.corners().view_ids()[c.view];
+        corners += &format!(
+            "{id},{},{},{},{},{}\n",
+            c.t_p[0], c.t_p[1], c.t_p[2], c.uv[0], c.uv[1]
+        );
+    }
+    let corners_path = dir.join("corners.csv");
+    std::fs::write(&corners_path, corners).unwrap();
+    let poses = |extra: &str| {
+        let mut s = String::from("instant,tx,ty,tz,qw,qx,qy,qz\n");
+        for (i, a) in data.arm_poses().iter().enumerate() {
+            let q = a.rotation.quaternion();
+            let t = a.translation.vector;
+            s += &format!(
+                "{i},{},{},{},{},{},{},{}\n",
+                t.x, t.y, t.z, q.w, q.i, q.j, q.k
+            );
+        }
+        s + extra
+    };
+    let path = dir.join("poses.csv");
+    std::fs::write(&path, poses("")).unwrap();
+    assert!(HandEyeCorners::from_csv(&corners_path, &path, Setup::EyeInHand).is_ok());
+    // An instant in the poses file with no corners: its line.
+    std::fs::write(&path, poses("17,0.5,0,0.4,1,0,0,0\n")).unwrap();
+    let e = HandEyeCorners::from_csv(&corners_path, &path, Setup::EyeInHand).unwrap_err();
+    assert_eq!(e.line, Some(8), "{e}");
+    assert!(
+        e.to_string()
+            .contains("instant 17 has an arm pose but no corners"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("poses.csv"), "{e}");
+    // An instant with corners and no arm pose.
+    let short: String = poses("")
+        .lines()
+        .take(6)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&path, short).unwrap();
+    let e = HandEyeCorners::from_csv(&corners_path, &path, Setup::EyeInHand).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("instant 5 has corners but no arm pose"),
+        "{e}"
+    );
+    // A quaternion that is not a rotation.
+    std::fs::write(
+        &path,
+        poses("").replacen(",1,0,0,0", ",2,0,0,0", 1) + "9,0,0,0,2,0,0,0\n",
+    )
+    .unwrap();
+    let e = HandEyeCorners::from_csv(&corners_path, &path, Setup::EyeInHand).unwrap_err();
+    assert!(e.to_string().contains("quaternion norm"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
