@@ -24,6 +24,12 @@ times the joint solve per corner and iteration of a 4-camera rig over 200 instan
 missing some) against the 2-camera rig over 20 (`nlls fit rig --json`'s `timings.joint_seconds`
 over its iterations and corners, the median of 5 runs each); target within 1.5x. Writes the
 `<!-- generated:rig-scale -->` section.
+
+    python3 scripts/compare_rig.py --monte-carlo 100 [--python PY] [--update BENCHMARKS.md]
+
+checks the reported standard errors: over N seeds of a 2-camera rig (each its own lenses and
+rig), the RMS of error / σ of every intrinsic and of camera 1's rig pose, and how often the
+truth lies within 3σ. Writes the `<!-- generated:rig-monte-carlo -->` section.
 """
 import argparse
 import json
@@ -139,6 +145,48 @@ def scale(args):
         write_section(args.update, "rig-scale", text.rstrip("\n"))
 
 
+def monte_carlo(args):
+    """The reported standard errors against the spread of the errors over seeds."""
+    names = ["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"]
+    z = {f"camera{k}.{n}": [] for k in (0, 1) for n in names}
+    z.update({f"rig1.t.{a}": [] for a in "xyz"})
+    z.update({f"rig1.rot.{a}": [] for a in "xyz"})
+    for seed in range(1, args.monte_carlo + 1):
+        stem = make(args, "opencv", 2, 20, 1000 + seed)
+        r = run_json([args.nlls, "fit", "rig", stem + ".csv", "--json", "--quiet"])
+        truth = json.load(open(stem + ".truth.json"))
+        for k in (0, 1):
+            est, se = r["estimate"]["cameras"][k], r["std_errors"]["cameras"][k]
+            for n in names:
+                z[f"camera{k}.{n}"].append((est[n] - truth["cameras"][k][n]) / se[n])
+        est, t_true = r["estimate"]["rig"][1], truth["rig"][1]
+        se = r["std_errors"]["rig"][1]
+        for i, a in enumerate("xyz"):
+            z[f"rig1.t.{a}"].append((est["t"][i] - t_true["t"][i]) / se["translation_m"][i])
+        # est = truth · exp(δ): δ about the camera's axes, as the standard errors are.
+        a, b = quat_to_matrix(t_true["q_wxyz"]), quat_to_matrix(est["q_wxyz"])
+        m = [[sum(a[k][i] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+        delta = [(m[2][1] - m[1][2]) / 2, (m[0][2] - m[2][0]) / 2, (m[1][0] - m[0][1]) / 2]
+        for i, ax in enumerate("xyz"):
+            z[f"rig1.rot.{ax}"].append(delta[i] / math.radians(se["rotation_deg"][i]))
+    rows = ["| coordinate | RMS of error / σ | within 3σ |", "|---|---|---|"]
+    worst = (1.0, "")
+    for name, v in z.items():
+        rms = math.sqrt(sum(x * x for x in v) / len(v))
+        within = sum(abs(x) <= 3 for x in v) / len(v)
+        if abs(math.log(rms)) > abs(math.log(worst[0])):
+            worst = (rms, name)
+        rows.append(f"| {name} | {rms:.2f} | {100 * within:.0f} % |")
+    when, commit, cmd = stamp("compare_rig.py")
+    text = (f"{when}, commit {commit}, `{cmd}` ({args.monte_carlo} seeds of a 2-camera rig over 20 "
+            f"instants, 0.3 px, each seed its own lenses and rig). The spread of the errors over the "
+            f"reported standard errors; furthest from 1: {worst[1]} at {worst[0]:.2f}.\n\n"
+            + "\n".join(rows) + "\n")
+    print(text)
+    if args.update:
+        write_section(args.update, "rig-monte-carlo", text.rstrip("\n"))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", default="opencv", choices=["opencv", "fisheye"])
@@ -149,8 +197,14 @@ def main():
     ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
     ap.add_argument("--update", help="write the table into this file's generated section")
     ap.add_argument("--scale", action="store_true", help="the 4 x 200 rig against the 2 x 20 one")
+    ap.add_argument("--monte-carlo", type=int, default=0, help="N seeds: the standard errors' check")
     args = ap.parse_args()
-    scale(args) if args.scale else compare(args)
+    if args.monte_carlo:
+        monte_carlo(args)
+    elif args.scale:
+        scale(args)
+    else:
+        compare(args)
 
 
 if __name__ == "__main__":

@@ -717,11 +717,11 @@ fn write_hand_eye_corners(
         seed,
     );
     let mut corners = String::from("view,x,y,z,u,v\n");
-    let c = data.corners();
+    let c = data.rig();
     for k in c.corners() {
         corners += &format!(
             "{},{:?},{:?},{:?},{:?},{:?}\n",
-            c.view_ids()[k.view],
+            c.instant_ids()[k.instant],
             k.t_p[0],
             k.t_p[1],
             k.t_p[2],

@@ -67,8 +67,8 @@ fn both_setups_are_recovered_within_their_standard_errors() {
                 );
                 assert!(st < 5e-3 && sr < 0.01, "{setup:?}: σ {st} m, {sr} rad");
             }
-            let cse = fit.camera_std_errors.as_ref().unwrap();
-            let err = fit.camera.params[0] - truth.camera.params[0];
+            let cse = &fit.camera_std_errors.as_ref().unwrap()[0];
+            let err = fit.camera().params[0] - truth.cameras[0].params[0];
             assert!(
                 err.abs() < 4.0 * cse[0],
                 "{setup:?}: fx off by {err}, σ {}",
@@ -87,6 +87,62 @@ fn both_setups_are_recovered_within_their_standard_errors() {
             assert!(fit.flagged_corners.is_empty());
             assert_eq!(fit.covariance_order.len(), 9 + 12);
         }
+    }
+}
+
+#[test]
+fn a_rig_on_the_hand_is_recovered_with_its_cameras() {
+    use nlls::problems::rig::RigSettings;
+    let cam = |fx: f64| {
+        Camera::new(
+            CameraModel::OpenCv,
+            vec![fx, fx, 640.0, 512.0, -0.1, 0.04, 0.0, 0.0, 0.0],
+        )
+        .unwrap()
+    };
+    let rig = [
+        Isometry3::identity(),
+        Isometry3::from_parts(
+            Translation3::new(0.1, 0.0, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, -0.05, 0.02),
+        ),
+    ];
+    let arm_noise = (1e-4, 0.02f64.to_radians());
+    for setup in [Setup::EyeInHand, Setup::EyeToHand] {
+        let (data, truth) = HandEyeCorners::synthetic_rig(
+            setup,
+            &[cam(1000.0), cam(1100.0)],
+            &rig,
+            30,
+            0.3,
+            arm_noise,
+            6,
+        );
+        assert_eq!(data.rig().num_cameras(), 2);
+        let settings = CornersSettings {
+            arm_noise: Some(arm_noise),
+            cameras: RigSettings::default().try_with_fixed("k3").unwrap(),
+        };
+        let fit = data.fit(&solver(), &settings).unwrap();
+        assert!(fit.solution.report.is_usable(), "{}", fit.solution.report);
+        assert_eq!(fit.cameras.len(), 2);
+        let se = fit.std_errors.unwrap();
+        for p in 0..2 {
+            let (rot, trans) = pose_error(&fit.estimate[p], &truth.estimate[p]);
+            let st = (se[6 * p..6 * p + 3].iter().map(|s| s * s).sum::<f64>()).sqrt();
+            let sr = (se[6 * p + 3..6 * p + 6].iter().map(|s| s * s).sum::<f64>()).sqrt();
+            assert!(trans < 4.0 * st, "{setup:?} pose {p}: {trans} m, σ {st}");
+            assert!(rot < 4.0 * sr, "{setup:?} pose {p}: {rot} rad, σ {sr}");
+        }
+        let rse = &fit.rig_std_errors.as_ref().unwrap()[1];
+        let (_, trans) = pose_error(&fit.rig[1], &rig[1]);
+        let st = rse.translation.iter().map(|s| s * s).sum::<f64>().sqrt();
+        assert!(
+            trans < 4.0 * st && st > 0.0,
+            "{setup:?}: rig {trans} m, σ {st}"
+        );
+        assert_eq!(fit.camera_rms_px.len(), 2);
+        assert!(fit.covariance_order.iter().any(|n| n == "rig1.t.x"));
     }
 }
 
@@ -122,15 +178,18 @@ fn the_chain_jacobian_matches_dual_numbers_and_differences() {
     // Three poses whose chain puts the target 0.5 m in front of the camera, in each order.
     let a = pose(0.05, -0.02, 0.1, [0.1, -0.2, 0.3]);
     let b = pose(0.3, 0.1, -0.2, [-0.3, 0.2, 0.1]);
+    let c = pose(-0.1, 0.2, 0.05, [0.05, 0.3, -0.2]);
     for links in [
         vec![true, false],
         vec![true, true, false],
         vec![false, false, false],
+        vec![true, true, true, false],
+        vec![true, false, false, false],
     ] {
         let chain = Chain::new(&links);
         // The last pose makes c_p land in front: c = F_1 … F_{K−1} · X_K · t_p.
         let mut front = Isometry3::identity();
-        let given = [a, b];
+        let given = [a, b, c];
         for (f, &inv) in links[..links.len() - 1].iter().enumerate() {
             let x = given[f];
             front *= if inv { x.inverse() } else { x };
@@ -159,7 +218,8 @@ fn the_chain_jacobian_matches_dual_numbers_and_differences() {
                 match (which, links.len()) {
                     (0, _) => p.add_residual_block(AnalyticChainReprojection(r), &blocks),
                     (1, 2) => p.add_residual_block(AutoDiff::<_, 2, 20>::new(r), &blocks),
-                    (1, _) => p.add_residual_block(AutoDiff::<_, 2, 26>::new(r), &blocks),
+                    (1, 3) => p.add_residual_block(AutoDiff::<_, 2, 26>::new(r), &blocks),
+                    (1, _) => p.add_residual_block(AutoDiff::<_, 2, 32>::new(r), &blocks),
                     _ => p.add_residual_block(Numeric::<_, 2>::new(r), &blocks),
                 }
                 .unwrap();
@@ -180,8 +240,8 @@ fn bad_files_are_refused_with_file_and_line() {
     std::fs::create_dir_all(&dir).unwrap();
     let (data, _) = HandEyeCorners::synthetic(Setup::EyeInHand, 6, 0.3, (1e-4, 3e-4), 2);
     let mut corners = String::from("view,x,y,z,u,v\n");
-    for c in data.corners().corners() {
-        let id = data.corners().view_ids()[c.view];
+    for c in data.rig().corners() {
+        let id = data.rig().instant_ids()[c.instant];
         corners += &format!(
             "{id},{},{},{},{},{}\n",
             c.t_p[0], c.t_p[1], c.t_p[2], c.uv[0], c.uv[1]

@@ -79,6 +79,7 @@ def fit_hand_eye_corners(
     arm_instants: npt.NDArray[np.int64],
     arm_t_h: npt.NDArray[np.float64],
     words: list[str] = ...,
+    cameras: Optional[npt.NDArray[np.int64]] = None,
 ) -> FitReturn: ...
 def camera_project(
     model: str, params: list[float], c_p: npt.NDArray[np.float64]

@@ -23,9 +23,10 @@ class CornersResult(Result):
     Attributes:
         estimate: ``{"camera": {"model": …, fx, …}, KEY: Pose, KEY: Pose, "setup": …,
             "image_size": …}`` with hand-eye-poses' keys: ``h_T_c``, ``arm_T_t`` (eye-in-hand)
-            or ``c_T_arm``, ``h_T_t`` (eye-to-hand).
+            or ``c_T_arm``, ``h_T_t`` (eye-to-hand); for a rig ``cameras`` and ``rig`` (each
+            camera's pose in the rig) instead of ``camera``, ``c`` the rig's frame.
+        camera_matrix, dist_coeffs: of the camera (camera 0's, for a rig).
         setup, convention: the setup and what each key means, in words.
-        camera_matrix, dist_coeffs: OpenCV's ``K`` and the model's distortion in its order.
         std_errors: ``{"camera": {fx, …}, KEY: {"t": [3], "rot_deg": [3]}, …}`` (the
             translation along the pose's output frame, the rotation applied on the left about
             the same axes, as :func:`nlls.fit_hand_eye_poses`), or ``None``.
@@ -42,11 +43,17 @@ class CornersResult(Result):
         self.setup: str = e["setup"]
         self.convention: list = x["convention"]
         keys = [k for k in e if k not in ("camera", "setup", "image_size")]
-        self.estimate = {"camera": dict(e["camera"]), "setup": e["setup"], "image_size": e["image_size"]}
+        keys = [k for k in keys if k not in ("cameras", "rig")]
+        self.estimate = {"setup": e["setup"], "image_size": e["image_size"]}
+        if "camera" in e:
+            self.estimate["camera"] = dict(e["camera"])
+        else:
+            self.estimate["cameras"] = [dict(c) for c in e["cameras"]]
+            self.estimate["rig"] = [Pose(p["t"], p["q_wxyz"]) for p in e["rig"]]
         for k in keys:
             self.estimate[k] = Pose(e[k]["t"], e[k]["q_wxyz"])
         self.std_errors: Optional[dict] = d["std_errors"]
-        c = e["camera"]
+        c = e["camera"] if "camera" in e else e["cameras"][0]
         self.camera_matrix = np.array([[c["fx"], 0.0, c["cx"]], [0.0, c["fy"], c["cy"]], [0.0, 0.0, 1.0]])
         self.dist_coeffs = np.array([c[k] for k in MODELS[c["model"]]])
         self.instant_rms_px = np.asarray(x["instant_rms_px"], dtype=float)
@@ -69,8 +76,9 @@ def fit_hand_eye_corners(
     setup: str,
     arm_noise=None,
     image_size=None,
-    model: Optional[str] = None,
+    model=None,
     fix=None,
+    cameras=None,
     **options,
 ) -> CornersResult:
     """Hand-eye calibration fitted to the corners of a target.
@@ -82,8 +90,10 @@ def fit_hand_eye_corners(
     ``setup``: ``"eye-in-hand"`` (camera on the hand) or ``"eye-to-hand"`` (camera fixed).
     ``arm_noise=(metres, degrees)`` per component makes each arm pose an unknown with that
     prior (without it they are exact; the fit warns where the corners deny that).
-    ``model``, ``fix``: the camera's lens model and held parameters, as
-    :func:`nlls.calibrate_camera`. Other options as :func:`nlls.fit_registration`.
+    ``cameras``: each corner's camera ``(n,)`` for a rig on the hand (or fixed): the cameras'
+    intrinsics and their poses in the rig are fitted too (camera 0 is the rig's frame).
+    ``model``, ``fix``: the lens model(s) and what is held, as :func:`nlls.calibrate_rig`.
+    Other options as :func:`nlls.fit_registration`.
     """
     words = _words(**options) + ["--setup", str(setup)]
     if arm_noise is not None:
@@ -93,7 +103,11 @@ def fit_hand_eye_corners(
         w, h = (int(v) for v in image_size)
         words += ["--image-size", f"{w}x{h}"]
     if model is not None:
-        words += ["--model", str(model)]
+        if isinstance(model, str):
+            words += ["--model", model]
+        else:
+            items = model.items() if isinstance(model, dict) else enumerate(model)
+            words += ["--model", ",".join(f"{int(k)}={m}" for k, m in items)]
     if fix:
         words += ["--fix", fix if isinstance(fix, str) else ",".join(fix)]
     return CornersResult(
@@ -104,5 +118,6 @@ def fit_hand_eye_corners(
             _integers("arm_instants", arm_instants),
             np.ascontiguousarray(arm_T_h, dtype=float),
             words,
+            None if cameras is None else _integers("cameras", cameras),
         )
     )

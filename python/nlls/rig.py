@@ -79,6 +79,7 @@ def calibrate_rig(
     image_size=None,
     model=None,
     fix=None,
+    export=None,
     **options,
 ) -> RigResult:
     """Calibrates a rig of cameras fixed to each other from the corners of a target.
@@ -89,7 +90,10 @@ def calibrate_rig(
     miss the target at an instant. ``model``: one lens model for all (:data:`nlls.camera.MODELS`),
     or a list (or ``{camera: model}``) with one per camera; ``fix="k3,1:intrinsics,rig"`` holds
     parameters (for every camera whose model has them, or ``CAMERA:NAME``), a camera's intrinsics
-    or the rig poses. Other options as :func:`nlls.fit_registration`.
+    or the rig poses. ``export=("kalibr" | "opencv", path)`` also writes the rig where those
+    read it (Kalibr's ``camchain.yaml`` with ``T_cn_cnm1``; ``cv::FileStorage`` YAML with each
+    camera's matrix and distortion and ``R_k``, ``T_k``; needs ``image_size``). Other options as
+    :func:`nlls.fit_registration`.
     """
     words = _words(**options)
     if image_size is not None:
@@ -103,6 +107,9 @@ def calibrate_rig(
             words += ["--model", ",".join(f"{int(k)}={m}" for k, m in items)]
     if fix:
         words += ["--fix", fix if isinstance(fix, str) else ",".join(fix)]
+    if export is not None:
+        fmt, path = export
+        words += ["--export", str(fmt), str(path)]
     return RigResult(
         *_nlls.calibrate_rig(
             _integers("instants", instants),

@@ -249,7 +249,8 @@ pub fn calibrate_rig<'py>(
 /// (`(n, 3)`) and pixel (`(n, 2)`), and the arm's measured poses `armTh` (`(m, 4, 4)` or
 /// `(m, 7)`) at the instants `arm_instants` (`(m,)`); `--setup` (and `--arm-noise`) in `words`.
 #[pyfunction]
-#[pyo3(signature = (instants, target_points, pixels, arm_instants, arm_t_h, words=Vec::new()))]
+#[pyo3(signature = (instants, target_points, pixels, arm_instants, arm_t_h, words=Vec::new(), cameras=None))]
+#[allow(clippy::too_many_arguments)]
 pub fn fit_hand_eye_corners<'py>(
     py: Python<'py>,
     instants: PyReadonlyArray1<'py, i64>,
@@ -258,6 +259,7 @@ pub fn fit_hand_eye_corners<'py>(
     arm_instants: PyReadonlyArray1<'py, i64>,
     arm_t_h: PyReadonlyArrayDyn<'py, f64>,
     words: Vec<String>,
+    cameras: Option<PyReadonlyArray1<'py, i64>>,
 ) -> PyResult<FitReturn> {
     let start = Instant::now();
     let args = args("hand-eye-corners", words)?;
@@ -278,11 +280,27 @@ pub fn fit_hand_eye_corners<'py>(
         })
     };
     let (instants, pixels) = (instants.as_array(), pixels.as_array());
+    let camera_of: Vec<i64> = match &cameras {
+        Some(c) if c.len() != n => {
+            return Err(PyValueError::new_err(format!(
+                "cameras has {} entries for {n} corners",
+                c.len()
+            )));
+        }
+        Some(c) => c.as_array().to_vec(),
+        None => vec![0; n],
+    };
     let mut corners = Vec::with_capacity(n);
     for (i, ((&j, p), uv)) in instants.iter().zip(t_p).zip(pixels.rows()).enumerate() {
-        corners.push((id("instants", i, j)?, p, [uv[0], uv[1]]));
+        let camera = usize::try_from(camera_of[i]).map_err(|_| {
+            PyValueError::new_err(format!(
+                "cameras[{i}] is {}: camera indices are non-negative",
+                camera_of[i]
+            ))
+        })?;
+        corners.push((id("instants", i, j)?, camera, p, [uv[0], uv[1]]));
     }
-    let data = CameraData::try_new(&corners).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let data = RigData::try_new(&corners).map_err(|e| PyValueError::new_err(e.to_string()))?;
     drop(corners);
     let arm: Vec<_> = poses("arm_T_h", &arm_t_h)?.collect();
     if arm.len() != arm_instants.len() {
@@ -296,7 +314,7 @@ pub fn fit_hand_eye_corners<'py>(
     for (i, (&j, pose)) in arm_instants.as_array().iter().zip(arm).enumerate() {
         tagged.push((id("arm_instants", i, j)?, pose));
     }
-    let data = HandEyeCorners::new(setup, data, &tagged)
+    let data = HandEyeCorners::from_rig(setup, data, &tagged)
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
     let load_seconds = start.elapsed().as_secs_f64();
     let outcome = py

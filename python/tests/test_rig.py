@@ -111,7 +111,41 @@ def test_hand_eye_from_corners_eye_in_hand():
     se = np.array(res.std_errors["h_T_c"]["t"])
     assert np.all(np.abs(res.estimate["h_T_c"].t - h_T_c[:3, 3]) < 4 * se + 1e-9), (res.estimate["h_T_c"].t, se)
     assert "h_T_c" in res.convention[0]
+    # The same corners as a rig of one camera: the same fit.
+    one = nlls.fit_hand_eye_corners(
+        np.array(cols["instants"]), np.vstack(cols["points"]), np.vstack(cols["pixels"]),
+        np.arange(len(arm)), np.array(arm), setup="eye-in-hand", arm_noise=(1e-4, 0.02),
+        fix="k1,k2,p1,p2,k3", cameras=np.zeros(len(cols["instants"]), dtype=int))
+    assert np.allclose(one.estimate["h_T_c"].t, res.estimate["h_T_c"].t, atol=1e-12)
     with pytest.raises(ValueError, match="no arm pose"):
         nlls.fit_hand_eye_corners(
             np.array(cols["instants"]), np.vstack(cols["points"]), np.vstack(cols["pixels"]),
             np.arange(len(arm) - 1), np.array(arm[:-1]), setup="eye-in-hand")
+
+
+def test_a_rig_exports_to_kalibr_and_opencv(tmp_path):
+    yaml = pytest.importorskip("yaml")
+    (instants, cameras, points, pixels), (r1, t1) = stereo(3)
+    path = tmp_path / "camchain.yaml"
+    res = nlls.calibrate_rig(instants, cameras, points, pixels, image_size=(1280, 1024), fix="k3",
+                             export=("kalibr", str(path)))
+    chain = yaml.safe_load(path.read_text())
+    assert sorted(chain) == ["cam0", "cam1"]
+    assert chain["cam1"]["distortion_model"] == "radtan"
+    t = np.array(chain["cam1"]["T_cn_cnm1"])
+    # x_cam1 = T_cn_cnm1 · x_cam0 = rig_T_cam1⁻¹ · x_rig.
+    rig1 = res.estimate["rig"][1].matrix
+    assert np.allclose(t @ rig1, np.eye(4), atol=1e-12)
+    assert chain["cam0"]["intrinsics"][0] == res.estimate["cameras"][0]["fx"]
+    cv2 = pytest.importorskip("cv2")
+    path = tmp_path / "rig.yaml"
+    res = nlls.calibrate_rig(instants, cameras, points, pixels, image_size=(1280, 1024),
+                             export=("opencv", str(path)))
+    rig1 = res.estimate["rig"][1].matrix
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    R, T = fs.getNode("R").mat(), fs.getNode("T").mat().ravel()
+    assert np.allclose(R @ rig1[:3, :3], np.eye(3), atol=1e-12)
+    assert np.allclose(R @ rig1[:3, 3] + T, 0, atol=1e-12)
+    assert fs.getNode("camera_matrix_1").mat()[0, 0] == res.estimate["cameras"][1]["fx"]
+    with pytest.raises(ValueError, match="one camera"):
+        nlls.calibrate_rig(instants, cameras, points, pixels, image_size=(1280, 1024), export=("ros", str(path)))

@@ -1,14 +1,15 @@
 //! `--export FORMAT FILE`: a calibration written in the files the user's stack reads, so that
 //! nobody copies numbers by hand.
 //!
-//! Cameras (`nlls fit camera`):
+//! Cameras (`nlls fit camera`; a rig's, `nlls fit rig`, as `opencv` or `kalibr`, see
+//! [`rig_text`]):
 //! - `opencv`: the YAML of `cv::FileStorage` (`camera_matrix`, `distortion_coefficients` as
 //!   `!!opencv-matrix`, `image_width`, `image_height`), as OpenCV's calibration sample writes it;
 //! - `ros`: the `camera_info` YAML that `camera_calibration_parsers` reads (`plumb_bob`, the
 //!   identity rectification, `P = [K | 0]`);
-//! - `kalibr`: one camera of Kalibr's `camchain.yaml` (`pinhole`, `radtan`).
+//! - `kalibr`: Kalibr's `camchain.yaml`: one camera, or a rig's cameras with `T_cn_cnm1`.
 //!
-//! Hand-eye (`nlls fit hand-eye`, `nlls fit hand-eye-poses`): the camera's pose in the frame it
+//! Hand-eye (`nlls fit hand-eye`, `nlls fit hand-eye-poses`, `nlls fit hand-eye-corners`): the camera's pose in the frame it
 //! is fixed to — the robot base (`base_link`) for `hand-eye` and eye-to-hand, the hand
 //! (`tool0`) for eye-in-hand — as ROS publishes a fixed frame (`camera_link`):
 //! - `ros`: the arguments of `static_transform_publisher`, `x y z qx qy qz qw frame_id
@@ -20,6 +21,7 @@
 //! file holds the estimate to the last bit.
 
 use super::CliError;
+use nalgebra::Isometry3;
 use nlls::problems::camera::{Camera, CameraModel};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -112,7 +114,7 @@ pub fn pose_text(
     format: PoseFormat,
     parent: &str,
     child: &str,
-    parent_t_child: &nalgebra::Isometry3<f64>,
+    parent_t_child: &Isometry3<f64>,
 ) -> String {
     let t = parent_t_child.translation.vector;
     let mut q = *parent_t_child.rotation.quaternion();
@@ -251,42 +253,144 @@ pub fn camera_text(
             let projection = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0];
             s += &matrix("projection_matrix", 3, 4, &projection);
         }
+        Format::Kalibr => s += &kalibr_camera(0, camera, size)?,
+    }
+    Ok(s)
+}
+
+/// Camera `index` of Kalibr's camchain: `camK:` with its model, intrinsics and distortion.
+fn kalibr_camera(index: usize, camera: &Camera, [w, h]: [u32; 2]) -> Result<String, CliError> {
+    let model = camera.model;
+    let k = &camera.params;
+    let d = &k[4..];
+    let pinhole = [k[0], k[1], k[2], k[3]];
+    let (camera_model, intrinsics, distortion, coeffs): (&str, Vec<f64>, &str, &[f64]) = match model
+    {
+        CameraModel::OpenCv => {
+            if d[4] != 0.0 {
+                return Err(CliError::BadInput(format!(
+                    "--export kalibr: Kalibr's radtan distortion has k1, k2, p1, p2 only, and \
+                         camera {index} has k3 = {}; calibrate with --fix k3 for Kalibr",
+                    d[4]
+                )));
+            }
+            ("pinhole", pinhole.to_vec(), "radtan", &d[..4])
+        }
+        CameraModel::Fisheye => ("pinhole", pinhole.to_vec(), "equidistant", d),
+        CameraModel::DoubleSphere | CameraModel::Eucm => {
+            let mut v = d.to_vec();
+            v.extend(pinhole);
+            let name = if model == CameraModel::Eucm {
+                "eucm"
+            } else {
+                "ds"
+            };
+            (name, v, "none", &[])
+        }
+        _ => {
+            return Err(CliError::BadInput(format!(
+                "--export kalibr: Kalibr has no {model} model; it holds opencv (radtan, with \
+                     k3 = 0), fisheye (equidistant), double-sphere (ds) and eucm"
+            )));
+        }
+    };
+    Ok(format!(
+        "cam{index}:\n  camera_model: {camera_model}\n  intrinsics: [{}]\n  distortion_model: \
+         {distortion}\n  distortion_coeffs: [{}]\n  resolution: [{w}, {h}]\n  rostopic: \
+         /cam{index}/image_raw\n",
+        list(&intrinsics),
+        list(coeffs)
+    ))
+}
+
+/// A pose as the rows of its 4 × 4 matrix.
+fn matrix_rows(p: &Isometry3<f64>) -> [[f64; 4]; 4] {
+    let m = p.to_homogeneous();
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
+/// The file text of `format` for a rig: `cameras` with their poses in the rig `rig`
+/// (`rig_T_cam`, camera 0's the identity), images of `size` pixels.
+///
+/// - Kalibr's camchain: `cam0` … `camN`, each `camK` (K ≥ 1) with `T_cn_cnm1`, the transform
+///   from camera K−1's frame to camera K's (`x_K = T_cn_cnm1 · x_{K−1}`).
+/// - OpenCV's YAML: `camera_matrix_K` and `distortion_coefficients_K` per camera, and
+///   `R_K`, `T_K` for K ≥ 1, camera 0's frame into camera K's (`x_K = R_K x_0 + T_K`, as
+///   `stereoCalibrate`'s `R`, `T`; a stereo pair also gets `R` and `T`).
+///
+/// # Errors
+/// ROS (its `camera_info` holds one camera), or a camera model the format cannot hold.
+pub fn rig_text(
+    format: Format,
+    cameras: &[Camera],
+    rig: &[Isometry3<f64>],
+    size: [u32; 2],
+) -> Result<String, CliError> {
+    let mut s = String::new();
+    match format {
         Format::Kalibr => {
-            let pinhole = [fx, fy, cx, cy];
-            let (camera_model, intrinsics, distortion, coeffs): (&str, Vec<f64>, &str, &[f64]) =
-                match model {
-                    CameraModel::OpenCv => {
-                        if d[4] != 0.0 {
-                            return Err(CliError::BadInput(format!(
-                                "--export kalibr: Kalibr's radtan distortion has k1, k2, p1, p2 \
-                                 only, and this calibration has k3 = {}; calibrate with --fix k3 \
-                                 for Kalibr",
-                                d[4]
-                            )));
-                        }
-                        ("pinhole", pinhole.to_vec(), "radtan", &d[..4])
+            for (k, camera) in cameras.iter().enumerate() {
+                s += &kalibr_camera(k, camera, size)?;
+                if k > 0 {
+                    let t = rig[k].inverse() * rig[k - 1];
+                    s += "  T_cn_cnm1:\n";
+                    for row in matrix_rows(&t) {
+                        let _ = writeln!(s, "  - [{}]", list(&row));
                     }
-                    CameraModel::Fisheye => ("pinhole", pinhole.to_vec(), "equidistant", d),
-                    CameraModel::DoubleSphere | CameraModel::Eucm => {
-                        let mut v = d.to_vec();
-                        v.extend(pinhole);
-                        let name = if model == CameraModel::Eucm {
-                            "eucm"
-                        } else {
-                            "ds"
-                        };
-                        (name, v, "none", &[])
-                    }
-                    _ => return Err(refuse("Kalibr")),
-                };
-            let _ = write!(
-                s,
-                "cam0:\n  camera_model: {camera_model}\n  intrinsics: [{}]\n  distortion_model: \
-                 {distortion}\n  distortion_coeffs: [{}]\n  resolution: [{w}, {h}]\n  rostopic: \
-                 /cam0/image_raw\n",
-                list(&intrinsics),
-                list(coeffs)
-            );
+                }
+            }
+        }
+        Format::OpenCv => {
+            let [w, h] = size;
+            let matrix = |name: &str, rows: usize, cols: usize, data: &[f64]| {
+                format!(
+                    "{name}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n   data: [ {} ]\n",
+                    list(data)
+                )
+            };
+            let _ = write!(s, "%YAML:1.0\n---\nimage_width: {w}\nimage_height: {h}\n");
+            for (k, camera) in cameras.iter().enumerate() {
+                if matches!(camera.model, CameraModel::DoubleSphere | CameraModel::Eucm) {
+                    return Err(CliError::BadInput(format!(
+                        "--export opencv: OpenCV has no {} model (camera {k}); it holds opencv, \
+                         rational, rational-thin-prism and fisheye",
+                        camera.model
+                    )));
+                }
+                let p = &camera.params;
+                let _ = writeln!(s, "distortion_model_{k}: {}", camera.model.name());
+                s += &matrix(
+                    &format!("camera_matrix_{k}"),
+                    3,
+                    3,
+                    &[p[0], 0.0, p[2], 0.0, p[1], p[3], 0.0, 0.0, 1.0],
+                );
+                s += &matrix(
+                    &format!("distortion_coefficients_{k}"),
+                    1,
+                    p.len() - 4,
+                    &p[4..],
+                );
+            }
+            for k in 1..cameras.len() {
+                let t = rig[k].inverse() * rig[0];
+                let m = matrix_rows(&t);
+                let r: Vec<f64> = (0..9).map(|i| m[i / 3][i % 3]).collect();
+                let tr = [m[0][3], m[1][3], m[2][3]];
+                s += &matrix(&format!("R_{k}"), 3, 3, &r);
+                s += &matrix(&format!("T_{k}"), 3, 1, &tr);
+                if cameras.len() == 2 {
+                    s += &matrix("R", 3, 3, &r);
+                    s += &matrix("T", 3, 1, &tr);
+                }
+            }
+        }
+        Format::Ros => {
+            return Err(CliError::BadInput(
+                "--export ros: a camera_info file holds one camera; a rig exports as kalibr \
+                 (camchain.yaml) or opencv"
+                    .into(),
+            ));
         }
     }
     Ok(s)

@@ -285,7 +285,8 @@ pub struct FitArgs {
     /// camera: the model's parameters held at their start, e.g. k3,p1,p2 (opencv) or k3,k4
     /// (fisheye). rig: the same for every camera whose model has them, CAMERA:NAME for one
     /// camera, intrinsics (all of them, or 1:intrinsics) and rig (every camera's pose in the
-    /// rig, or 2:rig).
+    /// rig, or 2:rig). hand-eye-corners: the model's names, or intrinsics (the camera held at
+    /// its calibration from the corners alone).
     #[arg(long)]
     pub fix: Option<String>,
     /// camera: hold fx/fy at its start value.

@@ -9,9 +9,10 @@ use super::camera::CAMERA_INITIAL_DAMPING;
 use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::pose_json;
 use super::result::{self, FitKeys, Outliers};
-use nlls::problems::camera::{CalibrationSettings, CameraModel};
+use nlls::problems::camera::CameraModel;
 use nlls::problems::hand_eye_corners::{CornersFit, CornersSettings, HandEyeCorners};
 use nlls::problems::hand_eye_poses::Setup;
+use nlls::problems::rig::RigSettings;
 use nlls::{JacobianSource, Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
@@ -106,14 +107,15 @@ pub fn prepare(args: &FitArgs) -> Result<(Setup, Options, CornersSettings), CliE
             )
         })?
         .into();
-    let model = match &args.model {
-        None => CameraModel::OpenCv,
-        Some(ModelArg::One(m)) => *m,
-        Some(ModelArg::PerCamera(_)) => {
-            return Err(CliError::BadInput(
-                "--model CAMERA=MODEL is for a rig; hand-eye-corners has one camera".into(),
-            ));
-        }
+    if args.fix_aspect_ratio {
+        return Err(CliError::BadInput(
+            "--fix-aspect-ratio does not apply to hand-eye-corners".into(),
+        ));
+    }
+    let (model, models) = match &args.model {
+        None => (CameraModel::OpenCv, Vec::new()),
+        Some(ModelArg::One(m)) => (*m, Vec::new()),
+        Some(ModelArg::PerCamera(v)) => (CameraModel::OpenCv, v.clone()),
     };
     let mut options = with_ceres_tolerances(
         args,
@@ -124,35 +126,31 @@ pub fn prepare(args: &FitArgs) -> Result<(Setup, Options, CornersSettings), CliE
             ..Options::default()
         },
     );
-    if matches!(
-        model,
-        CameraModel::Rational | CameraModel::RationalThinPrism
-    ) && args.max_iterations.is_none()
+    if models
+        .iter()
+        .chain([&model])
+        .any(|m| matches!(m, CameraModel::Rational | CameraModel::RationalThinPrism))
+        && args.max_iterations.is_none()
     {
         options.max_iterations = super::camera::RATIONAL_MAX_ITERATIONS;
     }
     options
         .validate()
         .map_err(|e| CliError::BadInput(e.to_string()))?;
-    let mut camera = CalibrationSettings {
-        image_size: args.image_size,
+    let mut cameras = RigSettings {
         model,
+        models,
+        image_size: args.image_size,
         loss: args.loss,
-        fix_aspect_ratio: args.fix_aspect_ratio,
         jacobian: match args.jacobian {
             JacobianArg::Analytic => JacobianSource::Analytic,
             JacobianArg::Autodiff => JacobianSource::AutoDiff,
             JacobianArg::Numeric => JacobianSource::Numeric,
         },
-        ..CalibrationSettings::default()
+        ..RigSettings::default()
     };
-    if args.fix_aspect_ratio {
-        return Err(CliError::BadInput(
-            "--fix-aspect-ratio does not apply to hand-eye-corners".into(),
-        ));
-    }
     if let Some(fix) = &args.fix {
-        camera = camera
+        cameras = cameras
             .try_with_fixed(fix)
             .map_err(|e| CliError::BadInput(format!("--fix: {e}")))?;
     }
@@ -160,9 +158,8 @@ pub fn prepare(args: &FitArgs) -> Result<(Setup, Options, CornersSettings), CliE
         setup,
         options,
         CornersSettings {
-            camera,
+            cameras,
             arm_noise: args.arm_noise,
-            fix_camera: false,
         },
     ))
 }
@@ -186,26 +183,59 @@ fn warnings(o: &CornersOutcome) -> Vec<String> {
 pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
     let (f, r) = (&o.fit, &o.fit.solution.report);
     let keys = f.setup.keys();
-    let model = f.camera.model;
+    let one = f.cameras.len() == 1;
+    let cameras = |c: &[nlls::problems::camera::Camera]| -> Value {
+        if one {
+            camera_json(c[0].model, &c[0].params, true)
+        } else {
+            c.iter()
+                .map(|c| camera_json(c.model, &c.params, true))
+                .collect()
+        }
+    };
+    let camera_key = if one { "camera" } else { "cameras" };
     let mut estimate = serde_json::Map::new();
-    estimate.insert("camera".into(), camera_json(model, &f.camera.params, true));
+    estimate.insert(camera_key.into(), cameras(&f.cameras));
+    if !one {
+        estimate.insert("rig".into(), f.rig.iter().map(pose_json).collect());
+    }
     let mut start = serde_json::Map::new();
-    start.insert("camera".into(), camera_json(model, &f.start.0.params, true));
+    start.insert(camera_key.into(), cameras(&f.start.0));
     for (k, key) in keys.iter().enumerate() {
         estimate.insert(key.to_string(), pose_json(&f.estimate[k]));
         start.insert(key.to_string(), pose_json(&f.start.1[k]));
     }
     estimate.insert("setup".into(), json!(f.setup.name()));
-    estimate.insert("image_size".into(), json!(o.settings.camera.image_size));
-    let std_errors = match (&f.camera_std_errors, &f.std_errors) {
-        (Some(c), Some(p)) => {
+    estimate.insert("image_size".into(), json!(o.settings.cameras.image_size));
+    let std_errors = match (&f.camera_std_errors, &f.rig_std_errors, &f.std_errors) {
+        (Some(c), Some(r), Some(p)) => {
             let se = |s: &[f64]| {
                 json!({
                     "t": [s[0], s[1], s[2]],
                     "rot_deg": [s[3].to_degrees(), s[4].to_degrees(), s[5].to_degrees()],
                 })
             };
-            json!({"camera": camera_json(model, c, false), keys[0]: se(&p[..6]), keys[1]: se(&p[6..])})
+            let mut v = json!({keys[0]: se(&p[..6]), keys[1]: se(&p[6..])});
+            let named: Vec<Value> = c
+                .iter()
+                .zip(&f.cameras)
+                .map(|(s, cam)| camera_json(cam.model, s, false))
+                .collect();
+            if one {
+                v["camera"] = named[0].clone();
+            } else {
+                v["cameras"] = Value::Array(named);
+                v["rig"] = r
+                    .iter()
+                    .map(|e| {
+                        json!({
+                            "translation_m": e.translation,
+                            "rotation_deg": e.rotation.map(f64::to_degrees),
+                        })
+                    })
+                    .collect();
+            }
+            v
         }
         _ => Value::Null,
     };
@@ -231,6 +261,12 @@ pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
         "arm_noise",
         "start",
     ];
+    let per_camera: Vec<(String, f64)> = f
+        .camera_rms_px
+        .iter()
+        .enumerate()
+        .map(|(k, &v)| (format!("camera {k}"), v))
+        .collect();
     let keys_ = FitKeys {
         covariance: f.covariance.as_ref().map_or(Value::Null, |c| {
             result::covariance(
@@ -245,22 +281,33 @@ pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
         outliers: Some(Outliers::from_test(
             "corner",
             nlls::solvers::outlier_test(
-                &f.solution.block_norms[..o.data.corners().len()],
+                &f.solution.block_norms[..o.data.len()],
                 &nlls::solvers::BlockSizes::Uniform(2),
                 nlls::solvers::OUTLIER_FAMILY_RATE,
             ),
-            (2, o.data.corners().len()),
+            (2, o.data.len()),
             "px",
             false,
         )),
-        rms: result::rms(f.rms_px, "px", &[]),
+        rms: result::rms(
+            f.rms_px,
+            "px",
+            &if one {
+                Vec::new()
+            } else {
+                per_camera
+                    .iter()
+                    .map(|(n, v)| (n.as_str(), *v, "px"))
+                    .collect()
+            },
+        ),
         timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
         extras,
     };
     let object = json!({
         "problem": "hand-eye-corners",
         "file": o.file,
-        "n": o.data.corners().len(),
+        "n": o.data.len(),
         "setup": f.setup.name(),
         "convention": f.setup.meanings(),
         "instants": f.instant_ids.len(),
@@ -303,7 +350,7 @@ pub fn human(o: &CornersOutcome, total_seconds: f64) -> String {
          RMS reprojection error {:.4} px\n",
         f.setup.name(),
         o.file,
-        o.data.corners().len(),
+        o.data.len(),
         f.instant_ids.len(),
         o.settings
             .arm_noise
@@ -319,16 +366,27 @@ pub fn human(o: &CornersOutcome, total_seconds: f64) -> String {
         r.num_iterations(),
         f.rms_px,
     );
-    let names = f.camera.model.param_names();
-    s += &format!("camera ({} model):", f.camera.model);
-    for (i, n) in names.iter().enumerate() {
-        let se = f
-            .camera_std_errors
-            .as_ref()
-            .map_or(String::new(), |e| format!(" ± {:.2e}", e[i]));
-        s += &format!(" {n} {:.6}{se}", f.camera.params[i]);
+    for (k, cam) in f.cameras.iter().enumerate() {
+        s += &format!(
+            "camera {k} ({} model, RMS {:.4} px):",
+            cam.model, f.camera_rms_px[k]
+        );
+        for (i, n) in cam.model.param_names().iter().enumerate() {
+            let se = f
+                .camera_std_errors
+                .as_ref()
+                .map_or(String::new(), |e| format!(" ± {:.2e}", e[k][i]));
+            s += &format!(" {n} {:.6}{se}", cam.params[i]);
+        }
+        s += "\n";
+        if k > 0 {
+            let t = f.rig[k].translation.vector;
+            s += &format!(
+                "  rig_T_cam t = ({:.5}, {:.5}, {:.5}) m (the rig's frame is camera 0's)\n",
+                t.x, t.y, t.z
+            );
+        }
     }
-    s += "\n";
     let keys = f.setup.keys();
     for k in 0..2 {
         let t = f.estimate[k].translation.vector;

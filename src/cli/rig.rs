@@ -70,6 +70,13 @@ pub fn calibrate(
         Ok((fit, t.elapsed().as_secs_f64()))
     };
     let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    if let Some((format, path)) = super::export::parse(args.export.as_deref())? {
+        let size = settings.image_size.ok_or_else(|| {
+            CliError::BadInput("--export needs --image-size (the files record it)".into())
+        })?;
+        let text = super::export::rig_text(format, &fit.cameras, &fit.rig, size)?;
+        super::export::write(&path, &text, Some(&fit.solution.report))?;
+    }
     Ok(RigOutcome {
         file: args.file.display().to_string(),
         data,
@@ -85,12 +92,15 @@ pub fn setup(args: &FitArgs) -> Result<(Options, RigSettings), CliError> {
     if args.marker.is_some()
         || args.write_bal.is_some()
         || args.init.is_some()
-        || args.export.is_some()
         || args.fix_aspect_ratio
     {
         return Err(CliError::BadInput(
-            "--marker, --write-bal, --init, --export and --fix-aspect-ratio do not apply to rig"
-                .into(),
+            "--marker, --write-bal, --init and --fix-aspect-ratio do not apply to rig".into(),
+        ));
+    }
+    if super::export::parse(args.export.as_deref())?.is_some() && args.image_size.is_none() {
+        return Err(CliError::BadInput(
+            "--export needs --image-size (the files record it)".into(),
         ));
     }
     let (model, models) = match &args.model {

@@ -1,7 +1,8 @@
 //! The reprojection residual through a chain of poses: a target point carried into the camera
-//! by up to three poses, each an unknown (or held) block taken as it is or inverted — a rig's
+//! by up to four poses, each an unknown (or held) block taken as it is or inverted — a rig's
 //! `rig_T_cam⁻¹ · rig_T_t`, an eye-in-hand's `h_T_c⁻¹ · arm_T_h⁻¹ · arm_T_t`, an
-//! eye-to-hand's `c_T_arm · arm_T_h · h_T_t`.
+//! eye-to-hand's `c_T_arm · arm_T_h · h_T_t`, and either with a rig's camera in front
+//! (`rig_T_cam⁻¹ · h_T_rig⁻¹ · …`).
 //!
 //! `c_p = F_1 · F_2 · … · F_K · t_p` with `F_f = X_f` or `X_f⁻¹` (block `f` after the
 //! camera's), then the camera's pixel `uv(camera, c_p)` ([`Lens`](super::Lens)).
@@ -11,7 +12,7 @@ use super::model::{PixelJacobian, outside, sizes};
 use nlls_solvers::{Cost, EvalError, PlusJacobians, Residual, Scalar};
 
 /// The most poses a [`Chain`] holds.
-pub const MAX_LINKS: usize = 3;
+pub const MAX_LINKS: usize = 4;
 
 /// Which poses carry the target point into the camera, left to right, each as stored or
 /// inverted: `c_p = F_1 · F_2 · … · t_p`.
@@ -255,6 +256,12 @@ pub(crate) fn chain_autodiff(r: ChainReprojection, n: usize) -> Box<dyn Cost> {
         33 => boxed::<33>(r),
         34 => boxed::<34>(r),
         35 => boxed::<35>(r),
-        _ => boxed::<36>(r),
+        36 => boxed::<36>(r),
+        37 => boxed::<37>(r),
+        38 => boxed::<38>(r),
+        39 => boxed::<39>(r),
+        40 => boxed::<40>(r),
+        41 => boxed::<41>(r),
+        _ => boxed::<42>(r),
     }
 }

@@ -1,7 +1,7 @@
-//! Hand-eye calibration from the corners themselves: one fit of the camera's intrinsics, the
-//! hand-eye pose and the target's pose to the pixels, instead of the pipeline
-//! `calibrateCamera` → `solvePnP` → `calibrateHandEye`, each step of which throws away how
-//! uncertain its output is.
+//! Hand-eye calibration from the corners themselves: one fit of the camera's intrinsics (or a
+//! rig's: every camera's and its pose in the rig), the hand-eye pose and the target's pose to
+//! the pixels, instead of the pipeline `calibrateCamera` → `solvePnP` → `calibrateHandEye`,
+//! each step of which throws away how uncertain its output is.
 //!
 //! The equations that hold when the unknowns are right, for target point `t_p` seen at pixel
 //! `(u, v)` at instant `i` with the arm at `armTh_i` ([`Setup`], the keys of
@@ -9,16 +9,16 @@
 //! - eye-in-hand (camera on the hand, target fixed): `c_p = h_T_c⁻¹ · armTh_i⁻¹ · arm_T_t · t_p`;
 //! - eye-to-hand (camera fixed, target on the hand): `c_p = c_T_arm · armTh_i · h_T_t · t_p`;
 //!
-//! then `(u, v) = project(camera, c_p)` ([`ChainReprojection`]).
+//! then `(u, v) = project(camera, c_p)` ([`ChainReprojection`]). For a rig, `c` is the rig's
+//! frame (camera 0's) and camera `k` sees `rig_T_cam_k⁻¹ · c_p`.
 //!
 //! The robot's measured poses are data with their own noise. With
 //! [`CornersSettings::arm_noise`] each `armTh_i` is an unknown too, with a prior residual
 //! `[R_mᵀ(t − t_m)/σ_t, vee(R_mᵀR)/σ_r]` against the measured pose (eliminated by the Schur
 //! complement); without it they are taken as exact.
 //!
-//! Start: the camera calibrated from the corners alone (its views are the instants), each
-//! instant's `cTt` from it, then the pose-based hand-eye fit of
-//! [`HandEyePoses`].
+//! Start: the camera (or rig) calibrated from the corners alone (its views are the instants),
+//! each instant's target pose from it, then the pose-based hand-eye fit of [`HandEyePoses`].
 
 mod read;
 mod synthetic;
@@ -27,39 +27,37 @@ pub use synthetic::CornersTruth;
 
 use crate::FitError;
 use crate::camera::chain::{AnalyticChainReprojection, Chain, ChainReprojection, chain_autodiff};
-use crate::camera::{
-    BoxedCost, CalibrationSettings, Camera, CameraData, CameraFit, PoseStdErrors, build_error,
-};
+use crate::camera::{BoxedCost, Camera, CameraData, PoseStdErrors, build_error};
 use crate::geometry::{Se3, params_to_pose, pose_to_params};
 use crate::hand_eye_poses::{HandEyePoses, PosesSettings, Setup};
 use crate::io::DataError;
+use crate::rig::{RigData, RigFit, RigSettings};
 use nalgebra::Isometry3;
 use nlls_solvers::{
     AutoDiff, BlockProblem, Euclidean, EvalError, JacobianSource, Loss, Numeric, ParameterBlockId,
     Residual, Scalar, Solution, Solver, Subset,
 };
 
-/// The observations: a camera calibration's corners (its views are the instants) and the
-/// arm's measured pose `armTh` at each instant.
+/// The observations: the corners of one camera or of a rig (its views are the instants) and
+/// the arm's measured pose `armTh` at each instant.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HandEyeCorners {
     setup: Setup,
-    corners: CameraData,
-    /// `armTh` per view of `corners`, in view (instant id) order.
+    /// The corners; one camera is a rig of one.
+    rig: RigData,
+    /// `armTh` per instant of `rig`, in instant (id) order.
     arm: Vec<Isometry3<f64>>,
 }
 
 /// How to fit (by default: OpenCV's camera model, nothing held, the arm poses exact).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct CornersSettings {
-    /// The camera: its model, held parameters, loss on the corners, Jacobian, image size.
-    pub camera: CalibrationSettings,
+    /// The cameras: their models, what is held (parameters, `intrinsics`, `rig`), the loss on
+    /// the corners, the Jacobian, the image size ([`RigSettings`]; one camera is a rig of one).
+    pub cameras: RigSettings,
     /// The arm poses' noise `(σ_t m, σ_r rad)` per component: each arm pose becomes an
     /// unknown with this prior; `None`: the arm poses are exact.
     pub arm_noise: Option<(f64, f64)>,
-    /// Hold the camera's parameters at their start (the camera known: give it in
-    /// `camera.start`).
-    pub fix_camera: bool,
 }
 
 /// The result of a fit.
@@ -67,10 +65,15 @@ pub struct CornersSettings {
 pub struct CornersFit {
     /// The setup.
     pub setup: Setup,
-    /// The camera's estimate.
-    pub camera: Camera,
-    /// Its parameters' standard errors (model order, 0 for held ones), or `None`.
-    pub camera_std_errors: Option<Vec<f64>>,
+    /// Each camera's estimate (one, for a camera).
+    pub cameras: Vec<Camera>,
+    /// Their parameters' standard errors (model order, 0 for held ones), or `None`.
+    pub camera_std_errors: Option<Vec<Vec<f64>>>,
+    /// Each camera's pose in the rig, `rig_T_cam` (camera 0's the identity; the rig's frame is
+    /// camera 0's, so the hand-eye poses name it `c`).
+    pub rig: Vec<Isometry3<f64>>,
+    /// Their standard errors (zero for camera 0 and held ones), with `camera_std_errors`.
+    pub rig_std_errors: Option<Vec<PoseStdErrors>>,
     /// The two poses in [`Setup::keys`] order (`h_T_c`, `arm_T_t` eye-in-hand; `c_T_arm`,
     /// `h_T_t` eye-to-hand).
     pub estimate: [Isometry3<f64>; 2],
@@ -78,18 +81,22 @@ pub struct CornersFit {
     /// (m, along the pose's output frame) then a small rotation applied on the left (rad,
     /// about the same axes); `None` where the data do not determine every unknown.
     pub std_errors: Option<[f64; 12]>,
-    /// The joint covariance of the camera's free parameters and both poses (each pose's
-    /// translation along its output frame and a small rotation applied on the left, as
-    /// `hand-eye-poses`), row-major over [`covariance_order`](Self::covariance_order).
+    /// The joint covariance of the cameras' free parameters, the free rig poses (perturbed
+    /// on the right) and both poses (each pose's translation along its output frame and a
+    /// small rotation applied on the left, as `hand-eye-poses`), row-major over
+    /// [`covariance_order`](Self::covariance_order).
     pub covariance: Option<Vec<f64>>,
-    /// The coordinates of `covariance`: `camera.fx` …, then `KEY.t.x` … `KEY.rot.z` per pose.
+    /// The coordinates of `covariance`: `camera.fx` … (`camera1.fx`, `rig1.t.x` … for a rig),
+    /// then `KEY.t.x` … `KEY.rot.z` per pose.
     pub covariance_order: Vec<String>,
     /// The arm poses as fitted (the measured ones without [`CornersSettings::arm_noise`]).
     pub arm_poses: Vec<Isometry3<f64>>,
-    /// The start: the camera alone and the pose-based hand-eye fit.
-    pub start: (Camera, [Isometry3<f64>; 2]),
+    /// The start: the cameras alone (or the rig) and the pose-based hand-eye fit.
+    pub start: (Vec<Camera>, [Isometry3<f64>; 2]),
     /// √(Σ‖e_i‖²/N) over the corners, px.
     pub rms_px: f64,
+    /// The same per camera.
+    pub camera_rms_px: Vec<f64>,
     /// The same per instant.
     pub instant_rms_px: Vec<f64>,
     /// The instant ids, ascending.
@@ -100,6 +107,13 @@ pub struct CornersFit {
     pub warnings: Vec<String>,
     /// The joint solve's solution.
     pub solution: Solution,
+}
+
+impl CornersFit {
+    /// The camera's estimate (camera 0's, for a rig).
+    pub fn camera(&self) -> &Camera {
+        &self.cameras[0]
+    }
 }
 
 /// The prior of a measured arm pose `M` on the arm block `X`:
@@ -133,19 +147,33 @@ impl Residual for ArmPrior {
     }
 }
 
-/// The pose chains of each setup over the blocks `[camera, first key, armTh, second key]`.
+/// The pose chains of each setup over the blocks `[camera, rig_T_cam, first key, armTh,
+/// second key]`.
 fn chain(setup: Setup) -> Chain {
     match setup {
-        // h_T_c⁻¹ · armTh⁻¹ · arm_T_t.
-        Setup::EyeInHand => Chain::new(&[true, true, false]),
-        // c_T_arm · armTh · h_T_t.
-        Setup::EyeToHand => Chain::new(&[false, false, false]),
+        // rig_T_cam⁻¹ · h_T_c⁻¹ · armTh⁻¹ · arm_T_t.
+        Setup::EyeInHand => Chain::new(&[true, true, true, false]),
+        // rig_T_cam⁻¹ · c_T_arm · armTh · h_T_t.
+        Setup::EyeToHand => Chain::new(&[true, false, false, false]),
     }
 }
 
+/// The blocks of the joint problem.
+struct Blocks {
+    /// The unknowns of the calibration alone: the free camera parameters, the free rig poses'
+    /// 6 each and each instant's target pose.
+    alone_unknowns: usize,
+    intrinsics: Vec<ParameterBlockId>,
+    free: Vec<Vec<usize>>,
+    rig: Vec<ParameterBlockId>,
+    poses: [ParameterBlockId; 2],
+    arm: Vec<ParameterBlockId>,
+}
+
 impl HandEyeCorners {
-    /// The corners (a camera calibration's; its views are instants) and the arm's pose at
-    /// each instant, `(instant id, armTh)`; every instant of one must be in the other.
+    /// The corners of one camera (a camera calibration's; its views are instants) and the
+    /// arm's pose at each instant, `(instant id, armTh)`; every instant of one must be in the
+    /// other.
     ///
     /// # Errors
     /// An instant with corners and no arm pose, or an arm pose with no corners, or an
@@ -155,7 +183,19 @@ impl HandEyeCorners {
         corners: CameraData,
         arm: &[(u64, Isometry3<f64>)],
     ) -> Result<Self, DataError> {
-        read::matched(setup, corners, arm.iter().map(|&(i, p)| (i, p, None)), None)
+        Self::from_rig(setup, read::one_camera(&corners)?, arm)
+    }
+
+    /// [`HandEyeCorners::new`] for a rig's corners.
+    ///
+    /// # Errors
+    /// As [`HandEyeCorners::new`].
+    pub fn from_rig(
+        setup: Setup,
+        rig: RigData,
+        arm: &[(u64, Isometry3<f64>)],
+    ) -> Result<Self, DataError> {
+        read::matched(setup, rig, arm.iter().map(|&(i, p)| (i, p, None)), None)
     }
 
     /// The setup.
@@ -163,9 +203,19 @@ impl HandEyeCorners {
         self.setup
     }
 
-    /// The corners.
-    pub fn corners(&self) -> &CameraData {
-        &self.corners
+    /// The corners (one camera is a rig of one).
+    pub fn rig(&self) -> &RigData {
+        &self.rig
+    }
+
+    /// The number of corners.
+    pub fn len(&self) -> usize {
+        self.rig.len()
+    }
+
+    /// Whether there are no corners (never, for checked data).
+    pub fn is_empty(&self) -> bool {
+        self.rig.is_empty()
     }
 
     /// The measured arm poses, in instant order.
@@ -173,11 +223,12 @@ impl HandEyeCorners {
         &self.arm
     }
 
-    /// Fits: the camera alone, the pose-based hand-eye start, then `solver` over everything.
+    /// Fits: the cameras alone (the rig calibration), the pose-based hand-eye start, then
+    /// `solver` over everything.
     ///
     /// # Errors
-    /// A camera calibration that fails, motion that does not determine the hand-eye pose, a
-    /// non-positive arm noise, or a failed solve.
+    /// A camera or rig calibration that fails, motion that does not determine the hand-eye
+    /// pose, a non-positive arm noise, or a failed solve.
     pub fn fit(
         &self,
         solver: &impl Solver,
@@ -190,42 +241,129 @@ impl HandEyeCorners {
                 ))));
             }
         }
-        let alone: CameraFit = self.corners.calibrate(solver, &settings.camera)?;
-        let poses = HandEyePoses::new(self.setup, &self.arm, &alone.poses)?;
+        let alone: RigFit = self.rig.calibrate(solver, &settings.cameras)?;
+        let poses = HandEyePoses::new(self.setup, &self.arm, &alone.targets)?;
         let start = poses.fit(solver, &PosesSettings::default())?;
-        // The camera's own warnings (coverage, tilt) hold for the joint fit; the pose-based
-        // start's (its PnP poses' noise, its flagged rows) do not: the joint fit replaces it.
-        let mut warnings: Vec<String> = alone
-            .warnings
+        // The cameras' own warnings (coverage, tilt, the rig's) hold for the joint fit; the
+        // pose-based start's (its PnP poses' noise, its flagged rows) do not: the joint fit
+        // replaces it.
+        let mut warnings = alone.warnings.clone();
+        let (mut problem, blocks) = self.build(&alone, &start.estimate, settings)?;
+        problem.set_dense_analysis(false);
+        let solution = solver.solve_blocks(&mut problem)?;
+        if settings.arm_noise.is_none() && settings.cameras.loss == Loss::Trivial {
+            warnings.extend(exact_arm_check(&alone, &solution, blocks.alone_unknowns));
+        }
+        let value = |b: ParameterBlockId| problem.values(b).map_err(build_error);
+        let cameras = blocks
+            .intrinsics
             .iter()
-            .map(|w| format!("camera: {w}"))
-            .collect();
+            .zip(&alone.cameras)
+            .map(|(&b, c)| {
+                Ok(Camera {
+                    model: c.model,
+                    params: value(b)?.to_vec(),
+                })
+            })
+            .collect::<Result<Vec<_>, FitError>>()?;
+        let rig = blocks
+            .rig
+            .iter()
+            .map(|&b| value(b).map(params_to_pose))
+            .collect::<Result<Vec<_>, _>>()?;
+        let estimate = [
+            params_to_pose(value(blocks.poses[0])?),
+            params_to_pose(value(blocks.poses[1])?),
+        ];
+        let arm_poses = blocks
+            .arm
+            .iter()
+            .map(|&b| value(b).map(params_to_pose))
+            .collect::<Result<Vec<_>, _>>()?;
+        let uncertainty = self.uncertainty(&problem, &blocks, &cameras, &rig, &estimate);
+        let (camera_std_errors, rig_std_errors, std_errors, covariance, covariance_order) =
+            match uncertainty {
+                Ok(u) => (Some(u.0), Some(u.1), Some(u.2), Some(u.3), u.4),
+                Err(e) => {
+                    warnings.push(format!(
+                        "no standard errors: the data do not determine every unknown ({e})"
+                    ));
+                    (None, None, None, None, Vec::new())
+                }
+            };
+        let fit = CornersFit {
+            setup: self.setup,
+            cameras,
+            camera_std_errors,
+            rig,
+            rig_std_errors,
+            estimate,
+            std_errors,
+            covariance,
+            covariance_order,
+            arm_poses,
+            start: (alone.cameras.clone(), start.estimate),
+            rms_px: f64::NAN,
+            camera_rms_px: Vec::new(),
+            instant_rms_px: Vec::new(),
+            instant_ids: self.rig.instant_ids().to_vec(),
+            flagged_corners: Vec::new(),
+            warnings,
+            solution,
+        };
+        Ok(fit.with_statistics(self))
+    }
 
-        let model = settings.camera.model;
-        let n = model.num_params();
+    /// The joint problem at the start `alone` (the cameras, the rig) and `poses` (the
+    /// pose-based hand-eye fit).
+    fn build(
+        &self,
+        alone: &RigFit,
+        poses: &[Isometry3<f64>; 2],
+        settings: &CornersSettings,
+    ) -> Result<(BlockProblem, Blocks), FitError> {
+        let resolved = self.rig.resolve(&settings.cameras)?;
         let mut problem = BlockProblem::new();
-        let held: Vec<usize> = (0..n)
-            .filter(|&i| settings.fix_camera || settings.camera.is_fixed(i))
-            .collect();
-        let k_block = if held.is_empty() || held.len() == n {
-            problem.add_parameter_block(&alone.camera.params, Euclidean::new(n))
-        } else {
-            let subset = Subset::new(Euclidean::new(n), &held).map_err(FitError::Solve)?;
-            problem.add_parameter_block(&alone.camera.params, subset)
-        }
-        .map_err(build_error)?;
-        if held.len() == n {
-            problem.set_constant(k_block).map_err(build_error)?;
-        }
-        let free: Vec<usize> = (0..n).filter(|i| !held.contains(i)).collect();
-        let [x0, y0] = start.estimate;
-        let x = problem
-            .add_parameter_block(&pose_to_params(&x0), Se3::default())
+        let mut intrinsics = Vec::new();
+        let mut free = Vec::new();
+        for (c, s) in alone.cameras.iter().zip(&resolved.cameras) {
+            let n = c.model.num_params();
+            let held: Vec<usize> = (0..n).filter(|&i| s.is_fixed(i)).collect();
+            let b = if held.is_empty() || held.len() == n {
+                problem.add_parameter_block(&c.params, Euclidean::new(n))
+            } else {
+                let subset = Subset::new(Euclidean::new(n), &held).map_err(FitError::Solve)?;
+                problem.add_parameter_block(&c.params, subset)
+            }
             .map_err(build_error)?;
-        let y = problem
-            .add_parameter_block(&pose_to_params(&y0), Se3::default())
-            .map_err(build_error)?;
-        let mut arm_blocks = Vec::with_capacity(self.arm.len());
+            if held.len() == n {
+                problem.set_constant(b).map_err(build_error)?;
+            }
+            free.push((0..n).filter(|i| !held.contains(i)).collect::<Vec<_>>());
+            intrinsics.push(b);
+        }
+        let mut rig = Vec::new();
+        for (pose, &held) in alone.rig.iter().zip(&resolved.rig_held) {
+            let b = problem
+                .add_parameter_block(&pose_to_params(pose), Se3::default())
+                .map_err(build_error)?;
+            if held {
+                problem.set_constant(b).map_err(build_error)?;
+            }
+            rig.push(b);
+        }
+        let mut pose_blocks = [None; 2];
+        for (slot, p) in pose_blocks.iter_mut().zip(poses) {
+            *slot = Some(
+                problem
+                    .add_parameter_block(&pose_to_params(p), Se3::default())
+                    .map_err(build_error)?,
+            );
+        }
+        let [Some(x), Some(y)] = pose_blocks else {
+            unreachable!("both poses added")
+        };
+        let mut arm = Vec::with_capacity(self.arm.len());
         for a in &self.arm {
             let b = problem
                 .add_parameter_block(&pose_to_params(a), Se3::default())
@@ -233,33 +371,41 @@ impl HandEyeCorners {
             if settings.arm_noise.is_none() {
                 problem.set_constant(b).map_err(build_error)?;
             }
-            arm_blocks.push(b);
+            arm.push(b);
         }
+        let alone_unknowns = free.iter().map(Vec::len).sum::<usize>()
+            + 6 * resolved.rig_held.iter().filter(|&&h| !h).count()
+            + 6 * self.rig.num_instants();
         let chain = chain(self.setup);
-        let t0 = if free.is_empty() { n } else { free.len() };
-        for c in self.corners.corners() {
+        for c in self.rig.corners() {
+            let k = c.camera;
+            let model = alone.cameras[k].model;
             let r = ChainReprojection {
                 t_p: c.t_p,
                 uv: c.uv,
                 model,
                 chain,
             };
-            let blocks = [k_block, x, arm_blocks[c.view], y];
-            let id = match settings.camera.jacobian {
+            let blocks = [intrinsics[k], rig[k], x, arm[c.instant], y];
+            let id = match settings.cameras.jacobian {
                 JacobianSource::Auto | JacobianSource::Analytic => {
                     problem.add_residual_block(AnalyticChainReprojection(r), &blocks)
                 }
                 JacobianSource::AutoDiff => {
-                    problem.add_residual_block(BoxedCost(chain_autodiff(r, t0 + 18)), &blocks)
+                    let t0 = match free[k].len() {
+                        0 => model.num_params(),
+                        f => f,
+                    };
+                    problem.add_residual_block(BoxedCost(chain_autodiff(r, t0 + 24)), &blocks)
                 }
                 JacobianSource::Numeric => {
                     problem.add_residual_block(Numeric::<_, 2>::new(r), &blocks)
                 }
             }
             .map_err(build_error)?;
-            if settings.camera.loss != Loss::Trivial {
+            if settings.cameras.loss != Loss::Trivial {
                 problem
-                    .set_loss(id, settings.camera.loss)
+                    .set_loss(id, settings.cameras.loss)
                     .map_err(build_error)?;
             }
         }
@@ -267,15 +413,15 @@ impl HandEyeCorners {
         // row indices.
         if let Some((t, r)) = settings.arm_noise {
             // The corners' residuals are pixels: the priors are scaled to pixels too, by the
-            // pixel noise the camera alone estimates (thousands of degrees of freedom), so that
-            // the cost is σ_px² times the likelihood's and σ̂² of the covariance is σ_px².
-            let px = pixel_sigma(&alone, free.len()).ok_or_else(|| {
+            // pixel noise the cameras alone estimate (thousands of degrees of freedom), so
+            // that the cost is σ_px² times the likelihood's and σ̂² of the covariance is σ_px².
+            let px = pixel_sigma(alone, alone_unknowns).ok_or_else(|| {
                 FitError::Degenerate(
-                    "the camera alone leaves no degrees of freedom to estimate the pixel noise"
+                    "the cameras alone leave no degrees of freedom to estimate the pixel noise"
                         .into(),
                 )
             })?;
-            for (a, &b) in self.arm.iter().zip(&arm_blocks) {
+            for (a, &b) in self.arm.iter().zip(&arm) {
                 let prior = ArmPrior {
                     measured: pose_to_params(a),
                     inverse_sigma: (px / t, px / r),
@@ -285,121 +431,156 @@ impl HandEyeCorners {
                     .map_err(build_error)?;
             }
             problem
-                .set_elimination_group(Some(&arm_blocks))
+                .set_elimination_group(Some(&arm))
                 .map_err(build_error)?;
         }
-        problem.set_dense_analysis(false);
-        let solution = solver.solve_blocks(&mut problem)?;
-        if settings.arm_noise.is_none() && settings.camera.loss == Loss::Trivial {
-            warnings.extend(exact_arm_check(&alone, &solution, free.len()));
-        }
+        Ok((
+            problem,
+            Blocks {
+                alone_unknowns,
+                intrinsics,
+                free,
+                rig,
+                poses: [x, y],
+                arm,
+            },
+        ))
+    }
 
-        let value = |b: ParameterBlockId| problem.values(b).map_err(build_error);
-        let camera = Camera {
-            model,
-            params: value(k_block)?.to_vec(),
-        };
-        let estimate = [params_to_pose(value(x)?), params_to_pose(value(y)?)];
-        let arm_poses = arm_blocks
-            .iter()
-            .map(|&b| value(b).map(params_to_pose))
-            .collect::<Result<Vec<_>, _>>()?;
+    /// The standard errors of the cameras, the rig poses and both poses (the latter in their
+    /// output frames, as hand-eye-poses), the joint covariance and its order.
+    #[allow(clippy::type_complexity)]
+    fn uncertainty(
+        &self,
+        problem: &BlockProblem,
+        blocks: &Blocks,
+        cameras: &[Camera],
+        rig: &[Isometry3<f64>],
+        estimate: &[Isometry3<f64>; 2],
+    ) -> Result<
+        (
+            Vec<Vec<f64>>,
+            Vec<PoseStdErrors>,
+            [f64; 12],
+            Vec<f64>,
+            Vec<String>,
+        ),
+        String,
+    > {
+        let one = cameras.len() == 1;
+        let constant = |b: ParameterBlockId| problem.is_constant(b).unwrap_or(true);
+        let mut chosen = Vec::new();
+        let mut order = Vec::new();
+        for (k, (&b, f)) in blocks.intrinsics.iter().zip(&blocks.free).enumerate() {
+            if !constant(b) {
+                chosen.push(b);
+                let names = cameras[k].model.param_names();
+                let who = if one {
+                    "camera".to_string()
+                } else {
+                    format!("camera{k}")
+                };
+                order.extend(f.iter().map(|&i| format!("{who}.{}", names[i])));
+            }
+        }
+        for (k, &b) in blocks.rig.iter().enumerate() {
+            if !constant(b) {
+                chosen.push(b);
+                order.extend(COORDINATES.iter().map(|c| format!("rig{k}.{c}")));
+            }
+        }
         let keys = self.setup.keys();
-        let mut order: Vec<String> = free
-            .iter()
-            .map(|&i| format!("camera.{}", model.param_names()[i]))
-            .collect();
-        for key in keys {
-            order.extend(
-                ["t.x", "t.y", "t.z", "rot.x", "rot.y", "rot.z"]
-                    .iter()
-                    .map(|c| format!("{key}.{c}")),
-            );
+        for (key, &b) in keys.iter().zip(&blocks.poses) {
+            chosen.push(b);
+            order.extend(COORDINATES.iter().map(|c| format!("{key}.{c}")));
         }
-        let mut chosen = vec![x, y];
-        if !free.is_empty() {
-            chosen.insert(0, k_block);
+        let c = problem.covariance(&chosen).map_err(|e| e.to_string())?;
+        let m = c.size;
+        let range = |b: ParameterBlockId| {
+            let i = c.blocks.iter().position(|&x| x == b)?;
+            Some(c.ranges[i].clone())
+        };
+        // Right perturbations of the two poses in their own axes, turned into their output
+        // frames as hand-eye-poses reports them: t' = t + R δt, R' = R exp(δθ) = exp(R δθ) R,
+        // so C' = T C Tᵀ with T the identity but for blockdiag(R, R) on each pose.
+        let mut t = vec![0.0; m * m];
+        for i in 0..m {
+            t[i * m + i] = 1.0;
         }
-        let (camera_std_errors, std_errors, covariance) = match problem.covariance(&chosen) {
-            Ok(c) => {
-                let m = c.size;
-                let nf = free.len();
-                // Right perturbations in each pose's own axes, turned into its output frame
-                // as hand-eye-poses reports them: t' = t + R δt, R' = R exp(δθ) = exp(R δθ) R,
-                // so C' = T C Tᵀ with T = diag(I, R_x, R_x, R_y, R_y).
-                let mut t = vec![0.0; m * m];
-                for i in 0..nf {
-                    t[i * m + i] = 1.0;
-                }
-                for (p, pose) in estimate.iter().enumerate() {
-                    let r = pose.rotation.to_rotation_matrix();
-                    for half in 0..2 {
-                        let o = nf + 6 * p + 3 * half;
-                        for i in 0..3 {
-                            for j in 0..3 {
-                                t[(o + i) * m + o + j] = r[(i, j)];
-                            }
-                        }
+        for (p, pose) in estimate.iter().enumerate() {
+            let o = range(blocks.poses[p]).expect("chosen").start;
+            let r = pose.rotation.to_rotation_matrix();
+            for half in 0..2 {
+                let at = o + 3 * half;
+                for i in 0..3 {
+                    for j in 0..3 {
+                        t[(at + i) * m + at + j] = r[(i, j)];
                     }
                 }
-                let tc: Vec<f64> = (0..m * m)
-                    .map(|k| (0..m).map(|l| t[(k / m) * m + l] * c.get(l, k % m)).sum())
-                    .collect();
-                let out: Vec<f64> = (0..m * m)
-                    .map(|k| {
-                        (0..m)
-                            .map(|l| tc[(k / m) * m + l] * t[(k % m) * m + l])
-                            .sum()
-                    })
-                    .collect();
-                let mut se = vec![0.0; n];
-                for (a, &i) in free.iter().enumerate() {
-                    se[i] = out[a * m + a].max(0.0).sqrt();
-                }
-                let mut poses = [0.0; 12];
-                for (i, v) in poses.iter_mut().enumerate() {
-                    *v = out[(nf + i) * m + nf + i].max(0.0).sqrt();
-                }
-                (Some(se), Some(poses), Some(out))
             }
-            Err(e) => {
-                warnings.push(format!(
-                    "no standard errors: the data do not determine every unknown ({e})"
-                ));
-                (None, None, None)
-            }
-        };
-        if covariance.is_none() {
-            order.clear();
         }
-        let fit = CornersFit {
-            setup: self.setup,
-            camera,
-            camera_std_errors,
-            estimate,
-            std_errors,
-            covariance,
-            covariance_order: order,
-            arm_poses,
-            start: (alone.camera.clone(), start.estimate),
-            rms_px: f64::NAN,
-            instant_rms_px: Vec::new(),
-            instant_ids: self.corners.view_ids().to_vec(),
-            flagged_corners: Vec::new(),
-            warnings,
-            solution,
-        };
-        Ok(fit.with_statistics(self))
+        let tc: Vec<f64> = (0..m * m)
+            .map(|k| (0..m).map(|l| t[(k / m) * m + l] * c.get(l, k % m)).sum())
+            .collect();
+        let out: Vec<f64> = (0..m * m)
+            .map(|k| {
+                (0..m)
+                    .map(|l| tc[(k / m) * m + l] * t[(k % m) * m + l])
+                    .sum()
+            })
+            .collect();
+        let diag = |i: usize| out[i * m + i].max(0.0).sqrt();
+        let camera_se = blocks
+            .intrinsics
+            .iter()
+            .zip(&blocks.free)
+            .zip(cameras)
+            .map(|((&b, f), cam)| {
+                let mut se = vec![0.0; cam.params.len()];
+                if let Some(r) = range(b) {
+                    for (a, &i) in f.iter().enumerate() {
+                        se[i] = diag(r.start + a);
+                    }
+                }
+                se
+            })
+            .collect();
+        let rig_se = blocks
+            .rig
+            .iter()
+            .zip(rig)
+            .map(|(&b, pose)| match range(b) {
+                Some(r) => {
+                    let tangent: Vec<f64> = (0..36)
+                        .map(|k| out[(r.start + k / 6) * m + r.start + k % 6])
+                        .collect();
+                    PoseStdErrors::from_tangent(pose, &tangent)
+                }
+                None => PoseStdErrors {
+                    translation: [0.0; 3],
+                    rotation: [0.0; 3],
+                },
+            })
+            .collect();
+        let mut se = [0.0; 12];
+        for p in 0..2 {
+            let o = range(blocks.poses[p]).expect("chosen").start;
+            for i in 0..6 {
+                se[6 * p + i] = diag(o + i);
+            }
+        }
+        Ok((camera_se, rig_se, se, out, order))
     }
 }
 
-/// The pixel noise per coordinate the camera calibrated alone estimates,
-/// `√(Σ‖e‖² / (2N − free − 6V))`.
-fn pixel_sigma(alone: &CameraFit, free: usize) -> Option<f64> {
+/// The names of a pose's six tangent coordinates.
+const COORDINATES: [&str; 6] = ["t.x", "t.y", "t.z", "rot.x", "rot.y", "rot.z"];
+
+/// The pixel noise per coordinate the calibration alone estimates (with `unknowns`),
+/// `√(Σ‖e‖² / (2N − unknowns))`.
+fn pixel_sigma(alone: &RigFit, unknowns: usize) -> Option<f64> {
     let m = alone.solution.block_norms.len() * 2;
-    let dof = m
-        .checked_sub(free + 6 * alone.poses.len())
-        .filter(|&d| d > 0)?;
+    let dof = m.checked_sub(unknowns).filter(|&d| d > 0)?;
     let s = (2.0 * alone.solution.report.final_cost / dof as f64).sqrt();
     (s > 0.0 && s.is_finite()).then_some(s)
 }
@@ -408,44 +589,49 @@ fn pixel_sigma(alone: &CameraFit, free: usize) -> Option<f64> {
 pub const EXACT_ARM_P: f64 = 1e-3;
 
 /// Whether the arm poses, taken as exact, explain the views within the pixel noise: the
-/// camera alone (a free pose per instant) is the larger model, the hand-eye chain the nested
-/// one, so `(SS_joint − SS_alone)/σ̂²_alone ~ χ²(6 V − 12)` when the arm poses are exact
-/// (σ̂² from the camera alone, whose degrees of freedom are thousands). A warning when the
-/// test rejects them: the standard errors then assume an exactness the data deny.
-fn exact_arm_check(alone: &CameraFit, joint: &Solution, free: usize) -> Option<String> {
-    let dof = (6 * alone.poses.len()).checked_sub(12).filter(|&d| d > 0)?;
+/// calibration alone (a free target pose per instant) is the larger model, the hand-eye chain
+/// the nested one, so `(SS_joint − SS_alone)/σ̂²_alone ~ χ²(6 V − 12)` when the arm poses are
+/// exact (σ̂² from the calibration alone, whose degrees of freedom are thousands). A warning
+/// when the test rejects them: the standard errors then assume an exactness the data deny.
+fn exact_arm_check(alone: &RigFit, joint: &Solution, alone_unknowns: usize) -> Option<String> {
+    let dof = (6 * alone.targets.len())
+        .checked_sub(12)
+        .filter(|&d| d > 0)?;
     let ss_alone = 2.0 * alone.solution.report.final_cost;
+    let sigma2 = pixel_sigma(alone, alone_unknowns)?.powi(2);
     let ss_joint = 2.0 * joint.report.final_cost;
-    let sigma2 = pixel_sigma(alone, free)?.powi(2);
     let excess = (ss_joint - ss_alone).max(0.0) / sigma2;
     let p = nlls_solvers::chi2_tail(dof, excess);
     (p < EXACT_ARM_P).then(|| {
         format!(
             "the arm poses, taken as exact, disagree with the corners beyond the pixel noise \
-             (χ² = {excess:.0} on {dof} degrees of freedom against the camera calibrated alone, \
-             p = {p:.1e}): the robot's own pose noise is not negligible, and the standard errors \
-             here, which assume it is, are too small; give the arm's noise (--arm-noise T,R)"
+             (χ² = {excess:.0} on {dof} degrees of freedom against the cameras calibrated \
+             alone, p = {p:.1e}): the robot's own pose noise is not negligible, and the \
+             standard errors here, which assume it is, are too small; give the arm's noise \
+             (--arm-noise T,R)"
         )
     })
 }
 
 impl CornersFit {
-    /// The RMS errors overall and per instant, the flagged corners (the outlier test over
-    /// the corners' residual blocks; the arm priors, after them, are not tested).
+    /// The RMS errors overall, per camera and per instant, the flagged corners (the outlier
+    /// test over the corners' residual blocks; the arm priors, after them, are not tested).
     fn with_statistics(mut self, data: &HandEyeCorners) -> Self {
-        let corners = data.corners.corners();
+        let corners = data.rig.corners();
         let norms = &self.solution.block_norms[..corners.len()];
         let total: f64 = norms.iter().map(|v| v * v).sum();
         self.rms_px = (total / norms.len().max(1) as f64).sqrt();
-        let mut per = vec![(0.0, 0usize); data.corners.num_views()];
+        let mut cam = vec![(0.0, 0usize); data.rig.num_cameras()];
+        let mut inst = vec![(0.0, 0usize); data.rig.num_instants()];
         for (c, e) in corners.iter().zip(norms) {
-            per[c.view].0 += e * e;
-            per[c.view].1 += 1;
+            cam[c.camera].0 += e * e;
+            cam[c.camera].1 += 1;
+            inst[c.instant].0 += e * e;
+            inst[c.instant].1 += 1;
         }
-        self.instant_rms_px = per
-            .iter()
-            .map(|&(ss, n)| (ss / n.max(1) as f64).sqrt())
-            .collect();
+        let rms = |&(ss, n): &(f64, usize)| (ss / n.max(1) as f64).sqrt();
+        self.camera_rms_px = cam.iter().map(rms).collect();
+        self.instant_rms_px = inst.iter().map(rms).collect();
         // The corners' test alone: the priors' whitened residuals are not pixels.
         let test = nlls_solvers::outlier_test(
             norms,

@@ -5,6 +5,7 @@ use super::HandEyeCorners;
 use crate::camera::CameraData;
 use crate::hand_eye_poses::Setup;
 use crate::io::{DataError, for_each_part, open};
+use crate::rig::RigData;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -18,10 +19,14 @@ impl HandEyeCorners {
         ["instant", "tx", "ty", "tz", "qw", "qx", "qy", "qz"];
 
     /// Reads the corners (`view,x,y,z,u,v`, the views being instants: a camera calibration's
-    /// file) and the arm poses (`instant,tx,ty,tz,qw,qx,qy,qz`, `armTh`); errors name the file
-    /// and line.
+    /// file; or a rig's, `instant,camera,x,y,z,u,v`) and the arm poses
+    /// (`instant,tx,ty,tz,qw,qx,qy,qz`, `armTh`); errors name the file and line.
     pub fn from_csv(corners: &Path, arm_poses: &Path, setup: Setup) -> Result<Self, DataError> {
-        let data = CameraData::from_csv(corners)?;
+        let data = if header(corners)?.starts_with("instant") {
+            RigData::from_csv(corners)?
+        } else {
+            one_camera(&CameraData::from_csv(corners)?)?
+        };
         let (file, name) = open(arm_poses)?;
         let mut rows = Vec::new();
         let convert = |r: [f64; 8], line: usize| {
@@ -52,11 +57,36 @@ impl HandEyeCorners {
     }
 }
 
+/// The first line of `path`, trimmed.
+fn header(path: &Path) -> Result<String, DataError> {
+    use std::io::BufRead;
+    let (file, name) = open(path)?;
+    let mut line = String::new();
+    std::io::BufReader::new(file)
+        .read_line(&mut line)
+        .map_err(|e| {
+            let mut d = DataError::new(format!("cannot read: {e}"));
+            d.file = Some(name.clone());
+            d
+        })?;
+    Ok(line.trim().to_string())
+}
+
+/// One camera's corners as a rig of one (camera 0; its views are the instants).
+pub(super) fn one_camera(corners: &CameraData) -> Result<RigData, DataError> {
+    let rows: Vec<(u64, usize, [f64; 3], [f64; 2])> = corners
+        .corners()
+        .iter()
+        .map(|c| (corners.view_ids()[c.view], 0, c.t_p, c.uv))
+        .collect();
+    RigData::try_new(&rows)
+}
+
 /// The arm poses matched to the corners' views by instant id. `files`: the poses file's and
 /// the corners file's names, for the errors.
 pub(super) fn matched(
     setup: Setup,
-    corners: CameraData,
+    rig: RigData,
     arm: impl Iterator<Item = (u64, Isometry3<f64>, Option<usize>)>,
     files: Option<(&str, &str)>,
 ) -> Result<HandEyeCorners, DataError> {
@@ -81,7 +111,7 @@ pub(super) fn matched(
             ));
         }
     }
-    let ids = corners.view_ids();
+    let ids = rig.instant_ids();
     for (&id, &(_, line)) in &by_id {
         if ids.binary_search(&id).is_err() {
             return Err(at(
@@ -107,7 +137,7 @@ pub(super) fn matched(
     }
     Ok(HandEyeCorners {
         setup,
-        corners,
+        rig,
         arm: poses,
     })
 }

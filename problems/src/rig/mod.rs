@@ -227,11 +227,11 @@ impl RigSettings {
 }
 
 /// The settings resolved against a rig's cameras.
-struct Resolved {
+pub(crate) struct Resolved {
     /// Per camera: its own calibration's settings (model, held parameters, start).
-    cameras: Vec<CalibrationSettings>,
+    pub cameras: Vec<CalibrationSettings>,
     /// Per camera: whether its pose in the rig is held (camera 0's always is).
-    rig_held: Vec<bool>,
+    pub rig_held: Vec<bool>,
 }
 
 /// The result of a rig calibration.
@@ -385,7 +385,7 @@ impl RigData {
     }
 
     /// The settings resolved for these cameras: each camera's model and held parameters.
-    fn resolve(&self, settings: &RigSettings) -> Result<Resolved, FitError> {
+    pub(crate) fn resolve(&self, settings: &RigSettings) -> Result<Resolved, FitError> {
         let n = self.cameras.len();
         let models = &settings.models;
         if !models.is_empty() && models.len() < n {
