@@ -95,7 +95,12 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
     if args.known_sigma
         && matches!(
             args.kind,
-            Kind::Bal | Kind::Camera | Kind::Rig | Kind::HandEyeCorners | Kind::HandEyePoses
+            Kind::Bal
+                | Kind::Camera
+                | Kind::Rig
+                | Kind::HandEyeCorners
+                | Kind::HandEyePoses
+                | Kind::PoseGraph
         )
     {
         return Err(CliError::BadInput(
@@ -106,6 +111,7 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
         cli::fit::Kind::Bal => emit(args, &cli::bal::run(args)?, start),
         cli::fit::Kind::Camera => emit(args, &cli::camera::run(args)?, start),
         cli::fit::Kind::Rig => emit(args, &cli::rig::run(args)?, start),
+        cli::fit::Kind::PoseGraph => emit(args, &cli::pose_graph::run(args)?, start),
         cli::fit::Kind::HandEyeCorners => emit(args, &cli::hand_eye_corners::run(args)?, start),
         cli::fit::Kind::HandEyePoses => emit(args, &cli::hand_eye_poses::run(args)?, start),
         _ => emit(args, &cli::fit::run(args)?, start),

@@ -2323,6 +2323,10 @@ fn every_json_result_follows_the_result_schema() {
     );
     write_camera(Path::new(&path("camera.csv")), 6, 2);
     write_rig(Path::new(&path("rig.csv")), 8, 1);
+    let (graph, _) = nlls::problems::pose_graph::PoseGraph::synthetic_3d(60, 0.02, 0.004, 1);
+    graph
+        .write_g2o(Path::new(&path("graph.g2o")), graph.vertices())
+        .unwrap();
     write_hand_eye_corners(
         Path::new(&path("hec")),
         nlls::problems::hand_eye_poses::Setup::EyeToHand,
@@ -2368,6 +2372,10 @@ fn every_json_result_follows_the_result_schema() {
             vec!["hand-eye-poses", "poses.csv", "--setup", "eye-to-hand"],
         ),
         ("bal", vec!["bal", "scene.txt"]),
+        (
+            "pose-graph",
+            vec!["pose-graph", "graph.g2o", "--write-g2o", "out.g2o"],
+        ),
     ];
     // Run in the files' folder, so that the words name them.
     let run = |command: &str, words: &[&str]| {
@@ -2437,7 +2445,10 @@ fn every_json_result_follows_the_result_schema() {
                 assert!(r[i].as_f64().unwrap() >= 0.0, "{problem}: {c:?}");
             }
         } else {
-            assert!(problem == &"bal", "{problem} has no covariance");
+            assert!(
+                problem == &"bal" || problem == &"pose-graph",
+                "{problem} has no covariance"
+            );
         }
     }
     // The covariance's diagonal against the standard errors it gives (sphere: the centre's x).

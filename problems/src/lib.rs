@@ -50,6 +50,7 @@ pub mod pinhole;
 pub mod pivot;
 pub mod plan;
 pub mod plane;
+pub mod pose_graph;
 pub mod registration;
 pub mod rig;
 pub mod row_sigma;

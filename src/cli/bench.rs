@@ -251,6 +251,13 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
                 point: "the start: each camera calibrated alone, the rig from the shared instants",
             });
         }
+        Kind::PoseGraph => {
+            return Err(CliError::BadInput(
+                "bench jacobians pose-graph: its residuals are differentiated by dual numbers \
+                 alone (checked against differences in tests/pose_graph.rs)"
+                    .into(),
+            ));
+        }
         Kind::HandEyeCorners => {
             return Err(CliError::BadInput(
                 "bench jacobians hand-eye-corners: its pose-chain Jacobian is checked against \

@@ -48,6 +48,9 @@ pub enum Kind {
     HandEyePoses,
     /// Bundle adjustment of a BAL file (shared/bench/BAL.md): cameras and points.
     Bal,
+    /// A pose graph from a g2o file (VERTEX_SE2/EDGE_SE2 or VERTEX_SE3:QUAT/EDGE_SE3:QUAT),
+    /// the first pose held.
+    PoseGraph,
 }
 
 /// Levenberg-Marquardt's damping scaling (see [`nlls::Damping`]).
@@ -273,6 +276,9 @@ pub struct FitArgs {
     /// bal: write the solved cameras and points to this file, in BAL format.
     #[arg(long)]
     pub write_bal: Option<std::path::PathBuf>,
+    /// pose-graph: write the solved poses (and the edges as read) to this g2o file.
+    #[arg(long)]
+    pub write_g2o: Option<std::path::PathBuf>,
     /// camera: the image size WxH in pixels (the start's principal point is its centre).
     #[arg(long, value_parser = super::args::parse_image_size)]
     pub image_size: Option<[u32; 2]>,
@@ -631,7 +637,7 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
             | LinearArg::IterativeSchur => {
                 return Err(CliError::BadInput(
                     "--linear-solver dense-schur, sparse-schur, sparse-cholesky and \
-                     iterative-schur apply to bal and camera only (these fits have a handful of unknowns: auto, qr or \
+                     iterative-schur apply to bal, camera, rig and pose-graph only (these fits have a handful of unknowns: auto, qr or \
                      cholesky)"
                         .into(),
                 ));
@@ -710,7 +716,12 @@ impl Measurements {
             Kind::Plane => Self::Plane(read!(Plane)),
             Kind::Sphere => Self::Sphere(read!(Sphere)),
             Kind::Pivot => Self::Pivot(read!(Pivot)),
-            Kind::Bal | Kind::Camera | Kind::Rig | Kind::HandEyeCorners | Kind::HandEyePoses => {
+            Kind::Bal
+            | Kind::Camera
+            | Kind::Rig
+            | Kind::HandEyeCorners
+            | Kind::HandEyePoses
+            | Kind::PoseGraph => {
                 return Err(CliError::BadInput(
                     "bal, camera, rig and hand-eye-poses are solved by their own modules, not as a pose fit"
                         .into(),

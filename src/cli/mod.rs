@@ -13,6 +13,7 @@ pub mod init;
 pub mod output;
 pub mod plan;
 pub mod plots;
+pub mod pose_graph;
 pub mod result;
 pub mod rig;
 
@@ -119,6 +120,21 @@ impl FitOutput for hand_eye_corners::CornersOutcome {
     }
     fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
         hand_eye_corners::write_report(dir, self, total_seconds)
+    }
+}
+
+impl FitOutput for pose_graph::GraphOutcome {
+    fn report(&self) -> Option<&nlls::Report> {
+        Some(&self.fit.solution.report)
+    }
+    fn json(&self, total_seconds: f64) -> serde_json::Value {
+        pose_graph::json(self, total_seconds)
+    }
+    fn human(&self, total_seconds: f64) -> String {
+        pose_graph::human(self, total_seconds)
+    }
+    fn write_report(&self, dir: &Path, total_seconds: f64) -> Result<(), CliError> {
+        pose_graph::write_report(dir, self, total_seconds)
     }
 }
 

@@ -24,7 +24,7 @@ pub const SCHEMA_VERSION: u32 = 1;
 /// The rows a fit's outlier test flagged (the χ² test of [`nlls::solvers::outlier_test`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outliers {
-    /// What a row index counts: `"row"` (of the file), `"corner"`, `"observation"`.
+    /// What a row index counts: `"row"` (of the file), `"corner"`, `"observation"`, `"edge"`.
     pub unit: &'static str,
     /// The flagged rows, worst first.
     pub rows: Vec<usize>,

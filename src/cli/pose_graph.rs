@@ -1,0 +1,213 @@
+//! `nlls fit pose-graph FILE.g2o [--write-g2o OUT]`: a pose graph from a g2o file, with the
+//! conventions of the other kinds (JSON with `--json`, the iteration log on stderr, `--report
+//! DIR`).
+
+use super::CliError;
+use super::bal::with_ceres_tolerances;
+use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::result::{self, FitKeys, Outliers};
+use nlls::problems::pose_graph::{GraphFit, GraphSettings, PoseGraph};
+use nlls::{Method, Options};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::time::Instant;
+
+/// A finished fit.
+#[derive(Debug, Clone)]
+pub struct GraphOutcome {
+    /// The file read.
+    pub file: String,
+    /// The graph.
+    pub graph: PoseGraph,
+    /// The fit.
+    pub fit: GraphFit,
+    /// Seconds for reading the file.
+    pub load_seconds: f64,
+    /// Seconds for the solve (median with `--repeat`).
+    pub solve_seconds: f64,
+}
+
+/// Fits the file of `args`.
+pub fn run(args: &FitArgs) -> Result<GraphOutcome, CliError> {
+    if args.marker.is_some()
+        || args.init.is_some()
+        || args.export.is_some()
+        || args.image_size.is_some()
+        || args.model.is_some()
+        || args.fix.is_some()
+        || args.write_bal.is_some()
+    {
+        return Err(CliError::BadInput(
+            "--marker, --init, --export, --image-size, --model, --fix and --write-bal do not \
+             apply to pose-graph"
+                .into(),
+        ));
+    }
+    // Ceres' tolerances, as its pose_graph examples and bal use them.
+    let options = with_ceres_tolerances(
+        args,
+        Options {
+            linear_solver: args.linear_solver.into(),
+            threads: args.threads as usize,
+            ..Options::default()
+        },
+    );
+    options
+        .validate()
+        .map_err(|e| CliError::BadInput(e.to_string()))?;
+    let t = Instant::now();
+    let graph = PoseGraph::from_g2o(&args.file).map_err(|e| CliError::BadInput(e.to_string()))?;
+    let load_seconds = t.elapsed().as_secs_f64();
+    let settings = GraphSettings { loss: args.loss };
+    let method: Method = args.solver.into();
+    let plain = method.with_options(options);
+    let logging = LoggingSolver(&plain);
+    let solve = |quiet: bool| -> Result<(GraphFit, f64), CliError> {
+        let t = Instant::now();
+        let fit = if quiet {
+            graph.fit(&plain, &settings)
+        } else {
+            graph.fit(&logging, &settings)
+        }
+        .map_err(|e| map_fit_error(e, None))?;
+        Ok((fit, t.elapsed().as_secs_f64()))
+    };
+    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    if let Some(out) = &args.write_g2o {
+        if !fit.solution.report.is_usable() {
+            return Err(CliError::Failed(format!(
+                "--write-g2o: not written, the solve did not converge ({})",
+                fit.solution.report.termination
+            )));
+        }
+        graph
+            .write_g2o(out, &fit.vertices)
+            .map_err(|e| CliError::BadInput(format!("{}: cannot write: {e}", out.display())))?;
+    }
+    Ok(GraphOutcome {
+        file: args.file.display().to_string(),
+        graph,
+        fit,
+        load_seconds,
+        solve_seconds,
+    })
+}
+
+/// The degrees of freedom of χ²: residuals less free coordinates.
+fn dof(o: &GraphOutcome) -> usize {
+    let dim = if o.graph.is_3d() { 6 } else { 3 };
+    (dim * o.graph.edges().len()).saturating_sub(dim * (o.graph.vertices().len() - 1))
+}
+
+/// The JSON object of `--json`.
+pub fn json(o: &GraphOutcome, total_seconds: f64) -> Value {
+    let (f, r) = (&o.fit, &o.fit.solution.report);
+    let dim = if o.graph.is_3d() { 6 } else { 3 };
+    let n = f.edge_sigmas.len().max(1) as f64;
+    let rms = (f.edge_sigmas.iter().map(|s| s * s).sum::<f64>() / n).sqrt();
+    let extras: &'static [&'static str] = &[
+        "vertices",
+        "edges",
+        "dimension",
+        "chi2",
+        "dof",
+        "edge_sigmas",
+    ];
+    let keys = FitKeys {
+        covariance: Value::Null,
+        outliers: Some(Outliers::from_test(
+            "edge",
+            nlls::solvers::outlier_test(
+                &f.edge_sigmas,
+                &nlls::solvers::BlockSizes::Uniform(dim),
+                nlls::solvers::OUTLIER_FAMILY_RATE,
+            ),
+            (dim, f.edge_sigmas.len()),
+            "sigma",
+            false,
+        )),
+        rms: result::rms(rms, "sigma", &[]),
+        timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
+        extras,
+    };
+    let object = json!({
+        "problem": "pose-graph",
+        "file": o.file,
+        "n": o.graph.edges().len(),
+        "vertices": o.graph.vertices().len(),
+        "edges": o.graph.edges().len(),
+        "dimension": if o.graph.is_3d() { 3 } else { 2 },
+        "chi2": f.chi2,
+        "dof": dof(o),
+        "edge_sigmas": f.edge_sigmas,
+        "solver": r.solver,
+        "jacobian": r.jacobian,
+        "linear_solver": r.linear_solver,
+        "loss": r.loss.to_string(),
+        "termination": r.termination.name(),
+        "usable": r.is_usable(),
+        "iterations": r.num_iterations(),
+        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
+        "initial_cost": r.initial_cost,
+        "final_cost": r.final_cost,
+        // The poses go to --write-g2o, as bal's to --write-bal.
+        "estimate": Value::Null,
+        "std_errors": Value::Null,
+        "warnings": solve_warnings(&f.warnings, r),
+        "solve_seconds": o.solve_seconds,
+        "load_seconds": o.load_seconds,
+        "total_seconds": total_seconds,
+    });
+    let mut v = result::fit(object, keys);
+    if let Some(map) = v.as_object_mut() {
+        for k in extras {
+            map.remove(*k);
+        }
+    }
+    v
+}
+
+/// The human summary.
+pub fn human(o: &GraphOutcome, total_seconds: f64) -> String {
+    let (f, r) = (&o.fit, &o.fit.solution.report);
+    let dof = dof(o);
+    let mut s = format!(
+        "pose graph {} ({}-D): {} poses, {} edges, the first held\n\
+         solver {} / {} Jacobian / {} / loss {}: {} ({} iterations)\n\
+         χ² {:.4} on {dof} degrees of freedom ({:.3} per degree); cost {:.6e} → {:.6e}\n",
+        o.file,
+        if o.graph.is_3d() { 3 } else { 2 },
+        o.graph.vertices().len(),
+        o.graph.edges().len(),
+        r.solver,
+        r.jacobian,
+        r.linear_solver,
+        r.loss,
+        r.termination,
+        r.num_iterations(),
+        f.chi2,
+        f.chi2 / dof.max(1) as f64,
+        r.initial_cost,
+        r.final_cost,
+    );
+    s += &format!("flagged edges: {}\n", f.flagged_edges.len());
+    for w in solve_warnings(&f.warnings, r) {
+        s += &format!("warning: {w}\n");
+    }
+    s += &format!(
+        "time: solve {:.4} s, reading {:.4} s, total {:.4} s\n",
+        o.solve_seconds, o.load_seconds, total_seconds
+    );
+    s
+}
+
+/// `--report DIR`: report.json, cost.svg and report.html.
+pub fn write_report(dir: &Path, o: &GraphOutcome, total_seconds: f64) -> Result<(), CliError> {
+    super::plots::write_basic(
+        dir,
+        "pose-graph",
+        json(o, total_seconds),
+        &human(o, total_seconds),
+        &o.fit.solution.report,
+    )
+}
