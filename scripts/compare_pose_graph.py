@@ -1,0 +1,80 @@
+#!/usr/bin/env python3
+"""nlls fit pose-graph against Ceres' pose_graph_3d anchor on the same g2o files, interleaved.
+
+Needs a release build of nlls and the anchors built (`shared/anchors/build.sh`; the binary's
+path with --ceres):
+
+    python3 scripts/compare_pose_graph.py [--files F.g2o,...] [--sizes 20x20,50x50]
+                                          [--rounds 3] [--ceres PATH] [--update BENCHMARKS.md]
+
+generates `scripts/make_pose_graph.py --rings R --per-ring P` where no --files are given, then
+per round runs, file by file, the anchor (`--threads 1`, LM + SPARSE_NORMAL_CHOLESKY with
+SuiteSparse, tolerances 1e-10/1e-12/1e-10) and `nlls fit pose-graph --threads 1` with the same
+tolerances, back to back in alternating order. One row per file: both final costs and nlls's
+relative excess, the iterations, the median solve times and the median of the rounds' ratios.
+`--update FILE` writes the `<!-- generated:pose-graph -->` section.
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+
+from compare_bal import stamp, write_section
+from compare_camera import run_json
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+TOL = ["--function-tolerance", "1e-10", "--gradient-tolerance", "1e-12", "--parameter-tolerance", "1e-10"]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--files", default="")
+    ap.add_argument("--sizes", default="20x20,50x50")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--ceres", default="/tmp/nlls-anchors/cpp/pose_graph_anchor")
+    ap.add_argument("--data", default="/tmp/nlls-pg")
+    ap.add_argument("--nlls", default=os.path.join(ROOT, "target", "release", "nlls"))
+    ap.add_argument("--update")
+    args = ap.parse_args()
+    files = [f for f in args.files.split(",") if f]
+    if not files:
+        for size in args.sizes.split(","):
+            r, p = size.split("x")
+            files.append(subprocess.run([sys.executable, os.path.join(HERE, "make_pose_graph.py"), "--rings", r,
+                                         "--per-ring", p, "--out", args.data],
+                                        check=True, capture_output=True, text=True).stdout.strip())
+    res = {f: {"ceres": [], "nlls": []} for f in files}
+    for k in range(args.rounds):
+        for f in files:
+            runs = [("ceres", [args.ceres, "--g2o", f, "--threads", "1"]),
+                    ("nlls", [args.nlls, "fit", "pose-graph", f, "--json", "--quiet", "--threads", "1"] + TOL)]
+            if k % 2:
+                runs.reverse()
+            for name, cmd in runs:
+                res[f][name].append(run_json(cmd))
+        print(f"round {k + 1}/{args.rounds} done", file=sys.stderr)
+    rows = ["| file | poses / edges | cost nlls | cost Ceres | nlls / Ceres − 1 | iterations nlls / Ceres | "
+            "time nlls (s) | time Ceres (s) | ratio |", "|" + "---|" * 9]
+    worst = 0.0
+    for f in files:
+        c, o = res[f]["ceres"], res[f]["nlls"]
+        ratio = statistics.median(x["timings"]["solve_seconds"] / y["solve_s"] for x, y in zip(o, c))
+        worst = max(worst, ratio)
+        excess = o[-1]["final_cost"] / c[-1]["final_cost"] - 1
+        rows.append(f"| {os.path.basename(f)} | {c[-1]['vertices']} / {c[-1]['edges']} | {o[-1]['final_cost']:.10g} | "
+                    f"{c[-1]['final_cost']:.10g} | {excess:+.1e} | {o[-1]['iterations']} / {c[-1]['iterations']} | "
+                    f"{statistics.median(x['timings']['solve_seconds'] for x in o):.3f} | "
+                    f"{statistics.median(x['solve_s'] for x in c):.3f} | {ratio:.3f} |")
+    when, commit, cmd = stamp("compare_pose_graph.py")
+    text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds, one thread each; ratio: the median "
+            f"of the rounds' ratios). Worst ratio {worst:.3f}.\n\n" + "\n".join(rows) + "\n")
+    print(text)
+    if args.update:
+        write_section(args.update, "pose-graph", text.rstrip("\n"))
+
+
+if __name__ == "__main__":
+    main()
