@@ -28,6 +28,7 @@ from .fits import (
 )
 from .least_squares import OptimizeResult, least_squares
 from .plan import PlanResult, plan
+from .pose_graph import GraphResult, fit_pose_graph
 from .rig import RigResult, calibrate_rig
 
 __all__ = [
@@ -52,6 +53,8 @@ __all__ = [
     "fit_registration",
     "fit_sphere",
     "least_squares",
+    "GraphResult",
+    "fit_pose_graph",
     "plan",
     "PlanResult",
 ]

@@ -7,7 +7,7 @@ use crate::to_py_err;
 use nlls::cli::fit::{FitArgs, Measurements, fit_measurements, parse_fit_args};
 use nlls::cli::init::InitFile;
 use nlls::cli::output;
-use nlls::cli::{bal, camera, hand_eye_corners, hand_eye_poses, rig};
+use nlls::cli::{bal, camera, hand_eye_corners, hand_eye_poses, pose_graph, rig};
 use nlls::problems::bundle_adjustment::{BalObservation, BalProblem, CAMERA_SIZE};
 use nlls::problems::camera::CameraData;
 use nlls::problems::hand_eye::HandEye;
@@ -356,6 +356,43 @@ pub fn fit_hand_eye_poses<'py>(
     Ok((
         hand_eye_poses::json(&outcome, total).to_string(),
         hand_eye_poses::human(&outcome, total),
+    ))
+}
+
+/// What `fit_pose_graph` returns: the JSON and summary, and the solved poses in vertex order
+/// (`(n, 7)`: x, y, z, qw, qx, qy, qz; `(n, 3)`: x, y, θ in 2-D).
+pub type GraphReturn<'py> = (String, String, Bound<'py, PyArray2<f64>>);
+
+/// A pose graph from a g2o file (`path`), with `nlls fit pose-graph`'s options in `words`.
+#[pyfunction]
+#[pyo3(signature = (path, words=Vec::new()))]
+pub fn fit_pose_graph<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+    words: Vec<String>,
+) -> PyResult<GraphReturn<'py>> {
+    let start = Instant::now();
+    let mut args = args("pose-graph", words)?;
+    args.file = path;
+    let outcome = py.detach(|| pose_graph::run(&args)).map_err(to_py_err)?;
+    let total = start.elapsed().as_secs_f64();
+    let three = outcome.graph.is_3d();
+    let values: Vec<f64> = outcome
+        .fit
+        .vertices
+        .iter()
+        .flat_map(|v| match v {
+            nlls::problems::pose_graph::Vertex::Se2(p) => p.to_vec(),
+            nlls::problems::pose_graph::Vertex::Se3(p) => {
+                let (t, q) = (p.translation.vector, p.rotation.quaternion());
+                vec![t.x, t.y, t.z, q.w, q.i, q.j, q.k]
+            }
+        })
+        .collect();
+    Ok((
+        pose_graph::json(&outcome, total).to_string(),
+        pose_graph::human(&outcome, total),
+        matrix(py, values, if three { 7 } else { 3 })?,
     ))
 }
 

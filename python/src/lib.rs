@@ -56,6 +56,7 @@ fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(lens::camera_undistort_maps, m)?)?;
     m.add_function(wrap_pyfunction!(fits::fit_hand_eye_poses, m)?)?;
     m.add_function(wrap_pyfunction!(fits::bundle_adjust, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_pose_graph, m)?)?;
     m.add_function(wrap_pyfunction!(least_squares::least_squares, m)?)?;
     m.add_function(wrap_pyfunction!(plan::plan, m)?)?;
     Ok(())

@@ -149,3 +149,4 @@ def test_a_rig_exports_to_kalibr_and_opencv(tmp_path):
     assert fs.getNode("camera_matrix_1").mat()[0, 0] == res.estimate["cameras"][1]["fx"]
     with pytest.raises(ValueError, match="one camera"):
         nlls.calibrate_rig(instants, cameras, points, pixels, image_size=(1280, 1024), export=("ros", str(path)))
+

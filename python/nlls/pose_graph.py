@@ -1,0 +1,52 @@
+"""Pose graphs (``nlls fit pose-graph``): a g2o file's poses fitted to its relative-pose edges,
+each weighted by its information matrix, the first pose held."""
+
+from __future__ import annotations
+
+import os
+from typing import Optional
+
+import numpy as np
+
+from . import _nlls
+from ._result import Result
+from .fits import _words
+
+
+class GraphResult(Result):
+    """The outcome of a pose-graph fit, as ``nlls fit pose-graph --json`` prints it.
+
+    Attributes:
+        poses: the solved poses in vertex order, ``(n, 7)`` (x, y, z, qw, qx, qy, qz) or
+            ``(n, 3)`` in 2-D (x, y, θ).
+        chi2, dof: ``Σ rᵀ Ω r`` at the estimate and its degrees of freedom (near each other
+            when the information matrices are right).
+        edge_sigmas: each edge's ``√(rᵀ Ω r)``, in edge order.
+        outliers: the edges the outlier test flags (``unit`` "edge").
+        rms, warnings, iterations, termination, usable, report: as for :class:`nlls.FitResult`.
+    """
+
+    def __init__(self, json_text: str, summary: str, poses):
+        super().__init__(json_text, summary)
+        x = self._fields["extras"]
+        self.poses = np.asarray(poses)
+        self.chi2: float = x["chi2"]
+        self.dof: int = x["dof"]
+        self.edge_sigmas = np.asarray(x["edge_sigmas"], dtype=float)
+
+    def __repr__(self) -> str:
+        return (
+            f"GraphResult({len(self.poses)} poses, {len(self.edge_sigmas)} edges, chi2={self.chi2:.6g} "
+            f"on {self.dof}, termination={self.termination!r}, warnings={len(self.warnings)})"
+        )
+
+
+def fit_pose_graph(path, *, write_g2o: Optional[str] = None, **options) -> GraphResult:
+    """Fits the pose graph of the g2o file ``path`` (``VERTEX_SE2``/``EDGE_SE2`` or
+    ``VERTEX_SE3:QUAT``/``EDGE_SE3:QUAT``) from its vertices, the first held;
+    ``write_g2o`` also writes the solved graph there. Options as :func:`nlls.fit_registration`
+    (``loss`` "cauchy:S" for loop closures that may be wrong, tolerances, ``threads``)."""
+    words = _words(**options)
+    if write_g2o is not None:
+        words += ["--write-g2o", os.fspath(write_g2o)]
+    return GraphResult(*_nlls.fit_pose_graph(os.fspath(path), words))
