@@ -4,7 +4,7 @@
 //! and line.
 
 use nlls::problems::geometry::{Se3, pose_to_params};
-use nlls::problems::pose_graph::{Edge, GraphSettings, PoseGraph, RelativePose3, Vertex};
+use nlls::problems::pose_graph::{GraphSettings, PoseGraph, RelativePose3, Vertex};
 use nlls::{
     AutoDiff, BlockProblem, LevenbergMarquardt, Loss, Numeric, Options, check_block_jacobians,
 };
@@ -240,5 +240,4 @@ fn g2o_files_round_trip_and_bad_ones_are_refused_with_their_line() {
         .to_string();
     assert!(e.contains("line 3") && e.contains("0 → 1"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
-    let _ = Edge::clone;
 }
