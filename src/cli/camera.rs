@@ -5,11 +5,11 @@
 use super::CliError;
 use super::args::ModelArg;
 use super::bal::with_ceres_tolerances;
-use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::{InitFile, pose_json};
 use super::result::{self, FitKeys, Outliers};
 use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, CameraModel};
-use nlls::{JacobianSource, Method, Options};
+use nlls::{Method, Options};
 use plotters::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -167,11 +167,7 @@ pub(super) fn setup(
         model,
         loss: args.loss,
         fix_aspect_ratio: args.fix_aspect_ratio,
-        jacobian: match args.jacobian {
-            JacobianArg::Analytic => JacobianSource::Analytic,
-            JacobianArg::Autodiff => JacobianSource::AutoDiff,
-            JacobianArg::Numeric => JacobianSource::Numeric,
-        },
+        jacobian: args.jacobian.into(),
         start,
         ..CalibrationSettings::default()
     };
@@ -198,7 +194,7 @@ pub(super) fn setup(
 
 /// `{"model": …, "fx": …, …}`: a camera's values by name (`with_model` names the model
 /// first, as `estimate.camera` does, so it can be fed back with `--init`).
-fn camera_json(model: CameraModel, v: &[f64], with_model: bool) -> Value {
+pub(super) fn camera_json(model: CameraModel, v: &[f64], with_model: bool) -> Value {
     let mut map = serde_json::Map::new();
     if with_model {
         map.insert("model".into(), json!(model.name()));

@@ -106,6 +106,16 @@ pub enum JacobianArg {
     Numeric,
 }
 
+impl From<JacobianArg> for JacobianSource {
+    fn from(j: JacobianArg) -> Self {
+        match j {
+            JacobianArg::Analytic => JacobianSource::Analytic,
+            JacobianArg::Autodiff => JacobianSource::AutoDiff,
+            JacobianArg::Numeric => JacobianSource::Numeric,
+        }
+    }
+}
+
 /// Linear solver choice.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum LinearArg {
@@ -625,11 +635,7 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
         parameter_tolerance: args
             .parameter_tolerance
             .unwrap_or(defaults.parameter_tolerance),
-        jacobian: match args.jacobian {
-            JacobianArg::Analytic => JacobianSource::Analytic,
-            JacobianArg::Autodiff => JacobianSource::AutoDiff,
-            JacobianArg::Numeric => JacobianSource::Numeric,
-        },
+        jacobian: args.jacobian.into(),
         linear_solver: match args.linear_solver {
             LinearArg::DenseSchur
             | LinearArg::SparseSchur

@@ -3,17 +3,13 @@
 //! iteration log on stderr, `--report DIR`).
 
 use super::CliError;
-use super::args::ModelArg;
-use super::bal::with_ceres_tolerances;
-use super::camera::CAMERA_INITIAL_DAMPING;
-use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::camera::camera_json;
+use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::pose_json;
 use super::result::{self, FitKeys, Outliers};
-use nlls::problems::camera::CameraModel;
 use nlls::problems::hand_eye_corners::{CornersFit, CornersSettings, HandEyeCorners};
 use nlls::problems::hand_eye_poses::Setup;
-use nlls::problems::rig::RigSettings;
-use nlls::{JacobianSource, Method, Options};
+use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -112,48 +108,7 @@ pub fn prepare(args: &FitArgs) -> Result<(Setup, Options, CornersSettings), CliE
             "--fix-aspect-ratio does not apply to hand-eye-corners".into(),
         ));
     }
-    let (model, models) = match &args.model {
-        None => (CameraModel::OpenCv, Vec::new()),
-        Some(ModelArg::One(m)) => (*m, Vec::new()),
-        Some(ModelArg::PerCamera(v)) => (CameraModel::OpenCv, v.clone()),
-    };
-    let mut options = with_ceres_tolerances(
-        args,
-        Options {
-            linear_solver: args.linear_solver.into(),
-            initial_damping: CAMERA_INITIAL_DAMPING,
-            threads: args.threads as usize,
-            ..Options::default()
-        },
-    );
-    if models
-        .iter()
-        .chain([&model])
-        .any(|m| matches!(m, CameraModel::Rational | CameraModel::RationalThinPrism))
-        && args.max_iterations.is_none()
-    {
-        options.max_iterations = super::camera::RATIONAL_MAX_ITERATIONS;
-    }
-    options
-        .validate()
-        .map_err(|e| CliError::BadInput(e.to_string()))?;
-    let mut cameras = RigSettings {
-        model,
-        models,
-        image_size: args.image_size,
-        loss: args.loss,
-        jacobian: match args.jacobian {
-            JacobianArg::Analytic => JacobianSource::Analytic,
-            JacobianArg::Autodiff => JacobianSource::AutoDiff,
-            JacobianArg::Numeric => JacobianSource::Numeric,
-        },
-        ..RigSettings::default()
-    };
-    if let Some(fix) = &args.fix {
-        cameras = cameras
-            .try_with_fixed(fix)
-            .map_err(|e| CliError::BadInput(format!("--fix: {e}")))?;
-    }
+    let (options, cameras) = super::rig::camera_settings(args)?;
     Ok((
         setup,
         options,
@@ -162,17 +117,6 @@ pub fn prepare(args: &FitArgs) -> Result<(Setup, Options, CornersSettings), CliE
             arm_noise: args.arm_noise,
         },
     ))
-}
-
-fn camera_json(model: CameraModel, v: &[f64], with_model: bool) -> Value {
-    let mut map = serde_json::Map::new();
-    if with_model {
-        map.insert("model".into(), json!(model.name()));
-    }
-    for (k, v) in model.param_names().iter().zip(v) {
-        map.insert(k.to_string(), json!(v));
-    }
-    Value::Object(map)
 }
 
 fn warnings(o: &CornersOutcome) -> Vec<String> {
@@ -239,19 +183,7 @@ pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
         }
         _ => Value::Null,
     };
-    let units: Vec<&str> = f
-        .covariance_order
-        .iter()
-        .map(|n| {
-            let c = n.split_once('.').map_or("", |(_, c)| c);
-            match c {
-                "fx" | "fy" | "cx" | "cy" => "px",
-                c if c.starts_with("t.") => "m",
-                c if c.starts_with("rot.") => "rad",
-                _ => "1",
-            }
-        })
-        .collect();
+    let units = result::coordinate_units(&f.covariance_order);
     let extras: &'static [&'static str] = &[
         "setup",
         "convention",

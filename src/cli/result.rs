@@ -135,6 +135,21 @@ pub fn covariance(order: &[String], units: &[&str], frame: &str, matrix: &[f64])
     })
 }
 
+/// The units of covariance coordinates named `who.coordinate` (`camera1.fx`, `rig1.t.x`,
+/// `h_T_c.rot.z`): px for the pinhole's four, m for a translation, rad for a rotation, 1 for
+/// the rest (distortion).
+pub fn coordinate_units(order: &[String]) -> Vec<&'static str> {
+    order
+        .iter()
+        .map(|name| match name.split_once('.').map_or("", |(_, c)| c) {
+            "fx" | "fy" | "cx" | "cy" => "px",
+            c if c.starts_with("t.") => "m",
+            c if c.starts_with("rot.") => "rad",
+            _ => "1",
+        })
+        .collect()
+}
+
 /// The names of a pose's six tangent coordinates, `key.t.x … key.rot.z`, and their units.
 pub fn pose_coordinates(key: &str) -> (Vec<String>, Vec<&'static str>) {
     let names = ["t.x", "t.y", "t.z", "rot.x", "rot.y", "rot.z"]

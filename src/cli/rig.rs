@@ -5,13 +5,13 @@
 use super::CliError;
 use super::args::ModelArg;
 use super::bal::with_ceres_tolerances;
-use super::camera::CAMERA_INITIAL_DAMPING;
-use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::camera::{CAMERA_INITIAL_DAMPING, camera_json};
+use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::init::pose_json;
 use super::result::{self, FitKeys, Outliers};
 use nlls::problems::camera::CameraModel;
 use nlls::problems::rig::{RigData, RigFit, RigSettings};
-use nlls::{JacobianSource, Method, Options};
+use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -103,6 +103,12 @@ pub fn setup(args: &FitArgs) -> Result<(Options, RigSettings), CliError> {
             "--export needs --image-size (the files record it)".into(),
         ));
     }
+    camera_settings(args)
+}
+
+/// The solver options and the cameras' settings of `args` (`--model`, `--fix`, the loss, the
+/// Jacobian, the image size), for a rig and for hand-eye from corners.
+pub(super) fn camera_settings(args: &FitArgs) -> Result<(Options, RigSettings), CliError> {
     let (model, models) = match &args.model {
         None => (CameraModel::OpenCv, Vec::new()),
         Some(ModelArg::One(m)) => (*m, Vec::new()),
@@ -135,11 +141,7 @@ pub fn setup(args: &FitArgs) -> Result<(Options, RigSettings), CliError> {
         models,
         image_size: args.image_size,
         loss: args.loss,
-        jacobian: match args.jacobian {
-            JacobianArg::Analytic => JacobianSource::Analytic,
-            JacobianArg::Autodiff => JacobianSource::AutoDiff,
-            JacobianArg::Numeric => JacobianSource::Numeric,
-        },
+        jacobian: args.jacobian.into(),
         ..RigSettings::default()
     };
     if let Some(fix) = &args.fix {
@@ -148,18 +150,6 @@ pub fn setup(args: &FitArgs) -> Result<(Options, RigSettings), CliError> {
             .map_err(|e| CliError::BadInput(format!("--fix: {e}")))?;
     }
     Ok((options, settings))
-}
-
-/// `{"model": …, "fx": …, …}`.
-fn camera_json(model: CameraModel, v: &[f64], with_model: bool) -> Value {
-    let mut map = serde_json::Map::new();
-    if with_model {
-        map.insert("model".into(), json!(model.name()));
-    }
-    for (k, v) in model.param_names().iter().zip(v) {
-        map.insert(k.to_string(), json!(v));
-    }
-    Value::Object(map)
 }
 
 fn warnings(o: &RigOutcome) -> Vec<String> {
@@ -179,19 +169,7 @@ pub fn json(o: &RigOutcome, total_seconds: f64) -> Value {
         .iter()
         .map(|(n, v)| (n.as_str(), *v, "px"))
         .collect();
-    let units: Vec<&str> = f
-        .covariance_order
-        .iter()
-        .map(|name| {
-            let coordinate = name.split_once('.').map_or("", |(_, c)| c);
-            match coordinate {
-                "fx" | "fy" | "cx" | "cy" => "px",
-                c if c.starts_with("t.") => "m",
-                c if c.starts_with("rot.") => "rad",
-                _ => "1",
-            }
-        })
-        .collect();
+    let units = result::coordinate_units(&f.covariance_order);
     let keys = FitKeys {
         covariance: f.covariance.as_ref().map_or(Value::Null, |c| {
             result::covariance(

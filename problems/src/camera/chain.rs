@@ -265,3 +265,38 @@ pub(crate) fn chain_autodiff(r: ChainReprojection, n: usize) -> Box<dyn Cost> {
         _ => boxed::<42>(r),
     }
 }
+
+/// Adds `r` over `blocks` (`[camera, X_1, …]`) with its Jacobian from `source` (the closed
+/// form for `Auto`), the camera block estimating `free` parameters (0: held, its columns
+/// still counted), and `loss` unless trivial.
+pub(crate) fn add_chain_residual(
+    problem: &mut nlls_solvers::BlockProblem,
+    r: ChainReprojection,
+    blocks: &[nlls_solvers::ParameterBlockId],
+    source: nlls_solvers::JacobianSource,
+    free: usize,
+    loss: nlls_solvers::Loss,
+) -> Result<nlls_solvers::ResidualBlockId, nlls_solvers::BuildError> {
+    use nlls_solvers::JacobianSource;
+    let id = match source {
+        JacobianSource::Auto | JacobianSource::Analytic => {
+            problem.add_residual_block(AnalyticChainReprojection(r), blocks)
+        }
+        JacobianSource::AutoDiff => {
+            let t0 = if free == 0 {
+                r.model.num_params()
+            } else {
+                free
+            };
+            let n = t0 + 6 * r.chain.len();
+            problem.add_residual_block(super::BoxedCost(chain_autodiff(r, n)), blocks)
+        }
+        JacobianSource::Numeric => {
+            problem.add_residual_block(nlls_solvers::Numeric::<_, 2>::new(r), blocks)
+        }
+    }?;
+    if loss != nlls_solvers::Loss::Trivial {
+        problem.set_loss(id, loss)?;
+    }
+    Ok(id)
+}

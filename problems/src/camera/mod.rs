@@ -557,17 +557,7 @@ impl CameraData {
         let (aspect, fixed) = settings.held(&start);
         let mut problem = BlockProblem::new();
         let free: Vec<usize> = (0..n).filter(|&i| !fixed[i]).collect();
-        let k_block = if free.len() == n || free.is_empty() {
-            problem.add_parameter_block(&start.params, Euclidean::new(n))
-        } else {
-            let held: Vec<usize> = (0..n).filter(|&i| fixed[i]).collect();
-            let subset = Subset::new(Euclidean::new(n), &held).map_err(FitError::Solve)?;
-            problem.add_parameter_block(&start.params, subset)
-        }
-        .map_err(build_error)?;
-        if free.is_empty() {
-            problem.set_constant(k_block).map_err(build_error)?;
-        }
+        let k_block = add_camera_block(&mut problem, &start.params, &fixed)?;
         let pose_blocks = poses
             .iter()
             .map(|p| problem.add_parameter_block(&pose_to_params(p), Se3::default()))
@@ -999,6 +989,28 @@ const CHI2_1_95: f64 = 3.841_458_820_694_124;
 pub const FRONTO_PARALLEL_DEG: f64 = 10.0;
 /// Corners should reach at least this share of the centre-to-corner distance of the image.
 pub const COVERAGE: f64 = 0.5;
+
+/// A camera's parameter block: all free (Euclidean), some held (a [`Subset`]) or all held
+/// (constant), `fixed` per parameter.
+pub(crate) fn add_camera_block(
+    problem: &mut BlockProblem,
+    params: &[f64],
+    fixed: &[bool],
+) -> Result<ParameterBlockId, FitError> {
+    let n = params.len();
+    let held: Vec<usize> = (0..n).filter(|&i| fixed[i]).collect();
+    let block = if held.is_empty() || held.len() == n {
+        problem.add_parameter_block(params, Euclidean::new(n))
+    } else {
+        let subset = Subset::new(Euclidean::new(n), &held).map_err(FitError::Solve)?;
+        problem.add_parameter_block(params, subset)
+    }
+    .map_err(build_error)?;
+    if held.len() == n {
+        problem.set_constant(block).map_err(build_error)?;
+    }
+    Ok(block)
+}
 
 pub(crate) fn build_error(e: nlls_solvers::BuildError) -> FitError {
     FitError::Solve(nlls_solvers::Error::InvalidOptions(e.to_string()))

@@ -26,16 +26,15 @@ mod synthetic;
 pub use synthetic::CornersTruth;
 
 use crate::FitError;
-use crate::camera::chain::{AnalyticChainReprojection, Chain, ChainReprojection, chain_autodiff};
-use crate::camera::{BoxedCost, Camera, CameraData, PoseStdErrors, build_error};
+use crate::camera::chain::{Chain, ChainReprojection, add_chain_residual};
+use crate::camera::{Camera, CameraData, PoseStdErrors, add_camera_block, build_error};
 use crate::geometry::{Se3, params_to_pose, pose_to_params};
 use crate::hand_eye_poses::{HandEyePoses, PosesSettings, Setup};
 use crate::io::DataError;
 use crate::rig::{RigData, RigFit, RigSettings};
 use nalgebra::Isometry3;
 use nlls_solvers::{
-    AutoDiff, BlockProblem, Euclidean, EvalError, JacobianSource, Loss, Numeric, ParameterBlockId,
-    Residual, Scalar, Solution, Solver, Subset,
+    AutoDiff, BlockProblem, EvalError, Loss, ParameterBlockId, Residual, Scalar, Solution, Solver,
 };
 
 /// The observations: the corners of one camera or of a rig (its views are the instants) and
@@ -328,18 +327,9 @@ impl HandEyeCorners {
         let mut free = Vec::new();
         for (c, s) in alone.cameras.iter().zip(&resolved.cameras) {
             let n = c.model.num_params();
-            let held: Vec<usize> = (0..n).filter(|&i| s.is_fixed(i)).collect();
-            let b = if held.is_empty() || held.len() == n {
-                problem.add_parameter_block(&c.params, Euclidean::new(n))
-            } else {
-                let subset = Subset::new(Euclidean::new(n), &held).map_err(FitError::Solve)?;
-                problem.add_parameter_block(&c.params, subset)
-            }
-            .map_err(build_error)?;
-            if held.len() == n {
-                problem.set_constant(b).map_err(build_error)?;
-            }
-            free.push((0..n).filter(|i| !held.contains(i)).collect::<Vec<_>>());
+            let fixed: Vec<bool> = (0..n).map(|i| s.is_fixed(i)).collect();
+            let b = add_camera_block(&mut problem, &c.params, &fixed)?;
+            free.push((0..n).filter(|&i| !fixed[i]).collect());
             intrinsics.push(b);
         }
         let mut rig = Vec::new();
@@ -387,27 +377,15 @@ impl HandEyeCorners {
                 chain,
             };
             let blocks = [intrinsics[k], rig[k], x, arm[c.instant], y];
-            let id = match settings.cameras.jacobian {
-                JacobianSource::Auto | JacobianSource::Analytic => {
-                    problem.add_residual_block(AnalyticChainReprojection(r), &blocks)
-                }
-                JacobianSource::AutoDiff => {
-                    let t0 = match free[k].len() {
-                        0 => model.num_params(),
-                        f => f,
-                    };
-                    problem.add_residual_block(BoxedCost(chain_autodiff(r, t0 + 24)), &blocks)
-                }
-                JacobianSource::Numeric => {
-                    problem.add_residual_block(Numeric::<_, 2>::new(r), &blocks)
-                }
-            }
+            add_chain_residual(
+                &mut problem,
+                r,
+                &blocks,
+                settings.cameras.jacobian,
+                free[k].len(),
+                settings.cameras.loss,
+            )
             .map_err(build_error)?;
-            if settings.cameras.loss != Loss::Trivial {
-                problem
-                    .set_loss(id, settings.cameras.loss)
-                    .map_err(build_error)?;
-            }
         }
         // The priors after the corners, so that the corners' residual blocks keep the data's
         // row indices.

@@ -46,17 +46,16 @@ mod synthetic;
 pub use read::MAX_CAMERAS;
 
 use crate::FitError;
-use crate::camera::chain::{AnalyticChainReprojection, Chain, ChainReprojection, chain_autodiff};
+use crate::camera::chain::{Chain, ChainReprojection, add_chain_residual};
 use crate::camera::{
-    BoxedCost, CalibrationSettings, Camera, CameraData, CameraFit, CameraModel, PoseStdErrors,
-    build_error,
+    CalibrationSettings, Camera, CameraData, CameraFit, CameraModel, PoseStdErrors,
+    add_camera_block, build_error,
 };
 use crate::geometry::{Se3, params_to_pose, pose_to_params};
 use crate::io::DataError;
 use nalgebra::{Isometry3, Point3};
 use nlls_solvers::{
-    BlockProblem, Euclidean, JacobianSource, Loss, Numeric, ParameterBlockId, Solution, Solver,
-    Subset, chi2_tail,
+    BlockProblem, JacobianSource, Loss, ParameterBlockId, Solution, Solver, chi2_tail,
 };
 
 /// The rig's pose chain for [`ChainReprojection`]: the blocks `[camera, rig_T_cam, rig_T_t]`,
@@ -147,7 +146,7 @@ pub struct RigSettings {
     pub image_size: Option<[u32; 2]>,
     /// Robust loss on each corner's residual (pixels).
     pub loss: Loss,
-    /// Where the corners' Jacobians come from: the closed form ([`AnalyticChainReprojection`];
+    /// Where the corners' Jacobians come from: the closed form ([`AnalyticChainReprojection`](crate::camera::chain::AnalyticChainReprojection);
     /// also for `Auto`), dual numbers or central differences of [`ChainReprojection`].
     pub jacobian: JacobianSource,
     /// Per camera, a start instead of its own calibration's closed form (empty: none).
@@ -618,18 +617,9 @@ impl RigData {
         let mut free: Vec<Vec<usize>> = Vec::new();
         for (a, s) in alone.iter().zip(&resolved.cameras) {
             let n = s.model.num_params();
-            let held: Vec<usize> = (0..n).filter(|&i| s.is_fixed(i)).collect();
-            let block = if held.is_empty() || held.len() == n {
-                problem.add_parameter_block(&a.camera.params, Euclidean::new(n))
-            } else {
-                let subset = Subset::new(Euclidean::new(n), &held).map_err(FitError::Solve)?;
-                problem.add_parameter_block(&a.camera.params, subset)
-            }
-            .map_err(build_error)?;
-            if held.len() == n {
-                problem.set_constant(block).map_err(build_error)?;
-            }
-            free.push((0..n).filter(|&i| !s.is_fixed(i)).collect());
+            let fixed: Vec<bool> = (0..n).map(|i| s.is_fixed(i)).collect();
+            let block = add_camera_block(&mut problem, &a.camera.params, &fixed)?;
+            free.push((0..n).filter(|&i| !fixed[i]).collect());
             intrinsics.push(block);
         }
         let mut rig = Vec::new();
@@ -657,25 +647,15 @@ impl RigData {
                 chain: RIG_CHAIN,
             };
             let blocks = [intrinsics[k], rig[k], target_blocks[c.instant]];
-            let id = match settings.jacobian {
-                JacobianSource::Auto | JacobianSource::Analytic => {
-                    problem.add_residual_block(AnalyticChainReprojection(r), &blocks)
-                }
-                JacobianSource::AutoDiff => {
-                    let t0 = match free[k].len() {
-                        0 => model.num_params(),
-                        f => f,
-                    };
-                    problem.add_residual_block(BoxedCost(chain_autodiff(r, t0 + 12)), &blocks)
-                }
-                JacobianSource::Numeric => {
-                    problem.add_residual_block(Numeric::<_, 2>::new(r), &blocks)
-                }
-            }
+            add_chain_residual(
+                &mut problem,
+                r,
+                &blocks,
+                settings.jacobian,
+                free[k].len(),
+                settings.loss,
+            )
             .map_err(build_error)?;
-            if settings.loss != Loss::Trivial {
-                problem.set_loss(id, settings.loss).map_err(build_error)?;
-            }
         }
         problem
             .set_elimination_group(Some(&target_blocks))
