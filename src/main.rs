@@ -107,6 +107,11 @@ fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
             "--known-sigma applies to registration, hand-eye, plane, sphere and pivot (their sigma column)".into(),
         ));
     }
+    if args.kind != Kind::PoseGraph && (args.gauge.is_some() || args.write_g2o.is_some()) {
+        return Err(CliError::BadInput(
+            "--gauge and --write-g2o apply to pose-graph".into(),
+        ));
+    }
     match args.kind {
         cli::fit::Kind::Bal => emit(args, &cli::bal::run(args)?, start),
         cli::fit::Kind::Camera => emit(args, &cli::camera::run(args)?, start),

@@ -2479,3 +2479,60 @@ fn every_json_result_follows_the_result_schema() {
     assert!(!validator.is_valid(&wrong));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn pose_graph_takes_its_start_and_gauge_and_names_a_free_one() {
+    let dir = temp_dir("pose-graph-init");
+    let (graph, _) = nlls::problems::pose_graph::PoseGraph::synthetic_manhattan(600, 0.05, 0.02, 2);
+    let file = dir.join("m.g2o");
+    graph.write_g2o(&file, graph.vertices()).unwrap();
+    let f = file.to_str().unwrap();
+    let v = json_of(&nlls(&[
+        "fit",
+        "pose-graph",
+        f,
+        "--init",
+        "chordal",
+        "--gauge",
+        "free",
+        "--json",
+    ]));
+    assert_eq!(v["extras"]["init"], "chordal");
+    assert_eq!(v["extras"]["gauge"], "free");
+    assert_eq!(v["extras"]["free_directions"], 3);
+    assert!(v["timings"]["start_seconds"].as_f64().unwrap() > 0.0);
+    let warnings = v["warnings"].as_array().unwrap();
+    assert!(
+        warnings.iter().any(|w| w
+            .as_str()
+            .unwrap()
+            .contains("3 direction(s) the edges do not determine")),
+        "{warnings:?}"
+    );
+    let held = json_of(&nlls(&[
+        "fit",
+        "pose-graph",
+        f,
+        "--gauge",
+        "prior:0.001,0.0001",
+        "--json",
+    ]));
+    assert_eq!(held["extras"]["free_directions"], 0);
+    let chi2 = |v: &Value| v["extras"]["chi2"].as_f64().unwrap();
+    assert!((chi2(&held) / chi2(&v) - 1.0).abs() < 1e-6);
+    // Refused: an unknown start, a prior without two positive σ, a gauge for another kind.
+    for (words, says) in [
+        (vec!["--init", "spanning"], "unknown pose-graph start"),
+        (vec!["--gauge", "prior:0,1"], "two positive"),
+        (vec!["--gauge", "held"], "unknown gauge"),
+    ] {
+        let mut all = vec!["fit", "pose-graph", f];
+        all.extend(words);
+        let out = nlls(&all);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains(says), "{err}");
+    }
+    let out = nlls(&["fit", "plane", f, "--gauge", "free"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("apply to pose-graph"));
+}

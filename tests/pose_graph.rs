@@ -4,7 +4,9 @@
 //! and line.
 
 use nlls::problems::geometry::{Se3, pose_to_params};
-use nlls::problems::pose_graph::{GraphSettings, PoseGraph, RelativePose3, Vertex};
+use nlls::problems::pose_graph::{
+    GraphGauge, GraphInit, GraphSettings, PoseGraph, RelativePose3, Vertex,
+};
 use nlls::{
     AutoDiff, BlockProblem, LevenbergMarquardt, Loss, Numeric, Options, check_block_jacobians,
 };
@@ -116,6 +118,7 @@ fn a_2d_graph_is_recovered_and_a_wrong_loop_closure_is_flagged() {
             &solver(),
             &GraphSettings {
                 loss: Loss::Cauchy(3.0),
+                ..Default::default()
             },
         )
         .unwrap();
@@ -240,4 +243,192 @@ fn g2o_files_round_trip_and_bad_ones_are_refused_with_their_line() {
         .to_string();
     assert!(e.contains("line 3") && e.contains("0 → 1"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Fits `graph` from `init` with Ceres' tolerances (as `nlls fit pose-graph` does).
+fn fit_from(graph: &PoseGraph, init: GraphInit) -> nlls::problems::pose_graph::GraphFit {
+    let tight = LevenbergMarquardt::new(Options {
+        max_iterations: 200,
+        ..Options::default()
+    });
+    graph
+        .fit(
+            &tight,
+            &GraphSettings {
+                init,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+}
+
+#[test]
+fn the_chordal_start_reaches_the_minimum_the_truth_does_where_odometry_drifts() {
+    // M3500's shape: 3 500 poses on a Manhattan grid, heading noise that makes the composed
+    // odometry drift by radians.
+    let (graph, truth) = PoseGraph::synthetic_manhattan(3500, 0.05, 0.06, 4);
+    assert!(
+        (5300..5600).contains(&graph.edges().len()),
+        "{}",
+        graph.edges().len()
+    );
+    let at_truth = PoseGraph::new(
+        graph
+            .ids()
+            .iter()
+            .copied()
+            .zip(truth.iter().map(|t| Vertex::Se2(*t)))
+            .collect(),
+        graph.edges().to_vec(),
+    )
+    .unwrap();
+    let best = fit_from(&at_truth, GraphInit::File).chi2;
+    let chordal = fit_from(&graph, GraphInit::Chordal);
+    assert!(chordal.solution.report.is_usable());
+    assert!(
+        (chordal.chi2 / best - 1.0).abs() < 1e-6,
+        "chordal {} against {best} from the truth",
+        chordal.chi2
+    );
+    assert!(chordal.warnings.is_empty(), "{:?}", chordal.warnings);
+    // From the file's odometry the fit ends in another minimum, and says so.
+    let from_file = fit_from(&graph, GraphInit::File);
+    assert!(
+        from_file.chi2 > 2.0 * best,
+        "{} against {best}",
+        from_file.chi2
+    );
+    assert!(
+        from_file
+            .warnings
+            .iter()
+            .any(|w| w.contains("--init chordal")),
+        "{:?}",
+        from_file.warnings
+    );
+}
+
+#[test]
+fn the_odometry_start_composes_the_edges_along_a_spanning_tree() {
+    // Noise-free edges: every start is the truth.
+    let (graph, truth) = PoseGraph::synthetic_3d(120, 1e-9, 1e-9, 6);
+    for init in [GraphInit::Odometry, GraphInit::Chordal] {
+        let start = graph.start(init).unwrap();
+        for (s, t) in start.iter().zip(&truth) {
+            let Vertex::Se3(s) = s else { unreachable!() };
+            assert!(
+                (s.translation.vector - t.translation.vector).norm() < 1e-6,
+                "{init:?}"
+            );
+            assert!(s.rotation.angle_to(&t.rotation) < 1e-6, "{init:?}");
+        }
+    }
+    let (graph, truth) = PoseGraph::synthetic_manhattan(300, 1e-9, 1e-9, 6);
+    for init in [GraphInit::Odometry, GraphInit::Chordal] {
+        for (s, t) in graph.start(init).unwrap().iter().zip(&truth) {
+            let Vertex::Se2(s) = s else { unreachable!() };
+            let turn = (s[2] - t[2]) / std::f64::consts::TAU;
+            assert!((s[0] - t[0]).hypot(s[1] - t[1]) < 1e-6, "{init:?}");
+            assert!((turn - turn.round()).abs() < 1e-7, "{init:?}");
+        }
+    }
+    assert_eq!("chordal".parse::<GraphInit>(), Ok(GraphInit::Chordal));
+    assert!("spanning".parse::<GraphInit>().is_err());
+}
+
+#[test]
+fn a_free_gauge_is_reported_and_a_prior_fixes_it() {
+    for three in [true, false] {
+        let (graph, _) = if three {
+            let (g, t) = PoseGraph::synthetic_3d(400, 0.02, 0.004, 7);
+            (g, t.len())
+        } else {
+            let (g, t) = PoseGraph::synthetic_2d(400, 0.02, 0.004, 7);
+            (g, t.len())
+        };
+        let dim = if three { 6 } else { 3 };
+        let held = graph.fit(&solver(), &GraphSettings::default()).unwrap();
+        assert_eq!(held.free_directions, 0);
+        let free = graph
+            .fit(
+                &solver(),
+                &GraphSettings {
+                    gauge: GraphGauge::Free,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        // The same minimum, and the gauge named: every pose moves along each free direction.
+        assert!(
+            (free.chi2 / held.chi2 - 1.0).abs() < 1e-6,
+            "{} {}",
+            free.chi2,
+            held.chi2
+        );
+        assert_eq!(free.free_directions, dim, "{:?}", free.warnings);
+        let w = free
+            .warnings
+            .iter()
+            .find(|w| w.contains("gauge"))
+            .expect("the free gauge is named");
+        assert!(w.contains(&format!("{dim} direction(s)")), "{w}");
+        assert!(w.contains("moving 400 pose(s)"), "{w}");
+        // A prior on the first pose: determined, and the first pose stays near its start.
+        let prior = graph
+            .fit(
+                &solver(),
+                &GraphSettings {
+                    gauge: GraphGauge::Prior {
+                        sigma_t: 1e-3,
+                        sigma_r: 1e-4,
+                    },
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        assert_eq!(prior.free_directions, 0, "{:?}", prior.warnings);
+        assert_eq!(prior.edge_sigmas.len(), graph.edges().len());
+        assert!((prior.chi2 / held.chi2 - 1.0).abs() < 1e-6);
+        let moved = match (&prior.vertices[0], &graph.vertices()[0]) {
+            (Vertex::Se3(a), Vertex::Se3(b)) => {
+                (a.translation.vector - b.translation.vector).norm()
+            }
+            (Vertex::Se2(a), Vertex::Se2(b)) => (a[0] - b[0]).hypot(a[1] - b[1]),
+            _ => unreachable!(),
+        };
+        assert!(moved < 1e-6, "{moved}");
+    }
+}
+
+#[test]
+fn a_part_of_the_graph_joined_to_nothing_is_named() {
+    let (graph, _) = PoseGraph::synthetic_3d(120, 0.02, 0.004, 8);
+    // Cut every edge between the first 60 poses and the rest.
+    let kept: Vec<_> = graph
+        .edges()
+        .iter()
+        .filter(|e| (e.from < 60) == (e.to < 60))
+        .cloned()
+        .collect();
+    let cut = PoseGraph::new(
+        graph
+            .ids()
+            .iter()
+            .copied()
+            .zip(graph.vertices().iter().copied())
+            .collect(),
+        kept,
+    )
+    .unwrap();
+    assert_eq!(cut.connected_to_first().iter().filter(|c| !**c).count(), 60);
+    let fit = cut.fit(&solver(), &GraphSettings::default()).unwrap();
+    assert_eq!(fit.free_directions, 6, "{:?}", fit.warnings);
+    assert!(
+        fit.warnings
+            .iter()
+            .any(|w| w.contains("60 vertex(es) no path of edges joins")
+                && w.contains("moving 60 pose(s)")),
+        "{:?}",
+        fit.warnings
+    );
 }

@@ -74,9 +74,9 @@ mod trust_region;
 
 pub use analysis::{Conditioning, Covariance, RANK_TOLERANCE};
 pub use blocks::{
-    AutoDiff, BlockCovariance, BlockProblem, Cost, DENSE_ANALYSIS_MAX, Numeric, ParameterBlockId,
-    PlusJacobians, Residual, ResidualBlockEvaluator, ResidualBlockId, Weight,
-    check_block_jacobians,
+    AutoDiff, BlockConditioning, BlockCovariance, BlockProblem, Cost, DENSE_ANALYSIS_MAX,
+    NullDirection, Numeric, ParameterBlockId, PlusJacobians, Residual, ResidualBlockEvaluator,
+    ResidualBlockId, Weight, check_block_jacobians,
 };
 pub use checker::{JacobianCheck, check_jacobians};
 pub use chi2::{chi2_quantile, chi2_tail};

@@ -236,6 +236,9 @@ pub struct FitArgs {
     #[arg(long, value_parser = parse_vector, allow_hyphen_values = true)]
     pub marker: Option<[f64; 3]>,
     /// Starting guess: a JSON file with the format's keys; without it the module's own start.
+    /// pose-graph: the start's name instead, `file` (the file's poses, the default),
+    /// `odometry` (the edges composed along a spanning tree) or `chordal` (the chordal
+    /// relaxation).
     #[arg(long)]
     pub init: Option<PathBuf>,
     /// Solver.
@@ -289,6 +292,11 @@ pub struct FitArgs {
     /// pose-graph: write the solved poses (and the edges as read) to this g2o file.
     #[arg(long)]
     pub write_g2o: Option<std::path::PathBuf>,
+    /// pose-graph: what fixes the graph as a whole: `first` (the first pose held, the
+    /// default), `prior:SIGMA_T,SIGMA_R` (a prior on the first pose at its start) or `free`
+    /// (nothing: the report names the free directions).
+    #[arg(long)]
+    pub gauge: Option<nlls::problems::pose_graph::GraphGauge>,
     /// camera: the image size WxH in pixels (the start's principal point is its centre).
     #[arg(long, value_parser = super::args::parse_image_size)]
     pub image_size: Option<[u32; 2]>,

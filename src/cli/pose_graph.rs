@@ -1,4 +1,5 @@
-//! `nlls fit pose-graph FILE.g2o [--write-g2o OUT]`: a pose graph from a g2o file, with the
+//! `nlls fit pose-graph FILE.g2o [--init file|odometry|chordal] [--gauge first|free|prior:T,R]
+//! [--write-g2o OUT]`: a pose graph from a g2o file, with the
 //! conventions of the other kinds (JSON with `--json`, the iteration log on stderr, `--report
 //! DIR`).
 
@@ -6,7 +7,7 @@ use super::CliError;
 use super::bal::with_ceres_tolerances;
 use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
 use super::result::{self, FitKeys, Outliers};
-use nlls::problems::pose_graph::{GraphFit, GraphSettings, PoseGraph};
+use nlls::problems::pose_graph::{GraphFit, GraphGauge, GraphInit, GraphSettings, PoseGraph};
 use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
@@ -30,7 +31,6 @@ pub struct GraphOutcome {
 /// Fits the file of `args`.
 pub fn run(args: &FitArgs) -> Result<GraphOutcome, CliError> {
     if args.marker.is_some()
-        || args.init.is_some()
         || args.export.is_some()
         || args.image_size.is_some()
         || args.model.is_some()
@@ -38,8 +38,8 @@ pub fn run(args: &FitArgs) -> Result<GraphOutcome, CliError> {
         || args.write_bal.is_some()
     {
         return Err(CliError::BadInput(
-            "--marker, --init, --export, --image-size, --model, --fix and --write-bal do not \
-             apply to pose-graph"
+            "--marker, --export, --image-size, --model, --fix and --write-bal do not apply to \
+             pose-graph"
                 .into(),
         ));
     }
@@ -58,7 +58,20 @@ pub fn run(args: &FitArgs) -> Result<GraphOutcome, CliError> {
     let t = Instant::now();
     let graph = PoseGraph::from_g2o(&args.file).map_err(|e| CliError::BadInput(e.to_string()))?;
     let load_seconds = t.elapsed().as_secs_f64();
-    let settings = GraphSettings { loss: args.loss };
+    // `--init` names a start here (file, odometry or chordal), not a file of guesses.
+    let init: GraphInit = match &args.init {
+        None => GraphInit::File,
+        Some(name) => name
+            .to_str()
+            .unwrap_or_default()
+            .parse()
+            .map_err(|e: String| CliError::BadInput(format!("--init: {e}")))?,
+    };
+    let settings = GraphSettings {
+        loss: args.loss,
+        init,
+        gauge: args.gauge.unwrap_or_default(),
+    };
     let method: Method = args.solver.into();
     let plain = method.with_options(options);
     let logging = LoggingSolver(&plain);
@@ -112,6 +125,9 @@ pub fn json(o: &GraphOutcome, total_seconds: f64) -> Value {
         "chi2",
         "dof",
         "edge_sigmas",
+        "init",
+        "gauge",
+        "free_directions",
     ];
     let keys = FitKeys {
         covariance: Value::Null,
@@ -127,7 +143,22 @@ pub fn json(o: &GraphOutcome, total_seconds: f64) -> Value {
             false,
         )),
         rms: result::rms(rms, "sigma", &[]),
-        timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
+        timings: result::timings(
+            o.load_seconds,
+            o.solve_seconds,
+            total_seconds,
+            &[
+                ("start_seconds", f.start_seconds),
+                // The split of the solve, as bal gives it: linearizations (with JᵀJ formed),
+                // factorizations with their solves, trial costs.
+                ("jacobian_seconds", r.timings.jacobian.as_secs_f64()),
+                (
+                    "linear_solver_seconds",
+                    r.timings.linear_solve.as_secs_f64(),
+                ),
+                ("residual_seconds", r.timings.residual.as_secs_f64()),
+            ],
+        ),
         extras,
     };
     let object = json!({
@@ -140,6 +171,9 @@ pub fn json(o: &GraphOutcome, total_seconds: f64) -> Value {
         "chi2": f.chi2,
         "dof": dof(o),
         "edge_sigmas": f.edge_sigmas,
+        "init": f.init.name(),
+        "gauge": f.gauge.to_string(),
+        "free_directions": f.free_directions,
         "solver": r.solver,
         "jacobian": r.jacobian,
         "linear_solver": r.linear_solver,
@@ -172,13 +206,20 @@ pub fn human(o: &GraphOutcome, total_seconds: f64) -> String {
     let (f, r) = (&o.fit, &o.fit.solution.report);
     let dof = dof(o);
     let mut s = format!(
-        "pose graph {} ({}-D): {} poses, {} edges, the first held\n\
+        "pose graph {} ({}-D): {} poses, {} edges, {}, start {}\n\
          solver {} / {} Jacobian / {} / loss {}: {} ({} iterations)\n\
          χ² {:.4} on {dof} degrees of freedom ({:.3} per degree); cost {:.6e} → {:.6e}\n",
         o.file,
         if o.graph.is_3d() { 3 } else { 2 },
         o.graph.vertices().len(),
         o.graph.edges().len(),
+        match f.gauge {
+            GraphGauge::HoldFirst => "the first held".to_string(),
+            GraphGauge::Free => "no pose held".to_string(),
+            GraphGauge::Prior { sigma_t, sigma_r } =>
+                format!("a prior on the first (σ {sigma_t}, {sigma_r} rad)"),
+        },
+        f.init.name(),
         r.solver,
         r.jacobian,
         r.linear_solver,

@@ -20,10 +20,12 @@
 //! let _ = truth;
 //! ```
 
+mod init;
 mod model;
 mod read;
 mod synthetic;
 
+pub use init::GraphInit;
 pub use model::{RelativePose2, RelativePose3};
 
 use crate::FitError;
@@ -71,6 +73,71 @@ pub struct PoseGraph {
 pub struct GraphSettings {
     /// Robust loss on each edge's whitened residual (for loop closures that may be wrong).
     pub loss: Loss,
+    /// Where the fit starts.
+    pub init: GraphInit,
+    /// What fixes the graph as a whole.
+    pub gauge: GraphGauge,
+}
+
+/// What fixes a pose graph as a whole: the edges measure poses relative to one another only,
+/// so one pose (or a prior on it) must fix where the graph is.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum GraphGauge {
+    /// The first pose held at its start (Ceres' and g2o's examples).
+    #[default]
+    HoldFirst,
+    /// The first pose free, with a prior at its start pose: translation σ in the file's unit,
+    /// rotation σ in radians (the prior is an edge from a held origin, weighted alike).
+    Prior {
+        /// Translation σ.
+        sigma_t: f64,
+        /// Rotation σ (rad).
+        sigma_r: f64,
+    },
+    /// Nothing: the fit reports the directions it leaves free (the whole graph's pose).
+    Free,
+}
+
+impl std::fmt::Display for GraphGauge {
+    /// As `FromStr` reads it.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::HoldFirst => write!(f, "first"),
+            Self::Free => write!(f, "free"),
+            Self::Prior { sigma_t, sigma_r } => write!(f, "prior:{sigma_t},{sigma_r}"),
+        }
+    }
+}
+
+impl std::str::FromStr for GraphGauge {
+    type Err = String;
+    /// `first`, `free` or `prior:SIGMA_T,SIGMA_R`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || format!("unknown gauge '{s}' (first, free or prior:SIGMA_T,SIGMA_R)");
+        match s {
+            "first" => Ok(Self::HoldFirst),
+            "free" => Ok(Self::Free),
+            _ => {
+                let sigmas = s.strip_prefix("prior:").ok_or_else(bad)?;
+                let v: Vec<f64> = sigmas
+                    .split(',')
+                    .map(|x| x.trim().parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| bad())?;
+                match v[..] {
+                    [t, r] if t > 0.0 && r > 0.0 && t.is_finite() && r.is_finite() => {
+                        Ok(Self::Prior {
+                            sigma_t: t,
+                            sigma_r: r,
+                        })
+                    }
+                    _ => Err(format!(
+                        "gauge '{s}': a prior needs two positive, finite σ (translation, rotation)"
+                    )),
+                }
+            }
+        }
+    }
 }
 
 /// The result of a fit.
@@ -86,6 +153,16 @@ pub struct GraphFit {
     pub flagged_edges: Vec<(usize, f64)>,
     /// What the data leave weak.
     pub warnings: Vec<String>,
+    /// Where the fit started.
+    pub init: GraphInit,
+    /// What fixed the graph.
+    pub gauge: GraphGauge,
+    /// Directions of the poses the edges (and the gauge) leave free: 0 when every pose is
+    /// determined; 6 (3 in 2-D) for a free gauge, and as many more for every part of the
+    /// graph no edge joins to the rest ([`BlockProblem::conditioning`]).
+    pub free_directions: usize,
+    /// Seconds spent finding the start (the chordal relaxation's two linear solves).
+    pub start_seconds: f64,
     /// The solve.
     pub solution: Solution,
 }
@@ -157,7 +234,8 @@ impl PoseGraph {
         matches!(self.vertices[0], Vertex::Se3(_))
     }
 
-    /// Fits the poses from the file's (the odometry's, usually), the first held.
+    /// Fits the poses from the start `settings.init` gives (the file's, by default), the first
+    /// held.
     ///
     /// # Errors
     /// An information matrix that is not symmetric positive definite (naming the edge and its
@@ -180,9 +258,58 @@ impl PoseGraph {
             })
             .collect::<Result<_, _>>()
             .map_err(build)?;
-        problem.set_constant(blocks[0]).map_err(build)?;
-        for (k, e) in self.edges.iter().enumerate() {
-            let pair = [blocks[e.from], blocks[e.to]];
+        let mut edges = self.edges.clone();
+        let mut pairs: Vec<[ParameterBlockId; 2]> = edges
+            .iter()
+            .map(|e| [blocks[e.from], blocks[e.to]])
+            .collect();
+        match settings.gauge {
+            GraphGauge::HoldFirst => problem.set_constant(blocks[0]).map_err(build)?,
+            GraphGauge::Free => {}
+            GraphGauge::Prior { sigma_t, sigma_r } => {
+                if !(sigma_t > 0.0 && sigma_r > 0.0 && sigma_t.is_finite() && sigma_r.is_finite()) {
+                    return Err(FitError::Solve(nlls_solvers::Error::InvalidOptions(
+                        format!(
+                            "the first pose's prior needs positive, finite σ (got {sigma_t}, {sigma_r})"
+                        ),
+                    )));
+                }
+                let (origin, dim) = match self.vertices[0] {
+                    Vertex::Se2(_) => {
+                        (problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)), 3)
+                    }
+                    Vertex::Se3(_) => (
+                        problem.add_parameter_block(
+                            &pose_to_params(&Isometry3::identity()),
+                            Se3::default(),
+                        ),
+                        6,
+                    ),
+                };
+                let origin = origin.map_err(build)?;
+                problem.set_constant(origin).map_err(build)?;
+                let mut information = vec![0.0; dim * dim];
+                let rotations = if dim == 6 { 3 } else { 1 };
+                for i in 0..dim {
+                    let sigma = if i < dim - rotations {
+                        sigma_t
+                    } else {
+                        sigma_r
+                    };
+                    information[i * dim + i] = 1.0 / (sigma * sigma);
+                }
+                edges.push(Edge {
+                    from: 0,
+                    to: 0,
+                    measured: self.vertices[0],
+                    information,
+                    line: None,
+                });
+                pairs.push([origin, blocks[0]]);
+            }
+        }
+        for (k, (e, pair)) in edges.iter().zip(&pairs).enumerate() {
+            let pair = *pair;
             let id = match e.measured {
                 Vertex::Se2(m) => problem.add_residual_block(
                     AutoDiff::<_, 3, 6>::new(RelativePose2 { measured: m }),
@@ -209,20 +336,24 @@ impl PoseGraph {
             .map_err(build)?;
             problem
                 .set_weight(id, Weight::Information(e.information.clone()))
-                .map_err(|err| {
-                    let at = e.line.map_or(String::new(), |l| format!(" (line {l})"));
-                    let mut d = crate::io::DataError::new(format!(
-                        "edge {k}{at}, {} → {}: {err}",
-                        self.ids[e.from], self.ids[e.to]
-                    ));
-                    d.file = self.file.clone();
-                    d.line = e.line;
-                    FitError::Data(d)
-                })?;
+                // The prior's information is diagonal and positive: only the file's edges fail.
+                .map_err(|err| self.edge_error(k.min(self.edges.len() - 1), &err))?;
             if settings.loss != Loss::Trivial {
                 problem.set_loss(id, settings.loss).map_err(build)?;
             }
         }
+        // The start, once every edge's information is known to be positive definite.
+        let clock = std::time::Instant::now();
+        if settings.init != GraphInit::File {
+            for (&b, v) in blocks.iter().zip(self.start(settings.init)?) {
+                match v {
+                    Vertex::Se2(p) => problem.set_values(b, &p),
+                    Vertex::Se3(p) => problem.set_values(b, &pose_to_params(&p)),
+                }
+                .map_err(build)?;
+            }
+        }
+        let start_seconds = clock.elapsed().as_secs_f64();
         problem.set_dense_analysis(false);
         let solution = solver.solve_blocks(&mut problem)?;
         let vertices = blocks
@@ -236,8 +367,10 @@ impl PoseGraph {
                 })
             })
             .collect::<Result<Vec<_>, FitError>>()?;
-        let edge_sigmas = solution.block_norms.clone();
+        // The prior's block, if any, comes after the file's edges.
+        let edge_sigmas = solution.block_norms[..self.edges.len()].to_vec();
         let chi2 = 2.0 * solution.report.final_cost;
+        let conditioning = problem.conditioning()?;
         let test = nlls_solvers::outlier_test(
             &edge_sigmas,
             &nlls_solvers::BlockSizes::Uniform(if self.is_3d() { 6 } else { 3 }),
@@ -254,12 +387,25 @@ impl PoseGraph {
             let ratio = chi2 / dof as f64;
             let p = nlls_solvers::chi2_tail(dof, chi2);
             if p < 1e-3 {
+                let start = if settings.init == GraphInit::Chordal {
+                    ""
+                } else {
+                    "; a start far from the optimum (drifting odometry) can also end here: \
+                     try the chordal start (--init chordal)"
+                };
                 warnings.push(format!(
                     "χ² = {chi2:.1} on {dof} degrees of freedom ({ratio:.2} per degree, p = {p:.1e}): the \
                      edges disagree beyond their information matrices; look at the flagged edges, \
-                     or fit with a robust loss for loop closures"
+                     or fit with a robust loss for loop closures{start}"
                 ));
             }
+        }
+        if !conditioning.is_full_rank() {
+            warnings.push(self.free_directions_warning(
+                &conditioning,
+                &blocks,
+                settings.gauge == GraphGauge::Free,
+            ));
         }
         if !flagged_edges.is_empty() {
             let names: Vec<String> = flagged_edges
@@ -282,7 +428,74 @@ impl PoseGraph {
             edge_sigmas,
             flagged_edges,
             warnings,
+            init: settings.init,
+            gauge: settings.gauge,
+            start_seconds,
+            free_directions: conditioning.null_directions.len(),
             solution,
         })
+    }
+
+    /// What the edges leave free, named by the vertices that lead each direction.
+    fn free_directions_warning(
+        &self,
+        conditioning: &nlls_solvers::BlockConditioning,
+        blocks: &[ParameterBlockId],
+        gauge_free: bool,
+    ) -> String {
+        let dim = if self.is_3d() { 6 } else { 3 };
+        let names: Vec<String> = conditioning
+            .null_directions
+            .iter()
+            .take(dim)
+            .map(|d| {
+                let v = blocks.iter().position(|b| *b == d.leading.0).unwrap_or(0);
+                format!(
+                    "one led by vertex {} (coordinate {}) moving {} pose(s)",
+                    self.ids[v],
+                    d.leading.1,
+                    d.blocks.len()
+                )
+            })
+            .collect();
+        let disconnected = self.connected_to_first().iter().filter(|c| !**c).count();
+        let mut causes = Vec::new();
+        if gauge_free {
+            causes.push(
+                "no pose is held and none has a prior, so the graph's pose as a whole is free \
+                 (a gauge): hold the first pose or give it a prior"
+                    .to_string(),
+            );
+        }
+        if disconnected > 0 {
+            causes.push(format!(
+                "{disconnected} vertex(es) no path of edges joins to the first pose: each part \
+                 of the graph needs its own anchor"
+            ));
+        }
+        if causes.is_empty() {
+            causes.push("the edges leave some poses undetermined".into());
+        }
+        let cause = causes.join("; ");
+        format!(
+            "{} direction(s) the edges do not determine (rank {} of {}): {cause}; {}",
+            conditioning.null_directions.len(),
+            conditioning.rank,
+            conditioning.unknowns,
+            names.join(", ")
+        )
+    }
+
+    /// A fit error naming edge `k`, its vertices and its line.
+    fn edge_error(&self, k: usize, err: &dyn std::fmt::Display) -> FitError {
+        let e = &self.edges[k];
+        let at = e.line.map_or(String::new(), |l| format!(" (line {l})"));
+        let mut d = crate::io::DataError::new(format!(
+            "edge {k}{at}, {} → {}: {err}",
+            self.ids[e.from], self.ids[e.to]
+        ));
+        d.file = self.file.clone();
+        d.line = e.line;
+        FitError::Data(d)
     }
 }

@@ -104,6 +104,25 @@ impl PoseGraph {
                 ]
             })
             .collect();
+        let mut pairs = Vec::new();
+        for i in 1..n {
+            pairs.push((i - 1, i));
+            if i >= PER_LOOP && i % 5 == 0 {
+                pairs.push((i - PER_LOOP, i));
+            }
+        }
+        Self::from_2d_truth(&truth, &pairs, sigma_t, sigma_r, &mut rng)
+    }
+
+    /// The graph measuring `pairs` of `truth` with noise, starting from the composed odometry
+    /// (the edges `i − 1 → i`).
+    fn from_2d_truth(
+        truth: &[[f64; 3]],
+        pairs: &[(usize, usize)],
+        sigma_t: f64,
+        sigma_r: f64,
+        rng: &mut Rng,
+    ) -> (Self, Vec<[f64; 3]>) {
         let relative = |a: [f64; 3], b: [f64; 3]| {
             let (c, s) = (a[2].cos(), a[2].sin());
             let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
@@ -117,33 +136,21 @@ impl PoseGraph {
                 a[2] + d[2],
             ]
         };
-        let info = vec![
-            1.0 / (sigma_t * sigma_t),
-            0.0,
-            0.0,
-            0.0,
-            1.0 / (sigma_t * sigma_t),
-            0.0,
-            0.0,
-            0.0,
-            1.0 / (sigma_r * sigma_r),
-        ];
-        let mut measure = |a: usize, b: usize| {
-            let d = relative(truth[a], truth[b]);
-            [
-                d[0] + sigma_t * rng.gauss(),
-                d[1] + sigma_t * rng.gauss(),
-                d[2] + sigma_r * rng.gauss(),
-            ]
-        };
-        let mut edges = Vec::new();
-        for i in 1..n {
-            edges.push((i - 1, i, measure(i - 1, i)));
-            if i >= PER_LOOP && i % 5 == 0 {
-                edges.push((i - PER_LOOP, i, measure(i - PER_LOOP, i)));
-            }
-        }
-        let mut start = vec![truth[0]; n];
+        let (it, ir) = (1.0 / (sigma_t * sigma_t), 1.0 / (sigma_r * sigma_r));
+        let info = vec![it, 0.0, 0.0, 0.0, it, 0.0, 0.0, 0.0, ir];
+        let edges: Vec<(usize, usize, [f64; 3])> = pairs
+            .iter()
+            .map(|&(a, b)| {
+                let d = relative(truth[a], truth[b]);
+                let m = [
+                    d[0] + sigma_t * rng.gauss(),
+                    d[1] + sigma_t * rng.gauss(),
+                    d[2] + sigma_r * rng.gauss(),
+                ];
+                (a, b, m)
+            })
+            .collect();
+        let mut start = vec![truth[0]; truth.len()];
         for &(a, b, m) in &edges {
             if b == a + 1 {
                 start[b] = compose(start[a], m);
@@ -167,6 +174,72 @@ impl PoseGraph {
                 .collect(),
         )
         .expect("a synthetic graph is well formed");
-        (graph, truth)
+        (graph, truth.to_vec())
+    }
+
+    /// `n` 2-D poses on a Manhattan grid, as Olson's M3500 (3 500 poses, 5 453 edges): a robot
+    /// stepping 1 m along the streets of a 21 × 21 m block, turning left or right at random
+    /// corners, an odometry edge per step and a loop closure (probability 0.64) whenever it
+    /// comes back to a corner an earlier pose stood on. Heading noise `σ_r` per step makes the
+    /// composed odometry drift far from the truth, as in the published file. Returns the graph
+    /// (starting from the odometry) and the true poses.
+    pub fn synthetic_manhattan(
+        n: usize,
+        sigma_t: f64,
+        sigma_r: f64,
+        seed: u64,
+    ) -> (Self, Vec<[f64; 3]>) {
+        const HALF: i64 = 10;
+        const CLOSURE: f64 = 0.64;
+        let mut rng = Rng::new(seed);
+        let (mut x, mut y, mut heading) = (0i64, 0i64, 0i64);
+        let mut cells: Vec<(i64, i64, i64)> = Vec::with_capacity(n);
+        for i in 0..n {
+            if i > 0 {
+                // Turn at random, and always before leaving the block.
+                let turn = rng.next_f64();
+                if turn < 0.15 {
+                    heading += 1;
+                } else if turn < 0.3 {
+                    heading -= 1;
+                }
+                let step = |h: i64| match h.rem_euclid(4) {
+                    0 => (1, 0),
+                    1 => (0, 1),
+                    2 => (-1, 0),
+                    _ => (0, -1),
+                };
+                for _ in 0..4 {
+                    let (dx, dy) = step(heading);
+                    if (x + dx).abs() <= HALF && (y + dy).abs() <= HALF {
+                        break;
+                    }
+                    heading += 1;
+                }
+                let (dx, dy) = step(heading);
+                x += dx;
+                y += dy;
+            }
+            cells.push((x, y, heading));
+        }
+        let truth: Vec<[f64; 3]> = cells
+            .iter()
+            .map(|&(x, y, h)| [x as f64, y as f64, h as f64 * std::f64::consts::FRAC_PI_2])
+            .collect();
+        let mut pairs = Vec::new();
+        let mut last_at: std::collections::HashMap<(i64, i64), usize> = Default::default();
+        for (i, &(x, y, _)) in cells.iter().enumerate() {
+            if i > 0 {
+                pairs.push((i - 1, i));
+            }
+            if let Some(&j) = last_at.get(&(x, y))
+                && j + 1 < i
+                && rng.next_f64() < CLOSURE
+            {
+                pairs.push((j, i));
+            }
+            last_at.insert((x, y), i);
+        }
+        Self::from_2d_truth(&truth, &pairs, sigma_t, sigma_r, &mut rng)
     }
 }

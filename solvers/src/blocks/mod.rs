@@ -53,6 +53,7 @@
 //! ```
 
 pub(crate) mod check;
+mod conditioning;
 mod cost;
 mod covariance;
 mod dyn_manifold;
@@ -68,6 +69,7 @@ mod schur;
 mod sparse_llt;
 
 pub use check::check_block_jacobians;
+pub use conditioning::{BlockConditioning, NullDirection};
 pub use cost::{AutoDiff, Cost, Numeric, PlusJacobians, Residual};
 pub use covariance::BlockCovariance;
 pub use evaluate::ResidualBlockEvaluator;

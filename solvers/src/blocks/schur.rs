@@ -61,17 +61,60 @@ pub(crate) enum Reduced {
     Sparse {
         llt: Box<SparseLlt>,
         values: Vec<f64>,
-        /// Per S block and column of it: where the column's entries start in `values`.
-        positions: Vec<usize>,
-        /// Per S block: its first entry in `positions`.
-        position_start: Vec<usize>,
-        /// The S blocks by block column (`col_blocks[col_block_start[c]..col_block_start[c +
-        /// 1]]` lie in block column `c`), and where each block column's values start in
-        /// `values` (the end last): block columns own contiguous values, copied in parallel.
-        col_blocks: Vec<usize>,
-        col_block_start: Vec<usize>,
-        col_value_start: Vec<usize>,
+        map: CscMap,
     },
+}
+
+/// Where each block of `S` sits in the CSC values of its lower triangle.
+pub(crate) struct CscMap {
+    /// Per S block and column of it: where the column's entries start in the values.
+    positions: Vec<usize>,
+    /// Per S block: its first entry in `positions`.
+    position_start: Vec<usize>,
+    /// The S blocks by block column (`col_blocks[col_block_start[c]..col_block_start[c + 1]]`
+    /// lie in block column `c`), and where each block column's values start (the end last):
+    /// block columns own contiguous values, copied in parallel.
+    col_blocks: Vec<usize>,
+    col_block_start: Vec<usize>,
+    col_value_start: Vec<usize>,
+}
+
+impl CscMap {
+    /// `S`'s lower triangle (blocks `s_blocks` with their values in `s_values`) into the CSC
+    /// `values`, block column by block column.
+    fn fill(
+        &self,
+        values: &mut [f64],
+        s_blocks: &[SBlock],
+        f_tangent: &[Range<usize>],
+        s_values: &[f64],
+        threads: usize,
+    ) {
+        let ranges = split_weighted(&self.col_value_start, threads, 32);
+        on_items(
+            &ranges,
+            &self.col_value_start,
+            values,
+            threads,
+            |range, out| {
+                let base = self.col_value_start[range.start];
+                for &i in &self.col_blocks
+                    [self.col_block_start[range.start]..self.col_block_start[range.end]]
+                {
+                    let s = &s_blocks[i];
+                    let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
+                    let v = &s_values[s.values.clone()];
+                    for c in 0..tc {
+                        let start = self.positions[self.position_start[i] + c] - base;
+                        let first = if s.row == s.col { c } else { 0 };
+                        for r in first..tr {
+                            out[start + r - first] = v[r * tc + c];
+                        }
+                    }
+                }
+            },
+        );
+    }
 }
 
 /// The most `FᵀF` terms one work item sums.
@@ -849,41 +892,13 @@ impl SchurModel {
                     }
                 }
             }
-            Reduced::Sparse {
-                llt,
-                values,
-                positions,
-                position_start,
-                col_blocks,
-                col_block_start,
-                col_value_start,
-            } => {
-                // S's lower triangle into the CSC values, block column by block column.
-                let ranges = split_weighted(col_value_start, self.threads, 32);
-                let (s_blocks, f_tangent, s_values) =
-                    (&self.s_blocks, &self.f_tangent, &self.s_values);
-                on_items(
-                    &ranges,
-                    col_value_start,
+            Reduced::Sparse { llt, values, map } => {
+                map.fill(
                     values,
+                    &self.s_blocks,
+                    &self.f_tangent,
+                    &self.s_values,
                     self.threads,
-                    |range, out| {
-                        let base = col_value_start[range.start];
-                        for &i in
-                            &col_blocks[col_block_start[range.start]..col_block_start[range.end]]
-                        {
-                            let s = &s_blocks[i];
-                            let (tr, tc) = (f_tangent[s.row].len(), f_tangent[s.col].len());
-                            let v = &s_values[s.values.clone()];
-                            for c in 0..tc {
-                                let start = positions[position_start[i] + c] - base;
-                                let first = if s.row == s.col { c } else { 0 };
-                                for r in first..tr {
-                                    out[start + r - first] = v[r * tc + c];
-                                }
-                            }
-                        }
-                    },
                 );
                 if !llt.factor(values)
                     || (undamped && !llt.pivots_exceed(&self.pivot_reference, threshold))
@@ -1364,11 +1379,13 @@ fn reduced_system(sparse: bool, s_blocks: &[SBlock], f: &FBlocks) -> Result<Redu
     Ok(Reduced::Sparse {
         llt: Box::new(SparseLlt::new(nf, col_ptr, row_idx)?),
         values,
-        positions,
-        position_start,
-        col_blocks: by_col.into_iter().flatten().collect(),
-        col_block_start,
-        col_value_start,
+        map: CscMap {
+            positions,
+            position_start,
+            col_blocks: by_col.into_iter().flatten().collect(),
+            col_block_start,
+            col_value_start,
+        },
     })
 }
 
@@ -1663,6 +1680,33 @@ impl SchurModel {
             out.push(self.rhs[..n].to_vec());
         }
         Ok(out)
+    }
+
+    /// The null space of the undamped `JᵀJ` at the last linearization, with no eliminated
+    /// blocks and a sparse reduced system ([`SparseLlt::null_space`]): unit directions in the
+    /// free tangent coordinates, one per pivot at rounding level (the threshold of
+    /// [`Self::factor_reduced`]'s singularity test, on the unit diagonal).
+    pub(crate) fn normal_null_space(&mut self) -> Result<Vec<Vec<f64>>, String> {
+        debug_assert!(self.e_blocks.is_empty());
+        let nf = self.nf;
+        let mut diagonal = vec![0.0; nf];
+        for s in self.s_blocks.iter().filter(|s| s.row == s.col) {
+            let (o, tr) = (self.f_offset[s.row], self.f_tangent[s.row].len());
+            for k in 0..tr {
+                diagonal[o + k] = self.h_values[s.values.start + k * tr + k];
+            }
+        }
+        let Reduced::Sparse { llt, values, map } = &mut self.reduced else {
+            return Err("the null space needs the sparse normal equations".into());
+        };
+        map.fill(
+            values,
+            &self.s_blocks,
+            &self.f_tangent,
+            &self.h_values,
+            self.threads,
+        );
+        llt.null_space(values, &diagonal, SINGULAR_PIVOT * nf.max(1) as f64)
     }
 
     /// Columns `cols` (reduced coordinates, [`Self::reduced_coordinate`]) of `S⁻¹`, the

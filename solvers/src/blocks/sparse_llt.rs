@@ -69,30 +69,109 @@ impl SparseLlt {
     /// complement `H − WᵀA⁻¹W` that cancels) means it is singular to working precision.
     pub(crate) fn pivots_exceed(&self, scale: &[f64], tol: f64) -> bool {
         debug_assert!(self.factored);
+        let (mut above, mut seen) = (true, 0);
+        self.for_each_pivot(|i, l| {
+            seen += 1;
+            above &= l * l > tol * scale[i];
+        });
+        above && seen == scale.len()
+    }
+
+    /// The null space of the positive semidefinite matrix with these values on the pattern
+    /// (`values` are scaled in place): its Jacobi scaling `D A D` (`D = diag(1/√A_ii)`, unit
+    /// diagonal) factored with every pivot at most `tol` replaced by a large value (faer's
+    /// dynamic regularization). A pivot that small means the column is a combination of the
+    /// columns eliminated before it: the regularized factor solves `e_k` at such a pivot `k`
+    /// into that combination, `[L₁₁⁻ᵀ l; −1]`, a null vector with its own leading coordinate.
+    /// Returned unscaled and of unit length, one per replaced pivot; `Err` when the
+    /// factorization fails even so.
+    pub(crate) fn null_space(
+        &mut self,
+        values: &mut [f64],
+        diagonal: &[f64],
+        tol: f64,
+    ) -> Result<Vec<Vec<f64>>, String> {
+        // A replaced pivot stands out from the others, which a unit diagonal bounds by 1.
+        const REPLACED: f64 = 1e12;
+        let scale: Vec<f64> = diagonal
+            .iter()
+            .map(|&d| if d > 0.0 { 1.0 / d.sqrt() } else { 1.0 })
+            .collect();
+        let (col_ptr, row_idx) = (self.pattern.col_ptr(), self.pattern.row_idx());
+        for j in 0..scale.len() {
+            for k in col_ptr[j]..col_ptr[j + 1] {
+                values[k] *= scale[row_idx[k]] * scale[j];
+            }
+        }
+        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
+        self.symbolic
+            .factorize_numeric_llt(
+                &mut self.l_values,
+                a,
+                Side::Lower,
+                LltRegularization {
+                    dynamic_regularization_delta: REPLACED,
+                    dynamic_regularization_epsilon: tol,
+                },
+                Par::Seq,
+                MemStack::new(&mut self.mem),
+                Default::default(),
+            )
+            .map_err(|e| format!("sparse Cholesky of JᵀJ: {e:?}"))?;
+        self.factored = true;
+        let mut leading = Vec::new();
+        self.for_each_pivot(|i, l| {
+            if l * l > 0.5 * REPLACED {
+                leading.push(i);
+            }
+        });
+        let mut directions = Vec::with_capacity(leading.len());
+        for i in leading {
+            let mut x = vec![0.0; scale.len()];
+            x[i] = 1.0;
+            self.solve(&mut x);
+            for (v, s) in x.iter_mut().zip(&scale) {
+                *v *= s;
+            }
+            let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(norm > 0.0 && norm.is_finite()) {
+                return Err("sparse Cholesky of JᵀJ: a null direction is not finite".into());
+            }
+            x.iter_mut().for_each(|v| *v /= norm);
+            directions.push(x);
+        }
+        Ok(directions)
+    }
+
+    /// Calls `f(i, L_ii)` for every pivot of the last factorization, `i` in the matrix's own
+    /// (unpermuted) order.
+    fn for_each_pivot(&self, mut f: impl FnMut(usize, f64)) {
         let old = |i: usize| match self.symbolic.perm() {
             Some(p) => p.arrays().0[i],
             None => i,
         };
-        let above = |i: usize, l: f64| l * l > tol * scale[old(i)];
         match self.symbolic.raw() {
             SymbolicCholeskyRaw::Simplicial(s) => {
                 let (col_ptr, row_idx) = (s.col_ptr(), s.row_idx());
-                (0..scale.len()).all(|j| {
+                for j in 0..self.pattern.ncols() {
                     let column = col_ptr[j]..col_ptr[j + 1];
-                    row_idx[column.clone()]
-                        .iter()
-                        .position(|&r| r == j)
-                        .is_some_and(|k| above(j, self.l_values[column.start + k]))
-                })
+                    if let Some(k) = row_idx[column.clone()].iter().position(|&r| r == j) {
+                        f(old(j), self.l_values[column.start + k]);
+                    }
+                }
             }
-            SymbolicCholeskyRaw::Supernodal(s) => (0..s.n_supernodes()).all(|k| {
-                let (begin, end) = (s.supernode_begin()[k], s.supernode_end()[k]);
-                let ncols = end - begin;
-                let below = s.col_ptr_for_row_idx()[k + 1] - s.col_ptr_for_row_idx()[k];
-                let nrows = ncols + below;
-                let values = &self.l_values[s.col_ptr_for_val()[k]..s.col_ptr_for_val()[k + 1]];
-                (0..ncols).all(|j| above(begin + j, values[j * nrows + j]))
-            }),
+            SymbolicCholeskyRaw::Supernodal(s) => {
+                for k in 0..s.n_supernodes() {
+                    let (begin, end) = (s.supernode_begin()[k], s.supernode_end()[k]);
+                    let ncols = end - begin;
+                    let below = s.col_ptr_for_row_idx()[k + 1] - s.col_ptr_for_row_idx()[k];
+                    let nrows = ncols + below;
+                    let values = &self.l_values[s.col_ptr_for_val()[k]..s.col_ptr_for_val()[k + 1]];
+                    for j in 0..ncols {
+                        f(old(begin + j), values[j * nrows + j]);
+                    }
+                }
+            }
         }
     }
 
