@@ -23,12 +23,12 @@ pub use nalgebra;
 pub use nlls_problems as problems;
 pub use nlls_solvers as solvers;
 pub use nlls_solvers::{
-    AnySolver, AutoDiff, BlockCovariance, BlockProblem, BuildError, Component, Control, Cost,
-    Damping, Error, Euclidean, EvalError, GaussNewton, IterationRecord, JacobianSource,
-    LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Numeric, Observer, Options,
-    ParameterBlockId, PlusJacobians, Problem, Repeat, Report, Residual, ResidualBlockEvaluator,
-    ResidualBlockId, Scalar, Solution, Solver, SolverEvent, Subset, Termination, TrustRegion,
-    Weight, check_block_jacobians, check_jacobians,
+    AnySolver, AutoDiff, BlockConditioning, BlockCovariance, BlockProblem, BuildError, Component,
+    Control, Cost, Damping, Error, Euclidean, EvalError, GaussNewton, IterationRecord,
+    JacobianSource, LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Numeric, Observer,
+    Options, ParameterBlockId, PlusJacobians, Problem, Repeat, Report, Residual,
+    ResidualBlockEvaluator, ResidualBlockId, Scalar, Solution, Solver, SolverEvent, SparseOrdering,
+    Subset, Termination, TrustRegion, Weight, check_block_jacobians, check_jacobians,
 };
 pub use nlls_solvers::{
     DISAGREEMENT_TOLERANCE, JacobianComparison, SourceComparison, Unknown, compare_block_jacobians,
@@ -78,12 +78,12 @@ pub mod prelude {
     pub use crate::problems::observability::{WEAK_CONDITION, check_solution, describe};
     pub use crate::problems::{Fit, FitError};
     pub use crate::solvers::{
-        AutoDiff, BlockProblem, BuildError, Component, Conditioning, Control, Cost, Covariance,
-        Damping, Error, Euclidean, EvalError, GaussNewton, JacobianComparison, JacobianSource,
-        LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Numeric, Observer, Options,
-        ParameterBlockId, Problem, Repeat, Residual, ResidualBlockId, Scalar, Solution, Solver,
-        SolverEvent, Subset, UnitQuaternion, Weight, check_block_jacobians, check_jacobians,
-        compare_block_jacobians, compare_jacobians,
+        AutoDiff, BlockConditioning, BlockProblem, BuildError, Component, Conditioning, Control,
+        Cost, Covariance, Damping, Error, Euclidean, EvalError, GaussNewton, JacobianComparison,
+        JacobianSource, LevenbergMarquardt, LinearSolver, Loss, Manifold, Method, Numeric,
+        Observer, Options, ParameterBlockId, Problem, Repeat, Residual, ResidualBlockId, Scalar,
+        Solution, Solver, SolverEvent, Subset, UnitQuaternion, Weight, check_block_jacobians,
+        check_jacobians, compare_block_jacobians, compare_jacobians,
     };
 }
 

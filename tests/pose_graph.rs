@@ -228,9 +228,16 @@ fn g2o_files_round_trip_and_bad_ones_are_refused_with_their_line() {
         e.to_string().contains("names a vertex the file lacks") && e.line == Some(3),
         "{e}"
     );
-    let e = bad(&format!("{v}FIX 0\n"));
+    let e = bad(&format!("{v}FIX 4\n"));
     assert!(
-        e.to_string().contains("FIX: not a pose-graph record"),
+        e.to_string()
+            .contains("FIX names vertex 4, which the file lacks")
+            && e.line == Some(3),
+        "{e}"
+    );
+    let e = bad(&format!("{v}VERTEX_XY 2 0 0\n"));
+    assert!(
+        e.to_string().contains("VERTEX_XY: not a pose-graph record"),
         "{e}"
     );
     // An information matrix that is not positive definite: refused at the fit, with its line.
@@ -420,15 +427,41 @@ fn a_part_of_the_graph_joined_to_nothing_is_named() {
         kept,
     )
     .unwrap();
-    assert_eq!(cut.connected_to_first().iter().filter(|c| !**c).count(), 60);
+    assert_eq!(
+        cut.connected_to_anchor().iter().filter(|c| !**c).count(),
+        60
+    );
     let fit = cut.fit(&solver(), &GraphSettings::default()).unwrap();
     assert_eq!(fit.free_directions, 6, "{:?}", fit.warnings);
     assert!(
-        fit.warnings
-            .iter()
-            .any(|w| w.contains("60 vertex(es) no path of edges joins")
-                && w.contains("moving 60 pose(s)")),
+        fit.warnings.iter().any(|w| w
+            .contains("60 vertex(es) no path of edges joins to the held pose")
+            && w.contains("moving 60 pose(s)")),
         "{:?}",
         fit.warnings
     );
+}
+
+#[test]
+fn fix_lines_hold_their_vertices_and_round_trip() {
+    let (graph, _) = PoseGraph::synthetic_2d(80, 0.02, 0.004, 9);
+    let held_first = graph.fit(&solver(), &GraphSettings::default()).unwrap();
+    let graph = graph.with_fixed(vec![5]).unwrap();
+    let dir = std::env::temp_dir().join(format!("nlls-pg-fix-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("fix.g2o");
+    graph.write_g2o(&path, graph.vertices()).unwrap();
+    let read = PoseGraph::from_g2o(&path).unwrap();
+    assert_eq!(read.fixed(), &[5]);
+    assert_eq!(read.anchor(), 5);
+    for init in [GraphInit::File, GraphInit::Chordal] {
+        let fit = fit_from(&read, init);
+        // Vertex 5 stays where the file puts it; the first moves; the minimum is the same.
+        assert_eq!(fit.vertices[5], read.vertices()[5]);
+        assert_ne!(fit.vertices[0], read.vertices()[0]);
+        assert!((fit.chi2 / held_first.chi2 - 1.0).abs() < 1e-6, "{init:?}");
+        assert_eq!(fit.free_directions, 0);
+    }
+    assert!(graph.clone().with_fixed(vec![80]).is_err());
+    std::fs::remove_dir_all(&dir).ok();
 }

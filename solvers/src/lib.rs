@@ -92,7 +92,7 @@ pub use loss::Loss;
 pub use manifold::{Component, Euclidean, Manifold, Repeat};
 pub use method::{AnySolver, Method};
 pub use observer::{Control, Observer};
-pub use options::{Damping, LinearSolver, Options};
+pub use options::{Damping, LinearSolver, Options, SparseOrdering};
 pub use outliers::{
     BlockSizes, OUTLIER_FAMILY_RATE, OUTLIER_SIGMAS, OutlierTest, outlier_test, outlier_threshold,
 };

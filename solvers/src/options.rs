@@ -2,6 +2,35 @@
 
 use crate::{Error, JacobianSource, Loss};
 
+/// The fill-reducing ordering of the sparse Cholesky factorizations (Ceres'
+/// `linear_solver_ordering_type`): found once per solve, on the pattern of the system it
+/// factors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SparseOrdering {
+    /// Both analysed, the one whose factorization needs fewer flops kept: the symbolic
+    /// analyses cost a fraction of one numeric factorization, which every iteration repeats.
+    /// On pose graphs AMD wins up to a few thousand poses and on a garage's dense laps, nested
+    /// dissection on large meshes (a sphere of 10 000 poses).
+    #[default]
+    Auto,
+    /// Approximate minimum degree on the scalar pattern (faer's AMD; SuiteSparse's default).
+    Amd,
+    /// Nested dissection on the block graph, each parameter block's coordinates kept together
+    /// (level-set separators; Ceres' `NESDIS` uses METIS).
+    NestedDissection,
+}
+
+impl SparseOrdering {
+    /// `auto`, `amd` or `nesdis`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Amd => "amd",
+            Self::NestedDissection => "nesdis",
+        }
+    }
+}
+
 /// How the linearized step is solved (Ceres' `DENSE_QR` / `DENSE_NORMAL_CHOLESKY`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LinearSolver {
@@ -186,6 +215,9 @@ pub struct Options {
     /// [`LinearSolver::IterativeSchur`]: the most conjugate-gradient iterations per step.
     /// Default 500, as Ceres' `max_linear_solver_iterations`.
     pub max_linear_iterations: usize,
+    /// The sparse Cholesky's fill-reducing ordering (sparse normal Cholesky, sparse Schur).
+    /// Default [`SparseOrdering::Auto`].
+    pub sparse_ordering: SparseOrdering,
 }
 
 impl Default for Options {
@@ -204,6 +236,7 @@ impl Default for Options {
             threads: 1,
             eta: 0.1,
             max_linear_iterations: 500,
+            sparse_ordering: SparseOrdering::Auto,
         }
     }
 }

@@ -33,6 +33,7 @@ pub fn with_ceres_tolerances(args: &FitArgs, options: Options) -> Options {
         gradient_tolerance: args.gradient_tolerance.unwrap_or(BAL_GRADIENT_TOLERANCE),
         parameter_tolerance: args.parameter_tolerance.unwrap_or(BAL_PARAMETER_TOLERANCE),
         damping: args.damping.into(),
+        sparse_ordering: args.ordering.into(),
         ..options
     }
 }

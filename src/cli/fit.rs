@@ -74,6 +74,27 @@ impl From<DampingArg> for nlls::Damping {
     }
 }
 
+/// The sparse Cholesky's fill-reducing ordering (see [`nlls::SparseOrdering`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OrderingArg {
+    /// Both analysed, the smaller factor kept.
+    Auto,
+    /// Approximate minimum degree.
+    Amd,
+    /// Nested dissection of the block graph.
+    Nesdis,
+}
+
+impl From<OrderingArg> for nlls::SparseOrdering {
+    fn from(o: OrderingArg) -> Self {
+        match o {
+            OrderingArg::Auto => nlls::SparseOrdering::Auto,
+            OrderingArg::Amd => nlls::SparseOrdering::Amd,
+            OrderingArg::Nesdis => nlls::SparseOrdering::NestedDissection,
+        }
+    }
+}
+
 /// Solver choice.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum SolverArg {
@@ -253,6 +274,9 @@ pub struct FitArgs {
     /// Levenberg-Marquardt's damping scaling.
     #[arg(long, value_enum, default_value = "auto")]
     pub damping: DampingArg,
+    /// bal, pose-graph: the sparse Cholesky's fill-reducing ordering.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub ordering: OrderingArg,
     /// Robust loss per row: none, huber:S, cauchy:S, soft-l1:S, tukey:S (S in metres;
     /// hand-eye-poses: in σ of the row's whitened 6-vector, e.g. cauchy:3).
     #[arg(long, value_parser = parse_loss, default_value = "none")]

@@ -86,15 +86,16 @@ pub(super) fn inverse(d: &Vertex) -> Vertex {
 }
 
 impl PoseGraph {
-    /// Which vertices a path of edges joins to the first (the ones the held first pose fixes).
-    pub fn connected_to_first(&self) -> Vec<bool> {
+    /// Which vertices a path of edges joins to the anchor ([`PoseGraph::anchor`]: the first
+    /// pose, or the first `FIX` vertex), the ones holding it fixes.
+    pub fn connected_to_anchor(&self) -> Vec<bool> {
         let (parent, _) = self.spanning_tree();
         parent.iter().map(Option::is_some).collect()
     }
 
-    /// A breadth-first search from vertex 0: for every vertex the edge that reaches it first
-    /// (`Some(None)` for vertex 0 itself, `None` when no path joins it to vertex 0), and the
-    /// vertices in the order reached.
+    /// A breadth-first search from the anchor: for every vertex the edge that reaches it first
+    /// (`Some(None)` for the anchor itself, `None` when no path joins it to the anchor), and
+    /// the vertices in the order reached.
     fn spanning_tree(&self) -> (Vec<Option<Option<usize>>>, Vec<usize>) {
         let n = self.vertices.len();
         let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); n];
@@ -102,10 +103,11 @@ impl PoseGraph {
             adjacent[e.from].push(k);
             adjacent[e.to].push(k);
         }
+        let root = self.anchor();
         let mut parent = vec![None; n];
-        parent[0] = Some(None);
+        parent[root] = Some(None);
         let mut order = Vec::with_capacity(n);
-        let mut queue = VecDeque::from([0]);
+        let mut queue = VecDeque::from([root]);
         while let Some(v) = queue.pop_front() {
             order.push(v);
             for &k in &adjacent[v] {
@@ -120,8 +122,8 @@ impl PoseGraph {
         (parent, order)
     }
 
-    /// The start poses `init` gives; the first pose is the graph's own, and vertices no path
-    /// joins to it keep theirs.
+    /// The start poses `init` gives; the anchor ([`PoseGraph::anchor`]) keeps the graph's own
+    /// pose, and so do vertices no path joins to it.
     ///
     /// # Errors
     /// A failed linear solve of the chordal relaxation.
@@ -139,7 +141,7 @@ impl PoseGraph {
         // Breadth-first: a vertex's parent is placed before it.
         for &v in &order[1..] {
             let Some(Some(k)) = parent[v] else {
-                unreachable!("every vertex after the first is reached by an edge")
+                unreachable!("every vertex after the anchor is reached by an edge")
             };
             let e = &self.edges[k];
             poses[v] = if e.to == v {
@@ -152,18 +154,23 @@ impl PoseGraph {
     }
 
     fn chordal(&self) -> Result<Vec<Vertex>, FitError> {
-        let reached = self.connected_to_first();
+        let reached = self.connected_to_anchor();
+        let root = self.anchor();
         let three = self.is_3d();
         let (rd, td) = if three { (9, 3) } else { (2, 2) };
         // The rotations, relaxed: row-major entries (3-D) or (cos θ, sin θ) (2-D).
         let rotations = {
-            let first: Vec<f64> = match &self.vertices[0] {
+            let first: Vec<f64> = match &self.vertices[root] {
                 Vertex::Se2(p) => vec![p[2].cos(), p[2].sin()],
                 Vertex::Se3(p) => row_major(&p.rotation.to_rotation_matrix().into_inner()).to_vec(),
             };
             let mut problem = BlockProblem::new();
             let blocks = self.linear_blocks(&mut problem, &reached, rd, |v| {
-                if v == 0 { first.clone() } else { vec![0.0; rd] }
+                if v == root {
+                    first.clone()
+                } else {
+                    vec![0.0; rd]
+                }
             })?;
             for e in &self.edges {
                 let pair = [blocks[e.from], blocks[e.to]];
@@ -226,8 +233,8 @@ impl PoseGraph {
         let mut problem = BlockProblem::new();
         let blocks =
             self.linear_blocks(&mut problem, &reached, td, |v| match &self.vertices[v] {
-                Vertex::Se2(p) if v == 0 => vec![p[0], p[1]],
-                Vertex::Se3(p) if v == 0 => p.translation.vector.as_slice().to_vec(),
+                Vertex::Se2(p) if v == root => vec![p[0], p[1]],
+                Vertex::Se3(p) if v == root => p.translation.vector.as_slice().to_vec(),
                 _ => vec![0.0; td],
             })?;
         for e in &self.edges {
@@ -270,7 +277,7 @@ impl PoseGraph {
         solve_linear(&mut problem)?;
         let mut poses = self.vertices.clone();
         for (v, pose) in poses.iter_mut().enumerate() {
-            if v == 0 || !reached[v] {
+            if v == root || !reached[v] {
                 continue;
             }
             let t = problem.values(blocks[v]).map_err(build)?;
@@ -288,8 +295,8 @@ impl PoseGraph {
         Ok(poses)
     }
 
-    /// One Euclidean block of `size` per vertex, starting at `start(v)`; the first vertex and
-    /// those not joined to it held (the relaxation's gauge).
+    /// One Euclidean block of `size` per vertex, starting at `start(v)`; the anchor and the
+    /// vertices not joined to it held (the relaxation's gauge).
     fn linear_blocks(
         &self,
         problem: &mut BlockProblem,
@@ -309,7 +316,7 @@ impl PoseGraph {
             .collect::<Result<Vec<_>, _>>()
             .map_err(build)?;
         for (v, &b) in blocks.iter().enumerate() {
-            if v == 0 || !reached[v] {
+            if v == self.anchor() || !reached[v] {
                 problem.set_constant(b).map_err(build)?;
             }
         }

@@ -65,6 +65,8 @@ pub struct PoseGraph {
     ids: Vec<u64>,
     vertices: Vec<Vertex>,
     edges: Vec<Edge>,
+    /// The vertices a file's `FIX` lines hold (indices).
+    fixed: Vec<usize>,
     file: Option<String>,
 }
 
@@ -83,11 +85,13 @@ pub struct GraphSettings {
 /// so one pose (or a prior on it) must fix where the graph is.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum GraphGauge {
-    /// The first pose held at its start (Ceres' and g2o's examples).
+    /// The first pose held at its start (Ceres' and g2o's examples), or the vertices the
+    /// file's `FIX` lines name.
     #[default]
     HoldFirst,
-    /// The first pose free, with a prior at its start pose: translation σ in the file's unit,
-    /// rotation σ in radians (the prior is an edge from a held origin, weighted alike).
+    /// The first pose (the first `FIX` vertex, if any) free, with a prior at its start pose:
+    /// translation σ in the file's unit, rotation σ in radians (the prior is an edge from a
+    /// held origin, weighted alike); no other vertex held.
     Prior {
         /// Translation σ.
         sigma_t: f64,
@@ -210,6 +214,7 @@ impl PoseGraph {
             ids: vertices.iter().map(|v| v.0).collect(),
             vertices: vertices.into_iter().map(|v| v.1).collect(),
             edges,
+            fixed: Vec::new(),
             file: None,
         })
     }
@@ -227,6 +232,32 @@ impl PoseGraph {
     /// The edges.
     pub fn edges(&self) -> &[Edge] {
         &self.edges
+    }
+
+    /// The vertices the file's `FIX` lines hold (indices, in file order).
+    pub fn fixed(&self) -> &[usize] {
+        &self.fixed
+    }
+
+    /// The graph with these vertices (indices) held by the default gauge instead of the first.
+    ///
+    /// # Errors
+    /// An index past the vertices.
+    pub fn with_fixed(mut self, fixed: Vec<usize>) -> Result<Self, crate::io::DataError> {
+        if let Some(v) = fixed.iter().find(|&&v| v >= self.vertices.len()) {
+            return Err(crate::io::DataError::new(format!(
+                "vertex index {v} held, of {} vertices",
+                self.vertices.len()
+            )));
+        }
+        self.fixed = fixed;
+        Ok(self)
+    }
+
+    /// The vertex the starts and the prior are anchored at: the first held by `FIX`, else the
+    /// first.
+    pub fn anchor(&self) -> usize {
+        self.fixed.first().copied().unwrap_or(0)
     }
 
     /// Whether the poses are 3-D.
@@ -263,8 +294,16 @@ impl PoseGraph {
             .iter()
             .map(|e| [blocks[e.from], blocks[e.to]])
             .collect();
+        let anchor = self.anchor();
         match settings.gauge {
-            GraphGauge::HoldFirst => problem.set_constant(blocks[0]).map_err(build)?,
+            GraphGauge::HoldFirst if self.fixed.is_empty() => {
+                problem.set_constant(blocks[0]).map_err(build)?
+            }
+            GraphGauge::HoldFirst => {
+                for &v in &self.fixed {
+                    problem.set_constant(blocks[v]).map_err(build)?;
+                }
+            }
             GraphGauge::Free => {}
             GraphGauge::Prior { sigma_t, sigma_r } => {
                 if !(sigma_t > 0.0 && sigma_r > 0.0 && sigma_t.is_finite() && sigma_r.is_finite()) {
@@ -274,7 +313,7 @@ impl PoseGraph {
                         ),
                     )));
                 }
-                let (origin, dim) = match self.vertices[0] {
+                let (origin, dim) = match self.vertices[anchor] {
                     Vertex::Se2(_) => {
                         (problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)), 3)
                     }
@@ -299,13 +338,13 @@ impl PoseGraph {
                     information[i * dim + i] = 1.0 / (sigma * sigma);
                 }
                 edges.push(Edge {
-                    from: 0,
-                    to: 0,
-                    measured: self.vertices[0],
+                    from: anchor,
+                    to: anchor,
+                    measured: self.vertices[anchor],
                     information,
                     line: None,
                 });
-                pairs.push([origin, blocks[0]]);
+                pairs.push([origin, blocks[anchor]]);
             }
         }
         for (k, (e, pair)) in edges.iter().zip(&pairs).enumerate() {
@@ -458,7 +497,7 @@ impl PoseGraph {
                 )
             })
             .collect();
-        let disconnected = self.connected_to_first().iter().filter(|c| !**c).count();
+        let disconnected = self.connected_to_anchor().iter().filter(|c| !**c).count();
         let mut causes = Vec::new();
         if gauge_free {
             causes.push(
@@ -469,7 +508,7 @@ impl PoseGraph {
         }
         if disconnected > 0 {
             causes.push(format!(
-                "{disconnected} vertex(es) no path of edges joins to the first pose: each part \
+                "{disconnected} vertex(es) no path of edges joins to the held pose: each part \
                  of the graph needs its own anchor"
             ));
         }

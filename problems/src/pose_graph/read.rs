@@ -1,6 +1,7 @@
 //! Reading and writing g2o files: `VERTEX_SE2 id x y θ`, `EDGE_SE2 a b x y θ` + the upper
 //! triangle of the 3 × 3 information; `VERTEX_SE3:QUAT id x y z qx qy qz qw`, `EDGE_SE3:QUAT a
-//! b x y z qx qy qz qw` + the upper triangle of the 6 × 6 information (translation first).
+//! b x y z qx qy qz qw` + the upper triangle of the 6 × 6 information (translation first);
+//! `FIX id …`, the vertices g2o holds.
 
 use super::{Edge, PoseGraph, Vertex};
 use crate::io::{DataError, open};
@@ -10,8 +11,8 @@ use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
 
 impl PoseGraph {
-    /// Reads a g2o file (2-D or 3-D, not both); other records (`FIX`, `VERTEX_XY`, …) are
-    /// refused by name, errors name the file and line.
+    /// Reads a g2o file (2-D or 3-D, not both) with its `FIX` lines; other records
+    /// (`VERTEX_XY`, …) are refused by name, errors name the file and line.
     pub fn from_g2o(path: &Path) -> Result<Self, DataError> {
         let (file, name) = open(path)?;
         Self::from_reader(file, &name)
@@ -28,6 +29,7 @@ impl PoseGraph {
         let mut vertices: Vec<(u64, Vertex)> = Vec::new();
         let mut raw_edges: Vec<(u64, u64, Vertex, Vec<f64>, usize)> = Vec::new();
         let mut three: Option<bool> = None;
+        let mut fix_ids: Vec<(u64, usize)> = Vec::new();
         for (n, line) in BufReader::new(reader).lines().enumerate() {
             let line_no = n + 1;
             let line = line.map_err(|e| at(line_no, format!("cannot read: {e}")))?;
@@ -43,6 +45,21 @@ impl PoseGraph {
             if numbers.iter().any(|v| !v.is_finite()) {
                 return Err(at(line_no, format!("{tag}: a value is not finite")));
             }
+            if tag == "FIX" {
+                if numbers.is_empty() {
+                    return Err(at(line_no, "FIX names no vertex".into()));
+                }
+                for &v in &numbers {
+                    if !(v >= 0.0 && v.fract() == 0.0 && v < 9.0e15) {
+                        return Err(at(
+                            line_no,
+                            format!("FIX: id {v} is not a non-negative integer"),
+                        ));
+                    }
+                    fix_ids.push((v as u64, line_no));
+                }
+                continue;
+            }
             let (is3, want) = match tag {
                 "VERTEX_SE2" => (false, 4),
                 "EDGE_SE2" => (false, 11),
@@ -53,7 +70,7 @@ impl PoseGraph {
                         line_no,
                         format!(
                             "{tag}: not a pose-graph record (VERTEX_SE2, EDGE_SE2, \
-                             VERTEX_SE3:QUAT, EDGE_SE3:QUAT)"
+                             VERTEX_SE3:QUAT, EDGE_SE3:QUAT, FIX)"
                         ),
                     ));
                 }
@@ -158,10 +175,23 @@ impl PoseGraph {
                 line: Some(line),
             });
         }
+        let mut fixed = Vec::with_capacity(fix_ids.len());
+        for (id, line) in fix_ids {
+            let Some(&v) = index.get(&id) else {
+                return Err(at(
+                    line,
+                    format!("FIX names vertex {id}, which the file lacks"),
+                ));
+            };
+            if !fixed.contains(&v) {
+                fixed.push(v);
+            }
+        }
         Ok(PoseGraph {
             ids: vertices.iter().map(|v| v.0).collect(),
             vertices: vertices.into_iter().map(|v| v.1).collect(),
             edges,
+            fixed,
             file: Some(name.to_string()),
         })
     }
@@ -183,6 +213,9 @@ impl PoseGraph {
                     )?;
                 }
             }
+        }
+        for &v in &self.fixed {
+            writeln!(out, "FIX {}", self.ids[v])?;
         }
         for e in &self.edges {
             let (a, b) = (self.ids[e.from], self.ids[e.to]);

@@ -7,8 +7,8 @@
 use super::evaluate::BlockPass;
 use super::layout::Layout;
 use super::problem::{BlockProblem, ParameterBlockId};
-use super::schur::SchurModel;
-use crate::Error;
+use super::schur::{SchurModel, Storage};
+use crate::{Error, SparseOrdering};
 use std::sync::Arc;
 
 /// The rank of `JᵀJ` at the current values and the directions it leaves free.
@@ -87,7 +87,8 @@ impl BlockProblem {
             });
         }
         let mut model =
-            SchurModel::new(layout.clone(), &[], true, 1).map_err(Error::LinearAlgebra)?;
+            SchurModel::new(layout.clone(), &[], Storage::Sparse(SparseOrdering::Amd), 1)
+                .map_err(Error::LinearAlgebra)?;
         let mut pass = BlockPass::new(self, layout.clone(), 1);
         let x: Vec<f64> = self
             .parameters
@@ -146,14 +147,16 @@ mod tests {
     use super::*;
     use crate::{AutoDiff, Euclidean, EvalError, Residual, Scalar};
 
-    /// A rotation-free 2-D "pose graph": measured differences `x_b − x_a`, weighted by `w`.
+    /// A rotation-free 3-D "pose graph": measured differences `x_b − x_a`, weighted by `w`
+    /// (blocks of 3: the supernodal factorization, whose dense kernels leave a null pivot at
+    /// rounding level rather than replace it).
     struct Difference {
-        measured: [f64; 2],
+        measured: [f64; 3],
         w: f64,
     }
     impl Residual for Difference {
         fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
-            for k in 0..2 {
+            for k in 0..3 {
                 r[k] = (b[1][k] - b[0][k] - self.measured[k]) * self.w;
             }
             Ok(())
@@ -163,7 +166,7 @@ mod tests {
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(12))]
         /// Blocks in `parts` chains, joined at random within each part, none held: the null
-        /// space is one 2-D translation per part. Each direction found has `vᵀ JᵀJ v ≈ 0`
+        /// space is one 3-D translation per part. Each direction found has `vᵀ JᵀJ v ≈ 0`
         /// relative to `JᵀJ`'s scale, and the directions are independent.
         #[test]
         fn null_directions_are_null_and_one_per_free_translation(
@@ -181,27 +184,27 @@ mod tests {
             for part in 0..parts {
                 let first = blocks.len();
                 for k in 0..size {
-                    blocks.push(p.add_parameter_block(&[k as f64, part as f64], Euclidean::new(2)).unwrap());
+                    blocks.push(p.add_parameter_block(&[k as f64, part as f64, 0.0], Euclidean::new(3)).unwrap());
                     if k > 0 {
                         let (a, b) = (blocks[first + k - 1], blocks[first + k]);
                         let w = 0.1 + 10.0 * next();
-                        p.add_residual_block(AutoDiff::<_, 2, 4>::new(Difference { measured: [1.0, 0.0], w }), &[a, b]).unwrap();
+                        p.add_residual_block(AutoDiff::<_, 3, 6>::new(Difference { measured: [1.0, 0.0, 0.0], w }), &[a, b]).unwrap();
                     }
                 }
                 for _ in 0..size / 4 {
                     let a = first + (next() * size as f64) as usize % size;
                     let b = first + (next() * size as f64) as usize % size;
                     if a != b {
-                        p.add_residual_block(AutoDiff::<_, 2, 4>::new(Difference { measured: [0.3, 0.1], w: 1.0 + next() }), &[blocks[a], blocks[b]]).unwrap();
+                        p.add_residual_block(AutoDiff::<_, 3, 6>::new(Difference { measured: [0.3, 0.1, -0.2], w: 1.0 + next() }), &[blocks[a], blocks[b]]).unwrap();
                     }
                 }
             }
             let c = p.conditioning().unwrap();
-            proptest::prop_assert_eq!(c.null_directions.len(), 2 * parts);
-            proptest::prop_assert_eq!(c.rank, c.unknowns - 2 * parts);
+            proptest::prop_assert_eq!(c.null_directions.len(), 3 * parts);
+            proptest::prop_assert_eq!(c.rank, c.unknowns - 3 * parts);
             // vᵀ H v from the dense normal matrix.
             let layout = Arc::new(Layout::new(&p));
-            let mut model = SchurModel::new(layout.clone(), &[], false, 1).unwrap();
+            let mut model = SchurModel::new(layout.clone(), &[], Storage::Dense, 1).unwrap();
             let mut pass = BlockPass::new(&p, layout.clone(), 1);
             let x: Vec<f64> = p.parameters.iter().flat_map(|q| q.values.iter().copied()).collect();
             let mut norms = vec![0.0; p.residuals.len()];

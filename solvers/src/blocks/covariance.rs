@@ -6,8 +6,8 @@ use super::layout::Layout;
 use super::problem::{BlockProblem, ParameterBlockId};
 use super::reduced_covariance::Coordinate;
 pub(crate) use super::reduced_covariance::ReducedCovariance;
-use super::schur::SchurModel;
-use crate::Error;
+use super::schur::{SchurModel, Storage};
+use crate::{Error, SparseOrdering};
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -161,7 +161,8 @@ impl BlockProblem {
             }
         }
         let mut model =
-            SchurModel::new(layout.clone(), &[], true, 1).map_err(Error::LinearAlgebra)?;
+            SchurModel::new(layout.clone(), &[], Storage::Sparse(SparseOrdering::Amd), 1)
+                .map_err(Error::LinearAlgebra)?;
         let mut pass = BlockPass::new(self, layout.clone(), 1);
         let mut x = Vec::with_capacity(layout.ambient_size());
         for p in &self.parameters {
@@ -207,8 +208,8 @@ impl BlockProblem {
             .copied()
             .filter(|&p| layout.tangent[p].is_some())
             .collect();
-        let mut model =
-            SchurModel::new(layout.clone(), &eliminated, false, 1).map_err(Error::LinearAlgebra)?;
+        let mut model = SchurModel::new(layout.clone(), &eliminated, Storage::Dense, 1)
+            .map_err(Error::LinearAlgebra)?;
         let Some(reduced) = columns
             .iter()
             .map(|&c| model.reduced_coordinate(c))

@@ -56,6 +56,7 @@ pub(crate) mod check;
 mod conditioning;
 mod cost;
 mod covariance;
+mod dissection;
 mod dyn_manifold;
 pub(crate) mod evaluate;
 mod iterative_schur;
@@ -76,6 +77,7 @@ pub use evaluate::ResidualBlockEvaluator;
 pub(crate) use iterative_schur::IterativeSchur;
 pub use problem::{BlockProblem, ParameterBlockId, ResidualBlockId, Weight};
 pub(crate) use schur::SchurModel;
+use schur::Storage;
 
 use crate::model::Model;
 use crate::pass::Linearization;
@@ -207,13 +209,23 @@ pub(crate) fn solve(
             crate::linear::LinearModel::new(kind, m, n, geodesic && kind == LinearSolver::DenseQr),
         ),
         LinearSolver::SparseNormalCholesky => Model::Blocks(Box::new(
-            SchurModel::new(layout.clone(), &[], true, threads).map_err(Error::LinearAlgebra)?,
+            SchurModel::new(
+                layout.clone(),
+                &[],
+                Storage::Sparse(options.sparse_ordering),
+                threads,
+            )
+            .map_err(Error::LinearAlgebra)?,
         )),
         LinearSolver::DenseSchur | LinearSolver::SparseSchur => Model::Blocks(Box::new(
             SchurModel::new(
                 layout.clone(),
                 &eliminated,
-                kind == LinearSolver::SparseSchur,
+                if kind == LinearSolver::SparseSchur {
+                    Storage::Sparse(options.sparse_ordering)
+                } else {
+                    Storage::Dense
+                },
                 threads,
             )
             .map_err(Error::LinearAlgebra)?,

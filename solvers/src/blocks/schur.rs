@@ -16,6 +16,7 @@ use super::layout::Layout;
 use super::parallel::{on_items, on_parts, parts_of, split, split_weighted};
 use super::sparse_llt::SparseLlt;
 use crate::EvalError;
+use crate::SparseOrdering;
 use crate::linear::Singular;
 use crate::pass::Pass;
 use crate::pass::{Linearization, mirror_upper};
@@ -54,6 +55,15 @@ impl Hasher for PairHasher {
 }
 
 /// How the reduced system `S δf = −rhs` is solved.
+/// How the reduced system is stored and factored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Storage {
+    /// A dense matrix and its Cholesky.
+    Dense,
+    /// Its block pattern and a sparse Cholesky with this ordering.
+    Sparse(SparseOrdering),
+}
+
 pub(crate) enum Reduced {
     /// Dense LLᵀ of `S` (column-major, lower).
     Dense { matrix: Vec<f64>, mem: MemBuffer },
@@ -309,7 +319,7 @@ impl SchurModel {
     pub(crate) fn new(
         layout: Arc<Layout>,
         eliminated: &[usize],
-        sparse: bool,
+        storage: Storage,
         threads: usize,
     ) -> Result<Self, String> {
         let l = &*layout;
@@ -329,7 +339,7 @@ impl SchurModel {
         } = s;
         drop(index);
         let items = WorkItems::new(&s_blocks, f_terms, &f.tangent, threads)?;
-        let reduced = reduced_system(sparse, &s_blocks, &f)?;
+        let reduced = reduced_system(storage, &s_blocks, &f)?;
         let EliminatedStructure {
             blocks: e_blocks,
             residuals: e_residuals,
@@ -1325,9 +1335,9 @@ impl WorkItems {
 
 /// The reduced system's storage: a dense matrix and its factorization's scratch, or the
 /// sparse pattern of `S`'s lower triangle (CSC) with where each block's columns sit in it.
-fn reduced_system(sparse: bool, s_blocks: &[SBlock], f: &FBlocks) -> Result<Reduced, String> {
+fn reduced_system(storage: Storage, s_blocks: &[SBlock], f: &FBlocks) -> Result<Reduced, String> {
     let (nf, nfb) = (f.nf, f.tangent.len());
-    if !sparse {
+    let Storage::Sparse(ordering) = storage else {
         let req = StackReq::any_of(&[
             llt::factor::cholesky_in_place_scratch::<f64>(nf, Par::Seq, Default::default()),
             llt::solve::solve_in_place_scratch::<f64>(nf, 1, Par::Seq),
@@ -1336,7 +1346,7 @@ fn reduced_system(sparse: bool, s_blocks: &[SBlock], f: &FBlocks) -> Result<Redu
             matrix: vec![0.0; nf * nf],
             mem: MemBuffer::new(req),
         });
-    }
+    };
     // CSC of the lower triangle: per scalar column, the rows of its blocks in order.
     let mut col_ptr = vec![0usize; nf + 1];
     let mut row_idx = Vec::new();
@@ -1376,8 +1386,50 @@ fn reduced_system(sparse: bool, s_blocks: &[SBlock], f: &FBlocks) -> Result<Redu
             Some(*acc)
         }))
         .collect();
+    let dissection = || -> Result<Vec<usize>, String> {
+        // On the block graph, each block's coordinates kept together.
+        let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); nfb];
+        for s in s_blocks.iter().filter(|s| s.row != s.col) {
+            adjacent[s.row].push(s.col);
+            adjacent[s.col].push(s.row);
+        }
+        let blocks = super::dissection::nested_dissection(&adjacent);
+        let mut seen = vec![false; nfb];
+        if blocks.len() != nfb
+            || blocks
+                .iter()
+                .any(|&b| std::mem::replace(&mut seen[b], true))
+        {
+            return Err("nested dissection did not order every block once".into());
+        }
+        Ok(blocks
+            .into_iter()
+            .flat_map(|b| f.offset[b]..f.offset[b] + f.tangent[b].len())
+            .collect())
+    };
+    // Blocks of 3 coordinates or more (poses, cameras) make supernodes worth their dense
+    // kernels; scalar patterns are left to faer's own choice.
+    let supernodal = nf >= 3 * nfb;
+    let llt = match ordering {
+        SparseOrdering::Amd => SparseLlt::new(nf, col_ptr, row_idx, None, supernodal)?,
+        SparseOrdering::NestedDissection => {
+            SparseLlt::new(nf, col_ptr, row_idx, Some(dissection()?), supernodal)?
+        }
+        SparseOrdering::Auto => {
+            // The fewer flops: AMD on graphs of few long loops and dense laps (a sphere of
+            // rings up to 2 500 poses, a garage), nested dissection on large meshes (a
+            // sphere of 10 000).
+            let amd = SparseLlt::new(nf, col_ptr.clone(), row_idx.clone(), None, supernodal)?;
+            let nd = SparseLlt::new(nf, col_ptr, row_idx, Some(dissection()?), supernodal)?;
+            if nd.factor_flops() < amd.factor_flops() {
+                nd
+            } else {
+                amd
+            }
+        }
+    };
     Ok(Reduced::Sparse {
-        llt: Box::new(SparseLlt::new(nf, col_ptr, row_idx)?),
+        llt: Box::new(llt),
         values,
         map: CscMap {
             positions,

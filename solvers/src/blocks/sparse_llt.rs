@@ -4,6 +4,7 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
@@ -22,14 +23,45 @@ pub(crate) struct SparseLlt {
 }
 
 impl SparseLlt {
-    /// The pattern of the lower triangle (`col_ptr`, sorted `row_idx`, every diagonal present).
-    pub(crate) fn new(n: usize, col_ptr: Vec<usize>, row_idx: Vec<usize>) -> Result<Self, String> {
+    /// The pattern of the lower triangle (`col_ptr`, sorted `row_idx`, every diagonal
+    /// present), ordered by `order` (`order[k]`: the coordinate eliminated `k`-th) or, without
+    /// one, by AMD. `supernodal` forces the supernodal factorization: a pattern of dense
+    /// blocks has supernodes at least as wide as its blocks, and faer's flop-ratio test, made
+    /// for scalar patterns, picks the simplicial one for block patterns it factors three
+    /// times slower (a garage-shaped pose graph of 6 × 6 blocks).
+    pub(crate) fn new(
+        n: usize,
+        col_ptr: Vec<usize>,
+        row_idx: Vec<usize>,
+        order: Option<Vec<usize>>,
+        supernodal: bool,
+    ) -> Result<Self, String> {
         let pattern = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+        let inverse = order.as_ref().map(|o| {
+            let mut inv = vec![0usize; n];
+            for (k, &i) in o.iter().enumerate() {
+                inv[i] = k;
+            }
+            inv
+        });
+        let ordering = match (&order, &inverse) {
+            (Some(o), Some(inv)) => {
+                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(o, inv, n))
+            }
+            _ => SymmetricOrdering::Amd,
+        };
         let symbolic = factorize_symbolic_cholesky(
             pattern.as_ref(),
             Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
+            ordering,
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: if supernodal {
+                    SupernodalThreshold::FORCE_SUPERNODAL
+                } else {
+                    SupernodalThreshold::AUTO
+                },
+                ..Default::default()
+            },
         )
         .map_err(|e| format!("sparse symbolic Cholesky: {e:?}"))?;
         let req = StackReq::any_of(&[
@@ -43,6 +75,30 @@ impl SparseLlt {
             mem: MemBuffer::new(req),
             factored: false,
         })
+    }
+
+    /// The floating-point operations of one numeric factorization (per supernode of `c`
+    /// columns and `b` rows below them: `c³/3 + c²b + cb²`; per simplicial column of `b`
+    /// entries below the diagonal, `b² + b`).
+    pub(crate) fn factor_flops(&self) -> f64 {
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => {
+                let col_ptr = s.col_ptr();
+                (0..col_ptr.len() - 1)
+                    .map(|j| {
+                        let below = (col_ptr[j + 1] - col_ptr[j]) as f64 - 1.0;
+                        below * below + below
+                    })
+                    .sum()
+            }
+            SymbolicCholeskyRaw::Supernodal(s) => (0..s.n_supernodes())
+                .map(|k| {
+                    let c = (s.supernode_end()[k] - s.supernode_begin()[k]) as f64;
+                    let b = (s.col_ptr_for_row_idx()[k + 1] - s.col_ptr_for_row_idx()[k]) as f64;
+                    c * c * c / 3.0 + c * c * b + c * b * b
+                })
+                .sum(),
+        }
     }
 
     /// Factors the matrix with these values on the pattern; `false` when not positive definite.
@@ -120,8 +176,10 @@ impl SparseLlt {
             .map_err(|e| format!("sparse Cholesky of JᵀJ: {e:?}"))?;
         self.factored = true;
         let mut leading = Vec::new();
+        // The simplicial factorization replaces such a pivot; the supernodal one's dense
+        // kernels may leave it at rounding level instead: either marks a null direction.
         self.for_each_pivot(|i, l| {
-            if l * l > 0.5 * REPLACED {
+            if l * l > 0.5 * REPLACED || !(l * l > tol) {
                 leading.push(i);
             }
         });
