@@ -16,7 +16,9 @@ tolerances, back to back in alternating order. One row per file: both final cost
 relative excess, the iterations, the median solve times and the median of the rounds' ratios;
 then the linear solver's share: nlls' factorizations with their solves against Ceres'
 `linear_solver_time_in_seconds` (CHOLMOD's factorizations, its solves and the forming of JᵀJ,
-which nlls does in its linearization pass, given beside), per linear solve.
+which nlls does in its linearization pass, given beside), per linear solve; and the orderings'
+study: nlls' factorizations with --ordering amd and nesdis (the ones `auto` chooses between),
+run in the same rounds.
 `--update FILE` writes the `<!-- generated:pose-graph -->` section.
 """
 import argparse
@@ -52,13 +54,16 @@ def main():
             files.append(subprocess.run([sys.executable, os.path.join(HERE, "make_pose_graph.py"), "--shape", kind,
                                          "--rings", r, "--per-ring", p, "--out", args.data],
                                         check=True, capture_output=True, text=True).stdout.strip())
-    res = {f: {"ceres": [], "nlls": []} for f in files}
+    orderings = ["amd", "nesdis"]
+    res = {f: {"ceres": [], "nlls": [], **{o: [] for o in orderings}} for f in files}
     for k in range(args.rounds):
         for f in files:
             runs = [("ceres", [args.ceres, "--g2o", f, "--threads", "1"]),
                     ("nlls", [args.nlls, "fit", "pose-graph", f, "--json", "--quiet", "--threads", "1"] + TOL)]
             if k % 2:
                 runs.reverse()
+            runs += [(o, [args.nlls, "fit", "pose-graph", f, "--json", "--quiet", "--threads", "1", "--ordering", o] + TOL)
+                     for o in orderings]
             for name, cmd in runs:
                 res[f][name].append(run_json(cmd))
         print(f"round {k + 1}/{args.rounds} done", file=sys.stderr)
@@ -90,12 +95,24 @@ def main():
         split.append(f"| {os.path.basename(f)} | {statistics.median(x['timings']['linear_solver_seconds'] for x in o):.3f} | "
                      f"{statistics.median(x['timings']['jacobian_seconds'] for x in o):.3f} | "
                      f"{statistics.median(x['linear_solver_s'] for x in c):.3f} | {lin:.3f} | {both:.3f} |")
+    study = ["| file | factor + solve per solve, amd (ms) | nesdis (ms) | auto's choice (ms) | total solve amd / nesdis / auto (s) |",
+             "|" + "---|" * 5]
+    for f in files:
+        def ms(name):
+            return statistics.median(1e3 * x["timings"]["linear_solver_seconds"] / x["iterations"] for x in res[f][name])
+
+        def total(name):
+            return statistics.median(x["timings"]["solve_seconds"] for x in res[f][name])
+
+        study.append(f"| {os.path.basename(f)} | {ms('amd'):.1f} | {ms('nesdis'):.1f} | {ms('nlls'):.1f} | "
+                     f"{total('amd'):.3f} / {total('nesdis'):.3f} / {total('nlls'):.3f} |")
     when, commit, cmd = stamp("compare_pose_graph.py")
     text = (f"{when}, commit {commit}, `{cmd}` ({args.rounds} interleaved rounds, one thread each; ratio: the median "
             f"of the rounds' ratios). Worst ratio {worst:.3f}.\n\n" + "\n".join(rows) + "\n\n"
             f"The linear solver per linear solve (one per iteration, accepted or not); worst {worst_linear:.3f}. "
             "Ceres' time also forms JᵀJ, which nlls does in its linearization pass: the last column adds that whole "
-            "pass (residuals and Jacobians too) to nlls' side.\n\n" + "\n".join(split) + "\n")
+            "pass (residuals and Jacobians too) to nlls' side.\n\n" + "\n".join(split) + "\n\n"
+            "The orderings (the supernodal factorization in each):\n\n" + "\n".join(study) + "\n")
     print(text)
     if args.update:
         write_section(args.update, "pose-graph", text.rstrip("\n"))
