@@ -1,11 +1,12 @@
 //! Pose graphs (`problems::pose_graph`): 2-D and 3-D graphs from odometry starts recovered
 //! within the noise with χ² at its degrees of freedom, a wrong loop closure flagged and
-//! resisted by a robust loss, g2o files read and written back, bad files refused with file
-//! and line.
+//! resisted by a robust loss, g2o files read and written back (`FIX` lines held), bad files
+//! refused with file and line; the residuals' Jacobians against differences; the chordal and
+//! spanning-tree starts; a free gauge and a part joined to nothing named, a prior fixing it.
 
 use nlls::problems::geometry::{Se3, pose_to_params};
 use nlls::problems::pose_graph::{
-    GraphGauge, GraphInit, GraphSettings, PoseGraph, RelativePose3, Vertex,
+    GraphGauge, GraphInit, GraphSettings, PoseGraph, RelativePose2, RelativePose3, Vertex,
 };
 use nlls::{
     AutoDiff, BlockProblem, LevenbergMarquardt, Loss, Numeric, Options, check_block_jacobians,
@@ -464,4 +465,37 @@ fn fix_lines_hold_their_vertices_and_round_trip() {
     }
     assert!(graph.clone().with_fixed(vec![80]).is_err());
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_2d_residual_differentiates_as_differences_do() {
+    let (graph, _) = PoseGraph::synthetic_2d(60, 0.02, 0.004, 5);
+    let build = |dual: bool| {
+        let mut p = BlockProblem::new();
+        let blocks: Vec<_> = graph
+            .vertices()
+            .iter()
+            .map(|v| match v {
+                Vertex::Se2(x) => p.add_parameter_block(x, nlls::Euclidean::new(3)).unwrap(),
+                _ => unreachable!(),
+            })
+            .collect();
+        for e in graph.edges() {
+            let Vertex::Se2(measured) = e.measured else {
+                unreachable!()
+            };
+            let cost = RelativePose2 { measured };
+            let pair = [blocks[e.from], blocks[e.to]];
+            if dual {
+                p.add_residual_block(AutoDiff::<_, 3, 6>::new(cost), &pair)
+                    .unwrap();
+            } else {
+                p.add_residual_block(Numeric::<_, 3>::new(cost), &pair)
+                    .unwrap();
+            }
+        }
+        p
+    };
+    let check = check_block_jacobians(&build(true), &build(false)).unwrap();
+    assert!(check.max_relative_error < 1e-6, "{check:?}");
 }

@@ -1,5 +1,5 @@
 """fit_pose_graph: a ring of 2-D poses from a g2o file, fitted and written back; bad files
-refused."""
+refused; the start and the gauge chosen."""
 
 import numpy as np
 import pytest
@@ -38,7 +38,7 @@ def test_a_pose_graph_from_a_g2o_file(tmp_path):
     assert out.read_text().startswith("VERTEX_SE2 0 ")
     with pytest.raises(ValueError, match="not a pose-graph record"):
         bad = tmp_path / "bad.g2o"
-        bad.write_text("FIX 0\n")
+        bad.write_text("VERTEX_XY 0 1 2\n")
         nlls.fit_pose_graph(bad)
 
 
