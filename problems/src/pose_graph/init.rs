@@ -10,13 +10,13 @@
 //! once the rotations are known. Both are least-squares problems solved by the same sparse
 //! engine as the fit (one Gauss-Newton step is exact for them).
 
-use super::{PoseGraph, Vertex};
+use super::{PoseGraph, Vertex, build};
 use crate::FitError;
 use crate::geometry::nearest_rotation;
 use nalgebra::{Isometry3, Matrix3, Translation3};
 use nlls_solvers::{
-    AutoDiff, BlockProblem, BuildError, Euclidean, EvalError, GaussNewton, Options,
-    ParameterBlockId, Residual, Scalar, Solver, Weight,
+    AutoDiff, BlockProblem, Euclidean, EvalError, GaussNewton, Options, ParameterBlockId, Residual,
+    Scalar, Solver, Weight,
 };
 use std::collections::VecDeque;
 
@@ -323,10 +323,6 @@ impl PoseGraph {
         problem.set_dense_analysis(false);
         Ok(blocks)
     }
-}
-
-fn build(e: BuildError) -> FitError {
-    FitError::Solve(nlls_solvers::Error::InvalidOptions(e.to_string()))
 }
 
 /// A linear least-squares problem: one Gauss-Newton step is its solution; the second

@@ -35,6 +35,11 @@ use nlls_solvers::{
     AutoDiff, BlockProblem, Euclidean, Loss, ParameterBlockId, Solution, Solver, Weight,
 };
 
+/// A builder's error (which the module's own calls do not make) as a fit error.
+fn build(e: nlls_solvers::BuildError) -> FitError {
+    FitError::Solve(nlls_solvers::Error::InvalidOptions(e.to_string()))
+}
+
 /// A pose of the graph (or an edge's measurement).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Vertex {
@@ -276,111 +281,7 @@ impl PoseGraph {
         solver: &impl Solver,
         settings: &GraphSettings,
     ) -> Result<GraphFit, FitError> {
-        let mut problem = BlockProblem::new();
-        let build = |e: nlls_solvers::BuildError| {
-            FitError::Solve(nlls_solvers::Error::InvalidOptions(e.to_string()))
-        };
-        let blocks: Vec<ParameterBlockId> = self
-            .vertices
-            .iter()
-            .map(|v| match v {
-                Vertex::Se2(p) => problem.add_parameter_block(p, Euclidean::new(3)),
-                Vertex::Se3(p) => problem.add_parameter_block(&pose_to_params(p), Se3::default()),
-            })
-            .collect::<Result<_, _>>()
-            .map_err(build)?;
-        let mut edges = self.edges.clone();
-        let mut pairs: Vec<[ParameterBlockId; 2]> = edges
-            .iter()
-            .map(|e| [blocks[e.from], blocks[e.to]])
-            .collect();
-        let anchor = self.anchor();
-        match settings.gauge {
-            GraphGauge::HoldFirst if self.fixed.is_empty() => {
-                problem.set_constant(blocks[0]).map_err(build)?
-            }
-            GraphGauge::HoldFirst => {
-                for &v in &self.fixed {
-                    problem.set_constant(blocks[v]).map_err(build)?;
-                }
-            }
-            GraphGauge::Free => {}
-            GraphGauge::Prior { sigma_t, sigma_r } => {
-                if !(sigma_t > 0.0 && sigma_r > 0.0 && sigma_t.is_finite() && sigma_r.is_finite()) {
-                    return Err(FitError::Solve(nlls_solvers::Error::InvalidOptions(
-                        format!(
-                            "the first pose's prior needs positive, finite σ (got {sigma_t}, {sigma_r})"
-                        ),
-                    )));
-                }
-                let (origin, dim) = match self.vertices[anchor] {
-                    Vertex::Se2(_) => {
-                        (problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)), 3)
-                    }
-                    Vertex::Se3(_) => (
-                        problem.add_parameter_block(
-                            &pose_to_params(&Isometry3::identity()),
-                            Se3::default(),
-                        ),
-                        6,
-                    ),
-                };
-                let origin = origin.map_err(build)?;
-                problem.set_constant(origin).map_err(build)?;
-                let mut information = vec![0.0; dim * dim];
-                let rotations = if dim == 6 { 3 } else { 1 };
-                for i in 0..dim {
-                    let sigma = if i < dim - rotations {
-                        sigma_t
-                    } else {
-                        sigma_r
-                    };
-                    information[i * dim + i] = 1.0 / (sigma * sigma);
-                }
-                edges.push(Edge {
-                    from: anchor,
-                    to: anchor,
-                    measured: self.vertices[anchor],
-                    information,
-                    line: None,
-                });
-                pairs.push([origin, blocks[anchor]]);
-            }
-        }
-        for (k, (e, pair)) in edges.iter().zip(&pairs).enumerate() {
-            let pair = *pair;
-            let id = match e.measured {
-                Vertex::Se2(m) => problem.add_residual_block(
-                    AutoDiff::<_, 3, 6>::new(RelativePose2 { measured: m }),
-                    &pair,
-                ),
-                Vertex::Se3(m) => {
-                    let r = m.rotation.to_rotation_matrix();
-                    let mut r_ab = [0.0; 9];
-                    for i in 0..3 {
-                        for j in 0..3 {
-                            r_ab[3 * i + j] = r[(i, j)];
-                        }
-                    }
-                    let t = m.translation.vector;
-                    problem.add_residual_block(
-                        AutoDiff::<_, 6, 12>::new(RelativePose3 {
-                            t_ab: [t.x, t.y, t.z],
-                            r_ab,
-                        }),
-                        &pair,
-                    )
-                }
-            }
-            .map_err(build)?;
-            problem
-                .set_weight(id, Weight::Information(e.information.clone()))
-                // The prior's information is diagonal and positive: only the file's edges fail.
-                .map_err(|err| self.edge_error(k.min(self.edges.len() - 1), &err))?;
-            if settings.loss != Loss::Trivial {
-                problem.set_loss(id, settings.loss).map_err(build)?;
-            }
-        }
+        let (mut problem, blocks) = self.block_problem(settings)?;
         // The start, once every edge's information is known to be positive definite.
         let clock = std::time::Instant::now();
         if settings.init != GraphInit::File {
@@ -393,7 +294,6 @@ impl PoseGraph {
             }
         }
         let start_seconds = clock.elapsed().as_secs_f64();
-        problem.set_dense_analysis(false);
         let solution = solver.solve_blocks(&mut problem)?;
         let vertices = blocks
             .iter()
@@ -418,27 +318,7 @@ impl PoseGraph {
         let flagged_edges: Vec<(usize, f64)> =
             test.rows.iter().map(|&i| (i, edge_sigmas[i])).collect();
         let mut warnings = Vec::new();
-        let dim = if self.is_3d() { 6 } else { 3 };
-        let dof = (dim * self.edges.len()).saturating_sub(dim * (self.vertices.len() - 1));
-        if dof > 0 {
-            // With the information matrices right, χ² ~ χ²(dof): far above, the noise is
-            // larger than the files say (or loop closures are wrong).
-            let ratio = chi2 / dof as f64;
-            let p = nlls_solvers::chi2_tail(dof, chi2);
-            if p < 1e-3 {
-                let start = if settings.init == GraphInit::Chordal {
-                    ""
-                } else {
-                    "; a start far from the optimum (drifting odometry) can also end here: \
-                     try the chordal start (--init chordal)"
-                };
-                warnings.push(format!(
-                    "χ² = {chi2:.1} on {dof} degrees of freedom ({ratio:.2} per degree, p = {p:.1e}): the \
-                     edges disagree beyond their information matrices; look at the flagged edges, \
-                     or fit with a robust loss for loop closures{start}"
-                ));
-            }
-        }
+        warnings.extend(self.chi2_warning(chi2, settings.init));
         if !conditioning.is_full_rank() {
             warnings.push(self.free_directions_warning(
                 &conditioning,
@@ -473,6 +353,153 @@ impl PoseGraph {
             free_directions: conditioning.null_directions.len(),
             solution,
         })
+    }
+
+    /// The problem: a block per vertex at its file pose, the gauge, and a residual block per
+    /// edge (and the prior's) with its information and the loss.
+    fn block_problem(
+        &self,
+        settings: &GraphSettings,
+    ) -> Result<(BlockProblem, Vec<ParameterBlockId>), FitError> {
+        let mut problem = BlockProblem::new();
+        let blocks: Vec<ParameterBlockId> = self
+            .vertices
+            .iter()
+            .map(|v| match v {
+                Vertex::Se2(p) => problem.add_parameter_block(p, Euclidean::new(3)),
+                Vertex::Se3(p) => problem.add_parameter_block(&pose_to_params(p), Se3::default()),
+            })
+            .collect::<Result<_, _>>()
+            .map_err(build)?;
+        let mut edges: Vec<(&Edge, [ParameterBlockId; 2])> = self
+            .edges
+            .iter()
+            .map(|e| (e, [blocks[e.from], blocks[e.to]]))
+            .collect();
+        let prior;
+        match settings.gauge {
+            GraphGauge::HoldFirst if self.fixed.is_empty() => {
+                problem.set_constant(blocks[0]).map_err(build)?
+            }
+            GraphGauge::HoldFirst => {
+                for &v in &self.fixed {
+                    problem.set_constant(blocks[v]).map_err(build)?;
+                }
+            }
+            GraphGauge::Free => {}
+            GraphGauge::Prior { sigma_t, sigma_r } => {
+                let (edge, origin) = self.prior(&mut problem, sigma_t, sigma_r)?;
+                prior = edge;
+                edges.push((&prior, [origin, blocks[self.anchor()]]));
+            }
+        }
+        for (k, (e, pair)) in edges.into_iter().enumerate() {
+            let id = match e.measured {
+                Vertex::Se2(m) => problem.add_residual_block(
+                    AutoDiff::<_, 3, 6>::new(RelativePose2 { measured: m }),
+                    &pair,
+                ),
+                Vertex::Se3(m) => {
+                    let r = m.rotation.to_rotation_matrix();
+                    let r_ab = std::array::from_fn(|k| r[(k / 3, k % 3)]);
+                    let t = m.translation.vector;
+                    problem.add_residual_block(
+                        AutoDiff::<_, 6, 12>::new(RelativePose3 {
+                            t_ab: [t.x, t.y, t.z],
+                            r_ab,
+                        }),
+                        &pair,
+                    )
+                }
+            }
+            .map_err(build)?;
+            problem
+                .set_weight(id, Weight::Information(e.information.clone()))
+                // The prior's information is diagonal and positive: only the file's edges fail.
+                .map_err(|err| self.edge_error(k.min(self.edges.len() - 1), &err))?;
+            if settings.loss != Loss::Trivial {
+                problem.set_loss(id, settings.loss).map_err(build)?;
+            }
+        }
+        problem.set_dense_analysis(false);
+        Ok((problem, blocks))
+    }
+
+    /// The prior on the anchor's start pose: an edge from a held origin (the identity), its
+    /// information diagonal with these σ; returns the edge and the origin's block.
+    fn prior(
+        &self,
+        problem: &mut BlockProblem,
+        sigma_t: f64,
+        sigma_r: f64,
+    ) -> Result<(Edge, ParameterBlockId), FitError> {
+        if !(sigma_t > 0.0 && sigma_r > 0.0 && sigma_t.is_finite() && sigma_r.is_finite()) {
+            return Err(FitError::Solve(nlls_solvers::Error::InvalidOptions(
+                format!(
+                    "the first pose's prior needs positive, finite σ (got {sigma_t}, {sigma_r})"
+                ),
+            )));
+        }
+        let anchor = self.anchor();
+        let (origin, dim, rotations) = match self.vertices[anchor] {
+            Vertex::Se2(_) => (
+                problem.add_parameter_block(&[0.0; 3], Euclidean::new(3)),
+                3,
+                1,
+            ),
+            Vertex::Se3(_) => (
+                problem
+                    .add_parameter_block(&pose_to_params(&Isometry3::identity()), Se3::default()),
+                6,
+                3,
+            ),
+        };
+        let origin = origin.map_err(build)?;
+        problem.set_constant(origin).map_err(build)?;
+        let mut information = vec![0.0; dim * dim];
+        for i in 0..dim {
+            let sigma = if i < dim - rotations {
+                sigma_t
+            } else {
+                sigma_r
+            };
+            information[i * dim + i] = 1.0 / (sigma * sigma);
+        }
+        let edge = Edge {
+            from: anchor,
+            to: anchor,
+            measured: self.vertices[anchor],
+            information,
+            line: None,
+        };
+        Ok((edge, origin))
+    }
+
+    /// χ² against its degrees of freedom: with the information matrices right, χ² ~ χ²(dof);
+    /// far above, the noise is larger than the file says, loop closures are wrong, or the fit
+    /// ended in another minimum.
+    fn chi2_warning(&self, chi2: f64, init: GraphInit) -> Option<String> {
+        let dim = if self.is_3d() { 6 } else { 3 };
+        let dof = (dim * self.edges.len()).saturating_sub(dim * (self.vertices.len() - 1));
+        if dof == 0 {
+            return None;
+        }
+        let ratio = chi2 / dof as f64;
+        let p = nlls_solvers::chi2_tail(dof, chi2);
+        if p >= 1e-3 {
+            return None;
+        }
+        let start = if init == GraphInit::Chordal {
+            ""
+        } else {
+            "; a start far from the optimum (drifting odometry) can also end here: try the \
+             chordal start (--init chordal)"
+        };
+        Some(format!(
+            "χ² = {chi2:.1} on {dof} degrees of freedom ({ratio:.2} per degree, p = {p:.1e}): the \
+             edges disagree beyond their information matrices; look at the flagged edges, or \
+             fit with a robust loss for loop closures{start}"
+        ))
     }
 
     /// What the edges leave free, named by the vertices that lead each direction.
