@@ -214,7 +214,8 @@ pub fn human(o: &GraphOutcome, total_seconds: f64) -> String {
         o.graph.vertices().len(),
         o.graph.edges().len(),
         match f.gauge {
-            GraphGauge::HoldFirst => "the first held".to_string(),
+            GraphGauge::HoldFirst if o.graph.fixed().is_empty() => "the first held".to_string(),
+            GraphGauge::HoldFirst => format!("{} held by FIX", o.graph.fixed().len()),
             GraphGauge::Free => "no pose held".to_string(),
             GraphGauge::Prior { sigma_t, sigma_r } =>
                 format!("a prior on the first (σ {sigma_t}, {sigma_r} rad)"),
