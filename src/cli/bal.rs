@@ -81,7 +81,7 @@ pub fn adjust(
     let (options, settings) = prepare(args)?;
     let method: Method = args.solver.into();
     let plain = method.with_options(options);
-    let logging = LoggingSolver(&plain);
+    let logging = LoggingSolver::new(&plain);
     let solve =
         |mut bal: BalProblem, quiet: bool| -> Result<(BalProblem, BundleFit, f64), CliError> {
             let t = Instant::now();

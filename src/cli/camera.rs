@@ -5,11 +5,11 @@
 use super::CliError;
 use super::args::ModelArg;
 use super::bal::with_ceres_tolerances;
-use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::fit::{FitArgs, solve_warnings, timed_fit};
 use super::init::{InitFile, pose_json};
 use super::result::{self, FitKeys, Outliers};
+use nlls::Options;
 use nlls::problems::camera::{CalibrationSettings, CameraData, CameraFit, CameraModel};
-use nlls::{Method, Options};
 use plotters::prelude::*;
 use serde_json::{Value, json};
 use std::path::Path;
@@ -65,20 +65,9 @@ pub fn calibrate(
     load_seconds: f64,
 ) -> Result<CameraOutcome, CliError> {
     let (options, settings) = setup(args, init)?;
-    let method: Method = args.solver.into();
-    let plain = method.with_options(options);
-    let logging = LoggingSolver(&plain);
-    let solve = |quiet: bool| -> Result<(CameraFit, f64), CliError> {
-        let t = Instant::now();
-        let fit = if quiet {
-            data.calibrate(&plain, &settings)
-        } else {
-            data.calibrate(&logging, &settings)
-        }
-        .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
-        Ok((fit, t.elapsed().as_secs_f64()))
-    };
-    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    let (fit, solve_seconds) = timed_fit(args, options, args.init.as_deref(), |solver| {
+        data.calibrate(solver, &settings)
+    })?;
     if let Some((format, path)) = super::export::parse(args.export.as_deref())? {
         let size = settings.image_size.ok_or_else(|| {
             CliError::BadInput("--export needs --image-size (the files record it)".into())
@@ -254,7 +243,7 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
             "flagged_views",
         ],
     };
-    let object = json!({
+    let mut object = json!({
         "problem": "camera",
         "file": o.file,
         "n": o.data.len(),
@@ -263,16 +252,6 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
         "image_size": o.settings.image_size,
         "fixed": fixed,
         "fix_aspect_ratio": o.settings.fix_aspect_ratio,
-        "solver": r.solver,
-        "jacobian": r.jacobian,
-        "linear_solver": r.linear_solver,
-        "loss": r.loss.to_string(),
-        "termination": r.termination.name(),
-        "usable": r.is_usable(),
-        "iterations": r.num_iterations(),
-        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
-        "initial_cost": r.initial_cost,
-        "final_cost": r.final_cost,
         "rms_px": f.rms_px,
         "view_rms_px": f.view_rms_px,
         "estimate": {
@@ -302,6 +281,7 @@ pub fn json(o: &CameraOutcome, total_seconds: f64) -> Value {
         "total_seconds": total_seconds,
         "warnings": warnings(o),
     });
+    result::add_report(&mut object, r);
     result::fit(object, keys)
 }
 
@@ -370,13 +350,7 @@ pub fn human(o: &CameraOutcome, total_seconds: f64) -> String {
         if worst.is_empty() { "" } else { ": " },
         worst.join(", ")
     );
-    for w in warnings(o) {
-        s += &format!("warning: {w}\n");
-    }
-    s += &format!(
-        "time: solve {:.4} s, reading {:.4} s, total {:.4} s\n",
-        o.solve_seconds, o.load_seconds, total_seconds
-    );
+    s += &result::summary_end(&warnings(o), o.solve_seconds, o.load_seconds, total_seconds);
     s
 }
 

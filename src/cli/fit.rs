@@ -495,10 +495,24 @@ impl Observer for Log<'_> {
     }
 }
 
-/// Prints the Ceres-style iteration log to stderr as the solve runs.
-pub struct LoggingSolver<'a>(pub &'a nlls::AnySolver);
+/// Prints the Ceres-style iteration log to stderr as the solve runs (unless made quiet).
+pub struct LoggingSolver<'a> {
+    solver: &'a nlls::AnySolver,
+    log: bool,
+}
 
-impl LoggingSolver<'_> {
+impl<'a> LoggingSolver<'a> {
+    /// `solver`, logging each iteration.
+    pub fn new(solver: &'a nlls::AnySolver) -> Self {
+        Self { solver, log: true }
+    }
+
+    /// `solver`, logging only when `log` (one type for both, so that a module's generic fit is
+    /// written once).
+    pub fn with_log(solver: &'a nlls::AnySolver, log: bool) -> Self {
+        Self { solver, log }
+    }
+
     /// Runs `solve` with an observer that prints each iteration, then the summary.
     fn logged(
         observer: &mut dyn Observer,
@@ -526,7 +540,12 @@ impl Solver for LoggingSolver<'_> {
         x0: &[f64],
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
-        Self::logged(observer, |log| self.0.solve_with_observer(problem, x0, log))
+        if !self.log {
+            return self.solver.solve_with_observer(problem, x0, observer);
+        }
+        Self::logged(observer, |log| {
+            self.solver.solve_with_observer(problem, x0, log)
+        })
     }
 
     fn solve_blocks_with_observer(
@@ -534,10 +553,33 @@ impl Solver for LoggingSolver<'_> {
         problem: &mut nlls::BlockProblem,
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
+        if !self.log {
+            return self.solver.solve_blocks_with_observer(problem, observer);
+        }
         Self::logged(observer, |log| {
-            self.0.solve_blocks_with_observer(problem, log)
+            self.solver.solve_blocks_with_observer(problem, log)
         })
     }
+}
+
+/// Runs `fit` with the solver `args` names on `options`, `--repeat` times (then the median
+/// run's result and seconds, after a warm-up), each iteration logged to stderr unless
+/// `--quiet` or `--json`; a failed fit mapped by [`map_fit_error`] with `init`.
+pub fn timed_fit<T>(
+    args: &FitArgs,
+    options: Options,
+    init: Option<&std::path::Path>,
+    fit: impl Fn(&LoggingSolver) -> Result<T, FitError>,
+) -> Result<(T, f64), CliError> {
+    let method: Method = args.solver.into();
+    let solver = method.with_options(options);
+    let solve = |quiet: bool| -> Result<(T, f64), CliError> {
+        let t = Instant::now();
+        let out =
+            fit(&LoggingSolver::with_log(&solver, !quiet)).map_err(|e| map_fit_error(e, init))?;
+        Ok((out, t.elapsed().as_secs_f64()))
+    };
+    median_run(args.repeat, args.quiet || args.json, solve)
 }
 
 /// The CLI's error for a failed fit; `init` names the guess's file when one was given.
@@ -832,7 +874,7 @@ fn fit_kind(
     }
     let method: Method = args.solver.into();
     let plain = method.with_options(options.clone());
-    let logging = LoggingSolver(&plain);
+    let logging = LoggingSolver::new(&plain);
     let quiet = quiet || args.json;
     let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
     let guess = match &args.init {

@@ -4,12 +4,12 @@
 
 use super::CliError;
 use super::camera::camera_json;
-use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::fit::{FitArgs, solve_warnings, timed_fit};
 use super::init::pose_json;
 use super::result::{self, FitKeys, Outliers};
+use nlls::Options;
 use nlls::problems::hand_eye_corners::{CornersFit, CornersSettings, HandEyeCorners};
 use nlls::problems::hand_eye_poses::Setup;
-use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -53,20 +53,8 @@ pub fn fit(
     settings: CornersSettings,
     load_seconds: f64,
 ) -> Result<CornersOutcome, CliError> {
-    let method: Method = args.solver.into();
-    let plain = method.with_options(options);
-    let logging = LoggingSolver(&plain);
-    let solve = |quiet: bool| -> Result<(CornersFit, f64), CliError> {
-        let t = Instant::now();
-        let fit = if quiet {
-            data.fit(&plain, &settings)
-        } else {
-            data.fit(&logging, &settings)
-        }
-        .map_err(|e| map_fit_error(e, None))?;
-        Ok((fit, t.elapsed().as_secs_f64()))
-    };
-    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    let (fit, solve_seconds) =
+        timed_fit(args, options, None, |solver| data.fit(solver, &settings))?;
     if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
         // The camera in the frame it is fixed to: the hand (eye-in-hand) or the base.
         let (parent, pose) = match fit.setup {
@@ -236,7 +224,7 @@ pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
         timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
         extras,
     };
-    let object = json!({
+    let mut object = json!({
         "problem": "hand-eye-corners",
         "file": o.file,
         "n": o.data.len(),
@@ -246,16 +234,6 @@ pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
         "instant_ids": f.instant_ids,
         "instant_rms_px": f.instant_rms_px,
         "arm_noise": o.settings.arm_noise.map(|(t, r)| json!({"t": t, "rot_deg": r.to_degrees()})),
-        "solver": r.solver,
-        "jacobian": r.jacobian,
-        "linear_solver": r.linear_solver,
-        "loss": r.loss.to_string(),
-        "termination": r.termination.name(),
-        "usable": r.is_usable(),
-        "iterations": r.num_iterations(),
-        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
-        "initial_cost": r.initial_cost,
-        "final_cost": r.final_cost,
         "estimate": Value::Object(estimate),
         "std_errors": std_errors,
         "start": Value::Object(start),
@@ -264,13 +242,8 @@ pub fn json(o: &CornersOutcome, total_seconds: f64) -> Value {
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
     });
-    let mut v = result::fit(object, keys_);
-    if let Some(map) = v.as_object_mut() {
-        for k in extras {
-            map.remove(*k);
-        }
-    }
-    v
+    result::add_report(&mut object, r);
+    result::fit_extras_only(object, keys_)
 }
 
 /// The human summary.
@@ -342,13 +315,7 @@ pub fn human(o: &CornersOutcome, total_seconds: f64) -> String {
         s += "\n";
     }
     s += &format!("flagged corners: {}\n", f.flagged_corners.len());
-    for w in warnings(o) {
-        s += &format!("warning: {w}\n");
-    }
-    s += &format!(
-        "time: solve {:.4} s, reading {:.4} s, total {:.4} s\n",
-        o.solve_seconds, o.load_seconds, total_seconds
-    );
+    s += &result::summary_end(&warnings(o), o.solve_seconds, o.load_seconds, total_seconds);
     s
 }
 

@@ -4,11 +4,11 @@
 //! keys, so it can be fed back with `--init`.
 
 use super::CliError;
-use super::fit::{FitArgs, JacobianArg, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::fit::{FitArgs, JacobianArg, solve_warnings, timed_fit};
 use super::init::{InitFile, pose_json, vec_json};
 use super::result::{self, FitKeys, Outliers};
+use nlls::Options;
 use nlls::problems::hand_eye_poses::{HandEyePoses, Method, PosesFit, PosesSettings, Setup};
-use nlls::{Method as SolverMethod, Options};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -57,20 +57,9 @@ pub fn fit(
     load_seconds: f64,
 ) -> Result<PosesOutcome, CliError> {
     let (_, options, settings) = prepare(args, init)?;
-    let method: SolverMethod = args.solver.into();
-    let plain = method.with_options(options);
-    let logging = LoggingSolver(&plain);
-    let solve = |quiet: bool| -> Result<(PosesFit, f64), CliError> {
-        let t = Instant::now();
-        let fit = if quiet {
-            data.fit(&plain, &settings)
-        } else {
-            data.fit(&logging, &settings)
-        }
-        .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
-        Ok((fit, t.elapsed().as_secs_f64()))
-    };
-    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    let (fit, solve_seconds) = timed_fit(args, options, args.init.as_deref(), |solver| {
+        data.fit(solver, &settings)
+    })?;
     if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
         // The camera in the frame it is fixed to: the base (eye-to-hand), the hand.
         let (parent, pose) = match fit.setup {

@@ -158,19 +158,9 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         timings: result::timings(o.load_seconds, o.solve_seconds, total_seconds, &[]),
         extras: &["max_residual"],
     };
-    let object = json!({
+    let mut object = json!({
         "problem": o.problem,
         "n": o.n,
-        "solver": r.solver,
-        "jacobian": r.jacobian,
-        "linear_solver": r.linear_solver,
-        "loss": r.loss.to_string(),
-        "termination": r.termination.name(),
-        "usable": r.is_usable(),
-        "iterations": r.num_iterations(),
-        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
-        "initial_cost": r.initial_cost,
-        "final_cost": r.final_cost,
         "rms_residual": o.solution.rms_block_norm(),
         "max_residual": o.solution.block_norms.iter().copied().fold(0.0, f64::max),
         "residual_units": if o.weighted { "sigma" } else { "m" },
@@ -187,6 +177,7 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         },
         "warnings": o.warnings,
     });
+    result::add_report(&mut object, r);
     result::fit(object, keys)
 }
 

@@ -5,10 +5,10 @@
 
 use super::CliError;
 use super::bal::with_ceres_tolerances;
-use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::fit::{FitArgs, solve_warnings, timed_fit};
 use super::result::{self, FitKeys, Outliers};
+use nlls::Options;
 use nlls::problems::pose_graph::{GraphFit, GraphGauge, GraphInit, GraphSettings, PoseGraph};
-use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -72,20 +72,8 @@ pub fn run(args: &FitArgs) -> Result<GraphOutcome, CliError> {
         init,
         gauge: args.gauge.unwrap_or_default(),
     };
-    let method: Method = args.solver.into();
-    let plain = method.with_options(options);
-    let logging = LoggingSolver(&plain);
-    let solve = |quiet: bool| -> Result<(GraphFit, f64), CliError> {
-        let t = Instant::now();
-        let fit = if quiet {
-            graph.fit(&plain, &settings)
-        } else {
-            graph.fit(&logging, &settings)
-        }
-        .map_err(|e| map_fit_error(e, None))?;
-        Ok((fit, t.elapsed().as_secs_f64()))
-    };
-    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    let (fit, solve_seconds) =
+        timed_fit(args, options, None, |solver| graph.fit(solver, &settings))?;
     if let Some(out) = &args.write_g2o {
         if !fit.solution.report.is_usable() {
             return Err(CliError::Failed(format!(
@@ -161,7 +149,7 @@ pub fn json(o: &GraphOutcome, total_seconds: f64) -> Value {
         ),
         extras,
     };
-    let object = json!({
+    let mut object = json!({
         "problem": "pose-graph",
         "file": o.file,
         "n": o.graph.edges().len(),
@@ -174,16 +162,6 @@ pub fn json(o: &GraphOutcome, total_seconds: f64) -> Value {
         "init": f.init.name(),
         "gauge": f.gauge.to_string(),
         "free_directions": f.free_directions,
-        "solver": r.solver,
-        "jacobian": r.jacobian,
-        "linear_solver": r.linear_solver,
-        "loss": r.loss.to_string(),
-        "termination": r.termination.name(),
-        "usable": r.is_usable(),
-        "iterations": r.num_iterations(),
-        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
-        "initial_cost": r.initial_cost,
-        "final_cost": r.final_cost,
         // The poses go to --write-g2o, as bal's to --write-bal.
         "estimate": Value::Null,
         "std_errors": Value::Null,
@@ -192,13 +170,8 @@ pub fn json(o: &GraphOutcome, total_seconds: f64) -> Value {
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
     });
-    let mut v = result::fit(object, keys);
-    if let Some(map) = v.as_object_mut() {
-        for k in extras {
-            map.remove(*k);
-        }
-    }
-    v
+    result::add_report(&mut object, r);
+    result::fit_extras_only(object, keys)
 }
 
 /// The human summary.
@@ -233,12 +206,11 @@ pub fn human(o: &GraphOutcome, total_seconds: f64) -> String {
         r.final_cost,
     );
     s += &format!("flagged edges: {}\n", f.flagged_edges.len());
-    for w in solve_warnings(&f.warnings, r) {
-        s += &format!("warning: {w}\n");
-    }
-    s += &format!(
-        "time: solve {:.4} s, reading {:.4} s, total {:.4} s\n",
-        o.solve_seconds, o.load_seconds, total_seconds
+    s += &result::summary_end(
+        &solve_warnings(&f.warnings, r),
+        o.solve_seconds,
+        o.load_seconds,
+        total_seconds,
     );
     s
 }

@@ -199,6 +199,46 @@ pub fn fit(mut object: Value, keys: FitKeys) -> Value {
     object
 }
 
+/// A kind new in this schema version: the shared keys as [`fit`] adds them, and its own
+/// keys under `extras` only (the top-level copies the older kinds keep are their deprecated
+/// names).
+pub fn fit_extras_only(object: Value, keys: FitKeys) -> Value {
+    let own = keys.extras;
+    let mut v = fit(object, keys);
+    if let Some(map) = v.as_object_mut() {
+        for k in own {
+            map.remove(*k);
+        }
+    }
+    v
+}
+
+/// Sets the solve's keys every fit reports from its [`Report`](nlls::Report): the solver,
+/// Jacobian, linear solver and loss used, the termination and whether the estimate is usable,
+/// the iterations and the solver's events, the initial and final cost.
+pub fn add_report(object: &mut Value, r: &nlls::Report) {
+    object["solver"] = json!(r.solver);
+    object["jacobian"] = json!(r.jacobian);
+    object["linear_solver"] = json!(r.linear_solver);
+    object["loss"] = json!(r.loss.to_string());
+    object["termination"] = json!(r.termination.name());
+    object["usable"] = json!(r.is_usable());
+    object["iterations"] = json!(r.num_iterations());
+    object["solver_events"] = json!(r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>());
+    object["initial_cost"] = json!(r.initial_cost);
+    object["final_cost"] = json!(r.final_cost);
+}
+
+/// The summary's last lines, as every kind prints them: each warning, then the times.
+pub fn summary_end(warnings: &[String], solve: f64, load: f64, total: f64) -> String {
+    let mut s = String::new();
+    for w in warnings {
+        s += &format!("warning: {w}\n");
+    }
+    s += &format!("time: solve {solve:.4} s, reading {load:.4} s, total {total:.4} s\n");
+    s
+}
+
 /// Adds the shared keys of `nlls plan` or `nlls bench` (`command`) to `object`.
 pub fn tagged(mut object: Value, command: &str) -> Value {
     object["schema_version"] = json!(SCHEMA_VERSION);

@@ -6,12 +6,12 @@ use super::CliError;
 use super::args::ModelArg;
 use super::bal::with_ceres_tolerances;
 use super::camera::{CAMERA_INITIAL_DAMPING, camera_json};
-use super::fit::{FitArgs, LoggingSolver, map_fit_error, median_run, solve_warnings};
+use super::fit::{FitArgs, solve_warnings, timed_fit};
 use super::init::pose_json;
 use super::result::{self, FitKeys, Outliers};
+use nlls::Options;
 use nlls::problems::camera::CameraModel;
 use nlls::problems::rig::{RigData, RigFit, RigSettings};
-use nlls::{Method, Options};
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::Instant;
@@ -56,20 +56,9 @@ pub fn calibrate(
     settings: RigSettings,
     load_seconds: f64,
 ) -> Result<RigOutcome, CliError> {
-    let method: Method = args.solver.into();
-    let plain = method.with_options(options);
-    let logging = LoggingSolver(&plain);
-    let solve = |quiet: bool| -> Result<(RigFit, f64), CliError> {
-        let t = Instant::now();
-        let fit = if quiet {
-            data.calibrate(&plain, &settings)
-        } else {
-            data.calibrate(&logging, &settings)
-        }
-        .map_err(|e| map_fit_error(e, None))?;
-        Ok((fit, t.elapsed().as_secs_f64()))
-    };
-    let (fit, solve_seconds) = median_run(args.repeat, args.quiet || args.json, solve)?;
+    let (fit, solve_seconds) = timed_fit(args, options, None, |solver| {
+        data.calibrate(solver, &settings)
+    })?;
     if let Some((format, path)) = super::export::parse(args.export.as_deref())? {
         let size = settings.image_size.ok_or_else(|| {
             CliError::BadInput("--export needs --image-size (the files record it)".into())
@@ -215,8 +204,7 @@ pub fn json(o: &RigOutcome, total_seconds: f64) -> Value {
     };
     let n = o.data.num_cameras();
     let shared = o.data.shared_instants();
-    let extras = keys.extras;
-    let object = json!({
+    let mut object = json!({
         "problem": "rig",
         "file": o.file,
         "n": o.data.len(),
@@ -225,16 +213,6 @@ pub fn json(o: &RigOutcome, total_seconds: f64) -> Value {
         "instant_ids": f.instant_ids,
         "image_size": o.settings.image_size,
         "fixed": o.settings.held.iter().map(ToString::to_string).collect::<Vec<_>>(),
-        "solver": r.solver,
-        "jacobian": r.jacobian,
-        "linear_solver": r.linear_solver,
-        "loss": r.loss.to_string(),
-        "termination": r.termination.name(),
-        "usable": r.is_usable(),
-        "iterations": r.num_iterations(),
-        "solver_events": r.events.iter().map(|e| e.to_string()).collect::<Vec<_>>(),
-        "initial_cost": r.initial_cost,
-        "final_cost": r.final_cost,
         "camera_rms_px": f.camera_rms_px,
         "instant_rms_px": f.instant_rms_px,
         "shared_instants": shared.chunks(n.max(1)).map(<[usize]>::to_vec).collect::<Vec<_>>(),
@@ -265,15 +243,8 @@ pub fn json(o: &RigOutcome, total_seconds: f64) -> Value {
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
     });
-    // A kind new in this schema version: its own keys are under `extras` only (the top-level
-    // copies of the older kinds are their deprecated names).
-    let mut v = result::fit(object, keys);
-    if let Some(map) = v.as_object_mut() {
-        for k in extras {
-            map.remove(*k);
-        }
-    }
-    v
+    result::add_report(&mut object, r);
+    result::fit_extras_only(object, keys)
 }
 
 /// The human summary.
@@ -344,13 +315,7 @@ pub fn human(o: &RigOutcome, total_seconds: f64) -> String {
         f.flagged_corners.len(),
         f.flagged_instants.len()
     );
-    for w in warnings(o) {
-        s += &format!("warning: {w}\n");
-    }
-    s += &format!(
-        "time: solve {:.4} s, reading {:.4} s, total {:.4} s\n",
-        o.solve_seconds, o.load_seconds, total_seconds
-    );
+    s += &result::summary_end(&warnings(o), o.solve_seconds, o.load_seconds, total_seconds);
     s
 }
 

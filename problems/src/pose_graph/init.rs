@@ -336,7 +336,8 @@ fn solve_linear(problem: &mut BlockProblem) -> Result<(), FitError> {
     Ok(())
 }
 
-fn row_major(m: &Matrix3<f64>) -> [f64; 9] {
+/// A rotation's entries, row by row.
+pub(super) fn row_major(m: &Matrix3<f64>) -> [f64; 9] {
     let mut r = [0.0; 9];
     for i in 0..3 {
         for j in 0..3 {

@@ -400,8 +400,7 @@ impl PoseGraph {
                     &pair,
                 ),
                 Vertex::Se3(m) => {
-                    let r = m.rotation.to_rotation_matrix();
-                    let r_ab = std::array::from_fn(|k| r[(k / 3, k % 3)]);
+                    let r_ab = init::row_major(&m.rotation.to_rotation_matrix().into_inner());
                     let t = m.translation.vector;
                     problem.add_residual_block(
                         AutoDiff::<_, 6, 12>::new(RelativePose3 {
