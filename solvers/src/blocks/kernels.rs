@@ -1,6 +1,7 @@
 //! Small dense block products of the Schur complement, with loops of constant bounds for
-//! the common block sizes (2-row residuals; 3, 4, 6 and 9 columns: points, intrinsics, poses,
-//! BAL cameras).
+//! the common block sizes (2-row residuals; 3, 4, 6, 8, 9, 12 and 16 columns: points, poses,
+//! BAL cameras, and the intrinsics of the lens models), and loops over contiguous rows for any
+//! other size (a custom model's blocks, a pose-graph edge's rows).
 //!
 //! On x86-64 processors with AVX2 and FMA (detected at run time) the same loops are compiled
 //! for those instructions: fused multiply-adds round once instead of twice, so results differ
@@ -86,6 +87,69 @@ fn outer_fused<const R: usize, const T1: usize, const T2: usize>(
     outer_fixed::<true, R, T1, T2>(j, cols, c1, c2, out)
 }
 
+/// [`outer_fixed`] for sizes known only at run time (a custom model's blocks, the rows of a
+/// pose-graph edge): each row of `out` is updated a row of `J` at a time, so the inner loop
+/// runs over contiguous slices the compiler vectorizes; every entry is summed in the same
+/// order (`out`, then row 0, row 1, …) as the fixed sizes sum it.
+#[inline(always)]
+fn outer_any<const F: bool>(
+    j: &[f64],
+    rows: usize,
+    cols: usize,
+    (c1, t1): (usize, usize),
+    (c2, t2): (usize, usize),
+    out: &mut [f64],
+) {
+    for (p, row) in out[..t1 * t2].chunks_exact_mut(t2).enumerate() {
+        for k in 0..rows {
+            let a = j[k * cols + c1 + p];
+            let b = &j[k * cols + c2..k * cols + c2 + t2];
+            for (o, &y) in row.iter_mut().zip(b) {
+                *o = madd::<F>(*o, a, y);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn outer_any_fused(
+    j: &[f64],
+    rows: usize,
+    cols: usize,
+    a: (usize, usize),
+    b: (usize, usize),
+    out: &mut [f64],
+) {
+    outer_any::<true>(j, rows, cols, a, b, out)
+}
+
+/// [`upper_fixed`] for sizes known only at run time, summed as [`outer_any`] sums.
+#[inline(always)]
+fn upper_any<const F: bool>(
+    j: &[f64],
+    rows: usize,
+    cols: usize,
+    (c, t): (usize, usize),
+    out: &mut [f64],
+) {
+    for (p, row) in out[..t * t].chunks_exact_mut(t).enumerate() {
+        for k in 0..rows {
+            let a = j[k * cols + c + p];
+            let b = &j[k * cols + c + p..k * cols + c + t];
+            for (o, &y) in row[p..].iter_mut().zip(b) {
+                *o = madd::<F>(*o, a, y);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn upper_any_fused(j: &[f64], rows: usize, cols: usize, block: (usize, usize), out: &mut [f64]) {
+    upper_any::<true>(j, rows, cols, block, out)
+}
+
 /// `out += J₁ᵀ J₂` over the rows of one block Jacobian (row-major, `cols` wide), `J₁` the
 /// `t₁` columns from `c₁`, `J₂` the `t₂` from `c₂`; `out` is `t₁ × t₂`, row-major.
 #[inline]
@@ -109,19 +173,21 @@ pub(crate) fn add_outer(
                     outer_fixed::<false, 2, $t1, $t2>(j, cols, c1, c2, out)
                 })+
                 _ => {
-                    for k in 0..rows {
-                        for p in 0..t1 {
-                            let a = j[k * cols + c1 + p];
-                            for q in 0..t2 {
-                                out[p * t2 + q] += a * j[k * cols + c2 + q];
-                            }
-                        }
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { outer_any_fused(j, rows, cols, (c1, t1), (c2, t2), out) };
                     }
+                    outer_any::<false>(j, rows, cols, (c1, t1), (c2, t2), out)
                 }
             }
         };
     }
-    sizes!((3, 3)(3, 4)(3, 6)(3, 9)(4, 4)(4, 6)(6, 4)(6, 6)(6, 9)(9, 3)(9, 9)(4, 3)(6, 3));
+    sizes!(
+        (3, 3)(3, 4)(3, 6)(3, 9)(4, 4)(4, 6)(6, 4)(6, 6)(6, 9)(9, 3)(9, 9)(4, 3)(6, 3)(8, 6)(6, 8)(
+            12, 6
+        )(6, 12)(16, 6)(6, 16)
+    );
 }
 
 #[inline(always)]
@@ -175,18 +241,17 @@ pub(crate) fn add_outer_upper(
                     upper_fixed::<false, 2, $t>(j, cols, c, out)
                 })+
                 _ => {
-                    for p in 0..t {
-                        for q in p..t {
-                            for k in 0..rows {
-                                out[p * t + q] += j[k * cols + c + p] * j[k * cols + c + q];
-                            }
-                        }
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { upper_any_fused(j, rows, cols, (c, t), out) };
                     }
+                    upper_any::<false>(j, rows, cols, (c, t), out)
                 }
             }
         };
     }
-    sizes!(3 4 6 9);
+    sizes!(3 4 6 8 9 12 16);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -236,7 +301,7 @@ pub(crate) fn add_outer_upper_and_gradient(
             }
         };
     }
-    sizes!(3 4 6 9);
+    sizes!(3 4 6 8 9 12 16);
 }
 
 #[inline(always)]
@@ -277,7 +342,7 @@ pub(crate) fn add_transposed_product(j: &[f64], cols: usize, c: usize, r: &[f64]
             }
         };
     }
-    sizes!(3 4 6 9);
+    sizes!(3 4 6 8 9 12 16);
 }
 
 #[inline(always)]
@@ -312,6 +377,31 @@ fn wty_fused<const TE: usize, const TR: usize, const TC: usize>(
     wty_fixed::<true, TE, TR, TC>(wi, yj, v)
 }
 
+/// [`wty_fixed`] for sizes known only at run time, a row of `v` at a time (vectorized over
+/// its columns), each entry summed in the same order as the fixed sizes sum it.
+#[inline(always)]
+fn wty_any<const F: bool>(
+    wi: &[f64],
+    yj: &[f64],
+    (te, tr, tc): (usize, usize, usize),
+    v: &mut [f64],
+) {
+    for (r, row) in v[..tr * tc].chunks_exact_mut(tc).enumerate() {
+        for p in 0..te {
+            let w = -wi[p * tr + r];
+            for (o, &y) in row.iter_mut().zip(&yj[p * tc..(p + 1) * tc]) {
+                *o = madd::<F>(*o, w, y);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn wty_any_fused(wi: &[f64], yj: &[f64], sizes: (usize, usize, usize), v: &mut [f64]) {
+    wty_any::<true>(wi, yj, sizes, v)
+}
+
 /// `v −= W_iᵀ Y_j` for one pair of slots of an eliminated block: `W_i` is `te × tr`, `Y_j`
 /// `te × tc`, `v` `tr × tc`, all row-major.
 #[inline]
@@ -328,14 +418,12 @@ pub(crate) fn sub_wt_y(wi: &[f64], yj: &[f64], (te, tr, tc): (usize, usize, usiz
                     wty_fixed::<false, $te, $tr, $tc>(wi, yj, v)
                 })+
                 _ => {
-                    for p in 0..te {
-                        for r in 0..tr {
-                            let w = wi[p * tr + r];
-                            for c in 0..tc {
-                                v[r * tc + c] -= w * yj[p * tc + c];
-                            }
-                        }
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { wty_any_fused(wi, yj, (te, tr, tc), v) };
                     }
+                    wty_any::<false>(wi, yj, (te, tr, tc), v)
                 }
             }
         };
@@ -370,6 +458,26 @@ fn left_fused<const TE: usize, const TF: usize>(a: &[f64], w: &[f64], y: &mut [f
     left_fixed::<true, TE, TF>(a, w, y)
 }
 
+/// [`left_fixed`] for sizes known only at run time, a row of `Y` at a time.
+#[inline(always)]
+fn left_any<const F: bool>(a: &[f64], w: &[f64], (te, tf): (usize, usize), y: &mut [f64]) {
+    for (p, row) in y[..te * tf].chunks_exact_mut(tf).enumerate() {
+        row.fill(0.0);
+        for q in 0..te {
+            let apq = a[p * te + q];
+            for (o, &x) in row.iter_mut().zip(&w[q * tf..(q + 1) * tf]) {
+                *o = madd::<F>(*o, apq, x);
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn left_any_fused(a: &[f64], w: &[f64], sizes: (usize, usize), y: &mut [f64]) {
+    left_any::<true>(a, w, sizes, y)
+}
+
 /// `Y = A W` for a `te × te` matrix `A` and a `te × tf` matrix `W` (row-major; `Y` is
 /// overwritten).
 #[inline]
@@ -386,11 +494,12 @@ pub(crate) fn left_multiply(a: &[f64], w: &[f64], (te, tf): (usize, usize), y: &
                     left_fixed::<false, $te, $tf>(a, w, y)
                 })+
                 _ => {
-                    for p in 0..te {
-                        for c in 0..tf {
-                            y[p * tf + c] = (0..te).map(|q| a[p * te + q] * w[q * tf + c]).sum();
-                        }
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { left_any_fused(a, w, (te, tf), y) };
                     }
+                    left_any::<false>(a, w, (te, tf), y)
                 }
             }
         };
@@ -454,6 +563,56 @@ mod tests {
                         (gq - want).abs() <= 1e-12 * want.abs().max(1.0),
                         "{rows} {t} {q}"
                     );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_off_diagonal_and_elimination_products_match_naive_ones_for_every_size() {
+        let close = |got: f64, want: f64| (got - want).abs() <= 1e-12 * want.abs().max(1.0);
+        for (t1, t2) in [(3, 6), (6, 3), (5, 7), (12, 6), (6, 12), (2, 11)] {
+            for rows in 1..=3 {
+                let cols = t1 + t2 + 1;
+                let j = jacobian(rows, cols);
+                let mut out: Vec<f64> = (0..t1 * t2).map(|i| i as f64 * 0.25).collect();
+                add_outer(&j, rows, cols, (1, t1), (1 + t1, t2), &mut out);
+                for p in 0..t1 {
+                    for q in 0..t2 {
+                        let want = (p * t2 + q) as f64 * 0.25
+                            + (0..rows)
+                                .map(|k| j[k * cols + 1 + p] * j[k * cols + 1 + t1 + q])
+                                .sum::<f64>();
+                        assert!(close(out[p * t2 + q], want), "outer {t1}x{t2}, rows {rows}");
+                    }
+                }
+            }
+        }
+        for (te, tr, tc) in [(3, 6, 6), (3, 9, 3), (5, 4, 7), (12, 6, 6), (2, 13, 1)] {
+            let wi = jacobian(te, tr);
+            let yj: Vec<f64> = jacobian(te, tc).iter().map(|x| x * 0.5 + 1.0).collect();
+            let mut v: Vec<f64> = (0..tr * tc).map(|i| 3.0 - i as f64).collect();
+            sub_wt_y(&wi, &yj, (te, tr, tc), &mut v);
+            for r in 0..tr {
+                for c in 0..tc {
+                    let want = 3.0
+                        - (r * tc + c) as f64
+                        - (0..te)
+                            .map(|p| wi[p * tr + r] * yj[p * tc + c])
+                            .sum::<f64>();
+                    assert!(close(v[r * tc + c], want), "W^T Y {te} {tr} {tc}");
+                }
+            }
+        }
+        for (te, tf) in [(3, 6), (3, 9), (5, 7), (12, 6), (1, 4)] {
+            let a = jacobian(te, te);
+            let w = jacobian(te, tf);
+            let mut y = vec![f64::NAN; te * tf];
+            left_multiply(&a, &w, (te, tf), &mut y);
+            for p in 0..te {
+                for c in 0..tf {
+                    let want: f64 = (0..te).map(|q| a[p * te + q] * w[q * tf + c]).sum();
+                    assert!(close(y[p * tf + c], want), "A W {te} {tf}");
                 }
             }
         }
