@@ -173,11 +173,10 @@ impl Cost for AnalyticChainReprojection {
         for f in (0..k).rev() {
             p[f] = apply(&poses[f][..], chain.inverted[f], p[f + 1]);
         }
-        let px = PixelJacobian::new(model, None, b[0], p[0], self.0.uv)?;
-        r.copy_from_slice(&px.r);
         let t0 = plus.tangent_size(0);
         let stride = t0 + 6 * k;
-        px.write_camera_columns(plus, j, stride);
+        let px = PixelJacobian::new(model, None, b[0], p[0], self.0.uv, plus, j, stride)?;
+        r.copy_from_slice(&px.r);
         let dot = |a: &[f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // L_f, left to right.
         let mut left = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];

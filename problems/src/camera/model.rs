@@ -225,7 +225,9 @@ impl Cost for AnalyticReprojection {
         let rot = &pose[3..12];
         let rp = rotate(rot, p);
         let c = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
-        let px = PixelJacobian::new(model, self.0.aspect, k, c, self.0.uv)?;
+        let t0 = plus.tangent_size(0);
+        let stride = t0 + 6;
+        let px = PixelJacobian::new(model, self.0.aspect, k, c, self.0.uv, plus, j, stride)?;
         r.copy_from_slice(&px.r);
         let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // The pose's columns of both rows: [x, y, z, α, β, γ].
@@ -244,25 +246,19 @@ impl Cost for AnalyticReprojection {
             pu[3 + i] = dot(&px.du, &col_r);
             pv[3 + i] = dot(&px.dv, &col_r);
         }
-        let t0 = plus.tangent_size(0);
-        let stride = t0 + 6;
-        px.write_camera_columns(plus, j, stride);
         j[t0..t0 + 6].copy_from_slice(&pu);
         j[stride + t0..stride + t0 + 6].copy_from_slice(&pv);
         Ok(())
     }
 }
 
-/// A pixel `uv(camera, c_p)` linearized: its residual against the measured pixel, its rows
-/// over the camera's parameters (ambient, 2 × n) and over the camera-frame point
-/// (`∂uv/∂c_p = diag(fx, fy) · ∂m/∂c_p`) — the part every reprojection cost shares, whatever
-/// poses put the point in the camera.
+/// A pixel `uv(camera, c_p)` linearized: its residual against the measured pixel and its rows
+/// over the camera-frame point (`∂uv/∂c_p = diag(fx, fy) · ∂m/∂c_p`), its rows over the
+/// camera's parameters written straight into the block Jacobian — the part every reprojection
+/// cost shares, whatever poses put the point in the camera.
 pub(crate) struct PixelJacobian {
     /// `uv(camera, c_p) − uv_measured`.
     pub r: [f64; 2],
-    /// `∂uv/∂camera`, row-major 2 × n (n the model's parameters).
-    camera: [f64; 2 * (4 + MAX_DISTORTION)],
-    n: usize,
     /// `∂u/∂c_p`.
     pub du: [f64; 3],
     /// `∂v/∂c_p`.
@@ -270,17 +266,23 @@ pub(crate) struct PixelJacobian {
 }
 
 impl PixelJacobian {
-    /// At camera parameters `k` (of `model`; `fx = aspect · fy` when held so) and point `c`.
+    /// At camera parameters `k` (of `model`; `fx = aspect · fy` when held so) and point `c`;
+    /// writes the camera block's columns (block 0, through its plus Jacobian when it has one:
+    /// a [`Subset`](nlls_solvers::Subset)) into both rows of `j` (row length `stride`).
     ///
     /// # Errors
     /// `k` not of the model's size, or `c` outside the model's field of view.
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         model: CameraModel,
         aspect: Option<f64>,
         k: &[f64],
         c: [f64; 3],
         uv: [f64; 2],
+        plus: &PlusJacobians<'_>,
+        j: &mut [f64],
+        stride: usize,
     ) -> Result<Self, EvalError> {
         let n = model.num_params();
         let nd = n - 4;
@@ -294,40 +296,37 @@ impl PixelJacobian {
         let fy = k[1];
         let fx = aspect.map_or(k[0], |a| a * fy);
         let r = [fx * m[0] + k[2] - uv[0], fy * m[1] + k[3] - uv[1]];
-        // ∂uv/∂camera (ambient, 2 × n).
-        let mut ki = [0.0; 2 * (4 + MAX_DISTORTION)];
-        match aspect {
-            Some(a) => ki[1] = a * m[0],
-            None => ki[0] = m[0],
+        // ∂uv/∂camera (ambient, 2 × n): into `j` itself when the block is whole, else into a
+        // scratch copy that the plus Jacobian maps.
+        let mut scratch = [0.0; 2 * (4 + MAX_DISTORTION)];
+        let subset = plus.matrix(0).is_some();
+        {
+            let (row0, row1) = if subset {
+                let (a, b) = scratch.split_at_mut(n);
+                (a, &mut b[..n])
+            } else {
+                let (a, b) = j.split_at_mut(stride);
+                (&mut a[..n], &mut b[..n])
+            };
+            let (ufx, ufy) = match aspect {
+                Some(a) => (0.0, a * m[0]),
+                None => (m[0], 0.0),
+            };
+            row0[..4].copy_from_slice(&[ufx, ufy, 1.0, 0.0]);
+            row1[..4].copy_from_slice(&[0.0, m[1], 0.0, 1.0]);
+            for i in 0..nd {
+                row0[4 + i] = fx * dd[i];
+                row1[4 + i] = fy * dd[nd + i];
+            }
         }
-        ki[2] = 1.0;
-        ki[n + 1] = m[1];
-        ki[n + 3] = 1.0;
-        for i in 0..nd {
-            ki[4 + i] = fx * dd[i];
-            ki[n + 4 + i] = fy * dd[nd + i];
+        if subset {
+            plus.chain(0, &scratch[..2 * n], 2, j, stride);
         }
         Ok(Self {
             r,
-            camera: ki,
-            n,
             du: [fx * dm[0], fx * dm[1], fx * dm[2]],
             dv: [fy * dm[3], fy * dm[4], fy * dm[5]],
         })
-    }
-
-    /// Writes the camera block's columns (block 0, through its plus Jacobian when it has
-    /// one: a [`Subset`](nlls_solvers::Subset)) into both rows of `j` (row length `stride`).
-    #[inline]
-    pub fn write_camera_columns(&self, plus: &PlusJacobians<'_>, j: &mut [f64], stride: usize) {
-        let n = self.n;
-        match plus.matrix(0) {
-            None => {
-                j[..n].copy_from_slice(&self.camera[..n]);
-                j[stride..stride + n].copy_from_slice(&self.camera[n..2 * n]);
-            }
-            Some(_) => plus.chain(0, &self.camera[..2 * n], 2, j, stride),
-        }
     }
 }
 
