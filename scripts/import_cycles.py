@@ -13,6 +13,10 @@ are not edges (Cargo forbids cycles between crates).
 
 The crates: solvers/src, problems/src, src (the `nlls` library and binary; `nlls::` is the
 crate itself there) and python/src.
+
+`solvers/src` is also cut into layers, one folder each (LAYERS, bottom to top): a file may
+use only files of its own layer or of those below it. A use that points up is reported with
+its line, as a cycle is, and fails `--check`. lib.rs, the crate's face, is in no layer.
 """
 import argparse
 import os
@@ -256,6 +260,22 @@ def cycles(crate):
     return result
 
 
+# The folders of solvers/src, bottom to top (docs/architecture.md says what each holds).
+LAYERS = {"solvers/src": ["core", "blocks", "eval", "linalg", "analysis", "check", "solve"]}
+
+
+def upward_uses(crate, src):
+    """Uses from a file of one layer to a file of a layer above it, [(from, to, lines)], and
+    the files in no layer (lib.rs aside)."""
+    order = {name: k for k, name in enumerate(LAYERS.get(src, []))}
+    if not order:
+        return [], []
+    outside = sorted(crate.files[m] for m in crate.files if m and m[0] not in order)
+    up = [(a, b, lines) for (a, b), lines in sorted(crate.edges().items())
+          if a and b and a[0] in order and b[0] in order and order[b[0]] > order[a[0]]]
+    return up, outside
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--check", action="store_true")
@@ -271,8 +291,17 @@ def main():
             for (a, b), lines in sorted(inside.items()):
                 for n, text in lines[:3]:
                     print(f"    {crate.files[a]}:{n} -> {crate.files[b]}: {text}")
+        up, outside = upward_uses(crate, src)
+        for f in outside:
+            found += 1
+            print(f"a file in no layer of {src} ({', '.join(LAYERS[src])}): {f}")
+        for a, b, lines in up:
+            found += 1
+            print(f"use against the layers: {crate.files[a]} ({a[0]}) -> {crate.files[b]} ({b[0]})")
+            for n, text in lines[:3]:
+                print(f"    {crate.files[a]}:{n}: {text}")
     if not found:
-        print("no import cycles")
+        print("no import cycles, no use against the layers")
     elif args.check:
         sys.exit(1)
 

@@ -43,69 +43,55 @@
 // Index loops mirror the matrix formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
+// The layers, bottom to top: each folder uses only those before it in this list
+// (`scripts/import_cycles.py --check` enforces it; docs/architecture.md explains each).
 mod analysis;
 pub mod blocks;
-mod checker;
-mod chi2;
-mod compare;
-pub mod design;
-mod error;
-mod gauss_newton;
-mod jacobian;
-mod levenberg_marquardt;
-mod linear;
-mod loss;
-mod manifold;
-mod method;
-mod model;
-mod observer;
-mod options;
-mod outliers;
-mod pass;
-mod problem;
-mod pull;
-mod quaternion;
-mod report;
-pub mod rotation;
-mod scalar;
-mod solver;
-mod subset;
-mod trust_region;
+mod check;
+mod core;
+mod eval;
+mod linalg;
+mod solve;
 
-pub use analysis::{Conditioning, Covariance, RANK_TOLERANCE};
-pub use blocks::{
-    AutoDiff, BlockConditioning, BlockCovariance, BlockProblem, Cost, DENSE_ANALYSIS_MAX,
-    NullDirection, Numeric, ParameterBlockId, PlusJacobians, Residual, ResidualBlockEvaluator,
-    ResidualBlockId, Weight, check_block_jacobians,
+pub use self::core::error::{BuildError, Error, EvalError};
+pub use self::core::loss::Loss;
+pub use self::core::manifold::{Component, Euclidean, Manifold, Repeat};
+pub use self::core::observer::{Control, Observer};
+pub use self::core::options::{Damping, JacobianSource, LinearSolver, Options, SparseOrdering};
+pub use self::core::problem::Problem;
+pub use self::core::quaternion::UnitQuaternion;
+pub use self::core::report::{
+    IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, SolverEvent, Termination, Timings,
 };
-pub use checker::{JacobianCheck, check_jacobians};
-pub use chi2::{chi2_quantile, chi2_tail};
-pub use compare::{
+pub use self::core::rotation;
+pub use self::core::scalar::{DualNum, Scalar};
+pub use self::core::subset::Subset;
+pub use analysis::block_conditioning::{BlockConditioning, NullDirection};
+pub use analysis::block_covariance::BlockCovariance;
+pub use analysis::chi2::{chi2_quantile, chi2_tail};
+pub use analysis::dense::{Conditioning, Covariance, DENSE_ANALYSIS_MAX, RANK_TOLERANCE};
+pub use analysis::design;
+pub use analysis::outliers::{
+    BlockSizes, OUTLIER_FAMILY_RATE, OUTLIER_SIGMAS, OutlierTest, outlier_test, outlier_threshold,
+};
+pub use blocks::{
+    AutoDiff, BlockProblem, Cost, Numeric, ParameterBlockId, PlusJacobians, Residual,
+    ResidualBlockId, Weight,
+};
+pub use check::blocks::check_block_jacobians;
+pub use check::compare::{
     DISAGREEMENT_TOLERANCE, JacobianComparison, SourceComparison, Unknown, compare_block_jacobians,
     compare_jacobians,
 };
-pub use error::{BuildError, Error, EvalError};
-pub use gauss_newton::GaussNewton;
-pub use jacobian::{BlockJacobian, JacobianSource, Linearizer};
-pub use levenberg_marquardt::LevenbergMarquardt;
-pub use loss::Loss;
-pub use manifold::{Component, Euclidean, Manifold, Repeat};
-pub use method::{AnySolver, Method};
-pub use observer::{Control, Observer};
-pub use options::{Damping, LinearSolver, Options, SparseOrdering};
-pub use outliers::{
-    BlockSizes, OUTLIER_FAMILY_RATE, OUTLIER_SIGMAS, OutlierTest, outlier_test, outlier_threshold,
-};
-pub use problem::Problem;
-pub use pull::{Pull, WithoutRows, pull};
-pub use quaternion::UnitQuaternion;
-pub use report::{
-    IterationRecord, MAX_ITERATIONS_GRADIENT_REDUCTION, Report, SolverEvent, Termination, Timings,
-};
-pub use scalar::{DualNum, Scalar};
-pub use solver::{Solution, Solver};
-pub use subset::Subset;
-pub use trust_region::TrustRegion;
+pub use check::problem::{JacobianCheck, check_jacobians};
+pub use eval::block_evaluator::ResidualBlockEvaluator;
+pub use eval::jacobian::{BlockJacobian, Linearizer};
+pub use solve::gauss_newton::GaussNewton;
+pub use solve::levenberg_marquardt::LevenbergMarquardt;
+pub use solve::method::{AnySolver, Method};
+pub use solve::pull::{Pull, WithoutRows, pull};
+pub use solve::solver::{Solution, Solver};
+pub use solve::trust_region::TrustRegion;
 
 /// The num-dual crate, for writing residuals with its types.
 pub use num_dual;

@@ -349,7 +349,7 @@ impl<F: Residual, const R: usize> Cost for Numeric<F, R> {
             let mut ambient = vec![0.0; R * a];
             for i in 0..a {
                 let v = x[at + i];
-                let h = crate::jacobian::central_step(v.abs().max(1.0));
+                let h = crate::core::scalar::central_step(v.abs().max(1.0));
                 x[at + i] = v + h;
                 with_slices(&x, lengths.clone(), |s| self.residual.residual(s, &mut rp))?;
                 x[at + i] = v - h;

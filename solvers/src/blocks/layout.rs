@@ -21,14 +21,14 @@ pub(crate) struct Layout {
     /// Number of unknowns.
     pub(crate) n: usize,
     /// Per residual block: its Jacobian's columns (the tangent sizes of its blocks summed).
-    pub(super) columns: Vec<u32>,
+    pub(crate) columns: Vec<u32>,
     /// The parameter blocks of every residual block and their first column in its Jacobian,
     /// one after the other (one list for all: no allocation per residual block).
     /// (4-byte indices: a bundle adjustment of 1.6 M observations keeps 3.2 M entries).
-    pub(super) block_list: Vec<(u32, u32)>,
+    pub(crate) block_list: Vec<(u32, u32)>,
     /// Per residual block, where its parameter blocks start in `block_list` (one past the
     /// last at the end).
-    pub(super) block_start: Vec<usize>,
+    pub(crate) block_start: Vec<usize>,
     /// Number of residuals.
     pub(crate) m: usize,
     /// Per residual block, the first element in the Jacobian store and the residual vector

@@ -1,5 +1,5 @@
 //! What a solve keeps of its final Schur factorization for covariance queries: the data only
-//! (built and read in `covariance.rs`), so that the problem can hold it without depending on
+//! (built and read in `analysis/block_covariance.rs`), so that the problem can hold it without depending on
 //! how it is computed.
 
 use std::ops::Range;
@@ -13,20 +13,20 @@ use std::ops::Range;
 #[derive(Debug, Clone)]
 pub(crate) struct ReducedCovariance {
     /// Each parameter block's tangent coordinates (`None`: held constant).
-    pub(super) tangent: Vec<Option<Range<usize>>>,
-    pub(super) index: Vec<Coordinate>,
+    pub(crate) tangent: Vec<Option<Range<usize>>>,
+    pub(crate) index: Vec<Coordinate>,
     /// `S⁻¹`, `size × size`, row-major (it is symmetric).
-    pub(super) inverse: Vec<f64>,
-    pub(super) size: usize,
+    pub(crate) inverse: Vec<f64>,
+    pub(crate) size: usize,
     /// Per eliminated block: `A⁻¹` (`t × t`) and `Y` (`t × size`), row-major.
-    pub(super) eliminated: Vec<(usize, Vec<f64>, Vec<f64>)>,
-    pub(super) sigma2: f64,
-    pub(super) dof: usize,
+    pub(crate) eliminated: Vec<(usize, Vec<f64>, Vec<f64>)>,
+    pub(crate) sigma2: f64,
+    pub(crate) dof: usize,
 }
 
 /// Where a tangent coordinate sits in a [`ReducedCovariance`].
 #[derive(Debug, Clone, Copy)]
-pub(super) enum Coordinate {
+pub(crate) enum Coordinate {
     /// In the reduced system, at this index.
     Reduced(usize),
     /// In eliminated block `k`, at local coordinate `p`.

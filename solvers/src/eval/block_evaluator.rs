@@ -1,10 +1,10 @@
 //! Evaluation of a block problem: where each block sits in the state and the Jacobian, and the
 //! pass that fills residuals and block Jacobians, on several threads with the same bits.
 
-use super::cost::PlusJacobians;
-use super::layout::Layout;
-use super::problem::BlockProblem;
-use crate::pass::{Linearization, Pass};
+use crate::blocks::cost::PlusJacobians;
+use crate::blocks::layout::Layout;
+use crate::blocks::problem::BlockProblem;
+use crate::eval::pass::{Linearization, Pass};
 use crate::{EvalError, Loss};
 use std::ops::Range;
 use std::sync::Arc;
@@ -89,8 +89,8 @@ impl Linearization {
     pub(crate) fn new(layout: &Layout, threads: usize) -> Self {
         let values = *layout.jacobian_offsets.last().unwrap_or(&0);
         Self {
-            residuals: super::parallel::zeros(layout.m, threads),
-            jacobian: super::parallel::zeros(values, threads),
+            residuals: crate::eval::parallel::zeros(layout.m, threads),
+            jacobian: crate::eval::parallel::zeros(values, threads),
         }
     }
 }
@@ -147,7 +147,7 @@ impl<'p> BlockPass<'p> {
     fn ranges(&self) -> Vec<Range<usize>> {
         // Ranges of whole cost chunks, so that the chunk sums do not depend on the split.
         let chunks = self.problem.residuals.len().div_ceil(COST_CHUNK);
-        super::parallel::split(chunks, self.threads, MIN_BLOCKS_PER_PART / COST_CHUNK)
+        crate::eval::parallel::split(chunks, self.threads, MIN_BLOCKS_PER_PART / COST_CHUNK)
             .into_iter()
             .map(|r| {
                 let total = self.problem.residuals.len();
@@ -276,7 +276,7 @@ fn split_run<T: Send>(
         (r_at, j_at) = (r_end, j_end);
         parts.push((range, rp, jp, np));
     }
-    super::parallel::on_parts(parts, threads, |(range, rp, jp, np)| {
+    crate::eval::parallel::on_parts(parts, threads, |(range, rp, jp, np)| {
         work(range, rp, jp, np)
     })
 }
@@ -420,9 +420,9 @@ impl Pass for BlockPass<'_> {
         let l = &*self.layout;
         let params = &self.problem.parameters;
         // Retractions re-orthonormalize poses (an SVD each): worth threads for many blocks.
-        let ranges = super::parallel::split(params.len(), self.threads, 256);
+        let ranges = crate::eval::parallel::split(params.len(), self.threads, 256);
         let offsets = &l.ambient_offsets;
-        super::parallel::on_items(&ranges, offsets, out, self.threads, |range, out| {
+        crate::eval::parallel::on_items(&ranges, offsets, out, self.threads, |range, out| {
             let base = offsets[range.start];
             for i in range {
                 let a = l.ambient[i].clone();
@@ -492,7 +492,7 @@ impl Pass for BlockPass<'_> {
             }
             Ok::<_, EvalError>(sums)
         };
-        let parts = super::parallel::on_parts(ranges, self.threads, work);
+        let parts = crate::eval::parallel::on_parts(ranges, self.threads, work);
         let mut cost = 0.0;
         for p in parts {
             for c in p? {
@@ -683,7 +683,7 @@ impl BlockProblem {
     /// check every block, [`check_block_jacobians`](crate::check_block_jacobians).
     pub fn linearize_residual_block(
         &self,
-        block: super::ResidualBlockId,
+        block: crate::ResidualBlockId,
     ) -> Result<(Vec<f64>, Vec<f64>), crate::Error> {
         let b = self.residual_index(block)?;
         let eval = BlockEvaluator::new(self);

@@ -2,8 +2,8 @@
 //! hand-derived Jacobian against dual numbers, as [`check_jacobians`](crate::check_jacobians)
 //! does for the one-block [`Problem`](crate::Problem) trait.
 
-use super::evaluate::BlockEvaluator;
-use super::problem::BlockProblem;
+use crate::blocks::problem::BlockProblem;
+use crate::eval::block_evaluator::BlockEvaluator;
 use crate::{Error, JacobianCheck};
 
 /// Evaluates every residual block of `a` and `b` (the same parameter blocks and values, the

@@ -1,8 +1,8 @@
 //! What the data determine at the solution: scaled singular values, rank, null directions and
 //! the covariance `σ̂² (JᵀJ)⁻¹` in the tangent space.
 
-use crate::LinearSolver;
-use crate::linear::LinearModel;
+use crate::linalg::dense::LinearModel;
+use crate::{Error, LinearSolver, Manifold, Subset};
 use faer::{Mat, Side};
 
 /// The numerical rank counts the scaled singular values above this fraction of the largest,
@@ -270,7 +270,7 @@ fn finish(
 
 /// The covariance of a robust (M-) estimate: the sandwich `A⁻¹ B A⁻¹ · m/(m − n)` (Huber and
 /// White's; `m` the residuals of the blocks with a nonzero weight, the factor the small-sample
-/// correction of least squares' `m − n`) from [`Pass::robust_moments`](crate::pass::Pass)'s
+/// correction of least squares' `m − n`) from [`Pass::robust_moments`](crate::eval::pass::Pass)'s
 /// `A` (the robust cost's Hessian) and `B` (the scores' outer products). Where `A` is not
 /// positive definite (outliers beyond a redescending loss's inflection outweigh the rest), the
 /// reweighted normal matrix `irls` stands in for it. `None` when `m ≤ n` or neither inverts.
@@ -384,4 +384,45 @@ pub(crate) fn positive_inverse(h: &[f64], n: usize) -> Option<Mat<f64>> {
     Some(Mat::from_fn(n, n, |i, j| {
         s[i] * s[j] * (0..n).map(|k| u[(i, k)] * u[(j, k)] / e[k]).sum::<f64>()
     }))
+}
+
+/// Covariances of a [`Subset`]'s estimate: here, beside [`Covariance`], because a manifold
+/// does not depend on the analysis.
+impl<M: Manifold> Subset<M> {
+    /// `covariance` of the free coordinates (a solve's) in the inner manifold's tangent
+    /// coordinates: the held ones get zero variance (they are not estimated), so standard
+    /// errors are read by the inner coordinate, as if nothing were held.
+    ///
+    /// ```
+    /// use nlls_solvers::{Covariance, Euclidean, Subset};
+    /// let s = Subset::new(Euclidean::new(3), &[1]).unwrap();
+    /// let free = Covariance { matrix: vec![4.0, 1.0, 1.0, 9.0], size: 2, sigma2: 1.0, dof: 5 };
+    /// let full = s.expand_covariance(&free).unwrap();
+    /// assert_eq!(full.std_errors(), [2.0, 0.0, 3.0]);
+    /// assert_eq!(full.get(0, 2), 1.0);
+    /// ```
+    ///
+    /// A covariance of another size than the free coordinates is an
+    /// [`Error::DimensionMismatch`].
+    pub fn expand_covariance(&self, covariance: &Covariance) -> Result<Covariance, Error> {
+        if covariance.size != self.free.len() {
+            return Err(Error::DimensionMismatch {
+                what: "covariance of a Subset's free coordinates",
+                expected: self.free.len(),
+                found: covariance.size,
+            });
+        }
+        let n = self.inner.tangent_size();
+        let mut matrix = vec![0.0; n * n];
+        for (a, &i) in self.free.iter().enumerate() {
+            for (b, &j) in self.free.iter().enumerate() {
+                matrix[i * n + j] = covariance.get(a, b);
+            }
+        }
+        Ok(Covariance {
+            matrix,
+            size: n,
+            ..*covariance
+        })
+    }
 }

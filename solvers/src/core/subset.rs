@@ -1,6 +1,6 @@
 //! Holding some parameters constant: a manifold with part of its tangent space frozen.
 
-use crate::{Component, Covariance, Error, Manifold, Scalar};
+use crate::{Component, Error, Manifold, Scalar};
 
 /// `inner` with the tangent coordinates `fixed` held at zero, so the parameters they move stay
 /// where they start (Ceres' `SubsetManifold`, `SetParameterBlockConstant` for a whole block).
@@ -45,9 +45,9 @@ use crate::{Component, Covariance, Error, Manifold, Scalar};
 /// [`JacobianSource::AutoDiff`]: crate::JacobianSource::AutoDiff
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Subset<M> {
-    inner: M,
+    pub(crate) inner: M,
     /// The inner tangent coordinates left free, ascending.
-    free: Vec<usize>,
+    pub(crate) free: Vec<usize>,
 }
 
 impl<M: Manifold> Subset<M> {
@@ -87,43 +87,6 @@ impl<M: Manifold> Subset<M> {
     /// of the subset is `free()[k]` of the inner one.
     pub fn free(&self) -> &[usize] {
         &self.free
-    }
-
-    /// `covariance` of the free coordinates (a solve's) in the inner manifold's tangent
-    /// coordinates: the held ones get zero variance (they are not estimated), so standard
-    /// errors are read by the inner coordinate, as if nothing were held.
-    ///
-    /// ```
-    /// use nlls_solvers::{Covariance, Euclidean, Subset};
-    /// let s = Subset::new(Euclidean::new(3), &[1]).unwrap();
-    /// let free = Covariance { matrix: vec![4.0, 1.0, 1.0, 9.0], size: 2, sigma2: 1.0, dof: 5 };
-    /// let full = s.expand_covariance(&free).unwrap();
-    /// assert_eq!(full.std_errors(), [2.0, 0.0, 3.0]);
-    /// assert_eq!(full.get(0, 2), 1.0);
-    /// ```
-    ///
-    /// A covariance of another size than the free coordinates is an
-    /// [`Error::DimensionMismatch`].
-    pub fn expand_covariance(&self, covariance: &Covariance) -> Result<Covariance, Error> {
-        if covariance.size != self.free.len() {
-            return Err(Error::DimensionMismatch {
-                what: "covariance of a Subset's free coordinates",
-                expected: self.free.len(),
-                found: covariance.size,
-            });
-        }
-        let n = self.inner.tangent_size();
-        let mut matrix = vec![0.0; n * n];
-        for (a, &i) in self.free.iter().enumerate() {
-            for (b, &j) in self.free.iter().enumerate() {
-                matrix[i * n + j] = covariance.get(a, b);
-            }
-        }
-        Ok(Covariance {
-            matrix,
-            size: n,
-            ..*covariance
-        })
     }
 
     /// The inner tangent vector with `delta` at the free coordinates and zeros elsewhere.

@@ -1,12 +1,12 @@
 //! The `Solver` trait, the solution it returns, and the machinery the three algorithms share
 //! (the `Context` of a running solve: evaluating, accepting steps, stopping).
 
-use crate::analysis::{Conditioning, Covariance, analyze};
+use crate::analysis::dense::{Conditioning, Covariance, analyze};
 use crate::blocks::BlockProblem;
-use crate::linear::{LinearModel, Singular};
-use crate::model::Model;
-use crate::observer::Silent;
-use crate::pass::{Pass, make_pass};
+use crate::core::observer::Silent;
+use crate::eval::pass::{Pass, make_pass};
+use crate::linalg::dense::{LinearModel, Singular};
+use crate::linalg::model::Model;
 use crate::{
     Control, Error, EvalError, IterationRecord, Manifold, Observer, Options, Problem, Report,
     Termination, Timings,
@@ -21,7 +21,7 @@ pub struct Solution {
     /// How the solve went.
     pub report: Report,
     /// Rank and conditioning of the column-scaled Jacobian at the estimate; `None` for a
-    /// [`BlockProblem`] of more than [`DENSE_ANALYSIS_MAX`](crate::analysis::DENSE_ANALYSIS_MAX)
+    /// [`BlockProblem`] of more than [`DENSE_ANALYSIS_MAX`](crate::analysis::dense::DENSE_ANALYSIS_MAX)
     /// unknowns (ask [`BlockProblem::covariance`] for the blocks of interest).
     pub conditioning: Option<Conditioning>,
     /// `σ̂² (JᵀJ)⁻¹` in the tangent space (under a robust loss the sandwich of the
@@ -105,7 +105,7 @@ impl Solution {
         let (mut h, mut g, mut out) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; blocks]);
         pass.normal_equations(&self.params, &mut h, &mut g, &mut out)
             .map_err(at_solution)?;
-        let Some(hi) = crate::analysis::positive_inverse(&h, n) else {
+        let Some(hi) = crate::analysis::dense::positive_inverse(&h, n) else {
             self.studentized_norms = None;
             return Ok(());
         };
@@ -232,14 +232,14 @@ pub(crate) enum SpareKind {
     /// whether the next trial is linearized (no trial was rejected since the last acceptance,
     /// and that one lowered the cost by more than [`SPECULATION_MIN_DECREASE`] of it).
     Blocks {
-        lin: crate::pass::Linearization,
+        lin: crate::eval::pass::Linearization,
         speculate: bool,
     },
 }
 
 impl Spare {
     /// Spare block Jacobians `lin` for a problem of `blocks` residual blocks.
-    pub(crate) fn for_blocks(lin: crate::pass::Linearization, blocks: usize) -> Self {
+    pub(crate) fn for_blocks(lin: crate::eval::pass::Linearization, blocks: usize) -> Self {
         Spare {
             kind: SpareKind::Blocks {
                 lin,
@@ -679,15 +679,19 @@ pub(crate) fn drive_keeping_model(
                 // sandwich is, from the raw blocks at the solution.
                 let (mut a, mut b) = (vec![0.0; n * n], vec![0.0; n * n]);
                 v = match ctx.pass.robust_moments(&ctx.x, &mut a, &mut b) {
-                    Ok(used) => crate::analysis::sandwich(&a, &b, &model.h, n, used),
+                    Ok(used) => crate::analysis::dense::sandwich(&a, &b, &model.h, n, used),
                     Err(_) => None,
                 };
             }
             (Some(c), v)
         }
-        Model::Blocks(model) if n <= crate::analysis::DENSE_ANALYSIS_MAX => {
-            let (c, v) =
-                crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, ctx.cost);
+        Model::Blocks(model) if n <= crate::analysis::dense::DENSE_ANALYSIS_MAX => {
+            let (c, v) = crate::analysis::dense::analyze_normal(
+                &model.dense_normal_matrix(),
+                n,
+                m,
+                ctx.cost,
+            );
             // Under a robust loss σ̂²(J̃ᵀJ̃)⁻¹ is not the estimate's covariance: the
             // sandwich is BlockProblem::covariance's, which evaluates the raw blocks.
             let robust = loss != crate::Loss::Trivial || any_robust;

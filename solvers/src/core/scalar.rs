@@ -31,3 +31,10 @@ pub use num_dual::DualNum;
 pub trait Scalar: DualNum<f64> + nalgebra::RealField + Copy {}
 
 impl<T: DualNum<f64> + nalgebra::RealField + Copy> Scalar for T {}
+
+/// The central-difference step for a coordinate of size `scale`: `∛ε · scale`, which balances
+/// the truncation error (`h²`) against rounding (`ε/h`). Both numeric Jacobians use it, the
+/// dense problem's and a parameter-block cost's.
+pub(crate) fn central_step(scale: f64) -> f64 {
+    f64::EPSILON.cbrt() * scale
+}

@@ -11,7 +11,7 @@
 //! Buffers are allocated once per solve; nothing is allocated per iteration. `JᵀJ` is never
 //! inverted to solve.
 
-use crate::pass::Pass;
+use crate::eval::pass::Pass;
 use crate::{EvalError, LinearSolver};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;

@@ -3,7 +3,7 @@
 //! block), lowest degree first (Ceres' `IndependentSetOrdering`, after Li and Saad): points
 //! before cameras, view poses before shared intrinsics.
 
-use super::layout::Layout;
+use crate::blocks::layout::Layout;
 
 /// An independent set of the free parameter blocks, in parameter order.
 pub(crate) fn independent_set(layout: &Layout) -> Vec<usize> {

@@ -24,7 +24,7 @@
 //!   one iteration budget covers the whole solve.
 //! - The last accepted step is kept (Ceres returns the iterate before it).
 
-use crate::solver::{Context, run};
+use crate::solve::solver::{Context, run};
 use crate::{
     BlockProblem, Control, Damping, Error, Observer, Options, Problem, Solution, Solver,
     SolverEvent, Termination,
@@ -111,7 +111,7 @@ impl Solver for LevenbergMarquardt {
         problem: &mut BlockProblem,
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
-        crate::blocks::solve(
+        crate::solve::block_setup::solve(
             problem,
             &self.options,
             observer,

@@ -3,7 +3,7 @@
 //! (the lecture's closed forms): are they right, and what do they buy over autodiff?
 
 use crate::blocks::BlockProblem;
-use crate::blocks::evaluate::BlockEvaluator;
+use crate::eval::block_evaluator::BlockEvaluator;
 use crate::{Error, JacobianSource, Manifold, Problem};
 use std::fmt;
 use std::hint::black_box;
@@ -244,7 +244,7 @@ pub fn compare_block_jacobians(
         ));
     };
     for (_, p) in &problems[1..] {
-        crate::blocks::check::same_structure(reference, p)?;
+        crate::check::blocks::same_structure(reference, p)?;
     }
     let reference_eval = BlockEvaluator::new(reference);
     let layout = reference_eval.layout();

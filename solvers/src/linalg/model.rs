@@ -3,9 +3,10 @@
 //! this, so Gauss-Newton and Levenberg-Marquardt are written once for both.
 
 use crate::EvalError;
-use crate::blocks::{IterativeSchur, SchurModel};
-use crate::linear::{LinearModel, Singular};
-use crate::pass::Pass;
+use crate::eval::pass::Pass;
+use crate::linalg::dense::{LinearModel, Singular};
+use crate::linalg::iterative_schur::IterativeSchur;
+use crate::linalg::schur::SchurModel;
 
 // The dense model is the common case and lives inline; the block model is boxed.
 #[allow(clippy::large_enum_variant)]

@@ -4,7 +4,7 @@
 //! As a safeguard the step is halved (up to 30 times) until the cost decreases; a singular
 //! `JᵀJ` ends the solve with [`Termination::RankDeficient`] instead of a NaN step.
 
-use crate::solver::{Context, run};
+use crate::solve::solver::{Context, run};
 use crate::{
     BlockProblem, Control, Error, Observer, Options, Problem, Solution, Solver, Termination,
 };
@@ -66,7 +66,7 @@ impl Solver for GaussNewton {
         problem: &mut BlockProblem,
         observer: &mut dyn Observer,
     ) -> Result<Solution, Error> {
-        crate::blocks::solve(problem, &self.options, observer, "gauss-newton", iterate)
+        crate::solve::block_setup::solve(problem, &self.options, observer, "gauss-newton", iterate)
     }
 }
 

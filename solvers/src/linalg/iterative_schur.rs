@@ -20,14 +20,14 @@
 //! Sofer's test, Ceres' `eta`, [`Options::eta`](crate::Options::eta)), as a truncated Newton
 //! method does; the solver's gain ratio uses the model decrease of the step actually taken.
 
-use super::kernels;
-use super::layout::Layout;
-use super::parallel::{on_parts, parts_of, weighted_parts};
-use super::schur::{invert_spd, jacobian_step_norm2};
 use crate::EvalError;
-use crate::linear::Singular;
-use crate::pass::Pass;
-use crate::pass::{Linearization, mirror_upper};
+use crate::blocks::layout::Layout;
+use crate::eval::kernels;
+use crate::eval::parallel::{on_parts, parts_of, weighted_parts};
+use crate::eval::pass::Pass;
+use crate::eval::pass::{Linearization, mirror_upper};
+use crate::linalg::dense::Singular;
+use crate::linalg::schur::{invert_spd, jacobian_step_norm2};
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -821,8 +821,8 @@ fn f_times(
 
 #[cfg(test)]
 mod tests {
-    use super::super::evaluate::BlockPass;
     use super::*;
+    use crate::eval::block_evaluator::BlockPass;
     use crate::{AutoDiff, BlockProblem, Euclidean, Residual, Scalar};
 
     /// A camera-like block of 3 and a point-like block of 2, coupled nonlinearly.

@@ -4,10 +4,10 @@
 //! unknowns). A gauge left free — a pose graph with no pose held, a scene with no scale — is
 //! named by the blocks it moves, not solved silently.
 
-use super::evaluate::BlockPass;
-use super::layout::Layout;
-use super::problem::{BlockProblem, ParameterBlockId};
-use super::schur::{SchurModel, Storage};
+use crate::blocks::layout::Layout;
+use crate::blocks::problem::{BlockProblem, ParameterBlockId};
+use crate::eval::block_evaluator::BlockPass;
+use crate::linalg::schur::{SchurModel, Storage};
 use crate::{Error, SparseOrdering};
 use std::sync::Arc;
 

@@ -1,6 +1,45 @@
 //! Options shared by every solver.
 
-use crate::{Error, JacobianSource, Loss};
+use crate::{Error, Loss, Problem};
+
+/// How the Jacobian is computed; chosen per solve at run time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum JacobianSource {
+    /// The analytic Jacobian where the problem has one, dual numbers otherwise.
+    #[default]
+    Auto,
+    /// The problem's own [`Problem::jacobian`].
+    Analytic,
+    /// Forward-mode dual numbers through the generic residual.
+    AutoDiff,
+    /// Central differences of the residual (step ∛ε · scale per tangent coordinate).
+    Numeric,
+}
+
+impl JacobianSource {
+    /// The concrete source for `problem` (never `Auto`); an error if `Analytic` is requested
+    /// from a problem without one.
+    pub fn resolve<P: Problem>(self, problem: &P) -> Result<JacobianSource, Error> {
+        match self {
+            JacobianSource::Auto if problem.has_analytic_jacobian() => Ok(JacobianSource::Analytic),
+            JacobianSource::Auto => Ok(JacobianSource::AutoDiff),
+            JacobianSource::Analytic if !problem.has_analytic_jacobian() => {
+                Err(Error::NoAnalyticJacobian)
+            }
+            other => Ok(other),
+        }
+    }
+
+    /// Lower-case name: `analytic`, `autodiff`, `numeric` or `auto`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            JacobianSource::Auto => "auto",
+            JacobianSource::Analytic => "analytic",
+            JacobianSource::AutoDiff => "autodiff",
+            JacobianSource::Numeric => "numeric",
+        }
+    }
+}
 
 /// The fill-reducing ordering of the sparse Cholesky factorizations (Ceres'
 /// `linear_solver_ordering_type`): found once per solve, on the pattern of the system it

@@ -11,15 +11,15 @@
 //! pairs of `f` blocks that share a residual or an eliminated block, each `S` block summed by
 //! one thread in a fixed order, so the step has the same bits on any number of threads.
 
-use super::kernels::{self, add_outer, left_multiply, sub_wt_y};
-use super::layout::Layout;
-use super::parallel::{on_items, on_parts, parts_of, split, split_weighted};
-use super::sparse_llt::SparseLlt;
 use crate::EvalError;
 use crate::SparseOrdering;
-use crate::linear::Singular;
-use crate::pass::Pass;
-use crate::pass::{Linearization, mirror_upper};
+use crate::blocks::layout::Layout;
+use crate::eval::kernels::{self, add_outer, left_multiply, sub_wt_y};
+use crate::eval::parallel::{on_items, on_parts, parts_of, split, split_weighted};
+use crate::eval::pass::Pass;
+use crate::eval::pass::{Linearization, mirror_upper};
+use crate::linalg::dense::Singular;
+use crate::linalg::sparse_llt::SparseLlt;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt;
 use faer::{MatMut, MatRef, Par};
@@ -365,7 +365,7 @@ impl SchurModel {
             .chain(e_blocks.iter().map(|e| e.w.end as usize))
             .collect();
         let w_values = if w_len <= KEPT_W_MAX {
-            super::parallel::zeros(w_len, threads)
+            crate::eval::parallel::zeros(w_len, threads)
         } else {
             Vec::new()
         };
@@ -1393,7 +1393,7 @@ fn reduced_system(storage: Storage, s_blocks: &[SBlock], f: &FBlocks) -> Result<
             adjacent[s.row].push(s.col);
             adjacent[s.col].push(s.row);
         }
-        let blocks = super::dissection::nested_dissection(&adjacent);
+        let blocks = crate::linalg::dissection::nested_dissection(&adjacent);
         let mut seen = vec![false; nfb];
         if blocks.len() != nfb
             || blocks

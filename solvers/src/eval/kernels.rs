@@ -218,7 +218,7 @@ fn upper_fused<const R: usize, const T: usize>(j: &[f64], cols: usize, c: usize,
 
 /// The upper triangle (row ≤ column) of `out += J₁ᵀ J₁` over the rows of one block Jacobian
 /// (row-major, `cols` wide), `J₁` the `t` columns from `c`; `out` is `t × t`, row-major, and
-/// its lower triangle is not touched ([`mirror_upper`](crate::pass::mirror_upper) completes
+/// its lower triangle is not touched ([`mirror_upper`](crate::eval::pass::mirror_upper) completes
 /// it once every term is in).
 /// Each upper entry is summed exactly as [`add_outer`] sums it.
 #[inline]
@@ -510,7 +510,7 @@ pub(crate) fn left_multiply(a: &[f64], w: &[f64], (te, tf): (usize, usize), y: &
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pass::mirror_upper;
+    use crate::eval::pass::mirror_upper;
 
     /// A block Jacobian of `rows × cols` with values that round differently in every order.
     fn jacobian(rows: usize, cols: usize) -> Vec<f64> {

@@ -5,7 +5,7 @@
 //! only the evaluation of a chunk is compiled per problem and Jacobian source (the loops that
 //! accumulate it are compiled once).
 
-use crate::jacobian::{BlockJacobian, WithBlockJacobian, with_block_jacobian};
+use crate::eval::jacobian::{BlockJacobian, WithBlockJacobian, with_block_jacobian};
 use crate::{EvalError, JacobianSource, Loss, Manifold, Problem};
 
 /// One problem with one Jacobian source and loss, as the solvers see it.

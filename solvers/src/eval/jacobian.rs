@@ -6,48 +6,10 @@
 //! duals (`DualSVec64<N>`) for up to 12 unknowns (the sizes `with_block_jacobian` lists), one
 //! `Dual64` pass per column beyond.
 
-use crate::{Error, EvalError, Manifold, Problem};
+use crate::core::scalar::central_step;
+use crate::{Error, EvalError, JacobianSource, Manifold, Problem};
 use nalgebra::{Const, U1};
 use num_dual::{Dual64, DualSVec64};
-
-/// How the Jacobian is computed; chosen per solve at run time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum JacobianSource {
-    /// The analytic Jacobian where the problem has one, dual numbers otherwise.
-    #[default]
-    Auto,
-    /// The problem's own [`Problem::jacobian`].
-    Analytic,
-    /// Forward-mode dual numbers through the generic residual.
-    AutoDiff,
-    /// Central differences of the residual (step ∛ε · scale per tangent coordinate).
-    Numeric,
-}
-
-impl JacobianSource {
-    /// The concrete source for `problem` (never `Auto`); an error if `Analytic` is requested
-    /// from a problem without one.
-    pub fn resolve<P: Problem>(self, problem: &P) -> Result<JacobianSource, Error> {
-        match self {
-            JacobianSource::Auto if problem.has_analytic_jacobian() => Ok(JacobianSource::Analytic),
-            JacobianSource::Auto => Ok(JacobianSource::AutoDiff),
-            JacobianSource::Analytic if !problem.has_analytic_jacobian() => {
-                Err(Error::NoAnalyticJacobian)
-            }
-            other => Ok(other),
-        }
-    }
-
-    /// Lower-case name: `analytic`, `autodiff`, `numeric` or `auto`.
-    pub fn name(&self) -> &'static str {
-        match self {
-            JacobianSource::Auto => "auto",
-            JacobianSource::Analytic => "analytic",
-            JacobianSource::AutoDiff => "autodiff",
-            JacobianSource::Numeric => "numeric",
-        }
-    }
-}
 
 /// Evaluates residual blocks with their Jacobian: one implementation per source.
 pub trait BlockJacobian {
@@ -288,13 +250,6 @@ impl<P: Problem> BlockJacobian for NumericJacobian<'_, P> {
         }
         Ok(())
     }
-}
-
-/// The central-difference step for a coordinate of size `scale`: `∛ε · scale`, which balances
-/// the truncation error (`h²`) against rounding (`ε/h`). Both numeric Jacobians use it, the
-/// dense problem's and a parameter-block cost's.
-pub(crate) fn central_step(scale: f64) -> f64 {
-    f64::EPSILON.cbrt() * scale
 }
 
 /// Receives the block evaluator chosen for a source; lets callers stay generic over it.

@@ -27,7 +27,7 @@ impl Manifold for UnitQuaternion {
     }
     fn plus<D: Scalar>(&self, x: &[f64], delta: &[D], out: &mut [D]) {
         let w = [delta[0], delta[1], delta[2]];
-        let e = crate::rotation::angle_axis_to_quaternion(&w);
+        let e = crate::core::rotation::angle_axis_to_quaternion(&w);
         // x ⊗ e, Hamilton product with x plain.
         out[0] = e[0] * x[0] - e[1] * x[1] - e[2] * x[2] - e[3] * x[3];
         out[1] = e[1] * x[0] + e[0] * x[1] + e[3] * x[2] - e[2] * x[3];

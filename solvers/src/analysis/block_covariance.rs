@@ -1,12 +1,12 @@
 //! Covariance of chosen parameter blocks (Ceres' `Covariance`): blocks of `σ̂² (JᵀJ)⁻¹` at the
 //! current values, from a sparse factorization, so that it works at any size.
 
-use super::evaluate::BlockPass;
-use super::layout::Layout;
-use super::problem::{BlockProblem, ParameterBlockId};
-use super::reduced_covariance::Coordinate;
-pub(crate) use super::reduced_covariance::ReducedCovariance;
-use super::schur::{SchurModel, Storage};
+use crate::blocks::layout::Layout;
+use crate::blocks::problem::{BlockProblem, ParameterBlockId};
+use crate::blocks::reduced_covariance::Coordinate;
+pub(crate) use crate::blocks::reduced_covariance::ReducedCovariance;
+use crate::eval::block_evaluator::BlockPass;
+use crate::linalg::schur::{SchurModel, Storage};
 use crate::{Error, SparseOrdering};
 use std::ops::Range;
 use std::sync::Arc;
@@ -68,7 +68,7 @@ impl BlockCovariance {
     /// The covariance with the residual blocks' weights taken as their true `1/σ` (SciPy's
     /// `curve_fit(absolute_sigma=True)`): `(JᵀJ)⁻¹` restricted, not scaled by σ̂².
     pub fn with_known_sigma(mut self) -> Self {
-        crate::analysis::to_known_sigma(&mut self.matrix, &mut self.sigma2);
+        crate::analysis::dense::to_known_sigma(&mut self.matrix, &mut self.sigma2);
         self
     }
 
@@ -338,8 +338,9 @@ fn singular_message(
     cost: f64,
 ) -> String {
     let mut msg = String::from("JᵀJ is singular: the data do not determine every unknown");
-    if n <= crate::analysis::DENSE_ANALYSIS_MAX {
-        let (c, _) = crate::analysis::analyze_normal(&model.dense_normal_matrix(), n, m, cost);
+    if n <= crate::analysis::dense::DENSE_ANALYSIS_MAX {
+        let (c, _) =
+            crate::analysis::dense::analyze_normal(&model.dense_normal_matrix(), n, m, cost);
         for d in &c.null_directions {
             let (k, _) = d.iter().enumerate().fold((0, 0.0), |best, (i, v)| {
                 if v.abs() > best.1 { (i, v.abs()) } else { best }
@@ -370,7 +371,7 @@ impl ReducedCovariance {
     pub(crate) fn from_model(model: &mut SchurModel, layout: &Layout, cost: f64) -> Option<Self> {
         let (n, m) = (layout.n, layout.m);
         let size = model.reduced_size();
-        if size > crate::analysis::DENSE_ANALYSIS_MAX || m <= n {
+        if size > crate::analysis::dense::DENSE_ANALYSIS_MAX || m <= n {
             return None;
         }
         let all: Vec<usize> = (0..size).collect();

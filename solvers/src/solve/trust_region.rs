@@ -18,9 +18,9 @@
 //! Dense problems only (it factors `J` by QR); a [`BlockProblem`](crate::BlockProblem) is
 //! refused with [`Error::InvalidOptions`].
 
-use crate::linear::LinearModel;
-use crate::model::Model;
-use crate::solver::{Context, run};
+use crate::linalg::dense::LinearModel;
+use crate::linalg::model::Model;
+use crate::solve::solver::{Context, run};
 use crate::{
     BlockProblem, Control, Error, LinearSolver, Observer, Options, Problem, Solution, Solver,
     Termination,
