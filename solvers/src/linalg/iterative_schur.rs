@@ -119,85 +119,20 @@ impl IterativeSchur {
         max_iterations: usize,
     ) -> Result<Self, String> {
         let l = &*layout;
-        let np = l.tangent.len();
-        let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² residual blocks");
-        let mut e_index = vec![NONE; np];
-        let mut e_tangent = Vec::with_capacity(eliminated.len());
-        let (mut square_offsets, mut e_offsets) = (vec![0], vec![0]);
-        for (k, &p) in eliminated.iter().enumerate() {
-            let t = l.tangent[p]
-                .clone()
-                .ok_or("an eliminated block is held constant")?;
-            if e_index[p] != NONE {
-                return Err("a block is eliminated twice".into());
-            }
-            e_index[p] = k;
-            square_offsets.push(square_offsets[k] + t.len() * t.len());
-            e_offsets.push(e_offsets[k] + t.len());
-            e_tangent.push(t);
-        }
-        let none = Reduced {
-            f: NONE,
-            start: NONE,
-            square: NONE,
-        };
-        let mut reduced = vec![none; np];
-        let (mut f_tangent, mut f_offset, mut h_offsets) = (Vec::new(), vec![0], vec![0]);
-        for p in 0..np {
-            if let (Some(t), NONE) = (&l.tangent[p], e_index[p]) {
-                let f = f_tangent.len();
-                reduced[p] = Reduced {
-                    f,
-                    start: f_offset[f],
-                    square: h_offsets[f],
-                };
-                f_offset.push(f_offset[f] + t.len());
-                h_offsets.push(h_offsets[f] + t.len() * t.len());
-                f_tangent.push(t.clone());
-            }
-        }
-        // Each residual block's eliminated block and that block's column in it.
+        let Eliminated {
+            index: e_index,
+            tangent: e_tangent,
+            square_offsets,
+            offsets: e_offsets,
+        } = Eliminated::new(l, eliminated)?;
+        let Free {
+            reduced,
+            tangent: f_tangent,
+            offsets: f_offset,
+            square_offsets: h_offsets,
+        } = Free::new(l, &e_index);
+        let (terms, groups) = terms_by_group(l, &e_index, eliminated.len())?;
         let count = l.num_residual_blocks();
-        let mut of_residual = vec![(NONE, 0); count];
-        let mut starts = vec![0usize; eliminated.len() + 1];
-        for (b, slot) in of_residual.iter_mut().enumerate() {
-            for (p, c) in l.blocks(b) {
-                if e_index[p] != NONE {
-                    if slot.0 != NONE {
-                        return Err("a residual block touches two eliminated blocks".into());
-                    }
-                    *slot = (e_index[p], c);
-                    starts[e_index[p] + 1] += 1;
-                }
-            }
-        }
-        for k in 0..eliminated.len() {
-            starts[k + 1] += starts[k];
-        }
-        // Groups: the eliminated blocks in order, then chunks of the other residual blocks.
-        let mut terms = vec![
-            Term {
-                residual: 0,
-                column: 0,
-            };
-            count
-        ];
-        let mut fill = starts.clone();
-        let mut free = starts[eliminated.len()];
-        for (b, &(e, c)) in of_residual.iter().enumerate() {
-            let at = if e == NONE { &mut free } else { &mut fill[e] };
-            terms[*at] = Term {
-                residual: narrow(b)?,
-                column: narrow(c)?,
-            };
-            *at += 1;
-        }
-        let mut groups: Vec<Range<usize>> = starts.windows(2).map(|w| w[0]..w[1]).collect();
-        let mut s = starts[eliminated.len()];
-        while s < count {
-            groups.push(s..(s + FREE_CHUNK).min(count));
-            s += FREE_CHUNK;
-        }
         let nfb = f_tangent.len();
         let (nf, h_len) = (f_offset[nfb], h_offsets[nfb]);
         // As many parts as the work and the memory of their sums allow, the same on any
@@ -817,6 +752,138 @@ fn f_times(
             *v += row.iter().zip(xp).map(|(a, b)| a * b).sum::<f64>();
         }
     }
+}
+
+/// The eliminated blocks' indices and offsets, in the order given.
+struct Eliminated {
+    /// Per parameter block, its index among the eliminated ones, or [`NONE`].
+    index: Vec<usize>,
+    tangent: Vec<Range<usize>>,
+    /// Where each eliminated block's `t × t` square starts (one past the last at the end).
+    square_offsets: Vec<usize>,
+    /// Where each eliminated block's `t` coordinates start.
+    offsets: Vec<usize>,
+}
+
+impl Eliminated {
+    fn new(l: &Layout, eliminated: &[usize]) -> Result<Self, String> {
+        let np = l.tangent.len();
+        let mut index = vec![NONE; np];
+        let mut tangent = Vec::with_capacity(eliminated.len());
+        let (mut square_offsets, mut offsets) = (vec![0], vec![0]);
+        for (k, &p) in eliminated.iter().enumerate() {
+            let t = l.tangent[p]
+                .clone()
+                .ok_or("an eliminated block is held constant")?;
+            if index[p] != NONE {
+                return Err("a block is eliminated twice".into());
+            }
+            index[p] = k;
+            square_offsets.push(square_offsets[k] + t.len() * t.len());
+            offsets.push(offsets[k] + t.len());
+            tangent.push(t);
+        }
+        Ok(Self {
+            index,
+            tangent,
+            square_offsets,
+            offsets,
+        })
+    }
+}
+
+/// The blocks left in the reduced system (neither eliminated nor held), in order.
+struct Free {
+    /// Per parameter block, where it sits in the reduced system.
+    reduced: Vec<Reduced>,
+    tangent: Vec<Range<usize>>,
+    /// Where each free block's coordinates start in the reduced system.
+    offsets: Vec<usize>,
+    /// Where each free block's diagonal square starts.
+    square_offsets: Vec<usize>,
+}
+
+impl Free {
+    fn new(l: &Layout, e_index: &[usize]) -> Self {
+        let none = Reduced {
+            f: NONE,
+            start: NONE,
+            square: NONE,
+        };
+        let mut reduced = vec![none; l.tangent.len()];
+        let (mut tangent, mut offsets, mut square_offsets) = (Vec::new(), vec![0], vec![0]);
+        for (p, r) in reduced.iter_mut().enumerate() {
+            if let (Some(t), NONE) = (&l.tangent[p], e_index[p]) {
+                let f = tangent.len();
+                *r = Reduced {
+                    f,
+                    start: offsets[f],
+                    square: square_offsets[f],
+                };
+                offsets.push(offsets[f] + t.len());
+                square_offsets.push(square_offsets[f] + t.len() * t.len());
+                tangent.push(t.clone());
+            }
+        }
+        Self {
+            reduced,
+            tangent,
+            offsets,
+            square_offsets,
+        }
+    }
+}
+
+/// The residual blocks as terms, grouped: one group per eliminated block (the residual blocks
+/// that touch it), then chunks of [`FREE_CHUNK`] of the others.
+fn terms_by_group(
+    l: &Layout,
+    e_index: &[usize],
+    ne: usize,
+) -> Result<(Vec<Term>, Vec<Range<usize>>), String> {
+    let narrow = |v: usize| u32::try_from(v).map_err(|_| "more than 2³² residual blocks");
+    // Each residual block's eliminated block and that block's column in it.
+    let count = l.num_residual_blocks();
+    let mut of_residual = vec![(NONE, 0); count];
+    let mut starts = vec![0usize; ne + 1];
+    for (b, slot) in of_residual.iter_mut().enumerate() {
+        for (p, c) in l.blocks(b) {
+            if e_index[p] != NONE {
+                if slot.0 != NONE {
+                    return Err("a residual block touches two eliminated blocks".into());
+                }
+                *slot = (e_index[p], c);
+                starts[e_index[p] + 1] += 1;
+            }
+        }
+    }
+    for k in 0..ne {
+        starts[k + 1] += starts[k];
+    }
+    let mut terms = vec![
+        Term {
+            residual: 0,
+            column: 0,
+        };
+        count
+    ];
+    let mut fill = starts.clone();
+    let mut free = starts[ne];
+    for (b, &(e, c)) in of_residual.iter().enumerate() {
+        let at = if e == NONE { &mut free } else { &mut fill[e] };
+        terms[*at] = Term {
+            residual: narrow(b)?,
+            column: narrow(c)?,
+        };
+        *at += 1;
+    }
+    let mut groups: Vec<Range<usize>> = starts.windows(2).map(|w| w[0]..w[1]).collect();
+    let mut s = starts[ne];
+    while s < count {
+        groups.push(s..(s + FREE_CHUNK).min(count));
+        s += FREE_CHUNK;
+    }
+    Ok((terms, groups))
 }
 
 #[cfg(test)]

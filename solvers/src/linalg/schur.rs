@@ -429,9 +429,15 @@ impl SchurModel {
     /// from the residuals and block Jacobians in `lin`.
     pub(crate) fn accumulate(&mut self) {
         self.solved_damping = None;
+        self.accumulate_eliminated();
+        self.accumulate_free();
+        self.sum_free_parts();
+    }
+
+    /// Per eliminated block, on its own and in one pass over its residual blocks (their
+    /// Jacobians read once): `A = EᵀE`, `W = EᵀF` (when kept) and `Eᵀr`.
+    fn accumulate_eliminated(&mut self) {
         let l = &*self.layout;
-        // Per eliminated block, on its own and in one pass over its residual blocks (their
-        // Jacobians read once): A = EᵀE, W = EᵀF (when kept) and Eᵀr.
         let e_ranges = split(self.e_blocks.len(), self.threads, 256);
         {
             let (lin, e_blocks, e_residuals) = (&self.lin, &self.e_blocks, &self.e_residuals);
@@ -505,7 +511,11 @@ impl SchurModel {
             });
             self.w_ready = keep_w;
         }
-        // FᵀF (and Fᵀr) in work items, summed per S block in item order.
+    }
+
+    /// `FᵀF` (and `Fᵀr`) in work items, each part summing its own items.
+    fn accumulate_free(&mut self) {
+        let l = &*self.layout;
         let lin = &self.lin;
         let (s_blocks, f_tangent, items) = (&self.s_blocks, &self.f_tangent, &self.h_items);
         let offsets = &self.h_item_offsets;
@@ -548,6 +558,11 @@ impl SchurModel {
                 }
             },
         );
+    }
+
+    /// The work items' sums into the reduced system's blocks and gradient, summed per S block
+    /// in item order; then the gradient's eliminated part and `diag(JᵀJ)`.
+    fn sum_free_parts(&mut self) {
         self.h_values.fill(0.0);
         self.g.fill(0.0);
         for (i, sb) in self.h_items.iter().enumerate() {
@@ -640,35 +655,12 @@ impl SchurModel {
 
     /// The elimination of the damped system: `A⁻¹` of every eliminated block, the reduced
     /// system `S` factored, and its right-hand side `−(g_f − Σ Yᵀ g_e)` in `rhs`.
+    // Over 100 lines, kept whole: its two strategies (few S values, summed per chunk; many,
+    // owned per thread) share `parts` and `damp`, which borrow a dozen of the model's fields
+    // at once; apart, each would take them all as arguments.
     fn eliminate(&mut self, mu: f64, d: &[f64]) -> Result<(), Singular> {
         self.solved_damping = None;
-        // A⁻¹ per eliminated block.
-        let e_ranges = split(self.e_blocks.len(), self.threads, 256);
-        let square_offsets = &self.e_square_offsets;
-        let (e_blocks, a_values) = (&self.e_blocks, &self.a_values);
-        let inverted = on_items(
-            &e_ranges,
-            square_offsets,
-            &mut self.a_inverse,
-            self.threads,
-            |range, out| {
-                let base = square_offsets[range.start];
-                range.into_iter().all(|k| {
-                    let e = &e_blocks[k];
-                    let te = e.tangent.len();
-                    let a =
-                        &mut out[(e.square.start as usize) - base..(e.square.end as usize) - base];
-                    a.copy_from_slice(&a_values[e.square.range()]);
-                    for i in 0..te {
-                        a[i * te + i] += mu * d[(e.tangent.start as usize) + i];
-                    }
-                    invert_spd(a, te)
-                })
-            },
-        );
-        if !inverted.into_iter().all(|ok| ok) {
-            return Err(Singular);
-        }
+        self.invert_damped_a(mu, d)?;
         // S = H + μD_f − Σ W_iᵀ Y_j and rhs = g_f − Σ Y_fᵀ g_e, with W made from the Jacobian
         // and Y = A⁻¹ W once per eliminated block (not once per pair of its f blocks), used
         // while in cache. Every sum has the same order whatever the number of threads.
@@ -775,12 +767,49 @@ impl SchurModel {
                 },
             )
         };
-        // S δf = −rhs, rhs = g_f − Σ Yᵀ g_e (each f block's sum made by one thread).
+        self.finish_rhs(&partial_rhs);
+        self.factor_reduced(mu == 0.0)
+    }
+
+    /// `(A + μD_e)⁻¹` per eliminated block, into `a_inverse`.
+    fn invert_damped_a(&mut self, mu: f64, d: &[f64]) -> Result<(), Singular> {
+        let e_ranges = split(self.e_blocks.len(), self.threads, 256);
+        let square_offsets = &self.e_square_offsets;
+        let (e_blocks, a_values) = (&self.e_blocks, &self.a_values);
+        let inverted = on_items(
+            &e_ranges,
+            square_offsets,
+            &mut self.a_inverse,
+            self.threads,
+            |range, out| {
+                let base = square_offsets[range.start];
+                range.into_iter().all(|k| {
+                    let e = &e_blocks[k];
+                    let te = e.tangent.len();
+                    let a =
+                        &mut out[(e.square.start as usize) - base..(e.square.end as usize) - base];
+                    a.copy_from_slice(&a_values[e.square.range()]);
+                    for i in 0..te {
+                        a[i * te + i] += mu * d[(e.tangent.start as usize) + i];
+                    }
+                    invert_spd(a, te)
+                })
+            },
+        );
+        if !inverted.into_iter().all(|ok| ok) {
+            return Err(Singular);
+        }
+        Ok(())
+    }
+
+    /// `rhs = −(g_f − Σ Yᵀ g_e)` from the threads' partial sums `Σ Yᵀ g_e` (each f block's
+    /// sum made by one thread), the right side of `S δf = rhs`.
+    fn finish_rhs(&mut self, partial_rhs: &[Vec<f64>]) {
         for (f, t) in self.f_tangent.iter().enumerate() {
             let o = self.f_offset[f];
             self.rhs[o..o + t.len()].copy_from_slice(&self.g[t.clone()]);
         }
-        for part in &partial_rhs {
+        for part in partial_rhs {
             for (r, p) in self.rhs.iter_mut().zip(part) {
                 *r -= p;
             }
@@ -788,7 +817,6 @@ impl SchurModel {
         for v in &mut self.rhs {
             *v = -*v;
         }
-        self.factor_reduced(mu == 0.0)
     }
 
     /// `δe = −A⁻¹ (g_e + W δf)`, block by block, from `δf` in `rhs` into `step`.
@@ -1386,27 +1414,7 @@ fn reduced_system(storage: Storage, s_blocks: &[SBlock], f: &FBlocks) -> Result<
             Some(*acc)
         }))
         .collect();
-    let dissection = || -> Result<Vec<usize>, String> {
-        // On the block graph, each block's coordinates kept together.
-        let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); nfb];
-        for s in s_blocks.iter().filter(|s| s.row != s.col) {
-            adjacent[s.row].push(s.col);
-            adjacent[s.col].push(s.row);
-        }
-        let blocks = crate::linalg::dissection::nested_dissection(&adjacent);
-        let mut seen = vec![false; nfb];
-        if blocks.len() != nfb
-            || blocks
-                .iter()
-                .any(|&b| std::mem::replace(&mut seen[b], true))
-        {
-            return Err("nested dissection did not order every block once".into());
-        }
-        Ok(blocks
-            .into_iter()
-            .flat_map(|b| f.offset[b]..f.offset[b] + f.tangent[b].len())
-            .collect())
-    };
+    let dissection = || block_dissection(s_blocks, f);
     // Blocks of 3 coordinates or more (poses, cameras) make supernodes worth their dense
     // kernels; scalar patterns are left to faer's own choice.
     let supernodal = nf >= 3 * nfb;
@@ -1439,6 +1447,30 @@ fn reduced_system(storage: Storage, s_blocks: &[SBlock], f: &FBlocks) -> Result<
             col_value_start,
         },
     })
+}
+
+/// A fill-reducing order of the reduced system's coordinates: nested dissection of the
+/// block graph, each block's coordinates kept together.
+fn block_dissection(s_blocks: &[SBlock], f: &FBlocks) -> Result<Vec<usize>, String> {
+    let nfb = f.tangent.len();
+    let mut adjacent: Vec<Vec<usize>> = vec![Vec::new(); nfb];
+    for s in s_blocks.iter().filter(|s| s.row != s.col) {
+        adjacent[s.row].push(s.col);
+        adjacent[s.col].push(s.row);
+    }
+    let blocks = crate::linalg::dissection::nested_dissection(&adjacent);
+    let mut seen = vec![false; nfb];
+    if blocks.len() != nfb
+        || blocks
+            .iter()
+            .any(|&b| std::mem::replace(&mut seen[b], true))
+    {
+        return Err("nested dissection did not order every block once".into());
+    }
+    Ok(blocks
+        .into_iter()
+        .flat_map(|b| f.offset[b]..f.offset[b] + f.tangent[b].len())
+        .collect())
 }
 
 /// What eliminating one block needs to read.

@@ -105,6 +105,57 @@ pub(crate) fn solve(
     iterate: impl FnOnce(&mut Context<'_>) -> Termination,
 ) -> Result<Solution, Error> {
     let start = Instant::now();
+    check_options(options)?;
+    let layout = Arc::new(Layout::new(problem));
+    let (n, m) = (layout.n, layout.m);
+    crate::solve::solver::check_sizes(n, m)?;
+    let (kind, eliminated) = choose(problem, &layout, options.linear_solver);
+    let mut x0 = Vec::with_capacity(layout.ambient_size());
+    for p in &problem.parameters {
+        x0.extend_from_slice(&p.values);
+    }
+    let threads = options.threads;
+    let model = new_model(kind, &layout, &eliminated, options)?;
+    let blocks = problem.residuals.len();
+    let (solution, final_model) = {
+        let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
+        let mut ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
+        if let Model::Blocks(model) = &ctx.model {
+            if model.lin.jacobian.len() <= SPECULATIVE_BLOCK_MAX {
+                ctx.spare = Some(Spare::for_blocks(
+                    Linearization::new(&layout, threads),
+                    blocks,
+                ));
+            }
+        }
+        let info = RunInfo {
+            solver,
+            jacobian: jacobian_name(problem),
+            linear_solver: kind.name(),
+            loss: common_loss(problem),
+            any_robust: problem
+                .residuals
+                .iter()
+                .any(|r| r.loss != crate::Loss::Trivial),
+            analysis_max: if problem.dense_analysis {
+                DENSE_ANALYSIS_MAX
+            } else {
+                0
+            },
+            block_sizes: block_sizes(&layout),
+        };
+        drive_keeping_model(ctx, info, iterate)?
+    };
+    for (p, range) in problem.parameters.iter_mut().zip(&layout.ambient) {
+        p.values.copy_from_slice(&solution.params[range.clone()]);
+    }
+    problem.reduced = kept_covariance(problem, final_model, &layout, &solution);
+    Ok(solution)
+}
+
+/// The options a parameter-block problem refuses: its costs give the Jacobians and its
+/// residual blocks the losses.
+fn check_options(options: &Options) -> Result<(), Error> {
     options.validate()?;
     if options.jacobian != JacobianSource::Auto {
         return Err(Error::InvalidOptions(format!(
@@ -120,104 +171,74 @@ pub(crate) fn solve(
                 .into(),
         ));
     }
-    let layout = Arc::new(Layout::new(problem));
-    let (n, m) = (layout.n, layout.m);
-    crate::solve::solver::check_sizes(n, m)?;
-    let (kind, eliminated) = choose(problem, &layout, options.linear_solver);
-    let mut x0 = Vec::with_capacity(layout.ambient_size());
-    for p in &problem.parameters {
-        x0.extend_from_slice(&p.values);
-    }
+    Ok(())
+}
+
+/// The linear model of the chosen solver `kind` (never `Auto`), `eliminated` the blocks a
+/// Schur complement eliminates.
+fn new_model(
+    kind: LinearSolver,
+    layout: &Arc<Layout>,
+    eliminated: &[usize],
+    options: &Options,
+) -> Result<Model, Error> {
     let threads = options.threads;
-    let geodesic = options.geodesic_acceleration;
-    let model = match kind {
+    let schur = |eliminated: &[usize], storage| {
+        SchurModel::new(layout.clone(), eliminated, storage, threads).map_err(Error::LinearAlgebra)
+    };
+    Ok(match kind {
         LinearSolver::DenseQr | LinearSolver::DenseNormalCholesky => {
             Model::Dense(crate::linalg::dense::LinearModel::new(
                 kind,
-                m,
-                n,
-                geodesic && kind == LinearSolver::DenseQr,
+                layout.m,
+                layout.n,
+                options.geodesic_acceleration && kind == LinearSolver::DenseQr,
             ))
         }
-        LinearSolver::SparseNormalCholesky => Model::Blocks(Box::new(
-            SchurModel::new(
-                layout.clone(),
-                &[],
-                Storage::Sparse(options.sparse_ordering),
-                threads,
-            )
-            .map_err(Error::LinearAlgebra)?,
-        )),
-        LinearSolver::DenseSchur | LinearSolver::SparseSchur => Model::Blocks(Box::new(
-            SchurModel::new(
-                layout.clone(),
-                &eliminated,
-                if kind == LinearSolver::SparseSchur {
-                    Storage::Sparse(options.sparse_ordering)
-                } else {
-                    Storage::Dense
-                },
-                threads,
-            )
-            .map_err(Error::LinearAlgebra)?,
-        )),
+        LinearSolver::SparseNormalCholesky => Model::Blocks(Box::new(schur(
+            &[],
+            Storage::Sparse(options.sparse_ordering),
+        )?)),
+        LinearSolver::DenseSchur => Model::Blocks(Box::new(schur(eliminated, Storage::Dense)?)),
+        LinearSolver::SparseSchur => Model::Blocks(Box::new(schur(
+            eliminated,
+            Storage::Sparse(options.sparse_ordering),
+        )?)),
         LinearSolver::IterativeSchur => Model::Iterative(Box::new(
             IterativeSchur::new(
                 layout.clone(),
-                &eliminated,
+                eliminated,
                 threads,
                 options.eta,
                 options.max_linear_iterations,
             )
             .map_err(Error::LinearAlgebra)?,
         )),
-        LinearSolver::Auto => unreachable!("resolved above"),
-    };
-    let jacobian = jacobian_name(problem);
+        LinearSolver::Auto => unreachable!("resolved by choose"),
+    })
+}
+
+/// The rows of each residual block, for the outlier test.
+fn block_sizes(layout: &Layout) -> crate::BlockSizes {
     let rows: Vec<usize> = (0..layout.num_residual_blocks())
         .map(|b| layout.rows(b).len())
         .collect();
-    let sizes = match rows.first() {
+    match rows.first() {
         Some(&b) if rows.iter().all(|&r| r == b) => crate::BlockSizes::Uniform(b),
         _ => crate::BlockSizes::Each(rows),
-    };
-    let blocks = problem.residuals.len();
-    let (solution, final_model) = {
-        let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
-        let mut ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
-        if let Model::Blocks(model) = &ctx.model {
-            if model.lin.jacobian.len() <= SPECULATIVE_BLOCK_MAX {
-                ctx.spare = Some(Spare::for_blocks(
-                    Linearization::new(&layout, threads),
-                    blocks,
-                ));
-            }
-        }
-        let info = RunInfo {
-            solver,
-            jacobian,
-            linear_solver: kind.name(),
-            loss: common_loss(problem),
-            any_robust: problem
-                .residuals
-                .iter()
-                .any(|r| r.loss != crate::Loss::Trivial),
-            analysis_max: if problem.dense_analysis {
-                DENSE_ANALYSIS_MAX
-            } else {
-                0
-            },
-            block_sizes: sizes,
-        };
-        drive_keeping_model(ctx, info, iterate)?
-    };
-    for (p, range) in problem.parameters.iter_mut().zip(&layout.ambient) {
-        p.values.copy_from_slice(&solution.params[range.clone()]);
     }
-    // Where the solution carries no covariance, keep the inverse by its Schur parts: the
-    // final linearization has it at the cost of one more elimination, where
-    // BlockProblem::covariance would evaluate the whole problem again for every call.
-    problem.reduced = match final_model {
+}
+
+/// Where the solution carries no covariance, the inverse kept by its Schur parts: the final
+/// linearization has it at the cost of one more elimination, where
+/// [`BlockProblem::covariance`] would evaluate the whole problem again for every call.
+fn kept_covariance(
+    problem: &BlockProblem,
+    final_model: Option<Model>,
+    layout: &Layout,
+    solution: &Solution,
+) -> Option<ReducedCovariance> {
+    match final_model {
         Some(Model::Blocks(mut model))
             if solution.covariance.is_none()
                 && problem
@@ -225,9 +246,8 @@ pub(crate) fn solve(
                     .iter()
                     .all(|r| r.loss == crate::Loss::Trivial) =>
         {
-            ReducedCovariance::from_model(&mut model, &layout, solution.report.final_cost)
+            ReducedCovariance::from_model(&mut model, layout, solution.report.final_cost)
         }
         _ => None,
-    };
-    Ok(solution)
+    }
 }

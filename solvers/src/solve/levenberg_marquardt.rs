@@ -212,6 +212,9 @@ fn iterate(ctx: &mut Context<'_>) -> Termination {
     }
 }
 
+// Over 100 lines, kept whole: one loop of step, trial, accept or reject, whose state (μ, ν,
+// the scaling and its running maximum, the geodesic buffers) every branch updates; the
+// branches' shared pieces are `damp_more`, `gain` and `update_scaling`.
 fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
     let (n, m) = (ctx.n, ctx.m);
     let o = ctx.options;
@@ -253,16 +256,10 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
             return Termination::MaxIterations;
         }
         if ctx.solve_step(mu, &d, &mut step).is_err() {
-            mu *= nu;
-            nu *= 2.0;
-            let control = ctx.record(0.0, gnorm, 0.0, mu, 0.0, false);
-            if mu > MAX_DAMPING {
-                return Termination::DampingLimit;
+            match damp_more(ctx, (&mut mu, &mut nu), (0.0, gnorm, 0.0, 0.0), false) {
+                Some(end) => return end,
+                None => continue,
             }
-            if control == Control::Stop {
-                return Termination::ObserverStopped;
-            }
-            continue;
         }
         if geodesic {
             if !have_r0 {
@@ -274,17 +271,11 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
                 ) == Acceleration::TooLarge
             {
                 // The step leaves the region where the quadratic model holds: damp more.
-                mu *= nu;
-                nu *= 2.0;
                 let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
-                let control = ctx.record(0.0, gnorm, step_norm, mu, 0.0, false);
-                if mu > MAX_DAMPING {
-                    return Termination::DampingLimit;
+                match damp_more(ctx, (&mut mu, &mut nu), (0.0, gnorm, step_norm, 0.0), false) {
+                    Some(end) => return end,
+                    None => continue,
                 }
-                if control == Control::Stop {
-                    return Termination::ObserverStopped;
-                }
-                continue;
             }
         }
         let step_norm = step.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -298,36 +289,18 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
         let old_cost = ctx.cost;
         let trial = ctx.trial_cost(&step);
         let predicted = ctx.model.predicted_reduction(&step);
-        let (change, ratio) = match trial {
-            Some(c) => {
-                let change = old_cost - c;
-                (
-                    change,
-                    if predicted > 0.0 {
-                        change / predicted
-                    } else {
-                        -1.0
-                    },
-                )
-            }
-            None => (f64::NEG_INFINITY, -1.0),
-        };
+        let (change, ratio) = gain(old_cost, trial, predicted);
         if change > 0.0 && ratio > MIN_GAIN_RATIO {
             ctx.accept(old_cost - change);
             if ctx.ensure_linearized().is_err() {
                 // The Jacobian cannot be evaluated at the new point: treat the step as bad.
                 ctx.revert(old_cost);
                 let _ = ctx.linearize();
-                mu *= nu;
-                nu *= 2.0;
-                let control = ctx.record(change, gnorm, step_norm, mu, ratio, false);
-                if mu > MAX_DAMPING {
-                    return Termination::DampingLimit;
+                let record = (change, gnorm, step_norm, ratio);
+                match damp_more(ctx, (&mut mu, &mut nu), record, false) {
+                    Some(end) => return end,
+                    None => continue,
                 }
-                if control == Control::Stop {
-                    return Termination::ObserverStopped;
-                }
-                continue;
             }
             have_r0 = false;
             update_scaling(ctx, &mut diag, &mut d, &mut d_max, &jacobi, false, running);
@@ -348,20 +321,54 @@ fn lm_loop(ctx: &mut Context<'_>, geodesic: bool) -> Termination {
                 ctx.event(SolverEvent::DampingSwitched { iteration, cost });
             }
         } else {
-            mu *= nu;
-            nu *= 2.0;
-            let control = ctx.record(change, gnorm, step_norm, mu, ratio, false);
             // A rejected step that changes the cost by rounding only: we are at the minimum.
-            if change.is_finite() && change.abs() <= o.function_tolerance * old_cost {
-                return Termination::FunctionTolerance;
-            }
-            if mu > MAX_DAMPING {
-                return Termination::DampingLimit;
-            }
-            if control == Control::Stop {
-                return Termination::ObserverStopped;
+            let at_minimum = change.is_finite() && change.abs() <= o.function_tolerance * old_cost;
+            let record = (change, gnorm, step_norm, ratio);
+            if let Some(end) = damp_more(ctx, (&mut mu, &mut nu), record, at_minimum) {
+                return end;
             }
         }
+    }
+}
+
+/// A rejected step: the damping raised (`μ ← μν`, `ν ← 2ν`), the iteration recorded
+/// (`record`: the cost change, the gradient's max norm, the step's norm and the gain ratio),
+/// and the end of the solve if this is one: at the minimum (`at_minimum`, checked first), the
+/// damping past its limit, or the observer's stop.
+fn damp_more(
+    ctx: &mut Context<'_>,
+    (mu, nu): (&mut f64, &mut f64),
+    (change, gnorm, step_norm, ratio): (f64, f64, f64, f64),
+    at_minimum: bool,
+) -> Option<Termination> {
+    *mu *= *nu;
+    *nu *= 2.0;
+    let control = ctx.record(change, gnorm, step_norm, *mu, ratio, false);
+    if at_minimum {
+        Some(Termination::FunctionTolerance)
+    } else if *mu > MAX_DAMPING {
+        Some(Termination::DampingLimit)
+    } else if control == Control::Stop {
+        Some(Termination::ObserverStopped)
+    } else {
+        None
+    }
+}
+
+/// The cost's change and the gain ratio (actual over predicted reduction) of a trial step;
+/// a trial that cannot be evaluated (`None`) is infinitely bad.
+fn gain(old_cost: f64, trial: Option<f64>, predicted: f64) -> (f64, f64) {
+    match trial {
+        Some(c) => {
+            let change = old_cost - c;
+            let ratio = if predicted > 0.0 {
+                change / predicted
+            } else {
+                -1.0
+            };
+            (change, ratio)
+        }
+        None => (f64::NEG_INFINITY, -1.0),
     }
 }
 

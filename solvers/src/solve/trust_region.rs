@@ -187,6 +187,9 @@ fn scaled_x_norm(ctx: &Context<'_>, d: &[f64], scale: &mut [f64]) -> f64 {
 /// be read beside MINPACK line by line and every figure compared to it (the same calls as
 /// SciPy's `method="lm"`) traced; its parts share the loop's state (radius, `par`, `D`,
 /// `xnorm`, the counters) at every step.
+// Over 100 lines, kept whole: it is MINPACK's `lmder` outer and inner loops with their tests in
+// `lmder`'s order, read against it statement by statement; its arithmetic is in the functions
+// below, and what is left is the state (radius, damping, scaling, the first step) they share.
 fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
     let n = ctx.n;
     let o = ctx.options;
@@ -236,16 +239,8 @@ fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
                 radius = INITIAL_RADIUS_FACTOR;
             }
         }
-        // The largest cosine between r and a column of J.
         let (r, qtr, perm) = factors(&ctx.model);
-        let mut cosine = 0.0f64;
-        for a in 0..n {
-            let l = perm[a];
-            if col_norms[l] != 0.0 {
-                let s: f64 = (0..=a).map(|i| r[a * n + i] * (qtr[i] / fnorm)).sum();
-                cosine = cosine.max((s / col_norms[l]).abs());
-            }
-        }
+        let cosine = max_cosine((r, qtr, perm), &col_norms, fnorm);
         if cosine <= o.gradient_tolerance {
             return Termination::GradientTolerance;
         }
@@ -266,16 +261,7 @@ fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
             if first {
                 radius = radius.min(pnorm);
             }
-            // The model's reduction, relative to ‖r‖², and the directional derivative.
-            let mut rz = 0.0;
-            for i in 0..n {
-                let w: f64 = (i..n).map(|c| r[c * n + i] * step[perm[c]]).sum();
-                rz += w * w;
-            }
-            let t1 = rz.sqrt() / fnorm;
-            let t2 = par.sqrt() * pnorm / fnorm;
-            let predicted = t1 * t1 + t2 * t2 / 0.5;
-            let directional = -(t1 * t1 + t2 * t2);
+            let (predicted, directional) = model_reduction((r, perm), &step, par, pnorm, fnorm);
             let old_cost = ctx.cost;
             let trial = ctx.trial_cost(&step);
             let fnorm1 = trial.map_or(f64::INFINITY, |c| (2.0 * c).sqrt());
@@ -289,21 +275,13 @@ fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
             } else {
                 0.0
             };
-            if ratio <= 0.25 {
-                let mut t = if actual >= 0.0 {
-                    0.5
-                } else {
-                    0.5 * directional / (directional + 0.5 * actual)
-                };
-                if 0.1 * fnorm1 >= fnorm || t < 0.1 {
-                    t = 0.1;
-                }
-                radius = t * radius.min(pnorm / 0.1);
-                par /= t;
-            } else if par == 0.0 || ratio >= 0.75 {
-                radius = pnorm / 0.5;
-                par *= 0.5;
-            }
+            let gain = Gain {
+                ratio,
+                actual,
+                directional,
+                too_far: 0.1 * fnorm1 >= fnorm,
+            };
+            update_radius(gain, pnorm, &mut radius, &mut par);
             let accepted = ratio >= MIN_GAIN_RATIO;
             let change = trial.map_or(f64::NEG_INFINITY, |c| old_cost - c);
             if let (true, Some(c)) = (accepted, trial) {
@@ -344,6 +322,73 @@ fn iterate(ctx: &mut Context<'_>, fixed: Option<Vec<f64>>) -> Termination {
     }
 }
 
+/// The largest cosine between `r` and a column of `J`, from the QR factors (`R`, `Qᵀr`, the
+/// column permutation) and `J`'s column norms; `fnorm = ‖r‖`.
+fn max_cosine((r, qtr, perm): (&[f64], &[f64], &[usize]), col_norms: &[f64], fnorm: f64) -> f64 {
+    let n = col_norms.len();
+    let mut cosine = 0.0f64;
+    for a in 0..n {
+        let l = perm[a];
+        if col_norms[l] != 0.0 {
+            let s: f64 = (0..=a).map(|i| r[a * n + i] * (qtr[i] / fnorm)).sum();
+            cosine = cosine.max((s / col_norms[l]).abs());
+        }
+    }
+    cosine
+}
+
+/// The model's reduction for `step`, relative to `‖r‖² = fnorm²`, and the directional
+/// derivative, as MINPACK's `lmder` computes them (`par` the damping, `pnorm = ‖D step‖`).
+fn model_reduction(
+    (r, perm): (&[f64], &[usize]),
+    step: &[f64],
+    par: f64,
+    pnorm: f64,
+    fnorm: f64,
+) -> (f64, f64) {
+    let n = step.len();
+    let mut rz = 0.0;
+    for i in 0..n {
+        let w: f64 = (i..n).map(|c| r[c * n + i] * step[perm[c]]).sum();
+        rz += w * w;
+    }
+    let t1 = rz.sqrt() / fnorm;
+    let t2 = par.sqrt() * pnorm / fnorm;
+    (t1 * t1 + t2 * t2 / 0.5, -(t1 * t1 + t2 * t2))
+}
+
+/// What a trial step gained, as the radius update reads it.
+#[derive(Debug, Clone, Copy)]
+struct Gain {
+    /// Actual over predicted reduction.
+    ratio: f64,
+    /// The actual reduction relative to `‖r‖²`.
+    actual: f64,
+    /// The directional derivative.
+    directional: f64,
+    /// The trial's `‖r‖` is at least 10 times the current one.
+    too_far: bool,
+}
+
+/// MINPACK's update of the trust region's radius and the damping from a trial's gain.
+fn update_radius(gain: Gain, pnorm: f64, radius: &mut f64, par: &mut f64) {
+    if gain.ratio <= 0.25 {
+        let mut t = if gain.actual >= 0.0 {
+            0.5
+        } else {
+            0.5 * gain.directional / (gain.directional + 0.5 * gain.actual)
+        };
+        if gain.too_far || t < 0.1 {
+            t = 0.1;
+        }
+        *radius = t * radius.min(pnorm / 0.1);
+        *par /= t;
+    } else if *par == 0.0 || gain.ratio >= 0.75 {
+        *radius = pnorm / 0.5;
+        *par *= 0.5;
+    }
+}
+
 /// Buffers of the damped solves.
 struct Workspace {
     n: usize,
@@ -381,6 +426,8 @@ impl Workspace {
     /// Over 100 lines on purpose: `lmpar` in its order (the Gauss-Newton step, the bounds on
     /// λ, the safeguarded Newton iteration on `‖D x‖ = radius`), to be read beside MINPACK.
     #[allow(clippy::too_many_arguments)]
+    // 101 lines, kept whole: MINPACK's `lmpar` (the damping whose step reaches the radius),
+    // statement by statement, so that it reads against the reference.
     fn damping_for_radius(
         &mut self,
         r: &[f64],
