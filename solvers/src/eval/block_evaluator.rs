@@ -95,7 +95,8 @@ impl Linearization {
     }
 }
 
-/// The block problem as the solvers see it.
+/// A [`BlockProblem`] as the solvers see it: the [`Pass`] over its residual blocks (the
+/// one-block [`Problem`](crate::Problem)'s is [`ProblemPass`](crate::eval::pass::ProblemPass)).
 pub(crate) struct BlockPass<'p> {
     problem: &'p BlockProblem,
     pub(crate) layout: Arc<Layout>,

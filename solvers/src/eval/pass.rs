@@ -185,11 +185,12 @@ impl<E: BlockJacobian + Send> RangeJacobian for E {
     }
 }
 
-/// The passes over a [`Problem`]'s blocks. Only the evaluation of a range of blocks
+/// The passes over a [`Problem`]'s blocks (a [`BlockProblem`](crate::BlockProblem)'s are
+/// `block_evaluator::BlockPass`). Only the evaluation of a range of blocks
 /// ([`Blocks`], [`RangeJacobian`]) is compiled per problem and Jacobian source; the loops
 /// below are compiled once, so a model costs one residual and its duals to build, not a copy
 /// of every pass per source.
-pub(crate) struct BlockPass<'p> {
+pub(crate) struct ProblemPass<'p> {
     problem: &'p dyn Blocks,
     loss: Loss,
     /// One evaluator with its buffers per thread of a pass; the first is the calling thread's.
@@ -291,7 +292,7 @@ pub(crate) fn make_pass<'p, P: Problem>(
     let b = Problem::block_size(problem);
     let n = problem.manifold().tangent_size();
     let chunk = (CHUNK_ENTRIES / (b * n).max(1)).clamp(1, MAX_CHUNK);
-    Box::new(BlockPass {
+    Box::new(ProblemPass {
         problem,
         loss,
         workers: evaluators
@@ -309,45 +310,34 @@ pub(crate) fn make_pass<'p, P: Problem>(
 }
 
 /// Runs `work` on each worker's contiguous range of the `blocks` blocks, with that range's
-/// part of `squared_norms` (empty if `squared_norms` is), worker 0 on the calling thread and
-/// the others on scoped threads; hands the results to `combine` in range order.
+/// part of `squared_norms` (empty if `squared_norms` is), one worker per thread
+/// ([`on_parts`](crate::eval::parallel::on_parts)); hands the results to `combine` in range
+/// order.
 fn on_ranges<'p, T: Send>(
     workers: &mut [Worker<'p>],
     blocks: usize,
     squared_norms: &mut [f64],
     work: impl Fn(&mut Worker<'p>, std::ops::Range<usize>, &mut [f64]) -> T + Sync,
-    mut combine: impl FnMut(T),
+    combine: impl FnMut(T),
 ) {
     let count = workers.len();
     let per = blocks.div_ceil(count);
     let with_norms = !squared_norms.is_empty();
     let mut rest = squared_norms;
-    let mut parts = workers.iter_mut().enumerate().map(|(k, w)| {
-        let range = (k * per).min(blocks)..((k + 1) * per).min(blocks);
-        let take = if with_norms { range.len() } else { 0 };
-        let (norms, tail) = std::mem::take(&mut rest).split_at_mut(take);
-        rest = tail;
-        (w, range, norms)
-    });
-    let (w0, range0, norms0) = parts.next().expect("a pass has at least one worker");
-    if count == 1 {
-        combine(work(w0, range0, norms0));
-        return;
-    }
-    let work = &work;
-    std::thread::scope(|s| {
-        let others: Vec<_> = parts
-            .map(|(w, range, norms)| s.spawn(move || work(w, range, norms)))
-            .collect();
-        combine(work(w0, range0, norms0));
-        for other in others {
-            combine(
-                other
-                    .join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
-            );
-        }
-    });
+    let parts: Vec<_> = workers
+        .iter_mut()
+        .enumerate()
+        .map(|(k, w)| {
+            let range = (k * per).min(blocks)..((k + 1) * per).min(blocks);
+            let take = if with_norms { range.len() } else { 0 };
+            let (norms, tail) = std::mem::take(&mut rest).split_at_mut(take);
+            rest = tail;
+            (w, range, norms)
+        })
+        .collect();
+    crate::eval::parallel::on_parts(parts, count, |(w, range, norms)| work(w, range, norms))
+        .into_iter()
+        .for_each(combine);
 }
 
 /// Adds a part's cost to the running total; the first error in range order wins.
@@ -360,7 +350,7 @@ fn add_cost(total: &mut Result<f64, EvalError>, part: Result<f64, EvalError>) {
     }
 }
 
-impl BlockPass<'_> {
+impl ProblemPass<'_> {
     /// The first block whose residual, or else whose Jacobian, is not finite at `x` (for the
     /// error message).
     fn first_bad_block(&mut self, x: &[f64]) -> EvalError {
@@ -389,7 +379,7 @@ impl BlockPass<'_> {
     }
 }
 
-impl Pass for BlockPass<'_> {
+impl Pass for ProblemPass<'_> {
     fn retract(&self, x: &[f64], delta: &[f64], out: &mut [f64]) {
         self.problem.retract(x, delta, out)
     }
