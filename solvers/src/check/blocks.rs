@@ -50,13 +50,7 @@ pub fn check_block_jacobians(a: &BlockProblem, b: &BlockProblem) -> Result<Jacob
     };
     let (mut ra, mut rb, mut ja, mut jb) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut scale = vec![0.0f64; total];
-    let mut check = JacobianCheck {
-        max_relative_error: 0.0,
-        max_absolute_error: 0.0,
-        worst: (0, 0, 0),
-        values: (0.0, 0.0),
-        max_residual_difference: 0.0,
-    };
+    let mut check = JacobianCheck::new();
     // Two passes, so that the Jacobians are never all held at once: the column scales, then
     // the errors.
     for pass in 0..2 {
@@ -80,14 +74,7 @@ pub fn check_block_jacobians(a: &BlockProblem, b: &BlockProblem) -> Result<Jacob
                     scale[s] = scale[s].max(p.abs()).max(q.abs());
                     continue;
                 }
-                let abs = (p - q).abs();
-                let rel = if scale[s] > 0.0 { abs / scale[s] } else { 0.0 };
-                check.max_absolute_error = check.max_absolute_error.max(abs);
-                if rel > check.max_relative_error || !rel.is_finite() {
-                    check.max_relative_error = if rel.is_finite() { rel } else { f64::INFINITY };
-                    check.worst = (block, k / cols, k % cols);
-                    check.values = (p, q);
-                }
+                check.compare((block, k / cols, k % cols), (p, q), scale[s]);
             }
             if pass == 1 {
                 for (p, q) in ra.iter().zip(&rb) {

@@ -80,27 +80,37 @@ pub fn check_jacobians<P: Problem>(
     for (k, (p, q)) in ja.iter().zip(&jb).enumerate() {
         scale[k % n] = scale[k % n].max(p.abs()).max(q.abs());
     }
-    let mut check = JacobianCheck {
-        max_relative_error: 0.0,
-        max_absolute_error: 0.0,
-        worst: (0, 0, 0),
-        values: (0.0, 0.0),
-        max_residual_difference,
-    };
+    let mut check = JacobianCheck::new();
+    check.max_residual_difference = max_residual_difference;
     for (k, (&p, &q)) in ja.iter().zip(&jb).enumerate() {
-        let abs = (p - q).abs();
         let col = k % n;
-        let rel = if scale[col] > 0.0 {
-            abs / scale[col]
-        } else {
-            0.0
-        };
-        check.max_absolute_error = check.max_absolute_error.max(abs);
-        if rel > check.max_relative_error || !rel.is_finite() {
-            check.max_relative_error = if rel.is_finite() { rel } else { f64::INFINITY };
-            check.worst = (k / (bs * n), (k / n) % bs, col);
-            check.values = (p, q);
-        }
+        check.compare((k / (bs * n), (k / n) % bs, col), (p, q), scale[col]);
     }
     Ok(check)
+}
+
+impl JacobianCheck {
+    /// No entry compared yet.
+    pub(crate) fn new() -> Self {
+        Self {
+            max_relative_error: 0.0,
+            max_absolute_error: 0.0,
+            worst: (0, 0, 0),
+            values: (0.0, 0.0),
+            max_residual_difference: 0.0,
+        }
+    }
+
+    /// One entry of both Jacobians, at `(residual block, row, column)`, its column's largest
+    /// magnitude `scale`: the errors kept if they are the worst so far (a non-finite one is).
+    pub(crate) fn compare(&mut self, at: (usize, usize, usize), (p, q): (f64, f64), scale: f64) {
+        let abs = (p - q).abs();
+        let rel = if scale > 0.0 { abs / scale } else { 0.0 };
+        self.max_absolute_error = self.max_absolute_error.max(abs);
+        if rel > self.max_relative_error || !rel.is_finite() {
+            self.max_relative_error = if rel.is_finite() { rel } else { f64::INFINITY };
+            self.worst = at;
+            self.values = (p, q);
+        }
+    }
 }
