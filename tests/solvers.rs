@@ -555,8 +555,13 @@ proptest! {
         let p = exp_fit([b0, b1], 25, 0.0);
         let s = LevenbergMarquardt::default().solve(&p, &[1.0, 0.0]).unwrap();
         prop_assert!((s.params[0] - b0).abs() < 1e-7 * b0 && (s.params[1] - b1).abs() < 1e-7, "{:?} vs {:?}", s.params, (b0, b1));
-        let c = check_jacobians(&p, &[b0 * 0.7, b1 + 0.3], JacobianSource::AutoDiff, JacobianSource::Numeric).unwrap();
-        prop_assert!(c.max_relative_error < 1e-7);
+        // Central differences step a coordinate relative to its size (as MINPACK and Ceres):
+        // one within 1e-2 of zero gets a step whose rounding alone exceeds 1e-7 here, so the
+        // agreement is checked away from zero.
+        let at = [b0 * 0.7, b1 + 0.3];
+        prop_assume!(at[1].abs() > 1e-2);
+        let c = check_jacobians(&p, &at, JacobianSource::AutoDiff, JacobianSource::Numeric).unwrap();
+        prop_assert!(c.max_relative_error < 1e-7, "{:?} at {:?}", c, at);
     }
 }
 
