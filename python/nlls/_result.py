@@ -64,5 +64,23 @@ class Result:
     def __reduce__(self):
         # Pickled as the JSON text and the summary it was built from, not as every parsed
         # field: a fleet's results cross process boundaries (Dask, multiprocessing) at a
-        # fraction of the bytes, and come back equal.
-        return (type(self), self._init_args())
+        # fraction of the bytes, and come back equal. They are rebuilt on first use, so that
+        # gathering a fleet's results does not parse them all, one after the other, in the
+        # process that gathers them.
+        pending = self.__dict__.get("_pending")
+        return (_unpickled, (type(self), pending or self._init_args()))
+
+    def __getattr__(self, name):
+        # Reached only for an attribute not yet set: an unpickled result builds itself now.
+        pending = self.__dict__.pop("_pending", None)
+        if pending is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        type(self).__init__(self, *pending)
+        return getattr(self, name)
+
+
+def _unpickled(cls, args):
+    """A result of class ``cls`` that its constructor builds from ``args`` on first use."""
+    obj = cls.__new__(cls)
+    obj.__dict__["_pending"] = args
+    return obj

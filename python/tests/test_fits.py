@@ -2,6 +2,7 @@
 as ``nlls fit --json`` on the same file, and bad input refused with the CLI's messages."""
 
 import json
+import pickle
 
 import numpy as np
 import pytest
@@ -136,6 +137,23 @@ def test_result_repr_report_and_json(generated):
     assert "FitResult(sphere, 200 rows, center=" in repr(r)
     assert "standard errors" in r.report
     assert json.loads(r.to_json())["estimate"]["radius"] == r.estimate["radius"]
+
+
+def test_results_pickle_as_their_json_and_build_on_first_use(generated):
+    csv, cols, rows, truth = generated("sphere", n=200, seed=10)
+    r = nlls.fit_sphere(rows)
+    copy = pickle.loads(pickle.dumps(r))
+    assert type(copy) is type(r) and list(vars(copy)) == ["_pending"]
+    # Pickled again before use, it carries the same text.
+    again = pickle.loads(pickle.dumps(copy))
+    assert copy.to_json() == r.to_json() and again.report == r.report
+    assert repr(again) == repr(r)
+    for mine, theirs in [(copy.estimate, r.estimate), (copy.std_errors, r.std_errors)]:
+        assert mine.keys() == theirs.keys()
+        assert all(np.array_equal(mine[k], theirs[k]) for k in mine)
+    assert np.array_equal(copy.covariance, r.covariance)
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        copy.nothing
 
 
 def test_bad_shapes_and_values():
