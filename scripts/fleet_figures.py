@@ -9,7 +9,7 @@ Needs the Python package installed (`pip install ./python`) and `dask[distribute
 generates with `../shared/bench/make_datasets.py --kind hand-eye` 100 files of 5 000 poses
 and 500 files of 100 poses (seeds 1…; kept in --data), starts a LocalCluster of --workers
 processes (one thread each), and times, alternately for --rounds rounds, `fit_fleet` (the
-example's batching: about four tasks per worker), the loop `for p in files: fit_file(p)` in a
+example's batching: about two tasks per worker), the loop `for p in files: fit_file(p)` in a
 plain Python process (as a script without Dask runs it), each reading its files and building
 the result objects, and the host's ceiling (the files split between --workers plain processes
 run at once). It checks that the cluster and a loop

@@ -13,9 +13,10 @@ rows make one table.
 fits every ``*.csv`` of DIR (``nlls fit hand-eye``'s columns, ver.2: h_p estimated) on a
 ``LocalCluster`` of ``--workers`` processes, or on the running scheduler at ``--scheduler``,
 and prints one row per file. Small files are sent ``--batch`` to a task (by default enough
-per task for about four tasks per worker), so that the scheduler's overhead per task does
-not outweigh the fits. ``--compare`` also runs the plain loop in this process, checks that
-both give the same results bit for bit (the timings aside) and prints both wall times.
+per task for about two tasks per worker), so that the scheduler's overhead per task does
+not outweigh the fits, while a worker's second task evens out a slow first one.
+``--compare`` also runs the plain loop in this process, checks that both give the same results
+bit for bit (the timings aside) and prints both wall times.
 """
 
 import argparse
@@ -51,7 +52,7 @@ def fit_fleet(client, paths, batch=None, **options):
     """Fits every file on the cluster of ``client``; the results in the order of ``paths``."""
     if batch is None:
         workers = max(1, len(client.scheduler_info()["workers"]))
-        batch = max(1, math.ceil(len(paths) / (4 * workers)))
+        batch = max(1, math.ceil(len(paths) / (2 * workers)))
     futures = client.map(fit_batch, batches(list(paths), batch), options=options, pure=False)
     return [r for part in client.gather(futures) for r in part]
 
@@ -89,7 +90,7 @@ def main():
     ap.add_argument("dir")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", help="address of a running Dask scheduler")
-    ap.add_argument("--batch", type=int, help="files per task [default: about 4 tasks per worker]")
+    ap.add_argument("--batch", type=int, help="files per task [default: about 2 tasks per worker]")
     ap.add_argument("--compare", action="store_true", help="also the plain loop: same bits, wall times")
     ap.add_argument("--csv", help="write the table here")
     args = ap.parse_args()
