@@ -124,9 +124,7 @@ impl LinearSolver {
     /// fused normal equations will be used.
     pub fn resolve(self, m: usize, fused: bool) -> LinearSolver {
         match self {
-            LinearSolver::Auto if fused => LinearSolver::DenseNormalCholesky,
-            LinearSolver::Auto if m <= Self::AUTO_QR_MAX_RESIDUALS => LinearSolver::DenseQr,
-            LinearSolver::Auto => LinearSolver::DenseNormalCholesky,
+            LinearSolver::Auto => auto(&Shape::Dense { m, fused }),
             other => other,
         }
     }
@@ -143,6 +141,68 @@ impl LinearSolver {
             LinearSolver::SparseSchur => "sparse-schur",
             LinearSolver::IterativeSchur => "iterative-schur",
         }
+    }
+}
+
+/// What the `Auto` choice of linear solver reads of a problem.
+pub(crate) enum Shape<'a> {
+    /// A one-block [`Problem`](crate::Problem) of `m` residuals; `fused`: its own normal
+    /// equations will be used.
+    Dense { m: usize, fused: bool },
+    /// A [`BlockProblem`](crate::BlockProblem) of `n` unknowns and `m` residuals: `eliminated`
+    /// gives the unknowns its independent set of blocks holds, `density` the share of the
+    /// reduced system's blocks that are nonzero (each computed only when asked).
+    Blocks {
+        n: usize,
+        m: usize,
+        eliminated: &'a dyn Fn() -> usize,
+        density: &'a dyn Fn() -> f64,
+    },
+}
+
+/// Under `Auto`, block problems up to this many unknowns (and
+/// [`LinearSolver::AUTO_QR_MAX_RESIDUALS`] residuals) use dense QR.
+const AUTO_QR_MAX_UNKNOWNS: usize = 64;
+/// Under `Auto`, a reduced (or whole) block system up to this size is factored densely.
+const AUTO_DENSE_MAX: usize = 1000;
+/// Under `Auto`, a reduced system beyond [`AUTO_DENSE_MAX`] with at least this share of its
+/// blocks nonzero is solved by conjugate gradients: its factor would be dense (1000 cameras
+/// round one plaza, 9000 unknowns: 324 MB and 2.4·10¹¹ flops per factorization, where a
+/// product with the implicit system costs one pass over the Jacobian); sparser ones (cameras
+/// along a street, a ring) are factored, where conjugate gradients need hundreds of steps.
+const AUTO_ITERATIVE_DENSITY: f64 = 0.3;
+
+/// The linear solver `Auto` stands for, for both kinds of problem: QR while it is cheap (its
+/// accuracy matters on ill-conditioned Jacobians), a Schur complement when an independent set
+/// of blocks holds at least half the unknowns (dense by the size of what is left, iterative
+/// when that is large and nearly dense, sparse otherwise), else normal Cholesky, dense or
+/// sparse by size.
+pub(crate) fn auto(shape: &Shape<'_>) -> LinearSolver {
+    match *shape {
+        Shape::Dense { fused: true, .. } => LinearSolver::DenseNormalCholesky,
+        Shape::Dense { m, .. } if m <= LinearSolver::AUTO_QR_MAX_RESIDUALS => LinearSolver::DenseQr,
+        Shape::Dense { .. } => LinearSolver::DenseNormalCholesky,
+        Shape::Blocks { n, m, .. }
+            if n <= AUTO_QR_MAX_UNKNOWNS && m <= LinearSolver::AUTO_QR_MAX_RESIDUALS =>
+        {
+            LinearSolver::DenseQr
+        }
+        Shape::Blocks {
+            n,
+            eliminated,
+            density,
+            ..
+        } if 2 * eliminated() >= n => {
+            if n - eliminated() <= AUTO_DENSE_MAX {
+                LinearSolver::DenseSchur
+            } else if density() >= AUTO_ITERATIVE_DENSITY {
+                LinearSolver::IterativeSchur
+            } else {
+                LinearSolver::SparseSchur
+            }
+        }
+        Shape::Blocks { n, .. } if n <= AUTO_DENSE_MAX => LinearSolver::DenseNormalCholesky,
+        Shape::Blocks { .. } => LinearSolver::SparseNormalCholesky,
     }
 }
 

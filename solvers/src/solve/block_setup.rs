@@ -6,6 +6,7 @@ use crate::BlockProblem;
 use crate::analysis::dense::DENSE_ANALYSIS_MAX;
 use crate::blocks::layout::Layout;
 use crate::blocks::reduced_covariance::ReducedCovariance;
+use crate::core::options::{Shape, auto};
 use crate::eval::block_evaluator::BlockPass;
 use crate::eval::pass::Linearization;
 use crate::linalg::iterative_schur::IterativeSchur;
@@ -18,17 +19,6 @@ use crate::solve::solver::{
 use crate::{Error, JacobianSource, LinearSolver, Observer, Options, Solution, Termination};
 use std::sync::Arc;
 use std::time::Instant;
-
-/// Under `Auto`, problems up to this many unknowns and 1024 residuals use dense QR.
-const AUTO_QR_MAX_UNKNOWNS: usize = 64;
-/// Under `Auto`, a reduced (or whole) system up to this size is factored densely.
-const AUTO_DENSE_MAX: usize = 1000;
-/// Under `Auto`, a reduced system beyond [`AUTO_DENSE_MAX`] with at least this share of its
-/// blocks nonzero is solved by conjugate gradients: its factor would be dense (1000 cameras
-/// round one plaza, 9000 unknowns: 324 MB and 2.4·10¹¹ flops per factorization, where a
-/// product with the implicit system costs one pass over the Jacobian); sparser ones (cameras
-/// along a street, a ring) are factored, where conjugate gradients need hundreds of steps.
-const AUTO_ITERATIVE_DENSITY: f64 = 0.3;
 
 /// The Jacobian source of a problem's costs: one name, or `mixed`.
 fn jacobian_name(problem: &BlockProblem) -> &'static str {
@@ -71,26 +61,20 @@ fn choose(
             (requested, eliminated())
         }
         LinearSolver::Auto => {
-            let (n, m) = (layout.n, layout.m);
-            if n <= AUTO_QR_MAX_UNKNOWNS && m <= LinearSolver::AUTO_QR_MAX_RESIDUALS {
-                return (LinearSolver::DenseQr, Vec::new());
-            }
-            let e = eliminated();
-            let ne: usize = e.iter().map(|&p| layout.tangent_size[p]).sum();
-            if 2 * ne >= n {
-                let kind = if n - ne <= AUTO_DENSE_MAX {
-                    LinearSolver::DenseSchur
-                } else if ordering::reduced_density(layout, &e) >= AUTO_ITERATIVE_DENSITY {
-                    LinearSolver::IterativeSchur
-                } else {
-                    LinearSolver::SparseSchur
-                };
-                (kind, e)
-            } else if n <= AUTO_DENSE_MAX {
-                (LinearSolver::DenseNormalCholesky, Vec::new())
-            } else {
-                (LinearSolver::SparseNormalCholesky, Vec::new())
-            }
+            // The independent set is found only if the policy asks for it (not where QR wins).
+            let set = std::cell::OnceCell::new();
+            let set = || set.get_or_init(eliminated);
+            let kind = auto(&Shape::Blocks {
+                n: layout.n,
+                m: layout.m,
+                eliminated: &|| set().iter().map(|&p| layout.tangent_size[p]).sum(),
+                density: &|| ordering::reduced_density(layout, set()),
+            });
+            let schur = matches!(
+                kind,
+                LinearSolver::DenseSchur | LinearSolver::SparseSchur | LinearSolver::IterativeSchur
+            );
+            (kind, if schur { set().clone() } else { Vec::new() })
         }
         other => (other, Vec::new()),
     }
