@@ -4,15 +4,15 @@
 Needs the Python package installed (`pip install ./python`) and `dask[distributed]`. Then
 
     python3 scripts/fleet_figures.py [--rounds 5] [--workers 2] [--data /tmp/nlls-fleet]
-                                     [--update BENCHMARKS.md]
+                                     [--tasks-per-worker K] [--update BENCHMARKS.md]
 
 generates with `../shared/bench/make_datasets.py --kind hand-eye` 100 files of 5 000 poses
 and 500 files of 100 poses (seeds 1…; kept in --data), starts a LocalCluster of --workers
 processes (one thread each), and times, alternately for --rounds rounds, `fit_fleet` (the
-example's batching: about two tasks per worker), the loop `for p in files: fit_file(p)` in a
-plain Python process (as a script without Dask runs it), each reading its files and building
-the result objects, and the host's ceiling (the files split between --workers plain processes
-run at once). It checks that the cluster and a loop
+example's batching: about two tasks per worker, or K with --tasks-per-worker), the loop
+`for p in files: fit_file(p)` in a plain Python process (as a script without Dask runs it),
+each reading its files and building the result objects, and the host's ceiling (the files
+split between --workers plain processes run at once). It checks that the cluster and a loop
 give the same results bit for bit (the timings aside) and prints the medians and their ratio.
 `--update FILE` writes the table between the `<!-- generated:fleet -->` and
 `<!-- end:fleet -->` markers.
@@ -60,7 +60,7 @@ def at_once(shares):
     return max(float(p.communicate()[0]) for p in procs)
 
 
-def measure(client, paths, rounds, workers):
+def measure(client, paths, rounds, workers, batch=None):
     """Medians over alternating rounds: the cluster, the loop (a plain process fitting every
     file in turn, as a script without Dask would) and the host's ceiling (`workers` plain
     processes each fitting its share at once)."""
@@ -69,7 +69,7 @@ def measure(client, paths, rounds, workers):
     loop = [fleet.fit_file(p) for p in paths]
     for _ in range(rounds):
         t = time.perf_counter()
-        on_cluster = fleet.fit_fleet(client, paths)
+        on_cluster = fleet.fit_fleet(client, paths, batch)
         cluster_s.append(time.perf_counter() - t)
         if any(fleet.comparable(a) != fleet.comparable(b) for a, b in zip(on_cluster, loop)):
             sys.exit("the cluster's results differ from the loop's")
@@ -94,6 +94,7 @@ def main():
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--data", default="/tmp/nlls-fleet")
+    ap.add_argument("--tasks-per-worker", type=int, help="batch the files into this many tasks per worker")
     ap.add_argument("--update", help="write the table into this Markdown file")
     args = ap.parse_args()
     from dask.distributed import Client, LocalCluster
@@ -105,16 +106,21 @@ def main():
     client = Client(cluster)
     rows = []
     for (count, n), p in paths.items():
-        c, loop, top = measure(client, p, args.rounds, args.workers)
+        batch = (None if args.tasks_per_worker is None
+                 else max(1, -(-len(p) // (args.tasks_per_worker * args.workers))))
+        c, loop, top = measure(client, p, args.rounds, args.workers, batch)
         rows.append(f"| {count} | {n} | {loop:.3f} | {c:.3f} | {c / loop:.2f} | {top / loop:.2f} |")
         print(rows[-1], flush=True)
     client.close()
     cluster.close()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                             text=True).stdout.strip()
+    batching = ("the example's batching" if args.tasks_per_worker is None
+                else f"{args.tasks_per_worker} tasks per worker")
+    flags = "" if args.tasks_per_worker is None else f" --tasks-per-worker {args.tasks_per_worker}"
     text = (f"Measured {datetime.date.today()} at {commit} with `python3 scripts/fleet_figures.py "
-            f"--rounds {args.rounds} --workers {args.workers}`: a LocalCluster of {args.workers} "
-            "worker processes on this 2-core machine, the example's batching, medians of the "
+            f"--rounds {args.rounds} --workers {args.workers}{flags}`: a LocalCluster of {args.workers} "
+            f"worker processes on this 2-core machine, {batching}, medians of the "
             "alternating rounds; every round's results equal the loop's bit for bit (timings "
             "aside). The last column is the host's own ceiling: the same files split between "
             f"{args.workers} plain processes run at once (the slowest one's time over the loop's); "

@@ -3,6 +3,7 @@
 whatever the solver: the best radial curve of the family against the fisheye's.
 
     python3 scripts/lens_family_fit.py TRUTH.json [TRUTH.json ...] [--max-angle 89]
+                                       [--starts --nlls target/release/nlls]
 
 For each `.truth.json` of a fisheye file (`scripts/make_camera.py --model fisheye`), the
 fisheye's radius `f θ (1 + k1 θ² + k2 θ⁴ + k3 θ⁶ + k4 θ⁸)` over θ up to --max-angle is fitted by
@@ -11,11 +12,17 @@ family's two parameters over its published domain (double sphere: ξ in [−1, 3
 EUCM: α in [0, 1], β in (0, 2]). It prints the best RMS (px, θ uniform) of each family and where
 it lies. A family whose best curve is far from the lens cannot reach the fisheye's RMS on that
 lens's corners, which is what `scripts/camera_model_figures.py` measures with the whole fit.
+`--starts` also fits each truth file's camera file (`.csv` beside it) with `nlls fit camera
+--model double-sphere` from a grid of starts (`--init`: ξ −0.3 … 0.8, α 0.5 and 0.6, fx = fy
+400 at the image centre) and prints where each ends: do the starts share one minimum?
 Needs numpy.
 """
 import argparse
 import json
 import math
+import os
+import subprocess
+import tempfile
 
 import numpy as np
 
@@ -45,6 +52,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("truth", nargs="+")
     ap.add_argument("--max-angle", type=float, default=89.0)
+    ap.add_argument("--starts", action="store_true", help="also fit double-sphere from a grid of starts")
+    ap.add_argument("--nlls", default=os.path.join(os.path.dirname(os.path.dirname(
+        os.path.abspath(__file__))), "target", "release", "nlls"))
     args = ap.parse_args()
     th = np.linspace(1e-3, math.radians(args.max_angle), 400)
     s, c = np.sin(th), np.cos(th)
@@ -67,6 +77,31 @@ def main():
         eu = best(target, eucm, np.linspace(0, 1, 201), np.linspace(0.01, 2, 200))
         print(f"| {path.rsplit('/', 1)[-1]} | {ds[0]:.3f} at ({ds[1]:.2f}, {ds[2]:.3f}) "
               f"| {eu[0]:.3f} at ({eu[1]:.3f}, {eu[2]:.2f}) |")
+
+    if args.starts:
+        print("\n| file | start (ξ, α) | RMS (px) | ξ | α | fx |\n|---|---|---|---|---|---|")
+        for path in args.truth:
+            for xi, alpha in [(x, a) for x in (-0.3, -0.1, 0.0, 0.2, 0.5, 0.8) for a in (0.5, 0.6)]:
+                print(fit_from(args.nlls, path, xi, alpha))
+
+
+def fit_from(nlls, truth, xi, alpha):
+    """One row: the double-sphere fit of `truth`'s camera file from the start (ξ, α)."""
+    start = {"camera": {"model": "double-sphere", "fx": 400, "fy": 400, "cx": 639.5,
+                        "cy": 511.5, "xi": xi, "alpha": alpha}}
+    with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+        json.dump(start, f)
+    csv = truth.replace(".truth.json", ".csv")
+    p = subprocess.run([nlls, "fit", "camera", csv, "--model", "double-sphere", "--image-size",
+                        "1280x1024", "--init", f.name, "--json"], capture_output=True, text=True)
+    os.unlink(f.name)
+    name = os.path.basename(csv)
+    if p.returncode != 0:
+        return f"| {name} | ({xi}, {alpha}) | refused: {p.stderr.strip()[:80]} | | | |"
+    d = json.loads(p.stdout.strip().splitlines()[-1])
+    c = d["estimate"]["camera"]
+    return (f"| {name} | ({xi}, {alpha}) | {d['rms']['value']:.5f} | {c['xi']:.4f} | "
+            f"{c['alpha']:.4f} | {c['fx']:.2f} |")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Two `nlls` binaries give the same results bit for bit: every fit kind, one and two threads,
-the three Jacobian sources, and `nlls nist`, with the timings left out.
+the three Jacobian sources, and `nlls nist` with each solver, with the timings left out.
 
     python3 scripts/same_results.py OLD_BINARY [NEW_BINARY] [--data /tmp/nlls-same]
 
@@ -97,7 +97,8 @@ def main():
             ["fit", "bal", f("bal_c49_p2000_s3.txt"), "--jacobian", "numeric"] + t,
             ["fit", "bal", f("bal_c49_p2000_s3.txt"), "--jacobian", "autodiff"] + t,
         ]
-    runs.append(["nist", os.path.join(ROOT, "data", "nist")])
+    for solver in ("lm", "gn", "tr"):
+        runs.append(["nist", os.path.join(ROOT, "data", "nist"), "--solver", solver])
     for words in runs:
         out = []
         for binary in (args.old, args.new):

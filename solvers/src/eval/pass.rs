@@ -318,9 +318,14 @@ fn on_ranges<'p, T: Send>(
     blocks: usize,
     squared_norms: &mut [f64],
     work: impl Fn(&mut Worker<'p>, std::ops::Range<usize>, &mut [f64]) -> T + Sync,
-    combine: impl FnMut(T),
+    mut combine: impl FnMut(T),
 ) {
     let count = workers.len();
+    if count == 1 {
+        // One thread: no parts to build (this runs in every pass of a small problem).
+        combine(work(&mut workers[0], 0..blocks, squared_norms));
+        return;
+    }
     let per = blocks.div_ceil(count);
     let with_norms = !squared_norms.is_empty();
     let mut rest = squared_norms;

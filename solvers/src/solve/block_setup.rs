@@ -56,28 +56,30 @@ fn choose(
             .collect(),
         None => ordering::independent_set(layout),
     };
-    match requested {
-        LinearSolver::DenseSchur | LinearSolver::SparseSchur | LinearSolver::IterativeSchur => {
-            (requested, eliminated())
-        }
+    // The independent set is found only if the choice needs it (not where `Auto` picks QR).
+    let set = std::cell::OnceCell::new();
+    let kind = match requested {
         LinearSolver::Auto => {
-            // The independent set is found only if the policy asks for it (not where QR wins).
-            let set = std::cell::OnceCell::new();
             let set = || set.get_or_init(eliminated);
-            let kind = auto(&Shape::Blocks {
+            auto(&Shape::Blocks {
                 n: layout.n,
                 m: layout.m,
                 eliminated: &|| set().iter().map(|&p| layout.tangent_size[p]).sum(),
                 density: &|| ordering::reduced_density(layout, set()),
-            });
-            let schur = matches!(
-                kind,
-                LinearSolver::DenseSchur | LinearSolver::SparseSchur | LinearSolver::IterativeSchur
-            );
-            (kind, if schur { set().clone() } else { Vec::new() })
+            })
         }
-        other => (other, Vec::new()),
-    }
+        other => other,
+    };
+    let schur = matches!(
+        kind,
+        LinearSolver::DenseSchur | LinearSolver::SparseSchur | LinearSolver::IterativeSchur
+    );
+    let eliminated = if schur {
+        set.into_inner().unwrap_or_else(eliminated)
+    } else {
+        Vec::new()
+    };
+    (kind, eliminated)
 }
 
 /// Validates `problem`, runs `iterate` on it and writes the estimate back.
@@ -101,6 +103,10 @@ pub(crate) fn solve(
     let threads = options.threads;
     let model = new_model(kind, &layout, &eliminated, options)?;
     let blocks = problem.residuals.len();
+    let any_robust = problem
+        .residuals
+        .iter()
+        .any(|r| r.loss != crate::Loss::Trivial);
     let (solution, final_model) = {
         let pass = Box::new(BlockPass::new(problem, layout.clone(), threads));
         let mut ctx = new_context(pass, model, options, observer, x0, n, m, blocks, start);
@@ -117,10 +123,7 @@ pub(crate) fn solve(
             jacobian: jacobian_name(problem),
             linear_solver: kind.name(),
             loss: common_loss(problem),
-            any_robust: problem
-                .residuals
-                .iter()
-                .any(|r| r.loss != crate::Loss::Trivial),
+            any_robust,
             analysis_max: if problem.dense_analysis {
                 DENSE_ANALYSIS_MAX
             } else {
@@ -133,7 +136,11 @@ pub(crate) fn solve(
     for (p, range) in problem.parameters.iter_mut().zip(&layout.ambient) {
         p.values.copy_from_slice(&solution.params[range.clone()]);
     }
-    problem.reduced = kept_covariance(problem, final_model, &layout, &solution);
+    problem.reduced = if any_robust {
+        None
+    } else {
+        kept_covariance(final_model, &layout, &solution)
+    };
     Ok(solution)
 }
 
@@ -213,23 +220,17 @@ fn block_sizes(layout: &Layout) -> crate::BlockSizes {
     }
 }
 
-/// Where the solution carries no covariance, the inverse kept by its Schur parts: the final
-/// linearization has it at the cost of one more elimination, where
-/// [`BlockProblem::covariance`] would evaluate the whole problem again for every call.
+/// Where the solution carries no covariance (and no residual block is robust: the caller
+/// asks only then), the inverse kept by its Schur parts: the final linearization has it at
+/// the cost of one more elimination, where [`BlockProblem::covariance`] would evaluate the
+/// whole problem again for every call.
 fn kept_covariance(
-    problem: &BlockProblem,
     final_model: Option<Model>,
     layout: &Layout,
     solution: &Solution,
 ) -> Option<ReducedCovariance> {
     match final_model {
-        Some(Model::Blocks(mut model))
-            if solution.covariance.is_none()
-                && problem
-                    .residuals
-                    .iter()
-                    .all(|r| r.loss == crate::Loss::Trivial) =>
-        {
+        Some(Model::Blocks(mut model)) if solution.covariance.is_none() => {
             ReducedCovariance::from_model(&mut model, layout, solution.report.final_cost)
         }
         _ => None,
