@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Two `nlls` binaries give the same results bit for bit: every fit kind, one and two threads,
-the three Jacobian sources, and `nlls nist` with each solver, with the timings left out.
+the three Jacobian sources, `nlls nist` with each solver, and for the modules of rows a fit
+from a guess, hand-eye ver.1 and `nlls plan`, with the timings left out.
 
     python3 scripts/same_results.py OLD_BINARY [NEW_BINARY] [--data /tmp/nlls-same]
 
@@ -99,6 +100,19 @@ def main():
         ]
     for solver in ("lm", "gn", "tr"):
         runs.append(["nist", os.path.join(ROOT, "data", "nist"), "--solver", solver])
+    # The modules of rows from a guess, hand-eye ver.1, and their plans.
+    rows = {"hand-eye": "hand_eye_n500_s3_o0.05", "registration": "registration_n500_s3_o0.05",
+            "plane": "plane_n500_s3_o0.05", "sphere": "sphere_n500_s3", "pivot": "pivot_n200_s3"}
+    with open(f(rows["hand-eye"] + ".truth.json")) as truth:
+        marker = ",".join(repr(x) for x in json.load(truth)["h_p"])
+    runs.append(["fit", "hand-eye", f(rows["hand-eye"] + ".csv"), f"--marker={marker}"])
+    runs.append(["plan", "hand-eye", f(rows["hand-eye"] + ".csv"), f"--marker={marker}",
+                 "--sample", "40"])
+    for kind, stem in rows.items():
+        runs.append(["fit", kind, f(stem + ".csv"), "--init", f(stem + ".init.json")])
+        runs.append(["plan", kind, f(stem + ".csv"), "--sample", "40"])
+        runs.append(["plan", kind, f(stem + ".csv"), "--sample", "40", "--criterion",
+                     "d-optimal"])
     for words in runs:
         out = []
         for binary in (args.old, args.new):

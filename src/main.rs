@@ -92,20 +92,11 @@ fn main() -> ExitCode {
 
 fn fit(args: &FitArgs, start: Instant) -> Result<(), CliError> {
     use cli::fit::Kind;
-    if args.known_sigma
-        && matches!(
-            args.kind,
-            Kind::Bal
-                | Kind::Camera
-                | Kind::Rig
-                | Kind::HandEyeCorners
-                | Kind::HandEyePoses
-                | Kind::PoseGraph
-        )
-    {
-        return Err(CliError::BadInput(
-            "--known-sigma applies to registration, hand-eye, plane, sphere and pivot (their sigma column)".into(),
-        ));
+    if args.known_sigma && !args.kind.is_rows() {
+        return Err(CliError::BadInput(format!(
+            "--known-sigma applies to the modules of rows ({}: their sigma column)",
+            nlls::problems::modules::NAMES.join(", ")
+        )));
     }
     if args.kind != Kind::PoseGraph && (args.gauge.is_some() || args.write_g2o.is_some()) {
         return Err(CliError::BadInput(

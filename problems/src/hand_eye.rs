@@ -31,7 +31,13 @@
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
-use crate::observability::{HAND_EYE_V2_NAMES, check_solution, common_axes, fmt_axis};
+use crate::module::{
+    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
+    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    text::{mm, pose_lines, pose_std_error_lines},
+    with_sigmas,
+};
+use crate::observability::{HAND_EYE_V2_NAMES, POSE_NAMES, check_solution, common_axes, fmt_axis};
 use crate::registration::{
     Moments, Pairs, PoseMoments, Registration, fit_pairs, pose_moments_row, rotate_transposed,
     write_pose_columns, write_pose_normal_equations,
@@ -42,7 +48,7 @@ use crate::{Fit, FitError};
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3,
 };
-use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// Arm poses `armTh` with the marker measured by the camera `c_p`.
@@ -606,4 +612,264 @@ impl Problem for HandEyeV2Problem<'_> {
         g[6..9].copy_from_slice(sau);
         Some(Ok(0.5 * cost))
     }
+}
+
+impl Module for HandEye {
+    type Estimate = HandEyeEstimate;
+    const NAME: &'static str = "hand-eye";
+    const ABOUT: &'static str = "`c_p = cTarm · armTh · h_p` (columns tx,ty,tz,qw,qx,qy,qz,cx,cy,cz, optionally sigma); ver.1 with --marker.";
+    const FILE_COLUMNS: &'static [&'static str] = &Self::COLUMNS;
+    const INPUTS: &'static [Input] = &[
+        Input {
+            name: "arm_T_h",
+            kind: InputKind::Poses,
+        },
+        Input {
+            name: "c_p",
+            kind: InputKind::Points,
+        },
+    ];
+    const OPTIONS: &'static [&'static str] = &["marker", "export"];
+    const PLANNING: Planning = Planning::Poses;
+
+    fn with_row_sigmas(self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.with_sigmas(sigmas)
+    }
+    fn rows(&self) -> usize {
+        self.len()
+    }
+    fn row_inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas()
+    }
+    fn read<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::from_reader(reader, name)
+    }
+    fn from_inputs(inputs: Vec<InputData>) -> Result<Self, DataError> {
+        let [poses, c_p] = take_inputs(inputs)?;
+        Self::new(poses.into_poses()?, c_p.into_points()?)
+    }
+    fn problem_name(o: &ModuleOptions) -> &'static str {
+        if o.marker.is_some() {
+            "hand-eye-v1"
+        } else {
+            "hand-eye-v2"
+        }
+    }
+    fn coordinates(o: &ModuleOptions) -> Coordinates {
+        let mut c = Coordinates::pose("c_T_arm");
+        if o.marker.is_none() {
+            c.names
+                .extend(["h_p.x", "h_p.y", "h_p.z"].map(String::from));
+            c.units.extend(["m"; 3]);
+        }
+        c
+    }
+    fn direction_names(o: &ModuleOptions) -> &'static [&'static str] {
+        match o.marker {
+            Some(_) => &POSE_NAMES,
+            None => &HAND_EYE_V2_NAMES,
+        }
+    }
+    fn groups(o: &ModuleOptions) -> Vec<Group> {
+        let mut g = vec![
+            Group::new("c_T_arm.t", 0..3, Unit::Metre),
+            Group::new("c_T_arm.r", 3..6, Unit::Degree),
+        ];
+        if o.marker.is_none() {
+            g.push(Group::new("h_p", 6..9, Unit::Metre));
+        }
+        g
+    }
+    fn guess(guess: &dyn Guess, o: &ModuleOptions) -> Result<HandEyeEstimate, String> {
+        let c_t_arm = required(guess.pose("c_T_arm")?, "c_T_arm")?;
+        let h_p = match o.marker {
+            Some(h_p) => h_p,
+            // ver.2 without a guessed h_p starts it at the hand's origin.
+            None => guess.vector3("h_p")?.unwrap_or_else(Vector3::zeros),
+        };
+        Ok(HandEyeEstimate { c_t_arm, h_p })
+    }
+    fn start(&self, o: &ModuleOptions) -> Result<HandEyeEstimate, FitError> {
+        match o.marker {
+            Some(h_p) => Ok(HandEyeEstimate {
+                c_t_arm: self.registration_v1(h_p)?.kabsch()?,
+                h_p,
+            }),
+            None => self.linear_v2(),
+        }
+    }
+    fn fit_module<S: Solver>(
+        &self,
+        solver: &S,
+        start: Option<HandEyeEstimate>,
+        o: &ModuleOptions,
+    ) -> Result<Fit<HandEyeEstimate>, FitError> {
+        let Some(h_p) = o.marker else {
+            return self.fit_v2(solver, start);
+        };
+        let f = self.fit_v1(h_p, solver, start.map(|s| s.c_t_arm))?;
+        let with_h_p = |c_t_arm| HandEyeEstimate { c_t_arm, h_p };
+        Ok(Fit {
+            estimate: with_h_p(f.estimate),
+            start: with_h_p(f.start),
+            solution: f.solution,
+            warnings: f.warnings,
+        })
+    }
+    fn with_problem<F: WithProblem>(
+        &self,
+        e: &HandEyeEstimate,
+        o: &ModuleOptions,
+        f: F,
+    ) -> Result<F::Output, DataError> {
+        Ok(match o.marker {
+            Some(h_p) => {
+                let v1 = self.registration_v1(h_p)?;
+                f.call(&v1.problem(Se3Update::Lecture), &pose_to_params(&e.c_t_arm))
+            }
+            None => f.call(&self.problem_v2(Se3Update::Lecture), &estimate_to_params(e)),
+        })
+    }
+    fn values(e: &HandEyeEstimate, _: &ModuleOptions) -> Vec<(&'static str, Quantity)> {
+        vec![
+            ("c_T_arm", Quantity::Pose(e.c_t_arm)),
+            ("h_p", Quantity::Vector(e.h_p.as_slice().to_vec())),
+        ]
+    }
+    fn std_errors(e: &HandEyeEstimate, cov: &Covariance, o: &ModuleOptions) -> Vec<StdError> {
+        let mut v = StdError::pose("c_T_arm", &e.c_t_arm, cov).to_vec();
+        if o.marker.is_none() {
+            let se = cov.std_errors();
+            v.push(StdError::vector("h_p_m", "h_p", &se[6..9]));
+        }
+        v
+    }
+    fn summary(e: &HandEyeEstimate, se: Option<&[StdError]>, o: &ModuleOptions) -> String {
+        let mut out = String::new();
+        pose_lines("c_T_arm", &e.c_t_arm, &mut out);
+        out.push_str(&format!(
+            "h_p{}  {}\n",
+            if o.marker.is_none() { "" } else { " (given)" },
+            mm(&e.h_p)
+        ));
+        if let Some(se) = se {
+            pose_std_error_lines(se, &mut out);
+        }
+        out
+    }
+    fn exported_pose(e: &HandEyeEstimate, _: &ModuleOptions) -> Option<Isometry3<f64>> {
+        // c_T_arm: the camera's pose in the robot base is its inverse.
+        Some(e.c_t_arm.inverse())
+    }
+    fn fix_advice(o: &ModuleOptions) -> &'static str {
+        match o.marker {
+            Some(_) => "a marker position off the line the positions so far lie on",
+            None => "a pose with the hand rotated about an axis it has not yet rotated about",
+        }
+    }
+    fn degenerate_start(
+        &self,
+        o: &ModuleOptions,
+    ) -> Option<Result<DegenerateStart<HandEyeEstimate>, FitError>> {
+        o.marker.is_none().then(|| degenerate_start_v2(self))
+    }
+    fn candidate_pool(&self) -> CandidateSet {
+        CandidateSet::Poses(self.arm_poses())
+    }
+    fn design(
+        &self,
+        e: &HandEyeEstimate,
+        candidates: &CandidateSet,
+        sigmas: Option<Vec<f64>>,
+        o: &ModuleOptions,
+    ) -> Result<Design, FitError> {
+        let CandidateSet::Poses(p) = candidates else {
+            return Err(FitError::Degenerate(
+                "hand-eye candidates are arm poses, not points".into(),
+            ));
+        };
+        match o.marker {
+            Some(_) => design_v1(self, &e.c_t_arm, &e.h_p, p, sigmas),
+            None => design_v2(self, e, p, sigmas),
+        }
+    }
+}
+
+// Planning: the design of candidate measurements, and a start for data the fit refuses.
+
+/// Hand-eye ver.2: candidate arm poses `armTh`. `sigmas`: each candidate's σ of `c_p` when the
+/// data carry their own (the `sigma` column); without, the candidates weigh as the data's rows.
+pub fn design_v2(
+    data: &HandEye,
+    estimate: &HandEyeEstimate,
+    arm_t_h: &[Isometry3<f64>],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let predicted = arm_t_h
+        .iter()
+        .map(|a| {
+            let p = estimate.c_t_arm * a * Point3::from(estimate.h_p);
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    let candidates = with_sigmas(
+        HandEye::new(arm_t_h.iter().copied(), predicted),
+        sigmas,
+        HandEye::with_sigmas,
+    )?;
+    let x = estimate_to_params(estimate);
+    Design::new(
+        &data.problem_v2(Se3Update::Lecture),
+        &candidates.problem_v2(Se3Update::Lecture),
+        &x,
+    )
+}
+
+/// Hand-eye ver.1 (`h_p` known): candidate arm poses; the unknowns are `cTarm`'s six.
+pub fn design_v1(
+    data: &HandEye,
+    c_t_arm: &Isometry3<f64>,
+    h_p: &Vector3<f64>,
+    arm_t_h: &[Isometry3<f64>],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let v1 = data.registration_v1(*h_p)?;
+    let arm_p: Vec<[f64; 3]> = arm_t_h
+        .iter()
+        .map(|a| {
+            let p = a * Point3::from(*h_p);
+            [p.x, p.y, p.z]
+        })
+        .collect();
+    let candidates = crate::registration::candidates(c_t_arm, arm_p, sigmas)?;
+    let x = pose_to_params(c_t_arm);
+    Design::new(
+        &v1.problem(Se3Update::Lecture),
+        &candidates.problem(Se3Update::Lecture),
+        &x,
+    )
+}
+
+/// Hand-eye ver.2 where the fit refuses the data (every pose with the same hand orientation,
+/// or rotations about one axis): the registration of `c_p` to the hand positions (`h_p = 0`),
+/// refined by Levenberg-Marquardt, whose damping leaves the undetermined directions where they
+/// started. The information there is singular along those directions, which the plan names.
+pub fn degenerate_start_v2(data: &HandEye) -> Result<DegenerateStart<HandEyeEstimate>, FitError> {
+    let t: Vec<[f64; 3]> = data
+        .arm_poses()
+        .iter()
+        .map(|p| p.translation.vector.into())
+        .collect();
+    let start = HandEyeEstimate {
+        c_t_arm: Registration::new(data.camera_points().to_vec(), t)?.kabsch()?,
+        h_p: Vector3::zeros(),
+    };
+    let solver = nlls_solvers::LevenbergMarquardt::default();
+    let problem = data.problem_v2(Se3Update::Lecture);
+    let x0 = estimate_to_params(&start);
+    let e = match nlls_solvers::Solver::solve(&solver, &problem, &x0) {
+        Ok(s) if s.report.is_usable() => crate::hand_eye::params_to_estimate(&s.params),
+        _ => start,
+    };
+    DegenerateStart::at(&problem, &estimate_to_params(&e), e)
 }

@@ -38,13 +38,14 @@
 
 pub mod bundle_adjustment;
 pub mod camera;
-mod degenerate;
 pub mod error;
 pub mod geometry;
 pub mod hand_eye;
 pub mod hand_eye_corners;
 pub mod hand_eye_poses;
 pub mod io;
+pub mod module;
+pub mod modules;
 pub mod observability;
 pub mod pinhole;
 pub mod pivot;
@@ -54,6 +55,7 @@ pub mod pose_graph;
 pub mod registration;
 pub mod rig;
 pub mod row_sigma;
+pub mod sampling;
 pub mod sphere;
 mod sums;
 pub mod synth;

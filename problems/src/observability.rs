@@ -271,6 +271,14 @@ pub(crate) fn fmt_axis(v: &Vector3<f64>) -> String {
     format!("[{:.3}, {:.3}, {:.3}]", c(v.x), c(v.y), c(v.z))
 }
 
+/// The centroid of `points` and the direction they spread most along (the scatter's largest
+/// eigenvector).
+pub(crate) fn centroid_and_line(points: &[[f64; 3]]) -> (Vector3<f64>, Vector3<f64>) {
+    let (c, scatter, size) = centroid_scatter(points);
+    let (_, _, v) = scatter_rank(&scatter, size, points.len());
+    (c, v[2])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

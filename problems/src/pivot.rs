@@ -38,12 +38,18 @@
 
 use crate::hand_eye::{read_arm_pose, stored, stored_to_pose};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
+use crate::module::{
+    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
+    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    text::{mm, mm3},
+    with_sigmas,
+};
 use crate::observability::{PIVOT_NAMES, check_solution, common_axes, fmt_axis};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale};
 use crate::sums::add_row;
 use crate::{Fit, FitError};
-use nalgebra::{Isometry3, Matrix3, Vector3};
-use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use nalgebra::{DMatrix, Isometry3, Matrix3, Vector3};
+use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// A pose as `(armRh row-major, arm_t_h)`.
@@ -399,4 +405,185 @@ fn row_sums(
         add_row(&mut s, row);
     }
     (s, cost)
+}
+
+impl Module for Pivot {
+    type Estimate = PivotEstimate;
+    const NAME: &'static str = "pivot";
+    const ABOUT: &'static str = "`armTh · h_p = arm_p`, a tool's tip and its pivot point (columns tx,ty,tz,qw,qx,qy,qz, optionally sigma).";
+    const FILE_COLUMNS: &'static [&'static str] = &Self::COLUMNS;
+    const INPUTS: &'static [Input] = &[Input {
+        name: "arm_T_h",
+        kind: InputKind::Poses,
+    }];
+    const PLANNING: Planning = Planning::Poses;
+
+    fn with_row_sigmas(self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.with_sigmas(sigmas)
+    }
+    fn rows(&self) -> usize {
+        self.len()
+    }
+    fn row_inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas()
+    }
+    fn read<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::from_reader(reader, name)
+    }
+    fn from_inputs(inputs: Vec<InputData>) -> Result<Self, DataError> {
+        let [poses] = take_inputs(inputs)?;
+        Self::new(poses.into_poses()?)
+    }
+    fn coordinates(_: &ModuleOptions) -> Coordinates {
+        Coordinates::from_lists(
+            &["h_p.x", "h_p.y", "h_p.z", "arm_p.x", "arm_p.y", "arm_p.z"],
+            &["m"; 6],
+            "the coordinates themselves",
+        )
+    }
+    fn direction_names(_: &ModuleOptions) -> &'static [&'static str] {
+        &PIVOT_NAMES
+    }
+    fn groups(_: &ModuleOptions) -> Vec<Group> {
+        vec![
+            Group::new("h_p", 0..3, Unit::Metre),
+            Group::new("arm_p", 3..6, Unit::Metre),
+        ]
+    }
+    fn guess(guess: &dyn Guess, _: &ModuleOptions) -> Result<PivotEstimate, String> {
+        Ok(PivotEstimate {
+            h_p: required(guess.vector3("h_p")?, "h_p")?,
+            arm_p: required(guess.vector3("arm_p")?, "arm_p")?,
+        })
+    }
+    fn start(&self, _: &ModuleOptions) -> Result<PivotEstimate, FitError> {
+        self.closed_form()
+    }
+    fn fit_module<S: Solver>(
+        &self,
+        solver: &S,
+        start: Option<PivotEstimate>,
+        _: &ModuleOptions,
+    ) -> Result<Fit<PivotEstimate>, FitError> {
+        self.fit(solver, start)
+    }
+    fn with_problem<F: WithProblem>(
+        &self,
+        e: &PivotEstimate,
+        _: &ModuleOptions,
+        f: F,
+    ) -> Result<F::Output, DataError> {
+        let (h, a) = (e.h_p, e.arm_p);
+        Ok(f.call(&self.problem(), &[h.x, h.y, h.z, a.x, a.y, a.z]))
+    }
+    fn values(e: &PivotEstimate, _: &ModuleOptions) -> Vec<(&'static str, Quantity)> {
+        vec![
+            ("h_p", Quantity::Vector(e.h_p.as_slice().to_vec())),
+            ("arm_p", Quantity::Vector(e.arm_p.as_slice().to_vec())),
+        ]
+    }
+    fn std_errors(_: &PivotEstimate, cov: &Covariance, _: &ModuleOptions) -> Vec<StdError> {
+        let se = cov.std_errors();
+        vec![
+            StdError::vector("h_p", "h_p", &se[..3]),
+            StdError::vector("arm_p", "arm_p", &se[3..6]),
+        ]
+    }
+    fn summary(e: &PivotEstimate, se: Option<&[StdError]>, _: &ModuleOptions) -> String {
+        let mut out = format!(
+            "pivot armTh · h_p = arm_p\n  h_p (tip, hand)    {}\n  arm_p (pivot)      {}\n",
+            mm(&e.h_p),
+            mm(&e.arm_p)
+        );
+        if let Some([h_p, arm_p]) = se {
+            out.push_str(&format!(
+                "\nstandard errors\n  h_p                {}\n  arm_p              {}\n",
+                mm3(&h_p.values),
+                mm3(&arm_p.values)
+            ));
+        }
+        out
+    }
+    fn fix_advice(_: &ModuleOptions) -> &'static str {
+        "a pose with the tool rotated about another axis through the pivot"
+    }
+    fn degenerate_start(
+        &self,
+        _: &ModuleOptions,
+    ) -> Option<Result<DegenerateStart<PivotEstimate>, FitError>> {
+        Some(degenerate_start(self))
+    }
+    fn candidate_pool(&self) -> CandidateSet {
+        CandidateSet::Poses(self.arm_poses())
+    }
+    fn design(
+        &self,
+        e: &PivotEstimate,
+        candidates: &CandidateSet,
+        sigmas: Option<Vec<f64>>,
+        _: &ModuleOptions,
+    ) -> Result<Design, FitError> {
+        match candidates {
+            CandidateSet::Poses(p) => design(self, e, p, sigmas),
+            CandidateSet::Points(_) => Err(FitError::Degenerate(
+                "pivot candidates are arm poses, not points".into(),
+            )),
+        }
+    }
+}
+
+// Planning: the design of candidate measurements, and a start for data the fit refuses.
+
+/// Pivot `armTh · h_p = arm_p`: candidate arm poses (the residual has no measured value).
+pub fn design(
+    data: &Pivot,
+    estimate: &PivotEstimate,
+    arm_t_h: &[Isometry3<f64>],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let candidates = with_sigmas(
+        Pivot::new(arm_t_h.iter().copied()),
+        sigmas,
+        Pivot::with_sigmas,
+    )?;
+    let (h, a) = (estimate.h_p, estimate.arm_p);
+    let x = [h.x, h.y, h.z, a.x, a.y, a.z];
+    Design::new(&data.problem(), &candidates.problem(), &x)
+}
+
+/// A pivot calibration from poses that all share one orientation or rotate about one axis,
+/// which the fit refuses: the minimum-norm least-squares solution of the linear equations
+/// `armRh_i · h_p − arm_p = −arm_t_h_i` (SVD), which moves nothing along what the data leave
+/// free (the tip along the rotation axis, with the pivot following).
+pub fn degenerate_start(data: &Pivot) -> Result<DegenerateStart<PivotEstimate>, FitError> {
+    let poses = data.arm_poses();
+    let Some(first) = poses.first() else {
+        return Err(FitError::Degenerate("no poses to plan from".into()));
+    };
+    // Translations relative to the first pose's, so that far-off poses keep their digits.
+    let t0 = first.translation.vector;
+    let mut a = DMatrix::<f64>::zeros(3 * poses.len(), 6);
+    let mut b = nalgebra::DVector::<f64>::zeros(3 * poses.len());
+    for (i, pose) in poses.iter().enumerate() {
+        let r = pose.rotation.to_rotation_matrix();
+        let t = pose.translation.vector - t0;
+        for row in 0..3 {
+            for col in 0..3 {
+                a[(3 * i + row, col)] = r[(row, col)];
+            }
+            a[(3 * i + row, 3 + row)] = -1.0;
+            b[3 * i + row] = -t[row];
+        }
+    }
+    let svd = a.svd(true, true);
+    let tol = 1e-10 * svd.singular_values.max();
+    let x = svd
+        .solve(&b, tol)
+        .map_err(|e| FitError::Degenerate(format!("the pivot equations cannot be solved: {e}")))?;
+    let e = PivotEstimate {
+        h_p: Vector3::new(x[0], x[1], x[2]),
+        arm_p: Vector3::new(x[3], x[4], x[5]) + t0,
+    };
+    let params = [e.h_p.x, e.h_p.y, e.h_p.z, e.arm_p.x, e.arm_p.y, e.arm_p.z];
+    DegenerateStart::at(&data.problem(), &params, e)
 }

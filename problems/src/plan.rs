@@ -30,206 +30,35 @@ use crate::FitError;
 use crate::camera::{
     AnalyticReprojection, CalibrationSettings, CameraData, CameraFit, Reprojection,
 };
-use crate::geometry::Se3Update;
 use crate::geometry::{Se3, pose_to_params};
-use crate::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
+use crate::hand_eye::HandEye;
 use crate::hand_eye::{read_arm_pose, stored_to_pose};
 use crate::hand_eye_poses::{HandEyePoses, PosesFit};
 use crate::io::{DataError, for_each_part_with_optional};
-use crate::pivot::{Pivot, PivotEstimate};
-use crate::plane::{Plane, PlaneEstimate};
-use crate::registration::Registration;
 use crate::row_sigma::{SIGMA_COLUMN, read_sigma};
-use crate::sphere::{Sphere, SphereEstimate};
-use crate::synth::Rng;
 use nalgebra::DMatrix;
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use nlls_solvers::design::{Candidates, information};
-use nlls_solvers::{BlockProblem, Euclidean, JacobianSource, Problem, Subset};
+use nalgebra::{Isometry3, Point3};
+use nlls_solvers::design::Candidates;
+use nlls_solvers::{BlockProblem, Euclidean, Subset};
 use std::path::Path;
 
-/// The data's information and the candidates' Jacobians at one estimate, in the tangent
-/// coordinates of the module's fit (the order of its `std_errors`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Design {
-    /// `Σ JᵀJ` of the data so far (n × n, row-major, whitened by the rows' σ).
-    pub information: Vec<f64>,
-    /// One candidate per proposed measurement, in the order given.
-    pub candidates: Candidates,
-}
+pub use crate::module::{DegenerateStart, Design};
+pub use crate::plane::sample_plane_points;
+pub use crate::sampling::{sample_points, sample_poses};
 
-fn design<P: Problem>(data: &P, candidates: &P, x: &[f64]) -> Result<Design, FitError> {
-    Ok(Design {
-        information: information(data, x, JacobianSource::Analytic)?,
-        candidates: Candidates::from_problem(candidates, x, JacobianSource::Analytic)?,
-    })
-}
-
-/// Hand-eye ver.2: candidate arm poses `armTh`. `sigmas`: each candidate's σ of `c_p` when the
-/// data carry their own (the `sigma` column); without, the candidates weigh as the data's rows.
-pub fn hand_eye_v2(
-    data: &HandEye,
-    estimate: &HandEyeEstimate,
-    arm_t_h: &[Isometry3<f64>],
-    sigmas: Option<Vec<f64>>,
-) -> Result<Design, FitError> {
-    let predicted = arm_t_h
-        .iter()
-        .map(|a| {
-            let p = estimate.c_t_arm * a * Point3::from(estimate.h_p);
-            [p.x, p.y, p.z]
-        })
-        .collect();
-    let candidates = with_sigmas(
-        HandEye::new(arm_t_h.iter().copied(), predicted),
-        sigmas,
-        HandEye::with_sigmas,
-    )?;
-    let x = estimate_to_params(estimate);
-    design(
-        &data.problem_v2(Se3Update::Lecture),
-        &candidates.problem_v2(Se3Update::Lecture),
-        &x,
-    )
-}
-
-// The starts of degenerate data live in `degenerate.rs` (the hand-eye-poses fit uses one, and
-// this file plans hand-eye-poses); their old paths stay for one release.
-pub use crate::degenerate::{
-    DegenerateStart, hand_eye_v2_degenerate_start, pivot_degenerate_start, plane_degenerate_start,
-    registration_degenerate_start, sphere_degenerate_start,
+// Each module plans its own measurements (its file); the old paths stay for one release.
+pub use crate::hand_eye::{
+    degenerate_start_v2 as hand_eye_v2_degenerate_start, design_v1 as hand_eye_v1,
+    design_v2 as hand_eye_v2,
 };
-
-/// Hand-eye ver.1 (`h_p` known): candidate arm poses; the unknowns are `cTarm`'s six.
-pub fn hand_eye_v1(
-    data: &HandEye,
-    c_t_arm: &Isometry3<f64>,
-    h_p: &Vector3<f64>,
-    arm_t_h: &[Isometry3<f64>],
-    sigmas: Option<Vec<f64>>,
-) -> Result<Design, FitError> {
-    let v1 = data.registration_v1(*h_p)?;
-    let arm_p: Vec<[f64; 3]> = arm_t_h
-        .iter()
-        .map(|a| {
-            let p = a * Point3::from(*h_p);
-            [p.x, p.y, p.z]
-        })
-        .collect();
-    let candidates = registration_candidates(c_t_arm, arm_p, sigmas)?;
-    let x = pose_to_params(c_t_arm);
-    design(
-        &v1.problem(Se3Update::Lecture),
-        &candidates.problem(Se3Update::Lecture),
-        &x,
-    )
-}
-
-/// Registration `a_p = aTb · b_p`: candidate points `b_p` (where the next pair would be taken
-/// in frame b).
-pub fn registration(
-    data: &Registration,
-    a_t_b: &Isometry3<f64>,
-    b: &[[f64; 3]],
-    sigmas: Option<Vec<f64>>,
-) -> Result<Design, FitError> {
-    let candidates = registration_candidates(a_t_b, b.to_vec(), sigmas)?;
-    let x = pose_to_params(a_t_b);
-    design(
-        &data.problem(Se3Update::Lecture),
-        &candidates.problem(Se3Update::Lecture),
-        &x,
-    )
-}
-
-fn registration_candidates(
-    a_t_b: &Isometry3<f64>,
-    b: Vec<[f64; 3]>,
-    sigmas: Option<Vec<f64>>,
-) -> Result<Registration, FitError> {
-    let a = b
-        .iter()
-        .map(|p| {
-            let q = a_t_b * Point3::from(*p);
-            [q.x, q.y, q.z]
-        })
-        .collect();
-    with_sigmas(Registration::new(a, b), sigmas, Registration::with_sigmas)
-}
-
-/// Plane `n · p = d`: candidate points, each projected onto the estimated plane (where the
-/// probe would touch it).
-pub fn plane(
-    data: &Plane,
-    estimate: &PlaneEstimate,
-    points: &[[f64; 3]],
-    sigmas: Option<Vec<f64>>,
-) -> Result<Design, FitError> {
-    let n = estimate.normal;
-    let on_plane = onto_plane(estimate, points);
-    let candidates = with_sigmas(Plane::new(on_plane), sigmas, Plane::with_sigmas)?;
-    let x = [n.x, n.y, n.z, estimate.offset];
-    design(&data.problem(), &candidates.problem(), &x)
-}
-
-/// The points moved along the normal onto the plane.
-pub fn onto_plane(estimate: &PlaneEstimate, points: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    let n = estimate.normal;
-    points
-        .iter()
-        .map(|p| {
-            let v = Vector3::from(*p);
-            let q = v - n * (n.dot(&v) - estimate.offset);
-            [q.x, q.y, q.z]
-        })
-        .collect()
-}
-
-/// The points moved radially onto the sphere (one at the centre goes to its top).
-pub fn onto_sphere(estimate: &SphereEstimate, points: &[[f64; 3]]) -> Vec<[f64; 3]> {
-    let c = estimate.center;
-    points
-        .iter()
-        .map(|p| {
-            let v = Vector3::from(*p) - c;
-            let norm = v.norm();
-            let u = if norm > 0.0 { v / norm } else { Vector3::z() };
-            let q = c + u * estimate.radius;
-            [q.x, q.y, q.z]
-        })
-        .collect()
-}
-
-/// Sphere `‖p − c‖ = r`: candidate points, each moved radially onto the estimated sphere.
-pub fn sphere(
-    data: &Sphere,
-    estimate: &SphereEstimate,
-    points: &[[f64; 3]],
-    sigmas: Option<Vec<f64>>,
-) -> Result<Design, FitError> {
-    let c = estimate.center;
-    let on_sphere = onto_sphere(estimate, points);
-    let candidates = with_sigmas(Sphere::new(on_sphere), sigmas, Sphere::with_sigmas)?;
-    let x = [c.x, c.y, c.z, estimate.radius];
-    design(&data.problem(), &candidates.problem(), &x)
-}
-
-/// Pivot `armTh · h_p = arm_p`: candidate arm poses (the residual has no measured value).
-pub fn pivot(
-    data: &Pivot,
-    estimate: &PivotEstimate,
-    arm_t_h: &[Isometry3<f64>],
-    sigmas: Option<Vec<f64>>,
-) -> Result<Design, FitError> {
-    let candidates = with_sigmas(
-        Pivot::new(arm_t_h.iter().copied()),
-        sigmas,
-        Pivot::with_sigmas,
-    )?;
-    let (h, a) = (estimate.h_p, estimate.arm_p);
-    let x = [h.x, h.y, h.z, a.x, a.y, a.z];
-    design(&data.problem(), &candidates.problem(), &x)
-}
+pub use crate::pivot::{degenerate_start as pivot_degenerate_start, design as pivot};
+pub use crate::plane::{degenerate_start as plane_degenerate_start, design as plane, onto_plane};
+pub use crate::registration::{
+    degenerate_start as registration_degenerate_start, design as registration,
+};
+pub use crate::sphere::{
+    degenerate_start as sphere_degenerate_start, design as sphere, onto_sphere,
+};
 
 /// A camera calibration's design: the information of the intrinsics (each view's pose
 /// marginalized out, as the fit's covariance of the intrinsics does) and one candidate per
@@ -468,7 +297,7 @@ pub fn hand_eye_poses_at(
             ..e
         })
     })?;
-    let tangent = design(
+    let tangent = Design::new(
         &data.problem(sigma_t, sigma_r).with_weights(&weights),
         &candidates.problem(sigma_t, sigma_r),
         &x,
@@ -490,24 +319,6 @@ pub fn hand_eye_poses_at(
         information: out.transpose().as_slice().to_vec(),
         candidates,
     })
-}
-
-fn with_sigmas<T>(
-    data: Result<T, DataError>,
-    sigmas: Option<Vec<f64>>,
-    set: impl FnOnce(T, Vec<f64>) -> Result<T, DataError>,
-) -> Result<T, FitError> {
-    let named = |e: DataError| {
-        FitError::Data(DataError {
-            message: format!("candidates: {}", e.message),
-            ..e
-        })
-    };
-    let data = data.map_err(named)?;
-    match sigmas {
-        Some(s) => set(data, s).map_err(named),
-        None => Ok(data),
-    }
 }
 
 /// Candidates as read, with their `sigma` column when the file has one.
@@ -550,124 +361,6 @@ pub fn read_point_candidates(
         }
     })?;
     Ok((points, (!sigmas.is_empty()).then_some(sigmas)))
-}
-
-/// `n` poses drawn from the range `poses` span, widened by `margin` (a fraction): positions
-/// uniform in their bounding box grown by `margin` of its extent on each side; orientations
-/// on the arc between two of the given ones (chosen at random, the arc extended by `margin` at
-/// both ends), then tilted about a random axis by up to `margin · 90°`, so that data with a
-/// single orientation still yields new ones. Seeded: the same seed gives the same poses.
-pub fn sample_poses(
-    poses: &[Isometry3<f64>],
-    n: usize,
-    margin: f64,
-    seed: u64,
-) -> Result<Vec<Isometry3<f64>>, FitError> {
-    check_sampling(poses.len(), margin)?;
-    let t: Vec<[f64; 3]> = poses.iter().map(|p| p.translation.vector.into()).collect();
-    let (lo, hi) = widened_box(&t, margin);
-    let mut g = Rng::new(seed);
-    Ok((0..n)
-        .map(|_| {
-            let pos = Translation3::new(
-                g.uniform(lo[0], hi[0]),
-                g.uniform(lo[1], hi[1]),
-                g.uniform(lo[2], hi[2]),
-            );
-            let a = poses[(g.next_f64() * poses.len() as f64) as usize % poses.len()].rotation;
-            let b = poses[(g.next_f64() * poses.len() as f64) as usize % poses.len()].rotation;
-            let s = g.uniform(-margin, 1.0 + margin);
-            // slerp outside [0, 1] extrapolates along the same great circle.
-            let arc = a * UnitQuaternion::from_scaled_axis((a.inverse() * b).scaled_axis() * s);
-            let tilt = UnitQuaternion::from_axis_angle(
-                &g.axis(),
-                g.uniform(0.0, margin * std::f64::consts::FRAC_PI_2),
-            );
-            Isometry3::from_parts(pos, arc * tilt)
-        })
-        .collect())
-}
-
-/// `n` points on the estimated plane, uniform in the in-plane bounding box of `points` (their
-/// coordinates along two in-plane axes) grown by `margin` of its extent on each side.
-pub fn sample_plane_points(
-    points: &[[f64; 3]],
-    estimate: &PlaneEstimate,
-    n: usize,
-    margin: f64,
-    seed: u64,
-) -> Result<Vec<[f64; 3]>, FitError> {
-    check_sampling(points.len(), margin)?;
-    let normal = estimate.normal;
-    let (u, v) = crate::geometry::tangent_basis(normal.as_slice());
-    let (u, v) = (Vector3::from(u), Vector3::from(v));
-    let origin = normal * estimate.offset;
-    let flat: Vec<[f64; 3]> = points
-        .iter()
-        .map(|p| {
-            let d = Vector3::from(*p) - origin;
-            [d.dot(&u), d.dot(&v), 0.0]
-        })
-        .collect();
-    let (lo, hi) = widened_box(&flat, margin);
-    let mut g = Rng::new(seed);
-    Ok((0..n)
-        .map(|_| {
-            let q = origin + u * g.uniform(lo[0], hi[0]) + v * g.uniform(lo[1], hi[1]);
-            [q.x, q.y, q.z]
-        })
-        .collect())
-}
-
-/// `n` points uniform in the bounding box of `points` grown by `margin` of its extent on each
-/// side (a flat box, as for points on a plane, stays flat but for the margin of the largest
-/// extent, so that candidates can leave a line). Seeded.
-pub fn sample_points(
-    points: &[[f64; 3]],
-    n: usize,
-    margin: f64,
-    seed: u64,
-) -> Result<Vec<[f64; 3]>, FitError> {
-    check_sampling(points.len(), margin)?;
-    let (lo, hi) = widened_box(points, margin);
-    let mut g = Rng::new(seed);
-    Ok((0..n)
-        .map(|_| std::array::from_fn(|k| g.uniform(lo[k], hi[k])))
-        .collect())
-}
-
-fn check_sampling(len: usize, margin: f64) -> Result<(), FitError> {
-    if len == 0 {
-        return Err(FitError::Data(DataError::new(
-            "no measurements to sample candidates around",
-        )));
-    }
-    if !(margin.is_finite() && margin >= 0.0) {
-        return Err(FitError::Data(DataError::new(format!(
-            "the sampling margin must be a finite fraction ≥ 0, got {margin}"
-        ))));
-    }
-    Ok(())
-}
-
-/// The bounding box grown by `margin` of each extent, and every axis by at least `margin` of
-/// the largest extent (so a degenerate box, all points on a line, still has width).
-fn widened_box(points: &[[f64; 3]], margin: f64) -> ([f64; 3], [f64; 3]) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in points {
-        for k in 0..3 {
-            lo[k] = lo[k].min(p[k]);
-            hi[k] = hi[k].max(p[k]);
-        }
-    }
-    let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
-    for k in 0..3 {
-        let grow = (margin * (hi[k] - lo[k])).max(margin * largest);
-        lo[k] -= grow;
-        hi[k] += grow;
-    }
-    (lo, hi)
 }
 
 #[cfg(test)]

@@ -19,12 +19,19 @@
 
 use crate::geometry::{UnitSphere, tangent_basis};
 use crate::io::{DataError, check_points, open};
-use crate::observability::{PLANE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank};
+use crate::module::{
+    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
+    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    with_sigmas,
+};
+use crate::observability::{
+    PLANE_NAMES, centroid_and_line, centroid_scatter, check_solution, fmt_axis, scatter_rank,
+};
 use crate::row_sigma::read_points;
 use crate::row_sigma::{inverse_sigmas, scale, weight};
 use crate::{Fit, FitError};
 use nalgebra::Vector3;
-use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// Measured points.
@@ -255,4 +262,227 @@ impl Problem for PlaneProblem<'_> {
         g.copy_from_slice(&[s[5], s[6], -s[7]]);
         Some(Ok(0.5 * cost))
     }
+}
+
+impl Module for Plane {
+    type Estimate = PlaneEstimate;
+    const NAME: &'static str = "plane";
+    const ABOUT: &'static str = "`n · p = d` (columns x,y,z, optionally sigma).";
+    const FILE_COLUMNS: &'static [&'static str] = &Self::COLUMNS;
+    const INPUTS: &'static [Input] = &[Input {
+        name: "points",
+        kind: InputKind::Points,
+    }];
+    const PLANNING: Planning = Planning::Points(Self::COLUMNS);
+
+    fn with_row_sigmas(self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.with_sigmas(sigmas)
+    }
+    fn rows(&self) -> usize {
+        self.len()
+    }
+    fn row_inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas()
+    }
+    fn read<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::from_reader(reader, name)
+    }
+    fn from_inputs(inputs: Vec<InputData>) -> Result<Self, DataError> {
+        let [points] = take_inputs(inputs)?;
+        Self::new(points.into_points()?)
+    }
+    fn coordinates(_: &ModuleOptions) -> Coordinates {
+        Coordinates::from_lists(
+            &["normal.tilt_1", "normal.tilt_2", "offset"],
+            &["rad", "rad", "m"],
+            "the normal tilted about two axes of the plane, the offset along it",
+        )
+    }
+    fn direction_names(_: &ModuleOptions) -> &'static [&'static str] {
+        &PLANE_NAMES
+    }
+    fn groups(_: &ModuleOptions) -> Vec<Group> {
+        vec![
+            Group::new("normal", 0..2, Unit::Degree),
+            Group::new("offset", 2..3, Unit::Metre),
+        ]
+    }
+    fn guess(guess: &dyn Guess, _: &ModuleOptions) -> Result<PlaneEstimate, String> {
+        Ok(PlaneEstimate {
+            normal: required(guess.vector3("normal")?, "normal")?,
+            offset: required(guess.scalar("offset")?, "offset")?,
+        })
+    }
+    fn start(&self, _: &ModuleOptions) -> Result<PlaneEstimate, FitError> {
+        self.closed_form()
+    }
+    fn fit_module<S: Solver>(
+        &self,
+        solver: &S,
+        start: Option<PlaneEstimate>,
+        _: &ModuleOptions,
+    ) -> Result<Fit<PlaneEstimate>, FitError> {
+        self.fit(solver, start)
+    }
+    fn with_problem<F: WithProblem>(
+        &self,
+        e: &PlaneEstimate,
+        _: &ModuleOptions,
+        f: F,
+    ) -> Result<F::Output, DataError> {
+        let n = e.normal;
+        Ok(f.call(&self.problem(), &[n.x, n.y, n.z, e.offset]))
+    }
+    fn values(e: &PlaneEstimate, _: &ModuleOptions) -> Vec<(&'static str, Quantity)> {
+        vec![
+            ("normal", Quantity::Vector(e.normal.as_slice().to_vec())),
+            ("offset", Quantity::Scalar(e.offset)),
+        ]
+    }
+    fn std_errors(_: &PlaneEstimate, cov: &Covariance, _: &ModuleOptions) -> Vec<StdError> {
+        let se = cov.std_errors();
+        vec![
+            StdError::vector(
+                "normal_deg",
+                "normal",
+                &[se[0].to_degrees(), se[1].to_degrees()],
+            ),
+            StdError::scalar("offset_m", "offset", se[2]),
+        ]
+    }
+    fn summary(p: &PlaneEstimate, se: Option<&[StdError]>, _: &ModuleOptions) -> String {
+        let mut out = format!(
+            "plane n · p = d\n  normal             [{:.9}, {:.9}, {:.9}]\n  offset             {:.4} mm\n",
+            p.normal.x,
+            p.normal.y,
+            p.normal.z,
+            p.offset * 1e3
+        );
+        if let Some([normal, offset]) = se {
+            out.push_str(&format!(
+                "\nstandard errors\n  normal             [{:.6}, {:.6}] deg (tilt about two in-plane axes)\n  offset             {:.4} mm\n",
+                normal.values[0],
+                normal.values[1],
+                offset.values[0] * 1e3
+            ));
+        }
+        out
+    }
+    fn fix_advice(_: &ModuleOptions) -> &'static str {
+        "a point off the line the points lie on"
+    }
+    fn degenerate_start(
+        &self,
+        _: &ModuleOptions,
+    ) -> Option<Result<DegenerateStart<PlaneEstimate>, FitError>> {
+        Some(degenerate_start(self))
+    }
+    fn candidate_pool(&self) -> CandidateSet {
+        CandidateSet::Points(self.points().to_vec())
+    }
+    fn onto_model(e: &PlaneEstimate, points: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
+        onto_plane(e, &points)
+    }
+    fn sample(
+        &self,
+        e: &PlaneEstimate,
+        n: usize,
+        margin: f64,
+        seed: u64,
+    ) -> Result<CandidateSet, FitError> {
+        sample_plane_points(self.points(), e, n, margin, seed).map(CandidateSet::Points)
+    }
+    fn design(
+        &self,
+        e: &PlaneEstimate,
+        candidates: &CandidateSet,
+        sigmas: Option<Vec<f64>>,
+        _: &ModuleOptions,
+    ) -> Result<Design, FitError> {
+        match candidates {
+            CandidateSet::Points(p) => design(self, e, p, sigmas),
+            CandidateSet::Poses(_) => Err(FitError::Degenerate(
+                "plane candidates are points, not poses".into(),
+            )),
+        }
+    }
+}
+
+// Planning: the design of candidate measurements, and a start for data the fit refuses.
+
+/// Plane `n · p = d`: candidate points, each projected onto the estimated plane (where the
+/// probe would touch it).
+pub fn design(
+    data: &Plane,
+    estimate: &PlaneEstimate,
+    points: &[[f64; 3]],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let n = estimate.normal;
+    let on_plane = onto_plane(estimate, points);
+    let candidates = with_sigmas(Plane::new(on_plane), sigmas, Plane::with_sigmas)?;
+    let x = [n.x, n.y, n.z, estimate.offset];
+    Design::new(&data.problem(), &candidates.problem(), &x)
+}
+
+/// The points moved along the normal onto the plane.
+pub fn onto_plane(estimate: &PlaneEstimate, points: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let n = estimate.normal;
+    points
+        .iter()
+        .map(|p| {
+            let v = Vector3::from(*p);
+            let q = v - n * (n.dot(&v) - estimate.offset);
+            [q.x, q.y, q.z]
+        })
+        .collect()
+}
+
+/// A plane through points on one line (or one point), which the fit refuses: through their
+/// centroid, its normal perpendicular to the line (any such; the rotation about the line is
+/// what the data leave free).
+pub fn degenerate_start(data: &Plane) -> Result<DegenerateStart<PlaneEstimate>, FitError> {
+    let (c, line) = centroid_and_line(data.points());
+    let (u, _) = crate::geometry::tangent_basis(line.as_slice());
+    let normal = Vector3::from(u);
+    let e = PlaneEstimate {
+        normal,
+        offset: normal.dot(&c),
+    };
+    DegenerateStart::at(
+        &data.problem(),
+        &[normal.x, normal.y, normal.z, e.offset],
+        e,
+    )
+}
+
+/// `n` points on the estimated plane, uniform in the in-plane bounding box of `points` (their
+/// coordinates along two in-plane axes) grown by `margin` of its extent on each side.
+pub fn sample_plane_points(
+    points: &[[f64; 3]],
+    estimate: &PlaneEstimate,
+    n: usize,
+    margin: f64,
+    seed: u64,
+) -> Result<Vec<[f64; 3]>, FitError> {
+    crate::sampling::check_sampling(points.len(), margin)?;
+    let normal = estimate.normal;
+    let (u, v) = crate::geometry::tangent_basis(normal.as_slice());
+    let (u, v) = (Vector3::from(u), Vector3::from(v));
+    let origin = normal * estimate.offset;
+    let flat: Vec<[f64; 3]> = points
+        .iter()
+        .map(|p| {
+            let d = Vector3::from(*p) - origin;
+            [d.dot(&u), d.dot(&v), 0.0]
+        })
+        .collect();
+    let (lo, hi) = crate::sampling::widened_box(&flat, margin);
+    let mut g = crate::sampling::Rng::new(seed);
+    Ok((0..n)
+        .map(|_| {
+            let q = origin + u * g.uniform(lo[0], hi[0]) + v * g.uniform(lo[1], hi[1]);
+            [q.x, q.y, q.z]
+        })
+        .collect())
 }

@@ -25,12 +25,20 @@
 
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
-use crate::observability::{POSE_NAMES, check_solution, fmt_axis, scatter_rank};
+use crate::module::{
+    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
+    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    text::{pose_lines, pose_std_error_lines},
+    with_sigmas,
+};
+use crate::observability::{POSE_NAMES, centroid_and_line, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
 use crate::sums::{add_row, upper_outer};
 use crate::{Fit, FitError};
-use nalgebra::{Isometry3, Matrix3, Matrix4, Translation3, Vector3, Vector4};
-use nlls_solvers::{EvalError, Problem, Scalar, Solver};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3, Vector4,
+};
+use nlls_solvers::{Covariance, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// Point pairs `(a_p, b_p)` of one physical point measured in frames a and b.
@@ -562,4 +570,181 @@ pub(crate) fn write_pose_columns(rm: &[f64], p: &[f64; 3], j: &mut [f64], width:
         j[o + 4] = row[0] * p[2] - row[2] * p[0];
         j[o + 5] = -row[0] * p[1] + row[1] * p[0];
     }
+}
+
+impl Module for Registration {
+    type Estimate = Isometry3<f64>;
+    const NAME: &'static str = "registration";
+    const ABOUT: &'static str = "`a_p = aTb · b_p` (columns ax,ay,az,bx,by,bz, optionally sigma).";
+    const FILE_COLUMNS: &'static [&'static str] = &Self::COLUMNS;
+    const INPUTS: &'static [Input] = &[
+        Input {
+            name: "a",
+            kind: InputKind::Points,
+        },
+        Input {
+            name: "b",
+            kind: InputKind::Points,
+        },
+    ];
+    const PLANNING: Planning = Planning::Points(["bx", "by", "bz"]);
+
+    fn with_row_sigmas(self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.with_sigmas(sigmas)
+    }
+    fn rows(&self) -> usize {
+        self.len()
+    }
+    fn row_inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas()
+    }
+    fn read<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::from_reader(reader, name)
+    }
+    fn from_inputs(inputs: Vec<InputData>) -> Result<Self, DataError> {
+        let [a, b] = take_inputs(inputs)?;
+        Self::new(a.into_points()?, b.into_points()?)
+    }
+    fn coordinates(_: &ModuleOptions) -> Coordinates {
+        Coordinates::pose("a_T_b")
+    }
+    fn direction_names(_: &ModuleOptions) -> &'static [&'static str] {
+        &POSE_NAMES
+    }
+    fn groups(_: &ModuleOptions) -> Vec<Group> {
+        vec![
+            Group::new("a_T_b.t", 0..3, Unit::Metre),
+            Group::new("a_T_b.r", 3..6, Unit::Degree),
+        ]
+    }
+    fn guess(guess: &dyn Guess, _: &ModuleOptions) -> Result<Isometry3<f64>, String> {
+        required(guess.pose("a_T_b")?, "a_T_b")
+    }
+    fn start(&self, _: &ModuleOptions) -> Result<Isometry3<f64>, FitError> {
+        self.kabsch()
+    }
+    fn fit_module<S: Solver>(
+        &self,
+        solver: &S,
+        start: Option<Isometry3<f64>>,
+        _: &ModuleOptions,
+    ) -> Result<Fit<Isometry3<f64>>, FitError> {
+        self.fit(solver, start)
+    }
+    fn with_problem<F: WithProblem>(
+        &self,
+        e: &Isometry3<f64>,
+        _: &ModuleOptions,
+        f: F,
+    ) -> Result<F::Output, DataError> {
+        Ok(f.call(&self.problem(Se3Update::Lecture), &pose_to_params(e)))
+    }
+    fn values(e: &Isometry3<f64>, _: &ModuleOptions) -> Vec<(&'static str, Quantity)> {
+        vec![("a_T_b", Quantity::Pose(*e))]
+    }
+    fn std_errors(e: &Isometry3<f64>, cov: &Covariance, _: &ModuleOptions) -> Vec<StdError> {
+        StdError::pose("a_T_b", e, cov).to_vec()
+    }
+    fn summary(e: &Isometry3<f64>, se: Option<&[StdError]>, _: &ModuleOptions) -> String {
+        let mut out = String::new();
+        pose_lines("a_T_b", e, &mut out);
+        if let Some(se) = se {
+            pose_std_error_lines(se, &mut out);
+        }
+        out
+    }
+    fn fix_advice(_: &ModuleOptions) -> &'static str {
+        "a point off the line (or plane) the points so far lie on"
+    }
+    fn degenerate_start(
+        &self,
+        _: &ModuleOptions,
+    ) -> Option<Result<DegenerateStart<Isometry3<f64>>, FitError>> {
+        Some(degenerate_start(self))
+    }
+    fn candidate_pool(&self) -> CandidateSet {
+        CandidateSet::Points(self.b().to_vec())
+    }
+    fn design(
+        &self,
+        e: &Isometry3<f64>,
+        candidates: &CandidateSet,
+        sigmas: Option<Vec<f64>>,
+        _: &ModuleOptions,
+    ) -> Result<Design, FitError> {
+        match candidates {
+            CandidateSet::Points(p) => design(self, e, p, sigmas),
+            CandidateSet::Poses(_) => Err(FitError::Degenerate(
+                "registration candidates are points b_p, not poses".into(),
+            )),
+        }
+    }
+}
+
+// Planning: the design of candidate measurements, and a start for data the fit refuses.
+
+/// Registration `a_p = aTb · b_p`: candidate points `b_p` (where the next pair would be taken
+/// in frame b).
+pub fn design(
+    data: &Registration,
+    a_t_b: &Isometry3<f64>,
+    b: &[[f64; 3]],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let candidates = candidates(a_t_b, b.to_vec(), sigmas)?;
+    let x = pose_to_params(a_t_b);
+    Design::new(
+        &data.problem(Se3Update::Lecture),
+        &candidates.problem(Se3Update::Lecture),
+        &x,
+    )
+}
+
+pub(crate) fn candidates(
+    a_t_b: &Isometry3<f64>,
+    b: Vec<[f64; 3]>,
+    sigmas: Option<Vec<f64>>,
+) -> Result<Registration, FitError> {
+    let a = b
+        .iter()
+        .map(|p| {
+            let q = a_t_b * Point3::from(*p);
+            [q.x, q.y, q.z]
+        })
+        .collect();
+    with_sigmas(Registration::new(a, b), sigmas, Registration::with_sigmas)
+}
+
+/// A registration of points on one line, which the fit refuses: the centroids matched and the
+/// lines' directions aligned by the smallest rotation (the rotation about the line is what the
+/// data leave free).
+pub fn degenerate_start(data: &Registration) -> Result<DegenerateStart<Isometry3<f64>>, FitError> {
+    let (ca, mut da) = centroid_and_line(data.a());
+    let (cb, db) = centroid_and_line(data.b());
+    // Orient a's direction as b's maps: the first and last points' order along the line.
+    let (a0, a1) = (
+        Vector3::from(data.a()[0]),
+        Vector3::from(data.a()[data.len() - 1]),
+    );
+    let (b0, b1) = (
+        Vector3::from(data.b()[0]),
+        Vector3::from(data.b()[data.len() - 1]),
+    );
+    if (a1 - a0).dot(&da) * (b1 - b0).dot(&db) < 0.0 {
+        da = -da;
+    }
+    let r = UnitQuaternion::rotation_between(&db, &da).unwrap_or_else(|| {
+        // Opposite directions: a half turn about any perpendicular axis.
+        let (u, _) = crate::geometry::tangent_basis(db.as_slice());
+        UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::from(u)),
+            std::f64::consts::PI,
+        )
+    });
+    let pose = Isometry3::from_parts(Translation3::from(ca - r * cb), r);
+    DegenerateStart::at(
+        &data.problem(Se3Update::Lecture),
+        &pose_to_params(&pose),
+        pose,
+    )
 }

@@ -37,13 +37,21 @@
 //! ```
 
 use crate::io::{DataError, check_points, open};
-use crate::observability::{SPHERE_NAMES, check_solution, fmt_axis, scatter_rank};
+use crate::module::{
+    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
+    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    text::{mm, mm3},
+    with_sigmas,
+};
+use crate::observability::{
+    SPHERE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank,
+};
 use crate::row_sigma::read_points;
 use crate::row_sigma::{inverse_sigmas, scale};
 use crate::sums::{add_row, upper_outer};
 use crate::{Fit, FitError};
 use nalgebra::{Matrix3, Matrix4, Matrix5, Vector3, Vector4};
-use nlls_solvers::{Euclidean, EvalError, Problem, Scalar, Solver};
+use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// Points measured on a sphere's surface.
@@ -535,4 +543,210 @@ fn row_sums(
         add(d, rho, 1.0 / rho, weight(k), norm);
     }
     Ok(s)
+}
+
+impl Module for Sphere {
+    type Estimate = SphereEstimate;
+    const NAME: &'static str = "sphere";
+    const ABOUT: &'static str =
+        "`‖p − c‖ = r`, a sphere's centre and radius (columns x,y,z, optionally sigma).";
+    const FILE_COLUMNS: &'static [&'static str] = &Self::COLUMNS;
+    const INPUTS: &'static [Input] = &[Input {
+        name: "points",
+        kind: InputKind::Points,
+    }];
+    const PLANNING: Planning = Planning::Points(Self::COLUMNS);
+
+    fn read<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
+        Self::from_reader(reader, name)
+    }
+    fn from_inputs(inputs: Vec<InputData>) -> Result<Self, DataError> {
+        let [points] = take_inputs(inputs)?;
+        Self::new(points.into_points()?)
+    }
+    fn with_row_sigmas(self, sigmas: Vec<f64>) -> Result<Self, DataError> {
+        self.with_sigmas(sigmas)
+    }
+    fn rows(&self) -> usize {
+        self.len()
+    }
+    fn row_inverse_sigmas(&self) -> Option<&[f64]> {
+        self.inverse_sigmas()
+    }
+    fn coordinates(_: &ModuleOptions) -> Coordinates {
+        Coordinates::from_lists(
+            &["center.x", "center.y", "center.z", "radius"],
+            &["m"; 4],
+            "the coordinates themselves",
+        )
+    }
+    fn direction_names(_: &ModuleOptions) -> &'static [&'static str] {
+        &SPHERE_NAMES
+    }
+    fn groups(_: &ModuleOptions) -> Vec<Group> {
+        vec![
+            Group::new("center", 0..3, Unit::Metre),
+            Group::new("radius", 3..4, Unit::Metre),
+        ]
+    }
+    fn guess(guess: &dyn Guess, _: &ModuleOptions) -> Result<SphereEstimate, String> {
+        Ok(SphereEstimate {
+            center: required(guess.vector3("center")?, "center")?,
+            radius: required(guess.scalar("radius")?, "radius")?,
+        })
+    }
+    fn start(&self, _: &ModuleOptions) -> Result<SphereEstimate, FitError> {
+        self.closed_form()
+    }
+    fn fit_module<S: Solver>(
+        &self,
+        solver: &S,
+        start: Option<SphereEstimate>,
+        _: &ModuleOptions,
+    ) -> Result<Fit<SphereEstimate>, FitError> {
+        self.fit(solver, start)
+    }
+    fn with_problem<F: WithProblem>(
+        &self,
+        e: &SphereEstimate,
+        _: &ModuleOptions,
+        f: F,
+    ) -> Result<F::Output, DataError> {
+        let c = e.center;
+        Ok(f.call(&self.problem(), &[c.x, c.y, c.z, e.radius]))
+    }
+    fn values(e: &SphereEstimate, _: &ModuleOptions) -> Vec<(&'static str, Quantity)> {
+        vec![
+            ("center", Quantity::Vector(e.center.as_slice().to_vec())),
+            ("radius", Quantity::Scalar(e.radius)),
+        ]
+    }
+    fn std_errors(_: &SphereEstimate, cov: &Covariance, _: &ModuleOptions) -> Vec<StdError> {
+        let se = cov.std_errors();
+        vec![
+            StdError::vector("center", "center", &se[..3]),
+            StdError::scalar("radius", "radius", se[3]),
+        ]
+    }
+    fn summary(e: &SphereEstimate, se: Option<&[StdError]>, _: &ModuleOptions) -> String {
+        let mut out = format!(
+            "sphere ‖p − c‖ = r\n  centre             {}\n  radius             {:.4} mm\n",
+            mm(&e.center),
+            e.radius * 1e3
+        );
+        if let Some([center, radius]) = se {
+            out.push_str(&format!(
+                "\nstandard errors\n  centre             {}\n  radius             {:.4} mm\n",
+                mm3(&center.values),
+                radius.values[0] * 1e3
+            ));
+        }
+        out
+    }
+    fn fix_advice(_: &ModuleOptions) -> &'static str {
+        "points spread further over the sphere (a wider cap)"
+    }
+    fn degenerate_start(
+        &self,
+        _: &ModuleOptions,
+    ) -> Option<Result<DegenerateStart<SphereEstimate>, FitError>> {
+        Some(degenerate_start(self))
+    }
+    fn candidate_pool(&self) -> CandidateSet {
+        CandidateSet::Points(self.points().to_vec())
+    }
+    fn onto_model(e: &SphereEstimate, points: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
+        onto_sphere(e, &points)
+    }
+    fn design(
+        &self,
+        e: &SphereEstimate,
+        candidates: &CandidateSet,
+        sigmas: Option<Vec<f64>>,
+        _: &ModuleOptions,
+    ) -> Result<Design, FitError> {
+        match candidates {
+            CandidateSet::Points(p) => design(self, e, p, sigmas),
+            CandidateSet::Poses(_) => Err(FitError::Degenerate(
+                "sphere candidates are points, not poses".into(),
+            )),
+        }
+    }
+}
+
+// Planning: the design of candidate measurements, and a start for data the fit refuses.
+
+/// Sphere `‖p − c‖ = r`: candidate points, each moved radially onto the estimated sphere.
+pub fn design(
+    data: &Sphere,
+    estimate: &SphereEstimate,
+    points: &[[f64; 3]],
+    sigmas: Option<Vec<f64>>,
+) -> Result<Design, FitError> {
+    let c = estimate.center;
+    let on_sphere = onto_sphere(estimate, points);
+    let candidates = with_sigmas(Sphere::new(on_sphere), sigmas, Sphere::with_sigmas)?;
+    let x = [c.x, c.y, c.z, estimate.radius];
+    Design::new(&data.problem(), &candidates.problem(), &x)
+}
+
+/// The points moved radially onto the sphere (one at the centre goes to its top).
+pub fn onto_sphere(estimate: &SphereEstimate, points: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let c = estimate.center;
+    points
+        .iter()
+        .map(|p| {
+            let v = Vector3::from(*p) - c;
+            let norm = v.norm();
+            let u = if norm > 0.0 { v / norm } else { Vector3::z() };
+            let q = c + u * estimate.radius;
+            [q.x, q.y, q.z]
+        })
+        .collect()
+}
+
+/// A sphere through points in one plane (on a circle or a flat patch), which the fit refuses:
+/// the circle fitted to them in their plane (the algebraic fit in two dimensions), as the sphere
+/// centred on it. Every sphere through that circle fits as well: the centre along the plane's
+/// normal, with the radius following, is what the data leave free. Points on a line or in one
+/// spot are refused (they do not even fix a circle).
+pub fn degenerate_start(data: &Sphere) -> Result<DegenerateStart<SphereEstimate>, FitError> {
+    let points = data.points();
+    let (c, scatter, size) = centroid_scatter(points);
+    let (rank, _, v) = scatter_rank(&scatter, size, points.len());
+    if rank < 2 {
+        return Err(FitError::Degenerate(
+            "the points lie on one line or in one spot: not even a circle to plan from".into(),
+        ));
+    }
+    // In-plane coordinates q = (u·(p − c), w·(p − c)); ‖q‖² = 2 a·q + k by least squares.
+    let (u, w) = (v[2], v[1]);
+    let mut n = nalgebra::Matrix3::<f64>::zeros();
+    let mut b = Vector3::<f64>::zeros();
+    for p in points {
+        let d = Vector3::from(*p) - c;
+        let q = [d.dot(&u), d.dot(&w)];
+        let row = Vector3::new(2.0 * q[0], 2.0 * q[1], 1.0);
+        n += row * row.transpose();
+        b += row * (q[0] * q[0] + q[1] * q[1]);
+    }
+    let z = n.cholesky().map(|l| l.solve(&b)).ok_or_else(|| {
+        FitError::Degenerate("the points do not determine a circle in their plane".into())
+    })?;
+    let r2 = z[2] + z[0] * z[0] + z[1] * z[1];
+    if !(r2 > 0.0 && r2.is_finite()) {
+        return Err(FitError::Degenerate(
+            "the points do not determine a circle in their plane".into(),
+        ));
+    }
+    let center = c + u * z[0] + w * z[1];
+    let e = SphereEstimate {
+        center,
+        radius: r2.sqrt(),
+    };
+    DegenerateStart::at(
+        &data.problem(),
+        &[center.x, center.y, center.z, e.radius],
+        e,
+    )
 }

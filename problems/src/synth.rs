@@ -12,65 +12,9 @@ use crate::pivot::{Pivot, PivotEstimate};
 use crate::plane::{Plane, PlaneEstimate};
 use crate::registration::Registration;
 use crate::sphere::{Sphere, SphereEstimate};
-use nalgebra::{Isometry3, Point3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
-/// A deterministic random generator (SplitMix64).
-#[derive(Debug, Clone)]
-pub struct Rng(u64);
-
-impl Rng {
-    /// The generator of `seed`.
-    pub fn new(seed: u64) -> Self {
-        Self(seed ^ 0x5DEE_CE66_D1CE_4E5B)
-    }
-    /// Uniform in [0, 1).
-    pub fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in [a, b).
-    pub fn uniform(&mut self, a: f64, b: f64) -> f64 {
-        a + (b - a) * self.next_f64()
-    }
-    /// Standard normal.
-    pub fn gauss(&mut self) -> f64 {
-        let u = self.next_f64().max(1e-300);
-        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * self.next_f64()).cos()
-    }
-    /// A normal 3-vector with standard deviation `sigma` per axis.
-    pub fn gauss3(&mut self, sigma: f64) -> Vector3<f64> {
-        Vector3::new(self.gauss(), self.gauss(), self.gauss()) * sigma
-    }
-    /// A uniformly distributed rotation.
-    pub fn rotation(&mut self) -> UnitQuaternion<f64> {
-        UnitQuaternion::from_quaternion(Quaternion::new(
-            self.gauss(),
-            self.gauss(),
-            self.gauss(),
-            self.gauss(),
-        ))
-    }
-    /// A random unit axis.
-    pub fn axis(&mut self) -> Unit<Vector3<f64>> {
-        Unit::new_normalize(self.gauss3(1.0))
-    }
-    /// A pose with a uniform rotation and translation in [−1, 1]³.
-    pub fn pose(&mut self) -> Isometry3<f64> {
-        let t = Translation3::new(
-            self.uniform(-1.0, 1.0),
-            self.uniform(-1.0, 1.0),
-            self.uniform(-1.0, 1.0),
-        );
-        Isometry3::from_parts(t, self.rotation())
-    }
-    /// Whether a row becomes an outlier, with probability `p`.
-    fn chance(&mut self, p: f64) -> bool {
-        p > 0.0 && self.next_f64() < p
-    }
-}
+pub use crate::sampling::Rng;
 
 /// Synthetic data with the truth it was made from.
 #[derive(Debug, Clone)]

@@ -1,8 +1,10 @@
 """nlls: nonlinear least squares for calibration, from NumPy.
 
-- The problem modules: :func:`fit_registration`, :func:`fit_hand_eye` (ver.1 with a known
-  marker, ver.2 without), :func:`fit_plane`, :func:`fit_sphere`, :func:`fit_pivot`. Each takes
-  arrays and ``nlls fit``'s options as keyword arguments and returns a :class:`FitResult`.
+- The modules of rows: :func:`fit_module` fits any registered one by name (``nlls fit``'s
+  names) from its arrays; :func:`fit_registration`, :func:`fit_hand_eye` (ver.1 with a known
+  marker, ver.2 without), :func:`fit_plane`, :func:`fit_sphere`, :func:`fit_pivot` name their
+  arrays. Each takes ``nlls fit``'s options as keyword arguments and returns a
+  :class:`FitResult`.
 - Calibration from a target's corners: :func:`calibrate_camera` (one camera, any lens model) and
   :func:`calibrate_rig` (cameras fixed to each other, fitted jointly).
 - :func:`least_squares`: ``scipy.optimize.least_squares``'s calling convention, solved by
@@ -20,6 +22,7 @@ from .hand_eye_corners import CornersResult, fit_hand_eye_corners
 from .hand_eye_poses import PosesResult, fit_hand_eye_poses
 from .fits import (
     FitResult,
+    fit_module,
     fit_hand_eye,
     fit_pivot,
     fit_plane,
@@ -44,6 +47,7 @@ __all__ = [
     "Pose",
     "SolveError",
     "fit_hand_eye",
+    "fit_module",
     "fit_hand_eye_poses",
     "CornersResult",
     "fit_hand_eye_corners",

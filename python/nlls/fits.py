@@ -182,6 +182,30 @@ def _sigma(sigma, known_sigma: bool) -> Optional[np.ndarray]:
     return np.ascontiguousarray(np.asarray(sigma, dtype=float).reshape(-1))
 
 
+def fit_module(module: str, *arrays, sigma=None, init=None, **options) -> FitResult:
+    """Any registered module of rows (``nlls fit MODULE``'s names) from its arrays, in the order
+    of its inputs: points ``(n, 3)``, poses ``(n, 4, 4)`` or ``(n, 7)`` rows ``t, q_wxyz``.
+
+    The named functions below call it; a module added to the registry is reachable here with
+    no Python of its own. Options as :func:`fit_registration`.
+    """
+    known = options.get("known_sigma", False)
+    export = options.pop("export", None)
+    words = _words(**options)
+    if export is not None:
+        fmt, path = export
+        words += ["--export", str(fmt), str(path)]
+    return FitResult(
+        *_nlls.fit_module(
+            module,
+            [np.ascontiguousarray(a, dtype=float) for a in arrays],
+            _sigma(sigma, known),
+            words,
+            _init(init),
+        )
+    )
+
+
 def fit_registration(a, b, sigma=None, *, init=None, **options) -> FitResult:
     """Point registration ``a_i ≈ aTb · b_i``: ``a``, ``b`` of shape ``(n, 3)`` in metres.
 
@@ -191,16 +215,7 @@ def fit_registration(a, b, sigma=None, *, init=None, **options) -> FitResult:
     ``max_iterations``, ``threads``, ``known_sigma`` (``sigma`` is the true noise), ``verbose``
     (the iteration log on stderr). ``init`` is a guess, ``{"a_T_b": Pose or 4 × 4}``.
     """
-    known = options.get("known_sigma", False)
-    return FitResult(
-        *_nlls.fit_registration(
-            _points("a", a),
-            _points("b", b),
-            _sigma(sigma, known),
-            _words(**options),
-            _init(init),
-        )
-    )
+    return fit_module("registration", _points("a", a), _points("b", b), sigma=sigma, init=init, **options)
 
 
 def fit_hand_eye(
@@ -215,40 +230,20 @@ def fit_hand_eye(
     ``export=("ros" | "urdf", path)`` also writes the camera's pose in the robot base
     (``inv(c_T_arm)``) as ``static_transform_publisher`` arguments or a fixed URDF joint.
     """
-    known = options.get("known_sigma", False)
-    words = _words(marker=marker, **options)
-    if export is not None:
-        fmt, path = export
-        words += ["--export", str(fmt), str(path)]
-    return FitResult(
-        *_nlls.fit_hand_eye(
-            np.ascontiguousarray(arm_T_h, dtype=float),
-            _points("c_p", c_p),
-            _sigma(sigma, known),
-            words,
-            _init(init),
-        )
+    return fit_module(
+        "hand-eye", arm_T_h, _points("c_p", c_p), sigma=sigma, init=init, marker=marker,
+        export=export, **options,
     )
 
 
 def fit_plane(points, sigma=None, *, init=None, **options) -> FitResult:
     """A plane ``n · p = d`` through points ``(n, 3)``; ``init``: ``{"normal", "offset"}``."""
-    known = options.get("known_sigma", False)
-    return FitResult(
-        *_nlls.fit_plane(
-            _points("points", points), _sigma(sigma, known), _words(**options), _init(init)
-        )
-    )
+    return fit_module("plane", _points("points", points), sigma=sigma, init=init, **options)
 
 
 def fit_sphere(points, sigma=None, *, init=None, **options) -> FitResult:
     """A sphere ``‖p − c‖ = r`` through points ``(n, 3)``; ``init``: ``{"center", "radius"}``."""
-    known = options.get("known_sigma", False)
-    return FitResult(
-        *_nlls.fit_sphere(
-            _points("points", points), _sigma(sigma, known), _words(**options), _init(init)
-        )
-    )
+    return fit_module("sphere", _points("points", points), sigma=sigma, init=init, **options)
 
 
 def fit_pivot(arm_T_h, sigma=None, *, init=None, **options) -> FitResult:
@@ -257,9 +252,4 @@ def fit_pivot(arm_T_h, sigma=None, *, init=None, **options) -> FitResult:
     ``arm_T_h``: ``(n, 4, 4)`` or ``(n, 7)``; the estimate holds the tip ``h_p`` (hand frame)
     and the pivot ``arm_p`` (arm base frame), metres. ``init``: ``{"h_p", "arm_p"}``.
     """
-    known = options.get("known_sigma", False)
-    return FitResult(
-        *_nlls.fit_pivot(
-            np.ascontiguousarray(arm_T_h, dtype=float), _sigma(sigma, known), _words(**options), _init(init)
-        )
-    )
+    return fit_module("pivot", arm_T_h, sigma=sigma, init=init, **options)

@@ -33,6 +33,20 @@ pub fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3
         .collect())
 }
 
+/// An `(n, 3)` array of points as rows, from an array of any dimension.
+pub fn points_dyn(name: &str, a: &PyReadonlyArrayDyn<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
+    let shape = a.shape();
+    if shape.len() != 2 || shape[1] != 3 {
+        return Err(PyValueError::new_err(format!(
+            "{name} must have shape (n, 3), got {shape:?}"
+        )));
+    }
+    let v = a.as_array();
+    Ok((0..shape[0])
+        .map(|i| [v[[i, 0]], v[[i, 1]], v[[i, 2]]])
+        .collect())
+}
+
 /// A row-major matrix with `cols` columns as a NumPy array, without copying it again.
 pub fn matrix(py: Python<'_>, values: Vec<f64>, cols: usize) -> PyResult<Bound<'_, PyArray2<f64>>> {
     let rows = values.len() / cols.max(1);

@@ -2,23 +2,20 @@
 //! the arrays (their only copy), parses `nlls fit`'s options from `words`, fits with the GIL
 //! released, and returns the CLI's JSON (the covariance included) and its summary.
 
-use crate::arrays::{matrix, points, poses, sigmas};
+use crate::arrays::{matrix, points, points_dyn, poses, sigmas};
 use crate::to_py_err;
-use nlls::cli::fit::{FitArgs, Measurements, fit_measurements, parse_fit_args};
+use nlls::cli::fit::{FitArgs, fit_rows, parse_fit_args};
 use nlls::cli::init::InitFile;
 use nlls::cli::output;
 use nlls::cli::{bal, camera, hand_eye_corners, hand_eye_poses, pose_graph, rig};
 use nlls::problems::bundle_adjustment::{BalObservation, BalProblem, CAMERA_SIZE};
 use nlls::problems::camera::CameraData;
-use nlls::problems::hand_eye::HandEye;
 use nlls::problems::hand_eye_corners::HandEyeCorners;
 use nlls::problems::hand_eye_poses::HandEyePoses;
 use nlls::problems::io::DataError;
-use nlls::problems::pivot::Pivot;
-use nlls::problems::plane::Plane;
-use nlls::problems::registration::Registration;
+use nlls::problems::module::{InputData, InputKind, Module};
+use nlls::problems::modules::{self, Visitor};
 use nlls::problems::rig::RigData;
-use nlls::problems::sphere::Sphere;
 use numpy::{
     PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods,
 };
@@ -31,109 +28,73 @@ use std::time::Instant;
 /// summary.
 pub type FitReturn = (String, String);
 
-/// Applies the optional per-row σ (`with_sigmas`) to freshly built measurements.
-macro_rules! with_sigmas {
-    ($data:expr, $sigma:expr) => {
-        match sigmas($sigma.as_ref()) {
-            Some(s) => $data.and_then(|d| d.with_sigmas(s)),
-            None => $data,
+/// A module of rows ([`nlls::problems::modules`]) from arrays: `kind` its registered name,
+/// `inputs` its arrays in the order of its [`Module::INPUTS`] (points `(n, 3)`; poses
+/// `(n, 4, 4)` or `(n, 7)` as `tx, ty, tz, qw, qx, qy, qz`), `sigma` the rows' σ.
+#[pyfunction]
+#[pyo3(signature = (kind, inputs, sigma=None, words=Vec::new(), init=None))]
+pub fn fit_module<'py>(
+    py: Python<'py>,
+    kind: String,
+    inputs: Vec<PyReadonlyArrayDyn<'py, f64>>,
+    sigma: Option<PyReadonlyArray1<'py, f64>>,
+    words: Vec<String>,
+    init: Option<String>,
+) -> PyResult<FitReturn> {
+    struct FromArrays<'a, 'py> {
+        py: Python<'py>,
+        kind: &'a str,
+        inputs: &'a [PyReadonlyArrayDyn<'py, f64>],
+        sigma: Option<Vec<f64>>,
+        start: Instant,
+        words: Vec<String>,
+        init: Option<String>,
+    }
+    impl Visitor for FromArrays<'_, '_> {
+        type Output = PyResult<FitReturn>;
+        fn visit<M: Module>(self) -> Self::Output {
+            if self.inputs.len() != M::INPUTS.len() {
+                return Err(PyValueError::new_err(format!(
+                    "{} takes {} arrays ({}), got {}",
+                    M::NAME,
+                    M::INPUTS.len(),
+                    M::INPUTS
+                        .iter()
+                        .map(|i| i.name)
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    self.inputs.len()
+                )));
+            }
+            let mut converted = Vec::with_capacity(M::INPUTS.len());
+            for (input, a) in M::INPUTS.iter().zip(self.inputs) {
+                converted.push(match input.kind {
+                    InputKind::Points => InputData::Points(points_dyn(input.name, a)?),
+                    InputKind::Poses => InputData::Poses(poses(input.name, a)?.collect()),
+                });
+            }
+            let data = M::from_inputs(converted).and_then(|d| match self.sigma {
+                Some(s) => d.with_row_sigmas(s),
+                None => Ok(d),
+            });
+            run(self.py, self.kind, data, self.start, self.words, self.init)
         }
+    }
+    let visitor = FromArrays {
+        py,
+        kind: &kind,
+        inputs: &inputs,
+        sigma: sigmas(sigma.as_ref()),
+        start: Instant::now(),
+        words,
+        init,
     };
-}
-
-/// Point pairs `a_i ≈ aTb · b_i`: `a`, `b` of shape `(n, 3)`.
-#[pyfunction]
-#[pyo3(signature = (a, b, sigma=None, words=Vec::new(), init=None))]
-pub fn fit_registration<'py>(
-    py: Python<'py>,
-    a: PyReadonlyArray2<'py, f64>,
-    b: PyReadonlyArray2<'py, f64>,
-    sigma: Option<PyReadonlyArray1<'py, f64>>,
-    words: Vec<String>,
-    init: Option<String>,
-) -> PyResult<FitReturn> {
-    let t = Instant::now();
-    let data = with_sigmas!(Registration::new(points("a", &a)?, points("b", &b)?), sigma);
-    run(
-        py,
-        "registration",
-        data.map(Measurements::Registration),
-        t,
-        words,
-        init,
-    )
-}
-
-/// Arm poses `armTh` (`(n, 4, 4)` or `(n, 7)`) and the marker seen by the camera `c_p`
-/// (`(n, 3)`); `--marker` in `words` makes it ver.1.
-#[pyfunction]
-#[pyo3(signature = (arm_t_h, c_p, sigma=None, words=Vec::new(), init=None))]
-pub fn fit_hand_eye<'py>(
-    py: Python<'py>,
-    arm_t_h: PyReadonlyArrayDyn<'py, f64>,
-    c_p: PyReadonlyArray2<'py, f64>,
-    sigma: Option<PyReadonlyArray1<'py, f64>>,
-    words: Vec<String>,
-    init: Option<String>,
-) -> PyResult<FitReturn> {
-    let t = Instant::now();
-    let data = with_sigmas!(
-        HandEye::new(poses("arm_T_h", &arm_t_h)?, points("c_p", &c_p)?),
-        sigma
-    );
-    run(
-        py,
-        "hand-eye",
-        data.map(Measurements::HandEye),
-        t,
-        words,
-        init,
-    )
-}
-
-/// Points on a plane, `(n, 3)`.
-#[pyfunction]
-#[pyo3(signature = (points_, sigma=None, words=Vec::new(), init=None))]
-pub fn fit_plane<'py>(
-    py: Python<'py>,
-    points_: PyReadonlyArray2<'py, f64>,
-    sigma: Option<PyReadonlyArray1<'py, f64>>,
-    words: Vec<String>,
-    init: Option<String>,
-) -> PyResult<FitReturn> {
-    let t = Instant::now();
-    let data = with_sigmas!(Plane::new(points("points", &points_)?), sigma);
-    run(py, "plane", data.map(Measurements::Plane), t, words, init)
-}
-
-/// Points on a sphere, `(n, 3)`.
-#[pyfunction]
-#[pyo3(signature = (points_, sigma=None, words=Vec::new(), init=None))]
-pub fn fit_sphere<'py>(
-    py: Python<'py>,
-    points_: PyReadonlyArray2<'py, f64>,
-    sigma: Option<PyReadonlyArray1<'py, f64>>,
-    words: Vec<String>,
-    init: Option<String>,
-) -> PyResult<FitReturn> {
-    let t = Instant::now();
-    let data = with_sigmas!(Sphere::new(points("points", &points_)?), sigma);
-    run(py, "sphere", data.map(Measurements::Sphere), t, words, init)
-}
-
-/// Arm poses rotating a tool about a fixed point (`(n, 4, 4)` or `(n, 7)`).
-#[pyfunction]
-#[pyo3(signature = (arm_t_h, sigma=None, words=Vec::new(), init=None))]
-pub fn fit_pivot<'py>(
-    py: Python<'py>,
-    arm_t_h: PyReadonlyArrayDyn<'py, f64>,
-    sigma: Option<PyReadonlyArray1<'py, f64>>,
-    words: Vec<String>,
-    init: Option<String>,
-) -> PyResult<FitReturn> {
-    let t = Instant::now();
-    let data = with_sigmas!(Pivot::new(poses("arm_T_h", &arm_t_h)?), sigma);
-    run(py, "pivot", data.map(Measurements::Pivot), t, words, init)
+    modules::visit(&kind, visitor).unwrap_or_else(|| {
+        Err(PyValueError::new_err(format!(
+            "no module of rows named {kind:?}: {}",
+            modules::NAMES.join(", ")
+        )))
+    })
 }
 
 /// Camera calibration from a known target: each corner's view id (`(n,)`, non-negative
@@ -485,10 +446,10 @@ fn guess(init: Option<String>) -> PyResult<Option<InitFile>> {
 }
 
 /// Parses the options, fits without the GIL, and renders the outcome as the CLI does.
-fn run<'py>(
-    py: Python<'py>,
+fn run<M: Module>(
+    py: Python<'_>,
     kind: &str,
-    data: Result<Measurements, DataError>,
+    data: Result<M, DataError>,
     start: Instant,
     words: Vec<String>,
     init: Option<String>,
@@ -499,7 +460,7 @@ fn run<'py>(
     let init = guess(init)?;
     let quiet = args.quiet;
     let outcome = py
-        .detach(|| fit_measurements(&args, &data, init.as_ref(), load_seconds, quiet))
+        .detach(|| fit_rows(&args, &data, init.as_ref(), load_seconds, quiet))
         .map_err(to_py_err)?;
     let total = start.elapsed().as_secs_f64();
     let json = output::json(&outcome, total).to_string();

@@ -43,11 +43,7 @@ pub fn to_py_err(e: CliError) -> PyErr {
 #[pymodule]
 fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SolveError", m.py().get_type::<SolveError>())?;
-    m.add_function(wrap_pyfunction!(fits::fit_registration, m)?)?;
-    m.add_function(wrap_pyfunction!(fits::fit_hand_eye, m)?)?;
-    m.add_function(wrap_pyfunction!(fits::fit_plane, m)?)?;
-    m.add_function(wrap_pyfunction!(fits::fit_sphere, m)?)?;
-    m.add_function(wrap_pyfunction!(fits::fit_pivot, m)?)?;
+    m.add_function(wrap_pyfunction!(fits::fit_module, m)?)?;
     m.add_function(wrap_pyfunction!(fits::calibrate_camera, m)?)?;
     m.add_function(wrap_pyfunction!(fits::calibrate_rig, m)?)?;
     m.add_function(wrap_pyfunction!(fits::fit_hand_eye_corners, m)?)?;

@@ -109,6 +109,22 @@ def test_sphere_truth_and_cli(generated, cli):
     same_as_cli(r, cli("sphere", csv))
 
 
+def test_fit_module_fits_a_module_by_its_name(generated):
+    """``fit_module`` reaches every registered module with no Python of its own: the same
+    result as the named function, and unknown names and wrong array counts refused."""
+    csv, cols, rows, truth = generated("sphere", n=300, seed=9)
+    by_name = nlls.fit_module("sphere", rows)
+    named = nlls.fit_sphere(rows)
+    a, b = json.loads(by_name.to_json()), json.loads(named.to_json())
+    for key in ("estimate", "std_errors", "covariance", "outliers", "rms"):
+        assert a[key] == b[key], key
+    assert np.all(np.abs(by_name.estimate["center"] - truth["center"]) < 4 * by_name.std_errors["center"])
+    with pytest.raises(ValueError, match='no module of rows named "circle"'):
+        nlls.fit_module("circle", rows)
+    with pytest.raises(ValueError, match=r"registration takes 2 arrays \(a, b\), got 1"):
+        nlls.fit_module("registration", rows)
+
+
 def test_pivot_truth_cli_and_init(generated, cli):
     csv, cols, rows, truth = generated("pivot", n=200, seed=8)
     r = nlls.fit_pivot(poses_t_q(cols))

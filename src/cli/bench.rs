@@ -7,19 +7,12 @@ use clap::Args;
 use nalgebra::Vector3;
 use nlls::problems::bundle_adjustment::{BalJacobian, BalProblem, BundleSettings};
 use nlls::problems::camera::{CalibrationSettings, CameraData};
-use nlls::problems::geometry::{Se3Update, pose_to_params};
-use nlls::problems::hand_eye::{HandEye, estimate_to_params};
 use nlls::problems::hand_eye_poses::{HandEyePoses, Method as PosesMethod, PosesSettings, Setup};
-use nlls::problems::observability::{
-    HAND_EYE_V2_NAMES, PIVOT_NAMES, PLANE_NAMES, POSE_NAMES, SPHERE_NAMES,
-};
-use nlls::problems::pivot::Pivot;
-use nlls::problems::plane::Plane;
-use nlls::problems::registration::Registration;
-use nlls::problems::sphere::Sphere;
+use nlls::problems::module::{Module, ModuleOptions, WithProblem};
+use nlls::problems::modules::Visitor;
 use nlls::problems::{FitError, io::DataError};
 use nlls::{
-    JacobianComparison, JacobianSource, LevenbergMarquardt, compare_block_jacobians,
+    JacobianComparison, JacobianSource, LevenbergMarquardt, Problem, compare_block_jacobians,
     compare_jacobians,
 };
 use serde_json::{Value, json};
@@ -28,8 +21,7 @@ use std::path::PathBuf;
 /// The options of `nlls bench jacobians`.
 #[derive(Debug, Clone, Args)]
 pub struct JacobianArgs {
-    /// The problem module (registration, hand-eye, plane, sphere, pivot, camera,
-    /// hand-eye-poses, bal).
+    /// The problem module (a module of rows, camera, rig, hand-eye-poses, bal).
     #[arg(value_enum)]
     pub kind: Kind,
     /// The measurement file.
@@ -91,12 +83,47 @@ fn solve_err(e: nlls::Error) -> CliError {
     CliError::Failed(e.to_string())
 }
 
+/// A module of rows: its Jacobians compared at its own start.
+struct RowsBench<'a>(&'a JacobianArgs);
+
+impl Visitor for RowsBench<'_> {
+    type Output = Result<(&'static str, JacobianComparison, &'static [&'static str]), CliError>;
+
+    fn visit<M: Module>(self) -> Self::Output {
+        struct Compare;
+        impl WithProblem for Compare {
+            type Output = Result<JacobianComparison, nlls::Error>;
+            fn call<P: Problem>(self, problem: &P, x: &[f64]) -> Self::Output {
+                compare_jacobians(problem, x)
+            }
+        }
+        let options = ModuleOptions {
+            marker: self.0.marker.map(Vector3::from),
+        };
+        let data = nlls::problems::io::open(&self.0.file)
+            .and_then(|(file, name)| M::read(file, &name))
+            .map_err(data_err)?;
+        let start = data.start(&options).map_err(fit_err)?;
+        let comparison = data
+            .with_problem(&start, &options, Compare)
+            .map_err(data_err)?
+            .map_err(solve_err)?;
+        Ok((
+            M::problem_name(&options),
+            comparison,
+            M::direction_names(&options),
+        ))
+    }
+}
+
 /// Reads the file, builds the module's start and compares the Jacobian sources there.
 pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
-    if args.marker.is_some() && args.kind != Kind::HandEye {
-        return Err(CliError::BadInput(
-            "--marker applies to hand-eye only".into(),
-        ));
+    let takes_marker = nlls::problems::modules::accepting("marker");
+    if args.marker.is_some() && !takes_marker.contains(&args.kind.name()) {
+        return Err(CliError::BadInput(format!(
+            "--marker applies to {} only",
+            takes_marker.join(", ")
+        )));
     }
     if args.setup.is_some() && args.kind != Kind::HandEyePoses {
         return Err(CliError::BadInput(
@@ -110,51 +137,7 @@ pub fn run(args: &JacobianArgs) -> Result<JacobianOutcome, CliError> {
     }
     let start = "the module's closed-form start";
     let (problem, comparison, names): (_, _, &'static [&'static str]) = match args.kind {
-        Kind::Registration => {
-            let data = Registration::from_csv(&args.file).map_err(data_err)?;
-            let x = pose_to_params(&data.kabsch().map_err(fit_err)?);
-            let c = compare_jacobians(&data.problem(Se3Update::Lecture), &x).map_err(solve_err)?;
-            ("registration", c, &POSE_NAMES)
-        }
-        Kind::HandEye => {
-            let data = HandEye::from_csv(&args.file).map_err(data_err)?;
-            match args.marker {
-                Some(m) => {
-                    let v1 = data.registration_v1(Vector3::from(m)).map_err(data_err)?;
-                    let x = pose_to_params(&v1.kabsch().map_err(fit_err)?);
-                    let c = compare_jacobians(&v1.problem(Se3Update::Lecture), &x)
-                        .map_err(solve_err)?;
-                    ("hand-eye-v1", c, &POSE_NAMES)
-                }
-                None => {
-                    let x = estimate_to_params(&data.linear_v2().map_err(fit_err)?);
-                    let c = compare_jacobians(&data.problem_v2(Se3Update::Lecture), &x)
-                        .map_err(solve_err)?;
-                    ("hand-eye-v2", c, &HAND_EYE_V2_NAMES)
-                }
-            }
-        }
-        Kind::Plane => {
-            let data = Plane::from_csv(&args.file).map_err(data_err)?;
-            let e = data.closed_form().map_err(fit_err)?;
-            let x = [e.normal.x, e.normal.y, e.normal.z, e.offset];
-            let c = compare_jacobians(&data.problem(), &x).map_err(solve_err)?;
-            ("plane", c, &PLANE_NAMES)
-        }
-        Kind::Sphere => {
-            let data = Sphere::from_csv(&args.file).map_err(data_err)?;
-            let e = data.closed_form().map_err(fit_err)?;
-            let x = [e.center.x, e.center.y, e.center.z, e.radius];
-            let c = compare_jacobians(&data.problem(), &x).map_err(solve_err)?;
-            ("sphere", c, &SPHERE_NAMES)
-        }
-        Kind::Pivot => {
-            let data = Pivot::from_csv(&args.file).map_err(data_err)?;
-            let e = data.closed_form().map_err(fit_err)?;
-            let x = [e.h_p.x, e.h_p.y, e.h_p.z, e.arm_p.x, e.arm_p.y, e.arm_p.z];
-            let c = compare_jacobians(&data.problem(), &x).map_err(solve_err)?;
-            ("pivot", c, &PIVOT_NAMES)
-        }
+        Kind::Rows(_) => super::fit::visit_rows(args.kind, RowsBench(args))?,
         Kind::Bal => {
             let data = BalProblem::read(&args.file).map_err(data_err)?;
             let build = |jacobian| {

@@ -1,16 +1,15 @@
-//! `nlls fit registration|hand-eye|plane|sphere|pivot FILE.csv`: read, start, solve, analyse.
+//! `nlls fit MODULE FILE.csv` for the modules of rows (the registry, [`nlls::problems::modules`]):
+//! read, start, solve, analyse.
 
 use super::CliError;
 use super::init::InitFile;
 use clap::{Args, ValueEnum};
 use nalgebra::{Isometry3, Vector3};
-use nlls::problems::geometry::Se3Update;
-use nlls::problems::hand_eye::{HandEye, HandEyeEstimate};
-use nlls::problems::pivot::{Pivot, PivotEstimate};
-use nlls::problems::plane::{Plane, PlaneEstimate};
-use nlls::problems::registration::Registration;
-use nlls::problems::sphere::{Sphere, SphereEstimate};
-use nlls::problems::{Fit, FitError};
+use nlls::problems::FitError;
+use nlls::problems::module::{
+    Coordinates, Guess, Module, ModuleOptions, Quantity, StdError, WithProblem,
+};
+use nlls::problems::modules::Visitor;
 use nlls::solvers::{IterationRecord, Pull};
 use nlls::{
     Error, JacobianSource, LinearSolver, Loss, Method, Observer, Options, Problem, Report,
@@ -19,21 +18,12 @@ use nlls::{
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Which module.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+/// Which module: one of the registry's modules of rows ([`nlls::problems::modules`], by
+/// name), or one of the block modules with their own command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
-    /// `a_p = aTb · b_p` (columns ax,ay,az,bx,by,bz, optionally sigma).
-    Registration,
-    /// `c_p = cTarm · armTh · h_p` (columns tx,ty,tz,qw,qx,qy,qz,cx,cy,cz, optionally sigma);
-    /// ver.1 with --marker.
-    HandEye,
-    /// `n · p = d` (columns x,y,z, optionally sigma).
-    Plane,
-    /// `‖p − c‖ = r`, a sphere's centre and radius (columns x,y,z, optionally sigma).
-    Sphere,
-    /// `armTh · h_p = arm_p`, a tool's tip and its pivot point (columns
-    /// tx,ty,tz,qw,qx,qy,qz, optionally sigma).
-    Pivot,
+    /// A module of rows, by its registered name (`plane`, `hand-eye`, …).
+    Rows(&'static str),
     /// Camera intrinsics and per-view poses from a planar target (columns view,x,y,z,u,v).
     Camera,
     /// A rig of cameras fixed to each other: every camera's intrinsics and pose in the rig,
@@ -51,6 +41,83 @@ pub enum Kind {
     /// A pose graph from a g2o file (VERTEX_SE2/EDGE_SE2 or VERTEX_SE3:QUAT/EDGE_SE3:QUAT),
     /// the first pose held.
     PoseGraph,
+}
+
+impl Kind {
+    /// The block modules, each with its name and help line.
+    const BLOCKS: [(Kind, &'static str, &'static str); 6] = [
+        (
+            Kind::Camera,
+            "camera",
+            "Camera intrinsics and per-view poses from a planar target (columns view,x,y,z,u,v).",
+        ),
+        (
+            Kind::Rig,
+            "rig",
+            "A rig of cameras fixed to each other (columns instant,camera,x,y,z,u,v).",
+        ),
+        (
+            Kind::HandEyeCorners,
+            "hand-eye-corners",
+            "Hand-eye from the corners themselves (--arm-poses POSES.csv, --setup).",
+        ),
+        (
+            Kind::HandEyePoses,
+            "hand-eye-poses",
+            "Hand-eye from measured target poses, eye-to-hand or eye-in-hand (--setup).",
+        ),
+        (
+            Kind::Bal,
+            "bal",
+            "Bundle adjustment of a BAL file (shared/bench/BAL.md): cameras and points.",
+        ),
+        (
+            Kind::PoseGraph,
+            "pose-graph",
+            "A pose graph from a g2o file (SE2 or SE3:QUAT), the first pose held.",
+        ),
+    ];
+
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Rows(name) => name,
+            other => Self::BLOCKS
+                .iter()
+                .find(|(k, _, _)| *k == other)
+                .map_or("?", |(_, name, _)| name),
+        }
+    }
+
+    /// Whether it is a module of rows.
+    pub fn is_rows(self) -> bool {
+        matches!(self, Kind::Rows(_))
+    }
+}
+
+impl ValueEnum for Kind {
+    fn value_variants<'a>() -> &'a [Self] {
+        static ALL: std::sync::LazyLock<Vec<Kind>> = std::sync::LazyLock::new(|| {
+            let rows = nlls::problems::modules::NAMES.iter().map(|n| Kind::Rows(n));
+            rows.chain(Kind::BLOCKS.iter().map(|(k, _, _)| *k))
+                .collect()
+        });
+        &ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        let help = match self {
+            Kind::Rows(name) => nlls::problems::modules::NAMES
+                .iter()
+                .position(|n| n == name)
+                .map(|i| nlls::problems::modules::ABOUT[i]),
+            other => Self::BLOCKS
+                .iter()
+                .find(|(k, _, _)| k == other)
+                .map(|(_, _, help)| *help),
+        };
+        Some(clap::builder::PossibleValue::new(self.name()).help(help.unwrap_or_default()))
+    }
 }
 
 /// Levenberg-Marquardt's damping scaling (see [`nlls::Damping`]).
@@ -365,93 +432,58 @@ pub struct FitArgs {
     /// pose becomes an unknown with this prior; without it they are taken as exact.
     #[arg(long, value_parser = super::args::parse_noise)]
     pub arm_noise: Option<(f64, f64)>,
-    /// registration, hand-eye, plane, sphere, pivot: take the file's `sigma` column as the true noise, so
+    /// The modules of rows: take the file's `sigma` column as the true noise, so
     /// the covariance is (JᵀJ)⁻¹ (SciPy's absolute_sigma=True); without it the σ_i are
     /// relative weights and their common scale is estimated from the residuals.
     #[arg(long)]
     pub known_sigma: bool,
 }
 
-/// The estimate in the module's terms.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Estimate {
-    /// A pose (`a_T_b` or `c_T_arm`), with `h_p` for hand-eye.
-    Pose {
-        /// The format's key of the pose.
-        key: &'static str,
-        /// The pose.
-        pose: Isometry3<f64>,
-        /// The marker offset (hand-eye).
-        h_p: Option<Vector3<f64>>,
-        /// Whether h_p was estimated (ver.2) rather than given (ver.1).
-        h_p_estimated: bool,
-    },
-    /// A plane.
-    Plane(PlaneEstimate),
-    /// A sphere.
-    Sphere(SphereEstimate),
-    /// A tool tip and its pivot point.
-    Pivot(PivotEstimate),
+/// The estimate of a fit of rows, in the module's terms ([`Module::values`] and the rest),
+/// ready to print.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Estimate {
+    /// The estimate under the truth file's keys.
+    pub values: Vec<(&'static str, Quantity)>,
+    /// The tangent coordinates of the covariance (its order).
+    pub coordinates: Coordinates,
+    /// The standard errors in display units, when the fit has a covariance.
+    pub std_errors: Option<Vec<StdError>>,
+    /// The human summary of the estimate and its standard errors.
+    pub summary: String,
+    /// The camera pose `--export` writes, if the module has one.
+    pub exported_pose: Option<Isometry3<f64>>,
 }
 
 impl Estimate {
+    /// The description of `e`, a fit of `M` under `options` with `covariance`.
+    pub fn of<M: Module>(
+        e: &M::Estimate,
+        covariance: Option<&nlls::solvers::Covariance>,
+        options: &ModuleOptions,
+    ) -> Self {
+        let std_errors = covariance.map(|c| M::std_errors(e, c, options));
+        Self {
+            values: M::values(e, options),
+            coordinates: M::coordinates(options),
+            summary: M::summary(e, std_errors.as_deref(), options),
+            std_errors,
+            exported_pose: M::exported_pose(e, options),
+        }
+    }
+
     /// The names, units and meaning of the tangent coordinates the solver's covariance of
     /// the estimate is over (the order of `Solution::covariance`).
     pub fn tangent_coordinates(&self) -> (Vec<String>, Vec<&'static str>, &'static str) {
-        let named = |names: &[&str], units: &[&'static str]| {
-            (
-                names.iter().map(|n| n.to_string()).collect(),
-                units.to_vec(),
-            )
-        };
-        match self {
-            Self::Pose {
-                key, h_p_estimated, ..
-            } => {
-                let (mut names, mut units) = super::result::pose_coordinates(key);
-                if *h_p_estimated {
-                    names.extend(["h_p.x", "h_p.y", "h_p.z"].map(String::from));
-                    units.extend(["m"; 3]);
-                }
-                (
-                    names,
-                    units,
-                    "the update T·T(q): t along the pose's own axes, rot about them (the lecture's α, β, γ)",
-                )
-            }
-            Self::Plane(_) => {
-                let (n, u) = named(
-                    &["normal.tilt_1", "normal.tilt_2", "offset"],
-                    &["rad", "rad", "m"],
-                );
-                (
-                    n,
-                    u,
-                    "the normal tilted about two axes of the plane, the offset along it",
-                )
-            }
-            Self::Sphere(_) => {
-                let (n, u) = named(
-                    &["center.x", "center.y", "center.z", "radius"],
-                    &["m", "m", "m", "m"],
-                );
-                (n, u, "the coordinates themselves")
-            }
-            Self::Pivot(_) => {
-                let (n, u) = named(
-                    &["h_p.x", "h_p.y", "h_p.z", "arm_p.x", "arm_p.y", "arm_p.z"],
-                    &["m"; 6],
-                );
-                (n, u, "the coordinates themselves")
-            }
-        }
+        let c = &self.coordinates;
+        (c.names.clone(), c.units.clone(), c.meaning)
     }
 }
 
 /// A finished fit, ready to print.
 #[derive(Debug, Clone)]
 pub struct Outcome {
-    /// `registration`, `hand-eye-v1`, `hand-eye-v2`, `plane`, `sphere` or `pivot`.
+    /// The module's name for the fit ([`Module::problem_name`]: `hand-eye-v2`, `plane`).
     pub problem: &'static str,
     /// Rows.
     pub n: usize,
@@ -688,15 +720,32 @@ pub fn run(args: &FitArgs) -> Result<Outcome, CliError> {
 
 /// Runs one fit of the file (the options are checked before the file is read).
 fn run_once(args: &FitArgs, quiet: bool) -> Result<Outcome, CliError> {
-    options(args, args.kind)?;
-    let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
-    let (data, load_seconds) = Measurements::load(args)?;
-    fit_measurements(args, &data, init.as_ref(), load_seconds, quiet)
+    struct FitFile<'a>(&'a FitArgs, bool);
+    impl Visitor for FitFile<'_> {
+        type Output = Result<Outcome, CliError>;
+        fn visit<M: Module>(self) -> Self::Output {
+            let FitFile(args, quiet) = self;
+            options(args, M::NAME, M::OPTIONS)?;
+            let init = args.init.as_deref().map(InitFile::from_file).transpose()?;
+            let (data, load_seconds) = load::<M>(args)?;
+            fit_rows(args, &data, init.as_ref(), load_seconds, quiet)
+        }
+    }
+    visit_rows(args.kind, FitFile(args, quiet))
 }
 
-/// The solver options of `args` for a fit of `kind`, checked, with the options that do not
-/// apply to it refused.
-fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
+/// Calls `visitor` with the module of rows `kind` names.
+pub fn visit_rows<V: Visitor>(kind: Kind, visitor: V) -> V::Output {
+    match kind {
+        Kind::Rows(name) => nlls::problems::modules::visit(name, visitor)
+            .expect("Kind::Rows holds a registered name"),
+        other => unreachable!("{} is solved by its own module", other.name()),
+    }
+}
+
+/// The solver options of `args` for a fit of the module `name`, which reads the options
+/// `accepts` ([`Module::OPTIONS`]), checked, with the options that do not apply to it refused.
+fn options(args: &FitArgs, name: &str, accepts: &[&str]) -> Result<Options, CliError> {
     let defaults = Options::default();
     let options = Options {
         max_iterations: args.max_iterations.unwrap_or(defaults.max_iterations),
@@ -715,12 +764,11 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
             | LinearArg::SparseSchur
             | LinearArg::SparseCholesky
             | LinearArg::IterativeSchur => {
-                return Err(CliError::BadInput(
+                return Err(CliError::BadInput(format!(
                     "--linear-solver dense-schur, sparse-schur, sparse-cholesky and \
-                     iterative-schur apply to bal, camera, rig and pose-graph only (these fits have a handful of unknowns: auto, qr or \
-                     cholesky)"
-                        .into(),
-                ));
+                     iterative-schur apply to bal, camera, rig and pose-graph only ({name} has \
+                     a handful of unknowns: auto, qr or cholesky)"
+                )));
             }
             l => l.into(),
         },
@@ -735,10 +783,21 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
     if args.write_bal.is_some() {
         return Err(CliError::BadInput("--write-bal applies to bal only".into()));
     }
-    if args.export.is_some() && kind != Kind::HandEye {
-        return Err(CliError::BadInput(
-            "--export applies to camera, hand-eye and hand-eye-poses only".into(),
-        ));
+    // "--export applies to camera, hand-eye and hand-eye-poses only": the modules of rows
+    // that read the option and the block modules named in `others`, in alphabetical order.
+    let refuse = |option: &str, others: &str| {
+        let mut by = nlls::problems::modules::accepting(option);
+        by.extend(others.split(',').filter(|s| !s.is_empty()));
+        by.sort_unstable();
+        let list = match by.split_last() {
+            Some((last, [])) => last.to_string(),
+            Some((last, rest)) => format!("{} and {last}", rest.join(", ")),
+            None => "no module".to_string(),
+        };
+        CliError::BadInput(format!("--{option} applies to {list} only"))
+    };
+    if args.export.is_some() && !accepts.contains(&"export") {
+        return Err(refuse("export", "camera,hand-eye-poses"));
     }
     super::export::parse_pose(args.export.as_deref())?;
     if args.image_size.is_some()
@@ -751,122 +810,80 @@ fn options(args: &FitArgs, kind: Kind) -> Result<Options, CliError> {
                 .into(),
         ));
     }
-    if args.marker.is_some() && kind != Kind::HandEye {
-        return Err(CliError::BadInput(
-            "--marker applies to hand-eye only".into(),
-        ));
+    if args.marker.is_some() && !accepts.contains(&"marker") {
+        return Err(refuse("marker", ""));
     }
     Ok(options)
 }
 
-/// The measurements of a pose, plane, sphere or pivot fit, loaded (from a file, or built by
-/// the Python package from arrays).
-#[derive(Debug, Clone)]
-pub enum Measurements {
-    /// Point pairs.
-    Registration(Registration),
-    /// Arm poses and camera points.
-    HandEye(HandEye),
-    /// Points on a plane.
-    Plane(Plane),
-    /// Points on a sphere.
-    Sphere(Sphere),
-    /// Arm poses about a pivot.
-    Pivot(Pivot),
+/// Reads `args.file` (or standard input) as the module `M`; returns the seconds it took.
+pub fn load<M: Module>(args: &FitArgs) -> Result<(M, f64), CliError> {
+    let t = Instant::now();
+    let data = if args.reads_stdin() {
+        M::read(std::io::stdin().lock(), "<stdin>")
+    } else {
+        nlls::problems::io::open(&args.file).and_then(|(file, name)| M::read(file, &name))
+    }
+    .map_err(|e| CliError::BadInput(e.to_string()))?;
+    Ok((data, t.elapsed().as_secs_f64()))
 }
 
-impl Measurements {
-    /// Reads `args.file` (or standard input) as `args.kind`; returns the seconds it took.
-    pub fn load(args: &FitArgs) -> Result<(Self, f64), CliError> {
-        let t = Instant::now();
-        let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
-        macro_rules! read {
-            ($module:ty) => {
-                if args.reads_stdin() {
-                    <$module>::from_reader(std::io::stdin().lock(), "<stdin>")
-                } else {
-                    <$module>::from_csv(&args.file)
-                }
-                .map_err(data_err)?
-            };
-        }
-        let data = match args.kind {
-            Kind::Registration => Self::Registration(read!(Registration)),
-            Kind::HandEye => Self::HandEye(read!(HandEye)),
-            Kind::Plane => Self::Plane(read!(Plane)),
-            Kind::Sphere => Self::Sphere(read!(Sphere)),
-            Kind::Pivot => Self::Pivot(read!(Pivot)),
-            Kind::Bal
-            | Kind::Camera
-            | Kind::Rig
-            | Kind::HandEyeCorners
-            | Kind::HandEyePoses
-            | Kind::PoseGraph => {
-                return Err(CliError::BadInput(
-                    "bal, camera, rig and hand-eye-poses are solved by their own modules, not as a pose fit"
-                        .into(),
-                ));
-            }
-        };
-        Ok((data, t.elapsed().as_secs_f64()))
-    }
-
-    /// The kind of fit these measurements are for.
-    pub fn kind(&self) -> Kind {
-        match self {
-            Self::Registration(_) => Kind::Registration,
-            Self::HandEye(_) => Kind::HandEye,
-            Self::Plane(_) => Kind::Plane,
-            Self::Sphere(_) => Kind::Sphere,
-            Self::Pivot(_) => Kind::Pivot,
-        }
-    }
-
-    /// `1/σ_i` per row, if the rows carry their own noise.
-    pub fn inverse_sigmas(&self) -> Option<&[f64]> {
-        match self {
-            Self::Registration(d) => d.inverse_sigmas(),
-            Self::HandEye(d) => d.inverse_sigmas(),
-            Self::Plane(d) => d.inverse_sigmas(),
-            Self::Sphere(d) => d.inverse_sigmas(),
-            Self::Pivot(d) => d.inverse_sigmas(),
-        }
+/// The module options of `args` ([`ModuleOptions`]).
+pub fn module_options(args: &FitArgs) -> ModuleOptions {
+    ModuleOptions {
+        marker: args.marker.map(Vector3::from),
     }
 }
 
-/// Fits loaded measurements with the options of `args` (its `kind`, `file` and `init` are
-/// not read: `init` is the parsed guess), as `nlls fit` does after reading the file.
-pub fn fit_measurements(
+/// A guess of an `--init` file, read by key for [`Module::guess`].
+struct InitGuess<'a>(&'a InitFile);
+
+impl Guess for InitGuess<'_> {
+    fn pose(&self, key: &str) -> Result<Option<Isometry3<f64>>, String> {
+        self.0.pose(key)
+    }
+    fn vector(&self, key: &str, len: usize) -> Result<Option<Vec<f64>>, String> {
+        self.0.vector(key, len)
+    }
+    fn scalar(&self, key: &str) -> Result<Option<f64>, String> {
+        self.0.scalar(key)
+    }
+}
+
+/// Fits loaded measurements of the module `M` with the options of `args` (its `kind`, `file`
+/// and `init` are not read: `init` is the parsed guess), as `nlls fit` does after reading the
+/// file, and writes `--export`.
+pub fn fit_rows<M: Module>(
     args: &FitArgs,
-    data: &Measurements,
+    data: &M,
     init: Option<&InitFile>,
     load_seconds: f64,
     quiet: bool,
 ) -> Result<Outcome, CliError> {
-    let outcome = fit_kind(args, data, init, load_seconds, quiet)?;
+    let (outcome, _) = fit_typed(args, data, init, load_seconds, quiet)?;
     if let Some((format, path)) = super::export::parse_pose(args.export.as_deref())? {
-        let Estimate::Pose { pose, .. } = &outcome.estimate else {
+        let Some(pose) = &outcome.estimate.exported_pose else {
             return Err(CliError::BadInput(
                 "--export: this fit has no camera pose to export".into(),
             ));
         };
-        // c_T_arm: the camera's pose in the robot base is its inverse.
-        let text = super::export::pose_text(format, "base_link", "camera_link", &pose.inverse());
+        let text = super::export::pose_text(format, "base_link", "camera_link", pose);
         super::export::write(&path, &text, Some(&outcome.solution.report))?;
     }
     Ok(outcome)
 }
 
-/// [`fit_measurements`] without the export.
-fn fit_kind(
+/// [`fit_rows`] without the export, with the estimate in the module's own type.
+pub fn fit_typed<M: Module>(
     args: &FitArgs,
-    data: &Measurements,
+    data: &M,
     init: Option<&InitFile>,
     load_seconds: f64,
     quiet: bool,
-) -> Result<Outcome, CliError> {
-    let options = options(args, data.kind())?;
-    if args.known_sigma && data.inverse_sigmas().is_none() {
+) -> Result<(Outcome, M::Estimate), CliError> {
+    let options = options(args, M::NAME, M::OPTIONS)?;
+    let module_options = module_options(args);
+    if args.known_sigma && data.row_inverse_sigmas().is_none() {
         return Err(CliError::BadInput(format!(
             "--known-sigma needs a sigma column in {}",
             args.file.display()
@@ -874,212 +891,76 @@ fn fit_kind(
     }
     let method: Method = args.solver.into();
     let plain = method.with_options(options.clone());
-    let logging = LoggingSolver::new(&plain);
     let quiet = quiet || args.json;
-    let data_err = |e: nlls::problems::io::DataError| CliError::BadInput(e.to_string());
-    let guess = match &args.init {
-        Some(path) => path.display().to_string(),
-        None => "the starting guess".into(),
+    let start = match init {
+        Some(i) => Some(M::guess(&InitGuess(i), &module_options).map_err(|e| {
+            let guess = match &args.init {
+                Some(path) => path.display().to_string(),
+                None => "the starting guess".into(),
+            };
+            CliError::BadInput(format!("{guess}: {e}"))
+        })?),
+        None => None,
     };
-    let missing = |key: &str| CliError::BadInput(format!("{guess}: no {key:?} key"));
-
-    macro_rules! solve {
-        ($fit:expr) => {{
-            let t = Instant::now();
-            let mut fit = if quiet { $fit(&plain) } else { $fit(&logging) }
-                .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
-            if args.known_sigma {
-                let c = fit.solution.covariance.take();
-                fit.solution.covariance = c.map(|c| c.with_known_sigma());
-            }
-            (fit, t.elapsed().as_secs_f64())
-        }};
+    let t = Instant::now();
+    let mut fit = data
+        .fit_module(
+            &LoggingSolver::with_log(&plain, !quiet),
+            start,
+            &module_options,
+        )
+        .map_err(|e| map_fit_error(e, args.init.as_deref()))?;
+    if args.known_sigma {
+        let c = fit.solution.covariance.take();
+        fit.solution.covariance = c.map(|c| c.with_known_sigma());
     }
-    match data {
-        Measurements::Registration(data) => {
-            let start = init
-                .map(|i| i.a_t_b.ok_or_else(|| missing("a_T_b"))?.to_pose("a_T_b"))
-                .transpose()?;
-            let (mut fit, secs): (Fit<Isometry3<f64>>, f64) = solve!(|s| data.fit(s, start));
-            let pull = test_rows(
-                &mut fit.solution,
-                &data.problem(Se3Update::Lecture),
-                &options,
-                &plain,
-            )?;
-            let estimate = Estimate::Pose {
-                key: "a_T_b",
-                pose: fit.estimate,
-                h_p: None,
-                h_p_estimated: false,
-            };
-            Ok(outcome(
-                "registration",
-                data.len(),
-                estimate,
-                (fit.solution, pull),
-                fit.warnings,
-                (load_seconds, secs),
-                data.inverse_sigmas().is_some(),
-            ))
-        }
-        Measurements::HandEye(data) => {
-            let start = init
-                .map(|i| {
-                    i.c_t_arm
-                        .ok_or_else(|| missing("c_T_arm"))?
-                        .to_pose("c_T_arm")
-                })
-                .transpose()?;
-            if let Some(m) = args.marker {
-                let h_p = Vector3::from(m);
-                let (mut fit, secs): (Fit<Isometry3<f64>>, f64) =
-                    solve!(|s| data.fit_v1(h_p, s, start));
-                let v1 = data.registration_v1(h_p).map_err(data_err)?;
-                let pull = test_rows(
-                    &mut fit.solution,
-                    &v1.problem(Se3Update::Lecture),
-                    &options,
-                    &plain,
-                )?;
-                let estimate = Estimate::Pose {
-                    key: "c_T_arm",
-                    pose: fit.estimate,
-                    h_p: Some(h_p),
-                    h_p_estimated: false,
-                };
-                Ok(outcome(
-                    "hand-eye-v1",
-                    data.len(),
-                    estimate,
-                    (fit.solution, pull),
-                    fit.warnings,
-                    (load_seconds, secs),
-                    data.inverse_sigmas().is_some(),
-                ))
-            } else {
-                let start = match (start, init) {
-                    (Some(c_t_arm), Some(i)) => {
-                        let h_p = Vector3::from(i.h_p.unwrap_or([0.0; 3]));
-                        Some(HandEyeEstimate { c_t_arm, h_p })
-                    }
-                    _ => None,
-                };
-                let (mut fit, secs): (Fit<HandEyeEstimate>, f64) =
-                    solve!(|s| data.fit_v2(s, start));
-                let pull = test_rows(
-                    &mut fit.solution,
-                    &data.problem_v2(Se3Update::Lecture),
-                    &options,
-                    &plain,
-                )?;
-                let estimate = Estimate::Pose {
-                    key: "c_T_arm",
-                    pose: fit.estimate.c_t_arm,
-                    h_p: Some(fit.estimate.h_p),
-                    h_p_estimated: true,
-                };
-                Ok(outcome(
-                    "hand-eye-v2",
-                    data.len(),
-                    estimate,
-                    (fit.solution, pull),
-                    fit.warnings,
-                    (load_seconds, secs),
-                    data.inverse_sigmas().is_some(),
-                ))
-            }
-        }
-        Measurements::Plane(data) => {
-            let start = match init {
-                Some(i) => Some(PlaneEstimate {
-                    normal: Vector3::from(i.normal.ok_or_else(|| missing("normal"))?),
-                    offset: i.offset.ok_or_else(|| missing("offset"))?,
-                }),
-                None => None,
-            };
-            let (mut fit, secs): (Fit<PlaneEstimate>, f64) = solve!(|s| data.fit(s, start));
-            let pull = test_rows(&mut fit.solution, &data.problem(), &options, &plain)?;
-            Ok(outcome(
-                "plane",
-                data.len(),
-                Estimate::Plane(fit.estimate),
-                (fit.solution, pull),
-                fit.warnings,
-                (load_seconds, secs),
-                data.inverse_sigmas().is_some(),
-            ))
-        }
-        Measurements::Sphere(data) => {
-            let start = match init {
-                Some(i) => Some(SphereEstimate {
-                    center: Vector3::from(i.center.ok_or_else(|| missing("center"))?),
-                    radius: i.radius.ok_or_else(|| missing("radius"))?,
-                }),
-                None => None,
-            };
-            let (mut fit, secs): (Fit<SphereEstimate>, f64) = solve!(|s| data.fit(s, start));
-            let pull = test_rows(&mut fit.solution, &data.problem(), &options, &plain)?;
-            Ok(outcome(
-                "sphere",
-                data.len(),
-                Estimate::Sphere(fit.estimate),
-                (fit.solution, pull),
-                fit.warnings,
-                (load_seconds, secs),
-                data.inverse_sigmas().is_some(),
-            ))
-        }
-        Measurements::Pivot(data) => {
-            let start = match init {
-                Some(i) => Some(PivotEstimate {
-                    h_p: Vector3::from(i.h_p.ok_or_else(|| missing("h_p"))?),
-                    arm_p: Vector3::from(i.arm_p.ok_or_else(|| missing("arm_p"))?),
-                }),
-                None => None,
-            };
-            let (mut fit, secs): (Fit<PivotEstimate>, f64) = solve!(|s| data.fit(s, start));
-            let pull = test_rows(&mut fit.solution, &data.problem(), &options, &plain)?;
-            Ok(outcome(
-                "pivot",
-                data.len(),
-                Estimate::Pivot(fit.estimate),
-                (fit.solution, pull),
-                fit.warnings,
-                (load_seconds, secs),
-                data.inverse_sigmas().is_some(),
-            ))
+    let solve_seconds = t.elapsed().as_secs_f64();
+    struct TestRows<'a> {
+        solution: &'a mut Solution,
+        options: &'a Options,
+        solver: &'a nlls::AnySolver,
+    }
+    impl WithProblem for TestRows<'_> {
+        type Output = Result<Option<Pull>, CliError>;
+        fn call<P: Problem>(self, problem: &P, _: &[f64]) -> Self::Output {
+            test_rows(self.solution, problem, self.options, self.solver)
         }
     }
-}
-
-fn outcome(
-    problem: &'static str,
-    n: usize,
-    estimate: Estimate,
-    (solution, pull): (Solution, Option<Pull>),
-    fit_warnings: Vec<String>,
-    (load_seconds, solve_seconds): (f64, f64),
-    weighted: bool,
-) -> Outcome {
-    let mut warnings = solve_warnings(&fit_warnings, &solution.report);
+    let pull = data
+        .with_problem(
+            &fit.estimate,
+            &module_options,
+            TestRows {
+                solution: &mut fit.solution,
+                options: &options,
+                solver: &plain,
+            },
+        )
+        .map_err(|e| CliError::BadInput(e.to_string()))??;
+    let estimate = Estimate::of::<M>(
+        &fit.estimate,
+        fit.solution.covariance.as_ref(),
+        &module_options,
+    );
+    let mut warnings = solve_warnings(&fit.warnings, &fit.solution.report);
     if let Some(w) = pull
         .as_ref()
-        .and_then(|p| pull_warning(p, &estimate, solution.report.loss))
+        .and_then(|p| pull_warning(p, &estimate, fit.solution.report.loss))
     {
         warnings.push(w);
     }
-    Outcome {
+    let outcome = Outcome {
         pull,
-        problem,
-        weighted,
-        n,
+        problem: M::problem_name(&module_options),
+        weighted: data.row_inverse_sigmas().is_some(),
+        n: data.rows(),
         estimate,
-        solution,
+        solution: fit.solution,
         solve_seconds,
         load_seconds,
         warnings,
-    }
+    };
+    Ok((outcome, fit.estimate))
 }
 
 /// `nlls fit`'s options as a parser of their own.

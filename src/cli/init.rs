@@ -1,6 +1,7 @@
-//! The init/truth JSON files of the exchange format:
-//! `{"a_T_b"|"c_T_arm": {"t": [x,y,z], "q_wxyz": [w,x,y,z]}, "h_p": [..], "normal": [..], "offset": d}`,
-//! a sphere's `{"center": [..], "radius": r}`, a pivot's `{"h_p": [..], "arm_p": [..]}`.
+//! The init/truth JSON files of the exchange format: the keys of a module's estimate
+//! (`{"a_T_b": {"t": [x,y,z], "q_wxyz": [w,x,y,z]}}`, `{"normal": [..], "offset": d}`), read by
+//! key for a module of rows ([`InitFile::pose`], [`InitFile::vector`], [`InitFile::scalar`])
+//! and as typed fields for the block modules (the camera, the hand-eye-poses poses).
 
 use super::CliError;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
@@ -23,24 +24,12 @@ pub struct PoseJson {
 /// The keys of an init (or truth) file; unknown keys such as `noise_sigma` are ignored.
 #[derive(Debug, Clone, Default, Deserialize)]
 pub struct InitFile {
-    /// Registration pose.
-    #[serde(rename = "a_T_b")]
-    pub a_t_b: Option<PoseJson>,
-    /// Hand-eye camera pose.
+    /// Every key as written, for the modules of rows to read by name.
+    #[serde(skip)]
+    keys: serde_json::Map<String, Value>,
+    /// hand-eye-poses (eye-to-hand): the camera pose of the arm base frame.
     #[serde(rename = "c_T_arm")]
     pub c_t_arm: Option<PoseJson>,
-    /// Marker offset.
-    pub h_p: Option<[f64; 3]>,
-    /// Plane normal.
-    pub normal: Option<[f64; 3]>,
-    /// Plane offset.
-    pub offset: Option<f64>,
-    /// Sphere centre.
-    pub center: Option<[f64; 3]>,
-    /// Sphere radius.
-    pub radius: Option<f64>,
-    /// Pivot point in the arm base frame.
-    pub arm_p: Option<[f64; 3]>,
     /// Camera: its model and parameters (`model`, `fx` … by name).
     #[serde(default, deserialize_with = "camera_json")]
     pub camera: Option<Camera>,
@@ -115,8 +104,11 @@ impl InitFile {
 
     /// Parses and checks a guess given as JSON text; `name` names it in errors.
     pub fn from_json(text: &str, name: &str) -> Result<Self, CliError> {
-        let init: Self = serde_json::from_str(text)
+        let mut init: Self = serde_json::from_str(text)
             .map_err(|e| CliError::BadInput(format!("{name}:{}: {e}", e.line())))?;
+        if let Ok(Value::Object(keys)) = serde_json::from_str(text) {
+            init.keys = keys;
+        }
         init.check()
             .map_err(|e| CliError::BadInput(format!("{name}: {e}")))?;
         Ok(init)
@@ -129,7 +121,6 @@ impl InitFile {
             None => Ok(()),
         };
         for (key, pose) in [
-            ("a_T_b", &self.a_t_b),
             ("c_T_arm", &self.c_t_arm),
             ("h_T_t", &self.h_t_t),
             ("h_T_c", &self.h_t_c),
@@ -140,9 +131,6 @@ impl InitFile {
                 p.to_pose(key).map_err(|e| e.to_string())?;
             }
         }
-        values("h_p", self.h_p.as_ref().map_or(&[], |v| &v[..]))?;
-        values("normal", self.normal.as_ref().map_or(&[], |v| &v[..]))?;
-        values("offset", self.offset.as_slice())?;
         for (i, p) in self.c_t_t.iter().flatten().enumerate() {
             values("c_T_t", &p.t)?;
             p.to_pose(&format!("c_T_t[{i}]"))
@@ -158,6 +146,50 @@ impl InitFile {
             }
         }
         Ok(())
+    }
+}
+
+/// Every value within ±[`MAX_MAGNITUDE`], as for the data.
+fn within_range(key: &str, v: &[f64]) -> Result<(), String> {
+    match v.iter().find(|v| v.is_nan() || v.abs() > MAX_MAGNITUDE) {
+        Some(v) => Err(format!("{key}: {v:e} is beyond ±{MAX_MAGNITUDE:e}")),
+        None => Ok(()),
+    }
+}
+
+impl InitFile {
+    /// The pose under `key` (`{"t": [..], "q_wxyz": [..]}`, the quaternion near unit), if
+    /// the file has it.
+    pub fn pose(&self, key: &str) -> Result<Option<Isometry3<f64>>, String> {
+        let Some(v) = self.keys.get(key) else {
+            return Ok(None);
+        };
+        let p = PoseJson::deserialize(v).map_err(|e| format!("{key}: {e}"))?;
+        within_range(key, &p.t)?;
+        p.to_pose(key).map(Some).map_err(|e| e.to_string())
+    }
+
+    /// The `len` numbers under `key`, if the file has it.
+    pub fn vector(&self, key: &str, len: usize) -> Result<Option<Vec<f64>>, String> {
+        let Some(v) = self.keys.get(key) else {
+            return Ok(None);
+        };
+        let v = Vec::<f64>::deserialize(v).map_err(|e| format!("{key}: {e}"))?;
+        if v.len() != len {
+            return Err(format!("{key}: expected {len} numbers, got {}", v.len()));
+        }
+        within_range(key, &v)?;
+        Ok(Some(v))
+    }
+
+    /// The number under `key`, if the file has it.
+    pub fn scalar(&self, key: &str) -> Result<Option<f64>, String> {
+        let Some(v) = self.keys.get(key) else {
+            return Ok(None);
+        };
+        let v = f64::deserialize(v).map_err(|e| format!("{key}: {e}"))?;
+        within_range(key, &[v])?;
+        Ok(Some(v))
     }
 }
 

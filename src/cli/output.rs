@@ -1,126 +1,44 @@
 //! What `nlls fit` prints: the human summary and the JSON object.
 
 use super::fit::{Estimate, Outcome};
-use super::init::{pose_json, vec_json};
+use super::init::pose_json;
 use super::result::{self, FitKeys, Outliers};
-use nalgebra::{Isometry3, Matrix3, Vector3};
+use nlls::problems::module::{Quantity, StdError};
 use serde_json::{Value, json};
 
-/// Standard errors in the problem's units.
-#[derive(Debug, Clone, PartialEq)]
-pub enum StdErrors {
-    /// Pose: translation (m, in the target frame), rotation (degrees about the frame's own axes),
-    /// and h_p (m) when estimated.
-    Pose {
-        /// Translation, metres.
-        translation_m: [f64; 3],
-        /// Rotation about the frame's x, y, z axes, degrees.
-        rotation_deg: [f64; 3],
-        /// Marker offset, metres.
-        h_p_m: Option<[f64; 3]>,
-    },
-    /// Plane: the normal's tilt about two tangent axes (degrees) and the offset (m).
-    Plane {
-        /// Normal tilt, degrees.
-        normal_deg: [f64; 2],
-        /// Offset, metres.
-        offset_m: f64,
-    },
-    /// Sphere: the centre's coordinates and the radius (m).
-    Sphere {
-        /// Centre, metres.
-        center: [f64; 3],
-        /// Radius, metres.
-        radius: f64,
-    },
-    /// Pivot: the tip offset and the pivot point (m).
-    Pivot {
-        /// Tip in the hand frame, metres.
-        h_p: [f64; 3],
-        /// Pivot in the arm base frame, metres.
-        arm_p: [f64; 3],
-    },
-}
-
-/// The standard errors of an outcome, if its covariance exists.
-pub fn std_errors(o: &Outcome) -> Option<StdErrors> {
-    Some(std_errors_of(&o.estimate, o.solution.covariance.as_ref()?))
-}
-
-/// The standard errors in the problem's units of a tangent covariance at `estimate` (the
-/// fit's, or one predicted by `nlls plan`).
-pub fn std_errors_of(estimate: &Estimate, cov: &nlls::solvers::Covariance) -> StdErrors {
-    let se = cov.std_errors();
-    match *estimate {
-        Estimate::Pose {
-            pose,
-            h_p_estimated,
-            ..
-        } => {
-            // The tangent translation is in the pose's own frame (t' = t + R δt): rotate it.
-            let r = pose.rotation.to_rotation_matrix();
-            let c = Matrix3::from_fn(|i, j| cov.get(i, j));
-            let world = r.matrix() * c * r.matrix().transpose();
-            StdErrors::Pose {
-                translation_m: [0, 1, 2].map(|i| world[(i, i)].max(0.0).sqrt()),
-                rotation_deg: [3, 4, 5].map(|i| se[i].to_degrees()),
-                h_p_m: h_p_estimated.then(|| [se[6], se[7], se[8]]),
-            }
-        }
-        Estimate::Plane(_) => StdErrors::Plane {
-            normal_deg: [se[0].to_degrees(), se[1].to_degrees()],
-            offset_m: se[2],
-        },
-        Estimate::Sphere(_) => StdErrors::Sphere {
-            center: [se[0], se[1], se[2]],
-            radius: se[3],
-        },
-        Estimate::Pivot(_) => StdErrors::Pivot {
-            h_p: [se[0], se[1], se[2]],
-            arm_p: [se[3], se[4], se[5]],
-        },
+/// The `std_errors` object of the JSON (null without a covariance): each [`StdError`] under
+/// its key, a number or a list.
+pub fn std_errors_json(s: Option<&[StdError]>) -> Value {
+    let Some(s) = s else {
+        return Value::Null;
+    };
+    let mut v = json!({});
+    for e in s {
+        v[e.key] = if e.scalar {
+            json!(e.values[0])
+        } else {
+            json!(e.values)
+        };
     }
+    v
 }
 
-/// The `std_errors` object of the JSON (null without a covariance).
-pub fn std_errors_json(s: &Option<StdErrors>) -> Value {
-    match s {
-        None => Value::Null,
-        Some(StdErrors::Pose {
-            translation_m,
-            rotation_deg,
-            h_p_m,
-        }) => {
-            let mut v = json!({"translation_m": translation_m, "rotation_deg": rotation_deg});
-            if let Some(h) = h_p_m {
-                v["h_p_m"] = json!(h);
-            }
-            v
-        }
-        Some(StdErrors::Plane {
-            normal_deg,
-            offset_m,
-        }) => json!({"normal_deg": normal_deg, "offset_m": offset_m}),
-        Some(StdErrors::Sphere { center, radius }) => json!({"center": center, "radius": radius}),
-        Some(StdErrors::Pivot { h_p, arm_p }) => json!({"h_p": h_p, "arm_p": arm_p}),
+/// A quantity as JSON: a pose as `{"t", "q_wxyz"}`, a vector as a list, a number.
+pub fn quantity_json(q: &Quantity) -> Value {
+    match q {
+        Quantity::Pose(p) => pose_json(p),
+        Quantity::Vector(v) => json!(v),
+        Quantity::Scalar(x) => json!(x),
     }
 }
 
 /// The estimate with the format's truth-file keys (so it can be fed back with `--init`).
 pub fn estimate_json(e: &Estimate) -> Value {
-    match e {
-        Estimate::Pose { key, pose, h_p, .. } => {
-            let mut v = json!({});
-            v[*key] = pose_json(pose);
-            if let Some(h) = h_p {
-                v["h_p"] = vec_json(h);
-            }
-            v
-        }
-        Estimate::Plane(p) => json!({"normal": vec_json(&p.normal), "offset": p.offset}),
-        Estimate::Sphere(e) => json!({"center": vec_json(&e.center), "radius": e.radius}),
-        Estimate::Pivot(e) => json!({"h_p": vec_json(&e.h_p), "arm_p": vec_json(&e.arm_p)}),
+    let mut v = json!({});
+    for (key, q) in &e.values {
+        v[*key] = quantity_json(q);
     }
+    v
 }
 
 /// The `outliers` object's content of a dense fit.
@@ -168,7 +86,7 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
         "load_seconds": o.load_seconds,
         "total_seconds": total_seconds,
         "estimate": estimate_json(&o.estimate),
-        "std_errors": std_errors_json(&std_errors(o)),
+        "std_errors": std_errors_json(o.estimate.std_errors.as_deref()),
         "outlier_rows": o.solution.outlier_rows(),
         "outlier_test": {
             "family_rate": nlls::solvers::OUTLIER_FAMILY_RATE,
@@ -179,43 +97,6 @@ pub fn json(o: &Outcome, total_seconds: f64) -> Value {
     });
     result::add_report(&mut object, r);
     result::fit(object, keys)
-}
-
-fn mm(v: &Vector3<f64>) -> String {
-    format!("[{:.4}, {:.4}, {:.4}] mm", v.x * 1e3, v.y * 1e3, v.z * 1e3)
-}
-
-fn pose_lines(key: &str, p: &Isometry3<f64>, out: &mut String) {
-    let mut q = *p.rotation.quaternion();
-    if q.w < 0.0 {
-        q = -q;
-    }
-    let (roll, pitch, yaw) = p.rotation.euler_angles();
-    out.push_str(&format!("{key}\n"));
-    out.push_str(&format!(
-        "  translation        {}\n",
-        mm(&p.translation.vector)
-    ));
-    out.push_str(&format!(
-        "  quaternion (wxyz)  [{:.9}, {:.9}, {:.9}, {:.9}]\n",
-        q.w, q.i, q.j, q.k
-    ));
-    out.push_str(&format!(
-        "  roll, pitch, yaw   [{:.6}, {:.6}, {:.6}] deg\n",
-        roll.to_degrees(),
-        pitch.to_degrees(),
-        yaw.to_degrees()
-    ));
-    match p.rotation.axis_angle() {
-        Some((axis, angle)) => out.push_str(&format!(
-            "  axis, angle        [{:.6}, {:.6}, {:.6}], {:.6} deg\n",
-            axis.x,
-            axis.y,
-            axis.z,
-            angle.to_degrees()
-        )),
-        None => out.push_str("  axis, angle        (identity)\n"),
-    }
 }
 
 /// The human-readable summary (stdout).
@@ -233,95 +114,8 @@ pub fn human(o: &Outcome, total_seconds: f64) -> String {
             loss => format!(", loss {loss}"),
         }
     );
-    let se = std_errors(o);
-    match &o.estimate {
-        Estimate::Pose {
-            key,
-            pose,
-            h_p,
-            h_p_estimated,
-        } => {
-            pose_lines(key, pose, &mut out);
-            if let Some(h) = h_p {
-                out.push_str(&format!(
-                    "h_p{}  {}\n",
-                    if *h_p_estimated { "" } else { " (given)" },
-                    mm(h)
-                ));
-            }
-            if let Some(StdErrors::Pose {
-                translation_m,
-                rotation_deg,
-                h_p_m,
-            }) = &se
-            {
-                out.push_str(&format!(
-                    "\nstandard errors\n  translation        {}\n",
-                    mm(&Vector3::from(*translation_m))
-                ));
-                out.push_str(&format!(
-                    "  rotation           [{:.6}, {:.6}, {:.6}] deg about the frame's x, y, z\n",
-                    rotation_deg[0], rotation_deg[1], rotation_deg[2]
-                ));
-                if let Some(h) = h_p_m {
-                    out.push_str(&format!(
-                        "  h_p                {}\n",
-                        mm(&Vector3::from(*h))
-                    ));
-                }
-            }
-        }
-        Estimate::Plane(p) => {
-            out.push_str(&format!(
-                "plane n · p = d\n  normal             [{:.9}, {:.9}, {:.9}]\n  offset             {:.4} mm\n",
-                p.normal.x,
-                p.normal.y,
-                p.normal.z,
-                p.offset * 1e3
-            ));
-            if let Some(StdErrors::Plane {
-                normal_deg,
-                offset_m,
-            }) = &se
-            {
-                out.push_str(&format!(
-                    "\nstandard errors\n  normal             [{:.6}, {:.6}] deg (tilt about two in-plane axes)\n  offset             {:.4} mm\n",
-                    normal_deg[0],
-                    normal_deg[1],
-                    offset_m * 1e3
-                ));
-            }
-        }
-        Estimate::Sphere(e) => {
-            out.push_str(&format!(
-                "sphere ‖p − c‖ = r\n  centre             {}\n  radius             {:.4} mm\n",
-                mm(&e.center),
-                e.radius * 1e3
-            ));
-            if let Some(StdErrors::Sphere { center, radius }) = &se {
-                out.push_str(&format!(
-                    "\nstandard errors\n  centre             {}\n  radius             {:.4} mm\n",
-                    mm(&Vector3::from(*center)),
-                    radius * 1e3
-                ));
-            }
-        }
-        Estimate::Pivot(e) => {
-            out.push_str(&format!(
-                "pivot armTh · h_p = arm_p\n  h_p (tip, hand)    {}\n  arm_p (pivot)      {}\n",
-                mm(&e.h_p),
-                mm(&e.arm_p)
-            ));
-            if let Some(StdErrors::Pivot { h_p, arm_p }) = &se {
-                out.push_str(&format!(
-                    "\nstandard errors\n  h_p                {}\n  arm_p              {}\n",
-                    mm(&Vector3::from(*h_p)),
-                    mm(&Vector3::from(*arm_p))
-                ));
-            }
-        }
-    }
-    if se.is_none() {
+    out.push_str(&o.estimate.summary);
+    if o.estimate.std_errors.is_none() {
         out.push_str(
             "\nstandard errors    unavailable (the data do not determine every unknown)\n",
         );

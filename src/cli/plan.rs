@@ -6,16 +6,17 @@
 //! errors predicted after each addition, in the units of the fit's `std_errors`.
 
 use super::CliError;
-use super::fit::{self, Estimate, Kind, Outcome, parse_fit_args};
-use super::output::{StdErrors, std_errors_json, std_errors_of};
+use super::fit::{self, Kind, Outcome, parse_fit_args};
+use super::output::std_errors_json;
 use clap::Args;
 use nalgebra::Isometry3;
 use nlls::problems::camera::{CameraData, INTRINSIC_NAMES};
-use nlls::problems::hand_eye::HandEyeEstimate;
 use nlls::problems::hand_eye_poses::{HandEyePoses, Setup};
-use nlls::problems::observability::{
-    HAND_EYE_V2_NAMES, PIVOT_NAMES, PLANE_NAMES, POSE_NAMES, SPHERE_NAMES, describe,
+use nlls::problems::module::{
+    CandidateSet, Module, ModuleOptions, Planning as Candidates, StdError, Unit,
 };
+use nlls::problems::modules::Visitor;
+use nlls::problems::observability::describe;
 use nlls::problems::plan::{self, Design};
 use nlls::problems::{FitError, io::DataError};
 use nlls::solvers::design::{self, Criterion, Plan};
@@ -133,14 +134,6 @@ struct Group {
     unit: Unit,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Unit {
-    Metre,
-    Degree,
-    Pixel,
-    Unitless,
-}
-
 /// A finished plan, ready to print.
 pub struct PlanOutcome {
     problem: &'static str,
@@ -171,44 +164,24 @@ enum Sampled {
     Points(Vec<[f64; 3]>, [&'static str; 3]),
 }
 
-/// The fit's named groups.
-fn groups(e: &Estimate) -> Vec<Group> {
-    let g = |name: &str, coordinates: std::ops::Range<usize>, unit| Group {
-        name: name.to_string(),
-        coordinates: coordinates.collect(),
-        unit,
-    };
-    match e {
-        Estimate::Pose {
-            key, h_p_estimated, ..
-        } => {
-            let mut v = vec![
-                g(&format!("{key}.t"), 0..3, Unit::Metre),
-                g(&format!("{key}.r"), 3..6, Unit::Degree),
-            ];
-            if *h_p_estimated {
-                v.push(g("h_p", 6..9, Unit::Metre));
-            }
-            v
-        }
-        Estimate::Plane(_) => vec![
-            g("normal", 0..2, Unit::Degree),
-            g("offset", 2..3, Unit::Metre),
-        ],
-        Estimate::Sphere(_) => vec![
-            g("center", 0..3, Unit::Metre),
-            g("radius", 3..4, Unit::Metre),
-        ],
-        Estimate::Pivot(_) => vec![g("h_p", 0..3, Unit::Metre), g("arm_p", 3..6, Unit::Metre)],
-    }
+/// The groups of a module of rows.
+fn groups_of(groups: Vec<nlls::problems::module::Group>) -> Vec<Group> {
+    groups
+        .into_iter()
+        .map(|g| Group {
+            name: g.name,
+            coordinates: g.coordinates.collect(),
+            unit: g.unit,
+        })
+        .collect()
 }
 
 /// Predicted standard errors in the fit's units: a pose, plane, sphere or pivot fit's, or a
 /// camera's intrinsics (`fx` … `k3`, 0 for held ones, as `nlls fit camera`).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Predicted {
-    /// As `nlls fit`'s `std_errors`.
-    Fit(StdErrors),
+    /// As `nlls fit`'s `std_errors`, with each one's unit.
+    Fit(Vec<StdError>, Vec<Unit>),
     /// As `nlls fit camera`'s `std_errors.camera`.
     Camera([f64; 9]),
     /// As `nlls fit hand-eye-poses`' `std_errors`: per key, translation (m) then rotation
@@ -234,37 +207,18 @@ impl Predicted {
                 .position(|n| *n == name)
                 .map(|i| vec![se[i]])
                 .unwrap_or_default(),
-            Predicted::Fit(StdErrors::Pose {
-                translation_m,
-                rotation_deg,
-                h_p_m,
-            }) => match suffix {
-                "t" => translation_m.to_vec(),
-                "r" => rotation_deg.to_vec(),
-                _ => h_p_m.map(|h| h.to_vec()).unwrap_or_default(),
-            },
-            Predicted::Fit(StdErrors::Plane {
-                normal_deg,
-                offset_m,
-            }) => match name {
-                "normal" => normal_deg.to_vec(),
-                _ => vec![*offset_m],
-            },
-            Predicted::Fit(StdErrors::Sphere { center, radius }) => match name {
-                "center" => center.to_vec(),
-                _ => vec![*radius],
-            },
-            Predicted::Fit(StdErrors::Pivot { h_p, arm_p }) => match name {
-                "h_p" => h_p.to_vec(),
-                _ => arm_p.to_vec(),
-            },
+            Predicted::Fit(se, _) => se
+                .iter()
+                .find(|s| s.group == name)
+                .map(|s| s.values.clone())
+                .unwrap_or_default(),
         }
     }
 
     fn json(p: &Option<Predicted>) -> Value {
         match p {
             None => Value::Null,
-            Some(Predicted::Fit(s)) => std_errors_json(&Some(s.clone())),
+            Some(Predicted::Fit(s, _)) => std_errors_json(Some(s)),
             Some(Predicted::Poses(keys, se)) => {
                 let one = |v: &[f64]| {
                     json!({
@@ -349,13 +303,10 @@ fn unit_word(u: Unit) -> &'static str {
 
 /// The fit's words for `nlls fit`, from the plan's options.
 fn fit_args(args: &PlanArgs) -> Result<fit::FitArgs, CliError> {
-    if !matches!(
-        args.kind,
-        Kind::Registration | Kind::HandEye | Kind::Plane | Kind::Sphere | Kind::Pivot
-    ) {
+    if !args.kind.is_rows() {
         return Err(CliError::BadInput(
-            "nlls plan covers registration, hand-eye, plane, sphere, pivot, camera and \
-             hand-eye-poses; bal is not planned"
+            "nlls plan covers the modules of rows, camera and hand-eye-poses; bal, rig, \
+             hand-eye-corners and pose-graph are not planned"
                 .into(),
         ));
     }
@@ -439,24 +390,51 @@ pub fn run(args: &PlanArgs) -> Result<PlanOutcome, CliError> {
 }
 
 fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
-    let fit_args = fit_args(args)?;
-    let (data, _) = fit::Measurements::load(&fit_args)?;
-    let fitted = fit::fit_measurements(&fit_args, &data, None, 0.0, true);
-    let (outcome, why_undetermined) = match fitted {
+    struct PrepareRows<'a>(&'a PlanArgs, fit::FitArgs);
+    impl Visitor for PrepareRows<'_> {
+        type Output = Result<Prepared, CliError>;
+        fn visit<M: Module>(self) -> Self::Output {
+            prepare_rows::<M>(self.0, &self.1)
+        }
+    }
+    fit::visit_rows(args.kind, PrepareRows(args, fit_args(args)?))
+}
+
+fn prepare_rows<M: Module>(args: &PlanArgs, fit_args: &fit::FitArgs) -> Result<Prepared, CliError> {
+    let (data, _) = fit::load::<M>(fit_args)?;
+    let (outcome, why_undetermined) = match fit::fit_typed(fit_args, &data, None, 0.0, true) {
         Ok(o) => (Some(o), None),
         Err(CliError::Failed(m)) => (None, Some(m)),
         Err(e) => return Err(e),
     };
-    let planning = start(&data, outcome.as_ref(), args, why_undetermined.as_deref())?;
+    let options = fit::module_options(fit_args);
+    let planning = start(
+        &data,
+        outcome.as_ref(),
+        args,
+        &options,
+        why_undetermined.as_deref(),
+    )?;
     let (candidates, sampled) = candidate_set(&data, args, &planning.estimate)?;
-    let design = planning.design(&data, &candidates)?;
+    let design = planning.design(&data, &candidates, &options)?;
     let n = design.candidates.tangent_size();
     let (estimate, sigma2) = (planning.estimate, planning.sigma2);
+    let groups = groups_of(M::groups(&options));
+    let units = move |se: &[StdError]| {
+        se.iter()
+            .map(|s| {
+                groups
+                    .iter()
+                    .find(|g| g.name == s.group)
+                    .map_or(Unit::Unitless, |g| g.unit)
+            })
+            .collect()
+    };
     Ok(Prepared {
         problem: planning.problem,
         rows: planning.rows,
         default_target: None,
-        groups: groups(&planning.estimate),
+        groups: groups_of(M::groups(&options)),
         names: planning.names.to_vec(),
         design,
         sigma2,
@@ -474,7 +452,9 @@ fn prepare_fit(args: &PlanArgs) -> Result<Prepared, CliError> {
                 sigma2,
                 dof: 0,
             };
-            Predicted::Fit(std_errors_of(&estimate, &covariance))
+            let se = M::std_errors(&estimate, &covariance, &options);
+            let u = units(&se);
+            Predicted::Fit(se, u)
         }),
     })
 }
@@ -872,10 +852,10 @@ fn finish(args: &PlanArgs, prepared: Prepared) -> Result<PlanOutcome, CliError> 
 
 /// Where the plan linearizes: the fit's estimate, or (data the fit refuses as degenerate) the
 /// module's degenerate start.
-struct Planning {
+struct Planning<E> {
     problem: &'static str,
     rows: usize,
-    estimate: Estimate,
+    estimate: E,
     /// σ̂² the prediction scales `Λ⁻¹` by (1 with --known-sigma).
     sigma2: f64,
     /// The degrees of freedom σ̂² comes from (`None` with --known-sigma).
@@ -888,43 +868,22 @@ struct Planning {
     fix: &'static str,
 }
 
-fn start(
-    data: &fit::Measurements,
-    outcome: Option<&Outcome>,
+fn start<M: Module>(
+    data: &M,
+    fitted: Option<&(Outcome, M::Estimate)>,
     args: &PlanArgs,
+    options: &ModuleOptions,
     why: Option<&str>,
-) -> Result<Planning, CliError> {
-    let weighted = data.inverse_sigmas().is_some();
-    let median_sigma = data.inverse_sigmas().map(|s| {
+) -> Result<Planning<M::Estimate>, CliError> {
+    let weighted = data.row_inverse_sigmas().is_some();
+    let median_sigma = data.row_inverse_sigmas().map(|s| {
         let mut v: Vec<f64> = s.iter().map(|w| 1.0 / w).collect();
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     });
     let sigma_units = if weighted { "sigma" } else { "m" };
-    let (names, fix): (&'static [&'static str], &'static str) = match data {
-        fit::Measurements::Registration(_) => (
-            &POSE_NAMES,
-            "a point off the line (or plane) the points so far lie on",
-        ),
-        fit::Measurements::HandEye(_) if args.marker.is_some() => (
-            &POSE_NAMES,
-            "a marker position off the line the positions so far lie on",
-        ),
-        fit::Measurements::HandEye(_) => (
-            &HAND_EYE_V2_NAMES,
-            "a pose with the hand rotated about an axis it has not yet rotated about",
-        ),
-        fit::Measurements::Plane(_) => (&PLANE_NAMES, "a point off the line the points lie on"),
-        fit::Measurements::Sphere(_) => (
-            &SPHERE_NAMES,
-            "points spread further over the sphere (a wider cap)",
-        ),
-        fit::Measurements::Pivot(_) => (
-            &PIVOT_NAMES,
-            "a pose with the tool rotated about another axis through the pivot",
-        ),
-    };
-    if let Some(o) = outcome {
+    let (names, fix) = (M::direction_names(options), M::fix_advice(options));
+    if let Some((o, estimate)) = fitted {
         let (sigma2, dof) = match &o.solution.covariance {
             Some(c) => (c.sigma2, c.dof),
             None => {
@@ -938,7 +897,7 @@ fn start(
         return Ok(Planning {
             problem: o.problem,
             rows: o.n,
-            estimate: o.estimate,
+            estimate: *estimate,
             sigma2,
             sigma_dof: (!args.known_sigma).then_some(dof),
             sigma_units,
@@ -950,49 +909,24 @@ fn start(
     // The fit refused the data: plan from a start that the damped solve leaves the undetermined
     // directions at, with σ̂ from its residuals.
     let why = why.unwrap_or("the data do not determine the unknowns");
-    let (problem, estimate, start) = match data {
-        fit::Measurements::HandEye(d) if args.marker.is_none() => {
-            let s = plan::hand_eye_v2_degenerate_start(d).map_err(|e| map(e, why))?;
-            ("hand-eye-v2", pose_estimate(&s.estimate), (s.sigma2, s.dof))
-        }
-        fit::Measurements::Plane(d) => {
-            let s = plan::plane_degenerate_start(d).map_err(|e| map(e, why))?;
-            ("plane", Estimate::Plane(s.estimate), (s.sigma2, s.dof))
-        }
-        fit::Measurements::Registration(d) => {
-            let s = plan::registration_degenerate_start(d).map_err(|e| map(e, why))?;
-            let estimate = Estimate::Pose {
-                key: "a_T_b",
-                pose: s.estimate,
-                h_p: None,
-                h_p_estimated: false,
-            };
-            ("registration", estimate, (s.sigma2, s.dof))
-        }
-        fit::Measurements::Sphere(d) => {
-            let s = plan::sphere_degenerate_start(d).map_err(|e| map(e, why))?;
-            ("sphere", Estimate::Sphere(s.estimate), (s.sigma2, s.dof))
-        }
-        fit::Measurements::Pivot(d) => {
-            let s = plan::pivot_degenerate_start(d).map_err(|e| map(e, why))?;
-            ("pivot", Estimate::Pivot(s.estimate), (s.sigma2, s.dof))
-        }
-        _ => {
+    let problem = M::problem_name(options);
+    let start = match data.degenerate_start(options) {
+        Some(s) => s.map_err(|e| map(e, why))?,
+        None => {
             return Err(CliError::Failed(format!(
-                "{why} (planning from data the fit refuses is built for hand-eye ver.2, plane, \
-                 registration, sphere and pivot)"
+                "{why} (planning from data the fit refuses is not built for {problem})"
             )));
         }
     };
     let (sigma2, dof) = if args.known_sigma {
         (1.0, None)
     } else {
-        (start.0, Some(start.1))
+        (start.sigma2, Some(start.dof))
     };
     Ok(Planning {
         problem,
-        rows: data_len(data),
-        estimate,
+        rows: data.rows(),
+        estimate: start.estimate,
         sigma2,
         sigma_dof: dof,
         sigma_units,
@@ -1002,109 +936,56 @@ fn start(
     })
 }
 
-fn data_len(data: &fit::Measurements) -> usize {
-    match data {
-        fit::Measurements::Registration(d) => d.len(),
-        fit::Measurements::HandEye(d) => d.len(),
-        fit::Measurements::Plane(d) => d.len(),
-        fit::Measurements::Sphere(d) => d.len(),
-        fit::Measurements::Pivot(d) => d.len(),
-    }
-}
-
 fn map(e: FitError, why: &str) -> CliError {
     CliError::Failed(format!("{why}; no estimate to plan from either: {e}"))
 }
 
-fn pose_estimate(e: &HandEyeEstimate) -> Estimate {
-    Estimate::Pose {
-        key: "c_T_arm",
-        pose: e.c_t_arm,
-        h_p: Some(e.h_p),
-        h_p_estimated: true,
-    }
-}
+/// Candidates with their own σ, when the file gives them.
+type WithSigmas = (CandidateSet, Option<Vec<f64>>);
 
-/// The candidates' inputs: poses or points, and their σ.
-enum CandidateInputs {
-    Poses(Vec<Isometry3<f64>>, Option<Vec<f64>>),
-    Points(Vec<[f64; 3]>, Option<Vec<f64>>),
-}
-
-fn candidate_set(
-    data: &fit::Measurements,
+/// The candidates (read from `--candidates`, with their σ, or drawn by `--sample`) and, when
+/// sampled, what to print them as.
+fn candidate_set<M: Module>(
+    data: &M,
     args: &PlanArgs,
-    estimate: &Estimate,
-) -> Result<(CandidateInputs, Option<Sampled>), CliError> {
+    estimate: &M::Estimate,
+) -> Result<(WithSigmas, Option<Sampled>), CliError> {
     let bad = |e: DataError| CliError::BadInput(e.to_string());
-    let point_columns: [&'static str; 3] = match data {
-        fit::Measurements::Registration(_) => ["bx", "by", "bz"],
-        _ => ["x", "y", "z"],
-    };
-    let poses_of = |d: &fit::Measurements| match d {
-        fit::Measurements::HandEye(h) => Some(h.arm_poses()),
-        fit::Measurements::Pivot(p) => Some(p.arm_poses()),
-        _ => None,
-    };
-    let points_of = |d: &fit::Measurements| -> Vec<[f64; 3]> {
-        match d {
-            fit::Measurements::Registration(r) => r.b().to_vec(),
-            fit::Measurements::Plane(p) => p.points().to_vec(),
-            fit::Measurements::Sphere(s) => s.points().to_vec(),
-            _ => Vec::new(),
+    let point_columns = match M::PLANNING {
+        Candidates::Points(columns) => columns,
+        Candidates::Poses => ["x", "y", "z"],
+        Candidates::None => {
+            return Err(CliError::BadInput(format!("{} is not planned", M::NAME)));
         }
     };
-    let inputs = match (&args.candidates, args.sample) {
-        (Some(path), _) => match poses_of(data) {
-            Some(_) => {
-                let (p, s) = plan::read_pose_candidates(path).map_err(bad)?;
-                (CandidateInputs::Poses(p, s), None)
-            }
-            None => {
-                let (p, s) = plan::read_point_candidates(path, point_columns).map_err(bad)?;
-                (CandidateInputs::Points(p, s), None)
-            }
-        },
+    let poses = M::PLANNING == Candidates::Poses;
+    Ok(match (&args.candidates, args.sample) {
+        (Some(path), _) if poses => {
+            let (p, s) = plan::read_pose_candidates(path).map_err(bad)?;
+            ((CandidateSet::Poses(p), s), None)
+        }
+        (Some(path), _) => {
+            let (p, s) = plan::read_point_candidates(path, point_columns).map_err(bad)?;
+            ((CandidateSet::Points(p), s), None)
+        }
         (None, Some(n)) => {
             if n == 0 {
                 return Err(CliError::BadInput("--sample must be at least 1".into()));
             }
-            let fit_err = |e: FitError| CliError::BadInput(e.to_string());
-            match poses_of(data) {
-                Some(poses) => {
-                    let p =
-                        plan::sample_poses(&poses, n, args.margin, args.seed).map_err(fit_err)?;
-                    (
-                        CandidateInputs::Poses(p.clone(), None),
-                        Some(Sampled::Poses(p)),
-                    )
-                }
-                None => {
-                    let points = points_of(data);
-                    let p = match estimate {
-                        Estimate::Plane(e) => {
-                            plan::sample_plane_points(&points, e, n, args.margin, args.seed)
-                        }
-                        Estimate::Sphere(e) => {
-                            plan::sample_points(&points, n, args.margin, args.seed)
-                                .map(|p| plan::onto_sphere(e, &p))
-                        }
-                        _ => plan::sample_points(&points, n, args.margin, args.seed),
-                    }
-                    .map_err(fit_err)?;
-                    (
-                        CandidateInputs::Points(p.clone(), None),
-                        Some(Sampled::Points(p, point_columns)),
-                    )
-                }
-            }
+            let c = data
+                .sample(estimate, n, args.margin, args.seed)
+                .map_err(|e| CliError::BadInput(e.to_string()))?;
+            let sampled = match &c {
+                CandidateSet::Poses(p) => Sampled::Poses(p.clone()),
+                CandidateSet::Points(p) => Sampled::Points(p.clone(), point_columns),
+            };
+            ((c, None), Some(sampled))
         }
         (None, None) => unreachable!("checked in run"),
-    };
-    Ok(inputs)
+    })
 }
 
-impl Planning {
+impl<E: Copy> Planning<E> {
     /// The candidates' σ in the units the design weighs rows in: the data's rows carry σ_i
     /// (weighted) and σ̂ multiplies them, or they are in metres and σ̂ is the noise, so a
     /// candidate's own σ_c weighs σ̂/σ_c relative to a data row.
@@ -1120,56 +1001,26 @@ impl Planning {
         }
     }
 
-    fn design(
+    fn design<M: Module<Estimate = E>>(
         &self,
-        data: &fit::Measurements,
-        inputs: &CandidateInputs,
+        data: &M,
+        (set, sigmas): &WithSigmas,
+        options: &ModuleOptions,
     ) -> Result<Design, CliError> {
-        let err = |e: FitError| match e {
+        let count = match set {
+            CandidateSet::Poses(p) => p.len(),
+            CandidateSet::Points(p) => p.len(),
+        };
+        data.design(
+            &self.estimate,
+            set,
+            self.candidate_sigmas(sigmas.clone(), count),
+            options,
+        )
+        .map_err(|e| match e {
             FitError::Data(d) => CliError::BadInput(d.to_string()),
             other => CliError::Failed(other.to_string()),
-        };
-        match (data, inputs, &self.estimate) {
-            (
-                fit::Measurements::HandEye(d),
-                CandidateInputs::Poses(p, s),
-                Estimate::Pose {
-                    pose,
-                    h_p: Some(h),
-                    h_p_estimated,
-                    ..
-                },
-            ) => {
-                let sig = self.candidate_sigmas(s.clone(), p.len());
-                if *h_p_estimated {
-                    let e = HandEyeEstimate {
-                        c_t_arm: *pose,
-                        h_p: *h,
-                    };
-                    plan::hand_eye_v2(d, &e, p, sig).map_err(err)
-                } else {
-                    plan::hand_eye_v1(d, pose, h, p, sig).map_err(err)
-                }
-            }
-            (
-                fit::Measurements::Registration(d),
-                CandidateInputs::Points(p, s),
-                Estimate::Pose { pose, .. },
-            ) => plan::registration(d, pose, p, self.candidate_sigmas(s.clone(), p.len()))
-                .map_err(err),
-            (fit::Measurements::Plane(d), CandidateInputs::Points(p, s), Estimate::Plane(e)) => {
-                plan::plane(d, e, p, self.candidate_sigmas(s.clone(), p.len())).map_err(err)
-            }
-            (fit::Measurements::Sphere(d), CandidateInputs::Points(p, s), Estimate::Sphere(e)) => {
-                plan::sphere(d, e, p, self.candidate_sigmas(s.clone(), p.len())).map_err(err)
-            }
-            (fit::Measurements::Pivot(d), CandidateInputs::Poses(p, s), Estimate::Pivot(e)) => {
-                plan::pivot(d, e, p, self.candidate_sigmas(s.clone(), p.len())).map_err(err)
-            }
-            _ => Err(CliError::Failed(
-                "internal: the candidates do not match the fit".into(),
-            )),
-        }
+        })
     }
 }
 
@@ -1409,29 +1260,19 @@ fn se_line(se: &Option<Predicted>) -> String {
                 deg(&v[9..12].iter().map(|r| r.to_degrees()).collect::<Vec<_>>()),
             );
         }
-        Some(Predicted::Fit(s)) => s,
+        Some(Predicted::Fit(s, units)) => (s, units),
     };
-    match se {
-        StdErrors::Pose {
-            translation_m,
-            rotation_deg,
-            h_p_m,
-        } => {
-            let mut s = format!("t {} | r {}", mm(translation_m), deg(rotation_deg));
-            if let Some(h) = h_p_m {
-                s.push_str(&format!(" | h_p {}", mm(h)));
-            }
-            s
-        }
-        StdErrors::Plane {
-            normal_deg,
-            offset_m,
-        } => format!("normal {} | offset {}", deg(normal_deg), mm(&[*offset_m])),
-        StdErrors::Sphere { center, radius } => {
-            format!("center {} | radius {}", mm(center), mm(&[*radius]))
-        }
-        StdErrors::Pivot { h_p, arm_p } => {
-            format!("h_p {} | arm_p {}", mm(h_p), mm(arm_p))
-        }
-    }
+    // Each group's label is the last part of its name (`c_T_arm.t` → `t`): mm or degrees.
+    se.0.iter()
+        .zip(se.1)
+        .map(|(s, unit)| {
+            let label = s.group.rsplit('.').next().unwrap_or(&s.group);
+            let values = match unit {
+                Unit::Metre => mm(&s.values),
+                _ => deg(&s.values),
+            };
+            format!("{label} {values}")
+        })
+        .collect::<Vec<_>>()
+        .join(" | ")
 }

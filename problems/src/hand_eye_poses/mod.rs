@@ -819,7 +819,7 @@ impl HandEyePoses {
 
     /// A start for planning from poses that [`HandEyePoses::check_motion`] refuses (one hand
     /// orientation, rotations about one axis): the marker-point model's degenerate start on
-    /// the target origins ([`crate::plan::hand_eye_v2_degenerate_start`]: the camera pose,
+    /// the target origins ([`crate::hand_eye::degenerate_start_v2`]: the camera pose,
     /// the target origin on the hand), the target's rotation the chordal mean, then the
     /// weighted fit by Levenberg-Marquardt with the noise re-estimated as [`HandEyePoses::fit`]
     /// does; the damping leaves the undetermined directions where the start put them. The
@@ -829,7 +829,7 @@ impl HandEyePoses {
     /// [`FitError::Degenerate`] when the poses leave no redundancy to estimate the noise from
     /// (each kind's residuals no more than the unknowns they fit).
     pub fn degenerate_start(&self) -> Result<PosesDegenerateStart, FitError> {
-        let point = crate::degenerate::hand_eye_v2_degenerate_start(&self.origins_as_points()?)?;
+        let point = crate::hand_eye::degenerate_start_v2(&self.origins_as_points()?)?;
         let (x, z) = (point.estimate.c_t_arm, self.target_of(&point.estimate));
         let mut x = params(&x, &z).to_vec();
         let (mut sigma_t, mut sigma_r) = self.initial_noise(&x);
