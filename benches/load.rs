@@ -7,13 +7,13 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nlls::problems::hand_eye::HandEye;
-use nlls::problems::synth::{self, Spec};
+use nlls::problems::synth::Spec;
 use std::io::Write;
 
 fn write_file(rows: usize) -> std::path::PathBuf {
     let path =
         std::env::temp_dir().join(format!("nlls-bench-load-{rows}-{}.csv", std::process::id()));
-    let data = synth::hand_eye(1, Spec::new(rows)).data;
+    let data = HandEye::synthetic(1, Spec::new(rows)).data;
     let mut out = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
     writeln!(out, "tx,ty,tz,qw,qx,qy,qz,cx,cy,cz").unwrap();
     for (pose, c) in data.arm_poses().iter().zip(data.camera_points()) {

@@ -8,9 +8,14 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nlls::problems::geometry::{Se3Update, pose_to_params};
+use nlls::problems::hand_eye::HandEye;
 use nlls::problems::hand_eye::estimate_to_params;
 use nlls::problems::hand_eye_poses::{HandEyePoses, Method as PosesMethod, PosesSettings, Setup};
-use nlls::problems::synth::{self, Spec};
+use nlls::problems::pivot::Pivot;
+use nlls::problems::plane::Plane;
+use nlls::problems::registration::Registration;
+use nlls::problems::sphere::Sphere;
+use nlls::problems::synth::Spec;
 use nlls::solvers::Linearizer;
 use nlls::{JacobianSource, LevenbergMarquardt, LinearSolver, Manifold, Method, Options, Problem};
 use std::hint::black_box;
@@ -52,11 +57,11 @@ fn bench_sources<P: Problem>(c: &mut Criterion, module: &str, p: &P, x: &[f64]) 
 
 fn jacobians(c: &mut Criterion) {
     for &n in &SIZES {
-        let reg = synth::registration(1, Spec::new(n));
-        let he = synth::hand_eye(1, Spec::new(n));
-        let pl = synth::plane(1, Spec::new(n));
-        let sp = synth::sphere(1, Spec::new(n));
-        let pv = synth::pivot(1, Spec::new(n).with_max_tilt_deg(30.0));
+        let reg = Registration::synthetic(1, Spec::new(n));
+        let he = HandEye::synthetic(1, Spec::new(n));
+        let pl = Plane::synthetic(1, Spec::new(n));
+        let sp = Sphere::synthetic(1, Spec::new(n));
+        let pv = Pivot::synthetic(1, Spec::new(n).with_max_tilt_deg(30.0));
         let v1 = he.data.registration_v1(he.truth.h_p).unwrap();
         let pl_x = [
             pl.truth.normal.x,
@@ -136,9 +141,9 @@ fn solves(c: &mut Criterion) {
         ("gn-qr", Method::GaussNewton, LinearSolver::DenseQr),
     ];
     for &n in &SIZES {
-        let he = synth::hand_eye(1, Spec::new(n));
-        let reg = synth::registration(1, Spec::new(n));
-        let pl = synth::plane(1, Spec::new(n));
+        let he = HandEye::synthetic(1, Spec::new(n));
+        let reg = Registration::synthetic(1, Spec::new(n));
+        let pl = Plane::synthetic(1, Spec::new(n));
         for (name, method, linear) in configs {
             let s = method.with_options(Options {
                 linear_solver: linear,
@@ -170,8 +175,8 @@ fn solves(c: &mut Criterion) {
 fn closed_forms(c: &mut Criterion) {
     let lm = Method::LevenbergMarquardt.with_options(Options::default());
     for n in [1_000, 100_000] {
-        let sphere = synth::sphere(1, Spec::new(n));
-        let pivot = synth::pivot(1, Spec::new(n).with_max_tilt_deg(30.0));
+        let sphere = Sphere::synthetic(1, Spec::new(n));
+        let pivot = Pivot::synthetic(1, Spec::new(n).with_max_tilt_deg(30.0));
         c.bench_function(&format!("fit/sphere/closed-form/{n}"), |b| {
             b.iter(|| sphere.data.closed_form().unwrap())
         });

@@ -9,13 +9,22 @@ the files of the product's code (`src/`, `solvers/src/`, `problems/src/`, `pytho
 (`Sphere`, `SphereEstimate`, `SphereProblem`), its Rust path (`sphere::`, `mod sphere`), its
 command-line name in quotes (`"sphere"`, `"hand-eye-v2"`), its Python function (`fit_sphere`),
 its constants (`SPHERE_NAMES`) or its generator (`synth::sphere`). Its own files are
-`problems/src/MOD.rs` and the tests named after it (`tests/*MOD*.rs`). Exit 1 when a module is
-named in more than --max files of the product's code outside its own.
+`problems/src/MOD.rs` and the tests named after it (`tests/*MOD*.rs`).
+
+Code is what counts: comments, doc comments and Python docstrings are left out (a sentence that
+cites a module is not a place that must change with it), and a Rust file's test module (from
+`#[cfg(test)]` on) counts with the tests. Aliases kept for one release (the lines from a comment
+`// Aliases kept for one release` to the next blank line) are listed apart: they go with the
+next release. Exit 1 when a module is named in more than --max files of the product's code
+outside its own.
 """
 import argparse
+import ast
+import io
 import os
 import re
 import sys
+import tokenize
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PRODUCT = ["src", "solvers/src", "problems/src", "python/src", "python/nlls"]
@@ -44,6 +53,74 @@ def patterns(mod, ty, name):
     return re.compile("|".join(words))
 
 
+ALIASES = "// Aliases kept for one release"
+
+
+def rust_code(text):
+    """(code, tests, aliases): the lines of a Rust file without comments, split into the code,
+    its test module and its one-release aliases (line numbers kept: other lines blanked)."""
+    lines = text.split("\n")
+    kinds, kind = [], "code"
+    for line in lines:
+        if kind != "tests" and re.match(r"\s*#\[cfg\(test\)\]", line):
+            kind = "tests"
+        elif kind == "code" and line.strip().startswith(ALIASES):
+            kind = "aliases"
+        elif kind == "aliases" and not line.strip():
+            kind = "code"
+        kinds.append(kind)
+    out = {"code": [], "tests": [], "aliases": []}
+    in_block = False
+    for line, kind in zip(lines, kinds):
+        code = ""
+        i = 0
+        while i < len(line):
+            if in_block:
+                end = line.find("*/", i)
+                if end < 0:
+                    i = len(line)
+                    break
+                in_block, i = False, end + 2
+            elif line.startswith("//", i):
+                break
+            elif line.startswith("/*", i):
+                in_block, i = True, i + 2
+            elif line[i] == '"':
+                j = i + 1
+                while j < len(line) and line[j] != '"':
+                    j += 2 if line[j] == "\\" else 1
+                code += line[i:j + 1]
+                i = j + 1
+            else:
+                code += line[i]
+                i += 1
+        for k in out:
+            out[k].append(code if k == kind else "")
+    return out
+
+
+def python_code(text):
+    """The lines of a Python file without comments and docstrings (line numbers kept)."""
+    lines = text.split("\n")
+    # Docstrings and other bare strings: statements that are a string constant.
+    drop = set()
+    for node in ast.walk(ast.parse(text)):
+        if (isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
+                and isinstance(node.value.value, str)):
+            drop.update(range(node.lineno, node.end_lineno + 1))
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type == tokenize.COMMENT:
+            r, c = tok.start
+            lines[r - 1] = lines[r - 1][:c]
+    return {"code": ["" if i + 1 in drop else l for i, l in enumerate(lines)], "tests": [],
+            "aliases": []}
+
+
+def split(path):
+    text = open(os.path.join(ROOT, path), errors="replace").read()
+    return rust_code(text) if path.endswith(".rs") else python_code(text)
+
+
 def files(folders):
     for folder in folders:
         for dirpath, _, names in os.walk(os.path.join(ROOT, folder)):
@@ -63,23 +140,27 @@ def main():
         name = cli_name(open(os.path.join(ROOT, own_file)).read(), ty)
         pat = patterns(mod, ty, name)
         own = lambda f: f == own_file or (f.startswith("tests/") and mod in os.path.basename(f))
-        found = {}
+        found = {"product": [], "aliases": [], "other": []}
         for group, folders in (("product", PRODUCT), ("other", OTHER)):
-            hits = []
             for f in files(folders):
                 if own(f):
                     continue
-                lines = [i + 1 for i, l in enumerate(open(os.path.join(ROOT, f), errors="replace"))
-                         if pat.search(l)]
-                if lines:
-                    hits.append((f, lines))
-            found[group] = hits
+                parts = split(f)
+                for kind, lines in parts.items():
+                    hit = [i + 1 for i, l in enumerate(lines) if pat.search(l)]
+                    if not hit:
+                        continue
+                    where = group if kind == "code" else ("other" if kind == "tests" else
+                                                          "aliases" if group == "product" else
+                                                          "other")
+                    found[where].append((f, hit))
         worst = max(worst, len(found["product"]))
         print(f"{name or mod}: {len(found['product'])} files of the product's code outside its own "
-              f"({', '.join(f for f, _ in found['product'])}); tests, benches, scripts: "
-              f"{len(found['other'])}")
+              f"({', '.join(f for f, _ in found['product'])}); one-release aliases: "
+              f"{', '.join(f for f, _ in found['aliases']) or 'none'}; tests, benches, scripts: "
+              f"{len({f for f, _ in found['other']})}")
         if args.verbose:
-            for f, lines in found["product"] + found["other"]:
+            for f, lines in found["product"] + found["aliases"] + found["other"]:
                 print(f"    {f}: lines {', '.join(map(str, lines[:12]))}"
                       f"{' …' if len(lines) > 12 else ''}")
     if worst > args.max:

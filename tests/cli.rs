@@ -1,6 +1,11 @@
 //! The `nlls` binary on files: exit codes, the JSON object, `--init` round trips, reports
 //! whose SVGs parse as XML, one-line errors for bad files.
 
+use nlls::problems::hand_eye::HandEye;
+use nlls::problems::pivot::Pivot;
+use nlls::problems::plane::Plane;
+use nlls::problems::registration::Registration;
+use nlls::problems::sphere::Sphere;
 use nlls::problems::synth::{self, Spec};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -26,7 +31,7 @@ fn write_hand_eye(
 ) -> synth::Synthetic<nlls::problems::hand_eye::HandEye, nlls::problems::hand_eye::HandEyeEstimate>
 {
     // The generator's poses and points, written in the exchange format.
-    let s = synth::hand_eye(seed, Spec::new(n));
+    let s = HandEye::synthetic(seed, Spec::new(n));
     let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,cx,cy,cz\n");
     for (a, c) in s.data.arm_poses().iter().zip(s.data.camera_points()) {
         let q = a.rotation.quaternion();
@@ -142,7 +147,7 @@ fn every_module_and_option_runs() {
     assert_eq!(v["solver"], "gauss-newton");
     assert_eq!(v["jacobian"], "autodiff");
     assert_eq!(v["linear_solver"], "cholesky");
-    let reg = synth::registration(3, Spec::new(100));
+    let reg = Registration::synthetic(3, Spec::new(100));
     let mut text = String::from("ax,ay,az,bx,by,bz\n");
     for (a, b) in reg.data.a().iter().zip(reg.data.b()) {
         text += &format!("{},{},{},{},{},{}\n", a[0], a[1], a[2], b[0], b[1], b[2]);
@@ -164,7 +169,7 @@ fn every_module_and_option_runs() {
     assert_eq!(v["problem"], "registration");
     assert_eq!(v["solver_events"], serde_json::json!([]));
     assert!(v["estimate"]["a_T_b"]["t"].is_array());
-    let pl = synth::plane(4, Spec::new(100).with_outliers(0.1));
+    let pl = Plane::synthetic(4, Spec::new(100).with_outliers(0.1));
     let mut text = String::from("x,y,z\n");
     for p in pl.data.points() {
         text += &format!("{},{},{}\n", p[0], p[1], p[2]);
@@ -442,7 +447,7 @@ proptest::proptest! {
                 write_hand_eye(&good, 2, 40);
             }
             "registration" => {
-                let s = synth::registration(2, Spec::new(40));
+                let s = Registration::synthetic(2, Spec::new(40));
                 let mut t = String::from("ax,ay,az,bx,by,bz\n");
                 for (a, b) in s.data.a().iter().zip(s.data.b()) {
                     t += &format!("{:?},{:?},{:?},{:?},{:?},{:?}\n", a[0], a[1], a[2], b[0], b[1], b[2]);
@@ -450,7 +455,7 @@ proptest::proptest! {
                 std::fs::write(&good, t).unwrap();
             }
             _ => {
-                let s = synth::plane(2, Spec::new(40));
+                let s = Plane::synthetic(2, Spec::new(40));
                 let mut t = String::from("x,y,z\n");
                 for p in s.data.points() {
                     t += &format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]);
@@ -1139,7 +1144,7 @@ fn hand_eye_poses_bad_input_exits_2_with_the_reason() {
 #[test]
 fn the_sigma_column_weights_rows_and_known_sigma_takes_it_as_the_noise() {
     let dir = temp_dir("sigma");
-    let s = synth::plane(4, Spec::new(300).with_sigma(1e-3));
+    let s = Plane::synthetic(4, Spec::new(300).with_sigma(1e-3));
     // Stated σ twice the true noise: σ̂ (the scale of the relative σ) comes out near 0.5.
     let mut text = String::from("x,y,z,sigma\n");
     let mut plain = String::from("x,y,z\n");
@@ -1204,14 +1209,14 @@ fn the_sigma_column_weights_rows_and_known_sigma_takes_it_as_the_noise() {
 #[test]
 fn sphere_and_pivot_json_has_the_truth_keys_and_feeds_back_as_init() {
     let dir = temp_dir("sphere-pivot");
-    let s = synth::sphere(2, Spec::new(300));
+    let s = Sphere::synthetic(2, Spec::new(300));
     let mut text = String::from("x,y,z\n");
     for p in s.data.points() {
         text += &format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]);
     }
     let sphere = dir.join("sphere.csv");
     std::fs::write(&sphere, text).unwrap();
-    let p = synth::pivot(2, Spec::new(40).with_max_tilt_deg(30.0));
+    let p = Pivot::synthetic(2, Spec::new(40).with_max_tilt_deg(30.0));
     let mut text = String::from("tx,ty,tz,qw,qx,qy,qz\n");
     for a in p.data.arm_poses() {
         let (t, q) = (a.translation.vector, a.rotation.quaternion());
@@ -1443,7 +1448,10 @@ fn plan_chooses_candidates_and_predicts_from_the_fits_covariance() {
     let csv = dir.join("he.csv");
     write_hand_eye(&csv, 7, 8);
     let cand = dir.join("cand.csv");
-    write_pose_candidates(&cand, &synth::hand_eye(8, Spec::new(200)).data.arm_poses());
+    write_pose_candidates(
+        &cand,
+        &HandEye::synthetic(8, Spec::new(200)).data.arm_poses(),
+    );
     let (file, cands) = (csv.to_str().unwrap(), cand.to_str().unwrap());
     let fit = json_of(&nlls(&["fit", "hand-eye", file, "--json"]));
     let v = json_of(&nlls(&[
@@ -1574,7 +1582,7 @@ fn plan_chooses_candidates_and_predicts_from_the_fits_covariance() {
 #[test]
 fn plan_names_what_one_hand_orientation_leaves_undetermined_and_fixes_it() {
     let dir = temp_dir("plan-degenerate");
-    let s = synth::hand_eye(9, Spec::new(8));
+    let s = HandEye::synthetic(9, Spec::new(8));
     let r = s.data.arm_poses()[0].rotation;
     let mut text = String::from("tx,ty,tz,qw,qx,qy,qz,cx,cy,cz\n");
     let mut g = synth::Rng::new(2);
@@ -2293,7 +2301,7 @@ fn every_json_result_follows_the_result_schema() {
 
     let s = write_hand_eye(Path::new(&path("he.csv")), 3, 120);
     let marker = format!("{},{},{}", s.truth.h_p.x, s.truth.h_p.y, s.truth.h_p.z);
-    let reg = synth::registration(3, Spec::new(100).with_outliers(0.05));
+    let reg = Registration::synthetic(3, Spec::new(100).with_outliers(0.05));
     write_rows(
         Path::new(&path("reg.csv")),
         "ax,ay,az,bx,by,bz",
@@ -2303,19 +2311,19 @@ fn every_json_result_follows_the_result_schema() {
             .zip(reg.data.b())
             .map(|(a, b)| vec![a[0], a[1], a[2], b[0], b[1], b[2]]),
     );
-    let plane = synth::plane(4, Spec::new(100).with_outliers(0.1));
+    let plane = Plane::synthetic(4, Spec::new(100).with_outliers(0.1));
     write_rows(
         Path::new(&path("plane.csv")),
         "x,y,z",
         plane.data.points().iter().map(|p| vec![p[0], p[1], p[2]]),
     );
-    let sphere = synth::sphere(2, Spec::new(100));
+    let sphere = Sphere::synthetic(2, Spec::new(100));
     write_rows(
         Path::new(&path("sphere.csv")),
         "x,y,z",
         sphere.data.points().iter().map(|p| vec![p[0], p[1], p[2]]),
     );
-    let pivot = synth::pivot(2, Spec::new(40).with_max_tilt_deg(30.0));
+    let pivot = Pivot::synthetic(2, Spec::new(40).with_max_tilt_deg(30.0));
     write_rows(
         Path::new(&path("pivot.csv")),
         "tx,ty,tz,qw,qx,qy,qz",

@@ -5,7 +5,7 @@ use nalgebra::{Isometry3, Point3};
 use nlls::LevenbergMarquardt;
 use nlls::problems::hand_eye::{HandEye, HandEyeEstimate};
 use nlls::problems::plan;
-use nlls::problems::synth::{self, Rng, Spec};
+use nlls::problems::synth::{Rng, Spec};
 use nlls::solvers::design::{self, Criterion};
 
 const SIGMA: f64 = 1e-3;
@@ -86,11 +86,11 @@ fn predicted(inv: &[f64], truth: &HandEyeEstimate) -> [f64; 6] {
 /// realized to predicted σ per coordinate (camera translation x, y, z; h_p x, y, z).
 fn planned_against_random(seed: u64, criterion: &Criterion) -> ([f64; 4], [f64; 6]) {
     let draws = 200;
-    let s = synth::hand_eye(seed, Spec::new(8).with_sigma(SIGMA));
+    let s = HandEye::synthetic(seed, Spec::new(8).with_sigma(SIGMA));
     let truth = s.truth;
     let poses = s.data.arm_poses();
     // 500 candidates from the same generator.
-    let candidates = synth::hand_eye(seed + 1000, Spec::new(500))
+    let candidates = HandEye::synthetic(seed + 1000, Spec::new(500))
         .data
         .arm_poses();
     let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
@@ -143,7 +143,7 @@ fn five_planned_hand_eye_poses_beat_ten_random_ones() {
 #[test]
 fn one_hand_orientation_is_named_and_fixed_by_the_first_planned_pose() {
     // Every pose with the same orientation: h_p and the camera translation are confounded.
-    let s = synth::hand_eye(13, Spec::new(6));
+    let s = HandEye::synthetic(13, Spec::new(6));
     let r = s.data.arm_poses()[0].rotation;
     let poses: Vec<Isometry3<f64>> = s
         .data
@@ -155,7 +155,7 @@ fn one_hand_orientation_is_named_and_fixed_by_the_first_planned_pose() {
     assert!(data.fit_v2(&LevenbergMarquardt::default(), None).is_err());
     let start = plan::hand_eye_v2_degenerate_start(&data).unwrap().estimate;
     let mut candidates: Vec<Isometry3<f64>> = poses.iter().skip(1).copied().collect();
-    candidates.push(synth::hand_eye(14, Spec::new(1)).data.arm_poses()[0]);
+    candidates.push(HandEye::synthetic(14, Spec::new(1)).data.arm_poses()[0]);
     let d = plan::hand_eye_v2(&data, &start, &candidates, None).unwrap();
     let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 2).unwrap();
     assert_eq!(p.undetermined.len(), 3, "{:?}", p.undetermined);

@@ -6,7 +6,7 @@ use nlls::problems::geometry::{Se3Update, pose_to_params};
 use nlls::problems::hand_eye::{HandEye, HandEyeEstimate, estimate_to_params};
 use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
-use nlls::problems::synth::{self, Rng, Spec};
+use nlls::problems::synth::{Rng, Spec};
 use nlls::solvers::check_jacobians;
 use nlls::{JacobianSource, LevenbergMarquardt, Method, Options, Problem};
 use proptest::prelude::*;
@@ -21,17 +21,17 @@ fn hand_eye_data(seed: u64, n: usize, tilt_deg: f64, sigma: f64) -> (HandEye, Ha
         .with_sigma(sigma)
         .with_max_tilt_deg(tilt_deg)
         .with_max_marker_offset(0.3);
-    let s = synth::hand_eye(seed, spec);
+    let s = HandEye::synthetic(seed, spec);
     (s.data, s.truth)
 }
 
 fn registration_data(seed: u64, n: usize, sigma: f64) -> (Registration, Isometry3<f64>) {
-    let s = synth::registration(seed, Spec::new(n).with_sigma(sigma));
+    let s = Registration::synthetic(seed, Spec::new(n).with_sigma(sigma));
     (s.data, s.truth)
 }
 
 fn plane_data(seed: u64, n: usize, sigma: f64) -> (Plane, Vector3<f64>, f64) {
-    let s = synth::plane(seed, Spec::new(n).with_sigma(sigma));
+    let s = Plane::synthetic(seed, Spec::new(n).with_sigma(sigma));
     (s.data, s.truth.normal, s.truth.offset)
 }
 
@@ -186,7 +186,7 @@ fn kabsch_returns_a_rotation_for_mirrored_data() {
 
 #[test]
 fn ver2_needs_no_guess_when_arm_translations_lie_in_one_plane() {
-    let s = synth::hand_eye(
+    let s = HandEye::synthetic(
         21,
         Spec::new(60).with_sigma(0.0).with_max_marker_offset(0.3),
     );
@@ -315,7 +315,7 @@ proptest! {
 fn csv_loaders_read_the_exchange_format() {
     let dir = std::env::temp_dir().join(format!("nlls-csv-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let reg = synth::registration(3, Spec::new(10));
+    let reg = Registration::synthetic(3, Spec::new(10));
     let mut text = String::from("ax,ay,az,bx,by,bz\n");
     for (a, b) in reg.data.a().iter().zip(reg.data.b()) {
         text += &format!(
@@ -328,7 +328,7 @@ fn csv_loaders_read_the_exchange_format() {
         Registration::from_csv(&dir.join("r.csv")).unwrap(),
         reg.data
     );
-    let pl = synth::plane(3, Spec::new(10));
+    let pl = Plane::synthetic(3, Spec::new(10));
     let mut text = String::from("x,y,z\n");
     for p in pl.data.points() {
         text += &format!("{:?},{:?},{:?}\n", p[0], p[1], p[2]);

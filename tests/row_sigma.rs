@@ -7,7 +7,7 @@ use nlls::problems::geometry::{Se3Update, pose_to_params};
 use nlls::problems::hand_eye::{HandEye, estimate_to_params};
 use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
-use nlls::problems::synth::{self, Rng, Spec};
+use nlls::problems::synth::{Rng, Spec};
 use nlls::solvers::check_jacobians;
 use nlls::{JacobianSource, LevenbergMarquardt, Options, Problem};
 
@@ -30,15 +30,15 @@ fn assert_jacobians<P: Problem>(p: &P, x: &[f64], what: &str) {
 fn weighted_jacobians_and_normal_equations_are_exact() {
     let mut g = Rng::new(3);
     let sigmas = |n: usize, g: &mut Rng| (0..n).map(|_| g.uniform(1e-4, 1e-2)).collect();
-    let reg = synth::registration(1, Spec::new(50).with_sigma(1e-3)).data;
+    let reg = Registration::synthetic(1, Spec::new(50).with_sigma(1e-3)).data;
     let reg = reg.clone().with_sigmas(sigmas(reg.len(), &mut g)).unwrap();
-    let he = synth::hand_eye(
+    let he = HandEye::synthetic(
         2,
         Spec::new(50).with_sigma(1e-3).with_max_marker_offset(0.3),
     );
     let (he, he_truth) = (he.data.clone(), he.truth);
     let he = he.clone().with_sigmas(sigmas(he.len(), &mut g)).unwrap();
-    let pl = synth::plane(3, Spec::new(50).with_sigma(1e-3));
+    let pl = Plane::synthetic(3, Spec::new(50).with_sigma(1e-3));
     let (pl, pl_truth) = (pl.data.clone(), pl.truth);
     let pl = pl.clone().with_sigmas(sigmas(pl.len(), &mut g)).unwrap();
     let x = pose_to_params(&g.pose()).to_vec();
@@ -102,7 +102,7 @@ fn spread_over_reported(errors: &[Vec<f64>], reported: &[f64]) -> Vec<f64> {
 /// at least twice as precise as the unweighted fit's.
 #[test]
 fn mixed_precision_registration_is_weighted_and_its_errors_are_right() {
-    let base = synth::registration(8, Spec::new(100).with_sigma(0.0));
+    let base = Registration::synthetic(8, Spec::new(100).with_sigma(0.0));
     let (a0, b) = (base.data.a().to_vec(), base.data.b().to_vec());
     let truth = base.truth;
     let sigmas = mixed(a0.len());
@@ -168,7 +168,7 @@ fn mixed_precision_plane_and_hand_eye_report_the_right_errors() {
     let runs = 300;
     let mut g = Rng::new(4);
 
-    let base = synth::plane(6, Spec::new(200).with_sigma(0.0));
+    let base = Plane::synthetic(6, Spec::new(200).with_sigma(0.0));
     let (points, truth) = (base.data.points().to_vec(), base.truth);
     let sigmas = mixed(points.len());
     let (mut errors, mut reported) = (Vec::new(), vec![0.0; 3]);
@@ -209,7 +209,7 @@ fn mixed_precision_plane_and_hand_eye_report_the_right_errors() {
         assert!((r - 1.0).abs() < 0.15, "plane: {r}");
     }
 
-    let base = synth::hand_eye(
+    let base = HandEye::synthetic(
         5,
         Spec::new(100).with_sigma(0.0).with_max_marker_offset(0.3),
     );

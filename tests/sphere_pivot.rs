@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use nlls::problems::FitError;
 use nlls::problems::pivot::Pivot;
 use nlls::problems::sphere::Sphere;
-use nlls::problems::synth::{self, Rng, Spec};
+use nlls::problems::synth::{Rng, Spec};
 use nlls::solvers::check_jacobians;
 use nlls::{JacobianSource, LevenbergMarquardt, Loss, Manifold, Method, Options, Problem};
 
@@ -65,8 +65,8 @@ fn assert_fused_matches<P: Problem>(p: &P, x: &[f64], what: &str) {
 fn jacobians_and_fused_passes_agree() {
     let mut g = Rng::new(4);
     // An odd count: the sphere's pass takes the rows in pairs, and the last one alone.
-    let s = synth::sphere(1, Spec::new(41));
-    let p = synth::pivot(2, Spec::new(41));
+    let s = Sphere::synthetic(1, Spec::new(41));
+    let p = Pivot::synthetic(2, Spec::new(41));
     let sigmas: Vec<f64> = (0..41).map(|i| 1e-3 * (1.0 + (i % 3) as f64)).collect();
     let ws = s.data.clone().with_sigmas(sigmas.clone()).unwrap();
     let wp = p.data.clone().with_sigmas(sigmas).unwrap();
@@ -90,7 +90,7 @@ fn jacobians_and_fused_passes_agree() {
 /// its index, whether the row is first or second of a pair or the odd one out.
 #[test]
 fn a_centre_on_a_point_is_refused_by_its_row() {
-    let s = synth::sphere(3, Spec::new(41));
+    let s = Sphere::synthetic(3, Spec::new(41));
     let p = s.data.problem();
     let (mut h, mut g, mut norms) = ([0.0; 16], [0.0; 4], vec![0.0; 41]);
     for row in [0, 1, 2, 7, 39, 40] {
@@ -123,13 +123,13 @@ fn a_centre_on_a_point_is_refused_by_its_row() {
 fn noise_free_data_give_the_truth() {
     let lm = LevenbergMarquardt::default();
     for seed in 0..5 {
-        let s = synth::sphere(seed, Spec::new(200).with_sigma(0.0));
+        let s = Sphere::synthetic(seed, Spec::new(200).with_sigma(0.0));
         let c = s.data.closed_form().unwrap();
         assert!((c.center - s.truth.center).norm() < 1e-10, "seed {seed}");
         assert!((c.radius - s.truth.radius).abs() < 1e-10);
         let fit = s.data.fit(&lm, None).unwrap();
         assert!((fit.estimate.center - s.truth.center).norm() < 1e-10);
-        let p = synth::pivot(seed, Spec::new(30).with_sigma(0.0));
+        let p = Pivot::synthetic(seed, Spec::new(30).with_sigma(0.0));
         let c = p.data.closed_form().unwrap();
         assert!((c.h_p - p.truth.h_p).norm() < 1e-10, "seed {seed}");
         assert!((c.arm_p - p.truth.arm_p).norm() < 1e-10);
@@ -168,7 +168,7 @@ fn sphere_centre_is_within_its_reported_errors() {
     let lm = LevenbergMarquardt::default();
     let (mut errors, mut ses) = (Vec::new(), Vec::new());
     for seed in 0..100 {
-        let s = synth::sphere(seed, Spec::new(1000));
+        let s = Sphere::synthetic(seed, Spec::new(1000));
         let fit = s.data.fit(&lm, None).unwrap();
         let e = fit.estimate;
         errors.push(vec![
@@ -209,7 +209,7 @@ fn the_sphere_closed_form_starts_next_to_the_geometric_minimum() {
         (360.0, 0.0),
     ] {
         for seed in 0..10 {
-            let s = synth::sphere(seed, Spec::new(2000).with_cap_deg(cap));
+            let s = Sphere::synthetic(seed, Spec::new(2000).with_cap_deg(cap));
             let moved: Vec<[f64; 3]> = s
                 .data
                 .points()
@@ -251,7 +251,7 @@ fn pivot_tip_is_within_its_reported_errors() {
     let lm = LevenbergMarquardt::default();
     let (mut errors, mut ses) = (Vec::new(), Vec::new());
     for seed in 0..100 {
-        let p = synth::pivot(seed, Spec::new(30).with_max_tilt_deg(30.0));
+        let p = Pivot::synthetic(seed, Spec::new(30).with_max_tilt_deg(30.0));
         let fit = p.data.fit(&lm, None).unwrap();
         let (h, a) = (
             fit.estimate.h_p - p.truth.h_p,
@@ -277,7 +277,7 @@ fn pivot_tip_is_within_its_reported_errors() {
 /// not move it.
 #[test]
 fn the_pivot_closed_form_is_the_minimum() {
-    let p = synth::pivot(7, Spec::new(200));
+    let p = Pivot::synthetic(7, Spec::new(200));
     let c = p.data.closed_form().unwrap();
     let fit = p.data.fit(&LevenbergMarquardt::default(), None).unwrap();
     assert!((fit.estimate.h_p - c.h_p).norm() < 1e-12);
@@ -287,7 +287,7 @@ fn the_pivot_closed_form_is_the_minimum() {
 /// Gross rows among good ones: flagged, and a robust loss recovers the truth.
 #[test]
 fn outliers_are_flagged_and_a_robust_loss_recovers_the_truth() {
-    let s = synth::sphere(3, Spec::new(500).with_outliers(0.05));
+    let s = Sphere::synthetic(3, Spec::new(500).with_outliers(0.05));
     let plain = s.data.fit(&LevenbergMarquardt::default(), None).unwrap();
     let flagged = plain.solution.outlier_rows();
     let found = s
@@ -316,7 +316,7 @@ fn outliers_are_flagged_and_a_robust_loss_recovers_the_truth() {
         );
     }
 
-    let p = synth::pivot(3, Spec::new(100).with_outliers(0.05));
+    let p = Pivot::synthetic(3, Spec::new(100).with_outliers(0.05));
     let plain = p.data.fit(&LevenbergMarquardt::default(), None).unwrap();
     let flagged = plain.solution.outlier_rows();
     assert!(

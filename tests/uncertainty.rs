@@ -3,11 +3,12 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use nlls::problems::FitError;
+use nlls::problems::hand_eye::HAND_EYE_V2_NAMES;
 use nlls::problems::hand_eye::HandEye;
-use nlls::problems::observability::{HAND_EYE_V2_NAMES, check_solution};
+use nlls::problems::observability::check_solution;
 use nlls::problems::plane::Plane;
 use nlls::problems::registration::Registration;
-use nlls::problems::synth::{self, Rng, Spec};
+use nlls::problems::synth::{Rng, Spec};
 use nlls::{LevenbergMarquardt, Loss, Options, Solver};
 use std::path::{Path, PathBuf};
 
@@ -139,7 +140,7 @@ fn too_few_rows_for_ver2_and_degenerate_planes_are_refused() {
 #[test]
 fn a_weakly_determined_marker_gives_a_warning_naming_it() {
     // Tilts of at most 0.05°: h_p is barely separable from the camera translation.
-    let s = synth::hand_eye(4, Spec::new(200).with_sigma(1e-4).with_max_tilt_deg(0.05));
+    let s = HandEye::synthetic(4, Spec::new(200).with_sigma(1e-4).with_max_tilt_deg(0.05));
     let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
     assert_eq!(fit.warnings.len(), 1, "{:?}", fit.warnings);
     assert!(
@@ -147,7 +148,7 @@ fn a_weakly_determined_marker_gives_a_warning_naming_it() {
         "{:?}",
         fit.warnings
     );
-    let ok = synth::hand_eye(4, Spec::new(200))
+    let ok = HandEye::synthetic(4, Spec::new(200))
         .data
         .fit_v2(&LevenbergMarquardt::default(), None)
         .unwrap();
@@ -158,7 +159,7 @@ fn a_weakly_determined_marker_gives_a_warning_naming_it() {
 /// standard errors within 15 % in every tangent direction.
 #[test]
 fn monte_carlo_spread_matches_the_covariance() {
-    let base = synth::hand_eye(5, Spec::new(60).with_sigma(0.0).with_max_marker_offset(0.3));
+    let base = HandEye::synthetic(5, Spec::new(60).with_sigma(0.0).with_max_marker_offset(0.3));
     let poses = base.data.arm_poses();
     let truth = base.truth;
     let lm = LevenbergMarquardt::default();
@@ -225,8 +226,8 @@ fn cauchy() -> LevenbergMarquardt {
 #[test]
 fn cauchy_with_20_percent_outliers_on_synthetic_data() {
     for seed in 1..4 {
-        let clean = synth::hand_eye(seed, Spec::new(1000));
-        let dirty = synth::hand_eye(seed, Spec::new(1000).with_outliers(0.2));
+        let clean = HandEye::synthetic(seed, Spec::new(1000));
+        let dirty = HandEye::synthetic(seed, Spec::new(1000).with_outliers(0.2));
         let e_clean = clean.data.fit_v2(&cauchy(), None).unwrap().estimate;
         let fit = dirty.data.fit_v2(&cauchy(), None).unwrap();
         let hp_clean = (e_clean.h_p - clean.truth.h_p).norm();
@@ -242,8 +243,8 @@ fn cauchy_with_20_percent_outliers_on_synthetic_data() {
             "seed {seed}: precision {p}, recall {r}"
         );
 
-        let clean = synth::plane(seed, Spec::new(1000));
-        let dirty = synth::plane(seed, Spec::new(1000).with_outliers(0.2));
+        let clean = Plane::synthetic(seed, Spec::new(1000));
+        let dirty = Plane::synthetic(seed, Spec::new(1000).with_outliers(0.2));
         let n_clean = clean.data.fit(&cauchy(), None).unwrap().estimate.normal;
         let fit = dirty.data.fit(&cauchy(), None).unwrap();
         let angle = |a: Vector3<f64>, b: Vector3<f64>| a.dot(&b).abs().min(1.0).acos();
@@ -589,7 +590,7 @@ fn the_pull_of_flagged_rows_predicts_the_bias_of_a_bounded_loss() {
     let seeds = 40;
     let (mut predicted, mut realized, mut large) = (0.0, 0.0, 0);
     for seed in 1..=seeds {
-        let s = synth::plane(100 + seed, Spec::new(1000).with_outliers(0.1));
+        let s = Plane::synthetic(100 + seed, Spec::new(1000).with_outliers(0.1));
         let fit = s.data.fit(&huber, None).unwrap();
         let rows = fit.solution.outlier_rows();
         let pull = nlls::solvers::pull(&huber, &s.data.problem(), &fit.solution, &rows).unwrap();
@@ -610,7 +611,7 @@ fn the_pull_of_flagged_rows_predicts_the_bias_of_a_bounded_loss() {
     assert!(large as f64 >= 0.9 * seeds as f64, "{large} of {seeds}");
     let mut clean_large = 0;
     for seed in 1..=seeds {
-        let s = synth::plane(200 + seed, Spec::new(1000));
+        let s = Plane::synthetic(200 + seed, Spec::new(1000));
         let fit = s.data.fit(&huber, None).unwrap();
         let rows = fit.solution.outlier_rows();
         if rows.is_empty() {

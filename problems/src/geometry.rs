@@ -9,7 +9,7 @@
 //! `f(q) = aTb · T(q) · p` the columns are `aRb·e_x, aRb·e_y, aRb·e_z` and `aRb·(e_i × p)`.
 //! The exponential-map update `T · exp(ξ)` has the same derivative at `ξ = 0`.
 
-use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3};
 use nlls_solvers::{Manifold, Scalar};
 
 /// How a small tangent step `q = (x, y, z, α, β, γ)` moves a pose (applied on the right).
@@ -61,6 +61,41 @@ pub fn pose_to_params(pose: &Isometry3<f64>) -> [f64; 12] {
 pub fn params_to_pose(p: &[f64]) -> Isometry3<f64> {
     let m = Matrix3::new(p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11]);
     Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), nearest_rotation(&m))
+}
+
+/// The columns of a pose in a CSV row: translation, then the quaternion `w, x, y, z`.
+pub const POSE_COLUMNS: [&str; 7] = ["tx", "ty", "tz", "qw", "qx", "qy", "qz"];
+
+/// An arm pose of a CSV row `tx,ty,tz,qw,qx,qy,qz` in stored form; the quaternion is
+/// normalized, and one whose norm is off 1 by more than 10⁻³ is refused (a typo, not rounding).
+pub(crate) fn read_arm_pose(r: &[f64]) -> Result<([f64; 9], [f64; 3]), String> {
+    let q = Quaternion::new(r[3], r[4], r[5], r[6]);
+    let norm = q.norm();
+    if (norm - 1.0).abs() > 1e-3 {
+        return Err(format!(
+            "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
+            r[3], r[4], r[5], r[6]
+        ));
+    }
+    let pose = Isometry3::from_parts(
+        Translation3::new(r[0], r[1], r[2]),
+        UnitQuaternion::from_quaternion(q),
+    );
+    Ok(stored(&pose))
+}
+
+/// The pose of [`stored`] form.
+pub(crate) fn stored_to_pose(r: &[f64; 9], t: &[f64; 3]) -> Isometry3<f64> {
+    let mut x = [0.0; 12];
+    x[..3].copy_from_slice(t);
+    x[3..].copy_from_slice(r);
+    params_to_pose(&x)
+}
+
+/// A pose as `(R row-major, t)`.
+pub(crate) fn stored(p: &Isometry3<f64>) -> ([f64; 9], [f64; 3]) {
+    let x = pose_to_params(p);
+    (x[3..12].try_into().expect("9 entries"), [x[0], x[1], x[2]])
 }
 
 /// The rotation nearest to `m` in the Frobenius norm (SVD; reflections flipped).

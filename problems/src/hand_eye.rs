@@ -29,27 +29,37 @@
 //! assert!((fit.estimate.h_p - h_p).norm() < 1e-9);
 //! ```
 
-use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
+use crate::geometry::{
+    Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, read_arm_pose, rotate,
+    stored, stored_to_pose,
+};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::module::{
-    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
-    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
+    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
+    take_inputs,
     text::{mm, pose_lines, pose_std_error_lines},
     with_sigmas,
 };
-use crate::observability::{HAND_EYE_V2_NAMES, POSE_NAMES, check_solution, common_axes, fmt_axis};
+use crate::observability::{POSE_NAMES, check_solution, common_axes, fmt_axis};
 use crate::registration::{
     Moments, Pairs, PoseMoments, Registration, fit_pairs, pose_moments_row, rotate_transposed,
     write_pose_columns, write_pose_normal_equations,
 };
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::sampling::{Rng, Spec, Synthetic};
 use crate::sums::add_row;
 use crate::{Fit, FitError};
 use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3,
+    DMatrix, DVector, Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3,
 };
-use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
+use nlls_solvers::{Covariance, Euclidean, EvalError, LevenbergMarquardt, Problem, Scalar, Solver};
 use std::path::Path;
+
+/// MoveIt Calibration's eye-to-hand test samples (BSD-3-Clause, data/real/LICENSE.moveit_calibration).
+const MOVEIT_CSV: &str = include_str!("../../data/real/moveit_eye_to_hand.csv");
+/// The camera position in the arm base frame that MoveIt's test expects (metres).
+const MOVEIT_CAMERA: [f64; 3] = [0.659, -0.249, 0.830];
 
 /// Arm poses `armTh` with the marker measured by the camera `c_p`.
 #[derive(Debug, Clone, PartialEq)]
@@ -421,39 +431,6 @@ impl HandEye {
     }
 }
 
-/// A pose in the stored form: `armRh` row-major and `arm_t_h`.
-/// An arm pose of a CSV row `tx,ty,tz,qw,qx,qy,qz` in stored form; the quaternion is
-/// normalized, and one whose norm is off 1 by more than 10⁻³ is refused (a typo, not rounding).
-pub(crate) fn read_arm_pose(r: &[f64]) -> Result<([f64; 9], [f64; 3]), String> {
-    let q = Quaternion::new(r[3], r[4], r[5], r[6]);
-    let norm = q.norm();
-    if (norm - 1.0).abs() > 1e-3 {
-        return Err(format!(
-            "quaternion norm {norm} is not 1 (q = {}, {}, {}, {})",
-            r[3], r[4], r[5], r[6]
-        ));
-    }
-    let pose = Isometry3::from_parts(
-        Translation3::new(r[0], r[1], r[2]),
-        UnitQuaternion::from_quaternion(q),
-    );
-    Ok(stored(&pose))
-}
-
-/// The pose of [`stored`] form.
-pub(crate) fn stored_to_pose(r: &[f64; 9], t: &[f64; 3]) -> Isometry3<f64> {
-    let mut x = [0.0; 12];
-    x[..3].copy_from_slice(t);
-    x[3..].copy_from_slice(r);
-    params_to_pose(&x)
-}
-
-/// A pose as `(R row-major, t)`.
-pub(crate) fn stored(p: &Isometry3<f64>) -> ([f64; 9], [f64; 3]) {
-    let x = pose_to_params(p);
-    (x[3..12].try_into().expect("9 entries"), [x[0], x[1], x[2]])
-}
-
 /// Block `M_j` (3×3) of the linear start's unknowns.
 fn m_block(z: &DVector<f64>, j: usize) -> Matrix3<f64> {
     Matrix3::from_fn(|k, l| z[k * 9 + 3 * j + l])
@@ -611,6 +588,57 @@ impl Problem for HandEyeV2Problem<'_> {
         g[3..6].copy_from_slice(m.sbu());
         g[6..9].copy_from_slice(sau);
         Some(Ok(0.5 * cost))
+    }
+}
+
+/// Tangent coordinates of a hand-eye ver.2 problem.
+pub const HAND_EYE_V2_NAMES: [&str; 9] = [
+    "camera translation x",
+    "camera translation y",
+    "camera translation z",
+    "camera rotation about x",
+    "camera rotation about y",
+    "camera rotation about z",
+    "h_p x",
+    "h_p y",
+    "h_p z",
+];
+
+impl HandEye {
+    /// Arm poses in a 0.4 × 0.6 × 0.4 m box, hand down, tilted up to `max_tilt_deg`; a random
+    /// camera pose and marker offset; outliers move `c_p` by ~10 cm.
+    pub fn synthetic(seed: u64, spec: Spec) -> Synthetic<Self, HandEyeEstimate> {
+        let mut g = Rng::new(seed);
+        let c_t_arm = g.pose();
+        let m = spec.max_marker_offset;
+        let h_p = Vector3::new(g.uniform(-m, m), g.uniform(-m, m), g.uniform(-m, m));
+        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let (mut poses, mut c_p, mut bad) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..spec.n {
+            let axis = g.axis();
+            let tilt = UnitQuaternion::from_axis_angle(
+                &axis,
+                g.uniform(0.0, spec.max_tilt_deg).to_radians(),
+            );
+            let t = Translation3::new(
+                g.uniform(0.3, 0.7),
+                g.uniform(-0.3, 0.3),
+                g.uniform(0.2, 0.6),
+            );
+            let arm_t_h = Isometry3::from_parts(t, down * tilt);
+            let mut p = c_t_arm * arm_t_h * Point3::from(h_p) + g.gauss3(spec.sigma);
+            if g.chance(spec.outliers) {
+                p += g.gauss3(0.1);
+                bad.push(i);
+            }
+            poses.push(arm_t_h);
+            c_p.push([p.x, p.y, p.z]);
+        }
+        Synthetic {
+            data: Self::new(poses, c_p).expect("finite"),
+            truth: HandEyeEstimate { c_t_arm, h_p },
+            outlier_rows: bad,
+        }
     }
 }
 
@@ -793,12 +821,78 @@ impl Module for HandEye {
             None => design_v2(self, e, p, sigmas),
         }
     }
+
+    fn examples() -> Vec<Example> {
+        let lm = LevenbergMarquardt::default();
+        let moveit = Example::timed("hand-eye ver.2, MoveIt real", || {
+            let data =
+                Self::from_reader(MOVEIT_CSV.as_bytes(), "data/real/moveit_eye_to_hand.csv")?;
+            let fit = data.fit_v2(&lm, None)?;
+            let cam = fit.estimate.c_t_arm.inverse().translation.vector;
+            let reference = Vector3::from(MOVEIT_CAMERA);
+            Ok::<_, FitError>(format!(
+                "{} poses, no guess: camera in base [{:.4}, {:.4}, {:.4}] m vs MoveIt [{:.3}, {:.3}, {:.3}]: {:.2} mm apart; RMS {:.3} mm",
+                data.len(),
+                cam.x,
+                cam.y,
+                cam.z,
+                reference.x,
+                reference.y,
+                reference.z,
+                (cam - reference).norm() * 1e3,
+                fit.rms_residual() * 1e3
+            ))
+        });
+        let s = Self::synthetic(1, Spec::new(1000));
+        let v1 = Example::timed("hand-eye ver.1, synthetic", || {
+            let fit = s.data.fit_v1(s.truth.h_p, &lm, None)?;
+            Ok::<_, FitError>(format!(
+                "1000 poses, h_p known: rotation error {:.4} deg, translation error {:.4} mm",
+                fit.estimate
+                    .rotation
+                    .angle_to(&s.truth.c_t_arm.rotation)
+                    .to_degrees(),
+                (fit.estimate.translation.vector - s.truth.c_t_arm.translation.vector).norm() * 1e3
+            ))
+        });
+        let v2 = Example::timed("hand-eye ver.2, synthetic", || {
+            let fit = s.data.fit_v2(&lm, None)?;
+            Ok::<_, FitError>(format!(
+                "1000 poses, no guess: rotation error {:.4} deg, h_p error {:.4} mm",
+                fit.estimate
+                    .c_t_arm
+                    .rotation
+                    .angle_to(&s.truth.c_t_arm.rotation)
+                    .to_degrees(),
+                (fit.estimate.h_p - s.truth.h_p).norm() * 1e3
+            ))
+        });
+        vec![moveit, v1, v2]
+    }
 }
 
 // Planning: the design of candidate measurements, and a start for data the fit refuses.
 
 /// Hand-eye ver.2: candidate arm poses `armTh`. `sigmas`: each candidate's σ of `c_p` when the
 /// data carry their own (the `sigma` column); without, the candidates weigh as the data's rows.
+///
+/// ```
+/// use nlls_problems::hand_eye::{self, HandEye};
+/// use nlls_problems::synth::Spec;
+/// use nlls_solvers::LevenbergMarquardt;
+/// use nlls_solvers::design::{self, Criterion};
+///
+/// let s = HandEye::synthetic(1, Spec::new(8).with_sigma(1e-3));
+/// let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
+/// let more = HandEye::synthetic(2, Spec::new(50)); // arm poses the robot could go to
+/// let d = hand_eye::design_v2(&s.data, &fit.estimate, &more.data.arm_poses(), None).unwrap();
+/// let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 3).unwrap();
+/// assert_eq!(p.chosen.len(), 3);
+/// // σ(h_p x) predicted after the three, in the fit's units: σ̂² (Λ + ΣRᵀR)⁻¹.
+/// let sigma2 = fit.solution.covariance.unwrap().sigma2;
+/// let after = p.after[2].as_ref().unwrap();
+/// assert!((sigma2 * after[6 * 9 + 6]).sqrt() < 1e-2);
+/// ```
 pub fn design_v2(
     data: &HandEye,
     estimate: &HandEyeEstimate,

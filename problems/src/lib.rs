@@ -55,7 +55,7 @@ pub mod pose_graph;
 pub mod registration;
 pub mod rig;
 pub mod row_sigma;
-pub mod sampling;
+mod sampling;
 pub mod sphere;
 mod sums;
 pub mod synth;

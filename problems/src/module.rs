@@ -8,24 +8,7 @@
 //! how the estimate and its standard errors are written, and, optionally, how to plan its next
 //! measurements. The values it hands out ([`Quantity`], [`StdError`], [`Group`]) carry no
 //! format: the CLI writes them as JSON and text, the Python package as arrays.
-//!
-//! ```
-//! use nlls_problems::module::{Module, ModuleOptions, Quantity};
-//! use nlls_problems::sphere::Sphere;
-//! use nlls_solvers::LevenbergMarquardt;
-//! let points: Vec<[f64; 3]> = (0..30)
-//!     .map(|i| {
-//!         let (polar, azimuth) = (0.2 + 0.05 * (i % 6) as f64, 0.9 * i as f64);
-//!         [polar.sin() * azimuth.cos(), polar.sin() * azimuth.sin(), polar.cos()]
-//!     })
-//!     .collect();
-//! let data = Sphere::new(points).unwrap();
-//! let options = ModuleOptions::default();
-//! let fit = data.fit_module(&LevenbergMarquardt::default(), None, &options).unwrap();
-//! let values = Sphere::values(&fit.estimate, &options);
-//! assert_eq!(values[1].0, "radius");
-//! assert!(matches!(values[1].1, Quantity::Scalar(r) if (r - 1.0).abs() < 1e-9));
-//! ```
+//! [`Sphere`](crate::sphere::Sphere)'s docs show a fit through the trait.
 
 use crate::FitError;
 use crate::io::DataError;
@@ -239,6 +222,17 @@ pub enum Planning {
     None,
 }
 
+impl Planning {
+    /// The columns of a candidates file, `None` when the module is not planned.
+    pub fn columns(self) -> Option<Vec<&'static str>> {
+        match self {
+            Self::Poses => Some(crate::geometry::POSE_COLUMNS.to_vec()),
+            Self::Points(c) => Some(c.to_vec()),
+            Self::None => None,
+        }
+    }
+}
+
 /// The data's information and the candidates' Jacobians at one estimate, in the tangent
 /// coordinates of the module's fit (the order of its `std_errors`).
 #[derive(Debug, Clone, PartialEq)]
@@ -408,6 +402,12 @@ pub trait Module: Sized + Clone + std::fmt::Debug + Send + Sync {
         None
     }
 
+    /// `nlls demo`: the module fitted on its bundled or generated data, each fit against its
+    /// reference (none by default).
+    fn examples() -> Vec<Example> {
+        Vec::new()
+    }
+
     /// Planning: which measurement fixes an undetermined direction.
     fn fix_advice(_options: &ModuleOptions) -> &'static str {
         "more measurements of another kind"
@@ -457,6 +457,33 @@ pub trait Module: Sized + Clone + std::fmt::Debug + Send + Sync {
             "{} is not planned",
             Self::NAME
         )))
+    }
+}
+
+/// One line of `nlls demo`: a fit and how close it came to its reference.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Example {
+    /// What was fitted (`"sphere, synthetic"`).
+    pub label: String,
+    /// The estimate against the reference, or why the fit failed.
+    pub outcome: Result<String, String>,
+    /// The fit's wall time (seconds).
+    pub seconds: f64,
+}
+
+impl Example {
+    /// Times `fit`, which returns the comparison with the reference or the fit's error.
+    pub fn timed<E: std::fmt::Display>(
+        label: impl Into<String>,
+        fit: impl FnOnce() -> Result<String, E>,
+    ) -> Self {
+        let t = std::time::Instant::now();
+        let outcome = fit().map_err(|e| e.to_string());
+        Self {
+            label: label.into(),
+            outcome,
+            seconds: t.elapsed().as_secs_f64(),
+        }
     }
 }
 

@@ -25,28 +25,6 @@ pub const POSE_NAMES: [&str; 6] = [
     "rotation about z",
 ];
 
-/// Tangent coordinates of a hand-eye ver.2 problem.
-pub const HAND_EYE_V2_NAMES: [&str; 9] = [
-    "camera translation x",
-    "camera translation y",
-    "camera translation z",
-    "camera rotation about x",
-    "camera rotation about y",
-    "camera rotation about z",
-    "h_p x",
-    "h_p y",
-    "h_p z",
-];
-
-/// Tangent coordinates of a plane.
-pub const PLANE_NAMES: [&str; 3] = ["normal tilt 1", "normal tilt 2", "offset"];
-
-/// Coordinates of a sphere.
-pub const SPHERE_NAMES: [&str; 4] = ["centre x", "centre y", "centre z", "radius"];
-
-/// Coordinates of a pivot calibration.
-pub const PIVOT_NAMES: [&str; 6] = ["h_p x", "h_p y", "h_p z", "arm_p x", "arm_p y", "arm_p z"];
-
 /// A unit tangent direction as a combination of named coordinates, largest first:
 /// `"h_p z (0.98) + camera translation z (−0.20)"`.
 pub fn describe(direction: &[f64], names: &[&str]) -> String {
@@ -287,7 +265,7 @@ mod tests {
     fn describes_the_largest_components() {
         let d = [0.0, 0.0, -0.2, 0.0, 0.0, 0.0, 0.0, 0.0, -0.98];
         assert_eq!(
-            describe(&d, &HAND_EYE_V2_NAMES),
+            describe(&d, &crate::hand_eye::HAND_EYE_V2_NAMES),
             "h_p z (0.98) + camera translation z (0.20)"
         );
     }
@@ -314,7 +292,7 @@ mod tests {
     /// row and periodic outliers, which the pseudo-random sample cannot line up with.
     #[test]
     fn the_outlier_screen_sees_gross_rows_and_not_noise() {
-        let mut rng = crate::synth::Rng::new(5);
+        let mut rng = crate::sampling::Rng::new(5);
         let total = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
         for dims in [1usize, 3] {
             let noise: Vec<f64> = (0..100_000)

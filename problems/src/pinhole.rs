@@ -12,7 +12,7 @@
 //! is the same model on the one-block [`Problem`] trait, for comparison.
 
 use crate::geometry::{Se3, pose_to_params};
-use crate::synth::Rng;
+use crate::sampling::Rng;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 use nlls_solvers::{
     AutoDiff, BlockProblem, BuildError, Cost, Euclidean, EvalError, ParameterBlockId,

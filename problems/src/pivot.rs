@@ -36,20 +36,22 @@
 //! assert!((fit.estimate.arm_p - arm_p).norm() < 1e-9);
 //! ```
 
-use crate::hand_eye::{read_arm_pose, stored, stored_to_pose};
+use crate::geometry::{read_arm_pose, stored, stored_to_pose};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::module::{
-    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
-    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
+    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
+    take_inputs,
     text::{mm, mm3},
     with_sigmas,
 };
-use crate::observability::{PIVOT_NAMES, check_solution, common_axes, fmt_axis};
+use crate::observability::{check_solution, common_axes, fmt_axis};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale};
+use crate::sampling::{Rng, Spec, Synthetic};
 use crate::sums::add_row;
 use crate::{Fit, FitError};
-use nalgebra::{DMatrix, Isometry3, Matrix3, Vector3};
-use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
+use nalgebra::{DMatrix, Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use nlls_solvers::{Covariance, Euclidean, EvalError, LevenbergMarquardt, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// A pose as `(armRh row-major, arm_t_h)`.
@@ -407,6 +409,58 @@ fn row_sums(
     (s, cost)
 }
 
+/// Coordinates of a pivot calibration.
+pub const PIVOT_NAMES: [&str; 6] = ["h_p x", "h_p y", "h_p z", "arm_p x", "arm_p y", "arm_p z"];
+
+impl Pivot {
+    /// Arm poses of a tool pivoting about a fixed point: the tool pointing down, tilted by up to
+    /// `spec.max_tilt_deg` about a random horizontal axis and turned by up to ±90° about its own
+    /// axis; a tip offset of 10–25 cm along the tool and up to 2 cm across, a pivot point in
+    /// front of the arm. The tip position gets noise `spec.sigma` per axis; outliers are off by
+    /// 5–30 mm (the tip slipped in the divot).
+    pub fn synthetic(seed: u64, spec: Spec) -> Synthetic<Self, PivotEstimate> {
+        let mut g = Rng::new(seed);
+        let h_p = Vector3::new(
+            g.uniform(-0.02, 0.02),
+            g.uniform(-0.02, 0.02),
+            g.uniform(0.1, 0.25),
+        );
+        let arm_p = Vector3::new(
+            g.uniform(0.3, 0.7),
+            g.uniform(-0.3, 0.3),
+            g.uniform(0.0, 0.2),
+        );
+        let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let (mut poses, mut bad) = (Vec::new(), Vec::new());
+        for i in 0..spec.n {
+            let phi = g.uniform(0.0, std::f64::consts::TAU);
+            let axis = nalgebra::Unit::new_normalize(Vector3::new(phi.cos(), phi.sin(), 0.0));
+            let tilt = UnitQuaternion::from_axis_angle(
+                &axis,
+                g.uniform(0.0, spec.max_tilt_deg.to_radians()),
+            );
+            let spin = UnitQuaternion::from_axis_angle(
+                &Vector3::z_axis(),
+                g.uniform(-1.0, 1.0) * std::f64::consts::FRAC_PI_2,
+            );
+            let rotation = tilt * down * spin;
+            let mut tip = arm_p + g.gauss3(spec.sigma);
+            if g.chance(spec.outliers) {
+                tip += g.axis().into_inner() * g.uniform(0.005, 0.03);
+                bad.push(i);
+            }
+            // armTh · h_p = tip: the hand's origin sits at tip − armRh · h_p.
+            let t = tip - rotation * h_p;
+            poses.push(Isometry3::from_parts(Translation3::from(t), rotation));
+        }
+        Synthetic {
+            data: Self::new(poses).expect("finite"),
+            truth: PivotEstimate { h_p, arm_p },
+            outlier_rows: bad,
+        }
+    }
+}
+
 impl Module for Pivot {
     type Estimate = PivotEstimate;
     const NAME: &'static str = "pivot";
@@ -529,6 +583,24 @@ impl Module for Pivot {
                 "pivot candidates are arm poses, not points".into(),
             )),
         }
+    }
+
+    fn examples() -> Vec<Example> {
+        let s = Self::synthetic(1, Spec::new(30).with_max_tilt_deg(30.0));
+        vec![Example::timed("pivot, synthetic", || {
+            let fit = s.data.fit(&LevenbergMarquardt::default(), None)?;
+            let se = fit
+                .solution
+                .covariance
+                .map(|c| c.std_errors())
+                .unwrap_or(vec![f64::NAN; 6]);
+            Ok::<_, FitError>(format!(
+                "30 poses tilted up to 30°, 1 mm noise: tip h_p error {:.3} mm (σ up to {:.3} mm), pivot arm_p error {:.3} mm",
+                (fit.estimate.h_p - s.truth.h_p).norm() * 1e3,
+                se[..3].iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
+                (fit.estimate.arm_p - s.truth.arm_p).norm() * 1e3
+            ))
+        })]
     }
 }
 

@@ -1,5 +1,4 @@
-//! Which measurements to make next, for the pose, plane, sphere and pivot modules: the information of the data
-//! so far and the Jacobians of candidate measurements, both at the current estimate, ready for
+//! Which measurements to make next: the information of the data so far and the Jacobians of candidate measurements, both at the current estimate, ready for
 //! the greedy planner of [`nlls_solvers::design`].
 //!
 //! A candidate is what the user can choose before measuring: an arm pose `armTh` (hand-eye), a
@@ -8,31 +7,15 @@
 //! (`c_p = cTarm · armTh · h_p`, `a_p = aTb · b_p`, the point projected onto the plane), so its
 //! residuals are zero and its Jacobian is the one a real measurement would have.
 //!
-//! ```
-//! use nlls_problems::plan;
-//! use nlls_problems::synth::{self, Spec};
-//! use nlls_solvers::LevenbergMarquardt;
-//! use nlls_solvers::design::{self, Criterion};
-//!
-//! let s = synth::hand_eye(1, Spec::new(8).with_sigma(1e-3));
-//! let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
-//! let more = synth::hand_eye(2, Spec::new(50)); // arm poses the robot could go to
-//! let d = plan::hand_eye_v2(&s.data, &fit.estimate, &more.data.arm_poses(), None).unwrap();
-//! let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 3).unwrap();
-//! assert_eq!(p.chosen.len(), 3);
-//! // σ(h_p x) predicted after the three, in the fit's units: σ̂² (Λ + ΣRᵀR)⁻¹.
-//! let sigma2 = fit.solution.covariance.unwrap().sigma2;
-//! let after = p.after[2].as_ref().unwrap();
-//! assert!((sigma2 * after[6 * 9 + 6]).sqrt() < 1e-2);
-//! ```
+//! Each module of rows plans in its own file ([`Module::design`](crate::module::Module::design));
+//! the camera's and the board poses' designs are here.
 
 use crate::FitError;
 use crate::camera::{
     AnalyticReprojection, CalibrationSettings, CameraData, CameraFit, Reprojection,
 };
-use crate::geometry::{Se3, pose_to_params};
-use crate::hand_eye::HandEye;
-use crate::hand_eye::{read_arm_pose, stored_to_pose};
+use crate::geometry::{POSE_COLUMNS, Se3, pose_to_params};
+use crate::geometry::{read_arm_pose, stored_to_pose};
 use crate::hand_eye_poses::{HandEyePoses, PosesFit};
 use crate::io::{DataError, for_each_part_with_optional};
 use crate::row_sigma::{SIGMA_COLUMN, read_sigma};
@@ -43,15 +26,15 @@ use nlls_solvers::{BlockProblem, Euclidean, Subset};
 use std::path::Path;
 
 pub use crate::module::{DegenerateStart, Design};
-pub use crate::plane::sample_plane_points;
 pub use crate::sampling::{sample_points, sample_poses};
 
-// Each module plans its own measurements (its file); the old paths stay for one release.
+// Aliases kept for one release: each module plans its own measurements, in its file.
 pub use crate::hand_eye::{
     degenerate_start_v2 as hand_eye_v2_degenerate_start, design_v1 as hand_eye_v1,
     design_v2 as hand_eye_v2,
 };
 pub use crate::pivot::{degenerate_start as pivot_degenerate_start, design as pivot};
+pub use crate::plane::sample_plane_points;
 pub use crate::plane::{degenerate_start as plane_degenerate_start, design as plane, onto_plane};
 pub use crate::registration::{
     degenerate_start as registration_degenerate_start, design as registration,
@@ -329,7 +312,7 @@ pub type WithSigmas<T> = (Vec<T>, Option<Vec<f64>>);
 pub fn read_pose_candidates(path: &Path) -> Result<WithSigmas<Isometry3<f64>>, DataError> {
     let (file, name) = crate::io::open(path)?;
     let mut columns = [SIGMA_COLUMN; 8];
-    columns[..7].copy_from_slice(&HandEye::COLUMNS[..7]);
+    columns[..7].copy_from_slice(&POSE_COLUMNS);
     let (mut poses, mut sigmas) = (Vec::new(), Vec::new());
     let convert = |r: [f64; 8], _line: usize| {
         let (rm, t) = read_arm_pose(&r[..7])?;
@@ -366,13 +349,15 @@ pub fn read_point_candidates(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::{self, Spec};
+    use crate::hand_eye::HandEye;
+    use crate::registration::Registration;
+    use crate::synth::Spec;
     use nlls_solvers::LevenbergMarquardt;
     use nlls_solvers::design::{self, Criterion};
 
     #[test]
     fn the_current_prediction_is_the_fits_covariance() {
-        let s = synth::hand_eye(3, Spec::new(12).with_sigma(1e-3));
+        let s = HandEye::synthetic(3, Spec::new(12).with_sigma(1e-3));
         let fit = s.data.fit_v2(&LevenbergMarquardt::default(), None).unwrap();
         let cov = fit.solution.covariance.as_ref().unwrap();
         let d = hand_eye_v2(&s.data, &fit.estimate, &s.data.arm_poses(), None).unwrap();
@@ -413,7 +398,7 @@ mod tests {
     #[test]
     fn re_adding_the_data_halves_the_variance() {
         // The candidates are the data's own poses: adding all of them doubles Λ.
-        let s = synth::registration(4, Spec::new(10).with_sigma(1e-3));
+        let s = Registration::synthetic(4, Spec::new(10).with_sigma(1e-3));
         let fit = s.data.fit(&LevenbergMarquardt::default(), None).unwrap();
         let d = registration(&s.data, &fit.estimate, s.data.b(), None).unwrap();
         let p = design::plan(&d.information, &d.candidates, &Criterion::DOptimal, 10).unwrap();
@@ -425,7 +410,7 @@ mod tests {
 
     #[test]
     fn samples_stay_in_the_widened_range() {
-        let s = synth::hand_eye(5, Spec::new(10));
+        let s = HandEye::synthetic(5, Spec::new(10));
         let poses = s.data.arm_poses();
         let c = sample_poses(&poses, 200, 0.1, 7).unwrap();
         assert_eq!(c, sample_poses(&poses, 200, 0.1, 7).unwrap());

@@ -20,18 +20,19 @@
 use crate::geometry::{UnitSphere, tangent_basis};
 use crate::io::{DataError, check_points, open};
 use crate::module::{
-    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
-    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
-    with_sigmas,
+    CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
+    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
+    take_inputs, with_sigmas,
 };
 use crate::observability::{
-    PLANE_NAMES, centroid_and_line, centroid_scatter, check_solution, fmt_axis, scatter_rank,
+    centroid_and_line, centroid_scatter, check_solution, fmt_axis, scatter_rank,
 };
 use crate::row_sigma::read_points;
 use crate::row_sigma::{inverse_sigmas, scale, weight};
+use crate::sampling::{Rng, Spec, Synthetic};
 use crate::{Fit, FitError};
-use nalgebra::Vector3;
-use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
+use nalgebra::{Point3, Vector3};
+use nlls_solvers::{Covariance, Euclidean, EvalError, LevenbergMarquardt, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// Measured points.
@@ -264,6 +265,40 @@ impl Problem for PlaneProblem<'_> {
     }
 }
 
+/// Tangent coordinates of a plane.
+pub const PLANE_NAMES: [&str; 3] = ["normal tilt 1", "normal tilt 2", "offset"];
+
+impl Plane {
+    /// Points on a disc of radius 0.5 m in a random plane; outliers move 5–30 cm along the normal.
+    pub fn synthetic(seed: u64, spec: Spec) -> Synthetic<Self, PlaneEstimate> {
+        let mut g = Rng::new(seed);
+        let frame = g.pose();
+        let normal = frame.rotation * Vector3::z();
+        let (mut pts, mut bad) = (Vec::new(), Vec::new());
+        for i in 0..spec.n {
+            let (r, th) = (
+                0.5 * g.next_f64().sqrt(),
+                g.uniform(0.0, std::f64::consts::TAU),
+            );
+            let mut p = frame * Point3::new(r * th.cos(), r * th.sin(), 0.0) + g.gauss3(spec.sigma);
+            if g.chance(spec.outliers) {
+                p += normal * g.uniform(0.05, 0.3);
+                bad.push(i);
+            }
+            pts.push([p.x, p.y, p.z]);
+        }
+        let truth = PlaneEstimate {
+            normal,
+            offset: normal.dot(&frame.translation.vector),
+        };
+        Synthetic {
+            data: Self::new(pts).expect("finite"),
+            truth,
+            outlier_rows: bad,
+        }
+    }
+}
+
 impl Module for Plane {
     type Estimate = PlaneEstimate;
     const NAME: &'static str = "plane";
@@ -405,6 +440,19 @@ impl Module for Plane {
                 "plane candidates are points, not poses".into(),
             )),
         }
+    }
+
+    fn examples() -> Vec<Example> {
+        let s = Self::synthetic(1, Spec::new(1000));
+        vec![Example::timed("plane, synthetic", || {
+            let fit = s.data.fit(&LevenbergMarquardt::default(), None)?;
+            let cos = fit.estimate.normal.dot(&s.truth.normal);
+            Ok::<_, FitError>(format!(
+                "1000 points, 1 mm noise: normal error {:.4} deg, offset error {:.4} mm",
+                cos.abs().min(1.0).acos().to_degrees(),
+                (fit.estimate.offset * cos.signum() - s.truth.offset).abs() * 1e3
+            ))
+        })]
     }
 }
 

@@ -26,19 +26,21 @@
 use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_params, rotate};
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::module::{
-    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
-    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
+    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
+    take_inputs,
     text::{pose_lines, pose_std_error_lines},
     with_sigmas,
 };
 use crate::observability::{POSE_NAMES, centroid_and_line, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::{SIGMA_COLUMN, inverse_sigmas, read_sigma, scale, weight};
+use crate::sampling::{Rng, Spec, Synthetic};
 use crate::sums::{add_row, upper_outer};
 use crate::{Fit, FitError};
 use nalgebra::{
     Isometry3, Matrix3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3, Vector4,
 };
-use nlls_solvers::{Covariance, EvalError, Problem, Scalar, Solver};
+use nlls_solvers::{Covariance, EvalError, LevenbergMarquardt, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// Point pairs `(a_p, b_p)` of one physical point measured in frames a and b.
@@ -572,6 +574,38 @@ pub(crate) fn write_pose_columns(rm: &[f64], p: &[f64; 3], j: &mut [f64], width:
     }
 }
 
+impl Registration {
+    /// Point pairs `a_p = aTb · b_p + noise`; outliers get a random `a_p` in a 4 m cube.
+    pub fn synthetic(seed: u64, spec: Spec) -> Synthetic<Self, Isometry3<f64>> {
+        let mut g = Rng::new(seed);
+        let truth = g.pose();
+        let (mut a, mut b, mut bad) = (Vec::new(), Vec::new(), Vec::new());
+        for i in 0..spec.n {
+            let bp = Point3::new(
+                g.uniform(-0.5, 0.5),
+                g.uniform(-0.5, 0.5),
+                g.uniform(-0.5, 0.5),
+            );
+            let mut ap = truth * bp + g.gauss3(spec.sigma);
+            if g.chance(spec.outliers) {
+                ap = Point3::new(
+                    g.uniform(-2.0, 2.0),
+                    g.uniform(-2.0, 2.0),
+                    g.uniform(-2.0, 2.0),
+                );
+                bad.push(i);
+            }
+            a.push([ap.x, ap.y, ap.z]);
+            b.push([bp.x, bp.y, bp.z]);
+        }
+        Synthetic {
+            data: Self::new(a, b).expect("finite"),
+            truth,
+            outlier_rows: bad,
+        }
+    }
+}
+
 impl Module for Registration {
     type Estimate = Isometry3<f64>;
     const NAME: &'static str = "registration";
@@ -678,6 +712,21 @@ impl Module for Registration {
                 "registration candidates are points b_p, not poses".into(),
             )),
         }
+    }
+
+    fn examples() -> Vec<Example> {
+        let s = Self::synthetic(1, Spec::new(1000));
+        vec![Example::timed("registration, synthetic", || {
+            let fit = s.data.fit(&LevenbergMarquardt::default(), None)?;
+            Ok::<_, FitError>(format!(
+                "1000 points, 1 mm noise: rotation error {:.4} deg, translation error {:.4} mm",
+                fit.estimate
+                    .rotation
+                    .angle_to(&s.truth.rotation)
+                    .to_degrees(),
+                (fit.estimate.translation.vector - s.truth.translation.vector).norm() * 1e3
+            ))
+        })]
     }
 }
 

@@ -1,9 +1,83 @@
-//! Seeded sampling: the generator of the synthetic data, and candidate measurements drawn
-//! around the data so far (`nlls plan --sample`).
+//! Seeded sampling, public through [`crate::synth`] and [`crate::plan`]: the generator of the
+//! synthetic data ([`Rng`], what to make: [`Spec`], the data with its truth: [`Synthetic`]),
+//! and candidate measurements drawn around the data so far (`nlls plan --sample`).
+//!
+//! The same seed always gives the same data (SplitMix64, Box-Muller), on every machine. Each
+//! module makes its own data (`Sphere::synthetic`), with the distributions of
+//! `shared/bench/make_datasets.py`; gross outliers replace a chosen fraction of the rows.
 
 use crate::FitError;
 use crate::io::DataError;
 use nalgebra::{Isometry3, Quaternion, Translation3, Unit, UnitQuaternion, Vector3};
+
+/// Synthetic data with the truth it was made from.
+#[derive(Debug, Clone)]
+pub struct Synthetic<D, T> {
+    /// The measurements.
+    pub data: D,
+    /// The ground truth.
+    pub truth: T,
+    /// Rows made gross outliers (0-based).
+    pub outlier_rows: Vec<usize>,
+}
+
+/// What to generate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spec {
+    /// Rows.
+    pub n: usize,
+    /// Measurement noise (metres, per axis).
+    pub sigma: f64,
+    /// Fraction of rows made gross outliers.
+    pub outliers: f64,
+    /// Hand-eye: largest tilt of the hand from pointing down (degrees).
+    pub max_tilt_deg: f64,
+    /// Hand-eye: largest marker offset per axis (metres).
+    pub max_marker_offset: f64,
+    /// Sphere: the aperture of the measured cap (degrees; 360 is the whole sphere).
+    pub cap_deg: f64,
+}
+
+impl Spec {
+    /// `n` rows with 1 mm noise, no outliers, tilts up to 60°, marker offsets up to 0.15 m,
+    /// a 60° sphere cap.
+    pub fn new(n: usize) -> Self {
+        Self {
+            n,
+            sigma: 1e-3,
+            outliers: 0.0,
+            max_tilt_deg: 60.0,
+            max_marker_offset: 0.15,
+            cap_deg: 60.0,
+        }
+    }
+    /// The same with a sphere cap of aperture `cap_deg` degrees.
+    pub fn with_cap_deg(self, cap_deg: f64) -> Self {
+        Self { cap_deg, ..self }
+    }
+    /// The same with noise `sigma`.
+    pub fn with_sigma(self, sigma: f64) -> Self {
+        Self { sigma, ..self }
+    }
+    /// The same with an outlier fraction.
+    pub fn with_outliers(self, outliers: f64) -> Self {
+        Self { outliers, ..self }
+    }
+    /// The same with a tilt limit.
+    pub fn with_max_tilt_deg(self, max_tilt_deg: f64) -> Self {
+        Self {
+            max_tilt_deg,
+            ..self
+        }
+    }
+    /// The same with a marker-offset limit.
+    pub fn with_max_marker_offset(self, max_marker_offset: f64) -> Self {
+        Self {
+            max_marker_offset,
+            ..self
+        }
+    }
+}
 
 /// A deterministic random generator (SplitMix64).
 #[derive(Debug, Clone)]

@@ -35,23 +35,44 @@
 //! assert!((fit.estimate.radius - 0.05).abs() < 1e-9);
 //! assert!((fit.estimate.center.z - 0.3).abs() < 1e-9);
 //! ```
+//!
+//! The same fit through [`Module`], as the CLI and the Python package
+//! call it:
+//!
+//! ```
+//! use nlls_problems::module::{Module, ModuleOptions, Quantity};
+//! use nlls_problems::sphere::Sphere;
+//! use nlls_solvers::LevenbergMarquardt;
+//! let points: Vec<[f64; 3]> = (0..30)
+//!     .map(|i| {
+//!         let (polar, azimuth) = (0.2 + 0.05 * (i % 6) as f64, 0.9 * i as f64);
+//!         [polar.sin() * azimuth.cos(), polar.sin() * azimuth.sin(), polar.cos()]
+//!     })
+//!     .collect();
+//! let data = Sphere::new(points).unwrap();
+//! let options = ModuleOptions::default();
+//! let fit = data.fit_module(&LevenbergMarquardt::default(), None, &options).unwrap();
+//! let values = Sphere::values(&fit.estimate, &options);
+//! assert_eq!(values[1].0, "radius");
+//! assert!(matches!(values[1].1, Quantity::Scalar(r) if (r - 1.0).abs() < 1e-9));
+//! ```
 
 use crate::io::{DataError, check_points, open};
 use crate::module::{
-    CandidateSet, Coordinates, DegenerateStart, Design, Group, Guess, Input, InputData, InputKind,
-    Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required, take_inputs,
+    CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
+    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
+    take_inputs,
     text::{mm, mm3},
     with_sigmas,
 };
-use crate::observability::{
-    SPHERE_NAMES, centroid_scatter, check_solution, fmt_axis, scatter_rank,
-};
+use crate::observability::{centroid_scatter, check_solution, fmt_axis, scatter_rank};
 use crate::row_sigma::read_points;
 use crate::row_sigma::{inverse_sigmas, scale};
+use crate::sampling::{Rng, Spec, Synthetic};
 use crate::sums::{add_row, upper_outer};
 use crate::{Fit, FitError};
 use nalgebra::{Matrix3, Matrix4, Matrix5, Vector3, Vector4};
-use nlls_solvers::{Covariance, Euclidean, EvalError, Problem, Scalar, Solver};
+use nlls_solvers::{Covariance, Euclidean, EvalError, LevenbergMarquardt, Problem, Scalar, Solver};
 use std::path::Path;
 
 /// Points measured on a sphere's surface.
@@ -545,6 +566,49 @@ fn row_sums(
     Ok(s)
 }
 
+/// Coordinates of a sphere.
+pub const SPHERE_NAMES: [&str; 4] = ["centre x", "centre y", "centre z", "radius"];
+
+/// The radius of the generated sphere: 50 mm, a common calibration sphere.
+pub const SPHERE_RADIUS: f64 = 0.05;
+
+impl Sphere {
+    /// Points on a cap of aperture `spec.cap_deg` about a random axis of a sphere of radius
+    /// [`SPHERE_RADIUS`] centred in the 1 m cube, uniform over the cap's area, with noise
+    /// `spec.sigma` per axis; outliers move 5–20 mm out along the normal (dust, a reflection).
+    pub fn synthetic(seed: u64, spec: Spec) -> Synthetic<Self, SphereEstimate> {
+        let mut g = Rng::new(seed);
+        let center = Vector3::new(
+            g.uniform(-0.5, 0.5),
+            g.uniform(-0.5, 0.5),
+            g.uniform(-0.5, 0.5),
+        );
+        let frame = g.rotation();
+        let min_cos = (0.5 * spec.cap_deg.clamp(0.0, 360.0)).to_radians().cos();
+        let (mut pts, mut bad) = (Vec::new(), Vec::new());
+        for i in 0..spec.n {
+            let cos = g.uniform(min_cos, 1.0);
+            let sin = (1.0 - cos * cos).max(0.0).sqrt();
+            let phi = g.uniform(0.0, std::f64::consts::TAU);
+            let u = frame * Vector3::new(sin * phi.cos(), sin * phi.sin(), cos);
+            let mut p = center + u * SPHERE_RADIUS + g.gauss3(spec.sigma);
+            if g.chance(spec.outliers) {
+                p += u * g.uniform(0.005, 0.02);
+                bad.push(i);
+            }
+            pts.push([p.x, p.y, p.z]);
+        }
+        Synthetic {
+            data: Self::new(pts).expect("finite"),
+            truth: SphereEstimate {
+                center,
+                radius: SPHERE_RADIUS,
+            },
+            outlier_rows: bad,
+        }
+    }
+}
+
 impl Module for Sphere {
     type Estimate = SphereEstimate;
     const NAME: &'static str = "sphere";
@@ -671,6 +735,27 @@ impl Module for Sphere {
                 "sphere candidates are points, not poses".into(),
             )),
         }
+    }
+
+    fn examples() -> Vec<Example> {
+        let s = Self::synthetic(1, Spec::new(1000));
+        vec![Example::timed("sphere, synthetic", || {
+            let fit = s.data.fit(&LevenbergMarquardt::default(), None)?;
+            let se = fit
+                .solution
+                .covariance
+                .map(|c| c.std_errors())
+                .unwrap_or(vec![f64::NAN; 4]);
+            Ok::<_, FitError>(format!(
+                "1000 points on a 60° cap of a 50 mm sphere, 1 mm noise: centre error {:.3} mm (σ {:.3}, {:.3}, {:.3} mm), radius {:.3} ± {:.3} mm",
+                (fit.estimate.center - s.truth.center).norm() * 1e3,
+                se[0] * 1e3,
+                se[1] * 1e3,
+                se[2] * 1e3,
+                fit.estimate.radius * 1e3,
+                se[3] * 1e3
+            ))
+        })]
     }
 }
 

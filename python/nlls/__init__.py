@@ -20,21 +20,14 @@ from .bundle import BundleResult, bundle_adjust, read_bal
 from .camera import CameraResult, calibrate_camera
 from .hand_eye_corners import CornersResult, fit_hand_eye_corners
 from .hand_eye_poses import PosesResult, fit_hand_eye_poses
-from .fits import (
-    FitResult,
-    fit_module,
-    fit_hand_eye,
-    fit_pivot,
-    fit_plane,
-    fit_registration,
-    fit_sphere,
-)
+from . import fits as _fits
+from .fits import *  # noqa: F403 (FitResult, fit_module and each module's named function)
 from .least_squares import OptimizeResult, least_squares
 from .plan import PlanResult, plan
 from .pose_graph import GraphResult, fit_pose_graph
 from .rig import RigResult, calibrate_rig
 
-__all__ = [
+__all__ = _fits.__all__ + [
     "BundleResult",
     "bundle_adjust",
     "read_bal",
@@ -42,20 +35,13 @@ __all__ = [
     "calibrate_camera",
     "RigResult",
     "calibrate_rig",
-    "FitResult",
     "OptimizeResult",
     "Pose",
     "SolveError",
-    "fit_hand_eye",
-    "fit_module",
     "fit_hand_eye_poses",
     "CornersResult",
     "fit_hand_eye_corners",
     "PosesResult",
-    "fit_pivot",
-    "fit_plane",
-    "fit_registration",
-    "fit_sphere",
     "least_squares",
     "GraphResult",
     "fit_pose_graph",

@@ -11,6 +11,16 @@ from . import _nlls
 from ._pose import Pose
 from ._result import Result
 
+__all__ = [
+    "FitResult",
+    "fit_module",
+    "fit_registration",
+    "fit_hand_eye",
+    "fit_plane",
+    "fit_sphere",
+    "fit_pivot",
+]
+
 #: The keys of an estimate or a guess that hold a pose, over every module (the truth files').
 POSE_KEYS = ("a_T_b", "c_T_arm", "h_T_t", "h_T_c", "arm_T_t")
 

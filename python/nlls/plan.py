@@ -11,26 +11,22 @@ import numpy as np
 
 from . import _nlls
 
-# The measured file's columns and the candidates' columns of each kind (FORMAT.md).
+# The columns of the data file and of the candidates file of the kinds that are not modules of
+# rows (FORMAT.md); the registered modules give their own (`_nlls.module_columns`).
 _POSE = "tx,ty,tz,qw,qx,qy,qz"
-_DATA_COLUMNS = {
-    "registration": "ax,ay,az,bx,by,bz",
-    "hand-eye": _POSE + ",cx,cy,cz",
-    "plane": "x,y,z",
-    "sphere": "x,y,z",
-    "pivot": _POSE,
-    "camera": "view,x,y,z,u,v",
-    "hand-eye-poses": _POSE + ",ttx,tty,ttz,tqw,tqx,tqy,tqz",
+_BLOCK_COLUMNS = {
+    "camera": ("view,x,y,z,u,v", _POSE),
+    "hand-eye-poses": (_POSE + ",ttx,tty,ttz,tqw,tqx,tqy,tqz", _POSE),
 }
-_CANDIDATE_COLUMNS = {
-    "registration": "bx,by,bz",
-    "hand-eye": _POSE,
-    "plane": "x,y,z",
-    "sphere": "x,y,z",
-    "pivot": _POSE,
-    "camera": _POSE,
-    "hand-eye-poses": _POSE,
-}
+
+
+def _columns(kind: str):
+    """The data and candidates columns of a kind that can be planned, or ValueError."""
+    columns = _nlls.module_columns(kind) or _BLOCK_COLUMNS.get(kind)
+    if columns is None or columns[1] is None:
+        raise ValueError(f"unknown kind {kind!r}: not a planned module")
+    return columns
+
 
 PathOrArray = Union[str, os.PathLike, np.ndarray]
 
@@ -138,14 +134,13 @@ def plan(
 
     Bad input raises ``ValueError``; data that cannot be planned from raise ``SolveError``.
     """
-    if kind not in _DATA_COLUMNS:
-        raise ValueError(f"unknown kind {kind!r}; one of {', '.join(_DATA_COLUMNS)}")
+    data_columns, candidate_columns = _columns(kind)
     with tempfile.TemporaryDirectory(prefix="nlls-plan-") as folder:
-        words = [kind, _as_file(data, _DATA_COLUMNS[kind], "data", folder)]
+        words = [kind, _as_file(data, data_columns, "data", folder)]
         if candidates is not None:
             words += [
                 "--candidates",
-                _as_file(candidates, _CANDIDATE_COLUMNS[kind], "candidates", folder),
+                _as_file(candidates, candidate_columns, "candidates", folder),
             ]
         if sample is not None:
             words += ["--sample", str(int(sample))]

@@ -55,5 +55,6 @@ fn _nlls(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fits::fit_pose_graph, m)?)?;
     m.add_function(wrap_pyfunction!(least_squares::least_squares, m)?)?;
     m.add_function(wrap_pyfunction!(plan::plan, m)?)?;
+    m.add_function(wrap_pyfunction!(plan::module_columns, m)?)?;
     Ok(())
 }

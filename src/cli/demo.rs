@@ -3,15 +3,14 @@
 
 use nalgebra::Vector3;
 use nlls::problems::camera::{CalibrationSettings, CameraData};
-use nlls::problems::hand_eye::HandEye;
 use nlls::problems::hand_eye_poses::{HandEyePoses, PosesSettings, Setup};
-use nlls::problems::synth::{self, Spec};
+use nlls::problems::module::{Example, Module};
+use nlls::problems::modules::{self, Visitor};
 use nlls::{LevenbergMarquardt, Method, nist};
 use std::time::Instant;
 
-/// MoveIt Calibration's eye-to-hand test samples (BSD-3-Clause, data/real/LICENSE.moveit_calibration).
-const MOVEIT_CSV: &str = include_str!("../../data/real/moveit_eye_to_hand.csv");
-/// The same samples with the board's full pose (kind hand-eye-poses).
+/// MoveIt Calibration's eye-to-hand test samples with the board's full pose (BSD-3-Clause,
+/// data/real/LICENSE.moveit_calibration).
 const MOVEIT_POSES_CSV: &str = include_str!("../../data/real/moveit_eye_to_hand_poses.csv");
 /// The camera position in the arm base frame that MoveIt's test expects (metres).
 const MOVEIT_CAMERA: [f64; 3] = [0.659, -0.249, 0.830];
@@ -27,31 +26,20 @@ pub fn run() -> String {
         "nlls demo: every problem module on bundled data, Levenberg-Marquardt, analytic Jacobians\n\n",
     );
 
-    let t = Instant::now();
-    let data = HandEye::from_reader(MOVEIT_CSV.as_bytes(), "data/real/moveit_eye_to_hand.csv")
-        .expect("bundled data");
-    match data.fit_v2(&lm, None) {
-        Ok(fit) => {
-            let cam = fit.estimate.c_t_arm.inverse().translation.vector;
-            let d = (cam - Vector3::from(MOVEIT_CAMERA)).norm();
-            out += &line(
-                "hand-eye ver.2, MoveIt real",
-                format!(
-                    "{} poses, no guess: camera in base [{:.4}, {:.4}, {:.4}] m vs MoveIt [{:.3}, {:.3}, {:.3}]: {:.2} mm apart; RMS {:.3} mm",
-                    data.len(),
-                    cam.x,
-                    cam.y,
-                    cam.z,
-                    MOVEIT_CAMERA[0],
-                    MOVEIT_CAMERA[1],
-                    MOVEIT_CAMERA[2],
-                    d * 1e3,
-                    fit.rms_residual() * 1e3
-                ),
-                t.elapsed().as_secs_f64(),
-            );
+    struct Examples;
+    impl Visitor for Examples {
+        type Output = Vec<Example>;
+        fn visit<M: Module>(self) -> Vec<Example> {
+            M::examples()
         }
-        Err(e) => out += &format!("hand-eye ver.2, MoveIt real: failed: {e}\n"),
+    }
+    for name in modules::NAMES {
+        for example in modules::visit(name, Examples).unwrap_or_default() {
+            out += &match example.outcome {
+                Ok(what) => line(&example.label, what, example.seconds),
+                Err(e) => format!("{}: failed: {e}\n", example.label),
+            };
+        }
     }
 
     let t = Instant::now();
@@ -69,7 +57,7 @@ pub fn run() -> String {
             out += &line(
                 "hand-eye poses, MoveIt real",
                 format!(
-                    "{} board poses, eye-to-hand, no guess: camera in base [{:.4}, {:.4}, {:.4}] m, {:.2} mm from MoveIt's;                      c_T_arm.t ± {:.2} mm (largest axis); RMS {:.2} mm, {:.3}°",
+                    "{} board poses, eye-to-hand, no guess: camera in base [{:.4}, {:.4}, {:.4}] m, {:.2} mm from MoveIt's; c_T_arm.t ± {:.2} mm (largest axis); RMS {:.2} mm, {:.3}°",
                     data.len(),
                     cam.x,
                     cam.y,
@@ -83,121 +71,6 @@ pub fn run() -> String {
             );
         }
         Err(e) => out += &format!("hand-eye poses, MoveIt real: failed: {e}\n"),
-    }
-
-    let spec = Spec::new(1000);
-    let t = Instant::now();
-    let s = synth::registration(1, spec);
-    if let Ok(fit) = s.data.fit(&lm, None) {
-        out += &line(
-            "registration, synthetic",
-            format!(
-                "1000 points, 1 mm noise: rotation error {:.4} deg, translation error {:.4} mm",
-                fit.estimate
-                    .rotation
-                    .angle_to(&s.truth.rotation)
-                    .to_degrees(),
-                (fit.estimate.translation.vector - s.truth.translation.vector).norm() * 1e3
-            ),
-            t.elapsed().as_secs_f64(),
-        );
-    }
-
-    let t = Instant::now();
-    let s = synth::hand_eye(1, spec);
-    if let Ok(fit) = s.data.fit_v1(s.truth.h_p, &lm, None) {
-        out += &line(
-            "hand-eye ver.1, synthetic",
-            format!(
-                "1000 poses, h_p known: rotation error {:.4} deg, translation error {:.4} mm",
-                fit.estimate
-                    .rotation
-                    .angle_to(&s.truth.c_t_arm.rotation)
-                    .to_degrees(),
-                (fit.estimate.translation.vector - s.truth.c_t_arm.translation.vector).norm() * 1e3
-            ),
-            t.elapsed().as_secs_f64(),
-        );
-    }
-    let t = Instant::now();
-    if let Ok(fit) = s.data.fit_v2(&lm, None) {
-        out += &line(
-            "hand-eye ver.2, synthetic",
-            format!(
-                "1000 poses, no guess: rotation error {:.4} deg, h_p error {:.4} mm",
-                fit.estimate
-                    .c_t_arm
-                    .rotation
-                    .angle_to(&s.truth.c_t_arm.rotation)
-                    .to_degrees(),
-                (fit.estimate.h_p - s.truth.h_p).norm() * 1e3
-            ),
-            t.elapsed().as_secs_f64(),
-        );
-    }
-
-    let t = Instant::now();
-    let s = synth::plane(1, spec);
-    if let Ok(fit) = s.data.fit(&lm, None) {
-        let cos = fit.estimate.normal.dot(&s.truth.normal);
-        out += &line(
-            "plane, synthetic",
-            format!(
-                "1000 points, 1 mm noise: normal error {:.4} deg, offset error {:.4} mm",
-                cos.abs().min(1.0).acos().to_degrees(),
-                (fit.estimate.offset * cos.signum() - s.truth.offset).abs() * 1e3
-            ),
-            t.elapsed().as_secs_f64(),
-        );
-    }
-
-    let t = Instant::now();
-    let s = synth::sphere(1, spec);
-    match s.data.fit(&lm, None) {
-        Ok(fit) => {
-            let se = fit
-                .solution
-                .covariance
-                .map(|c| c.std_errors())
-                .unwrap_or(vec![f64::NAN; 4]);
-            out += &line(
-                "sphere, synthetic",
-                format!(
-                    "1000 points on a 60° cap of a 50 mm sphere, 1 mm noise: centre error {:.3} mm (σ {:.3}, {:.3}, {:.3} mm), radius {:.3} ± {:.3} mm",
-                    (fit.estimate.center - s.truth.center).norm() * 1e3,
-                    se[0] * 1e3,
-                    se[1] * 1e3,
-                    se[2] * 1e3,
-                    fit.estimate.radius * 1e3,
-                    se[3] * 1e3
-                ),
-                t.elapsed().as_secs_f64(),
-            );
-        }
-        Err(e) => out += &format!("sphere, synthetic: failed: {e}\n"),
-    }
-
-    let t = Instant::now();
-    let s = synth::pivot(1, Spec::new(30).with_max_tilt_deg(30.0));
-    match s.data.fit(&lm, None) {
-        Ok(fit) => {
-            let se = fit
-                .solution
-                .covariance
-                .map(|c| c.std_errors())
-                .unwrap_or(vec![f64::NAN; 6]);
-            out += &line(
-                "pivot, synthetic",
-                format!(
-                    "30 poses tilted up to 30°, 1 mm noise: tip h_p error {:.3} mm (σ up to {:.3} mm), pivot arm_p error {:.3} mm",
-                    (fit.estimate.h_p - s.truth.h_p).norm() * 1e3,
-                    se[..3].iter().fold(0.0f64, |a, &b| a.max(b)) * 1e3,
-                    (fit.estimate.arm_p - s.truth.arm_p).norm() * 1e3
-                ),
-                t.elapsed().as_secs_f64(),
-            );
-        }
-        Err(e) => out += &format!("pivot, synthetic: failed: {e}\n"),
     }
 
     let t = Instant::now();

@@ -2,7 +2,7 @@
 //! `shared/bench/make_bal.py`, smaller and without Python).
 
 use super::{BalObservation, BalProblem, SnavelyReprojection};
-use crate::synth::Rng;
+use crate::sampling::Rng;
 use nalgebra::{Rotation3, Vector3};
 use nlls_solvers::Residual;
 

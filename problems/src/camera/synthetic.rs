@@ -4,7 +4,7 @@
 //! and rolled up to 30°; a view with a corner outside the image (less 5 px) is drawn again.
 
 use super::{Camera, CameraData, Intrinsics};
-use crate::synth::Rng;
+use crate::sampling::Rng;
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// The true camera and poses of a synthetic set.

@@ -11,7 +11,7 @@ use crate::camera::synthetic::{IMAGE, MARGIN, board_grid};
 use crate::camera::{Camera, CameraModel};
 use crate::hand_eye_poses::Setup;
 use crate::rig::RigData;
-use crate::synth::Rng;
+use crate::sampling::Rng;
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// The truth of a synthetic set.

@@ -2,7 +2,7 @@
 //! hand-eye-poses` (its geometry and noise model; not its random stream).
 
 use super::{HandEyePoses, Setup};
-use crate::synth::Rng;
+use crate::sampling::Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// The generator's noise: `cTt` translation (m) and rotation (rad) per component, on the

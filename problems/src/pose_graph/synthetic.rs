@@ -6,7 +6,7 @@
 //! from the first (as real files start).
 
 use super::{Edge, PoseGraph, Vertex};
-use crate::synth::Rng;
+use crate::sampling::Rng;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 /// Poses per loop.

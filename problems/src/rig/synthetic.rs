@@ -6,7 +6,7 @@
 use super::{RigData, read};
 use crate::camera::Camera;
 use crate::camera::synthetic::{IMAGE, MARGIN, board_grid, tilt_and_roll};
-use crate::synth::Rng;
+use crate::sampling::Rng;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
 impl RigData {
