@@ -557,9 +557,9 @@ where
     (l.convert)(row, line).map_err(|m| DataError::at(l.name, Some(line), m))
 }
 
-/// Measured points, at least one, all finite and within ±[`MAX_MAGNITUDE`] (the check of
-/// every point-set module's constructor).
-pub(crate) fn check_points(points: &[[f64; 3]]) -> Result<(), DataError> {
+/// Measured points of any dimension, at least one, all finite and within ±[`MAX_MAGNITUDE`]
+/// (the check of every point-set module's constructor).
+pub(crate) fn check_points<const N: usize>(points: &[[f64; N]]) -> Result<(), DataError> {
     if points.is_empty() {
         return Err(DataError::new("no points"));
     }

@@ -12,7 +12,8 @@
 
 use crate::FitError;
 use crate::io::DataError;
-use crate::sampling::{sample_points, sample_poses};
+pub use crate::sampling::PointRows;
+use crate::sampling::{sample_point_rows, sample_poses};
 use nalgebra::{Isometry3, Matrix3, Vector3};
 use nlls_solvers::design::{Candidates, information};
 use nlls_solvers::{Covariance, JacobianSource, Problem, Solver};
@@ -208,7 +209,7 @@ pub enum CandidateSet {
     /// Arm poses `armTh`.
     Poses(Vec<Isometry3<f64>>),
     /// Points, in the columns [`Planning::Points`] names.
-    Points(Vec<[f64; 3]>),
+    Points(PointRows),
 }
 
 /// What a module plans over.
@@ -216,8 +217,8 @@ pub enum CandidateSet {
 pub enum Planning {
     /// Arm poses (`tx,ty,tz,qw,qx,qy,qz` in a candidates file).
     Poses,
-    /// Points, in these columns of a candidates file.
-    Points([&'static str; 3]),
+    /// Points, in these columns of a candidates file (one per coordinate).
+    Points(&'static [&'static str]),
     /// The module is not planned.
     None,
 }
@@ -421,11 +422,11 @@ pub trait Module: Sized + Clone + std::fmt::Debug + Send + Sync {
     }
     /// Planning: what to sample candidates around (the data's poses or points).
     fn candidate_pool(&self) -> CandidateSet {
-        CandidateSet::Points(Vec::new())
+        CandidateSet::Points(PointRows::from_rows::<3>(&[]))
     }
     /// Planning: sampled points moved where a measurement of them would be (onto the surface).
-    fn onto_model(_estimate: &Self::Estimate, points: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
-        points
+    fn onto_model(_estimate: &Self::Estimate, points: PointRows) -> Result<PointRows, FitError> {
+        Ok(points)
     }
     /// Planning: `n` candidates drawn around [`Self::candidate_pool`] (`nlls plan --sample`,
     /// seeded): poses in their widened box and between their rotations, points in their
@@ -441,8 +442,8 @@ pub trait Module: Sized + Clone + std::fmt::Debug + Send + Sync {
             CandidateSet::Poses(p) => CandidateSet::Poses(sample_poses(&p, n, margin, seed)?),
             CandidateSet::Points(p) => CandidateSet::Points(Self::onto_model(
                 estimate,
-                sample_points(&p, n, margin, seed)?,
-            )),
+                sample_point_rows(&p, n, margin, seed)?,
+            )?),
         })
     }
     /// Planning: the design of `candidates` (σ each, when given) at `estimate`.

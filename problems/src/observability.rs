@@ -6,7 +6,7 @@
 //! coordinates they move, are the combinations the data leave free.
 
 use crate::FitError;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
 use nlls_solvers::{Loss, OUTLIER_SIGMAS, Solution, outlier_threshold};
 
 /// Scaled condition numbers above this give a warning that names the weakest direction: that
@@ -178,39 +178,44 @@ fn may_be_dominated(norms: &[f64], total: f64) -> bool {
 /// `Σ‖r_i‖²` with one residual per row, less with three).
 const SCREEN_SHARE: f64 = 0.15;
 
-/// Centroid and scatter `Σ (p − p̄)(p − p̄)ᵀ` of points in one pass (sums taken relative to the
-/// first point, so that sets far from the origin keep their digits), with the largest
-/// coordinate magnitude.
-pub(crate) fn centroid_scatter(points: &[[f64; 3]]) -> (Vector3<f64>, Matrix3<f64>, f64) {
-    let p0 = Vector3::from(points[0]);
-    let (mut s1, mut s2, mut size) = (Vector3::zeros(), Matrix3::zeros(), 0.0f64);
+/// Centroid and scatter `Σ (p − p̄)(p − p̄)ᵀ` of points of any dimension in one pass (sums
+/// taken relative to the first point, so that sets far from the origin keep their digits),
+/// with the largest coordinate magnitude.
+pub(crate) fn centroid_scatter<const N: usize>(
+    points: &[[f64; N]],
+) -> (SVector<f64, N>, SMatrix<f64, N, N>, f64) {
+    let p0 = SVector::from(points[0]);
+    let (mut s1, mut s2, mut size) = (SVector::zeros(), SMatrix::zeros(), 0.0f64);
     for p in points {
-        let d = Vector3::from(*p) - p0;
+        let d = SVector::from(*p) - p0;
         s1 += d;
         s2 += d * d.transpose();
-        size = size.max(p[0].abs()).max(p[1].abs()).max(p[2].abs());
+        size = p.iter().fold(size, |a, v| a.max(v.abs()));
     }
     let n = points.len() as f64;
     let m = s1 / n;
     (p0 + m, s2 - m * m.transpose() * n, size)
 }
 
-/// How many independent directions a scatter spans (0: all points coincide, 1: on a line,
-/// 2: in a plane, 3), with its eigenvalues ascending and their unit eigenvectors. `size` is
-/// the largest coordinate magnitude of the `n` points: the scale for "zero".
-pub(crate) fn scatter_rank(
-    s: &Matrix3<f64>,
+/// How many independent directions a scatter of points of any dimension spans (0: all points
+/// coincide, 1: on a line, 2: in a plane, …), with its eigenvalues ascending and their unit
+/// eigenvectors. `size` is the largest coordinate magnitude of the `n` points: the scale for
+/// "zero".
+pub(crate) fn scatter_rank<const N: usize>(
+    s: &SMatrix<f64, N, N>,
     size: f64,
     n: usize,
-) -> (usize, [f64; 3], [Vector3<f64>; 3]) {
-    let e = s.symmetric_eigen();
-    let mut idx = [0, 1, 2];
+) -> (usize, [f64; N], [SVector<f64, N>; N]) {
+    // The eigen-decomposition at run-time size: the same algorithm for any N without the
+    // dimension bounds nalgebra's static form needs.
+    let e = DMatrix::from_column_slice(N, N, s.as_slice()).symmetric_eigen();
+    let mut idx: [usize; N] = std::array::from_fn(|i| i);
     idx.sort_by(|&a, &b| e.eigenvalues[a].total_cmp(&e.eigenvalues[b]));
     let l = idx.map(|i| e.eigenvalues[i]);
-    let v = idx.map(|i| e.eigenvectors.column(i).into_owned());
+    let v = idx.map(|i| SVector::from_fn(|r, _| e.eigenvectors[(r, i)]));
     // A spread of 1e-10 of the data's size per point, or the rounding of the eigenvalues
     // themselves (ε‖S‖): exactly collinear points leave rounding-level eigenvalues behind.
-    let tol = ((1e-10 * size).powi(2) * n as f64).max(64.0 * f64::EPSILON * l[2].abs())
+    let tol = ((1e-10 * size).powi(2) * n as f64).max(64.0 * f64::EPSILON * l[N - 1].abs())
         + f64::MIN_POSITIVE;
     (l.iter().filter(|&&x| x > tol).count(), l, v)
 }
@@ -260,6 +265,25 @@ pub(crate) fn centroid_and_line(points: &[[f64; 3]]) -> (Vector3<f64>, Vector3<f
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The rank check in two dimensions, as a 2-D module (a circle fit) uses it: points on a
+    /// line span one direction, along the line; a spread set spans two.
+    #[test]
+    fn the_rank_check_works_in_two_dimensions() {
+        let line: Vec<[f64; 2]> = (0..10)
+            .map(|i| [1.0 + i as f64, 2.0 + 2.0 * i as f64])
+            .collect();
+        let (c, s, size) = centroid_scatter(&line);
+        assert!((c[0] - 5.5).abs() < 1e-12 && (c[1] - 11.0).abs() < 1e-12);
+        let (rank, _, v) = scatter_rank(&s, size, line.len());
+        assert_eq!(rank, 1);
+        assert!((v[1][1] / v[1][0] - 2.0).abs() < 1e-9, "{:?}", v[1]);
+        let spread: Vec<[f64; 2]> = (0..10)
+            .map(|i| [(i as f64).cos(), (i as f64).sin()])
+            .collect();
+        let (_, s, size) = centroid_scatter(&spread);
+        assert_eq!(scatter_rank(&s, size, spread.len()).0, 2);
+    }
 
     #[test]
     fn describes_the_largest_components() {

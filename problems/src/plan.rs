@@ -18,13 +18,14 @@ use crate::geometry::{POSE_COLUMNS, Se3, pose_to_params};
 use crate::geometry::{read_arm_pose, stored_to_pose};
 use crate::hand_eye_poses::{HandEyePoses, PosesFit};
 use crate::io::{DataError, for_each_part_with_optional};
-use crate::row_sigma::{SIGMA_COLUMN, read_sigma};
+use crate::row_sigma::{SIGMA_COLUMN, read_point_rows, read_sigma};
 use nalgebra::DMatrix;
 use nalgebra::{Isometry3, Point3};
 use nlls_solvers::design::Candidates;
 use nlls_solvers::{BlockProblem, Euclidean, Subset};
 use std::path::Path;
 
+use crate::module::PointRows;
 pub use crate::module::{DegenerateStart, Design};
 pub use crate::sampling::{sample_points, sample_poses};
 
@@ -327,23 +328,36 @@ pub fn read_pose_candidates(path: &Path) -> Result<WithSigmas<Isometry3<f64>>, D
     Ok((poses, (!sigmas.is_empty()).then_some(sigmas)))
 }
 
-/// Candidate points from a CSV file of the three `columns` (`x,y,z` for a plane, `bx,by,bz`
-/// for registration), optionally `sigma`.
+/// Candidate points from a CSV file of `columns` (one per coordinate, 1 to 6), optionally
+/// `sigma`; errors name the file and line.
 pub fn read_point_candidates(
     path: &Path,
-    columns: [&str; 3],
-) -> Result<WithSigmas<[f64; 3]>, DataError> {
-    let (file, name) = crate::io::open(path)?;
-    let all = [columns[0], columns[1], columns[2], SIGMA_COLUMN];
-    let (mut points, mut sigmas) = (Vec::new(), Vec::new());
-    let convert = |r: [f64; 4], _line: usize| Ok(([r[0], r[1], r[2]], read_sigma(r[3])?));
-    for_each_part_with_optional(file, &name, all, 3, convert, |part| {
-        for (p, s) in part {
-            points.push(p);
-            sigmas.extend(s);
-        }
-    })?;
-    Ok((points, (!sigmas.is_empty()).then_some(sigmas)))
+    columns: &[&'static str],
+) -> Result<(PointRows, Option<Vec<f64>>), DataError> {
+    fn read<const N: usize, const M: usize>(
+        path: &Path,
+        columns: &[&'static str],
+    ) -> Result<(PointRows, Option<Vec<f64>>), DataError> {
+        let (file, name) = crate::io::open(path)?;
+        let all: [&'static str; M] =
+            std::array::from_fn(|k| if k < N { columns[k] } else { SIGMA_COLUMN });
+        let (points, sigmas) = read_point_rows::<N, M, _>(file, &name, all)?;
+        Ok((
+            PointRows::from_rows(&points),
+            (!sigmas.is_empty()).then_some(sigmas),
+        ))
+    }
+    match columns.len() {
+        1 => read::<1, 2>(path, columns),
+        2 => read::<2, 3>(path, columns),
+        3 => read::<3, 4>(path, columns),
+        4 => read::<4, 5>(path, columns),
+        5 => read::<5, 6>(path, columns),
+        6 => read::<6, 7>(path, columns),
+        n => Err(DataError::new(format!(
+            "candidate points of {n} coordinates: 1 to 6 are read"
+        ))),
+    }
 }
 
 #[cfg(test)]
@@ -423,7 +437,13 @@ mod tests {
             pts.iter()
                 .all(|p| (-0.2..=1.2).contains(&p[0]) && p[1].abs() <= 0.2)
         );
-        assert!(sample_points(&[], 1, 0.1, 1).is_err());
+        assert!(sample_points::<3>(&[], 1, 0.1, 1).is_err());
+        // Any dimension: 2-D points in their widened box.
+        let flat = sample_points(&[[0.0, 0.0], [2.0, 1.0]], 50, 0.1, 3).unwrap();
+        assert!(
+            flat.iter()
+                .all(|p| (-0.2..=2.2).contains(&p[0]) && (-0.2..=1.2).contains(&p[1]))
+        );
         assert!(sample_poses(&poses, 1, f64::NAN, 1).is_err());
     }
 }

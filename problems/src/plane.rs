@@ -21,8 +21,8 @@ use crate::geometry::{UnitSphere, tangent_basis};
 use crate::io::{DataError, check_points, open};
 use crate::module::{
     CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
-    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
-    take_inputs, with_sigmas,
+    InputKind, Module, ModuleOptions, Planning, PointRows, Quantity, StdError, Unit, WithProblem,
+    required, take_inputs, with_sigmas,
 };
 use crate::observability::{
     centroid_and_line, centroid_scatter, check_solution, fmt_axis, scatter_rank,
@@ -308,7 +308,7 @@ impl Module for Plane {
         name: "points",
         kind: InputKind::Points,
     }];
-    const PLANNING: Planning = Planning::Points(Self::COLUMNS);
+    const PLANNING: Planning = Planning::Points(&Self::COLUMNS);
 
     fn with_row_sigmas(self, sigmas: Vec<f64>) -> Result<Self, DataError> {
         self.with_sigmas(sigmas)
@@ -413,10 +413,10 @@ impl Module for Plane {
         Some(degenerate_start(self))
     }
     fn candidate_pool(&self) -> CandidateSet {
-        CandidateSet::Points(self.points().to_vec())
+        CandidateSet::Points(PointRows::from_rows(self.points()))
     }
-    fn onto_model(e: &PlaneEstimate, points: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
-        onto_plane(e, &points)
+    fn onto_model(e: &PlaneEstimate, points: PointRows) -> Result<PointRows, FitError> {
+        Ok(PointRows::from_rows(&onto_plane(e, &points.to_rows()?)))
     }
     fn sample(
         &self,
@@ -425,7 +425,8 @@ impl Module for Plane {
         margin: f64,
         seed: u64,
     ) -> Result<CandidateSet, FitError> {
-        sample_plane_points(self.points(), e, n, margin, seed).map(CandidateSet::Points)
+        sample_plane_points(self.points(), e, n, margin, seed)
+            .map(|p| CandidateSet::Points(PointRows::from_rows(&p)))
     }
     fn design(
         &self,
@@ -435,7 +436,7 @@ impl Module for Plane {
         _: &ModuleOptions,
     ) -> Result<Design, FitError> {
         match candidates {
-            CandidateSet::Points(p) => design(self, e, p, sigmas),
+            CandidateSet::Points(p) => design(self, e, &p.to_rows()?, sigmas),
             CandidateSet::Poses(_) => Err(FitError::Degenerate(
                 "plane candidates are points, not poses".into(),
             )),
@@ -525,7 +526,7 @@ pub fn sample_plane_points(
             [d.dot(&u), d.dot(&v), 0.0]
         })
         .collect();
-    let (lo, hi) = crate::sampling::widened_box(&flat, margin);
+    let (lo, hi) = crate::sampling::widened_box(flat.iter().map(|p| p.as_slice()), 3, margin);
     let mut g = crate::sampling::Rng::new(seed);
     Ok((0..n)
         .map(|_| {

@@ -27,8 +27,8 @@ use crate::geometry::{Se3, Se3Update, nearest_rotation, params_to_pose, pose_to_
 use crate::io::{DataError, MAX_MAGNITUDE, for_each_part_with_optional, is_usable, open};
 use crate::module::{
     CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
-    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
-    take_inputs,
+    InputKind, Module, ModuleOptions, Planning, PointRows, Quantity, StdError, Unit, WithProblem,
+    required, take_inputs,
     text::{pose_lines, pose_std_error_lines},
     with_sigmas,
 };
@@ -621,7 +621,7 @@ impl Module for Registration {
             kind: InputKind::Points,
         },
     ];
-    const PLANNING: Planning = Planning::Points(["bx", "by", "bz"]);
+    const PLANNING: Planning = Planning::Points(&["bx", "by", "bz"]);
 
     fn with_row_sigmas(self, sigmas: Vec<f64>) -> Result<Self, DataError> {
         self.with_sigmas(sigmas)
@@ -697,7 +697,7 @@ impl Module for Registration {
         Some(degenerate_start(self))
     }
     fn candidate_pool(&self) -> CandidateSet {
-        CandidateSet::Points(self.b().to_vec())
+        CandidateSet::Points(PointRows::from_rows(self.b()))
     }
     fn design(
         &self,
@@ -707,7 +707,7 @@ impl Module for Registration {
         _: &ModuleOptions,
     ) -> Result<Design, FitError> {
         match candidates {
-            CandidateSet::Points(p) => design(self, e, p, sigmas),
+            CandidateSet::Points(p) => design(self, e, &p.to_rows()?, sigmas),
             CandidateSet::Poses(_) => Err(FitError::Degenerate(
                 "registration candidates are points b_p, not poses".into(),
             )),

@@ -67,14 +67,25 @@ pub(crate) fn read_points<R: std::io::Read>(
     reader: R,
     name: &str,
 ) -> Result<(Vec<[f64; 3]>, Vec<f64>), DataError> {
+    read_point_rows(reader, name, ["x", "y", "z", SIGMA_COLUMN])
+}
+
+/// Reads rows of points of any dimension `N` under `columns` (the coordinates' names, then
+/// [`SIGMA_COLUMN`], optional; `M = N + 1`): the points and their σ, as [`read_points`].
+pub(crate) fn read_point_rows<const N: usize, const M: usize, R: std::io::Read>(
+    reader: R,
+    name: &str,
+    columns: [&'static str; M],
+) -> Result<(Vec<[f64; N]>, Vec<f64>), DataError> {
+    const { assert!(M == N + 1, "the coordinates, then sigma") };
     let (mut points, mut sigmas) = (Vec::new(), Vec::new());
     for_each_part_with_optional(
         reader,
         name,
-        ["x", "y", "z", SIGMA_COLUMN],
-        3,
-        |r, _| Ok(([r[0], r[1], r[2]], read_sigma(r[3])?)),
-        |part: Vec<([f64; 3], Option<f64>)>| {
+        columns,
+        N,
+        |r, _| Ok((std::array::from_fn(|k| r[k]), read_sigma(r[N])?)),
+        |part: Vec<([f64; N], Option<f64>)>| {
             points.reserve(part.len());
             for (p, sigma) in part {
                 points.push(p);
@@ -88,6 +99,32 @@ pub(crate) fn read_points<R: std::io::Read>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Points of any dimension: `x,y[,sigma]` rows for a 2-D module, a bad row named by line.
+    #[test]
+    fn points_of_two_dimensions_are_read_with_their_sigma() {
+        let text = "x,y,sigma\n1,2,0.5\n3,4,0.25\n";
+        let (p, s) = read_point_rows(text.as_bytes(), "c.csv", ["x", "y", SIGMA_COLUMN]).unwrap();
+        assert_eq!(p, vec![[1.0, 2.0], [3.0, 4.0]]);
+        assert_eq!(s, vec![0.5, 0.25]);
+        let (p, s) =
+            read_point_rows::<2, 3, _>("x,y\n1,2\n".as_bytes(), "c.csv", ["x", "y", SIGMA_COLUMN])
+                .unwrap();
+        assert_eq!((p, s.len()), (vec![[1.0, 2.0]], 0));
+        let e = read_point_rows::<2, 3, _>(
+            "x,y\n1,2\n3,oops\n".as_bytes(),
+            "c.csv",
+            ["x", "y", SIGMA_COLUMN],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("c.csv") && e.contains('3'), "{e}");
+        assert!(crate::io::check_points(&p_nan()).is_err());
+    }
+
+    fn p_nan() -> Vec<[f64; 2]> {
+        vec![[0.0, f64::NAN]]
+    }
 
     #[test]
     fn sigmas_must_be_positive_finite_and_one_per_row() {

@@ -79,6 +79,67 @@ impl Spec {
     }
 }
 
+/// Points of any dimension, row by row: what a module of points plans over (3-D for a sphere,
+/// 2-D for a circle).
+///
+/// ```
+/// use nlls_problems::module::PointRows;
+/// let p = PointRows::from_rows(&[[1.0, 2.0], [3.0, 4.0]]);
+/// assert_eq!((p.dim(), p.len()), (2, 2));
+/// assert_eq!(p.to_rows::<2>().unwrap()[1], [3.0, 4.0]);
+/// assert!(p.to_rows::<3>().is_err());
+/// ```
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointRows {
+    dim: usize,
+    coords: Vec<f64>,
+}
+
+impl PointRows {
+    /// The points of `rows`.
+    pub fn from_rows<const N: usize>(rows: &[[f64; N]]) -> Self {
+        Self {
+            dim: N,
+            coords: rows.iter().flatten().copied().collect(),
+        }
+    }
+    /// The points of `dim` coordinates each in `coords`, row by row.
+    pub(crate) fn from_flat(dim: usize, coords: Vec<f64>) -> Self {
+        debug_assert!(dim > 0 && coords.len().is_multiple_of(dim));
+        Self { dim, coords }
+    }
+    /// Coordinates per point.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// Points.
+    pub fn len(&self) -> usize {
+        self.coords.len() / self.dim.max(1)
+    }
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.coords.is_empty()
+    }
+    /// Point `i` (panics beyond [`Self::len`], as indexing does).
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.coords[i * self.dim..(i + 1) * self.dim]
+    }
+    /// The points, each a slice of [`Self::dim`] coordinates.
+    pub fn iter(&self) -> std::slice::ChunksExact<'_, f64> {
+        self.coords.chunks_exact(self.dim.max(1))
+    }
+    /// The points as arrays of `N`, or an error naming both dimensions.
+    pub fn to_rows<const N: usize>(&self) -> Result<Vec<[f64; N]>, DataError> {
+        if self.dim != N && !self.is_empty() {
+            return Err(DataError::new(format!(
+                "points of {} coordinates where {N} are needed",
+                self.dim
+            )));
+        }
+        Ok(self.iter().map(|p| std::array::from_fn(|k| p[k])).collect())
+    }
+}
+
 /// A deterministic random generator (SplitMix64).
 #[derive(Debug, Clone)]
 pub struct Rng(u64);
@@ -150,7 +211,7 @@ pub fn sample_poses(
 ) -> Result<Vec<Isometry3<f64>>, FitError> {
     check_sampling(poses.len(), margin)?;
     let t: Vec<[f64; 3]> = poses.iter().map(|p| p.translation.vector.into()).collect();
-    let (lo, hi) = widened_box(&t, margin);
+    let (lo, hi) = widened_box(t.iter().map(|p| p.as_slice()), 3, margin);
     let mut g = Rng::new(seed);
     Ok((0..n)
         .map(|_| {
@@ -173,21 +234,38 @@ pub fn sample_poses(
         .collect())
 }
 
-/// `n` points uniform in the bounding box of `points` grown by `margin` of its extent on each
-/// side (a flat box, as for points on a plane, stays flat but for the margin of the largest
-/// extent, so that candidates can leave a line). Seeded.
-pub fn sample_points(
-    points: &[[f64; 3]],
+/// `n` points of any dimension uniform in the bounding box of `points` grown by `margin` of its
+/// extent on each side (a flat box, as for points on a plane, stays flat but for the margin of
+/// the largest extent, so that candidates can leave a line). Seeded.
+pub fn sample_points<const N: usize>(
+    points: &[[f64; N]],
     n: usize,
     margin: f64,
     seed: u64,
-) -> Result<Vec<[f64; 3]>, FitError> {
+) -> Result<Vec<[f64; N]>, FitError> {
+    sample_point_rows(&PointRows::from_rows(points), n, margin, seed)?
+        .to_rows()
+        .map_err(FitError::Data)
+}
+
+/// [`sample_points`] over points of a dimension known at run time.
+pub(crate) fn sample_point_rows(
+    points: &PointRows,
+    n: usize,
+    margin: f64,
+    seed: u64,
+) -> Result<PointRows, FitError> {
     check_sampling(points.len(), margin)?;
-    let (lo, hi) = widened_box(points, margin);
+    let (lo, hi) = widened_box(points.iter(), points.dim(), margin);
     let mut g = Rng::new(seed);
-    Ok((0..n)
-        .map(|_| std::array::from_fn(|k| g.uniform(lo[k], hi[k])))
-        .collect())
+    let rows: Vec<f64> = (0..n)
+        .flat_map(|_| {
+            (0..points.dim())
+                .map(|k| g.uniform(lo[k], hi[k]))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    Ok(PointRows::from_flat(points.dim(), rows))
 }
 
 pub(crate) fn check_sampling(len: usize, margin: f64) -> Result<(), FitError> {
@@ -204,19 +282,24 @@ pub(crate) fn check_sampling(len: usize, margin: f64) -> Result<(), FitError> {
     Ok(())
 }
 
-/// The bounding box grown by `margin` of each extent, and every axis by at least `margin` of
-/// the largest extent (so a degenerate box, all points on a line, still has width).
-pub(crate) fn widened_box(points: &[[f64; 3]], margin: f64) -> ([f64; 3], [f64; 3]) {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
+/// The bounding box of points of `dim` coordinates grown by `margin` of each extent, and every
+/// axis by at least `margin` of the largest extent (so a degenerate box, all points on a line,
+/// still has width).
+pub(crate) fn widened_box<'a>(
+    points: impl Iterator<Item = &'a [f64]>,
+    dim: usize,
+    margin: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let mut lo = vec![f64::INFINITY; dim];
+    let mut hi = vec![f64::NEG_INFINITY; dim];
     for p in points {
-        for k in 0..3 {
+        for k in 0..dim {
             lo[k] = lo[k].min(p[k]);
             hi[k] = hi[k].max(p[k]);
         }
     }
-    let largest = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
-    for k in 0..3 {
+    let largest = (0..dim).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+    for k in 0..dim {
         let grow = (margin * (hi[k] - lo[k])).max(margin * largest);
         lo[k] -= grow;
         hi[k] += grow;

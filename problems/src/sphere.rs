@@ -60,8 +60,8 @@
 use crate::io::{DataError, check_points, open};
 use crate::module::{
     CandidateSet, Coordinates, DegenerateStart, Design, Example, Group, Guess, Input, InputData,
-    InputKind, Module, ModuleOptions, Planning, Quantity, StdError, Unit, WithProblem, required,
-    take_inputs,
+    InputKind, Module, ModuleOptions, Planning, PointRows, Quantity, StdError, Unit, WithProblem,
+    required, take_inputs,
     text::{mm, mm3},
     with_sigmas,
 };
@@ -619,7 +619,7 @@ impl Module for Sphere {
         name: "points",
         kind: InputKind::Points,
     }];
-    const PLANNING: Planning = Planning::Points(Self::COLUMNS);
+    const PLANNING: Planning = Planning::Points(&Self::COLUMNS);
 
     fn read<R: std::io::Read>(reader: R, name: &str) -> Result<Self, DataError> {
         Self::from_reader(reader, name)
@@ -717,10 +717,10 @@ impl Module for Sphere {
         Some(degenerate_start(self))
     }
     fn candidate_pool(&self) -> CandidateSet {
-        CandidateSet::Points(self.points().to_vec())
+        CandidateSet::Points(PointRows::from_rows(self.points()))
     }
-    fn onto_model(e: &SphereEstimate, points: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
-        onto_sphere(e, &points)
+    fn onto_model(e: &SphereEstimate, points: PointRows) -> Result<PointRows, FitError> {
+        Ok(PointRows::from_rows(&onto_sphere(e, &points.to_rows()?)))
     }
     fn design(
         &self,
@@ -730,7 +730,7 @@ impl Module for Sphere {
         _: &ModuleOptions,
     ) -> Result<Design, FitError> {
         match candidates {
-            CandidateSet::Points(p) => design(self, e, p, sigmas),
+            CandidateSet::Points(p) => design(self, e, &p.to_rows()?, sigmas),
             CandidateSet::Poses(_) => Err(FitError::Degenerate(
                 "sphere candidates are points, not poses".into(),
             )),

@@ -13,7 +13,7 @@ use nalgebra::Isometry3;
 use nlls::problems::camera::{CameraData, INTRINSIC_NAMES};
 use nlls::problems::hand_eye_poses::{HandEyePoses, Setup};
 use nlls::problems::module::{
-    CandidateSet, Module, ModuleOptions, Planning as Candidates, StdError, Unit,
+    CandidateSet, Module, ModuleOptions, Planning as Candidates, PointRows, StdError, Unit,
 };
 use nlls::problems::modules::Visitor;
 use nlls::problems::observability::describe;
@@ -161,7 +161,7 @@ pub struct PlanOutcome {
 
 enum Sampled {
     Poses(Vec<Isometry3<f64>>),
-    Points(Vec<[f64; 3]>, [&'static str; 3]),
+    Points(PointRows, &'static [&'static str]),
 }
 
 /// The groups of a module of rows.
@@ -953,7 +953,7 @@ fn candidate_set<M: Module>(
     let bad = |e: DataError| CliError::BadInput(e.to_string());
     let point_columns = match M::PLANNING {
         Candidates::Points(columns) => columns,
-        Candidates::Poses => ["x", "y", "z"],
+        Candidates::Poses => &[],
         Candidates::None => {
             return Err(CliError::BadInput(format!("{} is not planned", M::NAME)));
         }
@@ -1045,11 +1045,13 @@ impl PlanOutcome {
                     .chosen
                     .iter()
                     .map(|&c| {
-                        let mut v = json!({});
-                        for k in 0..3 {
-                            v[cols[k]] = json!(p[c][k]);
-                        }
-                        v
+                        let q = p.row(c);
+                        Value::Object(
+                            cols.iter()
+                                .zip(q)
+                                .map(|(k, v)| (k.to_string(), json!(v)))
+                                .collect(),
+                        )
                     })
                     .collect(),
             ),
@@ -1176,13 +1178,9 @@ impl PlanOutcome {
                 format!("pose at [{:.0}, {:.0}, {:.0}] mm", t.x, t.y, t.z)
             }
             Some(Sampled::Points(p, _)) => {
-                let q = p[self.plan.chosen[k]];
-                format!(
-                    "point [{:.0}, {:.0}, {:.0}] mm",
-                    q[0] * 1e3,
-                    q[1] * 1e3,
-                    q[2] * 1e3
-                )
+                let q = p.row(self.plan.chosen[k]);
+                let mm: Vec<String> = q.iter().map(|v| format!("{:.0}", v * 1e3)).collect();
+                format!("point [{}] mm", mm.join(", "))
             }
         };
         for (k, a) in self.after.iter().enumerate() {
