@@ -712,7 +712,7 @@ impl CameraData {
                     .collect()),
                 None => problem
                     .covariance(&[k_block])
-                    .map(|c| c.matrix)
+                    .map(|c| c.covariance.matrix)
                     .map_err(|e| e.to_string()),
             };
             match cov {

@@ -756,7 +756,7 @@ fn covariance(
     Ok(Uncertainty {
         cameras,
         rig: poses,
-        matrix: cov.map_or_else(Vec::new, |c| c.matrix),
+        matrix: cov.map_or_else(Vec::new, |c| c.covariance.matrix),
         order,
     })
 }

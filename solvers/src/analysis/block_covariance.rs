@@ -7,7 +7,7 @@ use crate::blocks::reduced_covariance::Coordinate;
 pub(crate) use crate::blocks::reduced_covariance::ReducedCovariance;
 use crate::eval::block_evaluator::BlockPass;
 use crate::linalg::schur::{SchurModel, Storage};
-use crate::{Error, SparseOrdering};
+use crate::{Covariance, Error, SparseOrdering};
 use std::ops::Range;
 use std::sync::Arc;
 
@@ -16,20 +16,25 @@ use std::sync::Arc;
 /// `1/σ` that are right, it is near 1). Where a residual block has a robust loss: the
 /// sandwich `A⁻¹BA⁻¹ · m/(m − n)` of the M-estimate instead (`sigma2` 1: it takes its scale
 /// from the residuals), as for [`Covariance`](crate::Covariance).
+///
+/// It is a [`Covariance`] over the chosen blocks' coordinates (its `matrix`, `size`, `sigma2`
+/// and `dof` read through it) with the blocks' places in it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BlockCovariance {
     /// The blocks, in the order asked for.
     pub blocks: Vec<ParameterBlockId>,
-    /// Each block's coordinates in `matrix`.
+    /// Each block's coordinates in the covariance.
     pub ranges: Vec<Range<usize>>,
-    /// `size × size`, row-major.
-    pub matrix: Vec<f64>,
-    /// Sum of the blocks' tangent sizes.
-    pub size: usize,
-    /// The residual variance estimate σ̂².
-    pub sigma2: f64,
-    /// Degrees of freedom m − n.
-    pub dof: usize,
+    /// The covariance over the blocks' coordinates, in `ranges` order: `size` is the sum of the
+    /// blocks' tangent sizes.
+    pub covariance: Covariance,
+}
+
+impl std::ops::Deref for BlockCovariance {
+    type Target = Covariance;
+    fn deref(&self) -> &Covariance {
+        &self.covariance
+    }
 }
 
 impl BlockCovariance {
@@ -53,23 +58,22 @@ impl BlockCovariance {
         Self {
             blocks: blocks.to_vec(),
             ranges,
-            matrix,
-            size: k,
-            sigma2,
-            dof,
+            covariance: Covariance {
+                matrix,
+                size: k,
+                sigma2,
+                dof,
+            },
         }
-    }
-
-    /// Entry (i, j) of `matrix`.
-    pub fn get(&self, i: usize, j: usize) -> f64 {
-        self.matrix[i * self.size + j]
     }
 
     /// The covariance with the residual blocks' weights taken as their true `1/σ` (SciPy's
     /// `curve_fit(absolute_sigma=True)`): `(JᵀJ)⁻¹` restricted, not scaled by σ̂².
-    pub fn with_known_sigma(mut self) -> Self {
-        crate::analysis::dense::to_known_sigma(&mut self.matrix, &mut self.sigma2);
-        self
+    pub fn with_known_sigma(self) -> Self {
+        Self {
+            covariance: self.covariance.with_known_sigma(),
+            ..self
+        }
     }
 
     /// Standard errors of one of the chosen blocks (its tangent coordinates).
@@ -320,10 +324,12 @@ impl BlockProblem {
         Ok(BlockCovariance {
             blocks: blocks.to_vec(),
             ranges,
-            matrix,
-            size: k,
-            sigma2: 1.0,
-            dof: used - n,
+            covariance: Covariance {
+                matrix,
+                size: k,
+                sigma2: 1.0,
+                dof: used - n,
+            },
         })
     }
 }
@@ -473,10 +479,12 @@ impl ReducedCovariance {
         Some(BlockCovariance {
             blocks: ids.to_vec(),
             ranges,
-            matrix,
-            size: k,
-            sigma2: self.sigma2,
-            dof: self.dof,
+            covariance: Covariance {
+                matrix,
+                size: k,
+                sigma2: self.sigma2,
+                dof: self.dof,
+            },
         })
     }
 }
