@@ -6,8 +6,10 @@ from a guess, hand-eye ver.1 and `nlls plan`, with the timings left out.
     python3 scripts/same_results.py OLD_BINARY [NEW_BINARY] [--data /tmp/nlls-same]
 
 For a change that must not move a result (a refactor): build the old commit into its own target
-(`git worktree add /tmp/old REV && CARGO_TARGET_DIR=/tmp/old-target cargo build --release`),
-then compare. Files come from `../shared/bench/make_datasets.py` (every calibration kind, with
+(`git worktree add /tmp/old REV && CARGO_TARGET_DIR=/tmp/old-target cargo build --release`;
+for a REV before serde_json's `float_roundtrip` was a dependency's feature of its own, add
+`--features serde_json/float_roundtrip`, or a guess read from `--init` can be 1 ulp off), then
+compare. Files come from `../shared/bench/make_datasets.py` (every calibration kind, with
 outliers, fitted plain and under huber) and `make_bal.py`; NEW_BINARY defaults to this tree's
 `target/release/nlls`. Exit 1 on the first difference, naming the command and the key.
 """
