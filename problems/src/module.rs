@@ -500,7 +500,7 @@ pub struct Input {
 /// What an input array holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum InputKind {
-    /// Points, `(n, 3)`.
+    /// Points, `(n, d)`: as many coordinates as the module's points have.
     Points,
     /// Poses, `(n, 4, 4)` or `(n, 7)` as `tx,ty,tz,qw,qx,qy,qz`.
     Poses,
@@ -509,17 +509,17 @@ pub enum InputKind {
 /// An input array, converted.
 #[derive(Debug, Clone, PartialEq)]
 pub enum InputData {
-    /// Points.
-    Points(Vec<[f64; 3]>),
+    /// Points of any dimension.
+    Points(PointRows),
     /// Poses.
     Poses(Vec<Isometry3<f64>>),
 }
 
 impl InputData {
-    /// The points of an input [`InputKind::Points`].
-    pub fn into_points(self) -> Result<Vec<[f64; 3]>, DataError> {
+    /// The points of an input [`InputKind::Points`], `N` coordinates each.
+    pub fn into_points<const N: usize>(self) -> Result<Vec<[f64; N]>, DataError> {
         match self {
-            Self::Points(p) => Ok(p),
+            Self::Points(p) => p.to_rows(),
             Self::Poses(_) => Err(DataError::new("expected points, got poses")),
         }
     }

@@ -108,6 +108,17 @@ impl PointRows {
         debug_assert!(dim > 0 && coords.len().is_multiple_of(dim));
         Self { dim, coords }
     }
+    /// The points of `dim` coordinates each in `coords`, row by row, or an error when `dim` is
+    /// 0 or does not divide the coordinates' count.
+    pub fn try_from_flat(dim: usize, coords: Vec<f64>) -> Result<Self, DataError> {
+        if dim == 0 || !coords.len().is_multiple_of(dim) {
+            return Err(DataError::new(format!(
+                "{} coordinates are not whole points of {dim}",
+                coords.len()
+            )));
+        }
+        Ok(Self { dim, coords })
+    }
     /// Coordinates per point.
     pub fn dim(&self) -> usize {
         self.dim
@@ -132,7 +143,7 @@ impl PointRows {
     pub fn to_rows<const N: usize>(&self) -> Result<Vec<[f64; N]>, DataError> {
         if self.dim != N && !self.is_empty() {
             return Err(DataError::new(format!(
-                "points of {} coordinates where {N} are needed",
+                "points of {} coordinates where {N} are needed (shape (n, {N}))",
                 self.dim
             )));
         }

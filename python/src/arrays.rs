@@ -4,6 +4,7 @@
 use nlls::nalgebra::{
     Isometry3, Matrix3, Quaternion, Rotation3, Translation3, UnitQuaternion, Vector3,
 };
+use nlls::problems::module::PointRows;
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn,
     PyUntypedArrayMethods,
@@ -33,18 +34,18 @@ pub fn points(name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Vec<[f64; 3
         .collect())
 }
 
-/// An `(n, 3)` array of points as rows, from an array of any dimension.
-pub fn points_dyn(name: &str, a: &PyReadonlyArrayDyn<'_, f64>) -> PyResult<Vec<[f64; 3]>> {
+/// An `(n, d)` array of points of any dimension `d` as rows, from an array of any shape.
+pub fn points_dyn(name: &str, a: &PyReadonlyArrayDyn<'_, f64>) -> PyResult<PointRows> {
     let shape = a.shape();
-    if shape.len() != 2 || shape[1] != 3 {
+    if shape.len() != 2 || shape[1] == 0 {
         return Err(PyValueError::new_err(format!(
-            "{name} must have shape (n, 3), got {shape:?}"
+            "{name} must have shape (n, d), one row per point, got {shape:?}"
         )));
     }
-    let v = a.as_array();
-    Ok((0..shape[0])
-        .map(|i| [v[[i, 0]], v[[i, 1]], v[[i, 2]]])
-        .collect())
+    // The array's logical order is row by row, whatever its strides.
+    let coords: Vec<f64> = a.as_array().iter().copied().collect();
+    PointRows::try_from_flat(shape[1], coords)
+        .map_err(|e| PyValueError::new_err(format!("{name}: {e}")))
 }
 
 /// A row-major matrix with `cols` columns as a NumPy array, without copying it again.
