@@ -2544,3 +2544,19 @@ fn pose_graph_takes_its_start_and_gauge_and_names_a_free_one() {
     let out = nlls(&["fit", "plane", f, "--gauge", "free"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("apply to pose-graph"));
 }
+
+/// A module's analytic Jacobian is optional: by default `nlls fit` takes it where the module
+/// has one and dual numbers otherwise (`--jacobian analytic` insists on it).
+#[test]
+fn the_default_jacobian_falls_back_to_dual_numbers() {
+    use nlls::cli::fit::{JacobianArg, parse_fit_args};
+    use nlls::solvers::JacobianSource;
+    let args = parse_fit_args(["sphere", "points.csv"]).unwrap();
+    assert_eq!(args.jacobian, JacobianArg::Auto);
+    assert_eq!(JacobianSource::from(args.jacobian), JacobianSource::Auto);
+    let args = parse_fit_args(["sphere", "points.csv", "--jacobian", "analytic"]).unwrap();
+    assert_eq!(
+        JacobianSource::from(args.jacobian),
+        JacobianSource::Analytic
+    );
+}

@@ -219,8 +219,8 @@ def fit_module(module: str, *arrays, sigma=None, init=None, **options) -> FitRes
 def fit_registration(a, b, sigma=None, *, init=None, **options) -> FitResult:
     """Point registration ``a_i ≈ aTb · b_i``: ``a``, ``b`` of shape ``(n, 3)`` in metres.
 
-    Options are ``nlls fit``'s: ``solver`` ("lm", "gn"), ``jacobian`` ("analytic", "autodiff",
-    "numeric"), ``linear_solver``, ``loss`` ("huber:0.003", or ``loss="huber", f_scale=0.003``),
+    Options are ``nlls fit``'s: ``solver`` ("lm", "gn"), ``jacobian`` ("auto": analytic where
+    the module has one; "analytic", "autodiff", "numeric"), ``linear_solver``, ``loss`` ("huber:0.003", or ``loss="huber", f_scale=0.003``),
     ``function_tolerance``, ``gradient_tolerance``, ``parameter_tolerance``,
     ``max_iterations``, ``threads``, ``known_sigma`` (``sigma`` is the true noise), ``verbose``
     (the iteration log on stderr). ``init`` is a guess, ``{"a_T_b": Pose or 4 × 4}``.

@@ -154,7 +154,7 @@ fn prepare(args: &FitArgs) -> Result<(Options, BundleSettings), CliError> {
         .map_err(|e| CliError::BadInput(e.to_string()))?;
     let settings = BundleSettings {
         jacobian: match args.jacobian {
-            JacobianArg::Analytic => BalJacobian::Analytic,
+            JacobianArg::Auto | JacobianArg::Analytic => BalJacobian::Analytic,
             JacobianArg::Autodiff => BalJacobian::AutoDiff,
             JacobianArg::Numeric => BalJacobian::Numeric,
         },

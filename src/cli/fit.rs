@@ -186,6 +186,8 @@ impl From<SolverArg> for Method {
 /// Jacobian choice.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum JacobianArg {
+    /// The module's closed form where it has one, dual numbers otherwise.
+    Auto,
     /// The module's closed form.
     Analytic,
     /// Dual numbers.
@@ -197,6 +199,7 @@ pub enum JacobianArg {
 impl From<JacobianArg> for JacobianSource {
     fn from(j: JacobianArg) -> Self {
         match j {
+            JacobianArg::Auto => JacobianSource::Auto,
             JacobianArg::Analytic => JacobianSource::Analytic,
             JacobianArg::Autodiff => JacobianSource::AutoDiff,
             JacobianArg::Numeric => JacobianSource::Numeric,
@@ -333,7 +336,7 @@ pub struct FitArgs {
     #[arg(long, value_enum, default_value = "lm")]
     pub solver: SolverArg,
     /// Jacobian source.
-    #[arg(long, value_enum, default_value = "analytic")]
+    #[arg(long, value_enum, default_value = "auto")]
     pub jacobian: JacobianArg,
     /// Linear solver.
     #[arg(long = "linear-solver", value_enum, default_value = "auto")]

@@ -97,7 +97,7 @@ fn prepare(
         ));
     }
     super::export::parse_pose(args.export.as_deref())?;
-    if args.jacobian != JacobianArg::Analytic {
+    if !matches!(args.jacobian, JacobianArg::Auto | JacobianArg::Analytic) {
         return Err(CliError::BadInput(
             "hand-eye-poses: the fit uses its analytic Jacobian (checked against dual numbers \
              in the tests); --jacobian must be analytic"
