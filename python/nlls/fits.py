@@ -110,7 +110,7 @@ def _loss_word(loss: Optional[str], f_scale: Optional[float]) -> str:
 
 def _words(
     solver="lm",
-    jacobian="analytic",
+    jacobian="auto",
     linear_solver="auto",
     loss=None,
     f_scale=None,
