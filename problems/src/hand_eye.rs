@@ -811,11 +811,7 @@ impl Module for HandEye {
         sigmas: Option<Vec<f64>>,
         o: &ModuleOptions,
     ) -> Result<Design, FitError> {
-        let CandidateSet::Poses(p) = candidates else {
-            return Err(FitError::Degenerate(
-                "hand-eye candidates are arm poses, not points".into(),
-            ));
-        };
+        let p = candidates.poses("hand-eye candidates are arm poses")?;
         match o.marker {
             Some(_) => design_v1(self, &e.c_t_arm, &e.h_p, p, sigmas),
             None => design_v2(self, e, p, sigmas),

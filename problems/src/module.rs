@@ -212,6 +212,24 @@ pub enum CandidateSet {
     Points(PointRows),
 }
 
+impl CandidateSet {
+    /// The candidate points of `N` coordinates, or an error `"{what}, not poses"` for poses
+    /// (`what`: "sphere candidates are points").
+    pub fn points<const N: usize>(&self, what: &str) -> Result<Vec<[f64; N]>, FitError> {
+        match self {
+            Self::Points(p) => Ok(p.to_rows()?),
+            Self::Poses(_) => Err(FitError::Degenerate(format!("{what}, not poses"))),
+        }
+    }
+    /// The candidate poses, or an error `"{what}, not points"` for points.
+    pub fn poses(&self, what: &str) -> Result<&[Isometry3<f64>], FitError> {
+        match self {
+            Self::Poses(p) => Ok(p),
+            Self::Points(_) => Err(FitError::Degenerate(format!("{what}, not points"))),
+        }
+    }
+}
+
 /// What a module plans over.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Planning {

@@ -577,12 +577,12 @@ impl Module for Pivot {
         sigmas: Option<Vec<f64>>,
         _: &ModuleOptions,
     ) -> Result<Design, FitError> {
-        match candidates {
-            CandidateSet::Poses(p) => design(self, e, p, sigmas),
-            CandidateSet::Points(_) => Err(FitError::Degenerate(
-                "pivot candidates are arm poses, not points".into(),
-            )),
-        }
+        design(
+            self,
+            e,
+            candidates.poses("pivot candidates are arm poses")?,
+            sigmas,
+        )
     }
 
     fn examples() -> Vec<Example> {

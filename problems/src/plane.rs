@@ -435,12 +435,12 @@ impl Module for Plane {
         sigmas: Option<Vec<f64>>,
         _: &ModuleOptions,
     ) -> Result<Design, FitError> {
-        match candidates {
-            CandidateSet::Points(p) => design(self, e, &p.to_rows()?, sigmas),
-            CandidateSet::Poses(_) => Err(FitError::Degenerate(
-                "plane candidates are points, not poses".into(),
-            )),
-        }
+        design(
+            self,
+            e,
+            &candidates.points("plane candidates are points")?,
+            sigmas,
+        )
     }
 
     fn examples() -> Vec<Example> {

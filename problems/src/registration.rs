@@ -706,12 +706,12 @@ impl Module for Registration {
         sigmas: Option<Vec<f64>>,
         _: &ModuleOptions,
     ) -> Result<Design, FitError> {
-        match candidates {
-            CandidateSet::Points(p) => design(self, e, &p.to_rows()?, sigmas),
-            CandidateSet::Poses(_) => Err(FitError::Degenerate(
-                "registration candidates are points b_p, not poses".into(),
-            )),
-        }
+        design(
+            self,
+            e,
+            &candidates.points("registration candidates are points b_p")?,
+            sigmas,
+        )
     }
 
     fn examples() -> Vec<Example> {

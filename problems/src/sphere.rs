@@ -729,12 +729,12 @@ impl Module for Sphere {
         sigmas: Option<Vec<f64>>,
         _: &ModuleOptions,
     ) -> Result<Design, FitError> {
-        match candidates {
-            CandidateSet::Points(p) => design(self, e, &p.to_rows()?, sigmas),
-            CandidateSet::Poses(_) => Err(FitError::Degenerate(
-                "sphere candidates are points, not poses".into(),
-            )),
-        }
+        design(
+            self,
+            e,
+            &candidates.points("sphere candidates are points")?,
+            sigmas,
+        )
     }
 
     fn examples() -> Vec<Example> {
