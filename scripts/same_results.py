@@ -12,6 +12,12 @@ for a REV before serde_json's `float_roundtrip` was a dependency's feature of it
 compare. Files come from `../shared/bench/make_datasets.py` (every calibration kind, with
 outliers, fitted plain and under huber) and `make_bal.py`; NEW_BINARY defaults to this tree's
 `target/release/nlls`. Exit 1 on the first difference, naming the command and the key.
+
+For a change that may move results by rounding only (sums taken in another order, fused
+multiply-adds), `--relative TOL` accepts numbers within `|a − b| ≤ TOL·max(|a|, |b|, FLOOR)`
+(`--floor`, default 1e-12, for values that are zero up to rounding) and reports each command's
+largest relative difference and where it is; anything else (a key, a string, a flag, a count)
+must still be equal.
 """
 import argparse
 import json
@@ -55,6 +61,42 @@ def first_difference(a, b, path="$"):
     return None if a == b or (a != a and b != b) else path
 
 
+def largest_difference(a, b, floor, path="$"):
+    """(relative difference, path) of the numbers furthest apart, or (None, path) where the
+    two differ in anything but a number's value."""
+    if isinstance(a, bool) or isinstance(b, bool) or not (
+            isinstance(a, (int, float)) and isinstance(b, (int, float))):
+        if type(a) is not type(b):
+            return None, path
+    if isinstance(a, dict):
+        worst = (0.0, path)
+        for k in sorted(set(a) | set(b)):
+            if k not in a or k not in b:
+                return None, f"{path}.{k}"
+            d = largest_difference(a[k], b[k], floor, f"{path}.{k}")
+            if d[0] is None:
+                return d
+            worst = max(worst, d, key=lambda t: t[0])
+        return worst
+    if isinstance(a, list):
+        if len(a) != len(b):
+            return None, f"{path} (length)"
+        worst = (0.0, path)
+        for i, (x, y) in enumerate(zip(a, b)):
+            d = largest_difference(x, y, floor, f"{path}[{i}]")
+            if d[0] is None:
+                return d
+            worst = max(worst, d, key=lambda t: t[0])
+        return worst
+    if isinstance(a, float) or isinstance(b, float):
+        if a == b or (a != a and b != b):
+            return 0.0, path
+        if a != a or b != b:
+            return None, path
+        return abs(a - b) / max(abs(a), abs(b), floor), path
+    return (0.0, path) if a == b else (None, path)
+
+
 def make(script, args, out):
     subprocess.run([sys.executable, os.path.join(SHARED, "bench", script), *args, "--out", out],
                    check=True, capture_output=True)
@@ -65,6 +107,9 @@ def main():
     ap.add_argument("old")
     ap.add_argument("new", nargs="?", default=os.path.join(ROOT, "target", "release", "nlls"))
     ap.add_argument("--data", default="/tmp/nlls-same")
+    ap.add_argument("--relative", type=float, default=None,
+                    help="accept numbers this close (relative), reporting the largest gap")
+    ap.add_argument("--floor", type=float, default=1e-12)
     args = ap.parse_args()
     d = args.data
     os.makedirs(d, exist_ok=True)
@@ -115,6 +160,7 @@ def main():
         runs.append(["plan", kind, f(stem + ".csv"), "--sample", "40"])
         runs.append(["plan", kind, f(stem + ".csv"), "--sample", "40", "--criterion",
                      "d-optimal"])
+    worst, exact = (0.0, ""), 0
     for words in runs:
         out = []
         for binary in (args.old, args.new):
@@ -122,11 +168,26 @@ def main():
             if p.returncode != 0:
                 sys.exit(f"{binary} {' '.join(words)} failed: {p.stderr[-500:]}")
             out.append(strip(json.loads(p.stdout)))
-        diff = first_difference(*out)
-        if diff:
-            sys.exit(f"differ at {diff}: nlls {' '.join(words)}")
-        print(f"same: nlls {' '.join(os.path.basename(w) for w in words)}")
-    print(f"{len(runs)} commands, the same results")
+        shown = " ".join(os.path.basename(w) for w in words)
+        if args.relative is None:
+            diff = first_difference(*out)
+            if diff:
+                sys.exit(f"differ at {diff}: nlls {' '.join(words)}")
+            print(f"same: nlls {shown}")
+            continue
+        gap, where = largest_difference(*out, args.floor)
+        if gap is None or gap > args.relative:
+            what = "not a rounding difference" if gap is None else f"{gap:.1e} apart"
+            sys.exit(f"differ at {where} ({what}): nlls {' '.join(words)}")
+        worst = max(worst, (gap, f"{where} of nlls {shown}"), key=lambda t: t[0])
+        exact += gap == 0.0
+        print(f"{'same' if gap == 0.0 else f'{gap:.1e}'}: nlls {shown}" +
+              (f" (at {where})" if gap else ""))
+    if args.relative is None:
+        print(f"{len(runs)} commands, the same results")
+    else:
+        print(f"{len(runs)} commands: {exact} the same bit for bit, the others within "
+              f"{worst[0]:.1e} relative (largest at {worst[1]})")
 
 
 if __name__ == "__main__":

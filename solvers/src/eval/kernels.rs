@@ -1,7 +1,9 @@
-//! Small dense block products of the Schur complement, with loops of constant bounds for
-//! the common block sizes (2-row residuals; 3, 4, 6, 8, 9, 12 and 16 columns: points, poses,
-//! BAL cameras, and the intrinsics of the lens models), and loops over contiguous rows for any
-//! other size (a custom model's blocks, a pose-graph edge's rows).
+//! The small dense block products of the normal equations, one family for both problem kinds:
+//! a dense problem's `JᵀJ` and `Jᵀr` (each residual block's whole Jacobian is one diagonal
+//! block) and the Schur complement's blocks. Loops have constant bounds for the common sizes
+//! (1 to 3 residual rows over up to 12 unknowns; 2-row residuals over 3, 4, 6, 8, 9, 12 and 16
+//! columns: points, poses, BAL cameras, and the intrinsics of the lens models), and run over
+//! contiguous rows for any other size (a custom model's blocks, a pose-graph edge's rows).
 //!
 //! On x86-64 processors with AVX2 and FMA (detected at run time) the same loops are compiled
 //! for those instructions: fused multiply-adds round once instead of twice, so results differ
@@ -218,7 +220,7 @@ fn upper_fused<const R: usize, const T: usize>(j: &[f64], cols: usize, c: usize,
 
 /// The upper triangle (row ≤ column) of `out += J₁ᵀ J₁` over the rows of one block Jacobian
 /// (row-major, `cols` wide), `J₁` the `t` columns from `c`; `out` is `t × t`, row-major, and
-/// its lower triangle is not touched ([`mirror_upper`](crate::eval::pass::mirror_upper) completes
+/// its lower triangle is not touched ([`mirror_upper`] completes
 /// it once every term is in).
 /// Each upper entry is summed exactly as [`add_outer`] sums it.
 #[inline]
@@ -282,18 +284,28 @@ pub(crate) fn add_outer_upper_and_gradient(
     out: &mut [f64],
     g: &mut [f64],
 ) {
+    // One arm per (rows, columns) up to 3 × 12 (a dense problem's whole block: one to three
+    // residuals over up to twelve unknowns) and the Schur complement's 2 × 16, so that the
+    // loops have constant bounds and unroll.
+    macro_rules! go {
+        ($r:literal, $t:literal) => {{
+            #[cfg(target_arch = "x86_64")]
+            if fused() {
+                // SAFETY: the processor has AVX2 and FMA (checked just above).
+                return unsafe { upper_gradient_fused::<$r, $t>(j, cols, c, r, out, g) };
+            }
+            upper_fixed::<false, $r, $t>(j, cols, c, out);
+            jtr_fixed::<$r, $t>(j, cols, c, r, g);
+        }};
+    }
     macro_rules! sizes {
         ($($t:literal)+) => {
             match (r.len(), t) {
-                $((2, $t) => {
-                    #[cfg(target_arch = "x86_64")]
-                    if fused() {
-                        // SAFETY: the processor has AVX2 and FMA (checked just above).
-                        return unsafe { upper_gradient_fused::<2, $t>(j, cols, c, r, out, g) };
-                    }
-                    upper_fixed::<false, 2, $t>(j, cols, c, out);
-                    jtr_fixed::<2, $t>(j, cols, c, r, g);
-                })+
+                $(
+                    (1, $t) => go!(1, $t),
+                    (2, $t) => go!(2, $t),
+                    (3, $t) => go!(3, $t),
+                )+
                 _ => {
                     add_outer_upper(j, r.len(), cols, (c, t), out);
                     add_transposed_product(j, cols, c, r, &mut g[..t]);
@@ -301,7 +313,7 @@ pub(crate) fn add_outer_upper_and_gradient(
             }
         };
     }
-    sizes!(3 4 6 8 9 12 16);
+    sizes!(1 2 3 4 5 6 7 8 9 10 11 12 16);
 }
 
 #[inline(always)]
@@ -507,10 +519,19 @@ pub(crate) fn left_multiply(a: &[f64], w: &[f64], (te, tf): (usize, usize), y: &
     sizes!((3, 9)(3, 6)(3, 4)(6, 4)(6, 6)(3, 3));
 }
 
+/// Copies the upper triangle of the row-major `n × n` matrix `m` onto its lower one (sums
+/// of symmetric products are made on one triangle).
+pub(crate) fn mirror_upper(m: &mut [f64], n: usize) {
+    for p in 1..n {
+        for q in 0..p {
+            m[p * n + q] = m[q * n + p];
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::eval::pass::mirror_upper;
 
     /// A block Jacobian of `rows × cols` with values that round differently in every order.
     fn jacobian(rows: usize, cols: usize) -> Vec<f64> {
@@ -541,6 +562,37 @@ mod tests {
                                 .map(|k| j[k * cols + c + p] * j[k * cols + c + q])
                                 .sum::<f64>();
                         assert!((full[p * t + q] - want).abs() <= 1e-12 * want.abs().max(1.0));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_diagonal_block_with_its_gradient_equals_the_two_products_bit_for_bit() {
+        // Every arm of the one-call kernel (1 to 3 rows × 1 to 12 and 16 columns, a dense
+        // problem's whole block or a Schur parameter block) and the sizes past them.
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for rows in 1..=4 {
+            for t in (1..=17).chain([24]) {
+                for (c, cols) in [(0, t), (3, t + 5)] {
+                    let j = jacobian(rows, cols);
+                    let r: Vec<f64> = (0..rows).map(|k| 0.7 - 1.3 * k as f64).collect();
+                    let h0: Vec<f64> = (0..t * t).map(|i| (i % t * (i / t)) as f64 * 0.1).collect();
+                    let g0: Vec<f64> = (0..t).map(|q| q as f64 * 0.5).collect();
+                    let (mut h1, mut g1) = (h0.clone(), g0.clone());
+                    add_outer_upper_and_gradient(&j, cols, (c, t), &r, &mut h1, &mut g1);
+                    let (mut h2, mut g2) = (h0.clone(), g0.clone());
+                    add_outer_upper(&j, rows, cols, (c, t), &mut h2);
+                    add_transposed_product(&j, cols, c, &r, &mut g2);
+                    let at = format!("rows {rows}, t {t}, from column {c}");
+                    assert_eq!(bits(&h1), bits(&h2), "{at}");
+                    assert_eq!(bits(&g1), bits(&g2), "{at}");
+                    // The lower triangle is left as it was.
+                    for p in 0..t {
+                        for q in 0..p {
+                            assert_eq!(h1[p * t + q].to_bits(), h0[p * t + q].to_bits(), "{at}");
+                        }
                     }
                 }
             }

@@ -2,7 +2,7 @@
 //! differences), the [`Pass`](pass::Pass) over residual blocks that accumulates `JᵀJ`, `Jᵀr`
 //! or stacks `[J | r]` (one for the one-block [`Problem`](crate::Problem), one for a
 //! [`BlockProblem`](crate::BlockProblem)), the threads a pass runs on, and the small dense
-//! block products.
+//! block products that both passes and the Schur complement accumulate with.
 
 pub(crate) mod block_evaluator;
 pub(crate) mod jacobian;

@@ -6,6 +6,7 @@
 //! accumulate it are compiled once).
 
 use crate::eval::jacobian::{BlockJacobian, WithBlockJacobian, with_block_jacobian};
+use crate::eval::kernels::{self, mirror_upper};
 use crate::{EvalError, JacobianSource, Loss, Manifold, Problem};
 
 /// One problem with one Jacobian source and loss, as the solvers see it.
@@ -616,96 +617,22 @@ fn accumulate_blocks(
     range: std::ops::Range<usize>,
     squared_norms: &mut [f64],
 ) -> Result<f64, EvalError> {
-    let (b, n) = (w.r.len() / w.chunk, w.g.len());
+    let n = w.g.len();
     let trivial = loss == Loss::Trivial;
     let start = range.start;
     let mut cost = 0.0;
-    // One loop per (block size, tangent size) pair up to 3 × 12, so that the accumulation's
-    // loops have constant bounds and unroll: it is a third of an autodiff pass otherwise.
-    macro_rules! blocks {
-        ($accumulate:expr) => {
-            w.for_blocks(x, range, |i, r, j, h, g| {
-                let norm = r.iter().map(|v| v * v).sum();
-                squared_norms[i - start] = norm;
-                cost += if trivial {
-                    0.5 * norm
-                } else {
-                    loss.correct(r, Some(j), n)
-                };
-                $accumulate(&*r, &*j, h, g);
-            })?
+    w.for_blocks(x, range, |i, r, j, h, g| {
+        let norm = r.iter().map(|v| v * v).sum();
+        squared_norms[i - start] = norm;
+        cost += if trivial {
+            0.5 * norm
+        } else {
+            loss.correct(r, Some(j), n)
         };
-    }
-    macro_rules! sizes {
-        ($($nn:literal)+) => {
-            match (b, n) {
-                $(
-                    (1, $nn) => blocks!(accumulate_fixed::<1, $nn>),
-                    (2, $nn) => blocks!(accumulate_fixed::<2, $nn>),
-                    (3, $nn) => blocks!(accumulate_fixed::<3, $nn>),
-                )+
-                (1, _) => blocks!(|r, j, h, g| accumulate::<1>(r, j, n, h, g)),
-                (2, _) => blocks!(|r, j, h, g| accumulate::<2>(r, j, n, h, g)),
-                (3, _) => blocks!(|r, j, h, g| accumulate::<3>(r, j, n, h, g)),
-                _ => blocks!(|r, j, h, g| accumulate_any(r, j, b, n, h, g)),
-            }
-        };
-    }
-    sizes!(1 2 3 4 5 6 7 8 9 10 11 12);
+        // The block's whole Jacobian is the one diagonal block of this dense `JᵀJ`.
+        kernels::add_outer_upper_and_gradient(j, n, (0, n), r, h, g);
+    })?;
     Ok(cost)
-}
-
-/// Adds one block's `JᵀJ` (upper triangle) and `Jᵀr`, the block's `B` rows fused so that each
-/// entry of `JᵀJ` is loaded and stored once per block.
-#[inline(always)]
-fn accumulate<const B: usize>(r: &[f64], j: &[f64], n: usize, h: &mut [f64], g: &mut [f64]) {
-    for a in 0..n {
-        let ja: [f64; B] = std::array::from_fn(|k| j[k * n + a]);
-        g[a] += (0..B).map(|k| ja[k] * r[k]).sum::<f64>();
-        let row = &mut h[a * n..(a + 1) * n];
-        for c in a..n {
-            let mut s = 0.0;
-            for k in 0..B {
-                s += ja[k] * j[k * n + c];
-            }
-            row[c] += s;
-        }
-    }
-}
-
-/// [`accumulate`] with the tangent size `N` known at compile time.
-#[inline(always)]
-fn accumulate_fixed<const B: usize, const N: usize>(
-    r: &[f64],
-    j: &[f64],
-    h: &mut [f64],
-    g: &mut [f64],
-) {
-    let (r, j, h, g) = (&r[..B], &j[..B * N], &mut h[..N * N], &mut g[..N]);
-    for a in 0..N {
-        let ja: [f64; B] = std::array::from_fn(|k| j[k * N + a]);
-        g[a] += (0..B).map(|k| ja[k] * r[k]).sum::<f64>();
-        for c in a..N {
-            let mut s = 0.0;
-            for k in 0..B {
-                s += ja[k] * j[k * N + c];
-            }
-            h[a * N + c] += s;
-        }
-    }
-}
-
-/// [`accumulate`] for any block size.
-fn accumulate_any(r: &[f64], j: &[f64], b: usize, n: usize, h: &mut [f64], g: &mut [f64]) {
-    for a in 0..n {
-        for k in 0..b {
-            g[a] += j[k * n + a] * r[k];
-        }
-        for c in a..n {
-            let s: f64 = (0..b).map(|k| j[k * n + a] * j[k * n + c]).sum();
-            h[a * n + c] += s;
-        }
-    }
 }
 
 /// `r_iᵀ(I − w J_i H⁻¹ J_iᵀ)⁻¹ r_i` for one block (`r` of size b, `j` b × n row-major), with
@@ -783,16 +710,6 @@ fn studentized(
 pub(crate) struct Linearization {
     pub(crate) residuals: Vec<f64>,
     pub(crate) jacobian: Vec<f64>,
-}
-
-/// Copies the upper triangle of the row-major `n × n` matrix `m` onto its lower one (sums
-/// of symmetric products are made on one triangle).
-pub(crate) fn mirror_upper(m: &mut [f64], n: usize) {
-    for p in 1..n {
-        for q in 0..p {
-            m[p * n + q] = m[q * n + p];
-        }
-    }
 }
 
 #[cfg(test)]

@@ -23,9 +23,10 @@
 use crate::EvalError;
 use crate::blocks::layout::Layout;
 use crate::eval::kernels;
+use crate::eval::kernels::mirror_upper;
 use crate::eval::parallel::{on_parts, parts_of, weighted_parts};
+use crate::eval::pass::Linearization;
 use crate::eval::pass::Pass;
-use crate::eval::pass::{Linearization, mirror_upper};
 use crate::linalg::dense::Singular;
 use crate::linalg::schur::{invert_spd, jacobian_step_norm2};
 use std::ops::Range;

@@ -14,10 +14,11 @@
 use crate::EvalError;
 use crate::SparseOrdering;
 use crate::blocks::layout::Layout;
+use crate::eval::kernels::mirror_upper;
 use crate::eval::kernels::{self, add_outer, left_multiply, sub_wt_y};
 use crate::eval::parallel::{on_items, on_parts, parts_of, split, split_weighted};
+use crate::eval::pass::Linearization;
 use crate::eval::pass::Pass;
-use crate::eval::pass::{Linearization, mirror_upper};
 use crate::linalg::dense::Singular;
 use crate::linalg::sparse_llt::SparseLlt;
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
