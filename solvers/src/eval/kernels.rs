@@ -192,8 +192,11 @@ pub(crate) fn add_outer(
     );
 }
 
+/// The upper triangle of `out += J₁ᵀ J₁`, `J₁` the `T` columns from `c` of `R` rows `cols`
+/// wide. `F`: fused multiply-adds. `S`: each entry's products summed first and then added
+/// (the dense pass's order), instead of added into the entry row by row.
 #[inline(always)]
-fn upper_fixed<const F: bool, const R: usize, const T: usize>(
+fn upper_fixed<const F: bool, const S: bool, const R: usize, const T: usize>(
     j: &[f64],
     cols: usize,
     c: usize,
@@ -203,11 +206,11 @@ fn upper_fixed<const F: bool, const R: usize, const T: usize>(
     let a: [[f64; T]; R] = rows_of(j, cols, c);
     for p in 0..T {
         for q in p..T {
-            let mut acc = out[p * T + q];
+            let mut acc = if S { 0.0 } else { out[p * T + q] };
             for row in &a {
                 acc = madd::<F>(acc, row[p], row[q]);
             }
-            out[p * T + q] = acc;
+            out[p * T + q] = if S { out[p * T + q] + acc } else { acc };
         }
     }
 }
@@ -215,7 +218,7 @@ fn upper_fixed<const F: bool, const R: usize, const T: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn upper_fused<const R: usize, const T: usize>(j: &[f64], cols: usize, c: usize, out: &mut [f64]) {
-    upper_fixed::<true, R, T>(j, cols, c, out)
+    upper_fixed::<true, false, R, T>(j, cols, c, out)
 }
 
 /// The upper triangle (row ≤ column) of `out += J₁ᵀ J₁` over the rows of one block Jacobian
@@ -240,7 +243,7 @@ pub(crate) fn add_outer_upper(
                         // SAFETY: the processor has AVX2 and FMA (checked just above).
                         return unsafe { upper_fused::<2, $t>(j, cols, c, out) };
                     }
-                    upper_fixed::<false, 2, $t>(j, cols, c, out)
+                    upper_fixed::<false, false, 2, $t>(j, cols, c, out)
                 })+
                 _ => {
                     #[cfg(target_arch = "x86_64")]
@@ -266,8 +269,8 @@ fn upper_gradient_fused<const R: usize, const T: usize>(
     out: &mut [f64],
     g: &mut [f64],
 ) {
-    upper_fixed::<true, R, T>(j, cols, c, out);
-    jtr_fixed::<R, T>(j, cols, c, r, g);
+    upper_fixed::<true, false, R, T>(j, cols, c, out);
+    jtr_fixed::<false, R, T>(j, cols, c, r, g);
 }
 
 /// [`add_outer_upper`] and [`add_transposed_product`] of the same columns in one call (a
@@ -284,28 +287,18 @@ pub(crate) fn add_outer_upper_and_gradient(
     out: &mut [f64],
     g: &mut [f64],
 ) {
-    // One arm per (rows, columns) up to 3 × 12 (a dense problem's whole block: one to three
-    // residuals over up to twelve unknowns) and the Schur complement's 2 × 16, so that the
-    // loops have constant bounds and unroll.
-    macro_rules! go {
-        ($r:literal, $t:literal) => {{
-            #[cfg(target_arch = "x86_64")]
-            if fused() {
-                // SAFETY: the processor has AVX2 and FMA (checked just above).
-                return unsafe { upper_gradient_fused::<$r, $t>(j, cols, c, r, out, g) };
-            }
-            upper_fixed::<false, $r, $t>(j, cols, c, out);
-            jtr_fixed::<$r, $t>(j, cols, c, r, g);
-        }};
-    }
     macro_rules! sizes {
         ($($t:literal)+) => {
             match (r.len(), t) {
-                $(
-                    (1, $t) => go!(1, $t),
-                    (2, $t) => go!(2, $t),
-                    (3, $t) => go!(3, $t),
-                )+
+                $((2, $t) => {
+                    #[cfg(target_arch = "x86_64")]
+                    if fused() {
+                        // SAFETY: the processor has AVX2 and FMA (checked just above).
+                        return unsafe { upper_gradient_fused::<2, $t>(j, cols, c, r, out, g) };
+                    }
+                    upper_fixed::<false, false, 2, $t>(j, cols, c, out);
+                    jtr_fixed::<false, 2, $t>(j, cols, c, r, g);
+                })+
                 _ => {
                     add_outer_upper(j, r.len(), cols, (c, t), out);
                     add_transposed_product(j, cols, c, r, &mut g[..t]);
@@ -313,11 +306,69 @@ pub(crate) fn add_outer_upper_and_gradient(
             }
         };
     }
-    sizes!(1 2 3 4 5 6 7 8 9 10 11 12 16);
+    sizes!(3 4 6 8 9 12 16);
+}
+
+/// A dense problem's residual block into its normal equations: `h += JᵀJ` (upper triangle)
+/// and `g += Jᵀr`, `j` the block's `r.len() × n` Jacobian (row-major), `h` the `n × n` sums.
+///
+/// The same loops as [`add_outer_upper_and_gradient`], summed as the dense pass always has:
+/// each entry's products over the block's rows first, then added to the sum, never fused.
+/// The Schur complement adds each row's product into the entry instead (and fuses where the
+/// processor can); keeping both orders keeps every fit's results the same bit for bit.
+#[inline]
+pub(crate) fn add_block_normal_equations(
+    j: &[f64],
+    r: &[f64],
+    n: usize,
+    h: &mut [f64],
+    g: &mut [f64],
+) {
+    // One arm per (rows, unknowns) up to 3 × 12, so that the loops have constant bounds and
+    // unroll: the accumulation is a third of an autodiff pass otherwise.
+    macro_rules! sizes {
+        ($($t:literal)+) => {
+            match (r.len(), n) {
+                $(
+                    (1, $t) => block_fixed::<1, $t>(j, r, h, g),
+                    (2, $t) => block_fixed::<2, $t>(j, r, h, g),
+                    (3, $t) => block_fixed::<3, $t>(j, r, h, g),
+                )+
+                (rows, _) => block_any(j, r, rows, n, h, g),
+            }
+        };
+    }
+    sizes!(1 2 3 4 5 6 7 8 9 10 11 12);
 }
 
 #[inline(always)]
-fn jtr_fixed<const R: usize, const T: usize>(
+fn block_fixed<const R: usize, const T: usize>(j: &[f64], r: &[f64], h: &mut [f64], g: &mut [f64]) {
+    upper_fixed::<false, true, R, T>(j, T, 0, h);
+    jtr_fixed::<true, R, T>(j, T, 0, r, g);
+}
+
+/// [`block_fixed`] for sizes known only at run time, each entry summed in the same order.
+fn block_any(j: &[f64], r: &[f64], rows: usize, n: usize, h: &mut [f64], g: &mut [f64]) {
+    for a in 0..n {
+        if rows <= 3 {
+            g[a] += (0..rows).map(|k| j[k * n + a] * r[k]).sum::<f64>();
+        } else {
+            // Blocks of more rows have always added each row's product in turn.
+            for k in 0..rows {
+                g[a] += j[k * n + a] * r[k];
+            }
+        }
+        for c in a..n {
+            let s: f64 = (0..rows).map(|k| j[k * n + a] * j[k * n + c]).sum();
+            h[a * n + c] += s;
+        }
+    }
+}
+
+/// `g += J₁ᵀ r`, `J₁` the `T` columns from `c` of `R` rows `cols` wide; `S` as
+/// [`upper_fixed`]'s.
+#[inline(always)]
+fn jtr_fixed<const S: bool, const R: usize, const T: usize>(
     j: &[f64],
     cols: usize,
     c: usize,
@@ -325,6 +376,12 @@ fn jtr_fixed<const R: usize, const T: usize>(
     g: &mut [f64],
 ) {
     let g = &mut g[..T];
+    if S {
+        for (q, gq) in g.iter_mut().enumerate() {
+            *gq += (0..R).map(|k| j[k * cols + c + q] * r[k]).sum::<f64>();
+        }
+        return;
+    }
     let mut acc: [f64; T] = array_of(g);
     for k in 0..R {
         let row = &j[k * cols + c..k * cols + c + T];
@@ -342,7 +399,7 @@ pub(crate) fn add_transposed_product(j: &[f64], cols: usize, c: usize, r: &[f64]
     macro_rules! sizes {
         ($($t:literal)+) => {
             match (r.len(), g.len()) {
-                $((2, $t) => jtr_fixed::<2, $t>(j, cols, c, r, g),)+
+                $((2, $t) => jtr_fixed::<false, 2, $t>(j, cols, c, r, g),)+
                 _ => {
                     for (k, rk) in r.iter().enumerate() {
                         let row = &j[k * cols + c..k * cols + c + g.len()];
@@ -595,6 +652,46 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn a_dense_block_is_summed_rows_first_for_every_size() {
+        // The dense pass's order, written out: each entry's products over the block's rows
+        // summed from zero, then added (the gradient row by row past three rows).
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for rows in 1..=5 {
+            for n in (1..=14).chain([20]) {
+                let j = jacobian(rows, n);
+                let r: Vec<f64> = (0..rows).map(|k| 0.7 - 1.3 * k as f64).collect();
+                let h0: Vec<f64> = (0..n * n).map(|i| (i % n * (i / n)) as f64 * 0.1).collect();
+                let g0: Vec<f64> = (0..n).map(|q| q as f64 * 0.5).collect();
+                let (mut h, mut g) = (h0.clone(), g0.clone());
+                add_block_normal_equations(&j, &r, n, &mut h, &mut g);
+                let (mut hw, mut gw) = (h0.clone(), g0.clone());
+                for a in 0..n {
+                    if rows <= 3 {
+                        let mut s = 0.0;
+                        for k in 0..rows {
+                            s += j[k * n + a] * r[k];
+                        }
+                        gw[a] += s;
+                    } else {
+                        for k in 0..rows {
+                            gw[a] += j[k * n + a] * r[k];
+                        }
+                    }
+                    for c in a..n {
+                        let mut s = 0.0;
+                        for k in 0..rows {
+                            s += j[k * n + a] * j[k * n + c];
+                        }
+                        hw[a * n + c] += s;
+                    }
+                }
+                assert_eq!(bits(&h), bits(&hw), "rows {rows}, n {n}");
+                assert_eq!(bits(&g), bits(&gw), "rows {rows}, n {n}");
             }
         }
     }

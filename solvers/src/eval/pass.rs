@@ -629,8 +629,7 @@ fn accumulate_blocks(
         } else {
             loss.correct(r, Some(j), n)
         };
-        // The block's whole Jacobian is the one diagonal block of this dense `JᵀJ`.
-        kernels::add_outer_upper_and_gradient(j, n, (0, n), r, h, g);
+        kernels::add_block_normal_equations(j, r, n, h, g);
     })?;
     Ok(cost)
 }
