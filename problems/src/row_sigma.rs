@@ -119,11 +119,7 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("c.csv") && e.contains('3'), "{e}");
-        assert!(crate::io::check_points(&p_nan()).is_err());
-    }
-
-    fn p_nan() -> Vec<[f64; 2]> {
-        vec![[0.0, f64::NAN]]
+        assert!(crate::io::check_points(&[[0.0, f64::NAN]]).is_err());
     }
 
     #[test]

@@ -269,14 +269,12 @@ pub(crate) fn sample_point_rows(
     check_sampling(points.len(), margin)?;
     let (lo, hi) = widened_box(points.iter(), points.dim(), margin);
     let mut g = Rng::new(seed);
-    let rows: Vec<f64> = (0..n)
-        .flat_map(|_| {
-            (0..points.dim())
-                .map(|k| g.uniform(lo[k], hi[k]))
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    Ok(PointRows::from_flat(points.dim(), rows))
+    let dim = points.dim();
+    let mut rows = Vec::with_capacity(n * dim);
+    for _ in 0..n {
+        rows.extend((0..dim).map(|k| g.uniform(lo[k], hi[k])));
+    }
+    Ok(PointRows::from_flat(dim, rows))
 }
 
 pub(crate) fn check_sampling(len: usize, margin: f64) -> Result<(), FitError> {

@@ -627,8 +627,8 @@ mod tests {
 
     #[test]
     fn the_diagonal_block_with_its_gradient_equals_the_two_products_bit_for_bit() {
-        // Every arm of the one-call kernel (1 to 3 rows × 1 to 12 and 16 columns, a dense
-        // problem's whole block or a Schur parameter block) and the sizes past them.
+        // The Schur entry's arms (2 rows × 3, 4, 6, 8, 9, 12, 16 columns), its run-time
+        // loops for every other size, from the first column and from inside a wider row.
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for rows in 1..=4 {
             for t in (1..=17).chain([24]) {
