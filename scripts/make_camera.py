@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Camera files of any lens model, projected by the reference that has the model.
 
-    python make_camera.py --model fisheye|rational|double-sphere|eucm [--views 20]
+    python make_camera.py --model opencv|fisheye|rational|double-sphere|eucm [--views 20]
                           [--max-angle 89] [--noise 0.3] [--seed 1] [--out DIR]
 
 writes DIR/camera_MODEL_vV_aA_sS.csv (`view,x,y,z,u,v`, shared/bench/FORMAT.md's camera kind)
@@ -11,8 +11,8 @@ and .truth.json (`camera` with `model` and its parameters by name, as `nlls fit 
 the optical axis, facing the camera within 45 degrees and rolled up to 30; a view is drawn again
 unless every corner lies within --max-angle of the axis and inside the image (less 5 px). The
 pixels come from OpenCV's own functions where it has the model (`cv2.fisheye.projectPoints`,
-`cv2.projectPoints` with the rational model's 8 coefficients) and from the model's published
-formula otherwise (double sphere: Usenko et al. 2018; EUCM: Khomutenko et al. 2016). Each seed
+`cv2.projectPoints` with the default model's 5 coefficients or the rational model's 8) and from
+the model's published formula otherwise (double sphere: Usenko et al. 2018; EUCM: Khomutenko et al. 2016). Each seed
 draws its own lens around a typical one. Needs numpy and opencv-python-headless.
 
 OpenCV's fisheye projection mirrors points at 90 degrees or more from the axis (it takes atan(r/z)),
@@ -35,6 +35,11 @@ def lens(model, rng):
         f = u(395, 415)
         return {"fx": f, "fy": f * u(0.997, 1.003), "cx": 639.5 + u(-8, 8), "cy": 511.5 + u(-8, 8),
                 "k1": u(0.02, 0.06), "k2": u(-0.012, -0.004), "k3": u(0.0, 0.003), "k4": u(-0.001, 0.0)}
+    if model == "opencv":
+        f = u(1080, 1120)
+        return {"fx": f, "fy": f * u(0.997, 1.003), "cx": 639.5 + u(-15, 15), "cy": 511.5 + u(-15, 15),
+                "k1": u(-0.25, -0.15), "k2": u(0.05, 0.1), "p1": u(-0.001, 0.001), "p2": u(-0.001, 0.001),
+                "k3": u(-0.02, 0.0)}
     if model == "rational":
         f = u(850, 950)
         return {"fx": f, "fy": f * u(0.997, 1.003), "cx": 639.5 + u(-15, 15), "cy": 511.5 + u(-15, 15),
@@ -58,8 +63,9 @@ def project(model, cam, rvec, tvec, pts):
         d = np.array([cam[k] for k in ("k1", "k2", "k3", "k4")])
         uv, _ = cv2.fisheye.projectPoints(pts.reshape(-1, 1, 3), rvec, tvec, K, d)
         return uv.reshape(-1, 2)
-    if model == "rational":
-        d = np.array([cam[k] for k in ("k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6")])
+    if model in ("opencv", "rational"):
+        names = ("k1", "k2", "p1", "p2", "k3") + (("k4", "k5", "k6") if model == "rational" else ())
+        d = np.array([cam[k] for k in names])
         uv, _ = cv2.projectPoints(pts, rvec, tvec, K, d)
         return uv.reshape(-1, 2)
     R, _ = cv2.Rodrigues(rvec)
@@ -96,7 +102,7 @@ def quat_wxyz(R):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--model", required=True, choices=["fisheye", "rational", "double-sphere", "eucm"])
+    ap.add_argument("--model", required=True, choices=["opencv", "fisheye", "rational", "double-sphere", "eucm"])
     ap.add_argument("--views", type=int, default=20)
     ap.add_argument("--max-angle", type=float, default=89.0, help="degrees from the optical axis")
     ap.add_argument("--noise", type=float, default=0.3, help="pixel noise per axis (px)")

@@ -106,6 +106,14 @@ fn every_model_recovers_its_truth_from_its_closed_form_start() {
         // The double sphere's ξ trades with f over a 190° field: two minima of nearly equal
         // cost, the noise choosing. The fit must be the lower one, and say when the other is
         // as likely.
+        // The rational terms' trade is said in words (`camera::dependence`), on every
+        // rational fit and on no other model's.
+        let dependent = fit.warnings.iter().any(|w| w.contains("nearly dependent"));
+        assert_eq!(
+            dependent, rational,
+            "{model} seed {seed}: {:?}",
+            fit.warnings
+        );
         let two_minima = fit.warnings.iter().any(|w| w.contains("two minima"));
         if two_minima {
             println!("{model} seed {seed}: two minima");
@@ -279,4 +287,46 @@ fn the_command_line_fits_a_model_by_name_and_refuses_what_it_cannot_hold() {
         &["eucm", "fisheye"],
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn holding_the_rational_models_highest_terms_removes_the_dependence_it_warns_of() {
+    let (truth, fov) = lens(CameraModel::Rational);
+    let mut held = truth.clone();
+    // The truth's k3, k5, k6 are small; held at 0, the fit keeps k1, k2, k4.
+    for i in [8, 10, 11] {
+        held.params[i] = 0.0;
+    }
+    for seed in 21..24 {
+        let (data, _) = CameraData::synthetic_lens(&held, 20, 0.3, fov, seed);
+        let settings = CalibrationSettings::default()
+            .with_image_size([1280, 1024])
+            .with_model(CameraModel::Rational);
+        let free = data.calibrate(&solver(), &settings).unwrap();
+        // All free, the trade is said, or is exact to working precision (no σ at all).
+        assert!(
+            free.warnings
+                .iter()
+                .any(|w| w.contains("nearly dependent") || w.contains("no standard errors")),
+            "seed {seed}: {:?}",
+            free.warnings
+        );
+        let settings = settings.try_with_fixed("k3,k5,k6").unwrap();
+        let fit = data.calibrate(&solver(), &settings).unwrap();
+        assert!(
+            !fit.warnings.iter().any(|w| w.contains("nearly dependent")),
+            "seed {seed}: {:?}",
+            fit.warnings
+        );
+        // Its k1, k2, k4 are then the lens's, within the noise.
+        let se = fit.std_errors.clone().unwrap();
+        for i in [4, 5, 9] {
+            let err = fit.camera.params[i] - held.params[i];
+            assert!(
+                err.abs() < 4.0 * se[i],
+                "seed {seed} param {i}: {err} (σ {})",
+                se[i]
+            );
+        }
+    }
 }

@@ -32,6 +32,7 @@
 //! ```
 
 pub mod chain;
+pub mod dependence;
 mod division;
 mod dlt;
 mod homography;
@@ -739,6 +740,15 @@ impl CameraData {
                     }
                     if let Some(a) = aspect {
                         out[0] = a * out[1];
+                    }
+                    // With the aspect held, fx is fy scaled: their correlation of 1 is the
+                    // setting's, not the data's.
+                    let mut own = full.clone();
+                    if aspect.is_some() {
+                        (0..n).for_each(|j| (own[j], own[j * n]) = (0.0, 0.0));
+                    }
+                    if let Some(d) = dependence::Dependence::from_covariance(&own, n) {
+                        warnings.push(d.warning(settings.model));
                     }
                     covariance = Some(full);
                     Some(out)
