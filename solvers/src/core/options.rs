@@ -389,3 +389,62 @@ impl Options {
         self.loss.validate()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Euclidean, EvalError, Scalar};
+
+    /// `r = x − 1` with or without its analytic Jacobian.
+    struct Line {
+        manifold: Euclidean,
+        analytic: bool,
+    }
+
+    impl Problem for Line {
+        type Manifold = Euclidean;
+        fn manifold(&self) -> &Euclidean {
+            &self.manifold
+        }
+        fn num_blocks(&self) -> usize {
+            1
+        }
+        fn block_size(&self) -> usize {
+            1
+        }
+        fn residual<D: Scalar>(&self, x: &[D], _: usize, r: &mut [D]) -> Result<(), EvalError> {
+            r[0] = x[0] - 1.0;
+            Ok(())
+        }
+        fn has_analytic_jacobian(&self) -> bool {
+            self.analytic
+        }
+    }
+
+    #[test]
+    fn auto_takes_the_analytic_jacobian_where_there_is_one_and_dual_numbers_otherwise() {
+        let line = |analytic| Line {
+            manifold: Euclidean::new(1),
+            analytic,
+        };
+        let (with, without) = (line(true), line(false));
+        let auto = JacobianSource::Auto;
+        assert_eq!(auto.resolve(&with).unwrap(), JacobianSource::Analytic);
+        assert_eq!(auto.resolve(&without).unwrap(), JacobianSource::AutoDiff);
+        // Asked for by name, the analytic one must exist; the others always do.
+        assert!(matches!(
+            JacobianSource::Analytic.resolve(&without),
+            Err(Error::NoAnalyticJacobian)
+        ));
+        for source in [
+            JacobianSource::Analytic,
+            JacobianSource::AutoDiff,
+            JacobianSource::Numeric,
+        ] {
+            assert_eq!(source.resolve(&with).unwrap(), source);
+        }
+        for source in [JacobianSource::AutoDiff, JacobianSource::Numeric] {
+            assert_eq!(source.resolve(&without).unwrap(), source);
+        }
+    }
+}
