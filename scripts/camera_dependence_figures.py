@@ -8,7 +8,8 @@ whether it says so where the standard errors cannot be trusted (issue 42):
 For each case, `--seeds` files of the model's own lens (`scripts/make_camera.py --model M
 --max-angle A --seed S`: 20 views of a 9 x 6 board, 0.3 px, the lens drawn anew per seed) are
 fitted by `nlls fit camera --model M` (the rational model also with k3, k5, k6 held). Per case:
-how often the warning "... are nearly dependent" is given; the smallest eigenvalue of the
+how often the warning "... are nearly dependent" is given (and how often the fit has no
+standard errors at all: the trade exact to working precision, said by another warning); the smallest eigenvalue of the
 free camera parameters' correlation matrix (from the JSON covariance) over the seeds, which the
 warning compares with 1e-7; and the share of seeds whose every distortion parameter lies within
 3 reported standard errors of the truth, apart for the fits with and without the warning. Needs
@@ -100,7 +101,7 @@ def main():
     rows = ["| lens | fitted | max angle | warned | smallest eigenvalue (min – max) "
             "| distortion within 3σ: warned | not warned |", "|---|---|---|---|---|---|---|"]
     for gen, angle, model, fix in CASES:
-        warned, floors = 0, []
+        warned, singular, floors = 0, 0, []
         within = {True: [0, 0], False: [0, 0]}
         for s in range(1, args.seeds + 1):
             stem = make(args.python, gen, angle, s, args.data)
@@ -108,6 +109,7 @@ def main():
             d = fit(args.nlls, stem, model, fix)
             w = any("nearly dependent" in x for x in d["warnings"])
             warned += w
+            singular += any("no standard errors" in x for x in d["warnings"])
             floor = correlation_floor(d)
             if floor is not None:
                 floors.append(floor)
@@ -122,7 +124,8 @@ def main():
             return f"{100 * c[0] / c[1]:.0f} % of {c[1]}" if c[1] else "—"
         fitted = model + (f" --fix {fix}" if fix else "")
         span = f"{min(floors):.1e} – {max(floors):.1e}" if floors else "—"
-        rows.append(f"| {gen} | {fitted} | {angle}° | {warned} of {args.seeds} | {span} | "
+        exact = f" (and {singular} without σ)" if singular else ""
+        rows.append(f"| {gen} | {fitted} | {angle}° | {warned} of {args.seeds}{exact} | {span} | "
                     f"{share(within[True])} | {share(within[False])} |")
         print(rows[-1], flush=True)
     when, commit, cmd = stamp("camera_dependence_figures.py")
