@@ -18,10 +18,12 @@ use nalgebra::{DMatrix, SymmetricEigen};
 
 /// The smallest eigenvalue of the free camera parameters' correlation matrix below which they
 /// are called nearly dependent (one combination determined more than `1/√λ ≈ 3 000` times
-/// better than its members). Measured on 20-view files of each model's own lens
-/// (`scripts/camera_dependence_figures.py`): the rational model gives 1e-12 to 1e-8 on every
-/// file, the others 1e-6 (the double sphere, whose ξ trades with the focal length) and above;
-/// the rational model with k3, k5, k6 held gives 1e-6 to 1e-4.
+/// better than its members). Measured on 100 20-view files of each model's own lens
+/// (`scripts/camera_dependence_figures.py`): the rational model gives 4e-16 to 3e-8 on every
+/// file (7 more singular), where 41 % of the fits have a distortion term more than 3 standard
+/// errors from the lens's; OpenCV's default model 2e-3 and above, fisheye 3e-5, the double
+/// sphere 1e-6 (its ξ trades with the focal length), EUCM 8e-3; the rational model with k3, k5,
+/// k6 held 6e-12 on 4 files, 1e-6 and above on the others.
 pub const DEPENDENT_EIGENVALUE: f64 = 1e-7;
 
 /// The combination of the camera's parameters the data determine best relative to its
