@@ -330,3 +330,27 @@ fn holding_the_rational_models_highest_terms_removes_the_dependence_it_warns_of(
         }
     }
 }
+
+#[test]
+fn a_rational_fit_without_standard_errors_names_the_terms_that_trade() {
+    // On these seeds JᵀJ is singular to working precision on this machine (or nearly so on
+    // another's rounding): either way the warning names the rational terms, in the model's
+    // words, and what to hold, not a block and coordinate of the solver.
+    let (truth, fov) = lens(CameraModel::Rational);
+    for seed in [23, 57] {
+        let (data, _) = CameraData::synthetic_lens(&truth, 20, 0.3, fov, seed);
+        let settings = CalibrationSettings::default()
+            .with_image_size([1280, 1024])
+            .with_model(CameraModel::Rational);
+        let fit = data.calibrate(&solver(), &settings).unwrap();
+        let w = fit
+            .warnings
+            .iter()
+            .find(|w| w.contains("dependent"))
+            .unwrap_or_else(|| panic!("seed {seed}: {:?}", fit.warnings));
+        assert!(w.contains("k1") && w.contains("k4"), "seed {seed}: {w}");
+        assert!(w.contains("--fix k3,k5,k6"), "seed {seed}: {w}");
+        assert!(!w.contains("parameter block"), "seed {seed}: {w}");
+        assert_eq!(w.starts_with("no standard errors"), fit.std_errors.is_none());
+    }
+}

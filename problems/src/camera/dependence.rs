@@ -12,7 +12,7 @@
 //! units of each member's own variance, of the combination the data determine best, so
 //! `1/√λ` is how many times better that combination is determined than its members.
 
-use super::CameraModel;
+use super::{Camera, CameraModel};
 use crate::observability::describe;
 use nalgebra::{DMatrix, SymmetricEigen};
 
@@ -73,6 +73,21 @@ impl Dependence {
         })
     }
 
+    /// A combination the views leave free to working precision (`JᵀJ` singular): `direction`
+    /// over all `n` parameters (0 for held ones), normalized here; `None` if it does not move
+    /// the camera's parameters.
+    pub fn exact(mut direction: Vec<f64>) -> Option<Self> {
+        let norm = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(norm > 0.0) {
+            return None;
+        }
+        direction.iter_mut().for_each(|v| *v /= norm);
+        Some(Self {
+            eigenvalue: 0.0,
+            direction,
+        })
+    }
+
     /// The warning in the model's terms: which parameters move together, how much better
     /// their combination is known than each, what that means for their values and standard
     /// errors, and what to hold.
@@ -92,6 +107,22 @@ impl Dependence {
             }
             _ => "hold one of them (--fix) or use a model with fewer terms",
         };
+        if self.eigenvalue == 0.0 {
+            let free = match listed.as_slice() {
+                [one] => {
+                    format!("the views leave {one} free to working precision (with the poses)")
+                }
+                many => format!(
+                    "{} are dependent to working precision (the views leave a combination of \
+                     them free)",
+                    many.join(", ")
+                ),
+            };
+            return format!(
+                "no standard errors: {free}, so their values are not the lens's own (other \
+                 values draw the same image); {remedy}"
+            );
+        }
         format!(
             "{} are nearly dependent: the views determine the combination {} (each in units \
              of its standard error) {:.0e} times better than any one of them, so their values \
@@ -103,6 +134,32 @@ impl Dependence {
             times
         )
     }
+}
+
+/// How much each of the camera's parameters moves the image: `‖∂uv/∂k_i‖` over the points
+/// `c_p` (camera frame), by central differences (steps `1e-6 · max(|k_i|, 1)`). A free
+/// direction in the parameters' own units is dominated by the ones that barely move a pixel
+/// (a focal length in px against a k1); weighted by these it says which terms trade.
+pub fn image_scales(camera: &Camera, c_p: &[[f64; 3]]) -> Vec<f64> {
+    (0..camera.params.len())
+        .map(|i| {
+            let h = 1e-6 * camera.params[i].abs().max(1.0);
+            let moved = |d: f64| {
+                let mut c = camera.clone();
+                c.params[i] += d;
+                c
+            };
+            let (up, down) = (moved(h), moved(-h));
+            let sum: f64 = c_p
+                .iter()
+                .filter_map(|&p| {
+                    let (a, b) = (up.project(p)?, down.project(p)?);
+                    Some(((a[0] - b[0]) / (2.0 * h)).powi(2) + ((a[1] - b[1]) / (2.0 * h)).powi(2))
+                })
+                .sum();
+            sum.sqrt()
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -179,5 +236,43 @@ mod tests {
             .warning(CameraModel::Rational);
         assert!(w.starts_with("k1, k4 are nearly dependent"), "{w}");
         assert!(w.contains("--fix k3,k5,k6"), "{w}");
+        // Exactly dependent: no standard errors, the same members named.
+        let mut d = vec![0.0; n];
+        (d[4], d[9]) = (3.0, -3.0);
+        let w = Dependence::exact(d).unwrap().warning(CameraModel::Rational);
+        assert!(
+            w.starts_with("no standard errors: k1, k4 are dependent"),
+            "{w}"
+        );
+        assert_eq!(Dependence::exact(vec![0.0; n]), None);
+        let mut d = vec![0.0; n];
+        d[9] = 1.0;
+        let w = Dependence::exact(d).unwrap().warning(CameraModel::Rational);
+        assert!(
+            w.starts_with("no standard errors: the views leave k4 free"),
+            "{w}"
+        );
+    }
+
+    #[test]
+    fn image_scales_are_the_parameters_pixel_derivatives() {
+        // Pinhole, no distortion: u = fx x/z + cx, so ∂u/∂fx = x/z, ∂u/∂cx = 1; ∂uv/∂k1 at
+        // r² = x'² + y'²: fx x' r², fy y' r².
+        let cam = Camera::pinhole(CameraModel::OpenCv, 800.0, 810.0, 640.0, 512.0);
+        let pts = [[0.1, 0.2, 1.0], [-0.3, 0.05, 2.0]];
+        let s = image_scales(&cam, &pts);
+        let xs: Vec<[f64; 2]> = pts.iter().map(|p| [p[0] / p[2], p[1] / p[2]]).collect();
+        let fx = xs.iter().map(|m| m[0] * m[0]).sum::<f64>().sqrt();
+        let k1 = xs
+            .iter()
+            .map(|m| {
+                let r2 = m[0] * m[0] + m[1] * m[1];
+                (800.0 * m[0] * r2).powi(2) + (810.0 * m[1] * r2).powi(2)
+            })
+            .sum::<f64>()
+            .sqrt();
+        assert!((s[0] - fx).abs() < 1e-6 * fx, "{} vs {fx}", s[0]);
+        assert!((s[2] - 2f64.sqrt()).abs() < 1e-6, "{}", s[2]);
+        assert!((s[4] - k1).abs() < 1e-6 * k1, "{} vs {k1}", s[4]);
     }
 }

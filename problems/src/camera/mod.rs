@@ -754,9 +754,36 @@ impl CameraData {
                     Some(out)
                 }
                 Err(e) => {
-                    warnings.push(format!(
-                        "no standard errors: the data do not determine every intrinsic ({e})"
-                    ));
+                    // Named in the model's terms where the free direction moves the camera
+                    // (its free coordinates lead the tangent order), each parameter weighted
+                    // by how much it moves the image; else the solver's words.
+                    let named = problem.conditioning().ok().and_then(|c| {
+                        let c_p: Vec<[f64; 3]> = self
+                            .view_corners
+                            .iter()
+                            .zip(&poses)
+                            .flat_map(|(idx, pose)| {
+                                idx.iter().map(move |&i| {
+                                    let p = pose * Point3::from(self.corners[i].t_p);
+                                    [p.x, p.y, p.z]
+                                })
+                            })
+                            .collect();
+                        let scales = dependence::image_scales(&camera, &c_p);
+                        c.null_directions.iter().find_map(|d| {
+                            let mut dir = vec![0.0; n];
+                            for (a, &i) in free.iter().enumerate() {
+                                dir[i] = d.vector[a] * scales[i];
+                            }
+                            dependence::Dependence::exact(dir)
+                        })
+                    });
+                    warnings.push(match named {
+                        Some(d) => d.warning(settings.model),
+                        None => format!(
+                            "no standard errors: the data do not determine every intrinsic ({e})"
+                        ),
+                    });
                     None
                 }
             }
