@@ -351,6 +351,9 @@ fn a_rational_fit_without_standard_errors_names_the_terms_that_trade() {
         assert!(w.contains("k1") && w.contains("k4"), "seed {seed}: {w}");
         assert!(w.contains("--fix k3,k5,k6"), "seed {seed}: {w}");
         assert!(!w.contains("parameter block"), "seed {seed}: {w}");
-        assert_eq!(w.starts_with("no standard errors"), fit.std_errors.is_none());
+        assert_eq!(
+            w.starts_with("no standard errors"),
+            fit.std_errors.is_none()
+        );
     }
 }
