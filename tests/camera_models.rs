@@ -357,3 +357,27 @@ fn a_rational_fit_without_standard_errors_names_the_terms_that_trade() {
         );
     }
 }
+
+#[test]
+fn a_held_aspect_ratio_is_not_taken_for_a_dependence() {
+    // With fx = a · fy, fx and fy are correlated exactly by the setting; only the data's own
+    // trades are warned of.
+    let (truth, fov) = lens(CameraModel::OpenCv);
+    let (data, _) = CameraData::synthetic_lens(&truth, 20, 0.3, fov, 5);
+    let settings = CalibrationSettings {
+        fix_aspect_ratio: true,
+        ..CalibrationSettings::default().with_image_size([1280, 1024])
+    };
+    let fit = data.calibrate(&solver(), &settings).unwrap();
+    let cov = fit.covariance.clone().expect("a covariance");
+    let n = CameraModel::OpenCv.num_params();
+    // The reported covariance has fx moving with fy…
+    let rho = cov[1] / (cov[0] * cov[n + 1]).sqrt();
+    assert!((rho - 1.0).abs() < 1e-9, "{rho}");
+    // …and no warning says so.
+    assert!(
+        !fit.warnings.iter().any(|w| w.contains("dependent")),
+        "{:?}",
+        fit.warnings
+    );
+}
