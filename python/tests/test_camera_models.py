@@ -1,4 +1,4 @@
-"""calibrate_camera(model=…) on data OpenCV's own fisheye projection made (cv2.fisheye)."""
+"""calibrate_camera(model=…) on data OpenCV's own projections made (cv2.fisheye, cv2.projectPoints)."""
 
 import numpy as np
 import pytest
@@ -75,3 +75,45 @@ def test_project_unproject_and_remap_maps_agree_with_opencv():
     inside = np.isfinite(mx) & (cx_ > 0) & (cx_ < 1279) & (cy_ > 0) & (cy_ < 1023)
     assert inside.mean() > 0.5
     assert np.max(np.abs(mx[inside] - cx_[inside])) < 1e-2 and np.max(np.abs(my[inside] - cy_[inside])) < 1e-2
+
+
+def rational_views(cv2, seed, views=20, noise=0.3):
+    """A 9 × 6 board through cv2.projectPoints with OpenCV's rational model (8 terms), every
+    corner within 45° of the axis and inside a 1280 × 1024 image."""
+    rng = np.random.default_rng(seed)
+    k = np.array([[900.0, 0.0, 645.0], [0.0, 901.0, 515.0], [0.0, 0.0, 1.0]])
+    d = np.array([0.3, -0.05, 0.0008, -0.0005, 0.01, 0.55, -0.02, 0.004])
+    grid = np.array([[i * 0.025, j * 0.025, 0.0] for j in range(6) for i in range(9)])
+    ids, pts, pix = [], [], []
+    while len(set(ids)) < views:
+        theta = np.arccos(1 - rng.uniform() * (1 - np.cos(np.radians(35))))
+        phi = rng.uniform(0, 2 * np.pi)
+        direction = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+        rvec = rng.normal(0, 0.4, 3)
+        r, _ = cv2.Rodrigues(rvec)
+        t = direction * rng.uniform(0.25, 0.6) - r @ np.array([0.1, 0.0625, 0.0])
+        c = grid @ r.T + t
+        angles = np.degrees(np.arctan2(np.hypot(c[:, 0], c[:, 1]), c[:, 2]))
+        if angles.max() > 45 or (c[:, 2] <= 0).any():
+            continue
+        uv, _ = cv2.projectPoints(grid, rvec, t, k, d)
+        uv = uv.reshape(-1, 2)
+        if not ((uv > 5).all() and (uv[:, 0] < 1274).all() and (uv[:, 1] < 1018).all()):
+            continue
+        v = len(set(ids))
+        ids += [v] * len(grid)
+        pts.append(grid)
+        pix.append(uv + rng.normal(0, noise, uv.shape))
+    return np.array(ids), np.vstack(pts), np.vstack(pix)
+
+
+def test_the_rational_models_trade_is_warned_of_and_holding_its_highest_terms_ends_it():
+    cv2 = pytest.importorskip("cv2")
+    ids, pts, pix = rational_views(cv2, seed=2)
+    fit = nlls.calibrate_camera(ids, pts, pix, image_size=(1280, 1024), model="rational")
+    said = [w for w in fit.warnings if "dependent" in w]
+    assert said and "k1" in said[0] and "k4" in said[0] and "--fix k3,k5,k6" in said[0], fit.warnings
+    held = nlls.calibrate_camera(ids, pts, pix, image_size=(1280, 1024), model="rational", fix="k3,k5,k6")
+    assert not any("dependent" in w for w in held.warnings), held.warnings
+    # Holding three terms costs little: the RMS within 1 % of the free fit's.
+    assert held.rms["value"] < 1.01 * fit.rms["value"]
