@@ -93,11 +93,18 @@ impl Dependence {
     /// errors, and what to hold.
     pub fn warning(&self, model: CameraModel) -> String {
         let names = model.param_names();
+        // A direction of another model's length is read over the parameters both have.
+        let direction = &self.direction[..self.direction.len().min(names.len())];
         // The members in the model's order; the combination below lists them by weight.
-        let listed: Vec<&str> = (0..names.len())
-            .filter(|&i| self.direction[i].abs() >= 0.1)
-            .map(|i| names[i])
+        let mut listed: Vec<&str> = direction
+            .iter()
+            .zip(&names)
+            .filter(|(v, _)| v.abs() >= 0.1)
+            .map(|(_, &name)| name)
             .collect();
+        if listed.is_empty() {
+            listed.push("the camera's parameters");
+        }
         let times = 1.0 / self.eigenvalue.max(f64::MIN_POSITIVE).sqrt();
         let remedy = match model {
             CameraModel::Rational | CameraModel::RationalThinPrism => {
@@ -130,7 +137,7 @@ impl Dependence {
              standard errors come from a linearization that does not hold along that \
              combination; {remedy}",
             listed.join(", "),
-            describe(&self.direction, &names),
+            describe(direction, &names),
             times
         )
     }
@@ -247,9 +254,18 @@ mod tests {
         assert_eq!(Dependence::exact(vec![0.0; n]), None);
         let mut d = vec![0.0; n];
         d[9] = 1.0;
-        let w = Dependence::exact(d).unwrap().warning(CameraModel::Rational);
+        let w = Dependence::exact(d.clone())
+            .unwrap()
+            .warning(CameraModel::Rational);
         assert!(
             w.starts_with("no standard errors: the views leave k4 free"),
+            "{w}"
+        );
+        // A direction of another model's length is read over the parameters both have, not
+        // indexed past: the 9-parameter opencv model has no index 9.
+        let w = Dependence::exact(d).unwrap().warning(CameraModel::OpenCv);
+        assert!(
+            w.starts_with("no standard errors: the views leave the camera's parameters free"),
             "{w}"
         );
     }
