@@ -20,9 +20,9 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 
+from camera_model_figures import fit, make
 from compare_bal import stamp, write_section
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -34,22 +34,6 @@ CASES = [("opencv", 35, "opencv", None), ("rational", 45, "rational", None),
 DISTORTION = {"opencv": ["k1", "k2", "p1", "p2", "k3"],
               "rational": ["k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6"],
               "fisheye": ["k1", "k2", "k3", "k4"], "double-sphere": ["xi", "alpha"], "eucm": ["alpha", "beta"]}
-
-
-def make(py, model, angle, seed, out):
-    p = subprocess.run([py, os.path.join(HERE, "make_camera.py"), "--model", model, "--max-angle", str(angle),
-                        "--seed", str(seed), "--out", out], check=True, capture_output=True, text=True)
-    return p.stdout.strip()
-
-
-def fit(nlls, stem, model, fix):
-    cmd = [nlls, "fit", "camera", stem + ".csv", "--model", model, "--image-size", "1280x1024", "--json", "--quiet"]
-    if fix:
-        cmd += ["--fix", fix]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode != 0:
-        sys.exit(f"nlls failed on {stem} ({model}): {p.stderr[-1000:]}")
-    return json.loads(p.stdout.splitlines()[-1])
 
 
 def smallest_eigenvalue(a):

@@ -36,9 +36,10 @@ def make(py, model, angle, seed, out):
     return p.stdout.strip()
 
 
-def fit(nlls, stem, model):
-    p = subprocess.run([nlls, "fit", "camera", stem + ".csv", "--model", model, "--image-size", "1280x1024",
-                        "--json", "--quiet"], capture_output=True, text=True)
+def fit(nlls, stem, model, fix=None):
+    """`nlls fit camera --json` of one file (`fix`: its --fix list), the JSON object."""
+    cmd = [nlls, "fit", "camera", stem + ".csv", "--model", model, "--image-size", "1280x1024", "--json", "--quiet"]
+    p = subprocess.run(cmd + (["--fix", fix] if fix else []), capture_output=True, text=True)
     if p.returncode != 0:
         sys.exit(f"nlls failed on {stem} ({model}): {p.stderr[-1000:]}")
     return json.loads(p.stdout.splitlines()[-1])

@@ -6,16 +6,15 @@ import pytest
 import nlls
 
 
-def fisheye_views(cv2, seed, views=20, noise=0.3):
-    """A 9 × 6 board (25 mm) in `views` poses through cv2.fisheye.projectPoints, every corner
-    within 80° of the axis and inside a 1280 × 1024 image."""
+def board_views(cv2, seed, project, cap_deg, max_deg, views=20, noise=0.3):
+    """A 9 × 6 board (25 mm) in `views` poses, each placed in a direction within `cap_deg` of
+    the axis, kept when every corner is within `max_deg` of it and `project(grid, rvec, t)`
+    puts them inside a 1280 × 1024 image (less 5 px); noisy pixels, per corner."""
     rng = np.random.default_rng(seed)
-    k = np.array([[330.0, 0.0, 642.0], [0.0, 331.0, 509.0], [0.0, 0.0, 1.0]])
-    d = np.array([0.04, -0.008, 0.002, -0.0005])
     grid = np.array([[i * 0.025, j * 0.025, 0.0] for j in range(6) for i in range(9)])
     ids, pts, pix = [], [], []
     while len(set(ids)) < views:
-        theta = np.arccos(1 - rng.uniform() * (1 - np.cos(np.radians(70))))
+        theta = np.arccos(1 - rng.uniform() * (1 - np.cos(np.radians(cap_deg))))
         phi = rng.uniform(0, 2 * np.pi)
         direction = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
         rvec = rng.normal(0, 0.4, 3)
@@ -23,17 +22,27 @@ def fisheye_views(cv2, seed, views=20, noise=0.3):
         t = direction * rng.uniform(0.25, 0.6) - r @ np.array([0.1, 0.0625, 0.0])
         c = grid @ r.T + t
         angles = np.degrees(np.arctan2(np.hypot(c[:, 0], c[:, 1]), c[:, 2]))
-        if angles.max() > 80:
+        if angles.max() > max_deg:
             continue
-        uv, _ = cv2.fisheye.projectPoints(grid.reshape(-1, 1, 3), rvec, t, k, d)
-        uv = uv.reshape(-1, 2)
+        uv = project(grid, rvec, t).reshape(-1, 2)
         if not ((uv > 5).all() and (uv[:, 0] < 1274).all() and (uv[:, 1] < 1018).all()):
             continue
         v = len(set(ids))
         ids += [v] * len(grid)
         pts.append(grid)
         pix.append(uv + rng.normal(0, noise, uv.shape))
-    return np.array(ids), np.vstack(pts), np.vstack(pix), k, d
+    return np.array(ids), np.vstack(pts), np.vstack(pix)
+
+
+def fisheye_views(cv2, seed):
+    """Boards through cv2.fisheye.projectPoints, every corner within 80° of the axis."""
+    k = np.array([[330.0, 0.0, 642.0], [0.0, 331.0, 509.0], [0.0, 0.0, 1.0]])
+    d = np.array([0.04, -0.008, 0.002, -0.0005])
+
+    def project(grid, rvec, t):
+        return cv2.fisheye.projectPoints(grid.reshape(-1, 1, 3), rvec, t, k, d)[0]
+
+    return (*board_views(cv2, seed, project, 70, 80), k, d)
 
 
 def test_fisheye_recovers_opencv_s_own_projection():
@@ -77,34 +86,16 @@ def test_project_unproject_and_remap_maps_agree_with_opencv():
     assert np.max(np.abs(mx[inside] - cx_[inside])) < 1e-2 and np.max(np.abs(my[inside] - cy_[inside])) < 1e-2
 
 
-def rational_views(cv2, seed, views=20, noise=0.3):
-    """A 9 × 6 board through cv2.projectPoints with OpenCV's rational model (8 terms), every
-    corner within 45° of the axis and inside a 1280 × 1024 image."""
-    rng = np.random.default_rng(seed)
+def rational_views(cv2, seed):
+    """Boards through cv2.projectPoints with OpenCV's rational model (8 terms), every corner
+    within 45° of the axis."""
     k = np.array([[900.0, 0.0, 645.0], [0.0, 901.0, 515.0], [0.0, 0.0, 1.0]])
     d = np.array([0.3, -0.05, 0.0008, -0.0005, 0.01, 0.55, -0.02, 0.004])
-    grid = np.array([[i * 0.025, j * 0.025, 0.0] for j in range(6) for i in range(9)])
-    ids, pts, pix = [], [], []
-    while len(set(ids)) < views:
-        theta = np.arccos(1 - rng.uniform() * (1 - np.cos(np.radians(35))))
-        phi = rng.uniform(0, 2 * np.pi)
-        direction = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
-        rvec = rng.normal(0, 0.4, 3)
-        r, _ = cv2.Rodrigues(rvec)
-        t = direction * rng.uniform(0.25, 0.6) - r @ np.array([0.1, 0.0625, 0.0])
-        c = grid @ r.T + t
-        angles = np.degrees(np.arctan2(np.hypot(c[:, 0], c[:, 1]), c[:, 2]))
-        if angles.max() > 45 or (c[:, 2] <= 0).any():
-            continue
-        uv, _ = cv2.projectPoints(grid, rvec, t, k, d)
-        uv = uv.reshape(-1, 2)
-        if not ((uv > 5).all() and (uv[:, 0] < 1274).all() and (uv[:, 1] < 1018).all()):
-            continue
-        v = len(set(ids))
-        ids += [v] * len(grid)
-        pts.append(grid)
-        pix.append(uv + rng.normal(0, noise, uv.shape))
-    return np.array(ids), np.vstack(pts), np.vstack(pix)
+
+    def project(grid, rvec, t):
+        return cv2.projectPoints(grid, rvec, t, k, d)[0]
+
+    return board_views(cv2, seed, project, 35, 45)
 
 
 def test_the_rational_models_trade_is_warned_of_and_holding_its_highest_terms_ends_it():

@@ -12,6 +12,7 @@
 //! units of each member's own variance, of the combination the data determine best, so
 //! `1/√λ` is how many times better that combination is determined than its members.
 
+use super::lens::MAX_DISTORTION;
 use super::{Camera, CameraModel};
 use crate::observability::describe;
 use nalgebra::{DMatrix, SymmetricEigen};
@@ -144,29 +145,36 @@ impl Dependence {
 }
 
 /// How much each of the camera's parameters moves the image: `‖∂uv/∂k_i‖` over the points
-/// `c_p` (camera frame), by central differences (steps `1e-6 · max(|k_i|, 1)`). A free
-/// direction in the parameters' own units is dominated by the ones that barely move a pixel
-/// (a focal length in px against a k1); weighted by these it says which terms trade.
+/// `c_p` (camera frame), from the model's closed-form Jacobian ([`CameraModel::map_jacobian`]:
+/// `∂u/∂fx = m_x`, `∂u/∂cx = 1`, `∂u/∂d = fx ∂m_x/∂d`, and so for v). A free direction in the
+/// parameters' own units is dominated by the ones that barely move a pixel (a focal length in
+/// px against a k1); weighted by these it says which terms trade. Points outside the model's
+/// field of view count for nothing; parameters not of the model's size give zeros.
 pub fn image_scales(camera: &Camera, c_p: &[[f64; 3]]) -> Vec<f64> {
-    (0..camera.params.len())
-        .map(|i| {
-            let h = 1e-6 * camera.params[i].abs().max(1.0);
-            let moved = |d: f64| {
-                let mut c = camera.clone();
-                c.params[i] += d;
-                c
-            };
-            let (up, down) = (moved(h), moved(-h));
-            let sum: f64 = c_p
-                .iter()
-                .filter_map(|&p| {
-                    let (a, b) = (up.project(p)?, down.project(p)?);
-                    Some(((a[0] - b[0]) / (2.0 * h)).powi(2) + ((a[1] - b[1]) / (2.0 * h)).powi(2))
-                })
-                .sum();
-            sum.sqrt()
-        })
-        .collect()
+    let k = &camera.params;
+    let n = k.len();
+    let mut sums = vec![0.0; n];
+    if n != camera.model.num_params() {
+        return sums;
+    }
+    let nd = n - 4;
+    let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
+    for &p in c_p {
+        let Some(m) = camera
+            .model
+            .map_jacobian(&k[4..], p, &mut dd[..2 * nd], &mut dm)
+        else {
+            continue;
+        };
+        sums[0] += m[0] * m[0];
+        sums[1] += m[1] * m[1];
+        sums[2] += 1.0;
+        sums[3] += 1.0;
+        for i in 0..nd {
+            sums[4 + i] += (k[0] * dd[i]).powi(2) + (k[1] * dd[nd + i]).powi(2);
+        }
+    }
+    sums.iter().map(|s| s.sqrt()).collect()
 }
 
 #[cfg(test)]

@@ -754,30 +754,8 @@ impl CameraData {
                     Some(out)
                 }
                 Err(e) => {
-                    // Named in the model's terms where the free direction moves the camera
-                    // (its free coordinates lead the tangent order), each parameter weighted
-                    // by how much it moves the image; else the solver's words.
-                    let named = problem.conditioning().ok().and_then(|c| {
-                        let c_p: Vec<[f64; 3]> = self
-                            .view_corners
-                            .iter()
-                            .zip(&poses)
-                            .flat_map(|(idx, pose)| {
-                                idx.iter().map(move |&i| {
-                                    let p = pose * Point3::from(self.corners[i].t_p);
-                                    [p.x, p.y, p.z]
-                                })
-                            })
-                            .collect();
-                        let scales = dependence::image_scales(&camera, &c_p);
-                        c.null_directions.iter().find_map(|d| {
-                            let mut dir = vec![0.0; n];
-                            for (a, &i) in free.iter().enumerate() {
-                                dir[i] = d.vector[a] * scales[i];
-                            }
-                            dependence::Dependence::exact(dir)
-                        })
-                    });
+                    // In the model's terms where the solver finds the free direction, else its words.
+                    let named = self.free_direction(&problem, &camera, &poses, &free);
                     warnings.push(match named {
                         Some(d) => d.warning(settings.model),
                         None => format!(
@@ -820,6 +798,38 @@ impl CameraData {
         Ok(fit
             .with_statistics(self, n_free)
             .with_data_warnings(self, settings))
+    }
+}
+
+impl CameraData {
+    /// Where `JᵀJ` is singular at the fit: the first free direction that moves the camera's
+    /// parameters (their free coordinates `free` lead the tangent order), in the model's
+    /// parameters, each weighted by how much it moves the image ([`dependence::image_scales`]
+    /// at the corners under `poses`); `None` if the solver finds none.
+    fn free_direction(
+        &self,
+        problem: &BlockProblem,
+        camera: &Camera,
+        poses: &[Isometry3<f64>],
+        free: &[usize],
+    ) -> Option<dependence::Dependence> {
+        let conditioning = problem.conditioning().ok()?;
+        let c_p: Vec<[f64; 3]> = self
+            .corners
+            .iter()
+            .map(|c| {
+                let p = poses[c.view] * Point3::from(c.t_p);
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        let scales = dependence::image_scales(camera, &c_p);
+        conditioning.null_directions.iter().find_map(|d| {
+            let mut dir = vec![0.0; camera.params.len()];
+            for (a, &i) in free.iter().enumerate() {
+                dir[i] = d.vector[a] * scales[i];
+            }
+            dependence::Dependence::exact(dir)
+        })
     }
 }
 
