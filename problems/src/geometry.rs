@@ -22,6 +22,10 @@ pub enum Se3Update {
     Exponential,
 }
 
+/// The tangent coordinates of a pose step, as messages name them (`x y z` in metres along the
+/// pose's own axes, `α β γ` its rotations about them).
+pub const POSE_TANGENT_NAMES: [&str; 6] = ["x", "y", "z", "α", "β", "γ"];
+
 /// SE(3) as a manifold: 12 stored numbers, 6 degrees of freedom.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Se3 {
@@ -96,6 +100,42 @@ pub(crate) fn stored_to_pose(r: &[f64; 9], t: &[f64; 3]) -> Isometry3<f64> {
 pub(crate) fn stored(p: &Isometry3<f64>) -> ([f64; 9], [f64; 3]) {
     let x = pose_to_params(p);
     (x[3..12].try_into().expect("9 entries"), [x[0], x[1], x[2]])
+}
+
+/// `r` (row-major) made the rotation nearest to it. `R · dR` of two rotations is one to
+/// rounding, and one Newton–Schulz step `R ← R (3I − RᵀR) / 2` squares its error (it is the
+/// polar factor's iteration, exact at a rotation); where the result is still off (a matrix far
+/// from a rotation, or a reflection) the SVD's [`nearest_rotation`] decides. The step costs two
+/// 3 × 3 products where the SVD costs an iteration, once per pose per solver step.
+pub(crate) fn orthonormalize(r: &mut [f64; 9]) {
+    let prod = |a: &[f64; 9], b: &[f64; 9], ta: bool| -> [f64; 9] {
+        std::array::from_fn(|ij| {
+            let (i, j) = (ij / 3, ij % 3);
+            (0..3)
+                .map(|k| if ta { a[k * 3 + i] } else { a[i * 3 + k] } * b[k * 3 + j])
+                .sum()
+        })
+    };
+    let rtr = prod(r, r, true);
+    let mut m = rtr.map(|v| -0.5 * v);
+    for d in [0, 4, 8] {
+        m[d] += 1.5;
+    }
+    let next = prod(r, &m, false);
+    let check = prod(&next, &next, true);
+    let off = (0..9)
+        .map(|i| (check[i] - if i % 4 == 0 { 1.0 } else { 0.0 }).abs())
+        .fold(0.0, f64::max);
+    let det = next[0] * (next[4] * next[8] - next[5] * next[7])
+        - next[1] * (next[3] * next[8] - next[5] * next[6])
+        + next[2] * (next[3] * next[7] - next[4] * next[6]);
+    if off <= 1e-14 && det > 0.0 {
+        *r = next;
+    } else {
+        let mut x = [0.0; 12];
+        x[3..].copy_from_slice(r);
+        r.copy_from_slice(&pose_to_params(&params_to_pose(&x))[3..]);
+    }
 }
 
 /// The rotation nearest to `m` in the Frobenius norm (SVD; reflections flipped).
@@ -258,7 +298,8 @@ impl Manifold for Se3 {
     fn retract(&self, x: &[f64], q: &[f64], out: &mut [f64]) {
         self.plus(x, q, out);
         // Keep R exactly orthonormal over many steps.
-        out.copy_from_slice(&pose_to_params(&params_to_pose(out)));
+        let r: &mut [f64; 9] = (&mut out[3..12]).try_into().expect("12 stored values");
+        orthonormalize(r);
     }
     /// In closed form, the same for both updates (both are `I + [ω]×` to first order):
     /// `∂t'/∂(x, y, z) = R`, `∂R'/∂ω_k = R [e_k]×`, and zero across. The dual-number default
@@ -465,6 +506,67 @@ mod tests {
             out[3], out[4], out[5], out[6], out[7], out[8], out[9], out[10], out[11],
         );
         assert!((got - expected.matrix()).norm() < 1e-14);
+    }
+
+    /// ‖RᵀR − I‖ (max entry) and det R of a row-major rotation.
+    fn orthonormality(r: &[f64; 9]) -> (f64, f64) {
+        let m = Matrix3::from_row_slice(r);
+        (
+            (m.transpose() * m - Matrix3::identity()).abs().max(),
+            m.determinant(),
+        )
+    }
+
+    #[test]
+    fn retract_keeps_the_rotation_orthonormal_over_many_steps() {
+        for update in [Se3Update::Lecture, Se3Update::Exponential] {
+            let m = Se3::new(update);
+            let mut x = pose_to_params(&pose());
+            let mut expected = pose();
+            for k in 0..2000 {
+                let f = k as f64;
+                let q = [0.01, -0.02, 0.0, 0.3 * f.sin(), 0.2 * f.cos(), -0.25];
+                let mut out = [0.0; 12];
+                m.retract(&x, &q, &mut out);
+                let mut unchecked = [0.0; 12];
+                m.plus(&x, &q, &mut unchecked);
+                expected = params_to_pose(&unchecked);
+                x = out;
+            }
+            let r: [f64; 9] = x[3..].try_into().unwrap();
+            let (off, det) = orthonormality(&r);
+            assert!(
+                off < 1e-15 && (det - 1.0).abs() < 1e-15,
+                "{update:?}: {off:e} {det}"
+            );
+            let got = params_to_pose(&x);
+            assert!(
+                got.rotation.angle_to(&expected.rotation) < 1e-14,
+                "{update:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn orthonormalize_takes_the_nearest_rotation_of_a_matrix_far_from_one() {
+        // Far off (scaled and sheared) and a reflection: the SVD's answer, a proper rotation.
+        let scaled = [1.3, 0.2, 0.0, -0.1, 0.8, 0.1, 0.0, 0.05, 1.1];
+        let reflection = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0];
+        for m in [scaled, reflection] {
+            let mut r = m;
+            orthonormalize(&mut r);
+            let (off, det) = orthonormality(&r);
+            assert!(off < 1e-14 && (det - 1.0).abs() < 1e-14, "{m:?}: {r:?}");
+            let nearest = nearest_rotation(&Matrix3::from_row_slice(&m)).to_rotation_matrix();
+            assert!((Matrix3::from_row_slice(&r) - nearest.matrix()).abs().max() < 1e-14);
+        }
+        // A rotation off by rounding moves by rounding only.
+        let mut r: [f64; 9] = pose_to_params(&pose())[3..].try_into().unwrap();
+        r[4] *= 1.0 + 4e-16;
+        let before = r;
+        orthonormalize(&mut r);
+        assert!((0..9).all(|i| (r[i] - before[i]).abs() < 1e-15));
+        assert!(orthonormality(&r).0 < 1e-15);
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //!
 //! `u = fx x'' + cx`, `v = fy y'' + cy` (`shared/bench/FORMAT.md`, kind `camera`).
 
-use super::lens::{Camera, CameraModel, Lens, MAX_DISTORTION, OpenCv, project_px};
+use super::lens::{Camera, CameraModel, Lens, LensFn, MAX_DISTORTION, OpenCv, project_px};
 use crate::geometry::rotate;
 use nlls_solvers::{Cost, EvalError, PlusJacobians, Residual, Scalar};
 
@@ -208,8 +208,45 @@ impl Cost for AnalyticReprojection {
     fn evaluate(&self, params: &[&[f64]], residuals: &mut [f64]) -> Result<(), EvalError> {
         self.0.residual(params, residuals)
     }
-    #[inline]
     fn linearize(
+        &self,
+        b: &[&[f64]],
+        plus: &PlusJacobians<'_>,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
+        self.0.model.dispatch(Linearize {
+            cost: self,
+            b,
+            plus,
+            r,
+            j,
+        })
+    }
+}
+
+/// [`AnalyticReprojection::linearize_lens`]'s arguments, for [`CameraModel::dispatch`].
+struct Linearize<'a, 'p> {
+    cost: &'a AnalyticReprojection,
+    b: &'a [&'a [f64]],
+    plus: &'a PlusJacobians<'p>,
+    r: &'a mut [f64],
+    j: &'a mut [f64],
+}
+
+impl LensFn for Linearize<'_, '_> {
+    type Output = Result<(), EvalError>;
+    #[inline(always)]
+    fn call<L: Lens>(self) -> Self::Output {
+        self.cost
+            .linearize_lens::<L>(self.b, self.plus, self.r, self.j)
+    }
+}
+
+impl AnalyticReprojection {
+    /// [`Cost::linearize`] for the lens `L` (the model's), its sizes known at compile time.
+    #[inline(always)]
+    fn linearize_lens<L: Lens>(
         &self,
         b: &[&[f64]],
         plus: &PlusJacobians<'_>,
@@ -227,7 +264,8 @@ impl Cost for AnalyticReprojection {
         let c = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
         let t0 = plus.tangent_size(0);
         let stride = t0 + 6;
-        let px = PixelJacobian::new(model, self.0.aspect, k, c, self.0.uv, plus, j, stride)?;
+        let px =
+            PixelJacobian::of_lens::<L>(model, self.0.aspect, k, c, self.0.uv, plus, j, stride)?;
         r.copy_from_slice(&px.r);
         let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // The pose's columns of both rows: [x, y, z, α, β, γ].
@@ -293,6 +331,51 @@ impl PixelJacobian {
         let m = model
             .map_jacobian(&k[4..], c, &mut dd[..2 * nd], &mut dm)
             .ok_or_else(|| outside(model))?;
+        Self::finish(aspect, k, m, &dd[..2 * nd], dm, uv, plus, j, stride)
+    }
+
+    /// [`new`](Self::new) for the lens `L` of `model`, for a cost that has dispatched on the
+    /// model once (`L::DISTORTION.len()` then a constant).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn of_lens<L: Lens>(
+        model: CameraModel,
+        aspect: Option<f64>,
+        k: &[f64],
+        c: [f64; 3],
+        uv: [f64; 2],
+        plus: &PlusJacobians<'_>,
+        j: &mut [f64],
+        stride: usize,
+    ) -> Result<Self, EvalError> {
+        let nd = L::DISTORTION.len();
+        let n = 4 + nd;
+        if k.len() != n {
+            return Err(sizes(model, 0));
+        }
+        let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
+        let m = L::map_jacobian(&k[4..], c, &mut dd[..2 * nd], &mut dm)
+            .ok_or_else(|| outside(model))?;
+        Self::finish(aspect, k, m, &dd[..2 * nd], dm, uv, plus, j, stride)
+    }
+
+    /// The pixel's residual and rows from the model's `m`, `∂m/∂d` (`dd`: 2 rows, one value
+    /// per distortion parameter of `k`) and `∂m/∂c_p` (`dm`).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn finish(
+        aspect: Option<f64>,
+        k: &[f64],
+        m: [f64; 2],
+        dd: &[f64],
+        dm: [f64; 6],
+        uv: [f64; 2],
+        plus: &PlusJacobians<'_>,
+        j: &mut [f64],
+        stride: usize,
+    ) -> Result<Self, EvalError> {
+        let nd = dd.len() / 2;
+        let n = 4 + nd;
         let fy = k[1];
         let fx = aspect.map_or(k[0], |a| a * fy);
         let r = [fx * m[0] + k[2] - uv[0], fy * m[1] + k[3] - uv[1]];

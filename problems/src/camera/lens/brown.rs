@@ -37,7 +37,9 @@ fn distort<D: Scalar>(d: &[D], x: D, y: D) -> [D; 2] {
     let r2 = x * x + y * y;
     let mut radial = r2 * (r2 * (r2 * k3 + k2) + k1) + 1.0;
     if d.len() >= 8 {
-        radial /= r2 * (r2 * (r2 * d[7] + d[6]) + d[5]) + 1.0;
+        // By the reciprocal: `map_jacobian` needs it for every quotient, and the same
+        // expression here is then computed once where both are inlined.
+        radial *= (r2 * (r2 * (r2 * d[7] + d[6]) + d[5]) + 1.0).recip();
     }
     let xy2 = x * y * 2.0;
     let mut out = [
@@ -75,17 +77,26 @@ fn map_jacobian(d: &[f64], c_p: [f64; 3], dd: &mut [f64], dp: &mut [f64; 6]) -> 
     let [k1, k2, p1, p2, k3, k4, k5, k6, s1, s2, s3, s4] = full;
     let r2 = x * x + y * y;
     let (r4, r6) = (r2 * r2, r2 * r2 * r2);
-    let num = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
-    let den = 1.0 + r2 * (k4 + r2 * (k5 + r2 * k6));
-    let radial = num / den;
+    // `distort`'s expressions, so that both compute them once (one division for every
+    // quotient of the rational terms; absent terms: den = 1).
+    let num = r2 * (r2 * (r2 * k3 + k2) + k1) + 1.0;
+    let iden = if n >= 8 {
+        (r2 * (r2 * (r2 * k6 + k5) + k4) + 1.0).recip()
+    } else {
+        1.0
+    };
+    let radial = num * iden;
+    let xy2 = 2.0 * x * y;
+    // The point itself as `map` computes it, so that a linearization's residual is the
+    // evaluation's to the bit.
     let m = distort(d, x, y);
     // ∂m/∂d over the full list, then the model's prefix.
-    let (ax, ay) = (x / den, y / den);
-    let (bx, by) = (-x * radial / den, -y * radial / den);
+    let (ax, ay) = (x * iden, y * iden);
+    let (bx, by) = (-ax * radial, -ay * radial);
     let gx = [
         ax * r2,
         ax * r4,
-        2.0 * x * y,
+        xy2,
         r2 + 2.0 * x * x,
         ax * r6,
         bx * r2,
@@ -100,7 +111,7 @@ fn map_jacobian(d: &[f64], c_p: [f64; 3], dd: &mut [f64], dp: &mut [f64; 6]) -> 
         ay * r2,
         ay * r4,
         r2 + 2.0 * y * y,
-        2.0 * x * y,
+        xy2,
         ay * r6,
         by * r2,
         by * r4,
@@ -115,7 +126,7 @@ fn map_jacobian(d: &[f64], c_p: [f64; 3], dd: &mut [f64], dp: &mut [f64; 6]) -> 
     // ∂m/∂(x', y'), with g = ∂ρ/∂r².
     let dnum = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2);
     let dden = k4 + r2 * (2.0 * k5 + 3.0 * k6 * r2);
-    let g = (dnum - radial * dden) / den;
+    let g = (dnum - radial * dden) * iden;
     let (px, py) = (s1 + 2.0 * s2 * r2, s3 + 2.0 * s4 * r2);
     let dxx = radial + 2.0 * x * x * g + 2.0 * p1 * y + 6.0 * p2 * x + 2.0 * x * px;
     let dxy = 2.0 * x * y * g + 2.0 * p1 * x + 2.0 * p2 * y + 2.0 * y * px;

@@ -166,6 +166,15 @@ macro_rules! with_lens {
     };
 }
 
+/// Work generic over the lens, run for a model's lens by [`CameraModel::dispatch`]: a cost's
+/// hot path then dispatches once and is compiled for each lens with its sizes known.
+pub(crate) trait LensFn {
+    /// What the work returns.
+    type Output;
+    /// The work for the lens `L`.
+    fn call<L: Lens>(self) -> Self::Output;
+}
+
 impl CameraModel {
     /// Every model, in the order of the table above.
     pub const ALL: [CameraModel; 6] = [
@@ -233,6 +242,12 @@ impl CameraModel {
     /// The distortion the start gives terms the linear start does not fit.
     pub(crate) fn zero_distortion(self) -> &'static [f64] {
         with_lens!(self, L => L::ZERO)
+    }
+
+    /// `f` for this model's lens.
+    #[inline(always)]
+    pub(crate) fn dispatch<F: LensFn>(self, f: F) -> F::Output {
+        with_lens!(self, L => f.call::<L>())
     }
 
     /// [`Lens::map`] of this model.
