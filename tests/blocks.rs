@@ -1506,3 +1506,64 @@ fn an_information_matrix_is_taken_by_its_upper_square_root_and_a_bad_one_is_refu
     // And BuildError is in the prelude.
     let _: Option<nlls::prelude::BuildError> = None;
 }
+
+/// `y = (a + 10 b)·t`: the data fix `a + 10 b` and leave the rest free.
+struct SumSlope {
+    t: f64,
+    y: f64,
+}
+
+impl Residual for SumSlope {
+    fn residual<D: Scalar>(&self, b: &[&[D]], r: &mut [D]) -> Result<(), EvalError> {
+        r[0] = (b[0][0] + b[1][1] * 10.0) * self.t - self.y;
+        Ok(())
+    }
+}
+
+#[test]
+fn a_singular_covariance_names_the_free_direction_by_the_blocks_names() {
+    // Block `left` (2 coordinates, the second unused) and `right` (2, the first unused):
+    // free are left.1 and right.0 (each unseen) and (10, −1) over (left.0, right.1). Weighed
+    // by their columns (right.1's is 10 times left.0's) the last is an even trade, which the
+    // words must say: the raw direction would name left.0 alone.
+    let build = |named: bool| {
+        let mut problem = BlockProblem::new();
+        let left = problem
+            .add_parameter_block(&[0.5, 0.0], Euclidean::new(2))
+            .unwrap();
+        let right = problem
+            .add_parameter_block(&[0.0, 0.5], Euclidean::new(2))
+            .unwrap();
+        if named {
+            problem.set_names(left, "left", &["a", "unused"]).unwrap();
+            problem.set_names(right, "right", &[]).unwrap();
+        }
+        for i in 0..20 {
+            let t = 0.1 * i as f64;
+            let y = 2.0 * t + if i % 2 == 0 { 0.01 } else { -0.01 };
+            problem
+                .add_residual_block(AutoDiff::<_, 1, 4>::new(SumSlope { t, y }), &[left, right])
+                .unwrap();
+        }
+        LevenbergMarquardt::default()
+            .solve_blocks(&mut problem)
+            .unwrap();
+        let e = problem.covariance(&[left]).unwrap_err().to_string();
+        (e, problem.coordinate_name(right, 1))
+    };
+    let (named, name) = build(true);
+    assert_eq!(name.as_deref(), Some("right, coordinate 1"));
+    assert!(
+        named.contains("0.71 left a − 0.71 right, coordinate 1"),
+        "{named}"
+    );
+    assert!(named.contains("1.00 left unused"), "{named}");
+    assert!(named.contains("1.00 right, coordinate 0"), "{named}");
+    let (unnamed, _) = build(false);
+    assert!(
+        unnamed.contains(
+            "0.71 parameter block 0, coordinate 0 − 0.71 parameter block 1, coordinate 1"
+        ),
+        "{unnamed}"
+    );
+}

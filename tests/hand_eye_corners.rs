@@ -3,9 +3,9 @@
 //! pose-chain Jacobian against dual numbers and differences; bad files refused with file and
 //! line.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use nlls::problems::camera::chain::{AnalyticChainReprojection, Chain, ChainReprojection};
-use nlls::problems::camera::{Camera, CameraModel};
+use nlls::problems::camera::{Camera, CameraData, CameraModel};
 use nlls::problems::geometry::{Se3, pose_to_params};
 use nlls::problems::hand_eye_corners::{CornersSettings, HandEyeCorners};
 use nlls::problems::hand_eye_poses::Setup;
@@ -296,4 +296,85 @@ fn bad_files_are_refused_with_file_and_line() {
     let e = HandEyeCorners::from_csv(&corners_path, &path, Setup::EyeInHand).unwrap_err();
     assert!(e.to_string().contains("quaternion norm"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn arm_rotations_about_one_axis_are_refused_naming_the_poses_that_trade() {
+    // Eye-to-hand, the board on the hand turned only about the base's vertical: the board's
+    // offset on the hand along its own axis that stays vertical, and c_T_arm's along the base
+    // vertical, trade exactly (armTh_i · T(d e) = T(d e_z) · armTh_i for every i). The fit
+    // is refused before the solve, in the poses' names, with the axis and the remedy.
+    let camera = Camera::new(
+        CameraModel::OpenCv,
+        vec![1000.0, 1001.0, 641.0, 509.0, -0.1, 0.04, 0.0, 0.0, 0.0],
+    )
+    .unwrap();
+    let w = Vector3::new(0.6, 0.0, 0.2);
+    let cam_pos = Vector3::new(0.6, -0.8, 0.6);
+    let look = (w - cam_pos).normalize();
+    let x = Vector3::x();
+    let base_r_c = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
+        x,
+        look.cross(&x),
+        look,
+    ]));
+    let base_t_c = Isometry3::from_parts(
+        Translation3::from(cam_pos),
+        UnitQuaternion::from_rotation_matrix(&base_r_c),
+    );
+    let c_t_arm = base_t_c.inverse();
+    // The board faces the camera at θ = 0 (its normal −look) and turns about the vertical.
+    let tilt = UnitQuaternion::rotation_between(&Vector3::z(), &(-look)).unwrap();
+    let h_t_t = Isometry3::from_parts(
+        Translation3::new(0.01, 0.02, 0.05),
+        UnitQuaternion::from_euler_angles(0.1, -0.05, 0.2),
+    );
+    let mut corners = Vec::new();
+    let mut arm = Vec::new();
+    for i in 0..15u64 {
+        let f = i as f64;
+        let theta = -0.6 + 1.2 * f / 14.0;
+        let shift = Vector3::new(
+            0.08 * (1.3 * f).sin(),
+            0.06 * (0.7 * f).cos(),
+            0.05 * (2.1 * f).sin(),
+        );
+        let base_t_board = Isometry3::from_parts(
+            Translation3::from(w + shift),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta) * tilt,
+        );
+        arm.push((i, base_t_board * h_t_t.inverse()));
+        for r in 0..6 {
+            for c in 0..9 {
+                let t_p = [c as f64 * 0.03 - 0.12, r as f64 * 0.03 - 0.075, 0.0];
+                let p = c_t_arm * base_t_board * Point3::from(t_p);
+                let uv = camera.project([p.x, p.y, p.z]).unwrap();
+                // A deterministic ±0.2 px of noise.
+                let k = (i * 54 + r * 9 + c) as f64;
+                corners.push((
+                    i,
+                    t_p,
+                    [uv[0] + 0.2 * (7.3 * k).sin(), uv[1] + 0.2 * (3.1 * k).cos()],
+                ));
+            }
+        }
+    }
+    let data = CameraData::try_new(&corners).unwrap();
+    let data = HandEyeCorners::new(Setup::EyeToHand, data, &arm).unwrap();
+    let e = data
+        .fit(&solver(), &CornersSettings::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("only about one axis"), "{e}");
+    assert!(e.contains("h_T_t") && e.contains("c_T_arm"), "{e}");
+    assert!(e.contains("rotate the hand about a second axis"), "{e}");
+    // The axis named, in the hand frame: the one armTh_i's rotations keep vertical,
+    // h_R_t · tilt⁻¹ · e_z (either sign).
+    let axis = h_t_t.rotation * tilt.inverse_transform_vector(&Vector3::z());
+    let words = |a: Vector3<f64>| format!("[{:.3}, {:.3}, {:.3}]", a.x, a.y, a.z);
+    assert!(
+        e.contains(&words(axis)) || e.contains(&words(-axis)),
+        "{e}: expected {}",
+        words(axis)
+    );
 }

@@ -304,3 +304,26 @@ fn bad_files_are_refused_with_file_and_line() {
     assert!(e.contains("no parameter \"xi\""), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_joint_problem_names_its_blocks_for_the_solver_s_messages() {
+    // What a singular JᵀJ's free directions are spelled in: each camera's free parameters
+    // by the model's names (the held k3 not among them), the rig and target poses by their
+    // notation and instant.
+    let cameras = [opencv(1000.0), opencv(1080.0)];
+    let rig = [Isometry3::identity(), pose(0.15, 0.01, -4.0)];
+    let (data, _) = RigData::synthetic(&cameras, &rig, 12, 0.3, 3);
+    let settings = RigSettings::default().try_with_fixed("k3").unwrap();
+    let blocks = data.block_problem(&solver(), &settings).unwrap();
+    let p = &blocks.problem;
+    let name = |b, c| p.coordinate_name(b, c).unwrap();
+    assert_eq!(name(blocks.intrinsics[1], 0), "camera 1 fx");
+    assert_eq!(name(blocks.intrinsics[1], 7), "camera 1 p2");
+    assert_eq!(p.coordinate_name(blocks.intrinsics[1], 8), None);
+    assert_eq!(name(blocks.rig[1], 2), "camera 1 rig_T_cam z");
+    let first = data.instant_ids()[0];
+    assert_eq!(
+        name(blocks.targets[0], 5),
+        format!("instant {first} rig_T_t γ")
+    );
+}

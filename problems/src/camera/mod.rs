@@ -48,7 +48,7 @@ pub use model::{AnalyticReprojection, INTRINSIC_NAMES, Intrinsics, Reprojection}
 pub use synthetic::CameraTruth;
 
 use crate::FitError;
-use crate::geometry::{Se3, params_to_pose, pose_to_params};
+use crate::geometry::{POSE_TANGENT_NAMES, Se3, params_to_pose, pose_to_params};
 use crate::io::DataError;
 use homography::{PlanarView, StartError};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -558,12 +558,12 @@ impl CameraData {
         let (aspect, fixed) = settings.held(&start);
         let mut problem = BlockProblem::new();
         let free: Vec<usize> = (0..n).filter(|&i| !fixed[i]).collect();
-        let k_block = add_camera_block(&mut problem, &start.params, &fixed)?;
+        let k_block = add_camera_block(&mut problem, "camera", &start, &fixed)?;
         let pose_blocks = poses
             .iter()
-            .map(|p| problem.add_parameter_block(&pose_to_params(p), Se3::default()))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(build_error)?;
+            .zip(&self.view_ids)
+            .map(|(p, id)| add_pose_block(&mut problem, &format!("view {id} c_T_t"), p))
+            .collect::<Result<Vec<_>, _>>()?;
         let n_free = free.len();
         for c in &self.corners {
             let r = Reprojection {
@@ -1038,12 +1038,15 @@ pub const FRONTO_PARALLEL_DEG: f64 = 10.0;
 pub const COVERAGE: f64 = 0.5;
 
 /// A camera's parameter block: all free (Euclidean), some held (a [`Subset`]) or all held
-/// (constant), `fixed` per parameter.
+/// (constant), `fixed` per parameter; named `name` with its free parameters' names for the
+/// solver's messages.
 pub(crate) fn add_camera_block(
     problem: &mut BlockProblem,
-    params: &[f64],
+    name: &str,
+    camera: &Camera,
     fixed: &[bool],
 ) -> Result<ParameterBlockId, FitError> {
+    let params = &camera.params[..];
     let n = params.len();
     let held: Vec<usize> = (0..n).filter(|&i| fixed[i]).collect();
     let block = if held.is_empty() || held.len() == n {
@@ -1055,7 +1058,26 @@ pub(crate) fn add_camera_block(
     .map_err(build_error)?;
     if held.len() == n {
         problem.set_constant(block).map_err(build_error)?;
+    } else {
+        let names = camera.model.param_names();
+        let free: Vec<&str> = (0..n).filter(|&i| !fixed[i]).map(|i| names[i]).collect();
+        problem.set_names(block, name, &free).map_err(build_error)?;
     }
+    Ok(block)
+}
+
+/// A pose's parameter block (the lecture's update), named `name` for the solver's messages.
+pub(crate) fn add_pose_block(
+    problem: &mut BlockProblem,
+    name: &str,
+    pose: &Isometry3<f64>,
+) -> Result<ParameterBlockId, FitError> {
+    let block = problem
+        .add_parameter_block(&pose_to_params(pose), Se3::default())
+        .map_err(build_error)?;
+    problem
+        .set_names(block, name, &POSE_TANGENT_NAMES)
+        .map_err(build_error)?;
     Ok(block)
 }
 

@@ -27,8 +27,10 @@ pub use synthetic::CornersTruth;
 
 use crate::FitError;
 use crate::camera::chain::{Chain, ChainReprojection, add_chain_residual};
-use crate::camera::{Camera, CameraData, PoseStdErrors, add_camera_block, build_error};
-use crate::geometry::{Se3, params_to_pose, pose_to_params};
+use crate::camera::{
+    Camera, CameraData, PoseStdErrors, add_camera_block, add_pose_block, build_error,
+};
+use crate::geometry::{params_to_pose, pose_to_params};
 use crate::hand_eye_poses::{HandEyePoses, PosesSettings, Setup};
 use crate::io::DataError;
 use crate::rig::{RigData, RigFit, RigSettings};
@@ -325,39 +327,31 @@ impl HandEyeCorners {
         let mut problem = BlockProblem::new();
         let mut intrinsics = Vec::new();
         let mut free = Vec::new();
-        for (c, s) in alone.cameras.iter().zip(&resolved.cameras) {
+        for (k, (c, s)) in alone.cameras.iter().zip(&resolved.cameras).enumerate() {
             let n = c.model.num_params();
             let fixed: Vec<bool> = (0..n).map(|i| s.is_fixed(i)).collect();
-            let b = add_camera_block(&mut problem, &c.params, &fixed)?;
+            let b = add_camera_block(&mut problem, &format!("camera {k}"), c, &fixed)?;
             free.push((0..n).filter(|&i| !fixed[i]).collect());
             intrinsics.push(b);
         }
         let mut rig = Vec::new();
-        for (pose, &held) in alone.rig.iter().zip(&resolved.rig_held) {
-            let b = problem
-                .add_parameter_block(&pose_to_params(pose), Se3::default())
-                .map_err(build_error)?;
+        for (k, (pose, &held)) in alone.rig.iter().zip(&resolved.rig_held).enumerate() {
+            let b = add_pose_block(&mut problem, &format!("camera {k} rig_T_cam"), pose)?;
             if held {
                 problem.set_constant(b).map_err(build_error)?;
             }
             rig.push(b);
         }
         let mut pose_blocks = [None; 2];
-        for (slot, p) in pose_blocks.iter_mut().zip(poses) {
-            *slot = Some(
-                problem
-                    .add_parameter_block(&pose_to_params(p), Se3::default())
-                    .map_err(build_error)?,
-            );
+        for ((slot, p), key) in pose_blocks.iter_mut().zip(poses).zip(self.setup.keys()) {
+            *slot = Some(add_pose_block(&mut problem, key, p)?);
         }
         let [Some(x), Some(y)] = pose_blocks else {
             unreachable!("both poses added")
         };
         let mut arm = Vec::with_capacity(self.arm.len());
-        for a in &self.arm {
-            let b = problem
-                .add_parameter_block(&pose_to_params(a), Se3::default())
-                .map_err(build_error)?;
+        for (a, id) in self.arm.iter().zip(self.rig.instant_ids()) {
+            let b = add_pose_block(&mut problem, &format!("instant {id} armTh"), a)?;
             if settings.arm_noise.is_none() {
                 problem.set_constant(b).map_err(build_error)?;
             }

@@ -49,9 +49,9 @@ use crate::FitError;
 use crate::camera::chain::{Chain, ChainReprojection, add_chain_residual};
 use crate::camera::{
     CalibrationSettings, Camera, CameraData, CameraFit, CameraModel, PoseStdErrors,
-    add_camera_block, build_error,
+    add_camera_block, add_pose_block, build_error,
 };
-use crate::geometry::{Se3, params_to_pose, pose_to_params};
+use crate::geometry::params_to_pose;
 use crate::io::DataError;
 use nalgebra::{Isometry3, Point3};
 use nlls_solvers::{
@@ -615,18 +615,16 @@ impl RigData {
         let mut problem = BlockProblem::new();
         let mut intrinsics = Vec::new();
         let mut free: Vec<Vec<usize>> = Vec::new();
-        for (a, s) in alone.iter().zip(&resolved.cameras) {
+        for (k, (a, s)) in alone.iter().zip(&resolved.cameras).enumerate() {
             let n = s.model.num_params();
             let fixed: Vec<bool> = (0..n).map(|i| s.is_fixed(i)).collect();
-            let block = add_camera_block(&mut problem, &a.camera.params, &fixed)?;
+            let block = add_camera_block(&mut problem, &format!("camera {k}"), &a.camera, &fixed)?;
             free.push((0..n).filter(|&i| !fixed[i]).collect());
             intrinsics.push(block);
         }
         let mut rig = Vec::new();
-        for (pose, &held) in start_rig.iter().zip(&resolved.rig_held) {
-            let b = problem
-                .add_parameter_block(&pose_to_params(pose), Se3::default())
-                .map_err(build_error)?;
+        for (k, (pose, &held)) in start_rig.iter().zip(&resolved.rig_held).enumerate() {
+            let b = add_pose_block(&mut problem, &format!("camera {k} rig_T_cam"), pose)?;
             if held {
                 problem.set_constant(b).map_err(build_error)?;
             }
@@ -634,9 +632,9 @@ impl RigData {
         }
         let target_blocks = targets
             .iter()
-            .map(|p| problem.add_parameter_block(&pose_to_params(p), Se3::default()))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(build_error)?;
+            .zip(&self.instant_ids)
+            .map(|(p, id)| add_pose_block(&mut problem, &format!("instant {id} rig_T_t"), p))
+            .collect::<Result<Vec<_>, _>>()?;
         for c in &self.corners {
             let k = c.camera;
             let model = resolved.cameras[k].model;

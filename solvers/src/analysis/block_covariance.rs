@@ -334,7 +334,7 @@ impl BlockProblem {
     }
 }
 
-/// What the data leave free, by block and coordinate (dense analysis where it is affordable).
+/// What the data leave free, by the unknowns' names (dense analysis where it is affordable).
 fn singular_message(
     problem: &BlockProblem,
     layout: &Layout,
@@ -345,24 +345,68 @@ fn singular_message(
 ) -> String {
     let mut msg = String::from("JᵀJ is singular: the data do not determine every unknown");
     if n <= crate::analysis::dense::DENSE_ANALYSIS_MAX {
-        let (c, _) =
-            crate::analysis::dense::analyze_normal(&model.dense_normal_matrix(), n, m, cost);
-        for d in &c.null_directions {
-            let (k, _) = d.iter().enumerate().fold((0, 0.0), |best, (i, v)| {
-                if v.abs() > best.1 { (i, v.abs()) } else { best }
-            });
-            if let Some(p) = (0..problem.parameters.len())
-                .find(|&p| layout.tangent[p].as_ref().is_some_and(|t| t.contains(&k)))
-            {
-                let t = layout.tangent[p].as_ref().map_or(0, |t| t.start);
-                msg.push_str(&format!(
-                    "; a free direction led by parameter block {p}, coordinate {}",
-                    k - t
-                ));
-            }
+        let h = model.dense_normal_matrix();
+        let (c, _) = crate::analysis::dense::analyze_normal(&h, n, m, cost);
+        let name = |k: usize| {
+            (0..problem.parameters.len()).find_map(|p| {
+                let t = layout.tangent[p].as_ref()?;
+                t.contains(&k).then(|| problem.name_of(p, k - t.start))
+            })
+        };
+        for d in c.null_directions.iter().take(MESSAGE_DIRECTIONS) {
+            msg.push_str("; a free direction: ");
+            msg.push_str(&direction_in_words(d, &h, n, name));
         }
     }
     msg
+}
+
+/// Free directions a message spells out; more only repeat the point.
+const MESSAGE_DIRECTIONS: usize = 3;
+/// Terms of a direction a message names, and the smallest share of the largest it names.
+const MESSAGE_TERMS: usize = 4;
+const MESSAGE_SHARE: f64 = 0.2;
+
+/// A free direction `d` as its largest terms, each coordinate weighted by its column norm
+/// `√(JᵀJ)ᵢᵢ` (how much a unit move of it alone changes the residuals), so that the words do
+/// not depend on the coordinates' units: "0.71 camera 0 k1 − 0.70 camera 0 k4".
+fn direction_in_words(
+    d: &[f64],
+    h: &[f64],
+    n: usize,
+    name: impl Fn(usize) -> Option<String>,
+) -> String {
+    let w: Vec<f64> = (0..n)
+        .map(|i| d[i] * h[i * n + i].max(0.0).sqrt())
+        .collect();
+    let norm = w.iter().map(|v| v * v).sum::<f64>().sqrt();
+    // A direction no residual sees at all (an unused block): its own coordinates.
+    let w: Vec<f64> = if norm > 0.0 && norm.is_finite() {
+        w.iter().map(|v| v / norm).collect()
+    } else {
+        d.to_vec()
+    };
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| w[b].abs().total_cmp(&w[a].abs()));
+    let top = w[order[0]].abs();
+    let sign = w[order[0]].signum();
+    let mut out = String::new();
+    for (rank, &k) in order
+        .iter()
+        .take(MESSAGE_TERMS)
+        .take_while(|&&k| w[k].abs() >= MESSAGE_SHARE * top)
+        .enumerate()
+    {
+        let v = sign * w[k];
+        let label = name(k).unwrap_or_else(|| format!("coordinate {k}"));
+        if rank == 0 {
+            out.push_str(&format!("{:.2} {label}", v.abs()));
+        } else {
+            let op = if v < 0.0 { '−' } else { '+' };
+            out.push_str(&format!(" {op} {:.2} {label}", v.abs()));
+        }
+    }
+    out
 }
 
 /// The budget of kept values of the eliminated blocks' parts (`Y = A⁻¹W`, `t × nf` each).

@@ -82,6 +82,8 @@ pub(crate) struct ParameterBlock {
     pub(crate) euclidean: bool,
     pub(crate) lower: Vec<f64>,
     pub(crate) upper: Vec<f64>,
+    /// What messages call it and its tangent coordinates ([`BlockProblem::set_names`]).
+    pub(crate) names: Option<(String, Vec<String>)>,
 }
 
 pub(crate) struct ResidualBlock {
@@ -259,6 +261,7 @@ impl BlockProblem {
             euclidean,
             lower: vec![f64::NEG_INFINITY; if euclidean { a } else { 0 }],
             upper: vec![f64::INFINITY; if euclidean { a } else { 0 }],
+            names: None,
         });
         Ok(ParameterBlockId {
             problem: self.id,
@@ -393,6 +396,64 @@ impl BlockProblem {
             Weight::Information(omega) => Some(information_sqrt(&omega, r)?.into_boxed_slice()),
         };
         Ok(())
+    }
+
+    /// Names a parameter block and its tangent coordinates for the messages that point at
+    /// unknowns (a singular `JᵀJ`'s free directions): `"camera 1"` with `["fx", "fy", …]`
+    /// reads "camera 1 fx" where an unnamed block reads "parameter block 3, coordinate 0".
+    /// `coordinates` is empty (then coordinates are numbered) or one name per tangent
+    /// coordinate (the free ones of a [`Subset`](crate::Subset)).
+    ///
+    /// ```
+    /// use nlls_solvers::{BlockProblem, Euclidean};
+    /// let mut problem = BlockProblem::new();
+    /// let b = problem.add_parameter_block(&[1.0, 2.0], Euclidean::new(2)).unwrap();
+    /// problem.set_names(b, "line", &["slope", "offset"]).unwrap();
+    /// assert_eq!(problem.coordinate_name(b, 1).as_deref(), Some("line offset"));
+    /// assert_eq!(problem.coordinate_name(b, 2), None);
+    /// assert!(problem.set_names(b, "line", &["slope"]).is_err());
+    /// ```
+    ///
+    /// # Errors
+    /// A handle of another problem, or `coordinates` neither empty nor of the tangent size
+    /// ([`BuildError::WrongSize`]).
+    pub fn set_names(
+        &mut self,
+        block: ParameterBlockId,
+        name: &str,
+        coordinates: &[&str],
+    ) -> Result<(), BuildError> {
+        let i = self.parameter_index(block)?;
+        let t = self.parameters[i].manifold.tangent_size();
+        if !coordinates.is_empty() && coordinates.len() != t {
+            return Err(BuildError::WrongSize {
+                what: "coordinate names",
+                expected: t,
+                found: coordinates.len(),
+            });
+        }
+        let coordinates = coordinates.iter().map(|c| c.to_string()).collect();
+        self.parameters[i].names = Some((name.to_string(), coordinates));
+        Ok(())
+    }
+
+    /// A tangent coordinate of a block as messages name it ([`BlockProblem::set_names`]);
+    /// `None` for a handle of another problem or a coordinate beyond the tangent size.
+    pub fn coordinate_name(&self, block: ParameterBlockId, coordinate: usize) -> Option<String> {
+        let i = self.parameter_index(block).ok()?;
+        (coordinate < self.parameters[i].manifold.tangent_size())
+            .then(|| self.name_of(i, coordinate))
+    }
+
+    /// [`coordinate_name`](Self::coordinate_name) by block index.
+    pub(crate) fn name_of(&self, block: usize, coordinate: usize) -> String {
+        match &self.parameters[block].names {
+            Some((name, coords)) if coordinate < coords.len() => {
+                format!("{name} {}", coords[coordinate])
+            }
+            Some((name, _)) => format!("{name}, coordinate {coordinate}"),
+            None => format!("parameter block {block}, coordinate {coordinate}"),
+        }
     }
 
     /// Holds a parameter block at its current values.
