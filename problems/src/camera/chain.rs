@@ -7,8 +7,8 @@
 //! `c_p = F_1 · F_2 · … · F_K · t_p` with `F_f = X_f` or `X_f⁻¹` (block `f` after the
 //! camera's), then the camera's pixel `uv(camera, c_p)` ([`Lens`](super::Lens)).
 
-use super::lens::{CameraModel, project_px};
-use super::model::{PixelJacobian, outside, sizes};
+use super::lens::{CameraModel, Lens, project_px};
+use super::model::{LinearizePerLens, PixelJacobian, linearize_per_lens, outside, sizes};
 use nlls_solvers::{Cost, EvalError, PlusJacobians, Residual, Scalar};
 
 /// The most poses a [`Chain`] holds.
@@ -153,8 +153,20 @@ impl Cost for AnalyticChainReprojection {
     fn evaluate(&self, params: &[&[f64]], residuals: &mut [f64]) -> Result<(), EvalError> {
         self.0.residual(params, residuals)
     }
-    #[inline]
     fn linearize(
+        &self,
+        b: &[&[f64]],
+        plus: &PlusJacobians<'_>,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError> {
+        linearize_per_lens(self, self.0.model, b, plus, r, j)
+    }
+}
+
+impl LinearizePerLens for AnalyticChainReprojection {
+    #[inline(always)]
+    fn linearize_lens<L: Lens>(
         &self,
         b: &[&[f64]],
         plus: &PlusJacobians<'_>,
@@ -175,7 +187,7 @@ impl Cost for AnalyticChainReprojection {
         }
         let t0 = plus.tangent_size(0);
         let stride = t0 + 6 * k;
-        let px = PixelJacobian::new(model, None, b[0], p[0], self.0.uv, plus, j, stride)?;
+        let px = PixelJacobian::new::<L>(model, None, b[0], p[0], self.0.uv, plus, j, stride)?;
         r.copy_from_slice(&px.r);
         let dot = |a: &[f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // L_f, left to right.

@@ -215,36 +215,60 @@ impl Cost for AnalyticReprojection {
         r: &mut [f64],
         j: &mut [f64],
     ) -> Result<(), EvalError> {
-        self.0.model.dispatch(Linearize {
-            cost: self,
-            b,
-            plus,
-            r,
-            j,
-        })
+        linearize_per_lens(self, self.0.model, b, plus, r, j)
     }
 }
 
-/// [`AnalyticReprojection::linearize_lens`]'s arguments, for [`CameraModel::dispatch`].
-struct Linearize<'a, 'p> {
-    cost: &'a AnalyticReprojection,
-    b: &'a [&'a [f64]],
-    plus: &'a PlusJacobians<'p>,
-    r: &'a mut [f64],
-    j: &'a mut [f64],
+/// A reprojection cost whose linearization is written once, generic over the lens, and run
+/// for its model's lens by [`linearize_per_lens`]: the hot path dispatches on the model once
+/// per residual block and is compiled for each lens with its sizes known.
+pub(crate) trait LinearizePerLens {
+    /// [`Cost::linearize`] for the lens `L` (the cost's model's).
+    fn linearize_lens<L: Lens>(
+        &self,
+        b: &[&[f64]],
+        plus: &PlusJacobians<'_>,
+        r: &mut [f64],
+        j: &mut [f64],
+    ) -> Result<(), EvalError>;
 }
 
-impl LensFn for Linearize<'_, '_> {
-    type Output = Result<(), EvalError>;
-    #[inline(always)]
-    fn call<L: Lens>(self) -> Self::Output {
-        self.cost
-            .linearize_lens::<L>(self.b, self.plus, self.r, self.j)
+/// `cost`'s [`LinearizePerLens::linearize_lens`] for `model`'s lens.
+#[inline(always)]
+pub(crate) fn linearize_per_lens<C: LinearizePerLens>(
+    cost: &C,
+    model: CameraModel,
+    b: &[&[f64]],
+    plus: &PlusJacobians<'_>,
+    r: &mut [f64],
+    j: &mut [f64],
+) -> Result<(), EvalError> {
+    /// The arguments, for [`CameraModel::dispatch`].
+    struct Linearize<'a, 'p, C> {
+        cost: &'a C,
+        b: &'a [&'a [f64]],
+        plus: &'a PlusJacobians<'p>,
+        r: &'a mut [f64],
+        j: &'a mut [f64],
     }
+    impl<C: LinearizePerLens> LensFn for Linearize<'_, '_, C> {
+        type Output = Result<(), EvalError>;
+        #[inline(always)]
+        fn call<L: Lens>(self) -> Self::Output {
+            self.cost
+                .linearize_lens::<L>(self.b, self.plus, self.r, self.j)
+        }
+    }
+    model.dispatch(Linearize {
+        cost,
+        b,
+        plus,
+        r,
+        j,
+    })
 }
 
-impl AnalyticReprojection {
-    /// [`Cost::linearize`] for the lens `L` (the model's), its sizes known at compile time.
+impl LinearizePerLens for AnalyticReprojection {
     #[inline(always)]
     fn linearize_lens<L: Lens>(
         &self,
@@ -264,8 +288,7 @@ impl AnalyticReprojection {
         let c = [rp[0] + pose[0], rp[1] + pose[1], rp[2] + pose[2]];
         let t0 = plus.tangent_size(0);
         let stride = t0 + 6;
-        let px =
-            PixelJacobian::of_lens::<L>(model, self.0.aspect, k, c, self.0.uv, plus, j, stride)?;
+        let px = PixelJacobian::new::<L>(model, self.0.aspect, k, c, self.0.uv, plus, j, stride)?;
         r.copy_from_slice(&px.r);
         let dot = |a: &[f64; 3], b: &[f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         // The pose's columns of both rows: [x, y, z, α, β, γ].
@@ -304,41 +327,16 @@ pub(crate) struct PixelJacobian {
 }
 
 impl PixelJacobian {
-    /// At camera parameters `k` (of `model`; `fx = aspect · fy` when held so) and point `c`;
-    /// writes the camera block's columns (block 0, through its plus Jacobian when it has one:
-    /// a [`Subset`](nlls_solvers::Subset)) into both rows of `j` (row length `stride`).
+    /// At camera parameters `k` (of `model`, whose lens is `L`: a cost dispatches on the model
+    /// once, [`linearize_per_lens`]; `fx = aspect · fy` when held so) and point `c`; writes the
+    /// camera block's columns (block 0, through its plus Jacobian when it has one: a
+    /// [`Subset`](nlls_solvers::Subset)) into both rows of `j` (row length `stride`).
     ///
     /// # Errors
     /// `k` not of the model's size, or `c` outside the model's field of view.
-    #[inline]
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        model: CameraModel,
-        aspect: Option<f64>,
-        k: &[f64],
-        c: [f64; 3],
-        uv: [f64; 2],
-        plus: &PlusJacobians<'_>,
-        j: &mut [f64],
-        stride: usize,
-    ) -> Result<Self, EvalError> {
-        let n = model.num_params();
-        let nd = n - 4;
-        if k.len() != n {
-            return Err(sizes(model, 0));
-        }
-        let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
-        let m = model
-            .map_jacobian(&k[4..], c, &mut dd[..2 * nd], &mut dm)
-            .ok_or_else(|| outside(model))?;
-        Self::finish(aspect, k, m, &dd[..2 * nd], dm, uv, plus, j, stride)
-    }
-
-    /// [`new`](Self::new) for the lens `L` of `model`, for a cost that has dispatched on the
-    /// model once (`L::DISTORTION.len()` then a constant).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    pub fn of_lens<L: Lens>(
+    pub fn new<L: Lens>(
         model: CameraModel,
         aspect: Option<f64>,
         k: &[f64],
@@ -356,26 +354,6 @@ impl PixelJacobian {
         let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
         let m = L::map_jacobian(&k[4..], c, &mut dd[..2 * nd], &mut dm)
             .ok_or_else(|| outside(model))?;
-        Self::finish(aspect, k, m, &dd[..2 * nd], dm, uv, plus, j, stride)
-    }
-
-    /// The pixel's residual and rows from the model's `m`, `∂m/∂d` (`dd`: 2 rows, one value
-    /// per distortion parameter of `k`) and `∂m/∂c_p` (`dm`).
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn finish(
-        aspect: Option<f64>,
-        k: &[f64],
-        m: [f64; 2],
-        dd: &[f64],
-        dm: [f64; 6],
-        uv: [f64; 2],
-        plus: &PlusJacobians<'_>,
-        j: &mut [f64],
-        stride: usize,
-    ) -> Result<Self, EvalError> {
-        let nd = dd.len() / 2;
-        let n = 4 + nd;
         let fy = k[1];
         let fx = aspect.map_or(k[0], |a| a * fy);
         let r = [fx * m[0] + k[2] - uv[0], fy * m[1] + k[3] - uv[1]];
