@@ -5,7 +5,7 @@
 //! (`rig_T_cam⁻¹ · h_T_rig⁻¹ · …`).
 //!
 //! `c_p = F_1 · F_2 · … · F_K · t_p` with `F_f = X_f` or `X_f⁻¹` (block `f` after the
-//! camera's), then the camera's pixel `uv(camera, c_p)` ([`Lens`](super::Lens)).
+//! camera's), then the camera's pixel `uv(camera, c_p)` ([`Lens`]).
 
 use super::lens::{CameraModel, Lens, project_px};
 use super::model::{LinearizePerLens, PixelJacobian, linearize_per_lens, outside, sizes};
