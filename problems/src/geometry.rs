@@ -132,9 +132,8 @@ pub(crate) fn orthonormalize(r: &mut [f64; 9]) {
     if off <= 1e-14 && det > 0.0 {
         *r = next;
     } else {
-        let mut x = [0.0; 12];
-        x[3..].copy_from_slice(r);
-        r.copy_from_slice(&pose_to_params(&params_to_pose(&x))[3..]);
+        let nearest = nearest_rotation(&Matrix3::from_row_slice(r)).to_rotation_matrix();
+        *r = std::array::from_fn(|ij| nearest[(ij / 3, ij % 3)]);
     }
 }
 

@@ -12,8 +12,7 @@
 //! units of each member's own variance, of the combination the data determine best, so
 //! `1/√λ` is how many times better that combination is determined than its members.
 
-use super::lens::MAX_DISTORTION;
-use super::{Camera, CameraModel};
+use super::CameraModel;
 use crate::observability::describe;
 use nalgebra::{DMatrix, SymmetricEigen};
 
@@ -144,39 +143,6 @@ impl Dependence {
     }
 }
 
-/// How much each of the camera's parameters moves the image: `‖∂uv/∂k_i‖` over the points
-/// `c_p` (camera frame), from the model's closed-form Jacobian ([`CameraModel::map_jacobian`]:
-/// `∂u/∂fx = m_x`, `∂u/∂cx = 1`, `∂u/∂d = fx ∂m_x/∂d`, and so for v). A free direction in the
-/// parameters' own units is dominated by the ones that barely move a pixel (a focal length in
-/// px against a k1); weighted by these it says which terms trade. Points outside the model's
-/// field of view count for nothing; parameters not of the model's size give zeros.
-pub fn image_scales(camera: &Camera, c_p: &[[f64; 3]]) -> Vec<f64> {
-    let k = &camera.params;
-    let n = k.len();
-    let mut sums = vec![0.0; n];
-    if n != camera.model.num_params() {
-        return sums;
-    }
-    let nd = n - 4;
-    let (mut dd, mut dm) = ([0.0; 2 * MAX_DISTORTION], [0.0; 6]);
-    for &p in c_p {
-        let Some(m) = camera
-            .model
-            .map_jacobian(&k[4..], p, &mut dd[..2 * nd], &mut dm)
-        else {
-            continue;
-        };
-        sums[0] += m[0] * m[0];
-        sums[1] += m[1] * m[1];
-        sums[2] += 1.0;
-        sums[3] += 1.0;
-        for i in 0..nd {
-            sums[4 + i] += (k[0] * dd[i]).powi(2) + (k[1] * dd[nd + i]).powi(2);
-        }
-    }
-    sums.iter().map(|s| s.sqrt()).collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -276,27 +242,5 @@ mod tests {
             w.starts_with("no standard errors: the views leave the camera's parameters free"),
             "{w}"
         );
-    }
-
-    #[test]
-    fn image_scales_are_the_parameters_pixel_derivatives() {
-        // Pinhole, no distortion: u = fx x/z + cx, so ∂u/∂fx = x/z, ∂u/∂cx = 1; ∂uv/∂k1 at
-        // r² = x'² + y'²: fx x' r², fy y' r².
-        let cam = Camera::pinhole(CameraModel::OpenCv, 800.0, 810.0, 640.0, 512.0);
-        let pts = [[0.1, 0.2, 1.0], [-0.3, 0.05, 2.0]];
-        let s = image_scales(&cam, &pts);
-        let xs: Vec<[f64; 2]> = pts.iter().map(|p| [p[0] / p[2], p[1] / p[2]]).collect();
-        let fx = xs.iter().map(|m| m[0] * m[0]).sum::<f64>().sqrt();
-        let k1 = xs
-            .iter()
-            .map(|m| {
-                let r2 = m[0] * m[0] + m[1] * m[1];
-                (800.0 * m[0] * r2).powi(2) + (810.0 * m[1] * r2).powi(2)
-            })
-            .sum::<f64>()
-            .sqrt();
-        assert!((s[0] - fx).abs() < 1e-6 * fx, "{} vs {fx}", s[0]);
-        assert!((s[2] - 2f64.sqrt()).abs() < 1e-6, "{}", s[2]);
-        assert!((s[4] - k1).abs() < 1e-6 * k1, "{} vs {k1}", s[4]);
     }
 }

@@ -755,7 +755,7 @@ impl CameraData {
                 }
                 Err(e) => {
                     // In the model's terms where the solver finds the free direction, else its words.
-                    let named = self.free_direction(&problem, &camera, &poses, &free);
+                    let named = Self::free_direction(&problem, n, &free);
                     warnings.push(match named {
                         Some(d) => d.warning(settings.model),
                         None => format!(
@@ -804,29 +804,19 @@ impl CameraData {
 impl CameraData {
     /// Where `JᵀJ` is singular at the fit: the first free direction that moves the camera's
     /// parameters (their free coordinates `free` lead the tangent order), in the model's
-    /// parameters, each weighted by how much it moves the image ([`dependence::image_scales`]
-    /// at the corners under `poses`); `None` if the solver finds none.
+    /// parameters, each weighted by its column norm (how much it moves the image); `None` if
+    /// the solver finds none.
     fn free_direction(
-        &self,
         problem: &BlockProblem,
-        camera: &Camera,
-        poses: &[Isometry3<f64>],
+        n: usize,
         free: &[usize],
     ) -> Option<dependence::Dependence> {
         let conditioning = problem.conditioning().ok()?;
-        let c_p: Vec<[f64; 3]> = self
-            .corners
-            .iter()
-            .map(|c| {
-                let p = poses[c.view] * Point3::from(c.t_p);
-                [p.x, p.y, p.z]
-            })
-            .collect();
-        let scales = dependence::image_scales(camera, &c_p);
+        let scales = &conditioning.column_norms;
         conditioning.null_directions.iter().find_map(|d| {
-            let mut dir = vec![0.0; camera.params.len()];
+            let mut dir = vec![0.0; n];
             for (a, &i) in free.iter().enumerate() {
-                dir[i] = d.vector[a] * scales[i];
+                dir[i] = d.vector[a] * scales[a];
             }
             dependence::Dependence::exact(dir)
         })

@@ -20,6 +20,10 @@ pub struct BlockConditioning {
     pub rank: usize,
     /// A basis of the null space, one direction per missing rank.
     pub null_directions: Vec<NullDirection>,
+    /// `√(JᵀJ)ᵢᵢ` per free tangent coordinate (the order of [`NullDirection::vector`]): how
+    /// much a unit move of each alone changes the residuals. A direction weighed by them says
+    /// which unknowns trade whatever their units.
+    pub column_norms: Vec<f64>,
 }
 
 impl BlockConditioning {
@@ -69,6 +73,9 @@ impl BlockProblem {
     /// assert_eq!((c.unknowns, c.rank), (4, 3));
     /// // The free direction moves every block alike.
     /// assert!(c.null_directions[0].vector.iter().all(|v| (v.abs() - 0.5).abs() < 1e-12));
+    /// // The end blocks are in one difference each, the inner ones in two.
+    /// let s2 = 2f64.sqrt();
+    /// assert!(c.column_norms.iter().zip([1.0, s2, s2, 1.0]).all(|(a, b)| (a - b).abs() < 1e-12));
     /// p.set_constant(x[0]).unwrap();
     /// assert!(p.conditioning().unwrap().is_full_rank());
     /// ```
@@ -84,6 +91,7 @@ impl BlockProblem {
                 unknowns: 0,
                 rank: 0,
                 null_directions: Vec::new(),
+                column_norms: Vec::new(),
             });
         }
         let mut model =
@@ -100,6 +108,8 @@ impl BlockProblem {
             .linearize(&mut pass, &x, &mut norms)
             .map_err(Error::InitialEvaluation)?;
         drop(pass);
+        let mut diagonal = vec![0.0; n];
+        model.diagonal(&mut diagonal);
         let directions = model.normal_null_space().map_err(Error::LinearAlgebra)?;
         let free: Vec<(ParameterBlockId, std::ops::Range<usize>)> = (0..self.parameters.len())
             .filter_map(|p| {
@@ -138,6 +148,7 @@ impl BlockProblem {
             unknowns: n,
             rank: n - null_directions.len(),
             null_directions,
+            column_norms: diagonal.iter().map(|d| d.max(0.0).sqrt()).collect(),
         })
     }
 }
